@@ -1,0 +1,195 @@
+"""The drive, once validated: a frozen, per-unit description.
+
+:mod:`recgen.config` turns a TOML file into a :class:`Drive`; everything
+downstream (models, design, code generation, the sheet) reads only this.
+All values are per unit on the motor side (torque base ``T_b``, speed base
+``w_b``): inertias in seconds, stiffness in 1/s (pu torque per rad), damping
+in pu torque per rad/s, rates in rad/s, times in seconds. Per-unit values on a
+geared shaft use that shaft's own bases (speed ``w_b/GR``, torque ``T_b GR``),
+which is the same as reflecting J and K to the motor by ``1/GR^2``: the gear
+disappears from the per-unit model and is kept only to report roll speeds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+__all__ = [
+    "TwoInertia",
+    "Spring",
+    "MultiMass",
+    "TorqueRegulator",
+    "SpeedRegulator",
+    "RecSpec",
+    "NotchSpec",
+    "Drive",
+]
+
+
+@dataclass(frozen=True)
+class TwoInertia:
+    """Two-inertia mechanics in per unit: J1 (motor), J2 (load), K, L."""
+
+    motor_inertia: float  # J1, s
+    load_inertia: float  # J2, s
+    stiffness: float  # K, 1/s
+    damping: float = 0.0  # L, pu torque / (rad/s)
+
+    @property
+    def total_inertia(self) -> float:
+        """JT = J1 + J2 (s)."""
+        return self.motor_inertia + self.load_inertia
+
+    @property
+    def equivalent_inertia(self) -> float:
+        """Je = J1 J2 / JT (s)."""
+        return self.motor_inertia * self.load_inertia / self.total_inertia
+
+    @property
+    def resonance(self) -> float:
+        """w0 = sqrt(K JT / (J1 J2)) (rad/s)."""
+        return math.sqrt(self.stiffness / self.equivalent_inertia)
+
+    @property
+    def antiresonance(self) -> float:
+        """wz = sqrt(K / J2) (rad/s): zeros of applied torque -> motor speed."""
+        return math.sqrt(self.stiffness / self.load_inertia)
+
+    @property
+    def damping_ratio(self) -> float:
+        """zeta = L / (2 sqrt(K Je))."""
+        return self.damping / (2.0 * math.sqrt(self.stiffness * self.equivalent_inertia))
+
+    @property
+    def ripple_gain(self) -> float:
+        """J2 / JT: the share of applied torque ripple that reaches the shaft."""
+        return self.load_inertia / self.total_inertia
+
+    @classmethod
+    def from_statistics(
+        cls,
+        resonance: float,
+        antiresonance: float,
+        total_inertia: float,
+        damping_ratio: float = 0.0,
+    ) -> TwoInertia:
+        """Build from what a site measures: w0, wz (rad/s), JT (s), zeta."""
+        j1 = total_inertia * (antiresonance / resonance) ** 2
+        j2 = total_inertia - j1
+        k = antiresonance**2 * j2
+        je = j1 * j2 / total_inertia
+        return cls(j1, j2, k, 2.0 * damping_ratio * math.sqrt(k * je))
+
+
+@dataclass(frozen=True)
+class Spring:
+    """A shaft between inertias ``a`` and ``b`` (indices), per unit."""
+
+    a: int
+    b: int
+    stiffness: float  # 1/s, reflected to the motor side
+    damping: float = 0.0
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class MultiMass:
+    """Inertias joined by springs (chain or tree), reflected to the motor side.
+
+    Inertia 0 is the motor. ``gear_ratios[i]`` is motor speed / speed of
+    inertia i (1 on the motor side). ``load_split[i]`` is the share of the
+    load torque taken at inertia i (sums to 1). ``sensor_spring`` indexes the
+    spring whose torque the shaft-torque sensor measures.
+    """
+
+    inertias: tuple[float, ...]
+    springs: tuple[Spring, ...]
+    gear_ratios: tuple[float, ...]
+    load_split: tuple[float, ...]
+    sensor_spring: int = 0
+    names: tuple[str, ...] = ()
+    mode: int = 1  # which non-rigid mode the equivalent two-inertia model matches (1 = first)
+
+
+@dataclass(frozen=True)
+class TorqueRegulator:
+    """Drive torque path: lag Tr/(s+Tr) plus pure delay Td (Pade order 1-3)."""
+
+    bandwidth: float  # Tr, rad/s
+    delay: float  # Td, s
+    pade_order: int = 2
+
+
+@dataclass(frozen=True)
+class SpeedRegulator:
+    """Speed regulator rates.
+
+    ``kind="conventional"``: inner proportional loop at ``inner`` rad/s, outer
+    PI at ``outer`` rad/s. ``kind="work_torque"``: ``closed_loop`` rate wc and
+    optional ``feedforward`` rate Tm (rad/s) ; ``inner``/``outer`` then hold
+    the derived 2 wc and wc/2 so loop vetting treats both alike.
+    """
+
+    kind: str
+    inner: float
+    outer: float
+    closed_loop: float | None = None
+    feedforward: float | None = None
+    #: Other (inner, outer) speed-loop rates to vet besides the configured one.
+    other_rates: tuple[tuple[float, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class RecSpec:
+    """The ``[rec]`` section: how to design and implement the REC."""
+
+    sample_time: float = 1e-3  # s
+    target_damping: float = 0.25
+    ltr_q: float | None = None  # None: choose automatically
+    dynamics: str = "estimator"  # or "compensator"
+    output_gain: float = 1.0
+    dc_block: float | None = None  # high-pass corner, rad/s
+    output_clamp: float = 0.67  # pu
+    input_full_scale: float = 2.0  # pu (shaft-torque A/D)
+    output_full_scale: float = 1.0  # pu (torque-reference D/A)
+    derate_inner: str | float | None = None  # "auto", a factor, or None
+    prewarp: str = "resonance"  # "resonance" or "none"
+    sensor_bandwidth: float | None = None  # torque sensor bandwidth, rad/s
+    damping_floor: float = 0.2  # robustness: lowest acceptable resonant damping
+
+
+@dataclass(frozen=True)
+class NotchSpec:
+    """The ``[notch]`` section: biquad notch (or first-order lag) filter."""
+
+    kind: str = "notch"  # "notch" or "lag"
+    frequency: float = 0.0  # w, rad/s (notch)
+    numerator_damping: float = 0.0  # zn
+    denominator_damping: float = 0.2  # z0
+    preset: str | None = None  # "hard" | "soft" | None (explicit)
+    lag_frequency: float | None = None  # wl, rad/s (lag)
+    sample_time: float = 1e-3  # s
+    prewarp: str = "notch"  # "notch" or "none"
+    input_full_scale: float = 2.0  # pu
+    output_full_scale: float = 2.0  # pu
+    output_clamp: float | None = None  # pu
+
+
+@dataclass(frozen=True)
+class Drive:
+    """One validated drive, per unit. ``source`` keeps the config text as written."""
+
+    name: str  # a valid C identifier, prefix of generated symbols
+    mechanics: TwoInertia  # the design model (equivalent two-inertia if multi-mass)
+    torque_regulator: TorqueRegulator
+    speed_regulator: SpeedRegulator
+    rec: RecSpec
+    notch: NotchSpec
+    torque_base: float | None = None  # N m
+    speed_base: float | None = None  # rad/s (motor side)
+    pole_pairs: int | None = None
+    multimass: MultiMass | None = None
+    config_path: str = ""
+    #: The config as written: {"section.key": "text with units"}, for the sheet.
+    source: dict[str, str] = field(default_factory=dict, compare=False, hash=False)

@@ -1,0 +1,29 @@
+"""Error types that map to the CLI's exit statuses.
+
+Every command exits 0 when done, 1 when the design cannot be realised or fails
+its own checks (:class:`DesignError`), and 2 for bad input (:class:`InputError`).
+"""
+
+__all__ = ["RecgenError", "InputError", "DesignError", "EXIT_OK", "EXIT_DESIGN", "EXIT_INPUT"]
+
+EXIT_OK = 0
+EXIT_DESIGN = 1
+EXIT_INPUT = 2
+
+
+class RecgenError(Exception):
+    """Base class: a message for the user, never a traceback."""
+
+    exit_code = EXIT_DESIGN
+
+
+class InputError(RecgenError):
+    """Bad input: a config field, a name or a path. Exit status 2."""
+
+    exit_code = EXIT_INPUT
+
+
+class DesignError(RecgenError):
+    """The design cannot be realised or fails its own checks. Exit status 1."""
+
+    exit_code = EXIT_DESIGN
