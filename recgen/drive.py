@@ -24,6 +24,8 @@ __all__ = [
     "RecSpec",
     "NotchSpec",
     "Drive",
+    "canonical_json",
+    "sha256_of",
 ]
 
 
@@ -193,3 +195,39 @@ class Drive:
     config_path: str = ""
     #: The config as written: {"section.key": "text with units"}, for the sheet.
     source: dict[str, str] = field(default_factory=dict, compare=False, hash=False)
+
+
+def canonical_json(obj: object) -> str:
+    """Sorted-key JSON of a dataclass tree: the input whose sha256 names a build.
+
+    Complex numbers become ``[re, im]``; floats use Python's shortest
+    round-trip repr, so the text is stable across runs.
+    """
+    import dataclasses
+    import json
+
+    def convert(value: object) -> object:
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            return {
+                f.name: convert(getattr(value, f.name))
+                for f in dataclasses.fields(value)
+                if f.compare
+            }
+        if isinstance(value, dict):
+            return {str(k): convert(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [convert(v) for v in value]
+        if isinstance(value, complex):
+            return [value.real, value.imag]
+        if hasattr(value, "item"):  # numpy scalar
+            return convert(value.item())
+        return value
+
+    return json.dumps(convert(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def sha256_of(obj: object) -> str:
+    """sha256 hex digest of :func:`canonical_json`."""
+    import hashlib
+
+    return hashlib.sha256(canonical_json(obj).encode()).hexdigest()
