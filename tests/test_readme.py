@@ -1,0 +1,41 @@
+"""The README's set-up commands and .ci/run must not drift apart."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _sh_blocks(text: str) -> list[str]:
+    return [b.strip() for b in re.findall(r"```sh\n(.*?)```", text, flags=re.S)]
+
+
+def test_readme_opens_with_two_setup_commands():
+    blocks = _sh_blocks((ROOT / "README.md").read_text())
+    assert len(blocks) >= 2
+    main_job, tests = blocks[0], blocks[1]
+    assert "pip install ." in main_job and "recgen" in main_job
+    assert "pytest" in tests and "ruff check" in tests and "ruff format --check" in tests
+
+
+def test_ci_runs_exactly_the_readme_test_command():
+    tests = _sh_blocks((ROOT / "README.md").read_text())[1]
+    ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    assert tests in ci_lines
+
+
+def test_python_m_recgen_version():
+    out = subprocess.run(
+        [sys.executable, "-m", "recgen", "--version"], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.startswith("recgen ")
+
+
+def test_unknown_command_exits_2_without_traceback():
+    out = subprocess.run(
+        [sys.executable, "-m", "recgen", "frobnicate"], capture_output=True, text=True
+    )
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
