@@ -1,0 +1,161 @@
+"""Write a whole output directory atomically: all files appear, or none do.
+
+The files are written into a temporary directory beside the target (same
+file system, so the final ``rename`` is atomic), then swapped in. An existing
+target is moved aside first and removed only after the new one is in place;
+on any failure the old directory is put back and the temporary one removed,
+so a failed generation never leaves partial output.
+
+Linux cannot rename a directory over a non-empty one, so the swap is two
+renames; between them the target path briefly does not exist (never a
+half-written one). To avoid destroying user data, an existing target is
+replaced only if it is empty or was written by recgen (it, or each of its
+sub-folders, holds a ``manifest.json``).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+from recgen.errors import InputError
+
+__all__ = ["write_tree", "is_recgen_output", "MARKER"]
+
+#: A directory holding this file (or whose sub-folders all do) is recgen output.
+MARKER = "manifest.json"
+
+
+def is_recgen_output(path: Path) -> bool:
+    """True when ``path`` is empty or was written by recgen (safe to replace)."""
+    entries = list(path.iterdir())
+    if not entries:
+        return True
+    if (path / MARKER).is_file():
+        return True
+    subdirs = [e for e in entries if e.is_dir()]
+    return len(subdirs) == len(entries) and all((d / MARKER).is_file() for d in subdirs)
+
+
+def _umask() -> int:
+    """Current umask (read by setting and restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _check_relative(name: str) -> Path:
+    """Refuse absolute paths or ``..`` in a file name of the tree."""
+    rel = Path(name)
+    if rel.is_absolute() or ".." in rel.parts or not rel.parts:
+        raise ValueError(f"file name {name!r} must be relative, without '..'")
+    return rel
+
+
+def write_tree(
+    target: str | os.PathLike[str],
+    files: Mapping[str, str | bytes],
+    *,
+    check: Callable[[Path], None] | None = None,
+) -> Path:
+    """Atomically replace directory ``target`` with exactly ``files``.
+
+    Parameters
+    ----------
+    target
+        The output directory; parents are created (and removed again on failure).
+    files
+        ``{relative path: text or bytes}``; text is written as UTF-8 with ``\\n``.
+    check
+        Optional callback run on the complete temporary directory before the
+        swap; an exception from it aborts the write and leaves no output.
+
+    Returns
+    -------
+    Path
+        The absolute target path.
+
+    Raises
+    ------
+    InputError
+        The target is not writable, is a file, or is a non-recgen directory.
+    """
+    target = Path(target).absolute()
+    if target.exists() and not target.is_dir():
+        raise InputError(
+            f"output directory {target} exists and is a file: choose another -o DIR or remove it"
+        )
+    if target.is_dir() and not is_recgen_output(target):
+        raise InputError(
+            f"output directory {target} exists and was not written by recgen (no {MARKER}): "
+            "choose another -o DIR or empty it"
+        )
+    rels = {name: _check_relative(name) for name in files}
+
+    created: list[Path] = []  # parents we made, removed again on failure
+    parent = target.parent
+    missing = [p for p in [parent, *parent.parents] if not p.exists()]
+    tmp: Path | None = None
+    old: Path | None = None
+    try:
+        for p in reversed(missing):
+            p.mkdir()
+            created.append(p)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=parent))
+        os.chmod(tmp, 0o777 & ~_umask())
+        for name in sorted(files):
+            path = tmp / rels[name]
+            path.parent.mkdir(parents=True, exist_ok=True)
+            data = files[name]
+            if isinstance(data, str):
+                data = data.encode("utf-8")
+            path.write_bytes(data)
+        if check is not None:
+            check(tmp)
+        if target.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=parent))
+            os.rename(target, old / "tree")
+        os.rename(tmp, target)
+        tmp = None
+    except PermissionError as exc:
+        _rollback(target, tmp, old, created)
+        raise InputError(
+            f"output directory {target} is not writable ({exc.strerror}): choose a writable -o DIR"
+        ) from None
+    except OSError as exc:
+        _rollback(target, tmp, old, created)
+        if isinstance(exc, (FileNotFoundError, NotADirectoryError, IsADirectoryError)) or (
+            exc.errno is not None and exc.errno in _PATH_ERRNOS
+        ):
+            raise InputError(
+                f"cannot write output directory {target} ({exc.strerror}): choose a writable -o DIR"
+            ) from None
+        raise
+    except BaseException:
+        _rollback(target, tmp, old, created)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    return target
+
+
+#: errno values that mean "this path cannot be written" (read-only fs, no space...).
+_PATH_ERRNOS = {30, 28, 122, 36, 40}  # EROFS, ENOSPC, EDQUOT, ENAMETOOLONG, ELOOP
+
+
+def _rollback(target: Path, tmp: Path | None, old: Path | None, created: list[Path]) -> None:
+    """Undo a failed :func:`write_tree`: restore the old tree, remove what we made."""
+    if tmp is not None:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if old is not None:
+        if not target.exists() and (old / "tree").exists():
+            os.rename(old / "tree", target)
+        shutil.rmtree(old, ignore_errors=True)
+    for p in reversed(created):
+        try:
+            p.rmdir()
+        except OSError:
+            pass

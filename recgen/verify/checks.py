@@ -1,0 +1,197 @@
+"""The numerical checks run on a compiled filter, each returning plain numbers.
+
+Independent of how the filter was built: every check takes a function that
+runs a fresh filter over a buffer (in per unit) or the raw arrays, so the same
+code checks the generated C, a hand-written test filter, or a Python model.
+
+- :func:`sine_fit_response`: frequency response by steady-state sine fits
+  (least squares on sin, cos and an offset after the transient).
+- :func:`fr_errors`: max dB and degree error against a reference response.
+- :func:`error_stats`: max and RMS error, in per unit and in LSB.
+- :func:`limit_cycle`: zero-input residual after a full-scale impulse.
+- :func:`steady_output`: how constant the output stays after ``init_steady``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "fr_frequencies",
+    "settle_samples",
+    "sine_fit",
+    "sine_fit_response",
+    "fr_errors",
+    "FrErrors",
+    "error_stats",
+    "ErrorStats",
+    "limit_cycle",
+    "LimitCycle",
+    "steady_output",
+]
+
+
+def fr_frequencies(
+    sample_time: float, n: int = 60, f0: float = 0.5, top_ratio: float = 0.45
+) -> np.ndarray:
+    """``n`` log-spaced frequencies (Hz) from ``f0`` to ``top_ratio * fs``."""
+    return np.geomspace(f0, top_ratio / sample_time, n)
+
+
+def settle_samples(max_pole_radius: float, decay: float = 1e-12, cap: int = 200_000) -> int:
+    """Samples for the slowest mode (radius ``r``) to decay by the factor ``decay``."""
+    r = float(max_pole_radius)
+    if r <= 0.0:
+        return 1
+    if r >= 1.0:
+        return cap
+    return int(min(cap, math.ceil(math.log(decay) / math.log(r)) + 1))
+
+
+def sine_fit(y: np.ndarray, omega: float, start: int) -> complex:
+    """Complex amplitude ``a + jb`` of ``y[n] ~ a sin(omega n) + b cos(omega n) + c``, n >= start.
+
+    For an input ``sin(omega n)`` this is ``H(e^{j omega})`` (gain times input amplitude).
+    """
+    n = np.arange(start, y.size)
+    basis = np.column_stack([np.sin(omega * n), np.cos(omega * n), np.ones(n.size)])
+    coef, *_ = np.linalg.lstsq(basis, np.asarray(y[start:], dtype=float), rcond=None)
+    return complex(coef[0], coef[1])
+
+
+def sine_fit_response(
+    run: Callable[[np.ndarray], np.ndarray],
+    freqs_hz: np.ndarray,
+    sample_time: float,
+    amplitudes: np.ndarray,
+    settle: int,
+    min_window: int = 2048,
+    periods: float = 4.0,
+) -> np.ndarray:
+    """Measured ``H(e^{jwT})`` of ``run`` (fresh filter per call, pu in/out) at ``freqs_hz``.
+
+    Each tone ``A sin(w n T)`` runs for ``settle`` samples (discarded) plus a
+    fit window of at least ``min_window`` samples and ``periods`` periods.
+    """
+    out = np.empty(len(freqs_hz), dtype=complex)
+    for i, (f, amp) in enumerate(zip(freqs_hz, amplitudes, strict=True)):
+        omega = 2.0 * math.pi * f * sample_time
+        window = max(min_window, math.ceil(periods * 2.0 * math.pi / omega))
+        n = np.arange(settle + window)
+        y = run(amp * np.sin(omega * n))
+        out[i] = sine_fit(y, omega, settle) / amp
+    return out
+
+
+@dataclass(frozen=True)
+class FrErrors:
+    """Frequency-response errors against a reference.
+
+    ``max_db``/``max_deg`` cover the points where the reference gain is at
+    least ``floor`` times its peak (a notch's null has no meaningful dB or
+    phase); below it ``max_rel_complex`` bounds ``|H - H_ref| / max|H_ref|``.
+    """
+
+    max_db: float
+    max_deg: float
+    max_rel_complex: float
+    points: int
+    points_in_db: int
+    floor: float
+    worst_db_hz: float
+    worst_deg_hz: float
+
+
+def fr_errors(
+    measured: np.ndarray, reference: np.ndarray, freqs_hz: np.ndarray, floor: float = 1e-3
+) -> FrErrors:
+    """Max |dB| and |deg| difference (above ``floor`` of peak) and relative complex error."""
+    measured = np.asarray(measured, dtype=complex)
+    reference = np.asarray(reference, dtype=complex)
+    peak = float(np.max(np.abs(reference)))
+    use = np.abs(reference) >= floor * peak
+    with np.errstate(divide="ignore"):
+        db = np.abs(20.0 * np.log10(np.abs(measured[use]) / np.abs(reference[use])))
+    deg = np.abs(np.degrees(np.angle(measured[use] / reference[use])))
+    rel = np.abs(measured - reference) / peak
+    fu = np.asarray(freqs_hz)[use]
+    return FrErrors(
+        max_db=float(np.max(db)) if db.size else 0.0,
+        max_deg=float(np.max(deg)) if deg.size else 0.0,
+        max_rel_complex=float(np.max(rel)),
+        points=int(measured.size),
+        points_in_db=int(np.count_nonzero(use)),
+        floor=floor,
+        worst_db_hz=float(fu[np.argmax(db)]) if db.size else 0.0,
+        worst_deg_hz=float(fu[np.argmax(deg)]) if deg.size else 0.0,
+    )
+
+
+@dataclass(frozen=True)
+class ErrorStats:
+    """Error of an output against a reference, in per unit and in output LSB."""
+
+    max_abs: float
+    rms: float
+    max_lsb: float
+    rms_lsb: float
+    mean_lsb: float
+    samples: int
+
+
+def error_stats(y: np.ndarray, reference: np.ndarray, lsb: float) -> ErrorStats:
+    """Max/RMS/mean of ``y - reference`` (pu) and the same in units of ``lsb`` (pu)."""
+    e = np.asarray(y, dtype=float) - np.asarray(reference, dtype=float)
+    max_abs = float(np.max(np.abs(e))) if e.size else 0.0
+    rms = float(np.sqrt(np.mean(e * e))) if e.size else 0.0
+    mean = float(np.mean(e)) if e.size else 0.0
+    return ErrorStats(
+        max_abs=max_abs,
+        rms=rms,
+        max_lsb=max_abs / lsb,
+        rms_lsb=rms / lsb,
+        mean_lsb=mean / lsb,
+        samples=int(e.size),
+    )
+
+
+@dataclass(frozen=True)
+class LimitCycle:
+    """Zero-input behaviour after a full-scale impulse.
+
+    ``max_lsb`` is the largest output magnitude (in output codes or LSB)
+    from sample ``settle`` to the end; ``passed`` when it is <= ``bound_lsb``.
+    """
+
+    settle: int
+    window: int
+    bound_lsb: float
+    max_lsb: float
+    last_nonzero: int
+    passed: bool
+
+
+def limit_cycle(y: np.ndarray, lsb: float, settle: int, bound_lsb: float = 1.0) -> LimitCycle:
+    """Judge the tail ``y[settle:]`` (pu) of an impulse response against ``bound_lsb`` LSB."""
+    y = np.asarray(y, dtype=float)
+    tail = np.abs(y[settle:]) / lsb
+    nz = np.flatnonzero(y != 0.0)
+    max_lsb = float(np.max(tail)) if tail.size else 0.0
+    return LimitCycle(
+        settle=int(settle),
+        window=int(tail.size),
+        bound_lsb=float(bound_lsb),
+        max_lsb=max_lsb,
+        last_nonzero=int(nz[-1]) if nz.size else -1,
+        passed=bool(max_lsb <= bound_lsb),
+    )
+
+
+def steady_output(y: np.ndarray) -> tuple[float, float]:
+    """First output and the largest deviation from it (same units as ``y``)."""
+    y = np.asarray(y, dtype=float)
+    return float(y[0]), float(np.max(np.abs(y - y[0])))

@@ -1,0 +1,126 @@
+"""Test signals for the compiled filters, in units of the input full scale.
+
+Every generator returns float64 samples in ``[-1, 1]`` (1 = input full
+scale); :func:`to_codes` turns them into the integer codes of a fixed-point
+variant (round to nearest, saturate), or the float type of a float variant.
+All are deterministic: fixed seeds, no clock.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "SEED",
+    "KINDS",
+    "random",
+    "steps",
+    "impulses",
+    "chirp",
+    "repeat_to",
+    "to_codes",
+    "from_codes",
+    "code_scale",
+    "stimulus",
+]
+
+#: Seed of the random stimulus (fixed: reports are reproducible).
+SEED = 20010615
+
+#: The stimulus kinds :func:`stimulus` knows, in report order.
+KINDS = ("random", "steps", "impulses", "chirp", "worst_case")
+
+
+def random(n: int, seed: int = SEED) -> np.ndarray:
+    """Uniform white noise over the full scale (every code equally likely)."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-1.0, 1.0, n)
+
+
+def steps(n: int, hold: int = 1000) -> np.ndarray:
+    """Full-scale steps: +1, -1, 0, +1, +0.5, -1, -0.5, 0 held ``hold`` samples each.
+
+    Includes the +1 -> -1 reversal (largest step a sensor can deliver) and
+    returns to zero, so the filter's step and release both show.
+    """
+    levels = np.array([1.0, -1.0, 0.0, 1.0, 0.5, -1.0, -0.5, 0.0])
+    idx = (np.arange(n) // hold) % levels.size
+    return levels[idx]
+
+
+def impulses(n: int, spacing: int = 1000) -> np.ndarray:
+    """Full-scale impulses of alternating sign every ``spacing`` samples."""
+    x = np.zeros(n)
+    pos = np.arange(0, n, spacing)
+    x[pos] = np.where(np.arange(pos.size) % 2 == 0, 1.0, -1.0)
+    return x
+
+
+def chirp(n: int, sample_time: float, f0: float = 0.5, f1_ratio: float = 0.45) -> np.ndarray:
+    """Logarithmic full-scale sweep from ``f0`` Hz to ``f1_ratio * fs``, repeated.
+
+    One sweep lasts ``min(n, 20 s)``; phase is continuous within a sweep.
+    """
+    fs = 1.0 / sample_time
+    f1 = f1_ratio * fs
+    length = int(min(n, round(20.0 * fs)))
+    t = np.arange(length) * sample_time
+    dur = length * sample_time
+    k = np.log(f1 / f0) / dur
+    phase = 2.0 * np.pi * f0 * (np.expm1(k * t)) / k
+    return repeat_to(np.sin(phase), n)
+
+
+def repeat_to(seq: np.ndarray, n: int) -> np.ndarray:
+    """Tile ``seq`` until it holds ``n`` samples."""
+    seq = np.asarray(seq, dtype=float)
+    if seq.size == 0:
+        raise ValueError("cannot repeat an empty sequence")
+    reps = -(-n // seq.size)
+    return np.tile(seq, reps)[:n]
+
+
+def code_scale(variant: str) -> float:
+    """Codes per unit of full scale: 2**31 for q31, 2**15 for q15, 1 for floats."""
+    return {"q31": 2.0**31, "q15": 2.0**15}.get(variant, 1.0)
+
+
+def to_codes(x: np.ndarray, variant: str) -> np.ndarray:
+    """Full-scale units -> the variant's sample type (round to nearest, saturate)."""
+    x = np.asarray(x, dtype=float)
+    if variant == "f64":
+        return x.astype(np.float64)
+    if variant == "f32":
+        return x.astype(np.float32)
+    bits = {"q31": 32, "q15": 16}[variant]
+    lo, hi = -(2 ** (bits - 1)), 2 ** (bits - 1) - 1
+    codes = np.clip(np.rint(x * code_scale(variant)), lo, hi)
+    return codes.astype(np.int32 if bits == 32 else np.int16)
+
+
+def from_codes(y: np.ndarray, variant: str) -> np.ndarray:
+    """The variant's samples -> float64 full-scale units."""
+    return np.asarray(y, dtype=np.float64) / code_scale(variant)
+
+
+def stimulus(
+    kind: str, n: int, sample_time: float, worst_case: np.ndarray | None = None
+) -> np.ndarray:
+    """The ``n``-sample stimulus ``kind`` (one of :data:`KINDS`), full-scale units.
+
+    ``worst_case`` is the sign sequence (or full-scale sequence) from the
+    bound analysis, tiled to ``n``; without it that kind is not available.
+    """
+    if kind == "random":
+        return random(n)
+    if kind == "steps":
+        return steps(n)
+    if kind == "impulses":
+        return impulses(n)
+    if kind == "chirp":
+        return chirp(n, sample_time)
+    if kind == "worst_case":
+        if worst_case is None:
+            raise ValueError("the worst-case stimulus needs the bound analysis' sequence")
+        return repeat_to(worst_case, n)
+    raise ValueError(f"unknown stimulus kind {kind!r}; expected one of {', '.join(KINDS)}")

@@ -1,0 +1,92 @@
+"""Atomic directory replacement: all files or none, old output kept on failure."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from recgen.atomic import write_tree
+from recgen.errors import InputError
+
+
+def _listing(path):
+    return sorted(str(p.relative_to(path)) for p in path.rglob("*"))
+
+
+def test_writes_new_tree_with_parents(tmp_path):
+    """Missing parents are created and every file has exactly the given bytes."""
+    target = tmp_path / "out" / "lab"
+    write_tree(target, {"manifest.json": "{}\n", "a/x.c": b"int x;\n"})
+    assert (target / "a" / "x.c").read_bytes() == b"int x;\n"
+    assert _listing(target) == ["a", "a/x.c", "manifest.json"]
+    assert not [p for p in (tmp_path / "out").iterdir() if p.name.startswith(".")]
+
+
+def test_replaces_existing_output_entirely(tmp_path):
+    """A second write replaces the tree: stale files from the first run disappear."""
+    target = tmp_path / "lab"
+    write_tree(target, {"manifest.json": "1", "old.c": "x"})
+    write_tree(target, {"manifest.json": "2"})
+    assert _listing(target) == ["manifest.json"]
+    assert (target / "manifest.json").read_text() == "2"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lab"]
+
+
+def test_failed_check_leaves_old_tree_and_no_debris(tmp_path):
+    """An exception before the swap keeps the previous output byte for byte."""
+    target = tmp_path / "lab"
+    write_tree(target, {"manifest.json": "old"})
+
+    def boom(_):
+        raise RuntimeError("render failed")
+
+    with pytest.raises(RuntimeError):
+        write_tree(target, {"manifest.json": "new"}, check=boom)
+    assert (target / "manifest.json").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lab"]
+
+
+def test_failure_removes_created_parents(tmp_path):
+    """A failed first write leaves not even the parent folders it made."""
+
+    def boom(_):
+        raise RuntimeError("x")
+
+    with pytest.raises(RuntimeError):
+        write_tree(tmp_path / "a" / "b" / "lab", {"manifest.json": "{}"}, check=boom)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_refuses_foreign_directory(tmp_path):
+    """A directory without manifest.json is user data: InputError, untouched."""
+    (tmp_path / "home").mkdir()
+    (tmp_path / "home" / "thesis.txt").write_text("keep")
+    with pytest.raises(InputError, match="not written by recgen"):
+        write_tree(tmp_path / "home", {"manifest.json": "{}"})
+    assert (tmp_path / "home" / "thesis.txt").read_text() == "keep"
+
+
+def test_unwritable_target_is_input_error(tmp_path):
+    """A parent that is a file (or a read-only folder) gives InputError naming the path."""
+    (tmp_path / "file").write_text("")
+    with pytest.raises(InputError, match="-o DIR") as info:
+        write_tree(tmp_path / "file" / "lab", {"manifest.json": "{}"})
+    assert str(tmp_path / "file" / "lab") in str(info.value)
+    if os.geteuid() != 0:  # root ignores permission bits
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        try:
+            with pytest.raises(InputError, match="not writable"):
+                write_tree(ro / "lab", {"manifest.json": "{}"})
+            assert list(ro.iterdir()) == []
+        finally:
+            ro.chmod(0o700)
+
+
+def test_rejects_escaping_names(tmp_path):
+    """File names are relative and stay inside the tree."""
+    with pytest.raises(ValueError):
+        write_tree(tmp_path / "lab", {"../x": "1"})
+    assert list(tmp_path.iterdir()) == []
