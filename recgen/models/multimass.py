@@ -11,13 +11,18 @@ REC is designed on.
 Mode selection rule (the mill's 15.42 Hz mode is invisible at the motor): a
 mode is *visible at the motor* when the share of its modal kinetic energy in
 the motor inertia, ``J_0 v_0^2 / (v' J v)``, is at least
-:data:`MOTOR_VISIBILITY`. ``MultiMass.mode = n`` picks the n-th non-rigid
-mode visible at the motor (invisible modes are not counted): the motor
-neither excites nor sees the others, so neither a speed loop nor a
-motor-shaft REC can act on them. Likewise, an anti-resonance (a zero of
-applied torque -> motor speed, i.e. a natural frequency of the system with the
-motor locked) counts only when its locked mode shape couples to the motor;
-an uncoupled one is cancelled by an invisible mode at the same frequency.
+:data:`MOTOR_VISIBILITY` (0.1 %). ``MultiMass.mode = n`` picks the n-th
+non-rigid mode visible at the motor (the others are not counted): the motor
+hardly excites or sees them, so neither a speed loop nor a motor-shaft REC
+can act on them. The anti-resonance matched is the zero of applied torque ->
+motor speed between the previous visible mode (or 0) and the chosen one, in
+the motor-speed receptance ``sum_i v_i0^2 / (w_i^2 - w^2)`` summed over all
+modes except the invisible ones lying between those two. An exactly invisible mode (symmetric roll
+sets beating against each other) has ``v_i0 = 0`` and cancels against a zero
+at its own frequency, so this is then the exact zero of the full system; a
+barely visible one (an asymmetric tree) leaves a near pole-zero pair that the
+two-inertia model could not represent anyway, and dropping it keeps the
+zero of the dominant dynamics.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 import scipy.linalg
+import scipy.optimize
 
 from recgen.drive import MultiMass, TwoInertia
 from recgen.errors import InputError
@@ -54,7 +60,10 @@ __all__ = [
 ]
 
 #: Least share of a mode's kinetic energy in the motor for the mode to count as visible there.
-MOTOR_VISIBILITY = 1e-6
+MOTOR_VISIBILITY = 1e-3
+
+#: Locked-motor modes coupling less than this (relative) to the motor are exact cancellations.
+_EXACT_CANCELLATION = 1e-9
 
 #: Relative gap under which two natural frequencies are treated as one (degenerate) mode.
 _SAME_FREQUENCY = 1e-9
@@ -284,14 +293,15 @@ def motor_speed_zeros(mm: MultiMass) -> np.ndarray:
     """Anti-resonances (rad/s) of applied torque -> motor speed, ascending.
 
     They are the natural frequencies of the drivetrain with the motor locked;
-    a locked mode whose shape does not load the motor (``K[0, 1:] u = 0``) is
-    left out, because an invisible mode of the free system cancels it.
+    a locked mode whose shape does not load the motor (``K[0, 1:] u = 0`` to
+    1e-9 relative) is left out, because an invisible mode of the free system
+    cancels it exactly.
     """
     kmat = stiffness_matrix(mm)
     jmat = inertia_matrix(mm)
     lam, vecs = scipy.linalg.eigh(kmat[1:, 1:], jmat[1:, 1:])
     coupling = (kmat[0, 1:] @ vecs) ** 2  # u' J u = 1
-    keep = coupling >= MOTOR_VISIBILITY * kmat[0, 0] * lam
+    keep = coupling >= _EXACT_CANCELLATION * kmat[0, 0] * lam
     return np.sqrt(lam[keep])
 
 
@@ -354,37 +364,59 @@ def frequency_responses(mm: MultiMass, w: np.ndarray, source: str = "applied_tor
     return {name: h[k] for k, name in enumerate(sys.output_labels)}
 
 
+def _mode_groups(mm: MultiMass) -> tuple[ModalAnalysis, list[list[int]]]:
+    """Modal analysis plus the modes grouped by (numerically) equal frequency."""
+    modes = modal_analysis(mm)
+    w = modes.frequencies_rad_s
+    groups: list[list[int]] = []
+    for i in range(len(w)):
+        if groups and w[i] - w[groups[-1][0]] <= _SAME_FREQUENCY * max(w[i], 1.0):
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    return modes, groups
+
+
 def selected_mode(mm: MultiMass, mode: int | None = None) -> tuple[int, float, float, float]:
     """The mode the equivalent model matches: (index, w0 rad/s, wz rad/s, modal damping ratio).
 
     ``mode`` (default ``mm.mode``) counts only modes visible at the motor;
-    wz is the largest motor-speed anti-resonance below w0 (there is exactly
-    one between consecutive visible modes).
+    wz is the motor-speed anti-resonance between the previous visible mode
+    (or 0) and w0, from the receptance without the invisible modes in that
+    interval (module rule).
     """
     mode = mm.mode if mode is None else mode
-    modes = modal_analysis(mm)
-    visible = modes.visible_modes
-    # a degenerate visible group counts once
-    distinct: list[int] = []
-    for i in visible:
-        if distinct and modes.frequencies_rad_s[i] - modes.frequencies_rad_s[distinct[-1]] <= (
-            _SAME_FREQUENCY * modes.frequencies_rad_s[i]
-        ):
-            continue
-        distinct.append(i)
-    if not (isinstance(mode, int) and 1 <= mode <= len(distinct)):
+    modes, groups = _mode_groups(mm)
+    _, vecs = _eigen(mm)
+    w = modes.frequencies_rad_s
+    # (w^2, residue of the motor receptance, first index) per distinct frequency
+    terms = [(w[g[0]] ** 2, float(sum(vecs[0, i] ** 2 for i in g)), g[0]) for g in groups]
+    poles = [t for t in terms if t[2] == 0 or modes.visible[t[2]]]
+    if not (isinstance(mode, int) and 1 <= mode <= len(poles) - 1):
         raise InputError(
-            f"multimass.mode: expected 1..{len(distinct)} (modes visible at the motor), "
+            f"multimass.mode: expected 1..{len(poles) - 1} (modes visible at the motor), "
             f"got {mode!r}"
         )
-    index = distinct[mode - 1]
-    w0 = modes.frequencies_rad_s[index]
-    lower = modes.frequencies_rad_s[distinct[mode - 2]] if mode >= 2 else 0.0
-    zeros = motor_speed_zeros(mm)
-    between = zeros[(zeros > lower) & (zeros < w0)]
-    if between.size == 0:  # pragma: no cover - interlacing guarantees one
-        raise InputError(f"multimass.mode: no anti-resonance below mode {mode} ({w0:.6g} rad/s)")
-    return index, w0, float(between.max()), modes.damping_ratios[index]
+    lower, _, _ = poles[mode - 1]
+    upper, _, index = poles[mode]
+
+    def cleared(x: float) -> float:
+        """Receptance times (upper - x)(x - lower): finite, < 0 at lower, > 0 at upper.
+
+        Modes strictly between lower and upper are the invisible ones: left out.
+        """
+        total = 0.0
+        for x_i, r_i, _ in terms:
+            if x_i == lower:
+                total -= r_i * (upper - x)
+            elif x_i == upper:
+                total += r_i * (x - lower)
+            elif not lower < x_i < upper:
+                total += r_i * (upper - x) * (x - lower) / (x_i - x)
+        return total
+
+    x_zero = scipy.optimize.brentq(cleared, lower, upper, xtol=1e-15 * upper, rtol=1e-15)
+    return index, w[index], math.sqrt(x_zero), modes.damping_ratios[index]
 
 
 def equivalent_two_inertia(mm: MultiMass, mode: int | None = None) -> TwoInertia:
