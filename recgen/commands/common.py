@@ -1,0 +1,34 @@
+"""Helpers the sub-commands share: the CONFIG argument and loading the drive."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from recgen.config import load_config
+from recgen.drive import Drive
+from recgen.errors import InputError
+from recgen.resources import example_config
+
+__all__ = ["add_config_argument", "load_drive"]
+
+
+def add_config_argument(parser: argparse.ArgumentParser) -> None:
+    """Add the optional positional CONFIG (default: the bundled lab drive) to ``parser``."""
+    parser.add_argument(
+        "config",
+        nargs="?",
+        default=None,
+        metavar="CONFIG",
+        help="drive file (.toml); default: the bundled example examples/lab_15hp.toml",
+    )
+
+
+def load_drive(path: str | Path | None) -> Drive:
+    """Load and validate the drive at ``path``; None means the bundled lab example."""
+    if path is None:
+        try:
+            path = example_config("lab_15hp")
+        except FileNotFoundError as exc:
+            raise InputError(f"no CONFIG given and {exc}; give the path of a drive file") from None
+    return load_config(path)
