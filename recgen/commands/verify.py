@@ -1,0 +1,51 @@
+"""``recgen verify DIR [--json]``: compile generated C, run every check; exit 0 iff all pass."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from recgen.errors import EXIT_DESIGN, EXIT_OK, InputError
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``verify`` sub-parser."""
+    p = subparsers.add_parser(
+        "verify",
+        help="compile generated filters with gcc and clang and check them against the reference",
+        description="Compile the C in DIR (a variant folder written by 'recgen generate', or "
+        "its parent holding several) under strict flags, check it bit for bit against the "
+        "integer model and against the float64 design, and print a report. Exit 0 only "
+        "when every check passes.",
+    )
+    p.add_argument("directory", metavar="DIR", help="folder written by recgen generate")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument(
+        "--cc",
+        action="append",
+        choices=("gcc", "clang"),
+        help="compiler to use (repeatable; default: gcc and clang, those installed)",
+    )
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=None,
+        help="samples per stimulus kind (default 100000)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Verify ``args.directory``; print the text or JSON report."""
+    from recgen.verify import report as rep
+    from recgen.verify.run import DEFAULT_SAMPLES, verify_directory
+
+    samples = DEFAULT_SAMPLES if args.samples is None else args.samples
+    if samples < 1000:
+        raise InputError(f"--samples {samples} is too few: give at least 1000")
+    compilers = tuple(args.cc) if args.cc else ("gcc", "clang")
+    result = verify_directory(args.directory, compilers=compilers, samples=samples)
+    sys.stdout.write(rep.to_json(result) if args.json else rep.to_text(result))
+    return EXIT_OK if result["passed"] else EXIT_DESIGN

@@ -1,0 +1,156 @@
+"""The references a compiled filter is judged against, rebuilt from its manifest entry.
+
+Two references, kept apart on purpose:
+
+- the **float64 design**: the discrete zpk (bilinear transform of the
+  continuous design, before any quantisation), simulated with
+  ``scipy.signal.sosfilt`` and evaluated as ``H(e^{jwT})`` in zpk form; it
+  shares no code with the generator's section pairing or scaling;
+- the **integer model**: :func:`recgen.fixedpoint.simulate` on the
+  Implementation stored in the manifest, which the C must match bit for bit,
+  plus its static bound analysis.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from scipy import signal
+
+__all__ = ["Reference", "zpk_to_json", "zpk_from_json"]
+
+
+def zpk_to_json(zeros, poles, gain: float) -> dict:
+    """Discrete zpk as JSON lists (``[re, im]`` pairs), exactly round-tripping."""
+
+    def pairs(values) -> list[list[float]]:
+        return [[float(complex(v).real), float(complex(v).imag)] for v in values]
+
+    return {"zeros": pairs(zeros), "poles": pairs(poles), "gain": float(gain)}
+
+
+def zpk_from_json(d: dict) -> tuple[np.ndarray, np.ndarray, float]:
+    """Inverse of :func:`zpk_to_json`."""
+    z = np.array([complex(a, b) for a, b in d["zeros"]], dtype=complex)
+    p = np.array([complex(a, b) for a, b in d["poles"]], dtype=complex)
+    return z, p, float(d["gain"])
+
+
+@dataclass
+class Reference:
+    """One filter's references, per unit in and out."""
+
+    name: str
+    variant: str
+    sample_time: float
+    input_full_scale: float
+    output_full_scale: float
+    output_clamp: float | None
+    zeros: np.ndarray
+    poles: np.ndarray
+    gain: float
+    implementation: object | None = None  # recgen.fixedpoint Implementation
+
+    @classmethod
+    def from_manifest(cls, entry: dict, variant: str) -> Reference:
+        """Rebuild from a manifest ``filters`` entry (see :mod:`recgen.pipeline`)."""
+        z, p, k = zpk_from_json(entry["discrete"])
+        impl = None
+        if entry.get("implementation") is not None:
+            from recgen.verify import model
+
+            impl = model.implementation_from_dict(entry["implementation"])
+        clamp = entry.get("output_clamp_pu")
+        return cls(
+            name=entry["name"],
+            variant=variant,
+            sample_time=float(entry["sample_time_s"]),
+            input_full_scale=float(entry["input_full_scale_pu"]),
+            output_full_scale=float(entry["output_full_scale_pu"]),
+            output_clamp=None if clamp is None else float(clamp),
+            zeros=z,
+            poles=p,
+            gain=k,
+            implementation=impl,
+        )
+
+    # -- float64 design -------------------------------------------------------
+    @cached_property
+    def sos(self) -> np.ndarray:
+        """Second-order sections of the discrete design (scipy's own pairing)."""
+        return signal.zpk2sos(self.zeros, self.poles, self.gain)
+
+    @property
+    def output_limit(self) -> float:
+        """Largest output magnitude the variant can deliver (clamp and/or full scale)."""
+        lim = self.output_full_scale if self.variant in ("q31", "q15") else math.inf
+        if self.output_clamp is not None:
+            lim = min(lim, self.output_clamp)
+        return lim if math.isfinite(lim) else self.output_full_scale
+
+    @property
+    def max_pole_radius(self) -> float:
+        return float(np.max(np.abs(self.poles))) if self.poles.size else 0.0
+
+    @property
+    def dc_gain(self) -> float:
+        """H(z = 1) of the discrete design."""
+        return float(self.discrete_response(np.array([0.0]))[0].real)
+
+    def discrete_response(self, freqs_hz: np.ndarray) -> np.ndarray:
+        """``H(e^{jwT})`` in zpk form (no polynomial expansion)."""
+        z = np.exp(2j * math.pi * np.asarray(freqs_hz, dtype=float) * self.sample_time)
+        h = np.full(z.shape, self.gain, dtype=complex)
+        for q in self.zeros:
+            h *= z - q
+        for q in self.poles:
+            h /= z - q
+        return h
+
+    def design_output(self, x_pu: np.ndarray, fixed: bool) -> np.ndarray:
+        """float64 design response to ``x_pu``, with the output clamp (and saturation if fixed)."""
+        y = signal.sosfilt(self.sos, np.asarray(x_pu, dtype=float))
+        lim = math.inf
+        if self.output_clamp is not None:
+            lim = self.output_clamp
+        if fixed:
+            lim = min(lim, self.output_full_scale)
+        return np.clip(y, -lim, lim) if math.isfinite(lim) else y
+
+    @cached_property
+    def impulse_peak(self) -> float:
+        """Peak |output| (pu) for a full-scale input impulse, before clamping."""
+        from recgen.verify.checks import settle_samples
+
+        n = min(settle_samples(self.max_pole_radius, 1e-6), 200_000)
+        x = np.zeros(max(n, 16))
+        x[0] = self.input_full_scale
+        return float(np.max(np.abs(signal.sosfilt(self.sos, x))))
+
+    # -- integer / float model of the emitted C ------------------------------
+    def simulate(self, codes: np.ndarray) -> np.ndarray:
+        """The model's output (C type units) for input ``codes`` from a zero state."""
+        from recgen.verify import model
+
+        if self.implementation is None:
+            raise ValueError(f"{self.name}: the manifest carries no implementation to simulate")
+        return model.simulate(self.implementation, codes)
+
+    def worst_case(self) -> np.ndarray | None:
+        """Worst-case input sequence from the bound analysis, in full-scale units."""
+        from recgen.verify import model
+
+        if self.implementation is None:
+            return None
+        return model.worst_case(self.implementation)
+
+    def bounds(self) -> tuple[bool, dict[str, float]] | None:
+        """(overflow proved impossible, headroom bits per node), or None for floats."""
+        from recgen.verify import model
+
+        if self.implementation is None:
+            return None
+        return model.bounds(self.implementation)

@@ -1,0 +1,100 @@
+"""Render a verification report (from :func:`~recgen.verify.run.verify_directory`) as text."""
+
+from __future__ import annotations
+
+import json
+import math
+
+__all__ = ["to_json", "to_text"]
+
+
+def to_json(report: dict) -> str:
+    """Sorted-key, indented JSON (NaN/inf become null so any JSON reader takes it)."""
+
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {str(k): clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    return json.dumps(clean(report), indent=2, sort_keys=True) + "\n"
+
+
+def _g(v, fmt: str = ".3g") -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "NO"
+    return format(v, fmt)
+
+
+def to_text(report: dict) -> str:
+    """A readable report: one block per filter, one line per check, verdict last."""
+    lines = [f"recgen verify {report['directory']}"]
+    for c in report["compilers"]:
+        if c["status"] == "ok":
+            lines.append(f"  compiler [{c['variant']}] {c['version']}: ok, {' '.join(c['flags'])}")
+        elif c["status"] == "skipped":
+            lines.append(f"  compiler [{c['variant']}] {c['compiler']}: skipped ({c['reason']})")
+        else:
+            first = (c.get("log") or "").strip().splitlines()[-3:]
+            lines.append(f"  compiler [{c['variant']}] {c['compiler']}: FAILED")
+            lines += [f"      {x}" for x in first]
+    for f in report["filters"]:
+        v = f["variant"]
+        lines.append("")
+        lines.append(f"{f['name']} [{v}]: {'PASS' if f['passed'] else 'FAIL'}")
+        if "samples" not in f:
+            lines += [f"  ! {x}" for x in f["failures"]]
+            continue
+        lines.append(
+            f"  bit-exact vs integer model: {_g(f['bit_exact'])} "
+            f"({f['samples_per_kind']} samples x {len(f['stimuli'])} stimuli: "
+            f"{', '.join(f['stimuli'])})"
+        )
+        lines.append(
+            f"  error vs float64 design: max {_g(f['max_abs_error'])} pu "
+            f"({_g(f['max_error_lsb'])} LSB), RMS {_g(f['rms_error'])} pu "
+            f"({_g(f['rms_error_lsb'])} LSB; 1 LSB = {_g(f['lsb_pu'])} pu)"
+        )
+        fr = f["fr"]
+        lines.append(
+            f"  frequency response ({fr['points']} sine fits, {fr['f_min_hz']:.3g} Hz to "
+            f"{fr['f_max_hz']:.4g} Hz): max {_g(f['fr_max_db_error'])} dB at "
+            f"{fr['worst_db_hz']:.4g} Hz, {_g(f['fr_max_deg_error'])} deg at "
+            f"{fr['worst_deg_hz']:.4g} Hz (tolerance {fr['tolerance_db']} dB / "
+            f"{fr['tolerance_deg']} deg)"
+        )
+        if f["overflow_free"] is not None:
+            nodes = f["headroom_bits_per_node"]
+            tightest = sorted(nodes.items(), key=lambda kv: kv[1])[:3]
+            lines.append(
+                f"  overflow: proved free {_g(f['overflow_free'])}, headroom "
+                f"{_g(f['headroom_bits'])} bits (tightest: "
+                + ", ".join(f"{k} {val:.3g}" for k, val in tightest)
+                + ")"
+            )
+        lc = f["limit_cycle"]
+        lines.append(
+            f"  zero-input limit cycle after full-scale impulse: {_g(lc['max_lsb'])} LSB "
+            f"after {lc['settle_samples']} samples (bound {_g(lc['bound_lsb'])} LSB)"
+        )
+        st = f["init_steady"]
+        worst_dev = max(c["max_deviation_lsb"] for c in st["cases"])
+        worst_dc = max(c["dc_error_lsb"] for c in st["cases"])
+        lines.append(
+            f"  init_steady: output moved {_g(worst_dev)} LSB, off DC gain by "
+            f"{_g(worst_dc)} LSB (bounds {_g(st['max_deviation_bound_lsb'])} / "
+            f"{_g(st['dc_error_bound_lsb'])})"
+        )
+        lines += [f"  ! {x}" for x in f["failures"]]
+    n_ok = sum(1 for f in report["filters"] if f["passed"])
+    lines.append("")
+    lines.append(
+        f"{'PASS' if report['passed'] else 'FAIL'}: {n_ok} of {len(report['filters'])} "
+        "filters pass every check"
+    )
+    return "\n".join(lines) + "\n"
