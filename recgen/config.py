@@ -164,6 +164,8 @@ def _range_check(
 ) -> None:
     """Raise a pydantic error when ``value`` is outside the given bounds."""
     got = _fmt(value, unit)
+    if gt == 0.0 and not value > 0.0:
+        raise _fail(f"expected a positive value, got {got}")
     if gt is not None and not value > gt:
         raise _fail(f"expected a value above {_fmt(gt, unit)}, got {got}")
     if ge is not None and not value >= ge:
@@ -561,7 +563,9 @@ def _validate(
             message = err["msg"]
             if kind == "literal_error":
                 message = message.replace("Input should be", "expected")
-            elif kind.startswith(("int_", "bool_", "string_", "list_", "greater", "less")):
+            elif kind.startswith(("greater", "less")):
+                message = message.replace("Input should be", "expected a value")
+            elif kind.startswith(("int_", "bool_", "string_", "list_", "too_", "model_")):
                 message = message.replace("Input should be", "expected")
             problems.add(where, message, err.get("input"))
         return None
@@ -585,11 +589,16 @@ def _mechanics_form(raw: dict[str, Any]) -> str:
     """Which form a ``[mechanics]`` table is in, from its keys (physical by default)."""
     if "spring" in raw or isinstance(raw.get("inertia"), list):
         return "multi-mass"
-    if any(str(k).endswith("_pu") for k in raw):
-        return "per-unit"
-    if any(k in raw for k in ("resonance", "antiresonance", "inertia")):
-        return "statistics"
-    return "physical"
+    best, best_count = "physical", 0
+    for form in ("physical", "per-unit", "statistics"):
+        count = sum(
+            1
+            for key in _MECHANICS_FORMS[form].model_fields
+            if key in raw and key != "damping_ratio"
+        )
+        if count > best_count:
+            best, best_count = form, count
+    return best
 
 
 def _foreign_keys(form: str) -> dict[str, str]:

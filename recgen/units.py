@@ -43,8 +43,9 @@ __all__ = [
     "parse_number",
 ]
 
-#: The one unit registry of recgen.
+#: The one unit registry of recgen ("rev" added: field data writes rev/s).
 ureg = pint.UnitRegistry()
+ureg.define("rev = turn")
 
 _TWO_PI = 2.0 * math.pi
 
@@ -203,7 +204,7 @@ def convert(text: object, expected: str) -> float:
         guess = difflib.get_close_matches(str(bad), _COMMON_UNITS, n=1, cutoff=0.5)
         hint = f" (did you mean '{guess[0]}'?)" if guess else ""
         raise QuantityError(f"{_expectation(kind, number)}: unknown unit '{bad}'{hint}") from None
-    except Exception:  # noqa: BLE001 - pint raises many types for malformed text
+    except Exception:  # pint raises many exception types for malformed text
         raise QuantityError(
             f"{_expectation(kind, number)}: cannot read unit '{unit_text}'"
         ) from None
@@ -223,6 +224,13 @@ def convert(text: object, expected: str) -> float:
         if name == "radian":
             angle = int(exponent)
     dims = {k: float(v) for k, v in root.dimensionality.items()}
+    if expected == "wk2" and any(
+        "[time]" in ureg.Quantity(1, name).dimensionality for name, _ in unit.unit_items()
+    ):
+        raise QuantityError(
+            f"{_expectation(kind, number)}, got an inertia in force-based units; "
+            f"write WK^2 with pound mass, lb*ft^2"
+        )
     if dims != {k: float(v) for k, v in kind.dims.items()} or angle not in kind.angles:
         got = _describe_shape(dims, angle)
         raise QuantityError(f"{_expectation(kind, number)}, got {got}")
@@ -261,10 +269,7 @@ def parse_number(value: object, unit: str = "") -> float:
             raise ValueError(f"parse_number handles seconds only, not {unit!r}")
         number = convert(value, "time")
     elif isinstance(value, str):
-        try:
-            number = float(value)
-        except ValueError:
-            raise QuantityError("expected a plain number (no unit)") from None
+        raise QuantityError("expected a plain number without quotes (per unit, no unit)")
     else:
         raise QuantityError("expected a number")
     if not math.isfinite(number):
