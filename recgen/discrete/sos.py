@@ -1,0 +1,195 @@
+"""Second-order sections: pairing, ordering and scaling for fixed point.
+
+Rules (see docs/arithmetic.md):
+
+* **Pairing** follows scipy's ``zpk2sos(pairing="keep_odd")``: take the pole
+  closest to the unit circle, give it the nearest zeros (a conjugate pair or
+  two real zeros), repeat; an odd order leaves one first-order section
+  (stored as a degenerate biquad, ``b2 = a2 = 0``). Pairing each high-Q pole
+  pair with its nearest zeros keeps every section's peak gain low.
+* **Ordering**: ascending pole radius, so the section closest to the unit
+  circle (highest Q) is last ("up" ordering). Its resonant gain then never
+  feeds another section, which minimises the peak of the internal nodes under
+  L1/L-inf scaling, and its large round-off noise is not amplified by a later
+  resonance. For the filters here (notch: one section; REC: one pair and one
+  or two real poles) the rule is also what one would choose by hand.
+* **Scaling**: the cascade works in normalised units, input ``x / IFS`` and
+  output ``y / OFS`` (full scales in pu). Every section but the last gets a
+  gain so that the chosen norm of the transfer function from the input to its
+  output equals ``target`` (default ``1 - 2**-8``): with the L1 norm of the
+  impulse response this guarantees ``|node| <= target`` for any input within
+  full scale (the no-overflow proof of :mod:`recgen.fixedpoint.bounds`);
+  L-inf (peak frequency response, no overflow for sines) and L2 (white noise)
+  are options with no such guarantee. The last section takes the rest of the
+  overall gain ``k IFS / OFS``; its output may exceed full scale and then
+  saturates (that is the D/A's limit, not an overflow).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from recgen.discrete.bilinear import DiscreteFilter
+from recgen.errors import DesignError, InputError
+
+__all__ = [
+    "NORMS",
+    "DEFAULT_TARGET",
+    "Section",
+    "SosCascade",
+    "to_sos",
+    "norm_of",
+    "impulse_response",
+    "impulse_length",
+]
+
+NORMS = ("l1", "linf", "l2")
+#: Norm of every internal node after scaling: one 256th below full scale.
+DEFAULT_TARGET = 1.0 - 2.0**-8
+
+
+@dataclass(frozen=True)
+class Section:
+    """One unit section ``(1 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2)`` (b0 = 1)."""
+
+    b: tuple[float, float, float]
+    a: tuple[float, float]
+    zeros: tuple[complex, ...]
+    poles: tuple[complex, ...]
+
+    @property
+    def order(self) -> int:
+        return len(self.poles)
+
+    @property
+    def pole_radius(self) -> float:
+        return max(abs(p) for p in self.poles)
+
+    def row(self, gain: float = 1.0) -> np.ndarray:
+        """scipy sos row ``[b0 b1 b2 1 a1 a2]`` with the numerator times ``gain``."""
+        return np.array([gain * self.b[0], gain * self.b[1], gain * self.b[2], 1.0, *self.a])
+
+
+@dataclass(frozen=True)
+class SosCascade:
+    """Sections in execution order with their scale gains.
+
+    ``gains[i]`` multiplies section i's numerator. With ``input_full_scale``
+    IFS and ``output_full_scale`` OFS the cascade maps ``x/IFS`` to ``y/OFS``;
+    :meth:`scaled_rows` recomputes the last gain for other full scales (the
+    internal scaling does not depend on them).
+    """
+
+    role: str
+    sections: tuple[Section, ...]
+    cumulative: tuple[float, ...]  # product of gains up to each internal section (len N-1)
+    gain: float  # overall pu gain k of H(z)
+    sample_time: float
+    input_full_scale: float
+    output_full_scale: float
+    output_clamp: float | None
+    norm: str
+    target: float
+
+    def scaled_rows(self, input_full_scale: float, output_full_scale: float) -> np.ndarray:
+        """(N, 6) scipy sos, normalised units: input / IFS in, output / OFS out."""
+        total = self.gain * input_full_scale / output_full_scale
+        prev = 1.0
+        rows = []
+        for i, sec in enumerate(self.sections):
+            c = self.cumulative[i] if i < len(self.sections) - 1 else total
+            rows.append(sec.row(c / prev))
+            prev = c
+        return np.array(rows)
+
+    def sos(self) -> np.ndarray:
+        """(N, 6) scipy sos at the cascade's own full scales."""
+        return self.scaled_rows(self.input_full_scale, self.output_full_scale)
+
+    def pu_sos(self) -> np.ndarray:
+        """(N, 6) scipy sos mapping pu to pu (what the float variants run)."""
+        return self.scaled_rows(1.0, 1.0)
+
+    def frequency_response(self, w: np.ndarray) -> np.ndarray:
+        """Per-unit H(e^{jwT}) of the cascade (w in rad/s)."""
+        _, h = signal.sosfreqz(self.pu_sos(), worN=np.asarray(w, float) * self.sample_time)
+        return h
+
+
+def impulse_length(radius: float, floor: float = 1e-18) -> int:
+    """Samples after which an impulse response with pole radius ``radius`` is below ``floor``."""
+    if radius <= 0.0:
+        return 64
+    if radius >= 1.0:
+        raise DesignError(f"pole radius {radius:.12g} is not inside the unit circle")
+    n = int(np.ceil(np.log(floor) / np.log(radius))) + 64
+    return int(min(max(n, 64), 2**22))
+
+
+def impulse_response(sos: np.ndarray, n: int) -> np.ndarray:
+    """First ``n`` samples of the impulse response of ``sos`` (float64)."""
+    x = np.zeros(n)
+    x[0] = 1.0
+    return signal.sosfilt(sos, x)
+
+
+def norm_of(sos: np.ndarray, norm: str) -> float:
+    """L1 (sum of |h|), L2 (sqrt of sum h^2) or L-inf (peak |H|) of ``sos``."""
+    if norm == "linf":
+        _, h = signal.sosfreqz(sos, worN=1 << 15)
+        return float(np.max(np.abs(h)))
+    radius = max(max(abs(r) for r in np.roots(row[3:])) if row[5] or row[4] else 0.0 for row in sos)
+    h = impulse_response(sos, impulse_length(radius))
+    if norm == "l1":
+        return float(np.sum(np.abs(h)))
+    if norm == "l2":
+        return float(np.sqrt(np.sum(h * h)))
+    raise InputError(f"norm = {norm!r}: expected one of {', '.join(NORMS)}")
+
+
+def _section_from_row(row: np.ndarray) -> Section:
+    """Unit section (b0 = 1) and its roots from a scipy sos row."""
+    b = row[:3] / row[0]
+    a = row[4:] / row[3]
+    first = b[2] == 0.0 and a[1] == 0.0
+    zb = np.roots(b[:2]) if first else np.roots(b)
+    pa = np.roots([1.0, a[0]]) if first else np.roots([1.0, *a])
+    fix = lambda v: tuple(  # noqa: E731
+        complex(x.real, 0.0) if abs(x.imag) < 1e-14 else complex(x) for x in v
+    )
+    return Section((1.0, float(b[1]), float(b[2])), (float(a[0]), float(a[1])), fix(zb), fix(pa))
+
+
+def to_sos(df: DiscreteFilter, norm: str = "l1", target: float = DEFAULT_TARGET) -> SosCascade:
+    """Pair, order and scale ``df`` into second-order sections (rules in the module doc)."""
+    if norm not in NORMS:
+        raise InputError(f"norm = {norm!r}: expected one of {', '.join(NORMS)}")
+    if not 0.0 < target <= 1.0:
+        raise InputError(f"scaling target = {target!r}: expected a value in (0, 1]")
+    if df.order == 0:
+        raise DesignError(f"{df.role}: a filter without poles has no sections")
+    for p in df.poles:
+        if abs(p) >= 1.0:
+            raise DesignError(f"{df.role}: discrete pole {p:.6g} is not inside the unit circle")
+    rows = signal.zpk2sos(np.array(df.zeros), np.array(df.poles), 1.0, pairing="keep_odd")
+    sections = sorted((_section_from_row(r) for r in rows), key=lambda s: s.pole_radius)
+    cumulative = []
+    unit = np.empty((0, 6))
+    for sec in sections[:-1]:
+        unit = np.vstack([unit, sec.row()])
+        cumulative.append(target / norm_of(unit, norm))
+    return SosCascade(
+        role=df.role,
+        sections=tuple(sections),
+        cumulative=tuple(cumulative),
+        gain=float(df.gain),
+        sample_time=df.sample_time,
+        input_full_scale=df.input_full_scale,
+        output_full_scale=df.output_full_scale,
+        output_clamp=df.output_clamp,
+        norm=norm,
+        target=float(target),
+    )

@@ -1,0 +1,31 @@
+"""Fixed point: number formats, exact integer reference model, overflow bounds.
+
+Public API::
+
+    implement(cascade, variant, ...) -> Implementation   (formats)
+    simulate(impl, x) -> y, steady_state(impl, x0)       (reference)
+    analyse_bounds(impl) -> BoundsReport                 (bounds)
+    quantisation_report(impl, df) -> QuantisationReport  (quantize)
+"""
+
+from recgen.fixedpoint.formats import (
+    CTYPES,
+    SECTION_WORDS,
+    VARIANTS,
+    Implementation,
+    SectionImpl,
+    implement,
+)
+from recgen.fixedpoint.quantize import QuantisationReport, check_quantised, quantisation_report
+
+__all__ = [
+    "CTYPES",
+    "SECTION_WORDS",
+    "VARIANTS",
+    "Implementation",
+    "SectionImpl",
+    "implement",
+    "QuantisationReport",
+    "check_quantised",
+    "quantisation_report",
+]

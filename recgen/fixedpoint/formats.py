@@ -1,0 +1,359 @@
+"""Number formats (variants) and the frozen :class:`Implementation` the C is rendered from.
+
+Arithmetic, exactly as emitted (docs/arithmetic.md has the long version):
+
+``f64`` / ``f32``
+    Direct form II transposed per section, in the variant's type, per-unit in
+    and out (no I/O scaling). Per sample and section::
+
+        y  = b0*x + s1
+        s1 = (b1*x - a1*y) + s2
+        s2 = b2*x - a2*y
+
+    DF2T needs two states per section and is what scipy's ``sosfilt`` runs;
+    in floating point it has no overflow concern and its round-off is small
+    for these low orders. The C is compiled with ``-ffp-contract=off`` so
+    there are no fused multiply-adds and numpy float32/float64 reproduces it.
+
+``q31`` / ``q15``
+    One integer kernel: direct form I, int32 data (section inputs, outputs
+    and the four states per section), int32 coefficients in Q(31-s) with a
+    per-section shift ``s`` (the smallest ``s`` such that every coefficient
+    fits in int32 and ``sum |c| <= 2**32 - 1``, so that the 64-bit accumulator
+    cannot wrap even with every operand at int32 full scale)::
+
+        acc = b0*x + b1*x1 + b2*x2 - a1*y1 - a2*y2         (int64, exact)
+        y   = sat32(floor((acc + 2**(q-1)) / 2**q)),  q = 31 - s   (round half up)
+
+    Internal full scale 2**31 is one normalised unit (input full scale at the
+    input, output full scale at the output). ``q31`` takes and returns int32
+    words. ``q15`` takes int16 from the A/D (``x32 = x16 * 65536``) and
+    returns ``sat16(floor((y32 + 2**15) / 2**16))`` to the D/A, so the only
+    16-bit rounding is the final one (about 0.29 LSB RMS); that is what makes
+    q15 far better than CMSIS-DSP's q15 biquad on poles near z = 1, for the
+    price of 32x32->64 multiplies instead of 16x16->32. No error feedback:
+    with int32 internal words the internal noise is 2**-16 of a q15 LSB.
+    The output clamp is applied last, in the output word
+    (``clamp_word = floor(clamp / OFS * 2**(W-1))``).
+
+``init_steady`` (fixed point) sets each section to the integer fixed point
+``y* = sat32(round_half_up(B x / D))`` with ``B = b0+b1+b2`` and
+``D = 2**q + a1 + a2``; for ``a1 + a2 < 0`` (every section here, poles in the
+right half of the z-plane) ``y*`` is an exact fixed point so the output stays
+constant. Float variants store each section's DC gain and set the DF2T states
+from it; their output is constant to within rounding.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from recgen.discrete.sos import SosCascade
+from recgen.errors import DesignError, InputError
+
+__all__ = [
+    "VARIANTS",
+    "CTYPES",
+    "SECTION_WORDS",
+    "SectionImpl",
+    "Implementation",
+    "implement",
+    "choose_shift",
+]
+
+VARIANTS = ("f64", "f32", "q31", "q15")
+#: C type of the API's samples per variant.
+CTYPES = {"f64": "double", "f32": "float", "q31": "int32_t", "q15": "int16_t"}
+#: Words per section in the coefficient table: b0 b1 b2 a1 a2 and shift (fixed) or DC gain (float).
+SECTION_WORDS = 6
+_WORD_BITS = {"q31": 32, "q15": 16}
+_INT32_MAX = 2**31 - 1
+_SUM_LIMIT = 2**32 - 1  # sum |c| limit: keeps |acc| + 2**(q-1) below 2**63
+
+
+@dataclass(frozen=True)
+class SectionImpl:
+    """One section as stored: words ``b``, ``a``, ``shift`` (fixed) or ``dc_gain`` (float).
+
+    ``design_b``/``design_a`` are the unquantised values in the same
+    (normalised for fixed point, per-unit for float) units.
+    """
+
+    b: tuple
+    a: tuple
+    shift: int
+    dc_gain: float
+    design_b: tuple[float, float, float]
+    design_a: tuple[float, float]
+
+    @property
+    def q(self) -> int:
+        """Fraction bits of the coefficients (31 - shift)."""
+        return 31 - self.shift
+
+    def real_b(self) -> tuple[float, ...]:
+        """Stored numerator as real numbers."""
+        return tuple(float(v) / 2.0**self.q if isinstance(v, int) else float(v) for v in self.b)
+
+    def real_a(self) -> tuple[float, ...]:
+        """Stored denominator (a1, a2) as real numbers."""
+        return tuple(float(v) / 2.0**self.q if isinstance(v, int) else float(v) for v in self.a)
+
+
+@dataclass(frozen=True)
+class Implementation:
+    """Everything the emitted C computes, frozen and JSON-serialisable.
+
+    Units at the C interface: float variants take and return per unit;
+    ``q31``/``q15`` take words with ``input_scale`` words per pu and return
+    words with ``output_scale`` words per pu. ``clamp_word`` is the output
+    clamp in output words (pu for floats), None when there is no clamp.
+    """
+
+    role: str
+    variant: str
+    structure: str  # "df1" or "df2t"
+    sample_time: float
+    input_full_scale: float
+    output_full_scale: float
+    output_clamp: float | None
+    clamp_word: int | float | None
+    norm: str
+    sections: tuple[SectionImpl, ...]
+    schema: int = field(default=1)
+
+    # ----------------------------------------------------------------- properties
+    @property
+    def is_fixed(self) -> bool:
+        return self.variant in _WORD_BITS
+
+    @property
+    def ctype(self) -> str:
+        return CTYPES[self.variant]
+
+    @property
+    def coeff_ctype(self) -> str:
+        """C type of the coefficient table (int32_t for both fixed variants)."""
+        return "int32_t" if self.is_fixed else self.ctype
+
+    @property
+    def word_bits(self) -> int | None:
+        """Bits of the interface word (32, 16) or None for floats."""
+        return _WORD_BITS.get(self.variant)
+
+    @property
+    def input_scale(self) -> float:
+        """Interface words per pu at the input (1 for floats)."""
+        if not self.is_fixed:
+            return 1.0
+        return 2.0 ** (self.word_bits - 1) / self.input_full_scale
+
+    @property
+    def output_scale(self) -> float:
+        """Interface words per pu at the output (1 for floats)."""
+        if not self.is_fixed:
+            return 1.0
+        return 2.0 ** (self.word_bits - 1) / self.output_full_scale
+
+    @property
+    def lsb_pu(self) -> float:
+        """One output LSB in pu (float variants: the spacing of the type at 1 pu)."""
+        if self.is_fixed:
+            return 1.0 / self.output_scale
+        return float(np.spacing(np.float32(1.0) if self.variant == "f32" else 1.0))
+
+    @property
+    def state_layout(self) -> tuple[str, ...]:
+        """Names of the state words per section, in the C struct's order."""
+        return ("x1", "x2", "y1", "y2") if self.structure == "df1" else ("s1", "s2")
+
+    # ----------------------------------------------------------------- tables
+    def coefficient_words(self) -> list:
+        """Flat coefficient table in stored order (ints for fixed, floats for float)."""
+        out: list = []
+        for sec in self.sections:
+            out.extend(sec.b)
+            out.extend(sec.a)
+            out.append(sec.shift if self.is_fixed else sec.dc_gain)
+        return out
+
+    def coefficient_table(self) -> list[tuple[int | float, str]]:
+        """(value, comment) per stored word: section, name and real value."""
+        rows = []
+        for i, sec in enumerate(self.sections):
+            names = ("b0", "b1", "b2", "a1", "a2")
+            vals = list(sec.b) + list(sec.a)
+            reals = list(sec.real_b()) + list(sec.real_a())
+            for name, v, r in zip(names, vals, reals, strict=True):
+                fmt = f" (Q{sec.shift}.{sec.q})" if self.is_fixed else ""
+                rows.append((v, f"s{i} {name} = {r:.17g}{fmt}"))
+            if self.is_fixed:
+                rows.append((sec.shift, f"s{i} shift: coefficients in Q{sec.shift}.{sec.q}"))
+            else:
+                rows.append((sec.dc_gain, f"s{i} dc gain (init_steady) = {sec.dc_gain:.17g}"))
+        return rows
+
+    def table_bytes(self) -> bytes:
+        """Little-endian bytes of the coefficient table (IEEE-754 for floats)."""
+        dtype = {"f64": "<f8", "f32": "<f4"}.get(self.variant, "<i4")
+        return np.asarray(self.coefficient_words(), dtype=dtype).tobytes()
+
+    @property
+    def crc32(self) -> int:
+        """zlib.crc32 of :meth:`table_bytes`: the C's ``<PREFIX>_COEFF_CRC32``."""
+        return zlib.crc32(self.table_bytes()) & 0xFFFFFFFF
+
+    # ----------------------------------------------------------------- conversions
+    def to_word(self, x_pu: np.ndarray) -> np.ndarray:
+        """Per-unit input samples -> the C input type (rounded and saturated for fixed)."""
+        x = np.asarray(x_pu, dtype=float)
+        if not self.is_fixed:
+            return x.astype(np.float32 if self.variant == "f32" else np.float64)
+        bits = self.word_bits
+        w = np.clip(np.round(x * self.input_scale), -(2 ** (bits - 1)), 2 ** (bits - 1) - 1)
+        return w.astype(np.int16 if bits == 16 else np.int32)
+
+    def from_word(self, y: np.ndarray) -> np.ndarray:
+        """Output words of the C type -> per unit (float64)."""
+        return np.asarray(y, dtype=float) / self.output_scale
+
+    def input_from_word(self, x: np.ndarray) -> np.ndarray:
+        """Input words of the C type -> per unit (float64)."""
+        return np.asarray(x, dtype=float) / self.input_scale
+
+    # ----------------------------------------------------------------- designs
+    def design_sos(self) -> np.ndarray:
+        """(N, 6) float64 scipy sos of the unquantised design, pu in -> pu out."""
+        rows = []
+        for sec in self.sections:
+            rows.append([*sec.design_b, 1.0, *sec.design_a])
+        sos = np.array(rows, dtype=float)
+        if self.is_fixed:
+            sos[-1, :3] *= self.output_full_scale / self.input_full_scale
+        return sos
+
+    def quantised_sos(self) -> np.ndarray:
+        """(N, 6) float64 sos of the stored coefficients, pu in -> pu out (exact values)."""
+        rows = [[*s.real_b(), 1.0, *s.real_a()] for s in self.sections]
+        sos = np.array(rows, dtype=float)
+        if self.is_fixed:
+            sos[-1, :3] *= self.output_full_scale / self.input_full_scale
+        return sos
+
+    # ----------------------------------------------------------------- JSON
+    def to_dict(self) -> dict:
+        """Plain JSON-ready dict (ints stay ints, floats round-trip by repr)."""
+        d = asdict(self)
+        d["sections"] = [
+            {k: list(v) if isinstance(v, tuple) else v for k, v in s.items()} for s in d["sections"]
+        ]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Implementation:
+        """Inverse of :meth:`to_dict` (e.g. reloaded from manifest.json)."""
+        d = dict(d)
+        fixed = d["variant"] in _WORD_BITS
+        conv = int if fixed else float
+        secs = tuple(
+            SectionImpl(
+                b=tuple(conv(v) for v in s["b"]),
+                a=tuple(conv(v) for v in s["a"]),
+                shift=int(s["shift"]),
+                dc_gain=float(s["dc_gain"]),
+                design_b=tuple(float(v) for v in s["design_b"]),
+                design_a=tuple(float(v) for v in s["design_a"]),
+            )
+            for s in d.pop("sections")
+        )
+        cw = d.get("clamp_word")
+        if cw is not None:
+            d["clamp_word"] = int(cw) if fixed else float(cw)
+        return cls(sections=secs, **d)
+
+
+def choose_shift(coeffs: np.ndarray) -> int:
+    """Smallest shift s with every round(c 2**(31-s)) in int32 and their |sum| <= 2**32 - 1."""
+    for s in range(0, 31):
+        words = np.round(np.asarray(coeffs, float) * 2.0 ** (31 - s))
+        if np.max(np.abs(words)) <= _INT32_MAX and np.sum(np.abs(words)) <= _SUM_LIMIT:
+            return s
+    raise DesignError(
+        f"coefficients up to {np.max(np.abs(coeffs)):.6g} need more than 30 bits of integer "
+        "part: the section gain is unrealistic (check the full scales)"
+    )
+
+
+def _float_dc_gain(b: np.ndarray, a: np.ndarray) -> float:
+    den = 1.0 + a[0] + a[1]
+    return float((b[0] + b[1] + b[2]) / den)
+
+
+def implement(
+    cascade: SosCascade,
+    variant: str,
+    input_full_scale: float | None = None,
+    output_full_scale: float | None = None,
+    output_clamp: float | None = ...,  # type: ignore[assignment]
+) -> Implementation:
+    """Quantise ``cascade`` for ``variant`` (f64, f32, q31, q15) and check the poles.
+
+    Full scales and the clamp default to the cascade's (pass ``output_clamp=None``
+    for no clamp). Raises :class:`DesignError` when a quantised pole would not
+    stay inside the unit circle with margin (see :mod:`recgen.fixedpoint.quantize`).
+    """
+    from recgen.fixedpoint.quantize import check_quantised
+
+    if variant not in VARIANTS:
+        raise InputError(f"variant = {variant!r}: expected one of {', '.join(VARIANTS)}")
+    ifs = cascade.input_full_scale if input_full_scale is None else float(input_full_scale)
+    ofs = cascade.output_full_scale if output_full_scale is None else float(output_full_scale)
+    clamp = cascade.output_clamp if output_clamp is ... else output_clamp
+    for name, v in (("input_full_scale", ifs), ("output_full_scale", ofs)):
+        if not (math.isfinite(v) and v > 0.0):
+            raise InputError(f"{name} = {v!r}: expected a positive number of pu")
+    if clamp is not None and not (math.isfinite(clamp) and clamp > 0.0):
+        raise InputError(f"output_clamp = {clamp!r}: expected a positive number of pu or none")
+    fixed = variant in _WORD_BITS
+    sos = cascade.scaled_rows(ifs, ofs) if fixed else cascade.pu_sos()
+    sections = []
+    for row in sos:
+        b, a = row[:3], row[4:]
+        if fixed:
+            s = choose_shift(np.concatenate([b, a]))
+            scale = 2.0 ** (31 - s)
+            bw = tuple(int(v) for v in np.round(b * scale))
+            aw = tuple(int(v) for v in np.round(a * scale))
+            dc = sum(bw) / (scale + sum(aw))  # DC gain of the stored section
+            sections.append(SectionImpl(bw, aw, s, dc, tuple(map(float, b)), tuple(map(float, a))))
+        else:
+            t = np.float32 if variant == "f32" else np.float64
+            bw = tuple(float(t(v)) for v in b)
+            aw = tuple(float(t(v)) for v in a)
+            dc = float(t(_float_dc_gain(b, a)))
+            sections.append(SectionImpl(bw, aw, 0, dc, tuple(map(float, b)), tuple(map(float, a))))
+    if clamp is None:
+        clamp_word = None
+    elif fixed:
+        bits = _WORD_BITS[variant]
+        clamp_word = int(min(2 ** (bits - 1) - 1, math.floor(clamp / ofs * 2 ** (bits - 1))))
+    else:
+        clamp_word = float(np.float32(clamp)) if variant == "f32" else float(clamp)
+    impl = Implementation(
+        role=cascade.role,
+        variant=variant,
+        structure="df1" if fixed else "df2t",
+        sample_time=cascade.sample_time,
+        input_full_scale=ifs,
+        output_full_scale=ofs,
+        output_clamp=None if clamp is None else float(clamp),
+        clamp_word=clamp_word,
+        norm=cascade.norm,
+        sections=tuple(sections),
+    )
+    check_quantised(impl)
+    return impl
