@@ -1,0 +1,231 @@
+"""Loop transfer recovery indices (thesis 7.1.2): the ideal loop against the recovered one.
+
+The ideal loop is the state-feedback loop ``Km (sI - A)^-1 B`` broken at the
+plant input; the recovered loop is the same cut with the compensator in place,
+``H(s) G(s)`` with ``H`` the filter from shaft torque to the (subtracted)
+correction. Both are negative-feedback loop gains: the closed loop is stable
+when the Nyquist plot of ``L`` encircles -1 as often as ``L`` has unstable
+poles. Everything is evaluated from state-space matrices or zpk factors, never
+through polynomials.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+__all__ = [
+    "LoopMargins",
+    "RecoveryIndices",
+    "ss_response",
+    "zpk_response",
+    "zpk_state_space",
+    "loop_margins",
+    "recovery_error",
+    "recovery_indices",
+]
+
+
+def ss_response(a, b, c, d, w: np.ndarray) -> np.ndarray:
+    """SISO ``C (jwI - A)^-1 B + D`` on a frequency grid (rad/s), by linear solves."""
+    a = np.atleast_2d(np.asarray(a, dtype=float))
+    b = np.asarray(b, dtype=float).reshape(-1, 1)
+    c = np.asarray(c, dtype=float).reshape(1, -1)
+    d = float(np.asarray(d, dtype=float).reshape(-1)[0]) if np.size(d) else 0.0
+    n = a.shape[0]
+    out = np.empty(len(w), dtype=complex)
+    eye = np.eye(n)
+    for i, wi in enumerate(np.asarray(w, dtype=float)):
+        out[i] = (c @ np.linalg.solve(1j * wi * eye - a, b))[0, 0] + d if n else d
+    return out
+
+
+def zpk_response(zeros: Sequence[complex], poles: Sequence[complex], gain: float, w) -> np.ndarray:
+    """``gain prod(jw - z) / prod(jw - p)`` without expanding polynomials."""
+    s = 1j * np.asarray(w, dtype=float)
+    h = np.full(s.shape, gain, dtype=complex)
+    for z in zeros:
+        h *= s - z
+    for p in poles:
+        h /= s - p
+    return h
+
+
+def _pair(roots: Sequence[complex], tol: float = 1e-9) -> list[tuple[complex, ...]]:
+    """Group roots into conjugate pairs and real singles (real ones later paired two by two)."""
+    rest = [complex(r) for r in roots]
+    complex_pairs: list[tuple[complex, ...]] = []
+    reals: list[complex] = []
+    while rest:
+        r = rest.pop(0)
+        if abs(r.imag) <= tol * max(1.0, abs(r)):
+            reals.append(complex(r.real, 0.0))
+            continue
+        j = int(np.argmin([abs(x - r.conjugate()) for x in rest]))
+        rest.pop(j)
+        complex_pairs.append((r, r.conjugate()))
+    reals.sort(key=lambda x: x.real)
+    return complex_pairs + [tuple(reals[i : i + 2]) for i in range(0, len(reals), 2)]
+
+
+def _section(zeros: tuple[complex, ...], poles: tuple[complex, ...]) -> control.StateSpace:
+    """Controllable canonical form of one real first- or second-order section (monic)."""
+    den = np.real(np.poly(poles))  # degree <= 2: harmless
+    num = np.real(np.poly(zeros)) if zeros else np.array([1.0])
+    n = len(poles)
+    num = np.concatenate([np.zeros(n + 1 - len(num)), num])
+    a = np.zeros((n, n))
+    a[0, :] = -den[1:]
+    a[1:, :-1] = np.eye(n - 1)
+    b = np.zeros((n, 1))
+    b[0, 0] = 1.0
+    d = num[0]
+    c = (num[1:] - d * den[1:]).reshape(1, n)
+    return control.ss(a, b, c, [[d]])
+
+
+def zpk_state_space(
+    zeros: Sequence[complex], poles: Sequence[complex], gain: float
+) -> control.StateSpace:
+    """Real state-space realisation of a proper zpk filter as a cascade of sections.
+
+    Each section is at most second order, so no high-order polynomial is ever
+    formed; the gain sits in the first section's output.
+    """
+    if len(zeros) > len(poles):
+        raise ValueError("improper filter: more zeros than poles")
+    pole_groups = _pair(poles)
+    zero_groups = _pair(zeros)
+    complex_zeros = [g for g in zero_groups if len(g) == 2 and g[0].imag != 0.0]
+    real_zeros = [z for g in zero_groups if not (len(g) == 2 and g[0].imag != 0.0) for z in g]
+    assigned: list[list[complex]] = [[] for _ in pole_groups]
+    # Complex zero pairs need a second-order section; real zeros fill what is left.
+    for i, pg in enumerate(pole_groups):
+        if len(pg) == 2 and complex_zeros:
+            assigned[i] = list(complex_zeros.pop(0))
+    for i, pg in enumerate(pole_groups):
+        while real_zeros and len(assigned[i]) < len(pg):
+            assigned[i].append(real_zeros.pop(0))
+    if complex_zeros or real_zeros:
+        raise ValueError("could not assign the zeros to second-order sections")
+    sections = [_section(tuple(z), pg) for z, pg in zip(assigned, pole_groups, strict=True)]
+    if not sections:
+        return control.ss([], [], [], [[gain]])
+    sys = sections[0] * gain
+    for sec in sections[1:]:
+        sys = control.series(sys, sec)
+    return sys
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """Classical margins of a negative-feedback loop gain ``L`` on a grid.
+
+    ``gain_margin_up``: smallest factor above 1 that brings a phase crossover
+    to -1 (inf if none); ``gain_margin_down``: largest factor below 1 that
+    does (0 if none); ``phase_margin_deg``: the smallest ``180 - |arg L|``
+    over all gain crossovers (inf if ``|L|`` never crosses 1).
+    """
+
+    gain_margin_up: float
+    gain_margin_down: float
+    phase_margin_deg: float
+    gain_crossovers_rad_s: tuple[float, ...]
+    phase_crossovers_rad_s: tuple[float, ...]
+
+    def to_dict(self) -> dict:
+        """JSON-able form (inf kept as None)."""
+
+        def fin(x: float) -> float | None:
+            return None if not math.isfinite(x) else float(x)
+
+        return {
+            "gain_margin_up": fin(self.gain_margin_up),
+            "gain_margin_down": self.gain_margin_down,
+            "phase_margin_deg": fin(self.phase_margin_deg),
+            "gain_crossovers_rad_s": list(self.gain_crossovers_rad_s),
+            "phase_crossovers_rad_s": list(self.phase_crossovers_rad_s),
+        }
+
+
+def loop_margins(loop: np.ndarray, w: np.ndarray) -> LoopMargins:
+    """Margins from a sampled frequency response, crossings interpolated in log w."""
+    loop = np.asarray(loop)
+    w = np.asarray(w, dtype=float)
+    mag = np.abs(loop)
+    lw = np.log(w)
+    up, down, pms, gcs, pcs = math.inf, 0.0, [], [], []
+    for i in range(len(w) - 1):
+        if abs(np.angle(loop[i + 1] / loop[i])) > math.pi / 2:
+            continue  # the segment jumps across a pole on the jw axis: no crossing
+        m0, m1 = math.log(mag[i]), math.log(mag[i + 1])
+        if m0 * m1 < 0.0:
+            t = m0 / (m0 - m1)
+            li = loop[i] + t * (loop[i + 1] - loop[i])
+            gcs.append(float(math.exp(lw[i] + t * (lw[i + 1] - lw[i]))))
+            pms.append(180.0 - abs(math.degrees(np.angle(li))))
+        y0, y1 = loop[i].imag, loop[i + 1].imag
+        if y0 * y1 < 0.0:
+            t = y0 / (y0 - y1)
+            x = loop[i].real + t * (loop[i + 1].real - loop[i].real)
+            if x < 0.0:
+                pcs.append(float(math.exp(lw[i] + t * (lw[i + 1] - lw[i]))))
+                factor = -1.0 / x
+                if factor > 1.0:
+                    up = min(up, factor)
+                else:
+                    down = max(down, factor)
+    return LoopMargins(
+        gain_margin_up=up,
+        gain_margin_down=down,
+        phase_margin_deg=min(pms) if pms else math.inf,
+        gain_crossovers_rad_s=tuple(gcs),
+        phase_crossovers_rad_s=tuple(pcs),
+    )
+
+
+def recovery_error(ideal: np.ndarray, recovered: np.ndarray) -> np.ndarray:
+    """``|L_ideal - L_recovered| / |1 + L_ideal|``: relative error of the return difference.
+
+    Below 1 at every frequency, the recovered loop encircles -1 as the ideal
+    one does (so it is stable when both loops have the same unstable poles).
+    """
+    return np.abs(ideal - recovered) / np.abs(1.0 + ideal)
+
+
+@dataclass(frozen=True)
+class RecoveryIndices:
+    """Ideal against recovered loop: margins of both and the largest difference."""
+
+    ideal: LoopMargins
+    recovered: LoopMargins
+    max_error: float  # max over w of recovery_error
+    max_error_frequency_rad_s: float
+    max_abs_difference: float  # max over w of |L_ideal - L_recovered|
+
+    def to_dict(self) -> dict:
+        """JSON-able form."""
+        return {
+            "ideal": self.ideal.to_dict(),
+            "recovered": self.recovered.to_dict(),
+            "max_error": self.max_error,
+            "max_error_frequency_rad_s": self.max_error_frequency_rad_s,
+            "max_abs_difference": self.max_abs_difference,
+        }
+
+
+def recovery_indices(ideal: np.ndarray, recovered: np.ndarray, w: np.ndarray) -> RecoveryIndices:
+    """Compare two sampled loop gains on the same grid."""
+    err = recovery_error(ideal, recovered)
+    k = int(np.argmax(err))
+    return RecoveryIndices(
+        ideal=loop_margins(ideal, w),
+        recovered=loop_margins(recovered, w),
+        max_error=float(err[k]),
+        max_error_frequency_rad_s=float(w[k]),
+        max_abs_difference=float(np.max(np.abs(ideal - recovered))),
+    )

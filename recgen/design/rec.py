@@ -1,0 +1,615 @@
+"""Continuous-time resonance compensator (REC) by LQR / LQE with loop transfer recovery.
+
+Procedure (thesis ch. 6-7, domain brief "REC design") on the design plant of
+:func:`recgen.models.rec_design_plant` (Pade -> torque lag -> two-inertia,
+input ``tau_ref``, output ``tau_s``, all per unit):
+
+1. LQR with ``Q = q_r e_dw e_dw'``, ``R = 1``; ``q_r`` is found by root
+   finding so that the *resonant* pair (tracked by continuation from the
+   open-loop resonance as ``q_r`` grows from ~0) has the target damping.
+2. LQE with loop transfer recovery: process noise through the input
+   (``G = B``, ``Qn = q^2``, ``Rn = 1``), by the Riccati equation solved
+   directly on symmetrised matrices.
+3. SISO filter ``x_hat' = Ao x_hat + Kf tau_s``, ``y = Km x_hat`` with
+   ``Ao = A - Kf C - B Km`` (compensator dynamics) or ``A - Kf C``
+   (estimator dynamics).
+
+Sign convention: the thesis subtracts ``y`` from the torque reference. The
+delivered :class:`~recgen.filters.ContinuousFilter` is the transfer from the
+measured shaft torque (pu) to the correction **added** to the torque
+reference, ``H(s) = -k Km (sI - Ao)^-1 Kf [s / (s + w_hp)]``, so the REC loop
+is ``tau_ref_total = tau_ref + H tau_s`` (positive feedback through ``H``;
+negative feedback through ``-H``, which is what the LQG loop is). The lab's
+"DC gain about -0.51" is the thesis' ``y`` convention
+(:attr:`RecDesign.feedback_dc_gain`); :attr:`RecDesign.dc_gain` is that of
+``H``, so it has the opposite sign and includes ``k``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.signal as sig
+from scipy.optimize import brentq, minimize_scalar
+
+from recgen.design.ltr import (
+    RecoveryIndices,
+    recovery_error,
+    recovery_indices,
+    ss_response,
+    zpk_response,
+    zpk_state_space,
+)
+from recgen.drive import Drive
+from recgen.errors import DesignError, InputError
+from recgen.filters import ContinuousFilter
+from recgen.models import rec_design_plant
+
+__all__ = [
+    "RecDesign",
+    "LqrResult",
+    "design_rec",
+    "lqr_gain",
+    "lqe_gain",
+    "lqr_weight_for_damping",
+    "resonant_locus",
+    "auto_ltr_q",
+    "noise_gain",
+    "LTR_LADDER",
+    "LTR_FLOOR_FACTOR",
+]
+
+#: Candidate LTR gains q for "auto": a 1-2-5 ladder from 1 to 1e6.
+LTR_LADDER: tuple[float, ...] = tuple(
+    m * 10.0**e for e in range(0, 7) for m in (1.0, 2.0, 5.0) if m * 10.0**e <= 1e6
+)
+#: "auto" takes the smallest q whose recovery error is within this factor of the best.
+LTR_FLOOR_FACTOR = 1.25
+#: Relative tolerance for the structural removal of the Pade states.
+REDUCTION_TOL = 1e-9
+#: Largest allowed relative difference between the reduced and the full filter.
+REDUCTION_CHECK = 1e-7
+
+_LQR_START = 1e-6  # q_r where the continuation starts (closed loop = open loop there)
+_LQR_STOP = 1e12  # q_r beyond which the search gives up
+_LQR_STEP = 10.0**0.1  # continuation ratio (refined when pole matching is ambiguous)
+
+
+def _damping(p: complex) -> float:
+    return float(-p.real / abs(p)) if abs(p) > 0 else 1.0
+
+
+def _sym(m: np.ndarray) -> np.ndarray:
+    return 0.5 * (m + m.T)
+
+
+def lqr_gain(a: np.ndarray, b: np.ndarray, weight: float, state: int) -> np.ndarray:
+    """LQR gain Km (1 x n) for ``Q = weight e_state e_state'``, ``R = 1``."""
+    n = a.shape[0]
+    q = np.zeros((n, n))
+    q[state, state] = weight
+    p = sla.solve_continuous_are(a, b, q, np.eye(1))
+    return b.T @ _sym(p)
+
+
+def lqe_gain(a: np.ndarray, b: np.ndarray, c: np.ndarray, q: float) -> np.ndarray:
+    """Kalman gain Kf (n x 1) for process noise through B (``Qn = q^2``), ``Rn = 1``.
+
+    Solves the filter Riccati equation directly (python-control's ``lqe`` can
+    falsely reject ``q^2 B B'`` as asymmetric for large q).
+    """
+    qn = _sym(q * q * (b @ b.T))
+    p = sla.solve_continuous_are(a.T, c.T, qn, np.eye(1))
+    return _sym(p) @ c.T
+
+
+@dataclass(frozen=True)
+class LqrResult:
+    """Outcome of the LQR weight search."""
+
+    weight: float
+    gain: np.ndarray
+    resonant_pole: complex
+    damping: float
+
+
+def resonant_locus(a, b, state: int, start_pole: complex, weights) -> list[complex]:
+    """Follow the resonant closed-loop pole along increasing LQR weights by nearest match.
+
+    Raises DesignError when two candidate poles are too close to tell apart
+    even after refining the step.
+    """
+    out = []
+    cur = start_pole
+    prev_w = None
+    for w in weights:
+        cur = _track(a, b, state, cur, prev_w, w)
+        out.append(cur)
+        prev_w = w
+    return out
+
+
+def _upper_eigs(a, b, state, weight) -> np.ndarray:
+    ev = np.linalg.eigvals(a - b @ lqr_gain(a, b, weight, state))
+    return ev[ev.imag >= 0.0]
+
+
+def _track(a, b, state, cur: complex, w_from: float | None, w_to: float, depth: int = 0) -> complex:
+    """Pole at ``w_to`` continuing ``cur`` (the pole at ``w_from``), refining if ambiguous."""
+    ev = _upper_eigs(a, b, state, w_to)
+    dist = np.abs(ev - cur)
+    order = np.argsort(dist)
+    nearest = complex(ev[order[0]])
+    if len(ev) == 1 or dist[order[0]] < 0.5 * dist[order[1]]:
+        return nearest
+    if w_from is None or depth > 12:
+        raise DesignError(
+            "could not track the resonant pole along the LQR locus (two poles coincide); "
+            "check the mechanics and torque regulator data"
+        )
+    mid = math.sqrt(w_from * w_to)
+    half = _track(a, b, state, cur, w_from, mid, depth + 1)
+    return _track(a, b, state, half, mid, w_to, depth + 1)
+
+
+def _open_loop_resonant_pole(drive: Drive, a: np.ndarray) -> complex:
+    """The plant eigenvalue of the two-inertia mode (not the Pade pair)."""
+    m = drive.mechanics
+    inv = 1.0 / m.motor_inertia + 1.0 / m.load_inertia
+    roots = np.roots([1.0, m.damping * inv, m.stiffness * inv])  # 2nd order: harmless
+    upper = roots[np.argmax(roots.imag)]
+    if upper.imag <= 0.0:
+        raise InputError(
+            "mechanics: the two-inertia mode is overdamped (no resonant pair); "
+            "check [mechanics] damping"
+        )
+    ev = np.linalg.eigvals(a)
+    return complex(ev[np.argmin(np.abs(ev - upper))])
+
+
+def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
+    """Find q_r so the tracked resonant pair has damping ``target`` (to 1e-3 or better).
+
+    The bracket comes from a geometric expansion of q_r from 1e-6 (ratio
+    10^0.1) while the pole is followed by continuation; brentq then solves
+    inside it. An unreachable target raises DesignError with the largest
+    damping seen along the locus.
+    """
+    plant = rec_design_plant(drive)
+    a, b = plant.system.A, plant.system.B
+    state = plant.velocity_state
+    pole0 = _open_loop_resonant_pole(drive, a)
+    if _damping(pole0) >= target:
+        raise DesignError(
+            f"rec.target_damping {target} is not above the plant's own damping "
+            f"{_damping(pole0):.4f}: raise rec.target_damping"
+        )
+    w_prev, p_prev = None, pole0
+    w = _LQR_START
+    history: list[tuple[float, complex]] = []
+    w0 = abs(pole0)
+    while w <= _LQR_STOP:
+        p = _track(a, b, state, p_prev, w_prev, w)
+        history.append((w, p))
+        if _damping(p) >= target and w_prev is not None:
+            lo, plo = w_prev, p_prev
+
+            def f(x: float, lo=lo, plo=plo) -> float:
+                return _damping(_track(a, b, state, plo, lo, x)) - target
+
+            weight = brentq(f, lo, w, xtol=1e-12 * w, rtol=1e-12)
+            pole = _track(a, b, state, plo, lo, weight)
+            return LqrResult(weight, lqr_gain(a, b, weight, state), pole, _damping(pole))
+        if abs(p.imag) < 1e-9 * w0 or abs(p) > 1e3 * w0:
+            break  # the pair has split onto the real axis, or left for infinity
+        w_prev, p_prev = w, p
+        w *= _LQR_STEP
+    # Unreachable: refine the best damping seen on the locus.
+    k = int(np.argmax([_damping(p) for _, p in history]))
+    best_w, best = history[k][0], _damping(history[k][1])
+    if 0 < k < len(history) - 1:
+        lo, plo = history[k - 1]
+        res = minimize_scalar(
+            lambda lx: -_damping(_track(a, b, state, plo, lo, math.exp(lx))),
+            bounds=(math.log(lo), math.log(history[k + 1][0])),
+            method="bounded",
+            options={"xatol": 1e-6},
+        )
+        if -res.fun > best:
+            best, best_w = float(-res.fun), float(math.exp(res.x))
+    raise DesignError(
+        f"rec.target_damping {target} is out of reach: LQR on the velocity difference "
+        f"damps the resonant pair at most to {best:.4f} (q_r = {best_w:.4g}); "
+        f"set rec.target_damping below {math.floor(best * 100) / 100:.2f}, or reduce the "
+        "modelled delay / raise the torque regulator bandwidth"
+    )
+
+
+def _grid(w0: float, sample_time: float) -> np.ndarray:
+    """Frequency grid for loop comparisons: w0/100 .. max(100 w0, Nyquist), log spaced."""
+    hi = max(100.0 * w0, math.pi / sample_time)
+    return np.logspace(math.log10(w0 / 100.0), math.log10(hi), 1500)
+
+
+def _design_error(a, b, c, km, kf, g, ideal, w) -> float:
+    """Recovery error of the LTR design itself: compensator dynamics, k = 1, no DC block."""
+    ao = a - kf @ c - b @ km
+    rec = ss_response(ao, kf, km, 0.0, w) * g
+    return float(np.max(recovery_error(ideal, rec)))
+
+
+def auto_ltr_q(a, b, c, km, w: np.ndarray, nyquist: float, dynamics: str):
+    """LTR gain chosen by the recovery criterion; returns ``(q, error, best, note)``.
+
+    Criterion: with the recovery error ``e(q) = max_w |L_ideal - L_rec| /
+    |1 + L_ideal|`` (L_rec with compensator dynamics, k = 1, no DC block),
+    take the smallest q on :data:`LTR_LADDER` with ``e(q) <= 1.25 e_best``,
+    where ``e_best`` is the smallest error on the ladder (the Pade zeros keep
+    it from reaching 0). Only q whose filter poles (configured dynamics) stay
+    below the Nyquist frequency qualify; if none meets the criterion, the
+    feasible q with the smallest error is taken and a note says so.
+    """
+    g = ss_response(a, b, c, 0.0, w)
+    ideal = ss_response(a, b, km, 0.0, w)
+    rows = []  # (q, error, fastest filter pole)
+    for q in LTR_LADDER:
+        try:
+            kf = lqe_gain(a, b, c, q)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        ao = a - kf @ c - (b @ km if dynamics == "compensator" else 0.0)
+        fastest = float(np.max(np.abs(np.linalg.eigvals(ao))))
+        rows.append((q, _design_error(a, b, c, km, kf, g, ideal, w), fastest))
+    if not rows:
+        raise DesignError("the LTR Riccati equation has no solution on the q ladder")
+    best = min(e for _, e, _ in rows)
+    feasible = [r for r in rows if r[2] < nyquist]
+    if not feasible:
+        raise DesignError(
+            "no LTR gain keeps the REC poles below the Nyquist frequency of rec.sample_time; "
+            "shorten rec.sample_time"
+        )
+    for q, e, _ in feasible:
+        if e <= LTR_FLOOR_FACTOR * best:
+            return q, e, best, ""
+    q, e, _ = min(feasible, key=lambda r: r[1])
+    return (
+        q,
+        e,
+        best,
+        (
+            f"auto ltr_q: recovery criterion not met below the Nyquist frequency "
+            f"({nyquist:.0f} rad/s); took q = {q:g} (error {e:.3f}, best {best:.3f})"
+        ),
+    )
+
+
+def noise_gain(f: ContinuousFilter) -> float:
+    """RMS output per unit RMS white sensor noise at the filter's sample rate.
+
+    Definition: ``sqrt(sum_k h[k]^2)`` of the bilinear-discretised filter
+    (prewarped at ``f.prewarp`` if set, as implemented), i.e. its discrete
+    H2 norm, by a discrete Lyapunov equation. A prewarped bilinear transform
+    is the plain one at the sample time ``2 tan(w T/2) / w``.
+    """
+    sys = zpk_state_space(f.zeros, f.poles, f.gain)
+    t = f.sample_time
+    if f.prewarp:
+        t = 2.0 * math.tan(f.prewarp * f.sample_time / 2.0) / f.prewarp
+    ad, bd, cd, dd, _ = sig.cont2discrete((sys.A, sys.B, sys.C, sys.D), t, method="bilinear")
+    p = sla.solve_discrete_lyapunov(ad, bd @ bd.T)
+    return float(math.sqrt(float((dd @ dd.T + cd @ p @ cd.T)[0, 0])))
+
+
+def _zpk_from_ss(a, b, c):
+    """Poles, zeros and zpk gain of a strictly proper SISO ``(A, B, C, 0)``.
+
+    Zeros by Slycot's AB08ND (via python-control), the gain from the first
+    non-zero Markov parameter ``C A^(r-1) B`` with r the relative degree.
+    """
+    import control
+
+    sys = control.ss(a, b, c, [[0.0]])
+    poles = np.linalg.eigvals(a)
+    zeros = sys.zeros()
+    zeros = zeros[np.isfinite(zeros)]
+    r = len(poles) - len(zeros)
+    markov = c @ np.linalg.matrix_power(a, r - 1) @ b
+    return poles, zeros, float(markov[0, 0])
+
+
+def _cplx(values) -> tuple[complex, ...]:
+    """Sorted, conjugate-clean tuple of roots (real part, then imaginary part)."""
+    out = []
+    for v in values:
+        v = complex(v)
+        if abs(v.imag) <= 1e-9 * max(1.0, abs(v)):
+            v = complex(v.real, 0.0)
+        out.append(v)
+    return tuple(sorted(out, key=lambda z: (round(z.real, 9), z.imag)))
+
+
+@dataclass(frozen=True)
+class RecDesign:
+    """A designed REC: the filter to implement and everything that justifies it.
+
+    Complex values are tuples of complex; :meth:`to_dict` makes them
+    ``[re, im]``. Frequencies in rad/s, gains in pu/pu.
+    """
+
+    filter: ContinuousFilter
+    dynamics: str
+    output_gain: float
+    dc_block: float | None
+    target_damping: float
+    lqr_weight: float
+    achieved_damping: float
+    ltr_q: float
+    ltr_q_auto: bool
+    ltr_criterion: str
+    ltr_error: float  # recovery error of the design (compensator dynamics, k = 1)
+    ltr_error_best: float | None  # best error on the auto ladder (None if q given)
+    state_feedback_gain: tuple[float, ...]  # Km, plant state order
+    estimator_gain: tuple[float, ...]  # Kf
+    state_labels: tuple[str, ...]
+    state_feedback_poles: tuple[complex, ...]
+    estimator_poles: tuple[complex, ...]
+    compensator_poles: tuple[complex, ...]
+    resonant_pole: complex  # the tracked state-feedback resonant pole
+    full_order: int
+    order: int
+    reduction_error: float  # max relative |H_reduced - H_full| / |H_full| on the grid
+    dc_gain: float  # of the delivered filter H (correction added to tau_ref)
+    feedback_dc_gain: float  # thesis sign: y = Km x_hat (subtracted), no k, no DC block
+    load_offset: float  # |dc_gain| x 1 pu load (shaft) torque, pu
+    noise_gain: float
+    noise_gain_definition: str
+    one_minus_r2_dc: float  # 1 - R2(0) = observer poly / compensator poly at s = 0
+    derating_db: float  # 20 log10 |1 - R2(0)|
+    derate_inner: float  # factor for the inner speed gain K3
+    rec_loop_poles: tuple[complex, ...]  # REC loop closed on the Pade plant
+    rec_loop_damping: float  # damping of the closed-loop pole nearest resonant_pole
+    recovery: RecoveryIndices  # ideal loop vs the delivered filter's loop
+    warnings: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def poles(self) -> tuple[complex, ...]:
+        """Filter poles (rad/s)."""
+        return self.filter.poles
+
+    @property
+    def zeros(self) -> tuple[complex, ...]:
+        """Filter zeros (rad/s)."""
+        return self.filter.zeros
+
+    @property
+    def gain(self) -> float:
+        """Filter zpk gain."""
+        return self.filter.gain
+
+    def to_dict(self) -> dict:
+        """JSON-able dict (complex -> [re, im]), with the issue's ``rec.*`` keys."""
+
+        def conv(v):
+            if isinstance(v, complex):
+                return [v.real, v.imag]
+            if isinstance(v, (list, tuple)):
+                return [conv(x) for x in v]
+            if isinstance(v, dict):
+                return {k: conv(x) for k, x in v.items()}
+            if isinstance(v, float) and not math.isfinite(v):
+                return None
+            return v
+
+        d = {k: v for k, v in asdict(self).items() if k not in ("filter", "recovery")}
+        d["recovery"] = self.recovery.to_dict()
+        d["poles"] = list(self.poles)
+        d["zeros"] = list(self.zeros)
+        d["gain"] = self.gain
+        d["sample_time"] = self.filter.sample_time
+        d["prewarp_rad_s"] = self.filter.prewarp
+        d["input_full_scale"] = self.filter.input_full_scale
+        d["output_full_scale"] = self.filter.output_full_scale
+        d["output_clamp"] = self.filter.output_clamp
+        return conv(d)
+
+
+def _check_spec(drive: Drive):
+    """Validate the [rec] section; returns ``(ltr_q or None, derate factor or 'auto')``."""
+    r = drive.rec
+    if not (isinstance(r.target_damping, (int, float)) and 0.0 < r.target_damping < 1.0):
+        raise InputError(
+            f"rec.target_damping must be between 0 and 1, got {r.target_damping!r}: use e.g. 0.25"
+        )
+    if r.dynamics not in ("estimator", "compensator"):
+        raise InputError(f"rec.dynamics must be 'estimator' or 'compensator', got {r.dynamics!r}")
+    q = r.ltr_q
+    if isinstance(q, str):
+        if q != "auto":
+            raise InputError(f"rec.ltr_q must be a positive number or 'auto', got {q!r}")
+        q = None
+    if q is not None and not (math.isfinite(q) and q > 0.0):
+        raise InputError(f"rec.ltr_q must be positive (or 'auto'), got {q!r}")
+    if not (math.isfinite(r.output_gain) and r.output_gain > 0.0):
+        raise InputError(f"rec.output_gain must be positive, got {r.output_gain!r}: e.g. 1.0")
+    if r.dc_block is not None and not (math.isfinite(r.dc_block) and r.dc_block > 0.0):
+        raise InputError(f"rec.dc_block must be a positive corner in rad/s, got {r.dc_block!r}")
+    if not (math.isfinite(r.sample_time) and r.sample_time > 0.0):
+        raise InputError(f"rec.sample_time must be positive, got {r.sample_time!r}")
+    if r.prewarp not in ("resonance", "none"):
+        raise InputError(f"rec.prewarp must be 'resonance' or 'none', got {r.prewarp!r}")
+    dr = r.derate_inner
+    if isinstance(dr, str) and dr != "auto":
+        raise InputError(f"rec.derate_inner must be 'auto', a factor or absent, got {dr!r}")
+    if isinstance(dr, (int, float)) and not (0.0 < dr <= 10.0):
+        raise InputError(f"rec.derate_inner must be a factor in (0, 10], got {dr!r}")
+    return q
+
+
+def design_rec(drive: Drive) -> RecDesign:
+    """Design the REC of ``drive`` (see the module docstring for procedure and signs)."""
+    spec = drive.rec
+    q_given = _check_spec(drive)
+    plant = rec_design_plant(drive)
+    a, b, c = plant.system.A, plant.system.B, plant.system.C
+    labels = tuple(plant.system.state_labels)
+    w0 = drive.mechanics.resonance
+    nyquist = math.pi / spec.sample_time
+    warnings: list[str] = []
+
+    lqr = lqr_weight_for_damping(drive, spec.target_damping)
+    km = lqr.gain
+    w = _grid(w0, spec.sample_time)
+    g = ss_response(a, b, c, 0.0, w)
+    ideal = ss_response(a, b, km, 0.0, w)
+
+    if q_given is None:
+        q, ltr_err, best, note = auto_ltr_q(a, b, c, km, w, nyquist, spec.dynamics)
+        if note:
+            warnings.append(note)
+        kf = lqe_gain(a, b, c, q)
+    else:
+        q, best = float(q_given), None
+        kf = lqe_gain(a, b, c, q)
+        ltr_err = _design_error(a, b, c, km, kf, g, ideal, w)
+    criterion = (
+        "smallest q on the 1-2-5 ladder 1..1e6 with max_w |L_ideal - L_rec|/|1 + L_ideal| "
+        f"<= {LTR_FLOOR_FACTOR} x its smallest value on the ladder "
+        "(L_rec: compensator dynamics, k = 1, no DC block; filter poles below Nyquist)"
+        if q_given is None
+        else "given (rec.ltr_q)"
+    )
+
+    sf_poles = np.linalg.eigvals(a - b @ km)
+    est_poles = np.linalg.eigvals(a - kf @ c)
+    comp_poles = np.linalg.eigvals(a - b @ km - kf @ c)
+    ao = a - kf @ c - (b @ km if spec.dynamics == "compensator" else 0.0)
+
+    # Full filter: y = Km x_hat (thesis), delivered H = -k y.
+    k = spec.output_gain
+    full_resp = ss_response(ao, kf, -k * km, 0.0, w)
+
+    # Exact order reduction: Pade states of estimator dynamics are not driven by tau_s.
+    keep = list(range(a.shape[0]))
+    pade = list(plant.pade_states)
+    if pade and spec.dynamics == "estimator":
+        others = [i for i in keep if i not in pade]
+        scale_k = float(np.max(np.abs(kf)))
+        scale_a = float(np.max(np.abs(ao)))
+        if (
+            np.max(np.abs(kf[pade])) <= REDUCTION_TOL * scale_k
+            and np.max(np.abs(ao[np.ix_(pade, others)])) <= REDUCTION_TOL * scale_a
+        ):
+            keep = others
+    ar, br, cr = ao[np.ix_(keep, keep)], kf[keep], -k * km[:, keep]
+    poles, zeros, gain = _zpk_from_ss(ar, br, cr)
+    if spec.dc_block is not None:
+        zeros = np.append(zeros, 0.0)
+        poles = np.append(poles, -spec.dc_block)
+        full_resp = full_resp * (1j * w) / (1j * w + spec.dc_block)
+    zpk_resp = zpk_response(zeros, poles, gain, w)
+    floor = 1e-12 * float(np.max(np.abs(full_resp)))
+    red_err = float(np.max(np.abs(zpk_resp - full_resp) / np.maximum(np.abs(full_resp), floor)))
+    if red_err > REDUCTION_CHECK:
+        raise DesignError(
+            f"REC order reduction changed the filter response by {red_err:.2e} (relative); "
+            "this is a bug or a badly conditioned design: report it with the config"
+        )
+    if np.max(np.abs(poles)) >= nyquist:
+        raise DesignError(
+            f"a REC pole at {np.max(np.abs(poles)):.0f} rad/s is at or beyond the Nyquist "
+            f"frequency {nyquist:.0f} rad/s of rec.sample_time: lower rec.ltr_q or "
+            "shorten rec.sample_time"
+        )
+
+    prewarp = w0 if spec.prewarp == "resonance" else None
+    filt = ContinuousFilter(
+        role="rec",
+        zeros=_cplx(zeros),
+        poles=_cplx(poles),
+        gain=gain,
+        sample_time=spec.sample_time,
+        prewarp=prewarp,
+        input_full_scale=spec.input_full_scale,
+        output_full_scale=spec.output_full_scale,
+        output_clamp=spec.output_clamp,
+    )
+    dc = filt.dc_gain
+    feedback_dc = float((km @ np.linalg.solve(-ao, kf))[0, 0])
+    offset = abs(dc) * 1.0
+    if spec.output_clamp is not None and offset > spec.output_clamp:
+        warnings.append(
+            f"a 1 pu load torque offsets the REC output by {offset:.3f} pu, over the "
+            f"{spec.output_clamp} pu clamp: add rec.dc_block (e.g. 100 rad/s)"
+        )
+
+    # 1 - R2(0), R2(s) = Km (sI - A + Kf C + B Km)^-1 B (thesis 6.19).
+    one_minus_r2 = float(1.0 + (km @ np.linalg.solve(a - kf @ c - b @ km, b))[0, 0])
+    derating_db = 20.0 * math.log10(abs(one_minus_r2))
+    dr = spec.derate_inner
+    derate = abs(one_minus_r2) if dr == "auto" else (1.0 if dr is None else float(dr))
+
+    # REC loop closed on the Pade plant: u = tau_ref + H tau_s.
+    hs = zpk_state_space(filt.zeros, filt.poles, filt.gain)
+    af, bf, cf, df = hs.A, hs.B, hs.C, float(hs.D[0, 0])
+    a_cl = np.block([[a + df * (b @ c), b @ cf], [bf @ c, af]])
+    cl = np.linalg.eigvals(a_cl)
+    loop_damp = _damping(complex(cl[np.argmin(np.abs(cl - lqr.resonant_pole))]))
+
+    # Recovery indices: ideal loop against the delivered filter's loop (L = -H G).
+    rec_loop = -zpk_response(filt.zeros, filt.poles, filt.gain, w) * g
+    indices = recovery_indices(ideal, rec_loop, w)
+    if indices.max_error >= 1.0:
+        warnings.append(
+            f"recovered loop differs from the ideal one by {indices.max_error:.2f} x |1 + L| "
+            f"at {indices.max_error_frequency_rad_s:.0f} rad/s: stability of the REC loop is "
+            "not implied by the ideal loop's; check the loop vetting"
+        )
+    if spec.sensor_bandwidth is not None and spec.sensor_bandwidth < 3.0 * w0:
+        warnings.append(
+            f"torque sensor bandwidth {spec.sensor_bandwidth:.0f} rad/s is below 3 x the "
+            f"resonance ({3 * w0:.0f} rad/s, thesis 7.3): model its lag or use a faster sensor"
+        )
+
+    return RecDesign(
+        filter=filt,
+        dynamics=spec.dynamics,
+        output_gain=k,
+        dc_block=spec.dc_block,
+        target_damping=spec.target_damping,
+        lqr_weight=lqr.weight,
+        achieved_damping=lqr.damping,
+        ltr_q=q,
+        ltr_q_auto=q_given is None,
+        ltr_criterion=criterion,
+        ltr_error=ltr_err,
+        ltr_error_best=best,
+        state_feedback_gain=tuple(float(x) for x in km.ravel()),
+        estimator_gain=tuple(float(x) for x in kf.ravel()),
+        state_labels=labels,
+        state_feedback_poles=_cplx(sf_poles),
+        estimator_poles=_cplx(est_poles),
+        compensator_poles=_cplx(comp_poles),
+        resonant_pole=lqr.resonant_pole,
+        full_order=a.shape[0] + (1 if spec.dc_block is not None else 0),
+        order=filt.order,
+        reduction_error=red_err,
+        dc_gain=dc,
+        feedback_dc_gain=feedback_dc,
+        load_offset=offset,
+        noise_gain=noise_gain(filt),
+        noise_gain_definition=(
+            "sqrt(sum h[k]^2) of the bilinear-discretised filter (prewarp as implemented) "
+            "at rec.sample_time: RMS output per unit RMS white sensor noise sampled at 1/T"
+        ),
+        one_minus_r2_dc=one_minus_r2,
+        derating_db=derating_db,
+        derate_inner=derate,
+        rec_loop_poles=_cplx(cl),
+        rec_loop_damping=loop_damp,
+        recovery=indices,
+        warnings=tuple(warnings),
+    )
