@@ -11,11 +11,16 @@
 #       program in it (test_vectors.c) becomes an executable registered with
 #       CTest (under qemu when cross compiling, under valgrind memcheck too
 #       when RECGEN_VALGRIND is on).
+#       With a size tool (RECGEN_SIZE_TOOL: arm-none-eabi-size when cross
+#       compiling, size on the host) the build also writes
+#       recgen_sizes_<variant>.json: text/data/bss of each filter object and
+#       the stack use of its functions (-fstack-usage .su files).
 #   recgen_add_filter_dirs(<dir>)
 #       <dir> itself when it holds a manifest.json, else each subdirectory
 #       that does (recgen generate --variant all writes one per variant).
 
 include_guard(GLOBAL)
+set(RECGEN_CMAKE_DIR "${CMAKE_CURRENT_LIST_DIR}")
 
 set(RECGEN_STRICT_FLAGS
     -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promotion -Werror -ffp-contract=off)
@@ -84,6 +89,19 @@ function(recgen_add_filter_dir dir)
   target_link_libraries(${lib} PUBLIC recgen_runtime)
   recgen_strict(${lib})
   message(STATUS "recgen: filters '${variant}' from ${dir}")
+  if(RECGEN_SIZE_TOOL)
+    # recgen_sizes_<variant>.json: size and stack use per filter object.
+    set(json "${CMAKE_BINARY_DIR}/recgen_sizes_${variant}.json")
+    add_custom_command(
+      OUTPUT "${json}"
+      COMMAND "${CMAKE_COMMAND}" "-DSIZE_TOOL=${RECGEN_SIZE_TOOL}" "-DOUTPUT=${json}"
+              "-DVARIANT=${variant}" "-DCPU=${RECGEN_CPU}"
+              "-DOBJECTS=$<JOIN:$<TARGET_OBJECTS:${lib}>,|>"
+              -P "${RECGEN_CMAKE_DIR}/size_report.cmake"
+      DEPENDS ${lib} "${RECGEN_CMAKE_DIR}/size_report.cmake"
+      VERBATIM)
+    add_custom_target(recgen_size_${variant} ALL DEPENDS "${json}")
+  endif()
 
   set(program "${dir}/test_vectors.c")
   if(NOT EXISTS "${program}")
