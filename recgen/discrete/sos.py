@@ -14,15 +14,16 @@ Rules (see docs/arithmetic.md):
   resonance. For the filters here (notch: one section; REC: one pair and one
   or two real poles) the rule is also what one would choose by hand.
 * **Scaling**: the cascade works in normalised units, input ``x / IFS`` and
-  output ``y / OFS`` (full scales in pu). Every section but the last gets a
-  gain so that the chosen norm of the transfer function from the input to its
-  output equals ``target`` (default ``1 - 2**-8``): with the L1 norm of the
-  impulse response this guarantees ``|node| <= target`` for any input within
-  full scale (the no-overflow proof of :mod:`recgen.fixedpoint.bounds`);
-  L-inf (peak frequency response, no overflow for sines) and L2 (white noise)
-  are options with no such guarantee. The last section takes the rest of the
-  overall gain ``k IFS / OFS``; its output may exceed full scale and then
-  saturates (that is the D/A's limit, not an overflow).
+  output ``y / OFS`` (full scales in pu). Every section gets a gain so that
+  the chosen norm of the transfer function from the input to its output
+  equals ``target`` (default ``1 - 2**-8``): with the L1 norm of the impulse
+  response this guarantees ``|node| <= target`` for any input within full
+  scale (the no-overflow proof of :mod:`recgen.fixedpoint.bounds`); L-inf
+  (peak frequency response: no overflow for sines) and L2 (white noise) are
+  options without that guarantee. The rest of the overall gain
+  ``k IFS / OFS`` is a memoryless output stage; only there may the signal
+  exceed full scale, and it then saturates like the D/A it feeds, without
+  disturbing any recursion.
 """
 
 from __future__ import annotations
@@ -75,17 +76,19 @@ class Section:
 
 @dataclass(frozen=True)
 class SosCascade:
-    """Sections in execution order with their scale gains.
+    """Sections in execution order, each scaled, plus the output gain.
 
-    ``gains[i]`` multiplies section i's numerator. With ``input_full_scale``
-    IFS and ``output_full_scale`` OFS the cascade maps ``x/IFS`` to ``y/OFS``;
-    :meth:`scaled_rows` recomputes the last gain for other full scales (the
-    internal scaling does not depend on them).
+    ``cumulative[i]`` is the product of the numerator gains of sections
+    0..i: the chosen norm from the (normalised) input to section i's output
+    equals ``target``. The remaining gain ``k IFS / OFS / cumulative[-1]`` is
+    a separate memoryless output stage (:meth:`output_gain`), so saturation at
+    the output never feeds back into a recursion. Full scales only change
+    that output gain, never the internal scaling.
     """
 
     role: str
     sections: tuple[Section, ...]
-    cumulative: tuple[float, ...]  # product of gains up to each internal section (len N-1)
+    cumulative: tuple[float, ...]  # len N
     gain: float  # overall pu gain k of H(z)
     sample_time: float
     input_full_scale: float
@@ -94,24 +97,34 @@ class SosCascade:
     norm: str
     target: float
 
-    def scaled_rows(self, input_full_scale: float, output_full_scale: float) -> np.ndarray:
-        """(N, 6) scipy sos, normalised units: input / IFS in, output / OFS out."""
-        total = self.gain * input_full_scale / output_full_scale
+    def rows(self) -> np.ndarray:
+        """(N, 6) scaled sections: normalised input (x / IFS) to last section's output."""
         prev = 1.0
-        rows = []
-        for i, sec in enumerate(self.sections):
-            c = self.cumulative[i] if i < len(self.sections) - 1 else total
-            rows.append(sec.row(c / prev))
+        out = []
+        for sec, c in zip(self.sections, self.cumulative, strict=True):
+            out.append(sec.row(c / prev))
             prev = c
-        return np.array(rows)
+        return np.array(out)
+
+    def output_gain(
+        self, input_full_scale: float | None = None, output_full_scale: float | None = None
+    ) -> float:
+        """Gain of the output stage: last section's output -> y / OFS."""
+        ifs = self.input_full_scale if input_full_scale is None else input_full_scale
+        ofs = self.output_full_scale if output_full_scale is None else output_full_scale
+        return self.gain * ifs / ofs / self.cumulative[-1]
 
     def sos(self) -> np.ndarray:
-        """(N, 6) scipy sos at the cascade's own full scales."""
-        return self.scaled_rows(self.input_full_scale, self.output_full_scale)
+        """(N, 6) scipy sos of the whole filter in normalised units (x/IFS -> y/OFS)."""
+        r = self.rows()
+        r[-1, :3] *= self.output_gain()
+        return r
 
     def pu_sos(self) -> np.ndarray:
-        """(N, 6) scipy sos mapping pu to pu (what the float variants run)."""
-        return self.scaled_rows(1.0, 1.0)
+        """(N, 6) scipy sos of the whole filter, pu in -> pu out."""
+        r = self.rows()
+        r[-1, :3] *= self.output_gain(1.0, 1.0)
+        return r
 
     def frequency_response(self, w: np.ndarray) -> np.ndarray:
         """Per-unit H(e^{jwT}) of the cascade (w in rad/s)."""
@@ -178,7 +191,7 @@ def to_sos(df: DiscreteFilter, norm: str = "l1", target: float = DEFAULT_TARGET)
     sections = sorted((_section_from_row(r) for r in rows), key=lambda s: s.pole_radius)
     cumulative = []
     unit = np.empty((0, 6))
-    for sec in sections[:-1]:
+    for sec in sections:
         unit = np.vstack([unit, sec.row()])
         cumulative.append(target / norm_of(unit, norm))
     return SosCascade(

@@ -8,8 +8,10 @@ Public API::
     quantisation_report(impl, df) -> QuantisationReport  (quantize)
 """
 
+from recgen.fixedpoint.bounds import BoundsReport, NodeBound, analyse_bounds
 from recgen.fixedpoint.formats import (
     CTYPES,
+    OUTPUT_WORDS,
     SECTION_WORDS,
     VARIANTS,
     Implementation,
@@ -17,8 +19,16 @@ from recgen.fixedpoint.formats import (
     implement,
 )
 from recgen.fixedpoint.quantize import QuantisationReport, check_quantised, quantisation_report
+from recgen.fixedpoint.reference import simulate, steady_state, zero_state
 
 __all__ = [
+    "BoundsReport",
+    "NodeBound",
+    "analyse_bounds",
+    "OUTPUT_WORDS",
+    "simulate",
+    "steady_state",
+    "zero_state",
     "CTYPES",
     "SECTION_WORDS",
     "VARIANTS",

@@ -3,12 +3,15 @@
 Arithmetic, exactly as emitted (docs/arithmetic.md has the long version):
 
 ``f64`` / ``f32``
-    Direct form II transposed per section, in the variant's type, per-unit in
-    and out (no I/O scaling). Per sample and section::
+    Direct form II transposed per section, in the variant's type, per unit
+    in and out (``1/IFS`` is folded into the first section's numerator). Per
+    sample and section::
 
         y  = b0*x + s1
         s1 = (b1*x - a1*y) + s2
         s2 = b2*x - a2*y
+
+    then the output stage ``out = g*y`` and the clamp.
 
     DF2T needs two states per section and is what scipy's ``sosfilt`` runs;
     in floating point it has no overflow concern and its round-off is small
@@ -25,16 +28,21 @@ Arithmetic, exactly as emitted (docs/arithmetic.md has the long version):
         acc = b0*x + b1*x1 + b2*x2 - a1*y1 - a2*y2         (int64, exact)
         y   = sat32(floor((acc + 2**(q-1)) / 2**q)),  q = 31 - s   (round half up)
 
-    Internal full scale 2**31 is one normalised unit (input full scale at the
-    input, output full scale at the output). ``q31`` takes and returns int32
-    words. ``q15`` takes int16 from the A/D (``x32 = x16 * 65536``) and
-    returns ``sat16(floor((y32 + 2**15) / 2**16))`` to the D/A, so the only
-    16-bit rounding is the final one (about 0.29 LSB RMS); that is what makes
-    q15 far better than CMSIS-DSP's q15 biquad on poles near z = 1, for the
-    price of 32x32->64 multiplies instead of 16x16->32. No error feedback:
-    with int32 internal words the internal noise is 2**-16 of a q15 LSB.
-    The output clamp is applied last, in the output word
-    (``clamp_word = floor(clamp / OFS * 2**(W-1))``).
+    Internal full scale 2**31 is one normalised unit (the input full scale
+    IFS). Every section is L1-scaled so it cannot saturate; the rest of the
+    gain is a memoryless output stage with an int32 gain word ``G`` in
+    Q(31-sg)::
+
+        out = satW(floor((y*G + 2**(qo-1)) / 2**qo)),  qo = 31 - sg + 32 - W
+
+    (W = 32 for q31, 16 for q15), then the clamp
+    ``clamp_word = floor(clamp / OFS * 2**(W-1))``. ``q31`` takes int32
+    words; ``q15`` takes int16 from the A/D (``x32 = x16 * 65536``) and its
+    only 16-bit rounding is the output stage's (about 0.29 LSB RMS): that is
+    what makes q15 far better than CMSIS-DSP's q15 biquad on poles near
+    z = 1, for the price of 32x32->64 multiplies instead of 16x16->32. No
+    error feedback: with int32 internal words the internal noise is 2**-16 of
+    a q15 LSB (q31 pays the full internal noise, a few LSB on a notch).
 
 ``init_steady`` (fixed point) sets each section to the integer fixed point
 ``y* = sat32(round_half_up(B x / D))`` with ``B = b0+b1+b2`` and
@@ -59,6 +67,7 @@ __all__ = [
     "VARIANTS",
     "CTYPES",
     "SECTION_WORDS",
+    "OUTPUT_WORDS",
     "SectionImpl",
     "Implementation",
     "implement",
@@ -70,6 +79,8 @@ VARIANTS = ("f64", "f32", "q31", "q15")
 CTYPES = {"f64": "double", "f32": "float", "q31": "int32_t", "q15": "int16_t"}
 #: Words per section in the coefficient table: b0 b1 b2 a1 a2 and shift (fixed) or DC gain (float).
 SECTION_WORDS = 6
+#: Words of the output stage after the sections: gain and shift (fixed) or gain (float).
+OUTPUT_WORDS = {"f64": 1, "f32": 1, "q31": 2, "q15": 2}
 _WORD_BITS = {"q31": 32, "q15": 16}
 _INT32_MAX = 2**31 - 1
 _SUM_LIMIT = 2**32 - 1  # sum |c| limit: keeps |acc| + 2**(q-1) below 2**63
@@ -124,7 +135,15 @@ class Implementation:
     clamp_word: int | float | None
     norm: str
     sections: tuple[SectionImpl, ...]
+    output_gain: int | float  # stored output-stage gain word
+    output_shift: int  # sg: the gain is in Q(31-sg) (0 for floats)
+    design_output_gain: float  # unquantised output gain
     schema: int = field(default=1)
+
+    @property
+    def output_q(self) -> int:
+        """Right shift of the fixed-point output stage (31 - sg + 32 - W)."""
+        return 31 - self.output_shift + 32 - self.word_bits
 
     # ----------------------------------------------------------------- properties
     @property
@@ -179,7 +198,15 @@ class Implementation:
             out.extend(sec.b)
             out.extend(sec.a)
             out.append(sec.shift if self.is_fixed else sec.dc_gain)
+        out.append(self.output_gain)
+        if self.is_fixed:
+            out.append(self.output_shift)
         return out
+
+    @property
+    def output_word_index(self) -> int:
+        """Index of the output stage's first word in the coefficient table."""
+        return SECTION_WORDS * len(self.sections)
 
     def coefficient_table(self) -> list[tuple[int | float, str]]:
         """(value, comment) per stored word: section, name and real value."""
@@ -195,6 +222,13 @@ class Implementation:
                 rows.append((sec.shift, f"s{i} shift: coefficients in Q{sec.shift}.{sec.q}"))
             else:
                 rows.append((sec.dc_gain, f"s{i} dc gain (init_steady) = {sec.dc_gain:.17g}"))
+        if self.is_fixed:
+            sg = self.output_shift
+            real = self.output_gain / 2.0 ** (31 - sg)
+            rows.append((self.output_gain, f"output gain = {real:.17g} (Q{sg}.{31 - sg})"))
+            rows.append((sg, f"output gain shift: Q{sg}.{31 - sg}, output shift {self.output_q}"))
+        else:
+            rows.append((self.output_gain, f"output gain = {self.output_gain:.17g}"))
         return rows
 
     def table_bytes(self) -> bytes:
@@ -226,23 +260,26 @@ class Implementation:
         return np.asarray(x, dtype=float) / self.input_scale
 
     # ----------------------------------------------------------------- designs
+    def _compose(self, rows: list, out_gain: float) -> np.ndarray:
+        sos = np.array(rows, dtype=float)
+        if self.is_fixed:  # words -> pu on both sides
+            sos[0, :3] /= self.input_full_scale
+            out_gain = out_gain * self.output_full_scale
+        sos[-1, :3] *= out_gain
+        return sos
+
     def design_sos(self) -> np.ndarray:
         """(N, 6) float64 scipy sos of the unquantised design, pu in -> pu out."""
-        rows = []
-        for sec in self.sections:
-            rows.append([*sec.design_b, 1.0, *sec.design_a])
-        sos = np.array(rows, dtype=float)
-        if self.is_fixed:
-            sos[-1, :3] *= self.output_full_scale / self.input_full_scale
-        return sos
+        rows = [[*s.design_b, 1.0, *s.design_a] for s in self.sections]
+        return self._compose(rows, self.design_output_gain)
 
     def quantised_sos(self) -> np.ndarray:
         """(N, 6) float64 sos of the stored coefficients, pu in -> pu out (exact values)."""
         rows = [[*s.real_b(), 1.0, *s.real_a()] for s in self.sections]
-        sos = np.array(rows, dtype=float)
+        g = self.output_gain
         if self.is_fixed:
-            sos[-1, :3] *= self.output_full_scale / self.input_full_scale
-        return sos
+            g = g / 2.0 ** (31 - self.output_shift)
+        return self._compose(rows, float(g))
 
     # ----------------------------------------------------------------- JSON
     def to_dict(self) -> dict:
@@ -270,6 +307,7 @@ class Implementation:
             )
             for s in d.pop("sections")
         )
+        d["output_gain"] = conv(d["output_gain"])
         cw = d.get("clamp_word")
         if cw is not None:
             d["clamp_word"] = int(cw) if fixed else float(cw)
@@ -319,9 +357,13 @@ def implement(
     if clamp is not None and not (math.isfinite(clamp) and clamp > 0.0):
         raise InputError(f"output_clamp = {clamp!r}: expected a positive number of pu or none")
     fixed = variant in _WORD_BITS
-    sos = cascade.scaled_rows(ifs, ofs) if fixed else cascade.pu_sos()
+    rows = cascade.rows()
+    g_out = cascade.output_gain(ifs, ofs)
+    if not fixed:
+        rows[0, :3] /= ifs  # per-unit input
+        g_out *= ofs  # per-unit output
     sections = []
-    for row in sos:
+    for row in rows:
         b, a = row[:3], row[4:]
         if fixed:
             s = choose_shift(np.concatenate([b, a]))
@@ -336,6 +378,12 @@ def implement(
             aw = tuple(float(t(v)) for v in a)
             dc = float(t(_float_dc_gain(b, a)))
             sections.append(SectionImpl(bw, aw, 0, dc, tuple(map(float, b)), tuple(map(float, a))))
+    if fixed:
+        sg = choose_shift(np.array([g_out]))
+        gw: int | float = int(np.round(g_out * 2.0 ** (31 - sg)))
+    else:
+        sg = 0
+        gw = float(np.float32(g_out)) if variant == "f32" else float(g_out)
     if clamp is None:
         clamp_word = None
     elif fixed:
@@ -354,6 +402,9 @@ def implement(
         clamp_word=clamp_word,
         norm=cascade.norm,
         sections=tuple(sections),
+        output_gain=gw,
+        output_shift=sg,
+        design_output_gain=float(g_out),
     )
     check_quantised(impl)
     return impl

@@ -1,0 +1,207 @@
+"""Static overflow analysis: exact integer bounds per node for any input within full scale.
+
+Every node of the fixed-point kernel is, as long as no section saturates, a
+linear function of the input words and of the rounding error of each
+section (``|e| <= 1/2`` LSB of that section's output). The peak of a linear
+node over all inputs with ``|x| <= X`` is ``X * ||h||_1`` (h its impulse
+response from that source), reached by the input ``X sign(h[n-1-m])``; the
+bound of a node is therefore ``sum over sources of max|source| * ||h||_1``.
+The impulse responses are computed in float64 from the stored integer
+coefficients (exact in float64) until the geometric tail set by the largest
+quantised pole radius is below 1e-18 of the sum; a relative margin of 1e-9
+covers the float64 evaluation, and the result is rounded up to an integer.
+Because every section's proved bound stays below int32 full scale, no
+section saturates and the linear argument is self-consistent: that is the
+proof behind ``overflow_free``. Independently of it, the coefficient rule of
+:func:`~recgen.fixedpoint.formats.choose_shift` keeps the 64-bit accumulator
+from wrapping even when operands are at int32 full scale.
+
+Nodes (q31/q15): ``s{i}.acc1`` .. ``s{i}.acc5`` the accumulator after each
+product term in C evaluation order (acc5 including the rounding constant),
+``s{i}.y`` the section output before saturation (the states x1 x2 y1 y2 are
+delayed copies of section inputs/outputs and share these bounds),
+``out.prod`` the output-stage product and ``out`` the output word before
+saturation (allowed to exceed full scale: the D/A's saturation, reported as
+``output_saturation_possible``, not an overflow). Float variants: ``s{i}.y``
+and ``out`` in per unit against the type's largest finite value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import signal
+
+from recgen.discrete.sos import impulse_length
+from recgen.fixedpoint.formats import Implementation
+
+__all__ = ["NodeBound", "BoundsReport", "analyse_bounds"]
+
+_MARGIN = 1e-9
+_I64_MAX = 2**63 - 1
+_I32_MAX = 2**31 - 1
+
+
+@dataclass(frozen=True)
+class NodeBound:
+    """Proved peak |value| of one node, its limit and the headroom in bits."""
+
+    name: str
+    bound: int | float
+    limit: int | float
+    headroom_bits: float
+    kind: str  # "acc", "section", "output"
+
+
+@dataclass(frozen=True)
+class BoundsReport:
+    """All node bounds; ``overflow_free`` when no accumulator or section can overflow."""
+
+    variant: str
+    nodes: tuple[NodeBound, ...]
+    overflow_free: bool
+    output_saturation_possible: bool
+    min_headroom_bits: float
+    critical_node: str  # the node (accumulator or section) with the least headroom
+    input_peak: int | float  # max |x| assumed at the internal input word
+    _responses: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def node(self, name: str) -> NodeBound:
+        """The bound of one node by name."""
+        for nb in self.nodes:
+            if nb.name == name:
+                return nb
+        raise KeyError(name)
+
+    def headroom_bits_per_node(self) -> dict[str, float]:
+        """{node: headroom bits} for the JSON report."""
+        return {nb.name: nb.headroom_bits for nb in self.nodes}
+
+    def worst_case_input(self, node: str, n: int) -> np.ndarray:
+        """Signs (int8, +-1) of length n that drive ``node`` to its peak at the last sample.
+
+        Scale them to full scale in the input word (e.g. +1 -> 2**31-1,
+        -1 -> -2**31 for q31; 32767 / -32768 for q15; +-IFS for floats).
+        """
+        h = self._responses[node]
+        hn = np.zeros(n)
+        m = min(n, len(h))
+        hn[:m] = h[:m]
+        return np.where(hn[::-1] >= 0.0, 1, -1).astype(np.int8)
+
+    def worst_case_words(self, node: str, n: int) -> np.ndarray:
+        """:meth:`worst_case_input` already in the C input type's full-scale words."""
+        s = self.worst_case_input(node, n)
+        if self.variant == "q31":
+            return np.where(s > 0, 2**31 - 1, -(2**31)).astype(np.int32)
+        if self.variant == "q15":
+            return np.where(s > 0, 32767, -32768).astype(np.int16)
+        return (s * self.input_peak).astype(np.float32 if self.variant == "f32" else np.float64)
+
+
+def _headroom(bound: float, limit: float) -> float:
+    if bound <= 0:
+        return 64.0
+    return math.log2(limit) - math.log2(bound)
+
+
+def _shift(h: np.ndarray, k: int) -> np.ndarray:
+    out = np.zeros_like(h)
+    out[k:] = h[: len(h) - k]
+    return out
+
+
+def _length(impl: Implementation) -> int:
+    radius = 0.0
+    for sec in impl.sections:
+        a = np.array([1.0, *sec.real_a()])
+        r = np.roots(a if a[2] != 0.0 else a[:2]) if a[1] or a[2] else np.array([0.0])
+        radius = max(radius, float(np.max(np.abs(r))) if r.size else 0.0)
+    n = impulse_length(radius)
+    return n * (len(impl.sections) + 1)  # repeated poles across sections decay slower
+
+
+def _ceil_bound(x: float) -> int:
+    return int(math.ceil(x * (1.0 + _MARGIN))) + 1
+
+
+def analyse_bounds(impl: Implementation) -> BoundsReport:
+    """Prove the peak of every node for any input within full scale (see module doc)."""
+    n = _length(impl)
+    fixed = impl.is_fixed
+    delta = np.zeros(n)
+    delta[0] = 1.0
+    x_peak: int | float = 2**31 if fixed else float(impl.input_full_scale)
+    # v[u] is the current section's input response to source u
+    v = {"x": delta}
+    nodes: dict[str, tuple[dict[str, np.ndarray], float, str, float]] = {}
+    for i, sec in enumerate(impl.sections):
+        if fixed:
+            scale = 2.0**sec.q
+            b = np.array(sec.b, float)
+            a = np.array(sec.a, float)
+            den = np.array([1.0, a[0] / scale, a[1] / scale])
+            num = b / scale
+        else:
+            b = np.array(sec.b, float)
+            a = np.array(sec.a, float)
+            den = np.array([1.0, a[0], a[1]])
+            num = b
+        v[f"e{i}"] = np.zeros(n)
+        y = {}
+        for u, vin in v.items():
+            y[u] = signal.lfilter(num, den, vin)
+        if fixed:
+            y[f"e{i}"] = signal.lfilter([1.0], den, delta)
+            acc = {u: b[0] * v[u] for u in v}
+            terms = [
+                (f"s{i}.acc1", None),
+                (f"s{i}.acc2", (b[1], "x", 1)),
+                (f"s{i}.acc3", (b[2], "x", 2)),
+                (f"s{i}.acc4", (-a[0], "y", 1)),
+                (f"s{i}.acc5", (-a[1], "y", 2)),
+            ]
+            for name, term in terms:
+                if term is not None:
+                    c, which, k = term
+                    src = v if which == "x" else y
+                    acc = {u: acc[u] + c * _shift(src[u], k) for u in v}
+                extra = float(2 ** (sec.q - 1)) if name.endswith("acc5") else 0.0
+                nodes[name] = (dict(acc), _I64_MAX, "acc", extra)
+            nodes[f"s{i}.y"] = (dict(y), _I32_MAX, "section", 0.0)
+        else:
+            nodes[f"s{i}.y"] = (dict(y), float(np.finfo(np.float64).max), "section", 0.0)
+        v = y
+    g = impl.output_gain
+    if fixed:
+        qo = impl.output_q
+        nodes["out.prod"] = ({u: g * h for u, h in v.items()}, _I64_MAX, "acc", 2.0 ** (qo - 1))
+        out_limit = 2 ** (impl.word_bits - 1) - 1
+        nodes["out"] = ({u: g * h / 2.0**qo for u, h in v.items()}, out_limit, "output", 0.5)
+    else:
+        fmax = float(np.finfo(np.float32 if impl.variant == "f32" else np.float64).max)
+        nodes = {k: (r, fmax, kind, e) for k, (r, _, kind, e) in nodes.items()}
+        nodes["out"] = ({u: g * h for u, h in v.items()}, fmax, "output", 0.0)
+    peak = {u: (float(x_peak) if u == "x" else 0.5) for u in v}
+    result = []
+    responses = {}
+    for name, (resp, limit, kind, extra) in nodes.items():
+        total = extra + sum(peak[u] * float(np.sum(np.abs(h))) for u, h in resp.items())
+        bound: int | float = _ceil_bound(total) if fixed else total * (1.0 + _MARGIN)
+        result.append(NodeBound(name, bound, limit, _headroom(bound, limit), kind))
+        responses[name] = resp["x"]
+    inner = [nb for nb in result if nb.kind != "output"]
+    crit = min(inner, key=lambda nb: nb.headroom_bits)
+    out = [nb for nb in result if nb.kind == "output"][0]
+    return BoundsReport(
+        variant=impl.variant,
+        nodes=tuple(result),
+        overflow_free=all(nb.bound <= nb.limit for nb in inner),
+        output_saturation_possible=out.bound > out.limit,
+        min_headroom_bits=crit.headroom_bits,
+        critical_node=crit.name,
+        input_peak=x_peak,
+        _responses=responses,
+    )

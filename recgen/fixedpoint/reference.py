@@ -1,0 +1,240 @@
+"""The exact model of the emitted C, vectorised over a batch of signals.
+
+:func:`simulate` computes, sample for sample and bit for bit, what
+``<prefix>_step`` returns (the arithmetic is specified in
+:mod:`recgen.fixedpoint.formats`). Fixed point runs in numpy int64: every
+product is below ``2**62`` and, because
+:func:`~recgen.fixedpoint.formats.choose_shift` keeps ``sum |c| <= 2**32 - 1``,
+every partial sum plus the rounding constant is below ``2**63`` for any int32
+operands, so int64 cannot wrap (integer addition is then exact and the
+evaluation order does not matter: the feed-forward part is computed for all
+samples at once). ``>>`` on numpy int64 is an arithmetic shift, i.e. the
+floor that the C computes through an unsigned bias. Float variants repeat the
+C's operations in the same order in float32 / float64 (no fused multiply-add).
+
+Throughput: one Python loop over time, every operation over the batch; a
+batch of a few thousand signals runs tens of millions of samples x sections
+per second.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from recgen.errors import InputError
+from recgen.fixedpoint.formats import Implementation
+
+__all__ = ["simulate", "steady_state", "zero_state", "state_dtype"]
+
+_I32_MIN, _I32_MAX = -(2**31), 2**31 - 1
+
+
+def state_dtype(impl: Implementation) -> type:
+    """numpy dtype of the state words (int64 holding int32 values for fixed point)."""
+    if impl.is_fixed:
+        return np.int64
+    return np.float32 if impl.variant == "f32" else np.float64
+
+
+def _io_dtype(impl: Implementation) -> type:
+    return {"q15": np.int16, "q31": np.int32, "f32": np.float32, "f64": np.float64}[impl.variant]
+
+
+def zero_state(impl: Implementation, batch: int) -> np.ndarray:
+    """State after ``<prefix>_init``: shape (sections, words, batch), all zero."""
+    words = len(impl.state_layout)
+    return np.zeros((len(impl.sections), words, batch), dtype=state_dtype(impl))
+
+
+def _as_batch(impl: Implementation, x: np.ndarray) -> tuple[np.ndarray, bool]:
+    x = np.asarray(x)
+    want = _io_dtype(impl)
+    if impl.is_fixed:
+        if not np.issubdtype(x.dtype, np.integer):
+            raise InputError(
+                f"simulate({impl.variant}): expected integer words ({np.dtype(want).name}), "
+                f"got {x.dtype}; convert per-unit values with Implementation.to_word"
+            )
+        info = np.iinfo(want)
+        if x.size and (x.min() < info.min or x.max() > info.max):
+            raise InputError(f"simulate({impl.variant}): input words outside {info.dtype} range")
+    single = x.ndim == 1
+    x2 = np.atleast_2d(x)
+    if x2.ndim != 2:
+        raise InputError("simulate: x must have shape (n,) or (batch, n)")
+    return x2.astype(want, copy=False), single
+
+
+def _input_word(impl: Implementation, x: np.ndarray) -> np.ndarray:
+    """Interface input -> internal word (int64 holding int32, or the float type)."""
+    if impl.variant == "q15":
+        return x.astype(np.int64) * 65536
+    if impl.variant == "q31":
+        return x.astype(np.int64)
+    return x
+
+
+def _output_stage(impl: Implementation, v: np.ndarray) -> np.ndarray:
+    """Last section's output -> output word before saturation (fixed) or final float value."""
+    if impl.is_fixed:
+        q = impl.output_q
+        return (v * np.int64(impl.output_gain) + np.int64(1 << (q - 1))) >> q
+    return v * v.dtype.type(impl.output_gain)
+
+
+def _output_word(impl: Implementation, v: np.ndarray) -> np.ndarray:
+    """Output stage, saturation and clamp (exactly as the runtime's helpers)."""
+    v = _output_stage(impl, v)
+    if impl.is_fixed:
+        top = 2 ** (impl.word_bits - 1)
+        v = np.clip(v, -top, top - 1)
+    if impl.clamp_word is not None:
+        c = impl.clamp_word
+        if impl.is_fixed:
+            v = np.clip(v, -c, c)
+        else:
+            c = v.dtype.type(c)
+            v = np.where(v > c, c, np.where(v < -c, -c, v))
+    return v.astype(_io_dtype(impl))
+
+
+def steady_state(impl: Implementation, x0: np.ndarray) -> np.ndarray:
+    """State after ``<prefix>_init_steady(s, x0)`` for each batch row's constant input x0."""
+    x0 = np.atleast_1d(np.asarray(x0))
+    xw, _ = _as_batch(impl, x0[:, None])
+    v = _input_word(impl, xw[:, 0])
+    st = zero_state(impl, len(v))
+    for i, sec in enumerate(impl.sections):
+        if impl.is_fixed:
+            big = np.int64(sum(sec.b))
+            d = np.int64(2**sec.q + sum(sec.a))
+            n = big * v
+            f = n // d
+            r = n - f * d
+            f = f + (r >= d - r)
+            y = np.clip(f, _I32_MIN, _I32_MAX)
+            st[i, 0] = v
+            st[i, 1] = v
+            st[i, 2] = y
+            st[i, 3] = y
+        else:
+            t = v.dtype.type
+            b0, b1, b2 = (t(c) for c in sec.b)
+            a1, a2 = (t(c) for c in sec.a)
+            y = t(sec.dc_gain) * v
+            s2 = b2 * v - a2 * y
+            s1 = (b1 * v - a1 * y) + s2
+            st[i, 0] = s1
+            st[i, 1] = s2
+        v = y
+    return st
+
+
+def simulate(
+    impl: Implementation,
+    x: np.ndarray,
+    *,
+    state: np.ndarray | None = None,
+    steady: np.ndarray | float | int | None = None,
+    trace: bool = False,
+):
+    """Output of the emitted C for input words ``x`` (shape (n,) or (batch, n)).
+
+    ``x`` is in the C type's units: int16 / int32 words for q15 / q31,
+    float32 / float64 per unit for f32 / f64; the result has the same type
+    and shape. The state starts at zero (``<prefix>_init``), at ``state``
+    (from :func:`zero_state` / :func:`steady_state`, updated in place), or at
+    ``init_steady(steady)``. With ``trace=True`` also returns a dict of the
+    peak |value| per batch row of every node named as in
+    :func:`~recgen.fixedpoint.bounds.analyse_bounds` (fixed point: the
+    accumulator partial sums ``s{i}.acc1..5``, ``s{i}.y`` before saturation,
+    ``out.prod`` the output-stage product and ``out`` before saturation).
+    """
+    xb, single = _as_batch(impl, x)
+    batch, n = xb.shape
+    if state is None:
+        if steady is None:
+            state = zero_state(impl, batch)
+        else:
+            s0 = np.broadcast_to(np.asarray(steady), (batch,))
+            state = steady_state(impl, s0)
+    v = _input_word(impl, xb)
+    peaks: dict[str, np.ndarray] = {}
+    for i, sec in enumerate(impl.sections):
+        st = state[i]
+        if impl.is_fixed:
+            v = _df1_section(sec, v, st, peaks if trace else None, f"s{i}")
+        else:
+            v = _df2t_section(sec, v, st)
+    if trace and impl.is_fixed:
+        prod = np.abs(v * np.int64(impl.output_gain))
+        peaks["out.prod"] = np.max(prod, axis=1) if n else np.zeros(batch, np.int64)
+        o = np.abs(_output_stage(impl, v))
+        peaks["out"] = np.max(o, axis=1) if n else np.zeros(batch, np.int64)
+    y = _output_word(impl, v)
+    if single:
+        y = y[0]
+    return (y, peaks) if trace else y
+
+
+def _df1_section(sec, v: np.ndarray, st: np.ndarray, peaks, name: str) -> np.ndarray:
+    """One DF1 int32 section over all samples; ``st`` rows x1 x2 y1 y2 are updated."""
+    batch, n = v.shape
+    b0, b1, b2 = (np.int64(c) for c in sec.b)
+    a1, a2 = (np.int64(c) for c in sec.a)
+    q = sec.q
+    half = np.int64(1 << (q - 1))
+    # x history: [x2, x1, v0, v1, ...]
+    xh = np.concatenate([st[1][:, None], st[0][:, None], v], axis=1)
+    p1 = b0 * xh[:, 2:]
+    p2 = p1 + b1 * xh[:, 1:-1]
+    ff = p2 + b2 * xh[:, :-2]
+    out = np.empty((batch, n), dtype=np.int64)
+    y1 = st[2].copy()
+    y2 = st[3].copy()
+    if peaks is not None:
+        m4 = np.zeros(batch, np.int64)
+        m5 = np.zeros(batch, np.int64)
+        my = np.zeros(batch, np.int64)
+    for t in range(n):
+        p4 = ff[:, t] - a1 * y1
+        acc = p4 - a2 * y2
+        r = (acc + half) >> q
+        if peaks is not None:
+            np.maximum(m4, np.abs(p4), out=m4)
+            np.maximum(m5, np.abs(acc), out=m5)
+            np.maximum(my, np.abs(r), out=my)
+        y2 = y1
+        y1 = np.clip(r, _I32_MIN, _I32_MAX)
+        out[:, t] = y1
+    if peaks is not None:
+        peaks[f"{name}.acc1"] = np.max(np.abs(p1), axis=1) if n else np.zeros(batch, np.int64)
+        peaks[f"{name}.acc2"] = np.max(np.abs(p2), axis=1) if n else np.zeros(batch, np.int64)
+        peaks[f"{name}.acc3"] = np.max(np.abs(ff), axis=1) if n else np.zeros(batch, np.int64)
+        peaks[f"{name}.acc4"] = m4
+        peaks[f"{name}.acc5"] = m5
+        peaks[f"{name}.y"] = my
+    if n >= 2:
+        st[0], st[1] = v[:, -1], v[:, -2]
+    elif n == 1:
+        st[1], st[0] = st[0].copy(), v[:, -1]
+    st[2], st[3] = y1, y2
+    return out
+
+
+def _df2t_section(sec, v: np.ndarray, st: np.ndarray) -> np.ndarray:
+    """One DF2T float section over all samples, in the variant's float type."""
+    t = v.dtype.type
+    b0, b1, b2 = (t(c) for c in sec.b)
+    a1, a2 = (t(c) for c in sec.a)
+    s1 = st[0].copy()
+    s2 = st[1].copy()
+    out = np.empty_like(v)
+    for k in range(v.shape[1]):
+        x = v[:, k]
+        y = b0 * x + s1
+        s1 = (b1 * x - a1 * y) + s2
+        s2 = b2 * x - a2 * y
+        out[:, k] = y
+    st[0], st[1] = s1, s2
+    return out
