@@ -242,13 +242,16 @@ def time_svg(
     title: str | None = None,
     xlabel: str = "time (s)",
     ylabel: str = "",
+    logx: bool = False,
 ) -> str:
-    """Time responses (or any y-against-x lines) on one axis."""
+    """Time responses (or any y-against-x lines) on one axis; ``logx`` for frequency axes."""
     plt, style = _pyplot()
     with plt.rc_context(style):
         fig, ax = plt.subplots(figsize=_WIDE)
         for c in curves:
             ax.plot(c.x, c.y, c.style, label=c.label, **c.extra)
+        if logx:
+            ax.set_xscale("log")
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         _finish(ax, title)

@@ -1,0 +1,562 @@
+"""Turn the pipeline's objects into the sheet's template context (text, decided here).
+
+Each function takes one stage's result (the :class:`~recgen.drive.Drive`,
+its statistics, the continuous filters and their implementations, the loop
+vetting, the verification report) and returns the part of the context that
+:mod:`recgen.sheet.render` documents. Numbers are formatted here, once, so
+``sheet.html`` and ``sheet.md`` always show the same digits.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+from recgen.drive import Drive
+from recgen.filters import ContinuousFilter
+from recgen.sheet.campbell import HARMONICS, campbell_table
+from recgen.sheet.coefficients import CoefficientEntry, CoefficientTable, drive_sections
+from recgen.sheet.render import fmt, fmt_complex, fmt_hex32
+
+__all__ = [
+    "inputs_rows",
+    "statistics_rows",
+    "campbell_context",
+    "coefficient_table",
+    "difference_equation",
+    "filter_context",
+    "loop_rows",
+    "verification_context",
+]
+
+_TWO_PI = 2.0 * math.pi
+
+# config key -> (Drive attribute path, unit shown, scale applied for display)
+_FIELDS: dict[str, tuple[str, str, float]] = {
+    "drive.torque_base": ("torque_base", "N m", 1.0),
+    "drive.speed_base": ("speed_base", "rad/s", 1.0),
+    "drive.pole_pairs": ("pole_pairs", "", 1.0),
+    "mechanics.motor_inertia": ("mechanics.motor_inertia", "s (J1, pu)", 1.0),
+    "mechanics.load_inertia": ("mechanics.load_inertia", "s (J2, pu)", 1.0),
+    "mechanics.stiffness": ("mechanics.stiffness", "1/s (K, pu torque/rad)", 1.0),
+    "mechanics.damping": ("mechanics.damping", "pu torque/(rad/s) (L)", 1.0),
+    "mechanics.resonance": ("mechanics.resonance", "rad/s (w0)", 1.0),
+    "mechanics.antiresonance": ("mechanics.antiresonance", "rad/s (wz)", 1.0),
+    "mechanics.inertia": ("mechanics.total_inertia", "s (JT, pu)", 1.0),
+    "mechanics.damping_ratio": ("mechanics.damping_ratio", "", 1.0),
+    "torque_regulator.bandwidth": ("torque_regulator.bandwidth", "rad/s", 1.0),
+    "torque_regulator.delay": ("torque_regulator.delay", "ms", 1e3),
+    "torque_regulator.pade_order": ("torque_regulator.pade_order", "", 1.0),
+    "speed_regulator.type": ("speed_regulator.kind", "", 1.0),
+    "speed_regulator.inner": ("speed_regulator.inner", "rad/s", 1.0),
+    "speed_regulator.outer": ("speed_regulator.outer", "rad/s", 1.0),
+    "speed_regulator.closed_loop": ("speed_regulator.closed_loop", "rad/s", 1.0),
+    "speed_regulator.feedforward": ("speed_regulator.feedforward", "rad/s", 1.0),
+    "rec.sample_time": ("rec.sample_time", "ms", 1e3),
+    "rec.dc_block": ("rec.dc_block", "rad/s", 1.0),
+    "rec.sensor_bandwidth": ("rec.sensor_bandwidth", "rad/s", 1.0),
+    "rec.output_clamp": ("rec.output_clamp", "pu", 1.0),
+    "rec.input_full_scale": ("rec.input_full_scale", "pu", 1.0),
+    "rec.output_full_scale": ("rec.output_full_scale", "pu", 1.0),
+    "notch.frequency": ("notch.frequency", "rad/s", 1.0),
+    "notch.lag_frequency": ("notch.lag_frequency", "rad/s", 1.0),
+    "notch.sample_time": ("notch.sample_time", "ms", 1e3),
+    "notch.output_clamp": ("notch.output_clamp", "pu", 1.0),
+    "notch.input_full_scale": ("notch.input_full_scale", "pu", 1.0),
+    "notch.output_full_scale": ("notch.output_full_scale", "pu", 1.0),
+}
+
+
+def _lookup(drive: Drive, path: str) -> object:
+    obj: object = drive
+    for part in path.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _per_unit_text(drive: Drive, key: str) -> str:
+    """The value the design used for config ``key``, with its unit."""
+    if key in _FIELDS:
+        path, unit, scale = _FIELDS[key]
+        value = _lookup(drive, path)
+    else:
+        section, _, name = key.partition(".")
+        holder = {"rec": drive.rec, "notch": drive.notch}.get(section)
+        if holder is None or not hasattr(holder, name):
+            return "see the statistics" if section == "mechanics" else "-"
+        value, unit, scale = getattr(holder, name), "", 1.0
+    if value is None:
+        return "none"
+    if isinstance(value, bool) or isinstance(value, str):
+        return str(value)
+    if isinstance(value, (int, float)):
+        text = fmt(float(value) * scale, 6, unit)
+        if key == "drive.speed_base":
+            text += f" = {fmt(float(value) * 60.0 / _TWO_PI, 6)} rpm"
+        if unit == "rad/s" and key != "drive.speed_base":
+            text += f" = {fmt(float(value) / _TWO_PI, 5)} Hz"
+        return text
+    return str(value)
+
+
+def inputs_rows(drive: Drive) -> list[dict[str, str]]:
+    """One row per config entry: the text as written and the per-unit value used."""
+    return [
+        {"key": key, "as_written": text, "per_unit": _per_unit_text(drive, key)}
+        for key, text in sorted(drive.source.items())
+    ]
+
+
+def statistics_rows(stats: object) -> list[dict[str, str]]:
+    """The statistics a drive engineer reads first (a DriveStatistics)."""
+    hz = 1.0 / _TWO_PI
+    rg = stats.resonant_gain
+    rows = [
+        (
+            "Resonance w0",
+            f"{fmt(stats.resonance_rad_s, 4)} rad/s = {fmt(stats.resonance_rad_s * hz, 4)} Hz",
+            "torque ripple here is amplified",
+        ),
+        (
+            "Anti-resonance wz",
+            f"{fmt(stats.antiresonance_rad_s, 4)} rad/s = "
+            f"{fmt(stats.antiresonance_rad_s * hz, 4)} Hz",
+            "zeros of torque -> motor speed",
+        ),
+        ("Total inertia JT", fmt(stats.inertia_pu_s, 4, "s"), "time to base speed at 1 pu torque"),
+        (
+            "Motor / load inertia",
+            f"{fmt(stats.motor_inertia_pu_s, 4)} / {fmt(stats.load_inertia_pu_s, 4)} s",
+            "J1 / J2, per unit",
+        ),
+        ("Damping ratio", fmt(stats.damping_ratio, 3), "of the open-loop resonance"),
+        (
+            "Ripple gain J2/JT",
+            fmt(stats.ripple_gain, 3),
+            "share of torque ripple reaching the shaft",
+        ),
+        (
+            "Resonant gain",
+            "infinite (undamped)"
+            if rg is None
+            else f"{fmt(rg, 4)} = {fmt(20 * math.log10(rg), 3)} dB",
+            "applied torque -> shaft torque at w0",
+        ),
+        (
+            "Torque regulator",
+            f"{fmt(stats.torque_bandwidth_rad_s, 4)} rad/s, delay "
+            f"{fmt(stats.delay_s * 1e3, 3)} ms (Pade {stats.pade_order})",
+            "lag plus pure delay",
+        ),
+        (
+            "Significant time lag",
+            fmt(stats.significant_time_lag_s * 1e3, 3, "ms"),
+            "departure angle 90 deg (eq. 4.13); keep the lag under half of it",
+        ),
+        (
+            "Departure angle",
+            f"{fmt(stats.departure_angle_deg, 4)} deg (no delay "
+            f"{fmt(stats.departure_angle_no_delay_deg, 4)} deg)",
+            "eq. 4.12: < 90 deg means trouble",
+        ),
+    ]
+    return [{"name": n, "value": v, "note": note} for n, v, note in rows]
+
+
+def _loop_label(loop: object) -> str:
+    comp = {"none": "no compensation", "rec": "REC", "notch": "notch"}.get(
+        loop.compensation, loop.compensation
+    )
+    plant = "" if getattr(loop, "plant", "two-inertia") == "two-inertia" else f", {loop.plant}"
+    return f"Closed loop, {comp}, {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s{plant}"
+
+
+def campbell_context(drive: Drive, loops: Sequence[object] = ()) -> dict:
+    """The Campbell table: open-loop resonance, then each vetted loop's least-damped pair."""
+    if drive.pole_pairs is None or drive.speed_base is None:
+        missing = [
+            n
+            for n, v in (("pole_pairs", drive.pole_pairs), ("speed_base", drive.speed_base))
+            if v is None
+        ]
+        return {
+            "available": False,
+            "reason": "the config has no "
+            + " and no ".join(f"drive.{m}" for m in missing)
+            + "; add it to the [drive] section to get the ripple run speeds",
+            "harmonics": [f"x{h}" for h in HARMONICS],
+            "base_hz": "-",
+            "base_rpm": "-",
+            "pole_pairs": "-",
+            "lines": [],
+        }
+    entries = [("Open loop (plant)", drive.mechanics.resonance, drive.mechanics.damping_ratio, "")]
+    for loop in loops:
+        pairs = list(getattr(loop, "resonant_pairs", ()))
+        if not pairs:
+            continue
+        pair = min(pairs, key=lambda p: p.damping)
+        note = "" if loop.stable else "loop UNSTABLE"
+        entries.append((_loop_label(loop), pair.frequency_rad_s, pair.damping, note))
+    lines = campbell_table(
+        [(e[0], e[1], e[2]) for e in entries], drive.pole_pairs, drive.speed_base
+    )
+    base_rpm = drive.speed_base * 60.0 / _TWO_PI
+    out = []
+    for line, entry in zip(lines, entries, strict=True):
+        cells = []
+        for r in line.rows:
+            cells.append(
+                {
+                    "harmonic": r.harmonic,
+                    "speed_pu": fmt(r.speed_pu, 3) if r.speed_pu < 10 else fmt(r.speed_pu, 4),
+                    "speed_rpm": fmt(r.speed_rpm, 4),
+                    "electrical_hz": fmt(r.electrical_hz, 3),
+                    "beyond_base": r.speed_pu > 1.0,
+                }
+            )
+        out.append(
+            {
+                "label": line.label,
+                "resonance_hz": fmt(line.resonance_hz, 4),
+                "damping": "-" if line.damping is None else fmt(line.damping, 3),
+                "note": entry[3],
+                "cells": cells,
+            }
+        )
+    return {
+        "available": True,
+        "reason": "",
+        "harmonics": [f"x{h}" for h in HARMONICS],
+        "base_hz": fmt(drive.pole_pairs * base_rpm / 60.0, 4),
+        "base_rpm": fmt(base_rpm, 5),
+        "pole_pairs": str(drive.pole_pairs),
+        "lines": out,
+    }
+
+
+def coefficient_table(impl: object, prefix: str, dc_gain: float) -> CoefficientTable:
+    """The stored table of one Implementation, word for word in stored order."""
+    fixed = impl.is_fixed
+    entries = []
+    for i, sec in enumerate(impl.sections):
+        names = ("b0", "b1", "b2", "a1", "a2")
+        words = list(sec.b) + list(sec.a)
+        reals = list(sec.real_b()) + list(sec.real_a())
+        designed = list(sec.design_b) + list(sec.design_a)
+        for name, w, r, d in zip(names, words, reals, designed, strict=True):
+            entries.append(
+                CoefficientEntry(
+                    section=i,
+                    name=name,
+                    value=r,
+                    designed=d,
+                    integer=int(w) if fixed else None,
+                    q_format=f"Q{sec.shift}.{sec.q}" if fixed else impl.variant,
+                    frac_bits=sec.q if fixed else None,
+                    shift=sec.shift if fixed else None,
+                )
+            )
+        if fixed:
+            entries.append(
+                CoefficientEntry(
+                    i,
+                    "shift",
+                    float(sec.shift),
+                    float(sec.shift),
+                    int(sec.shift),
+                    "int32",
+                    None,
+                    sec.shift,
+                )
+            )
+        else:
+            entries.append(
+                CoefficientEntry(
+                    i,
+                    "dc_gain",
+                    float(sec.dc_gain),
+                    float(sec.dc_gain),
+                    None,
+                    impl.variant,
+                    None,
+                    None,
+                )
+            )
+    return CoefficientTable(
+        filter=prefix,
+        role=impl.role,
+        variant=impl.variant,
+        crc32=int(impl.crc32),
+        sample_time=float(impl.sample_time),
+        dc_gain=float(dc_gain),
+        entries=tuple(entries),
+    )
+
+
+def difference_equation(impls: Sequence[object]) -> list[str]:
+    """The arithmetic of each structure present, with its sign convention written out."""
+    lines = [
+        "Per section: H(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2).",
+        "Sign convention: a1, a2 are stored as the denominator's own coefficients and are",
+        "SUBTRACTED in the recursion (MATLAB/scipy convention; CMSIS-DSP stores -a1, -a2).",
+        "Sections run in the order listed (s0 first); each section's output feeds the next.",
+    ]
+    structures = {impl.structure for impl in impls}
+    if "df2t" in structures:
+        lines += [
+            "Float variants (f64, f32), direct form II transposed, per unit in and out:",
+            "  y[n] = b0*x[n] + s1;  s1 = b1*x[n] - a1*y[n] + s2;  s2 = b2*x[n] - a2*y[n]",
+        ]
+    if "df1" in structures:
+        lines += [
+            "Fixed-point variants (q31, q15), direct form I, int32 words, int64 accumulator:",
+            "  acc  = b0*x[n] + b1*x[n-1] + b2*x[n-2] - a1*y[n-1] - a2*y[n-2]",
+            "  y[n] = sat32(floor((acc + 2^(q-1)) / 2^q)),  q = 31 - shift  (round half up)",
+            "  Coefficient word = round(value * 2^q), format Q<shift>.<q> (sign + shift + q bits).",
+            "  Words: 2^31 = input full scale at the first section, output full scale at the last.",
+            "  q15: x32 = x16 * 65536 in; y16 = sat16(floor((y32 + 2^15) / 2^16)) out.",
+        ]
+    clamps = sorted(
+        {(impl.variant, impl.clamp_word) for impl in impls if impl.clamp_word is not None}
+    )
+    if clamps:
+        lines.append(
+            "Output clamp applied last: "
+            + ", ".join(f"{v} +-{fmt(c, 8)}" for v, c in clamps)
+            + " (output words; pu for floats)."
+        )
+    return lines
+
+
+def _zpk_lists(filt: ContinuousFilter) -> dict:
+    def shown(roots):
+        return [
+            fmt_complex(r, 6)
+            for r in sorted(
+                (complex(r) for r in roots if complex(r).imag >= 0), key=lambda r: (abs(r), r.imag)
+            )
+        ]
+
+    def with_conj(roots):
+        return [t if "j" not in t else t.replace(" + ", " \u00b1 ") for t in shown(roots)]
+
+    return {
+        "gain": fmt(filt.gain, 8),
+        "zeros": with_conj(filt.zeros),
+        "poles": with_conj(filt.poles),
+    }
+
+
+def filter_context(
+    filt: ContinuousFilter,
+    impls: Sequence[object],
+    prefix: str,
+    title: str,
+    summary: Sequence[tuple[str, str]] = (),
+    plots: Sequence[Mapping[str, str]] = (),
+) -> tuple[dict, list[CoefficientTable]]:
+    """One filter's section of the sheet and its coefficient tables (for the CSV/JSON)."""
+    sections, gain, notes = drive_sections(filt)
+    dc = filt.dc_gain
+    rows = [
+        ("Order", str(filt.order)),
+        (
+            "Sample time",
+            f"{fmt(filt.sample_time * 1e3, 6)} ms ({fmt(1.0 / filt.sample_time, 6)} Hz)",
+        ),
+        ("DC gain", fmt(dc, 6) + ("" if dc >= 0 else " (negative: output opposes the input)")),
+        (
+            "Bilinear prewarp",
+            "none (plain transform)"
+            if filt.prewarp is None
+            else f"{fmt(filt.prewarp, 6)} rad/s = {fmt(filt.prewarp / _TWO_PI, 5)} Hz",
+        ),
+        ("Input full scale", fmt(filt.input_full_scale, 6, "pu")),
+        ("Output full scale", fmt(filt.output_full_scale, 6, "pu")),
+        (
+            "Output clamp",
+            "none" if filt.output_clamp is None else f"+-{fmt(filt.output_clamp, 6)} pu",
+        ),
+        *summary,
+    ]
+    tables = [coefficient_table(impl, prefix, dc) for impl in impls]
+    table_ctx = []
+    for impl, t in zip(impls, tables, strict=True):
+        structure = {"df1": "Direct form I, integer", "df2t": "Direct form II transposed, float"}
+        table_ctx.append(
+            {
+                "variant": t.variant,
+                "crc32": fmt_hex32(t.crc32),
+                "structure": f"{structure.get(impl.structure, impl.structure)}; "
+                f"{len(impl.sections)} section(s), stored as b0 b1 b2 a1 a2 "
+                + ("shift" if impl.is_fixed else "dc_gain")
+                + " per section.",
+                "note": ""
+                if not impl.is_fixed
+                else f"Interface: {fmt(impl.input_scale, 8)} words per pu in, "
+                f"{fmt(impl.output_scale, 8)} words per pu out.",
+                "rows": [
+                    {
+                        "section": f"s{e.section}",
+                        "name": e.name,
+                        "value": repr(float(e.value)) if e.name != "shift" else "-",
+                        "integer": "-" if e.integer is None else str(e.integer),
+                        "q_format": e.q_format,
+                        "shift": "-" if e.shift is None else str(e.shift),
+                    }
+                    for e in t.entries
+                ],
+            }
+        )
+    ctx = {
+        "title": title,
+        "prefix": prefix,
+        "role": filt.role,
+        "summary": [{"name": n, "value": v} for n, v in rows],
+        "zpk": _zpk_lists(filt),
+        "drive_form": {
+            "sections": [
+                {
+                    "index": s.index,
+                    "kind": s.kind,
+                    "fits": s.fits,
+                    "numerator_hz": fmt(s.numerator_hz, 5),
+                    "numerator_damping": fmt(s.numerator_damping, 4),
+                    "denominator_hz": fmt(s.denominator_hz, 5),
+                    "denominator_damping": fmt(s.denominator_damping, 4),
+                    "note": s.note,
+                }
+                for s in sections
+            ],
+            "gain": fmt(gain, 6),
+            "notes": notes,
+        },
+        "difference_equation": difference_equation(impls),
+        "tables": table_ctx,
+        "plots": list(plots),
+    }
+    return ctx, tables
+
+
+def _margin_text(m: object, which: str) -> str:
+    if which == "gain":
+        v = m.gain_margin_db
+        return "inf" if v is None else f"{fmt(v, 3)} dB"
+    v = m.phase_margin_deg
+    return "inf" if v is None else f"{fmt(v, 3)} deg"
+
+
+def loop_rows(loops: Sequence[object], failed: Sequence[object] = ()) -> list[dict]:
+    """The closed-loop table: one row per vetted loop, with its one-line verdict."""
+    rows = []
+    failed_ids = {id(x) for x in failed}
+    for loop in loops:
+        pairs = (
+            "; ".join(
+                f"{fmt(p.frequency_rad_s / _TWO_PI, 4)} Hz, {fmt(p.damping, 3)}"
+                for p in loop.resonant_pairs
+            )
+            or "none"
+        )
+        # the tightest stage margin, all loops closed last
+        stage = loop.final
+        verdict_text = {
+            "stable": "stable",
+            "marginal": "MARGINAL (exact-delay margins small)",
+            "pade-only": "UNSTABLE with the exact delay",
+            "unstable": "UNSTABLE",
+        }.get(loop.verdict, loop.verdict)
+        z = loop.min_resonant_damping
+        if z is not None:
+            verdict_text += f"; min damping {fmt(z, 3)}"
+        rb = loop.rigid_body_pole_rad_s
+        if rb is not None and loop.rigid_body_target_rad_s:
+            off = rb / loop.rigid_body_target_rad_s - 1.0
+            verdict_text += f"; speed pole {100 * off:+.0f} % off target"
+        if not loop.configured:
+            verdict_text += " (alternative rates)"
+        rows.append(
+            {
+                "compensation": loop.compensation
+                + ("" if loop.plant == "two-inertia" else f" ({loop.plant})"),
+                "rates": f"{loop.inner_rad_s:g}/{loop.outer_rad_s:g}",
+                "stable": "yes" if loop.stable else "NO",
+                "stable_exact": "yes" if loop.stable_exact_delay else "NO",
+                "pairs": pairs,
+                "rigid_body": fmt(rb, 4),
+                "gain_margin": _margin_text(stage.margins, "gain"),
+                "phase_margin": _margin_text(stage.margins, "phase"),
+                "verdict": verdict_text,
+                "ok": id(loop) not in failed_ids and (loop.compensation == "none" or loop.stable),
+            }
+        )
+    return rows
+
+
+def verification_context(report: Mapping | None, reason: str = "") -> dict:
+    """The verification summary from a ``recgen verify`` report (or why there is none)."""
+    if not report:
+        return {
+            "available": False,
+            "reason": reason or "verification did not run",
+            "rows": [],
+            "notes": [],
+        }
+    rows = []
+    for f in report.get("filters", []):
+        if "samples" not in f:
+            rows.append(
+                {
+                    "filter": f["name"],
+                    "variant": f["variant"],
+                    "bit_exact": "-",
+                    "samples": "-",
+                    "max_error": "-",
+                    "rms_error": "-",
+                    "rms_lsb": "-",
+                    "fr_db": "-",
+                    "fr_deg": "-",
+                    "overflow": "-",
+                    "headroom": "-",
+                    "limit_cycle": "; ".join(f.get("failures", [])),
+                    "ok": bool(f.get("passed")),
+                }
+            )
+            continue
+        be = f.get("bit_exact")
+        of = f.get("overflow_free")
+        lc = f.get("limit_cycle") or {}
+        rows.append(
+            {
+                "filter": f["name"],
+                "variant": f["variant"],
+                "bit_exact": "n/a (float)" if be is None else ("yes" if be else "NO"),
+                "samples": str(f["samples"]),
+                "max_error": fmt(f.get("max_abs_error"), 3),
+                "rms_error": fmt(f.get("rms_error"), 3),
+                "rms_lsb": fmt(f.get("rms_error_lsb"), 3),
+                "fr_db": fmt(f.get("fr_max_db_error"), 2),
+                "fr_deg": fmt(f.get("fr_max_deg_error"), 2),
+                "overflow": "n/a (float)" if of is None else ("proved" if of else "NOT PROVED"),
+                "headroom": "-"
+                if f.get("headroom_bits") is None
+                else f"{fmt(f['headroom_bits'], 3)} bits",
+                "limit_cycle": ("none" if lc.get("passed") else "FOUND")
+                + (f" ({fmt(lc.get('max_lsb'), 2)} LSB)" if lc else ""),
+                "ok": bool(f.get("passed")),
+            }
+        )
+    notes = []
+    for c in report.get("compilers", []):
+        if c.get("status") == "ok":
+            notes.append(f"[{c.get('variant')}] compiled with {c.get('version')}")
+        elif c.get("status") == "skipped":
+            notes.append(f"[{c.get('variant')}] {c.get('compiler')} skipped: {c.get('reason')}")
+        else:
+            notes.append(f"[{c.get('variant')}] {c.get('compiler')} FAILED to compile")
+    notes = sorted(set(notes))
+    for f in report.get("filters", []):
+        for msg in f.get("failures", []):
+            notes.append(f"{f['name']} [{f['variant']}]: {msg}")
+    return {"available": True, "reason": "", "rows": rows, "notes": notes}

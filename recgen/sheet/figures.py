@@ -1,0 +1,322 @@
+"""The sheet's plots: data computed from the pipeline's objects, drawn by :mod:`.plots`.
+
+* filter Bode: continuous design, discrete design, quantised coefficients and
+  (when given) the response measured from the compiled C;
+* z-plane: designed vs quantised poles and zeros;
+* closed-loop torque reference -> shaft torque, with and without
+  compensation, exact delay (what a ripple torque sees);
+* successive root loci (REC loop gain, inner speed gain, outer speed gain),
+  Pade model as the thesis' loci;
+* robustness sweeps (resonant damping along each parameter).
+
+Loop matrices come from :mod:`recgen.design.loops` (the same assembly the
+vetting uses, so the loci end exactly on the vetted closed-loop poles).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from scipy import signal
+
+from recgen.drive import Drive
+from recgen.filters import ContinuousFilter
+from recgen.sheet import plots
+
+__all__ = [
+    "filter_bode",
+    "filter_zplane",
+    "torque_response",
+    "torque_response_plot",
+    "root_loci_plot",
+    "robustness_plot",
+    "section_roots",
+]
+
+
+def _grid(sample_time: float, n: int = 400) -> np.ndarray:
+    """0.5 Hz to 0.49 fs in rad/s (the discrete response is periodic beyond)."""
+    return 2.0 * math.pi * np.geomspace(0.5, 0.49 / sample_time, n)
+
+
+def filter_bode(
+    name: str,
+    filt: ContinuousFilter,
+    impls: Sequence[object],
+    measured: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    marks: Sequence[tuple[str, float]] = (),
+) -> str:
+    """Bode plot: continuous, discrete design, quantised and measured-from-C responses.
+
+    ``measured`` maps a variant to ``(frequencies Hz, complex response)``.
+    """
+    w = _grid(filt.sample_time)
+    wt = w * filt.sample_time
+    curves = [("continuous design", filt.frequency_response(w), "-")]
+    if impls:
+        _, hd = signal.sosfreqz(impls[0].design_sos(), worN=wt)
+        curves.append(("discrete design (bilinear)", hd, "--"))
+    for impl in impls:
+        if impl.variant in ("q15", "q31"):
+            _, hq = signal.sosfreqz(impl.quantised_sos(), worN=wt)
+            curves.append((f"{impl.variant} stored coefficients", hq, ":"))
+            break
+    for variant, (f_hz, h) in sorted((measured or {}).items()):
+        wm = 2.0 * math.pi * np.asarray(f_hz, dtype=float)
+        order = np.argsort(wm)
+        # measured points are drawn against the common grid by interpolation-free markers
+        curves.append((f"measured from C ({variant})", (wm[order], np.asarray(h)[order]), "o"))
+    return _bode_with_points(name, w, curves, marks, 0.5 / filt.sample_time)
+
+
+def _bode_with_points(name, w, curves, marks, nyquist_hz) -> str:
+    """bode_svg for lines on ``w`` plus marker series on their own frequencies."""
+    plt, style = plots._pyplot()
+    f = w / (2.0 * math.pi)
+    with plt.rc_context(style):
+        fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.0, 4.6), sharex=True)
+        for label, h, fmt in curves:
+            if isinstance(h, tuple):
+                x, h = h[0] / (2.0 * math.pi), h[1]
+            else:
+                x = f
+            h = np.asarray(h, dtype=complex)
+            mag = 20.0 * np.log10(np.maximum(np.abs(h), 1e-15))
+            ph = np.degrees(np.angle(h))
+            if fmt != "o":
+                ph = np.degrees(np.unwrap(np.angle(h)))
+                # keep the phase near the continuous curve's branch
+                ph -= 360.0 * np.round(ph[0] / 360.0)
+                ax_m.semilogx(x, mag, fmt, label=label)
+                ax_p.semilogx(x, ph, fmt, label=label)
+            else:
+                ax_m.semilogx(x, mag, "o", ms=2.5, mfc="none", label=label)
+                ax_p.semilogx(x, ph, "o", ms=2.5, mfc="none", label=label)
+        for label, wm in marks:
+            for ax in (ax_m, ax_p):
+                ax.axvline(wm / (2 * math.pi), color="0.4", linestyle=":", linewidth=0.8)
+            ax_m.annotate(
+                label,
+                (wm / (2 * math.pi), 0.02),
+                xycoords=("data", "axes fraction"),
+                xytext=(2, 2),
+                textcoords="offset points",
+                fontsize=7,
+                color="0.3",
+            )
+        ax_p.axvline(nyquist_hz, color="0.2", linestyle="-.", linewidth=0.8)
+        ax_m.set_ylabel("magnitude (dB)")
+        ax_p.set_ylabel("phase (deg, wrapped for C)")
+        ax_p.set_xlabel("frequency (Hz); dash-dot: Nyquist")
+        ax_p.set_xlim(f[0], nyquist_hz * 1.02)
+        ax_m.legend(loc="best")
+        fig.tight_layout()
+        return plots.svg_from_figure(fig, name)
+
+
+def section_roots(sos: np.ndarray) -> tuple[list[complex], list[complex]]:
+    """Zeros and poles of every section of a scipy sos (degenerate sections skipped)."""
+    zeros: list[complex] = []
+    poles: list[complex] = []
+    for row in np.asarray(sos, dtype=float):
+        b, a = row[:3], row[3:]
+        for coeffs, out in ((b, zeros), (a, poles)):
+            c = np.trim_zeros(coeffs, "b")
+            if c.size > 1:
+                out.extend(complex(r) for r in np.roots(c))
+    return zeros, poles
+
+
+def filter_zplane(name: str, impls: Sequence[object]) -> str:
+    """Designed vs quantised poles and zeros, with a zoom on the poles."""
+    design = section_roots(impls[0].design_sos())
+    fixed = [i for i in impls if i.is_fixed]
+    quant = section_roots((fixed or list(impls))[0].quantised_sos())
+    poles = np.array(design[1])
+    centre = complex(np.mean(poles.real), 0.0)
+    spread = max(float(np.max(np.abs(poles - centre))), 0.02)
+    label = (fixed or list(impls))[0].variant
+    return plots.zplane_svg(
+        name,
+        design,
+        quant,
+        title=f"z-plane: designed (x, o) vs {label} stored (+, small o)",
+        zoom=(centre, 1.4 * spread),
+    )
+
+
+def torque_response(
+    drive: Drive,
+    loops: Sequence[object],
+    filters: Mapping[str, ContinuousFilter],
+    w: np.ndarray,
+    derate: Mapping[str, float] | None = None,
+) -> dict[str, np.ndarray]:
+    """Torque reference -> shaft torque of each loop, all loops closed, exact delay.
+
+    ``T = G_tau D / (1 - R G_tau D + N K3 (1 + C_o) G_w D)`` with D = exp(-jwTd),
+    R the REC (correction added to the torque reference), N the notch at the
+    inner regulator output and C_o the outer regulator's feedback path.
+    """
+    from recgen.design.loops import plant_model
+    from recgen.models.speed_regulator import speed_gains
+
+    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    g_tau, g_w = plant.response(w)
+    dly = np.exp(-1j * w * plant.delay)
+    s = 1j * w
+    out = {}
+    for loop in loops:
+        reg = dataclasses.replace(
+            drive.speed_regulator, inner=loop.inner_rad_s, outer=loop.outer_rad_s
+        )
+        gains = speed_gains(reg, drive.mechanics.total_inertia, loop.inner_derate)
+        c_o = gains.k1 * (1.0 / s + gains.k2) if gains.kind == "conventional" else gains.k1 / s
+        r = filters["rec"].frequency_response(w) if loop.compensation == "rec" else 0.0
+        n = filters["notch"].frequency_response(w) if loop.compensation == "notch" else 1.0
+        den = 1.0 - r * g_tau * dly + n * gains.k3 * (1.0 + c_o) * g_w * dly
+        out[loop.compensation] = g_tau * dly / den
+    return out
+
+
+def torque_response_plot(
+    name: str, drive: Drive, loops: Sequence[object], filters: Mapping[str, ContinuousFilter]
+) -> str:
+    """Magnitude of torque reference -> shaft torque, open plant and each compensation."""
+    from recgen.design.loops import plant_model
+
+    w0 = drive.mechanics.resonance
+    w = np.geomspace(0.05 * w0, 4.0 * w0, 800)
+    resp = torque_response(drive, loops, filters, w)
+    plant_open, _ = plant_model(drive.mechanics, drive.torque_regulator).response(w)
+    labels = {"none": "no compensation", "rec": "REC", "notch": "notch"}
+    curves = [
+        plots.Curve(
+            "plant alone (loops open)",
+            w / (2 * math.pi),
+            20 * np.log10(np.maximum(np.abs(plant_open), 1e-12)),
+            ":",
+        )
+    ]
+    for comp, h in resp.items():
+        curves.append(
+            plots.Curve(
+                labels.get(comp, comp),
+                w / (2 * math.pi),
+                20 * np.log10(np.maximum(np.abs(h), 1e-12)),
+                "-" if comp != "none" else "--",
+            )
+        )
+    loop0 = loops[0]
+    return plots.time_svg(
+        name,
+        curves,
+        title=f"torque reference -> shaft torque, speed loops {loop0.inner_rad_s:g}/"
+        f"{loop0.outer_rad_s:g} rad/s, exact delay",
+        xlabel="frequency (Hz)",
+        ylabel="gain (dB)",
+        logx=True,
+    )
+
+
+def root_loci_plot(
+    name: str,
+    drive: Drive,
+    filt: ContinuousFilter | None,
+    derate: float = 1.0,
+    compensation: str = "rec",
+    n: int = 120,
+) -> str:
+    """Successive root loci: compensator gain, then inner, then outer speed gain (Pade)."""
+    from recgen.design.loops import _pade_closed, _stage_matrices, filter_state_space, plant_model
+    from recgen.models.speed_regulator import speed_gains
+
+    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    gains = speed_gains(drive.speed_regulator, drive.mechanics.total_inertia, derate)
+    ss = None if filt is None else filter_state_space(filt)
+    rec = ss if compensation == "rec" else None
+    notch = ss if compensation == "notch" else None
+    ks = np.concatenate([[0.0], np.geomspace(1e-3, 1.0, n - 1)])
+
+    def poles(stage, g_rec=1.0, g3=1.0, g1=1.0):
+        r = None if rec is None else (rec[0], rec[1], rec[2] * g_rec, rec[3] * g_rec)
+        gg = dataclasses.replace(gains, k3=gains.k3 * g3, k1=gains.k1 * g1)
+        m = _stage_matrices(plant, r, notch, gg, stage)
+        return np.sort_complex(np.linalg.eigvals(_pade_closed(m, plant.delay, plant.pade_order)))
+
+    def track(fn):
+        rows = [fn(k) for k in ks]
+        return _tracked(rows)
+
+    branches = []
+    if rec is not None:
+        branches.append(
+            ("1: REC loop gain 0 -> 1", track(lambda k: poles("rec", g_rec=k)), poles("rec"))
+        )
+    branches.append(
+        ("2: inner speed gain 0 -> K3", track(lambda k: poles("inner", g3=k)), poles("inner"))
+    )
+    branches.append(
+        ("3: outer speed gain 0 -> K1", track(lambda k: poles("outer", g1=k)), poles("outer"))
+    )
+    w0 = drive.mechanics.resonance
+    reach = 3.2 * w0
+    title = {"rec": "with the REC", "notch": "with the notch", "none": "no compensation"}
+    return plots.locus_svg(
+        name,
+        branches,
+        title=f"successive root loci {title[compensation]} ({drive.speed_regulator.inner:g}/"
+        f"{drive.speed_regulator.outer:g} rad/s, Pade {plant.pade_order}); "
+        "x open loop, squares at the design gain; dotted: damping 0.1 / 0.2 / 0.3",
+        xlim=(-reach, 0.25 * w0),
+        ylim=(-0.1 * w0, reach),
+    )
+
+
+def _tracked(rows: Sequence[np.ndarray]) -> np.ndarray:
+    """Order each row's roots to continue the previous row's (nearest neighbour)."""
+    out = [np.asarray(rows[0], dtype=complex)]
+    for r in rows[1:]:
+        prev = out[-1]
+        r = list(np.asarray(r, dtype=complex))
+        cur = np.empty_like(prev)
+        for j, p in enumerate(prev):
+            k = int(np.argmin([abs(x - p) for x in r]))
+            cur[j] = r.pop(k)
+        out.append(cur)
+    return np.array(out)
+
+
+def robustness_plot(name: str, robustness: object) -> str:
+    """One panel per sweep: least resonant damping, REC loop alone and all loops closed."""
+    panels = []
+    labels = {
+        "delay": ("delay", "delay (ms)", 1e3),
+        "sensor_lag": ("torque-sensor lag", "sensor bandwidth / resonance", 1.0),
+        "torque_bandwidth": ("torque regulator bandwidth", "bandwidth / nominal", 1.0),
+        "stiffness": ("stiffness (resonance^2)", "stiffness / nominal", 1.0),
+    }
+    for sw in robustness.sweeps:
+        title, xlabel, scale = labels.get(sw.parameter, (sw.parameter, sw.unit, 1.0))
+        use_ratio = sw.parameter != "delay"
+        x = np.array([(p.ratio if use_ratio else p.value * scale) for p in sw.points])
+        rl = np.array(
+            [np.nan if p.rec_loop_damping is None else p.rec_loop_damping for p in sw.points]
+        )
+        sl = np.array(
+            [np.nan if p.speed_loops_damping is None else p.speed_loops_damping for p in sw.points]
+        )
+        curves = [
+            plots.Curve("REC loop only", x, rl, "o-"),
+            plots.Curve("speed loops closed", x, sl, "s--"),
+        ]
+        panels.append((title, xlabel, curves))
+    return plots.sweep_svg(
+        name,
+        panels,
+        floor=robustness.damping_floor,
+        title="robustness: REC fixed, plant perturbed (Pade model)",
+    )
