@@ -37,11 +37,13 @@ def ss_response(a, b, c, d, w: np.ndarray) -> np.ndarray:
     c = np.asarray(c, dtype=float).reshape(1, -1)
     d = float(np.asarray(d, dtype=float).reshape(-1)[0]) if np.size(d) else 0.0
     n = a.shape[0]
-    out = np.empty(len(w), dtype=complex)
-    eye = np.eye(n)
-    for i, wi in enumerate(np.asarray(w, dtype=float)):
-        out[i] = (c @ np.linalg.solve(1j * wi * eye - a, b))[0, 0] + d if n else d
-    return out
+    w = np.asarray(w, dtype=float)
+    if n == 0:
+        return np.full(w.shape, d, dtype=complex)
+    # One batched solve over the grid: (jw I - A) x = b for every w.
+    m = 1j * w[:, None, None] * np.eye(n)[None, :, :] - a[None, :, :]
+    x = np.linalg.solve(m, np.broadcast_to(b, (len(w), n, 1)))
+    return (c[None, :, :] @ x)[:, 0, 0] + d
 
 
 def zpk_response(zeros: Sequence[complex], poles: Sequence[complex], gain: float, w) -> np.ndarray:
@@ -174,7 +176,7 @@ def loop_margins(loop: np.ndarray, w: np.ndarray) -> LoopMargins:
             x = loop[i].real + t * (loop[i + 1].real - loop[i].real)
             if x < 0.0:
                 pcs.append(float(math.exp(lw[i] + t * (lw[i + 1] - lw[i]))))
-                factor = -1.0 / x
+                factor = float(-1.0 / x)
                 if factor > 1.0:
                     up = min(up, factor)
                 else:

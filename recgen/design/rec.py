@@ -75,7 +75,7 @@ REDUCTION_CHECK = 1e-7
 
 _LQR_START = 1e-6  # q_r where the continuation starts (closed loop = open loop there)
 _LQR_STOP = 1e12  # q_r beyond which the search gives up
-_LQR_STEP = 10.0**0.1  # continuation ratio (refined when pole matching is ambiguous)
+_LQR_STEP = 10.0**0.2  # continuation ratio (refined when pole matching is ambiguous)
 
 
 def _damping(p: complex) -> float:
@@ -174,7 +174,7 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
     """Find q_r so the tracked resonant pair has damping ``target`` (to 1e-3 or better).
 
     The bracket comes from a geometric expansion of q_r from 1e-6 (ratio
-    10^0.1) while the pole is followed by continuation; brentq then solves
+    10^0.2) while the pole is followed by continuation; brentq then solves
     inside it. An unreachable target raises DesignError with the largest
     damping seen along the locus.
     """
