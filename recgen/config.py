@@ -124,8 +124,10 @@ def c_identifier_problem(name: object) -> str | None:
             "expected a C identifier: a letter or '_' first, then letters, digits "
             "or '_' (e.g. \"lab_15hp\")"
         )
-    if name in _C_KEYWORDS or name.startswith("_") and name[1:2].isupper():
-        return "is reserved in C (a keyword or '_' + capital); choose another name"
+    if name in _C_KEYWORDS:
+        return "is a C keyword (or main); choose another name"
+    if name.startswith("_") and name[1:2].isupper():
+        return "is reserved in C ('_' followed by a capital); choose another name"
     if "__" in name:
         return "must not contain '__' (reserved in C and C++); choose another name"
     if name.lower().startswith("recgen"):
@@ -461,14 +463,20 @@ class _Problems:
         shown = "" if value is None else f" = {_show(value)}"
         self.lines.append(f"{self.label}: {where}{shown}: {message}")
 
+    def _order(self, line: str) -> int:
+        """Report problems in section order (unknown sections last)."""
+        section = re.split(r"[\].]", line[len(self.label) + 2 :].lstrip("["), maxsplit=1)[0]
+        return SECTIONS.index(section) if section in SECTIONS else len(SECTIONS)
+
     def raise_if_any(self) -> None:
         """Raise the collected problems as one InputError (one line each)."""
         if not self.lines:
             return
         if len(self.lines) == 1:
             raise InputError(self.lines[0])
-        head = f"{len(self.lines)} problems in {self.label}:"
-        raise InputError("\n  ".join([head, *self.lines]))
+        lines = sorted(self.lines, key=self._order)
+        head = f"{len(lines)} problems in {self.label}:"
+        raise InputError("\n  ".join([head, *lines]))
 
 
 def _show(value: Any) -> str:
