@@ -235,15 +235,22 @@ def loop_margins(loop, lo: float, hi: float, n: int = 3000) -> Margins:
     # gain crossovers
     gain_x = []
     for i in np.nonzero(np.sign(mag[:-1]) != np.sign(mag[1:]))[0]:
-        gain_x.append(scipy.optimize.brentq(scalar(lambda v: np.log(abs(v))), w[i], w[i + 1]))
-    # phase crossovers: Im L changes sign with Re L < 0
+        f = scalar(lambda v: np.log(abs(v)))
+        gain_x.append(scipy.optimize.brentq(f, w[i], w[i + 1], rtol=1e-10))
+    # phase crossovers: Im L changes sign with Re L < 0; only the few nearest 0 dB on
+    # the grid are refined (the delay makes many far-off crossings at high frequency)
     phase_x = []
     im = h.imag
-    for i in np.nonzero(np.sign(im[:-1]) != np.sign(im[1:]))[0]:
-        if h[i].real < 0.0 or h[i + 1].real < 0.0:
-            x = scipy.optimize.brentq(scalar(lambda v: v.imag), w[i], w[i + 1])
-            if loop(np.array([x]))[0].real < 0.0:
-                phase_x.append(x)
+    cand = [
+        i
+        for i in np.nonzero(np.sign(im[:-1]) != np.sign(im[1:]))[0]
+        if h[i].real < 0.0 or h[i + 1].real < 0.0
+    ]
+    cand.sort(key=lambda i: min(abs(mag[i]), abs(mag[i + 1])))
+    for i in cand[:4]:
+        x = scipy.optimize.brentq(scalar(lambda v: v.imag), w[i], w[i + 1], rtol=1e-10)
+        if loop(np.array([x]))[0].real < 0.0:
+            phase_x.append(x)
     gm = gm_w = None
     for x in phase_x:
         g = -20.0 * math.log10(abs(loop(np.array([x]))[0]))
@@ -277,18 +284,23 @@ def loop_margins(loop, lo: float, hi: float, n: int = 3000) -> Margins:
     )
 
 
-def rhp_roots_exact_delay(a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: float) -> int:
+def rhp_roots_exact_delay(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: float, origin_roots: int = 0
+) -> int:
     """Right-half-plane roots of ``det(sI - a - exp(-s delay) b c)`` (argument principle).
 
-    The function is entire and of retarded type (``c b = 0`` is not needed:
-    the principal term is ``s^n``), so along the imaginary axis
-    ``arg f(j inf) - arg f(0) = pi (n/2 - Z)``. The phase is sampled on a
-    log grid and refined by bisection wherever it jumps by more than 0.3 rad.
+    The function is entire and of retarded type (principal term ``s^n``), so
+    along the imaginary axis ``arg f(j inf) - arg f(0) = pi (n/2 - Z)``.
+    ``origin_roots`` roots known to sit at s = 0 (a free rigid-body mode) are
+    stepped round on the right: the phase is taken from ``0+`` and
+    ``Z = (n - m)/2 - arg f |_0+^inf / pi``. The phase is sampled on a log
+    grid and refined by bisection wherever it jumps by more than 0.3 rad.
     """
     n = a.shape[0]
     bc = np.outer(b, c)
     if delay == 0.0:
         ev = np.linalg.eigvals(a + bc)
+        ev = np.sort_complex(ev[np.argsort(np.abs(ev))][origin_roots:])
         return int(np.sum(ev.real > 0.0))
     rho = max(
         [float(np.max(np.abs(np.linalg.eigvals(a + e * bc)))) for e in np.exp(1j * np.arange(8))]
@@ -307,7 +319,8 @@ def rhp_roots_exact_delay(a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: fl
         sign, _ = np.linalg.slogdet(mats)
         return np.angle(sign)
 
-    w = np.concatenate([[0.0], np.geomspace(w_min, w_max, 4000)])
+    start = [0.0] if origin_roots == 0 else []
+    w = np.concatenate([start, np.geomspace(w_min, w_max, 4000)])
     ph = phase(w)
     for _ in range(30):
         jump = np.abs(np.angle(np.exp(1j * (ph[1:] - ph[:-1]))))
@@ -319,7 +332,7 @@ def rhp_roots_exact_delay(a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: fl
         w = np.insert(w, bad + 1, mid)
         ph = np.insert(ph, bad + 1, phase(mid))
     total = float(np.sum(np.angle(np.exp(1j * np.diff(ph)))))
-    z = n / 2.0 - total / math.pi
+    z = (n - origin_roots) / 2.0 - total / math.pi
     zi = round(z)
     if abs(z - zi) > 0.25:  # a root on (or extremely near) the axis
         return max(int(math.ceil(z)), 0)
@@ -566,6 +579,21 @@ def _pade_closed(loop: _Loop, delay: float, order: int) -> np.ndarray:
     )
 
 
+def _stage_poles(m: _Loop, plant: Plant, stage: str) -> tuple[np.ndarray, int]:
+    """Pade-model closed-loop poles of a stage, and how many free poles at 0 were removed.
+
+    The rigid-body mode is unobservable from shaft torque: with the speed
+    loops open (stage "rec") it stays at s = 0 and is left out.
+    """
+    ev = np.linalg.eigvals(_pade_closed(m, plant.delay, plant.pade_order))
+    if stage != "rec":
+        return ev, 0
+    i = int(np.argmin(np.abs(ev)))
+    if abs(ev[i]) < 1e-6 * max(float(np.max(np.abs(ev))), 1.0):
+        return np.delete(ev, i), 1
+    return ev, 0
+
+
 def _pade_response(w: np.ndarray, delay: float, order: int) -> np.ndarray:
     if delay == 0.0:
         return np.ones_like(w, dtype=complex)
@@ -673,10 +701,14 @@ def vet_loop(
     stage_names = (["rec"] if rec is not None else []) + ["inner", "outer"]
     loop_fns = {"rec": l_rec, "inner": l_inner, "outer": l_outer}
     stages = []
+    notes = []
     for name in stage_names:
         m = _stage_matrices(plant, rec, notch, gains, name)
-        poles = _sort_poles(np.linalg.eigvals(_pade_closed(m, td, order)))
-        z = rhp_roots_exact_delay(m.a, m.b_ud, m.c_v, td)
+        ev, free = _stage_poles(m, plant, name)
+        if free:
+            notes.append("REC stage: the free rigid-body pole at s = 0 is left out")
+        poles = _sort_poles(ev)
+        z = rhp_roots_exact_delay(m.a, m.b_ud, m.c_v, td, origin_roots=free)
         stages.append(
             Stage(
                 name=name,
@@ -709,7 +741,6 @@ def vet_loop(
 
     tp, sp = peaks(False)
     tpe, spe = peaks(True)
-    notes = []
     if stages[-1].stable and not stages[-1].stable_exact_delay:
         notes.append("stable in the Pade model but unstable with the exact delay")
     return LoopResult(

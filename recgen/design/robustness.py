@@ -1,0 +1,273 @@
+"""REC robustness (thesis ch. 7): the compensator fixed, the plant perturbed.
+
+Four sweeps, each around the design point: the plant's delay (nominal
+-2 .. +2 ms, thesis 7.2), an unmodelled first-order lag ``a/(s+a)`` on the
+shaft-torque measurement (the torque sensor's bandwidth, thesis 7.3), the
+torque regulator bandwidth (0.5 .. 2 x, thesis 7.4) and the shaft stiffness
+(0.5 .. 2 x, i.e. the resonance mis-estimated by 0.71 .. 1.41 x, thesis 7.5).
+At each point: the least damping of the resonant pairs (Pade model) with the
+REC loop alone closed (the thesis' "inner-inner" loop) and with the speed
+loops closed too, exact-delay stability, and the REC loop's exact-delay
+margins. For each sweep, the contiguous parameter range around nominal over
+which the damping stays at or above ``drive.rec.damping_floor``, its edges
+refined by bisection.
+
+Reading the ratios: a stiffness ratio below 1 means the real resonance is
+lower than designed for (the design *over*-estimated it); a bandwidth ratio
+below 1 means the design over-estimated the torque regulator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from recgen.design.loops import (
+    Margins,
+    Plant,
+    _stage_matrices,
+    _stage_poles,
+    filter_state_space,
+    plant_model,
+    vet_loop,
+)
+from recgen.drive import Drive
+from recgen.filters import ContinuousFilter
+from recgen.models.speed_regulator import speed_gains
+
+__all__ = ["SweepPoint", "Sweep", "Robustness", "sweep_robustness", "with_sensor_lag"]
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One perturbed plant: the parameter's value and what the loops do there."""
+
+    value: float
+    ratio: float  # value / nominal; for the sensor lag, bandwidth / open-loop resonance
+    rec_loop_damping: float | None
+    rec_loop_stable: bool
+    rec_loop_stable_exact_delay: bool
+    rec_loop_margins: Margins
+    speed_loops_damping: float | None
+    speed_loops_stable: bool
+    speed_loops_stable_exact_delay: bool
+
+    def to_dict(self) -> dict:
+        """Plain numbers for design.json."""
+        out = dataclasses.asdict(self)
+        out["rec_loop_margins"] = self.rec_loop_margins.to_dict()
+        return out
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """One parameter swept with the REC fixed."""
+
+    parameter: str  # "delay" | "sensor_lag" | "torque_bandwidth" | "stiffness"
+    unit: str
+    nominal: float | None  # None for the sensor lag (the design has none)
+    points: tuple[SweepPoint, ...]
+    damping_floor: float
+    #: contiguous range (value units) around nominal with damping >= floor; None if none.
+    #: For the sensor lag the upper end is None (no lag at all).
+    rec_loop_range: tuple[float, float | None] | None
+    speed_loops_range: tuple[float, float | None] | None
+
+    def to_dict(self) -> dict:
+        """Plain numbers for design.json."""
+        return {
+            "parameter": self.parameter,
+            "unit": self.unit,
+            "nominal": self.nominal,
+            "damping_floor": self.damping_floor,
+            "rec_loop_range": None if self.rec_loop_range is None else list(self.rec_loop_range),
+            "speed_loops_range": (
+                None if self.speed_loops_range is None else list(self.speed_loops_range)
+            ),
+            "points": [p.to_dict() for p in self.points],
+        }
+
+
+@dataclass(frozen=True)
+class Robustness:
+    """All sweeps of one REC on one drive."""
+
+    damping_floor: float
+    sweeps: tuple[Sweep, ...]
+
+    def sweep(self, parameter: str) -> Sweep:
+        """The sweep of ``parameter``."""
+        for s in self.sweeps:
+            if s.parameter == parameter:
+                return s
+        raise KeyError(parameter)
+
+    def to_dict(self) -> dict:
+        """Plain numbers for design.json."""
+        return {"damping_floor": self.damping_floor, "sweeps": [s.to_dict() for s in self.sweeps]}
+
+
+def with_sensor_lag(plant: Plant, bandwidth: float) -> Plant:
+    """The plant with an unmodelled lag ``a/(s+a)`` on the shaft-torque measurement."""
+    n = plant.a.shape[0]
+    a = np.zeros((n + 1, n + 1))
+    a[:n, :n] = plant.a
+    a[n, :n] = bandwidth * plant.c_tau
+    a[n, n] = -bandwidth
+    c_tau = np.zeros(n + 1)
+    c_tau[n] = 1.0
+    return dataclasses.replace(
+        plant,
+        a=a,
+        b=np.append(plant.b, 0.0),
+        c_tau=c_tau,
+        c_w=np.append(plant.c_w, 0.0),
+        label=f"{plant.label} + sensor lag {bandwidth:g} rad/s",
+    )
+
+
+def _min_damping(poles: np.ndarray, band: tuple[float, float]) -> float | None:
+    mags = np.abs(poles)
+    sel = (poles.imag > 1e-9 * np.maximum(mags, 1.0)) & (mags >= band[0]) & (mags <= band[1])
+    if not np.any(sel):
+        return None
+    return float(np.min(-poles.real[sel] / mags[sel]))
+
+
+def _above(damping: float | None, floor: float) -> bool:
+    """No resonant pair left in the band counts as well damped."""
+    return damping is None or damping >= floor
+
+
+def sweep_robustness(
+    drive: Drive,
+    rec: ContinuousFilter,
+    derate: float = 1.0,
+    points: int = 9,
+) -> Robustness:
+    """Sweep delay, sensor lag, torque bandwidth and stiffness with ``rec`` fixed."""
+    floor = drive.rec.damping_floor
+    reg = drive.speed_regulator
+    mech = drive.mechanics
+    tr = drive.torque_regulator
+    jt = mech.total_inertia
+    w0 = mech.resonance
+    band = (2.0 * reg.outer, 3.0 * w0)
+    rec_ss = filter_state_space(rec)
+    gains = speed_gains(reg, jt, derate)
+
+    def make(parameter: str, value: float) -> Plant:
+        if parameter == "delay":
+            return plant_model(mech, dataclasses.replace(tr, delay=value))
+        if parameter == "torque_bandwidth":
+            return plant_model(mech, dataclasses.replace(tr, bandwidth=value))
+        if parameter == "stiffness":
+            return plant_model(dataclasses.replace(mech, stiffness=value), tr)
+        if parameter == "sensor_lag":
+            return with_sensor_lag(plant_model(mech, tr), value)
+        raise ValueError(parameter)
+
+    def damping(plant: Plant, stage: str) -> float:
+        """Least resonant damping, -1 when unstable in the Pade model (for bisection)."""
+        m = _stage_matrices(plant, rec_ss, None, gains, stage)
+        p, _ = _stage_poles(m, plant, stage)
+        if np.any(p.real >= 0.0):
+            return -1.0
+        z = _min_damping(p, band)
+        return 1.0 if z is None else z
+
+    def edge(parameter: str, stage: str, inside: float, outside: float) -> float:
+        """Bisection (on log scale, delay linear) for where the damping crosses the floor."""
+        log = parameter != "delay"
+        a, b = (math.log(inside), math.log(outside)) if log else (inside, outside)
+        for _ in range(12):
+            mid = 0.5 * (a + b)
+            val = math.exp(mid) if log else mid
+            if damping(make(parameter, val), stage) >= floor:
+                a = mid
+            else:
+                b = mid
+        return math.exp(a) if log else a
+
+    def floor_range(parameter: str, stage: str, ok: list[bool], values, nominal: float):
+        i0 = int(np.argmin(np.abs(values - nominal)))
+        if not ok[i0]:
+            return None
+        lo = i0
+        while lo > 0 and ok[lo - 1]:
+            lo -= 1
+        hi = i0
+        while hi < len(values) - 1 and ok[hi + 1]:
+            hi += 1
+        low = values[lo] if lo == 0 else edge(parameter, stage, values[lo], values[lo - 1])
+        high = (
+            values[hi]
+            if hi == len(values) - 1
+            else edge(parameter, stage, values[hi], values[hi + 1])
+        )
+        return (float(low), float(high))
+
+    specs = [
+        ("delay", "s", tr.delay, np.linspace(max(tr.delay - 2e-3, 0.0), tr.delay + 2e-3, points)),
+        ("sensor_lag", "rad/s", None, w0 * np.geomspace(30.0, 1.0, points)),
+        ("torque_bandwidth", "rad/s", tr.bandwidth, tr.bandwidth * np.geomspace(0.5, 2, points)),
+        ("stiffness", "1/s", mech.stiffness, mech.stiffness * np.geomspace(0.5, 2.0, points)),
+    ]
+    sweeps = []
+    for parameter, unit, nominal, values in specs:
+        pts = []
+        for v in values:
+            plant = make(parameter, float(v))
+            res = vet_loop(plant, reg, jt, w0, "rec", rec, derate)
+            rec_stage = res.stages[0]
+            pts.append(
+                SweepPoint(
+                    value=float(v),
+                    ratio=float(v / (w0 if nominal is None else nominal)),
+                    rec_loop_damping=_min_damping(np.array(rec_stage.closed_loop_poles), band),
+                    rec_loop_stable=rec_stage.stable,
+                    rec_loop_stable_exact_delay=rec_stage.stable_exact_delay,
+                    rec_loop_margins=rec_stage.margins,
+                    speed_loops_damping=res.min_resonant_damping,
+                    speed_loops_stable=res.stable,
+                    speed_loops_stable_exact_delay=res.stable_exact_delay,
+                )
+            )
+        ok_rec = [p.rec_loop_stable and _above(p.rec_loop_damping, floor) for p in pts]
+        ok_out = [p.speed_loops_stable and _above(p.speed_loops_damping, floor) for p in pts]
+        if parameter == "sensor_lag":
+            # no nominal inside the grid: the range is [lowest acceptable bandwidth, inf)
+            ranges = []
+            for stage, ok in (("rec", ok_rec), ("outer", ok_out)):
+                if not ok[0]:
+                    ranges.append(None)
+                    continue
+                k = 0
+                while k < len(values) - 1 and ok[k + 1]:
+                    k += 1
+                low = (
+                    values[k]
+                    if k == len(values) - 1
+                    else edge(parameter, stage, values[k], values[k + 1])
+                )
+                ranges.append((float(low), None))
+        else:
+            ranges = [
+                floor_range(parameter, "rec", ok_rec, values, nominal),
+                floor_range(parameter, "outer", ok_out, values, nominal),
+            ]
+        sweeps.append(
+            Sweep(
+                parameter=parameter,
+                unit=unit,
+                nominal=None if nominal is None else float(nominal),
+                points=tuple(pts),
+                damping_floor=floor,
+                rec_loop_range=ranges[0],
+                speed_loops_range=ranges[1],
+            )
+        )
+    return Robustness(damping_floor=floor, sweeps=tuple(sweeps))
