@@ -569,7 +569,14 @@ def _validate(
                 problems.add(where, f"missing: expected {desc}".rstrip(": "))
                 continue
             message = err["msg"]
-            if kind == "literal_error":
+            ctx = err.get("ctx") or {}
+            if kind in ("too_short", "too_long"):
+                bound = ctx.get("min_length") if kind == "too_short" else ctx.get("max_length")
+                word = "at least" if kind == "too_short" else "at most"
+                message = f"expected {word} {bound} items, got {ctx.get('actual_length')}"
+            elif kind in ("model_type", "dict_type", "model_attributes_type"):
+                message = "expected a table (key = value lines under a [[...]] header)"
+            elif kind == "literal_error":
                 message = message.replace("Input should be", "expected")
             elif kind.startswith(("greater", "less")):
                 message = message.replace("Input should be", "expected a value")
@@ -842,7 +849,11 @@ def _multimass(
     try:
         return mm, equivalent_two_inertia(mm)
     except InputError as exc:
-        problems.add("[mechanics]", str(exc))
+        text = str(exc)
+        if text.startswith("multimass.mode: "):
+            problems.add("[mechanics] mode", text.removeprefix("multimass.mode: "))
+        else:
+            problems.add("[mechanics]", text)
         return None
 
 
