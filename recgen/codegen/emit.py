@@ -1,0 +1,187 @@
+"""Render an :class:`~recgen.fixedpoint.Implementation` to C through the Jinja templates.
+
+One shared Jinja environment (:func:`environment`: ``StrictUndefined``,
+``trim_blocks``, ``lstrip_blocks``, ``keep_trailing_newline``) and one
+manifest (:func:`manifest`: template -> output file). Every decision is
+made here in Python; the templates only render prepared strings: numbers
+arrive formatted (decimal integers, float literals that round-trip exactly:
+``repr`` of the double, for float32 the double ``repr`` of the float32 value
+plus ``f``), and the variant's differences arrive as the names of runtime
+helpers, never as template logic. Output is deterministic: no timestamp, the
+banner carries the recgen version and the sha256 of the design input.
+"""
+
+from __future__ import annotations
+
+import re
+from functools import lru_cache
+
+import jinja2
+import numpy as np
+
+from recgen.config import check_c_identifier
+from recgen.errors import InputError
+from recgen.fixedpoint.formats import SECTION_WORDS, Implementation
+from recgen.resources import c_runtime_dir, templates_dir
+
+__all__ = [
+    "RUNTIME_ABI",
+    "RUNTIME_FILES",
+    "environment",
+    "manifest",
+    "render_filter",
+    "runtime_files",
+    "c_literal",
+]
+
+#: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error).
+RUNTIME_ABI = 1
+#: Hand-written runtime files copied beside the generated ones.
+RUNTIME_FILES = ("recgen_runtime.h",)
+
+_RUNTIME = {
+    "q31": dict(
+        state="recgen_df1_i32_t", work="int32_t", section="recgen_df1_i32_step",
+        steady="recgen_df1_i32_steady", reset="recgen_df1_i32_reset", input="recgen_in_q31",
+        output="recgen_out_q31", clamp="recgen_clamp_q31",
+    ),
+    "q15": dict(
+        state="recgen_df1_i32_t", work="int32_t", section="recgen_df1_i32_step",
+        steady="recgen_df1_i32_steady", reset="recgen_df1_i32_reset", input="recgen_in_q15",
+        output="recgen_out_q15", clamp="recgen_clamp_q15",
+    ),
+    "f64": dict(
+        state="recgen_df2t_f64_t", work="double", section="recgen_df2t_f64_step",
+        steady="recgen_df2t_f64_steady", reset="recgen_df2t_f64_reset", input="recgen_in_f64",
+        output="recgen_out_f64", clamp="recgen_clamp_f64",
+    ),
+    "f32": dict(
+        state="recgen_df2t_f32_t", work="float", section="recgen_df2t_f32_step",
+        steady="recgen_df2t_f32_steady", reset="recgen_df2t_f32_reset", input="recgen_in_f32",
+        output="recgen_out_f32", clamp="recgen_clamp_f32",
+    ),
+}  # fmt: skip
+
+
+@lru_cache(maxsize=1)
+def environment() -> jinja2.Environment:
+    """The one Jinja environment for every emitted file."""
+    return jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(templates_dir())),
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+        autoescape=False,
+    )
+
+
+def manifest(prefix: str) -> list[tuple[str, str]]:
+    """(template, output file) for one filter, in emission order."""
+    return [("filter.h.j2", f"{prefix}.h"), ("filter.c.j2", f"{prefix}.c")]
+
+
+def runtime_files() -> dict[str, str]:
+    """{file name: text} of the hand-written C runtime to copy beside the generated files."""
+    out = {}
+    for name in RUNTIME_FILES:
+        text = (c_runtime_dir() / name).read_text(encoding="utf-8")
+        m = re.search(r"#define RECGEN_RUNTIME_ABI (\d+)", text)
+        if not m or int(m.group(1)) != RUNTIME_ABI:
+            raise RuntimeError(f"{name}: RECGEN_RUNTIME_ABI does not match recgen ({RUNTIME_ABI})")
+        out[name] = text
+    return out
+
+
+def c_literal(value: int | float, ctype: str) -> str:
+    """C literal of ``value`` for ``ctype`` that the compiler reads back exactly."""
+    if ctype in ("int32_t", "int16_t"):
+        v = int(value)
+        if v == -(2**31):
+            return "(-2147483647 - 1)"
+        return str(v)
+    if ctype == "double":
+        text = repr(float(value))
+        suffix = ""
+    elif ctype == "float":
+        text = repr(float(np.float32(value)))  # within 1e-17 of the float32: rounds to it
+        suffix = "f"
+    else:
+        raise ValueError(ctype)
+    if not np.isfinite(float(value)):
+        raise InputError(f"cannot emit the non-finite coefficient {value!r}")
+    if "." not in text and "e" not in text:
+        text += ".0"
+    return text + suffix
+
+
+def _comment(text: str) -> str:
+    """Keep comment text from closing the comment."""
+    return text.replace("*/", "* /")
+
+
+def render_filter(
+    impl: Implementation,
+    prefix: str,
+    *,
+    recgen_version: str,
+    design_sha256: str,
+    sample_time_s: float | None = None,
+) -> dict[str, str]:
+    """{file name: text} of ``<prefix>.h`` and ``<prefix>.c`` for ``impl``."""
+    check_c_identifier(prefix, "prefix")
+    if not re.fullmatch(r"[0-9a-f]{64}", design_sha256):
+        raise InputError(f"design_sha256 = {design_sha256!r}: expected 64 lowercase hex digits")
+    rt = _RUNTIME[impl.variant]
+    ts = impl.sample_time if sample_time_s is None else float(sample_time_s)
+    ctype = impl.ctype
+    coeffs = [
+        {"literal": c_literal(v, impl.coeff_ctype), "comment": _comment(text)}
+        for v, text in impl.coefficient_table()
+    ]
+    if impl.clamp_word is None:
+        clamp_literal = ""
+        clamp_comment = ""
+    else:
+        clamp_literal = c_literal(impl.clamp_word, ctype)
+        clamp_comment = f"+-{impl.output_clamp!r} pu"
+    if impl.is_fixed:
+        io = f"{ctype} words, {impl.input_scale!r} per pu in, {impl.output_scale!r} per pu out"
+        words = "b0 b1 b2 a1 a2 (Q(31-shift)) and shift"
+    else:
+        io = "per-unit values in and out"
+        words = "b0 b1 b2 a1 a2 and the DC gain used by init_steady"
+    n = len(impl.sections)
+    ctx = {
+        "prefix": prefix,
+        "PREFIX": prefix.upper(),
+        "guard": f"{prefix.upper()}_H",
+        "recgen_version": recgen_version,
+        "design_sha256": design_sha256,
+        "description": (
+            f"Filter {impl.role}, variant {impl.variant}, {impl.structure.upper()}, "
+            f"{n} section{'s' if n != 1 else ''}, {impl.norm.upper()} scaling."
+        ),
+        "runtime_abi": RUNTIME_ABI,
+        "sample_time_literal": c_literal(ts, "double"),
+        "input_full_scale_literal": c_literal(impl.input_full_scale, "double"),
+        "output_full_scale_literal": c_literal(impl.output_full_scale, "double"),
+        "crc32_literal": f"0x{impl.crc32:08X}UL",
+        "num_sections": n,
+        "clamp_literal": clamp_literal,
+        "clamp_comment": clamp_comment,
+        "section_state_t": rt["state"],
+        "state_layout": " ".join(impl.state_layout),
+        "ctype": ctype,
+        "coeff_ctype": impl.coeff_ctype,
+        "work_ctype": rt["work"],
+        "io_comment": io,
+        "section_words_comment": words,
+        "coeffs": coeffs,
+        "coeff_count": len(coeffs),
+        "output_word_index": impl.output_word_index,
+        "rt": rt,
+    }
+    assert len(coeffs) == SECTION_WORDS * n + (2 if impl.is_fixed else 1)
+    env = environment()
+    return {out: env.get_template(tpl).render(**ctx) for tpl, out in manifest(prefix)}

@@ -1,0 +1,53 @@
+"""Continuous filters shared by the arithmetic tests (discrete, sos, fixedpoint, bounds, emit).
+
+Stand-ins for what recgen.design produces: the lab hard notch (285 rad/s,
+zn 0, z0 0.2), the mill notch (110 rad/s, zn 0.1, z0 0.2), a 3rd-order
+REC-like filter with the thesis' LTR estimator poles and DC gain -0.51, and
+its 4th-order variant with a 100 rad/s DC block.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from recgen.filters import ContinuousFilter
+
+REC_POLES = (-383.37 + 713.50j, -383.37 - 713.50j, -770.51 + 0j)
+REC_ZEROS = (-150.0 + 600.0j, -150.0 - 600.0j)
+REC_DC = -0.51
+
+
+def notch(w: float, zn: float, z0: float, t: float = 1e-3, prewarp: bool = True):
+    """Biquad notch (s^2 + 2 zn w s + w^2) / (s^2 + 2 z0 w s + w^2), unit gain."""
+    z = tuple(complex(r) for r in np.roots([1.0, 2 * zn * w, w * w]))
+    p = tuple(complex(r) for r in np.roots([1.0, 2 * z0 * w, w * w]))
+    return ContinuousFilter("notch", z, p, 1.0, t, w if prewarp else None, 2.0, 2.0)
+
+
+def lab_notch(t: float = 1e-3, prewarp: bool = True):
+    return notch(285.0, 0.0, 0.2, t, prewarp)
+
+
+def mill_notch(t: float = 1e-3):
+    return notch(110.0, 0.1, 0.2, t)
+
+
+def _gain_for_dc(zeros, poles, dc):
+    return dc * float(np.real(np.prod(-np.array(poles)) / np.prod(-np.array(zeros))))
+
+
+def lab_rec(t: float = 1e-3, prewarp: float | None = 292.0):
+    """3rd-order REC-like filter, DC gain -0.51, clamp 0.67 pu, IFS 2 pu, OFS 1 pu."""
+    k = _gain_for_dc(REC_ZEROS, REC_POLES, REC_DC)
+    return ContinuousFilter("rec", REC_ZEROS, REC_POLES, k, t, prewarp, 2.0, 1.0, 0.67)
+
+
+def mill_rec(t: float = 1e-3):
+    """4th order: the REC times the DC block s / (s + 100)."""
+    k = _gain_for_dc(REC_ZEROS, REC_POLES, REC_DC)
+    return ContinuousFilter(
+        "rec", REC_ZEROS + (0j,), REC_POLES + (-100.0 + 0j,), k, t, 114.0, 2.0, 1.0, 0.67
+    )
+
+
+ALL = {"lab_notch": lab_notch, "mill_notch": mill_notch, "lab_rec": lab_rec, "mill_rec": mill_rec}
