@@ -376,7 +376,7 @@ def implement(
             t = np.float32 if variant == "f32" else np.float64
             bw = tuple(float(t(v)) for v in b)
             aw = tuple(float(t(v)) for v in a)
-            dc = float(t(_float_dc_gain(b, a)))
+            dc = float(t(_float_dc_gain(np.array(bw), np.array(aw))))  # of the stored words
             sections.append(SectionImpl(bw, aw, 0, dc, tuple(map(float, b)), tuple(map(float, a))))
     if fixed:
         sg = choose_shift(np.array([g_out]))

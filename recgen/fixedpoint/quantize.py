@@ -128,7 +128,7 @@ def check_quantised(impl: Implementation) -> QuantisationReport:
             f"{impl.role} ({impl.variant}): section {r.section} pole {r.designed:.12g} "
             f"(radius {r.designed_radius:.12g}) quantises to radius {r.quantised_radius:.12g}: "
             "it would leave the unit circle or lose more than half its stability margin; "
-            "use a shorter sample time's opposite (a longer one), more damping, or a float variant"
+            "add damping, lengthen the sample time or choose a wider variant (f64)"
         )
     if impl.is_fixed:
         for i, sec in enumerate(impl.sections):

@@ -1,0 +1,53 @@
+"""Overflow proof: bounds against traced peaks of the exact model under worst-case inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _arith_cases import ALL
+from scipy import signal
+
+from recgen.discrete import discretize, to_sos
+from recgen.discrete.sos import DEFAULT_TARGET
+from recgen.fixedpoint import analyse_bounds, implement, simulate
+
+
+@pytest.mark.parametrize("variant", ["q31", "q15"])
+@pytest.mark.parametrize("name", sorted(ALL))
+def test_worst_case_reaches_bound_and_nothing_exceeds_it(name, variant):
+    """The worst-case sequence drives each node to >= 90 % of its bound; no trace exceeds one."""
+    impl = implement(to_sos(discretize(ALL[name]())), variant)
+    rep = analyse_bounds(impl)
+    assert rep.overflow_free
+    n = 3000
+    xs = [rep.worst_case_words(nb.name, n) for nb in rep.nodes]
+    rng = np.random.default_rng(3)
+    top = 2 ** (impl.word_bits - 1)
+    xs.append(rng.integers(-top, top, n).astype(xs[0].dtype))
+    _, peaks = simulate(impl, np.stack(xs), trace=True)
+    for i, nb in enumerate(rep.nodes):
+        assert np.max(peaks[nb.name]) <= nb.bound, nb.name
+        assert peaks[nb.name][i] >= 0.9 * nb.bound, nb.name
+    crit = rep.node(rep.critical_node)
+    assert crit.headroom_bits > 0.0
+
+
+def test_section_bound_equals_l1_target_times_full_scale():
+    """Independent: L1 of the scaled first section (scipy sosfilt) x 2^31, plus rounding terms."""
+    impl = implement(to_sos(discretize(ALL["mill_rec"]())), "q31")
+    rep = analyse_bounds(impl)
+    sec = impl.sections[0]
+    row = np.array([[*sec.real_b(), 1.0, *sec.real_a()]])
+    x = np.zeros(20000)
+    x[0] = 1.0
+    l1 = np.sum(np.abs(signal.sosfilt(row, x)))
+    assert l1 == pytest.approx(DEFAULT_TARGET, rel=1e-6)
+    b = rep.node("s0.y").bound
+    assert 2**31 * l1 <= b <= 2**31 * l1 + 200  # + rounding noise gain x 1/2 LSB
+    assert rep.min_headroom_bits == pytest.approx(-np.log2(DEFAULT_TARGET), abs=1e-3)
+
+
+def test_float_bounds_report_type_limits():
+    rep = analyse_bounds(implement(to_sos(discretize(ALL["lab_notch"]())), "f32"))
+    assert rep.overflow_free
+    assert rep.min_headroom_bits > 120
