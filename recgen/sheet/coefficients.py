@@ -203,7 +203,10 @@ def drive_sections(filt: ContinuousFilter) -> tuple[tuple[DriveSection, ...], fl
             f"gain {gain:.6g} must be applied in the signal path (does not fit)"
         )
     elif not math.isclose(gain, 1.0, rel_tol=1e-9):
-        notes.append(f"remaining gain {gain:.6g} is not part of a drive filter entry")
+        notes.append(
+            f"the gain {gain:.6g} is not part of a filter entry: apply it as the drive's "
+            "scaling of this signal"
+        )
     return tuple(sections), gain, notes
 
 
@@ -211,7 +214,7 @@ def drive_sections(filt: ContinuousFilter) -> tuple[tuple[DriveSection, ...], fl
 class CoefficientEntry:
     """One stored coefficient: section, name, real value, integer (fixed point)."""
 
-    section: int
+    section: str  # "s0", "s1", ... or "out" (output stage)
     name: str  # b0, b1, b2, a1, a2, or a shift / gain entry
     value: float  # the real value the integer stands for (quantised)
     designed: float  # the unquantised design value
@@ -286,7 +289,7 @@ def coefficients_json(tables: Sequence[CoefficientTable], **header: object) -> s
     """``coefficients.json``: per filter and variant, the CRC and the sections."""
     out = []
     for t in tables:
-        sections: dict[int, list[dict]] = {}
+        sections: dict[str, list[dict]] = {}
         for e in t.entries:
             sections.setdefault(e.section, []).append(
                 {
@@ -308,7 +311,7 @@ def coefficients_json(tables: Sequence[CoefficientTable], **header: object) -> s
                 "crc32_int": t.crc32,
                 "sample_time_s": float(t.sample_time),
                 "dc_gain": float(t.dc_gain),
-                "sections": [{"index": k, "coefficients": v} for k, v in sorted(sections.items())],
+                "sections": [{"section": k, "coefficients": v} for k, v in sections.items()],
             }
         )
     doc = dict(header)

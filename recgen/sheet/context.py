@@ -10,6 +10,7 @@ vetting, the verification report) and returns the part of the context that
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 
 from recgen.drive import Drive
@@ -235,54 +236,56 @@ def campbell_context(drive: Drive, loops: Sequence[object] = ()) -> dict:
     }
 
 
+_COMMENT = re.compile(
+    r"^(?:s(?P<sec>\d+) (?P<name>dc gain|[a-z0-9_]+)|(?P<out>output gain(?: shift)?))"
+    r"(?:[^=]*= (?P<real>[-+0-9.eE]+|nan|inf))?.*?(?:\((?P<q>Q\d+\.\d+)\))?(?:,|$)"
+)
+
+
 def coefficient_table(impl: object, prefix: str, dc_gain: float) -> CoefficientTable:
-    """The stored table of one Implementation, word for word in stored order."""
+    """The stored table of one Implementation, word for word in stored order.
+
+    Words and order come from ``impl.coefficient_table()`` (what the C's table
+    and CRC hold); section, name, real value and Q format from its comments.
+    """
     fixed = impl.is_fixed
     entries = []
-    for i, sec in enumerate(impl.sections):
-        names = ("b0", "b1", "b2", "a1", "a2")
-        words = list(sec.b) + list(sec.a)
-        reals = list(sec.real_b()) + list(sec.real_a())
-        designed = list(sec.design_b) + list(sec.design_a)
-        for name, w, r, d in zip(names, words, reals, designed, strict=True):
-            entries.append(
-                CoefficientEntry(
-                    section=i,
-                    name=name,
-                    value=r,
-                    designed=d,
-                    integer=int(w) if fixed else None,
-                    q_format=f"Q{sec.shift}.{sec.q}" if fixed else impl.variant,
-                    frac_bits=sec.q if fixed else None,
-                    shift=sec.shift if fixed else None,
-                )
-            )
-        if fixed:
-            entries.append(
-                CoefficientEntry(
-                    i,
-                    "shift",
-                    float(sec.shift),
-                    float(sec.shift),
-                    int(sec.shift),
-                    "int32",
-                    None,
-                    sec.shift,
+    for word, comment in impl.coefficient_table():
+        m = _COMMENT.match(comment)
+        if m and m.group("sec") is not None:
+            sec_i, name = int(m.group("sec")), m.group("name").replace(" ", "_")
+            section = f"s{sec_i}"
+            sec = impl.sections[sec_i]
+            designed_list = dict(
+                zip(
+                    ("b0", "b1", "b2", "a1", "a2"),
+                    list(sec.design_b) + list(sec.design_a),
+                    strict=True,
                 )
             )
         else:
-            entries.append(
-                CoefficientEntry(
-                    i,
-                    "dc_gain",
-                    float(sec.dc_gain),
-                    float(sec.dc_gain),
-                    None,
-                    impl.variant,
-                    None,
-                    None,
-                )
+            name = (m.group("out") if m else comment).replace("output ", "").replace(" ", "_")
+            section, designed_list = "out", {}
+        q = m.group("q") if m else None
+        if isinstance(word, int) and not isinstance(word, bool):
+            real = float(m.group("real")) if (m and m.group("real")) else float(word)
+            is_coeff = q is not None
+        else:
+            real = float(word)
+            is_coeff = True
+        frac = int(q.split(".")[1]) if q else None
+        entries.append(
+            CoefficientEntry(
+                section=section,
+                name=name,
+                value=real if is_coeff else float(word),
+                designed=float(designed_list.get(name, real)),
+                integer=int(word) if fixed else None,
+                q_format=q if q else ("int32" if fixed else impl.variant),
+                frac_bits=frac,
+                shift=(31 - frac) if frac is not None else None,
             )
+        )
     return CoefficientTable(
         filter=prefix,
         role=impl.role,
@@ -398,9 +401,9 @@ def filter_context(
                 f"{fmt(impl.output_scale, 8)} words per pu out.",
                 "rows": [
                     {
-                        "section": f"s{e.section}",
+                        "section": e.section,
                         "name": e.name,
-                        "value": repr(float(e.value)) if e.name != "shift" else "-",
+                        "value": repr(float(e.value)) if e.q_format != "int32" else "-",
                         "integer": "-" if e.integer is None else str(e.integer),
                         "q_format": e.q_format,
                         "shift": "-" if e.shift is None else str(e.shift),

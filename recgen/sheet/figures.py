@@ -109,7 +109,7 @@ def _bode_with_points(name, w, curves, marks, nyquist_hz) -> str:
             )
         ax_p.axvline(nyquist_hz, color="0.2", linestyle="-.", linewidth=0.8)
         ax_m.set_ylabel("magnitude (dB)")
-        ax_p.set_ylabel("phase (deg, wrapped for C)")
+        ax_p.set_ylabel("phase (deg)")
         ax_p.set_xlabel("frequency (Hz); dash-dot: Nyquist")
         ax_p.set_xlim(f[0], nyquist_hz * 1.02)
         ax_m.legend(loc="best")

@@ -1,0 +1,194 @@
+"""Assemble the sheet's files from one build: sheet.html, sheet.md, coefficients.csv/.json.
+
+:class:`SheetInputs` gathers what the stages produced; :func:`sheet_files`
+turns it into ``{file name: text}`` for :func:`recgen.atomic.write_tree`.
+Nothing here decides a design question: pass/fail comes in as ``failures``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from recgen import __version__
+from recgen.drive import Drive
+from recgen.filters import ContinuousFilter
+from recgen.sheet import context as ctx
+from recgen.sheet import figures
+from recgen.sheet.coefficients import CoefficientTable, coefficients_csv, coefficients_json
+from recgen.sheet.render import render_sheet
+
+__all__ = ["FilterBuild", "SheetInputs", "sheet_files", "sheet_context"]
+
+_TITLES = {"rec": "Resonance compensator (REC)", "notch": "Notch filter"}
+
+
+@dataclass(frozen=True)
+class FilterBuild:
+    """One filter of the build: continuous design, implementations, measured response."""
+
+    prefix: str  # C prefix, e.g. lab_15hp_rec
+    continuous: ContinuousFilter
+    implementations: tuple  # Implementation per variant, in build order
+    summary: tuple[tuple[str, str], ...] = ()
+    #: variant -> (frequencies Hz, complex response) measured from the compiled C
+    measured: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    @property
+    def role(self) -> str:
+        return self.continuous.role
+
+
+@dataclass(frozen=True)
+class SheetInputs:
+    """Everything the sheet shows, from one build."""
+
+    drive: Drive
+    design_sha256: str
+    variants: tuple[str, ...]
+    statistics: object  # recgen.stats.DriveStatistics
+    filters: tuple[FilterBuild, ...]
+    loops: tuple = ()  # recgen.design.loops.LoopResult
+    robustness: object | None = None  # recgen.design.robustness.Robustness
+    rec_derate: float = 1.0
+    verification: Mapping | None = None  # the recgen verify report
+    verification_reason: str = ""
+    failures: tuple[str, ...] = ()
+
+
+def _filter_plots(fb: FilterBuild, drive: Drive) -> list[dict[str, str]]:
+    impls = list(fb.implementations)
+    w0 = drive.mechanics.resonance
+    marks = [("w0", w0)]
+    if fb.role == "notch" and fb.continuous.prewarp:
+        marks = [("notch", fb.continuous.prewarp)]
+    measured = ", measured from the compiled C (circles: sine fits)" if fb.measured else ""
+    out = [
+        {
+            "title": f"Bode plot of {fb.prefix}",
+            "svg": figures.filter_bode(f"{fb.role}-bode", fb.continuous, impls, fb.measured, marks),
+            "caption": "Continuous design, discrete design (bilinear) and the stored "
+            f"fixed-point coefficients{measured}; dotted line at "
+            f"{marks[0][0]} = {marks[0][1] / 6.283185307179586:.4g} Hz.",
+        }
+    ]
+    if impls:
+        out.append(
+            {
+                "title": f"z-plane of {fb.prefix}",
+                "svg": figures.filter_zplane(f"{fb.role}-zplane", impls),
+                "caption": "Poles (x) and zeros (o) as designed, and as the stored integer "
+                "coefficients put them (+, small o); right: zoom on the poles.",
+            }
+        )
+    return out
+
+
+def _system_plots(inputs: SheetInputs) -> list[dict[str, str]]:
+    drive = inputs.drive
+    filters = {fb.role: fb.continuous for fb in inputs.filters}
+    configured = [
+        lp for lp in inputs.loops if lp.configured and getattr(lp, "plant", "") == "two-inertia"
+    ]
+    out = []
+    if configured:
+        out.append(
+            {
+                "title": "Closed loop: torque reference -> shaft torque",
+                "svg": figures.torque_response_plot("cl-torque", drive, configured, filters),
+                "caption": "What drive torque ripple sees at the shaft, every loop closed, "
+                "exact delay. A notch in the speed loop leaves this peak in place; the REC "
+                "damps it.",
+            }
+        )
+    comps = [("none", None, 1.0)]
+    if "rec" in filters:
+        comps.append(("rec", filters["rec"], inputs.rec_derate))
+    if "notch" in filters:
+        comps.append(("notch", filters["notch"], 1.0))
+    for comp, filt, derate in comps:
+        out.append(
+            {
+                "title": f"Successive root loci, {comp if comp != 'none' else 'no compensation'}",
+                "svg": figures.root_loci_plot(f"loci-{comp}", drive, filt, derate, comp),
+                "caption": "Closing the loops one after the other, each gain raised from 0 to "
+                "its design value (Pade model, as the thesis' loci).",
+            }
+        )
+    if inputs.robustness is not None:
+        out.append(
+            {
+                "title": "Robustness sweeps",
+                "svg": figures.robustness_plot("robustness", inputs.robustness),
+                "caption": "Least damping of the resonant pairs with the REC fixed and one plant "
+                "parameter changed; dashed: the acceptable floor.",
+            }
+        )
+    return out
+
+
+def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
+    """The template context of :mod:`recgen.sheet.render` and the coefficient tables."""
+    drive = inputs.drive
+    filters_ctx = []
+    tables: list[CoefficientTable] = []
+    for fb in inputs.filters:
+        c, t = ctx.filter_context(
+            fb.continuous,
+            fb.implementations,
+            fb.prefix,
+            _TITLES.get(fb.role, fb.role),
+            summary=fb.summary,
+            plots=_filter_plots(fb, drive),
+        )
+        filters_ctx.append(c)
+        tables.extend(t)
+    status = "FAIL" if inputs.failures else "PASS"
+    context = {
+        "title": f"Coefficient sheet: {drive.name}",
+        "drive": {
+            "name": drive.name,
+            "config_path": drive.config_path or "(bundled example)",
+            "recgen_version": __version__,
+            "design_sha256": inputs.design_sha256,
+            "status": status,
+            "failures": list(inputs.failures),
+            "variants": list(inputs.variants),
+        },
+        "glance": [
+            {
+                "filter": t.filter,
+                "variant": t.variant,
+                "crc32": f"0x{t.crc32:08X}",
+                "sample_time": f"{t.sample_time * 1e3:g} ms",
+                "dc_gain": ctx.fmt(t.dc_gain, 6),
+            }
+            for t in tables
+        ],
+        "inputs": ctx.inputs_rows(drive),
+        "statistics": ctx.statistics_rows(inputs.statistics),
+        "campbell": ctx.campbell_context(
+            drive, [lp for lp in inputs.loops if getattr(lp, "plant", "") == "two-inertia"]
+        ),
+        "filters": filters_ctx,
+        "loops": ctx.loop_rows(inputs.loops),
+        "plots": _system_plots(inputs),
+        "verification": ctx.verification_context(inputs.verification, inputs.verification_reason),
+    }
+    return context, tables
+
+
+def sheet_files(inputs: SheetInputs) -> dict[str, str]:
+    """``sheet.html``, ``sheet.md``, ``coefficients.csv`` and ``coefficients.json``."""
+    context, tables = sheet_context(inputs)
+    files = render_sheet(context)
+    files["coefficients.csv"] = coefficients_csv(tables)
+    files["coefficients.json"] = coefficients_json(
+        tables,
+        drive=inputs.drive.name,
+        recgen_version=__version__,
+        design_sha256=inputs.design_sha256,
+    )
+    return files
