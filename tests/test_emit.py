@@ -1,0 +1,186 @@
+"""Emitted C: strict builds with gcc and clang, bit-exact against the reference, golden files."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _arith_cases import ALL
+
+from recgen.codegen import manifest, render_filter, runtime_files
+from recgen.discrete import discretize, to_sos
+from recgen.errors import InputError
+from recgen.fixedpoint import VARIANTS, analyse_bounds, implement, simulate
+
+STRICT = "-std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promotion -Werror".split()
+SHA = "ab" * 32
+GOLDEN = Path(__file__).parent / "golden"
+_CT = {"f64": ctypes.c_double, "f32": ctypes.c_float, "q31": ctypes.c_int32, "q15": ctypes.c_int16}
+_NP = {"f64": np.float64, "f32": np.float32, "q31": np.int32, "q15": np.int16}
+
+
+def _impls():
+    out = {}
+    for name, make in sorted(ALL.items()):
+        cascade = to_sos(discretize(make()))
+        for v in VARIANTS:
+            out[f"{name}_{v}"] = implement(cascade, v)
+    return out
+
+
+def _render(impls) -> dict[str, str]:
+    files = dict(runtime_files())
+    for prefix, impl in impls.items():
+        files.update(render_filter(impl, prefix, recgen_version="0.1.0", design_sha256=SHA))
+    return files
+
+
+def _compiler(name: str) -> str:
+    path = shutil.which(name)
+    if path is None:
+        pytest.skip(f"{name} not found: install {name}")
+    return path
+
+
+@pytest.fixture(scope="session")
+def generated(tmp_path_factory):
+    impls = _impls()
+    d = tmp_path_factory.mktemp("emit")
+    for fname, text in _render(impls).items():
+        (d / fname).write_text(text)
+    both = d / "both.c"
+    both.write_text(
+        "".join(f'#include "{p}.h"\n' for p in impls) + "int both_dummy(void);\n"
+        "int both_dummy(void) { return 0; }\n"
+    )
+    return d, impls
+
+
+@pytest.fixture(scope="session")
+def library(generated):
+    d, impls = generated
+    gcc = _compiler("gcc")
+    lib = d / "libfilters.so"
+    srcs = [str(d / f"{p}.c") for p in impls]
+    cmd = [gcc, *STRICT, "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-o", str(lib), *srcs]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return ctypes.CDLL(str(lib)), impls
+
+
+@pytest.mark.parametrize("cc", ["gcc", "clang"])
+def test_strict_build_every_variant_and_both_headers(generated, cc):
+    """Every generated .c and one TU including all headers compile warning-free (-Werror)."""
+    d, impls = generated
+    exe = _compiler(cc)
+    srcs = [d / f"{p}.c" for p in impls] + [d / "both.c"]
+    for src in srcs:
+        r = subprocess.run([exe, *STRICT, "-O2", "-c", str(src), "-o", os.devnull],
+                           capture_output=True, text=True)  # fmt: skip
+        assert r.returncode == 0, r.stderr
+
+
+def test_strict_build_m32(generated):
+    """32-bit target (gcc -m32): skipped with the reason when multilib is missing."""
+    d, impls = generated
+    gcc = _compiler("gcc")
+    probe = subprocess.run([gcc, "-m32", "-c", "-x", "c", "-", "-o", os.devnull],
+                           input="#include <stdint.h>\n", capture_output=True, text=True)  # fmt: skip
+    if probe.returncode != 0:
+        pytest.skip("gcc -m32 cannot build: install gcc-multilib")
+    for p in impls:
+        r = subprocess.run([gcc, *STRICT, "-m32", "-c", str(d / f"{p}.c"), "-o", os.devnull],
+                           capture_output=True, text=True)  # fmt: skip
+        assert r.returncode == 0, r.stderr
+
+
+def _run_c(lib, prefix, variant, x, steady=None):
+    ct = _CT[variant]
+    state = ctypes.create_string_buffer(1024)
+    if steady is None:
+        getattr(lib, f"{prefix}_init")(state)
+    else:
+        fn = getattr(lib, f"{prefix}_init_steady")
+        fn.argtypes = [ctypes.c_void_p, ct]
+        fn(state, ct(steady.item()))
+    x = np.ascontiguousarray(x, dtype=_NP[variant])
+    y = np.empty_like(x)
+    proc = getattr(lib, f"{prefix}_process")
+    proc.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
+    proc(state, x.ctypes.data, y.ctypes.data, x.size)
+    return y
+
+
+def _stimuli(impl, n=5000):
+    rng = np.random.default_rng(7)
+    pu = impl.input_full_scale
+    t = np.arange(n) * impl.sample_time
+    chirp = 0.9 * pu * np.sin(2 * np.pi * (0.5 * t + 0.5 * (450 - 0.5) * t**2 / t[-1]))
+    step = np.where(np.arange(n) % 4000 < 2000, pu, -pu)
+    words = [impl.to_word(rng.uniform(-pu, pu, n)), impl.to_word(chirp), impl.to_word(step)]
+    if impl.is_fixed:
+        rep = analyse_bounds(impl)
+        words.append(rep.worst_case_words(rep.critical_node, n))
+    return words
+
+
+@pytest.mark.parametrize("prefix", sorted(f"{n}_{v}" for n in ALL for v in VARIANTS))
+def test_c_is_bit_exact_with_the_reference(library, prefix):
+    """Random, chirp, full-scale step and worst-case inputs: C output == simulate() exactly.
+
+    Float variants too: on x86-64 (SSE) with -ffp-contract=off the C rounds every
+    operation like numpy.
+    """
+    lib, impls = library
+    impl = impls[prefix]
+    for x in _stimuli(impl):
+        y_c = _run_c(lib, prefix, impl.variant, x)
+        np.testing.assert_array_equal(y_c, simulate(impl, x))
+    x0 = impl.to_word(np.array([0.4 * impl.input_full_scale]))[:1]
+    xs = np.full(300, x0[0])
+    y_c = _run_c(lib, prefix, impl.variant, xs, steady=x0[0])
+    np.testing.assert_array_equal(y_c, simulate(impl, xs, steady=x0[0]))
+    if impl.is_fixed:
+        assert np.ptp(y_c) == 0  # bumpless: constant from the first sample
+
+
+def test_generation_is_byte_identical_twice():
+    assert _render(_impls()) == _render(_impls())
+
+
+@pytest.mark.parametrize("name", sorted(ALL))
+def test_golden_integer_tables(name):
+    """Fixed-point words, shifts and CRC pinned: a change must be a conscious one."""
+    impls = _impls()
+    got = {
+        v: {
+            "words": impls[f"{name}_{v}"].coefficient_words(),
+            "crc32": impls[f"{name}_{v}"].crc32,
+            "clamp_word": impls[f"{name}_{v}"].clamp_word,
+            "structure": impls[f"{name}_{v}"].structure,
+        }
+        for v in ("q31", "q15")
+    }
+    want = json.loads((GOLDEN / f"{name}_tables.json").read_text())
+    assert got == want
+
+
+def test_golden_q15_lab_notch_sources():
+    """The whole q15 lab notch .h/.c (integers only) pinned as text."""
+    impl = _impls()["lab_notch_q15"]
+    files = render_filter(impl, "lab_notch_q15", recgen_version="0.1.0", design_sha256=SHA)
+    for fname, text in files.items():
+        assert text == (GOLDEN / fname).read_text(), fname
+    assert [out for _, out in manifest("x")] == ["x.h", "x.c"]
+
+
+@pytest.mark.parametrize("bad", ["3lab", "lab-15hp", "int", "_Lab", "recgen_x", "a__b"])
+def test_prefix_must_be_a_c_identifier(bad):
+    impl = _impls()["lab_notch_q15"]
+    with pytest.raises(InputError, match="prefix"):
+        render_filter(impl, bad, recgen_version="0.1.0", design_sha256=SHA)
