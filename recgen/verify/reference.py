@@ -139,6 +139,44 @@ class Reference:
             raise ValueError(f"{self.name}: the manifest carries no implementation to simulate")
         return model.simulate(self.implementation, codes)
 
+    def simulate_traced(self, codes: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Model output and per-node peak |value| (fixed point)."""
+        from recgen.verify import model
+
+        if self.implementation is None:
+            raise ValueError(f"{self.name}: the manifest carries no implementation to simulate")
+        return model.simulate_traced(self.implementation, codes)
+
+    def rounding_bound_lsb(self) -> float | None:
+        """Bound on |C output - exact linear output| in output LSB, from every rounding.
+
+        Each fixed-point section rounds its output (|e| <= 1/2 internal LSB,
+        which then passes through that section's poles and every later
+        section); the output stage rounds once more (1/2 LSB). Summing
+        ``1/2 ||h_e||_1`` over the sources bounds the deviation for any input,
+        so it also bounds any zero-input limit cycle. Computed here with scipy
+        from the stored integer coefficients, independently of the
+        generator's own bound analysis. None for float variants.
+        """
+        impl = self.implementation
+        if impl is None or not getattr(impl, "is_fixed", False):
+            return None
+        from recgen.verify.checks import settle_samples
+
+        rows = [[*s.real_b(), 1.0, *s.real_a()] for s in impl.sections]
+        radius = max(float(np.max(np.abs(np.roots([1.0, *s.real_a()])))) for s in impl.sections)
+        n = settle_samples(radius, 1e-16) * (len(rows) + 1)
+        delta = np.zeros(n)
+        delta[0] = 1.0
+        out_per_internal = float(impl.output_gain) / 2.0**impl.output_q
+        total = 0.5
+        for i in range(len(rows)):
+            h = signal.lfilter([1.0], [1.0, *rows[i][4:]], delta)
+            if i + 1 < len(rows):
+                h = signal.sosfilt(np.array(rows[i + 1 :]), h)
+            total += 0.5 * float(np.sum(np.abs(h))) * out_per_internal
+        return total
+
     def worst_case(self) -> np.ndarray | None:
         """Worst-case input sequence from the bound analysis, in full-scale units."""
         from recgen.verify import model
@@ -147,8 +185,8 @@ class Reference:
             return None
         return model.worst_case(self.implementation)
 
-    def bounds(self) -> tuple[bool, dict[str, float]] | None:
-        """(overflow proved impossible, headroom bits per node), or None for floats."""
+    def bounds(self) -> tuple[bool, dict[str, float], dict, float] | None:
+        """(overflow proved, headroom per node, bound per node, min headroom); None w/o model."""
         from recgen.verify import model
 
         if self.implementation is None:

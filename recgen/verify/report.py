@@ -69,7 +69,7 @@ def to_text(report: dict) -> str:
             f"{fr['tolerance_deg']} deg)"
         )
         if f["overflow_free"] is not None:
-            nodes = f["headroom_bits_per_node"]
+            nodes = {k: v for k, v in f["headroom_bits_per_node"].items() if k != "out"}
             tightest = sorted(nodes.items(), key=lambda kv: kv[1])[:3]
             lines.append(
                 f"  overflow: proved free {_g(f['overflow_free'])}, headroom "
@@ -77,6 +77,11 @@ def to_text(report: dict) -> str:
                 + ", ".join(f"{k} {val:.3g}" for k, val in tightest)
                 + ")"
             )
+            if f["bounds_hold"] is not None:
+                lines.append(
+                    f"  worst-case input reached {_g(f['worst_case_reach'], '.4f')} of the proved "
+                    f"bound; every node within its bound on every stimulus: {_g(f['bounds_hold'])}"
+                )
         lc = f["limit_cycle"]
         lines.append(
             f"  zero-input limit cycle after full-scale impulse: {_g(lc['max_lsb'])} LSB "

@@ -19,11 +19,14 @@ fr                     sine-fit response vs the discrete design's
                        0.5 Hz to 0.45 fs: f64/f32/q31 within
                        :data:`FR_TOLERANCE`; q15 within :data:`FR_TOLERANCE_Q15`
 overflow_free          the static bound analysis proves no node overflows
-limit_cycle            zero input after a full-scale impulse: output within
-                       :data:`LIMIT_CYCLE_BOUND_LSB` LSB once the slowest
-                       mode has decayed below 1/2 LSB (floats: 1e-9 of FS)
+limit_cycle            zero input after a full-scale impulse, once the
+                       slowest mode has decayed below 1/2 LSB: |output| <=
+                       max(1, floor(B)) LSB, B the L1 bound of all rounding
+                       errors at the output (q15: B ~ 0.5, so 1 LSB; q31,
+                       whose internal words are output-sized, a few tens);
+                       floats: 1e-9 of full scale
 init_steady            constant input after ``init_steady``: the output
-                       never moves (fixed point: 0 LSB; floats: 1e-9 of FS)
+                       never moves (fixed point: 0 LSB; floats: 64 ulp of FS)
                        and equals DC gain x input within the error bound
 =====================  ======================================================
 
@@ -73,6 +76,10 @@ LIMIT_CYCLE_BOUND_LSB = 1.0
 ERROR_BOUND_LSB = {"q31": 2.0**12, "q15": 64.0}
 #: Samples per stimulus kind.
 DEFAULT_SAMPLES = 100_000
+#: Rows (independent runs from a fresh state) each stimulus kind is split into.
+ROWS = 20
+#: The worst-case input must drive some node to at least this share of its proved bound.
+WORST_CASE_REACH = 0.9
 
 _FLOAT_BITS = {"f64": 52, "f32": 23}
 _WORD_BITS = {"q31": 31, "q15": 15}
@@ -270,37 +277,65 @@ def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, 
     )
     lsb = _lsb(variant, ref.output_full_scale)
 
-    # Time-domain stimuli: bit-exactness and error against the float64 design.
+    # Time-domain stimuli: bit-exactness and error against the float64 design. Each kind
+    # is ROWS independent rows from a fresh state, so the model runs them as one batch.
     worst = ref.worst_case()
+    rows = ROWS
+    length = -(-n // rows)
     per_kind = {}
     bit_exact = True if io.fixed else None
     agree = True
+    bounds_hold = True
+    reach: dict[str, float] = {}
+    proved = ref.bounds()
+    bound_of = proved[2] if proved is not None else {}
+    float_diff = 0.0
     for kind in stimuli.KINDS:
         if kind == "worst_case" and worst is None:
             continue
-        x = io.codes(stimuli.stimulus(kind, n, ref.sample_time, worst) * ref.input_full_scale)
-        outs = [c.run(x) for c in compiled]
+        xs = stimuli.stimulus_batch(kind, rows, length, ref.sample_time, worst)
+        x = io.codes(xs * ref.input_full_scale)
+        outs = [np.stack([c.run(row) for row in x]) for c in compiled]
         agree &= all(np.array_equal(o, outs[0]) for o in outs[1:])
         y = outs[0]
         stats = checks.error_stats(
-            io.output_pu(y), ref.design_output(io.input_pu(x), io.fixed), lsb
+            io.output_pu(y).ravel(), ref.design_output(io.input_pu(x), io.fixed).ravel(), lsb
         )
         rec = {
             "samples": int(x.size),
+            "rows": rows,
             "max_abs_error": stats.max_abs,
             "rms_error": stats.rms,
             "max_error_lsb": stats.max_lsb,
             "rms_error_lsb": stats.rms_lsb,
             "mean_error_lsb": stats.mean_lsb,
         }
-        if io.fixed:
-            model = ref.simulate(x)
-            mism = np.flatnonzero(np.asarray(model, dtype=np.int64) != y.astype(np.int64))
-            rec["bit_exact"] = bool(mism.size == 0)
-            if mism.size:
-                i = int(mism[0])
-                rec["first_mismatch"] = {"index": i, "c": int(y[i]), "model": int(model[i])}
-                bit_exact = False
+        if ref.implementation is not None:
+            if io.fixed:
+                model, peaks = ref.simulate_traced(x)
+            else:
+                model, peaks = ref.simulate(x), {}
+            if io.fixed:
+                mism = np.argwhere(np.asarray(model, dtype=np.int64) != y.astype(np.int64))
+                rec["bit_exact"] = bool(mism.size == 0)
+                if mism.size:
+                    r0, i0 = (int(v) for v in mism[0])
+                    rec["first_mismatch"] = {
+                        "row": r0,
+                        "index": i0,
+                        "c": int(y[r0, i0]),
+                        "model": int(model[r0, i0]),
+                    }
+                    bit_exact = False
+                over = {k: v for k, v in peaks.items() if k in bound_of and v > bound_of[k]}
+                rec["nodes_over_bound"] = sorted(over)
+                bounds_hold &= not over
+                if kind == "worst_case":
+                    reach = {k: v / bound_of[k] for k, v in peaks.items() if bound_of.get(k)}
+            else:
+                d = np.abs(np.asarray(model, dtype=float) - np.asarray(y, dtype=float))
+                rec["float_model_max_diff_lsb"] = float(np.max(d)) / lsb
+                float_diff = max(float_diff, rec["float_model_max_diff_lsb"])
         per_kind[kind] = rec
     _fail(res, "compilers_agree", agree, "compilers produced different output bits")
     if io.fixed:
@@ -348,13 +383,12 @@ def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, 
         f"{fr.worst_deg_hz:.4g} Hz exceed {tol_db} dB / {tol_deg} deg",
     )
 
-    # Static overflow proof.
-    bounds = ref.bounds()
-    if bounds is None:
-        overflow_free, headroom, per_node = (None if not io.fixed else False), None, {}
+    # Static overflow proof, and what the stimuli actually reached.
+    if proved is None:
+        overflow_free, headroom, per_node = None, None, {}
     else:
-        overflow_free, per_node = bounds
-        headroom = min(per_node.values()) if per_node else None
+        overflow_free, per_node, _, headroom = proved
+    worst_reach = max(reach.values()) if reach else None
     if io.fixed:
         _fail(
             res,
@@ -363,13 +397,33 @@ def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, 
             "the bound analysis found a possible "
             "overflow" + (f" (headroom {headroom:.3g} bits)" if headroom is not None else ""),
         )
+        _fail(
+            res,
+            "bounds_hold",
+            bounds_hold,
+            "a node exceeded its proved bound: "
+            + ", ".join(
+                sorted({k for r in per_kind.values() for k in r.get("nodes_over_bound", [])})
+            ),
+        )
+        _fail(
+            res,
+            "worst_case_reach",
+            worst_reach is not None and worst_reach >= WORST_CASE_REACH,
+            f"the worst-case input reached only {worst_reach} of the proved bound "
+            f"(need >= {WORST_CASE_REACH})",
+        )
 
     # Zero-input limit cycle after a full-scale impulse.
     lc_settle = _decay_samples(ref, lsb, io.fixed)
     imp = np.zeros(lc_settle + 20_000)
     imp[0] = ref.input_full_scale
     xi = io.codes(imp)
-    bound = LIMIT_CYCLE_BOUND_LSB if io.fixed else 1e-9 * ref.output_full_scale / lsb
+    rounding = ref.rounding_bound_lsb()
+    if io.fixed:
+        bound = max(LIMIT_CYCLE_BOUND_LSB, math.floor(rounding)) if rounding else 1.0
+    else:
+        bound = 1e-9 * ref.output_full_scale / lsb
     lcs = [checks.limit_cycle(io.output_pu(c.run(xi)), lsb, lc_settle, bound) for c in compiled]
     lc = max(lcs, key=lambda r: r.max_lsb)
     _fail(
@@ -398,7 +452,9 @@ def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, 
                     "dc_error_lsb": abs(y0 - expect) / lsb,
                 }
             )
-    dev_bound = 0.0 if io.fixed else 1e-9 * ref.output_full_scale / lsb
+    # Fixed point: the integer fixed point is exact, so not one LSB of movement. Floats:
+    # the stored DC gains are rounded, so allow 64 ulps of full scale.
+    dev_bound = 0.0 if io.fixed else 64.0
     dc_bound = max(4.0, 2.0 * max(r["max_error_lsb"] for r in per_kind.values()))
     st_ok = all(
         s["max_deviation_lsb"] <= dev_bound and s["dc_error_lsb"] <= dc_bound for s in steady
@@ -436,6 +492,10 @@ def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, 
                 "settle_samples": settle,
             },
             "overflow_free": overflow_free,
+            "bounds_hold": bounds_hold if io.fixed else None,
+            "worst_case_reach": worst_reach,
+            "worst_case_reach_per_node": reach,
+            "float_model_max_diff_lsb": None if io.fixed else float_diff,
             "headroom_bits": headroom,
             "headroom_bits_per_node": per_node,
             "limit_cycle": {

@@ -22,6 +22,7 @@ __all__ = [
     "from_codes",
     "code_scale",
     "stimulus",
+    "stimulus_batch",
 ]
 
 #: Seed of the random stimulus (fixed: reports are reproducible).
@@ -111,16 +112,58 @@ def stimulus(
     ``worst_case`` is the sign sequence (or full-scale sequence) from the
     bound analysis, tiled to ``n``; without it that kind is not available.
     """
+    return stimulus_batch(kind, 1, n, sample_time, worst_case)[0]
+
+
+def stimulus_batch(
+    kind: str,
+    rows: int,
+    length: int,
+    sample_time: float,
+    worst_case: np.ndarray | None = None,
+) -> np.ndarray:
+    """``rows`` different realisations of ``kind``, each ``length`` samples, shape (rows, length).
+
+    Each row is run from a fresh filter state, so the reference model can
+    simulate all rows at once (it is vectorised over the batch). Rows differ:
+    random uses seeds ``SEED + row``; steps rotate the level sequence and
+    vary the hold (400-1400 samples); impulses vary the spacing; the chirp
+    splits 0.5 Hz to 0.45 fs into ``rows`` contiguous log bands; the worst
+    case is rotated by a row-dependent offset.
+    """
+    if rows < 1 or length < 1:
+        raise ValueError("rows and length must be positive")
+    out = np.empty((rows, length))
     if kind == "random":
-        return random(n)
-    if kind == "steps":
-        return steps(n)
-    if kind == "impulses":
-        return impulses(n)
-    if kind == "chirp":
-        return chirp(n, sample_time)
-    if kind == "worst_case":
+        for r in range(rows):
+            out[r] = random(length, SEED + r)
+    elif kind == "steps":
+        for r in range(rows):
+            out[r] = np.roll(steps(length + 1400 * 8, hold=400 + (r * 397) % 1001), -r * 400)[
+                :length
+            ]
+    elif kind == "impulses":
+        for r in range(rows):
+            out[r] = impulses(length, spacing=600 + (r * 211) % 900)
+    elif kind == "chirp":
+        f0, f1 = 0.5, 0.45 / sample_time
+        edges = np.geomspace(f0, f1, rows + 1)
+        for r in range(rows):
+            out[r] = _sweep(length, sample_time, edges[r], edges[r + 1])
+    elif kind == "worst_case":
         if worst_case is None:
             raise ValueError("the worst-case stimulus needs the bound analysis' sequence")
-        return repeat_to(worst_case, n)
-    raise ValueError(f"unknown stimulus kind {kind!r}; expected one of {', '.join(KINDS)}")
+        seq = np.asarray(worst_case, dtype=float)
+        for r in range(rows):
+            out[r] = repeat_to(np.roll(seq, -((r * 7919) % seq.size)), length)
+    else:
+        raise ValueError(f"unknown stimulus kind {kind!r}; expected one of {', '.join(KINDS)}")
+    return out
+
+
+def _sweep(n: int, sample_time: float, fa: float, fb: float) -> np.ndarray:
+    """One full-scale log sweep from ``fa`` to ``fb`` Hz over ``n`` samples."""
+    t = np.arange(n) * sample_time
+    dur = max(n * sample_time, sample_time)
+    k = np.log(fb / fa) / dur
+    return np.sin(2.0 * np.pi * fa * np.expm1(k * t) / k)

@@ -1,0 +1,63 @@
+"""``recgen generate CONFIG --variant V [-o DIR]``: emit the C of every filter, atomically."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from recgen.commands.common import add_config_argument, load_drive
+from recgen.errors import EXIT_OK
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``generate`` sub-parser."""
+    p = subparsers.add_parser(
+        "generate",
+        help="emit the REC and notch as C (f64, f32, q31, q15) with a manifest",
+        description="Design, discretise and quantise the drive's REC and notch and write "
+        "<drive>_rec.{h,c}, <drive>_notch.{h,c}, the C runtime header and manifest.json. "
+        "With several variants each gets its own sub-folder. An existing output folder "
+        "written by recgen is replaced atomically; on failure nothing is written.",
+    )
+    add_config_argument(p)
+    p.add_argument(
+        "--variant",
+        action="append",
+        metavar="V",
+        help="f64, f32, q31, q15 or all (repeatable; required)",
+    )
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="DIR",
+        default=None,
+        help="output folder (default: out/<drive>/)",
+    )
+    p.add_argument(
+        "--test-vectors",
+        action="store_true",
+        help="also write test_vectors.c, a golden-vector C test of every filter (for CMake)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate and write the files; print what was written."""
+    from recgen.atomic import write_tree
+    from recgen.pipeline import default_output_dir, generate_files, parse_variants
+
+    variants = parse_variants(args.variant)
+    drive = load_drive(args.config)
+    files = generate_files(drive, variants, test_vectors=args.test_vectors)
+    target = Path(args.output) if args.output else default_output_dir(drive)
+    path = write_tree(target, files)
+    c_files = sorted(n for n in files if n.endswith((".c", ".h")))
+    print(
+        f"recgen generate: wrote {len(files)} files ({', '.join(variants)}) for drive "
+        f"{drive.name} to {path}"
+    )
+    for name in c_files:
+        print(f"  {name}")
+    return EXIT_OK
