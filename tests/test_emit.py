@@ -80,8 +80,8 @@ def test_strict_build_every_variant_and_both_headers(generated, cc):
     exe = _compiler(cc)
     srcs = [d / f"{p}.c" for p in impls] + [d / "both.c"]
     for src in srcs:
-        r = subprocess.run([exe, *STRICT, "-O2", "-c", str(src), "-o", os.devnull],
-                           capture_output=True, text=True)  # fmt: skip
+        cmd = [exe, *STRICT, "-O2", "-c", str(src), "-o", os.devnull]
+        r = subprocess.run(cmd, capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
 
 
@@ -89,13 +89,17 @@ def test_strict_build_m32(generated):
     """32-bit target (gcc -m32): skipped with the reason when multilib is missing."""
     d, impls = generated
     gcc = _compiler("gcc")
-    probe = subprocess.run([gcc, "-m32", "-c", "-x", "c", "-", "-o", os.devnull],
-                           input="#include <stdint.h>\n", capture_output=True, text=True)  # fmt: skip
+    probe = subprocess.run(
+        [gcc, "-m32", "-c", "-x", "c", "-", "-o", os.devnull],
+        input="#include <stdint.h>\n",
+        capture_output=True,
+        text=True,
+    )
     if probe.returncode != 0:
         pytest.skip("gcc -m32 cannot build: install gcc-multilib")
     for p in impls:
-        r = subprocess.run([gcc, *STRICT, "-m32", "-c", str(d / f"{p}.c"), "-o", os.devnull],
-                           capture_output=True, text=True)  # fmt: skip
+        cmd = [gcc, *STRICT, "-m32", "-c", str(d / f"{p}.c"), "-o", os.devnull]
+        r = subprocess.run(cmd, capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
 
 
