@@ -82,6 +82,7 @@ __all__ = [
     "MAX_SAMPLE_TIME_S",
     "PRESET_FREQUENCY_FACTOR",
     "NOTCH_PRESETS",
+    "MAX_NAME_LENGTH",
 ]
 
 #: Sections of a drive file, in the order problems are reported.
@@ -111,14 +112,14 @@ _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 # --------------------------------------------------------------------------- C names
 
 
-def c_identifier_problem(name: object) -> str | None:
+def c_identifier_problem(name: object, max_length: int = MAX_NAME_LENGTH) -> str | None:
     """Say why ``name`` cannot prefix C symbols, or return None when it can."""
     if not isinstance(name, str):
         return 'expected a name in quotes (a C identifier such as "lab_15hp")'
     if not name:
         return 'expected a non-empty C identifier such as "lab_15hp"'
-    if len(name) > MAX_NAME_LENGTH:
-        return f"expected at most {MAX_NAME_LENGTH} characters, got {len(name)}"
+    if len(name) > max_length:
+        return f"expected at most {max_length} characters, got {len(name)}"
     if not _IDENTIFIER.match(name):
         return (
             "expected a C identifier: a letter or '_' first, then letters, digits "
@@ -135,9 +136,13 @@ def c_identifier_problem(name: object) -> str | None:
     return None
 
 
-def check_c_identifier(name: object, field: str) -> str:
-    """Return ``name`` if it can prefix C symbols, else raise InputError naming ``field``."""
-    problem = c_identifier_problem(name)
+def check_c_identifier(name: object, field: str, max_length: int = MAX_NAME_LENGTH) -> str:
+    """Return ``name`` if it can prefix C symbols, else raise InputError naming ``field``.
+
+    ``max_length`` (default 40, the drive-name limit) may be raised for derived
+    prefixes such as ``<name>_notch``.
+    """
+    problem = c_identifier_problem(name, max_length)
     if problem is not None:
         raise InputError(f"{field} = {name!r}: {problem}")
     return name  # type: ignore[return-value]

@@ -273,6 +273,14 @@ def test_good_c_identifiers(name):
     assert check_c_identifier(name, "[drive] name") == name
 
 
+def test_derived_prefix_may_be_longer():
+    """Codegen checks <name>_notch prefixes with a larger limit."""
+    long = "a" * 40 + "_notch"
+    assert check_c_identifier(long, "prefix", max_length=64) == long
+    with pytest.raises(InputError, match="at most 40 characters"):
+        check_c_identifier(long, "prefix")
+
+
 @pytest.mark.parametrize(
     "name", ["", "15hp", "lab-15hp", "lab 15", "int", "while", "_Lab", "a__b", "a" * 41,
              "recgen_x", "lab.15", "läb", "main"],
