@@ -24,9 +24,11 @@ are small, the loop is flagged.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
+import control
 import numpy as np
 import scipy.optimize
 
@@ -81,13 +83,36 @@ class Plant:
     pade_order: int
     label: str = "two-inertia"
 
+    @functools.cached_property
+    def _modal(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Eigenvalues and residues of both outputs, or None if badly conditioned."""
+        lam, v = np.linalg.eig(self.a)
+        if np.linalg.cond(v) > 1e8:
+            return None
+        u_b = np.linalg.solve(v, self.b.astype(complex))
+        return lam, (self.c_tau @ v) * u_b, (self.c_w @ v) * u_b
+
     def response(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(tau_s, w_m) per unit delayed torque reference at jw, by linear solves."""
+        """(tau_s, w_m) per unit delayed torque reference at jw (modal sums, else solves)."""
         w = np.atleast_1d(np.asarray(w, dtype=float))
+        modal = self._modal
+        if modal is not None:
+            lam, r_tau, r_w = modal
+            inv = 1.0 / (1j * w[:, None] - lam[None, :])
+            return inv @ r_tau, inv @ r_w
         n = self.a.shape[0]
         mats = 1j * w[:, None, None] * np.eye(n)[None] - self.a[None]
         x = np.linalg.solve(mats, np.broadcast_to(self.b, (w.size, n))[..., None])[..., 0]
         return x @ self.c_tau, x @ self.c_w
+
+
+def _ss_response(sys: control.StateSpace, w: np.ndarray) -> np.ndarray:
+    """Outputs x frequencies of a single-input state space, by linear solves."""
+    a, b, c = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C))
+    n = a.shape[0]
+    mats = 1j * w[:, None, None] * np.eye(n)[None] - a[None]
+    x = np.linalg.solve(mats, np.broadcast_to(b[:, 0], (w.size, n))[..., None])[..., 0]
+    return x @ c.T
 
 
 def plant_model(
@@ -99,9 +124,19 @@ def plant_model(
 
         mm = multimass.state_space(mechanics)
         sys = cascade(torque_lag(reg.bandwidth), mm)
+        rows = [mechanics.sensor_spring, list(sys.output_labels).index("motor_speed")]
+        sys = control.ss(sys.A, sys.B[:, :1], sys.C[rows], np.zeros((2, 1)))
+        # modes the motor neither drives nor sees (e.g. the anti-symmetric mode of two
+        # identical roll branches) cannot be moved by any feedback: remove them, and keep
+        # the reduction only if the responses agree
+        small = control.minreal(sys, tol=1e-9, verbose=False)
+        if small.nstates < sys.nstates:
+            w = np.geomspace(1.0, 1e4, 200)
+            full, red = (_ss_response(m, w) for m in (sys, small))
+            if np.max(np.abs(full - red)) <= 1e-6 * np.max(np.abs(full)):
+                sys = small
         c = np.asarray(sys.C)
-        c_tau = c[mechanics.sensor_spring]
-        c_w = c[list(sys.output_labels).index("motor_speed")]
+        c_tau, c_w = c[0], c[1]
         name = "multi-mass"
     else:
         sys = drive_plant(mechanics, reg, delay="none")
@@ -320,12 +355,12 @@ def rhp_roots_exact_delay(
         return np.angle(sign)
 
     start = [0.0] if origin_roots == 0 else []
-    w = np.concatenate([start, np.geomspace(w_min, w_max, 4000)])
+    w = np.concatenate([start, np.geomspace(w_min, w_max, 1500)])
     ph = phase(w)
-    for _ in range(30):
+    for _ in range(25):
         jump = np.abs(np.angle(np.exp(1j * (ph[1:] - ph[:-1]))))
         bad = np.nonzero(jump > 0.3)[0]
-        bad = bad[(w[bad + 1] - w[bad]) > 1e-12 * w[bad + 1]]
+        bad = bad[(w[bad + 1] - w[bad]) > 1e-9 * w[bad + 1]]
         if bad.size == 0:
             break
         mid = 0.5 * (w[bad] + w[bad + 1])
@@ -377,7 +412,7 @@ class Stage:
     stable: bool
     stable_exact_delay: bool
     unstable_roots_exact_delay: int
-    margins: Margins
+    margins: Margins | None  # None when not computed (robustness sweeps)
 
     def to_dict(self) -> dict:
         """[re, im] poles, margins as numbers."""
@@ -387,7 +422,7 @@ class Stage:
             "stable": self.stable,
             "stable_exact_delay": self.stable_exact_delay,
             "unstable_roots_exact_delay": self.unstable_roots_exact_delay,
-            "margins": self.margins.to_dict(),
+            "margins": None if self.margins is None else self.margins.to_dict(),
         }
 
 
@@ -442,6 +477,8 @@ class LoopResult:
             return False
         for s in self.stages:
             m = s.margins
+            if m is None:
+                continue
             if m.gain_margin_db is not None and abs(m.gain_margin_db) < MARGINAL_GAIN_DB:
                 return True
             if m.phase_margin_deg is not None and m.phase_margin_deg < MARGINAL_PHASE_DEG:
@@ -645,6 +682,7 @@ def vet_loop(
     filt: ContinuousFilter | None = None,
     derate: float = 1.0,
     configured: bool = True,
+    margin_stages: tuple[str, ...] = ("rec", "inner", "outer"),
 ) -> LoopResult:
     """Successive closure of one compensation on one plant at the regulator's rates.
 
@@ -716,7 +754,9 @@ def vet_loop(
                 stable=bool(all(p.real < 0.0 for p in poles)),
                 stable_exact_delay=z == 0,
                 unstable_roots_exact_delay=z,
-                margins=loop_margins(loop_fns[name], w_lo, w_hi),
+                margins=(
+                    loop_margins(loop_fns[name], w_lo, w_hi) if name in margin_stages else None
+                ),
             )
         )
     final = stages[-1].closed_loop_poles

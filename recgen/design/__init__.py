@@ -1,0 +1,174 @@
+"""Continuous-time design: the REC, the notch, and their vetting on the closed loops.
+
+:func:`design_drive` runs the whole stage for one :class:`recgen.drive.Drive`:
+REC (:mod:`recgen.design.rec`), notch (:mod:`recgen.design.notch`), loop
+vetting by successive closure (:mod:`recgen.design.loops`) for "none", "rec"
+and "notch" at every configured speed-loop rate, vetting on fuller plants
+(the full multi-mass model, the load inertia /1.5 .. x1.5) and the
+robustness sweeps (:mod:`recgen.design.robustness`). The result is one frozen
+:class:`Design`; its :meth:`Design.to_dict` is design.json.
+
+The design fails its own checks (``Design.failures``, exit status 1) when a
+filter pole is at or beyond Nyquist at its sample time, or a compensated loop
+at the configured rates is unstable (Pade model or exact delay) on the design
+plant or the full multi-mass model. An unstable uncompensated loop is a
+finding; trouble at the other rates or load inertias is a warning.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+from recgen.design.loops import LoopResult, vet_drive, vet_multimass
+from recgen.design.notch import NotchDesign, design_notch
+from recgen.design.rec import RecDesign, design_rec
+from recgen.design.robustness import Robustness, sweep_robustness
+from recgen.drive import Drive, sha256_of
+from recgen.filters import ContinuousFilter
+
+__all__ = ["Design", "design_drive", "nyquist_problems"]
+
+
+@dataclass(frozen=True)
+class Design:
+    """Everything the continuous design stage decided and checked for one drive."""
+
+    drive: Drive
+    rec: RecDesign
+    notch: NotchDesign
+    loops: tuple[LoopResult, ...]  # design plant: configured rates first, then other_rates
+    vetting: tuple[LoopResult, ...]  # full multi-mass model, load inertia range
+    robustness: Robustness
+    warnings: tuple[str, ...]
+    failures: tuple[str, ...]
+
+    @property
+    def ok(self) -> bool:
+        """True when the design passes its own checks."""
+        return not self.failures
+
+    def loop(self, compensation: str, inner: float | None = None) -> LoopResult:
+        """The design-plant loop of ``compensation`` at ``inner`` (default: configured rate)."""
+        for r in self.loops:
+            if r.compensation != compensation:
+                continue
+            if (inner is None and r.configured) or (inner is not None and r.inner_rad_s == inner):
+                return r
+        raise KeyError((compensation, inner))
+
+    def to_dict(self) -> dict:
+        """design.json: sorted keys when dumped, complex as [re, im], rad/s."""
+        return {
+            "drive": self.drive.name,
+            "input_sha256": sha256_of(self.drive),
+            "ok": self.ok,
+            "failures": list(self.failures),
+            "warnings": list(self.warnings),
+            "rec": self.rec.to_dict(),
+            "notch": self.notch.to_dict(),
+            "loops": [r.to_dict() for r in self.loops],
+            "vetting": [r.to_dict() for r in self.vetting],
+            "robustness": self.robustness.to_dict(),
+        }
+
+    def to_json(self) -> str:
+        """Deterministic JSON text (sorted keys, no NaN), newline-terminated."""
+        return json.dumps(_clean(self.to_dict()), sort_keys=True, indent=2, allow_nan=False) + "\n"
+
+
+def _clean(value):
+    """Non-finite floats become None (JSON has no inf); tuples become lists."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, complex):
+        return [_clean(value.real), _clean(value.imag)]
+    return value
+
+
+def nyquist_problems(filt: ContinuousFilter, what: str) -> list[str]:
+    """Messages for filter poles at or beyond pi / sample_time (cannot be discretised)."""
+    nyq = math.pi / filt.sample_time
+    bad = [p for p in filt.poles if abs(p) >= nyq]
+    if not bad:
+        return []
+    worst = max(abs(p) for p in bad)
+    return [
+        f"{what}: pole of {worst:.1f} rad/s is at or beyond the Nyquist frequency "
+        f"{nyq:.1f} rad/s of its sample time {filt.sample_time:g} s: shorten the sample "
+        "time, or make the filter slower (lower rec.ltr_q, lower rec.target_damping)"
+    ]
+
+
+def _loop_problem(r: LoopResult) -> str | None:
+    if r.stable and r.stable_exact_delay:
+        return None
+    how = "unstable" if not r.stable else "unstable with the exact delay (stable only with Pade)"
+    return (
+        f"{r.compensation} loop on the {r.plant} model at {r.inner_rad_s:g}/{r.outer_rad_s:g} "
+        f"rad/s is {how}"
+    )
+
+
+_HINT = {
+    "rec": "lower rec.output_gain or the speed-loop rates, raise rec.target_damping, or add "
+    "rec.dc_block",
+    "notch": "lower notch.frequency (under-estimate the resonance), raise "
+    "notch.denominator_damping, or lower the speed-loop rates",
+}
+
+
+def design_drive(drive: Drive, robustness_points: int = 9) -> Design:
+    """Design the REC and notch of ``drive`` and vet them; see the module docstring."""
+    rec = design_rec(drive)
+    notch = design_notch(drive)
+    warnings = [*rec.warnings, *notch.warnings]
+    failures = [
+        *nyquist_problems(rec.filter, "REC"),
+        *nyquist_problems(notch.filter, "notch"),
+    ]
+    loops = vet_drive(drive, rec.filter, rec.derate_inner, notch.filter)
+    vetting = vet_multimass(drive, rec.filter, rec.derate_inner, notch.filter)
+    for r in loops:
+        problem = _loop_problem(r)
+        if problem is None:
+            continue
+        if r.compensation == "none":
+            continue  # a finding, shown in the summary
+        if r.configured:
+            failures.append(f"{problem}: {_HINT[r.compensation]}")
+        else:
+            warnings.append(problem)
+    for r in vetting:
+        problem = _loop_problem(r)
+        if problem is None or r.compensation == "none":
+            continue
+        if r.plant == "multi-mass":
+            failures.append(f"{problem} (a higher mode): {_HINT[r.compensation]}")
+        else:
+            warnings.append(problem)
+    for r in loops:
+        z = r.min_resonant_damping
+        if r.compensation != "none" and r.configured and z is not None:
+            if 0.0 < z < drive.rec.damping_floor:
+                warnings.append(
+                    f"{r.compensation} loop at {r.inner_rad_s:g}/{r.outer_rad_s:g} rad/s: "
+                    f"least resonant damping {z:.3f} is under rec.damping_floor "
+                    f"{drive.rec.damping_floor:g}"
+                )
+    robust = sweep_robustness(drive, rec.filter, rec.derate_inner, points=robustness_points)
+    return Design(
+        drive=drive,
+        rec=rec,
+        notch=notch,
+        loops=loops,
+        vetting=vetting,
+        robustness=robust,
+        warnings=tuple(warnings),
+        failures=tuple(failures),
+    )
