@@ -223,7 +223,7 @@ def _number(*, gt=None, ge=None, lt=None, le=None, seconds=False) -> Callable[[A
     return validate
 
 
-def Q(kind: str, description: str, **bounds: float) -> Any:  # noqa: N802 - a type factory
+def Q(kind: str, description: str, **bounds: float) -> Any:
     """An optional quantity field of ``kind`` (see :data:`recgen.units.KINDS`)."""
     return Annotated[
         float | None,
@@ -232,7 +232,7 @@ def Q(kind: str, description: str, **bounds: float) -> Any:  # noqa: N802 - a ty
     ]
 
 
-def N(description: str, **bounds: Any) -> Any:  # noqa: N802 - a type factory
+def N(description: str, **bounds: Any) -> Any:
     """An optional plain-number field."""
     return Annotated[
         float | None,
