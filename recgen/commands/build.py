@@ -1,0 +1,288 @@
+"""``recgen build [CONFIG] [-o DIR] [--variant V ...]``: drive file to verified C and sheet.
+
+One command for the whole pipeline (recgen.pipeline's stages): load, design
+and vet, discretise and quantise, emit every variant, compile and verify it,
+write the coefficient sheet. The output folder (default ``out/<drive>/``)
+holds one sub-folder of C per variant, ``design.json``, ``verify.json``,
+``coefficients.csv``, ``coefficients.json``, ``sheet.html``, ``sheet.md`` and
+``build.json`` (what was built, with the sha256 of every file); it is written
+atomically, after everything has been computed.
+
+Exit status: 0 designed and verified; 1 a design or verification check
+failed (the folder and the sheet are still written and say what failed);
+2 bad input (nothing written). A line per stage with its time goes to
+stderr, and a simple progress bar while a stage runs longer than a second
+when stderr is a terminal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import sys
+import tempfile
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+from recgen.commands.common import add_config_argument, load_drive
+from recgen.errors import EXIT_DESIGN, EXIT_OK, DesignError
+
+__all__ = ["register", "run", "Progress", "BUILD_MARKER"]
+
+#: The build's own record at the top of the output folder.
+BUILD_MARKER = "build.json"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``build`` sub-parser."""
+    p = subparsers.add_parser(
+        "build",
+        help="design, vet, generate, verify and write the coefficient sheet in one go",
+        description="Design and vet the drive's REC and notch, emit C for every variant, "
+        "compile and verify it, and write design.json, verify.json, coefficients.csv/.json, "
+        "sheet.html and sheet.md. Without CONFIG the bundled lab drive is built.",
+    )
+    add_config_argument(p)
+    p.add_argument(
+        "-o", "--output", metavar="DIR", default=None, help="output folder (default: out/<drive>/)"
+    )
+    p.add_argument(
+        "--variant",
+        action="append",
+        metavar="V",
+        help="f64, f32, q31, q15 or all (repeatable; default: all four)",
+    )
+    p.set_defaults(func=run)
+
+
+class Progress:
+    """One line per stage with its time on ``stream``; a bar while a slow stage runs."""
+
+    def __init__(self, stream=None, total: int = 0) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.total = total
+        self.count = 0
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.times: dict[str, float] = {}
+
+    def _bar(self, name: str, start: float, done: threading.Event) -> None:
+        """Redraw an indeterminate bar every 0.2 s after the first second."""
+        if done.wait(1.0):
+            return
+        tick = 0
+        while not done.wait(0.2):
+            tick += 1
+            pos = tick % 20
+            bar = "".join("#" if (i - pos) % 20 < 5 else "-" for i in range(20))
+            self.stream.write(f"\r  {name} [{bar}] {time.monotonic() - start:5.1f} s")
+            self.stream.flush()
+        self.stream.write("\r" + " " * (len(name) + 36) + "\r")
+
+    @contextmanager
+    def stage(self, name: str):
+        """Time the ``with`` body as one stage; print its line when it ends."""
+        self.count += 1
+        start = time.monotonic()
+        done = threading.Event()
+        ticker = None
+        if self.tty:
+            ticker = threading.Thread(target=self._bar, args=(name, start, done), daemon=True)
+            ticker.start()
+        ok = False
+        try:
+            yield
+            ok = True
+        finally:
+            done.set()
+            if ticker is not None:
+                ticker.join()
+            took = time.monotonic() - start
+            self.times[name] = took
+            tag = f"[{self.count}/{self.total}]" if self.total else f"[{self.count}]"
+            state = "" if ok else "  (failed)"
+            self.stream.write(f"recgen build {tag} {name:<34s} {took:7.2f} s{state}\n")
+            self.stream.flush()
+
+
+def _summary_rec(rec) -> tuple[tuple[str, str], ...]:
+    from recgen.sheet.render import fmt
+
+    return (
+        ("Dynamics", rec.dynamics),
+        ("Output gain k", fmt(rec.output_gain, 6)),
+        ("DC block", "none" if rec.dc_block is None else f"{fmt(rec.dc_block, 5)} rad/s"),
+        ("LQR weight q_r", fmt(rec.lqr_weight, 6)),
+        (
+            "State-feedback damping",
+            f"{fmt(rec.achieved_damping, 4)} (target {fmt(rec.target_damping, 3)})",
+        ),
+        ("LTR q", fmt(rec.ltr_q, 6) + (" (automatic)" if rec.ltr_q_auto else "")),
+        ("1 - R2(0)", f"{fmt(rec.one_minus_r2_dc, 4)} ({fmt(rec.derating_db, 3)} dB)"),
+        ("Inner speed gain derating", fmt(rec.derate_inner, 4)),
+        ("Output offset per 1 pu load torque", f"{fmt(rec.load_offset, 4)} pu"),
+        ("Noise gain", f"{fmt(rec.noise_gain, 4)} ({rec.noise_gain_definition})"),
+    )
+
+
+def _summary_notch(notch) -> tuple[tuple[str, str], ...]:
+    from recgen.sheet.render import fmt
+
+    rows = [("Kind", notch.kind + (f" (preset {notch.preset})" if notch.preset else ""))]
+    if notch.depth_db is not None:
+        rows.append(("Depth |C(jw)|", f"{fmt(notch.depth_db, 4)} dB"))
+    rows.append(
+        (
+            "Departure angle",
+            f"{fmt(notch.departure_angle_deg, 4)} deg (without the filter "
+            f"{fmt(notch.departure_angle_unfiltered_deg, 4)} deg)",
+        )
+    )
+    return tuple(rows)
+
+
+def _verify(variant_files: dict[str, dict[str, str]]) -> dict:
+    """Write the variants to a scratch folder, compile and verify them; the JSON report."""
+    from recgen.verify.run import verify_directory
+
+    with tempfile.TemporaryDirectory(prefix="recgen-build-") as tmp:
+        for v, files in variant_files.items():
+            for name, text in files.items():
+                path = Path(tmp) / v / name
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text(text)
+        report = verify_directory(tmp)
+    report["directory"] = "."  # the scratch path would make verify.json non-reproducible
+    for entry in report.get("variants", []):
+        entry["path"] = entry["variant"]
+    return report
+
+
+def _write(target: Path, files: dict[str, str]) -> Path:
+    """write_tree, also over an earlier build's folder (which has build.json, not a manifest)."""
+    from recgen.atomic import is_recgen_output, write_tree
+
+    if target.is_dir() and (target / BUILD_MARKER).is_file() and not is_recgen_output(target):
+        aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.prev-", dir=target.parent))
+        os.rename(target, aside / "tree")
+        try:
+            path = write_tree(target, files)
+        except BaseException:
+            os.rename(aside / "tree", target)
+            shutil.rmtree(aside, ignore_errors=True)
+            raise
+        shutil.rmtree(aside, ignore_errors=True)
+        return path
+    return write_tree(target, files)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build everything, write the folder, print where; exit 0, 1 (a check failed) or 2."""
+    from recgen import __version__
+    from recgen.pipeline import (
+        FilterStages,
+        Stages,
+        default_output_dir,
+        design_sha256,
+        discretise,
+        emit_variant,
+        parse_variants,
+    )
+
+    variants = parse_variants(args.variant or ["all"])
+    progress = Progress(total=7)
+    with progress.stage("load and validate the drive"):
+        drive = load_drive(args.config)
+        from recgen.stats import drive_statistics
+
+        stats = drive_statistics(drive)
+    target = Path(args.output) if args.output else default_output_dir(drive)
+    with progress.stage("design and vet (REC, notch, loops)"):
+        from recgen.design import design_drive
+
+        design = design_drive(drive)
+    failures = list(design.failures)
+    with progress.stage("discretise and quantise"):
+        sha = design_sha256(drive)
+        filt = {"rec": design.rec.filter, "notch": design.notch.filter}
+        stages = []
+        for role, cf in filt.items():
+            df, cascade = discretise(cf)
+            stages.append(FilterStages(f"{drive.name}_{role}", role, cf, df, cascade))
+        stages = Stages(drive, sha, tuple(stages))
+    variant_files: dict[str, dict[str, str]] = {}
+    with progress.stage(f"generate C ({', '.join(variants)})"):
+        for v in variants:
+            try:
+                variant_files[v] = emit_variant(stages, v)
+            except DesignError as exc:
+                failures.append(f"generate {v}: {exc}")
+    report = None
+    reason = ""
+    with progress.stage("compile and verify the C"):
+        if variant_files:
+            report = _verify(variant_files)
+            for f in report["filters"]:
+                if not f["passed"]:
+                    what = "; ".join(f.get("failures", [])) or "a check failed"
+                    failures.append(f"verify {f['name']} [{f['variant']}]: {what}")
+        else:
+            reason = "no variant could be generated"
+    with progress.stage("coefficient sheet and plots"):
+        from recgen.fixedpoint import implement
+        from recgen.sheet.assemble import FilterBuild, SheetInputs, sheet_files
+
+        builds = []
+        for fs in stages.filters:
+            impls = []
+            for v in variants:
+                if v in variant_files:
+                    impls.append(implement(fs.cascade, v))
+            summary = _summary_rec(design.rec) if fs.role == "rec" else _summary_notch(design.notch)
+            builds.append(FilterBuild(fs.prefix, fs.continuous, tuple(impls), summary))
+        inputs = SheetInputs(
+            drive=drive,
+            design_sha256=sha,
+            variants=tuple(variants),
+            statistics=stats,
+            filters=tuple(builds),
+            loops=tuple(design.loops) + tuple(design.vetting),
+            robustness=design.robustness,
+            rec_derate=design.rec.derate_inner,
+            verification=report,
+            verification_reason=reason,
+            failures=tuple(failures),
+        )
+        files = sheet_files(inputs)
+    with progress.stage("write the output folder"):
+        from recgen.verify.report import to_json
+
+        for v, vf in variant_files.items():
+            for name, text in vf.items():
+                files[f"{v}/{name}"] = text
+        files["design.json"] = design.to_json()
+        files["verify.json"] = to_json(report if report is not None else {"reason": reason})
+        record = {
+            "recgen_version": __version__,
+            "command": "recgen build",
+            "drive": drive.name,
+            "design_sha256": sha,
+            "variants": list(variants),
+            "passed": not failures,
+            "failures": failures,
+            "files": {
+                n: hashlib.sha256(t.encode("utf-8")).hexdigest() for n, t in sorted(files.items())
+            },
+        }
+        files[BUILD_MARKER] = json.dumps(record, indent=2, sort_keys=True) + "\n"
+        path = _write(target, files)
+    status = "PASS" if not failures else "FAIL"
+    print(f"recgen build: {status}: drive {drive.name}, {len(files)} files in {path}")
+    print(f"  sheet: {path / 'sheet.html'}")
+    for f in failures:
+        print(f"  FAILED: {f}")
+    return EXIT_OK if not failures else EXIT_DESIGN
