@@ -1,11 +1,12 @@
 """Shared helpers for the C-outside-Python tests (test_cmake.py, test_cross.py).
 
-Filter directories come from ``recgen generate --variant all --test-vectors``
-once that command exists; until then (and as a check of the build
-infrastructure on its own) :func:`reference_filter_dirs` writes hand-written
-biquads with the generated API, each with an independent Python model (numpy
-float recursion, Python-int fixed point), and renders their golden-vector
-programs with :func:`recgen.codegen.test_vectors.render_test_program`.
+Filter directories hold recgen's generated lab REC and notch, one per
+variant: from ``recgen generate --variant all --test-vectors`` once that
+command exists, until then from the same library pipeline it runs (design ->
+discretise -> implement -> render_filter, golden vectors from the exact
+model). :func:`reference_filter_dirs` writes hand-written biquads with the
+generated API and an independent Python model (numpy float recursion,
+Python-int fixed point), which checks the build infrastructure on its own.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import os
 import shutil
 import subprocess
 from collections.abc import Sequence
@@ -37,6 +39,8 @@ __all__ = [
     "VARIANTS",
     "require",
     "filter_dirs",
+    "shared_filter_dirs",
+    "pipeline_filter_dirs",
     "reference_filter_dirs",
     "cmake_build",
     "ctest",
@@ -70,9 +74,83 @@ def _generator_available() -> bool:
     return importlib.util.find_spec("recgen.commands.generate") is not None
 
 
+def _generate_supports_test_vectors() -> bool:
+    if not _generator_available():
+        return False
+    import argparse
+
+    from recgen.commands import generate
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    generate.register(sub)
+    parser = sub.choices["generate"]
+    return any("--test-vectors" in a.option_strings for a in parser._actions)
+
+
+def pipeline_filter_dirs(root: Path, variants: Sequence[str] = VARIANTS) -> Path:
+    """The lab REC and notch per variant through recgen's library pipeline, with golden programs."""
+    from recgen import __version__
+    from recgen.codegen.emit import render_filter, runtime_files
+    from recgen.codegen.test_vectors import golden_for_implementation
+    from recgen.config import load_config
+    from recgen.design.notch import design_notch
+    from recgen.design.rec import design_rec
+    from recgen.discrete import discretize, to_sos
+    from recgen.drive import sha256_of
+    from recgen.fixedpoint.formats import implement
+
+    drive = load_config(example_config("lab_15hp"))
+    sha = sha256_of(drive)
+    cascades = [to_sos(discretize(d.filter)) for d in (design_rec(drive), design_notch(drive))]
+    for variant in variants:
+        d = root / variant
+        d.mkdir(parents=True, exist_ok=True)
+        for name, text in runtime_files().items():
+            (d / name).write_text(text)
+        entries, goldens = [], []
+        for cascade in cascades:
+            impl = implement(cascade, variant)
+            prefix = f"{drive.name}_{cascade.role}"
+            files = render_filter(impl, prefix, recgen_version=__version__, design_sha256=sha)
+            for name, text in files.items():
+                (d / name).write_text(text)
+            entries.append(
+                {
+                    "name": prefix,
+                    "header": f"{prefix}.h",
+                    "source": f"{prefix}.c",
+                    "crc32": impl.crc32,
+                }
+            )
+            goldens.append(golden_for_implementation(impl, prefix))
+        manifest = {"design_sha256": sha, "variant": variant, "filters": entries}
+        (d / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True))
+        (d / PROGRAM_NAME).write_text(render_test_program(variant, goldens, design_sha256=sha))
+    return root
+
+
+def shared_filter_dirs(tmp_path_factory) -> tuple[Path, str]:
+    """:func:`filter_dirs` made once per test run, shared by every xdist worker (file lock)."""
+    import fcntl
+
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent  # the run's directory, common to all workers
+    root = base / "recgen-filter-dirs"
+    with open(base / "recgen-filter-dirs.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        done = root / "origin.txt"
+        if not done.exists():
+            shutil.rmtree(root, ignore_errors=True)
+            root.mkdir()
+            _, origin = filter_dirs(root / "dirs")
+            done.write_text(origin)
+        return root / "dirs", done.read_text()
+
+
 def filter_dirs(root: Path) -> tuple[Path, str]:
-    """Variant directories under ``root`` and where they came from ("generated" or "reference")."""
-    if _generator_available():
+    """Variant directories of the lab REC and notch under ``root``, and how they were made."""
+    if _generate_supports_test_vectors():
         from recgen.cli import main
 
         status = main(
@@ -87,9 +165,9 @@ def filter_dirs(root: Path) -> tuple[Path, str]:
             ]
         )
         assert status == 0, f"recgen generate exited {status}"
-        return root, "generated"
-    reference_filter_dirs(root)
-    return root, "reference"
+        return root, "recgen generate --test-vectors"
+    pipeline_filter_dirs(root)
+    return root, "library pipeline (recgen generate has no --test-vectors yet)"
 
 
 def _biquads() -> dict[str, np.ndarray]:

@@ -13,7 +13,7 @@ import json
 import subprocess
 
 import pytest
-from cinfra import REPO, cmake_build, ctest, filter_dirs, require
+from cinfra import REPO, cmake_build, ctest, require, shared_filter_dirs
 
 TOOLCHAIN = REPO / "cmake" / "arm-none-eabi.cmake"
 
@@ -23,7 +23,7 @@ RUNS = {"cortex-m4f": ("f32", "q31", "q15"), "cortex-m3": ("q31", "q15")}
 
 @pytest.fixture(scope="session")
 def generated(tmp_path_factory):
-    root, origin = filter_dirs(tmp_path_factory.mktemp("filters-cross"))
+    root, origin = shared_filter_dirs(tmp_path_factory)
     print(f"filter directories: {origin} ({root})")
     return root
 

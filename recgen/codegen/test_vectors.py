@@ -24,12 +24,12 @@ import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
-import jinja2
 import numpy as np
 
 from recgen import __version__
+from recgen.codegen.emit import environment
 from recgen.errors import InputError
-from recgen.resources import templates_dir
+from recgen.fixedpoint.formats import Implementation
 
 __all__ = [
     "CTYPES",
@@ -39,6 +39,7 @@ __all__ = [
     "GoldenFilter",
     "float_tolerance",
     "golden_filter",
+    "golden_for_implementation",
     "render_test_program",
 ]
 
@@ -121,6 +122,53 @@ def golden_filter(
     return GoldenFilter(prefix, header, tuple(cases), float(tolerance))
 
 
+def golden_for_implementation(
+    impl: Implementation,
+    prefix: str,
+    header: str | None = None,
+    n: int = DEFAULT_SAMPLES,
+    tolerance: float | None = None,
+) -> GoldenFilter:
+    """Golden cases of one implemented filter: recgen's stimuli through its exact model.
+
+    Stimuli (:mod:`recgen.verify.stimuli`, fixed seed) are random, steps,
+    impulses and a chirp at full input scale, plus the bound analysis'
+    worst-case sign sequences: one driving the node with the least headroom
+    (``worst_case``) and, where the output can exceed full scale, one driving
+    the output into saturation (``saturation``). Expected outputs come from
+    :func:`recgen.fixedpoint.reference.simulate`, the model of the emitted C.
+    """
+    from recgen.fixedpoint.bounds import analyse_bounds
+    from recgen.fixedpoint.reference import simulate
+    from recgen.verify import stimuli
+
+    if n < 1:
+        raise InputError(f"golden vectors: n = {n}: need at least one sample per stimulus")
+    ts = impl.sample_time
+    inputs = {
+        kind: impl.to_word(stimuli.stimulus(kind, n, ts) * impl.input_full_scale)
+        for kind in ("random", "steps", "impulses", "chirp")
+    }
+    bounds = analyse_bounds(impl)
+    nodes = {"worst_case": bounds.critical_node}
+    if bounds.output_saturation_possible and bounds.critical_node != "out":
+        nodes["saturation"] = "out"
+    for kind, node in nodes.items():
+        if impl.is_fixed:
+            inputs[kind] = bounds.worst_case_words(node, n)
+        else:
+            signs = bounds.worst_case_input(node, n).astype(np.float64)
+            inputs[kind] = impl.to_word(signs * impl.input_full_scale)
+    return golden_filter(
+        prefix,
+        header or f"{prefix}.h",
+        impl.variant,
+        inputs,
+        lambda x: simulate(impl, x),
+        tolerance,
+    )
+
+
 def render_test_program(
     variant: str,
     filters: Sequence[GoldenFilter],
@@ -200,7 +248,7 @@ def render_test_program(
         )
         unit = ""
     text = (
-        _environment()
+        environment()
         .get_template(_TEMPLATE)
         .render(
             variant=variant,
@@ -227,17 +275,6 @@ def _samples_note(counts: list[int]) -> str:
 def _check_variant(variant: str) -> None:
     if variant not in CTYPES:
         raise InputError(f"variant {variant!r} is unknown; use one of {', '.join(CTYPES)}")
-
-
-def _environment() -> jinja2.Environment:
-    return jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(templates_dir())),
-        undefined=jinja2.StrictUndefined,
-        trim_blocks=True,
-        lstrip_blocks=True,
-        keep_trailing_newline=True,
-        autoescape=False,
-    )
 
 
 def _hex(value: float) -> str:
