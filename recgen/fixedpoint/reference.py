@@ -158,7 +158,7 @@ def simulate(
         else:
             s0 = np.broadcast_to(np.asarray(steady), (batch,))
             state = steady_state(impl, s0)
-    v = _input_word(impl, xb)
+    v = np.ascontiguousarray(_input_word(impl, xb).T)  # time-major: rows are contiguous
     peaks: dict[str, np.ndarray] = {}
     for i, sec in enumerate(impl.sections):
         st = state[i]
@@ -168,73 +168,88 @@ def simulate(
             v = _df2t_section(sec, v, st)
     if trace and impl.is_fixed:
         prod = np.abs(v * np.int64(impl.output_gain))
-        peaks["out.prod"] = np.max(prod, axis=1) if n else np.zeros(batch, np.int64)
+        peaks["out.prod"] = np.max(prod, axis=0) if n else np.zeros(batch, np.int64)
         o = np.abs(_output_stage(impl, v))
-        peaks["out"] = np.max(o, axis=1) if n else np.zeros(batch, np.int64)
-    y = _output_word(impl, v)
+        peaks["out"] = np.max(o, axis=0) if n else np.zeros(batch, np.int64)
+    y = np.ascontiguousarray(_output_word(impl, v).T)
     if single:
         y = y[0]
     return (y, peaks) if trace else y
 
 
 def _df1_section(sec, v: np.ndarray, st: np.ndarray, peaks, name: str) -> np.ndarray:
-    """One DF1 int32 section over all samples; ``st`` rows x1 x2 y1 y2 are updated."""
-    batch, n = v.shape
+    """One DF1 int32 section over all samples (v is time-major (n, batch)); updates ``st``."""
+    n, batch = v.shape
     b0, b1, b2 = (np.int64(c) for c in sec.b)
     a1, a2 = (np.int64(c) for c in sec.a)
     q = sec.q
     half = np.int64(1 << (q - 1))
-    # x history: [x2, x1, v0, v1, ...]
-    xh = np.concatenate([st[1][:, None], st[0][:, None], v], axis=1)
-    p1 = b0 * xh[:, 2:]
-    p2 = p1 + b1 * xh[:, 1:-1]
-    ff = p2 + b2 * xh[:, :-2]
-    out = np.empty((batch, n), dtype=np.int64)
+    # x history rows: [x2, x1, v0, v1, ...]
+    xh = np.concatenate([st[1][None, :], st[0][None, :], v], axis=0)
+    p1 = b0 * xh[2:]
+    p2 = p1 + b1 * xh[1:-1]
+    ff = p2 + b2 * xh[:-2]
+    ff += half  # the rounding constant, added early: integer sums are exact
+    out = np.empty((n, batch), dtype=np.int64)
     y1 = st[2].copy()
     y2 = st[3].copy()
+    acc = np.empty(batch, np.int64)
+    tmp = np.empty(batch, np.int64)
     if peaks is not None:
         m4 = np.zeros(batch, np.int64)
         m5 = np.zeros(batch, np.int64)
         my = np.zeros(batch, np.int64)
     for t in range(n):
-        p4 = ff[:, t] - a1 * y1
-        acc = p4 - a2 * y2
-        r = (acc + half) >> q
+        np.multiply(a1, y1, out=tmp)
+        np.subtract(ff[t], tmp, out=acc)
         if peaks is not None:
-            np.maximum(m4, np.abs(p4), out=m4)
-            np.maximum(m5, np.abs(acc), out=m5)
-            np.maximum(my, np.abs(r), out=my)
+            np.maximum(m4, np.abs(acc - half), out=m4)
+        np.multiply(a2, y2, out=tmp)
+        np.subtract(acc, tmp, out=acc)
+        if peaks is not None:
+            np.maximum(m5, np.abs(acc - half), out=m5)
+        np.right_shift(acc, q, out=acc)
+        if peaks is not None:
+            np.maximum(my, np.abs(acc), out=my)
         y2 = y1
-        y1 = np.clip(r, _I32_MIN, _I32_MAX)
-        out[:, t] = y1
+        y1 = out[t]
+        np.clip(acc, _I32_MIN, _I32_MAX, out=y1)
     if peaks is not None:
-        peaks[f"{name}.acc1"] = np.max(np.abs(p1), axis=1) if n else np.zeros(batch, np.int64)
-        peaks[f"{name}.acc2"] = np.max(np.abs(p2), axis=1) if n else np.zeros(batch, np.int64)
-        peaks[f"{name}.acc3"] = np.max(np.abs(ff), axis=1) if n else np.zeros(batch, np.int64)
+        zero = np.zeros(batch, np.int64)
+        peaks[f"{name}.acc1"] = np.max(np.abs(p1), axis=0) if n else zero
+        peaks[f"{name}.acc2"] = np.max(np.abs(p2), axis=0) if n else zero
+        peaks[f"{name}.acc3"] = np.max(np.abs(ff - half), axis=0) if n else zero
         peaks[f"{name}.acc4"] = m4
         peaks[f"{name}.acc5"] = m5
         peaks[f"{name}.y"] = my
     if n >= 2:
-        st[0], st[1] = v[:, -1], v[:, -2]
+        st[0], st[1] = v[-1], v[-2]
     elif n == 1:
-        st[1], st[0] = st[0].copy(), v[:, -1]
+        st[1], st[0] = st[0].copy(), v[-1]
     st[2], st[3] = y1, y2
     return out
 
 
 def _df2t_section(sec, v: np.ndarray, st: np.ndarray) -> np.ndarray:
-    """One DF2T float section over all samples, in the variant's float type."""
+    """One DF2T float section over all samples (time-major), in the variant's float type."""
     t = v.dtype.type
     b0, b1, b2 = (t(c) for c in sec.b)
     a1, a2 = (t(c) for c in sec.a)
     s1 = st[0].copy()
     s2 = st[1].copy()
     out = np.empty_like(v)
-    for k in range(v.shape[1]):
-        x = v[:, k]
-        y = b0 * x + s1
-        s1 = (b1 * x - a1 * y) + s2
-        s2 = b2 * x - a2 * y
-        out[:, k] = y
+    tmp = np.empty_like(s1)
+    for k in range(v.shape[0]):
+        x = v[k]
+        y = out[k]
+        np.multiply(b0, x, out=y)
+        y += s1  # y = b0*x + s1
+        np.multiply(b1, x, out=s1)
+        np.multiply(a1, y, out=tmp)
+        s1 -= tmp
+        s1 += s2  # s1 = (b1*x - a1*y) + s2
+        np.multiply(b2, x, out=s2)
+        np.multiply(a2, y, out=tmp)
+        s2 -= tmp  # s2 = b2*x - a2*y
     st[0], st[1] = s1, s2
     return out
