@@ -775,8 +775,12 @@ def vet_loop(
         t_w = gw * (gains.k3 * nn * c_ref + ff) / delta
         out = []
         for h in (t_tau, t_w):
-            i = int(np.argmax(np.abs(h)))
-            out.append(Peak(float(w[i]), float(20.0 * np.log10(abs(h[i])))))
+            mag = np.abs(h)
+            # the resonant peak: the largest interior local maximum (the band's edges only
+            # when the response has none, e.g. a monotonic roll-off)
+            interior = np.nonzero((mag[1:-1] > mag[:-2]) & (mag[1:-1] >= mag[2:]))[0] + 1
+            i = int(interior[np.argmax(mag[interior])]) if interior.size else int(np.argmax(mag))
+            out.append(Peak(float(w[i]), float(20.0 * np.log10(mag[i]))))
         return out[0], out[1]
 
     tp, sp = peaks(False)
