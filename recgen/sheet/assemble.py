@@ -114,7 +114,9 @@ def _system_plots(inputs: SheetInputs) -> list[dict[str, str]]:
                 "title": f"Successive root loci, {comp if comp != 'none' else 'no compensation'}",
                 "svg": figures.root_loci_plot(f"loci-{comp}", drive, filt, derate, comp),
                 "caption": "Closing the loops one after the other, each gain raised from 0 to "
-                "its design value (Pade model, as the thesis' loci).",
+                "its design value (Pade model, as the thesis' loci): x open-loop poles, squares "
+                "the closed-loop poles at the design gain, dotted lines damping 0.1 / 0.2 / 0.3. "
+                "Panels 2 and 3 zoom on the resonance.",
             }
         )
     if inputs.robustness is not None:

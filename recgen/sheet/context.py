@@ -550,15 +550,23 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
                 "ok": bool(f.get("passed")),
             }
         )
-    notes = []
+    order = {"f64": 0, "f32": 1, "q31": 2, "q15": 3}
+    rows.sort(key=lambda r: (r["filter"], order.get(r["variant"], 9)))
+    by_compiler: dict[str, list[str]] = {}
     for c in report.get("compilers", []):
-        if c.get("status") == "ok":
-            notes.append(f"[{c.get('variant')}] compiled with {c.get('version')}")
-        elif c.get("status") == "skipped":
-            notes.append(f"[{c.get('variant')}] {c.get('compiler')} skipped: {c.get('reason')}")
-        else:
-            notes.append(f"[{c.get('variant')}] {c.get('compiler')} FAILED to compile")
-    notes = sorted(set(notes))
+        status = c.get("status")
+        key = (
+            f"compiled with {c.get('version')}"
+            if status == "ok"
+            else f"{c.get('compiler')} skipped: {c.get('reason')}"
+            if status == "skipped"
+            else f"{c.get('compiler')} FAILED to compile"
+        )
+        by_compiler.setdefault(key, []).append(str(c.get("variant")))
+    notes = [
+        f"{key} ({', '.join(sorted(set(vs), key=lambda v: order.get(v, 9)))})"
+        for key, vs in sorted(by_compiler.items())
+    ]
     for f in report.get("filters", []):
         for msg in f.get("failures", []):
             notes.append(f"{f['name']} [{f['variant']}]: {msg}")

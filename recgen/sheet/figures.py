@@ -263,16 +263,20 @@ def root_loci_plot(
         ("3: outer speed gain 0 -> K1", track(lambda k: poles("outer", g1=k)), poles("outer"))
     )
     w0 = drive.mechanics.resonance
-    reach = 3.2 * w0
     title = {"rec": "with the REC", "notch": "with the notch", "none": "no compensation"}
+    limits = [
+        # the REC loop moves poles far out; the speed loops act near the resonance
+        ((-3.2 * w0, 0.25 * w0), (-0.05 * w0, 3.2 * w0))
+        if b[0].startswith("1")
+        else ((-1.6 * w0, 0.25 * w0), (-0.05 * w0, 1.6 * w0))
+        for b in branches
+    ]
     return plots.locus_svg(
         name,
         branches,
-        title=f"successive root loci {title[compensation]} ({drive.speed_regulator.inner:g}/"
-        f"{drive.speed_regulator.outer:g} rad/s, Pade {plant.pade_order}); "
-        "x open loop, squares at the design gain; dotted: damping 0.1 / 0.2 / 0.3",
-        xlim=(-reach, 0.25 * w0),
-        ylim=(-0.1 * w0, reach),
+        title=f"{title[compensation]}, {drive.speed_regulator.inner:g}/"
+        f"{drive.speed_regulator.outer:g} rad/s, Pade {plant.pade_order}",
+        limits=limits,
     )
 
 

@@ -265,8 +265,7 @@ def locus_svg(
     *,
     title: str | None = None,
     damping_lines: Sequence[float] = (0.1, 0.2, 0.3),
-    xlim: tuple[float, float] | None = None,
-    ylim: tuple[float, float] | None = None,
+    limits: Sequence[tuple[tuple[float, float], tuple[float, float]]] | None = None,
 ) -> str:
     """Root loci in the s-plane (rad/s).
 
@@ -278,15 +277,15 @@ def locus_svg(
     with plt.rc_context(style):
         n = len(branches)
         fig, axes = plt.subplots(1, n, figsize=(7.0, 3.0), squeeze=False)
-        for ax, (label, roots, chosen), colour in zip(axes[0], branches, COLOURS, strict=False):
+        for k, (ax, (label, roots, chosen)) in enumerate(zip(axes[0], branches, strict=False)):
+            colour = COLOURS[0]
             roots = np.asarray(roots, dtype=complex)
             for j in range(roots.shape[1]):
                 ax.plot(roots[:, j].real, roots[:, j].imag, "-", color=colour, linewidth=0.8)
             ax.plot(roots[0].real, roots[0].imag, "x", color="0.2", ms=5)
             chosen = np.asarray(chosen, dtype=complex)
             ax.plot(chosen.real, chosen.imag, "s", mfc="none", mec=COLOURS[1], ms=4)
-            lo_x, hi_x = xlim if xlim else ax.get_xlim()
-            lo_y, hi_y = ylim if ylim else ax.get_ylim()
+            (lo_x, hi_x), (lo_y, hi_y) = limits[k] if limits else (ax.get_xlim(), ax.get_ylim())
             reach = max(abs(lo_x), abs(hi_x), abs(lo_y), abs(hi_y))
             for zeta in damping_lines:
                 ang = np.arccos(zeta)
