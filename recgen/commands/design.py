@@ -17,7 +17,7 @@ from pathlib import Path
 from recgen.commands.common import add_config_argument, load_drive
 from recgen.errors import DesignError, InputError
 
-__all__ = ["register", "run", "write_atomically"]
+__all__ = ["register", "run", "check_output", "write_atomically"]
 
 
 def register(subparsers) -> None:
@@ -42,14 +42,23 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def write_atomically(path: str | os.PathLike[str], text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+def check_output(path: str | os.PathLike[str]) -> Path:
+    """Refuse an output path that cannot be written, before any work is done."""
     target = Path(path).absolute()
     if target.is_dir():
         raise InputError(f"-o {path}: is a directory; give a file name such as design.json")
     parent = target.parent
     if not parent.is_dir():
         raise InputError(f"-o {path}: folder {parent} does not exist; create it or choose another")
+    if not os.access(parent, os.W_OK):
+        raise InputError(f"-o {path}: folder {parent} is not writable; choose another file")
+    return target
+
+
+def write_atomically(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+    target = check_output(path)
+    parent = target.parent
     tmp = None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent)
@@ -80,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
     from recgen.design.report import format_design
 
     drive = load_drive(args.config)
+    if args.output:
+        check_output(args.output)
     design = design_drive(drive)
     text = design.to_json()
     sys.stdout.write(text if args.json else format_design(design))

@@ -1,0 +1,251 @@
+"""Loop vetting (recgen.design.loops) against hand results, python-control and the thesis."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+from recgen.commands.common import load_drive
+from recgen.design.loops import (
+    _pade_closed,
+    _stage_matrices,
+    filter_state_space,
+    loop_margins,
+    plant_model,
+    rhp_roots_exact_delay,
+    vet_loop,
+    vet_multimass,
+)
+from recgen.design.notch import design_notch
+from recgen.design.rec import design_rec
+from recgen.filters import ContinuousFilter
+from recgen.models.plant import drive_plant
+from recgen.models.speed_regulator import speed_gains
+from recgen.resources import example_config
+
+
+@pytest.fixture(scope="module")
+def lab():
+    drive = load_drive(example_config("lab_15hp"))
+    return drive, design_rec(drive)
+
+
+@pytest.fixture(scope="module")
+def mill():
+    drive = load_drive(example_config("mill_stand"))
+    return drive, design_rec(drive), design_notch(drive)
+
+
+def _vet(drive, compensation="none", filt=None, derate=1.0, inner=None, outer=None):
+    reg = drive.speed_regulator
+    if inner is not None:
+        reg = dataclasses.replace(reg, inner=inner, outer=outer)
+    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    m = drive.mechanics
+    return vet_loop(plant, reg, m.total_inertia, m.resonance, compensation, filt, derate)
+
+
+def test_filter_state_space_matches_zpk():
+    """Sections realise the zpk filter (rel. 1e-10 against the zpk product, zero at s = 0)."""
+    filt = ContinuousFilter(
+        "rec",
+        zeros=(0j, -185.0 + 0j, 830.0 + 0j),
+        poles=(-377.0 + 0j, -184.0 + 312.0j, -184.0 - 312.0j, -100.0 + 0j),
+        gain=-275.3,
+        sample_time=1e-3,
+        prewarp=None,
+        input_full_scale=2.0,
+        output_full_scale=1.0,
+    )
+    a, b, c, d = filter_state_space(filt)
+    w = np.geomspace(0.1, 1e4, 300)
+    h = np.array([c @ np.linalg.solve(1j * x * np.eye(4) - a, b) + d for x in w])
+    ref = filt.frequency_response(w)
+    assert np.max(np.abs(h - ref) / np.abs(ref)) < 1e-10
+    assert sorted(np.linalg.eigvals(a), key=lambda z: (z.real, z.imag)) == pytest.approx(
+        sorted(filt.poles, key=lambda z: (z.real, z.imag)), rel=1e-12
+    )
+
+
+@pytest.mark.parametrize(("delay", "roots"), [(1.1, 0), (1.3, 2)])
+def test_exact_delay_root_count_first_order(delay, roots):
+    """s + 1 + 2 exp(-sT): stable iff T < acos(-1/2)/sqrt(3) = 1.2092 (hand result)."""
+    assert math.acos(-0.5) / math.sqrt(3.0) == pytest.approx(1.2092, abs=1e-4)
+    n = rhp_roots_exact_delay(np.array([[-1.0]]), np.array([1.0]), np.array([-2.0]), delay)
+    assert n == roots
+
+
+def test_margins_integrator_with_delay():
+    """L = k e^{-sT}/s: PM = 90 - kT deg-rad, DM = (pi/2 - kT)/k, GM at w = pi/(2T)."""
+    k, t = 10.0, 0.05
+    m = loop_margins(lambda w: k * np.exp(-1j * w * t) / (1j * w), 0.1, 1e3)
+    assert m.gain_crossover_rad_s == pytest.approx(k, rel=1e-9)
+    assert m.phase_margin_deg == pytest.approx(90.0 - math.degrees(k * t), abs=1e-6)
+    assert m.delay_margin_s == pytest.approx((math.pi / 2 - k * t) / k, rel=1e-8)
+    assert m.phase_crossover_rad_s == pytest.approx(math.pi / (2 * t), rel=1e-9)
+    assert m.gain_margin_db == pytest.approx(20 * math.log10(math.pi / (2 * t) / k), abs=1e-6)
+    w = np.geomspace(0.1, 1e3, 200001)
+    brute = np.min(np.abs(1 + k * np.exp(-1j * w * t) / (1j * w)))
+    assert m.modulus_margin == pytest.approx(brute, abs=1e-6)
+
+
+def _cascade_delay(delay: float, sections: int) -> control.StateSpace:
+    """(1 - sT/2N)/(1 + sT/2N) ^ N: an independent rational delay, accurate to high w."""
+    h = delay / sections
+    sec = control.ss([[-2.0 / h]], [[1.0]], [[-4.0 / h]], [[1.0]])  # (1 - sh/2)/(1 + sh/2)
+    out = sec
+    for _ in range(sections - 1):
+        out = control.series(out, sec)
+    return out
+
+
+def _count_with_cascade(loop, delay: float, sections: int = 60) -> int:
+    pd = _cascade_delay(delay, sections)
+    ad, bd, cd, dd = (np.asarray(x, dtype=float) for x in (pd.A, pd.B, pd.C, pd.D))
+    a = np.block(
+        [
+            [loop.a + dd[0, 0] * np.outer(loop.b_ud, loop.c_v), np.outer(loop.b_ud, cd[0])],
+            [np.outer(bd[:, 0], loop.c_v), ad],
+        ]
+    )
+    return int(np.sum(np.linalg.eigvals(a).real > 1e-9))
+
+
+def test_pade_closure_matches_python_control(lab):
+    """Final closed-loop poles equal python-control's interconnection of the same blocks."""
+    drive, rd = lab
+    m = drive.mechanics
+    gains = speed_gains(drive.speed_regulator, m.total_inertia)
+    plant = drive_plant(m, drive.torque_regulator, "pade")
+    za, zb, zc, zd = filter_state_space(rd.filter)
+    rec = control.ss(za, zb[:, None], zc[None, :], [[zd]], inputs=["tau_s"], outputs=["tau_rec"])
+    k1, k2, k3 = gains.k1, gains.k2, gains.k3
+    outer = control.ss(
+        [[0.0]], [[1.0, -1.0]], [[k1]], [[k1 * k2, -k1 * k2]], inputs=["w_ref", "w_motor"]
+    )
+    outer.output_labels = ["u_o"]
+    inner = control.ss([], [], [], [[k3, -k3]], inputs=["u_o", "w_motor"], outputs=["tau_spd"])
+    total = control.summing_junction(["tau_spd", "tau_rec"], "tau_ref")
+    with warnings.catch_warnings():  # tau_load and w_load stay unconnected on purpose
+        warnings.simplefilter("ignore", UserWarning)
+        sys = control.interconnect(
+            [plant, rec, outer, inner, total], inplist=["w_ref"], outlist=["w_motor"]
+        )
+    ours = _vet(drive, "rec", rd.filter).closed_loop_poles
+    ref = np.linalg.eigvals(sys.A)
+    key = lambda z: (round(abs(z), 6), z.imag)  # noqa: E731
+    assert len(ours) == len(ref)
+    assert np.allclose(sorted(ours, key=key), sorted(ref, key=key), rtol=1e-7, atol=1e-7)
+
+
+def test_lab_rec_on_20_10(lab):
+    """Thesis 8.3: estimator REC with k = 0.55 on 20/10 ends with 20-30 % damping."""
+    drive, rd = lab
+    assert rd.order == 3
+    r = _vet(drive, "rec", rd.filter, rd.derate_inner)
+    assert r.stable and r.stable_exact_delay
+    assert r.resonant_pairs and r.min_resonant_damping >= 0.18
+    assert r.verdict == "stable"
+
+
+def test_mill_uncompensated_10_5_marginal(mill):
+    """Thesis 11.3: 10/5 stable with the 1st-order Pade at ~20 Hz, just unstable exactly."""
+    drive, _, _ = mill
+    r = _vet(drive, inner=10.0, outer=5.0)
+    assert r.stable
+    res = min(r.resonant_pairs, key=lambda p: p.damping)
+    assert res.frequency_rad_s / (2 * math.pi) == pytest.approx(20.0, rel=0.1)
+    assert res.damping < 0.02
+    assert r.verdict in ("marginal", "pade-only")
+    # the exact-delay count agrees with an independent 60-section rational delay
+    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    reg = dataclasses.replace(drive.speed_regulator, inner=10.0, outer=5.0)
+    gains = speed_gains(reg, drive.mechanics.total_inertia)
+    loop = _stage_matrices(plant, None, None, gains, "outer")
+    assert r.final.unstable_roots_exact_delay == _count_with_cascade(loop, plant.delay)
+    # ... and the Pade verdict with eig of the Pade closure
+    assert np.all(np.linalg.eigvals(_pade_closed(loop, plant.delay, 1)).real < 0)
+
+
+def test_mill_uncompensated_20_10_unstable(mill):
+    """Thesis 11.3: 20/10 is unstable; the inner locus crosses at about 126 rad/s."""
+    drive, _, _ = mill
+    r = _vet(drive)
+    assert not r.stable and not r.stable_exact_delay
+    inner = next(s for s in r.stages if s.name == "inner")
+    assert inner.margins.phase_crossover_rad_s == pytest.approx(126.0, rel=0.05)
+
+
+def test_mill_rec_on_20_10(mill):
+    """Thesis 14.2.1: estimator REC + 100 rad/s DC block allows 20/10, speed pole at 10."""
+    drive, rd, _ = mill
+    assert rd.order == 4
+    r = _vet(drive, "rec", rd.filter, rd.derate_inner)
+    assert r.stable and r.stable_exact_delay
+    assert r.min_resonant_damping >= 0.15
+    assert r.rigid_body_pole_rad_s == pytest.approx(10.0, rel=0.15)
+
+
+def test_mill_notch_on_20_10(mill):
+    """Thesis 16.1: notch 110/0.1/0.2 with 20/10 is stable with lightly damped pairs."""
+    drive, _, nd = mill
+    r = _vet(drive, "notch", nd.filter)
+    assert r.stable and r.stable_exact_delay
+    assert r.min_resonant_damping >= 0.05
+
+
+def test_rec_stage_leaves_rigid_body_pole_out(mill):
+    """With the speed loops open the REC loop's poles are the REC design model's."""
+    drive, rd, _ = mill
+    r = _vet(drive, "rec", rd.filter, rd.derate_inner)
+    rec_stage = r.stages[0]
+    assert rec_stage.name == "rec" and rec_stage.stable
+    ours = np.sort_complex(np.array(rec_stage.closed_loop_poles))
+    ref = np.sort_complex(np.array(rd.rec_loop_poles))
+    assert ours == pytest.approx(ref, rel=1e-6)
+
+
+def test_multimass_plant_and_higher_modes():
+    """Invisible modes are removed; the undamped 61 Hz mode needs damping under the REC."""
+    drive = load_drive(example_config("mill_multimass"))
+    from recgen.models import multimass
+
+    plant = plant_model(drive.multimass, drive.torque_regulator)
+    w = np.geomspace(5.0, 3000.0, 400)
+    tau, speed = plant.response(w)
+    ref = multimass.frequency_responses(drive.multimass, w)
+    lag = 200.0 / (1j * w + 200.0)
+    sensor = multimass.spring_names(drive.multimass)[drive.multimass.sensor_spring]
+    assert np.allclose(tau, lag * ref[f"tau_{sensor}"], rtol=1e-6)
+    assert np.allclose(speed, lag * ref["motor_speed"], rtol=1e-6)
+    # fewer states than the full model (lag + twists + speeds), every pole a natural mode
+    full = 1 + len(drive.multimass.springs) + len(drive.multimass.inertias)
+    assert plant.a.shape[0] < full
+    nat = multimass.natural_frequencies(drive.multimass)
+    for p in np.linalg.eigvals(plant.a):
+        if abs(p.real + 200.0) > 1e-6:  # not the torque lag
+            assert np.min(np.abs(nat - abs(p))) < 1e-6 * max(abs(p), 1.0)
+    rd = design_rec(drive)
+    undamped = vet_multimass(drive, rd.filter, rd.derate_inner, load_factors=())
+    rec = next(r for r in undamped if r.compensation == "rec")
+    assert not rec.stable
+    bad = [p for p in rec.closed_loop_poles if p.real >= 0 and p.imag > 0]
+    assert bad and all(abs(abs(p) - 384.6) < 5.0 for p in bad)
+    springs = tuple(
+        dataclasses.replace(s, damping=2 * 0.02 * s.stiffness / 384.6)
+        for s in drive.multimass.springs
+    )
+    damped = dataclasses.replace(
+        drive, multimass=dataclasses.replace(drive.multimass, springs=springs)
+    )
+    rec = next(
+        r
+        for r in vet_multimass(damped, rd.filter, rd.derate_inner, load_factors=())
+        if r.compensation == "rec"
+    )
+    assert rec.stable and rec.stable_exact_delay
