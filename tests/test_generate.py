@@ -1,0 +1,190 @@
+"""``recgen generate``: layout, manifest, reproducibility, bad input leaving nothing behind."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import struct
+import subprocess
+import zlib
+from pathlib import Path
+
+import pytest
+
+from recgen.cli import main
+from recgen.resources import example_config
+from recgen.verify.build import STRICT_FLAGS, find_compiler
+
+LAB = example_config("lab_15hp").read_text()
+
+
+def _tree(path: Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory):
+    """Two independent ``generate --variant all`` runs of the lab drive."""
+    base = tmp_path_factory.mktemp("gen_twice")
+    outs = []
+    for i in range(2):
+        out = base / f"run{i}" / "lab"
+        assert main(["generate", str(example_config()), "--variant", "all", "-o", str(out)]) == 0
+        outs.append(out)
+    return outs
+
+
+def test_byte_identical_twice(two_runs):
+    """The same config generates byte-identical files (C, runtime, manifests) twice."""
+    a, b = (_tree(p) for p in two_runs)
+    assert sorted(a) == sorted(b)
+    assert len(a) == 4 * 6
+    assert a == b
+
+
+def test_layout_and_manifest(two_runs):
+    """One folder per variant; the manifest names every file with its sha256 and the contract."""
+    out = two_runs[0]
+    assert sorted(p.name for p in out.iterdir()) == ["f32", "f64", "q15", "q31"]
+    for v in ("f64", "f32", "q31", "q15"):
+        d = out / v
+        m = json.loads((d / "manifest.json").read_text())
+        assert m["variant"] == v and m["recgen_version"] and len(m["design_sha256"]) == 64
+        names = {"lab_15hp_rec.h", "lab_15hp_rec.c", "lab_15hp_notch.h", "lab_15hp_notch.c",
+                 "recgen_runtime.h"}  # fmt: skip
+        assert set(m["files"]) == names
+        for name, digest in m["files"].items():
+            assert hashlib.sha256((d / name).read_bytes()).hexdigest() == digest
+        assert [f["name"] for f in m["filters"]] == ["lab_15hp_rec", "lab_15hp_notch"]
+        for f in m["filters"]:
+            for key in ("header", "source", "crc32", "sample_time_s", "input_full_scale_pu",
+                        "output_full_scale_pu", "implementation", "discrete"):  # fmt: skip
+                assert key in f, key
+            assert f["sample_time_s"] == 1e-3
+            # banner carries version + design sha, and no timestamp-like text
+            head = (d / f["header"]).read_text()
+            assert m["design_sha256"] in head
+            assert f"0x{f['crc32']:08X}" in head
+
+
+def _crc_from_impl(d: dict) -> int:
+    """CRC-32 of the coefficient table rebuilt from the Implementation dict by struct.pack."""
+    fixed = d["variant"] in ("q31", "q15")
+    words: list = []
+    for s in d["sections"]:
+        words += list(s["b"]) + list(s["a"]) + [s["shift"] if fixed else s["dc_gain"]]
+    words.append(d["output_gain"])
+    if fixed:
+        words.append(d["output_shift"])
+    fmt = {"f64": "d", "f32": "f"}.get(d["variant"], "i")
+    return zlib.crc32(struct.pack("<" + fmt * len(words), *words)) & 0xFFFFFFFF
+
+
+def test_manifest_crc_matches_table(two_runs):
+    """The manifest's crc32 is zlib.crc32 of the little-endian coefficient table it describes."""
+    for v in ("f64", "f32", "q31", "q15"):
+        m = json.loads((two_runs[0] / v / "manifest.json").read_text())
+        for f in m["filters"]:
+            assert f["crc32"] == _crc_from_impl(f["implementation"])
+
+
+def test_single_variant_is_flat_and_replaced(tmp_path, capsys):
+    """One variant writes straight into DIR; a second run replaces it (stale files go)."""
+    out = tmp_path / "one"
+    assert main(["generate", "--variant", "q15", "-o", str(out)]) == 0
+    (out / "stale.txt").write_text("old")
+    assert main(["generate", "--variant", "q15", "-o", str(out)]) == 0
+    assert "manifest.json" in {p.name for p in out.iterdir()}
+    assert not (out / "stale.txt").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["one"]
+    assert "lab_15hp_rec.c" in capsys.readouterr().out
+
+
+def _config(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "drive.toml"
+    p.write_text(text)
+    return p
+
+
+def _fails(args, capsys) -> tuple[int, str]:
+    rc = main(args)
+    return rc, capsys.readouterr().err
+
+
+def test_bad_drive_name_exit_2(tmp_path, capsys):
+    """A drive name that is not a C identifier: exit 2, named field, nothing written."""
+    cfg = _config(tmp_path, LAB.replace('name = "lab_15hp"', 'name = "lab-15hp"'))
+    out = tmp_path / "out"
+    rc, err = _fails(["generate", str(cfg), "--variant", "all", "-o", str(out)], capsys)
+    assert rc == 2 and "name" in err and "C identifier" in err
+    assert not out.exists()
+
+
+def test_pole_beyond_nyquist_exit_1(tmp_path, capsys):
+    """rec.sample_time 5 ms puts the REC's fast pole (~810 rad/s) beyond pi/T = 628 rad/s."""
+    text = LAB.replace('sample_time = "1 ms"', 'sample_time = "5 ms"', 1)
+    assert text != LAB
+    cfg = _config(tmp_path, text)
+    out = tmp_path / "out"
+    rc, err = _fails(["generate", str(cfg), "--variant", "f64", "-o", str(out)], capsys)
+    assert rc == 1 and "Nyquist" in err and "sample_time" in err
+    assert "Traceback" not in err
+    assert not out.exists()
+
+
+def test_quantised_pole_leaving_unit_circle_exit_1(tmp_path, capsys):
+    """A 0.03 rad/s notch with 1e-5 damping at 1 ms: pole radius 1 - 3e-10 quantises onto 1."""
+    text = LAB.replace('frequency = "285 rad/s"', 'frequency = "0.03 rad/s"')
+    text = text.replace("denominator_damping = 0.2", "denominator_damping = 0.00001")
+    cfg = _config(tmp_path, text)
+    out = tmp_path / "out"
+    # f64 alone is realisable; asking for all variants must fail as a whole
+    rc, err = _fails(["generate", str(cfg), "--variant", "all", "-o", str(out)], capsys)
+    assert rc == 1 and "unit circle" in err
+    assert not out.exists()
+
+
+def test_unwritable_output_exit_2(tmp_path, capsys):
+    """-o below a regular file cannot be created: exit 2, message names the path."""
+    (tmp_path / "file").write_text("")
+    out = tmp_path / "file" / "lab"
+    rc, err = _fails(["generate", "--variant", "f64", "-o", str(out)], capsys)
+    assert rc == 2 and str(out) in err and "-o DIR" in err
+    assert (tmp_path / "file").read_text() == ""
+
+
+def test_foreign_output_dir_untouched(tmp_path, capsys):
+    """An existing folder not written by recgen is refused (exit 2) and left as it was."""
+    out = tmp_path / "home"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep")
+    rc, err = _fails(["generate", "--variant", "f64", "-o", str(out)], capsys)
+    assert rc == 2 and "not written by recgen" in err
+    assert _tree(out) == {"notes.txt": b"keep"}
+
+
+def test_unknown_variant_exit_2(tmp_path, capsys):
+    """--variant q7: exit 2 listing the choices."""
+    rc, err = _fails(["generate", "--variant", "q7", "-o", str(tmp_path / "x")], capsys)
+    assert rc == 2 and "q7" in err and "q15" in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_test_vectors_program_passes(tmp_path):
+    """--test-vectors adds test_vectors.c; compiled with the filters it passes (exit 0)."""
+    if find_compiler("gcc") is None:
+        pytest.skip("gcc not found: install gcc")
+    out = tmp_path / "tv"
+    assert main(["generate", "--variant", "q15", "--test-vectors", "-o", str(out)]) == 0
+    m = json.loads((out / "manifest.json").read_text())
+    assert "test_vectors.c" in m["files"]
+    exe = tmp_path / "tv_exe"
+    srcs = [str(out / n) for n in ("test_vectors.c", "lab_15hp_rec.c", "lab_15hp_notch.c")]
+    res = subprocess.run(
+        ["gcc", *STRICT_FLAGS, f"-I{out}", *srcs, "-o", str(exe)], capture_output=True, text=True
+    )
+    assert res.returncode == 0, res.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout
