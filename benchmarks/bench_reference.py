@@ -1,0 +1,111 @@
+"""Benchmark (not a test): Python reference throughput and generate/verify time per variant.
+
+Run from anywhere::
+
+    python benchmarks/bench_reference.py [--batch 2000] [--samples 2000] [--out FILE]
+
+Measures, on the bundled lab drive:
+
+- the integer/float reference model (:func:`recgen.fixedpoint.simulate`)
+  over a batch of signals, in samples x sections per second (the model loops
+  over time in Python and vectorises every operation over the batch);
+- the wall-clock time of ``recgen generate`` and of ``recgen verify`` (gcc
+  only, 1e5 samples per stimulus kind) for each variant.
+
+Writes a Markdown table to ``benchmarks/results_reference.md`` (or ``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from recgen import __version__
+from recgen.commands.common import load_drive
+from recgen.fixedpoint import implement, simulate
+from recgen.pipeline import VARIANTS, generate_files, run_stages
+from recgen.verify.run import DEFAULT_SAMPLES, verify_directory
+
+
+def _throughput(batch: int, samples: int, repeats: int = 3) -> list[tuple[str, str, int, float]]:
+    """(filter, variant, sections, best samples x sections / s) per filter and variant."""
+    stages = run_stages(load_drive(None))
+    rng = np.random.default_rng(1)
+    rows = []
+    for fs in stages.filters:
+        for v in VARIANTS:
+            impl = implement(fs.cascade, v)
+            x = impl.to_word(rng.uniform(-1.0, 1.0, (batch, samples)) * impl.input_full_scale)
+            simulate(impl, x[:, :10])  # warm-up
+            best = np.inf
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                simulate(impl, x)
+                best = min(best, time.perf_counter() - t0)
+            n_sec = len(impl.sections)
+            rows.append((fs.prefix, v, n_sec, batch * samples * n_sec / best))
+    return rows
+
+
+def _generate_verify(samples: int) -> list[tuple[str, float, float, bool]]:
+    """(variant, generate s, verify s, passed) with gcc."""
+    from recgen.atomic import write_tree
+
+    drive = load_drive(None)
+    out = []
+    with tempfile.TemporaryDirectory(prefix="recgen-bench-") as tmp:
+        for v in VARIANTS:
+            t0 = time.perf_counter()
+            target = write_tree(Path(tmp) / v, generate_files(drive, (v,)))
+            t1 = time.perf_counter()
+            report = verify_directory(target, compilers=("gcc",), samples=samples)
+            t2 = time.perf_counter()
+            out.append((v, t1 - t0, t2 - t1, bool(report["passed"])))
+    return out
+
+
+def main() -> None:
+    """Run both benchmarks and write the Markdown results."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--batch", type=int, default=2000, help="signals per simulate call")
+    ap.add_argument("--samples", type=int, default=2000, help="samples per signal")
+    ap.add_argument("--verify-samples", type=int, default=DEFAULT_SAMPLES)
+    ap.add_argument("--out", default=str(Path(__file__).with_name("results_reference.md")))
+    args = ap.parse_args()
+
+    thr = _throughput(args.batch, args.samples)
+    gv = _generate_verify(args.verify_samples)
+    lines = [
+        "# Python reference benchmark",
+        "",
+        f"recgen {__version__}, Python {platform.python_version()}, numpy {np.__version__}, "
+        f"{platform.machine()} ({platform.processor() or 'unknown CPU'}), "
+        f"{__import__('os').cpu_count()} cores (shared machine: times are indicative).",
+        "",
+        f"## Reference model throughput (batch {args.batch} x {args.samples} samples, best of 3)",
+        "",
+        "| filter | variant | sections | samples x sections / s |",
+        "|---|---|---:|---:|",
+    ]
+    lines += [f"| {f} | {v} | {n} | {r / 1e6:.1f} M |" for f, v, n, r in thr]
+    lines += [
+        "",
+        f"## generate and verify per variant (lab drive, gcc, {args.verify_samples} samples "
+        "per stimulus kind, 5 kinds, 60-point sine-fit response)",
+        "",
+        "| variant | generate (s) | verify (s) | verify passed |",
+        "|---|---:|---:|---|",
+    ]
+    lines += [f"| {v} | {g:.2f} | {w:.2f} | {'yes' if ok else 'NO'} |" for v, g, w, ok in gv]
+    text = "\n".join(lines) + "\n"
+    Path(args.out).write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
