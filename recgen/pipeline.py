@@ -207,30 +207,12 @@ def emit_variant(stages: Stages, variant: str, *, test_vectors: bool = False) ->
 def _test_vectors(stages: Stages, variant: str, impls) -> dict[str, str]:
     """``test_vectors.c``: golden vectors of every filter (recgen.codegen.test_vectors)."""
     from recgen.codegen.test_vectors import (
-        DEFAULT_SAMPLES,
         PROGRAM_NAME,
-        golden_filter,
+        golden_for_implementation,
         render_test_program,
     )
-    from recgen.fixedpoint import simulate
-    from recgen.verify import model, stimuli
 
-    goldens = []
-    for fs, impl in impls:
-        inputs = {}
-        worst = model.worst_case(impl)
-        for kind in stimuli.KINDS:
-            x = stimuli.stimulus(kind, DEFAULT_SAMPLES, impl.sample_time, worst)
-            inputs[kind] = impl.to_word(x * impl.input_full_scale)
-        goldens.append(
-            golden_filter(
-                fs.prefix,
-                f"{fs.prefix}.h",
-                variant,
-                inputs,
-                lambda x, impl=impl: simulate(impl, x),
-            )
-        )
+    goldens = [golden_for_implementation(impl, fs.prefix) for fs, impl in impls]
     text = render_test_program(variant, goldens, design_sha256=stages.design_sha256)
     return {PROGRAM_NAME: text}
 
