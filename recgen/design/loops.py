@@ -440,10 +440,10 @@ class LoopResult:
     resonant_pairs: tuple[ResonantPair, ...]
     rigid_body_pole_rad_s: float | None
     rigid_body_target_rad_s: float
-    torque_response_peak: Peak
-    speed_response_peak: Peak
-    torque_response_peak_exact_delay: Peak
-    speed_response_peak_exact_delay: Peak
+    torque_response_peak: Peak | None  # None when not computed (robustness sweeps)
+    speed_response_peak: Peak | None
+    torque_response_peak_exact_delay: Peak | None
+    speed_response_peak_exact_delay: Peak | None
     configured: bool = True
     notes: tuple[str, ...] = field(default=())
 
@@ -532,13 +532,17 @@ class LoopResult:
             "min_resonant_damping": self.min_resonant_damping,
             "rigid_body_pole_rad_s": self.rigid_body_pole_rad_s,
             "rigid_body_target_rad_s": self.rigid_body_target_rad_s,
-            "torque_response_peak": self.torque_response_peak.to_dict(),
-            "speed_response_peak": self.speed_response_peak.to_dict(),
-            "torque_response_peak_exact_delay": self.torque_response_peak_exact_delay.to_dict(),
-            "speed_response_peak_exact_delay": self.speed_response_peak_exact_delay.to_dict(),
+            "torque_response_peak": _opt(self.torque_response_peak),
+            "speed_response_peak": _opt(self.speed_response_peak),
+            "torque_response_peak_exact_delay": _opt(self.torque_response_peak_exact_delay),
+            "speed_response_peak_exact_delay": _opt(self.speed_response_peak_exact_delay),
             "stages": [s.to_dict() for s in self.stages],
             "notes": list(self.notes),
         }
+
+
+def _opt(value) -> dict | None:
+    return None if value is None else value.to_dict()
 
 
 @dataclass(frozen=True, eq=False)
@@ -683,6 +687,7 @@ def vet_loop(
     derate: float = 1.0,
     configured: bool = True,
     margin_stages: tuple[str, ...] = ("rec", "inner", "outer"),
+    responses: bool = True,
 ) -> LoopResult:
     """Successive closure of one compensation on one plant at the regulator's rates.
 
@@ -783,8 +788,8 @@ def vet_loop(
             out.append(Peak(float(w[i]), float(20.0 * np.log10(mag[i]))))
         return out[0], out[1]
 
-    tp, sp = peaks(False)
-    tpe, spe = peaks(True)
+    tp, sp = peaks(False) if responses else (None, None)
+    tpe, spe = peaks(True) if responses else (None, None)
     if stages[-1].stable and not stages[-1].stable_exact_delay:
         notes.append("stable in the Pade model but unstable with the exact delay")
     return LoopResult(

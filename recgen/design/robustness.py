@@ -221,7 +221,9 @@ def sweep_robustness(
         pts = []
         for v in values:
             plant = make(parameter, float(v))
-            res = vet_loop(plant, reg, jt, w0, "rec", rec, derate, margin_stages=("rec",))
+            res = vet_loop(
+                plant, reg, jt, w0, "rec", rec, derate, margin_stages=("rec",), responses=False
+            )
             rec_stage = res.stages[0]
             pts.append(
                 SweepPoint(
