@@ -229,3 +229,30 @@ def test_verify_catches_a_changed_coefficient(lab_dir, tmp_path, capsys):
 def test_find_variant_dirs(lab_dir):
     """The parent folder yields its four variant folders in name order."""
     assert [vd.manifest["variant"] for vd in find_variant_dirs(lab_dir)] == sorted(VARIANTS)
+
+
+def test_mill_q31_verifies_with_negative_output_gain(tmp_path, capsys):
+    """Mill REC (DC block, negative output-stage gain): limit-cycle bound from |gain|, passes."""
+    from recgen.resources import example_config
+
+    if find_compiler("gcc") is None:
+        pytest.skip("gcc not found: install gcc")
+    out = tmp_path / "mill"
+    cfg = str(example_config("mill_stand"))
+    assert main(["generate", cfg, "--variant", "q31", "-o", str(out)]) == 0
+    report = verify_directory(out, compilers=("gcc",), samples=2000)
+    for f in report["filters"]:
+        assert f["passed"], f["failures"]
+        lc = f["limit_cycle"]
+        assert lc["rounding_error_bound_lsb"] > 1.0  # q31: internal words are output-sized
+        assert lc["max_lsb"] <= lc["bound_lsb"]
+
+
+def test_verify_bad_directory_exit_2(tmp_path, capsys):
+    """DIR without a manifest (or too few samples): exit 2 with a message, no traceback."""
+    assert main(["verify", str(tmp_path)]) == 2
+    assert "manifest.json" in capsys.readouterr().err
+    assert main(["verify", str(tmp_path / "missing")]) == 2
+    assert "not a directory" in capsys.readouterr().err
+    assert main(["verify", str(tmp_path), "--samples", "10"]) == 2
+    assert "--samples" in capsys.readouterr().err

@@ -168,7 +168,7 @@ class Reference:
         n = settle_samples(radius, 1e-16) * (len(rows) + 1)
         delta = np.zeros(n)
         delta[0] = 1.0
-        out_per_internal = float(impl.output_gain) / 2.0**impl.output_q
+        out_per_internal = abs(float(impl.output_gain)) / 2.0**impl.output_q
         total = 0.5
         for i in range(len(rows)):
             h = signal.lfilter([1.0], [1.0, *rows[i][4:]], delta)

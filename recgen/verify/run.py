@@ -499,6 +499,7 @@ def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, 
             "headroom_bits": headroom,
             "headroom_bits_per_node": per_node,
             "limit_cycle": {
+                "rounding_error_bound_lsb": rounding,
                 "settle_samples": lc.settle,
                 "window": lc.window,
                 "bound_lsb": lc.bound_lsb,
