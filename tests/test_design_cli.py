@@ -130,9 +130,15 @@ def test_unreachable_damping_is_exit_1(tmp_path, capsys):
 
 
 def test_unstable_higher_mode_is_exit_1(tmp_path, capsys):
-    """The undamped multi-mass example: the REC destabilises a higher mode -> exit 1."""
+    """The multi-mass example with its shaft damping removed: the REC destabilises a
+    higher mode (61 Hz) -> exit 1."""
+    text = example_config("mill_multimass").read_text()
+    undamped = re.sub(r'(?m)^damping = "[^"]+"\n', "", text)
+    assert undamped != text
+    cfg = tmp_path / "undamped.toml"
+    cfg.write_text(undamped)
     out = tmp_path / "design.json"
-    rc = main(["design", str(example_config("mill_multimass")), "-o", str(out)])
+    rc = main(["design", str(cfg), "-o", str(out)])
     captured = capsys.readouterr()
     assert rc == 1
     assert "multi-mass" in captured.err and "not written" in captured.err

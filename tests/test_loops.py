@@ -212,7 +212,11 @@ def test_rec_stage_leaves_rigid_body_pole_out(mill):
 
 def test_multimass_plant_and_higher_modes():
     """Invisible modes are removed; the undamped 61 Hz mode needs damping under the REC."""
-    drive = load_drive(example_config("mill_multimass"))
+    example = load_drive(example_config("mill_multimass"))  # its springs carry ~2 % damping
+    springs = tuple(dataclasses.replace(s, damping=0.0) for s in example.multimass.springs)
+    drive = dataclasses.replace(
+        example, multimass=dataclasses.replace(example.multimass, springs=springs)
+    )
     from recgen.models import multimass
 
     plant = plant_model(drive.multimass, drive.torque_regulator)
@@ -236,16 +240,9 @@ def test_multimass_plant_and_higher_modes():
     assert not rec.stable
     bad = [p for p in rec.closed_loop_poles if p.real >= 0 and p.imag > 0]
     assert bad and all(abs(abs(p) - 384.6) < 5.0 for p in bad)
-    springs = tuple(
-        dataclasses.replace(s, damping=2 * 0.02 * s.stiffness / 384.6)
-        for s in drive.multimass.springs
-    )
-    damped = dataclasses.replace(
-        drive, multimass=dataclasses.replace(drive.multimass, springs=springs)
-    )
     rec = next(
         r
-        for r in vet_multimass(damped, rd.filter, rd.derate_inner, load_factors=())
+        for r in vet_multimass(example, rd.filter, rd.derate_inner, load_factors=())
         if r.compensation == "rec"
     )
     assert rec.stable and rec.stable_exact_delay
