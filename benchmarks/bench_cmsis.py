@@ -323,6 +323,13 @@ def _rms_error(impl, x_words: np.ndarray, y_words: np.ndarray) -> float:
     return float(np.sqrt(np.mean((impl.from_word(y_words) - ref) ** 2)))
 
 
+def _coefficient_error(impl, x_words: np.ndarray) -> float:
+    """RMS (pu) of the stored coefficients' float64 response against the designed ones."""
+    x_pu = impl.input_from_word(x_words)
+    ref = signal.sosfilt(impl.design_sos(), x_pu)
+    return float(np.sqrt(np.mean((signal.sosfilt(impl.quantised_sos(), x_pu) - ref) ** 2)))
+
+
 # ----------------------------------------------------------------------------- cross sizes
 
 
@@ -455,19 +462,23 @@ def main(argv: list[str] | None = None) -> int:
                         f"| {prefix} | {v} | {ips:.1f} | {_fmt_err(err, lsb)} | `{name}` | "
                         f"{shift} | {cips:.1f} | {_fmt_err(cerr, lsb)} | {ips / cips:.2f} |"
                     )
-                    summary.append((prefix, v, name, ips, err, cips, cerr, lsb))
+                    coeff = _coefficient_error(impl, x)
+                    summary.append((prefix, v, name, ips, err, cips, cerr, lsb, coeff))
                 print(f"{prefix} {v}: {ips:.1f} instr/sample, rms {_fmt_err(err, lsb)}")
         sizes = _cross_sizes(work)
         e2e = _end_to_end(work)
 
     lines += ["", "### Notes", ""]
-    for prefix, v, name, ips, err, cips, cerr, lsb in summary:
+    for prefix, v, name, ips, err, cips, cerr, lsb, coeff in summary:
         if err <= cerr:
             verdict = "no worse"
         elif v == "f64" and err < F64_ROUNDING_PU:
             verdict = f"equal at float64 rounding level (both < {F64_ROUNDING_PU:g} pu)"
         else:
-            verdict = "WORSE"
+            verdict = (
+                f"WORSE; of it, coefficient quantisation alone (stored vs designed sections "
+                f"in float64) is {_fmt_err(coeff, lsb)}"
+            )
         note = f"- {prefix} {v} vs `{name}`: recgen error {verdict} ({_fmt_err(err, lsb)} vs "
         note += f"{_fmt_err(cerr, lsb)})"
         if ips > cips:
