@@ -16,7 +16,15 @@ import subprocess
 
 import numpy as np
 import pytest
-from cinfra import REPO, VARIANTS, cmake_build, ctest, require, shared_filter_dirs
+from cinfra import (
+    REPO,
+    VARIANTS,
+    cmake_build,
+    ctest,
+    reference_filter_dirs,
+    require,
+    shared_filter_dirs,
+)
 
 from recgen.codegen.test_vectors import (
     PROGRAM_NAME,
@@ -247,3 +255,11 @@ def test_golden_filter_runs_the_model():
 def test_bad_input_names_the_problem(variant, filt, message):
     with pytest.raises(InputError, match=re.escape(message)):
         render_test_program(variant, [filt])
+
+
+def test_hand_written_reference_filters(tmp_path):
+    """Golden machinery alone: hand-written biquads, independent Python models, same CTest."""
+    require("cmake", "gcc")
+    root = reference_filter_dirs(tmp_path / "ref", n=512)
+    build = cmake_build(tmp_path / "build", f"-DRECGEN_FILTER_DIR={root}", env_cc="gcc")
+    _assert_ctest_passes(build, {f"golden_{v}" for v in VARIANTS})
