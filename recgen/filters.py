@@ -3,16 +3,76 @@
 :mod:`recgen.design` produces one :class:`ContinuousFilter` per filter (REC,
 notch); :mod:`recgen.discrete` and :mod:`recgen.fixedpoint` turn it into
 second-order sections and number formats. Kept in zpk form (rad/s) on
-purpose: never through high-order polynomials.
+purpose: never through high-order polynomials. Where a state space is needed
+(loop closure, H2 norms), :meth:`ContinuousFilter.state_space` realises it as
+a cascade of real sections of at most second order.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["ContinuousFilter"]
+__all__ = ["ContinuousFilter", "StateSpace", "real_groups"]
+
+#: Relative size of an imaginary part under which a root counts as real.
+REAL_TOL = 1e-9
+#: Largest relative distance between a complex root and its conjugate partner.
+CONJUGATE_TOL = 1e-6
+
+
+class StateSpace(NamedTuple):
+    """``x' = a x + b u``, ``y = c x + d u`` of a SISO system: (n, n), (n, 1), (1, n), (1, 1)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+
+
+def real_groups(roots) -> list[list[complex]]:
+    """Roots of a real polynomial as conjugate pairs, then real ones two by two (ascending).
+
+    Raises ValueError when a complex root has no conjugate partner (the
+    polynomial would not be real).
+    """
+    upper, lower, reals = [], [], []
+    for r in (complex(x) for x in roots):
+        tol = REAL_TOL * max(1.0, abs(r))
+        if abs(r.imag) <= tol:
+            reals.append(r.real)
+        elif r.imag > 0.0:
+            upper.append(r)
+        else:
+            lower.append(r)
+    groups: list[list[complex]] = []
+    for r in upper:
+        j = int(np.argmin([abs(x - r.conjugate()) for x in lower])) if lower else -1
+        if j < 0 or abs(lower[j] - r.conjugate()) > CONJUGATE_TOL * max(1.0, abs(r)):
+            raise ValueError(f"root {r} has no conjugate partner: not a real filter")
+        lower.pop(j)
+        groups.append([r, r.conjugate()])
+    if lower:
+        raise ValueError(f"root {lower[0]} has no conjugate partner: not a real filter")
+    reals.sort()
+    groups += [[complex(x) for x in reals[i : i + 2]] for i in range(0, len(reals), 2)]
+    return groups
+
+
+def _section(zeros: list[complex], poles: list[complex]) -> tuple[np.ndarray, ...]:
+    """Controllable form ``(a, b, c, d)`` of one monic real section of order one or two."""
+    den = np.real(np.poly(poles))  # degree <= 2: harmless
+    num = np.real(np.poly(zeros)) if zeros else np.array([1.0])
+    num = np.concatenate([np.zeros(len(den) - len(num)), num])
+    n = len(poles)
+    a = np.zeros((n, n))
+    a[0, :] = -den[1:]
+    a[1:, :-1] = np.eye(n - 1)
+    b = np.zeros(n)
+    b[0] = 1.0
+    return a, b, num[1:] - num[0] * den[1:], float(num[0])
 
 
 @dataclass(frozen=True)
@@ -36,6 +96,7 @@ class ContinuousFilter:
 
     @property
     def order(self) -> int:
+        """Number of poles (states of any realisation)."""
         return len(self.poles)
 
     def frequency_response(self, w: np.ndarray) -> np.ndarray:
@@ -50,4 +111,47 @@ class ContinuousFilter:
 
     @property
     def dc_gain(self) -> float:
+        """H(0), real: the static gain the drive sees."""
         return float(self.frequency_response(np.array([0.0]))[0].real)
+
+    def state_space(self) -> StateSpace:
+        """Real realisation as a cascade of sections of at most second order.
+
+        Conjugate pole pairs stay together; zeros go first to the two-pole
+        sections (complex pairs before real ones), so no polynomial above
+        degree two is formed; the gain scales the output. Raises ValueError
+        for an improper filter or one with unpaired complex roots.
+        """
+        if len(self.zeros) > len(self.poles):
+            raise ValueError(f"{self.role}: improper filter (more zeros than poles)")
+        pole_groups = sorted(real_groups(self.poles), key=len, reverse=True)
+        zero_groups = sorted(real_groups(self.zeros), key=len, reverse=True)
+        assigned: list[list[complex]] = [[] for _ in pole_groups]
+        for zg in zero_groups:
+            # first fit always succeeds: at most one one-pole section, zeros <= poles
+            i = next(i for i, pg in enumerate(pole_groups) if len(assigned[i]) + len(zg) <= len(pg))
+            assigned[i].extend(zg)
+        n = self.order
+        a = np.zeros((n, n))
+        b = np.zeros(n)
+        # cascade x_k' = a_k x_k + b_k u_k, y_k = c_k x_k + d_k u_k, u_{k+1} = y_k: the
+        # chain's output so far is c_out x + d_out u
+        c_out = np.zeros(n)
+        d_out = 1.0
+        row = 0
+        for pg, zg in zip(pole_groups, assigned, strict=True):
+            ak, bk, ck, dk = _section(zg, pg)
+            sl = slice(row, row + len(pg))
+            a[sl, :] += np.outer(bk, c_out)
+            a[sl, sl] += ak
+            b[sl] = bk * d_out
+            c_out = dk * c_out
+            c_out[sl] += ck
+            d_out *= dk
+            row += len(pg)
+        return StateSpace(
+            a=a,
+            b=b.reshape(n, 1),
+            c=(self.gain * c_out).reshape(1, n),
+            d=np.array([[self.gain * d_out]]),
+        )

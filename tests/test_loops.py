@@ -12,18 +12,16 @@ import pytest
 
 from recgen.commands.common import load_drive
 from recgen.design.loops import (
-    _pade_closed,
-    _stage_matrices,
-    filter_state_space,
     loop_margins,
+    pade_closed,
     plant_model,
     rhp_roots_exact_delay,
+    stage_matrices,
     vet_loop,
     vet_multimass,
 )
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
-from recgen.filters import ContinuousFilter
 from recgen.models.plant import drive_plant
 from recgen.models.speed_regulator import speed_gains
 from recgen.resources import example_config
@@ -48,28 +46,6 @@ def _vet(drive, compensation="none", filt=None, derate=1.0, inner=None, outer=No
     plant = plant_model(drive.mechanics, drive.torque_regulator)
     m = drive.mechanics
     return vet_loop(plant, reg, m.total_inertia, m.resonance, compensation, filt, derate)
-
-
-def test_filter_state_space_matches_zpk():
-    """Sections realise the zpk filter (rel. 1e-10 against the zpk product, zero at s = 0)."""
-    filt = ContinuousFilter(
-        "rec",
-        zeros=(0j, -185.0 + 0j, 830.0 + 0j),
-        poles=(-377.0 + 0j, -184.0 + 312.0j, -184.0 - 312.0j, -100.0 + 0j),
-        gain=-275.3,
-        sample_time=1e-3,
-        prewarp=None,
-        input_full_scale=2.0,
-        output_full_scale=1.0,
-    )
-    a, b, c, d = filter_state_space(filt)
-    w = np.geomspace(0.1, 1e4, 300)
-    h = np.array([c @ np.linalg.solve(1j * x * np.eye(4) - a, b) + d for x in w])
-    ref = filt.frequency_response(w)
-    assert np.max(np.abs(h - ref) / np.abs(ref)) < 1e-10
-    assert sorted(np.linalg.eigvals(a), key=lambda z: (z.real, z.imag)) == pytest.approx(
-        sorted(filt.poles, key=lambda z: (z.real, z.imag)), rel=1e-12
-    )
 
 
 @pytest.mark.parametrize(("delay", "roots"), [(1.1, 0), (1.3, 2)])
@@ -122,8 +98,7 @@ def test_pade_closure_matches_python_control(lab):
     m = drive.mechanics
     gains = speed_gains(drive.speed_regulator, m.total_inertia)
     plant = drive_plant(m, drive.torque_regulator, "pade")
-    za, zb, zc, zd = filter_state_space(rd.filter)
-    rec = control.ss(za, zb[:, None], zc[None, :], [[zd]], inputs=["tau_s"], outputs=["tau_rec"])
+    rec = control.ss(*rd.filter.state_space(), inputs=["tau_s"], outputs=["tau_rec"])
     k1, k2, k3 = gains.k1, gains.k2, gains.k3
     outer = control.ss(
         [[0.0]], [[1.0, -1.0]], [[k1]], [[k1 * k2, -k1 * k2]], inputs=["w_ref", "w_motor"]
@@ -166,10 +141,10 @@ def test_mill_uncompensated_10_5_marginal(mill):
     plant = plant_model(drive.mechanics, drive.torque_regulator)
     reg = dataclasses.replace(drive.speed_regulator, inner=10.0, outer=5.0)
     gains = speed_gains(reg, drive.mechanics.total_inertia)
-    loop = _stage_matrices(plant, None, None, gains, "outer")
+    loop = stage_matrices(plant, None, None, gains, "outer")
     assert r.final.unstable_roots_exact_delay == _count_with_cascade(loop, plant.delay)
     # ... and the Pade verdict with eig of the Pade closure
-    assert np.all(np.linalg.eigvals(_pade_closed(loop, plant.delay, 1)).real < 0)
+    assert np.all(np.linalg.eigvals(pade_closed(loop, plant.delay, 1)).real < 0)
 
 
 def test_mill_uncompensated_20_10_unstable(mill):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
-from recgen.design.ltr import loop_margins, zpk_response, zpk_state_space
+from recgen.design.ltr import loop_margins
 from recgen.design.rec import LTR_FLOOR_FACTOR, LTR_LADDER, design_rec, lqe_gain
 from recgen.drive import Drive, NotchSpec, RecSpec, SpeedRegulator, TorqueRegulator, TwoInertia
 from recgen.errors import DesignError, InputError
@@ -163,7 +163,7 @@ def test_rec_loop_sign_compensator_dynamics(lab_comp):
     """Closing H positively on the Pade plant gives separation: sf poles U estimator poles."""
     plant = rec_design_plant(LAB).system
     f = lab_comp.filter
-    h = control.ss(zpk_state_space(f.zeros, f.poles, f.gain))
+    h = control.ss(*f.state_space())
     cl = control.feedback(plant, h, sign=+1).poles()
     expected = np.concatenate([lab_comp.state_feedback_poles, lab_comp.estimator_poles])
     _match(cl, expected, 1e-4)  # the Pade pair is double: sqrt(eps) sensitivity
@@ -230,17 +230,6 @@ def test_loop_margins_against_python_control():
     m = loop_margins(lw, w)
     assert m.gain_margin_up == pytest.approx(gm, rel=1e-3)
     assert m.phase_margin_deg == pytest.approx(pm, abs=0.05)
-
-
-def test_zpk_state_space_matches_scipy():
-    zeros = [-3.0, -50.0 + 200.0j, -50.0 - 200.0j, 0.0]
-    poles = [-10.0, -20.0, -100.0 + 300.0j, -100.0 - 300.0j, -700.0]
-    sys = zpk_state_space(zeros, poles, 12.5)
-    w = np.logspace(0, 4, 60)
-    _, ref = sig.freqs_zpk(zeros, poles, 12.5, worN=w)
-    got = np.array([complex(sys(1j * x)) for x in w])
-    assert np.allclose(got, ref, rtol=1e-9)
-    assert np.allclose(zpk_response(zeros, poles, 12.5, w), ref, rtol=1e-9)
 
 
 def test_warnings_sensor_bandwidth_and_clamp():

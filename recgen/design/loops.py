@@ -32,6 +32,7 @@ import control
 import numpy as np
 import scipy.optimize
 
+from recgen.design.ltr import ss_response
 from recgen.drive import Drive, MultiMass, SpeedRegulator, TorqueRegulator, TwoInertia
 from recgen.filters import ContinuousFilter
 from recgen.models.pade import pade_delay
@@ -50,7 +51,10 @@ __all__ = [
     "Stage",
     "LoopResult",
     "plant_model",
-    "filter_state_space",
+    "DelayCut",
+    "stage_matrices",
+    "pade_closed",
+    "stage_poles",
     "loop_margins",
     "rhp_roots_exact_delay",
     "vet_loop",
@@ -106,15 +110,6 @@ class Plant:
         return x @ self.c_tau, x @ self.c_w
 
 
-def _ss_response(sys: control.StateSpace, w: np.ndarray) -> np.ndarray:
-    """Outputs x frequencies of a single-input state space, by linear solves."""
-    a, b, c = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C))
-    n = a.shape[0]
-    mats = 1j * w[:, None, None] * np.eye(n)[None] - a[None]
-    x = np.linalg.solve(mats, np.broadcast_to(b[:, 0], (w.size, n))[..., None])[..., 0]
-    return x @ c.T
-
-
 def plant_model(
     mechanics: TwoInertia | MultiMass, reg: TorqueRegulator, label: str | None = None
 ) -> Plant:
@@ -132,7 +127,10 @@ def plant_model(
         small = control.minreal(sys, tol=1e-9, verbose=False)
         if small.nstates < sys.nstates:
             w = np.geomspace(1.0, 1e4, 200)
-            full, red = (_ss_response(m, w) for m in (sys, small))
+            full, red = (
+                np.stack([ss_response(m.A, m.B, row, 0.0, w) for row in np.asarray(m.C)])
+                for m in (sys, small)
+            )
             if np.max(np.abs(full - red)) <= 1e-6 * np.max(np.abs(full)):
                 sys = small
         c = np.asarray(sys.C)
@@ -152,78 +150,6 @@ def plant_model(
         pade_order=int(reg.pade_order),
         label=label or name,
     )
-
-
-def _section(zeros: list[complex], poles: list[complex]) -> tuple[np.ndarray, ...]:
-    """A real first- or second-order section (controllable form), unit leading gains."""
-    den = np.real(np.poly(poles))
-    num = np.real(np.poly(zeros)) if zeros else np.array([1.0])
-    num = np.concatenate([np.zeros(len(den) - len(num)), num])
-    n = len(poles)
-    a = np.zeros((n, n))
-    a[0, :] = -den[1:]
-    a[1:, :-1] = np.eye(n - 1)
-    b = np.zeros(n)
-    b[0] = 1.0
-    c = num[1:] - num[0] * den[1:]
-    return a, b, c, float(num[0])
-
-
-def filter_state_space(filt: ContinuousFilter) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """State space ``(A, b, c, d)`` of a zpk filter as a cascade of real sections.
-
-    Poles and zeros are grouped into first/second-order sections (conjugate
-    pairs kept together), so no polynomial above degree two is ever formed.
-    """
-
-    def split(roots: tuple[complex, ...]) -> list[list[complex]]:
-        roots = [complex(r) for r in roots]
-        tol = 1e-9
-        pairs = [[r, r.conjugate()] for r in roots if r.imag > tol * max(1.0, abs(r))]
-        reals = sorted(r.real for r in roots if abs(r.imag) <= tol * max(1.0, abs(r)))
-        groups = pairs + [[complex(x) for x in reals[i : i + 2]] for i in range(0, len(reals), 2)]
-        return groups
-
-    pole_groups = split(filt.poles)
-    zero_groups = split(filt.zeros)
-    if len(filt.zeros) > len(filt.poles):
-        raise ValueError("improper filter: more zeros than poles")
-    # place two-zero groups on two-pole sections first, then the rest
-    pole_groups.sort(key=len, reverse=True)
-    zero_groups.sort(key=len, reverse=True)
-    assigned: list[list[complex]] = [[] for _ in pole_groups]
-    for zg in zero_groups:
-        for i, pg in enumerate(pole_groups):
-            if len(assigned[i]) + len(zg) <= len(pg):
-                assigned[i].extend(zg)
-                break
-        else:  # a zero pair with only single-pole room left: split it across sections
-            raise ValueError("cannot group the filter's zeros into proper sections")
-    n = len(filt.poles)
-    a = np.zeros((n, n))
-    b = np.zeros(n)
-    c = np.zeros(n)
-    d = 1.0
-    # cascade: x_k' = a_k x_k + b_k u_k, y_k = c_k x_k + d_k u_k, u_{k+1} = y_k
-    row = 0
-    c_prev = np.zeros(n)  # output of the chain so far as a function of the states
-    d_prev = 1.0  # ... and of the input
-    for pg, zg in zip(pole_groups, assigned, strict=True):
-        ak, bk, ck, dk = _section(zg, pg)
-        m = len(pg)
-        sl = slice(row, row + m)
-        a[sl, :] += np.outer(bk, c_prev)
-        a[sl, sl] += ak
-        b[sl] = bk * d_prev
-        c_new = dk * c_prev
-        c_new[sl] += ck
-        c_prev, d_prev = c_new, dk * d_prev
-        row += m
-    c = c_prev * filt.gain
-    d = d_prev * filt.gain
-    if n == 0:
-        d = float(filt.gain)
-    return a, b, c, float(d)
 
 
 @dataclass(frozen=True)
@@ -546,22 +472,49 @@ def _opt(value) -> dict | None:
 
 
 @dataclass(frozen=True, eq=False)
-class _Loop:
-    """The rational system M (delay cut) of one closure stage, plus what built it."""
+class DelayCut:
+    """One closure stage cut open at the delay: the rational system M, u_d in, v out.
+
+    ``x' = a x + b_ud u_d``, ``v = c_v x`` (no direct term: the plant is
+    strictly proper). Closing ``u_d = delay(v)`` gives the stage's loop.
+    """
 
     a: np.ndarray
     b_ud: np.ndarray  # delayed torque reference input
-    c_v: np.ndarray  # torque reference output (D from u_d is zero: strictly proper plant)
+    c_v: np.ndarray  # torque reference output
 
 
-def _stage_matrices(
+def _siso(ss) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """A SISO realisation ``(a, b, c, d)`` of any array shapes as (n, n), (n,), (n,), float."""
+    a, b, c, d = ss
+    a = np.asarray(a, dtype=float)
+    n = a.shape[0] if a.size else 0
+    return (
+        a.reshape(n, n),
+        np.asarray(b, dtype=float).reshape(n),
+        np.asarray(c, dtype=float).reshape(n),
+        float(np.asarray(d, dtype=float).reshape(-1)[0]),
+    )
+
+
+def stage_matrices(
     plant: Plant,
-    rec: tuple | None,
-    notch: tuple | None,
+    rec,
+    notch,
     gains: SpeedGains,
     stage: str,
-) -> _Loop:
-    """Assemble M = (A, b_ud, c_v) for stage "rec" (speed loops open), "inner" or "outer"."""
+) -> DelayCut:
+    """Assemble the delay cut M of stage "rec" (speed loops open), "inner" or "outer".
+
+    ``rec`` and ``notch`` are realisations ``(a, b, c, d)`` (e.g.
+    :meth:`ContinuousFilter.state_space`) or None: the REC from shaft torque to
+    the correction added to the torque reference, the notch at the inner speed
+    regulator output. ``gains`` are the speed-loop gains (K3 already derated).
+    """
+    if stage not in ("rec", "inner", "outer"):
+        raise ValueError(f"stage must be rec, inner or outer, not {stage!r}")
+    rec = None if rec is None else _siso(rec)
+    notch = None if notch is None else _siso(notch)
     n_p = plant.a.shape[0]
     n_r = 0 if rec is None else rec[0].shape[0]
     speed = stage in ("inner", "outer")
@@ -602,31 +555,29 @@ def _stage_matrices(
             v[inn : inn + n_n] += cn
         else:
             v += e_in
-    return _Loop(a=a, b_ud=b_ud, c_v=v)
+    return DelayCut(a=a, b_ud=b_ud, c_v=v)
 
 
-def _pade_closed(loop: _Loop, delay: float, order: int) -> np.ndarray:
-    """Closed-loop state matrix through the Pade delay (u_d = Pade(v))."""
+def pade_closed(cut: DelayCut, delay: float, order: int) -> np.ndarray:
+    """Closed-loop state matrix of a delay cut through the Pade delay (``u_d = Pade(v)``)."""
     if delay == 0.0:
-        return loop.a + np.outer(loop.b_ud, loop.c_v)
-    pd = pade_delay(delay, order)
-    ad, bd, cd, dd = (np.asarray(m, dtype=float) for m in (pd.A, pd.B, pd.C, pd.D))
-    bd, cd, dd = bd[:, 0], cd[0], float(dd[0, 0])
+        return cut.a + np.outer(cut.b_ud, cut.c_v)
+    ad, bd, cd, dd = _siso(_pade(delay, order))
     return np.block(
         [
-            [loop.a + dd * np.outer(loop.b_ud, loop.c_v), np.outer(loop.b_ud, cd)],
-            [np.outer(bd, loop.c_v), ad],
+            [cut.a + dd * np.outer(cut.b_ud, cut.c_v), np.outer(cut.b_ud, cd)],
+            [np.outer(bd, cut.c_v), ad],
         ]
     )
 
 
-def _stage_poles(m: _Loop, plant: Plant, stage: str) -> tuple[np.ndarray, int]:
+def stage_poles(cut: DelayCut, plant: Plant, stage: str) -> tuple[np.ndarray, int]:
     """Pade-model closed-loop poles of a stage, and how many free poles at 0 were removed.
 
     The rigid-body mode is unobservable from shaft torque: with the speed
     loops open (stage "rec") it stays at s = 0 and is left out.
     """
-    ev = np.linalg.eigvals(_pade_closed(m, plant.delay, plant.pade_order))
+    ev = np.linalg.eigvals(pade_closed(cut, plant.delay, plant.pade_order))
     if stage != "rec":
         return ev, 0
     i = int(np.argmin(np.abs(ev)))
@@ -635,15 +586,21 @@ def _stage_poles(m: _Loop, plant: Plant, stage: str) -> tuple[np.ndarray, int]:
     return ev, 0
 
 
+@functools.lru_cache(maxsize=64)
+def _pade(delay: float, order: int) -> tuple[np.ndarray, ...]:
+    """The Pade delay's ``(A, B, C, D)`` (cached: sweeps ask for the same few many times)."""
+    pd = pade_delay(delay, order)
+    out = tuple(np.array(m, dtype=float) for m in (pd.A, pd.B, pd.C, pd.D))
+    for m in out:
+        m.flags.writeable = False  # shared by every caller
+    return out
+
+
 def _pade_response(w: np.ndarray, delay: float, order: int) -> np.ndarray:
+    """Frequency response of the Pade delay (1 for no delay)."""
     if delay == 0.0:
         return np.ones_like(w, dtype=complex)
-    pd = pade_delay(delay, order)
-    a, b, c, d = (np.asarray(m, dtype=float) for m in (pd.A, pd.B, pd.C, pd.D))
-    n = a.shape[0]
-    mats = 1j * w[:, None, None] * np.eye(n)[None] - a[None]
-    x = np.linalg.solve(mats, np.broadcast_to(b[:, 0], (w.size, n))[..., None])[..., 0]
-    return x @ c[0] + d[0, 0]
+    return ss_response(*_pade(delay, order), w)
 
 
 def _sort_poles(p: np.ndarray) -> tuple[complex, ...]:
@@ -701,7 +658,7 @@ def vet_loop(
     if (compensation == "none") != (filt is None):
         raise ValueError("a filter is needed for rec/notch and refused for none")
     gains = speed_gains(reg, total_inertia, derate)
-    ss = None if filt is None else filter_state_space(filt)
+    ss = None if filt is None else filt.state_space()
     rec = ss if compensation == "rec" else None
     notch = ss if compensation == "notch" else None
     td, order = plant.delay, plant.pade_order
@@ -746,8 +703,8 @@ def vet_loop(
     stages = []
     notes = []
     for name in stage_names:
-        m = _stage_matrices(plant, rec, notch, gains, name)
-        ev, free = _stage_poles(m, plant, name)
+        m = stage_matrices(plant, rec, notch, gains, name)
+        ev, free = stage_poles(m, plant, name)
         if free:
             notes.append("REC stage: the free rigid-body pole at s = 0 is left out")
         poles = _sort_poles(ev)

@@ -12,18 +12,14 @@ through polynomials.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 __all__ = [
     "LoopMargins",
     "RecoveryIndices",
     "ss_response",
-    "zpk_response",
-    "zpk_state_space",
     "loop_margins",
     "recovery_error",
     "recovery_indices",
@@ -44,83 +40,6 @@ def ss_response(a, b, c, d, w: np.ndarray) -> np.ndarray:
     m = 1j * w[:, None, None] * np.eye(n)[None, :, :] - a[None, :, :]
     x = np.linalg.solve(m, np.broadcast_to(b, (len(w), n, 1)))
     return (c[None, :, :] @ x)[:, 0, 0] + d
-
-
-def zpk_response(zeros: Sequence[complex], poles: Sequence[complex], gain: float, w) -> np.ndarray:
-    """``gain prod(jw - z) / prod(jw - p)`` without expanding polynomials."""
-    s = 1j * np.asarray(w, dtype=float)
-    h = np.full(s.shape, gain, dtype=complex)
-    for z in zeros:
-        h *= s - z
-    for p in poles:
-        h /= s - p
-    return h
-
-
-def _pair(roots: Sequence[complex], tol: float = 1e-9) -> list[tuple[complex, ...]]:
-    """Group roots into conjugate pairs and real singles (real ones later paired two by two)."""
-    rest = [complex(r) for r in roots]
-    complex_pairs: list[tuple[complex, ...]] = []
-    reals: list[complex] = []
-    while rest:
-        r = rest.pop(0)
-        if abs(r.imag) <= tol * max(1.0, abs(r)):
-            reals.append(complex(r.real, 0.0))
-            continue
-        j = int(np.argmin([abs(x - r.conjugate()) for x in rest]))
-        rest.pop(j)
-        complex_pairs.append((r, r.conjugate()))
-    reals.sort(key=lambda x: x.real)
-    return complex_pairs + [tuple(reals[i : i + 2]) for i in range(0, len(reals), 2)]
-
-
-def _section(zeros: tuple[complex, ...], poles: tuple[complex, ...]) -> control.StateSpace:
-    """Controllable canonical form of one real first- or second-order section (monic)."""
-    den = np.real(np.poly(poles))  # degree <= 2: harmless
-    num = np.real(np.poly(zeros)) if zeros else np.array([1.0])
-    n = len(poles)
-    num = np.concatenate([np.zeros(n + 1 - len(num)), num])
-    a = np.zeros((n, n))
-    a[0, :] = -den[1:]
-    a[1:, :-1] = np.eye(n - 1)
-    b = np.zeros((n, 1))
-    b[0, 0] = 1.0
-    d = num[0]
-    c = (num[1:] - d * den[1:]).reshape(1, n)
-    return control.ss(a, b, c, [[d]])
-
-
-def zpk_state_space(
-    zeros: Sequence[complex], poles: Sequence[complex], gain: float
-) -> control.StateSpace:
-    """Real state-space realisation of a proper zpk filter as a cascade of sections.
-
-    Each section is at most second order, so no high-order polynomial is ever
-    formed; the gain sits in the first section's output.
-    """
-    if len(zeros) > len(poles):
-        raise ValueError("improper filter: more zeros than poles")
-    pole_groups = _pair(poles)
-    zero_groups = _pair(zeros)
-    complex_zeros = [g for g in zero_groups if len(g) == 2 and g[0].imag != 0.0]
-    real_zeros = [z for g in zero_groups if not (len(g) == 2 and g[0].imag != 0.0) for z in g]
-    assigned: list[list[complex]] = [[] for _ in pole_groups]
-    # Complex zero pairs need a second-order section; real zeros fill what is left.
-    for i, pg in enumerate(pole_groups):
-        if len(pg) == 2 and complex_zeros:
-            assigned[i] = list(complex_zeros.pop(0))
-    for i, pg in enumerate(pole_groups):
-        while real_zeros and len(assigned[i]) < len(pg):
-            assigned[i].append(real_zeros.pop(0))
-    if complex_zeros or real_zeros:
-        raise ValueError("could not assign the zeros to second-order sections")
-    sections = [_section(tuple(z), pg) for z, pg in zip(assigned, pole_groups, strict=True)]
-    if not sections:
-        return control.ss([], [], [], [[gain]])
-    sys = sections[0] * gain
-    for sec in sections[1:]:
-        sys = control.series(sys, sec)
-    return sys
 
 
 @dataclass(frozen=True)

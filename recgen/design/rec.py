@@ -40,8 +40,6 @@ from recgen.design.ltr import (
     recovery_error,
     recovery_indices,
     ss_response,
-    zpk_response,
-    zpk_state_space,
 )
 from recgen.drive import Drive
 from recgen.errors import DesignError, InputError
@@ -295,11 +293,10 @@ def noise_gain(f: ContinuousFilter) -> float:
     H2 norm, by a discrete Lyapunov equation. A prewarped bilinear transform
     is the plain one at the sample time ``2 tan(w T/2) / w``.
     """
-    sys = zpk_state_space(f.zeros, f.poles, f.gain)
     t = f.sample_time
     if f.prewarp:
         t = 2.0 * math.tan(f.prewarp * f.sample_time / 2.0) / f.prewarp
-    ad, bd, cd, dd, _ = sig.cont2discrete((sys.A, sys.B, sys.C, sys.D), t, method="bilinear")
+    ad, bd, cd, dd, _ = sig.cont2discrete(f.state_space(), t, method="bilinear")
     p = sla.solve_discrete_lyapunov(ad, bd @ bd.T)
     return float(math.sqrt(float((dd @ dd.T + cd @ p @ cd.T)[0, 0])))
 
@@ -510,21 +507,6 @@ def design_rec(drive: Drive) -> RecDesign:
         zeros = np.append(zeros, 0.0)
         poles = np.append(poles, -spec.dc_block)
         full_resp = full_resp * (1j * w) / (1j * w + spec.dc_block)
-    zpk_resp = zpk_response(zeros, poles, gain, w)
-    floor = 1e-12 * float(np.max(np.abs(full_resp)))
-    red_err = float(np.max(np.abs(zpk_resp - full_resp) / np.maximum(np.abs(full_resp), floor)))
-    if red_err > REDUCTION_CHECK:
-        raise DesignError(
-            f"REC order reduction changed the filter response by {red_err:.2e} (relative); "
-            "this is a bug or a badly conditioned design: report it with the config"
-        )
-    if np.max(np.abs(poles)) >= nyquist:
-        raise DesignError(
-            f"a REC pole at {np.max(np.abs(poles)):.0f} rad/s is at or beyond the Nyquist "
-            f"frequency {nyquist:.0f} rad/s of rec.sample_time: lower rec.ltr_q or "
-            "shorten rec.sample_time"
-        )
-
     prewarp = w0 if spec.prewarp == "resonance" else None
     filt = ContinuousFilter(
         role="rec",
@@ -537,6 +519,20 @@ def design_rec(drive: Drive) -> RecDesign:
         output_full_scale=spec.output_full_scale,
         output_clamp=spec.output_clamp,
     )
+    floor = 1e-12 * float(np.max(np.abs(full_resp)))
+    diff = np.abs(filt.frequency_response(w) - full_resp)
+    red_err = float(np.max(diff / np.maximum(np.abs(full_resp), floor)))
+    if red_err > REDUCTION_CHECK:
+        raise DesignError(
+            f"REC order reduction changed the filter response by {red_err:.2e} (relative); "
+            "this is a bug or a badly conditioned design: report it with the config"
+        )
+    if np.max(np.abs(poles)) >= nyquist:
+        raise DesignError(
+            f"a REC pole at {np.max(np.abs(poles)):.0f} rad/s is at or beyond the Nyquist "
+            f"frequency {nyquist:.0f} rad/s of rec.sample_time: lower rec.ltr_q or "
+            "shorten rec.sample_time"
+        )
     dc = filt.dc_gain
     feedback_dc = float((km @ np.linalg.solve(-ao, kf))[0, 0])
     offset = abs(dc) * 1.0
@@ -553,14 +549,14 @@ def design_rec(drive: Drive) -> RecDesign:
     derate = abs(one_minus_r2) if dr == "auto" else (1.0 if dr is None else float(dr))
 
     # REC loop closed on the Pade plant: u = tau_ref + H tau_s.
-    hs = zpk_state_space(filt.zeros, filt.poles, filt.gain)
-    af, bf, cf, df = hs.A, hs.B, hs.C, float(hs.D[0, 0])
+    af, bf, cf, df = filt.state_space()
+    df = float(df[0, 0])
     a_cl = np.block([[a + df * (b @ c), b @ cf], [bf @ c, af]])
     cl = np.linalg.eigvals(a_cl)
     loop_damp = _damping(complex(cl[np.argmin(np.abs(cl - lqr.resonant_pole))]))
 
     # Recovery indices: ideal loop against the delivered filter's loop (L = -H G).
-    rec_loop = -zpk_response(filt.zeros, filt.poles, filt.gain, w) * g
+    rec_loop = -filt.frequency_response(w) * g
     indices = recovery_indices(ideal, rec_loop, w)
     if indices.max_error >= 1.0:
         warnings.append(

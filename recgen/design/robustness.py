@@ -28,10 +28,9 @@ import numpy as np
 from recgen.design.loops import (
     Margins,
     Plant,
-    _stage_matrices,
-    _stage_poles,
-    filter_state_space,
     plant_model,
+    stage_matrices,
+    stage_poles,
     vet_loop,
 )
 from recgen.drive import Drive
@@ -156,7 +155,7 @@ def sweep_robustness(
     jt = mech.total_inertia
     w0 = mech.resonance
     band = (2.0 * reg.outer, 3.0 * w0)
-    rec_ss = filter_state_space(rec)
+    rec_ss = rec.state_space()
     gains = speed_gains(reg, jt, derate)
 
     def make(parameter: str, value: float) -> Plant:
@@ -172,8 +171,8 @@ def sweep_robustness(
 
     def damping(plant: Plant, stage: str) -> float:
         """Least resonant damping, -1 when unstable in the Pade model (for bisection)."""
-        m = _stage_matrices(plant, rec_ss, None, gains, stage)
-        p, _ = _stage_poles(m, plant, stage)
+        m = stage_matrices(plant, rec_ss, None, gains, stage)
+        p, _ = stage_poles(m, plant, stage)
         if np.any(p.real >= 0.0):
             return -1.0
         z = _min_damping(p, band)

@@ -231,12 +231,12 @@ def root_loci_plot(
     n: int = 120,
 ) -> str:
     """Successive root loci: compensator gain, then inner, then outer speed gain (Pade)."""
-    from recgen.design.loops import _pade_closed, _stage_matrices, filter_state_space, plant_model
+    from recgen.design.loops import pade_closed, plant_model, stage_matrices
     from recgen.models.speed_regulator import speed_gains
 
     plant = plant_model(drive.mechanics, drive.torque_regulator)
     gains = speed_gains(drive.speed_regulator, drive.mechanics.total_inertia, derate)
-    ss = None if filt is None else filter_state_space(filt)
+    ss = None if filt is None else filt.state_space()
     rec = ss if compensation == "rec" else None
     notch = ss if compensation == "notch" else None
     ks = np.concatenate([[0.0], np.geomspace(1e-3, 1.0, n - 1)])
@@ -244,8 +244,8 @@ def root_loci_plot(
     def poles(stage, g_rec=1.0, g3=1.0, g1=1.0):
         r = None if rec is None else (rec[0], rec[1], rec[2] * g_rec, rec[3] * g_rec)
         gg = dataclasses.replace(gains, k3=gains.k3 * g3, k1=gains.k1 * g1)
-        m = _stage_matrices(plant, r, notch, gg, stage)
-        return np.sort_complex(np.linalg.eigvals(_pade_closed(m, plant.delay, plant.pade_order)))
+        m = stage_matrices(plant, r, notch, gg, stage)
+        return np.sort_complex(np.linalg.eigvals(pade_closed(m, plant.delay, plant.pade_order)))
 
     def track(fn):
         rows = [fn(k) for k in ks]
