@@ -9,12 +9,16 @@ so a failed generation never leaves partial output.
 Linux cannot rename a directory over a non-empty one, so the swap is two
 renames; between them the target path briefly does not exist (never a
 half-written one). To avoid destroying user data, an existing target is
-replaced only if it is empty or was written by recgen (it, or each of its
-sub-folders, holds a ``manifest.json``).
+replaced only if it is empty or was written by recgen: it, or each of its
+sub-folders, holds a ``manifest.json`` (``recgen generate``), or it is a
+``recgen build`` folder: its ``build.json`` lists every file the folder holds
+(a file recgen did not write there, e.g. a CMake build tree, makes it
+foreign).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -23,10 +27,43 @@ from pathlib import Path
 
 from recgen.errors import InputError
 
-__all__ = ["write_tree", "is_recgen_output", "MARKER"]
+__all__ = [
+    "write_tree",
+    "check_target",
+    "is_recgen_output",
+    "build_folder_problem",
+    "MARKER",
+    "BUILD_MARKER",
+]
 
 #: A directory holding this file (or whose sub-folders all do) is recgen output.
 MARKER = "manifest.json"
+#: A ``recgen build`` output folder's own record: lists (with sha256) every file it wrote.
+BUILD_MARKER = "build.json"
+
+
+def build_folder_problem(path: Path) -> str | None:
+    """Why ``path`` is not a ``recgen build`` folder (None when it is one, safe to replace).
+
+    It is one when ``build.json`` is a recgen build record and every file
+    under ``path`` is ``build.json`` itself or listed in the record's ``files``.
+    """
+    try:
+        record = json.loads((path / BUILD_MARKER).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return f"no readable {BUILD_MARKER}"
+    if not isinstance(record, dict) or record.get("command") != "recgen build":
+        return f"{BUILD_MARKER} is not a recgen build record"
+    listed = record.get("files")
+    if not isinstance(listed, dict):
+        return f"{BUILD_MARKER} lists no files"
+    for p in sorted(path.rglob("*")):
+        if p.is_dir() and not p.is_symlink():
+            continue
+        rel = p.relative_to(path).as_posix()
+        if rel != BUILD_MARKER and rel not in listed:
+            return f"it holds {rel}, which recgen did not write"
+    return None
 
 
 def is_recgen_output(path: Path) -> bool:
@@ -36,8 +73,33 @@ def is_recgen_output(path: Path) -> bool:
         return True
     if (path / MARKER).is_file():
         return True
+    if (path / BUILD_MARKER).is_file():
+        return build_folder_problem(path) is None
     subdirs = [e for e in entries if e.is_dir()]
     return len(subdirs) == len(entries) and all((d / MARKER).is_file() for d in subdirs)
+
+
+def check_target(target: str | os.PathLike[str]) -> Path:
+    """The absolute target, or InputError when :func:`write_tree` would refuse to replace it.
+
+    Commands call this before any work, so a bad ``-o DIR`` fails at once.
+    """
+    target = Path(target).absolute()
+    if target.exists() and not target.is_dir():
+        raise InputError(
+            f"output directory {target} exists and is a file: choose another -o DIR or remove it"
+        )
+    if target.is_dir() and not is_recgen_output(target):
+        why = (
+            build_folder_problem(target)
+            if (target / BUILD_MARKER).is_file()
+            else f"no {MARKER} or {BUILD_MARKER}"
+        )
+        raise InputError(
+            f"output directory {target} exists and was not written by recgen ({why}): "
+            "choose another -o DIR, or move your own files out of it"
+        )
+    return target
 
 
 def _umask() -> int:
@@ -83,16 +145,7 @@ def write_tree(
     InputError
         The target is not writable, is a file, or is a non-recgen directory.
     """
-    target = Path(target).absolute()
-    if target.exists() and not target.is_dir():
-        raise InputError(
-            f"output directory {target} exists and is a file: choose another -o DIR or remove it"
-        )
-    if target.is_dir() and not is_recgen_output(target):
-        raise InputError(
-            f"output directory {target} exists and was not written by recgen (no {MARKER}): "
-            "choose another -o DIR or empty it"
-        )
+    target = check_target(target)
     rels = {name: _check_relative(name) for name in files}
 
     created: list[Path] = []  # parents we made, removed again on failure

@@ -20,8 +20,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
-import shutil
 import sys
 import tempfile
 import threading
@@ -29,13 +27,11 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from recgen.atomic import BUILD_MARKER, check_target
 from recgen.commands.common import add_config_argument, load_drive
 from recgen.errors import EXIT_DESIGN, EXIT_OK, DesignError
 
 __all__ = ["register", "run", "Progress", "BUILD_MARKER"]
-
-#: The build's own record at the top of the output folder.
-BUILD_MARKER = "build.json"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -162,22 +158,25 @@ def _verify(variant_files: dict[str, dict[str, str]]) -> dict:
     return report
 
 
-def _write(target: Path, files: dict[str, str]) -> Path:
-    """write_tree, also over an earlier build's folder (which has build.json, not a manifest)."""
-    from recgen.atomic import is_recgen_output, write_tree
+def _config_identity(drive, bundled: bool) -> tuple[str, str]:
+    """Config file name (no folder, so the sheet is the same wherever it sits) and text sha256."""
+    path = Path(drive.config_path)
+    try:
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        digest = ""
+    return path.name + (" (bundled example)" if bundled else ""), digest
 
-    if target.is_dir() and (target / BUILD_MARKER).is_file() and not is_recgen_output(target):
-        aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.prev-", dir=target.parent))
-        os.rename(target, aside / "tree")
-        try:
-            path = write_tree(target, files)
-        except BaseException:
-            os.rename(aside / "tree", target)
-            shutil.rmtree(aside, ignore_errors=True)
-            raise
-        shutil.rmtree(aside, ignore_errors=True)
-        return path
-    return write_tree(target, files)
+
+def _measured(report: dict | None, prefix: str) -> dict:
+    """variant -> (f_hz, complex H) measured from the compiled C of filter ``prefix``."""
+    from recgen.verify.checks import measured_response
+
+    out = {}
+    for f in (report or {}).get("filters", []):
+        if f.get("name") == prefix and f.get("fr_measured"):
+            out[f["variant"]] = measured_response(f["fr_measured"])
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -201,6 +200,7 @@ def run(args: argparse.Namespace) -> int:
 
         stats = drive_statistics(drive)
     target = Path(args.output) if args.output else default_output_dir(drive)
+    check_target(target)  # a bad -o DIR fails now, not after the work
     with progress.stage("design and vet (REC, notch, loops)"):
         from recgen.design import design_drive
 
@@ -243,9 +243,20 @@ def run(args: argparse.Namespace) -> int:
                 if v in variant_files:
                     impls.append(implement(fs.cascade, v))
             summary = _summary_rec(design.rec) if fs.role == "rec" else _summary_notch(design.notch)
-            builds.append(FilterBuild(fs.prefix, fs.continuous, tuple(impls), summary))
+            builds.append(
+                FilterBuild(
+                    fs.prefix,
+                    fs.continuous,
+                    tuple(impls),
+                    summary,
+                    measured=_measured(report, fs.prefix),
+                )
+            )
+        config_name, config_sha = _config_identity(drive, args.config is None)
         inputs = SheetInputs(
             drive=drive,
+            config_name=config_name,
+            config_sha256=config_sha,
             design_sha256=sha,
             variants=tuple(variants),
             statistics=stats,
@@ -256,6 +267,7 @@ def run(args: argparse.Namespace) -> int:
             verification=report,
             verification_reason=reason,
             failures=tuple(failures),
+            warnings=tuple(design.warnings),
         )
         files = sheet_files(inputs)
     with progress.stage("write the output folder"):
@@ -274,12 +286,15 @@ def run(args: argparse.Namespace) -> int:
             "variants": list(variants),
             "passed": not failures,
             "failures": failures,
+            "stage_seconds": {k: round(t, 3) for k, t in progress.times.items()},
             "files": {
                 n: hashlib.sha256(t.encode("utf-8")).hexdigest() for n, t in sorted(files.items())
             },
         }
         files[BUILD_MARKER] = json.dumps(record, indent=2, sort_keys=True) + "\n"
-        path = _write(target, files)
+        from recgen.atomic import write_tree
+
+        path = write_tree(target, files)
     status = "PASS" if not failures else "FAIL"
     print(f"recgen build: {status}: drive {drive.name}, {len(files)} files in {path}")
     print(f"  sheet: {path / 'sheet.html'}")

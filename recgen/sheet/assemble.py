@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import PurePath
 
 import numpy as np
 
@@ -56,6 +57,11 @@ class SheetInputs:
     verification: Mapping | None = None  # the recgen verify report
     verification_reason: str = ""
     failures: tuple[str, ...] = ()
+    #: findings that do not fail the build (design warnings), shown under the status
+    warnings: tuple[str, ...] = ()
+    #: the config's file name (never its folder) and the sha256 of its text
+    config_name: str = ""
+    config_sha256: str = ""
 
 
 def _filter_plots(fb: FilterBuild, drive: Drive) -> list[dict[str, str]]:
@@ -64,13 +70,25 @@ def _filter_plots(fb: FilterBuild, drive: Drive) -> list[dict[str, str]]:
     marks = [("w0", w0)]
     if fb.role == "notch" and fb.continuous.prewarp:
         marks = [("notch", fb.continuous.prewarp)]
-    measured = ", measured from the compiled C (circles: sine fits)" if fb.measured else ""
+    measured = ""
+    if fb.measured and impls:
+        devs = []
+        for v in [i.variant for i in impls if i.variant in fb.measured]:
+            db, deg, n = figures.measured_deviation(impls[0], *fb.measured[v])
+            devs.append(f"{v} {ctx.fmt(db, 2)} dB / {ctx.fmt(deg, 2)} deg")
+        n_pts = len(next(iter(fb.measured.values()))[0])
+        measured = (
+            f", and markers: the response measured from the compiled C ({n_pts} sine fits per "
+            "variant, as recgen verify runs them). Largest deviation of the measured points "
+            "from the discrete design: " + "; ".join(devs) + " (points where the design "
+            "gain is at least 1e-3 of its peak)"
+        )
     out = [
         {
             "title": f"Bode plot of {fb.prefix}",
             "svg": figures.filter_bode(f"{fb.role}-bode", fb.continuous, impls, fb.measured, marks),
-            "caption": "Continuous design, discrete design (bilinear) and the stored "
-            f"fixed-point coefficients{measured}; dotted line at "
+            "caption": "Lines: continuous design, discrete design (bilinear) and the stored "
+            f"fixed-point coefficients{measured}. Dotted line at "
             f"{marks[0][0]} = {marks[0][1] / 6.283185307179586:.4g} Hz.",
         }
     ]
@@ -152,11 +170,14 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
         "title": f"Coefficient sheet: {drive.name}",
         "drive": {
             "name": drive.name,
-            "config_path": drive.config_path or "(bundled example)",
+            "config_name": inputs.config_name
+            or (PurePath(drive.config_path).name if drive.config_path else "(no file)"),
+            "config_sha256": inputs.config_sha256 or "-",
             "recgen_version": __version__,
             "design_sha256": inputs.design_sha256,
             "status": status,
             "failures": list(inputs.failures),
+            "warnings": list(inputs.warnings),
             "variants": list(inputs.variants),
         },
         "glance": [

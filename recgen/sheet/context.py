@@ -197,7 +197,12 @@ def campbell_context(drive: Drive, loops: Sequence[object] = ()) -> dict:
         if not pairs:
             continue
         pair = min(pairs, key=lambda p: p.damping)
-        note = "" if loop.stable else "loop UNSTABLE"
+        if not loop.stable:
+            note = "loop UNSTABLE"
+        elif not getattr(loop, "stable_exact_delay", True):
+            note = "UNSTABLE with the exact delay"
+        else:
+            note = ""
         entries.append((_loop_label(loop), pair.frequency_rad_s, pair.damping, note))
     lines = campbell_table(
         [(e[0], e[1], e[2]) for e in entries], drive.pole_pairs, drive.speed_base
@@ -303,6 +308,8 @@ def difference_equation(impls: Sequence[object]) -> list[str]:
         "Per section: H(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2).",
         "Sign convention: a1, a2 are stored as the denominator's own coefficients and are",
         "SUBTRACTED in the recursion (MATLAB/scipy convention; CMSIS-DSP stores -a1, -a2).",
+        "A tool whose recursion ADDS its feedback terms (y = ... + A1 y[n-1] + A2 y[n-2])",
+        "takes A1 = -a1 and A2 = -a2; b0, b1, b2 are entered as listed.",
         "Sections run in the order listed (s0 first); each section's output feeds the next.",
     ]
     structures = {impl.structure for impl in impls}
@@ -326,10 +333,19 @@ def difference_equation(impls: Sequence[object]) -> list[str]:
     if clamps:
         lines.append(
             "Output clamp applied last: "
-            + ", ".join(f"{v} +-{fmt(c, 8)}" for v, c in clamps)
-            + " (output words; pu for floats)."
+            + ", ".join(f"{v} +-{_exact(c)}" for v, c in clamps)
+            + " (output words for q31/q15; pu for f64/f32)."
         )
     return lines
+
+
+def _exact(x: float | int) -> str:
+    """An integer-valued number in full (a word to type), else 8 significant figures."""
+    if isinstance(x, bool):
+        return str(x)
+    if isinstance(x, int) or (math.isfinite(float(x)) and float(x) == round(float(x))):
+        return str(int(x))
+    return fmt(float(x), 8)
 
 
 def _zpk_lists(filt: ContinuousFilter) -> dict:
@@ -387,18 +403,37 @@ def filter_context(
     table_ctx = []
     for impl, t in zip(impls, tables, strict=True):
         structure = {"df1": "Direct form I, integer", "df2t": "Direct form II transposed, float"}
+        if impl.is_fixed:
+            stored = (
+                "b0 b1 b2 a1 a2 shift per section, then the output gain and its shift. "
+                "Enter the Integer column; Q<m>.<n> means value = integer / 2^n, and the "
+                "shift is m."
+            )
+            note = (
+                f"Interface: {_exact(impl.input_scale)} words per pu in "
+                f"(2^31 / input full scale {fmt(filt.input_full_scale, 6)} pu), "
+                f"{_exact(impl.output_scale)} words per pu out "
+                f"(2^31 / output full scale {fmt(filt.output_full_scale, 6)} pu)"
+                + (
+                    "; q15 samples are the top 16 bits of these words."
+                    if impl.variant == "q15"
+                    else "."
+                )
+            )
+        else:
+            stored = (
+                "b0 b1 b2 a1 a2 dc_gain per section, then the output gain. dc_gain is the "
+                "section's DC gain, used only to start the filter in steady state "
+                "(init_steady): it is not a coefficient to enter. Signals in pu."
+            )
+            note = ""
         table_ctx.append(
             {
                 "variant": t.variant,
                 "crc32": fmt_hex32(t.crc32),
                 "structure": f"{structure.get(impl.structure, impl.structure)}; "
-                f"{len(impl.sections)} section(s), stored as b0 b1 b2 a1 a2 "
-                + ("shift" if impl.is_fixed else "dc_gain")
-                + " per section.",
-                "note": ""
-                if not impl.is_fixed
-                else f"Interface: {fmt(impl.input_scale, 8)} words per pu in, "
-                f"{fmt(impl.output_scale, 8)} words per pu out.",
+                f"{len(impl.sections)} section(s), stored as {stored}",
+                "note": note,
                 "rows": [
                     {
                         "section": e.section,
@@ -516,6 +551,7 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
                     "bit_exact": "-",
                     "samples": "-",
                     "max_error": "-",
+                    "max_lsb": "-",
                     "rms_error": "-",
                     "rms_lsb": "-",
                     "fr_db": "-",
@@ -530,23 +566,34 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
         be = f.get("bit_exact")
         of = f.get("overflow_free")
         lc = f.get("limit_cycle") or {}
+        fixed = f["variant"] in ("q31", "q15")
+        unit = "LSB" if fixed else "ulp of FS"
+        if not fixed:
+            overflow = "n/a (float)"
+        elif of:
+            overflow = f"proved, {fmt(f.get('headroom_bits'), 3)} bits headroom"
+        else:
+            overflow = "NOT PROVED"
+        limit = "none" if lc.get("passed") else "FOUND"
+        if lc:
+            limit += f": {fmt(lc.get('max_lsb'), 2)} {unit} (bound {fmt(lc.get('bound_lsb'), 3)})"
         rows.append(
             {
                 "filter": f["name"],
                 "variant": f["variant"],
                 "bit_exact": "n/a (float)" if be is None else ("yes" if be else "NO"),
                 "samples": str(f["samples"]),
-                "max_error": fmt(f.get("max_abs_error"), 3),
+                "max_error": f"{fmt(f.get('max_abs_error'), 3)} pu",
+                "max_lsb": f"{fmt(f.get('max_error_lsb'), 3)} {unit}",
                 "rms_error": fmt(f.get("rms_error"), 3),
                 "rms_lsb": fmt(f.get("rms_error_lsb"), 3),
                 "fr_db": fmt(f.get("fr_max_db_error"), 2),
                 "fr_deg": fmt(f.get("fr_max_deg_error"), 2),
-                "overflow": "n/a (float)" if of is None else ("proved" if of else "NOT PROVED"),
+                "overflow": overflow,
                 "headroom": "-"
                 if f.get("headroom_bits") is None
                 else f"{fmt(f['headroom_bits'], 3)} bits",
-                "limit_cycle": ("none" if lc.get("passed") else "FOUND")
-                + (f" ({fmt(lc.get('max_lsb'), 2)} LSB)" if lc else ""),
+                "limit_cycle": limit,
                 "ok": bool(f.get("passed")),
             }
         )

@@ -28,6 +28,7 @@ from recgen.sheet import plots
 
 __all__ = [
     "filter_bode",
+    "measured_deviation",
     "filter_zplane",
     "torque_response",
     "torque_response_plot",
@@ -42,6 +43,10 @@ def _grid(sample_time: float, n: int = 400) -> np.ndarray:
     return 2.0 * math.pi * np.geomspace(0.5, 0.49 / sample_time, n)
 
 
+#: Marker per measured variant, in build order (open markers, one shape each).
+_MARKERS = {"f64": "o", "f32": "s", "q31": "^", "q15": "v"}
+
+
 def filter_bode(
     name: str,
     filt: ContinuousFilter,
@@ -51,7 +56,9 @@ def filter_bode(
 ) -> str:
     """Bode plot: continuous, discrete design, quantised and measured-from-C responses.
 
-    ``measured`` maps a variant to ``(frequencies Hz, complex response)``.
+    ``measured`` maps a variant to ``(frequencies Hz, complex response)``; each
+    is drawn as open markers of its own shape, its phase put on the branch of
+    the discrete curve (a sine fit only knows the phase modulo 360 deg).
     """
     w = _grid(filt.sample_time)
     wt = w * filt.sample_time
@@ -64,37 +71,79 @@ def filter_bode(
             _, hq = signal.sosfreqz(impl.quantised_sos(), worN=wt)
             curves.append((f"{impl.variant} stored coefficients", hq, ":"))
             break
-    for variant, (f_hz, h) in sorted((measured or {}).items()):
+    order = list(_MARKERS)
+    for variant in sorted(measured or {}, key=lambda v: (order.index(v) if v in order else 9, v)):
+        f_hz, h = (measured or {})[variant]
         wm = 2.0 * math.pi * np.asarray(f_hz, dtype=float)
-        order = np.argsort(wm)
-        # measured points are drawn against the common grid by interpolation-free markers
-        curves.append((f"measured from C ({variant})", (wm[order], np.asarray(h)[order]), "o"))
+        idx = np.argsort(wm)
+        curves.append(
+            (
+                f"measured from the C ({variant})",
+                (wm[idx], np.asarray(h, dtype=complex)[idx]),
+                _MARKERS.get(variant, "o"),
+            )
+        )
     return _bode_with_points(name, w, curves, marks, 0.5 / filt.sample_time)
+
+
+def measured_deviation(
+    impl: object, f_hz: np.ndarray, h: np.ndarray, floor: float = 1e-3
+) -> tuple[float, float, int]:
+    """Max |dB| and |deg| of measured points off ``impl``'s discrete design curve.
+
+    Only points where the design gain is at least ``floor`` of its peak count
+    (at a notch's null dB and phase mean nothing); also returns how many did.
+    """
+    wt = 2.0 * math.pi * np.asarray(f_hz, dtype=float) * float(impl.sample_time)
+    _, hd = signal.sosfreqz(impl.design_sos(), worN=wt)
+    h = np.asarray(h, dtype=complex)
+    use = np.abs(hd) >= floor * float(np.max(np.abs(hd)))
+    if not np.any(use):
+        return 0.0, 0.0, 0
+    ratio = h[use] / hd[use]
+    with np.errstate(divide="ignore"):
+        db = np.abs(20.0 * np.log10(np.abs(ratio)))
+    deg = np.abs(np.degrees(np.angle(ratio)))
+    return float(np.max(db)), float(np.max(deg)), int(np.count_nonzero(use))
 
 
 def _bode_with_points(name, w, curves, marks, nyquist_hz) -> str:
     """bode_svg for lines on ``w`` plus marker series on their own frequencies."""
     plt, style = plots._pyplot()
     f = w / (2.0 * math.pi)
+    branch = None  # (f, phase) of the discrete (else continuous) curve as drawn
     with plt.rc_context(style):
         fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.0, 4.6), sharex=True)
-        for label, h, fmt in curves:
+        n_lines = sum(1 for c in curves if not isinstance(c[1], tuple))
+        ylim = None
+        for k, (label, h, fmt) in enumerate(curves):
             if isinstance(h, tuple):
                 x, h = h[0] / (2.0 * math.pi), h[1]
             else:
                 x = f
             h = np.asarray(h, dtype=complex)
             mag = 20.0 * np.log10(np.maximum(np.abs(h), 1e-15))
-            ph = np.degrees(np.angle(h))
-            if fmt != "o":
+            if not isinstance(curves[k][1], tuple):
                 ph = np.degrees(np.unwrap(np.angle(h)))
                 # keep the phase near the continuous curve's branch
                 ph -= 360.0 * np.round(ph[0] / 360.0)
+                if branch is None or "discrete" in label:
+                    branch = (x, ph)
                 ax_m.semilogx(x, mag, fmt, label=label)
                 ax_p.semilogx(x, ph, fmt, label=label)
             else:
-                ax_m.semilogx(x, mag, "o", ms=2.5, mfc="none", label=label)
-                ax_p.semilogx(x, ph, "o", ms=2.5, mfc="none", label=label)
+                if ylim is None:  # the lines set the scale; a null's fit may sit far below
+                    ylim = ax_m.get_ylim()
+                ph = np.degrees(np.angle(h))
+                if branch is not None:
+                    ref = np.interp(np.log(x), np.log(branch[0]), branch[1])
+                    ph += 360.0 * np.round((ref - ph) / 360.0)
+                colour = plots.COLOURS[(n_lines + k) % len(plots.COLOURS)]
+                kw = {"ms": 3.5, "mfc": "none", "mew": 0.8, "color": colour, "linestyle": "none"}
+                ax_m.semilogx(x, mag, fmt, label=label, **kw)
+                ax_p.semilogx(x, ph, fmt, **kw)
+        if ylim is not None:
+            ax_m.set_ylim(*ylim)
         for label, wm in marks:
             for ax in (ax_m, ax_p):
                 ax.axvline(wm / (2 * math.pi), color="0.4", linestyle=":", linewidth=0.8)
@@ -112,7 +161,7 @@ def _bode_with_points(name, w, curves, marks, nyquist_hz) -> str:
         ax_p.set_ylabel("phase (deg)")
         ax_p.set_xlabel("frequency (Hz); dash-dot: Nyquist")
         ax_p.set_xlim(f[0], nyquist_hz * 1.02)
-        ax_m.legend(loc="best")
+        ax_m.legend(loc="best", ncol=2)
         fig.tight_layout()
         return plots.svg_from_figure(fig, name)
 

@@ -10,8 +10,10 @@ module keeps its own, loading from the same ``templates/`` folder.
 The context is a plain mapping with these keys (all values already text
 unless stated):
 
-``title``; ``drive`` {name, config_path, recgen_version, design_sha256,
-status ("PASS" | "FAIL"), failures [text], variants [text]}; ``inputs``
+``title``; ``drive`` {name, config_name, config_sha256, recgen_version,
+design_sha256, status ("PASS" | "FAIL"), failures [text], warnings [text],
+variants [text]}; ``glance`` [{filter, variant, crc32, sample_time,
+dc_gain}]; ``inputs``
 [{key, as_written, per_unit}]; ``statistics`` [{name, value, note}];
 ``campbell`` {available (bool), reason, base_hz, base_rpm, pole_pairs, lines
 [{label, resonance_hz, damping, rows [{harmonic, electrical_hz, speed_pu,
@@ -24,13 +26,14 @@ rows [{section, name, value, integer, q_format, shift}]}], plots}];
 ``loops`` [{compensation, rates, stable, stable_exact, pairs, rigid_body,
 gain_margin, phase_margin, verdict, ok (bool)}]; ``plots`` [{title, svg,
 caption}]; ``verification`` {available (bool), reason, rows [{filter,
-variant, bit_exact, samples, max_error, rms_error, rms_lsb, fr_db, fr_deg,
-overflow, headroom, limit_cycle, ok (bool)}], notes [text]}.
+variant, bit_exact, samples, max_error, max_lsb, rms_error, rms_lsb, fr_db,
+fr_deg, overflow, headroom, limit_cycle, ok (bool)}], notes [text]}.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 
 import jinja2
@@ -44,6 +47,8 @@ __all__ = [
     "fmt",
     "fmt_complex",
     "fmt_hex32",
+    "md_text",
+    "md_code",
 ]
 
 #: Output file -> template, one template per emitted file.
@@ -66,7 +71,28 @@ def environment() -> jinja2.Environment:
                 enabled_extensions=("html.j2",), default_for_string=False
             ),
         )
+        _ENV.filters["md"] = md_text
+        _ENV.filters["mdcode"] = md_code
     return _ENV
+
+
+_MD_SPECIAL = re.compile(r"([\\|*<`])|(?<!\w)_|_(?!\w)")
+
+
+def md_text(text: object) -> str:
+    """Text for a Markdown paragraph or table cell: GFM specials escaped, one line.
+
+    Escapes backslash, ``|`` (a cell break), ``*`` and ``<`` and ``` ` ```,
+    and ``_`` where it could open or close emphasis (not inside words, so
+    ``rec.damping_floor`` stays readable in the plain-text file).
+    """
+    one_line = " ".join(str(text).split())
+    return _MD_SPECIAL.sub(lambda m: "\\" + m.group(0), one_line)
+
+
+def md_code(text: object) -> str:
+    """Text for a Markdown code span inside a table cell (only ``|`` needs escaping)."""
+    return " ".join(str(text).split()).replace("`", "'").replace("|", "\\|")
 
 
 def render_sheet(context: Mapping[str, object]) -> dict[str, str]:

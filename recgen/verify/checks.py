@@ -7,6 +7,8 @@ code checks the generated C, a hand-written test filter, or a Python model.
 - :func:`sine_fit_response`: frequency response by steady-state sine fits
   (least squares on sin, cos and an offset after the transient).
 - :func:`fr_errors`: max dB and degree error against a reference response.
+- :func:`measured_points`: those fits as JSON-ready dB / degree lists (and back,
+  :func:`measured_response`).
 - :func:`error_stats`: max and RMS error, in per unit and in LSB.
 - :func:`limit_cycle`: zero-input residual after a full-scale impulse.
 - :func:`steady_output`: how constant the output stays after ``init_steady``.
@@ -27,6 +29,8 @@ __all__ = [
     "sine_fit_response",
     "fr_errors",
     "FrErrors",
+    "measured_points",
+    "measured_response",
     "error_stats",
     "ErrorStats",
     "limit_cycle",
@@ -129,6 +133,36 @@ def fr_errors(
         worst_db_hz=float(fu[np.argmax(db)]) if db.size else 0.0,
         worst_deg_hz=float(fu[np.argmax(deg)]) if deg.size else 0.0,
     )
+
+
+#: Magnitude floor of :func:`measured_points` (a notch's null measures as ~0).
+MAG_FLOOR_DB = -300.0
+
+
+def measured_points(measured: np.ndarray, freqs_hz: np.ndarray) -> dict[str, list[float]]:
+    """Sine-fit responses as lists: ``f_hz``, ``w_rad_s``, ``mag_db``, ``phase_deg``.
+
+    dB and degrees (not re/im) because that is what a reader compares with a
+    Bode plot; the phase is the principal value in (-180, 180].
+    """
+    h = np.asarray(measured, dtype=complex)
+    f = np.asarray(freqs_hz, dtype=float)
+    with np.errstate(divide="ignore"):
+        mag = np.maximum(20.0 * np.log10(np.abs(h)), MAG_FLOOR_DB)
+    return {
+        "f_hz": [float(x) for x in f],
+        "w_rad_s": [float(x) for x in 2.0 * math.pi * f],
+        "mag_db": [float(x) for x in mag],
+        "phase_deg": [float(x) for x in np.degrees(np.angle(h))],
+    }
+
+
+def measured_response(points: dict) -> tuple[np.ndarray, np.ndarray]:
+    """``(f_hz, complex H)`` back from a :func:`measured_points` record."""
+    f = np.asarray(points["f_hz"], dtype=float)
+    mag = 10.0 ** (np.asarray(points["mag_db"], dtype=float) / 20.0)
+    ph = np.radians(np.asarray(points["phase_deg"], dtype=float))
+    return f, mag * np.exp(1j * ph)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,10 @@ init_steady            constant input after ``init_steady``: the output
                        and equals DC gain x input within the error bound
 =====================  ======================================================
 
+Each filter's record carries the sine-fit points themselves as ``fr_measured``
+(``f_hz``, ``w_rad_s``, ``mag_db``, ``phase_deg``; from the compiler whose fit
+was worst), so the coefficient sheet can draw the response measured from the C.
+
 Errors against the float64 design (max, RMS, in pu and output LSB) are
 measured on the same stimuli and reported; they gate only as a sanity bound
 (:data:`ERROR_BOUND_LSB`), since the reference arithmetic is what the C must
@@ -365,6 +369,7 @@ def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, 
     amps = np.minimum(0.9 * ref.input_full_scale, 0.5 * limit / np.maximum(np.abs(href), 1e-12))
     settle = checks.settle_samples(ref.max_pole_radius, 1e-13 if variant == "f64" else 1e-9)
     fr = None
+    fr_meas = None
     for c in compiled:
 
         def run_pu(x_pu, c=c):
@@ -373,7 +378,7 @@ def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, 
         meas = checks.sine_fit_response(run_pu, freqs, ref.sample_time, amps, settle)
         e = checks.fr_errors(meas, href, freqs)
         if fr is None or (e.max_db, e.max_deg) > (fr.max_db, fr.max_deg):
-            fr = e
+            fr, fr_meas = e, meas
     tol_db, tol_deg = FR_TOLERANCE_Q15 if variant == "q15" else FR_TOLERANCE
     _fail(
         res,
@@ -491,6 +496,7 @@ def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, 
                 "tolerance_deg": tol_deg,
                 "settle_samples": settle,
             },
+            "fr_measured": checks.measured_points(fr_meas, freqs),
             "overflow_free": overflow_free,
             "bounds_hold": bounds_hold if io.fixed else None,
             "worst_case_reach": worst_reach,
