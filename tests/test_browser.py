@@ -1,28 +1,27 @@
 """sheet.html in headless Chromium: no console errors, prints to PDF with the numbers in it.
 
+The sheet is the lab drive's real ``recgen build`` output (REC and notch,
+four variants, measured-from-C Bode points), shared with tests/test_build.py.
 Chromium is driven by Python playwright with ``executable_path`` set to the
 system ``chromium`` (no browser download), a fresh user-data dir and no
 network services. The PDF (A4 and Letter) is read back with ``pdftotext``:
-every integer coefficient, every float coefficient as printed and every
-CRC-32 of the coefficient tables must be in the text.
+every integer coefficient, every float coefficient as printed, every CRC-32
+of the coefficient tables and the config's sha256 must be in the text.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
-import math
 import shutil
 import subprocess
+from pathlib import Path
 
 import pytest
+from test_build import shared_lab_build
 
-from recgen.commands.common import load_drive
-from recgen.discrete import discretize, to_sos
-from recgen.filters import ContinuousFilter
-from recgen.fixedpoint.formats import implement
-from recgen.sheet.assemble import FilterBuild, SheetInputs, sheet_files
-from recgen.stats import drive_statistics
+from recgen.resources import example_config
 
 ARGS = [
     "--headless",
@@ -35,27 +34,10 @@ ARGS = [
 ]
 
 
-def _pair(w, zeta):
-    p = complex(-zeta * w, w * math.sqrt(1.0 - zeta * zeta))
-    return p, p.conjugate()
-
-
 @pytest.fixture(scope="module")
 def sheet(tmp_path_factory):
-    drive = load_drive(None)
-    notch = ContinuousFilter("notch", _pair(285.0, 0.0), _pair(285.0, 0.2), 1.0, 1e-3, 285.0, 2, 2)
-    impls = tuple(implement(to_sos(discretize(notch)), v) for v in ("f64", "f32", "q31", "q15"))
-    inputs = SheetInputs(
-        drive=drive,
-        design_sha256="f" * 64,
-        variants=("f64", "f32", "q31", "q15"),
-        statistics=drive_statistics(drive),
-        filters=(FilterBuild("lab_15hp_notch", notch, impls),),
-        verification_reason="not run in this test",
-    )
-    files = sheet_files(inputs)
-    out = tmp_path_factory.mktemp("sheet")
-    (out / "sheet.html").write_text(files["sheet.html"])
+    out = Path(shared_lab_build(tmp_path_factory)["first"])
+    files = {n: (out / n).read_text() for n in ("sheet.html", "coefficients.csv")}
     return out, files
 
 
@@ -108,4 +90,7 @@ def test_pdf_holds_coefficients_and_crcs(sheet, tmp_path, paper):
             assert r["integer"] in text, r
         elif r["q_format"] != "int32":
             assert r["value"] in text, r
-    assert "lab_15hp_notch" in text and "f" * 64 in text.replace("\n", "")
+    flat = text.replace("\n", "")
+    assert "lab_15hp_notch" in text and "lab_15hp_rec" in text
+    assert hashlib.sha256(Path(example_config("lab_15hp")).read_bytes()).hexdigest() in flat
+    assert "How to use this sheet" in text and "Build status: PASS" in text

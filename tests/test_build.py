@@ -1,17 +1,25 @@
 """``recgen build`` end to end on the bundled lab drive (the README's main job).
 
-Runs once per session into tmp_path_factory (design, generate, compile with
-gcc/clang, verify, sheet: about 15 s). The sheet's integers and CRCs are
+Two builds per test run, shared by every xdist worker through a file lock
+(design, generate, compile with gcc/clang, verify, sheet: about 20 s each):
+one into ``first/lab``, and one into a different folder that already holds
+a copy of the first build with a hand-edited ``sheet.md`` (so it also shows
+that a build folder is replaced whole). The sheet's integers and CRCs are
 checked against the generated C, parsed from its coefficient tables and
 ``#define <PREFIX>_COEFF_CRC32`` lines, and the CRC recomputed with zlib
-over the little-endian words.
+over the little-endian words; the measured-from-C frequency response in
+verify.json against the discrete design rebuilt from coefficients.csv alone.
 """
 
 from __future__ import annotations
 
 import csv
+import fcntl
+import hashlib
 import io
 import json
+import math
+import os
 import re
 import shutil
 import subprocess
@@ -21,8 +29,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_sheet import gfm_problems
 
+from recgen.atomic import write_tree
 from recgen.cli import main
+from recgen.errors import InputError
+from recgen.resources import example_config
 
 VARIANTS = ("f64", "f32", "q31", "q15")
 ARTEFACTS = (
@@ -34,19 +46,55 @@ ARTEFACTS = (
     "sheet.md",
     "build.json",
 )
+#: Files that must be byte-identical across builds (build.json carries wall times).
+REPRODUCIBLE = tuple(a for a in ARTEFACTS if a != "build.json")
 _TABLE = re.compile(
     r"static const (?P<ctype>\w+) (?P<name>\w+)_coeff\[\d+\] = \{(?P<body>.*?)\};", re.S
 )
 _DEFINE = re.compile(r"#define (?P<prefix>\w+)_COEFF_CRC32 0x(?P<crc>[0-9A-Fa-f]{8})UL?")
 
 
-@pytest.fixture(scope="module")
-def built(tmp_path_factory):
+def shared_lab_build(tmp_path_factory) -> dict:
+    """The two lab builds of this test run (made once, whichever worker comes first)."""
     if shutil.which("gcc") is None and shutil.which("clang") is None:
         pytest.skip("gcc/clang not found: install gcc or clang")
-    out = tmp_path_factory.mktemp("build") / "lab"
-    rc = main(["build", "-o", str(out)])
-    return rc, out
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent  # the run's directory, common to all workers
+    root = base / "recgen-lab-build"
+    with open(base / "recgen-lab-build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        done = root / "result.json"
+        if not done.exists():
+            shutil.rmtree(root, ignore_errors=True)
+            first = root / "first" / "lab"
+            rc_first = main(["build", "-o", str(first)])
+            second = root / "elsewhere" / "lab-again"
+            shutil.copytree(first, second)
+            (second / "sheet.md").write_text("edited by hand\n")
+            rc_second = main(["build", "-o", str(second)])
+            done.write_text(
+                json.dumps(
+                    {
+                        "first": str(first),
+                        "rc_first": rc_first,
+                        "second": str(second),
+                        "rc_second": rc_second,
+                        "root": str(root),
+                    }
+                )
+            )
+        return json.loads(done.read_text())
+
+
+@pytest.fixture(scope="module")
+def builds(tmp_path_factory):
+    return shared_lab_build(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def built(builds):
+    return builds["rc_first"], Path(builds["first"])
 
 
 def _c_tables(out):
@@ -115,16 +163,138 @@ def test_sheet_integers_and_crcs_equal_the_c(built):
                 assert f">{w}<" in html and f"| {w} |" in md
 
 
-def test_rebuild_replaces_the_folder(built):
+def _tree(path: Path) -> dict[str, bytes]:
+    return {p.relative_to(path).as_posix(): p.read_bytes() for p in path.rglob("*") if p.is_file()}
+
+
+def test_two_builds_in_different_folders_are_byte_identical(builds):
+    first, second = Path(builds["first"]), Path(builds["second"])
+    assert builds["rc_second"] == 0
+    a, b = _tree(first), _tree(second)
+    assert sorted(a) == sorted(b)
+    for name in a:
+        if name != "build.json":
+            assert a[name] == b[name], name
+    ra, rb = (json.loads(x["build.json"]) for x in (a, b))
+    ra.pop("stage_seconds"), rb.pop("stage_seconds")  # wall times live only in build.json
+    assert ra == rb
+    # build.json's sha256s are those of the files on disk
+    for name, digest in ra["files"].items():
+        assert hashlib.sha256(a[name]).hexdigest() == digest, name
+
+
+def test_no_absolute_paths_in_the_output(builds):
+    first = Path(builds["first"])
+    config = Path(example_config("lab_15hp"))
+    needles = {str(Path(builds["root"])), str(config.parent), str(Path.cwd()), "/tmp/"}
+    for name, data in _tree(first).items():
+        text = data.decode("utf-8")
+        for needle in needles:
+            assert needle not in text, (name, needle)
+    # the config by file name and the sha256 of its text instead
+    digest = hashlib.sha256(config.read_bytes()).hexdigest()
+    for name in ("sheet.html", "sheet.md"):
+        text = (first / name).read_text()
+        assert "lab_15hp.toml" in text and digest in text
+
+
+def test_rebuild_replaces_an_earlier_build(builds):
+    # the second build went into a folder holding a copy of the first with sheet.md edited:
+    # build.json lists every file, so recgen replaced it whole (no edit left)
+    assert builds["rc_second"] == 0
+    first, second = Path(builds["first"]), Path(builds["second"])
+    assert (second / "sheet.md").read_bytes() == (first / "sheet.md").read_bytes()
+    assert not [p for p in second.parent.iterdir() if p.name.startswith(".")]
+
+
+def _build_folder(path: Path, files: dict[str, str]) -> None:
+    record = {"command": "recgen build", "files": {n: "0" * 64 for n in files}}
+    for name, text in files.items():
+        (path / name).parent.mkdir(parents=True, exist_ok=True)
+        (path / name).write_text(text)
+    (path / "build.json").write_text(json.dumps(record))
+
+
+def test_write_tree_accepts_a_build_folder_and_refuses_foreign_files(tmp_path):
+    out = tmp_path / "out"
+    _build_folder(out, {"sheet.md": "old", "q15/manifest.json": "{}", "q15/x.c": ""})
+    write_tree(out, {"build.json": "{}", "sheet.md": "new"})
+    assert sorted(p.name for p in out.iterdir()) == ["build.json", "sheet.md"]
+    # a file the record does not list (the user's, or a CMake tree) makes it foreign
+    mine = tmp_path / "mine"
+    _build_folder(mine, {"sheet.md": "old"})
+    (mine / "notes.txt").write_text("keep")
+    with pytest.raises(InputError, match="notes.txt"):
+        write_tree(mine, {"sheet.md": "new"})
+    assert (mine / "notes.txt").read_text() == "keep" and (mine / "sheet.md").read_text() == "old"
+    # a build.json that is not a recgen build record does not count
+    fake = tmp_path / "fake"
+    fake.mkdir()
+    (fake / "build.json").write_text('{"name": "my project"}')
+    with pytest.raises(InputError, match="not written by recgen"):
+        write_tree(fake, {"sheet.md": "new"})
+    assert (fake / "build.json").read_text() == '{"name": "my project"}'
+
+
+def test_foreign_output_folder_exits_2_before_any_work(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "thesis.txt").write_text("keep")
+    assert main(["build", "-o", str(out)]) == 2
+    assert "not written by recgen" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == ["thesis.txt"]
+
+
+def _csv_response(rows: list[dict], w: np.ndarray, ts: float) -> np.ndarray:
+    """pu -> pu response of the f64 table, from the CSV's numbers alone (numpy, no scipy)."""
+    zinv = np.exp(-1j * w * ts)
+    h = np.ones_like(zinv)
+    for sec in sorted({r["section"] for r in rows if r["section"].startswith("s")}):
+        c = {r["name"]: float(r["value"]) for r in rows if r["section"] == sec}
+        h *= (c["b0"] + c["b1"] * zinv + c["b2"] * zinv**2) / (
+            1.0 + c["a1"] * zinv + c["a2"] * zinv**2
+        )
+    return h * float(next(r["value"] for r in rows if r["section"] == "out"))
+
+
+def test_measured_points_sit_on_the_discrete_curve(built):
     _, out = built
-    # a second build into the same folder replaces it (atomic), with identical files
-    first = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    rc = main(["build", "-o", str(out), "--variant", "q15"])
-    assert rc == 0
-    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["q15"]
-    again = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    for name in ("q15/lab_15hp_rec.c", "q15/lab_15hp_notch.h", "q15/manifest.json"):
-        assert again[Path(name)] == first[Path(name)]
+    rows = list(csv.DictReader(io.StringIO((out / "coefficients.csv").read_text())))
+    report = json.loads((out / "verify.json").read_text())
+    # recgen verify's tolerances (dB, deg): f64/f32/q31 0.01 / 0.1, q15 0.5 / 3
+    tol = {"f64": (0.01, 0.1), "f32": (0.01, 0.1), "q31": (0.01, 0.1), "q15": (0.5, 3.0)}
+    seen = set()
+    for f in report["filters"]:
+        pts = f["fr_measured"]
+        mine = [r for r in rows if r["filter"] == f["name"] and r["variant"] == "f64"]
+        ts = float(mine[0]["sample_time_s"])
+        f_hz = np.asarray(pts["f_hz"])
+        assert len(f_hz) == 60 and f_hz[0] == pytest.approx(0.5)
+        assert f_hz[-1] == pytest.approx(0.45 / ts)
+        np.testing.assert_allclose(pts["w_rad_s"], 2 * math.pi * f_hz, rtol=1e-15)
+        ref = _csv_response(mine, 2 * math.pi * f_hz, ts)
+        h = 10 ** (np.asarray(pts["mag_db"]) / 20) * np.exp(1j * np.radians(pts["phase_deg"]))
+        use = np.abs(ref) >= 1e-3 * np.max(np.abs(ref))  # a notch's null has no dB / phase
+        assert np.count_nonzero(use) >= 55
+        db = np.abs(20 * np.log10(np.abs(h[use] / ref[use])))
+        deg = np.abs(np.degrees(np.angle(h[use] / ref[use])))
+        t_db, t_deg = tol[f["variant"]]
+        assert db.max() <= t_db and deg.max() <= t_deg, (f["name"], f["variant"])
+        # and the report's own summary is the same comparison
+        assert f["fr_max_db_error"] <= t_db
+        seen.add((f["name"], f["variant"]))
+    assert len(seen) == 8
+    html = (out / "sheet.html").read_text()
+    assert html.count("measured from the compiled C") == 2  # both filters' Bode captions
+
+
+def test_sheet_md_is_well_formed_markdown(built):
+    _, out = built
+    md = (out / "sheet.md").read_text()
+    assert gfm_problems(md) == []
+    # the tables a field engineer reads are there
+    for heading in ("## 1 Design inputs", "### Campbell table", "#### Coefficients, variant"):
+        assert heading in md
 
 
 def test_bad_input_exits_2_without_traceback(tmp_path):

@@ -102,3 +102,24 @@ def test_missing_pole_pairs_names_the_field():
         campbell_line("x", 100.0, None, MILL_BASE_RAD_S)
     with pytest.raises(InputError, match="speed_base"):
         campbell_line("x", 100.0, 2, None)
+
+
+def test_mill_sheet_campbell_has_the_10_5_row():
+    # the sheet's Campbell context for examples/mill_stand.toml (other_rates = 10/5) carries
+    # the uncompensated 10/5 loop, its resonance equal to the independent pole computation
+    from recgen.design.loops import vet_drive
+    from recgen.sheet.context import campbell_context
+
+    drive = load_drive(example_config("mill_stand"))
+    ctx = campbell_context(drive, vet_drive(drive, None, 1.0, None))
+    (line,) = [x for x in ctx["lines"] if x["label"].endswith("no compensation, 10/5 rad/s")]
+    poles = _mill_closed_loop_poles(10.0, 5.0)
+    res = min(
+        (p for p in poles if p.imag > 0 and 10.0 < abs(p) < 3 * drive.mechanics.resonance),
+        key=lambda p: -p.real / abs(p),
+    )
+    assert float(line["resonance_hz"]) == pytest.approx(abs(res) / (2 * math.pi), rel=2e-3)
+    x6 = float(line["cells"][HARMONICS.index(6)]["speed_pu"])
+    assert x6 == pytest.approx(0.40, abs=0.01)  # thesis table 11-3 by its own arithmetic
+    # stable with the Pade model, just unstable with the exact delay (domain brief, ch. 11)
+    assert line["note"] == "UNSTABLE with the exact delay"

@@ -197,6 +197,18 @@ def drive_sections(filt: ContinuousFilter) -> tuple[tuple[DriveSection, ...], fl
             )
         )
     notes = []
+    if sections and not any(s.fits for s in sections):
+        notes.append(
+            "no section of this filter fits a drive's second-order filter block (the filter "
+            "as a whole does not fit): run it as the generated C, or enter the biquad "
+            "coefficients below in a tool that takes them"
+        )
+    elif not all(s.fits for s in sections):
+        notes.append(
+            "the sections marked NO do not fit a drive's second-order filter block, and the "
+            "filter needs every section: use the generated C or the biquad coefficients "
+            "below, unless the drive offers the missing block (e.g. a PT1 low pass)"
+        )
     if gain < 0:
         notes.append(
             "negative gain: drive filter entries have gain +1; the sign inversion and the "

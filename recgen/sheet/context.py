@@ -557,8 +557,10 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
                     "fr_db": "-",
                     "fr_deg": "-",
                     "overflow": "-",
+                    "overflow_note": "",
                     "headroom": "-",
-                    "limit_cycle": "; ".join(f.get("failures", [])),
+                    "limit_cycle": "-",
+                    "limit_note": "; ".join(f.get("failures", [])),
                     "ok": bool(f.get("passed")),
                 }
             )
@@ -568,15 +570,18 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
         lc = f.get("limit_cycle") or {}
         fixed = f["variant"] in ("q31", "q15")
         unit = "LSB" if fixed else "ulp of FS"
+        overflow_note = ""
         if not fixed:
             overflow = "n/a (float)"
         elif of:
-            overflow = f"proved, {fmt(f.get('headroom_bits'), 3)} bits headroom"
+            overflow = "proved"
+            overflow_note = f"{fmt(f.get('headroom_bits'), 3)} bits headroom"
         else:
             overflow = "NOT PROVED"
         limit = "none" if lc.get("passed") else "FOUND"
-        if lc:
-            limit += f": {fmt(lc.get('max_lsb'), 2)} {unit} (bound {fmt(lc.get('bound_lsb'), 3)})"
+        limit_note = (
+            f"{fmt(lc.get('max_lsb'), 2)} {unit}, bound {fmt(lc.get('bound_lsb'), 3)}" if lc else ""
+        )
         rows.append(
             {
                 "filter": f["name"],
@@ -590,10 +595,12 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
                 "fr_db": fmt(f.get("fr_max_db_error"), 2),
                 "fr_deg": fmt(f.get("fr_max_deg_error"), 2),
                 "overflow": overflow,
+                "overflow_note": overflow_note,
                 "headroom": "-"
                 if f.get("headroom_bits") is None
                 else f"{fmt(f['headroom_bits'], 3)} bits",
                 "limit_cycle": limit,
+                "limit_note": limit_note,
                 "ok": bool(f.get("passed")),
             }
         )

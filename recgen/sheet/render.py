@@ -27,7 +27,8 @@ rows [{section, name, value, integer, q_format, shift}]}], plots}];
 gain_margin, phase_margin, verdict, ok (bool)}]; ``plots`` [{title, svg,
 caption}]; ``verification`` {available (bool), reason, rows [{filter,
 variant, bit_exact, samples, max_error, max_lsb, rms_error, rms_lsb, fr_db,
-fr_deg, overflow, headroom, limit_cycle, ok (bool)}], notes [text]}.
+fr_deg, overflow, overflow_note, headroom, limit_cycle, limit_note, ok (bool)}],
+notes [text]}.
 """
 
 from __future__ import annotations
