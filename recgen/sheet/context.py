@@ -427,9 +427,18 @@ def filter_context(
                 "(init_steady): it is not a coefficient to enter. Signals in pu."
             )
             note = ""
+        same_as = next(
+            (
+                u.variant
+                for u in tables[: len(table_ctx)]
+                if u.crc32 == t.crc32 and u.entries == t.entries
+            ),
+            "",
+        )
         table_ctx.append(
             {
                 "variant": t.variant,
+                "same_as": same_as,
                 "crc32": fmt_hex32(t.crc32),
                 "structure": f"{structure.get(impl.structure, impl.structure)}; "
                 f"{len(impl.sections)} section(s), stored as {stored}",

@@ -21,7 +21,8 @@ speed_rpm, flag}]}]}; ``filters`` [{title, prefix, role, summary [{name,
 value}], zpk {gain, zeros [text], poles [text]}, drive_form {sections
 [{index, kind, fits (bool), numerator_hz, numerator_damping,
 denominator_hz, denominator_damping, note}], gain, notes [text]},
-difference_equation [text], tables [{variant, crc32, structure, note,
+difference_equation [text], tables [{variant, same_as ("" or the variant
+whose identical table is shown), crc32, structure, note,
 rows [{section, name, value, integer, q_format, shift}]}], plots}];
 ``loops`` [{compensation, rates, stable, stable_exact, pairs, rigid_body,
 gain_margin, phase_margin, verdict, ok (bool)}]; ``plots`` [{title, svg,
