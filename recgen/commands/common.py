@@ -1,14 +1,19 @@
-"""Helpers the sub-commands share: the CONFIG argument and loading the drive."""
+"""Helpers the sub-commands share: the CONFIG argument and loading the drive.
+
+Importing this module stays cheap (``recgen --help`` imports every command):
+the config loader (pydantic, pint) is imported when a drive is loaded.
+"""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from recgen.config import load_config
-from recgen.drive import Drive
 from recgen.errors import InputError
-from recgen.resources import example_config
+
+if TYPE_CHECKING:
+    from recgen.drive import Drive
 
 __all__ = ["add_config_argument", "load_drive"]
 
@@ -26,6 +31,9 @@ def add_config_argument(parser: argparse.ArgumentParser) -> None:
 
 def load_drive(path: str | Path | None) -> Drive:
     """Load and validate the drive at ``path``; None means the bundled lab example."""
+    from recgen.config import load_config
+    from recgen.resources import example_config
+
     if path is None:
         try:
             path = example_config("lab_15hp")

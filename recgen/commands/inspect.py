@@ -12,11 +12,14 @@ import argparse
 import json
 import math
 import sys
+from typing import TYPE_CHECKING
 
 from recgen.commands.common import add_config_argument, load_drive
-from recgen.drive import Drive
 from recgen.errors import EXIT_OK
-from recgen.stats import DEPARTURE_AGREEMENT_DEG, DriveStatistics, drive_statistics
+
+if TYPE_CHECKING:  # recgen.stats pulls in python-control: imported by run() only
+    from recgen.drive import Drive
+    from recgen.stats import DriveStatistics
 
 __all__ = ["register", "run", "render_text", "render_json"]
 
@@ -38,6 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Load the drive, compute its statistics, print them."""
+    from recgen.stats import drive_statistics
+
     drive = load_drive(args.config)
     stats = drive_statistics(drive)
     sys.stdout.write(render_json(drive, stats) if args.json else render_text(drive, stats))
@@ -184,6 +189,8 @@ def _parameters(drive: Drive) -> list[str]:
 
 def _statistics(drive: Drive, st: DriveStatistics) -> list[str]:
     """The statistics table."""
+    from recgen.stats import DEPARTURE_AGREEMENT_DEG
+
     rows = [
         (
             "resonance w0",
