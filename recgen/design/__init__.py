@@ -21,14 +21,62 @@ import json
 import math
 from dataclasses import dataclass
 
-from recgen.design.loops import LoopResult, vet_drive, vet_multimass
-from recgen.design.notch import NotchDesign, design_notch
+from recgen.design.loops import (
+    DelayCut,
+    LoopResult,
+    Margins,
+    Plant,
+    pade_closed,
+    plant_model,
+    rhp_roots_exact_delay,
+    stage_matrices,
+    stage_poles,
+    vet_drive,
+    vet_loop,
+    vet_multimass,
+)
+from recgen.design.ltr import RecoveryIndices, recovery_indices, ss_response
+from recgen.design.notch import NotchDesign, departure_angle, design_notch
 from recgen.design.rec import RecDesign, design_rec
-from recgen.design.robustness import Robustness, sweep_robustness
+from recgen.design.report import format_design
+from recgen.design.robustness import Robustness, Sweep, SweepPoint, sweep_robustness
 from recgen.drive import Drive, sha256_of
 from recgen.filters import ContinuousFilter
 
-__all__ = ["Design", "design_drive", "nyquist_problems"]
+__all__ = [
+    "Design",
+    "design_drive",
+    "nyquist_problems",
+    "format_design",
+    # REC (rec.py) and its loop transfer recovery indices (ltr.py)
+    "RecDesign",
+    "design_rec",
+    "RecoveryIndices",
+    "recovery_indices",
+    "ss_response",
+    # notch (notch.py)
+    "NotchDesign",
+    "design_notch",
+    "departure_angle",
+    # loop vetting by successive closure (loops.py)
+    "Plant",
+    "plant_model",
+    "DelayCut",
+    "stage_matrices",
+    "pade_closed",
+    "stage_poles",
+    "rhp_roots_exact_delay",
+    "Margins",
+    "LoopResult",
+    "vet_loop",
+    "vet_drive",
+    "vet_multimass",
+    # robustness sweeps (robustness.py)
+    "Robustness",
+    "Sweep",
+    "SweepPoint",
+    "sweep_robustness",
+]
 
 
 @dataclass(frozen=True)
@@ -116,8 +164,8 @@ def _loop_problem(r: LoopResult) -> str | None:
 
 
 _HINT = {
-    "rec": "lower rec.output_gain or the speed-loop rates, raise rec.target_damping, or add "
-    "rec.dc_block",
+    "rec": "lower rec.output_gain or the speed-loop rates, raise rec.target_damping, try "
+    "another rec.ltr_q (or 'auto'), or add rec.dc_block",
     "notch": "lower notch.frequency (under-estimate the resonance), raise "
     "notch.denominator_damping, or lower the speed-loop rates",
 }
@@ -134,8 +182,21 @@ def design_drive(drive: Drive, robustness_points: int = 9) -> Design:
     ]
     loops = vet_drive(drive, rec.filter, rec.derate_inner, notch.filter)
     vetting = vet_multimass(drive, rec.filter, rec.derate_inner, notch.filter)
-    for r in loops:
+    # where the uncompensated loop fails too, say so: the filter did not make it worse
+    bare = {
+        (r.plant, r.inner_rad_s, r.outer_rad_s)
+        for r in (*loops, *vetting)
+        if r.compensation == "none" and _loop_problem(r) is not None
+    }
+
+    def problem_of(r: LoopResult) -> str | None:
         problem = _loop_problem(r)
+        if problem is not None and (r.plant, r.inner_rad_s, r.outer_rad_s) in bare:
+            problem += " (so is the uncompensated loop)"
+        return problem
+
+    for r in loops:
+        problem = problem_of(r)
         if problem is None:
             continue
         if r.compensation == "none":
@@ -145,7 +206,7 @@ def design_drive(drive: Drive, robustness_points: int = 9) -> Design:
         else:
             warnings.append(problem)
     for r in vetting:
-        problem = _loop_problem(r)
+        problem = problem_of(r)
         if problem is None or r.compensation == "none":
             continue
         if r.plant == "multi-mass":

@@ -73,6 +73,7 @@ REDUCTION_CHECK = 1e-7
 
 _LQR_START = 1e-6  # q_r where the continuation starts (closed loop = open loop there)
 _LQR_STOP = 1e12  # q_r beyond which the search gives up
+_LQR_FLOOR = 1e-16  # smallest q_r tried for a target just above the plant's damping
 _LQR_STEP = 10.0**0.2  # continuation ratio (refined when pole matching is ambiguous)
 
 
@@ -185,12 +186,35 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
             f"rec.target_damping {target} is not above the plant's own damping "
             f"{_damping(pole0):.4f}: raise rec.target_damping"
         )
+    own = _damping(pole0) if abs(_damping(pole0)) > 1e-12 else 0.0  # no "-0"
+    too_close = DesignError(
+        f"rec.target_damping {target} is too close to the plant's own damping "
+        f"{own:.4g} for the LQR weight search: raise rec.target_damping (e.g. 0.25)"
+    )
     w_prev, p_prev = None, pole0
     w = _LQR_START
+    # a target barely above the plant's damping is met at a tiny weight: start lower
+    try:
+        while _damping(_track(a, b, state, pole0, None, w)) >= target:
+            w /= 100.0
+            if w < _LQR_FLOOR:
+                raise too_close
+    except np.linalg.LinAlgError:
+        raise too_close from None
     history: list[tuple[float, complex]] = []
     w0 = abs(pole0)
     while w <= _LQR_STOP:
-        p = _track(a, b, state, p_prev, w_prev, w)
+        try:
+            p = _track(a, b, state, p_prev, w_prev, w)
+        except np.linalg.LinAlgError:
+            if w < _LQR_START:
+                raise too_close from None  # the Riccati equation fails at such tiny weights
+            if not history:
+                raise DesignError(
+                    f"the LQR Riccati equation has no solution at q_r = {w:.3g}: check the "
+                    "mechanics and torque regulator data"
+                ) from None
+            break  # numerically out of reach from here on: report the best seen
         history.append((w, p))
         if _damping(p) >= target and w_prev is not None:
             lo, plo = w_prev, p_prev
@@ -441,8 +465,8 @@ def _check_spec(drive: Drive):
     dr = r.derate_inner
     if isinstance(dr, str) and dr != "auto":
         raise InputError(f"rec.derate_inner must be 'auto', a factor or absent, got {dr!r}")
-    if isinstance(dr, (int, float)) and not (0.0 < dr <= 10.0):
-        raise InputError(f"rec.derate_inner must be a factor in (0, 10], got {dr!r}")
+    if isinstance(dr, (int, float)) and not (0.0 < dr <= 1.0):
+        raise InputError(f"rec.derate_inner must be a factor in (0, 1] or 'auto', got {dr!r}")
     return q
 
 
@@ -470,7 +494,13 @@ def design_rec(drive: Drive) -> RecDesign:
         kf = lqe_gain(a, b, c, q)
     else:
         q, best = float(q_given), None
-        kf = lqe_gain(a, b, c, q)
+        try:
+            kf = lqe_gain(a, b, c, q)
+        except (np.linalg.LinAlgError, ValueError):
+            raise DesignError(
+                f"rec.ltr_q = {q:g}: the LTR Riccati equation has no solution; "
+                "try another value or 'auto'"
+            ) from None
         ltr_err = _design_error(a, b, c, km, kf, g, ideal, w)
     criterion = (
         "smallest q on the 1-2-5 ladder 1..1e6 with max_w |L_ideal - L_rec|/|1 + L_ideal| "

@@ -228,7 +228,7 @@ def format_design(design) -> str:
         for p in sw.points:
             mg = p.rec_loop_margins
             out.append(
-                f"    {_fmt(p.value, sw.unit):>12s} {p.ratio:6.3f} "
+                f"    {_fmt(p.value, sw.unit):>12s} {_num(p.ratio, '6.3f'):>6s} "
                 f"{_num(p.rec_loop_damping, '.3f'):>8s} "
                 f"{'yes' if p.rec_loop_stable_exact_delay else 'NO':>5s} "
                 f"{_num(mg.gain_margin_db, '.1f'):>6s} {_num(mg.phase_margin_deg, '.1f'):>6s} "

@@ -45,7 +45,9 @@ class SweepPoint:
     """One perturbed plant: the parameter's value and what the loops do there."""
 
     value: float
-    ratio: float  # value / nominal; for the sensor lag, bandwidth / open-loop resonance
+    #: value / nominal; for the sensor lag, bandwidth / open-loop resonance; None for a
+    #: zero nominal (the delay sweep of a drive without delay)
+    ratio: float | None
     rec_loop_damping: float | None
     rec_loop_stable: bool
     rec_loop_stable_exact_delay: bool
@@ -134,6 +136,11 @@ def _min_damping(poles: np.ndarray, band: tuple[float, float]) -> float | None:
     if not np.any(sel):
         return None
     return float(np.min(-poles.real[sel] / mags[sel]))
+
+
+def _ratio(value: float, nominal: float) -> float | None:
+    """value / nominal, or None when the nominal is zero."""
+    return value / nominal if nominal != 0.0 else None
 
 
 def _above(damping: float | None, floor: float) -> bool:
@@ -227,7 +234,7 @@ def sweep_robustness(
             pts.append(
                 SweepPoint(
                     value=float(v),
-                    ratio=float(v / (w0 if nominal is None else nominal)),
+                    ratio=_ratio(float(v), w0 if nominal is None else nominal),
                     rec_loop_damping=_min_damping(np.array(rec_stage.closed_loop_poles), band),
                     rec_loop_stable=rec_stage.stable,
                     rec_loop_stable_exact_delay=rec_stage.stable_exact_delay,

@@ -1,0 +1,239 @@
+"""``recgen design`` on extreme but valid, and on unrealisable, drives: an exit status and a
+message naming the field, never a traceback.
+
+Every case is the mill stand of the thesis (statistics form, 114 rad/s, 8 ms, 20/10 rad/s)
+with a few keys changed; the numbers checked come from the config itself or from hand
+calculations stated beside them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import json
+import math
+import re
+import warnings
+
+import pytest
+
+from recgen.cli import main
+
+MILL = {
+    "drive": {"name": "edge"},
+    "mechanics": {
+        "resonance": "114 rad/s",
+        "antiresonance": "69 rad/s",
+        "inertia": 0.71,
+        "damping_ratio": 0.0,
+    },
+    "torque_regulator": {"bandwidth": "200 rad/s", "delay": "8 ms", "pade_order": 1},
+    "speed_regulator": {"type": "conventional", "inner": "20 rad/s", "outer": "10 rad/s"},
+    "rec": {
+        "sample_time": "1 ms",
+        "target_damping": 0.3,
+        "ltr_q": 30,
+        "dynamics": "estimator",
+        "output_gain": 1.0,
+        "dc_block": "100 rad/s",
+    },
+    "notch": {
+        "frequency": "110 rad/s",
+        "numerator_damping": 0.1,
+        "denominator_damping": 0.2,
+        "sample_time": "1 ms",
+    },
+}
+PER_UNIT = {"motor_inertia_pu": 0.5, "stiffness_pu": 5000.0, "damping_pu": 0.0}
+NYQUIST_1MS = f"{math.pi / 1e-3:.0f}"  # "3142" rad/s
+NYQUIST_20MS = f"{math.pi / 20e-3:.0f}"  # "157" rad/s
+
+#: name -> (changes as {"section.key": value or None to drop, "section": whole table},
+#: exit status, regex the last stderr line must match ("" for exit 0))
+CASES = {
+    "target_damping_out_of_reach": (
+        {"rec.target_damping": 0.95},
+        1,
+        r"rec\.target_damping 0\.95 is out of reach: .* at most to 0\.\d+",
+    ),
+    "target_damping_at_plant_damping": (
+        {"mechanics.damping_ratio": 0.4, "rec.target_damping": 0.2},
+        1,
+        r"rec\.target_damping 0\.2 is not above the plant's own damping 0\.4000",
+    ),
+    "target_damping_barely_above_zero": (
+        {"rec.target_damping": 1e-7},
+        1,
+        r"rec\.target_damping 1e-07 is too close to the plant's own damping 0 ",
+    ),
+    "ltr_q_pole_beyond_nyquist": (
+        {"rec.ltr_q": 1e6},
+        1,
+        rf"REC pole at \d+ rad/s is at or beyond the Nyquist frequency {NYQUIST_1MS} rad/s"
+        r".*lower rec\.ltr_q",
+    ),
+    "dc_block_beyond_nyquist": (
+        {"rec.dc_block": "5000 rad/s"},
+        1,
+        rf"REC pole at 5000 rad/s is at or beyond the Nyquist frequency {NYQUIST_1MS} rad/s",
+    ),
+    "sample_time_too_long_for_the_rec": (
+        {"rec.sample_time": "20 ms", "notch.sample_time": "20 ms"},
+        1,
+        rf"Nyquist frequency {NYQUIST_20MS} rad/s of rec\.sample_time",
+    ),
+    "output_gain_huge": (
+        {"rec.output_gain": 1e3},
+        1,
+        r"rec loop on the two-inertia model at 20/10 rad/s is unstable.*rec\.output_gain",
+    ),
+    "output_gain_tiny_uncompensated_unstable": (
+        {"rec.output_gain": 1e-6},
+        1,
+        r"rec loop .* 20/10 rad/s is unstable \(so is the uncompensated loop\)",
+    ),
+    "derate_inner_over_one": ({"rec.derate_inner": 10}, 2, r"\[rec\] derate_inner = 10"),
+    "inertia_ratio_tiny": ({"mechanics": {**PER_UNIT, "load_inertia_pu": 0.005}}, None, ""),
+    "inertia_ratio_huge": (
+        {"mechanics": {**PER_UNIT, "load_inertia_pu": 50.0, "stiffness_pu": 50000.0}},
+        None,
+        "",
+    ),
+    "resonance_near_speed_loop": (
+        {
+            "mechanics.resonance": "25 rad/s",
+            "mechanics.antiresonance": "15 rad/s",
+            "notch.frequency": "24 rad/s",
+        },
+        None,
+        "",
+    ),
+    "pade_order_3": ({"torque_regulator.pade_order": 3}, 0, ""),
+    "no_delay": ({"torque_regulator.delay": "0 ms"}, 0, ""),
+    "work_torque_feedforward": (
+        {
+            "speed_regulator": {
+                "type": "work_torque",
+                "closed_loop": "10 rad/s",
+                "feedforward": "40 rad/s",
+            }
+        },
+        0,
+        "",
+    ),
+    "derate_inner_numeric": ({"rec.derate_inner": 0.8}, 0, ""),
+    "derate_inner_auto": ({"rec.derate_inner": "auto", "rec.dc_block": None}, 0, ""),
+    "lag_filter": (
+        {"notch": {"kind": "lag", "lag_frequency": "60 rad/s", "sample_time": "1 ms"}},
+        1,
+        r"notch loop on the two-inertia model at 20/10 rad/s is unstable.*notch\.",
+    ),
+}
+
+
+def _toml(cfg: dict) -> str:
+    """A drive file from nested dicts (flat tables of strings and numbers only)."""
+    lines = []
+    for section, table in cfg.items():
+        lines.append(f"[{section}]")
+        lines += [f"{k} = {json.dumps(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _config(changes: dict) -> dict:
+    cfg = copy.deepcopy(MILL)
+    for key, value in changes.items():
+        section, _, field = key.partition(".")
+        if not field:
+            cfg[section] = value
+        elif value is None:
+            cfg[section].pop(field)
+        else:
+            cfg[section][field] = value
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """``recgen design CASE --json``, each case run once per worker when first asked for."""
+    folder = tmp_path_factory.mktemp("edge")
+    cache: dict[str, tuple[int, str, str]] = {}
+
+    def run(name: str) -> tuple[int, str, str]:
+        if name not in cache:
+            path = folder / f"{name}.toml"
+            path.write_text(_toml(_config(CASES[name][0])))
+            out, err = io.StringIO(), io.StringIO()
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("error", RuntimeWarning)  # e.g. 0/0 in a sweep
+                    rc = main(["design", str(path), "--json"])
+            cache[name] = (rc, out.getvalue(), err.getvalue())
+        return cache[name]
+
+    return run
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_exit_status_and_message(name, runs):
+    """The expected exit status (0/1 where the case decides it), a one-line reason."""
+    _, status, pattern = CASES[name]
+    rc, out, err = runs(name)
+    assert "Traceback" not in err
+    assert rc in (0, 1, 2)
+    if status is not None:
+        assert rc == status, err
+    if rc == 0:
+        assert err == "" and json.loads(out)["ok"]
+    else:
+        assert err.startswith("recgen design: error: ") and err.count("\n") == 1
+        assert re.search(pattern, err), err
+    if rc == 1 and out:  # a design that fails its own checks still prints design.json
+        d = json.loads(out)
+        assert not d["ok"] and "; ".join(d["failures"]) in err
+    if rc == 2:
+        assert out == ""  # bad input: nothing designed, nothing printed
+
+
+def _json(name, runs) -> dict:
+    rc, out, err = runs(name)
+    assert rc == 0, err
+    return json.loads(out)
+
+
+def test_pade_order_3_structure(runs):
+    """Plant states: twist + velocity difference, torque lag, 3 Pade (+ the DC block) = 7;
+    estimator dynamics drop the Pade states whatever their number: order 2 + 1 + 1 = 4."""
+    rec = _json("pade_order_3", runs)["rec"]
+    assert rec["full_order"] == 2 + 1 + 3 + 1
+    assert rec["order"] == 2 + 1 + 1
+
+
+def test_no_delay_sweep_has_no_ratio(runs):
+    """A zero nominal delay has no ratio (null), the swept values are 0 .. 2 ms."""
+    d = _json("no_delay", runs)
+    assert d["rec"]["full_order"] == 2 + 1 + 1  # no Pade states
+    sweep = next(s for s in d["robustness"]["sweeps"] if s["parameter"] == "delay")
+    assert all(p["ratio"] is None for p in sweep["points"])
+    assert sweep["points"][0]["value"] == 0.0
+    assert sweep["points"][-1]["value"] == pytest.approx(2e-3, abs=1e-15)
+
+
+def test_work_torque_feedforward_rates(runs):
+    """Work-torque wc = 10 rad/s: inner 2 wc = 20, outer wc / 2 = 5, rigid-body pole at wc."""
+    loops = _json("work_torque_feedforward", runs)["loops"]
+    for r in (r for r in loops if r["configured"]):
+        assert (r["inner_rad_s"], r["outer_rad_s"]) == (20.0, 5.0)
+        assert r["rigid_body_target_rad_s"] == 10.0
+
+
+def test_derate_inner_numeric_and_auto(runs):
+    """A numeric factor reaches the REC loop's K3 as given; "auto" is |1 - R2(0)|."""
+    d = _json("derate_inner_numeric", runs)
+    rec_loops = [r for r in d["loops"] if r["compensation"] == "rec"]
+    assert rec_loops and all(r["inner_derate"] == 0.8 for r in rec_loops)
+    assert all(r["inner_derate"] == 1.0 for r in d["loops"] if r["compensation"] != "rec")
+    rec = _json("derate_inner_auto", runs)["rec"]
+    assert rec["derate_inner"] == pytest.approx(abs(rec["one_minus_r2_dc"]), rel=1e-15)
+    assert 0.0 < rec["derate_inner"] < 1.0
