@@ -23,7 +23,7 @@
 #include <stdint.h>
 
 /* Bumped whenever a helper's arithmetic, a state layout or a table layout changes. */
-#define RECGEN_RUNTIME_ABI 1
+#define RECGEN_RUNTIME_ABI 2
 
 #ifndef RECGEN_INLINE
 #define RECGEN_INLINE static inline
@@ -68,6 +68,29 @@ RECGEN_INLINE int64_t recgen_round_shift(int64_t v, unsigned q)
 {
     uint64_t u = (uint64_t)v + ((uint64_t)1 << 63) + ((uint64_t)1 << (q - 1u));
     return (int64_t)(u >> q) - (int64_t)((uint64_t)1 << (63u - q));
+}
+
+/*
+ * As recgen_round_shift, and *e = v - y 2^q, the bits the rounding discarded
+ * (-2^(q-1) <= *e < 2^(q-1)), taken from the biased unsigned value: the low q
+ * bits of u are (v + 2^(q-1)) mod 2^q, since 2^63 is a multiple of 2^q.
+ */
+RECGEN_INLINE int64_t recgen_round_shift_res(int64_t v, unsigned q, int32_t *e)
+{
+    uint64_t u = (uint64_t)v + ((uint64_t)1 << 63) + ((uint64_t)1 << (q - 1u));
+    uint64_t low = u & (((uint64_t)1 << q) - 1u);
+    *e = (int32_t)((int64_t)low - (int64_t)((uint64_t)1 << (q - 1u)));
+    return (int64_t)(u >> q) - (int64_t)((uint64_t)1 << (63u - q));
+}
+
+/* floor(n / d) for d > 0. */
+RECGEN_INLINE int64_t recgen_floor_div(int64_t n, int64_t d)
+{
+    int64_t f = n / d;
+    if (n % d < 0) {
+        f -= 1;
+    }
+    return f;
 }
 
 /* round_half_up(n / d) for d > 0 (C99 division truncates toward zero). */
@@ -140,6 +163,94 @@ RECGEN_INLINE int32_t recgen_df1_i32_steady(recgen_df1_i32_t *s, const int32_t *
     return y;
 }
 
+/* ------------------------------------------------------------ fixed point: DF1 with residue feedback */
+
+/* Direct form I state with the residues e = acc - y 2^q of the last two outputs. */
+typedef struct {
+    int32_t x1;
+    int32_t x2;
+    int32_t y1;
+    int32_t y2;
+    int32_t e1;
+    int32_t e2;
+} recgen_df1w_i32_t;
+
+RECGEN_INLINE void recgen_df1w_i32_reset(recgen_df1w_i32_t *s)
+{
+    s->x1 = 0;
+    s->x2 = 0;
+    s->y1 = 0;
+    s->y2 = 0;
+    s->e1 = 0;
+    s->e2 = 0;
+}
+
+/*
+ * One section, recursion on the 63-bit value y 2^q + e:
+ *   acc = b0 x + b1 x1 + b2 x2 - a1 y1 - a2 y2 - floor((a1 e1 + a2 e2 + 2^(q-1)) / 2^q)
+ *   y = sat32(floor((acc + 2^(q-1)) / 2^q)),  e = acc - y 2^q (before saturation).
+ * |a1 e1 + a2 e2| <= 2^62 and the generator's sum |c| <= 2^32 - 2 keep acc
+ * from wrapping for any int32 operands.
+ */
+RECGEN_INLINE int32_t recgen_df1w_i32_step(recgen_df1w_i32_t *s, const int32_t *c, int32_t x)
+{
+    unsigned q = 31u - (unsigned)c[5];
+    int64_t fb = (int64_t)c[3] * s->e1 + (int64_t)c[4] * s->e2;
+    int64_t acc = (int64_t)c[0] * x;
+    int32_t e;
+    int32_t y;
+    acc += (int64_t)c[1] * s->x1;
+    acc += (int64_t)c[2] * s->x2;
+    acc -= (int64_t)c[3] * s->y1;
+    acc -= (int64_t)c[4] * s->y2;
+    acc -= recgen_round_shift(fb, q);
+    y = recgen_sat_i32(recgen_round_shift_res(acc, q, &e));
+    s->x2 = s->x1;
+    s->x1 = x;
+    s->y2 = s->y1;
+    s->y1 = y;
+    s->e2 = s->e1;
+    s->e1 = e;
+    return y;
+}
+
+/*
+ * Steady state for a constant input x: y = round(B x / D), R = B x - D y,
+ * e = R - floor((s R + 2^(q-1)) / D) with s = a1 + a2, then (y, e)
+ * renormalised to -2^(q-1) <= e < 2^(q-1). For s <= 0 (poles in the right
+ * half plane) this is an exact fixed point of recgen_df1w_i32_step; for
+ * s > 0, e = 0.
+ */
+RECGEN_INLINE int32_t recgen_df1w_i32_steady(recgen_df1w_i32_t *s, const int32_t *c, int32_t x)
+{
+    unsigned q = 31u - (unsigned)c[5];
+    int64_t sa = (int64_t)c[3] + (int64_t)c[4];
+    int64_t d = ((int64_t)1 << q) + sa;
+    int64_t b = (int64_t)c[0] + (int64_t)c[1] + (int64_t)c[2];
+    int64_t yy = recgen_round_div(b * x, d);
+    int64_t e = 0;
+    int32_t y;
+    if (sa <= 0) {
+        int64_t rem = b * x - d * yy;
+        int64_t carry;
+        e = rem - recgen_floor_div(sa * rem + ((int64_t)1 << (q - 1u)), d);
+        carry = recgen_round_shift(e, q);
+        e -= carry * ((int64_t)1 << q);
+        yy += carry;
+    }
+    y = recgen_sat_i32(yy);
+    if ((int64_t)y != yy) {
+        e = 0;
+    }
+    s->x1 = x;
+    s->x2 = x;
+    s->y1 = y;
+    s->y2 = y;
+    s->e1 = (int32_t)e;
+    s->e2 = (int32_t)e;
+    return y;
+}
+
 /* Interface conversions: A/D word -> internal int32 word. */
 RECGEN_INLINE int32_t recgen_in_q31(int32_t x)
 {
@@ -161,6 +272,24 @@ RECGEN_INLINE int32_t recgen_out_q31(int32_t y, const int32_t *c)
 RECGEN_INLINE int16_t recgen_out_q15(int32_t y, const int32_t *c)
 {
     return recgen_sat_i16(recgen_round_shift((int64_t)y * c[0], 47u - (unsigned)c[1]));
+}
+
+/*
+ * Output stage that also takes the last section's residue e (q its fraction
+ * bits): sat(round((y G + round(e G / 2^q)) / 2^(31 - sg))), so the last
+ * section's own rounding does not reach the output.
+ */
+RECGEN_INLINE int32_t recgen_out_res_q31(int32_t y, int32_t e, unsigned q, const int32_t *c)
+{
+    int64_t p = (int64_t)y * c[0] + recgen_round_shift((int64_t)e * c[0], q);
+    return recgen_sat_i32(recgen_round_shift(p, 31u - (unsigned)c[1]));
+}
+
+/* As recgen_out_res_q31, to a 16-bit D/A word (shift 47 - sg). */
+RECGEN_INLINE int16_t recgen_out_res_q15(int32_t y, int32_t e, unsigned q, const int32_t *c)
+{
+    int64_t p = (int64_t)y * c[0] + recgen_round_shift((int64_t)e * c[0], q);
+    return recgen_sat_i16(recgen_round_shift(p, 47u - (unsigned)c[1]));
 }
 
 RECGEN_INLINE int32_t recgen_clamp_q31(int32_t y, int32_t lim)

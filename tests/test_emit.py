@@ -159,7 +159,7 @@ def test_generation_is_byte_identical_twice():
 
 @pytest.mark.parametrize("name", sorted(ALL))
 def test_golden_integer_tables(name):
-    """Fixed-point words, shifts and CRC pinned: a change must be a conscious one."""
+    """Fixed-point words, shifts, CRC and residue-feedback choices pinned: changes are conscious."""
     impls = _impls()
     got = {
         v: {
@@ -167,6 +167,8 @@ def test_golden_integer_tables(name):
             "crc32": impls[f"{name}_{v}"].crc32,
             "clamp_word": impls[f"{name}_{v}"].clamp_word,
             "structure": impls[f"{name}_{v}"].structure,
+            "feedback": [sec.feedback for sec in impls[f"{name}_{v}"].sections],
+            "output_residue": impls[f"{name}_{v}"].output_residue,
         }
         for v in ("q31", "q15")
     }

@@ -31,21 +31,35 @@ def _floor_div(a: int, q: int) -> int:
 
 
 def _python_int_model(impl: Implementation, x: list[int]) -> list[int]:
-    """Scalar Python-int model written from the spec text in formats.py (no numpy)."""
+    """Scalar Python-int model written from the spec text in formats.py (no numpy).
+
+    Feedback sections keep the residue ``e = acc - y 2**q`` and subtract
+    ``floor((a1 e1 + a2 e2 + 2**(q-1)) / 2**q)``; the output residue adds
+    ``floor((e G + 2**(q-1)) / 2**q)`` of the last section's residue.
+    """
     bits = impl.word_bits
-    st = [[0, 0, 0, 0] for _ in impl.sections]
+    st = [[0, 0, 0, 0, 0, 0] for _ in impl.sections]
     out = []
     for xv in x:
         v = xv * 65536 if impl.variant == "q15" else xv
+        e = 0
         for s, sec in zip(st, impl.sections, strict=True):
             b0, b1, b2 = sec.b
             a1, a2 = sec.a
             acc = b0 * v + b1 * s[0] + b2 * s[1] - a1 * s[2] - a2 * s[3]
-            assert abs(acc) < 2**63
-            y = min(max(_floor_div(acc, sec.q), -(2**31)), 2**31 - 1)
-            s[:] = [v, s[0], y, s[2]]
+            if sec.feedback:
+                acc -= _floor_div(a1 * s[4] + a2 * s[5], sec.q)
+            assert abs(acc) + 2 ** (sec.q - 1) < 2**63
+            yu = _floor_div(acc, sec.q)
+            e = acc - yu * 2**sec.q
+            assert -(2 ** (sec.q - 1)) <= e < 2 ** (sec.q - 1)
+            y = min(max(yu, -(2**31)), 2**31 - 1)
+            s[:] = [v, s[0], y, s[2], e if sec.feedback else 0, s[4]]
             v = y
-        o = _floor_div(v * impl.output_gain, impl.output_q)
+        p = v * impl.output_gain
+        if impl.output_residue:
+            p += _floor_div(e * impl.output_gain, impl.sections[-1].q)
+        o = _floor_div(p, impl.output_q)
         o = min(max(o, -(2 ** (bits - 1))), 2 ** (bits - 1) - 1)
         if impl.clamp_word is not None:
             o = min(max(o, -impl.clamp_word), impl.clamp_word)

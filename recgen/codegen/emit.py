@@ -35,9 +35,16 @@ __all__ = [
 ]
 
 #: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error).
-RUNTIME_ABI = 1
+RUNTIME_ABI = 2
 #: Hand-written runtime files copied beside the generated ones.
 RUNTIME_FILES = ("recgen_runtime.h",)
+
+#: Runtime helpers of a residue-feedback section and of the output stage that takes its residue.
+_WIDE = dict(
+    state="recgen_df1w_i32_t", section="recgen_df1w_i32_step", steady="recgen_df1w_i32_steady",
+    reset="recgen_df1w_i32_reset",
+)  # fmt: skip
+_OUTPUT_RESIDUE = {"q31": "recgen_out_res_q31", "q15": "recgen_out_res_q15"}
 
 _RUNTIME = {
     "q31": dict(
@@ -120,6 +127,25 @@ def _comment(text: str) -> str:
     return text.replace("*/", "* /")
 
 
+def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
+    """Per section: state member and type, runtime helpers and table offset (all prepared)."""
+    out = []
+    for i, sec in enumerate(impl.sections):
+        h = _WIDE if sec.feedback else rt
+        out.append(
+            {
+                "member": f"s{i}",
+                "state_t": h["state"],
+                "step": h["section"],
+                "steady": h["steady"],
+                "reset": h["reset"],
+                "offset": SECTION_WORDS * i,
+                "layout": " ".join(impl.section_state_layout(i)),
+            }
+        )
+    return out
+
+
 def render_filter(
     impl: Implementation,
     prefix: str,
@@ -152,6 +178,7 @@ def render_filter(
         io = "per-unit values in and out"
         words = "b0 b1 b2 a1 a2 and the DC gain used by init_steady"
     n = len(impl.sections)
+    nfb = sum(sec.feedback for sec in impl.sections)
     ctx = {
         "prefix": prefix,
         "PREFIX": prefix.upper(),
@@ -160,7 +187,8 @@ def render_filter(
         "design_sha256": design_sha256,
         "description": (
             f"Filter {impl.role}, variant {impl.variant}, {impl.structure.upper()}, "
-            f"{n} section{'s' if n != 1 else ''}, {impl.norm.upper()} scaling."
+            f"{n} section{'s' if n != 1 else ''}, {impl.norm.upper()} scaling"
+            + (f", residue feedback in {nfb} of them." if nfb else ".")
         ),
         "runtime_abi": RUNTIME_ABI,
         "sample_time_literal": c_literal(ts, "double"),
@@ -170,8 +198,6 @@ def render_filter(
         "num_sections": n,
         "clamp_literal": clamp_literal,
         "clamp_comment": clamp_comment,
-        "section_state_t": rt["state"],
-        "state_layout": " ".join(impl.state_layout),
         "ctype": ctype,
         "coeff_ctype": impl.coeff_ctype,
         "work_ctype": rt["work"],
@@ -183,5 +209,13 @@ def render_filter(
         "rt": rt,
     }
     assert len(coeffs) == SECTION_WORDS * n + (2 if impl.is_fixed else 1)
+    ctx["sections"] = _section_calls(impl, rt)
+    if impl.is_fixed and impl.output_residue:
+        last = ctx["sections"][-1]["member"]
+        ctx["output_helper"] = _OUTPUT_RESIDUE[impl.variant]
+        ctx["output_args"] = [f"s->{last}.e1", f"{impl.sections[-1].q}u"]
+    else:
+        ctx["output_helper"] = rt["output"]
+        ctx["output_args"] = []
     env = environment()
     return {out: env.get_template(tpl).render(**ctx) for tpl, out in manifest(prefix)}

@@ -136,6 +136,7 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
     x_peak: int | float = 2**31 if fixed else float(impl.input_full_scale)
     # v[u] is the current section's input response to source u
     v = {"x": delta}
+    res_of: dict[int, dict[str, np.ndarray]] = {}  # residue e (acc units) per source
     nodes: dict[str, tuple[dict[str, np.ndarray], float, str, float]] = {}
     for i, sec in enumerate(impl.sections):
         if fixed:
@@ -150,12 +151,23 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
             den = np.array([1.0, a[0], a[1]])
             num = b
         v[f"e{i}"] = np.zeros(n)
+        if fixed and sec.feedback:
+            v[f"r{i}"] = np.zeros(n)
         y = {}
         for u, vin in v.items():
             y[u] = signal.lfilter(num, den, vin)
-        if fixed:
+        if fixed and sec.feedback:
+            # recursion on U = y + eta (exact but for the feedback rounding r, in acc LSB);
+            # the output word is y = U - eta, its rounding eta (<= 1/2) not recirculated
+            y[f"r{i}"] = signal.lfilter([-1.0 / scale], den, delta)
+            y[f"e{i}"] = -delta
+            res_of[i] = {u: np.zeros(n) for u in y}
+            res_of[i][f"e{i}"] = scale * delta  # residue e = eta 2**q (acc units)
+        elif fixed:
             y[f"e{i}"] = signal.lfilter([1.0], den, delta)
+        if fixed:
             acc = {u: b[0] * v[u] for u in v}
+            acc[f"e{i}"] = np.zeros(n)
             terms = [
                 (f"s{i}.acc1", None),
                 (f"s{i}.acc2", (b[1], "x", 1)),
@@ -167,9 +179,18 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
                 if term is not None:
                     c, which, k = term
                     src = v if which == "x" else y
-                    acc = {u: acc[u] + c * _shift(src[u], k) for u in v}
-                extra = float(2 ** (sec.q - 1)) if name.endswith("acc5") else 0.0
+                    acc = {u: acc[u] + c * _shift(src.get(u, np.zeros(n)), k) for u in y}
+                last = name.endswith("acc5") and not sec.feedback
+                extra = float(2 ** (sec.q - 1)) if last else 0.0
                 nodes[name] = (dict(acc), _I64_MAX, "acc", extra)
+            if sec.feedback:
+                # fb = a1 e1 + a2 e2 with e = eta 2**q; acc6 = acc5 - (fb / 2**q + r)
+                fbr = {u: np.zeros(n) for u in y}
+                fbr[f"e{i}"] = scale * (a[0] * _shift(delta, 1) + a[1] * _shift(delta, 2))
+                nodes[f"s{i}.fb"] = (fbr, _I64_MAX, "residue", float(2 ** (sec.q - 1)))
+                acc = {u: acc[u] - fbr[u] / scale for u in y}
+                acc[f"r{i}"] = acc[f"r{i}"] - delta
+                nodes[f"s{i}.acc6"] = (dict(acc), _I64_MAX, "acc", float(2 ** (sec.q - 1)))
             nodes[f"s{i}.y"] = (dict(y), _I32_MAX, "section", 0.0)
         else:
             nodes[f"s{i}.y"] = (dict(y), float(np.finfo(np.float64).max), "section", 0.0)
@@ -177,14 +198,26 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
     g = impl.output_gain
     if fixed:
         qo = impl.output_q
-        nodes["out.prod"] = ({u: g * h for u, h in v.items()}, _I64_MAX, "acc", 2.0 ** (qo - 1))
+        prod = {u: g * h for u, h in v.items()}
+        if impl.output_residue:
+            # out = round((y G + round(e G / 2**q)) / 2**qo): e G cancels y's rounding
+            qe = impl.sections[-1].q
+            res = {u: g * h for u, h in res_of[len(impl.sections) - 1].items()}
+            nodes["out.prod"] = (prod, _I64_MAX, "acc", 0.0)
+            nodes["out.res"] = (res, _I64_MAX, "residue", 2.0 ** (qe - 1))
+            prod = {u: prod[u] + res.get(u, 0.0) / 2.0**qe for u in prod}
+            prod["o"] = delta  # rounding of e G / 2**q, <= 1/2
+            nodes["out.prod2"] = (prod, _I64_MAX, "acc", 2.0 ** (qo - 1))
+        else:
+            nodes["out.prod"] = (prod, _I64_MAX, "acc", 2.0 ** (qo - 1))
         out_limit = 2 ** (impl.word_bits - 1) - 1
-        nodes["out"] = ({u: g * h / 2.0**qo for u, h in v.items()}, out_limit, "output", 0.5)
+        nodes["out"] = ({u: h / 2.0**qo for u, h in prod.items()}, out_limit, "output", 0.5)
     else:
         fmax = float(np.finfo(np.float32 if impl.variant == "f32" else np.float64).max)
         nodes = {k: (r, fmax, kind, e) for k, (r, _, kind, e) in nodes.items()}
         nodes["out"] = ({u: g * h for u, h in v.items()}, fmax, "output", 0.0)
-    peak = {u: (float(x_peak) if u == "x" else 0.5) for u in v}
+    sources = {u for resp, *_ in nodes.values() for u in resp}
+    peak = {u: (float(x_peak) if u == "x" else 0.5) for u in sources}
     result = []
     responses = {}
     for name, (resp, limit, kind, extra) in nodes.items():
@@ -192,13 +225,13 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
         bound: int | float = _ceil_bound(total) if fixed else total * (1.0 + _MARGIN)
         result.append(NodeBound(name, bound, limit, _headroom(bound, limit), kind))
         responses[name] = resp["x"]
-    inner = [nb for nb in result if nb.kind != "output"]
+    inner = [nb for nb in result if nb.kind not in ("output", "residue")]
     crit = min(inner, key=lambda nb: nb.headroom_bits)
     out = [nb for nb in result if nb.kind == "output"][0]
     return BoundsReport(
         variant=impl.variant,
         nodes=tuple(result),
-        overflow_free=all(nb.bound <= nb.limit for nb in inner),
+        overflow_free=all(nb.bound <= nb.limit for nb in result if nb.kind != "output"),
         output_saturation_possible=out.bound > out.limit,
         min_headroom_bits=crit.headroom_bits,
         critical_node=crit.name,

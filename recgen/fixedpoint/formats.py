@@ -22,11 +22,30 @@ Arithmetic, exactly as emitted (docs/arithmetic.md has the long version):
     One integer kernel: direct form I, int32 data (section inputs, outputs
     and the four states per section), int32 coefficients in Q(31-s) with a
     per-section shift ``s`` (the smallest ``s`` such that every coefficient
-    fits in int32 and ``sum |c| <= 2**32 - 1``, so that the 64-bit accumulator
+    fits in int32 and ``sum |c| <= 2**32 - 2``, so that the 64-bit accumulator
     cannot wrap even with every operand at int32 full scale)::
 
         acc = b0*x + b1*x1 + b2*x2 - a1*y1 - a2*y2         (int64, exact)
         y   = sat32(floor((acc + 2**(q-1)) / 2**q)),  q = 31 - s   (round half up)
+
+    A section with ``feedback`` (residue feedback, a "wide state") also keeps
+    the residues ``e = acc - y 2**q`` (``-2**(q-1) <= e < 2**(q-1)``, the bits
+    the rounding discarded) of its last two outputs and subtracts what the
+    poles make of them::
+
+        acc -= floor((a1*e1 + a2*e2 + 2**(q-1)) / 2**q)   (before the rounding)
+
+    so the recursion runs on the 63-bit value ``y 2**q + e``: its round-off is
+    no longer amplified by ``1/A(z)`` (the 32x64 accuracy of CMSIS-DSP's
+    ``arm_biquad_cas_df1_32x64_q31``, with 32x32 multiplies only: 2 more per
+    section, 2 more state words). With ``output_residue`` the output stage
+    adds ``floor((e*G + 2**(q-1)) / 2**q)`` of the last section's residue to
+    ``y*G``, so that section's output rounding does not reach the output.
+    Both are decided per section from noise gains (only where they save at
+    least :data:`FEEDBACK_PAYOFF` output LSB^2: in practice q31, not q15).
+
+    Coefficient words are not plainly rounded: :mod:`recgen.fixedpoint.wordopt`
+    picks the integer words whose response is closest to the design.
 
     Internal full scale 2**31 is one normalised unit (the input full scale
     IFS). Every section is L1-scaled so it cannot saturate; the rest of the
@@ -40,16 +59,17 @@ Arithmetic, exactly as emitted (docs/arithmetic.md has the long version):
     words; ``q15`` takes int16 from the A/D (``x32 = x16 * 65536``) and its
     only 16-bit rounding is the output stage's (about 0.29 LSB RMS): that is
     what makes q15 far better than CMSIS-DSP's q15 biquad on poles near
-    z = 1, for the price of 32x32->64 multiplies instead of 16x16->32. No
-    error feedback: with int32 internal words the internal noise is 2**-16 of
-    a q15 LSB (q31 pays the full internal noise, a few LSB on a notch).
+    z = 1, for the price of 32x32->64 multiplies instead of 16x16->32.
 
 ``init_steady`` (fixed point) sets each section to the integer fixed point
 ``y* = sat32(round_half_up(B x / D))`` with ``B = b0+b1+b2`` and
 ``D = 2**q + a1 + a2``; for ``a1 + a2 < 0`` (every section here, poles in the
 right half of the z-plane) ``y*`` is an exact fixed point so the output stays
-constant. Float variants store each section's DC gain and set the DF2T states
-from it; their output is constant to within rounding.
+constant. A feedback section also gets the residue ``e*`` that solves
+``D y* + e* + floor((a1+a2) e* / 2**q + 1/2) = B x`` (it exists for
+``a1 + a2 < 0``), again an exact fixed point. Float variants store each
+section's DC gain and set the DF2T states from it; their output is constant
+to within rounding.
 """
 
 from __future__ import annotations
@@ -59,6 +79,7 @@ import zlib
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from scipy import signal
 
 from recgen.discrete.sos import SosCascade
 from recgen.errors import DesignError, InputError
@@ -72,6 +93,8 @@ __all__ = [
     "Implementation",
     "implement",
     "choose_shift",
+    "FEEDBACK_PAYOFF",
+    "noise_plan",
 ]
 
 VARIANTS = ("f64", "f32", "q31", "q15")
@@ -83,7 +106,10 @@ SECTION_WORDS = 6
 OUTPUT_WORDS = {"f64": 1, "f32": 1, "q31": 2, "q15": 2}
 _WORD_BITS = {"q31": 32, "q15": 16}
 _INT32_MAX = 2**31 - 1
-_SUM_LIMIT = 2**32 - 1  # sum |c| limit: keeps |acc| + 2**(q-1) below 2**63
+# sum |c| limit: keeps |acc| + |feedback term| (<= 2**31 + 1) + 2**(q-1) below 2**63
+_SUM_LIMIT = 2**32 - 2
+#: Output noise variance (output LSB^2) a feedback must save to be used (~12 % of 1/12).
+FEEDBACK_PAYOFF = 0.01
 
 
 @dataclass(frozen=True)
@@ -100,6 +126,7 @@ class SectionImpl:
     dc_gain: float
     design_b: tuple[float, float, float]
     design_a: tuple[float, float]
+    feedback: bool = False  # residue feedback (fixed point): the recursion keeps y 2**q + e
 
     @property
     def q(self) -> int:
@@ -139,6 +166,7 @@ class Implementation:
     output_shift: int  # sg: the gain is in Q(31-sg) (0 for floats)
     design_output_gain: float  # unquantised output gain
     schema: int = field(default=1)
+    output_residue: bool = False  # output stage adds the last section's residue x G
 
     @property
     def output_q(self) -> int:
@@ -187,8 +215,18 @@ class Implementation:
 
     @property
     def state_layout(self) -> tuple[str, ...]:
-        """Names of the state words per section, in the C struct's order."""
-        return ("x1", "x2", "y1", "y2") if self.structure == "df1" else ("s1", "s2")
+        """Names of the state words of the widest section, in the C struct's order."""
+        if self.structure != "df1":
+            return ("s1", "s2")
+        wide = any(sec.feedback for sec in self.sections)
+        return ("x1", "x2", "y1", "y2", "e1", "e2") if wide else ("x1", "x2", "y1", "y2")
+
+    def section_state_layout(self, i: int) -> tuple[str, ...]:
+        """Names of section ``i``'s state words (``e1 e2``: its residues, feedback only)."""
+        if self.structure != "df1":
+            return ("s1", "s2")
+        base = ("x1", "x2", "y1", "y2")
+        return base + ("e1", "e2") if self.sections[i].feedback else base
 
     # ----------------------------------------------------------------- tables
     def coefficient_words(self) -> list:
@@ -219,14 +257,18 @@ class Implementation:
                 fmt = f" (Q{sec.shift}.{sec.q})" if self.is_fixed else ""
                 rows.append((v, f"s{i} {name} = {r:.17g}{fmt}"))
             if self.is_fixed:
-                rows.append((sec.shift, f"s{i} shift: coefficients in Q{sec.shift}.{sec.q}"))
+                fb = "; residue feedback" if sec.feedback else ""
+                rows.append((sec.shift, f"s{i} shift: coefficients in Q{sec.shift}.{sec.q}{fb}"))
             else:
                 rows.append((sec.dc_gain, f"s{i} dc gain (init_steady) = {sec.dc_gain:.17g}"))
         if self.is_fixed:
             sg = self.output_shift
             real = self.output_gain / 2.0 ** (31 - sg)
             rows.append((self.output_gain, f"output gain = {real:.17g} (Q{sg}.{31 - sg})"))
-            rows.append((sg, f"output gain shift: Q{sg}.{31 - sg}, output shift {self.output_q}"))
+            res = "; adds the last residue x gain" if self.output_residue else ""
+            rows.append(
+                (sg, f"output gain shift: Q{sg}.{31 - sg}, output shift {self.output_q}{res}")
+            )
         else:
             rows.append((self.output_gain, f"output gain = {self.output_gain:.17g}"))
         return rows
@@ -304,6 +346,7 @@ class Implementation:
                 dc_gain=float(s["dc_gain"]),
                 design_b=tuple(float(v) for v in s["design_b"]),
                 design_a=tuple(float(v) for v in s["design_a"]),
+                feedback=bool(s.get("feedback", False)),
             )
             for s in d.pop("sections")
         )
@@ -363,25 +406,25 @@ def implement(
         rows[0, :3] /= ifs  # per-unit input
         g_out *= ofs  # per-unit output
     sections = []
-    for row in rows:
-        b, a = row[:3], row[4:]
-        if fixed:
-            s = choose_shift(np.concatenate([b, a]))
+    if fixed:
+        shifts = [choose_shift(np.concatenate([r[:3], r[4:]])) for r in rows]
+        sg = choose_shift(np.array([g_out]))
+        words, gw = _fixed_words(rows, g_out, shifts, sg)
+        for row, w, s in zip(rows, words, shifts, strict=True):
+            b, a = row[:3], row[4:]
             scale = 2.0 ** (31 - s)
-            bw = tuple(int(v) for v in np.round(b * scale))
-            aw = tuple(int(v) for v in np.round(a * scale))
+            bw = tuple(int(v) for v in w[:3])
+            aw = tuple(int(v) for v in w[3:])
             dc = sum(bw) / (scale + sum(aw))  # DC gain of the stored section
             sections.append(SectionImpl(bw, aw, s, dc, tuple(map(float, b)), tuple(map(float, a))))
-        else:
+    else:
+        for row in rows:
+            b, a = row[:3], row[4:]
             t = np.float32 if variant == "f32" else np.float64
             bw = tuple(float(t(v)) for v in b)
             aw = tuple(float(t(v)) for v in a)
             dc = float(t(_float_dc_gain(np.array(bw), np.array(aw))))  # of the stored words
             sections.append(SectionImpl(bw, aw, 0, dc, tuple(map(float, b)), tuple(map(float, a))))
-    if fixed:
-        sg = choose_shift(np.array([g_out]))
-        gw: int | float = int(np.round(g_out * 2.0 ** (31 - sg)))
-    else:
         sg = 0
         gw = float(np.float32(g_out)) if variant == "f32" else float(g_out)
     if clamp is None:
@@ -406,5 +449,80 @@ def implement(
         output_shift=sg,
         design_output_gain=float(g_out),
     )
+    if fixed:
+        impl = _with_feedback(impl)
     check_quantised(impl)
     return impl
+
+
+def _pole_radius(a1: float, a2: float) -> float:
+    """Largest |pole| of 1 + a1 z^-1 + a2 z^-2 (first order when a2 == 0)."""
+    r = np.roots([1.0, a1, a2]) if a2 else np.roots([1.0, a1])
+    return float(np.max(np.abs(r))) if r.size else 0.0
+
+
+def _words_ok(w: np.ndarray) -> bool:
+    """Every word in int32 and within the accumulator's sum limit."""
+    return bool(np.max(np.abs(w)) <= _INT32_MAX and np.sum(np.abs(w)) <= _SUM_LIMIT)
+
+
+def _fixed_words(
+    rows: np.ndarray, g_out: float, shifts: list[int], sg: int
+) -> tuple[list[np.ndarray], int]:
+    """Integer words per section and the output gain word: response-optimised, else rounded."""
+    from recgen.fixedpoint.quantize import pole_margins_ok
+    from recgen.fixedpoint.wordopt import optimise_words
+
+    rounded = [
+        np.round(np.r_[r[:3], r[4:]] * 2.0 ** (31 - s)) for r, s in zip(rows, shifts, strict=True)
+    ]
+    g_rounded = int(np.round(g_out * 2.0 ** (31 - sg)))
+    radius = max(_pole_radius(r[4], r[5]) for r in rows)
+    if radius >= 1.0:
+        return rounded, g_rounded
+    words, gw = optimise_words(rows, g_out, shifts, sg, radius)
+    if gw and abs(gw) <= _INT32_MAX and all(_words_ok(w) for w in words):
+        if pole_margins_ok(rows, words, shifts):
+            return words, int(gw)
+    return rounded, g_rounded
+
+
+def noise_plan(impl: Implementation) -> list[tuple[float, float, float]]:
+    """Per section: output noise variance (output LSB^2) of its rounding, plain and with feedback.
+
+    Third entry: the part the output residue removes (the last section's own
+    rounding straight through the output gain). Round-off of a section passes
+    through ``1/A(z)`` of that section (plain) or not at all (feedback), then
+    every later section and the output gain; uniform rounding noise has
+    variance 1/12 of an internal LSB squared.
+    """
+    from recgen.discrete.sos import impulse_length
+
+    g = impl.output_gain / 2.0 ** (31 - impl.output_shift) * 2.0 ** (impl.word_bits - 32)
+    rows = [[*s.real_b(), 1.0, *s.real_a()] for s in impl.sections]
+    radius = max(_pole_radius(*s.real_a()) for s in impl.sections)
+    n = min(impulse_length(radius, 1e-12) * (len(rows) + 1), 2**18)
+    delta = np.zeros(n)
+    delta[0] = 1.0
+    out = []
+    for i, sec in enumerate(impl.sections):
+        later = rows[i + 1 :]
+        rest = (signal.sosfilt(later, delta) if later else delta) * g
+        plain = signal.lfilter([1.0], [1.0, *sec.real_a()], rest)
+        own = g * g / 12.0 if i == len(rows) - 1 else 0.0
+        out.append((float(plain @ plain) / 12.0, float(rest @ rest) / 12.0, own))
+    return out
+
+
+def _with_feedback(impl: Implementation) -> Implementation:
+    """Switch on residue feedback per section (and the output residue) where it pays."""
+    from dataclasses import replace
+
+    plan = noise_plan(impl)
+    secs = tuple(
+        replace(sec, feedback=bool(plain - wide >= FEEDBACK_PAYOFF))
+        for sec, (plain, wide, _) in zip(impl.sections, plan, strict=True)
+    )
+    last_own = plan[-1][2]
+    residue = bool(secs[-1].feedback and last_own >= FEEDBACK_PAYOFF)
+    return replace(impl, sections=secs, output_residue=residue)

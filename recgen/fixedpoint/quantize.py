@@ -17,7 +17,13 @@ import numpy as np
 from recgen.errors import DesignError
 from recgen.fixedpoint.formats import Implementation
 
-__all__ = ["RootRow", "QuantisationReport", "quantisation_report", "check_quantised"]
+__all__ = [
+    "RootRow",
+    "QuantisationReport",
+    "quantisation_report",
+    "check_quantised",
+    "pole_margins_ok",
+]
 
 #: Share of the designed distance to the unit circle that quantisation may use.
 MARGIN_SHARE = 0.5
@@ -135,3 +141,18 @@ def check_quantised(impl: Implementation) -> QuantisationReport:
             if 2**sec.q + sum(sec.a) <= 0:
                 raise DesignError(f"{impl.role}: section {i} has A(1) <= 0 after quantisation")
     return rep
+
+
+def pole_margins_ok(rows: np.ndarray, words: list[np.ndarray], shifts: list[int]) -> bool:
+    """The margin rule of :func:`check_quantised` for candidate words (before an Implementation)."""
+    for row, w, s in zip(rows, words, shifts, strict=True):
+        scale = 2.0 ** (31 - s)
+        rd = _roots((1.0, float(row[4]), float(row[5])))
+        rq = _roots((1.0, float(w[3]) / scale, float(w[4]) / scale))
+        d = float(np.max(np.abs(rd))) if rd.size else 0.0
+        q = float(np.max(np.abs(rq))) if rq.size else 0.0
+        if not (q < 1.0 and (1.0 - q) >= MARGIN_SHARE * (1.0 - d)):
+            return False
+        if scale + float(w[3]) + float(w[4]) <= 0:
+            return False
+    return True

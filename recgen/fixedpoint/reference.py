@@ -83,8 +83,9 @@ def _output_stage(impl: Implementation, v: np.ndarray) -> np.ndarray:
 
 
 def _output_word(impl: Implementation, v: np.ndarray) -> np.ndarray:
-    """Output stage, saturation and clamp (exactly as the runtime's helpers)."""
-    v = _output_stage(impl, v)
+    """Saturation and clamp of the output stage's result (exactly as the runtime's helpers)."""
+    if not impl.is_fixed:
+        v = _output_stage(impl, v)
     if impl.is_fixed:
         top = 2 ** (impl.word_bits - 1)
         v = np.clip(v, -top, top - 1)
@@ -112,7 +113,12 @@ def steady_state(impl: Implementation, x0: np.ndarray) -> np.ndarray:
             f = n // d
             r = n - f * d
             f = f + (r >= d - r)
-            y = np.clip(f, _I32_MIN, _I32_MAX)
+            if sec.feedback:
+                y, e = _steady_wide(sec, n, f)
+                st[i, 4] = e
+                st[i, 5] = e
+            else:
+                y = np.clip(f, _I32_MIN, _I32_MAX)
             st[i, 0] = v
             st[i, 1] = v
             st[i, 2] = y
@@ -128,6 +134,32 @@ def steady_state(impl: Implementation, x0: np.ndarray) -> np.ndarray:
             st[i, 1] = s2
         v = y
     return st
+
+
+def _steady_wide(sec, bx: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(y*, e*) of a feedback section for the constant input, ``bx = B x``; ``y`` = round(Bx/D).
+
+    The recursion runs on ``Y = y 2**q + e``; a constant Y solves
+    ``Y + floor((s Y + 2**(q-1)) / 2**q) = B x`` (``s = a1 + a2``). Written
+    as ``Y = y 2**q + e'`` with ``R = B x - D y`` this is
+    ``e' + floor((s e' + 2**(q-1)) / 2**q) = R``, solved exactly for
+    ``s <= 0`` by ``e' = R - floor((s R + 2**(q-1)) / D)``; then ``(y, e)``
+    is renormalised so that ``-2**(q-1) <= e < 2**(q-1)``. For ``s > 0``
+    (poles in the left half plane) e* = 0, like the plain kernel not exact.
+    """
+    q = sec.q
+    sa = int(sec.a[0] + sec.a[1])
+    d = np.int64(2**q + sa)
+    half = np.int64(1 << (q - 1))
+    if sa > 0:
+        return np.clip(y, _I32_MIN, _I32_MAX), np.zeros_like(y)
+    rem = bx - d * y
+    e = rem - (np.int64(sa) * rem + half) // d
+    carry = (e + half) >> q
+    e = e - (carry << q)
+    y = y + carry
+    sat = (y < _I32_MIN) | (y > _I32_MAX)
+    return np.clip(y, _I32_MIN, _I32_MAX), np.where(sat, 0, e)
 
 
 def simulate(
@@ -147,8 +179,11 @@ def simulate(
     ``init_steady(steady)``. With ``trace=True`` also returns a dict of the
     peak |value| per batch row of every node named as in
     :func:`~recgen.fixedpoint.bounds.analyse_bounds` (fixed point: the
-    accumulator partial sums ``s{i}.acc1..5``, ``s{i}.y`` before saturation,
-    ``out.prod`` the output-stage product and ``out`` before saturation).
+    accumulator partial sums ``s{i}.acc1..5`` (``acc6`` after the residue
+    feedback, ``s{i}.fb`` its sum ``a1 e1 + a2 e2``, feedback sections only),
+    ``s{i}.y`` before saturation, ``out.prod`` the output-stage product
+    ``y G`` (with the output residue also ``out.res`` = ``e G`` and
+    ``out.prod2`` their sum) and ``out`` before saturation).
     """
     xb, single = _as_batch(impl, x)
     batch, n = xb.shape
@@ -160,30 +195,48 @@ def simulate(
             state = steady_state(impl, s0)
     v = np.ascontiguousarray(_input_word(impl, xb).T)  # time-major: rows are contiguous
     peaks: dict[str, np.ndarray] = {}
+    res = None
     for i, sec in enumerate(impl.sections):
         st = state[i]
         if impl.is_fixed:
-            v = _df1_section(sec, v, st, peaks if trace else None, f"s{i}")
+            v, res = _df1_section(sec, v, st, peaks if trace else None, f"s{i}")
         else:
             v = _df2t_section(sec, v, st)
-    if trace and impl.is_fixed:
-        prod = np.abs(v * np.int64(impl.output_gain))
-        peaks["out.prod"] = np.max(prod, axis=0) if n else np.zeros(batch, np.int64)
-        o = np.abs(_output_stage(impl, v))
-        peaks["out"] = np.max(o, axis=0) if n else np.zeros(batch, np.int64)
+    if impl.is_fixed:
+        zero = np.zeros(batch, np.int64)
+        prod = v * np.int64(impl.output_gain)
+        if trace:
+            peaks["out.prod"] = np.max(np.abs(prod), axis=0) if n else zero
+        if impl.output_residue:
+            last = impl.sections[-1]
+            rg = res * np.int64(impl.output_gain)
+            if trace:
+                peaks["out.res"] = np.max(np.abs(rg), axis=0) if n else zero
+            prod = prod + ((rg + np.int64(1 << (last.q - 1))) >> last.q)
+            if trace:
+                peaks["out.prod2"] = np.max(np.abs(prod), axis=0) if n else zero
+        q = impl.output_q
+        v = (prod + np.int64(1 << (q - 1))) >> q
+        if trace:
+            peaks["out"] = np.max(np.abs(v), axis=0) if n else zero
     y = np.ascontiguousarray(_output_word(impl, v).T)
     if single:
         y = y[0]
     return (y, peaks) if trace else y
 
 
-def _df1_section(sec, v: np.ndarray, st: np.ndarray, peaks, name: str) -> np.ndarray:
-    """One DF1 int32 section over all samples (v is time-major (n, batch)); updates ``st``."""
+def _df1_section(sec, v: np.ndarray, st: np.ndarray, peaks, name: str):
+    """One DF1 int32 section over all samples (time-major (n, batch)); updates ``st``.
+
+    Returns the section output and, for a feedback section, its residues
+    ``e = acc - y 2**q`` per sample (None otherwise).
+    """
     n, batch = v.shape
     b0, b1, b2 = (np.int64(c) for c in sec.b)
     a1, a2 = (np.int64(c) for c in sec.a)
     q = sec.q
     half = np.int64(1 << (q - 1))
+    fbk = sec.feedback
     # x history rows: [x2, x1, v0, v1, ...]
     xh = np.concatenate([st[1][None, :], st[0][None, :], v], axis=0)
     p1 = b0 * xh[2:]
@@ -191,43 +244,68 @@ def _df1_section(sec, v: np.ndarray, st: np.ndarray, peaks, name: str) -> np.nda
     ff = p2 + b2 * xh[:-2]
     ff += half  # the rounding constant, added early: integer sums are exact
     out = np.empty((n, batch), dtype=np.int64)
+    res = np.empty((n, batch), dtype=np.int64) if fbk else None
     y1 = st[2].copy()
     y2 = st[3].copy()
+    e1 = st[4].copy() if fbk else None
+    e2 = st[5].copy() if fbk else None
     acc = np.empty(batch, np.int64)
     tmp = np.empty(batch, np.int64)
-    if peaks is not None:
-        m4 = np.zeros(batch, np.int64)
-        m5 = np.zeros(batch, np.int64)
-        my = np.zeros(batch, np.int64)
+    fb = np.empty(batch, np.int64)
+    track = peaks is not None
+    if track:
+        m4, m5, m6, mf, my = (np.zeros(batch, np.int64) for _ in range(5))
     for t in range(n):
         np.multiply(a1, y1, out=tmp)
         np.subtract(ff[t], tmp, out=acc)
-        if peaks is not None:
+        if track:
             np.maximum(m4, np.abs(acc - half), out=m4)
         np.multiply(a2, y2, out=tmp)
         np.subtract(acc, tmp, out=acc)
-        if peaks is not None:
+        if track:
             np.maximum(m5, np.abs(acc - half), out=m5)
+        if fbk:
+            np.multiply(a1, e1, out=fb)
+            np.multiply(a2, e2, out=tmp)
+            fb += tmp
+            if track:
+                np.maximum(mf, np.abs(fb), out=mf)
+            fb += half
+            np.right_shift(fb, q, out=fb)
+            acc -= fb
+            if track:
+                np.maximum(m6, np.abs(acc - half), out=m6)
+            e2 = e1
+            e1 = res[t]
+            np.copyto(e1, acc)  # acc + half - y 2**q - half, after the shift below
         np.right_shift(acc, q, out=acc)
-        if peaks is not None:
+        if track:
             np.maximum(my, np.abs(acc), out=my)
+        if fbk:
+            np.subtract(e1, acc << q, out=e1)
+            e1 -= half
         y2 = y1
         y1 = out[t]
         np.clip(acc, _I32_MIN, _I32_MAX, out=y1)
-    if peaks is not None:
+    if track:
         zero = np.zeros(batch, np.int64)
         peaks[f"{name}.acc1"] = np.max(np.abs(p1), axis=0) if n else zero
         peaks[f"{name}.acc2"] = np.max(np.abs(p2), axis=0) if n else zero
         peaks[f"{name}.acc3"] = np.max(np.abs(ff - half), axis=0) if n else zero
         peaks[f"{name}.acc4"] = m4
         peaks[f"{name}.acc5"] = m5
+        if fbk:
+            peaks[f"{name}.fb"] = mf
+            peaks[f"{name}.acc6"] = m6
         peaks[f"{name}.y"] = my
     if n >= 2:
         st[0], st[1] = v[-1], v[-2]
     elif n == 1:
         st[1], st[0] = st[0].copy(), v[-1]
     st[2], st[3] = y1, y2
-    return out
+    if fbk:
+        st[4], st[5] = e1, e2
+    return out, res
 
 
 def _df2t_section(sec, v: np.ndarray, st: np.ndarray) -> np.ndarray:

@@ -8,13 +8,13 @@
 /* Coefficient table in stored order; LAB_NOTCH_Q15_COEFF_CRC32 is the CRC-32 of its
  * little-endian bytes. Per section: b0 b1 b2 a1 a2 (Q(31-shift)) and shift; then the output stage. */
 static const int32_t lab_notch_q15_coeff[8] = {
-    233418981, /* s0 b0 = 0.43477673269808292 (Q2.29) */
-    -448006489, /* s0 b1 = -0.83447711355984211 (Q2.29) */
-    233418981, /* s0 b2 = 0.43477673269808292 (Q2.29) */
+    233418984, /* s0 b0 = 0.43477673828601837 (Q2.29) */
+    -448006496, /* s0 b1 = -0.83447712659835815 (Q2.29) */
+    233418984, /* s0 b2 = 0.43477673828601837 (Q2.29) */
     -975571040, /* s0 a1 = -1.8171426653862 (Q2.29) */
     479707209, /* s0 a2 = 0.89352430589497089 (Q2.29) */
     2, /* s0 shift: coefficients in Q2.29 */
-    1169080641, /* output gain = 2.1775823850184679 (Q2.29) */
+    1169080624, /* output gain = 2.1775823533535004 (Q2.29) */
     2, /* output gain shift: Q2.29, output shift 45 */
 };
 
@@ -22,28 +22,20 @@ static const int32_t lab_notch_q15_coeff[8] = {
 
 void lab_notch_q15_init(lab_notch_q15_state_t *s)
 {
-    size_t i;
-    for (i = 0u; i < LAB_NOTCH_Q15_NUM_SECTIONS; ++i) {
-        recgen_df1_i32_reset(&s->sec[i]);
-    }
+    recgen_df1_i32_reset(&s->s0);
 }
 
 void lab_notch_q15_init_steady(lab_notch_q15_state_t *s, int16_t x)
 {
-    size_t i;
     int32_t v = recgen_in_q15(x);
-    for (i = 0u; i < LAB_NOTCH_Q15_NUM_SECTIONS; ++i) {
-        v = recgen_df1_i32_steady(&s->sec[i], &lab_notch_q15_coeff[i * RECGEN_SECTION_WORDS], v);
-    }
+    v = recgen_df1_i32_steady(&s->s0, &lab_notch_q15_coeff[0u], v);
+    (void)v;
 }
 
 int16_t lab_notch_q15_step(lab_notch_q15_state_t *s, int16_t x)
 {
-    size_t i;
     int32_t v = recgen_in_q15(x);
-    for (i = 0u; i < LAB_NOTCH_Q15_NUM_SECTIONS; ++i) {
-        v = recgen_df1_i32_step(&s->sec[i], &lab_notch_q15_coeff[i * RECGEN_SECTION_WORDS], v);
-    }
+    v = recgen_df1_i32_step(&s->s0, &lab_notch_q15_coeff[0u], v);
     return recgen_out_q15(v, LAB_NOTCH_Q15_OUTPUT_STAGE);
 }
 

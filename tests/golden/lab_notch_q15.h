@@ -11,8 +11,8 @@
 
 #include "recgen_runtime.h"
 
-#if !defined(RECGEN_RUNTIME_ABI) || RECGEN_RUNTIME_ABI != 1
-#error "lab_notch_q15.h needs recgen_runtime.h ABI 1: regenerate or update c_runtime"
+#if !defined(RECGEN_RUNTIME_ABI) || RECGEN_RUNTIME_ABI != 2
+#error "lab_notch_q15.h needs recgen_runtime.h ABI 2: regenerate or update c_runtime"
 #endif
 
 #ifdef __cplusplus
@@ -22,12 +22,12 @@ extern "C" {
 #define LAB_NOTCH_Q15_SAMPLE_TIME_S 0.001
 #define LAB_NOTCH_Q15_INPUT_FULL_SCALE_PU 2.0
 #define LAB_NOTCH_Q15_OUTPUT_FULL_SCALE_PU 2.0
-#define LAB_NOTCH_Q15_COEFF_CRC32 0x5966089BUL
+#define LAB_NOTCH_Q15_COEFF_CRC32 0x64FF86D4UL
 #define LAB_NOTCH_Q15_NUM_SECTIONS 1u
 
-/* Filter state: one recgen_df1_i32_t per section (x1 x2 y1 y2). */
+/* Filter state: one member per section, in execution order. */
 typedef struct {
-    recgen_df1_i32_t sec[LAB_NOTCH_Q15_NUM_SECTIONS];
+    recgen_df1_i32_t s0; /* x1 x2 y1 y2 */
 } lab_notch_q15_state_t;
 
 /* Zero state. */

@@ -1,0 +1,190 @@
+"""Integer coefficient words closest in response to the design (a closest-vector problem).
+
+Rounding each coefficient on its own is not the best integer choice for poles
+near ``z = 1``: there the response is very sensitive to ``a1``/``a2``, and the
+rounding errors of all words add up. :func:`optimise_words` instead picks the
+integer words whose cascade impulse response is closest (least squares, i.e.
+the RMS output error for white input) to the unquantised design. To first
+order the response error is ``r + J d`` (``r`` the error of plain rounding,
+``J`` the response change per word step, ``d`` the integer steps), so the best
+``d`` solves a closest-vector problem; the columns of ``J`` are nearly
+collinear, so it is solved exactly by Schnorr-Euchner enumeration on an
+LLL-reduced basis, with a small ridge term that keeps the steps to a few
+hundred (the linear model stays exact to ~1e-12 there). The result is then
+re-evaluated exactly and kept only if it beats plain rounding.
+
+Structure that plain rounding preserves is kept: words that round to zero
+stay zero, and numerator words that round to equal (or opposite) values stay
+tied, so zeros on the unit circle (notch, ``z = -1`` from the bilinear
+transform, a DC block) stay on it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+__all__ = ["optimise_words", "closest_vector", "response_error"]
+
+#: Ridge: a step of RIDGE_STEPS words costs as much as the whole rounding error / p.
+RIDGE_STEPS = 1024.0
+#: Impulse-response samples used for the least-squares fit (longer responses are truncated).
+MAX_SAMPLES = 65536
+_MAX_NODES = 200_000
+
+
+def _lll(basis: np.ndarray, delta: float = 0.75) -> tuple[np.ndarray, np.ndarray]:
+    """LLL-reduce the columns of ``basis``: (reduced, U) with reduced = basis @ U, U unimodular."""
+    b = basis.copy()
+    p = b.shape[1]
+    u = np.eye(p, dtype=np.int64)
+    k = 1
+    for _ in range(20_000):
+        if k >= p:
+            break
+        for j in range(k - 1, -1, -1):
+            r = np.linalg.qr(b, mode="r")
+            m = round(r[j, k] / r[j, j]) if r[j, j] != 0.0 else 0
+            if m:
+                b[:, k] -= m * b[:, j]
+                u[:, k] -= m * u[:, j]
+        r = np.linalg.qr(b, mode="r")
+        if r[k, k] ** 2 + r[k - 1, k] ** 2 >= delta * r[k - 1, k - 1] ** 2:
+            k += 1
+        else:
+            b[:, [k - 1, k]] = b[:, [k, k - 1]]
+            u[:, [k - 1, k]] = u[:, [k, k - 1]]
+            k = max(k - 1, 1)
+    return b, u
+
+
+def closest_vector(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Integer ``d`` minimising ``||r + jac d||^2`` (never worse than ``d = 0``)."""
+    p = jac.shape[1]
+    if p == 0:
+        return np.zeros(0, dtype=np.int64)
+    red, u = _lll(jac)
+    q, rr = np.linalg.qr(red)
+    y = q.T @ r
+    best = [float(y @ y), np.zeros(p)]  # d = 0 is the starting radius
+    d = np.zeros(p)
+    nodes = [0]
+
+    def search(k: int, partial: float) -> None:
+        c = -(y[k] + rr[k, k + 1 :] @ d[k + 1 :]) / rr[k, k]
+        m = float(np.round(c))
+        s = 1.0 if c >= m else -1.0
+        n = 0
+        while nodes[0] < _MAX_NODES:
+            nodes[0] += 1
+            # zigzag m, m+s, m-s, m+2s, ...: |cand - c| never decreases, so stop at the radius
+            cand = m if n == 0 else (m + s * ((n + 1) // 2) if n % 2 else m - s * (n // 2))
+            v = partial + (rr[k, k] * (cand - c)) ** 2
+            if v >= best[0]:
+                return
+            d[k] = cand
+            if k == 0:
+                best[0], best[1] = v, d.copy()
+            else:
+                search(k - 1, v)
+            n += 1
+
+    search(p - 1, 0.0)
+    return u @ np.round(best[1]).astype(np.int64)
+
+
+def _rows(words: list[np.ndarray], shifts: list[int]) -> np.ndarray:
+    out = []
+    for w, s in zip(words, shifts, strict=True):
+        c = w / 2.0 ** (31 - s)
+        out.append([c[0], c[1], c[2], 1.0, c[3], c[4]])
+    return np.array(out, dtype=float)
+
+
+def response_error(
+    words: list[np.ndarray], shifts: list[int], gw: float, sg: int, h_design: np.ndarray
+) -> float:
+    """||h_quantised - h_design||_2 of the whole cascade with its output gain word."""
+    delta = np.zeros(len(h_design))
+    delta[0] = 1.0
+    h = signal.sosfilt(_rows(words, shifts), delta) * (gw / 2.0 ** (31 - sg))
+    return float(np.linalg.norm(h - h_design))
+
+
+def _ties(w: np.ndarray) -> tuple[list[int], dict[int, tuple[int, int]]]:
+    """Free word indices and {tied index: (source, sign)} that keep rounding's structure."""
+    tie: dict[int, tuple[int, int]] = {}
+    if w[2] != 0 and abs(w[0]) == abs(w[2]):
+        tie[2] = (0, 1 if w[0] == w[2] else -1)
+    if w[1] != 0 and abs(w[0]) == abs(w[1]):
+        tie[1] = (0, 1 if w[0] == w[1] else -1)
+    free = [j for j in range(5) if w[j] != 0 and j not in tie]
+    return free, tie
+
+
+def optimise_words(
+    rows: np.ndarray, gain: float, shifts: list[int], sg: int, radius: float
+) -> tuple[list[np.ndarray], float]:
+    """(section words [b0 b1 b2 a1 a2] per section, output gain word): least-squares closest.
+
+    ``rows`` is the (N, 6) normalised design, ``gain`` its output gain,
+    ``shifts``/``sg`` the chosen Q formats and ``radius`` the largest pole
+    radius (for the response length). Plain rounding is returned when the
+    optimised words do not respond closer to the design.
+    """
+    from recgen.discrete.sos import impulse_length
+
+    n = min(impulse_length(radius, 1e-12) * (len(rows) + 1), MAX_SAMPLES)
+    delta = np.zeros(n)
+    delta[0] = 1.0
+    h_design = signal.sosfilt(rows, delta) * gain
+    words = [
+        np.round(np.r_[r[:3], r[4:]] * 2.0 ** (31 - s)) for r, s in zip(rows, shifts, strict=True)
+    ]
+    gw = float(np.round(gain * 2.0 ** (31 - sg)))
+    rq = _rows(words, shifts)
+    g = gw / 2.0 ** (31 - sg)
+    h0 = signal.sosfilt(rq, delta) * g
+    res = h0 - h_design
+    cols: list[np.ndarray] = []
+    slots: list[tuple[int, int, dict]] = []
+    for i, (w, s) in enumerate(zip(words, shifts, strict=True)):
+        step = 2.0 ** -(31 - s)
+        others = np.delete(rq, i, axis=0)
+        base = signal.sosfilt(others, delta) * g if len(others) else delta * g
+        den = np.r_[1.0, rq[i, 4:]]
+        y_i = signal.lfilter(rq[i, :3], den, base)
+        free, tie = _ties(w)
+        for j in free:
+            num = np.zeros(3)
+            if j < 3:
+                num[j] = step
+                for jj, (src, sgn) in tie.items():
+                    if src == j:
+                        num[jj] = sgn * step
+                cols.append(signal.lfilter(num, den, base))
+            else:
+                num[j - 2] = -step
+                cols.append(signal.lfilter(num, den, y_i))
+            slots.append((i, j, tie))
+    cols.append(h0 / gw)
+    slots.append((-1, -1, {}))
+    jac = np.array(cols).T
+    p = jac.shape[1]
+    ridge = np.sqrt(float(res @ res) / p) / RIDGE_STEPS
+    d = closest_vector(np.vstack([jac, ridge * np.eye(p)]), np.r_[res, np.zeros(p)])
+    new = [w.copy() for w in words]
+    new_g = gw
+    for (i, j, tie), dd in zip(slots, d, strict=True):
+        if i < 0:
+            new_g += float(dd)
+            continue
+        new[i][j] += dd
+        for jj, (src, sgn) in tie.items():
+            if src == j:
+                new[i][jj] += sgn * dd
+    if response_error(new, shifts, new_g, sg, h_design) < response_error(
+        words, shifts, gw, sg, h_design
+    ):
+        return new, new_g
+    return words, gw
