@@ -8,6 +8,7 @@ import json
 import re
 
 import pytest
+from _design_keys import REC_KEYS
 
 from recgen.cli import main
 from recgen.resources import example_config
@@ -36,20 +37,7 @@ def test_mill_json_has_the_issue_keys(mill_runs):
     assert rc == 0
     d = json.loads(text)
     rec = d["rec"]
-    for key in (
-        "order",
-        "poles",
-        "zeros",
-        "gain",
-        "output_gain",
-        "dc_gain",
-        "state_feedback_poles",
-        "estimator_poles",
-        "compensator_poles",
-        "lqr_weight",
-        "ltr_q",
-        "derating_db",
-    ):
+    for key in REC_KEYS:
         assert key in rec, key
     assert rec["order"] == 4 == len(rec["poles"])
     assert all(len(p) == 2 for p in rec["poles"])  # complex as [re, im]

@@ -8,6 +8,7 @@ import control
 import numpy as np
 import pytest
 import scipy.signal as sig
+from _design_keys import REC_KEYS
 
 from recgen.design.ltr import loop_margins
 from recgen.design.rec import LTR_FLOOR_FACTOR, LTR_LADDER, design_rec, lqe_gain
@@ -264,20 +265,7 @@ def test_bad_rec_input(field, value):
 
 def test_to_dict_is_json_with_issue_keys(lab_est):
     d = json.loads(json.dumps(lab_est.to_dict(), allow_nan=False))
-    for key in (
-        "order",
-        "poles",
-        "zeros",
-        "gain",
-        "output_gain",
-        "dc_gain",
-        "state_feedback_poles",
-        "estimator_poles",
-        "compensator_poles",
-        "lqr_weight",
-        "ltr_q",
-        "derating_db",
-    ):
+    for key in REC_KEYS:
         assert key in d
     assert d["order"] == 3 and len(d["poles"]) == 3 and len(d["poles"][0]) == 2
     assert d["gain"] == pytest.approx(lab_est.filter.gain)
