@@ -10,7 +10,7 @@ import pytest
 import scipy.signal as sig
 from _design_keys import REC_KEYS
 
-from recgen.design.ltr import loop_margins
+from recgen.design.ltr import grid_margins
 from recgen.design.rec import LTR_FLOOR_FACTOR, LTR_LADDER, design_rec, lqe_gain
 from recgen.drive import Drive, NotchSpec, RecSpec, SpeedRegulator, TorqueRegulator, TwoInertia
 from recgen.errors import DesignError, InputError
@@ -223,12 +223,12 @@ def test_ideal_loop_has_lqr_phase_margin(lab_est):
     assert lab_est.recovery.recovered.phase_margin_deg < lab_est.recovery.ideal.phase_margin_deg
 
 
-def test_loop_margins_against_python_control():
+def test_grid_margins_against_python_control():
     loop = control.tf([2000.0], [1.0, 30.0, 300.0, 1000.0])
     w = np.logspace(-1, 3, 4000)
     lw = np.array([complex(loop(1j * x)) for x in w])
     gm, pm, *_ = control.stability_margins(loop)
-    m = loop_margins(lw, w)
+    m = grid_margins(lw, w)
     assert m.gain_margin_up == pytest.approx(gm, rel=1e-3)
     assert m.phase_margin_deg == pytest.approx(pm, abs=0.05)
 

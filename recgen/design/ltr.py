@@ -20,7 +20,7 @@ __all__ = [
     "LoopMargins",
     "RecoveryIndices",
     "ss_response",
-    "loop_margins",
+    "grid_margins",
     "recovery_error",
     "recovery_indices",
 ]
@@ -73,8 +73,12 @@ class LoopMargins:
         }
 
 
-def loop_margins(loop: np.ndarray, w: np.ndarray) -> LoopMargins:
-    """Margins from a sampled frequency response, crossings interpolated in log w."""
+def grid_margins(loop: np.ndarray, w: np.ndarray) -> LoopMargins:
+    """Margins from a sampled frequency response, crossings interpolated in log w.
+
+    For comparing two loops on one grid (LTR); the refined exact-delay margins
+    of the vetting are :func:`recgen.design.loops.loop_margins`.
+    """
     loop = np.asarray(loop)
     w = np.asarray(w, dtype=float)
     mag = np.abs(loop)
@@ -144,8 +148,8 @@ def recovery_indices(ideal: np.ndarray, recovered: np.ndarray, w: np.ndarray) ->
     err = recovery_error(ideal, recovered)
     k = int(np.argmax(err))
     return RecoveryIndices(
-        ideal=loop_margins(ideal, w),
-        recovered=loop_margins(recovered, w),
+        ideal=grid_margins(ideal, w),
+        recovered=grid_margins(recovered, w),
         max_error=float(err[k]),
         max_error_frequency_rad_s=float(w[k]),
         max_abs_difference=float(np.max(np.abs(ideal - recovered))),
