@@ -110,6 +110,11 @@ CASES = {
         "",
     ),
     "pade_order_3": ({"torque_regulator.pade_order": 3}, 0, ""),
+    "compensator_auto_ltr_pade_order_3": (
+        {"torque_regulator.pade_order": 3, "rec.dynamics": "compensator", "rec.ltr_q": "auto"},
+        0,
+        "",
+    ),
     "no_delay": ({"torque_regulator.delay": "0 ms"}, 0, ""),
     "work_torque_feedforward": (
         {
@@ -208,6 +213,15 @@ def test_pade_order_3_structure(runs):
     rec = _json("pade_order_3", runs)["rec"]
     assert rec["full_order"] == 2 + 1 + 3 + 1
     assert rec["order"] == 2 + 1 + 1
+
+
+def test_compensator_pade_order_3_keeps_every_state(runs):
+    """Compensator dynamics keep the Pade states: order 2 + 1 + 3 + 1 = 7, and the zpk form
+    (zeros of a badly scaled realisation) still matches the state space to 1e-7."""
+    rec = _json("compensator_auto_ltr_pade_order_3", runs)["rec"]
+    assert rec["order"] == rec["full_order"] == 2 + 1 + 3 + 1
+    assert len(rec["zeros"]) == 6  # relative degree 1: C B != 0 (a zero was lost before)
+    assert rec["reduction_error"] < 1e-7
 
 
 def test_no_delay_sweep_has_no_ratio(runs):

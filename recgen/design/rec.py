@@ -329,10 +329,18 @@ def _zpk_from_ss(a, b, c):
     """Poles, zeros and zpk gain of a strictly proper SISO ``(A, B, C, 0)``.
 
     Zeros by Slycot's AB08ND (via python-control), the gain from the first
-    non-zero Markov parameter ``C A^(r-1) B`` with r the relative degree.
+    non-zero Markov parameter ``C A^(r-1) B`` with r the relative degree. The
+    realisation is balanced first by a diagonal power-of-two similarity of
+    ``[[A, B], [C, 0]]`` (the transfer function is kept exactly): with Pade
+    states the raw one spans 1e-20 .. 1e8 and AB08ND then loses zeros.
     """
     import control
 
+    n = a.shape[0]
+    m = np.block([[a, b], [c, np.zeros((1, 1))]])
+    _, (scale, _) = sla.matrix_balance(m, permute=False, separate=True)
+    m = m * scale[None, :] / scale[:, None]
+    a, b, c = m[:n, :n], m[:n, n:], m[n:, :n]
     sys = control.ss(a, b, c, [[0.0]])
     poles = np.linalg.eigvals(a)
     zeros = sys.zeros()
