@@ -8,6 +8,9 @@ and "notch" at every configured speed-loop rate, vetting on fuller plants
 robustness sweeps (:mod:`recgen.design.robustness`). The result is one frozen
 :class:`Design`; its :meth:`Design.to_dict` is design.json.
 
+The package re-exports each module's main entry points and result types
+(``from recgen.design import design_rec, vet_loop, stage_matrices, ...``).
+
 The design fails its own checks (``Design.failures``, exit status 1) when a
 filter pole is at or beyond Nyquist at its sample time, or a compensated loop
 at the configured rates is unstable (Pade model or exact delay) on the design

@@ -19,6 +19,11 @@ delay, so cutting the loop *at the delay* leaves one rational system ``M``
 
 Where the two disagree (Pade stable, exact unstable) or the exact margins
 are small, the loop is flagged.
+
+The building blocks are public for the robustness sweeps and the sheet's root
+loci: :func:`stage_matrices` assembles a stage's :class:`DelayCut`,
+:func:`pade_closed` closes it through the Pade delay, :func:`stage_poles`
+gives its poles.
 """
 
 from __future__ import annotations
