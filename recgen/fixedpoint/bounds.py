@@ -22,7 +22,12 @@ product term in C evaluation order (acc5 including the rounding constant),
 delayed copies of section inputs/outputs and share these bounds),
 ``out.prod`` the output-stage product and ``out`` the output word before
 saturation (allowed to exceed full scale: the D/A's saturation, reported as
-``output_saturation_possible``, not an overflow). Float variants: ``s{i}.y``
+``output_saturation_possible``, not an overflow). Residue-feedback sections
+add ``s{i}.fb`` (``a1 e1 + a2 e2``, bounded by the residue range: kind
+"residue") and ``s{i}.acc6`` (after the feedback term); their output
+rounding reaches ``y`` directly, the rounding of the feedback term (1/2
+accumulator LSB) goes through ``1/A``. With the output residue: ``out.res``
+(``e G``, kind "residue") and ``out.prod2`` (``y G`` plus its rounding). Float variants: ``s{i}.y``
 and ``out`` in per unit against the type's largest finite value.
 """
 

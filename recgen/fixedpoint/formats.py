@@ -358,7 +358,7 @@ class Implementation:
 
 
 def choose_shift(coeffs: np.ndarray) -> int:
-    """Smallest shift s with every round(c 2**(31-s)) in int32 and their |sum| <= 2**32 - 1."""
+    """Smallest shift s with every round(c 2**(31-s)) in int32 and their |sum| <= 2**32 - 2."""
     for s in range(0, 31):
         words = np.round(np.asarray(coeffs, float) * 2.0 ** (31 - s))
         if np.max(np.abs(words)) <= _INT32_MAX and np.sum(np.abs(words)) <= _SUM_LIMIT:

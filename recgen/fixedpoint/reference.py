@@ -4,7 +4,7 @@
 ``<prefix>_step`` returns (the arithmetic is specified in
 :mod:`recgen.fixedpoint.formats`). Fixed point runs in numpy int64: every
 product is below ``2**62`` and, because
-:func:`~recgen.fixedpoint.formats.choose_shift` keeps ``sum |c| <= 2**32 - 1``,
+:func:`~recgen.fixedpoint.formats.choose_shift` keeps ``sum |c| <= 2**32 - 2``,
 every partial sum plus the rounding constant is below ``2**63`` for any int32
 operands, so int64 cannot wrap (integer addition is then exact and the
 evaluation order does not matter: the feed-forward part is computed for all

@@ -63,9 +63,11 @@ def closest_vector(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
     p = jac.shape[1]
     if p == 0:
         return np.zeros(0, dtype=np.int64)
-    red, u = _lll(jac)
+    q0, r0 = np.linalg.qr(jac)  # same lattice (Gram matrix) in p x p: LLL works on r0
+    y0 = q0.T @ r
+    red, u = _lll(r0)
     q, rr = np.linalg.qr(red)
-    y = q.T @ r
+    y = q.T @ y0
     best = [float(y @ y), np.zeros(p)]  # d = 0 is the starting radius
     d = np.zeros(p)
     nodes = [0]
