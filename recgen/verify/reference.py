@@ -92,6 +92,22 @@ class Reference:
         return lim if math.isfinite(lim) else self.output_full_scale
 
     @property
+    def implemented_clamp(self) -> float:
+        """The clamp as the C applies it (pu): ``clamp_word`` in output words.
+
+        Fixed point clamps at ``floor(clamp / OFS * 2^(W-1))`` words, just inside
+        the configured clamp, f32 at the nearest float; comparing against the
+        exact configured value would count every clamped sample as an error.
+        """
+        impl = self.implementation
+        word = getattr(impl, "clamp_word", None) if impl is not None else None
+        if word is None:
+            return float(self.output_clamp)
+        if self.variant in ("q31", "q15"):
+            return float(word) / float(impl.output_scale)
+        return float(word)
+
+    @property
     def max_pole_radius(self) -> float:
         return float(np.max(np.abs(self.poles))) if self.poles.size else 0.0
 
@@ -115,7 +131,7 @@ class Reference:
         y = signal.sosfilt(self.sos, np.asarray(x_pu, dtype=float))
         lim = math.inf
         if self.output_clamp is not None:
-            lim = self.output_clamp
+            lim = self.implemented_clamp
         if fixed:
             lim = min(lim, self.output_full_scale)
         return np.clip(y, -lim, lim) if math.isfinite(lim) else y
