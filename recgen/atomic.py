@@ -29,7 +29,9 @@ from recgen.errors import InputError
 
 __all__ = [
     "write_tree",
+    "write_file",
     "check_target",
+    "check_file_target",
     "is_recgen_output",
     "build_folder_problem",
     "MARKER",
@@ -79,12 +81,49 @@ def is_recgen_output(path: Path) -> bool:
     return len(subdirs) == len(entries) and all((d / MARKER).is_file() for d in subdirs)
 
 
+def _nearest_existing(path: Path) -> Path:
+    """``path`` itself or its closest ancestor that exists."""
+    for p in (path, *path.parents):
+        if p.exists():
+            return p
+    return Path(path.anchor)
+
+
+def _check_location(target: Path, what: str, flag: str) -> None:
+    """Refuse, before any work, an output path that cannot be made or that holds the shell.
+
+    A folder on the way that is a file, a folder on the way that is not
+    writable, and a target that is (or contains) the current directory:
+    replacing it would leave the user's shell in a deleted folder.
+    """
+    try:
+        cwd = Path.cwd()
+    except OSError:
+        cwd = None
+    if cwd is not None and (target == cwd or target in cwd.parents):
+        raise InputError(
+            f"{what} {target} is the current directory or holds it, and recgen replaces "
+            f"the whole of it: give a new sub-folder as {flag}, e.g. out/lab"
+        )
+    parent = _nearest_existing(target.parent)
+    if not parent.is_dir():
+        raise InputError(
+            f"cannot write {what} {target}: {parent} is a file, not a folder: choose another {flag}"
+        )
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(
+            f"{what} {target} is not writable (folder {parent} is read-only for you): "
+            f"choose a writable {flag}"
+        )
+
+
 def check_target(target: str | os.PathLike[str]) -> Path:
     """The absolute target, or InputError when :func:`write_tree` would refuse to replace it.
 
     Commands call this before any work, so a bad ``-o DIR`` fails at once.
     """
-    target = Path(target).absolute()
+    target = Path(os.path.abspath(target))
+    _check_location(target, "output directory", "-o DIR")
     if target.exists() and not target.is_dir():
         raise InputError(
             f"output directory {target} exists and is a file: choose another -o DIR or remove it"
@@ -100,6 +139,69 @@ def check_target(target: str | os.PathLike[str]) -> Path:
             "choose another -o DIR, or move your own files out of it"
         )
     return target
+
+
+def check_file_target(
+    target: str | os.PathLike[str], owned: Callable[[Path], bool], flag: str = "-o FILE"
+) -> Path:
+    """The absolute path of an output file, or InputError when :func:`write_file` would refuse.
+
+    The folder must exist and be writable; an existing file is replaced only
+    when ``owned(path)`` says recgen wrote it (a user's file is never clobbered).
+    """
+    path = Path(os.path.abspath(target))
+    if path.is_dir():
+        raise InputError(f"{flag} {target}: is a directory; give a file name such as design.json")
+    parent = path.parent
+    if not parent.exists() or not parent.is_dir():
+        near = _nearest_existing(parent)
+        why = f"{near} is a file, not a folder" if not near.is_dir() else "it does not exist"
+        raise InputError(
+            f"{flag} {target}: folder {parent} cannot hold it ({why}): "
+            "create the folder or choose another file"
+        )
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{flag} {target}: folder {parent} is not writable; choose another file")
+    if path.exists() and not owned(path):
+        raise InputError(
+            f"{flag} {target}: the file exists and was not written by recgen: "
+            "choose another file name, or move it away first"
+        )
+    return path
+
+
+def write_file(
+    target: str | os.PathLike[str],
+    text: str,
+    owned: Callable[[Path], bool],
+    flag: str = "-o FILE",
+) -> Path:
+    """Write ``text`` (UTF-8) to ``target`` via a temporary file beside it and a rename.
+
+    The checks are :func:`check_file_target`'s; on any failure (or an
+    interrupt) the temporary file is removed and an earlier file is untouched.
+    """
+    path = check_file_target(target, owned, flag)
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+        tmp = None
+    except PermissionError as exc:
+        raise InputError(
+            f"{flag} {target}: not writable ({exc.strerror}); choose another file"
+        ) from None
+    except OSError as exc:
+        raise InputError(
+            f"{flag} {target}: cannot write ({exc.strerror}); choose another file"
+        ) from None
+    finally:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
 
 
 def _umask() -> int:
@@ -180,23 +282,16 @@ def write_tree(
         ) from None
     except OSError as exc:
         _rollback(target, tmp, old, created)
-        if isinstance(exc, (FileNotFoundError, NotADirectoryError, IsADirectoryError)) or (
-            exc.errno is not None and exc.errno in _PATH_ERRNOS
-        ):
-            raise InputError(
-                f"cannot write output directory {target} ({exc.strerror}): choose a writable -o DIR"
-            ) from None
-        raise
+        raise InputError(
+            f"cannot write output directory {target} ({exc.strerror or exc}): "
+            "choose a writable -o DIR"
+        ) from None
     except BaseException:
         _rollback(target, tmp, old, created)
         raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
     return target
-
-
-#: errno values that mean "this path cannot be written" (read-only fs, no space...).
-_PATH_ERRNOS = {30, 28, 122, 36, 40}  # EROFS, ENOSPC, EDQUOT, ENAMETOOLONG, ELOOP
 
 
 def _rollback(target: Path, tmp: Path | None, old: Path | None, created: list[Path]) -> None:

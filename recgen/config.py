@@ -77,6 +77,7 @@ __all__ = [
     "parse_config",
     "check_c_identifier",
     "c_identifier_problem",
+    "drive_name_problem",
     "SECTIONS",
     "MAX_DELAY_S",
     "MAX_SAMPLE_TIME_S",
@@ -270,6 +271,50 @@ def _name(value: Any) -> str:
 _CName = Annotated[StrictStr, BeforeValidator(_name)]
 
 
+def drive_name_problem(name: object) -> str | None:
+    """Say why ``name`` cannot be a drive name, or None: it prefixes every generated symbol.
+
+    Beyond :func:`c_identifier_problem`, the names derived from it must be
+    valid too: ``<name>_<role>`` (``lab_15hp_notch``, at most
+    :data:`MAX_NAME_LENGTH` characters, no ``__``) and the upper-case
+    macros (``LAB_15HP_REC_H``, reserved when they start with ``_``).
+    """
+    from recgen.pipeline import ROLES  # the filters each drive emits
+
+    problem = c_identifier_problem(name)
+    if problem is not None:
+        return problem
+    assert isinstance(name, str)
+    longest = max(len(role) for role in ROLES) + 1
+    if len(name) + longest > MAX_NAME_LENGTH:
+        return (
+            f"expected at most {MAX_NAME_LENGTH - longest} characters (the C prefix "
+            f"{name}_{max(ROLES, key=len)} must fit in {MAX_NAME_LENGTH}), got {len(name)}"
+        )
+    if name.startswith("_"):
+        return (
+            f"must start with a letter: the generated macros ({name.upper()}_REC_H ...) "
+            "would start with '_' and a capital, reserved in C"
+        )
+    if name.endswith("_"):
+        return f"must not end with '_': the C prefix {name}_rec would hold '__', reserved in C"
+    for role in ROLES:
+        if c_identifier_problem(f"{name}_{role}") is not None:
+            return f"makes the C prefix {name}_{role}, which is not a valid C identifier"
+    return None
+
+
+def _drive_name(value: Any) -> str:
+    """A drive name (C prefix of every generated symbol)."""
+    problem = drive_name_problem(value)
+    if problem is not None:
+        raise _fail(problem)
+    return value
+
+
+_DriveName = Annotated[StrictStr, BeforeValidator(_drive_name)]
+
+
 class _Section(BaseModel):
     """Common settings: unknown keys are errors, values are frozen."""
 
@@ -282,7 +327,9 @@ class _Section(BaseModel):
 class DriveSection(_Section):
     """``[drive]``: name and per-unit bases."""
 
-    name: Annotated[_CName | None, Field(default=None, description='a C identifier, "lab_15hp"')]
+    name: Annotated[
+        _DriveName | None, Field(default=None, description='a C identifier, "lab_15hp"')
+    ]
     description: StrictStr | None = None
     torque_base: Q("torque", 'a torque, e.g. "6593 lbf*in"', gt=0.0)
     speed_base: Q("speed", 'a speed, e.g. "150 rpm"', gt=0.0)
@@ -451,6 +498,13 @@ _SECTION_MODELS: dict[str, type[_Section]] = {
     "notch": NotchSection,
 }
 _REQUIRED_SECTIONS = ("drive", "mechanics", "torque_regulator", "speed_regulator")
+#: What a missing required section needs (the bundled examples show every field).
+_SECTION_HINTS = {
+    "drive": 'e.g. name = "lab_15hp", torque_base = "6593 lbf*in", speed_base = "150 rpm"',
+    "mechanics": "e.g. motor_inertia, load_inertia, stiffness and damping with units",
+    "torque_regulator": 'e.g. bandwidth = "200 rad/s", delay = "8 ms"',
+    "speed_regulator": 'e.g. type = "conventional", inner = "20 rad/s", outer = "10 rad/s"',
+}
 
 
 # --------------------------------------------------------------------------- problems
@@ -1044,7 +1098,11 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path_label}: not valid TOML: {exc}") from None
+        raise InputError(
+            f"{path_label}: not valid TOML: {exc}: fix the syntax there "
+            "(key = value lines under [section] headers, text and quantities in quotes, "
+            'e.g. speed_base = "150 rpm")'
+        ) from None
     for key in raw:
         if key not in SECTIONS:
             close = difflib.get_close_matches(str(key), SECTIONS, n=1, cutoff=0.6)
@@ -1058,7 +1116,7 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
             problems.add(f"[{key}]", "expected a table ([section] followed by key = value lines)")
     for section in _REQUIRED_SECTIONS:
         if section not in raw:
-            problems.add(f"[{section}]", "missing section")
+            problems.add(f"[{section}]", f"missing section: add it, {_SECTION_HINTS[section]}")
     tables = {s: raw[s] for s in SECTIONS if isinstance(raw.get(s), dict)}
 
     sections: dict[str, Any] = {}
@@ -1127,8 +1185,13 @@ def load_config(path: str | Path) -> Drive:
         raise InputError(f"{label}: is a directory; give the path of a drive .toml file") from None
     except OSError as exc:
         raise InputError(f"{label}: cannot read: {exc.strerror}") from None
+    if b"\0" in data:
+        raise InputError(
+            f"{label}: not a text file (it holds NUL bytes); give the path of a drive .toml file"
+        )
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise InputError(f"{label}: not UTF-8 text; save the drive file as UTF-8") from None
-    return parse_config(text, label)
+    # A byte-order mark (Windows editors write one) is not part of the TOML text.
+    return parse_config(text.removeprefix("\ufeff"), label)

@@ -9,13 +9,14 @@ when the design fails its own checks (the summary says why), 2 for bad input.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 
+from recgen.atomic import check_file_target, write_file
 from recgen.commands.common import add_config_argument, load_drive
-from recgen.errors import DesignError, InputError
+from recgen.errors import DesignError
 
 __all__ = ["register", "run", "check_output", "write_atomically"]
 
@@ -42,45 +43,27 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
+#: Keys every design.json has; an existing -o FILE without them is the user's, not ours.
+_DESIGN_KEYS = frozenset({"drive", "input_sha256", "rec", "notch", "failures"})
+
+
+def _is_design_json(path: Path) -> bool:
+    """Whether ``path`` holds a design.json written by recgen (safe to replace)."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(data, dict) and _DESIGN_KEYS <= data.keys()
+
+
 def check_output(path: str | os.PathLike[str]) -> Path:
-    """Refuse an output path that cannot be written, before any work is done."""
-    target = Path(path).absolute()
-    if target.is_dir():
-        raise InputError(f"-o {path}: is a directory; give a file name such as design.json")
-    parent = target.parent
-    if not parent.is_dir():
-        raise InputError(f"-o {path}: folder {parent} does not exist; create it or choose another")
-    if not os.access(parent, os.W_OK):
-        raise InputError(f"-o {path}: folder {parent} is not writable; choose another file")
-    return target
+    """Refuse an output path that cannot be written, or a user's file, before any work."""
+    return check_file_target(path, _is_design_json)
 
 
 def write_atomically(path: str | os.PathLike[str], text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
-    target = check_output(path)
-    parent = target.parent
-    tmp = None
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent)
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, target)
-        tmp = None
-    except PermissionError as exc:
-        raise InputError(f"-o {path}: not writable ({exc.strerror}); choose another file") from None
-    except OSError as exc:
-        raise InputError(f"-o {path}: cannot write ({exc.strerror}); choose another file") from None
-    finally:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
-    return target
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
+    return write_file(path, text, _is_design_json)
 
 
 def run(args: argparse.Namespace) -> int:

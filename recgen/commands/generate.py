@@ -45,13 +45,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate and write the files; print what was written."""
-    from recgen.atomic import write_tree
+    from recgen.atomic import check_target, write_tree
     from recgen.pipeline import default_output_dir, generate_files, parse_variants
 
     variants = parse_variants(args.variant)
     drive = load_drive(args.config)
-    files = generate_files(drive, variants, test_vectors=args.test_vectors)
     target = Path(args.output) if args.output else default_output_dir(drive)
+    check_target(target)  # a bad -o DIR fails now, not after the work
+    files = generate_files(drive, variants, test_vectors=args.test_vectors)
     path = write_tree(target, files)
     c_files = sorted(n for n in files if n.endswith((".c", ".h")))
     print(
