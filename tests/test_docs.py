@@ -72,6 +72,15 @@ def _first_code(cell: str) -> str | None:
     return match.group(1) if match else None
 
 
+@pytest.mark.parametrize("doc", [CONFIG_MD, COMMANDS_MD], ids=lambda p: p.name)
+def test_tables_have_as_many_cells_as_headers(doc):
+    """An unescaped '|' inside a cell would shift a GFM table's columns."""
+    for heading, lines in _parts(doc.read_text(encoding="utf-8")):
+        for table in _tables(lines):
+            for row in table[1:]:
+                assert len(row) == len(table[0]), f"{doc.name}, {heading}: {row}"
+
+
 # --------------------------------------------------------------------------- config.md
 
 
@@ -302,8 +311,10 @@ def test_multimass_example_reflects_by_one_over_gr_squared():
 
 def test_partial_examples_use_known_sections_and_valid_values():
     """Snippets (not starting with [drive]) are TOML whose tables pass their section's model."""
-    partial = [b for b in _blocks(CONFIG_MD.read_text(encoding="utf-8"), "toml")]
-    partial = [b for b in partial if b not in _complete_blocks()]
+    complete = _complete_blocks()
+    partial = [
+        b for b in _blocks(CONFIG_MD.read_text(encoding="utf-8"), "toml") if b not in complete
+    ]
     assert partial
     for body in partial:
         raw = tomllib.loads(body)
