@@ -191,8 +191,10 @@ def run(args: argparse.Namespace) -> int:
         emit_variant,
         parse_variants,
     )
+    from recgen.verify.build import usable_compilers
 
     variants = parse_variants(args.variant or ["all"])
+    usable_compilers(("gcc", "clang"))  # no compiler: exit 2 now, not a FAIL sheet later
     progress = Progress(total=7)
     with progress.stage("load and validate the drive"):
         drive = load_drive(args.config)

@@ -45,7 +45,9 @@ def run(args: argparse.Namespace) -> int:
     samples = DEFAULT_SAMPLES if args.samples is None else args.samples
     if samples < 1000:
         raise InputError(f"--samples {samples} is too few: give at least 1000")
-    compilers = tuple(args.cc) if args.cc else ("gcc", "clang")
-    result = verify_directory(args.directory, compilers=compilers, samples=samples)
+    compilers = tuple(dict.fromkeys(args.cc)) if args.cc else ("gcc", "clang")
+    result = verify_directory(
+        args.directory, compilers=compilers, samples=samples, every_compiler=bool(args.cc)
+    )
     sys.stdout.write(rep.to_json(result) if args.json else rep.to_text(result))
     return EXIT_OK if result["passed"] else EXIT_DESIGN

@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 from cffi import FFI
 
+from recgen.errors import InputError
+
 __all__ = [
     "STRICT_FLAGS",
     "CTYPES",
@@ -35,6 +37,7 @@ __all__ = [
     "Build",
     "BuildError",
     "find_compiler",
+    "usable_compilers",
     "compile_filters",
 ]
 
@@ -95,6 +98,29 @@ class FilterApi:
 def find_compiler(name: str) -> str | None:
     """Absolute path of compiler ``name`` (gcc, clang, or a path), or None if absent."""
     return shutil.which(name)
+
+
+def usable_compilers(names: tuple[str, ...], *, every: bool = False) -> tuple[str, ...]:
+    """The compilers of ``names`` on PATH; InputError when none is (with ``every``: any is not).
+
+    ``every`` is for compilers the user named with ``--cc``.
+
+    Without a C compiler nothing can be verified, which is a problem of the
+    machine, not of the design: exit 2 with what to install, before any work.
+    """
+    found = tuple(n for n in names if find_compiler(n) is not None)
+    missing = [n for n in names if n not in found]
+    if every and missing:
+        raise InputError(
+            f"--cc {missing[0]}: {missing[0]} is not on PATH: install it "
+            f"(Debian: apt-get install {missing[0]}) or choose another --cc"
+        )
+    if not found:
+        raise InputError(
+            f"no C compiler found ({' or '.join(names)} on PATH): recgen compiles the generated "
+            f"C to verify it; install one (Debian: apt-get install {' '.join(names)})"
+        )
+    return found
 
 
 def _probe_source(filters: list[FilterApi]) -> str:

@@ -5,12 +5,26 @@ Kept narrow on purpose, so a change in the fixed-point API changes one file.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from recgen.fixedpoint import Implementation, analyse_bounds
 from recgen.fixedpoint import simulate as _simulate
 
-__all__ = ["implementation_from_dict", "simulate", "simulate_traced", "worst_case", "bounds"]
+__all__ = [
+    "IMPLEMENTATION_SCHEMA",
+    "implementation_from_dict",
+    "simulate",
+    "simulate_traced",
+    "worst_case",
+    "bounds",
+]
+
+#: The newest Implementation dict schema this recgen reads (the dataclass default).
+IMPLEMENTATION_SCHEMA: int = next(
+    f.default for f in dataclasses.fields(Implementation) if f.name == "schema"
+)
 
 
 def implementation_from_dict(d: dict) -> Implementation:

@@ -53,7 +53,14 @@ import numpy as np
 
 from recgen.errors import InputError
 from recgen.verify import checks, stimuli
-from recgen.verify.build import BuildError, FilterApi, compile_filters, find_compiler
+from recgen.verify.build import (
+    BuildError,
+    FilterApi,
+    compile_filters,
+    find_compiler,
+    usable_compilers,
+)
+from recgen.verify.manifest import MANIFEST, load_manifest
 from recgen.verify.reference import Reference
 
 __all__ = [
@@ -98,29 +105,32 @@ class VariantDir:
 
 
 def find_variant_dirs(path: str | Path) -> list[VariantDir]:
-    """The variant folders under ``path``: itself if it has a manifest, else its sub-folders."""
+    """The variant folders under ``path``: itself if it has a manifest, else its sub-folders.
+
+    Every manifest is checked (:func:`recgen.verify.manifest.load_manifest`)
+    before anything is compiled, so a bad one is InputError naming it.
+    """
     root = Path(path)
+    if not root.exists():
+        raise InputError(
+            f"{root} is not a directory (it does not exist): "
+            "pass a folder written by recgen generate (or recgen build)"
+        )
     if not root.is_dir():
         raise InputError(f"{root} is not a directory: pass a folder written by recgen generate")
-    if (root / "manifest.json").is_file():
+    if (root / MANIFEST).exists():
         dirs = [root]
     else:
-        dirs = sorted(d for d in root.iterdir() if (d / "manifest.json").is_file())
+        try:
+            dirs = sorted(d for d in root.iterdir() if (d / MANIFEST).exists())
+        except OSError as exc:
+            raise InputError(f"{root}: cannot list it ({exc.strerror})") from None
     if not dirs:
         raise InputError(
-            f"{root} holds no manifest.json (nor do its sub-folders): "
+            f"{root} holds no {MANIFEST} (nor do its sub-folders): "
             "pass a folder written by recgen generate"
         )
-    out = []
-    for d in dirs:
-        try:
-            manifest = json.loads((d / "manifest.json").read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(f"{d / 'manifest.json'} is not readable JSON ({exc})") from None
-        if not isinstance(manifest, dict) or "filters" not in manifest:
-            raise InputError(f"{d / 'manifest.json'} is not a recgen manifest (no 'filters')")
-        out.append(VariantDir(d, manifest))
-    return out
+    return [VariantDir(d, load_manifest(d)) for d in dirs]
 
 
 def _lsb(variant: str, out_fs: float) -> float:
@@ -247,7 +257,12 @@ def verify_variant(
             )
             _fail(res, "files", not file_problems, "; ".join(file_problems))
             failed = [n["compiler"] for n in notes if n["status"] == "failed"]
-            _fail(res, "compile", not failed and bool(builds), f"did not compile with {failed}")
+            _fail(
+                res,
+                "compile",
+                not failed and bool(builds),
+                f"did not compile with {', '.join(failed)}" if failed else "no compiler found",
+            )
             if builds:
                 _check_filter(
                     res, entry, variant, [b.filters[entry["name"]] for b in builds], samples
@@ -535,10 +550,19 @@ def verify_directory(
     path: str | Path,
     compilers: tuple[str, ...] = ("gcc", "clang"),
     samples: int = DEFAULT_SAMPLES,
+    *,
+    every_compiler: bool = False,
 ) -> dict:
-    """Verify every variant under ``path``; returns the JSON-ready report."""
+    """Verify every variant under ``path``; returns the JSON-ready report.
+
+    InputError (before any compile) for a folder or manifest that cannot be
+    verified and when none of ``compilers`` (with ``every_compiler``: one of
+    them) is installed.
+    """
     report: dict = {"directory": str(Path(path)), "filters": [], "compilers": [], "variants": []}
-    for vd in find_variant_dirs(path):
+    dirs = find_variant_dirs(path)
+    usable_compilers(tuple(compilers), every=every_compiler)
+    for vd in dirs:
         results, notes = verify_variant(vd, compilers, samples)
         report["variants"].append(
             {
