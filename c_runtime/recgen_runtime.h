@@ -23,7 +23,7 @@
 #include <stdint.h>
 
 /* Bumped whenever a helper's arithmetic, a state layout or a table layout changes. */
-#define RECGEN_RUNTIME_ABI 2
+#define RECGEN_RUNTIME_ABI 3
 
 #ifndef RECGEN_INLINE
 #define RECGEN_INLINE static inline
@@ -248,6 +248,111 @@ RECGEN_INLINE int32_t recgen_df1w_i32_steady(recgen_df1w_i32_t *s, const int32_t
     s->y2 = y;
     s->e1 = (int32_t)e;
     s->e2 = (int32_t)e;
+    return y;
+}
+
+/* ------------------------------------------------------------ fixed point: residue carried in */
+
+/*
+ * Residue-feedback state that also keeps the previous section's residues
+ * r1 r2 (p fraction bits): together with the int32 input word they form the
+ * previous section's 63-bit value x 2^p + r, so its output rounding does
+ * not reach this section.
+ */
+typedef struct {
+    int32_t x1;
+    int32_t x2;
+    int32_t y1;
+    int32_t y2;
+    int32_t e1;
+    int32_t e2;
+    int32_t r1;
+    int32_t r2;
+} recgen_df1wr_i32_t;
+
+RECGEN_INLINE void recgen_df1wr_i32_reset(recgen_df1wr_i32_t *s)
+{
+    s->x1 = 0;
+    s->x2 = 0;
+    s->y1 = 0;
+    s->y2 = 0;
+    s->e1 = 0;
+    s->e2 = 0;
+    s->r1 = 0;
+    s->r2 = 0;
+}
+
+/*
+ * As recgen_df1w_i32_step, with the previous section's residue r (p its
+ * fraction bits) carried into the feed-forward sum after b2 x2:
+ *   acc += floor((b0 r + b1 r1 + b2 r2 + 2^(p-1)) / 2^p).
+ * |b0 r + b1 r1 + b2 r2| <= (2^32 - 2) 2^(p-1) < 2^62, and the carried term
+ * is at most 2^31 in magnitude: with the feedback term and the rounding
+ * constant, |acc| + 2^(q-1) < 2^63 - 2^30 for any int32 operands.
+ */
+RECGEN_INLINE int32_t recgen_df1wr_i32_step(recgen_df1wr_i32_t *s, const int32_t *c, int32_t x,
+                                            int32_t r, unsigned p)
+{
+    unsigned q = 31u - (unsigned)c[5];
+    int64_t fb = (int64_t)c[3] * s->e1 + (int64_t)c[4] * s->e2;
+    int64_t fr = (int64_t)c[0] * r + (int64_t)c[1] * s->r1 + (int64_t)c[2] * s->r2;
+    int64_t acc = (int64_t)c[0] * x;
+    int32_t e;
+    int32_t y;
+    acc += (int64_t)c[1] * s->x1;
+    acc += (int64_t)c[2] * s->x2;
+    acc += recgen_round_shift(fr, p);
+    acc -= (int64_t)c[3] * s->y1;
+    acc -= (int64_t)c[4] * s->y2;
+    acc -= recgen_round_shift(fb, q);
+    y = recgen_sat_i32(recgen_round_shift_res(acc, q, &e));
+    s->x2 = s->x1;
+    s->x1 = x;
+    s->y2 = s->y1;
+    s->y1 = y;
+    s->e2 = s->e1;
+    s->e1 = e;
+    s->r2 = s->r1;
+    s->r1 = r;
+    return y;
+}
+
+/*
+ * Steady state for a constant input x with the constant carried residue r:
+ * recgen_df1w_i32_steady with B x replaced by the constant feed-forward sum
+ * N = B x + floor((B r + 2^(p-1)) / 2^p); exact fixed point for a1 + a2 <= 0.
+ */
+RECGEN_INLINE int32_t recgen_df1wr_i32_steady(recgen_df1wr_i32_t *s, const int32_t *c, int32_t x,
+                                              int32_t r, unsigned p)
+{
+    unsigned q = 31u - (unsigned)c[5];
+    int64_t sa = (int64_t)c[3] + (int64_t)c[4];
+    int64_t d = ((int64_t)1 << q) + sa;
+    int64_t b = (int64_t)c[0] + (int64_t)c[1] + (int64_t)c[2];
+    int64_t n = b * x + recgen_round_shift(b * r, p);
+    int64_t yy = recgen_round_div(n, d);
+    int64_t e = 0;
+    int32_t y;
+    if (sa <= 0) {
+        int64_t rem = n - d * yy;
+        int64_t carry;
+        e = rem - recgen_floor_div(sa * rem + ((int64_t)1 << (q - 1u)), d);
+        carry = recgen_round_shift(e, q);
+        e -= carry * ((int64_t)1 << q);
+        yy += carry;
+    }
+    y = recgen_sat_i32(yy);
+    if ((int64_t)y != yy) {
+        e = 0;
+    }
+    s->x1 = x;
+    s->x2 = x;
+    s->y1 = y;
+    s->y2 = y;
+    s->e1 = (int32_t)e;
+    s->e2 = (int32_t)e;
+    s->r1 = r;
+    s->r2 = r;
     return y;
 }
 

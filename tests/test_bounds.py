@@ -15,7 +15,12 @@ from recgen.fixedpoint import analyse_bounds, implement, simulate
 @pytest.mark.parametrize("variant", ["q31", "q15"])
 @pytest.mark.parametrize("name", sorted(ALL))
 def test_worst_case_reaches_bound_and_nothing_exceeds_it(name, variant):
-    """The worst-case sequence drives each node to >= 90 % of its bound; no trace exceeds one."""
+    """The worst-case sequence drives each node to >= 90 % of its bound; no trace exceeds one.
+
+    Residue nodes (kind "residue": ``fb``, ``ffr``, ``out.res``) are bounded by
+    the residue range, not by the input; no input sequence is designed for them,
+    so they are only checked not to exceed the bound.
+    """
     impl = implement(to_sos(discretize(ALL[name]())), variant)
     rep = analyse_bounds(impl)
     assert rep.overflow_free
@@ -27,7 +32,8 @@ def test_worst_case_reaches_bound_and_nothing_exceeds_it(name, variant):
     _, peaks = simulate(impl, np.stack(xs), trace=True)
     for i, nb in enumerate(rep.nodes):
         assert np.max(peaks[nb.name]) <= nb.bound, nb.name
-        assert peaks[nb.name][i] >= 0.9 * nb.bound, nb.name
+        if nb.kind != "residue":
+            assert peaks[nb.name][i] >= 0.9 * nb.bound, nb.name
     crit = rep.node(rep.critical_node)
     assert crit.headroom_bits > 0.0
 

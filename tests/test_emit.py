@@ -159,7 +159,7 @@ def test_generation_is_byte_identical_twice():
 
 @pytest.mark.parametrize("name", sorted(ALL))
 def test_golden_integer_tables(name):
-    """Fixed-point words, shifts, CRC and residue-feedback choices pinned: changes are conscious."""
+    """Fixed-point words, shifts, CRC, residue feedback and carry choices pinned (conscious)."""
     impls = _impls()
     got = {
         v: {
@@ -168,6 +168,7 @@ def test_golden_integer_tables(name):
             "clamp_word": impls[f"{name}_{v}"].clamp_word,
             "structure": impls[f"{name}_{v}"].structure,
             "feedback": [sec.feedback for sec in impls[f"{name}_{v}"].sections],
+            "input_residue": [sec.input_residue for sec in impls[f"{name}_{v}"].sections],
             "output_residue": impls[f"{name}_{v}"].output_residue,
         }
         for v in ("q31", "q15")

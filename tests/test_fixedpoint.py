@@ -35,18 +35,24 @@ def _python_int_model(impl: Implementation, x: list[int]) -> list[int]:
 
     Feedback sections keep the residue ``e = acc - y 2**q`` and subtract
     ``floor((a1 e1 + a2 e2 + 2**(q-1)) / 2**q)``; the output residue adds
-    ``floor((e G + 2**(q-1)) / 2**q)`` of the last section's residue.
+    ``floor((e G + 2**(q-1)) / 2**q)`` of the last section's residue; an
+    input-residue section adds ``floor((b0 r + b1 r1 + b2 r2 + 2**(p-1)) / 2**p)``
+    of the previous section's residues ``r`` (``p`` its fraction bits).
     """
     bits = impl.word_bits
-    st = [[0, 0, 0, 0, 0, 0] for _ in impl.sections]
+    st = [[0] * 8 for _ in impl.sections]
     out = []
     for xv in x:
         v = xv * 65536 if impl.variant == "q15" else xv
         e = 0
+        p = 31
         for s, sec in zip(st, impl.sections, strict=True):
             b0, b1, b2 = sec.b
             a1, a2 = sec.a
             acc = b0 * v + b1 * s[0] + b2 * s[1] - a1 * s[2] - a2 * s[3]
+            r = e if sec.input_residue else 0
+            if sec.input_residue:
+                acc += _floor_div(b0 * r + b1 * s[6] + b2 * s[7], p)
             if sec.feedback:
                 acc -= _floor_div(a1 * s[4] + a2 * s[5], sec.q)
             assert abs(acc) + 2 ** (sec.q - 1) < 2**63
@@ -54,8 +60,9 @@ def _python_int_model(impl: Implementation, x: list[int]) -> list[int]:
             e = acc - yu * 2**sec.q
             assert -(2 ** (sec.q - 1)) <= e < 2 ** (sec.q - 1)
             y = min(max(yu, -(2**31)), 2**31 - 1)
-            s[:] = [v, s[0], y, s[2], e if sec.feedback else 0, s[4]]
+            s[:] = [v, s[0], y, s[2], e if sec.feedback else 0, s[4], r, s[6]]
             v = y
+            p = sec.q
         p = v * impl.output_gain
         if impl.output_residue:
             p += _floor_div(e * impl.output_gain, impl.sections[-1].q)

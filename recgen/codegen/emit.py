@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 #: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error).
-RUNTIME_ABI = 2
+RUNTIME_ABI = 3
 #: Hand-written runtime files copied beside the generated ones.
 RUNTIME_FILES = ("recgen_runtime.h",)
 
@@ -43,6 +43,11 @@ RUNTIME_FILES = ("recgen_runtime.h",)
 _WIDE = dict(
     state="recgen_df1w_i32_t", section="recgen_df1w_i32_step", steady="recgen_df1w_i32_steady",
     reset="recgen_df1w_i32_reset",
+)  # fmt: skip
+#: A residue-feedback section that also takes the previous section's residue (input_residue).
+_WIDE_CARRY = dict(
+    state="recgen_df1wr_i32_t", section="recgen_df1wr_i32_step",
+    steady="recgen_df1wr_i32_steady", reset="recgen_df1wr_i32_reset",
 )  # fmt: skip
 _OUTPUT_RESIDUE = {"q31": "recgen_out_res_q31", "q15": "recgen_out_res_q15"}
 
@@ -128,10 +133,15 @@ def _comment(text: str) -> str:
 
 
 def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
-    """Per section: state member and type, runtime helpers and table offset (all prepared)."""
+    """Per section: state member and type, runtime helpers, table offset and extra arguments.
+
+    An input-residue section's step and steady helpers also take the previous
+    section's residue (its state member ``e1``, just updated) and fraction bits.
+    """
     out = []
     for i, sec in enumerate(impl.sections):
-        h = _WIDE if sec.feedback else rt
+        h = _WIDE_CARRY if sec.input_residue else _WIDE if sec.feedback else rt
+        args = [f"s->s{i - 1}.e1", f"{impl.sections[i - 1].q}u"] if sec.input_residue else []
         out.append(
             {
                 "member": f"s{i}",
@@ -141,6 +151,7 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
                 "reset": h["reset"],
                 "offset": SECTION_WORDS * i,
                 "layout": " ".join(impl.section_state_layout(i)),
+                "args": args,
             }
         )
     return out
@@ -179,6 +190,7 @@ def render_filter(
         words = "b0 b1 b2 a1 a2 and the DC gain used by init_steady"
     n = len(impl.sections)
     nfb = sum(sec.feedback for sec in impl.sections)
+    ncarry = sum(sec.input_residue for sec in impl.sections) + int(impl.output_residue)
     ctx = {
         "prefix": prefix,
         "PREFIX": prefix.upper(),
@@ -188,7 +200,8 @@ def render_filter(
         "description": (
             f"Filter {impl.role}, variant {impl.variant}, {impl.structure.upper()}, "
             f"{n} section{'s' if n != 1 else ''}, {impl.norm.upper()} scaling"
-            + (f", residue feedback in {nfb} of them." if nfb else ".")
+            + (f", residue feedback in {nfb} of them" if nfb else "")
+            + (f", {ncarry} residue{'s' if ncarry != 1 else ''} carried on." if ncarry else ".")
         ),
         "runtime_abi": RUNTIME_ABI,
         "sample_time_literal": c_literal(ts, "double"),

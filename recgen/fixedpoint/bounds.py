@@ -158,9 +158,21 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
         v[f"e{i}"] = np.zeros(n)
         if fixed and sec.feedback:
             v[f"r{i}"] = np.zeros(n)
+        carried = {}
+        if fixed and sec.input_residue:
+            # the previous section's residue r (acc units of 2**-p): the section runs on its
+            # 63-bit value x + r / 2**p (the previous output rounding cancels), plus t, the
+            # rounding of b r / 2**p (<= 1/2 in this section's acc units)
+            p = impl.sections[i - 1].q
+            carried = {u: res_of[i - 1].get(u, np.zeros(n)) for u in v}
+            v[f"t{i}"] = np.zeros(n)
+            carried[f"t{i}"] = np.zeros(n)
+        vin_eff = {u: vin + carried[u] / 2.0**p if carried else vin for u, vin in v.items()}
         y = {}
-        for u, vin in v.items():
+        for u, vin in vin_eff.items():
             y[u] = signal.lfilter(num, den, vin)
+        if carried:
+            y[f"t{i}"] = signal.lfilter([1.0 / scale], den, delta)
         if fixed and sec.feedback:
             # recursion on U = y + eta (exact but for the feedback rounding r, in acc LSB);
             # the output word is y = U - eta, its rounding eta (<= 1/2) not recirculated
@@ -188,6 +200,13 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
                 last = name.endswith("acc5") and not sec.feedback
                 extra = float(2 ** (sec.q - 1)) if last else 0.0
                 nodes[name] = (dict(acc), _I64_MAX, "acc", extra)
+                if carried and name.endswith("acc3"):
+                    # ffr = b0 r + b1 r1 + b2 r2; acc3r = acc3 + (ffr / 2**p + t)
+                    ffr = {u: sum(b[j] * _shift(carried[u], j) for j in range(3)) for u in y}
+                    nodes[f"s{i}.ffr"] = (ffr, _I64_MAX, "residue", float(2 ** (p - 1)))
+                    acc = {u: acc[u] + ffr[u] / 2.0**p for u in y}
+                    acc[f"t{i}"] = acc[f"t{i}"] + delta
+                    nodes[f"s{i}.acc3r"] = (dict(acc), _I64_MAX, "acc", 0.0)
             if sec.feedback:
                 # fb = a1 e1 + a2 e2 with e = eta 2**q; acc6 = acc5 - (fb / 2**q + r)
                 fbr = {u: np.zeros(n) for u in y}

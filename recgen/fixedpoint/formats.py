@@ -93,6 +93,8 @@ __all__ = [
     "Implementation",
     "implement",
     "choose_shift",
+    "fit_numerator",
+    "NUMERATOR_FLOOR",
     "FEEDBACK_PAYOFF",
     "noise_plan",
 ]
@@ -110,6 +112,8 @@ _INT32_MAX = 2**31 - 1
 _SUM_LIMIT = 2**32 - 2
 #: Output noise variance (output LSB^2) a feedback must save to be used (~12 % of 1/12).
 FEEDBACK_PAYOFF = 0.01
+#: Smallest numerator factor :func:`fit_numerator` accepts to free one coefficient bit.
+NUMERATOR_FLOOR = 0.7
 
 
 @dataclass(frozen=True)
@@ -127,6 +131,8 @@ class SectionImpl:
     design_b: tuple[float, float, float]
     design_a: tuple[float, float]
     feedback: bool = False  # residue feedback (fixed point): the recursion keeps y 2**q + e
+    #: Takes the previous section's residue into its feed-forward terms (needs feedback in both).
+    input_residue: bool = False
 
     @property
     def q(self) -> int:
@@ -167,6 +173,25 @@ class Implementation:
     design_output_gain: float  # unquantised output gain
     schema: int = field(default=1)
     output_residue: bool = False  # output stage adds the last section's residue x G
+
+    def __post_init__(self) -> None:
+        """Refuse residue flags the kernels cannot run (e.g. from a hand-edited manifest)."""
+        fixed = self.variant in _WORD_BITS
+        for i, sec in enumerate(self.sections):
+            if (sec.feedback or sec.input_residue) and not fixed:
+                raise InputError(
+                    f"implementation section {i}: feedback/input_residue need a fixed-point "
+                    f"variant, not {self.variant}; set them to false"
+                )
+            if sec.input_residue and not (i > 0 and sec.feedback and self.sections[i - 1].feedback):
+                raise InputError(
+                    f"implementation section {i}: input_residue needs feedback in this and "
+                    "the previous section (the residue exists only there); set it to false"
+                )
+        if self.output_residue and not (self.sections and self.sections[-1].feedback):
+            raise InputError(
+                "implementation output_residue needs feedback in the last section; set it to false"
+            )
 
     @property
     def output_q(self) -> int:
@@ -218,15 +243,27 @@ class Implementation:
         """Names of the state words of the widest section, in the C struct's order."""
         if self.structure != "df1":
             return ("s1", "s2")
-        wide = any(sec.feedback for sec in self.sections)
-        return ("x1", "x2", "y1", "y2", "e1", "e2") if wide else ("x1", "x2", "y1", "y2")
+        return max(
+            (self.section_state_layout(i) for i in range(len(self.sections))),
+            key=len,
+            default=("x1", "x2", "y1", "y2"),
+        )
 
     def section_state_layout(self, i: int) -> tuple[str, ...]:
-        """Names of section ``i``'s state words (``e1 e2``: its residues, feedback only)."""
+        """Names of section ``i``'s state words.
+
+        ``e1 e2``: its own residues (feedback); ``r1 r2``: the previous
+        section's residues it has taken in (input residue; implies feedback).
+        """
         if self.structure != "df1":
             return ("s1", "s2")
-        base = ("x1", "x2", "y1", "y2")
-        return base + ("e1", "e2") if self.sections[i].feedback else base
+        sec = self.sections[i]
+        words = ("x1", "x2", "y1", "y2")
+        if sec.feedback:
+            words += ("e1", "e2")
+        if sec.input_residue:
+            words += ("r1", "r2")
+        return words
 
     # ----------------------------------------------------------------- tables
     def coefficient_words(self) -> list:
@@ -258,6 +295,8 @@ class Implementation:
                 rows.append((v, f"s{i} {name} = {r:.17g}{fmt}"))
             if self.is_fixed:
                 fb = "; residue feedback" if sec.feedback else ""
+                if sec.input_residue:
+                    fb += f"; takes s{i - 1}'s residue"
                 rows.append((sec.shift, f"s{i} shift: coefficients in Q{sec.shift}.{sec.q}{fb}"))
             else:
                 rows.append((sec.dc_gain, f"s{i} dc gain (init_steady) = {sec.dc_gain:.17g}"))
@@ -347,6 +386,7 @@ class Implementation:
                 design_b=tuple(float(v) for v in s["design_b"]),
                 design_a=tuple(float(v) for v in s["design_a"]),
                 feedback=bool(s.get("feedback", False)),
+                input_residue=bool(s.get("input_residue", False)),
             )
             for s in d.pop("sections")
         )
@@ -367,6 +407,33 @@ def choose_shift(coeffs: np.ndarray) -> int:
         f"coefficients up to {np.max(np.abs(coeffs)):.6g} need more than 30 bits of integer "
         "part: the section gain is unrealistic (check the full scales)"
     )
+
+
+def fit_numerator(row: np.ndarray) -> tuple[float, int]:
+    """(k, s): numerator factor and shift; k < 1 when scaling the numerator frees a fraction bit.
+
+    The sum rule of :func:`choose_shift` often costs the denominator a bit
+    that its words do not need (``a1 = -1.07`` fits Q1.30, but with the
+    numerator the sum does not). Lowering the section's numerator gain by
+    ``k >= NUMERATOR_FLOOR`` (the output stage takes ``1/k``) then gives the
+    denominator one more bit and the numerator ``log2(2 k) > 0`` more bits;
+    the section's L1 norm becomes ``k (1 - 2**-8)``, still proved by the
+    bounds. ``k`` leaves 2**-8 of the sum limit for the word optimisation.
+    """
+    row = np.asarray(row, dtype=float)
+    b, a = row[:3], row[4:]
+    k, s = 1.0, choose_shift(np.r_[b, a])
+    while s > 0:
+        scale = 2.0 ** (32 - s)  # the next finer format, Q(s-1).(32-s)
+        room = _SUM_LIMIT * (1.0 - 2.0**-8) - np.sum(np.round(np.abs(a) * scale))
+        need = np.sum(np.abs(b)) * k * scale
+        if need <= 0.0 or room <= 0.0:
+            break
+        kk = k * min(1.0, room / need)
+        if kk < NUMERATOR_FLOOR or choose_shift(np.r_[b * kk, a]) != s - 1:
+            break
+        k, s = kk, s - 1
+    return k, s
 
 
 def _float_dc_gain(b: np.ndarray, a: np.ndarray) -> float:
@@ -407,7 +474,12 @@ def implement(
         g_out *= ofs  # per-unit output
     sections = []
     if fixed:
-        shifts = [choose_shift(np.concatenate([r[:3], r[4:]])) for r in rows]
+        shifts = []
+        for row in rows:
+            k, sh = fit_numerator(row)
+            row[:3] *= k  # the section's gain, moved into the output stage
+            g_out /= k
+            shifts.append(sh)
         sg = choose_shift(np.array([g_out]))
         words, gw = _fixed_words(rows, g_out, shifts, sg)
         for row, w, s in zip(rows, words, shifts, strict=True):
@@ -488,13 +560,16 @@ def _fixed_words(
 
 
 def noise_plan(impl: Implementation) -> list[tuple[float, float, float]]:
-    """Per section: output noise variance (output LSB^2) of its rounding, plain and with feedback.
+    """Per section: output noise variance (output LSB^2) of its rounding: plain, feedback, carried.
 
-    Third entry: the part the output residue removes (the last section's own
-    rounding straight through the output gain). Round-off of a section passes
-    through ``1/A(z)`` of that section (plain) or not at all (feedback), then
-    every later section and the output gain; uniform rounding noise has
-    variance 1/12 of an internal LSB squared.
+    Round-off of a section passes through ``1/A(z)`` of that section (plain)
+    or not at all (feedback), then every later section and the output gain;
+    uniform rounding noise has variance 1/12 of an internal LSB squared. The
+    third entry is what remains when the section's residue is carried on
+    (into the next section's feed-forward terms, or the output stage after
+    the last section): the carried value is the 63-bit recursion value, so
+    only the carrier's own rounding of ``b r / 2**p`` (2**-q of an LSB)
+    is left, counted here as zero.
     """
     from recgen.discrete.sos import impulse_length
 
@@ -509,20 +584,29 @@ def noise_plan(impl: Implementation) -> list[tuple[float, float, float]]:
         later = rows[i + 1 :]
         rest = (signal.sosfilt(later, delta) if later else delta) * g
         plain = signal.lfilter([1.0], [1.0, *sec.real_a()], rest)
-        own = g * g / 12.0 if i == len(rows) - 1 else 0.0
-        out.append((float(plain @ plain) / 12.0, float(rest @ rest) / 12.0, own))
+        out.append((float(plain @ plain) / 12.0, float(rest @ rest) / 12.0, 0.0))
     return out
 
 
 def _with_feedback(impl: Implementation) -> Implementation:
-    """Switch on residue feedback per section (and the output residue) where it pays."""
+    """Switch on residue feedback and residue carrying per section where they pay.
+
+    A section's residue is carried on (to the next section's ``input_residue``
+    or the ``output_residue``) when its rounding costs at least
+    :data:`FEEDBACK_PAYOFF` both plain and with feedback alone; carrying needs
+    feedback in the section and in the one that takes the residue. Otherwise
+    feedback alone is used where it saves at least the payoff.
+    """
     from dataclasses import replace
 
     plan = noise_plan(impl)
-    secs = tuple(
-        replace(sec, feedback=bool(plain - wide >= FEEDBACK_PAYOFF))
-        for sec, (plain, wide, _) in zip(impl.sections, plan, strict=True)
-    )
-    last_own = plan[-1][2]
-    residue = bool(secs[-1].feedback and last_own >= FEEDBACK_PAYOFF)
-    return replace(impl, sections=secs, output_residue=residue)
+    carry = [
+        plain >= FEEDBACK_PAYOFF and wide >= FEEDBACK_PAYOFF and plain - gone >= FEEDBACK_PAYOFF
+        for plain, wide, gone in plan
+    ]
+    secs = []
+    for i, (sec, (plain, wide, _)) in enumerate(zip(impl.sections, plan, strict=True)):
+        takes = i > 0 and carry[i - 1]
+        fbk = carry[i] or takes or plain - wide >= FEEDBACK_PAYOFF
+        secs.append(replace(sec, feedback=bool(fbk), input_residue=bool(takes)))
+    return replace(impl, sections=tuple(secs), output_residue=bool(carry[-1]))

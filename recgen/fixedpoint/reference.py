@@ -110,6 +110,12 @@ def steady_state(impl: Implementation, x0: np.ndarray) -> np.ndarray:
             big = np.int64(sum(sec.b))
             d = np.int64(2**sec.q + sum(sec.a))
             n = big * v
+            if sec.input_residue:  # the previous section's constant residue, carried in
+                p = impl.sections[i - 1].q
+                r = st[i - 1, 4]
+                n = n + ((big * r + np.int64(1 << (p - 1))) >> p)
+                st[i, 6] = r
+                st[i, 7] = r
             f = n // d
             r = n - f * d
             f = f + (r >= d - r)
@@ -138,6 +144,9 @@ def steady_state(impl: Implementation, x0: np.ndarray) -> np.ndarray:
 
 def _steady_wide(sec, bx: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(y*, e*) of a feedback section for the constant input, ``bx = B x``; ``y`` = round(Bx/D).
+
+    With an input residue ``r`` carried in, ``bx`` is ``B x + floor((B r + 2**(p-1)) / 2**p)``
+    (the constant feed-forward sum); nothing else changes.
 
     The recursion runs on ``Y = y 2**q + e``; a constant Y solves
     ``Y + floor((s Y + 2**(q-1)) / 2**q) = B x`` (``s = a1 + a2``). Written
@@ -180,7 +189,9 @@ def simulate(
     peak |value| per batch row of every node named as in
     :func:`~recgen.fixedpoint.bounds.analyse_bounds` (fixed point: the
     accumulator partial sums ``s{i}.acc1..5`` (``acc6`` after the residue
-    feedback, ``s{i}.fb`` its sum ``a1 e1 + a2 e2``, feedback sections only),
+    feedback, ``s{i}.fb`` its sum ``a1 e1 + a2 e2``, feedback sections only;
+    ``s{i}.ffr`` the carried-in residue sum ``b0 r + b1 r1 + b2 r2`` and
+    ``s{i}.acc3r`` the accumulator after its rounded term, input-residue sections only),
     ``s{i}.y`` before saturation, ``out.prod`` the output-stage product
     ``y G`` (with the output residue also ``out.res`` = ``e G`` and
     ``out.prod2`` their sum) and ``out`` before saturation).
@@ -199,7 +210,8 @@ def simulate(
     for i, sec in enumerate(impl.sections):
         st = state[i]
         if impl.is_fixed:
-            v, res = _df1_section(sec, v, st, peaks if trace else None, f"s{i}")
+            carried = (res, impl.sections[i - 1].q) if sec.input_residue else None
+            v, res = _df1_section(sec, v, st, peaks if trace else None, f"s{i}", carried)
         else:
             v = _df2t_section(sec, v, st)
     if impl.is_fixed:
@@ -225,11 +237,14 @@ def simulate(
     return (y, peaks) if trace else y
 
 
-def _df1_section(sec, v: np.ndarray, st: np.ndarray, peaks, name: str):
+def _df1_section(sec, v: np.ndarray, st: np.ndarray, peaks, name: str, carried=None):
     """One DF1 int32 section over all samples (time-major (n, batch)); updates ``st``.
 
     Returns the section output and, for a feedback section, its residues
-    ``e = acc - y 2**q`` per sample (None otherwise).
+    ``e = acc - y 2**q`` per sample (None otherwise). ``carried`` is
+    ``(r, p)``: the previous section's residues (time-major) and fraction
+    bits, for an input-residue section; ``floor((b0 r + b1 r1 + b2 r2 +
+    2**(p-1)) / 2**p)`` joins the feed-forward sum after ``b2 x2``.
     """
     n, batch = v.shape
     b0, b1, b2 = (np.int64(c) for c in sec.b)
@@ -242,6 +257,13 @@ def _df1_section(sec, v: np.ndarray, st: np.ndarray, peaks, name: str):
     p1 = b0 * xh[2:]
     p2 = p1 + b1 * xh[1:-1]
     ff = p2 + b2 * xh[:-2]
+    p3 = ff.copy() if peaks is not None else None
+    fr = None
+    if carried is not None:
+        r, p = carried
+        rh = np.concatenate([st[7][None, :], st[6][None, :], r], axis=0)
+        fr = b0 * rh[2:] + b1 * rh[1:-1] + b2 * rh[:-2]
+        ff += (fr + np.int64(1 << (p - 1))) >> p
     ff += half  # the rounding constant, added early: integer sums are exact
     out = np.empty((n, batch), dtype=np.int64)
     res = np.empty((n, batch), dtype=np.int64) if fbk else None
@@ -291,7 +313,10 @@ def _df1_section(sec, v: np.ndarray, st: np.ndarray, peaks, name: str):
         zero = np.zeros(batch, np.int64)
         peaks[f"{name}.acc1"] = np.max(np.abs(p1), axis=0) if n else zero
         peaks[f"{name}.acc2"] = np.max(np.abs(p2), axis=0) if n else zero
-        peaks[f"{name}.acc3"] = np.max(np.abs(ff - half), axis=0) if n else zero
+        peaks[f"{name}.acc3"] = np.max(np.abs(p3), axis=0) if n else zero
+        if carried is not None:
+            peaks[f"{name}.ffr"] = np.max(np.abs(fr), axis=0) if n else zero
+            peaks[f"{name}.acc3r"] = np.max(np.abs(ff - half), axis=0) if n else zero
         peaks[f"{name}.acc4"] = m4
         peaks[f"{name}.acc5"] = m5
         if fbk:
@@ -305,6 +330,12 @@ def _df1_section(sec, v: np.ndarray, st: np.ndarray, peaks, name: str):
     st[2], st[3] = y1, y2
     if fbk:
         st[4], st[5] = e1, e2
+    if carried is not None:
+        r = carried[0]
+        if n >= 2:
+            st[6], st[7] = r[-1], r[-2]
+        elif n == 1:
+            st[7], st[6] = st[6].copy(), r[-1]
     return out, res
 
 

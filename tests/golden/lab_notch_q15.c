@@ -8,13 +8,13 @@
 /* Coefficient table in stored order; LAB_NOTCH_Q15_COEFF_CRC32 is the CRC-32 of its
  * little-endian bytes. Per section: b0 b1 b2 a1 a2 (Q(31-shift)) and shift; then the output stage. */
 static const int32_t lab_notch_q15_coeff[8] = {
-    233418984, /* s0 b0 = 0.43477673828601837 (Q2.29) */
-    -448006496, /* s0 b1 = -0.83447712659835815 (Q2.29) */
-    233418984, /* s0 b2 = 0.43477673828601837 (Q2.29) */
-    -975571040, /* s0 a1 = -1.8171426653862 (Q2.29) */
-    479707209, /* s0 a2 = 0.89352430589497089 (Q2.29) */
-    2, /* s0 shift: coefficients in Q2.29 */
-    1169080624, /* output gain = 2.1775823533535004 (Q2.29) */
+    348946360, /* s0 b0 = 0.32498162239789963 (Q1.30) */
+    -669740881, /* s0 b1 = -0.62374480161815882 (Q1.30) */
+    348946360, /* s0 b2 = 0.32498162239789963 (Q1.30) */
+    -1951142080, /* s0 a1 = -1.8171426653862 (Q1.30) */
+    959414419, /* s0 a2 = 0.89352430682629347 (Q1.30) */
+    1, /* s0 shift: coefficients in Q1.30 */
+    1564054782, /* output gain = 2.913279052823782 (Q2.29) */
     2, /* output gain shift: Q2.29, output shift 45 */
 };
 

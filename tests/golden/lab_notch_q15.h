@@ -11,8 +11,8 @@
 
 #include "recgen_runtime.h"
 
-#if !defined(RECGEN_RUNTIME_ABI) || RECGEN_RUNTIME_ABI != 2
-#error "lab_notch_q15.h needs recgen_runtime.h ABI 2: regenerate or update c_runtime"
+#if !defined(RECGEN_RUNTIME_ABI) || RECGEN_RUNTIME_ABI != 3
+#error "lab_notch_q15.h needs recgen_runtime.h ABI 3: regenerate or update c_runtime"
 #endif
 
 #ifdef __cplusplus
@@ -22,7 +22,7 @@ extern "C" {
 #define LAB_NOTCH_Q15_SAMPLE_TIME_S 0.001
 #define LAB_NOTCH_Q15_INPUT_FULL_SCALE_PU 2.0
 #define LAB_NOTCH_Q15_OUTPUT_FULL_SCALE_PU 2.0
-#define LAB_NOTCH_Q15_COEFF_CRC32 0x64FF86D4UL
+#define LAB_NOTCH_Q15_COEFF_CRC32 0x757C2D73UL
 #define LAB_NOTCH_Q15_NUM_SECTIONS 1u
 
 /* Filter state: one member per section, in execution order. */
