@@ -122,6 +122,8 @@ def check_target(target: str | os.PathLike[str]) -> Path:
 
     Commands call this before any work, so a bad ``-o DIR`` fails at once.
     """
+    if not os.fspath(target):
+        raise InputError("-o DIR is empty: give an output folder, e.g. -o out/lab")
     target = Path(os.path.abspath(target))
     _check_location(target, "output directory", "-o DIR")
     if target.exists() and not target.is_dir():
@@ -149,6 +151,8 @@ def check_file_target(
     The folder must exist and be writable; an existing file is replaced only
     when ``owned(path)`` says recgen wrote it (a user's file is never clobbered).
     """
+    if not os.fspath(target):
+        raise InputError(f"{flag} is empty: give a file name such as design.json")
     path = Path(os.path.abspath(target))
     if path.is_dir():
         raise InputError(f"{flag} {target}: is a directory; give a file name such as design.json")

@@ -84,6 +84,7 @@ __all__ = [
     "PRESET_FREQUENCY_FACTOR",
     "NOTCH_PRESETS",
     "MAX_NAME_LENGTH",
+    "MAX_CONFIG_BYTES",
 ]
 
 #: Sections of a drive file, in the order problems are reported.
@@ -96,6 +97,8 @@ MAX_SAMPLE_TIME_S = 0.1
 PRESET_FREQUENCY_FACTOR = 0.975
 #: Notch presets (thesis 4.2): (numerator damping zn, denominator damping z0).
 NOTCH_PRESETS = {"hard": (0.0, 0.2), "soft": (0.15, 0.45)}
+#: Largest drive file read (the bundled ones are a few kB).
+MAX_CONFIG_BYTES = 1_000_000
 #: Longest drive name (it prefixes every generated symbol).
 MAX_NAME_LENGTH = 40
 #: Load shares must add up to one within this.
@@ -1178,6 +1181,16 @@ def load_config(path: str | Path) -> Drive:
     label = str(path)
     file = Path(path)
     try:
+        if file.exists() and not file.is_dir() and not file.is_file():
+            raise InputError(
+                f"{label}: not a regular file (a device or pipe); give the path of a drive "
+                ".toml file"
+            )
+        if file.is_file() and file.stat().st_size > MAX_CONFIG_BYTES:
+            raise InputError(
+                f"{label}: {file.stat().st_size} bytes is too large for a drive file "
+                f"(at most {MAX_CONFIG_BYTES}); give the path of a drive .toml file"
+            )
         data = file.read_bytes()
     except FileNotFoundError:
         raise InputError(f"{label}: no such file; give the path of a drive .toml file") from None

@@ -201,7 +201,7 @@ def run(args: argparse.Namespace) -> int:
         from recgen.stats import drive_statistics
 
         stats = drive_statistics(drive)
-    target = Path(args.output) if args.output else default_output_dir(drive)
+    target = Path(args.output) if args.output is not None else default_output_dir(drive)
     check_target(target)  # a bad -o DIR fails now, not after the work
     with progress.stage("design and vet (REC, notch, loops)"):
         from recgen.design import design_drive

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from recgen.design.report import format_design
 
     drive = load_drive(args.config)
-    if args.output:
+    if args.output is not None:
         check_output(args.output)
     design = design_drive(drive)
     text = design.to_json()
@@ -82,6 +82,6 @@ def run(args: argparse.Namespace) -> int:
         reasons = "; ".join(design.failures)
         extra = f" ({args.output} not written)" if args.output else ""
         raise DesignError(f"the design fails its own checks{extra}: {reasons}")
-    if args.output:
+    if args.output is not None:
         write_atomically(args.output, text)
     return 0

@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
     variants = parse_variants(args.variant)
     drive = load_drive(args.config)
-    target = Path(args.output) if args.output else default_output_dir(drive)
+    target = Path(args.output) if args.output is not None else default_output_dir(drive)
     check_target(target)  # a bad -o DIR fails now, not after the work
     files = generate_files(drive, variants, test_vectors=args.test_vectors)
     path = write_tree(target, files)

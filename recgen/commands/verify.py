@@ -7,7 +7,10 @@ import sys
 
 from recgen.errors import EXIT_DESIGN, EXIT_OK, InputError
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "MAX_SAMPLES"]
+
+#: Most samples per stimulus kind (10x the default; more would take minutes and GBs).
+MAX_SAMPLES = 1_000_000
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -45,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
     samples = DEFAULT_SAMPLES if args.samples is None else args.samples
     if samples < 1000:
         raise InputError(f"--samples {samples} is too few: give at least 1000")
+    if samples > MAX_SAMPLES:
+        raise InputError(f"--samples {samples} is too many: give at most {MAX_SAMPLES}")
     compilers = tuple(dict.fromkeys(args.cc)) if args.cc else ("gcc", "clang")
     result = verify_directory(
         args.directory, compilers=compilers, samples=samples, every_compiler=bool(args.cc)
