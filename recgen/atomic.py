@@ -22,7 +22,8 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 
 from recgen.errors import InputError
@@ -32,6 +33,7 @@ __all__ = [
     "write_file",
     "check_target",
     "check_file_target",
+    "path_errors",
     "is_recgen_output",
     "build_folder_problem",
     "MARKER",
@@ -81,6 +83,18 @@ def is_recgen_output(path: Path) -> bool:
     return len(subdirs) == len(entries) and all((d / MARKER).is_file() for d in subdirs)
 
 
+@contextmanager
+def path_errors(path: object, fix: str) -> Iterator[None]:
+    """Turn an OSError while probing ``path`` (name too long, a loop of links...) into InputError.
+
+    ``fix`` says what to give instead, e.g. "choose another -o DIR".
+    """
+    try:
+        yield
+    except OSError as exc:
+        raise InputError(f"{path}: cannot use this path ({exc.strerror or exc}): {fix}") from None
+
+
 def _nearest_existing(path: Path) -> Path:
     """``path`` itself or its closest ancestor that exists."""
     for p in (path, *path.parents):
@@ -124,7 +138,12 @@ def check_target(target: str | os.PathLike[str]) -> Path:
     """
     if not os.fspath(target):
         raise InputError("-o DIR is empty: give an output folder, e.g. -o out/lab")
-    target = Path(os.path.abspath(target))
+    with path_errors(target, "choose another -o DIR"):
+        return _check_target(Path(os.path.abspath(target)))
+
+
+def _check_target(target: Path) -> Path:
+    """:func:`check_target` on an absolute path (OSErrors left to the caller)."""
     _check_location(target, "output directory", "-o DIR")
     if target.exists() and not target.is_dir():
         raise InputError(
@@ -144,7 +163,7 @@ def check_target(target: str | os.PathLike[str]) -> Path:
 
 
 def check_file_target(
-    target: str | os.PathLike[str], owned: Callable[[Path], bool], flag: str = "-o FILE"
+    target: str | os.PathLike[str], owned: Callable[[Path], bool], flag: str = "-o"
 ) -> Path:
     """The absolute path of an output file, or InputError when :func:`write_file` would refuse.
 
@@ -153,7 +172,12 @@ def check_file_target(
     """
     if not os.fspath(target):
         raise InputError(f"{flag} is empty: give a file name such as design.json")
-    path = Path(os.path.abspath(target))
+    with path_errors(target, f"choose another {flag} file"):
+        return _check_file_target(target, Path(os.path.abspath(target)), owned, flag)
+
+
+def _check_file_target(target, path: Path, owned: Callable[[Path], bool], flag: str) -> Path:
+    """:func:`check_file_target` on an absolute path (OSErrors left to the caller)."""
     if path.is_dir():
         raise InputError(f"{flag} {target}: is a directory; give a file name such as design.json")
     parent = path.parent
@@ -178,7 +202,7 @@ def write_file(
     target: str | os.PathLike[str],
     text: str,
     owned: Callable[[Path], bool],
-    flag: str = "-o FILE",
+    flag: str = "-o",
 ) -> Path:
     """Write ``text`` (UTF-8) to ``target`` via a temporary file beside it and a rename.
 

@@ -1197,7 +1197,9 @@ def load_config(path: str | Path) -> Drive:
     except IsADirectoryError:
         raise InputError(f"{label}: is a directory; give the path of a drive .toml file") from None
     except OSError as exc:
-        raise InputError(f"{label}: cannot read: {exc.strerror}") from None
+        raise InputError(
+            f"{label}: cannot read: {exc.strerror}; give the path of a readable drive .toml file"
+        ) from None
     if b"\0" in data:
         raise InputError(
             f"{label}: not a text file (it holds NUL bytes); give the path of a drive .toml file"

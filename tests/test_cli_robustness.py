@@ -196,6 +196,12 @@ CASES = [
         2,
         ["3 problems", "[mechanics]: missing section: add it", "motor_inertia"],
     ),
+    (
+        "config-name-too-long",
+        lambda r, g: ["inspect", "c" * 5000],
+        2,
+        ["cannot read: File name too long", "give the path"],
+    ),
     # --- drive names that would make bad C
     ("name-keyword", _name("for"), 2, ['[drive] name = "for"', "C keyword", "choose another"]),
     ("name-int", _name("int"), 2, ['[drive] name = "int"', "C keyword"]),
@@ -270,7 +276,25 @@ CASES = [
         ["does not exist", "create the folder"],
     ),
     ("design-o-dot", lambda r, g: ["design", "-o", "."], 2, ["is a directory", "design.json"]),
-    ("design-o-empty", lambda r, g: ["design", "-o", ""], 2, ["-o FILE is empty"]),
+    ("design-o-empty", lambda r, g: ["design", "-o", ""], 2, ["-o is empty"]),
+    (
+        "generate-o-name-too-long",
+        lambda r, g: [*GEN, "-o", "o" * 300],
+        2,
+        ["cannot use this path (File name too long)", "choose another -o DIR"],
+    ),
+    (
+        "design-o-name-too-long",
+        lambda r, g: ["design", "-o", "o" * 300],
+        2,
+        ["cannot use this path (File name too long)"],
+    ),
+    (
+        "build-o-name-too-long",
+        lambda r, g: [*BUILD, "-o", "o" * 300 + "/x"],
+        2,
+        ["cannot use this path (File name too long)"],
+    ),
     # --- --variant
     (
         "variant-unknown",
@@ -297,6 +321,12 @@ CASES = [
         lambda r, g: ["verify", str(r / "gone")],
         2,
         ["{root}/gone", "does not exist", "recgen generate"],
+    ),
+    (
+        "verify-name-too-long",
+        lambda r, g: ["verify", "d" * 300],
+        2,
+        ["cannot use this path (File name too long)", "recgen generate"],
     ),
     (
         "verify-empty-dir",

@@ -51,6 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
+from recgen.atomic import path_errors
 from recgen.errors import InputError
 from recgen.verify import checks, stimuli
 from recgen.verify.build import (
@@ -110,7 +111,12 @@ def find_variant_dirs(path: str | Path) -> list[VariantDir]:
     Every manifest is checked (:func:`recgen.verify.manifest.load_manifest`)
     before anything is compiled, so a bad one is InputError naming it.
     """
-    root = Path(path)
+    with path_errors(path, "pass a folder written by recgen generate"):
+        return _find_variant_dirs(Path(path))
+
+
+def _find_variant_dirs(root: Path) -> list[VariantDir]:
+    """:func:`find_variant_dirs` (OSErrors left to the caller)."""
     if not root.exists():
         raise InputError(
             f"{root} is not a directory (it does not exist): "
