@@ -10,10 +10,11 @@ Linux cannot rename a directory over a non-empty one, so the swap is two
 renames; between them the target path briefly does not exist (never a
 half-written one). To avoid destroying user data, an existing target is
 replaced only if it is empty or was written by recgen: it, or each of its
-sub-folders, holds a ``manifest.json`` (``recgen generate``), or it is a
-``recgen build`` folder: its ``build.json`` lists every file the folder holds
-(a file recgen did not write there, e.g. a CMake build tree, makes it
-foreign).
+sub-folders, is a ``recgen generate`` folder (it holds a recgen
+``manifest.json``: with ``recgen_version`` and ``files``; another program's
+``manifest.json`` does not count), or it is a ``recgen build`` folder: its
+``build.json`` lists every file the folder holds (a file recgen did not
+write there, e.g. a CMake build tree, makes it foreign).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ __all__ = [
     "path_errors",
     "is_recgen_output",
     "build_folder_problem",
+    "generate_folder_problem",
     "MARKER",
     "BUILD_MARKER",
 ]
@@ -70,17 +72,50 @@ def build_folder_problem(path: Path) -> str | None:
     return None
 
 
-def is_recgen_output(path: Path) -> bool:
-    """True when ``path`` is empty or was written by recgen (safe to replace)."""
+def generate_folder_problem(path: Path) -> str | None:
+    """Why ``path`` is not a ``recgen generate`` variant folder (None when it is one).
+
+    It is one when its ``manifest.json`` is a recgen manifest (a JSON object
+    with ``recgen_version`` and ``files``); files added to it later are
+    replaced with it, as stale output. A folder that merely holds some other
+    program's ``manifest.json`` (a web app's, say) is the user's and is
+    never replaced.
+    """
+    try:
+        record = json.loads((path / MARKER).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return f"its {MARKER} is not readable JSON"
+    if not isinstance(record, dict) or "recgen_version" not in record:
+        return f"its {MARKER} is not a recgen manifest"
+    if not isinstance(record.get("files"), dict):
+        return f"its {MARKER} lists no files"
+    return None
+
+
+def _output_problem(path: Path) -> str | None:
+    """Why ``path`` may not be replaced (None: empty, or written by recgen)."""
     entries = list(path.iterdir())
     if not entries:
-        return True
-    if (path / MARKER).is_file():
-        return True
+        return None
     if (path / BUILD_MARKER).is_file():
-        return build_folder_problem(path) is None
-    subdirs = [e for e in entries if e.is_dir()]
-    return len(subdirs) == len(entries) and all((d / MARKER).is_file() for d in subdirs)
+        return build_folder_problem(path)
+    if (path / MARKER).is_file():
+        return generate_folder_problem(path)
+    subdirs = [e for e in entries if e.is_dir() and not e.is_symlink()]
+    if not subdirs or len(subdirs) != len(entries):
+        return f"no {MARKER} or {BUILD_MARKER}"
+    for d in subdirs:
+        if not (d / MARKER).is_file():
+            return f"{d.name}/ holds no {MARKER}"
+        why = generate_folder_problem(d)
+        if why is not None:
+            return f"{d.name}/: {why}"
+    return None
+
+
+def is_recgen_output(path: Path) -> bool:
+    """True when ``path`` is empty or was written by recgen (safe to replace)."""
+    return _output_problem(path) is None
 
 
 @contextmanager
@@ -149,12 +184,8 @@ def _check_target(target: Path) -> Path:
         raise InputError(
             f"output directory {target} exists and is a file: choose another -o DIR or remove it"
         )
-    if target.is_dir() and not is_recgen_output(target):
-        why = (
-            build_folder_problem(target)
-            if (target / BUILD_MARKER).is_file()
-            else f"no {MARKER} or {BUILD_MARKER}"
-        )
+    why = _output_problem(target) if target.is_dir() else None
+    if why is not None:
         raise InputError(
             f"output directory {target} exists and was not written by recgen ({why}): "
             "choose another -o DIR, or move your own files out of it"

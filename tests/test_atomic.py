@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 import pytest
 
 from recgen.atomic import write_tree
 from recgen.errors import InputError
+
+
+def _manifest(tag: str) -> str:
+    """A recgen manifest (what makes a folder replaceable), told apart by ``tag``."""
+    return json.dumps({"recgen_version": "0.1.0", "files": {}, "tag": tag})
 
 
 def _listing(path):
@@ -26,24 +32,24 @@ def test_writes_new_tree_with_parents(tmp_path):
 def test_replaces_existing_output_entirely(tmp_path):
     """A second write replaces the tree: stale files from the first run disappear."""
     target = tmp_path / "lab"
-    write_tree(target, {"manifest.json": "1", "old.c": "x"})
-    write_tree(target, {"manifest.json": "2"})
+    write_tree(target, {"manifest.json": _manifest("1"), "old.c": "x"})
+    write_tree(target, {"manifest.json": _manifest("2")})
     assert _listing(target) == ["manifest.json"]
-    assert (target / "manifest.json").read_text() == "2"
+    assert (target / "manifest.json").read_text() == _manifest("2")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lab"]
 
 
 def test_failed_check_leaves_old_tree_and_no_debris(tmp_path):
     """An exception before the swap keeps the previous output byte for byte."""
     target = tmp_path / "lab"
-    write_tree(target, {"manifest.json": "old"})
+    write_tree(target, {"manifest.json": _manifest("old")})
 
     def boom(_):
         raise RuntimeError("render failed")
 
     with pytest.raises(RuntimeError):
-        write_tree(target, {"manifest.json": "new"}, check=boom)
-    assert (target / "manifest.json").read_text() == "old"
+        write_tree(target, {"manifest.json": _manifest("new")}, check=boom)
+    assert (target / "manifest.json").read_text() == _manifest("old")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lab"]
 
 

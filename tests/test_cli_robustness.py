@@ -15,6 +15,7 @@ spaces and non-ASCII letters) and copied for the verify cases.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -108,6 +109,17 @@ def _foreign(cmd: list[str]) -> Callable:
     def setup(r: Path, g: Path) -> list[str]:
         _write(r / "mine" / "notes.txt", "keep me\n")
         return [*cmd, _cfg(r), "-o", str(r / "mine")]
+
+    return setup
+
+
+def _web_app(cmd: list[str]) -> Callable:
+    """A user's folder that happens to hold another program's manifest.json."""
+
+    def setup(r: Path, g: Path) -> list[str]:
+        _write(r / "app" / "manifest.json", '{"name": "my app", "icons": []}\n')
+        _write(r / "app" / "index.html", "<html></html>\n")
+        return [*cmd, _cfg(r), "-o", str(r / "app")]
 
     return setup
 
@@ -233,6 +245,12 @@ CASES = [
         _foreign(GEN),
         2,
         ["{root}/mine", "not written by recgen", "move your own files out of it"],
+    ),
+    (
+        "generate-o-web-app",
+        _web_app(GEN),
+        2,
+        ["{root}/app", "not written by recgen", "not a recgen manifest"],
     ),
     ("generate-o-dot", _dot(GEN), 2, ["{root}", "current directory", "sub-folder"]),
     ("generate-o-parent", lambda r, g: [*GEN, "-o", ".."], 2, ["current directory"]),
@@ -496,7 +514,7 @@ def test_write_failure_after_work_is_exit_2_and_leaves_old_output(tmp_path, monk
     import tempfile
 
     out = tmp_path / "lab"
-    _write(out / "manifest.json", "{}\n")  # an earlier recgen output (replaceable)
+    _old_output(out)
     before = _tree(tmp_path)
 
     def denied(*a, **k):
@@ -530,6 +548,13 @@ def test_no_compiler_build_and_verify(generated, tmp_path, monkeypatch, capsys):
     assert "--cc clang: clang is not on PATH" in err and "install it" in err
 
 
+def _old_output(out: Path) -> None:
+    """An earlier recgen generate folder (replaceable): a manifest listing its one file."""
+    _write(out / "old.c", "int old;\n")
+    files = {"old.c": hashlib.sha256(b"int old;\n").hexdigest()}
+    _write(out / "manifest.json", json.dumps({"recgen_version": "0.1.0", "files": files}))
+
+
 def _debris(parent: Path) -> list[str]:
     return sorted(p.name for p in parent.iterdir() if ".tmp-" in p.name or ".old-" in p.name)
 
@@ -539,8 +564,7 @@ def test_interrupt_while_writing_keeps_the_old_output(tmp_path, monkeypatch, cap
     folder byte for byte as it was, no temporary folder left beside it.
     """
     out = tmp_path / "lab"
-    _write(out / "manifest.json", '{"old": true}\n')
-    _write(out / "old.c", "int old;\n")
+    _old_output(out)
     before = _tree(tmp_path)
     real = Path.write_bytes
     calls = []
@@ -580,8 +604,11 @@ def test_second_run_replaces_atomically(generated, tmp_path, capsys):
     """
     out = tmp_path / "ünï out"
     shutil.copytree(generated, out)
-    _write(out / "stale.c", "/* from an older run, listed nowhere */\n")
-    (out / "manifest.json").write_text((generated / "manifest.json").read_text())
+    stale = b"/* a file the earlier run wrote, the new one does not */\n"
+    _write(out / "stale.c", stale)
+    m = json.loads((out / "manifest.json").read_text())
+    m["files"]["stale.c"] = hashlib.sha256(stale).hexdigest()
+    (out / "manifest.json").write_text(json.dumps(m))
     cfg = _write(tmp_path / "drïve.toml", LAB)
     assert main(["generate", str(cfg), "--variant", "q15", "-o", str(out)]) == 0
     capsys.readouterr()
