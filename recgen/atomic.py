@@ -76,10 +76,10 @@ def generate_folder_problem(path: Path) -> str | None:
     """Why ``path`` is not a ``recgen generate`` variant folder (None when it is one).
 
     It is one when its ``manifest.json`` is a recgen manifest (a JSON object
-    with ``recgen_version`` and ``files``); files added to it later are
-    replaced with it, as stale output. A folder that merely holds some other
-    program's ``manifest.json`` (a web app's, say) is the user's and is
-    never replaced.
+    with ``recgen_version`` and ``files``) and every file in it is the
+    manifest or listed in it: the same rule as for a build folder, so a file
+    the user added (notes, a CMake build tree) is never deleted. A folder that
+    merely holds some other program's ``manifest.json`` is the user's too.
     """
     try:
         record = json.loads((path / MARKER).read_text(encoding="utf-8"))
@@ -87,8 +87,15 @@ def generate_folder_problem(path: Path) -> str | None:
         return f"its {MARKER} is not readable JSON"
     if not isinstance(record, dict) or "recgen_version" not in record:
         return f"its {MARKER} is not a recgen manifest"
-    if not isinstance(record.get("files"), dict):
+    listed = record.get("files")
+    if not isinstance(listed, dict):
         return f"its {MARKER} lists no files"
+    for p in sorted(path.rglob("*")):
+        if p.is_dir() and not p.is_symlink():
+            continue
+        rel = p.relative_to(path).as_posix()
+        if rel != MARKER and rel not in listed:
+            return f"it holds {rel}, which recgen did not write"
     return None
 
 

@@ -11,9 +11,14 @@ from recgen.atomic import write_tree
 from recgen.errors import InputError
 
 
-def _manifest(tag: str) -> str:
-    """A recgen manifest (what makes a folder replaceable), told apart by ``tag``."""
-    return json.dumps({"recgen_version": "0.1.0", "files": {}, "tag": tag})
+def _manifest(tag: str, files: tuple[str, ...] = ()) -> str:
+    """A recgen manifest (what makes a folder replaceable), told apart by ``tag``.
+
+    ``files`` are the other files it lists (a folder holding an unlisted file is
+    the user's and is refused).
+    """
+    listed = {name: "0" * 64 for name in files}
+    return json.dumps({"recgen_version": "0.1.0", "files": listed, "tag": tag})
 
 
 def _listing(path):
@@ -32,7 +37,7 @@ def test_writes_new_tree_with_parents(tmp_path):
 def test_replaces_existing_output_entirely(tmp_path):
     """A second write replaces the tree: stale files from the first run disappear."""
     target = tmp_path / "lab"
-    write_tree(target, {"manifest.json": _manifest("1"), "old.c": "x"})
+    write_tree(target, {"manifest.json": _manifest("1", ("old.c",)), "old.c": "x"})
     write_tree(target, {"manifest.json": _manifest("2")})
     assert _listing(target) == ["manifest.json"]
     assert (target / "manifest.json").read_text() == _manifest("2")

@@ -91,15 +91,21 @@ def test_manifest_crc_matches_table(two_runs):
 
 
 def test_single_variant_is_flat_and_replaced(tmp_path, capsys):
-    """One variant writes straight into DIR; a second run replaces it (stale files go)."""
+    """One variant writes straight into DIR; a second run replaces it (stale output goes),
+    but a file the user added makes the folder theirs: refused, exit 2, untouched."""
     out = tmp_path / "one"
-    assert main(["generate", "--variant", "q15", "-o", str(out)]) == 0
-    (out / "stale.txt").write_text("old")
+    assert main(["generate", "--variant", "q15", "--test-vectors", "-o", str(out)]) == 0
+    assert (out / "test_vectors.c").is_file()
     assert main(["generate", "--variant", "q15", "-o", str(out)]) == 0
     assert "manifest.json" in {p.name for p in out.iterdir()}
-    assert not (out / "stale.txt").exists()
+    assert not (out / "test_vectors.c").exists()  # written by the first run only
     assert [p.name for p in tmp_path.iterdir()] == ["one"]
     assert "lab_15hp_rec.c" in capsys.readouterr().out
+    (out / "notes.txt").write_text("mine")
+    before = sorted(p.name for p in out.iterdir())
+    assert main(["generate", "--variant", "q15", "-o", str(out)]) == 2
+    assert "notes.txt" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == before
 
 
 def _config(tmp_path: Path, text: str) -> Path:
