@@ -3,7 +3,9 @@
 Stand-ins for what recgen.design produces: the lab hard notch (285 rad/s,
 zn 0, z0 0.2), the mill notch (110 rad/s, zn 0.1, z0 0.2), a 3rd-order
 REC-like filter with the thesis' LTR estimator poles and DC gain -0.51, and
-its 4th-order variant with a 100 rad/s DC block.
+its 4th-order variant with a 100 rad/s DC block; and a frozen copy of the
+REC that recgen.design produces for examples/lab_15hp.toml (``REAL``, kept out
+of ``ALL`` so the golden tables stay four).
 """
 
 from __future__ import annotations
@@ -51,3 +53,19 @@ def mill_rec(t: float = 1e-3):
 
 
 ALL = {"lab_notch": lab_notch, "mill_notch": mill_notch, "lab_rec": lab_rec, "mill_rec": mill_rec}
+
+
+def lab15_rec(t: float = 1e-3):
+    """The lab_15hp REC as designed (zpk, full float64 digits): output gain ~22 after L1."""
+    zeros = (-184.90241255745832 + 0j, -95.70728013003816 + 0j)
+    poles = (
+        -770.543746733639 + 0j,
+        -383.3920508014604 - 713.5633045447116j,
+        -383.3920508014604 + 713.5633045447116j,
+    )
+    return ContinuousFilter(
+        "rec", zeros, poles, 8048.971838214213, t, 292.0863895101305, 2.0, 1.0, 0.67
+    )
+
+
+REAL = {"lab15_rec": lab15_rec}

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _arith_cases import ALL
+from _arith_cases import ALL, REAL
 from scipy import signal
 
 from recgen.discrete import discretize, to_sos
@@ -63,10 +63,10 @@ def _cmsis(impl: Implementation, x: np.ndarray, kind: str) -> np.ndarray:
 
 
 def _impl(name: str, variant: str) -> Implementation:
-    return implement(to_sos(discretize(ALL[name]())), variant, output_clamp=None)
+    return implement(to_sos(discretize({**ALL, **REAL}[name]())), variant, output_clamp=None)
 
 
-@pytest.mark.parametrize("name", sorted(ALL))
+@pytest.mark.parametrize("name", sorted(ALL) + sorted(REAL))
 def test_q31_no_worse_than_cmsis_df1_and_at_least_as_good_as_32x64(name):
     """recgen q31 <= arm_biquad_cascade_df1_q31 and <= arm_biquad_cas_df1_32x64_q31 (RMS)."""
     impl = _impl(name, "q31")
@@ -82,15 +82,41 @@ def test_q31_no_worse_than_cmsis_df1_and_at_least_as_good_as_32x64(name):
     assert ours <= wide
 
 
-@pytest.mark.parametrize("name", ["lab_notch", "mill_notch"])
-def test_q31_notch_arithmetic_noise_at_output_rounding_floor(name):
-    """Against float64 of the *stored* words: residue feedback leaves only 1/sqrt(12) LSB."""
+@pytest.mark.parametrize("name", ["lab_notch", "mill_notch", "lab_rec", "mill_rec", "lab15_rec"])
+def test_q31_arithmetic_noise_at_output_rounding_floor(name):
+    """Against float64 of the *stored* words: residue feedback and carrying leave 1/sqrt(12) LSB."""
     impl = _impl(name, "q31")
     assert all(sec.feedback for sec in impl.sections) and impl.output_residue
+    assert all(sec.input_residue for sec in impl.sections[1:])
     x = _input(impl)
     noise = _rms_lsb(impl, x, simulate(impl, x), impl.quantised_sos())
     print(f"q31 {name}: arithmetic noise {noise:.4f} LSB (floor {FLOOR:.4f})")
     assert noise == pytest.approx(FLOOR, rel=0.03)
+
+
+def test_lab15_rec_q31_at_output_rounding_floor_against_float64():
+    """The real lab REC: 0.290 LSB RMS against the float64 design (5.7 before residue carrying).
+
+    What is left above the 0.289 floor is coefficient quantisation (0.04 LSB,
+    float64 of the stored words against the design); CMSIS-DSP's q31 biquads
+    are about 11 LSB off on the same sections.
+    """
+    impl = _impl("lab15_rec", "q31")
+    x = _input(impl)
+    ours = _rms_lsb(impl, x, simulate(impl, x))
+    u = impl.input_from_word(x)
+    coef = (
+        np.sqrt(
+            np.mean(
+                (signal.sosfilt(impl.quantised_sos(), u) - signal.sosfilt(impl.design_sos(), u))
+                ** 2
+            )
+        )
+        * impl.output_scale
+    )
+    print(f"q31 lab15_rec: {ours:.4f} LSB vs float64 (coefficients alone {coef:.4f})")
+    assert ours == pytest.approx(np.hypot(FLOOR, coef), rel=0.03)
+    assert coef < 0.1 and ours < 1.05 * FLOOR
 
 
 @pytest.mark.parametrize("name", ["lab_notch", "mill_notch"])
@@ -105,7 +131,7 @@ def test_q15_notch_beats_cmsis_q15_by_20_db(name):
     assert 20 * np.log10(theirs / ours) >= 20.0
 
 
-@pytest.mark.parametrize("name", sorted(ALL))
+@pytest.mark.parametrize("name", sorted(ALL) + sorted(REAL))
 def test_optimised_words_respond_closer_than_rounding(name):
     """||h_q - h_design||_2 of the stored words <= that of independently rounded words."""
     impl = _impl(name, "q31")
@@ -154,11 +180,29 @@ def test_zero_input_settles_to_zero_with_feedback():
 
 def test_old_dict_without_feedback_fields_loads():
     """Implementation dicts from before residue feedback load with feedback off."""
-    impl = _impl("lab_notch", "q31")
+    impl = _impl("mill_rec", "q31")
     d = impl.to_dict()
     d.pop("output_residue")
     for s in d["sections"]:
         s.pop("feedback")
+        s.pop("input_residue")
     old = Implementation.from_dict(d)
     assert not old.output_residue and not any(s.feedback for s in old.sections)
+    assert not any(s.input_residue for s in old.sections)
     assert old.coefficient_words() == impl.coefficient_words()
+
+
+def test_input_residue_without_feedback_is_refused():
+    """A manifest with input_residue but no feedback upstream: InputError naming the field."""
+    from recgen.errors import InputError
+
+    d = _impl("mill_rec", "q31").to_dict()
+    assert d["sections"][1]["input_residue"] is True
+    d["sections"][0]["feedback"] = False
+    with pytest.raises(InputError, match="input_residue"):
+        Implementation.from_dict(d)
+    d = _impl("mill_rec", "q31").to_dict()
+    d["sections"][1]["feedback"] = False
+    d["output_residue"] = False
+    with pytest.raises(InputError, match="input_residue"):
+        Implementation.from_dict(d)

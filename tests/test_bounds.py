@@ -57,3 +57,43 @@ def test_float_bounds_report_type_limits():
     rep = analyse_bounds(implement(to_sos(discretize(ALL["lab_notch"]())), "f32"))
     assert rep.overflow_free
     assert rep.min_headroom_bits > 120
+
+
+def _old_rounding_bound(impl) -> float:
+    """The former bound: every section's rounding through its own poles (1/A) and later ones."""
+    rows = [[*s.real_b(), 1.0, *s.real_a()] for s in impl.sections]
+    delta = np.zeros(100_000)
+    delta[0] = 1.0
+    total = 0.5
+    for i in range(len(rows)):
+        h = signal.lfilter([1.0], [1.0, *rows[i][4:]], delta)
+        if i + 1 < len(rows):
+            h = signal.sosfilt(np.array(rows[i + 1 :]), h)
+        total += 0.5 * np.sum(np.abs(h)) * abs(impl.output_gain) / 2.0**impl.output_q
+    return float(total)
+
+
+@pytest.mark.parametrize("variant", ["q31", "q15"])
+@pytest.mark.parametrize("name", ["lab_notch", "mill_notch", "mill_rec"])
+def test_rounding_bound_holds_and_is_tight(name, variant):
+    """|model - exact linear output| <= rounding_bound_lsb, and the bound is reached (>= 95 %).
+
+    The exact linear output is scipy ``sosfilt`` of the stored words (float64,
+    a few 1e-6 LSB off near z = 1). q31 with residues carried leaves the output rounding (1/2)
+    alone, where the former 1/A bound said 63 (lab notch) to 222 LSB (mill notch).
+    """
+    from recgen.verify.checks import rounding_bound_lsb
+
+    impl = implement(to_sos(discretize(ALL[name]())), variant, output_clamp=None)
+    u = np.random.default_rng(1).uniform(-1.0, 1.0, (4, 20_000)) * impl.input_full_scale
+    peak = np.max(np.abs(signal.sosfilt(impl.design_sos(), u, axis=-1)))
+    x = impl.to_word(u * min(1.0, 0.95 * impl.output_full_scale / peak))  # no saturation
+    lin = signal.sosfilt(impl.quantised_sos(), impl.input_from_word(x), axis=-1)
+    dev = float(np.max(np.abs(simulate(impl, x) - lin * impl.output_scale)))
+    bound = rounding_bound_lsb(impl)
+    old = _old_rounding_bound(impl)
+    print(f"{name} {variant}: max deviation {dev:.4f} LSB, bound {bound:.4f} (1/A bound {old:.3f})")
+    assert dev <= bound + 2e-5
+    assert dev >= 0.95 * bound
+    if variant == "q31":
+        assert bound < 0.5 + 1e-3 < 10.0 < old

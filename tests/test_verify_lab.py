@@ -244,7 +244,9 @@ def test_mill_q31_verifies_with_negative_output_gain(tmp_path, capsys):
     for f in report["filters"]:
         assert f["passed"], f["failures"]
         lc = f["limit_cycle"]
-        assert lc["rounding_error_bound_lsb"] > 1.0  # q31: internal words are output-sized
+        # q31 with every residue carried on: the output rounding (1/2) plus 2**-q terms
+        # scaled by |gain| (a negative gain taken as is would pull it below 1/2)
+        assert 0.5 <= lc["rounding_error_bound_lsb"] <= 0.501
         assert lc["max_lsb"] <= lc["bound_lsb"]
 
 

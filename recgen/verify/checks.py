@@ -11,6 +11,8 @@ code checks the generated C, a hand-written test filter, or a Python model.
   :func:`measured_response`).
 - :func:`error_stats`: max and RMS error, in per unit and in LSB.
 - :func:`limit_cycle`: zero-input residual after a full-scale impulse.
+- :func:`rounding_bound_lsb`: the exact worst case of every rounding of a
+  fixed-point implementation at the output (the limit-cycle bound).
 - :func:`steady_output`: how constant the output stays after ``init_steady``.
 """
 
@@ -35,6 +37,7 @@ __all__ = [
     "ErrorStats",
     "limit_cycle",
     "LimitCycle",
+    "rounding_bound_lsb",
     "steady_output",
 ]
 
@@ -229,3 +232,61 @@ def steady_output(y: np.ndarray) -> tuple[float, float]:
     """First output and the largest deviation from it (same units as ``y``)."""
     y = np.asarray(y, dtype=float)
     return float(y[0]), float(np.max(np.abs(y - y[0])))
+
+
+def rounding_bound_lsb(impl) -> float:
+    """Bound on |fixed-point output - exact linear output| in output LSB, from every rounding.
+
+    ``impl`` is a fixed-point :class:`~recgen.fixedpoint.Implementation`; the
+    "exact linear output" is the stored-coefficient cascade in exact arithmetic
+    from the same state. Without saturation the deviation is linear in the
+    rounding errors, each in a known range, so the sum of
+    ``max|error| * ||h||_1`` over the sources (h its impulse response to the
+    output) is the exact worst case of that error model (attained when the
+    errors take the signs of h). The sources, per section ``i`` (``q`` its
+    fraction bits, unit: the section's output LSB; ``T_i`` = later sections
+    times the output gain ``|G| / 2**qo``):
+
+    - plain section: the output rounding, 1/2, recirculates: ``T_i / A_i``;
+    - feedback section: the recursion runs on ``y + e / 2**q``, so the
+      output rounding (1/2) reaches only ``T_i``, and not even that when the
+      residue is carried on (next section's ``input_residue`` or the
+      ``output_residue``); the feedback term's rounding, 1/2 accumulator
+      LSB = ``2**-q``, goes through ``T_i / A_i``;
+    - input-residue section: the rounding of the carried term, ``2**-q``,
+      through ``T_i / A_i``;
+    - output stage: the residue term's rounding (``2**-qo``) and the output
+      rounding, 1/2.
+
+    A zero-input limit cycle after the linear response has decayed cannot
+    exceed it. Computed with scipy from the stored words, independently of
+    the generator's bound analysis.
+    """
+    from scipy import signal
+
+    secs = impl.sections
+    rows = [[*s.real_b(), 1.0, *s.real_a()] for s in secs]
+    radius = 0.0
+    for s in secs:
+        a = [1.0, *s.real_a()]
+        roots = np.roots(a if a[2] != 0.0 else a[:2]) if (a[1] or a[2]) else np.zeros(1)
+        radius = max(radius, float(np.max(np.abs(roots))) if roots.size else 0.0)
+    n = settle_samples(radius, 1e-16) * (len(rows) + 1)
+    delta = np.zeros(n)
+    delta[0] = 1.0
+    gain = abs(float(impl.output_gain)) / 2.0**impl.output_q  # output LSB per section LSB
+    total = 0.5  # the output rounding
+    if impl.output_residue:
+        total += 0.5 / 2.0**impl.output_q
+    for i, sec in enumerate(secs):
+        later = delta if i + 1 == len(rows) else signal.sosfilt(np.array(rows[i + 1 :]), delta)
+        through_poles = float(np.sum(np.abs(signal.lfilter([1.0], [1.0, *rows[i][4:]], later))))
+        if not sec.feedback:
+            total += 0.5 * through_poles * gain
+            continue
+        carried = impl.output_residue if i + 1 == len(rows) else secs[i + 1].input_residue
+        if not carried:
+            total += 0.5 * float(np.sum(np.abs(later))) * gain
+        inner = 2 if sec.input_residue else 1  # feedback term (and carried term) roundings
+        total += inner * 0.5 / 2.0**sec.q * through_poles * gain
+    return total

@@ -164,34 +164,17 @@ class Reference:
         return model.simulate_traced(self.implementation, codes)
 
     def rounding_bound_lsb(self) -> float | None:
-        """Bound on |C output - exact linear output| in output LSB, from every rounding.
+        """Worst-case |C output - exact linear output| in output LSB (None for floats).
 
-        Each fixed-point section rounds its output (|e| <= 1/2 internal LSB,
-        which then passes through that section's poles and every later
-        section); the output stage rounds once more (1/2 LSB). Summing
-        ``1/2 ||h_e||_1`` over the sources bounds the deviation for any input,
-        so it also bounds any zero-input limit cycle. Computed here with scipy
-        from the stored integer coefficients, independently of the
-        generator's own bound analysis. None for float variants.
+        See :func:`recgen.verify.checks.rounding_bound_lsb`: every rounding
+        through its own path, exact for residue-feedback sections.
         """
         impl = self.implementation
         if impl is None or not getattr(impl, "is_fixed", False):
             return None
-        from recgen.verify.checks import settle_samples
+        from recgen.verify.checks import rounding_bound_lsb
 
-        rows = [[*s.real_b(), 1.0, *s.real_a()] for s in impl.sections]
-        radius = max(float(np.max(np.abs(np.roots([1.0, *s.real_a()])))) for s in impl.sections)
-        n = settle_samples(radius, 1e-16) * (len(rows) + 1)
-        delta = np.zeros(n)
-        delta[0] = 1.0
-        out_per_internal = abs(float(impl.output_gain)) / 2.0**impl.output_q
-        total = 0.5
-        for i in range(len(rows)):
-            h = signal.lfilter([1.0], [1.0, *rows[i][4:]], delta)
-            if i + 1 < len(rows):
-                h = signal.sosfilt(np.array(rows[i + 1 :]), h)
-            total += 0.5 * float(np.sum(np.abs(h))) * out_per_internal
-        return total
+        return rounding_bound_lsb(impl)
 
     def worst_case(self) -> np.ndarray | None:
         """Worst-case input sequence from the bound analysis, in full-scale units."""
