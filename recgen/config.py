@@ -801,8 +801,10 @@ def _multimass(
     if abs(sum(shares) - 1.0) > _SHARE_TOLERANCE:
         problems.add(
             "[[mechanics.inertia]] load_share",
-            f"expected shares adding up to 1, got {sum(shares):.6g}",
+            f"expected shares adding up to 1, got {sum(shares)!r}",
         )
+    else:  # within the tolerance: make them sum to 1 exactly, as the model requires
+        shares = [share / sum(shares) for share in shares]
     needs_bases = any(e.inertia is not None for e in entries) or any(
         s.stiffness is not None or s.damping is not None for s in springs
     )

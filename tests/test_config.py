@@ -370,3 +370,13 @@ def test_bundled_multimass_example():
     assert drive.mechanics.total_inertia == pytest.approx(wb * sum(kg) / tb, rel=1e-12)
     assert drive.mechanics.total_inertia == pytest.approx(0.71, abs=0.005)
     assert drive.notch.frequency == pytest.approx(0.975 * drive.mechanics.resonance, rel=1e-12)
+
+
+def test_load_shares_within_tolerance_are_normalised():
+    """Shares that add up to 1 within the config's tolerance reach the model summing to 1."""
+    text = example_config("mill_multimass").read_text()
+    text = text.replace("load_share = 0.5 ", "load_share = 0.5000005 ", 1)
+    drive = parse_config(text, "shares.toml")
+    split = drive.multimass.load_split
+    assert sum(split) == pytest.approx(1.0, abs=1e-15)
+    assert max(split) == pytest.approx(0.5000005 / 1.0000005, rel=1e-15)
