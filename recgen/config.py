@@ -981,6 +981,13 @@ def _speed_regulator(
             f"expected an inner speed loop ({inner:.6g} rad/s) below the torque regulator "
             f"bandwidth ({tr.bandwidth:.6g} rad/s)",
         )
+    for i, (other_inner, _) in enumerate(sec.other_rates):
+        if tr is not None and not other_inner < tr.bandwidth:
+            problems.add(
+                f"[speed_regulator] other_rates[{i}]",
+                f"expected an inner rate ({other_inner:.6g} rad/s) below the torque regulator "
+                f"bandwidth ({tr.bandwidth:.6g} rad/s)",
+            )
     if len(problems.lines) != start:
         return None
     return SpeedRegulator(
