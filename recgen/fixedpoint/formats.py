@@ -4,7 +4,8 @@ Arithmetic, exactly as emitted (docs/arithmetic.md has the long version):
 
 ``f64`` / ``f32``
     Direct form II transposed per section, in the variant's type, per unit
-    in and out (``1/IFS`` is folded into the first section's numerator). Per
+    in and out (``1/IFS`` is folded into the first section's numerator, the
+    output gain into the last one's: the output stage's gain is 1). Per
     sample and section::
 
         y  = b0*x + s1
@@ -38,11 +39,23 @@ Arithmetic, exactly as emitted (docs/arithmetic.md has the long version):
     so the recursion runs on the 63-bit value ``y 2**q + e``: its round-off is
     no longer amplified by ``1/A(z)`` (the 32x64 accuracy of CMSIS-DSP's
     ``arm_biquad_cas_df1_32x64_q31``, with 32x32 multiplies only: 2 more per
-    section, 2 more state words). With ``output_residue`` the output stage
-    adds ``floor((e*G + 2**(q-1)) / 2**q)`` of the last section's residue to
-    ``y*G``, so that section's output rounding does not reach the output.
-    Both are decided per section from noise gains (only where they save at
-    least :data:`FEEDBACK_PAYOFF` output LSB^2: in practice q31, not q15).
+    section, 2 more state words). The residue is then carried on, so that
+    the section's output rounding reaches nothing: a section with
+    ``input_residue`` takes the previous section's residues ``r`` (``p``
+    their fraction bits; both sections have feedback) into its feed-forward
+    sum, after ``b2*x2``::
+
+        acc += floor((b0*r + b1*r1 + b2*r2 + 2**(p-1)) / 2**p)
+
+    i.e. it filters the previous section's 63-bit value ``x 2**p + r`` (3
+    more multiplies, 2 more state words r1 r2); with ``output_residue`` the
+    output stage adds ``floor((e*G + 2**(q-1)) / 2**q)`` of the last
+    section's residue to ``y*G``. Every section's rounding is then carried
+    to the output stage, whose rounding (about 0.29 LSB RMS) is what is
+    left. All of it is decided per section from noise gains (only where it
+    saves at least :data:`FEEDBACK_PAYOFF` output LSB^2: in practice q31,
+    not q15). A section's numerator may be lowered by a factor
+    ``k >= 0.7`` when that frees a coefficient bit (:func:`fit_numerator`).
 
     Coefficient words are not plainly rounded: :mod:`recgen.fixedpoint.wordopt`
     picks the integer words whose response is closest to the design.
@@ -67,9 +80,10 @@ Arithmetic, exactly as emitted (docs/arithmetic.md has the long version):
 right half of the z-plane) ``y*`` is an exact fixed point so the output stays
 constant. A feedback section also gets the residue ``e*`` that solves
 ``D y* + e* + floor((a1+a2) e* / 2**q + 1/2) = B x`` (it exists for
-``a1 + a2 < 0``), again an exact fixed point. Float variants store each
-section's DC gain and set the DF2T states from it; their output is constant
-to within rounding.
+``a1 + a2 < 0``), again an exact fixed point; with an input residue ``B x``
+becomes the constant feed-forward sum ``B x + floor((B r* + 2**(p-1)) / 2**p)``.
+Float variants store each section's DC gain and set the DF2T states from it;
+their output is constant to within rounding.
 """
 
 from __future__ import annotations
@@ -471,7 +485,10 @@ def implement(
     g_out = cascade.output_gain(ifs, ofs)
     if not fixed:
         rows[0, :3] /= ifs  # per-unit input
-        g_out *= ofs  # per-unit output
+        # per-unit output; floats need no scaling, so the gain joins the last numerator
+        # (one coefficient and one product rounding fewer; the output stage multiplies by 1)
+        rows[-1, :3] *= g_out * ofs
+        g_out = 1.0
     sections = []
     if fixed:
         shifts = []
