@@ -474,6 +474,14 @@ def main(argv: list[str] | None = None) -> int:
             verdict = "no worse"
         elif v == "f64" and err < F64_ROUNDING_PU:
             verdict = f"equal at float64 rounding level (both < {F64_ROUNDING_PU:g} pu)"
+        elif v == "f32":
+            ulp = float(np.spacing(np.float32(1.0)))
+            verdict = (
+                f"WORSE by {err / cerr - 1.0:.1%}, both {err / ulp:.2f} / {cerr / ulp:.2f} "
+                f"float32 ulp at 1 pu: the same float32 words (coefficient quantisation alone "
+                f"{_fmt_err(coeff, lsb)}), the same DF2T operations, which the wheel's build "
+                "evaluates in another order"
+            )
         else:
             verdict = (
                 f"WORSE; of it, coefficient quantisation alone (stored vs designed sections "
@@ -482,7 +490,8 @@ def main(argv: list[str] | None = None) -> int:
         note = f"- {prefix} {v} vs `{name}`: recgen error {verdict} ({_fmt_err(err, lsb)} vs "
         note += f"{_fmt_err(cerr, lsb)})"
         if ips > cips:
-            note += f"; recgen costs {ips / cips:.2f}x the instructions: " + _why(v, name)
+            note += f"; recgen costs {ips / cips:.2f}x the instructions ({ips - cips:+.1f}"
+            note += "/sample): " + _why(v, name, err, cerr, coeff, lsb)
         lines.append(note + ".")
     lines += [
         "",
@@ -520,14 +529,28 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _why(variant: str, name: str) -> str:
+def _why(variant: str, name: str, err: float, cerr: float, coeff: float, lsb) -> str:
+    """What recgen's extra instructions buy, with the numbers of this row."""
     if variant in ("q31", "q15"):
-        return (
-            "per-section coefficient shift and 64-bit accumulation with round-to-nearest "
-            "(no truncation bias), saturation of every section and of the output stage, a "
-            "separate output gain stage and the output clamp"
+        gain = f"{20.0 * np.log10(cerr / err):.1f} dB" if err > 0 else "all"
+        text = (
+            f"it buys {gain} less RMS error ({_fmt_err(err, lsb)} vs {_fmt_err(cerr, lsb)}; "
+            f"of recgen's, coefficient quantisation {_fmt_err(coeff, lsb)}, the rest the "
+            "output rounding, 1/sqrt(12) = 0.289 LSB) and an exact overflow proof. Where: "
         )
-    return "the output gain stage and clamp, which CMSIS-DSP leaves to the caller"
+        if variant == "q31":
+            text += (
+                "residue feedback (the recursion runs on 63-bit values with 32x32 multiplies: "
+                "2 more per section) and residues carried into the next section and the "
+                "output stage (3 and 1 more), so no section's rounding reaches the output; "
+            )
+        else:
+            text += "int32 words inside (16 guard bits, 32x32->64 multiplies); "
+        return text + (
+            "round-to-nearest (no truncation bias), saturation of every section and of the "
+            "output stage, a separate output gain stage (the L1 scaling) and the output clamp"
+        )
+    return "the output clamp, which CMSIS-DSP leaves to the caller"
 
 
 if __name__ == "__main__":
