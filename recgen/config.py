@@ -85,6 +85,9 @@ __all__ = [
     "NOTCH_PRESETS",
     "MAX_NAME_LENGTH",
     "MAX_CONFIG_BYTES",
+    "SECTION_MODELS",
+    "MECHANICS_FORMS",
+    "mechanics_form",
 ]
 
 #: Sections of a drive file, in the order problems are reported.
@@ -487,13 +490,15 @@ class NotchSection(_Section):
     output_clamp: N("per-unit > 0, e.g. 1.0", gt=0.0)
 
 
-_MECHANICS_FORMS: dict[str, type[_Section]] = {
+#: The pydantic model of each [mechanics] form (docs and tests read the keys from here).
+MECHANICS_FORMS: dict[str, type[_Section]] = {
     "multi-mass": MultiMassMechanics,
     "per-unit": PerUnitMechanics,
     "statistics": StatisticsMechanics,
     "physical": PhysicalMechanics,
 }
-_SECTION_MODELS: dict[str, type[_Section]] = {
+#: The pydantic model of each section other than [mechanics].
+SECTION_MODELS: dict[str, type[_Section]] = {
     "drive": DriveSection,
     "torque_regulator": TorqueRegulatorSection,
     "speed_regulator": SpeedRegulatorSection,
@@ -662,16 +667,14 @@ def _require(problems: _Problems, section: str, values: _Section, keys: tuple[st
 # --------------------------------------------------------------------------- mechanics
 
 
-def _mechanics_form(raw: dict[str, Any]) -> str:
+def mechanics_form(raw: dict[str, Any]) -> str:
     """Which form a ``[mechanics]`` table is in, from its keys (physical by default)."""
     if "spring" in raw or isinstance(raw.get("inertia"), list):
         return "multi-mass"
     best, best_count = "physical", 0
     for form in ("physical", "per-unit", "statistics"):
         count = sum(
-            1
-            for key in _MECHANICS_FORMS[form].model_fields
-            if key in raw and key != "damping_ratio"
+            1 for key in MECHANICS_FORMS[form].model_fields if key in raw and key != "damping_ratio"
         )
         if count > best_count:
             best, best_count = form, count
@@ -680,9 +683,9 @@ def _mechanics_form(raw: dict[str, Any]) -> str:
 
 def _foreign_keys(form: str) -> dict[str, str]:
     """Messages for keys that belong to another mechanics form than ``form``."""
-    own = set(_MECHANICS_FORMS[form].model_fields)
+    own = set(MECHANICS_FORMS[form].model_fields)
     messages: dict[str, str] = {}
-    for other, model in _MECHANICS_FORMS.items():
+    for other, model in MECHANICS_FORMS.items():
         if other == form:
             continue
         for key in model.model_fields:
@@ -1132,15 +1135,15 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
     tables = {s: raw[s] for s in SECTIONS if isinstance(raw.get(s), dict)}
 
     sections: dict[str, Any] = {}
-    for name, model in _SECTION_MODELS.items():
+    for name, model in SECTION_MODELS.items():
         sections[name] = _validate(problems, name, model, tables.get(name, {}))
-    form = _mechanics_form(tables.get("mechanics", {}))
+    form = mechanics_form(tables.get("mechanics", {}))
     mech_sec = None
     if "mechanics" in tables:
         mech_sec = _validate(
             problems,
             "mechanics",
-            _MECHANICS_FORMS[form],
+            MECHANICS_FORMS[form],
             tables["mechanics"],
             _foreign_keys(form),
         )

@@ -102,11 +102,11 @@ def _models() -> dict[str, type[BaseModel]]:
     ``[[mechanics.inertia]]`` (tables nested in a section).
     """
     tops: list[tuple[str, str, type[BaseModel]]] = [
-        (f"[{name}]", name, model) for name, model in config._SECTION_MODELS.items()
+        (f"[{name}]", name, model) for name, model in config.SECTION_MODELS.items()
     ]
     tops += [
         (f"[mechanics] {form}", "mechanics", model)
-        for form, model in config._MECHANICS_FORMS.items()
+        for form, model in config.MECHANICS_FORMS.items()
     ]
     out: dict[str, type[BaseModel]] = {}
     for ident, section, model in tops:
@@ -238,7 +238,7 @@ def test_notch_presets_and_preset_frequency_match_the_code():
 
 
 def _form(raw: dict) -> str:
-    return config._mechanics_form(raw.get("mechanics", {}))
+    return config.mechanics_form(raw.get("mechanics", {}))
 
 
 def test_complete_examples_parse_one_per_mechanics_form():
@@ -247,7 +247,7 @@ def test_complete_examples_parse_one_per_mechanics_form():
     for i, body in enumerate(blocks):
         config.parse_config(body, f"docs/config.md toml block {i + 1}")
         forms.append(_form(tomllib.loads(body)))
-    assert sorted(forms) == sorted(config._MECHANICS_FORMS), forms
+    assert sorted(forms) == sorted(config.MECHANICS_FORMS), forms
 
 
 def _example(form: str):
@@ -322,9 +322,9 @@ def test_partial_examples_use_known_sections_and_valid_values():
         for section, table in raw.items():
             assert section in config.SECTIONS, f"unknown section [{section}] in {body!r}"
             if section == "mechanics":
-                model = config._MECHANICS_FORMS[config._mechanics_form(table)]
+                model = config.MECHANICS_FORMS[config.mechanics_form(table)]
             else:
-                model = config._SECTION_MODELS[section]
+                model = config.SECTION_MODELS[section]
             model.model_validate(table)
 
 
