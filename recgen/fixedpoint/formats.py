@@ -452,6 +452,8 @@ def fit_numerator(row: np.ndarray) -> tuple[float, int]:
 
 def _float_dc_gain(b: np.ndarray, a: np.ndarray) -> float:
     den = 1.0 + a[0] + a[1]
+    if den == 0.0:  # a pole at z = 1 has no steady state; the pole check refuses it
+        return math.inf
     return float((b[0] + b[1] + b[2]) / den)
 
 
