@@ -134,6 +134,48 @@ def _zpk_json(zeros, poles, gain) -> dict:
     return zpk_to_json(zeros, poles, gain)
 
 
+def _discretisation_json(cf: ContinuousFilter, df, w_max: float) -> dict:
+    """CT vs DT magnitude and phase gap up to ``w_max`` (twice the drive's resonance)."""
+    from recgen.discrete import ct_dt_difference
+
+    d = ct_dt_difference(cf, df, w_max)
+    return {
+        "w_max_rad_s": d.w_max,
+        "max_db": d.max_db,
+        "w_at_max_db_rad_s": d.w_at_max_db,
+        "max_deg": d.max_deg,
+        "w_at_max_deg_rad_s": d.w_at_max_deg,
+    }
+
+
+def _quantisation_json(impl, df) -> dict:
+    """Designed vs quantised poles and zeros (radius, damping, frequency) of one variant."""
+    from recgen.fixedpoint import quantisation_report
+
+    rep = quantisation_report(impl, df)
+    rows = [
+        {
+            "section": r.section,
+            "kind": r.kind,
+            "designed": [r.designed.real, r.designed.imag],
+            "quantised": [r.quantised.real, r.quantised.imag],
+            "designed_radius": r.designed_radius,
+            "quantised_radius": r.quantised_radius,
+            "designed_damping": r.designed_damping,
+            "quantised_damping": r.quantised_damping,
+            "designed_frequency_rad_s": r.designed_frequency,
+            "quantised_frequency_rad_s": r.quantised_frequency,
+        }
+        for r in rep.rows
+    ]
+    return {
+        "max_pole_radius": rep.max_pole_radius,
+        "min_margin_ratio": rep.min_margin_ratio,
+        "ok": rep.ok,
+        "rows": rows,
+    }
+
+
 def emit_variant(stages: Stages, variant: str, *, test_vectors: bool = False) -> dict[str, str]:
     """{file name: text} of one variant folder: C files, runtime, manifest.json.
 
@@ -154,7 +196,8 @@ def emit_variant(stages: Stages, variant: str, *, test_vectors: bool = False) ->
             if not rep.overflow_free:
                 raise DesignError(
                     f"{fs.prefix} [{variant}]: the bound analysis cannot prove freedom from "
-                    f"overflow at {rep.critical_node} (headroom {rep.min_headroom_bits:.3g} bits)"
+                    f"overflow at {rep.critical_node} (headroom {rep.min_headroom_bits:.3g} bits): "
+                    "add damping, move the filter away from DC, or use a float variant (f32, f64)"
                 )
         rendered = render_filter(
             impl, fs.prefix, recgen_version=__version__, design_sha256=stages.design_sha256
@@ -181,6 +224,10 @@ def emit_variant(stages: Stages, variant: str, *, test_vectors: bool = False) ->
                 "continuous": _zpk_json(cf.zeros, cf.poles, cf.gain),
                 "discrete": _zpk_json(df.zeros, df.poles, df.gain),
                 "implementation": impl.to_dict(),
+                "discretisation": _discretisation_json(
+                    cf, df, 2.0 * stages.drive.mechanics.resonance
+                ),
+                "quantisation": _quantisation_json(impl, df),
             }
         )
     runtime = runtime_files()

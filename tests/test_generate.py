@@ -194,3 +194,38 @@ def test_test_vectors_program_passes(tmp_path):
     assert res.returncode == 0, res.stderr
     run = subprocess.run([str(exe)], capture_output=True, text=True)
     assert run.returncode == 0, run.stdout
+
+
+def test_manifest_reports_discretisation_and_quantisation(two_runs):
+    """CT vs DT gap of the lab notch up to 2 w0 against scipy's prewarped bilinear transform,
+    and the quantised poles beside the designed ones."""
+    import math
+
+    import numpy as np
+    from scipy import signal
+
+    manifest = json.loads((two_runs[0] / "q31" / "manifest.json").read_text())
+    notch = next(f for f in manifest["filters"] if f["role"] == "notch")
+    disc = notch["discretisation"]
+    w0 = 285.0
+    t = 1e-3
+    s_zeros = np.roots([1.0, 0.0, w0**2])  # zn = 0
+    s_poles = np.roots([1.0, 2 * 0.2 * w0, w0**2])
+    fs_warp = w0 / (2.0 * math.tan(w0 * t / 2.0))  # prewarp at the notch frequency
+    z, p, k = signal.bilinear_zpk(s_zeros, s_poles, 1.0, fs_warp)
+    w = np.geomspace(disc["w_max_rad_s"] / 1000.0, disc["w_max_rad_s"], 4000)
+    _, hc = signal.freqs_zpk(s_zeros, s_poles, 1.0, worN=w)
+    _, hd = signal.freqz_zpk(z, p, k, worN=w * t)
+    floor = 1e-5 * max(np.abs(hc).max(), np.abs(hd).max())
+    ddb = np.abs(20 * np.log10(np.maximum(np.abs(hd), floor) / np.maximum(np.abs(hc), floor)))
+    lab_w0 = 292.086  # twice the lab resonance is the upper end
+    assert disc["w_max_rad_s"] == pytest.approx(2 * lab_w0, rel=1e-5)
+    assert disc["max_db"] == pytest.approx(ddb.max(), abs=1e-3)
+    quant = notch["quantisation"]
+    poles = [r for r in quant["rows"] if r["kind"] == "pole"]
+    assert len(poles) == 2 and quant["ok"]
+    radius = float(np.abs(p).max())
+    assert quant["max_pole_radius"] == pytest.approx(radius, abs=1e-7)
+    for r in poles:
+        assert r["designed_radius"] == pytest.approx(radius, rel=1e-9)
+        assert r["quantised_damping"] == pytest.approx(r["designed_damping"], abs=1e-6)

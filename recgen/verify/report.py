@@ -68,6 +68,24 @@ def to_text(report: dict) -> str:
             f"{fr['worst_deg_hz']:.4g} Hz (tolerance {fr['tolerance_db']} dB / "
             f"{fr['tolerance_deg']} deg)"
         )
+        disc = f.get("discretisation")
+        if disc:
+            lines.append(
+                f"  bilinear transform vs continuous design up to {disc['w_max_rad_s']:.4g} "
+                f"rad/s: max {_g(disc['max_db'])} dB at {disc['w_at_max_db_rad_s']:.4g} rad/s, "
+                f"{_g(disc['max_deg'])} deg at {disc['w_at_max_deg_rad_s']:.4g} rad/s"
+            )
+        quant = f.get("quantisation")
+        if quant:
+            poles = [r for r in quant["rows"] if r["kind"] == "pole"]
+            worst = max(poles, key=lambda r: r["quantised_radius"], default=None)
+            if worst is not None:
+                lines.append(
+                    f"  quantised poles: max radius {quant['max_pole_radius']:.6f}; "
+                    f"{worst['designed_frequency_rad_s']:.4g} rad/s pole damping "
+                    f"{worst['designed_damping']:.6f} designed, {worst['quantised_damping']:.6f} "
+                    f"stored ({len(quant['rows'])} roots listed in the JSON report)"
+                )
         if f["overflow_free"] is not None:
             nodes = {k: v for k, v in f["headroom_bits_per_node"].items() if k != "out"}
             tightest = sorted(nodes.items(), key=lambda kv: kv[1])[:3]
