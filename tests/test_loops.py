@@ -9,6 +9,7 @@ import warnings
 import control
 import numpy as np
 import pytest
+from _closed_loop import closed_loop_poles, damped_pairs
 
 from recgen.commands.common import load_drive
 from recgen.design.loops import (
@@ -156,22 +157,76 @@ def test_mill_uncompensated_20_10_unstable(mill):
     assert inner.margins.phase_crossover_rad_s == pytest.approx(126.0, rel=0.05)
 
 
+def _pairs_match(result, ref):
+    """Each resonant pair recgen reports is one of the hand-assembled loop's, to 1e-9."""
+    assert result.resonant_pairs
+    for pair in result.resonant_pairs:
+        w, z = min(ref, key=lambda x: abs(x[0] - pair.frequency_rad_s))
+        assert pair.frequency_rad_s == pytest.approx(w, rel=1e-9)
+        assert pair.damping == pytest.approx(z, abs=1e-9)
+    assert result.min_resonant_damping == pytest.approx(
+        min(p.damping for p in result.resonant_pairs), abs=1e-12
+    )
+
+
 def test_mill_rec_on_20_10(mill):
-    """Thesis 14.2.1: estimator REC + 100 rad/s DC block allows 20/10, speed pole at 10."""
+    """Thesis 14.2.1: estimator REC + 100 rad/s DC block allows 20/10, speed pole at 10.
+
+    Pairs against the hand-assembled loop (tests/_closed_loop.py): measured 28.4 % at
+    74 rad/s and 17.6 % at 163 rad/s, against the thesis' 20-30 %.
+    """
     drive, rd, _ = mill
     assert rd.order == 4
     r = _vet(drive, "rec", rd.filter, rd.derate_inner)
     assert r.stable and r.stable_exact_delay
-    assert r.min_resonant_damping >= 0.15
+    m, tr = drive.mechanics, drive.torque_regulator
+    ref = damped_pairs(closed_loop_poles(m, tr, 20.0, 10.0, "rec", rd.filter, rd.derate_inner))
+    _pairs_match(r, ref)
+    assert 0.15 <= r.min_resonant_damping <= 0.30  # thesis band 20-30 %, 5 points below
     assert r.rigid_body_pole_rad_s == pytest.approx(10.0, rel=0.15)
 
 
 def test_mill_notch_on_20_10(mill):
-    """Thesis 16.1: notch 110/0.1/0.2 with 20/10 is stable with lightly damped pairs."""
+    """Thesis 16.1: notch 110/0.1/0.2 with 20/10 is stable with lightly damped pairs.
+
+    Pairs against the hand-assembled loop (tests/_closed_loop.py). Of the thesis' "about
+    10 % and 15 %" the 10 % pair reproduces (10.7 % at 115 rad/s); the other is 5.7 % at
+    139 rad/s with the example's 8 ms 1st-order Pade (12 % at 6 ms, 21 % at 4 ms), so only
+    the first is held to the thesis.
+    """
     drive, _, nd = mill
     r = _vet(drive, "notch", nd.filter)
     assert r.stable and r.stable_exact_delay
-    assert r.min_resonant_damping >= 0.05
+    m, tr = drive.mechanics, drive.torque_regulator
+    ref = damped_pairs(closed_loop_poles(m, tr, 20.0, 10.0, "notch", nd.filter))
+    _pairs_match(r, ref)
+    first = min(ref, key=lambda x: abs(x[0] - 110.0))
+    assert first[0] == pytest.approx(115.0, abs=5.0)
+    assert first[1] == pytest.approx(0.10, abs=0.015)  # thesis: about 10 %
+    assert 0.03 < r.min_resonant_damping < 0.10  # the 139 rad/s pair, measured 5.7 %
+
+
+@pytest.mark.parametrize("name", ["lab_15hp", "mill_stand"])
+@pytest.mark.parametrize("compensation", ["none", "rec", "notch"])
+def test_closed_loop_poles_equal_the_hand_assembled_loop(name, compensation):
+    """Every closed-loop pole at 20/10 equals tests/_closed_loop.py's to 1e-9 relative."""
+    drive = load_drive(example_config(name))
+    filt, derate = None, 1.0
+    if compensation == "rec":
+        rd = design_rec(drive)
+        filt, derate = rd.filter, rd.derate_inner
+    elif compensation == "notch":
+        filt = design_notch(drive).filter
+    ours = np.array(_vet(drive, compensation, filt, derate).closed_loop_poles)
+    m, tr = drive.mechanics, drive.torque_regulator
+    ref = closed_loop_poles(m, tr, 20.0, 10.0, compensation, filt, derate)
+    assert len(ours) == len(ref)
+    for q in ref:
+        assert np.min(np.abs(ours - q)) <= 1e-9 * max(abs(q), 1.0), q
+    if compensation == "none":  # thesis 11.3 / domain brief: 20/10 uncompensated is unstable
+        assert np.max(ref.real) > 0.0
+    else:
+        assert np.max(ref.real) < 0.0
 
 
 def test_rec_stage_leaves_rigid_body_pole_out(mill):

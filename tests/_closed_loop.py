@@ -1,0 +1,81 @@
+"""Closed speed loop of a two-inertia drive written out by hand (thesis 3.1, 4.2, 6.3).
+
+Independent of recgen.design.loops: the Pade delay comes from python-control
+(``control.pade``), the compensator from scipy (``zpk2ss`` of its zeros,
+poles and gain), the regulator gains from the thesis formulas (K3 = J_pu wi,
+K1 = wo, K2 = 1/wi) and the state matrix is assembled here row by row.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+from scipy import signal
+
+__all__ = ["closed_loop_poles", "damped_pairs"]
+
+
+def closed_loop_poles(mech, torque_regulator, inner, outer, compensation="none", filt=None,
+                      derate=1.0):  # fmt: skip
+    """Eigenvalues of Pade -> lag -> two-inertia, PI outer, P inner, notch or REC, w_ref = 0.
+
+    States: Pade (n), applied torque, twist, w1, w2, speed-error integral, filter (m).
+    Notch: ``tau_ref = N(tau_spd)``. REC: ``tau_ref = tau_spd + H(tau_s)`` (the
+    delivered filter already carries the minus sign and the output gain).
+    """
+    j1, j2, k, ell = mech.motor_inertia, mech.load_inertia, mech.stiffness, mech.damping
+    tr, td, order = torque_regulator.bandwidth, torque_regulator.delay, torque_regulator.pade_order
+    k3, k1, k2 = (j1 + j2) * inner * derate, outer, 1.0 / inner
+    if td > 0:
+        ap, bp, cp, dp = signal.tf2ss(*control.pade(td, order))
+    else:
+        ap, bp, cp, dp = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))
+    if filt is not None:
+        af, bf, cf, df = signal.zpk2ss(list(filt.zeros), list(filt.poles), filt.gain)
+        af, bf, cf, df = (np.real_if_close(np.asarray(x, complex)).real for x in (af, bf, cf, df))
+    else:
+        af, bf, cf, df = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))
+    n_p, n_f = ap.shape[0], af.shape[0]
+    n = n_p + 5 + n_f
+    ip = slice(0, n_p)
+    ta, th, w1, w2, xi = range(n_p, n_p + 5)
+    iff = slice(n_p + 5, n)
+
+    def row():
+        return np.zeros(n)
+
+    tau_s = row()
+    tau_s[th], tau_s[w1], tau_s[w2] = k, ell, -ell
+    tau_spd = row()
+    tau_spd[xi], tau_spd[w1] = k3 * k1, -k3 * (k1 * k2 + 1.0)
+    if compensation == "notch":
+        filt_in = tau_spd
+        tau_ref = df[0, 0] * tau_spd
+        tau_ref[iff] += cf[0]
+    elif compensation == "rec":
+        filt_in = tau_s
+        tau_ref = tau_spd + df[0, 0] * tau_s
+        tau_ref[iff] += cf[0]
+    else:
+        filt_in, tau_ref = row(), tau_spd
+    pade_out = dp[0, 0] * tau_ref
+    pade_out[ip] += cp[0]
+    a = np.zeros((n, n))
+    a[ip] = np.outer(bp[:, 0], tau_ref)
+    a[ip, ip] += ap
+    a[ta] = tr * pade_out
+    a[ta, ta] -= tr
+    a[th, w1], a[th, w2] = 1.0, -1.0
+    a[w1] = -tau_s / j1
+    a[w1, ta] += 1.0 / j1
+    a[w2] = tau_s / j2
+    a[xi, w1] = -1.0
+    a[iff] = np.outer(bf[:, 0], filt_in)
+    a[iff, iff] += af
+    return np.linalg.eigvals(a)
+
+
+def damped_pairs(poles, w_min=10.0):
+    """(natural frequency, damping) of the complex poles above ``w_min``, by frequency."""
+    pairs = [(abs(p), -p.real / abs(p)) for p in poles if p.imag > 1e-9 and abs(p) > w_min]
+    return sorted(pairs)
