@@ -7,10 +7,15 @@ import io
 import json
 import re
 
+import numpy as np
 import pytest
+from _closed_loop import closed_loop_poles, damped_pairs
 from _design_keys import REC_KEYS
 
 from recgen.cli import main
+from recgen.commands.common import load_drive
+from recgen.design.notch import design_notch
+from recgen.design.rec import design_rec
 from recgen.resources import example_config
 
 
@@ -57,7 +62,24 @@ def test_mill_json_has_the_issue_keys(mill_runs):
             "rigid_body_pole_rad_s",
         ):
             assert key in loop, key
-        assert loop["rigid_body_pole_rad_s"] > 0.0
+    # the configured 20/10 loops against the hand-assembled closed loop (tests/_closed_loop.py)
+    drive = load_drive(example_config("mill_stand"))
+    filters = {"none": (None, 1.0), "notch": (design_notch(drive).filter, 1.0)}
+    rd = design_rec(drive)
+    filters["rec"] = (rd.filter, rd.derate_inner)
+    for loop in d["loops"][:3]:
+        filt, derate = filters[loop["compensation"]]
+        ref = closed_loop_poles(
+            drive.mechanics, drive.torque_regulator, 20.0, 10.0, loop["compensation"], filt, derate
+        )
+        got = np.array([complex(*p) for p in loop["closed_loop_poles"]])
+        assert len(got) == len(ref)
+        for q in ref:
+            assert np.min(np.abs(got - q)) <= 1e-9 * max(abs(q), 1.0), (loop["compensation"], q)
+        # the speed pole: the slowest real closed-loop pole (about 9-9.5 rad/s, target 10)
+        slow = min(abs(q) for q in ref if abs(q.imag) < 1e-9)
+        assert loop["rigid_body_pole_rad_s"] == pytest.approx(slow, rel=1e-9)
+        assert loop["rigid_body_pole_rad_s"] == pytest.approx(10.0, rel=0.15)
     rec_loop = next(x for x in d["loops"] if x["compensation"] == "rec")
     assert rec_loop["stable"] and rec_loop["stable_exact_delay"]
     none_loop = next(x for x in d["loops"] if x["compensation"] == "none")
@@ -75,7 +97,12 @@ def test_mill_summary_and_atomic_output(mill_runs):
     # the notch's own pairs are printed beside the thesis' numbers
     line = next(x for x in summary.splitlines() if "about 10 % and 15 %" in x)
     found = [float(v) for v in re.findall(r"([0-9.]+) %", line.split("here")[0])]
-    assert found and min(found) >= 5.0
+    drive = load_drive(example_config("mill_stand"))
+    ref = closed_loop_poles(
+        drive.mechanics, drive.torque_regulator, 20.0, 10.0, "notch", design_notch(drive).filter
+    )
+    light = sorted((z for w, z in damped_pairs(ref) if w > 100.0), reverse=True)
+    assert found == pytest.approx([100 * z for z in light], abs=0.051)  # printed to 0.1 %
     assert re.search(r"rec   two-inertia 20/10: stable \(Pade and exact delay\)", summary)
     assert "Design OK" in summary
 
