@@ -16,9 +16,12 @@ import math
 import re
 import warnings
 
+import numpy as np
 import pytest
+from _closed_loop import closed_loop_poles
 
 from recgen.cli import main
+from recgen.commands.common import load_drive
 
 MILL = {
     "drive": {"name": "edge"},
@@ -94,11 +97,17 @@ CASES = {
         r"rec loop .* 20/10 rad/s is unstable \(so is the uncompensated loop\)",
     ),
     "derate_inner_over_one": ({"rec.derate_inner": 10}, 2, r"\[rec\] derate_inner = 10"),
-    "inertia_ratio_tiny": ({"mechanics": {**PER_UNIT, "load_inertia_pu": 0.005}}, None, ""),
+    # J2/J1 = 0.01 (w0 1005 rad/s): the REC loop is Pade-stable only, as is the bare loop
+    "inertia_ratio_tiny": (
+        {"mechanics": {**PER_UNIT, "load_inertia_pu": 0.005}},
+        1,
+        r"rec loop .* 20/10 rad/s is unstable with the exact delay \(stable only with Pade\)",
+    ),
+    # J2/J1 = 100: the load barely moves the motor; no 20/10 loop is stable
     "inertia_ratio_huge": (
         {"mechanics": {**PER_UNIT, "load_inertia_pu": 50.0, "stiffness_pu": 50000.0}},
-        None,
-        "",
+        1,
+        r"rec loop .* 20/10 rad/s is unstable \(so is the uncompensated loop\)",
     ),
     "resonance_near_speed_loop": (
         {
@@ -106,7 +115,7 @@ CASES = {
             "mechanics.antiresonance": "15 rad/s",
             "notch.frequency": "24 rad/s",
         },
-        None,
+        0,
         "",
     ),
     "pade_order_3": ({"torque_regulator.pade_order": 3}, 0, ""),
@@ -181,7 +190,7 @@ def runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_exit_status_and_message(name, runs):
+def test_exit_status_and_message(name, runs, tmp_path):
     """The expected exit status (0/1 where the case decides it), a one-line reason."""
     _, status, pattern = CASES[name]
     rc, out, err = runs(name)
@@ -199,6 +208,13 @@ def test_exit_status_and_message(name, runs):
         assert not d["ok"] and "; ".join(d["failures"]) in err
     if rc == 2:
         assert out == ""  # bad input: nothing designed, nothing printed
+    conventional = _config(CASES[name][0])["speed_regulator"]["type"] == "conventional"
+    if out and conventional:
+        d = json.loads(out)
+        assert d["rec"]["achieved_damping"] == pytest.approx(
+            _config(CASES[name][0])["rec"]["target_damping"], abs=1e-3
+        )
+        _check_loops_by_hand(name, d, tmp_path)
 
 
 def _json(name, runs) -> dict:
@@ -251,3 +267,52 @@ def test_derate_inner_numeric_and_auto(runs):
     rec = _json("derate_inner_auto", runs)["rec"]
     assert rec["derate_inner"] == pytest.approx(abs(rec["one_minus_r2_dc"]), rel=1e-15)
     assert 0.0 < rec["derate_inner"] < 1.0
+
+
+class _Zpk:
+    """A filter as the hand-assembled loop needs it: zeros, poles, gain."""
+
+    def __init__(self, zeros, poles, gain):
+        self.zeros, self.poles, self.gain = list(zeros), list(poles), gain
+
+
+def _notch_by_hand(table: dict) -> _Zpk:
+    """The config's notch (s^2 + 2 zn w s + w^2)/(s^2 + 2 z0 w s + w^2) or lag wl/(s + wl)."""
+    if table.get("kind") == "lag":
+        wl = float(table["lag_frequency"].split()[0])
+        return _Zpk([], [-wl], wl)
+    w = float(table["frequency"].split()[0])
+    zn, z0 = table["numerator_damping"], table["denominator_damping"]
+    return _Zpk(np.roots([1.0, 2 * zn * w, w * w]), np.roots([1.0, 2 * z0 * w, w * w]), 1.0)
+
+
+def _check_loops_by_hand(name: str, d: dict, folder) -> None:
+    """Each configured two-inertia loop's poles and Pade verdict equal tests/_closed_loop.py's
+    (the notch from the config by hand, the REC from design.json's zpk)."""
+    cfg = _config(CASES[name][0])
+    path = folder / "drive.toml"
+    path.write_text(_toml(cfg))
+    drive = load_drive(path)
+    rec = d["rec"]
+    filters = {
+        "none": None,
+        "rec": _Zpk(
+            [complex(*z) for z in rec["zeros"]], [complex(*p) for p in rec["poles"]], rec["gain"]
+        ),
+        "notch": _notch_by_hand(cfg["notch"]),
+    }
+    checked = 0
+    for loop in d["loops"]:
+        if not loop["configured"] or loop["plant"] != "two-inertia":
+            continue
+        comp = loop["compensation"]
+        m, tr = drive.mechanics, drive.torque_regulator
+        inner, outer = loop["inner_rad_s"], loop["outer_rad_s"]
+        ref = closed_loop_poles(m, tr, inner, outer, comp, filters[comp], loop["inner_derate"])
+        got = np.array([complex(*p) for p in loop["closed_loop_poles"]])
+        assert len(got) == len(ref), comp
+        for q in ref:
+            assert np.min(np.abs(got - q)) <= 1e-8 * max(abs(q), 1.0), (comp, q)
+        assert loop["stable"] == bool(np.max(ref.real) < 0.0), comp
+        checked += 1
+    assert checked == 3
