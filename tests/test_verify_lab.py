@@ -258,3 +258,34 @@ def test_verify_bad_directory_exit_2(tmp_path, capsys):
     assert "not a directory" in capsys.readouterr().err
     assert main(["verify", str(tmp_path), "--samples", "10"]) == 2
     assert "--samples" in capsys.readouterr().err
+
+
+def test_rec_response_matches_scipy_bilinear(lab_dir, tmp_path):
+    """The compiled f64 lab REC's sine-fit response equals scipy's prewarped bilinear transform
+    of the designed zpk (the REC whose poles test_rec holds to the thesis) to 1e-6 dB / 1e-5 deg.
+
+    The report's own fr check compares against recgen's discretisation; this one does not.
+    """
+    from recgen.commands.common import load_drive
+    from recgen.design.rec import design_rec
+    from recgen.verify import checks
+    from recgen.verify.build import FilterApi, compile_filters
+
+    if find_compiler("gcc") is None:
+        pytest.skip("gcc not found: install gcc")
+    cf = design_rec(load_drive(None)).filter
+    t, wp = cf.sample_time, cf.prewarp
+    assert t == 1e-3 and wp == pytest.approx(292.09, abs=0.01)  # prewarped at w0
+    zd, pd, kd = signal.bilinear_zpk(cf.zeros, cf.poles, cf.gain, wp / (2.0 * math.tan(wp * t / 2)))
+    freqs = checks.fr_frequencies(t, 50)
+    _, ref = signal.freqz_zpk(zd, pd, kd, worN=freqs, fs=1.0 / t)
+    amp = np.full(freqs.size, 0.3 / np.max(np.abs(ref)))  # peak output 0.3 pu < 0.67 clamp
+    src = lab_dir / "f64"
+    b = compile_filters(
+        src, [FilterApi("lab_15hp_rec", "f64", "lab_15hp_rec.h", "lab_15hp_rec.c")], tmp_path
+    )
+    meas = checks.sine_fit_response(b.filters["lab_15hp_rec"].run, freqs, t, amp, 2000)
+    err = checks.fr_errors(meas, ref, freqs)
+    assert err.max_db < 1e-6 and err.max_deg < 1e-5
+    # and the DC end keeps the estimator-dynamics REC's gain -k y(0) = -0.55 x -0.51 (thesis)
+    assert ref[0].real == pytest.approx(0.55 * 0.51, rel=0.03)
