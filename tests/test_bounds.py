@@ -53,10 +53,21 @@ def test_section_bound_equals_l1_target_times_full_scale():
     assert rep.min_headroom_bits == pytest.approx(-np.log2(DEFAULT_TARGET), abs=1e-3)
 
 
-def test_float_bounds_report_type_limits():
-    rep = analyse_bounds(implement(to_sos(discretize(ALL["lab_notch"]())), "f32"))
+@pytest.mark.parametrize("variant", ["f32", "f64"])
+@pytest.mark.parametrize("name", sorted(ALL))
+def test_float_bounds_report_type_limits(name, variant):
+    """Headroom = log2(type max / (IFS x max L1 of the partial cascades)), L1 by scipy sosfilt."""
+    impl = implement(to_sos(discretize(ALL[name]())), variant)
+    rep = analyse_bounds(impl)
     assert rep.overflow_free
-    assert rep.min_headroom_bits > 120
+    rows = np.array([[*s.real_b(), 1.0, *s.real_a()] for s in impl.sections])
+    x = np.zeros(20000)
+    x[0] = 1.0
+    l1 = max(np.sum(np.abs(signal.sosfilt(rows[: i + 1], x))) for i in range(len(rows)))
+    fmax = float(np.finfo(np.float32 if variant == "f32" else np.float64).max)
+    expect = np.log2(fmax / (impl.input_full_scale * l1))
+    assert rep.min_headroom_bits == pytest.approx(expect, abs=1e-6)  # the bound's margin 1e-9 b
+    assert rep.min_headroom_bits < (128 if variant == "f32" else 1024)
 
 
 def _old_rounding_bound(impl) -> float:
