@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from _arith_cases import lab_notch, lab_rec, mill_notch, mill_rec
@@ -31,8 +33,12 @@ def test_pairing_and_ordering():
     assert [s.order for s in c4.sections] == [2, 2]
     radii = [s.pole_radius for s in c4.sections]
     assert radii == sorted(radii)
-    # the DC-block pole exp(-100 T) ~ 0.905 is paired with the other real pole, last
-    assert c4.sections[-1].pole_radius == pytest.approx((1 - 0.05 * 1.0) / (1 + 0.05), abs=2e-3)
+    # the DC-block pole is paired with the other real pole, last: bilinear prewarped at 114
+    # rad/s maps s = -100 to z = (c - 100) / (c + 100), c = 114 / tan(114 T / 2) (hand)
+    c = 114.0 / math.tan(114.0 * 1e-3 / 2)
+    assert c4.sections[-1].pole_radius == pytest.approx((c - 100.0) / (c + 100.0), rel=1e-12)
+    real = sorted(abs(p) for p in c4.sections[-1].poles)
+    assert real[0] == pytest.approx((c - 770.51) / (c + 770.51), rel=1e-12)  # the -770.51 pole
     # complex pole pair gets the complex zero pair (nearest)
     biquad = c3.sections[1]
     assert all(abs(z.imag) > 0.1 for z in biquad.zeros)
