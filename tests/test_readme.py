@@ -1,5 +1,6 @@
 """The README's set-up commands and .ci/run must not drift apart."""
 
+import importlib.metadata
 import re
 import subprocess
 import sys
@@ -30,7 +31,8 @@ def test_python_m_recgen_version():
     out = subprocess.run(
         [sys.executable, "-m", "recgen", "--version"], capture_output=True, text=True, check=True
     )
-    assert out.stdout.startswith("recgen ")
+    # the installed distribution's metadata, not recgen.__version__ that --version prints
+    assert out.stdout == f"recgen {importlib.metadata.version('recgen')}\n"
 
 
 def test_unknown_command_exits_2_without_traceback():
