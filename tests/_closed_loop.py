@@ -12,7 +12,7 @@ import control
 import numpy as np
 from scipy import signal
 
-__all__ = ["closed_loop_poles", "damped_pairs"]
+__all__ = ["closed_loop_poles", "closed_loop_responses", "damped_pairs", "resonant_peak"]
 
 
 def closed_loop_poles(mech, torque_regulator, inner, outer, compensation="none", filt=None,
@@ -79,3 +79,44 @@ def damped_pairs(poles, w_min=10.0):
     """(natural frequency, damping) of the complex poles above ``w_min``, by frequency."""
     pairs = [(abs(p), -p.real / abs(p)) for p in poles if p.imag > 1e-9 and abs(p) > w_min]
     return sorted(pairs)
+
+
+def closed_loop_responses(mech, torque_regulator, inner, outer, w, compensation="none",
+                          filt=None, derate=1.0, exact=False):  # fmt: skip
+    """(torque at the plant input -> shaft torque, speed reference -> motor speed) at ``w``.
+
+    Frequency-domain block algebra from the two-inertia transfer functions (thesis 3.1.2):
+    ``u = d + H tau_s - N K3 ((1 + C_o) w1 - C_o w_ref)``, ``C_o = K1 (1/s + K2)``; the delay
+    is ``exp(-s Td)`` (``exact``) or python-control's Pade of the configured order.
+    """
+    s = 1j * np.asarray(w, float)
+    j1, j2, k, ell = mech.motor_inertia, mech.load_inertia, mech.stiffness, mech.damping
+    tr, td, order = torque_regulator.bandwidth, torque_regulator.delay, torque_regulator.pade_order
+    if exact or td == 0:
+        delay = np.exp(-s * td)
+    else:
+        num, den = control.pade(td, order)
+        delay = np.polyval(num, s) / np.polyval(den, s)
+    lag = delay * tr / (s + tr)
+    d2 = j1 * j2 * s**2 + ell * (j1 + j2) * s + k * (j1 + j2)
+    p_tau = lag * j2 * (ell * s + k) / d2
+    p_w = lag * (j2 * s**2 + ell * s + k) / (s * d2)
+    k3, k1, k2 = (j1 + j2) * inner * derate, outer, 1.0 / inner
+    c_o = k1 * (1.0 / s + k2)
+    one = np.ones_like(s)
+    f = one
+    if filt is not None:
+        f = filt.gain * np.prod([s - z for z in filt.zeros], axis=0) * one
+        f = f / np.prod([s - p for p in filt.poles], axis=0)
+    n = f if compensation == "notch" else one
+    h = f if compensation == "rec" else 0.0 * one
+    delta = 1.0 + n * k3 * (1.0 + c_o) * p_w - h * p_tau
+    return p_tau / delta, p_w * n * k3 * c_o / delta
+
+
+def resonant_peak(w, h):
+    """(frequency, dB) of the largest interior local maximum of |h| (the edge if none)."""
+    mag = np.abs(h)
+    inner = np.nonzero((mag[1:-1] > mag[:-2]) & (mag[1:-1] >= mag[2:]))[0] + 1
+    i = int(inner[np.argmax(mag[inner])]) if inner.size else int(np.argmax(mag))
+    return float(w[i]), float(20.0 * np.log10(mag[i]))

@@ -9,7 +9,7 @@ import warnings
 import control
 import numpy as np
 import pytest
-from _closed_loop import closed_loop_poles, damped_pairs
+from _closed_loop import closed_loop_poles, closed_loop_responses, damped_pairs, resonant_peak
 
 from recgen.commands.common import load_drive
 from recgen.design.loops import (
@@ -276,3 +276,32 @@ def test_multimass_plant_and_higher_modes():
         if r.compensation == "rec"
     )
     assert rec.stable and rec.stable_exact_delay
+
+
+@pytest.mark.parametrize("name", ["lab_15hp", "mill_stand"])
+@pytest.mark.parametrize("compensation", ["none", "rec", "notch"])
+def test_response_peaks_equal_the_hand_block_algebra(name, compensation):
+    """Torque and speed peaks over [2 wo, 3 w0] (Pade and exact delay) from tests/_closed_loop.py.
+
+    Mill notch at 20/10, for the record: shaft torque 14.3 dB (Pade) / 18.8 dB (exact) near
+    138 rad/s against the thesis' 12 dB at 120 rad/s (fig. 16-3, a fuller model).
+    """
+    drive = load_drive(example_config(name))
+    filt, derate = None, 1.0
+    if compensation == "rec":
+        rd = design_rec(drive)
+        filt, derate = rd.filter, rd.derate_inner
+    elif compensation == "notch":
+        filt = design_notch(drive).filter
+    r = _vet(drive, compensation, filt, derate)
+    m, tr = drive.mechanics, drive.torque_regulator
+    w = np.geomspace(2.0 * 10.0, 3.0 * m.resonance, 4000)
+    for exact, (tp, sp) in (
+        (False, (r.torque_response_peak, r.speed_response_peak)),
+        (True, (r.torque_response_peak_exact_delay, r.speed_response_peak_exact_delay)),
+    ):
+        t_tau, t_w = closed_loop_responses(m, tr, 20.0, 10.0, w, compensation, filt, derate, exact)
+        for got, h in ((tp, t_tau), (sp, t_w)):
+            wf, db = resonant_peak(w, h)
+            assert got.frequency_rad_s == pytest.approx(wf, rel=1e-9), exact
+            assert got.gain_db == pytest.approx(db, abs=1e-6), exact
