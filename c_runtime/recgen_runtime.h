@@ -60,13 +60,16 @@ RECGEN_INLINE int16_t recgen_sat_i16(int64_t v)
 
 /*
  * floor((v + 2^(q-1)) / 2^q), round to nearest with ties up, for 1 <= q <= 62.
- * Requires v + 2^(q-1) < 2^63 (proved by the generator). The bias 2^63 maps
- * v to an unsigned value, so the shift is a logical one on a non-negative
- * number; (u >> q) < 2^(64-q) <= 2^63 converts back without overflow.
+ * Requires v + 2^(q-1) < 2^63 (proved by the generator). Flipping the sign
+ * bit of the two's-complement pattern gives u = v + 2^63 in [0, 2^64) with
+ * no wrap-around; adding 2^(q-1) then stays below 2^64 too, so the shift is
+ * a logical one on a non-negative number (nothing trips
+ * -fsanitize=unsigned-integer-overflow), and (u >> q) < 2^(64-q) <= 2^63
+ * converts back without overflow.
  */
 RECGEN_INLINE int64_t recgen_round_shift(int64_t v, unsigned q)
 {
-    uint64_t u = (uint64_t)v + ((uint64_t)1 << 63) + ((uint64_t)1 << (q - 1u));
+    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
     return (int64_t)(u >> q) - (int64_t)((uint64_t)1 << (63u - q));
 }
 
@@ -74,10 +77,11 @@ RECGEN_INLINE int64_t recgen_round_shift(int64_t v, unsigned q)
  * As recgen_round_shift, and *e = v - y 2^q, the bits the rounding discarded
  * (-2^(q-1) <= *e < 2^(q-1)), taken from the biased unsigned value: the low q
  * bits of u are (v + 2^(q-1)) mod 2^q, since 2^63 is a multiple of 2^q.
+ * q <= 31 here, so *e fits int32.
  */
 RECGEN_INLINE int64_t recgen_round_shift_res(int64_t v, unsigned q, int32_t *e)
 {
-    uint64_t u = (uint64_t)v + ((uint64_t)1 << 63) + ((uint64_t)1 << (q - 1u));
+    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
     uint64_t low = u & (((uint64_t)1 << q) - 1u);
     *e = (int32_t)((int64_t)low - (int64_t)((uint64_t)1 << (q - 1u)));
     return (int64_t)(u >> q) - (int64_t)((uint64_t)1 << (63u - q));
