@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata
 import json
 import struct
 import subprocess
@@ -51,7 +52,8 @@ def test_layout_and_manifest(two_runs):
     for v in ("f64", "f32", "q31", "q15"):
         d = out / v
         m = json.loads((d / "manifest.json").read_text())
-        assert m["variant"] == v and m["recgen_version"] and len(m["design_sha256"]) == 64
+        assert m["variant"] == v and len(m["design_sha256"]) == 64
+        assert m["recgen_version"] == importlib.metadata.version("recgen")  # installed dist
         names = {"lab_15hp_rec.h", "lab_15hp_rec.c", "lab_15hp_notch.h", "lab_15hp_notch.c",
                  "recgen_runtime.h"}  # fmt: skip
         assert set(m["files"]) == names
@@ -66,6 +68,7 @@ def test_layout_and_manifest(two_runs):
             # banner carries version + design sha, and no timestamp-like text
             head = (d / f["header"]).read_text()
             assert m["design_sha256"] in head
+            assert m["recgen_version"] in head
             assert f"0x{f['crc32']:08X}" in head
 
 
