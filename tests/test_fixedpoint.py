@@ -166,9 +166,18 @@ def test_quantised_response_close_to_design():
     rep = quantisation_report(impl)
     assert rep.ok and rep.max_pole_radius < 1.0
     poles = [r for r in rep.rows if r.kind == "pole"]
-    # designed damping of the notch poles: z0 = 0.2 (prewarping moves it by < 2 %)
+    # designed poles: scipy's bilinear_zpk prewarped at 285 rad/s; damping and frequency of
+    # s = ln(z) / T (0.1974 and 285.15 rad/s: prewarping moves z0 = 0.2 by 1.3 %)
+    w = 285.0
+    fs = w / (2 * np.tan(w * 1e-3 / 2))
+    _, pd, _ = signal.bilinear_zpk([1j * w, -1j * w], np.roots([1, 2 * 0.2 * w, w * w]), 1, fs)
+    sd = np.log(pd[np.argmax(pd.imag)]) / 1e-3
+    for r in poles:
+        assert r.designed_radius == pytest.approx(abs(pd[0]), rel=1e-12)
+        assert r.designed_damping == pytest.approx(-sd.real / abs(sd), rel=1e-9)
+        assert r.designed_frequency == pytest.approx(abs(sd), rel=1e-9)
+        assert abs(r.quantised_damping - r.designed_damping) < 1e-6
     assert poles[0].designed_damping == pytest.approx(0.2, rel=0.02)
-    assert abs(poles[0].quantised_damping - poles[0].designed_damping) < 1e-6
 
 
 def test_quantised_pole_leaving_unit_circle_is_design_error():
