@@ -136,6 +136,12 @@ def test_exit_0_and_every_artefact(built):
     assert "PASS" in (out / "sheet.md").read_text()
 
 
+def _c_float(word: str) -> float:
+    """A C floating constant, decimal or C99 hexadecimal (``0x1.8p-1``), ``f`` suffix or not."""
+    text = word.strip().strip("()").rstrip("fF")
+    return float.fromhex(text) if "0x" in text.lower() else float(text)
+
+
 def test_sheet_integers_and_crcs_equal_the_c(built):
     _, out = built
     rows = list(csv.DictReader(io.StringIO((out / "coefficients.csv").read_text())))
@@ -151,7 +157,7 @@ def test_sheet_integers_and_crcs_equal_the_c(built):
             assert [int(r["integer"]) for r in mine] == ints
             data = np.asarray(ints, dtype="<i4").tobytes()
         else:
-            vals = [float(w.rstrip("fF")) for w in words]
+            vals = [_c_float(w) for w in words]
             assert [float(r["value"]) for r in mine] == vals
             data = np.asarray(vals, dtype="<f8" if v == "f64" else "<f4").tobytes()
         assert zlib.crc32(data) == crc  # the C's #define is the CRC of its own table
