@@ -106,25 +106,38 @@ def runtime_files() -> dict[str, str]:
 
 
 def c_literal(value: int | float, ctype: str) -> str:
-    """C literal of ``value`` for ``ctype`` that the compiler reads back exactly."""
+    """C literal of ``value`` for ``ctype`` that every C99 compiler reads back exactly.
+
+    Floats are hexadecimal: C99 6.4.4.2 lets a decimal constant round to
+    either neighbour of the nearest value (implementation-defined), while a
+    hexadecimal one is exact whenever the value is representable.
+    """
     if ctype in ("int32_t", "int16_t"):
         v = int(value)
         if v == -(2**31):
             return "(-2147483647 - 1)"
         return str(v)
     if ctype == "double":
-        text = repr(float(value))
-        suffix = ""
+        x, suffix = float(value), ""
     elif ctype == "float":
-        text = repr(float(np.float32(value)))  # within 1e-17 of the float32: rounds to it
-        suffix = "f"
+        x, suffix = float(np.float32(value)), "f"
     else:
         raise ValueError(ctype)
     if not np.isfinite(float(value)):
         raise InputError(f"cannot emit the non-finite coefficient {value!r}")
+    mantissa, exponent = x.hex().split("p")
+    mantissa = mantissa.rstrip("0").rstrip(".") if "." in mantissa else mantissa
+    return f"{mantissa}p{exponent}{suffix}"
+
+
+def _decimal_literal(value: float) -> str:
+    """Readable double literal for the informational macros (sample time, full scales)."""
+    text = repr(float(value))
+    if not np.isfinite(float(value)):
+        raise InputError(f"cannot emit the non-finite value {value!r}")
     if "." not in text and "e" not in text:
         text += ".0"
-    return text + suffix
+    return text
 
 
 def _comment(text: str) -> str:
@@ -204,9 +217,9 @@ def render_filter(
             + (f", {ncarry} residue{'s' if ncarry != 1 else ''} carried on." if ncarry else ".")
         ),
         "runtime_abi": RUNTIME_ABI,
-        "sample_time_literal": c_literal(ts, "double"),
-        "input_full_scale_literal": c_literal(impl.input_full_scale, "double"),
-        "output_full_scale_literal": c_literal(impl.output_full_scale, "double"),
+        "sample_time_literal": _decimal_literal(ts),
+        "input_full_scale_literal": _decimal_literal(impl.input_full_scale),
+        "output_full_scale_literal": _decimal_literal(impl.output_full_scale),
         "crc32_literal": f"0x{impl.crc32:08X}UL",
         "num_sections": n,
         "clamp_literal": clamp_literal,
