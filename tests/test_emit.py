@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes
 import json
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -191,3 +192,102 @@ def test_prefix_must_be_a_c_identifier(bad):
     impl = _impls()["lab_notch_q15"]
     with pytest.raises(InputError, match="prefix"):
         render_filter(impl, bad, recgen_version="0.1.0", design_sha256=SHA)
+
+
+def test_float_literals_are_exact_hexadecimal(generated):
+    """f32/f64 coefficient words are C99 hex literals that read back to the stored words exactly.
+
+    C99 6.4.4.2 lets a compiler round a decimal constant to either neighbour
+    of the nearest value; a hexadecimal constant is exact. Python's
+    ``float.fromhex`` is the independent reader.
+    """
+    d, impls = generated
+    for prefix, impl in impls.items():
+        if impl.is_fixed:
+            continue
+        text = (d / f"{prefix}.c").read_text()
+        body = text[text.index("_coeff[") : text.index("};")]
+        lits = re.findall(r"^\s+(-?0x[0-9a-f.]+p[+-]\d+f?),", body, flags=re.M)
+        want = [float(v) for v, _ in impl.coefficient_table()]
+        assert len(lits) == len(want), prefix
+        for lit, w in zip(lits, want, strict=True):
+            assert lit.endswith("f") == (impl.variant == "f32"), lit
+            assert float.fromhex(lit.rstrip("f")) == w, (prefix, lit, w)
+
+
+def test_cppcheck_is_clean(generated):
+    """cppcheck --enable=all: nothing beyond library-level unusedFunction and system headers."""
+    d, impls = generated
+    exe = shutil.which("cppcheck")
+    if exe is None:
+        pytest.skip("cppcheck not found: install cppcheck")
+    srcs = [str(d / f"{p}.c") for p in impls]
+    cmd = [exe, "--enable=all", "--std=c99", "--inline-suppr", "--error-exitcode=1", "--quiet"]
+    cmd += ["--suppress=unusedFunction", "--suppress=missingIncludeSystem", "-I", str(d), *srcs]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+
+
+_UBSAN_DRIVER = """
+#include <stdint.h>
+#include <stdio.h>
+{includes}
+/* Extremes, init_steady at each, and full-scale bang-bang: every helper under UBSan. */
+int main(void)
+{{
+    uint32_t lcg = 1u;
+    long acc = 0;
+    unsigned i, j, k;
+{bodies}
+    printf("%ld\\n", acc);
+    return 0;
+}}
+"""
+
+_UBSAN_BODY = """    {{
+        {p}_state_t s;
+        static const {t} xs[7] = {{{lo}, {hi}, 0, -1, 1, {lo} + 1, {hi} - 1}};
+        for (i = 0u; i < 7u; ++i) {{
+            {p}_init_steady(&s, xs[i]);
+            for (j = 0u; j < 7u; ++j) {{
+                for (k = 0u; k < 64u; ++k) {{
+                    acc += (long){p}_step(&s, (k & 8u) != 0u ? xs[j] : xs[i]);
+                }}
+            }}
+        }}
+        {p}_init(&s);
+        for (k = 0u; k < 20000u; ++k) {{
+            lcg = (uint32_t)((lcg * 1664525ull + 1013904223ull) & 0xFFFFFFFFull);
+            acc += (long){p}_step(&s, (lcg & 0x80000000u) != 0u ? {hi} : {lo});
+        }}
+    }}
+"""
+
+
+def test_fixed_point_is_clean_under_clang_ubsan(generated, tmp_path):
+    """q31/q15 at int extremes, init_steady and full-scale bang-bang: no UB, no wrap, no narrowing.
+
+    -fsanitize=undefined,integer,implicit-conversion also flags well-defined
+    unsigned wrap-around and value-changing implicit conversions.
+    """
+    d, impls = generated
+    clang = _compiler("clang")
+    fixed = [p for p, impl in impls.items() if impl.is_fixed]
+    lims = {"int32_t": ("INT32_MIN", "INT32_MAX"), "int16_t": ("INT16_MIN", "INT16_MAX")}
+    bodies = []
+    for p in fixed:
+        lo, hi = lims[impls[p].ctype]
+        bodies.append(_UBSAN_BODY.format(p=p, t=impls[p].ctype, lo=lo, hi=hi))
+    driver = tmp_path / "ubsan_driver.c"
+    includes = "".join(f'#include "{p}.h"\n' for p in fixed)
+    driver.write_text(_UBSAN_DRIVER.format(includes=includes, bodies="".join(bodies)))
+    exe = tmp_path / "ubsan_driver"
+    san = "-fsanitize=undefined,integer,implicit-conversion"
+    cmd = [clang, "-std=c99", "-O1", san, "-fno-sanitize-recover=all", "-I", str(d)]
+    cmd += ["-o", str(exe), str(driver), *[str(d / f"{p}.c") for p in fixed]]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0 and "sanitizer" in r.stderr.lower():
+        pytest.skip(f"clang cannot link UBSan here: {r.stderr.strip()[:200]}")
+    assert r.returncode == 0, r.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0 and "runtime error" not in run.stderr, run.stderr
