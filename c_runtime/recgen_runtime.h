@@ -10,6 +10,12 @@
  * accumulator bound; see docs/arithmetic.md), no float-to-integer
  * conversion at all, no dynamic memory, no libm.
  *
+ * The helpers trust the generated tables (they are not input checks): a
+ * section shift c[5] and an output gain shift c[1] lie in 0..30 (so every
+ * rounding shift q is in 1..62), the steady-state denominators
+ * 2^q + a1 + a2 are > 0, and a clamp limit is >= 0. Float clamps pass a NaN
+ * through unchanged (both comparisons are false), as recgen's model does.
+ *
  * Configuration (-D switches):
  *   RECGEN_INLINE          storage/inline keywords of the helpers
  *                          (default: static inline).
@@ -401,6 +407,7 @@ RECGEN_INLINE int16_t recgen_out_res_q15(int32_t y, int32_t e, unsigned q, const
     return recgen_sat_i16(recgen_round_shift(p, 47u - (unsigned)c[1]));
 }
 
+/* Symmetric output clamp to [-lim, lim], lim >= 0 (so -lim cannot overflow). */
 RECGEN_INLINE int32_t recgen_clamp_q31(int32_t y, int32_t lim)
 {
     return y > lim ? lim : (y < -lim ? -lim : y);
