@@ -210,7 +210,7 @@ def render_filter(
         "guard": f"{prefix.upper()}_H",
         "recgen_version": recgen_version,
         "design_sha256": design_sha256,
-        "description": (
+        "description": _comment(
             f"Filter {impl.role}, variant {impl.variant}, {impl.structure.upper()}, "
             f"{n} section{'s' if n != 1 else ''}, {impl.norm.upper()} scaling"
             + (f", residue feedback in {nfb} of them" if nfb else "")
