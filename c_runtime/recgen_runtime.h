@@ -420,6 +420,21 @@ RECGEN_INLINE int16_t recgen_clamp_q15(int16_t y, int16_t lim)
 
 /* ------------------------------------------------------------ floating point: DF2T */
 
+/*
+ * recgen's model rounds every float product and sum separately. clang fuses
+ * a*b + c into an FMA by default (-ffp-contract=on) where the target has
+ * one (Cortex-M4F, x86 with FMA); the C99 pragma at the top of a helper's
+ * body turns that off for that body only, so the includer's code is not
+ * affected. GCC ignores the pragma (and warns under -Wall), so it is left
+ * out there: GCC does not contract in -std=c99 mode, but does in -std=gnu99;
+ * build with -ffp-contract=off (as cmake/recgen.cmake does).
+ */
+#if defined(__clang__)
+#define RECGEN_FP_CONTRACT_OFF _Pragma("STDC FP_CONTRACT OFF")
+#else
+#define RECGEN_FP_CONTRACT_OFF
+#endif
+
 #ifndef RECGEN_NO_DOUBLE
 /* Transposed direct form II state of one section. */
 typedef struct {
@@ -436,6 +451,7 @@ RECGEN_INLINE void recgen_df2t_f64_reset(recgen_df2t_f64_t *s)
 /* y = b0 x + s1; s1 = (b1 x - a1 y) + s2; s2 = b2 x - a2 y. c = {b0, b1, b2, a1, a2, dc}. */
 RECGEN_INLINE double recgen_df2t_f64_step(recgen_df2t_f64_t *s, const double *c, double x)
 {
+    RECGEN_FP_CONTRACT_OFF
     double y = c[0] * x + s->s1;
     s->s1 = c[1] * x - c[3] * y + s->s2;
     s->s2 = c[2] * x - c[4] * y;
@@ -445,6 +461,7 @@ RECGEN_INLINE double recgen_df2t_f64_step(recgen_df2t_f64_t *s, const double *c,
 /* States for a constant input x, from the stored DC gain c[5]. */
 RECGEN_INLINE double recgen_df2t_f64_steady(recgen_df2t_f64_t *s, const double *c, double x)
 {
+    RECGEN_FP_CONTRACT_OFF
     double y = c[5] * x;
     s->s2 = c[2] * x - c[4] * y;
     s->s1 = c[1] * x - c[3] * y + s->s2;
@@ -481,6 +498,7 @@ RECGEN_INLINE void recgen_df2t_f32_reset(recgen_df2t_f32_t *s)
 
 RECGEN_INLINE float recgen_df2t_f32_step(recgen_df2t_f32_t *s, const float *c, float x)
 {
+    RECGEN_FP_CONTRACT_OFF
     float y = c[0] * x + s->s1;
     s->s1 = c[1] * x - c[3] * y + s->s2;
     s->s2 = c[2] * x - c[4] * y;
@@ -489,6 +507,7 @@ RECGEN_INLINE float recgen_df2t_f32_step(recgen_df2t_f32_t *s, const float *c, f
 
 RECGEN_INLINE float recgen_df2t_f32_steady(recgen_df2t_f32_t *s, const float *c, float x)
 {
+    RECGEN_FP_CONTRACT_OFF
     float y = c[5] * x;
     s->s2 = c[2] * x - c[4] * y;
     s->s1 = c[1] * x - c[3] * y + s->s2;
