@@ -291,3 +291,22 @@ def test_fixed_point_is_clean_under_clang_ubsan(generated, tmp_path):
     assert r.returncode == 0, r.stderr
     run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0 and "runtime error" not in run.stderr, run.stderr
+
+
+def test_clang_does_not_fuse_float_multiply_adds(generated):
+    """clang contracts a*b + c into FMAs by default; the runtime's FP_CONTRACT pragma stops it.
+
+    Compile-only (x86-64 Haswell code, any host): the model rounds every
+    product and sum, so the assembly must hold no vfmadd/vfmsub/vfnmadd/vfnmsub.
+    """
+    d, impls = generated
+    clang = _compiler("clang")
+    for p, impl in impls.items():
+        if impl.is_fixed:
+            continue
+        cmd = [clang, "-std=c99", "-O2", "-march=haswell", "-S", "-o", "-", str(d / f"{p}.c")]
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0 and "haswell" in r.stderr:
+            pytest.skip(f"clang cannot target x86-64 haswell: {r.stderr.strip()[:200]}")
+        assert r.returncode == 0, r.stderr
+        assert not re.search(r"\bvfn?m(add|sub)", r.stdout), p
