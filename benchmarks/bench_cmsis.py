@@ -37,8 +37,10 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
+from recgen.fixedpoint import VARIANTS
+from recgen.verify.build import STRICT_FLAGS
+
 REPO = Path(__file__).resolve().parent.parent
-VARIANTS = ("f64", "f32", "q31", "q15")
 LENGTHS = (2000, 12000)  # two run lengths: fixed costs cancel in the difference
 SEED = 20010615
 HEADROOM = 0.9  # float64 output peak as a fraction of the output limit
@@ -96,17 +98,6 @@ int main(int argc, char **argv)
     return 0;
 }}
 """
-
-_STRICT = (
-    "-std=c99",
-    "-Wall",
-    "-Wextra",
-    "-Wpedantic",
-    "-Wconversion",
-    "-Wdouble-promotion",
-    "-Werror",
-    "-ffp-contract=off",
-)
 
 
 def _run(cmd, **kw) -> subprocess.CompletedProcess:
@@ -192,7 +183,7 @@ def _recgen_runs(prefix: str, impl, sha: str, work: Path) -> tuple[float, np.nda
     }.items():
         (d / name).write_text(text)
     (d / "bench.c").write_text(_HARNESS.format(prefix=prefix, ctype=impl.ctype))
-    flags = ["-O3", *_STRICT]
+    flags = ["-O3", *STRICT_FLAGS]
     _run(["gcc", *flags, f"-I{d}", d / f"{prefix}.c", d / "bench.c", "-o", d / "bench"])
     counts, out = [], None
     for n in LENGTHS:
