@@ -11,8 +11,11 @@ The swap is one atomic exchange of the two folders (Linux
 target holds the complete old tree or the complete new one. Where the OS or
 the file system has no exchange, it falls back to two renames (old tree
 aside, new one in): between them the target is missing, and the next run
-puts the old tree back. Every run first recovers or removes the leftovers
-of a killed one (``.<name>.tmp-<pid>-*``, ``.<name>.old-<pid>-*``).
+puts the old tree back. Writers of folders in one parent take turns
+(``flock`` on the parent), and SIGTERM/SIGHUP unwind like Ctrl-C
+(:func:`recgen.cli.main`), so the rollback runs for them too. Every run
+first recovers or removes the leftovers of a killed one
+(``.<name>.tmp-<pid>-*``, ``.<name>.old-<pid>-*``).
 
 To avoid destroying user data, an existing target is replaced only if it
 is empty or was written by recgen: it, or each of its sub-folders, is a
@@ -25,12 +28,13 @@ write there, e.g. a CMake build tree, makes it foreign).
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 from recgen import swap
@@ -329,10 +333,12 @@ def write_tree(
     tmp: Path | None = None
     old: Path | None = None
     swapped = False  # after the exchange, tmp holds the old tree
+    stack = ExitStack()
     try:
         for p in reversed(missing):
             p.mkdir()
             created.append(p)
+        stack.enter_context(_parent_locked(parent))  # one writer per folder at a time
         swap.recover(target)  # a killed run's old tree back in place, its scratch removed
         tmp = Path(tempfile.mkdtemp(prefix=swap.scratch_prefix("tmp", target.name), dir=parent))
         os.chmod(tmp, 0o777 & ~_umask())
@@ -369,10 +375,28 @@ def write_tree(
     except BaseException:
         _rollback(target, tmp, old, created)
         raise
+    finally:
+        stack.close()
     for leftover in (tmp if swapped else None, old):
         if leftover is not None:
             shutil.rmtree(leftover, ignore_errors=True)
     return target
+
+
+@contextmanager
+def _parent_locked(parent: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``parent`` while a tree is swapped in beside it.
+
+    Two runs writing the same ``-o`` folder at once then take turns (the later
+    one's tree wins, whole); the lock is on the directory itself, so no lock
+    file is left behind, and the kernel drops it when a killed run's fd closes.
+    """
+    fd = os.open(parent, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
 
 
 def _rollback(target: Path, tmp: Path | None, old: Path | None, created: list[Path]) -> None:

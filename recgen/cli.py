@@ -11,10 +11,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from recgen import __version__
-from recgen.errors import EXIT_INPUT, RecgenError
+from recgen.errors import EXIT_INPUT, RecgenError, Terminated
 
 __all__ = ["main", "COMMANDS"]
 
@@ -62,15 +66,47 @@ def _build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _raise_terminated(signum: int, frame: object) -> None:
+    """Turn SIGTERM/SIGHUP into an exception, so every ``finally`` and rollback runs."""
+    raise Terminated(signum)
+
+
+@contextmanager
+def _termination_unwinds() -> Iterator[None]:
+    """A killed run (SIGTERM, a closed terminal) cleans up as Ctrl-C does.
+
+    Only default handlers are replaced, only in the main thread, and they are
+    put back afterwards (``main`` is also called in-process by tests).
+    """
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            if signal.getsignal(sig) is signal.SIG_DFL:
+                previous[sig] = signal.signal(sig, _raise_terminated)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; return the exit status (0 ok, 1 design failure, 2 bad input)."""
+    """Run the CLI; return the exit status (0 ok, 1 design failure, 2 bad input).
+
+    Ctrl-C exits 130; SIGTERM and SIGHUP exit 128 + the signal number, after
+    the atomic writes in progress were rolled back (nothing half-written).
+    """
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
+        with _termination_unwinds():
+            return int(args.func(args))
     except RecgenError as exc:
         print(f"recgen {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except Terminated as exc:
+        print(f"recgen: terminated by signal {exc.signum}", file=sys.stderr)
+        return 128 + exc.signum
     except KeyboardInterrupt:
         print("recgen: interrupted", file=sys.stderr)
         return 130

@@ -27,3 +27,11 @@ class DesignError(RecgenError):
     """The design cannot be realised or fails its own checks. Exit status 1."""
 
     exit_code = EXIT_DESIGN
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP arrived: unwound like Ctrl-C, so atomic writes roll back."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
