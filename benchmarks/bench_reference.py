@@ -32,8 +32,8 @@ import numpy as np
 
 from recgen import __version__
 from recgen.commands.common import load_drive
-from recgen.fixedpoint import implement, simulate
-from recgen.pipeline import VARIANTS, generate_files, run_stages
+from recgen.fixedpoint import simulate
+from recgen.pipeline import VARIANTS, generate_files, make_build
 from recgen.verify.run import DEFAULT_SAMPLES, ROWS, verify_directory
 
 
@@ -44,12 +44,12 @@ def _throughput(
 
     Fixed-point variants run with ``trace=True``, as verify runs them.
     """
-    stages = run_stages(load_drive(None))
+    stages = make_build(load_drive(None), vet=False)
     rng = np.random.default_rng(1)
     rows = []
     for fs in stages.filters:
         for v in VARIANTS:
-            impl = implement(fs.cascade, v)
+            impl = fs.implementation(v)
             n_sec = len(impl.sections)
             rates = []
             for batch, samples in shapes:

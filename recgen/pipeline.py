@@ -1,27 +1,27 @@
-"""The shared stages from a drive file to emitted C, one function per arrow.
+"""The shared stages from a drive file to emitted C: :func:`make_build` makes one Build.
 
 ::
 
     load_drive(config) -> Drive
-      -> design(drive)            -> {role: ContinuousFilter}   (REC, notch)
-      -> discretise(cf)           -> DiscreteFilter, SosCascade  (bilinear, L1 sections)
-      -> implement(cascade, v)    -> Implementation              (number format v)
-      -> emit_variant(...)        -> {file name: text}           (C, runtime, manifest.json)
+      -> make_build(drive, variants)  -> recgen.record.Build, made once per run:
+           design (vetted with recgen.design + recgen.vetting, or the filters only)
+           -> discretise(cf)          -> DiscreteFilter, SosCascade  (bilinear, L1 sections)
+           -> implement(cascade, v)   -> Implementation + overflow proof (number format v)
+      -> emit_variant(build, v)       -> {file name: text}           (C, runtime, manifest.json)
 
-``recgen generate`` writes :func:`generate_files` through
-:func:`recgen.atomic.write_tree`; ``recgen build`` reuses the same stages.
-Everything is computed before anything is written, so a design or
-quantisation failure (:class:`~recgen.errors.DesignError`, exit 1) leaves no
-output. The manifest carries what ``recgen verify`` needs to rebuild both
+``recgen generate`` writes :func:`emit_files` through
+:func:`recgen.atomic.write_tree`; ``recgen build``, the time simulation, the
+sheet and the Cortex-M tables read the same Build, so nothing is designed,
+quantised or word-optimised twice in one run. Everything is computed before
+anything is written, so a design or quantisation failure
+(:class:`~recgen.errors.DesignError`, exit 1) leaves no output. The manifest
+(:mod:`recgen.manifest`) carries what ``recgen verify`` needs to rebuild both
 references without the config: the Implementation dict (integer model) and
 the discrete zpk (float64 design).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-from dataclasses import dataclass
 from pathlib import Path
 
 from recgen import __version__
@@ -29,18 +29,19 @@ from recgen.drive import Drive, drive_sha256
 from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
 from recgen.names import ROLES, VARIANTS
+from recgen.record import Build, FilterRecord
 
 __all__ = [
     "VARIANTS",
     "ROLES",
-    "FilterStages",
-    "Stages",
+    "Build",
+    "FilterRecord",
     "parse_variants",
     "design_sha256",
-    "design",
     "discretise",
-    "run_stages",
+    "make_build",
     "emit_variant",
+    "emit_files",
     "generate_files",
     "default_output_dir",
 ]
@@ -73,14 +74,6 @@ def design_sha256(drive: Drive) -> str:
     return drive_sha256(drive)
 
 
-def design(drive: Drive) -> dict[str, ContinuousFilter]:
-    """Continuous REC and notch of ``drive`` (recgen.design), keyed by role."""
-    from recgen.design.notch import design_notch
-    from recgen.design.rec import design_rec
-
-    return {"rec": design_rec(drive).filter, "notch": design_notch(drive).filter}
-
-
 def discretise(cf: ContinuousFilter):
     """Bilinear transform and L1-scaled second-order sections of one filter."""
     from recgen.discrete import discretize, to_sos
@@ -89,161 +82,134 @@ def discretise(cf: ContinuousFilter):
     return df, to_sos(df, NORM)
 
 
-@dataclass(frozen=True)
-class FilterStages:
-    """One filter through every stage: the variant-independent part."""
-
-    prefix: str
-    role: str
-    continuous: ContinuousFilter
-    discrete: object  # recgen.discrete.DiscreteFilter
-    cascade: object  # recgen.discrete.SosCascade
-
-
-@dataclass(frozen=True)
-class Stages:
-    """A drive's filters, designed and discretised, with the build's name."""
-
-    drive: Drive
-    design_sha256: str
-    filters: tuple[FilterStages, ...]
-
-
-def run_stages(drive: Drive) -> Stages:
-    """Design and discretise every filter of ``drive`` (raises DesignError on failure)."""
-    filters = design(drive)
-    out = []
-    for role in ROLES:
-        cf = filters[role]
-        df, cascade = discretise(cf)
-        out.append(FilterStages(f"{drive.name}_{role}", role, cf, df, cascade))
-    return Stages(drive, design_sha256(drive), tuple(out))
-
-
-def _zpk_json(zeros, poles, gain) -> dict:
-    from recgen.verify.reference import zpk_to_json
-
-    return zpk_to_json(zeros, poles, gain)
-
-
-def _discretisation_json(cf: ContinuousFilter, df, w_max: float) -> dict:
-    """CT vs DT magnitude and phase gap up to ``w_max`` (twice the drive's resonance)."""
-    from recgen.discrete import ct_dt_difference
-
-    d = ct_dt_difference(cf, df, w_max)
-    return {
-        "w_max_rad_s": d.w_max,
-        "max_db": d.max_db,
-        "w_at_max_db_rad_s": d.w_at_max_db,
-        "max_deg": d.max_deg,
-        "w_at_max_deg_rad_s": d.w_at_max_deg,
-    }
-
-
-def _quantisation_json(impl, df) -> dict:
-    """Designed vs quantised poles and zeros (radius, damping, frequency) of one variant."""
-    from recgen.fixedpoint import quantisation_report
-
-    rep = quantisation_report(impl, df)
-    rows = [
-        {
-            "section": r.section,
-            "kind": r.kind,
-            "designed": [r.designed.real, r.designed.imag],
-            "quantised": [r.quantised.real, r.quantised.imag],
-            "designed_radius": r.designed_radius,
-            "quantised_radius": r.quantised_radius,
-            "designed_damping": r.designed_damping,
-            "quantised_damping": r.quantised_damping,
-            "designed_frequency_rad_s": r.designed_frequency,
-            "quantised_frequency_rad_s": r.quantised_frequency,
-        }
-        for r in rep.rows
-    ]
-    return {
-        "max_pole_radius": rep.max_pole_radius,
-        "min_margin_ratio": rep.min_margin_ratio,
-        "ok": rep.ok,
-        "rows": rows,
-    }
-
-
-def emit_variant(stages: Stages, variant: str, *, test_vectors: bool = False) -> dict[str, str]:
-    """{file name: text} of one variant folder: C files, runtime, manifest.json.
-
-    Fixed-point variants must pass the static overflow proof; a quantised
-    pole outside the unit circle (with margin) raises DesignError from
-    :func:`recgen.fixedpoint.implement`.
-    """
-    from recgen.codegen import render_filter, runtime_files
+def _filter_record(drive: Drive, role: str, cf: ContinuousFilter, implement_variants):
+    """Discretise, implement every variant and prove the fixed-point bounds of one filter."""
     from recgen.fixedpoint import analyse_bounds, implement
 
-    files: dict[str, str] = {}
-    entries = []
-    impls = []
-    for fs in stages.filters:
-        impl = implement(fs.cascade, variant)
+    df, cascade = discretise(cf)
+    impls, errors, bounds = {}, {}, {}
+    for v in implement_variants:
+        try:
+            impl = implement(cascade, v)
+        except DesignError as exc:
+            errors[v] = str(exc)
+            continue
+        impls[v] = impl
         if impl.is_fixed:
-            rep = analyse_bounds(impl)
-            if not rep.overflow_free:
-                raise DesignError(
-                    f"{fs.prefix} [{variant}]: the bound analysis cannot prove freedom from "
-                    f"overflow at {rep.critical_node} (headroom {rep.min_headroom_bits:.3g} bits): "
-                    "add damping, move the filter away from DC, or use a float variant (f32, f64)"
-                )
-        rendered = render_filter(
-            impl, fs.prefix, recgen_version=__version__, design_sha256=stages.design_sha256
+            bounds[v] = analyse_bounds(impl)
+    return FilterRecord(f"{drive.name}_{role}", role, cf, df, cascade, impls, errors, bounds)
+
+
+def make_build(
+    drive: Drive,
+    variants: tuple[str, ...] = VARIANTS,
+    *,
+    vet: bool = True,
+    design=None,
+    roles: tuple[str, ...] = ROLES,
+) -> Build:
+    """The drive through every stage, once: the :class:`recgen.record.Build` of this run.
+
+    Parameters
+    ----------
+    drive
+        The validated drive.
+    variants
+        The variants the run emits (canonical order).
+    vet
+        True (``recgen build``): the whole design stage
+        (:func:`recgen.design.design_drive`, or ``design`` when given) and the
+        vetting of what runs (:func:`recgen.vetting.vet_what_runs`), which
+        samples every loop with each variant's stored coefficients, so all
+        four variants are implemented. False (``recgen generate``,
+        ``recgen simulate``): the filters only (:func:`design_rec`,
+        :func:`design_notch`, which refuse a filter they cannot design), and
+        only ``variants`` implemented.
+    design
+        An already made :class:`recgen.design.Design` (e.g. with
+        ``recgen design``'s control-chart options); made here when None.
+    roles
+        The filters to design (a notch-only simulation skips the REC).
+
+    Raises
+    ------
+    DesignError
+        A filter that cannot be designed. A variant that cannot be realised
+        or proved free of overflow is not an error here: it is recorded
+        (``FilterRecord.errors``, ``bounds``) and refused when emitted.
+    """
+    rec = notch = None
+    if vet or design is not None:
+        if design is None:
+            from recgen.design import design_drive
+
+            design = design_drive(drive)
+        rec, notch = design.rec, design.notch
+    else:
+        from recgen.design.notch import design_notch
+        from recgen.design.rec import design_rec
+
+        rec = design_rec(drive) if "rec" in roles else None
+        notch = design_notch(drive) if "notch" in roles else None
+    designed = {"rec": rec, "notch": notch}
+    implement_variants = VARIANTS if vet else variants
+    filters = tuple(
+        _filter_record(drive, role, designed[role].filter, implement_variants)
+        for role in ROLES
+        if role in roles and designed[role] is not None
+    )
+    if vet:
+        from recgen.vetting import vet_what_runs
+
+        implemented = {
+            (f.role, v): f.implementations.get(v, f.errors.get(v))
+            for f in filters
+            for v in implement_variants
+        }
+        design = vet_what_runs(design, implemented)
+    return Build(
+        drive=drive,
+        drive_sha256=drive_sha256(drive),
+        variants=tuple(variants),
+        filters=filters,
+        design=design,
+        rec=rec,
+        notch=notch,
+    )
+
+
+def emit_variant(build: Build, variant: str, *, test_vectors: bool = False) -> dict[str, str]:
+    """{file name: text} of one variant folder: C files, runtime, manifest.json.
+
+    Raises DesignError when a filter's ``variant`` could not be realised (a
+    quantised pole outside the unit circle with margin) or a fixed-point one
+    has no overflow proof (:meth:`recgen.record.FilterRecord.emission_problem`).
+    """
+    from recgen.codegen import render_filter, runtime_files
+    from recgen.manifest import manifest_text
+
+    files: dict[str, str] = {}
+    impls = []
+    for fr in build.filters:
+        problem = fr.emission_problem(variant)
+        if problem is not None:
+            raise DesignError(problem)
+        impl = fr.implementations[variant]
+        files.update(
+            render_filter(
+                impl, fr.prefix, recgen_version=__version__, design_sha256=build.drive_sha256
+            )
         )
-        files.update(rendered)
-        impls.append((fs, impl))
-        df = fs.discrete
-        cf = fs.continuous
-        entries.append(
-            {
-                "name": fs.prefix,
-                "role": fs.role,
-                "header": f"{fs.prefix}.h",
-                "source": f"{fs.prefix}.c",
-                "crc32": impl.crc32,
-                "sample_time_s": impl.sample_time,
-                "input_full_scale_pu": impl.input_full_scale,
-                "output_full_scale_pu": impl.output_full_scale,
-                "output_clamp_pu": impl.output_clamp,
-                "structure": impl.structure,
-                "sections": len(impl.sections),
-                "norm": impl.norm,
-                "prewarp_rad_s": df.prewarp,
-                "continuous": _zpk_json(cf.zeros, cf.poles, cf.gain),
-                "discrete": _zpk_json(df.zeros, df.poles, df.gain),
-                "implementation": impl.to_dict(),
-                "discretisation": _discretisation_json(
-                    cf, df, 2.0 * stages.drive.mechanics.resonance
-                ),
-                "quantisation": _quantisation_json(impl, df),
-            }
-        )
+        impls.append((fr, impl))
     runtime = runtime_files()
     files.update(runtime)
     if test_vectors:
-        files.update(_test_vectors(stages, variant, impls))
-    manifest = {
-        "recgen_version": __version__,
-        "design_sha256": stages.design_sha256,
-        "drive": stages.drive.name,
-        "variant": variant,
-        "filters": entries,
-        "runtime": sorted(runtime),
-        "runtime_sources": [],
-        "files": {
-            name: hashlib.sha256(text.encode("utf-8")).hexdigest()
-            for name, text in sorted(files.items())
-        },
-    }
-    files["manifest.json"] = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+        files.update(_test_vectors(build, variant, impls))
+    files["manifest.json"] = manifest_text(build, variant, files, runtime)
     return files
 
 
-def _test_vectors(stages: Stages, variant: str, impls) -> dict[str, str]:
+def _test_vectors(build: Build, variant: str, impls) -> dict[str, str]:
     """``test_vectors.c``: golden vectors of every filter (recgen.codegen.test_vectors)."""
     from recgen.codegen.test_vectors import (
         PROGRAM_NAME,
@@ -252,7 +218,7 @@ def _test_vectors(stages: Stages, variant: str, impls) -> dict[str, str]:
     )
 
     goldens = [golden_for_implementation(impl, fs.prefix) for fs, impl in impls]
-    text = render_test_program(variant, goldens, design_sha256=stages.design_sha256)
+    text = render_test_program(variant, goldens, design_sha256=build.drive_sha256)
     return {PROGRAM_NAME: text}
 
 
@@ -261,15 +227,19 @@ def default_output_dir(drive: Drive) -> Path:
     return Path("out") / drive.name
 
 
+def emit_files(build: Build, *, test_vectors: bool = False) -> dict[str, str]:
+    """Every file of ``build``'s variants: flat for one variant, ``<variant>/...`` for several."""
+    if len(build.variants) == 1:
+        return emit_variant(build, build.variants[0], test_vectors=test_vectors)
+    out = {}
+    for v in build.variants:
+        for name, text in emit_variant(build, v, test_vectors=test_vectors).items():
+            out[f"{v}/{name}"] = text
+    return out
+
+
 def generate_files(
     drive: Drive, variants: tuple[str, ...], *, test_vectors: bool = False
 ) -> dict[str, str]:
-    """Every file of a generate run: flat for one variant, ``<variant>/...`` for several."""
-    stages = run_stages(drive)
-    if len(variants) == 1:
-        return emit_variant(stages, variants[0], test_vectors=test_vectors)
-    out = {}
-    for v in variants:
-        for name, text in emit_variant(stages, v, test_vectors=test_vectors).items():
-            out[f"{v}/{name}"] = text
-    return out
+    """What ``recgen generate`` writes for ``drive``: :func:`emit_files` of an unvetted build."""
+    return emit_files(make_build(drive, variants, vet=False), test_vectors=test_vectors)

@@ -1,15 +1,15 @@
 """Vet what runs: every design-plant loop closed around each variant's stored filter.
 
 A stage of its own after quantisation (it needs each variant's stored
-coefficients, so it sits above :mod:`recgen.fixedpoint` and
-:mod:`recgen.pipeline` in the layering, not inside the continuous design);
+coefficients, so it sits above :mod:`recgen.fixedpoint` and under
+:mod:`recgen.pipeline`, which calls it, not inside the continuous design);
 :func:`vet_what_runs` adds its results to a :class:`recgen.design.Design`.
 
 For each entry of ``Design.loops`` (compensation x speed-loop rates) this
 closes the sampled loop of :mod:`recgen.design.sampled` once per variant
 (``f64``, ``f32``, ``q31``, ``q15``), the filter's stored coefficients coming
-from the pipeline's own stages (:func:`recgen.pipeline.discretise`, then
-:func:`recgen.fixedpoint.implement`), so what is vetted is what is emitted.
+from the pipeline's own stages (:func:`recgen.pipeline.make_build` passes
+its Implementations in), so what is vetted is what is emitted.
 Beside them, two references at the same break point: the continuous loop
 (Pade poles of the continuous vetting, exact-delay margins) and the
 unquantised discrete design.
@@ -30,13 +30,13 @@ import numpy as np
 from recgen.design import Design
 from recgen.design.loops import LoopResult, _rates, plant_model
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
+from recgen.discrete import discretize, to_sos
 from recgen.drive import Drive
 from recgen.errors import DesignError
 from recgen.filters import ContinuousFilter
 from recgen.fixedpoint import implement
 from recgen.models.speed_regulator import speed_gains
 from recgen.names import VARIANTS
-from recgen.pipeline import discretise
 
 __all__ = ["VARIANTS", "SampledSet", "vet_sampled", "sampled_failures"]
 
@@ -74,10 +74,17 @@ class SampledSet:
         return {v: s.to_dict() for v, s in self.variants.items()}
 
 
-def _stored_sos(filt: ContinuousFilter, variant: str | None) -> np.ndarray:
-    """pu -> pu sections of ``filt`` as stored by ``variant`` (None: the unquantised design)."""
-    _, cascade = discretise(filt)
-    impl = implement(cascade, variant or "f64")
+def _stored_sos(filt: ContinuousFilter, variant: str | None, impl=None) -> np.ndarray:
+    """pu -> pu sections of ``filt`` as stored by ``variant`` (None: the unquantised design).
+
+    ``impl``: the pipeline's own Implementation of ``variant`` (f64 for None),
+    so the vetting samples the very coefficients the build emits.
+    """
+    if impl is None:
+        cascade = to_sos(discretize(filt), "l1")  # recgen.pipeline.discretise's sections
+        impl = implement(cascade, variant or "f64")
+    elif isinstance(impl, str):  # the pipeline could not realise this variant
+        raise DesignError(impl)
     return impl.design_sos() if variant is None else impl.quantised_sos()
 
 
@@ -87,8 +94,13 @@ def vet_sampled(
     rec: ContinuousFilter,
     notch: ContinuousFilter,
     variants: tuple[str, ...] = VARIANTS,
+    implementations: dict | None = None,
 ) -> tuple[SampledSet, ...]:
-    """The sampled loops of every entry of ``loops`` (the design plant, vet_drive's order)."""
+    """The sampled loops of every entry of ``loops`` (the design plant, vet_drive's order).
+
+    ``implementations``: {(role, variant): Implementation or why not} from
+    :func:`recgen.pipeline.make_build` (implemented here when None).
+    """
     plant = plant_model(drive.mechanics, drive.torque_regulator)
     jt = drive.mechanics.total_inertia
     w0 = drive.mechanics.resonance
@@ -102,7 +114,8 @@ def vet_sampled(
         key = (role, variant)
         if key not in sos_cache:
             try:
-                sos_cache[key] = _stored_sos(filters[role], variant)
+                impl = (implementations or {}).get((role, variant or "f64"))
+                sos_cache[key] = _stored_sos(filters[role], variant, impl)
             except DesignError as exc:
                 sos_cache[key] = str(exc)
         return sos_cache[key]
@@ -207,16 +220,19 @@ def sampled_failures(
     return out
 
 
-def vet_what_runs(design: Design) -> Design:
+def vet_what_runs(design: Design, implementations: dict | None = None) -> Design:
     """``design`` with its loops sampled per variant and any sampled failure added.
 
     A configured loop that passes in continuous time but whose sampled,
     quantised loop is unstable or under ``rec.damping_floor`` for some variant
     becomes a failure sentence (exit 1); a variant that could not be sampled
-    becomes a warning.
+    becomes a warning. ``implementations``: the pipeline's own (see
+    :func:`vet_sampled`).
     """
     drive = design.drive
-    sampled = vet_sampled(drive, design.loops, design.rec.filter, design.notch.filter)
+    sampled = vet_sampled(
+        drive, design.loops, design.rec.filter, design.notch.filter, implementations=implementations
+    )
     failures = design.failures + tuple(
         sampled_failures(design.loops, sampled, drive.rec.damping_floor)
     )

@@ -121,17 +121,13 @@ def outcome(path: Path, samples: int = 2000) -> str:
     from recgen.config import load_config
     from recgen.design import design_drive
     from recgen.errors import DesignError
-    from recgen.pipeline import FilterStages, Stages, design_sha256, discretise, emit_variant
+    from recgen.pipeline import emit_variant, make_build
     from recgen.verify.run import verify_directory
 
     drive = load_config(path)
     try:
         design = design_drive(drive, robustness_points=3)
-        stages = []
-        for role, cf in (("rec", design.rec.filter), ("notch", design.notch.filter)):
-            df, cascade = discretise(cf)
-            stages.append(FilterStages(f"{drive.name}_{role}", role, cf, df, cascade))
-        st = Stages(drive, design_sha256(drive), tuple(stages))
+        st = make_build(drive, VARIANTS, vet=False, design=design)
         emitted = {v: emit_variant(st, v) for v in VARIANTS}
     except DesignError as exc:  # cannot be realised: a pole beyond Nyquist, no overflow proof
         return f"design: {exc}"

@@ -87,44 +87,22 @@ def _generate_supports_test_vectors() -> bool:
 
 
 def pipeline_filter_dirs(root: Path, variants: Sequence[str] = VARIANTS) -> Path:
-    """The lab REC and notch per variant through recgen's library pipeline, with golden programs."""
-    from recgen import __version__
-    from recgen.codegen.emit import render_filter, runtime_files
-    from recgen.codegen.test_vectors import golden_for_implementation
+    """The lab REC and notch per variant through recgen's library pipeline, with golden programs.
+
+    One :func:`recgen.pipeline.make_build` (the filters, unvetted, as ``recgen
+    generate``) and :func:`recgen.pipeline.emit_variant` per variant: the files
+    ``recgen generate --test-vectors`` writes, made without the command line.
+    """
     from recgen.config import load_config
-    from recgen.design.notch import design_notch
-    from recgen.design.rec import design_rec
-    from recgen.discrete import discretize, to_sos
-    from recgen.drive import sha256_of
-    from recgen.fixedpoint import implement
+    from recgen.pipeline import emit_variant, make_build
 
     drive = load_config(example_config("lab_15hp"))
-    sha = sha256_of(drive)
-    cascades = [to_sos(discretize(d.filter)) for d in (design_rec(drive), design_notch(drive))]
+    build = make_build(drive, tuple(variants), vet=False)
     for variant in variants:
         d = root / variant
         d.mkdir(parents=True, exist_ok=True)
-        for name, text in runtime_files().items():
+        for name, text in emit_variant(build, variant, test_vectors=True).items():
             (d / name).write_text(text)
-        entries, goldens = [], []
-        for cascade in cascades:
-            impl = implement(cascade, variant)
-            prefix = f"{drive.name}_{cascade.role}"
-            files = render_filter(impl, prefix, recgen_version=__version__, design_sha256=sha)
-            for name, text in files.items():
-                (d / name).write_text(text)
-            entries.append(
-                {
-                    "name": prefix,
-                    "header": f"{prefix}.h",
-                    "source": f"{prefix}.c",
-                    "crc32": impl.crc32,
-                }
-            )
-            goldens.append(golden_for_implementation(impl, prefix))
-        manifest = {"design_sha256": sha, "variant": variant, "filters": entries}
-        (d / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True))
-        (d / PROGRAM_NAME).write_text(render_test_program(variant, goldens, design_sha256=sha))
     return root
 
 

@@ -19,12 +19,12 @@ import pytest
 from recgen import stimuli
 from recgen.commands.common import load_drive
 from recgen.fixedpoint import implement, reference, simulate, zero_state
-from recgen.pipeline import run_stages
+from recgen.pipeline import make_build
 
 
 @pytest.fixture(scope="module")
 def cascades():
-    return {fs.role: fs.cascade for fs in run_stages(load_drive(None)).filters}
+    return {fs.role: fs.cascade for fs in make_build(load_drive(None), vet=False).filters}
 
 
 def _python_df1(sec, x: list[int]) -> list[int]:

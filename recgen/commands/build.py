@@ -121,29 +121,21 @@ def _config_identity(drive, bundled: bool) -> tuple[str, str]:
     return path.name + (" (bundled example)" if bundled else ""), digest
 
 
-def _measured(report: dict | None, prefix: str) -> dict:
-    """variant -> (f_hz, complex H) measured from the compiled C of filter ``prefix``."""
+def _measured(report: dict | None) -> dict[str, dict]:
+    """prefix -> variant -> (f_hz, complex H) measured from the compiled C of each filter."""
     from recgen.verify.checks import measured_response
 
-    out = {}
+    out: dict[str, dict] = {}
     for f in (report or {}).get("filters", []):
-        if f.get("name") == prefix and f.get("fr_measured"):
-            out[f["variant"]] = measured_response(f["fr_measured"])
+        if f.get("fr_measured"):
+            out.setdefault(f["name"], {})[f["variant"]] = measured_response(f["fr_measured"])
     return out
 
 
 def run(args: argparse.Namespace) -> int:
     """Build everything, write the folder, print where; exit 0, 1 (a check failed) or 2."""
     from recgen import __version__
-    from recgen.pipeline import (
-        FilterStages,
-        Stages,
-        default_output_dir,
-        design_sha256,
-        discretise,
-        emit_variant,
-        parse_variants,
-    )
+    from recgen.pipeline import default_output_dir, emit_variant, make_build, parse_variants
     from recgen.verify.build import usable_compilers
 
     variants = parse_variants(args.variant or ["all"])
@@ -158,23 +150,17 @@ def run(args: argparse.Namespace) -> int:
     check_target(target)  # a bad -o DIR fails now, not after the work
     with progress.stage("design and vet (REC, notch, loops)"):
         from recgen.design import design_drive
-        from recgen.vetting import vet_what_runs
 
-        design = vet_what_runs(design_drive(drive))
+        design = design_drive(drive)
+    with progress.stage("discretise, quantise and vet what runs"):
+        build = make_build(drive, variants, design=design)  # the one record of this run
+    design = build.design
     failures = list(design.failures)
-    with progress.stage("discretise and quantise"):
-        sha = design_sha256(drive)
-        filt = {"rec": design.rec.filter, "notch": design.notch.filter}
-        stages = []
-        for role, cf in filt.items():
-            df, cascade = discretise(cf)
-            stages.append(FilterStages(f"{drive.name}_{role}", role, cf, df, cascade))
-        stages = Stages(drive, sha, tuple(stages))
     variant_files: dict[str, dict[str, str]] = {}
     with progress.stage(f"generate C ({', '.join(variants)})"):
         for v in variants:
             try:
-                variant_files[v] = emit_variant(stages, v, test_vectors=True)
+                variant_files[v] = emit_variant(build, v, test_vectors=True)
             except DesignError as exc:
                 failures.append(f"generate {v}: {exc}")
     report = None
@@ -182,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
     with progress.stage("compile and verify the C"):
         if variant_files:
             report = _verify(variant_files)
+            build = build.with_verification(report)
             for f in report["filters"]:
                 if not f["passed"]:
                     failures.extend(
@@ -193,47 +180,22 @@ def run(args: argparse.Namespace) -> int:
     with progress.stage("time simulation (default scenarios)"):
         from recgen.simulate.verdict import simulate_for_build  # rule: recgen.simulate.verdict
 
-        simulation = simulate_for_build(drive, stages, design.rec.derate_inner)
+        simulation = simulate_for_build(build)
         failures += simulation.failures
     with progress.stage("coefficient sheet and plots"):
-        from recgen.fixedpoint import implement
-        from recgen.sheet.assemble import FilterBuild, SheetInputs, sheet_files
+        from recgen.sheet.assemble import SheetInputs, filter_builds, sheet_files
 
-        builds = []
-        for fs in stages.filters:
-            impls = []
-            for v in variants:
-                if v in variant_files:
-                    impls.append(implement(fs.cascade, v))
-            summary = _summary_rec(design.rec) if fs.role == "rec" else _summary_notch(design.notch)
-            builds.append(
-                FilterBuild(
-                    fs.prefix,
-                    fs.continuous,
-                    tuple(impls),
-                    summary,
-                    measured=_measured(report, fs.prefix),
-                )
-            )
+        summaries = {"rec": _summary_rec(design.rec), "notch": _summary_notch(design.notch)}
         config_name, config_sha = _config_identity(drive, args.config is None)
-        inputs = SheetInputs(
-            drive=drive,
+        inputs = SheetInputs.of(
+            build,
+            filters=filter_builds(build, tuple(variant_files), summaries, _measured(report)),
+            statistics=stats,
             config_name=config_name,
             config_sha256=config_sha,
-            design_sha256=sha,
-            variants=tuple(variants),
-            statistics=stats,
-            filters=tuple(builds),
-            loops=tuple(design.loops) + tuple(design.vetting),
-            robustness=design.robustness,
-            rec_derate=design.rec.derate_inner,
-            verification=report,
             verification_reason=reason,
             failures=tuple(failures),
             warnings=tuple(design.warnings) + tuple(simulation.findings),
-            loci=design.loci,
-            torque=design.torque,
-            design=design,
             simulation=simulation,
         )
         files = sheet_files(inputs)
@@ -251,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
             "recgen_version": __version__,
             "command": "recgen build",
             "drive": drive.name,
-            "design_sha256": sha,
+            "design_sha256": build.drive_sha256,
             "variants": list(variants),
             "passed": not failures,
             "failures": failures,

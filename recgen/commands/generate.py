@@ -49,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Generate and write the files; print what was written."""
     from recgen.atomic import check_target, write_tree
-    from recgen.pipeline import default_output_dir, generate_files, parse_variants
+    from recgen.pipeline import default_output_dir, emit_files, make_build, parse_variants
 
     variants = parse_variants(args.variant)
     progress = Progress(total=3, command="generate", quiet=getattr(args, "quiet", False))
@@ -58,7 +58,9 @@ def run(args: argparse.Namespace) -> int:
     target = Path(args.output) if args.output is not None else default_output_dir(drive)
     check_target(target)  # a bad -o DIR fails now, not after the work
     with progress.stage(f"design and emit C ({', '.join(variants)})"):
-        files = generate_files(drive, variants, test_vectors=args.test_vectors)
+        # the filters only, not the loop vetting: see docs/commands.md (recgen build vets)
+        build = make_build(drive, variants, vet=False)
+        files = emit_files(build, test_vectors=args.test_vectors)
     with progress.stage("write the output folder"):
         path = write_tree(target, files)
     if args.json:

@@ -149,19 +149,12 @@ def lab_implementations(variants=("f32", "q31", "q15")) -> tuple[str, dict[str, 
     Cached: the lab design takes seconds and every caller only reads it.
     """
     from recgen.config import load_config
-    from recgen.design.notch import design_notch
-    from recgen.design.rec import design_rec
-    from recgen.discrete import discretize, to_sos
-    from recgen.drive import sha256_of
-    from recgen.fixedpoint.realise import implement
+    from recgen.pipeline import make_build
     from recgen.resources import example_config
 
-    drive = load_config(example_config("lab_15hp"))
-    out = {}
-    for d in (design_rec(drive), design_notch(drive)):
-        cascade = to_sos(discretize(d.filter))
-        out[f"{drive.name}_{cascade.role}"] = {v: implement(cascade, v) for v in variants}
-    return sha256_of(drive), out
+    build = make_build(load_config(example_config("lab_15hp")), tuple(variants), vet=False)
+    out = {fr.prefix: {v: fr.implementation(v) for v in variants} for fr in build.filters}
+    return build.drive_sha256, out
 
 
 PLAN_HEADER = (

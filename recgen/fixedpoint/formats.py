@@ -102,6 +102,7 @@ __all__ = [
     "SECTION_WORDS",
     "OUTPUT_WORDS",
     "SectionImpl",
+    "TableRow",
     "Implementation",
     "choose_shift",
     "fit_numerator",
@@ -155,6 +156,34 @@ class SectionImpl:
     def real_a(self) -> tuple[float, ...]:
         """Stored denominator (a1, a2) as real numbers."""
         return tuple(float(v) / 2.0**self.q if isinstance(v, int) else float(v) for v in self.a)
+
+
+@dataclass(frozen=True)
+class TableRow:
+    """One stored word of the coefficient table, typed (what the sheet lists).
+
+    ``section`` is ``"s0"``, ``"s1"``, ... or ``"out"``; ``name`` one of b0,
+    b1, b2, a1, a2, ``shift`` and ``dc_gain`` (per section) or ``gain`` and
+    ``gain_shift`` (output stage). ``word`` is the stored word (int for fixed
+    point, float for f32/f64), ``value`` the real number it stands for,
+    ``designed`` the unquantised value (= ``value`` for shifts and gains
+    without a design counterpart). ``q_format`` (``"Q2.29"``: integer bits .
+    fraction bits) and ``shift`` (its integer bits) are set for fixed-point
+    coefficients and the output gain, None otherwise.
+    """
+
+    section: str
+    name: str
+    word: int | float
+    value: float
+    designed: float
+    q_format: str | None = None
+    shift: int | None = None
+
+    @property
+    def frac_bits(self) -> int | None:
+        """Fraction bits of ``q_format`` (31 - shift); None without a Q format."""
+        return None if self.shift is None else 31 - self.shift
 
 
 @dataclass(frozen=True)
@@ -319,6 +348,39 @@ class Implementation:
             )
         else:
             rows.append((self.output_gain, f"output gain = {self.output_gain:.17g}"))
+        return rows
+
+    def table_rows(self) -> list[TableRow]:
+        """The stored table as :class:`TableRow` s, in :meth:`coefficient_table`'s order."""
+        rows = []
+        fixed = self.is_fixed
+        for i, sec in enumerate(self.sections):
+            sid = f"s{i}"
+            words = list(sec.b) + list(sec.a)
+            reals = list(sec.real_b()) + list(sec.real_a())
+            designs = list(sec.design_b) + list(sec.design_a)
+            for name, w, r, d in zip(
+                ("b0", "b1", "b2", "a1", "a2"), words, reals, designs, strict=True
+            ):
+                q = f"Q{sec.shift}.{sec.q}" if fixed else None
+                shift = 31 - sec.q if fixed else None
+                value = float(r) if fixed else float(w)
+                rows.append(TableRow(sid, name, w, value, float(d), q, shift))
+            if fixed:
+                rows.append(TableRow(sid, "shift", sec.shift, float(sec.shift), float(sec.shift)))
+            else:
+                dc = float(sec.dc_gain)
+                rows.append(TableRow(sid, "dc_gain", sec.dc_gain, dc, dc))
+        if fixed:
+            sg = self.output_shift
+            real = self.output_gain / 2.0 ** (31 - sg)
+            rows.append(
+                TableRow("out", "gain", self.output_gain, real, real, f"Q{sg}.{31 - sg}", sg)
+            )
+            rows.append(TableRow("out", "gain_shift", sg, float(sg), float(sg)))
+        else:
+            g = float(self.output_gain)
+            rows.append(TableRow("out", "gain", self.output_gain, g, g))
         return rows
 
     def table_bytes(self) -> bytes:

@@ -25,7 +25,7 @@ from recgen.sheet.simulation import simulation_context
 from recgen.sheet.vendor import vendor_context, vendor_files
 from recgen.sheet.whatruns import whatruns_context
 
-__all__ = ["FilterBuild", "SheetInputs", "sheet_files", "sheet_context"]
+__all__ = ["FilterBuild", "SheetInputs", "filter_builds", "sheet_files", "sheet_context"]
 
 _TITLES = {"rec": "Resonance compensator (REC)", "notch": "Notch filter"}
 
@@ -74,6 +74,56 @@ class SheetInputs:
     design: object | None = None
     #: recgen.simulate.verdict.BuildSimulation: the "Time simulation" section (None: none)
     simulation: object | None = None
+
+    @classmethod
+    def of(cls, build, **fields) -> SheetInputs:
+        """The sheet of ``build`` (:class:`recgen.record.Build`, vetted and verified).
+
+        What the record holds (drive, identity, variants, the design's loops,
+        robustness, loci and torque responses, the verification report) is
+        taken from it; ``fields`` give the rest (statistics, filters, status).
+        """
+        design = build.design
+        taken = {
+            "drive": build.drive,
+            "design_sha256": build.drive_sha256,
+            "variants": tuple(build.variants),
+            "rec_derate": build.rec_derate,
+            "verification": build.verification,
+        }
+        if design is not None:
+            taken.update(
+                loops=tuple(design.loops) + tuple(design.vetting),
+                robustness=design.robustness,
+                loci=design.loci,
+                torque=design.torque,
+                design=design,
+            )
+        return cls(**{**taken, **fields})
+
+
+def filter_builds(
+    build,
+    variants: tuple[str, ...],
+    summaries: Mapping[str, tuple] | None = None,
+    measured: Mapping[str, Mapping] | None = None,
+) -> tuple[FilterBuild, ...]:
+    """One :class:`FilterBuild` per filter of ``build`` (a :class:`recgen.record.Build`).
+
+    ``variants``: those emitted (their Implementations are the build's own);
+    ``summaries``: role -> design summary rows; ``measured``: prefix ->
+    variant -> measured response.
+    """
+    return tuple(
+        FilterBuild(
+            fr.prefix,
+            fr.continuous,
+            tuple(fr.implementations[v] for v in variants if v in fr.implementations),
+            (summaries or {}).get(fr.role, ()),
+            measured=(measured or {}).get(fr.prefix, {}),
+        )
+        for fr in build.filters
+    )
 
 
 def _filter_plots(fb: FilterBuild, drive: Drive) -> list[dict[str, str]]:

@@ -10,7 +10,6 @@ vetting, the verification report) and returns the part of the context that
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
 
 from recgen.drive import Drive
@@ -242,56 +241,27 @@ def campbell_context(drive: Drive, loops: Sequence[object] = ()) -> dict:
     }
 
 
-_COMMENT = re.compile(
-    r"^(?:s(?P<sec>\d+) (?P<name>dc gain|[a-z0-9_]+)|(?P<out>output gain(?: shift)?))"
-    r"(?:[^=]*= (?P<real>[-+0-9.eE]+|nan|inf))?.*?(?:\((?P<q>Q\d+\.\d+)\))?(?:,|$)"
-)
-
-
 def coefficient_table(impl: object, prefix: str, dc_gain: float) -> CoefficientTable:
     """The stored table of one Implementation, word for word in stored order.
 
-    Words and order come from ``impl.coefficient_table()`` (what the C's table
-    and CRC hold); section, name, real value and Q format from its comments.
+    Rows come typed from ``impl.table_rows()`` (section, name, word, real and
+    designed value, Q format): the same words, in the same order, as the C's
+    table and CRC.
     """
     fixed = impl.is_fixed
-    entries = []
-    for word, comment in impl.coefficient_table():
-        m = _COMMENT.match(comment)
-        if m and m.group("sec") is not None:
-            sec_i, name = int(m.group("sec")), m.group("name").replace(" ", "_")
-            section = f"s{sec_i}"
-            sec = impl.sections[sec_i]
-            designed_list = dict(
-                zip(
-                    ("b0", "b1", "b2", "a1", "a2"),
-                    list(sec.design_b) + list(sec.design_a),
-                    strict=True,
-                )
-            )
-        else:
-            name = (m.group("out") if m else comment).replace("output ", "").replace(" ", "_")
-            section, designed_list = "out", {}
-        q = m.group("q") if m else None
-        if isinstance(word, int) and not isinstance(word, bool):
-            real = float(m.group("real")) if (m and m.group("real")) else float(word)
-            is_coeff = q is not None
-        else:
-            real = float(word)
-            is_coeff = True
-        frac = int(q.split(".")[1]) if q else None
-        entries.append(
-            CoefficientEntry(
-                section=section,
-                name=name,
-                value=real if is_coeff else float(word),
-                designed=float(designed_list.get(name, real)),
-                integer=int(word) if fixed else None,
-                q_format=q if q else ("int32" if fixed else impl.variant),
-                frac_bits=frac,
-                shift=(31 - frac) if frac is not None else None,
-            )
+    entries = tuple(
+        CoefficientEntry(
+            section=r.section,
+            name=r.name,
+            value=r.value,
+            designed=r.designed,
+            integer=int(r.word) if fixed else None,
+            q_format=r.q_format or ("int32" if fixed else impl.variant),
+            frac_bits=r.frac_bits,
+            shift=r.shift,
         )
+        for r in impl.table_rows()
+    )
     return CoefficientTable(
         filter=prefix,
         role=impl.role,
@@ -299,7 +269,7 @@ def coefficient_table(impl: object, prefix: str, dc_gain: float) -> CoefficientT
         crc32=int(impl.crc32),
         sample_time=float(impl.sample_time),
         dc_gain=float(dc_gain),
-        entries=tuple(entries),
+        entries=entries,
     )
 
 

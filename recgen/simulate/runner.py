@@ -62,44 +62,39 @@ def check_filter_rates(drive: Drive, settings: SimSettings, compensations) -> No
 
 @dataclass(frozen=True)
 class DesignedFilters:
-    """The drive's filters through the pipeline: stages, REC derate, per-variant impls."""
+    """The drive's filters through the pipeline: the run's :class:`recgen.record.Build`.
 
-    stages: object  # recgen.pipeline.Stages
+    ``stages`` is the Build (the name :mod:`recgen.simulate.kernel` reads);
+    every run of a session or a build reads its Implementations, none
+    implements again.
+    """
+
+    stages: object  # recgen.record.Build
     rec_derate: float
 
+    @classmethod
+    def of(cls, build) -> DesignedFilters:
+        """The filters of ``build``, with its REC's inner-gain derate."""
+        return cls(build, build.rec_derate)
+
     def filter_stage(self, role: str):
-        return next(f for f in self.stages.filters if f.role == role)
+        return self.stages.filter(role)
 
     def implementation(self, role: str, variant: str):
-        from recgen.fixedpoint import implement
-
-        return implement(self.filter_stage(role).cascade, variant)
+        return self.stages.implementation(role, variant)
 
 
 def design_filters(drive: Drive, roles: tuple[str, ...] = ("rec", "notch")) -> DesignedFilters:
-    """Design and discretise the filters of ``roles`` once for every run (the pipeline's stages).
+    """Design, discretise and implement the filters of ``roles`` once for every run.
 
-    The same stages as :func:`recgen.pipeline.run_stages`, with the REC design kept for
-    its inner-gain derate (the loops ``recgen design`` vets use it too); a notch-only
-    session skips the (slower) REC design.
+    :func:`recgen.pipeline.make_build` without the vetting (a simulation needs
+    the filters, not the loop analysis), every variant implemented; the REC
+    design is kept for its inner-gain derate (the loops ``recgen design``
+    vets use it too); a notch-only session skips the (slower) REC design.
     """
-    from recgen.design.notch import design_notch
-    from recgen.design.rec import design_rec
-    from recgen.pipeline import ROLES, FilterStages, Stages, design_sha256, discretise
+    from recgen.pipeline import VARIANTS, make_build
 
-    filters = {}
-    derate = 1.0
-    if "rec" in roles:
-        rec = design_rec(drive)
-        filters["rec"] = rec.filter
-        derate = float(rec.derate_inner)
-    if "notch" in roles:
-        filters["notch"] = design_notch(drive).filter
-    stages = []
-    for role in (r for r in ROLES if r in filters):
-        df, cascade = discretise(filters[role])
-        stages.append(FilterStages(f"{drive.name}_{role}", role, filters[role], df, cascade))
-    return DesignedFilters(Stages(drive, design_sha256(drive), tuple(stages)), derate)
+    return DesignedFilters.of(make_build(drive, VARIANTS, vet=False, roles=tuple(roles)))
 
 
 def _profile(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

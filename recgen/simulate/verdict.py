@@ -43,16 +43,21 @@ class BuildSimulation:
         return not self.failures
 
 
-def simulate_for_build(drive, stages, rec_derate: float, variant: str = "f64") -> BuildSimulation:
-    """Run the default scenarios with off, notch and REC (``variant`` in the loop) and judge."""
+def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
+    """Run the default scenarios with off, notch and REC (``variant`` in the loop) and judge.
+
+    ``build`` is the run's :class:`recgen.record.Build`: the runs use its
+    Implementations, so nothing is designed or quantised again.
+    """
     from recgen.simulate.config import settings_of
     from recgen.simulate.metrics import run_metrics
     from recgen.simulate.runner import DesignedFilters, run_scenario
     from recgen.simulate.session import default_scenarios
     from recgen.simulate.spec import BUILTIN_SCENARIOS, COMPENSATIONS, scenario_by_name
 
+    drive = build.drive
     settings = settings_of(drive)
-    designed = DesignedFilters(stages, rec_derate)
+    designed = DesignedFilters.of(build)
     out = BuildSimulation(variant=variant)
     w0 = drive.mechanics.resonance
     builtin = {s.name for s in BUILTIN_SCENARIOS}

@@ -20,23 +20,7 @@ from functools import cached_property
 import numpy as np
 from scipy import signal
 
-__all__ = ["Reference", "zpk_to_json", "zpk_from_json"]
-
-
-def zpk_to_json(zeros, poles, gain: float) -> dict:
-    """Discrete zpk as JSON lists (``[re, im]`` pairs), exactly round-tripping."""
-
-    def pairs(values) -> list[list[float]]:
-        return [[float(complex(v).real), float(complex(v).imag)] for v in values]
-
-    return {"zeros": pairs(zeros), "poles": pairs(poles), "gain": float(gain)}
-
-
-def zpk_from_json(d: dict) -> tuple[np.ndarray, np.ndarray, float]:
-    """Inverse of :func:`zpk_to_json`."""
-    z = np.array([complex(a, b) for a, b in d["zeros"]], dtype=complex)
-    p = np.array([complex(a, b) for a, b in d["poles"]], dtype=complex)
-    return z, p, float(d["gain"])
+__all__ = ["Reference"]
 
 
 @dataclass
@@ -55,26 +39,26 @@ class Reference:
     implementation: object | None = None  # recgen.fixedpoint Implementation
 
     @classmethod
-    def from_manifest(cls, entry: dict, variant: str) -> Reference:
-        """Rebuild from a manifest ``filters`` entry (see :mod:`recgen.pipeline`)."""
-        z, p, k = zpk_from_json(entry["discrete"])
-        impl = None
-        if entry.get("implementation") is not None:
-            from recgen.verify import model
+    def from_manifest(cls, entry, variant: str) -> Reference:
+        """Rebuild from a manifest filter: a :class:`recgen.manifest.ManifestFilter`.
 
-            impl = model.implementation_from_dict(entry["implementation"])
-        clamp = entry.get("output_clamp_pu")
+        A raw ``filters[]`` dict is read through :func:`recgen.manifest.read_filter`
+        first, so the manifest's keys are known to one module only.
+        """
+        from recgen.manifest import ManifestFilter, read_filter
+
+        mf = entry if isinstance(entry, ManifestFilter) else read_filter(entry)
         return cls(
-            name=entry["name"],
+            name=mf.name,
             variant=variant,
-            sample_time=float(entry["sample_time_s"]),
-            input_full_scale=float(entry["input_full_scale_pu"]),
-            output_full_scale=float(entry["output_full_scale_pu"]),
-            output_clamp=None if clamp is None else float(clamp),
-            zeros=z,
-            poles=p,
-            gain=k,
-            implementation=impl,
+            sample_time=mf.sample_time,
+            input_full_scale=mf.input_full_scale,
+            output_full_scale=mf.output_full_scale,
+            output_clamp=mf.output_clamp,
+            zeros=mf.zeros,
+            poles=mf.poles,
+            gain=mf.gain,
+            implementation=mf.implementation,
         )
 
     # -- float64 design -------------------------------------------------------

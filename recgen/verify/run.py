@@ -61,6 +61,7 @@ import numpy as np
 from recgen import stimuli, swap
 from recgen.atomic import path_errors
 from recgen.errors import InputError
+from recgen.manifest import MANIFEST, Manifest, read_manifest
 from recgen.verify import checks, float_bounds
 from recgen.verify.build import (
     BuildError,
@@ -70,7 +71,6 @@ from recgen.verify.build import (
     usable_compilers,
 )
 from recgen.verify.float_bounds import FloatErrorModel
-from recgen.verify.manifest import MANIFEST, load_manifest
 from recgen.verify.reference import Reference
 from recgen.verify.results import pu_text, sentence
 
@@ -106,16 +106,17 @@ _WORD_BITS = {"q31": 31, "q15": 15}
 
 @dataclass(frozen=True)
 class VariantDir:
-    """A variant folder and its parsed manifest."""
+    """A variant folder and its manifest: the parsed JSON and the typed record."""
 
     path: Path
     manifest: dict
+    record: Manifest | None = None
 
 
 def find_variant_dirs(path: str | Path) -> list[VariantDir]:
     """The variant folders under ``path``: itself if it has a manifest, else its sub-folders.
 
-    Every manifest is checked (:func:`recgen.verify.manifest.load_manifest`)
+    Every manifest is checked (:func:`recgen.manifest.read_manifest`)
     before anything is compiled, so a bad one is InputError naming it.
     """
     with path_errors(path, "pass a folder written by recgen generate"):
@@ -143,7 +144,7 @@ def _find_variant_dirs(root: Path) -> list[VariantDir]:
             f"{root} holds no {MANIFEST} (nor do its sub-folders): "
             "pass a folder written by recgen generate"
         )
-    return [VariantDir(d, load_manifest(d)) for d in dirs]
+    return [VariantDir(d, *read_manifest(d)) for d in dirs]
 
 
 def _lsb(variant: str, out_fs: float) -> float:

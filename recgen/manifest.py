@@ -1,0 +1,518 @@
+"""``manifest.json``: a variant folder's record, its schema, its writer and its reader.
+
+The manifest is the :class:`recgen.record.Build` of one variant folder,
+serialised: per filter the names of its files, the coefficient CRC, the
+continuous and discrete zpk, the Implementation dict (the integer model) and
+the discretisation and quantisation gaps. ``recgen verify`` rebuilds both of
+its references from it without the drive file, so this one module owns
+
+- the schema: :data:`MANIFEST_SCHEMA_VERSION` (the ``manifest_schema`` key)
+  and :data:`JSON_SCHEMA`, published as ``docs/manifest.schema.json``;
+- the writer: :func:`manifest_text` from a Build and the folder's files;
+- the reader: :func:`load_manifest` -> :class:`Manifest`, typed (the
+  Implementation through :meth:`Implementation.from_dict`, the discrete zpk
+  as complex arrays), refusing with exit 2 and the fix whatever it cannot
+  use: a hand-edited, truncated or foreign file, an older manifest schema,
+  or a newer recgen (a later version, runtime ABI or Implementation schema:
+  this recgen cannot know what the newer one's C does).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import numpy as np
+
+from recgen import __version__
+from recgen.errors import InputError
+from recgen.names import VARIANTS, c_identifier_problem
+
+__all__ = [
+    "MANIFEST",
+    "MANIFEST_SCHEMA_VERSION",
+    "JSON_SCHEMA",
+    "json_schema_text",
+    "Manifest",
+    "ManifestFilter",
+    "manifest_dict",
+    "manifest_text",
+    "load_manifest",
+    "read_manifest",
+    "manifest_problem",
+    "version_tuple",
+    "zpk_to_json",
+    "zpk_from_json",
+]
+
+#: The file that makes a folder a ``recgen generate`` variant folder.
+MANIFEST = "manifest.json"
+#: The manifest format this recgen writes and reads (``manifest_schema``); raise it
+#: whenever a key is added, removed or changes meaning, and regenerate the JSON Schema.
+MANIFEST_SCHEMA_VERSION = 1
+
+_FIX = "regenerate the folder with 'recgen generate'"
+_ABI = re.compile(r"#define\s+RECGEN_RUNTIME_ABI\s+(\d+)")
+_ENTRY_KEYS = (
+    "name",
+    "header",
+    "source",
+    "crc32",
+    "sample_time_s",
+    "input_full_scale_pu",
+    "output_full_scale_pu",
+    "discrete",
+)
+
+# --------------------------------------------------------------------------- schema
+_NUMBER_OR_NULL = {"type": ["number", "null"]}
+_COMPLEX = {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2}
+_ZPK = {
+    "type": "object",
+    "description": "zeros and poles as [re, im] pairs, and the gain",
+    "required": ["zeros", "poles", "gain"],
+    "additionalProperties": False,
+    "properties": {
+        "zeros": {"type": "array", "items": _COMPLEX},
+        "poles": {"type": "array", "items": _COMPLEX},
+        "gain": {"type": "number"},
+    },
+}
+_SHA256 = {"type": "string", "pattern": "^[0-9a-f]{64}$"}
+_FILE = {"type": "string", "minLength": 1, "pattern": r"^[^/\\][^\\]*$"}
+_FILTER = {
+    "type": "object",
+    "description": "one filter of the folder: its files, CRC, designs and Implementation",
+    "required": [*_ENTRY_KEYS, "role", "implementation"],
+    "additionalProperties": False,
+    "properties": {
+        "name": {"type": "string", "description": "C prefix <drive>_<role>"},
+        "role": {"enum": ["rec", "notch"]},
+        "header": _FILE,
+        "source": _FILE,
+        "crc32": {"type": "integer", "minimum": 0, "maximum": 4294967295},
+        "sample_time_s": {"type": "number", "exclusiveMinimum": 0},
+        "input_full_scale_pu": {"type": "number", "exclusiveMinimum": 0},
+        "output_full_scale_pu": {"type": "number", "exclusiveMinimum": 0},
+        "output_clamp_pu": _NUMBER_OR_NULL,
+        "structure": {"enum": ["df1", "df2t"]},
+        "sections": {"type": "integer", "minimum": 0},
+        "norm": {"type": "string"},
+        "prewarp_rad_s": _NUMBER_OR_NULL,
+        "continuous": _ZPK,
+        "discrete": _ZPK,
+        "implementation": {
+            "type": "object",
+            "description": "recgen.fixedpoint.Implementation.to_dict(): the integer model",
+            "required": ["schema", "variant", "sections"],
+        },
+        "discretisation": {"type": "object", "description": "CT vs DT gap up to 2 w0"},
+        "quantisation": {"type": "object", "description": "designed vs quantised roots"},
+    },
+}
+#: The JSON Schema of ``manifest.json`` (draft 2020-12), published as docs/manifest.schema.json.
+JSON_SCHEMA: dict = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "$id": "https://recgen.invalid/manifest.schema.json",
+    "title": "recgen variant folder manifest",
+    "description": "manifest.json of a folder written by recgen generate or recgen build "
+    "(one variant); generated from recgen.manifest.JSON_SCHEMA.",
+    "type": "object",
+    "required": [
+        "manifest_schema",
+        "recgen_version",
+        "design_sha256",
+        "drive",
+        "variant",
+        "filters",
+        "runtime",
+        "runtime_sources",
+        "files",
+    ],
+    "additionalProperties": False,
+    "properties": {
+        "manifest_schema": {"const": MANIFEST_SCHEMA_VERSION},
+        "recgen_version": {"type": "string", "pattern": r"^\d+(\.\d+)*"},
+        "design_sha256": {**_SHA256, "description": "the drive's identity (values, no path)"},
+        "drive": {"type": "string"},
+        "variant": {"enum": list(VARIANTS)},
+        "filters": {"type": "array", "minItems": 1, "items": _FILTER},
+        "runtime": {"type": "array", "items": _FILE},
+        "runtime_sources": {"type": "array", "items": _FILE},
+        "files": {
+            "type": "object",
+            "description": "sha256 of every other file of the folder",
+            "additionalProperties": _SHA256,
+        },
+    },
+}
+
+
+def json_schema_text() -> str:
+    """docs/manifest.schema.json: :data:`JSON_SCHEMA`, sorted keys, newline-terminated."""
+    return json.dumps(JSON_SCHEMA, indent=2, sort_keys=True) + "\n"
+
+
+# --------------------------------------------------------------------------- writer
+def zpk_to_json(zeros, poles, gain: float) -> dict:
+    """zpk as JSON lists (``[re, im]`` pairs), exactly round-tripping."""
+
+    def pairs(values) -> list[list[float]]:
+        return [[float(complex(v).real), float(complex(v).imag)] for v in values]
+
+    return {"zeros": pairs(zeros), "poles": pairs(poles), "gain": float(gain)}
+
+
+def zpk_from_json(d: dict) -> tuple[np.ndarray, np.ndarray, float]:
+    """Inverse of :func:`zpk_to_json`."""
+    z = np.array([complex(a, b) for a, b in d["zeros"]], dtype=complex)
+    p = np.array([complex(a, b) for a, b in d["poles"]], dtype=complex)
+    return z, p, float(d["gain"])
+
+
+def _discretisation_json(cf, df, w_max: float) -> dict:
+    """CT vs DT magnitude and phase gap up to ``w_max`` (twice the drive's resonance)."""
+    from recgen.discrete import ct_dt_difference
+
+    d = ct_dt_difference(cf, df, w_max)
+    return {
+        "w_max_rad_s": d.w_max,
+        "max_db": d.max_db,
+        "w_at_max_db_rad_s": d.w_at_max_db,
+        "max_deg": d.max_deg,
+        "w_at_max_deg_rad_s": d.w_at_max_deg,
+    }
+
+
+def _quantisation_json(impl, df) -> dict:
+    """Designed vs quantised poles and zeros (radius, damping, frequency) of one variant."""
+    from recgen.fixedpoint import quantisation_report
+
+    rep = quantisation_report(impl, df)
+    rows = [
+        {
+            "section": r.section,
+            "kind": r.kind,
+            "designed": [r.designed.real, r.designed.imag],
+            "quantised": [r.quantised.real, r.quantised.imag],
+            "designed_radius": r.designed_radius,
+            "quantised_radius": r.quantised_radius,
+            "designed_damping": r.designed_damping,
+            "quantised_damping": r.quantised_damping,
+            "designed_frequency_rad_s": r.designed_frequency,
+            "quantised_frequency_rad_s": r.quantised_frequency,
+        }
+        for r in rep.rows
+    ]
+    return {
+        "max_pole_radius": rep.max_pole_radius,
+        "min_margin_ratio": rep.min_margin_ratio,
+        "ok": rep.ok,
+        "rows": rows,
+    }
+
+
+def _filter_entry(fr, variant: str, w_max: float) -> dict:
+    """The ``filters[]`` entry of one :class:`recgen.record.FilterRecord` in ``variant``."""
+    impl = fr.implementations[variant]
+    cf, df = fr.continuous, fr.discrete
+    return {
+        "name": fr.prefix,
+        "role": fr.role,
+        "header": f"{fr.prefix}.h",
+        "source": f"{fr.prefix}.c",
+        "crc32": impl.crc32,
+        "sample_time_s": impl.sample_time,
+        "input_full_scale_pu": impl.input_full_scale,
+        "output_full_scale_pu": impl.output_full_scale,
+        "output_clamp_pu": impl.output_clamp,
+        "structure": impl.structure,
+        "sections": len(impl.sections),
+        "norm": impl.norm,
+        "prewarp_rad_s": df.prewarp,
+        "continuous": zpk_to_json(cf.zeros, cf.poles, cf.gain),
+        "discrete": zpk_to_json(df.zeros, df.poles, df.gain),
+        "implementation": impl.to_dict(),
+        "discretisation": _discretisation_json(cf, df, w_max),
+        "quantisation": _quantisation_json(impl, df),
+    }
+
+
+def manifest_dict(build, variant: str, files: Mapping[str, str], runtime) -> dict:
+    """The manifest of ``variant``'s folder: ``files`` are the folder's other files."""
+    w_max = 2.0 * build.drive.mechanics.resonance
+    return {
+        "manifest_schema": MANIFEST_SCHEMA_VERSION,
+        "recgen_version": __version__,
+        "design_sha256": build.drive_sha256,
+        "drive": build.drive.name,
+        "variant": variant,
+        "filters": [_filter_entry(fr, variant, w_max) for fr in build.filters],
+        "runtime": sorted(runtime),
+        "runtime_sources": [],
+        "files": {
+            name: hashlib.sha256(text.encode("utf-8")).hexdigest()
+            for name, text in sorted(files.items())
+        },
+    }
+
+
+def manifest_text(build, variant: str, files: Mapping[str, str], runtime) -> str:
+    """:func:`manifest_dict` as deterministic JSON text (sorted keys, newline-terminated)."""
+    d = manifest_dict(build, variant, files, runtime)
+    return json.dumps(d, indent=2, sort_keys=True) + "\n"
+
+
+# --------------------------------------------------------------------------- reader
+@dataclass(frozen=True, eq=False)
+class ManifestFilter:
+    """One ``filters[]`` entry, typed: what verify needs of a filter."""
+
+    name: str
+    role: str | None
+    header: str
+    source: str
+    crc32: int
+    sample_time: float
+    input_full_scale: float
+    output_full_scale: float
+    output_clamp: float | None
+    zeros: np.ndarray  # discrete design (bilinear, unquantised)
+    poles: np.ndarray
+    gain: float
+    implementation: object | None  # recgen.fixedpoint.Implementation
+    discretisation: Mapping | None = None
+    quantisation: Mapping | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Manifest:
+    """A variant folder's manifest, read back and checked."""
+
+    manifest_schema: int
+    recgen_version: str
+    design_sha256: str | None
+    drive: str | None
+    variant: str
+    filters: tuple[ManifestFilter, ...]
+    runtime: tuple[str, ...]
+    runtime_sources: tuple[str, ...]
+    files: Mapping[str, str]
+
+
+def read_filter(entry: Mapping) -> ManifestFilter:
+    """One ``filters[]`` entry -> :class:`ManifestFilter` (raises on a malformed field)."""
+    from recgen.fixedpoint import Implementation
+
+    z, p, k = zpk_from_json(entry["discrete"])
+    impl = entry.get("implementation")
+    clamp = entry.get("output_clamp_pu")
+    return ManifestFilter(
+        name=entry["name"],
+        role=entry.get("role"),
+        header=entry["header"],
+        source=entry["source"],
+        crc32=int(entry["crc32"]),
+        sample_time=float(entry["sample_time_s"]),
+        input_full_scale=float(entry["input_full_scale_pu"]),
+        output_full_scale=float(entry["output_full_scale_pu"]),
+        output_clamp=None if clamp is None else float(clamp),
+        zeros=z,
+        poles=p,
+        gain=k,
+        implementation=None if impl is None else Implementation.from_dict(impl),
+        discretisation=entry.get("discretisation"),
+        quantisation=entry.get("quantisation"),
+    )
+
+
+def version_tuple(text: object) -> tuple[int, ...] | None:
+    """``"1.2.3"`` (optionally with a suffix such as ``.dev1``) -> ``(1, 2, 3)``; None if not."""
+    if not isinstance(text, str):
+        return None
+    m = re.match(r"^(\d+)(?:\.(\d+))?(?:\.(\d+))?", text)
+    if not m:
+        return None
+    return tuple(int(g) for g in m.groups() if g is not None)
+
+
+def _file_name(value: object) -> bool:
+    """A relative file name inside the folder (no absolute path, no '..')."""
+    if not isinstance(value, str) or not value:
+        return False
+    p = PurePosixPath(value)
+    return not p.is_absolute() and ".." not in p.parts and "\\" not in value
+
+
+def _implementation_schema() -> int:
+    """The newest Implementation dict schema this recgen reads (the dataclass default)."""
+    from recgen.fixedpoint import Implementation
+
+    return next(f.default for f in dataclasses.fields(Implementation) if f.name == "schema")
+
+
+def _entry_problem(i: int, entry: Any) -> str | None:
+    """Why filters[i] cannot be verified (None when it can)."""
+    if not isinstance(entry, dict):
+        return f"filters[{i}] is not an object"
+    missing = [k for k in _ENTRY_KEYS if k not in entry]
+    if missing:
+        return f"filters[{i}] lacks {', '.join(missing)}"
+    name = entry["name"]
+    if c_identifier_problem(name, max_length=64) is not None:
+        return f"filters[{i}].name = {name!r} is not a C identifier"
+    for key in ("header", "source"):
+        if not _file_name(entry[key]):
+            return f"filters[{i}].{key} = {entry[key]!r} is not a file name inside the folder"
+    impl = entry.get("implementation")
+    if impl is not None and not isinstance(impl, dict):
+        return f"filters[{i}].implementation is not an object"
+    schema = (impl or {}).get("schema", 1)
+    ours = _implementation_schema()
+    if not isinstance(schema, int) or schema > ours:
+        return (
+            f"filters[{i}].implementation.schema = {schema!r}, this recgen reads "
+            f"{ours} (verify it with the recgen that wrote it)"
+        )
+    return None
+
+
+def _schema_problem(manifest: dict) -> str | None:
+    """Why the manifest's ``manifest_schema`` is not the one this recgen reads."""
+    theirs = manifest.get("manifest_schema")
+    if theirs is None:
+        return (
+            f"written by an older recgen (no manifest_schema; this recgen reads manifest_schema "
+            f"{MANIFEST_SCHEMA_VERSION})"
+        )
+    if not isinstance(theirs, int) or isinstance(theirs, bool):
+        return f"manifest_schema = {theirs!r} is not a whole number"
+    if theirs > MANIFEST_SCHEMA_VERSION:
+        return (
+            f"manifest_schema = {theirs} is newer than this recgen reads "
+            f"({MANIFEST_SCHEMA_VERSION}): verify it with the recgen that wrote it"
+        )
+    if theirs < MANIFEST_SCHEMA_VERSION:
+        return (
+            f"manifest_schema = {theirs} is from an older recgen (this recgen reads "
+            f"{MANIFEST_SCHEMA_VERSION})"
+        )
+    return None
+
+
+def _runtime_problem(folder: Path, manifest: dict) -> str | None:
+    """A runtime header whose ABI is not this recgen's."""
+    from recgen.codegen.emit import RUNTIME_ABI
+
+    for name in manifest.get("runtime", []) if isinstance(manifest.get("runtime"), list) else []:
+        path = folder / name if _file_name(name) else None
+        if path is None or not path.is_file() or not name.endswith(".h"):
+            continue
+        m = _ABI.search(path.read_text(encoding="utf-8", errors="replace"))
+        if m and int(m.group(1)) != RUNTIME_ABI:
+            return (
+                f"{name} has RECGEN_RUNTIME_ABI {m.group(1)}, this recgen's runtime ABI is "
+                f"{RUNTIME_ABI} (verify it with the recgen that wrote it)"
+            )
+    return None
+
+
+def _problem_and_record(folder: Path, manifest: Any) -> tuple[str | None, Manifest | None]:
+    """(why ``manifest`` cannot be verified by this recgen, None) or (None, the typed record)."""
+    if not isinstance(manifest, dict):
+        return "not a JSON object", None
+    if "filters" not in manifest:
+        return "not a recgen manifest (no 'filters')", None
+    theirs = manifest.get("recgen_version")
+    if version_tuple(theirs) is None:
+        return f"recgen_version = {theirs!r} is not a version", None
+    if version_tuple(theirs) > version_tuple(__version__):
+        return (
+            f"written by recgen {theirs}, newer than this recgen {__version__} "
+            "(verify it with that recgen)"
+        ), None
+    problem = _schema_problem(manifest)
+    if problem is not None:
+        return problem, None
+    variant = manifest.get("variant")
+    if variant not in VARIANTS:
+        return f"variant = {variant!r} is unknown (expected one of {', '.join(VARIANTS)})", None
+    filters = manifest["filters"]
+    if not isinstance(filters, list) or not filters:
+        return "filters is empty or not a list: there is nothing to verify", None
+    typed = []
+    for i, entry in enumerate(filters):
+        problem = _entry_problem(i, entry)
+        if problem is not None:
+            return problem, None
+        try:
+            typed.append(read_filter(entry))
+        except Exception as exc:  # any malformed field: a message, not a traceback
+            what = f"{type(exc).__name__}: {exc}"
+            return f"filters[{i}] ({entry['name']}) cannot be read by this recgen ({what})", None
+    files = manifest.get("files", {})
+    if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
+        return "files is not an object of {file name: sha256}", None
+    for name in files:
+        if not _file_name(name):
+            return f"files lists {name!r}, which is not a file name inside the folder", None
+    sources = manifest.get("runtime_sources", [])
+    if not isinstance(sources, list) or not all(_file_name(s) for s in sources):
+        return "runtime_sources is not a list of file names inside the folder", None
+    problem = _runtime_problem(folder, manifest)
+    if problem is not None:
+        return problem, None
+    runtime = manifest.get("runtime", [])
+    return None, Manifest(
+        manifest_schema=manifest["manifest_schema"],
+        recgen_version=theirs,
+        design_sha256=manifest.get("design_sha256"),
+        drive=manifest.get("drive"),
+        variant=variant,
+        filters=tuple(typed),
+        runtime=tuple(r for r in runtime if isinstance(r, str))
+        if isinstance(runtime, list)
+        else (),
+        runtime_sources=tuple(sources),
+        files=dict(files),
+    )
+
+
+def manifest_problem(folder: Path, manifest: Any) -> str | None:
+    """Why ``manifest`` (read from ``folder``) cannot be verified by this recgen, or None."""
+    return _problem_and_record(folder, manifest)[0]
+
+
+def _parse(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror}): {_FIX}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not UTF-8 text, so not a recgen manifest: {_FIX}") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: not valid JSON ({exc}): {_FIX}") from None
+
+
+def read_manifest(folder: Path) -> tuple[dict, Manifest]:
+    """(the parsed JSON, the typed :class:`Manifest`) of ``folder/manifest.json``.
+
+    Raises InputError (exit 2) naming the file, what is wrong and the fix.
+    """
+    path = Path(folder) / MANIFEST
+    raw = _parse(path)
+    problem, record = _problem_and_record(Path(folder), raw)
+    if problem is not None:
+        raise InputError(f"{path}: {problem}: {_FIX}")
+    return raw, record
+
+
+def load_manifest(folder: Path) -> Manifest:
+    """The typed ``folder/manifest.json`` (see :func:`read_manifest`)."""
+    return read_manifest(folder)[1]
