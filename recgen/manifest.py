@@ -516,3 +516,9 @@ def read_manifest(folder: Path) -> tuple[dict, Manifest]:
 def load_manifest(folder: Path) -> Manifest:
     """The typed ``folder/manifest.json`` (see :func:`read_manifest`)."""
     return read_manifest(folder)[1]
+
+
+if __name__ == "__main__":  # python -m recgen.manifest > docs/manifest.schema.json
+    import sys
+
+    sys.stdout.write(json_schema_text())

@@ -54,8 +54,11 @@ def lab_generate_vectors(tmp_path_factory) -> Path:
 
 
 def _two_builds(root: Path) -> dict:
+    from _callcount import counting  # what the first build designs and quantises (test_record)
+
     first = root / "first" / "lab"
-    rc_first = main(["build", "-o", str(first)])
+    with counting() as calls:
+        rc_first = main(["build", "-o", str(first)])
     second = root / "elsewhere" / "lab-again"
     shutil.copytree(first, second)
     (second / "sheet.md").write_text("edited by hand\n")
@@ -65,6 +68,7 @@ def _two_builds(root: Path) -> dict:
     return {
         "first": str(first),
         "rc_first": rc_first,
+        "calls": {label: dict(counts) for label, counts in calls.items()},
         "second": str(second),
         "rc_second": rc_second,
         "root": str(root),
