@@ -4,7 +4,8 @@
 binding of it (``from recgen.fixedpoint import implement`` included, in
 modules imported before or during the run), so a call through any import
 path is counted. Keys say what was worked on: the drive's identity for a
-design, ``role/variant`` for an implementation; a word optimisation is
+design, the sha256 of the filter's zpk JSON for a discretisation,
+``role/variant`` for an implementation; a word optimisation is
 filed under the implementation it ran in (``outside`` when in none), so a
 test can tell "optimised once per implementation" from "optimised again".
 """
@@ -33,8 +34,15 @@ def _key(label: str, args: tuple, kwargs: dict, active: list[str]) -> str:
         from recgen.drive import drive_sha256
 
         return drive_sha256(args[0] if args else kwargs["drive"])
-    if label == "discretize":
-        return str((args[0] if args else kwargs["cf"]).role)
+    if label == "discretize":  # the filter's zpk as the manifest writes it ("continuous")
+        import hashlib
+        import json
+
+        from recgen.manifest import zpk_to_json
+
+        cf = args[0] if args else kwargs["cf"]
+        zpk = json.dumps(zpk_to_json(cf.zeros, cf.poles, cf.gain), sort_keys=True)
+        return hashlib.sha256(zpk.encode()).hexdigest()
     if label == "implement":
         cascade = args[0] if args else kwargs["cascade"]
         variant = args[1] if len(args) > 1 else kwargs["variant"]

@@ -4,7 +4,8 @@ Counted during conftest's first lab build (``lab_build["calls"]``, see
 tests/_callcount.py), so this adds no build of its own. The expected counts
 come from the pipeline's shape, not from the run: the lab drive designed
 once (``design_drive``, ``design_rec``, ``design_notch`` on its identity),
-each filter discretised once, each of the 2 filters x 4 variants
+each designed filter discretised once (the vendor round trip discretises
+only the filter rebuilt from the printed parameters), each of the 2 filters x 4 variants
 implemented once (the vetting samples all four whatever ``--variant``
 says), and the word optimiser run only inside those fixed-point
 implementations.
@@ -12,6 +13,7 @@ implementations.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 from pathlib import Path
@@ -34,7 +36,10 @@ def test_build_designs_implements_and_optimises_once(lab_build):
     sha = _lab_sha()
     for stage in ("design_drive", "design_rec", "design_notch"):
         assert calls[stage].get(sha) == 1, (stage, calls[stage])
-    assert calls["discretize"] == {"rec": 1, "notch": 1}
+    out = Path(lab_build["first"])
+    for entry in json.loads((out / "q31" / "manifest.json").read_text())["filters"]:
+        zpk = json.dumps(entry["continuous"], sort_keys=True)  # the designed filter, as stored
+        assert calls["discretize"][hashlib.sha256(zpk.encode()).hexdigest()] == 1, entry["role"]
     assert calls["implement"] == {f"{r}/{v}": 1 for r in ROLES for v in VARIANTS}
     words = calls["optimise_words"]
     assert "outside" not in words  # no word optimisation but the implementations' own

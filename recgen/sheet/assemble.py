@@ -40,6 +40,8 @@ class FilterBuild:
     summary: tuple[tuple[str, str], ...] = ()
     #: variant -> (frequencies Hz, complex response) measured from the compiled C
     measured: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    #: the build's bilinear transform of ``continuous`` (recgen.discrete.DiscreteFilter)
+    discrete: object | None = None
 
     @property
     def role(self) -> str:
@@ -121,6 +123,7 @@ def filter_builds(
             tuple(fr.implementations[v] for v in variants if v in fr.implementations),
             (summaries or {}).get(fr.role, ()),
             measured=(measured or {}).get(fr.prefix, {}),
+            discrete=fr.discrete,
         )
         for fr in build.filters
     )

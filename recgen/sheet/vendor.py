@@ -25,7 +25,7 @@ def vendor_context(filters) -> list[dict]:
             fs = family_set(fb.continuous, fam, fb.prefix)
             check = ""
             if fs.expressible:
-                db, deg = roundtrip(fs, fb.continuous)
+                db, deg = roundtrip(fs, fb.continuous, discrete=getattr(fb, "discrete", None))
                 check = f"round trip of the printed values: {db:.2g} dB / {deg:.2g} deg"
             rows = [
                 {
