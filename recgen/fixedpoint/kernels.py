@@ -1,0 +1,230 @@
+"""Compiled per-sample loops of the reference model, one function per C runtime helper.
+
+Why compiled: the model's recursion is sequential in time, so numpy can
+only vectorise it over the batch, paying one call per operation and sample
+(1-5 M stage-samples/s in verify's shape of 20 rows). numba compiles these
+loops to machine code once per machine (``cache=True``: the first call of a
+fresh install compiles for a few seconds and writes the cache next to this
+file, or to the user's cache directory when the install location is
+read-only; every later process loads it).
+
+Each helper below is the Python text of the ``c_runtime/recgen_runtime.h``
+function it names, operation for operation; :func:`fixed_cascade` and
+:func:`float_cascade` are ``<prefix>_sample`` run over every sample of
+every row, as ``<prefix>_process`` does.
+
+Integers are int64 throughout, as in the C's accumulator: every product and
+partial sum is exact (the generator's sum rule keeps ``|acc| + 2**(q-1)``
+below ``2**63``), and ``>>`` on int64 is the arithmetic shift, i.e. the
+floor that the C computes through an unsigned bias. Floats are float32 or
+float64 as the variant's type, every product and sum rounded on its own:
+numba is used without ``fastmath``, so LLVM does not contract ``a*b + c``
+into a fused multiply-add (``tests/test_reference_kernels.py`` checks the
+machine code and the bits).
+
+``NUMBA_DISABLE_JIT=1`` runs the same functions as plain Python (slowly),
+e.g. to step through them in a debugger.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["fixed_cascade", "float_cascade", "SECTION_NODES", "OUTPUT_NODES"]
+
+#: Node peaks kept per fixed-point section, in the order of the peaks array's axis.
+SECTION_NODES = ("acc1", "acc2", "acc3", "ffr", "acc3r", "acc4", "acc5", "fb", "acc6", "y")
+#: Node peaks of the fixed-point output stage.
+OUTPUT_NODES = ("out.prod", "out.res", "out.prod2", "out")
+
+_ACC1, _ACC2, _ACC3, _FFR, _ACC3R, _ACC4, _ACC5, _FB, _ACC6, _Y = range(10)
+_PROD, _RES, _PROD2, _OUT = range(4)
+# state words of a section, as in recgen_df1wr_i32_t
+_X1, _X2, _Y1, _Y2, _E1, _E2, _R1, _R2 = range(8)
+_I32_MIN, _I32_MAX = -(2**31), 2**31 - 1
+
+# no fastmath: IEEE rounding of every operation, no contraction into FMAs
+_jit = njit(cache=True, nogil=True)
+# the helpers are inlined into the loops by numba itself: as calls they would pass their
+# arrays with reference counting, which costs more than the arithmetic
+_helper = njit(cache=True, nogil=True, inline="always")
+
+
+@_helper
+def _round_shift(v, q):
+    """``recgen_round_shift``: floor((v + 2**(q-1)) / 2**q), round half up."""
+    return (v + (np.int64(1) << (q - 1))) >> q
+
+
+@_helper
+def _sat(v, lo, hi):
+    """``recgen_sat_i32`` / ``recgen_sat_i16`` with the type's ``lo``, ``hi``."""
+    if v > hi:
+        return hi
+    if v < lo:
+        return lo
+    return v
+
+
+@_helper
+def _peak(pk, i, k, v, trace):
+    """Keeps ``max |v|`` of node ``k`` of section ``i`` (nothing without ``trace``)."""
+    if trace:
+        a = abs(v)
+        if a > pk[i, k]:
+            pk[i, k] = a
+
+
+@_helper
+def _df1_step(coef, shape, i, s, pk, x, r, trace):
+    """``recgen_df1{,w,wr}_i32_step`` of section ``i`` on its state row ``s[i]``.
+
+    ``coef[i]`` = (b0, b1, b2, a1, a2) int64 words, ``shape[i]`` = (q,
+    feedback, p): fraction bits, residue feedback (0/1) and, for a section
+    with ``input_residue``, the previous section's fraction bits ``p`` (0
+    otherwise); ``r`` is that section's residue of this sample. Returns the
+    saturated output ``y`` and the residue ``e = acc - y 2**q`` (before
+    saturation, as the C's ``recgen_round_shift_res``).
+    """
+    b0, b1, b2, a1, a2 = coef[i, 0], coef[i, 1], coef[i, 2], coef[i, 3], coef[i, 4]
+    q, feedback, p = shape[i, 0], shape[i, 1], shape[i, 2]
+    acc = b0 * x  # int64_t acc = (int64_t)c[0] * x;
+    _peak(pk, i, _ACC1, acc, trace)
+    acc += b1 * s[i, _X1]  # acc += (int64_t)c[1] * s->x1;
+    _peak(pk, i, _ACC2, acc, trace)
+    acc += b2 * s[i, _X2]  # acc += (int64_t)c[2] * s->x2;
+    _peak(pk, i, _ACC3, acc, trace)
+    if p:  # int64_t fr = c[0] r + c[1] s->r1 + c[2] s->r2;  acc += recgen_round_shift(fr, p);
+        fr = b0 * r + b1 * s[i, _R1] + b2 * s[i, _R2]
+        _peak(pk, i, _FFR, fr, trace)
+        acc += _round_shift(fr, p)
+        _peak(pk, i, _ACC3R, acc, trace)
+    acc -= a1 * s[i, _Y1]  # acc -= (int64_t)c[3] * s->y1;
+    _peak(pk, i, _ACC4, acc, trace)
+    acc -= a2 * s[i, _Y2]  # acc -= (int64_t)c[4] * s->y2;
+    _peak(pk, i, _ACC5, acc, trace)
+    if feedback:  # int64_t fb = c[3] s->e1 + c[4] s->e2;  acc -= recgen_round_shift(fb, q);
+        fb = a1 * s[i, _E1] + a2 * s[i, _E2]
+        _peak(pk, i, _FB, fb, trace)
+        acc -= _round_shift(fb, q)
+        _peak(pk, i, _ACC6, acc, trace)
+    wide = _round_shift(acc, q)  # recgen_round_shift_res(acc, q, &e)
+    _peak(pk, i, _Y, wide, trace)
+    e = acc - wide * (np.int64(1) << q)
+    y = _sat(wide, _I32_MIN, _I32_MAX)  # y = recgen_sat_i32(...)
+    s[i, _X2] = s[i, _X1]
+    s[i, _X1] = x
+    s[i, _Y2] = s[i, _Y1]
+    s[i, _Y1] = y
+    if feedback:
+        s[i, _E2] = s[i, _E1]
+        s[i, _E1] = e
+    if p:
+        s[i, _R2] = s[i, _R1]
+        s[i, _R1] = r
+    return y, e
+
+
+@_helper
+def _out_fixed(y, e, gain, qo, res_q, lo, hi, opk, trace):
+    """``recgen_out_q31`` / ``recgen_out_q15`` (``res_q`` = 0) or ``recgen_out_res_*``.
+
+    ``res_q`` > 0: the last section's residue ``e`` (``res_q`` its fraction
+    bits) joins the product. Returns the saturated output word.
+    """
+    prod = y * gain  # (int64_t)y * c[0]
+    _peak(opk, 0, _PROD, prod, trace)
+    if res_q:  # + recgen_round_shift((int64_t)e * c[0], q)
+        rg = e * gain
+        _peak(opk, 0, _RES, rg, trace)
+        prod += _round_shift(rg, res_q)
+        _peak(opk, 0, _PROD2, prod, trace)
+    v = _round_shift(prod, qo)
+    _peak(opk, 0, _OUT, v, trace)
+    return _sat(v, lo, hi)
+
+
+@_jit
+def fixed_cascade(x, scale, coef, shape, state, out_stage, out, peaks, out_peaks, trace):
+    """``<prefix>_sample`` of a q31/q15 filter over every sample of every row.
+
+    Parameters
+    ----------
+    x : (rows, n) int16 or int32
+        Input words; ``scale`` (65536 for q15, 1 for q31) is ``recgen_in_*``.
+    coef, shape : (sections, 5) int64, (sections, 3) int64
+        Per section (b0, b1, b2, a1, a2) and (q, feedback, p), see :func:`_df1_step`.
+    state : (sections, words, rows) int64
+        The state words ``x1 x2 y1 y2 [e1 e2 [r1 r2]]`` per row, updated in place.
+    out_stage : (6,) int64
+        Gain word G, output shift qo, the last residue's fraction bits (0:
+        no output residue), the output word's min and max, and the clamp
+        word (-1: no clamp).
+    out : (rows, n), the C output type
+        Written with the output words.
+    peaks, out_peaks : (rows, sections, 10), (rows, 1, 4) int64
+        With ``trace``: ``max |node|`` per row over this call (zero before), in
+        the order of :data:`SECTION_NODES` and :data:`OUTPUT_NODES`.
+    """
+    rows, n = x.shape
+    sections, words = state.shape[0], state.shape[1]
+    gain, qo, res_q = out_stage[0], out_stage[1], out_stage[2]
+    lo, hi, clamp = out_stage[3], out_stage[4], out_stage[5]
+    s = np.empty((sections, words), np.int64)
+    for j in range(rows):
+        for i in range(sections):
+            for k in range(words):
+                s[i, k] = state[i, k, j]
+        pk = peaks[j]
+        opk = out_peaks[j]
+        for t in range(n):
+            v = np.int64(x[j, t]) * scale  # v = recgen_in_*(x);
+            r = np.int64(0)
+            for i in range(sections):  # v = recgen_df1*_step(&s->sI, &coeff[6 I], v[, r, p]);
+                v, r = _df1_step(coef, shape, i, s, pk, v, r, trace)
+            w = _out_fixed(v, r, gain, qo, res_q, lo, hi, opk, trace)
+            if clamp >= 0:  # recgen_clamp_*(w, lim)
+                w = clamp if w > clamp else (-clamp if w < -clamp else w)
+            out[j, t] = w
+        for i in range(sections):
+            for k in range(words):
+                state[i, k, j] = s[i, k]
+
+
+@_helper
+def _df2t_step(coef, i, s, x):
+    """``recgen_df2t_f{32,64}_step`` of section ``i``: each product and sum rounded alone."""
+    y = coef[i, 0] * x + s[i, 0]  # y = c[0] * x + s->s1;
+    s[i, 0] = coef[i, 1] * x - coef[i, 3] * y + s[i, 1]  # s->s1 = c[1] x - c[3] y + s->s2;
+    s[i, 1] = coef[i, 2] * x - coef[i, 4] * y  # s->s2 = c[2] * x - c[4] * y;
+    return y
+
+
+@_jit
+def float_cascade(x, coef, state, gain, clamp, out):
+    """``<prefix>_sample`` of an f32/f64 filter over every sample of every row.
+
+    ``x``, ``out``: (rows, n) of the variant's type; ``coef``: (sections, 5)
+    b0 b1 b2 a1 a2 in that type; ``state``: (sections, 2, rows) ``s1 s2``,
+    updated in place; ``gain`` (``recgen_out_*``, 1 after folding) and
+    ``clamp`` (negative: none) are scalars of the type.
+    """
+    rows, n = x.shape
+    sections = state.shape[0]
+    s = np.empty((sections, 2), x.dtype)
+    for j in range(rows):
+        for i in range(sections):
+            s[i, 0] = state[i, 0, j]
+            s[i, 1] = state[i, 1, j]
+        for t in range(n):
+            v = x[j, t]
+            for i in range(sections):
+                v = _df2t_step(coef, i, s, v)
+            v = v * gain  # recgen_out_*(v, c)
+            if clamp >= 0:  # y > lim ? lim : (y < -lim ? -lim : y)
+                v = clamp if v > clamp else (-clamp if v < -clamp else v)
+            out[j, t] = v
+        for i in range(sections):
+            state[i, 0, j] = s[i, 0]
+            state[i, 1, j] = s[i, 1]
