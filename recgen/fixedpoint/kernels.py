@@ -44,11 +44,30 @@ _PROD, _RES, _PROD2, _OUT = range(4)
 _X1, _X2, _Y1, _Y2, _E1, _E2, _R1, _R2 = range(8)
 _I32_MIN, _I32_MAX = -(2**31), 2**31 - 1
 
-# no fastmath: IEEE rounding of every operation, no contraction into FMAs
-_jit = njit(cache=True, nogil=True)
+
+def _compiled(**options):
+    """numba's ``njit`` with the machine code cached on disk where numba finds a place.
+
+    numba writes the cache beside this file, or in the user's cache
+    directory (``NUMBA_CACHE_DIR``, else ``~/.cache/numba``) when the install
+    location is read-only; when neither is writable it refuses to cache, and
+    then the loops are compiled once per process instead (a few seconds).
+    No ``fastmath``: IEEE rounding of every operation, no contraction into FMAs.
+    """
+
+    def decorate(func):
+        try:
+            return njit(cache=True, nogil=True, **options)(func)
+        except RuntimeError:  # "cannot cache function ...: no locator available"
+            return njit(cache=False, nogil=True, **options)(func)
+
+    return decorate
+
+
+_jit = _compiled()
 # the helpers are inlined into the loops by numba itself: as calls they would pass their
 # arrays with reference counting, which costs more than the arithmetic
-_helper = njit(cache=True, nogil=True, inline="always")
+_helper = _compiled(inline="always")
 
 
 @_helper
