@@ -13,6 +13,9 @@ Measures, on the bundled lab drive:
   (:data:`recgen.verify.run.ROWS` rows of ``DEFAULT_SAMPLES / ROWS``
   samples, one stimulus kind per call) and a single ``--stream``-sample
   signal;
+- the first call of :func:`~recgen.fixedpoint.simulate` per variant in a
+  fresh process, with an empty numba cache (the loops are compiled and
+  cached) and with the cache just written (loaded), CPU and wall time;
 - the wall-clock time of ``recgen generate`` and of ``recgen verify`` (gcc
   only, 1e5 samples per stimulus kind) for each variant.
 
@@ -22,12 +25,16 @@ Writes a Markdown table to ``benchmarks/results_reference.md`` (or ``--out``).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from recgen import __version__
@@ -65,6 +72,46 @@ def _throughput(
     return rows
 
 
+_FIRST_CALL = """
+import json, time
+import numpy as np
+from recgen.commands.common import load_drive
+from recgen.fixedpoint import implement, simulate
+from recgen.pipeline import VARIANTS, run_stages
+cascade = run_stages(load_drive(None)).filters[0].cascade
+out = {}
+for v in VARIANTS:
+    impl = implement(cascade, v)
+    x = impl.to_word(np.zeros((2, 10)))
+    t0, c0 = time.perf_counter(), time.process_time()
+    simulate(impl, x, trace=impl.is_fixed)
+    out[v] = (time.process_time() - c0, time.perf_counter() - t0)
+print(json.dumps(out))
+"""
+
+
+def _first_calls() -> tuple[dict, dict]:
+    """{variant: (CPU s, wall s)} of the first simulate call: empty cache, then cache written.
+
+    Runs in fresh processes with ``NUMBA_CACHE_DIR`` set to an empty folder
+    (numba then caches there, not beside the source).
+    """
+    with tempfile.TemporaryDirectory(prefix="recgen-numba-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        runs = [
+            subprocess.run(
+                [sys.executable, "-c", _FIRST_CALL],
+                env=env,
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout
+            for _ in range(2)
+        ]
+    cold, warm = (json.loads(r.strip().splitlines()[-1]) for r in runs)
+    return cold, warm
+
+
 def _generate_verify(samples: int) -> list[tuple[str, float, float, bool]]:
     """(variant, generate s, verify s, passed) with gcc."""
     from recgen.atomic import write_tree
@@ -95,11 +142,13 @@ def main() -> None:
 
     shapes = [(args.batch, args.samples), (ROWS, DEFAULT_SAMPLES // ROWS), (1, args.stream)]
     thr = _throughput(shapes)
+    cold, warm = _first_calls()
     gv = [] if args.skip_verify else _generate_verify(args.verify_samples)
     lines = [
         "# Python reference benchmark",
         "",
         f"recgen {__version__}, Python {platform.python_version()}, numpy {np.__version__}, "
+        f"numba {numba.__version__}, "
         f"{platform.machine()} ({platform.processor() or 'unknown CPU'}), "
         f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} (shared machine: times "
         "are indicative).",
@@ -113,6 +162,23 @@ def main() -> None:
     lines += [
         f"| {f} | {v} | {n} | " + " | ".join(f"{r / 1e6:.1f} M" for r in rates) + " |"
         for f, v, n, rates in thr
+    ]
+    lines += [
+        "",
+        "## First simulate call in a fresh process (numba: compile and cache, or load the cache)",
+        "",
+        "| variant | empty cache: CPU s | wall s | cache written: CPU s | wall s |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {v} | {cold[v][0]:.2f} | {cold[v][1]:.2f} | {warm[v][0]:.2f} | {warm[v][1]:.2f} |"
+        for v in cold
+    ]
+    lines += [
+        "",
+        f"Sum over the variants: {sum(c for c, _ in cold.values()):.1f} s CPU to compile, "
+        f"{sum(c for c, _ in warm.values()):.1f} s CPU to load (the first variant's figure "
+        "includes importing numba).",
     ]
     if gv:
         lines += [
