@@ -87,62 +87,74 @@ def _sat(v, lo, hi):
 
 
 @_helper
-def _peak(pk, i, k, v, trace):
-    """Keeps ``max |v|`` of node ``k`` of section ``i`` (nothing without ``trace``)."""
+def _peak(m, k, v, trace):
+    """Keeps ``max |v|`` of node ``k`` in ``m[k]`` (nothing without ``trace``)."""
     if trace:
         a = abs(v)
-        if a > pk[i, k]:
-            pk[i, k] = a
+        if a > m[k]:
+            m[k] = a
 
 
 @_helper
-def _df1_step(coef, shape, i, s, pk, x, r, trace):
-    """``recgen_df1{,w,wr}_i32_step`` of section ``i`` on its state row ``s[i]``.
+def _df1_row(coef, shape, i, state, j, v, res, pk, trace):
+    """``recgen_df1{,w,wr}_i32_step`` of section ``i`` over row ``j``, in place.
 
     ``coef[i]`` = (b0, b1, b2, a1, a2) int64 words, ``shape[i]`` = (q,
     feedback, p): fraction bits, residue feedback (0/1) and, for a section
     with ``input_residue``, the previous section's fraction bits ``p`` (0
-    otherwise); ``r`` is that section's residue of this sample. Returns the
-    saturated output ``y`` and the residue ``e = acc - y 2**q`` (before
-    saturation, as the C's ``recgen_round_shift_res``).
+    otherwise). ``v[t]`` is the section's input word, ``res[t]`` the previous
+    section's residue; both are overwritten with this section's output
+    ``y`` and residue ``e = acc - y 2**q`` (before saturation, as the C's
+    ``recgen_round_shift_res``). The state words ``state[i, :, j]`` are
+    loaded before the row and stored after it (the C struct in registers,
+    as in ``<prefix>_process``); ``pk[i]`` gets the node peaks.
     """
     b0, b1, b2, a1, a2 = coef[i, 0], coef[i, 1], coef[i, 2], coef[i, 3], coef[i, 4]
     q, feedback, p = shape[i, 0], shape[i, 1], shape[i, 2]
-    acc = b0 * x  # int64_t acc = (int64_t)c[0] * x;
-    _peak(pk, i, _ACC1, acc, trace)
-    acc += b1 * s[i, _X1]  # acc += (int64_t)c[1] * s->x1;
-    _peak(pk, i, _ACC2, acc, trace)
-    acc += b2 * s[i, _X2]  # acc += (int64_t)c[2] * s->x2;
-    _peak(pk, i, _ACC3, acc, trace)
-    if p:  # int64_t fr = c[0] r + c[1] s->r1 + c[2] s->r2;  acc += recgen_round_shift(fr, p);
-        fr = b0 * r + b1 * s[i, _R1] + b2 * s[i, _R2]
-        _peak(pk, i, _FFR, fr, trace)
-        acc += _round_shift(fr, p)
-        _peak(pk, i, _ACC3R, acc, trace)
-    acc -= a1 * s[i, _Y1]  # acc -= (int64_t)c[3] * s->y1;
-    _peak(pk, i, _ACC4, acc, trace)
-    acc -= a2 * s[i, _Y2]  # acc -= (int64_t)c[4] * s->y2;
-    _peak(pk, i, _ACC5, acc, trace)
-    if feedback:  # int64_t fb = c[3] s->e1 + c[4] s->e2;  acc -= recgen_round_shift(fb, q);
-        fb = a1 * s[i, _E1] + a2 * s[i, _E2]
-        _peak(pk, i, _FB, fb, trace)
-        acc -= _round_shift(fb, q)
-        _peak(pk, i, _ACC6, acc, trace)
-    wide = _round_shift(acc, q)  # recgen_round_shift_res(acc, q, &e)
-    _peak(pk, i, _Y, wide, trace)
-    e = acc - wide * (np.int64(1) << q)
-    y = _sat(wide, _I32_MIN, _I32_MAX)  # y = recgen_sat_i32(...)
-    s[i, _X2] = s[i, _X1]
-    s[i, _X1] = x
-    s[i, _Y2] = s[i, _Y1]
-    s[i, _Y1] = y
+    x1, x2, y1, y2 = state[i, _X1, j], state[i, _X2, j], state[i, _Y1, j], state[i, _Y2, j]
+    e1 = e2 = r1 = r2 = np.int64(0)
     if feedback:
-        s[i, _E2] = s[i, _E1]
-        s[i, _E1] = e
+        e1, e2 = state[i, _E1, j], state[i, _E2, j]
     if p:
-        s[i, _R2] = s[i, _R1]
-        s[i, _R1] = r
-    return y, e
+        r1, r2 = state[i, _R1, j], state[i, _R2, j]
+    m = np.zeros(10, np.int64)  # node peaks, in the order of SECTION_NODES
+    for t in range(v.shape[0]):
+        x, r = v[t], res[t]
+        acc = b0 * x  # int64_t acc = (int64_t)c[0] * x;
+        _peak(m, _ACC1, acc, trace)
+        acc += b1 * x1  # acc += (int64_t)c[1] * s->x1;
+        _peak(m, _ACC2, acc, trace)
+        acc += b2 * x2  # acc += (int64_t)c[2] * s->x2;
+        _peak(m, _ACC3, acc, trace)
+        if p:  # fr = c[0] r + c[1] s->r1 + c[2] s->r2;  acc += recgen_round_shift(fr, p);
+            fr = b0 * r + b1 * r1 + b2 * r2
+            _peak(m, _FFR, fr, trace)
+            acc += _round_shift(fr, p)
+            _peak(m, _ACC3R, acc, trace)
+        acc -= a1 * y1  # acc -= (int64_t)c[3] * s->y1;
+        _peak(m, _ACC4, acc, trace)
+        acc -= a2 * y2  # acc -= (int64_t)c[4] * s->y2;
+        _peak(m, _ACC5, acc, trace)
+        if feedback:  # fb = c[3] s->e1 + c[4] s->e2;  acc -= recgen_round_shift(fb, q);
+            fb = a1 * e1 + a2 * e2
+            _peak(m, _FB, fb, trace)
+            acc -= _round_shift(fb, q)
+            _peak(m, _ACC6, acc, trace)
+        wide = _round_shift(acc, q)  # recgen_round_shift_res(acc, q, &e)
+        _peak(m, _Y, wide, trace)
+        e = acc - wide * (np.int64(1) << q)
+        y = _sat(wide, _I32_MIN, _I32_MAX)  # y = recgen_sat_i32(...)
+        x2, x1, y2, y1 = x1, x, y1, y  # s->x2 = s->x1; s->x1 = x; s->y2 = s->y1; s->y1 = y;
+        e2, e1 = e1, e  # s->e2 = s->e1; s->e1 = e;
+        r2, r1 = r1, r  # s->r2 = s->r1; s->r1 = r;
+        v[t], res[t] = y, e
+    state[i, _X1, j], state[i, _X2, j], state[i, _Y1, j], state[i, _Y2, j] = x1, x2, y1, y2
+    if feedback:
+        state[i, _E1, j], state[i, _E2, j] = e1, e2
+    if p:
+        state[i, _R1, j], state[i, _R2, j] = r1, r2
+    for k in range(10):
+        pk[i, k] = m[k]
 
 
 @_helper
@@ -153,14 +165,14 @@ def _out_fixed(y, e, gain, qo, res_q, lo, hi, opk, trace):
     bits) joins the product. Returns the saturated output word.
     """
     prod = y * gain  # (int64_t)y * c[0]
-    _peak(opk, 0, _PROD, prod, trace)
+    _peak(opk, _PROD, prod, trace)
     if res_q:  # + recgen_round_shift((int64_t)e * c[0], q)
         rg = e * gain
-        _peak(opk, 0, _RES, rg, trace)
+        _peak(opk, _RES, rg, trace)
         prod += _round_shift(rg, res_q)
-        _peak(opk, 0, _PROD2, prod, trace)
+        _peak(opk, _PROD2, prod, trace)
     v = _round_shift(prod, qo)
-    _peak(opk, 0, _OUT, v, trace)
+    _peak(opk, _OUT, v, trace)
     return _sat(v, lo, hi)
 
 
@@ -173,7 +185,7 @@ def fixed_cascade(x, scale, coef, shape, state, out_stage, out, peaks, out_peaks
     x : (rows, n) int16 or int32
         Input words; ``scale`` (65536 for q15, 1 for q31) is ``recgen_in_*``.
     coef, shape : (sections, 5) int64, (sections, 3) int64
-        Per section (b0, b1, b2, a1, a2) and (q, feedback, p), see :func:`_df1_step`.
+        Per section (b0, b1, b2, a1, a2) and (q, feedback, p), see :func:`_df1_row`.
     state : (sections, words, rows) int64
         The state words ``x1 x2 y1 y2 [e1 e2 [r1 r2]]`` per row, updated in place.
     out_stage : (6,) int64
@@ -187,28 +199,23 @@ def fixed_cascade(x, scale, coef, shape, state, out_stage, out, peaks, out_peaks
         the order of :data:`SECTION_NODES` and :data:`OUTPUT_NODES`.
     """
     rows, n = x.shape
-    sections, words = state.shape[0], state.shape[1]
+    sections = state.shape[0]
     gain, qo, res_q = out_stage[0], out_stage[1], out_stage[2]
     lo, hi, clamp = out_stage[3], out_stage[4], out_stage[5]
-    s = np.empty((sections, words), np.int64)
+    v = np.empty(n, np.int64)  # one row's words between the sections
+    res = np.empty(n, np.int64)  # and the residues
     for j in range(rows):
-        for i in range(sections):
-            for k in range(words):
-                s[i, k] = state[i, k, j]
-        pk = peaks[j]
-        opk = out_peaks[j]
         for t in range(n):
-            v = np.int64(x[j, t]) * scale  # v = recgen_in_*(x);
-            r = np.int64(0)
-            for i in range(sections):  # v = recgen_df1*_step(&s->sI, &coeff[6 I], v[, r, p]);
-                v, r = _df1_step(coef, shape, i, s, pk, v, r, trace)
-            w = _out_fixed(v, r, gain, qo, res_q, lo, hi, opk, trace)
+            v[t] = np.int64(x[j, t]) * scale  # v = recgen_in_*(x);
+            res[t] = 0
+        for i in range(sections):  # v = recgen_df1*_step(&s->sI, &coeff[6 I], v[, r, p]);
+            _df1_row(coef, shape, i, state, j, v, res, peaks[j], trace)
+        opk = out_peaks[j, 0]
+        for t in range(n):
+            w = _out_fixed(v[t], res[t], gain, qo, res_q, lo, hi, opk, trace)
             if clamp >= 0:  # recgen_clamp_*(w, lim)
                 w = clamp if w > clamp else (-clamp if w < -clamp else w)
             out[j, t] = w
-        for i in range(sections):
-            for k in range(words):
-                state[i, k, j] = s[i, k]
 
 
 @_helper
