@@ -9,9 +9,13 @@ file, or to the user's cache directory when the install location is
 read-only; every later process loads it).
 
 Each helper below is the Python text of the ``c_runtime/recgen_runtime.h``
-function it names, operation for operation; :func:`fixed_cascade` and
-:func:`float_cascade` are ``<prefix>_sample`` run over every sample of
-every row, as ``<prefix>_process`` does.
+function it names, operation for operation (the C line is in the comment
+beside it); :func:`fixed_cascade` and :func:`float_cascade` are
+``<prefix>_sample`` over every sample of every row, as ``<prefix>_process``
+runs it. The fixed-point one takes each section over a whole row in turn,
+its state words in local variables: the same words (a section sees only its
+own input), about twice as fast as passing every sample through all
+sections.
 
 Integers are int64 throughout, as in the C's accumulator: every product and
 partial sum is exact (the generator's sum rule keeps ``|acc| + 2**(q-1)``
@@ -19,7 +23,7 @@ below ``2**63``), and ``>>`` on int64 is the arithmetic shift, i.e. the
 floor that the C computes through an unsigned bias. Floats are float32 or
 float64 as the variant's type, every product and sum rounded on its own:
 numba is used without ``fastmath``, so LLVM does not contract ``a*b + c``
-into a fused multiply-add (``tests/test_reference_kernels.py`` checks the
+into a fused multiply-add (``tests/test_reference_fast.py`` checks the
 machine code and the bits).
 
 ``NUMBA_DISABLE_JIT=1`` runs the same functions as plain Python (slowly),
