@@ -180,7 +180,7 @@ def simulate(
         else:
             s0 = np.broadcast_to(np.asarray(steady), (batch,))
             state = steady_state(impl, s0)
-    want = zero_state(impl, 0).shape[:2] + (batch,)
+    want = (len(impl.sections), len(impl.state_layout), batch)
     if state.shape != want or state.dtype != state_dtype(impl):
         raise InputError(
             f"simulate: state has shape {state.shape} and type {state.dtype}, expected {want} "
@@ -201,31 +201,54 @@ def simulate(
     return (y, peaks) if trace else y
 
 
+#: id(impl) -> (impl, kernel arguments): the words laid out once per Implementation (a
+#: loop that steps the model one sample per call pays this Python work only once). The
+#: entry holds the impl, so its id cannot be reused while the entry exists.
+_WORDS: dict[int, tuple[Implementation, tuple]] = {}
+
+
+def _kernel_words(impl: Implementation) -> tuple:
+    """(coef, shape, out_stage) for :func:`kernels.fixed_cascade`, or (coef,) for floats."""
+    hit = _WORDS.get(id(impl))
+    if hit is not None and hit[0] is impl:
+        return hit[1]
+    secs = impl.sections
+    if not impl.is_fixed:
+        words = (np.array([tuple(s.b) + tuple(s.a) for s in secs], _io_dtype(impl)).reshape(-1, 5),)
+    else:
+        coef = np.array([tuple(s.b) + tuple(s.a) for s in secs], dtype=np.int64).reshape(-1, 5)
+        shape = np.array(
+            [
+                (s.q, int(s.feedback), secs[i - 1].q if s.input_residue else 0)
+                for i, s in enumerate(secs)
+            ],
+            dtype=np.int64,
+        ).reshape(-1, 3)
+        top = 2 ** (impl.word_bits - 1)
+        out_stage = np.array(
+            [
+                impl.output_gain,
+                impl.output_q,
+                secs[-1].q if impl.output_residue else 0,
+                -top,
+                top - 1,
+                -1 if impl.clamp_word is None else impl.clamp_word,
+            ],
+            dtype=np.int64,
+        )
+        words = (coef, shape, out_stage)
+    if len(_WORDS) >= 64:
+        _WORDS.clear()
+    _WORDS[id(impl)] = (impl, words)
+    return words
+
+
 def _run_fixed(impl: Implementation, x: np.ndarray, state: np.ndarray, y: np.ndarray, trace):
     """:func:`kernels.fixed_cascade` on rows ``x`` into ``y``; the node peaks (with ``trace``)."""
     from recgen.fixedpoint import kernels  # imports numba (0.7 s): only when a model runs
 
     secs = impl.sections
-    coef = np.array([tuple(s.b) + tuple(s.a) for s in secs], dtype=np.int64).reshape(-1, 5)
-    shape = np.array(
-        [
-            (s.q, int(s.feedback), secs[i - 1].q if s.input_residue else 0)
-            for i, s in enumerate(secs)
-        ],
-        dtype=np.int64,
-    ).reshape(-1, 3)
-    top = 2 ** (impl.word_bits - 1)
-    out_stage = np.array(
-        [
-            impl.output_gain,
-            impl.output_q,
-            secs[-1].q if impl.output_residue else 0,
-            -top,
-            top - 1,
-            -1 if impl.clamp_word is None else impl.clamp_word,
-        ],
-        dtype=np.int64,
-    )
+    coef, shape, out_stage = _kernel_words(impl)
     rows = x.shape[0]
     scale = 65536 if impl.variant == "q15" else 1  # recgen_in_q15: x16 * 65536
     pk = np.zeros((rows, len(secs), len(kernels.SECTION_NODES)), np.int64)
@@ -253,6 +276,6 @@ def _run_float(impl: Implementation, x: np.ndarray, state: np.ndarray, y: np.nda
     from recgen.fixedpoint import kernels
 
     t = x.dtype.type
-    coef = np.array([tuple(s.b) + tuple(s.a) for s in impl.sections], dtype=x.dtype)
+    (coef,) = _kernel_words(impl)
     clamp = t(-1.0 if impl.clamp_word is None else impl.clamp_word)
-    kernels.float_cascade(x, coef.reshape(-1, 5), state, t(impl.output_gain), clamp, y)
+    kernels.float_cascade(x, coef, state, t(impl.output_gain), clamp, y)
