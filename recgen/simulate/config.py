@@ -1,199 +1,21 @@
-"""The drive file's ``[simulation]`` section and ``[[simulation.scenario]]`` tables.
+"""What the simulator reads from a loaded drive's ``[simulation]`` section.
 
-Validated like every other section (unknown keys refused with a "did you
-mean", units required where a quantity is meant); :func:`parse_simulation`
-is the hook :func:`recgen.config.parse_config` calls, and
-:func:`settings_of` what the simulator reads from a loaded drive.
+The section's models and its validation live with the rest of the drive
+file's schema in :mod:`recgen.config.simulation` (re-exported here);
+:func:`settings_of` gives a run its settings.
 """
 
 from __future__ import annotations
 
-import math
-import re
-from typing import Annotated, Any, Literal
-
-from pydantic import BeforeValidator, Field, StrictBool, StrictInt, StrictStr
-
-from recgen.simulate.spec import MAX_DURATION_S, Ripple, Scenario, SimSettings
+from recgen.config.simulation import (
+    RippleEntry,
+    ScenarioEntry,
+    SimulationSection,
+    parse_simulation,
+)
+from recgen.simulate.spec import SimSettings
 
 __all__ = ["SimulationSection", "ScenarioEntry", "RippleEntry", "parse_simulation", "settings_of"]
-
-
-def _angle(value: Any) -> float:
-    """``"0.004 rad"``, ``"0.23 deg"`` or a plain number (rad) -> rad, in [0, pi]."""
-    from recgen.config import _fail
-
-    if isinstance(value, bool):
-        raise _fail('expected an angle, e.g. "0.004 rad" or "0.2 deg"')
-    if isinstance(value, (int, float)):
-        rad = float(value)
-    elif isinstance(value, str):
-        m = re.fullmatch(r"\s*([-+0-9.eE]+)\s*(rad|deg|°)?\s*", value)
-        if not m:
-            raise _fail(f'expected an angle in rad or deg, e.g. "0.004 rad", got "{value}"')
-        try:
-            num = float(m.group(1))
-        except ValueError:
-            raise _fail(
-                f'expected an angle in rad or deg, e.g. "0.004 rad", got "{value}"'
-            ) from None
-        rad = math.radians(num) if m.group(2) in ("deg", "°") else num
-    else:
-        raise _fail('expected an angle, e.g. "0.004 rad" or "0.2 deg"')
-    if not (math.isfinite(rad) and 0.0 <= rad <= math.pi):
-        raise _fail(
-            f"expected a backlash gap between 0 and pi rad, got {rad:.6g} rad: give the full "
-            'gap width at the shaft (e.g. "0.004 rad")'
-        )
-    return rad
-
-
-def _angles(value: Any) -> tuple[float, ...]:
-    if isinstance(value, list):
-        return tuple(_angle(v) for v in value)
-    return (_angle(value),)
-
-
-def _fields():
-    from recgen.config import N, Q, _Section
-
-    return N, Q, _Section
-
-
-N, Q, _Section = _fields()
-
-Angle = Annotated[float | None, BeforeValidator(_angle), Field(default=None)]
-
-
-class RippleEntry(_Section):
-    """One torque ripple harmonic: ``harmonic`` x electrical frequency, ``amplitude`` pu."""
-
-    harmonic: N("a multiple of the electrical frequency, e.g. 6", gt=0.0)
-    amplitude: N("per-unit torque amplitude, e.g. 0.02", ge=0.0, le=2.0)
-
-
-class ScenarioEntry(_Section):
-    """One ``[[simulation.scenario]]`` table (see :class:`recgen.simulate.spec.Scenario`)."""
-
-    name: Annotated[StrictStr, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,39}$")]
-    description: StrictStr | None = None
-    duration: Q("time", 'a time, e.g. "2 s"', gt=0.0, le=MAX_DURATION_S)
-    speed: N("per-unit speed, e.g. 0.5", ge=-3.0, le=3.0)
-    speed_step: N("per-unit speed step, e.g. 0.025", ge=-3.0, le=3.0)
-    speed_step_time: Q("time", 'a time, e.g. "0.5 s"', ge=0.0, le=MAX_DURATION_S)
-    ramp_to: N("per-unit speed, e.g. 2.0", ge=-3.0, le=3.0)
-    ramp_start: Q("time", 'a time, e.g. "0.5 s"', ge=0.0, le=MAX_DURATION_S)
-    ramp_duration: Q("time", 'a time, e.g. "9 s"', gt=0.0, le=MAX_DURATION_S)
-    load: N("per-unit load torque, e.g. 0.02", ge=-3.0, le=3.0)
-    load_step: N("per-unit load step, e.g. 0.5", ge=-3.0, le=3.0)
-    load_step_time: Q("time", 'a time, e.g. "0.5 s"', ge=0.0, le=MAX_DURATION_S)
-    load_rise_time: Q("time", 'a time, e.g. "20 ms" (roll bite)', ge=0.0, le=MAX_DURATION_S)
-    load_drop_time: Q("time", 'a time, e.g. "1.2 s" (tail-out)', ge=0.0, le=MAX_DURATION_S)
-    ripple: StrictBool | None = None
-    outer_loop: StrictBool | None = None
-    rate_limit: StrictBool | None = None
-    inner: Q("rate", 'a rate, e.g. "10 rad/s"', gt=0.0)
-    backlash: Angle
-
-
-class SimulationSection(_Section):
-    """The ``[simulation]`` section."""
-
-    plant_rate: Q("rate", 'a rate, e.g. "18 kHz"', gt=0.0)
-    speed_regulator_rate: Q("rate", 'a rate, e.g. "180 Hz"', gt=0.0)
-    tach: Literal["ideal", "simple", "pulse"] | None = None
-    tach_rate: Q("rate", 'a rate, e.g. "360 Hz"', gt=0.0)
-    tach_pulses_per_rev: N("pulses per revolution, e.g. 1024", gt=0.0)
-    tach_fractional: StrictBool | None = None
-    torque_sensor_bandwidth: Q("rate", 'a rate, e.g. "2000 rad/s"', gt=0.0)
-    adc_bits: Annotated[StrictInt | None, Field(default=None, ge=2, le=32)]
-    adc_full_scale: N("per-unit torque at the A/D full scale, e.g. 2.0", gt=0.0)
-    adc_noise: N("per-unit rms noise, e.g. 0.001", ge=0.0)
-    spike_rate: N("noise spikes per second, e.g. 2", ge=0.0)
-    spike_amplitude: N("per-unit spike height, e.g. 0.5", ge=0.0)
-    dropout_rate: N("dropouts per second, e.g. 1", ge=0.0)
-    seed: Annotated[StrictInt | None, Field(default=None, ge=0)]
-    torque_limit: N("per-unit torque limit > 0, e.g. 2.0", gt=0.0)
-    rate_limit: N("torque rate-of-rise limit in pu/s > 0, e.g. 80", gt=0.0)
-    rate_limit_mode: Literal["in_loop", "reference"] | None = None
-    torque_regulator_order: Annotated[StrictInt | None, Field(default=None, ge=1, le=2)]
-    backlash: Annotated[tuple[float, ...] | None, BeforeValidator(_angles), Field(default=None)]
-    ripple: list[RippleEntry] | None = None
-    scenario: list[ScenarioEntry] | None = None
-
-
-_HZ = 1.0 / (2.0 * math.pi)
-
-
-def _settings(sec: SimulationSection) -> SimSettings:
-    values: dict[str, Any] = {}
-    given = sec.model_fields_set
-    for key in (
-        "tach",
-        "tach_pulses_per_rev",
-        "tach_fractional",
-        "torque_sensor_bandwidth",
-        "adc_bits",
-        "adc_full_scale",
-        "adc_noise",
-        "spike_rate",
-        "spike_amplitude",
-        "dropout_rate",
-        "seed",
-        "torque_limit",
-        "rate_limit",
-        "rate_limit_mode",
-        "torque_regulator_order",
-        "backlash",
-    ):
-        if key in given and getattr(sec, key) is not None:
-            values[key] = getattr(sec, key)
-    for key in ("plant_rate", "speed_regulator_rate", "tach_rate"):
-        if key in given and getattr(sec, key) is not None:
-            values[f"{key}_hz"] = getattr(sec, key) * _HZ
-    if sec.ripple:
-        values["ripple"] = tuple(Ripple(r.harmonic, r.amplitude) for r in sec.ripple)
-    scenarios = []
-    for entry in sec.scenario or ():
-        kw = {
-            k: getattr(entry, k)
-            for k in entry.model_fields_set
-            if getattr(entry, k) is not None and k != "description"
-        }
-        if entry.description:
-            kw["description"] = entry.description
-        scenarios.append(Scenario(**kw))
-    values["scenarios"] = tuple(scenarios)
-    return SimSettings(**values)
-
-
-def parse_simulation(problems, sec: SimulationSection) -> SimSettings:
-    """Settings from the validated ``[simulation]`` section; cross-field problems are recorded."""
-    names = [s.name for s in sec.scenario or ()]
-    for i, name in enumerate(names):
-        if name in names[:i]:
-            problems.add(
-                f"[simulation] scenario[{i + 1}].name",
-                "is used by an earlier scenario: give each [[simulation.scenario]] its own name",
-                name,
-            )
-    settings = _settings(sec)
-    rate = settings.plant_rate_hz
-    for key, hz in (
-        ("speed_regulator_rate", settings.speed_regulator_rate_hz),
-        ("tach_rate", settings.tach_rate_hz),
-    ):
-        if hz is None:
-            continue
-        ratio = rate / hz
-        if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:
-            problems.add(
-                f"[simulation] {key}",
-                f"the plant rate {rate:.9g} Hz is not a whole multiple of it ({ratio:.6g}): "
-                "choose rates that divide the plant rate (e.g. 18 kHz with 180 Hz and 1 kHz)",
-                f"{hz:.9g} Hz",
-            )
-    return settings
 
 
 def settings_of(drive) -> SimSettings:

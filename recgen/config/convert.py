@@ -1,0 +1,182 @@
+"""The regulator, ``[rec]`` and ``[notch]`` sections -> the per-unit specs of a Drive.
+
+What several keys say together is checked here: a speed loop inside the
+torque regulator's bandwidth, a sample time below the Nyquist limit of the
+resonance, a notch preset or its dampings (not both).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from recgen.config.fields import _Section
+from recgen.config.problems import _Problems, _require
+from recgen.config.sections import (
+    NotchSection,
+    RecSection,
+    SpeedRegulatorSection,
+    TorqueRegulatorSection,
+)
+from recgen.drive import NotchSpec, RecSpec, SpeedRegulator, TorqueRegulator, TwoInertia
+
+#: A preset notch sits this far below the resonance (thesis: under-estimate w).
+PRESET_FREQUENCY_FACTOR = 0.975
+#: Notch presets (thesis 4.2): (numerator damping zn, denominator damping z0).
+NOTCH_PRESETS = {"hard": (0.0, 0.2), "soft": (0.15, 0.45)}
+
+
+def _torque_regulator(problems: _Problems, sec: TorqueRegulatorSection) -> TorqueRegulator | None:
+    """TorqueRegulator from its section (bandwidth and delay are required)."""
+    if not _require(problems, "torque_regulator", sec, ("bandwidth", "delay")):
+        return None
+    return TorqueRegulator(sec.bandwidth, sec.delay, sec.pade_order)  # type: ignore[arg-type]
+
+
+_SPEED_KEYS = {"conventional": ("inner", "outer"), "work_torque": ("closed_loop", "feedforward")}
+
+
+def _speed_regulator(
+    problems: _Problems, sec: SpeedRegulatorSection, tr: TorqueRegulator | None
+) -> SpeedRegulator | None:
+    """SpeedRegulator; work-torque rates derive inner = 2 wc, outer = wc / 2."""
+    if sec.type is None:
+        problems.add("[speed_regulator] type", 'missing: expected "conventional" or "work_torque"')
+        return None
+    start = len(problems.lines)
+    other = "work_torque" if sec.type == "conventional" else "conventional"
+    for key in _SPEED_KEYS[other]:
+        if getattr(sec, key) is not None:
+            problems.add(
+                f"[speed_regulator] {key}",
+                f'belongs to type = "{other}", not "{sec.type}"',
+            )
+    if sec.type == "conventional":
+        if not _require(problems, "speed_regulator", sec, ("inner", "outer")):
+            return None
+        inner, outer = sec.inner, sec.outer
+        if not outer < inner:  # type: ignore[operator]
+            problems.add(
+                "[speed_regulator] outer",
+                f"expected a rate below inner ({inner:.6g} rad/s), got {outer:.6g} rad/s",
+            )
+        closed, feed = None, None
+    else:
+        if not _require(problems, "speed_regulator", sec, ("closed_loop",)):
+            return None
+        closed, feed = sec.closed_loop, sec.feedforward
+        inner, outer = 2.0 * closed, closed / 2.0  # type: ignore[operator]
+        if feed is not None and not feed > closed:  # type: ignore[operator]
+            problems.add(
+                "[speed_regulator] feedforward",
+                f"expected a rate above closed_loop ({closed:.6g} rad/s), got {feed:.6g} rad/s",
+            )
+        if feed is not None and tr is not None and not feed < tr.bandwidth:
+            problems.add(
+                "[speed_regulator] feedforward",
+                f"expected a rate below the torque regulator bandwidth "
+                f"({tr.bandwidth:.6g} rad/s), got {feed:.6g} rad/s",
+            )
+    if tr is not None and not inner < tr.bandwidth:  # type: ignore[operator]
+        problems.add(
+            "[speed_regulator] " + ("inner" if sec.type == "conventional" else "closed_loop"),
+            f"expected an inner speed loop ({inner:.6g} rad/s) below the torque regulator "
+            f"bandwidth ({tr.bandwidth:.6g} rad/s)",
+        )
+    for i, (other_inner, _) in enumerate(sec.other_rates):
+        if tr is not None and not other_inner < tr.bandwidth:
+            problems.add(
+                f"[speed_regulator] other_rates[{i}]",
+                f"expected an inner rate ({other_inner:.6g} rad/s) below the torque regulator "
+                f"bandwidth ({tr.bandwidth:.6g} rad/s)",
+            )
+    if len(problems.lines) != start:
+        return None
+    return SpeedRegulator(
+        kind=sec.type,
+        inner=inner,  # type: ignore[arg-type]
+        outer=outer,  # type: ignore[arg-type]
+        closed_loop=closed,
+        feedforward=feed,
+        other_rates=tuple(sec.other_rates),
+    )
+
+
+def _given(sec: _Section) -> dict[str, Any]:
+    """The keys of a section that were written, with their converted values."""
+    return {k: getattr(sec, k) for k in sec.model_fields_set}
+
+
+def _rec(problems: _Problems, sec: RecSection, mech: TwoInertia | None) -> RecSpec | None:
+    """RecSpec from ``[rec]``: RecSpec's defaults for what is not written."""
+    values = _given(sec)
+    spec = RecSpec(**values)
+    if mech is not None and mech.resonance * spec.sample_time >= math.pi:
+        problems.add(
+            "[rec] sample_time",
+            f"expected a sample time below pi / resonance = {math.pi / mech.resonance:.6g} s "
+            f"(the resonance must be below the Nyquist rate), got {spec.sample_time:.6g} s",
+        )
+        return None
+    return spec
+
+
+def _notch(
+    problems: _Problems, sec: NotchSection, mech: TwoInertia | None, present: bool
+) -> NotchSpec | None:
+    """NotchSpec from ``[notch]``; presets fix the dampings, and w = 0.975 w0 if not given."""
+    start = len(problems.lines)
+    values = _given(sec)
+    preset = sec.preset if present else "hard"
+    if sec.kind == "lag":
+        for key in ("frequency", "preset", "numerator_damping", "denominator_damping"):
+            if key in values:
+                problems.add(f"[notch] {key}", 'applies to kind = "notch" only, not "lag"')
+        if sec.lag_frequency is None:
+            problems.add("[notch] lag_frequency", 'missing: expected a rate, e.g. "60 rad/s"')
+        if len(problems.lines) != start:
+            return None
+        return NotchSpec(**values)
+    if "lag_frequency" in values:
+        problems.add("[notch] lag_frequency", 'applies to kind = "lag" only')
+    if preset is not None:
+        for key in ("numerator_damping", "denominator_damping"):
+            if key in values:
+                problems.add(
+                    f"[notch] {key}",
+                    f'preset = "{preset}" sets the dampings; give the preset or the '
+                    f"dampings, not both",
+                )
+        zn, z0 = NOTCH_PRESETS[preset]
+        values.update(numerator_damping=zn, denominator_damping=z0, preset=preset)
+        if sec.frequency is None:
+            if mech is None:
+                return None
+            values["frequency"] = PRESET_FREQUENCY_FACTOR * mech.resonance
+    else:
+        for key, desc in (
+            ("frequency", 'a rate, e.g. "285 rad/s"'),
+            ("numerator_damping", "a damping ratio in [0, 1), e.g. 0.0"),
+            ("denominator_damping", "a damping ratio in (0, 1), e.g. 0.2"),
+        ):
+            if key not in values:
+                problems.add(
+                    f"[notch] {key}", f'missing: expected {desc} (or preset = "hard" | "soft")'
+                )
+        if len(problems.lines) == start and not sec.numerator_damping < sec.denominator_damping:
+            problems.add(
+                "[notch] numerator_damping",
+                f"expected a value below denominator_damping ({sec.denominator_damping:g}), "
+                f"got {sec.numerator_damping:g}: a notch needs zn < z0",
+            )
+    if len(problems.lines) != start:
+        return None
+    spec = NotchSpec(**values)
+    if spec.frequency * spec.sample_time >= math.pi:
+        problems.add(
+            "[notch] sample_time",
+            f"expected a sample time below pi / frequency = {math.pi / spec.frequency:.6g} s, "
+            f"got {spec.sample_time:.6g} s",
+        )
+        return None
+    return spec

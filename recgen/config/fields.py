@@ -1,0 +1,201 @@
+"""Field types of the drive file: quantities with units, plain numbers, C names.
+
+Each field is a pydantic before-validator that turns what the user wrote
+into an SI (or per-unit) float and checks its range, failing with a message
+that is exactly the sentence the user reads (:func:`_fail`). :class:`_Section`
+is the base of every section model: unknown keys are errors, values frozen,
+every value inside its physical range (:mod:`recgen.limits`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Annotated, Any
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictStr,
+    ValidationInfo,
+    field_validator,
+)
+from pydantic_core import PydanticCustomError
+
+from recgen.limits import check_range
+from recgen.names import MAX_NAME_LENGTH, ROLES, c_identifier_problem
+from recgen.units import QuantityError, convert, parse_number
+
+
+def _fail(message: str) -> PydanticCustomError:
+    """A pydantic error whose text is exactly ``message``."""
+    return PydanticCustomError("recgen", "{message}", {"message": message})
+
+
+def _fmt(value: float, unit: str) -> str:
+    """A value for a message: 6 significant digits and its SI unit."""
+    return f"{value:.6g} {unit}".strip()
+
+
+def _range_check(
+    value: float,
+    unit: str,
+    gt: float | None,
+    ge: float | None,
+    lt: float | None,
+    le: float | None,
+) -> None:
+    """Raise a pydantic error when ``value`` is outside the given bounds."""
+    got = _fmt(value, unit)
+    if gt == 0.0 and not value > 0.0:
+        raise _fail(f"expected a positive value, got {got}")
+    if gt is not None and not value > gt:
+        raise _fail(f"expected a value above {_fmt(gt, unit)}, got {got}")
+    if ge is not None and not value >= ge:
+        raise _fail(f"expected a value of at least {_fmt(ge, unit)}, got {got}")
+    if lt is not None and not value < lt:
+        raise _fail(f"expected a value below {_fmt(lt, unit)}, got {got}")
+    if le is not None and not value <= le:
+        raise _fail(f"expected a value of at most {_fmt(le, unit)}, got {got}")
+
+
+_SI_UNIT = {
+    "inertia": "kg*m^2",
+    "wk2": "kg*m^2",
+    "torque": "N*m",
+    "speed": "rad/s",
+    "rate": "rad/s",
+    "time": "s",
+    "stiffness": "N*m/rad",
+    "damping": "N*m*s/rad",
+}
+
+
+def _quantity(kind: str, *, gt=None, ge=None, lt=None, le=None) -> Callable[[Any], float]:
+    """A before-validator: text with units -> SI float of ``kind``, range-checked."""
+
+    def validate(value: Any) -> float:
+        try:
+            si = convert(value, kind)
+        except QuantityError as exc:
+            raise _fail(str(exc)) from None
+        _range_check(si, _SI_UNIT[kind], gt, ge, lt, le)
+        return si
+
+    return validate
+
+
+def _number(*, gt=None, ge=None, lt=None, le=None, seconds=False) -> Callable[[Any], float]:
+    """A before-validator: a plain (per-unit) number, or seconds, range-checked."""
+
+    def validate(value: Any) -> float:
+        try:
+            number = parse_number(value, "s" if seconds else "")
+        except QuantityError as exc:
+            raise _fail(str(exc)) from None
+        _range_check(number, "s" if seconds else "", gt, ge, lt, le)
+        return number
+
+    return validate
+
+
+def Q(kind: str, description: str, **bounds: float) -> Any:
+    """An optional quantity field of ``kind`` (see :data:`recgen.units.KINDS`)."""
+    return Annotated[
+        float | None,
+        BeforeValidator(_quantity(kind, **bounds)),
+        Field(default=None, description=description),
+    ]
+
+
+def N(description: str, **bounds: Any) -> Any:
+    """An optional plain-number field."""
+    return Annotated[
+        float | None,
+        BeforeValidator(_number(**bounds)),
+        Field(default=None, description=description),
+    ]
+
+
+def _ltr_q(value: Any) -> float | None:
+    """``ltr_q``: a number > 0, or "auto" (None: the design chooses)."""
+    if value == "auto":
+        return None
+    if isinstance(value, str):
+        raise _fail('expected a number > 0 or "auto"')
+    return _number(gt=0.0)(value)
+
+
+def _derate(value: Any) -> str | float:
+    """``derate_inner``: "auto" or a factor in (0, 1]."""
+    if value == "auto":
+        return "auto"
+    if isinstance(value, str):
+        raise _fail('expected "auto" or a factor in (0, 1]')
+    return _number(gt=0.0, le=1.0)(value)
+
+
+def _name(value: Any) -> str:
+    """A C identifier (drive and shaft names)."""
+    problem = c_identifier_problem(value)
+    if problem is not None:
+        raise _fail(problem)
+    return value
+
+
+_CName = Annotated[StrictStr, BeforeValidator(_name)]
+
+
+def drive_name_problem(name: object) -> str | None:
+    """Say why ``name`` cannot be a drive name, or None: it prefixes every generated symbol.
+
+    Beyond :func:`c_identifier_problem`, the names derived from it must be
+    valid too: ``<name>_<role>`` (``lab_15hp_notch``, at most
+    :data:`MAX_NAME_LENGTH` characters, no ``__``) and the upper-case
+    macros (``LAB_15HP_REC_H``, reserved when they start with ``_``).
+    """
+    problem = c_identifier_problem(name, letter_first=True)
+    if problem is not None:
+        return problem
+    assert isinstance(name, str)
+    longest = max(len(role) for role in ROLES) + 1
+    if len(name) + longest > MAX_NAME_LENGTH:
+        return (
+            f"expected at most {MAX_NAME_LENGTH - longest} characters (the C prefix "
+            f"{name}_{max(ROLES, key=len)} must fit in {MAX_NAME_LENGTH}), got {len(name)}"
+        )
+    if name.startswith("_"):
+        return (
+            f"must start with a letter: the generated macros ({name.upper()}_REC_H ...) "
+            "would start with '_' and a capital, reserved in C"
+        )
+    if name.endswith("_"):
+        return f"must not end with '_': the C prefix {name}_rec would hold '__', reserved in C"
+    for role in ROLES:
+        if c_identifier_problem(f"{name}_{role}") is not None:
+            return f"makes the C prefix {name}_{role}, which is not a valid C identifier"
+    return None
+
+
+def _drive_name(value: Any) -> str:
+    """A drive name (C prefix of every generated symbol)."""
+    problem = drive_name_problem(value)
+    if problem is not None:
+        raise _fail(problem)
+    return value
+
+
+_DriveName = Annotated[StrictStr, BeforeValidator(_drive_name)]
+
+
+class _Section(BaseModel):
+    """Common settings: unknown keys are errors, values are frozen."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _in_range(cls, value: Any, info: ValidationInfo) -> Any:
+        """Every value inside its physical range (:mod:`recgen.limits`)."""
+        return check_range(cls.__name__, info.field_name or "", value)

@@ -1,0 +1,198 @@
+"""Reading a drive file: bytes -> TOML -> validated sections -> one per-unit :class:`Drive`.
+
+:func:`load_config` refuses what is not a small UTF-8 text file;
+:func:`parse_config` reads the TOML, validates each section against its
+model (:mod:`.sections`), converts them (:mod:`.mechanics`, :mod:`.convert`)
+and raises every problem found at once (:mod:`.problems`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from recgen.config.convert import _notch, _rec, _speed_regulator, _torque_regulator
+from recgen.config.mechanics import _foreign_keys, _multimass, _two_inertia, mechanics_form
+from recgen.config.problems import _Problems, _show, _validate
+from recgen.config.sections import (
+    _REQUIRED_SECTIONS,
+    _SECTION_HINTS,
+    MECHANICS_FORMS,
+    SECTION_MODELS,
+    SECTIONS,
+    DriveSection,
+)
+from recgen.config.simulation import parse_simulation
+from recgen.drive import Drive
+from recgen.errors import InputError
+from recgen.limits import check_derived
+
+#: Largest drive file read (the bundled ones are a few kB).
+MAX_CONFIG_BYTES = 1_000_000
+#: Longest line read (tomllib takes seconds for a dotted key thousands of parts deep).
+MAX_LINE_LENGTH = 2000
+
+
+def _flatten(raw: dict[str, Any]) -> dict[str, str]:
+    """``{"section.key": "text as written"}`` for the coefficient sheet."""
+    out: dict[str, str] = {}
+
+    def walk(prefix: str, value: Any) -> None:
+        if isinstance(value, dict):
+            for key, sub in value.items():
+                walk(f"{prefix}.{key}" if prefix else str(key), sub)
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            for i, sub in enumerate(value):
+                walk(f"{prefix}[{i}]", sub)
+        elif isinstance(value, str):
+            out[prefix] = value
+        else:
+            out[prefix] = _show(value)
+
+    walk("", raw)
+    return dict(sorted(out.items()))
+
+
+def parse_config(text: str, path_label: str = "<config>") -> Drive:
+    """Validate a drive file's text and convert it to a per-unit :class:`Drive`.
+
+    ``path_label`` names the file in messages. Raises one InputError listing
+    every problem found.
+    """
+    problems = _Problems(path_label)
+    longest = max(text.splitlines() or [""], key=len)
+    if len(longest) > MAX_LINE_LENGTH:  # tomllib is quadratic in a dotted key's depth
+        raise InputError(
+            f"{path_label}: not a drive file: line {text.splitlines().index(longest) + 1} has "
+            f"{len(longest)} characters (at most {MAX_LINE_LENGTH} are read); a drive file is "
+            "[section] headers with short key = value lines"
+        )
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(
+            f"{path_label}: not valid TOML: {exc}: fix the syntax there "
+            "(key = value lines under [section] headers, text and quantities in quotes, "
+            'e.g. speed_base = "150 rpm")'
+        ) from None
+    except (RecursionError, ValueError) as exc:  # arrays/tables nested thousands deep, huge ints
+        what = (
+            "arrays or tables nested too deeply"
+            if isinstance(exc, RecursionError)
+            else "a number too long"
+        )
+        raise InputError(
+            f"{path_label}: not a drive file: it holds {what} to read; a drive file is "
+            "[section] headers with key = value lines"
+        ) from None
+    for key in raw:
+        if key not in SECTIONS:
+            close = difflib.get_close_matches(str(key), SECTIONS, n=1, cutoff=0.6)
+            hint = (
+                f"did you mean [{close[0]}]?"
+                if close
+                else "expected " + ", ".join(f"[{s}]" for s in SECTIONS)
+            )
+            problems.add(f"[{key}]", f"unknown section; {hint}")
+        elif not isinstance(raw[key], dict):
+            problems.add(f"[{key}]", "expected a table ([section] followed by key = value lines)")
+    for section in _REQUIRED_SECTIONS:
+        if section not in raw:
+            problems.add(f"[{section}]", f"missing section: add it, {_SECTION_HINTS[section]}")
+    tables = {s: raw[s] for s in SECTIONS if isinstance(raw.get(s), dict)}
+
+    sections: dict[str, Any] = {}
+    for name, model in SECTION_MODELS.items():
+        sections[name] = _validate(problems, name, model, tables.get(name, {}))
+    form = mechanics_form(tables.get("mechanics", {}))
+    mech_sec = None
+    if "mechanics" in tables:
+        mech_sec = _validate(
+            problems,
+            "mechanics",
+            MECHANICS_FORMS[form],
+            tables["mechanics"],
+            _foreign_keys(form),
+        )
+    drive_sec: DriveSection | None = sections["drive"]
+    if drive_sec is not None and drive_sec.name is None and "drive" in tables:
+        problems.add("[drive] name", 'missing: expected a C identifier, e.g. "lab_15hp"')
+
+    mechanics, multimass = None, None
+    if mech_sec is not None:
+        if form == "multi-mass":
+            result = _multimass(problems, mech_sec, drive_sec)  # type: ignore[arg-type]
+            if result is not None:
+                multimass, mechanics = result
+        else:
+            mechanics = _two_inertia(problems, form, mech_sec, drive_sec)
+    tr = None
+    if sections["torque_regulator"] is not None and "torque_regulator" in tables:
+        tr = _torque_regulator(problems, sections["torque_regulator"])
+    sr = None
+    if sections["speed_regulator"] is not None and "speed_regulator" in tables:
+        sr = _speed_regulator(problems, sections["speed_regulator"], tr)
+    rec = _rec(problems, sections["rec"], mechanics) if sections["rec"] is not None else None
+    notch = None
+    if sections["notch"] is not None:
+        notch = _notch(problems, sections["notch"], mechanics, "notch" in tables)
+    simulation = None  # [simulation]: recgen simulate (recgen.simulate.config)
+    if sections["simulation"] is not None and "simulation" in tables:
+        simulation = parse_simulation(problems, sections["simulation"])
+    check_derived(problems.add, mechanics, rec, notch)  # ranges of several keys together
+    problems.raise_if_any()
+    assert drive_sec is not None and mechanics is not None and tr is not None
+    assert sr is not None and rec is not None and notch is not None
+    return Drive(
+        name=drive_sec.name,  # type: ignore[arg-type]
+        mechanics=mechanics,
+        torque_regulator=tr,
+        speed_regulator=sr,
+        rec=rec,
+        notch=notch,
+        torque_base=drive_sec.torque_base,
+        speed_base=drive_sec.speed_base,
+        pole_pairs=drive_sec.pole_pairs,
+        multimass=multimass,
+        config_path=path_label,
+        source=_flatten(raw),
+        simulation=simulation,
+    )
+
+
+def load_config(path: str | Path) -> Drive:
+    """Read and validate the drive file at ``path`` (see :func:`parse_config`)."""
+    label = str(path)
+    file = Path(path)
+    try:
+        if file.exists() and not file.is_dir() and not file.is_file():
+            raise InputError(
+                f"{label}: not a regular file (a device or pipe); give the path of a drive "
+                ".toml file"
+            )
+        if file.is_file() and file.stat().st_size > MAX_CONFIG_BYTES:
+            raise InputError(
+                f"{label}: {file.stat().st_size} bytes is too large for a drive file "
+                f"(at most {MAX_CONFIG_BYTES}); give the path of a drive .toml file"
+            )
+        data = file.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{label}: no such file; give the path of a drive .toml file") from None
+    except IsADirectoryError:
+        raise InputError(f"{label}: is a directory; give the path of a drive .toml file") from None
+    except OSError as exc:
+        raise InputError(
+            f"{label}: cannot read: {exc.strerror}; give the path of a readable drive .toml file"
+        ) from None
+    if b"\0" in data:
+        raise InputError(
+            f"{label}: not a text file (it holds NUL bytes); give the path of a drive .toml file"
+        )
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{label}: not UTF-8 text; save the drive file as UTF-8") from None
+    # A byte-order mark (Windows editors write one) is not part of the TOML text.
+    return parse_config(text.removeprefix("\ufeff"), label)
