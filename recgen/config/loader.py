@@ -25,7 +25,7 @@ from recgen.config.sections import (
     DriveSection,
 )
 from recgen.config.simulation import parse_simulation
-from recgen.drive import Drive
+from recgen.drive import Drive, MultiMass, TwoInertia
 from recgen.errors import InputError
 from recgen.limits import check_derived
 
@@ -58,76 +58,35 @@ def _flatten(raw: dict[str, Any]) -> dict[str, str]:
 def parse_config(text: str, path_label: str = "<config>") -> Drive:
     """Validate a drive file's text and convert it to a per-unit :class:`Drive`.
 
-    ``path_label`` names the file in messages. Raises one InputError listing
-    every problem found.
+    Parameters
+    ----------
+    text : str
+        The drive file's TOML text.
+    path_label : str, optional
+        Names the file in messages (default ``"<config>"``).
+
+    Returns
+    -------
+    Drive
+        The drive in per unit, with ``source`` holding every value as written.
+
+    Raises
+    ------
+    InputError
+        Listing every problem found, one line each
+        (``<file>: [section] key = value: what was expected``).
     """
     problems = _Problems(path_label)
-    longest = max(text.splitlines() or [""], key=len)
-    if len(longest) > MAX_LINE_LENGTH:  # tomllib is quadratic in a dotted key's depth
-        raise InputError(
-            f"{path_label}: not a drive file: line {text.splitlines().index(longest) + 1} has "
-            f"{len(longest)} characters (at most {MAX_LINE_LENGTH} are read); a drive file is "
-            "[section] headers with short key = value lines"
-        )
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(
-            f"{path_label}: not valid TOML: {exc}: fix the syntax there "
-            "(key = value lines under [section] headers, text and quantities in quotes, "
-            'e.g. speed_base = "150 rpm")'
-        ) from None
-    except (RecursionError, ValueError) as exc:  # arrays/tables nested thousands deep, huge ints
-        what = (
-            "arrays or tables nested too deeply"
-            if isinstance(exc, RecursionError)
-            else "a number too long"
-        )
-        raise InputError(
-            f"{path_label}: not a drive file: it holds {what} to read; a drive file is "
-            "[section] headers with key = value lines"
-        ) from None
-    for key in raw:
-        if key not in SECTIONS:
-            close = difflib.get_close_matches(str(key), SECTIONS, n=1, cutoff=0.6)
-            hint = (
-                f"did you mean [{close[0]}]?"
-                if close
-                else "expected " + ", ".join(f"[{s}]" for s in SECTIONS)
-            )
-            problems.add(f"[{key}]", f"unknown section; {hint}")
-        elif not isinstance(raw[key], dict):
-            problems.add(f"[{key}]", "expected a table ([section] followed by key = value lines)")
-    for section in _REQUIRED_SECTIONS:
-        if section not in raw:
-            problems.add(f"[{section}]", f"missing section: add it, {_SECTION_HINTS[section]}")
-    tables = {s: raw[s] for s in SECTIONS if isinstance(raw.get(s), dict)}
-
-    sections: dict[str, Any] = {}
-    for name, model in SECTION_MODELS.items():
-        sections[name] = _validate(problems, name, model, tables.get(name, {}))
-    form = mechanics_form(tables.get("mechanics", {}))
-    mech_sec = None
-    if "mechanics" in tables:
-        mech_sec = _validate(
-            problems,
-            "mechanics",
-            MECHANICS_FORMS[form],
-            tables["mechanics"],
-            _foreign_keys(form),
-        )
+    raw = _read_toml(text, path_label)
+    tables = _section_tables(problems, raw)
+    sections: dict[str, Any] = {
+        name: _validate(problems, name, model, tables.get(name, {}))
+        for name, model in SECTION_MODELS.items()
+    }
     drive_sec: DriveSection | None = sections["drive"]
     if drive_sec is not None and drive_sec.name is None and "drive" in tables:
         problems.add("[drive] name", 'missing: expected a C identifier, e.g. "lab_15hp"')
-
-    mechanics, multimass = None, None
-    if mech_sec is not None:
-        if form == "multi-mass":
-            result = _multimass(problems, mech_sec, drive_sec)  # type: ignore[arg-type]
-            if result is not None:
-                multimass, mechanics = result
-        else:
-            mechanics = _two_inertia(problems, form, mech_sec, drive_sec)
+    mechanics, multimass = _mechanics(problems, tables, drive_sec)
     tr = None
     if sections["torque_regulator"] is not None and "torque_regulator" in tables:
         tr = _torque_regulator(problems, sections["torque_regulator"])
@@ -138,7 +97,7 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
     notch = None
     if sections["notch"] is not None:
         notch = _notch(problems, sections["notch"], mechanics, "notch" in tables)
-    simulation = None  # [simulation]: recgen simulate (recgen.simulate.config)
+    simulation = None  # [simulation]: recgen simulate (recgen.config.simulation)
     if sections["simulation"] is not None and "simulation" in tables:
         simulation = parse_simulation(problems, sections["simulation"])
     check_derived(problems.add, mechanics, rec, notch)  # ranges of several keys together
@@ -162,8 +121,94 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
     )
 
 
+def _read_toml(text: str, path_label: str) -> dict[str, Any]:
+    """The TOML document, or one InputError saying why the text is not a drive file."""
+    longest = max(text.splitlines() or [""], key=len)
+    if len(longest) > MAX_LINE_LENGTH:  # tomllib is quadratic in a dotted key's depth
+        raise InputError(
+            f"{path_label}: not a drive file: line {text.splitlines().index(longest) + 1} has "
+            f"{len(longest)} characters (at most {MAX_LINE_LENGTH} are read); a drive file is "
+            "[section] headers with short key = value lines"
+        )
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(
+            f"{path_label}: not valid TOML: {exc}: fix the syntax there "
+            "(key = value lines under [section] headers, text and quantities in quotes, "
+            'e.g. speed_base = "150 rpm")'
+        ) from None
+    except (RecursionError, ValueError) as exc:  # arrays/tables nested thousands deep, huge ints
+        what = (
+            "arrays or tables nested too deeply"
+            if isinstance(exc, RecursionError)
+            else "a number too long"
+        )
+        raise InputError(
+            f"{path_label}: not a drive file: it holds {what} to read; a drive file is "
+            "[section] headers with key = value lines"
+        ) from None
+
+
+def _section_tables(problems: _Problems, raw: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The known sections that are tables; unknown, non-table and missing ones recorded."""
+    for key in raw:
+        if key not in SECTIONS:
+            close = difflib.get_close_matches(str(key), SECTIONS, n=1, cutoff=0.6)
+            hint = (
+                f"did you mean [{close[0]}]?"
+                if close
+                else "expected " + ", ".join(f"[{s}]" for s in SECTIONS)
+            )
+            problems.add(f"[{key}]", f"unknown section; {hint}")
+        elif not isinstance(raw[key], dict):
+            problems.add(f"[{key}]", "expected a table ([section] followed by key = value lines)")
+    for section in _REQUIRED_SECTIONS:
+        if section not in raw:
+            problems.add(f"[{section}]", f"missing section: add it, {_SECTION_HINTS[section]}")
+    return {s: raw[s] for s in SECTIONS if isinstance(raw.get(s), dict)}
+
+
+def _mechanics(
+    problems: _Problems, tables: dict[str, dict[str, Any]], drive_sec: DriveSection | None
+) -> tuple[TwoInertia | None, MultiMass | None]:
+    """``[mechanics]`` validated in its form, as (two-inertia model, multi-mass or None)."""
+    if "mechanics" not in tables:
+        return None, None
+    form = mechanics_form(tables["mechanics"])
+    model = MECHANICS_FORMS[form]
+    mech_sec = _validate(problems, "mechanics", model, tables["mechanics"], _foreign_keys(form))
+    if mech_sec is None:
+        return None, None
+    if form != "multi-mass":
+        return _two_inertia(problems, form, mech_sec, drive_sec), None
+    result = _multimass(problems, mech_sec, drive_sec)  # type: ignore[arg-type]
+    if result is None:
+        return None, None
+    multimass, mechanics = result
+    return mechanics, multimass
+
+
 def load_config(path: str | Path) -> Drive:
-    """Read and validate the drive file at ``path`` (see :func:`parse_config`)."""
+    """Read and validate the drive file at ``path`` (see :func:`parse_config`).
+
+    Parameters
+    ----------
+    path : str or Path
+        A drive ``.toml`` file: a regular, UTF-8 text file of at most
+        :data:`MAX_CONFIG_BYTES` bytes (a leading byte-order mark is ignored).
+
+    Returns
+    -------
+    Drive
+        The validated drive in per unit.
+
+    Raises
+    ------
+    InputError
+        When the file cannot be read or is not a drive file, naming the file
+        and the fix; or listing every problem of its contents.
+    """
     label = str(path)
     file = Path(path)
     try:

@@ -18,9 +18,11 @@ from recgen.config.problems import _Problems, _require
 from recgen.config.sections import (
     MECHANICS_FORMS,
     DriveSection,
+    InertiaEntry,
     MultiMassMechanics,
     PerUnitMechanics,
     PhysicalMechanics,
+    SpringEntry,
     StatisticsMechanics,
 )
 from recgen.drive import MultiMass, Spring, TwoInertia
@@ -141,11 +143,46 @@ def _with_damping(
 def _multimass(
     problems: _Problems, mech: MultiMassMechanics, drive: DriveSection | None
 ) -> tuple[MultiMass, TwoInertia] | None:
-    """Reflect a multi-mass description to per unit; check it is a tree with one sensor."""
+    """Reflect a multi-mass description to per unit; check it is a tree with one sensor.
+
+    The steps, each recording its own problems: the inertias' names, gear
+    ratios and load shares; the bases when any value is physical; the springs
+    as links of a tree; every inertia joined to the motor; one sensor shaft;
+    a mode that exists. Then the values are reflected to the motor and the
+    equivalent two-inertia model is computed.
+    """
     if not _require(problems, "mechanics", mech, ("inertia", "spring")):
         return None
     entries, springs = mech.inertia or [], mech.spring or []
     start = len(problems.lines)
+    names = _inertia_names(problems, entries)
+    ratios = _gear_ratios(problems, entries)
+    shares = _load_shares(problems, entries)
+    needs_bases = _needs_bases(entries, springs)
+    bases = _bases(problems, drive, "[mechanics] in physical units") if needs_bases else None
+    tree = _Tree(len(names))
+    links = _spring_links(problems, springs, names, ratios, tree)
+    if names and len(problems.lines) == start:
+        _check_joined(problems, names, tree)
+    sensors = _sensor_springs(problems, springs)
+    _check_mode(problems, mech.mode, len(entries))
+    if len(problems.lines) != start or (needs_bases and bases is None):
+        return None
+    inertias, shafts = _reflect(entries, springs, ratios, links, bases)
+    mm = MultiMass(
+        inertias=inertias,
+        springs=shafts,
+        gear_ratios=tuple(ratios),
+        load_split=tuple(shares),
+        sensor_spring=sensors[0],
+        names=tuple(names),
+        mode=mech.mode,
+    )
+    return _with_equivalent(problems, mm)
+
+
+def _inertia_names(problems: _Problems, entries: list[InertiaEntry]) -> list[str]:
+    """Each inertia's name (``#n`` when missing); unique names, one of inertia/inertia_pu."""
     names: list[str] = []
     for i, entry in enumerate(entries):
         where = f"[[mechanics.inertia]] #{i + 1}"
@@ -156,100 +193,166 @@ def _multimass(
         names.append(entry.name or f"#{i + 1}")
         if (entry.inertia is None) == (entry.inertia_pu is None):
             problems.add(f"{where} inertia", "expected exactly one of inertia and inertia_pu")
+    return names
+
+
+def _gear_ratios(problems: _Problems, entries: list[InertiaEntry]) -> list[float]:
+    """Each inertia's gear ratio (1 when not given); the first one, the motor's, must be 1."""
     if entries and entries[0].gear_ratio not in (None, 1.0):
         problems.add(
             "[[mechanics.inertia]] #1 gear_ratio",
             "expected 1: the first inertia is the motor",
             entries[0].gear_ratio,
         )
-    ratios = [e.gear_ratio if e.gear_ratio is not None else 1.0 for e in entries]
+    return [e.gear_ratio if e.gear_ratio is not None else 1.0 for e in entries]
+
+
+def _load_shares(problems: _Problems, entries: list[InertiaEntry]) -> list[float]:
+    """The load shares, adding up to 1 (within the tolerance: scaled to exactly 1)."""
     shares = [e.load_share or 0.0 for e in entries]
     if abs(sum(shares) - 1.0) > _SHARE_TOLERANCE:
         problems.add(
             "[[mechanics.inertia]] load_share",
             f"expected shares adding up to 1, got {sum(shares)!r}",
         )
-    else:  # within the tolerance: make them sum to 1 exactly, as the model requires
-        shares = [share / sum(shares) for share in shares]
-    needs_bases = any(e.inertia is not None for e in entries) or any(
+        return shares
+    return [share / sum(shares) for share in shares]  # the model requires a sum of exactly 1
+
+
+def _needs_bases(entries: list[InertiaEntry], springs: list[SpringEntry]) -> bool:
+    """True when any inertia, stiffness or damping is given in physical units."""
+    return any(e.inertia is not None for e in entries) or any(
         s.stiffness is not None or s.damping is not None for s in springs
     )
-    bases = _bases(problems, drive, "[mechanics] in physical units") if needs_bases else None
-    index = {n: i for i, n in enumerate(names)}
-    parent = list(range(len(names)))
 
-    def root(i: int) -> int:
+
+class _Tree:
+    """Union-find over the inertias: which ones the springs so far have joined."""
+
+    def __init__(self, size: int) -> None:
+        self.parent = list(range(size))
+
+    def root(self, i: int) -> int:
+        """The representative of ``i``'s group (path halving)."""
+        parent = self.parent
         while parent[i] != i:
             parent[i] = parent[parent[i]]
             i = parent[i]
         return i
 
+    def join(self, a: int, b: int) -> None:
+        """Put ``a``'s group into ``b``'s."""
+        self.parent[self.root(a)] = self.root(b)
+
+
+def _spring_links(
+    problems: _Problems,
+    springs: list[SpringEntry],
+    names: list[str],
+    ratios: list[float],
+    tree: _Tree,
+) -> list[tuple[int, int, float]]:
+    """``(a, b, gear ratio)`` of each spring that is a valid new branch of the tree."""
+    index = {n: i for i, n in enumerate(names)}
     links: list[tuple[int, int, float]] = []
-    sensors = [k for k, s in enumerate(springs) if s.sensor]
     for k, spring in enumerate(springs):
-        where = f"[[mechanics.spring]] #{k + 1}"
-        if spring.between is None:
-            problems.add(f"{where} between", 'missing: expected two names, e.g. ["motor", "hub"]')
-            continue
-        if (spring.stiffness is None) == (spring.stiffness_pu is None):
-            problems.add(f"{where} stiffness", "expected exactly one of stiffness and stiffness_pu")
-        if spring.damping is not None and spring.damping_pu is not None:
-            problems.add(f"{where} damping", "give either damping or damping_pu, not both")
-        unknown = [n for n in spring.between if n not in index]
-        if unknown:
-            guess = difflib.get_close_matches(unknown[0], names, n=1)
-            hint = f"; did you mean '{guess[0]}'?" if guess else f"; inertias are {names}"
-            problems.add(
-                f"{where} between", f"no inertia named '{unknown[0]}'{hint}", spring.between
-            )
-            continue
-        a, b = index[spring.between[0]], index[spring.between[1]]
-        if a == b:
-            problems.add(
-                f"{where} between", "a spring joins two different inertias", spring.between
-            )
-            continue
-        if root(a) == root(b):
-            problems.add(
-                f"{where} between",
-                "closes a loop: the springs must form a chain or a tree",
-                spring.between,
-            )
-            continue
-        parent[root(a)] = root(b)
-        if spring.gear_ratio is not None:
-            ratio = spring.gear_ratio
-        elif abs(ratios[a] - ratios[b]) <= 1e-12 * max(ratios[a], ratios[b]):
-            ratio = ratios[a]
-        else:
-            problems.add(
-                f"{where} gear_ratio",
-                f"missing: the spring joins shafts at different speeds (gear ratios "
-                f"{ratios[a]:g} and {ratios[b]:g}); say which one its stiffness refers to",
-            )
-            continue
-        links.append((a, b, ratio))
-    if names and len(problems.lines) == start:
-        lonely = [names[i] for i in range(len(names)) if root(i) != root(0)]
-        if lonely:
-            problems.add(
-                "[[mechanics.spring]] between",
-                f"inertia '{lonely[0]}' is not joined to the motor '{names[0]}' by springs",
-            )
+        link = _spring_link(problems, f"[[mechanics.spring]] #{k + 1}", spring, index, ratios, tree)
+        if link is not None:
+            links.append(link)
+    return links
+
+
+def _spring_link(
+    problems: _Problems,
+    where: str,
+    spring: SpringEntry,
+    index: dict[str, int],
+    ratios: list[float],
+    tree: _Tree,
+) -> tuple[int, int, float] | None:
+    """One spring's link: two known, different inertias not yet joined; its gear ratio."""
+    if spring.between is None:
+        problems.add(f"{where} between", 'missing: expected two names, e.g. ["motor", "hub"]')
+        return None
+    if (spring.stiffness is None) == (spring.stiffness_pu is None):
+        problems.add(f"{where} stiffness", "expected exactly one of stiffness and stiffness_pu")
+    if spring.damping is not None and spring.damping_pu is not None:
+        problems.add(f"{where} damping", "give either damping or damping_pu, not both")
+    names = list(index)
+    unknown = [n for n in spring.between if n not in index]
+    if unknown:
+        guess = difflib.get_close_matches(unknown[0], names, n=1)
+        hint = f"; did you mean '{guess[0]}'?" if guess else f"; inertias are {names}"
+        problems.add(f"{where} between", f"no inertia named '{unknown[0]}'{hint}", spring.between)
+        return None
+    a, b = index[spring.between[0]], index[spring.between[1]]
+    if a == b:
+        problems.add(f"{where} between", "a spring joins two different inertias", spring.between)
+        return None
+    if tree.root(a) == tree.root(b):
+        problems.add(
+            f"{where} between",
+            "closes a loop: the springs must form a chain or a tree",
+            spring.between,
+        )
+        return None
+    tree.join(a, b)
+    if spring.gear_ratio is not None:
+        return a, b, spring.gear_ratio
+    if abs(ratios[a] - ratios[b]) <= 1e-12 * max(ratios[a], ratios[b]):
+        return a, b, ratios[a]
+    problems.add(
+        f"{where} gear_ratio",
+        f"missing: the spring joins shafts at different speeds (gear ratios "
+        f"{ratios[a]:g} and {ratios[b]:g}); say which one its stiffness refers to",
+    )
+    return None
+
+
+def _check_joined(problems: _Problems, names: list[str], tree: _Tree) -> None:
+    """Every inertia is joined to the motor (the first one) through springs."""
+    lonely = [names[i] for i in range(len(names)) if tree.root(i) != tree.root(0)]
+    if lonely:
+        problems.add(
+            "[[mechanics.spring]] between",
+            f"inertia '{lonely[0]}' is not joined to the motor '{names[0]}' by springs",
+        )
+
+
+def _sensor_springs(problems: _Problems, springs: list[SpringEntry]) -> list[int]:
+    """The springs marked ``sensor = true``; exactly one is expected."""
+    sensors = [k for k, s in enumerate(springs) if s.sensor]
     if len(sensors) != 1:
         problems.add(
             "[[mechanics.spring]] sensor",
             f"expected exactly one spring with sensor = true (the torque-sensor shaft), "
             f"got {len(sensors)}",
         )
-    if mech.mode > len(entries) - 1:
+    return sensors
+
+
+def _check_mode(problems: _Problems, mode: int, inertias: int) -> None:
+    """``mode`` names one of the ``inertias - 1`` non-rigid modes."""
+    if mode > inertias - 1:
         problems.add(
             "[mechanics] mode",
-            f"expected a mode number up to {len(entries) - 1} (non-rigid modes)",
-            mech.mode,
+            f"expected a mode number up to {inertias - 1} (non-rigid modes)",
+            mode,
         )
-    if len(problems.lines) != start or (needs_bases and bases is None):
-        return None
+
+
+def _reflect(
+    entries: list[InertiaEntry],
+    springs: list[SpringEntry],
+    ratios: list[float],
+    links: list[tuple[int, int, float]],
+    bases: tuple[float, float] | None,
+) -> tuple[tuple[float, ...], tuple[Spring, ...]]:
+    """Per-unit inertias and springs, each on its shaft's bases (``w_b/GR``, ``T_b GR``).
+
+    A physical value ``X`` on a shaft of gear ratio ``GR`` is ``w_b X / (T_b GR^2)``
+    in per unit, i.e. reflected to the motor; per-unit values are taken as given.
+    """
     tb, wb = bases if bases is not None else (1.0, 1.0)
 
     def pu(physical: float | None, per_unit: float | None, ratio: float) -> float:
@@ -265,15 +368,11 @@ def _multimass(
         )
         for s, (a, b, ratio) in zip(springs, links, strict=True)
     )  # fmt: skip
-    mm = MultiMass(
-        inertias=inertias,
-        springs=shafts,
-        gear_ratios=tuple(ratios),
-        load_split=tuple(shares),
-        sensor_spring=sensors[0],
-        names=tuple(names),
-        mode=mech.mode,
-    )
+    return inertias, shafts
+
+
+def _with_equivalent(problems: _Problems, mm: MultiMass) -> tuple[MultiMass, TwoInertia] | None:
+    """The multi-mass model with its equivalent two-inertia model, or None with a problem."""
     from recgen.models.multimass import equivalent_two_inertia
 
     try:
