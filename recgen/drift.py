@@ -20,12 +20,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from recgen.errors import InputError
+from recgen.names import VARIANTS as _VARIANTS
 
 __all__ = ["Drift", "check_folder", "committed_layout", "MAX_DIFF_LINES"]
 
 #: Changed lines shown per file (the rest is counted).
 MAX_DIFF_LINES = 40
-_VARIANTS = ("f64", "f32", "q31", "q15")
 
 
 @dataclass

@@ -16,7 +16,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BeforeValidator, Field, StrictBool, StrictInt, StrictStr
 
 from recgen.config.fields import N, Q, _fail, _Section
-from recgen.simulate.spec import MAX_DURATION_S, Ripple, Scenario, SimSettings
+from recgen.scenarios import MAX_DURATION_S, Ripple, Scenario, SimSettings
 
 __all__ = ["SimulationSection", "ScenarioEntry", "RippleEntry", "parse_simulation"]
 
@@ -65,7 +65,7 @@ class RippleEntry(_Section):
 
 
 class ScenarioEntry(_Section):
-    """One ``[[simulation.scenario]]`` table (see :class:`recgen.simulate.spec.Scenario`)."""
+    """One ``[[simulation.scenario]]`` table (see :class:`recgen.scenarios.Scenario`)."""
 
     name: Annotated[StrictStr, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,39}$")]
     description: StrictStr | None = None

@@ -1,16 +1,21 @@
-"""What a time simulation runs: the frozen settings and scenarios (per unit, SI times).
+"""The simulation's settings and scenarios: re-exported from :mod:`recgen.scenarios`.
 
-:mod:`recgen.simulate.config` fills these from the drive file's
-``[simulation]`` section and ``[[simulation.scenario]]`` tables; the built-in
-scenarios (:data:`BUILTIN_SCENARIOS`) are what runs when the file names none.
-Speeds and torques are per unit, times in seconds, rates in Hz where the
-name says ``_hz``, angles in rad (mechanical, at the shaft).
+They sit on the ground floor with :class:`recgen.drive.Drive` (the drive-file
+reader fills them, the simulator runs them); this name stays for the
+simulator's modules.
 """
 
-from __future__ import annotations
-
-import dataclasses
-from dataclasses import dataclass, field
+from recgen.scenarios import (
+    BUILTIN_SCENARIOS,
+    COMPENSATIONS,
+    DEFAULT_RIPPLE,
+    MAX_DURATION_S,
+    Ripple,
+    Scenario,
+    SimSettings,
+    replace,
+    scenario_by_name,
+)
 
 __all__ = [
     "MAX_DURATION_S",
@@ -19,156 +24,7 @@ __all__ = [
     "Scenario",
     "BUILTIN_SCENARIOS",
     "COMPENSATIONS",
+    "DEFAULT_RIPPLE",
+    "replace",
     "scenario_by_name",
 ]
-
-#: Longest scenario, simulated time (s).
-MAX_DURATION_S = 3600.0
-#: What ``--compensation`` may name, in the order runs are reported.
-COMPENSATIONS = ("off", "notch", "rec")
-
-
-@dataclass(frozen=True)
-class Ripple:
-    """Drive torque ripple: ``amplitude`` pu at ``harmonic`` x the electrical frequency."""
-
-    harmonic: float
-    amplitude: float
-
-
-@dataclass(frozen=True)
-class SimSettings:
-    """The ``[simulation]`` section: the simulated drive's hardware.
-
-    ``None`` switches an effect off (ideal). The plant step is ``1 /
-    plant_rate_hz``; the speed regulator, tach and filters run every whole
-    number of plant steps.
-    """
-
-    plant_rate_hz: float = 18000.0
-    speed_regulator_rate_hz: float = 180.0
-    tach: str = "ideal"  # "ideal", "simple" or "pulse"
-    tach_rate_hz: float | None = None  # default: the speed regulator's rate
-    tach_pulses_per_rev: float = 1024.0
-    tach_fractional: bool = False
-    torque_sensor_bandwidth: float | None = None  # rad/s
-    adc_bits: int | None = None
-    adc_full_scale: float = 2.0  # pu
-    adc_noise: float = 0.0  # pu rms
-    spike_rate: float = 0.0  # per second
-    spike_amplitude: float = 0.0  # pu
-    dropout_rate: float = 0.0  # per second (sample reads 0)
-    seed: int = 1
-    torque_limit: float | None = 2.0  # pu
-    rate_limit: float | None = None  # pu/s
-    rate_limit_mode: str = "in_loop"  # or "reference"
-    torque_regulator_order: int = 1
-    backlash: tuple[float, ...] = ()  # full gap width per shaft (rad); () = none
-    ripple: tuple[Ripple, ...] = ()
-    scenarios: tuple[Scenario, ...] = ()
-
-    @property
-    def plant_step(self) -> float:
-        """Plant integration step (s)."""
-        return 1.0 / self.plant_rate_hz
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """One run's references and disturbances.
-
-    The speed starts at ``speed`` (steady state), steps by ``speed_step``
-    at ``speed_step_time`` and ramps to ``ramp_to`` from ``ramp_start`` over
-    ``ramp_duration``; the load starts at ``load``, rises by ``load_step``
-    at ``load_step_time`` over ``load_rise_time`` (roll bite; 0: a step) and
-    drops back at ``load_drop_time`` (tail-out; None: never). ``backlash``
-    (rad, full width) and ``inner`` (rad/s) override the settings and the
-    configured regulator; ``outer_loop=False`` opens the outer speed loop
-    (inner proportional loop only).
-    """
-
-    name: str
-    duration: float = 2.0
-    speed: float = 0.5
-    speed_step: float = 0.0
-    speed_step_time: float = 0.5
-    ramp_to: float | None = None
-    ramp_start: float = 0.5
-    ramp_duration: float = 1.0
-    load: float = 0.0
-    load_step: float = 0.0
-    load_step_time: float = 0.5
-    load_rise_time: float = 0.0
-    load_drop_time: float | None = None
-    ripple: bool = False
-    outer_loop: bool = True
-    inner: float | None = None
-    backlash: float | None = None
-    rate_limit: bool = True
-    description: str = ""
-    extra: dict = field(default_factory=dict, compare=False, hash=False)
-
-
-#: The built-in scenarios (thesis sec. 8.5 and 12.1; the ramp of ch. 11's Campbell table).
-BUILTIN_SCENARIOS: tuple[Scenario, ...] = (
-    Scenario(
-        "load_step",
-        duration=1.5,
-        speed=0.5,
-        load_step=0.5,
-        description="50 % load step at half speed (sec. 8.5)",
-    ),
-    Scenario(
-        "speed_step",
-        duration=1.5,
-        speed=0.5,
-        speed_step=0.025,
-        description="2.5 % speed step at half speed (sec. 8.5)",
-    ),
-    Scenario(
-        "ramp",
-        duration=10.0,
-        speed=0.0,
-        ramp_to=2.0,
-        ramp_start=0.5,
-        ramp_duration=9.0,
-        load=0.1,
-        ripple=True,
-        description="speed ramp 0 -> 2 pu with the torque ripple harmonics (Campbell check)",
-    ),
-    Scenario(
-        "backlash_step",
-        duration=1.5,
-        speed=0.5,
-        speed_step=-0.05,
-        load=0.02,
-        outer_loop=False,
-        inner=10.0,
-        backlash=0.004,
-        description="outer loop off, inner 10 r/s, 2 % load, 5 % down step, "
-        "+/-0.002 rad backlash (sec. 12.1)",
-    ),
-)
-
-#: Ripple used by ``ramp`` when the drive file gives none: x6 and x24 at 2 % and 1 %.
-DEFAULT_RIPPLE = (Ripple(6.0, 0.02), Ripple(24.0, 0.01))
-
-
-def scenario_by_name(settings: SimSettings | None, name: str) -> Scenario:
-    """The configured scenario ``name`` (it overrides a built-in one), else the built-in one."""
-    from recgen.errors import InputError
-
-    pool = {s.name: s for s in BUILTIN_SCENARIOS}
-    if settings is not None:
-        pool.update({s.name: s for s in settings.scenarios})
-    if name not in pool:
-        raise InputError(
-            f"--scenario {name!r} is unknown: use one of {', '.join(pool)} "
-            "or add a [[simulation.scenario]] table with that name"
-        )
-    return pool[name]
-
-
-def replace(obj, **changes):
-    """dataclasses.replace, re-exported for callers that tweak a scenario."""
-    return dataclasses.replace(obj, **changes)
