@@ -50,7 +50,24 @@ NORM = "l1"
 
 
 def parse_variants(values: list[str] | None) -> tuple[str, ...]:
-    """``--variant`` values (repeatable, ``all``, comma lists) -> variants in canonical order."""
+    """``--variant`` values (repeatable, ``all``, comma lists) -> variants in canonical order.
+
+    Parameters
+    ----------
+    values : list of str or None
+        What ``--variant`` was given, each ``"f64"``, ``"f32"``, ``"q31"``,
+        ``"q15"``, ``"all"`` or a comma list of them.
+
+    Returns
+    -------
+    tuple of str
+        The variants named, each once, in the order of :data:`VARIANTS`.
+
+    Raises
+    ------
+    InputError
+        When none is given or one is unknown.
+    """
     if not values:
         raise InputError("--variant is required: give f64, f32, q31, q15 or all (repeatable)")
     chosen: set[str] = set()
@@ -69,12 +86,34 @@ def parse_variants(values: list[str] | None) -> tuple[str, ...]:
 
 
 def design_sha256(drive: Drive) -> str:
-    """The drive's identity, :func:`recgen.drive.drive_sha256` (values only, never a path)."""
+    """The drive's identity, :func:`recgen.drive.drive_sha256` (values only, never a path).
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive.
+
+    Returns
+    -------
+    str
+        Hex sha256 of the drive's values; the same drive read from any path gives the same.
+    """
     return drive_sha256(drive)
 
 
 def design(drive: Drive) -> dict[str, ContinuousFilter]:
-    """Continuous REC and notch of ``drive`` (recgen.design), keyed by role."""
+    """Continuous REC and notch of ``drive`` (recgen.design), keyed by role.
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive.
+
+    Returns
+    -------
+    dict of str to ContinuousFilter
+        ``{"rec": ..., "notch": ...}``.
+    """
     from recgen.design.notch import design_notch
     from recgen.design.rec import design_rec
 
@@ -82,7 +121,20 @@ def design(drive: Drive) -> dict[str, ContinuousFilter]:
 
 
 def discretise(cf: ContinuousFilter):
-    """Bilinear transform and L1-scaled second-order sections of one filter."""
+    """Bilinear transform and L1-scaled second-order sections of one filter.
+
+    Parameters
+    ----------
+    cf : ContinuousFilter
+        A designed filter with its sample time.
+
+    Returns
+    -------
+    DiscreteFilter
+        The bilinear transform (:func:`recgen.discrete.discretize`).
+    SosCascade
+        Its sections, scaled in the L1 norm (:func:`recgen.discrete.to_sos`).
+    """
     from recgen.discrete import discretize, to_sos
 
     df = discretize(cf)
@@ -110,7 +162,23 @@ class Stages:
 
 
 def run_stages(drive: Drive) -> Stages:
-    """Design and discretise every filter of ``drive`` (raises DesignError on failure)."""
+    """Design and discretise every filter of ``drive``.
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive.
+
+    Returns
+    -------
+    Stages
+        Per role the continuous filter, its discrete form and its cascade.
+
+    Raises
+    ------
+    DesignError
+        When a filter cannot be designed or discretised.
+    """
     filters = design(drive)
     out = []
     for role in ROLES:
@@ -171,9 +239,26 @@ def _quantisation_json(impl, df) -> dict:
 def emit_variant(stages: Stages, variant: str, *, test_vectors: bool = False) -> dict[str, str]:
     """{file name: text} of one variant folder: C files, runtime, manifest.json.
 
-    Fixed-point variants must pass the static overflow proof; a quantised
-    pole outside the unit circle (with margin) raises DesignError from
-    :func:`recgen.fixedpoint.implement`.
+    Parameters
+    ----------
+    stages : Stages
+        What :func:`run_stages` made of the drive.
+    variant : str
+        ``"f64"``, ``"f32"``, ``"q31"`` or ``"q15"``.
+    test_vectors : bool, optional
+        Also write ``test_vectors.c``, a golden-vector C test of every filter.
+
+    Returns
+    -------
+    dict of str to str
+        File name -> text of every file of the folder.
+
+    Raises
+    ------
+    DesignError
+        When a fixed-point variant fails the static overflow proof, or a
+        quantised pole leaves the unit circle (with margin; from
+        :func:`recgen.fixedpoint.implement`).
     """
     from recgen.codegen import render_filter, runtime_files
     from recgen.fixedpoint import analyse_bounds, implement
@@ -257,14 +342,45 @@ def _test_vectors(stages: Stages, variant: str, impls) -> dict[str, str]:
 
 
 def default_output_dir(drive: Drive) -> Path:
-    """``out/<drive>/`` relative to the current directory."""
+    """``out/<drive>/`` relative to the current directory.
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive (its name names the folder).
+
+    Returns
+    -------
+    Path
+        ``out/<drive name>``.
+    """
     return Path("out") / drive.name
 
 
 def generate_files(
     drive: Drive, variants: tuple[str, ...], *, test_vectors: bool = False
 ) -> dict[str, str]:
-    """Every file of a generate run: flat for one variant, ``<variant>/...`` for several."""
+    """Every file of a generate run: flat for one variant, ``<variant>/...`` for several.
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive.
+    variants : tuple of str
+        The variants to write (see :func:`parse_variants`).
+    test_vectors : bool, optional
+        Also write each folder's ``test_vectors.c``.
+
+    Returns
+    -------
+    dict of str to str
+        Relative file path -> text.
+
+    Raises
+    ------
+    DesignError
+        When a filter cannot be designed, discretised or implemented.
+    """
     stages = run_stages(drive)
     if len(variants) == 1:
         return emit_variant(stages, variants[0], test_vectors=test_vectors)

@@ -226,7 +226,32 @@ def design_drive(
 ) -> Design:
     """Design the REC and notch of ``drive`` and vet them; see the module docstring.
 
-    ``draws``, ``seed``, ``variance`` and ``measured`` go to the control chart.
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive.
+    robustness_points : int, optional
+        Grid points per parameter of the robustness sweep.
+    draws : int, optional
+        Monte-Carlo draws of the control chart.
+    seed : int, optional
+        Seed of the control chart's draws (the same seed gives the same chart).
+    variance : float, optional
+        Relative variance of the drawn parameters.
+    measured : tuple of (str, float, float), optional
+        Measured points to plot on the control chart.
+
+    Returns
+    -------
+    Design
+        Both filters, the vetted loops, robustness, warnings and ``failures``
+        (empty when the design passes its own checks).
+
+    Raises
+    ------
+    DesignError
+        When the REC or the notch cannot be designed at all (e.g. an
+        unreachable damping target); checks that fail are in ``failures``.
     """
     rec = design_rec(drive)
     notch = design_notch(drive)

@@ -107,7 +107,23 @@ def _positive(name: str, value, hint: str) -> float:
 
 
 def design_notch(drive: Drive) -> NotchDesign:
-    """Build the ``[notch]`` filter of ``drive`` and its departure-angle report."""
+    """Build the ``[notch]`` filter of ``drive`` and its departure-angle report.
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive; ``drive.notch`` says notch or lag and its numbers.
+
+    Returns
+    -------
+    NotchDesign
+        The filter and how it moves the resonance's departure angle.
+
+    Raises
+    ------
+    InputError
+        When the notch's numbers are out of range (the config reader refuses them first).
+    """
     spec = drive.notch
     t = _positive("sample_time", spec.sample_time, "the speed regulator period in s")
     nyquist = math.pi / t

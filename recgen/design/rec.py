@@ -479,7 +479,26 @@ def _check_spec(drive: Drive):
 
 
 def design_rec(drive: Drive) -> RecDesign:
-    """Design the REC of ``drive`` (see the module docstring for procedure and signs)."""
+    """Design the REC of ``drive`` (see the module docstring for procedure and signs).
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive; ``drive.rec`` holds the design settings.
+
+    Returns
+    -------
+    RecDesign
+        The filter to implement and everything that justifies it.
+
+    Raises
+    ------
+    DesignError
+        When the damping target cannot be reached, or candidate poles are too
+        close to tell apart.
+    InputError
+        When the two-inertia mode is overdamped (no resonant pair to damp).
+    """
     spec = drive.rec
     q_given = _check_spec(drive)
     plant = rec_design_plant(drive)

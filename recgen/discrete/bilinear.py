@@ -96,7 +96,19 @@ def _real_if_close(values: np.ndarray) -> tuple[complex, ...]:
 
 
 def discretize(cf: ContinuousFilter) -> DiscreteFilter:
-    """Bilinear-transform ``cf`` at its sample time, prewarped at ``cf.prewarp`` rad/s if set."""
+    """Bilinear-transform ``cf`` at its sample time, prewarped at ``cf.prewarp`` rad/s if set.
+
+    Parameters
+    ----------
+    cf : ContinuousFilter
+        Zeros, poles and gain in rad/s, with the sample time.
+
+    Returns
+    -------
+    DiscreteFilter
+        Zeros, poles and gain in z (the same DC gain or, prewarped, the same
+        response at the prewarp frequency).
+    """
     t = float(cf.sample_time)
     if not t > 0.0:
         raise DesignError(f"{cf.role}: sample time must be positive, got {t!r} s")
@@ -148,6 +160,24 @@ def ct_dt_difference(
 ) -> FrequencyDifference:
     """Largest magnitude (dB) and phase (deg) gap between ``cf`` and ``df`` up to ``w_max``.
 
+    Parameters
+    ----------
+    cf : ContinuousFilter
+        The continuous filter.
+    df : DiscreteFilter
+        Its discrete form.
+    w_max : float
+        Highest frequency compared (rad/s).
+    n : int, optional
+        Grid points.
+
+    Returns
+    -------
+    FrequencyDifference
+        The largest gaps and where they are.
+
+    Notes
+    -----
     The grid is log-spaced from ``w_max / 1000`` to ``min(w_max, 0.999 pi/T)``.
     Magnitudes are floored at -100 dB below the larger peak so that a notch's
     exact zero does not turn into an infinite dB difference, and phase is only

@@ -150,7 +150,20 @@ def impulse_response(sos: np.ndarray, n: int) -> np.ndarray:
 
 
 def norm_of(sos: np.ndarray, norm: str) -> float:
-    """L1 (sum of |h|), L2 (sqrt of sum h^2) or L-inf (peak |H|) of ``sos``."""
+    """L1 (sum of |h|), L2 (sqrt of sum h^2) or L-inf (peak |H|) of ``sos``.
+
+    Parameters
+    ----------
+    sos : ndarray, shape (n, 6)
+        Second-order sections ``[b0, b1, b2, 1, a1, a2]``.
+    norm : str
+        ``"l1"``, ``"l2"`` or ``"linf"``.
+
+    Returns
+    -------
+    float
+        The norm of the cascade's impulse (L1, L2) or frequency (L-inf) response.
+    """
     if norm == "linf":
         _, h = signal.sosfreqz(sos, worN=1 << 15)
         return float(np.max(np.abs(h)))
@@ -177,7 +190,22 @@ def _section_from_row(row: np.ndarray) -> Section:
 
 
 def to_sos(df: DiscreteFilter, norm: str = "l1", target: float = DEFAULT_TARGET) -> SosCascade:
-    """Pair, order and scale ``df`` into second-order sections (rules in the module doc)."""
+    """Pair, order and scale ``df`` into second-order sections (rules in the module doc).
+
+    Parameters
+    ----------
+    df : DiscreteFilter
+        The discrete filter.
+    norm : str, optional
+        Section scaling norm, one of :data:`NORMS` (``"l1"`` proves no overflow).
+    target : float, optional
+        Each section's norm is scaled to this (just below 1).
+
+    Returns
+    -------
+    SosCascade
+        The sections and the output gain left after them.
+    """
     if norm not in NORMS:
         raise InputError(f"norm = {norm!r}: expected one of {', '.join(NORMS)}")
     if not 0.0 < target <= 1.0:

@@ -52,9 +52,27 @@ def implement(
 ) -> Implementation:
     """Quantise ``cascade`` for ``variant`` (f64, f32, q31, q15) and check the poles.
 
-    Full scales and the clamp default to the cascade's (pass ``output_clamp=None``
-    for no clamp). Raises :class:`DesignError` when a quantised pole would not
-    stay inside the unit circle with margin (see :mod:`recgen.fixedpoint.quantize`).
+    Parameters
+    ----------
+    cascade : SosCascade
+        The scaled second-order sections.
+    variant : str
+        ``"f64"``, ``"f32"``, ``"q31"`` or ``"q15"``.
+    input_full_scale, output_full_scale : float, optional
+        Per-unit values of a full-scale word; default the cascade's.
+    output_clamp : float or None, optional
+        Output limit in pu; default the cascade's, None for no clamp.
+
+    Returns
+    -------
+    Implementation
+        The stored words, their formats and shifts, and the arithmetic plan.
+
+    Raises
+    ------
+    DesignError
+        When a quantised pole would not stay inside the unit circle with
+        margin (see :mod:`recgen.fixedpoint.quantize`).
     """
     if variant not in VARIANTS:
         raise InputError(f"variant = {variant!r}: expected one of {', '.join(VARIANTS)}")

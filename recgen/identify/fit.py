@@ -326,7 +326,23 @@ def _fit_percent(meas: np.ndarray, model: np.ndarray, wgt: np.ndarray) -> float:
 
 
 def identify(frf: Frf) -> Identification:
-    """Fit both regulator orders; choose the second only when it fits clearly better."""
+    """Fit both regulator orders; choose the second only when it fits clearly better.
+
+    Parameters
+    ----------
+    frf : Frf
+        The open-loop frequency response estimated from the traces.
+
+    Returns
+    -------
+    Identification
+        Both fits and the chosen one, with the two-inertia values and delay.
+
+    Raises
+    ------
+    DesignError
+        When too few points have enough coherence to fit.
+    """
     band = fit_band(frf)
     for name, b in zip(("shaft torque", "motor speed"), band, strict=True):
         if np.count_nonzero(b) < 12:

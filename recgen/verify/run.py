@@ -206,7 +206,27 @@ def verify_variant(
     samples: int = DEFAULT_SAMPLES,
     work_dir: Path | None = None,
 ) -> tuple[list[FilterResult], list[dict]]:
-    """Compile and check one variant folder; returns per-filter results and compiler notes."""
+    """Compile and check one variant folder; returns per-filter results and compiler notes.
+
+    Parameters
+    ----------
+    vd : VariantDir
+        The folder and its parsed manifest.
+    compilers : tuple of str, optional
+        Compilers to build with; one not found is noted as skipped.
+    samples : int, optional
+        Samples per stimulus kind.
+    work_dir : Path, optional
+        Where the scratch build folder goes (default: the system's temporary folder).
+
+    Returns
+    -------
+    list of FilterResult
+        One per filter of the manifest, with every check's :class:`~recgen.verify.results.Check`.
+    list of dict
+        Per compiler: ``compiler``, ``status`` (``ok``, ``skipped``, ``failed``)
+        and its version and flags, or the reason or log.
+    """
     m = vd.manifest
     variant = m["variant"]
     entries = m["filters"]
@@ -300,10 +320,32 @@ def verify_directory(
 ) -> dict:
     """Verify every variant under ``path``; returns the JSON-ready report.
 
-    InputError (before any compile) for a folder or manifest that cannot be
-    verified and when none of ``compilers`` (with ``every_compiler``: one of
-    them) is installed. ``progress`` (a :class:`recgen.progress.Progress`) times the
-    compile-and-check stage.
+    Parameters
+    ----------
+    path : str or Path
+        A folder written by ``recgen generate``: one variant with its
+        ``manifest.json``, or a parent of several variant folders.
+    compilers : tuple of str, optional
+        Compilers to build with (each found one is used).
+    samples : int, optional
+        Samples per stimulus kind.
+    every_compiler : bool, optional
+        Require every one of ``compilers`` to be installed.
+    progress : recgen.progress.Progress, optional
+        Times the compile-and-check stage.
+
+    Returns
+    -------
+    dict
+        The report ``verify.json`` holds: ``passed``, ``directory``,
+        ``variants``, ``compilers`` and per filter its checks
+        (docs/commands.md).
+
+    Raises
+    ------
+    InputError
+        Before any compile, for a folder or manifest that cannot be verified,
+        and when no compiler (with ``every_compiler``: not every one) is installed.
     """
     report: dict = {"directory": str(Path(path)), "filters": [], "compilers": [], "variants": []}
     dirs = find_variant_dirs(path)
