@@ -197,7 +197,7 @@ class Drive:
     config_path: str = field(default="", compare=False)
     #: The config as written: {"section.key": "text with units"}, for the sheet.
     source: dict[str, str] = field(default_factory=dict, compare=False, hash=False)
-    #: The ``[simulation]`` settings (recgen.simulate.spec.SimSettings) or None; not part
+    #: The ``[simulation]`` settings (recgen.scenarios.SimSettings) or None; not part
     #: of the design's identity (design_sha256), like the source text.
     simulation: object = field(default=None, compare=False, hash=False)
 

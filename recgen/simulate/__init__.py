@@ -2,7 +2,8 @@
 
 Layout, in the order a run goes through it:
 
-* :mod:`~recgen.simulate.spec`: frozen settings and scenarios, the built-in scenarios;
+* :mod:`~recgen.simulate.spec`: frozen settings and scenarios, the built-in scenarios
+  (from :mod:`recgen.scenarios`, on the ground floor beside the drive that holds them);
 * :mod:`~recgen.simulate.config`: the ``[simulation]`` section of the drive file;
 * :mod:`~recgen.simulate.plant`: exact ZOH matrices of the drivetrain per backlash regime;
 * :mod:`~recgen.simulate.runner`: one run's inputs (gains, profiles, noise) and

@@ -13,7 +13,7 @@ from recgen.config.simulation import (
     SimulationSection,
     parse_simulation,
 )
-from recgen.simulate.spec import SimSettings
+from recgen.scenarios import SimSettings
 
 __all__ = ["SimulationSection", "ScenarioEntry", "RippleEntry", "parse_simulation", "settings_of"]
 

@@ -43,8 +43,10 @@ was worst), so the coefficient sheet can draw the response measured from the C.
 Errors against the float64 design (max, RMS, in pu and, for fixed point,
 output LSB) are measured on the same stimuli and reported; for fixed point
 they gate against the derived ``error_bound``, since the reference arithmetic
-is what the C must match exactly. Every failed check adds one sentence to
-``failures`` (:mod:`recgen.verify.results`).
+is what the C must match exactly. Each check is one function of
+:mod:`recgen.verify.filter_checks` returning a :class:`~recgen.verify.results.Check`
+(name, measured, bound, formula, verdict, sentence), kept per filter in
+``check_records``; every failed check adds its sentence to ``failures``.
 """
 
 from __future__ import annotations
