@@ -20,11 +20,12 @@ import pytest
 from recgen.verify import filter_checks as fc
 from recgen.verify import run
 from recgen.verify.results import CHANGE, MEANING, Check, make_check, sentence
+from recgen.verify.subject import StimulusRun, Subject
 
 TS, IN_FS, OUT_FS = 1e-3, 2.0, 1.0
 
 
-def subject(variant="q31", crc=0x1234ABCD, **header) -> fc.Subject:
+def subject(variant="q31", crc=0x1234ABCD, **header) -> Subject:
     """A subject whose reference and compiled copies are stand-ins holding header numbers."""
     ref = SimpleNamespace(sample_time=TS, input_full_scale=IN_FS, output_full_scale=OUT_FS)
     values = dict(sample_time_s=TS, input_full_scale_pu=IN_FS, output_full_scale_pu=OUT_FS)
@@ -34,10 +35,10 @@ def subject(variant="q31", crc=0x1234ABCD, **header) -> fc.Subject:
         SimpleNamespace(coeff_crc32=crc, **values),
     )
     entry = {"name": "lab_15hp_notch", "crc32": str(0x1234ABCD)}
-    return fc.Subject(entry, variant, ref, copies, 1000)
+    return Subject(entry, variant, ref, copies, 1000)
 
 
-def stimulus_run(**changes) -> fc.StimulusRun:
+def stimulus_run(**changes) -> StimulusRun:
     base = dict(
         per_kind={
             "random": {"max_abs_error": 1e-9, "rms_error": 2e-10, "nodes_over_bound": []},
@@ -51,7 +52,7 @@ def stimulus_run(**changes) -> fc.StimulusRun:
         float_diff=0.0,
     )
     base.update(changes)
-    return fc.StimulusRun(**base)
+    return StimulusRun(**base)
 
 
 def test_check_is_frozen_and_its_record_is_plain_json():

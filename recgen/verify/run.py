@@ -73,12 +73,12 @@ from recgen.verify.filter_checks import (
     FR_TOLERANCE,
     FR_TOLERANCE_Q15,
     LIMIT_CYCLE_BOUND_LSB,
-    ROWS,
     WORST_CASE_REACH,
 )
 from recgen.verify.manifest import MANIFEST, load_manifest
 from recgen.verify.reference import Reference
 from recgen.verify.results import CHANGE, MEANING, Check, make_check
+from recgen.verify.subject import ROWS, Subject, run_stimuli
 
 __all__ = [
     "FR_POINTS",
@@ -298,8 +298,8 @@ def verify_variant(
 def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, n: int) -> None:
     """Run every numeric check of one filter on each compiled copy, in the report's order."""
     ref = Reference.from_manifest(entry, variant)
-    s = fc.Subject(entry, variant, ref, tuple(compiled), n)
-    run = fc.run_stimuli(s)
+    s = Subject(entry, variant, ref, tuple(compiled), n)
+    run = run_stimuli(s)
     found = [fc.crc32(s), fc.defines(s), fc.compilers_agree(s, run)]
     if s.fixed:
         found += [fc.bit_exact(s, run), fc.error_bound(s, run)]
