@@ -44,6 +44,30 @@ def _speed_regulator(
         problems.add("[speed_regulator] type", 'missing: expected "conventional" or "work_torque"')
         return None
     start = len(problems.lines)
+    _refuse_other_type_keys(problems, sec)
+    if sec.type == "conventional":
+        rates = _conventional_rates(problems, sec)
+    else:
+        rates = _work_torque_rates(problems, sec, tr)
+    if rates is None:
+        return None
+    inner, outer, closed, feed = rates
+    if tr is not None:
+        _check_inside_torque_loop(problems, sec, inner, tr.bandwidth)
+    if len(problems.lines) != start:
+        return None
+    return SpeedRegulator(
+        kind=sec.type,
+        inner=inner,
+        outer=outer,
+        closed_loop=closed,
+        feedforward=feed,
+        other_rates=tuple(sec.other_rates),
+    )
+
+
+def _refuse_other_type_keys(problems: _Problems, sec: SpeedRegulatorSection) -> None:
+    """The rates of the other regulator type are refused, each by name."""
     other = "work_torque" if sec.type == "conventional" else "conventional"
     for key in _SPEED_KEYS[other]:
         if getattr(sec, key) is not None:
@@ -51,55 +75,63 @@ def _speed_regulator(
                 f"[speed_regulator] {key}",
                 f'belongs to type = "{other}", not "{sec.type}"',
             )
-    if sec.type == "conventional":
-        if not _require(problems, "speed_regulator", sec, ("inner", "outer")):
-            return None
-        inner, outer = sec.inner, sec.outer
-        if not outer < inner:  # type: ignore[operator]
-            problems.add(
-                "[speed_regulator] outer",
-                f"expected a rate below inner ({inner:.6g} rad/s), got {outer:.6g} rad/s",
-            )
-        closed, feed = None, None
-    else:
-        if not _require(problems, "speed_regulator", sec, ("closed_loop",)):
-            return None
-        closed, feed = sec.closed_loop, sec.feedforward
-        inner, outer = 2.0 * closed, closed / 2.0  # type: ignore[operator]
-        if feed is not None and not feed > closed:  # type: ignore[operator]
-            problems.add(
-                "[speed_regulator] feedforward",
-                f"expected a rate above closed_loop ({closed:.6g} rad/s), got {feed:.6g} rad/s",
-            )
-        if feed is not None and tr is not None and not feed < tr.bandwidth:
-            problems.add(
-                "[speed_regulator] feedforward",
-                f"expected a rate below the torque regulator bandwidth "
-                f"({tr.bandwidth:.6g} rad/s), got {feed:.6g} rad/s",
-            )
-    if tr is not None and not inner < tr.bandwidth:  # type: ignore[operator]
+
+
+_Rates = tuple[float, float, float | None, float | None]  # inner, outer, closed loop, feedforward
+
+
+def _conventional_rates(problems: _Problems, sec: SpeedRegulatorSection) -> _Rates | None:
+    """(inner, outer, None, None): both given, outer below inner."""
+    if not _require(problems, "speed_regulator", sec, ("inner", "outer")):
+        return None
+    inner, outer = sec.inner, sec.outer
+    if not outer < inner:  # type: ignore[operator]
+        problems.add(
+            "[speed_regulator] outer",
+            f"expected a rate below inner ({inner:.6g} rad/s), got {outer:.6g} rad/s",
+        )
+    return inner, outer, None, None  # type: ignore[return-value]
+
+
+def _work_torque_rates(
+    problems: _Problems, sec: SpeedRegulatorSection, tr: TorqueRegulator | None
+) -> _Rates | None:
+    """(2 wc, wc / 2, wc, feedforward): a feedforward between wc and the torque bandwidth."""
+    if not _require(problems, "speed_regulator", sec, ("closed_loop",)):
+        return None
+    closed, feed = sec.closed_loop, sec.feedforward
+    inner, outer = 2.0 * closed, closed / 2.0  # type: ignore[operator]
+    if feed is not None and not feed > closed:  # type: ignore[operator]
+        problems.add(
+            "[speed_regulator] feedforward",
+            f"expected a rate above closed_loop ({closed:.6g} rad/s), got {feed:.6g} rad/s",
+        )
+    if feed is not None and tr is not None and not feed < tr.bandwidth:
+        problems.add(
+            "[speed_regulator] feedforward",
+            f"expected a rate below the torque regulator bandwidth "
+            f"({tr.bandwidth:.6g} rad/s), got {feed:.6g} rad/s",
+        )
+    return inner, outer, closed, feed
+
+
+def _check_inside_torque_loop(
+    problems: _Problems, sec: SpeedRegulatorSection, inner: float, bandwidth: float
+) -> None:
+    """The inner speed loop, and each of ``other_rates``, below the torque regulator bandwidth."""
+    if not inner < bandwidth:
         problems.add(
             "[speed_regulator] " + ("inner" if sec.type == "conventional" else "closed_loop"),
             f"expected an inner speed loop ({inner:.6g} rad/s) below the torque regulator "
-            f"bandwidth ({tr.bandwidth:.6g} rad/s)",
+            f"bandwidth ({bandwidth:.6g} rad/s)",
         )
     for i, (other_inner, _) in enumerate(sec.other_rates):
-        if tr is not None and not other_inner < tr.bandwidth:
+        if not other_inner < bandwidth:
             problems.add(
                 f"[speed_regulator] other_rates[{i}]",
                 f"expected an inner rate ({other_inner:.6g} rad/s) below the torque regulator "
-                f"bandwidth ({tr.bandwidth:.6g} rad/s)",
+                f"bandwidth ({bandwidth:.6g} rad/s)",
             )
-    if len(problems.lines) != start:
-        return None
-    return SpeedRegulator(
-        kind=sec.type,
-        inner=inner,  # type: ignore[arg-type]
-        outer=outer,  # type: ignore[arg-type]
-        closed_loop=closed,
-        feedforward=feed,
-        other_rates=tuple(sec.other_rates),
-    )
 
 
 def _given(sec: _Section) -> dict[str, Any]:
@@ -127,51 +159,84 @@ def _notch(
     """NotchSpec from ``[notch]``; presets fix the dampings, and w = 0.975 w0 if not given."""
     start = len(problems.lines)
     values = _given(sec)
-    preset = sec.preset if present else "hard"
     if sec.kind == "lag":
-        for key in ("frequency", "preset", "numerator_damping", "denominator_damping"):
-            if key in values:
-                problems.add(f"[notch] {key}", 'applies to kind = "notch" only, not "lag"')
-        if sec.lag_frequency is None:
-            problems.add("[notch] lag_frequency", 'missing: expected a rate, e.g. "60 rad/s"')
-        if len(problems.lines) != start:
-            return None
-        return NotchSpec(**values)
+        return _lag(problems, sec, values, start)
     if "lag_frequency" in values:
         problems.add("[notch] lag_frequency", 'applies to kind = "lag" only')
+    preset = sec.preset if present else "hard"
     if preset is not None:
-        for key in ("numerator_damping", "denominator_damping"):
-            if key in values:
-                problems.add(
-                    f"[notch] {key}",
-                    f'preset = "{preset}" sets the dampings; give the preset or the '
-                    f"dampings, not both",
-                )
-        zn, z0 = NOTCH_PRESETS[preset]
-        values.update(numerator_damping=zn, denominator_damping=z0, preset=preset)
-        if sec.frequency is None:
-            if mech is None:
-                return None
-            values["frequency"] = PRESET_FREQUENCY_FACTOR * mech.resonance
+        if not _apply_preset(problems, sec, values, preset, mech):
+            return None
     else:
-        for key, desc in (
-            ("frequency", 'a rate, e.g. "285 rad/s"'),
-            ("numerator_damping", "a damping ratio in [0, 1), e.g. 0.0"),
-            ("denominator_damping", "a damping ratio in (0, 1), e.g. 0.2"),
-        ):
-            if key not in values:
-                problems.add(
-                    f"[notch] {key}", f'missing: expected {desc} (or preset = "hard" | "soft")'
-                )
-        if len(problems.lines) == start and not sec.numerator_damping < sec.denominator_damping:
-            problems.add(
-                "[notch] numerator_damping",
-                f"expected a value below denominator_damping ({sec.denominator_damping:g}), "
-                f"got {sec.numerator_damping:g}: a notch needs zn < z0",
-            )
+        _check_own_dampings(problems, sec, values, start)
     if len(problems.lines) != start:
         return None
-    spec = NotchSpec(**values)
+    return _below_nyquist(problems, NotchSpec(**values))
+
+
+def _lag(
+    problems: _Problems, sec: NotchSection, values: dict[str, Any], start: int
+) -> NotchSpec | None:
+    """A first-order lag: its frequency given, none of the notch's keys."""
+    for key in ("frequency", "preset", "numerator_damping", "denominator_damping"):
+        if key in values:
+            problems.add(f"[notch] {key}", 'applies to kind = "notch" only, not "lag"')
+    if sec.lag_frequency is None:
+        problems.add("[notch] lag_frequency", 'missing: expected a rate, e.g. "60 rad/s"')
+    if len(problems.lines) != start:
+        return None
+    return NotchSpec(**values)
+
+
+def _apply_preset(
+    problems: _Problems,
+    sec: NotchSection,
+    values: dict[str, Any],
+    preset: str,
+    mech: TwoInertia | None,
+) -> bool:
+    """Put the preset's dampings (and 0.975 x the resonance) into ``values``; False: no resonance.
+
+    Dampings written beside a preset are refused, each by name.
+    """
+    for key in ("numerator_damping", "denominator_damping"):
+        if key in values:
+            problems.add(
+                f"[notch] {key}",
+                f'preset = "{preset}" sets the dampings; give the preset or the dampings, not both',
+            )
+    zn, z0 = NOTCH_PRESETS[preset]
+    values.update(numerator_damping=zn, denominator_damping=z0, preset=preset)
+    if sec.frequency is None:
+        if mech is None:
+            return False
+        values["frequency"] = PRESET_FREQUENCY_FACTOR * mech.resonance
+    return True
+
+
+def _check_own_dampings(
+    problems: _Problems, sec: NotchSection, values: dict[str, Any], start: int
+) -> None:
+    """Without a preset: frequency and both dampings given, and zn < z0."""
+    for key, desc in (
+        ("frequency", 'a rate, e.g. "285 rad/s"'),
+        ("numerator_damping", "a damping ratio in [0, 1), e.g. 0.0"),
+        ("denominator_damping", "a damping ratio in (0, 1), e.g. 0.2"),
+    ):
+        if key not in values:
+            problems.add(
+                f"[notch] {key}", f'missing: expected {desc} (or preset = "hard" | "soft")'
+            )
+    if len(problems.lines) == start and not sec.numerator_damping < sec.denominator_damping:
+        problems.add(
+            "[notch] numerator_damping",
+            f"expected a value below denominator_damping ({sec.denominator_damping:g}), "
+            f"got {sec.numerator_damping:g}: a notch needs zn < z0",
+        )
+
+
+def _below_nyquist(problems: _Problems, spec: NotchSpec) -> NotchSpec | None:
+    """The notch frequency below the Nyquist rate of its sample time."""
     if spec.frequency * spec.sample_time >= math.pi:
         problems.add(
             "[notch] sample_time",
