@@ -23,7 +23,7 @@ import numpy as np
 
 from recgen.verify import checks, float_bounds
 from recgen.verify.reference import Reference
-from recgen.verify.results import Check, pu_text
+from recgen.verify.results import Check, make_check, pu_text
 from recgen.verify.subject import StimulusRun, Subject
 
 __all__ = [
@@ -32,6 +32,8 @@ __all__ = [
     "FR_TOLERANCE_Q15",
     "LIMIT_CYCLE_BOUND_LSB",
     "WORST_CASE_REACH",
+    "files",
+    "compiles",
     "crc32",
     "defines",
     "compilers_agree",
@@ -56,6 +58,37 @@ FR_TOLERANCE_Q15 = (0.5, 3.0)
 LIMIT_CYCLE_BOUND_LSB = 1.0
 #: The worst-case input must drive some node to at least this share of its proved bound.
 WORST_CASE_REACH = 0.9
+
+
+# --------------------------------------------------------------------------- the folder
+
+
+def files(filter_name: str, variant: str, problems: list[str]) -> Check:
+    """Every file of the folder is there with the manifest's sha256 (``problems``: which not)."""
+    return make_check(
+        filter_name,
+        variant,
+        "files",
+        not problems,
+        "; ".join(problems) + " (sha256 check)",
+        measured=len(problems),
+        bound=0,
+        formula="files missing or differing from the manifest's sha256",
+    )
+
+
+def compiles(filter_name: str, variant: str, failed: list[str], built: bool) -> Check:
+    """The C compiled under the strict flags with every compiler found (at least one)."""
+    return make_check(
+        filter_name,
+        variant,
+        "compile",
+        not failed and built,
+        f"the C did not compile with {', '.join(failed)}" if failed else "no compiler found",
+        measured=len(failed),
+        bound=0,
+        formula="compilers that failed under the strict flags (at least one must run)",
+    )
 
 
 # --------------------------------------------------------------------------- header

@@ -260,33 +260,9 @@ def verify_variant(
                 header=entry["header"],
                 compilers=[b.compiler_version for b in builds],
             )
-            res.record(
-                make_check(
-                    res.name,
-                    variant,
-                    "files",
-                    not file_problems,
-                    "; ".join(file_problems) + " (sha256 check)",
-                    measured=len(file_problems),
-                    bound=0,
-                    formula="files missing or differing from the manifest's sha256",
-                )
-            )
+            res.record(fc.files(res.name, variant, file_problems))
             failed = [n["compiler"] for n in notes if n["status"] == "failed"]
-            res.record(
-                make_check(
-                    res.name,
-                    variant,
-                    "compile",
-                    not failed and bool(builds),
-                    f"the C did not compile with {', '.join(failed)}"
-                    if failed
-                    else "no compiler found",
-                    measured=len(failed),
-                    bound=0,
-                    formula="compilers that failed under the strict flags (at least one must run)",
-                )
-            )
+            res.record(fc.compiles(res.name, variant, failed, bool(builds)))
             if builds:
                 _check_filter(
                     res, entry, variant, [b.filters[entry["name"]] for b in builds], samples
