@@ -50,7 +50,7 @@ Layout, in the order a file goes through it:
 from __future__ import annotations
 
 from recgen.config.convert import NOTCH_PRESETS, PRESET_FREQUENCY_FACTOR
-from recgen.config.fields import N, Q, _fail, _Section, drive_name_problem
+from recgen.config.fields import drive_name_problem
 from recgen.config.loader import MAX_CONFIG_BYTES, MAX_LINE_LENGTH, load_config, parse_config
 from recgen.config.mechanics import mechanics_form
 from recgen.config.sections import (
@@ -91,10 +91,6 @@ __all__ = [
     "SECTION_MODELS",
     "MECHANICS_FORMS",
     "mechanics_form",
-    "N",
-    "Q",
-    "_Section",
-    "_fail",
     "_REQUIRED_SECTIONS",
     "DriveSection",
     "PhysicalMechanics",
