@@ -51,7 +51,23 @@ NORM = "l1"
 
 
 def parse_variants(values: list[str] | None) -> tuple[str, ...]:
-    """``--variant`` values (repeatable, ``all``, comma lists) -> variants in canonical order."""
+    """``--variant`` values (repeatable, ``all``, comma lists) -> variants in canonical order.
+
+    Parameters
+    ----------
+    values : list of str or None
+        The ``--variant`` arguments as given.
+
+    Returns
+    -------
+    tuple of str
+        The chosen variants in the order of :data:`recgen.names.VARIANTS`.
+
+    Raises
+    ------
+    InputError
+        No value, or a value that is not a variant nor ``all``.
+    """
     if not values:
         raise InputError("--variant is required: give f64, f32, q31, q15 or all (repeatable)")
     chosen: set[str] = set()
@@ -70,12 +86,36 @@ def parse_variants(values: list[str] | None) -> tuple[str, ...]:
 
 
 def design_sha256(drive: Drive) -> str:
-    """The drive's identity, :func:`recgen.drive.drive_sha256` (values only, never a path)."""
+    """The drive's identity, :func:`recgen.drive.drive_sha256` (values only, never a path).
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive.
+
+    Returns
+    -------
+    str
+        Hex sha256 of the drive's values, the same wherever the file lies.
+    """
     return drive_sha256(drive)
 
 
 def discretise(cf: ContinuousFilter):
-    """Bilinear transform and L1-scaled second-order sections of one filter."""
+    """Bilinear transform and L1-scaled second-order sections of one filter.
+
+    Parameters
+    ----------
+    cf : ContinuousFilter
+        A designed filter with its sample time.
+
+    Returns
+    -------
+    DiscreteFilter
+        The bilinear transform (:func:`recgen.discrete.discretize`).
+    SosCascade
+        Its sections, scaled in the L1 norm (:func:`recgen.discrete.to_sos`).
+    """
     from recgen.discrete import discretize, to_sos
 
     df = discretize(cf)
@@ -112,11 +152,11 @@ def make_build(
 
     Parameters
     ----------
-    drive
+    drive : Drive
         The validated drive.
-    variants
+    variants : tuple of str, optional
         The variants the run emits (canonical order).
-    vet
+    vet : bool, optional
         True (``recgen build``): the whole design stage
         (:func:`recgen.design.design_drive`, or ``design`` when given) and the
         vetting of what runs (:func:`recgen.vetting.vet_what_runs`), which
@@ -125,11 +165,16 @@ def make_build(
         ``recgen simulate``): the filters only (:func:`design_rec`,
         :func:`design_notch`, which refuse a filter they cannot design), and
         only ``variants`` implemented.
-    design
+    design : Design, optional
         An already made :class:`recgen.design.Design` (e.g. with
         ``recgen design``'s control-chart options); made here when None.
-    roles
+    roles : tuple of str, optional
         The filters to design (a notch-only simulation skips the REC).
+
+    Returns
+    -------
+    Build
+        The frozen record every later stage takes.
 
     Raises
     ------
@@ -181,9 +226,26 @@ def make_build(
 def emit_variant(build: Build, variant: str, *, test_vectors: bool = False) -> dict[str, str]:
     """{file name: text} of one variant folder: C files, runtime, manifest.json.
 
-    Raises DesignError when a filter's ``variant`` could not be realised (a
-    quantised pole outside the unit circle with margin) or a fixed-point one
-    has no overflow proof (:meth:`recgen.record.FilterRecord.emission_problem`).
+    Parameters
+    ----------
+    build : Build
+        The record from :func:`make_build`.
+    variant : str
+        One of ``build.variants``.
+    test_vectors : bool, optional
+        Also write ``test_vectors.c`` (golden vectors for CTest).
+
+    Returns
+    -------
+    dict of str to str
+        File name -> text.
+
+    Raises
+    ------
+    DesignError
+        A filter's ``variant`` could not be realised (a quantised pole outside
+        the unit circle with margin) or a fixed-point one has no overflow proof
+        (:meth:`recgen.record.FilterRecord.emission_problem`).
     """
     from recgen.codegen import render_filter, runtime_files
     from recgen.manifest import manifest_text
@@ -223,12 +285,41 @@ def _test_vectors(build: Build, variant: str, impls) -> dict[str, str]:
 
 
 def default_output_dir(drive: Drive) -> Path:
-    """``out/<drive>/`` relative to the current directory."""
+    """``out/<drive>/`` relative to the current directory.
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive.
+
+    Returns
+    -------
+    Path
+        The default output folder of ``recgen generate`` and ``recgen build``.
+    """
     return Path("out") / drive.name
 
 
 def emit_files(build: Build, *, test_vectors: bool = False) -> dict[str, str]:
-    """Every file of ``build``'s variants: flat for one variant, ``<variant>/...`` for several."""
+    """Every file of ``build``'s variants: flat for one variant, ``<variant>/...`` for several.
+
+    Parameters
+    ----------
+    build : Build
+        The record from :func:`make_build`.
+    test_vectors : bool, optional
+        Also write each folder's ``test_vectors.c``.
+
+    Returns
+    -------
+    dict of str to str
+        Relative file path -> text.
+
+    Raises
+    ------
+    DesignError
+        A variant that cannot be emitted (see :func:`emit_variant`).
+    """
     if len(build.variants) == 1:
         return emit_variant(build, build.variants[0], test_vectors=test_vectors)
     out = {}
@@ -241,5 +332,25 @@ def emit_files(build: Build, *, test_vectors: bool = False) -> dict[str, str]:
 def generate_files(
     drive: Drive, variants: tuple[str, ...], *, test_vectors: bool = False
 ) -> dict[str, str]:
-    """What ``recgen generate`` writes for ``drive``: :func:`emit_files` of an unvetted build."""
+    """What ``recgen generate`` writes for ``drive``: :func:`emit_files` of an unvetted build.
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive.
+    variants : tuple of str
+        The variants to write (see :func:`parse_variants`).
+    test_vectors : bool, optional
+        Also write each folder's ``test_vectors.c``.
+
+    Returns
+    -------
+    dict of str to str
+        Relative file path -> text.
+
+    Raises
+    ------
+    DesignError
+        When a filter cannot be designed, discretised or implemented.
+    """
     return emit_files(make_build(drive, variants, vet=False), test_vectors=test_vectors)
