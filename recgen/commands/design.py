@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     """Design, print, optionally write; DesignError (exit 1) when a check fails."""
     from recgen.design import design_drive
     from recgen.design.report import format_design
-    from recgen.vetting import vet_what_runs
+    from recgen.pipeline import make_build
 
     progress = Progress(total=2, command="design", quiet=getattr(args, "quiet", False))
     with progress.stage("load and validate the drive"):
@@ -145,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
     if args.output is not None:
         check_output(args.output)
     with progress.stage("design and vet (REC, notch, loops)"):
-        design = vet_what_runs(design_drive(drive, **chart_options(args)))
+        # the pipeline's one build record: what runs is vetted with its own implementations
+        design = make_build(drive, design=design_drive(drive, **chart_options(args))).design
     text = design.to_json()
     sys.stdout.write(text if args.json else format_design(design))
     sys.stdout.flush()
