@@ -1,36 +1,116 @@
-"""Benchmark (not a test): ``recgen build`` wall time per bundled example, stage by stage.
+"""Benchmark (not a test): ``recgen build`` per bundled example, stage by stage, wall and CPU.
 
 Run from anywhere::
 
     python benchmarks/bench_build.py [--repeats 1] [--examples lab_15hp,...] [--out FILE]
 
-Each build runs as its own process (``python -m recgen build CONFIG -o DIR``),
-so the time includes the interpreter start and every import, as a user sees
-it. The stage times are the ones the build itself records in build.json
-(``stage_seconds``); "start-up and imports" is the process wall time not
-spent in a stage. A second table times ``python -c "import X"`` for the
-libraries the commands need (lazy imports keep them off the commands that
-do not).
+Each example is built in a fresh interpreter (``python bench_build.py --child``)
+that runs ``recgen build`` twice through ``recgen.cli.main``:
+
+* **cold**: the first build, as a user sees it: the interpreter start and every
+  import are in the process time ("start-up and imports" is the process wall
+  time not spent in a stage);
+* **warm**: the second build in the same process (libraries imported, caches
+  filled): what a long-lived caller (the test suite, a notebook) pays.
+
+The stages are recgen's own (:class:`recgen.progress.Progress`, the lines
+``recgen build`` prints on stderr); the child only wraps ``Progress.stage``
+to read the clocks around each one: wall (``time.perf_counter``) and CPU =
+this process's user+sys plus that of its finished children (the compilers
+and the compiled test programs), from ``resource.getrusage``. On 2 cores a
+stage whose CPU exceeds its wall ran in parallel.
 
 Writes a Markdown table to ``benchmarks/results_build.md`` (or ``--out``).
-Times are wall-clock on a shared machine: indicative, not a contract.
+Times are from a shared machine: indicative, not a contract; the load
+average is printed with them.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager, redirect_stdout
 from pathlib import Path
 
 EXAMPLES = ("lab_15hp", "mill_stand", "mill_multimass")
 #: The libraries whose import time is reported (the heavy ones of the pipeline).
-LIBRARIES = ("recgen.cli", "numpy", "scipy.signal", "control", "matplotlib.pyplot", "pint")
+LIBRARIES = (
+    "recgen.cli",
+    "numpy",
+    "scipy.linalg",
+    "scipy.signal",
+    "control",
+    "matplotlib.figure",
+    "matplotlib.pyplot",
+    "pint",
+)
+#: What each command imports beyond ``recgen.cli`` (a fresh interpreter, ``--help``-free).
+COMMAND_IMPORTS = {
+    "cli (argument parsing)": "import recgen.cli",
+    "load (recgen check's path)": "from recgen.commands.common import load_drive",
+    "design": "import recgen.design",
+    "generate": "import recgen.pipeline, recgen.codegen.emit",
+    "verify": "import recgen.verify.run",
+    "sheet": "import recgen.sheet.assemble",
+}
+
+
+def _cpu() -> float:
+    """User+sys seconds of this process and its waited-for children."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _child(config: str, outs: list[str]) -> None:
+    """In a fresh interpreter: build ``config`` once per folder in ``outs``; JSON on stdout."""
+    from recgen import progress
+
+    clock: list[dict[str, tuple[float, float]]] = []
+    original = progress.Progress.stage
+
+    @contextmanager
+    def stage(self, name):
+        w0, c0 = time.perf_counter(), _cpu()
+        with original(self, name):
+            yield
+        clock[-1][name] = (time.perf_counter() - w0, _cpu() - c0)
+
+    progress.Progress.stage = stage
+    from recgen.cli import main
+
+    runs = []
+    for out in outs:
+        clock.append({})
+        w0, c0 = time.perf_counter(), _cpu()
+        with redirect_stdout(io.StringIO()):  # "recgen build: PASS ..." is not the JSON
+            code = main(["build", config, "-o", out, "--quiet"])
+        runs.append(
+            {
+                "exit": code,
+                "wall": time.perf_counter() - w0,
+                "cpu": _cpu() - c0,
+                "stages": clock[-1],
+            }
+        )
+        if len(runs) == 1:  # the whole process so far: interpreter start, imports, cold build
+            runs[0]["process_wall"], runs[0]["process_cpu"] = _process_age(), _cpu()
+    json.dump(runs, sys.stdout)
+
+
+def _process_age() -> float:
+    """Wall seconds since this process started (Linux ``/proc``, 10 ms resolution)."""
+    stat = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+    uptime = float(Path("/proc/uptime").read_text().split()[0])
+    return uptime - float(stat[19]) / os.sysconf("SC_CLK_TCK")
 
 
 def _example(name: str) -> Path:
@@ -39,41 +119,105 @@ def _example(name: str) -> Path:
     return Path(example_config(name))
 
 
-def _build(name: str, tmp: Path) -> tuple[float, dict[str, float], bool]:
-    """(process wall s, {stage: s}, passed) of one ``recgen build`` of example ``name``."""
-    out = tmp / name
-    t0 = time.perf_counter()
+def _build(name: str, tmp: Path) -> list[dict]:
+    """[cold, warm] run records of example ``name``, each built in the child interpreter."""
+    outs = [str(tmp / f"{name}-cold"), str(tmp / f"{name}-warm")]
     proc = subprocess.run(
-        [sys.executable, "-m", "recgen", "build", str(_example(name)), "-o", str(out)],
+        [sys.executable, __file__, "--child", str(_example(name)), *outs],
         capture_output=True,
         text=True,
         check=False,
     )
-    wall = time.perf_counter() - t0
-    if proc.returncode not in (0, 1):
-        raise SystemExit(f"recgen build {name} exited {proc.returncode}:\n{proc.stderr}")
-    record = json.loads((out / "build.json").read_text())
-    return wall, record["stage_seconds"], bool(record["passed"])
+    if proc.returncode != 0:
+        raise SystemExit(f"recgen build {name} failed:\n{proc.stderr}")
+    runs = json.loads(proc.stdout)
+    for run, out in zip(runs, outs, strict=True):
+        record = json.loads((Path(out) / "build.json").read_text())
+        run["passed"] = bool(record["passed"])
+    return runs
 
 
-def _import_time(module: str, repeats: int) -> float:
-    """Best wall time of a fresh interpreter importing ``module`` (minus a bare start)."""
+def _import_time(code: str, repeats: int) -> tuple[float, float]:
+    """Best (wall, CPU) of a fresh interpreter running ``code``, a bare start subtracted."""
 
-    def run(code: str) -> float:
-        best = float("inf")
+    def run(src: str) -> tuple[float, float]:
+        best = (float("inf"), float("inf"))
         for _ in range(repeats):
+            k0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-c", code], check=True)
-            best = min(best, time.perf_counter() - t0)
+            subprocess.run([sys.executable, "-c", src], check=True)
+            wall = time.perf_counter() - t0
+            k1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (k1.ru_utime + k1.ru_stime) - (k0.ru_utime + k0.ru_stime)
+            best = min(best, (wall, cpu))
         return best
 
-    return run(f"import {module}") - run("pass")
+    bare, mod = run("pass"), run(code)
+    return mod[0] - bare[0], mod[1] - bare[1]
+
+
+def _table(names, rows, which: int, title: str) -> list[str]:
+    """Markdown table "wall / CPU" per stage for run ``which`` (0 cold, 1 warm)."""
+    stages = list(dict.fromkeys(s for n in names for s in rows[n][which]["stages"]))
+    lines = [
+        f"## {title}",
+        "",
+        "Seconds, wall / CPU (user+sys incl. compilers).",
+        "",
+        "| stage | " + " | ".join(names) + " |",
+        "|---|" + "---:|" * len(names),
+    ]
+
+    def cell(w: float, c: float, bold: bool = False) -> str:
+        s = f"{w:.2f} / {c:.2f}"
+        return f"**{s}**" if bold else s
+
+    for s in stages:
+        lines.append(
+            f"| {s} | "
+            + " | ".join(cell(*rows[n][which]["stages"].get(s, (0.0, 0.0))) for n in names)
+            + " |"
+        )
+    if which == 0:
+        lines.append(
+            "| start-up and imports | "
+            + " | ".join(
+                cell(
+                    rows[n][0]["process_wall"] - sum(w for w, _ in rows[n][0]["stages"].values()),
+                    rows[n][0]["process_cpu"] - sum(c for _, c in rows[n][0]["stages"].values()),
+                )
+                for n in names
+            )
+            + " |"
+        )
+        lines.append(
+            "| **total (process)** | "
+            + " | ".join(
+                cell(rows[n][0]["process_wall"], rows[n][0]["process_cpu"], True) for n in names
+            )
+            + " |"
+        )
+    else:
+        lines.append(
+            "| **total (in process)** | "
+            + " | ".join(cell(rows[n][1]["wall"], rows[n][1]["cpu"], True) for n in names)
+            + " |"
+        )
+    lines.append(
+        "| passed | "
+        + " | ".join("yes" if rows[n][which]["passed"] else "NO" for n in names)
+        + " |"
+    )
+    return lines + [""]
 
 
 def main() -> None:
-    """Run every build (best of ``--repeats``) and write the Markdown results."""
+    """Run every build (best cold process wall of ``--repeats``) and write the Markdown."""
+    if len(sys.argv) > 2 and sys.argv[1] == "--child":
+        _child(sys.argv[2], sys.argv[3:])
+        return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=1, help="builds per example (best is kept)")
+    ap.add_argument("--repeats", type=int, default=1, help="processes per example (best kept)")
     ap.add_argument("--examples", default=",".join(EXAMPLES), help="comma-separated names")
     ap.add_argument("--out", default=str(Path(__file__).with_name("results_build.md")))
     args = ap.parse_args()
@@ -82,47 +226,41 @@ def main() -> None:
 
     names = [n for n in args.examples.split(",") if n]
     rows = {}
+    load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="recgen-bench-build-") as tmp:
         for name in names:
             best = None
-            for _ in range(args.repeats):
-                r = _build(name, Path(tmp) / f"r{time.monotonic_ns()}")
-                if best is None or r[0] < best[0]:
+            for k in range(args.repeats):
+                r = _build(name, Path(tmp) / f"r{k}")
+                if best is None or r[0]["process_wall"] < best[0]["process_wall"]:
                     best = r
             rows[name] = best
-    stages = list(dict.fromkeys(s for _, st, _ in rows.values() for s in st))
     lines = [
         "# recgen build benchmark",
         "",
         f"recgen {__version__}, Python {platform.python_version()}, {platform.machine()}, "
-        f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the end "
-        "(a shared machine: times are indicative). Seconds, best of "
-        f"{args.repeats}; generated by `python benchmarks/bench_build.py`.",
+        f"{os.cpu_count()} cores, load average {load0:.1f} at the start and "
+        f"{os.getloadavg()[0]:.1f} at the end (a shared machine: wall times are "
+        f"indicative, CPU times steadier). Best of {args.repeats} process(es); generated "
+        "by `python benchmarks/bench_build.py`.",
         "",
-        "| stage | " + " | ".join(names) + " |",
-        "|---|" + "---:|" * len(names),
     ]
-    for s in stages:
-        lines.append(
-            f"| {s} | " + " | ".join(f"{rows[n][1].get(s, 0.0):.2f}" for n in names) + " |"
-        )
-    lines.append(
-        "| start-up and imports | "
-        + " | ".join(f"{rows[n][0] - sum(rows[n][1].values()):.2f}" for n in names)
-        + " |"
-    )
-    lines.append(
-        "| **total (process wall)** | " + " | ".join(f"**{rows[n][0]:.2f}**" for n in names) + " |"
-    )
-    lines.append("| passed | " + " | ".join("yes" if rows[n][2] else "NO" for n in names) + " |")
+    lines += _table(names, rows, 0, "Cold: a fresh `recgen build` process")
+    lines += _table(names, rows, 1, "Warm: a second build in the same process")
     lines += [
+        "## Import time of a fresh interpreter",
         "",
-        "## Import time of a fresh interpreter (s, best of 3, bare start subtracted)",
+        "Seconds, wall / CPU, best of 3, a bare interpreter start subtracted.",
         "",
-        "| module | s |",
+        "| import | wall / CPU |",
         "|---|---:|",
     ]
-    lines += [f"| `{m}` | {_import_time(m, 3):.2f} |" for m in LIBRARIES]
+    for m in LIBRARIES:
+        w, c = _import_time(f"import {m}", 3)
+        lines.append(f"| `import {m}` | {w:.2f} / {c:.2f} |")
+    for label, code in COMMAND_IMPORTS.items():
+        w, c = _import_time(code, 3)
+        lines.append(f"| {label}: `{code}` | {w:.2f} / {c:.2f} |")
     text = "\n".join(lines) + "\n"
     Path(args.out).write_text(text)
     print(text)
