@@ -11,7 +11,17 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# The design works on small dense matrices (5 to 40 states), where OpenBLAS's
+# worker threads cost more in wake-ups than they save: one Riccati solve of the
+# lab drive takes 21 ms with them and 1.7 ms without on this project's 2-core
+# machine, the whole design stage half the CPU. The parallel work is coarser
+# (compilers and processes). Set before numpy is first imported; a value the
+# user exported wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 from recgen import __version__
 from recgen.errors import EXIT_INPUT, RecgenError
