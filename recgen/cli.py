@@ -14,6 +14,9 @@ import importlib
 import os
 import sys
 
+from recgen import __version__
+from recgen.errors import EXIT_INPUT, RecgenError
+
 # The design works on small dense matrices (5 to 40 states), where OpenBLAS's
 # worker threads cost more in wake-ups than they save: one Riccati solve of the
 # lab drive takes 21 ms with them and 1.7 ms without on this project's 2-core
@@ -22,9 +25,6 @@ import sys
 # user exported wins.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
-
-from recgen import __version__
-from recgen.errors import EXIT_INPUT, RecgenError
 
 __all__ = ["main", "COMMANDS"]
 

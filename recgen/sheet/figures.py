@@ -160,7 +160,7 @@ def _bode_with_points(name, w, curves, marks, nyquist_hz) -> str:
         ax_p.set_xlabel("frequency (Hz); dash-dot: Nyquist")
         ax_p.set_xlim(f[0], nyquist_hz * 1.02)
         ax_m.legend(loc="best", ncol=2)
-        fig.tight_layout()
+        plots.fit_margins(fig)
         return plots.svg_from_figure(fig, name)
 
 

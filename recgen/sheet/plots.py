@@ -24,6 +24,7 @@ __all__ = [
     "locus_svg",
     "sweep_svg",
     "svg_from_figure",
+    "fit_margins",
 ]
 
 #: Figure size (inches) that fits an A4 / Letter column at full width.
@@ -33,7 +34,9 @@ _SQUARE = (3.4, 3.4)
 
 _STYLE = {
     "svg.hashsalt": "recgen",
-    "svg.fonttype": "path",
+    # text as <text> (the page's font), not one <path> per glyph: a third of the
+    # rendering time, smaller files, and the labels stay selectable in the PDF
+    "svg.fonttype": "none",
     "font.size": 8.0,
     "axes.grid": True,
     "grid.alpha": 0.35,
@@ -73,6 +76,60 @@ def _pyplot():
     style["axes.prop_cycle"] = cycler(color=list(COLOURS))
     style.pop("savefig.bbox")
     return plt, style
+
+
+#: Room (inches) the fixed layout of :func:`fit_margins` leaves around the axes.
+_TICKS_Y = 0.52  # y tick labels ("-1000") and their pad
+_LABEL = 0.2  # one axis label line (8 pt)
+_TICKS_X = 0.3  # x tick labels and their pad
+_TITLE = 0.2  # an axes title (8-9 pt)
+_SUPTITLE = 0.25
+_EDGE = 0.12
+
+
+def fit_margins(fig) -> None:
+    """Place the axes with fixed margins (inches) sized for what they show.
+
+    The cheap stand-in for ``fig.tight_layout()``: that one lays out every
+    tick label and title with a second renderer before the SVG one does it
+    again, a third of the sheet's rendering time. Here the room is fixed per
+    element present (tick labels, axis labels, titles, a suptitle), which fits
+    the sheet's figures: fonts and sizes are fixed in ``_STYLE``.
+    """
+    axes = [ax for ax in fig.axes if ax.get_visible() and ax.get_subplotspec() is not None]
+    if not axes:
+        return
+    nrows, ncols = axes[0].get_subplotspec().get_gridspec().get_geometry()
+    w, h = fig.get_size_inches()
+
+    def spans(ax):
+        ss = ax.get_subplotspec()
+        return ss.rowspan.start, ss.colspan.start, ss.rowspan.stop == nrows
+
+    left = _EDGE + _TICKS_Y + _LABEL
+    right = _EDGE + 0.02
+    bottom = _EDGE + _TICKS_X + (_LABEL if any(ax.get_xlabel() for ax in axes) else 0.0)
+    titled = any(ax.get_title() for ax in axes if spans(ax)[0] == 0)
+    top = _EDGE + (_TITLE if titled else 0.0) + (_SUPTITLE if fig._suptitle else 0.0)
+    inner = [ax for ax in axes if spans(ax)[1] > 0]
+    wgap = 0.15 + _TICKS_Y + (_LABEL if any(ax.get_ylabel() for ax in inner) else 0.0)
+    upper = [ax for ax in axes if not spans(ax)[2]]
+    lower = [ax for ax in axes if spans(ax)[0] > 0]
+    hgap = 0.1
+    if any(ax.get_xlabel() for ax in upper):
+        hgap += _TICKS_X + _LABEL
+    if any(ax.get_title() for ax in lower):
+        hgap += _TITLE
+    ax_w = (w - left - right - (ncols - 1) * wgap) / ncols
+    ax_h = (h - bottom - top - (nrows - 1) * hgap) / nrows
+    fig.subplots_adjust(
+        left=left / w,
+        right=1.0 - right / w,
+        bottom=bottom / h,
+        top=1.0 - top / h,
+        wspace=wgap / ax_w,
+        hspace=hgap / ax_h,
+    )
 
 
 _ID = re.compile(r'id="([^"]+)"')
@@ -153,7 +210,7 @@ def bode_svg(
         ax_p.set_xlabel("frequency (Hz)")
         ax_p.set_xlim(f[0], f[-1])
         _finish(ax_m, title)
-        fig.tight_layout()
+        fit_margins(fig)
         return svg_from_figure(fig, name)
 
 
@@ -231,7 +288,7 @@ def zplane_svg(
                 ax.set_ylim(centre.imag - radius, centre.imag + radius)
                 ax.set_title("zoom near the poles", fontsize=9)
         axes[-1].legend(loc="lower left", fontsize=6)
-        fig.tight_layout()
+        fit_margins(fig)
         return svg_from_figure(fig, name)
 
 
@@ -255,7 +312,7 @@ def time_svg(
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         _finish(ax, title)
-        fig.tight_layout()
+        fit_margins(fig)
         return svg_from_figure(fig, name)
 
 
@@ -302,7 +359,7 @@ def locus_svg(
         axes[0][0].set_ylabel("Im s (rad/s)")
         if title:
             fig.suptitle(title, fontsize=9)
-        fig.tight_layout()
+        fit_margins(fig)
         return svg_from_figure(fig, name)
 
 
@@ -341,5 +398,5 @@ def sweep_svg(
             ax.legend(loc="best", fontsize=6)
         if title:
             fig.suptitle(title, fontsize=9)
-        fig.tight_layout()
+        fit_margins(fig)
         return svg_from_figure(fig, name)

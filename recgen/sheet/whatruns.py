@@ -65,7 +65,7 @@ def control_chart_svg(name: str, chart) -> str:
         ax.set_ylabel("torque reference -> shaft torque, peak (dB)")
         ax.grid(True, linewidth=0.3)
         ax.legend(loc="best", fontsize=7)
-        fig.tight_layout()
+        plots.fit_margins(fig)
         return plots.svg_from_figure(fig, name)
 
 

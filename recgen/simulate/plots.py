@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from recgen.sheet.plots import _pyplot, svg_from_figure
+from recgen.sheet.plots import _pyplot, fit_margins, svg_from_figure
 
 __all__ = ["scenario_plots"]
 
@@ -55,7 +55,7 @@ def _scenario_svg(name: str, runs: list) -> str:
             ax.set_yticks([])
             ax.set_xlabel("time (s)")
             ax.legend(loc="upper right", fontsize=6)
-        fig.tight_layout()
+        fit_margins(fig)
         return svg_from_figure(fig, f"sim-{name}")
 
 
@@ -76,7 +76,7 @@ def _spectrogram_svg(name: str, runs: list) -> str:
             ax.set_title(f"{name}: {comp}", fontsize=9)
             ax.set_xlabel("time (s)")
             ax.set_ylabel("Hz")
-        fig.tight_layout()
+        fit_margins(fig)
         return svg_from_figure(fig, f"sim-{name}-spectrogram")
 
 
