@@ -1,0 +1,451 @@
+"""Loop vetting by successive closure (thesis 8.1): REC loop, inner, then outer speed loop.
+
+Each compensation ("none", "rec", "notch") is closed stage by stage on a
+plant (:mod:`recgen.design.loop_plant`): the Pade model gives the
+closed-loop poles, stability and the resonant damping; the exact delay
+(:mod:`recgen.design.delay_margins`) gives the right-half-plane root count and
+the margins of each loop. Where the two disagree (Pade stable, exact
+unstable) or the exact margins are small, the loop is flagged
+(:class:`LoopResult`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from recgen.design.delay_margins import Margins, loop_margins, rhp_roots_exact_delay
+from recgen.design.loop_plant import (
+    Plant,
+    _pade_response,
+    _sort_poles,
+    plant_model,
+    stage_matrices,
+    stage_poles,
+)
+from recgen.drive import Drive, SpeedRegulator
+from recgen.filters import ContinuousFilter
+from recgen.models.speed_regulator import speed_gains
+
+__all__ = [
+    "MARGINAL_GAIN_DB",
+    "MARGINAL_PHASE_DEG",
+    "MARGINAL_MODULUS",
+    "ResonantPair",
+    "Peak",
+    "Stage",
+    "LoopResult",
+    "rigid_body_target",
+    "vet_loop",
+    "vet_drive",
+    "vet_multimass",
+]
+
+#: Exact-delay gain margin (dB) under which a stable loop is called marginal.
+MARGINAL_GAIN_DB = 2.0
+#: Exact-delay phase margin (deg) under which a stable loop is called marginal.
+MARGINAL_PHASE_DEG = 10.0
+#: Exact-delay modulus margin min |1 + L| under which a stable loop is called marginal.
+MARGINAL_MODULUS = 0.2
+
+
+@dataclass(frozen=True)
+class ResonantPair:
+    """A complex closed-loop pair in the resonant band: natural frequency and damping."""
+
+    frequency_rad_s: float
+    damping: float
+    pole: complex
+
+    def to_dict(self) -> dict:
+        """[re, im] for the pole."""
+        return {
+            "frequency_rad_s": self.frequency_rad_s,
+            "damping": self.damping,
+            "pole": [self.pole.real, self.pole.imag],
+        }
+
+
+@dataclass(frozen=True)
+class Peak:
+    """Largest gain of a closed-loop response over the resonant band."""
+
+    frequency_rad_s: float
+    gain_db: float
+
+    def to_dict(self) -> dict:
+        """Plain numbers for design.json."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of the successive closure: "rec", "inner" or "outer"."""
+
+    name: str
+    closed_loop_poles: tuple[complex, ...]
+    stable: bool
+    stable_exact_delay: bool
+    unstable_roots_exact_delay: int
+    margins: Margins | None  # None when not computed (robustness sweeps)
+
+    def to_dict(self) -> dict:
+        """[re, im] poles, margins as numbers."""
+        return {
+            "name": self.name,
+            "closed_loop_poles": [[p.real, p.imag] for p in self.closed_loop_poles],
+            "stable": self.stable,
+            "stable_exact_delay": self.stable_exact_delay,
+            "unstable_roots_exact_delay": self.unstable_roots_exact_delay,
+            "margins": None if self.margins is None else self.margins.to_dict(),
+        }
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """Vetting of one compensation on one plant at one pair of speed-loop rates."""
+
+    compensation: str  # "none" | "rec" | "notch"
+    plant: str
+    inner_rad_s: float
+    outer_rad_s: float
+    inner_derate: float
+    stages: tuple[Stage, ...]
+    resonant_band_rad_s: tuple[float, float]
+    resonant_pairs: tuple[ResonantPair, ...]
+    rigid_body_pole_rad_s: float | None
+    rigid_body_target_rad_s: float
+    torque_response_peak: Peak | None  # None when not computed (robustness sweeps)
+    speed_response_peak: Peak | None
+    torque_response_peak_exact_delay: Peak | None
+    speed_response_peak_exact_delay: Peak | None
+    configured: bool = True
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def final(self) -> Stage:
+        """The last closure stage: all loops closed."""
+        return self.stages[-1]
+
+    @property
+    def closed_loop_poles(self) -> tuple[complex, ...]:
+        return self.final.closed_loop_poles
+
+    @property
+    def stable(self) -> bool:
+        """Stable in the Pade model (every stage: a loop unstable inside is unusable)."""
+        return all(s.stable for s in self.stages)
+
+    @property
+    def stable_exact_delay(self) -> bool:
+        """Stable with the exact delay at every stage."""
+        return all(s.stable_exact_delay for s in self.stages)
+
+    @property
+    def min_resonant_damping(self) -> float | None:
+        return min((p.damping for p in self.resonant_pairs), default=None)
+
+    @property
+    def marginal(self) -> bool:
+        """Exact-delay stable, but with a margin under the thresholds in some loop."""
+        if not self.stable_exact_delay:
+            return False
+        for s in self.stages:
+            m = s.margins
+            if m is None:
+                continue
+            if m.gain_margin_db is not None and abs(m.gain_margin_db) < MARGINAL_GAIN_DB:
+                return True
+            if m.phase_margin_deg is not None and m.phase_margin_deg < MARGINAL_PHASE_DEG:
+                return True
+            if m.modulus_margin < MARGINAL_MODULUS:
+                return True
+        return False
+
+    @property
+    def verdict(self) -> str:
+        """One word: "stable", "marginal", "pade-only" (exact delay unstable), "unstable"."""
+        if not self.stable:
+            return "unstable"
+        if not self.stable_exact_delay:
+            return "pade-only"
+        return "marginal" if self.marginal else "stable"
+
+    def verdict_line(self) -> str:
+        """A readable one-line verdict."""
+        z = self.min_resonant_damping
+        damp = "no resonant pair" if z is None else f"min resonant damping {z:.3f}"
+        rb = self.rigid_body_pole_rad_s
+        rbs = "none" if rb is None else f"{rb:.2f} rad/s"
+        text = {
+            "stable": "stable (Pade and exact delay)",
+            "marginal": "MARGINAL: stable, but exact-delay margins are small",
+            "pade-only": "UNSTABLE WITH THE EXACT DELAY (stable only in the Pade model)",
+            "unstable": "UNSTABLE",
+        }[self.verdict]
+        return (
+            f"{self.compensation:5s} {self.plant} {self.inner_rad_s:g}/{self.outer_rad_s:g}: "
+            f"{text}; {damp}; rigid-body pole {rbs} (target {self.rigid_body_target_rad_s:g})"
+        )
+
+    def to_dict(self) -> dict:
+        """The loop entry of design.json (complex as [re, im], rad/s)."""
+        return {
+            "compensation": self.compensation,
+            "plant": self.plant,
+            "configured": self.configured,
+            "inner_rad_s": self.inner_rad_s,
+            "outer_rad_s": self.outer_rad_s,
+            "inner_derate": self.inner_derate,
+            "stable": self.stable,
+            "stable_exact_delay": self.stable_exact_delay,
+            "marginal": self.marginal,
+            "verdict": self.verdict,
+            "closed_loop_poles": [[p.real, p.imag] for p in self.closed_loop_poles],
+            "resonant_band_rad_s": list(self.resonant_band_rad_s),
+            "resonant_pairs": [p.to_dict() for p in self.resonant_pairs],
+            "min_resonant_damping": self.min_resonant_damping,
+            "rigid_body_pole_rad_s": self.rigid_body_pole_rad_s,
+            "rigid_body_target_rad_s": self.rigid_body_target_rad_s,
+            "torque_response_peak": _opt(self.torque_response_peak),
+            "speed_response_peak": _opt(self.speed_response_peak),
+            "torque_response_peak_exact_delay": _opt(self.torque_response_peak_exact_delay),
+            "speed_response_peak_exact_delay": _opt(self.speed_response_peak_exact_delay),
+            "stages": [s.to_dict() for s in self.stages],
+            "notes": list(self.notes),
+        }
+
+
+def _opt(value) -> dict | None:
+    return None if value is None else value.to_dict()
+
+
+def rigid_body_target(reg: SpeedRegulator) -> float:
+    """Where the speed design puts the rigid-body (speed) pole, rad/s.
+
+    Conventional: the outer rate (the outer lead cancels the inner pole).
+    Work-torque: the closed-loop rate wc (a double pole, one cancelled).
+    """
+    if reg.kind == "work_torque":
+        return reg.closed_loop if reg.closed_loop is not None else 2.0 * reg.outer
+    return reg.outer
+
+
+def _rigid_body_pole(poles: tuple[complex, ...], target: float, upper: float) -> float | None:
+    """The real closed-loop pole nearest (log scale) to the design's rigid-body pole.
+
+    Only real poles below the resonant band's lower edge are candidates; the
+    rigid-body mode is the one the speed design places, so it is identified by
+    proximity to where that design put it. None when there is no such pole.
+    """
+    cands = [-p.real for p in poles if p.imag == 0.0 and -p.real > 0.0 and -p.real < upper]
+    if not cands:
+        return None
+    return float(min(cands, key=lambda x: abs(math.log(x / target))))
+
+
+def vet_loop(
+    plant: Plant,
+    reg: SpeedRegulator,
+    total_inertia: float,
+    open_loop_resonance: float,
+    compensation: str = "none",
+    filt: ContinuousFilter | None = None,
+    derate: float = 1.0,
+    configured: bool = True,
+    margin_stages: tuple[str, ...] = ("rec", "inner", "outer"),
+    responses: bool = True,
+) -> LoopResult:
+    """Successive closure of one compensation on one plant at the regulator's rates.
+
+    ``filt`` is the REC (``compensation="rec"``: shaft torque -> correction
+    added to the torque reference, output gain included) or the notch
+    (``"notch"``: at the inner speed regulator output). ``derate`` multiplies
+    the inner gain K3.
+    """
+    if compensation not in ("none", "rec", "notch"):
+        raise ValueError(f"compensation must be none, rec or notch, not {compensation!r}")
+    if (compensation == "none") != (filt is None):
+        raise ValueError("a filter is needed for rec/notch and refused for none")
+    gains = speed_gains(reg, total_inertia, derate)
+    ss = None if filt is None else filt.state_space()
+    rec = ss if compensation == "rec" else None
+    notch = ss if compensation == "notch" else None
+    td, order = plant.delay, plant.pade_order
+
+    # frequency responses of the blocks
+    def blocks(w: np.ndarray, exact: bool):
+        g_tau, g_w = plant.response(w)
+        dly = np.exp(-1j * w * td) if exact else _pade_response(w, td, order)
+        r = filt.frequency_response(w) if rec is not None else np.zeros_like(w, dtype=complex)
+        nn = filt.frequency_response(w) if notch is not None else np.ones_like(w, dtype=complex)
+        s = 1j * w
+        if gains.kind == "conventional":
+            c_o = gains.k1 * (1.0 / s + gains.k2)
+            c_ref = c_o
+        else:
+            c_o = gains.k1 / s
+            c_ref = c_o + gains.k2
+        ff = 0.0
+        if gains.feedforward is not None:
+            ff = total_inertia * gains.feedforward * s / (s + gains.feedforward)
+        return g_tau * dly, g_w * dly, r, nn, c_o, c_ref, ff
+
+    def l_rec(w):
+        gt, _, r, *_ = blocks(w, True)
+        return -r * gt
+
+    def l_inner(w):
+        gt, gw, r, nn, *_ = blocks(w, True)
+        return gains.k3 * nn * gw / (1.0 - r * gt)
+
+    def l_outer(w):
+        li = l_inner(w)
+        c_o = blocks(w, True)[4]
+        return c_o * li / (1.0 + li)
+
+    w0 = open_loop_resonance
+    lo_band, hi_band = 2.0 * reg.outer, 3.0 * w0
+    w_lo = min(0.01 * reg.outer, 0.01 * w0)
+    w_hi = max(100.0 * w0, 20.0 / td if td > 0 else 0.0, 1e4)
+    stage_names = (["rec"] if rec is not None else []) + ["inner", "outer"]
+    loop_fns = {"rec": l_rec, "inner": l_inner, "outer": l_outer}
+    stages = []
+    notes = []
+    for name in stage_names:
+        m = stage_matrices(plant, rec, notch, gains, name)
+        ev, free = stage_poles(m, plant, name)
+        if free:
+            notes.append("REC stage: the free rigid-body pole at s = 0 is left out")
+        poles = _sort_poles(ev)
+        z = rhp_roots_exact_delay(m.a, m.b_ud, m.c_v, td, origin_roots=free)
+        stages.append(
+            Stage(
+                name=name,
+                closed_loop_poles=poles,
+                stable=bool(all(p.real < 0.0 for p in poles)),
+                stable_exact_delay=z == 0,
+                unstable_roots_exact_delay=z,
+                margins=(
+                    loop_margins(loop_fns[name], w_lo, w_hi) if name in margin_stages else None
+                ),
+            )
+        )
+    final = stages[-1].closed_loop_poles
+    pairs = tuple(
+        ResonantPair(float(abs(p)), float(-p.real / abs(p)), p)
+        for p in final
+        if p.imag > 0.0 and lo_band <= abs(p) <= hi_band
+    )
+    target = rigid_body_target(reg)
+
+    def peaks(exact: bool) -> tuple[Peak, Peak]:
+        w = np.geomspace(lo_band, hi_band, 4000)
+        gt, gw, r, nn, c_o, c_ref, ff = blocks(w, exact)
+        delta = 1.0 - r * gt + gains.k3 * nn * (1.0 + c_o) * gw
+        t_tau = gt / delta
+        t_w = gw * (gains.k3 * nn * c_ref + ff) / delta
+        out = []
+        for h in (t_tau, t_w):
+            mag = np.abs(h)
+            # the resonant peak: the largest interior local maximum (the band's edges only
+            # when the response has none, e.g. a monotonic roll-off)
+            interior = np.nonzero((mag[1:-1] > mag[:-2]) & (mag[1:-1] >= mag[2:]))[0] + 1
+            i = int(interior[np.argmax(mag[interior])]) if interior.size else int(np.argmax(mag))
+            out.append(Peak(float(w[i]), float(20.0 * np.log10(mag[i]))))
+        return out[0], out[1]
+
+    tp, sp = peaks(False) if responses else (None, None)
+    tpe, spe = peaks(True) if responses else (None, None)
+    if stages[-1].stable and not stages[-1].stable_exact_delay:
+        notes.append("stable in the Pade model but unstable with the exact delay")
+    return LoopResult(
+        compensation=compensation,
+        plant=plant.label,
+        inner_rad_s=float(reg.inner),
+        outer_rad_s=float(reg.outer),
+        inner_derate=float(derate),
+        stages=tuple(stages),
+        resonant_band_rad_s=(lo_band, hi_band),
+        resonant_pairs=pairs,
+        rigid_body_pole_rad_s=_rigid_body_pole(final, target, lo_band),
+        rigid_body_target_rad_s=float(target),
+        torque_response_peak=tp,
+        speed_response_peak=sp,
+        torque_response_peak_exact_delay=tpe,
+        speed_response_peak_exact_delay=spe,
+        configured=configured,
+        notes=tuple(notes),
+    )
+
+
+def _rates(reg: SpeedRegulator) -> list[tuple[SpeedRegulator, bool]]:
+    """The configured regulator, then one per ``other_rates`` entry (configured=False)."""
+    out = [(reg, True)]
+    for inner, outer in reg.other_rates:
+        if reg.kind == "work_torque":
+            other = dataclasses.replace(reg, inner=inner, outer=outer, closed_loop=None)
+        else:
+            other = dataclasses.replace(reg, inner=inner, outer=outer)
+        out.append((other, False))
+    return out
+
+
+def vet_drive(
+    drive: Drive,
+    rec: ContinuousFilter | None = None,
+    rec_derate: float = 1.0,
+    notch: ContinuousFilter | None = None,
+) -> tuple[LoopResult, ...]:
+    """Vet "none", "rec" (if given) and "notch" (if given) at every speed-loop rate."""
+    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    jt = drive.mechanics.total_inertia
+    w0 = drive.mechanics.resonance
+    out = []
+    for reg, configured in _rates(drive.speed_regulator):
+        out.append(vet_loop(plant, reg, jt, w0, "none", configured=configured))
+        if rec is not None:
+            out.append(vet_loop(plant, reg, jt, w0, "rec", rec, rec_derate, configured))
+        if notch is not None:
+            out.append(vet_loop(plant, reg, jt, w0, "notch", notch, 1.0, configured))
+    return tuple(out)
+
+
+def vet_multimass(
+    drive: Drive,
+    rec: ContinuousFilter | None,
+    rec_derate: float = 1.0,
+    notch: ContinuousFilter | None = None,
+    load_factors: tuple[float, ...] = (1.0 / 1.5, 1.5),
+) -> tuple[LoopResult, ...]:
+    """Compensations designed on the equivalent model, vetted on the fuller plants.
+
+    The full multi-mass model (when configured: its higher modes must stay
+    stable, thesis 14.2.2.2) and the two-inertia model with the load inertia
+    scaled by each of ``load_factors`` at constant stiffness (thesis
+    14.2.2.3), all at the configured speed-loop rates and nominal gains.
+    """
+    reg = drive.speed_regulator
+    mech = drive.mechanics
+    jt = mech.total_inertia
+    w0 = mech.resonance
+    plants = []
+    if drive.multimass is not None:
+        plants.append(plant_model(drive.multimass, drive.torque_regulator))
+    for f in load_factors:
+        scaled = dataclasses.replace(mech, load_inertia=mech.load_inertia * f)
+        label = f"two-inertia J2 x{f:.4g} (w0 {scaled.resonance:.1f} rad/s)"
+        plants.append(plant_model(scaled, drive.torque_regulator, label=label))
+    out = []
+    for plant in plants:
+        comps = [("none", None, 1.0)]
+        if rec is not None:
+            comps.append(("rec", rec, rec_derate))
+        if notch is not None:
+            comps.append(("notch", notch, 1.0))
+        for comp, filt, der in comps:
+            out.append(vet_loop(plant, reg, jt, w0, comp, filt, der, configured=True))
+    return tuple(out)
