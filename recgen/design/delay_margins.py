@@ -123,6 +123,63 @@ MAX_PHASE_POINTS = 200_000
 _PHASE_CHUNK = 8192
 
 
+def _slogdet_phase(a: np.ndarray, bc: np.ndarray, delay: float):
+    """``w -> arg det(jw I - a - exp(-jw delay) bc)`` by batched LU (any ``a``)."""
+    n = a.shape[0]
+
+    def phase(w: np.ndarray) -> np.ndarray:
+        out = np.empty(w.size)
+        for i in range(0, w.size, _PHASE_CHUNK):  # bounded memory: n x n per point
+            s = 1j * w[i : i + _PHASE_CHUNK]
+            mats = (
+                s[:, None, None] * np.eye(n)[None]
+                - a[None]
+                - np.exp(-s * delay)[:, None, None] * bc[None]
+            )
+            sign, _ = np.linalg.slogdet(mats)
+            out[i : i + _PHASE_CHUNK] = np.angle(sign)
+        return out
+
+    return phase
+
+
+def _modal_phase(a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: float):
+    """The same phase in O(n) per frequency from the modes of ``a``, or None.
+
+    ``bc`` has rank one, so ``det(sI - a - e bc) = det(sI - a) (1 - e c (sI - a)^-1 b)``
+    with ``det(sI - a) = prod(s - lam_i)`` and ``c (sI - a)^-1 b = sum r_i / (s - lam_i)``:
+    the phase is the sum of the factors' angles (no determinant per point, and
+    no overflow of the product). None when the eigenvectors are badly
+    conditioned; a frequency that hits a mode exactly (``s = lam_i``, e.g. the
+    integrators' s = 0) is left to :func:`_slogdet_phase`.
+    """
+    n = a.shape[0]
+    if n == 0:
+        return None
+    lam, v = np.linalg.eig(a)
+    if np.linalg.cond(v) > 1e6:
+        return None
+    res = (c @ v) * np.linalg.solve(v, b.astype(complex))
+    exact = _slogdet_phase(a, np.outer(b, c), delay)
+
+    def phase(w: np.ndarray) -> np.ndarray:
+        out = np.empty(w.size)
+        for i in range(0, w.size, _PHASE_CHUNK):
+            s = 1j * w[i : i + _PHASE_CHUNK]
+            diff = s[:, None] - lam[None, :]
+            hit = np.any(diff == 0.0, axis=1)
+            diff[hit] = 1.0  # those points are done by the determinant below
+            loop = np.exp(-s * delay) * np.sum(res[None, :] / diff, axis=1)
+            total = np.sum(np.angle(diff), axis=1) + np.angle(1.0 - loop)
+            part = np.angle(np.exp(1j * total))
+            if np.any(hit):
+                part[hit] = exact(w[i : i + _PHASE_CHUNK][hit])
+            out[i : i + _PHASE_CHUNK] = part
+        return out
+
+    return phase
+
+
 def rhp_roots_exact_delay(
     a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: float, origin_roots: int = 0
 ) -> int:
@@ -146,25 +203,12 @@ def rhp_roots_exact_delay(
         ev = np.linalg.eigvals(a + bc)
         ev = np.sort_complex(ev[np.argsort(np.abs(ev))][origin_roots:])
         return int(np.sum(ev.real > 0.0))
-    rho = max(
-        [float(np.max(np.abs(np.linalg.eigvals(a + e * bc)))) for e in np.exp(1j * np.arange(8))]
-        + [1.0 / delay]
-    )
+    # spectral radius of a + e bc over unit-modulus e: one batched eigvals call
+    turns = np.exp(1j * np.arange(8))[:, None, None]
+    rho = max(float(np.max(np.abs(np.linalg.eigvals(a[None] + turns * bc[None])))), 1.0 / delay)
     w_max = 2e3 * rho * max(n, 1)
     w_min = 1e-6 * rho
-
-    def phase(w: np.ndarray) -> np.ndarray:
-        out = np.empty(w.size)
-        for i in range(0, w.size, _PHASE_CHUNK):  # bounded memory: n x n per point
-            s = 1j * w[i : i + _PHASE_CHUNK]
-            mats = (
-                s[:, None, None] * np.eye(n)[None]
-                - a[None]
-                - np.exp(-s * delay)[:, None, None] * bc[None]
-            )
-            sign, _ = np.linalg.slogdet(mats)
-            out[i : i + _PHASE_CHUNK] = np.angle(sign)
-        return out
+    phase = _modal_phase(a, b, c, delay) or _slogdet_phase(a, bc, delay)
 
     start = [0.0] if origin_roots == 0 else []
     w = np.concatenate([start, np.geomspace(w_min, w_max, 1500)])
