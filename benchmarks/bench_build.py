@@ -65,24 +65,32 @@ COMMAND_IMPORTS = {
 
 def _cpu() -> float:
     """User+sys seconds of this process and its waited-for children."""
+    return _self_cpu() + _children_cpu()
+
+
+def _self_cpu() -> float:
     me = resource.getrusage(resource.RUSAGE_SELF)
+    return me.ru_utime + me.ru_stime
+
+
+def _children_cpu() -> float:
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+    return kids.ru_utime + kids.ru_stime
 
 
 def _child(config: str, outs: list[str]) -> None:
     """In a fresh interpreter: build ``config`` once per folder in ``outs``; JSON on stdout."""
     from recgen import progress
 
-    clock: list[dict[str, tuple[float, float]]] = []
+    clock: list[dict[str, tuple[float, float, float]]] = []
     original = progress.Progress.stage
 
     @contextmanager
     def stage(self, name):
-        w0, c0 = time.perf_counter(), _cpu()
+        w0, c0, k0 = time.perf_counter(), _cpu(), _children_cpu()
         with original(self, name):
             yield
-        clock[-1][name] = (time.perf_counter() - w0, _cpu() - c0)
+        clock[-1][name] = (time.perf_counter() - w0, _cpu() - c0, _children_cpu() - k0)
 
     progress.Progress.stage = stage
     from recgen.cli import main
@@ -162,20 +170,21 @@ def _table(names, rows, which: int, title: str) -> list[str]:
     lines = [
         f"## {title}",
         "",
-        "Seconds, wall / CPU (user+sys incl. compilers).",
+        "Seconds, wall / CPU (user+sys, with the child processes: compilers and "
+        "compiled test programs) / of which child processes.",
         "",
         "| stage | " + " | ".join(names) + " |",
         "|---|" + "---:|" * len(names),
     ]
 
-    def cell(w: float, c: float, bold: bool = False) -> str:
-        s = f"{w:.2f} / {c:.2f}"
+    def cell(w: float, c: float, k: float | None = None, bold: bool = False) -> str:
+        s = f"{w:.2f} / {c:.2f}" + ("" if k is None else f" / {k:.2f}")
         return f"**{s}**" if bold else s
 
     for s in stages:
         lines.append(
             f"| {s} | "
-            + " | ".join(cell(*rows[n][which]["stages"].get(s, (0.0, 0.0))) for n in names)
+            + " | ".join(cell(*rows[n][which]["stages"].get(s, (0.0, 0.0, 0.0))) for n in names)
             + " |"
         )
     if which == 0:
@@ -183,8 +192,8 @@ def _table(names, rows, which: int, title: str) -> list[str]:
             "| start-up and imports | "
             + " | ".join(
                 cell(
-                    rows[n][0]["process_wall"] - sum(w for w, _ in rows[n][0]["stages"].values()),
-                    rows[n][0]["process_cpu"] - sum(c for _, c in rows[n][0]["stages"].values()),
+                    rows[n][0]["process_wall"] - sum(v[0] for v in rows[n][0]["stages"].values()),
+                    rows[n][0]["process_cpu"] - sum(v[1] for v in rows[n][0]["stages"].values()),
                 )
                 for n in names
             )
@@ -193,14 +202,15 @@ def _table(names, rows, which: int, title: str) -> list[str]:
         lines.append(
             "| **total (process)** | "
             + " | ".join(
-                cell(rows[n][0]["process_wall"], rows[n][0]["process_cpu"], True) for n in names
+                cell(rows[n][0]["process_wall"], rows[n][0]["process_cpu"], bold=True)
+                for n in names
             )
             + " |"
         )
     else:
         lines.append(
             "| **total (in process)** | "
-            + " | ".join(cell(rows[n][1]["wall"], rows[n][1]["cpu"], True) for n in names)
+            + " | ".join(cell(rows[n][1]["wall"], rows[n][1]["cpu"], bold=True) for n in names)
             + " |"
         )
     lines.append(
