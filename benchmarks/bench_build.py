@@ -164,6 +164,13 @@ def _import_time(code: str, repeats: int) -> tuple[float, float]:
     return mod[0] - bare[0], mod[1] - bare[1]
 
 
+def _import_rows() -> dict[str, str]:
+    """Row label -> code of the import-time table: each library, then each command's path."""
+    rows = {f"`import {m}`": f"import {m}" for m in LIBRARIES}
+    rows.update({f"{label}: `{code}`": code for label, code in COMMAND_IMPORTS.items()})
+    return rows
+
+
 def _table(names, rows, which: int, title: str) -> list[str]:
     """Markdown table "wall / CPU" per stage for run ``which`` (0 cold, 1 warm)."""
     stages = list(dict.fromkeys(s for n in names for s in rows[n][which]["stages"]))
@@ -230,6 +237,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=1, help="processes per example (best kept)")
     ap.add_argument("--examples", default=",".join(EXAMPLES), help="comma-separated names")
     ap.add_argument("--out", default=str(Path(__file__).with_name("results_build.md")))
+    ap.add_argument("--no-imports", action="store_true", help="leave out the import-time table")
     args = ap.parse_args()
 
     from recgen import __version__
@@ -257,20 +265,20 @@ def main() -> None:
     ]
     lines += _table(names, rows, 0, "Cold: a fresh `recgen build` process")
     lines += _table(names, rows, 1, "Warm: a second build in the same process")
-    lines += [
-        "## Import time of a fresh interpreter",
-        "",
-        "Seconds, wall / CPU, best of 3, a bare interpreter start subtracted.",
-        "",
-        "| import | wall / CPU |",
-        "|---|---:|",
-    ]
-    for m in LIBRARIES:
-        w, c = _import_time(f"import {m}", 3)
-        lines.append(f"| `import {m}` | {w:.2f} / {c:.2f} |")
-    for label, code in COMMAND_IMPORTS.items():
-        w, c = _import_time(code, 3)
-        lines.append(f"| {label}: `{code}` | {w:.2f} / {c:.2f} |")
+    if args.no_imports:
+        lines.append("(import-time table left out: `--no-imports`)")
+    else:
+        lines += [
+            "## Import time of a fresh interpreter",
+            "",
+            "Seconds, wall / CPU, best of 3, a bare interpreter start subtracted.",
+            "",
+            "| import | wall / CPU |",
+            "|---|---:|",
+        ]
+        for label, code in _import_rows().items():
+            w, c = _import_time(code, 3)
+            lines.append(f"| {label} | {w:.2f} / {c:.2f} |")
     text = "\n".join(lines) + "\n"
     Path(args.out).write_text(text)
     print(text)
