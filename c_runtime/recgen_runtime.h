@@ -93,6 +93,55 @@ RECGEN_INLINE int64_t recgen_round_shift_res(int64_t v, unsigned q, int32_t *e)
     return (int64_t)(u >> q) - (int64_t)((uint64_t)1 << (63u - q));
 }
 
+/*
+ * sat32(recgen_round_shift(v, q)) in one pass, for 1 <= q <= 31, same
+ * requirement on v. u is recgen_round_shift's biased value (no wrap-around),
+ * s = u ^ 2^63 the two's-complement pattern of w = v + 2^(q-1), and m all
+ * ones when w < 0, else zero. floor(w / 2^q) fits int32 exactly when
+ * -2^(31+q) <= w < 2^(31+q), i.e. when the bits of s from bit 31+q up all
+ * equal its sign bit: ((s ^ m) >> (31+q)) == 0, one test before the shift
+ * (on a 32-bit core, of the high word only). In range, the low 32 bits of
+ * s >> q (a logical shift of a pattern, never of a negative value) are
+ * those of floor(w / 2^q); the sign bit goes through an unsigned bias so
+ * the conversion to int32 is in range. *e = v - y 2^q (before saturation)
+ * as in recgen_round_shift_res. Only unsigned operations that cannot wrap
+ * (nothing trips -fsanitize=unsigned-integer-overflow).
+ */
+RECGEN_INLINE int32_t recgen_round_sat_res_i32(int64_t v, unsigned q, int32_t *e)
+{
+    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
+    uint64_t s = u ^ ((uint64_t)1 << 63);
+    uint64_t m = (s >> 63) != 0u ? ~(uint64_t)0 : (uint64_t)0;
+    uint64_t low = u & (((uint64_t)1 << q) - 1u);
+    *e = (int32_t)((int64_t)low - (int64_t)((uint64_t)1 << (q - 1u)));
+    if (((s ^ m) >> (31u + q)) != 0u) {
+        return m != 0u ? INT32_MIN : INT32_MAX;
+    }
+    return (int32_t)((int64_t)((uint32_t)(s >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
+}
+
+/* sat32(recgen_round_shift(v, q)) for 1 <= q <= 31 (recgen_round_sat_res_i32 without e). */
+RECGEN_INLINE int32_t recgen_round_sat_i32(int64_t v, unsigned q)
+{
+    uint64_t s = (((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u))) ^ ((uint64_t)1 << 63);
+    uint64_t m = (s >> 63) != 0u ? ~(uint64_t)0 : (uint64_t)0;
+    if (((s ^ m) >> (31u + q)) != 0u) {
+        return m != 0u ? INT32_MIN : INT32_MAX;
+    }
+    return (int32_t)((int64_t)((uint32_t)(s >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
+}
+
+/* sat16(recgen_round_shift(v, q)) for 1 <= q <= 47: in range when -2^(15+q) <= w < 2^(15+q). */
+RECGEN_INLINE int16_t recgen_round_sat_i16(int64_t v, unsigned q)
+{
+    uint64_t s = (((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u))) ^ ((uint64_t)1 << 63);
+    uint64_t m = (s >> 63) != 0u ? ~(uint64_t)0 : (uint64_t)0;
+    if (((s ^ m) >> (15u + q)) != 0u) {
+        return m != 0u ? INT16_MIN : INT16_MAX;
+    }
+    return (int16_t)((int32_t)(((uint32_t)(s >> q) & 0xFFFFu) ^ 0x8000u) - (int32_t)0x8000);
+}
+
 /* floor(n / d) for d > 0. */
 RECGEN_INLINE int64_t recgen_floor_div(int64_t n, int64_t d)
 {
@@ -146,9 +195,9 @@ RECGEN_INLINE int32_t recgen_df1_i32_step(recgen_df1_i32_t *s, const int32_t *c,
     int32_t y;
     acc += (int64_t)c[1] * s->x1;
     acc += (int64_t)c[2] * s->x2;
-    acc -= (int64_t)c[3] * s->y1;
-    acc -= (int64_t)c[4] * s->y2;
-    y = recgen_sat_i32(recgen_round_shift(acc, 31u - (unsigned)c[5]));
+    acc += -(int64_t)c[3] * s->y1;
+    acc += -(int64_t)c[4] * s->y2;
+    y = recgen_round_sat_i32(acc, 31u - (unsigned)c[5]);
     s->x2 = s->x1;
     s->x1 = x;
     s->y2 = s->y1;
@@ -211,10 +260,10 @@ RECGEN_INLINE int32_t recgen_df1w_i32_step(recgen_df1w_i32_t *s, const int32_t *
     int32_t y;
     acc += (int64_t)c[1] * s->x1;
     acc += (int64_t)c[2] * s->x2;
-    acc -= (int64_t)c[3] * s->y1;
-    acc -= (int64_t)c[4] * s->y2;
+    acc += -(int64_t)c[3] * s->y1;
+    acc += -(int64_t)c[4] * s->y2;
     acc -= recgen_round_shift(fb, q);
-    y = recgen_sat_i32(recgen_round_shift_res(acc, q, &e));
+    y = recgen_round_sat_res_i32(acc, q, &e);
     s->x2 = s->x1;
     s->x1 = x;
     s->y2 = s->y1;
@@ -312,10 +361,10 @@ RECGEN_INLINE int32_t recgen_df1wr_i32_step(recgen_df1wr_i32_t *s, const int32_t
     acc += (int64_t)c[1] * s->x1;
     acc += (int64_t)c[2] * s->x2;
     acc += recgen_round_shift(fr, p);
-    acc -= (int64_t)c[3] * s->y1;
-    acc -= (int64_t)c[4] * s->y2;
+    acc += -(int64_t)c[3] * s->y1;
+    acc += -(int64_t)c[4] * s->y2;
     acc -= recgen_round_shift(fb, q);
-    y = recgen_sat_i32(recgen_round_shift_res(acc, q, &e));
+    y = recgen_round_sat_res_i32(acc, q, &e);
     s->x2 = s->x1;
     s->x1 = x;
     s->y2 = s->y1;
@@ -380,13 +429,13 @@ RECGEN_INLINE int32_t recgen_in_q15(int16_t x)
 /* Output stage: sat(round(y G / 2^(31 - sg))), c = {G, sg}. */
 RECGEN_INLINE int32_t recgen_out_q31(int32_t y, const int32_t *c)
 {
-    return recgen_sat_i32(recgen_round_shift((int64_t)y * c[0], 31u - (unsigned)c[1]));
+    return recgen_round_sat_i32((int64_t)y * c[0], 31u - (unsigned)c[1]);
 }
 
 /* Output stage to a 16-bit D/A word: sat16(round(y G / 2^(47 - sg))), c = {G, sg}. */
 RECGEN_INLINE int16_t recgen_out_q15(int32_t y, const int32_t *c)
 {
-    return recgen_sat_i16(recgen_round_shift((int64_t)y * c[0], 47u - (unsigned)c[1]));
+    return recgen_round_sat_i16((int64_t)y * c[0], 47u - (unsigned)c[1]);
 }
 
 /*
@@ -397,14 +446,14 @@ RECGEN_INLINE int16_t recgen_out_q15(int32_t y, const int32_t *c)
 RECGEN_INLINE int32_t recgen_out_res_q31(int32_t y, int32_t e, unsigned q, const int32_t *c)
 {
     int64_t p = (int64_t)y * c[0] + recgen_round_shift((int64_t)e * c[0], q);
-    return recgen_sat_i32(recgen_round_shift(p, 31u - (unsigned)c[1]));
+    return recgen_round_sat_i32(p, 31u - (unsigned)c[1]);
 }
 
 /* As recgen_out_res_q31, to a 16-bit D/A word (shift 47 - sg). */
 RECGEN_INLINE int16_t recgen_out_res_q15(int32_t y, int32_t e, unsigned q, const int32_t *c)
 {
     int64_t p = (int64_t)y * c[0] + recgen_round_shift((int64_t)e * c[0], q);
-    return recgen_sat_i16(recgen_round_shift(p, 47u - (unsigned)c[1]));
+    return recgen_round_sat_i16(p, 47u - (unsigned)c[1]);
 }
 
 /* Symmetric output clamp to [-lim, lim], lim >= 0 (so -lim cannot overflow). */
