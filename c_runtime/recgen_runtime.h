@@ -19,6 +19,9 @@
  * Configuration (-D switches):
  *   RECGEN_INLINE          storage/inline keywords of the helpers
  *                          (default: static inline).
+ *   RECGEN_SAMPLE_INLINE   storage/inline keywords of a filter's per-sample
+ *                          function (default: static inline, always_inline
+ *                          under gcc and clang).
  *   RECGEN_NO_FLOAT        leave out the float (f32) helpers.
  *   RECGEN_NO_DOUBLE       leave out the double (f64) helpers.
  */
@@ -33,6 +36,18 @@
 
 #ifndef RECGEN_INLINE
 #define RECGEN_INLINE static inline
+#endif
+
+/* Storage and inline keywords of a generated filter's per-sample function, which
+ * _process calls inside its block loop: always inlined where the compiler offers
+ * the GNU attribute (gcc, clang), so the state stays in registers across the block
+ * instead of being passed through memory to an out-of-line call. */
+#ifndef RECGEN_SAMPLE_INLINE
+#if defined(__GNUC__)
+#define RECGEN_SAMPLE_INLINE static inline __attribute__((always_inline))
+#else
+#define RECGEN_SAMPLE_INLINE static inline
+#endif
 #endif
 
 /* Coefficient words per section: b0 b1 b2 a1 a2, then shift (fixed) or DC gain (float). */

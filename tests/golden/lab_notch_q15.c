@@ -32,8 +32,8 @@ void lab_notch_q15_init_steady(lab_notch_q15_state_t *s, int16_t x)
     (void)v;
 }
 
-/* One sample; static so that _process can inline it into its block loop. */
-static inline int16_t lab_notch_q15_sample(lab_notch_q15_state_t *s, int16_t x)
+/* One sample; inlined into _step and into _process's block loop. */
+RECGEN_SAMPLE_INLINE int16_t lab_notch_q15_sample(lab_notch_q15_state_t *s, int16_t x)
 {
     int32_t v = recgen_in_q15(x);
     v = recgen_df1_i32_step(&s->s0, &lab_notch_q15_coeff[0u], v);
