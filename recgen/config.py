@@ -1214,3 +1214,9 @@ def load_config(path: str | Path) -> Drive:
 from recgen.simulate.config import SimulationSection, parse_simulation  # noqa: E402
 
 SECTION_MODELS["simulation"] = SimulationSection
+
+# [precision] (the accuracy/cost dial) has its model in recgen.precision_config.
+from recgen.precision_config import PrecisionSection  # noqa: E402
+
+SECTIONS += ("precision",)
+SECTION_MODELS["precision"] = PrecisionSection

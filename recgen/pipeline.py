@@ -177,12 +177,13 @@ def emit_variant(stages: Stages, variant: str, *, test_vectors: bool = False) ->
     """
     from recgen.codegen import render_filter, runtime_files
     from recgen.fixedpoint import analyse_bounds, implement
+    from recgen.fixedpoint.dial import apply_budget
 
     files: dict[str, str] = {}
     entries = []
     impls = []
     for fs in stages.filters:
-        impl = implement(fs.cascade, variant)
+        impl = apply_budget(implement(fs.cascade, variant), stages.drive, fs.role)  # [precision]
         if impl.is_fixed:
             rep = analyse_bounds(impl)
             if not rep.overflow_free:

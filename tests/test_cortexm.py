@@ -125,8 +125,16 @@ def test_plan_rows_of_the_notch_are_committed(lab):
 
     sha, impls = lab
     committed = set((RESULTS.parent / "results_plans.md").read_text().splitlines())
-    lines = [plan_line(r) for r in plan_rows("lab_15hp_notch", impls["lab_15hp_notch"]["q31"], sha)]
+    from recgen.fixedpoint.dial import estimated_m4f_instructions
+    from recgen.fixedpoint.plans import with_plan
+
+    impl = impls["lab_15hp_notch"]["q31"]
+    rows = plan_rows("lab_15hp_notch", impl, sha)
+    lines = [plan_line(r) for r in rows]
     assert len(lines) == 3
+    for r in rows:  # the dial's cost model (fitted to the REC and notch plans) within 10 %
+        est = estimated_m4f_instructions(with_plan(impl, r["plan"]))
+        assert est == pytest.approx(r["cost"].process.instructions, rel=0.10), r["plan"]
     for line in lines:
         assert "bit-exact" in line, line
         assert line in committed, (

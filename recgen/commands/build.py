@@ -197,6 +197,7 @@ def run(args: argparse.Namespace) -> int:
         failures += simulation.failures
     with progress.stage("coefficient sheet and plots"):
         from recgen.fixedpoint import implement
+        from recgen.fixedpoint.dial import apply_budget
         from recgen.sheet.assemble import FilterBuild, SheetInputs, sheet_files
 
         builds = []
@@ -204,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
             impls = []
             for v in variants:
                 if v in variant_files:
-                    impls.append(implement(fs.cascade, v))
+                    impls.append(apply_budget(implement(fs.cascade, v), drive, fs.role))
             summary = _summary_rec(design.rec) if fs.role == "rec" else _summary_notch(design.notch)
             builds.append(
                 FilterBuild(

@@ -40,6 +40,7 @@ __all__ = [
     "TREATMENTS",
     "all_plans",
     "bench_input",
+    "default_plan",
     "measured_rms_lsb",
     "plan_of",
     "predicted_rms_lsb",
@@ -60,6 +61,13 @@ def plan_of(impl: Implementation) -> tuple[str, ...]:
         )
         out.append("carry" if carried else "feedback" if sec.feedback else "plain")
     return tuple(out)
+
+
+def default_plan(impl: Implementation) -> tuple[str, ...]:
+    """recgen's default plan for ``impl``'s words, whatever plan ``impl`` itself has."""
+    from recgen.fixedpoint.realise import _with_feedback  # the rule implement() applies
+
+    return plan_of(_with_feedback(impl))
 
 
 def with_plan(impl: Implementation, plan: tuple[str, ...]) -> Implementation:

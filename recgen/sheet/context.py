@@ -18,6 +18,7 @@ from recgen.filters import ContinuousFilter
 from recgen.sheet.campbell import HARMONICS, campbell_table
 from recgen.sheet.coefficients import CoefficientEntry, CoefficientTable, drive_sections
 from recgen.sheet.integer_algorithm import integer_algorithm
+from recgen.sheet.precision import precision_rows
 from recgen.sheet.render import fmt, fmt_complex, fmt_hex32
 
 __all__ = [
@@ -448,6 +449,7 @@ def filter_context(
                 f"{len(impl.sections)} section(s), stored as {stored}",
                 "note": note,
                 "algorithm": integer_algorithm(impl, prefix),
+                "precision": precision_rows(impl),  # recgen.sheet.precision
                 "rows": [
                     {
                         "section": e.section,

@@ -72,8 +72,10 @@ class DesignedFilters:
 
     def implementation(self, role: str, variant: str):
         from recgen.fixedpoint import implement
+        from recgen.fixedpoint.dial import apply_budget
 
-        return implement(self.filter_stage(role).cascade, variant)
+        impl = implement(self.filter_stage(role).cascade, variant)
+        return apply_budget(impl, self.stages.drive, role)  # [precision]
 
 
 def design_filters(drive: Drive, roles: tuple[str, ...] = ("rec", "notch")) -> DesignedFilters:

@@ -1,0 +1,165 @@
+"""The accuracy/cost dial: a filter's precision plan chosen against a budget.
+
+``[precision]`` in the drive file (:mod:`recgen.precision_config`) gives per
+filter an error budget (``<role>_error_lsb``: the cheapest plan whose
+predicted RMS rounding error, :func:`~recgen.fixedpoint.plans.predicted_rms_lsb`,
+stays within it) or a cost budget (``<role>_cost``: the most accurate plan
+that needs at most that many Cortex-M4F instructions per sample). Without a
+budget the default plan stands. Every plan has the same coefficient words and
+passes the same overflow proof, so the choice changes only which runtime
+helpers the C calls, and verify checks the chosen plan bit for bit.
+
+The cost of a plan must be known while building, where no cross compiler or
+emulator need be installed, so it comes from :func:`estimated_m4f_instructions`:
+the operations the generated C executes per sample (32x32->64 multiplies,
+round-and-saturate steps, the output clamp), weighted by per-operation costs
+fitted by least squares to the emulated Cortex-M4F counts of every plan of
+the lab filters (``benchmarks/bench_plans.py``, strict ``-O2``). The test
+suite checks the estimate against the emulator; the sheet shows both.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from recgen.fixedpoint.formats import Implementation
+from recgen.fixedpoint.plans import all_plans, plan_of, predicted_rms_lsb
+
+__all__ = [
+    "M4F_WEIGHTS",
+    "Budget",
+    "Choice",
+    "apply_budget",
+    "budget_of",
+    "choose_plan",
+    "estimated_m4f_instructions",
+    "operation_counts",
+]
+
+#: Cortex-M4F instructions per operation (least squares over the 22 emulated lab plans,
+#: q31 and q15, strict -O2; largest misfit 2.4 %): the per-sample loop (its load, store
+#: and branch fold into the other weights: 0), one 32x32->64 multiply-accumulate with a
+#: nonzero coefficient (with its state move), one round-and-saturate (or rounding of a
+#: residue term), the residue bookkeeping of a residue-feedback section, the output
+#: clamp, the q15 input and output words.
+M4F_WEIGHTS = {
+    "sample": 0.0, "mac": 4.4, "round": 4.2, "feedback": 6.7, "clamp": 11.5, "q15": -0.5,
+}  # fmt: skip
+
+
+def operation_counts(impl: Implementation) -> dict[str, int]:
+    """What the generated C executes per sample of fixed-point ``impl``, by kind."""
+    macs = rounds = wide = 0
+    for sec in impl.sections:
+        b_nz = sum(int(v) != 0 for v in sec.b)
+        a_nz = sum(int(v) != 0 for v in sec.a)
+        macs += b_nz + a_nz
+        rounds += 1
+        if sec.feedback:
+            macs += a_nz  # a1 e1 + a2 e2
+            rounds += 1
+            wide += 1
+        if sec.input_residue:
+            macs += b_nz  # b0 r + b1 r1 + b2 r2
+            rounds += 1
+    macs += 1  # output gain
+    rounds += 1
+    if impl.output_residue:
+        macs += 1
+        rounds += 1
+    return {
+        "sample": 1,
+        "mac": macs,
+        "round": rounds,
+        "feedback": wide,
+        "clamp": int(impl.clamp_word is not None),
+        "q15": int(impl.variant == "q15"),
+    }
+
+
+def estimated_m4f_instructions(impl: Implementation) -> float:
+    """Estimated Cortex-M4F instructions per sample of ``impl``'s ``_process`` (see module)."""
+    return sum(M4F_WEIGHTS[k] * n for k, n in operation_counts(impl).items())
+
+
+@dataclass(frozen=True)
+class Budget:
+    """One filter's budget: RMS rounding error in output LSB, or M4F instructions per sample."""
+
+    error_lsb: float | None = None
+    cost: float | None = None
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The plan chosen for a budget, with what decided it."""
+
+    plan: tuple[str, ...]
+    implementation: Implementation
+    predicted_rms_lsb: float
+    estimated_instructions: float
+    budget: Budget
+    met: bool  # False: no plan meets the budget; the nearest one is taken
+
+
+def budget_of(drive, role: str) -> Budget | None:
+    """The ``[precision]`` budget of filter ``role`` in ``drive`` (None: default plan).
+
+    Read from the validated drive file's text (``Drive.source``), so the
+    Drive record needs no field of its own.
+    """
+    src = getattr(drive, "source", {}) or {}
+    err = src.get(f"precision.{role}_error_lsb")
+    cost = src.get(f"precision.{role}_cost")
+    if err is None and cost is None:
+        return None
+    return Budget(
+        error_lsb=None if err is None else float(err), cost=None if cost is None else float(cost)
+    )
+
+
+def choose_plan(impl: Implementation, budget: Budget) -> Choice:
+    """The plan of fixed-point ``impl`` for ``budget`` (see module); ties go to the default.
+
+    When no plan meets the budget, the nearest is taken (the most accurate
+    for an error budget, the cheapest for a cost budget) and ``met`` is False.
+    """
+    default = plan_of(impl)
+    rows = []
+    for plan, im in all_plans(impl):
+        rows.append((plan, im, predicted_rms_lsb(im), estimated_m4f_instructions(im)))
+
+    def pick(candidates, key):
+        return min(candidates, key=lambda r: (key(r), r[0] != default))
+
+    if budget.error_lsb is not None:
+        ok = [r for r in rows if r[2] <= budget.error_lsb]
+        best = pick(ok, lambda r: (r[3], r[2])) if ok else pick(rows, lambda r: (r[2], r[3]))
+    elif budget.cost is not None:
+        ok = [r for r in rows if r[3] <= budget.cost]
+        best = pick(ok, lambda r: (r[2], r[3])) if ok else pick(rows, lambda r: (r[3], r[2]))
+    else:
+        ok = rows
+        best = next(r for r in rows if r[0] == default)
+    plan, im, err, cost = best
+    return Choice(plan, im, err, cost, budget, met=bool(ok))
+
+
+def apply_budget(impl: Implementation, drive, role: str) -> Implementation:
+    """``impl`` with the plan ``drive``'s ``[precision]`` budget for ``role`` picks (if any)."""
+    budget = budget_of(drive, role)
+    if budget is None or not impl.is_fixed:
+        return impl
+    return choose_plan(impl, budget).implementation
+
+
+def _fit_weights(points) -> dict[str, float]:  # pragma: no cover - calibration aid
+    """Least-squares weights from ``[(Implementation, emulated instructions), ...]``."""
+    import numpy as np
+
+    keys = list(M4F_WEIGHTS)
+    a = np.array([[operation_counts(im)[k] for k in keys] for im, _ in points], dtype=float)
+    b = np.array([c for _, c in points])
+    w, *_ = np.linalg.lstsq(a, b, rcond=None)
+    return {k: round(float(v), 1) for k, v in zip(keys, w, strict=True) if math.isfinite(v)}

@@ -1,0 +1,35 @@
+"""The sheet's accuracy/cost dial: every precision plan of a fixed-point variant.
+
+Per plan (residue treatment per section, :mod:`recgen.fixedpoint.plans`): the
+predicted RMS rounding error in output LSB beside the estimated Cortex-M4F
+instructions per sample (:func:`recgen.fixedpoint.dial.estimated_m4f_instructions`,
+fitted to emulated counts; ``benchmarks/results_plans.md`` has the emulated
+figures of the lab filters), with the plan the C runs and recgen's default
+marked, so the engineer sees what a ``[precision]`` budget would buy.
+"""
+
+from __future__ import annotations
+
+from recgen.fixedpoint.dial import estimated_m4f_instructions
+from recgen.fixedpoint.plans import all_plans, default_plan, plan_of, predicted_rms_lsb
+
+__all__ = ["precision_rows"]
+
+
+def precision_rows(impl) -> list[dict[str, str]]:
+    """Rows of the dial for ``impl`` (fixed point only; empty for float variants)."""
+    if not impl.is_fixed:
+        return []
+    used = plan_of(impl)
+    default = default_plan(impl)
+    return [
+        {
+            "plan": " + ".join(plan),
+            "error": f"{predicted_rms_lsb(im):.3g}",
+            "cost": f"{estimated_m4f_instructions(im):.0f}",
+            "mark": ", ".join(
+                m for m, on in (("in the C", plan == used), ("default", plan == default)) if on
+            ),
+        }
+        for plan, im in all_plans(impl)
+    ]

@@ -1,0 +1,93 @@
+"""The accuracy/cost dial: ``[precision]`` budgets choose a filter's precision plan."""
+
+from __future__ import annotations
+
+import types
+
+import pytest
+from _arith_cases import ALL, REAL
+
+from recgen.config import parse_config
+from recgen.discrete import discretize, to_sos
+from recgen.errors import InputError
+from recgen.fixedpoint.bounds import analyse_bounds
+from recgen.fixedpoint.dial import (
+    Budget,
+    apply_budget,
+    budget_of,
+    choose_plan,
+    estimated_m4f_instructions,
+)
+from recgen.fixedpoint.plans import all_plans, default_plan, plan_of, predicted_rms_lsb
+from recgen.fixedpoint.realise import implement
+from recgen.resources import example_config
+
+
+@pytest.fixture(scope="module")
+def rec_q31():
+    """The frozen lab REC (two sections, default plan carry + carry)."""
+    return implement(to_sos(discretize(REAL["lab15_rec"]())), "q31")
+
+
+def _lab_text(extra: str) -> str:
+    return example_config("lab_15hp").read_text() + "\n[precision]\n" + extra
+
+
+def test_budgets_are_read_from_the_drive_file():
+    drive = parse_config(_lab_text("rec_error_lsb = 6.0\nnotch_cost = 60\n"), "lab.toml")
+    assert budget_of(drive, "rec") == Budget(error_lsb=6.0)
+    assert budget_of(drive, "notch") == Budget(cost=60.0)
+    assert budget_of(parse_config(_lab_text(""), "lab.toml"), "rec") is None
+
+
+@pytest.mark.parametrize(
+    ("extra", "where"),
+    [
+        ("rec_error_lsb = 1\nrec_cost = 90\n", "[precision] rec_cost = 90: rec_error_lsb is given"),
+        ("notch_cost = 0\n", "[precision] notch_cost = 0"),
+        ("rec_eror_lsb = 1\n", "did you mean 'rec_error_lsb'"),
+    ],
+)
+def test_bad_budgets_name_the_key(extra, where):
+    with pytest.raises(InputError, match=__import__("re").escape(where)):
+        parse_config(_lab_text(extra), "lab.toml")
+
+
+def test_error_budget_takes_the_cheapest_plan_within_it(rec_q31):
+    """Hand-checked against the plan table: within 6 LSB only the plans that carry s1's residue.
+
+    predicted RMS: plain+carry 5.67, feedback+carry 5.88, carry+carry 0.289 LSB (the others
+    >= 6.4); cheapest of the three: plain + carry (one feedback section fewer).
+    """
+    errs = {p: predicted_rms_lsb(im) for p, im in all_plans(rec_q31)}
+    within = {p for p, e in errs.items() if e <= 6.0}
+    assert within == {("plain", "carry"), ("feedback", "carry"), ("carry", "carry")}
+    c = choose_plan(rec_q31, Budget(error_lsb=6.0))
+    assert c.met and c.plan == ("plain", "carry")
+    assert c.predicted_rms_lsb == pytest.approx(errs[c.plan])
+    assert analyse_bounds(c.implementation).overflow_free
+    # tighter than every plan: the most accurate is taken, and the choice says so
+    tight = choose_plan(rec_q31, Budget(error_lsb=0.1))
+    assert not tight.met and tight.plan == default_plan(rec_q31) == ("carry", "carry")
+
+
+def test_cost_budget_takes_the_most_accurate_plan_within_it(rec_q31):
+    costs = {p: estimated_m4f_instructions(im) for p, im in all_plans(rec_q31)}
+    budget = costs[("plain", "feedback")] + 0.5  # dearer plans out
+    c = choose_plan(rec_q31, Budget(cost=budget))
+    assert c.met and c.estimated_instructions <= budget
+    cheaper = [im for p, im in all_plans(rec_q31) if costs[p] <= budget]
+    assert c.predicted_rms_lsb == min(predicted_rms_lsb(im) for im in cheaper)
+    assert plan_of(c.implementation) == c.plan
+    low = choose_plan(rec_q31, Budget(cost=1.0))
+    assert not low.met and low.plan == ("plain", "plain")  # the cheapest, flagged
+
+
+def test_apply_budget_leaves_floats_and_unbudgeted_filters_alone():
+    cascade = to_sos(discretize(ALL["lab_notch"]()))
+    drive = types.SimpleNamespace(source={"precision.notch_error_lsb": "100"})
+    q31 = implement(cascade, "q31")
+    assert plan_of(apply_budget(q31, drive, "notch")) == ("plain",)
+    assert apply_budget(q31, drive, "rec") == q31
+    f32 = implement(cascade, "f32")
+    assert apply_budget(f32, drive, "notch") is f32
