@@ -43,7 +43,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from cortexm_section import cortexm_lines, goal_lines
+from cortexm_section import cortexm_lines, goal_lines, goal_table_lines, plan_costs
 from scipy import signal
 
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, find_sdist, sdist_dir
@@ -473,6 +473,7 @@ def main(argv: list[str] | None = None) -> int:
         {p: {v: i for v, i in iv.items() if v != "f64"} for p, iv in designs.items()}, sha, sdist
     )
     goal = goal_lines(cm_rows, errors, designs)
+    goal += ["", *goal_table_lines(cm_rows, errors, designs, plan_costs(designs, sha))]
 
     lines += ["", "### Notes", ""]
     for prefix, v, name, ips, err, cips, cerr, lsb, coeff in summary:

@@ -156,3 +156,108 @@ def _target(v, name, ri, ci, err, cerr, errors, prefix) -> tuple[str, str]:
 
 
 __all__ = ["BUILDS", "cortexm_lines", "goal_lines"]
+
+
+def plan_costs(impls: dict, sha: str) -> dict:
+    """{(core, filter, variant, plan): (Cost of _process, code bytes, measured RMS LSB)}.
+
+    Every precision plan of every fixed-point variant on every core (strict -O2), so the
+    goal table can name the cheapest plan that meets a CMSIS kernel's error on each core.
+    """
+    import tempfile
+
+    from recgen.cortexm.measure import measure_filter
+    from recgen.fixedpoint.plans import all_plans, measured_rms_lsb
+
+    out = {}
+    for prefix, by_variant in impls.items():
+        for v in ("q31", "q15"):
+            for plan, im in all_plans(by_variant[v]):
+                err = measured_rms_lsb(im)
+                for core in CORES.values():
+                    with tempfile.TemporaryDirectory(prefix="recgen-goal-") as tmp:
+                        c = measure_filter(im, prefix, sha, core, Path(tmp), "-O2")
+                    if not c.bit_exact:
+                        raise RuntimeError(f"{prefix} {v} {plan} on {core.name}: not bit-exact")
+                    out[(core.name, prefix, v, plan)] = (c.process, c.text_bytes, err)
+        print(f"goal plans: {prefix} done")
+    return out
+
+
+GOAL_HEADER = (
+    "| core | filter | variant | CMSIS kernel | CMSIS build | CMSIS instr | CMSIS cycles "
+    "| CMSIS error | CMSIS kernel + table bytes | recgen default instr | cycles | error | bytes "
+    "| cheapest recgen plan at <= CMSIS error | instr | cycles | error | bytes "
+    "| recgen plan instr / CMSIS instr |",
+    "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|",
+)
+
+
+def goal_table_lines(rows: dict, errors: dict, impls: dict, plans: dict) -> list[str]:
+    """Per core, filter, variant, CMSIS kernel and CMSIS build: recgen beside CMSIS.
+
+    recgen's default plan (strict -O2) and the cheapest plan on that core whose measured RMS
+    error (exact model, the first table's input) is no larger than the kernel's; ``plans``
+    from :func:`plan_costs`, ``rows`` from :func:`cortexm_lines`, ``errors`` as for
+    :func:`goal_lines`.
+    """
+    from recgen.fixedpoint.plans import plan_of
+
+    lines = [
+        "## Goal table: recgen against every CMSIS-DSP kernel and build, on every core",
+        "",
+        "One line per core, filter, variant, CMSIS kernel and CMSIS build (as shipped, and "
+        "rebuilt with recgen's strict flags at -O2 and -O3). Instructions and estimated cycles "
+        "per sample inside a block (`process`, emulated as in the Cortex-M table); errors: RMS "
+        "against the float64 design on the first table's input (recgen: the exact model, "
+        "bit-exact on every core; CMSIS: the PyPI wheel's kernel, which the integer builds "
+        "reproduce bit for bit; the float builds evaluate in another order, so their error "
+        "is the wheel's, approximately). recgen at strict -O2: its default plan, and the "
+        "cheapest precision plan on that core (`benchmarks/results_plans.md` explains the "
+        "plans; a `[precision]` budget in the drive file chooses one) whose error is no larger "
+        "than the kernel's ('none' when no plan is that accurate). Code bytes: recgen's filter "
+        "object (code and table); CMSIS's kernel and init function, shared by every filter, "
+        "plus this filter's coefficient table.",
+        "",
+        *GOAL_HEADER,
+    ]
+    for core in CORES.values():
+        for prefix, by_variant in impls.items():
+            for v in core.variants:
+                impl = by_variant[v]
+                r = rows[(core.name, prefix, f"recgen {v}", "strict -O2")]
+                table = 5 * len(impl.sections) * (2 if v == "q15" else 4)
+                for name in CMSIS_FOR[v]:
+                    err, cerr, lsb = errors[(prefix, v, name)]
+                    best = "-", None
+                    if impl.is_fixed:
+                        ok = [
+                            (cost.instructions, plan, cost, size, e)
+                            for (c, p, vv, plan), (cost, size, e) in plans.items()
+                            if (c, p, vv) == (core.name, prefix, v) and e * lsb <= cerr
+                        ]
+                        best = ("none", None) if not ok else (" + ".join(min(ok)[1]), min(ok))
+                    for build in BUILDS:
+                        c = rows[(core.name, prefix, f"`{name}`", build)]
+                        cells = [
+                            core.name, prefix, v, f"`{name}`", build,
+                            f"{c.process.instructions:.1f}", f"{c.process.cycles:.1f}",
+                            _unit(cerr, lsb), f"{c.code_bytes} + {table}",
+                            f"{r.process.instructions:.1f}", f"{r.process.cycles:.1f}",
+                            _unit(err, lsb), str(r.code_bytes),
+                        ]  # fmt: skip
+                        if best[1] is None:
+                            cells += [best[0], "-", "-", "-", "-", "-"]
+                        else:
+                            _, plan, cost, size, e = best[1]
+                            tag = " (default)" if plan == plan_of(impl) else ""
+                            cells += [
+                                best[0] + tag, f"{cost.instructions:.1f}", f"{cost.cycles:.1f}",
+                                f"{e:.3g} LSB", str(size),
+                                _ratio(cost.instructions, c.process.instructions),
+                            ]  # fmt: skip
+                        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+__all__ += ["GOAL_HEADER", "goal_table_lines", "plan_costs"]

@@ -141,3 +141,72 @@ def test_plan_rows_of_the_notch_are_committed(lab):
             "benchmarks/results_plans.md is stale: run `python benchmarks/bench_plans.py`; "
             f"missing line:\n{line}"
         )
+
+
+def _bench_cmsis():
+    """benchmarks/bench_cmsis.py as a module (its helpers measure the committed figures)."""
+    import importlib.util
+    import sys
+
+    bench = RESULTS.parent
+    if str(bench) not in sys.path:
+        sys.path.insert(0, str(bench))
+    spec = importlib.util.spec_from_file_location("bench_cmsis", bench / "bench_cmsis.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_host_callgrind_rows_of_the_notch_are_committed(lab, committed, tmp_path):
+    """Issue 10 item 6: the host (x86-64 callgrind) instr/sample of recgen's lab notch.
+
+    Recomputed exactly as benchmarks/bench_cmsis.py does (gcc -O3 strict, the difference of
+    two run lengths inside ``_process``); each must open a committed row of the first table.
+    The REC rows use the same code path (left to the benchmark: about 10 s more).
+    """
+    for tool in ("gcc", "valgrind", "callgrind_annotate"):
+        if shutil.which(tool) is None:
+            pytest.skip(f"{tool} not installed (valgrind, gcc)")
+    bench = _bench_cmsis()
+    sha, impls = lab
+    for v in ("f32", "q31", "q15"):
+        ips, _, _ = bench._recgen_runs("lab_15hp_notch", impls["lab_15hp_notch"][v], sha, tmp_path)
+        head = f"| lab_15hp_notch | {v} | {ips:.1f} | "
+        assert any(line.startswith(head) for line in committed), f"{STALE}; no line opens {head}"
+
+
+def _table(lines: list[str], header: str) -> list[list[str]]:
+    """Cells of the Markdown table whose header line is ``header``."""
+    i = lines.index(header)
+    rows = []
+    for line in lines[i + 2 :]:
+        if not line.startswith("|"):
+            break
+        rows.append([c.strip() for c in line.strip("|").split("|")])
+    return rows
+
+
+def test_goal_table_agrees_with_the_measured_tables():
+    """Every goal-table line repeats the Cortex-M table's figures of the same runs.
+
+    The Cortex-M table itself is recomputed above, so a stale goal table fails here;
+    the M4F q31 plan cells equal results_plans.md's (recomputed for the notch above).
+    """
+    from recgen.cortexm.table import HEADER, PLAN_HEADER
+
+    lines = RESULTS.read_text().splitlines()
+    cm = {(r[0], r[1], r[3], r[4]): r for r in _table(lines, HEADER[0])}
+    goal = _table(lines, _bench_cmsis().GOAL_HEADER[0])
+    plan_lines = (RESULTS.parent / "results_plans.md").read_text().splitlines()
+    plans = {(r[0], r[1]): r for r in _table(plan_lines, PLAN_HEADER[0])}
+    # cores x filters x CMSIS builds x kernels per filter (4 with f32; the M0+ has no f32)
+    assert len(goal) == 2 * 2 * 3 * 4 + 2 * 3 * 3
+    for g in goal:
+        core, prefix, v, kernel, build = g[:5]
+        c = cm[(core, prefix, kernel, build)]
+        r = cm[(core, prefix, f"recgen {v}", "strict -O2")]
+        assert g[5:7] == [c[5], c[7]] and g[8].split(" + ")[0] == c[10], g
+        assert g[9:11] == [r[5], r[7]] and g[12] == r[10], g
+        if core == "cortex-m4f" and v == "q31" and g[13] != "none":
+            p = plans[(prefix, g[13].removesuffix(" (default)"))]
+            assert g[14:16] == [p[5], p[6]] and g[17] == p[8], g
