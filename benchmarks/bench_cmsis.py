@@ -22,6 +22,9 @@ For the lab REC and notch, per variant:
   of recgen's variants and of CMSIS-DSP's kernels built from their sources,
   run in the unicorn emulator (``cortexm_section.py``, :mod:`recgen.cortexm`),
   and the issue-15 goal comparison on the M4F.
+* the goal table: per core, filter, variant, CMSIS kernel and CMSIS build,
+  recgen's default plan and its cheapest precision plan at no more error than
+  the kernel, instructions, estimated cycles, errors and code bytes side by side.
 
 Run: ``python benchmarks/bench_cmsis.py [-o benchmarks/results.md]``. Needs
 gcc, valgrind, cmake, arm-none-eabi-gcc, the ``cmsisdsp`` and ``unicorn``
