@@ -143,15 +143,15 @@ def test_plan_rows_of_the_notch_are_committed(lab):
         )
 
 
-def _bench_cmsis():
-    """benchmarks/bench_cmsis.py as a module (its helpers measure the committed figures)."""
+def _bench(name: str = "bench_cmsis"):
+    """A script of benchmarks/ as a module (its helpers measure the committed figures)."""
     import importlib.util
     import sys
 
     bench = RESULTS.parent
     if str(bench) not in sys.path:
         sys.path.insert(0, str(bench))
-    spec = importlib.util.spec_from_file_location("bench_cmsis", bench / "bench_cmsis.py")
+    spec = importlib.util.spec_from_file_location(name, bench / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -167,7 +167,7 @@ def test_host_callgrind_rows_of_the_notch_are_committed(lab, committed, tmp_path
     for tool in ("gcc", "valgrind", "callgrind_annotate"):
         if shutil.which(tool) is None:
             pytest.skip(f"{tool} not installed (valgrind, gcc)")
-    bench = _bench_cmsis()
+    bench = _bench()
     sha, impls = lab
     for v in ("f32", "q31", "q15"):
         ips, _, _ = bench._recgen_runs("lab_15hp_notch", impls["lab_15hp_notch"][v], sha, tmp_path)
@@ -196,7 +196,7 @@ def test_goal_table_agrees_with_the_measured_tables():
 
     lines = RESULTS.read_text().splitlines()
     cm = {(r[0], r[1], r[3], r[4]): r for r in _table(lines, HEADER[0])}
-    goal = _table(lines, _bench_cmsis().GOAL_HEADER[0])
+    goal = _table(lines, _bench("cortexm_section").GOAL_HEADER[0])
     plan_lines = (RESULTS.parent / "results_plans.md").read_text().splitlines()
     plans = {(r[0], r[1]): r for r in _table(plan_lines, PLAN_HEADER[0])}
     # cores x filters x CMSIS builds x kernels per filter (4 with f32; the M0+ has no f32)
