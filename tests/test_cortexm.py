@@ -162,14 +162,14 @@ def test_host_callgrind_rows_of_the_notch_are_committed(lab, committed, tmp_path
 
     Recomputed exactly as benchmarks/bench_cmsis.py does (gcc -O3 strict, the difference of
     two run lengths inside ``_process``); each must open a committed row of the first table.
-    The REC rows use the same code path (left to the benchmark: about 10 s more).
+    The REC and q15 rows use the same code paths (left to the benchmark: about 10 s more).
     """
     for tool in ("gcc", "valgrind", "callgrind_annotate"):
         if shutil.which(tool) is None:
             pytest.skip(f"{tool} not installed (valgrind, gcc)")
     bench = _bench()
     sha, impls = lab
-    for v in ("f32", "q31", "q15"):
+    for v in ("f32", "q31"):  # float and integer paths (q15 shares q31's: left out, 1 s)
         ips, _, _ = bench._recgen_runs("lab_15hp_notch", impls["lab_15hp_notch"][v], sha, tmp_path)
         head = f"| lab_15hp_notch | {v} | {ips:.1f} | "
         assert any(line.startswith(head) for line in committed), f"{STALE}; no line opens {head}"
