@@ -55,6 +55,15 @@
 
 /* ------------------------------------------------------------ integer helpers */
 
+/*
+ * No separate __ARM_FEATURE_DSP path: the fixed-point arithmetic is 32x32->64
+ * multiply-accumulates with exact 64-bit sums, and on a Cortex-M3/M4/M7 gcc and
+ * clang already emit SMULL/SMLAL (ARMv7-M base instructions) for the portable
+ * C below. The DSP extension's additions (SMLALD/SMLAD dual 16-bit MACs, SSAT to
+ * a 32-bit result, QADD) work on 16-bit halves or saturate 32-bit sums, so no
+ * bit-identical use of them exists for this arithmetic.
+ */
+
 /* Saturate a 64-bit value to int32. */
 RECGEN_INLINE int32_t recgen_sat_i32(int64_t v)
 {
