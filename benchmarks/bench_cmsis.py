@@ -22,6 +22,9 @@ For the lab REC and notch, per variant:
   of recgen's variants and of CMSIS-DSP's kernels built from their sources,
   run in the unicorn emulator (``cortexm_section.py``, :mod:`recgen.cortexm`),
   and the issue-15 goal comparison on the M4F.
+* the goal table: per core, filter, variant, CMSIS kernel and CMSIS build,
+  recgen's default plan and its cheapest precision plan at no more error than
+  the kernel, instructions, estimated cycles, errors and code bytes side by side.
 
 Run: ``python benchmarks/bench_cmsis.py [-o benchmarks/results.md]``. Needs
 gcc, valgrind, cmake, arm-none-eabi-gcc, the ``cmsisdsp`` and ``unicorn``
@@ -43,7 +46,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from cortexm_section import cortexm_lines, goal_lines
+from cortexm_section import cortexm_lines, goal_lines, goal_table_lines, plan_costs
 from scipy import signal
 
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, find_sdist, sdist_dir
@@ -473,6 +476,7 @@ def main(argv: list[str] | None = None) -> int:
         {p: {v: i for v, i in iv.items() if v != "f64"} for p, iv in designs.items()}, sha, sdist
     )
     goal = goal_lines(cm_rows, errors, designs)
+    goal += ["", *goal_table_lines(cm_rows, errors, designs, plan_costs(designs, sha))]
 
     lines += ["", "### Notes", ""]
     for prefix, v, name, ips, err, cips, cerr, lsb, coeff in summary:

@@ -19,6 +19,9 @@
  * Configuration (-D switches):
  *   RECGEN_INLINE          storage/inline keywords of the helpers
  *                          (default: static inline).
+ *   RECGEN_SAMPLE_INLINE   storage/inline keywords of a filter's per-sample
+ *                          function (default: static inline, always_inline
+ *                          under gcc and clang).
  *   RECGEN_NO_FLOAT        leave out the float (f32) helpers.
  *   RECGEN_NO_DOUBLE       leave out the double (f64) helpers.
  */
@@ -35,10 +38,31 @@
 #define RECGEN_INLINE static inline
 #endif
 
+/* Storage and inline keywords of a generated filter's per-sample function, which
+ * _process calls inside its block loop: always inlined where the compiler offers
+ * the GNU attribute (gcc, clang), so the state stays in registers across the block
+ * instead of being passed through memory to an out-of-line call. */
+#ifndef RECGEN_SAMPLE_INLINE
+#if defined(__GNUC__)
+#define RECGEN_SAMPLE_INLINE static inline __attribute__((always_inline))
+#else
+#define RECGEN_SAMPLE_INLINE static inline
+#endif
+#endif
+
 /* Coefficient words per section: b0 b1 b2 a1 a2, then shift (fixed) or DC gain (float). */
 #define RECGEN_SECTION_WORDS 6u
 
 /* ------------------------------------------------------------ integer helpers */
+
+/*
+ * No separate __ARM_FEATURE_DSP path: the fixed-point arithmetic is 32x32->64
+ * multiply-accumulates with exact 64-bit sums, and on a Cortex-M3/M4/M7 gcc and
+ * clang already emit SMULL/SMLAL (ARMv7-M base instructions) for the portable
+ * C below. The DSP extension's additions (SMLALD/SMLAD dual 16-bit MACs, SSAT to
+ * a 32-bit result, QADD) work on 16-bit halves or saturate 32-bit sums, so no
+ * bit-identical use of them exists for this arithmetic.
+ */
 
 /* Saturate a 64-bit value to int32. */
 RECGEN_INLINE int32_t recgen_sat_i32(int64_t v)
@@ -91,6 +115,55 @@ RECGEN_INLINE int64_t recgen_round_shift_res(int64_t v, unsigned q, int32_t *e)
     uint64_t low = u & (((uint64_t)1 << q) - 1u);
     *e = (int32_t)((int64_t)low - (int64_t)((uint64_t)1 << (q - 1u)));
     return (int64_t)(u >> q) - (int64_t)((uint64_t)1 << (63u - q));
+}
+
+/*
+ * sat32(recgen_round_shift(v, q)) in one pass, for 1 <= q <= 31, same
+ * requirement on v. u is recgen_round_shift's biased value (no wrap-around),
+ * s = u ^ 2^63 the two's-complement pattern of w = v + 2^(q-1), and m all
+ * ones when w < 0, else zero. floor(w / 2^q) fits int32 exactly when
+ * -2^(31+q) <= w < 2^(31+q), i.e. when the bits of s from bit 31+q up all
+ * equal its sign bit: ((s ^ m) >> (31+q)) == 0, one test before the shift
+ * (on a 32-bit core, of the high word only). In range, the low 32 bits of
+ * s >> q (a logical shift of a pattern, never of a negative value) are
+ * those of floor(w / 2^q); the sign bit goes through an unsigned bias so
+ * the conversion to int32 is in range. *e = v - y 2^q (before saturation)
+ * as in recgen_round_shift_res. Only unsigned operations that cannot wrap
+ * (nothing trips -fsanitize=unsigned-integer-overflow).
+ */
+RECGEN_INLINE int32_t recgen_round_sat_res_i32(int64_t v, unsigned q, int32_t *e)
+{
+    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
+    uint64_t s = u ^ ((uint64_t)1 << 63);
+    uint64_t m = (s >> 63) != 0u ? ~(uint64_t)0 : (uint64_t)0;
+    uint64_t low = u & (((uint64_t)1 << q) - 1u);
+    *e = (int32_t)((int64_t)low - (int64_t)((uint64_t)1 << (q - 1u)));
+    if (((s ^ m) >> (31u + q)) != 0u) {
+        return m != 0u ? INT32_MIN : INT32_MAX;
+    }
+    return (int32_t)((int64_t)((uint32_t)(s >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
+}
+
+/* sat32(recgen_round_shift(v, q)) for 1 <= q <= 31 (recgen_round_sat_res_i32 without e). */
+RECGEN_INLINE int32_t recgen_round_sat_i32(int64_t v, unsigned q)
+{
+    uint64_t s = (((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u))) ^ ((uint64_t)1 << 63);
+    uint64_t m = (s >> 63) != 0u ? ~(uint64_t)0 : (uint64_t)0;
+    if (((s ^ m) >> (31u + q)) != 0u) {
+        return m != 0u ? INT32_MIN : INT32_MAX;
+    }
+    return (int32_t)((int64_t)((uint32_t)(s >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
+}
+
+/* sat16(recgen_round_shift(v, q)) for 1 <= q <= 47: in range when -2^(15+q) <= w < 2^(15+q). */
+RECGEN_INLINE int16_t recgen_round_sat_i16(int64_t v, unsigned q)
+{
+    uint64_t s = (((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u))) ^ ((uint64_t)1 << 63);
+    uint64_t m = (s >> 63) != 0u ? ~(uint64_t)0 : (uint64_t)0;
+    if (((s ^ m) >> (15u + q)) != 0u) {
+        return m != 0u ? INT16_MIN : INT16_MAX;
+    }
+    return (int16_t)((int32_t)(((uint32_t)(s >> q) & 0xFFFFu) ^ 0x8000u) - (int32_t)0x8000);
 }
 
 /* floor(n / d) for d > 0. */
@@ -146,9 +219,9 @@ RECGEN_INLINE int32_t recgen_df1_i32_step(recgen_df1_i32_t *s, const int32_t *c,
     int32_t y;
     acc += (int64_t)c[1] * s->x1;
     acc += (int64_t)c[2] * s->x2;
-    acc -= (int64_t)c[3] * s->y1;
-    acc -= (int64_t)c[4] * s->y2;
-    y = recgen_sat_i32(recgen_round_shift(acc, 31u - (unsigned)c[5]));
+    acc += -(int64_t)c[3] * s->y1;
+    acc += -(int64_t)c[4] * s->y2;
+    y = recgen_round_sat_i32(acc, 31u - (unsigned)c[5]);
     s->x2 = s->x1;
     s->x1 = x;
     s->y2 = s->y1;
@@ -211,10 +284,10 @@ RECGEN_INLINE int32_t recgen_df1w_i32_step(recgen_df1w_i32_t *s, const int32_t *
     int32_t y;
     acc += (int64_t)c[1] * s->x1;
     acc += (int64_t)c[2] * s->x2;
-    acc -= (int64_t)c[3] * s->y1;
-    acc -= (int64_t)c[4] * s->y2;
+    acc += -(int64_t)c[3] * s->y1;
+    acc += -(int64_t)c[4] * s->y2;
     acc -= recgen_round_shift(fb, q);
-    y = recgen_sat_i32(recgen_round_shift_res(acc, q, &e));
+    y = recgen_round_sat_res_i32(acc, q, &e);
     s->x2 = s->x1;
     s->x1 = x;
     s->y2 = s->y1;
@@ -312,10 +385,10 @@ RECGEN_INLINE int32_t recgen_df1wr_i32_step(recgen_df1wr_i32_t *s, const int32_t
     acc += (int64_t)c[1] * s->x1;
     acc += (int64_t)c[2] * s->x2;
     acc += recgen_round_shift(fr, p);
-    acc -= (int64_t)c[3] * s->y1;
-    acc -= (int64_t)c[4] * s->y2;
+    acc += -(int64_t)c[3] * s->y1;
+    acc += -(int64_t)c[4] * s->y2;
     acc -= recgen_round_shift(fb, q);
-    y = recgen_sat_i32(recgen_round_shift_res(acc, q, &e));
+    y = recgen_round_sat_res_i32(acc, q, &e);
     s->x2 = s->x1;
     s->x1 = x;
     s->y2 = s->y1;
@@ -380,13 +453,13 @@ RECGEN_INLINE int32_t recgen_in_q15(int16_t x)
 /* Output stage: sat(round(y G / 2^(31 - sg))), c = {G, sg}. */
 RECGEN_INLINE int32_t recgen_out_q31(int32_t y, const int32_t *c)
 {
-    return recgen_sat_i32(recgen_round_shift((int64_t)y * c[0], 31u - (unsigned)c[1]));
+    return recgen_round_sat_i32((int64_t)y * c[0], 31u - (unsigned)c[1]);
 }
 
 /* Output stage to a 16-bit D/A word: sat16(round(y G / 2^(47 - sg))), c = {G, sg}. */
 RECGEN_INLINE int16_t recgen_out_q15(int32_t y, const int32_t *c)
 {
-    return recgen_sat_i16(recgen_round_shift((int64_t)y * c[0], 47u - (unsigned)c[1]));
+    return recgen_round_sat_i16((int64_t)y * c[0], 47u - (unsigned)c[1]);
 }
 
 /*
@@ -397,14 +470,14 @@ RECGEN_INLINE int16_t recgen_out_q15(int32_t y, const int32_t *c)
 RECGEN_INLINE int32_t recgen_out_res_q31(int32_t y, int32_t e, unsigned q, const int32_t *c)
 {
     int64_t p = (int64_t)y * c[0] + recgen_round_shift((int64_t)e * c[0], q);
-    return recgen_sat_i32(recgen_round_shift(p, 31u - (unsigned)c[1]));
+    return recgen_round_sat_i32(p, 31u - (unsigned)c[1]);
 }
 
 /* As recgen_out_res_q31, to a 16-bit D/A word (shift 47 - sg). */
 RECGEN_INLINE int16_t recgen_out_res_q15(int32_t y, int32_t e, unsigned q, const int32_t *c)
 {
     int64_t p = (int64_t)y * c[0] + recgen_round_shift((int64_t)e * c[0], q);
-    return recgen_sat_i16(recgen_round_shift(p, 47u - (unsigned)c[1]));
+    return recgen_round_sat_i16(p, 47u - (unsigned)c[1]);
 }
 
 /* Symmetric output clamp to [-lim, lim], lim >= 0 (so -lim cannot overflow). */

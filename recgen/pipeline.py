@@ -125,12 +125,14 @@ def discretise(cf: ContinuousFilter):
 def _filter_record(drive: Drive, role: str, cf: ContinuousFilter, implement_variants):
     """Discretise, implement every variant and prove the fixed-point bounds of one filter."""
     from recgen.fixedpoint import analyse_bounds, implement
+    from recgen.fixedpoint.dial import apply_budget
 
     df, cascade = discretise(cf)
     impls, errors, bounds = {}, {}, {}
     for v in implement_variants:
         try:
-            impl = implement(cascade, v)
+            # the drive's [precision] budget picks the plan (the default without one)
+            impl = apply_budget(implement(cascade, v), drive, role)
         except DesignError as exc:
             errors[v] = str(exc)
             continue

@@ -125,11 +125,88 @@ def test_plan_rows_of_the_notch_are_committed(lab):
 
     sha, impls = lab
     committed = set((RESULTS.parent / "results_plans.md").read_text().splitlines())
-    lines = [plan_line(r) for r in plan_rows("lab_15hp_notch", impls["lab_15hp_notch"]["q31"], sha)]
+    from recgen.fixedpoint.dial import estimated_m4f_instructions
+    from recgen.fixedpoint.plans import with_plan
+
+    impl = impls["lab_15hp_notch"]["q31"]
+    rows = plan_rows("lab_15hp_notch", impl, sha)
+    lines = [plan_line(r) for r in rows]
     assert len(lines) == 3
+    for r in rows:  # the dial's cost model (fitted to the REC and notch plans) within 10 %
+        est = estimated_m4f_instructions(with_plan(impl, r["plan"]))
+        assert est == pytest.approx(r["cost"].process.instructions, rel=0.10), r["plan"]
     for line in lines:
         assert "bit-exact" in line, line
         assert line in committed, (
             "benchmarks/results_plans.md is stale: run `python benchmarks/bench_plans.py`; "
             f"missing line:\n{line}"
         )
+
+
+def _bench(name: str = "bench_cmsis"):
+    """A script of benchmarks/ as a module (its helpers measure the committed figures)."""
+    import importlib.util
+    import sys
+
+    bench = RESULTS.parent
+    if str(bench) not in sys.path:
+        sys.path.insert(0, str(bench))
+    spec = importlib.util.spec_from_file_location(name, bench / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_host_callgrind_rows_of_the_notch_are_committed(lab, committed, tmp_path):
+    """Issue 10 item 6: the host (x86-64 callgrind) instr/sample of recgen's lab notch.
+
+    Recomputed exactly as benchmarks/bench_cmsis.py does (gcc -O3 strict, the difference of
+    two run lengths inside ``_process``); each must open a committed row of the first table.
+    The REC and q15 rows use the same code paths (left to the benchmark: about 10 s more).
+    """
+    for tool in ("gcc", "valgrind", "callgrind_annotate"):
+        if shutil.which(tool) is None:
+            pytest.skip(f"{tool} not installed (valgrind, gcc)")
+    bench = _bench()
+    sha, impls = lab
+    for v in ("f32", "q31"):  # float and integer paths (q15 shares q31's: left out, 1 s)
+        ips, _, _ = bench._recgen_runs("lab_15hp_notch", impls["lab_15hp_notch"][v], sha, tmp_path)
+        head = f"| lab_15hp_notch | {v} | {ips:.1f} | "
+        assert any(line.startswith(head) for line in committed), f"{STALE}; no line opens {head}"
+
+
+def _table(lines: list[str], header: str) -> list[list[str]]:
+    """Cells of the Markdown table whose header line is ``header``."""
+    i = lines.index(header)
+    rows = []
+    for line in lines[i + 2 :]:
+        if not line.startswith("|"):
+            break
+        rows.append([c.strip() for c in line.strip("|").split("|")])
+    return rows
+
+
+def test_goal_table_agrees_with_the_measured_tables():
+    """Every goal-table line repeats the Cortex-M table's figures of the same runs.
+
+    The Cortex-M table itself is recomputed above, so a stale goal table fails here;
+    the M4F q31 plan cells equal results_plans.md's (recomputed for the notch above).
+    """
+    from recgen.cortexm.table import HEADER, PLAN_HEADER
+
+    lines = RESULTS.read_text().splitlines()
+    cm = {(r[0], r[1], r[3], r[4]): r for r in _table(lines, HEADER[0])}
+    goal = _table(lines, _bench("cortexm_section").GOAL_HEADER[0])
+    plan_lines = (RESULTS.parent / "results_plans.md").read_text().splitlines()
+    plans = {(r[0], r[1]): r for r in _table(plan_lines, PLAN_HEADER[0])}
+    # cores x filters x CMSIS builds x kernels per filter (4 with f32; the M0+ has no f32)
+    assert len(goal) == 2 * 2 * 3 * 4 + 2 * 3 * 3
+    for g in goal:
+        core, prefix, v, kernel, build = g[:5]
+        c = cm[(core, prefix, kernel, build)]
+        r = cm[(core, prefix, f"recgen {v}", "strict -O2")]
+        assert g[5:7] == [c[5], c[7]] and g[8].split(" + ")[0] == c[10], g
+        assert g[9:11] == [r[5], r[7]] and g[12] == r[10], g
+        if core == "cortex-m4f" and v == "q31" and g[13] != "none":
+            p = plans[(prefix, g[13].removesuffix(" (default)"))]
+            assert g[14:16] == [p[5], p[6]] and g[17] == p[8], g

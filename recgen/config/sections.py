@@ -24,11 +24,13 @@ from recgen.config.fields import (
     _quantity,
     _Section,
 )
+from recgen.config.precision import PrecisionSection
 from recgen.config.simulation import SimulationSection
 
 #: Sections of a drive file, in the order problems are reported.
 SECTIONS = ("drive", "mechanics", "torque_regulator", "speed_regulator", "rec", "notch")
 SECTIONS += ("simulation",)  # validated by recgen.config.simulation (recgen simulate)
+SECTIONS += ("precision",)  # the accuracy/cost dial (recgen.config.precision)
 #: Longest torque-path delay accepted (s): beyond it no resonance compensator helps.
 MAX_DELAY_S = 0.1
 #: Longest sample time accepted (s).
@@ -210,6 +212,7 @@ SECTION_MODELS: dict[str, type[_Section]] = {
     "rec": RecSection,
     "notch": NotchSection,
     "simulation": SimulationSection,  # [simulation]: recgen simulate
+    "precision": PrecisionSection,  # [precision]: recgen.fixedpoint.dial
 }
 _REQUIRED_SECTIONS = ("drive", "mechanics", "torque_regulator", "speed_regulator")
 #: What a missing required section needs (the bundled examples show every field).
