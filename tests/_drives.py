@@ -10,10 +10,12 @@ A verification failure (a false alarm of the checks) raises AssertionError.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from unittest import mock
 
 VARIANTS = ("f64", "f32", "q31", "q15")
 
@@ -110,6 +112,29 @@ def drive_toml(d: DriveDraw) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The design's findings that never fail a design nor change a filter: the robustness sweep,
+#: the chapter-7 margins and the control chart (recgen.design.design_drive stores them in
+#: the Design record, beside its ``failures``). Over half of a drawn drive's design time.
+FINDINGS = ("sweep_robustness", "chapter7_margins", "control_chart")
+
+
+@contextlib.contextmanager
+def _without_findings():
+    """Inside: :data:`FINDINGS` return None in ``recgen.design``, where they still exist.
+
+    The realised filters come from design_rec and design_notch, and a design reason
+    from the Nyquist and loop vetting: neither reads a finding, so the outcome is the
+    same as with the full design. A name that has moved is simply not replaced.
+    """
+    import recgen.design as design
+
+    with contextlib.ExitStack() as stack:
+        for name in FINDINGS:
+            if hasattr(design, name):
+                stack.enter_context(mock.patch.object(design, name, lambda *a, **k: None))
+        yield
+
+
 def outcome(path: Path, samples: int = 2000) -> str:
     """How ``recgen build`` of ``path`` ends: ``"pass"`` or ``"design: ..."``.
 
@@ -126,7 +151,8 @@ def outcome(path: Path, samples: int = 2000) -> str:
 
     drive = load_config(path)
     try:
-        design = design_drive(drive, robustness_points=3)
+        with _without_findings():
+            design = design_drive(drive, robustness_points=3)
         stages = []
         for role, cf in (("rec", design.rec.filter), ("notch", design.notch.filter)):
             df, cascade = discretise(cf)

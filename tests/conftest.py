@@ -3,6 +3,8 @@
 * ``lab_generate``: ``recgen generate --variant all`` (test_generate, test_verify_lab);
 * ``lab_generate_vectors``: the same with ``--test-vectors`` (test_cmake, test_cross,
   through :func:`cinfra.shared_filter_dirs`, which shares the same artefact);
+* ``lab_design``: ``recgen design`` of the bundled lab drive, its summary on stdout and
+  its progress lines on stderr (test_design_cli, test_progress);
 * ``lab_build``: two ``recgen build`` runs (test_build, test_browser): the
   first into ``first/lab``, the second into a folder that already holds a
   copy of the first with a hand-edited ``sheet.md`` (a build folder is
@@ -51,6 +53,19 @@ def lab_generate_vectors(tmp_path_factory) -> Path:
             "path"
         ]
     )
+
+
+def _design(root: Path) -> dict:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(["design"])
+    return {"rc": rc, "out": out.getvalue(), "err": err.getvalue()}
+
+
+@pytest.fixture(scope="session")
+def lab_design(tmp_path_factory) -> dict:
+    """``recgen design`` (no CONFIG: the bundled lab drive): exit status, stdout, stderr."""
+    return once(tmp_path_factory, "lab-design", _design)
 
 
 def _two_builds(root: Path) -> dict:

@@ -107,10 +107,10 @@ def test_mill_summary_and_atomic_output(mill_runs):
     assert "Design OK" in summary
 
 
-def test_default_config_is_the_lab(capsys):
+def test_default_config_is_the_lab(lab_design):
     """No CONFIG: the bundled lab drive; exit 0 with a verdict line per loop."""
-    assert main(["design"]) == 0
-    out = capsys.readouterr().out
+    assert lab_design["rc"] == 0
+    out = lab_design["out"]
     assert out.startswith("recgen design: lab_15hp")
     assert "rec   two-inertia 20/10: stable" in out
     assert "none  two-inertia 20/10: UNSTABLE" in out

@@ -15,10 +15,12 @@ import json
 import math
 import re
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 from _closed_loop import closed_loop_poles
+from _shared import once
 
 from recgen.cli import main
 from recgen.commands.common import load_drive
@@ -172,23 +174,29 @@ def _config(changes: dict) -> dict:
     return cfg
 
 
-@pytest.fixture(scope="module")
+def _design(root: Path, name: str) -> dict:
+    """``recgen design CASE --json --quiet`` in ``root``: exit status, stdout, stderr."""
+    path = root / f"{name}.toml"
+    path.write_text(_toml(_config(CASES[name][0])))
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)  # e.g. 0/0 in a sweep
+            rc = main(["design", str(path), "--json", "--quiet"])
+    return {"rc": rc, "out": out.getvalue(), "err": err.getvalue()}
+
+
+@pytest.fixture(scope="session")
 def runs(tmp_path_factory):
-    """``recgen design CASE --json``, each case run once per worker when first asked for."""
-    folder = tmp_path_factory.mktemp("edge")
-    cache: dict[str, tuple[int, str, str]] = {}
+    """Each case's design, run once per test run (whichever xdist worker asks first).
+
+    The structure tests below read the same runs as the parametrised test, so a case
+    is designed once even when its tests land on different workers (:func:`_shared.once`).
+    """
 
     def run(name: str) -> tuple[int, str, str]:
-        if name not in cache:
-            path = folder / f"{name}.toml"
-            path.write_text(_toml(_config(CASES[name][0])))
-            out, err = io.StringIO(), io.StringIO()
-            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-                with warnings.catch_warnings():
-                    warnings.simplefilter("error", RuntimeWarning)  # e.g. 0/0 in a sweep
-                    rc = main(["design", str(path), "--json", "--quiet"])
-            cache[name] = (rc, out.getvalue(), err.getvalue())
-        return cache[name]
+        r = once(tmp_path_factory, f"design-edge-{name}", lambda root: _design(root, name))
+        return int(r["rc"]), r["out"], r["err"]
 
     return run
 

@@ -10,6 +10,11 @@ own checks (a loop unstable, a pole beyond Nyquist: exit 1 for a design
 reason); a failed verification check on a realised filter fails the test.
 Derandomised and few examples, so CI is deterministic and cheap; the drives
 it found (and the issue's) are kept in tests/data/ as regression cases.
+The design runs without its findings (robustness sweep, chapter-7 margins,
+control chart: tests/_drives.py), which neither fail a design nor change a
+filter, so each drive ends as it would with the full design. The cost is
+the design (about 80 % of a drive), not the verification (1000 samples per
+stimulus kind already).
 """
 
 from __future__ import annotations

@@ -228,7 +228,9 @@ def test_non_editable_install_runs_inspect_from_another_directory(tmp_path):
     for name in ("pyproject.toml", "README.md", "CMakeLists.txt"):
         shutil.copy2(REPO / name, src / name)
     env_dir = tmp_path / "venv"
-    venv.EnvBuilder(system_site_packages=False, with_pip=True).create(env_dir)
+    # no pip of its own (ensurepip costs seconds): this environment's pip drives the new
+    # venv's interpreter (pip --python), so the wheel is built and installed by that venv
+    venv.EnvBuilder(system_site_packages=False, with_pip=False).create(env_dir)
     bindir = env_dir / ("Scripts" if os.name == "nt" else "bin")
     py = bindir / "python"
     # recgen's dependencies from this test run's environment (never the base interpreter's
@@ -242,10 +244,11 @@ def test_non_editable_install_runs_inspect_from_another_directory(tmp_path):
     (Path(purelib) / "recgen_test_deps.pth").write_text("".join(f"{d}\n" for d in ours))
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     wheels = tmp_path / "wheels"
-    build = [str(py), "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(src)]
+    pip = [sys.executable, "-m", "pip", "--python", str(py)]
+    build = [*pip, "wheel", "--no-deps", "-q", "-w", str(wheels), str(src)]
     has_backend = subprocess.run([str(py), "-c", "import hatchling"], env=env, check=False)
     if has_backend.returncode == 0:  # the new venv's own view, not this process's
-        build.insert(4, "--no-build-isolation")  # offline when the backend is at hand
+        build.insert(len(pip) + 1, "--no-build-isolation")  # offline when the backend is at hand
     proc = subprocess.run(
         build, capture_output=True, text=True, cwd=tmp_path, env=env, timeout=300, check=False
     )
@@ -264,7 +267,7 @@ def test_non_editable_install_runs_inspect_from_another_directory(tmp_path):
     proc = subprocess.run(
         # --ignore-installed: a non-editable recgen among the borrowed packages is not
         # "already satisfied" (nor uninstalled from the test environment)
-        [str(py), "-m", "pip", "install", "--no-deps", "--ignore-installed", "-q", str(wheel)],
+        [*pip, "install", "--no-deps", "--ignore-installed", "-q", str(wheel)],
         capture_output=True,
         text=True,
         cwd=tmp_path,

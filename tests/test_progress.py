@@ -36,9 +36,10 @@ def test_stage_lines_and_quiet():
     assert quiet.getvalue() == "" and "x" in q.times
 
 
-def test_design_reports_stages_unless_quiet(capsys):
-    assert main(["design", "--json"]) == 0
-    err = capsys.readouterr().err
+def test_design_reports_stages_unless_quiet(lab_design, capsys):
+    # the session's lab design (conftest.py, shared with test_design_cli): its stderr
+    assert lab_design["rc"] == 0
+    err = lab_design["err"]
     assert re.search(r"recgen design \[1/2\] load and validate the drive", err)
     assert re.search(r"recgen design \[2/2\] design and vet", err)
     assert main(["design", "--json", "--quiet"]) == 0

@@ -15,6 +15,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from _shared_builds import shared_example_build
 from scipy import signal
 
 from recgen.cli import main
@@ -232,16 +233,14 @@ def test_find_variant_dirs(lab_dir):
     assert [vd.manifest["variant"] for vd in find_variant_dirs(lab_dir)] == sorted(VARIANTS)
 
 
-def test_mill_q31_verifies_with_negative_output_gain(tmp_path, capsys):
+def test_mill_q31_verifies_with_negative_output_gain(tmp_path_factory):
     """Mill REC (DC block, negative output-stage gain): limit-cycle bound from |gain|, passes."""
-    from recgen.resources import example_config
-
     if find_compiler("gcc") is None:
         pytest.skip("gcc not found: install gcc")
-    out = tmp_path / "mill"
-    cfg = str(example_config("mill_stand"))
-    assert main(["generate", cfg, "--variant", "q31", "-o", str(out)]) == 0
-    report = verify_directory(out, compilers=("gcc",), samples=2000)
+    # the q31 folder of the session's mill-stand build (tests/_shared_builds.py), verified
+    # again here on its own with gcc
+    _, out = shared_example_build(tmp_path_factory, "mill_stand")
+    report = verify_directory(out / "q31", compilers=("gcc",), samples=2000)
     for f in report["filters"]:
         assert f["passed"], f["failures"]
         lc = f["limit_cycle"]
