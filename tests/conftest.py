@@ -12,7 +12,9 @@
   verification of the lab drive (gcc and clang, 1e5 samples per kind) that
   test_verify_lab reads.
 
-:func:`_shared.once` makes each once per run across pytest-xdist workers.
+:func:`_shared.once` makes each once per run across pytest-xdist workers; the tests
+that read the lab builds share one xdist group (:func:`_shared.build_group`), so they
+run on one worker while the others carry on.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from _shared import once
+from _shared import build_group, once
 
 from recgen.cli import main
 from recgen.resources import example_config
@@ -100,3 +102,11 @@ def lab_report(lab_build) -> dict:
     if shutil.which("gcc") is None:
         pytest.skip("gcc not found: install gcc")
     return json.loads((Path(lab_build["first"]) / "verify.json").read_text())
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests that read the lab builds (``lab_build``, ``lab_report``) go to one worker."""
+    lab = build_group("lab_15hp")
+    for item in items:
+        if {"lab_build", "lab_report"} & set(getattr(item, "fixturenames", ())):
+            item.add_marker(lab)

@@ -13,6 +13,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from _shared import build_group
 from _shared_builds import shared_example_build
 
 from recgen.names import VARIANTS
@@ -28,7 +29,7 @@ def test_the_bundled_examples_are_all_built():
     assert {"lab_15hp", "mill_multimass", "mill_stand"} <= set(_examples())
 
 
-@pytest.mark.parametrize("name", _examples())
+@pytest.mark.parametrize("name", [pytest.param(n, marks=build_group(n)) for n in _examples()])
 def test_example_builds_to_pass(name, request, tmp_path_factory):
     if shutil.which("gcc") is None and shutil.which("clang") is None:
         pytest.skip("gcc/clang not found: install gcc or clang")

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _shared import build_group
 from _shared_builds import shared_example_build
 
 from recgen.verify.build import FilterApi, compile_filters, find_compiler
@@ -127,7 +128,10 @@ def _stimulus(w: int) -> np.ndarray:
     return np.stack(rows).astype(np.int16 if w == 16 else np.int32)
 
 
-@pytest.fixture(scope="module", params=["lab_15hp", "mill_stand"])
+@pytest.fixture(
+    scope="module",
+    params=[pytest.param(n, marks=build_group(n)) for n in ("lab_15hp", "mill_stand")],
+)
 def build(request, tmp_path_factory) -> Path:
     if request.param == "lab_15hp":
         return Path(request.getfixturevalue("lab_build")["first"])

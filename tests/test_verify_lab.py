@@ -15,6 +15,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from _shared import build_group
 from _shared_builds import shared_example_build
 from scipy import signal
 
@@ -233,6 +234,7 @@ def test_find_variant_dirs(lab_dir):
     assert [vd.manifest["variant"] for vd in find_variant_dirs(lab_dir)] == sorted(VARIANTS)
 
 
+@build_group("mill_stand")
 def test_mill_q31_verifies_with_negative_output_gain(tmp_path_factory):
     """Mill REC (DC block, negative output-stage gain): limit-cycle bound from |gain|, passes."""
     if find_compiler("gcc") is None:
