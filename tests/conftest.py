@@ -3,6 +3,8 @@
 * ``lab_generate``: ``recgen generate --variant all`` (test_generate, test_verify_lab);
 * ``lab_generate_vectors``: the same with ``--test-vectors`` (test_cmake, test_cross,
   through :func:`cinfra.shared_filter_dirs`, which shares the same artefact);
+* ``lab_f32``: ``recgen generate --variant f32`` of the lab drive, no test vectors
+  (test_check, test_cmake_package);
 * ``lab_design``: ``recgen design`` of the bundled lab drive, its summary on stdout and
   its progress lines on stderr (test_design_cli, test_progress);
 * ``lab_build``: two ``recgen build`` runs (test_build, test_browser): the
@@ -55,6 +57,20 @@ def lab_generate_vectors(tmp_path_factory) -> Path:
             "path"
         ]
     )
+
+
+def _f32(root: Path) -> dict:
+    out = root / "fw"
+    lab = Path(__file__).resolve().parent.parent / "examples" / "lab_15hp.toml"  # test_check's
+    status = main(["generate", str(lab), "--variant", "f32", "-o", str(out)])
+    assert status == 0, f"recgen generate exited {status}"
+    return {"path": str(out)}
+
+
+@pytest.fixture(scope="session")
+def lab_f32(tmp_path_factory) -> Path:
+    """The lab's f32 folder, no test vectors (read-only: copy to edit)."""
+    return Path(once(tmp_path_factory, "lab-f32", _f32)["path"])
 
 
 def _design(root: Path) -> dict:

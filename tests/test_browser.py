@@ -19,18 +19,9 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from _chromium import ARGS
 
 from recgen.resources import example_config
-
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--no-first-run",
-    "--disable-sync",
-]
 
 
 @pytest.fixture(scope="module")

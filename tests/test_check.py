@@ -31,21 +31,10 @@ ROOT = Path(__file__).resolve().parents[1]
 LAB = ROOT / "examples" / "lab_15hp.toml"
 
 
-_SHARED: dict[str, Path] = {}
-
-
-def shared_committed(tmp_path_factory) -> Path:
-    """The lab's f32 folder (no test vectors), generated once per test process."""
-    if "fw" not in _SHARED:
-        out = tmp_path_factory.mktemp("check") / "fw"
-        assert main(["generate", str(LAB), "--variant", "f32", "-o", str(out)]) == 0
-        _SHARED["fw"] = out
-    return _SHARED["fw"]
-
-
 @pytest.fixture(scope="session")
-def committed(tmp_path_factory) -> Path:
-    return shared_committed(tmp_path_factory)
+def committed(lab_f32) -> Path:
+    """The lab's f32 folder (conftest.py ``lab_f32``, shared with test_cmake_package)."""
+    return lab_f32
 
 
 @pytest.fixture()

@@ -20,7 +20,6 @@ import tarfile
 from pathlib import Path
 
 import pytest
-from test_check import shared_committed
 
 from recgen.cli import main
 
@@ -97,12 +96,12 @@ def _run(cmd, cwd=None):
 
 
 @pytest.fixture(scope="module")
-def scratch(tmp_path_factory):
+def scratch(tmp_path_factory, lab_f32):
     for tool in ("cmake", "gcc"):
         if shutil.which(tool) is None:
             pytest.skip(f"{tool} not found: install the Debian package {tool}")
     root = tmp_path_factory.mktemp("cmake-package")
-    gen = shared_committed(tmp_path_factory)  # the folder tests/test_check.py checks
+    gen = lab_f32  # the folder tests/test_check.py checks (conftest.py)
     crc = next(f["crc32"] for f in json.loads((gen / "manifest.json").read_text())["filters"]
                if f["role"] == "notch")  # fmt: skip
     return root, gen, crc

@@ -18,7 +18,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from test_browser import ARGS
+from _chromium import ARGS
 
 from recgen.cli import main
 from recgen.sheet.pdf import normalise_dates
