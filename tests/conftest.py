@@ -3,6 +3,10 @@
 * ``lab_generate``: ``recgen generate --variant all`` (test_generate, test_verify_lab);
 * ``lab_generate_vectors``: the same with ``--test-vectors`` (test_cmake, test_cross,
   through :func:`cinfra.shared_filter_dirs`, which shares the same artefact);
+* ``lab_f32``: ``recgen generate --variant f32`` of the lab drive, no test vectors
+  (test_check, test_cmake_package);
+* ``lab_design``: ``recgen design`` of the bundled lab drive, its summary on stdout and
+  its progress lines on stderr (test_design_cli, test_progress);
 * ``lab_build``: two ``recgen build`` runs (test_build, test_browser): the
   first into ``first/lab``, the second into a folder that already holds a
   copy of the first with a hand-edited ``sheet.md`` (a build folder is
@@ -10,7 +14,9 @@
   verification of the lab drive (gcc and clang, 1e5 samples per kind) that
   test_verify_lab reads.
 
-:func:`_shared.once` makes each once per run across pytest-xdist workers.
+:func:`_shared.once` makes each once per run across pytest-xdist workers; the tests
+that read the lab builds share one xdist group (:func:`_shared.build_group`), so they
+run on one worker while the others carry on.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from _shared import once
+from _shared import build_group, once
 
 from recgen.cli import main
 from recgen.resources import example_config
@@ -51,6 +57,33 @@ def lab_generate_vectors(tmp_path_factory) -> Path:
             "path"
         ]
     )
+
+
+def _f32(root: Path) -> dict:
+    out = root / "fw"
+    lab = Path(__file__).resolve().parent.parent / "examples" / "lab_15hp.toml"  # test_check's
+    status = main(["generate", str(lab), "--variant", "f32", "-o", str(out)])
+    assert status == 0, f"recgen generate exited {status}"
+    return {"path": str(out)}
+
+
+@pytest.fixture(scope="session")
+def lab_f32(tmp_path_factory) -> Path:
+    """The lab's f32 folder, no test vectors (read-only: copy to edit)."""
+    return Path(once(tmp_path_factory, "lab-f32", _f32)["path"])
+
+
+def _design(root: Path) -> dict:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(["design"])
+    return {"rc": rc, "out": out.getvalue(), "err": err.getvalue()}
+
+
+@pytest.fixture(scope="session")
+def lab_design(tmp_path_factory) -> dict:
+    """``recgen design`` (no CONFIG: the bundled lab drive): exit status, stdout, stderr."""
+    return once(tmp_path_factory, "lab-design", _design)
 
 
 def _two_builds(root: Path) -> dict:
@@ -89,3 +122,11 @@ def lab_report(lab_build) -> dict:
     if shutil.which("gcc") is None:
         pytest.skip("gcc not found: install gcc")
     return json.loads((Path(lab_build["first"]) / "verify.json").read_text())
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests that read the lab builds (``lab_build``, ``lab_report``) go to one worker."""
+    lab = build_group("lab_15hp")
+    for item in items:
+        if {"lab_build", "lab_report"} & set(getattr(item, "fixturenames", ())):
+            item.add_marker(lab)
