@@ -96,7 +96,7 @@ def compiles(filter_name: str, variant: str, failed: list[str], built: bool) -> 
 
 def crc32(s: Subject) -> Check:
     """``<PREFIX>_COEFF_CRC32`` of every compiled header equals the manifest's crc32."""
-    expected = int(s.entry["crc32"])
+    expected = int(s.entry.crc32)
     c0 = s.compiled[0]
     return s.check(
         "crc32",
@@ -475,8 +475,8 @@ def filter_data(s: Subject, run: StimulusRun, found: dict[str, Check]) -> dict:
         "unit_roundoff": None if fixed else float_bounds.UNIT_ROUNDOFF[s.variant],
         **found["fr"].details,
         # From generation (recgen.pipeline): what discretisation and quantisation did.
-        "discretisation": s.entry.get("discretisation"),
-        "quantisation": s.entry.get("quantisation"),
+        "discretisation": s.entry.discretisation,
+        "quantisation": s.entry.quantisation,
         "overflow_free": overflow,
         "bounds_hold": run.bounds_hold if fixed else None,
         "worst_case_reach": run.worst_reach,

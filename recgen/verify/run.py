@@ -60,7 +60,7 @@ from pathlib import Path
 from recgen import swap
 from recgen.atomic import path_errors
 from recgen.errors import InputError
-from recgen.manifest import MANIFEST, Manifest, read_manifest
+from recgen.manifest import MANIFEST, Manifest, ManifestFilter, read_manifest
 from recgen.verify import filter_checks as fc
 from recgen.verify.build import (
     BuildError,
@@ -104,7 +104,7 @@ class VariantDir:
 
     path: Path
     manifest: dict
-    record: Manifest | None = None
+    record: Manifest
 
 
 def find_variant_dirs(path: str | Path) -> list[VariantDir]:
@@ -194,7 +194,7 @@ _MEANING, _CHANGE = MEANING, CHANGE
 def _file_checks(vd: VariantDir) -> list[str]:
     """Manifest sha256 mismatches and missing files (empty when all match)."""
     problems = []
-    for name, digest in sorted(vd.manifest.get("files", {}).items()):
+    for name, digest in sorted(vd.record.files.items()):
         path = vd.path / name
         if not path.is_file():
             problems.append(f"{name} is missing")
@@ -230,11 +230,11 @@ def verify_variant(
         Per compiler: ``compiler``, ``status`` (``ok``, ``skipped``, ``failed``)
         and its version and flags, or the reason or log.
     """
-    m = vd.manifest
-    variant = m["variant"]
-    entries = m["filters"]
-    apis = [FilterApi(e["name"], variant, e["header"], e["source"]) for e in entries]
-    extra = tuple(m.get("runtime_sources", ()))
+    m = vd.record  # the typed manifest (recgen.manifest): no string keys past the reader
+    variant = m.variant
+    entries = m.filters
+    apis = [FilterApi(e.name, variant, e.header, e.source) for e in entries]
+    extra = tuple(m.runtime_sources)
     notes: list[dict] = []
     builds = []
     swap.sweep_scratch(Path(work_dir or tempfile.gettempdir()), "verify")  # killed runs' scratch
@@ -256,23 +256,23 @@ def verify_variant(
         results = []
         for entry in entries:
             res = FilterResult(
-                name=entry["name"],
+                name=entry.name,
                 variant=variant,
-                header=entry["header"],
+                header=entry.header,
                 compilers=[b.compiler_version for b in builds],
             )
             res.record(fc.files(res.name, variant, file_problems))
             failed = [n["compiler"] for n in notes if n["status"] == "failed"]
             res.record(fc.compiles(res.name, variant, failed, bool(builds)))
             if builds:
-                _check_filter(
-                    res, entry, variant, [b.filters[entry["name"]] for b in builds], samples
-                )
+                _check_filter(res, entry, variant, [b.filters[entry.name] for b in builds], samples)
             results.append(res)
     return results, notes
 
 
-def _check_filter(res: FilterResult, entry: dict, variant: str, compiled: list, n: int) -> None:
+def _check_filter(
+    res: FilterResult, entry: ManifestFilter, variant: str, compiled: list, n: int
+) -> None:
     """Run every numeric check of one filter on each compiled copy, in the report's order."""
     ref = Reference.from_manifest(entry, variant)
     s = Subject(entry, variant, ref, tuple(compiled), n)
@@ -340,11 +340,11 @@ def verify_directory(
         report["variants"].append(
             {
                 "path": str(vd.path),
-                "variant": vd.manifest["variant"],
-                "design_sha256": vd.manifest.get("design_sha256"),
+                "variant": vd.record.variant,
+                "design_sha256": vd.record.design_sha256,
             }
         )
-        report["compilers"].extend({**n, "variant": vd.manifest["variant"]} for n in notes)
+        report["compilers"].extend({**n, "variant": vd.record.variant} for n in notes)
         report["filters"].extend(r.as_dict() for r in results)
     report["passed"] = bool(report["filters"]) and all(f["passed"] for f in report["filters"])
     return report

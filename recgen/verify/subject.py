@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from recgen import stimuli
+from recgen.manifest import ManifestFilter
 from recgen.verify import checks
 from recgen.verify.float_bounds import FloatErrorModel
 from recgen.verify.reference import Reference
@@ -74,7 +75,7 @@ class Subject:
 
     Parameters
     ----------
-    entry : dict
+    entry : ManifestFilter
         The filter's record in ``manifest.json``.
     variant : str
         ``"f64"``, ``"f32"``, ``"q31"`` or ``"q15"``.
@@ -86,7 +87,7 @@ class Subject:
         Samples per stimulus kind.
     """
 
-    entry: dict
+    entry: ManifestFilter
     variant: str
     ref: Reference
     compiled: tuple
@@ -94,7 +95,7 @@ class Subject:
 
     @property
     def name(self) -> str:
-        return self.entry["name"]
+        return self.entry.name
 
     @cached_property
     def io(self) -> Io:
