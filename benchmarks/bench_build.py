@@ -127,7 +127,7 @@ def _example(name: str) -> Path:
     return Path(example_config(name))
 
 
-def _build(name: str, tmp: Path) -> list[dict]:
+def _build(name: str, tmp: Path, env: dict | None = None) -> list[dict]:
     """[cold, warm] run records of example ``name``, each built in the child interpreter."""
     outs = [str(tmp / f"{name}-cold"), str(tmp / f"{name}-warm")]
     proc = subprocess.run(
@@ -135,6 +135,7 @@ def _build(name: str, tmp: Path) -> list[dict]:
         capture_output=True,
         text=True,
         check=False,
+        env=env,
     )
     if proc.returncode != 0:
         raise SystemExit(f"recgen build {name} failed:\n{proc.stderr}")
@@ -253,6 +254,12 @@ def main() -> None:
                 if best is None or r[0]["process_wall"] < best[0]["process_wall"]:
                     best = r
             rows[name] = best
+        # the first build after an install also compiles the reference's numba kernels
+        # (recgen.fixedpoint.kernels, cached per machine): an empty cache shows that cost
+        cache = Path(tmp) / "numba-cache"
+        first = _build(
+            names[0], Path(tmp) / "first", env={**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+        )
     lines = [
         "# recgen build benchmark",
         "",
@@ -265,6 +272,17 @@ def main() -> None:
     ]
     lines += _table(names, rows, 0, "Cold: a fresh `recgen build` process")
     lines += _table(names, rows, 1, "Warm: a second build in the same process")
+    cold = first[0]
+    lines += [
+        "## First build after an install",
+        "",
+        f"`recgen build` of {names[0]} with an empty numba cache (`NUMBA_CACHE_DIR` pointed at a "
+        "new folder): the reference kernels are compiled once per machine and cached, so only "
+        f"the first build pays it. Process wall / CPU: **{cold['process_wall']:.2f} / "
+        f"{cold['process_cpu']:.2f} s** (the cold row above, with the cache: "
+        f"{rows[names[0]][0]['process_wall']:.2f} / {rows[names[0]][0]['process_cpu']:.2f} s).",
+        "",
+    ]
     if args.no_imports:
         lines.append("(import-time table left out: `--no-imports`)")
     else:

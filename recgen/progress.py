@@ -90,5 +90,5 @@ class Progress:
             if not self.quiet:
                 tag = f"[{self.count}/{self.total}]" if self.total else f"[{self.count}]"
                 state = "" if ok else "  (failed)"
-                self.stream.write(f"recgen {self.command} {tag} {name:<34s} {took:7.2f} s{state}\n")
+                self.stream.write(f"recgen {self.command} {tag} {name:<40s} {took:6.2f} s{state}\n")
                 self.stream.flush()
