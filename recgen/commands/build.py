@@ -132,10 +132,70 @@ def _measured(report: dict | None) -> dict[str, dict]:
     return out
 
 
+def _generate(build, variants, failures: list[str]) -> dict[str, dict[str, str]]:
+    """{variant: {file: text}} of every variant that can be emitted; the others are failures."""
+    from recgen.pipeline import emit_variant
+
+    variant_files: dict[str, dict[str, str]] = {}
+    for v in variants:
+        try:
+            variant_files[v] = emit_variant(build, v, test_vectors=True)
+        except DesignError as exc:
+            failures.append(f"generate {v}: {exc}")
+    return variant_files
+
+
+def _verification_failures(report: dict) -> list[str]:
+    """The failure sentences of every filter that did not pass verification."""
+    out = []
+    for f in report["filters"]:
+        if not f["passed"]:
+            out.extend(
+                f.get("failures") or [f"{f['name']} [{f['variant']}]: a verification check failed"]
+            )
+    return out
+
+
+def _build_record(build, variants, failures: list[str], files: dict[str, str]) -> dict:
+    """build.json: what was built, whether it passed, and the sha256 of every file."""
+    from recgen import __version__
+
+    return {
+        "recgen_version": __version__,
+        "command": "recgen build",
+        "drive": build.drive.name,
+        "design_sha256": build.drive_sha256,
+        "variants": list(variants),
+        "passed": not failures,
+        "failures": failures,
+        "files": {
+            n: hashlib.sha256(t.encode("utf-8")).hexdigest() for n, t in sorted(files.items())
+        },
+    }
+
+
+def _say_outcome(args, record: dict, path: Path, n_files: int, warnings) -> int:
+    """Print where the build went (or build.json as JSON); the exit status."""
+    failures = record["failures"]
+    status = EXIT_OK if not failures else EXIT_DESIGN
+    if args.json:
+        from recgen.jsonout import build_record, print_json
+
+        print_json(build_record(record, path))
+        return status
+    verdict = "PASS" if not failures else "FAIL"
+    print(f"recgen build: {verdict}: drive {record['drive']}, {n_files} files in {path}")
+    print(f"  sheet: {path / 'sheet.html'}")
+    for f in failures:
+        print(f"recgen build: FAILED: {f}", file=sys.stderr)
+    for w in warnings:
+        print(f"recgen build: warning: {w}", file=sys.stderr)
+    return status
+
+
 def run(args: argparse.Namespace) -> int:
     """Build everything, write the folder, print where; exit 0, 1 (a check failed) or 2."""
-    from recgen import __version__
-    from recgen.pipeline import default_output_dir, emit_variant, make_build, parse_variants
+    from recgen.pipeline import default_output_dir, make_build, parse_variants
     from recgen.verify.build import usable_compilers
 
     variants = parse_variants(args.variant or ["all"])
@@ -156,25 +216,15 @@ def run(args: argparse.Namespace) -> int:
         build = make_build(drive, variants, design=design)  # the one record of this run
     design = build.design
     failures = list(design.failures)
-    variant_files: dict[str, dict[str, str]] = {}
     with progress.stage(f"generate C ({', '.join(variants)})"):
-        for v in variants:
-            try:
-                variant_files[v] = emit_variant(build, v, test_vectors=True)
-            except DesignError as exc:
-                failures.append(f"generate {v}: {exc}")
+        variant_files = _generate(build, variants, failures)
     report = None
     reason = ""
     with progress.stage("compile and verify the C"):
         if variant_files:
             report = _verify(variant_files)
             build = build.with_verification(report)
-            for f in report["filters"]:
-                if not f["passed"]:
-                    failures.extend(
-                        f.get("failures")
-                        or [f"{f['name']} [{f['variant']}]: a verification check failed"]
-                    )
+            failures += _verification_failures(report)
         else:
             reason = "no variant could be generated"
     with progress.stage("time simulation (default scenarios)"):
@@ -200,6 +250,7 @@ def run(args: argparse.Namespace) -> int:
         )
         files = sheet_files(inputs)
     with progress.stage("write the output folder"):
+        from recgen.atomic import write_tree
         from recgen.simulate.outputs import simulation_json
         from recgen.verify.report import to_json
 
@@ -209,32 +260,7 @@ def run(args: argparse.Namespace) -> int:
         files["design.json"] = design.to_json()
         files["verify.json"] = to_json(report if report is not None else {"reason": reason})
         files["simulation.json"] = simulation_json(simulation)
-        record = {
-            "recgen_version": __version__,
-            "command": "recgen build",
-            "drive": drive.name,
-            "design_sha256": build.drive_sha256,
-            "variants": list(variants),
-            "passed": not failures,
-            "failures": failures,
-            "files": {
-                n: hashlib.sha256(t.encode("utf-8")).hexdigest() for n, t in sorted(files.items())
-            },
-        }
+        record = _build_record(build, variants, failures, files)
         files[BUILD_MARKER] = json.dumps(record, indent=2, sort_keys=True) + "\n"
-        from recgen.atomic import write_tree
-
         path = write_tree(target, files)
-    if args.json:
-        from recgen.jsonout import build_record, print_json
-
-        print_json(build_record(record, path))
-        return EXIT_OK if not failures else EXIT_DESIGN
-    status = "PASS" if not failures else "FAIL"
-    print(f"recgen build: {status}: drive {drive.name}, {len(files)} files in {path}")
-    print(f"  sheet: {path / 'sheet.html'}")
-    for f in failures:
-        print(f"recgen build: FAILED: {f}", file=sys.stderr)
-    for w in design.warnings:
-        print(f"recgen build: warning: {w}", file=sys.stderr)
-    return EXIT_OK if not failures else EXIT_DESIGN
+    return _say_outcome(args, record, path, len(files), design.warnings)
