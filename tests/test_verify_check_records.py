@@ -34,7 +34,7 @@ def subject(variant="q31", crc=0x1234ABCD, **header) -> Subject:
         SimpleNamespace(coeff_crc32=crc, **values),
         SimpleNamespace(coeff_crc32=crc, **values),
     )
-    entry = {"name": "lab_15hp_notch", "crc32": str(0x1234ABCD)}
+    entry = SimpleNamespace(name="lab_15hp_notch", crc32=0x1234ABCD)  # a ManifestFilter
     return Subject(entry, variant, ref, copies, 1000)
 
 
