@@ -478,6 +478,184 @@ def _check_spec(drive: Drive):
     return q
 
 
+@dataclass(frozen=True)
+class _Ltr:
+    """The LQE / LTR outcome: the estimator gain and how its q was chosen."""
+
+    q: float
+    gain: np.ndarray  # Kf (n x 1)
+    error: float  # recovery error of the design (compensator dynamics, k = 1)
+    best: float | None  # best error on the auto ladder (None if q given)
+    criterion: str
+    note: str  # a warning when the auto criterion was not met, else ""
+
+
+_AUTO_CRITERION = (
+    "smallest q on the 1-2-5 ladder 1..1e6 with max_w |L_ideal - L_rec|/|1 + L_ideal| "
+    f"<= {LTR_FLOOR_FACTOR} x its smallest value on the ladder "
+    "(L_rec: compensator dynamics, k = 1, no DC block; filter poles below Nyquist)"
+)
+_NOISE_GAIN_DEFINITION = (
+    "sqrt(sum h[k]^2) of the bilinear-discretised filter (prewarp as implemented) "
+    "at rec.sample_time: RMS output per unit RMS white sensor noise sampled at 1/T"
+)
+
+
+def _ltr(a, b, c, km, w, g, ideal, spec, q_given: float | None) -> _Ltr:
+    """Estimator gain Kf by LQE with LTR (thesis 6.3-6.4), so the REC loop recovers the LQR one."""
+    if q_given is None:
+        nyquist = math.pi / spec.sample_time
+        q, err, best, note = auto_ltr_q(a, b, c, km, w, nyquist, spec.dynamics)
+        return _Ltr(q, lqe_gain(a, b, c, q), err, best, _AUTO_CRITERION, note)
+    q = float(q_given)
+    try:
+        kf = lqe_gain(a, b, c, q)
+    except (np.linalg.LinAlgError, ValueError):
+        raise DesignError(
+            f"rec.ltr_q = {q:g}: the LTR Riccati equation has no solution; "
+            "try another value or 'auto'"
+        ) from None
+    err = _design_error(a, b, c, km, kf, g, ideal, w)
+    return _Ltr(q, kf, err, None, "given (rec.ltr_q)", "")
+
+
+def _filter_dynamics(a, b, c, km, kf, dynamics: str) -> np.ndarray:
+    """Filter matrix Ao: ``A - Kf C - B Km`` (compensator) or ``A - Kf C`` (estimator, 6.5)."""
+    return a - kf @ c - (b @ km if dynamics == "compensator" else 0.0)
+
+
+def _kept_states(plant, ao: np.ndarray, kf: np.ndarray, dynamics: str) -> list[int]:
+    """States of the delivered filter: Pade states tau_s cannot drive drop out exactly.
+
+    With estimator dynamics and high LTR gain the Pade states get no
+    estimator gain and no coupling from the others (thesis 7.1.3), so the
+    filter's order falls by the Pade order without changing its transfer.
+    """
+    keep = list(range(ao.shape[0]))
+    pade = list(plant.pade_states)
+    if pade and dynamics == "estimator":
+        others = [i for i in keep if i not in pade]
+        scale_k = float(np.max(np.abs(kf)))
+        scale_a = float(np.max(np.abs(ao)))
+        if (
+            np.max(np.abs(kf[pade])) <= REDUCTION_TOL * scale_k
+            and np.max(np.abs(ao[np.ix_(pade, others)])) <= REDUCTION_TOL * scale_a
+        ):
+            keep = others
+    return keep
+
+
+def _reduction_error(filt: ContinuousFilter, full_resp: np.ndarray, w: np.ndarray) -> float:
+    """Relative error of the reduced filter against the full one; a large one means a bug."""
+    floor = 1e-12 * float(np.max(np.abs(full_resp)))
+    diff = np.abs(filt.frequency_response(w) - full_resp)
+    red_err = float(np.max(diff / np.maximum(np.abs(full_resp), floor)))
+    if red_err > REDUCTION_CHECK:
+        raise DesignError(
+            f"REC order reduction changed the filter response by {red_err:.2e} (relative); "
+            "this is a bug or a badly conditioned design: report it with the config"
+        )
+    return red_err
+
+
+def _check_below_nyquist(poles: np.ndarray, nyquist: float) -> None:
+    """Refuse a filter pole the sampled implementation at rec.sample_time cannot represent."""
+    if np.max(np.abs(poles)) >= nyquist:
+        raise DesignError(
+            f"a REC pole at {np.max(np.abs(poles)):.0f} rad/s is at or beyond the Nyquist "
+            f"frequency {nyquist:.0f} rad/s of rec.sample_time: lower rec.ltr_q or "
+            "shorten rec.sample_time"
+        )
+
+
+def _assemble_filter(plant, ao, kf, km, w, spec, w0: float) -> tuple[ContinuousFilter, float]:
+    """The delivered ``H = -k Km (sI - Ao)^-1 Kf [s/(s + w_hp)]`` as zpk, reduced and checked.
+
+    Returns the filter and its reduction error against the full-order one.
+    """
+    # Full filter: y = Km x_hat (thesis), delivered H = -k y.
+    k = spec.output_gain
+    full_resp = ss_response(ao, kf, -k * km, 0.0, w)
+    keep = _kept_states(plant, ao, kf, spec.dynamics)
+    ar, br, cr = ao[np.ix_(keep, keep)], kf[keep], -k * km[:, keep]
+    poles, zeros, gain = _zpk_from_ss(ar, br, cr)
+    if spec.dc_block is not None:
+        zeros = np.append(zeros, 0.0)
+        poles = np.append(poles, -spec.dc_block)
+        full_resp = full_resp * (1j * w) / (1j * w + spec.dc_block)
+    filt = ContinuousFilter(
+        role="rec",
+        zeros=_cplx(zeros),
+        poles=_cplx(poles),
+        gain=gain,
+        sample_time=spec.sample_time,
+        prewarp=w0 if spec.prewarp == "resonance" else None,
+        input_full_scale=spec.input_full_scale,
+        output_full_scale=spec.output_full_scale,
+        output_clamp=spec.output_clamp,
+    )
+    red_err = _reduction_error(filt, full_resp, w)
+    _check_below_nyquist(poles, math.pi / spec.sample_time)
+    return filt, red_err
+
+
+def _dc_gains(filt: ContinuousFilter, ao, km, kf) -> tuple[float, float, float]:
+    """DC gains of H and of the thesis' ``y = Km x_hat``, and the offset a 1 pu load causes."""
+    dc = filt.dc_gain
+    feedback_dc = float((km @ np.linalg.solve(-ao, kf))[0, 0])
+    return dc, feedback_dc, abs(dc) * 1.0
+
+
+def _derating(a, b, c, km, kf, setting) -> tuple[float, float, float]:
+    """``1 - R2(0)`` (thesis 6.19), in dB, and the inner speed gain derating it implies.
+
+    ``R2(s) = Km (sI - A + Kf C + B Km)^-1 B``. The SISO filter has no
+    reference input, so it lacks the feed-forward ``1 - R2`` that would make
+    it transparent to the outer loops: the inner speed gain may need derating
+    by ``|1 - R2(0)|`` (``rec.derate_inner = "auto"``).
+    """
+    one_minus_r2 = float(1.0 + (km @ np.linalg.solve(a - kf @ c - b @ km, b))[0, 0])
+    derating_db = 20.0 * math.log10(abs(one_minus_r2))
+    derate = (
+        abs(one_minus_r2) if setting == "auto" else (1.0 if setting is None else float(setting))
+    )
+    return one_minus_r2, derating_db, derate
+
+
+def _rec_loop(a, b, c, filt: ContinuousFilter, resonant_pole: complex) -> tuple[np.ndarray, float]:
+    """Poles of the REC loop closed on the Pade plant, and the damping the resonance gets."""
+    af, bf, cf, df = filt.state_space()
+    df = float(df[0, 0])
+    a_cl = np.block([[a + df * (b @ c), b @ cf], [bf @ c, af]])
+    cl = np.linalg.eigvals(a_cl)
+    return cl, _damping(complex(cl[np.argmin(np.abs(cl - resonant_pole))]))
+
+
+def _warnings(
+    spec, ltr: _Ltr, offset: float, indices: RecoveryIndices, w0: float
+) -> tuple[str, ...]:
+    """What the user should know about a design that is nonetheless delivered."""
+    out = [ltr.note] if ltr.note else []
+    if spec.output_clamp is not None and offset > spec.output_clamp:
+        out.append(
+            f"a 1 pu load torque offsets the REC output by {offset:.3f} pu, over the "
+            f"{spec.output_clamp} pu clamp: add rec.dc_block (e.g. 100 rad/s)"
+        )
+    if indices.max_error >= 1.0:
+        out.append(
+            "REC loop recovery: the recovered loop differs from the ideal one by "
+            f"{indices.max_error:.2f} x |1 + L| "
+            f"at {indices.max_error_frequency_rad_s:.0f} rad/s: stability of the REC loop is "
+            "not implied by the ideal loop's; check the loop vetting"
+        )
+    if spec.sensor_bandwidth is not None and spec.sensor_bandwidth < 3.0 * w0:
+        out.append(
+            f"torque sensor bandwidth {spec.sensor_bandwidth:.0f} rad/s is below 3 x the "
+            f"resonance ({3 * w0:.0f} rad/s, thesis 7.3): model its lag or use a faster sensor"
+        )
+    return tuple(out)
+
+
 def design_rec(drive: Drive) -> RecDesign:
     """Design the REC of ``drive`` (see the module docstring for procedure and signs).
 
@@ -500,153 +678,47 @@ def design_rec(drive: Drive) -> RecDesign:
         When the two-inertia mode is overdamped (no resonant pair to damp).
     """
     spec = drive.rec
+    w0 = drive.mechanics.resonance
     q_given = _check_spec(drive)
+    # 6.1 the two-inertia REC model; 6.2 the LQR weight by root finding
     plant = rec_design_plant(drive)
     a, b, c = plant.system.A, plant.system.B, plant.system.C
-    labels = tuple(plant.system.state_labels)
-    w0 = drive.mechanics.resonance
-    nyquist = math.pi / spec.sample_time
-    warnings: list[str] = []
-
     lqr = lqr_weight_for_damping(drive, spec.target_damping)
     km = lqr.gain
     w = _grid(w0, spec.sample_time)
     g = ss_response(a, b, c, 0.0, w)
     ideal = ss_response(a, b, km, 0.0, w)
-
-    if q_given is None:
-        q, ltr_err, best, note = auto_ltr_q(a, b, c, km, w, nyquist, spec.dynamics)
-        if note:
-            warnings.append(note)
-        kf = lqe_gain(a, b, c, q)
-    else:
-        q, best = float(q_given), None
-        try:
-            kf = lqe_gain(a, b, c, q)
-        except (np.linalg.LinAlgError, ValueError):
-            raise DesignError(
-                f"rec.ltr_q = {q:g}: the LTR Riccati equation has no solution; "
-                "try another value or 'auto'"
-            ) from None
-        ltr_err = _design_error(a, b, c, km, kf, g, ideal, w)
-    criterion = (
-        "smallest q on the 1-2-5 ladder 1..1e6 with max_w |L_ideal - L_rec|/|1 + L_ideal| "
-        f"<= {LTR_FLOOR_FACTOR} x its smallest value on the ladder "
-        "(L_rec: compensator dynamics, k = 1, no DC block; filter poles below Nyquist)"
-        if q_given is None
-        else "given (rec.ltr_q)"
-    )
-
-    sf_poles = np.linalg.eigvals(a - b @ km)
-    est_poles = np.linalg.eigvals(a - kf @ c)
-    comp_poles = np.linalg.eigvals(a - b @ km - kf @ c)
-    ao = a - kf @ c - (b @ km if spec.dynamics == "compensator" else 0.0)
-
-    # Full filter: y = Km x_hat (thesis), delivered H = -k y.
-    k = spec.output_gain
-    full_resp = ss_response(ao, kf, -k * km, 0.0, w)
-
-    # Exact order reduction: Pade states of estimator dynamics are not driven by tau_s.
-    keep = list(range(a.shape[0]))
-    pade = list(plant.pade_states)
-    if pade and spec.dynamics == "estimator":
-        others = [i for i in keep if i not in pade]
-        scale_k = float(np.max(np.abs(kf)))
-        scale_a = float(np.max(np.abs(ao)))
-        if (
-            np.max(np.abs(kf[pade])) <= REDUCTION_TOL * scale_k
-            and np.max(np.abs(ao[np.ix_(pade, others)])) <= REDUCTION_TOL * scale_a
-        ):
-            keep = others
-    ar, br, cr = ao[np.ix_(keep, keep)], kf[keep], -k * km[:, keep]
-    poles, zeros, gain = _zpk_from_ss(ar, br, cr)
-    if spec.dc_block is not None:
-        zeros = np.append(zeros, 0.0)
-        poles = np.append(poles, -spec.dc_block)
-        full_resp = full_resp * (1j * w) / (1j * w + spec.dc_block)
-    prewarp = w0 if spec.prewarp == "resonance" else None
-    filt = ContinuousFilter(
-        role="rec",
-        zeros=_cplx(zeros),
-        poles=_cplx(poles),
-        gain=gain,
-        sample_time=spec.sample_time,
-        prewarp=prewarp,
-        input_full_scale=spec.input_full_scale,
-        output_full_scale=spec.output_full_scale,
-        output_clamp=spec.output_clamp,
-    )
-    floor = 1e-12 * float(np.max(np.abs(full_resp)))
-    diff = np.abs(filt.frequency_response(w) - full_resp)
-    red_err = float(np.max(diff / np.maximum(np.abs(full_resp), floor)))
-    if red_err > REDUCTION_CHECK:
-        raise DesignError(
-            f"REC order reduction changed the filter response by {red_err:.2e} (relative); "
-            "this is a bug or a badly conditioned design: report it with the config"
-        )
-    if np.max(np.abs(poles)) >= nyquist:
-        raise DesignError(
-            f"a REC pole at {np.max(np.abs(poles)):.0f} rad/s is at or beyond the Nyquist "
-            f"frequency {nyquist:.0f} rad/s of rec.sample_time: lower rec.ltr_q or "
-            "shorten rec.sample_time"
-        )
-    dc = filt.dc_gain
-    feedback_dc = float((km @ np.linalg.solve(-ao, kf))[0, 0])
-    offset = abs(dc) * 1.0
-    if spec.output_clamp is not None and offset > spec.output_clamp:
-        warnings.append(
-            f"a 1 pu load torque offsets the REC output by {offset:.3f} pu, over the "
-            f"{spec.output_clamp} pu clamp: add rec.dc_block (e.g. 100 rad/s)"
-        )
-
-    # 1 - R2(0), R2(s) = Km (sI - A + Kf C + B Km)^-1 B (thesis 6.19).
-    one_minus_r2 = float(1.0 + (km @ np.linalg.solve(a - kf @ c - b @ km, b))[0, 0])
-    derating_db = 20.0 * math.log10(abs(one_minus_r2))
-    dr = spec.derate_inner
-    derate = abs(one_minus_r2) if dr == "auto" else (1.0 if dr is None else float(dr))
-
-    # REC loop closed on the Pade plant: u = tau_ref + H tau_s.
-    af, bf, cf, df = filt.state_space()
-    df = float(df[0, 0])
-    a_cl = np.block([[a + df * (b @ c), b @ cf], [bf @ c, af]])
-    cl = np.linalg.eigvals(a_cl)
-    loop_damp = _damping(complex(cl[np.argmin(np.abs(cl - lqr.resonant_pole))]))
-
-    # Recovery indices: ideal loop against the delivered filter's loop (L = -H G).
-    rec_loop = -filt.frequency_response(w) * g
-    indices = recovery_indices(ideal, rec_loop, w)
-    if indices.max_error >= 1.0:
-        warnings.append(
-            "REC loop recovery: the recovered loop differs from the ideal one by "
-            f"{indices.max_error:.2f} x |1 + L| "
-            f"at {indices.max_error_frequency_rad_s:.0f} rad/s: stability of the REC loop is "
-            "not implied by the ideal loop's; check the loop vetting"
-        )
-    if spec.sensor_bandwidth is not None and spec.sensor_bandwidth < 3.0 * w0:
-        warnings.append(
-            f"torque sensor bandwidth {spec.sensor_bandwidth:.0f} rad/s is below 3 x the "
-            f"resonance ({3 * w0:.0f} rad/s, thesis 7.3): model its lag or use a faster sensor"
-        )
-
+    # 6.3-6.4 LQE with loop transfer recovery
+    ltr = _ltr(a, b, c, km, w, g, ideal, spec, q_given)
+    kf = ltr.gain
+    # 6.5, 7.1.3 filter assembly and exact reduction
+    ao = _filter_dynamics(a, b, c, km, kf, spec.dynamics)
+    filt, red_err = _assemble_filter(plant, ao, kf, km, w, spec, w0)
+    # output gain, load offset and derating (6.19)
+    dc, feedback_dc, offset = _dc_gains(filt, ao, km, kf)
+    one_minus_r2, derating_db, derate = _derating(a, b, c, km, kf, spec.derate_inner)
+    # reporting: the REC loop on the Pade plant, recovery indices (7.1.2: L = -H G)
+    loop_poles, loop_damp = _rec_loop(a, b, c, filt, lqr.resonant_pole)
+    indices = recovery_indices(ideal, -filt.frequency_response(w) * g, w)
     return RecDesign(
         filter=filt,
         dynamics=spec.dynamics,
-        output_gain=k,
+        output_gain=spec.output_gain,
         dc_block=spec.dc_block,
         target_damping=spec.target_damping,
         lqr_weight=lqr.weight,
         achieved_damping=lqr.damping,
-        ltr_q=q,
+        ltr_q=ltr.q,
         ltr_q_auto=q_given is None,
-        ltr_criterion=criterion,
-        ltr_error=ltr_err,
-        ltr_error_best=best,
+        ltr_criterion=ltr.criterion,
+        ltr_error=ltr.error,
+        ltr_error_best=ltr.best,
         state_feedback_gain=tuple(float(x) for x in km.ravel()),
         estimator_gain=tuple(float(x) for x in kf.ravel()),
-        state_labels=labels,
-        state_feedback_poles=_cplx(sf_poles),
-        estimator_poles=_cplx(est_poles),
-        compensator_poles=_cplx(comp_poles),
+        state_labels=tuple(plant.system.state_labels),
+        state_feedback_poles=_cplx(np.linalg.eigvals(a - b @ km)),
+        estimator_poles=_cplx(np.linalg.eigvals(a - kf @ c)),
+        compensator_poles=_cplx(np.linalg.eigvals(a - b @ km - kf @ c)),
         resonant_pole=lqr.resonant_pole,
         full_order=a.shape[0] + (1 if spec.dc_block is not None else 0),
         order=filt.order,
@@ -655,15 +727,12 @@ def design_rec(drive: Drive) -> RecDesign:
         feedback_dc_gain=feedback_dc,
         load_offset=offset,
         noise_gain=noise_gain(filt),
-        noise_gain_definition=(
-            "sqrt(sum h[k]^2) of the bilinear-discretised filter (prewarp as implemented) "
-            "at rec.sample_time: RMS output per unit RMS white sensor noise sampled at 1/T"
-        ),
+        noise_gain_definition=_NOISE_GAIN_DEFINITION,
         one_minus_r2_dc=one_minus_r2,
         derating_db=derating_db,
         derate_inner=derate,
-        rec_loop_poles=_cplx(cl),
+        rec_loop_poles=_cplx(loop_poles),
         rec_loop_damping=loop_damp,
         recovery=indices,
-        warnings=tuple(warnings),
+        warnings=_warnings(spec, ltr, offset, indices, w0),
     )
