@@ -106,6 +106,98 @@ def _positive(name: str, value, hint: str) -> float:
     return float(value)
 
 
+@dataclass(frozen=True)
+class _Shape:
+    """One filter kind's roots and gain, the departure angle it gives and its report fields."""
+
+    zeros: tuple[complex, ...]
+    poles: tuple[complex, ...]
+    gain: float
+    prewarp: float | None
+    departure_angle_deg: float
+    frequency: float | None = None  # notch w
+    numerator_damping: float | None = None  # zn
+    denominator_damping: float | None = None  # z0
+    lag_frequency: float | None = None  # wl
+    depth_db: float | None = None  # zn / z0 in dB; None for the lag and for zn = 0 (infinite)
+    warnings: tuple[str, ...] = ()
+
+
+def _notch_numbers(spec, t: float, nyquist: float) -> tuple[float, float, float]:
+    """``w, zn, z0`` of the notch, refused if the biquad would be a peak or beyond Nyquist."""
+    w = _positive("frequency", spec.frequency, "the (under-estimated) resonance in rad/s")
+    zn, z0 = spec.numerator_damping, spec.denominator_damping
+    if not (isinstance(zn, (int, float)) and 0.0 <= zn < 1.0):
+        raise InputError(f"notch.numerator_damping must be in [0, 1), got {zn!r}")
+    if not (isinstance(z0, (int, float)) and 0.0 < z0 <= 1.0):
+        raise InputError(f"notch.denominator_damping must be in (0, 1], got {z0!r}")
+    if zn >= z0:
+        raise InputError(
+            f"notch.numerator_damping {zn} must be below notch.denominator_damping {z0} "
+            "for a notch (else it is a peak)"
+        )
+    if w >= nyquist:
+        raise DesignError(
+            f"notch frequency {w:.1f} rad/s is at or beyond the Nyquist frequency "
+            f"{nyquist:.1f} rad/s of notch.sample_time {t}: shorten the speed "
+            "regulator period"
+        )
+    return w, zn, z0
+
+
+def _notch(spec, w0: float, phi0: float, t: float, nyquist: float) -> _Shape:
+    """The biquad notch (thesis 4.3, "the phase game"): its phase at w0 moves phi_d (eq. 4.21)."""
+    w, zn, z0 = _notch_numbers(spec, t, nyquist)
+    beta = math.degrees(math.atan2(w0 - w * math.sqrt(1.0 - zn * zn), zn * w))
+    alpha = math.degrees(math.atan2(w0 - w * math.sqrt(1.0 - z0 * z0), z0 * w))
+    warnings = ()
+    if w > w0:
+        warnings = (
+            f"notch frequency {w:.0f} rad/s is above the resonance {w0:.0f} rad/s: "
+            "under-estimate it (thesis 4.3)",
+        )
+    return _Shape(
+        zeros=_quadratic_roots(w, zn),
+        poles=_quadratic_roots(w, z0),
+        gain=1.0,
+        prewarp=w if spec.prewarp == "notch" else None,
+        departure_angle_deg=phi0 + beta - alpha,
+        frequency=w,
+        numerator_damping=zn,
+        denominator_damping=z0,
+        depth_db=20.0 * math.log10(zn / z0) if zn > 0.0 else None,
+        warnings=warnings,
+    )
+
+
+def _lag(spec, w0: float, phi0: float, t: float, nyquist: float) -> _Shape:
+    """The first-order lag (thesis 4.2, "the gain game"): attenuation at w0, paid in phi_d."""
+    wl = _positive("lag_frequency", spec.lag_frequency, "the lag corner in rad/s")
+    if wl >= nyquist:
+        raise DesignError(
+            f"lag frequency {wl:.1f} rad/s is at or beyond the Nyquist frequency "
+            f"{nyquist:.1f} rad/s of notch.sample_time {t}"
+        )
+    return _Shape(
+        zeros=(),
+        poles=(complex(-wl, 0.0),),
+        gain=wl,
+        prewarp=wl if spec.prewarp == "notch" else None,
+        departure_angle_deg=phi0 - math.degrees(math.atan(w0 / wl)),
+        lag_frequency=wl,
+    )
+
+
+def _departure_warning(phi: float) -> tuple[str, ...]:
+    """Under 90 deg the resonant poles leave for the right half plane as the speed loop closes."""
+    if phi >= 90.0:
+        return ()
+    return (
+        f"notch departure angle {phi:.0f} deg is under 90 deg: the resonant poles head for the "
+        "right half plane as the inner speed loop closes (thesis 4.1.3)",
+    )
+
+
 def design_notch(drive: Drive) -> NotchDesign:
     """Build the ``[notch]`` filter of ``drive`` and its departure-angle report.
 
@@ -132,82 +224,35 @@ def design_notch(drive: Drive) -> NotchDesign:
     phi0 = departure_angle(w0, tr.bandwidth, tr.delay)
     if spec.prewarp not in ("notch", "none"):
         raise InputError(f"notch.prewarp must be 'notch' or 'none', got {spec.prewarp!r}")
-    warnings: list[str] = []
     if spec.kind == "notch":
-        w = _positive("frequency", spec.frequency, "the (under-estimated) resonance in rad/s")
-        zn, z0 = spec.numerator_damping, spec.denominator_damping
-        if not (isinstance(zn, (int, float)) and 0.0 <= zn < 1.0):
-            raise InputError(f"notch.numerator_damping must be in [0, 1), got {zn!r}")
-        if not (isinstance(z0, (int, float)) and 0.0 < z0 <= 1.0):
-            raise InputError(f"notch.denominator_damping must be in (0, 1], got {z0!r}")
-        if zn >= z0:
-            raise InputError(
-                f"notch.numerator_damping {zn} must be below notch.denominator_damping {z0} "
-                "for a notch (else it is a peak)"
-            )
-        if w >= nyquist:
-            raise DesignError(
-                f"notch frequency {w:.1f} rad/s is at or beyond the Nyquist frequency "
-                f"{nyquist:.1f} rad/s of notch.sample_time {t}: shorten the speed "
-                "regulator period"
-            )
-        zeros = _quadratic_roots(w, zn)
-        poles = _quadratic_roots(w, z0)
-        beta = math.degrees(math.atan2(w0 - w * math.sqrt(1.0 - zn * zn), zn * w))
-        alpha = math.degrees(math.atan2(w0 - w * math.sqrt(1.0 - z0 * z0), z0 * w))
-        phi = phi0 + beta - alpha
-        prewarp = w if spec.prewarp == "notch" else None
-        depth = 20.0 * math.log10(zn / z0) if zn > 0.0 else -math.inf
-        freq, lag = w, None
-        gain = 1.0
-        if w > w0:
-            warnings.append(
-                f"notch frequency {w:.0f} rad/s is above the resonance {w0:.0f} rad/s: "
-                "under-estimate it (thesis 4.3)"
-            )
+        shape = _notch(spec, w0, phi0, t, nyquist)
     elif spec.kind == "lag":
-        wl = _positive("lag_frequency", spec.lag_frequency, "the lag corner in rad/s")
-        if wl >= nyquist:
-            raise DesignError(
-                f"lag frequency {wl:.1f} rad/s is at or beyond the Nyquist frequency "
-                f"{nyquist:.1f} rad/s of notch.sample_time {t}"
-            )
-        zeros, poles, gain = (), (complex(-wl, 0.0),), wl
-        phi = phi0 - math.degrees(math.atan(w0 / wl))
-        prewarp = wl if spec.prewarp == "notch" else None
-        freq = zn = z0 = depth = None
-        lag = wl
+        shape = _lag(spec, w0, phi0, t, nyquist)
     else:
         raise InputError(f"notch.kind must be 'notch' or 'lag', got {spec.kind!r}")
-
     filt = ContinuousFilter(
         role="notch",
-        zeros=tuple(zeros),
-        poles=tuple(poles),
-        gain=gain,
+        zeros=shape.zeros,
+        poles=shape.poles,
+        gain=shape.gain,
         sample_time=t,
-        prewarp=prewarp,
+        prewarp=shape.prewarp,
         input_full_scale=spec.input_full_scale,
         output_full_scale=spec.output_full_scale,
         output_clamp=spec.output_clamp,
     )
     phase = math.degrees(cmath.phase(complex(filt.frequency_response(np.array([w0]))[0])))
-    if phi < 90.0:
-        warnings.append(
-            f"notch departure angle {phi:.0f} deg is under 90 deg: the resonant poles head for the "
-            "right half plane as the inner speed loop closes (thesis 4.1.3)"
-        )
     return NotchDesign(
         filter=filt,
         kind=spec.kind,
         preset=spec.preset,
-        frequency_rad_s=freq,
-        numerator_damping=zn,
-        denominator_damping=z0,
-        lag_frequency_rad_s=lag,
-        depth_db=depth if depth is None or math.isfinite(depth) else None,
-        departure_angle_deg=phi,
+        frequency_rad_s=shape.frequency,
+        numerator_damping=shape.numerator_damping,
+        denominator_damping=shape.denominator_damping,
+        lag_frequency_rad_s=shape.lag_frequency,
+        depth_db=shape.depth_db,
+        departure_angle_deg=shape.departure_angle_deg,
         departure_angle_unfiltered_deg=phi0,
         phase_at_resonance_deg=phase,
-        warnings=tuple(warnings),
+        warnings=shape.warnings + _departure_warning(shape.departure_angle_deg),
     )
