@@ -28,7 +28,7 @@ from recgen.design.loop_plant import (
 )
 from recgen.drive import Drive, SpeedRegulator
 from recgen.filters import ContinuousFilter
-from recgen.models.speed_regulator import speed_gains
+from recgen.models.speed_regulator import SpeedGains, speed_gains
 
 __all__ = [
     "MARGINAL_GAIN_DB",
@@ -266,22 +266,88 @@ def vet_loop(
     (``"notch"``: at the inner speed regulator output). ``derate`` multiplies
     the inner gain K3.
     """
+    _check_compensation(compensation, filt)
+    gains = speed_gains(reg, total_inertia, derate)
+    blocks = _Blocks.of(plant, filt, compensation, gains, total_inertia)
+    band = _resonant_band(reg, open_loop_resonance)
+    margin_range = _margin_range(reg, open_loop_resonance, plant.delay)
+    stages, notes = _close_successively(blocks, margin_stages, margin_range)
+    peaks = _response_peaks(blocks, band) if responses else (None, None, None, None)
+    if stages[-1].stable and not stages[-1].stable_exact_delay:
+        notes.append("stable in the Pade model but unstable with the exact delay")
+    final = stages[-1].closed_loop_poles
+    target = rigid_body_target(reg)
+    return LoopResult(
+        compensation=compensation,
+        plant=plant.label,
+        inner_rad_s=float(reg.inner),
+        outer_rad_s=float(reg.outer),
+        inner_derate=float(derate),
+        stages=stages,
+        resonant_band_rad_s=band,
+        resonant_pairs=_resonant_pairs(final, band),
+        rigid_body_pole_rad_s=_rigid_body_pole(final, target, band[0]),
+        rigid_body_target_rad_s=float(target),
+        torque_response_peak=peaks[0],
+        speed_response_peak=peaks[1],
+        torque_response_peak_exact_delay=peaks[2],
+        speed_response_peak_exact_delay=peaks[3],
+        configured=configured,
+        notes=tuple(notes),
+    )
+
+
+def _check_compensation(compensation: str, filt: ContinuousFilter | None) -> None:
+    """Refuse an unknown compensation, or a filter that does not match it (a caller's bug)."""
     if compensation not in ("none", "rec", "notch"):
         raise ValueError(f"compensation must be none, rec or notch, not {compensation!r}")
     if (compensation == "none") != (filt is None):
         raise ValueError("a filter is needed for rec/notch and refused for none")
-    gains = speed_gains(reg, total_inertia, derate)
-    ss = None if filt is None else filt.state_space()
-    rec = ss if compensation == "rec" else None
-    notch = ss if compensation == "notch" else None
-    td, order = plant.delay, plant.pade_order
 
-    # frequency responses of the blocks
-    def blocks(w: np.ndarray, exact: bool):
+
+@dataclass(frozen=True, eq=False)
+class _Blocks:
+    """The blocks of one loop (plant, delay, filter, speed regulator), for its responses."""
+
+    plant: Plant
+    gains: SpeedGains
+    total_inertia: float
+    filt: ContinuousFilter | None
+    rec: tuple | None  # the filter's realisation when it is the REC, else None
+    notch: tuple | None  # the filter's realisation when it is the notch, else None
+
+    @classmethod
+    def of(
+        cls,
+        plant: Plant,
+        filt: ContinuousFilter | None,
+        compensation: str,
+        gains: SpeedGains,
+        total_inertia: float,
+    ) -> _Blocks:
+        """Realise the filter once and put it where ``compensation`` says it acts."""
+        ss = None if filt is None else filt.state_space()
+        rec = ss if compensation == "rec" else None
+        notch = ss if compensation == "notch" else None
+        return cls(plant, gains, total_inertia, filt, rec, notch)
+
+    @property
+    def stage_names(self) -> tuple[str, ...]:
+        """The closure order: the REC loop first (when there is a REC), then inner, outer."""
+        return (("rec",) if self.rec is not None else ()) + ("inner", "outer")
+
+    def responses(self, w: np.ndarray, exact: bool) -> tuple:
+        """Block responses at ``w``: plant (delay included), REC, notch, regulator, feedforward.
+
+        ``exact`` takes the delay as ``exp(-jw Td)``, else as its Pade model.
+        """
+        plant, gains = self.plant, self.gains
+        td, order = plant.delay, plant.pade_order
         g_tau, g_w = plant.response(w)
         dly = np.exp(-1j * w * td) if exact else _pade_response(w, td, order)
-        r = filt.frequency_response(w) if rec is not None else np.zeros_like(w, dtype=complex)
-        nn = filt.frequency_response(w) if notch is not None else np.ones_like(w, dtype=complex)
+        h = None if self.filt is None else self.filt.frequency_response(w)
+        r = h if self.rec is not None else np.zeros_like(w, dtype=complex)
+        nn = h if self.notch is not None else np.ones_like(w, dtype=complex)
         s = 1j * w
         if gains.kind == "conventional":
             c_o = gains.k1 * (1.0 / s + gains.k2)
@@ -291,95 +357,119 @@ def vet_loop(
             c_ref = c_o + gains.k2
         ff = 0.0
         if gains.feedforward is not None:
-            ff = total_inertia * gains.feedforward * s / (s + gains.feedforward)
+            ff = self.total_inertia * gains.feedforward * s / (s + gains.feedforward)
         return g_tau * dly, g_w * dly, r, nn, c_o, c_ref, ff
 
-    def l_rec(w):
-        gt, _, r, *_ = blocks(w, True)
+    def loop_gain(self, stage: str):
+        """The exact-delay loop gain of ``stage`` as a function of w (for its margins)."""
+        return {"rec": self._rec_loop, "inner": self._inner_loop, "outer": self._outer_loop}[stage]
+
+    def _rec_loop(self, w: np.ndarray) -> np.ndarray:
+        """REC loop alone (speed loops open): -R G_tau."""
+        gt, _, r, *_ = self.responses(w, True)
         return -r * gt
 
-    def l_inner(w):
-        gt, gw, r, nn, *_ = blocks(w, True)
-        return gains.k3 * nn * gw / (1.0 - r * gt)
+    def _inner_loop(self, w: np.ndarray) -> np.ndarray:
+        """Inner speed loop around the closed REC loop: K3 N G_w / (1 - R G_tau)."""
+        gt, gw, r, nn, *_ = self.responses(w, True)
+        return self.gains.k3 * nn * gw / (1.0 - r * gt)
 
-    def l_outer(w):
-        li = l_inner(w)
-        c_o = blocks(w, True)[4]
+    def _outer_loop(self, w: np.ndarray) -> np.ndarray:
+        """Outer speed loop around the closed inner loop: C_o L_i / (1 + L_i)."""
+        li = self._inner_loop(w)
+        c_o = self.responses(w, True)[4]
         return c_o * li / (1.0 + li)
 
+    def closed_loop(self, w: np.ndarray, exact: bool) -> tuple[np.ndarray, np.ndarray]:
+        """All loops closed: torque reference -> shaft torque, speed reference -> speed."""
+        gt, gw, r, nn, c_o, c_ref, ff = self.responses(w, exact)
+        k3 = self.gains.k3
+        delta = 1.0 - r * gt + k3 * nn * (1.0 + c_o) * gw
+        return gt / delta, gw * (k3 * nn * c_ref + ff) / delta
+
+
+def _resonant_band(reg: SpeedRegulator, open_loop_resonance: float) -> tuple[float, float]:
+    """Where resonant pairs are looked for: above the speed loop, up to 3 x the resonance."""
+    return 2.0 * reg.outer, 3.0 * open_loop_resonance
+
+
+def _margin_range(
+    reg: SpeedRegulator, open_loop_resonance: float, delay: float
+) -> tuple[float, float]:
+    """Frequency range of the margin search: wide enough for every crossing of each loop."""
     w0 = open_loop_resonance
-    lo_band, hi_band = 2.0 * reg.outer, 3.0 * w0
     w_lo = min(0.01 * reg.outer, 0.01 * w0)
-    w_hi = max(100.0 * w0, 20.0 / td if td > 0 else 0.0, 1e4)
-    stage_names = (["rec"] if rec is not None else []) + ["inner", "outer"]
-    loop_fns = {"rec": l_rec, "inner": l_inner, "outer": l_outer}
+    w_hi = max(100.0 * w0, 20.0 / delay if delay > 0 else 0.0, 1e4)
+    return w_lo, w_hi
+
+
+def _close_successively(
+    blocks: _Blocks, margin_stages: tuple[str, ...], margin_range: tuple[float, float]
+) -> tuple[tuple[Stage, ...], list[str]]:
+    """Close REC loop, inner, outer in turn (thesis 8.1): a loop unstable inside is unusable."""
     stages = []
     notes = []
-    for name in stage_names:
-        m = stage_matrices(plant, rec, notch, gains, name)
-        ev, free = stage_poles(m, plant, name)
+    for name in blocks.stage_names:
+        stage, free = _close_stage(blocks, name, name in margin_stages, margin_range)
         if free:
             notes.append("REC stage: the free rigid-body pole at s = 0 is left out")
-        poles = _sort_poles(ev)
-        z = rhp_roots_exact_delay(m.a, m.b_ud, m.c_v, td, origin_roots=free)
-        stages.append(
-            Stage(
-                name=name,
-                closed_loop_poles=poles,
-                stable=bool(all(p.real < 0.0 for p in poles)),
-                stable_exact_delay=z == 0,
-                unstable_roots_exact_delay=z,
-                margins=(
-                    loop_margins(loop_fns[name], w_lo, w_hi) if name in margin_stages else None
-                ),
-            )
-        )
-    final = stages[-1].closed_loop_poles
-    pairs = tuple(
+        stages.append(stage)
+    return tuple(stages), notes
+
+
+def _close_stage(
+    blocks: _Blocks, name: str, with_margins: bool, margin_range: tuple[float, float]
+) -> tuple[Stage, int]:
+    """One closure stage: Pade poles, exact-delay root count and margins; and free poles."""
+    plant = blocks.plant
+    cut = stage_matrices(plant, blocks.rec, blocks.notch, blocks.gains, name)
+    ev, free = stage_poles(cut, plant, name)
+    poles = _sort_poles(ev)
+    z = rhp_roots_exact_delay(cut.a, cut.b_ud, cut.c_v, plant.delay, origin_roots=free)
+    margins = loop_margins(blocks.loop_gain(name), *margin_range) if with_margins else None
+    stage = Stage(
+        name=name,
+        closed_loop_poles=poles,
+        stable=bool(all(p.real < 0.0 for p in poles)),
+        stable_exact_delay=z == 0,
+        unstable_roots_exact_delay=z,
+        margins=margins,
+    )
+    return stage, free
+
+
+def _resonant_pairs(
+    poles: tuple[complex, ...], band: tuple[float, float]
+) -> tuple[ResonantPair, ...]:
+    """The complex closed-loop pairs in the resonant band: what the compensation damps."""
+    lo, hi = band
+    return tuple(
         ResonantPair(float(abs(p)), float(-p.real / abs(p)), p)
-        for p in final
-        if p.imag > 0.0 and lo_band <= abs(p) <= hi_band
+        for p in poles
+        if p.imag > 0.0 and lo <= abs(p) <= hi
     )
-    target = rigid_body_target(reg)
 
-    def peaks(exact: bool) -> tuple[Peak, Peak]:
-        w = np.geomspace(lo_band, hi_band, 4000)
-        gt, gw, r, nn, c_o, c_ref, ff = blocks(w, exact)
-        delta = 1.0 - r * gt + gains.k3 * nn * (1.0 + c_o) * gw
-        t_tau = gt / delta
-        t_w = gw * (gains.k3 * nn * c_ref + ff) / delta
-        out = []
-        for h in (t_tau, t_w):
-            mag = np.abs(h)
-            # the resonant peak: the largest interior local maximum (the band's edges only
-            # when the response has none, e.g. a monotonic roll-off)
-            interior = np.nonzero((mag[1:-1] > mag[:-2]) & (mag[1:-1] >= mag[2:]))[0] + 1
-            i = int(interior[np.argmax(mag[interior])]) if interior.size else int(np.argmax(mag))
-            out.append(Peak(float(w[i]), float(20.0 * np.log10(mag[i]))))
-        return out[0], out[1]
 
-    tp, sp = peaks(False) if responses else (None, None)
-    tpe, spe = peaks(True) if responses else (None, None)
-    if stages[-1].stable and not stages[-1].stable_exact_delay:
-        notes.append("stable in the Pade model but unstable with the exact delay")
-    return LoopResult(
-        compensation=compensation,
-        plant=plant.label,
-        inner_rad_s=float(reg.inner),
-        outer_rad_s=float(reg.outer),
-        inner_derate=float(derate),
-        stages=tuple(stages),
-        resonant_band_rad_s=(lo_band, hi_band),
-        resonant_pairs=pairs,
-        rigid_body_pole_rad_s=_rigid_body_pole(final, target, lo_band),
-        rigid_body_target_rad_s=float(target),
-        torque_response_peak=tp,
-        speed_response_peak=sp,
-        torque_response_peak_exact_delay=tpe,
-        speed_response_peak_exact_delay=spe,
-        configured=configured,
-        notes=tuple(notes),
-    )
+def _response_peaks(blocks: _Blocks, band: tuple[float, float]) -> tuple[Peak, ...]:
+    """Torque and speed response peaks in the band: Pade model, then exact delay."""
+    w = np.geomspace(band[0], band[1], 4000)
+    out = []
+    for exact in (False, True):
+        t_tau, t_w = blocks.closed_loop(w, exact)
+        out += [_peak(w, t_tau), _peak(w, t_w)]
+    return tuple(out)
+
+
+def _peak(w: np.ndarray, h: np.ndarray) -> Peak:
+    """The resonant peak of ``h``: its largest interior local maximum.
+
+    The band's edges count only when the response has none (e.g. a monotonic
+    roll-off): a peak at an edge is the neighbouring loop, not the resonance.
+    """
+    mag = np.abs(h)
+    interior = np.nonzero((mag[1:-1] > mag[:-2]) & (mag[1:-1] >= mag[2:]))[0] + 1
+    i = int(interior[np.argmax(mag[interior])]) if interior.size else int(np.argmax(mag))
+    return Peak(float(w[i]), float(20.0 * np.log10(mag[i])))
 
 
 def _rates(reg: SpeedRegulator) -> list[tuple[SpeedRegulator, bool]]:
