@@ -20,7 +20,9 @@ below 1 means the design over-estimated the torque regulator.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,7 +37,7 @@ from recgen.design.loops import (
 )
 from recgen.drive import Drive
 from recgen.filters import ContinuousFilter
-from recgen.models.speed_regulator import speed_gains
+from recgen.models.speed_regulator import SpeedGains, speed_gains
 
 __all__ = ["SweepPoint", "Sweep", "Robustness", "sweep_robustness", "with_sensor_lag"]
 
@@ -155,127 +157,197 @@ def sweep_robustness(
     points: int = 9,
 ) -> Robustness:
     """Sweep delay, sensor lag, torque bandwidth and stiffness with ``rec`` fixed."""
-    floor = drive.rec.damping_floor
-    reg = drive.speed_regulator
-    mech = drive.mechanics
-    tr = drive.torque_regulator
-    jt = mech.total_inertia
-    w0 = mech.resonance
-    band = (2.0 * reg.outer, 3.0 * w0)
-    rec_ss = rec.state_space()
-    gains = speed_gains(reg, jt, derate)
+    fixed = _FixedRec.of(drive, rec, derate)
+    sweeps = (
+        _delay_sweep(fixed, points),
+        _sensor_lag_sweep(fixed, points),
+        _torque_bandwidth_sweep(fixed, points),
+        _stiffness_sweep(fixed, points),
+    )
+    return Robustness(damping_floor=fixed.floor, sweeps=sweeps)
 
-    def make(parameter: str, value: float) -> Plant:
-        if parameter == "delay":
-            return plant_model(mech, dataclasses.replace(tr, delay=value))
-        if parameter == "torque_bandwidth":
-            return plant_model(mech, dataclasses.replace(tr, bandwidth=value))
-        if parameter == "stiffness":
-            return plant_model(dataclasses.replace(mech, stiffness=value), tr)
-        if parameter == "sensor_lag":
-            return with_sensor_lag(plant_model(mech, tr), value)
-        raise ValueError(parameter)
 
-    def damping(plant: Plant, stage: str) -> float:
+def _delay_sweep(fixed: _FixedRec, points: int) -> Sweep:
+    """The plant delay, nominal -2 .. +2 ms (thesis 7.2): estimated in the lab, used at site."""
+    mech, tr = fixed.drive.mechanics, fixed.drive.torque_regulator
+    values = np.linspace(max(tr.delay - 2e-3, 0.0), tr.delay + 2e-3, points)
+
+    def make(value: float) -> Plant:
+        return plant_model(mech, dataclasses.replace(tr, delay=value))
+
+    return _sweep(fixed, "delay", "s", tr.delay, values, make, log=False)
+
+
+def _sensor_lag_sweep(fixed: _FixedRec, points: int) -> Sweep:
+    """An unmodelled torque-sensor lag, 30 .. 1 x the resonance (thesis 7.3): never designed for."""
+    mech, tr = fixed.drive.mechanics, fixed.drive.torque_regulator
+    values = mech.resonance * np.geomspace(30.0, 1.0, points)
+
+    def make(value: float) -> Plant:
+        return with_sensor_lag(plant_model(mech, tr), value)
+
+    return _sweep(fixed, "sensor_lag", "rad/s", None, values, make, log=True)
+
+
+def _torque_bandwidth_sweep(fixed: _FixedRec, points: int) -> Sweep:
+    """The torque regulator bandwidth, 0.5 .. 2 x (thesis 7.4): measured in the lab, may differ."""
+    mech, tr = fixed.drive.mechanics, fixed.drive.torque_regulator
+    values = tr.bandwidth * np.geomspace(0.5, 2, points)
+
+    def make(value: float) -> Plant:
+        return plant_model(mech, dataclasses.replace(tr, bandwidth=value))
+
+    return _sweep(fixed, "torque_bandwidth", "rad/s", tr.bandwidth, values, make, log=True)
+
+
+def _stiffness_sweep(fixed: _FixedRec, points: int) -> Sweep:
+    """The shaft stiffness, 0.5 .. 2 x (thesis 7.5): the resonance mis-estimated by 0.71 .. 1.41."""
+    mech, tr = fixed.drive.mechanics, fixed.drive.torque_regulator
+    values = mech.stiffness * np.geomspace(0.5, 2.0, points)
+
+    def make(value: float) -> Plant:
+        return plant_model(dataclasses.replace(mech, stiffness=value), tr)
+
+    return _sweep(fixed, "stiffness", "1/s", mech.stiffness, values, make, log=True)
+
+
+#: makes the perturbed plant from the swept parameter's value
+_Make = Callable[[float], Plant]
+
+
+@dataclass(frozen=True, eq=False)
+class _FixedRec:
+    """The REC and speed loops held fixed while a plant parameter moves: the point evaluator."""
+
+    drive: Drive
+    rec: ContinuousFilter
+    derate: float
+    rec_ss: tuple  # the REC's realisation, made once for every bisection step
+    gains: SpeedGains
+    band: tuple[float, float]
+
+    @classmethod
+    def of(cls, drive: Drive, rec: ContinuousFilter, derate: float) -> _FixedRec:
+        """Realise the REC and the speed-loop gains once for all sweeps."""
+        reg = drive.speed_regulator
+        mech = drive.mechanics
+        band = (2.0 * reg.outer, 3.0 * mech.resonance)
+        gains = speed_gains(reg, mech.total_inertia, derate)
+        return cls(drive, rec, derate, rec.state_space(), gains, band)
+
+    @property
+    def floor(self) -> float:
+        """The least resonant damping a swept plant must keep (``rec.damping_floor``)."""
+        return self.drive.rec.damping_floor
+
+    def point(self, plant: Plant, value: float, nominal: float) -> SweepPoint:
+        """Vet one perturbed plant: the REC loop alone (with margins), then all loops closed."""
+        mech = self.drive.mechanics
+        res = vet_loop(
+            plant,
+            self.drive.speed_regulator,
+            mech.total_inertia,
+            mech.resonance,
+            "rec",
+            self.rec,
+            self.derate,
+            margin_stages=("rec",),
+            responses=False,
+        )
+        rec_stage = res.stages[0]
+        return SweepPoint(
+            value=value,
+            ratio=_ratio(value, nominal),
+            rec_loop_damping=_min_damping(np.array(rec_stage.closed_loop_poles), self.band),
+            rec_loop_stable=rec_stage.stable,
+            rec_loop_stable_exact_delay=rec_stage.stable_exact_delay,
+            rec_loop_margins=rec_stage.margins,
+            speed_loops_damping=res.min_resonant_damping,
+            speed_loops_stable=res.stable,
+            speed_loops_stable_exact_delay=res.stable_exact_delay,
+        )
+
+    def damping(self, plant: Plant, stage: str) -> float:
         """Least resonant damping, -1 when unstable in the Pade model (for bisection)."""
-        m = stage_matrices(plant, rec_ss, None, gains, stage)
+        m = stage_matrices(plant, self.rec_ss, None, self.gains, stage)
         p, _ = stage_poles(m, plant, stage)
         if np.any(p.real >= 0.0):
             return -1.0
-        z = _min_damping(p, band)
+        z = _min_damping(p, self.band)
         return 1.0 if z is None else z
 
-    def edge(parameter: str, stage: str, inside: float, outside: float) -> float:
-        """Bisection (on log scale, delay linear) for where the damping crosses the floor."""
-        log = parameter != "delay"
+    def edge(self, make: _Make, log: bool, stage: str, inside: float, outside: float) -> float:
+        """Bisection (on log scale unless ``log`` is False) for where damping crosses the floor."""
         a, b = (math.log(inside), math.log(outside)) if log else (inside, outside)
         for _ in range(12):
             mid = 0.5 * (a + b)
             val = math.exp(mid) if log else mid
-            if damping(make(parameter, val), stage) >= floor:
+            if self.damping(make(val), stage) >= self.floor:
                 a = mid
             else:
                 b = mid
         return math.exp(a) if log else a
 
-    def floor_range(parameter: str, stage: str, ok: list[bool], values, nominal: float):
-        i0 = int(np.argmin(np.abs(values - nominal)))
-        if not ok[i0]:
-            return None
-        lo = i0
-        while lo > 0 and ok[lo - 1]:
-            lo -= 1
-        hi = i0
-        while hi < len(values) - 1 and ok[hi + 1]:
-            hi += 1
-        low = values[lo] if lo == 0 else edge(parameter, stage, values[lo], values[lo - 1])
-        high = (
-            values[hi]
-            if hi == len(values) - 1
-            else edge(parameter, stage, values[hi], values[hi + 1])
-        )
-        return (float(low), float(high))
 
-    specs = [
-        ("delay", "s", tr.delay, np.linspace(max(tr.delay - 2e-3, 0.0), tr.delay + 2e-3, points)),
-        ("sensor_lag", "rad/s", None, w0 * np.geomspace(30.0, 1.0, points)),
-        ("torque_bandwidth", "rad/s", tr.bandwidth, tr.bandwidth * np.geomspace(0.5, 2, points)),
-        ("stiffness", "1/s", mech.stiffness, mech.stiffness * np.geomspace(0.5, 2.0, points)),
-    ]
-    sweeps = []
-    for parameter, unit, nominal, values in specs:
-        pts = []
-        for v in values:
-            plant = make(parameter, float(v))
-            res = vet_loop(
-                plant, reg, jt, w0, "rec", rec, derate, margin_stages=("rec",), responses=False
-            )
-            rec_stage = res.stages[0]
-            pts.append(
-                SweepPoint(
-                    value=float(v),
-                    ratio=_ratio(float(v), w0 if nominal is None else nominal),
-                    rec_loop_damping=_min_damping(np.array(rec_stage.closed_loop_poles), band),
-                    rec_loop_stable=rec_stage.stable,
-                    rec_loop_stable_exact_delay=rec_stage.stable_exact_delay,
-                    rec_loop_margins=rec_stage.margins,
-                    speed_loops_damping=res.min_resonant_damping,
-                    speed_loops_stable=res.stable,
-                    speed_loops_stable_exact_delay=res.stable_exact_delay,
-                )
-            )
-        ok_rec = [p.rec_loop_stable and _above(p.rec_loop_damping, floor) for p in pts]
-        ok_out = [p.speed_loops_stable and _above(p.speed_loops_damping, floor) for p in pts]
-        if parameter == "sensor_lag":
-            # no nominal inside the grid: the range is [lowest acceptable bandwidth, inf)
-            ranges = []
-            for stage, ok in (("rec", ok_rec), ("outer", ok_out)):
-                if not ok[0]:
-                    ranges.append(None)
-                    continue
-                k = 0
-                while k < len(values) - 1 and ok[k + 1]:
-                    k += 1
-                low = (
-                    values[k]
-                    if k == len(values) - 1
-                    else edge(parameter, stage, values[k], values[k + 1])
-                )
-                ranges.append((float(low), None))
+def _sweep(
+    fixed: _FixedRec,
+    parameter: str,
+    unit: str,
+    nominal: float | None,
+    values: np.ndarray,
+    make: _Make,
+    log: bool,
+) -> Sweep:
+    """Evaluate every grid point, then the damping-floor range of each closure (REC, speed)."""
+    base = fixed.drive.mechanics.resonance if nominal is None else nominal
+    pts = tuple(fixed.point(make(float(v)), float(v), base) for v in values)
+    floor = fixed.floor
+    ok_rec = [p.rec_loop_stable and _above(p.rec_loop_damping, floor) for p in pts]
+    ok_out = [p.speed_loops_stable and _above(p.speed_loops_damping, floor) for p in pts]
+    ranges = []
+    for stage, ok in (("rec", ok_rec), ("outer", ok_out)):
+        edge = functools.partial(fixed.edge, make, log, stage)
+        if nominal is None:
+            ranges.append(_range_from_first(ok, values, edge))
         else:
-            ranges = [
-                floor_range(parameter, "rec", ok_rec, values, nominal),
-                floor_range(parameter, "outer", ok_out, values, nominal),
-            ]
-        sweeps.append(
-            Sweep(
-                parameter=parameter,
-                unit=unit,
-                nominal=None if nominal is None else float(nominal),
-                points=tuple(pts),
-                damping_floor=floor,
-                rec_loop_range=ranges[0],
-                speed_loops_range=ranges[1],
-            )
-        )
-    return Robustness(damping_floor=floor, sweeps=tuple(sweeps))
+            ranges.append(_range_around(ok, values, nominal, edge))
+    return Sweep(
+        parameter=parameter,
+        unit=unit,
+        nominal=None if nominal is None else float(nominal),
+        points=pts,
+        damping_floor=floor,
+        rec_loop_range=ranges[0],
+        speed_loops_range=ranges[1],
+    )
+
+
+def _range_around(
+    ok: list[bool], values: np.ndarray, nominal: float, edge: Callable[[float, float], float]
+) -> tuple[float, float] | None:
+    """The acceptable run of grid points around nominal, its inner ends refined by ``edge``."""
+    i0 = int(np.argmin(np.abs(values - nominal)))
+    if not ok[i0]:
+        return None
+    lo = i0
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    hi = i0
+    while hi < len(values) - 1 and ok[hi + 1]:
+        hi += 1
+    low = values[lo] if lo == 0 else edge(values[lo], values[lo - 1])
+    high = values[hi] if hi == len(values) - 1 else edge(values[hi], values[hi + 1])
+    return (float(low), float(high))
+
+
+def _range_from_first(
+    ok: list[bool], values: np.ndarray, edge: Callable[[float, float], float]
+) -> tuple[float, None] | None:
+    """No nominal inside the grid (the sensor lag): [lowest acceptable bandwidth, no lag)."""
+    if not ok[0]:
+        return None
+    k = 0
+    while k < len(values) - 1 and ok[k + 1]:
+        k += 1
+    low = values[k] if k == len(values) - 1 else edge(values[k], values[k + 1])
+    return (float(low), None)
