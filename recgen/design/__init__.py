@@ -255,53 +255,9 @@ def design_drive(
     """
     rec = design_rec(drive)
     notch = design_notch(drive)
-    warnings = [*rec.warnings, *notch.warnings]
-    failures = [
-        *nyquist_problems(rec.filter, "REC"),
-        *nyquist_problems(notch.filter, "notch"),
-    ]
     loops = vet_drive(drive, rec.filter, rec.derate_inner, notch.filter)
     vetting = vet_multimass(drive, rec.filter, rec.derate_inner, notch.filter)
-    # where the uncompensated loop fails too, say so: the filter did not make it worse
-    bare = {
-        (r.plant, r.inner_rad_s, r.outer_rad_s)
-        for r in (*loops, *vetting)
-        if r.compensation == "none" and _loop_problem(r) is not None
-    }
-
-    def problem_of(r: LoopResult) -> str | None:
-        problem = _loop_problem(r)
-        if problem is not None and (r.plant, r.inner_rad_s, r.outer_rad_s) in bare:
-            problem += " (so is the uncompensated loop)"
-        return problem
-
-    for r in loops:
-        problem = problem_of(r)
-        if problem is None:
-            continue
-        if r.compensation == "none":
-            continue  # a finding, shown in the summary
-        if r.configured:
-            failures.append(f"{problem}: {_HINT[r.compensation]}")
-        else:
-            warnings.append(problem)
-    for r in vetting:
-        problem = problem_of(r)
-        if problem is None or r.compensation == "none":
-            continue
-        if r.plant == "multi-mass":
-            failures.append(f"{problem} (a higher mode): {_HINT[r.compensation]}")
-        else:
-            warnings.append(problem)
-    for r in loops:
-        z = r.min_resonant_damping
-        if r.compensation != "none" and r.configured and z is not None:
-            if 0.0 < z < drive.rec.damping_floor:
-                warnings.append(
-                    f"{r.compensation} loop at {r.inner_rad_s:g}/{r.outer_rad_s:g} rad/s: "
-                    f"least resonant damping {z:.3f} is under rec.damping_floor "
-                    f"{drive.rec.damping_floor:g}"
-                )
+    failures, warnings = _own_checks(drive, rec, notch, loops, vetting)
     robust = sweep_robustness(drive, rec.filter, rec.derate_inner, points=robustness_points)
     loci, torque = design_curves(drive, rec.filter, rec.derate_inner, notch.filter, loops)
     ch7 = chapter7_margins(drive, rec.filter)
@@ -322,10 +278,105 @@ def design_drive(
         loops=loops,
         vetting=vetting,
         robustness=robust,
-        warnings=tuple(warnings),
-        failures=tuple(failures),
+        warnings=warnings,
+        failures=failures,
         loci=loci,
         torque=torque,
         chapter7=ch7,
         control_chart=chart,
     )
+
+
+def _own_checks(
+    drive: Drive,
+    rec: RecDesign,
+    notch: NotchDesign,
+    loops: tuple[LoopResult, ...],
+    vetting: tuple[LoopResult, ...],
+) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The design's own checks as (failures, warnings), in the order the summary shows them."""
+    bare = _bare_failures((*loops, *vetting))
+    design_failures, design_warnings = _design_plant_problems(loops, bare)
+    fuller_failures, fuller_warnings = _fuller_plant_problems(vetting, bare)
+    failures = (
+        *nyquist_problems(rec.filter, "REC"),
+        *nyquist_problems(notch.filter, "notch"),
+        *design_failures,
+        *fuller_failures,
+    )
+    warnings = (
+        *rec.warnings,
+        *notch.warnings,
+        *design_warnings,
+        *fuller_warnings,
+        *_damping_warnings(loops, drive.rec.damping_floor),
+    )
+    return failures, warnings
+
+
+_LoopKey = tuple[str, float, float]  # plant, inner and outer rate
+
+
+def _bare_failures(results: tuple[LoopResult, ...]) -> set[_LoopKey]:
+    """Where the uncompensated loop fails too: the filter there did not make it worse."""
+    return {
+        (r.plant, r.inner_rad_s, r.outer_rad_s)
+        for r in results
+        if r.compensation == "none" and _loop_problem(r) is not None
+    }
+
+
+def _compensated_problem(r: LoopResult, bare: set[_LoopKey]) -> str | None:
+    """The problem of a compensated loop (None for none: a finding), noting a failing bare loop."""
+    problem = _loop_problem(r)
+    if problem is None or r.compensation == "none":
+        return None
+    if (r.plant, r.inner_rad_s, r.outer_rad_s) in bare:
+        problem += " (so is the uncompensated loop)"
+    return problem
+
+
+def _design_plant_problems(
+    loops: tuple[LoopResult, ...], bare: set[_LoopKey]
+) -> tuple[list[str], list[str]]:
+    """Design plant: failures at the configured rates (with a hint), warnings at the others."""
+    failures, warnings = [], []
+    for r in loops:
+        problem = _compensated_problem(r, bare)
+        if problem is None:
+            continue
+        if r.configured:
+            failures.append(f"{problem}: {_HINT[r.compensation]}")
+        else:
+            warnings.append(problem)
+    return failures, warnings
+
+
+def _fuller_plant_problems(
+    vetting: tuple[LoopResult, ...], bare: set[_LoopKey]
+) -> tuple[list[str], list[str]]:
+    """Fuller plants: a higher mode made unstable fails; a load inertia off nominal warns."""
+    failures, warnings = [], []
+    for r in vetting:
+        problem = _compensated_problem(r, bare)
+        if problem is None:
+            continue
+        if r.plant == "multi-mass":
+            failures.append(f"{problem} (a higher mode): {_HINT[r.compensation]}")
+        else:
+            warnings.append(problem)
+    return failures, warnings
+
+
+def _damping_warnings(loops: tuple[LoopResult, ...], floor: float) -> list[str]:
+    """Compensated loops at the configured rates whose least resonant damping is under floor."""
+    out = []
+    for r in loops:
+        z = r.min_resonant_damping
+        if r.compensation != "none" and r.configured and z is not None:
+            if 0.0 < z < floor:
+                out.append(
+                    f"{r.compensation} loop at {r.inner_rad_s:g}/{r.outer_rad_s:g} rad/s: "
+                    f"least resonant damping {z:.3f} is under rec.damping_floor {floor:g}"
+                )
+    return out
