@@ -28,6 +28,7 @@
 #ifndef RECGEN_RUNTIME_H
 #define RECGEN_RUNTIME_H
 
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -541,6 +542,29 @@ RECGEN_INLINE double recgen_df2t_f64_steady(recgen_df2t_f64_t *s, const double *
     return y;
 }
 
+/*
+ * First-order section (b2 = a2 = 0 exactly, c[2] and c[4] unused): the DF2T
+ * step without the b2/a2 terms, y = b0 x + s1; s1 = b1 x - a1 y. s2 stays 0.
+ * The full step would add s2 = 0*x - 0*y, which under IEEE rules is not a
+ * no-op the compiler may drop (it can be -0, or NaN for an infinite x or y).
+ */
+RECGEN_INLINE double recgen_df2t_f64_step1(recgen_df2t_f64_t *s, const double *c, double x)
+{
+    RECGEN_FP_CONTRACT_OFF
+    double y = c[0] * x + s->s1;
+    s->s1 = c[1] * x - c[3] * y;
+    return y;
+}
+
+RECGEN_INLINE double recgen_df2t_f64_steady1(recgen_df2t_f64_t *s, const double *c, double x)
+{
+    RECGEN_FP_CONTRACT_OFF
+    double y = c[5] * x;
+    s->s2 = 0.0;
+    s->s1 = c[1] * x - c[3] * y;
+    return y;
+}
+
 RECGEN_INLINE double recgen_in_f64(double x)
 {
     return x;
@@ -551,9 +575,17 @@ RECGEN_INLINE double recgen_out_f64(double y, const double *c)
     return y * c[0];
 }
 
+/*
+ * y > lim ? lim : (y < -lim ? -lim : y) for lim >= 0, with one compare on
+ * the usual (unclamped) path: |y| > lim holds exactly when one of the two
+ * does, and NaN, +-0 and every y inside pass through unchanged either way.
+ */
 RECGEN_INLINE double recgen_clamp_f64(double y, double lim)
 {
-    return y > lim ? lim : (y < -lim ? -lim : y);
+    if (fabs(y) > lim) {
+        return y > 0.0 ? lim : -lim;
+    }
+    return y;
 }
 #endif /* RECGEN_NO_DOUBLE */
 
@@ -587,6 +619,29 @@ RECGEN_INLINE float recgen_df2t_f32_steady(recgen_df2t_f32_t *s, const float *c,
     return y;
 }
 
+/*
+ * First-order section (b2 = a2 = 0 exactly, c[2] and c[4] unused): the DF2T
+ * step without the b2/a2 terms, y = b0 x + s1; s1 = b1 x - a1 y. s2 stays 0.
+ * The full step would add s2 = 0*x - 0*y, which under IEEE rules is not a
+ * no-op the compiler may drop (it can be -0, or NaN for an infinite x or y).
+ */
+RECGEN_INLINE float recgen_df2t_f32_step1(recgen_df2t_f32_t *s, const float *c, float x)
+{
+    RECGEN_FP_CONTRACT_OFF
+    float y = c[0] * x + s->s1;
+    s->s1 = c[1] * x - c[3] * y;
+    return y;
+}
+
+RECGEN_INLINE float recgen_df2t_f32_steady1(recgen_df2t_f32_t *s, const float *c, float x)
+{
+    RECGEN_FP_CONTRACT_OFF
+    float y = c[5] * x;
+    s->s2 = 0.0f;
+    s->s1 = c[1] * x - c[3] * y;
+    return y;
+}
+
 RECGEN_INLINE float recgen_in_f32(float x)
 {
     return x;
@@ -597,9 +652,17 @@ RECGEN_INLINE float recgen_out_f32(float y, const float *c)
     return y * c[0];
 }
 
+/*
+ * y > lim ? lim : (y < -lim ? -lim : y) for lim >= 0, with one compare on
+ * the usual (unclamped) path: |y| > lim holds exactly when one of the two
+ * does, and NaN, +-0 and every y inside pass through unchanged either way.
+ */
 RECGEN_INLINE float recgen_clamp_f32(float y, float lim)
 {
-    return y > lim ? lim : (y < -lim ? -lim : y);
+    if (fabsf(y) > lim) {
+        return y > 0.0f ? lim : -lim;
+    }
+    return y;
 }
 #endif /* RECGEN_NO_FLOAT */
 

@@ -175,15 +175,26 @@ def test_float_is_df2t_rounded_per_operation(cascades, variant):
     clamp = t(impl.clamp_word)
     rng = np.random.default_rng(5)
     x = rng.uniform(-1.2, 1.2, 1500).astype(t)
+    x[:40] = t(-0.0)  # signed zeros: the first-order form must match here too
     coef = [tuple(t(c) for c in (*s.b, *s.a)) for s in impl.sections]
+    # A section whose stored b2 and a2 are both exactly 0 runs the first-order
+    # form (recgen_df2t_*_step1): its 0*x - 0*y is skipped, not computed, since
+    # under IEEE rules it can be -0 (or NaN) and change s1's signed zero. The
+    # lab REC's first-order high-pass is such a section, so both forms run here.
+    first = [b2 == 0 and a2 == 0 for (_, _, b2, _, a2) in coef]
+    assert first == [impl.first_order(i) for i in range(len(coef))]
+    assert any(first) and not all(first)
     st = [[t(0), t(0)] for _ in coef]
     want = []
     with np.errstate(all="ignore"):
         for v in x:
-            for s, (b0, b1, b2, a1, a2) in zip(st, coef, strict=True):
+            for s, (b0, b1, b2, a1, a2), one in zip(st, coef, first, strict=True):
                 y = b0 * v + s[0]
-                s[0] = b1 * v - a1 * y + s[1]
-                s[1] = b2 * v - a2 * y
+                if one:
+                    s[0] = b1 * v - a1 * y
+                else:
+                    s[0] = b1 * v - a1 * y + s[1]
+                    s[1] = b2 * v - a2 * y
                 v = y
             v = v * t(impl.output_gain)
             want.append(clamp if v > clamp else (-clamp if v < -clamp else v))
@@ -203,7 +214,7 @@ def test_float_kernels_have_no_fused_multiply_add():
     from recgen.fixedpoint import kernels
 
     def step(coef, s, x):
-        return kernels._df2t_step(coef, 0, s, x)
+        return kernels._df2t_step(coef, 0, s, x) + kernels._df2t_step1(coef, 0, s, x)
 
     fresh = numba.njit(step)
     for t in (np.float32, np.float64):

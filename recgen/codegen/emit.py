@@ -154,13 +154,14 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
     out = []
     for i, sec in enumerate(impl.sections):
         h = _WIDE_CARRY if sec.input_residue else _WIDE if sec.feedback else rt
+        one = "1" if impl.first_order(i) else ""  # b2 = a2 = 0: recgen_df2t_*_step1
         args = [f"s->s{i - 1}.e1", f"{impl.sections[i - 1].q}u"] if sec.input_residue else []
         out.append(
             {
                 "member": f"s{i}",
                 "state_t": h["state"],
-                "step": h["section"],
-                "steady": h["steady"],
+                "step": h["section"] + one,
+                "steady": h["steady"] + one,
                 "reset": h["reset"],
                 "offset": SECTION_WORDS * i,
                 "layout": " ".join(impl.section_state_layout(i)),

@@ -241,6 +241,21 @@ class Implementation:
     def is_fixed(self) -> bool:
         return self.variant in _WORD_BITS
 
+    def first_order(self, i: int) -> bool:
+        """Whether float section ``i`` runs the first-order DF2T form (b2 = a2 = 0 exactly).
+
+        Decided on the stored words in the variant's type, so the C
+        (``recgen_df2t_*_step1``) and the reference skip the same terms: the
+        full form's ``0*x - 0*y`` is not a no-op under IEEE rules (signed
+        zeros, NaN from an infinite input), so neither may drop it alone.
+        Fixed-point sections are never first order (their DF1 has no such form).
+        """
+        if self.is_fixed:
+            return False
+        t = np.float32 if self.variant == "f32" else np.float64
+        sec = self.sections[i]
+        return bool(t(sec.b[2]) == 0 and t(sec.a[1]) == 0)
+
     @property
     def ctype(self) -> str:
         return CTYPES[self.variant]

@@ -231,14 +231,24 @@ def _df2t_step(coef, i, s, x):
     return y
 
 
+@_helper
+def _df2t_step1(coef, i, s, x):
+    """``recgen_df2t_f{32,64}_step1``, a first-order section: no b2/a2 terms, s2 untouched."""
+    y = coef[i, 0] * x + s[i, 0]  # y = c[0] * x + s->s1;
+    s[i, 0] = coef[i, 1] * x - coef[i, 3] * y  # s->s1 = c[1] * x - c[3] * y;
+    return y
+
+
 @_jit
-def float_cascade(x, coef, state, gain, clamp, out):
+def float_cascade(x, coef, first, state, gain, clamp, out):
     """``<prefix>_sample`` of an f32/f64 filter over every sample of every row.
 
     ``x``, ``out``: (rows, n) of the variant's type; ``coef``: (sections, 5)
-    b0 b1 b2 a1 a2 in that type; ``state``: (sections, 2, rows) ``s1 s2``,
-    updated in place; ``gain`` (``recgen_out_*``, 1 after folding) and
-    ``clamp`` (negative: none) are scalars of the type.
+    b0 b1 b2 a1 a2 in that type; ``first``: (sections,) bool, True where the
+    section runs the first-order form (``Implementation.first_order``);
+    ``state``: (sections, 2, rows) ``s1 s2``, updated in place; ``gain``
+    (``recgen_out_*``, 1 after folding) and ``clamp`` (negative: none) are
+    scalars of the type.
     """
     rows, n = x.shape
     sections = state.shape[0]
@@ -250,7 +260,10 @@ def float_cascade(x, coef, state, gain, clamp, out):
         for t in range(n):
             v = x[j, t]
             for i in range(sections):
-                v = _df2t_step(coef, i, s, v)
+                if first[i]:
+                    v = _df2t_step1(coef, i, s, v)
+                else:
+                    v = _df2t_step(coef, i, s, v)
             v = v * gain  # recgen_out_*(v, c)
             if clamp >= 0:  # y > lim ? lim : (y < -lim ? -lim : y)
                 v = clamp if v > clamp else (-clamp if v < -clamp else v)

@@ -110,8 +110,12 @@ def steady_state(impl: Implementation, x0: np.ndarray) -> np.ndarray:
             b0, b1, b2 = (t(c) for c in sec.b)
             a1, a2 = (t(c) for c in sec.a)
             y = t(sec.dc_gain) * v
-            s2 = b2 * v - a2 * y
-            s1 = (b1 * v - a1 * y) + s2
+            if impl.first_order(i):  # recgen_df2t_*_steady1: s2 = 0, no b2/a2 terms
+                s2 = np.zeros_like(v)
+                s1 = b1 * v - a1 * y
+            else:
+                s2 = b2 * v - a2 * y
+                s1 = (b1 * v - a1 * y) + s2
             st[i, 0] = s1
             st[i, 1] = s2
         v = y
@@ -208,13 +212,14 @@ _WORDS: dict[int, tuple[Implementation, tuple]] = {}
 
 
 def _kernel_words(impl: Implementation) -> tuple:
-    """(coef, shape, out_stage) for :func:`kernels.fixed_cascade`, or (coef,) for floats."""
+    """(coef, shape, out_stage) for :func:`kernels.fixed_cascade`, or (coef, first) for floats."""
     hit = _WORDS.get(id(impl))
     if hit is not None and hit[0] is impl:
         return hit[1]
     secs = impl.sections
     if not impl.is_fixed:
-        words = (np.array([tuple(s.b) + tuple(s.a) for s in secs], _io_dtype(impl)).reshape(-1, 5),)
+        coef = np.array([tuple(s.b) + tuple(s.a) for s in secs], _io_dtype(impl)).reshape(-1, 5)
+        words = (coef, np.array([impl.first_order(i) for i in range(len(secs))], np.bool_))
     else:
         coef = np.array([tuple(s.b) + tuple(s.a) for s in secs], dtype=np.int64).reshape(-1, 5)
         shape = np.array(
@@ -276,6 +281,6 @@ def _run_float(impl: Implementation, x: np.ndarray, state: np.ndarray, y: np.nda
     from recgen.fixedpoint import kernels
 
     t = x.dtype.type
-    (coef,) = _kernel_words(impl)
+    coef, first = _kernel_words(impl)
     clamp = t(-1.0 if impl.clamp_word is None else impl.clamp_word)
-    kernels.float_cascade(x, coef, state, t(impl.output_gain), clamp, y)
+    kernels.float_cascade(x, coef, first, state, t(impl.output_gain), clamp, y)
