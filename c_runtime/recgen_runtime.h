@@ -28,7 +28,6 @@
 #ifndef RECGEN_RUNTIME_H
 #define RECGEN_RUNTIME_H
 
-#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -575,17 +574,9 @@ RECGEN_INLINE double recgen_out_f64(double y, const double *c)
     return y * c[0];
 }
 
-/*
- * y > lim ? lim : (y < -lim ? -lim : y) for lim >= 0, with one compare on
- * the usual (unclamped) path: |y| > lim holds exactly when one of the two
- * does, and NaN, +-0 and every y inside pass through unchanged either way.
- */
 RECGEN_INLINE double recgen_clamp_f64(double y, double lim)
 {
-    if (fabs(y) > lim) {
-        return y > 0.0 ? lim : -lim;
-    }
-    return y;
+    return y > lim ? lim : (y < -lim ? -lim : y);
 }
 #endif /* RECGEN_NO_DOUBLE */
 
@@ -652,17 +643,9 @@ RECGEN_INLINE float recgen_out_f32(float y, const float *c)
     return y * c[0];
 }
 
-/*
- * y > lim ? lim : (y < -lim ? -lim : y) for lim >= 0, with one compare on
- * the usual (unclamped) path: |y| > lim holds exactly when one of the two
- * does, and NaN, +-0 and every y inside pass through unchanged either way.
- */
 RECGEN_INLINE float recgen_clamp_f32(float y, float lim)
 {
-    if (fabsf(y) > lim) {
-        return y > 0.0f ? lim : -lim;
-    }
-    return y;
+    return y > lim ? lim : (y < -lim ? -lim : y);
 }
 #endif /* RECGEN_NO_FLOAT */
 

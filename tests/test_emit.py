@@ -131,7 +131,18 @@ def _stimuli(impl, n=5000):
     if impl.is_fixed:
         rep = analyse_bounds(impl)
         words.append(rep.worst_case_words(rep.critical_node, n))
+    else:  # signed zeros (the first-order form keeps them as the reference does), and an
+        # odd length: _process's unrolled loop then its one-sample tail
+        x = impl.to_word(rng.uniform(-pu, pu, 1003))
+        x[:60:2] = -0.0
+        x[1:60:2] = 0.0
+        words.append(x)
     return words
+
+
+def _bits(y):
+    """The words as unsigned integers: float -0.0 and 0.0 (and NaN payloads) differ."""
+    return y.view(f"u{y.itemsize}")
 
 
 @pytest.mark.parametrize("prefix", sorted(f"{n}_{v}" for n in ALL for v in VARIANTS))
@@ -145,11 +156,11 @@ def test_c_is_bit_exact_with_the_reference(library, prefix):
     impl = impls[prefix]
     for x in _stimuli(impl):
         y_c = _run_c(lib, prefix, impl.variant, x)
-        np.testing.assert_array_equal(y_c, simulate(impl, x))
+        np.testing.assert_array_equal(_bits(y_c), _bits(simulate(impl, x)))
     x0 = impl.to_word(np.array([0.4 * impl.input_full_scale]))[:1]
-    xs = np.full(300, x0[0])
+    xs = np.full(301, x0[0])
     y_c = _run_c(lib, prefix, impl.variant, xs, steady=x0[0])
-    np.testing.assert_array_equal(y_c, simulate(impl, xs, steady=x0[0]))
+    np.testing.assert_array_equal(_bits(y_c), _bits(simulate(impl, xs, steady=x0[0])))
     if impl.is_fixed:
         assert np.ptp(y_c) == 0  # bumpless: constant from the first sample
 

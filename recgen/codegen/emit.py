@@ -39,6 +39,9 @@ RUNTIME_ABI = 3
 #: Hand-written runtime files copied beside the generated ones.
 RUNTIME_FILES = ("recgen_runtime.h",)
 
+#: Samples per pass of a float filter's ``_process`` block loop (then one at a time).
+PROCESS_UNROLL = 4
+
 #: Runtime helpers of a residue-feedback section and of the output stage that takes its residue.
 _WIDE = dict(
     state="recgen_df1w_i32_t", section="recgen_df1w_i32_step", steady="recgen_df1w_i32_steady",
@@ -224,6 +227,9 @@ def render_filter(
         "crc32_literal": f"0x{impl.crc32:08X}UL",
         "num_sections": n,
         "clamp_literal": clamp_literal,
+        # floats: _process unrolled (Cortex-M4F: the loop overhead is a tenth of a
+        # sample's instructions; benchmarks/results.md); fixed point: code size first
+        "unroll": 1 if impl.is_fixed else PROCESS_UNROLL,
         "clamp_comment": clamp_comment,
         "ctype": ctype,
         "coeff_ctype": impl.coeff_ctype,
