@@ -290,6 +290,11 @@ def difference_equation(impls: Sequence[object]) -> list[str]:
             "Float variants (f64, f32), direct form II transposed, per unit in and out:",
             "  y[n] = b0*x[n] + s1;  s1 = b1*x[n] - a1*y[n] + s2;  s2 = b2*x[n] - a2*y[n]",
         ]
+        if any(im.first_order(i) for im in impls for i in range(len(im.sections))):
+            lines += [
+                "  A section with b2 = a2 = 0 runs s1 = b1*x[n] - a1*y[n] (s2 stays 0): the zero",
+                "  terms are not computed (docs/arithmetic.md: it differs only in a zero's sign).",
+            ]
     if "df1" in structures:
         lines += [
             "Fixed-point variants (q31, q15), direct form I, int32 words, int64 accumulator:",
