@@ -541,6 +541,29 @@ RECGEN_INLINE double recgen_df2t_f64_steady(recgen_df2t_f64_t *s, const double *
     return y;
 }
 
+/*
+ * First-order section (b2 = a2 = 0 exactly, c[2] and c[4] unused): the DF2T
+ * step without the b2/a2 terms, y = b0 x + s1; s1 = b1 x - a1 y. s2 stays 0.
+ * The full step would add s2 = 0*x - 0*y, which under IEEE rules is not a
+ * no-op the compiler may drop (it can be -0, or NaN for an infinite x or y).
+ */
+RECGEN_INLINE double recgen_df2t_f64_step1(recgen_df2t_f64_t *s, const double *c, double x)
+{
+    RECGEN_FP_CONTRACT_OFF
+    double y = c[0] * x + s->s1;
+    s->s1 = c[1] * x - c[3] * y;
+    return y;
+}
+
+RECGEN_INLINE double recgen_df2t_f64_steady1(recgen_df2t_f64_t *s, const double *c, double x)
+{
+    RECGEN_FP_CONTRACT_OFF
+    double y = c[5] * x;
+    s->s2 = 0.0;
+    s->s1 = c[1] * x - c[3] * y;
+    return y;
+}
+
 RECGEN_INLINE double recgen_in_f64(double x)
 {
     return x;
@@ -584,6 +607,29 @@ RECGEN_INLINE float recgen_df2t_f32_steady(recgen_df2t_f32_t *s, const float *c,
     float y = c[5] * x;
     s->s2 = c[2] * x - c[4] * y;
     s->s1 = c[1] * x - c[3] * y + s->s2;
+    return y;
+}
+
+/*
+ * First-order section (b2 = a2 = 0 exactly, c[2] and c[4] unused): the DF2T
+ * step without the b2/a2 terms, y = b0 x + s1; s1 = b1 x - a1 y. s2 stays 0.
+ * The full step would add s2 = 0*x - 0*y, which under IEEE rules is not a
+ * no-op the compiler may drop (it can be -0, or NaN for an infinite x or y).
+ */
+RECGEN_INLINE float recgen_df2t_f32_step1(recgen_df2t_f32_t *s, const float *c, float x)
+{
+    RECGEN_FP_CONTRACT_OFF
+    float y = c[0] * x + s->s1;
+    s->s1 = c[1] * x - c[3] * y;
+    return y;
+}
+
+RECGEN_INLINE float recgen_df2t_f32_steady1(recgen_df2t_f32_t *s, const float *c, float x)
+{
+    RECGEN_FP_CONTRACT_OFF
+    float y = c[5] * x;
+    s->s2 = 0.0f;
+    s->s1 = c[1] * x - c[3] * y;
     return y;
 }
 
