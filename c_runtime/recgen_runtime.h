@@ -31,8 +31,10 @@
 #include <stddef.h>
 #include <stdint.h>
 
-/* Bumped whenever a helper's arithmetic, a state layout or a table layout changes. */
-#define RECGEN_RUNTIME_ABI 3
+/* Bumped whenever a helper's arithmetic, a state layout or a table layout changes,
+ * or generated C needs a helper an older runtime lacks (4: the first-order float
+ * sections, recgen_df2t_f32/f64_step1 and _steady1). */
+#define RECGEN_RUNTIME_ABI 4
 
 #ifndef RECGEN_INLINE
 #define RECGEN_INLINE static inline

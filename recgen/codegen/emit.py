@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 #: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error).
-RUNTIME_ABI = 3
+RUNTIME_ABI = 4
 #: Hand-written runtime files copied beside the generated ones.
 RUNTIME_FILES = ("recgen_runtime.h",)
 
