@@ -80,6 +80,14 @@ def lab():
 
 
 @pytest.fixture(scope="session")
+def lab_all_variants():
+    """The lab filters in all four variants (the host table also has f64 rows)."""
+    from recgen.cortexm.table import lab_implementations
+
+    return lab_implementations(("f64", "f32", "q31", "q15"))
+
+
+@pytest.fixture(scope="session")
 def committed() -> set[str]:
     return set(RESULTS.read_text().splitlines())
 
@@ -157,22 +165,24 @@ def _bench(name: str = "bench_cmsis"):
     return mod
 
 
-def test_host_callgrind_rows_of_the_notch_are_committed(lab, committed, tmp_path):
-    """Issue 10 item 6: the host (x86-64 callgrind) instr/sample of recgen's lab notch.
+@pytest.mark.parametrize("variant", ["f64", "f32", "q31", "q15"])
+@pytest.mark.parametrize("name", ["lab_15hp_rec", "lab_15hp_notch"])
+def test_host_callgrind_rows_are_committed(lab_all_variants, committed, tmp_path, name, variant):
+    """Issue 10 item 6: the host (x86-64 callgrind) instr/sample of every recgen lab row.
 
     Recomputed exactly as benchmarks/bench_cmsis.py does (gcc -O3 strict, the difference of
     two run lengths inside ``_process``); each must open a committed row of the first table.
-    The REC and q15 rows use the same code paths (left to the benchmark: about 10 s more).
+    The CMSIS wheel's rows need valgrind around Python (about a minute each): left to the
+    benchmark.
     """
     for tool in ("gcc", "valgrind", "callgrind_annotate"):
         if shutil.which(tool) is None:
             pytest.skip(f"{tool} not installed (valgrind, gcc)")
     bench = _bench()
-    sha, impls = lab
-    for v in ("f32", "q31"):  # float and integer paths (q15 shares q31's: left out, 1 s)
-        ips, _, _ = bench._recgen_runs("lab_15hp_notch", impls["lab_15hp_notch"][v], sha, tmp_path)
-        head = f"| lab_15hp_notch | {v} | {ips:.1f} | "
-        assert any(line.startswith(head) for line in committed), f"{STALE}; no line opens {head}"
+    sha, impls = lab_all_variants
+    ips, _, _ = bench._recgen_runs(name, impls[name][variant], sha, tmp_path)
+    head = f"| {name} | {variant} | {ips:.1f} | "
+    assert any(line.startswith(head) for line in committed), f"{STALE}; no line opens {head}"
 
 
 def _table(lines: list[str], header: str) -> list[list[str]]:
