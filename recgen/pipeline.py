@@ -127,19 +127,37 @@ def _filter_record(drive: Drive, role: str, cf: ContinuousFilter, implement_vari
     from recgen.fixedpoint import analyse_bounds, implement
     from recgen.fixedpoint.dial import apply_budget
 
+    prefix = f"{drive.name}_{role}"
     df, cascade = discretise(cf)
-    impls, errors, bounds = {}, {}, {}
+    impls, errors, bounds, warnings = {}, {}, {}, []
     for v in implement_variants:
         try:
-            # the drive's [precision] budget picks the plan (the default without one)
-            impl = apply_budget(implement(cascade, v), drive, role)
+            impl = implement(cascade, v)
         except DesignError as exc:
             errors[v] = str(exc)
             continue
+        impl, choice = apply_budget(impl, drive, role)  # the drive's [precision] budget
+        if choice is not None and not choice.met:
+            warnings.append(_unmet_budget(prefix, role, v, choice))
         impls[v] = impl
         if impl.is_fixed:
             bounds[v] = analyse_bounds(impl)
-    return FilterRecord(f"{drive.name}_{role}", role, cf, df, cascade, impls, errors, bounds)
+    return FilterRecord(prefix, role, cf, df, cascade, impls, errors, bounds, tuple(warnings))
+
+
+def _unmet_budget(prefix: str, role: str, variant: str, choice) -> str:
+    """The sentence for a ``[precision]`` budget no plan of ``variant`` meets."""
+    b = choice.budget
+    if b.error_lsb is not None:
+        asked = f"{role}_error_lsb = {b.error_lsb:g}"
+    else:
+        asked = f"{role}_cost = {b.cost:g}"
+    return (
+        f"{prefix} [{variant}]: no precision plan meets [precision] {asked}; the nearest, "
+        f"{' + '.join(choice.plan)}, is used (predicted {choice.predicted_rms_lsb:.3g} LSB RMS, "
+        f"about {choice.estimated_instructions:.0f} Cortex-M4F instructions per sample): "
+        "relax the budget or choose another variant"
+    )
 
 
 def make_build(

@@ -46,6 +46,9 @@ class FilterRecord:
     bounds
         ``{variant: BoundsReport}`` of the fixed-point implementations (the
         static overflow proof, :func:`recgen.fixedpoint.analyse_bounds`).
+    warnings
+        Sentences for the user, e.g. a ``[precision]`` budget no plan meets
+        (the nearest plan is used; :func:`recgen.fixedpoint.dial.choose_plan`).
     """
 
     prefix: str
@@ -56,6 +59,7 @@ class FilterRecord:
     implementations: Mapping[str, object] = field(default_factory=dict)
     errors: Mapping[str, str] = field(default_factory=dict)
     bounds: Mapping[str, object] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
 
     def implementation(self, variant: str):
         """The Implementation of ``variant``; DesignError with the stored reason if it failed."""
@@ -114,6 +118,11 @@ class Build:
     rec: object | None = None
     notch: object | None = None
     verification: Mapping | None = None
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """Every filter's warnings (see :attr:`FilterRecord.warnings`), in file order."""
+        return tuple(w for f in self.filters for w in f.warnings)
 
     @property
     def design_sha256(self) -> str:

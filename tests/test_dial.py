@@ -87,7 +87,23 @@ def test_apply_budget_leaves_floats_and_unbudgeted_filters_alone():
     cascade = to_sos(discretize(ALL["lab_notch"]()))
     drive = types.SimpleNamespace(source={"precision.notch_error_lsb": "100"})
     q31 = implement(cascade, "q31")
-    assert plan_of(apply_budget(q31, drive, "notch")) == ("plain",)
-    assert apply_budget(q31, drive, "rec") == q31
+    chosen, choice = apply_budget(q31, drive, "notch")
+    assert plan_of(chosen) == ("plain",) and choice.met
+    assert apply_budget(q31, drive, "rec") == (q31, None)
     f32 = implement(cascade, "f32")
-    assert apply_budget(f32, drive, "notch") is f32
+    assert apply_budget(f32, drive, "notch") == (f32, None)
+
+
+def test_a_budget_no_plan_meets_is_a_warning_of_the_build_and_of_generate(capsys, tmp_path):
+    """0.1 LSB is below every plan of the lab REC (the most accurate predicts 0.289 LSB)."""
+    from recgen.cli import main
+    from recgen.pipeline import make_build
+
+    path = tmp_path / "lab.toml"
+    path.write_text(_lab_text("rec_error_lsb = 0.1\n"))
+    build = make_build(parse_config(path.read_text(), str(path)), ("q31",), vet=False)
+    (warning,) = build.warnings
+    assert warning.startswith("lab_15hp_rec [q31]: no precision plan meets [precision] ")
+    assert "rec_error_lsb = 0.1" in warning and "carry + carry" in warning
+    assert main(["generate", str(path), "--variant", "q31", "-o", str(tmp_path / "g"), "-q"]) == 0
+    assert f"recgen generate: warning: {warning}" in capsys.readouterr().err

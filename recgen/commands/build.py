@@ -245,7 +245,7 @@ def run(args: argparse.Namespace) -> int:
             config_sha256=config_sha,
             verification_reason=reason,
             failures=tuple(failures),
-            warnings=tuple(design.warnings) + tuple(simulation.findings),
+            warnings=tuple(design.warnings) + build.warnings + tuple(simulation.findings),
             simulation=simulation,
         )
         files = sheet_files(inputs)
@@ -263,4 +263,4 @@ def run(args: argparse.Namespace) -> int:
         record = _build_record(build, variants, failures, files)
         files[BUILD_MARKER] = json.dumps(record, indent=2, sort_keys=True) + "\n"
         path = write_tree(target, files)
-    return _say_outcome(args, record, path, len(files), design.warnings)
+    return _say_outcome(args, record, path, len(files), tuple(design.warnings) + build.warnings)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from recgen.commands.common import add_config_argument, load_drive
@@ -63,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         files = emit_files(build, test_vectors=args.test_vectors)
     with progress.stage("write the output folder"):
         path = write_tree(target, files)
+    for w in build.warnings:  # e.g. a [precision] budget no plan meets
+        print(f"recgen generate: warning: {w}", file=sys.stderr)
     if args.json:
         from recgen.jsonout import generate_record, print_json
 

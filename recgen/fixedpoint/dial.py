@@ -146,12 +146,16 @@ def choose_plan(impl: Implementation, budget: Budget) -> Choice:
     return Choice(plan, im, err, cost, budget, met=bool(ok))
 
 
-def apply_budget(impl: Implementation, drive, role: str) -> Implementation:
-    """``impl`` with the plan ``drive``'s ``[precision]`` budget for ``role`` picks (if any)."""
+def apply_budget(impl: Implementation, drive, role: str) -> tuple[Implementation, Choice | None]:
+    """``impl`` with the plan ``drive``'s ``[precision]`` budget for ``role`` picks, and the choice.
+
+    Float variants and filters without a budget keep their default plan (choice None).
+    """
     budget = budget_of(drive, role)
     if budget is None or not impl.is_fixed:
-        return impl
-    return choose_plan(impl, budget).implementation
+        return impl, None
+    choice = choose_plan(impl, budget)
+    return choice.implementation, choice
 
 
 def _fit_weights(points) -> dict[str, float]:  # pragma: no cover - calibration aid
