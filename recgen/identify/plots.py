@@ -18,10 +18,7 @@ def identification_svg(ident: Identification) -> str:
     """A standalone SVG document of the four panels."""
     from recgen.sheet.plots import _pyplot, svg_from_figure
 
-    plt, style = _pyplot()
-    # text as text and a fixed layout: a quarter of the time of outlined glyphs and
-    # tight_layout (a commissioning plot, not part of the sheet's reproducible build)
-    style = dict(style, **{"svg.fonttype": "none"})
+    plt, style = _pyplot()  # the sheet's style: SVG text as text (svg.fonttype none)
     frf, fit = ident.frf, ident.fit
     gt, gs = model_response(fit.values, frf.w, frf.sample_time, fit.order)
     with plt.rc_context(style):

@@ -59,7 +59,6 @@ class SheetInputs:
     filters: tuple[FilterBuild, ...]
     loops: tuple = ()  # recgen.design.loops.LoopResult
     robustness: object | None = None  # recgen.design.robustness.Robustness
-    rec_derate: float = 1.0
     verification: Mapping | None = None  # the recgen verify report
     verification_reason: str = ""
     failures: tuple[str, ...] = ()
@@ -90,7 +89,6 @@ class SheetInputs:
             "drive": build.drive,
             "design_sha256": build.drive_sha256,
             "variants": tuple(build.variants),
-            "rec_derate": build.rec_derate,
             "verification": build.verification,
         }
         if design is not None:

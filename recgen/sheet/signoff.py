@@ -72,7 +72,6 @@ def technician_context(context: dict) -> dict:
         filters.append(
             {
                 "prefix": prefix,
-                "crcs": [c for c in crcs if c["filter"] == prefix],
                 "families": families,
                 "drive_block": bool(families),
             }

@@ -290,7 +290,6 @@ def run_python(inp: LoopInputs, filt=None) -> Traces:
         out["dac_clamp"][k] = dac
         out["backlash_gap"][k] = 1.0 if any(c == 0 for c in key) else 0.0
         # 6. plant step
-
         xn = []
         for i in range(n):
             row = phi[i]
