@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from recgen.errors import InputError
+from recgen.manifest import manifest_problem
 from recgen.names import VARIANTS as _VARIANTS
 
 __all__ = ["Drift", "check_folder", "committed_layout", "MAX_DIFF_LINES"]
@@ -70,6 +71,10 @@ def _read_manifest(path: Path) -> dict:
             f"{path} names no variant (f64, f32, q31, q15): "
             "pass a folder written by recgen generate"
         )
+    # the shape verify relies on too (an older recgen's folder is drift, not bad input)
+    problem = manifest_problem(path.parent, data, versions=False)
+    if problem is not None:
+        raise InputError(f"{path}: {problem}: regenerate the folder with 'recgen generate'")
     return data
 
 
@@ -97,8 +102,9 @@ def committed_layout(folder: Path) -> tuple[dict[str, dict], bool]:
     for prefix, m in found.items():
         if m["variant"] != prefix[:-1]:
             raise InputError(
-                f"{folder / prefix}manifest.json says variant {m['variant']!r}: the sub-folder "
-                "name and the manifest must agree; regenerate the folder with 'recgen generate'"
+                f"{folder / prefix / 'manifest.json'} says variant {m['variant']!r}: the "
+                "sub-folder name and the manifest must agree; regenerate the folder with "
+                "'recgen generate'"
             )
     return found, False
 

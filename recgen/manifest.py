@@ -423,8 +423,14 @@ def _runtime_problem(folder: Path, manifest: dict) -> str | None:
     return None
 
 
-def _problem_and_record(folder: Path, manifest: Any) -> tuple[str | None, Manifest | None]:
-    """(why ``manifest`` cannot be verified by this recgen, None) or (None, the typed record)."""
+def _problem_and_record(
+    folder: Path, manifest: Any, *, versions: bool = True
+) -> tuple[str | None, Manifest | None]:
+    """(why ``manifest`` cannot be verified by this recgen, None) or (None, the typed record).
+
+    ``versions=False`` checks the shape only, not which recgen, schema or runtime
+    ABI wrote it (``recgen check`` compares a folder an older recgen wrote).
+    """
     if not isinstance(manifest, dict):
         return "not a JSON object", None
     if "filters" not in manifest:
@@ -432,12 +438,12 @@ def _problem_and_record(folder: Path, manifest: Any) -> tuple[str | None, Manife
     theirs = manifest.get("recgen_version")
     if version_tuple(theirs) is None:
         return f"recgen_version = {theirs!r} is not a version", None
-    if version_tuple(theirs) > version_tuple(__version__):
+    if versions and version_tuple(theirs) > version_tuple(__version__):
         return (
             f"written by recgen {theirs}, newer than this recgen {__version__} "
             "(verify it with that recgen)"
         ), None
-    problem = _schema_problem(manifest)
+    problem = _schema_problem(manifest) if versions else None
     if problem is not None:
         return problem, None
     variant = manifest.get("variant")
@@ -465,12 +471,12 @@ def _problem_and_record(folder: Path, manifest: Any) -> tuple[str | None, Manife
     sources = manifest.get("runtime_sources", [])
     if not isinstance(sources, list) or not all(_file_name(s) for s in sources):
         return "runtime_sources is not a list of file names inside the folder", None
-    problem = _runtime_problem(folder, manifest)
+    problem = _runtime_problem(folder, manifest) if versions else None
     if problem is not None:
         return problem, None
     runtime = manifest.get("runtime", [])
     return None, Manifest(
-        manifest_schema=manifest["manifest_schema"],
+        manifest_schema=manifest.get("manifest_schema", 0),
         recgen_version=theirs,
         design_sha256=manifest.get("design_sha256"),
         drive=manifest.get("drive"),
@@ -484,9 +490,12 @@ def _problem_and_record(folder: Path, manifest: Any) -> tuple[str | None, Manife
     )
 
 
-def manifest_problem(folder: Path, manifest: Any) -> str | None:
-    """Why ``manifest`` (read from ``folder``) cannot be verified by this recgen, or None."""
-    return _problem_and_record(folder, manifest)[0]
+def manifest_problem(folder: Path, manifest: Any, *, versions: bool = True) -> str | None:
+    """Why ``manifest`` (read from ``folder``) cannot be verified by this recgen, or None.
+
+    ``versions=False``: its shape only (see :func:`_problem_and_record`).
+    """
+    return _problem_and_record(folder, manifest, versions=versions)[0]
 
 
 def _parse(path: Path) -> Any:

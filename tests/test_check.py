@@ -118,6 +118,23 @@ def test_bad_input_exits_2(work, tmp_path, capsys):
     assert "cannot be read as JSON" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("edit", "said"),
+    [
+        ({"files": 5}, "files is not an object of {file name: sha256}"),
+        ({"filters": 7}, "filters is empty or not a list"),
+        ({"filters": [{"name": "lab_15hp_rec", "implementation": 5}]}, "filters[0] lacks"),
+    ],
+)
+def test_hand_edited_manifest_exits_2_naming_the_field(work, capsys, edit, said):
+    """The shape verify relies on, checked by the one manifest reader (was a traceback)."""
+    path = work / "manifest.json"
+    path.write_text(json.dumps({**json.loads(path.read_text()), **edit}))
+    assert main(["check", str(LAB), str(work)]) == 2
+    err = capsys.readouterr().err
+    assert said in err and "Traceback" not in err
+
+
 def _hook_config(drive: str, folder: str) -> str:
     """The repository's hook definition, as a ``repo: local`` hook (language system: offline)."""
     text = (ROOT / ".pre-commit-hooks.yaml").read_text()

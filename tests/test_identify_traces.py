@@ -8,6 +8,7 @@ periodic ETFE on a PRBS record against the exact response of a known filter.
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import numpy as np
@@ -186,9 +187,14 @@ def test_identify_build_continues_into_recgen_build(tmp_path, capsys, monkeypatc
     trace = tmp_path / "mill.csv"
     trace.write_text(trace_csv(cols))
     seen = {}
+    parser = argparse.ArgumentParser()
+    build.register(parser.add_subparsers(dest="command"))
+    options = set(vars(parser.parse_args(["build"]))) - {"command", "func"}
 
     def fake_build(args):
         seen["config"] = args.config
+        # every option the real build.run reads (was missing json: a traceback after the build)
+        assert options <= set(vars(args)), options - set(vars(args))
         return 0
 
     monkeypatch.setattr(build, "run", fake_build)

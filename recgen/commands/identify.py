@@ -56,7 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--build", action="store_true", help="then run recgen build on the drive file")
     from recgen.progress import add_quiet_argument
 
-    add_quiet_argument(p)  # accepted on every command; this one prints no progress lines
+    add_quiet_argument(p)  # no progress lines of its own; passed on to --build
     p.set_defaults(func=run)
 
 
@@ -144,7 +144,11 @@ def run(args: argparse.Namespace) -> int:
 
     stream = sys.stderr if args.json else sys.stdout
     with contextlib.redirect_stdout(stream):
-        return build.run(argparse.Namespace(config=str(out), output=None, variant=None))
+        # every option build.run reads (its own parser's defaults), -q passed on
+        ns = argparse.Namespace(
+            config=str(out), output=None, variant=None, json=False, quiet=args.quiet
+        )
+        return build.run(ns)
 
 
 def _summary(r: dict, out: Path) -> str:

@@ -37,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Check DIR and FILE, print, say where."""
-    from recgen.atomic import check_file_target
+    from recgen.atomic import check_file_target, path_errors
     from recgen.sheet.pdf import find_chromium, is_recgen_pdf, print_pdf
 
     folder = Path(args.directory)
@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output) if args.output else folder.resolve().with_suffix(".pdf")
     target = check_file_target(out, is_recgen_pdf)
     find_chromium()  # no browser: exit 2 before anything
-    data = print_pdf(html, target, args.paper)
+    with path_errors(target, "choose another -o file"):  # e.g. a full disk at the last write
+        data = print_pdf(html, target, args.paper)
     print(f"recgen pdf: wrote {target} ({len(data)} bytes, {args.paper})")
     return EXIT_OK

@@ -54,6 +54,7 @@ from __future__ import annotations
 import hashlib
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -331,11 +332,9 @@ def verify_directory(
     usable_compilers(tuple(compilers), every=every_compiler)
     # two variants at a time: one compiles (gcc, clang: no GIL) while the other is checked
     with ThreadPoolExecutor(max_workers=2) as pool:
-        if progress is None:
+        stage = f"compile and check {len(dirs)} variant folder(s)"
+        with nullcontext() if progress is None else progress.stage(stage):
             done = list(pool.map(lambda vd: verify_variant(vd, compilers, samples), dirs))
-        else:
-            with progress.stage(f"compile and check {len(dirs)} variant folder(s)"):
-                done = list(pool.map(lambda vd: verify_variant(vd, compilers, samples), dirs))
     for vd, (results, notes) in zip(dirs, done, strict=True):
         report["variants"].append(
             {
