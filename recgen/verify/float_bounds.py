@@ -47,19 +47,17 @@ of ``x * D_1 ... D_n * g``, and moves by at most ``2 B_dc``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
 from scipy import signal
 
-__all__ = ["UNIT_ROUNDOFF", "FloatErrorModel", "R_FORMULA", "DC_FORMULA", "TAIL_FORMULA"]
+__all__ = ["UNIT_ROUNDOFF", "FloatErrorModel", "DC_FORMULA", "TAIL_FORMULA"]
 
 #: Unit roundoff of each float variant (round to nearest).
 UNIT_ROUNDOFF = {"f64": 2.0**-53, "f32": 2.0**-24}
 
-R_FORMULA = "R = u [sum_i (2 X_i sum|b_i| + 2 Y_i (1 + sum|a_i|)) ||G_i||_1 + |g| Y_n]"
 DC_FORMULA = "B_dc = R + sum_i (sigma1_i + sigma2_i) ||G_i||_1 (about x D_1..D_n g, exact)"
 TAIL_FORMULA = "bound = max|h_tail| + R(u) + R(2^-53), X_i, Y_i = max|h| x0 (impulse x0)"
 
@@ -196,8 +194,3 @@ def _radius(a: tuple[float, float]) -> float:
     if a[1] == 0.0:
         return abs(a[0])
     return float(np.max(np.abs(np.roots([1.0, a[0], a[1]]))))
-
-
-def sig(x: float) -> str:
-    """Short scientific text of a pu value (``7.5e-15``)."""
-    return "0" if x == 0.0 or not math.isfinite(x) else f"{x:.3g}"

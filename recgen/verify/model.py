@@ -1,11 +1,10 @@
-"""The one place verification touches :mod:`recgen.fixedpoint`: rebuild, simulate, bound.
+"""Where verification's reference runs :mod:`recgen.fixedpoint`: simulate and bound.
 
-Kept narrow on purpose, so a change in the fixed-point API changes one file.
+Kept narrow on purpose (the manifest reader, :mod:`recgen.manifest`, rebuilds
+the Implementation), so a change in the fixed-point API changes few files.
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 
@@ -13,23 +12,11 @@ from recgen.fixedpoint import Implementation, analyse_bounds
 from recgen.fixedpoint import simulate as _simulate
 
 __all__ = [
-    "IMPLEMENTATION_SCHEMA",
-    "implementation_from_dict",
     "simulate",
     "simulate_traced",
     "worst_case",
     "bounds",
 ]
-
-#: The newest Implementation dict schema this recgen reads (the dataclass default).
-IMPLEMENTATION_SCHEMA: int = next(
-    f.default for f in dataclasses.fields(Implementation) if f.name == "schema"
-)
-
-
-def implementation_from_dict(d: dict) -> Implementation:
-    """Implementation from its manifest dict."""
-    return Implementation.from_dict(d)
 
 
 def simulate(impl: Implementation, codes: np.ndarray) -> np.ndarray:

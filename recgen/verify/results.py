@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Check", "CheckResult", "MEANING", "CHANGE", "make_check", "pu_text", "sentence"]
+__all__ = ["Check", "MEANING", "CHANGE", "make_check", "pu_text", "sentence"]
 
 
 def pu_text(value_pu: float | None, lsb_pu: float | None = None) -> str:
@@ -33,27 +33,6 @@ def sentence(name: str, variant: str, check: str, what: str, meaning: str, chang
     """``"<filter> [<variant>] <check>: <what>; <meaning>. <change>."`` as one sentence."""
     text = f"{name} [{variant}] {check}: {what}; {meaning}"
     return text.rstrip(".") + f". {change.rstrip('.')}."
-
-
-@dataclass(frozen=True)
-class CheckResult:
-    """A measured number against its derived bound (both in pu)."""
-
-    name: str
-    measured_pu: float
-    bound_pu: float
-    formula: str
-    passed: bool
-    sentence: str  # empty when passed
-    lsb_pu: float | None = None  # fixed point: one output LSB in pu
-
-    def as_dict(self) -> dict:
-        """JSON-ready record (``measured_lsb``/``bound_lsb`` added for fixed point)."""
-        d = asdict(self)
-        if self.lsb_pu:
-            d["measured_lsb"] = self.measured_pu / self.lsb_pu
-            d["bound_lsb"] = self.bound_pu / self.lsb_pu
-        return d
 
 
 @dataclass(frozen=True)

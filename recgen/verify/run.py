@@ -78,7 +78,7 @@ from recgen.verify.filter_checks import (
     WORST_CASE_REACH,
 )
 from recgen.verify.reference import Reference
-from recgen.verify.results import CHANGE, MEANING, Check, make_check
+from recgen.verify.results import Check
 from recgen.verify.subject import ROWS, Subject, run_stimuli
 
 __all__ = [
@@ -179,17 +179,6 @@ class FilterResult:
         self.records.append(check)
         if not check.verdict:
             self.failures.append(check.sentence)
-
-
-def _fail(
-    res: FilterResult, check: str, ok: bool, what: str, meaning: str = "", change: str = ""
-) -> None:
-    """Record ``check``'s verdict; a failure adds one sentence (see :mod:`.results`)."""
-    res.record(make_check(res.name, res.variant, check, ok, what, meaning=meaning, change=change))
-
-
-#: What a failed check means, and what to change (:mod:`recgen.verify.results`).
-_MEANING, _CHANGE = MEANING, CHANGE
 
 
 def _file_checks(vd: VariantDir) -> list[str]:
