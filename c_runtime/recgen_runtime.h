@@ -78,18 +78,6 @@ RECGEN_INLINE int32_t recgen_sat_i32(int64_t v)
     return (int32_t)v;
 }
 
-/* Saturate a 64-bit value to int16. */
-RECGEN_INLINE int16_t recgen_sat_i16(int64_t v)
-{
-    if (v > (int64_t)INT16_MAX) {
-        return INT16_MAX;
-    }
-    if (v < (int64_t)INT16_MIN) {
-        return INT16_MIN;
-    }
-    return (int16_t)v;
-}
-
 /*
  * floor((v + 2^(q-1)) / 2^q), round to nearest with ties up, for 1 <= q <= 62.
  * Requires v + 2^(q-1) < 2^63 (proved by the generator). Flipping the sign
@@ -106,20 +94,6 @@ RECGEN_INLINE int64_t recgen_round_shift(int64_t v, unsigned q)
 }
 
 /*
- * As recgen_round_shift, and *e = v - y 2^q, the bits the rounding discarded
- * (-2^(q-1) <= *e < 2^(q-1)), taken from the biased unsigned value: the low q
- * bits of u are (v + 2^(q-1)) mod 2^q, since 2^63 is a multiple of 2^q.
- * q <= 31 here, so *e fits int32.
- */
-RECGEN_INLINE int64_t recgen_round_shift_res(int64_t v, unsigned q, int32_t *e)
-{
-    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
-    uint64_t low = u & (((uint64_t)1 << q) - 1u);
-    *e = (int32_t)((int64_t)low - (int64_t)((uint64_t)1 << (q - 1u)));
-    return (int64_t)(u >> q) - (int64_t)((uint64_t)1 << (63u - q));
-}
-
-/*
  * sat32(recgen_round_shift(v, q)) in one pass, for 1 <= q <= 31, same
  * requirement on v. u is recgen_round_shift's biased value (no wrap-around),
  * s = u ^ 2^63 the two's-complement pattern of w = v + 2^(q-1), and m all
@@ -129,8 +103,10 @@ RECGEN_INLINE int64_t recgen_round_shift_res(int64_t v, unsigned q, int32_t *e)
  * (on a 32-bit core, of the high word only). In range, the low 32 bits of
  * s >> q (a logical shift of a pattern, never of a negative value) are
  * those of floor(w / 2^q); the sign bit goes through an unsigned bias so
- * the conversion to int32 is in range. *e = v - y 2^q (before saturation)
- * as in recgen_round_shift_res. Only unsigned operations that cannot wrap
+ * the conversion to int32 is in range. *e = v - y 2^q (before saturation),
+ * the bits the rounding discarded (-2^(q-1) <= *e < 2^(q-1)): the low q bits
+ * of u are (v + 2^(q-1)) mod 2^q, since 2^63 is a multiple of 2^q, and q <= 31
+ * makes *e fit int32. Only unsigned operations that cannot wrap
  * (nothing trips -fsanitize=unsigned-integer-overflow).
  */
 RECGEN_INLINE int32_t recgen_round_sat_res_i32(int64_t v, unsigned q, int32_t *e)

@@ -159,15 +159,9 @@ def golden_for_implementation(
         else:
             signs = bounds.worst_case_input(node, n).astype(np.float64)
             inputs[kind] = impl.to_word(signs * impl.input_full_scale)
-    # One batched run of the model for every stimulus (each is n long): the model loops over
-    # time in Python, so a batch of six costs what one does.
-    kinds = list(inputs)
-    batch = simulate(impl, np.stack([np.asarray(inputs[k]) for k in kinds]))
-    done = {id(inputs[k]): batch[i] for i, k in enumerate(kinds)}
 
     def model(x: np.ndarray) -> np.ndarray:
-        y = done.get(id(x))
-        return simulate(impl, x) if y is None else y
+        return simulate(impl, x)
 
     return golden_filter(prefix, header or f"{prefix}.h", impl.variant, inputs, model, tolerance)
 

@@ -1,7 +1,7 @@
 """The Cortex-M cost table of benchmarks/results.md: rows computed, lines formatted.
 
-:func:`cortexm_rows` measures recgen's variants (strict flags at ``-O2`` and
-``-O3``) and CMSIS-DSP's kernels (as the PyPI wheel builds them, and with
+:func:`recgen_rows` measures recgen's variants (strict flags at ``-O2`` and
+``-O3``) and :func:`cmsis_rows` CMSIS-DSP's kernels (as the PyPI wheel builds them, and with
 recgen's strict flags at ``-O2`` and ``-O3``) on the same sections, one core
 at a time; :func:`format_row` turns a row into its Markdown line. The
 benchmark writes every line; the test suite recomputes a subset and finds

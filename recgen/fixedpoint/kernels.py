@@ -82,7 +82,7 @@ def _round_shift(v, q):
 
 @_helper
 def _sat(v, lo, hi):
-    """``recgen_sat_i32`` / ``recgen_sat_i16`` with the type's ``lo``, ``hi``."""
+    """Saturation to the type's ``lo``, ``hi`` (the range test of ``recgen_round_sat_*``)."""
     if v > hi:
         return hi
     if v < lo:
@@ -109,7 +109,7 @@ def _df1_row(coef, shape, i, state, j, v, res, pk, trace):
     otherwise). ``v[t]`` is the section's input word, ``res[t]`` the previous
     section's residue; both are overwritten with this section's output
     ``y`` and residue ``e = acc - y 2**q`` (before saturation, as the C's
-    ``recgen_round_shift_res``). The state words ``state[i, :, j]`` are
+    ``recgen_round_sat_res_i32``). The state words ``state[i, :, j]`` are
     loaded before the row and stored after it (the C struct in registers,
     as in ``<prefix>_process``); ``pk[i]`` gets the node peaks.
     """
@@ -135,19 +135,19 @@ def _df1_row(coef, shape, i, state, j, v, res, pk, trace):
             _peak(m, _FFR, fr, trace)
             acc += _round_shift(fr, p)
             _peak(m, _ACC3R, acc, trace)
-        acc -= a1 * y1  # acc -= (int64_t)c[3] * s->y1;
+        acc -= a1 * y1  # acc += -(int64_t)c[3] * s->y1;
         _peak(m, _ACC4, acc, trace)
-        acc -= a2 * y2  # acc -= (int64_t)c[4] * s->y2;
+        acc -= a2 * y2  # acc += -(int64_t)c[4] * s->y2;
         _peak(m, _ACC5, acc, trace)
         if feedback:  # fb = c[3] s->e1 + c[4] s->e2;  acc -= recgen_round_shift(fb, q);
             fb = a1 * e1 + a2 * e2
             _peak(m, _FB, fb, trace)
             acc -= _round_shift(fb, q)
             _peak(m, _ACC6, acc, trace)
-        wide = _round_shift(acc, q)  # recgen_round_shift_res(acc, q, &e)
+        wide = _round_shift(acc, q)  # y = recgen_round_sat_res_i32(acc, q, &e): round,
         _peak(m, _Y, wide, trace)
         e = acc - wide * (np.int64(1) << q)
-        y = _sat(wide, _I32_MIN, _I32_MAX)  # y = recgen_sat_i32(...)
+        y = _sat(wide, _I32_MIN, _I32_MAX)  # then saturate (recgen_round_sat_i32 without e)
         x2, x1, y2, y1 = x1, x, y1, y  # s->x2 = s->x1; s->x1 = x; s->y2 = s->y1; s->y1 = y;
         e2, e1 = e1, e  # s->e2 = s->e1; s->e1 = e;
         r2, r1 = r1, r  # s->r2 = s->r1; s->r1 = r;
@@ -175,9 +175,9 @@ def _out_fixed(y, e, gain, qo, res_q, lo, hi, opk, trace):
         _peak(opk, _RES, rg, trace)
         prod += _round_shift(rg, res_q)
         _peak(opk, _PROD2, prod, trace)
-    v = _round_shift(prod, qo)
+    v = _round_shift(prod, qo)  # recgen_round_sat_i32 / _i16(prod, qo): round,
     _peak(opk, _OUT, v, trace)
-    return _sat(v, lo, hi)
+    return _sat(v, lo, hi)  # then saturate
 
 
 @_jit
