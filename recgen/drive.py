@@ -180,6 +180,15 @@ class NotchSpec:
 
 
 @dataclass(frozen=True)
+class Budget:
+    """One filter's ``[precision]`` budget: RMS rounding error in output LSB, or M4F
+    instructions per sample (one of the two; :mod:`recgen.fixedpoint.dial` chooses)."""
+
+    error_lsb: float | None = None
+    cost: float | None = None
+
+
+@dataclass(frozen=True)
 class Drive:
     """One validated drive, per unit. ``source`` keeps the config text as written."""
 
@@ -193,6 +202,9 @@ class Drive:
     speed_base: float | None = None  # rad/s (motor side)
     pole_pairs: int | None = None
     multimass: MultiMass | None = None
+    #: ``[precision]`` budgets by filter role ({"rec": Budget, ...}; empty: default plans).
+    #: Part of the identity: a budget changes the generated C.
+    precision: tuple[tuple[str, Budget], ...] = ()
     #: Where the config was read from: shown to the user, never part of the drive's identity.
     config_path: str = field(default="", compare=False)
     #: The config as written: {"section.key": "text with units"}, for the sheet.

@@ -85,7 +85,7 @@ def test_cost_budget_takes_the_most_accurate_plan_within_it(rec_q31):
 
 def test_apply_budget_leaves_floats_and_unbudgeted_filters_alone():
     cascade = to_sos(discretize(ALL["lab_notch"]()))
-    drive = types.SimpleNamespace(source={"precision.notch_error_lsb": "100"})
+    drive = types.SimpleNamespace(precision=(("notch", Budget(error_lsb=100.0)),))
     q31 = implement(cascade, "q31")
     chosen, choice = apply_budget(q31, drive, "notch")
     assert plan_of(chosen) == ("plain",) and choice.met
@@ -107,3 +107,14 @@ def test_a_budget_no_plan_meets_is_a_warning_of_the_build_and_of_generate(capsys
     assert "rec_error_lsb = 0.1" in warning and "carry + carry" in warning
     assert main(["generate", str(path), "--variant", "q31", "-o", str(tmp_path / "g"), "-q"]) == 0
     assert f"recgen generate: warning: {warning}" in capsys.readouterr().err
+
+
+def test_a_budget_is_part_of_the_drive_identity():
+    """A budget changes the generated C, so it changes the drive's one identity too."""
+    from recgen.drive import drive_sha256
+
+    plain = parse_config(_lab_text(""), "lab.toml")
+    budget = parse_config(_lab_text("rec_error_lsb = 6.0\n"), "elsewhere/lab.toml")
+    assert budget.precision == (("rec", Budget(error_lsb=6.0)),)
+    assert drive_sha256(plain) != drive_sha256(budget)
+    assert drive_sha256(budget) == drive_sha256(parse_config(_lab_text("rec_error_lsb = 6\n"), "x"))

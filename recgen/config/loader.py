@@ -25,7 +25,7 @@ from recgen.config.sections import (
     DriveSection,
 )
 from recgen.config.simulation import parse_simulation
-from recgen.drive import Drive, MultiMass, TwoInertia
+from recgen.drive import Budget, Drive, MultiMass, TwoInertia
 from recgen.errors import InputError
 from recgen.limits import check_derived
 
@@ -97,6 +97,7 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
     notch = None
     if sections["notch"] is not None:
         notch = _notch(problems, sections["notch"], mechanics, "notch" in tables)
+    precision = _precision(sections["precision"])  # [precision]: recgen.fixedpoint.dial
     simulation = None  # [simulation]: recgen simulate (recgen.config.simulation)
     if sections["simulation"] is not None and "simulation" in tables:
         simulation = parse_simulation(problems, sections["simulation"])
@@ -115,10 +116,23 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
         speed_base=drive_sec.speed_base,
         pole_pairs=drive_sec.pole_pairs,
         multimass=multimass,
+        precision=precision,
         config_path=path_label,
         source=_flatten(raw),
         simulation=simulation,
     )
+
+
+def _precision(section) -> tuple[tuple[str, Budget], ...]:
+    """The validated ``[precision]`` budgets by role (those given only)."""
+    if section is None:
+        return ()
+    out = []
+    for role in ("rec", "notch"):
+        err, cost = getattr(section, f"{role}_error_lsb"), getattr(section, f"{role}_cost")
+        if err is not None or cost is not None:
+            out.append((role, Budget(error_lsb=err, cost=cost)))
+    return tuple(out)
 
 
 def _read_toml(text: str, path_label: str) -> dict[str, Any]:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from recgen.drive import Budget
 from recgen.fixedpoint.formats import Implementation
 from recgen.fixedpoint.plans import all_plans, plan_of, predicted_rms_lsb
 
@@ -84,14 +85,6 @@ def estimated_m4f_instructions(impl: Implementation) -> float:
 
 
 @dataclass(frozen=True)
-class Budget:
-    """One filter's budget: RMS rounding error in output LSB, or M4F instructions per sample."""
-
-    error_lsb: float | None = None
-    cost: float | None = None
-
-
-@dataclass(frozen=True)
 class Choice:
     """The plan chosen for a budget, with what decided it."""
 
@@ -104,19 +97,8 @@ class Choice:
 
 
 def budget_of(drive, role: str) -> Budget | None:
-    """The ``[precision]`` budget of filter ``role`` in ``drive`` (None: default plan).
-
-    Read from the validated drive file's text (``Drive.source``), so the
-    Drive record needs no field of its own.
-    """
-    src = getattr(drive, "source", {}) or {}
-    err = src.get(f"precision.{role}_error_lsb")
-    cost = src.get(f"precision.{role}_cost")
-    if err is None and cost is None:
-        return None
-    return Budget(
-        error_lsb=None if err is None else float(err), cost=None if cost is None else float(cost)
-    )
+    """The ``[precision]`` budget of filter ``role`` in ``drive`` (None: default plan)."""
+    return dict(getattr(drive, "precision", ()) or ()).get(role)
 
 
 def choose_plan(impl: Implementation, budget: Budget) -> Choice:
