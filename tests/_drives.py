@@ -139,10 +139,12 @@ def _without_findings():
 def outcome(path: Path, samples: int = 2000) -> str:
     """How ``recgen build`` of ``path`` ends: ``"pass"`` or ``"design: ..."``.
 
-    Like ``recgen build``, a design that fails its loop checks is still
-    discretised, emitted and verified (the sheet says what failed); only a
-    filter that cannot be realised (DesignError) stops it. A failed
-    verification check raises AssertionError with its sentences.
+    As in ``recgen build`` (its design, emit and verify stages; not the vetting
+    of what runs nor the time simulation), a design that fails its loop checks
+    is still discretised, emitted and verified (the sheet says what failed), a
+    variant that cannot be realised or proved free of overflow is a design
+    reason, and every other variant is verified. A failed verification check
+    raises AssertionError with its sentences.
     """
     from recgen.config import load_config
     from recgen.design import design_drive
@@ -153,11 +155,19 @@ def outcome(path: Path, samples: int = 2000) -> str:
     drive = load_config(path)
     try:
         with _without_findings():
-            design = design_drive(drive, robustness_points=3)
+            design = design_drive(drive)
         st = make_build(drive, VARIANTS, vet=False, design=design)
-        emitted = {v: emit_variant(st, v) for v in VARIANTS}
-    except DesignError as exc:  # cannot be realised: a pole beyond Nyquist, no overflow proof
+    except DesignError as exc:  # a filter that cannot be designed (a pole beyond Nyquist)
         return f"design: {exc}"
+    emitted, refused = {}, []
+    for v in VARIANTS:  # as recgen build: each variant that can be emitted is verified
+        try:
+            emitted[v] = emit_variant(st, v)
+        except DesignError as exc:  # quantised pole off the unit circle, no overflow proof
+            refused.append(f"generate {v}: {exc}")
+    reasons = refused + list(design.failures)
+    if not emitted:
+        return "design: " + "; ".join(reasons)
     with tempfile.TemporaryDirectory(prefix="recgen-prop-") as tmp:
         for v, files in emitted.items():
             for name, text in files.items():
@@ -167,4 +177,4 @@ def outcome(path: Path, samples: int = 2000) -> str:
         report = verify_directory(tmp, compilers=("gcc",), samples=samples)
     bad = [msg for f in report["filters"] for msg in f["failures"]]
     assert report["passed"], "verification false alarm: " + " | ".join(bad)
-    return "design: " + "; ".join(design.failures) if design.failures else "pass"
+    return "design: " + "; ".join(reasons) if reasons else "pass"

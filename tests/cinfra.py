@@ -11,7 +11,6 @@ Python-int fixed point), which checks the build infrastructure on its own.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import shutil
@@ -39,7 +38,6 @@ __all__ = [
     "require",
     "filter_dirs",
     "shared_filter_dirs",
-    "pipeline_filter_dirs",
     "reference_filter_dirs",
     "cmake_build",
     "ctest",
@@ -69,79 +67,33 @@ def require(*tools: str) -> None:
             pytest.skip(f"{tool} not found: install {_PACKAGES.get(tool, tool)}")
 
 
-def _generator_available() -> bool:
-    return importlib.util.find_spec("recgen.commands.generate") is not None
-
-
-def _generate_supports_test_vectors() -> bool:
-    if not _generator_available():
-        return False
-    import argparse
-
-    from recgen.commands import generate
-
-    sub = argparse.ArgumentParser().add_subparsers()
-    generate.register(sub)
-    parser = sub.choices["generate"]
-    return any("--test-vectors" in a.option_strings for a in parser._actions)
-
-
-def pipeline_filter_dirs(root: Path, variants: Sequence[str] = VARIANTS) -> Path:
-    """The lab REC and notch per variant through recgen's library pipeline, with golden programs.
-
-    One :func:`recgen.pipeline.make_build` (the filters, unvetted, as ``recgen
-    generate``) and :func:`recgen.pipeline.emit_variant` per variant: the files
-    ``recgen generate --test-vectors`` writes, made without the command line.
-    """
-    from recgen.config import load_config
-    from recgen.pipeline import emit_variant, make_build
-
-    drive = load_config(example_config("lab_15hp"))
-    build = make_build(drive, tuple(variants), vet=False)
-    for variant in variants:
-        d = root / variant
-        d.mkdir(parents=True, exist_ok=True)
-        for name, text in emit_variant(build, variant, test_vectors=True).items():
-            (d / name).write_text(text)
-    return root
-
-
 def shared_filter_dirs(tmp_path_factory) -> tuple[Path, str]:
     """:func:`filter_dirs` made once per test run, shared by every xdist worker.
 
-    The same artefact as conftest's ``lab_generate_vectors`` (one
-    ``generate --variant all --test-vectors`` per run).
+    The same artefact, under the same key, as conftest's ``lab_generate_vectors``
+    (one ``recgen generate --variant all --test-vectors`` per run).
     """
     from _shared import once
 
     def make(root: Path) -> dict:
-        path, origin = filter_dirs(root / "lab_15hp")
-        return {"path": str(path), "origin": origin}
+        return {"path": str(filter_dirs(root / "lab_15hp")[0])}
 
     made = once(tmp_path_factory, "lab-generate-vectors", make)
-    return Path(made["path"]), made.get("origin", "recgen generate --test-vectors")
+    return Path(made["path"]), GENERATED_BY
+
+
+#: How :func:`filter_dirs` makes the variant folders (named in test messages).
+GENERATED_BY = "recgen generate --test-vectors"
 
 
 def filter_dirs(root: Path) -> tuple[Path, str]:
     """Variant directories of the lab REC and notch under ``root``, and how they were made."""
-    if _generate_supports_test_vectors():
-        from recgen.cli import main
+    from recgen.cli import main
 
-        status = main(
-            [
-                "generate",
-                str(example_config("lab_15hp")),
-                "--variant",
-                "all",
-                "--test-vectors",
-                "-o",
-                str(root),
-            ]
-        )
-        assert status == 0, f"recgen generate exited {status}"
-        return root, "recgen generate --test-vectors"
-    pipeline_filter_dirs(root)
-    return root, "library pipeline (recgen generate has no --test-vectors yet)"
+    argv = ["generate", str(example_config("lab_15hp")), "--variant", "all", "--test-vectors"]
+    status = main([*argv, "-o", str(root)])
+    assert status == 0, f"recgen generate exited {status}"
+    return root, GENERATED_BY
 
 
 def _biquads() -> dict[str, np.ndarray]:

@@ -152,9 +152,12 @@ def test_find_package_after_install(scratch):
     assert (build / "recgenTargets.cmake").is_file()  # export() for use from the build tree
     out = _consume(root, "find", FIND, gen, f"-DCMAKE_PREFIX_PATH={prefix}")
     _check_output(out, crc)
-    # the consumer compiled against the installed copy, not the generated folder
-    flags = root / "find" / "build" / "compile_commands.json"
-    assert not flags.exists() or str(gen) not in flags.read_text()
+    # the consumer compiled against the installed copy, not the generated folder: the
+    # generator's rule files hold every include path of the consumer's compile lines
+    rules = [p for name in _RULES for p in (root / "find" / "build").rglob(name)]
+    assert rules, f"none of {_RULES} under the consumer's build tree"
+    assert all(str(gen) not in p.read_text() for p in rules)
+    assert any(str(prefix / "include") in p.read_text() for p in rules)
 
 
 def test_sdist_holds_what_tests_and_cmake_read(tmp_path):

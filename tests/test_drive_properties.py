@@ -4,8 +4,10 @@ A hypothesis property test draws drives in the ranges of issue 9
 (two-inertia and multi-mass, resonance 5-60 Hz, inertia ratio 0.2-5, delay
 0-10 ms, torque bandwidth 100-1000 rad/s, sample times 0.25-2 ms, estimator
 and compensator dynamics, with and without ``dc_block`` and an effective
-``output_clamp``) and runs each as ``recgen build`` does (tests/_drives.py):
-design, realise and verify every variant with gcc. The design may fail its
+``output_clamp``) and runs each through ``recgen build``'s design, emit and
+verify stages (tests/_drives.py; not the vetting of what runs nor the time
+simulation): design, realise and verify every variant that can be realised,
+with gcc. The design may fail its
 own checks (a loop unstable, a pole beyond Nyquist: exit 1 for a design
 reason); a failed verification check on a realised filter fails the test.
 Derandomised and few examples, so CI is deterministic and cheap; the drives

@@ -6,7 +6,6 @@ import json
 import math
 import os
 import shutil
-import site
 import subprocess
 import sys
 import sysconfig
@@ -197,24 +196,6 @@ def test_bad_input_exits_2_with_a_message_and_no_traceback(tmp_path, content, ne
     assert proc.stdout == ""  # nothing half-written
     assert needle in proc.stderr
     assert "Traceback" not in proc.stderr
-
-
-def _borrow_test_packages(py: Path) -> None:
-    """Let the venv of ``py`` import the running test environment's packages, not the base's.
-
-    The wheel is installed with ``--no-deps``, so its dependencies (numpy, control, ...)
-    must come from somewhere: a ``.pth`` file appends this environment's site-packages
-    to the new venv's path. They are added as plain paths, so the ``.pth`` files in them
-    (the editable install of the checkout) are not run, and the new venv's own
-    site-packages, which holds the installed wheel, comes first. The base interpreter's
-    site-packages are never used: on a fresh machine its python3 has no packages at all.
-    """
-    paths = [p for p in site.getsitepackages() if os.path.isdir(p)]
-    target = subprocess.run(
-        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-        capture_output=True, text=True, check=True, timeout=60,
-    ).stdout.strip()  # fmt: skip
-    Path(target, "_recgen_test_env.pth").write_text("\n".join(paths) + "\n", encoding="utf-8")
 
 
 @pytest.mark.slow

@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 
 from recgen.codegen import runtime_files
+from recgen.verify.build import STRICT_FLAGS
 
-STRICT = "-std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promotion -Werror".split()
+STRICT = list(STRICT_FLAGS)  # the flags verify compiles every generated file with
 
 
 def _cases(width: int, qmax: int) -> list[tuple[int, int]]:
