@@ -23,6 +23,7 @@ loop is unstable or misses the floor.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,11 +31,9 @@ import numpy as np
 from recgen.design import Design
 from recgen.design.loops import LoopResult, _rates, plant_model
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
-from recgen.discrete import discretize, to_sos
 from recgen.drive import Drive
 from recgen.errors import DesignError
 from recgen.filters import ContinuousFilter
-from recgen.fixedpoint import implement
 from recgen.models.speed_regulator import speed_gains
 from recgen.names import VARIANTS
 
@@ -74,16 +73,14 @@ class SampledSet:
         return {v: s.to_dict() for v, s in self.variants.items()}
 
 
-def _stored_sos(filt: ContinuousFilter, variant: str | None, impl=None) -> np.ndarray:
-    """pu -> pu sections of ``filt`` as stored by ``variant`` (None: the unquantised design).
+def _stored_sos(variant: str | None, impl) -> np.ndarray:
+    """pu -> pu sections as stored by ``variant`` (None: the unquantised design).
 
     ``impl``: the pipeline's own Implementation of ``variant`` (f64 for None),
-    so the vetting samples the very coefficients the build emits.
+    so the vetting samples the very coefficients the build emits; a string is
+    why the pipeline could not realise it.
     """
-    if impl is None:
-        cascade = to_sos(discretize(filt), "l1")  # recgen.pipeline.discretise's sections
-        impl = implement(cascade, variant or "f64")
-    elif isinstance(impl, str):  # the pipeline could not realise this variant
+    if isinstance(impl, str):
         raise DesignError(impl)
     return impl.design_sos() if variant is None else impl.quantised_sos()
 
@@ -94,12 +91,14 @@ def vet_sampled(
     rec: ContinuousFilter,
     notch: ContinuousFilter,
     variants: tuple[str, ...] = VARIANTS,
-    implementations: dict | None = None,
+    *,
+    implementations: Mapping,
 ) -> tuple[SampledSet, ...]:
     """The sampled loops of every entry of ``loops`` (the design plant, vet_drive's order).
 
     ``implementations``: {(role, variant): Implementation or why not} from
-    :func:`recgen.pipeline.make_build` (implemented here when None).
+    :func:`recgen.pipeline.make_build`, for every role and variant: what is
+    vetted is what is emitted, never a second implementation.
     """
     plant = plant_model(drive.mechanics, drive.torque_regulator)
     jt = drive.mechanics.total_inertia
@@ -114,8 +113,7 @@ def vet_sampled(
         key = (role, variant)
         if key not in sos_cache:
             try:
-                impl = (implementations or {}).get((role, variant or "f64"))
-                sos_cache[key] = _stored_sos(filters[role], variant, impl)
+                sos_cache[key] = _stored_sos(variant, implementations[(role, variant or "f64")])
             except DesignError as exc:
                 sos_cache[key] = str(exc)
         return sos_cache[key]
@@ -195,7 +193,7 @@ def sampled_failures(
         z_c = loop.min_resonant_damping
         if not _passes(loop.stable and loop.stable_exact_delay, z_c, floor):
             continue
-        bad: dict[str, list[str]] = {}
+        bad: dict[tuple[str, float], list[str]] = {}
         for v, r in s.variants.items():
             if _passes(r.stable, r.min_resonant_damping, floor):
                 continue
@@ -205,14 +203,13 @@ def sampled_failures(
                 else f"has least resonant damping {r.min_resonant_damping:.3f}, under "
                 f"rec.damping_floor {floor:g}"
             )
-            bad.setdefault(f"{how}|{r.frame_period_s:g}", []).append(v)
+            bad.setdefault((how, r.frame_period_s), []).append(v)
         cont = "no resonant pair" if z_c is None else f"least damping {z_c:.3f}"
-        for key, names in bad.items():
-            how, frame = key.split("|")
+        for (how, frame), names in bad.items():
             which = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
             out.append(
                 f"{loop.compensation} loop at {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s "
-                f"sampled with the {which} coefficients as stored (frame {frame} s) "
+                f"sampled with the {which} coefficients as stored (frame {frame:g} s) "
                 f"{how}, although the continuous loop passes ({cont}): shorten the sample "
                 "time, lower the speed-loop rates, or design for more delay "
                 "(torque_regulator.delay plus half a sample for the hold)"
@@ -220,7 +217,7 @@ def sampled_failures(
     return out
 
 
-def vet_what_runs(design: Design, implementations: dict | None = None) -> Design:
+def vet_what_runs(design: Design, implementations: Mapping) -> Design:
     """``design`` with its loops sampled per variant and any sampled failure added.
 
     A configured loop that passes in continuous time but whose sampled,
