@@ -12,8 +12,7 @@ re-exports them).
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 __all__ = [
     "MAX_DURATION_S",
@@ -109,7 +108,6 @@ class Scenario:
     backlash: float | None = None
     rate_limit: bool = True
     description: str = ""
-    extra: dict = field(default_factory=dict, compare=False, hash=False)
 
 
 #: The built-in scenarios (thesis sec. 8.5 and 12.1; the ramp of ch. 11's Campbell table).
@@ -170,8 +168,3 @@ def scenario_by_name(settings: SimSettings | None, name: str) -> Scenario:
             "or add a [[simulation.scenario]] table with that name"
         )
     return pool[name]
-
-
-def replace(obj, **changes):
-    """dataclasses.replace, re-exported for callers that tweak a scenario."""
-    return dataclasses.replace(obj, **changes)

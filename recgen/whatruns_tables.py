@@ -86,7 +86,8 @@ def chapter7_rows(design) -> dict:
             f"{c.multiplicative_margin_at_rad_s:.1f} rad/s"
         ),
         "thesis_lag": (
-            f"300 rad/s lag: eq. 7.17 margin {c.thesis_lag.margin_db:.1f} dB at "
+            f"{c.thesis_lag.lag_rad_s:.0f} rad/s lag: eq. 7.17 margin "
+            f"{c.thesis_lag.margin_db:.1f} dB at "
             f"{c.thesis_lag.at_rad_s:.1f} rad/s; REC loop damping "
             f"{_n(c.thesis_lag.damping, '.3f')}, exact delay "
             f"{'stable' if c.thesis_lag.stable_exact_delay else 'UNSTABLE'}"

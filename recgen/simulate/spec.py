@@ -13,7 +13,6 @@ from recgen.scenarios import (
     Ripple,
     Scenario,
     SimSettings,
-    replace,
     scenario_by_name,
 )
 
@@ -25,6 +24,5 @@ __all__ = [
     "BUILTIN_SCENARIOS",
     "COMPENSATIONS",
     "DEFAULT_RIPPLE",
-    "replace",
     "scenario_by_name",
 ]
