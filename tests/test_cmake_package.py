@@ -185,3 +185,14 @@ def test_cmake_dir_points_at_helpers_toolchains_and_linker_scripts(capsys):
         Path(rec["project_dir"]) / "CMakeLists.txt"
     ).is_file()
     assert os.path.samefile(targets.parent, rec["project_dir"])
+
+
+def test_cmake_project_version_is_recgens():
+    """recgenConfigVersion.cmake is made from CMakeLists' project() version: it must be ours."""
+    import re
+
+    from recgen import __version__
+
+    text = (REPO / "CMakeLists.txt").read_text()
+    (version,) = re.findall(r"project\(\s*recgen_c\s+VERSION\s+([0-9.]+)", text)
+    assert version == __version__

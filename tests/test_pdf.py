@@ -89,6 +89,7 @@ def test_no_table_is_clipped(printed):
             page = browser.new_page(viewport={"width": int(A4_TEXT_PX), "height": 1000})
             page.emulate_media(media="print")
             page.goto((out / "sheet.html").as_uri())
+            tables = page.evaluate("() => document.querySelectorAll('table').length")
             wide = page.evaluate(
                 """() => [...document.querySelectorAll('table')]
                 .map(t => ({id: (t.closest('section') || {}).id, caption: t.caption ?
@@ -100,6 +101,7 @@ def test_no_table_is_clipped(printed):
             )
         finally:
             browser.close()
+    assert tables >= 20, tables  # the lab sheet has dozens: none found would prove nothing
     assert wide == []
 
 

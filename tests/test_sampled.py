@@ -219,10 +219,15 @@ def test_design_json_sampled_and_control_chart_contract(floor_run):
             assert keys | {"phase_margin_deg"} <= set(entry)
             assert all(len(p) == 2 for p in entry["closed_loop_poles"])
     rec = next(x for x in d["loops"] if x["compensation"] == "rec" and x["configured"])
-    assert rec["sampled"]["q31"]["min_resonant_damping"] == pytest.approx(0.1355, abs=2e-3)
-    assert rec["sampled_reference"]["continuous"]["min_resonant_damping"] == pytest.approx(
-        0.219, abs=2e-3
-    )
+    # Regression pins, recgen's own figures (the sampled model itself is checked against an
+    # independent half-period assembly and the exact-delay root in the tests above). The
+    # thesis anchors them only loosely: about 20 % continuous (sec. 8.3), about 10 % on its
+    # digital bench; what must hold is that sampling at 1 ms costs damping.
+    sampled = rec["sampled"]["q31"]["min_resonant_damping"]
+    continuous = rec["sampled_reference"]["continuous"]["min_resonant_damping"]
+    assert sampled == pytest.approx(0.1355, abs=2e-3)
+    assert continuous == pytest.approx(0.219, abs=2e-3)
+    assert 0.10 <= sampled < continuous
     cc = d["control_chart"]
     assert (cc["draws"], cc["seed"], cc["variance"]) == (40, 7, 0.01)
     for comp in ("none", "notch", "rec"):
