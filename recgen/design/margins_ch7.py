@@ -33,7 +33,7 @@ import numpy as np
 
 from recgen.design.loops import Plant, plant_model, rhp_roots_exact_delay, stage_matrices
 from recgen.design.loops import stage_poles as _stage_poles
-from recgen.design.robustness import with_sensor_lag
+from recgen.design.robustness import least_resonant_damping, with_sensor_lag
 from recgen.drive import Drive
 from recgen.errors import DesignError
 from recgen.filters import ContinuousFilter
@@ -87,17 +87,20 @@ def lag_margin_db(margin: np.ndarray, w: np.ndarray, lag: float) -> tuple[float,
 
 
 def rec_loop_verdict(
-    plant: Plant, rec: ContinuousFilter, band: tuple[float, float]
-) -> tuple[float | None, bool, bool]:
-    """REC loop alone: (least resonant damping, Pade model; Pade stable; exact-delay stable)."""
+    plant: Plant, rec: ContinuousFilter, band: tuple[float, float], *, exact: bool = True
+) -> tuple[float | None, bool, bool | None]:
+    """REC loop alone: (least resonant damping, Pade model; Pade stable; exact-delay stable).
+
+    ``exact=False`` leaves out the (slower) exact-delay root count (None).
+    """
     cut = stage_matrices(plant, rec.state_space(), None, _NO_SPEED, "rec")
     ev, free = _stage_poles(cut, plant, "rec")
-    mags = np.abs(ev)
-    sel = (ev.imag > 1e-9 * np.maximum(mags, 1.0)) & (mags >= band[0]) & (mags <= band[1])
-    z = float(np.min(-ev.real[sel] / mags[sel])) if np.any(sel) else None
+    z = least_resonant_damping(ev, band)
     pade = bool(np.all(ev.real < 0.0))
-    exact = rhp_roots_exact_delay(cut.a, cut.b_ud, cut.c_v, plant.delay, origin_roots=free) == 0
-    return z, pade, exact
+    if not exact:
+        return z, pade, None
+    stable = rhp_roots_exact_delay(cut.a, cut.b_ud, cut.c_v, plant.delay, origin_roots=free) == 0
+    return z, pade, stable
 
 
 @dataclass(frozen=True)
@@ -201,7 +204,7 @@ def safe_ranges(drive: Drive, rec: ContinuousFilter, dynamics: str, designed: bo
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
 
     def ok_plant(plant: Plant) -> bool:
-        z, pade, _ = _verdict_pade(plant, rec, band)
+        z, pade, _ = rec_loop_verdict(plant, rec, band, exact=False)
         return pade and (z is None or z >= floor)
 
     def with_delay(d: float) -> Plant:
@@ -254,16 +257,6 @@ def safe_ranges(drive: Drive, rec: ContinuousFilter, dynamics: str, designed: bo
         min_lag_rad_s=None if lag is None else float(lag),
         max_delay_open_ended=open_ended,
     )
-
-
-def _verdict_pade(plant: Plant, rec: ContinuousFilter, band) -> tuple[float | None, bool, None]:
-    """Like :func:`rec_loop_verdict` without the (slower) exact-delay count."""
-    cut = stage_matrices(plant, rec.state_space(), None, _NO_SPEED, "rec")
-    ev, _ = _stage_poles(cut, plant, "rec")
-    mags = np.abs(ev)
-    sel = (ev.imag > 1e-9 * np.maximum(mags, 1.0)) & (mags >= band[0]) & (mags <= band[1])
-    z = float(np.min(-ev.real[sel] / mags[sel])) if np.any(sel) else None
-    return z, bool(np.all(ev.real < 0.0)), None
 
 
 def chapter7_margins(drive: Drive, rec: ContinuousFilter, points: int = 7) -> Chapter7:

@@ -132,7 +132,8 @@ def with_sensor_lag(plant: Plant, bandwidth: float) -> Plant:
     )
 
 
-def _min_damping(poles: np.ndarray, band: tuple[float, float]) -> float | None:
+def least_resonant_damping(poles: np.ndarray, band: tuple[float, float]) -> float | None:
+    """Least damping of the complex poles (upper half) whose |p| lies in ``band``."""
     mags = np.abs(poles)
     sel = (poles.imag > 1e-9 * np.maximum(mags, 1.0)) & (mags >= band[0]) & (mags <= band[1])
     if not np.any(sel):
@@ -258,7 +259,9 @@ class _FixedRec:
         return SweepPoint(
             value=value,
             ratio=_ratio(value, nominal),
-            rec_loop_damping=_min_damping(np.array(rec_stage.closed_loop_poles), self.band),
+            rec_loop_damping=least_resonant_damping(
+                np.array(rec_stage.closed_loop_poles), self.band
+            ),
             rec_loop_stable=rec_stage.stable,
             rec_loop_stable_exact_delay=rec_stage.stable_exact_delay,
             rec_loop_margins=rec_stage.margins,
@@ -273,7 +276,7 @@ class _FixedRec:
         p, _ = stage_poles(m, plant, stage)
         if np.any(p.real >= 0.0):
             return -1.0
-        z = _min_damping(p, self.band)
+        z = least_resonant_damping(p, self.band)
         return 1.0 if z is None else z
 
     def edge(self, make: _Make, log: bool, stage: str, inside: float, outside: float) -> float:
