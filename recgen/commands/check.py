@@ -9,7 +9,6 @@ manifests), compare with DIR and write nothing. Exit 0 identical, 1 drift
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -45,7 +44,9 @@ def run(args: argparse.Namespace) -> int:
     drive = load_drive(args.config)
     drift = check_folder(drive, args.directory)
     if args.json:
-        sys.stdout.write(json.dumps(drift.to_dict(), indent=2, sort_keys=True) + "\n")
+        from recgen.jsonout import print_json
+
+        print_json(drift.to_dict())
     else:
         sys.stdout.write(to_text(drift))
     return EXIT_OK if drift.identical else EXIT_DESIGN

@@ -10,8 +10,6 @@ repository. A firmware build uses the printed folder as
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 
 from recgen.errors import EXIT_OK, InputError
 
@@ -51,7 +49,9 @@ def run(args: argparse.Namespace) -> int:
             "project_dir": str(cmake.parent),
             "targets_dir": str(targets),
         }
-        sys.stdout.write(json.dumps(record, indent=2, sort_keys=True) + "\n")
+        from recgen.jsonout import print_json
+
+        print_json(record)
     else:
         print(cmake)
     return EXIT_OK
