@@ -118,3 +118,46 @@ def test_a_budget_is_part_of_the_drive_identity():
     assert budget.precision == (("rec", Budget(error_lsb=6.0)),)
     assert drive_sha256(plain) != drive_sha256(budget)
     assert drive_sha256(budget) == drive_sha256(parse_config(_lab_text("rec_error_lsb = 6\n"), "x"))
+
+
+def _plan_tables(text: str) -> dict[str, list[tuple[str, tuple[str, ...], float]]]:
+    """results_plans.md's q31 and q15 plan tables: (filter, plan, process instr/sample)."""
+    tables: dict[str, list] = {"q31": [], "q15": []}
+    variant = "q31"
+    for line in text.splitlines():
+        if line.startswith("## "):
+            variant = "q15" if line.startswith("## q15 plans") else None
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if variant and line.startswith("| lab_15hp_") and len(cells) == 10:
+            tables[variant].append((cells[0], tuple(cells[1].split(" + ")), float(cells[5])))
+    return tables
+
+
+def test_cost_weights_are_the_fit_of_the_committed_plan_table():
+    """m4f_weights.json is the least-squares fit of benchmarks/results_plans.md (both tables).
+
+    The table's rows are themselves recomputed on the emulator by
+    tests/test_cortexm.py, so emulator -> table -> weights cannot go stale.
+    """
+    import json
+    from pathlib import Path
+
+    from recgen.cortexm.table import lab_implementations
+    from recgen.fixedpoint import dial
+    from recgen.fixedpoint.plans import with_plan
+
+    repo = Path(__file__).resolve().parent.parent
+    tables = _plan_tables((repo / "benchmarks" / "results_plans.md").read_text())
+    _, impls = lab_implementations(("q31", "q15"))
+    assert len(tables["q31"]) == 11 and len(tables["q15"]) == 11
+    points = [
+        (with_plan(impls[f][v], plan), instr)
+        for v, rows in tables.items()
+        for f, plan, instr in rows
+    ]
+    committed = json.loads((repo / "recgen" / "fixedpoint" / dial.WEIGHTS_FILE).read_text())
+    stale = "stale: run `python benchmarks/bench_plans.py`"
+    assert dial.fit_weights(points) == committed["weights"], stale
+    assert dial.M4F_WEIGHTS == committed["weights"]
+    for im, instr in points:  # the fit reproduces every plan within 10 %
+        assert dial.estimated_m4f_instructions(im) == pytest.approx(instr, rel=0.10)

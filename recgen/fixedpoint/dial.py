@@ -20,7 +20,6 @@ suite checks the estimate against the emulator; the sheet shows both.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from recgen.drive import Budget
@@ -29,24 +28,37 @@ from recgen.fixedpoint.plans import all_plans, plan_of, predicted_rms_lsb
 
 __all__ = [
     "M4F_WEIGHTS",
+    "WEIGHTS_FILE",
     "Budget",
     "Choice",
     "apply_budget",
     "budget_of",
     "choose_plan",
     "estimated_m4f_instructions",
+    "fit_weights",
     "operation_counts",
 ]
 
-#: Cortex-M4F instructions per operation (least squares over the 22 emulated lab plans,
-#: q31 and q15, strict -O2; largest misfit 2.4 %): the per-sample loop (its load, store
-#: and branch fold into the other weights: 0), one 32x32->64 multiply-accumulate with a
-#: nonzero coefficient (with its state move), one round-and-saturate (or rounding of a
-#: residue term), the residue bookkeeping of a residue-feedback section, the output
-#: clamp, the q15 input and output words.
-M4F_WEIGHTS = {
-    "sample": 0.0, "mac": 4.4, "round": 4.2, "feedback": 6.7, "clamp": 11.5, "q15": -0.5,
-}  # fmt: skip
+#: Where :data:`M4F_WEIGHTS` comes from: written by ``benchmarks/bench_plans.py`` (the
+#: least-squares fit to the emulated plans of results_plans.md; a test refits it).
+WEIGHTS_FILE = "m4f_weights.json"
+
+
+def _load_weights() -> dict[str, float]:
+    """The committed per-operation weights (see :data:`WEIGHTS_FILE`)."""
+    import json
+    from importlib import resources
+
+    data = json.loads((resources.files("recgen.fixedpoint") / WEIGHTS_FILE).read_text())
+    return {k: float(v) for k, v in data["weights"].items()}
+
+
+#: Cortex-M4F instructions per operation, fitted by least squares to every emulated lab
+#: plan (q31 and q15, strict -O2): the per-sample loop, one 32x32->64 multiply-accumulate
+#: with a nonzero coefficient (with its state move), one round-and-saturate (or rounding of
+#: a residue term), the residue bookkeeping of a residue-feedback section, the output
+#: clamp, the q15 input and output words. Kept in :data:`WEIGHTS_FILE`.
+M4F_WEIGHTS = _load_weights()
 
 
 def operation_counts(impl: Implementation) -> dict[str, int]:
@@ -140,12 +152,16 @@ def apply_budget(impl: Implementation, drive, role: str) -> tuple[Implementation
     return choice.implementation, choice
 
 
-def _fit_weights(points) -> dict[str, float]:  # pragma: no cover - calibration aid
-    """Least-squares weights from ``[(Implementation, emulated instructions), ...]``."""
+def fit_weights(points) -> dict[str, float]:
+    """Least-squares weights (0.1 instruction steps) from ``[(Implementation, instructions), ...]``.
+
+    ``benchmarks/bench_plans.py`` fits them to its emulated counts and writes
+    :data:`WEIGHTS_FILE`; a test refits the committed table.
+    """
     import numpy as np
 
     keys = list(M4F_WEIGHTS)
     a = np.array([[operation_counts(im)[k] for k in keys] for im, _ in points], dtype=float)
-    b = np.array([c for _, c in points])
+    b = np.array([c for _, c in points], dtype=float)
     w, *_ = np.linalg.lstsq(a, b, rcond=None)
-    return {k: round(float(v), 1) for k, v in zip(keys, w, strict=True) if math.isfinite(v)}
+    return {k: round(float(v), 1) + 0.0 for k, v in zip(keys, w, strict=True)}
