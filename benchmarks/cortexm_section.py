@@ -39,10 +39,13 @@ def cortexm_lines(impls: dict, sha: str, sdist: Path) -> tuple[list[str], dict]:
         for v, names in CMSIS_FOR.items()
         for n in names
     }
+    from recgen.fixedpoint.plans import bench_input
+
+    error_inputs = {p: {v: bench_input(im) for v, im in iv.items()} for p, iv in impls.items()}
     rows = []
     for core in CORES.values():
         rows += recgen_rows(impls, sha, core)
-        rows += cmsis_rows(impls, sdist, core, host_outputs=host)
+        rows += cmsis_rows(impls, sdist, core, host_outputs=host, error_inputs=error_inputs)
         print(f"cortex-m: {core.name} done")
     lines = [
         "## Cortex-M: instructions and estimated cycles per sample (emulated)",
@@ -76,6 +79,21 @@ def cortexm_lines(impls: dict, sha: str, sdist: Path) -> tuple[list[str], dict]:
     return lines, {(r.core, r.filter, r.implementation, r.build): r for r in rows}
 
 
+def build_error(row, impl) -> float:
+    """RMS error (pu) of one CMSIS build's own emulated output against the float64 design.
+
+    On the first table's input (:func:`recgen.fixedpoint.plans.bench_input`): the integer
+    builds give the wheel's words (bit-exact), each float build its own.
+    """
+    from scipy import signal
+
+    from recgen.fixedpoint.plans import bench_input
+
+    x = bench_input(impl)
+    ref = signal.sosfilt(impl.design_sos(), impl.input_from_word(x))
+    return float(np.sqrt(np.mean((impl.from_word(row.error_output) - ref) ** 2)))
+
+
 def _unit(e: float, lsb: float | None) -> str:
     return f"{e / lsb:.3g} LSB" if lsb else f"{e:.3g} pu"
 
@@ -88,7 +106,8 @@ def goal_lines(rows: dict, errors: dict, impls: dict) -> list[str]:
     """The issue-15 goal on the Cortex-M4F, one line per recgen variant and CMSIS kernel.
 
     ``errors`` maps (filter, variant, kernel) to (recgen RMS error, CMSIS RMS error, LSB or
-    None) from the host runs (recgen's words are the same on the core: bit-exact above).
+    None) from the host runs (recgen's words are the same on the core: bit-exact above);
+    CMSIS's error here is each build's own emulated output (:func:`build_error`).
     """
     core = "cortex-m4f"
     lines = [
@@ -96,8 +115,10 @@ def goal_lines(rows: dict, errors: dict, impls: dict) -> list[str]:
         "",
         "Instructions per sample inside a block (`process`, emulated, from the table above; "
         "recgen and CMSIS both with the strict flags at `-O2`, the Cortex-M build's level, and "
-        "CMSIS also as shipped); RMS errors from the host runs of the first table (12000 "
-        "samples; recgen's words are bit-exact on the core, the integer CMSIS kernels too). "
+        "CMSIS also as shipped); RMS errors on the first table's input (12000 samples): "
+        "recgen's from the host run (its words are bit-exact on the core), CMSIS's from each "
+        "build's own output on the emulated core (the integer builds give the wheel's words; "
+        "each float build its own, as its flags evaluate it). "
         "Code: recgen's filter object against CMSIS's shared kernel plus this filter's "
         "coefficient table. Targets (issue 15): q31 at most 1.5x `arm_biquad_cascade_df1_q31`'s "
         "instructions with an error no larger than `arm_biquad_cas_df1_32x64_q31`'s; q15 at "
@@ -105,7 +126,8 @@ def goal_lines(rows: dict, errors: dict, impls: dict) -> list[str]:
         "f32 at most `arm_biquad_cascade_df2T_f32`'s instructions at equal or better error.",
         "",
         "| filter | recgen | CMSIS kernel | recgen instr | CMSIS instr (strict -O2 / shipped) "
-        "| ratio (strict / shipped) | recgen error | CMSIS error | error ratio CMSIS/recgen "
+        "| ratio (strict / shipped) | recgen error | CMSIS error (strict -O2 / shipped) "
+        "| error ratio CMSIS/recgen (strict -O2) "
         "| recgen code bytes | CMSIS kernel + table bytes | target | met |",
         "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|",
     ]
@@ -115,29 +137,34 @@ def goal_lines(rows: dict, errors: dict, impls: dict) -> list[str]:
             for name in CMSIS_FOR[v]:
                 c2 = rows[(core, prefix, f"`{name}`", "strict -O2")]
                 cs = rows[(core, prefix, f"`{name}`", "shipped -O3")]
-                err, cerr, lsb = errors[(prefix, v, name)]
+                err, _, lsb = errors[(prefix, v, name)]
+                cerr = build_error(c2, by_variant[v])
+                cerr_s = build_error(cs, by_variant[v])
                 ri, ci = r.process.instructions, c2.process.instructions
                 table = (
                     5
                     * len(by_variant[v].sections)
                     * np.dtype(np.int16 if v == "q15" else np.int32).itemsize
                 )
-                target, met = _target(v, name, ri, ci, err, cerr, errors, prefix)
+                e64 = None
+                if name == "arm_biquad_cascade_df1_q31":
+                    r64 = rows[(core, prefix, "`arm_biquad_cas_df1_32x64_q31`", "strict -O2")]
+                    e64 = build_error(r64, by_variant[v])
+                target, met = _target(v, name, ri, ci, err, cerr, e64)
                 lines.append(
                     f"| {prefix} | {v} | `{name}` | {ri:.1f} | {ci:.1f} / "
                     f"{cs.process.instructions:.1f} | {_ratio(ri, ci)} / "
                     f"{_ratio(ri, cs.process.instructions)} | {_unit(err, lsb)} | "
-                    f"{_unit(cerr, lsb)} | "
+                    f"{_unit(cerr, lsb)} / {_unit(cerr_s, lsb)} | "
                     f"{cerr / err if err else float('inf'):.3g} | {r.code_bytes} | "
                     f"{c2.code_bytes} + {table} | {target} | {met} |"
                 )
     return lines
 
 
-def _target(v, name, ri, ci, err, cerr, errors, prefix) -> tuple[str, str]:
-    """(the issue's target for this pair, 'yes' / 'no: why')."""
+def _target(v, name, ri, ci, err, cerr, e64) -> tuple[str, str]:
+    """(the issue's target for this pair, 'yes' / 'no: why'); ``e64``: 32x64's error."""
     if name == "arm_biquad_cascade_df1_q31":
-        e64 = errors[(prefix, v, "arm_biquad_cas_df1_32x64_q31")][1]
         ok_cost, ok_err = ri <= 1.5 * ci, err <= e64
         target = "<= 1.5x instr, error <= 32x64's"
     elif name == "arm_biquad_cas_df1_32x64_q31":
@@ -155,7 +182,7 @@ def _target(v, name, ri, ci, err, cerr, errors, prefix) -> tuple[str, str]:
     return target, "no: " + " and ".join(why)
 
 
-__all__ = ["BUILDS", "cortexm_lines", "goal_lines"]
+__all__ = ["BUILDS", "build_error", "cortexm_lines", "goal_lines"]
 
 
 def plan_costs(impls: dict, sha: str) -> dict:
@@ -210,14 +237,14 @@ def goal_table_lines(rows: dict, errors: dict, impls: dict, plans: dict) -> list
         "rebuilt with recgen's strict flags at -O2 and -O3). Instructions and estimated cycles "
         "per sample inside a block (`process`, emulated as in the Cortex-M table); errors: RMS "
         "against the float64 design on the first table's input (recgen: the exact model, "
-        "bit-exact on every core; CMSIS: the PyPI wheel's kernel, which the integer builds "
-        "reproduce bit for bit; the float builds evaluate in another order, so their error "
-        "is the wheel's, approximately). recgen at strict -O2: its default plan, and the "
-        "cheapest precision plan on that core (`benchmarks/results_plans.md` explains the "
-        "plans; a `[precision]` budget in the drive file chooses one) whose error is no larger "
-        "than the kernel's ('none' when no plan is that accurate). Code bytes: recgen's filter "
-        "object (code and table); CMSIS's kernel and init function, shared by every filter, "
-        "plus this filter's coefficient table.",
+        "bit-exact on every core; CMSIS: this build's own output on this emulated core, the "
+        "wheel's words for the integer kernels, its own for each float build). recgen at "
+        "strict -O2: its default plan, and the cheapest precision plan on that core "
+        "(`benchmarks/results_plans.md` explains the plans; a `[precision]` budget in the "
+        "drive file chooses one) whose error is no larger than this build's ('none' when no "
+        "plan is that accurate). Code bytes: recgen's filter object (code and table); CMSIS's "
+        "kernel and init function, shared by every filter, plus this filter's coefficient "
+        "table.",
         "",
         *GOAL_HEADER,
     ]
@@ -228,17 +255,18 @@ def goal_table_lines(rows: dict, errors: dict, impls: dict, plans: dict) -> list
                 r = rows[(core.name, prefix, f"recgen {v}", "strict -O2")]
                 table = 5 * len(impl.sections) * (2 if v == "q15" else 4)
                 for name in CMSIS_FOR[v]:
-                    err, cerr, lsb = errors[(prefix, v, name)]
-                    best = "-", None
-                    if impl.is_fixed:
-                        ok = [
-                            (cost.instructions, plan, cost, size, e)
-                            for (c, p, vv, plan), (cost, size, e) in plans.items()
-                            if (c, p, vv) == (core.name, prefix, v) and e * lsb <= cerr
-                        ]
-                        best = ("none", None) if not ok else (" + ".join(min(ok)[1]), min(ok))
+                    err, _, lsb = errors[(prefix, v, name)]
                     for build in BUILDS:
                         c = rows[(core.name, prefix, f"`{name}`", build)]
+                        cerr = build_error(c, impl)
+                        best = "-", None
+                        if impl.is_fixed:
+                            ok = [
+                                (cost.instructions, plan, cost, size, e)
+                                for (cn, p, vv, plan), (cost, size, e) in plans.items()
+                                if (cn, p, vv) == (core.name, prefix, v) and e * lsb <= cerr
+                            ]
+                            best = ("none", None) if not ok else (" + ".join(min(ok)[1]), min(ok))
                         cells = [
                             core.name, prefix, v, f"`{name}`", build,
                             f"{c.process.instructions:.1f}", f"{c.process.cycles:.1f}",

@@ -119,12 +119,29 @@ def test_cmsis_rows_on_m4f_match_the_wheel_and_are_committed(lab, committed):
         for v, names in CMSIS_FOR.items()
         for n in names
     }
-    rows = cmsis_rows(impls, sdist, CORES["cortex-m4f"], builds=("strict -O2",), host_outputs=host)
+    from recgen.fixedpoint.plans import bench_input
+
+    inputs = {p: {v: bench_input(im) for v, im in iv.items()} for p, iv in impls.items()}
+    rows = cmsis_rows(
+        impls, sdist, CORES["cortex-m4f"], builds=("strict -O2",), host_outputs=host,
+        error_inputs=inputs,
+    )  # fmt: skip
     assert len(rows) == 8
+    section = _bench("cortexm_section")
+    goal = {
+        (g[0], g[1], g[2], g[3], g[4]): g
+        for g in _table(RESULTS.read_text().splitlines(), section.GOAL_HEADER[0])
+    }
     for r in rows:
         if "f32" not in r.implementation:
             assert r.matches_host == "bit-exact", f"{r.filter} {r.implementation} != wheel"
         assert format_row(r) in committed, f"{STALE}; missing line:\n{format_row(r)}"
+        # the goal table's CMSIS error is this build's own emulated output's
+        v = next(v for v, names in CMSIS_FOR.items() if r.implementation.strip("`") in names)
+        impl = impls[r.filter][v]
+        err = section._unit(section.build_error(r, impl), impl.lsb_pu if impl.is_fixed else None)
+        g = goal[("cortex-m4f", r.filter, v, r.implementation, "strict -O2")]
+        assert g[7] == err, f"{STALE}; {r.filter} {r.implementation}: {g[7]} != {err}"
 
 
 def test_plan_rows_of_the_notch_are_committed(lab):

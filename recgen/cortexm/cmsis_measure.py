@@ -23,7 +23,7 @@ from recgen.cortexm.emulator import Machine
 from recgen.cortexm.firmware import Firmware, build_firmware
 from recgen.cortexm.measure import BLOCKS, Cost
 
-__all__ = ["KernelCost", "build_kernels", "measure_kernel"]
+__all__ = ["KernelCost", "build_kernels", "kernel_output", "measure_kernel"]
 
 
 @dataclass(frozen=True)
@@ -101,3 +101,16 @@ def measure_kernel(fw: Firmware, name: str, impl, x: np.ndarray) -> KernelCost:
             np.array_equal(y_step.view(np.uint8), y_long[:short].view(np.uint8))
         ),
     )
+
+
+def kernel_output(fw: Firmware, name: str, impl, x: np.ndarray) -> np.ndarray:
+    """Output words of kernel ``name`` of image ``fw`` on ``impl``'s sections over all of ``x``.
+
+    One block, not counted: what this build of the kernel computes on the
+    core, so its own error can be measured (a float build's words depend on
+    its flags).
+    """
+    k = KERNELS[name]
+    coeffs, shift = cmsis_coefficients(k, cmsis_sections(impl))
+    y, *_ = _block(Machine(fw), k, (coeffs, shift, len(impl.sections)), x)
+    return y

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import functools
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, extract_sources
-from recgen.cortexm.cmsis_measure import build_kernels, measure_kernel
+from recgen.cortexm.cmsis_measure import build_kernels, kernel_output, measure_kernel
 from recgen.cortexm.cores import Core
 from recgen.cortexm.measure import Cost, measure_filter, stimulus
 
@@ -78,6 +78,8 @@ class Row:
     step: Cost
     code_bytes: int
     matches_host: str
+    #: CMSIS rows with ``error_inputs``: this build's output words on that input
+    error_output: object = field(default=None, compare=False, repr=False)
 
 
 def format_row(r: Row) -> str:
@@ -110,12 +112,20 @@ def recgen_rows(
 
 
 def cmsis_rows(
-    impls: dict[str, dict], sdist: Path, core: Core, builds=None, host_outputs=None, variants=None
+    impls: dict[str, dict],
+    sdist: Path,
+    core: Core,
+    builds=None,
+    host_outputs=None,
+    variants=None,
+    error_inputs=None,
 ) -> list[Row]:
     """Rows of CMSIS-DSP's kernels on ``core`` for every build in ``builds`` (default all).
 
     ``host_outputs`` maps (prefix, kernel) to the PyPI wheel's output words for
     the same stimulus; the row says whether the emulated kernel gives them.
+    ``error_inputs`` ({prefix: {variant: input words}}): each row also keeps
+    this build's output on that input (``error_output``).
     """
     rows = []
     with tempfile.TemporaryDirectory(prefix="recgen-cmsis-") as tmp:
@@ -135,9 +145,12 @@ def cmsis_rows(
                             match = "bit-exact" if same else "differs"
                         if not kc.step_matches_block:
                             match += "; blockSize 1 differs"
+                        y = None
+                        if error_inputs is not None:
+                            y = kernel_output(fw, name, impl, error_inputs[prefix][v])
                         rows.append(
                             Row(core.name, prefix, len(impl.sections), f"`{name}`", label,
-                                kc.process, kc.step, kc.kernel_bytes, match)
+                                kc.process, kc.step, kc.kernel_bytes, match, y)
                         )  # fmt: skip
     return rows
 
