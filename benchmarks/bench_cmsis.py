@@ -475,7 +475,8 @@ def main(argv: list[str] | None = None) -> int:
     cm_lines, cm_rows = cortexm_lines(
         {p: {v: i for v, i in iv.items() if v != "f64"} for p, iv in designs.items()}, sha, sdist
     )
-    goal = goal_lines(cm_rows, errors, designs)
+    goal = goal_lines(cm_rows, errors, designs, "process")
+    goal += ["", *goal_lines(cm_rows, errors, designs, "step")]
     goal += ["", *goal_table_lines(cm_rows, errors, designs, plan_costs(designs, sha))]
 
     lines += ["", "### Notes", ""]

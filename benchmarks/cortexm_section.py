@@ -102,62 +102,94 @@ def _ratio(a: float, b: float) -> str:
     return f"{a / b:.2f}"
 
 
-def goal_lines(rows: dict, errors: dict, impls: dict) -> list[str]:
+#: the two ways a drive can run a filter, as goal_lines compares them
+GOAL_MEASURES = {
+    "process": (
+        "## Goal on the Cortex-M4F: cost and accuracy side by side (inside a block)",
+        "Instructions per sample inside a block (`process`: recgen's `_process`, CMSIS's "
+        "kernel over a block, the difference of two block lengths per sample)",
+    ),
+    "step": (
+        "## Goal on the Cortex-M4F per control interrupt (one sample per call)",
+        "Instructions per call with one sample per call (`step`: recgen's `_step`, CMSIS's "
+        "kernel with `blockSize = 1`, averaged over 32 calls), which is how a drive runs the "
+        "REC and the notch: one new sample per current- or speed-loop interrupt, the output "
+        "needed before the next, so no block to amortise the call over",
+    ),
+}
+
+
+GOAL_LINES_HEADER = (
+    "| filter | recgen | CMSIS kernel | recgen instr | CMSIS instr (strict -O2 / shipped) "
+    "| ratio (strict / shipped) | recgen cycles | CMSIS cycles (strict -O2 / shipped) "
+    "| recgen error | CMSIS error (strict -O2 / shipped) "
+    "| recgen code bytes | CMSIS kernel + table bytes | target | met (strict -O2 / shipped) |",
+    "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---|",
+)
+
+
+def goal_lines(rows: dict, errors: dict, impls: dict, per: str = "process") -> list[str]:
     """The issue-15 goal on the Cortex-M4F, one line per recgen variant and CMSIS kernel.
 
-    ``errors`` maps (filter, variant, kernel) to (recgen RMS error, CMSIS RMS error, LSB or
-    None) from the host runs (recgen's words are the same on the core: bit-exact above);
-    CMSIS's error here is each build's own emulated output (:func:`build_error`).
+    ``per`` is ``"process"`` (cost inside a block) or ``"step"`` (cost of one call per
+    sample, a control interrupt's). ``errors`` maps (filter, variant, kernel) to (recgen RMS
+    error, CMSIS RMS error, LSB or None) from the host runs (recgen's words are the same on
+    the core: bit-exact above); CMSIS's error here is each build's own emulated output
+    (:func:`build_error`).
     """
     core = "cortex-m4f"
+    title, what = GOAL_MEASURES[per]
     lines = [
-        "## Goal on the Cortex-M4F: cost and accuracy side by side",
+        title,
         "",
-        "Instructions per sample inside a block (`process`, emulated, from the table above; "
-        "recgen and CMSIS both with the strict flags at `-O2`, the Cortex-M build's level, and "
-        "CMSIS also as shipped); RMS errors on the first table's input (12000 samples): "
-        "recgen's from the host run (its words are bit-exact on the core), CMSIS's from each "
-        "build's own output on the emulated core (the integer builds give the wheel's words; "
-        "each float build its own, as its flags evaluate it). "
-        "Code: recgen's filter object against CMSIS's shared kernel plus this filter's "
-        "coefficient table. Targets (issue 15): q31 at most 1.5x `arm_biquad_cascade_df1_q31`'s "
-        "instructions with an error no larger than `arm_biquad_cas_df1_32x64_q31`'s; q15 at "
-        "most `arm_biquad_cascade_df1_q15`'s instructions with an SNR at least 20 dB higher; "
-        "f32 at most `arm_biquad_cascade_df2T_f32`'s instructions at equal or better error.",
+        what + " (emulated, from the table above; recgen and CMSIS both with the strict "
+        "flags at `-O2`, the Cortex-M build's level, and CMSIS also as shipped); RMS errors on "
+        "the first table's input (12000 samples): recgen's from the host run (its words are "
+        "bit-exact on the core), CMSIS's from each build's own output on the emulated core "
+        "(the integer builds give the wheel's words; each float build its own, as its flags "
+        "evaluate it). Code: recgen's filter object against CMSIS's shared kernel plus this "
+        "filter's coefficient table. Targets (issue 15): q31 at most 1.5x "
+        "`arm_biquad_cascade_df1_q31`'s instructions with an error no larger than "
+        "`arm_biquad_cas_df1_32x64_q31`'s; q15 at most `arm_biquad_cascade_df1_q15`'s "
+        "instructions with an SNR at least 20 dB higher; f32 at most "
+        "`arm_biquad_cascade_df2T_f32`'s instructions at equal or better error; met against "
+        "the strict -O2 build and against the build as shipped.",
         "",
-        "| filter | recgen | CMSIS kernel | recgen instr | CMSIS instr (strict -O2 / shipped) "
-        "| ratio (strict / shipped) | recgen error | CMSIS error (strict -O2 / shipped) "
-        "| error ratio CMSIS/recgen (strict -O2) "
-        "| recgen code bytes | CMSIS kernel + table bytes | target | met |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|",
+        *GOAL_LINES_HEADER,
     ]
     for prefix, by_variant in impls.items():
         for v in CORES[core].variants:
+            impl = by_variant[v]
             r = rows[(core, prefix, f"recgen {v}", "strict -O2")]
+            rc = getattr(r, per)
             for name in CMSIS_FOR[v]:
-                c2 = rows[(core, prefix, f"`{name}`", "strict -O2")]
-                cs = rows[(core, prefix, f"`{name}`", "shipped -O3")]
+                builds = [
+                    rows[(core, prefix, f"`{name}`", b)] for b in ("strict -O2", "shipped -O3")
+                ]
                 err, _, lsb = errors[(prefix, v, name)]
-                cerr = build_error(c2, by_variant[v])
-                cerr_s = build_error(cs, by_variant[v])
-                ri, ci = r.process.instructions, c2.process.instructions
-                table = (
-                    5
-                    * len(by_variant[v].sections)
-                    * np.dtype(np.int16 if v == "q15" else np.int32).itemsize
-                )
-                e64 = None
-                if name == "arm_biquad_cascade_df1_q31":
-                    r64 = rows[(core, prefix, "`arm_biquad_cas_df1_32x64_q31`", "strict -O2")]
-                    e64 = build_error(r64, by_variant[v])
-                target, met = _target(v, name, ri, ci, err, cerr, e64)
+                table = 5 * len(impl.sections) * (2 if v == "q15" else 4)
+                verdicts, cerrs = [], []
+                for b in builds:
+                    cerr = build_error(b, impl)
+                    e64 = None
+                    if name == "arm_biquad_cascade_df1_q31":
+                        r64 = rows[(core, prefix, "`arm_biquad_cas_df1_32x64_q31`", b.build)]
+                        e64 = build_error(r64, impl)
+                    target, met = _target(
+                        v, name, rc.instructions, getattr(b, per).instructions, err, cerr, e64
+                    )
+                    verdicts.append(met)
+                    cerrs.append(_unit(cerr, lsb))
+                ci = [getattr(b, per) for b in builds]
                 lines.append(
-                    f"| {prefix} | {v} | `{name}` | {ri:.1f} | {ci:.1f} / "
-                    f"{cs.process.instructions:.1f} | {_ratio(ri, ci)} / "
-                    f"{_ratio(ri, cs.process.instructions)} | {_unit(err, lsb)} | "
-                    f"{_unit(cerr, lsb)} / {_unit(cerr_s, lsb)} | "
-                    f"{cerr / err if err else float('inf'):.3g} | {r.code_bytes} | "
-                    f"{c2.code_bytes} + {table} | {target} | {met} |"
+                    f"| {prefix} | {v} | `{name}` | {rc.instructions:.1f} "
+                    f"| {ci[0].instructions:.1f} / {ci[1].instructions:.1f} "
+                    f"| {_ratio(rc.instructions, ci[0].instructions)} / "
+                    f"{_ratio(rc.instructions, ci[1].instructions)} "
+                    f"| {rc.cycles:.1f} | {ci[0].cycles:.1f} / {ci[1].cycles:.1f} "
+                    f"| {_unit(err, lsb)} | {' / '.join(cerrs)} "
+                    f"| {r.code_bytes} | {builds[0].code_bytes} + {table} | {target} "
+                    f"| {' / '.join(verdicts)} |"
                 )
     return lines
 
@@ -182,7 +214,9 @@ def _target(v, name, ri, ci, err, cerr, e64) -> tuple[str, str]:
     return target, "no: " + " and ".join(why)
 
 
-__all__ = ["BUILDS", "build_error", "cortexm_lines", "goal_lines"]
+__all__ = [
+    "BUILDS", "GOAL_LINES_HEADER", "GOAL_MEASURES", "build_error", "cortexm_lines", "goal_lines",
+]  # fmt: skip
 
 
 def plan_costs(impls: dict, sha: str) -> dict:

@@ -213,6 +213,36 @@ def _table(lines: list[str], header: str) -> list[list[str]]:
     return rows
 
 
+@pytest.mark.parametrize("per", ["process", "step"])
+def test_m4f_goal_lines_agree_with_the_measured_table(per):
+    """The M4F goal tables (inside a block, per control interrupt) repeat the Cortex-M table.
+
+    Instructions and cycles of recgen's strict -O2 row and of CMSIS's strict -O2 and shipped
+    builds, the ratio of the two, and a verdict against each build.
+    """
+    from recgen.cortexm.table import HEADER
+
+    section = _bench("cortexm_section")
+    lines = RESULTS.read_text().splitlines()
+    cm = {(r[0], r[1], r[3], r[4]): r for r in _table(lines, HEADER[0])}
+    title = section.GOAL_MEASURES[per][0]
+    start = lines.index(title)
+    goal = _table(lines[start:], section.GOAL_LINES_HEADER[0])
+    assert len(goal) == 2 * 4  # two filters x (f32, two q31 kernels, q15)
+    instr, cycles = (5, 7) if per == "process" else (8, 9)
+    for g in goal:
+        prefix, v, kernel = g[:3]
+        r = cm[("cortex-m4f", prefix, f"recgen {v}", "strict -O2")]
+        cs = [cm[("cortex-m4f", prefix, kernel, b)] for b in ("strict -O2", "shipped -O3")]
+        assert g[3] == r[instr] and g[6] == r[cycles], g
+        assert g[4] == f"{cs[0][instr]} / {cs[1][instr]}", g
+        assert g[7] == f"{cs[0][cycles]} / {cs[1][cycles]}", g
+        ratios = [float(r[instr]) / float(c[instr]) for c in cs]  # of the rounded cells
+        assert [float(q) for q in g[5].split(" / ")] == pytest.approx(ratios, abs=0.011), g
+        assert g[10] == r[10], g
+        assert len(g[13].split(" / ")) == 2, g
+
+
 def test_goal_table_agrees_with_the_measured_tables():
     """Every goal-table line repeats the Cortex-M table's figures of the same runs.
 
