@@ -57,6 +57,10 @@ _PACKAGES = {
     "arm-none-eabi-gcc": "gcc-arm-none-eabi libnewlib-arm-none-eabi",
     "arm-none-eabi-size": "binutils-arm-none-eabi",
     "qemu-system-arm": "qemu-system-arm",
+    "cppcheck": "cppcheck",
+    "chromium": "chromium",
+    "pdftotext": "poppler-utils",
+    "git": "git",
 }
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 from _chromium import ARGS
+from cinfra import require
 
 from recgen.resources import example_config
 
@@ -33,9 +34,8 @@ def sheet(lab_build):
 
 def _print(html_path, pdf_path, paper: str, user_dir) -> list[str]:
     """Load the page, collect console errors, print to PDF; returns the errors."""
+    require("chromium")
     chromium = shutil.which("chromium")
-    if chromium is None:
-        pytest.skip("chromium not found: install the Debian package chromium")
     sync_api = pytest.importorskip("playwright.sync_api", reason="playwright not installed")
     errors: list[str] = []
     with sync_api.sync_playwright() as p:
@@ -67,8 +67,7 @@ def test_pdf_holds_coefficients_and_crcs(sheet, tmp_path, paper):
     pdf = tmp_path / f"sheet-{paper}.pdf"
     errors = _print(out / "sheet.html", pdf, paper, tmp_path / "profile")
     assert errors == []
-    if shutil.which("pdftotext") is None:
-        pytest.skip("pdftotext not found: install poppler-utils")
+    require("pdftotext")
     text = subprocess.run(
         ["pdftotext", "-layout", str(pdf), "-"], capture_output=True, text=True, check=True
     ).stdout

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cinfra import require
 from scipy import signal
 
 from recgen.cli import main
@@ -156,8 +157,7 @@ def _hook_config(drive: str, folder: str) -> str:
 
 def test_pre_commit_hook_in_scratch_repo(committed, tmp_path):
     pytest.importorskip("pre_commit", reason="pre-commit is not installed (pip install pre-commit)")
-    if shutil.which("git") is None:
-        pytest.skip("git is not installed")
+    require("git")
     repo = tmp_path / "repo"
     shutil.copytree(committed, repo / "fw")
     shutil.copy(LAB, repo / "drive.toml")

@@ -25,6 +25,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from cinfra import require
 
 from recgen.cli import main
 from recgen.pipeline import VARIANTS, parse_variants
@@ -456,8 +457,8 @@ def test_table_covers_the_brief():
 
 
 def _needs_gcc(case: str) -> None:
-    if case.startswith("verify-source") and shutil.which("gcc") is None:
-        pytest.skip("gcc not found: install gcc")
+    if case.startswith("verify-source"):
+        require("gcc")
 
 
 @pytest.mark.parametrize(("case", "setup", "status", "needles"), CASES, ids=[c[0] for c in CASES])
@@ -620,8 +621,7 @@ def test_second_run_replaces_atomically(generated, tmp_path, capsys):
 
 def test_verify_under_unicode_and_spaces_passes(generated, capsys):
     """The session folder (spaces, non-ASCII) compiles and passes every check: exit 0."""
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not found: install gcc")
+    require("gcc")
     assert main(["verify", str(generated), "--cc", "gcc", "--samples", "1000"]) == 0
     assert "PASS: 2 of 2 filters" in capsys.readouterr().out
 

@@ -20,6 +20,7 @@ import tarfile
 from pathlib import Path
 
 import pytest
+from cinfra import require
 
 from recgen.cli import main
 
@@ -97,9 +98,7 @@ def _run(cmd, cwd=None):
 
 @pytest.fixture(scope="module")
 def scratch(tmp_path_factory, lab_f32):
-    for tool in ("cmake", "gcc"):
-        if shutil.which(tool) is None:
-            pytest.skip(f"{tool} not found: install the Debian package {tool}")
+    require("cmake", "gcc")
     root = tmp_path_factory.mktemp("cmake-package")
     gen = lab_f32  # the folder tests/test_check.py checks (conftest.py)
     crc = next(f["crc32"] for f in json.loads((gen / "manifest.json").read_text())["filters"]

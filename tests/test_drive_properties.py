@@ -21,11 +21,11 @@ stimulus kind already).
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import pytest
 from _drives import DriveDraw, drive_toml, outcome
+from cinfra import require
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -55,8 +55,7 @@ drives = st.builds(
 
 
 def _need_gcc() -> None:
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not found: install gcc")
+    require("gcc")
 
 
 def _check(path: Path) -> None:

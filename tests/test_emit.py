@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _arith_cases import ALL
+from cinfra import require
 
 from recgen.codegen import manifest, render_filter, runtime_files
 from recgen.discrete import discretize, to_sos
@@ -43,10 +44,8 @@ def _render(impls) -> dict[str, str]:
 
 
 def _compiler(name: str) -> str:
-    path = shutil.which(name)
-    if path is None:
-        pytest.skip(f"{name} not found: install {name}")
-    return path
+    require(name)
+    return shutil.which(name)
 
 
 @pytest.fixture(scope="session")
@@ -229,9 +228,8 @@ def test_float_literals_are_exact_hexadecimal(generated):
 def test_cppcheck_is_clean(generated):
     """cppcheck --enable=all: nothing beyond library-level unusedFunction and system headers."""
     d, impls = generated
+    require("cppcheck")
     exe = shutil.which("cppcheck")
-    if exe is None:
-        pytest.skip("cppcheck not found: install cppcheck")
     srcs = [str(d / f"{p}.c") for p in impls]
     cmd = [exe, "--enable=all", "--std=c99", "--inline-suppr", "--error-exitcode=1", "--quiet"]
     cmd += ["--suppress=unusedFunction", "--suppress=missingIncludeSystem", "-I", str(d), *srcs]

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 from _chromium import ARGS
+from cinfra import require
 
 from recgen.cli import main
 from recgen.sheet.pdf import normalise_dates
@@ -28,10 +29,7 @@ A4_TEXT_PX = (210 - 24) / 25.4 * 96
 
 
 def _need(tool: str) -> None:
-    if shutil.which(tool) is None:
-        pytest.skip(
-            f"{tool} not found: install {'chromium' if tool == 'chromium' else 'poppler-utils'}"
-        )
+    require(tool)
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,7 @@ import shutil
 
 import numpy as np
 import pytest
+from cinfra import require
 from scipy import signal
 
 from recgen.config import load_config, parse_config
@@ -475,8 +476,7 @@ def test_kernel_is_clean_under_clang_strict_flags(lab, tmp_path, variant):
     from recgen.simulate.kernel import kernel_source
     from recgen.verify.build import STRICT_FLAGS
 
-    if shutil.which("clang") is None:
-        pytest.skip("clang not installed")
+    require("clang")
     _drive, des = lab
     prefix = None
     if variant is not None:
@@ -527,8 +527,7 @@ def test_build_of_a_drive_without_pole_pairs_skips_the_ramp(tmp_path, capsys):
 
     from recgen.cli import main
 
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc not found: install gcc")
+    require("gcc")
     text = example_config("lab_15hp").read_text()
     lines = [s for s in text.splitlines() if not s.startswith("pole_pairs")]
     cfg = tmp_path / "no_poles.toml"
