@@ -27,6 +27,7 @@ from pathlib import Path
 from recgen import swap
 from recgen.atomic import BUILD_MARKER, check_target
 from recgen.commands.common import add_config_argument, load_drive
+from recgen.commands.verify import add_core_argument, add_core_results
 from recgen.errors import EXIT_DESIGN, EXIT_OK, DesignError
 from recgen.progress import Progress, add_quiet_argument
 
@@ -52,6 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="V",
         help="f64, f32, q31, q15 or all (repeatable; default: all four)",
     )
+    add_core_argument(p)
     add_quiet_argument(p)
     p.add_argument("--json", action="store_true", help="print build.json (and where) as JSON")
     p.set_defaults(func=run)
@@ -93,8 +95,11 @@ def _summary_notch(notch) -> tuple[tuple[str, str], ...]:
     return tuple(rows)
 
 
-def _verify(variant_files: dict[str, dict[str, str]]) -> dict:
-    """Write the variants to a scratch folder, compile and verify them; the JSON report."""
+def _verify(variant_files: dict[str, dict[str, str]], cores: tuple[str, ...] = ()) -> dict:
+    """Write the variants to a scratch folder, compile and verify them; the JSON report.
+
+    With ``cores`` the filters also run on those emulated Cortex-M cores (``--core``).
+    """
     from recgen.verify.run import verify_directory
 
     swap.sweep_scratch(Path(tempfile.gettempdir()), "build")  # what killed builds left
@@ -105,6 +110,8 @@ def _verify(variant_files: dict[str, dict[str, str]]) -> dict:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 path.write_text(text)
         report = verify_directory(tmp)
+        if cores:
+            add_core_results(report, cores, tmp)
     report["directory"] = "."  # the scratch path would make verify.json non-reproducible
     for entry in report.get("variants", []):
         entry["path"] = entry["variant"]
@@ -200,6 +207,11 @@ def run(args: argparse.Namespace) -> int:
 
     variants = parse_variants(args.variant or ["all"])
     usable_compilers(("gcc", "clang"))  # no compiler: exit 2 now, not a FAIL sheet later
+    cores = tuple(dict.fromkeys(getattr(args, "core", None) or ()))
+    if cores:
+        from recgen.cortexm.oncore import require_tools
+
+        require_tools(cores)
     progress = Progress(total=8, quiet=getattr(args, "quiet", False))
     with progress.stage("load and validate the drive"):
         drive = load_drive(args.config)
@@ -222,9 +234,9 @@ def run(args: argparse.Namespace) -> int:
     reason = ""
     with progress.stage("compile and verify the C"):
         if variant_files:
-            report = _verify(variant_files)
+            report = _verify(variant_files, cores)
             build = build.with_verification(report)
-            failures += _verification_failures(report)
+            failures += _verification_failures(report) + report.get("cortex_m_failures", [])
         else:
             reason = "no variant could be generated"
     with progress.stage("time simulation (default scenarios)"):

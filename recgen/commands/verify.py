@@ -1,4 +1,9 @@
-"""``recgen verify DIR [--json]``: compile generated C, run every check; exit 0 iff all pass."""
+"""``recgen verify DIR [--json] [--core CORE]``: compile generated C, run every check.
+
+Exit 0 iff all pass. ``--core`` also runs every filter on an emulated
+Cortex-M core (:mod:`recgen.cortexm.oncore`): bit-exact against the reference
+model there, with its instructions and cycles per sample.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +13,7 @@ import sys
 from recgen.errors import EXIT_DESIGN, EXIT_OK, InputError
 from recgen.progress import Progress, add_quiet_argument
 
-__all__ = ["register", "run", "MAX_SAMPLES"]
+__all__ = ["register", "run", "MAX_SAMPLES", "add_core_argument", "add_core_results"]
 
 #: Most samples per stimulus kind (10x the default; more would take minutes and GBs).
 MAX_SAMPLES = 1_000_000
@@ -38,8 +43,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="samples per stimulus kind (default 100000)",
     )
+    add_core_argument(p)
     add_quiet_argument(p)
     p.set_defaults(func=run)
+
+
+def add_core_argument(p: argparse.ArgumentParser) -> None:
+    """``--core CORE`` (repeatable): also run the filters on an emulated Cortex-M core."""
+    from recgen.cortexm.cores import CORES
+
+    p.add_argument(
+        "--core",
+        action="append",
+        choices=tuple(CORES),
+        metavar="CORE",
+        help="also cross-compile every filter for this Cortex-M core and run it in the "
+        "emulator: bit-exact against the reference model, instructions and cycles per "
+        f"sample; CORE is {', '.join(CORES)} (repeatable; needs arm-none-eabi-gcc and unicorn)",
+    )
+
+
+def add_core_results(report: dict, cores: tuple[str, ...], path) -> None:
+    """Run the filters under ``path`` on ``cores``; the results go into ``report["cortex_m"]``.
+
+    A filter that is not bit-exact on a core fails the report (``passed``) with a sentence
+    in ``cortex_m_failures``.
+    """
+    from recgen.cortexm.oncore import failures, run_on_cores
+
+    entries = run_on_cores(path, cores)
+    report["cortex_m"] = entries
+    report["cortex_m_failures"] = failures(entries)
+    report["passed"] = bool(report["passed"]) and not report["cortex_m_failures"]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,7 +88,13 @@ def run(args: argparse.Namespace) -> int:
     if samples > MAX_SAMPLES:
         raise InputError(f"--samples {samples} is too many: give at most {MAX_SAMPLES}")
     compilers = tuple(dict.fromkeys(args.cc)) if args.cc else ("gcc", "clang")
-    progress = Progress(total=1, command="verify", quiet=getattr(args, "quiet", False))
+    cores = tuple(dict.fromkeys(getattr(args, "core", None) or ()))
+    if cores:
+        from recgen.cortexm.oncore import require_tools
+
+        require_tools(cores)  # a missing cross compiler: exit 2 before any work
+    quiet = getattr(args, "quiet", False)
+    progress = Progress(total=1 + bool(cores), command="verify", quiet=quiet)
     result = verify_directory(
         args.directory,
         compilers=compilers,
@@ -61,8 +102,13 @@ def run(args: argparse.Namespace) -> int:
         every_compiler=bool(args.cc),
         progress=progress,
     )
+    if cores:
+        with progress.stage(f"run on the emulated {', '.join(cores)}"):
+            add_core_results(result, cores, args.directory)
     sys.stdout.write(rep.to_json(result) if args.json else rep.to_text(result))
     for f in result["filters"]:
         for msg in f.get("failures", []):
             print(f"recgen verify: FAILED: {msg}", file=sys.stderr)
+    for msg in result.get("cortex_m_failures", []):
+        print(f"recgen verify: FAILED: {msg}", file=sys.stderr)
     return EXIT_OK if result["passed"] else EXIT_DESIGN

@@ -209,6 +209,10 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
     drive = inputs.drive
     filters_ctx = []
     tables: list[CoefficientTable] = []
+    m4f: dict[str, dict] = {}  # prefix -> variant -> its recgen build --core cortex-m4f run
+    for e in (inputs.verification or {}).get("cortex_m") or []:
+        if e["core"] == "cortex-m4f":
+            m4f.setdefault(e["filter"], {})[e["variant"]] = e
     for fb in inputs.filters:
         c, t = ctx.filter_context(
             fb.continuous,
@@ -217,6 +221,7 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
             _TITLES.get(fb.role, fb.role),
             summary=fb.summary,
             plots=_filter_plots(fb, drive),
+            m4f=m4f.get(fb.prefix),
         )
         filters_ctx.append(c)
         tables.extend(t)

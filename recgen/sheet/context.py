@@ -354,8 +354,12 @@ def filter_context(
     title: str,
     summary: Sequence[tuple[str, str]] = (),
     plots: Sequence[Mapping[str, str]] = (),
+    m4f: Mapping[str, dict] | None = None,
 ) -> tuple[dict, list[CoefficientTable]]:
-    """One filter's section of the sheet and its coefficient tables (for the CSV/JSON)."""
+    """One filter's section of the sheet and its coefficient tables (for the CSV/JSON).
+
+    ``m4f``: variant -> this filter's ``--core cortex-m4f`` entry of the verify report.
+    """
     sections, gain, notes = drive_sections(filt)
     dc = filt.dc_gain
     rows = [
@@ -424,7 +428,7 @@ def filter_context(
                 f"{len(impl.sections)} section(s), stored as {stored}",
                 "note": note,
                 "algorithm": integer_algorithm(impl, prefix),
-                "precision": precision_rows(impl),  # recgen.sheet.precision
+                "precision": precision_rows(impl, (m4f or {}).get(impl.variant)),
                 "rows": [
                     {
                         "section": e.section,
@@ -625,4 +629,37 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
     ]
     for f in report.get("filters", []):
         notes.extend(f.get("failures", []))  # sentences that name filter and variant
-    return {"available": True, "reason": "", "rows": rows, "notes": notes}
+    notes.extend(report.get("cortex_m_failures", []))
+    return {
+        "available": True,
+        "reason": "",
+        "rows": rows,
+        "notes": notes,
+        "cores": core_rows(report.get("cortex_m") or []),
+    }
+
+
+def core_rows(entries: list[Mapping]) -> list[dict]:
+    """``recgen build --core``: each filter as it ran on an emulated Cortex-M core."""
+    rows = []
+    order = {v: i for i, v in enumerate(("f64", "f32", "q31", "q15"))}
+    for e in sorted(
+        entries, key=lambda e: ("skipped" in e, e["core"], e["filter"], order.get(e["variant"], 9))
+    ):
+        ran = "skipped" not in e
+        rows.append(
+            {
+                "core": e["core"],
+                "filter": e["filter"],
+                "variant": e["variant"],
+                "bit_exact": ("yes" if e["bit_exact"] else "NO") if ran else "-",
+                "step": f"{e['step_instructions_per_call']:.1f}" if ran else "-",
+                "step_cycles": f"{e['step_cycles_per_call']:.1f}" if ran else "-",
+                "process": f"{e['process_instructions_per_sample']:.1f}" if ran else "-",
+                "process_cycles": f"{e['process_cycles_per_sample']:.1f}" if ran else "-",
+                "code": str(e["code_bytes"]) if ran else "-",
+                "note": "" if ran else e["skipped"],
+                "ok": not ran or bool(e["bit_exact"]),
+            }
+        )
+    return rows

@@ -5,7 +5,9 @@ predicted RMS rounding error in output LSB beside the estimated Cortex-M4F
 instructions per sample (:func:`recgen.fixedpoint.dial.estimated_m4f_instructions`,
 fitted to emulated counts; ``benchmarks/results_plans.md`` has the emulated
 figures of the lab filters), with the plan the C runs and recgen's default
-marked, so the engineer sees what a ``[precision]`` budget would buy.
+marked, so the engineer sees what a ``[precision]`` budget would buy. With
+``recgen build --core cortex-m4f`` the plan in the C also carries its measured
+cost (emulated ``_process``, :mod:`recgen.cortexm.oncore`) beside the estimate.
 """
 
 from __future__ import annotations
@@ -16,8 +18,12 @@ from recgen.fixedpoint.plans import all_plans, default_plan, plan_of, predicted_
 __all__ = ["precision_rows"]
 
 
-def precision_rows(impl) -> list[dict[str, str]]:
-    """Rows of the dial for ``impl`` (fixed point only; empty for float variants)."""
+def precision_rows(impl, measured: dict | None = None) -> list[dict[str, str]]:
+    """Rows of the dial for ``impl`` (fixed point only; empty for float variants).
+
+    ``measured``: this filter's ``--core cortex-m4f`` entry of the verify report, whose
+    instructions per sample go beside the estimate of the plan in the C.
+    """
     if not impl.is_fixed:
         return []
     used = plan_of(impl)
@@ -27,6 +33,9 @@ def precision_rows(impl) -> list[dict[str, str]]:
             "plan": " + ".join(plan),
             "error": f"{predicted_rms_lsb(im):.3g}",
             "cost": f"{estimated_m4f_instructions(im):.0f}",
+            "measured": f"{measured['process_instructions_per_sample']:.1f}"
+            if measured and plan == used and "skipped" not in measured
+            else "",
             "mark": ", ".join(
                 m for m, on in (("in the C", plan == used), ("default", plan == default)) if on
             ),

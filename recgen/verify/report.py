@@ -141,10 +141,31 @@ def to_text(report: dict) -> str:
                 f"{st['formula']})"
             )
         lines += [f"  ! {x}" for x in f["failures"]]
+    lines += _core_lines(report.get("cortex_m"))
     n_ok = sum(1 for f in report["filters"] if f["passed"])
     lines.append("")
-    lines.append(
-        f"{'PASS' if report['passed'] else 'FAIL'}: {n_ok} of {len(report['filters'])} "
-        "filters pass every check"
-    )
+    verdict = f"{n_ok} of {len(report['filters'])} filters pass every check"
+    if report.get("cortex_m_failures"):
+        verdict += f"; {len(report['cortex_m_failures'])} differ on an emulated core"
+    lines.append(f"{'PASS' if report['passed'] else 'FAIL'}: {verdict}")
     return "\n".join(lines) + "\n"
+
+
+def _core_lines(entries: list[dict] | None) -> list[str]:
+    """The ``--core`` runs: per core and filter, bit-exactness and the cost per sample."""
+    if not entries:
+        return []
+    lines = ["", "on the emulated core (arm-none-eabi-gcc, strict flags; recgen.cortexm):"]
+    for e in entries:
+        head = f"  {e['core']} {e['filter']} [{e['variant']}]"
+        if "skipped" in e:
+            lines.append(f"{head}: skipped ({e['skipped']})")
+            continue
+        lines.append(
+            f"{head} {e['opt']}: bit-exact vs integer model: {_g(e['bit_exact'])}; "
+            f"_step {e['step_instructions_per_call']:.1f} instructions per call "
+            f"({e['step_cycles_per_call']:.1f} cycles est.), _process "
+            f"{e['process_instructions_per_sample']:.1f} per sample in a block "
+            f"({e['process_cycles_per_sample']:.1f} cycles est.), code {e['code_bytes']} bytes"
+        )
+    return lines
