@@ -33,7 +33,7 @@ import numpy as np
 
 from recgen.design.loops import Plant, plant_model, rhp_roots_exact_delay, stage_matrices
 from recgen.design.loops import stage_poles as _stage_poles
-from recgen.design.robustness import least_resonant_damping, with_sensor_lag
+from recgen.design.robustness import bisect_edge, least_resonant_damping, with_sensor_lag
 from recgen.drive import Drive
 from recgen.errors import DesignError
 from recgen.filters import ContinuousFilter
@@ -175,24 +175,12 @@ class Chapter7:
         }
 
 
-def _bisect(ok, inside: float, outside: float, log: bool = True, steps: int = 14) -> float:
-    """The edge between ``inside`` (ok) and ``outside`` (not ok)."""
-    a, b = (math.log(inside), math.log(outside)) if log else (inside, outside)
-    for _ in range(steps):
-        mid = 0.5 * (a + b)
-        if ok(math.exp(mid) if log else mid):
-            a = mid
-        else:
-            b = mid
-    return math.exp(a) if log else a
-
-
 def _range(ok, nominal: float, lo: float, hi: float, log: bool = True):
     """Contiguous range around ``nominal`` inside [lo, hi] where ``ok`` holds, or None."""
     if not ok(nominal):
         return None
-    low = lo if ok(lo) else _bisect(ok, nominal, lo, log)
-    high = hi if ok(hi) else _bisect(ok, nominal, hi, log)
+    low = lo if ok(lo) else bisect_edge(ok, nominal, lo, log)
+    high = hi if ok(hi) else bisect_edge(ok, nominal, hi, log)
     return (float(low), float(high))
 
 
@@ -225,7 +213,7 @@ def safe_ranges(drive: Drive, rec: ContinuousFilter, dynamics: str, designed: bo
     if exact_ok(tr.delay):
         hi = 3.0 * tr.delay + 5e-3
         open_ended = exact_ok(hi)
-        max_delay = hi if open_ended else _bisect(exact_ok, tr.delay, hi, log=False, steps=10)
+        max_delay = hi if open_ended else bisect_edge(exact_ok, tr.delay, hi, log=False, steps=10)
     bw = _range(
         lambda b: ok_plant(plant_model(mech, dataclasses.replace(tr, bandwidth=b))),
         tr.bandwidth,
@@ -245,7 +233,7 @@ def safe_ranges(drive: Drive, rec: ContinuousFilter, dynamics: str, designed: bo
     if ok_plant(nominal):
         top = 30.0 * w0
         lag_ok = lambda a: ok_plant(with_sensor_lag(nominal, a))  # noqa: E731
-        lag = None if not lag_ok(top) else (w0 if lag_ok(w0) else _bisect(lag_ok, top, w0))
+        lag = None if not lag_ok(top) else (w0 if lag_ok(w0) else bisect_edge(lag_ok, top, w0))
     return SafeRange(
         dynamics=dynamics,
         designed=designed,

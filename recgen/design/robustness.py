@@ -39,7 +39,9 @@ from recgen.drive import Drive
 from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import SpeedGains, speed_gains
 
-__all__ = ["SweepPoint", "Sweep", "Robustness", "sweep_robustness", "with_sensor_lag"]
+__all__ = [
+    "SweepPoint", "Sweep", "Robustness", "bisect_edge", "sweep_robustness", "with_sensor_lag",
+]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -281,15 +283,27 @@ class _FixedRec:
 
     def edge(self, make: _Make, log: bool, stage: str, inside: float, outside: float) -> float:
         """Bisection (on log scale unless ``log`` is False) for where damping crosses the floor."""
-        a, b = (math.log(inside), math.log(outside)) if log else (inside, outside)
-        for _ in range(12):
-            mid = 0.5 * (a + b)
-            val = math.exp(mid) if log else mid
-            if self.damping(make(val), stage) >= self.floor:
-                a = mid
-            else:
-                b = mid
-        return math.exp(a) if log else a
+
+        def ok(value: float) -> bool:
+            return self.damping(make(value), stage) >= self.floor
+
+        return bisect_edge(ok, inside, outside, log=log, steps=12)
+
+
+def bisect_edge(ok, inside: float, outside: float, log: bool = True, steps: int = 14) -> float:
+    """The last point found with ``ok`` between ``inside`` (ok) and ``outside`` (not ok).
+
+    ``steps`` halvings of the bracket, on a log scale unless ``log`` is False; the
+    robustness sweeps and chapter 7's safe ranges share it.
+    """
+    a, b = (math.log(inside), math.log(outside)) if log else (inside, outside)
+    for _ in range(steps):
+        mid = 0.5 * (a + b)
+        if ok(math.exp(mid) if log else mid):
+            a = mid
+        else:
+            b = mid
+    return math.exp(a) if log else a
 
 
 def _sweep(
