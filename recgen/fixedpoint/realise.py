@@ -30,7 +30,7 @@ from recgen.fixedpoint.formats import (
     fit_numerator,
 )
 from recgen.fixedpoint.quantize import check_quantised, pole_margins_ok
-from recgen.fixedpoint.wordopt import optimise_words
+from recgen.fixedpoint.wordopt import optimise_float32_words, optimise_words
 from recgen.names import VARIANTS
 
 __all__ = ["implement", "noise_plan"]
@@ -111,11 +111,12 @@ def implement(
             dc = sum(bw) / (scale + sum(aw))  # DC gain of the stored section
             sections.append(SectionImpl(bw, aw, s, dc, tuple(map(float, b)), tuple(map(float, a))))
     else:
-        for row in rows:
+        t = np.float32 if variant == "f32" else np.float64
+        stored = _float32_words(rows) if variant == "f32" else [np.r_[r[:3], r[4:]] for r in rows]
+        for row, w in zip(rows, stored, strict=True):
             b, a = row[:3], row[4:]
-            t = np.float32 if variant == "f32" else np.float64
-            bw = tuple(float(t(v)) for v in b)
-            aw = tuple(float(t(v)) for v in a)
+            bw = tuple(float(v) for v in w[:3])
+            aw = tuple(float(v) for v in w[3:])
             dc = float(t(_float_dc_gain(np.array(bw), np.array(aw))))  # of the stored words
             sections.append(SectionImpl(bw, aw, 0, dc, tuple(map(float, b)), tuple(map(float, a))))
         sg = 0
@@ -175,6 +176,22 @@ def _fixed_words(
         if pole_margins_ok(rows, words, shifts):
             return words, int(gw)
     return rounded, g_rounded
+
+
+def _float32_words(rows: np.ndarray) -> list[np.ndarray]:
+    """float32 words per section: response-optimised (:mod:`.wordopt`), else nearest rounding.
+
+    f64 keeps nearest rounding: its coefficient error (~1e-16 relative) is far
+    below anything the optimisation could be worth.
+    """
+    rounded = [np.r_[r[:3], r[4:]].astype(np.float32).astype(float) for r in rows]
+    radius = max(_pole_radius(r[4], r[5]) for r in rows)
+    if radius >= 1.0:
+        return rounded
+    words = optimise_float32_words(rows, radius)
+    if pole_margins_ok(rows, words, [31] * len(rows)):  # shift 31: the words are the values
+        return words
+    return rounded
 
 
 def noise_plan(impl: Implementation) -> list[tuple[float, float, float]]:

@@ -17,16 +17,24 @@ Structure that plain rounding preserves is kept: words that round to zero
 stay zero, and numerator words that round to equal (or opposite) values stay
 tied, so zeros on the unit circle (notch, ``z = -1`` from the bilinear
 transform, a DC block) stay on it.
+
+The float32 variant gets the same search (:func:`optimise_float32_words`):
+the step of a word is its own float32 ulp (``nextafter``), so the lattice is
+scaled per word, and the output gain stays 1 (it is folded into the last
+numerator). f64 keeps nearest rounding (its coefficient error is ~1e-16).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy import signal
 
-__all__ = ["optimise_words", "closest_vector", "response_error"]
+__all__ = ["optimise_words", "optimise_float32_words", "closest_vector", "response_error"]
 
-#: Ridge: a step of RIDGE_STEPS words costs as much as the whole rounding error / p.
+#: Ridge: a step of RIDGE_STEPS words (integer words or float32 ulps) costs as much as the
+#: whole rounding error / p.
 RIDGE_STEPS = 1024.0
 #: Impulse-response samples used for the least-squares fit (longer responses are truncated).
 MAX_SAMPLES = 65536
@@ -124,40 +132,49 @@ def _ties(w: np.ndarray) -> tuple[list[int], dict[int, tuple[int, int]]]:
     return free, tie
 
 
-def optimise_words(
-    rows: np.ndarray, gain: float, shifts: list[int], sg: int, radius: float
-) -> tuple[list[np.ndarray], float]:
-    """(section words [b0 b1 b2 a1 a2] per section, output gain word): least-squares closest.
-
-    ``rows`` is the (N, 6) normalised design, ``gain`` its output gain,
-    ``shifts``/``sg`` the chosen Q formats and ``radius`` the largest pole
-    radius (for the response length). Plain rounding is returned when the
-    optimised words do not respond closer to the design.
-    """
+def _design_response(rows: np.ndarray, gain: float, radius: float) -> np.ndarray:
+    """Impulse response of the unquantised cascade, long enough to decay (at most MAX_SAMPLES)."""
     from recgen.discrete.sos import impulse_length
 
     n = min(impulse_length(radius, 1e-12) * (len(rows) + 1), MAX_SAMPLES)
     delta = np.zeros(n)
     delta[0] = 1.0
-    h_design = signal.sosfilt(rows, delta) * gain
-    words = [
-        np.round(np.r_[r[:3], r[4:]] * 2.0 ** (31 - s)) for r, s in zip(rows, shifts, strict=True)
-    ]
-    gw = float(np.round(gain * 2.0 ** (31 - sg)))
-    rq = _rows(words, shifts)
-    g = gw / 2.0 ** (31 - sg)
+    return signal.sosfilt(rows, delta) * gain
+
+
+def _closest_steps(
+    rq: np.ndarray,
+    g: float,
+    steps: list[np.ndarray],
+    structure: list[tuple[list[int], dict[int, tuple[int, int]]]],
+    h_design: np.ndarray,
+    gain_word: float | None,
+    ridge_steps: float,
+) -> list[tuple[int, int, int]]:
+    """(section, word, integer steps) closest in response, to first order, for any word format.
+
+    ``rq`` are the (N, 6) rows of the rounded words in real units, ``g`` the
+    real output gain, ``steps[i][j]`` the real change of word ``j`` of
+    section ``i`` per step and ``structure[i]`` its free words and ties
+    (:func:`_ties`). With ``gain_word`` (the rounded gain word) the gain is
+    one more integer unknown (section index -1). A Jacobian column is the
+    response's derivative in a word times its step: exact for numerator
+    words (the response is linear in them), ``-z^-k Y/A`` for ``a_k``.
+    """
+    delta = np.zeros(len(h_design))
+    delta[0] = 1.0
     h0 = signal.sosfilt(rq, delta) * g
     res = h0 - h_design
     cols: list[np.ndarray] = []
-    slots: list[tuple[int, int, dict]] = []
-    for i, (w, s) in enumerate(zip(words, shifts, strict=True)):
-        step = 2.0 ** -(31 - s)
+    slots: list[tuple[int, int]] = []
+    for i in range(len(rq)):
         others = np.delete(rq, i, axis=0)
         base = signal.sosfilt(others, delta) * g if len(others) else delta * g
         den = np.r_[1.0, rq[i, 4:]]
         y_i = signal.lfilter(rq[i, :3], den, base)
-        free, tie = _ties(w)
+        free, tie = structure[i]
         for j in free:
+            step = steps[i][j]
             num = np.zeros(3)
             if j < 3:
                 num[j] = step
@@ -168,21 +185,47 @@ def optimise_words(
             else:
                 num[j - 2] = -step
                 cols.append(signal.lfilter(num, den, y_i))
-            slots.append((i, j, tie))
-    cols.append(h0 / gw)
-    slots.append((-1, -1, {}))
+            slots.append((i, j))
+    if gain_word is not None:
+        cols.append(h0 / gain_word)
+        slots.append((-1, -1))
     jac = np.array(cols).T
     p = jac.shape[1]
-    ridge = np.sqrt(float(res @ res) / p) / RIDGE_STEPS
+    if p == 0:
+        return []
+    ridge = np.sqrt(float(res @ res) / p) / ridge_steps
     d = closest_vector(np.vstack([jac, ridge * np.eye(p)]), np.r_[res, np.zeros(p)])
+    return [(i, j, int(dd)) for (i, j), dd in zip(slots, d, strict=True)]
+
+
+def optimise_words(
+    rows: np.ndarray, gain: float, shifts: list[int], sg: int, radius: float
+) -> tuple[list[np.ndarray], float]:
+    """(section words [b0 b1 b2 a1 a2] per section, output gain word): least-squares closest.
+
+    ``rows`` is the (N, 6) normalised design, ``gain`` its output gain,
+    ``shifts``/``sg`` the chosen Q formats and ``radius`` the largest pole
+    radius (for the response length). Plain rounding is returned when the
+    optimised words do not respond closer to the design.
+    """
+    h_design = _design_response(rows, gain, radius)
+    words = [
+        np.round(np.r_[r[:3], r[4:]] * 2.0 ** (31 - s)) for r, s in zip(rows, shifts, strict=True)
+    ]
+    gw = float(np.round(gain * 2.0 ** (31 - sg)))
+    steps = [np.full(5, 2.0 ** -(31 - s)) for s in shifts]
+    structure = [_ties(w) for w in words]
+    found = _closest_steps(
+        _rows(words, shifts), gw / 2.0 ** (31 - sg), steps, structure, h_design, gw, RIDGE_STEPS
+    )
     new = [w.copy() for w in words]
     new_g = gw
-    for (i, j, tie), dd in zip(slots, d, strict=True):
+    for i, j, dd in found:
         if i < 0:
             new_g += float(dd)
             continue
         new[i][j] += dd
-        for jj, (src, sgn) in tie.items():
+        for jj, (src, sgn) in structure[i][1].items():
             if src == j:
                 new[i][jj] += sgn * dd
     if response_error(new, shifts, new_g, sg, h_design) < response_error(
@@ -190,3 +233,52 @@ def optimise_words(
     ):
         return new, new_g
     return words, gw
+
+
+def _float32_rows(words: list[np.ndarray]) -> np.ndarray:
+    return np.array([[w[0], w[1], w[2], 1.0, w[3], w[4]] for w in words], dtype=float)
+
+
+def _ulp_steps(w: np.ndarray, d: int) -> float:
+    """``w`` (a nonzero float32) moved ``d`` float32 ulps away from zero (toward it when d < 0).
+
+    Consecutive float32 magnitudes have consecutive bit patterns, so this is
+    ``nextafter`` applied ``|d|`` times; NaN when the move would cross zero
+    or leave the finite range.
+    """
+    bits = int(np.abs(np.float32(w)).view(np.int32)) + d
+    if not 0 < bits < 0x7F800000:
+        return math.nan
+    return float(math.copysign(float(np.int32(bits).view(np.float32)), float(w)))
+
+
+def optimise_float32_words(rows: np.ndarray, radius: float) -> list[np.ndarray]:
+    """float32 words [b0 b1 b2 a1 a2] per section (as float64 values), closest in response.
+
+    The float counterpart of :func:`optimise_words` for the DF2T variants,
+    whose output gain is 1 (folded into the last numerator, so it stays 1):
+    the unknowns are the float32 ulp steps of each stored word (a word's ulp
+    is its own step, so the lattice is scaled per word), solved by the same
+    closest-vector search, applied with ``nextafter``, re-evaluated in
+    float64 of the float32 words and kept only when closer to the design
+    than nearest rounding. Zero words and ties are kept as in
+    :func:`optimise_words`.
+    """
+    h_design = _design_response(rows, 1.0, radius)
+    words = [np.r_[r[:3], r[4:]].astype(np.float32).astype(float) for r in rows]
+    steps = [np.spacing(w.astype(np.float32)).astype(float) for w in words]
+    structure = [_ties(w) for w in words]
+    found = _closest_steps(_float32_rows(words), 1.0, steps, structure, h_design, None, RIDGE_STEPS)
+    new = [w.copy() for w in words]
+    for i, j, dd in found:
+        new[i][j] = _ulp_steps(words[i][j], dd)
+        for jj, (src, sgn) in structure[i][1].items():
+            if src == j:
+                new[i][jj] = sgn * new[i][j]
+    if not all(np.all(np.isfinite(w)) for w in new):
+        return words
+    delta = np.zeros(len(h_design))
+    delta[0] = 1.0
+    err_new = np.linalg.norm(signal.sosfilt(_float32_rows(new), delta) - h_design)
+    err_round = np.linalg.norm(signal.sosfilt(_float32_rows(words), delta) - h_design)
+    return new if err_new < err_round else words
