@@ -122,12 +122,18 @@ def response_error(
 
 
 def _ties(w: np.ndarray) -> tuple[list[int], dict[int, tuple[int, int]]]:
-    """Free word indices and {tied index: (source, sign)} that keep rounding's structure."""
+    """Free word indices and {tied index: (source, sign)} that keep rounding's structure.
+
+    Words [b0 b1 b2 a1 a2] of equal magnitude stay tied: ``b2``/``b1`` to
+    ``b0`` (zeros on the unit circle) and ``a1``/``a2`` to the numerator word
+    of the same delay (a bilinear notch has ``b1 == a1``: constant input
+    cancels in ``b1 x - a1 y`` exactly, so a float DF2T holds DC at rest).
+    """
     tie: dict[int, tuple[int, int]] = {}
-    if w[2] != 0 and abs(w[0]) == abs(w[2]):
-        tie[2] = (0, 1 if w[0] == w[2] else -1)
-    if w[1] != 0 and abs(w[0]) == abs(w[1]):
-        tie[1] = (0, 1 if w[0] == w[1] else -1)
+    for j, src in ((2, 0), (1, 0), (3, 1), (4, 2)):
+        if w[j] != 0 and abs(w[j]) == abs(w[src]):
+            root, sgn = tie.get(src, (src, 1))
+            tie[j] = (root, sgn * (1 if w[j] == w[src] else -1))
     free = [j for j in range(5) if w[j] != 0 and j not in tie]
     return free, tie
 
@@ -178,10 +184,14 @@ def _closest_steps(
             num = np.zeros(3)
             if j < 3:
                 num[j] = step
+                pole = np.zeros(3)  # denominator words tied to this numerator word
                 for jj, (src, sgn) in tie.items():
-                    if src == j:
+                    if src == j and jj < 3:
                         num[jj] = sgn * step
-                cols.append(signal.lfilter(num, den, base))
+                    elif src == j:
+                        pole[jj - 2] = -sgn * step
+                col = signal.lfilter(num, den, base)
+                cols.append(col + signal.lfilter(pole, den, y_i) if pole.any() else col)
             else:
                 num[j - 2] = -step
                 cols.append(signal.lfilter(num, den, y_i))
