@@ -335,6 +335,14 @@ def _coefficient_error(impl, x_words: np.ndarray) -> float:
     return float(np.sqrt(np.mean((signal.sosfilt(impl.quantised_sos(), x_pu) - ref) ** 2)))
 
 
+def _nearest_coefficient_error(impl, x_words: np.ndarray) -> float:
+    """RMS (pu) of CMSIS's float32 words (nearest rounding of the same sections) vs the design."""
+    x_pu = impl.input_from_word(x_words)
+    ref = signal.sosfilt(impl.design_sos(), x_pu)
+    words = _cmsis_sos(impl).astype(np.float32).astype(float)
+    return float(np.sqrt(np.mean((signal.sosfilt(words, x_pu) - ref) ** 2)))
+
+
 # ----------------------------------------------------------------------------- cross sizes
 
 
@@ -438,7 +446,9 @@ def main(argv: list[str] | None = None) -> int:
         f"`{_cmsis_build_flags()}`, names only the flags of the Python glue); same sections as "
         "recgen's (unquantised, L1-scaled as recgen scales them, recgen's output gain folded "
         "into the last section's numerator), coefficients rounded to the function's format "
-        "with one common postShift.",
+        "with one common postShift (float32: nearest rounding; recgen's own float32 and "
+        "integer words are chosen for the smallest impulse-response error, docs/arithmetic.md "
+        '"Coefficient words").',
         f"RMS error: against float64 `scipy.signal.sosfilt` of the unquantised design, seed "
         f"{SEED} white noise of {LENGTHS[1]} samples scaled so the float64 output peaks at "
         f"{HEADROOM:.0%} of the output limit (full scale, or the clamp where lower: linear "
@@ -486,10 +496,13 @@ def main(argv: list[str] | None = None) -> int:
             verdict = f"equal at float64 rounding level (both < {F64_ROUNDING_PU:g} pu)"
         elif v == "f32":
             ulp = float(np.spacing(np.float32(1.0)))
+            impl = designs[prefix][v]
+            near = _nearest_coefficient_error(impl, _input(impl, LENGTHS[1]))
             verdict = (
                 f"WORSE by {err / cerr - 1.0:.1%}, both {err / ulp:.2f} / {cerr / ulp:.2f} "
-                f"float32 ulp at 1 pu: the same float32 words (coefficient quantisation alone "
-                f"{_fmt_err(coeff, lsb)}), the same DF2T operations, which the wheel's build "
+                f"float32 ulp at 1 pu: coefficient quantisation alone {_fmt_err(coeff, lsb)} "
+                f"with recgen's chosen float32 words, {_fmt_err(near, lsb)} with CMSIS's "
+                "nearest-rounded ones; the same DF2T operations, which the wheel's build "
                 "evaluates in another order"
             )
         else:
