@@ -26,6 +26,7 @@ _TARGETS = {
     "discretize": ("recgen.discrete.bilinear", "discretize"),
     "implement": ("recgen.fixedpoint.realise", "implement"),
     "optimise_words": ("recgen.fixedpoint.wordopt", "optimise_words"),
+    "optimise_float32_words": ("recgen.fixedpoint.wordopt", "optimise_float32_words"),
 }
 
 

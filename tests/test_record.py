@@ -44,6 +44,8 @@ def test_build_designs_implements_and_optimises_once(lab_build):
     words = calls["optimise_words"]
     assert "outside" not in words  # no word optimisation but the implementations' own
     assert set(words) == {f"{r}/{v}" for r in ROLES for v in ("q31", "q15")}
+    floats = calls["optimise_float32_words"]  # f32 words are chosen too, f64 words are not
+    assert floats == {f"{r}/f32": 1 for r in ROLES}
 
 
 def test_one_drive_identity_everywhere(lab_build):

@@ -2,7 +2,7 @@
 
 :mod:`recgen.fixedpoint.formats` says what the formats are (the frozen
 Implementation, the Q-format rules); this module makes one: per-unit scaling,
-Q formats per section, response-optimised integer words
+Q formats per section, response-optimised integer and float32 words
 (:mod:`recgen.fixedpoint.wordopt`), residue feedback where it pays
 (:func:`noise_plan`), and the quantised-pole check
 (:mod:`recgen.fixedpoint.quantize`). Kept apart from the formats so that the

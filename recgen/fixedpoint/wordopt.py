@@ -249,7 +249,7 @@ def _float32_rows(words: list[np.ndarray]) -> np.ndarray:
     return np.array([[w[0], w[1], w[2], 1.0, w[3], w[4]] for w in words], dtype=float)
 
 
-def _ulp_steps(w: np.ndarray, d: int) -> float:
+def _ulp_steps(w: float, d: int) -> float:
     """``w`` (a nonzero float32) moved ``d`` float32 ulps away from zero (toward it when d < 0).
 
     Consecutive float32 magnitudes have consecutive bit patterns, so this is
