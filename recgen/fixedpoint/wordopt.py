@@ -273,6 +273,18 @@ def optimise_float32_words(rows: np.ndarray, radius: float) -> list[np.ndarray]:
     float64 of the float32 words and kept only when closer to the design
     than nearest rounding. Zero words and ties are kept as in
     :func:`optimise_words`.
+
+    Parameters
+    ----------
+    rows : numpy.ndarray
+        The (N, 6) per-unit design sections ``b0 b1 b2 1 a1 a2``.
+    radius : float
+        The largest designed pole radius (sets the response length).
+
+    Returns
+    -------
+    list of numpy.ndarray
+        Per section the five words, each value exactly a float32.
     """
     h_design = _design_response(rows, 1.0, radius)
     words = [np.r_[r[:3], r[4:]].astype(np.float32).astype(float) for r in rows]
