@@ -50,8 +50,9 @@ from cortexm_section import cortexm_lines, goal_lines, goal_table_lines, plan_co
 from scipy import signal
 
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, find_sdist, sdist_dir
-from recgen.cortexm.table import size_line
+from recgen.cortexm.table import lab_implementations, size_line
 from recgen.fixedpoint import VARIANTS
+from recgen.fixedpoint.plans import bench_input
 from recgen.verify.build import STRICT_FLAGS
 
 REPO = Path(__file__).resolve().parent.parent
@@ -142,21 +143,8 @@ def _callgrind(cmd: list, functions: list[str], workdir: Path) -> dict[str, int]
 
 
 def _implementations() -> tuple[str, dict[str, dict[str, object]]]:
-    """Lab drive: {prefix: {variant: Implementation}} through recgen's pipeline."""
-    from recgen.config import load_config
-    from recgen.design.notch import design_notch
-    from recgen.design.rec import design_rec
-    from recgen.discrete import discretize, to_sos
-    from recgen.drive import sha256_of
-    from recgen.fixedpoint import implement
-    from recgen.resources import example_config
-
-    drive = load_config(example_config("lab_15hp"))
-    out = {}
-    for d in (design_rec(drive), design_notch(drive)):
-        cascade = to_sos(discretize(d.filter))
-        out[f"{drive.name}_{cascade.role}"] = {v: implement(cascade, v) for v in VARIANTS}
-    return sha256_of(drive), out
+    """Lab drive: (design sha256, {prefix: {variant: Implementation}}), as the tests build it."""
+    return lab_implementations(VARIANTS)
 
 
 def _cmsis_sos(impl) -> np.ndarray:
@@ -166,19 +154,9 @@ def _cmsis_sos(impl) -> np.ndarray:
     return rows
 
 
-def _output_limit(impl) -> float:
-    """Largest output (pu) the C can give without saturating or clamping."""
-    clamp = impl.output_clamp
-    return impl.output_full_scale if clamp is None else min(impl.output_full_scale, clamp)
-
-
 def _input(impl, n: int) -> np.ndarray:
     """Fixed-seed white noise in the C type; float64 output peaks at 90 % of the output limit."""
-    rng = np.random.default_rng(SEED)
-    u = rng.uniform(-1.0, 1.0, n) * impl.input_full_scale
-    peak = np.max(np.abs(signal.sosfilt(impl.design_sos(), u)))
-    scale = min(1.0, HEADROOM * _output_limit(impl) / peak)
-    return impl.to_word(u * scale)
+    return bench_input(impl, n, SEED)
 
 
 # ----------------------------------------------------------------------------- recgen
