@@ -33,8 +33,10 @@
 
 /* Bumped whenever a helper's arithmetic, a state layout or a table layout changes,
  * or generated C needs a helper an older runtime lacks (4: the first-order float
- * sections, recgen_df2t_f32/f64_step1 and _steady1). */
-#define RECGEN_RUNTIME_ABI 4
+ * sections, recgen_df2t_f32/f64_step1 and _steady1; 5: the section steps without the
+ * saturation test, recgen_df1*_i32_step_nosat, for sections the bound analysis proves
+ * in range). */
+#define RECGEN_RUNTIME_ABI 5
 
 #ifndef RECGEN_INLINE
 #define RECGEN_INLINE static inline
@@ -133,6 +135,37 @@ RECGEN_INLINE int32_t recgen_round_sat_i32(int64_t v, unsigned q)
     return (int32_t)((int64_t)((uint32_t)(s >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
 }
 
+/*
+ * recgen_round_shift(v, q) for 1 <= q <= 31 when the result is known to fit int32,
+ * -2^(31+q) <= v + 2^(q-1) < 2^(31+q), so no saturation test is needed. Used where
+ * that range is proved: for the rounded residue terms by the coefficient sum rule
+ * (every operand pair, see recgen_df1w_i32_acc), for a section's output by the
+ * generator's bound analysis (the _nosat steps; docs/arithmetic.md). u is recgen_round_shift's biased value (no wrap-around); it differs from
+ * the two's-complement pattern of v + 2^(q-1) in bit 63 only, which u >> q moves to
+ * bit 63 - q >= 32, so the low 32 bits of u >> q (a logical shift of a non-negative
+ * number) are those of floor((v + 2^(q-1)) / 2^q). They go to int32 through an
+ * unsigned bias (no implementation-defined conversion). Outside the proved range the
+ * result is that floor wrapped modulo 2^32, never undefined behaviour.
+ */
+RECGEN_INLINE int32_t recgen_round_i32(int64_t v, unsigned q)
+{
+    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
+    return (int32_t)((int64_t)((uint32_t)(u >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
+}
+
+/*
+ * recgen_round_i32 with the residue *e = v - y 2^q (-2^(q-1) <= *e < 2^(q-1)), the
+ * low q bits of u less 2^(q-1), exactly as in recgen_round_sat_res_i32; same
+ * requirement: the generator proves the result in int32.
+ */
+RECGEN_INLINE int32_t recgen_round_res_i32(int64_t v, unsigned q, int32_t *e)
+{
+    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
+    uint64_t low = u & (((uint64_t)1 << q) - 1u);
+    *e = (int32_t)((int64_t)low - (int64_t)((uint64_t)1 << (q - 1u)));
+    return (int32_t)((int64_t)((uint32_t)(u >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
+}
+
 /* sat16(recgen_round_shift(v, q)) for 1 <= q <= 47: in range when -2^(15+q) <= w < 2^(15+q). */
 RECGEN_INLINE int16_t recgen_round_sat_i16(int64_t v, unsigned q)
 {
@@ -187,23 +220,43 @@ RECGEN_INLINE void recgen_df1_i32_reset(recgen_df1_i32_t *s)
     s->y2 = 0;
 }
 
-/*
- * One section: acc = b0 x + b1 x1 + b2 x2 - a1 y1 - a2 y2 (int64, exact),
- * y = sat32(round(acc / 2^q)), q = 31 - shift. c = {b0, b1, b2, a1, a2, shift}.
- */
-RECGEN_INLINE int32_t recgen_df1_i32_step(recgen_df1_i32_t *s, const int32_t *c, int32_t x)
+/* acc = b0 x + b1 x1 + b2 x2 - a1 y1 - a2 y2 (int64, exact). c = {b0, b1, b2, a1, a2, shift}. */
+RECGEN_INLINE int64_t recgen_df1_i32_acc(const recgen_df1_i32_t *s, const int32_t *c, int32_t x)
 {
     int64_t acc = (int64_t)c[0] * x;
-    int32_t y;
     acc += (int64_t)c[1] * s->x1;
     acc += (int64_t)c[2] * s->x2;
     acc += -(int64_t)c[3] * s->y1;
     acc += -(int64_t)c[4] * s->y2;
-    y = recgen_round_sat_i32(acc, 31u - (unsigned)c[5]);
+    return acc;
+}
+
+/* The delay line after one sample with input x and output y. */
+RECGEN_INLINE void recgen_df1_i32_push(recgen_df1_i32_t *s, int32_t x, int32_t y)
+{
     s->x2 = s->x1;
     s->x1 = x;
     s->y2 = s->y1;
     s->y1 = y;
+}
+
+/* One section: y = sat32(round(acc / 2^q)), q = 31 - shift, acc as recgen_df1_i32_acc. */
+RECGEN_INLINE int32_t recgen_df1_i32_step(recgen_df1_i32_t *s, const int32_t *c, int32_t x)
+{
+    int32_t y = recgen_round_sat_i32(recgen_df1_i32_acc(s, c, x), 31u - (unsigned)c[5]);
+    recgen_df1_i32_push(s, x, y);
+    return y;
+}
+
+/*
+ * recgen_df1_i32_step without the saturation test (recgen_round_i32): emitted only
+ * for a section whose rounded output the generator's bound analysis proves inside
+ * int32 for every input within full scale, where the saturation could never act.
+ */
+RECGEN_INLINE int32_t recgen_df1_i32_step_nosat(recgen_df1_i32_t *s, const int32_t *c, int32_t x)
+{
+    int32_t y = recgen_round_i32(recgen_df1_i32_acc(s, c, x), 31u - (unsigned)c[5]);
+    recgen_df1_i32_push(s, x, y);
     return y;
 }
 
@@ -251,27 +304,49 @@ RECGEN_INLINE void recgen_df1w_i32_reset(recgen_df1w_i32_t *s)
  *   acc = b0 x + b1 x1 + b2 x2 - a1 y1 - a2 y2 - floor((a1 e1 + a2 e2 + 2^(q-1)) / 2^q)
  *   y = sat32(floor((acc + 2^(q-1)) / 2^q)),  e = acc - y 2^q (before saturation).
  * |a1 e1 + a2 e2| <= 2^62 and the generator's sum |c| <= 2^32 - 2 keep acc
- * from wrapping for any int32 operands.
+ * from wrapping for any int32 operands. With |e| <= 2^(q-1) the same rule gives
+ * |a1 e1 + a2 e2| <= (2^31 - 1) 2^q, so the rounded feedback term lies in
+ * -(2^31 - 1) .. 2^31 - 1 and recgen_round_i32 computes it (no saturation needed).
  */
-RECGEN_INLINE int32_t recgen_df1w_i32_step(recgen_df1w_i32_t *s, const int32_t *c, int32_t x)
+RECGEN_INLINE int64_t recgen_df1w_i32_acc(const recgen_df1w_i32_t *s, const int32_t *c, int32_t x,
+                                           unsigned q)
 {
-    unsigned q = 31u - (unsigned)c[5];
     int64_t fb = (int64_t)c[3] * s->e1 + (int64_t)c[4] * s->e2;
     int64_t acc = (int64_t)c[0] * x;
-    int32_t e;
-    int32_t y;
     acc += (int64_t)c[1] * s->x1;
     acc += (int64_t)c[2] * s->x2;
     acc += -(int64_t)c[3] * s->y1;
     acc += -(int64_t)c[4] * s->y2;
-    acc -= recgen_round_shift(fb, q);
-    y = recgen_round_sat_res_i32(acc, q, &e);
+    acc -= recgen_round_i32(fb, q);
+    return acc;
+}
+
+RECGEN_INLINE void recgen_df1w_i32_push(recgen_df1w_i32_t *s, int32_t x, int32_t y, int32_t e)
+{
     s->x2 = s->x1;
     s->x1 = x;
     s->y2 = s->y1;
     s->y1 = y;
     s->e2 = s->e1;
     s->e1 = e;
+}
+
+RECGEN_INLINE int32_t recgen_df1w_i32_step(recgen_df1w_i32_t *s, const int32_t *c, int32_t x)
+{
+    unsigned q = 31u - (unsigned)c[5];
+    int32_t e;
+    int32_t y = recgen_round_sat_res_i32(recgen_df1w_i32_acc(s, c, x, q), q, &e);
+    recgen_df1w_i32_push(s, x, y, e);
+    return y;
+}
+
+/* recgen_df1w_i32_step without the saturation test, for a section proved in range. */
+RECGEN_INLINE int32_t recgen_df1w_i32_step_nosat(recgen_df1w_i32_t *s, const int32_t *c, int32_t x)
+{
+    unsigned q = 31u - (unsigned)c[5];
+    int32_t e;
+    int32_t y = recgen_round_res_i32(recgen_df1w_i32_acc(s, c, x, q), q, &e);
+    recgen_df1w_i32_push(s, x, y, e);
     return y;
 }
 
@@ -348,25 +423,28 @@ RECGEN_INLINE void recgen_df1wr_i32_reset(recgen_df1wr_i32_t *s)
  * fraction bits) carried into the feed-forward sum after b2 x2:
  *   acc += floor((b0 r + b1 r1 + b2 r2 + 2^(p-1)) / 2^p).
  * |b0 r + b1 r1 + b2 r2| <= (2^32 - 2) 2^(p-1) < 2^62, and the carried term
- * is at most 2^31 in magnitude: with the feedback term and the rounding
- * constant, |acc| + 2^(q-1) < 2^63 - 2^30 for any int32 operands.
+ * is at most 2^31 - 1 in magnitude (so recgen_round_i32 computes it): with the
+ * feedback term and the rounding constant, |acc| + 2^(q-1) < 2^63 - 2^30 for any
+ * int32 operands.
  */
-RECGEN_INLINE int32_t recgen_df1wr_i32_step(recgen_df1wr_i32_t *s, const int32_t *c, int32_t x,
-                                            int32_t r, unsigned p)
+RECGEN_INLINE int64_t recgen_df1wr_i32_acc(const recgen_df1wr_i32_t *s, const int32_t *c,
+                                            int32_t x, int32_t r, unsigned p, unsigned q)
 {
-    unsigned q = 31u - (unsigned)c[5];
     int64_t fb = (int64_t)c[3] * s->e1 + (int64_t)c[4] * s->e2;
     int64_t fr = (int64_t)c[0] * r + (int64_t)c[1] * s->r1 + (int64_t)c[2] * s->r2;
     int64_t acc = (int64_t)c[0] * x;
-    int32_t e;
-    int32_t y;
     acc += (int64_t)c[1] * s->x1;
     acc += (int64_t)c[2] * s->x2;
-    acc += recgen_round_shift(fr, p);
+    acc += recgen_round_i32(fr, p);
     acc += -(int64_t)c[3] * s->y1;
     acc += -(int64_t)c[4] * s->y2;
-    acc -= recgen_round_shift(fb, q);
-    y = recgen_round_sat_res_i32(acc, q, &e);
+    acc -= recgen_round_i32(fb, q);
+    return acc;
+}
+
+RECGEN_INLINE void recgen_df1wr_i32_push(recgen_df1wr_i32_t *s, int32_t x, int32_t y, int32_t e,
+                                         int32_t r)
+{
     s->x2 = s->x1;
     s->x1 = x;
     s->y2 = s->y1;
@@ -375,6 +453,26 @@ RECGEN_INLINE int32_t recgen_df1wr_i32_step(recgen_df1wr_i32_t *s, const int32_t
     s->e1 = e;
     s->r2 = s->r1;
     s->r1 = r;
+}
+
+RECGEN_INLINE int32_t recgen_df1wr_i32_step(recgen_df1wr_i32_t *s, const int32_t *c, int32_t x,
+                                            int32_t r, unsigned p)
+{
+    unsigned q = 31u - (unsigned)c[5];
+    int32_t e;
+    int32_t y = recgen_round_sat_res_i32(recgen_df1wr_i32_acc(s, c, x, r, p, q), q, &e);
+    recgen_df1wr_i32_push(s, x, y, e, r);
+    return y;
+}
+
+/* recgen_df1wr_i32_step without the saturation test, for a section proved in range. */
+RECGEN_INLINE int32_t recgen_df1wr_i32_step_nosat(recgen_df1wr_i32_t *s, const int32_t *c,
+                                                  int32_t x, int32_t r, unsigned p)
+{
+    unsigned q = 31u - (unsigned)c[5];
+    int32_t e;
+    int32_t y = recgen_round_res_i32(recgen_df1wr_i32_acc(s, c, x, r, p, q), q, &e);
+    recgen_df1wr_i32_push(s, x, y, e, r);
     return y;
 }
 
@@ -443,18 +541,19 @@ RECGEN_INLINE int16_t recgen_out_q15(int32_t y, const int32_t *c)
 /*
  * Output stage that also takes the last section's residue e (q its fraction
  * bits): sat(round((y G + round(e G / 2^q)) / 2^(31 - sg))), so the last
- * section's own rounding does not reach the output.
+ * section's own rounding does not reach the output. |e G| <= 2^(q-1) 2^31, so
+ * round(e G / 2^q) fits int32 (recgen_round_i32).
  */
 RECGEN_INLINE int32_t recgen_out_res_q31(int32_t y, int32_t e, unsigned q, const int32_t *c)
 {
-    int64_t p = (int64_t)y * c[0] + recgen_round_shift((int64_t)e * c[0], q);
+    int64_t p = (int64_t)y * c[0] + recgen_round_i32((int64_t)e * c[0], q);
     return recgen_round_sat_i32(p, 31u - (unsigned)c[1]);
 }
 
 /* As recgen_out_res_q31, to a 16-bit D/A word (shift 47 - sg). */
 RECGEN_INLINE int16_t recgen_out_res_q15(int32_t y, int32_t e, unsigned q, const int32_t *c)
 {
-    int64_t p = (int64_t)y * c[0] + recgen_round_shift((int64_t)e * c[0], q);
+    int64_t p = (int64_t)y * c[0] + recgen_round_i32((int64_t)e * c[0], q);
     return recgen_round_sat_i16(p, 47u - (unsigned)c[1]);
 }
 

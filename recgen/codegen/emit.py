@@ -21,6 +21,7 @@ import numpy as np
 
 from recgen.errors import InputError
 from recgen.fixedpoint.formats import SECTION_WORDS, Implementation
+from recgen.fixedpoint.inrange import saturation_proof
 from recgen.names import check_c_identifier
 from recgen.resources import c_runtime_dir, templates_dir
 
@@ -35,7 +36,7 @@ __all__ = [
 ]
 
 #: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error).
-RUNTIME_ABI = 4
+RUNTIME_ABI = 5
 #: Hand-written runtime files copied beside the generated ones.
 RUNTIME_FILES = ("recgen_runtime.h",)
 
@@ -153,8 +154,12 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
 
     An input-residue section's step and steady helpers also take the previous
     section's residue (its state member ``e1``, just updated) and fraction bits.
+    A fixed-point section whose rounded output the bound analysis proves inside
+    int32 (:func:`~recgen.fixedpoint.inrange.saturation_proof`) steps with the
+    helper without the saturation test (``_nosat``), same words for every input.
     """
     out = []
+    nosat = saturation_proof(impl).sections if impl.is_fixed else (False,) * len(impl.sections)
     for i, sec in enumerate(impl.sections):
         h = _WIDE_CARRY if sec.input_residue else _WIDE if sec.feedback else rt
         one = "1" if impl.first_order(i) else ""  # b2 = a2 = 0: recgen_df2t_*_step1
@@ -163,7 +168,8 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
             {
                 "member": f"s{i}",
                 "state_t": h["state"],
-                "step": h["section"] + one,
+                "step": h["section"] + one + ("_nosat" if nosat[i] else ""),
+                "proved": nosat[i],
                 "steady": h["steady"] + one,
                 "reset": h["reset"],
                 "offset": SECTION_WORDS * i,
@@ -172,6 +178,23 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
             }
         )
     return out
+
+
+def _nosat_comment(sections: list[dict]) -> list[str]:
+    """Comment lines naming the sections stepped without a saturation test, and why."""
+    names = [sec["member"] for sec in sections if sec["proved"]]
+    if not names:
+        return []
+    which = (
+        "Section " + names[0] + " steps"
+        if len(names) == 1
+        else ("Sections " + ", ".join(names) + " step")
+    )
+    return [
+        f"{which} without a saturation test (_nosat): the bound analysis proves the",
+        "rounded output inside int32 for every input within full scale, also after",
+        "init_steady, so the test could never act (docs/arithmetic.md).",
+    ]
 
 
 def render_filter(
@@ -243,6 +266,7 @@ def render_filter(
     }
     assert len(coeffs) == SECTION_WORDS * n + (2 if impl.is_fixed else 1)
     ctx["sections"] = _section_calls(impl, rt)
+    ctx["nosat_comment"] = _nosat_comment(ctx["sections"])
     if impl.is_fixed and impl.output_residue:
         last = ctx["sections"][-1]["member"]
         ctx["output_helper"] = _OUTPUT_RESIDUE[impl.variant]

@@ -32,11 +32,15 @@ void lab_notch_q15_init_steady(lab_notch_q15_state_t *s, int16_t x)
     (void)v;
 }
 
-/* One sample; inlined into _step and into _process's block loop. */
+/* One sample; inlined into _step and into _process's block loop.
+ * Section s0 steps without a saturation test (_nosat): the bound analysis proves the
+ * rounded output inside int32 for every input within full scale, also after
+ * init_steady, so the test could never act (docs/arithmetic.md).
+ */
 RECGEN_SAMPLE_INLINE int16_t lab_notch_q15_sample(lab_notch_q15_state_t *s, int16_t x)
 {
     int32_t v = recgen_in_q15(x);
-    v = recgen_df1_i32_step(&s->s0, &lab_notch_q15_coeff[0u], v);
+    v = recgen_df1_i32_step_nosat(&s->s0, &lab_notch_q15_coeff[0u], v);
     return recgen_out_q15(v, LAB_NOTCH_Q15_OUTPUT_STAGE);
 }
 

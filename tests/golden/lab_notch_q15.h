@@ -11,8 +11,8 @@
 
 #include "recgen_runtime.h"
 
-#if !defined(RECGEN_RUNTIME_ABI) || RECGEN_RUNTIME_ABI != 4
-#error "lab_notch_q15.h needs recgen_runtime.h ABI 4: regenerate or update c_runtime"
+#if !defined(RECGEN_RUNTIME_ABI) || RECGEN_RUNTIME_ABI != 5
+#error "lab_notch_q15.h needs recgen_runtime.h ABI 5: regenerate or update c_runtime"
 #endif
 
 #ifdef __cplusplus
