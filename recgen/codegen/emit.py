@@ -42,6 +42,10 @@ RUNTIME_FILES = ("recgen_runtime.h",)
 
 #: Samples per pass of a float filter's ``_process`` block loop (then one at a time).
 PROCESS_UNROLL = 4
+#: The same for fixed point: two samples per pass let the compiler rename the delay-line
+#: registers instead of moving them (Cortex-M4F: lab notch q31 plain 33 -> 24.5 instructions
+#: per sample, lab REC q15 56 -> 47; four per pass gains nothing more; benchmarks/results.md).
+PROCESS_UNROLL_FIXED = 2
 
 #: Runtime helpers of a residue-feedback section and of the output stage that takes its residue.
 _WIDE = dict(
@@ -250,9 +254,9 @@ def render_filter(
         "crc32_literal": f"0x{impl.crc32:08X}UL",
         "num_sections": n,
         "clamp_literal": clamp_literal,
-        # floats: _process unrolled (Cortex-M4F: the loop overhead is a tenth of a
-        # sample's instructions; benchmarks/results.md); fixed point: code size first
-        "unroll": 1 if impl.is_fixed else PROCESS_UNROLL,
+        # _process unrolled (Cortex-M4F: floats, the loop overhead is a tenth of a
+        # sample's instructions; fixed point, the delay-line moves; benchmarks/results.md)
+        "unroll": PROCESS_UNROLL_FIXED if impl.is_fixed else PROCESS_UNROLL,
         "clamp_comment": clamp_comment,
         "ctype": ctype,
         "coeff_ctype": impl.coeff_ctype,
