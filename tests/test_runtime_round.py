@@ -1,0 +1,224 @@
+"""Rounding without the saturation test: the runtime helpers and where the generator uses them.
+
+``recgen_round_i32`` / ``recgen_round_res_i32`` give floor((v + 2^(q-1)) / 2^q)
+(and the residue) for every v whose result fits int32, and the low 32 bits of
+that floor outside (never anything undefined: clang's sanitizers, which also
+flag well-defined unsigned wrap-around, must stay silent). The generator emits
+the ``_nosat`` section steps only where :func:`recgen.fixedpoint.inrange.saturation_proof`
+holds; a section without the proof keeps the saturating step, and on inputs
+that saturate it the C still equals the reference bit for bit, while the same
+filter forced onto the ``_nosat`` steps does not (the choice matters).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from _arith_cases import lab_notch, lab_rec, notch
+
+from recgen.codegen import emit, render_filter, runtime_files
+from recgen.discrete import discretize, to_sos
+from recgen.fixedpoint import analyse_bounds, implement, simulate
+from recgen.fixedpoint.inrange import SaturationProof, saturation_proof
+from recgen.verify.build import STRICT_FLAGS
+
+SHA = "cd" * 32
+_CT = {"q31": ctypes.c_int32, "q15": ctypes.c_int16}
+
+
+def _cases(qmax: int = 31) -> list[tuple[int, int]]:
+    """(v, q): the ends of the int32 result range -/+ 3, ties, zero, random in and out of it."""
+    rng = np.random.default_rng(11)
+    out = []
+    for q in range(1, qmax + 1):
+        half = 1 << (q - 1)
+        top = (1 << 63) - half - 1  # largest v with v + 2^(q-1) < 2^63
+        lo, hi = -(1 << (31 + q)) - half, (1 << (31 + q)) - half - 1  # result in int32
+        vs = {0, 1, -1, half, -half, half - 1, -half - 1, lo, hi, top, -(1 << 63)}
+        for e in (lo, hi, lo - 1, hi + 1):
+            vs.update(e + d for d in range(-3, 4))
+        vs.update(int(x) for x in rng.integers(lo, hi, 12, endpoint=True))
+        vs.update(int(x) for x in rng.integers(-(1 << 62), 1 << 62, 4))  # mostly outside
+        out += [(v, q) for v in sorted(vs) if -(1 << 63) <= v <= top]
+    return out
+
+
+def _driver(cases) -> str:
+    def lit(v: int) -> str:
+        return "INT64_MIN" if v == -(1 << 63) else f"INT64_C({v})"
+
+    rows = ",\n".join(f"    {{{lit(v)}, {q}u}}" for v, q in cases)
+    return f"""#include <stdio.h>
+#include <inttypes.h>
+#include "recgen_runtime.h"
+typedef struct {{ int64_t v; unsigned q; }} case_t;
+static const case_t c[] = {{
+{rows}
+}};
+int main(void)
+{{
+    size_t i;
+    for (i = 0u; i < sizeof c / sizeof c[0]; ++i) {{
+        int32_t e = 0;
+        int32_t y = recgen_round_res_i32(c[i].v, c[i].q, &e);
+        printf("%" PRId32 " %" PRId32 " %" PRId32 "\\n", y, e, recgen_round_i32(c[i].v, c[i].q));
+    }}
+    return 0;
+}}
+"""
+
+
+@pytest.mark.parametrize("cc", ["gcc", "clang"])
+def test_round_without_saturation_matches_exact_integers(tmp_path, cc):
+    exe_cc = shutil.which(cc)
+    if exe_cc is None:
+        pytest.skip(f"{cc} not found: install {cc}")
+    for name, text in runtime_files().items():
+        (tmp_path / name).write_text(text)
+    cases = _cases()
+    (tmp_path / "drv.c").write_text(_driver(cases))
+    san = ["-fsanitize=undefined,integer,implicit-conversion", "-fno-sanitize-recover=all"]
+    flags = [*STRICT_FLAGS, "-O1", *(san if cc == "clang" else [])]
+    exe = tmp_path / "drv"
+    cmd = [exe_cc, *flags, "-I", str(tmp_path), "-o", str(exe), str(tmp_path / "drv.c")]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0 and cc == "clang" and "sanitizer" in r.stderr.lower():
+        pytest.skip(f"clang cannot link UBSan here: {r.stderr.strip()[:200]}")
+    assert r.returncode == 0, r.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=30)
+    assert run.returncode == 0 and "runtime error" not in run.stderr, run.stderr
+    lines = run.stdout.split("\n")
+    assert len(lines) == len(cases) + 1
+    inside = 0
+    for (v, q), line in zip(cases, lines, strict=False):
+        y, e, y2 = (int(t) for t in line.split())
+        want = (v + (1 << (q - 1))) >> q  # Python: exact floor
+        wrapped = (want + (1 << 31)) % (1 << 32) - (1 << 31)  # documented outside the range
+        assert (y, y2) == (wrapped, wrapped), (v, q, line)
+        assert e == v - want * (1 << q), (v, q, line)  # -2^(q-1) <= e < 2^(q-1) always
+        inside += -(1 << 31) <= want < (1 << 31)
+    assert inside > len(cases) // 2
+
+
+def _hf_notch():
+    """A notch at 0.64 Nyquist: its poles give a1 + a2 > 0 (init_steady only rounded)."""
+    return notch(2000.0, 0.0, 0.2)
+
+
+#: prefix -> (filter, norm, variant): the saturating steps kept (all or some sections)
+UNPROVED = {
+    "rec_linf_q31": (lab_rec, "linf", "q31"),  # feedback section proved, carry section not
+    "rec_linf_q15": (lab_rec, "linf", "q15"),
+    "notch_linf_q31": (lab_notch, "linf", "q31"),
+    "notch_l2_q15": (lab_notch, "l2", "q15"),
+    "hf_notch_q31": (_hf_notch, "l1", "q31"),
+    "hf_notch_q15": (_hf_notch, "l1", "q15"),
+    "rec_l1_q31": (lab_rec, "l1", "q31"),  # proved: every section _nosat
+    "rec_l1_q15": (lab_rec, "l1", "q15"),
+}
+
+
+def _impl(prefix: str):
+    make, norm, variant = UNPROVED[prefix]
+    return implement(to_sos(discretize(make()), norm), variant)
+
+
+def _build(tmp_path, impls, proof=None):
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc not found: install gcc")
+    files = dict(runtime_files())
+    for prefix, impl in impls.items():
+        if proof is not None:  # the emitter with a forced proof (the test's teeth)
+            with pytest.MonkeyPatch.context() as mp:
+                mp.setattr(emit, "saturation_proof", lambda _impl: proof)
+                files.update(render_filter(impl, prefix, recgen_version="0", design_sha256=SHA))
+        else:
+            files.update(render_filter(impl, prefix, recgen_version="0", design_sha256=SHA))
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    lib = tmp_path / "libf.so"
+    srcs = [str(tmp_path / f"{p}.c") for p in impls]
+    cmd = [gcc, *STRICT_FLAGS, "-O2", "-fPIC", "-shared", "-o", str(lib), *srcs]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return ctypes.CDLL(str(lib)), files
+
+
+def _run(lib, prefix, impl, x, steady=None):
+    state = ctypes.create_string_buffer(1024)
+    if steady is None:
+        getattr(lib, f"{prefix}_init")(state)
+    else:
+        fn = getattr(lib, f"{prefix}_init_steady")
+        fn.argtypes = [ctypes.c_void_p, _CT[impl.variant]]
+        fn(state, _CT[impl.variant](int(steady)))
+    x = np.ascontiguousarray(x, dtype=impl.to_word(np.zeros(1)).dtype)
+    y = np.empty_like(x)
+    proc = getattr(lib, f"{prefix}_process")
+    proc.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
+    proc(state, x.ctypes.data, y.ctypes.data, x.size)
+    return y
+
+
+def _saturating_inputs(impl, n=1201):
+    """Worst cases of every section output (odd length: the unrolled loop's tail), noise, step."""
+    rep = analyse_bounds(impl)
+    rng = np.random.default_rng(3)
+    pu = impl.input_full_scale
+    words = [rep.worst_case_words(f"s{i}.y", n) for i in range(len(impl.sections))]
+    words.append(impl.to_word(rng.uniform(-pu, pu, n)))
+    words.append(impl.to_word(np.where(np.arange(n) % 400 < 200, pu, -pu)))
+    return words
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    impls = {p: _impl(p) for p in UNPROVED}
+    lib, files = _build(tmp_path_factory.mktemp("unproved"), impls)
+    return lib, files, impls
+
+
+def test_generator_emits_nosat_exactly_where_proved(built):
+    _, files, impls = built
+    for prefix, impl in impls.items():
+        proof = saturation_proof(impl)
+        calls = re.findall(r"v = (recgen_df1\w*_step\w*)\(", files[f"{prefix}.c"])
+        assert len(calls) == len(impl.sections), prefix
+        for ok, call in zip(proof.sections, calls, strict=True):
+            assert call.endswith("_nosat") == ok, (prefix, call)
+        assert ("proves the" in files[f"{prefix}.c"]) == any(proof.sections), prefix
+    # the rules: L-inf leaves the REC's carry section without proof, L1 proves both,
+    # a1 + a2 > 0 (the high notch) keeps the saturation although its bound holds
+    assert saturation_proof(impls["rec_linf_q31"]).sections == (True, False)
+    assert saturation_proof(impls["rec_l1_q31"]).sections == (True, True)
+    hf = impls["hf_notch_q31"]
+    assert sum(hf.sections[0].a) > 0 and analyse_bounds(hf).overflow_free
+    assert saturation_proof(hf).sections == (False,)
+
+
+@pytest.mark.parametrize("prefix", sorted(UNPROVED))
+def test_c_equals_the_reference_with_and_without_the_proof(built, prefix):
+    lib, _, impls = built
+    impl = impls[prefix]
+    for x in _saturating_inputs(impl):
+        np.testing.assert_array_equal(_run(lib, prefix, impl, x), simulate(impl, x))
+    x0 = impl.to_word(np.array([0.4 * impl.input_full_scale]))[0]
+    xs = np.full(201, x0)
+    y = _run(lib, prefix, impl, xs, steady=x0)
+    np.testing.assert_array_equal(y, simulate(impl, xs, steady=x0))
+
+
+def test_forcing_nosat_without_the_proof_changes_the_words(tmp_path):
+    """The saturating steps matter where the proof fails: forced off, the C leaves the spec."""
+    impl = _impl("notch_linf_q31")
+    forced = SaturationProof((True,) * len(impl.sections))
+    lib, files = _build(tmp_path, {"forced": impl}, proof=forced)
+    assert "recgen_df1w_i32_step_nosat" in files["forced.c"]
+    x = _saturating_inputs(impl)[0]
+    assert not np.array_equal(_run(lib, "forced", impl, x), simulate(impl, x))
