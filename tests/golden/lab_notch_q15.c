@@ -54,8 +54,15 @@ int16_t lab_notch_q15_step(lab_notch_q15_state_t *s, int16_t x)
 void lab_notch_q15_process(lab_notch_q15_state_t *s, const int16_t *x, int16_t *y, size_t n)
 {
     lab_notch_q15_state_t w = *s;
-    size_t i;
-    for (i = 0u; i < n; ++i) {
+    size_t i = 0u;
+    /* 2 samples per pass, one after the other as below: the loop's compare
+     * and branch are paid once per 2 samples, and the compiler may rename the
+     * state's registers from one sample to the next instead of moving them. */
+    for (; n - i >= 2u; i += 2u) {
+        y[i] = lab_notch_q15_sample(&w, x[i]);
+        y[i + 1u] = lab_notch_q15_sample(&w, x[i + 1u]);
+    }
+    for (; i < n; ++i) {
         y[i] = lab_notch_q15_sample(&w, x[i]);
     }
     *s = w;
