@@ -22,6 +22,9 @@
  *   RECGEN_SAMPLE_INLINE   storage/inline keywords of a filter's per-sample
  *                          function (default: static inline, always_inline
  *                          under gcc and clang).
+ *   RECGEN_PROCESS_PAIRS   1: a fixed-point filter's _process runs two samples per
+ *                          pass of its block loop, 0: one (default 1, 0 on ARMv6-M;
+ *                          the same words either way).
  *   RECGEN_NO_FLOAT        leave out the float (f32) helpers.
  *   RECGEN_NO_DOUBLE       leave out the double (f64) helpers.
  */
@@ -51,6 +54,21 @@
 #define RECGEN_SAMPLE_INLINE static inline __attribute__((always_inline))
 #else
 #define RECGEN_SAMPLE_INLINE static inline
+#endif
+#endif
+
+/*
+ * Two samples per pass of a fixed-point _process block loop (then one for an odd rest):
+ * with both in the loop body the compiler renames the delay-line registers instead of
+ * moving them every sample (Cortex-M4F/M7: about a quarter fewer instructions per
+ * sample). Off by default on ARMv6-M (Cortex-M0/M0+): with eight low registers it saves
+ * about 1 % there, for 1.5 times the code and twice the stack. Same words either way.
+ */
+#ifndef RECGEN_PROCESS_PAIRS
+#if defined(__ARM_ARCH_6M__)
+#define RECGEN_PROCESS_PAIRS 0
+#else
+#define RECGEN_PROCESS_PAIRS 1
 #endif
 #endif
 

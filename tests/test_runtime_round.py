@@ -128,7 +128,7 @@ def _impl(prefix: str):
     return implement(to_sos(discretize(make()), norm), variant)
 
 
-def _build(tmp_path, impls, proof=None):
+def _build(tmp_path, impls, proof=None, flags=()):
     gcc = shutil.which("gcc")
     if gcc is None:
         pytest.skip("gcc not found: install gcc")
@@ -144,7 +144,7 @@ def _build(tmp_path, impls, proof=None):
         (tmp_path / name).write_text(text)
     lib = tmp_path / "libf.so"
     srcs = [str(tmp_path / f"{p}.c") for p in impls]
-    cmd = [gcc, *STRICT_FLAGS, "-O2", "-fPIC", "-shared", "-o", str(lib), *srcs]
+    cmd = [gcc, *STRICT_FLAGS, *flags, "-O2", "-fPIC", "-shared", "-o", str(lib), *srcs]
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     return ctypes.CDLL(str(lib)), files
@@ -222,3 +222,13 @@ def test_forcing_nosat_without_the_proof_changes_the_words(tmp_path):
     assert "recgen_df1w_i32_step_nosat" in files["forced.c"]
     x = _saturating_inputs(impl)[0]
     assert not np.array_equal(_run(lib, "forced", impl, x), simulate(impl, x))
+
+
+def test_one_sample_block_loop_gives_the_same_words(tmp_path):
+    """RECGEN_PROCESS_PAIRS=0 (the ARMv6-M default) runs _process one sample per pass."""
+    impls = {p: _impl(p) for p in ("rec_l1_q31", "rec_l1_q15")}
+    lib, files = _build(tmp_path, impls, flags=("-DRECGEN_PROCESS_PAIRS=0",))
+    assert "#if RECGEN_PROCESS_PAIRS" in files["rec_l1_q31.c"]
+    for prefix, impl in impls.items():
+        for x in _saturating_inputs(impl, n=301):
+            np.testing.assert_array_equal(_run(lib, prefix, impl, x), simulate(impl, x))

@@ -44,7 +44,8 @@ RUNTIME_FILES = ("recgen_runtime.h",)
 PROCESS_UNROLL = 4
 #: The same for fixed point: two samples per pass let the compiler rename the delay-line
 #: registers instead of moving them (Cortex-M4F: lab notch q31 plain 33 -> 24.5 instructions
-#: per sample, lab REC q15 56 -> 47; four per pass gains nothing more; benchmarks/results.md).
+#: per sample, lab REC q15 56 -> 47; four per pass gains nothing more; benchmarks/results.md),
+#: behind the runtime's RECGEN_PROCESS_PAIRS (0 by default on ARMv6-M, where it does not pay).
 PROCESS_UNROLL_FIXED = 2
 
 #: Runtime helpers of a residue-feedback section and of the output stage that takes its residue.
@@ -257,6 +258,8 @@ def render_filter(
         # _process unrolled (Cortex-M4F: floats, the loop overhead is a tenth of a
         # sample's instructions; fixed point, the delay-line moves; benchmarks/results.md)
         "unroll": PROCESS_UNROLL_FIXED if impl.is_fixed else PROCESS_UNROLL,
+        # fixed point: the runtime's switch, off by default on ARMv6-M (recgen_runtime.h)
+        "unroll_guard": "RECGEN_PROCESS_PAIRS" if impl.is_fixed else "",
         "clamp_comment": clamp_comment,
         "ctype": ctype,
         "coeff_ctype": impl.coeff_ctype,

@@ -55,6 +55,7 @@ void lab_notch_q15_process(lab_notch_q15_state_t *s, const int16_t *x, int16_t *
 {
     lab_notch_q15_state_t w = *s;
     size_t i = 0u;
+#if RECGEN_PROCESS_PAIRS
     /* 2 samples per pass, one after the other as below: the loop's compare
      * and branch are paid once per 2 samples, and the compiler may rename the
      * state's registers from one sample to the next instead of moving them. */
@@ -62,6 +63,7 @@ void lab_notch_q15_process(lab_notch_q15_state_t *s, const int16_t *x, int16_t *
         y[i] = lab_notch_q15_sample(&w, x[i]);
         y[i + 1u] = lab_notch_q15_sample(&w, x[i + 1u]);
     }
+#endif
     for (; i < n; ++i) {
         y[i] = lab_notch_q15_sample(&w, x[i]);
     }
