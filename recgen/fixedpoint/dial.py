@@ -39,13 +39,15 @@ __all__ = [
 ]
 
 #: Cortex-M4F instructions per operation (least squares over the 22 emulated lab plans,
-#: q31 and q15, strict -O2; largest misfit 2.4 %): the per-sample loop (its load, store
-#: and branch fold into the other weights: 0), one 32x32->64 multiply-accumulate with a
-#: nonzero coefficient (with its state move), one round-and-saturate (or rounding of a
-#: residue term), the residue bookkeeping of a residue-feedback section, the output
-#: clamp, the q15 input and output words.
+#: q31 and q15, strict -O2, two-sample block loop and the proved sections' rounding
+#: without the saturation test; largest misfit 5.5 %): the per-sample constant (negative:
+#: the loop's load, store and branch fold into the other weights, less what the pair
+#: loop saves), one 32x32->64 multiply-accumulate with a nonzero coefficient (with its
+#: state move and literal load), one rounding (section, residue term or output stage:
+#: the rest of its cost folds into the multiplies it follows), the residue bookkeeping
+#: of a residue-feedback section, the output clamp, the q15 input and output words.
 M4F_WEIGHTS = {
-    "sample": 0.0, "mac": 4.4, "round": 4.2, "feedback": 6.7, "clamp": 11.5, "q15": -0.5,
+    "sample": -4.0, "mac": 4.5, "round": 0.7, "feedback": 7.7, "clamp": 6.3, "q15": -0.7,
 }  # fmt: skip
 
 
