@@ -38,7 +38,7 @@
  * or generated C needs a helper an older runtime lacks (4: the first-order float
  * sections, recgen_df2t_f32/f64_step1 and _steady1; 5: the section steps without the
  * saturation test, recgen_df1*_i32_step_nosat, for sections the bound analysis proves
- * in range). */
+ * in range, and the RECGEN_PROCESS_PAIRS switch of the fixed-point block loop). */
 #define RECGEN_RUNTIME_ABI 5
 
 #ifndef RECGEN_INLINE
@@ -157,8 +157,9 @@ RECGEN_INLINE int32_t recgen_round_sat_i32(int64_t v, unsigned q)
  * recgen_round_shift(v, q) for 1 <= q <= 31 when the result is known to fit int32,
  * -2^(31+q) <= v + 2^(q-1) < 2^(31+q), so no saturation test is needed. Used where
  * that range is proved: for the rounded residue terms by the coefficient sum rule
- * (every operand pair, see recgen_df1w_i32_acc), for a section's output by the
- * generator's bound analysis (the _nosat steps; docs/arithmetic.md). u is recgen_round_shift's biased value (no wrap-around); it differs from
+ * (for any operands, see recgen_df1w_i32_step), for a section's output by the
+ * generator's bound analysis (the _nosat steps; docs/arithmetic.md). u is
+ * recgen_round_shift's biased value (no wrap-around); it differs from
  * the two's-complement pattern of v + 2^(q-1) in bit 63 only, which u >> q moves to
  * bit 63 - q >= 32, so the low 32 bits of u >> q (a logical shift of a non-negative
  * number) are those of floor((v + 2^(q-1)) / 2^q). They go to int32 through an

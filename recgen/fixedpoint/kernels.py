@@ -130,7 +130,7 @@ def _df1_row(coef, shape, i, state, j, v, res, pk, trace):
         _peak(m, _ACC2, acc, trace)
         acc += b2 * x2  # acc += (int64_t)c[2] * s->x2;
         _peak(m, _ACC3, acc, trace)
-        if p:  # fr = c[0] r + c[1] s->r1 + c[2] s->r2;  acc += recgen_round_shift(fr, p);
+        if p:  # fr = c[0] r + c[1] s->r1 + c[2] s->r2;  acc += recgen_round_i32(fr, p);
             fr = b0 * r + b1 * r1 + b2 * r2
             _peak(m, _FFR, fr, trace)
             acc += _round_shift(fr, p)
@@ -139,7 +139,7 @@ def _df1_row(coef, shape, i, state, j, v, res, pk, trace):
         _peak(m, _ACC4, acc, trace)
         acc -= a2 * y2  # acc += -(int64_t)c[4] * s->y2;
         _peak(m, _ACC5, acc, trace)
-        if feedback:  # fb = c[3] s->e1 + c[4] s->e2;  acc -= recgen_round_shift(fb, q);
+        if feedback:  # fb = c[3] s->e1 + c[4] s->e2;  acc -= recgen_round_i32(fb, q);
             fb = a1 * e1 + a2 * e2
             _peak(m, _FB, fb, trace)
             acc -= _round_shift(fb, q)
@@ -147,7 +147,7 @@ def _df1_row(coef, shape, i, state, j, v, res, pk, trace):
         wide = _round_shift(acc, q)  # y = recgen_round_sat_res_i32(acc, q, &e): round,
         _peak(m, _Y, wide, trace)
         e = acc - wide * (np.int64(1) << q)
-        y = _sat(wide, _I32_MIN, _I32_MAX)  # then saturate (recgen_round_sat_i32 without e)
+        y = _sat(wide, _I32_MIN, _I32_MAX)  # then saturate (never acts in a _nosat step)
         x2, x1, y2, y1 = x1, x, y1, y  # s->x2 = s->x1; s->x1 = x; s->y2 = s->y1; s->y1 = y;
         e2, e1 = e1, e  # s->e2 = s->e1; s->e1 = e;
         r2, r1 = r1, r  # s->r2 = s->r1; s->r1 = r;
@@ -170,7 +170,7 @@ def _out_fixed(y, e, gain, qo, res_q, lo, hi, opk, trace):
     """
     prod = y * gain  # (int64_t)y * c[0]
     _peak(opk, _PROD, prod, trace)
-    if res_q:  # + recgen_round_shift((int64_t)e * c[0], q)
+    if res_q:  # + recgen_round_i32((int64_t)e * c[0], q)
         rg = e * gain
         _peak(opk, _RES, rg, trace)
         prod += _round_shift(rg, res_q)
