@@ -21,6 +21,7 @@ import numpy as np
 
 from recgen.errors import InputError
 from recgen.fixedpoint.formats import SECTION_WORDS, Implementation
+from recgen.fixedpoint.inrange import saturation_proof
 from recgen.names import check_c_identifier
 from recgen.resources import c_runtime_dir, templates_dir
 
@@ -35,12 +36,17 @@ __all__ = [
 ]
 
 #: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error).
-RUNTIME_ABI = 4
+RUNTIME_ABI = 5
 #: Hand-written runtime files copied beside the generated ones.
 RUNTIME_FILES = ("recgen_runtime.h",)
 
 #: Samples per pass of a float filter's ``_process`` block loop (then one at a time).
 PROCESS_UNROLL = 4
+#: The same for fixed point: two samples per pass let the compiler rename the delay-line
+#: registers instead of moving them (Cortex-M4F: lab notch q31 plain 33 -> 24.5 instructions
+#: per sample, lab REC q15 56 -> 47; four per pass gains nothing more; benchmarks/results.md),
+#: behind the runtime's RECGEN_PROCESS_PAIRS (0 by default on ARMv6-M, where it does not pay).
+PROCESS_UNROLL_FIXED = 2
 
 #: Runtime helpers of a residue-feedback section and of the output stage that takes its residue.
 _WIDE = dict(
@@ -153,8 +159,12 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
 
     An input-residue section's step and steady helpers also take the previous
     section's residue (its state member ``e1``, just updated) and fraction bits.
+    A fixed-point section whose rounded output the bound analysis proves inside
+    int32 (:func:`~recgen.fixedpoint.inrange.saturation_proof`) steps with the
+    helper without the saturation test (``_nosat``), same words for every input.
     """
     out = []
+    nosat = saturation_proof(impl).sections if impl.is_fixed else (False,) * len(impl.sections)
     for i, sec in enumerate(impl.sections):
         h = _WIDE_CARRY if sec.input_residue else _WIDE if sec.feedback else rt
         one = "1" if impl.first_order(i) else ""  # b2 = a2 = 0: recgen_df2t_*_step1
@@ -163,7 +173,8 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
             {
                 "member": f"s{i}",
                 "state_t": h["state"],
-                "step": h["section"] + one,
+                "step": h["section"] + one + ("_nosat" if nosat[i] else ""),
+                "proved": nosat[i],
                 "steady": h["steady"] + one,
                 "reset": h["reset"],
                 "offset": SECTION_WORDS * i,
@@ -172,6 +183,23 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
             }
         )
     return out
+
+
+def _nosat_comment(sections: list[dict]) -> list[str]:
+    """Comment lines naming the sections stepped without a saturation test, and why."""
+    names = [sec["member"] for sec in sections if sec["proved"]]
+    if not names:
+        return []
+    which = (
+        "Section " + names[0] + " steps"
+        if len(names) == 1
+        else ("Sections " + ", ".join(names) + " step")
+    )
+    return [
+        f"{which} without a saturation test (_nosat): the bound analysis proves the",
+        "rounded output inside int32 for every input within full scale, also after",
+        "init_steady, so the test could never act (docs/arithmetic.md).",
+    ]
 
 
 def render_filter(
@@ -227,9 +255,11 @@ def render_filter(
         "crc32_literal": f"0x{impl.crc32:08X}UL",
         "num_sections": n,
         "clamp_literal": clamp_literal,
-        # floats: _process unrolled (Cortex-M4F: the loop overhead is a tenth of a
-        # sample's instructions; benchmarks/results.md); fixed point: code size first
-        "unroll": 1 if impl.is_fixed else PROCESS_UNROLL,
+        # _process unrolled (Cortex-M4F: floats, the loop overhead is a tenth of a
+        # sample's instructions; fixed point, the delay-line moves; benchmarks/results.md)
+        "unroll": PROCESS_UNROLL_FIXED if impl.is_fixed else PROCESS_UNROLL,
+        # fixed point: the runtime's switch, off by default on ARMv6-M (recgen_runtime.h)
+        "unroll_guard": "RECGEN_PROCESS_PAIRS" if impl.is_fixed else "",
         "clamp_comment": clamp_comment,
         "ctype": ctype,
         "coeff_ctype": impl.coeff_ctype,
@@ -243,6 +273,7 @@ def render_filter(
     }
     assert len(coeffs) == SECTION_WORDS * n + (2 if impl.is_fixed else 1)
     ctx["sections"] = _section_calls(impl, rt)
+    ctx["nosat_comment"] = _nosat_comment(ctx["sections"])
     if impl.is_fixed and impl.output_residue:
         last = ctx["sections"][-1]["member"]
         ctx["output_helper"] = _OUTPUT_RESIDUE[impl.variant]

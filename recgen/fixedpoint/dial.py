@@ -54,10 +54,12 @@ def _load_weights() -> dict[str, float]:
 
 
 #: Cortex-M4F instructions per operation, fitted by least squares to every emulated lab
-#: plan (q31 and q15, strict -O2): the per-sample loop, one 32x32->64 multiply-accumulate
-#: with a nonzero coefficient (with its state move), one round-and-saturate (or rounding of
-#: a residue term), the residue bookkeeping of a residue-feedback section, the output
-#: clamp, the q15 input and output words. Kept in :data:`WEIGHTS_FILE`.
+#: plan (q31 and q15, strict -O2): the per-sample constant (negative when the loop's load,
+#: store and branch fold into the other weights, less what the two-sample loop saves), one
+#: 32x32->64 multiply-accumulate with a nonzero coefficient (with its state move and
+#: literal load), one rounding (section, residue term or output stage), the residue
+#: bookkeeping of a residue-feedback section, the output clamp, the q15 input and output
+#: words. Kept in :data:`WEIGHTS_FILE`.
 M4F_WEIGHTS = _load_weights()
 
 
