@@ -147,8 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for prefix in impls:
         lines += [plan_line(r) for r in rows15[prefix]]
-    points = [
-        (with_plan(impls[p][v], r["plan"]), r["cost"].process.instructions)
+    points = [  # the table's figures (0.1 instruction), so a test can refit them exactly
+        (with_plan(impls[p][v], r["plan"]), round(r["cost"].process.instructions, 1))
         for v, table in (("q31", rows), ("q15", rows15))
         for p in impls
         for r in table[p]

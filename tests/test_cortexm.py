@@ -237,8 +237,9 @@ def test_m4f_goal_lines_agree_with_the_measured_table(per):
         assert g[3] == r[instr] and g[6] == r[cycles], g
         assert g[4] == f"{cs[0][instr]} / {cs[1][instr]}", g
         assert g[7] == f"{cs[0][cycles]} / {cs[1][cycles]}", g
-        ratios = [float(r[instr]) / float(c[instr]) for c in cs]  # of the rounded cells
-        assert [float(q) for q in g[5].split(" / ")] == pytest.approx(ratios, abs=0.011), g
+        ratios = [float(r[instr]) / float(c[instr]) for c in cs]  # rounded cells, 2-digit ratio
+        cells = [float(q) for q in g[5].split(" / ")]
+        assert cells == pytest.approx(ratios, rel=0.01, abs=0.0051), g
         assert g[10] == r[10], g
         assert len(g[13].split(" / ")) == 2, g
 

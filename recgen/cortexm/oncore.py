@@ -70,10 +70,10 @@ def _entry(core, vd, mf) -> dict:
         **base,
         "bit_exact": bool(exact),
         "samples": int(BLOCKS[1]),
-        "process_instructions_per_sample": round(cost.process.instructions, 2),
-        "process_cycles_per_sample": round(cost.process.cycles, 2),
-        "step_instructions_per_call": round(cost.step.instructions, 2),
-        "step_cycles_per_call": round(cost.step.cycles, 2),
+        "process_instructions_per_sample": float(cost.process.instructions),
+        "process_cycles_per_sample": float(cost.process.cycles),
+        "step_instructions_per_call": float(cost.step.instructions),
+        "step_cycles_per_call": float(cost.step.cycles),
         "code_bytes": int(cost.text_bytes),
     }
 
