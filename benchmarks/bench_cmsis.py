@@ -47,18 +47,17 @@ from pathlib import Path
 
 import numpy as np
 from cortexm_section import cortexm_lines, goal_lines, goal_table_lines, plan_costs
-from scipy import signal
 
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, find_sdist, sdist_dir
 from recgen.cortexm.table import lab_implementations, size_line
 from recgen.fixedpoint import VARIANTS
-from recgen.fixedpoint.plans import bench_input
+from recgen.fixedpoint.plans import BENCH_HEADROOM, bench_input, rms_error
 from recgen.verify.build import STRICT_FLAGS
 
 REPO = Path(__file__).resolve().parent.parent
 LENGTHS = (2000, 12000)  # two run lengths: fixed costs cancel in the difference
 SEED = 20010615
-HEADROOM = 0.9  # float64 output peak as a fraction of the output limit
+HEADROOM = BENCH_HEADROOM  # float64 output peak as a fraction of the output limit
 F64_ROUNDING_PU = 1e-13  # below this RMS, f64 differences are rounding noise, not accuracy
 
 #: recgen variant -> CMSIS-DSP functions compared with it (first: the reference for the ratio)
@@ -301,24 +300,17 @@ def _cmsis_build_flags() -> str:
 
 def _rms_error(impl, x_words: np.ndarray, y_words: np.ndarray) -> float:
     """RMS error in pu of output words against float64 sosfilt of the design."""
-    x_pu = impl.input_from_word(x_words)
-    ref = signal.sosfilt(impl.design_sos(), x_pu)
-    return float(np.sqrt(np.mean((impl.from_word(y_words) - ref) ** 2)))
+    return rms_error(impl, x_words, y_words)
 
 
 def _coefficient_error(impl, x_words: np.ndarray) -> float:
     """RMS (pu) of the stored coefficients' float64 response against the designed ones."""
-    x_pu = impl.input_from_word(x_words)
-    ref = signal.sosfilt(impl.design_sos(), x_pu)
-    return float(np.sqrt(np.mean((signal.sosfilt(impl.quantised_sos(), x_pu) - ref) ** 2)))
+    return rms_error(impl, x_words, None, sos=impl.quantised_sos())
 
 
 def _nearest_coefficient_error(impl, x_words: np.ndarray) -> float:
     """RMS (pu) of CMSIS's float32 words (nearest rounding of the same sections) vs the design."""
-    x_pu = impl.input_from_word(x_words)
-    ref = signal.sosfilt(impl.design_sos(), x_pu)
-    words = _cmsis_sos(impl).astype(np.float32).astype(float)
-    return float(np.sqrt(np.mean((signal.sosfilt(words, x_pu) - ref) ** 2)))
+    return rms_error(impl, x_words, None, sos=_cmsis_sos(impl).astype(np.float32).astype(float))
 
 
 # ----------------------------------------------------------------------------- cross sizes

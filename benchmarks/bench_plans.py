@@ -31,8 +31,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from recgen.cortexm import CORES
 from recgen.cortexm.cmsis import find_sdist, wheel_output
 from recgen.cortexm.table import (
@@ -44,19 +42,15 @@ from recgen.cortexm.table import (
     plan_rows,
 )
 from recgen.fixedpoint.dial import WEIGHTS_FILE, estimated_m4f_instructions, fit_weights
-from recgen.fixedpoint.plans import bench_input, with_plan
+from recgen.fixedpoint.plans import bench_input, rms_error, with_plan
 
 REPO = Path(__file__).resolve().parent.parent
 
 
 def _cmsis_error_lsb(name: str, impl) -> float:
     """RMS error (output LSB) of the PyPI wheel's kernel on the plans' input."""
-    from scipy import signal
-
     x = bench_input(impl)
-    ref = signal.sosfilt(impl.design_sos(), impl.input_from_word(x))
-    y = impl.from_word(wheel_output(name, impl, x))
-    return float(np.sqrt(np.mean((y - ref) ** 2)) / impl.lsb_pu)
+    return rms_error(impl, x, wheel_output(name, impl, x)) / impl.lsb_pu
 
 
 def _against_cmsis(impls: dict, rows: dict) -> list[str]:

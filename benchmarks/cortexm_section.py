@@ -79,21 +79,6 @@ def cortexm_lines(impls: dict, sha: str, sdist: Path) -> tuple[list[str], dict]:
     return lines, {(r.core, r.filter, r.implementation, r.build): r for r in rows}
 
 
-def build_error(row, impl) -> float:
-    """RMS error (pu) of one CMSIS build's own emulated output against the float64 design.
-
-    On the first table's input (:func:`recgen.fixedpoint.plans.bench_input`): the integer
-    builds give the wheel's words (bit-exact), each float build its own.
-    """
-    from scipy import signal
-
-    from recgen.fixedpoint.plans import bench_input
-
-    x = bench_input(impl)
-    ref = signal.sosfilt(impl.design_sos(), impl.input_from_word(x))
-    return float(np.sqrt(np.mean((impl.from_word(row.error_output) - ref) ** 2)))
-
-
 def _unit(e: float, lsb: float | None) -> str:
     return f"{e / lsb:.3g} LSB" if lsb else f"{e:.3g} pu"
 
@@ -135,7 +120,7 @@ def goal_lines(rows: dict, errors: dict, impls: dict, per: str = "process") -> l
     sample, a control interrupt's). ``errors`` maps (filter, variant, kernel) to (recgen RMS
     error, CMSIS RMS error, LSB or None) from the host runs (recgen's words are the same on
     the core: bit-exact above); CMSIS's error here is each build's own emulated output
-    (:func:`build_error`).
+    (``Row.error_pu``).
     """
     core = "cortex-m4f"
     title, what = GOAL_MEASURES[per]
@@ -170,11 +155,11 @@ def goal_lines(rows: dict, errors: dict, impls: dict, per: str = "process") -> l
                 table = 5 * len(impl.sections) * (2 if v == "q15" else 4)
                 verdicts, cerrs = [], []
                 for b in builds:
-                    cerr = build_error(b, impl)
+                    cerr = b.error_pu
                     e64 = None
                     if name == "arm_biquad_cascade_df1_q31":
                         r64 = rows[(core, prefix, "`arm_biquad_cas_df1_32x64_q31`", b.build)]
-                        e64 = build_error(r64, impl)
+                        e64 = r64.error_pu
                     target, met = _target(
                         v, name, rc.instructions, getattr(b, per).instructions, err, cerr, e64
                     )
@@ -215,7 +200,7 @@ def _target(v, name, ri, ci, err, cerr, e64) -> tuple[str, str]:
 
 
 __all__ = [
-    "BUILDS", "GOAL_LINES_HEADER", "GOAL_MEASURES", "build_error", "cortexm_lines", "goal_lines",
+    "BUILDS", "GOAL_LINES_HEADER", "GOAL_MEASURES", "cortexm_lines", "goal_lines",
 ]  # fmt: skip
 
 
@@ -292,7 +277,7 @@ def goal_table_lines(rows: dict, errors: dict, impls: dict, plans: dict) -> list
                     err, _, lsb = errors[(prefix, v, name)]
                     for build in BUILDS:
                         c = rows[(core.name, prefix, f"`{name}`", build)]
-                        cerr = build_error(c, impl)
+                        cerr = c.error_pu
                         best = "-", None
                         if impl.is_fixed:
                             ok = [

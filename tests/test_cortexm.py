@@ -139,7 +139,7 @@ def test_cmsis_rows_on_m4f_match_the_wheel_and_are_committed(lab, committed):
         # the goal table's CMSIS error is this build's own emulated output's
         v = next(v for v, names in CMSIS_FOR.items() if r.implementation.strip("`") in names)
         impl = impls[r.filter][v]
-        err = section._unit(section.build_error(r, impl), impl.lsb_pu if impl.is_fixed else None)
+        err = section._unit(r.error_pu, impl.lsb_pu if impl.is_fixed else None)
         g = goal[("cortex-m4f", r.filter, v, r.implementation, "strict -O2")]
         assert g[7] == err, f"{STALE}; {r.filter} {r.implementation}: {g[7]} != {err}"
 

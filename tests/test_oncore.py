@@ -8,13 +8,11 @@ is a clear exit 2.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
 from pathlib import Path
 
 import pytest
-from cinfra import require
 
 from recgen.cli import main
 
@@ -22,9 +20,14 @@ RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results.md"
 
 
 def _needs_emulator() -> None:
-    require("arm-none-eabi-gcc")
-    if importlib.util.find_spec("unicorn") is None:
-        pytest.skip("unicorn not installed (pip install unicorn)")
+    """Skip (with what to install) unless the --core tools are there."""
+    from recgen.cortexm.oncore import require_tools
+    from recgen.errors import InputError
+
+    try:
+        require_tools(("cortex-m4f",))
+    except InputError as exc:
+        pytest.skip(str(exc))
 
 
 @pytest.fixture(scope="module")
@@ -59,6 +62,7 @@ def test_verify_core_runs_every_filter_bit_exact_at_the_benchmarks_cost(q15_on_m
     assert set(entries) == {"lab_15hp_rec", "lab_15hp_notch"}
     for prefix, e in entries.items():
         assert e["core"] == "cortex-m4f" and e["variant"] == "q15" and e["bit_exact"] is True
+        assert e["compiler"].startswith("arm-none-eabi-gcc") and e["worst_case_inputs"] >= 2
         row = _committed_row(prefix, "recgen q15")  # the benchmark's run of the same C
         assert f"{e['process_instructions_per_sample']:.1f}" == row[5]
         assert f"{e['process_cycles_per_sample']:.1f}" == row[7]
@@ -112,6 +116,22 @@ def test_a_changed_coefficient_is_not_bit_exact_on_the_core(lab_generate, tmp_pa
     assert by_filter["lab_15hp_notch"]["bit_exact"] is False
     (sentence,) = failures(entries)
     assert "lab_15hp_notch [q31] on the cortex-m4f" in sentence
+
+
+def test_c_that_does_not_cross_compile_is_a_failure_not_a_traceback(lab_generate, tmp_path):
+    _needs_emulator()
+    from recgen.cortexm.oncore import failures, run_on_cores
+
+    folder = tmp_path / "q15"
+    shutil.copytree(lab_generate / "q15", folder)
+    src = folder / "lab_15hp_rec.c"
+    src.write_text(src.read_text() + "\nthis is not C;\n")
+    entries = {e["filter"]: e for e in run_on_cores(folder, ("cortex-m4f",))}
+    bad = entries["lab_15hp_rec"]
+    assert bad["bit_exact"] is False and "error" in bad["error"]
+    assert entries["lab_15hp_notch"]["bit_exact"] is True
+    (sentence,) = failures(list(entries.values()))
+    assert sentence.startswith("lab_15hp_rec [q15] on the cortex-m4f (emulated, -O2): did not")
 
 
 def test_variants_the_core_does_not_run_are_listed_as_skipped(lab_generate):

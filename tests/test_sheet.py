@@ -263,3 +263,56 @@ def test_failed_build_sheet_leads_with_the_failures(build):
     top = html.split('id="inputs"')[0]
     assert 'class="failbox"' in top and "0.9 dB | 4 deg" in top and "&lt;PREFIX&gt; bad" in top
     assert "Do not commission" in top and "site_a.toml" in top
+
+
+def _core_entries() -> list[dict]:
+    """A ``recgen build --core`` report part: bit-exact, not buildable, and skipped filters."""
+    base = {"core": "cortex-m4f", "filter": "lab_15hp_notch", "opt": "-O2",
+            "compiler": "arm-none-eabi-gcc (test) 12.2"}  # fmt: skip
+    return [
+        {**base, "variant": "q31", "bit_exact": True, "samples": 160, "worst_case_inputs": 2,
+         "process_instructions_per_sample": 49.53, "process_cycles_per_sample": 56.8,
+         "step_instructions_per_call": 58.61, "step_cycles_per_call": 89.8, "code_bytes": 1336},
+        {**base, "variant": "f32", "bit_exact": False, "error": "x.c:3: error: expected ';'"},
+        {**base, "variant": "f64", "skipped": "not run: the cortex-m4f has a single-precision "
+         "FPU only"},
+    ]  # fmt: skip
+
+
+def test_sheet_shows_the_core_run_and_the_measured_dial_cost(build):
+    """--core on the sheet: the table, the failed and skipped rows, the dial's measured cell."""
+    from recgen.cortexm.oncore import failures
+
+    inputs, _ = build
+    entries = _core_entries()
+    report = {"filters": [], "compilers": [], "cortex_m": entries,
+              "cortex_m_failures": failures(entries)}  # fmt: skip
+    files = sheet_files(dataclasses.replace(inputs, verification=report))
+    md, html = files["sheet.md"], files["sheet.html"]
+    assert gfm_problems(md) == []
+    assert "arm-none-eabi-gcc (test) 12.2" in md and "arm-none-eabi-gcc (test) 12.2" in html
+    assert "| cortex-m4f | `lab_15hp_notch` | q31 | yes | 58.6 | 89.8 | 49.5 | 56.8 | 1336 |" in md
+    assert "| cortex-m4f | `lab_15hp_notch` | f32 | NO (x.c:3: error: expected ';') |" in md
+    assert "single-precision FPU only" in md
+    assert "lab_15hp_notch [f32] on the cortex-m4f (emulated, -O2): did not cross-compile" in md
+    # the dial: the q31 plan in the C carries its measured cost, no other plan does
+    q31 = md.split("Accuracy/cost dial, variant `q31`")[1].split("####")[0]
+    rows = [ln.split(" | ") for ln in q31.splitlines() if ln.startswith("| ") and "---" not in ln]
+    measured = [r for r in rows[1:] if r[3].strip()]  # the measured column, header skipped
+    assert len(measured) == 1 and measured[0][3] == "49.5" and "in the C" in measured[0][4]
+    assert "M4F instr/sample (measured)" in html
+
+
+def test_verify_text_reports_the_core_run():
+    from recgen.cortexm.oncore import failures
+    from recgen.verify.report import to_text
+
+    entries = _core_entries()
+    text = to_text({"directory": "d", "compilers": [], "filters": [], "passed": False,
+                    "cortex_m": entries, "cortex_m_failures": failures(entries)})  # fmt: skip
+    assert "arm-none-eabi-gcc (test) 12.2" in text
+    assert "lab_15hp_notch [q31] -O2: bit-exact vs reference model: yes; _step 58.6" in text
+    assert "[f32] -O2: FAILED: did not cross-compile or run: x.c:3: error" in text
+    assert "[f64]: skipped (not run" in text
+    verdict = "FAIL: 0 of 0 filters pass every check; 1 differ on an emulated core"
+    assert text.rstrip().endswith(verdict)

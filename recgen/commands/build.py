@@ -27,7 +27,7 @@ from pathlib import Path
 from recgen import swap
 from recgen.atomic import BUILD_MARKER, check_target
 from recgen.commands.common import add_config_argument, load_drive
-from recgen.commands.verify import add_core_argument, add_core_results
+from recgen.commands.verify import add_core_argument, add_core_results, core_option
 from recgen.errors import EXIT_DESIGN, EXIT_OK, DesignError
 from recgen.progress import Progress, add_quiet_argument
 
@@ -207,11 +207,7 @@ def run(args: argparse.Namespace) -> int:
 
     variants = parse_variants(args.variant or ["all"])
     usable_compilers(("gcc", "clang"))  # no compiler: exit 2 now, not a FAIL sheet later
-    cores = tuple(dict.fromkeys(getattr(args, "core", None) or ()))
-    if cores:
-        from recgen.cortexm.oncore import require_tools
-
-        require_tools(cores)
+    cores = core_option(args)
     progress = Progress(total=8, quiet=getattr(args, "quiet", False))
     with progress.stage("load and validate the drive"):
         drive = load_drive(args.config)

@@ -13,7 +13,7 @@ import sys
 from recgen.errors import EXIT_DESIGN, EXIT_OK, InputError
 from recgen.progress import Progress, add_quiet_argument
 
-__all__ = ["register", "run", "MAX_SAMPLES", "add_core_argument", "add_core_results"]
+__all__ = ["register", "run", "MAX_SAMPLES", "add_core_argument", "add_core_results", "core_option"]
 
 #: Most samples per stimulus kind (10x the default; more would take minutes and GBs).
 MAX_SAMPLES = 1_000_000
@@ -63,6 +63,16 @@ def add_core_argument(p: argparse.ArgumentParser) -> None:
     )
 
 
+def core_option(args: argparse.Namespace) -> tuple[str, ...]:
+    """The ``--core`` names given (each once), their tools checked: exit 2 before any work."""
+    cores = tuple(dict.fromkeys(getattr(args, "core", None) or ()))
+    if cores:
+        from recgen.cortexm.oncore import require_tools
+
+        require_tools(cores)
+    return cores
+
+
 def add_core_results(report: dict, cores: tuple[str, ...], path) -> None:
     """Run the filters under ``path`` on ``cores``; the results go into ``report["cortex_m"]``.
 
@@ -88,11 +98,7 @@ def run(args: argparse.Namespace) -> int:
     if samples > MAX_SAMPLES:
         raise InputError(f"--samples {samples} is too many: give at most {MAX_SAMPLES}")
     compilers = tuple(dict.fromkeys(args.cc)) if args.cc else ("gcc", "clang")
-    cores = tuple(dict.fromkeys(getattr(args, "core", None) or ()))
-    if cores:
-        from recgen.cortexm.oncore import require_tools
-
-        require_tools(cores)  # a missing cross compiler: exit 2 before any work
+    cores = core_option(args)
     quiet = getattr(args, "quiet", False)
     progress = Progress(total=1 + bool(cores), command="verify", quiet=quiet)
     result = verify_directory(

@@ -112,5 +112,8 @@ def kernel_output(fw: Firmware, name: str, impl, x: np.ndarray) -> np.ndarray:
     """
     k = KERNELS[name]
     coeffs, shift = cmsis_coefficients(k, cmsis_sections(impl))
-    y, *_ = _block(Machine(fw), k, (coeffs, shift, len(impl.sections)), x)
-    return y
+    m = Machine(fw)
+    inst = _setup(m, k, coeffs, shift, len(impl.sections))
+    px, py = m.put(x), m.alloc(x.nbytes)
+    m.call(k.name, inst, px, py, len(x))
+    return m.get(py, x.dtype, len(x))

@@ -26,7 +26,7 @@ from recgen.cortexm.emulator import Machine
 from recgen.cortexm.firmware import build_firmware, object_size
 from recgen.verify.build import STRICT_FLAGS
 
-__all__ = ["BLOCKS", "Cost", "measure_filter", "stimulus", "write_filter"]
+__all__ = ["BLOCKS", "Cost", "measure_filter", "outputs_match", "stimulus", "write_filter"]
 
 #: Two block lengths; per-sample figures of ``_process`` are their difference over 128.
 BLOCKS = (32, 160)
@@ -121,9 +121,19 @@ def _process(m: Machine, prefix: str, x: np.ndarray) -> tuple[np.ndarray, int, i
 
 
 def run_recgen(
-    src: Path, prefix: str, x: np.ndarray, core: Core, work: Path, opt: str
+    src: Path,
+    prefix: str,
+    x: np.ndarray,
+    core: Core,
+    work: Path,
+    opt: str,
+    extra: dict[str, np.ndarray] | None = None,
 ) -> tuple[FilterCost, dict[str, np.ndarray]]:
-    """Cost of the filter in ``src`` on ``core`` at ``opt`` and the emulated outputs."""
+    """Cost of the filter in ``src`` on ``core`` at ``opt`` and the emulated outputs.
+
+    ``extra`` ({name: input words}): more inputs run through ``_process`` from a
+    zero state (not counted); their outputs come back under the same names.
+    """
     flags = (opt, *STRICT_FLAGS)
     fw = build_firmware(
         [src], core, work, entry=[f"{prefix}_{f}" for f in ("init", "step", "process")],
@@ -143,7 +153,27 @@ def run_recgen(
         text_bytes=object_size(src, core, work / "obj", flags=flags, include_dirs=(src.parent,)),
         bit_exact=False,
     )
-    return cost, {"process": y_long, "process_short": y_short, "step": y_step}
+    ys = {"process": y_long, "process_short": y_short, "step": y_step}
+    for name, xe in (extra or {}).items():
+        ys[name] = _process(m, prefix, xe)[0]
+    return cost, ys
+
+
+def outputs_match(ys: dict[str, np.ndarray], ref: np.ndarray) -> bool:
+    """``_process`` over both blocks and ``_step`` sample by sample give exactly ``ref``'s words.
+
+    ``ref``: the expected output of the longer block (:data:`BLOCKS`) from a zero state.
+    """
+    n = BLOCKS[0]
+
+    def same(a: np.ndarray, b: np.ndarray) -> bool:
+        return np.array_equal(np.asarray(a, dtype=b.dtype).view(np.uint8), b.view(np.uint8))
+
+    return (
+        same(ys["process"], ref)
+        and same(ys["process_short"], ref[:n])
+        and same(ys["step"], ref[:n])
+    )
 
 
 def measure_filter(
@@ -158,10 +188,4 @@ def measure_filter(
     x = stimulus(impl, BLOCKS[1])
     cost, ys = run_recgen(src, prefix, x, core, work / f"{core.name}{opt}", opt)
     host = _host_outputs(src, prefix, impl.variant, x)
-    n = BLOCKS[0]
-    exact = (
-        np.array_equal(ys["process"].view(np.uint8), host.view(np.uint8))
-        and np.array_equal(ys["process_short"].view(np.uint8), host[:n].view(np.uint8))
-        and np.array_equal(ys["step"].view(np.uint8), host[:n].view(np.uint8))
-    )
-    return FilterCost(**{**cost.__dict__, "bit_exact": bool(exact)})
+    return FilterCost(**{**cost.__dict__, "bit_exact": outputs_match(ys, host)})

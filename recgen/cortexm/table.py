@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import functools
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, extract_sources
 from recgen.cortexm.cmsis_measure import build_kernels, kernel_output, measure_kernel
 from recgen.cortexm.cores import Core
 from recgen.cortexm.measure import Cost, measure_filter, stimulus
+from recgen.fixedpoint.plans import rms_error
 
 __all__ = [
     "BUILDS",
@@ -78,8 +79,9 @@ class Row:
     step: Cost
     code_bytes: int
     matches_host: str
-    #: CMSIS rows with ``error_inputs``: this build's output words on that input
-    error_output: object = field(default=None, compare=False, repr=False)
+    #: CMSIS rows with ``error_inputs``: RMS error (pu) of this build's own output on that
+    #: input against the float64 design (recgen.fixedpoint.plans.rms_error)
+    error_pu: float | None = None
 
 
 def format_row(r: Row) -> str:
@@ -124,8 +126,8 @@ def cmsis_rows(
 
     ``host_outputs`` maps (prefix, kernel) to the PyPI wheel's output words for
     the same stimulus; the row says whether the emulated kernel gives them.
-    ``error_inputs`` ({prefix: {variant: input words}}): each row also keeps
-    this build's output on that input (``error_output``).
+    ``error_inputs`` ({prefix: {variant: input words}}): each row also gives
+    the RMS error of this build's own output on that input (``error_pu``).
     """
     rows = []
     with tempfile.TemporaryDirectory(prefix="recgen-cmsis-") as tmp:
@@ -145,12 +147,13 @@ def cmsis_rows(
                             match = "bit-exact" if same else "differs"
                         if not kc.step_matches_block:
                             match += "; blockSize 1 differs"
-                        y = None
+                        err = None
                         if error_inputs is not None:
-                            y = kernel_output(fw, name, impl, error_inputs[prefix][v])
+                            xe = error_inputs[prefix][v]
+                            err = rms_error(impl, xe, kernel_output(fw, name, impl, xe))
                         rows.append(
                             Row(core.name, prefix, len(impl.sections), f"`{name}`", label,
-                                kc.process, kc.step, kc.kernel_bytes, match, y)
+                                kc.process, kc.step, kc.kernel_bytes, match, err)
                         )  # fmt: skip
     return rows
 

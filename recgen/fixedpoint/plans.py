@@ -44,10 +44,14 @@ __all__ = [
     "measured_rms_lsb",
     "plan_of",
     "predicted_rms_lsb",
+    "rms_error",
     "with_plan",
+    "BENCH_HEADROOM",
 ]
 
 TREATMENTS = ("plain", "feedback", "carry")
+#: the benchmark input's float64 output peak, as a fraction of the output limit
+BENCH_HEADROOM = 0.9
 
 
 def plan_of(impl: Implementation) -> tuple[str, ...]:
@@ -110,14 +114,10 @@ def measured_rms_lsb(impl: Implementation, n: int = 12000, seed: int = 20010615)
     of the output limit (full scale, or the clamp where lower), the input of
     benchmarks/bench_cmsis.py, so the figures compare with CMSIS-DSP's there.
     """
-    from scipy import signal
-
     from recgen.fixedpoint.reference import simulate
 
     x = bench_input(impl, n, seed)
-    ref = signal.sosfilt(impl.design_sos(), impl.input_from_word(x))
-    y = impl.from_word(np.asarray(simulate(impl, x)))
-    return float(np.sqrt(np.mean((y - ref) ** 2)) / impl.lsb_pu)
+    return rms_error(impl, x, simulate(impl, x)) / impl.lsb_pu
 
 
 def bench_input(impl: Implementation, n: int = 12000, seed: int = 20010615) -> np.ndarray:
@@ -129,4 +129,18 @@ def bench_input(impl: Implementation, n: int = 12000, seed: int = 20010615) -> n
     peak = np.max(np.abs(signal.sosfilt(impl.design_sos(), u)))
     clamp = impl.output_clamp
     limit = impl.output_full_scale if clamp is None else min(impl.output_full_scale, clamp)
-    return impl.to_word(u * min(1.0, 0.9 * limit / peak))
+    return impl.to_word(u * min(1.0, BENCH_HEADROOM * limit / peak))
+
+
+def rms_error(impl: Implementation, x_words: np.ndarray, y_words: np.ndarray, sos=None) -> float:
+    """RMS (pu) of output words ``y_words`` against float64 sosfilt of the design on ``x_words``.
+
+    ``sos``: sections to evaluate in float64 instead of taking ``y_words`` (e.g. the
+    stored coefficients, for the coefficient-quantisation part alone).
+    """
+    from scipy import signal
+
+    x_pu = impl.input_from_word(x_words)
+    ref = signal.sosfilt(impl.design_sos(), x_pu)
+    y = signal.sosfilt(sos, x_pu) if sos is not None else impl.from_word(np.asarray(y_words))
+    return float(np.sqrt(np.mean((y - ref) ** 2)))

@@ -636,30 +636,40 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
         "rows": rows,
         "notes": notes,
         "cores": core_rows(report.get("cortex_m") or []),
+        "core_compiler": next(
+            (e["compiler"] for e in report.get("cortex_m") or [] if "compiler" in e), ""
+        ),
     }
 
 
 def core_rows(entries: list[Mapping]) -> list[dict]:
     """``recgen build --core``: each filter as it ran on an emulated Cortex-M core."""
+    from recgen.names import VARIANTS
+
     rows = []
-    order = {v: i for i, v in enumerate(("f64", "f32", "q31", "q15"))}
+    order = {v: i for i, v in enumerate(VARIANTS)}
     for e in sorted(
         entries, key=lambda e: ("skipped" in e, e["core"], e["filter"], order.get(e["variant"], 9))
     ):
-        ran = "skipped" not in e
+        ran = "skipped" not in e and "error" not in e
+
+        def cell(key: str, digits: str = ".1f", e=e, ran=ran) -> str:
+            return format(e[key], digits) if ran else "-"
+
         rows.append(
             {
                 "core": e["core"],
                 "filter": e["filter"],
                 "variant": e["variant"],
-                "bit_exact": ("yes" if e["bit_exact"] else "NO") if ran else "-",
-                "step": f"{e['step_instructions_per_call']:.1f}" if ran else "-",
-                "step_cycles": f"{e['step_cycles_per_call']:.1f}" if ran else "-",
-                "process": f"{e['process_instructions_per_sample']:.1f}" if ran else "-",
-                "process_cycles": f"{e['process_cycles_per_sample']:.1f}" if ran else "-",
-                "code": str(e["code_bytes"]) if ran else "-",
-                "note": "" if ran else e["skipped"],
-                "ok": not ran or bool(e["bit_exact"]),
+                "opt": e["opt"],
+                "bit_exact": "-" if "skipped" in e else ("yes" if e["bit_exact"] else "NO"),
+                "step": cell("step_instructions_per_call"),
+                "step_cycles": cell("step_cycles_per_call"),
+                "process": cell("process_instructions_per_sample"),
+                "process_cycles": cell("process_cycles_per_sample"),
+                "code": cell("code_bytes", "d"),
+                "note": e.get("skipped") or e.get("error", ""),
+                "ok": "skipped" in e or bool(e["bit_exact"]),
             }
         )
     return rows

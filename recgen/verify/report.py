@@ -155,17 +155,25 @@ def _core_lines(entries: list[dict] | None) -> list[str]:
     """The ``--core`` runs: per core and filter, bit-exactness and the cost per sample."""
     if not entries:
         return []
-    lines = ["", "on the emulated core (arm-none-eabi-gcc, strict flags; recgen.cortexm):"]
+    compiler = next((e["compiler"] for e in entries if "compiler" in e), "arm-none-eabi-gcc")
+    lines = [
+        "",
+        f"on the emulated core ({compiler}, strict flags; recgen.cortexm): every output word "
+        "against the reference model (integer model; float model for f32) on white noise and "
+        "the worst-case input of each section output and the output stage",
+    ]
     for e in entries:
         head = f"  {e['core']} {e['filter']} [{e['variant']}]"
         if "skipped" in e:
             lines.append(f"{head}: skipped ({e['skipped']})")
-            continue
-        lines.append(
-            f"{head} {e['opt']}: bit-exact vs integer model: {_g(e['bit_exact'])}; "
-            f"_step {e['step_instructions_per_call']:.1f} instructions per call "
-            f"({e['step_cycles_per_call']:.1f} cycles est.), _process "
-            f"{e['process_instructions_per_sample']:.1f} per sample in a block "
-            f"({e['process_cycles_per_sample']:.1f} cycles est.), code {e['code_bytes']} bytes"
-        )
+        elif "error" in e:
+            lines.append(f"{head} {e['opt']}: FAILED: did not cross-compile or run: {e['error']}")
+        else:
+            lines.append(
+                f"{head} {e['opt']}: bit-exact vs reference model: {_g(e['bit_exact'])}; "
+                f"_step {e['step_instructions_per_call']:.1f} instructions per call "
+                f"({e['step_cycles_per_call']:.1f} cycles est.), _process "
+                f"{e['process_instructions_per_sample']:.1f} per sample in a block "
+                f"({e['process_cycles_per_sample']:.1f} cycles est.), code {e['code_bytes']} bytes"
+            )
     return lines
