@@ -214,6 +214,35 @@ def test_c_equals_the_reference_with_and_without_the_proof(built, prefix):
     np.testing.assert_array_equal(y, simulate(impl, xs, steady=x0))
 
 
+def test_init_steady_then_worst_cases_stay_within_the_proved_bounds(built):
+    """init_steady at -/+ full scale, then a changing input: the proof's claim for _nosat.
+
+    The bounds cover the samples after ``init_steady`` because it sets an exact fixed
+    point of the step (a1 + a2 <= 0); from either end of full scale, each section's
+    worst-case input and its negation keep every proved section's output within its
+    bound, and the C (init_steady, then _process) equals the reference.
+    """
+    lib, _, impls = built
+    checked = 0
+    for prefix, impl in impls.items():
+        rep = analyse_bounds(impl)
+        proved = saturation_proof(impl, rep).sections
+        if not any(proved):
+            continue
+        info = np.iinfo(impl.to_word(np.zeros(1)).dtype)
+        ws = [rep.worst_case_words(f"s{j}.y", 601) for j in range(len(impl.sections))]
+        xs = np.stack([*ws, *(np.where(w == info.max, info.min, info.max) for w in ws)])
+        for x0 in (info.min, info.max):
+            y, peak = simulate(impl, xs, steady=x0, trace=True)
+            for i, ok in enumerate(proved):
+                bound = rep.node(f"s{i}.y").bound
+                assert not ok or np.max(peak[f"s{i}.y"]) <= bound, (prefix, i, x0)
+            for row, want in zip(xs, y, strict=True):
+                np.testing.assert_array_equal(_run(lib, prefix, impl, row, steady=x0), want)
+            checked += 1
+    assert checked >= 8  # rec_linf_q31/q15, rec_l1_q31/q15, two ends each
+
+
 def test_forcing_nosat_without_the_proof_changes_the_words(tmp_path):
     """The saturating steps matter where the proof fails: forced off, the C leaves the spec."""
     impl = _impl("notch_linf_q31")
