@@ -282,7 +282,7 @@ RECGEN_INLINE int32_t recgen_df1_i32_step_nosat(recgen_df1_i32_t *s, const int32
 /*
  * Steady state for a constant input x: y = sat32(round(B x / D)) with
  * B = b0 + b1 + b2, D = 2^q + a1 + a2 (> 0, checked by the generator). For
- * a1 + a2 < 0 this is an exact fixed point of recgen_df1_i32_step.
+ * a1 + a2 <= 0 this is an exact fixed point of recgen_df1_i32_step.
  */
 RECGEN_INLINE int32_t recgen_df1_i32_steady(recgen_df1_i32_t *s, const int32_t *c, int32_t x)
 {
