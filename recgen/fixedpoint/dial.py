@@ -12,10 +12,20 @@ helpers the C calls, and verify checks the chosen plan bit for bit.
 The cost of a plan must be known while building, where no cross compiler or
 emulator need be installed, so it comes from :func:`estimated_m4f_instructions`:
 the operations the generated C executes per sample (32x32->64 multiplies,
-round-and-saturate steps, the output clamp), weighted by per-operation costs
-fitted by least squares to the emulated Cortex-M4F counts of every plan of
-the lab filters (``benchmarks/bench_plans.py``, strict ``-O2``). The test
-suite checks the estimate against the emulator; the sheet shows both.
+roundings, the residue bookkeeping, the output clamp), weighted by
+per-operation costs fitted by least squares to the emulated Cortex-M4F counts
+of every plan of the lab filters (``benchmarks/bench_plans.py``, strict
+``-O2``). The test suite checks the estimate against the emulator; the sheet
+shows both.
+
+What the model does not see: whether a section keeps its saturation test.
+Every lab plan it is fitted on steps all sections without it (the overflow
+proof holds there, :mod:`recgen.fixedpoint.inrange`), and the output stage,
+which always saturates, is in every plan and so in the weights. A section
+that keeps the test (``a1 + a2 > 0``, a notch above a third of Nyquist)
+costs about five instructions more per sample than estimated
+(docs/cortexm.md); a ``sat`` count would need measured plans with such
+sections to fit its weight, which the benchmark does not have.
 """
 
 from __future__ import annotations
@@ -64,7 +74,11 @@ M4F_WEIGHTS = _load_weights()
 
 
 def operation_counts(impl: Implementation) -> dict[str, int]:
-    """What the generated C executes per sample of fixed-point ``impl``, by kind."""
+    """What the generated C executes per sample of fixed-point ``impl``, by kind.
+
+    Not counted: the saturation test a section keeps without the overflow proof
+    (see the module docstring); every rounding counts alike.
+    """
     macs = rounds = wide = 0
     for sec in impl.sections:
         b_nz = sum(int(v) != 0 for v in sec.b)
