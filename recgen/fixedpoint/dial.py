@@ -176,7 +176,7 @@ def fit_weights(points) -> dict[str, float]:
     """
     import numpy as np
 
-    keys = list(M4F_WEIGHTS)
+    keys = list(operation_counts(points[0][0]))  # every kind counted, not only the fitted ones
     a = np.array([[operation_counts(im)[k] for k in keys] for im, _ in points], dtype=float)
     b = np.array([c for _, c in points], dtype=float)
     w, *_ = np.linalg.lstsq(a, b, rcond=None)
