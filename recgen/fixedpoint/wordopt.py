@@ -245,10 +245,6 @@ def optimise_words(
     return words, gw
 
 
-def _float32_rows(words: list[np.ndarray]) -> np.ndarray:
-    return np.array([[w[0], w[1], w[2], 1.0, w[3], w[4]] for w in words], dtype=float)
-
-
 def _ulp_steps(w: float, d: int) -> float:
     """``w`` (a nonzero float32) moved ``d`` float32 ulps away from zero (toward it when d < 0).
 
@@ -290,7 +286,8 @@ def optimise_float32_words(rows: np.ndarray, radius: float) -> list[np.ndarray]:
     words = [np.r_[r[:3], r[4:]].astype(np.float32).astype(float) for r in rows]
     steps = [np.spacing(w.astype(np.float32)).astype(float) for w in words]
     structure = [_ties(w) for w in words]
-    found = _closest_steps(_float32_rows(words), 1.0, steps, structure, h_design, None, RIDGE_STEPS)
+    unit = [31] * len(words)  # shift 31: _rows and response_error take the words as they are
+    found = _closest_steps(_rows(words, unit), 1.0, steps, structure, h_design, None, RIDGE_STEPS)
     new = [w.copy() for w in words]
     for i, j, dd in found:
         new[i][j] = _ulp_steps(words[i][j], dd)
@@ -299,8 +296,7 @@ def optimise_float32_words(rows: np.ndarray, radius: float) -> list[np.ndarray]:
                 new[i][jj] = sgn * new[i][j]
     if not all(np.all(np.isfinite(w)) for w in new):
         return words
-    delta = np.zeros(len(h_design))
-    delta[0] = 1.0
-    err_new = np.linalg.norm(signal.sosfilt(_float32_rows(new), delta) - h_design)
-    err_round = np.linalg.norm(signal.sosfilt(_float32_rows(words), delta) - h_design)
-    return new if err_new < err_round else words
+    closer = response_error(new, unit, 1.0, 31, h_design) < response_error(
+        words, unit, 1.0, 31, h_design
+    )
+    return new if closer else words
