@@ -99,23 +99,40 @@ RECGEN_INLINE int32_t recgen_sat_i32(int64_t v)
 }
 
 /*
- * floor((v + 2^(q-1)) / 2^q), round to nearest with ties up, for 1 <= q <= 62.
- * Requires v + 2^(q-1) < 2^63 (proved by the generator). Flipping the sign
- * bit of the two's-complement pattern gives u = v + 2^63 in [0, 2^64) with
- * no wrap-around; adding 2^(q-1) then stays below 2^64 too, so the shift is
- * a logical one on a non-negative number (nothing trips
- * -fsanitize=unsigned-integer-overflow), and (u >> q) < 2^(64-q) <= 2^63
- * converts back without overflow.
+ * u = v + 2^63 + 2^(q-1), the biased value every rounding below starts from, for
+ * 1 <= q <= 62. Requires v + 2^(q-1) < 2^63 (proved by the generator). Flipping
+ * the sign bit of the two's-complement pattern gives v + 2^63 in [0, 2^64) with
+ * no wrap-around; adding 2^(q-1) then stays below 2^64 too (nothing trips
+ * -fsanitize=unsigned-integer-overflow). u ^ 2^63 is the two's-complement
+ * pattern of v + 2^(q-1), and since 2^63 is a multiple of 2^q, the low q bits
+ * of u are (v + 2^(q-1)) mod 2^q.
+ */
+RECGEN_INLINE uint64_t recgen_round_bias(int64_t v, unsigned q)
+{
+    return ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
+}
+
+/* The low 32 bits of p as int32, through an unsigned bias (no implementation-defined conversion). */
+RECGEN_INLINE int32_t recgen_low_i32(uint64_t p)
+{
+    return (int32_t)((int64_t)((uint32_t)p ^ 0x80000000u) - (int64_t)0x80000000u);
+}
+
+/*
+ * floor((v + 2^(q-1)) / 2^q), round to nearest with ties up, for 1 <= q <= 62,
+ * same requirement on v. u = recgen_round_bias(v, q) >> q is a logical shift of
+ * a non-negative number, and (u >> q) < 2^(64-q) <= 2^63 converts back without
+ * overflow.
  */
 RECGEN_INLINE int64_t recgen_round_shift(int64_t v, unsigned q)
 {
-    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
+    uint64_t u = recgen_round_bias(v, q);
     return (int64_t)(u >> q) - (int64_t)((uint64_t)1 << (63u - q));
 }
 
 /*
  * sat32(recgen_round_shift(v, q)) in one pass, for 1 <= q <= 31, same
- * requirement on v. u is recgen_round_shift's biased value (no wrap-around),
+ * requirement on v. u is recgen_round_bias(v, q) (no wrap-around),
  * s = u ^ 2^63 the two's-complement pattern of w = v + 2^(q-1), and m all
  * ones when w < 0, else zero. floor(w / 2^q) fits int32 exactly when
  * -2^(31+q) <= w < 2^(31+q), i.e. when the bits of s from bit 31+q up all
@@ -131,7 +148,7 @@ RECGEN_INLINE int64_t recgen_round_shift(int64_t v, unsigned q)
  */
 RECGEN_INLINE int32_t recgen_round_sat_res_i32(int64_t v, unsigned q, int32_t *e)
 {
-    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
+    uint64_t u = recgen_round_bias(v, q);
     uint64_t s = u ^ ((uint64_t)1 << 63);
     uint64_t m = (s >> 63) != 0u ? ~(uint64_t)0 : (uint64_t)0;
     uint64_t low = u & (((uint64_t)1 << q) - 1u);
@@ -139,18 +156,18 @@ RECGEN_INLINE int32_t recgen_round_sat_res_i32(int64_t v, unsigned q, int32_t *e
     if (((s ^ m) >> (31u + q)) != 0u) {
         return m != 0u ? INT32_MIN : INT32_MAX;
     }
-    return (int32_t)((int64_t)((uint32_t)(s >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
+    return recgen_low_i32(s >> q);
 }
 
 /* sat32(recgen_round_shift(v, q)) for 1 <= q <= 31 (recgen_round_sat_res_i32 without e). */
 RECGEN_INLINE int32_t recgen_round_sat_i32(int64_t v, unsigned q)
 {
-    uint64_t s = (((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u))) ^ ((uint64_t)1 << 63);
+    uint64_t s = recgen_round_bias(v, q) ^ ((uint64_t)1 << 63);
     uint64_t m = (s >> 63) != 0u ? ~(uint64_t)0 : (uint64_t)0;
     if (((s ^ m) >> (31u + q)) != 0u) {
         return m != 0u ? INT32_MIN : INT32_MAX;
     }
-    return (int32_t)((int64_t)((uint32_t)(s >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
+    return recgen_low_i32(s >> q);
 }
 
 /*
@@ -159,7 +176,7 @@ RECGEN_INLINE int32_t recgen_round_sat_i32(int64_t v, unsigned q)
  * that range is proved: for the rounded residue terms by the coefficient sum rule
  * (for any operands, see recgen_df1w_i32_step), for a section's output by the
  * generator's bound analysis (the _nosat steps; docs/arithmetic.md). u is
- * recgen_round_shift's biased value (no wrap-around); it differs from
+ * recgen_round_bias(v, q) (no wrap-around); it differs from
  * the two's-complement pattern of v + 2^(q-1) in bit 63 only, which u >> q moves to
  * bit 63 - q >= 32, so the low 32 bits of u >> q (a logical shift of a non-negative
  * number) are those of floor((v + 2^(q-1)) / 2^q). They go to int32 through an
@@ -168,8 +185,8 @@ RECGEN_INLINE int32_t recgen_round_sat_i32(int64_t v, unsigned q)
  */
 RECGEN_INLINE int32_t recgen_round_i32(int64_t v, unsigned q)
 {
-    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
-    return (int32_t)((int64_t)((uint32_t)(u >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
+    uint64_t u = recgen_round_bias(v, q);
+    return recgen_low_i32(u >> q);
 }
 
 /*
@@ -179,16 +196,16 @@ RECGEN_INLINE int32_t recgen_round_i32(int64_t v, unsigned q)
  */
 RECGEN_INLINE int32_t recgen_round_res_i32(int64_t v, unsigned q, int32_t *e)
 {
-    uint64_t u = ((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u));
+    uint64_t u = recgen_round_bias(v, q);
     uint64_t low = u & (((uint64_t)1 << q) - 1u);
     *e = (int32_t)((int64_t)low - (int64_t)((uint64_t)1 << (q - 1u)));
-    return (int32_t)((int64_t)((uint32_t)(u >> q) ^ 0x80000000u) - (int64_t)0x80000000u);
+    return recgen_low_i32(u >> q);
 }
 
 /* sat16(recgen_round_shift(v, q)) for 1 <= q <= 47: in range when -2^(15+q) <= w < 2^(15+q). */
 RECGEN_INLINE int16_t recgen_round_sat_i16(int64_t v, unsigned q)
 {
-    uint64_t s = (((uint64_t)v ^ ((uint64_t)1 << 63)) + ((uint64_t)1 << (q - 1u))) ^ ((uint64_t)1 << 63);
+    uint64_t s = recgen_round_bias(v, q) ^ ((uint64_t)1 << 63);
     uint64_t m = (s >> 63) != 0u ? ~(uint64_t)0 : (uint64_t)0;
     if (((s ^ m) >> (15u + q)) != 0u) {
         return m != 0u ? INT16_MIN : INT16_MAX;
