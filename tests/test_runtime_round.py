@@ -1,25 +1,25 @@
-"""Rounding without the saturation test: the runtime helpers and where the generator uses them.
+"""Rounding without the saturation test: where the generator uses it.
 
-``recgen_round_i32`` / ``recgen_round_res_i32`` give floor((v + 2^(q-1)) / 2^q)
-(and the residue) for every v whose result fits int32, and the low 32 bits of
-that floor outside (never anything undefined: clang's sanitizers, which also
-flag well-defined unsigned wrap-around, must stay silent). The generator emits
-the ``_nosat`` section steps only where :func:`recgen.fixedpoint.inrange.saturation_proof`
-holds; a section without the proof keeps the saturating step, and on inputs
-that saturate it the C still equals the reference bit for bit, while the same
-filter forced onto the ``_nosat`` steps does not (the choice matters).
+The helpers themselves (``recgen_round_i32`` / ``recgen_round_res_i32``: the
+exact floor wherever it fits int32, its low 32 bits outside, nothing undefined)
+are checked beside the saturating ones in tests/test_runtime_round_sat.py. The
+generator emits the ``_nosat`` section steps only where
+:func:`recgen.fixedpoint.inrange.saturation_proof` holds; a section without the
+proof keeps the saturating step, and on inputs that saturate it the C still
+equals the reference bit for bit, while the same filter forced onto the
+``_nosat`` steps does not (the choice matters).
 """
 
 from __future__ import annotations
 
 import ctypes
 import re
-import shutil
 import subprocess
 
 import numpy as np
 import pytest
 from _arith_cases import lab_notch, lab_rec, notch
+from cinfra import require
 
 from recgen.codegen import emit, render_filter, runtime_files
 from recgen.discrete import discretize, to_sos
@@ -29,80 +29,6 @@ from recgen.verify.build import STRICT_FLAGS
 
 SHA = "cd" * 32
 _CT = {"q31": ctypes.c_int32, "q15": ctypes.c_int16}
-
-
-def _cases(qmax: int = 31) -> list[tuple[int, int]]:
-    """(v, q): the ends of the int32 result range -/+ 3, ties, zero, random in and out of it."""
-    rng = np.random.default_rng(11)
-    out = []
-    for q in range(1, qmax + 1):
-        half = 1 << (q - 1)
-        top = (1 << 63) - half - 1  # largest v with v + 2^(q-1) < 2^63
-        lo, hi = -(1 << (31 + q)) - half, (1 << (31 + q)) - half - 1  # result in int32
-        vs = {0, 1, -1, half, -half, half - 1, -half - 1, lo, hi, top, -(1 << 63)}
-        for e in (lo, hi, lo - 1, hi + 1):
-            vs.update(e + d for d in range(-3, 4))
-        vs.update(int(x) for x in rng.integers(lo, hi, 12, endpoint=True))
-        vs.update(int(x) for x in rng.integers(-(1 << 62), 1 << 62, 4))  # mostly outside
-        out += [(v, q) for v in sorted(vs) if -(1 << 63) <= v <= top]
-    return out
-
-
-def _driver(cases) -> str:
-    def lit(v: int) -> str:
-        return "INT64_MIN" if v == -(1 << 63) else f"INT64_C({v})"
-
-    rows = ",\n".join(f"    {{{lit(v)}, {q}u}}" for v, q in cases)
-    return f"""#include <stdio.h>
-#include <inttypes.h>
-#include "recgen_runtime.h"
-typedef struct {{ int64_t v; unsigned q; }} case_t;
-static const case_t c[] = {{
-{rows}
-}};
-int main(void)
-{{
-    size_t i;
-    for (i = 0u; i < sizeof c / sizeof c[0]; ++i) {{
-        int32_t e = 0;
-        int32_t y = recgen_round_res_i32(c[i].v, c[i].q, &e);
-        printf("%" PRId32 " %" PRId32 " %" PRId32 "\\n", y, e, recgen_round_i32(c[i].v, c[i].q));
-    }}
-    return 0;
-}}
-"""
-
-
-@pytest.mark.parametrize("cc", ["gcc", "clang"])
-def test_round_without_saturation_matches_exact_integers(tmp_path, cc):
-    exe_cc = shutil.which(cc)
-    if exe_cc is None:
-        pytest.skip(f"{cc} not found: install {cc}")
-    for name, text in runtime_files().items():
-        (tmp_path / name).write_text(text)
-    cases = _cases()
-    (tmp_path / "drv.c").write_text(_driver(cases))
-    san = ["-fsanitize=undefined,integer,implicit-conversion", "-fno-sanitize-recover=all"]
-    flags = [*STRICT_FLAGS, "-O1", *(san if cc == "clang" else [])]
-    exe = tmp_path / "drv"
-    cmd = [exe_cc, *flags, "-I", str(tmp_path), "-o", str(exe), str(tmp_path / "drv.c")]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0 and cc == "clang" and "sanitizer" in r.stderr.lower():
-        pytest.skip(f"clang cannot link UBSan here: {r.stderr.strip()[:200]}")
-    assert r.returncode == 0, r.stderr
-    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=30)
-    assert run.returncode == 0 and "runtime error" not in run.stderr, run.stderr
-    lines = run.stdout.split("\n")
-    assert len(lines) == len(cases) + 1
-    inside = 0
-    for (v, q), line in zip(cases, lines, strict=False):
-        y, e, y2 = (int(t) for t in line.split())
-        want = (v + (1 << (q - 1))) >> q  # Python: exact floor
-        wrapped = (want + (1 << 31)) % (1 << 32) - (1 << 31)  # documented outside the range
-        assert (y, y2) == (wrapped, wrapped), (v, q, line)
-        assert e == v - want * (1 << q), (v, q, line)  # -2^(q-1) <= e < 2^(q-1) always
-        inside += -(1 << 31) <= want < (1 << 31)
-    assert inside > len(cases) // 2
 
 
 def _hf_notch():
@@ -129,9 +55,7 @@ def _impl(prefix: str):
 
 
 def _build(tmp_path, impls, proof=None, flags=()):
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        pytest.skip("gcc not found: install gcc")
+    require("gcc")
     files = dict(runtime_files())
     for prefix, impl in impls.items():
         if proof is not None:  # the emitter with a forced proof (the test's teeth)
@@ -144,7 +68,7 @@ def _build(tmp_path, impls, proof=None, flags=()):
         (tmp_path / name).write_text(text)
     lib = tmp_path / "libf.so"
     srcs = [str(tmp_path / f"{p}.c") for p in impls]
-    cmd = [gcc, *STRICT_FLAGS, *flags, "-O2", "-fPIC", "-shared", "-o", str(lib), *srcs]
+    cmd = ["gcc", *STRICT_FLAGS, *flags, "-O2", "-fPIC", "-shared", "-o", str(lib), *srcs]
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     return ctypes.CDLL(str(lib)), files

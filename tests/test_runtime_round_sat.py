@@ -1,4 +1,4 @@
-"""c_runtime's fused round-and-saturate helpers against Python's exact integers.
+"""c_runtime's rounding helpers, with and without the saturation test, against exact integers.
 
 ``recgen_round_sat_i32`` / ``_res_i32`` / ``_i16`` replace
 ``sat(recgen_round_shift(v, q))`` in the section and output steps (cheaper on
@@ -6,17 +6,20 @@ a 32-bit core: one high-word test instead of a 64-bit bias subtraction and
 two 64-bit compares). They must give exactly floor((v + 2^(q-1)) / 2^q)
 saturated, and the residue v - y 2^q, for every q the tables allow and for v
 at and around each saturation edge, the rounding ties and the ends of the
-proved range; under clang's sanitizers (which also flag well-defined unsigned
-wrap-around) they must do nothing undefined or wrapping.
+proved range. ``recgen_round_i32`` / ``_res_i32`` (the ``_nosat`` steps and
+the residue terms) must give the same floor wherever it fits int32 and its
+low 32 bits outside, with the same residue. Under clang's sanitizers (which
+also flag well-defined unsigned wrap-around) none of them may do anything
+undefined or wrapping. One driver prints every helper's result per case.
 """
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 
 import numpy as np
 import pytest
+from cinfra import require
 
 from recgen.codegen import runtime_files
 from recgen.verify.build import STRICT_FLAGS
@@ -25,7 +28,12 @@ STRICT = list(STRICT_FLAGS)  # the flags verify compiles every generated file wi
 
 
 def _cases(width: int, qmax: int) -> list[tuple[int, int]]:
-    """(v, q): the saturation edges 2^(width-1+q) -/+ 2^(q-1) +- 2, ties, zero, range ends."""
+    """(v, q): the saturation edges 2^(width-1+q) -/+ 2^(q-1) +- 3, ties, zero, range ends, random.
+
+    The random values are drawn both inside the range whose rounded result fits
+    ``width`` bits (where the helpers without the test must be exact) and across
+    the whole int64 range (mostly outside it).
+    """
     rng = np.random.default_rng(7)
     out = []
     for q in range(1, qmax + 1):
@@ -36,17 +44,18 @@ def _cases(width: int, qmax: int) -> list[tuple[int, int]]:
         for e in (edge, -edge):
             for d in range(-3, 4):
                 vs.update({e - half + d, e + d})
+        lo, hi = -edge - half, min(edge - half - 1, top)  # the rounded result fits
+        vs.update(int(x) for x in rng.integers(lo, hi, 12, endpoint=True))
         vs.update(int(x) for x in rng.integers(-(1 << 62), 1 << 62, 8))
         vs.update(int(x) >> max(0, 61 - width - q) for x in rng.integers(-(1 << 62), 1 << 62, 8))
-        out += [(v, q) for v in sorted(vs) if v <= top]
+        out += [(v, q) for v in sorted(vs) if -(1 << 63) <= v <= top]
     return out
 
 
-def _want(v: int, q: int, width: int) -> tuple[int, int]:
-    y = (v + (1 << (q - 1))) >> q  # Python: exact floor
-    e = v - y * (1 << q)
-    lo, hi = -(1 << (width - 1)), (1 << (width - 1)) - 1
-    return min(max(y, lo), hi), e
+def _exact(v: int, q: int) -> tuple[int, int]:
+    """Python's floor((v + 2^(q-1)) / 2^q) and the residue v - y 2^q."""
+    y = (v + (1 << (q - 1))) >> q
+    return y, v - y * (1 << q)
 
 
 def _driver(cases32, cases16) -> str:
@@ -70,9 +79,13 @@ int main(void)
     size_t i;
     for (i = 0u; i < sizeof c32 / sizeof c32[0]; ++i) {{
         int32_t e = 0;
-        int32_t y = recgen_round_sat_res_i32(c32[i].v, c32[i].q, &e);
-        printf("%" PRId32 " %" PRId32 " %" PRId32 "\\n", y, e,
-               recgen_round_sat_i32(c32[i].v, c32[i].q));
+        int32_t f = 0;
+        int64_t v = c32[i].v;
+        unsigned q = c32[i].q;
+        int32_t y = recgen_round_sat_res_i32(v, q, &e);
+        int32_t z = recgen_round_res_i32(v, q, &f);
+        printf("%" PRId32 " %" PRId32 " %" PRId32 " %" PRId32 " %" PRId32 " %" PRId32 "\\n",
+               y, e, recgen_round_sat_i32(v, q), z, f, recgen_round_i32(v, q));
     }}
     for (i = 0u; i < sizeof c16 / sizeof c16[0]; ++i) {{
         printf("%d\\n", (int)recgen_round_sat_i16(c16[i].v, c16[i].q));
@@ -95,26 +108,28 @@ def source(tmp_path_factory):
 def _check(out: str, c32, c16):
     lines = out.split("\n")
     assert len(lines) == len(c32) + len(c16) + 1
+    inside = 0
     for (v, q), line in zip(c32, lines, strict=False):
-        y, e, y2 = (int(t) for t in line.split())
-        wy, we = _want(v, q, 32)
-        assert (y, y2) == (wy, wy), (v, q, line)
-        if abs(we) < (1 << 31):  # the residue is defined for every v: -2^(q-1) <= e < 2^(q-1)
-            assert e == we, (v, q, line)
+        y, e, y2, z, f, z2 = (int(t) for t in line.split())
+        want, res = _exact(v, q)  # -2^(q-1) <= res < 2^(q-1): defined for every v
+        sat = min(max(want, -(1 << 31)), (1 << 31) - 1)
+        wrapped = (want + (1 << 31)) % (1 << 32) - (1 << 31)  # documented outside the range
+        assert (y, y2, e) == (sat, sat, res), ("sat", v, q, line)
+        assert (z, z2, f) == (wrapped, wrapped, res), ("nosat", v, q, line)
+        inside += want == sat
+    assert inside > len(c32) // 2  # most cases where the helpers without the test are exact
     for (v, q), line in zip(c16, lines[len(c32) :], strict=False):
-        assert int(line) == _want(v, q, 16)[0], (v, q, line)
+        assert int(line) == min(max(_exact(v, q)[0], -(1 << 15)), (1 << 15) - 1), (v, q, line)
 
 
 @pytest.mark.parametrize("cc", ["gcc", "clang"])
-def test_round_sat_matches_exact_integers(source, cc):
+def test_round_helpers_match_exact_integers(source, cc):
     d, c32, c16 = source
-    exe_cc = shutil.which(cc)
-    if exe_cc is None:
-        pytest.skip(f"{cc} not found: install {cc}")
+    require(cc)
     exe = d / f"drv_{cc}"
     san = ["-fsanitize=undefined,integer,implicit-conversion", "-fno-sanitize-recover=all"]
     flags = [*STRICT, "-O1", *(san if cc == "clang" else [])]
-    r = subprocess.run([exe_cc, *flags, "-I", str(d), "-o", str(exe), str(d / "drv.c")],
+    r = subprocess.run([cc, *flags, "-I", str(d), "-o", str(exe), str(d / "drv.c")],
                        capture_output=True, text=True)  # fmt: skip
     if r.returncode != 0 and cc == "clang" and "sanitizer" in r.stderr.lower():
         pytest.skip(f"clang cannot link UBSan here: {r.stderr.strip()[:200]}")
