@@ -150,7 +150,7 @@ def test_init_steady_then_worst_cases_stay_within_the_proved_bounds(built):
     checked = 0
     for prefix, impl in impls.items():
         rep = analyse_bounds(impl)
-        proved = saturation_proof(impl, rep).sections
+        proved = saturation_proof(impl).sections
         if not any(proved):
             continue
         info = np.iinfo(impl.to_word(np.zeros(1)).dtype)

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from recgen.fixedpoint.bounds import BoundsReport, analyse_bounds
+from recgen.fixedpoint.bounds import analyse_bounds
 from recgen.fixedpoint.formats import Implementation
 
 __all__ = ["SaturationProof", "saturation_proof"]
@@ -51,16 +51,22 @@ class SaturationProof:
     sections: tuple[bool, ...]
 
 
-def saturation_proof(impl: Implementation, bounds: BoundsReport | None = None) -> SaturationProof:
-    """Read ``impl``'s bound analysis (computed if not given) for the dead saturation tests."""
+def saturation_proof(impl: Implementation) -> SaturationProof:
+    """Read ``impl``'s bound analysis for the dead saturation tests.
+
+    The analysis is run here on ``impl`` itself (a few milliseconds), so the
+    proof always belongs to the words and plan being emitted.
+    """
     if not impl.is_fixed:
         raise ValueError(f"variant {impl.variant}: saturation proofs are for fixed point only")
-    rep = analyse_bounds(impl) if bounds is None else bounds
+    rep = analyse_bounds(impl)
     proved, ok = [], True
     for i, sec in enumerate(impl.sections):
         y = rep.node(f"s{i}.y")
         accs = [nb for nb in rep.nodes if nb.name.startswith(f"s{i}.") and nb.kind == "acc"]
         steady_fixed_point = int(sec.a[0]) + int(sec.a[1]) <= 0
+        # the accumulator test is defensive: the coefficient sum rule already keeps every
+        # accumulator within int64 (docs/arithmetic.md), so only y and a1 + a2 decide
         ok = (
             ok
             and y.bound <= y.limit
