@@ -40,7 +40,8 @@ RUNTIME_ABI = 5
 #: Hand-written runtime files copied beside the generated ones.
 RUNTIME_FILES = ("recgen_runtime.h",)
 
-#: Samples per pass of a float filter's ``_process`` block loop (then one at a time).
+#: Samples per pass of a float filter's ``_process`` block loop (then one at a time: the
+#: template always emits the unrolled loop and its tail).
 PROCESS_UNROLL = 4
 #: The same for fixed point: two samples per pass let the compiler rename the delay-line
 #: registers instead of moving them (Cortex-M4F: lab notch q31 plain 33 -> 24.5 instructions
