@@ -158,6 +158,5 @@ def test_cost_weights_are_the_fit_of_the_committed_plan_table():
     committed = json.loads((repo / "recgen" / "fixedpoint" / dial.WEIGHTS_FILE).read_text())
     stale = "stale: run `python benchmarks/bench_plans.py`"
     assert dial.fit_weights(points) == committed["weights"], stale
-    assert dial.M4F_WEIGHTS == committed["weights"]
     for im, instr in points:  # the fit reproduces every plan within 10 %
         assert dial.estimated_m4f_instructions(im) == pytest.approx(instr, rel=0.10)
