@@ -52,3 +52,12 @@ def test_readme_third_command_builds_and_tests_the_firmware():
     ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
     assert firmware in ci_lines
     assert blocks[0] in ci_lines  # the folder it builds from
+
+
+def test_readme_fourth_command_runs_the_filters_on_the_core_and_ci_runs_it():
+    """The fourth block: the main job's filters on the emulated Cortex-M4F; CI runs it verbatim."""
+    blocks = _sh_blocks((ROOT / "README.md").read_text())
+    core = blocks[3]
+    assert core.startswith("recgen verify out/lab_15hp --core cortex-m4f")
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert f"&& {core}" in ci
