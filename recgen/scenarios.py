@@ -6,8 +6,7 @@ scenarios (:data:`BUILTIN_SCENARIOS`) are what runs when the file names none.
 Speeds and torques are per unit, times in seconds, rates in Hz where the
 name says ``_hz``, angles in rad (mechanical, at the shaft). These records sit on the
 ground floor, beside :class:`recgen.drive.Drive` which holds them, so that the
-drive-file reader and the simulator both build on them (``recgen.simulate.spec``
-re-exports them).
+drive-file reader and the simulator both build on them.
 """
 
 from __future__ import annotations

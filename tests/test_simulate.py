@@ -20,11 +20,11 @@ from recgen.design.loops import DelayCut, pade_closed, plant_model, stage_matric
 from recgen.errors import DesignError, InputError
 from recgen.models.speed_regulator import speed_gains
 from recgen.resources import example_config
+from recgen.scenarios import Scenario
 from recgen.simulate import SimSettings, run_scenario
 from recgen.simulate.ideal import ideal_loop, run_ideal
 from recgen.simulate.metrics import run_metrics
 from recgen.simulate.runner import design_filters, prepare
-from recgen.simulate.spec import Scenario
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 

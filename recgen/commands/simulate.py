@@ -84,8 +84,8 @@ def run(args: argparse.Namespace) -> int:
     """Simulate, write the files atomically, print the metrics."""
     from recgen.atomic import check_target, write_tree
     from recgen.pipeline import VARIANTS
+    from recgen.scenarios import COMPENSATIONS, scenario_by_name
     from recgen.simulate.session import simulate_runs
-    from recgen.simulate.spec import COMPENSATIONS, scenario_by_name
 
     if args.variant not in VARIANTS:
         raise InputError(f"--variant {args.variant!r} is unknown: use one of {', '.join(VARIANTS)}")

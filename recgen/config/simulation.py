@@ -65,7 +65,7 @@ class RippleEntry(_Section):
 
 
 class ScenarioEntry(_Section):
-    """One ``[[simulation.scenario]]`` table (see :class:`recgen.simulate.spec.Scenario`)."""
+    """One ``[[simulation.scenario]]`` table (see :class:`recgen.scenarios.Scenario`)."""
 
     name: Annotated[StrictStr, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,39}$")]
     description: StrictStr | None = None

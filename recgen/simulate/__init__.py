@@ -2,8 +2,8 @@
 
 Layout, in the order a run goes through it:
 
-* :mod:`~recgen.simulate.spec`: frozen settings and scenarios, the built-in scenarios
-  (from :mod:`recgen.scenarios`, on the ground floor beside the drive that holds them);
+* :mod:`recgen.scenarios` (on the ground floor, beside the drive that holds them):
+  frozen settings and scenarios, the built-in scenarios;
 * :mod:`~recgen.simulate.config`: the ``[simulation]`` section of the drive file;
 * :mod:`~recgen.simulate.plant`: exact ZOH matrices of the drivetrain per backlash regime;
 * :mod:`~recgen.simulate.runner`: one run's inputs (gains, profiles, noise) and
@@ -46,14 +46,16 @@ _WHERE = {
     "Traces": "loop",
     "TRACE_COLUMNS": "loop",
     "EXTRA_COLUMNS": "loop",
-    "SimSettings": "spec",
-    "Scenario": "spec",
-    "Ripple": "spec",
-    "BUILTIN_SCENARIOS": "spec",
+    "SimSettings": "recgen.scenarios",
+    "Scenario": "recgen.scenarios",
+    "Ripple": "recgen.scenarios",
+    "BUILTIN_SCENARIOS": "recgen.scenarios",
 }
 
 
 def __getattr__(name: str):
     if name in _WHERE:
-        return getattr(importlib.import_module(f"recgen.simulate.{_WHERE[name]}"), name)
+        where = _WHERE[name]
+        module = where if where.startswith("recgen.") else f"recgen.simulate.{where}"
+        return getattr(importlib.import_module(module), name)
     raise AttributeError(f"module 'recgen.simulate' has no attribute {name!r}")

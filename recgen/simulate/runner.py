@@ -19,15 +19,15 @@ import numpy as np
 from recgen.drive import Drive
 from recgen.errors import InputError
 from recgen.models.speed_regulator import speed_gains
-from recgen.simulate.loop import LoopInputs, SpeedLoop, Traces, run_python
-from recgen.simulate.plant import build_plant, mechanics_of, steady_state
-from recgen.simulate.spec import (
+from recgen.scenarios import (
     COMPENSATIONS,
     DEFAULT_RIPPLE,
     MAX_DURATION_S,
     Scenario,
     SimSettings,
 )
+from recgen.simulate.loop import LoopInputs, SpeedLoop, Traces, run_python
+from recgen.simulate.plant import build_plant, mechanics_of, steady_state
 
 __all__ = [
     "DesignedFilters",
@@ -330,7 +330,7 @@ def run_scenario(
     drive
         The validated drive (:func:`recgen.config.load_config`).
     scenario
-        A :class:`~recgen.simulate.spec.Scenario` or the name of a built-in or
+        A :class:`~recgen.scenarios.Scenario` or the name of a built-in or
         configured one (``load_step``, ``speed_step``, ``ramp``, ``backlash_step``).
     compensation
         ``"off"``, ``"notch"`` or ``"rec"``: which generated filter runs in the loop.
@@ -339,7 +339,7 @@ def run_scenario(
     settings
         The simulated hardware (pulse tach, A/D bits and noise, torque ripple,
         backlash, clamps...); default: the drive file's ``[simulation]``
-        section, else :class:`~recgen.simulate.spec.SimSettings` defaults
+        section, else :class:`~recgen.scenarios.SimSettings` defaults
         (ideal sensors, no backlash, 2 pu torque limit). Use
         ``dataclasses.replace`` to change single fields.
     injection
@@ -371,8 +371,8 @@ def run_scenario(
     DesignError
         The simulation diverged (exit 1): the message says when and which state.
     """
+    from recgen.scenarios import scenario_by_name
     from recgen.simulate.config import settings_of
-    from recgen.simulate.spec import scenario_by_name
 
     if settings is None:
         settings = settings_of(drive)

@@ -13,15 +13,15 @@ import hashlib
 import json
 
 from recgen import __version__
-from recgen.simulate.metrics import ripple_metrics, run_metrics
-from recgen.simulate.outputs import metrics_json, run_stem, trace_csv, trace_npz
-from recgen.simulate.spec import (
+from recgen.scenarios import (
     BUILTIN_SCENARIOS,
     COMPENSATIONS,
     Scenario,
     SimSettings,
     scenario_by_name,
 )
+from recgen.simulate.metrics import ripple_metrics, run_metrics
+from recgen.simulate.outputs import metrics_json, run_stem, trace_csv, trace_npz
 
 __all__ = ["ideal_settings", "default_scenarios", "simulate_runs", "Session"]
 
