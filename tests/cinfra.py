@@ -11,6 +11,7 @@ Python-int fixed point), which checks the build infrastructure on its own.
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 import shutil
@@ -62,6 +63,37 @@ _PACKAGES = {
     "pdftotext": "poppler-utils",
     "git": "git",
 }
+
+
+#: the C type of each variant's samples (ctypes, numpy)
+C_TYPES = {
+    "f64": ctypes.c_double,
+    "f32": ctypes.c_float,
+    "q31": ctypes.c_int32,
+    "q15": ctypes.c_int16,
+}
+NP_TYPES = {"f64": np.float64, "f32": np.float32, "q31": np.int32, "q15": np.int16}
+
+
+def run_process(lib, prefix: str, variant: str, x, steady=None) -> np.ndarray:
+    """``<prefix>_process`` of a compiled filter library over ``x``, from ``_init``.
+
+    With ``steady`` the state starts at ``<prefix>_init_steady(steady)`` instead.
+    """
+    ct = C_TYPES[variant]
+    state = ctypes.create_string_buffer(4096)
+    if steady is None:
+        getattr(lib, f"{prefix}_init")(state)
+    else:
+        fn = getattr(lib, f"{prefix}_init_steady")
+        fn.argtypes = [ctypes.c_void_p, ct]
+        fn(state, ct(np.asarray(steady).item()))
+    x = np.ascontiguousarray(x, dtype=NP_TYPES[variant])
+    y = np.empty_like(x)
+    proc = getattr(lib, f"{prefix}_process")
+    proc.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
+    proc(state, x.ctypes.data, y.ctypes.data, x.size)
+    return y
 
 
 def require(*tools: str) -> None:

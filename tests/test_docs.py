@@ -20,6 +20,7 @@ from pydantic import BaseModel
 
 from recgen import config
 from recgen.cli import COMMANDS
+from recgen.config.problems import _nested_model
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG_MD = ROOT / "docs" / "config.md"
@@ -82,17 +83,6 @@ def test_tables_have_as_many_cells_as_headers(doc):
 
 
 # --------------------------------------------------------------------------- config.md
-
-
-def _nested_model(annotation) -> type[BaseModel] | None:
-    """The BaseModel inside ``list[Model] | None`` and the like."""
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return annotation
-    for arg in getattr(annotation, "__args__", ()) or ():
-        found = _nested_model(arg)
-        if found is not None:
-            return found
-    return None
 
 
 def _models() -> dict[str, type[BaseModel]]:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _arith_cases import ALL
-from cinfra import require
+from cinfra import require, run_process
 
 from recgen.codegen import manifest, render_filter, runtime_files
 from recgen.discrete import discretize, to_sos
@@ -23,8 +23,6 @@ from recgen.fixedpoint import VARIANTS, analyse_bounds, implement, simulate
 STRICT = "-std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promotion -Werror".split()
 SHA = "ab" * 32
 GOLDEN = Path(__file__).parent / "golden"
-_CT = {"f64": ctypes.c_double, "f32": ctypes.c_float, "q31": ctypes.c_int32, "q15": ctypes.c_int16}
-_NP = {"f64": np.float64, "f32": np.float32, "q31": np.int32, "q15": np.int16}
 
 
 def _impls():
@@ -103,23 +101,6 @@ def test_strict_build_m32(generated):
         assert r.returncode == 0, r.stderr
 
 
-def _run_c(lib, prefix, variant, x, steady=None):
-    ct = _CT[variant]
-    state = ctypes.create_string_buffer(1024)
-    if steady is None:
-        getattr(lib, f"{prefix}_init")(state)
-    else:
-        fn = getattr(lib, f"{prefix}_init_steady")
-        fn.argtypes = [ctypes.c_void_p, ct]
-        fn(state, ct(steady.item()))
-    x = np.ascontiguousarray(x, dtype=_NP[variant])
-    y = np.empty_like(x)
-    proc = getattr(lib, f"{prefix}_process")
-    proc.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
-    proc(state, x.ctypes.data, y.ctypes.data, x.size)
-    return y
-
-
 def _stimuli(impl, n=5000):
     rng = np.random.default_rng(7)
     pu = impl.input_full_scale
@@ -154,11 +135,11 @@ def test_c_is_bit_exact_with_the_reference(library, prefix):
     lib, impls = library
     impl = impls[prefix]
     for x in _stimuli(impl):
-        y_c = _run_c(lib, prefix, impl.variant, x)
+        y_c = run_process(lib, prefix, impl.variant, x)
         np.testing.assert_array_equal(_bits(y_c), _bits(simulate(impl, x)))
     x0 = impl.to_word(np.array([0.4 * impl.input_full_scale]))[:1]
     xs = np.full(301, x0[0])
-    y_c = _run_c(lib, prefix, impl.variant, xs, steady=x0[0])
+    y_c = run_process(lib, prefix, impl.variant, xs, steady=x0[0])
     np.testing.assert_array_equal(_bits(y_c), _bits(simulate(impl, xs, steady=x0[0])))
     if impl.is_fixed:
         assert np.ptp(y_c) == 0  # bumpless: constant from the first sample

@@ -19,7 +19,7 @@ import subprocess
 import numpy as np
 import pytest
 from _arith_cases import lab_notch, lab_rec, notch
-from cinfra import require
+from cinfra import require, run_process
 
 from recgen.codegen import emit, render_filter, runtime_files
 from recgen.discrete import discretize, to_sos
@@ -28,7 +28,6 @@ from recgen.fixedpoint.inrange import SaturationProof, saturation_proof
 from recgen.verify.build import STRICT_FLAGS
 
 SHA = "cd" * 32
-_CT = {"q31": ctypes.c_int32, "q15": ctypes.c_int16}
 
 
 def _hf_notch():
@@ -74,22 +73,6 @@ def _build(tmp_path, impls, proof=None, flags=()):
     return ctypes.CDLL(str(lib)), files
 
 
-def _run(lib, prefix, impl, x, steady=None):
-    state = ctypes.create_string_buffer(1024)
-    if steady is None:
-        getattr(lib, f"{prefix}_init")(state)
-    else:
-        fn = getattr(lib, f"{prefix}_init_steady")
-        fn.argtypes = [ctypes.c_void_p, _CT[impl.variant]]
-        fn(state, _CT[impl.variant](int(steady)))
-    x = np.ascontiguousarray(x, dtype=impl.to_word(np.zeros(1)).dtype)
-    y = np.empty_like(x)
-    proc = getattr(lib, f"{prefix}_process")
-    proc.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
-    proc(state, x.ctypes.data, y.ctypes.data, x.size)
-    return y
-
-
 def _saturating_inputs(impl, n=1201):
     """Worst cases of every section output (odd length: the unrolled loop's tail), noise, step."""
     rep = analyse_bounds(impl)
@@ -131,10 +114,10 @@ def test_c_equals_the_reference_with_and_without_the_proof(built, prefix):
     lib, _, impls = built
     impl = impls[prefix]
     for x in _saturating_inputs(impl):
-        np.testing.assert_array_equal(_run(lib, prefix, impl, x), simulate(impl, x))
+        np.testing.assert_array_equal(run_process(lib, prefix, impl.variant, x), simulate(impl, x))
     x0 = impl.to_word(np.array([0.4 * impl.input_full_scale]))[0]
     xs = np.full(201, x0)
-    y = _run(lib, prefix, impl, xs, steady=x0)
+    y = run_process(lib, prefix, impl.variant, xs, steady=x0)
     np.testing.assert_array_equal(y, simulate(impl, xs, steady=x0))
 
 
@@ -162,7 +145,9 @@ def test_init_steady_then_worst_cases_stay_within_the_proved_bounds(built):
                 bound = rep.node(f"s{i}.y").bound
                 assert not ok or np.max(peak[f"s{i}.y"]) <= bound, (prefix, i, x0)
             for row, want in zip(xs, y, strict=True):
-                np.testing.assert_array_equal(_run(lib, prefix, impl, row, steady=x0), want)
+                np.testing.assert_array_equal(
+                    run_process(lib, prefix, impl.variant, row, steady=x0), want
+                )
             checked += 1
     assert checked >= 8  # rec_linf_q31/q15, rec_l1_q31/q15, two ends each
 
@@ -174,7 +159,7 @@ def test_forcing_nosat_without_the_proof_changes_the_words(tmp_path):
     lib, files = _build(tmp_path, {"forced": impl}, proof=forced)
     assert "recgen_df1w_i32_step_nosat" in files["forced.c"]
     x = _saturating_inputs(impl)[0]
-    assert not np.array_equal(_run(lib, "forced", impl, x), simulate(impl, x))
+    assert not np.array_equal(run_process(lib, "forced", impl.variant, x), simulate(impl, x))
 
 
 def test_one_sample_block_loop_gives_the_same_words(tmp_path):
@@ -184,4 +169,6 @@ def test_one_sample_block_loop_gives_the_same_words(tmp_path):
     assert "#if RECGEN_PROCESS_PAIRS" in files["rec_l1_q31.c"]
     for prefix, impl in impls.items():
         for x in _saturating_inputs(impl, n=301):
-            np.testing.assert_array_equal(_run(lib, prefix, impl, x), simulate(impl, x))
+            np.testing.assert_array_equal(
+                run_process(lib, prefix, impl.variant, x), simulate(impl, x)
+            )
