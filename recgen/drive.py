@@ -160,6 +160,7 @@ class RecSpec:
     prewarp: str = "resonance"  # "resonance" or "none"
     sensor_bandwidth: float | None = None  # torque sensor bandwidth, rad/s
     damping_floor: float = 0.2  # robustness: lowest acceptable resonant damping
+    design: str = "continuous"  # or "discrete": LQR/LQE on the exact ZOH plant at sample_time
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["ContinuousFilter", "StateSpace", "real_groups"]
+__all__ = ["ContinuousFilter", "DiscreteZpk", "StateSpace", "real_groups"]
 
 #: Relative size of an imaginary part under which a root counts as real.
 REAL_TOL = 1e-9
@@ -76,12 +76,31 @@ def _section(zeros: list[complex], poles: list[complex]) -> tuple[np.ndarray, ..
 
 
 @dataclass(frozen=True)
+class DiscreteZpk:
+    """A filter designed in discrete time: ``gain * prod(1 - z_i z^-1) / prod(1 - p_i z^-1)``.
+
+    As many zeros as poles (zeros at the origin where the transfer has fewer);
+    at the sample time of the :class:`ContinuousFilter` that carries it.
+    """
+
+    zeros: tuple[complex, ...]
+    poles: tuple[complex, ...]
+    gain: float
+
+
+@dataclass(frozen=True)
 class ContinuousFilter:
     """A designed SISO filter ``H(s) = gain * prod(s - z) / prod(s - p)``.
 
     ``role`` is "rec" or "notch" (it names the C prefix ``<drive>_<role>``).
     ``prewarp`` is the bilinear prewarp frequency in rad/s, or None for the
     plain transform. Full scales and the clamp are per unit.
+
+    ``designed_discrete``: set when the filter was designed in discrete time
+    (``[rec] design = "discrete"``). The implementation then takes these
+    z-plane roots directly (no bilinear transform), and this filter's own
+    zpk is only their continuous view: the inverse plain bilinear transform,
+    so that the bilinear transform of the view is the discrete design again.
     """
 
     role: str
@@ -93,6 +112,7 @@ class ContinuousFilter:
     input_full_scale: float
     output_full_scale: float
     output_clamp: float | None = None
+    designed_discrete: DiscreteZpk | None = None
 
     @property
     def order(self) -> int:

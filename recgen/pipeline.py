@@ -102,7 +102,12 @@ def design_sha256(drive: Drive) -> str:
 
 
 def discretise(cf: ContinuousFilter):
-    """Bilinear transform and L1-scaled second-order sections of one filter.
+    """Bilinear transform (or a discrete design's own roots) and L1-scaled sections of one filter.
+
+    A filter designed in discrete time (``[rec] design = "discrete"``,
+    ``cf.designed_discrete``) is not transformed: :func:`recgen.discrete.discretize`
+    returns its z-plane roots, and the sections, C, manifest and verification
+    follow unchanged.
 
     Parameters
     ----------
@@ -182,7 +187,7 @@ def make_build(
         vetting of what runs (:func:`recgen.vetting.vet_what_runs`), which
         samples every loop with each variant's stored coefficients, so all
         four variants are implemented. False (``recgen generate``,
-        ``recgen simulate``): the filters only (:func:`design_rec`,
+        ``recgen simulate``): the filters only (:func:`design_rec_as_configured`,
         :func:`design_notch`, which refuse a filter they cannot design), and
         only ``variants`` implemented.
     design : Design, optional
@@ -212,9 +217,9 @@ def make_build(
         rec, notch = design.rec, design.notch
     else:
         from recgen.design.notch import design_notch
-        from recgen.design.rec import design_rec
+        from recgen.design.rec_discrete import design_rec_as_configured
 
-        rec = design_rec(drive) if "rec" in roles else None
+        rec = design_rec_as_configured(drive) if "rec" in roles else None
         notch = design_notch(drive) if "notch" in roles else None
     designed = {"rec": rec, "notch": notch}
     implement_variants = VARIANTS if vet else variants

@@ -179,6 +179,7 @@ class RecSection(_Section):
     prewarp: Literal["resonance", "none"] | None = None
     sensor_bandwidth: Q("rate", 'a rate, e.g. "2000 rad/s"', gt=0.0)
     damping_floor: N("a damping ratio in (0, 1), e.g. 0.2", gt=0.0, lt=1.0)
+    design: Literal["continuous", "discrete"] | None = None
 
 
 class NotchSection(_Section):

@@ -57,6 +57,7 @@ from recgen.design.ltr import RecoveryIndices, recovery_indices, ss_response
 from recgen.design.margins_ch7 import Chapter7, chapter7_margins
 from recgen.design.notch import NotchDesign, departure_angle, design_notch
 from recgen.design.rec import RecDesign, design_rec
+from recgen.design.rec_discrete import design_rec_as_configured, design_rec_discrete
 from recgen.design.report import format_design
 from recgen.design.robustness import Robustness, Sweep, SweepPoint, sweep_robustness
 from recgen.drive import Drive, drive_sha256
@@ -70,6 +71,8 @@ __all__ = [
     # REC (rec.py) and its loop transfer recovery indices (ltr.py)
     "RecDesign",
     "design_rec",
+    "design_rec_discrete",
+    "design_rec_as_configured",
     "RecoveryIndices",
     "recovery_indices",
     "ss_response",
@@ -185,7 +188,13 @@ def _clean(value):
 
 
 def nyquist_problems(filt: ContinuousFilter, what: str) -> list[str]:
-    """Messages for filter poles at or beyond pi / sample_time (cannot be discretised)."""
+    """Messages for filter poles at or beyond pi / sample_time (cannot be discretised).
+
+    None for a filter designed in discrete time: its view's fast poles are
+    z-plane roots near the origin or the negative real axis, not a fold.
+    """
+    if filt.designed_discrete is not None:
+        return []
     nyq = math.pi / filt.sample_time
     bad = [p for p in filt.poles if abs(p) >= nyq]
     if not bad:
@@ -253,7 +262,7 @@ def design_drive(
         When the REC or the notch cannot be designed at all (e.g. an
         unreachable damping target); checks that fail are in ``failures``.
     """
-    rec = design_rec(drive)
+    rec = design_rec_as_configured(drive)
     notch = design_notch(drive)
     loops = vet_drive(drive, rec.filter, rec.derate_inner, notch.filter)
     vetting = vet_multimass(drive, rec.filter, rec.derate_inner, notch.filter)

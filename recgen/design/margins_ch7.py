@@ -249,7 +249,7 @@ def safe_ranges(drive: Drive, rec: ContinuousFilter, dynamics: str, designed: bo
 
 def chapter7_margins(drive: Drive, rec: ContinuousFilter, points: int = 7) -> Chapter7:
     """Every chapter 7 margin of ``rec`` on ``drive``'s design plant, both dynamics' ranges."""
-    from recgen.design.rec import design_rec
+    from recgen.design.rec_discrete import design_rec_as_configured
 
     plant = plant_model(drive.mechanics, drive.torque_regulator)
     w0 = drive.mechanics.resonance
@@ -272,7 +272,7 @@ def chapter7_margins(drive: Drive, rec: ContinuousFilter, points: int = 7) -> Ch
     other = "compensator" if drive.rec.dynamics == "estimator" else "estimator"
     try:
         alt = dataclasses.replace(drive, rec=dataclasses.replace(drive.rec, dynamics=other))
-        ranges.append(safe_ranges(alt, design_rec(alt).filter, other, False))
+        ranges.append(safe_ranges(alt, design_rec_as_configured(alt).filter, other, False))
     except DesignError as exc:
         ranges.append(SafeRange(other, False, None, None, None, None, None, None, str(exc)))
     ranges.sort(key=lambda r: r.dynamics)

@@ -403,6 +403,9 @@ class RecDesign:
     rec_loop_damping: float  # damping of the closed-loop pole nearest resonant_pole
     recovery: RecoveryIndices  # ideal loop vs the delivered filter's loop
     warnings: tuple[str, ...] = field(default_factory=tuple)
+    design: str = "continuous"  # [rec] design: "continuous" or "discrete" (rec_discrete.py)
+    #: the discrete design's model and z-plane roots (None for a continuous design)
+    discrete_model: dict | None = None
 
     @property
     def poles(self) -> tuple[complex, ...]:

@@ -15,6 +15,10 @@ Rules that raise :class:`~recgen.errors.DesignError`:
   (the sample time is too long for that dynamics: the bilinear map would fold
   it far from where it was designed);
 * a prewarp frequency at or beyond Nyquist (``tan`` has no finite value there).
+
+A filter designed in discrete time (``ContinuousFilter.designed_discrete``)
+is not transformed: :func:`discretize` returns its own z-plane roots, and
+refuses a pole on or outside the unit circle.
 """
 
 from __future__ import annotations
@@ -112,6 +116,8 @@ def discretize(cf: ContinuousFilter) -> DiscreteFilter:
     t = float(cf.sample_time)
     if not t > 0.0:
         raise DesignError(f"{cf.role}: sample time must be positive, got {t!r} s")
+    if cf.designed_discrete is not None:
+        return _as_designed(cf, t)
     nyquist = math.pi / t
     poles = np.asarray(cf.poles, dtype=complex)
     zeros = np.asarray(cf.zeros, dtype=complex)
@@ -149,6 +155,33 @@ def discretize(cf: ContinuousFilter) -> DiscreteFilter:
         gain=float(gain.real),
         sample_time=t,
         prewarp=None if cf.prewarp is None else float(cf.prewarp),
+        input_full_scale=float(cf.input_full_scale),
+        output_full_scale=float(cf.output_full_scale),
+        output_clamp=None if cf.output_clamp is None else float(cf.output_clamp),
+    )
+
+
+def _as_designed(cf: ContinuousFilter, t: float) -> DiscreteFilter:
+    """The discrete design's own z-plane roots (no transform), refused when not stable."""
+    dz = cf.designed_discrete
+    if len(dz.zeros) != len(dz.poles):
+        raise DesignError(
+            f"{cf.role}: the discrete design has {len(dz.zeros)} zeros for {len(dz.poles)} poles "
+            "(give zeros at the origin for the missing ones): this is a bug, report it"
+        )
+    for p in dz.poles:
+        if abs(p) >= 1.0:
+            raise DesignError(
+                f"{cf.role}: discrete pole {complex(p):.6g} (|z| = {abs(p):.6g}) is not inside "
+                "the unit circle: the filter must be stable to be implemented"
+            )
+    return DiscreteFilter(
+        role=cf.role,
+        zeros=_real_if_close(np.asarray(dz.zeros, dtype=complex)),
+        poles=_real_if_close(np.asarray(dz.poles, dtype=complex)),
+        gain=float(dz.gain),
+        sample_time=t,
+        prewarp=None,
         input_full_scale=float(cf.input_full_scale),
         output_full_scale=float(cf.output_full_scale),
         output_clamp=None if cf.output_clamp is None else float(cf.output_clamp),
