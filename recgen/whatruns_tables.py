@@ -10,7 +10,16 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["sampled_rows", "chapter7_rows", "safe_range_rows", "chart_rows", "format_what_runs"]
+__all__ = [
+    "sampled_rows",
+    "chapter7_rows",
+    "safe_range_rows",
+    "chart_rows",
+    "compare_filter_rows",
+    "compare_loop_rows",
+    "compare_title",
+    "format_what_runs",
+]
 
 SAMPLED_HEAD = ("loop", "as", "stable", "min zeta", "GM dB", "PM deg", "frame")
 SAFE_HEAD = (
@@ -168,6 +177,92 @@ def chart_rows(design) -> list[tuple[str, ...]]:
     return rows
 
 
+COMPARE_FILTER_HEAD = (
+    "design",
+    "order",
+    "poles (rad/s)",
+    "zeros (rad/s)",
+    "|H| at w0 dB",
+    "phase at w0 deg",
+    "least sampled zeta",
+    "meets floor",
+)
+COMPARE_LOOP_HEAD = ("design", "loop", "continuous zeta", "variant", "stable", "min zeta")
+COMPARE_LOOP_HEAD += ("GM dB", "PM deg")
+
+
+def _roots(values) -> str:
+    """``a``, ``a +- bj`` for the upper half plane and real roots, as the sheet prints them."""
+    out = []
+    for re, im in values:
+        if im < 0.0:
+            continue
+        out.append(f"{re:.1f}" if im == 0.0 else f"{re:.1f} +- {im:.1f}j")
+    return ", ".join(out) if out else "none"
+
+
+def compare_title(compare: dict) -> str:
+    """The sentence above the comparison tables."""
+    return (
+        f"Continuous against discrete REC design (configured: {compare['configured']}; "
+        f"{compare['criterion']}; floor {compare['damping_floor']:g}). Poles and zeros: the "
+        "continuous filter, or the discrete design's continuous view (inverse bilinear); "
+        "|H| and phase at w0: the discrete filter that runs"
+    )
+
+
+def compare_filter_rows(compare: dict) -> list[tuple[str, ...]]:
+    """One row per design: the filter and its verdict (an undesignable one says why)."""
+    rows = []
+    for kind, e in compare["designs"].items():
+        name = kind + (" (configured)" if kind == compare["configured"] else "")
+        if e.get("error"):
+            rows.append((name, "-", "not designable", e["error"], "-", "-", "-", "NO"))
+            continue
+        least = "unstable" if e["unstable_sampled"] else _n(e["least_sampled_damping"], ".3f")
+        rows.append(
+            (
+                name,
+                str(e["order"]),
+                _roots(e["poles_rad_s"]),
+                _roots(e["zeros_rad_s"]),
+                _n(e["gain_at_resonance_db"], ".2f"),
+                _n(e["phase_at_resonance_deg"], ".1f"),
+                least,
+                "yes" if e["meets_floor"] else "NO",
+            )
+        )
+    return rows
+
+
+def compare_loop_rows(compare: dict) -> list[tuple[str, ...]]:
+    """Per design, REC loop and variant: the sampled loop's damping and margins."""
+    rows = []
+    for kind, e in compare["designs"].items():
+        for loop in e.get("loops", ()):
+            label = f"rec {loop['inner_rad_s']:g}/{loop['outer_rad_s']:g}"
+            if loop["configured"]:
+                label += " (configured)"
+            cont = loop["continuous"]
+            z_c = _n(cont["min_resonant_damping"], ".3f") if cont["stable"] else "unstable"
+            for v, r in loop["sampled"].items():
+                rows.append(
+                    (
+                        kind,
+                        label,
+                        z_c,
+                        v,
+                        "yes" if r["stable"] else "NO",
+                        _n(r["min_resonant_damping"], ".3f"),
+                        _n(r["gain_margin_db"], ".1f"),
+                        _n(r["phase_margin_deg"], ".1f"),
+                    )
+                )
+            for v, why in loop["errors"].items():
+                rows.append((kind, label, z_c, v, "not implementable", why, "-", "-"))
+    return rows
+
+
 def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
     widths = [
         max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)
@@ -189,6 +284,10 @@ def format_what_runs(design) -> list[str]:
             "with the loop broken at the torque reference):",
         ]
         out += _table(SAMPLED_HEAD, sampled_rows(design))
+    if getattr(design, "compare", None) is not None:
+        out += ["", compare_title(design.compare) + ":"]
+        out += _table(COMPARE_FILTER_HEAD, compare_filter_rows(design.compare))
+        out += _table(COMPARE_LOOP_HEAD, compare_loop_rows(design.compare))
     if design.chapter7 is not None:
         c = chapter7_rows(design)
         out += [

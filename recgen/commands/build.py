@@ -1,4 +1,4 @@
-"""``recgen build [CONFIG] [-o DIR] [--variant V ...]``: drive file to verified C and sheet.
+"""``recgen build [CONFIG] [-o DIR] [--variant V ...] [--compare]``: drive file to C and sheet.
 
 One command for the whole pipeline (recgen.pipeline's stages): load, design
 and vet, discretise and quantise, emit every variant, compile and verify it,
@@ -53,6 +53,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="V",
         help="f64, f32, q31, q15 or all (repeatable; default: all four)",
     )
+    p.add_argument(
+        "--compare",
+        action="store_true",
+        help="also design the REC the other way ([rec] design continuous <-> discrete) and "
+        'compare both on the sheet (always done for design = "discrete")',
+    )
     add_core_argument(p)
     add_quiet_argument(p)
     p.add_argument("--json", action="store_true", help="print build.json (and where) as JSON")
@@ -62,7 +68,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _summary_rec(rec) -> tuple[tuple[str, str], ...]:
     from recgen.sheet.render import fmt
 
+    if getattr(rec, "design", "continuous") == "discrete":
+        m = rec.discrete_model
+        how = (
+            f"discrete: LQR/LQE on the exact ZOH plant at {fmt(m['sample_time_s'] * 1e3, 4)} ms, "
+            f"delay {fmt(m['delay_s'] * 1e3, 4)} ms ({m['delay_source']}) = "
+            f"{m['whole_samples']} samples + {fmt(m['fraction_s'] * 1e3, 4)} ms; sections from "
+            "the discrete zpk (no bilinear transform); " + m["continuous_view"]
+        )
+    else:
+        how = "continuous: Pade model, bilinear transform to sections (thesis ch. 6-7)"
     return (
+        ("Design", how),
         ("Dynamics", rec.dynamics),
         ("Output gain k", fmt(rec.output_gain, 6)),
         ("DC block", "none" if rec.dc_block is None else f"{fmt(rec.dc_block, 5)} rad/s"),
@@ -200,6 +217,20 @@ def _say_outcome(args, record: dict, path: Path, n_files: int, warnings) -> int:
     return status
 
 
+def _with_comparison(build):
+    """The build with its design's ``compare`` (:func:`recgen.compare.compare_designs`).
+
+    Asked with ``--compare``, and always for a discrete design: the engineer who
+    signs a discrete REC sees it beside the thesis' continuous one.
+    """
+    import dataclasses
+
+    from recgen.compare import compare_designs
+
+    design = dataclasses.replace(build.design, compare=compare_designs(build))
+    return dataclasses.replace(build, design=design)
+
+
 def run(args: argparse.Namespace) -> int:
     """Build everything, write the folder, print where; exit 0, 1 (a check failed) or 2."""
     from recgen.pipeline import default_output_dir, make_build, parse_variants
@@ -222,6 +253,8 @@ def run(args: argparse.Namespace) -> int:
         design = design_drive(drive)
     with progress.stage("discretise, quantise and vet what runs"):
         build = make_build(drive, variants, design=design)  # the one record of this run
+        if getattr(args, "compare", False) or drive.rec.design == "discrete":
+            build = _with_comparison(build)
     design = build.design
     failures = list(design.failures)
     with progress.stage(f"generate C ({', '.join(variants)})"):

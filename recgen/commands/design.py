@@ -1,4 +1,7 @@
-"""``recgen design [CONFIG] [--json] [-o design.json] [--draws N] [--seed S]``: design, vet.
+"""``recgen design [CONFIG] [--json] [-o design.json] [--compare] [--draws N] [--seed S]``.
+
+Design and vet; ``--compare`` also designs the REC the other way
+(``[rec] design`` continuous <-> discrete, :mod:`recgen.compare`).
 
 Prints the readable summary (or, with ``--json``, design.json on stdout);
 ``-o`` writes design.json atomically (temporary file beside it, then rename)
@@ -40,6 +43,12 @@ def register(subparsers) -> None:
         metavar="FILE",
         default=None,
         help="also write design.json to FILE (atomically; not written if the design fails)",
+    )
+    parser.add_argument(
+        "--compare",
+        action="store_true",
+        help="also design the REC the other way ([rec] design continuous <-> discrete) and "
+        "show both side by side (design.json: compare)",
     )
     add_quiet_argument(parser)
     _add_chart_arguments(parser)
@@ -139,14 +148,23 @@ def run(args: argparse.Namespace) -> int:
     from recgen.design.report import format_design
     from recgen.pipeline import make_build
 
-    progress = Progress(total=2, command="design", quiet=getattr(args, "quiet", False))
+    stages = 3 if getattr(args, "compare", False) else 2
+    progress = Progress(total=stages, command="design", quiet=getattr(args, "quiet", False))
     with progress.stage("load and validate the drive"):
         drive = load_drive(args.config)
     if args.output is not None:
         check_output(args.output)
     with progress.stage("design and vet (REC, notch, loops)"):
         # the pipeline's one build record: what runs is vetted with its own implementations
-        design = make_build(drive, design=design_drive(drive, **chart_options(args))).design
+        build = make_build(drive, design=design_drive(drive, **chart_options(args)))
+        design = build.design
+    if getattr(args, "compare", False):
+        import dataclasses
+
+        from recgen.compare import compare_designs
+
+        with progress.stage("compare: the REC designed the other way, sampled"):
+            design = dataclasses.replace(design, compare=compare_designs(build))
     text = design.to_json()
     sys.stdout.write(text if args.json else format_design(design))
     sys.stdout.flush()

@@ -129,6 +129,8 @@ class Design:
     sampled: tuple = ()
     chapter7: Chapter7 | None = None
     control_chart: ControlChart | None = None
+    #: continuous against discrete REC design (recgen.compare.compare_designs), when asked
+    compare: dict | None = None
 
     @property
     def ok(self) -> bool:
@@ -146,7 +148,7 @@ class Design:
 
     def to_dict(self) -> dict:
         """design.json: sorted keys when dumped, complex as [re, im], rad/s."""
-        return {
+        out = {
             "drive": self.drive.name,
             "input_sha256": drive_sha256(self.drive),
             "ok": self.ok,
@@ -160,6 +162,9 @@ class Design:
             "chapter7": None if self.chapter7 is None else self.chapter7.to_dict(),
             "control_chart": None if self.control_chart is None else self.control_chart.to_dict(),
         }
+        if self.compare is not None:
+            out["compare"] = self.compare
+        return out
 
     def _loop_dict(self, i: int) -> dict:
         """``loops[i]`` with its sampled analysis (``sampled``, ``sampled_reference``)."""

@@ -167,6 +167,16 @@ def format_design(design) -> str:
         f"  recovery: max error {rec.recovery.max_error:.3g} at "
         f"{rec.recovery.max_error_frequency_rad_s:.1f} rad/s",
     ]
+    if rec.design == "discrete":
+        dm = rec.discrete_model
+        out += [
+            f"  designed in discrete time at {1e3 * dm['sample_time_s']:g} ms on the exact ZOH "
+            f"plant, delay {1e3 * dm['delay_s']:g} ms ({dm['delay_source']}) = "
+            f"{dm['whole_samples']} samples + {1e3 * dm['fraction_s']:.4g} ms; sections from "
+            "the discrete zpk",
+            "  poles and loop figures below: s-plane equivalents log(z)/T; "
+            + dm["continuous_view"],
+        ]
     out += _pole_table("filter poles", rec.poles)
     out += _pole_table("filter zeros", rec.zeros)
     out += _pole_table("state-feedback poles (A - B Km)", rec.state_feedback_poles)

@@ -15,10 +15,15 @@ import numpy as np
 from recgen.sheet import plots
 from recgen.whatruns_tables import (
     CHART_HEAD,
+    COMPARE_FILTER_HEAD,
+    COMPARE_LOOP_HEAD,
     SAFE_HEAD,
     SAMPLED_HEAD,
     chapter7_rows,
     chart_rows,
+    compare_filter_rows,
+    compare_loop_rows,
+    compare_title,
     safe_range_rows,
     sampled_rows,
 )
@@ -79,7 +84,16 @@ def whatruns_context(design) -> dict:
         "sampled": [list(r) for r in sampled_rows(design)],
         "chapter7": None,
         "chart": None,
+        "compare": None,
     }
+    if getattr(design, "compare", None) is not None:
+        out["compare"] = {
+            "title": compare_title(design.compare),
+            "filter_head": list(COMPARE_FILTER_HEAD),
+            "filters": [list(r) for r in compare_filter_rows(design.compare)],
+            "loop_head": list(COMPARE_LOOP_HEAD),
+            "loops": [list(r) for r in compare_loop_rows(design.compare)],
+        }
     if design.chapter7 is not None:
         c = chapter7_rows(design)
         out["chapter7"] = {
