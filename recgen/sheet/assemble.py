@@ -150,8 +150,13 @@ def _filter_plots(fb: FilterBuild, drive: Drive) -> list[dict[str, str]]:
         {
             "title": f"Bode plot of {fb.prefix}",
             "svg": figures.filter_bode(f"{fb.role}-bode", fb.continuous, impls, fb.measured, marks),
-            "caption": "Lines: continuous design, discrete design (bilinear) and the stored "
-            f"fixed-point coefficients{measured}. Dotted line at "
+            "caption": (
+                "Lines: the continuous view (inverse bilinear) of the discrete design, the "
+                "discrete design"
+                if getattr(fb.continuous, "designed_discrete", None) is not None
+                else "Lines: continuous design, discrete design (bilinear)"
+            )
+            + f" and the stored fixed-point coefficients{measured}. Dotted line at "
             f"{marks[0][0]} = {marks[0][1] / 6.283185307179586:.4g} Hz.",
         }
     ]

@@ -370,10 +370,14 @@ def filter_context(
         ),
         ("DC gain", fmt(dc, 6) + ("" if dc >= 0 else " (negative: output opposes the input)")),
         (
-            "Bilinear prewarp",
-            "none (plain transform)"
-            if filt.prewarp is None
-            else f"{fmt(filt.prewarp, 6)} rad/s = {fmt(filt.prewarp / _TWO_PI, 5)} Hz",
+            ("Discretisation", "none: designed in discrete time, sections from its own zpk")
+            if getattr(filt, "designed_discrete", None) is not None
+            else (
+                "Bilinear prewarp",
+                "none (plain transform)"
+                if filt.prewarp is None
+                else f"{fmt(filt.prewarp, 6)} rad/s = {fmt(filt.prewarp / _TWO_PI, 5)} Hz",
+            )
         ),
         ("Input full scale", fmt(filt.input_full_scale, 6, "pu")),
         ("Output full scale", fmt(filt.output_full_scale, 6, "pu")),

@@ -60,10 +60,12 @@ def filter_bode(
     """
     w = _grid(filt.sample_time)
     wt = w * filt.sample_time
-    curves = [("continuous design", filt.frequency_response(w), "-")]
+    in_z = getattr(filt, "designed_discrete", None) is not None
+    first = "continuous view (inverse bilinear)" if in_z else "continuous design"
+    curves = [(first, filt.frequency_response(w), "-")]
     if impls:
         _, hd = signal.sosfreqz(impls[0].design_sos(), worN=wt)
-        curves.append(("discrete design (bilinear)", hd, "--"))
+        curves.append(("discrete design" if in_z else "discrete design (bilinear)", hd, "--"))
     for impl in impls:
         if impl.variant in ("q15", "q31"):
             _, hq = signal.sosfreqz(impl.quantised_sos(), worN=wt)
