@@ -67,7 +67,7 @@ from recgen.design.rec import (
 )
 from recgen.design.sampled import zoh_delay
 from recgen.drive import Drive
-from recgen.errors import DesignError
+from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter, DiscreteZpk
 from recgen.models import rec_design_plant
 
@@ -93,12 +93,10 @@ _NOISE_GAIN_DEFINITION = (
     "sqrt(sum h[k]^2) of the discrete design at rec.sample_time: RMS output per unit RMS "
     "white sensor noise sampled at 1/T"
 )
-#: Relative distance under which a pole and a zero of the compensator cancel.
-CANCEL_TOL = 1e-7
-#: Largest allowed relative difference between the cancelled and the full filter.
+#: Largest allowed relative difference between the reduced and the full filter.
 REDUCTION_CHECK = 1e-6
-#: Radii (|z|) tried, largest first, for the delay line's root cluster at the origin.
-ORIGIN_RADII = (0.05, 0.02, 0.005, 0.0)
+#: |z| under which a root is the origin (rounding of an exact delay term).
+ORIGIN_TOL = 1e-9
 _LQR_START = 1e-6
 _LQR_STOP = 1e12
 _LQR_FLOOR = 1e-16
@@ -378,42 +376,42 @@ def _ltr(plant, km, w, q_given, dynamics: str):
     return q, m, e, best, criterion, note
 
 
-def _cancel(zeros: np.ndarray, poles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Drop pole-zero pairs that coincide (e.g. delay-line states the filter cannot see)."""
-    zeros, poles = list(zeros), list(poles)
-    kept_poles = []
-    for p in poles:
-        if zeros:
-            d = [abs(z - p) for z in zeros]
-            j = int(np.argmin(d))
-            if d[j] <= CANCEL_TOL * max(1.0, abs(p)):
-                zeros.pop(j)
-                continue
-        kept_poles.append(p)
-    return np.array(zeros, dtype=complex), np.array(kept_poles, dtype=complex)
+def _psd_factor(w: np.ndarray) -> np.ndarray:
+    """``L`` with ``L L' = w`` for a symmetric positive semi-definite Gramian (eigenvalues >= 0)."""
+    lam, q = np.linalg.eigh(_sym(w))
+    return q * np.sqrt(np.maximum(lam, 0.0))[None, :]
 
 
-def _without_origin(zeros, poles, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Roots inside ``radius`` moved to the origin, where ``(1 - 0 z^-1)`` is 1 (then dropped).
+def _balanced(comp: _Compensator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Square-root balanced realisation ``(a, b, c, hankel)`` of a stable discrete compensator.
 
-    With ``k`` samples of delay the compensator has a ``k``-fold cluster of
-    roots at the origin, spread by rounding to about ``eps^(1/k)`` (a few
-    thousandths): their symmetric functions, i.e. what the filter computes,
-    are at rounding level. The caller checks the response is unchanged.
+    Gramians by discrete Lyapunov equations; states ordered by Hankel singular
+    value, so truncating the tail keeps the states that matter most.
     """
-    z = np.asarray([x for x in zeros if abs(x) >= radius], dtype=complex)
-    p = np.asarray([x for x in poles if abs(x) >= radius], dtype=complex)
-    if len(z) < len(p):
-        z = np.concatenate([z, np.zeros(len(p) - len(z), dtype=complex)])
-    return z, p
+    wc = sla.solve_discrete_lyapunov(comp.a, comp.b @ comp.b.T)
+    wo = sla.solve_discrete_lyapunov(comp.a.T, comp.c.T @ comp.c)
+    lc, lo = _psd_factor(wc), _psd_factor(wo)
+    u, sv, vt = np.linalg.svd(lo.T @ lc)
+    keep = sv > sv[0] * 1e-14
+    u, sv, vt = u[:, keep], sv[keep], vt[keep]
+    t = lc @ vt.T / np.sqrt(sv)[None, :]
+    ti = (u / np.sqrt(sv)[None, :]).T @ lo.T
+    return ti @ comp.a @ t, ti @ comp.b, comp.c @ t, sv
+
+
+def _snap(roots: np.ndarray) -> np.ndarray:
+    """Roots within rounding of the origin put on it (a pure delay term, exactly 0 in the C)."""
+    return np.where(np.abs(roots) < ORIGIN_TOL, 0.0, roots)
 
 
 def _zpk(comp: _Compensator, k: float, dc_block: float | None, t: float, w: np.ndarray):
     """Delivered ``H(z)`` as (zeros, poles, gain) in the z^-1 form, and its reduction error.
 
-    Coinciding pole-zero pairs cancel; the delay line's root cluster at the
-    origin is removed with the largest radius of :data:`ORIGIN_RADII` that
-    keeps the response within :data:`REDUCTION_CHECK` of the full filter.
+    The full compensator carries the delay line (one state per sample of
+    delay), most of which the filter's transfer barely sees (with estimator
+    dynamics: roots clustered at the origin). It is reduced by balanced
+    truncation to the smallest order whose response stays within
+    :data:`REDUCTION_CHECK` (relative) of the full one on ``w`` and at DC.
     """
     scale = max(1.0, float(np.max(np.abs(comp.c))) * float(np.max(np.abs(comp.b))))
     if abs(comp.d) <= 1e-12 * scale:
@@ -421,33 +419,47 @@ def _zpk(comp: _Compensator, k: float, dc_block: float | None, t: float, w: np.n
             "the discrete REC has no direct feed-through (its output would lag a whole "
             "sample): check the plant delay and rec.sample_time"
         )
-    poles0 = np.linalg.eigvals(comp.a)
-    zeros0 = np.linalg.eigvals(comp.a - comp.b @ comp.c / comp.d)
-    full = k * _dresponse(comp.a, comp.b, comp.c, comp.d, w, t)
-    zinv = np.exp(-1j * w * t)
-    if dc_block is not None:
-        p_hp = math.exp(-dc_block * t)
-        full = full * (1.0 + p_hp) / 2.0 * (1.0 - zinv) / (1.0 - p_hp * zinv)
+    if np.max(np.abs(np.linalg.eigvals(comp.a))) >= 1.0:
+        raise DesignError(
+            "the discrete REC is unstable (a pole on or outside the unit circle): it cannot be "
+            'implemented; try rec.dynamics = "estimator" or another rec.ltr_q'
+        )
+    grid = np.concatenate([[0.0], w])
+    full = k * _dresponse(comp.a, comp.b, comp.c, comp.d, grid, t)
+    zinv = np.exp(-1j * grid * t)
+    p_hp = math.exp(-dc_block * t) if dc_block is not None else None
     floor = 1e-12 * float(np.max(np.abs(full)))
-    for radius in ORIGIN_RADII:
-        zeros, poles = _cancel(zeros0, poles0)
-        if radius > 0.0:
-            zeros, poles = _without_origin(zeros, poles, radius)
-        if len(zeros) > len(poles):
-            continue  # more zeros than poles left: the origin cluster was not a whole one
-        gain = k * comp.d
-        if dc_block is not None:
-            zeros, poles = np.append(zeros, 1.0), np.append(poles, p_hp)
-            gain *= (1.0 + p_hp) / 2.0
-        zpk = DiscreteZpk(_cplx(zeros), _cplx(poles), float(gain))
-        resp = _zpk_response(zpk, w, t)
+    ab, bb, cb, _ = _balanced(comp)
+    err = math.inf
+    for r in range(1, ab.shape[0] + 1):
+        ar, br, cr = ab[:r, :r], bb[:r], cb[:, :r]
+        resp = k * _dresponse(ar, br, cr, comp.d, grid, t)
         err = float(np.max(np.abs(resp - full) / np.maximum(np.abs(full), floor)))
         if err <= REDUCTION_CHECK:
-            return zpk, err
-    raise DesignError(
-        f"discrete REC pole-zero cancellation changed the filter response by {err:.2e} "
-        "(relative); this is a bug or a badly conditioned design: report it with the config"
-    )
+            break
+    else:
+        raise DesignError(
+            f"the discrete REC could not be realised within {REDUCTION_CHECK:g} of its full "
+            f"response (best {err:.2e}): this is a bug or a badly conditioned design, report it "
+            "with the config"
+        )
+    poles = _snap(np.linalg.eigvals(ar))
+    zeros = _snap(np.linalg.eigvals(ar - br @ cr / comp.d))
+    gain = k * comp.d
+    if p_hp is not None:
+        zeros, poles = np.append(zeros, 1.0), np.append(poles, p_hp)
+        gain *= (1.0 + p_hp) / 2.0
+    zpk = DiscreteZpk(_cplx(zeros), _cplx(poles), float(gain))
+    if p_hp is not None:
+        full = full * (1.0 + p_hp) / 2.0 * (1.0 - zinv) / (1.0 - p_hp * zinv)
+    final = _zpk_response(zpk, grid, t)
+    err = float(np.max(np.abs(final - full) / np.maximum(np.abs(full), floor)))
+    if err > 10.0 * REDUCTION_CHECK:  # the roots of the reduced realisation, as a check
+        raise DesignError(
+            f"the discrete REC's poles and zeros reproduce its response only to {err:.2e} "
+            "(relative): a badly conditioned design; report it with the config"
+        )
+    return zpk, err
 
 
 def _zpk_response(zpk: DiscreteZpk, w: np.ndarray, t: float) -> np.ndarray:
@@ -608,6 +620,9 @@ def design_rec_discrete(drive: Drive) -> RecDesign:
 
 def design_rec_as_configured(drive: Drive) -> RecDesign:
     """The REC as ``[rec] design`` asks: continuous (the thesis') or discrete."""
-    if getattr(drive.rec, "design", "continuous") == "discrete":
+    kind = getattr(drive.rec, "design", "continuous")
+    if kind == "discrete":
         return design_rec_discrete(drive)
+    if kind != "continuous":
+        raise InputError(f"rec.design must be 'continuous' or 'discrete', got {kind!r}")
     return design_rec(drive)
