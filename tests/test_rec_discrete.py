@@ -264,3 +264,31 @@ def test_design_compare_on_the_continuous_lab_puts_both_in_design_json(tmp_path)
     assert disc["least_sampled_damping"] > cont["least_sampled_damping"]
     assert rc == (0 if cont["meets_floor"] else 1)
     assert cont["poles_z"] != disc["poles_z"] and disc["order"] == 3
+
+
+def test_mill_discrete_rec_with_dc_block_implements_in_every_variant():
+    from recgen.names import VARIANTS
+    from recgen.pipeline import make_build
+
+    d = load_drive(str(example_config("mill_stand")))
+    d = dataclasses.replace(d, rec=dataclasses.replace(d.rec, design="discrete"))
+    (fr,) = make_build(d, VARIANTS, vet=False, roles=("rec",)).filters
+    assert fr.errors == {} and set(fr.implementations) == set(VARIANTS)
+    assert d.rec.dc_block is not None and 1.0 in fr.discrete.zeros  # matched DC block
+    assert abs(fr.discrete.dc_gain) <= 1e-12
+
+
+def test_a_long_delay_line_is_reduced_to_the_filter_that_matters():
+    """0.25 ms: 32 samples of delay, 35 states; balanced truncation keeps the three that act."""
+    rec = design_rec_discrete(_lab(design="discrete", sample_time=0.25e-3))
+    assert rec.full_order == 35 and rec.order == 3
+    assert rec.reduction_error <= 1e-5
+
+
+def test_noise_gain_is_the_h2_norm_of_what_runs():
+    """Own cascade + Lyapunov against scipy's bilinear transform of the view (plain: exact)."""
+    from recgen.design.rec import noise_gain
+
+    rec = design_rec_discrete(_lab(design="discrete"))
+    view = dataclasses.replace(rec.filter, designed_discrete=None)
+    assert rec.noise_gain == pytest.approx(noise_gain(view), rel=1e-8)
