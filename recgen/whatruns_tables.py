@@ -182,7 +182,7 @@ COMPARE_FILTER_HEAD = (
     "order",
     "poles (rad/s)",
     "zeros (rad/s)",
-    "|H| at w0 dB",
+    "gain at w0 dB",
     "phase at w0 deg",
     "least sampled zeta",
     "meets floor",
@@ -207,7 +207,7 @@ def compare_title(compare: dict) -> str:
         f"Continuous against discrete REC design (configured: {compare['configured']}; "
         f"{compare['criterion']}; floor {compare['damping_floor']:g}). Poles and zeros: the "
         "continuous filter, or the discrete design's continuous view (inverse bilinear); "
-        "|H| and phase at w0: the discrete filter that runs"
+        "gain and phase at w0: of the discrete filter that runs"
     )
 
 
