@@ -23,11 +23,13 @@ loop is unstable or misses the floor.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
+from recgen.advice import Failure, Figure
 from recgen.design import Design
 from recgen.design.loops import LoopResult, _rates, plant_model
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
@@ -194,6 +196,7 @@ def sampled_failures(
         if not _passes(loop.stable and loop.stable_exact_delay, z_c, floor):
             continue
         bad: dict[tuple[str, float], list[str]] = {}
+        worst: dict[tuple[str, float], float] = {}
         for v, r in s.variants.items():
             if _passes(r.stable, r.min_resonant_damping, floor):
                 continue
@@ -204,17 +207,46 @@ def sampled_failures(
                 f"rec.damping_floor {floor:g}"
             )
             bad.setdefault((how, r.frame_period_s), []).append(v)
+            z = sampled_figure(r)
+            key = (how, r.frame_period_s)
+            worst[key] = min(worst.get(key, z), z)
         cont = "no resonant pair" if z_c is None else f"least damping {z_c:.3f}"
         for (how, frame), names in bad.items():
             which = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
-            out.append(
+            text = (
                 f"{loop.compensation} loop at {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s "
                 f"sampled with the {which} coefficients as stored (frame {frame:g} s) "
                 f"{how}, although the continuous loop passes ({cont}): shorten the sample "
                 "time, lower the speed-loop rates, or design for more delay "
                 "(torque_regulator.delay plus half a sample for the hold)"
             )
+            out.append(
+                Failure(
+                    text,
+                    kind="sampled",
+                    figure=Figure(SAMPLED_FIGURE, worst[(how, frame)], floor),
+                    subject={"compensation": loop.compensation, "variants": list(names)},
+                )
+            )
     return out
+
+
+#: The figure a sampled failure is judged by (stable: least resonant damping; else negative).
+SAMPLED_FIGURE = "least sampled resonant damping"
+
+
+def sampled_figure(r: SampledLoop) -> float:
+    """A sampled loop's damping figure: its least resonant damping when stable, else below 0.
+
+    Unstable: the least damping of its s-plane poles (negative), or ``-log`` of the spectral
+    radius when no pole is reported, so a fix that moves it toward stability scores better.
+    """
+    if r.stable and r.min_resonant_damping is not None:
+        return r.min_resonant_damping
+    z = [-p.real / abs(p) for p in r.closed_loop_poles if abs(p) > 0.0]
+    if r.stable:
+        return min(z) if z else 1.0
+    return min(z) if z else -math.log(max(r.spectral_radius, 1.0 + 1e-12))
 
 
 def vet_what_runs(design: Design, implementations: Mapping) -> Design:

@@ -166,6 +166,7 @@ def _verification_failures(report: dict) -> list[str]:
 def _build_record(build, variants, failures: list[str], files: dict[str, str]) -> dict:
     """build.json: what was built, whether it passed, and the sha256 of every file."""
     from recgen import __version__
+    from recgen.advice import advice_dicts
 
     return {
         "recgen_version": __version__,
@@ -174,7 +175,8 @@ def _build_record(build, variants, failures: list[str], files: dict[str, str]) -
         "design_sha256": build.drive_sha256,
         "variants": list(variants),
         "passed": not failures,
-        "failures": failures,
+        "failures": [str(f) for f in failures],
+        "advice": advice_dicts(failures),
         "files": {
             n: hashlib.sha256(t.encode("utf-8")).hexdigest() for n, t in sorted(files.items())
         },
@@ -193,8 +195,17 @@ def _say_outcome(args, record: dict, path: Path, n_files: int, warnings) -> int:
     verdict = "PASS" if not failures else "FAIL"
     print(f"recgen build: {verdict}: drive {record['drive']}, {n_files} files in {path}")
     print(f"  sheet: {path / 'sheet.html'}")
+    advice = {a["failure"]: a for a in record.get("advice", [])}
     for f in failures:
         print(f"recgen build: FAILED: {f}", file=sys.stderr)
+        for fix in advice.get(f, {}).get("fixes", []):
+            fig = advice[f]["figure"]
+            print(
+                f"recgen build:   fix: set {fix['field']} = {json.dumps(fix['value'])}: "
+                f"{fig['name']} {fig['value']:.3g} -> {fix['figure_after']:.3g}"
+                + (" (passes)" if fix["meets_limit"] else ""),
+                file=sys.stderr,
+            )
     for w in warnings:
         print(f"recgen build: warning: {w}", file=sys.stderr)
     return status
@@ -223,6 +234,14 @@ def run(args: argparse.Namespace) -> int:
     with progress.stage("discretise, quantise and vet what runs"):
         build = make_build(drive, variants, design=design)  # the one record of this run
     design = build.design
+    if design.failures:
+        import dataclasses
+
+        from recgen.advise import advise
+
+        progress.total += 1  # a stage only a failing design has
+        with progress.stage("try the fixes of each failure on the drive file"):
+            design = dataclasses.replace(design, failures=advise(drive, design.failures))
     failures = list(design.failures)
     with progress.stage(f"generate C ({', '.join(variants)})"):
         variant_files = _generate(build, variants, failures)

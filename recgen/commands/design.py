@@ -133,6 +133,18 @@ def write_atomically(path: str | os.PathLike[str], text: str) -> Path:
     return write_file(path, text, _is_design_json)
 
 
+def _advised(design, progress: Progress):
+    """``design`` with each failure's candidate fixes tried on the drive file (recgen.advise)."""
+    import dataclasses
+
+    from recgen.advise import advise
+
+    progress.total += 1  # a stage only a failing design has
+    with progress.stage("try the fixes of each failure on the drive file"):
+        failures = advise(design.drive, design.failures)
+    return dataclasses.replace(design, failures=failures)
+
+
 def run(args: argparse.Namespace) -> int:
     """Design, print, optionally write; DesignError (exit 1) when a check fails."""
     from recgen.design import design_drive
@@ -147,6 +159,8 @@ def run(args: argparse.Namespace) -> int:
     with progress.stage("design and vet (REC, notch, loops)"):
         # the pipeline's one build record: what runs is vetted with its own implementations
         design = make_build(drive, design=design_drive(drive, **chart_options(args))).design
+    if design.failures:
+        design = _advised(design, progress)
     text = design.to_json()
     sys.stdout.write(text if args.json else format_design(design))
     sys.stdout.flush()

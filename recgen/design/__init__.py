@@ -31,6 +31,7 @@ import json
 import math
 from dataclasses import dataclass
 
+from recgen.advice import Failure, Figure, advice_dicts
 from recgen.design.control_chart import (
     DEFAULT_DRAWS,
     DEFAULT_SEED,
@@ -148,6 +149,7 @@ class Design:
             "input_sha256": drive_sha256(self.drive),
             "ok": self.ok,
             "failures": list(self.failures),
+            "advice": advice_dicts(self.failures),
             "warnings": list(self.warnings),
             "rec": self.rec.to_dict(),
             "notch": self.notch.to_dict(),
@@ -192,9 +194,14 @@ def nyquist_problems(filt: ContinuousFilter, what: str) -> list[str]:
         return []
     worst = max(abs(p) for p in bad)
     return [
-        f"{what}: pole of {worst:.1f} rad/s is at or beyond the Nyquist frequency "
-        f"{nyq:.1f} rad/s of its sample time {filt.sample_time:g} s: shorten the sample "
-        "time, or make the filter slower (lower rec.ltr_q, lower rec.target_damping)"
+        Failure(
+            f"{what}: pole of {worst:.1f} rad/s is at or beyond the Nyquist frequency "
+            f"{nyq:.1f} rad/s of its sample time {filt.sample_time:g} s: shorten the sample "
+            "time, or make the filter slower (lower rec.ltr_q, lower rec.target_damping)",
+            kind="nyquist",
+            figure=Figure("fastest pole over the Nyquist frequency", worst / nyq, 1.0, "lower"),
+            subject={"role": "rec" if what == "REC" else "notch"},
+        )
     ]
 
 
@@ -346,7 +353,7 @@ def _design_plant_problems(
         if problem is None:
             continue
         if r.configured:
-            failures.append(f"{problem}: {_HINT[r.compensation]}")
+            failures.append(_loop_failure(f"{problem}: {_HINT[r.compensation]}", r))
         else:
             warnings.append(problem)
     return failures, warnings
@@ -362,10 +369,27 @@ def _fuller_plant_problems(
         if problem is None:
             continue
         if r.plant == "multi-mass":
-            failures.append(f"{problem} (a higher mode): {_HINT[r.compensation]}")
+            failures.append(_loop_failure(f"{problem} (a higher mode): {_HINT[r.compensation]}", r))
         else:
             warnings.append(problem)
     return failures, warnings
+
+
+def least_damping(poles) -> float | None:
+    """Smallest damping ratio ``-Re p / |p|`` over ``poles`` (negative: unstable), None if none."""
+    z = [-p.real / abs(p) for p in poles if abs(p) > 0.0]
+    return min(z) if z else None
+
+
+def _loop_failure(text: str, r: LoopResult) -> Failure:
+    """A failing loop's sentence with its figure (least damping of its poles) and subject."""
+    z = least_damping(r.closed_loop_poles)
+    return Failure(
+        text,
+        kind="loop",
+        figure=None if z is None else Figure("least damping of the closed-loop poles", z, 0.0),
+        subject={"compensation": r.compensation, "plant": r.plant},
+    )
 
 
 def _damping_warnings(loops: tuple[LoopResult, ...], floor: float) -> list[str]:

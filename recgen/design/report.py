@@ -138,6 +138,22 @@ def thesis_notes(design) -> list[str]:
     return notes
 
 
+def fix_lines(failure) -> list[str]:
+    """The tried fixes of a failure (recgen.advise), one line each, for a console summary."""
+    fixes = getattr(failure, "fixes", ())
+    figure = getattr(failure, "figure", None)
+    lines = [
+        f"      fix: {fix.sentence()}: {figure.name} {figure.value:.3g} -> {fix.figure_after:.3g}"
+        + (" (passes)" if fix.meets_limit else "")
+        for fix in fixes
+        if figure is not None and fix.figure_after is not None
+    ]
+    tried = getattr(failure, "tried", None)
+    if tried and not lines:
+        lines.append(f"      ({tried})")
+    return lines
+
+
 def format_design(design) -> str:
     """The summary printed by ``recgen design``."""
     d = design.drive
@@ -244,7 +260,9 @@ def format_design(design) -> str:
         out += ["", "Warnings:"] + [f"  - {w}" for w in design.warnings]
     out += [""]
     if design.failures:
-        out += ["FAILED its own checks:"] + [f"  - {f}" for f in design.failures]
+        out += ["FAILED its own checks:"]
+        for f in design.failures:
+            out += [f"  - {f}", *fix_lines(f)]
     else:
         out.append("Design OK: every compensated loop at the configured rates is stable.")
     return "\n".join(out) + "\n"

@@ -102,6 +102,24 @@ class SheetInputs:
         return cls(**{**taken, **fields})
 
 
+def fix_texts(failure) -> list[str]:
+    """A failure's tried fixes (recgen.advise) as sheet lines; [] for a plain sentence."""
+    figure = getattr(failure, "figure", None)
+    out = []
+    for fix in getattr(failure, "fixes", ()):
+        if figure is None or fix.figure_after is None:
+            continue
+        verdict = "passes" if fix.meets_limit else "improves, not yet enough"
+        out.append(
+            f"{fix.sentence()}: {figure.name} {figure.value:.3g} -> {fix.figure_after:.3g} "
+            f"({verdict}; tried by recgen on this drive file)"
+        )
+    tried = getattr(failure, "tried", None)
+    if tried and not out:
+        out.append(tried)
+    return out
+
+
 def filter_builds(
     build,
     variants: tuple[str, ...],
@@ -237,6 +255,7 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
             "design_sha256": inputs.design_sha256,
             "status": status,
             "failures": list(inputs.failures),
+            "failure_fixes": [fix_texts(f) for f in inputs.failures],
             "warnings": list(inputs.warnings),
             "variants": list(inputs.variants),
         },

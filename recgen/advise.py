@@ -1,0 +1,265 @@
+"""Advice that works: try each candidate fix on the drive file, keep those that help.
+
+A failing design's sentence says what to try; this stage makes that a
+promise. For every :class:`recgen.advice.Failure` it proposes single-field
+changes of the drive file (by the kind of check that failed and the drive's
+own values), applies each to the drive file's text (tomlkit, so the file a
+user would edit), designs and vets the changed drive the way the build does,
+and keeps the changes that improve the failing figure, best first, each with
+the figure it reaches. A candidate that does not help is dropped; when none
+helps the failure says so instead of advising a guess.
+
+It sits above the pipeline (it re-runs design and vetting) and is called by
+``recgen design`` and ``recgen build`` only when something failed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from recgen.advice import Failure, Fix
+from recgen.drive import Drive
+
+__all__ = ["candidate_fixes", "apply_fix", "figure_of", "advise", "drive_text"]
+
+#: The design a candidate is judged by skips what no failure figure reads.
+_QUICK = {"robustness_points": 3, "draws": 3}
+
+
+def _sig(x: float, digits: int = 3) -> float:
+    """``x`` to ``digits`` significant figures (a value a person types)."""
+    if x == 0.0 or not math.isfinite(x):
+        return x
+    return round(x, digits - 1 - int(math.floor(math.log10(abs(x)))))
+
+
+def _ms(seconds: float) -> str:
+    return f"{_sig(seconds * 1e3, 3):g} ms"
+
+
+def _rad_s(w: float) -> str:
+    return f"{_sig(w, 3):g} rad/s"
+
+
+def _speed_rates_lower(drive: Drive, why: str) -> list[Fix]:
+    """Lower the speed-loop rates by 20 %: the configured inner or outer rate (kept in order)."""
+    reg = drive.speed_regulator
+    if reg.kind == "work_torque" and reg.closed_loop is not None:
+        return [Fix("speed_regulator.closed_loop", "lower", _rad_s(0.8 * reg.closed_loop), why)]
+    out = [Fix("speed_regulator.outer", "lower", _rad_s(0.8 * reg.outer), why)]
+    if reg.outer < 0.8 * reg.inner:
+        out.append(Fix("speed_regulator.inner", "lower", _rad_s(0.8 * reg.inner), why))
+    return out
+
+
+def _design_delay_raise(drive: Drive) -> list[Fix]:
+    """Design the REC for half a sample more delay, without changing the vetted plant."""
+    if not hasattr(drive.rec, "design_delay"):
+        return []
+    from recgen.design.delay_budget import delay_budget
+
+    now = delay_budget(drive).design_delay_s
+    return [
+        Fix(
+            "rec.design_delay",
+            "raise",
+            _ms(now + 0.5 * drive.rec.sample_time),
+            "design for more delay than the plant has (the thesis' advice); the vetted plant "
+            "keeps its own delay",
+        )
+    ]
+
+
+def candidate_fixes(drive: Drive, failure: Failure) -> list[Fix]:
+    """Single-field changes worth trying for ``failure``, from the drive's own values."""
+    comp = failure.subject.get("compensation") or failure.subject.get("role")
+    rec, notch = drive.rec, drive.notch
+    out: list[Fix] = []
+    if failure.kind == "nyquist":
+        if comp == "rec":
+            out.append(Fix("rec.sample_time", "lower", _ms(0.5 * rec.sample_time), "faster REC"))
+            if rec.ltr_q is not None:
+                out.append(Fix("rec.ltr_q", "lower", _sig(0.5 * rec.ltr_q), "slower estimator"))
+            out.append(
+                Fix(
+                    "rec.target_damping",
+                    "lower",
+                    _sig(max(0.05, rec.target_damping - 0.05)),
+                    "a slower REC",
+                )
+            )
+        else:
+            out.append(
+                Fix("notch.sample_time", "lower", _ms(0.5 * notch.sample_time), "faster notch")
+            )
+        return out
+    if failure.kind not in ("loop", "sampled"):
+        return out
+    if comp == "rec":
+        out.append(
+            Fix("rec.output_gain", "lower", _sig(0.8 * rec.output_gain), "less REC authority")
+        )
+        if rec.target_damping <= 0.85:
+            out.append(
+                Fix(
+                    "rec.target_damping",
+                    "raise",
+                    _sig(rec.target_damping + 0.05),
+                    "more damping designed in",
+                )
+            )
+        if rec.ltr_q is not None:
+            out.append(Fix("rec.ltr_q", "lower", _sig(0.5 * rec.ltr_q), "another LTR weight"))
+            out.append(Fix("rec.ltr_q", "raise", _sig(2.0 * rec.ltr_q), "another LTR weight"))
+        out += _design_delay_raise(drive)
+        if failure.kind == "sampled":
+            out.append(
+                Fix(
+                    "rec.sample_time",
+                    "lower",
+                    _ms(0.5 * rec.sample_time),
+                    "less hold latency in the REC",
+                )
+            )
+    elif comp == "notch" and notch.kind == "notch":
+        out.append(
+            Fix(
+                "notch.frequency",
+                "lower",
+                _rad_s(0.95 * notch.frequency),
+                "under-estimate the resonance",
+            )
+        )
+        if notch.denominator_damping <= 0.85:
+            out.append(
+                Fix(
+                    "notch.denominator_damping",
+                    "raise",
+                    _sig(notch.denominator_damping + 0.1),
+                    "a wider notch",
+                )
+            )
+    out += _speed_rates_lower(drive, "slower speed loops")
+    return out
+
+
+def apply_fix(text: str, fix: Fix) -> str:
+    """The drive file ``text`` with ``fix`` applied (comments and layout kept: tomlkit)."""
+    import tomlkit
+
+    doc = tomlkit.parse(text)
+    section, key = fix.field.split(".", 1)
+    if section not in doc:
+        doc[section] = tomlkit.table()
+    doc[section][key] = fix.value
+    return tomlkit.dumps(doc)
+
+
+def _figure_from_design(design, failure: Failure) -> float | None:
+    """The failing figure of ``failure`` on another design of the same drive file."""
+    from recgen.design import least_damping
+    from recgen.vetting import sampled_figure
+
+    comp = failure.subject.get("compensation") or failure.subject.get("role")
+    if failure.kind == "nyquist":
+        filt = design.rec.filter if comp == "rec" else design.notch.filter
+        return max(abs(p) for p in filt.poles) / (math.pi / filt.sample_time)
+    if failure.kind == "loop":
+        plant = failure.subject.get("plant")
+        pool = design.vetting if plant == "multi-mass" else design.loops
+        for r in pool:
+            if r.compensation == comp and r.plant == plant and r.configured:
+                return least_damping(r.closed_loop_poles)
+        return None
+    if failure.kind == "sampled":
+        names = failure.subject.get("variants") or []
+        for loop, s in zip(design.loops, design.sampled, strict=True):
+            if loop.compensation == comp and loop.configured:
+                zs = [sampled_figure(s.variants[v]) for v in names if v in s.variants]
+                return min(zs) if zs else None
+    return None
+
+
+def figure_of(drive: Drive, failure: Failure) -> float | None:
+    """Design and vet ``drive`` as the build does and read ``failure``'s figure (None: n/a)."""
+    from recgen.design import design_drive
+    from recgen.errors import DesignError
+    from recgen.pipeline import make_build
+
+    try:
+        design = design_drive(drive, **_QUICK)
+        if failure.kind == "sampled":
+            design = make_build(drive, design=design).design
+    except DesignError:
+        return None
+    return _figure_from_design(design, failure)
+
+
+def drive_text(drive: Drive) -> str | None:
+    """The drive file's text as the user wrote it, when it came from a file."""
+    path = Path(drive.config_path) if drive.config_path else None
+    if path is None or not path.is_file():
+        return None
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
+def advise(
+    drive: Drive,
+    failures: Sequence[str],
+    *,
+    text: str | None = None,
+    on_try: Callable[[Fix], None] | None = None,
+) -> tuple[str, ...]:
+    """``failures`` with every :class:`Failure`'s fixes tried on the drive file, kept if they help.
+
+    ``text``: the drive file (default: read from ``drive.config_path``). A
+    fix whose changed file does not load, or whose design cannot be made, is
+    dropped like one that does not improve the figure. Same candidates,
+    same order: the result is deterministic.
+    """
+    from recgen.config import parse_config
+    from recgen.errors import InputError
+
+    text = text if text is not None else drive_text(drive)
+    if text is None:
+        return tuple(failures)
+    cache: dict[tuple[str, str, str], float | None] = {}
+    out: list[str] = []
+    for failure in failures:
+        if not isinstance(failure, Failure) or failure.figure is None:
+            out.append(failure)
+            continue
+        kept: list[Fix] = []
+        candidates = candidate_fixes(drive, failure)
+        for fix in candidates:
+            key = (fix.field, repr(fix.value), str(failure))
+            if key not in cache:
+                if on_try is not None:
+                    on_try(fix)
+                try:
+                    changed = parse_config(apply_fix(text, fix), drive.config_path or "<config>")
+                except (InputError, ValueError, KeyError, TypeError):
+                    cache[key] = None
+                else:
+                    cache[key] = figure_of(changed, failure)
+            after = cache[key]
+            if failure.figure.improved(after):
+                meets = failure.figure.meets(after)
+                kept.append(Fix(fix.field, fix.direction, fix.value, fix.reason, after, meets))
+        better = failure.figure.better == "higher"
+        kept.sort(key=lambda f: (not f.meets_limit, -f.figure_after if better else f.figure_after))
+        tried = (
+            f"tried {len(candidates)} single-field changes; {len(kept)} improve "
+            f"{failure.figure.name} ({failure.figure.value:.3g})"
+            if kept
+            else f"tried {len(candidates)} single-field changes and none improves "
+            f"{failure.figure.name} ({failure.figure.value:.3g}): the drive needs a change "
+            "recgen cannot choose alone (sensors, sample times, the plant itself)"
+        )
+        out.append(failure.with_fixes(tuple(kept), tried))
+    return tuple(out)
