@@ -124,14 +124,25 @@ def candidate_fixes(drive: Drive, failure: Failure) -> list[Fix]:
                 )
             )
     elif comp == "notch" and notch.kind == "notch":
-        out.append(
-            Fix(
-                "notch.frequency",
-                "lower",
-                _rad_s(0.95 * notch.frequency),
-                "under-estimate the resonance",
+        w0 = drive.mechanics.resonance
+        if notch.frequency > 0.95 * w0:
+            out.append(
+                Fix(
+                    "notch.frequency",
+                    "lower",
+                    _rad_s(0.95 * notch.frequency),
+                    "under-estimate the resonance",
+                )
             )
-        )
+        else:
+            out.append(
+                Fix(
+                    "notch.frequency",
+                    "raise",
+                    _rad_s(min(0.975 * w0, 1.1 * notch.frequency)),
+                    f"closer under the resonance ({w0:.4g} rad/s)",
+                )
+            )
         if notch.denominator_damping <= 0.85:
             out.append(
                 Fix(
@@ -143,6 +154,62 @@ def candidate_fixes(drive: Drive, failure: Failure) -> list[Fix]:
             )
     out += _speed_rates_lower(drive, "slower speed loops")
     return out
+
+
+#: How many steps of one change are tried when the first helps but does not pass.
+LADDER_STEPS = 3
+
+
+def _next_value(fix: Fix, first: Fix, step: int, drive: Drive) -> float | str | None:
+    """The ``step``-th value (0 = the candidate's own) of ``first``'s change, same direction.
+
+    A change that helps but does not reach the limit is taken further in the same
+    direction: the ratio (or the increment) of its first step applied again.
+    """
+    if step == 0:
+        return first.value
+    current = _current(drive, first.field)
+    if current is None:
+        return None
+    v0, unit = _number_and_unit(first.value)
+    if v0 is None:
+        return None
+    if first.field.endswith("damping") or first.field.endswith("_damping"):
+        value = v0 + step * (v0 - current)  # damping ratios move by increments
+        if not 0.0 < value < 0.95:
+            return None
+    else:
+        if current <= 0.0:
+            return None
+        value = v0 * (v0 / current) ** step
+    value = _sig(value)
+    return f"{value:g} {unit}" if unit else value
+
+
+def _current(drive: Drive, field: str) -> float | None:
+    """The drive's present value of ``field`` in the unit recgen's candidates write (ms, rad/s)."""
+    section, key = field.split(".", 1)
+    obj = {"rec": drive.rec, "notch": drive.notch, "speed_regulator": drive.speed_regulator}.get(
+        section
+    )
+    value = getattr(obj, key, None) if obj is not None else None
+    if key == "design_delay" and value is None:
+        from recgen.design.delay_budget import delay_budget
+
+        value = delay_budget(drive).design_delay_s
+    if not isinstance(value, (int, float)):
+        return None
+    return value * 1e3 if key.endswith(("sample_time", "delay")) else float(value)
+
+
+def _number_and_unit(value: float | str) -> tuple[float | None, str]:
+    if isinstance(value, (int, float)):
+        return float(value), ""
+    number, _, unit = value.partition(" ")
+    try:
+        return float(number), unit
+    except ValueError:
+        return None, ""
 
 
 def apply_fix(text: str, fix: Fix) -> str:
@@ -208,6 +275,31 @@ def drive_text(drive: Drive) -> str | None:
         return None
 
 
+def _better(figure, reference: float, after: float | None) -> bool:
+    """Whether ``after`` beats ``reference`` the way ``figure`` counts better."""
+    from recgen.advice import Figure
+
+    return Figure(figure.name, reference, figure.limit, figure.better).improved(after)
+
+
+def _try(fix: Fix, failure: Failure, drive: Drive, text: str, cache: dict, on_try) -> float | None:
+    """The failing figure with ``fix`` applied to the drive file (cached; None: not made)."""
+    from recgen.config import parse_config
+    from recgen.errors import InputError
+
+    key = (fix.field, repr(fix.value), str(failure))
+    if key not in cache:
+        if on_try is not None:
+            on_try(fix)
+        try:
+            changed = parse_config(apply_fix(text, fix), drive.config_path or "<config>")
+        except (InputError, ValueError, KeyError, TypeError):
+            cache[key] = None
+        else:
+            cache[key] = figure_of(changed, failure)
+    return cache[key]
+
+
 def advise(
     drive: Drive,
     failures: Sequence[str],
@@ -222,9 +314,6 @@ def advise(
     dropped like one that does not improve the figure. Same candidates,
     same order: the result is deterministic.
     """
-    from recgen.config import parse_config
-    from recgen.errors import InputError
-
     text = text if text is not None else drive_text(drive)
     if text is None:
         return tuple(failures)
@@ -236,21 +325,23 @@ def advise(
             continue
         kept: list[Fix] = []
         candidates = candidate_fixes(drive, failure)
-        for fix in candidates:
-            key = (fix.field, repr(fix.value), str(failure))
-            if key not in cache:
-                if on_try is not None:
-                    on_try(fix)
-                try:
-                    changed = parse_config(apply_fix(text, fix), drive.config_path or "<config>")
-                except (InputError, ValueError, KeyError, TypeError):
-                    cache[key] = None
-                else:
-                    cache[key] = figure_of(changed, failure)
-            after = cache[key]
-            if failure.figure.improved(after):
+        for first in candidates:
+            best: Fix | None = None
+            for step in range(LADDER_STEPS):
+                value = _next_value(first, first, step, drive)
+                if value is None:
+                    break
+                fix = Fix(first.field, first.direction, value, first.reason)
+                after = _try(fix, failure, drive, text, cache, on_try)
+                reference = failure.figure.value if best is None else best.figure_after
+                if not _better(failure.figure, reference, after):
+                    break
                 meets = failure.figure.meets(after)
-                kept.append(Fix(fix.field, fix.direction, fix.value, fix.reason, after, meets))
+                best = Fix(fix.field, fix.direction, value, fix.reason, after, meets)
+                if meets:
+                    break
+            if best is not None:
+                kept.append(best)
         better = failure.figure.better == "higher"
         kept.sort(key=lambda f: (not f.meets_limit, -f.figure_after if better else f.figure_after))
         tried = (
@@ -263,3 +354,35 @@ def advise(
         )
         out.append(failure.with_fixes(tuple(kept), tried))
     return tuple(out)
+
+
+def advise_error(drive: Drive, error, *, text: str | None = None):
+    """``error`` (a DesignError) with its fixes tried: kept when the design can then be made.
+
+    Returns a DesignError whose message ends with the fixes that work (or says
+    none of them does) and whose ``fixes`` are those, ``figure_after`` 1.0
+    meaning "the design can be made"; the error as it was when it has no fixes
+    or the drive file cannot be read.
+    """
+    from recgen.config import parse_config
+    from recgen.design import design_drive
+    from recgen.errors import DesignError, InputError
+
+    fixes = tuple(getattr(error, "fixes", ()))
+    text = text if text is not None else drive_text(drive)
+    if not fixes or text is None:
+        return error
+    kept = []
+    for fix in fixes:
+        try:
+            design_drive(parse_config(apply_fix(text, fix), drive.config_path), **_QUICK)
+        except (DesignError, InputError, ValueError, KeyError, TypeError):
+            continue
+        kept.append(Fix(fix.field, fix.direction, fix.value, fix.reason, 1.0, True))
+    if kept:
+        tail = "; tried on this drive file, the design can be made with: " + "; or ".join(
+            f.sentence() for f in kept
+        )
+    else:
+        tail = f"; recgen tried {len(fixes)} change(s) and the design still cannot be made"
+    return DesignError(f"{error}{tail}", fixes=tuple(kept))

@@ -24,9 +24,18 @@ class InputError(RecgenError):
 
 
 class DesignError(RecgenError):
-    """The design cannot be realised or fails its own checks. Exit status 1."""
+    """The design cannot be realised or fails its own checks. Exit status 1.
+
+    ``fixes``: drive-file changes that may cure it (:class:`recgen.advice.Fix`),
+    as data beside the sentence; :func:`recgen.advise.advise_error` keeps the
+    ones with which the design can be made.
+    """
 
     exit_code = EXIT_DESIGN
+
+    def __init__(self, message: str = "", *, fixes: tuple = ()) -> None:
+        super().__init__(message)
+        self.fixes = tuple(fixes)
 
 
 class Terminated(KeyboardInterrupt):

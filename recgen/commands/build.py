@@ -230,7 +230,12 @@ def run(args: argparse.Namespace) -> int:
     with progress.stage("design and vet (REC, notch, loops)"):
         from recgen.design import design_drive
 
-        design = design_drive(drive)
+        try:
+            design = design_drive(drive)
+        except DesignError as exc:
+            from recgen.advise import advise_error
+
+            raise advise_error(drive, exc) from None
     with progress.stage("discretise, quantise and vet what runs"):
         build = make_build(drive, variants, design=design)  # the one record of this run
     design = build.design

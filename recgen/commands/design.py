@@ -158,7 +158,12 @@ def run(args: argparse.Namespace) -> int:
         check_output(args.output)
     with progress.stage("design and vet (REC, notch, loops)"):
         # the pipeline's one build record: what runs is vetted with its own implementations
-        design = make_build(drive, design=design_drive(drive, **chart_options(args))).design
+        try:
+            design = make_build(drive, design=design_drive(drive, **chart_options(args))).design
+        except DesignError as exc:
+            from recgen.advise import advise_error
+
+            raise advise_error(drive, exc) from None
     if design.failures:
         design = _advised(design, progress)
     text = design.to_json()

@@ -35,6 +35,7 @@ import scipy.linalg as sla
 import scipy.signal as sig
 from scipy.optimize import brentq, minimize_scalar
 
+from recgen.advice import Fix
 from recgen.design.ltr import (
     RecoveryIndices,
     recovery_error,
@@ -184,7 +185,15 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
     if _damping(pole0) >= target:
         raise DesignError(
             f"rec.target_damping {target} is not above the plant's own damping "
-            f"{_damping(pole0):.4f}: raise rec.target_damping"
+            f"{_damping(pole0):.4f}: raise rec.target_damping",
+            fixes=(
+                Fix(
+                    "rec.target_damping",
+                    "raise",
+                    round(min(0.9, _damping(pole0) + 0.2), 2),
+                    "above the plant's own damping",
+                ),
+            ),
         )
     own = _damping(pole0) if abs(_damping(pole0)) > 1e-12 else 0.0  # no "-0"
     too_close = DesignError(
@@ -246,7 +255,15 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
         f"rec.target_damping {target} is out of reach: LQR on the velocity difference "
         f"damps the resonant pair at most to {best:.4f} (q_r = {best_w:.4g}); "
         f"set rec.target_damping below {math.floor(best * 100) / 100:.2f}, or reduce the "
-        "modelled delay / raise the torque regulator bandwidth"
+        "modelled delay / raise the torque regulator bandwidth",
+        fixes=(
+            Fix(
+                "rec.target_damping",
+                "lower",
+                round(math.floor(best * 100) / 100 - 0.01, 2),
+                "within the damping the LQR locus reaches",
+            ),
+        ),
     )
 
 
@@ -292,7 +309,8 @@ def auto_ltr_q(a, b, c, km, w: np.ndarray, nyquist: float, dynamics: str):
     if not feasible:
         raise DesignError(
             "no LTR gain keeps the REC poles below the Nyquist frequency of rec.sample_time; "
-            "shorten rec.sample_time"
+            "shorten rec.sample_time",
+            fixes=(_faster_sampling(min(r[2] for r in rows)),),
         )
     for q, e, _ in feasible:
         if e <= LTR_FLOOR_FACTOR * best:
@@ -558,13 +576,22 @@ def _reduction_error(filt: ContinuousFilter, full_resp: np.ndarray, w: np.ndarra
     return red_err
 
 
+def _faster_sampling(fastest: float) -> Fix:
+    """``rec.sample_time`` that puts a pole of ``fastest`` rad/s at half the Nyquist frequency."""
+    t = 0.5 * math.pi / fastest
+    ms = float(f"{t * 1e3:.2g}")
+    return Fix("rec.sample_time", "lower", f"{ms:g} ms", "the REC's fastest pole under Nyquist")
+
+
 def _check_below_nyquist(poles: np.ndarray, nyquist: float) -> None:
     """Refuse a filter pole the sampled implementation at rec.sample_time cannot represent."""
-    if np.max(np.abs(poles)) >= nyquist:
+    fastest = float(np.max(np.abs(poles)))
+    if fastest >= nyquist:
         raise DesignError(
-            f"a REC pole at {np.max(np.abs(poles)):.0f} rad/s is at or beyond the Nyquist "
+            f"a REC pole at {fastest:.0f} rad/s is at or beyond the Nyquist "
             f"frequency {nyquist:.0f} rad/s of rec.sample_time: lower rec.ltr_q or "
-            "shorten rec.sample_time"
+            "shorten rec.sample_time",
+            fixes=(_faster_sampling(fastest),),
         )
 
 
