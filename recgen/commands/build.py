@@ -209,6 +209,8 @@ def run(args: argparse.Namespace) -> int:
     usable_compilers(("gcc", "clang"))  # no compiler: exit 2 now, not a FAIL sheet later
     cores = core_option(args)
     progress = Progress(total=8, quiet=getattr(args, "quiet", False))
+    if args.output is not None:
+        check_target(Path(args.output))  # a folder recgen did not write: refused before any work
     with progress.stage("load and validate the drive"):
         drive = load_drive(args.config)
         from recgen.stats import drive_statistics

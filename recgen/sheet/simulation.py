@@ -11,6 +11,52 @@ def _cycles(x: float | None) -> str:
     return "never" if x is None else fmt(x, 3)
 
 
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{x:+.1f} %"
+
+
+def _taf_events(r: dict) -> str:
+    """``+0.80 pu at 0.500 s: 1.34 (0.531 s)`` per load change of the run."""
+    return "; ".join(
+        f"{e['load_change_pu']:+.3g} pu at {e['time_s']:.3g} s: {e['taf']:.3g} "
+        f"(peak {e['peak_time_s']:.3g} s)"
+        for e in r.get("taf_events") or ()
+    )
+
+
+def noise_gain_sentence(runs: list[dict]) -> str:
+    """What the REC costs in noise: its torque-reference noise against off and notch.
+
+    Taken on the first scenario whose runs carry the figure for every compensation;
+    "" when the drive file configures no sensor noise (nothing to propagate).
+    """
+    by: dict[str, dict[str, float]] = {}
+    for r in runs:
+        v = r.get("torque_reference_noise_rms_pu")
+        if v is not None:
+            by.setdefault(r["scenario"], {})[r["compensation"]] = v
+    for scenario, vals in by.items():
+        if "rec" not in vals or not ({"off", "notch"} & vals.keys()):
+            continue
+        if max(vals.values()) < 1e-9:
+            return (
+                "No sensor noise is configured ([simulation] adc_noise, a tach with counts): "
+                "the REC's noise gain is not measured."
+            )
+        parts = [
+            f"{vals[c]:.3g} pu ({c})" + (f", x{vals['rec'] / vals[c]:.3g}" if vals[c] > 0 else "")
+            for c in ("off", "notch")
+            if c in vals
+        ]
+        return (
+            f"Noise: in steady state ({scenario}) the REC's torque reference carries "
+            f"{vals['rec']:.3g} pu rms of propagated sensor noise, against "
+            + " and ".join(parts)
+            + ": the torque activity the damping costs."
+        )
+    return ""
+
+
 def simulation_context(sim) -> dict:
     """Rows per run, the rule and the verdict; ``available`` False without a simulation."""
     if sim is None:
@@ -40,9 +86,24 @@ def simulation_context(sim) -> dict:
         }
         for r in sim.runs
     ]
+    response = [
+        {
+            "scenario": r["scenario"],
+            "compensation": r["compensation"],
+            "taf_events": _taf_events(r) or "-",
+            "overshoot": _pct(r.get("speed_overshoot_pct")),
+            "rise": fmt(r.get("rise_time_s"), 3),
+            "t63": fmt(r.get("t63_s"), 3),
+            "noise_ref": fmt(r.get("torque_reference_noise_rms_pu"), 3),
+            "noise_shaft": fmt(r.get("shaft_torque_noise_rms_pu"), 3),
+        }
+        for r in sim.runs
+    ]
     return {
         "available": True,
         "rows": rows,
+        "response": response,
+        "noise_gain": noise_gain_sentence(list(sim.runs)),
         "rule": sim.rule,
         "passed": sim.passed,
         "variant": sim.variant,

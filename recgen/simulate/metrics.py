@@ -3,9 +3,14 @@
 Definitions (the event is the scenario's load step, else its speed step,
 else the start of its ramp; everything is measured after it):
 
-* ``peak_shaft_torque_pu``: max |shaft torque|; ``taf``: that peak over the
-  steady shaft torque (mean of the last 10 % of the run; None when it is
-  under 1e-3 pu, e.g. a speed step without load);
+* ``peak_shaft_torque_pu``: max |shaft torque| after the event;
+* ``taf_events``: per load change of the scenario (the rise at
+  ``load_step_time``, the drop at ``load_drop_time``) the largest shaft-torque
+  change over the plateau that follows it (until the next change or the end
+  of the run), measured from the shaft torque just before the change (its mean
+  over the resonance period before), in the direction of the change, divided
+  by the load change, and when it peaks; ``taf`` is the largest of them (None
+  when the scenario changes no load: a speed step, a ramp);
 * the *oscillation* is the shaft torque minus its running mean over one
   period of the drive's resonance (a moving-average high pass that removes
   the rigid-body response and keeps the torsional ringing);
@@ -19,7 +24,14 @@ else the start of its ramp; everything is measured after it):
 * ``speed_droop_pu``: max |speed reference - motor speed|; ``recovery_s``:
   time until that error stays within 10 % of the droop (or 1e-4 pu);
 * ``*_s`` flags: total time spent in the rate clamp, torque limit, D/A
-  clamp and backlash gap over the whole run.
+  clamp and backlash gap over the whole run;
+* a speed step's response (None otherwise), the motor speed's change over
+  the step: ``speed_overshoot_pct`` (its largest value over the step, less
+  100 %), ``rise_time_s`` (10 % to 90 %), ``t63_s`` (from the step to 63.2 %);
+* ``torque_reference_noise_rms_pu`` and ``shaft_torque_noise_rms_pu``: rms of
+  the signal about its straight-line trend in steady state (``noise_window_s``:
+  the last 80 % of the time before the event, else the last 20 % of the run),
+  the sensors' noise as the loop and the compensator pass it on.
 """
 
 from __future__ import annotations
@@ -28,7 +40,17 @@ import math
 
 import numpy as np
 
-__all__ = ["event_time", "oscillation", "run_metrics", "SETTLE_FRACTION"]
+__all__ = [
+    "event_time",
+    "load_events",
+    "oscillation",
+    "run_metrics",
+    "taf_events",
+    "step_response",
+    "noise_window",
+    "noise_rms",
+    "SETTLE_FRACTION",
+]
 
 #: Oscillation under this fraction of its first peak counts as settled.
 SETTLE_FRACTION = 0.1
@@ -43,6 +65,92 @@ def event_time(sc) -> float:
     if sc.ramp_to is not None:
         return sc.ramp_start
     return 0.0
+
+
+def load_events(sc) -> list[tuple[float, float, float]]:
+    """``(start, load change, end of the plateau)`` of each load change of the scenario."""
+    if sc.load_step == 0.0 or sc.load_step_time >= sc.duration:
+        return []
+    drop = sc.load_drop_time
+    if drop is not None and drop >= sc.duration:
+        drop = None
+    events = [(sc.load_step_time, sc.load_step, sc.duration if drop is None else drop)]
+    if drop is not None:
+        events.append((drop, -sc.load_step, sc.duration))
+    return events
+
+
+def taf_events(traces, scenario, resonance: float) -> list[dict]:
+    """Per load change: the shaft torque's peak change over its plateau over the change."""
+    c = traces.columns
+    t, tau = c["time_s"], c["shaft_torque_pu"]
+    period = max(int(round(2.0 * math.pi / resonance / traces.step)), 1)
+    out = []
+    for start, change, end in load_events(scenario):
+        i0 = int(np.searchsorted(t, start - 1e-12))
+        i1 = int(np.searchsorted(t, end - 1e-12))
+        if i1 <= i0:
+            continue
+        before = tau[max(i0 - period, 0) : i0]
+        base = float(np.mean(before)) if before.size else float(tau[i0])
+        rel = (tau[i0:i1] - base) / change
+        k = int(np.argmax(rel))
+        out.append(
+            {
+                "time_s": float(start),
+                "load_change_pu": float(change),
+                "peak_change_pu": float(rel[k] * change),
+                "peak_time_s": float(t[i0 + k]),
+                "taf": float(rel[k]),
+            }
+        )
+    return out
+
+
+def step_response(traces, scenario) -> dict:
+    """Overshoot, 10-90 % rise time and t63 of the motor speed over a speed step (else None)."""
+    none = {"speed_overshoot_pct": None, "rise_time_s": None, "t63_s": None}
+    if scenario.speed_step == 0.0:
+        return none
+    c = traces.columns
+    t, w = c["time_s"], c["motor_speed_pu"]
+    i0 = int(np.searchsorted(t, scenario.speed_step_time - 1e-12))
+    if i0 >= t.size:
+        return none
+    w0 = float(w[i0 - 1]) if i0 > 0 else float(w[0])
+    y = (w[i0:] - w0) / scenario.speed_step
+    tt = t[i0:] - scenario.speed_step_time
+
+    def first(level: float) -> float | None:
+        idx = np.nonzero(y >= level)[0]
+        return float(tt[idx[0]]) if idx.size else None
+
+    t10, t90, t63 = first(0.1), first(0.9), first(1.0 - math.exp(-1.0))
+    return {
+        "speed_overshoot_pct": float(100.0 * (np.max(y) - 1.0)),
+        "rise_time_s": None if t10 is None or t90 is None else t90 - t10,
+        "t63_s": t63,
+    }
+
+
+def noise_window(scenario) -> tuple[float, float]:
+    """The steady-state stretch (s) noise is measured over: before the event, else the end."""
+    te = event_time(scenario)
+    if te >= 0.1:
+        return 0.2 * te, te
+    return 0.8 * scenario.duration, scenario.duration
+
+
+def noise_rms(traces, scenario, column: str) -> float | None:
+    """rms of ``column`` about its straight-line trend over :func:`noise_window`."""
+    lo, hi = noise_window(scenario)
+    t = traces.columns["time_s"]
+    mask = (t >= lo) & (t < hi)
+    if np.count_nonzero(mask) < 8:
+        return None
+    x, y = t[mask], traces.columns[column][mask]
+    slope, offset = np.polyfit(x - x[0], y, 1)
+    return float(np.sqrt(np.mean((y - offset - slope * (x - x[0])) ** 2)))
 
 
 def oscillation(torque: np.ndarray, step: float, resonance: float) -> np.ndarray:
@@ -75,9 +183,8 @@ def run_metrics(traces, scenario, resonance: float) -> dict:
     tau = c["shaft_torque_pu"]
     after = tau[i0:]
     peak = float(np.max(np.abs(after))) if after.size else 0.0
-    tail = tau[int(0.9 * tau.size) :]
-    steady = float(np.mean(tail)) if tail.size else 0.0
-    taf = peak / abs(steady) if abs(steady) >= 1e-3 else None
+    events = taf_events(traces, scenario, resonance)
+    taf = max((e["taf"] for e in events), default=None)
     osc = oscillation(tau, h, resonance)[i0:]
     # the last resonance period of the run is biased by the window edge: ignore it
     edge = max(int(round(2.0 * math.pi / resonance / h)), 1)
@@ -111,6 +218,11 @@ def run_metrics(traces, scenario, resonance: float) -> dict:
         "torque_limit_s": float(np.sum(c["torque_limit"]) * h),
         "dac_clamp_s": float(np.sum(c["dac_clamp"]) * h),
         "backlash_s": float(np.sum(c["backlash_gap"]) * h),
+        "taf_events": events,
+        **step_response(traces, scenario),
+        "torque_reference_noise_rms_pu": noise_rms(traces, scenario, "torque_reference_pu"),
+        "shaft_torque_noise_rms_pu": noise_rms(traces, scenario, "shaft_torque_pu"),
+        "noise_window_s": list(noise_window(scenario)),
     }
     return out
 
