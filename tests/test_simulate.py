@@ -361,6 +361,13 @@ def test_cli_json_contract_and_determinism(tmp_path, capsys):
         "torque_limit_s",
         "dac_clamp_s",
         "backlash_s",
+        "taf_events",
+        "speed_overshoot_pct",
+        "rise_time_s",
+        "t63_s",
+        "torque_reference_noise_rms_pu",
+        "shaft_torque_noise_rms_pu",
+        "noise_window_s",
         "trace",
     }
     assert set(runs[0]) == keys
