@@ -136,3 +136,22 @@ def test_noise_rms_and_the_rec_noise_gain(lab):
     assert rec > 1e-3
     sentence = noise_gain_sentence(runs)
     assert f"{rec:.3g} pu rms" in sentence and "(off)" in sentence
+
+
+def test_sheet_contents_line_lists_every_numbered_section(lab_build):
+    """The sheet's contents line names every numbered section it renders, in order, and the
+    sign-off; each link points at a section that exists."""
+    import re
+    from pathlib import Path
+
+    html = (Path(lab_build["first"]) / "sheet.html").read_text(encoding="utf-8")
+    nav = html[html.index('<nav class="toc">') : html.index("</nav>")]
+    links = re.findall(r'<a href="#([^"]+)">([^<]+)</a>', nav)
+    body = html[html.index("</nav>") :]
+    numbered = re.findall(r'<section[^>]*id="([^"]+)"[^>]*>\s*<h2>(\d+) ', body)
+    assert [n for _, n in numbered] == [str(i) for i in range(1, len(numbered) + 1)]
+    assert [(a, t.split()[0]) for a, t in links if t[0].isdigit()] == numbered
+    assert ("signoff", "Sign-off") in links
+    assert "simulation" in dict(links)  # "8 Time simulation" since the build simulates
+    for anchor, _ in links:
+        assert f'id="{anchor}"' in body
