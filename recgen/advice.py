@@ -28,7 +28,7 @@ class Fix:
     """
 
     field: str
-    direction: str  # "raise" | "lower"
+    direction: str  # "raise" | "lower" | "set" (a choice, not a number)
     value: float | str
     reason: str = ""
     figure_after: float | None = None
@@ -50,7 +50,9 @@ class Fix:
         """``set rec.output_gain = 0.44 (lower it: ...)``, the line a user types."""
         value = f'"{self.value}"' if isinstance(self.value, str) else f"{self.value:.6g}"
         why = f": {self.reason}" if self.reason else ""
-        return f"set {self.field} = {value} ({self.direction} it{why})"
+        how = "" if self.direction == "set" else f"{self.direction} it"
+        note = f" ({how}{why})" if how else (f" ({self.reason})" if self.reason else "")
+        return f"set {self.field} = {value}{note}"
 
 
 @dataclass(frozen=True)

@@ -114,6 +114,15 @@ def candidate_fixes(drive: Drive, failure: Failure) -> list[Fix]:
             out.append(Fix("rec.ltr_q", "lower", _sig(0.5 * rec.ltr_q), "another LTR weight"))
             out.append(Fix("rec.ltr_q", "raise", _sig(2.0 * rec.ltr_q), "another LTR weight"))
         out += _design_delay_raise(drive)
+        if failure.kind == "sampled" and getattr(rec, "design", "continuous") == "continuous":
+            out.append(
+                Fix(
+                    "rec.design",
+                    "set",
+                    "discrete",
+                    "design on the sampled plant the drive runs (exact hold and delay)",
+                )
+            )
         if failure.kind == "sampled":
             out.append(
                 Fix(
@@ -171,6 +180,8 @@ def _next_value(fix: Fix, first: Fix, step: int, drive: Drive) -> float | str | 
     current = _current(drive, first.field)
     if current is None:
         return None
+    if first.direction == "set":
+        return None  # a choice: one step
     v0, unit = _number_and_unit(first.value)
     if v0 is None:
         return None

@@ -79,7 +79,7 @@ def _check_fixes(failure: Failure) -> None:
     """Every kept fix is data, improves the figure recgen measured, and the best comes first."""
     assert failure.fixes, failure.tried
     for fix in failure.fixes:
-        assert fix.field.count(".") == 1 and fix.direction in ("raise", "lower")
+        assert fix.field.count(".") == 1 and fix.direction in ("raise", "lower", "set")
         assert fix.figure_after > failure.figure.value
     afters = [f.figure_after for f in failure.fixes if not f.meets_limit]
     assert afters == sorted(afters, reverse=True)
