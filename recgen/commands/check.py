@@ -31,7 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     from recgen.progress import add_quiet_argument
 
-    add_quiet_argument(p)  # accepted on every command; this one prints no progress lines
+    add_quiet_argument(p)
     p.set_defaults(func=run)
 
 
@@ -39,10 +39,14 @@ def run(args: argparse.Namespace) -> int:
     """Compare; print the text or JSON report; 0 identical, 1 drift."""
     from recgen.commands.common import load_drive
     from recgen.drift import check_folder, committed_layout, to_text
+    from recgen.progress import Progress
 
     committed_layout(Path(args.directory))  # a bad DIR: exit 2 before any work
-    drive = load_drive(args.config)
-    drift = check_folder(drive, args.directory)
+    progress = Progress(total=2, command="check", quiet=getattr(args, "quiet", False))
+    with progress.stage("load and validate the drive"):
+        drive = load_drive(args.config)
+    with progress.stage("regenerate the C and compare it with the folder"):
+        drift = check_folder(drive, args.directory)
     if args.json:
         from recgen.jsonout import print_json
 

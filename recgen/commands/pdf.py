@@ -31,13 +31,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     from recgen.progress import add_quiet_argument
 
-    add_quiet_argument(p)  # accepted on every command; this one prints no progress lines
+    add_quiet_argument(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Check DIR and FILE, print, say where."""
     from recgen.atomic import check_file_target, path_errors
+    from recgen.progress import Progress
     from recgen.sheet.pdf import find_chromium, is_recgen_pdf, print_pdf
 
     folder = Path(args.directory)
@@ -47,7 +48,11 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output) if args.output else folder.resolve().with_suffix(".pdf")
     target = check_file_target(out, is_recgen_pdf)
     find_chromium()  # no browser: exit 2 before anything
-    with path_errors(target, "choose another -o file"):  # e.g. a full disk at the last write
+    progress = Progress(total=1, command="pdf", quiet=getattr(args, "quiet", False))
+    with (
+        progress.stage("print the sheet in headless Chromium"),
+        path_errors(target, "choose another -o file"),  # e.g. a full disk at the last write
+    ):
         data = print_pdf(html, target, args.paper)
     print(f"recgen pdf: wrote {target} ({len(data)} bytes, {args.paper})")
     return EXIT_OK

@@ -62,7 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     from recgen.progress import add_quiet_argument
 
-    add_quiet_argument(p)  # accepted on every command; this one prints no progress lines
+    add_quiet_argument(p)
     p.set_defaults(func=run)
 
 
@@ -81,16 +81,19 @@ def _choices(values: list[str] | None, allowed: tuple[str, ...], flag: str) -> t
 
 
 def run(args: argparse.Namespace) -> int:
-    """Simulate, write the files atomically, print the metrics."""
+    """Simulate, write the files atomically, print the metrics (progress on stderr)."""
     from recgen.atomic import check_target, write_tree
     from recgen.pipeline import VARIANTS
+    from recgen.progress import Progress
     from recgen.scenarios import COMPENSATIONS, scenario_by_name
     from recgen.simulate.session import simulate_runs
 
     if args.variant not in VARIANTS:
         raise InputError(f"--variant {args.variant!r} is unknown: use one of {', '.join(VARIANTS)}")
     comps = _choices(args.compensation, COMPENSATIONS, "--compensation")
-    drive = load_drive(args.config)
+    progress = Progress(command="simulate", quiet=getattr(args, "quiet", False))
+    with progress.stage("load and validate the drive"):
+        drive = load_drive(args.config)
     from recgen.simulate.config import settings_of
 
     settings = settings_of(drive)
@@ -109,13 +112,20 @@ def run(args: argparse.Namespace) -> int:
     )
     check_target(target)
     session = simulate_runs(
-        drive, scenarios, comps, args.variant, args.ideal, trace_dir=str(target)
+        drive,
+        scenarios,
+        comps,
+        args.variant,
+        args.ideal,
+        trace_dir=str(target),
+        stage=progress.stage,
     )
     files = dict(session.files)
     if not args.no_plots:
         from recgen.simulate.plots import scenario_plots
 
-        files.update(scenario_plots(session))
+        with progress.stage("plots"):
+            files.update(scenario_plots(session))
         from recgen.simulate.session import _manifest
 
         files["manifest.json"] = _manifest(

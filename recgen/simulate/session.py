@@ -67,39 +67,33 @@ def simulate_runs(
     ideal: bool = False,
     trace_dir: str = ".",
     designed=None,
+    stage=None,
 ) -> Session:
-    """Run and measure every scenario x compensation; render the files (not written)."""
+    """Run and measure every scenario x compensation; render the files (not written).
+
+    ``stage``: a context-manager factory ``stage(label)`` timing each step for the
+    command's progress lines (:class:`recgen.progress.Progress`'s ``stage``); None: silent.
+    """
+    import contextlib
+
+    stage = stage or (lambda label: contextlib.nullcontext())
     from recgen.simulate.config import settings_of
-    from recgen.simulate.ideal import run_ideal
-    from recgen.simulate.runner import check_filter_rates, design_filters, prepare, run_scenario
+    from recgen.simulate.runner import check_filter_rates, design_filters
 
     settings = settings_of(drive)
     names = scenarios or default_scenarios(settings)
     check_filter_rates(drive, settings, compensations)  # bad rates fail before the design
     if designed is None and any(c != "off" for c in compensations):
         # only the filters asked for (compensation off needs no design)
-        designed = design_filters(drive, tuple(c for c in compensations if c != "off"))
+        with stage("design and implement the filters"):
+            designed = design_filters(drive, tuple(c for c in compensations if c != "off"))
     w0 = drive.mechanics.resonance
     runs, traces, files = [], {}, {}
     for name in names:
         sc: Scenario = scenario_by_name(settings, name)
         for comp in compensations:
-            if ideal:
-                st = ideal_settings(settings)
-                sci = dataclasses.replace(sc, backlash=None, ripple=False)
-                inp, _ = prepare(drive, st, sci, comp, designed, "f64")
-                role = None if comp == "off" else comp
-                ss = None if role is None else designed.filter_stage(role).continuous.state_space()
-                tr = run_ideal(inp, ss, role)
-            else:
-                tr = run_scenario(
-                    drive,
-                    sc,
-                    compensation=comp,
-                    variant=variant,
-                    settings=settings,
-                    designed=designed,
-                )
+            with stage(f"run {len(runs) + 1}/{len(names) * len(compensations)}: {name}, {comp}"):
+                tr = _one_run(drive, sc, comp, variant, ideal, settings, designed)
             stem = run_stem(name, comp, variant, ideal)
             csv_name = f"{stem}.csv"
             files[csv_name] = trace_csv(tr)
@@ -121,6 +115,23 @@ def simulate_runs(
     files["metrics.json"] = metrics_json(detail)
     files["manifest.json"] = _manifest(drive, files)
     return Session(runs, traces, files)
+
+
+def _one_run(drive, sc: Scenario, comp: str, variant: str, ideal: bool, settings, designed):
+    """The traces of one scenario and compensation: the full loop, or the ideal one."""
+    from recgen.simulate.ideal import run_ideal
+    from recgen.simulate.runner import prepare, run_scenario
+
+    if ideal:
+        st = ideal_settings(settings)
+        sci = dataclasses.replace(sc, backlash=None, ripple=False)
+        inp, _ = prepare(drive, st, sci, comp, designed, "f64")
+        role = None if comp == "off" else comp
+        ss = None if role is None else designed.filter_stage(role).continuous.state_space()
+        return run_ideal(inp, ss, role)
+    return run_scenario(
+        drive, sc, compensation=comp, variant=variant, settings=settings, designed=designed
+    )
 
 
 def _manifest(drive, files: dict) -> str:
