@@ -155,3 +155,20 @@ def test_sheet_contents_line_lists_every_numbered_section(lab_build):
     assert "simulation" in dict(links)  # "8 Time simulation" since the build simulates
     for anchor, _ in links:
         assert f'id="{anchor}"' in body
+
+
+def test_noise_spectrum_plot_only_with_noise():
+    """The plots carry the steady-state noise spectra when a sensor is noisy, not otherwise."""
+    from recgen.simulate.plots import scenario_plots
+    from recgen.simulate.session import simulate_runs
+
+    text = LAB + (
+        "\n[simulation]\nadc_noise = 0.01\n\n[[simulation.scenario]]\n"
+        'name = "quiet"\nduration = "0.3 s"\nload_step = 0.5\nload_step_time = "0.2 s"\n'
+    )
+    drive = parse_config(text, "noisy.toml")
+    session = simulate_runs(drive, ("quiet",), ("off", "rec"))
+    files = scenario_plots(session)
+    assert "quiet_noise.svg" in files and files["quiet_noise.svg"].lstrip().startswith("<")
+    clean = simulate_runs(parse_config(LAB, "lab.toml"), ("speed_step",), ("off",))
+    assert not any(k.endswith("_noise.svg") for k in scenario_plots(clean))

@@ -80,12 +80,51 @@ def _spectrogram_svg(name: str, runs: list) -> str:
         return svg_from_figure(fig, f"sim-{name}-spectrogram")
 
 
+def _noise_svg(name: str, runs: list) -> str:
+    """Welch spectra of the torque reference and shaft torque in steady state, per compensation.
+
+    The same stretch as the noise figures (:func:`recgen.simulate.metrics.noise_window`),
+    detrended: the sensor noise as the loop and the compensator shape it.
+    """
+    from scipy import signal
+
+    from recgen.simulate.metrics import noise_window
+
+    plt, style = _pyplot()
+    with plt.rc_context(style):
+        fig, axes = plt.subplots(1, 2, figsize=(7.0, 3.0), squeeze=False)
+        for comp, sc, tr in runs:
+            t = tr.columns["time_s"]
+            lo, hi = noise_window(sc)
+            mask = (t >= lo) & (t < hi)
+            for ax, col in zip(axes[0], ("torque_reference_pu", "shaft_torque_pu"), strict=True):
+                x = tr.columns[col][mask]
+                nper = min(x.size, int(2 ** np.floor(np.log2(max(x.size / 4, 16)))))
+                f, p = signal.welch(x, fs=1.0 / tr.step, nperseg=nper, detrend="linear")
+                with np.errstate(divide="ignore"):
+                    ax.semilogx(f[1:], 10.0 * np.log10(p[1:]), label=comp)
+        for ax, title in zip(axes[0], ("torque reference", "shaft torque"), strict=True):
+            ax.set_title(f"{name}: {title} noise", fontsize=9)
+            ax.set_xlabel("Hz")
+            ax.set_ylabel("dB(pu^2/Hz)")
+            ax.legend(loc="best")
+        fit_margins(fig)
+        return svg_from_figure(fig, f"sim-{name}-noise")
+
+
 def scenario_plots(session) -> dict[str, str]:
-    """``{<scenario>.svg: text}`` (and ``<scenario>_spectrogram.svg`` for ramps)."""
+    """``{<scenario>.svg: text}`` (``<scenario>_spectrogram.svg`` for ramps,
+    ``<scenario>_noise.svg`` when a run carries sensor noise)."""
     by_scenario: dict[str, list] = {}
     ramps = set()
+    noisy: dict[str, list] = {}
+    noise = {
+        (r["scenario"], r["compensation"]): r.get("torque_reference_noise_rms_pu") or 0.0
+        for r in session.runs
+    }
     for sc, comp, tr in session.traces.values():
         by_scenario.setdefault(sc.name, []).append((comp, tr))
+        noisy.setdefault(sc.name, []).append((comp, sc, tr))
         if sc.ramp_to is not None:
             ramps.add(sc.name)
     out = {}
@@ -93,4 +132,6 @@ def scenario_plots(session) -> dict[str, str]:
         out[f"{name}.svg"] = _scenario_svg(name, runs)
         if name in ramps:
             out[f"{name}_spectrogram.svg"] = _spectrogram_svg(name, runs)
+        if any(noise.get((name, comp), 0.0) > 1e-9 for comp, _ in runs):
+            out[f"{name}_noise.svg"] = _noise_svg(name, noisy[name])
     return out
