@@ -180,6 +180,38 @@ def _modal_phase(a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: float):
     return phase
 
 
+def _finite_phase(phase, a: np.ndarray, bc: np.ndarray, delay: float):
+    """``phase`` with its non-finite points redone: a mode of vanishing damping (a damping
+    ratio of 1e-300 puts an eigenvalue within rounding of the axis) makes ``1 / (s - lam)``
+    overflow there; the determinant's phase is taken instead, and at a frequency a hair
+    off the grid point when even that is not finite (the phase is continuous there)."""
+    exact = _slogdet_phase(a, bc, delay)
+
+    def out(w: np.ndarray) -> np.ndarray:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            ph = np.asarray(phase(w), dtype=float)
+        bad = ~np.isfinite(ph)
+        if np.any(bad):
+            with np.errstate(all="ignore"):
+                ph[bad] = exact(w[bad])
+            bad = ~np.isfinite(ph)
+            for k in range(1, 4):
+                if not np.any(bad):
+                    break
+                with np.errstate(all="ignore"):
+                    ph[bad] = exact(w[bad] * (1.0 + 1e-9 * k))
+                bad = ~np.isfinite(ph)
+            if np.any(bad):
+                raise DesignError(
+                    "the closed loop's phase cannot be evaluated with the exact delay (a mode "
+                    "sits on the imaginary axis within rounding): give [mechanics] a damping "
+                    "ratio of at least 1e-9, or 0 for none"
+                )
+        return ph
+
+    return out
+
+
 def rhp_roots_exact_delay(
     a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: float, origin_roots: int = 0
 ) -> int:
@@ -208,7 +240,9 @@ def rhp_roots_exact_delay(
     rho = max(float(np.max(np.abs(np.linalg.eigvals(a[None] + turns * bc[None])))), 1.0 / delay)
     w_max = 2e3 * rho * max(n, 1)
     w_min = 1e-6 * rho
-    phase = _modal_phase(a, b, c, delay) or _slogdet_phase(a, bc, delay)
+    phase = _finite_phase(
+        _modal_phase(a, b, c, delay) or _slogdet_phase(a, bc, delay), a, bc, delay
+    )
 
     start = [0.0] if origin_roots == 0 else []
     w = np.concatenate([start, np.geomspace(w_min, w_max, 1500)])

@@ -18,7 +18,7 @@ import numpy as np
 from scipy import signal
 
 from recgen.discrete.sos import SosCascade, impulse_length
-from recgen.errors import InputError
+from recgen.errors import DesignError, InputError
 from recgen.fixedpoint.formats import (
     _INT32_MAX,
     _SUM_LIMIT,
@@ -41,6 +41,22 @@ def _float_dc_gain(b: np.ndarray, a: np.ndarray) -> float:
     if den == 0.0:  # a pole at z = 1 has no steady state; the pole check refuses it
         return math.inf
     return float((b[0] + b[1] + b[2]) / den)
+
+
+def _pole_at_one(cascade: SosCascade, variant: str, index: int) -> DesignError:
+    """A section whose stored denominator sums to zero: a pole rounded onto z = 1.
+
+    Its poles sit closer to z = 1 than the words resolve (w T of a few 1e-6 at 32
+    bits), so the stored filter is an integrator, not the design.
+    """
+    t = cascade.sample_time
+    role = cascade.role
+    return DesignError(
+        f"{role} [{variant}] section {index}: its poles round onto z = 1 in the stored "
+        f"words (the section's frequency times {role}.sample_time {t:g} s is too small for "
+        f"the coefficient words to resolve): lengthen {role}.sample_time, raise the filter's "
+        "frequency, or use f64",
+    )
 
 
 def implement(
@@ -108,6 +124,8 @@ def implement(
             scale = 2.0 ** (31 - s)
             bw = tuple(int(v) for v in w[:3])
             aw = tuple(int(v) for v in w[3:])
+            if scale + sum(aw) == 0:
+                raise _pole_at_one(cascade, variant, len(sections))
             dc = sum(bw) / (scale + sum(aw))  # DC gain of the stored section
             sections.append(SectionImpl(bw, aw, s, dc, tuple(map(float, b)), tuple(map(float, a))))
     else:
