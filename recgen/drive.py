@@ -117,11 +117,40 @@ class MultiMass:
 
 @dataclass(frozen=True)
 class TorqueRegulator:
-    """Drive torque path: lag Tr/(s+Tr) plus pure delay Td (Pade order 1-3)."""
+    """Drive torque path: the regulator's lag plus pure delay Td (Pade order 1-3).
 
-    bandwidth: float  # Tr, rad/s
+    ``order=1``: ``Tr/(s+Tr)`` with ``bandwidth`` = Tr. ``order=2``:
+    ``wr^2/(s^2 + 2 zr wr s + wr^2)`` with ``bandwidth`` = wr (natural
+    frequency) and ``damping`` = zr, the form ``recgen identify`` fits.
+    """
+
+    bandwidth: float  # Tr (order 1) or wr (order 2), rad/s
     delay: float  # Td, s
     pade_order: int = 2
+    order: int = 1
+    damping: float = 0.7  # zr (order 2 only)
+
+    def response(self, w):
+        """The lag's complex frequency response at ``w`` (rad/s; scalar or array), no delay."""
+        s = 1j * w
+        if self.order == 1:
+            return self.bandwidth / (s + self.bandwidth)
+        wr = self.bandwidth
+        return wr * wr / (s * s + 2.0 * self.damping * wr * s + wr * wr)
+
+    def lag_angle(self, w: float) -> float:
+        """Phase lag (rad, >= 0) of the regulator at ``w``: atan(w/Tr), or the
+        second-order ``atan2(2 zr wr w, wr^2 - w^2)`` (past 90 deg above wr)."""
+        if self.order == 1:
+            return math.atan(w / self.bandwidth)
+        wr = self.bandwidth
+        return math.atan2(2.0 * self.damping * wr * w, wr * wr - w * w)
+
+    def describe(self) -> str:
+        """``lag 200 rad/s`` or ``second order 348 rad/s, damping 0.7``, for the reports."""
+        if self.order == 1:
+            return f"lag {self.bandwidth:g} rad/s"
+        return f"second order {self.bandwidth:g} rad/s, damping {self.damping:g}"
 
 
 @dataclass(frozen=True)

@@ -21,10 +21,15 @@ __all__ = [
     "BUILTIN_SCENARIOS",
     "COMPENSATIONS",
     "scenario_by_name",
+    "prbs_duration",
+    "PRBS_MIN_BITS",
+    "PRBS_MAX_BITS",
 ]
 
 #: Longest scenario, simulated time (s).
 MAX_DURATION_S = 3600.0
+#: Register lengths a PRBS scenario may use: those of :data:`recgen.identify.prbs.TAPS`.
+PRBS_MIN_BITS, PRBS_MAX_BITS = 3, 20
 #: What ``--compensation`` may name, in the order runs are reported.
 COMPENSATIONS = ("off", "notch", "rec")
 
@@ -48,6 +53,7 @@ class SimSettings:
 
     plant_rate_hz: float = 18000.0
     speed_regulator_rate_hz: float = 180.0
+    log_rate_hz: float = 1000.0  # the trace of a PRBS scenario, and its PRBS sample rate
     tach: str = "ideal"  # "ideal", "simple" or "pulse"
     tach_rate_hz: float | None = None  # default: the speed regulator's rate
     tach_pulses_per_rev: float = 1024.0
@@ -86,6 +92,11 @@ class Scenario:
     (rad, full width) and ``inner`` (rad/s) override the settings and the
     configured regulator; ``outer_loop=False`` opens the outer speed loop
     (inner proportional loop only).
+
+    ``excitation="prbs"`` injects a maximum-length PRBS at the torque reference
+    (``prbs_bits``, each bit held ``prbs_divider`` samples of the log rate,
+    +/-``prbs_amplitude`` pu, ``prbs_periods`` periods: :func:`prbs_duration`) and
+    writes the run's trace at the log rate in the columns ``recgen identify`` reads.
     """
 
     name: str
@@ -107,6 +118,11 @@ class Scenario:
     backlash: float | None = None
     rate_limit: bool = True
     description: str = ""
+    excitation: str | None = None  # None or "prbs"
+    prbs_bits: int = 10
+    prbs_divider: int = 1
+    prbs_amplitude: float = 0.05
+    prbs_periods: int = 8
 
 
 #: The built-in scenarios (thesis sec. 8.5 and 12.1; the ramp of ch. 11's Campbell table).
@@ -149,6 +165,13 @@ BUILTIN_SCENARIOS: tuple[Scenario, ...] = (
         "+/-0.002 rad backlash (sec. 12.1)",
     ),
 )
+
+
+def prbs_duration(bits: int, divider: int, periods: int, log_rate_hz: float) -> float:
+    """Simulated time (s) of ``periods`` PRBS periods of ``2**bits - 1`` bits held
+    ``divider`` log samples each."""
+    return periods * ((1 << bits) - 1) * divider / log_rate_hz
+
 
 #: Ripple used by ``ramp`` when the drive file gives none: x6 and x24 at 2 % and 1 %.
 DEFAULT_RIPPLE = (Ripple(6.0, 0.02), Ripple(24.0, 0.01))

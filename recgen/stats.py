@@ -11,6 +11,7 @@ the equivalent two-inertia model.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -50,14 +51,30 @@ def resonant_gain(mech: TwoInertia) -> float | None:
     return mech.ripple_gain * math.sqrt(1.0 + 4.0 * zeta * zeta) / (2.0 * zeta)
 
 
-def departure_angle_formula(resonance: float, bandwidth: float, delay: float) -> float:
-    """Eq. 4.12: ``180 - atan(w0/Tr) - w0 Td 180/pi`` (deg), zero damping, exact delay."""
-    return 180.0 - math.degrees(math.atan(resonance / bandwidth)) - math.degrees(resonance * delay)
+def regulator_angle(resonance: float, bandwidth: float, order: int = 1, damping: float = 0.7):
+    """Phase lag (rad) of the torque regulator at the resonance: ``atan(w0/Tr)`` (order 1),
+    ``atan2(2 zr wr w0, wr^2 - w0^2)`` (order 2: the regulator's own phase, not eq. 4.12's)."""
+    return TorqueRegulator(bandwidth, 0.0, order=order, damping=damping).lag_angle(resonance)
 
 
-def significant_time_lag(resonance: float, bandwidth: float) -> float:
-    """Eq. 4.13: the delay (s) that puts the departure angle at 90 deg."""
-    return math.radians(90.0 - math.degrees(math.atan(resonance / bandwidth))) / resonance
+def departure_angle_formula(
+    resonance: float, bandwidth: float, delay: float, order: int = 1, damping: float = 0.7
+) -> float:
+    """Eq. 4.12: ``180 - atan(w0/Tr) - w0 Td 180/pi`` (deg), zero damping, exact delay.
+
+    A second-order regulator (``order=2``) puts its own phase at w0 in place of the atan.
+    """
+    lag = regulator_angle(resonance, bandwidth, order, damping)
+    return 180.0 - math.degrees(lag) - math.degrees(resonance * delay)
+
+
+def significant_time_lag(
+    resonance: float, bandwidth: float, order: int = 1, damping: float = 0.7
+) -> float:
+    """Eq. 4.13: the delay (s) that puts the departure angle at 90 deg (0 if the regulator
+    alone lags 90 deg or more at the resonance)."""
+    lag = regulator_angle(resonance, bandwidth, order, damping)
+    return max(math.pi / 2.0 - lag, 0.0) / resonance
 
 
 def _wrap_deg(angle: float) -> float:
@@ -142,6 +159,8 @@ class DriveStatistics:
     departure_angle_locus_no_delay_deg: float  # root locus without delay
     significant_time_lag_s: float
     multimass: MultiMassStatistics | None = None
+    torque_regulator_order: int = 1
+    torque_regulator_damping: float | None = None  # zr of an order-2 regulator
 
     @property
     def resonance_hz(self) -> float:
@@ -178,6 +197,8 @@ class DriveStatistics:
             "ripple_gain": self.ripple_gain,
             "resonant_gain": self.resonant_gain,
             "torque_bandwidth_rad_s": self.torque_bandwidth_rad_s,
+            "torque_regulator_order": self.torque_regulator_order,
+            "torque_regulator_damping": self.torque_regulator_damping,
             "delay_s": self.delay_s,
             "pade_order": self.pade_order,
             "departure_angle_deg": self.departure_angle_deg,
@@ -262,7 +283,8 @@ def drive_statistics(drive: Drive) -> DriveStatistics:
     mech = drive.mechanics
     reg = drive.torque_regulator
     w0 = mech.resonance
-    no_delay = TorqueRegulator(reg.bandwidth, 0.0, reg.pade_order)
+    no_delay = dataclasses.replace(reg, delay=0.0)
+    shape = dict(order=reg.order, damping=reg.damping)
     return DriveStatistics(
         resonance_rad_s=w0,
         antiresonance_rad_s=mech.antiresonance,
@@ -277,10 +299,12 @@ def drive_statistics(drive: Drive) -> DriveStatistics:
         torque_bandwidth_rad_s=reg.bandwidth,
         delay_s=reg.delay,
         pade_order=reg.pade_order,
-        departure_angle_deg=departure_angle_formula(w0, reg.bandwidth, reg.delay),
-        departure_angle_no_delay_deg=departure_angle_formula(w0, reg.bandwidth, 0.0),
+        departure_angle_deg=departure_angle_formula(w0, reg.bandwidth, reg.delay, **shape),
+        departure_angle_no_delay_deg=departure_angle_formula(w0, reg.bandwidth, 0.0, **shape),
         departure_angle_locus_deg=departure_angle_root_locus(mech, reg),
         departure_angle_locus_no_delay_deg=departure_angle_root_locus(mech, no_delay),
-        significant_time_lag_s=significant_time_lag(w0, reg.bandwidth),
+        significant_time_lag_s=significant_time_lag(w0, reg.bandwidth, **shape),
         multimass=_multimass_statistics(drive),
+        torque_regulator_order=reg.order,
+        torque_regulator_damping=reg.damping if reg.order == 2 else None,
     )

@@ -198,10 +198,17 @@ def test_second_order_regulator_trades_lag_for_delay(tmp_path, capsys, bandwidth
         assert r["torque_regulator_order"] == 2 and second["chi2"] < 0.8 * first["chi2"]
         assert abs(second["delay_s"] - 3.5e-3) <= DELAY_TOL
         assert abs(second["torque_bandwidth_rad_s"] / bandwidth - 1.0) <= TOL["bandwidth"]
-        assert "a second-order regulator fitted better" in text
+        assert "second order wr^2/(s^2 + 2 zr wr s + wr^2) fitted better" in text
     else:
         assert r["torque_regulator_order"] == 1 and second["chi2"] > 0.8 * first["chi2"]
-        assert "second-order" not in text
-    # the drive file carries the first-order lag recgen designs with
-    ident = load_config(out)
-    assert ident.torque_regulator.delay == pytest.approx(first["delay_s"], abs=1e-8)
+        assert "wr^2/(s^2" not in text and not re.search(r"^order = 2", text, re.M)
+    # the drive file carries the regulator the fit chose, as the console and the JSON say
+    chosen = r["orders"][str(r["torque_regulator_order"])]
+    reg = load_config(out).torque_regulator
+    assert reg.order == r["torque_regulator_order"]
+    assert reg.delay == pytest.approx(chosen["delay_s"], rel=1e-5)
+    assert reg.bandwidth == pytest.approx(chosen["torque_bandwidth_rad_s"], rel=1e-5)
+    assert r["torque_bandwidth_rad_s"] == chosen["torque_bandwidth_rad_s"]
+    if reg.order == 2:
+        assert reg.damping == pytest.approx(chosen["regulator_damping"], rel=1e-5)
+        assert r["torque_regulator_damping"] == chosen["regulator_damping"]

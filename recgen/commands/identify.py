@@ -165,7 +165,12 @@ def _summary(r: dict, out: Path) -> str:
         f"  inertia         {pm('inertia_pu_s')} s (pu)",
         f"  damping ratio   {pm('damping_ratio')}",
         f"  torque lag      order {r['torque_regulator_order']}, "
-        f"{pm('torque_bandwidth_rad_s')} rad/s",
+        f"{pm('torque_bandwidth_rad_s')} rad/s"
+        + (
+            f", damping {pm('torque_regulator_damping')}"
+            if r["torque_regulator_order"] == 2
+            else ""
+        ),
         f"  delay           {pm('delay_s', 1e3)} ms (sequential sec. 5.1.3: "
         f"{1e3 * r['delay_sequential_s']:.4g} ms)",
         f"  fit             {r['fit_rms_db']:.3g} dB / {r['fit_rms_deg']:.3g} deg rms",

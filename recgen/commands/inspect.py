@@ -152,10 +152,15 @@ def _parameters(drive: Drive) -> list[str]:
             _written(drive, "mechanics.damping", "mechanics.damping_pu", "mechanics.damping_ratio"),
         ),
         (
-            "torque lag Tr",
+            "torque lag Tr" if tr.order == 1 else "torque regulator wr (order 2)",
             _num(tr.bandwidth),
             "rad/s",
             _written(drive, "torque_regulator.bandwidth"),
+        ),
+        *(
+            [("  damping zr", _num(tr.damping), "", _written(drive, "torque_regulator.damping"))]
+            if tr.order == 2
+            else []
         ),
         ("delay Td", _num(tr.delay), "s", _written(drive, "torque_regulator.delay")),
         (

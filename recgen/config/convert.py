@@ -24,13 +24,30 @@ from recgen.drive import NotchSpec, RecSpec, SpeedRegulator, TorqueRegulator, Tw
 PRESET_FREQUENCY_FACTOR = 0.975
 #: Notch presets (thesis 4.2): (numerator damping zn, denominator damping z0).
 NOTCH_PRESETS = {"hard": (0.0, 0.2), "soft": (0.15, 0.45)}
+#: ``[torque_regulator] damping`` of an ``order = 2`` regulator when the file gives none.
+DEFAULT_REGULATOR_DAMPING = 0.7
 
 
 def _torque_regulator(problems: _Problems, sec: TorqueRegulatorSection) -> TorqueRegulator | None:
     """TorqueRegulator from its section (bandwidth and delay are required)."""
     if not _require(problems, "torque_regulator", sec, ("bandwidth", "delay")):
         return None
-    return TorqueRegulator(sec.bandwidth, sec.delay, sec.pade_order)  # type: ignore[arg-type]
+    if sec.order == 1 and sec.damping is not None:
+        problems.add(
+            "[torque_regulator] damping",
+            "is the damping of a second-order regulator: add order = 2, or remove it "
+            "(a first-order lag Tr/(s+Tr) has none)",
+            sec.damping,
+        )
+        return None
+    damping = sec.damping if sec.damping is not None else DEFAULT_REGULATOR_DAMPING
+    return TorqueRegulator(
+        sec.bandwidth,  # type: ignore[arg-type]
+        sec.delay,  # type: ignore[arg-type]
+        sec.pade_order,
+        order=sec.order,
+        damping=damping,
+    )
 
 
 _SPEED_KEYS = {"conventional": ("inner", "outer"), "work_torque": ("closed_loop", "feedforward")}

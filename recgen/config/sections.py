@@ -129,11 +129,13 @@ class MultiMassMechanics(_Section):
 
 
 class TorqueRegulatorSection(_Section):
-    """``[torque_regulator]``: lag bandwidth, delay and its Pade order."""
+    """``[torque_regulator]``: lag bandwidth (order 1 or 2), delay and its Pade order."""
 
     bandwidth: Q("rate", 'a rate, e.g. "200 rad/s"', gt=0.0)
     delay: Q("time", 'a time, e.g. "8 ms"', ge=0.0, le=MAX_DELAY_S)
     pade_order: Annotated[StrictInt, Field(ge=1, le=3)] = 2
+    order: Annotated[StrictInt, Field(ge=1, le=2)] = 1
+    damping: N("a damping ratio of the second-order regulator, e.g. 0.7", gt=0.0, le=2.0)
 
 
 def _rate_pair(value: Any) -> tuple[float, float]:

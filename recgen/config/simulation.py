@@ -16,7 +16,15 @@ from typing import Annotated, Any, Literal
 from pydantic import BeforeValidator, Field, StrictBool, StrictInt, StrictStr
 
 from recgen.config.fields import N, Q, _fail, _Section
-from recgen.scenarios import MAX_DURATION_S, Ripple, Scenario, SimSettings
+from recgen.scenarios import (
+    MAX_DURATION_S,
+    PRBS_MAX_BITS,
+    PRBS_MIN_BITS,
+    Ripple,
+    Scenario,
+    SimSettings,
+    prbs_duration,
+)
 
 __all__ = ["SimulationSection", "ScenarioEntry", "RippleEntry", "parse_simulation"]
 
@@ -86,6 +94,11 @@ class ScenarioEntry(_Section):
     rate_limit: StrictBool | None = None
     inner: Q("rate", 'a rate, e.g. "10 rad/s"', gt=0.0)
     backlash: Angle
+    excitation: Literal["prbs"] | None = None
+    prbs_bits: Annotated[StrictInt | None, Field(default=None, ge=PRBS_MIN_BITS, le=PRBS_MAX_BITS)]
+    prbs_divider: Annotated[StrictInt | None, Field(default=None, ge=1, le=65535)]
+    prbs_amplitude: N("per-unit torque amplitude, e.g. 0.04", gt=0.0, le=1.0)
+    prbs_periods: Annotated[StrictInt | None, Field(default=None, ge=1, le=100000)]
 
 
 class SimulationSection(_Section):
@@ -93,6 +106,7 @@ class SimulationSection(_Section):
 
     plant_rate: Q("rate", 'a rate, e.g. "18 kHz"', gt=0.0)
     speed_regulator_rate: Q("rate", 'a rate, e.g. "180 Hz"', gt=0.0)
+    log_rate: Q("rate", 'a rate, e.g. "1 kHz"', gt=0.0)
     tach: Literal["ideal", "simple", "pulse"] | None = None
     tach_rate: Q("rate", 'a rate, e.g. "360 Hz"', gt=0.0)
     tach_pulses_per_rev: N("pulses per revolution, e.g. 1024", gt=0.0)
@@ -140,12 +154,13 @@ def _settings(sec: SimulationSection) -> SimSettings:
     ):
         if key in given and getattr(sec, key) is not None:
             values[key] = getattr(sec, key)
-    for key in ("plant_rate", "speed_regulator_rate", "tach_rate"):
+    for key in ("plant_rate", "speed_regulator_rate", "log_rate", "tach_rate"):
         if key in given and getattr(sec, key) is not None:
             values[f"{key}_hz"] = getattr(sec, key) * _HZ
     if sec.ripple:
         values["ripple"] = tuple(Ripple(r.harmonic, r.amplitude) for r in sec.ripple)
     scenarios = []
+    log_rate = values.get("log_rate_hz", SimSettings.log_rate_hz)
     for entry in sec.scenario or ():
         kw = {
             k: getattr(entry, k)
@@ -154,13 +169,42 @@ def _settings(sec: SimulationSection) -> SimSettings:
         }
         if entry.description:
             kw["description"] = entry.description
+        if kw.get("excitation") == "prbs":
+            sc = Scenario(**kw)
+            kw["duration"] = prbs_duration(sc.prbs_bits, sc.prbs_divider, sc.prbs_periods, log_rate)
         scenarios.append(Scenario(**kw))
     values["scenarios"] = tuple(scenarios)
     return SimSettings(**values)
 
 
+_PRBS_KEYS = ("prbs_bits", "prbs_divider", "prbs_amplitude", "prbs_periods")
+
+
+def _check_prbs(problems, i: int, entry: ScenarioEntry) -> None:
+    """A PRBS scenario's duration follows from its PRBS; PRBS keys need the excitation."""
+    where = f"[simulation] scenario[{i + 1}]"
+    given = [k for k in _PRBS_KEYS if getattr(entry, k) is not None]
+    if entry.excitation != "prbs":
+        for key in given:
+            problems.add(
+                f"{where}.{key}",
+                'is a PRBS setting: add excitation = "prbs" to the scenario, or remove it',
+                getattr(entry, key),
+            )
+        return
+    if entry.duration is not None:
+        problems.add(
+            f"{where}.duration",
+            "follows from the PRBS (prbs_periods x (2^prbs_bits - 1) x prbs_divider samples of "
+            "[simulation] log_rate): remove it, or change prbs_periods",
+            f"{entry.duration:g} s",
+        )
+
+
 def parse_simulation(problems, sec: SimulationSection) -> SimSettings:
     """Settings from the validated ``[simulation]`` section; cross-field problems are recorded."""
+    for i, entry in enumerate(sec.scenario or ()):
+        _check_prbs(problems, i, entry)
     names = [s.name for s in sec.scenario or ()]
     for i, name in enumerate(names):
         if name in names[:i]:
@@ -170,9 +214,18 @@ def parse_simulation(problems, sec: SimulationSection) -> SimSettings:
                 name,
             )
     settings = _settings(sec)
+    for i, sc in enumerate(settings.scenarios):
+        if sc.excitation == "prbs" and sc.duration > MAX_DURATION_S:
+            problems.add(
+                f"[simulation] scenario[{i + 1}].prbs_periods",
+                f"{sc.prbs_periods} periods of the PRBS last {sc.duration:.6g} s, over the "
+                f"{MAX_DURATION_S:g} s a scenario may run: give fewer periods or bits",
+                sc.prbs_periods,
+            )
     rate = settings.plant_rate_hz
     for key, hz in (
         ("speed_regulator_rate", settings.speed_regulator_rate_hz),
+        ("log_rate", settings.log_rate_hz),
         ("tach_rate", settings.tach_rate_hz),
     ):
         if hz is None:

@@ -23,7 +23,7 @@ from recgen.drive import MultiMass, TorqueRegulator, TwoInertia
 from recgen.models.pade import pade_delay
 from recgen.models.plant import cascade, drive_plant
 from recgen.models.speed_regulator import SpeedGains
-from recgen.models.torque_regulator import torque_lag
+from recgen.models.torque_regulator import regulator_lag
 
 __all__ = [
     "Plant",
@@ -82,7 +82,7 @@ def plant_model(
         from recgen.models import multimass
 
         mm = multimass.state_space(mechanics)
-        sys = cascade(torque_lag(reg.bandwidth), mm)
+        sys = cascade(regulator_lag(reg), mm)
         rows = [mechanics.sensor_spring, list(sys.output_labels).index("motor_speed")]
         sys = control.ss(sys.A, sys.B[:, :1], sys.C[rows], np.zeros((2, 1)))
         # modes the motor neither drives nor sees (e.g. the anti-symmetric mode of two

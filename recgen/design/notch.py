@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from recgen.drive import Drive
+from recgen.drive import Drive, TorqueRegulator
 from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
 
@@ -46,12 +46,16 @@ def departure_angle(
     torque_bandwidth: float,
     delay: float,
     filter_angle_deg: float = 0.0,
+    order: int = 1,
+    damping: float = 0.7,
 ) -> float:
     """Eq. 4.12 plus a filter's net angle at the resonance (deg).
 
-    ``phi_d = 180 - atan(w0/Tr) - w0 Td 180/pi + filter_angle``.
+    ``phi_d = 180 - atan(w0/Tr) - w0 Td 180/pi + filter_angle``; a second-order
+    regulator (``order=2``, ``damping`` zr) puts its own phase lag in place of the atan.
     """
-    alpha_tau = math.degrees(math.atan(resonance / torque_bandwidth))
+    lag = TorqueRegulator(torque_bandwidth, 0.0, order=order, damping=damping)
+    alpha_tau = math.degrees(lag.lag_angle(resonance))
     return 180.0 - alpha_tau - math.degrees(resonance * delay) + filter_angle_deg
 
 
@@ -221,7 +225,7 @@ def design_notch(drive: Drive) -> NotchDesign:
     nyquist = math.pi / t
     w0 = drive.mechanics.resonance
     tr = drive.torque_regulator
-    phi0 = departure_angle(w0, tr.bandwidth, tr.delay)
+    phi0 = departure_angle(w0, tr.bandwidth, tr.delay, order=tr.order, damping=tr.damping)
     if spec.prewarp not in ("notch", "none"):
         raise InputError(f"notch.prewarp must be 'notch' or 'none', got {spec.prewarp!r}")
     if spec.kind == "notch":

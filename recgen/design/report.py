@@ -151,7 +151,7 @@ def format_design(design) -> str:
         f"  resonance w0 {m.resonance:.2f} rad/s ({m.resonance / (2 * math.pi):.2f} Hz), "
         f"anti-resonance {m.antiresonance:.2f} rad/s, J_pu {m.total_inertia:.4g} s, "
         f"J2/JT {m.ripple_gain:.3f}, damping ratio {m.damping_ratio:.4f}",
-        f"  torque path: lag {tr.bandwidth:g} rad/s, delay {1e3 * tr.delay:g} ms "
+        f"  torque path: {tr.describe()}, delay {1e3 * tr.delay:g} ms "
         f"(Pade order {tr.pade_order}); speed regulator {sr.kind} {sr.inner:g}/{sr.outer:g} rad/s",
         "",
         f"REC: {rec.dynamics} dynamics, order {rec.order} (full {rec.full_order}), "

@@ -1,8 +1,9 @@
 """The identification's outputs: the JSON report and the drive TOML ``recgen build`` reads.
 
 The TOML gives ``[mechanics]`` in the statistics form (what a site measures)
-and ``[torque_regulator]`` as the first-order lag and delay recgen designs
-with, each value followed by its standard error as a comment. The drive
+and ``[torque_regulator]`` as the regulator the fit chose (``order = 2`` with
+its ``damping`` when the second-order one fitted clearly better) and its
+delay, each value followed by its standard error as a comment. The drive
 file's other sections come from the ``--closed-loop`` drive (its speed
 regulator is the one that ran; its mechanics and torque regulator are
 replaced); without one, a conventional speed regulator at 20/10 rad/s is
@@ -80,6 +81,8 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None) -> d
         "delay_s_stderr": e["delay"],
         "torque_regulator_order": fit.order,
         "torque_regulator_order_stderr": 0.0,
+        "torque_regulator_damping": v.get("regulator_damping"),
+        "torque_regulator_damping_stderr": e.get("regulator_damping"),
         "fit_rms_db": fit.rms_db,
         "coherence_min": ident.coherence_min,
         # how
@@ -196,17 +199,17 @@ def drive_toml(
         "",
         "[torque_regulator]",
     ]
-    reg = first.values
     if fit.order == 2:
-        lines.append(
-            f"# a second-order regulator fitted better (wr {_num(v['bandwidth'])} rad/s, zr "
-            f"{_num(v['regulator_damping'])}, delay {_num(v['delay'] * 1e3)} ms); recgen designs"
-            " with a first-order lag, so its first-order fit follows"
-        )
+        lines += [
+            "# second order wr^2/(s^2 + 2 zr wr s + wr^2) fitted better; the first-order fit: "
+            f"{_num(first.values['bandwidth'])} rad/s, "
+            f"delay {_num(first.values['delay'] * 1e3)} ms",
+            "order = 2",
+            f"damping = {_num(v['regulator_damping'])}  # +/- {_num(e['regulator_damping'])}",
+        ]
     lines += [
-        f'bandwidth = "{_num(reg["bandwidth"])} rad/s"  '
-        f"# +/- {_num(first.stderr['bandwidth'])} rad/s",
-        f'delay = "{_num(reg["delay"] * 1e3)} ms"  # +/- {_num(first.stderr["delay"] * 1e3)} ms,'
+        f'bandwidth = "{_num(v["bandwidth"])} rad/s"  # +/- {_num(e["bandwidth"])} rad/s',
+        f'delay = "{_num(v["delay"] * 1e3)} ms"  # +/- {_num(e["delay"] * 1e3)} ms,'
         " beyond the half-sample hold of the trace",
         f"pade_order = {int(source.get('torque_regulator', {}).get('pade_order', 2))}",
         "",

@@ -55,7 +55,10 @@ def ideal_loop(inp, filt_ss=None, role: str | None = None) -> IdealLoop:
     from recgen.simulate.plant import _continuous
 
     p = inp.plant
-    a_p, b_p, c_tau, _offs, _t, _lay, _names = _continuous(p.mech, {}, {}, 1, _lag_rate(p), None)
+    order, rate, damping = p.torque_path
+    a_p, b_p, c_tau, _offs, _t, _lay, _names = _continuous(
+        p.mech, {}, {}, order, rate, None, damping
+    )
     n_p = a_p.shape[0]
     sp = inp.speed
     fr = np.zeros((0, 0)) if filt_ss is None else np.asarray(filt_ss[0], dtype=float)
@@ -142,12 +145,6 @@ def _joint_steady(a, b_ref, b_load, b_ud, c_v, d_ref, x0, n_p, w0, load):
     return out
 
 
-def _lag_rate(p) -> float:
-    """The torque lag's rate Tr back from the plant's ZOH (phi = exp(-Tr h) on its state)."""
-    r = next(iter(p.regimes.values()))
-    return float(-np.log(r.phi[p.i_tau_a, p.i_tau_a]) / p.step)
-
-
 def _foh(a: np.ndarray, b: np.ndarray, t: float):
     """(Phi, G0, G1): x(t) = Phi x0 + G0 u0 + G1 u1 for u linear from u0 to u1 over t."""
     n, m = a.shape[0], b.shape[1]
@@ -190,7 +187,7 @@ def run_ideal(inp, filt_ss=None, role: str | None = None) -> Traces:
     r_tau, r_rec = loop.rows["tau_s"], loop.rows["rec_out"]
     il = p.i_speed + p.mech.load_inertia
     for k in range(steps):
-        v = float(loop.c_v @ x + loop.d_ref * w_ref[k])
+        v = float(loop.c_v @ x + loop.d_ref * w_ref[k] + inp.injection[k])
         hist[k + off] = v
         out["time_s"][k] = k * h
         out["speed_reference_pu"][k] = w_ref[k]
@@ -199,6 +196,8 @@ def run_ideal(inp, filt_ss=None, role: str | None = None) -> Traces:
         out["load_speed_pu"][k] = x[il]
         out["shaft_torque_pu"][k] = float(r_tau[0] @ x)
         out["measured_torque_pu"][k] = out["shaft_torque_pu"][k]
+        out["sensed_torque_pu"][k] = out["shaft_torque_pu"][k]
+        out["injection_pu"][k] = inp.injection[k]
         out["rec_output_pu"][k] = float(r_rec[0] @ x + r_rec[1] * w_ref[k])
         out["torque_reference_pu"][k] = v
         out["applied_torque_pu"][k] = x[p.i_tau_a]

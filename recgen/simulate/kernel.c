@@ -262,6 +262,8 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
         out[12 * steps + k] = tl;
         out[13 * steps + k] = dac;
         out[14 * steps + k] = gapflag;
+        out[15 * steps + k] = sensed;
+        out[16 * steps + k] = inj[k];
         for (i = 0; i < n; ++i) {
             const double *row = phi + i * n;
             const double *gr = gam + i * nin;

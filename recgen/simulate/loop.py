@@ -52,7 +52,9 @@ TRACE_COLUMNS = (
     "applied_torque_pu",
     "load_torque_pu",
 )
-#: Further per-step signals kept in the .npz (flags are 0/1).
+#: Further per-step signals kept in the .npz (flags are 0/1; ``sensed_torque_pu`` is the
+#: torque sensor's output before the A/D: the shaft torque through the sensor's lag;
+#: ``injection_pu`` the signal added to the torque reference, e.g. a PRBS).
 EXTRA_COLUMNS = (
     "measured_speed_pu",
     "measured_torque_pu",
@@ -61,6 +63,8 @@ EXTRA_COLUMNS = (
     "torque_limit",
     "dac_clamp",
     "backlash_gap",
+    "sensed_torque_pu",
+    "injection_pu",
 )
 
 
@@ -289,6 +293,8 @@ def run_python(inp: LoopInputs, filt=None) -> Traces:
         out["torque_limit"][k] = tl
         out["dac_clamp"][k] = dac
         out["backlash_gap"][k] = 1.0 if any(c == 0 for c in key) else 0.0
+        out["sensed_torque_pu"][k] = sensed
+        out["injection_pu"][k] = inp.injection[k]
         # 6. plant step
         xn = []
         for i in range(n):

@@ -2,7 +2,9 @@
 
 Continuous model (per unit, motor side)::
 
-    torque path   lag Tr/(s+Tr) (or its square) of the delayed torque reference u_d
+    torque path   the regulator of the delayed torque reference u_d: lag Tr/(s+Tr), its
+                  square ([simulation] torque_regulator_order = 2), or the drive's
+                  second-order wr^2/(s^2 + 2 zr wr s + wr^2) ([torque_regulator] order = 2)
     mechanics     twist' = D w ;  J w' = -D' tau_shaft + e0 (tau_a + ripple) - split load
     shaft torque  tau_j = c_j (K_j twist_j + L_j (D w)_j) + o_j
     motor angle   theta' = w_0                      (for the tach)
@@ -108,6 +110,10 @@ class PlantModel:
     step: float
     regimes: dict[tuple[int, ...], Regime]
     state_names: tuple[str, ...]
+    #: Steady value of each torque-path state per unit applied torque (the last is tau_a).
+    lag_steady: tuple[float, ...] = (1.0,)
+    #: The torque path as :func:`_continuous` takes it: (order, rate, damping or None).
+    torque_path: tuple[int, float, float | None] = (1, 0.0, None)
 
     def regime_of(self, x: np.ndarray) -> Regime:
         """The regime at state ``x`` (contact when the twist is outside the gap)."""
@@ -127,8 +133,13 @@ def _continuous(
     order: int,
     tr: float,
     sensor_bw: float | None,
+    damping: float | None = None,
 ):
-    """(A, B, c_tau, offsets, tau_offset, names) of one regime."""
+    """(A, B, c_tau, offsets, tau_offset, names) of one regime.
+
+    ``order=2`` with ``damping`` None is the lag squared; with a damping zr it is
+    the second-order regulator (wr = ``tr``) as :func:`recgen.models.torque_lag` realises it.
+    """
     n_i, n_s = len(mech.inertias), len(mech.springs)
     nl = order
     i_tw = nl
@@ -141,11 +152,17 @@ def _continuous(
     b = np.zeros((n, 3 + nb))
     jinv = 1.0 / np.asarray(mech.inertias)
     # torque path
-    a[0, 0] = -tr
-    b[0, 0] = tr
-    if order == 2:
+    if order == 2 and damping is not None:
+        a[0, 0] = -2.0 * damping * tr
+        a[0, 1] = -tr
+        b[0, 0] = tr
         a[1, 0] = tr
-        a[1, 1] = -tr
+    else:
+        a[0, 0] = -tr
+        b[0, 0] = tr
+        if order == 2:
+            a[1, 0] = tr
+            a[1, 1] = -tr
     i_ta = nl - 1
     # shaft torque rows over the state, plus offset columns
     rows = np.zeros((n_s, n))
@@ -208,9 +225,18 @@ def build_plant(
     sensor_bandwidth: float | None = None,
     backlash: tuple[float, ...] = (),
 ) -> PlantModel:
-    """ZOH matrices of every regime of ``mech`` at plant step ``step`` (backlash in rad)."""
-    tr = drive.torque_regulator.bandwidth
-    td = drive.torque_regulator.delay
+    """ZOH matrices of every regime of ``mech`` at plant step ``step`` (backlash in rad).
+
+    ``order=2`` squares a first-order drive's lag (the ``[simulation]`` what-if); a
+    drive whose ``[torque_regulator]`` is of order 2 is simulated with its own regulator.
+    """
+    reg = drive.torque_regulator
+    tr = reg.bandwidth
+    td = reg.delay
+    damping = None
+    if reg.order == 2:
+        order, damping = 2, reg.damping
+    lag_steady = (0.0, 1.0) if damping is not None else (1.0,) * order
     shafts = tuple(s for s, b in enumerate(backlash) if b > 0.0)
     if len(backlash) > len(mech.springs):
         raise InputError(
@@ -239,7 +265,7 @@ def build_plant(
     for key in itertools.product((-1, 0, 1), repeat=len(shafts)):
         contact = dict(zip(shafts, key, strict=True))
         a, b, c_tau, offs, t_off, layout, names = _continuous(
-            mech, contact, half, order, tr, sensor_bandwidth
+            mech, contact, half, order, tr, sensor_bandwidth, damping
         )
         phi, gam = _zoh(a, b, step)
         if frac == 0.0:
@@ -267,6 +293,8 @@ def build_plant(
         step=step,
         regimes=regimes,
         state_names=names,
+        lag_steady=lag_steady,
+        torque_path=(order, tr, damping),
     )
 
 
@@ -281,7 +309,7 @@ def steady_state(plant: PlantModel, speed: float, load: float) -> np.ndarray:
     mech = plant.mech
     n_i, n_s = len(mech.inertias), len(mech.springs)
     x = np.zeros(plant.n)
-    x[: plant.i_tau_a + 1] = load
+    x[: plant.i_tau_a + 1] = np.asarray(plant.lag_steady) * load
     x[plant.i_speed : plant.i_speed + n_i] = speed
     d = np.zeros((n_s, n_i))
     for s, (ia, ib, _k, _l) in enumerate(mech.springs):

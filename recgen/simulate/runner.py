@@ -36,6 +36,8 @@ __all__ = [
     "prepare",
     "run_scenario",
     "ticks",
+    "log_step",
+    "prbs_injection",
 ]
 
 
@@ -50,6 +52,26 @@ def ticks(period: float, step: float, field: str) -> int:
             "every rate divides it"
         )
     return n
+
+
+def log_step(settings: SimSettings) -> int:
+    """Plant steps per log sample (InputError unless the log rate divides the plant rate)."""
+    return ticks(1.0 / settings.log_rate_hz, settings.plant_step, "[simulation] log_rate")
+
+
+def prbs_injection(scenario: Scenario, settings: SimSettings, steps: int) -> np.ndarray:
+    """A PRBS scenario's injection per plant step: identify's generator (``recgen prbs``),
+    one value per log sample held ``log_step`` plant steps, repeated if the run is longer."""
+    from recgen.identify.prbs import PrbsSpec, prbs_sequence
+
+    spec = PrbsSpec(
+        bits=scenario.prbs_bits,
+        divider=scenario.prbs_divider,
+        amplitude=scenario.prbs_amplitude,
+        periods=scenario.prbs_periods,
+    )
+    per_log = np.repeat(prbs_sequence(spec), log_step(settings))
+    return np.ascontiguousarray(np.resize(per_log, steps))
 
 
 def check_filter_rates(drive: Drive, settings: SimSettings, compensations) -> None:
@@ -211,7 +233,9 @@ def prepare(
     speed = _speed_loop(drive, scenario, n_speed * h, derate)
     t = np.arange(steps) * h
     w_ref, load = _profile(scenario, t)
-    if injection is None:
+    if injection is None and scenario.excitation == "prbs":
+        inj = prbs_injection(scenario, settings, steps)
+    elif injection is None:
         inj = np.zeros(steps)
     else:
         inj = np.asarray(injection, dtype=float).reshape(-1)

@@ -72,6 +72,7 @@ def simulate_runs(
     from recgen.simulate.config import settings_of
     from recgen.simulate.ideal import run_ideal
     from recgen.simulate.runner import check_filter_rates, design_filters, prepare, run_scenario
+    from recgen.simulate.tracelog import log_csv
 
     settings = settings_of(drive)
     names = scenarios or default_scenarios(settings)
@@ -84,6 +85,7 @@ def simulate_runs(
     for name in names:
         sc: Scenario = scenario_by_name(settings, name)
         for comp in compensations:
+            st = settings
             if ideal:
                 st = ideal_settings(settings)
                 sci = dataclasses.replace(sc, backlash=None, ripple=False)
@@ -102,7 +104,11 @@ def simulate_runs(
                 )
             stem = run_stem(name, comp, variant, ideal)
             csv_name = f"{stem}.csv"
-            files[csv_name] = trace_csv(tr)
+            if sc.excitation == "prbs":
+                # what the drive's trace recorder logs, in identify's columns
+                files[csv_name] = log_csv(tr, st)
+            else:
+                files[csv_name] = trace_csv(tr)
             files[f"{stem}.npz"] = trace_npz(tr)
             run = {
                 "scenario": name,
