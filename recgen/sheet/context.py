@@ -49,6 +49,8 @@ _FIELDS: dict[str, tuple[str, str, float]] = {
     "torque_regulator.bandwidth": ("torque_regulator.bandwidth", "rad/s", 1.0),
     "torque_regulator.delay": ("torque_regulator.delay", "ms", 1e3),
     "torque_regulator.pade_order": ("torque_regulator.pade_order", "", 1.0),
+    "torque_regulator.order": ("torque_regulator.order", "", 1.0),
+    "torque_regulator.damping": ("torque_regulator.damping", "(zr)", 1.0),
     "speed_regulator.type": ("speed_regulator.kind", "", 1.0),
     "speed_regulator.inner": ("speed_regulator.inner", "rad/s", 1.0),
     "speed_regulator.outer": ("speed_regulator.outer", "rad/s", 1.0),
