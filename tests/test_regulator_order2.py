@@ -227,3 +227,17 @@ def test_the_simulation_what_if_still_squares_a_first_order_lag():
     t, tr = 100 * h, 200.0
     assert x[plant.i_tau_a] == pytest.approx(1 - math.exp(-tr * t) * (1 + tr * t), abs=1e-12)
     assert dataclasses.astuple(drive.torque_regulator)[3] == 1
+
+
+def test_the_control_charts_plants_carry_the_regulator():
+    """The Monte Carlo chart's closed-form plant = the state-space design plant (exact delay)."""
+    from recgen.design.control_chart import plant_responses
+
+    drive = parse_config(_lab(ORDER2), "lab2.toml")
+    m, tr = drive.mechanics, drive.torque_regulator
+    params = np.array([[tr.bandwidth, tr.delay, m.stiffness, m.motor_inertia, m.load_inertia]])
+    gt, gw = plant_responses(params, m.damping, W, order=2, regulator_damping=ZR)
+    tau, speed = plant_model(m, tr).response(W)
+    delay = np.exp(-1j * W * tr.delay)
+    np.testing.assert_allclose(gt[0], tau * delay, rtol=1e-9)
+    np.testing.assert_allclose(gw[0], speed * delay, rtol=1e-9)

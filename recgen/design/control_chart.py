@@ -185,11 +185,16 @@ def _refined_peak(w: np.ndarray, db: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def plant_responses(
-    params: np.ndarray, damping: float, w: np.ndarray
+    params: np.ndarray,
+    damping: float,
+    w: np.ndarray,
+    order: int = 1,
+    regulator_damping: float = 0.7,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Delayed torque reference -> (shaft torque, motor speed) of plants ``params`` (rows).
 
-    Two-inertia mechanics behind the lag ``Tr/(s+Tr)`` and ``exp(-s Td)``:
+    Two-inertia mechanics behind the lag ``Tr/(s+Tr)`` (``order=2``: the
+    second-order ``Tr^2/(s^2 + 2 zr Tr s + Tr^2)``, ``zr = regulator_damping``) and ``exp(-s Td)``:
     ``tau_s/T = (K + L s) / J1 / (s^2 + (L/Je) s + K/Je)``,
     ``w_m/T = (1 - tau_s/T) / (J1 s)``. ``params`` columns follow
     :data:`PARAMETERS`; ``damping`` is the plant's L (pu).
@@ -197,7 +202,11 @@ def plant_responses(
     s = 1j * w[None, :]
     tr, td, k, j1, j2 = (params[:, i : i + 1] for i in range(5))
     je = j1 * j2 / (j1 + j2)
-    drive_in = tr / (s + tr) * np.exp(-s * td)
+    if order == 2:
+        lag = tr * tr / (s * s + 2.0 * regulator_damping * tr * s + tr * tr)
+    else:
+        lag = tr / (s + tr)
+    drive_in = lag * np.exp(-s * td)
     h_tau = (k + damping * s) / j1 / (s * s + damping / je * s + k / je)
     return drive_in * h_tau, drive_in * (1.0 - h_tau) / (j1 * s)
 
@@ -339,10 +348,11 @@ def control_chart(
         c: (regs[c], jt, c, {"rec": rec, "notch": notch}.get(c), rec_derate if c == "rec" else 1.0)
         for c in COMPENSATIONS
     }
-    nom = plant_responses(nominal[None, :], mech.damping, w)
+    shape = dict(order=tr.order, regulator_damping=tr.damping)
+    nom = plant_responses(nominal[None, :], mech.damping, w, **shape)
     parts: dict[str, list] = {c: [] for c in COMPENSATIONS}
     for lo in range(0, draws, BLOCK):
-        gt, gw = plant_responses(params[lo : lo + BLOCK], mech.damping, w)
+        gt, gw = plant_responses(params[lo : lo + BLOCK], mech.damping, w, **shape)
         db_plant = _db(gt), _db(gw)
         for c in COMPENSATIONS:
             parts[c].append(peak_gains(gt, gw, *setup[c], w, db_plant)[:2])
