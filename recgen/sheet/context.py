@@ -148,9 +148,16 @@ def statistics_rows(stats: object) -> list[dict[str, str]]:
         ),
         (
             "Torque regulator",
-            f"{fmt(stats.torque_bandwidth_rad_s, 4)} rad/s, delay "
-            f"{fmt(stats.delay_s * 1e3, 3)} ms (Pade {stats.pade_order})",
-            "lag plus pure delay",
+            f"{fmt(stats.torque_bandwidth_rad_s, 4)} rad/s"
+            + (
+                f", damping {fmt(stats.torque_regulator_damping, 3)}"
+                if stats.torque_regulator_order == 2
+                else ""
+            )
+            + f", delay {fmt(stats.delay_s * 1e3, 3)} ms (Pade {stats.pade_order})",
+            "lag plus pure delay"
+            if stats.torque_regulator_order == 1
+            else "second order wr^2/(s^2 + 2 zr wr s + wr^2) plus pure delay",
         ),
         (
             "Significant time lag",
