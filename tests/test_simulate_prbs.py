@@ -15,8 +15,11 @@ to the same *absolute* error that 1.5 % is at the issue's 1.5 % shaft damping
 the mill stand's 0, so its half-power width (2 zeta w0 = 0.58 rad/s on the
 lab) is a tenth of the 6.1 rad/s bin spacing of a 10-bit PRBS at 1 kHz and
 the fit sees it only through the height of the two bins beside the peak; a
-relative 1.5 % of 0.001 (1.5e-5) is below what 10 s of 12-bit data resolves
-(its standard error is 7e-5 .. 2e-4), and of 0 it is no tolerance at all.
+relative 1.5 % of 0.001 (1.5e-5) is below what 20 s of 12-bit data resolves
+(its standard error is 7e-5 .. 1e-4), and of 0 it is no tolerance at all.
+Twenty periods, not the issue's 5 s: with ten, the REC loop's damping came
+out 0.00073 .. 0.00098 over five noise seeds (truth 0.00099) and one delay
+0.046 ms off; with twenty every seed is within 0.00011 and 0.016 ms.
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not ins
 #: a 12-bit torque A/D over +/-2 pu with 2 mpu rms noise.
 SIMULATION = """
 [simulation]
+plant_rate = "9 kHz"
 speed_regulator_rate = "1 kHz"
 log_rate = "1 kHz"
 adc_bits = 12
@@ -59,7 +63,7 @@ excitation = "prbs"
 prbs_bits = 10
 prbs_divider = 1
 prbs_amplitude = 0.04
-prbs_periods = 10
+prbs_periods = 20
 speed = 0.5
 load = 0.2
 """
@@ -162,13 +166,13 @@ def _drive(extra: str = SIMULATION):
 def test_the_duration_follows_from_the_prbs():
     sc = next(s for s in _drive().simulation.scenarios if s.name == "prbs")
     assert sc.excitation == "prbs"
-    assert sc.duration == pytest.approx(10 * 1023 * 1 / 1000.0, rel=1e-12)
+    assert sc.duration == pytest.approx(20 * 1023 * 1 / 1000.0, rel=1e-12)
     # a divider and the log rate scale it
     text = SIMULATION.replace("prbs_divider = 1", "prbs_divider = 3").replace(
-        'log_rate = "1 kHz"', 'log_rate = "2 kHz"'
+        'log_rate = "1 kHz"', 'log_rate = "3 kHz"'
     )
     sc = next(s for s in _drive(text).simulation.scenarios if s.name == "prbs")
-    assert sc.duration == pytest.approx(10 * 1023 * 3 / 2000.0, rel=1e-12)
+    assert sc.duration == pytest.approx(20 * 1023 * 3 / 3000.0, rel=1e-12)
 
 
 def test_the_register_lengths_are_the_generators():
@@ -178,14 +182,14 @@ def test_the_register_lengths_are_the_generators():
 @pytest.mark.parametrize(
     ("change", "where"),
     [
-        (("prbs_periods = 10", 'prbs_periods = 10\nduration = "3 s"'), "scenario[1].duration"),
+        (("prbs_periods = 20", 'prbs_periods = 10\nduration = "3 s"'), "scenario[1].duration"),
         (('excitation = "prbs"\n', ""), "scenario[1].prbs_bits"),
         (('excitation = "prbs"', 'excitation = "chirp"'), "scenario[1].excitation"),
         (("prbs_bits = 10", "prbs_bits = 21"), "scenario[1].prbs_bits"),
         (("prbs_amplitude = 0.04", "prbs_amplitude = 1.5"), "scenario[1].prbs_amplitude"),
         (('log_rate = "1 kHz"', 'log_rate = "7 kHz"'), "[simulation] log_rate"),
         (
-            ("prbs_periods = 10", "prbs_periods = 100000\nprbs_bits = 20"),
+            ("prbs_periods = 20", "prbs_periods = 100000\nprbs_bits = 20"),
             "scenario[1].prbs_periods",
         ),
     ],
@@ -204,7 +208,7 @@ def test_the_log_is_identifys_columns_at_the_log_rate_through_the_sensors():
     """One run: the injection is the generator's PRBS held over each log sample; the CSV
     has identify's default column names, one row per log sample, the torque on the A/D's
     12-bit grid and the excitation alone; the same run writes the same bytes."""
-    text = SIMULATION.replace("prbs_periods = 10", "prbs_periods = 2").replace(
+    text = SIMULATION.replace("prbs_periods = 20", "prbs_periods = 2").replace(
         "prbs_bits = 10", "prbs_bits = 7"
     )
     drive = _drive(text)
@@ -239,7 +243,7 @@ def test_the_log_is_identifys_columns_at_the_log_rate_through_the_sensors():
 
 
 def test_identify_reads_the_log_by_its_default_names(tmp_path):
-    text = SIMULATION.replace("prbs_periods = 10", "prbs_periods = 3").replace(
+    text = SIMULATION.replace("prbs_periods = 20", "prbs_periods = 3").replace(
         "prbs_bits = 10", "prbs_bits = 8"
     )
     drive = _drive(text)
