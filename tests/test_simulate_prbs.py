@@ -19,7 +19,7 @@ relative 1.5 % of 0.001 (1.5e-5) is below what 20 s of 12-bit data resolves
 (its standard error is 7e-5 .. 1e-4), and of 0 it is no tolerance at all.
 Twenty periods, not the issue's 5 s: with ten, the REC loop's damping came
 out 0.00073 .. 0.00098 over five noise seeds (truth 0.00099) and one delay
-0.046 ms off; with twenty every seed is within 0.00011 and 0.016 ms.
+0.046 ms off; with twenty every seed of the lab is within 0.00011 and 0.016 ms.
 """
 
 from __future__ import annotations
