@@ -79,6 +79,7 @@ def simulate_runs(
     stage = stage or (lambda label: contextlib.nullcontext())
     from recgen.simulate.config import settings_of
     from recgen.simulate.runner import check_filter_rates, design_filters
+    from recgen.simulate.tracelog import log_csv
 
     settings = settings_of(drive)
     names = scenarios or default_scenarios(settings)
@@ -92,11 +93,16 @@ def simulate_runs(
     for name in names:
         sc: Scenario = scenario_by_name(settings, name)
         for comp in compensations:
+            st = ideal_settings(settings) if ideal else settings
             with stage(f"run {len(runs) + 1}/{len(names) * len(compensations)}: {name}, {comp}"):
                 tr = _one_run(drive, sc, comp, variant, ideal, settings, designed)
             stem = run_stem(name, comp, variant, ideal)
             csv_name = f"{stem}.csv"
-            files[csv_name] = trace_csv(tr)
+            if sc.excitation == "prbs":
+                # what the drive's trace recorder logs, in identify's columns
+                files[csv_name] = log_csv(tr, st)
+            else:
+                files[csv_name] = trace_csv(tr)
             files[f"{stem}.npz"] = trace_npz(tr)
             run = {
                 "scenario": name,
