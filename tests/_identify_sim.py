@@ -80,3 +80,56 @@ def trace_csv(columns: dict[str, np.ndarray], units: dict[str, str] | None = Non
     rows = np.column_stack([columns[n] for n in names])
     body = "\n".join(",".join(repr(float(v)) for v in row) for row in rows)
     return header + "\n" + body + "\n"
+
+
+#: The lab drive of the issue's external simulator, as the fit's own model (order 1).
+LAB_TRUTH = dict(resonance=292.0864, antiresonance=245.0485, inertia=0.29686,
+                 damping_ratio=0.015, bandwidth=200.0, delay=0.0055, speed_delay=0.0)  # fmt: skip
+
+
+def periodic_trace(
+    truth: dict,
+    spec: PrbsSpec,
+    *,
+    sample_time: float = 1e-3,
+    order: int = 1,
+    torque_noise: float = 0.002,
+    speed_noise: float = 2e-5,
+    seeds: int | tuple[int, ...] = 1,
+    adc_bits: int = 12,
+) -> list[dict[str, np.ndarray]]:
+    """Open-loop PRBS traces whose periodic steady state is exactly the fit's model.
+
+    The PRBS is the torque reference; each output is ``G(jw_k) U_k`` per harmonic of
+    the period (:func:`recgen.identify.fit.model_response`: hold, regulator, delay,
+    two-inertia), then white Gaussian sensor noise, the shaft torque through a
+    ``adc_bits`` A/D over +/-2 pu. One trace per seed, the noise drawn in one call.
+    """
+    from recgen.identify.fit import model_response
+
+    u = prbs_sequence(spec)
+    per = spec.period_samples
+    w = 2.0 * np.pi * np.fft.rfftfreq(per, sample_time)[1:]
+    gt, gs = model_response(truth, w, sample_time, order)
+    spectrum = np.fft.rfft(u[:per])
+    shaft = np.tile(
+        np.fft.irfft(np.concatenate([[0.2 * per], spectrum[1:] * gt]), per), spec.periods
+    )
+    speed = np.tile(
+        np.fft.irfft(np.concatenate([[0.5 * per], spectrum[1:] * gs]), per), spec.periods
+    )
+    seed_list = tuple(range(seeds)) if isinstance(seeds, int) else tuple(seeds)
+    out = []
+    lsb = 4.0 / 2**adc_bits
+    for seed in seed_list:
+        rng = np.random.default_rng(seed)
+        noise = rng.normal(size=(2, u.size))
+        out.append(
+            {
+                "time": np.arange(u.size) * sample_time,
+                "torque_reference": u,
+                "shaft_torque": np.round((shaft + torque_noise * noise[0]) / lsb) * lsb,
+                "motor_speed": speed + speed_noise * noise[1],
+            }
+        )
+    return out

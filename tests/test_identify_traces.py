@@ -115,10 +115,27 @@ def test_saturated_samples(tmp_path, capsys):
 def test_too_short_for_the_lowest_frequency(tmp_path, capsys):
     err = _bad(tmp_path, capsys, _columns(3000))
     assert "too short" in err and "0.5 Hz" in err
-    cols = _columns(2000)
-    cols["torque_reference"] = prbs_sequence(PrbsSpec(9, 1, 0.05, 4))[:2000]
+    cols = _columns(1800)
+    cols["torque_reference"] = prbs_sequence(PrbsSpec(9, 1, 0.05, 4))[:1800]
     err = _bad(tmp_path, capsys, cols)
-    assert "3 PRBS period(s)" in err and "at least 5" in err
+    # 1800 / 511 = 3.52 periods; 4 x 0.511 s = 2.044 s; 4 periods of 2^8 - 1 fit in 1800
+    assert "3.5 PRBS periods of 0.511 s recorded; at least 4 are needed" in err
+    assert "record 3 s or use --bits 8" in err
+
+
+def test_the_issue_s_short_prbs_record_counts_its_periods(tmp_path, capsys):
+    """Issue 21: 5 s of an 11-bit PRBS (2.4 periods) was refused with 'inject a periodic PRBS'."""
+    cols = _columns(5000)
+    cols["torque_reference"] = prbs_sequence(PrbsSpec(11, 1, 0.05, 3))[:5000]
+    err = _bad(tmp_path, capsys, cols)
+    # 5000 / 2047 = 2.44; 4 x 2.047 s = 8.2 s; 4 x 1023 samples fit in 5000
+    assert "2.4 PRBS periods of 2.047 s recorded; at least 4 are needed" in err
+    assert "record 9 s or use --bits 10" in err
+    # under two periods no repeat is seen; the two levels still say it is a PRBS
+    cols = _columns(3000)
+    cols["torque_reference"] = prbs_sequence(PrbsSpec(11, 1, 0.05, 3))[:3000]
+    err = _bad(tmp_path, capsys, cols)
+    assert "two-level sequence that does not repeat" in err and "--bits 9 --divider 1" in err
 
 
 def test_welch_frf_equals_scipy_signal(tmp_path):

@@ -9,7 +9,10 @@ writes the drive TOML (``-o``, default ``TRACE.toml`` beside the trace),
 loaded back through the config validator before anything is written, so
 ``recgen build`` accepts it as is; ``--build`` continues straight into the
 build. Exit 2 for bad data (named column and line), 1 when no model can be
-fitted.
+fitted or the data do not support the fit (:mod:`recgen.identify.adequacy`:
+then the report, plot and CSV are written, no drive file, and the message
+says what to measure again; ``--force`` writes the drive file with a header
+saying why it was refused).
 """
 
 from __future__ import annotations
@@ -54,6 +57,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--json", action="store_true", help="print the JSON report on stdout")
     p.add_argument("--build", action="store_true", help="then run recgen build on the drive file")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write the drive file even when the data do not support the fit (its header "
+        "says why it was refused)",
+    )
     from recgen.progress import add_quiet_argument
 
     add_quiet_argument(p)  # no progress lines of its own; passed on to --build
@@ -95,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
     from recgen import __version__
     from recgen.atomic import check_file_target, write_file
     from recgen.commands.common import load_drive
+    from recgen.identify.adequacy import judge
     from recgen.identify.fit import identify
     from recgen.identify.frf import estimate_frf
     from recgen.identify.plots import identification_svg
@@ -122,22 +132,34 @@ def run(args: argparse.Namespace) -> int:
     for path, mark in targets:
         check_file_target(path, _owned(mark))
     trace = read_trace(trace_path, columns, bases)
-    ident = identify(estimate_frf(trace, closed))
+    ident = identify(estimate_frf(trace, closed), trace)
+    verdict = judge(ident, trace)
+    write_drive = verdict.adequate or args.force
     name = closed.name if closed is not None else drive_name_for(trace_path.stem)
-    toml_text = drive_toml(ident, trace, name, args.closed_loop, __version__)
+    toml_text = drive_toml(ident, trace, name, args.closed_loop, __version__, adequacy=verdict)
     _check_loads(toml_text)
-    report = report_dict(ident, trace, args.closed_loop)
-    report["drive_file"] = str(out)
+    report = report_dict(ident, trace, args.closed_loop, adequacy=verdict)
+    report["drive_file"] = str(out) if write_drive else None
     report_text = json.dumps(report, sort_keys=True, indent=2, allow_nan=False) + "\n"
     svg = identification_svg(ident)
-    write_file(out, toml_text, _owned(_TOML_MARK))
+    if write_drive:
+        write_file(out, toml_text, _owned(_TOML_MARK))
+    elif out.is_file() and _owned(_TOML_MARK)(out):
+        out.unlink()  # an earlier run's drive file must not pass for this run's
     write_file(json_path, report_text, _owned('"frf_method"'))
     write_file(svg_path, svg, _owned('aria-label="identify"'))
     write_file(csv_path, frf_csv(ident), _owned(_CSV_HEADER))
     if args.json:
         sys.stdout.write(report_text)
     else:
-        sys.stdout.write(_summary(report, out))
+        sys.stdout.write(_summary(report, out if write_drive else None))
+    if not verdict.adequate:
+        if not args.force:
+            raise DesignError(f"{trace_path}: {verdict.sentence()}")
+        sys.stderr.write(
+            f"recgen identify: warning: {trace_path}: written because of --force: "
+            f"{verdict.sentence()}\n"
+        )
     if not args.build:
         return EXIT_OK
     from recgen.commands import build
@@ -151,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
         return build.run(ns)
 
 
-def _summary(r: dict, out: Path) -> str:
+def _summary(r: dict, out: Path | None) -> str:
     """A few readable lines: the identified values with their standard errors."""
 
     def pm(key: str, scale: float = 1.0, digits: int = 4) -> str:
@@ -171,6 +193,9 @@ def _summary(r: dict, out: Path) -> str:
         f"  fit             {r['fit_rms_db']:.3g} dB / {r['fit_rms_deg']:.3g} deg rms",
         f"  trade-off       order 1 needs "
         f"{1e3 * r['trade_off']['extra_delay_of_first_order_s']:.3g} ms more delay than order 2",
-        f"  drive file      {out}",
+        f"  adequacy        {r['adequacy']['verdict']} (chi-square/dof "
+        f"{r['adequacy']['chi2_dof']:.3g}, whiteness p {r['adequacy']['whiteness_p_value']:.2g}, "
+        f"max |correlation| {r['adequacy']['max_abs_correlation']:.3f})",
+        f"  drive file      {out if out is not None else 'none (refused)'}",
     ]
     return "\n".join(lines) + "\n"

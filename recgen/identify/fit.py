@@ -13,11 +13,17 @@ half-sample hold), R the torque regulator, ``Tr/(s+Tr)`` (order 1) or
 lag (a pulse tach's count difference alone is half a sample).
 
 The residual of a bin is the complex log error ``log(G_model/G_meas)``
-(log magnitude and wrapped phase), weighted by the inverse of its variance
-``rel_error^2`` from the coherence (:mod:`recgen.identify.frf`), so that
+(log magnitude and wrapped phase), weighted by the inverse of its standard
+deviation, so that
 ``scipy.optimize.least_squares`` minimises a chi-square and the parameter
 standard errors follow from the Jacobian, ``cov = s^2 (J^T J)^-1`` with
-``s^2`` the reduced chi-square.
+``s^2`` the reduced chi-square when above 1 (the model misses the data by
+more than their noise; below 1 the segments' own noise stands). The weight
+of a bin is the FRF's own noise (:mod:`recgen.identify.frf`, ``noise_*``):
+its absolute size over the model's ``|G|`` (a refit once the model is
+known), not the measured one, which would favour bins that came out high.
+``benchmarks/bench_identify_coverage.py`` checks the 95 % intervals hold
+the truth 95 % of the time.
 
 The delay is found two ways. **Sequential** (thesis sec. 5.1.3): fit the
 magnitudes with no delay (a delay has none), then add linear phase until
@@ -131,6 +137,14 @@ class Fit:
     sequential_speed_delay: float
     torque_fit_percent: float
     speed_fit_percent: float
+    #: the fitted parameters in the order of ``correlation``'s rows
+    names: tuple[str, ...] = ()
+    correlation: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    #: parameters that ran to a search bound (their standard error means nothing)
+    at_bound: tuple[str, ...] = ()
+    #: normalised complex log errors per channel (torque, speed) on the fitted bins:
+    #: real and imaginary parts each unit variance where the model is right
+    residuals: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
 
     @property
     def reduced_chi2(self) -> float:
@@ -177,14 +191,29 @@ class _Problem:
         self.s = frf.speed[bs]
         self.inv_t = 1.0 / self.t
         self.inv_s = 1.0 / self.s
-        self.wt = 1.0 / np.maximum(frf.rel_error_torque[bt], 1e-4)
-        self.ws = 1.0 / np.maximum(frf.rel_error_speed[bs], 1e-4)
+        # each of a bin's two real residuals (log magnitude, phase) has noise / sqrt(2);
+        # the noise in absolute terms (|G| times it) is what the segments measured
+        self.abs_t = frf.noise_torque[bt] * np.abs(self.t) / np.sqrt(2.0)
+        self.abs_s = frf.noise_speed[bs] * np.abs(self.s) / np.sqrt(2.0)
+        self.reweight(None)
         self.coh = np.concatenate([frf.coherence_torque[bt], frf.coherence_speed[bs]])
         self.dt = frf.sample_time
         self.s_jw = 1j * self.w
         self.hold = (1.0 - np.exp(-self.s_jw * self.dt)) / (self.s_jw * self.dt)
         self.order = order
         self.names = _names(order)
+
+    def reweight(self, p: dict | None) -> None:
+        """Weights 1/sigma of the log error: the absolute noise over |G| of the model ``p``
+        (None: of the measurement). Over the measured |G| a bin that came out high
+        would weigh more and pull the fit up; over the model's it does not."""
+        if p is None:
+            gt, gs = np.abs(self.t), np.abs(self.s)
+        else:
+            gt, gs = (np.abs(g) for g in _response(p, self.s_jw, self.hold, self.order))
+            gt, gs = gt[self.kt], gs[self.ks]
+        self.wt = gt / np.maximum(self.abs_t, 1e-7 * gt)
+        self.ws = gs / np.maximum(self.abs_s, 1e-7 * gs)
 
     def unpack(self, x: np.ndarray, free: tuple[str, ...], fixed: dict) -> dict:
         p = dict(fixed)
@@ -269,8 +298,23 @@ def _scan_delay(prob: _Problem, p: dict, channel: str) -> float:
     return float(best.x)
 
 
-def fit_order(frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int) -> Fit:
-    """Sequential (sec. 5.1.3) then joint fit of one regulator order."""
+def _joint(prob: _Problem, p0: dict):
+    """Every parameter from ``p0``, then once more with the weights of that fit's model."""
+    p, res = _solve(prob, p0, prob.names, "both")
+    prob.reweight(p)
+    p, res = _solve(prob, p, prob.names, "both")
+    prob.reweight(None)
+    return p, res
+
+
+def fit_order(
+    frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int, start: dict | None = None
+) -> Fit:
+    """Sequential (sec. 5.1.3) then joint fit of one regulator order.
+
+    ``start``: another fit's values (the other order's) to start a second joint fit from;
+    the lower chi-square wins (a noisy FRF has local minima the sequential path falls in).
+    """
     prob = _Problem(frf, band, order)
     base = _start(prob)
     shape_free = tuple(n for n in prob.names if n not in ("delay", "speed_delay"))
@@ -286,18 +330,38 @@ def fit_order(frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int) -> Fit:
     td = _scan_delay(prob, p_mag, "torque")
     td_speed = _scan_delay(prob, p_mag, "speed")
     p_seq = dict(p_mag, delay=td, speed_delay=td_speed - td)
-    p, res = _solve(prob, p_seq, prob.names, "both")
+    candidates = [p_seq]
+    if start is not None:
+        other = {k: v for k, v in start.items() if k in prob.names}
+        other.setdefault("regulator_damping", 0.7)
+        candidates.append({k: other[k] for k in prob.names})
+    p = res = None
+    for p0 in candidates:
+        p1, res1 = _joint(prob, p0)
+        if res is None or res1.cost < res.cost:
+            p, res = p1, res1
+    prob.reweight(p)
     jac = res.jac
     dof = res.fun.size - len(prob.names)
     chi2 = float(2.0 * res.cost)
+    scale = max(chi2 / max(dof, 1), 1.0)  # never claim less noise than the segments showed
     try:
-        cov = np.linalg.inv(jac.T @ jac) * (chi2 / max(dof, 1))
+        cov = np.linalg.inv(jac.T @ jac) * scale
         sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            corr = np.nan_to_num(cov / np.outer(sig, sig))
     except np.linalg.LinAlgError:
         sig = np.full(len(prob.names), np.inf)
+        corr = np.ones((len(prob.names), len(prob.names)))
     stderr = {}
     for name, sx in zip(prob.names, sig, strict=True):
         stderr[name] = float(sx * _MS if name in ("delay", "speed_delay") else p[name] * sx)
+    x = prob.pack(p, prob.names)
+    at_bound = tuple(
+        n
+        for n, xv in zip(prob.names, x, strict=True)
+        if min(xv - _BOUNDS[n][0], _BOUNDS[n][1] - xv) <= 1e-6 * max(1.0, abs(xv))
+    )
     et, es = prob.errors(p)
     db = 20.0 / np.log(10.0) * np.concatenate([et.real, es.real])
     deg = np.degrees(np.concatenate([et.imag, es.imag]))
@@ -316,6 +380,10 @@ def fit_order(frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int) -> Fit:
         sequential_speed_delay=td_speed - td,
         torque_fit_percent=_fit_percent(prob.t, gt, prob.wt),
         speed_fit_percent=_fit_percent(prob.s, gs, prob.ws),
+        names=prob.names,
+        correlation=corr,
+        at_bound=at_bound,
+        residuals=(et * prob.wt, es * prob.ws),
     )
 
 
@@ -325,13 +393,32 @@ def _fit_percent(meas: np.ndarray, model: np.ndarray, wgt: np.ndarray) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(rel) / np.linalg.norm(wgt)))
 
 
-def identify(frf: Frf) -> Identification:
+def _given(frf: Frf, trace) -> str:
+    """What the user recorded, in words: periods or seconds, and the excitation's level."""
+    dt = frf.sample_time
+    if trace is None:
+        return f"{frf.averages} averages"
+    from recgen.identify.adequacy import prbs_amplitude
+
+    level = prbs_amplitude(trace.excitation if trace.excitation is not None else trace.input)
+    if frf.period_samples:
+        periods = trace.time.size / frf.period_samples
+        length = f"{periods:.3g} PRBS periods ({trace.duration:.3g} s)"
+    else:
+        length = f"{trace.duration:.3g} s"
+    return f"{length} at {level:.3g} pu, logged every {dt * 1e3:.3g} ms"
+
+
+def identify(frf: Frf, trace=None) -> Identification:
     """Fit both regulator orders; choose the second only when it fits clearly better.
 
     Parameters
     ----------
     frf : Frf
         The open-loop frequency response estimated from the traces.
+    trace : Trace, optional
+        The trace it came from: its record length and excitation level go into the
+        message when too few bins are coherent.
 
     Returns
     -------
@@ -344,15 +431,21 @@ def identify(frf: Frf) -> Identification:
         When too few points have enough coherence to fit.
     """
     band = fit_band(frf)
+    excited = int(np.count_nonzero(frf.band & (frf.w <= 0.5 * np.pi / frf.sample_time)))
     for name, b in zip(("shaft torque", "motor speed"), band, strict=True):
         if np.count_nonzero(b) < 12:
             raise DesignError(
-                f"only {np.count_nonzero(b)} frequency bins of the {name} response have "
-                f"coherence above {COHERENCE_FLOOR}: raise the PRBS amplitude, record more "
-                "periods, or check the column"
+                f"only {np.count_nonzero(b)} of {excited} excited frequency bins of the {name} "
+                f"response have coherence above {COHERENCE_FLOOR} (12 are needed): the {name} "
+                f"signal is too noisy for {_given(frf, trace)}; raise the PRBS amplitude, "
+                "record more periods, or check the column"
             )
-    fits = {order: fit_order(frf, band, order) for order in (1, 2)}
-    chosen = 2 if fits[2].chi2 < ORDER2_GAIN * fits[1].chi2 else 1
+    first = fit_order(frf, band, 1)
+    second = fit_order(frf, band, 2, start=first.values)
+    if second.chi2 < 0.5 * first.chi2:  # the first fell in a local minimum the second avoided
+        first = fit_order(frf, band, 1, start=second.values)
+    fits = {1: first, 2: second}
+    chosen = 2 if second.chi2 < ORDER2_GAIN * first.chi2 and not second.at_bound else 1
     coh = np.concatenate([frf.coherence_torque[band[0]], frf.coherence_speed[band[1]]])
     return Identification(
         frf=frf, band=band, fits=fits, chosen=chosen, coherence_min=float(coh.min())

@@ -22,6 +22,16 @@ transient). Otherwise Welch: Hann segments, 50 % overlap, resolution
 estimate against scipy.signal.csd and coherence). Coherence
 ``|S_yr|^2 / (S_yy S_rr)`` and the 95 % confidence band follow from the
 averages (Bendat and Piersol: the relative random error of |G| is ``sqrt((1 - g2) / (2 n g2))``).
+
+The fit weighs each bin by the FRF's *own* noise instead (``noise_*``): the
+spread of the per-segment (per-period) estimates about their mean, by the
+delta method on ``log G = log S_yr - log S_ur`` (each segment's share
+``y r*/S_yr - u r*/S_ur``), its variance over the ``M`` segments divided by
+``M`` (the mean's). A sample variance of a few segments is itself noisy (a
+bin that happens to look quiet would take a weight it does not merit), so
+the absolute variance ``|G|^2 var(log G)`` (a noise spectrum over the
+excitation's, smooth in frequency) is pooled over :data:`NOISE_POOL` bins
+before it is divided by ``|G|^2`` again.
 """
 
 from __future__ import annotations
@@ -37,6 +47,7 @@ __all__ = [
     "LOWEST_FREQUENCY_HZ",
     "MIN_AVERAGES",
     "PERIODICITY",
+    "NOISE_POOL",
     "Frf",
     "find_period",
     "regulator_response",
@@ -45,12 +56,15 @@ __all__ = [
 
 #: Resolution of the Welch estimate when the excitation is not periodic.
 LOWEST_FREQUENCY_HZ = 0.5
-#: Fewest averaged segments (periods) that give a coherence worth weighting by.
-MIN_AVERAGES = 4
+#: Fewest averaged segments (periods after the transient, Welch segments) that give a
+#: noise estimate worth weighting by: a PRBS record needs MIN_AVERAGES + 1 periods.
+MIN_AVERAGES = 3
 #: Normalised autocorrelation above which a lag counts as the excitation's period.
 PERIODICITY = 0.8
 #: Shortest PRBS period accepted, in samples.
 _MIN_PERIOD = 64
+#: Bins pooled into one noise-variance estimate (odd: centred).
+NOISE_POOL = 5
 _Z95 = 1.959963984540054
 
 
@@ -60,7 +74,10 @@ class Frf:
 
     ``w`` in rad/s; ``coherence_*`` between each output and the excitation;
     ``rel_error_*`` the 1-sigma relative random error of each FRF (also the
-    phase error in rad); ``band`` marks the bins the excitation covers.
+    phase error in rad) from the coherence; ``noise_*`` the rms of the complex
+    log error ``log(G_meas/G_true)`` of each bin from the segments' spread
+    (each of its real and imaginary parts has ``noise / sqrt(2)``); ``band``
+    marks the bins the excitation covers.
     """
 
     w: np.ndarray
@@ -77,6 +94,8 @@ class Frf:
     segment_samples: int
     averages: int
     period_samples: int | None
+    noise_torque: np.ndarray
+    noise_speed: np.ndarray
 
     def confidence_db(self, channel: str) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper 95 % magnitude band (dB) of ``channel`` ('torque' or 'speed')."""
@@ -92,14 +111,15 @@ def find_period(x: np.ndarray) -> int | None:
     The first lag, past the initial fall of the autocorrelation (a held PRBS
     bit stays correlated with itself for the divider's samples), at which
     the normalised autocorrelation peaks above :data:`PERIODICITY`; the
-    record must hold three of them.
+    record must hold two of them (fewer than the fit needs, so that the
+    message can count them).
     """
     x = np.asarray(x, dtype=float) - np.mean(x)
     n = x.size
-    if n < 3 * _MIN_PERIOD or not np.any(x):
+    if n < 2 * _MIN_PERIOD or not np.any(x):
         return None
     spec = np.fft.rfft(x, 2 * n)
-    acf = np.fft.irfft(np.abs(spec) ** 2)[: n // 3 + 1]
+    acf = np.fft.irfft(np.abs(spec) ** 2)[: n // 2 + 1]
     acf = acf / (acf[0] * (n - np.arange(acf.size)) / n)
     low = np.flatnonzero(acf < 0.5)
     if not low.size:
@@ -113,6 +133,53 @@ def find_period(x: np.ndarray) -> int | None:
     while lag + 1 < acf.size and acf[lag + 1] > acf[lag]:
         lag += 1
     return lag
+
+
+def _two_level(x: np.ndarray) -> bool:
+    """A PRBS (or any binary excitation): two values, each at least a quarter of the time."""
+    values, counts = np.unique(np.asarray(x), return_counts=True)
+    return values.size == 2 and counts.min() >= 0.25 * x.size
+
+
+def _register(period: int) -> tuple[int, int] | None:
+    """(bits, divider) of a maximum-length PRBS with this period in samples, if any."""
+    from recgen.identify.prbs import TAPS
+
+    for bits in sorted(TAPS, reverse=True):  # the longest register: 511 is also 7 x 73
+        length = (1 << bits) - 1
+        if period % length == 0:
+            return bits, period // length
+    return None
+
+
+def _too_few_periods(source: str, n: int, period: int | None, dt: float, x) -> str:
+    """The message for a PRBS record too short to average: what was recorded, what to do."""
+    import math
+
+    need = MIN_AVERAGES + 1
+    if period is None:
+        # no repeat inside the record: under two periods; the bit clock gives the divider
+        runs = np.diff(np.flatnonzero(np.diff(np.asarray(x)) != 0))
+        divider = int(runs.min()) if runs.size else 1
+        return (
+            f"{source}: the excitation is a two-level sequence that does not repeat within the "
+            f"{n * dt:.4g} s record (under 2 periods); at least {need} PRBS periods are needed "
+            f"(the first is dropped as the transient): record {need} periods, or use --bits "
+            f"{max(3, int(math.log2(n / (need * divider) + 1)))} --divider {divider} so "
+            f"{need} periods fit in {n * dt:.4g} s"
+        )
+    text = (
+        f"{source}: {n / period:.2g} PRBS periods of {period * dt:.4g} s recorded; at least "
+        f"{need} are needed (the first is dropped as the transient): record "
+        f"{math.ceil(need * period * dt)} s"
+    )
+    register = _register(period)
+    if register is not None:
+        bits, divider = register
+        fit = int(math.log2(n / (need * divider) + 1))
+        if 3 <= fit < bits:
+            text += f" or use --bits {fit}"
+    return text
 
 
 def regulator_response(drive, w: np.ndarray) -> np.ndarray:
@@ -153,14 +220,12 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
         method, reference = "open-loop", trace.input
     n = trace.time.size
     period = find_period(reference)
+    if period is None and _two_level(reference):
+        raise InputError(_too_few_periods(trace.source, n, None, dt, reference))
     if period is not None:
         count = n // period
         if count < MIN_AVERAGES + 1:
-            raise InputError(
-                f"{trace.source}: the trace holds {count} PRBS period(s) of "
-                f"{period * dt:.4g} s; record at least {MIN_AVERAGES + 1} "
-                "(the first is dropped as the transient)"
-            )
+            raise InputError(_too_few_periods(trace.source, n, period, dt, reference))
         nperseg, step, skip, window = period, period, n - (count - 1) * period, "boxcar"
     else:
         nperseg = int(2 ** np.ceil(np.log2(1.0 / (LOWEST_FREQUENCY_HZ * dt))))
@@ -190,9 +255,14 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
     s_rr = np.mean(np.abs(r) ** 2, axis=0)
     s_ur = np.mean(spec["u"] * r.conj(), axis=0)
     result = {}
+    noise = {}
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u_share = spec["u"] * r.conj() / s_ur
     for ch, key in (("torque", "t"), ("speed", "w")):
         y = spec[key]
         s_yr = np.mean(y * r.conj(), axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            noise[ch] = _log_noise(y * r.conj() / s_yr - u_share, s_yr / s_ur)
         s_yy = np.mean(np.abs(y) ** 2, axis=0)
         with np.errstate(divide="ignore", invalid="ignore"):
             g = s_yr / s_ur
@@ -219,7 +289,33 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
         segment_samples=nperseg,
         averages=averages,
         period_samples=period,
+        noise_torque=noise["torque"],
+        noise_speed=noise["speed"],
     )
+
+
+def _log_noise(share: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """rms error of the averaged log G per bin from each segment's ``share`` (rows).
+
+    The shares average to zero; their variance over the segments, over the number
+    of segments, is the mean's. Pooled over :data:`NOISE_POOL` bins as ``|G|^2`` times it.
+    """
+    m = share.shape[0]
+    var = np.sum(np.abs(share) ** 2, axis=0) / (m * max(m - 1, 1))
+    var = np.nan_to_num(var, nan=np.inf, posinf=np.inf)
+    mag2 = np.nan_to_num(np.abs(g) ** 2)
+    absolute = var * mag2
+    finite = np.isfinite(absolute)
+    kernel = np.ones(NOISE_POOL)
+    pad = NOISE_POOL // 2
+    vals = np.pad(np.where(finite, absolute, 0.0), pad, mode="edge")
+    counts = np.pad(finite.astype(float), pad, mode="edge")
+    pooled = np.convolve(vals, kernel, mode="valid") / np.maximum(
+        np.convolve(counts, kernel, mode="valid"), 1.0
+    )
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.sqrt(pooled / mag2)
+    return np.where(np.isfinite(out) & finite, out, np.inf)
 
 
 def _rel_error(coh: np.ndarray, averages: int) -> np.ndarray:

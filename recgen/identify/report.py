@@ -59,8 +59,16 @@ def _fit_dict(fit) -> dict:
     return out
 
 
-def report_dict(ident: Identification, trace, closed_loop_path: str | None) -> dict:
-    """The ``--json`` object: the contract's keys first, then how they were found."""
+def report_dict(ident: Identification, trace, closed_loop_path: str | None, adequacy=None) -> dict:
+    """The ``--json`` object: the contract's keys first, then how they were found.
+
+    ``adequacy`` (:class:`~recgen.identify.adequacy.Adequacy`, judged here when None)
+    becomes the ``adequacy`` object.
+    """
+    from recgen.identify.adequacy import judge
+
+    if adequacy is None:
+        adequacy = judge(ident, trace)
     fit = ident.fit
     v, e = fit.values, fit.stderr
     frf = ident.frf
@@ -111,8 +119,11 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None) -> d
             "extra_delay_of_first_order_s": first.values["delay"] - second.values["delay"],
             "chi2_ratio_second_to_first": second.chi2 / first.chi2,
             "chosen_order": ident.chosen,
-            "rule": "second order only when its chi-square is below 0.8 of the first's",
+            "rule": "second order only when its chi-square is below 0.8 of the first's "
+            "and none of its values is at a search bound",
         },
+        "adequacy": adequacy.as_dict(),
+        "notes": list(ident.notes),
     }
     return out
 
@@ -161,9 +172,18 @@ def _toml_table(name: str, table: dict, header: str = "") -> list[str]:
 
 
 def drive_toml(
-    ident: Identification, trace, name: str, closed_loop_path: str | None, version: str
+    ident: Identification,
+    trace,
+    name: str,
+    closed_loop_path: str | None,
+    version: str,
+    adequacy=None,
 ) -> str:
-    """The identified drive file (see the module text)."""
+    """The identified drive file (see the module text).
+
+    A fit the data do not support (``adequacy`` inadequate: written under --force only)
+    gets a header that says so and why.
+    """
     import tomllib
 
     fit, first = ident.fit, ident.fits[1]
@@ -182,6 +202,7 @@ def drive_toml(
         f"{ident.fitted_bins} bins fitted, coherence >= {_num(ident.coherence_min)}",
         f"# Fit: order {fit.order} regulator, rms {_num(fit.rms_db)} dB / {_num(fit.rms_deg)} deg,"
         f" reduced chi-square {_num(fit.reduced_chi2)}. Comments give +/- one standard error.",
+        *_refusal_lines(adequacy),
         "",
         *_toml_table("drive", drive),
         "",
@@ -229,6 +250,16 @@ def drive_toml(
     if not math.isfinite(v["resonance"]):
         raise ValueError("non-finite identified value")
     return "\n".join(lines) + "\n"
+
+
+def _refusal_lines(adequacy) -> list[str]:
+    """Header lines of a drive file written against the verdict (--force)."""
+    if adequacy is None or adequacy.adequate:
+        return []
+    import textwrap
+
+    text = "REFUSED by the adequacy check, written because of --force: " + adequacy.sentence()
+    return ["#", *("# " + line for line in textwrap.wrap(text, 94))]
 
 
 def frf_csv(ident: Identification) -> str:

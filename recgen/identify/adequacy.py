@@ -1,0 +1,307 @@
+"""Is the fit supported by the data? The verdict ``recgen identify`` writes a drive file on.
+
+The fit's residuals are judged against the FRF's own noise (the spread of the
+PRBS periods or Welch segments, :mod:`recgen.identify.frf`):
+
+* **chi-square per degree of freedom**: about 1 where the model explains the
+  data to their noise; over :data:`CHI2_DOF_LIMIT` it misses them;
+* **whiteness across frequency**: the normalised residuals, bin after bin,
+  must look like noise (Ljung-Box on the first :data:`WHITENESS_LAGS` lags of
+  each channel's log-magnitude and phase sequence, Bonferroni over the four);
+  a pattern means dynamics the model lacks (a second mode, a held torque
+  reference) even where the chi-square is small;
+* **relative standard errors** of the values the design uses against
+  :data:`STDERR_LIMIT` (the issue's accuracy over 1.96: the 95 % interval
+  must lie inside it), and no parameter at a search bound;
+* **parameter correlation**: two parameters the data cannot tell apart
+  (|correlation| over :data:`CORRELATION_LIMIT`) have no meaning apart.
+
+Every failed check adds a reason; the advice says what to change, counted
+in what the user gave (periods recorded, amplitude, log rate, the noisier
+signal).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from recgen.identify.fit import Identification
+
+__all__ = [
+    "CHI2_DOF_LIMIT",
+    "WHITENESS_P_LIMIT",
+    "WHITENESS_LAGS",
+    "STDERR_LIMIT",
+    "CORRELATION_LIMIT",
+    "Adequacy",
+    "judge",
+    "ljung_box",
+    "prbs_amplitude",
+]
+
+#: Chi-square per degree of freedom above which the model misses the data (with noise
+#: weights from 4-8 periods pooled over 5 bins, a right model gives 1.0-1.3).
+CHI2_DOF_LIMIT = 2.0
+#: Whiteness p-value below which the residuals have a pattern across frequency.
+WHITENESS_P_LIMIT = 1e-3
+#: Lags of the Ljung-Box test (a missed mode spans a few bins; 10 lags see it).
+WHITENESS_LAGS = 10
+#: Largest standard error, relative (delay: absolute, s), of each value the design uses:
+#: the issue's accuracy (resonance 1 %, anti-resonance 2 %, inertia 5 %, torque
+#: bandwidth 10 %, delay 0.5 ms) over 1.96; the damping ratio to 25 % or
+#: :data:`DAMPING_STDERR_FLOOR`, whichever is larger (an undamped shaft's 0.0002 +/- 0.0003
+#: says "below 0.001", which is all a REC needs).
+STDERR_LIMIT = {
+    "resonance": 0.01 / 1.96,
+    "antiresonance": 0.02 / 1.96,
+    "inertia": 0.05 / 1.96,
+    "damping_ratio": 0.25,
+    "bandwidth": 0.10 / 1.96,
+    "delay": 0.5e-3 / 1.96,
+}
+DAMPING_STDERR_FLOOR = 0.001
+#: |correlation| above which two parameters cannot be told apart.
+CORRELATION_LIMIT = 0.995
+_LABEL = {
+    "resonance": "resonance",
+    "antiresonance": "anti-resonance",
+    "inertia": "inertia",
+    "damping_ratio": "damping ratio",
+    "bandwidth": "torque regulator bandwidth",
+    "regulator_damping": "torque regulator damping",
+    "delay": "delay",
+    "speed_delay": "speed sensor delay",
+}
+_ABSOLUTE = ("delay", "speed_delay")
+
+
+@dataclass(frozen=True)
+class Adequacy:
+    """The verdict on the chosen fit, its measures, and what to change when refused."""
+
+    chi2_dof: float
+    whiteness_p_value: float
+    relative_stderr: dict[str, float]
+    max_abs_correlation: float
+    correlated: tuple[str, str]
+    reasons: tuple[str, ...]
+    advice: str
+    worst_rad_s: float
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def verdict(self) -> str:
+        return "inadequate" if self.reasons else "adequate"
+
+    @property
+    def adequate(self) -> bool:
+        return not self.reasons
+
+    def as_dict(self) -> dict:
+        """The JSON ``adequacy`` object."""
+        return {
+            "verdict": self.verdict,
+            "chi2_dof": self.chi2_dof,
+            "chi2_dof_limit": CHI2_DOF_LIMIT,
+            "whiteness_p_value": self.whiteness_p_value,
+            "whiteness_p_limit": WHITENESS_P_LIMIT,
+            "relative_stderr": dict(sorted(self.relative_stderr.items())),
+            "max_abs_correlation": self.max_abs_correlation,
+            "max_abs_correlation_between": list(self.correlated),
+            "correlation_limit": CORRELATION_LIMIT,
+            "worst_residual_rad_s": self.worst_rad_s,
+            "reasons": list(self.reasons),
+            "advice": self.advice,
+            "notes": list(self.notes),
+        }
+
+    def sentence(self) -> str:
+        """One line for the console: the reasons, then what to change."""
+        return "the data do not support the fit: " + "; ".join(self.reasons) + ". " + self.advice
+
+
+def ljung_box(x: np.ndarray, lags: int) -> float:
+    """Ljung-Box p-value that ``x`` (a sequence) is white, its first ``lags`` lags."""
+    from scipy.special import gammaincc
+
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    lags = min(lags, n // 4)
+    if lags < 1:
+        return 1.0
+    x = x - x.mean()
+    denom = float(np.dot(x, x))
+    if denom <= 0.0:
+        return 1.0
+    r = np.array([np.dot(x[:-k], x[k:]) / denom for k in range(1, lags + 1)])
+    q = n * (n + 2.0) * float(np.sum(r * r / (n - np.arange(1, lags + 1))))
+    return float(gammaincc(lags / 2.0, q / 2.0))
+
+
+def prbs_amplitude(x: np.ndarray) -> float:
+    """The level of a two-level excitation: half the gap between the means above and below
+    its mean (a PRBS +/-a gives a; a closed loop's regulator output adds little)."""
+    x = np.asarray(x, dtype=float)
+    m = float(np.mean(x))
+    hi, lo = x[x > m], x[x <= m]
+    return 0.5 * float(hi.mean() - lo.mean()) if hi.size and lo.size else 0.0
+
+
+def _whiteness(ident: Identification) -> float:
+    fit, frf = ident.fit, ident.frf
+    step = 1 if frf.window == "boxcar" else 3  # Hann: neighbouring bins correlate (-2/3, 1/6)
+    ps = []
+    for res in fit.residuals:
+        seq = res[::step]
+        if seq.size >= 12:
+            ps += [ljung_box(seq.real, WHITENESS_LAGS), ljung_box(seq.imag, WHITENESS_LAGS)]
+    return min(1.0, len(ps) * min(ps)) if ps else 1.0
+
+
+def _worst(ident: Identification) -> float:
+    """The frequency (rad/s) where the normalised residuals are largest, 5 bins smoothed."""
+    fit, frf = ident.fit, ident.frf
+    w_all = frf.w
+    best, at = -1.0, float("nan")
+    for res, band in zip(fit.residuals, ident.band, strict=True):
+        if res.size < 5:
+            continue
+        e = np.convolve(np.abs(res) ** 2, np.ones(5) / 5.0, mode="same")
+        k = int(np.argmax(e))
+        if e[k] > best:
+            best, at = float(e[k]), float(w_all[band][k])
+    return at
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def _noisier(ident: Identification) -> str:
+    """Which response lost more of its band to noise, in words with the counts."""
+    frf = ident.frf
+    excited = frf.band & (frf.w <= 0.5 * np.pi / frf.sample_time)
+    total = int(excited.sum())
+    kept = {name: int(b.sum()) for name, b in zip(("shaft torque", "motor speed"), ident.band,
+                                                   strict=True)}  # fmt: skip
+    name = min(kept, key=kept.get)
+    return f"the {name} signal is the noisier ({kept[name]} of {total} excited bins coherent)"
+
+
+def _advice(ident: Identification, trace, factor: float, reasons_kind: set[str]) -> str:
+    """What to change, in what the user gave: periods, seconds, amplitude, log rate."""
+    frf = ident.frf
+    dt = frf.sample_time
+    parts = []
+    if "noise" in reasons_kind:
+        gain = max(factor, 1.05)
+        source = trace.excitation if trace.excitation is not None else trace.input
+        amplitude = prbs_amplitude(source)
+        if frf.period_samples:
+            have = trace.time.size // frf.period_samples
+            need = math.ceil(1 + (have - 1) * gain * gain)
+            seconds = need * frf.period_samples * dt
+            parts.append(
+                f"{have} PRBS periods recorded; about {need} are needed for these error bars: "
+                f"record {math.ceil(seconds)} s, or raise the PRBS amplitude from "
+                f"{_fmt(amplitude)} to {_fmt(amplitude * gain)} pu if the drive tolerates it"
+            )
+        else:
+            seconds = trace.duration * gain * gain
+            parts.append(
+                f"{_fmt(trace.duration)} s recorded without a periodic excitation; record "
+                f"{math.ceil(seconds)} s, inject a periodic PRBS (recgen prbs), or raise the "
+                f"excitation from {_fmt(amplitude)} to {_fmt(amplitude * gain)} pu"
+            )
+        parts.append(_noisier(ident))
+    if "model" in reasons_kind:
+        worst = _worst(ident)
+        parts.append(
+            f"the misfit is worst near {_fmt(worst)} rad/s ({_fmt(worst / (2 * np.pi))} Hz): "
+            "a second mode, a torque reference held over several log samples, or a "
+            "nonlinearity (backlash, a limit) the model lacks; look at the residual panel of "
+            "the plot, log in step with the drive's regulators "
+            f"(now every {_fmt(dt * 1e3)} ms), and check the columns"
+        )
+    if "bound" in reasons_kind:
+        parts.append(
+            "a value ran to its search bound: the band does not show it; excite higher "
+            f"frequencies (--divider 1) or log faster than every {_fmt(dt * 1e3)} ms"
+        )
+    text = "; ".join(parts)
+    return (text[:1].upper() + text[1:] + "." if text else "") + (
+        " Give --force to write the drive file anyway." if parts else ""
+    )
+
+
+def judge(ident: Identification, trace) -> Adequacy:
+    """The verdict on ``ident``'s chosen fit (see the module text)."""
+    fit = ident.fit
+    v, e = fit.values, fit.stderr
+    rel = {}
+    for name in STDERR_LIMIT:
+        rel[name] = float(e[name] if name in _ABSOLUTE else e[name] / abs(v[name]))
+    reasons: list[str] = []
+    kinds: set[str] = set()
+    factor = 1.0
+    for name in fit.at_bound:
+        reasons.append(f"the {_LABEL[name]} ran to its search bound ({_fmt(v[name])})")
+        kinds.add("bound")
+    for name, limit in STDERR_LIMIT.items():
+        if name in fit.at_bound:
+            continue
+        if name == "damping_ratio":
+            limit = max(limit, DAMPING_STDERR_FLOOR / max(abs(v[name]), 1e-12))
+        if not math.isfinite(rel[name]) or rel[name] > limit:
+            if name in _ABSOLUTE:
+                reasons.append(
+                    f"the {_LABEL[name]} is {_fmt(v[name] * 1e3)} +/- {_fmt(e[name] * 1e3)} ms "
+                    f"(at most +/- {_fmt(limit * 1e3)} ms)"
+                )
+            else:
+                reasons.append(
+                    f"the {_LABEL[name]} is {_fmt(v[name])} +/- {_fmt(100 * rel[name])} % "
+                    f"(at most +/- {_fmt(100 * limit)} %)"
+                )
+            kinds.add("noise")
+            factor = max(factor, rel[name] / limit if math.isfinite(rel[name]) else 10.0)
+    chi2 = fit.reduced_chi2
+    if chi2 > CHI2_DOF_LIMIT:
+        reasons.append(
+            f"the model misses the data by {_fmt(math.sqrt(chi2))} times their noise "
+            f"(chi-square per degree of freedom {_fmt(chi2)}, at most {_fmt(CHI2_DOF_LIMIT)})"
+        )
+        kinds.add("model")
+    white = _whiteness(ident)
+    if white < WHITENESS_P_LIMIT and chi2 > 1.0:
+        reasons.append(
+            f"the residuals follow a pattern across frequency (Ljung-Box p = {white:.2g}, "
+            f"at least {WHITENESS_P_LIMIT:g})"
+        )
+        kinds.add("model")
+    corr = np.abs(fit.correlation - np.diag(np.diag(fit.correlation)))
+    if corr.size:
+        i, j = np.unravel_index(int(np.argmax(corr)), corr.shape)
+        max_corr, pair = float(corr[i, j]), (fit.names[i], fit.names[j])
+    else:
+        max_corr, pair = 0.0, ("", "")
+    main = set(STDERR_LIMIT)
+    if max_corr > CORRELATION_LIMIT and (pair[0] in main and pair[1] in main):
+        reasons.append(
+            f"the {_LABEL[pair[0]]} and the {_LABEL[pair[1]]} cannot be told apart "
+            f"(correlation {max_corr:.4f})"
+        )
+        kinds.add("noise")
+    return Adequacy(
+        chi2_dof=float(chi2),
+        whiteness_p_value=float(white),
+        relative_stderr=rel,
+        max_abs_correlation=max_corr,
+        correlated=pair,
+        reasons=tuple(reasons),
+        advice=_advice(ident, trace, factor, kinds),
+        worst_rad_s=_worst(ident),
+    )
