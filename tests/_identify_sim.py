@@ -97,6 +97,7 @@ def periodic_trace(
     speed_noise: float = 2e-5,
     seeds: int | tuple[int, ...] = 1,
     adc_bits: int = 12,
+    mechanics=None,
 ) -> list[dict[str, np.ndarray]]:
     """Open-loop PRBS traces whose periodic steady state is exactly the fit's model.
 
@@ -104,6 +105,8 @@ def periodic_trace(
     the period (:func:`recgen.identify.fit.model_response`: hold, regulator, delay,
     two-inertia), then white Gaussian sensor noise, the shaft torque through a
     ``adc_bits`` A/D over +/-2 pu. One trace per seed, the noise drawn in one call.
+    ``mechanics``: a :func:`chain_mechanics` response in place of the two inertias (the
+    hold, regulator and delay of ``truth`` still in front of it).
     """
     from recgen.identify.fit import model_response
 
@@ -111,6 +114,14 @@ def periodic_trace(
     per = spec.period_samples
     w = 2.0 * np.pi * np.fft.rfftfreq(per, sample_time)[1:]
     gt, gs = model_response(truth, w, sample_time, order)
+    if mechanics is not None:
+        # in front of the mechanics: the hold, the first-order regulator, the delay
+        s = 1j * w
+        hold = (1.0 - np.exp(-s * sample_time)) / (s * sample_time)
+        tr = truth["bandwidth"]
+        path = hold * tr / (s + tr) * np.exp(-s * truth["delay"])
+        mt, ms = mechanics(w)
+        gt, gs = path * mt, path * ms
     spectrum = np.fft.rfft(u[:per])
     shaft = np.tile(
         np.fft.irfft(np.concatenate([[0.2 * per], spectrum[1:] * gt]), per), spec.periods
@@ -133,3 +144,31 @@ def periodic_trace(
             }
         )
     return out
+
+
+def chain_mechanics(inertias, stiffness, damping):
+    """(shaft torque, motor speed) per unit motor torque of a chain of inertias, as a
+    function of w: the first spring's torque and the first inertia's speed, from the
+    chain's state space (angles, then speeds) solved at each frequency."""
+    n = len(inertias)
+    k_mat, c_mat = np.zeros((n, n)), np.zeros((n, n))
+    for i, (k, c) in enumerate(zip(stiffness, damping, strict=True)):
+        for a, b, sign in ((i, i, 1.0), (i + 1, i + 1, 1.0), (i, i + 1, -1.0), (i + 1, i, -1.0)):
+            k_mat[a, b] += sign * k
+            c_mat[a, b] += sign * c
+    j_inv = np.diag(1.0 / np.asarray(inertias, dtype=float))
+    a = np.zeros((2 * n, 2 * n))
+    a[:n, n:] = np.eye(n)
+    a[n:, :n] = -j_inv @ k_mat
+    a[n:, n:] = -j_inv @ c_mat
+    b = np.zeros(2 * n)
+    b[n] = 1.0 / inertias[0]
+
+    def response(w):
+        s = 1j * np.asarray(w, dtype=float)
+        rhs = np.broadcast_to(b[:, None], (s.size, 2 * n, 1))
+        x = np.linalg.solve(s[:, None, None] * np.eye(2 * n) - a, rhs)[:, :, 0]
+        shaft = stiffness[0] * (x[:, 0] - x[:, 1]) + damping[0] * (x[:, n] - x[:, n + 1])
+        return shaft, x[:, n]
+
+    return response

@@ -151,11 +151,20 @@ def test_identified_values_meet_the_issue_accuracy(tmp_path, capsys, name):
     for key in ("resonance_rad_s", "antiresonance_rad_s", "inertia_pu_s", "delay_s"):
         assert 0.0 < r[f"{key}_stderr"] < abs(r[key]), key
     assert r["fit_rms_db"] < 3.0 and 0.0 < r["coherence_min"] <= 1.0
+    # the verdict: these simulated traces (backlash, ripple, pulse tach) support the fit
+    assert r["adequacy"]["verdict"] == "adequate", r["adequacy"]["reasons"]
+    assert r["adequacy"]["chi2_dof"] == pytest.approx(r["reduced_chi2"])
     # the drive file recgen build reads, with the identified statistics
     ident = load_config(out)
     assert ident.mechanics.resonance == pytest.approx(r["resonance_rad_s"], rel=1e-5)
     assert ident.torque_regulator.delay == pytest.approx(r["delay_s"], abs=1e-8)
     assert ident.speed_regulator == true.speed_regulator
+    if name in CLI:  # the drive file it extends keeps its comments (tomlkit), the fit's replaced
+        text = out.read_text()
+        kept = [line for line in DRIVES[name]().splitlines() if line.lstrip().startswith("#")]
+        rec_comments = [c for c in kept if "REC" in c or "Resonance compensator" in c]
+        assert rec_comments and all(c in text for c in rec_comments)
+        assert text.startswith("# recgen drive file identified by recgen identify")
     if name in REC_CHECK:
         from recgen.design.rec import design_rec
 

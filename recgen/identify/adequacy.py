@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from recgen.identify.fit import Identification
+from recgen.identify.traces import prbs_amplitude
 
 __all__ = [
     "CHI2_DOF_LIMIT",
@@ -39,7 +40,6 @@ __all__ = [
     "Adequacy",
     "judge",
     "ljung_box",
-    "prbs_amplitude",
 ]
 
 #: Chi-square per degree of freedom above which the model misses the data (with noise
@@ -139,15 +139,6 @@ def ljung_box(x: np.ndarray, lags: int) -> float:
     r = np.array([np.dot(x[:-k], x[k:]) / denom for k in range(1, lags + 1)])
     q = n * (n + 2.0) * float(np.sum(r * r / (n - np.arange(1, lags + 1))))
     return float(gammaincc(lags / 2.0, q / 2.0))
-
-
-def prbs_amplitude(x: np.ndarray) -> float:
-    """The level of a two-level excitation: half the gap between the means above and below
-    its mean (a PRBS +/-a gives a; a closed loop's regulator output adds little)."""
-    x = np.asarray(x, dtype=float)
-    m = float(np.mean(x))
-    hi, lo = x[x > m], x[x <= m]
-    return 0.5 * float(hi.mean() - lo.mean()) if hi.size and lo.size else 0.0
 
 
 def _whiteness(ident: Identification) -> float:

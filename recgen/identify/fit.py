@@ -398,7 +398,7 @@ def _given(frf: Frf, trace) -> str:
     dt = frf.sample_time
     if trace is None:
         return f"{frf.averages} averages"
-    from recgen.identify.adequacy import prbs_amplitude
+    from recgen.identify.traces import prbs_amplitude
 
     level = prbs_amplitude(trace.excitation if trace.excitation is not None else trace.input)
     if frf.period_samples:

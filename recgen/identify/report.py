@@ -5,8 +5,9 @@ and ``[torque_regulator]`` as the first-order lag and delay recgen designs
 with, each value followed by its standard error as a comment. The drive
 file's other sections come from the ``--closed-loop`` drive (its speed
 regulator is the one that ran; its mechanics and torque regulator are
-replaced); without one, a conventional speed regulator at 20/10 rad/s is
-written and marked as not measured.
+replaced), with its comments and layout (tomlkit); without one, a
+conventional speed regulator at 20/10 rad/s is written and marked as not
+measured.
 """
 
 from __future__ import annotations
@@ -249,7 +250,32 @@ def drive_toml(
             lines += ["", *_toml_table(section, table)]
     if not math.isfinite(v["resonance"]):
         raise ValueError("non-finite identified value")
-    return "\n".join(lines) + "\n"
+    text = "\n".join(lines) + "\n"
+    if closed_loop_path is None:
+        return text
+    return _keep_comments(text, Path(closed_loop_path).read_text(encoding="utf-8"))
+
+
+#: The sections identify replaces in the drive file it extends; the rest is kept as written.
+_IDENTIFIED = ("mechanics", "torque_regulator")
+
+
+def _keep_comments(generated: str, source: str) -> str:
+    """The ``--closed-loop`` file with its comments and layout (tomlkit), its identified
+    sections replaced by those of ``generated``, under ``generated``'s header comment."""
+    import tomlkit
+
+    header, _, body = generated.partition("\n\n")
+    new = tomlkit.parse(body)
+    doc = tomlkit.parse(source)
+    if "drive" not in doc:
+        doc["drive"] = new["drive"]
+    elif "name" not in doc["drive"]:
+        doc["drive"]["name"] = new["drive"]["name"]
+    for section in (*_IDENTIFIED, "speed_regulator"):
+        if section in _IDENTIFIED or section not in doc:
+            doc[section] = new[section]
+    return header + "\n\n" + tomlkit.dumps(doc).rstrip("\n") + "\n"
 
 
 def _refusal_lines(adequacy) -> list[str]:

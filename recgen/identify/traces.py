@@ -33,6 +33,7 @@ __all__ = [
     "ColumnSpec",
     "parse_column",
     "read_trace",
+    "prbs_amplitude",
 ]
 
 #: The signals a trace holds, in the order they are looked up.
@@ -316,3 +317,12 @@ def read_trace(
         columns=names,
         jitter=jitter,
     )
+
+
+def prbs_amplitude(x: np.ndarray) -> float:
+    """The level of a two-level excitation: half the gap between the means above and below
+    its mean (a PRBS +/-a gives a; a closed loop's regulator output adds little)."""
+    x = np.asarray(x, dtype=float)
+    m = float(np.mean(x))
+    hi, lo = x[x > m], x[x <= m]
+    return 0.5 * float(hi.mean() - lo.mean()) if hi.size and lo.size else 0.0

@@ -1,0 +1,174 @@
+"""Issue 21 item 1: an adequacy verdict for every fit, honest error bars, refusal with exit 1.
+
+The traces are open-loop PRBS records whose periodic steady state is exactly
+the fit's model (``tests/_identify_sim.py`` :func:`periodic_trace`: the lab
+drive of the issue's external simulator, 1.5 % shaft damping, 200 rad/s
+regulator, 5.5 ms delay), so that the truth is known to the last digit; a
+second mode comes from a three-inertia chain solved in state space
+(:func:`chain_mechanics`), independent of the fit's formulas. Coverage of the
+95 % intervals over 100 seeds per case is ``benchmarks/bench_identify_coverage.py``
+(committed table checked here); 20 seeds rerun here.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _identify_sim import LAB_TRUTH, chain_mechanics, periodic_trace, trace_csv
+
+from recgen.cli import main
+from recgen.config import load_config
+from recgen.errors import DesignError
+from recgen.identify.adequacy import CHI2_DOF_LIMIT, judge, ljung_box
+from recgen.identify.fit import identify
+from recgen.identify.frf import estimate_frf
+from recgen.identify.prbs import PrbsSpec
+from recgen.identify.traces import Trace
+
+ROOT = Path(__file__).resolve().parent.parent
+TABLE = ROOT / "benchmarks" / "results_identify_coverage.md"
+
+
+def _bench():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_identify_coverage", ROOT / "benchmarks" / "bench_identify_coverage.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _trace(cols) -> Trace:
+    return Trace("sim.csv", 1e-3, cols["time"], cols["torque_reference"], cols["shaft_torque"],
+                 cols["motor_speed"], None, None, {}, 0.0)  # fmt: skip
+
+
+def test_committed_coverage_table_holds_the_truth_90_to_99_percent():
+    """The benchmark's table (100 seeds per case) is in the format it writes, and honest."""
+    bench = _bench()
+    lines = TABLE.read_text().splitlines()
+    head = bench.table({})[0]
+    assert head in lines, "benchmarks/results_identify_coverage.md is stale: rerun the benchmark"
+    rows = lines[lines.index(head) + 2 : lines.index(head) + 2 + len(bench.CASES)]
+    assert [r.split("|")[1].strip() for r in rows] == list(bench.CASES)
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        seeds, fitted = int(cells[1]), int(cells[2])
+        assert seeds >= 100 and fitted >= 0.95 * seeds, row
+        assert int(cells[3]) + int(cells[4]) + int(cells[5]) == seeds
+        for cell in cells[6:]:
+            assert 90 <= int(cell.rstrip(" %")) <= 99, row
+
+
+@pytest.mark.parametrize("case", ["clean", "10x noise"])
+def test_twenty_seeds_hold_the_truth(case):
+    """The same count on 20 seeds (first-order fit alone, test time): each parameter's
+    interval holds the truth in at least 16 of 20, all 120 together in 90-99 %."""
+    bench = _bench()
+    r = bench.coverage(bench.CASES[case], 20, first_seed=1000, full=False)
+    assert r["counts"]["fitted"] == 20
+    for name, share in r["coverage"].items():
+        assert share >= 0.8, (name, share)
+    assert 0.9 <= np.mean(list(r["coverage"].values())) <= 0.99, r["coverage"]
+
+
+def test_ljung_box_against_scipy_chi2():
+    """p-value of white noise is uniform-ish; a random walk is not white; the statistic's
+    chi-square tail equals scipy.stats.chi2.sf."""
+    from scipy.stats import chi2
+
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=400)
+    n, lags = x.size, 10
+    xc = x - x.mean()
+    r = np.array([np.dot(xc[:-k], xc[k:]) for k in range(1, lags + 1)]) / np.dot(xc, xc)
+    q = n * (n + 2) * np.sum(r**2 / (n - np.arange(1, lags + 1)))
+    assert ljung_box(x, lags) == pytest.approx(chi2.sf(q, lags), rel=1e-10)
+    assert ljung_box(np.cumsum(x), lags) < 1e-10
+
+
+def test_a_good_fit_is_adequate():
+    cols = periodic_trace(LAB_TRUTH, PrbsSpec(11, 1, 0.02, 6), seeds=(3,))[0]
+    trace = _trace(cols)
+    ident = identify(estimate_frf(trace), trace)
+    verdict = judge(ident, trace)
+    assert verdict.adequate, verdict.reasons
+    assert 0.8 < verdict.chi2_dof < CHI2_DOF_LIMIT and verdict.whiteness_p_value > 1e-3
+    d = verdict.as_dict()
+    assert d["verdict"] == "adequate" and d["reasons"] == []
+    assert set(d["relative_stderr"]) == {"resonance", "antiresonance", "damping_ratio",
+                                         "inertia", "bandwidth", "delay"}  # fmt: skip
+    assert 0.0 < d["max_abs_correlation"] < 0.995
+
+
+def test_a_second_mode_in_the_band_is_refused_and_located():
+    """Issue 21: a 3-mass chain's second mode (446 rad/s) inside the coherent band must not
+    give a confident two-inertia fit: refused, the misfit placed near that mode."""
+    mech = chain_mechanics([0.2, 0.065, 0.032], [6500.0, 2900.0], [0.4, 0.3])
+    # the chain's modes, independently: eigenvalues of its state matrix
+    s = 1j * np.linspace(1.0, 1500.0, 30000)
+    peaks = np.abs(mech(s.imag)[0])
+    second = s.imag[np.argmax(np.where(s.imag > 350.0, peaks, 0.0))]
+    assert 430.0 < second < 460.0
+    cols = periodic_trace(LAB_TRUTH, PrbsSpec(11, 1, 0.02, 6), seeds=(1,), mechanics=mech)[0]
+    trace = _trace(cols)
+    verdict = judge(identify(estimate_frf(trace), trace), trace)
+    assert not verdict.adequate
+    assert verdict.chi2_dof > CHI2_DOF_LIMIT and verdict.whiteness_p_value < 1e-3
+    assert abs(verdict.worst_rad_s - second) < 0.05 * second, (verdict.worst_rad_s, second)
+    assert "a second mode" in verdict.advice
+
+
+def test_ten_times_the_noise_too_few_coherent_bins_counts_what_was_given():
+    cols = periodic_trace(LAB_TRUTH, PrbsSpec(10, 1, 0.02, 6), torque_noise=0.02,
+                          speed_noise=2e-4, seeds=(2,))[0]  # fmt: skip
+    trace = _trace(cols)
+    with pytest.raises(DesignError) as err:
+        identify(estimate_frf(trace), trace)
+    text = str(err.value)
+    assert "of 255 excited frequency bins of the shaft torque" in text
+    assert "6 PRBS periods (6.14 s) at 0.02 pu, logged every 1 ms" in text
+
+
+def test_ten_times_the_noise_exits_1_without_a_drive_file_unless_forced(tmp_path, capsys):
+    """Issue 21: 10x the sensor noise gave a confident wrong file; now exit 1, no drive file,
+    the report written with the verdict, and the sentence counts what to record."""
+    cols = periodic_trace(LAB_TRUTH, PrbsSpec(10, 1, 0.02, 6), torque_noise=0.02,
+                          speed_noise=2e-4, seeds=(0,))[0]  # fmt: skip
+    csv = tmp_path / "noisy.csv"
+    csv.write_text(trace_csv(cols))
+    out = tmp_path / "noisy.toml"
+    assert main(["identify", str(csv), "--json"]) == 1
+    captured = capsys.readouterr()
+    assert not out.exists()
+    report = json.loads(captured.out)
+    assert report["drive_file"] is None
+    adequacy = report["adequacy"]
+    assert adequacy["verdict"] == "inadequate" and adequacy["reasons"]
+    assert any("torque regulator bandwidth" in r for r in adequacy["reasons"])
+    # the sentence: periods recorded, how many are needed, seconds, amplitude, which signal
+    m = re.search(r"(\d+) PRBS periods recorded; about (\d+) are needed for these error bars: "
+                  r"record (\d+) s, or raise the PRBS amplitude from 0\.02 to ([0-9.]+) pu",
+                  captured.err)  # fmt: skip
+    assert m, captured.err
+    have, need, seconds, amplitude = int(m[1]), int(m[2]), int(m[3]), float(m[4])
+    assert have == 6 and need > have and seconds == int(np.ceil(need * 1.023))
+    # the amplitude and the periods each buy the same factor on the error bar
+    assert amplitude / 0.02 == pytest.approx(np.sqrt((need - 1) / (have - 1)), rel=0.15)
+    assert "the shaft torque signal is the noisier" in captured.err
+    assert "--force" in captured.err and "Traceback" not in captured.err
+    # --force writes it, with a header that says why it was refused; build accepts it
+    assert main(["identify", str(csv), "--force"]) == 0
+    text = out.read_text()
+    assert "# REFUSED by the adequacy check, written because of --force" in text
+    load_config(out)
+    # a refused rerun removes the earlier (forced) file: it must not pass for this run's
+    assert main(["identify", str(csv)]) == 1
+    assert not out.exists()
+    capsys.readouterr()
