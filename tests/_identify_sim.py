@@ -172,3 +172,59 @@ def chain_mechanics(inertias, stiffness, damping):
         return shaft, x[:, n]
 
     return response
+
+
+def held_trace(
+    truth: dict,
+    spec: PrbsSpec,
+    *,
+    regulator_rate_hz: float = 180.0,
+    log_rate_hz: float = 1000.0,
+    oversample: int = 9,
+    torque_noise: float = 0.002,
+    speed_noise: float = 2e-5,
+    seed: int = 0,
+    regulator_output: float = 0.0,
+) -> dict[str, np.ndarray]:
+    """A drive whose torque reference is updated at ``regulator_rate_hz`` (the PRBS, clocked
+    at the log rate, sampled by the drive's slower task), logged at ``log_rate_hz``.
+
+    ``regulator_output`` > 0: the PRBS goes in at the log rate instead and the slow task
+    adds its own output, a random value of that rms at each of its updates (a speed
+    regulator at 180 Hz answering the load), held between them.
+
+    Exact: the staircase the drive applies lives on a grid ``oversample`` times finer than
+    the log (9 kHz holds both 180 Hz and 1 kHz exactly); the whole record is taken as one
+    period and each output is the fine grid's hold, the regulator, the delay and the two
+    inertias per harmonic; the log reads every ``oversample``-th fine sample.
+    """
+    fine_rate = log_rate_hz * oversample
+    per_update = fine_rate / regulator_rate_hz
+    u_log = prbs_sequence(spec)
+    n_fine = u_log.size * oversample
+    fine_t = np.arange(n_fine)
+    prbs_fine = np.repeat(u_log, oversample)  # the injected PRBS as the drive sees it
+    update = np.floor(fine_t / per_update) * per_update  # the last update instant
+    rng = np.random.default_rng(seed)
+    if regulator_output > 0.0:
+        index = np.floor(fine_t / per_update).astype(int)
+        steps = rng.normal(0.0, regulator_output, index[-1] + 1)
+        staircase = prbs_fine + steps[index]
+    else:
+        staircase = prbs_fine[np.round(update).astype(int)]
+    dt = 1.0 / fine_rate
+    w = 2.0 * np.pi * np.fft.rfftfreq(n_fine, dt)[1:]
+    from recgen.identify.fit import model_response
+
+    gt, gs = model_response(truth, w, dt, 1)
+    spectrum = np.fft.rfft(staircase)
+    shaft = np.fft.irfft(np.concatenate([[0.2 * n_fine], spectrum[1:] * gt]), n_fine)
+    speed = np.fft.irfft(np.concatenate([[0.5 * n_fine], spectrum[1:] * gs]), n_fine)
+    pick = slice(0, None, oversample)
+    noise = rng.normal(size=(2, u_log.size))
+    return {
+        "time": np.arange(u_log.size) / log_rate_hz,
+        "torque_reference": staircase[pick],
+        "shaft_torque": shaft[pick] + torque_noise * noise[0],
+        "motor_speed": speed[pick] + speed_noise * noise[1],
+    }

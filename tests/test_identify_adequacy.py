@@ -172,3 +172,47 @@ def test_ten_times_the_noise_exits_1_without_a_drive_file_unless_forced(tmp_path
     assert main(["identify", str(csv)]) == 1
     assert not out.exists()
     capsys.readouterr()
+
+
+@pytest.mark.parametrize(
+    ("rate", "regulator_output", "held"),
+    [(180.0, 0.0, True), (500.0, 0.0, False), (1000.0, 0.0, False), (180.0, 0.003, True),
+     (250.0, 0.003, False)],
+)  # fmt: skip
+def test_a_torque_reference_held_out_of_step_is_found(rate, regulator_output, held):
+    """Issue 21 item 4: a task slower than the log. In step (500, 250 Hz at 1 kHz: every 2 or
+    4 samples, the log holds each value as the drive did) is exact; 180 Hz is not."""
+    from _identify_sim import held_trace
+
+    from recgen.identify.traces import torque_hold
+
+    cols = held_trace(LAB_TRUTH, PrbsSpec(11, 1, 0.02, 6), regulator_rate_hz=rate,
+                      regulator_output=regulator_output)  # fmt: skip
+    hold = torque_hold(_trace(cols))
+    if not held:
+        assert hold is None
+        return
+    assert hold.samples == pytest.approx(1000.0 / rate, rel=0.03)
+    assert hold.rate_hz == pytest.approx(rate, rel=0.03)
+    # 180, 360 and 540 Hz folded about 500 Hz: 460 Hz
+    assert hold.images_hz() == pytest.approx([rate, 2 * rate, 1000 - 3 * rate], rel=0.03)
+    if regulator_output:  # the PRBS at the log rate still repeats: fitted, then refused
+        trace = _trace(cols)
+        ident = identify(estimate_frf(trace), trace)
+        verdict = judge(ident, trace)
+        assert not verdict.adequate and "held for 5.5" in verdict.reasons[0]
+        assert "bins about those images left out of the fit" in ident.notes[0]
+        assert "log in step with the drive's task" in verdict.advice.lower()
+
+
+def test_a_prbs_resampled_by_a_180_hz_task_exits_1(tmp_path, capsys):
+    """Issue 21: a regulator at 180 Hz logged at 1 kHz: exit 1, no drive file, log advice."""
+    from _identify_sim import held_trace
+
+    cols = held_trace(LAB_TRUTH, PrbsSpec(11, 1, 0.02, 6), regulator_rate_hz=180.0)
+    csv = tmp_path / "held.csv"
+    csv.write_text(trace_csv(cols))
+    assert main(["identify", str(csv)]) == 1
+    err = capsys.readouterr().err
+    assert "held for 5.5" in err and "about 180" in err and "log in step" in err
+    assert not (tmp_path / "held.toml").exists() and "Traceback" not in err

@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     from recgen.identify.frf import estimate_frf
     from recgen.identify.plots import identification_svg
     from recgen.identify.report import drive_name_for, drive_toml, frf_csv, report_dict
-    from recgen.identify.traces import read_trace
+    from recgen.identify.traces import read_trace, torque_hold
 
     trace_path = Path(args.trace)
     closed = load_drive(args.closed_loop) if args.closed_loop else None
@@ -132,7 +132,19 @@ def run(args: argparse.Namespace) -> int:
     for path, mark in targets:
         check_file_target(path, _owned(mark))
     trace = read_trace(trace_path, columns, bases)
-    ident = identify(estimate_frf(trace, closed), trace)
+    try:
+        frf = estimate_frf(trace, closed)
+    except InputError:
+        hold = torque_hold(trace)
+        if hold is None:
+            raise
+        # the drive resampled the PRBS at its own rate: no period repeats in the log
+        raise DesignError(
+            f"{trace_path}: {hold.sentence()}; log in step with the drive's task that sets "
+            f"the torque reference (about {hold.rate_hz:.4g} Hz) and inject the PRBS in that "
+            "task (docs/identify.md)"
+        ) from None
+    ident = identify(frf, trace)
     verdict = judge(ident, trace)
     write_drive = verdict.adequate or args.force
     name = closed.name if closed is not None else drive_name_for(trace_path.stem)

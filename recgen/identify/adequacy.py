@@ -14,7 +14,12 @@ PRBS periods or Welch segments, :mod:`recgen.identify.frf`):
   :data:`STDERR_LIMIT` (the issue's accuracy over 1.96: the 95 % interval
   must lie inside it), and no parameter at a search bound;
 * **parameter correlation**: two parameters the data cannot tell apart
-  (|correlation| over :data:`CORRELATION_LIMIT`) have no meaning apart.
+  (|correlation| over :data:`CORRELATION_LIMIT`) have no meaning apart;
+* **the log in step with the drive**: a torque reference held over several
+  log samples and out of step with the log
+  (:func:`recgen.identify.traces.torque_hold`) is refused even when the fit
+  looks good (its images are left out of the fit, which a ``--force`` run
+  keeps, and said so in the notes).
 
 Every failed check adds a reason; the advice says what to change, counted
 in what the user gave (periods recorded, amplitude, log rate, the noisier
@@ -29,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from recgen.identify.fit import Identification
-from recgen.identify.traces import prbs_amplitude
+from recgen.identify.traces import prbs_amplitude, torque_hold
 
 __all__ = [
     "CHI2_DOF_LIMIT",
@@ -217,6 +222,14 @@ def _advice(ident: Identification, trace, factor: float, reasons_kind: set[str])
             "the plot, log in step with the drive's regulators "
             f"(now every {_fmt(dt * 1e3)} ms), and check the columns"
         )
+    if "log" in reasons_kind:
+        hold = torque_hold(trace)
+        parts.append(
+            f"log in step with the drive's task that sets the torque reference: at its own rate "
+            f"(about {_fmt(hold.rate_hz)} Hz, every {_fmt(1e3 / hold.rate_hz)} ms) or a whole "
+            "multiple of it, triggered by that task (docs/identify.md: SINAMICS, TwinCAT, "
+            "Rockwell traces), and inject the PRBS in that task"
+        )
     if "bound" in reasons_kind:
         parts.append(
             "a value ran to its search bound: the band does not show it; excite higher "
@@ -238,6 +251,10 @@ def judge(ident: Identification, trace) -> Adequacy:
     reasons: list[str] = []
     kinds: set[str] = set()
     factor = 1.0
+    hold = torque_hold(trace)
+    if hold is not None:
+        reasons.append(hold.sentence())
+        kinds.add("log")
     for name in fit.at_bound:
         reasons.append(f"the {_LABEL[name]} ran to its search bound ({_fmt(v[name])})")
         kinds.add("bound")
@@ -295,4 +312,5 @@ def judge(ident: Identification, trace) -> Adequacy:
         reasons=tuple(reasons),
         advice=_advice(ident, trace, factor, kinds),
         worst_rad_s=_worst(ident),
+        notes=ident.notes,
     )

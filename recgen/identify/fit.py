@@ -431,6 +431,21 @@ def identify(frf: Frf, trace=None) -> Identification:
         When too few points have enough coherence to fit.
     """
     band = fit_band(frf)
+    notes = []
+    hold = None
+    if trace is not None:
+        from recgen.identify.traces import torque_hold
+
+        hold = torque_hold(trace)
+    if hold is not None:
+        images = np.zeros(frf.w.size, dtype=bool)
+        for f in hold.images_hz():
+            w_image = 2.0 * np.pi * f
+            images |= np.abs(frf.w - w_image) <= max(0.02 * w_image, 2.5 * frf.w[0])
+        band = (band[0] & ~images, band[1] & ~images)
+        notes.append(
+            f"{hold.sentence()}; {int(images.sum())} bins about those images left out of the fit"
+        )
     excited = int(np.count_nonzero(frf.band & (frf.w <= 0.5 * np.pi / frf.sample_time)))
     for name, b in zip(("shaft torque", "motor speed"), band, strict=True):
         if np.count_nonzero(b) < 12:
@@ -448,5 +463,10 @@ def identify(frf: Frf, trace=None) -> Identification:
     chosen = 2 if second.chi2 < ORDER2_GAIN * first.chi2 and not second.at_bound else 1
     coh = np.concatenate([frf.coherence_torque[band[0]], frf.coherence_speed[band[1]]])
     return Identification(
-        frf=frf, band=band, fits=fits, chosen=chosen, coherence_min=float(coh.min())
+        frf=frf,
+        band=band,
+        fits=fits,
+        chosen=chosen,
+        coherence_min=float(coh.min()),
+        notes=tuple(notes),
     )

@@ -34,6 +34,8 @@ __all__ = [
     "parse_column",
     "read_trace",
     "prbs_amplitude",
+    "Hold",
+    "torque_hold",
 ]
 
 #: The signals a trace holds, in the order they are looked up.
@@ -326,3 +328,74 @@ def prbs_amplitude(x: np.ndarray) -> float:
     m = float(np.mean(x))
     hi, lo = x[x > m], x[x <= m]
     return 0.5 * float(hi.mean() - lo.mean()) if hi.size and lo.size else 0.0
+
+
+@dataclass(frozen=True)
+class Hold:
+    """A torque reference updated more slowly than the log and not in step with it.
+
+    ``samples``: log samples between the drive's updates (5.56 for a 180 Hz task logged
+    at 1 kHz); the update rate is ``1 / (samples * sample_time)``.
+    """
+
+    samples: float
+    sample_time: float
+
+    @property
+    def rate_hz(self) -> float:
+        return 1.0 / (self.samples * self.sample_time)
+
+    def images_hz(self, harmonics: int = 3) -> list[float]:
+        """The update rate's first harmonics folded into 0..Nyquist of the log: where the
+        hold's images land in the FRF."""
+        fs = 1.0 / self.sample_time
+        out = []
+        for k in range(1, harmonics + 1):
+            f = (k * self.rate_hz) % fs
+            out.append(min(f, fs - f))
+        return sorted(set(round(f, 9) for f in out))
+
+    def sentence(self) -> str:
+        fs = 1.0 / self.sample_time
+        return (
+            f"the torque reference is held for {self.samples:.3g} log samples on average: the "
+            f"drive updates it at about {self.rate_hz:.4g} Hz, logged at {fs:.4g} Hz, not in "
+            "step (the log cannot show when within a sample it changed, and the hold's images "
+            f"at {', '.join(f'{f:.4g}' for f in self.images_hz())} Hz fall in the band)"
+        )
+
+
+def torque_hold(trace: Trace) -> Hold | None:
+    """The hold of the torque reference when it is out of step with the log, else None.
+
+    The drive's part of the reference (the input less the logged excitation, or the input
+    with the PRBS's own flips set aside) changes every sample when the regulator runs at
+    the log rate, every N samples when in step at 1/N of it (exact for the fit: the log
+    then holds each value as the drive did), and in runs of mixed lengths (5 and 6 for
+    180 Hz at 1 kHz) when out of step. A two-level reference (the PRBS alone, open loop)
+    is out of step when its runs are not all multiples of the shortest (a divider).
+    """
+    x = trace.input if trace.excitation is None else trace.input - trace.excitation
+    x = np.asarray(x, dtype=float)
+    d = np.diff(x)
+    changes = np.flatnonzero(d != 0.0)
+    if changes.size < 10:
+        return None
+    if np.unique(x).size == 2:
+        runs = np.diff(changes)
+        shortest = int(runs.min())
+        if shortest < 2 or np.all(runs % shortest == 0):
+            return None
+        single = runs[runs < 1.5 * shortest]  # one update interval (the bit kept otherwise)
+        return Hold(float(np.mean(single)), trace.sample_time)
+    moved = d != 0.0
+    if trace.excitation is None:
+        flips = np.abs(d) > prbs_amplitude(trace.input)  # the PRBS's own changes
+        moved = moved[~flips]
+    share = float(np.mean(moved)) if moved.size else 1.0
+    if share <= 0.0:
+        return None
+    samples = 1.0 / share
+    if samples < 1.2 or abs(samples - round(samples)) < 0.1:
+        return None
+    return Hold(samples, trace.sample_time)
