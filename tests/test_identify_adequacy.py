@@ -107,22 +107,73 @@ def test_a_good_fit_is_adequate():
     assert 0.0 < d["max_abs_correlation"] < 0.995
 
 
-def test_a_second_mode_in_the_band_is_refused_and_located():
-    """Issue 21: a 3-mass chain's second mode (446 rad/s) inside the coherent band must not
-    give a confident two-inertia fit: refused, the misfit placed near that mode."""
-    mech = chain_mechanics([0.2, 0.065, 0.032], [6500.0, 2900.0], [0.4, 0.3])
-    # the chain's modes, independently: eigenvalues of its state matrix
-    s = 1j * np.linspace(1.0, 1500.0, 30000)
-    peaks = np.abs(mech(s.imag)[0])
-    second = s.imag[np.argmax(np.where(s.imag > 350.0, peaks, 0.0))]
-    assert 430.0 < second < 460.0
-    cols = periodic_trace(LAB_TRUTH, PrbsSpec(11, 1, 0.02, 6), seeds=(1,), mechanics=mech)[0]
+#: The issue's 3-mass chain (per unit): modes at 259 and 448 rad/s, both inside the band.
+CHAIN = ([0.2, 0.065, 0.032], [6500.0, 2900.0], [0.4, 0.3])
+
+
+def _chain_truth():
+    """Resonances (free chain) and anti-resonances (motor held) from the eigenvalues."""
+    inertias, (k1, k2), _ = CHAIN
+    k = np.array([[k1, -k1, 0.0], [-k1, k1 + k2, -k2], [0.0, -k2, k2]])
+    free = np.sort(np.linalg.eigvals(np.diag(1.0 / np.array(inertias)) @ k).real)
+    held = np.sort(np.linalg.eigvals(np.diag(1.0 / np.array(inertias[1:])) @ k[1:, 1:]).real)
+    return np.sqrt(free[1:]), np.sqrt(held)
+
+
+def test_a_second_mode_in_the_band_is_fitted_and_written_as_a_chain(tmp_path, capsys):
+    """Issue 21 item 2: a 3-mass chain's second mode (448 rad/s) inside the coherent band
+    was never reported and pushed the regulator to its bound. Both modes now come back
+    (modes[]), the drive file holds the chain, the regulator and delay are the truth's."""
+    import dataclasses
+
+    resonances, antiresonances = _chain_truth()
+    assert 440.0 < resonances[1] < 455.0
+    cols = periodic_trace(LAB_TRUTH, PrbsSpec(11, 1, 0.02, 6), seeds=(1,),
+                          mechanics=chain_mechanics(*CHAIN))[0]  # fmt: skip
     trace = _trace(cols)
-    verdict = judge(identify(estimate_frf(trace), trace), trace)
-    assert not verdict.adequate
-    assert verdict.chi2_dof > CHI2_DOF_LIMIT and verdict.whiteness_p_value < 1e-3
-    assert abs(verdict.worst_rad_s - second) < 0.05 * second, (verdict.worst_rad_s, second)
-    assert "a second mode" in verdict.advice
+    ident = identify(estimate_frf(trace), trace)
+    # the two-inertia fit alone misses the data, and says where: at the second mode
+    alone = judge(dataclasses.replace(ident, multimode=None), trace)
+    assert not alone.adequate and alone.chi2_dof > CHI2_DOF_LIMIT
+    assert abs(alone.worst_rad_s - resonances[1]) < 0.05 * resonances[1]
+    assert "a second mode" in alone.advice
+    # through the command line: adequate, two modes, the chain written
+    csv = tmp_path / "chain.csv"
+    csv.write_text(trace_csv(cols))
+    assert main(["identify", str(csv), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["adequacy"]["verdict"] == "adequate", r["adequacy"]["reasons"]
+    assert len(r["modes"]) == 2
+    for mode, w0, wz in zip(r["modes"], resonances, antiresonances, strict=True):
+        assert mode["resonance_rad_s"] == pytest.approx(w0, rel=0.005)
+        assert mode["antiresonance_rad_s"] == pytest.approx(wz, rel=0.01)
+        assert 0.0 < mode["damping_ratio"] < 0.05 and mode["resonance_rad_s_stderr"] > 0.0
+    assert r["modes_above_band"] == "not observed"
+    assert abs(r["torque_bandwidth_rad_s"] / LAB_TRUTH["bandwidth"] - 1.0) < 0.1
+    assert abs(r["delay_s"] - LAB_TRUTH["delay"]) < 0.5e-3
+    drive = load_config(tmp_path / "chain.toml")
+    assert drive.mechanics.resonance == pytest.approx(resonances[0], rel=0.005)
+    text = (tmp_path / "chain.toml").read_text()
+    got_j = [float(x) for x in re.findall(r"^inertia_pu = (\S+)", text, flags=re.M)]
+    got_k = [float(x) for x in re.findall(r"^stiffness_pu = (\S+)", text, flags=re.M)]
+    np.testing.assert_allclose(got_j, CHAIN[0], rtol=0.02)
+    np.testing.assert_allclose(got_k, CHAIN[1], rtol=0.02)
+
+
+def test_chain_from_modes_is_the_cauer_chain():
+    """The chain of the true modes is the true chain (to rounding), and two inertias give
+    the statistics form's J1 = JT (wz/w0)^2, K = wz^2 J2."""
+    from recgen.identify.fit import chain_from_modes
+
+    resonances, antiresonances = _chain_truth()
+    modes = [(w0, wz, 0.0) for w0, wz in zip(resonances, antiresonances, strict=True)]
+    inertias, springs = chain_from_modes(sum(CHAIN[0]), modes)
+    np.testing.assert_allclose(inertias, CHAIN[0], rtol=1e-9)
+    np.testing.assert_allclose(springs, CHAIN[1], rtol=1e-9)
+    j1 = 0.3 * (245.0 / 292.0) ** 2
+    inertias, springs = chain_from_modes(0.3, [(292.0, 245.0, 0.0)])
+    np.testing.assert_allclose(inertias, [j1, 0.3 - j1], rtol=1e-12)
+    np.testing.assert_allclose(springs, [245.0**2 * (0.3 - j1)], rtol=1e-12)
 
 
 def test_ten_times_the_noise_too_few_coherent_bins_counts_what_was_given():

@@ -75,9 +75,32 @@ _BOUNDS = {
 _POSITIVE = ("resonance", "antiresonance", "inertia", "damping_ratio", "bandwidth")
 
 
-def _names(order: int) -> tuple[str, ...]:
+def _names(order: int, modes: int = 1) -> tuple[str, ...]:
     extra = ("regulator_damping",) if order == 2 else ()
-    return (*_POSITIVE, *extra, "delay", "speed_delay")
+    more = tuple(
+        f"{key}_{k}"
+        for k in range(2, modes + 1)
+        for key in ("resonance", "antiresonance", "damping_ratio")
+    )
+    return (*_POSITIVE, *extra, *more, "delay", "speed_delay")
+
+
+def _bounds(name: str) -> tuple[float, float]:
+    """Search bounds of a parameter; a further mode's take the first mode's."""
+    return _BOUNDS[name.rsplit("_", 1)[0] if name[-1].isdigit() else name]
+
+
+def mode_count(p: dict) -> int:
+    """Modes in a parameter set: 1 plus each ``resonance_k``."""
+    return 1 + sum(1 for k in p if k.startswith("resonance_"))
+
+
+def modes_of(p: dict) -> list[tuple[float, float, float]]:
+    """(resonance, anti-resonance, damping ratio) of every mode, lowest resonance first."""
+    out = [(p["resonance"], p["antiresonance"], p["damping_ratio"])]
+    for k in range(2, mode_count(p) + 1):
+        out.append((p[f"resonance_{k}"], p[f"antiresonance_{k}"], p[f"damping_ratio_{k}"]))
+    return sorted(out)
 
 
 def model_response(p: dict, w: np.ndarray, sample_time: float, order: int):
@@ -96,9 +119,28 @@ def _response(p: dict, s: np.ndarray, hold: np.ndarray, order: int):
         reg = wr * wr / (s * s + 2.0 * zr * wr * s + wr * wr)
     den = s * s + 2.0 * z * w0 * s + w0 * w0
     path = hold * reg * np.exp(-s * p["delay"])
+    if "resonance_2" in p:
+        return _chain_response(p, s, path)
     g_t = path * (1.0 - (wz / w0) ** 2) * (w0 * w0 + 2.0 * z * w0 * s) / den
     num_w = (w0 / wz) ** 2 * (s * s + 2.0 * z * wz * wz / w0 * s + wz * wz)
     g_w = path * np.exp(-s * p["speed_delay"]) * num_w / (jt * s * den)
+    return g_t, g_w
+
+
+def _chain_response(p: dict, s: np.ndarray, path: np.ndarray):
+    """Several modes: the motor's mobility is the product of one factor per mode (the
+    poles and zeros of a chain driven at one end interlace), each factor the two-inertia
+    one with its own w0, wz, zeta; the first shaft carries the motor torque less what
+    accelerates the motor, ``1 - J1 s G_w`` with ``J1 = JT prod (wz/w0)^2``."""
+    jt = p["inertia"]
+    mobility = 1.0 / (jt * s)
+    j1 = jt
+    for w0, wz, z in modes_of(p):
+        num = (w0 / wz) ** 2 * (s * s + 2.0 * z * wz * wz / w0 * s + wz * wz)
+        mobility = mobility * num / (s * s + 2.0 * z * w0 * s + w0 * w0)
+        j1 *= (wz / w0) ** 2
+    g_t = path * (1.0 - j1 * s * mobility)
+    g_w = path * np.exp(-s * p["speed_delay"]) * mobility
     return g_t, g_w
 
 
@@ -161,10 +203,16 @@ class Identification:
     chosen: int
     coherence_min: float
     notes: tuple[str, ...] = field(default=())
+    #: the chosen order's fit with every further mode the data show, when there is one
+    multimode: Fit | None = None
 
     @property
     def fit(self) -> Fit:
-        return self.fits[self.chosen]
+        return self.multimode if self.multimode is not None else self.fits[self.chosen]
+
+    @property
+    def modes(self) -> int:
+        return mode_count(self.fit.values)
 
     @property
     def fitted(self) -> np.ndarray:
@@ -180,7 +228,9 @@ class Identification:
 class _Problem:
     """The data of one fit: measured FRFs and weights on the band."""
 
-    def __init__(self, frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int) -> None:
+    def __init__(
+        self, frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int, modes: int = 1
+    ) -> None:
         bt, bs = band
         self.w = frf.w[bt | bs]  # the model is evaluated on the union, each channel on its bins
         self.kt = bt[bt | bs]
@@ -201,7 +251,7 @@ class _Problem:
         self.s_jw = 1j * self.w
         self.hold = (1.0 - np.exp(-self.s_jw * self.dt)) / (self.s_jw * self.dt)
         self.order = order
-        self.names = _names(order)
+        self.names = _names(order, modes)
 
     def reweight(self, p: dict | None) -> None:
         """Weights 1/sigma of the log error: the absolute noise over |G| of the model ``p``
@@ -271,8 +321,8 @@ def _solve(prob: _Problem, p0: dict, free: tuple[str, ...], parts: str, ftol: fl
     def fun(x):
         return prob.residual(prob.unpack(x, free, fixed), parts)
 
-    lo = np.array([_BOUNDS[n][0] for n in free])
-    hi = np.array([_BOUNDS[n][1] for n in free])
+    lo = np.array([_bounds(n)[0] for n in free])
+    hi = np.array([_bounds(n)[1] for n in free])
     x0 = np.clip(prob.pack(p0, free), lo + 1e-9, hi - 1e-9)
     res = scipy.optimize.least_squares(fun, x0, bounds=(lo, hi), x_scale="jac", ftol=ftol)
     return prob.unpack(res.x, free, fixed), res
@@ -307,15 +357,9 @@ def _joint(prob: _Problem, p0: dict):
     return p, res
 
 
-def fit_order(
-    frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int, start: dict | None = None
-) -> Fit:
-    """Sequential (sec. 5.1.3) then joint fit of one regulator order.
-
-    ``start``: another fit's values (the other order's) to start a second joint fit from;
-    the lower chi-square wins (a noisy FRF has local minima the sequential path falls in).
-    """
-    prob = _Problem(frf, band, order)
+def _sequential(prob: _Problem, order: int, start: dict | None):
+    """Start values of the joint fit: magnitudes, then linear phase (sec. 5.1.3), and
+    ``start``; with the sequential delays of both channels."""
     base = _start(prob)
     shape_free = tuple(n for n in prob.names if n not in ("delay", "speed_delay"))
     best = None
@@ -335,6 +379,32 @@ def fit_order(
         other = {k: v for k, v in start.items() if k in prob.names}
         other.setdefault("regulator_damping", 0.7)
         candidates.append({k: other[k] for k in prob.names})
+    return candidates, td, td_speed
+
+
+def fit_order(
+    frf: Frf,
+    band: tuple[np.ndarray, np.ndarray],
+    order: int,
+    start: dict | None = None,
+    modes: int = 1,
+) -> Fit:
+    """Sequential (sec. 5.1.3) then joint fit of one regulator order.
+
+    ``start``: another fit's values (the other order's) to start a second joint fit from;
+    the lower chi-square wins (a noisy FRF has local minima the sequential path falls in).
+    ``modes`` > 1: the chain model of that many modes, from ``start`` alone (which holds
+    every mode's values; the sequential delays are the start's).
+    """
+    prob = _Problem(frf, band, order, modes)
+    if modes > 1:
+        p0 = dict(start)
+        p0.setdefault("regulator_damping", 0.7)
+        candidates = [{k: p0[k] for k in prob.names}]
+        td = float(p0["delay"])
+        td_speed = td + float(p0["speed_delay"])
+    else:
+        candidates, td, td_speed = _sequential(prob, order, start)
     p = res = None
     for p0 in candidates:
         p1, res1 = _joint(prob, p0)
@@ -360,7 +430,7 @@ def fit_order(
     at_bound = tuple(
         n
         for n, xv in zip(prob.names, x, strict=True)
-        if min(xv - _BOUNDS[n][0], _BOUNDS[n][1] - xv) <= 1e-6 * max(1.0, abs(xv))
+        if min(xv - _bounds(n)[0], _bounds(n)[1] - xv) <= 1e-6 * max(1.0, abs(xv))
     )
     et, es = prob.errors(p)
     db = 20.0 / np.log(10.0) * np.concatenate([et.real, es.real])
@@ -462,6 +532,7 @@ def identify(frf: Frf, trace=None) -> Identification:
     fits = {1: first, 2: second}
     chosen = 2 if second.chi2 < ORDER2_GAIN * first.chi2 and not second.at_bound else 1
     coh = np.concatenate([frf.coherence_torque[band[0]], frf.coherence_speed[band[1]]])
+    multimode = _further_modes(frf, band, fits[chosen])
     return Identification(
         frf=frf,
         band=band,
@@ -469,4 +540,121 @@ def identify(frf: Frf, trace=None) -> Identification:
         chosen=chosen,
         coherence_min=float(coh.min()),
         notes=tuple(notes),
+        multimode=multimode,
     )
+
+
+#: Most modes fitted (the first and two more).
+MAX_MODES = 3
+#: A further mode is tried when the fit misses the data by this chi-square per degree of
+#: freedom, and kept when it takes the chi-square below MODE_GAIN of the fit without it.
+MODE_TRIAL_CHI2 = 1.5
+MODE_GAIN = 0.7
+
+
+def _further_modes(frf: Frf, band, fit: Fit) -> Fit | None:
+    """The chain fit with every further mode the residuals show, or None when none helps.
+
+    Each try starts a new pole/zero pair where the normalised residuals are largest
+    (5 bins smoothed), the resonance there or just above; kept only when it lowers the
+    chi-square clearly, no value of it is at a bound, and it is not the first mode again.
+    """
+    best = None
+    current = fit
+    while mode_count(current.values) < MAX_MODES and current.reduced_chi2 > MODE_TRIAL_CHI2:
+        k = mode_count(current.values) + 1
+        w_star = _worst_frequency(frf, band, current)
+        trial = None
+        for w0, wz in ((w_star, 0.92 * w_star), (1.08 * w_star, w_star)):
+            start = dict(current.values)
+            start.update({f"resonance_{k}": w0, f"antiresonance_{k}": wz,
+                          f"damping_ratio_{k}": 0.02})  # fmt: skip
+            candidate = _relabel(fit_order(frf, band, current.order, start=start, modes=k))
+            if trial is None or candidate.chi2 < trial.chi2:
+                trial = candidate
+        pairs = modes_of(trial.values)
+        distinct = all(b[0] > 1.05 * a[0] for a, b in zip(pairs, pairs[1:], strict=False))
+        if trial.chi2 >= MODE_GAIN * current.chi2 or trial.at_bound or not distinct:
+            break
+        best = current = trial
+    if best is None:
+        return None
+    from dataclasses import replace
+
+    return replace(  # the delay of sec. 5.1.3 is the single mode's (magnitudes first)
+        best,
+        sequential_delay=fit.sequential_delay,
+        sequential_speed_delay=fit.sequential_speed_delay,
+    )
+
+
+def _worst_frequency(frf: Frf, band, fit: Fit) -> float:
+    """Where the normalised residuals are largest, 5 bins smoothed (rad/s)."""
+    best, at = -1.0, float(frf.w[band[0]][0])
+    for res, b in zip(fit.residuals, band, strict=True):
+        if res.size < 5:
+            continue
+        e = np.convolve(np.abs(res) ** 2, np.ones(5) / 5.0, mode="same")
+        i = int(np.argmax(e))
+        if e[i] > best:
+            best, at = float(e[i]), float(frf.w[b][i])
+    return at
+
+
+def _relabel(fit: Fit) -> Fit:
+    """The same fit with its modes renamed lowest resonance first (``resonance`` the
+    first mode, the one the two-inertia drive file holds)."""
+    from dataclasses import replace
+
+    count = mode_count(fit.values)
+    keys = [("resonance", "antiresonance", "damping_ratio")]
+    keys += [(f"resonance_{k}", f"antiresonance_{k}", f"damping_ratio_{k}")
+             for k in range(2, count + 1)]  # fmt: skip
+    order = sorted(range(count), key=lambda i: fit.values[keys[i][0]])
+    rename = {}
+    for new, old in enumerate(order):
+        for a, b in zip(keys[old], keys[new], strict=True):
+            rename[a] = b
+    names = tuple(rename.get(n, n) for n in fit.names)
+    return replace(
+        fit,
+        values={rename.get(k, k): v for k, v in fit.values.items()},
+        stderr={rename.get(k, k): v for k, v in fit.stderr.items()},
+        names=names,
+        at_bound=tuple(rename.get(n, n) for n in fit.at_bound),
+    )
+
+
+def chain_from_modes(
+    inertia: float, modes: list[tuple[float, float, float]]
+) -> tuple[list[float], list[float]]:
+    """The chain of inertias and springs (per unit) whose motor sees these modes.
+
+    Cauer's continued fraction of the motor's undamped impedance
+    ``Z(s) = JT s prod (s^2 + w0^2) / prod ((w0/wz)^2 (s^2 + wz^2))`` about infinity:
+    ``Z = J1 s + 1 / (s/K1 + 1 / (J2 s + ...))``, one inertia and one spring per step
+    (the poles and zeros interlace for a chain, so every element comes out positive).
+    Worked in ``s / w_ref`` (``w_ref`` the first resonance) to keep the coefficients in range.
+    """
+    from numpy.polynomial import polynomial as P
+
+    w_ref = modes[0][0]
+    num = np.array([0.0, inertia * w_ref])  # JT w_ref sigma
+    den = np.array([1.0])
+    for w0, wz, _ in modes:
+        num = P.polymul(num, [(w0 / w_ref) ** 2, 0.0, 1.0])
+        den = P.polymul(den, np.array([(wz / w_ref) ** 2, 0.0, 1.0]) * (w0 / wz) ** 2)
+    inertias, springs = [], []
+    high, low = num, den  # Z = high / low; each step takes sigma * lead(high)/lead(low)
+    for step in range(2 * len(modes) + 1):
+        coef = high[-1] / low[-1]
+        rest = P.polysub(high, P.polymul([0.0, coef], low))
+        rest = rest[: len(high) - 1]  # the leading term cancels exactly
+        if step % 2 == 0:
+            inertias.append(coef / w_ref)
+        else:
+            springs.append(w_ref / coef)
+        high, low = low, np.trim_zeros(rest, "b")
+        if not low.size or np.all(low == 0.0):
+            break
+    return inertias, springs

@@ -125,7 +125,27 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None, adeq
         },
         "adequacy": adequacy.as_dict(),
         "notes": list(ident.notes),
+        "modes": _modes_list(fit),
+        "modes_observed_up_to_rad_s": float(frf.w[ident.fitted].max()),
+        "modes_above_band": "not observed",
     }
+    return out
+
+
+def _modes_list(fit) -> list[dict]:
+    """``modes[]``: every mode fitted, lowest first, each with its standard errors."""
+    from recgen.identify.fit import mode_count
+
+    out = []
+    for k in range(1, mode_count(fit.values) + 1):
+        suffix = "" if k == 1 else f"_{k}"
+        item = {}
+        for key, json_key in (("resonance", "resonance_rad_s"),
+                              ("antiresonance", "antiresonance_rad_s"),
+                              ("damping_ratio", "damping_ratio")):  # fmt: skip
+            item[json_key] = fit.values[key + suffix]
+            item[json_key + "_stderr"] = fit.stderr[key + suffix]
+        out.append(item)
     return out
 
 
@@ -188,6 +208,8 @@ def drive_toml(
     import tomllib
 
     fit, first = ident.fit, ident.fits[1]
+    if fit.order == 1:
+        first = fit  # with every mode fitted, when there are several
     v, e = fit.values, fit.stderr
     frf = ident.frf
     source = {}
@@ -207,14 +229,7 @@ def drive_toml(
         "",
         *_toml_table("drive", drive),
         "",
-        "[mechanics]",
-        "# identified, statistics form",
-        f'resonance = "{_num(v["resonance"])} rad/s"  # +/- {_num(e["resonance"])} rad/s',
-        f'antiresonance = "{_num(v["antiresonance"])} rad/s"  '
-        f"# +/- {_num(e['antiresonance'])} rad/s",
-        f"inertia = {_num(v['inertia'])}  # +/- {_num(e['inertia'])} s (total, per unit)",
-        f"damping_ratio = {_num(min(max(v['damping_ratio'], 0.0), 0.99))}  "
-        f"# +/- {_num(e['damping_ratio'])}",
+        *_mechanics_lines(fit),
         "",
         "[torque_regulator]",
     ]
@@ -276,6 +291,59 @@ def _keep_comments(generated: str, source: str) -> str:
         if section in _IDENTIFIED or section not in doc:
             doc[section] = new[section]
     return header + "\n\n" + tomlkit.dumps(doc).rstrip("\n") + "\n"
+
+
+def _mechanics_lines(fit) -> list[str]:
+    """``[mechanics]``: the statistics form for one mode; for several, the chain of
+    inertias whose motor sees them (:func:`recgen.identify.fit.chain_from_modes`)."""
+    from recgen.identify.fit import chain_from_modes, mode_count, modes_of
+
+    v, e = fit.values, fit.stderr
+    if mode_count(v) == 1:
+        return [
+            "[mechanics]",
+            "# identified, statistics form",
+            f'resonance = "{_num(v["resonance"])} rad/s"  # +/- {_num(e["resonance"])} rad/s',
+            f'antiresonance = "{_num(v["antiresonance"])} rad/s"  '
+            f"# +/- {_num(e['antiresonance'])} rad/s",
+            f"inertia = {_num(v['inertia'])}  # +/- {_num(e['inertia'])} s (total, per unit)",
+            f"damping_ratio = {_num(min(max(v['damping_ratio'], 0.0), 0.99))}  "
+            f"# +/- {_num(e['damping_ratio'])}",
+        ]
+    modes = modes_of(v)
+    inertias, springs = chain_from_modes(v["inertia"], modes)
+    # stiffness-proportional damping, matched to the first mode's damping ratio
+    alpha = 2.0 * max(modes[0][2], 0.0) / modes[0][0]
+    lines = [
+        "[mechanics]",
+        f"# identified: {len(modes)} modes seen at the motor, written as the chain of "
+        f"{len(inertias)} inertias that has them (Cauer form, per unit on the motor shaft);",
+        "# spring damping proportional to stiffness, matched to the first mode's damping",
+    ]
+    for k, (w0, wz, z) in enumerate(modes, start=1):
+        suffix = "" if k == 1 else f"_{k}"
+        lines.append(
+            f"# mode {k}: resonance {_num(w0)} +/- {_num(e['resonance' + suffix])} rad/s, "
+            f"anti-resonance {_num(wz)} +/- {_num(e['antiresonance' + suffix])} rad/s, "
+            f"damping ratio {_num(z)} +/- {_num(e['damping_ratio' + suffix])}"
+        )
+    lines.append("mode = 1")
+    names = ["motor", *(f"inertia_{k}" for k in range(2, len(inertias) + 1))]
+    for name, j in zip(names, inertias, strict=True):
+        lines += ["", "[[mechanics.inertia]]", f'name = "{name}"', f"inertia_pu = {_num(j)}"]
+        if name == names[-1]:
+            lines.append("load_share = 1.0  # the load at the far end (not identified)")
+    for k, kk in enumerate(springs):
+        lines += [
+            "",
+            "[[mechanics.spring]]",
+            f'between = ["{names[k]}", "{names[k + 1]}"]',
+            f"stiffness_pu = {_num(kk)}",
+            f"damping_pu = {_num(alpha * kk)}",
+        ]
+        if k == 0:
+            lines.append("sensor = true")
+    return lines
 
 
 def _refusal_lines(adequacy) -> list[str]:
