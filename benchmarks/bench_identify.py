@@ -150,12 +150,17 @@ def main_(out: Path) -> None:
         if key == "delay_s":
             rel = f"{got - want * scale:+.3f} ms"
         lines.append(f"| {label} | {want * scale:.6g} | {got:.6g} | {err:.2g} | {rel} |")
+    adequacy = report["adequacy"]
     lines += [
         "",
         f"Regulator order chosen: {report['torque_regulator_order']}; fit rms "
         f"{report['fit_rms_db']:.2f} dB / {report['fit_rms_deg']:.1f} deg; delay by sec. "
         f"5.1.3 {1e3 * report['delay_sequential_s']:.3f} ms vs joint "
         f"{1e3 * report['delay_joint_s']:.3f} ms.",
+        f"Adequacy: {adequacy['verdict']} (chi-square per degree of freedom "
+        f"{adequacy['chi2_dof']:.3g}, whiteness p {adequacy['whiteness_p_value']:.2g}, "
+        f"max |correlation| {adequacy['max_abs_correlation']:.3f}); "
+        f"{len(report['modes'])} mode(s).",
     ]
     out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))

@@ -265,5 +265,34 @@ def test_a_prbs_resampled_by_a_180_hz_task_exits_1(tmp_path, capsys):
     csv.write_text(trace_csv(cols))
     assert main(["identify", str(csv)]) == 1
     err = capsys.readouterr().err
-    assert "held for 5.5" in err and "about 180" in err and "log in step" in err
+    assert "held for 5.5" in err and "about 180" in err and "log in step" in err.lower()
     assert not (tmp_path / "held.toml").exists() and "Traceback" not in err
+
+
+def test_a_welch_estimate_too_coarse_for_the_resonance_is_refused():
+    """A random (not periodic) binary excitation: Welch, Hann, 0.49 Hz bins; the lab's
+    1.5 % resonance is 2 zeta w0 = 8.8 rad/s = 2.9 bins wide, which the window widens:
+    the damping comes out high by more than its error bar, so the verdict refuses it."""
+    from recgen.identify.fit import model_response
+
+    rng = np.random.default_rng(1)
+    n = 30000
+    u = np.sign(rng.normal(size=n)) * 0.02
+    w = 2 * np.pi * np.fft.rfftfreq(n, 1e-3)[1:]
+    gt, gs = model_response(LAB_TRUTH, w, 1e-3, 1)
+    spectrum = np.fft.rfft(u)
+    shaft = np.fft.irfft(np.concatenate([[0.2 * n], spectrum[1:] * gt]), n)
+    speed = np.fft.irfft(np.concatenate([[0.5 * n], spectrum[1:] * gs]), n)
+    cols = {"time": np.arange(n) * 1e-3, "torque_reference": u,
+            "shaft_torque": shaft + 0.002 * rng.normal(size=n),
+            "motor_speed": speed + 2e-5 * rng.normal(size=n)}  # fmt: skip
+    trace = _trace(cols)
+    frf = estimate_frf(trace)
+    assert frf.window == "hann"
+    ident = identify(frf, trace)
+    fit = ident.fit
+    bias = (fit.values["damping_ratio"] - LAB_TRUTH["damping_ratio"]) / fit.stderr["damping_ratio"]
+    assert bias > 2.0  # the bias the check is there for
+    verdict = judge(ident, trace)
+    assert not verdict.adequate and "bins of 0.488 Hz wide" in verdict.reasons[0]
+    assert "inject a periodic PRBS" in verdict.sentence()

@@ -15,6 +15,8 @@ PRBS periods or Welch segments, :mod:`recgen.identify.frf`):
   must lie inside it), and no parameter at a search bound;
 * **parameter correlation**: two parameters the data cannot tell apart
   (|correlation| over :data:`CORRELATION_LIMIT`) have no meaning apart;
+* **resolution**: a Welch (Hann) estimate, not a periodic PRBS, must have at
+  least :data:`WELCH_PEAK_BINS` bins across the resonance's half-power band;
 * **the log in step with the drive**: a torque reference held over several
   log samples and out of step with the log
   (:func:`recgen.identify.traces.torque_hold`) is refused even when the fit
@@ -68,6 +70,9 @@ STDERR_LIMIT = {
     "delay": 0.5e-3 / 1.96,
 }
 DAMPING_STDERR_FLOOR = 0.001
+#: Fewest Welch bins across the resonance's half-power band (2 zeta w0): a Hann window
+#: spreads a peak over about 1.5 bins, so a narrower one comes out too well damped.
+WELCH_PEAK_BINS = 6
 #: |correlation| above which two parameters cannot be told apart.
 CORRELATION_LIMIT = 0.995
 _LABEL = {
@@ -125,7 +130,14 @@ class Adequacy:
 
     def sentence(self) -> str:
         """One line for the console: the reasons, then what to change."""
-        return "the data do not support the fit: " + "; ".join(self.reasons) + ". " + self.advice
+        advice = f" {self.advice}" if self.advice else ""
+        return (
+            "the data do not support the fit: "
+            + "; ".join(self.reasons)
+            + "."
+            + advice
+            + " Give --force to write the drive file anyway."
+        )
 
 
 def ljung_box(x: np.ndarray, lags: int) -> float:
@@ -236,9 +248,7 @@ def _advice(ident: Identification, trace, factor: float, reasons_kind: set[str])
             f"frequencies (--divider 1) or log faster than every {_fmt(dt * 1e3)} ms"
         )
     text = "; ".join(parts)
-    return (text[:1].upper() + text[1:] + "." if text else "") + (
-        " Give --force to write the drive file anyway." if parts else ""
-    )
+    return text[:1].upper() + text[1:] + "." if text else ""
 
 
 def judge(ident: Identification, trace) -> Adequacy:
@@ -276,6 +286,16 @@ def judge(ident: Identification, trace) -> Adequacy:
                 )
             kinds.add("noise")
             factor = max(factor, rel[name] / limit if math.isfinite(rel[name]) else 10.0)
+    frf = ident.frf
+    spacing = float(frf.w[1] - frf.w[0]) if frf.w.size > 1 else float(frf.w[0])
+    width = 2.0 * v["damping_ratio"] * v["resonance"]  # half-power bandwidth, rad/s
+    if frf.window == "hann" and width < WELCH_PEAK_BINS * spacing:
+        reasons.append(
+            f"the resonance is {width / spacing:.2g} bins of {_fmt(spacing / (2 * np.pi))} Hz "
+            f"wide (at least {WELCH_PEAK_BINS} are needed): the Welch (Hann) estimate widens "
+            "so sharp a peak and biases its damping beyond the error bars; inject a periodic "
+            "PRBS (recgen prbs), whose periods need no window"
+        )
     chi2 = fit.reduced_chi2
     if chi2 > CHI2_DOF_LIMIT:
         reasons.append(

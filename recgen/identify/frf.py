@@ -220,8 +220,6 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
         method, reference = "open-loop", trace.input
     n = trace.time.size
     period = find_period(reference)
-    if period is None and _two_level(reference):
-        raise InputError(_too_few_periods(trace.source, n, None, dt, reference))
     if period is not None:
         count = n // period
         if count < MIN_AVERAGES + 1:
@@ -229,6 +227,8 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
         nperseg, step, skip, window = period, period, n - (count - 1) * period, "boxcar"
     else:
         nperseg = int(2 ** np.ceil(np.log2(1.0 / (LOWEST_FREQUENCY_HZ * dt))))
+        if n < 2.5 * nperseg and _two_level(reference):
+            raise InputError(_too_few_periods(trace.source, n, None, dt, reference))
         if n < 2.5 * nperseg:
             raise InputError(
                 f"{trace.source}: {n * dt:.4g} s of data is too short for "
