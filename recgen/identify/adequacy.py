@@ -88,6 +88,14 @@ _LABEL = {
 _ABSOLUTE = ("delay", "speed_delay")
 
 
+def _label(name: str) -> str:
+    """Words for a parameter; a further mode's (``resonance_2``) with its number."""
+    base, _, k = name.rpartition("_")
+    if k.isdigit():
+        return f"{_LABEL[base]} of mode {k}"
+    return _LABEL[name]
+
+
 @dataclass(frozen=True)
 class Adequacy:
     """The verdict on the chosen fit, its measures, and what to change when refused."""
@@ -265,8 +273,13 @@ def judge(ident: Identification, trace) -> Adequacy:
     if hold is not None:
         reasons.append(hold.sentence())
         kinds.add("log")
+    notes = list(ident.notes)
     for name in fit.at_bound:
-        reasons.append(f"the {_LABEL[name]} ran to its search bound ({_fmt(v[name])})")
+        if name.startswith("damping_ratio") and v[name] < 1e-4:
+            # an undamped shaft: the floor is the answer ("below 1e-5"), not a failure
+            notes.append(f"the {_label(name)} is below {_fmt(v[name])} (undamped, as measured)")
+            continue
+        reasons.append(f"the {_label(name)} ran to its search bound ({_fmt(v[name])})")
         kinds.add("bound")
     for name, limit in STDERR_LIMIT.items():
         if name in fit.at_bound:
@@ -332,5 +345,5 @@ def judge(ident: Identification, trace) -> Adequacy:
         reasons=tuple(reasons),
         advice=_advice(ident, trace, factor, kinds),
         worst_rad_s=_worst(ident),
-        notes=ident.notes,
+        notes=tuple(notes),
     )
