@@ -7,7 +7,11 @@ The pipeline, one module per arrow:
 * :mod:`~recgen.identify.frf`: ETFE over PRBS periods (or Welch), coherence, confidence
   bands, open loop from closed-loop data;
 * :mod:`~recgen.identify.fit`: two-inertia + torque regulator + delay, weighted
-  frequency-domain least squares, delay by sec. 5.1.3 and jointly;
+  frequency-domain least squares, delay by sec. 5.1.3 and jointly; every further
+  mode the residuals show, and the chain of inertias that has them;
+* :mod:`~recgen.identify.adequacy`: whether the data support the fit (chi-square,
+  whiteness, error bars, correlation, the log in step with the drive), and what to
+  record again when they do not;
 * :mod:`~recgen.identify.report`, :mod:`~recgen.identify.plots`: the JSON report,
   the drive TOML ``recgen build`` reads, and the plot.
 """

@@ -25,6 +25,12 @@ known), not the measured one, which would favour bins that came out high.
 ``benchmarks/bench_identify_coverage.py`` checks the 95 % intervals hold
 the truth 95 % of the time.
 
+Further modes (a chain of inertias): the motor's mobility is the product of
+one two-inertia factor per mode, the first shaft's torque ``1 - J1 s G_w``;
+a mode is added where the normalised residuals are largest while it lowers
+the chi-square clearly (:func:`identify`), and :func:`chain_from_modes`
+turns the modes into the chain's inertias and springs (Cauer form).
+
 The delay is found two ways. **Sequential** (thesis sec. 5.1.3): fit the
 magnitudes with no delay (a delay has none), then add linear phase until
 the phases match, channel by channel (both must give the same lag: the
