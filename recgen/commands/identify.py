@@ -208,6 +208,7 @@ def _summary(r: dict, out: Path | None) -> str:
         f"  adequacy        {r['adequacy']['verdict']} (chi-square/dof "
         f"{r['adequacy']['chi2_dof']:.3g}, whiteness p {r['adequacy']['whiteness_p_value']:.2g}, "
         f"max |correlation| {r['adequacy']['max_abs_correlation']:.3f})",
+        *(f"  note            {note}" for note in r["adequacy"]["notes"]),
         f"  drive file      {out if out is not None else 'none (refused)'}",
     ]
     return "\n".join(lines) + "\n"

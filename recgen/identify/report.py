@@ -347,13 +347,18 @@ def _mechanics_lines(fit) -> list[str]:
 
 
 def _refusal_lines(adequacy) -> list[str]:
-    """Header lines of a drive file written against the verdict (--force)."""
-    if adequacy is None or adequacy.adequate:
-        return []
+    """Header lines: the verdict's notes, and why it was refused when written under --force."""
     import textwrap
 
+    if adequacy is None:
+        return []
+    lines = []
+    for note in adequacy.notes:
+        lines += ["# " + line for line in textwrap.wrap("Note: " + note, 94)]
+    if adequacy.adequate:
+        return lines
     text = "REFUSED by the adequacy check, written because of --force: " + adequacy.sentence()
-    return ["#", *("# " + line for line in textwrap.wrap(text, 94))]
+    return [*lines, "#", *("# " + line for line in textwrap.wrap(text, 94))]
 
 
 def frf_csv(ident: Identification) -> str:
