@@ -80,3 +80,151 @@ def trace_csv(columns: dict[str, np.ndarray], units: dict[str, str] | None = Non
     rows = np.column_stack([columns[n] for n in names])
     body = "\n".join(",".join(repr(float(v)) for v in row) for row in rows)
     return header + "\n" + body + "\n"
+
+
+#: The lab drive of the issue's external simulator, as the fit's own model (order 1).
+LAB_TRUTH = dict(resonance=292.0864, antiresonance=245.0485, inertia=0.29686,
+                 damping_ratio=0.015, bandwidth=200.0, delay=0.0055, speed_delay=0.0)  # fmt: skip
+
+
+def periodic_trace(
+    truth: dict,
+    spec: PrbsSpec,
+    *,
+    sample_time: float = 1e-3,
+    order: int = 1,
+    torque_noise: float = 0.002,
+    speed_noise: float = 2e-5,
+    seeds: int | tuple[int, ...] = 1,
+    adc_bits: int = 12,
+    mechanics=None,
+) -> list[dict[str, np.ndarray]]:
+    """Open-loop PRBS traces whose periodic steady state is exactly the fit's model.
+
+    The PRBS is the torque reference; each output is ``G(jw_k) U_k`` per harmonic of
+    the period (:func:`recgen.identify.fit.model_response`: hold, regulator, delay,
+    two-inertia), then white Gaussian sensor noise, the shaft torque through a
+    ``adc_bits`` A/D over +/-2 pu. One trace per seed, the noise drawn in one call.
+    ``mechanics``: a :func:`chain_mechanics` response in place of the two inertias (the
+    hold, regulator and delay of ``truth`` still in front of it).
+    """
+    from recgen.identify.fit import model_response
+
+    u = prbs_sequence(spec)
+    per = spec.period_samples
+    w = 2.0 * np.pi * np.fft.rfftfreq(per, sample_time)[1:]
+    gt, gs = model_response(truth, w, sample_time, order)
+    if mechanics is not None:
+        # in front of the mechanics: the hold, the first-order regulator, the delay
+        s = 1j * w
+        hold = (1.0 - np.exp(-s * sample_time)) / (s * sample_time)
+        tr = truth["bandwidth"]
+        path = hold * tr / (s + tr) * np.exp(-s * truth["delay"])
+        mt, ms = mechanics(w)
+        gt, gs = path * mt, path * ms
+    spectrum = np.fft.rfft(u[:per])
+    shaft = np.tile(
+        np.fft.irfft(np.concatenate([[0.2 * per], spectrum[1:] * gt]), per), spec.periods
+    )
+    speed = np.tile(
+        np.fft.irfft(np.concatenate([[0.5 * per], spectrum[1:] * gs]), per), spec.periods
+    )
+    seed_list = tuple(range(seeds)) if isinstance(seeds, int) else tuple(seeds)
+    out = []
+    lsb = 4.0 / 2**adc_bits
+    for seed in seed_list:
+        rng = np.random.default_rng(seed)
+        noise = rng.normal(size=(2, u.size))
+        out.append(
+            {
+                "time": np.arange(u.size) * sample_time,
+                "torque_reference": u,
+                "shaft_torque": np.round((shaft + torque_noise * noise[0]) / lsb) * lsb,
+                "motor_speed": speed + speed_noise * noise[1],
+            }
+        )
+    return out
+
+
+def chain_mechanics(inertias, stiffness, damping):
+    """(shaft torque, motor speed) per unit motor torque of a chain of inertias, as a
+    function of w: the first spring's torque and the first inertia's speed, from the
+    chain's state space (angles, then speeds) solved at each frequency."""
+    n = len(inertias)
+    k_mat, c_mat = np.zeros((n, n)), np.zeros((n, n))
+    for i, (k, c) in enumerate(zip(stiffness, damping, strict=True)):
+        for a, b, sign in ((i, i, 1.0), (i + 1, i + 1, 1.0), (i, i + 1, -1.0), (i + 1, i, -1.0)):
+            k_mat[a, b] += sign * k
+            c_mat[a, b] += sign * c
+    j_inv = np.diag(1.0 / np.asarray(inertias, dtype=float))
+    a = np.zeros((2 * n, 2 * n))
+    a[:n, n:] = np.eye(n)
+    a[n:, :n] = -j_inv @ k_mat
+    a[n:, n:] = -j_inv @ c_mat
+    b = np.zeros(2 * n)
+    b[n] = 1.0 / inertias[0]
+
+    def response(w):
+        s = 1j * np.asarray(w, dtype=float)
+        rhs = np.broadcast_to(b[:, None], (s.size, 2 * n, 1))
+        x = np.linalg.solve(s[:, None, None] * np.eye(2 * n) - a, rhs)[:, :, 0]
+        shaft = stiffness[0] * (x[:, 0] - x[:, 1]) + damping[0] * (x[:, n] - x[:, n + 1])
+        return shaft, x[:, n]
+
+    return response
+
+
+def held_trace(
+    truth: dict,
+    spec: PrbsSpec,
+    *,
+    regulator_rate_hz: float = 180.0,
+    log_rate_hz: float = 1000.0,
+    oversample: int = 9,
+    torque_noise: float = 0.002,
+    speed_noise: float = 2e-5,
+    seed: int = 0,
+    regulator_output: float = 0.0,
+) -> dict[str, np.ndarray]:
+    """A drive whose torque reference is updated at ``regulator_rate_hz`` (the PRBS, clocked
+    at the log rate, sampled by the drive's slower task), logged at ``log_rate_hz``.
+
+    ``regulator_output`` > 0: the PRBS goes in at the log rate instead and the slow task
+    adds its own output, a random value of that rms at each of its updates (a speed
+    regulator at 180 Hz answering the load), held between them.
+
+    Exact: the staircase the drive applies lives on a grid ``oversample`` times finer than
+    the log (9 kHz holds both 180 Hz and 1 kHz exactly); the whole record is taken as one
+    period and each output is the fine grid's hold, the regulator, the delay and the two
+    inertias per harmonic; the log reads every ``oversample``-th fine sample.
+    """
+    fine_rate = log_rate_hz * oversample
+    per_update = fine_rate / regulator_rate_hz
+    u_log = prbs_sequence(spec)
+    n_fine = u_log.size * oversample
+    fine_t = np.arange(n_fine)
+    prbs_fine = np.repeat(u_log, oversample)  # the injected PRBS as the drive sees it
+    update = np.floor(fine_t / per_update) * per_update  # the last update instant
+    rng = np.random.default_rng(seed)
+    if regulator_output > 0.0:
+        index = np.floor(fine_t / per_update).astype(int)
+        steps = rng.normal(0.0, regulator_output, index[-1] + 1)
+        staircase = prbs_fine + steps[index]
+    else:
+        staircase = prbs_fine[np.round(update).astype(int)]
+    dt = 1.0 / fine_rate
+    w = 2.0 * np.pi * np.fft.rfftfreq(n_fine, dt)[1:]
+    from recgen.identify.fit import model_response
+
+    gt, gs = model_response(truth, w, dt, 1)
+    spectrum = np.fft.rfft(staircase)
+    shaft = np.fft.irfft(np.concatenate([[0.2 * n_fine], spectrum[1:] * gt]), n_fine)
+    speed = np.fft.irfft(np.concatenate([[0.5 * n_fine], spectrum[1:] * gs]), n_fine)
+    pick = slice(0, None, oversample)
+    noise = rng.normal(size=(2, u_log.size))
+    return {
+        "time": np.arange(u_log.size) / log_rate_hz,
+        "torque_reference": staircase[pick],
+        "shaft_torque": shaft[pick] + torque_noise * noise[0],
+        "motor_speed": speed[pick] + speed_noise * noise[1],
+    }

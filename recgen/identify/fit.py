@@ -13,11 +13,23 @@ half-sample hold), R the torque regulator, ``Tr/(s+Tr)`` (order 1) or
 lag (a pulse tach's count difference alone is half a sample).
 
 The residual of a bin is the complex log error ``log(G_model/G_meas)``
-(log magnitude and wrapped phase), weighted by the inverse of its variance
-``rel_error^2`` from the coherence (:mod:`recgen.identify.frf`), so that
+(log magnitude and wrapped phase), weighted by the inverse of its standard
+deviation, so that
 ``scipy.optimize.least_squares`` minimises a chi-square and the parameter
 standard errors follow from the Jacobian, ``cov = s^2 (J^T J)^-1`` with
-``s^2`` the reduced chi-square.
+``s^2`` the reduced chi-square when above 1 (the model misses the data by
+more than their noise; below 1 the segments' own noise stands). The weight
+of a bin is the FRF's own noise (:mod:`recgen.identify.frf`, ``noise_*``):
+its absolute size over the model's ``|G|`` (a refit once the model is
+known), not the measured one, which would favour bins that came out high.
+``benchmarks/bench_identify_coverage.py`` checks the 95 % intervals hold
+the truth 95 % of the time.
+
+Further modes (a chain of inertias): the motor's mobility is the product of
+one two-inertia factor per mode, the first shaft's torque ``1 - J1 s G_w``;
+a mode is added where the normalised residuals are largest while it lowers
+the chi-square clearly (:func:`identify`), and :func:`chain_from_modes`
+turns the modes into the chain's inertias and springs (Cauer form).
 
 The delay is found two ways. **Sequential** (thesis sec. 5.1.3): fit the
 magnitudes with no delay (a delay has none), then add linear phase until
@@ -69,9 +81,32 @@ _BOUNDS = {
 _POSITIVE = ("resonance", "antiresonance", "inertia", "damping_ratio", "bandwidth")
 
 
-def _names(order: int) -> tuple[str, ...]:
+def _names(order: int, modes: int = 1) -> tuple[str, ...]:
     extra = ("regulator_damping",) if order == 2 else ()
-    return (*_POSITIVE, *extra, "delay", "speed_delay")
+    more = tuple(
+        f"{key}_{k}"
+        for k in range(2, modes + 1)
+        for key in ("resonance", "antiresonance", "damping_ratio")
+    )
+    return (*_POSITIVE, *extra, *more, "delay", "speed_delay")
+
+
+def _bounds(name: str) -> tuple[float, float]:
+    """Search bounds of a parameter; a further mode's take the first mode's."""
+    return _BOUNDS[name.rsplit("_", 1)[0] if name[-1].isdigit() else name]
+
+
+def mode_count(p: dict) -> int:
+    """Modes in a parameter set: 1 plus each ``resonance_k``."""
+    return 1 + sum(1 for k in p if k.startswith("resonance_"))
+
+
+def modes_of(p: dict) -> list[tuple[float, float, float]]:
+    """(resonance, anti-resonance, damping ratio) of every mode, lowest resonance first."""
+    out = [(p["resonance"], p["antiresonance"], p["damping_ratio"])]
+    for k in range(2, mode_count(p) + 1):
+        out.append((p[f"resonance_{k}"], p[f"antiresonance_{k}"], p[f"damping_ratio_{k}"]))
+    return sorted(out)
 
 
 def model_response(p: dict, w: np.ndarray, sample_time: float, order: int):
@@ -90,9 +125,28 @@ def _response(p: dict, s: np.ndarray, hold: np.ndarray, order: int):
         reg = wr * wr / (s * s + 2.0 * zr * wr * s + wr * wr)
     den = s * s + 2.0 * z * w0 * s + w0 * w0
     path = hold * reg * np.exp(-s * p["delay"])
+    if "resonance_2" in p:
+        return _chain_response(p, s, path)
     g_t = path * (1.0 - (wz / w0) ** 2) * (w0 * w0 + 2.0 * z * w0 * s) / den
     num_w = (w0 / wz) ** 2 * (s * s + 2.0 * z * wz * wz / w0 * s + wz * wz)
     g_w = path * np.exp(-s * p["speed_delay"]) * num_w / (jt * s * den)
+    return g_t, g_w
+
+
+def _chain_response(p: dict, s: np.ndarray, path: np.ndarray):
+    """Several modes: the motor's mobility is the product of one factor per mode (the
+    poles and zeros of a chain driven at one end interlace), each factor the two-inertia
+    one with its own w0, wz, zeta; the first shaft carries the motor torque less what
+    accelerates the motor, ``1 - J1 s G_w`` with ``J1 = JT prod (wz/w0)^2``."""
+    jt = p["inertia"]
+    mobility = 1.0 / (jt * s)
+    j1 = jt
+    for w0, wz, z in modes_of(p):
+        num = (w0 / wz) ** 2 * (s * s + 2.0 * z * wz * wz / w0 * s + wz * wz)
+        mobility = mobility * num / (s * s + 2.0 * z * w0 * s + w0 * w0)
+        j1 *= (wz / w0) ** 2
+    g_t = path * (1.0 - j1 * s * mobility)
+    g_w = path * np.exp(-s * p["speed_delay"]) * mobility
     return g_t, g_w
 
 
@@ -131,6 +185,14 @@ class Fit:
     sequential_speed_delay: float
     torque_fit_percent: float
     speed_fit_percent: float
+    #: the fitted parameters in the order of ``correlation``'s rows
+    names: tuple[str, ...] = ()
+    correlation: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    #: parameters that ran to a search bound (their standard error means nothing)
+    at_bound: tuple[str, ...] = ()
+    #: normalised complex log errors per channel (torque, speed) on the fitted bins:
+    #: real and imaginary parts each unit variance where the model is right
+    residuals: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
 
     @property
     def reduced_chi2(self) -> float:
@@ -147,10 +209,16 @@ class Identification:
     chosen: int
     coherence_min: float
     notes: tuple[str, ...] = field(default=())
+    #: the chosen order's fit with every further mode the data show, when there is one
+    multimode: Fit | None = None
 
     @property
     def fit(self) -> Fit:
-        return self.fits[self.chosen]
+        return self.multimode if self.multimode is not None else self.fits[self.chosen]
+
+    @property
+    def modes(self) -> int:
+        return mode_count(self.fit.values)
 
     @property
     def fitted(self) -> np.ndarray:
@@ -166,7 +234,9 @@ class Identification:
 class _Problem:
     """The data of one fit: measured FRFs and weights on the band."""
 
-    def __init__(self, frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int) -> None:
+    def __init__(
+        self, frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int, modes: int = 1
+    ) -> None:
         bt, bs = band
         self.w = frf.w[bt | bs]  # the model is evaluated on the union, each channel on its bins
         self.kt = bt[bt | bs]
@@ -177,14 +247,29 @@ class _Problem:
         self.s = frf.speed[bs]
         self.inv_t = 1.0 / self.t
         self.inv_s = 1.0 / self.s
-        self.wt = 1.0 / np.maximum(frf.rel_error_torque[bt], 1e-4)
-        self.ws = 1.0 / np.maximum(frf.rel_error_speed[bs], 1e-4)
+        # each of a bin's two real residuals (log magnitude, phase) has noise / sqrt(2);
+        # the noise in absolute terms (|G| times it) is what the segments measured
+        self.abs_t = frf.noise_torque[bt] * np.abs(self.t) / np.sqrt(2.0)
+        self.abs_s = frf.noise_speed[bs] * np.abs(self.s) / np.sqrt(2.0)
+        self.reweight(None)
         self.coh = np.concatenate([frf.coherence_torque[bt], frf.coherence_speed[bs]])
         self.dt = frf.sample_time
         self.s_jw = 1j * self.w
         self.hold = (1.0 - np.exp(-self.s_jw * self.dt)) / (self.s_jw * self.dt)
         self.order = order
-        self.names = _names(order)
+        self.names = _names(order, modes)
+
+    def reweight(self, p: dict | None) -> None:
+        """Weights 1/sigma of the log error: the absolute noise over |G| of the model ``p``
+        (None: of the measurement). Over the measured |G| a bin that came out high
+        would weigh more and pull the fit up; over the model's it does not."""
+        if p is None:
+            gt, gs = np.abs(self.t), np.abs(self.s)
+        else:
+            gt, gs = (np.abs(g) for g in _response(p, self.s_jw, self.hold, self.order))
+            gt, gs = gt[self.kt], gs[self.ks]
+        self.wt = gt / np.maximum(self.abs_t, 1e-7 * gt)
+        self.ws = gs / np.maximum(self.abs_s, 1e-7 * gs)
 
     def unpack(self, x: np.ndarray, free: tuple[str, ...], fixed: dict) -> dict:
         p = dict(fixed)
@@ -242,8 +327,8 @@ def _solve(prob: _Problem, p0: dict, free: tuple[str, ...], parts: str, ftol: fl
     def fun(x):
         return prob.residual(prob.unpack(x, free, fixed), parts)
 
-    lo = np.array([_BOUNDS[n][0] for n in free])
-    hi = np.array([_BOUNDS[n][1] for n in free])
+    lo = np.array([_bounds(n)[0] for n in free])
+    hi = np.array([_bounds(n)[1] for n in free])
     x0 = np.clip(prob.pack(p0, free), lo + 1e-9, hi - 1e-9)
     res = scipy.optimize.least_squares(fun, x0, bounds=(lo, hi), x_scale="jac", ftol=ftol)
     return prob.unpack(res.x, free, fixed), res
@@ -269,9 +354,18 @@ def _scan_delay(prob: _Problem, p: dict, channel: str) -> float:
     return float(best.x)
 
 
-def fit_order(frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int) -> Fit:
-    """Sequential (sec. 5.1.3) then joint fit of one regulator order."""
-    prob = _Problem(frf, band, order)
+def _joint(prob: _Problem, p0: dict):
+    """Every parameter from ``p0``, then once more with the weights of that fit's model."""
+    p, res = _solve(prob, p0, prob.names, "both")
+    prob.reweight(p)
+    p, res = _solve(prob, p, prob.names, "both")
+    prob.reweight(None)
+    return p, res
+
+
+def _sequential(prob: _Problem, order: int, start: dict | None):
+    """Start values of the joint fit: magnitudes, then linear phase (sec. 5.1.3), and
+    ``start``; with the sequential delays of both channels."""
     base = _start(prob)
     shape_free = tuple(n for n in prob.names if n not in ("delay", "speed_delay"))
     best = None
@@ -286,18 +380,64 @@ def fit_order(frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int) -> Fit:
     td = _scan_delay(prob, p_mag, "torque")
     td_speed = _scan_delay(prob, p_mag, "speed")
     p_seq = dict(p_mag, delay=td, speed_delay=td_speed - td)
-    p, res = _solve(prob, p_seq, prob.names, "both")
+    candidates = [p_seq]
+    if start is not None:
+        other = {k: v for k, v in start.items() if k in prob.names}
+        other.setdefault("regulator_damping", 0.7)
+        candidates.append({k: other[k] for k in prob.names})
+    return candidates, td, td_speed
+
+
+def fit_order(
+    frf: Frf,
+    band: tuple[np.ndarray, np.ndarray],
+    order: int,
+    start: dict | None = None,
+    modes: int = 1,
+) -> Fit:
+    """Sequential (sec. 5.1.3) then joint fit of one regulator order.
+
+    ``start``: another fit's values (the other order's) to start a second joint fit from;
+    the lower chi-square wins (a noisy FRF has local minima the sequential path falls in).
+    ``modes`` > 1: the chain model of that many modes, from ``start`` alone (which holds
+    every mode's values; the sequential delays are the start's).
+    """
+    prob = _Problem(frf, band, order, modes)
+    if modes > 1:
+        p0 = dict(start)
+        p0.setdefault("regulator_damping", 0.7)
+        candidates = [{k: p0[k] for k in prob.names}]
+        td = float(p0["delay"])
+        td_speed = td + float(p0["speed_delay"])
+    else:
+        candidates, td, td_speed = _sequential(prob, order, start)
+    p = res = None
+    for p0 in candidates:
+        p1, res1 = _joint(prob, p0)
+        if res is None or res1.cost < res.cost:
+            p, res = p1, res1
+    prob.reweight(p)
     jac = res.jac
     dof = res.fun.size - len(prob.names)
     chi2 = float(2.0 * res.cost)
+    scale = max(chi2 / max(dof, 1), 1.0)  # never claim less noise than the segments showed
     try:
-        cov = np.linalg.inv(jac.T @ jac) * (chi2 / max(dof, 1))
+        cov = np.linalg.inv(jac.T @ jac) * scale
         sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            corr = np.nan_to_num(cov / np.outer(sig, sig))
     except np.linalg.LinAlgError:
         sig = np.full(len(prob.names), np.inf)
+        corr = np.ones((len(prob.names), len(prob.names)))
     stderr = {}
     for name, sx in zip(prob.names, sig, strict=True):
         stderr[name] = float(sx * _MS if name in ("delay", "speed_delay") else p[name] * sx)
+    x = prob.pack(p, prob.names)
+    at_bound = tuple(
+        n
+        for n, xv in zip(prob.names, x, strict=True)
+        if min(xv - _bounds(n)[0], _bounds(n)[1] - xv) <= 1e-6 * max(1.0, abs(xv))
+    )
     et, es = prob.errors(p)
     db = 20.0 / np.log(10.0) * np.concatenate([et.real, es.real])
     deg = np.degrees(np.concatenate([et.imag, es.imag]))
@@ -316,6 +456,10 @@ def fit_order(frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int) -> Fit:
         sequential_speed_delay=td_speed - td,
         torque_fit_percent=_fit_percent(prob.t, gt, prob.wt),
         speed_fit_percent=_fit_percent(prob.s, gs, prob.ws),
+        names=prob.names,
+        correlation=corr,
+        at_bound=at_bound,
+        residuals=(et * prob.wt, es * prob.ws),
     )
 
 
@@ -325,13 +469,32 @@ def _fit_percent(meas: np.ndarray, model: np.ndarray, wgt: np.ndarray) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(rel) / np.linalg.norm(wgt)))
 
 
-def identify(frf: Frf) -> Identification:
+def _given(frf: Frf, trace) -> str:
+    """What the user recorded, in words: periods or seconds, and the excitation's level."""
+    dt = frf.sample_time
+    if trace is None:
+        return f"{frf.averages} averages"
+    from recgen.identify.traces import prbs_amplitude
+
+    level = prbs_amplitude(trace.excitation if trace.excitation is not None else trace.input)
+    if frf.period_samples:
+        periods = trace.time.size / frf.period_samples
+        length = f"{periods:.3g} PRBS periods ({trace.duration:.3g} s)"
+    else:
+        length = f"{trace.duration:.3g} s"
+    return f"{length} at {level:.3g} pu, logged every {dt * 1e3:.3g} ms"
+
+
+def identify(frf: Frf, trace=None) -> Identification:
     """Fit both regulator orders; choose the second only when it fits clearly better.
 
     Parameters
     ----------
     frf : Frf
         The open-loop frequency response estimated from the traces.
+    trace : Trace, optional
+        The trace it came from: its record length and excitation level go into the
+        message when too few bins are coherent.
 
     Returns
     -------
@@ -344,16 +507,160 @@ def identify(frf: Frf) -> Identification:
         When too few points have enough coherence to fit.
     """
     band = fit_band(frf)
+    notes = []
+    hold = None
+    if trace is not None:
+        from recgen.identify.traces import torque_hold
+
+        hold = torque_hold(trace)
+    if hold is not None:
+        images = np.zeros(frf.w.size, dtype=bool)
+        for f in hold.images_hz():
+            w_image = 2.0 * np.pi * f
+            images |= np.abs(frf.w - w_image) <= max(0.02 * w_image, 2.5 * frf.w[0])
+        band = (band[0] & ~images, band[1] & ~images)
+        notes.append(
+            f"{hold.sentence()}; {int(images.sum())} bins about those images left out of the fit"
+        )
+    excited = int(np.count_nonzero(frf.band & (frf.w <= 0.5 * np.pi / frf.sample_time)))
     for name, b in zip(("shaft torque", "motor speed"), band, strict=True):
         if np.count_nonzero(b) < 12:
             raise DesignError(
-                f"only {np.count_nonzero(b)} frequency bins of the {name} response have "
-                f"coherence above {COHERENCE_FLOOR}: raise the PRBS amplitude, record more "
-                "periods, or check the column"
+                f"only {np.count_nonzero(b)} of {excited} excited frequency bins of the {name} "
+                f"response have coherence above {COHERENCE_FLOOR} (12 are needed): the {name} "
+                f"signal is too noisy for {_given(frf, trace)}; raise the PRBS amplitude, "
+                "record more periods, or check the column"
             )
-    fits = {order: fit_order(frf, band, order) for order in (1, 2)}
-    chosen = 2 if fits[2].chi2 < ORDER2_GAIN * fits[1].chi2 else 1
+    first = fit_order(frf, band, 1)
+    second = fit_order(frf, band, 2, start=first.values)
+    if second.chi2 < 0.5 * first.chi2:  # the first fell in a local minimum the second avoided
+        first = fit_order(frf, band, 1, start=second.values)
+    fits = {1: first, 2: second}
+    chosen = 2 if second.chi2 < ORDER2_GAIN * first.chi2 and not second.at_bound else 1
     coh = np.concatenate([frf.coherence_torque[band[0]], frf.coherence_speed[band[1]]])
+    multimode = _further_modes(frf, band, fits[chosen])
     return Identification(
-        frf=frf, band=band, fits=fits, chosen=chosen, coherence_min=float(coh.min())
+        frf=frf,
+        band=band,
+        fits=fits,
+        chosen=chosen,
+        coherence_min=float(coh.min()),
+        notes=tuple(notes),
+        multimode=multimode,
     )
+
+
+#: Most modes fitted (the first and two more).
+MAX_MODES = 3
+#: A further mode is tried when the fit misses the data by this chi-square per degree of
+#: freedom, and kept when it takes the chi-square below MODE_GAIN of the fit without it.
+MODE_TRIAL_CHI2 = 1.5
+MODE_GAIN = 0.7
+
+
+def _further_modes(frf: Frf, band, fit: Fit) -> Fit | None:
+    """The chain fit with every further mode the residuals show, or None when none helps.
+
+    Each try starts a new pole/zero pair where the normalised residuals are largest
+    (5 bins smoothed), the resonance there or just above; kept only when it lowers the
+    chi-square clearly, no value of it is at a bound, and it is not the first mode again.
+    """
+    best = None
+    current = fit
+    while mode_count(current.values) < MAX_MODES and current.reduced_chi2 > MODE_TRIAL_CHI2:
+        k = mode_count(current.values) + 1
+        w_star = _worst_frequency(frf, band, current)
+        trial = None
+        for w0, wz in ((w_star, 0.92 * w_star), (1.08 * w_star, w_star)):
+            start = dict(current.values)
+            start.update({f"resonance_{k}": w0, f"antiresonance_{k}": wz,
+                          f"damping_ratio_{k}": 0.02})  # fmt: skip
+            candidate = _relabel(fit_order(frf, band, current.order, start=start, modes=k))
+            if trial is None or candidate.chi2 < trial.chi2:
+                trial = candidate
+        pairs = modes_of(trial.values)
+        distinct = all(b[0] > 1.05 * a[0] for a, b in zip(pairs, pairs[1:], strict=False))
+        if trial.chi2 >= MODE_GAIN * current.chi2 or trial.at_bound or not distinct:
+            break
+        best = current = trial
+    if best is None:
+        return None
+    from dataclasses import replace
+
+    return replace(  # the delay of sec. 5.1.3 is the single mode's (magnitudes first)
+        best,
+        sequential_delay=fit.sequential_delay,
+        sequential_speed_delay=fit.sequential_speed_delay,
+    )
+
+
+def _worst_frequency(frf: Frf, band, fit: Fit) -> float:
+    """Where the normalised residuals are largest, 5 bins smoothed (rad/s)."""
+    best, at = -1.0, float(frf.w[band[0]][0])
+    for res, b in zip(fit.residuals, band, strict=True):
+        if res.size < 5:
+            continue
+        e = np.convolve(np.abs(res) ** 2, np.ones(5) / 5.0, mode="same")
+        i = int(np.argmax(e))
+        if e[i] > best:
+            best, at = float(e[i]), float(frf.w[b][i])
+    return at
+
+
+def _relabel(fit: Fit) -> Fit:
+    """The same fit with its modes renamed lowest resonance first (``resonance`` the
+    first mode, the one the two-inertia drive file holds)."""
+    from dataclasses import replace
+
+    count = mode_count(fit.values)
+    keys = [("resonance", "antiresonance", "damping_ratio")]
+    keys += [(f"resonance_{k}", f"antiresonance_{k}", f"damping_ratio_{k}")
+             for k in range(2, count + 1)]  # fmt: skip
+    order = sorted(range(count), key=lambda i: fit.values[keys[i][0]])
+    rename = {}
+    for new, old in enumerate(order):
+        for a, b in zip(keys[old], keys[new], strict=True):
+            rename[a] = b
+    names = tuple(rename.get(n, n) for n in fit.names)
+    return replace(
+        fit,
+        values={rename.get(k, k): v for k, v in fit.values.items()},
+        stderr={rename.get(k, k): v for k, v in fit.stderr.items()},
+        names=names,
+        at_bound=tuple(rename.get(n, n) for n in fit.at_bound),
+    )
+
+
+def chain_from_modes(
+    inertia: float, modes: list[tuple[float, float, float]]
+) -> tuple[list[float], list[float]]:
+    """The chain of inertias and springs (per unit) whose motor sees these modes.
+
+    Cauer's continued fraction of the motor's undamped impedance
+    ``Z(s) = JT s prod (s^2 + w0^2) / prod ((w0/wz)^2 (s^2 + wz^2))`` about infinity:
+    ``Z = J1 s + 1 / (s/K1 + 1 / (J2 s + ...))``, one inertia and one spring per step
+    (the poles and zeros interlace for a chain, so every element comes out positive).
+    Worked in ``s / w_ref`` (``w_ref`` the first resonance) to keep the coefficients in range.
+    """
+    from numpy.polynomial import polynomial as P
+
+    w_ref = modes[0][0]
+    num = np.array([0.0, inertia * w_ref])  # JT w_ref sigma
+    den = np.array([1.0])
+    for w0, wz, _ in modes:
+        num = P.polymul(num, [(w0 / w_ref) ** 2, 0.0, 1.0])
+        den = P.polymul(den, np.array([(wz / w_ref) ** 2, 0.0, 1.0]) * (w0 / wz) ** 2)
+    inertias, springs = [], []
+    high, low = num, den  # Z = high / low; each step takes sigma * lead(high)/lead(low)
+    for step in range(2 * len(modes) + 1):
+        coef = high[-1] / low[-1]
+        rest = P.polysub(high, P.polymul([0.0, coef], low))
+        rest = rest[: len(high) - 1]  # the leading term cancels exactly
+        if step % 2 == 0:
+            inertias.append(coef / w_ref)
+        else:
+            springs.append(w_ref / coef)
+        high, low = low, np.trim_zeros(rest, "b")
+        if not low.size or np.all(low == 0.0):
+            break
+    return inertias, springs

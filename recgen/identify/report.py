@@ -6,8 +6,9 @@ its ``damping`` when the second-order one fitted clearly better) and its
 delay, each value followed by its standard error as a comment. The drive
 file's other sections come from the ``--closed-loop`` drive (its speed
 regulator is the one that ran; its mechanics and torque regulator are
-replaced); without one, a conventional speed regulator at 20/10 rad/s is
-written and marked as not measured.
+replaced), with its comments and layout (tomlkit); without one, a
+conventional speed regulator at 20/10 rad/s is written and marked as not
+measured.
 """
 
 from __future__ import annotations
@@ -60,8 +61,16 @@ def _fit_dict(fit) -> dict:
     return out
 
 
-def report_dict(ident: Identification, trace, closed_loop_path: str | None) -> dict:
-    """The ``--json`` object: the contract's keys first, then how they were found."""
+def report_dict(ident: Identification, trace, closed_loop_path: str | None, adequacy=None) -> dict:
+    """The ``--json`` object: the contract's keys first, then how they were found.
+
+    ``adequacy`` (:class:`~recgen.identify.adequacy.Adequacy`, judged here when None)
+    becomes the ``adequacy`` object.
+    """
+    from recgen.identify.adequacy import judge
+
+    if adequacy is None:
+        adequacy = judge(ident, trace)
     fit = ident.fit
     v, e = fit.values, fit.stderr
     frf = ident.frf
@@ -114,9 +123,32 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None) -> d
             "extra_delay_of_first_order_s": first.values["delay"] - second.values["delay"],
             "chi2_ratio_second_to_first": second.chi2 / first.chi2,
             "chosen_order": ident.chosen,
-            "rule": "second order only when its chi-square is below 0.8 of the first's",
+            "rule": "second order only when its chi-square is below 0.8 of the first's "
+            "and none of its values is at a search bound",
         },
+        "adequacy": adequacy.as_dict(),
+        "notes": list(ident.notes),
+        "modes": _modes_list(fit),
+        "modes_observed_up_to_rad_s": float(frf.w[ident.fitted].max()),
+        "modes_above_band": "not observed",
     }
+    return out
+
+
+def _modes_list(fit) -> list[dict]:
+    """``modes[]``: every mode fitted, lowest first, each with its standard errors."""
+    from recgen.identify.fit import mode_count
+
+    out = []
+    for k in range(1, mode_count(fit.values) + 1):
+        suffix = "" if k == 1 else f"_{k}"
+        item = {}
+        for key, json_key in (("resonance", "resonance_rad_s"),
+                              ("antiresonance", "antiresonance_rad_s"),
+                              ("damping_ratio", "damping_ratio")):  # fmt: skip
+            item[json_key] = fit.values[key + suffix]
+            item[json_key + "_stderr"] = fit.stderr[key + suffix]
+        out.append(item)
     return out
 
 
@@ -164,13 +196,24 @@ def _toml_table(name: str, table: dict, header: str = "") -> list[str]:
 
 
 def drive_toml(
-    ident: Identification, trace, name: str, closed_loop_path: str | None, version: str
+    ident: Identification,
+    trace,
+    name: str,
+    closed_loop_path: str | None,
+    version: str,
+    adequacy=None,
 ) -> str:
-    """The identified drive file (see the module text)."""
+    """The identified drive file (see the module text).
+
+    A fit the data do not support (``adequacy`` inadequate: written under --force only)
+    gets a header that says so and why.
+    """
     import tomllib
 
     fit, first = ident.fit, ident.fits[1]
-    v, e = fit.values, fit.stderr
+    if fit.order == 1:
+        first = fit  # with every mode fitted, when there are several
+    v = fit.values
     frf = ident.frf
     source = {}
     if closed_loop_path is not None:
@@ -185,17 +228,11 @@ def drive_toml(
         f"{ident.fitted_bins} bins fitted, coherence >= {_num(ident.coherence_min)}",
         f"# Fit: order {fit.order} regulator, rms {_num(fit.rms_db)} dB / {_num(fit.rms_deg)} deg,"
         f" reduced chi-square {_num(fit.reduced_chi2)}. Comments give +/- one standard error.",
+        *_refusal_lines(adequacy),
         "",
         *_toml_table("drive", drive),
         "",
-        "[mechanics]",
-        "# identified, statistics form",
-        f'resonance = "{_num(v["resonance"])} rad/s"  # +/- {_num(e["resonance"])} rad/s',
-        f'antiresonance = "{_num(v["antiresonance"])} rad/s"  '
-        f"# +/- {_num(e['antiresonance'])} rad/s",
-        f"inertia = {_num(v['inertia'])}  # +/- {_num(e['inertia'])} s (total, per unit)",
-        f"damping_ratio = {_num(min(max(v['damping_ratio'], 0.0), 0.99))}  "
-        f"# +/- {_num(e['damping_ratio'])}",
+        *_mechanics_lines(fit),
         "",
         "[torque_regulator]",
     ]
@@ -231,7 +268,100 @@ def drive_toml(
             lines += ["", *_toml_table(section, table)]
     if not math.isfinite(v["resonance"]):
         raise ValueError("non-finite identified value")
-    return "\n".join(lines) + "\n"
+    text = "\n".join(lines) + "\n"
+    if closed_loop_path is None:
+        return text
+    return _keep_comments(text, Path(closed_loop_path).read_text(encoding="utf-8"))
+
+
+#: The sections identify replaces in the drive file it extends; the rest is kept as written.
+_IDENTIFIED = ("mechanics", "torque_regulator")
+
+
+def _keep_comments(generated: str, source: str) -> str:
+    """The ``--closed-loop`` file with its comments and layout (tomlkit), its identified
+    sections replaced by those of ``generated``, under ``generated``'s header comment."""
+    import tomlkit
+
+    header, _, body = generated.partition("\n\n")
+    new = tomlkit.parse(body)
+    doc = tomlkit.parse(source)
+    if "drive" not in doc:
+        doc["drive"] = new["drive"]
+    elif "name" not in doc["drive"]:
+        doc["drive"]["name"] = new["drive"]["name"]
+    for section in (*_IDENTIFIED, "speed_regulator"):
+        if section in _IDENTIFIED or section not in doc:
+            doc[section] = new[section]
+    return header + "\n\n" + tomlkit.dumps(doc).rstrip("\n") + "\n"
+
+
+def _mechanics_lines(fit) -> list[str]:
+    """``[mechanics]``: the statistics form for one mode; for several, the chain of
+    inertias whose motor sees them (:func:`recgen.identify.fit.chain_from_modes`)."""
+    from recgen.identify.fit import chain_from_modes, mode_count, modes_of
+
+    v, e = fit.values, fit.stderr
+    if mode_count(v) == 1:
+        return [
+            "[mechanics]",
+            "# identified, statistics form",
+            f'resonance = "{_num(v["resonance"])} rad/s"  # +/- {_num(e["resonance"])} rad/s',
+            f'antiresonance = "{_num(v["antiresonance"])} rad/s"  '
+            f"# +/- {_num(e['antiresonance'])} rad/s",
+            f"inertia = {_num(v['inertia'])}  # +/- {_num(e['inertia'])} s (total, per unit)",
+            f"damping_ratio = {_num(min(max(v['damping_ratio'], 0.0), 0.99))}  "
+            f"# +/- {_num(e['damping_ratio'])}",
+        ]
+    modes = modes_of(v)
+    inertias, springs = chain_from_modes(v["inertia"], modes)
+    # stiffness-proportional damping, matched to the first mode's damping ratio
+    alpha = 2.0 * max(modes[0][2], 0.0) / modes[0][0]
+    lines = [
+        "[mechanics]",
+        f"# identified: {len(modes)} modes seen at the motor, written as the chain of "
+        f"{len(inertias)} inertias that has them (Cauer form, per unit on the motor shaft);",
+        "# spring damping proportional to stiffness, matched to the first mode's damping",
+    ]
+    for k, (w0, wz, z) in enumerate(modes, start=1):
+        suffix = "" if k == 1 else f"_{k}"
+        lines.append(
+            f"# mode {k}: resonance {_num(w0)} +/- {_num(e['resonance' + suffix])} rad/s, "
+            f"anti-resonance {_num(wz)} +/- {_num(e['antiresonance' + suffix])} rad/s, "
+            f"damping ratio {_num(z)} +/- {_num(e['damping_ratio' + suffix])}"
+        )
+    lines.append("mode = 1")
+    names = ["motor", *(f"inertia_{k}" for k in range(2, len(inertias) + 1))]
+    for name, j in zip(names, inertias, strict=True):
+        lines += ["", "[[mechanics.inertia]]", f'name = "{name}"', f"inertia_pu = {_num(j)}"]
+        if name == names[-1]:
+            lines.append("load_share = 1.0  # the load at the far end (not identified)")
+    for k, kk in enumerate(springs):
+        lines += [
+            "",
+            "[[mechanics.spring]]",
+            f'between = ["{names[k]}", "{names[k + 1]}"]',
+            f"stiffness_pu = {_num(kk)}",
+            f"damping_pu = {_num(alpha * kk)}",
+        ]
+        if k == 0:
+            lines.append("sensor = true")
+    return lines
+
+
+def _refusal_lines(adequacy) -> list[str]:
+    """Header lines: the verdict's notes, and why it was refused when written under --force."""
+    import textwrap
+
+    if adequacy is None:
+        return []
+    lines = []
+    for note in adequacy.notes:
+        lines += ["# " + line for line in textwrap.wrap("Note: " + note, 94)]
+    if adequacy.adequate:
+        return lines
+    text = "REFUSED by the adequacy check, written because of --force: " + adequacy.sentence()
+    return [*lines, "#", *("# " + line for line in textwrap.wrap(text, 94))]
 
 
 def frf_csv(ident: Identification) -> str:
