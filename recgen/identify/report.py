@@ -213,7 +213,7 @@ def drive_toml(
     fit, first = ident.fit, ident.fits[1]
     if fit.order == 1:
         first = fit  # with every mode fitted, when there are several
-    v = fit.values
+    v, e = fit.values, fit.stderr
     frf = ident.frf
     source = {}
     if closed_loop_path is not None:
