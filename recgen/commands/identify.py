@@ -180,7 +180,13 @@ def run(args: argparse.Namespace) -> int:
     with contextlib.redirect_stdout(stream):
         # every option build.run reads (its own parser's defaults), -q passed on
         ns = argparse.Namespace(
-            config=str(out), output=None, variant=None, core=None, json=False, quiet=args.quiet
+            config=str(out),
+            output=None,
+            variant=None,
+            core=None,
+            json=False,
+            compare=False,
+            quiet=args.quiet,
         )
         return build.run(ns)
 
