@@ -12,7 +12,18 @@ import math
 
 __all__ = ["sampled_rows", "chapter7_rows", "safe_range_rows", "chart_rows", "format_what_runs"]
 
-SAMPLED_HEAD = ("loop", "as", "stable", "min zeta", "GM dB", "PM deg", "frame")
+SAMPLED_HEAD = (
+    "loop",
+    "as",
+    "stable",
+    "min zeta",
+    "GM dB",
+    "PM deg",
+    "disk GM dB",
+    "disk PM deg",
+    "delay margin",
+    "frame",
+)
 SAFE_HEAD = (
     "dynamics",
     "delay (floor)",
@@ -42,6 +53,14 @@ def _n(x, fmt: str = ".2f", none: str = "-") -> str:
     return format(x, fmt)
 
 
+def _delay_cell(r) -> str:
+    """Delay margin as "2.43 ms (2.4 T)": seconds and samples of the loop's period."""
+    d = r.delay_margin_s
+    if d is None or not math.isfinite(d):
+        return "-"
+    return f"{1e3 * d:.2f} ms ({d / r.frame_period_s:.1f} T)"
+
+
 def sampled_rows(design) -> list[tuple[str, ...]]:
     """Continuous vs discrete vs each variant, per configured-rate design-plant loop."""
     rows = []
@@ -57,6 +76,9 @@ def sampled_rows(design) -> list[tuple[str, ...]]:
                 _n(s.continuous_gain_margin_db, ".1f"),
                 _n(s.continuous_phase_margin_deg, ".1f"),
                 "-",
+                "-",
+                "-",
+                "-",
             )
         )
         for name, r in (("discrete", s.discrete), *s.variants.items()):
@@ -68,11 +90,14 @@ def sampled_rows(design) -> list[tuple[str, ...]]:
                     _n(r.min_resonant_damping, ".3f"),
                     _n(r.gain_margin_db, ".1f"),
                     _n(r.phase_margin_deg, ".1f"),
+                    _n(r.disk_gain_margin_db, ".1f"),
+                    _n(r.disk_phase_margin_deg, ".1f"),
+                    _delay_cell(r),
                     f"{1e3 * r.frame_period_s:g} ms",
                 )
             )
         for v, why in s.errors.items():
-            rows.append((label, v, "not implementable", why, "-", "-", "-"))
+            rows.append((label, v, "not implementable", why, *("-",) * (len(SAMPLED_HEAD) - 4)))
     return rows
 
 
@@ -186,7 +211,8 @@ def format_what_runs(design) -> list[str]:
             "",
             "Sampled loops as they run (exact ZOH plant, delay as whole samples plus its fraction, "
             "speed regulator at notch.sample_time, each variant's stored coefficients; margins "
-            "with the loop broken at the torque reference):",
+            "with the loop broken at the torque reference; disk margins balanced (skew 0); "
+            "delay margin: the least extra delay over all gain crossovers, T the frame period):",
         ]
         out += _table(SAMPLED_HEAD, sampled_rows(design))
     if design.chapter7 is not None:

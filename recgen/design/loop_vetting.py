@@ -16,6 +16,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
+import scipy.optimize
 
 from recgen.design.delay_margins import Margins, loop_margins, rhp_roots_exact_delay
 from recgen.design.loop_plant import (
@@ -39,6 +41,9 @@ __all__ = [
     "Stage",
     "LoopResult",
     "rigid_body_target",
+    "BANDWIDTH_GAIN",
+    "speed_bandwidth",
+    "first_antiresonance",
     "vet_loop",
     "vet_drive",
     "vet_multimass",
@@ -124,6 +129,17 @@ class LoopResult:
     speed_response_peak_exact_delay: Peak | None
     configured: bool = True
     notes: tuple[str, ...] = field(default=())
+    #: -3 dB frequency of speed reference -> motor speed, all loops closed, exact delay
+    speed_bandwidth_rad_s: float | None = None
+    #: first anti-resonance of the plant (torque -> motor speed zeros), rad/s
+    antiresonance_rad_s: float | None = None
+
+    @property
+    def bandwidth_over_antiresonance(self) -> float | None:
+        """The autotuners' figure of merit: speed-loop bandwidth over the first anti-resonance."""
+        if self.speed_bandwidth_rad_s is None or not self.antiresonance_rad_s:
+            return None
+        return self.speed_bandwidth_rad_s / self.antiresonance_rad_s
 
     @property
     def final(self) -> Stage:
@@ -215,6 +231,9 @@ class LoopResult:
             "torque_response_peak_exact_delay": _opt(self.torque_response_peak_exact_delay),
             "speed_response_peak_exact_delay": _opt(self.speed_response_peak_exact_delay),
             "stages": [s.to_dict() for s in self.stages],
+            "speed_bandwidth_rad_s": self.speed_bandwidth_rad_s,
+            "antiresonance_rad_s": self.antiresonance_rad_s,
+            "bandwidth_over_antiresonance": self.bandwidth_over_antiresonance,
             "notes": list(self.notes),
         }
 
@@ -275,6 +294,11 @@ def vet_loop(
     peaks = _response_peaks(blocks, band) if responses else (None, None, None, None)
     if stages[-1].stable and not stages[-1].stable_exact_delay:
         notes.append("stable in the Pade model but unstable with the exact delay")
+    bandwidth = None
+    if responses and all(s.stable_exact_delay for s in stages):
+        bandwidth = speed_bandwidth(blocks, reg.outer, margin_range[1])
+        if bandwidth is None:
+            notes.append("speed reference -> speed stays above -3 dB: no bandwidth found")
     final = stages[-1].closed_loop_poles
     target = rigid_body_target(reg)
     return LoopResult(
@@ -294,7 +318,58 @@ def vet_loop(
         speed_response_peak_exact_delay=peaks[3],
         configured=configured,
         notes=tuple(notes),
+        speed_bandwidth_rad_s=bandwidth,
+        antiresonance_rad_s=first_antiresonance(plant) if responses else None,
     )
+
+
+#: |speed / speed reference| at the bandwidth: -3.01 dB (half power).
+BANDWIDTH_GAIN = 1.0 / math.sqrt(2.0)
+
+
+def speed_bandwidth(blocks: _Blocks, outer: float, w_max: float) -> float | None:
+    """-3 dB frequency of the closed speed loop, speed reference -> motor speed, rad/s.
+
+    All loops closed, the delay exact. The response is 1 at DC (integral
+    action); the bandwidth is the lowest frequency where its magnitude falls
+    through ``1/sqrt(2)`` (a resonant peak above 0 dB before it does not
+    count as the edge), refined by Brent's method. None when it never does
+    up to ``w_max``.
+    """
+    w = np.geomspace(1e-3 * outer, w_max, 4000)
+
+    def gain(ww: np.ndarray) -> np.ndarray:
+        return np.abs(blocks.closed_loop(ww, True)[1])
+
+    below = np.nonzero(gain(w) < BANDWIDTH_GAIN)[0]
+    if below.size == 0 or below[0] == 0:
+        return None
+    i = int(below[0])
+    return float(
+        scipy.optimize.brentq(
+            lambda x: float(gain(np.array([x]))[0]) - BANDWIDTH_GAIN, w[i - 1], w[i], rtol=1e-12
+        )
+    )
+
+
+def first_antiresonance(plant: Plant) -> float | None:
+    """The lowest complex zero of torque -> motor speed (the first anti-resonance), rad/s.
+
+    The invariant zeros of ``(a, b, c_w, 0)`` as the finite generalised
+    eigenvalues of ``[[a, b], [c_w, 0]]`` against ``diag(I, 0)``; for a
+    two-inertia drive ``sqrt(K / J2)``.
+    """
+    n = plant.a.shape[0]
+    m = np.zeros((n + 1, n + 1))
+    m[:n, :n] = plant.a
+    m[:n, n] = plant.b
+    m[n, :n] = plant.c_w
+    e = np.zeros((n + 1, n + 1))
+    e[:n, :n] = np.eye(n)
+    z = scipy.linalg.eigvals(m, e)
+    z = z[np.isfinite(z)]
+    z = z[(z.imag > 1e-9 * np.abs(z)) & (np.abs(z) < 1e9)]
+    return float(np.min(np.abs(z))) if z.size else None
 
 
 def _check_compensation(compensation: str, filt: ContinuousFilter | None) -> None:

@@ -75,6 +75,19 @@ def _margin_rows(r: LoopResult) -> list[str]:
     return rows
 
 
+def _bandwidth_line(r: LoopResult) -> str:
+    """The speed-loop bandwidth over the first anti-resonance (the autotuners' figure)."""
+    wz = _num(r.antiresonance_rad_s)
+    if r.speed_bandwidth_rad_s is None:
+        why = "loop unstable" if not r.stable_exact_delay else "never under -3 dB"
+        return f"speed bandwidth: none ({why}); anti-resonance {wz} rad/s"
+    return (
+        f"speed bandwidth {r.speed_bandwidth_rad_s:.2f} rad/s (-3 dB, reference -> motor "
+        f"speed, exact delay) = {_num(r.bandwidth_over_antiresonance, '.3f')} x the first "
+        f"anti-resonance {wz} rad/s"
+    )
+
+
 def _close(a: float, b: float, rel: float = 0.03) -> bool:
     return abs(a - b) <= rel * abs(b)
 
@@ -199,6 +212,7 @@ def format_design(design) -> str:
                 f"damping {p.damping:.4f}"
             )
         out += _margin_rows(r)
+        out.append(f"      {_bandwidth_line(r)}")
     if design.vetting:
         out += ["", "Vetting on fuller or perturbed plants (configured rates, nominal gains):"]
         out += _loop_rows(design.vetting)

@@ -30,6 +30,25 @@ the frequency response ``L(e^{jwT})`` for a single-rate loop; for a
 multi-rate loop (not time-invariant, so no frequency response) the gain
 margin comes from a gain scan of the lifted loop and the phase margin is
 not defined (None).
+
+Beside them, on the same response up to Nyquist, the margins the field
+uses (:func:`disk_margins_from_response`, :func:`delay_margin_from_response`):
+
+* the balanced (skew 0) **disk margin** ``alpha = 1 / max_w |S - 1/2|``
+  with ``S = 1 / (1 + L)`` (``S - 1/2 = (S - T) / 2``), as python-control's
+  ``disk_margins(L, w, skew=0)`` defines it: the loop tolerates any
+  simultaneous gain and phase change ``f`` in the disk
+  ``|(f - 1) / (f + 1)| < alpha / 2``; its gain margin is
+  ``20 log10((1 + alpha/2) / (1 - alpha/2))`` dB and its phase margin
+  ``2 atan(alpha / 2)``;
+* the **delay margin**: the least extra delay that puts a gain crossover on
+  -1, the minimum over *all* gain crossovers ``w_c`` of the phase lag still
+  available there (``arg L + 180 deg``, taken in [0, 360)) over ``w_c``; in
+  seconds and in samples of the loop's period. The extra delay is taken as
+  ``exp(-jwD)`` at the break point (exact for whole samples).
+
+Both are None, with a note, for an unstable closed loop (no margin to
+speak of) and for a multi-rate loop (no frequency response).
 """
 
 from __future__ import annotations
@@ -40,6 +59,7 @@ from fractions import Fraction
 
 import numpy as np
 import scipy.linalg
+import scipy.optimize
 
 from recgen.design.loops import Plant
 from recgen.models.speed_regulator import SpeedGains
@@ -55,6 +75,9 @@ __all__ = [
     "sampled_loop",
     "continuous_margins",
     "margins_from_response",
+    "delay_margin_from_response",
+    "disk_margins_from_response",
+    "DiskMargins",
 ]
 
 #: Largest denominator tried when the two sample periods are put on one base period.
@@ -76,6 +99,20 @@ class SampledLoop:
     gain_margin_db: float | None
     phase_margin_deg: float | None
     notes: tuple[str, ...] = ()
+    #: balanced disk margin alpha and its gain (dB) and phase (deg) margins
+    disk_margin: float | None = None
+    disk_gain_margin_db: float | None = None
+    disk_phase_margin_deg: float | None = None
+    #: least extra delay (s, and in samples of the frame period) that destabilises
+    delay_margin_s: float | None = None
+    delay_margin_crossover_rad_s: float | None = None
+
+    @property
+    def delay_margin_samples(self) -> float | None:
+        """The delay margin in samples of the loop's (frame) period."""
+        if self.delay_margin_s is None:
+            return None
+        return self.delay_margin_s / self.frame_period_s
 
     def to_dict(self) -> dict:
         """The ``loops[].sampled.<variant>`` entry of design.json."""
@@ -87,6 +124,12 @@ class SampledLoop:
             "min_resonant_damping": self.min_resonant_damping,
             "gain_margin_db": self.gain_margin_db,
             "phase_margin_deg": self.phase_margin_deg,
+            "disk_margin": self.disk_margin,
+            "disk_gain_margin_db": self.disk_gain_margin_db,
+            "disk_phase_margin_deg": self.disk_phase_margin_deg,
+            "delay_margin_s": self.delay_margin_s,
+            "delay_margin_samples": self.delay_margin_samples,
+            "delay_margin_crossover_rad_s": self.delay_margin_crossover_rad_s,
             "notes": list(self.notes),
         }
 
@@ -381,6 +424,94 @@ def margins_from_response(w: np.ndarray, loop) -> tuple[float | None, float | No
     return gm, pm
 
 
+def _bisect_crossings(w: np.ndarray, loop, f) -> np.ndarray:
+    """Frequencies where ``f(L(w))`` changes sign on the grid, refined by bisection."""
+    h = loop(w)
+    v = f(h)
+    idx = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
+    lo, hi = w[idx].copy(), w[idx + 1].copy()
+    flo = v[idx]
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        fm = f(loop(mid))
+        same = (fm < 0.0) == (flo < 0.0)
+        lo, flo, hi = np.where(same, mid, lo), np.where(same, fm, flo), np.where(same, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def delay_margin_from_response(w: np.ndarray, loop) -> tuple[float | None, float | None]:
+    """(least destabilising extra delay s, the gain crossover it acts at rad/s) of ``L(jw)``.
+
+    Every gain crossover ``w_c`` (``|L|`` through 1 on the grid ``w``,
+    refined by bisection) is rotated onto -1 by the extra lag
+    ``phi_c = (arg L(w_c) + pi) mod 2 pi``, i.e. by the delay ``phi_c / w_c``;
+    the margin is the least of these. (None, None) without a crossover:
+    no delay destabilises the loop through the gain crossover test.
+    """
+    raw = loop
+
+    def loop(ww: np.ndarray) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return raw(ww)
+
+    wc = _bisect_crossings(w, loop, lambda v: np.abs(v) - 1.0)
+    h = loop(wc)
+    keep = np.isfinite(h) & (np.abs(np.abs(h) - 1.0) < 1e-3)  # not a pole passed through
+    wc, h = wc[keep], h[keep]
+    if wc.size == 0:
+        return None, None
+    lag = np.mod(np.angle(h) + np.pi, 2.0 * np.pi)
+    d = lag / wc
+    i = int(np.argmin(d))
+    return float(d[i]), float(wc[i])
+
+
+@dataclass(frozen=True)
+class DiskMargins:
+    """Balanced (skew 0) disk margin ``alpha`` and where it is least, with its gain/phase."""
+
+    alpha: float
+    frequency_rad_s: float
+    gain_margin_db: float  # inf when alpha >= 2
+    phase_margin_deg: float
+
+
+def disk_margins_from_response(w: np.ndarray, loop) -> DiskMargins:
+    """The skew-0 disk margin of a loop ``L(jw)`` (python-control's definition), refined.
+
+    ``alpha = 1 / max_w |S - 1/2|``, ``S = 1 / (1 + L)``; the grid maximum is
+    refined by a bounded search between its neighbours. Gain margin
+    ``20 log10((1 + a) / (1 - a))`` and phase margin ``2 atan(a)`` with
+    ``a = alpha / 2`` (the real-axis and unit-circle intercepts of the
+    disk; python-control returns 90 deg and inf dB from ``alpha = 2`` up).
+    Meaningful only for a stable closed loop.
+    """
+    raw = loop
+
+    def dist(ww: np.ndarray) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = np.abs(1.0 / (1.0 + raw(ww)) - 0.5)
+        return np.where(np.isfinite(v), v, np.inf)
+
+    v = dist(w)
+    i = int(np.argmax(v))
+    peak, at = float(v[i]), float(w[i])
+    if math.isfinite(peak) and 0 < i < w.size - 1:
+        res = scipy.optimize.minimize_scalar(
+            lambda x: -float(dist(np.array([x]))[0]),
+            bounds=(float(w[i - 1]), float(w[i + 1])),
+            method="bounded",
+            options={"xatol": 1e-10 * float(w[i])},
+        )
+        if -res.fun > peak:
+            peak, at = float(-res.fun), float(res.x)
+    alpha = 0.0 if not math.isfinite(peak) else 1.0 / peak
+    a = 0.5 * alpha
+    gm = 20.0 * math.log10((1.0 + a) / (1.0 - a)) if a < 1.0 else math.inf
+    pm = math.degrees(2.0 * math.atan(a)) if a < 1.0 else 90.0
+    return DiskMargins(alpha, at, gm, pm)
+
+
 def _response(a: np.ndarray, b: np.ndarray, c: np.ndarray):
     """A function ``z -> c (zI - a)^-1 b`` (modal sums when well conditioned, else solves)."""
     lam, v = np.linalg.eig(a)
@@ -439,6 +570,7 @@ def sampled_loop(
     pairs = [-p.real / abs(p) for p in poles if p.imag > 0.0 and band[0] <= abs(p) <= band[1]]
     notes = list(m.notes)
     gm = pm = None
+    field = {}
     if not margins:
         pass
     elif len(m.a) == 1:
@@ -450,10 +582,21 @@ def sampled_loop(
             nyq,
         )
         resp = _response(a, b, c)
-        gm, pm = margins_from_response(w, lambda ww: -resp(np.exp(1j * ww * period)))
+
+        def loop(ww: np.ndarray) -> np.ndarray:
+            return -resp(np.exp(1j * ww * period))
+
+        gm, pm = margins_from_response(w, loop)
+        if radius < 1.0:
+            field = _field_margins(resonance_grid(w, np.array(poles), nyq), loop)
+            if field["delay_margin_s"] is None:
+                notes.append("no gain crossover below Nyquist: no finite delay margin")
+        else:
+            notes.append("closed loop unstable: no disk or delay margin")
     else:
         gm, pm = _scan_gain_margin(m), None
         notes.append("phase margin undefined for a periodically time-varying loop")
+        notes.append("disk and delay margins undefined for a periodically time-varying loop")
     return SampledLoop(
         variant=variant,
         frame_period_s=period,
@@ -464,7 +607,21 @@ def sampled_loop(
         gain_margin_db=gm,
         phase_margin_deg=pm,
         notes=tuple(notes),
+        **field,
     )
+
+
+def _field_margins(w: np.ndarray, loop) -> dict:
+    """Disk and delay margins of a stable single-rate loop, as SampledLoop fields."""
+    disk = disk_margins_from_response(w, loop)
+    delay, at = delay_margin_from_response(w, loop)
+    return {
+        "disk_margin": disk.alpha,
+        "disk_gain_margin_db": disk.gain_margin_db,
+        "disk_phase_margin_deg": disk.phase_margin_deg,
+        "delay_margin_s": delay,
+        "delay_margin_crossover_rad_s": at,
+    }
 
 
 def continuous_margins(

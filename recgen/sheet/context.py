@@ -480,6 +480,15 @@ def _margin_text(m: object, which: str) -> str:
     return "inf" if v is None else f"{fmt(v, 3)} deg"
 
 
+def _bandwidth_text(loop: object) -> str:
+    """Speed-loop bandwidth (-3 dB, reference -> speed) and its ratio to the anti-resonance."""
+    bw, ratio = loop.speed_bandwidth_rad_s, loop.bandwidth_over_antiresonance
+    if bw is None:
+        return "-" if loop.stable_exact_delay else "none (unstable)"
+    text = f"{fmt(bw, 3)} rad/s"
+    return text if ratio is None else f"{text} = {fmt(ratio, 3)} wz"
+
+
 def loop_rows(loops: Sequence[object], failed: Sequence[object] = ()) -> list[dict]:
     """The closed-loop table: one row per vetted loop, with its one-line verdict."""
     rows = []
@@ -520,6 +529,7 @@ def loop_rows(loops: Sequence[object], failed: Sequence[object] = ()) -> list[di
                 "rigid_body": fmt(rb, 4),
                 "gain_margin": _margin_text(stage.margins, "gain"),
                 "phase_margin": _margin_text(stage.margins, "phase"),
+                "bandwidth": _bandwidth_text(loop),
                 "verdict": verdict_text,
                 "ok": id(loop) not in failed_ids and (loop.compensation == "none" or loop.stable),
             }
