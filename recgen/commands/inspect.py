@@ -48,15 +48,42 @@ def run(args: argparse.Namespace) -> int:
 
     drive = load_drive(args.config)
     stats = drive_statistics(drive)
-    sys.stdout.write(render_json(drive, stats) if args.json else render_text(drive, stats))
+    sensors = drive_sensors(drive)
+    sys.stdout.write(
+        render_json(drive, stats, sensors) if args.json else render_text(drive, stats, sensors)
+    )
     return EXIT_OK
 
 
-def render_json(drive: Drive, stats: DriveStatistics) -> str:
+def drive_sensors(drive: Drive) -> tuple:
+    """The sensors of ``[simulation]`` in loop terms (recgen.design.sensors).
+
+    The A/D's count reaches the torque reference through the REC: the REC is
+    designed for it (a few seconds) only when the file gives ``adc_bits``.
+    """
+    from recgen.design.sensors import sensor_resolutions
+
+    sim = drive.simulation
+    rec = None
+    if sim is not None and getattr(sim, "adc_bits", None) is not None:
+        from recgen.design.rec import design_rec
+
+        rec = design_rec(drive).filter
+    return sensor_resolutions(drive, rec)
+
+
+def render_json(drive: Drive, stats: DriveStatistics, sensors: tuple = ()) -> str:
     """One JSON object: the statistics (rad/s, s, deg; infinite values null) and the name."""
     data = stats.to_dict()
     data["drive"] = drive.name
+    if sensors:
+        data["sensors"] = [_finite(s.to_dict()) for s in sensors]
     return json.dumps(data, sort_keys=True, indent=2, allow_nan=False) + "\n"
+
+
+def _finite(d: dict) -> dict:
+    """Infinite values (no clamp) as null: JSON has no inf."""
+    return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in d.items()}
 
 
 def _num(value: float | None, digits: int = 6) -> str:
@@ -333,7 +360,20 @@ def _multimass(drive: Drive, st: DriveStatistics) -> list[str]:
     return out
 
 
-def render_text(drive: Drive, stats: DriveStatistics) -> str:
+def _sensors(sensors: tuple) -> list[str]:
+    """Each sensor's count at the regulator output, and a warning naming the fix."""
+    from recgen.design.report import sensor_lines
+
+    lines = sensor_lines(sensors)[2:]
+    if not lines:
+        return []
+    out = ["Sensors at the regulator output ([simulation]; one count as a torque step)"]
+    out += lines
+    out += [f"  warning: {s.sentence()}" for s in sensors if s.limit_cycle]
+    return out
+
+
+def render_text(drive: Drive, stats: DriveStatistics, sensors: tuple = ()) -> str:
     """The readable report."""
     where = f" ({drive.config_path})" if drive.config_path else ""
     lines = [f"recgen inspect: drive {drive.name}{where}", ""]
@@ -343,4 +383,7 @@ def render_text(drive: Drive, stats: DriveStatistics) -> str:
     if stats.multimass is not None:
         lines.append("")
         lines += _multimass(drive, stats)
+    if sensors:
+        lines.append("")
+        lines += _sensors(sensors)
     return "\n".join(lines) + "\n"

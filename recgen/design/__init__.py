@@ -59,6 +59,7 @@ from recgen.design.notch import NotchDesign, departure_angle, design_notch
 from recgen.design.rec import RecDesign, design_rec
 from recgen.design.report import format_design
 from recgen.design.robustness import Robustness, Sweep, SweepPoint, sweep_robustness
+from recgen.design.sensors import SensorResolution, sensor_resolutions, sensor_warnings
 from recgen.drive import Drive, drive_sha256
 from recgen.filters import ContinuousFilter
 
@@ -104,6 +105,9 @@ __all__ = [
     "chapter7_margins",
     "ControlChart",
     "control_chart",
+    # sensors in loop terms
+    "SensorResolution",
+    "sensor_resolutions",
 ]
 
 
@@ -126,6 +130,8 @@ class Design:
     sampled: tuple = ()
     chapter7: Chapter7 | None = None
     control_chart: ControlChart | None = None
+    #: recgen.design.sensors: the tach and torque A/D counts at the regulator output
+    sensors: tuple[SensorResolution, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -156,6 +162,7 @@ class Design:
             "robustness": self.robustness.to_dict(),
             "chapter7": None if self.chapter7 is None else self.chapter7.to_dict(),
             "control_chart": None if self.control_chart is None else self.control_chart.to_dict(),
+            "sensors": [s.to_dict() for s in self.sensors],
         }
 
     def _loop_dict(self, i: int) -> dict:
@@ -258,6 +265,8 @@ def design_drive(
     loops = vet_drive(drive, rec.filter, rec.derate_inner, notch.filter)
     vetting = vet_multimass(drive, rec.filter, rec.derate_inner, notch.filter)
     failures, warnings = _own_checks(drive, rec, notch, loops, vetting)
+    sensors = sensor_resolutions(drive, rec.filter)
+    warnings = (*warnings, *sensor_warnings(sensors))
     robust = sweep_robustness(drive, rec.filter, rec.derate_inner, points=robustness_points)
     loci, torque = design_curves(drive, rec.filter, rec.derate_inner, notch.filter, loops)
     ch7 = chapter7_margins(drive, rec.filter)
@@ -284,6 +293,7 @@ def design_drive(
         torque=torque,
         chapter7=ch7,
         control_chart=chart,
+        sensors=sensors,
     )
 
 

@@ -12,7 +12,7 @@ import math
 from recgen.design.loops import LoopResult
 from recgen.whatruns_tables import format_what_runs
 
-__all__ = ["format_design", "thesis_notes"]
+__all__ = ["format_design", "thesis_notes", "sensor_lines"]
 
 
 def _c(z: complex) -> str:
@@ -86,6 +86,34 @@ def _bandwidth_line(r: LoopResult) -> str:
         f"speed, exact delay) = {_num(r.bandwidth_over_antiresonance, '.3f')} x the first "
         f"anti-resonance {wz} rad/s"
     )
+
+
+def sensor_lines(sensors) -> list[str]:
+    """Each sensor's count at the regulator output (recgen.design.sensors), and its verdict."""
+    if not sensors:
+        return []
+    out = ["", "Sensors at the regulator output ([simulation]; one count as a torque step):"]
+    for s in sensors:
+        if not s.quantised or s.torque_per_count_pu is None:
+            at = "" if s.per_count is None else f" {s.per_count:.4g} pu per count;"
+            out.append(f"  {s.description}:{at} {s.note}")
+            continue
+        unit = "pu speed" if s.sensor == "tach" else "pu shaft torque"
+        if s.sensor == "tach":
+            how = f"x gain {s.gain:.4g} (speed regulator, measured speed -> torque)"
+        else:
+            how = (
+                f"x REC gain {s.gain:.4g} (DC {s.torque_per_count_dc_pu:.3g}, resonance "
+                f"{s.torque_per_count_resonance_pu:.3g} pu per count)"
+            )
+        verdict = "CAN SUSTAIN A LIMIT CYCLE" if s.limit_cycle else "fine"
+        note = f" ({s.note})" if s.note else ""
+        out.append(
+            f"  {s.description}: {s.per_count:.4g} {unit} per count{note} {how} = "
+            f"{s.torque_per_count_pu:.4g} pu torque per count; clamp {s.clamp_pu:g} pu, "
+            f"shaft kick {s.shaft_kick_pu:.3g} pu, allowed {s.allowed_pu:.3g} pu: {verdict}"
+        )
+    return out
 
 
 def _close(a: float, b: float, rel: float = 0.03) -> bool:
@@ -251,6 +279,7 @@ def format_design(design) -> str:
                 f"{'yes' if p.speed_loops_stable_exact_delay else 'NO':>5s}"
             )
     out += format_what_runs(design)
+    out += sensor_lines(design.sensors)
     notes = thesis_notes(design)
     if notes:
         out += ["", "Beside the thesis:"] + [f"  {n}" for n in notes]

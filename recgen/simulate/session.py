@@ -13,6 +13,7 @@ import hashlib
 import json
 
 from recgen import __version__
+from recgen.errors import DesignError
 from recgen.scenarios import (
     BUILTIN_SCENARIOS,
     COMPENSATIONS,
@@ -23,7 +24,7 @@ from recgen.scenarios import (
 from recgen.simulate.metrics import ripple_metrics, run_metrics
 from recgen.simulate.outputs import metrics_json, run_stem, trace_csv, trace_npz
 
-__all__ = ["ideal_settings", "default_scenarios", "simulate_runs", "Session"]
+__all__ = ["ideal_settings", "default_scenarios", "simulate_runs", "sensor_clause", "Session"]
 
 
 def ideal_settings(settings: SimSettings) -> SimSettings:
@@ -92,14 +93,17 @@ def simulate_runs(
                 ss = None if role is None else designed.filter_stage(role).continuous.state_space()
                 tr = run_ideal(inp, ss, role)
             else:
-                tr = run_scenario(
-                    drive,
-                    sc,
-                    compensation=comp,
-                    variant=variant,
-                    settings=settings,
-                    designed=designed,
-                )
+                try:
+                    tr = run_scenario(
+                        drive,
+                        sc,
+                        compensation=comp,
+                        variant=variant,
+                        settings=settings,
+                        designed=designed,
+                    )
+                except DesignError as exc:  # diverged: a coarse sensor is named with its fix
+                    raise DesignError(f"{exc}{sensor_clause(drive, designed)}") from None
             stem = run_stem(name, comp, variant, ideal)
             csv_name = f"{stem}.csv"
             files[csv_name] = trace_csv(tr)
@@ -121,6 +125,23 @@ def simulate_runs(
     files["metrics.json"] = metrics_json(detail)
     files["manifest.json"] = _manifest(drive, files)
     return Session(runs, traces, files)
+
+
+def sensor_clause(drive, designed) -> str:
+    """The sensors' limit-cycle clause (recgen.design.sensors) for a failure's advice.
+
+    From the drive's own ``[simulation]`` and the run's REC (``designed``, the
+    A/D's gain), so a run names the sensors it ran with; '' when none is coarse.
+    """
+    from recgen.design.sensors import sensor_hint, sensor_resolutions
+
+    rec = None
+    if designed is not None:
+        try:
+            rec = designed.filter_stage("rec").continuous
+        except (KeyError, AttributeError):
+            rec = None
+    return sensor_hint(sensor_resolutions(drive, rec))
 
 
 def _manifest(drive, files: dict) -> str:

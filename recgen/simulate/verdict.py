@@ -53,12 +53,13 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     from recgen.simulate.config import settings_of
     from recgen.simulate.metrics import run_metrics
     from recgen.simulate.runner import DesignedFilters, run_scenario
-    from recgen.simulate.session import default_scenarios
+    from recgen.simulate.session import default_scenarios, sensor_clause
 
     drive = build.drive
     settings = settings_of(drive)
     designed = DesignedFilters.of(build)
     out = BuildSimulation(variant=variant)
+    hint = sensor_clause(drive, designed)  # a coarse sensor: name it with its fix
     w0 = drive.mechanics.resonance
     builtin = {s.name for s in BUILTIN_SCENARIOS}
     for name in default_scenarios(settings):
@@ -74,7 +75,7 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
                     designed=designed,
                 )
             except DesignError as exc:
-                line = f"simulation {name} [{comp}]: {exc}"
+                line = f"simulation {name} [{comp}]: {exc}{hint}"
                 (out.findings if comp == "off" else out.failures).append(line)
                 continue
             except InputError as exc:
@@ -99,12 +100,12 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
             out.failures.append(
                 "simulation load_step: the REC does not settle the shaft-torque oscillation "
                 "within the run; lower rec.output_gain or the speed-loop rates, or check the "
-                "clamps of [simulation]"
+                f"clamps of [simulation]{hint}"
             )
         elif off["settle_cycles"] is not None and rec["settle_cycles"] >= off["settle_cycles"]:
             out.failures.append(
                 f"simulation load_step: the REC settles in {rec['settle_cycles']:.1f} cycles, "
                 f"no faster than no compensation ({off['settle_cycles']:.1f}); raise "
-                "rec.target_damping or rec.output_gain"
+                f"rec.target_damping or rec.output_gain{hint}"
             )
     return out
