@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["sampled_rows", "chapter7_rows", "safe_range_rows", "chart_rows", "format_what_runs"]
+__all__ = [
+    "sampled_rows",
+    "sensor_rows",
+    "chapter7_rows",
+    "safe_range_rows",
+    "chart_rows",
+    "format_what_runs",
+]
 
 SAMPLED_HEAD = (
     "loop",
@@ -23,6 +30,15 @@ SAMPLED_HEAD = (
     "disk PM deg",
     "delay margin",
     "frame",
+)
+SENSOR_HEAD = (
+    "sensor",
+    "per count",
+    "gain to torque",
+    "torque per count (pu)",
+    "clamp (pu)",
+    "allowed (pu)",
+    "verdict",
 )
 SAFE_HEAD = (
     "dynamics",
@@ -98,6 +114,30 @@ def sampled_rows(design) -> list[tuple[str, ...]]:
             )
         for v, why in s.errors.items():
             rows.append((label, v, "not implementable", why, *("-",) * (len(SAMPLED_HEAD) - 4)))
+    return rows
+
+
+def sensor_rows(design) -> list[tuple[str, ...]]:
+    """Each sensor of ``[simulation]`` as a torque step at the regulator output (design.sensors)."""
+    rows = []
+    for s in design.sensors:
+        if not s.quantised or s.torque_per_count_pu is None:
+            per = "-" if s.per_count is None else f"{s.per_count:.4g}"
+            rows.append((s.description, per, "-", "-", "-", "-", s.note))
+            continue
+        unit = "pu speed" if s.sensor == "tach" else "pu torque"
+        verdict = f"CAN SUSTAIN A LIMIT CYCLE: {s.fix}" if s.limit_cycle else "fine"
+        rows.append(
+            (
+                s.description,
+                f"{s.per_count:.4g} {unit}",
+                f"{s.gain:.4g}",
+                f"{s.torque_per_count_pu:.4g}",
+                _n(s.clamp_pu, "g"),
+                f"{s.allowed_pu:.3g}",
+                verdict,
+            )
+        )
     return rows
 
 

@@ -193,3 +193,18 @@ def test_lab_design_json_and_sheet_carry_the_field_margins(lab_build):
     assert "Speed bandwidth / anti-resonance" in md and "disk GM dB" in md
     rec = next(x for x in d["loops"] if x["compensation"] == "rec" and x["configured"])
     assert f"= {rec['bandwidth_over_antiresonance']:.3g} wz" in md
+    # the sensors (ideal in the lab file) are stated on the sheet too
+    assert "Sensors at the regulator output" in md and "| ideal tach | - |" in md
+    assert [s["sensor"] for s in d["sensors"]] == ["tach", "torque_adc"]
+
+
+def test_multi_rate_loop_has_no_disk_or_delay_margin(lab):
+    drive, plant, loops = lab
+    gains, kw = loops["rec"]
+    # the speed regulator every 2 ms around the 1 ms REC: periodically time-varying
+    s = sampled_loop("f64", plant, gains, 2 * T, (20.0, 3 * drive.mechanics.resonance), **kw)
+    assert s.frame_period_s == pytest.approx(2 * T)
+    assert s.gain_margin_db is not None and s.phase_margin_deg is None
+    assert (s.disk_margin, s.disk_gain_margin_db, s.disk_phase_margin_deg) == (None, None, None)
+    assert s.delay_margin_s is None and s.delay_margin_samples is None
+    assert any("disk and delay margins undefined" in n for n in s.notes)

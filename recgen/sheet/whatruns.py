@@ -17,10 +17,12 @@ from recgen.whatruns_tables import (
     CHART_HEAD,
     SAFE_HEAD,
     SAMPLED_HEAD,
+    SENSOR_HEAD,
     chapter7_rows,
     chart_rows,
     safe_range_rows,
     sampled_rows,
+    sensor_rows,
 )
 
 __all__ = ["whatruns_context", "control_chart_svg"]
@@ -77,6 +79,8 @@ def whatruns_context(design) -> dict:
         "available": True,
         "sampled_head": list(SAMPLED_HEAD),
         "sampled": [list(r) for r in sampled_rows(design)],
+        "sensors_head": list(SENSOR_HEAD),
+        "sensors": [list(r) for r in sensor_rows(design)],
         "chapter7": None,
         "chart": None,
     }
