@@ -424,9 +424,9 @@ def margins_from_response(w: np.ndarray, loop) -> tuple[float | None, float | No
     return gm, pm
 
 
-def _bisect_crossings(w: np.ndarray, loop, f) -> np.ndarray:
+def _bisect_crossings(w: np.ndarray, loop, f, h: np.ndarray | None = None) -> np.ndarray:
     """Frequencies where ``f(L(w))`` changes sign on the grid, refined by bisection."""
-    h = loop(w)
+    h = loop(w) if h is None else h
     v = f(h)
     idx = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
     lo, hi = w[idx].copy(), w[idx + 1].copy()
@@ -439,14 +439,17 @@ def _bisect_crossings(w: np.ndarray, loop, f) -> np.ndarray:
     return 0.5 * (lo + hi)
 
 
-def delay_margin_from_response(w: np.ndarray, loop) -> tuple[float | None, float | None]:
+def delay_margin_from_response(
+    w: np.ndarray, loop, h: np.ndarray | None = None
+) -> tuple[float | None, float | None]:
     """(least destabilising extra delay s, the gain crossover it acts at rad/s) of ``L(jw)``.
 
     Every gain crossover ``w_c`` (``|L|`` through 1 on the grid ``w``,
     refined by bisection) is rotated onto -1 by the extra lag
     ``phi_c = (arg L(w_c) + pi) mod 2 pi``, i.e. by the delay ``phi_c / w_c``;
     the margin is the least of these. (None, None) without a crossover:
-    no delay destabilises the loop through the gain crossover test.
+    no delay destabilises the loop through the gain crossover test. ``h``:
+    ``L`` on ``w`` if already evaluated.
     """
     raw = loop
 
@@ -454,7 +457,7 @@ def delay_margin_from_response(w: np.ndarray, loop) -> tuple[float | None, float
         with np.errstate(divide="ignore", invalid="ignore"):
             return raw(ww)
 
-    wc = _bisect_crossings(w, loop, lambda v: np.abs(v) - 1.0)
+    wc = _bisect_crossings(w, loop, lambda v: np.abs(v) - 1.0, h)
     h = loop(wc)
     keep = np.isfinite(h) & (np.abs(np.abs(h) - 1.0) < 1e-3)  # not a pole passed through
     wc, h = wc[keep], h[keep]
@@ -476,7 +479,7 @@ class DiskMargins:
     phase_margin_deg: float
 
 
-def disk_margins_from_response(w: np.ndarray, loop) -> DiskMargins:
+def disk_margins_from_response(w: np.ndarray, loop, h: np.ndarray | None = None) -> DiskMargins:
     """The skew-0 disk margin of a loop ``L(jw)`` (python-control's definition), refined.
 
     ``alpha = 1 / max_w |S - 1/2|``, ``S = 1 / (1 + L)``; the grid maximum is
@@ -484,16 +487,17 @@ def disk_margins_from_response(w: np.ndarray, loop) -> DiskMargins:
     ``20 log10((1 + a) / (1 - a))`` and phase margin ``2 atan(a)`` with
     ``a = alpha / 2`` (the real-axis and unit-circle intercepts of the
     disk; python-control returns 90 deg and inf dB from ``alpha = 2`` up).
-    Meaningful only for a stable closed loop.
+    Meaningful only for a stable closed loop. ``h``: ``L`` on ``w`` if
+    already evaluated.
     """
     raw = loop
 
-    def dist(ww: np.ndarray) -> np.ndarray:
+    def dist(ww: np.ndarray, hh: np.ndarray | None = None) -> np.ndarray:
         with np.errstate(divide="ignore", invalid="ignore"):
-            v = np.abs(1.0 / (1.0 + raw(ww)) - 0.5)
+            v = np.abs(1.0 / (1.0 + (raw(ww) if hh is None else hh)) - 0.5)
         return np.where(np.isfinite(v), v, np.inf)
 
-    v = dist(w)
+    v = dist(w, h)
     i = int(np.argmax(v))
     peak, at = float(v[i]), float(w[i])
     if math.isfinite(peak) and 0 < i < w.size - 1:
@@ -613,8 +617,10 @@ def sampled_loop(
 
 def _field_margins(w: np.ndarray, loop) -> dict:
     """Disk and delay margins of a stable single-rate loop, as SampledLoop fields."""
-    disk = disk_margins_from_response(w, loop)
-    delay, at = delay_margin_from_response(w, loop)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = loop(w)  # once for both
+    disk = disk_margins_from_response(w, loop, h)
+    delay, at = delay_margin_from_response(w, loop, h)
     return {
         "disk_margin": disk.alpha,
         "disk_gain_margin_db": disk.gain_margin_db,
