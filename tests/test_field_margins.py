@@ -190,9 +190,9 @@ def test_lab_design_json_and_sheet_carry_the_field_margins(lab_build):
             assert entry["disk_phase_margin_deg"] <= entry["phase_margin_deg"] + 1e-9
     assert seen >= 8  # rec and notch, four variants each
     md = (first / "sheet.md").read_text()
-    assert "Speed bandwidth / anti-resonance" in md and "disk GM dB" in md
+    assert "Speed bandwidth (x wz)" in md and "disk GM dB" in md
     rec = next(x for x in d["loops"] if x["compensation"] == "rec" and x["configured"])
-    assert f"= {rec['bandwidth_over_antiresonance']:.3g} wz" in md
+    assert f"({rec['bandwidth_over_antiresonance']:.2g} wz)" in md
     # the sensors (ideal in the lab file) are stated on the sheet too
     assert "Sensors at the regulator output" in md and "| ideal tach | - |" in md
     assert [s["sensor"] for s in d["sensors"]] == ["tach", "torque_adc"]

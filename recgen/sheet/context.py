@@ -486,7 +486,7 @@ def _bandwidth_text(loop: object) -> str:
     if bw is None:
         return "-" if loop.stable_exact_delay else "none (unstable)"
     text = f"{fmt(bw, 3)} rad/s"
-    return text if ratio is None else f"{text} = {fmt(ratio, 3)} wz"
+    return text if ratio is None else f"{text} ({fmt(ratio, 2)} wz)"
 
 
 def loop_rows(loops: Sequence[object], failed: Sequence[object] = ()) -> list[dict]:
