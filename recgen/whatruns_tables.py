@@ -12,6 +12,7 @@ import math
 
 __all__ = [
     "sampled_rows",
+    "sensor_rows",
     "chapter7_rows",
     "safe_range_rows",
     "chart_rows",
@@ -21,7 +22,27 @@ __all__ = [
     "format_what_runs",
 ]
 
-SAMPLED_HEAD = ("loop", "as", "stable", "min zeta", "GM dB", "PM deg", "frame")
+SAMPLED_HEAD = (
+    "loop",
+    "as",
+    "stable",
+    "min zeta",
+    "GM dB",
+    "PM deg",
+    "disk GM dB",
+    "disk PM deg",
+    "delay margin",
+    "frame",
+)
+SENSOR_HEAD = (
+    "sensor",
+    "per count",
+    "gain to torque",
+    "torque per count (pu)",
+    "clamp (pu)",
+    "allowed (pu)",
+    "verdict",
+)
 SAFE_HEAD = (
     "dynamics",
     "delay (floor)",
@@ -51,6 +72,14 @@ def _n(x, fmt: str = ".2f", none: str = "-") -> str:
     return format(x, fmt)
 
 
+def _delay_cell(r) -> str:
+    """Delay margin as "2.43 ms (2.4 T)": seconds and samples of the loop's period."""
+    d = r.delay_margin_s
+    if d is None or not math.isfinite(d):
+        return "-"
+    return f"{1e3 * d:.2f} ms ({d / r.frame_period_s:.1f} T)"
+
+
 def sampled_rows(design) -> list[tuple[str, ...]]:
     """Continuous vs discrete vs each variant, per configured-rate design-plant loop."""
     rows = []
@@ -66,6 +95,9 @@ def sampled_rows(design) -> list[tuple[str, ...]]:
                 _n(s.continuous_gain_margin_db, ".1f"),
                 _n(s.continuous_phase_margin_deg, ".1f"),
                 "-",
+                "-",
+                "-",
+                "-",
             )
         )
         for name, r in (("discrete", s.discrete), *s.variants.items()):
@@ -77,11 +109,38 @@ def sampled_rows(design) -> list[tuple[str, ...]]:
                     _n(r.min_resonant_damping, ".3f"),
                     _n(r.gain_margin_db, ".1f"),
                     _n(r.phase_margin_deg, ".1f"),
+                    _n(r.disk_gain_margin_db, ".1f"),
+                    _n(r.disk_phase_margin_deg, ".1f"),
+                    _delay_cell(r),
                     f"{1e3 * r.frame_period_s:g} ms",
                 )
             )
         for v, why in s.errors.items():
-            rows.append((label, v, "not implementable", why, "-", "-", "-"))
+            rows.append((label, v, "not implementable", why, *("-",) * (len(SAMPLED_HEAD) - 4)))
+    return rows
+
+
+def sensor_rows(design) -> list[tuple[str, ...]]:
+    """Each sensor of ``[simulation]`` as a torque step at the regulator output (design.sensors)."""
+    rows = []
+    for s in design.sensors:
+        if not s.quantised or s.torque_per_count_pu is None:
+            per = "-" if s.per_count is None else f"{s.per_count:.4g}"
+            rows.append((s.description, per, "-", "-", "-", "-", s.note))
+            continue
+        unit = "pu speed" if s.sensor == "tach" else "pu torque"
+        verdict = f"CAN SUSTAIN A LIMIT CYCLE: {s.fix}" if s.limit_cycle else "fine"
+        rows.append(
+            (
+                s.description,
+                f"{s.per_count:.4g} {unit}",
+                f"{s.gain:.4g}",
+                f"{s.torque_per_count_pu:.4g}",
+                _n(s.clamp_pu, "g"),
+                f"{s.allowed_pu:.3g}",
+                verdict,
+            )
+        )
     return rows
 
 
@@ -281,7 +340,8 @@ def format_what_runs(design) -> list[str]:
             "",
             "Sampled loops as they run (exact ZOH plant, delay as whole samples plus its fraction, "
             "speed regulator at notch.sample_time, each variant's stored coefficients; margins "
-            "with the loop broken at the torque reference):",
+            "with the loop broken at the torque reference; disk margins balanced (skew 0); "
+            "delay margin: the least extra delay over all gain crossovers, T the frame period):",
         ]
         out += _table(SAMPLED_HEAD, sampled_rows(design))
     if getattr(design, "compare", None) is not None:

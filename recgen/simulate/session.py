@@ -13,6 +13,7 @@ import hashlib
 import json
 
 from recgen import __version__
+from recgen.errors import DesignError
 from recgen.scenarios import (
     BUILTIN_SCENARIOS,
     COMPENSATIONS,
@@ -23,7 +24,7 @@ from recgen.scenarios import (
 from recgen.simulate.metrics import ripple_metrics, run_metrics
 from recgen.simulate.outputs import metrics_json, run_stem, trace_csv, trace_npz
 
-__all__ = ["ideal_settings", "default_scenarios", "simulate_runs", "Session"]
+__all__ = ["ideal_settings", "default_scenarios", "simulate_runs", "sensor_clause", "Session"]
 
 
 def ideal_settings(settings: SimSettings) -> SimSettings:
@@ -135,9 +136,12 @@ def _one_run(drive, sc: Scenario, comp: str, variant: str, ideal: bool, settings
         role = None if comp == "off" else comp
         ss = None if role is None else designed.filter_stage(role).continuous.state_space()
         return run_ideal(inp, ss, role)
-    return run_scenario(
-        drive, sc, compensation=comp, variant=variant, settings=settings, designed=designed
-    )
+    try:
+        return run_scenario(
+            drive, sc, compensation=comp, variant=variant, settings=settings, designed=designed
+        )
+    except DesignError as exc:  # diverged: a coarse sensor is named with its fix
+        raise DesignError(f"{exc}{sensor_clause(drive, designed)}") from None
 
 
 def _manifest(drive, files: dict) -> str:
