@@ -124,6 +124,23 @@ def simulate_runs(
     return Session(runs, traces, files)
 
 
+def sensor_clause(drive, designed) -> str:
+    """The sensors' limit-cycle clause (recgen.design.sensors) for a failure's advice.
+
+    From the drive's own ``[simulation]`` and the run's REC (``designed``, the
+    A/D's gain), so a run names the sensors it ran with; '' when none is coarse.
+    """
+    from recgen.design.sensors import sensor_hint, sensor_resolutions
+
+    rec = None
+    if designed is not None:
+        try:
+            rec = designed.filter_stage("rec").continuous
+        except (KeyError, AttributeError):
+            rec = None
+    return sensor_hint(sensor_resolutions(drive, rec))
+
+
 def _one_run(drive, sc: Scenario, comp: str, variant: str, ideal: bool, settings, designed):
     """The traces of one scenario and compensation: the full loop, or the ideal one."""
     from recgen.simulate.ideal import run_ideal
