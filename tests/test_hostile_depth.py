@@ -58,3 +58,25 @@ def test_notch_poles_rounding_onto_one_is_a_design_error(tmp_path, capsys, varia
     assert rc == 1, err
     assert "Traceback" not in err and "notch.sample_time" in err and "z = 1" in err
     assert not out.exists()
+
+
+def test_inspect_refuses_an_overdamped_shaft(tmp_path, capsys):
+    """inspect runs the design's physical check: a damping that makes the mode overdamped
+    (15 lbf in s/rad x 9^9: zeta = 383023 by hand, 15 x 9^9 / (2 sqrt(K Je))) is exit 2."""
+    import math
+
+    text = example_config("lab_15hp").read_text(encoding="utf-8")
+    text = re.sub(
+        r'^damping = "15 lbf\*in\*s/rad".*$',
+        'damping = "15 lbf*in*s/rad*9**9"',
+        text,
+        count=1,
+        flags=re.M,
+    )
+    path = tmp_path / "overdamped.toml"
+    path.write_text(text, encoding="utf-8")
+    assert main(["inspect", str(path)]) == 2
+    err = capsys.readouterr().err
+    j1, j2, k = 87.7, 36.9, 2215800.0  # lbf in s^2, lbf in/rad: the ratio has no unit
+    zeta = 15 * 9**9 / (2 * math.sqrt(k * j1 * j2 / (j1 + j2)))
+    assert "[mechanics] damping" in err and f"{zeta:.6g}" in err and "Traceback" not in err

@@ -94,7 +94,7 @@ def _two_inertia(
         tb, wb = bases
         j1, j2, k = (wb * v / tb for v in (mech.motor_inertia, mech.load_inertia, mech.stiffness))
         lpu = wb * mech.damping / tb if mech.damping is not None else None
-        return _with_damping(j1, j2, k, lpu, mech.damping_ratio)
+        return _resonant(problems, "damping", _with_damping(j1, j2, k, lpu, mech.damping_ratio))
     if form == "per-unit":
         assert isinstance(mech, PerUnitMechanics)
         keys = ("motor_inertia_pu", "load_inertia_pu", "stiffness_pu")
@@ -102,10 +102,10 @@ def _two_inertia(
             return None
         if not _one_damping(problems, mech, "damping_pu"):
             return None
-        return _with_damping(
+        return _resonant(problems, "damping_pu", _with_damping(
             mech.motor_inertia_pu, mech.load_inertia_pu, mech.stiffness_pu,
             mech.damping_pu, mech.damping_ratio,
-        )  # fmt: skip
+        ))  # fmt: skip
     assert isinstance(mech, StatisticsMechanics)
     if not _require(problems, "mechanics", mech, ("resonance", "antiresonance", "inertia")):
         return None
@@ -120,6 +120,25 @@ def _two_inertia(
     return TwoInertia.from_statistics(
         mech.resonance, mech.antiresonance, mech.inertia, mech.damping_ratio or 0.0
     )
+
+
+def _resonant(problems: _Problems, key: str, mech: TwoInertia) -> TwoInertia | None:
+    """Refuse a damping that makes the shaft mode overdamped: no resonance to compensate.
+
+    The same check the design makes (:mod:`recgen.design.rec`), here so that every
+    command, ``inspect`` first, refuses the file instead of printing a damping ratio
+    of thousands.
+    """
+    zeta = mech.damping_ratio
+    if not (math.isfinite(zeta) and zeta < 1.0):
+        problems.add(
+            f"[mechanics] {key}",
+            f"gives a shaft damping ratio of {zeta:.6g}: the two-inertia mode is then "
+            "overdamped (no resonant pair); a drivetrain's ratio is below 1 (typically "
+            "0.001-0.05): check the value and its unit",
+        )
+        return None
+    return mech
 
 
 def _one_damping(problems: _Problems, mech: _Section, key: str) -> bool:
