@@ -117,7 +117,12 @@ class MultiMass:
 
 @dataclass(frozen=True)
 class TorqueRegulator:
-    """Drive torque path: lag Tr/(s+Tr) plus pure delay Td (Pade order 1-3)."""
+    """Drive torque path: lag Tr/(s+Tr) plus pure delay Td (Pade order 1-3).
+
+    ``delay`` is the torque path outside the compensator (regulator, modulator,
+    anti-alias filter, sensor); the REC's own latency is in :class:`RecSpec`
+    and :mod:`recgen.design.delay_budget` adds the terms up.
+    """
 
     bandwidth: float  # Tr, rad/s
     delay: float  # Td, s
@@ -160,6 +165,11 @@ class RecSpec:
     prewarp: str = "resonance"  # "resonance" or "none"
     sensor_bandwidth: float | None = None  # torque sensor bandwidth, rad/s
     damping_floor: float = 0.2  # robustness: lowest acceptable resonant damping
+    #: Sensor read to D/A write, s (at most one sample): part of the plant delay.
+    computation_delay: float = 0.0
+    #: The delay the REC is designed for, s (None: the budget's total,
+    #: recgen.design.delay_budget); over-estimating it never changes the vetted plant.
+    design_delay: float | None = None
 
 
 @dataclass(frozen=True)

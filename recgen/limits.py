@@ -129,6 +129,8 @@ RANGES: dict[str, dict[str, Range]] = {
         "input_full_scale": _PU_SCALE,
         "output_full_scale": _PU_SCALE,
         "sensor_bandwidth": Range(1.0, 1e7, "rad/s", "torque-sensor bandwidths"),
+        "computation_delay": Range(1e-7, 0.1, "s", "none, or 0.1 us to 100 ms", zero_ok=True),
+        "design_delay": Range(1e-6, 0.1, "s", "design delays of 1 us to 100 ms"),
     },
     "NotchSection": {
         "frequency": _FILTER_RATE,

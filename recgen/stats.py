@@ -11,6 +11,7 @@ the equivalent two-inertia model.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -260,7 +261,10 @@ def _multimass_statistics(drive: Drive) -> MultiMassStatistics | None:
 def drive_statistics(drive: Drive) -> DriveStatistics:
     """Statistics of ``drive.mechanics`` (the design model) and its torque path."""
     mech = drive.mechanics
+    # the plant delay (recgen.design.delay_budget): the torque path plus the REC's
+    # computation, without sample-data effects, as eq. 4.12's Td (thesis 3.1.3)
     reg = drive.torque_regulator
+    reg = dataclasses.replace(reg, delay=reg.delay + drive.rec.computation_delay)
     w0 = mech.resonance
     no_delay = TorqueRegulator(reg.bandwidth, 0.0, reg.pade_order)
     return DriveStatistics(

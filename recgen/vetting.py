@@ -29,15 +29,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from recgen.design import Design
+from recgen.design.delay_budget import delay_budget, loop_regulator, plant_regulator
 from recgen.design.loops import LoopResult, _rates, plant_model
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
 from recgen.drive import Drive
-from recgen.errors import DesignError
+from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import speed_gains
 from recgen.names import VARIANTS
 
-__all__ = ["VARIANTS", "SampledSet", "vet_sampled", "sampled_failures"]
+__all__ = [
+    "VARIANTS",
+    "SampledSet",
+    "vet_sampled",
+    "sampled_failures",
+    "design_delay_advice",
+    "DESIGN_DELAY_STEPS",
+]
 
 
 @dataclass(frozen=True)
@@ -100,7 +108,10 @@ def vet_sampled(
     :func:`recgen.pipeline.make_build`, for every role and variant: what is
     vetted is what is emitted, never a second implementation.
     """
-    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    # the plant delay (torque path + computation), the hold exact in the sampled loop; the
+    # continuous reference at the same break point closes through the continuous loops' delay
+    plant = plant_model(drive.mechanics, plant_regulator(drive))
+    continuous_plant = plant_model(drive.mechanics, loop_regulator(drive))
     jt = drive.mechanics.total_inertia
     w0 = drive.mechanics.resonance
     t_speed = drive.notch.sample_time  # the notch runs in the speed regulator, at its period
@@ -157,7 +168,7 @@ def vet_sampled(
                 per[v] = dataclasses.replace(seen[key], variant=v)
         filt = filters.get(comp)
         gm, pm = continuous_margins(
-            plant,
+            continuous_plant,
             gains,
             rec=filt if comp == "rec" else None,
             notch=filt if comp == "notch" else None,
@@ -182,10 +193,108 @@ def _passes(stable: bool, damping: float | None, floor: float) -> bool:
     return stable and (damping is None or damping >= floor)
 
 
+#: Steps (in REC samples) over the present design delay that the delay advice tries.
+DESIGN_DELAY_STEPS = (0.5, 1.0, 1.5, 2.0)
+
+
+def _figure(r: SampledLoop) -> float:
+    """One number that orders sampled loops: least resonant damping, or minus the excess radius."""
+    if not r.stable:
+        return -r.spectral_radius
+    return 1.0 if r.min_resonant_damping is None else r.min_resonant_damping
+
+
+def _rec_f64_sampled(drive: Drive, loop: LoopResult) -> SampledLoop:
+    """The REC loop of ``drive`` at ``loop``'s rates, sampled with the f64 design's sections.
+
+    Discretised here by the filter's own bilinear zpk (scipy's pairing, not the build's
+    scaled sections): same transfer, enough to rank design delays.
+    """
+    import scipy.signal
+
+    from recgen.design.rec import design_rec
+    from recgen.discrete import discretize
+
+    rec = design_rec(drive)
+    df = discretize(rec.filter)
+    sos = scipy.signal.zpk2sos(np.array(df.zeros), np.array(df.poles), df.gain)
+    regs = {(r.inner, r.outer): r for r, _ in _rates(drive.speed_regulator)}
+    reg = regs[(loop.inner_rad_s, loop.outer_rad_s)]
+    derate = rec.derate_inner
+    gains = speed_gains(reg, drive.mechanics.total_inertia, derate)
+    band = (2.0 * reg.outer, 3.0 * drive.mechanics.resonance)
+    plant = plant_model(drive.mechanics, plant_regulator(drive))
+    return sampled_loop(
+        "f64",
+        plant,
+        gains,
+        drive.notch.sample_time,
+        band,
+        rec_sos=sos,
+        rec_period=drive.rec.sample_time,
+        margins=False,
+    )
+
+
+def design_delay_advice(drive: Drive, loop: LoopResult) -> tuple[float, float, float] | None:
+    """A ``rec.design_delay`` that lifts the sampled REC loop: ``(seconds, before, after)``.
+
+    Over-estimating the delay the REC is designed for (thesis 7.2) leaves the vetted
+    plant as it is, so it is tried: the present design delay plus
+    :data:`DESIGN_DELAY_STEPS` samples, each redesigned and sampled; the best one is
+    returned when it improves the loop's figure (least resonant damping, or the
+    spectral radius of an unstable loop), else None. Raising
+    ``torque_regulator.delay`` instead would raise the vetted plant's delay too.
+    """
+    budget = delay_budget(drive)
+    t = drive.rec.sample_time
+    try:
+        before = _figure(_rec_f64_sampled(drive, loop))
+    except (DesignError, InputError):
+        return None
+    best = None
+    for step in DESIGN_DELAY_STEPS:
+        value = round(budget.design_delay_s + step * t, 12)
+        trial = dataclasses.replace(drive, rec=dataclasses.replace(drive.rec, design_delay=value))
+        try:
+            after = _figure(_rec_f64_sampled(trial, loop))
+        except (DesignError, InputError):
+            continue
+        if after > before and (best is None or after > best[2]):
+            best = (value, before, after)
+    return best
+
+
+def _delay_advice_text(drive: Drive | None, loop: LoopResult) -> str:
+    """The delay part of a sampled REC failure's fix (empty when no design delay helps)."""
+    if drive is None:
+        return ", or over-estimate the delay the REC is designed for (rec.design_delay)"
+    advice = design_delay_advice(drive, loop)
+    if advice is None:
+        return ""
+    value, before, after = advice
+
+    def fig(x: float) -> str:
+        return f"spectral radius {-x:.4f}" if x < 0.0 else f"least damping {x:.3f}"
+
+    return (
+        f", or design for more delay than the budget: rec.design_delay = "
+        f'"{1e3 * value:.6g} ms" (the vetted plant stays as it is; the f64 loop then holds '
+        f"{fig(after)}, now {fig(before)})"
+    )
+
+
 def sampled_failures(
-    loops: tuple[LoopResult, ...], sampled: tuple[SampledSet, ...], floor: float
+    loops: tuple[LoopResult, ...],
+    sampled: tuple[SampledSet, ...],
+    floor: float,
+    drive: Drive | None = None,
 ) -> list[str]:
-    """Sentences for configured REC/notch loops that pass continuous but not as sampled."""
+    """Sentences for configured REC/notch loops that pass continuous but not as sampled.
+
+    With ``drive`` a failing REC loop's fix names a ``rec.design_delay`` that was tried
+    and lifts the loop (:func:`design_delay_advice`).
+    """
     out = []
     for loop, s in zip(loops, sampled, strict=True):
         if loop.compensation == "none" or not loop.configured:
@@ -205,14 +314,14 @@ def sampled_failures(
             )
             bad.setdefault((how, r.frame_period_s), []).append(v)
         cont = "no resonant pair" if z_c is None else f"least damping {z_c:.3f}"
+        delay_fix = _delay_advice_text(drive, loop) if bad and loop.compensation == "rec" else ""
         for (how, frame), names in bad.items():
             which = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
             out.append(
                 f"{loop.compensation} loop at {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s "
                 f"sampled with the {which} coefficients as stored (frame {frame:g} s) "
                 f"{how}, although the continuous loop passes ({cont}): shorten the sample "
-                "time, lower the speed-loop rates, or design for more delay "
-                "(torque_regulator.delay plus half a sample for the hold)"
+                f"time or lower the speed-loop rates{delay_fix}"
             )
     return out
 
@@ -231,7 +340,7 @@ def vet_what_runs(design: Design, implementations: Mapping) -> Design:
         drive, design.loops, design.rec.filter, design.notch.filter, implementations=implementations
     )
     failures = design.failures + tuple(
-        sampled_failures(design.loops, sampled, drive.rec.damping_floor)
+        sampled_failures(design.loops, sampled, drive.rec.damping_floor, drive=drive)
     )
     warnings = design.warnings + tuple(
         f"{s.compensation} loop, {v}: not sampled ({why})"

@@ -76,7 +76,9 @@ def test_lab_example_matches_tables_5_1_and_5_2():
     assert drive.name == "lab_15hp" and drive.pole_pairs == 2
     assert drive.torque_base == pytest.approx(745, abs=0.5)  # domain brief: 745 N m
     tr, sr, rec, notch = drive.torque_regulator, drive.speed_regulator, drive.rec, drive.notch
-    assert (tr.bandwidth, tr.delay, tr.pade_order) == (200.0, pytest.approx(0.008), 2)
+    # thesis 5.4: the 7.4 ms budget outside the compensator, designed for 8 ms (issue 20)
+    assert (tr.bandwidth, tr.delay, tr.pade_order) == (200.0, pytest.approx(0.0074), 2)
+    assert (rec.computation_delay, rec.design_delay) == (0.0, pytest.approx(0.008))
     assert (sr.kind, sr.inner, sr.outer) == ("conventional", 20.0, 10.0)
     assert (rec.dynamics, rec.target_damping, rec.ltr_q, rec.output_gain) == (
         "estimator",

@@ -10,6 +10,7 @@ import pytest
 import scipy.signal as sig
 from _design_keys import REC_KEYS
 
+from recgen.design.delay_budget import design_regulator
 from recgen.design.ltr import grid_margins
 from recgen.design.rec import LTR_FLOOR_FACTOR, LTR_LADDER, design_rec, lqe_gain
 from recgen.drive import Drive, NotchSpec, RecSpec, SpeedRegulator, TorqueRegulator, TwoInertia
@@ -25,10 +26,12 @@ def _pu(x):
     return W_B * x * LBF_IN / T_B
 
 
+# The thesis designs both for 8 ms: 7.5 ms outside the compensator plus the hold's half
+# of the 1 ms sample (recgen.design.delay_budget, issue 20).
 LAB = Drive(
     "lab",
     TwoInertia(_pu(87.7), _pu(36.9), _pu(2215800), _pu(15)),
-    TorqueRegulator(200.0, 0.008, 2),
+    TorqueRegulator(200.0, 0.0075, 2),
     SpeedRegulator("conventional", 20.0, 10.0),
     RecSpec(target_damping=0.25, ltr_q=100.0),
     NotchSpec(),
@@ -36,7 +39,7 @@ LAB = Drive(
 MILL = Drive(
     "mill",
     TwoInertia.from_statistics(114.0, 69.0, 0.71),
-    TorqueRegulator(200.0, 0.008, 1),
+    TorqueRegulator(200.0, 0.0075, 1),
     SpeedRegulator("conventional", 20.0, 10.0),
     RecSpec(target_damping=0.3, dc_block=100.0),
     NotchSpec(),
@@ -95,7 +98,7 @@ def test_lab_dc_gain_and_sign_convention(lab_est):
 
 def test_reduced_filter_equals_full_python_control(lab_est):
     """Reduced zpk against the unreduced 5-state filter evaluated by python-control."""
-    plant = rec_design_plant(LAB)
+    plant = rec_design_plant(LAB, reg=design_regulator(LAB))
     a, b, c = plant.system.A, plant.system.B, plant.system.C
     km = np.array([lab_est.state_feedback_gain])
     kf = lqe_gain(a, b, c, 100.0)
@@ -109,7 +112,7 @@ def test_reduced_filter_equals_full_python_control(lab_est):
 def test_lqr_target_met_and_pair_is_the_resonance(lab_est):
     assert lab_est.achieved_damping == pytest.approx(0.25, abs=1e-3)
     # Independent: python-control's lqr with the found weight.
-    plant = rec_design_plant(LAB)
+    plant = rec_design_plant(LAB, reg=design_regulator(LAB))
     n = plant.system.nstates
     q = np.zeros((n, n))
     q[plant.velocity_state, plant.velocity_state] = lab_est.lqr_weight
@@ -162,7 +165,7 @@ def test_lab_derating_from_pole_lists(lab_est):
 
 def test_rec_loop_sign_compensator_dynamics(lab_comp):
     """Closing H positively on the Pade plant gives separation: sf poles U estimator poles."""
-    plant = rec_design_plant(LAB).system
+    plant = rec_design_plant(LAB, reg=design_regulator(LAB)).system
     f = lab_comp.filter
     h = control.ss(*f.state_space())
     cl = control.feedback(plant, h, sign=+1).poles()
@@ -199,7 +202,7 @@ def test_auto_ltr_q_meets_its_stated_criterion():
     assert d.ltr_q_auto and d.ltr_q in LTR_LADDER
     assert d.ltr_error <= LTR_FLOOR_FACTOR * d.ltr_error_best
     # Independent recomputation of the criterion at the chosen q and the rung below.
-    plant = rec_design_plant(LAB).system
+    plant = rec_design_plant(LAB, reg=design_regulator(LAB)).system
     a, b, c = plant.A, plant.B, plant.C
     km = np.array([d.state_feedback_gain])
     w = np.logspace(math.log10(LAB.mechanics.resonance / 100), math.log10(29209), 1500)

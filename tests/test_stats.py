@@ -57,6 +57,8 @@ def lab_file_stats():
 @pytest.mark.parametrize("source", ["hand", "file"])
 def test_lab_statistics_match_the_thesis_numbers(source, lab_file_stats):
     st = drive_statistics(_lab_by_hand()) if source == "hand" else lab_file_stats
+    # the file states the thesis' 7.4 ms budget outside the compensator (issue 20)
+    td = TD if source == "hand" else 7.4e-3
     w0 = _hand_w0()
     wz = math.sqrt(K / J2)
     jpu = WB * (J1 + J2) / TB
@@ -72,7 +74,7 @@ def test_lab_statistics_match_the_thesis_numbers(source, lab_file_stats):
     assert st.significant_time_lag_s == pytest.approx(stl, rel=1e-9)
     phi0 = 180.0 - math.degrees(math.atan(w0 / TR))
     assert st.departure_angle_no_delay_deg == pytest.approx(phi0, rel=1e-12)
-    assert st.departure_angle_deg == pytest.approx(phi0 - w0 * TD * 180.0 / math.pi, rel=1e-9)
+    assert st.departure_angle_deg == pytest.approx(phi0 - w0 * td * 180.0 / math.pi, rel=1e-9)
     # against the printed thesis values (their rounding)
     assert st.inertia_pu_s == pytest.approx(0.297, abs=0.0005)
     assert st.resonance_rad_s == pytest.approx(292.0, abs=0.5)
@@ -165,7 +167,8 @@ def test_mill_statistics_from_the_bundled_example():
     d = st.to_dict()
     assert d["resonant_gain"] is None
     json.dumps(d, allow_nan=False)  # no inf/nan reaches JSON
-    phi = 180.0 - math.degrees(math.atan(114.0 / 200.0)) - math.degrees(114.0 * 8e-3)
+    # 7.5 ms outside the compensator (the thesis' lumped 8 ms less the 0.5 ms hold; issue 20)
+    phi = 180.0 - math.degrees(math.atan(114.0 / 200.0)) - math.degrees(114.0 * 7.5e-3)
     assert st.departure_angle_deg == pytest.approx(phi, rel=1e-12)
     assert "natural_frequencies_hz" not in d
 

@@ -139,16 +139,48 @@ def _given(sec: _Section) -> dict[str, Any]:
     return {k: getattr(sec, k) for k in sec.model_fields_set}
 
 
-def _rec(problems: _Problems, sec: RecSection, mech: TwoInertia | None) -> RecSpec | None:
-    """RecSpec from ``[rec]``: RecSpec's defaults for what is not written."""
+def _rec(
+    problems: _Problems,
+    sec: RecSection,
+    mech: TwoInertia | None,
+    tr: TorqueRegulator | None = None,
+) -> RecSpec | None:
+    """RecSpec from ``[rec]``: RecSpec's defaults for what is not written.
+
+    The compensator's latency is checked against the torque path ``tr``:
+    ``computation_delay`` at most one sample, ``design_delay`` no shorter
+    than the budget it over-estimates (recgen.design.delay_budget).
+    """
     values = _given(sec)
     spec = RecSpec(**values)
+    start = len(problems.lines)
     if mech is not None and mech.resonance * spec.sample_time >= math.pi:
         problems.add(
             "[rec] sample_time",
             f"expected a sample time below pi / resonance = {math.pi / mech.resonance:.6g} s "
             f"(the resonance must be below the Nyquist rate), got {spec.sample_time:.6g} s",
         )
+    if spec.computation_delay > spec.sample_time * (1.0 + 1e-12):
+        problems.add(
+            "[rec] computation_delay",
+            f"expected at most one sample_time ({spec.sample_time:.6g} s), got "
+            f"{spec.computation_delay:.6g} s: a compensator that takes longer than a sample "
+            "to compute misses its own updates; shorten the computation or lengthen sample_time",
+        )
+    if tr is not None and spec.design_delay is not None:
+        # the budget's total: torque path + computation + the hold's half sample
+        total = tr.delay + spec.computation_delay + 0.5 * spec.sample_time
+        if spec.design_delay < total * (1.0 - 1e-12):
+            problems.add(
+                "[rec] design_delay",
+                f"expected at least the delay budget's total {total:.6g} s "
+                f"(torque_regulator.delay {tr.delay:.6g} s + computation_delay "
+                f"{spec.computation_delay:.6g} s + half of sample_time "
+                f"{0.5 * spec.sample_time:.6g} s), got {spec.design_delay:.6g} s: design_delay "
+                "over-estimates the delay (thesis 7.2), never under-estimates it; raise it to "
+                f"{total * 1e3:.6g} ms or more, or leave it out",
+            )
+    if len(problems.lines) != start:
         return None
     return spec
 

@@ -93,7 +93,9 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
     sr = None
     if sections["speed_regulator"] is not None and "speed_regulator" in tables:
         sr = _speed_regulator(problems, sections["speed_regulator"], tr)
-    rec = _rec(problems, sections["rec"], mechanics) if sections["rec"] is not None else None
+    rec = None
+    if sections["rec"] is not None:
+        rec = _rec(problems, sections["rec"], mechanics, tr)
     notch = None
     if sections["notch"] is not None:
         notch = _notch(problems, sections["notch"], mechanics, "notch" in tables)

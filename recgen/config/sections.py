@@ -179,6 +179,10 @@ class RecSection(_Section):
     prewarp: Literal["resonance", "none"] | None = None
     sensor_bandwidth: Q("rate", 'a rate, e.g. "2000 rad/s"', gt=0.0)
     damping_floor: N("a damping ratio in (0, 1), e.g. 0.2", gt=0.0, lt=1.0)
+    computation_delay: Q(
+        "time", 'a time of at most one sample_time, e.g. "0.2 ms"', ge=0.0, le=MAX_SAMPLE_TIME_S
+    )
+    design_delay: Q("time", 'a time, e.g. "8 ms"', gt=0.0, le=MAX_DELAY_S)
 
 
 class NotchSection(_Section):

@@ -39,6 +39,8 @@ from recgen.design.control_chart import (
     control_chart,
 )
 from recgen.design.curves import RootLoci, TorqueResponses, design_curves
+from recgen.design.delay_budget import DelayBudget, DelayTerm
+from recgen.design.delay_budget import delay_budget as _delay_budget
 from recgen.design.loops import (
     DelayCut,
     LoopResult,
@@ -67,6 +69,9 @@ __all__ = [
     "design_drive",
     "nyquist_problems",
     "format_design",
+    # the delay budget: what each analysis counts (delay_budget.delay_budget)
+    "DelayBudget",
+    "DelayTerm",
     # REC (rec.py) and its loop transfer recovery indices (ltr.py)
     "RecDesign",
     "design_rec",
@@ -126,6 +131,8 @@ class Design:
     sampled: tuple = ()
     chapter7: Chapter7 | None = None
     control_chart: ControlChart | None = None
+    #: the delays the design, the continuous vetting and the sampled check used
+    delay_budget: DelayBudget | None = None
 
     @property
     def ok(self) -> bool:
@@ -156,6 +163,9 @@ class Design:
             "robustness": self.robustness.to_dict(),
             "chapter7": None if self.chapter7 is None else self.chapter7.to_dict(),
             "control_chart": None if self.control_chart is None else self.control_chart.to_dict(),
+            "delay_budget": (
+                _delay_budget(self.drive) if self.delay_budget is None else self.delay_budget
+            ).to_dict(),
         }
 
     def _loop_dict(self, i: int) -> dict:
@@ -284,6 +294,7 @@ def design_drive(
         torque=torque,
         chapter7=ch7,
         control_chart=chart,
+        delay_budget=_delay_budget(drive),
     )
 
 

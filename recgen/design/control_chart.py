@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from recgen.chart_defaults import DEFAULT_DRAWS, DEFAULT_SEED, DEFAULT_VARIANCE
+from recgen.design.delay_budget import loop_regulator
 from recgen.drive import Drive, SpeedRegulator
 from recgen.errors import InputError
 from recgen.filters import ContinuousFilter
@@ -322,7 +323,7 @@ def control_chart(
     if draws < 3:
         raise InputError(f"--draws {draws}: needs at least 3 draws for a covariance")
     mech = drive.mechanics
-    tr = drive.torque_regulator
+    tr = loop_regulator(drive)  # the continuous loops' delay (recgen.design.delay_budget)
     nominal = np.array(
         [tr.bandwidth, tr.delay, mech.stiffness, mech.motor_inertia, mech.load_inertia]
     )

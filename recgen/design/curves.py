@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from recgen.design.delay_budget import loop_regulator
 from recgen.design.loops import pade_closed, plant_model, stage_matrices
 from recgen.drive import Drive
 from recgen.filters import ContinuousFilter
@@ -77,7 +78,7 @@ def torque_response(
     R the REC (correction added to the torque reference), N the notch at the
     inner regulator output and C_o the outer regulator's feedback path.
     """
-    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    plant = plant_model(drive.mechanics, loop_regulator(drive))
     g_tau, g_w = plant.response(w)
     dly = np.exp(-1j * w * plant.delay)
     s = 1j * w
@@ -101,7 +102,7 @@ def torque_responses(
     """:func:`torque_response` of ``loops`` from 0.05 to 4 times the resonance, and the plant."""
     w0 = drive.mechanics.resonance
     w = np.geomspace(0.05 * w0, 4.0 * w0, 800)
-    plant_open, _ = plant_model(drive.mechanics, drive.torque_regulator).response(w)
+    plant_open, _ = plant_model(drive.mechanics, loop_regulator(drive)).response(w)
     loop0 = loops[0]
     closed = torque_response(drive, loops, filters, w)
     return TorqueResponses(w, plant_open, closed, loop0.inner_rad_s, loop0.outer_rad_s)
@@ -115,7 +116,7 @@ def root_loci(
     n: int = 120,
 ) -> RootLoci:
     """Successive root loci: compensator gain, then inner, then outer speed gain (Pade)."""
-    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    plant = plant_model(drive.mechanics, loop_regulator(drive))
     gains = speed_gains(drive.speed_regulator, drive.mechanics.total_inertia, derate)
     ss = None if filt is None else filt.state_space()
     rec = ss if compensation == "rec" else None

@@ -7,6 +7,12 @@ closed-loop poles, stability and the resonant damping; the exact delay
 the margins of each loop. Where the two disagree (Pade stable, exact
 unstable) or the exact margins are small, the loop is flagged
 (:class:`LoopResult`).
+
+The drive's loops are closed through the continuous loops' delay of
+:mod:`recgen.design.delay_budget` (``loop_delay_s``: the plant delay plus
+the hold's half sample, one delay on the whole torque reference); the
+sampled check (:mod:`recgen.design.sampled`) closes them through the plant
+delay with the hold exact.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import Margins, loop_margins, rhp_roots_exact_delay
 from recgen.design.loop_plant import (
     Plant,
@@ -491,7 +498,7 @@ def vet_drive(
     notch: ContinuousFilter | None = None,
 ) -> tuple[LoopResult, ...]:
     """Vet "none", "rec" (if given) and "notch" (if given) at every speed-loop rate."""
-    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    plant = plant_model(drive.mechanics, loop_regulator(drive))
     jt = drive.mechanics.total_inertia
     w0 = drive.mechanics.resonance
     out = []
@@ -524,11 +531,11 @@ def vet_multimass(
     w0 = mech.resonance
     plants = []
     if drive.multimass is not None:
-        plants.append(plant_model(drive.multimass, drive.torque_regulator))
+        plants.append(plant_model(drive.multimass, loop_regulator(drive)))
     for f in load_factors:
         scaled = dataclasses.replace(mech, load_inertia=mech.load_inertia * f)
         label = f"two-inertia J2 x{f:.4g} (w0 {scaled.resonance:.1f} rad/s)"
-        plants.append(plant_model(scaled, drive.torque_regulator, label=label))
+        plants.append(plant_model(scaled, loop_regulator(drive), label=label))
     out = []
     for plant in plants:
         comps = [("none", None, 1.0)]

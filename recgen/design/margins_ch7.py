@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from recgen.design.delay_budget import loop_regulator
 from recgen.design.loops import Plant, plant_model, rhp_roots_exact_delay, stage_matrices
 from recgen.design.loops import stage_poles as _stage_poles
 from recgen.design.robustness import bisect_edge, least_resonant_damping, with_sensor_lag
@@ -187,7 +188,7 @@ def _range(ok, nominal: float, lo: float, hi: float, log: bool = True):
 def safe_ranges(drive: Drive, rec: ContinuousFilter, dynamics: str, designed: bool) -> SafeRange:
     """Safe ranges of the REC loop of ``rec`` (see the module docstring)."""
     floor = drive.rec.damping_floor
-    mech, tr = drive.mechanics, drive.torque_regulator
+    mech, tr = drive.mechanics, loop_regulator(drive)
     w0 = mech.resonance
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
 
@@ -251,7 +252,7 @@ def chapter7_margins(drive: Drive, rec: ContinuousFilter, points: int = 7) -> Ch
     """Every chapter 7 margin of ``rec`` on ``drive``'s design plant, both dynamics' ranges."""
     from recgen.design.rec import design_rec
 
-    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    plant = plant_model(drive.mechanics, loop_regulator(drive))
     w0 = drive.mechanics.resonance
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
     w = _grid(w0, plant.delay)

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from recgen.design.delay_budget import plant_regulator
 from recgen.drive import Drive
 from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
@@ -220,7 +221,8 @@ def design_notch(drive: Drive) -> NotchDesign:
     t = _positive("sample_time", spec.sample_time, "the speed regulator period in s")
     nyquist = math.pi / t
     w0 = drive.mechanics.resonance
-    tr = drive.torque_regulator
+    # eq. 4.12's Td is the plant's time lag without sample-data effects (thesis 3.1.3)
+    tr = plant_regulator(drive)
     phi0 = departure_angle(w0, tr.bandwidth, tr.delay)
     if spec.prewarp not in ("notch", "none"):
         raise InputError(f"notch.prewarp must be 'notch' or 'none', got {spec.prewarp!r}")

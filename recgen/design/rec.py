@@ -2,7 +2,9 @@
 
 Procedure (thesis ch. 6-7, domain brief "REC design") on the design plant of
 :func:`recgen.models.rec_design_plant` (Pade -> torque lag -> two-inertia,
-input ``tau_ref``, output ``tau_s``, all per unit):
+input ``tau_ref``, output ``tau_s``, all per unit), its delay the design
+delay of :func:`recgen.design.delay_budget.delay_budget` (the budget's
+total, or ``rec.design_delay``):
 
 1. LQR with ``Q = q_r e_dw e_dw'``, ``R = 1``; ``q_r`` is found by root
    finding so that the *resonant* pair (tracked by continuation from the
@@ -35,6 +37,7 @@ import scipy.linalg as sla
 import scipy.signal as sig
 from scipy.optimize import brentq, minimize_scalar
 
+from recgen.design.delay_budget import delay_budget, design_regulator
 from recgen.design.ltr import (
     RecoveryIndices,
     recovery_error,
@@ -177,7 +180,7 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
     inside it. An unreachable target raises DesignError with the largest
     damping seen along the locus.
     """
-    plant = rec_design_plant(drive)
+    plant = rec_design_plant(drive, reg=design_regulator(drive))
     a, b = plant.system.A, plant.system.B
     state = plant.velocity_state
     pole0 = _open_loop_resonant_pole(drive, a)
@@ -468,6 +471,18 @@ def _check_spec(drive: Drive):
         raise InputError(f"rec.dc_block must be a positive corner in rad/s, got {r.dc_block!r}")
     if not (math.isfinite(r.sample_time) and r.sample_time > 0.0):
         raise InputError(f"rec.sample_time must be positive, got {r.sample_time!r}")
+    if not (0.0 <= r.computation_delay <= r.sample_time * (1.0 + 1e-12)):
+        raise InputError(
+            f"rec.computation_delay must be between 0 and one rec.sample_time "
+            f"({r.sample_time:g} s), got {r.computation_delay!r}"
+        )
+    budget = delay_budget(drive)
+    if r.design_delay is not None and not r.design_delay >= budget.total_s * (1.0 - 1e-12):
+        raise InputError(
+            f"rec.design_delay {r.design_delay:g} s is under the delay budget's total "
+            f"{budget.total_s:g} s: set it to at least {1e3 * budget.total_s:.6g} ms, or leave "
+            "it out"
+        )
     if r.prewarp not in ("resonance", "none"):
         raise InputError(f"rec.prewarp must be 'resonance' or 'none', got {r.prewarp!r}")
     dr = r.derate_inner
@@ -681,7 +696,7 @@ def design_rec(drive: Drive) -> RecDesign:
     w0 = drive.mechanics.resonance
     q_given = _check_spec(drive)
     # 6.1 the two-inertia REC model; 6.2 the LQR weight by root finding
-    plant = rec_design_plant(drive)
+    plant = rec_design_plant(drive, reg=design_regulator(drive))
     a, b, c = plant.system.A, plant.system.B, plant.system.C
     lqr = lqr_weight_for_damping(drive, spec.target_damping)
     km = lqr.gain

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from recgen.design.delay_budget import loop_regulator
 from recgen.design.loops import (
     Margins,
     Plant,
@@ -172,7 +173,7 @@ def sweep_robustness(
 
 def _delay_sweep(fixed: _FixedRec, points: int) -> Sweep:
     """The plant delay, nominal -2 .. +2 ms (thesis 7.2): estimated in the lab, used at site."""
-    mech, tr = fixed.drive.mechanics, fixed.drive.torque_regulator
+    mech, tr = fixed.drive.mechanics, loop_regulator(fixed.drive)
     values = np.linspace(max(tr.delay - 2e-3, 0.0), tr.delay + 2e-3, points)
 
     def make(value: float) -> Plant:
@@ -183,7 +184,7 @@ def _delay_sweep(fixed: _FixedRec, points: int) -> Sweep:
 
 def _sensor_lag_sweep(fixed: _FixedRec, points: int) -> Sweep:
     """An unmodelled torque-sensor lag, 30 .. 1 x the resonance (thesis 7.3): never designed for."""
-    mech, tr = fixed.drive.mechanics, fixed.drive.torque_regulator
+    mech, tr = fixed.drive.mechanics, loop_regulator(fixed.drive)
     values = mech.resonance * np.geomspace(30.0, 1.0, points)
 
     def make(value: float) -> Plant:
@@ -194,7 +195,7 @@ def _sensor_lag_sweep(fixed: _FixedRec, points: int) -> Sweep:
 
 def _torque_bandwidth_sweep(fixed: _FixedRec, points: int) -> Sweep:
     """The torque regulator bandwidth, 0.5 .. 2 x (thesis 7.4): measured in the lab, may differ."""
-    mech, tr = fixed.drive.mechanics, fixed.drive.torque_regulator
+    mech, tr = fixed.drive.mechanics, loop_regulator(fixed.drive)
     values = tr.bandwidth * np.geomspace(0.5, 2, points)
 
     def make(value: float) -> Plant:
@@ -205,7 +206,7 @@ def _torque_bandwidth_sweep(fixed: _FixedRec, points: int) -> Sweep:
 
 def _stiffness_sweep(fixed: _FixedRec, points: int) -> Sweep:
     """The shaft stiffness, 0.5 .. 2 x (thesis 7.5): the resonance mis-estimated by 0.71 .. 1.41."""
-    mech, tr = fixed.drive.mechanics, fixed.drive.torque_regulator
+    mech, tr = fixed.drive.mechanics, loop_regulator(fixed.drive)
     values = mech.stiffness * np.geomspace(0.5, 2.0, points)
 
     def make(value: float) -> Plant:

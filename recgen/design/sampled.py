@@ -208,8 +208,9 @@ def loop_matrices(
     ``rec_sos`` (pu shaft torque -> pu correction added to the torque
     reference) runs every ``rec_period``; the speed regulator, with
     ``notch_sos`` at its output, every ``speed_period``. Signals are sampled
-    at the update instants and held until the next one; the delay is the
-    plant's (all latency included, as in the design).
+    at the update instants and held until the next one; ``plant.delay`` is
+    the plant delay of :mod:`recgen.design.delay_budget` (torque path plus
+    computation delay): the hold is modelled here exactly, never added to it.
     """
     t0, every_r, every_s, note = common_period(
         rec_period if rec_sos is not None else None, speed_period

@@ -67,10 +67,18 @@ class RecDesignPlant:
     pade_states: tuple[int, ...]
 
 
-def rec_design_plant(drive: Drive, delay: str = "pade") -> RecDesignPlant:
-    """Pade -> torque lag -> two-inertia (shaft-torque output), for LQR/LQE."""
+def rec_design_plant(
+    drive: Drive, delay: str = "pade", reg: TorqueRegulator | None = None
+) -> RecDesignPlant:
+    """Pade -> torque lag -> two-inertia (shaft-torque output), for LQR/LQE.
+
+    ``reg`` is the torque path of the design model (default the drive's own);
+    the REC design passes it at the design delay
+    (:func:`recgen.design.delay_budget.design_regulator`).
+    """
     system = cascade(
-        torque_path(drive.torque_regulator, delay), two_inertia_rec_form(drive.mechanics)
+        torque_path(drive.torque_regulator if reg is None else reg, delay),
+        two_inertia_rec_form(drive.mechanics),
     )
     labels = list(system.state_labels)
     pade = tuple(i for i, name in enumerate(labels) if name.startswith("pade"))
