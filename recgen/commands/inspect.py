@@ -54,8 +54,11 @@ def run(args: argparse.Namespace) -> int:
 
 def render_json(drive: Drive, stats: DriveStatistics) -> str:
     """One JSON object: the statistics (rad/s, s, deg; infinite values null) and the name."""
+    from recgen.design.delay_budget import delay_budget
+
     data = stats.to_dict()
     data["drive"] = drive.name
+    data["delay_budget"] = delay_budget(drive).to_dict()
     return json.dumps(data, sort_keys=True, indent=2, allow_nan=False) + "\n"
 
 
@@ -157,7 +160,12 @@ def _parameters(drive: Drive) -> list[str]:
             "rad/s",
             _written(drive, "torque_regulator.bandwidth"),
         ),
-        ("delay Td", _num(tr.delay), "s", _written(drive, "torque_regulator.delay")),
+        (
+            "delay Td (outside the REC)",
+            _num(tr.delay),
+            "s",
+            _written(drive, "torque_regulator.delay"),
+        ),
         (
             "Pade order",
             str(tr.pade_order),
@@ -227,7 +235,7 @@ def _statistics(drive: Drive, st: DriveStatistics) -> list[str]:
             "deg",
         ),
         ("significant time lag (eq. 4.13)", _num(st.significant_time_lag_s * 1e3, 4), "ms"),
-        ("configured delay", _num(st.delay_s * 1e3, 4), "ms"),
+        ("plant delay (Td + computation)", _num(st.delay_s * 1e3, 4), "ms"),
     ]
     out.append("")
     out += _table(("quantity", "value", "unit"), drows)
@@ -251,6 +259,22 @@ def _statistics(drive: Drive, st: DriveStatistics) -> list[str]:
         )
     out += ["", *(f"  note: {n}" for n in notes)] if notes else []
     return out
+
+
+def _delay_budget(drive: Drive) -> list[str]:
+    """The delay budget: each term, its field, the total, and which analysis uses what."""
+    from recgen.design.delay_budget import delay_budget
+
+    b = delay_budget(drive)
+    rows = [(t.name, _num(t.seconds * 1e3, 4), "ms", t.source) for t in b.terms]
+    rows.append(("total", _num(b.total_s * 1e3, 4), "ms", ""))
+    rows.append(("REC designed for", _num(b.design_delay_s * 1e3, 4), "ms", b.design_delay_source))
+    rows.append(
+        ("continuous loops closed through", _num(b.loop_delay_s * 1e3, 4), "ms", "plant + hold")
+    )
+    rows.append(("sampled check: plant delay", _num(b.plant_delay_s * 1e3, 4), "ms", "hold exact"))
+    out = ["Delay budget (each term once)"]
+    return out + _table(("term", "value", "unit", "from"), rows)
 
 
 def _multimass(drive: Drive, st: DriveStatistics) -> list[str]:
@@ -340,6 +364,8 @@ def render_text(drive: Drive, stats: DriveStatistics) -> str:
     lines += _parameters(drive)
     lines.append("")
     lines += _statistics(drive, stats)
+    lines.append("")
+    lines += _delay_budget(drive)
     if stats.multimass is not None:
         lines.append("")
         lines += _multimass(drive, stats)

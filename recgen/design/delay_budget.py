@@ -104,7 +104,7 @@ def delay_budget(drive: Drive) -> DelayBudget:
     hold = 0.5 * rec.sample_time
     terms = (
         DelayTerm(
-            "torque path outside the compensator (regulator, modulator, anti-alias, sensor)",
+            "torque path outside the REC (regulator, modulator, anti-alias, sensor)",
             tr.delay,
             "torque_regulator.delay",
         ),
@@ -113,7 +113,7 @@ def delay_budget(drive: Drive) -> DelayBudget:
             rec.computation_delay,
             "rec.computation_delay",
         ),
-        DelayTerm("REC zero-order hold (half a sample, on average)", hold, "rec.sample_time / 2"),
+        DelayTerm("REC zero-order hold (half a sample on average)", hold, "rec.sample_time / 2"),
     )
     plant = tr.delay + rec.computation_delay
     given = rec.design_delay is not None

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import math
 
+from recgen.design.delay_budget import DelayBudget, delay_budget
 from recgen.design.loops import LoopResult
 from recgen.whatruns_tables import format_what_runs
 
-__all__ = ["format_design", "thesis_notes"]
+__all__ = ["format_design", "format_delay_budget", "thesis_notes"]
 
 
 def _c(z: complex) -> str:
@@ -83,7 +84,7 @@ def thesis_notes(design) -> list[str]:
     """The thesis' numbers for the same case, beside ours (lab and mill stand only)."""
     d = design.drive
     w0 = d.mechanics.resonance
-    td = d.torque_regulator.delay
+    td = delay_budget(d).loop_delay_s  # the thesis' 8 ms is the delay the loops see
     notes: list[str] = []
     if not _close(td, 8e-3):
         return notes
@@ -138,6 +139,26 @@ def thesis_notes(design) -> list[str]:
     return notes
 
 
+def format_delay_budget(budget: DelayBudget) -> list[str]:
+    """The delay budget as console rows: each term and its field, the total, who uses what."""
+    width = max(len(t.name) for t in budget.terms)
+    out = ["Delay budget (each term once):"]
+    for t in budget.terms:
+        out.append(f"  {t.name:{width}s} {1e3 * t.seconds:7.3f} ms  {t.source}")
+    out += [
+        f"  {'total':{width}s} {1e3 * budget.total_s:7.3f} ms",
+        f"  REC designed for {1e3 * budget.design_delay_s:.3f} ms ({budget.design_delay_source}"
+        + (
+            f", {1e3 * budget.design_margin_s:+.3f} ms over the total"
+            if budget.design_delay_given
+            else ""
+        )
+        + f"); continuous loops closed through {1e3 * budget.loop_delay_s:.3f} ms; sampled "
+        f"check through the plant delay {1e3 * budget.plant_delay_s:.3f} ms with the hold exact",
+    ]
+    return out
+
+
 def format_design(design) -> str:
     """The summary printed by ``recgen design``."""
     d = design.drive
@@ -151,8 +172,11 @@ def format_design(design) -> str:
         f"  resonance w0 {m.resonance:.2f} rad/s ({m.resonance / (2 * math.pi):.2f} Hz), "
         f"anti-resonance {m.antiresonance:.2f} rad/s, J_pu {m.total_inertia:.4g} s, "
         f"J2/JT {m.ripple_gain:.3f}, damping ratio {m.damping_ratio:.4f}",
-        f"  torque path: lag {tr.bandwidth:g} rad/s, delay {1e3 * tr.delay:g} ms "
-        f"(Pade order {tr.pade_order}); speed regulator {sr.kind} {sr.inner:g}/{sr.outer:g} rad/s",
+        f"  torque path: lag {tr.bandwidth:g} rad/s, delay {1e3 * tr.delay:g} ms outside the "
+        f"compensator (Pade order {tr.pade_order}); speed regulator {sr.kind} "
+        f"{sr.inner:g}/{sr.outer:g} rad/s",
+        "",
+        *format_delay_budget(delay_budget(d)),
         "",
         f"REC: {rec.dynamics} dynamics, order {rec.order} (full {rec.full_order}), "
         f"output gain {rec.output_gain:g}, DC block "

@@ -252,6 +252,7 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
         ],
         "inputs": ctx.inputs_rows(drive),
         "statistics": ctx.statistics_rows(inputs.statistics),
+        "delay_budget": ctx.delay_budget_context(getattr(inputs.design, "delay_budget", None)),
         "campbell": ctx.campbell_context(
             drive, [lp for lp in inputs.loops if getattr(lp, "plant", "") == "two-inertia"]
         ),

@@ -23,6 +23,7 @@ from recgen.sheet.render import fmt, fmt_complex, fmt_hex32
 __all__ = [
     "inputs_rows",
     "statistics_rows",
+    "delay_budget_context",
     "campbell_context",
     "coefficient_table",
     "difference_equation",
@@ -148,7 +149,7 @@ def statistics_rows(stats: object) -> list[dict[str, str]]:
             "Torque regulator",
             f"{fmt(stats.torque_bandwidth_rad_s, 4)} rad/s, delay "
             f"{fmt(stats.delay_s * 1e3, 3)} ms (Pade {stats.pade_order})",
-            "lag plus pure delay",
+            "lag plus the plant delay (torque path and REC computation; see the delay budget)",
         ),
         (
             "Significant time lag",
@@ -163,6 +164,49 @@ def statistics_rows(stats: object) -> list[dict[str, str]]:
         ),
     ]
     return [{"name": n, "value": v, "note": note} for n, v, note in rows]
+
+
+def delay_budget_context(budget: object | None) -> dict:
+    """The delay budget table (a recgen.design.delay_budget.DelayBudget, or None: not shown).
+
+    Each term with the field it comes from, the total, and which delay the REC was
+    designed for beside the ones the continuous vetting and the sampled check closed
+    their loops through.
+    """
+    if budget is None:
+        return {"available": False, "terms": [], "uses": []}
+    terms = [
+        {"name": t.name, "source": t.source, "value": fmt(t.seconds * 1e3, 4, "ms")}
+        for t in budget.terms
+    ]
+    over = (
+        f", {fmt(budget.design_margin_s * 1e3, 3, 'ms')} over the total on purpose"
+        if budget.design_delay_given
+        else ""
+    )
+    uses = [
+        {
+            "name": "REC designed for",
+            "value": fmt(budget.design_delay_s * 1e3, 4, "ms"),
+            "note": f"{budget.design_delay_source}{over} (the Pade design model)",
+        },
+        {
+            "name": "Continuous loops vetted at",
+            "value": fmt(budget.loop_delay_s * 1e3, 4, "ms"),
+            "note": "plant delay plus the hold's half sample, on the whole torque reference",
+        },
+        {
+            "name": "Sampled check vetted at",
+            "value": fmt(budget.plant_delay_s * 1e3, 4, "ms"),
+            "note": "plant delay; the REC's sampler and hold modelled exactly (counted once)",
+        },
+    ]
+    return {
+        "available": True,
+        "terms": terms,
+        "total": fmt(budget.total_s * 1e3, 4, "ms"),
+        "uses": uses,
+    }
 
 
 def _loop_label(loop: object) -> str:

@@ -15,6 +15,8 @@ design_sha256, status ("PASS" | "FAIL"), failures [text], warnings [text],
 variants [text]}; ``glance`` [{filter, variant, crc32, sample_time,
 dc_gain}]; ``inputs``
 [{key, as_written, per_unit}]; ``statistics`` [{name, value, note}];
+``delay_budget`` {available (bool), terms [{name, source, value}], total,
+uses [{name, value, note}]};
 ``campbell`` {available (bool), reason, base_hz, base_rpm, pole_pairs, lines
 [{label, resonance_hz, damping, rows [{harmonic, electrical_hz, speed_pu,
 speed_rpm, flag}]}]}; ``filters`` [{title, prefix, role, summary [{name,

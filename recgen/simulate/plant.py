@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from recgen.design.delay_budget import delay_budget
 from recgen.drive import Drive
 from recgen.errors import InputError
 
@@ -210,7 +211,9 @@ def build_plant(
 ) -> PlantModel:
     """ZOH matrices of every regime of ``mech`` at plant step ``step`` (backlash in rad)."""
     tr = drive.torque_regulator.bandwidth
-    td = drive.torque_regulator.delay
+    # the plant delay: the torque path plus the REC's computation; the REC's hold is the
+    # simulated controller's own (it runs at rec.sample_time), never added here
+    td = delay_budget(drive).plant_delay_s
     shafts = tuple(s for s, b in enumerate(backlash) if b > 0.0)
     if len(backlash) > len(mech.springs):
         raise InputError(
