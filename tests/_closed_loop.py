@@ -8,11 +8,29 @@ K1 = wo, K2 = 1/wi) and the state matrix is assembled here row by row.
 
 from __future__ import annotations
 
+import dataclasses
+
 import control
 import numpy as np
 from scipy import signal
 
-__all__ = ["closed_loop_poles", "closed_loop_responses", "damped_pairs", "resonant_peak"]
+__all__ = [
+    "closed_loop_poles",
+    "closed_loop_responses",
+    "damped_pairs",
+    "resonant_peak",
+    "loop_regulator_by_hand",
+]
+
+
+def loop_regulator_by_hand(drive):
+    """The torque regulator at the continuous loops' delay, added up here (issue 20).
+
+    ``[torque_regulator] delay`` is the path outside the compensator; the loop sees it
+    plus the REC's computation delay plus half a sample for its hold.
+    """
+    tr, rec = drive.torque_regulator, drive.rec
+    return dataclasses.replace(tr, delay=tr.delay + rec.computation_delay + 0.5 * rec.sample_time)
 
 
 def closed_loop_poles(mech, torque_regulator, inner, outer, compensation="none", filt=None,

@@ -9,7 +9,7 @@ import re
 
 import numpy as np
 import pytest
-from _closed_loop import closed_loop_poles, damped_pairs
+from _closed_loop import closed_loop_poles, damped_pairs, loop_regulator_by_hand
 from _design_keys import REC_KEYS
 
 from recgen.cli import main
@@ -70,7 +70,13 @@ def test_mill_json_has_the_issue_keys(mill_runs):
     for loop in d["loops"][:3]:
         filt, derate = filters[loop["compensation"]]
         ref = closed_loop_poles(
-            drive.mechanics, drive.torque_regulator, 20.0, 10.0, loop["compensation"], filt, derate
+            drive.mechanics,
+            loop_regulator_by_hand(drive),
+            20.0,
+            10.0,
+            loop["compensation"],
+            filt,
+            derate,
         )
         got = np.array([complex(*p) for p in loop["closed_loop_poles"]])
         assert len(got) == len(ref)
@@ -99,7 +105,12 @@ def test_mill_summary_and_atomic_output(mill_runs):
     found = [float(v) for v in re.findall(r"([0-9.]+) %", line.split("here")[0])]
     drive = load_drive(example_config("mill_stand"))
     ref = closed_loop_poles(
-        drive.mechanics, drive.torque_regulator, 20.0, 10.0, "notch", design_notch(drive).filter
+        drive.mechanics,
+        loop_regulator_by_hand(drive),
+        20.0,
+        10.0,
+        "notch",
+        design_notch(drive).filter,
     )
     light = sorted((z for w, z in damped_pairs(ref) if w > 100.0), reverse=True)
     assert found == pytest.approx([100 * z for z in light], abs=0.051)  # printed to 0.1 %

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _closed_loop import closed_loop_poles
+from _closed_loop import closed_loop_poles, loop_regulator_by_hand
 from _shared import once
 
 from recgen.cli import main
@@ -252,14 +252,20 @@ def test_compensator_pade_order_3_keeps_every_state(runs):
     assert rec["reduction_error"] < 1e-7
 
 
-def test_no_delay_sweep_has_no_ratio(runs):
-    """A zero nominal delay has no ratio (null), the swept values are 0 .. 2 ms."""
+def test_no_delay_outside_the_rec_still_has_its_hold(runs):
+    """torque_regulator.delay 0: the loops still see the REC's hold, half of its 1 ms.
+
+    Issue 20's budget: the design and the continuous loops take 0 + 0.5 ms (Pade
+    states present), the delay sweep runs 0 .. 2.5 ms around that nominal.
+    """
     d = _json("no_delay", runs)
-    assert d["rec"]["full_order"] == 2 + 1 + 1  # no Pade states
+    assert d["delay_budget"]["plant_delay_s"] == 0.0
+    assert d["delay_budget"]["design_delay_s"] == pytest.approx(0.5e-3, abs=1e-15)
+    assert d["rec"]["full_order"] == 2 + 1 + 1 + 1  # one (first-order) Pade state
     sweep = next(s for s in d["robustness"]["sweeps"] if s["parameter"] == "delay")
-    assert all(p["ratio"] is None for p in sweep["points"])
+    assert sweep["nominal"] == pytest.approx(0.5e-3, abs=1e-15)
     assert sweep["points"][0]["value"] == 0.0
-    assert sweep["points"][-1]["value"] == pytest.approx(2e-3, abs=1e-15)
+    assert sweep["points"][-1]["value"] == pytest.approx(2.5e-3, abs=1e-15)
 
 
 def test_work_torque_feedforward_rates(runs):
@@ -318,7 +324,7 @@ def _check_loops_by_hand(name: str, d: dict, folder) -> None:
         if not loop["configured"] or loop["plant"] != "two-inertia":
             continue
         comp = loop["compensation"]
-        m, tr = drive.mechanics, drive.torque_regulator
+        m, tr = drive.mechanics, loop_regulator_by_hand(drive)
         inner, outer = loop["inner_rad_s"], loop["outer_rad_s"]
         ref = closed_loop_poles(m, tr, inner, outer, comp, filters[comp], loop["inner_derate"])
         got = np.array([complex(*p) for p in loop["closed_loop_poles"]])

@@ -9,7 +9,13 @@ import warnings
 import control
 import numpy as np
 import pytest
-from _closed_loop import closed_loop_poles, closed_loop_responses, damped_pairs, resonant_peak
+from _closed_loop import (
+    closed_loop_poles,
+    closed_loop_responses,
+    damped_pairs,
+    loop_regulator_by_hand,
+    resonant_peak,
+)
 
 from recgen.commands.common import load_drive
 from recgen.design.loops import (
@@ -44,7 +50,7 @@ def _vet(drive, compensation="none", filt=None, derate=1.0, inner=None, outer=No
     reg = drive.speed_regulator
     if inner is not None:
         reg = dataclasses.replace(reg, inner=inner, outer=outer)
-    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    plant = plant_model(drive.mechanics, loop_regulator_by_hand(drive))  # as vet_drive
     m = drive.mechanics
     return vet_loop(plant, reg, m.total_inertia, m.resonance, compensation, filt, derate)
 
@@ -98,7 +104,7 @@ def test_pade_closure_matches_python_control(lab):
     drive, rd = lab
     m = drive.mechanics
     gains = speed_gains(drive.speed_regulator, m.total_inertia)
-    plant = drive_plant(m, drive.torque_regulator, "pade")
+    plant = drive_plant(m, loop_regulator_by_hand(drive), "pade")  # the loops' delay
     rec = control.ss(*rd.filter.state_space(), inputs=["tau_s"], outputs=["tau_rec"])
     k1, k2, k3 = gains.k1, gains.k2, gains.k3
     outer = control.ss(
@@ -124,8 +130,9 @@ def test_lab_rec_on_20_10(lab):
 
     The thesis' final lab design (figures 8-9, 8-10): dominant resonant pair at 20 %
     damping, speed regulator pole moved out to 13 rad/s, inertial pole at 20 rad/s.
-    Pairs and real poles against the hand-assembled loop (tests/_closed_loop.py):
-    21.9 % and 11.9 rad/s (the inertial pole 20.5 rad/s).
+    Pairs and real poles against the hand-assembled loop (tests/_closed_loop.py), closed
+    through the budget's 7.9 ms (7.4 ms outside the REC + half a sample; the REC designed
+    for 8 ms): 22.6 % and 11.9 rad/s (21.9 % at 8 ms before issue 20 split the budget).
     """
     drive, rd = lab
     assert rd.order == 3
@@ -134,10 +141,11 @@ def test_lab_rec_on_20_10(lab):
     r = _vet(drive, "rec", rd.filter, rd.derate_inner)
     assert r.stable and r.stable_exact_delay
     assert r.verdict == "stable"
-    m, tr = drive.mechanics, drive.torque_regulator
+    m, tr = drive.mechanics, loop_regulator_by_hand(drive)
     poles = closed_loop_poles(m, tr, 20.0, 10.0, "rec", rd.filter, rd.derate_inner)
     _pairs_match(r, damped_pairs(poles))
-    assert r.min_resonant_damping == pytest.approx(0.20, abs=0.025)  # thesis: 20 %
+    assert r.min_resonant_damping == pytest.approx(0.226, abs=0.001)  # hand loop: 22.6 %
+    assert r.min_resonant_damping == pytest.approx(0.20, abs=0.03)  # thesis: about 20 %
     real = sorted(-p.real for p in poles if abs(p.imag) < 1e-9 and p.real < 0)
     assert r.rigid_body_pole_rad_s == pytest.approx(real[0], rel=1e-9)
     assert r.rigid_body_pole_rad_s == pytest.approx(13.0, rel=0.1)  # thesis: about 13 rad/s
@@ -154,7 +162,7 @@ def test_mill_uncompensated_10_5_marginal(mill):
     assert res.damping < 0.02
     assert r.verdict in ("marginal", "pade-only")
     # the exact-delay count agrees with an independent 60-section rational delay
-    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    plant = plant_model(drive.mechanics, loop_regulator_by_hand(drive))
     reg = dataclasses.replace(drive.speed_regulator, inner=10.0, outer=5.0)
     gains = speed_gains(reg, drive.mechanics.total_inertia)
     loop = stage_matrices(plant, None, None, gains, "outer")
@@ -194,7 +202,7 @@ def test_mill_rec_on_20_10(mill):
     assert rd.order == 4
     r = _vet(drive, "rec", rd.filter, rd.derate_inner)
     assert r.stable and r.stable_exact_delay
-    m, tr = drive.mechanics, drive.torque_regulator
+    m, tr = drive.mechanics, loop_regulator_by_hand(drive)
     ref = damped_pairs(closed_loop_poles(m, tr, 20.0, 10.0, "rec", rd.filter, rd.derate_inner))
     _pairs_match(r, ref)
     assert 0.15 <= r.min_resonant_damping <= 0.30  # thesis band 20-30 %, 5 points below
@@ -212,7 +220,7 @@ def test_mill_notch_on_20_10(mill):
     drive, _, nd = mill
     r = _vet(drive, "notch", nd.filter)
     assert r.stable and r.stable_exact_delay
-    m, tr = drive.mechanics, drive.torque_regulator
+    m, tr = drive.mechanics, loop_regulator_by_hand(drive)
     ref = damped_pairs(closed_loop_poles(m, tr, 20.0, 10.0, "notch", nd.filter))
     _pairs_match(r, ref)
     first = min(ref, key=lambda x: abs(x[0] - 110.0))
@@ -233,7 +241,7 @@ def test_closed_loop_poles_equal_the_hand_assembled_loop(name, compensation):
     elif compensation == "notch":
         filt = design_notch(drive).filter
     ours = np.array(_vet(drive, compensation, filt, derate).closed_loop_poles)
-    m, tr = drive.mechanics, drive.torque_regulator
+    m, tr = drive.mechanics, loop_regulator_by_hand(drive)
     ref = closed_loop_poles(m, tr, 20.0, 10.0, compensation, filt, derate)
     assert len(ours) == len(ref)
     for q in ref:
@@ -309,7 +317,7 @@ def test_response_peaks_equal_the_hand_block_algebra(name, compensation):
     elif compensation == "notch":
         filt = design_notch(drive).filter
     r = _vet(drive, compensation, filt, derate)
-    m, tr = drive.mechanics, drive.torque_regulator
+    m, tr = drive.mechanics, loop_regulator_by_hand(drive)
     w = np.geomspace(2.0 * 10.0, 3.0 * m.resonance, 4000)
     for exact, (tp, sp) in (
         (False, (r.torque_response_peak, r.speed_response_peak)),

@@ -24,7 +24,10 @@ def _lab(dynamics: str):
     # chapter 7's setting: k = 1 and the thesis' 20 % criterion (the example's own floor
     # is for the loops as they run, see examples/lab_15hp.toml)
     rec = dataclasses.replace(drive.rec, dynamics=dynamics, output_gain=1.0, damping_floor=0.2)
-    drive = dataclasses.replace(drive, rec=rec)
+    # and chapter 7's delays: designed for 8 ms, nominal 8 ms as the loops see it (7.5 ms
+    # outside the REC + half of its 1 ms sample; the file's budget is 7.9 ms, issue 20)
+    tr = dataclasses.replace(drive.torque_regulator, delay=7.5e-3)
+    drive = dataclasses.replace(drive, rec=rec, torque_regulator=tr)
     rd = design_rec(drive)
     return drive, sweep_robustness(drive, rd.filter, rd.derate_inner)
 

@@ -189,10 +189,15 @@ def test_gain_margin_is_where_the_lifted_loop_reaches_the_unit_circle(lab):
 
 @pytest.fixture(scope="module")
 def floor_run(tmp_path_factory):
-    """The lab with rec.damping_floor 0.15: continuous REC loop 0.219 passes, sampled 0.136 not."""
+    """The lab's delay counted twice: 8 ms as the plant, the REC designed for 8.5 ms.
+
+    Continuous REC loop 0.239 passes the default floor 0.2, sampled 0.177 does not (the
+    bookkeeping issue 20 removed from the bundled file, which states the 7.4 ms budget).
+    """
     text = example_config("lab_15hp").read_text()
-    assert "damping_floor = 0.12 " in text
-    text = text.replace("damping_floor = 0.12 ", "damping_floor = 0.15 ")
+    assert 'delay = "7.4 ms" ' in text and 'design_delay = "8 ms" ' in text
+    text = text.replace('delay = "7.4 ms" ', 'delay = "8 ms" ')
+    text = text.replace('design_delay = "8 ms" ', "# design_delay removed ")
     cfg = tmp_path_factory.mktemp("floor") / "lab.toml"
     cfg.write_text(text)
     out, err = io.StringIO(), io.StringIO()
@@ -207,7 +212,9 @@ def test_quantised_loop_under_the_floor_fails_with_a_sentence(floor_run):
     assert any(
         "sampled with the f64, f32, q31 and q15 coefficients as stored" in f for f in d["failures"]
     )
-    assert "continuous loop passes" in err and "rec.damping_floor 0.15" in err
+    assert "continuous loop passes" in err and "rec.damping_floor 0.2" in err
+    assert "rec.design_delay = " in err  # the delay fix, not torque_regulator.delay
+    assert "torque_regulator.delay" not in err
 
 
 def test_design_json_sampled_and_control_chart_contract(floor_run):
@@ -222,12 +229,14 @@ def test_design_json_sampled_and_control_chart_contract(floor_run):
     # Regression pins, recgen's own figures (the sampled model itself is checked against an
     # independent half-period assembly and the exact-delay root in the tests above). The
     # thesis anchors them only loosely: about 20 % continuous (sec. 8.3), about 10 % on its
-    # digital bench; what must hold is that sampling at 1 ms costs damping.
+    # digital bench; what must hold is that, the delay counted twice, sampling costs damping.
     sampled = rec["sampled"]["q31"]["min_resonant_damping"]
     continuous = rec["sampled_reference"]["continuous"]["min_resonant_damping"]
-    assert sampled == pytest.approx(0.1355, abs=2e-3)
-    assert continuous == pytest.approx(0.219, abs=2e-3)
+    assert sampled == pytest.approx(0.177, abs=2e-3)
+    assert continuous == pytest.approx(0.239, abs=2e-3)
     assert 0.10 <= sampled < continuous
+    assert d["delay_budget"]["plant_delay_s"] == pytest.approx(8e-3)
+    assert d["delay_budget"]["design_delay_s"] == pytest.approx(8.5e-3)
     cc = d["control_chart"]
     assert (cc["draws"], cc["seed"], cc["variance"]) == (40, 7, 0.01)
     for comp in ("none", "notch", "rec"):
@@ -252,7 +261,8 @@ def test_build_sheet_and_design_json_carry_what_runs(lab_build):
     d = json.loads(text)
     rec = next(x for x in d["loops"] if x["compensation"] == "rec" and x["configured"])
     z = rec["sampled"]["q15"]["min_resonant_damping"]
-    assert z == pytest.approx(0.1355, abs=2e-3)  # the floor_run value above, same drive
+    # the issue's 23.1 %: 7.4 ms plant, the hold exact, the REC designed for 8 ms
+    assert z == pytest.approx(0.231, abs=2e-3)
     assert f"| rec 20/10 | q15 | yes | {z:.3f} |" in md  # the sheet prints what design.json holds
     assert d["control_chart"]["draws"] == 500 and set(d["loops"][0]["sampled"]) == {
         "f64",
