@@ -43,6 +43,7 @@ __all__ = [
     "SampledSet",
     "vet_sampled",
     "sampled_failures",
+    "sampled_warnings",
     "design_delay_advice",
     "DESIGN_DELAY_STEPS",
 ]
@@ -284,6 +285,69 @@ def _delay_advice_text(drive: Drive | None, loop: LoopResult) -> str:
     )
 
 
+def _sampled_misses(s: SampledSet, floor: float) -> dict[tuple[str, float, bool], list[str]]:
+    """Variants whose sampled loop is unstable or under the floor, grouped by what they show.
+
+    Keys: (the sentence's verb phrase, frame period, unstable).
+    """
+    bad: dict[tuple[str, float, bool], list[str]] = {}
+    for v, r in s.variants.items():
+        if _passes(r.stable, r.min_resonant_damping, floor):
+            continue
+        how = (
+            f"is unstable (spectral radius {r.spectral_radius:.4f})"
+            if not r.stable
+            else f"has least resonant damping {r.min_resonant_damping:.3f}, under "
+            f"rec.damping_floor {floor:g}"
+        )
+        bad.setdefault((how, r.frame_period_s, not r.stable), []).append(v)
+    return bad
+
+
+def _sampled_sentences(
+    loops: tuple[LoopResult, ...],
+    sampled: tuple[SampledSet, ...],
+    floor: float,
+    drive: Drive | None,
+    continuous_passes: bool,
+) -> list[str]:
+    """Sampled misses of configured REC/notch loops whose continuous loop passes or not.
+
+    ``continuous_passes`` True: every miss (failures); False: the continuous loop is
+    stable but already under the floor, and only the sampled damping misses are told
+    (warnings; an unstable sampled loop is a failure either way).
+    """
+    out = []
+    for loop, s in zip(loops, sampled, strict=True):
+        if loop.compensation == "none" or not loop.configured:
+            continue
+        z_c = loop.min_resonant_damping
+        stable_c = loop.stable and loop.stable_exact_delay
+        if not stable_c:
+            continue  # a failure of the continuous vetting already
+        if _passes(stable_c, z_c, floor) != continuous_passes:
+            continue
+        bad = _sampled_misses(s, floor)
+        if not continuous_passes:
+            bad = {k: v for k, v in bad.items() if not k[2]}
+        cont = "no resonant pair" if z_c is None else f"least damping {z_c:.3f}"
+        delay_fix = _delay_advice_text(drive, loop) if bad and loop.compensation == "rec" else ""
+        for (how, frame, _), names in bad.items():
+            which = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+            side = (
+                f"although the continuous loop passes ({cont})"
+                if continuous_passes
+                else f"as the continuous loop does ({cont})"
+            )
+            out.append(
+                f"{loop.compensation} loop at {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s "
+                f"sampled with the {which} coefficients as stored (frame {frame:g} s) "
+                f"{how}, {side}: shorten the sample time or lower the speed-loop "
+                f"rates{delay_fix}"
+            )
+    return out
+
+
 def sampled_failures(
     loops: tuple[LoopResult, ...],
     sampled: tuple[SampledSet, ...],
@@ -292,38 +356,40 @@ def sampled_failures(
 ) -> list[str]:
     """Sentences for configured REC/notch loops that pass continuous but not as sampled.
 
-    With ``drive`` a failing REC loop's fix names a ``rec.design_delay`` that was tried
-    and lifts the loop (:func:`design_delay_advice`).
+    Also a sampled loop that is unstable where the continuous one is stable but under
+    the floor. With ``drive`` a failing REC loop's fix names a ``rec.design_delay``
+    that was tried and lifts the loop (:func:`design_delay_advice`).
     """
-    out = []
-    for loop, s in zip(loops, sampled, strict=True):
+    out = _sampled_sentences(loops, sampled, floor, drive, continuous_passes=True)
+    for loop, s in zip(loops, sampled, strict=True):  # unstable as it runs: never a warning
         if loop.compensation == "none" or not loop.configured:
             continue
-        z_c = loop.min_resonant_damping
-        if not _passes(loop.stable and loop.stable_exact_delay, z_c, floor):
-            continue
-        bad: dict[tuple[str, float], list[str]] = {}
-        for v, r in s.variants.items():
-            if _passes(r.stable, r.min_resonant_damping, floor):
-                continue
-            how = (
-                f"is unstable (spectral radius {r.spectral_radius:.4f})"
-                if not r.stable
-                else f"has least resonant damping {r.min_resonant_damping:.3f}, under "
-                f"rec.damping_floor {floor:g}"
-            )
-            bad.setdefault((how, r.frame_period_s), []).append(v)
-        cont = "no resonant pair" if z_c is None else f"least damping {z_c:.3f}"
-        delay_fix = _delay_advice_text(drive, loop) if bad and loop.compensation == "rec" else ""
-        for (how, frame), names in bad.items():
-            which = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
-            out.append(
-                f"{loop.compensation} loop at {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s "
-                f"sampled with the {which} coefficients as stored (frame {frame:g} s) "
-                f"{how}, although the continuous loop passes ({cont}): shorten the sample "
-                f"time or lower the speed-loop rates{delay_fix}"
-            )
+        stable_c = loop.stable and loop.stable_exact_delay
+        if stable_c and not _passes(stable_c, loop.min_resonant_damping, floor):
+            for (how, frame, unstable), names in _sampled_misses(s, floor).items():
+                if unstable:
+                    out.append(
+                        f"{loop.compensation} loop at {loop.inner_rad_s:g}/"
+                        f"{loop.outer_rad_s:g} rad/s sampled with the {', '.join(names)} "
+                        f"coefficients as stored (frame {frame:g} s) {how}, although the "
+                        "continuous loop is stable: shorten the sample time or lower the "
+                        "speed-loop rates"
+                    )
     return out
+
+
+def sampled_warnings(
+    loops: tuple[LoopResult, ...],
+    sampled: tuple[SampledSet, ...],
+    floor: float,
+    drive: Drive | None = None,
+) -> list[str]:
+    """Configured loops under the floor in continuous time that are under it as sampled too.
+
+    The figure that runs (the sampled one) is told beside the continuous one, with the
+    delay fix for a REC loop.
+    """
+    return _sampled_sentences(loops, sampled, floor, drive, continuous_passes=False)
 
 
 def vet_what_runs(design: Design, implementations: Mapping) -> Design:
@@ -339,10 +405,10 @@ def vet_what_runs(design: Design, implementations: Mapping) -> Design:
     sampled = vet_sampled(
         drive, design.loops, design.rec.filter, design.notch.filter, implementations=implementations
     )
-    failures = design.failures + tuple(
-        sampled_failures(design.loops, sampled, drive.rec.damping_floor, drive=drive)
-    )
-    warnings = design.warnings + tuple(
+    floor = drive.rec.damping_floor
+    failures = design.failures + tuple(sampled_failures(design.loops, sampled, floor, drive=drive))
+    warnings = design.warnings + tuple(sampled_warnings(design.loops, sampled, floor, drive))
+    warnings += tuple(
         f"{s.compensation} loop, {v}: not sampled ({why})"
         for s in sampled
         for v, why in s.errors.items()
