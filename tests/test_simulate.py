@@ -100,9 +100,13 @@ def test_injection_reaches_the_torque_reference(lab):
     # at t = 0 nothing has reached the speed loop yet: the reference moves by the injection
     diff = hit.columns["torque_reference_pu"] - base.columns["torque_reference_pu"]
     assert diff[0] == pytest.approx(prbs[0], abs=1e-15)
-    # it reaches the applied torque exactly one pure delay (8 ms = 144 plant steps) later
+    # it reaches the applied torque exactly one plant delay later: the lab's 7.4 ms (no
+    # computation delay, the hold is the simulated REC's own) = 133.2 plant steps, so the
+    # first step it acts in is step 133 and the applied torque moves from sample 134 on
+    steps_of_delay = 7.4e-3 * st.plant_rate_hz
+    assert steps_of_delay == pytest.approx(133.2, abs=1e-9)
     moved = np.abs(hit.columns["applied_torque_pu"] - base.columns["applied_torque_pu"]) > 0.0
-    assert not moved[:145].any() and moved[145]
+    assert not moved[:134].any() and moved[134]
     with pytest.raises(InputError, match="injection"):
         run_scenario(drive, sc, settings=st, designed=des, injection=prbs[:10])
 

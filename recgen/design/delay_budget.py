@@ -49,6 +49,7 @@ class DelayTerm:
     source: str
 
     def to_dict(self) -> dict:
+        """One entry of design.json's ``delay_budget.terms``."""
         return {"name": self.name, "seconds": self.seconds, "source": self.source}
 
 
@@ -98,7 +99,19 @@ class DelayBudget:
 
 
 def delay_budget(drive: Drive) -> DelayBudget:
-    """The delay budget of ``drive`` (see the module docstring for what counts where)."""
+    """The delay budget of ``drive`` (see the module docstring for what counts where).
+
+    Parameters
+    ----------
+    drive : Drive
+        The validated drive: ``torque_regulator.delay``, ``rec.computation_delay``,
+        ``rec.sample_time`` and ``rec.design_delay`` make the budget.
+
+    Returns
+    -------
+    DelayBudget
+        Its terms and the plant, continuous-loop and design delays (s).
+    """
     tr = drive.torque_regulator
     rec = drive.rec
     hold = 0.5 * rec.sample_time

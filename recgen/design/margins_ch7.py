@@ -21,6 +21,9 @@
   10 ms plant delay the estimator-dynamics REC is unstable and the
   compensator-dynamics one is not (sec. 7.2); the stiffness can vary about
   80-130 % keeping 20 % damping (sec. 7.5, compensator dynamics).
+
+Delays here are the continuous loops' delay of :mod:`recgen.design.delay_budget`
+(the plant delay plus the hold's half sample), as the thesis' "plant delay".
 """
 
 from __future__ import annotations

@@ -172,7 +172,11 @@ def sweep_robustness(
 
 
 def _delay_sweep(fixed: _FixedRec, points: int) -> Sweep:
-    """The plant delay, nominal -2 .. +2 ms (thesis 7.2): estimated in the lab, used at site."""
+    """The loops' delay, nominal -2 .. +2 ms (thesis 7.2): estimated in the lab, used at site.
+
+    The nominal is the continuous loops' delay of :mod:`recgen.design.delay_budget`
+    (the plant delay plus the hold's half sample), the REC fixed at its design.
+    """
     mech, tr = fixed.drive.mechanics, loop_regulator(fixed.drive)
     values = np.linspace(max(tr.delay - 2e-3, 0.0), tr.delay + 2e-3, points)
 

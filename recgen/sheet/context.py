@@ -56,6 +56,8 @@ _FIELDS: dict[str, tuple[str, str, float]] = {
     "speed_regulator.closed_loop": ("speed_regulator.closed_loop", "rad/s", 1.0),
     "speed_regulator.feedforward": ("speed_regulator.feedforward", "rad/s", 1.0),
     "rec.sample_time": ("rec.sample_time", "ms", 1e3),
+    "rec.computation_delay": ("rec.computation_delay", "ms", 1e3),
+    "rec.design_delay": ("rec.design_delay", "ms", 1e3),
     "rec.dc_block": ("rec.dc_block", "rad/s", 1.0),
     "rec.sensor_bandwidth": ("rec.sensor_bandwidth", "rad/s", 1.0),
     "rec.output_clamp": ("rec.output_clamp", "pu", 1.0),
