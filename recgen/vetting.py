@@ -23,6 +23,7 @@ loop is unstable or misses the floor.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -249,19 +250,26 @@ def design_delay_advice(drive: Drive, loop: LoopResult) -> tuple[float, float, f
     """
     budget = delay_budget(drive)
     t = drive.rec.sample_time
-    try:
-        before = _figure(_rec_f64_sampled(drive, loop))
-    except (DesignError, InputError):
+
+    def figure(d: Drive) -> float | None:
+        """The f64 loop's figure, or None when that design is not a clean one to suggest."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # e.g. an ill-conditioned trial design: skip it
+            try:
+                return _figure(_rec_f64_sampled(d, loop))
+            except (DesignError, InputError, ArithmeticError, ValueError, Warning):
+                return None
+
+    before = figure(drive)
+    if before is None:
         return None
     best = None
     for step in DESIGN_DELAY_STEPS:
         value = round(budget.design_delay_s + step * t, 12)
-        trial = dataclasses.replace(drive, rec=dataclasses.replace(drive.rec, design_delay=value))
-        try:
-            after = _figure(_rec_f64_sampled(trial, loop))
-        except (DesignError, InputError):
-            continue
-        if after > before and (best is None or after > best[2]):
+        after = figure(
+            dataclasses.replace(drive, rec=dataclasses.replace(drive.rec, design_delay=value))
+        )
+        if after is not None and after > before and (best is None or after > best[2]):
             best = (value, before, after)
     return best
 

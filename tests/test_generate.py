@@ -150,6 +150,9 @@ def test_pole_beyond_nyquist_exit_1(tmp_path, capsys):
     """rec.sample_time 5 ms puts the REC's fast pole (~810 rad/s) beyond pi/T = 628 rad/s."""
     text = LAB.replace('sample_time = "1 ms"', 'sample_time = "5 ms"', 1)
     assert text != LAB
+    # the file's design_delay (8 ms) covers a 1 ms REC's budget, not a 5 ms one's (7.4 +
+    # 2.5 ms): without it the design takes the budget's total (issue 20)
+    text = text.replace('design_delay = "8 ms"', '# design_delay = "8 ms"', 1)
     cfg = _config(tmp_path, text)
     out = tmp_path / "out"
     rc, err = _fails(["generate", str(cfg), "--variant", "f64", "-o", str(out)], capsys)
