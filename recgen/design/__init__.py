@@ -15,6 +15,11 @@ margins (:mod:`recgen.design.margins_ch7`) and the Monte Carlo control chart
 :class:`Design`; its :meth:`Design.to_dict` is design.json (the curves are
 not part of it).
 
+Every analysis takes its delay from one budget (:mod:`recgen.design.delay_budget`,
+``Design.delay_budget``): the REC is designed for the design delay, the continuous
+loops close through the plant delay plus the hold's half sample, and the sampled
+check through the plant delay with the hold exact.
+
 The package re-exports each module's main entry points and result types
 (``from recgen.design import design_rec, vet_loop, stage_matrices, ...``).
 
