@@ -119,6 +119,10 @@ class MultiMass:
 class TorqueRegulator:
     """Drive torque path: the regulator's lag plus pure delay Td (Pade order 1-3).
 
+    ``delay`` is the torque path outside the compensator (regulator, modulator,
+    anti-alias filter, sensor); the REC's own latency is in :class:`RecSpec`
+    and :mod:`recgen.design.delay_budget` adds the terms up.
+
     ``order=1``: ``Tr/(s+Tr)`` with ``bandwidth`` = Tr. ``order=2``:
     ``wr^2/(s^2 + 2 zr wr s + wr^2)`` with ``bandwidth`` = wr (natural
     frequency) and ``damping`` = zr, the form ``recgen identify`` fits.
@@ -190,6 +194,11 @@ class RecSpec:
     sensor_bandwidth: float | None = None  # torque sensor bandwidth, rad/s
     damping_floor: float = 0.2  # robustness: lowest acceptable resonant damping
     design: str = "continuous"  # or "discrete": LQR/LQE on the exact ZOH plant at sample_time
+    #: Sensor read to D/A write, s (at most one sample): part of the plant delay.
+    computation_delay: float = 0.0
+    #: The delay the REC is designed for, s (None: the budget's total,
+    #: recgen.design.delay_budget); over-estimating it never changes the vetted plant.
+    design_delay: float | None = None
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ import numpy as np
 
 from recgen.advice import Failure, Figure
 from recgen.design import Design
+from recgen.design.delay_budget import loop_regulator, plant_regulator
 from recgen.design.loops import LoopResult, _rates, plant_model
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
 from recgen.drive import Drive
@@ -39,7 +40,14 @@ from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import speed_gains
 from recgen.names import VARIANTS
 
-__all__ = ["VARIANTS", "SampledSet", "vet_sampled", "sampled_failures"]
+__all__ = [
+    "VARIANTS",
+    "SampledSet",
+    "vet_sampled",
+    "sampled_failures",
+    "sampled_warnings",
+    "sampled_figure",
+]
 
 
 @dataclass(frozen=True)
@@ -102,7 +110,10 @@ def vet_sampled(
     :func:`recgen.pipeline.make_build`, for every role and variant: what is
     vetted is what is emitted, never a second implementation.
     """
-    plant = plant_model(drive.mechanics, drive.torque_regulator)
+    # the plant delay (torque path + computation), the hold exact in the sampled loop; the
+    # continuous reference at the same break point closes through the continuous loops' delay
+    plant = plant_model(drive.mechanics, plant_regulator(drive))
+    continuous_plant = plant_model(drive.mechanics, loop_regulator(drive))
     jt = drive.mechanics.total_inertia
     w0 = drive.mechanics.resonance
     t_speed = drive.notch.sample_time  # the notch runs in the speed regulator, at its period
@@ -159,7 +170,7 @@ def vet_sampled(
                 per[v] = dataclasses.replace(seen[key], variant=v)
         filt = filters.get(comp)
         gm, pm = continuous_margins(
-            plant,
+            continuous_plant,
             gains,
             rec=filt if comp == "rec" else None,
             notch=filt if comp == "notch" else None,
@@ -184,51 +195,17 @@ def _passes(stable: bool, damping: float | None, floor: float) -> bool:
     return stable and (damping is None or damping >= floor)
 
 
-def sampled_failures(
-    loops: tuple[LoopResult, ...], sampled: tuple[SampledSet, ...], floor: float
-) -> list[str]:
-    """Sentences for configured REC/notch loops that pass continuous but not as sampled."""
-    out = []
-    for loop, s in zip(loops, sampled, strict=True):
-        if loop.compensation == "none" or not loop.configured:
-            continue
-        z_c = loop.min_resonant_damping
-        if not _passes(loop.stable and loop.stable_exact_delay, z_c, floor):
-            continue
-        bad: dict[tuple[str, float], list[str]] = {}
-        worst: dict[tuple[str, float], float] = {}
-        for v, r in s.variants.items():
-            if _passes(r.stable, r.min_resonant_damping, floor):
-                continue
-            how = (
-                f"is unstable (spectral radius {r.spectral_radius:.4f})"
-                if not r.stable
-                else f"has least resonant damping {r.min_resonant_damping:.3f}, under "
-                f"rec.damping_floor {floor:g}"
-            )
-            bad.setdefault((how, r.frame_period_s), []).append(v)
-            z = sampled_figure(r)
-            key = (how, r.frame_period_s)
-            worst[key] = min(worst.get(key, z), z)
-        cont = "no resonant pair" if z_c is None else f"least damping {z_c:.3f}"
-        for (how, frame), names in bad.items():
-            which = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
-            text = (
-                f"{loop.compensation} loop at {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s "
-                f"sampled with the {which} coefficients as stored (frame {frame:g} s) "
-                f"{how}, although the continuous loop passes ({cont}): shorten the sample "
-                "time, lower the speed-loop rates, or design for more delay "
-                "(torque_regulator.delay plus half a sample for the hold)"
-            )
-            out.append(
-                Failure(
-                    text,
-                    kind="sampled",
-                    figure=Figure(SAMPLED_FIGURE, worst[(how, frame)], floor),
-                    subject={"compensation": loop.compensation, "variants": list(names)},
-                )
-            )
-    return out
+def _delay_advice_text(loop: LoopResult) -> str:
+    """The delay part of a sampled REC failure's fix: over-estimate the design delay.
+
+    Which value helps is tried on the drive file by :mod:`recgen.advise` (its
+    ``rec.design_delay`` candidate), not guessed here; raising ``torque_regulator.delay``
+    instead would raise the vetted plant's delay too.
+    """
+    return (
+        ", design for more delay than the budget (rec.design_delay; the vetted plant stays "
+        'as it is), or design on the sampled plant (rec.design = "discrete")'
+    )
 
 
 #: The figure a sampled failure is judged by (stable: least resonant damping; else negative).
@@ -249,6 +226,126 @@ def sampled_figure(r: SampledLoop) -> float:
     return min(z) if z else -math.log(max(r.spectral_radius, 1.0 + 1e-12))
 
 
+def _failure(text: str, loop: LoopResult, s: SampledSet, names: list[str], floor: float):
+    """A sampled miss as a :class:`Failure`: its figure the worst of the variants named."""
+    worst = min(sampled_figure(s.variants[v]) for v in names)
+    return Failure(
+        text,
+        kind="sampled",
+        figure=Figure(SAMPLED_FIGURE, worst, floor),
+        subject={"compensation": loop.compensation, "variants": list(names)},
+    )
+
+
+def _sampled_misses(s: SampledSet, floor: float) -> dict[tuple[str, float, bool], list[str]]:
+    """Variants whose sampled loop is unstable or under the floor, grouped by what they show.
+
+    Keys: (the sentence's verb phrase, frame period, unstable).
+    """
+    bad: dict[tuple[str, float, bool], list[str]] = {}
+    for v, r in s.variants.items():
+        if _passes(r.stable, r.min_resonant_damping, floor):
+            continue
+        how = (
+            f"is unstable (spectral radius {r.spectral_radius:.4f})"
+            if not r.stable
+            else f"has least resonant damping {r.min_resonant_damping:.3f}, under "
+            f"rec.damping_floor {floor:g}"
+        )
+        bad.setdefault((how, r.frame_period_s, not r.stable), []).append(v)
+    return bad
+
+
+def _sampled_sentences(
+    loops: tuple[LoopResult, ...],
+    sampled: tuple[SampledSet, ...],
+    floor: float,
+    drive: Drive | None,
+    continuous_passes: bool,
+) -> list[str]:
+    """Sampled misses of configured REC/notch loops whose continuous loop passes or not.
+
+    ``continuous_passes`` True: every miss (failures); False: the continuous loop is
+    stable but already under the floor, and only the sampled damping misses are told
+    (warnings; an unstable sampled loop is a failure either way).
+    """
+    out = []
+    for loop, s in zip(loops, sampled, strict=True):
+        if loop.compensation == "none" or not loop.configured:
+            continue
+        z_c = loop.min_resonant_damping
+        stable_c = loop.stable and loop.stable_exact_delay
+        if not stable_c:
+            continue  # a failure of the continuous vetting already
+        if _passes(stable_c, z_c, floor) != continuous_passes:
+            continue
+        bad = _sampled_misses(s, floor)
+        if not continuous_passes:
+            bad = {k: v for k, v in bad.items() if not k[2]}
+        cont = "no resonant pair" if z_c is None else f"least damping {z_c:.3f}"
+        delay_fix = _delay_advice_text(loop) if bad and loop.compensation == "rec" else ""
+        for (how, frame, _), names in bad.items():
+            which = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+            side = (
+                f"although the continuous loop passes ({cont})"
+                if continuous_passes
+                else f"as the continuous loop does ({cont})"
+            )
+            text = (
+                f"{loop.compensation} loop at {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s "
+                f"sampled with the {which} coefficients as stored (frame {frame:g} s) "
+                f"{how}, {side}: shorten the sample time or lower the speed-loop "
+                f"rates{delay_fix}"
+            )
+            out.append(_failure(text, loop, s, names, floor) if continuous_passes else text)
+    return out
+
+
+def sampled_failures(
+    loops: tuple[LoopResult, ...],
+    sampled: tuple[SampledSet, ...],
+    floor: float,
+    drive: Drive | None = None,
+) -> list[str]:
+    """Sentences for configured REC/notch loops that pass continuous but not as sampled.
+
+    Also a sampled loop that is unstable where the continuous one is stable but under
+    the floor. Each is a :class:`recgen.advice.Failure` (its figure the worst variant's
+    sampled damping) whose fixes :mod:`recgen.advise` tries on the drive file.
+    """
+    out = _sampled_sentences(loops, sampled, floor, drive, continuous_passes=True)
+    for loop, s in zip(loops, sampled, strict=True):  # unstable as it runs: never a warning
+        if loop.compensation == "none" or not loop.configured:
+            continue
+        stable_c = loop.stable and loop.stable_exact_delay
+        if stable_c and not _passes(stable_c, loop.min_resonant_damping, floor):
+            for (how, frame, unstable), names in _sampled_misses(s, floor).items():
+                if unstable:
+                    text = (
+                        f"{loop.compensation} loop at {loop.inner_rad_s:g}/"
+                        f"{loop.outer_rad_s:g} rad/s sampled with the {', '.join(names)} "
+                        f"coefficients as stored (frame {frame:g} s) {how}, although the "
+                        "continuous loop is stable: shorten the sample time or lower the "
+                        "speed-loop rates"
+                    )
+                    out.append(_failure(text, loop, s, names, floor))
+    return out
+
+
+def sampled_warnings(
+    loops: tuple[LoopResult, ...],
+    sampled: tuple[SampledSet, ...],
+    floor: float,
+    drive: Drive | None = None,
+) -> list[str]:
+    """Configured loops under the floor in continuous time that are under it as sampled too.
+
+    The figure that runs (the sampled one) is told beside the continuous one, with the
+    delay fix for a REC loop.
+    """
+    return _sampled_sentences(loops, sampled, floor, drive, continuous_passes=False)
+
+
 def vet_what_runs(design: Design, implementations: Mapping) -> Design:
     """``design`` with its loops sampled per variant and any sampled failure added.
 
@@ -262,10 +359,10 @@ def vet_what_runs(design: Design, implementations: Mapping) -> Design:
     sampled = vet_sampled(
         drive, design.loops, design.rec.filter, design.notch.filter, implementations=implementations
     )
-    failures = design.failures + tuple(
-        sampled_failures(design.loops, sampled, drive.rec.damping_floor)
-    )
-    warnings = design.warnings + tuple(
+    floor = drive.rec.damping_floor
+    failures = design.failures + tuple(sampled_failures(design.loops, sampled, floor, drive=drive))
+    warnings = design.warnings + tuple(sampled_warnings(design.loops, sampled, floor, drive))
+    warnings += tuple(
         f"{s.compensation} loop, {v}: not sampled ({why})"
         for s in sampled
         for v, why in s.errors.items()

@@ -15,6 +15,11 @@ margins (:mod:`recgen.design.margins_ch7`) and the Monte Carlo control chart
 :class:`Design`; its :meth:`Design.to_dict` is design.json (the curves are
 not part of it).
 
+Every analysis takes its delay from one budget (:mod:`recgen.design.delay_budget`,
+``Design.delay_budget``): the REC is designed for the design delay, the continuous
+loops close through the plant delay plus the hold's half sample, and the sampled
+check through the plant delay with the hold exact.
+
 The package re-exports each module's main entry points and result types
 (``from recgen.design import design_rec, vet_loop, stage_matrices, ...``).
 
@@ -40,6 +45,8 @@ from recgen.design.control_chart import (
     control_chart,
 )
 from recgen.design.curves import RootLoci, TorqueResponses, design_curves
+from recgen.design.delay_budget import DelayBudget, DelayTerm
+from recgen.design.delay_budget import delay_budget as _delay_budget
 from recgen.design.loops import (
     DelayCut,
     LoopResult,
@@ -70,6 +77,9 @@ __all__ = [
     "design_drive",
     "nyquist_problems",
     "format_design",
+    # the delay budget: what each analysis counts (delay_budget.delay_budget)
+    "DelayBudget",
+    "DelayTerm",
     # REC (rec.py) and its loop transfer recovery indices (ltr.py)
     "RecDesign",
     "design_rec",
@@ -138,6 +148,8 @@ class Design:
     compare: dict | None = None
     #: recgen.design.sensors: the tach and torque A/D counts at the regulator output
     sensors: tuple[SensorResolution, ...] = ()
+    #: the delays the design, the continuous vetting and the sampled check used
+    delay_budget: DelayBudget | None = None
 
     @property
     def ok(self) -> bool:
@@ -170,6 +182,9 @@ class Design:
             "chapter7": None if self.chapter7 is None else self.chapter7.to_dict(),
             "control_chart": None if self.control_chart is None else self.control_chart.to_dict(),
             "sensors": [s.to_dict() for s in self.sensors],
+            "delay_budget": (
+                _delay_budget(self.drive) if self.delay_budget is None else self.delay_budget
+            ).to_dict(),
         }
         if self.compare is not None:
             out["compare"] = self.compare
@@ -315,6 +330,7 @@ def design_drive(
         chapter7=ch7,
         control_chart=chart,
         sensors=sensors,
+        delay_budget=_delay_budget(drive),
     )
 
 

@@ -50,6 +50,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.optimize import brentq, minimize_scalar
 
+from recgen.design.delay_budget import delay_budget
 from recgen.design.ltr import recovery_error, recovery_indices
 from recgen.design.rec import (
     _AUTO_CRITERION,
@@ -104,14 +105,8 @@ _LQR_STEP = 10.0**0.2
 
 
 def _plant_delay(drive: Drive) -> float:
-    """The plant delay the sampled check vets (the hold is modelled there, not in it).
-
-    Becomes ``recgen.design.delay_budget.delay_budget(drive).plant_delay_s``
-    when the delay budget lands (issue 20, deliverable 1).
-    """
-    return float(drive.torque_regulator.delay) + float(
-        getattr(drive.rec, "computation_delay", 0.0) or 0.0
-    )
+    """The plant delay the sampled check vets (the hold is modelled there, not in it)."""
+    return delay_budget(drive).plant_delay_s
 
 
 def _design_delay(drive: Drive) -> tuple[float, str]:
@@ -119,15 +114,18 @@ def _design_delay(drive: Drive) -> tuple[float, str]:
 
     The plant delay (the ZOH is modelled exactly, so nothing is added for the
     REC's latency), unless ``rec.design_delay`` is set: an engineer's
-    deliberate over-estimate.
+    deliberate over-estimate. That key counts the hold's half sample as the
+    continuous design model does (it is at least the budget's total), so the
+    discrete model takes it less the half sample: the same over-estimate over
+    the plant.
     """
-    given = getattr(drive.rec, "design_delay", None)
-    if given is not None:
-        return float(given), "rec.design_delay"
+    budget = delay_budget(drive)
+    if budget.design_delay_given:
+        return budget.design_delay_s - budget.hold_s, "rec.design_delay less the hold (exact here)"
     src = "torque_regulator.delay"
-    if getattr(drive.rec, "computation_delay", 0.0):
+    if drive.rec.computation_delay:
         src += " + rec.computation_delay"
-    return _plant_delay(drive), src
+    return budget.plant_delay_s, src
 
 
 @dataclass(frozen=True, eq=False)

@@ -23,6 +23,7 @@ from recgen.sheet.render import fmt, fmt_complex, fmt_hex32
 __all__ = [
     "inputs_rows",
     "statistics_rows",
+    "delay_budget_context",
     "campbell_context",
     "coefficient_table",
     "difference_equation",
@@ -57,6 +58,8 @@ _FIELDS: dict[str, tuple[str, str, float]] = {
     "speed_regulator.closed_loop": ("speed_regulator.closed_loop", "rad/s", 1.0),
     "speed_regulator.feedforward": ("speed_regulator.feedforward", "rad/s", 1.0),
     "rec.sample_time": ("rec.sample_time", "ms", 1e3),
+    "rec.computation_delay": ("rec.computation_delay", "ms", 1e3),
+    "rec.design_delay": ("rec.design_delay", "ms", 1e3),
     "rec.dc_block": ("rec.dc_block", "rad/s", 1.0),
     "rec.sensor_bandwidth": ("rec.sensor_bandwidth", "rad/s", 1.0),
     "rec.output_clamp": ("rec.output_clamp", "pu", 1.0),
@@ -155,9 +158,10 @@ def statistics_rows(stats: object) -> list[dict[str, str]]:
                 else ""
             )
             + f", delay {fmt(stats.delay_s * 1e3, 3)} ms (Pade {stats.pade_order})",
-            "lag plus pure delay"
+            "lag plus the plant delay (torque path and REC computation; see the delay budget)"
             if stats.torque_regulator_order == 1
-            else "second order wr^2/(s^2 + 2 zr wr s + wr^2) plus pure delay",
+            else "second order wr^2/(s^2 + 2 zr wr s + wr^2) plus the plant delay "
+            "(see the delay budget)",
         ),
         (
             "Significant time lag",
@@ -172,6 +176,49 @@ def statistics_rows(stats: object) -> list[dict[str, str]]:
         ),
     ]
     return [{"name": n, "value": v, "note": note} for n, v, note in rows]
+
+
+def delay_budget_context(budget: object | None) -> dict:
+    """The delay budget table (a recgen.design.delay_budget.DelayBudget, or None: not shown).
+
+    Each term with the field it comes from, the total, and which delay the REC was
+    designed for beside the ones the continuous vetting and the sampled check closed
+    their loops through.
+    """
+    if budget is None:
+        return {"available": False, "terms": [], "uses": []}
+    terms = [
+        {"name": t.name, "source": t.source, "value": fmt(t.seconds * 1e3, 4, "ms")}
+        for t in budget.terms
+    ]
+    over = (
+        f", {fmt(budget.design_margin_s * 1e3, 3, 'ms')} over the total on purpose"
+        if budget.design_delay_given
+        else ""
+    )
+    uses = [
+        {
+            "name": "REC designed for",
+            "value": fmt(budget.design_delay_s * 1e3, 4, "ms"),
+            "note": f"{budget.design_delay_source}{over} (the Pade design model)",
+        },
+        {
+            "name": "Continuous loops vetted at",
+            "value": fmt(budget.loop_delay_s * 1e3, 4, "ms"),
+            "note": "plant delay plus the hold's half sample, on the whole torque reference",
+        },
+        {
+            "name": "Sampled check vetted at",
+            "value": fmt(budget.plant_delay_s * 1e3, 4, "ms"),
+            "note": "plant delay; the REC's sampler and hold modelled exactly (counted once)",
+        },
+    ]
+    return {
+        "available": True,
+        "terms": terms,
+        "total": fmt(budget.total_s * 1e3, 4, "ms"),
+        "uses": uses,
+    }
 
 
 def _loop_label(loop: object) -> str:

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from recgen.design.delay_budget import delay_budget
 from recgen.drive import Drive
 from recgen.errors import InputError
 
@@ -232,7 +233,9 @@ def build_plant(
     """
     reg = drive.torque_regulator
     tr = reg.bandwidth
-    td = reg.delay
+    # the plant delay: the torque path plus the REC's computation; the REC's hold is the
+    # simulated controller's own (it runs at rec.sample_time), never added here
+    td = delay_budget(drive).plant_delay_s
     damping = None
     if reg.order == 2:
         order, damping = 2, reg.damping
