@@ -88,8 +88,9 @@ def _check_fixes(failure: Failure) -> None:
 
 def test_sampled_failure_fix_improves_sampled_damping():
     """A sampled loop under the floor (continuous passes): the fix raises the sampled damping."""
-    text = _provoke("rec.damping_floor", 0.2) if "damping_floor = 0.12" in LAB else LAB
-    text = _set_key(text, "rec.sample_time", "2 ms")
+    # the delay counted twice: 8 ms as the plant and the REC designed for 8.5 ms
+    text = re.sub(r"^design_delay = .*$", "", LAB, count=1, flags=re.M)
+    text = _set_key(text, "torque_regulator.delay", "8 ms")
     advised, doc = _advised_with_json(text, sampled=True)
     failures = [f for f in advised if getattr(f, "kind", "") == "sampled"]
     assert failures, "the provoked drive should fail its sampled check"
@@ -151,7 +152,8 @@ def test_notch_loop_fix():
 )
 def test_design_error_fix_makes_the_design(field, value, fixed_field):
     """A design that cannot be made names a fix; with it applied the design is made."""
-    text = _set_key(LAB, field, value)
+    base = re.sub(r"^design_delay = .*$", "", LAB, count=1, flags=re.M)  # the budget's own
+    text = _set_key(base, field, value)
     drive = parse_config(text)
     with pytest.raises(DesignError) as caught:
         design_drive(drive)
