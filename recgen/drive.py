@@ -141,6 +141,9 @@ class SpeedRegulator:
     feedforward: float | None = None
     #: Other (inner, outer) speed-loop rates to vet besides the configured one.
     other_rates: tuple[tuple[float, float], ...] = ()
+    #: The regulator's period (s), ``[speed_regulator] sample_time``; None: the notch's
+    #: sample time (the notch runs in the regulator's output). See :attr:`Drive.speed_sample_time`.
+    sample_time: float | None = None
 
 
 @dataclass(frozen=True)
@@ -212,6 +215,30 @@ class Drive:
     #: The ``[simulation]`` settings (recgen.scenarios.SimSettings) or None; not part
     #: of the design's identity (design_sha256), like the source text.
     simulation: object = field(default=None, compare=False, hash=False)
+    #: Warnings about the file itself (a deprecated key), shown by every command.
+    config_warnings: tuple[str, ...] = field(default=(), compare=False, hash=False)
+
+    @property
+    def speed_sample_time(self) -> float:
+        """The speed regulator's period (s): the one rate design, vetting and simulation use.
+
+        ``[speed_regulator] sample_time`` when the file gives it (or the deprecated
+        ``[simulation] speed_regulator_rate``); else ``notch.sample_time``, the period
+        the sampled vetting has always used.
+        """
+        t = self.speed_regulator.sample_time
+        return self.notch.sample_time if t is None else t
+
+    @property
+    def speed_sample_time_source(self) -> str:
+        """Where :attr:`speed_sample_time` comes from, in the drive file's words."""
+        if "speed_regulator.sample_time" in self.source:
+            return "[speed_regulator] sample_time"
+        if "simulation.speed_regulator_rate" in self.source:
+            return "[simulation] speed_regulator_rate (deprecated)"
+        if self.speed_regulator.sample_time is not None:
+            return "[speed_regulator] sample_time"
+        return "default: notch.sample_time"
 
 
 def canonical_json(obj: object) -> str:

@@ -119,6 +119,7 @@ RANGES: dict[str, dict[str, Range]] = {
         "closed_loop": _LOOP_RATE,
         "feedforward": _LOOP_RATE,
         "other_rates": _LOOP_RATE,
+        "sample_time": _SAMPLE,
     },
     "RecSection": {
         "sample_time": _SAMPLE,

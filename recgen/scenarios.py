@@ -43,11 +43,15 @@ class SimSettings:
 
     ``None`` switches an effect off (ideal). The plant step is ``1 /
     plant_rate_hz``; the speed regulator, tach and filters run every whole
-    number of plant steps.
+    number of plant steps. The speed regulator runs at the drive's
+    ``[speed_regulator] sample_time`` (:attr:`recgen.drive.Drive.speed_sample_time`),
+    the rate the design vets; ``speed_regulator_rate_hz`` overrides it for an
+    experiment from Python only (a drive file's deprecated ``[simulation]
+    speed_regulator_rate`` becomes the drive's own period when it is read).
     """
 
     plant_rate_hz: float = 18000.0
-    speed_regulator_rate_hz: float = 180.0
+    speed_regulator_rate_hz: float | None = None  # None: the drive's speed_sample_time
     tach: str = "ideal"  # "ideal", "simple" or "pulse"
     tach_rate_hz: float | None = None  # default: the speed regulator's rate
     tach_pulses_per_rev: float = 1024.0

@@ -103,7 +103,8 @@ def vet_sampled(
     plant = plant_model(drive.mechanics, drive.torque_regulator)
     jt = drive.mechanics.total_inertia
     w0 = drive.mechanics.resonance
-    t_speed = drive.notch.sample_time  # the notch runs in the speed regulator, at its period
+    t_speed = drive.speed_sample_time  # the one speed-loop rate simulate runs too
+    t_notch = drive.notch.sample_time  # the notch's own, on the regulator's held output
     t_rec = drive.rec.sample_time
     regs = {(r.inner, r.outer): r for r, _ in _rates(drive.speed_regulator)}
     filters = {"rec": rec, "notch": notch}
@@ -135,6 +136,7 @@ def vet_sampled(
                 rec_sos=stored if comp == "rec" else None,
                 rec_period=t_rec,
                 notch_sos=stored if comp == "notch" else None,
+                notch_period=t_notch,
             )
 
         per: dict[str, SampledLoop] = {}

@@ -355,6 +355,8 @@ def test_cli_json_contract_and_determinism(tmp_path, capsys):
         "settle_cycles",
         "settle_s",
         "effective_damping",
+        "resonant_damping",
+        "resonant_frequency_rad_s",
         "speed_droop_pu",
         "recovery_s",
         "rate_clamp_s",

@@ -63,6 +63,7 @@ def _speed_regulator(
         closed_loop=closed,
         feedforward=feed,
         other_rates=tuple(sec.other_rates),
+        sample_time=sec.sample_time,
     )
 
 

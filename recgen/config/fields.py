@@ -9,6 +9,7 @@ every value inside its physical range (:mod:`recgen.limits`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Annotated, Any
 
@@ -107,6 +108,33 @@ def Q(kind: str, description: str, **bounds: float) -> Any:
         BeforeValidator(_quantity(kind, **bounds)),
         Field(default=None, description=description),
     ]
+
+
+def _period(*, gt=None, le=None) -> Callable[[Any], float]:
+    """A before-validator: a sample time (``"5.56 ms"``) or a sample rate (``"180 Hz"``) -> s.
+
+    A rate is the number of samples per second: ``"180 Hz"`` is a period of 1/180 s
+    (an angular rate in rad/s is read the same way, 2 pi / w).
+    """
+
+    def validate(value: Any) -> float:
+        try:
+            si = convert(value, "time")
+        except QuantityError:
+            try:
+                rate = convert(value, "rate")
+            except QuantityError:
+                raise _fail(
+                    "expected a sample time or a sample rate as a string with a unit, "
+                    'e.g. "5.56 ms" or "180 Hz"'
+                ) from None
+            if not rate > 0.0:
+                raise _fail(f"expected a positive rate, got {_fmt(rate, 'rad/s')}") from None
+            si = 2.0 * math.pi / rate
+        _range_check(si, "s", gt, None, None, le)
+        return si
+
+    return validate
 
 
 def N(description: str, **bounds: Any) -> Any:

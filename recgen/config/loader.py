@@ -8,6 +8,7 @@ and raises every problem found at once (:mod:`.problems`).
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import tomllib
 from pathlib import Path
@@ -28,6 +29,7 @@ from recgen.config.simulation import parse_simulation
 from recgen.drive import Budget, Drive, MultiMass, TwoInertia
 from recgen.errors import InputError
 from recgen.limits import check_derived
+from recgen.scenarios import SimSettings
 
 #: Largest drive file read (the bundled ones are a few kB).
 MAX_CONFIG_BYTES = 1_000_000
@@ -102,6 +104,7 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
     if sections["simulation"] is not None and "simulation" in tables:
         simulation = parse_simulation(problems, sections["simulation"])
     check_derived(problems.add, mechanics, rec, notch)  # ranges of several keys together
+    sr, simulation, config_warnings = _speed_period(problems, sr, simulation)
     problems.raise_if_any()
     assert drive_sec is not None and mechanics is not None and tr is not None
     assert sr is not None and rec is not None and notch is not None
@@ -120,7 +123,62 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
         config_path=path_label,
         source=_flatten(raw),
         simulation=simulation,
+        config_warnings=config_warnings,
     )
+
+
+#: Plant rate of the simulation when ``[simulation] plant_rate`` is not given (Hz).
+_DEFAULT_PLANT_RATE_HZ = SimSettings.plant_rate_hz
+
+
+def _speed_period(problems: _Problems, sr, simulation):
+    """One speed-loop rate: ``[speed_regulator] sample_time`` or the deprecated simulation key.
+
+    ``[simulation] speed_regulator_rate`` alone still sets the regulator's period
+    (for the design's vetting too, with a deprecation warning); both given and
+    disagreeing is refused. A period that is given must be a whole number of the
+    simulation's plant steps. Returns (speed regulator, settings, warnings).
+    """
+    warnings: list[str] = []
+    if sr is None:
+        return sr, simulation, ()
+    given = sr.sample_time
+    rate_hz = None if simulation is None else simulation.speed_regulator_rate_hz
+    if rate_hz is not None:
+        simulation = dataclasses.replace(simulation, speed_regulator_rate_hz=None)
+        old = 1.0 / rate_hz
+        if sr.sample_time is None:
+            sr = dataclasses.replace(sr, sample_time=old)
+            warnings.append(
+                f"[simulation] speed_regulator_rate is deprecated: its {rate_hz:.9g} Hz is now "
+                "the speed regulator's period for design, vetting and simulation alike; write "
+                f'[speed_regulator] sample_time = "{rate_hz:.9g} Hz" instead'
+            )
+        elif abs(old - sr.sample_time) > 1e-9 * sr.sample_time:
+            problems.add(
+                "[simulation] speed_regulator_rate",
+                f"is deprecated and disagrees with [speed_regulator] sample_time = "
+                f"{sr.sample_time * 1e3:.6g} ms ({1.0 / sr.sample_time:.9g} Hz): the speed loop "
+                "has one rate; remove speed_regulator_rate and keep [speed_regulator] sample_time",
+                f"{rate_hz:.9g} Hz",
+            )
+        else:
+            warnings.append(
+                "[simulation] speed_regulator_rate is deprecated (it repeats "
+                "[speed_regulator] sample_time): remove it"
+            )
+    if given is not None:
+        plant_hz = _DEFAULT_PLANT_RATE_HZ if simulation is None else simulation.plant_rate_hz
+        steps = given * plant_hz
+        if abs(steps - round(steps)) > 1e-6 * steps or round(steps) < 1:
+            problems.add(
+                "[speed_regulator] sample_time",
+                f"is not a whole number of the simulation's plant steps ([simulation] "
+                f"plant_rate {plant_hz:.9g} Hz: {steps:.6g} steps): give the rate exactly "
+                '(e.g. "180 Hz") or a plant_rate it divides',
+                f"{given * 1e3:.6g} ms",
+            )
+    return sr, simulation, tuple(warnings)
 
 
 def _precision(section) -> tuple[tuple[str, Budget], ...]:

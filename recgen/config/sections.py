@@ -21,6 +21,7 @@ from recgen.config.fields import (
     _fail,
     _ltr_q,
     _number,
+    _period,
     _quantity,
     _Section,
 )
@@ -161,6 +162,11 @@ class SpeedRegulatorSection(_Section):
     other_rates: list[Annotated[tuple[float, float], BeforeValidator(_rate_pair)]] = Field(
         default_factory=list
     )
+    sample_time: Annotated[
+        float | None,
+        BeforeValidator(_period(gt=0.0, le=MAX_SAMPLE_TIME_S)),
+        Field(default=None, description='a sample time or rate, e.g. "1 ms" or "180 Hz"'),
+    ]
 
 
 class RecSection(_Section):

@@ -13,10 +13,12 @@ loop exactly, per variant:
   older sample for ``tau`` and the newer one for ``T0 - tau`` of each
   period), never a Pade approximation;
 * the REC at ``rec.sample_time`` and the speed regulator (its proportional
-  inner loop, the notch at its output, the outer integrator by forward
-  rectangle ``T z^-1 / (1 - z^-1)`` as in the thesis' simulations) at
-  ``notch.sample_time``, the notch's sample time being the speed
-  regulator's period. When the two periods differ the loop is periodic:
+  inner loop and the outer integrator by forward rectangle
+  ``T z^-1 / (1 - z^-1)`` as in the thesis' simulations) at the drive's one
+  speed-loop period (:attr:`recgen.drive.Drive.speed_sample_time`); the
+  notch filters the regulator's held output at ``notch.sample_time``, as
+  ``recgen simulate`` runs it (within the regulator's own update when the
+  two periods are equal). When the periods differ the loop is periodic:
   it is lifted to the common frame ``lcm`` of both (base period their
   ``gcd``), and the frame's monodromy matrix gives the poles;
 * the filter as stored: :meth:`recgen.fixedpoint.Implementation.quantised_sos`
@@ -202,18 +204,26 @@ def loop_matrices(
     rec_sos: np.ndarray | None = None,
     rec_period: float | None = None,
     notch_sos: np.ndarray | None = None,
+    notch_period: float | None = None,
 ) -> LoopMatrices:
     """Assemble the sampled loop (speed loops closed) on its base period.
 
     ``rec_sos`` (pu shaft torque -> pu correction added to the torque
-    reference) runs every ``rec_period``; the speed regulator, with
-    ``notch_sos`` at its output, every ``speed_period``. Signals are sampled
-    at the update instants and held until the next one; the delay is the
-    plant's (all latency included, as in the design).
+    reference) runs every ``rec_period``; the speed regulator every
+    ``speed_period``, with ``notch_sos`` at its output every ``notch_period``
+    (None: with the regulator). Signals are sampled at the update instants
+    and held until the next one; the delay is the plant's (all latency
+    included, as in the design).
     """
-    t0, every_r, every_s, note = common_period(
-        rec_period if rec_sos is not None else None, speed_period
+    own_notch = (
+        notch_sos is not None
+        and notch_period is not None
+        and abs(notch_period - speed_period) > 1e-9 * speed_period
     )
+    if own_notch and rec_sos is not None:
+        raise ValueError("a REC and a notch at its own rate in one loop are not modelled")
+    t_fast = rec_period if rec_sos is not None else (notch_period if own_notch else None)
+    t0, every_r, every_s, note = common_period(t_fast, speed_period)
     t_speed = t0 * every_s
     frame = every_r * every_s // math.gcd(every_r, every_s)
     phi, g_new, g_old, k, tau = zoh_delay(plant.a, plant.b, t0, plant.delay)
@@ -223,11 +233,13 @@ def loop_matrices(
     notch = None if notch_sos is None else sos_state_space(notch_sos)
     n_r = 0 if rec is None else rec[0].shape[0] + 1  # states + held output
     n_n = 0 if notch is None else notch[0].shape[0]
-    n = n_p + n_buf + n_r + 1 + n_n + 1  # ... outer integrator, notch, held speed output
+    n_reg = 1 if own_notch else 0  # the regulator's held output the notch samples
+    n = n_p + n_buf + n_r + 1 + n_n + 1 + n_reg  # ... integrator, notch, held speed output
     ip, ib, ir = 0, n_p, n_p + n_buf
     io = ir + n_r
     inn = io + 1
     ihs = inn + n_n
+    ireg = ihs + 1
     tau_s = np.zeros(n)
     tau_s[ip : ip + n_p] = plant.c_tau
     w_m = np.zeros(n)
@@ -252,7 +264,9 @@ def loop_matrices(
                 a[xr, xr] = np.eye(nr)
                 a[held_r, held_r] = 1.0
             v += a[held_r, :]
-        if j % every_s == 0:
+        if own_notch:
+            _own_rate_notch(a, j, every_r, every_s, gains, t_speed, w_m, d_w, notch, io, inn, ireg)
+        elif j % every_s == 0:
             u_o = np.zeros(n)
             u_o[io] = gains.k1
             u_o += d_w * w_m
@@ -291,13 +305,49 @@ def loop_matrices(
         mats_a.append(a)
         mats_b.append(b)
         mats_c.append(v)
-    notes = (note,) if note else ()
+    notes = (note.replace("REC", "notch") if own_notch else note,) if note else ()
     if frame > 1:
         notes += (
-            f"multi-rate: REC every {every_r * t0:g} s, speed regulator every {t_speed:g} s, "
-            f"lifted to a {frame * t0:g} s frame",
+            f"multi-rate: {'notch' if own_notch else 'REC'} every {every_r * t0:g} s, "
+            f"speed regulator every {t_speed:g} s, lifted to a {frame * t0:g} s frame",
         )
     return LoopMatrices(tuple(mats_a), tuple(mats_b), tuple(mats_c), t0, notes)
+
+
+def _own_rate_notch(a, j, every_n, every_s, gains, t_speed, w_m, d_w, notch, io, inn, ireg):
+    """Rows of tick ``j`` for a notch at its own rate on the regulator's held output.
+
+    As ``recgen simulate`` runs it: the regulator updates every ``every_s``
+    ticks and holds its output (row ``ireg``); the notch samples that held
+    output every ``every_n`` ticks (the new one when both update on the same
+    tick) and holds its own output (row ``ireg - 1``), the torque reference.
+    """
+    ihs = ireg - 1
+    an, bn, cn, dn = notch
+    nn = an.shape[0]
+    xn = slice(inn, inn + nn)
+    if j % every_s == 0:
+        u_o = np.zeros(a.shape[0])
+        u_o[io] = gains.k1
+        u_o += d_w * w_m
+        a[io, :] = -t_speed * w_m
+        a[io, io] += 1.0
+        e_in = gains.k3 * (u_o - w_m)
+        a[ireg, :] = e_in
+    else:
+        a[io, io] = 1.0
+        e_in = np.zeros(a.shape[0])
+        e_in[ireg] = 1.0
+        a[ireg, ireg] = 1.0
+    if j % every_n == 0:
+        a[xn, xn] = an
+        a[xn, :] += np.outer(bn, e_in)
+        row = dn * e_in
+        row[xn] += cn
+        a[ihs, :] = row
+    else:
+        a[xn, xn] = np.eye(nn)
+        a[ihs, ihs] = 1.0
 
 
 def monodromy(m: LoopMatrices, kappa: float = 1.0) -> np.ndarray:
@@ -429,9 +479,10 @@ def sampled_loop(
     rec_period: float | None = None,
     notch_sos: np.ndarray | None = None,
     margins: bool = True,
+    notch_period: float | None = None,
 ) -> SampledLoop:
     """Poles, damping and (unless ``margins`` is False) margins of one sampled loop."""
-    m = loop_matrices(plant, gains, speed_period, rec_sos, rec_period, notch_sos)
+    m = loop_matrices(plant, gains, speed_period, rec_sos, rec_period, notch_sos, notch_period)
     period = m.frame_period
     z = np.linalg.eigvals(monodromy(m))
     radius = float(np.max(np.abs(z)))

@@ -111,6 +111,7 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
     double w_meas, integ, ff_x, tach_prev, tau_sr, filt_out, rec_out, inner_out, ff_out;
     double measured_torque = 0.0, v_prev;
     int64_t k, i, j, tick_f = 0;
+    int reg_clamped = 0;
     SIM_FILTER_STATE st;
     if (n > SIM_MAXN || nb > SIM_MAXB || ip[I_NRIP] > SIM_MAXRIP) {
         return -2;
@@ -192,6 +193,7 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
             }
             raw = dp[P_K3] * (u_o - w_meas);
             clamped = raw > tlim || raw < -tlim;
+            reg_clamped = clamped; /* held with the output until the next update */
             tau_sr = raw > tlim ? tlim : (raw < -tlim ? -tlim : raw);
             if (ip[I_OUTER] && !(clamped && ((e > 0.0) == (raw > 0.0)))) {
                 integ += dp[P_PERIOD] * e;
@@ -223,6 +225,7 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
             }
         }
         v = inner_out + ff_out + rec_out + inj[k];
+        tl = reg_clamped ? 1.0 : 0.0; /* the regulator's own clamp counts too */
         if (v > tlim) {
             v = tlim;
             tl = 1.0;

@@ -10,7 +10,8 @@ One plant step ``h`` (index k, time ``k h``) does, in this order:
 3. the speed regulator runs every ``n_speed`` steps (forward-rectangular
    integrator, thesis 3.2; output clamped to the torque limit with the
    integrator frozen while clamped; the work-torque feedforward
-   ``s J / (1 + s/Tm)`` discretised exactly);
+   ``s J / (1 + s/Tm)`` discretised exactly); the ``torque_limit`` flag is
+   set while that clamp holds, as well as when step 5's clamp acts;
 4. the notch (at the inner regulator's output) and the REC (on the torque
    A/D: noise, dropouts, spikes, then ``adc_bits`` over ``adc_full_scale``)
    run every ``n_notch`` / ``n_rec`` steps as the filter step function
@@ -116,6 +117,9 @@ class Traces:
 
     columns: dict[str, np.ndarray]
     step: float
+    #: Plant steps per frame (the common period of the speed regulator, tach and
+    #: filter): the trace read every frame is the sampled loop's own response.
+    frame_steps: int = 1
 
     @property
     def time(self) -> np.ndarray:
@@ -199,6 +203,7 @@ def run_python(inp: LoopInputs, filt=None) -> Traces:
     rate_lim = inp.rate_limit * h
     tlim = inp.torque_limit
     tick_f = 0
+    reg_clamped = False
     for k in range(inp.steps):
         key = tuple(
             (1 if x[j] > g else (-1 if x[j] < -g else 0)) for j, g in zip(shafts, gaps, strict=True)
@@ -229,6 +234,7 @@ def run_python(inp: LoopInputs, filt=None) -> Traces:
                 u_o = sp.k1 * integ + sp.k2 * w_ref
             raw = sp.k3 * (u_o - w_meas)
             clamped = raw > tlim or raw < -tlim
+            reg_clamped = clamped  # held with the output until the next update
             tau_sr = tlim if raw > tlim else (-tlim if raw < -tlim else raw)
             if sp.outer and not (clamped and (e > 0.0) == (raw > 0.0)):
                 integ += sp.period * e
@@ -253,7 +259,7 @@ def run_python(inp: LoopInputs, filt=None) -> Traces:
                 dac = 1.0 if abs(rec_out) >= inp.dac_clamp else 0.0
         # 5. torque reference
         v = inner_out + ff_out + rec_out + float(inp.injection[k])
-        tl = 0.0
+        tl = 1.0 if reg_clamped else 0.0  # the regulator's own clamp counts too
         if v > tlim:
             v, tl = tlim, 1.0
         elif v < -tlim:

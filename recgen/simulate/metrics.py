@@ -16,6 +16,17 @@ else the start of its ramp; everything is measured after it):
 * ``effective_damping``: from the log decrement of the successive positive
   peaks of the oscillation while they stay above 10 % of the first,
   ``zeta = ln(p_1 / p_(n+1)) / (2 pi n)``;
+* ``resonant_damping``, ``resonant_frequency_rad_s``: the least damped
+  oscillatory mode of the shaft torque after the event, found by a modal
+  fit (matrix pencil) of the trace read once per frame (the common period
+  of the speed regulator, tach and filter: there the sampled loop is time
+  invariant and its response a sum of the closed-loop modes): of the modes
+  in the band ``2 outer .. 3 w0`` (the sampled vetting's) whose amplitude is
+  at least :data:`MODE_SHARE` of the largest, the least damped. This is the
+  figure comparable with the sampled vetting's least resonant damping, which
+  ``effective_damping`` is not when two modes ring together. None when the
+  response is not a free one (torque ripple, a clamp or the backlash gap
+  active in the window, the load still rising) or too short to fit;
 * ``speed_droop_pu``: max |speed reference - motor speed|; ``recovery_s``:
   time until that error stays within 10 % of the droop (or 1e-4 pu);
 * ``*_s`` flags: total time spent in the rate clamp, torque limit, D/A
@@ -32,6 +43,12 @@ __all__ = ["event_time", "oscillation", "run_metrics", "SETTLE_FRACTION"]
 
 #: Oscillation under this fraction of its first peak counts as settled.
 SETTLE_FRACTION = 0.1
+#: A mode smaller than this share of the largest in-band mode is not reported as resonant.
+MODE_SHARE = 0.05
+#: Singular values of the pencil under this share of the largest are noise.
+PENCIL_RANK = 1e-7
+#: Most frame samples a modal fit reads (the SVD is quadratic in it).
+PENCIL_SAMPLES = 400
 
 
 def event_time(sc) -> float:
@@ -65,8 +82,14 @@ def _last_above(x: np.ndarray, level: float) -> int | None:
     return int(idx[-1]) if idx.size else None
 
 
-def run_metrics(traces, scenario, resonance: float) -> dict:
-    """The metric keys of ``recgen simulate --json`` (plus ripple numbers for ramps)."""
+def run_metrics(
+    traces, scenario, resonance: float, band: tuple[float, float] | None = None
+) -> dict:
+    """The metric keys of ``recgen simulate --json`` (plus ripple numbers for ramps).
+
+    ``band`` (rad/s): where a mode counts as resonant; default ``w0/3 .. 3 w0``
+    (the sampled vetting's is ``2 outer .. 3 w0``).
+    """
     c = traces.columns
     h = traces.step
     t = c["time_s"]
@@ -105,6 +128,7 @@ def run_metrics(traces, scenario, resonance: float) -> dict:
         "settle_cycles": settle_cycles,
         "settle_s": settle_s,
         "effective_damping": zeta,
+        **_resonant_keys(traces, scenario, resonance, band or (resonance / 3.0, 3.0 * resonance)),
         "speed_droop_pu": droop,
         "recovery_s": recovery,
         "rate_clamp_s": float(np.sum(c["rate_clamp"]) * h),
@@ -146,3 +170,77 @@ def _log_decrement(osc: np.ndarray, first: float, period: int) -> float | None:
     if peaks.size < 2 or peaks[-1] <= 0.0:
         return None
     return float(math.log(peaks[0] / peaks[-1]) / (2.0 * math.pi * (peaks.size - 1)))
+
+
+def _free_window(traces, scenario) -> tuple[int, int] | None:
+    """Plant-step range after the event where the loop runs free and linear (None: none)."""
+    c = traces.columns
+    t = c["time_s"]
+    if scenario.ripple:
+        return None
+    start = event_time(scenario)
+    if scenario.load_step != 0.0:
+        start += scenario.load_rise_time
+    elif scenario.speed_step == 0.0 and scenario.ramp_to is not None:
+        start = scenario.ramp_start + scenario.ramp_duration
+    end = t[-1] + traces.step
+    if scenario.load_drop_time is not None and scenario.load_drop_time > start:
+        end = scenario.load_drop_time
+    i0 = int(np.searchsorted(t, start - 1e-12)) + traces.frame_steps
+    i1 = int(np.searchsorted(t, end - 1e-12))
+    if i1 - i0 < 2:
+        return None
+    for flag in ("rate_clamp", "torque_limit", "dac_clamp", "backlash_gap"):
+        if np.any(c[flag][i0:i1]):
+            return None
+    return i0, i1
+
+
+def resonant_modes(y: np.ndarray, period: float) -> list[tuple[complex, float]]:
+    """(s-plane pole, amplitude) of each mode of the free response ``y`` read every ``period``.
+
+    Matrix pencil on the first differences (the constant steady value drops
+    out): the rank of the Hankel matrix (singular values above
+    :data:`PENCIL_RANK` of the largest) is the number of modes; their ``z``
+    are the eigenvalues of the shifted pencil, their amplitudes (peak, pu) a
+    least-squares fit of ``y = c0 + sum c_i z_i^k``. Poles as ``log(z) / period``.
+    """
+    d = np.diff(np.asarray(y, dtype=float))
+    if d.size < 8 or not np.any(d):
+        return []
+    depth = d.size // 3
+    hankel = np.lib.stride_tricks.sliding_window_view(d, depth + 1)
+    _, sv, vh = np.linalg.svd(hankel, full_matrices=False)
+    rank = int(np.sum(sv > PENCIL_RANK * sv[0]))
+    v = vh[:rank].conj().T
+    z = np.linalg.eigvals(np.linalg.pinv(v[:-1]) @ v[1:])
+    z = z[np.abs(z) > 1e-9]
+    k = np.arange(y.size)
+    basis = np.column_stack([np.ones(y.size), *(zi**k for zi in z)])
+    coef, *_ = np.linalg.lstsq(basis, np.asarray(y, dtype=complex), rcond=None)
+    poles = np.log(z.astype(complex)) / period
+    return [(complex(p), float(2.0 * abs(c))) for p, c in zip(poles, coef[1:], strict=True)]
+
+
+def _resonant_keys(traces, scenario, resonance: float, band: tuple[float, float]) -> dict:
+    """``resonant_damping`` and ``resonant_frequency_rad_s`` of the run (None: not measurable)."""
+    none = {"resonant_damping": None, "resonant_frequency_rad_s": None}
+    window = _free_window(traces, scenario)
+    if window is None:
+        return none
+    i0, i1 = window
+    frame = max(int(traces.frame_steps), 1)
+    # a frame much shorter than the resonance needs: read every few frames
+    stride = frame * max(1, int(0.5 / (resonance * traces.step * frame)))
+    y = traces.columns["shaft_torque_pu"][i0:i1:stride][:PENCIL_SAMPLES]
+    modes = [
+        (p, amp)
+        for p, amp in resonant_modes(y, stride * traces.step)
+        if p.imag > 0.0 and band[0] <= abs(p) <= band[1]
+    ]
+    if not modes:
+        return none
+    biggest = max(amp for _, amp in modes)
+    seen = [(-p.real / abs(p), abs(p)) for p, amp in modes if amp >= MODE_SHARE * biggest]
+    zeta, wn = min(seen)
+    return {"resonant_damping": float(zeta), "resonant_frequency_rad_s": float(wn)}

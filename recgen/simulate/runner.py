@@ -35,6 +35,8 @@ __all__ = [
     "design_filters",
     "prepare",
     "run_scenario",
+    "speed_period",
+    "frame_steps",
     "ticks",
 ]
 
@@ -50,6 +52,17 @@ def ticks(period: float, step: float, field: str) -> int:
             "every rate divides it"
         )
     return n
+
+
+def speed_period(drive: Drive, settings: SimSettings) -> tuple[float, str]:
+    """The speed regulator's period (s) in a run and the field it comes from.
+
+    The drive's one speed-loop rate (what the design vets), unless a Python
+    caller overrides it with ``settings.speed_regulator_rate_hz``.
+    """
+    if settings.speed_regulator_rate_hz is not None:
+        return 1.0 / settings.speed_regulator_rate_hz, "speed_regulator_rate_hz (override)"
+    return drive.speed_sample_time, drive.speed_sample_time_source.replace("default: ", "")
 
 
 def check_filter_rates(drive: Drive, settings: SimSettings, compensations) -> None:
@@ -190,12 +203,11 @@ def prepare(
         sensor_bandwidth=settings.torque_sensor_bandwidth,
         backlash=backlash,
     )
-    n_speed = ticks(1.0 / settings.speed_regulator_rate_hz, h, "[simulation] speed_regulator_rate")
-    n_tach = ticks(
-        1.0 / (settings.tach_rate_hz or settings.speed_regulator_rate_hz),
-        h,
-        "[simulation] tach_rate",
-    )
+    t_speed, speed_field = speed_period(drive, settings)
+    n_speed = ticks(t_speed, h, speed_field)
+    n_tach = n_speed
+    if settings.tach_rate_hz is not None:
+        n_tach = ticks(1.0 / settings.tach_rate_hz, h, "[simulation] tach_rate")
     impl = None
     n_filter = 1
     derate = 1.0
@@ -388,9 +400,17 @@ def run_scenario(
             from recgen.simulate.filters import ReferenceFilter
 
             filt = ReferenceFilter(impl, inputs.filter_input0)
-        return run_python(inputs, filt)
-    if engine == "c":
+        traces = run_python(inputs, filt)
+    elif engine == "c":
         from recgen.simulate.kernel import run_c
 
-        return run_c(inputs, impl, designed, variant)
-    raise InputError(f"engine {engine!r} is unknown: use 'c' or 'python'")
+        traces = run_c(inputs, impl, designed, variant)
+    else:
+        raise InputError(f"engine {engine!r} is unknown: use 'c' or 'python'")
+    traces.frame_steps = frame_steps(inputs)
+    return traces
+
+
+def frame_steps(inputs: LoopInputs) -> int:
+    """Plant steps after which every sampled block of the run updates together again."""
+    return math.lcm(inputs.n_speed, inputs.n_tach, inputs.n_filter)

@@ -80,6 +80,7 @@ def simulate_runs(
         # only the filters asked for (compensation off needs no design)
         designed = design_filters(drive, tuple(c for c in compensations if c != "off"))
     w0 = drive.mechanics.resonance
+    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
     runs, traces, files = [], {}, {}
     for name in names:
         sc: Scenario = scenario_by_name(settings, name)
@@ -108,7 +109,7 @@ def simulate_runs(
                 "scenario": name,
                 "compensation": comp,
                 "variant": "continuous" if ideal else variant,
-                **run_metrics(tr, sc, w0),
+                **run_metrics(tr, sc, w0, band),
                 "trace": f"{trace_dir.rstrip('/')}/{csv_name}",
             }
             runs.append(run)

@@ -60,6 +60,7 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     designed = DesignedFilters.of(build)
     out = BuildSimulation(variant=variant)
     w0 = drive.mechanics.resonance
+    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
     builtin = {s.name for s in BUILTIN_SCENARIOS}
     for name in default_scenarios(settings):
         sc = scenario_by_name(settings, name)
@@ -89,7 +90,7 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
                     "scenario": name,
                     "compensation": comp,
                     "variant": variant,
-                    **run_metrics(tr, sc, w0),
+                    **run_metrics(tr, sc, w0, band),
                 }
             )
     by = {(r["scenario"], r["compensation"]): r for r in out.runs}
