@@ -39,6 +39,8 @@ def _input_shape(model: type[BaseModel], name: str) -> dict | None:
         qual = getattr(func, "__qualname__", "")
         if qual.startswith("_quantity."):
             return {"anyOf": copy.deepcopy(_TEXT_OR_NUMBER)}
+        if qual.startswith("_period."):  # a time or a rate, always with its unit
+            return {"type": "string"}
         if qual.startswith("_number."):
             seconds = any(
                 c.cell_contents is True for c in (func.__closure__ or ()) if _is_bool_cell(c)

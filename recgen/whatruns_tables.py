@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["sampled_rows", "chapter7_rows", "safe_range_rows", "chart_rows", "format_what_runs"]
+__all__ = [
+    "sampled_rows",
+    "chapter7_rows",
+    "safe_range_rows",
+    "chart_rows",
+    "format_what_runs",
+    "rates_text",
+]
 
 SAMPLED_HEAD = ("loop", "as", "stable", "min zeta", "GM dB", "PM deg", "frame")
 SAFE_HEAD = (
@@ -178,6 +185,17 @@ def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
     return out
 
 
+def rates_text(drive) -> str:
+    """The sampled loops' rates in words: the speed regulator's (with its source), notch, REC."""
+    t = drive.speed_sample_time
+    return (
+        f"speed regulator every {t * 1e3:.6g} ms ({1.0 / t:.6g} Hz, "
+        f"{drive.speed_sample_time_source}), the notch on its output every "
+        f"{drive.notch.sample_time * 1e3:.6g} ms, the REC every "
+        f"{drive.rec.sample_time * 1e3:.6g} ms"
+    )
+
+
 def format_what_runs(design) -> list[str]:
     """The three sections of the text summary (empty when the design has none of them)."""
     out: list[str] = []
@@ -185,8 +203,9 @@ def format_what_runs(design) -> list[str]:
         out += [
             "",
             "Sampled loops as they run (exact ZOH plant, delay as whole samples plus its fraction, "
-            "speed regulator at notch.sample_time, each variant's stored coefficients; margins "
-            "with the loop broken at the torque reference):",
+            "each variant's stored coefficients; margins with the loop broken at the torque "
+            "reference):",
+            f"  {rates_text(design.drive)}",
         ]
         out += _table(SAMPLED_HEAD, sampled_rows(design))
     if design.chapter7 is not None:

@@ -7,6 +7,7 @@ the config loader (pydantic, pint) is imported when a drive is loaded.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -39,4 +40,7 @@ def load_drive(path: str | Path | None) -> Drive:
             path = example_config("lab_15hp")
         except FileNotFoundError as exc:
             raise InputError(f"no CONFIG given and {exc}; give the path of a drive file") from None
-    return load_config(path)
+    drive = load_config(path)
+    for w in drive.config_warnings:  # e.g. a deprecated key: every command says so
+        print(f"recgen: warning: {drive.config_path}: {w}", file=sys.stderr)
+    return drive

@@ -48,4 +48,10 @@ def simulation_context(sim) -> dict:
         "variant": sim.variant,
         "failures": list(sim.failures),
         "findings": list(sim.findings),
+        "speed_period": (
+            ""
+            if sim.speed_period_s is None
+            else f"{fmt(sim.speed_period_s * 1e3, 6)} ms ({fmt(1.0 / sim.speed_period_s, 6)} Hz, "
+            f"{sim.speed_period_source})"
+        ),
     }

@@ -19,6 +19,7 @@ from recgen.whatruns_tables import (
     SAMPLED_HEAD,
     chapter7_rows,
     chart_rows,
+    rates_text,
     safe_range_rows,
     sampled_rows,
 )
@@ -77,6 +78,7 @@ def whatruns_context(design) -> dict:
         "available": True,
         "sampled_head": list(SAMPLED_HEAD),
         "sampled": [list(r) for r in sampled_rows(design)],
+        "rates": rates_text(design.drive),
         "chapter7": None,
         "chart": None,
     }

@@ -82,5 +82,6 @@ def simulation_json(sim) -> str:
         "failures": list(sim.failures),
         "findings": list(sim.findings),
         "runs": sim.runs,
+        "speed_regulator_sample_time_s": sim.speed_period_s,
     }
     return json.dumps(_clean(body), indent=2, sort_keys=True, allow_nan=False) + "\n"

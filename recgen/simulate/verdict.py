@@ -37,6 +37,9 @@ class BuildSimulation:
     failures: list[str] = field(default_factory=list)
     rule: str = RULE
     variant: str = "f64"
+    #: The speed regulator's period in the runs (s) and where it comes from.
+    speed_period_s: float | None = None
+    speed_period_source: str = ""
 
     @property
     def passed(self) -> bool:
@@ -52,13 +55,14 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     from recgen.scenarios import BUILTIN_SCENARIOS, COMPENSATIONS, scenario_by_name
     from recgen.simulate.config import settings_of
     from recgen.simulate.metrics import run_metrics
-    from recgen.simulate.runner import DesignedFilters, run_scenario
+    from recgen.simulate.runner import DesignedFilters, run_scenario, speed_period
     from recgen.simulate.session import default_scenarios
 
     drive = build.drive
     settings = settings_of(drive)
     designed = DesignedFilters.of(build)
     out = BuildSimulation(variant=variant)
+    out.speed_period_s, out.speed_period_source = speed_period(drive, settings)
     w0 = drive.mechanics.resonance
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
     builtin = {s.name for s in BUILTIN_SCENARIOS}
