@@ -31,7 +31,9 @@ reference (all loops closed, the plant input): gain and phase margin from
 the frequency response ``L(e^{jwT})`` for a single-rate loop; for a
 multi-rate loop (not time-invariant, so no frequency response) the gain
 margin comes from a gain scan of the lifted loop and the phase margin is
-not defined (None).
+not defined (None). Each lifted pole is put on the branch its motion within
+the frame takes (:func:`lifted_poles`: a long multi-rate frame would fold a
+resonance).
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ __all__ = [
     "common_period",
     "loop_matrices",
     "monodromy",
+    "lifted_poles",
     "sampled_loop",
     "continuous_margins",
     "margins_from_response",
@@ -358,6 +361,36 @@ def monodromy(m: LoopMatrices, kappa: float = 1.0) -> np.ndarray:
     return out
 
 
+def lifted_poles(m: LoopMatrices) -> tuple[np.ndarray, np.ndarray]:
+    """(frame eigenvalues z, s-plane poles) of the closed loop, each pole on its own branch.
+
+    ``log(z) / T`` is defined only modulo ``2 pi j / T``: a multi-rate loop's
+    frame is long (180 Hz against 1 ms: 50 ms, Nyquist 63 rad/s), so the
+    principal branch would fold a 140 rad/s resonance to 45 rad/s and report
+    the damping of a pole that is not there. Each eigenvector is carried
+    through the frame tick by tick instead; the phase it turns
+    (``arg x_j^H x_(j+1)`` summed, each step far below pi) fixes the branch.
+    """
+    maps = [a + np.outer(b, c) for a, b, c in zip(m.a, m.b, m.c, strict=True)]
+    mono = np.eye(maps[0].shape[0])
+    for a in maps:
+        mono = a @ mono
+    z, x = np.linalg.eig(mono)
+    keep = np.abs(z) > ZERO_POLE
+    z, x = z[keep], x[:, keep].astype(complex)
+    period = m.frame_period
+    poles = np.log(z.astype(complex)) / period
+    if len(maps) > 1 and z.size:
+        turn = np.zeros(z.size)
+        for a in maps:
+            nxt = a @ x
+            turn += np.angle(np.sum(x.conj() * nxt, axis=0))
+            x = nxt
+        branch = np.round((turn - np.angle(z)) / (2.0 * math.pi))
+        poles = poles + 2j * math.pi * branch / period
+    return z, poles
+
+
 def _s_plane(z: np.ndarray, period: float) -> np.ndarray:
     z = z[np.abs(z) > ZERO_POLE]
     return np.log(z.astype(complex)) / period
@@ -484,9 +517,9 @@ def sampled_loop(
     """Poles, damping and (unless ``margins`` is False) margins of one sampled loop."""
     m = loop_matrices(plant, gains, speed_period, rec_sos, rec_period, notch_sos, notch_period)
     period = m.frame_period
-    z = np.linalg.eigvals(monodromy(m))
-    radius = float(np.max(np.abs(z)))
-    poles = _sort(_s_plane(z, period))
+    z, s_poles = lifted_poles(m)
+    radius = float(np.max(np.abs(z))) if z.size else 0.0
+    poles = _sort(s_poles)
     pairs = [-p.real / abs(p) for p in poles if p.imag > 0.0 and band[0] <= abs(p) <= band[1]]
     notes = list(m.notes)
     gm = pm = None

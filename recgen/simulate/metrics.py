@@ -196,14 +196,28 @@ def _free_window(traces, scenario) -> tuple[int, int] | None:
     return i0, i1
 
 
-def resonant_modes(y: np.ndarray, period: float) -> list[tuple[complex, float]]:
+def _amplitudes(z: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least-squares ``c`` of ``y_k = c_0 + sum_i c_i z_i^k`` (``c_0`` first)."""
+    k = np.arange(y.size)
+    basis = np.column_stack([np.ones(y.size), *(zi**k for zi in z)])
+    coef, *_ = np.linalg.lstsq(basis, np.asarray(y, dtype=complex), rcond=None)
+    return coef
+
+
+def resonant_modes(
+    y: np.ndarray, period: float, shifted: tuple[np.ndarray, ...] = ()
+) -> list[tuple[complex, float]]:
     """(s-plane pole, amplitude) of each mode of the free response ``y`` read every ``period``.
 
     Matrix pencil on the first differences (the constant steady value drops
     out): the rank of the Hankel matrix (singular values above
     :data:`PENCIL_RANK` of the largest) is the number of modes; their ``z``
     are the eigenvalues of the shifted pencil, their amplitudes (peak, pu) a
-    least-squares fit of ``y = c0 + sum c_i z_i^k``. Poles as ``log(z) / period``.
+    least-squares fit of ``y = c0 + sum c_i z_i^k``. Poles as ``log(z) / period``;
+    ``shifted`` (the same response read at instants evenly spread over one
+    period, the last one a period later than ``y``) picks each pole's branch
+    from the phase its amplitude turns over the period (a long frame folds
+    a resonance otherwise).
     """
     d = np.diff(np.asarray(y, dtype=float))
     if d.size < 8 or not np.any(d):
@@ -215,10 +229,17 @@ def resonant_modes(y: np.ndarray, period: float) -> list[tuple[complex, float]]:
     v = vh[:rank].conj().T
     z = np.linalg.eigvals(np.linalg.pinv(v[:-1]) @ v[1:])
     z = z[np.abs(z) > 1e-9]
-    k = np.arange(y.size)
-    basis = np.column_stack([np.ones(y.size), *(zi**k for zi in z)])
-    coef, *_ = np.linalg.lstsq(basis, np.asarray(y, dtype=complex), rcond=None)
+    coef = _amplitudes(z, y)
     poles = np.log(z.astype(complex)) / period
+    if shifted:
+        n = min(s.size for s in shifted)
+        turn = np.zeros(z.size)
+        prev = coef[1:]
+        for s in shifted:
+            now = _amplitudes(z, s[:n])[1:]
+            turn += np.angle(now * prev.conj())
+            prev = now
+        poles = poles + 2j * math.pi * np.round((turn - np.angle(z)) / (2.0 * math.pi)) / period
     return [(complex(p), float(2.0 * abs(c))) for p, c in zip(poles, coef[1:], strict=True)]
 
 
@@ -232,10 +253,15 @@ def _resonant_keys(traces, scenario, resonance: float, band: tuple[float, float]
     frame = max(int(traces.frame_steps), 1)
     # a frame much shorter than the resonance needs: read every few frames
     stride = frame * max(1, int(0.5 / (resonance * traces.step * frame)))
-    y = traces.columns["shaft_torque_pu"][i0:i1:stride][:PENCIL_SAMPLES]
+    tau = traces.columns["shaft_torque_pu"]
+    y = tau[i0:i1:stride][:PENCIL_SAMPLES]
+    # the same response at instants spread over a frame, a few per band-top period
+    sub = max(1, min(stride, int(0.25 / (band[1] * traces.step))))
+    offsets = [*range(sub, stride, sub), stride]
+    shifted = tuple(tau[i0 + o : i1 : stride][: y.size] for o in offsets)
     modes = [
         (p, amp)
-        for p, amp in resonant_modes(y, stride * traces.step)
+        for p, amp in resonant_modes(y, stride * traces.step, shifted)
         if p.imag > 0.0 and band[0] <= abs(p) <= band[1]
     ]
     if not modes:
