@@ -148,7 +148,7 @@ def test_bad_drive_name_exit_2(tmp_path, capsys):
 
 def test_pole_beyond_nyquist_exit_1(tmp_path, capsys):
     """rec.sample_time 5 ms puts the REC's fast pole (~810 rad/s) beyond pi/T = 628 rad/s."""
-    text = LAB.replace('sample_time = "1 ms"', 'sample_time = "5 ms"', 1)
+    text = LAB.replace('sample_time = "1 ms"\ntarget', 'sample_time = "5 ms"\ntarget')
     assert text != LAB
     cfg = _config(tmp_path, text)
     out = tmp_path / "out"

@@ -33,11 +33,13 @@ LAB = example_config("lab_15hp").read_text(encoding="utf-8")
 #: regulator, 200 r/s torque regulator, 80 pu/s rate limit, DT tach, A/D, sensor bandwidth.
 SEC85 = LAB.replace(
     'type = "conventional"          # inner proportional loop, outer PI loop\n'
-    'inner = "20 rad/s"\nouter = "10 rad/s"             # must be below inner',
-    'type = "work_torque"\nclosed_loop = "10 rad/s"\nfeedforward = "25 rad/s"',
+    'inner = "20 rad/s"\nouter = "10 rad/s"             # must be below inner\n'
+    'sample_time = "1 ms"',
+    'type = "work_torque"\nclosed_loop = "10 rad/s"\nfeedforward = "25 rad/s"\n'
+    'sample_time = "180 Hz"',  # the speed regulator of sec. 8.5
 ) + (
     "\n[simulation]\n"
-    'plant_rate = "18 kHz"\nspeed_regulator_rate = "180 Hz"\ntach = "simple"\n'
+    'plant_rate = "18 kHz"\ntach = "simple"\n'
     'torque_sensor_bandwidth = "2000 rad/s"\nadc_bits = 12\nrate_limit = 80\n'
 )
 
@@ -50,7 +52,7 @@ def lab():
 
 @pytest.fixture(scope="session")
 def sec85():
-    assert 'type = "work_torque"' in SEC85
+    assert 'type = "work_torque"' in SEC85 and '"180 Hz"' in SEC85
     drive = parse_config(SEC85, "sec85.toml")
     return drive, design_filters(drive)
 
@@ -407,7 +409,9 @@ def test_unknown_scenario_name_and_filter_rate_exit_2(tmp_path, capsys):
     cfg = tmp_path / "d.toml"
     # a 1.1 ms REC is 9.9 plant steps at 9 kHz: refused (before any design work)
     cfg.write_text(
-        LAB.replace('sample_time = "1 ms"', 'sample_time = "1.1 ms"', 1)
+        LAB.replace(
+            'sample_time = "1 ms"\ntarget_damping', 'sample_time = "1.1 ms"\ntarget_damping'
+        )
         + '\n[simulation]\nplant_rate = "9 kHz"\n',
         encoding="utf-8",
     )

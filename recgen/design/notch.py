@@ -139,8 +139,8 @@ def _notch_numbers(spec, t: float, nyquist: float) -> tuple[float, float, float]
     if w >= nyquist:
         raise DesignError(
             f"notch frequency {w:.1f} rad/s is at or beyond the Nyquist frequency "
-            f"{nyquist:.1f} rad/s of notch.sample_time {t}: shorten the speed "
-            "regulator period"
+            f"{nyquist:.1f} rad/s of notch.sample_time {t}: shorten the notch's "
+            "sample time"
         )
     return w, zn, z0
 
@@ -217,7 +217,7 @@ def design_notch(drive: Drive) -> NotchDesign:
         When the notch's numbers are out of range (the config reader refuses them first).
     """
     spec = drive.notch
-    t = _positive("sample_time", spec.sample_time, "the speed regulator period in s")
+    t = _positive("sample_time", spec.sample_time, "the notch's sample period in s")
     nyquist = math.pi / t
     w0 = drive.mechanics.resonance
     tr = drive.torque_regulator
