@@ -54,6 +54,8 @@ _FIELDS: dict[str, tuple[str, str, float]] = {
     "speed_regulator.outer": ("speed_regulator.outer", "rad/s", 1.0),
     "speed_regulator.closed_loop": ("speed_regulator.closed_loop", "rad/s", 1.0),
     "speed_regulator.feedforward": ("speed_regulator.feedforward", "rad/s", 1.0),
+    "speed_regulator.sample_time": ("speed_regulator.sample_time", "ms", 1e3),
+    "simulation.speed_regulator_rate": ("speed_sample_time", "ms (speed regulator period)", 1e3),
     "rec.sample_time": ("rec.sample_time", "ms", 1e3),
     "rec.dc_block": ("rec.dc_block", "rad/s", 1.0),
     "rec.sensor_bandwidth": ("rec.sensor_bandwidth", "rad/s", 1.0),
