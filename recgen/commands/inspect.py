@@ -186,6 +186,15 @@ def _parameters(drive: Drive) -> list[str]:
                 _written(drive, "speed_regulator.feedforward"),
             )
         )
+    rows.append(  # the one speed-loop rate: the vetting and the simulation use it
+        (
+            "  sample time",
+            _num(drive.speed_sample_time),
+            "s",
+            _written(drive, "speed_regulator.sample_time", "simulation.speed_regulator_rate")
+            or drive.speed_sample_time_source,
+        )
+    )
     out = [f"Per-unit parameters ({mech} mechanics, motor side)"]
     return out + _table(("quantity", "per unit", "unit", "as written"), rows)
 

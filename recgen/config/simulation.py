@@ -92,7 +92,7 @@ class SimulationSection(_Section):
     """The ``[simulation]`` section."""
 
     plant_rate: Q("rate", 'a rate, e.g. "18 kHz"', gt=0.0)
-    speed_regulator_rate: Q("rate", 'a rate, e.g. "180 Hz"', gt=0.0)
+    speed_regulator_rate: Q("rate", "deprecated: write [speed_regulator] sample_time", gt=0.0)
     tach: Literal["ideal", "simple", "pulse"] | None = None
     tach_rate: Q("rate", 'a rate, e.g. "360 Hz"', gt=0.0)
     tach_pulses_per_rev: N("pulses per revolution, e.g. 1024", gt=0.0)
