@@ -11,6 +11,13 @@ def _cycles(x: float | None) -> str:
     return "never" if x is None else fmt(x, 3)
 
 
+def _mode(zeta: float | None, wn: float | None) -> str:
+    """The least damped mode's damping ('-' when the response is not free)."""
+    if zeta is None or wn is None:
+        return "-"
+    return fmt(zeta, 3)
+
+
 def simulation_context(sim) -> dict:
     """Rows per run, the rule and the verdict; ``available`` False without a simulation."""
     if sim is None:
@@ -24,6 +31,7 @@ def simulation_context(sim) -> dict:
             "settle_cycles": _cycles(r["settle_cycles"]),
             "settle_s": fmt(r["settle_s"], 3),
             "damping": fmt(r["effective_damping"], 3),
+            "mode": _mode(r.get("resonant_damping"), r.get("resonant_frequency_rad_s")),
             "droop": fmt(r["speed_droop_pu"], 3),
             "recovery": fmt(r["recovery_s"], 3),
             "clamps": ", ".join(
