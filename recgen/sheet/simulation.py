@@ -57,6 +57,13 @@ def noise_gain_sentence(runs: list[dict]) -> str:
     return ""
 
 
+def _mode(zeta: float | None, wn: float | None) -> str:
+    """The least damped mode's damping ('-' when the response is not free)."""
+    if zeta is None or wn is None:
+        return "-"
+    return fmt(zeta, 3)
+
+
 def simulation_context(sim) -> dict:
     """Rows per run, the rule and the verdict; ``available`` False without a simulation."""
     if sim is None:
@@ -70,6 +77,7 @@ def simulation_context(sim) -> dict:
             "settle_cycles": _cycles(r["settle_cycles"]),
             "settle_s": fmt(r["settle_s"], 3),
             "damping": fmt(r["effective_damping"], 3),
+            "mode": _mode(r.get("resonant_damping"), r.get("resonant_frequency_rad_s")),
             "droop": fmt(r["speed_droop_pu"], 3),
             "recovery": fmt(r["recovery_s"], 3),
             "clamps": ", ".join(
@@ -109,4 +117,10 @@ def simulation_context(sim) -> dict:
         "variant": sim.variant,
         "failures": list(sim.failures),
         "findings": list(sim.findings),
+        "speed_period": (
+            ""
+            if sim.speed_period_s is None
+            else f"{fmt(sim.speed_period_s * 1e3, 6)} ms ({fmt(1.0 / sim.speed_period_s, 6)} Hz, "
+            f"{sim.speed_period_source})"
+        ),
     }

@@ -90,6 +90,7 @@ def simulate_runs(
         with stage("design and implement the filters"):
             designed = design_filters(drive, tuple(c for c in compensations if c != "off"))
     w0 = drive.mechanics.resonance
+    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
     runs, traces, files = [], {}, {}
     for name in names:
         sc: Scenario = scenario_by_name(settings, name)
@@ -109,7 +110,7 @@ def simulate_runs(
                 "scenario": name,
                 "compensation": comp,
                 "variant": "continuous" if ideal else variant,
-                **run_metrics(tr, sc, w0),
+                **run_metrics(tr, sc, w0, band),
                 "trace": f"{trace_dir.rstrip('/')}/{csv_name}",
             }
             runs.append(run)

@@ -37,6 +37,9 @@ class BuildSimulation:
     failures: list[str] = field(default_factory=list)
     rule: str = RULE
     variant: str = "f64"
+    #: The speed regulator's period in the runs (s) and where it comes from.
+    speed_period_s: float | None = None
+    speed_period_source: str = ""
 
     @property
     def passed(self) -> bool:
@@ -52,7 +55,7 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     from recgen.scenarios import BUILTIN_SCENARIOS, COMPENSATIONS, scenario_by_name
     from recgen.simulate.config import settings_of
     from recgen.simulate.metrics import run_metrics
-    from recgen.simulate.runner import DesignedFilters, run_scenario
+    from recgen.simulate.runner import DesignedFilters, run_scenario, speed_period
     from recgen.simulate.session import default_scenarios, sensor_clause
 
     drive = build.drive
@@ -60,7 +63,9 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     designed = DesignedFilters.of(build)
     out = BuildSimulation(variant=variant)
     hint = sensor_clause(drive, designed)  # a coarse sensor: name it with its fix
+    out.speed_period_s, out.speed_period_source = speed_period(drive, settings)
     w0 = drive.mechanics.resonance
+    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
     builtin = {s.name for s in BUILTIN_SCENARIOS}
     for name in default_scenarios(settings):
         sc = scenario_by_name(settings, name)
@@ -90,7 +95,7 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
                     "scenario": name,
                     "compensation": comp,
                     "variant": variant,
-                    **run_metrics(tr, sc, w0),
+                    **run_metrics(tr, sc, w0, band),
                 }
             )
     by = {(r["scenario"], r["compensation"]): r for r in out.runs}
