@@ -23,6 +23,7 @@ __all__ = [
     "SpeedRegulator",
     "RecSpec",
     "NotchSpec",
+    "ChartSpec",
     "Drive",
     "canonical_json",
     "sha256_of",
@@ -180,6 +181,20 @@ class NotchSpec:
 
 
 @dataclass(frozen=True)
+class ChartSpec:
+    """The ``[chart]`` section: the Monte Carlo control chart, as written (None: not given).
+
+    None takes the default of :mod:`recgen.chart_defaults` (a sibling this
+    module may not import); ``recgen design``'s options override each value.
+    """
+
+    draws: int | None = None
+    seed: int | None = None
+    variance: float | None = None  # relative variance of each drawn plant parameter
+    max_unstable: float | None = None  # largest unstable share of a compensated loop's draws
+
+
+@dataclass(frozen=True)
 class Budget:
     """One filter's ``[precision]`` budget: RMS rounding error in output LSB, or M4F
     instructions per sample (one of the two; :mod:`recgen.fixedpoint.dial` chooses)."""
@@ -212,6 +227,8 @@ class Drive:
     #: The ``[simulation]`` settings (recgen.scenarios.SimSettings) or None; not part
     #: of the design's identity (design_sha256), like the source text.
     simulation: object = field(default=None, compare=False, hash=False)
+    #: The ``[chart]`` settings; like ``--draws``, not part of the design's identity.
+    chart: ChartSpec = field(default_factory=ChartSpec, compare=False, hash=False)
 
 
 def canonical_json(obj: object) -> str:

@@ -208,7 +208,8 @@ def make_build(
         if design is None:
             from recgen.design import design_drive
 
-            design = design_drive(drive)
+            # the chart's draws are checked below, sampled with the stored sections
+            design = design_drive(drive, chart_stability="sampled" if vet else "continuous")
         rec, notch = design.rec, design.notch
     else:
         from recgen.design.notch import design_notch

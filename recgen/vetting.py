@@ -18,6 +18,11 @@ The build fails (a ``Design.failures`` sentence) when a configured REC or
 notch loop passes in continuous time (stable with the exact delay, least
 resonant damping at or above ``rec.damping_floor``) but a variant's sampled
 loop is unstable or misses the floor.
+
+A control chart left unchecked by the design (``chart_stability="sampled"``)
+is checked here, each draw's loop sampled with the f64 sections as stored
+(:func:`recgen.design.control_chart.check_stability`); its failures and
+findings join the design's.
 """
 
 from __future__ import annotations
@@ -29,6 +34,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from recgen.design import Design
+from recgen.design.control_chart import (
+    ChartSampling,
+    ControlChart,
+    chart_problems,
+    check_stability,
+    speed_loop_period,
+)
 from recgen.design.loops import LoopResult, _rates, plant_model
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
 from recgen.drive import Drive
@@ -238,4 +250,33 @@ def vet_what_runs(design: Design, implementations: Mapping) -> Design:
         for s in sampled
         for v, why in s.errors.items()
     )
-    return dataclasses.replace(design, sampled=sampled, failures=failures, warnings=warnings)
+    chart = design.control_chart
+    if chart is not None and chart.stability is None:
+        chart, note = _checked_chart(drive, chart, implementations)
+        chart_failures, chart_warnings = chart_problems(chart)
+        failures += tuple(chart_failures)
+        warnings += tuple(chart_warnings) + ((note,) if note else ())
+    return dataclasses.replace(
+        design, sampled=sampled, failures=failures, warnings=warnings, control_chart=chart
+    )
+
+
+def _checked_chart(
+    drive: Drive, chart: ControlChart, implementations: Mapping
+) -> tuple[ControlChart, str | None]:
+    """The chart with each draw sampled with the f64 sections as stored (and a note if not)."""
+    stored = {role: implementations.get((role, "f64")) for role in ("rec", "notch")}
+    if any(impl is None or isinstance(impl, str) for impl in stored.values()):
+        why = "; ".join(str(v) for v in stored.values() if v is None or isinstance(v, str))
+        note = (
+            "control chart: checked on the continuous loops with the exact delay, not sampled "
+            f"(the f64 sections could not be realised: {why})"
+        )
+        return check_stability(chart), note
+    sampling = ChartSampling(
+        rec_sos=stored["rec"].quantised_sos(),
+        notch_sos=stored["notch"].quantised_sos(),
+        rec_period=drive.rec.sample_time,
+        speed_period=speed_loop_period(drive),
+    )
+    return check_stability(chart, sampling), None

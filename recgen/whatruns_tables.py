@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["sampled_rows", "chapter7_rows", "safe_range_rows", "chart_rows", "format_what_runs"]
+__all__ = [
+    "sampled_rows",
+    "chapter7_rows",
+    "safe_range_rows",
+    "chart_rows",
+    "chart_caption",
+    "format_what_runs",
+]
 
 SAMPLED_HEAD = ("loop", "as", "stable", "min zeta", "GM dB", "PM deg", "frame")
 SAFE_HEAD = (
@@ -33,6 +40,8 @@ CHART_HEAD = (
     "torque diff",
     "ellipse axes",
     "angle",
+    "stable draws",
+    "95 % interval",
 )
 
 
@@ -145,27 +154,57 @@ def safe_range_rows(design) -> list[tuple[str, ...]]:
 
 
 def chart_rows(design) -> list[tuple[str, ...]]:
-    """Low/Nominal/High of both peaks per compensation (tables 17-1/17-2) and 17-3's difference."""
+    """Low/Nominal/High of both peaks per compensation (tables 17-1/17-2), 17-3's difference,
+    and the stable share of the draws with its interval.
+
+    An unstable nominal loop has no peak: its cells say "unstable"; low/high and
+    the ellipse are those of the stable draws ("-" with fewer than three).
+    """
     cc = design.control_chart
     diff = cc.differences_db()
     rows = []
     for comp, ch in cc.charts.items():
         sp, tp, e = ch.speed_peak_db, ch.torque_peak_db, ch.ellipse
+        nominal = "unstable" if ch.nominal_stable is False else None
+        d = None if comp == "none" else diff[comp]["torque_peak_db"]
         rows.append(
             (
                 comp,
-                f"{sp.low:.1f}",
-                f"{sp.nominal:.1f}",
-                f"{sp.high:.1f}",
-                f"{tp.low:.1f}",
-                f"{tp.nominal:.1f}",
-                f"{tp.high:.1f}",
-                "-" if comp == "none" else f"{diff[comp]['torque_peak_db']:+.1f}",
-                f"{e.axes[0]:.2f} x {e.axes[1]:.2f}",
-                f"{e.angle_deg:.1f}",
+                _n(sp.low, ".1f"),
+                nominal or _n(sp.nominal, ".1f"),
+                _n(sp.high, ".1f"),
+                _n(tp.low, ".1f"),
+                nominal or _n(tp.nominal, ".1f"),
+                _n(tp.high, ".1f"),
+                "-" if d is None else f"{d:+.1f}",
+                "-" if e is None else f"{e.axes[0]:.2f} x {e.axes[1]:.2f}",
+                "-" if e is None else f"{e.angle_deg:.1f}",
+                *_stable_cells(ch, cc.draws),
             )
         )
     return rows
+
+
+def _stable_cells(ch, draws: int) -> tuple[str, str]:
+    """ "491/500 (98.2 %)" and "96.6-99.1 %"; "not checked" before the stability check."""
+    if ch.stable_fraction is None:
+        return "not checked", "-"
+    lo, hi = ch.stable_fraction_ci
+    return (
+        f"{ch.stable_draws}/{draws} ({100.0 * ch.stable_fraction:.1f} %)",
+        f"{100.0 * lo:.1f}-{100.0 * hi:.1f} %",
+    )
+
+
+def chart_caption(cc) -> str:
+    """How the draws were checked for stability, for the text summary and the sheet."""
+    if cc.stability is None:
+        return "stability of the draws not checked"
+    return (
+        f"each draw's closed loop checked for stability: {cc.stability}; peaks, low/high and "
+        f"ellipse over the stable draws only; a compensated loop with more than "
+        f"{100.0 * cc.max_unstable:g} % unstable draws ([chart] max_unstable) fails"
+    )
 
 
 def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:

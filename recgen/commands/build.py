@@ -219,7 +219,7 @@ def run(args: argparse.Namespace) -> int:
     with progress.stage("design and vet (REC, notch, loops)"):
         from recgen.design import design_drive
 
-        design = design_drive(drive)
+        design = design_drive(drive, chart_stability="sampled")  # make_build samples the chart
     with progress.stage("discretise, quantise and vet what runs"):
         build = make_build(drive, variants, design=design)  # the one record of this run
     design = build.design

@@ -47,29 +47,36 @@ def register(subparsers) -> None:
 
 
 def _add_chart_arguments(parser) -> None:
-    """The control chart's Monte Carlo options (recgen.design.control_chart)."""
+    """The control chart's Monte Carlo options (recgen.design.control_chart).
+
+    Each overrides the drive file's ``[chart]`` key of the same name; not
+    given (None), the file's value or the default applies.
+    """
     from recgen.chart_defaults import DEFAULT_DRAWS, DEFAULT_SEED, DEFAULT_VARIANCE
 
     parser.add_argument(
         "--draws",
         metavar="N",
         type=int,
-        default=DEFAULT_DRAWS,
-        help=f"Monte Carlo draws of the control chart (default {DEFAULT_DRAWS}, at least 3)",
+        default=None,
+        help="Monte Carlo draws of the control chart (overrides [chart] draws; default "
+        f"{DEFAULT_DRAWS}, at least 3)",
     )
     parser.add_argument(
         "--seed",
         metavar="S",
         type=int,
-        default=DEFAULT_SEED,
-        help=f"seed of the control chart's draws (default {DEFAULT_SEED}; same seed, same file)",
+        default=None,
+        help="seed of the control chart's draws (overrides [chart] seed; default "
+        f"{DEFAULT_SEED}; same seed, same file)",
     )
     parser.add_argument(
         "--variance",
         metavar="V",
         type=float,
-        default=DEFAULT_VARIANCE,
-        help=f"relative variance of each perturbed plant parameter (default {DEFAULT_VARIANCE})",
+        default=None,
+        help="relative variance of each perturbed plant parameter (overrides [chart] "
+        f"variance; default {DEFAULT_VARIANCE})",
     )
     parser.add_argument(
         "--measured",
@@ -84,13 +91,16 @@ def chart_options(args: argparse.Namespace) -> dict:
     """``design_drive`` keyword arguments from the chart options (InputError when out of range)."""
     import math
 
+    from recgen.chart_defaults import MAX_DRAWS, MAX_VARIANCE, MIN_DRAWS
     from recgen.design.control_chart import read_measured
 
     draws = getattr(args, "draws", None)
     out: dict = {}
     if draws is not None:
-        if draws < 3 or draws > 10_000_000:
-            raise InputError(f"--draws {draws}: give a whole number from 3 to 10000000")
+        if draws < MIN_DRAWS or draws > MAX_DRAWS:
+            raise InputError(
+                f"--draws {draws}: give a whole number from {MIN_DRAWS} to {MAX_DRAWS}"
+            )
         out["draws"] = draws
     seed = getattr(args, "seed", None)
     if seed is not None:
@@ -99,9 +109,10 @@ def chart_options(args: argparse.Namespace) -> dict:
         out["seed"] = seed
     variance = getattr(args, "variance", None)
     if variance is not None:
-        if not (math.isfinite(variance) and 0.0 < variance <= 0.25):
+        if not (math.isfinite(variance) and 0.0 < variance <= MAX_VARIANCE):
             raise InputError(
-                f"--variance {variance:g}: give a relative variance above 0 and at most 0.25 "
+                f"--variance {variance:g}: give a relative variance above 0 and at most "
+                f"{MAX_VARIANCE:g} "
                 "(0.01 is the thesis' sigma of 10 %)"
             )
         out["variance"] = variance
@@ -146,7 +157,9 @@ def run(args: argparse.Namespace) -> int:
         check_output(args.output)
     with progress.stage("design and vet (REC, notch, loops)"):
         # the pipeline's one build record: what runs is vetted with its own implementations
-        design = make_build(drive, design=design_drive(drive, **chart_options(args))).design
+        # the chart's draws are sampled with the stored sections by make_build's vetting
+        designed = design_drive(drive, chart_stability="sampled", **chart_options(args))
+        design = make_build(drive, design=designed).design
     text = design.to_json()
     sys.stdout.write(text if args.json else format_design(design))
     sys.stdout.flush()

@@ -13,12 +13,20 @@ from typing import Any
 from recgen.config.fields import _Section
 from recgen.config.problems import _Problems, _require
 from recgen.config.sections import (
+    ChartSection,
     NotchSection,
     RecSection,
     SpeedRegulatorSection,
     TorqueRegulatorSection,
 )
-from recgen.drive import NotchSpec, RecSpec, SpeedRegulator, TorqueRegulator, TwoInertia
+from recgen.drive import (
+    ChartSpec,
+    NotchSpec,
+    RecSpec,
+    SpeedRegulator,
+    TorqueRegulator,
+    TwoInertia,
+)
 
 #: A preset notch sits this far below the resonance (thesis: under-estimate w).
 PRESET_FREQUENCY_FACTOR = 0.975
@@ -151,6 +159,11 @@ def _rec(problems: _Problems, sec: RecSection, mech: TwoInertia | None) -> RecSp
         )
         return None
     return spec
+
+
+def _chart(sec: ChartSection | None) -> ChartSpec:
+    """ChartSpec from ``[chart]``: the keys written (the rest take the chart's defaults)."""
+    return ChartSpec() if sec is None else ChartSpec(**_given(sec))
 
 
 def _notch(

@@ -13,7 +13,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from recgen.config.convert import _notch, _rec, _speed_regulator, _torque_regulator
+from recgen.config.convert import _chart, _notch, _rec, _speed_regulator, _torque_regulator
 from recgen.config.mechanics import _foreign_keys, _multimass, _two_inertia, mechanics_form
 from recgen.config.problems import _Problems, _show, _validate
 from recgen.config.sections import (
@@ -101,6 +101,7 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
     simulation = None  # [simulation]: recgen simulate (recgen.config.simulation)
     if sections["simulation"] is not None and "simulation" in tables:
         simulation = parse_simulation(problems, sections["simulation"])
+    chart = _chart(sections["chart"])  # [chart]: recgen.design.control_chart
     check_derived(problems.add, mechanics, rec, notch)  # ranges of several keys together
     problems.raise_if_any()
     assert drive_sec is not None and mechanics is not None and tr is not None
@@ -120,6 +121,7 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
         config_path=path_label,
         source=_flatten(raw),
         simulation=simulation,
+        chart=chart,
     )
 
 

@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field, StrictBool, StrictInt, StrictStr
 
+from recgen.chart_defaults import MAX_DRAWS, MAX_VARIANCE, MIN_DRAWS
 from recgen.config.fields import (
     N,
     Q,
@@ -31,6 +32,7 @@ from recgen.config.simulation import SimulationSection
 SECTIONS = ("drive", "mechanics", "torque_regulator", "speed_regulator", "rec", "notch")
 SECTIONS += ("simulation",)  # validated by recgen.config.simulation (recgen simulate)
 SECTIONS += ("precision",)  # the accuracy/cost dial (recgen.config.precision)
+SECTIONS += ("chart",)  # the Monte Carlo control chart (recgen.design.control_chart)
 #: Longest torque-path delay accepted (s): beyond it no resonance compensator helps.
 MAX_DELAY_S = 0.1
 #: Longest sample time accepted (s).
@@ -197,6 +199,29 @@ class NotchSection(_Section):
     output_clamp: N("per-unit > 0, e.g. 1.0", gt=0.0)
 
 
+class ChartSection(_Section):
+    """``[chart]``: the Monte Carlo control chart of ``recgen design`` (thesis ch. 17)."""
+
+    draws: Annotated[
+        StrictInt | None,
+        Field(default=None, ge=MIN_DRAWS, le=MAX_DRAWS, description="draws, e.g. 500"),
+    ]
+    seed: Annotated[
+        StrictInt | None,
+        Field(default=None, ge=0, le=2**63 - 1, description="seed of the draws, e.g. 2001"),
+    ]
+    variance: N(
+        f"relative variance of each drawn parameter in (0, {MAX_VARIANCE:g}], e.g. 0.01",
+        gt=0.0,
+        le=MAX_VARIANCE,
+    )
+    max_unstable: N(
+        "largest unstable share of a compensated loop's draws in [0, 1), e.g. 0.01",
+        ge=0.0,
+        lt=1.0,
+    )
+
+
 #: The pydantic model of each [mechanics] form (docs and tests read the keys from here).
 MECHANICS_FORMS: dict[str, type[_Section]] = {
     "multi-mass": MultiMassMechanics,
@@ -213,6 +238,7 @@ SECTION_MODELS: dict[str, type[_Section]] = {
     "notch": NotchSection,
     "simulation": SimulationSection,  # [simulation]: recgen simulate
     "precision": PrecisionSection,  # [precision]: recgen.fixedpoint.dial
+    "chart": ChartSection,  # [chart]: recgen.design.control_chart
 }
 _REQUIRED_SECTIONS = ("drive", "mechanics", "torque_regulator", "speed_regulator")
 #: What a missing required section needs (the bundled examples show every field).

@@ -19,10 +19,12 @@ The package re-exports each module's main entry points and result types
 (``from recgen.design import design_rec, vet_loop, stage_matrices, ...``).
 
 The design fails its own checks (``Design.failures``, exit status 1) when a
-filter pole is at or beyond Nyquist at its sample time, or a compensated loop
+filter pole is at or beyond Nyquist at its sample time, a compensated loop
 at the configured rates is unstable (Pade model or exact delay) on the design
-plant or the full multi-mass model. An unstable uncompensated loop is a
-finding; trouble at the other rates or load inertias is a warning.
+plant or the full multi-mass model, or more of a compensated loop's control
+chart draws are unstable than ``[chart] max_unstable`` allows. An unstable
+uncompensated loop is a finding; trouble at the other rates or load inertias
+is a warning.
 """
 
 from __future__ import annotations
@@ -32,10 +34,8 @@ import math
 from dataclasses import dataclass
 
 from recgen.design.control_chart import (
-    DEFAULT_DRAWS,
-    DEFAULT_SEED,
-    DEFAULT_VARIANCE,
     ControlChart,
+    chart_problems,
     control_chart,
 )
 from recgen.design.curves import RootLoci, TorqueResponses, design_curves
@@ -219,10 +219,11 @@ _HINT = {
 def design_drive(
     drive: Drive,
     robustness_points: int = 9,
-    draws: int = DEFAULT_DRAWS,
-    seed: int = DEFAULT_SEED,
-    variance: float = DEFAULT_VARIANCE,
+    draws: int | None = None,
+    seed: int | None = None,
+    variance: float | None = None,
     measured: tuple[tuple[str, float, float], ...] = (),
+    chart_stability: str = "continuous",
 ) -> Design:
     """Design the REC and notch of ``drive`` and vet them; see the module docstring.
 
@@ -233,13 +234,18 @@ def design_drive(
     robustness_points : int, optional
         Grid points per parameter of the robustness sweep.
     draws : int, optional
-        Monte-Carlo draws of the control chart.
+        Monte-Carlo draws of the control chart (None: ``[chart] draws``, else 500).
     seed : int, optional
         Seed of the control chart's draws (the same seed gives the same chart).
     variance : float, optional
         Relative variance of the drawn parameters.
     measured : tuple of (str, float, float), optional
         Measured points to plot on the control chart.
+    chart_stability : str, optional
+        How the chart's draws are checked for stability: "continuous" (here,
+        exact delay) or "sampled" (left to :func:`recgen.vetting.vet_what_runs`,
+        which samples each draw's loop with the stored sections; the pipeline's
+        way).
 
     Returns
     -------
@@ -261,6 +267,8 @@ def design_drive(
     robust = sweep_robustness(drive, rec.filter, rec.derate_inner, points=robustness_points)
     loci, torque = design_curves(drive, rec.filter, rec.derate_inner, notch.filter, loops)
     ch7 = chapter7_margins(drive, rec.filter)
+    if chart_stability not in ("continuous", "sampled"):
+        raise ValueError(f"chart_stability must be continuous or sampled, not {chart_stability!r}")
     chart = control_chart(
         drive,
         rec.filter,
@@ -270,7 +278,11 @@ def design_drive(
         seed,
         variance,
         measured=measured,
+        check=chart_stability == "continuous",
     )
+    chart_failures, chart_warnings = chart_problems(chart)
+    failures += tuple(chart_failures)
+    warnings += tuple(chart_warnings)
     return Design(
         drive=drive,
         rec=rec,

@@ -21,8 +21,19 @@ measured data are judged. Here, per draw:
   exact delay), evaluated for all draws at once on one frequency grid (in
   blocks, to bound memory) with a parabolic refinement of each peak.
 
+Each draw's closed loop (all loops closed) is also checked for stability, by
+the same criterion for the draws and the nominal plant: sampled
+(:func:`recgen.design.sampled.loop_matrices`, the frame's monodromy matrix
+with spectral radius under 1; the REC and the notch as their stored
+sections, at their periods) when :mod:`recgen.vetting` hands the sections
+in (:func:`check_stability`), else the continuous loop with the exact delay
+(:func:`recgen.design.delay_margins.rhp_roots_exact_delay`). An unstable
+loop has no gain: its "peak" is left out of every statistic, the nominal
+of an unstable nominal plant is None (JSON null), and the stable share of
+the draws comes with its 95 % Wilson score interval.
+
 The ellipse in the plane (speed peak, torque peak) comes from the sample
-covariance: semi-axes ``sqrt(c2 lambda_i)`` with ``c2 = chi2_2(0.95) =
+covariance of the stable draws: semi-axes ``sqrt(c2 lambda_i)`` with ``c2 = chi2_2(0.95) =
 -2 ln 0.05 = 5.991``, angle of the major axis. The Low/Nominal/High table
 (thesis tables 17-1, 17-2) gives, per peak, the nominal plant's value and
 the ellipse's extent along that axis (mean +- sqrt(c2 var)); the differences
@@ -32,29 +43,51 @@ the ellipse's extent along that axis (mean +- sqrt(c2 var)); the differences
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import scipy.stats
 
-from recgen.chart_defaults import DEFAULT_DRAWS, DEFAULT_SEED, DEFAULT_VARIANCE
-from recgen.drive import Drive, SpeedRegulator
-from recgen.errors import InputError
+from recgen.chart_defaults import (
+    DEFAULT_DRAWS,
+    DEFAULT_MAX_UNSTABLE,
+    DEFAULT_SEED,
+    DEFAULT_VARIANCE,
+    MIN_DRAWS,
+)
+from recgen.design.delay_margins import rhp_roots_exact_delay
+from recgen.design.loops import Plant, plant_model, stage_matrices
+from recgen.design.sampled import loop_matrices, monodromy
+from recgen.drive import Drive, SpeedRegulator, TorqueRegulator, TwoInertia
+from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
-from recgen.models.speed_regulator import speed_gains
+from recgen.models.speed_regulator import SpeedGains, speed_gains
 
 __all__ = [
     "DEFAULT_DRAWS",
     "DEFAULT_SEED",
     "DEFAULT_VARIANCE",
+    "DEFAULT_MAX_UNSTABLE",
     "CHI2_95_2DOF",
     "COMPENSATIONS",
+    "CONFIDENCE",
+    "STABILITY_CONTINUOUS",
+    "ChartSettings",
+    "ChartSampling",
     "Ellipse",
     "Triple",
     "CompensationChart",
     "ControlChart",
+    "chart_settings",
+    "speed_loop_period",
     "control_chart",
+    "check_stability",
+    "chart_problems",
+    "loops_stable",
+    "wilson_interval",
     "ellipse_of",
     "peak_gains",
     "read_measured",
@@ -67,6 +100,87 @@ COMPENSATIONS = ("none", "notch", "rec")
 PARAMETERS = ("torque_bandwidth", "delay", "stiffness", "motor_inertia", "load_inertia")
 GRID_POINTS = 400
 BLOCK = 1000
+#: Confidence level of the stable fraction's interval.
+CONFIDENCE = 0.95
+#: How the continuous check is named in design.json and on the sheet.
+STABILITY_CONTINUOUS = "continuous loop, exact delay (argument principle)"
+_LABEL = {"none": "uncompensated", "notch": "notch", "rec": "REC"}
+
+
+@dataclass(frozen=True)
+class ChartSettings:
+    """The chart's settings as used: an option, else the drive's ``[chart]``, else the default."""
+
+    draws: int
+    seed: int
+    variance: float
+    max_unstable: float
+
+
+def chart_settings(
+    drive: Drive,
+    draws: int | None = None,
+    seed: int | None = None,
+    variance: float | None = None,
+    max_unstable: float | None = None,
+) -> ChartSettings:
+    """Resolve each setting: the argument (a command-line option) over ``[chart]`` over default."""
+    spec = drive.chart
+
+    def pick(given, written, default):
+        return given if given is not None else written if written is not None else default
+
+    return ChartSettings(
+        draws=int(pick(draws, spec.draws, DEFAULT_DRAWS)),
+        seed=int(pick(seed, spec.seed, DEFAULT_SEED)),
+        variance=float(pick(variance, spec.variance, DEFAULT_VARIANCE)),
+        max_unstable=float(pick(max_unstable, spec.max_unstable, DEFAULT_MAX_UNSTABLE)),
+    )
+
+
+def speed_loop_period(drive: Drive) -> float:
+    """The speed regulator's period, at which the sampled check runs the speed loops.
+
+    The notch's sample time (the notch runs in the speed regulator), as
+    :func:`recgen.vetting.vet_sampled` samples the design's loops: one place
+    to change when the drive file states the speed-loop rate of its own.
+    """
+    return drive.notch.sample_time
+
+
+@dataclass(frozen=True, eq=False)
+class ChartSampling:
+    """What the sampled stability check runs: each filter's sections as stored, at its period."""
+
+    rec_sos: np.ndarray
+    notch_sos: np.ndarray
+    rec_period: float
+    speed_period: float
+    source: str = "f64 sections as stored"
+
+    def describe(self) -> str:
+        """How design.json and the sheet name the check."""
+        return (
+            f"sampled loop ({self.source}; REC every {self.rec_period * 1e3:g} ms, speed "
+            f"regulator and notch every {self.speed_period * 1e3:g} ms), spectral radius < 1"
+        )
+
+
+def wilson_interval(successes: int, trials: int, confidence: float = CONFIDENCE):
+    """Wilson score interval ``(low, high)`` of a binomial proportion.
+
+    ``(p + z^2/2n -+ z sqrt(p (1 - p)/n + z^2/4n^2)) / (1 + z^2/n)`` with
+    ``z`` the two-sided normal quantile: it stays inside [0, 1] and keeps its
+    coverage near 0 and 1, where a chart's stable share usually sits.
+    """
+    if trials <= 0:
+        raise ValueError("trials must be positive")
+    z = float(scipy.stats.norm.ppf(0.5 + 0.5 * confidence))
+    p = successes / trials
+    z2n = z * z / trials
+    centre = (p + 0.5 * z2n) / (1.0 + z2n)
+    half = z / (1.0 + z2n) * math.sqrt(p * (1.0 - p) / trials + 0.25 * z2n / trials)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 @dataclass(frozen=True)
@@ -88,11 +202,15 @@ class Ellipse:
 
 @dataclass(frozen=True)
 class Triple:
-    """Low / nominal / high of one peak (dB)."""
+    """Low / nominal / high of one peak (dB); None where there is no gain to give.
 
-    low: float
-    nominal: float
-    high: float
+    ``nominal`` is None when the nominal loop is unstable; ``low`` and
+    ``high`` when fewer than three draws are stable (no ellipse).
+    """
+
+    low: float | None
+    nominal: float | None
+    high: float | None
 
     def to_dict(self) -> dict:
         return {"low": self.low, "nominal": self.nominal, "high": self.high}
@@ -100,33 +218,72 @@ class Triple:
 
 @dataclass(frozen=True, eq=False)
 class CompensationChart:
-    """One compensation's scatter, table row and ellipse."""
+    """One compensation's scatter, table row, ellipse and stability.
+
+    ``speed_db``/``torque_db`` hold every draw's peak (an unstable draw's is
+    no gain); ``stable`` says which draws count (None: not checked, all do).
+    """
 
     compensation: str
     speed_peak_db: Triple
     torque_peak_db: Triple
-    ellipse: Ellipse
-    covariance: np.ndarray
+    ellipse: Ellipse | None
+    covariance: np.ndarray | None
     speed_db: np.ndarray  # per draw
     torque_db: np.ndarray
-    speed_peak_rad_s: float  # nominal plant's peak frequencies
-    torque_peak_rad_s: float
-    measured_inside: tuple[bool, ...] = ()
+    speed_peak_rad_s: float | None  # nominal plant's peak frequencies (None: unstable)
+    torque_peak_rad_s: float | None
+    measured_inside: tuple[bool | None, ...] = ()
+    stable: np.ndarray | None = None  # per draw
+    nominal_stable: bool | None = None
+    stable_fraction: float | None = None
+    stable_fraction_ci: tuple[float, float] | None = None
+
+    @property
+    def stable_draws(self) -> int | None:
+        return None if self.stable is None else int(np.count_nonzero(self.stable))
+
+    @property
+    def unstable_draws(self) -> int | None:
+        return None if self.stable is None else int(self.stable.size - self.stable_draws)
 
     def to_dict(self) -> dict:
         return {
             "speed_peak_db": self.speed_peak_db.to_dict(),
             "torque_peak_db": self.torque_peak_db.to_dict(),
-            "ellipse": self.ellipse.to_dict(),
+            "ellipse": None if self.ellipse is None else self.ellipse.to_dict(),
             "nominal_speed_peak_rad_s": self.speed_peak_rad_s,
             "nominal_torque_peak_rad_s": self.torque_peak_rad_s,
             "measured_inside": list(self.measured_inside),
+            "nominal_stable": self.nominal_stable,
+            "stable_fraction": self.stable_fraction,
+            "stable_fraction_ci": (
+                None if self.stable_fraction_ci is None else list(self.stable_fraction_ci)
+            ),
+            "stable_draws": self.stable_draws,
+            "unstable_draws": self.unstable_draws,
         }
 
 
 @dataclass(frozen=True, eq=False)
+class _Inputs:
+    """What the chart was drawn from, kept so that its stability can be checked later."""
+
+    drive: Drive
+    rec: ContinuousFilter
+    notch: ContinuousFilter
+    gains: dict[str, SpeedGains]
+    params: np.ndarray  # row 0 the nominal plant, then one row per draw
+    peaks: dict[str, tuple[np.ndarray, ...]]  # speed dB, torque dB, speed w, torque w per row
+
+
+@dataclass(frozen=True, eq=False)
 class ControlChart:
-    """The Monte Carlo control chart of one drive."""
+    """The Monte Carlo control chart of one drive.
+
+    ``stability`` names how the draws were checked (None: not yet, see
+    :func:`check_stability`).
+    """
 
     draws: int
     seed: int
@@ -134,14 +291,21 @@ class ControlChart:
     band_rad_s: tuple[float, float]
     charts: dict[str, CompensationChart]
     measured: tuple[tuple[str, float, float], ...] = ()
+    max_unstable: float = DEFAULT_MAX_UNSTABLE
+    stability: str | None = None
+    inputs: _Inputs | None = field(default=None, repr=False)
 
-    def differences_db(self) -> dict[str, dict[str, float]]:
-        """Nominal peaks minus the uncompensated ones (thesis table 17-3)."""
+    def differences_db(self) -> dict[str, dict[str, float | None]]:
+        """Nominal peaks minus the uncompensated ones (thesis table 17-3); None if unstable."""
         base = self.charts["none"]
+
+        def diff(a: float | None, b: float | None) -> float | None:
+            return None if a is None or b is None else a - b
+
         return {
             c: {
-                "speed_peak_db": ch.speed_peak_db.nominal - base.speed_peak_db.nominal,
-                "torque_peak_db": ch.torque_peak_db.nominal - base.torque_peak_db.nominal,
+                "speed_peak_db": diff(ch.speed_peak_db.nominal, base.speed_peak_db.nominal),
+                "torque_peak_db": diff(ch.torque_peak_db.nominal, base.torque_peak_db.nominal),
             }
             for c, ch in self.charts.items()
             if c != "none"
@@ -153,6 +317,9 @@ class ControlChart:
             "draws": self.draws,
             "seed": self.seed,
             "variance": self.variance,
+            "max_unstable": self.max_unstable,
+            "stability": self.stability,
+            "confidence": CONFIDENCE,
             "parameters": list(PARAMETERS),
             "band_rad_s": list(self.band_rad_s),
             "chi2_95": CHI2_95_2DOF,
@@ -303,31 +470,104 @@ def read_measured(path: str | Path) -> tuple[tuple[str, float, float], ...]:
     return tuple(out)
 
 
+def _draw_plant(row: np.ndarray, damping: float, pade_order: int) -> Plant:
+    """The delay-free plant of one row of parameters (:data:`PARAMETERS`)."""
+    tr, td, k, j1, j2 = (float(x) for x in row)
+    return plant_model(TwoInertia(j1, j2, k, damping), TorqueRegulator(tr, td, pade_order))
+
+
+def loops_stable(
+    params: np.ndarray,
+    damping: float,
+    pade_order: int,
+    gains: dict[str, SpeedGains],
+    rec: ContinuousFilter,
+    notch: ContinuousFilter,
+    sampling: ChartSampling | None = None,
+) -> dict[str, np.ndarray]:
+    """Per compensation of ``gains``: whether each row's closed loop (all loops closed) is stable.
+
+    ``sampling`` given: the sampled loop of :func:`recgen.design.sampled.loop_matrices`
+    with the stored sections, stable when the frame's monodromy matrix has a
+    spectral radius under 1 (one batched eigenvalue call per matrix size).
+    Else the continuous loop with the exact delay has no right-half-plane
+    root; a loop whose roots cannot be counted counts as unstable.
+    """
+    rows = np.atleast_2d(params)
+    out = {c: np.zeros(rows.shape[0], dtype=bool) for c in gains}
+    if sampling is None:
+        realised = {"rec": rec.state_space(), "notch": notch.state_space()}
+    groups: dict[tuple[int, ...], list[tuple[str, int, np.ndarray]]] = {}
+    for i, row in enumerate(rows):
+        plant = _draw_plant(row, damping, pade_order)
+        for comp, g in gains.items():
+            if sampling is None:
+                cut = stage_matrices(
+                    plant,
+                    realised["rec"] if comp == "rec" else None,
+                    realised["notch"] if comp == "notch" else None,
+                    g,
+                    "outer",
+                )
+                try:
+                    z = rhp_roots_exact_delay(cut.a, cut.b_ud, cut.c_v, plant.delay)
+                except DesignError:
+                    z = -1  # cannot be shown stable
+                out[comp][i] = z == 0
+                continue
+            m = loop_matrices(
+                plant,
+                g,
+                sampling.speed_period,
+                rec_sos=sampling.rec_sos if comp == "rec" else None,
+                rec_period=sampling.rec_period,
+                notch_sos=sampling.notch_sos if comp == "notch" else None,
+            )
+            frame = monodromy(m)
+            groups.setdefault(frame.shape, []).append((comp, i, frame))
+    for members in groups.values():
+        radius = np.max(np.abs(np.linalg.eigvals(np.stack([f for _, _, f in members]))), axis=1)
+        for (comp, i, _), r in zip(members, radius, strict=True):
+            out[comp][i] = bool(r < 1.0)
+    return out
+
+
 def control_chart(
     drive: Drive,
     rec: ContinuousFilter,
     notch: ContinuousFilter,
     rec_derate: float = 1.0,
-    draws: int = DEFAULT_DRAWS,
-    seed: int = DEFAULT_SEED,
-    variance: float = DEFAULT_VARIANCE,
+    draws: int | None = None,
+    seed: int | None = None,
+    variance: float | None = None,
     regulators: dict[str, SpeedRegulator] | None = None,
     measured: tuple[tuple[str, float, float], ...] = (),
+    *,
+    max_unstable: float | None = None,
+    sampling: ChartSampling | None = None,
+    check: bool = True,
 ) -> ControlChart:
     """Monte Carlo control chart of ``drive`` (see the module docstring).
 
-    ``regulators`` overrides the speed regulator per compensation (the
-    thesis runs the biquad at 10/20 and the REC at 5/10, sec. 17.5).
+    ``draws``, ``seed``, ``variance``, ``max_unstable``: None takes the
+    drive's ``[chart]`` (else the default). ``regulators`` overrides the
+    speed regulator per compensation (the thesis runs the biquad at 10/20
+    and the REC at 5/10, sec. 17.5). ``check`` False leaves the stability
+    to a later :func:`check_stability` (the pipeline's vetting of what runs,
+    which has the stored sections); until then every draw counts.
     """
-    if draws < 3:
-        raise InputError(f"--draws {draws}: needs at least 3 draws for a covariance")
+    settings = chart_settings(drive, draws, seed, variance, max_unstable)
+    if settings.draws < MIN_DRAWS:
+        raise InputError(
+            f"--draws {settings.draws}: needs at least {MIN_DRAWS} draws for a covariance"
+        )
     mech = drive.mechanics
     tr = drive.torque_regulator
     nominal = np.array(
         [tr.bandwidth, tr.delay, mech.stiffness, mech.motor_inertia, mech.load_inertia]
     )
-    rng = np.random.default_rng(seed)
-    e = rng.standard_normal((draws, len(PARAMETERS))) * math.sqrt(variance)
+    rng = np.random.default_rng(settings.seed)
+    e = rng.standard_normal((settings.draws, len(PARAMETERS))) * math.sqrt(settings.variance)
     params = nominal[None, :] * np.maximum(1.0 + e, 1e-3)
     regs = {c: drive.speed_regulator for c in COMPENSATIONS}
     regs.update(regulators or {})
@@ -335,36 +575,149 @@ def control_chart(
     band = (lo_band, 3.0 * mech.resonance)
     w = np.geomspace(band[0], band[1], GRID_POINTS)
     jt = mech.total_inertia
+    derates = {c: rec_derate if c == "rec" else 1.0 for c in COMPENSATIONS}
     setup = {
-        c: (regs[c], jt, c, {"rec": rec, "notch": notch}.get(c), rec_derate if c == "rec" else 1.0)
-        for c in COMPENSATIONS
+        c: (regs[c], jt, c, {"rec": rec, "notch": notch}.get(c), derates[c]) for c in COMPENSATIONS
     }
-    nom = plant_responses(nominal[None, :], mech.damping, w)
+    rows = np.vstack([nominal[None, :], params])
     parts: dict[str, list] = {c: [] for c in COMPENSATIONS}
-    for lo in range(0, draws, BLOCK):
-        gt, gw = plant_responses(params[lo : lo + BLOCK], mech.damping, w)
+    for lo in range(0, rows.shape[0], BLOCK):
+        gt, gw = plant_responses(rows[lo : lo + BLOCK], mech.damping, w)
         db_plant = _db(gt), _db(gw)
         for c in COMPENSATIONS:
-            parts[c].append(peak_gains(gt, gw, *setup[c], w, db_plant)[:2])
+            parts[c].append(peak_gains(gt, gw, *setup[c], w, db_plant))
+    peaks = {c: tuple(np.concatenate([p[k] for p in parts[c]]) for k in range(4)) for c in parts}
+    gains = {c: speed_gains(regs[c], jt, derates[c]) for c in COMPENSATIONS}
+    inputs = _Inputs(drive, rec, notch, gains, rows, peaks)
+    chart = ControlChart(
+        settings.draws,
+        settings.seed,
+        settings.variance,
+        band,
+        {},
+        tuple(measured),
+        settings.max_unstable,
+        None,
+        inputs,
+    )
+    if check:
+        return check_stability(chart, sampling)
+    return _assemble(chart, None)
+
+
+def check_stability(chart: ControlChart, sampling: ChartSampling | None = None) -> ControlChart:
+    """``chart`` with every draw's loop checked: sampled with ``sampling``, else continuous."""
+    inp = chart.inputs
+    if inp is None:
+        raise ValueError("this chart keeps no inputs to check")
+    stable = loops_stable(
+        inp.params,
+        inp.drive.mechanics.damping,
+        inp.drive.torque_regulator.pade_order,
+        inp.gains,
+        inp.rec,
+        inp.notch,
+        sampling,
+    )
+    method = STABILITY_CONTINUOUS if sampling is None else sampling.describe()
+    return _assemble(dataclasses.replace(chart, stability=method), stable)
+
+
+def _assemble(chart: ControlChart, stable: dict[str, np.ndarray] | None) -> ControlChart:
+    """Statistics per compensation over the stable draws (all draws when not checked)."""
+    inp = chart.inputs
     charts = {}
     for comp in COMPENSATIONS:
-        sdb = np.concatenate([p[0] for p in parts[comp]])
-        tdb = np.concatenate([p[1] for p in parts[comp]])
-        ns, nt, nsw, ntw = peak_gains(*nom, *setup[comp], w)
-        ell, cov = ellipse_of(sdb, tdb)
-        hs = math.sqrt(CHI2_95_2DOF * cov[0, 0])
-        ht = math.sqrt(CHI2_95_2DOF * cov[1, 1])
-        inside = tuple(ell.contains(x, y, cov) for c, x, y in measured if c == comp)
+        sdb_all, tdb_all, sw_all, tw_all = inp.peaks[comp]
+        sdb, tdb = sdb_all[1:], tdb_all[1:]
+        ok = None if stable is None else stable[comp][1:]
+        nominal_ok = None if stable is None else bool(stable[comp][0])
+        use = np.ones(sdb.size, dtype=bool) if ok is None else ok
+        shown = nominal_ok is not False
+        ns = float(sdb_all[0]) if shown else None
+        nt = float(tdb_all[0]) if shown else None
+        ell = cov = None
+        sp = Triple(None, ns, None)
+        tp = Triple(None, nt, None)
+        if np.count_nonzero(use) >= MIN_DRAWS:
+            ell, cov = ellipse_of(sdb[use], tdb[use])
+            hs = math.sqrt(CHI2_95_2DOF * cov[0, 0])
+            ht = math.sqrt(CHI2_95_2DOF * cov[1, 1])
+            sp = Triple(ell.center[0] - hs, ns, ell.center[0] + hs)
+            tp = Triple(ell.center[1] - ht, nt, ell.center[1] + ht)
+        inside = tuple(
+            None if ell is None else ell.contains(x, y, cov)
+            for c, x, y in chart.measured
+            if c == comp
+        )
+        fraction = ci = None
+        if ok is not None:
+            k = int(np.count_nonzero(ok))
+            fraction = k / ok.size
+            ci = wilson_interval(k, ok.size)
         charts[comp] = CompensationChart(
             compensation=comp,
-            speed_peak_db=Triple(ell.center[0] - hs, float(ns[0]), ell.center[0] + hs),
-            torque_peak_db=Triple(ell.center[1] - ht, float(nt[0]), ell.center[1] + ht),
+            speed_peak_db=sp,
+            torque_peak_db=tp,
             ellipse=ell,
             covariance=cov,
             speed_db=sdb,
             torque_db=tdb,
-            speed_peak_rad_s=float(nsw[0]),
-            torque_peak_rad_s=float(ntw[0]),
+            speed_peak_rad_s=float(sw_all[0]) if shown else None,
+            torque_peak_rad_s=float(tw_all[0]) if shown else None,
             measured_inside=inside,
+            stable=ok,
+            nominal_stable=nominal_ok,
+            stable_fraction=fraction,
+            stable_fraction_ci=ci,
         )
-    return ControlChart(draws, seed, variance, band, charts, tuple(measured))
+    return dataclasses.replace(chart, charts=charts)
+
+
+_FIX = {
+    "rec": "make the REC more robust (lower rec.output_gain, raise rec.target_damping, or "
+    'rec.dynamics = "compensator")',
+    "notch": "make the notch more robust (lower notch.frequency, raise "
+    "notch.denominator_damping, or lower the speed-loop rates)",
+}
+
+
+def chart_problems(chart: ControlChart | None) -> tuple[list[str], list[str]]:
+    """(failures, warnings) of a checked chart.
+
+    A compensated loop whose unstable share of the draws exceeds
+    ``[chart] max_unstable`` fails; the uncompensated one is a finding (a
+    warning). A compensated loop within the limit whose interval still
+    reaches over it is a warning: too few draws to show it.
+    """
+    failures: list[str] = []
+    warnings: list[str] = []
+    if chart is None or chart.stability is None:
+        return failures, warnings
+    limit = chart.max_unstable
+    for comp, ch in chart.charts.items():
+        n_bad = ch.unstable_draws
+        share = n_bad / chart.draws
+        lo, hi = 1.0 - ch.stable_fraction_ci[1], 1.0 - ch.stable_fraction_ci[0]
+        what = (
+            f"control chart: {n_bad} of {chart.draws} {_LABEL[comp]} draws are unstable "
+            f"({100.0 * share:.1f} %, {100 * CONFIDENCE:g} % interval {100.0 * lo:.1f} to "
+            f"{100.0 * hi:.1f} %; relative variance {chart.variance:g}, {chart.stability})"
+        )
+        if share > limit:
+            if comp == "none":
+                warnings.append(
+                    f"{what}, above [chart] max_unstable {limit:g}: without compensation the "
+                    "drive does not hold over the drawn plants (a finding)"
+                )
+            else:
+                failures.append(
+                    f"{what}, above [chart] max_unstable {limit:g}: {_FIX[comp]}, or lower "
+                    "[chart] variance if the plant is known better"
+                )
+        elif comp != "none" and hi > limit:
+            warnings.append(
+                f"{what}: within [chart] max_unstable {limit:g}, but {chart.draws} draws cannot "
+                "show it: raise [chart] draws"
+            )
+    return failures, warnings

@@ -18,6 +18,7 @@ from recgen.whatruns_tables import (
     SAFE_HEAD,
     SAMPLED_HEAD,
     chapter7_rows,
+    chart_caption,
     chart_rows,
     safe_range_rows,
     sampled_rows,
@@ -30,7 +31,12 @@ MAX_DRAWN = 400
 
 
 def control_chart_svg(name: str, chart) -> str:
-    """Scatter (speed peak, torque peak) per compensation, its ellipse and measured points."""
+    """Scatter (speed peak, torque peak) per compensation, its ellipse and measured points.
+
+    Stable draws are dots; unstable ones are crosses (their "peak" is no gain,
+    it only shows where the draw fell); the nominal plant is a star, left out
+    and named in the legend when its loop is unstable.
+    """
     plt, style = plots._pyplot()
     with plt.rc_context(style):
         fig, ax = plt.subplots(figsize=(7.0, 3.6))
@@ -38,29 +44,46 @@ def control_chart_svg(name: str, chart) -> str:
         for k, (comp, ch) in enumerate(chart.charts.items()):
             colour = plots.COLOURS[k % len(plots.COLOURS)]
             n = min(ch.speed_db.size, MAX_DRAWN)
-            ax.plot(ch.speed_db[:n], ch.torque_db[:n], ".", color=colour, markersize=2, alpha=0.5)
+            ok = np.ones(n, dtype=bool) if ch.stable is None else ch.stable[:n]
+            sx, sy = ch.speed_db[:n], ch.torque_db[:n]
+            ax.plot(sx[ok], sy[ok], ".", color=colour, markersize=2, alpha=0.5)
+            if not np.all(ok):
+                ax.plot(
+                    sx[~ok],
+                    sy[~ok],
+                    "x",
+                    color=colour,
+                    markersize=3,
+                    alpha=0.6,
+                    label=f"{comp}: unstable draws ({ch.unstable_draws} of {ch.stable.size})",
+                )
             e = ch.ellipse
-            a = math.radians(e.angle_deg)
-            x = e.axes[0] * np.cos(t)
-            y = e.axes[1] * np.sin(t)
-            ax.plot(
-                e.center[0] + x * math.cos(a) - y * math.sin(a),
-                e.center[1] + x * math.sin(a) + y * math.cos(a),
-                "-",
-                color=colour,
-                linewidth=1.2,
-                label=f"{comp} (95 % ellipse)",
-            )
-            ax.plot(
-                [ch.speed_peak_db.nominal],
-                [ch.torque_peak_db.nominal],
-                "*",
-                color=colour,
-                markersize=9,
-            )
+            if e is not None:
+                a = math.radians(e.angle_deg)
+                x = e.axes[0] * np.cos(t)
+                y = e.axes[1] * np.sin(t)
+                ax.plot(
+                    e.center[0] + x * math.cos(a) - y * math.sin(a),
+                    e.center[1] + x * math.sin(a) + y * math.cos(a),
+                    "-",
+                    color=colour,
+                    linewidth=1.2,
+                    label=f"{comp} (95 % ellipse of the stable draws)",
+                )
+            if ch.nominal_stable is not False:  # an unstable nominal has no peak to mark
+                ax.plot(
+                    [ch.speed_peak_db.nominal],
+                    [ch.torque_peak_db.nominal],
+                    "*",
+                    color=colour,
+                    markersize=9,
+                )
         for comp, x, y in chart.measured:
             k = list(chart.charts).index(comp)
             ax.plot([x], [y], "x", color=plots.COLOURS[k % len(plots.COLOURS)], markersize=7)
+        unstable = [c for c, ch in chart.charts.items() if ch.nominal_stable is False]
+        if unstable:
+            ax.plot([], [], " ", label=f"nominal loop unstable: {', '.join(unstable)}")
         ax.set_xlabel("speed reference -> speed, peak (dB)")
         ax.set_ylabel("torque reference -> shaft torque, peak (dB)")
         ax.grid(True, linewidth=0.3)
@@ -99,6 +122,7 @@ def whatruns_context(design) -> dict:
             "draws": cc.draws,
             "seed": cc.seed,
             "variance": f"{cc.variance:g}",
+            "stability": chart_caption(cc),
             "head": list(CHART_HEAD),
             "rows": [list(r) for r in chart_rows(design)],
             "svg": control_chart_svg("control-chart", cc),
