@@ -250,13 +250,16 @@ def format_what_runs(design) -> list[str]:
             "",
             f"Control chart (Monte Carlo, {cc.draws} draws, seed {cc.seed}, relative variance "
             f"{cc.variance:g}; peaks in dB, low/high = 95 % ellipse extent; torque diff = "
-            "nominal minus uncompensated):",
+            f"nominal minus uncompensated; {chart_caption(cc)}):",
         ]
         out += _table(CHART_HEAD, chart_rows(design))
         for comp, x, y in cc.measured:
-            inside = cc.charts[comp].ellipse.contains(x, y, cc.charts[comp].covariance)
-            out.append(
-                f"  measured {comp}: speed {x:.1f} dB, torque {y:.1f} dB: "
-                f"{'inside' if inside else 'OUTSIDE'} the 95 % ellipse"
-            )
+            ch = cc.charts[comp]
+            if ch.ellipse is None:
+                verdict = "no ellipse to judge it by (fewer than 3 stable draws)"
+            elif ch.ellipse.contains(x, y, ch.covariance):
+                verdict = "inside the 95 % ellipse"
+            else:
+                verdict = "OUTSIDE the 95 % ellipse"
+            out.append(f"  measured {comp}: speed {x:.1f} dB, torque {y:.1f} dB: {verdict}")
     return out

@@ -26,6 +26,7 @@ import scipy.stats
 from recgen.commands.common import load_drive
 from recgen.design.control_chart import (
     CHI2_95_2DOF,
+    ChartSampling,
     control_chart,
     ellipse_of,
     read_measured,
@@ -36,6 +37,8 @@ from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
 from recgen.drive import SpeedRegulator
 from recgen.errors import InputError
+from recgen.fixedpoint import implement
+from recgen.pipeline import discretise
 from recgen.resources import example_config
 
 
@@ -59,21 +62,43 @@ def _with_damping(drive, zeta):
     return dataclasses.replace(drive, mechanics=dataclasses.replace(m, damping=damping))
 
 
-def _chart(drive, rec, notch, draws, seed=5):
+def stored_sampling(drive, rec, notch) -> ChartSampling:
+    """The chart's sampled check as the build runs it: the f64 sections as stored, 1 ms."""
+    sos = {
+        role: implement(discretise(f.filter)[1], "f64").quantised_sos()
+        for role, f in (("rec", rec), ("notch", notch))
+    }
+    return ChartSampling(sos["rec"], sos["notch"], drive.rec.sample_time, drive.notch.sample_time)
+
+
+def _chart(drive, rec, notch, draws, seed=5, check=True):
     return control_chart(
-        drive, rec.filter, notch.filter, rec.derate_inner, draws, seed, regulators=THESIS_REGS
+        drive,
+        rec.filter,
+        notch.filter,
+        rec.derate_inner,
+        draws,
+        seed,
+        regulators=THESIS_REGS,
+        sampling=stored_sampling(drive, rec, notch),
+        check=check,
     )
+
+
+def thesis_damping(drive, rec, notch) -> float:
+    """The damping ratio that puts the uncompensated nominal torque peak at 20 dB (table 17-2)."""
+    lo, hi = 1e-3, 0.2  # uncompensated nominal torque peak falls with damping
+    for _ in range(30):
+        mid = math.sqrt(lo * hi)
+        nominal = _chart(_with_damping(drive, mid), rec, notch, 3, check=False).charts["none"]
+        lo, hi = (mid, hi) if nominal.torque_peak_db.nominal > 20.0 else (lo, mid)
+    return math.sqrt(lo * hi)
 
 
 @pytest.fixture(scope="module")
 def thesis_chart(mill):
     drive, rec, notch = mill
-    lo, hi = 1e-3, 0.2  # uncompensated nominal torque peak falls with damping
-    for _ in range(30):
-        mid = math.sqrt(lo * hi)
-        nominal = _chart(_with_damping(drive, mid), rec, notch, 3).charts["none"]
-        lo, hi = (mid, hi) if nominal.torque_peak_db.nominal > 20.0 else (lo, mid)
-    zeta = math.sqrt(lo * hi)
+    zeta = thesis_damping(drive, rec, notch)
     return zeta, _chart(_with_damping(drive, zeta), rec, notch, 2000)
 
 
@@ -99,10 +124,13 @@ def test_ellipse_against_scipy_chi2_and_numpy(thesis_chart):
     ch = cc.charts["none"]
     c2 = scipy.stats.chi2.ppf(0.95, 2)
     assert CHI2_95_2DOF == pytest.approx(c2, rel=1e-12)
-    cov = np.cov(ch.speed_db, ch.torque_db)
+    # the ellipse is over the stable draws only (an unstable draw's peak is no gain)
+    assert 0 < ch.unstable_draws < ch.stable.size
+    x, y = ch.speed_db[ch.stable], ch.torque_db[ch.stable]
+    cov = np.cov(x, y)
     lam = np.sort(np.linalg.eigvalsh(cov))[::-1]
     assert ch.ellipse.axes == pytest.approx(tuple(np.sqrt(c2 * lam)), rel=1e-9)
-    assert ch.ellipse.center == pytest.approx((ch.speed_db.mean(), ch.torque_db.mean()))
+    assert ch.ellipse.center == pytest.approx((x.mean(), y.mean()))
     # the low/high of the table are the ellipse's shadow on each axis
     half = math.sqrt(c2 * cov[1, 1])
     assert ch.torque_peak_db.high - ch.torque_peak_db.low == pytest.approx(2 * half)
@@ -136,7 +164,10 @@ def test_measured_csv(tmp_path, mill):
     path = tmp_path / "site.csv"
     path.write_text("compensation,speed_peak_db,torque_peak_db\nrec,-20,5\nnone,0,80\n")
     measured = read_measured(path)
-    cc = control_chart(drive, rec.filter, notch.filter, rec.derate_inner, 200, measured=measured)
+    # stability left unchecked: every draw counts (the CSV is what is tested here)
+    cc = control_chart(
+        drive, rec.filter, notch.filter, rec.derate_inner, 200, measured=measured, check=False
+    )
     assert cc.charts["none"].measured_inside == (False,)  # 80 dB: far outside
     path.write_text("compensation,speed,torque\nrec,1,2\n")
     with pytest.raises(InputError, match="compensation,speed_peak_db,torque_peak_db"):

@@ -230,11 +230,16 @@ def test_design_json_sampled_and_control_chart_contract(floor_run):
     assert 0.10 <= sampled < continuous
     cc = d["control_chart"]
     assert (cc["draws"], cc["seed"], cc["variance"]) == (40, 7, 0.01)
-    for comp in ("none", "notch", "rec"):
+    for comp in ("notch", "rec"):
         for peak in ("speed_peak_db", "torque_peak_db"):
             t = cc[comp][peak]
             assert t["low"] <= t["high"] and set(t) == {"low", "nominal", "high"}
         assert set(cc[comp]["ellipse"]) == {"center", "axes", "angle_deg"}
+    # the lab's uncompensated loop is unstable (loops[].stable): no peak, no ellipse of none
+    bare = cc["none"]
+    assert bare["nominal_stable"] is False and bare["stable_fraction"] == 0.0
+    assert bare["torque_peak_db"] == {"low": None, "nominal": None, "high": None}
+    assert bare["ellipse"] is None
     assert {"multiplicative_margin", "thesis_lag", "safe_ranges"} <= set(d["chapter7"])
 
 
