@@ -395,3 +395,25 @@ def test_the_plot_marks_the_unstable_draws(mill):
         assert f"{comp}: unstable draws ({ch.unstable_draws} of 60)" in svg
     assert "nominal loop unstable: none" in svg
     assert "rec: unstable draws" not in svg or cc.charts["rec"].unstable_draws > 0
+
+
+def test_batched_exact_delay_count_is_the_one_loop_count(mill):
+    """The continuous check counts many loops at once; each verdict is rhp_roots_exact_delay's."""
+    from recgen.design.delay_margins import rhp_roots_exact_delay
+    from recgen.design.loops import plant_model, stage_matrices
+    from recgen.drive import TorqueRegulator, TwoInertia
+
+    drive, rec, notch, _ = mill
+    cc = control_chart(drive, rec.filter, notch.filter, rec.derate_inner, 30, 4)
+    m = drive.mechanics
+    ss = {"rec": rec.filter.state_space(), "notch": notch.filter.state_space()}
+    for comp, ch in cc.charts.items():
+        gains = speed_gains(drive.speed_regulator, m.total_inertia,
+                            rec.derate_inner if comp == "rec" else 1.0)  # fmt: skip
+        for i, (tr, td, k, j1, j2) in enumerate(cc.inputs.params):
+            plant = plant_model(TwoInertia(j1, j2, k, m.damping), TorqueRegulator(tr, td, 2))
+            r, n = (ss.get(comp), None) if comp == "rec" else (None, ss.get(comp))
+            cut = stage_matrices(plant, r, n, gains, "outer")
+            one = rhp_roots_exact_delay(cut.a, cut.b_ud, cut.c_v, td) == 0
+            got = ch.nominal_stable if i == 0 else bool(ch.stable[i - 1])
+            assert got == one, (comp, i)

@@ -58,7 +58,7 @@ from recgen.chart_defaults import (
     DEFAULT_VARIANCE,
     MIN_DRAWS,
 )
-from recgen.design.delay_margins import rhp_roots_exact_delay
+from recgen.design.delay_margins import MAX_PHASE_POINTS, rhp_roots_exact_delay
 from recgen.design.loops import Plant, plant_model, stage_matrices
 from recgen.design.sampled import loop_matrices, monodromy
 from recgen.drive import Drive, SpeedRegulator, TorqueRegulator, TwoInertia
@@ -476,6 +476,117 @@ def _draw_plant(row: np.ndarray, damping: float, pade_order: int) -> Plant:
     return plant_model(TwoInertia(j1, j2, k, damping), TorqueRegulator(tr, td, pade_order))
 
 
+#: Frequencies of the base grid of the exact-delay count (as rhp_roots_exact_delay's).
+_PHASE_GRID = 1500
+#: Largest phase step left unrefined between two frequencies (rad).
+_PHASE_JUMP = 0.3
+#: Draws evaluated at once (bounds the memory: draws x frequencies x order).
+_PHASE_BLOCK = 64
+
+
+def _exact_delay_stable_many(cuts: list) -> np.ndarray:
+    """Whether each delay cut ``(a, b, c, delay)`` (one size) has no root with Re s >= 0.
+
+    The count of :func:`recgen.design.delay_margins.rhp_roots_exact_delay`
+    (argument principle on the same grid, refined where the phase jumps by
+    more than 0.3 rad), for many loops at once: the characteristic function
+    ``det(sI - a - e^{-s Td} b c) = P(s) - e^{-s Td} N(s)`` (matrix
+    determinant lemma; ``P`` from the eigenvalues of ``a``, ``N`` from the
+    transmission zeros of ``(a, b, c)`` and its gain) is evaluated for all
+    draws on one grid scaled per draw (no division: a mode at s = 0 is no
+    trouble). A loop this cannot count (no delay, a winding the grid cannot
+    follow) is left to the one-loop function.
+    """
+    count = len(cuts)
+    out = np.zeros(count, dtype=bool)
+    if count == 0:
+        return out
+    a = np.stack([c[0] for c in cuts])
+    b = np.stack([c[1] for c in cuts])
+    cc = np.stack([c[2] for c in cuts])
+    td = np.array([c[3] for c in cuts], dtype=float)
+    n = a.shape[1]
+    bc = b[:, :, None] * cc[:, None, :]
+    turns = np.exp(1j * np.arange(8))[None, :, None, None]
+    ring = np.linalg.eigvals(a[:, None] + turns * bc[:, None])
+    with np.errstate(divide="ignore"):
+        rho = np.maximum(np.max(np.abs(ring), axis=(1, 2)), 1.0 / td)
+    poles = np.linalg.eigvals(a)
+    zeros = np.full((count, n), np.nan + 0j)
+    gain = np.zeros(count, dtype=complex)
+    single = np.zeros(count, dtype=bool)  # left to rhp_roots_exact_delay
+    pencil_b = np.zeros((n + 1, n + 1))
+    pencil_b[:n, :n] = np.eye(n)
+    for i in range(count):
+        if td[i] <= 0.0:
+            single[i] = True
+            continue
+        m = np.zeros((n + 1, n + 1))
+        m[:n, :n], m[:n, n], m[n, :n] = a[i], b[i], cc[i]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = scipy.linalg.eigvals(m, pencil_b)
+        z = z[np.isfinite(z) & (np.abs(z) < 1e8 * rho[i])]
+        zeros[i, : z.size] = z
+        s0 = 1j * rho[i]
+        g0 = cc[i] @ np.linalg.solve(s0 * np.eye(n) - a[i], b[i].astype(complex))
+        gain[i] = g0 * np.prod(s0 - poles[i]) / np.prod(s0 - z)
+    base = np.concatenate([[0.0], np.geomspace(1e-6, 2e3 * max(n, 1), _PHASE_GRID)])
+
+    def phase(rows: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """arg f(jw) for pairs (row, w)."""
+        s = 1j * w
+        p = np.prod(s[:, None] - poles[rows], axis=1)
+        zr = zeros[rows]
+        num = np.prod(np.where(np.isnan(zr), 1.0, s[:, None] - zr), axis=1)
+        return np.angle(p - np.exp(-s * td[rows]) * gain[rows] * num)
+
+    todo = np.nonzero(~single)[0]
+    for lo in range(0, todo.size, _PHASE_BLOCK):
+        rows = todo[lo : lo + _PHASE_BLOCK]
+        grids = [rho[i] * base for i in rows]
+        flat = phase(np.repeat(rows, base.size), np.concatenate(grids))
+        phases = list(flat.reshape(rows.size, base.size))
+        for k, i in enumerate(rows):
+            roots = _refined_count(
+                grids[k], phases[k], lambda w, i=i: phase(np.full(w.size, i), w), n
+            )
+            if roots is None:
+                single[i] = True
+            else:
+                out[i] = roots == 0
+    for i in np.nonzero(single)[0]:
+        try:
+            out[i] = rhp_roots_exact_delay(a[i], b[i], cc[i], td[i]) == 0
+        except DesignError:
+            out[i] = False  # cannot be shown stable
+    return out
+
+
+def _refined_count(w: np.ndarray, ph: np.ndarray, phase, order: int) -> int | None:
+    """Right-half-plane roots from the phase along the axis (None: the grid cannot follow it).
+
+    As :func:`recgen.design.delay_margins.rhp_roots_exact_delay`: midpoints
+    where the phase steps by more than 0.3 rad, then ``Z = n/2 - arg f|_0^inf / pi``.
+    """
+    for _ in range(25):
+        jump = np.abs(np.angle(np.exp(1j * (ph[1:] - ph[:-1]))))
+        bad = np.nonzero(jump > _PHASE_JUMP)[0]
+        bad = bad[(w[bad + 1] - w[bad]) > 1e-9 * w[bad + 1]]
+        if bad.size == 0:
+            break
+        if w.size + bad.size > MAX_PHASE_POINTS:
+            return None
+        mid = 0.5 * (w[bad] + w[bad + 1])
+        w = np.insert(w, bad + 1, mid)
+        ph = np.insert(ph, bad + 1, phase(mid))
+    total = float(np.sum(np.angle(np.exp(1j * np.diff(ph)))))
+    z = order / 2.0 - total / math.pi
+    zi = round(z)
+    if abs(z - zi) > 0.25:  # a root on (or extremely near) the axis
+        return max(int(math.ceil(z)), 0)
+    return int(zi)
+
+
 def loops_stable(
     params: np.ndarray,
     damping: float,
@@ -497,6 +608,7 @@ def loops_stable(
     out = {c: np.zeros(rows.shape[0], dtype=bool) for c in gains}
     if sampling is None:
         realised = {"rec": rec.state_space(), "notch": notch.state_space()}
+        cuts: dict[str, list] = {c: [] for c in gains}
     groups: dict[tuple[int, ...], list[tuple[str, int, np.ndarray]]] = {}
     for i, row in enumerate(rows):
         plant = _draw_plant(row, damping, pade_order)
@@ -509,11 +621,7 @@ def loops_stable(
                     g,
                     "outer",
                 )
-                try:
-                    z = rhp_roots_exact_delay(cut.a, cut.b_ud, cut.c_v, plant.delay)
-                except DesignError:
-                    z = -1  # cannot be shown stable
-                out[comp][i] = z == 0
+                cuts[comp].append((cut.a, cut.b_ud, cut.c_v, plant.delay))
                 continue
             m = loop_matrices(
                 plant,
@@ -525,6 +633,8 @@ def loops_stable(
             )
             frame = monodromy(m)
             groups.setdefault(frame.shape, []).append((comp, i, frame))
+    if sampling is None:
+        return {comp: _exact_delay_stable_many(cuts[comp]) for comp in gains}
     for members in groups.values():
         radius = np.max(np.abs(np.linalg.eigvals(np.stack([f for _, _, f in members]))), axis=1)
         for (comp, i, _), r in zip(members, radius, strict=True):
