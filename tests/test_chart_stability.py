@@ -417,3 +417,24 @@ def test_batched_exact_delay_count_is_the_one_loop_count(mill):
             one = rhp_roots_exact_delay(cut.a, cut.b_ud, cut.c_v, td) == 0
             got = ch.nominal_stable if i == 0 else bool(ch.stable[i - 1])
             assert got == one, (comp, i)
+
+
+def test_the_drawn_plant_is_plant_model(mill):
+    """The chart's own two-inertia plant (no python-control objects) is plant_model's."""
+    import sys
+
+    from recgen.design.loops import plant_model
+
+    chart_module = sys.modules["recgen.design.control_chart"]
+    drive, *_ = mill
+    m, tr = drive.mechanics, drive.torque_regulator
+    row = np.array([tr.bandwidth, tr.delay, m.stiffness, m.motor_inertia, m.load_inertia])
+    mine = chart_module._draw_plant(row, 0.05, tr.pade_order)
+    ref = plant_model(dataclasses.replace(m, damping=0.05), tr)
+    w = np.array([3.0, 30.0, 114.0, 500.0])
+    for x, y in zip(mine.response(w), ref.response(w), strict=True):
+        assert x == pytest.approx(y, rel=1e-12)
+    assert np.sort_complex(np.linalg.eigvals(mine.a)) == pytest.approx(
+        np.sort_complex(np.linalg.eigvals(ref.a)), abs=1e-9
+    )
+    assert mine.delay == ref.delay

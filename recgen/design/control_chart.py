@@ -59,9 +59,9 @@ from recgen.chart_defaults import (
     MIN_DRAWS,
 )
 from recgen.design.delay_margins import MAX_PHASE_POINTS, rhp_roots_exact_delay
-from recgen.design.loops import Plant, plant_model, stage_matrices
+from recgen.design.loops import Plant, stage_matrices
 from recgen.design.sampled import loop_matrices, monodromy
-from recgen.drive import Drive, SpeedRegulator, TorqueRegulator, TwoInertia
+from recgen.drive import Drive, SpeedRegulator
 from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import SpeedGains, speed_gains
@@ -471,9 +471,29 @@ def read_measured(path: str | Path) -> tuple[tuple[str, float, float], ...]:
 
 
 def _draw_plant(row: np.ndarray, damping: float, pade_order: int) -> Plant:
-    """The delay-free plant of one row of parameters (:data:`PARAMETERS`)."""
+    """The delay-free plant of one row of parameters (:data:`PARAMETERS`).
+
+    :func:`recgen.design.loops.plant_model`'s two-inertia plant written out
+    (states: regulator torque, twist, motor and load speed), without
+    python-control's system objects, which would cost a third of the check.
+    """
     tr, td, k, j1, j2 = (float(x) for x in row)
-    return plant_model(TwoInertia(j1, j2, k, damping), TorqueRegulator(tr, td, pade_order))
+    a = np.array(
+        [
+            [-tr, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, -1.0],
+            [1.0 / j1, -k / j1, -damping / j1, damping / j1],
+            [0.0, k / j2, damping / j2, -damping / j2],
+        ]
+    )
+    return Plant(
+        a=a,
+        b=np.array([tr, 0.0, 0.0, 0.0]),
+        c_tau=np.array([0.0, k, damping, -damping]),
+        c_w=np.array([0.0, 0.0, 1.0, 0.0]),
+        delay=td,
+        pade_order=pade_order,
+    )
 
 
 #: Frequencies of the base grid of the exact-delay count (as rhp_roots_exact_delay's).
