@@ -27,7 +27,8 @@ the same criterion for the draws and the nominal plant: sampled
 with spectral radius under 1; the REC and the notch as their stored
 sections, at their periods) when :mod:`recgen.vetting` hands the sections
 in (:func:`check_stability`), else the continuous loop with the exact delay
-(:func:`recgen.design.delay_margins.rhp_roots_exact_delay`). An unstable
+(the root count of :func:`recgen.design.delay_margins.rhp_roots_exact_delay`,
+for all draws at once). An unstable
 loop has no gain: its "peak" is left out of every statistic, the nominal
 of an unstable nominal plant is None (JSON null), and the stable share of
 the draws comes with its 95 % Wilson score interval.
