@@ -15,6 +15,7 @@ __all__ = [
     "chapter7_rows",
     "safe_range_rows",
     "chart_rows",
+    "chart_stability_rows",
     "chart_caption",
     "format_what_runs",
 ]
@@ -40,9 +41,8 @@ CHART_HEAD = (
     "torque diff",
     "ellipse axes",
     "angle",
-    "stable draws",
-    "95 % interval",
 )
+CHART_STABILITY_HEAD = ("compensation", "nominal loop", "stable draws", "share", "95 % interval")
 
 
 def _n(x, fmt: str = ".2f", none: str = "-") -> str:
@@ -179,21 +179,30 @@ def chart_rows(design) -> list[tuple[str, ...]]:
                 "-" if d is None else f"{d:+.1f}",
                 "-" if e is None else f"{e.axes[0]:.2f} x {e.axes[1]:.2f}",
                 "-" if e is None else f"{e.angle_deg:.1f}",
-                *_stable_cells(ch, cc.draws),
             )
         )
     return rows
 
 
-def _stable_cells(ch, draws: int) -> tuple[str, str]:
-    """ "491/500 (98.2 %)" and "96.6-99.1 %"; "not checked" before the stability check."""
-    if ch.stable_fraction is None:
-        return "not checked", "-"
-    lo, hi = ch.stable_fraction_ci
-    return (
-        f"{ch.stable_draws}/{draws} ({100.0 * ch.stable_fraction:.1f} %)",
-        f"{100.0 * lo:.1f}-{100.0 * hi:.1f} %",
-    )
+def chart_stability_rows(design) -> list[tuple[str, ...]]:
+    """Per compensation: the nominal loop's verdict, the stable draws, their share and interval."""
+    cc = design.control_chart
+    rows = []
+    for comp, ch in cc.charts.items():
+        if ch.stable_fraction is None:
+            rows.append((comp, "not checked", "-", "-", "-"))
+            continue
+        lo, hi = ch.stable_fraction_ci
+        rows.append(
+            (
+                comp,
+                "stable" if ch.nominal_stable else "unstable",
+                f"{ch.stable_draws}/{cc.draws}",
+                f"{100.0 * ch.stable_fraction:.1f} %",
+                f"{100.0 * lo:.1f}-{100.0 * hi:.1f} %",
+            )
+        )
+    return rows
 
 
 def chart_caption(cc) -> str:
@@ -253,6 +262,7 @@ def format_what_runs(design) -> list[str]:
             f"nominal minus uncompensated; {chart_caption(cc)}):",
         ]
         out += _table(CHART_HEAD, chart_rows(design))
+        out += _table(CHART_STABILITY_HEAD, chart_stability_rows(design))
         for comp, x, y in cc.measured:
             ch = cc.charts[comp]
             if ch.ellipse is None:

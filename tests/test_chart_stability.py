@@ -378,8 +378,14 @@ def test_the_summary_prints_the_stable_share_and_unstable(tmp_path):
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
         main(["design", str(cfg), "--quiet"])
     text = out.getvalue()
-    (row,) = [ln for ln in text.splitlines() if ln.strip().startswith("none ") and "unstable" in ln]
-    assert "0/20 (0.0 %)" in row and row.count("unstable") == 2
+    lines = [ln.split() for ln in text.splitlines()]
+    # the peak table: an unstable nominal is "unstable", never a dB figure
+    (peaks,) = [ln for ln in lines if ln[:1] == ["none"] and len(ln) == 10]
+    assert peaks[2] == peaks[5] == "unstable" and set(peaks[1:]) == {"unstable", "-"}
+    # the stability table: nominal verdict, stable draws, share, Wilson interval
+    (row,) = [ln for ln in lines if ln[:3] == ["none", "unstable", "0/20"]]
+    lo, hi = wilson_interval(0, 20)
+    assert row[3:] == ["0.0", "%", f"{100 * lo:.1f}-{100 * hi:.1f}", "%"]
     assert "each draw's closed loop checked for stability: sampled loop" in text
 
 

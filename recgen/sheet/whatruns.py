@@ -15,11 +15,13 @@ import numpy as np
 from recgen.sheet import plots
 from recgen.whatruns_tables import (
     CHART_HEAD,
+    CHART_STABILITY_HEAD,
     SAFE_HEAD,
     SAMPLED_HEAD,
     chapter7_rows,
     chart_caption,
     chart_rows,
+    chart_stability_rows,
     safe_range_rows,
     sampled_rows,
 )
@@ -125,6 +127,8 @@ def whatruns_context(design) -> dict:
             "stability": chart_caption(cc),
             "head": list(CHART_HEAD),
             "rows": [list(r) for r in chart_rows(design)],
+            "stability_head": list(CHART_STABILITY_HEAD),
+            "stability_rows": [list(r) for r in chart_stability_rows(design)],
             "svg": control_chart_svg("control-chart", cc),
         }
     return out
