@@ -444,3 +444,21 @@ def test_the_drawn_plant_is_plant_model(mill):
         np.sort_complex(np.linalg.eigvals(ref.a)), abs=1e-9
     )
     assert mine.delay == ref.delay
+
+
+def test_without_realisable_f64_sections_the_chart_is_checked_continuous(mill):
+    """The vetting of what runs falls back to the exact-delay check and says so."""
+    from recgen.vetting import _checked_chart
+
+    drive, rec, notch, sampling = mill
+    pending = control_chart(drive, rec.filter, notch.filter, rec.derate_inner, 12, check=False)
+    assert pending.stability is None and pending.charts["notch"].stable_fraction is None
+    impl = implement(discretise(notch.filter)[1], "f64")
+    chart, note = _checked_chart(drive, pending, {("rec", "f64"): "no", ("notch", "f64"): impl})
+    assert chart.stability.startswith("continuous") and "not sampled" in note
+    ref = control_chart(drive, rec.filter, notch.filter, rec.derate_inner, 12)
+    for comp in ("none", "notch", "rec"):
+        assert np.array_equal(chart.charts[comp].stable, ref.charts[comp].stable)
+    rec_impl = implement(discretise(rec.filter)[1], "f64")
+    chart, note = _checked_chart(drive, pending, {("rec", "f64"): rec_impl, ("notch", "f64"): impl})
+    assert note is None and chart.stability == sampling.describe()
