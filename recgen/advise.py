@@ -95,7 +95,7 @@ def candidate_fixes(drive: Drive, failure: Failure) -> list[Fix]:
                 Fix("notch.sample_time", "lower", _ms(0.5 * notch.sample_time), "faster notch")
             )
         return out
-    if failure.kind not in ("loop", "sampled"):
+    if failure.kind not in ("loop", "sampled", "chart"):
         return out
     if comp == "rec":
         out.append(
@@ -251,6 +251,10 @@ def _figure_from_design(design, failure: Failure) -> float | None:
             if r.compensation == comp and r.plant == plant and r.configured:
                 return least_damping(r.closed_loop_poles)
         return None
+    if failure.kind == "chart":
+        chart = design.control_chart
+        ch = None if chart is None or chart.stability is None else chart.charts.get(comp)
+        return None if ch is None else ch.unstable_draws / chart.draws
     if failure.kind == "sampled":
         names = failure.subject.get("variants") or []
         for loop, s in zip(design.loops, design.sampled, strict=True):
@@ -267,8 +271,11 @@ def figure_of(drive: Drive, failure: Failure) -> float | None:
     from recgen.pipeline import make_build
 
     try:
-        design = design_drive(drive, **_QUICK)
-        if failure.kind == "sampled":
+        if failure.kind == "chart":  # the chart's own draws, sampled as the build does
+            design = design_drive(drive, robustness_points=3, chart_stability="sampled")
+        else:
+            design = design_drive(drive, **_QUICK)
+        if failure.kind in ("sampled", "chart"):
             design = make_build(drive, design=design).design
     except DesignError:
         return None

@@ -21,6 +21,8 @@ __all__ = [
     "compare_title",
     "format_what_runs",
     "rates_text",
+    "chart_stability_rows",
+    "chart_caption",
 ]
 
 SAMPLED_HEAD = (
@@ -65,6 +67,7 @@ CHART_HEAD = (
     "ellipse axes",
     "angle",
 )
+CHART_STABILITY_HEAD = ("compensation", "nominal loop", "stable draws", "share", "95 % interval")
 
 
 def _n(x, fmt: str = ".2f", none: str = "-") -> str:
@@ -214,24 +217,31 @@ def safe_range_rows(design) -> list[tuple[str, ...]]:
 
 
 def chart_rows(design) -> list[tuple[str, ...]]:
-    """Low/Nominal/High of both peaks per compensation (tables 17-1/17-2) and 17-3's difference."""
+    """Low/Nominal/High of both peaks per compensation (tables 17-1/17-2), 17-3's difference,
+    and the stable share of the draws with its interval.
+
+    An unstable nominal loop has no peak: its cells say "unstable"; low/high and
+    the ellipse are those of the stable draws ("-" with fewer than three).
+    """
     cc = design.control_chart
     diff = cc.differences_db()
     rows = []
     for comp, ch in cc.charts.items():
         sp, tp, e = ch.speed_peak_db, ch.torque_peak_db, ch.ellipse
+        nominal = "unstable" if ch.nominal_stable is False else None
+        d = None if comp == "none" else diff[comp]["torque_peak_db"]
         rows.append(
             (
                 comp,
-                f"{sp.low:.1f}",
-                f"{sp.nominal:.1f}",
-                f"{sp.high:.1f}",
-                f"{tp.low:.1f}",
-                f"{tp.nominal:.1f}",
-                f"{tp.high:.1f}",
-                "-" if comp == "none" else f"{diff[comp]['torque_peak_db']:+.1f}",
-                f"{e.axes[0]:.2f} x {e.axes[1]:.2f}",
-                f"{e.angle_deg:.1f}",
+                _n(sp.low, ".1f"),
+                nominal or _n(sp.nominal, ".1f"),
+                _n(sp.high, ".1f"),
+                _n(tp.low, ".1f"),
+                nominal or _n(tp.nominal, ".1f"),
+                _n(tp.high, ".1f"),
+                "-" if d is None else f"{d:+.1f}",
+                "-" if e is None else f"{e.axes[0]:.2f} x {e.axes[1]:.2f}",
+                "-" if e is None else f"{e.angle_deg:.1f}",
             )
         )
     return rows
@@ -295,6 +305,27 @@ def compare_filter_rows(compare: dict) -> list[tuple[str, ...]]:
     return rows
 
 
+def chart_stability_rows(design) -> list[tuple[str, ...]]:
+    """Per compensation: the nominal loop's verdict, the stable draws, their share and interval."""
+    cc = design.control_chart
+    rows = []
+    for comp, ch in cc.charts.items():
+        if ch.stable_fraction is None:
+            rows.append((comp, "not checked", "-", "-", "-"))
+            continue
+        lo, hi = ch.stable_fraction_ci
+        rows.append(
+            (
+                comp,
+                "stable" if ch.nominal_stable else "unstable",
+                f"{ch.stable_draws}/{cc.draws}",
+                f"{100.0 * ch.stable_fraction:.1f} %",
+                f"{100.0 * lo:.1f}-{100.0 * hi:.1f} %",
+            )
+        )
+    return rows
+
+
 def compare_loop_rows(compare: dict) -> list[tuple[str, ...]]:
     """Per design, REC loop and variant: the sampled loop's damping and margins."""
     rows = []
@@ -321,6 +352,17 @@ def compare_loop_rows(compare: dict) -> list[tuple[str, ...]]:
             for v, why in loop["errors"].items():
                 rows.append((kind, label, z_c, v, "not implementable", why, "-", "-"))
     return rows
+
+
+def chart_caption(cc) -> str:
+    """How the draws were checked for stability, for the text summary and the sheet."""
+    if cc.stability is None:
+        return "stability of the draws not checked"
+    return (
+        f"each draw's closed loop checked for stability: {cc.stability}; peaks, low/high and "
+        f"ellipse over the stable draws only; a compensated loop with more than "
+        f"{100.0 * cc.max_unstable:g} % unstable draws ([chart] max_unstable) fails"
+    )
 
 
 def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
@@ -383,13 +425,17 @@ def format_what_runs(design) -> list[str]:
             "",
             f"Control chart (Monte Carlo, {cc.draws} draws, seed {cc.seed}, relative variance "
             f"{cc.variance:g}; peaks in dB, low/high = 95 % ellipse extent; torque diff = "
-            "nominal minus uncompensated):",
+            f"nominal minus uncompensated; {chart_caption(cc)}):",
         ]
         out += _table(CHART_HEAD, chart_rows(design))
+        out += _table(CHART_STABILITY_HEAD, chart_stability_rows(design))
         for comp, x, y in cc.measured:
-            inside = cc.charts[comp].ellipse.contains(x, y, cc.charts[comp].covariance)
-            out.append(
-                f"  measured {comp}: speed {x:.1f} dB, torque {y:.1f} dB: "
-                f"{'inside' if inside else 'OUTSIDE'} the 95 % ellipse"
-            )
+            ch = cc.charts[comp]
+            if ch.ellipse is None:
+                verdict = "no ellipse to judge it by (fewer than 3 stable draws)"
+            elif ch.ellipse.contains(x, y, ch.covariance):
+                verdict = "inside the 95 % ellipse"
+            else:
+                verdict = "OUTSIDE the 95 % ellipse"
+            out.append(f"  measured {comp}: speed {x:.1f} dB, torque {y:.1f} dB: {verdict}")
     return out

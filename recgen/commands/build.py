@@ -264,7 +264,7 @@ def run(args: argparse.Namespace) -> int:
         from recgen.design import design_drive
 
         try:
-            design = design_drive(drive)
+            design = design_drive(drive, chart_stability="sampled")  # make_build samples it
         except DesignError as exc:
             from recgen.advise import advise_error
 

@@ -14,7 +14,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from recgen.config.convert import _notch, _rec, _speed_regulator, _torque_regulator
+from recgen.config.convert import _chart, _notch, _rec, _speed_regulator, _torque_regulator
 from recgen.config.mechanics import _foreign_keys, _multimass, _two_inertia, mechanics_form
 from recgen.config.problems import _Problems, _show, _validate
 from recgen.config.sections import (
@@ -105,6 +105,7 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
     simulation = None  # [simulation]: recgen simulate (recgen.config.simulation)
     if sections["simulation"] is not None and "simulation" in tables:
         simulation = parse_simulation(problems, sections["simulation"])
+    chart = _chart(sections["chart"])  # [chart]: recgen.design.control_chart
     check_derived(problems.add, mechanics, rec, notch)  # ranges of several keys together
     sr, simulation, config_warnings = _speed_period(problems, sr, simulation)
     problems.raise_if_any()
@@ -126,6 +127,7 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
         source=_flatten(raw),
         simulation=simulation,
         config_warnings=config_warnings,
+        chart=chart,
     )
 
 
