@@ -93,8 +93,11 @@ def stand(mill):
 
 
 def _draws(drive, draws: int, seed: int, variance: float) -> np.ndarray:
-    """The drawn plants as the chart documents them: (Tr, Td, K, J1, J2) x max(1 + e, 1e-3)."""
-    m, tr = drive.mechanics, drive.torque_regulator
+    """The drawn plants as the chart documents them: (Tr, Td, K, J1, J2) x max(1 + e, 1e-3),
+    Td the continuous loops' delay (plant delay + the REC hold's half sample, delay budget)."""
+    from recgen.design.delay_budget import loop_regulator
+
+    m, tr = drive.mechanics, loop_regulator(drive)
     nominal = np.array([tr.bandwidth, tr.delay, m.stiffness, m.motor_inertia, m.load_inertia])
     e = np.random.default_rng(seed).standard_normal((draws, 5)) * math.sqrt(variance)
     return nominal * np.maximum(1.0 + e, 1e-3)
@@ -282,6 +285,7 @@ LAB_CHART = """
 [chart]
 draws = 60
 seed = 11
+variance = 0.04
 """
 
 
@@ -304,14 +308,25 @@ def test_a_compensated_loop_over_max_unstable_fails_naming_the_key_and_share(lab
     assert rc == 1
     d = json.loads(out)
     cc = d["control_chart"]
-    assert (cc["draws"], cc["seed"], cc["variance"], cc["max_unstable"]) == (60, 11, 0.01, 0.01)
+    assert (cc["draws"], cc["seed"], cc["variance"], cc["max_unstable"]) == (60, 11, 0.04, 0.01)
     assert cc["stability"].startswith("sampled loop (f64 sections as stored")
-    notch = cc["notch"]
-    bad = notch["unstable_draws"]
-    assert bad / 60 > 0.01 and bad == round((1.0 - notch["stable_fraction"]) * 60)
-    share = f"{bad} of 60 notch draws are unstable ({100.0 * bad / 60:.1f} %"
+    # the REC meets the floor at nominal: over max_unstable on 20 % sigma plants, it fails
+    rec = cc["rec"]
+    bad = rec["unstable_draws"]
+    assert bad / 60 > 0.01 and bad == round((1.0 - rec["stable_fraction"]) * 60)
+    share = f"{bad} of 60 REC draws are unstable ({100.0 * bad / 60:.1f} %"
     (failure,) = [f for f in d["failures"] if share in f]
     assert "above [chart] max_unstable 0.01" in failure and failure in err
+    (advice,) = [a for a in d["advice"] if a["kind"] == "chart"]
+    assert advice["figure"]["value"] == pytest.approx(bad / 60)
+    # the lab's hard notch already misses the floor at nominal: its share is a finding
+    notch = cc["notch"]
+    nb = notch["unstable_draws"]
+    assert nb / 60 > 0.01
+    assert not any("of 60 notch draws are unstable" in f for f in d["failures"])
+    assert any(
+        f"{nb} of 60 notch draws are unstable" in w and "(a finding)" in w for w in d["warnings"]
+    )
     # the uncompensated loop is a finding, never a failure
     none = cc["none"]
     assert none["nominal_stable"] is False and none["torque_peak_db"]["nominal"] is None

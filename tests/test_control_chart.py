@@ -51,7 +51,10 @@ THESIS_REGS = {"none": _wt(5, 10), "rec": _wt(5, 10), "notch": _wt(10, 20)}
 
 @pytest.fixture(scope="module")
 def mill():
+    # the thesis' own REC (ch. 17 charts it): designed for the budget's 8 ms, not the
+    # example's deliberate 11 ms over-estimate
     drive = load_drive(example_config("mill_stand"))
+    drive = dataclasses.replace(drive, rec=dataclasses.replace(drive.rec, design_delay=None))
     rec = design_rec(drive)
     return drive, rec, design_notch(drive)
 

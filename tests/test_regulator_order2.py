@@ -51,10 +51,16 @@ def _lab(regulator: str, extra: str = "") -> str:
         r"^\[torque_regulator\]\n(.*?\n)\n", f"[torque_regulator]\n{regulator}\n", text,
         count=1, flags=re.M | re.S,
     )  # fmt: skip
+    # the lab's design_delay (8 ms) is its budget's over-estimate at 7.4 ms; at this
+    # regulator's delay the budget's own total applies
+    text = re.sub(r"^design_delay = .*$", "", text, count=1, flags=re.M)
     return text + extra
 
 
-ORDER2 = f'order = 2\ndamping = {ZR}\nbandwidth = "{WR:g} rad/s"\ndelay = "8 ms"\npade_order = 2\n'
+#: 7.5 ms outside the REC: the REC's 0.5 ms hold makes the budget's 8 ms design delay
+ORDER2 = (
+    f'order = 2\ndamping = {ZR}\nbandwidth = "{WR:g} rad/s"\ndelay = "7.5 ms"\npade_order = 2\n'
+)
 
 
 def test_the_lag_is_the_hand_formula():
@@ -124,8 +130,9 @@ def test_departure_angle_uses_the_regulators_phase():
     drive = parse_config(_lab(ORDER2), "lab2.toml")
     w0 = drive.mechanics.resonance
     lag = math.degrees(math.atan2(2 * ZR * WR * w0, WR * WR - w0 * w0))
-    hand = 180.0 - lag - math.degrees(w0 * 8e-3)
-    assert departure_angle_formula(w0, WR, 8e-3, order=2, damping=ZR) == pytest.approx(hand)
+    td = drive.torque_regulator.delay  # eq. 4.12's Td: the plant's, without sampling effects
+    hand = 180.0 - lag - math.degrees(w0 * td)
+    assert departure_angle_formula(w0, WR, td, order=2, damping=ZR) == pytest.approx(hand)
     st = drive_statistics(drive)
     assert st.departure_angle_deg == pytest.approx(hand, abs=1e-9)
     # without delay the formula and the locus of the (exact, delay-free) plant agree
@@ -217,7 +224,9 @@ def test_the_simulation_what_if_still_squares_a_first_order_lag():
     """``[simulation] torque_regulator_order = 2`` on a first-order drive: (Tr/(s+Tr))^2."""
     from recgen.simulate.plant import build_plant, mechanics_of
 
-    drive = parse_config(example_config("lab_15hp").read_text(), "lab.toml")
+    # 7.5 ms: a whole number of plant steps, so the new sample drives each step whole
+    text = example_config("lab_15hp").read_text().replace('delay = "7.4 ms"', 'delay = "7.5 ms"')
+    drive = parse_config(text, "lab.toml")
     h = 1.0 / 18000.0
     plant = build_plant(drive, mechanics_of(drive), h, order=2)
     r = plant.regimes[()]

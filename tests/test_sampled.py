@@ -213,8 +213,11 @@ def test_quantised_loop_under_the_floor_fails_with_a_sentence(floor_run):
         "sampled with the f64, f32, q31 and q15 coefficients as stored" in f for f in d["failures"]
     )
     assert "continuous loop passes" in err and "rec.damping_floor 0.2" in err
-    assert "rec.design_delay = " in err  # the delay fix, not torque_regulator.delay
+    assert "rec.design_delay" in err  # the delay fix, not torque_regulator.delay
     assert "torque_regulator.delay" not in err
+    # the advice tried on the file names the value (recgen.advise)
+    fixes = [f for a in d["advice"] if a["kind"] == "sampled" for f in a["fixes"]]
+    assert any(f["field"] == "rec.design_delay" for f in fixes), d["advice"]
 
 
 def test_design_json_sampled_and_control_chart_contract(floor_run):
