@@ -16,6 +16,7 @@ It sits above the pipeline (it re-runs design and vetting) and is called by
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -270,16 +271,18 @@ def figure_of(drive: Drive, failure: Failure) -> float | None:
     from recgen.errors import DesignError
     from recgen.pipeline import make_build
 
-    try:
-        if failure.kind == "chart":  # the chart's own draws, sampled as the build does
-            design = design_drive(drive, robustness_points=3, chart_stability="sampled")
-        else:
-            design = design_drive(drive, **_QUICK)
-        if failure.kind in ("sampled", "chart"):
-            design = make_build(drive, design=design).design
-    except DesignError:
-        return None
-    return _figure_from_design(design, failure)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an ill-conditioned trial design is no fix to advise
+        try:
+            if failure.kind == "chart":  # the chart's own draws, sampled as the build does
+                design = design_drive(drive, robustness_points=3, chart_stability="sampled")
+            else:
+                design = design_drive(drive, **_QUICK)
+            if failure.kind in ("sampled", "chart"):
+                design = make_build(drive, design=design).design
+        except (DesignError, ArithmeticError, ValueError, Warning):
+            return None
+        return _figure_from_design(design, failure)
 
 
 def drive_text(drive: Drive) -> str | None:
@@ -392,10 +395,14 @@ def advise_error(drive: Drive, error, *, text: str | None = None):
         return error
     kept = []
     for fix in fixes:
-        try:
-            design_drive(parse_config(apply_fix(text, fix), drive.config_path), **_QUICK)
-        except (DesignError, InputError, ValueError, KeyError, TypeError):
-            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # an ill-conditioned trial design is no fix
+            try:
+                design_drive(parse_config(apply_fix(text, fix), drive.config_path), **_QUICK)
+            except (DesignError, InputError, ArithmeticError, ValueError, KeyError, TypeError):
+                continue
+            except Warning:
+                continue
         kept.append(Fix(fix.field, fix.direction, fix.value, fix.reason, 1.0, True))
     if kept:
         tail = "; tried on this drive file, the design can be made with: " + "; or ".join(

@@ -588,7 +588,7 @@ def test_interrupted_build_leaves_no_output(tmp_path, monkeypatch, capsys):
     """KeyboardInterrupt during the design stage of a build: exit 130, no output folder."""
     import recgen.design
 
-    def interrupted(drive):
+    def interrupted(drive, **kwargs):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(recgen.design, "design_drive", interrupted)
