@@ -131,6 +131,17 @@ def _least_damping(rec, true) -> float:
     return float(np.min(-poles.real / np.abs(poles)))
 
 
+def _outside_identified(text: str) -> list[str]:
+    """The lines of a drive file outside [mechanics] and [torque_regulator]."""
+    out, skip = [], False
+    for line in text.splitlines():
+        if line.startswith("["):
+            skip = line.strip() in ("[mechanics]", "[torque_regulator]")
+        if not skip:
+            out.append(line)
+    return out
+
+
 @pytest.mark.parametrize("name", list(DRIVES))
 def test_identified_values_meet_the_issue_accuracy(tmp_path, capsys, name):
     true, r, out = _identify(tmp_path, name, capsys)
@@ -161,7 +172,9 @@ def test_identified_values_meet_the_issue_accuracy(tmp_path, capsys, name):
     assert ident.speed_regulator == true.speed_regulator
     if name in CLI:  # the drive file it extends keeps its comments (tomlkit), the fit's replaced
         text = out.read_text()
-        kept = [line for line in DRIVES[name]().splitlines() if line.lstrip().startswith("#")]
+        kept = [  # comments outside the sections identify replaces
+            line for line in _outside_identified(DRIVES[name]()) if line.lstrip().startswith("#")
+        ]
         rec_comments = [c for c in kept if "REC" in c or "Resonance compensator" in c]
         assert rec_comments and all(c in text for c in rec_comments)
         assert text.startswith("# recgen drive file identified by recgen identify")

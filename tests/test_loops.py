@@ -42,8 +42,15 @@ def lab():
 
 @pytest.fixture(scope="module")
 def mill():
-    drive = load_drive(example_config("mill_stand"))
+    # the thesis' REC, designed for the loop's own 8 ms (the example over-estimates it on
+    # purpose, 11 ms, which these checks of the design model do not want)
+    drive = _thesis_design(load_drive(example_config("mill_stand")))
     return drive, design_rec(drive), design_notch(drive)
+
+
+def _thesis_design(drive):
+    """``drive`` with its REC designed for the budget's own total (no design_delay)."""
+    return dataclasses.replace(drive, rec=dataclasses.replace(drive.rec, design_delay=None))
 
 
 def _vet(drive, compensation="none", filt=None, derate=1.0, inner=None, outer=None):
@@ -265,7 +272,8 @@ def test_rec_stage_leaves_rigid_body_pole_out(mill):
 
 def test_multimass_plant_and_higher_modes():
     """Invisible modes are removed; the undamped 61 Hz mode needs damping under the REC."""
-    example = load_drive(example_config("mill_multimass"))  # its springs carry ~2 % damping
+    # its springs carry ~2 % damping; the thesis' REC, designed for the budget's 8 ms
+    example = _thesis_design(load_drive(example_config("mill_multimass")))
     springs = tuple(dataclasses.replace(s, damping=0.0) for s in example.multimass.springs)
     drive = dataclasses.replace(
         example, multimass=dataclasses.replace(example.multimass, springs=springs)

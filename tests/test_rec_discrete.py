@@ -14,6 +14,7 @@ import contextlib
 import dataclasses
 import io
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -125,7 +126,9 @@ def test_discrete_design_meets_its_own_lqr_target_and_stays_stable():
     assert rec.design == "discrete" and rec.achieved_damping == pytest.approx(0.25, abs=1e-3)
     z = np.asarray(rec.discrete_model["poles_z"], dtype=complex)
     assert np.all(np.abs(z) < 1.0)
-    assert rec.discrete_model["whole_samples"] == round(rec.discrete_model["delay_s"] / 1e-3)
+    # the delay as whole samples plus a fraction: floor(Td / T) whole ones
+    whole = math.floor(rec.discrete_model["delay_s"] / 1e-3 + 1e-9)
+    assert rec.discrete_model["whole_samples"] == whole
     # the view's DC gain is the discrete filter's H(z = 1): bilinear maps s = 0 to z = 1
     dz = rec.filter.designed_discrete
     h1 = dz.gain * np.prod([1 - x for x in dz.zeros]) / np.prod([1 - p for p in dz.poles])

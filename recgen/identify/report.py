@@ -293,7 +293,38 @@ def _keep_comments(generated: str, source: str) -> str:
     for section in (*_IDENTIFIED, "speed_regulator"):
         if section in _IDENTIFIED or section not in doc:
             doc[section] = new[section]
+    _drop_stale_design_delay(doc)
     return header + "\n\n" + tomlkit.dumps(doc).rstrip("\n") + "\n"
+
+
+def _drop_stale_design_delay(doc) -> None:
+    """A kept ``[rec] design_delay`` under the identified torque path's delay budget: removed.
+
+    It over-estimated the old file's budget; the identified delay may exceed it, and a
+    design delay under the budget is refused. It is left as a comment saying why.
+    """
+    import tomlkit
+
+    from recgen.config import parse_config
+    from recgen.errors import InputError
+
+    rec = doc.get("rec")
+    if rec is None or "design_delay" not in rec:
+        return
+    try:
+        parse_config(tomlkit.dumps(doc))
+    except InputError as exc:
+        if "design_delay" not in str(exc):
+            return
+        old = rec["design_delay"]
+        del rec["design_delay"]
+        rec.add(
+            tomlkit.comment(
+                f'design_delay = "{old}" removed by recgen identify: it is under the delay '
+                "budget of the identified torque path; give it again (at least the budget's "
+                "total) to over-estimate on purpose"
+            )
+        )
 
 
 def _mechanics_lines(fit) -> list[str]:
