@@ -582,6 +582,8 @@ def _further_modes(frf: Frf, band, fit: Fit) -> Fit | None:
         distinct = all(b[0] > 1.05 * a[0] for a, b in zip(pairs, pairs[1:], strict=False))
         if trial.chi2 >= MODE_GAIN * current.chi2 or trial.at_bound or not distinct:
             break
+        if not _a_chain(trial.values.get("inertia"), pairs):
+            break  # the poles and zeros do not interlace: no chain of inertias shows them
         best = current = trial
     if best is None:
         return None
@@ -592,6 +594,20 @@ def _further_modes(frf: Frf, band, fit: Fit) -> Fit | None:
         sequential_delay=fit.sequential_delay,
         sequential_speed_delay=fit.sequential_speed_delay,
     )
+
+
+def _a_chain(inertia, pairs) -> bool:
+    """Whether the modes ``(w0, wz, zeta)`` are those of a chain of positive inertias and
+    springs: anti-resonance under resonance, each mode's under the next one's
+    anti-resonance (they interlace), and :func:`chain_from_modes` all positive."""
+    if inertia is None or not inertia > 0.0:
+        return False
+    if any(not 0.0 < wz < w0 for w0, wz, _ in pairs):
+        return False
+    if any(b[1] <= a[0] for a, b in zip(pairs, pairs[1:], strict=False)):
+        return False
+    inertias, springs = chain_from_modes(float(inertia), list(pairs))
+    return all(x > 0.0 and np.isfinite(x) for x in (*inertias, *springs))
 
 
 def _worst_frequency(frf: Frf, band, fit: Fit) -> float:
