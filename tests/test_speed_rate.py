@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from fractions import Fraction
 from pathlib import Path
 
@@ -172,10 +173,10 @@ def _sampled_least(loop: dict) -> tuple[float, float]:
     """(damping, natural frequency) of the sampled f64 loop's least damped pair in its band."""
     lo, hi = loop["resonant_band_rad_s"]
     pairs = []
-    for re, im in loop["sampled"]["f64"]["closed_loop_poles"]:
-        wn = math.hypot(re, im)
+    for x, im in loop["sampled"]["f64"]["closed_loop_poles"]:
+        wn = math.hypot(x, im)
         if im > 0.0 and lo <= wn <= hi:
-            pairs.append((-re / wn, wn))
+            pairs.append((-x / wn, wn))
     return min(pairs)
 
 
@@ -291,7 +292,10 @@ def test_torque_limit_counts_the_speed_regulators_clamp():
 
 def test_torque_limit_counts_the_regulator_clamp_under_the_rec():
     """With the REC in the loop the reference can sit under the limit while the regulator clamps."""
-    drive = parse_config(example_config("lab_15hp").read_text())
+    # the lab at 8 ms (as when the case was found): there the REC's output opposes the
+    # clamped regulator's for part of the step, the case the flag must not miss
+    text = example_config("lab_15hp").read_text().replace('delay = "7.4 ms"', 'delay = "8 ms"')
+    drive = parse_config(re.sub(r"^design_delay = .*$", "", text, count=1, flags=re.M))
     step = Scenario("big", duration=0.6, speed=0.5, speed_step=1.0, speed_step_time=0.1)
     tr = run_scenario(drive, step, compensation="rec", engine="python")
     v = tr.columns["torque_reference_pu"]
