@@ -23,7 +23,8 @@ is empty or was written by recgen: it, or each of its sub-folders, is a
 ``recgen_version`` and ``files``; another program's ``manifest.json`` does
 not count), or it is a ``recgen build`` folder: its
 ``build.json`` lists every file the folder holds (a file recgen did not
-write there, e.g. a CMake build tree, makes it foreign).
+write there, e.g. a CMake build tree, makes it foreign), or the same for a
+``recgen fmu`` folder and its ``fmu.json``.
 """
 
 from __future__ import annotations
@@ -51,34 +52,39 @@ __all__ = [
     "generate_folder_problem",
     "MARKER",
     "BUILD_MARKER",
+    "FMU_MARKER",
 ]
 
 #: A directory holding this file (or whose sub-folders all do) is recgen output.
 MARKER = "manifest.json"
 #: A ``recgen build`` output folder's own record: lists (with sha256) every file it wrote.
 BUILD_MARKER = "build.json"
+#: A ``recgen fmu`` output folder's record: lists (with sha256) every FMU it wrote.
+FMU_MARKER = "fmu.json"
 
 
-def build_folder_problem(path: Path) -> str | None:
+def build_folder_problem(path: Path, marker: str = BUILD_MARKER) -> str | None:
     """Why ``path`` is not a ``recgen build`` folder (None when it is one, safe to replace).
 
     It is one when ``build.json`` is a recgen build record and every file
     under ``path`` is ``build.json`` itself or listed in the record's ``files``.
+    ``marker=FMU_MARKER``: the same for a ``recgen fmu`` folder and its ``fmu.json``.
     """
+    command = "recgen fmu" if marker == FMU_MARKER else "recgen build"
     try:
-        record = json.loads((path / BUILD_MARKER).read_text(encoding="utf-8"))
+        record = json.loads((path / marker).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        return f"no readable {BUILD_MARKER}"
-    if not isinstance(record, dict) or record.get("command") != "recgen build":
-        return f"{BUILD_MARKER} is not a recgen build record"
+        return f"no readable {marker}"
+    if not isinstance(record, dict) or record.get("command") != command:
+        return f"{marker} is not a {command} record"
     listed = record.get("files")
     if not isinstance(listed, dict):
-        return f"{BUILD_MARKER} lists no files"
+        return f"{marker} lists no files"
     for p in sorted(path.rglob("*")):
         if p.is_dir() and not p.is_symlink():
             continue
         rel = p.relative_to(path).as_posix()
-        if rel != BUILD_MARKER and rel not in listed:
+        if rel != marker and rel not in listed:
             return f"it holds {rel}, which recgen did not write"
     return None
 
@@ -117,6 +123,8 @@ def _output_problem(path: Path) -> str | None:
         return None
     if (path / BUILD_MARKER).is_file():
         return build_folder_problem(path)
+    if (path / FMU_MARKER).is_file():
+        return build_folder_problem(path, FMU_MARKER)
     if (path / MARKER).is_file():
         return generate_folder_problem(path)
     subdirs = [e for e in entries if e.is_dir() and not e.is_symlink()]

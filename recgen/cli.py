@@ -42,6 +42,7 @@ COMMANDS = (
     "simulate",
     "check",
     "pdf",
+    "fmu",
     "cmake-dir",
     "prbs",
     "identify",

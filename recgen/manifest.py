@@ -45,6 +45,7 @@ __all__ = [
     "manifest_text",
     "load_manifest",
     "read_manifest",
+    "manifest_from_text",
     "manifest_problem",
     "version_tuple",
     "zpk_to_json",
@@ -520,6 +521,21 @@ def read_manifest(folder: Path) -> tuple[dict, Manifest]:
     if problem is not None:
         raise InputError(f"{path}: {problem}: {_FIX}")
     return raw, record
+
+
+def manifest_from_text(text: str, where: str = MANIFEST) -> Manifest:
+    """The typed manifest of ``text``, a manifest.json not (yet) on disk (``recgen build``).
+
+    The checks are :func:`read_manifest`'s; ``where`` names it in the message.
+    """
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{where}: not valid JSON ({exc}): {_FIX}") from None
+    problem, record = _problem_and_record(Path(where).parent, raw)
+    if problem is not None:
+        raise InputError(f"{where}: {problem}: {_FIX}")
+    return record
 
 
 def load_manifest(folder: Path) -> Manifest:

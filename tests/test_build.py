@@ -21,6 +21,7 @@ import math
 import re
 import subprocess
 import sys
+import zipfile
 import zlib
 from pathlib import Path
 
@@ -153,12 +154,22 @@ def test_two_builds_in_different_folders_are_byte_identical(builds):
         assert hashlib.sha256(a[name]).hexdigest() == digest, name
 
 
+def _texts(tree: dict[str, bytes]):
+    """(name, text) of every file; an FMU (a zip) by each of its members."""
+    for name, data in sorted(tree.items()):
+        if name.endswith(".fmu"):
+            with zipfile.ZipFile(io.BytesIO(data)) as zf:
+                for member in sorted(zf.namelist()):
+                    yield f"{name}:{member}", zf.read(member).decode("utf-8")
+        else:
+            yield name, data.decode("utf-8")
+
+
 def test_no_absolute_paths_in_the_output(builds):
     first = Path(builds["first"])
     config = Path(example_config("lab_15hp"))
     needles = {str(Path(builds["root"])), str(config.parent), str(Path.cwd()), "/tmp/"}
-    for name, data in _tree(first).items():
-        text = data.decode("utf-8")
+    for name, text in _texts(_tree(first)):
         for needle in needles:
             assert needle not in text, (name, needle)
     # the config by file name and the sha256 of its text instead

@@ -5,7 +5,8 @@ and vet, discretise and quantise, emit every variant, compile and verify it,
 write the coefficient sheet. The output folder (default ``out/<drive>/``)
 holds one sub-folder of C per variant, ``design.json``, ``verify.json``,
 ``coefficients.csv``, ``coefficients.json``, ``sheet.html``, ``sheet.md`` and
-``build.json`` (what was built, with the sha256 of every file); it is written
+``build.json`` (what was built, with the sha256 of every file), and ``fmu/``
+with the FMI 2.0 and 3.0 source FMUs of every filter; it is written
 atomically, after everything has been computed.
 
 Exit status: 0 designed and verified; 1 a design or verification check
@@ -176,7 +177,8 @@ def _build_record(build, variants, failures: list[str], files: dict[str, str]) -
         "passed": not failures,
         "failures": failures,
         "files": {
-            n: hashlib.sha256(t.encode("utf-8")).hexdigest() for n, t in sorted(files.items())
+            n: hashlib.sha256(t if isinstance(t, bytes) else t.encode("utf-8")).hexdigest()
+            for n, t in sorted(files.items())
         },
     }
 
@@ -265,6 +267,9 @@ def run(args: argparse.Namespace) -> int:
         for v, vf in variant_files.items():
             for name, text in vf.items():
                 files[f"{v}/{name}"] = text
+        from recgen.fmu import build_fmus  # fmu/fmi2/, fmu/fmi3/: source FMUs (docs/fmu.md)
+
+        files.update(build_fmus(variant_files))
         files["design.json"] = design.to_json()
         files["verify.json"] = to_json(report if report is not None else {"reason": reason})
         files["simulation.json"] = simulation_json(simulation)
