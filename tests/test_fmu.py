@@ -193,6 +193,21 @@ def test_recgen_fmu_writes_the_same_bytes_as_the_build(build_dir, tmp_path):
         assert p.read_bytes() == (build_dir / "fmu/fmi3" / p.name).read_bytes()
 
 
+def test_default_output_is_beside_the_build_folder_never_inside(build_dir, tmp_path):
+    from recgen.atomic import is_recgen_output
+
+    copy = tmp_path / "lab"
+    shutil.copytree(build_dir, copy)
+    with contextlib.redirect_stdout(io.StringIO()) as out:
+        assert main(["fmu", str(copy / "q31"), "--fmi", "2"]) == 0
+    assert f"2 FMUs in {tmp_path / 'lab_fmu'}" in out.getvalue()
+    assert sorted(p.name for p in (tmp_path / "lab_fmu" / "fmi2").iterdir()) == [
+        "lab_15hp_notch_q31.fmu",
+        "lab_15hp_rec_q31.fmu",
+    ]
+    assert is_recgen_output(copy)  # the build folder is still wholly recgen's
+
+
 def test_recgen_fmu_refuses_an_edited_source_and_an_absent_variant(build_dir, tmp_path, capsys):
     edited = tmp_path / "q31"
     shutil.copytree(build_dir / "q31", edited)

@@ -92,7 +92,16 @@ def _verified_files(vd) -> dict[str, str]:
 
 
 def _default_output(directory: str) -> Path:
+    """``<DIR>_fmu`` beside DIR; beside its parent when that is recgen's (a build folder).
+
+    Never inside a recgen folder: a file recgen did not list there would make the
+    next ``recgen build`` or ``generate`` refuse to replace it.
+    """
+    from recgen.atomic import is_recgen_output
+
     here = Path(directory).resolve()
+    if (here / "manifest.json").is_file() and is_recgen_output(here.parent):
+        here = here.parent
     return here.parent / f"{here.name}_fmu"
 
 
