@@ -12,7 +12,9 @@ set at t_k, doStep(t_k, T), y[k] read at t_k + T. A step other than T is refused
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
+import json
 import shutil
 import subprocess
 import zipfile
@@ -189,6 +191,16 @@ def test_recgen_fmu_writes_the_same_bytes_as_the_build(build_dir, tmp_path):
         "lab_15hp_rec_q15.fmu",
     ]
     assert not (out / "fmi2").exists()
+    with contextlib.redirect_stdout(io.StringIO()) as printed:
+        assert main(["fmu", str(build_dir), "-o", str(out), "--variant", "q15", "--json"]) == 0
+    record = json.loads(printed.getvalue())
+    assert record == {**json.loads((out / "fmu.json").read_text()), "directory": str(out)}
+    assert record["command"] == "recgen fmu" and record["variants"] == ["q15"]
+    assert sorted(record["files"]) == sorted(
+        f"fmi{v}/lab_15hp_{r}_q15.fmu" for v in "23" for r in ("notch", "rec")
+    )
+    for name, digest in record["files"].items():
+        assert hashlib.sha256((out / name).read_bytes()).hexdigest() == digest
     for p in (out / "fmi3").iterdir():
         assert p.read_bytes() == (build_dir / "fmu/fmi3" / p.name).read_bytes()
 

@@ -1,4 +1,4 @@
-"""``recgen fmu DIR [--fmi 2|3] [--variant V] [-o OUT]``: co-simulation source FMUs.
+"""``recgen fmu DIR [--fmi 2|3] [--variant V] [-o OUT] [--json]``: co-simulation source FMUs.
 
 DIR is a folder written by ``recgen build`` or ``recgen generate`` (one variant
 folder, or the folder holding them). Per filter and variant one FMI 2.0 and
@@ -46,6 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "-o", "--output", metavar="OUT", default=None, help="output folder (default: <DIR>_fmu)"
     )
+    p.add_argument("--json", action="store_true", help="print fmu.json (and where) as JSON")
     from recgen.progress import add_quiet_argument
 
     add_quiet_argument(p)  # accepted on every command; this one prints no progress lines
@@ -128,6 +129,11 @@ def run(args: argparse.Namespace) -> int:
     }
     files[FMU_MARKER] = json.dumps(record, indent=2, sort_keys=True) + "\n"
     path = write_tree(target, files)
+    if args.json:
+        from recgen.jsonout import print_json
+
+        print_json({**record, "directory": str(path)})
+        return EXIT_OK
     n = len(files) - 1
     print(f"recgen fmu: {n} FMU{'s' if n != 1 else ''} in {path}")
     for name in sorted(files):
