@@ -32,6 +32,9 @@ __all__ = [
     "folder_fmus",
     "build_fmus",
     "zip_bytes",
+    "source_fmu",
+    "variable",
+    "guid_of",
 ]
 
 #: The FMI versions written: "2" (FMI 2.0) and "3" (FMI 3.0).
@@ -121,6 +124,41 @@ def _range(lo: float, hi: float) -> str:
     return f' min="{lo!r}" max="{hi!r}"'
 
 
+def _attr(text: str) -> str:
+    """``text`` escaped for an XML attribute."""
+    return escape(text, {'"': "&quot;"})
+
+
+def variable(
+    name: str,
+    vr: int,
+    causality: str,
+    description: str,
+    *,
+    kind: str = "Real",
+    start: str | None = None,
+    unit: str | None = None,
+    value_range: str = "",
+) -> dict:
+    """One model variable as the modelDescription templates render it (FMI 2 and 3)."""
+    fmi3 = {"Real": "Float64", "Boolean": "Boolean"}[kind]
+    independent = causality == "independent"
+    return {
+        "name": name,
+        "vr": vr,
+        "index": vr + 1,  # FMI 2 ModelStructure indexes: the variables are in vr order
+        "causality": causality,
+        "variability": "continuous" if independent else "discrete",
+        "initial": "exact" if causality == "output" else None,
+        "description": _attr(description),
+        "fmi2_type": kind,
+        "fmi3_type": fmi3,
+        "start": start,
+        "unit": unit,
+        "range": value_range,
+    }
+
+
 def _context(ifc: _Interface, fmi: str, wrapper: str, sources: list[str], guid: str) -> dict:
     """Every string the templates render (the templates hold no decisions)."""
     e = ifc.entry
@@ -137,6 +175,7 @@ def _context(ifc: _Interface, fmi: str, wrapper: str, sources: list[str], guid: 
         else f" converted to {ifc.ctype}"
     )
     ctx = {
+        "core_template": "fmu_core.c.j2",
         "version": __version__,
         "fmi": fmi,
         "wrapper": wrapper,
@@ -155,36 +194,44 @@ def _context(ifc: _Interface, fmi: str, wrapper: str, sources: list[str], guid: 
         "output_full_scale": repr(float(ofs)),
         "bypass": ifc.bypass,
         "bypass_text": bypass_text,
-        "description": escape(
+        "description": _attr(
             f"recgen {e.role or 'filter'} {e.name}, variant {ifc.variant}: one doStep of "
             f"{e.sample_time!r} s is one sample of the firmware (u[k] set at t_k, y[k] read "
-            f"at t_k + T); coefficient CRC-32 0x{e.crc32:08X}",
-            {'"': "&quot;"},
+            f"at t_k + T); coefficient CRC-32 0x{e.crc32:08X}"
         ),
-        "u_description": escape(
-            f"filter input u[k], pu; full scale +-{ifs!r} pu ({ifc.words_text(ifs)}),{fixed_note}",
-            {'"': "&quot;"},
+        "u_description": (
+            f"filter input u[k], pu; full scale +-{ifs!r} pu ({ifc.words_text(ifs)}),{fixed_note}"
         ),
-        "y_description": escape(
+        "y_description": (
             f"filter output y[k], pu, available after the step from t_k; full scale "
             f"+-{ofs!r} pu ({ifc.words_text(ofs)})"
             + ("" if lim is None else f"; limited to +-{lim!r} pu")
-            + f"; 0 before the first step; {bypass_text} while enable is false",
-            {'"': "&quot;"},
+            + f"; 0 before the first step; {bypass_text} while enable is false"
         ),
-        "enable_description": escape(
+        "enable_description": (
             f"true: the filter runs; false: it is held and y is {bypass_text}; the first "
-            "step with enable true restarts it (see init_steady)",
-            {'"': "&quot;"},
+            "step with enable true restarts it (see init_steady)"
         ),
-        "init_steady_description": escape(
+        "init_steady_description": (
             f"read when the filter (re)starts: true starts it from {e.name}_init_steady(u) "
-            f"(bumpless), false from {e.name}_init (zero state)",
-            {'"': "&quot;"},
+            f"(bumpless), false from {e.name}_init (zero state)"
         ),
         "u_range": _range(-float(ifs), float(ifs)),
         "y_range": "" if lim is None else _range(-lim, lim),
     }
+    ctx["variables"] = [
+        variable("time", 0, "independent", "simulation time", unit="s"),
+        variable(
+            "u", 1, "input", ctx["u_description"], start="0", unit="pu", value_range=ctx["u_range"]
+        ),
+        variable("enable", 2, "input", ctx["enable_description"], kind="Boolean", start="true"),
+        variable(
+            "init_steady", 3, "input", ctx["init_steady_description"], kind="Boolean", start="false"
+        ),
+        variable(
+            "y", 4, "output", ctx["y_description"], start="0", unit="pu", value_range=ctx["y_range"]
+        ),
+    ]
     if ifc.fixed:
         bits = _WORDS[ifc.variant][0]
         ctx.update(
@@ -195,7 +242,7 @@ def _context(ifc: _Interface, fmi: str, wrapper: str, sources: list[str], guid: 
     return ctx
 
 
-def _guid(model_identifier: str, texts: Iterable[str]) -> str:
+def guid_of(model_identifier: str, texts: Iterable[str]) -> str:
     """A GUID that names these sources: the sha256 of the identifier, recgen's version and C."""
     h = hashlib.sha256(f"{model_identifier}|{__version__}".encode())
     for text in texts:
@@ -212,8 +259,6 @@ def filter_fmu(
     ``files`` holds the folder's texts by name: at least the filter's header and
     source and the runtime headers the manifest lists.
     """
-    from recgen.codegen.emit import environment
-
     if fmi not in FMI_VERSIONS:
         raise InputError(f"--fmi {fmi!r} is unknown: use 2 or 3")
     ifc = _Interface(entry, record.variant, record.drive or "")
@@ -225,18 +270,31 @@ def filter_fmu(
             f"{record.variant}: {', '.join(missing)} missing from the folder: "
             "regenerate it with 'recgen generate'"
         )
-    sources = [wrapper, entry.source]
+    guid = guid_of(ifc.model_identifier, (files[n] for n in copied))
+    ctx = _context(ifc, fmi, wrapper, [wrapper, entry.source], guid)
+    return source_fmu(fmi, ctx, {n: files[n] for n in copied})
+
+
+def source_fmu(fmi: str, ctx: Mapping, copied: Mapping[str, str]) -> bytes:
+    """A source FMU (zip bytes): ``copied`` into ``sources/``, the wrapper and the XML.
+
+    ``ctx`` is the templates' context: ``wrapper`` (its file name), ``sources``
+    (the files to compile), ``core_template`` (the core the wrapper includes),
+    ``variables`` (:func:`variable`) and the model's names and step.
+    """
+    from recgen.codegen.emit import environment
+
     env = environment()
-    guid = _guid(ifc.model_identifier, (files[n] for n in copied))
-    ctx = _context(ifc, fmi, wrapper, sources, guid)
-    entries = {f"sources/{n}": files[n].encode("utf-8") for n in copied}
-    entries[f"sources/{wrapper}"] = env.get_template(f"fmu_fmi{fmi}.c.j2").render(ctx).encode()
+    entries = {f"sources/{n}": text.encode("utf-8") for n, text in copied.items()}
+    entries[f"sources/{ctx['wrapper']}"] = (
+        env.get_template(f"fmu_fmi{fmi}.c.j2").render(ctx).encode("utf-8")
+    )
     entries["modelDescription.xml"] = (
-        env.get_template(f"fmu_model_fmi{fmi}.xml.j2").render(ctx).encode()
+        env.get_template(f"fmu_model_fmi{fmi}.xml.j2").render(ctx).encode("utf-8")
     )
     if fmi == "3":
         entries["sources/buildDescription.xml"] = (
-            env.get_template("fmu_build_fmi3.xml.j2").render(ctx).encode()
+            env.get_template("fmu_build_fmi3.xml.j2").render(ctx).encode("utf-8")
         )
     return zip_bytes(entries)
 

@@ -44,7 +44,8 @@ def build_dir(lab_build) -> Path:
 
 
 def _fmus(build_dir: Path) -> list[Path]:
-    return sorted((build_dir / "fmu").glob("fmi?/*.fmu"))
+    """The filter FMUs of the build (the drive FMU is tested on its own)."""
+    return sorted(p for p in (build_dir / "fmu").glob("fmi?/*.fmu") if p.stem != "lab_15hp_drive")
 
 
 def _compile(unzipdir: Path, cc: str) -> None:
@@ -138,13 +139,13 @@ def _run(unzipdir: Path, u, enable, init_steady, T: float, step: float | None = 
 
 
 def test_build_writes_an_fmi2_and_an_fmi3_fmu_per_filter_and_variant(build_dir):
-    names = {f"{p.parent.name}/{p.name}" for p in _fmus(build_dir)}
+    names = {p.relative_to(build_dir / "fmu").as_posix() for p in build_dir.glob("fmu/*/*")}
     want = {
         f"fmi{v}/lab_15hp_{role}_{var}.fmu"
         for v in ("2", "3")
         for role in ("rec", "notch")
         for var in VARIANTS
-    }
+    } | {"fmi2/lab_15hp_drive.fmu", "fmi3/lab_15hp_drive.fmu"}
     assert names == want
     with zipfile.ZipFile(build_dir / "fmu/fmi3/lab_15hp_rec_q31.fmu") as zf:
         listed = sorted(zf.namelist())
@@ -163,7 +164,9 @@ def test_build_writes_an_fmi2_and_an_fmi3_fmu_per_filter_and_variant(build_dir):
 
 
 def test_fmpy_finds_no_problem_in_any_fmu(build_dir):
-    for fmu in _fmus(build_dir):
+    fmus = sorted((build_dir / "fmu").glob("fmi?/*.fmu"))
+    assert len(fmus) == 18
+    for fmu in fmus:
         assert validate_fmu(str(fmu)) == [], fmu
 
 
@@ -306,3 +309,63 @@ def test_a_step_other_than_the_sample_time_is_refused(build_dir, compiled, fmi, 
         out = capsys.readouterr().out
         assert "refused: the communication step size must be the filter's sample time" in out
         assert f"{step!r}" in out
+
+
+# --------------------------------------------------------------------------- the drive FMU
+
+
+@pytest.fixture(scope="module")
+def load_step_trace():
+    """``recgen simulate``'s load step with the f64 REC in the loop (the C kernel)."""
+    from recgen.config import load_config
+    from recgen.resources import example_config
+    from recgen.simulate.runner import run_scenario
+
+    drive = load_config(example_config("lab_15hp"))
+    return run_scenario(drive, "load_step", compensation="rec", variant="f64").columns
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_drive_fmu_load_step_equals_recgen_simulate(build_dir, tmp_path, load_step_trace, fmi):
+    """Speed reference and load torque in per plant step: the trace, number for number."""
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    cc = shutil.which("gcc") or shutil.which("clang")
+    if cc is None:
+        pytest.skip("no C compiler (gcc or clang) to compile the FMU: install gcc")
+    d = tmp_path / "drive"
+    with zipfile.ZipFile(build_dir / f"fmu/fmi{fmi}/lab_15hp_drive.fmu") as zf:
+        zf.extractall(d)
+    _compile(d, cc)
+    md = fmpy.read_model_description(str(d))
+    h = float(md.defaultExperiment.stepSize)
+    assert h == 1.0 / 18000.0  # [simulation] plant_rate's default
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    inputs = [vr["speed_reference"], vr["load_torque"]]
+    outputs = [vr["motor_speed"], vr["load_speed"], vr["shaft_torque"]]
+    c = load_step_trace
+    n = len(c["time_s"])
+    cls = FMU2Slave if fmi == "2" else FMU3Slave
+    ident = md.coSimulation.modelIdentifier
+    fmu = cls(guid=md.guid, unzipDirectory=str(d), modelIdentifier=ident, instanceName="drive")
+    fmu.instantiate()
+    if fmi == "2":
+        fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    get = fmu.getReal if fmi == "2" else fmu.getFloat64
+    put = fmu.setReal if fmi == "2" else fmu.setFloat64
+    got = np.zeros((n, 3))
+    got[0] = get(outputs)
+    for k in range(n - 1):  # u[k] at t_k, doStep(t_k, h), the plant at t_k + h
+        put(inputs, [c["speed_reference_pu"][k], c["load_torque_pu"][k]])
+        fmu.doStep(k * h, h)
+        got[k + 1] = get(outputs)
+    with pytest.raises(fmpy.fmi1.FMICallException):  # the plant step only
+        fmu.doStep((n - 1) * h, 2 * h)
+    fmu.terminate()
+    fmu.freeInstance()
+    want = np.column_stack([c["motor_speed_pu"], c["load_speed_pu"], c["shaft_torque_pu"]])
+    assert np.array_equal(got, want), np.max(np.abs(got - want), axis=0)
+    assert np.ptp(want[:, 2]) > 0.4  # the 0.5 pu load step went through the shaft

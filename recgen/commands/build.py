@@ -6,7 +6,8 @@ write the coefficient sheet. The output folder (default ``out/<drive>/``)
 holds one sub-folder of C per variant, ``design.json``, ``verify.json``,
 ``coefficients.csv``, ``coefficients.json``, ``sheet.html``, ``sheet.md`` and
 ``build.json`` (what was built, with the sha256 of every file), and ``fmu/``
-with the FMI 2.0 and 3.0 source FMUs of every filter; it is written
+with the FMI 2.0 and 3.0 source FMUs of every filter and of the closed-loop
+drive; it is written
 atomically, after everything has been computed.
 
 Exit status: 0 designed and verified; 1 a design or verification check
@@ -268,8 +269,10 @@ def run(args: argparse.Namespace) -> int:
             for name, text in vf.items():
                 files[f"{v}/{name}"] = text
         from recgen.fmu import build_fmus  # fmu/fmi2/, fmu/fmi3/: source FMUs (docs/fmu.md)
+        from recgen.simulate.fmu import DRIVE_VARIANT, drive_fmus
 
         files.update(build_fmus(variant_files))
+        files.update(drive_fmus(build, variant_files.get(DRIVE_VARIANT, {})))
         files["design.json"] = design.to_json()
         files["verify.json"] = to_json(report if report is not None else {"reason": reason})
         files["simulation.json"] = simulation_json(simulation)

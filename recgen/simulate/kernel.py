@@ -22,7 +22,7 @@ from cffi import FFI
 from recgen.errors import DesignError, InputError
 from recgen.simulate.loop import EXTRA_COLUMNS, RUNAWAY_PU, TRACE_COLUMNS, LoopInputs, Traces
 
-__all__ = ["run_c", "kernel_source"]
+__all__ = ["run_c", "kernel_source", "kernel_parameters"]
 
 _CDEF = """
 int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, const double *gaps,
@@ -120,12 +120,13 @@ def _matrices(plant) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([np.asarray(b, dtype=float) for b in blocks]))
 
 
-def run_c(inp: LoopInputs, impl, designed, variant: str) -> Traces:
-    """Run the loop in C; same result as :func:`~recgen.simulate.loop.run_python`."""
+def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
+    """(dp, ip, mats, gaps, ripple): the kernel's constant arrays of one run, in its order.
+
+    The drive FMU (:mod:`recgen.simulate.fmu`) bakes the same arrays into its C.
+    """
     from recgen.simulate.filters import ReferenceFilter
 
-    role = None if inp.compensation == "off" else ("rec" if inp.compensation == "rec" else "notch")
-    ffi, lib = _compiled(designed, role, variant)
     p = inp.plant
     sp = inp.speed
     rec0, filt0, tau_sr0 = 0.0, 0.0, inp.v0
@@ -201,6 +202,15 @@ def run_c(inp: LoopInputs, impl, designed, variant: str) -> Traces:
     ripple = np.ascontiguousarray(np.asarray(inp.ripple, dtype=float).reshape(-1))
     if ripple.size == 0:
         ripple = np.zeros(2)
+    return dp, ip, mats, gaps, ripple
+
+
+def run_c(inp: LoopInputs, impl, designed, variant: str) -> Traces:
+    """Run the loop in C; same result as :func:`~recgen.simulate.loop.run_python`."""
+    role = None if inp.compensation == "off" else ("rec" if inp.compensation == "rec" else "notch")
+    ffi, lib = _compiled(designed, role, variant)
+    p = inp.plant
+    dp, ip, mats, gaps, ripple = kernel_parameters(inp, impl)
     cols = TRACE_COLUMNS + EXTRA_COLUMNS
     out = np.zeros(len(cols) * inp.steps)
     vbuf = np.zeros(p.delay_steps + 2)
