@@ -254,10 +254,24 @@ def guid_of(model_identifier: str, texts: Iterable[str]) -> str:
 def filter_fmu(
     record: Manifest, entry: ManifestFilter, files: Mapping[str, str], fmi: str
 ) -> bytes:
-    """The FMU (zip bytes) of one filter of a variant folder, for FMI ``fmi`` ("2" or "3").
+    """The source FMU of one filter of a variant folder.
 
-    ``files`` holds the folder's texts by name: at least the filter's header and
-    source and the runtime headers the manifest lists.
+    Parameters
+    ----------
+    record : Manifest
+        The variant folder's manifest (:func:`recgen.manifest.load_manifest`).
+    entry : ManifestFilter
+        The filter, one of ``record.filters``.
+    files : Mapping of str to str
+        The folder's texts by file name: at least the filter's header and source
+        and the runtime headers the manifest lists.
+    fmi : str
+        ``"2"`` (FMI 2.0) or ``"3"`` (FMI 3.0).
+
+    Returns
+    -------
+    bytes
+        The ``.fmu`` (a deterministic zip).
     """
     if fmi not in FMI_VERSIONS:
         raise InputError(f"--fmi {fmi!r} is unknown: use 2 or 3")
@@ -302,7 +316,22 @@ def source_fmu(fmi: str, ctx: Mapping, copied: Mapping[str, str]) -> bytes:
 def folder_fmus(
     record: Manifest, files: Mapping[str, str], fmi_versions: Iterable[str] = FMI_VERSIONS
 ) -> dict[str, bytes]:
-    """``{"fmi<N>/<drive>_<filter>_<variant>.fmu": zip bytes}`` of every filter of one folder."""
+    """The source FMUs of every filter of one variant folder.
+
+    Parameters
+    ----------
+    record : Manifest
+        The variant folder's manifest.
+    files : Mapping of str to str
+        The folder's texts by file name (see :func:`filter_fmu`).
+    fmi_versions : iterable of str, optional
+        ``"2"``, ``"3"`` or both (the default).
+
+    Returns
+    -------
+    dict of str to bytes
+        ``{"fmi<N>/<drive>_<filter>_<variant>.fmu": zip bytes}``.
+    """
     out = {}
     for fmi in fmi_versions:
         for entry in record.filters:

@@ -35,7 +35,10 @@ PUBLIC_API = (
     "recgen.fixedpoint.realise.implement",
     "recgen.verify.run.verify_directory",
     "recgen.verify.run.verify_variant",
+    "recgen.fmu.filter_fmu",
+    "recgen.fmu.folder_fmus",
     "recgen.simulate.runner.run_scenario",
+    "recgen.simulate.fmu.drive_fmus",
     "recgen.identify.identify",
 )
 

@@ -7,8 +7,7 @@ holds one sub-folder of C per variant, ``design.json``, ``verify.json``,
 ``coefficients.csv``, ``coefficients.json``, ``sheet.html``, ``sheet.md`` and
 ``build.json`` (what was built, with the sha256 of every file), and ``fmu/``
 with the FMI 2.0 and 3.0 source FMUs of every filter and of the closed-loop
-drive; it is written
-atomically, after everything has been computed.
+drive; it is written atomically, after everything has been computed.
 
 Exit status: 0 designed and verified; 1 a design or verification check
 failed (the folder and the sheet are still written and say what failed);

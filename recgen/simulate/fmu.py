@@ -145,7 +145,23 @@ def _shaft_torque0(inputs) -> float:
 def drive_fmus(
     build, files: Mapping[str, str], fmi_versions: Iterable[str] = FMI_VERSIONS
 ) -> dict[str, bytes]:
-    """``{"fmu/fmi<N>/<drive>_drive.fmu": bytes}``; {} without a REC or its f64 ``files``."""
+    """The closed-loop drive FMUs of a build (its REC in f64 in ``recgen simulate``'s loop).
+
+    Parameters
+    ----------
+    build : recgen.record.Build
+        The build record (:func:`recgen.pipeline.make_build`) with the f64 variant.
+    files : Mapping of str to str
+        The f64 variant folder's texts by file name (:func:`recgen.pipeline.emit_variant`).
+    fmi_versions : iterable of str, optional
+        ``"2"``, ``"3"`` or both (the default).
+
+    Returns
+    -------
+    dict of str to bytes
+        ``{"fmu/fmi<N>/<drive>_drive.fmu": zip bytes}``; empty without a REC, without
+        its f64 files, or when the simulation cannot run the drive's load step.
+    """
     if "rec" not in {f.role for f in build.filters} or not files:
         return {}
     try:

@@ -7,7 +7,9 @@ is compiled beside it with the strict flags of :mod:`recgen.verify.build`
 and its ``_step`` is called directly from the loop at its sample time. The
 linear parts come in as the exact ZOH matrices of :mod:`recgen.simulate.plant`;
 nonlinearities (clamps, rate limit, backlash regime, tach floor, A/D) are
-applied per step in C.
+applied per step in C. ``templates/fmu_drive_core.c.j2`` is the same loop in
+step form (the drive FMU, :mod:`recgen.simulate.fmu`): change both together;
+tests/test_fmu.py holds the FMU's load step equal to this kernel's trace.
 """
 
 from __future__ import annotations
