@@ -170,6 +170,22 @@ def test_fmpy_finds_no_problem_in_any_fmu(build_dir):
         assert validate_fmu(str(fmu)) == [], fmu
 
 
+def test_fmpy_validation_would_see_a_broken_description(build_dir, tmp_path):
+    """The check above can fail: the same FMU with its output's ModelStructure entry gone."""
+    src = build_dir / "fmu/fmi2/lab_15hp_rec_q31.fmu"
+    with zipfile.ZipFile(src) as zf:
+        entries = {n: zf.read(n) for n in zf.namelist()}
+    xml = entries["modelDescription.xml"].decode()
+    entries["modelDescription.xml"] = xml.replace(
+        '<Unknown index="5" dependencies=""/>', ""
+    ).encode()
+    broken = tmp_path / "broken.fmu"
+    with zipfile.ZipFile(broken, "w") as zf:
+        for n, data in entries.items():
+            zf.writestr(n, data)
+    assert validate_fmu(str(broken)) != []
+
+
 def test_model_description_states_step_units_and_full_scales(build_dir):
     for fmi in ("2", "3"):
         md = fmpy.read_model_description(str(build_dir / f"fmu/fmi{fmi}/lab_15hp_rec_q31.fmu"))
