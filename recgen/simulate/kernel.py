@@ -7,7 +7,9 @@ is compiled beside it with the strict flags of :mod:`recgen.verify.build`
 and its ``_step`` is called directly from the loop at its sample time. The
 linear parts come in as the exact ZOH matrices of :mod:`recgen.simulate.plant`;
 nonlinearities (clamps, rate limit, backlash regime, tach floor, A/D) are
-applied per step in C.
+applied per step in C. ``templates/fmu_drive_core.c.j2`` is the same loop in
+step form (the drive FMU, :mod:`recgen.simulate.fmu`): change both together;
+tests/test_fmu.py holds the FMU's load step equal to this kernel's trace.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from cffi import FFI
 from recgen.errors import DesignError, InputError
 from recgen.simulate.loop import EXTRA_COLUMNS, RUNAWAY_PU, TRACE_COLUMNS, LoopInputs, Traces
 
-__all__ = ["run_c", "kernel_source"]
+__all__ = ["run_c", "kernel_source", "kernel_parameters"]
 
 _CDEF = """
 int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, const double *gaps,
@@ -120,12 +122,13 @@ def _matrices(plant) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([np.asarray(b, dtype=float) for b in blocks]))
 
 
-def run_c(inp: LoopInputs, impl, designed, variant: str) -> Traces:
-    """Run the loop in C; same result as :func:`~recgen.simulate.loop.run_python`."""
+def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
+    """(dp, ip, mats, gaps, ripple): the kernel's constant arrays of one run, in its order.
+
+    The drive FMU (:mod:`recgen.simulate.fmu`) bakes the same arrays into its C.
+    """
     from recgen.simulate.filters import ReferenceFilter
 
-    role = None if inp.compensation == "off" else ("rec" if inp.compensation == "rec" else "notch")
-    ffi, lib = _compiled(designed, role, variant)
     p = inp.plant
     sp = inp.speed
     rec0, filt0, tau_sr0 = 0.0, 0.0, inp.v0
@@ -201,6 +204,15 @@ def run_c(inp: LoopInputs, impl, designed, variant: str) -> Traces:
     ripple = np.ascontiguousarray(np.asarray(inp.ripple, dtype=float).reshape(-1))
     if ripple.size == 0:
         ripple = np.zeros(2)
+    return dp, ip, mats, gaps, ripple
+
+
+def run_c(inp: LoopInputs, impl, designed, variant: str) -> Traces:
+    """Run the loop in C; same result as :func:`~recgen.simulate.loop.run_python`."""
+    role = None if inp.compensation == "off" else ("rec" if inp.compensation == "rec" else "notch")
+    ffi, lib = _compiled(designed, role, variant)
+    p = inp.plant
+    dp, ip, mats, gaps, ripple = kernel_parameters(inp, impl)
     cols = TRACE_COLUMNS + EXTRA_COLUMNS
     out = np.zeros(len(cols) * inp.steps)
     vbuf = np.zeros(p.delay_steps + 2)
