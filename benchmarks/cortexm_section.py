@@ -60,7 +60,8 @@ def cortexm_lines(impls: dict, sha: str, sdist: Path) -> tuple[list[str], dict]:
         f"a block. `step`: one whole call per sample (`_step`; CMSIS: `blockSize = 1`), "
         f"averaged over {BLOCKS[0]} samples: the cost per control interrupt.",
         "recgen: the generated filter with recgen's strict flags at `-O2` and `-O3`; code "
-        "bytes = `text` of the filter's object (code and coefficient table). CMSIS-DSP "
+        "bytes = `text` of the filter's object (code and coefficient table; "
+        "without the CRC self-test `<prefix>_coeff_crc32()`, `-DRECGEN_NO_COEFF_CRC`). CMSIS-DSP "
         "1.10.3 from the sources in the PyPI `cmsisdsp` sdist, " + BUILDS_DOC + "; code "
         "bytes = the kernel and its init function (shared by every filter; each filter adds "
         "its coefficients, 5 words per section, and state).",
@@ -261,7 +262,8 @@ def goal_table_lines(rows: dict, errors: dict, impls: dict, plans: dict) -> list
         "strict -O2: its default plan, and the cheapest precision plan on that core "
         "(`benchmarks/results_plans.md` explains the plans; a `[precision]` budget in the "
         "drive file chooses one) whose error is no larger than this build's ('none' when no "
-        "plan is that accurate). Code bytes: recgen's filter object (code and table); CMSIS's "
+        "plan is that accurate). Code bytes: recgen's filter object (code and table, "
+        "without the CRC self-test); CMSIS's "
         "kernel and init function, shared by every filter, plus this filter's coefficient "
         "table.",
         "",

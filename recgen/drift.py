@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import difflib
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from recgen.errors import InputError
+from recgen.fixedpoint.formats import OUTPUT_WORDS, SECTION_WORDS, table_crc32
 from recgen.manifest import manifest_problem
 from recgen.names import VARIANTS as _VARIANTS
 
@@ -133,29 +135,145 @@ def _filters(manifest: dict) -> dict[str, dict]:
     }
 
 
-def _compare_manifests(variant: str, old: dict, new: dict, drift: Drift) -> None:
-    """CRCs and coefficient words, filter by filter."""
+#: ``static const <type> <prefix>_coeff[N] = {``: where the generated table starts.
+_TABLE_START = re.compile(r"^static const \w+ \w+_coeff\[\d+\] = \{$")
+_TABLE_ROW = re.compile(r"^\s+(.+?),\s*/\*")
+
+
+def _table(text: str | None) -> list[tuple[int, str]] | None:
+    """(1-based line, literal) of each word of the C's coefficient table; None if none found."""
+    if text is None:
+        return None
+    lines = text.splitlines()
+    start = next((i for i, line in enumerate(lines) if _TABLE_START.match(line)), None)
+    if start is None:
+        return None
+    rows = []
+    for i in range(start + 1, len(lines)):
+        if lines[i].startswith("};"):
+            return rows
+        m = _TABLE_ROW.match(lines[i])
+        if m is None:
+            return None
+        rows.append((i + 1, m.group(1).strip()))
+    return None
+
+
+def _word(literal: str, variant: str) -> int | float | str:
+    """The number a table literal holds (the text itself when it is not one recgen writes)."""
+    try:
+        if variant in ("q31", "q15"):
+            return -(2**31) if literal == "(-2147483647 - 1)" else int(literal)
+        return float.fromhex(literal.removesuffix("f"))
+    except ValueError:
+        return literal
+
+
+def _slot(index: int, count: int, variant: str) -> tuple[str, str]:
+    """(section, name) of table word ``index`` in a table of ``count`` words."""
+    fixed = variant in ("q31", "q15")
+    n_sections = (count - OUTPUT_WORDS[variant]) // SECTION_WORDS
+    if index < SECTION_WORDS * n_sections:
+        k, j = divmod(index, SECTION_WORDS)
+        return f"s{k}", ("b0", "b1", "b2", "a1", "a2", "shift" if fixed else "dc_gain")[j]
+    return "out", ("output_gain", "output_shift")[index - SECTION_WORDS * n_sections]
+
+
+def _table_crc(words: list, variant: str) -> int | None:
+    """CRC-32 the C's ``<prefix>_coeff_crc32()`` computes over these words (None: unreadable)."""
+    if any(isinstance(w, str) for w in words):
+        return None
+    n_sections = (len(words) - OUTPUT_WORDS[variant]) // SECTION_WORDS
+    if n_sections * SECTION_WORDS + OUTPUT_WORDS[variant] != len(words) or not n_sections:
+        return None
+    try:
+        return table_crc32(variant, n_sections, words)
+    except (ValueError, OverflowError, ArithmeticError):
+        return None
+
+
+def _compare_tables(
+    variant: str, name: str, path: str, old_text: str | None, new_text: str, drift: Drift
+) -> tuple[set[tuple[str, str]], int | None] | None:
+    """Each changed word of one filter's C table (file, line, old, new) and the old table's CRC.
+
+    Returns the (section, name) slots compared and the committed table's CRC, or None
+    when either table cannot be read (then the manifests' words are compared instead).
+    """
+    old_rows, new_rows = _table(old_text), _table(new_text)
+    if old_rows is None or new_rows is None:
+        return None
+    old_words = [_word(lit, variant) for _, lit in old_rows]
+    new_words = [_word(lit, variant) for _, lit in new_rows]
+    slots = set()
+    for i in range(max(len(old_words), len(new_words))):
+        size = len(old_words) if i < len(old_words) else len(new_words)
+        section, coeff = _slot(i, size, variant)
+        slots.add((section, coeff))
+        o = old_words[i] if i < len(old_words) else None
+        n = new_words[i] if i < len(new_words) else None
+        if o != n or type(o) is not type(n):
+            drift.coefficients.append(
+                {
+                    "filter": name,
+                    "variant": variant,
+                    "file": path,
+                    "line": old_rows[i][0] if i < len(old_rows) else None,
+                    "section": section,
+                    "name": coeff,
+                    "old": o,
+                    "new": n,
+                }
+            )
+    return slots, _table_crc(old_words, variant)
+
+
+def _compare_manifests(
+    variant: str,
+    old: dict,
+    new: dict,
+    drift: Drift,
+    texts: dict[str, tuple[str | None, str]] | None = None,
+    prefix: str = "",
+) -> None:
+    """CRCs and coefficient words, filter by filter.
+
+    ``texts`` ({source file: (committed text, regenerated text)}): the C tables are
+    compared word by word, so an edited word in a committed ``.c`` shows even when its
+    manifest was left alone; the CRC ``old`` is then what the committed table computes.
+    """
     of, nf = _filters(old), _filters(new)
     for name in sorted(set(of) | set(nf)):
         o, n = of.get(name, {}), nf.get(name, {})
-        if o.get("crc32") != n.get("crc32"):
+        source = n.get("source") or o.get("source")
+        found = None
+        if texts and isinstance(source, str) and source in texts:
+            found = _compare_tables(variant, name, f"{prefix}{source}", *texts[source], drift)
+        slots, table_crc = found if found else (set(), None)
+        old_crc = table_crc if table_crc is not None else o.get("crc32")
+        if old_crc != n.get("crc32") or o.get("crc32") != n.get("crc32"):
             drift.crc.append(
                 {
                     "filter": name,
                     "variant": variant,
-                    "old": _hex(o.get("crc32")),
+                    "old": _hex(old_crc),
                     "new": _hex(n.get("crc32")),
+                    "manifest": _hex(o.get("crc32")),
                 }
             )
         ow = _words(o.get("implementation") or {})
         nw = _words(n.get("implementation") or {})
         for key in sorted(set(ow) | set(nw)):
+            section, _, coeff = key.partition(".")
+            if (section, coeff) in slots:  # the C-table comparison looked at it
+                continue
             if ow.get(key) != nw.get(key):
-                section, _, coeff = key.partition(".")
                 drift.coefficients.append(
                     {
                         "filter": name,
                         "variant": variant,
+                        "file": f"{prefix}manifest.json",
+                        "line": None,
                         "section": section,
                         "name": coeff,
                         "old": ow.get(key),
@@ -223,7 +341,12 @@ def check_folder(drive, folder: str | Path) -> Drift:
             )
     for prefix, m in committed.items():
         new = json.loads(fresh[f"{prefix}manifest.json"])
-        _compare_manifests(m["variant"], m, new, drift)
+        texts = {}
+        for f in new.get("filters") or []:
+            src = f.get("source") if isinstance(f, dict) else None
+            if isinstance(src, str) and f"{prefix}{src}" in fresh:
+                texts[src] = (_read_text(folder / f"{prefix}{src}"), fresh[f"{prefix}{src}"])
+        _compare_manifests(m["variant"], m, new, drift, texts, prefix)
     known = set(fresh) | listed
     drift.ignored = sorted(
         p.relative_to(folder).as_posix()
@@ -231,6 +354,13 @@ def check_folder(drive, folder: str | Path) -> Drift:
         if p.is_file() and p.relative_to(folder).as_posix() not in known
     )
     return drift
+
+
+def _read_text(path: Path) -> str | None:
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
 
 
 def to_text(drift: Drift) -> str:
@@ -249,8 +379,9 @@ def to_text(drift: Drift) -> str:
     for c in drift.crc:
         out.append(f"  CRC-32 {c['filter']} [{c['variant']}]: committed {c['old']}, now {c['new']}")
     for c in drift.coefficients:
+        where = f" ({c['file']}:{c['line']})" if c.get("line") else ""
         out.append(
-            f"  coefficient {c['filter']} [{c['variant']}] {c['section']}.{c['name']}: "
+            f"  coefficient {c['filter']} [{c['variant']}] {c['section']}.{c['name']}{where}: "
             f"{c['old']} -> {c['new']}"
         )
     for f in drift.files:

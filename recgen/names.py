@@ -16,6 +16,7 @@ __all__ = [
     "ROLES",
     "VARIANTS",
     "MAX_NAME_LENGTH",
+    "RUNTIME_ABI",
     "c_identifier_problem",
     "check_c_identifier",
 ]
@@ -24,6 +25,9 @@ __all__ = [
 ROLES = ("rec", "notch")
 #: Number formats a filter is emitted in, in canonical order.
 VARIANTS = ("f64", "f32", "q31", "q15")
+#: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error);
+#: part of every coefficient table's CRC header word.
+RUNTIME_ABI = 5
 #: Longest drive name (it prefixes every generated symbol).
 MAX_NAME_LENGTH = 40
 

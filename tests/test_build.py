@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _crc import table_crc
 from _markdown import gfm_problems
 
 from recgen.atomic import write_tree
@@ -126,7 +127,9 @@ def test_sheet_integers_and_crcs_equal_the_c(built):
             vals = [_c_float(w) for w in words]
             assert [float(r["value"]) for r in mine] == vals
             data = np.asarray(vals, dtype="<f8" if v == "f64" else "<f4").tobytes()
-        assert zlib.crc32(data) == crc  # the C's #define is the CRC of its own table
+        # the C's #define is the CRC of the header word and its own table
+        assert table_crc(v, ints if v in ("q31", "q15") else vals) == crc
+        assert zlib.crc32(data) != crc  # the header word is part of it
         assert {r["table_crc32"] for r in mine} == {f"0x{crc:08X}"}
         for text in (html, md):
             assert f"0x{crc:08X}" in text

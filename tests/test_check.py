@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _crc import table_crc
 from cinfra import require
 from scipy import signal
 
@@ -205,3 +206,43 @@ def test_generate_json_names_what_was_written(committed, tmp_path, capsys):
     for name, digest in rec["files"].items():
         assert hashlib.sha256((out / name).read_bytes()).hexdigest() == digest
     assert sorted(rec["files"]) == sorted(p.name for p in out.iterdir())
+
+
+def test_one_edited_word_is_listed_with_file_line_and_crc(work, capsys):
+    """One LSB of one table word: check names that word (file, line, old, new) and the CRC
+    the edited table computes (zlib over the header word and the words, independently)."""
+    c_file = work / "lab_15hp_rec.c"
+    lines = c_file.read_text().splitlines(keepends=True)
+    at = next(i for i, line in enumerate(lines) if "/* s0 b1 = " in line)
+    literal = lines[at].split(",")[0].strip()
+    value = float.fromhex(literal.removesuffix("f"))
+    edited = float(np.nextafter(np.float32(value), np.float32(np.inf)))
+    lines[at] = lines[at].replace(literal, float(edited).hex() + "f", 1)
+    c_file.write_text("".join(lines))
+    status, rep = _check(capsys, str(LAB), str(work))
+    assert status == 1 and [f["path"] for f in rep["files"]] == ["lab_15hp_rec.c"]
+    assert rep["coefficients"] == [
+        {
+            "filter": "lab_15hp_rec",
+            "variant": "f32",
+            "file": "lab_15hp_rec.c",
+            "line": at + 1,
+            "section": "s0",
+            "name": "b1",
+            "old": edited,
+            "new": value,
+        }
+    ]
+    manifest = json.loads((work / "manifest.json").read_text())
+    rec = next(f for f in manifest["filters"] if f["name"] == "lab_15hp_rec")
+    words = _table_words(c_file.read_text())
+    (crc,) = rep["crc"]
+    assert crc["filter"] == "lab_15hp_rec" and crc["new"] == crc["manifest"]
+    assert crc["new"] == f"0x{rec['crc32']:08X}" != crc["old"]
+    assert crc["old"] == f"0x{table_crc('f32', words):08X}"
+
+
+def _table_words(text: str) -> list[float]:
+    body = text.split("_coeff[", 1)[1].split("= {", 1)[1].split("};", 1)[0]
+    rows = body.strip().splitlines()
+    return [float.fromhex(row.split(",")[0].strip().removesuffix("f")) for row in rows]

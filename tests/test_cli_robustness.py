@@ -443,7 +443,10 @@ CASES = [
 ]
 #: stdout fragments of the exit-1 cases (the report goes to stdout).
 STDOUT = {
-    "verify-source-modified": ["files: lab_15hp_rec.c differs from the manifest's sha256", "FAIL"],
+    "verify-source-modified": [
+        "files: lab_15hp_rec.c differs from its manifest: regenerate or restore",
+        "FAIL",
+    ],
     "verify-source-missing": ["files: lab_15hp_notch.c is missing", "FAIL"],
 }
 

@@ -9,6 +9,7 @@ import zlib
 import numpy as np
 import pytest
 from _arith_cases import ALL, lab_notch, lab_rec, notch
+from _crc import table_crc
 from scipy import signal
 
 from recgen.discrete import discretize, to_sos
@@ -151,7 +152,8 @@ def test_json_round_trip_and_crc(variant):
     assert back == impl
     fmt = {"f64": "d", "f32": "f"}.get(variant, "i")
     words = impl.coefficient_words()
-    assert impl.crc32 == zlib.crc32(struct.pack(f"<{len(words)}{fmt}", *words))
+    assert impl.crc32 == table_crc(variant, words)
+    assert impl.crc32 != zlib.crc32(struct.pack(f"<{len(words)}{fmt}", *words))  # + header
     assert len(impl.coefficient_table()) == len(words)
 
 

@@ -6,12 +6,11 @@ import hashlib
 import importlib.metadata
 import json
 import re
-import struct
 import subprocess
-import zlib
 from pathlib import Path
 
 import pytest
+from _crc import table_crc
 
 from recgen.cli import main
 from recgen.resources import example_config
@@ -96,12 +95,11 @@ def _crc_from_impl(d: dict) -> int:
     words.append(d["output_gain"])
     if fixed:
         words.append(d["output_shift"])
-    fmt = {"f64": "d", "f32": "f"}.get(d["variant"], "i")
-    return zlib.crc32(struct.pack("<" + fmt * len(words), *words)) & 0xFFFFFFFF
+    return table_crc(d["variant"], words)
 
 
 def test_manifest_crc_matches_table(two_runs):
-    """The manifest's crc32 is zlib.crc32 of the little-endian coefficient table it describes."""
+    """The manifest's crc32 is zlib.crc32 of the header word and the table it describes."""
     for v in ("f64", "f32", "q31", "q15"):
         m = json.loads((two_runs[0] / v / "manifest.json").read_text())
         for f in m["filters"]:

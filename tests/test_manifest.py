@@ -15,11 +15,11 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _crc import table_crc
 
 from recgen.cli import main
 from recgen.manifest import JSON_SCHEMA, MANIFEST_SCHEMA_VERSION, json_schema_text, load_manifest
@@ -61,7 +61,7 @@ def test_reader_gives_the_typed_record_of_the_c(lab_generate):
             dtype = {"f64": "<f8", "f32": "<f4"}.get(v, "<i4")
             rows = impl.table_rows()
             words = np.asarray([r.word for r in rows], dtype=dtype)
-            assert zlib.crc32(words.tobytes()) & 0xFFFFFFFF == int(crc.group(1), 16) == f.crc32
+            assert table_crc(v, list(words)) == int(crc.group(1), 16) == f.crc32
             assert np.all(np.abs(f.poles) < 1.0) and f.zeros.dtype == complex
 
 

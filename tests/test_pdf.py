@@ -59,7 +59,7 @@ def test_page_one_is_the_technician_summary(printed):
     assert "Coefficient sheet" not in first  # the sheet proper starts on page 2
     for crc in {r["table_crc32"] for r in rows}:
         assert crc in first
-    assert "LAB_15HP_NOTCH_COEFF_CRC32" in first and "p1658 = 45.35916 Hz" in first
+    assert "lab_15hp_notch_coeff_crc32()" in first and "p1658 = 45.35916 Hz" in first
     assert text(2, 2).lstrip().startswith("Coefficient sheet: lab_15hp")
 
 

@@ -16,11 +16,11 @@ import io
 import json
 import math
 import re
-import zlib
 
 import jinja2
 import numpy as np
 import pytest
+from _crc import DTYPE, table_crc
 from _markdown import gfm_problems
 from scipy import signal
 
@@ -124,7 +124,7 @@ def test_csv_integers_are_the_q_format_words(build):
                 assert r["q_format"] == f"Q{31 - int(r['frac_bits'])}.{r['frac_bits']}"
                 assert -(2**31) <= int(r["integer"]) < 2**31
         ints = [int(r["integer"]) for r in mine]
-        crc = zlib.crc32(np.asarray(ints, dtype="<i4").tobytes())
+        crc = table_crc(variant, ints)
         assert {r["table_crc32"] for r in mine} == {f"0x{crc:08X}"}
 
 
@@ -134,7 +134,8 @@ def test_float_crc_is_over_ieee_bytes(build):
     for variant, dtype in (("f64", "<f8"), ("f32", "<f4")):
         mine = [r for r in rows if r["variant"] == variant]
         values = [float(r["value"]) for r in mine]
-        crc = zlib.crc32(np.asarray(values, dtype=dtype).tobytes())
+        assert dtype == DTYPE[variant]
+        crc = table_crc(variant, values)
         assert mine[0]["table_crc32"] == f"0x{crc:08X}"
 
 

@@ -25,16 +25,17 @@ from recgen.verify.subject import StimulusRun, Subject
 TS, IN_FS, OUT_FS = 1e-3, 2.0, 1.0
 
 
-def subject(variant="q31", crc=0x1234ABCD, **header) -> Subject:
+def subject(variant="q31", crc=0x1234ABCD, table=None, **header) -> Subject:
     """A subject whose reference and compiled copies are stand-ins holding header numbers."""
     ref = SimpleNamespace(sample_time=TS, input_full_scale=IN_FS, output_full_scale=OUT_FS)
     values = dict(sample_time_s=TS, input_full_scale_pu=IN_FS, output_full_scale_pu=OUT_FS)
     values.update(header)
+    table = crc if table is None else table  # what <prefix>_coeff_crc32() returned
     copies = (
-        SimpleNamespace(coeff_crc32=crc, **values),
-        SimpleNamespace(coeff_crc32=crc, **values),
+        SimpleNamespace(coeff_crc32=crc, table_crc32=table, **values),
+        SimpleNamespace(coeff_crc32=crc, table_crc32=table, **values),
     )
-    entry = SimpleNamespace(name="lab_15hp_notch", crc32=0x1234ABCD)  # a ManifestFilter
+    entry = SimpleNamespace(name="lab_15hp_notch", source="lab_15hp_notch.c", crc32=0x1234ABCD)
     return Subject(entry, variant, ref, copies, 1000)
 
 
@@ -74,10 +75,24 @@ def test_check_is_frozen_and_its_record_is_plain_json():
 def test_crc32_measures_the_header_against_the_manifest():
     good = fc.crc32(subject())
     assert good.verdict and good.measured == good.bound == 0x1234ABCD
-    bad = fc.crc32(subject(crc=0x0BADF00D))
-    assert not bad.verdict and bad.measured == 0x0BADF00D and bad.bound == 0x1234ABCD
-    assert "0x0badf00d is not the manifest's 0x1234abcd" in bad.sentence
-    assert bad.sentence.startswith("lab_15hp_notch [q31] crc32: ")
+    header = fc.crc32(subject(crc=0x0BADF00D, table=0x1234ABCD))  # only the #define
+    assert not header.verdict and header.measured == header.bound == 0x1234ABCD
+    assert "0x0badf00d is not the manifest's 0x1234abcd" in header.sentence
+    assert header.sentence.startswith("lab_15hp_notch [q31] crc32: ")
+    edited = fc.crc32(subject(table=0x0BADF00D))  # the compiled table computes another
+    assert not edited.verdict and edited.measured == 0x0BADF00D and edited.bound == 0x1234ABCD
+    assert "is 0x0badf00d, the manifest's 0x1234abcd" in edited.sentence
+    assert "lab_15hp_notch.c differs from its manifest: regenerate or restore" in edited.sentence
+    none = fc.crc32(
+        Subject(
+            SimpleNamespace(name="f", source="f.c", crc32=1),
+            "q31",
+            None,
+            (SimpleNamespace(coeff_crc32=1, table_crc32=None),),
+            10,
+        )
+    )
+    assert not none.verdict and "f.c has no f_coeff_crc32()" in none.sentence
 
 
 def test_defines_measure_the_relative_difference():

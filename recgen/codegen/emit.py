@@ -20,9 +20,9 @@ import jinja2
 import numpy as np
 
 from recgen.errors import InputError
-from recgen.fixedpoint.formats import SECTION_WORDS, Implementation
+from recgen.fixedpoint.formats import SECTION_WORDS, TABLE_FORMAT_CODES, Implementation
 from recgen.fixedpoint.inrange import saturation_proof
-from recgen.names import check_c_identifier
+from recgen.names import RUNTIME_ABI, check_c_identifier
 from recgen.resources import c_runtime_dir, templates_dir
 
 __all__ = [
@@ -35,8 +35,6 @@ __all__ = [
     "c_literal",
 ]
 
-#: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error).
-RUNTIME_ABI = 5
 #: Hand-written runtime files copied beside the generated ones.
 RUNTIME_FILES = ("recgen_runtime.h",)
 
@@ -254,6 +252,12 @@ def render_filter(
         "input_full_scale_literal": _decimal_literal(impl.input_full_scale),
         "output_full_scale_literal": _decimal_literal(impl.output_full_scale),
         "crc32_literal": f"0x{impl.crc32:08X}UL",
+        "header_literal": f"0x{impl.table_header:08X}UL",
+        "format_code": TABLE_FORMAT_CODES[impl.variant],
+        "variant": impl.variant,
+        "coeff_is_float": not impl.is_fixed,
+        "crc_bits_ctype": "uint64_t" if impl.variant == "f64" else "uint32_t",
+        "coeff_bytes": 8 if impl.variant == "f64" else 4,
         "num_sections": n,
         "clamp_literal": clamp_literal,
         # _process unrolled (Cortex-M4F: floats, the loop overhead is a tenth of a

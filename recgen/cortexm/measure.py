@@ -31,6 +31,8 @@ __all__ = ["BLOCKS", "Cost", "measure_filter", "outputs_match", "stimulus", "wri
 #: Two block lengths; per-sample figures of ``_process`` are their difference over 128.
 BLOCKS = (32, 160)
 SEED = 20010615
+#: Leaves the CRC self-test out of the measured object: the tables count the filter itself.
+NO_CRC = "-DRECGEN_NO_COEFF_CRC"
 STATE_BYTES = 4096  # upper bound on any filter state; the host build's sizeof is checked
 
 
@@ -50,7 +52,7 @@ class FilterCost:
     opt: str
     step: Cost
     process: Cost
-    text_bytes: int  # code plus coefficient table of the filter's object
+    text_bytes: int  # code plus coefficient table of the filter's object, without the CRC
     bit_exact: bool
 
 
@@ -150,7 +152,10 @@ def run_recgen(
         opt=opt,
         step=Cost(i_step / short, c_step / short),
         process=Cost((i_long - i_short) / d, (c_long - c_short) / d),
-        text_bytes=object_size(src, core, work / "obj", flags=flags, include_dirs=(src.parent,)),
+        # the filter itself: the CRC self-test (<prefix>_coeff_crc32) is left out of the count
+        text_bytes=object_size(
+            src, core, work / "obj", flags=(*flags, NO_CRC), include_dirs=(src.parent,)
+        ),
         bit_exact=False,
     )
     ys = {"process": y_long, "process_short": y_short, "step": y_step}

@@ -94,7 +94,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from recgen.errors import DesignError, InputError
-from recgen.names import VARIANTS
+from recgen.names import RUNTIME_ABI, VARIANTS
 
 __all__ = [
     "VARIANTS",
@@ -104,6 +104,9 @@ __all__ = [
     "SectionImpl",
     "TableRow",
     "Implementation",
+    "TABLE_FORMAT_CODES",
+    "table_header_word",
+    "table_crc32",
     "choose_shift",
     "fit_numerator",
     "NUMERATOR_FLOOR",
@@ -120,10 +123,36 @@ _WORD_BITS = {"q31": 32, "q15": 16}
 _INT32_MAX = 2**31 - 1
 # sum |c| limit: keeps |acc| + |feedback term| (<= 2**31 + 1) + 2**(q-1) below 2**63
 _SUM_LIMIT = 2**32 - 2
+#: Format code of each variant in the low byte of the CRC's header word (never reused).
+TABLE_FORMAT_CODES = {"f64": 1, "f32": 2, "q31": 3, "q15": 4}
 #: Output noise variance (output LSB^2) a feedback must save to be used (~12 % of 1/12).
 FEEDBACK_PAYOFF = 0.01
 #: Smallest numerator factor :func:`fit_numerator` accepts to free one coefficient bit.
 NUMERATOR_FLOOR = 0.7
+
+
+def table_header_word(variant: str, num_sections: int) -> int:
+    """The 32-bit word the CRC covers before the table: format, section count, runtime ABI.
+
+    Bits 0-7 the variant's :data:`TABLE_FORMAT_CODES`, 8-15 the section count,
+    16-31 :data:`~recgen.names.RUNTIME_ABI`: q31 and q15 store the same int32 words
+    for one design, and the header keeps their CRCs apart.
+    """
+    if not 0 < num_sections <= 0xFF:
+        raise DesignError(f"{num_sections} sections do not fit the CRC header's section byte")
+    return TABLE_FORMAT_CODES[variant] | (num_sections << 8) | (RUNTIME_ABI << 16)
+
+
+def table_crc32(variant: str, num_sections: int, words: list) -> int:
+    """CRC-32 (zlib's) of the header word and the table words, both little-endian.
+
+    What ``<prefix>_coeff_crc32()`` computes from the table in memory and what
+    ``<PREFIX>_COEFF_CRC32`` states.
+    """
+    dtype = {"f64": "<f8", "f32": "<f4"}.get(variant, "<i4")
+    head = table_header_word(variant, num_sections).to_bytes(4, "little")
+    body = np.asarray(words, dtype=dtype).tobytes()
+    return zlib.crc32(head + body) & 0xFFFFFFFF
 
 
 @dataclass(frozen=True)
@@ -404,9 +433,14 @@ class Implementation:
         return np.asarray(self.coefficient_words(), dtype=dtype).tobytes()
 
     @property
+    def table_header(self) -> int:
+        """The header word the CRC covers first (:func:`table_header_word`)."""
+        return table_header_word(self.variant, len(self.sections))
+
+    @property
     def crc32(self) -> int:
-        """zlib.crc32 of :meth:`table_bytes`: the C's ``<PREFIX>_COEFF_CRC32``."""
-        return zlib.crc32(self.table_bytes()) & 0xFFFFFFFF
+        """:func:`table_crc32` of the stored table: ``<PREFIX>_COEFF_CRC32``."""
+        return table_crc32(self.variant, len(self.sections), self.coefficient_words())
 
     # ----------------------------------------------------------------- conversions
     def to_word(self, x_pu: np.ndarray) -> np.ndarray:

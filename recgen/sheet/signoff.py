@@ -42,7 +42,7 @@ def technician_context(context: dict) -> dict:
     crcs = [
         {
             "filter": g["filter"],
-            "define": f"{g['filter'].upper()}_COEFF_CRC32",
+            "read_back": f"{g['filter']}_coeff_crc32()",
             "variant": g["variant"],
             "crc32": g["crc32"],
             "sample_time": g["sample_time"],

@@ -170,6 +170,7 @@ def _cdef(filters: list[FilterApi]) -> str:
             f"double recgen_probe_infs_{p}(void);",
             f"double recgen_probe_outfs_{p}(void);",
             f"uint32_t recgen_probe_crc_{p}(void);",
+            f"uint32_t {p}_coeff_crc32(void);",
         ]
     return "\n".join(out)
 
@@ -187,6 +188,8 @@ class CompiledFilter:
     input_full_scale_pu: float
     output_full_scale_pu: float
     coeff_crc32: int
+    #: What ``<prefix>_coeff_crc32()`` computes from the compiled table (None: no such function).
+    table_crc32: int | None = None
 
     def _fn(self, name: str):
         return getattr(self.lib, f"{self.api.prefix}_{name}")
@@ -249,6 +252,15 @@ def _compiler_version(cc: str) -> str:
     """First line of ``cc --version``."""
     out = subprocess.run([cc, "--version"], capture_output=True, text=True, check=False)
     return (out.stdout or out.stderr).splitlines()[0].strip() if (out.stdout or out.stderr) else cc
+
+
+def _table_crc32(lib: object, prefix: str) -> int | None:
+    """``<prefix>_coeff_crc32()`` of the loaded library, None when the C defines none."""
+    try:
+        fn = getattr(lib, f"{prefix}_coeff_crc32")
+    except AttributeError:  # hand-written or older C
+        return None
+    return int(fn())
 
 
 def compile_filters(
@@ -335,5 +347,6 @@ def compile_filters(
             input_full_scale_pu=float(getattr(lib, f"recgen_probe_infs_{p}")()),
             output_full_scale_pu=float(getattr(lib, f"recgen_probe_outfs_{p}")()),
             coeff_crc32=int(getattr(lib, f"recgen_probe_crc_{p}")()),
+            table_crc32=_table_crc32(lib, p),
         )
     return build

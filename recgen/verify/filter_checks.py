@@ -17,6 +17,7 @@ bounds) are in :mod:`recgen.verify.checks`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -35,6 +36,7 @@ __all__ = [
     "files",
     "compiles",
     "crc32",
+    "caused_by_edit",
     "defines",
     "compilers_agree",
     "bit_exact",
@@ -70,7 +72,7 @@ def files(filter_name: str, variant: str, problems: list[str]) -> Check:
         variant,
         "files",
         not problems,
-        "; ".join(problems) + " (sha256 check)",
+        "; ".join(problems) + ": regenerate or restore it (sha256 check)",
         measured=len(problems),
         bound=0,
         formula="files missing or differing from the manifest's sha256",
@@ -95,17 +97,52 @@ def compiles(filter_name: str, variant: str, failed: list[str], built: bool) -> 
 
 
 def crc32(s: Subject) -> Check:
-    """``<PREFIX>_COEFF_CRC32`` of every compiled header equals the manifest's crc32."""
+    """``<prefix>_coeff_crc32()`` and ``<PREFIX>_COEFF_CRC32`` equal the manifest's crc32.
+
+    The function reads the compiled table, so an edited coefficient word shows here
+    (the define alone would not change with it).
+    """
     expected = int(s.entry.crc32)
+    source = getattr(s.entry, "source", f"{s.name}.c")
     c0 = s.compiled[0]
+    tables = [c.table_crc32 for c in s.compiled]
+    bad_table = next((t for t in tables if t is not None and t != expected), None)
+    if any(t is None for t in tables):
+        what = (
+            f"{source} has no {s.name}_coeff_crc32(): {source} differs from its manifest: "
+            "regenerate or restore it"
+        )
+    elif bad_table is not None:
+        what = (
+            f"the compiled table's CRC ({s.name}_coeff_crc32()) is {bad_table:#010x}, the "
+            f"manifest's {expected:#010x}: {source} differs from its manifest: "
+            "regenerate or restore it"
+        )
+    else:
+        what = f"the header's CRC {c0.coeff_crc32:#010x} is not the manifest's {expected:#010x}"
     return s.check(
         "crc32",
-        all(c.coeff_crc32 == expected for c in s.compiled),
-        f"the header's CRC {c0.coeff_crc32:#010x} is not the manifest's {expected:#010x}",
-        measured=c0.coeff_crc32,
+        all(t == expected for t in tables) and all(c.coeff_crc32 == expected for c in s.compiled),
+        what,
+        measured=tables[0],
         bound=expected,
-        formula="CRC-32 of the header's coefficient words == the manifest's crc32",
+        formula=(
+            "CRC-32 of the header word and the compiled coefficient table "
+            "(<prefix>_coeff_crc32()) and <PREFIX>_COEFF_CRC32 == the manifest's crc32"
+        ),
+        details={"define": c0.coeff_crc32},
     )
+
+
+def caused_by_edit(check: Check, filter_name: str, variant: str, files: list[str]) -> Check:
+    """``check`` failed because ``files`` were edited: its sentence says so and names them."""
+    names = " and ".join(files)
+    verb = "differ" if len(files) > 1 else "differs"
+    text = (
+        f"{filter_name} [{variant}] {check.name}: fails because {names} {verb} from its "
+        "manifest: regenerate or restore it (a result of the edit, not of recgen)."
+    )
+    return dataclasses.replace(check, sentence=text)
 
 
 def defines(s: Subject) -> Check:

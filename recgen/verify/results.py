@@ -138,7 +138,7 @@ def make_check(
 MEANING = {
     "files": "the folder is not what recgen generated",
     "compile": "the generated C does not build under the strict flags",
-    "crc32": "the coefficient table in the header is not the one the manifest describes",
+    "crc32": "the coefficient table compiled is not the one the manifest describes",
     "defines": "the header's sample time or full scales disagree with the manifest",
     "compilers_agree": "the C's result depends on the compiler (undefined or "
     "implementation-defined behaviour, or floating-point contraction)",
@@ -152,9 +152,9 @@ MEANING = {
     "was not exercised",
 }
 CHANGE = {
-    "files": "regenerate the folder with recgen generate (do not edit generated files)",
+    "files": "recgen generate writes the folder again; do not edit generated files",
     "compile": "see the compiler log above; report it as a recgen bug with the drive file",
-    "crc32": "regenerate the folder with recgen generate",
+    "crc32": "recgen generate writes the folder again; do not edit generated files",
     "defines": "regenerate the folder with recgen generate",
     "compilers_agree": "report it as a recgen bug with the drive file and both compiler versions",
     "bit_exact": "report it as a recgen bug with the drive file",

@@ -9,7 +9,8 @@ requested compiler under the strict flags, and measures each filter:
 check                  pass rule
 =====================  ======================================================
 files                  sha256 of every file equals the manifest's
-crc32                  ``<PREFIX>_COEFF_CRC32`` equals the manifest's crc32
+crc32                  ``<prefix>_coeff_crc32()`` (the compiled table) and
+                       ``<PREFIX>_COEFF_CRC32`` equal the manifest's crc32
 bit_exact              fixed point: C == integer model on every sample of
                        every stimulus kind (random, steps, impulses, chirp,
                        worst case), each ``samples`` long
@@ -181,16 +182,26 @@ class FilterResult:
             self.failures.append(check.sentence)
 
 
-def _file_checks(vd: VariantDir) -> list[str]:
-    """Manifest sha256 mismatches and missing files (empty when all match)."""
-    problems = []
+def _file_checks(vd: VariantDir) -> dict[str, str]:
+    """{file: problem} of sha256 mismatches and missing files (empty when all match)."""
+    problems = {}
     for name, digest in sorted(vd.record.files.items()):
         path = vd.path / name
         if not path.is_file():
-            problems.append(f"{name} is missing")
+            problems[name] = f"{name} is missing"
         elif hashlib.sha256(path.read_bytes()).hexdigest() != digest:
-            problems.append(f"{name} differs from the manifest's sha256")
+            problems[name] = f"{name} differs from its manifest"
     return problems
+
+
+def _own_problems(entry: ManifestFilter, entries: list, problems: dict[str, str]) -> list[str]:
+    """The file problems that concern ``entry``: its own header and source, and shared files.
+
+    Another filter's edited C is that filter's failure, not this one's.
+    """
+    others = {f for e in entries if e is not entry for f in (e.header, e.source)}
+    own = {entry.header, entry.source}
+    return [p for name, p in problems.items() if name in own or name not in others]
 
 
 def verify_variant(
@@ -251,19 +262,31 @@ def verify_variant(
                 header=entry.header,
                 compilers=[b.compiler_version for b in builds],
             )
-            res.record(fc.files(res.name, variant, file_problems))
+            res.record(fc.files(res.name, variant, _own_problems(entry, entries, file_problems)))
             failed = [n["compiler"] for n in notes if n["status"] == "failed"]
             res.record(fc.compiles(res.name, variant, failed, bool(builds)))
+            edited = [f for f in (entry.source, entry.header) if f in file_problems]
             if builds:
-                _check_filter(res, entry, variant, [b.filters[entry.name] for b in builds], samples)
+                compiled = [b.filters[entry.name] for b in builds]
+                _check_filter(res, entry, variant, compiled, samples, edited)
             results.append(res)
     return results, notes
 
 
 def _check_filter(
-    res: FilterResult, entry: ManifestFilter, variant: str, compiled: list, n: int
+    res: FilterResult,
+    entry: ManifestFilter,
+    variant: str,
+    compiled: list,
+    n: int,
+    edited: list[str] | None = None,
 ) -> None:
-    """Run every numeric check of one filter on each compiled copy, in the report's order."""
+    """Run every numeric check of one filter on each compiled copy, in the report's order.
+
+    ``edited``: this filter's files that differ from the manifest. Then (and when its
+    compiled table's CRC is not the manifest's) a failed numeric check is the edit's
+    consequence, and its sentence names the file instead of asking for a bug report.
+    """
     ref = Reference.from_manifest(entry, variant)
     s = Subject(entry, variant, ref, tuple(compiled), n)
     run = run_stimuli(s)
@@ -274,7 +297,12 @@ def _check_filter(
     if s.fixed:
         found += [fc.overflow_free(s), fc.bounds_hold(s, run), fc.worst_case_reach(s, run)]
     found += [fc.limit_cycle(s), fc.init_steady(s)]
+    cause = list(edited or [])
+    if not found[0].verdict and entry.source not in cause:
+        cause.append(entry.source)  # the compiled table is not the manifest's
     for check in found:
+        if cause and not check.verdict and check.name != "crc32":
+            check = fc.caused_by_edit(check, entry.name, variant, cause)
         res.record(check)
     res.data.update(fc.filter_data(s, run, {c.name: c for c in found}))
 

@@ -5,8 +5,8 @@
  */
 #include "lab_notch_q15.h"
 
-/* Coefficient table in stored order; LAB_NOTCH_Q15_COEFF_CRC32 is the CRC-32 of its
- * little-endian bytes. Per section: b0 b1 b2 a1 a2 (Q(31-shift)) and shift; then the output stage. */
+/* Coefficient table in stored order; LAB_NOTCH_Q15_COEFF_CRC32 is the CRC-32 of
+ * LAB_NOTCH_Q15_COEFF_HEADER and the table, little-endian. Per section: b0 b1 b2 a1 a2 (Q(31-shift)) and shift; then the output stage. */
 static const int32_t lab_notch_q15_coeff[8] = {
     348946360, /* s0 b0 = 0.32498162239789963 (Q1.30) */
     -669740881, /* s0 b1 = -0.62374480161815882 (Q1.30) */
@@ -19,6 +19,35 @@ static const int32_t lab_notch_q15_coeff[8] = {
 };
 
 #define LAB_NOTCH_Q15_OUTPUT_STAGE (lab_notch_q15_coeff + 6u)
+
+#ifndef RECGEN_NO_COEFF_CRC
+/* CRC-32 (reflected polynomial 0xEDB88320, as zlib) over the low nbytes of word, LSB first. */
+static uint32_t lab_notch_q15_crc32_word(uint32_t crc, uint64_t word, unsigned nbytes)
+{
+    unsigned i;
+    unsigned k;
+    for (i = 0u; i < nbytes; ++i) {
+        crc ^= (uint32_t)(word >> (8u * i)) & 0xFFu;
+        for (k = 0u; k < 8u; ++k) {
+            crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+        }
+    }
+    return crc;
+}
+
+uint32_t lab_notch_q15_coeff_crc32(void)
+{
+    /* volatile: every word is read from memory, never folded from the constants */
+    const volatile int32_t *table = lab_notch_q15_coeff;
+    uint32_t crc = lab_notch_q15_crc32_word(0xFFFFFFFFu, LAB_NOTCH_Q15_COEFF_HEADER, 4u);
+    size_t i;
+    for (i = 0u; i < 8u; ++i) {
+        uint32_t bits = (uint32_t)table[i];
+        crc = lab_notch_q15_crc32_word(crc, (uint64_t)bits, 4u);
+    }
+    return crc ^ 0xFFFFFFFFu;
+}
+#endif
 
 void lab_notch_q15_init(lab_notch_q15_state_t *s)
 {

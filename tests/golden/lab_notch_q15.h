@@ -22,7 +22,9 @@ extern "C" {
 #define LAB_NOTCH_Q15_SAMPLE_TIME_S 0.001
 #define LAB_NOTCH_Q15_INPUT_FULL_SCALE_PU 2.0
 #define LAB_NOTCH_Q15_OUTPUT_FULL_SCALE_PU 2.0
-#define LAB_NOTCH_Q15_COEFF_CRC32 0x757C2D73UL
+#define LAB_NOTCH_Q15_COEFF_CRC32 0x478590BAUL
+/* The word the CRC covers before the table: format 4 (q15), 1 section(s), runtime ABI 5. */
+#define LAB_NOTCH_Q15_COEFF_HEADER 0x00050104UL
 #define LAB_NOTCH_Q15_NUM_SECTIONS 1u
 
 /* Filter state: one member per section, in execution order. */
@@ -38,6 +40,10 @@ void lab_notch_q15_init_steady(lab_notch_q15_state_t *s, int16_t x);
 int16_t lab_notch_q15_step(lab_notch_q15_state_t *s, int16_t x);
 /* n samples; x and y may be the same array. */
 void lab_notch_q15_process(lab_notch_q15_state_t *s, const int16_t *x, int16_t *y, size_t n);
+/* CRC-32 (zlib's) of LAB_NOTCH_Q15_COEFF_HEADER and the coefficient table as it is in memory,
+ * for the read-back and a power-on self-test: equals LAB_NOTCH_Q15_COEFF_CRC32 unless the table
+ * was altered. Left out when RECGEN_NO_COEFF_CRC is defined. */
+uint32_t lab_notch_q15_coeff_crc32(void);
 
 #ifdef __cplusplus
 }
