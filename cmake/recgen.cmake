@@ -10,9 +10,9 @@
 #       the static library recgen_filters_<variant>; a golden-vector test
 #       program in it (test_vectors.c) becomes an executable registered with
 #       CTest (under qemu when cross compiling, under valgrind memcheck too
-#       when RECGEN_VALGRIND is on). Without test_vectors.c, configuring
-#       with tests enabled (BUILD_TESTING, CTest's default) is an error that
-#       says how to add them.
+#       when RECGEN_VALGRIND is on). Without test_vectors.c (recgen generate
+#       without --test-vectors) the library is built without tests, said
+#       once with message(STATUS).
 #       With a size tool (RECGEN_SIZE_TOOL: arm-none-eabi-size when cross
 #       compiling, size on the host) the build also writes
 #       recgen_sizes_<variant>.json: text/data/bss of each filter object and
@@ -120,11 +120,15 @@ function(recgen_add_filter_dir dir)
     set(skip_tests ON)
   endif()
   if(NOT EXISTS "${program}" AND BUILD_TESTING AND NOT skip_tests)
-    # Tests enabled but nothing to test: say so now instead of "No tests were found".
-    message(FATAL_ERROR "${dir} has no golden vectors (test_vectors.c): build it with "
-                        "'recgen build' (writes them by default) or 'recgen generate "
-                        "--test-vectors', or configure with -DBUILD_TESTING=OFF (or "
-                        "-DRECGEN_BUILD_TESTS=OFF) to build the filter library without tests")
+    # A folder from 'recgen generate' without --test-vectors (docs/ci.md's layout): the
+    # library without its golden-vector test, said once per configure run.
+    get_property(said GLOBAL PROPERTY RECGEN_NO_VECTORS_SAID)
+    if(NOT said)
+      set_property(GLOBAL PROPERTY RECGEN_NO_VECTORS_SAID ON)
+      message(STATUS "recgen: ${dir} has no golden vectors (test_vectors.c): its golden-vector "
+                     "tests are off (so for any other folder without them); 'recgen build' or "
+                     "'recgen generate --test-vectors' writes them")
+    endif()
   endif()
   if(NOT EXISTS "${program}" OR skip_tests)
     return()

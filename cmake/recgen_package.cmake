@@ -4,6 +4,7 @@
 #   recgen::filters_<v>      the filter library of variant <v> (f64, f32, q31, q15)
 #   recgen::filters          the one the firmware links: RECGEN_FILTERS_VARIANT, or the
 #                            only variant, or the first of f64/f32/q31/q15 present
+#                            (single-precision FPU cores: of f32/q31/q15, never f64)
 #
 # Consumed three ways (docs/cmake.md):
 #   add_subdirectory(recgen) / FetchContent with -DRECGEN_FILTER_DIR=<generated dir>
@@ -22,11 +23,26 @@ if(RECGEN_FILTERS_VARIANT)
   endif()
   set(_recgen_default "${RECGEN_FILTERS_VARIANT}")
 else()
-  foreach(v IN ITEMS f64 f32 q31 q15)
+  # A Cortex-M with a single-precision FPU only (RECGEN_CPU cortex-m4f, cortex-m33f ...: an
+  # "f" suffix, or an -mfpu=...-sp-... flag) would run f64 in software double: never the
+  # default there; f32 (the FPU) first, then q31, q15.
+  set(_recgen_order f64 f32 q31 q15)
+  set(_recgen_sp_fpu OFF)
+  if(RECGEN_CPU MATCHES "^cortex-m[0-9]+p?f$" OR CMAKE_C_FLAGS MATCHES "-mfpu=[a-z0-9]+-sp-")
+    set(_recgen_sp_fpu ON)
+    set(_recgen_order f32 q31 q15)
+  endif()
+  foreach(v IN LISTS _recgen_order)
     if(v IN_LIST _recgen_variants AND NOT _recgen_default)
       set(_recgen_default "${v}")
     endif()
   endforeach()
+  if(_recgen_sp_fpu AND NOT _recgen_default AND _recgen_variants)
+    message(FATAL_ERROR "RECGEN_CPU=${RECGEN_CPU} has a single-precision FPU and "
+                        "RECGEN_FILTER_DIR holds only ${_recgen_variants}: f64 would run as "
+                        "software double. Generate f32 or q31 (recgen generate --variant f32), "
+                        "or choose f64 on purpose with -DRECGEN_FILTERS_VARIANT=f64")
+  endif()
 endif()
 if(_recgen_default)
   add_library(recgen::filters ALIAS recgen_filters_${_recgen_default})

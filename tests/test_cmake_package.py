@@ -139,10 +139,12 @@ def test_add_subdirectory_and_fetchcontent(scratch):
 def test_find_package_after_install(scratch):
     root, gen, crc = scratch
     build, prefix = root / "recgen-build", root / "prefix"
-    # the generated folder has no golden vectors: the library without its tests
-    _run(["cmake", "-S", str(REPO), "-B", str(build), *_generator(), "-DCMAKE_C_COMPILER=gcc",
-          f"-DRECGEN_FILTER_DIR={gen}", f"-DCMAKE_INSTALL_PREFIX={prefix}",
-          "-DRECGEN_BUILD_TESTS=OFF"])  # fmt: skip
+    # docs/cmake.md's recipe as written, on a folder without golden vectors: the library
+    # without its tests, said once
+    out = _run(["cmake", "-S", str(REPO), "-B", str(build), *_generator(),
+                "-DCMAKE_C_COMPILER=gcc", f"-DRECGEN_FILTER_DIR={gen}",
+                f"-DCMAKE_INSTALL_PREFIX={prefix}"])  # fmt: skip
+    assert " ".join(out.split()).count("has no golden vectors (test_vectors.c)") == 1
     _run(["cmake", "--build", str(build)])
     _run(["cmake", "--install", str(build)])
     cfg = prefix / "lib" / "cmake" / "recgen"

@@ -3,7 +3,8 @@
 ``recgen build`` writes golden vectors (``test_vectors.c``) into every
 variant folder, so the README's third command (CMake configure, build,
 CTest) runs one golden test per variant on it; a folder without vectors
-refuses to configure with tests enabled, saying how to add them.
+builds its library without tests, saying so once. On a Cortex-M with a
+single-precision FPU the default variant of ``recgen::filters`` is never f64.
 """
 
 from __future__ import annotations
@@ -48,24 +49,55 @@ def test_readme_firmware_command_runs_every_golden_test(lab_folder, tmp_path):
     assert f"100% tests passed, 0 tests failed out of {len(VARIANTS)}" in done.stdout
 
 
-def test_configure_without_vectors_says_how_to_add_them(lab_folder, tmp_path):
-    require("cmake")
-    folder = tmp_path / "q15"
-    shutil.copytree(lab_folder / "q15", folder)
-    (folder / "test_vectors.c").unlink()
-    done = subprocess.run(
-        ["cmake", "-S", str(ROOT), "-B", str(tmp_path / "b"), f"-DRECGEN_FILTER_DIR={folder}"],
-        capture_output=True,
-        text=True,
-    )
-    assert done.returncode != 0
-    err = " ".join(done.stderr.split())
-    assert "has no golden vectors" in err and "--test-vectors" in err
-    assert "-DBUILD_TESTING=OFF" in err
-    off = subprocess.run(
-        ["cmake", "-S", str(ROOT), "-B", str(tmp_path / "c"), f"-DRECGEN_FILTER_DIR={folder}",
-         "-DBUILD_TESTING=OFF"],
+def _configure(tmp_path: Path, name: str, folder: Path, *args: str):
+    return subprocess.run(
+        ["cmake", "-S", str(ROOT), "-B", str(tmp_path / name), f"-DRECGEN_FILTER_DIR={folder}",
+         *args],
         capture_output=True,
         text=True,
     )  # fmt: skip
-    assert off.returncode == 0, off.stderr
+
+
+def test_configure_without_vectors_builds_the_library_and_says_so_once(lab_folder, tmp_path):
+    """docs/ci.md's layout (recgen generate without --test-vectors): tests off, said once."""
+    require("cmake", "gcc")
+    parent = tmp_path / "gen"
+    for v in ("q31", "q15"):
+        shutil.copytree(lab_folder / v, parent / v)
+        (parent / v / "test_vectors.c").unlink()
+    done = _configure(tmp_path, "b", parent)
+    assert done.returncode == 0, done.stdout + done.stderr
+    out = " ".join(done.stdout.split())
+    assert out.count("has no golden vectors (test_vectors.c)") == 1
+    assert "golden-vector tests are off" in out and "--test-vectors" in out
+    built = subprocess.run(
+        ["cmake", "--build", str(tmp_path / "b")], capture_output=True, text=True
+    )
+    assert built.returncode == 0, built.stdout + built.stderr
+    tests = subprocess.run(["ctest", "-N"], cwd=tmp_path / "b", capture_output=True, text=True)
+    assert "Total Tests: 0" in tests.stdout
+
+
+def test_default_variant_on_a_single_precision_fpu_is_never_f64(lab_folder, tmp_path):
+    """RECGEN_CPU=cortex-m4f: f32, not the f64 of the host order; f64 alone is refused."""
+    require("cmake")
+    host = _configure(tmp_path, "host", lab_folder, "-DBUILD_TESTING=OFF")
+    assert "recgen::filters is variant 'f64'" in host.stdout, host.stderr
+    m4f = _configure(tmp_path, "m4f", lab_folder, "-DBUILD_TESTING=OFF", "-DRECGEN_CPU=cortex-m4f")
+    assert "recgen::filters is variant 'f32'" in m4f.stdout, m4f.stderr
+    fixed = tmp_path / "fixed"
+    for v in ("f64", "q15", "q31"):
+        shutil.copytree(lab_folder / v, fixed / v)
+    m33 = _configure(tmp_path, "m33", fixed, "-DBUILD_TESTING=OFF", "-DRECGEN_CPU=cortex-m33f")
+    assert "recgen::filters is variant 'q31'" in m33.stdout, m33.stderr
+    only = tmp_path / "only"
+    shutil.copytree(lab_folder / "f64", only / "f64")
+    refused = _configure(tmp_path, "only", only, "-DBUILD_TESTING=OFF", "-DRECGEN_CPU=cortex-m4f")
+    err = " ".join(refused.stderr.split())
+    assert refused.returncode != 0 and "single-precision FPU" in err
+    assert "-DRECGEN_FILTERS_VARIANT=f64" in err
+    chosen = _configure(
+        tmp_path, "chosen", only, "-DBUILD_TESTING=OFF", "-DRECGEN_CPU=cortex-m4f",
+        "-DRECGEN_FILTERS_VARIANT=f64",
+    )  # fmt: skip
+    assert "recgen::filters is variant 'f64'" in chosen.stdout, chosen.stderr
