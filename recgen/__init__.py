@@ -10,8 +10,30 @@ The pipeline, one package or module per arrow::
       -> codegen (Jinja templates + C runtime)
       -> verify (cffi build, bit-exact and frequency-response checks)
       -> sheet (coefficient sheet for the field engineer)
+
+The Python API (docs/api.md): ``recgen.load``, ``recgen.build`` (:mod:`recgen.api`)
+and ``recgen.export.matlab`` (:mod:`recgen.export`), imported on first use so that
+``import recgen`` and the command line stay light.
 """
+
+import importlib
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+__all__ = ["__version__", "load", "build", "export"]
+
+#: attribute -> (module, name or None for the module itself)
+_LAZY = {"load": ("recgen.api", "load"), "build": ("recgen.api", "build"),
+         "export": ("recgen.export", None)}  # fmt: skip
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module 'recgen' has no attribute {name!r}")
+    module, attr = _LAZY[name]
+    mod = importlib.import_module(module)
+    return mod if attr is None else getattr(mod, attr)
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])

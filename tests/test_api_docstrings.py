@@ -37,6 +37,15 @@ PUBLIC_API = (
     "recgen.verify.run.verify_variant",
     "recgen.simulate.runner.run_scenario",
     "recgen.identify.identify",
+    "recgen.api.load",
+    "recgen.api.build",
+    "recgen.api.Result.filter_ss",
+    "recgen.api.Result.sos",
+    "recgen.api.Result.systems",
+    "recgen.api.Result.plant",
+    "recgen.api.Result.loops",
+    "recgen.export.matlab",
+    "recgen.config.loader.parse_sections",
 )
 
 #: numpydoc codes that must not occur: no docstring (GL08), sections out of order (GL07),

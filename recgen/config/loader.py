@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -76,8 +77,37 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
         Listing every problem found, one line each
         (``<file>: [section] key = value: what was expected``).
     """
+    return parse_sections(_read_toml(text, path_label), path_label)
+
+
+def parse_sections(raw: Mapping[str, Any], path_label: str = "<dict>") -> Drive:
+    """Validate a drive given as ``{section: {key: value}}`` (what ``tomllib`` reads).
+
+    The same checks and messages as :func:`parse_config` (``recgen.load`` takes a dict).
+
+    Parameters
+    ----------
+    raw : Mapping
+        The drive file's sections, each a mapping of keys to TOML values.
+    path_label : str, optional
+        Names the source in messages (default ``"<dict>"``).
+
+    Returns
+    -------
+    Drive
+        The drive in per unit.
+
+    Raises
+    ------
+    InputError
+        Listing every problem found, one line each.
+    """
+    if not isinstance(raw, Mapping):
+        raise InputError(
+            f"{path_label}: a drive is {{section: {{key: value}}}}, not {type(raw).__name__}"
+        )
+    raw = _plain(raw)
     problems = _Problems(path_label)
-    raw = _read_toml(text, path_label)
     tables = _section_tables(problems, raw)
     sections: dict[str, Any] = {
         name: _validate(problems, name, model, tables.get(name, {}))
@@ -123,6 +153,15 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
         source=_flatten(raw),
         simulation=simulation,
     )
+
+
+def _plain(value: Any) -> Any:
+    """Mappings as dicts all the way down (a caller's dict is never changed)."""
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
 
 
 def _precision(section) -> tuple[tuple[str, Budget], ...]:

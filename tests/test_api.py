@@ -1,0 +1,154 @@
+"""The Python API as docs/api.md shows it: every code block run in order, then checked.
+
+The blocks run once per module in one namespace (one build of the lab drive).
+The numbers are then held against independent ones: the REC's python-control
+state space against the ContinuousFilter's own zpk response; the discrete
+objects against the discrete zpk evaluated at ``e^{jwT}``; the closed loops'
+poles against the vetting's; the plant's lightly damped pair against the
+two-inertia resonance sqrt(K (1/J1 + 1/J2)); the ``.mat`` read back with
+``scipy.io.loadmat`` against the build.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import io as sio
+from scipy import signal
+
+import recgen
+from recgen.errors import InputError
+from recgen.record import Build
+
+ROOT = Path(__file__).resolve().parent.parent
+DOC = ROOT / "docs" / "api.md"
+
+
+@pytest.fixture(scope="module")
+def ns() -> dict:
+    blocks = re.findall(r"```python\n(.*?)```", DOC.read_text(), flags=re.S)
+    assert len(blocks) >= 5
+    names: dict = {}
+    out = io.StringIO()
+    cwd = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        with contextlib.redirect_stdout(out):
+            for block in blocks:
+                exec(compile(block, str(DOC), "exec"), names)  # noqa: S102
+    finally:
+        os.chdir(cwd)
+    names["__stdout__"] = out.getvalue()
+    return names
+
+
+def test_result_is_the_frozen_build_record(ns):
+    result = ns["result"]
+    assert isinstance(result, Build) and result.variants == ("f32", "q31")
+    with pytest.raises(AttributeError):
+        result.variants = ("f64",)  # frozen
+    assert "lab_15hp ('f32', 'q31')" in ns["__stdout__"]
+
+
+def test_dict_is_validated_as_the_file(ns):
+    drive = ns["drive"]
+    sections = dict(ns["sections"])
+    sections["mechanics"] = {**sections["mechanics"], "stiffness": "2215800 lbf*in/rad"}
+    assert recgen.load(sections) == drive  # the same per-unit drive
+    assert "<dict>: [mechanics] stiffness" in ns["__stdout__"]
+    with pytest.raises(InputError, match="not int"):
+        recgen.load(3)
+
+
+def test_rec_state_space_is_the_continuous_zpk(ns):
+    result, w = ns["result"], ns["w"]
+    h = ns["rec"].frequency_response(w).complex.ravel()
+    ref = result.rec.filter.frequency_response(w)
+    assert ns["rec"].dt == 0
+    np.testing.assert_allclose(h, ref, rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("role", ["rec", "notch"])
+def test_discrete_objects_have_dt_and_the_discrete_zpk(ns, role):
+    result = ns["result"]
+    f = result.filter(role)
+    df, ts = f.discrete, f.continuous.sample_time
+    w = np.geomspace(1.0, 0.45 * 2 * np.pi / ts, 120)
+    z = np.exp(1j * w * ts)
+    # H(z) = gain prod(1 - z_i / z) / prod(1 - p_i / z), per unit in and out
+    ref = np.full(z.shape, df.gain, dtype=complex)
+    for zi in df.zeros:
+        ref *= 1 - zi / z
+    for pi in df.poles:
+        ref /= 1 - pi / z
+    design = result.filter_ss(role, "discrete")
+    assert design.dt == ts
+    np.testing.assert_allclose(design.frequency_response(w).complex.ravel(), ref, rtol=1e-8)
+    for v in ("f64", "f32", "q31"):
+        stored = result.filter_ss(role, v)
+        assert stored.dt == ts
+        got = stored.frequency_response(w).complex.ravel()
+        np.testing.assert_allclose(got, ref, rtol=1e-3, atol=1e-3)  # coefficient quantisation
+        _, h = signal.sosfreqz(result.sos(role, v), worN=w * ts)
+        np.testing.assert_allclose(got, h, rtol=1e-9, atol=1e-12)
+
+
+def test_loops_have_the_vetted_poles(ns):
+    result, loops = ns["result"], ns["loops"]
+    configured = [lr for lr in result.design.loops if lr.configured]
+    assert {lr.compensation for lr in configured} == set(loops)
+    for lr in configured:
+        ev = np.linalg.eigvals(loops[lr.compensation].A)
+        ref = np.array(lr.closed_loop_poles)
+        assert len(ev) == len(ref)
+        for p in ref:
+            assert np.min(np.abs(ev - p)) <= 1e-9 * max(abs(p), 1.0)
+        dc = loops[lr.compensation].frequency_response([1e-4]).complex[0, 0, 0]
+        assert abs(dc - 1.0) < 1e-3  # the speed follows its reference (integral action)
+
+
+def test_plant_resonance_is_the_two_inertia_one(ns):
+    mech = ns["drive"].mechanics
+    w0 = np.sqrt(mech.stiffness * (1 / mech.motor_inertia + 1 / mech.load_inertia))
+    poles = np.linalg.eigvals(ns["plant"].A)
+    pair = poles[np.argmin(np.abs(np.abs(poles.imag) - w0))]
+    assert abs(abs(pair) - w0) / w0 < 1e-3 and pair.real < 0
+    assert list(ns["plant"].input_labels) == ["tau_ref", "tau_load"]
+
+
+def test_matlab_files_hold_the_build_and_are_reproducible(ns, tmp_path):
+    result, mat, script = ns["result"], ns["mat"], ns["script"]
+    data = sio.loadmat(mat)
+    np.testing.assert_array_equal(data["plant_A"], result.plant.A)
+    for role in ("rec", "notch"):
+        cf = result.filter(role).continuous
+        z, p, k = data[f"{role}_z"].ravel(), data[f"{role}_p"].ravel(), data[f"{role}_k"].item()
+        w = np.geomspace(1.0, 2000.0, 50)
+        _, h = signal.freqs_zpk(z, p, k, w)
+        np.testing.assert_allclose(h, cf.frequency_response(w), rtol=1e-12)
+        assert data[f"{role}_Ts"].item() == cf.sample_time
+        for v in ("f64", "f32", "q31", "q15"):
+            np.testing.assert_array_equal(data[f"{role}_sos_{v}"], result.sos(role, v))
+    text = script.read_text()
+    assert "load(fullfile(fileparts(mfilename('fullpath')), 'lab_15hp.mat'))" in text
+    assert "rec = ss(zpk(S.rec_z(:), S.rec_p(:), S.rec_k));" in text
+    assert "notch_q15 = ss(tf(S.notch_sos_q15(i, 1:3), S.notch_sos_q15(i, 4:6), notch_Ts))" in text
+    again = recgen.export.matlab(result, tmp_path / "lab_15hp")
+    assert again[0].read_bytes() == mat.read_bytes() and again[1].read_text() == text
+    with pytest.raises(InputError, match="MATLAB script"):
+        recgen.export.matlab(result, tmp_path / "lab-15hp.mat")
+
+
+def test_rich_display_shows_the_summary_and_the_loci(ns):
+    result = ns["result"]
+    page = result._repr_html_()
+    q31 = result.implementation("rec", "q31")
+    assert f"0x{q31.crc32:08X}" in page and "lab_15hp_notch" in page
+    assert page.count("<svg") == len(result.design.loci) >= 3
+    assert "stable" in page
