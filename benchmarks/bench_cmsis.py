@@ -491,8 +491,10 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "## Cortex-M code size and stack (arm-none-eabi-gcc 12, -O2, per filter object)",
         "",
-        "text/data/bss from `arm-none-eabi-size` of each filter's object file (code plus its "
-        "`static const` coefficient table; the runtime is header-only and inlined), stack in "
+        "text/data/bss from `arm-none-eabi-size` of each filter's object file as the library "
+        "holds it (code plus its `static const` coefficient table and the CRC self-test "
+        "`<prefix>_coeff_crc32()`, about 190 bytes of it; the runtime is header-only and "
+        "inlined), stack in "
         "bytes from `-fstack-usage` (all static: no VLA, no alloca). `process` inlines `step`.",
         "",
         "| core | variant | filter | text | data | bss | stack step | stack process |",

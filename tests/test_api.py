@@ -152,3 +152,37 @@ def test_rich_display_shows_the_summary_and_the_loci(ns):
     assert f"0x{q31.crc32:08X}" in page and "lab_15hp_notch" in page
     assert page.count("<svg") == len(result.design.loci) >= 3
     assert "stable" in page
+
+
+def test_work_torque_loops_with_feedforward_follow_the_vetting(ns):
+    """The other regulator structure (K2 on the reference, a feed-forward state): the loops'
+    poles are the vetting's plus the feed-forward's -Tm, and the speed response is the
+    vetting's closed-loop formula (Pade delay) to 1e-9."""
+    from recgen.design.delay_budget import loop_regulator
+    from recgen.design.loop_plant import plant_model
+    from recgen.design.loop_vetting import _Blocks
+    from recgen.models.speed_regulator import speed_gains
+
+    sections = dict(ns["sections"])
+    sections["mechanics"] = {**sections["mechanics"], "stiffness": "2215800 lbf*in/rad"}
+    sections["speed_regulator"] = {
+        "type": "work_torque",
+        "closed_loop": "10 rad/s",
+        "feedforward": "40 rad/s",
+    }
+    result = recgen.build(sections, variants="q31")
+    drive = result.drive
+    plant = plant_model(drive.mechanics, loop_regulator(drive))
+    jt = drive.mechanics.total_inertia
+    w = np.geomspace(1.0, 3000.0, 60)
+    for lr in (lr for lr in result.design.loops if lr.configured):
+        comp = lr.compensation
+        loop = result.loops[comp]
+        ev = np.linalg.eigvals(loop.A)
+        extra = [p for p in ev if np.min(np.abs(np.array(lr.closed_loop_poles) - p)) > 1e-6]
+        assert len(ev) == len(lr.closed_loop_poles) + 1 and np.allclose(extra, [-40.0])
+        filt = {"none": None, "rec": result.rec.filter, "notch": result.notch.filter}[comp]
+        gains = speed_gains(drive.speed_regulator, jt, result.rec_derate if comp == "rec" else 1)
+        _, speed = _Blocks.of(plant, filt, comp, gains, jt).closed_loop(w, exact=False)
+        got = loop.frequency_response(w).complex[0, 0]
+        np.testing.assert_allclose(got, speed, rtol=1e-9)

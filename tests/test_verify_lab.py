@@ -204,7 +204,7 @@ def test_verify_cli_json_contract(lab_dir, capsys):
 
 
 def test_verify_catches_a_changed_coefficient(lab_dir, tmp_path, capsys):
-    """Editing one coefficient in the emitted C: verify exits 1 (files, CRC or bit-exact fail)."""
+    """Editing one coefficient in the emitted C: verify exits 1 (files, CRC and bit-exact fail)."""
     if find_compiler("gcc") is None:
         pytest.skip("gcc not found: install gcc")
     d = tmp_path / "q15"
@@ -226,7 +226,9 @@ def test_verify_catches_a_changed_coefficient(lab_dir, tmp_path, capsys):
     failed = [x for x in err.splitlines() if x.startswith("recgen verify: FAILED: ")]
     assert failed and all(x.endswith(".") and "{" not in x for x in failed)
     bit = next(x for x in failed if "lab_15hp_notch [q15] bit_exact:" in x)
-    assert "integer model" in bit and "recgen bug" in bit
+    # the edit's consequence, naming the file, never a bug report; the REC is not failed
+    assert "lab_15hp_notch.c differs from its manifest: regenerate or restore" in bit
+    assert not any("recgen bug" in x or "lab_15hp_rec" in x for x in failed)
 
 
 def test_find_variant_dirs(lab_dir):

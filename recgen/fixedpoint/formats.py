@@ -123,8 +123,17 @@ _WORD_BITS = {"q31": 32, "q15": 16}
 _INT32_MAX = 2**31 - 1
 # sum |c| limit: keeps |acc| + |feedback term| (<= 2**31 + 1) + 2**(q-1) below 2**63
 _SUM_LIMIT = 2**32 - 2
-#: Format code of each variant in the low byte of the CRC's header word (never reused).
-TABLE_FORMAT_CODES = {"f64": 1, "f32": 2, "q31": 3, "q15": 4}
+#: Format code of each variant in the low byte of the CRC's header word (never reused;
+#: the CMSIS-DSP variants of issue 23 have theirs reserved).
+TABLE_FORMAT_CODES = {
+    "f64": 1,
+    "f32": 2,
+    "q31": 3,
+    "q15": 4,
+    "cmsis_q31": 5,
+    "cmsis_q15": 6,
+    "cmsis_f32": 7,
+}
 #: Output noise variance (output LSB^2) a feedback must save to be used (~12 % of 1/12).
 FEEDBACK_PAYOFF = 0.01
 #: Smallest numerator factor :func:`fit_numerator` accepts to free one coefficient bit.
@@ -138,6 +147,8 @@ def table_header_word(variant: str, num_sections: int) -> int:
     16-31 :data:`~recgen.names.RUNTIME_ABI`: q31 and q15 store the same int32 words
     for one design, and the header keeps their CRCs apart.
     """
+    if variant not in TABLE_FORMAT_CODES:
+        raise DesignError(f"variant {variant!r} has no format code in TABLE_FORMAT_CODES: add one")
     if not 0 < num_sections <= 0xFF:
         raise DesignError(f"{num_sections} sections do not fit the CRC header's section byte")
     return TABLE_FORMAT_CODES[variant] | (num_sections << 8) | (RUNTIME_ABI << 16)
@@ -149,7 +160,7 @@ def table_crc32(variant: str, num_sections: int, words: list) -> int:
     What ``<prefix>_coeff_crc32()`` computes from the table in memory and what
     ``<PREFIX>_COEFF_CRC32`` states.
     """
-    dtype = {"f64": "<f8", "f32": "<f4"}.get(variant, "<i4")
+    dtype = {"f64": "<f8", "f32": "<f4", "cmsis_f32": "<f4"}.get(variant, "<i4")
     head = table_header_word(variant, num_sections).to_bytes(4, "little")
     body = np.asarray(words, dtype=dtype).tobytes()
     return zlib.crc32(head + body) & 0xFFFFFFFF
