@@ -40,6 +40,15 @@ PUBLIC_API = (
     "recgen.simulate.runner.run_scenario",
     "recgen.simulate.fmu.drive_fmus",
     "recgen.identify.identify",
+    "recgen.api.load",
+    "recgen.api.build",
+    "recgen.api.Result.filter_ss",
+    "recgen.api.Result.sos",
+    "recgen.api.Result.systems",
+    "recgen.api.Result.plant",
+    "recgen.api.Result.loops",
+    "recgen.export.matlab",
+    "recgen.config.loader.parse_sections",
 )
 
 #: numpydoc codes that must not occur: no docstring (GL08), sections out of order (GL07),
