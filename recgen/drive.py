@@ -251,6 +251,9 @@ class Drive:
     #: The ``[simulation]`` settings (recgen.scenarios.SimSettings) or None; not part
     #: of the design's identity (design_sha256), like the source text.
     simulation: object = field(default=None, compare=False, hash=False)
+    #: The ``[sweep]`` settings (recgen.scenarios.SweepSettings) or None; not part of the
+    #: design's identity either.
+    sweep: object = field(default=None, compare=False, hash=False)
 
 
 def canonical_json(obj: object) -> str:

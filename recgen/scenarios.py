@@ -24,6 +24,10 @@ __all__ = [
     "prbs_duration",
     "PRBS_MIN_BITS",
     "PRBS_MAX_BITS",
+    "SWEEP_QUANTITIES",
+    "SWEEP_DISTRIBUTIONS",
+    "SweepQuantity",
+    "SweepSettings",
 ]
 
 #: Longest scenario, simulated time (s).
@@ -190,3 +194,49 @@ def scenario_by_name(settings: SimSettings | None, name: str) -> Scenario:
             "or add a [[simulation.scenario]] table with that name"
         )
     return pool[name]
+
+
+#: Quantities a sweep may draw (``[[sweep.parameter]] name``): the control chart's five
+#: (thesis ch. 17), the shaft damping, the backlash gap and the torque sensor's noise.
+SWEEP_QUANTITIES = (
+    "torque_bandwidth",
+    "delay",
+    "stiffness",
+    "motor_inertia",
+    "load_inertia",
+    "damping",
+    "backlash",
+    "adc_noise",
+)
+#: How a quantity's factor (drawn value / nominal) is distributed, per ``spread`` s:
+#: normal ``1 + s z`` (floored at 1e-3, the control chart's), uniform ``1 + s u`` with u
+#: in [-1, 1], lognormal ``exp(s z)``, fixed 1.
+SWEEP_DISTRIBUTIONS = ("normal", "uniform", "lognormal", "fixed")
+
+
+@dataclass(frozen=True)
+class SweepQuantity:
+    """One uncertain quantity of a sweep: its distribution and relative spread."""
+
+    name: str
+    distribution: str = "normal"
+    spread: float = 0.1
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """The ``[sweep]`` section: the time-domain Monte Carlo of ``recgen sweep``.
+
+    ``quantities`` given in the file replace the default of that quantity
+    (the chart's five, normal with ``sqrt(variance)``; backlash and sensor
+    noise likewise when ``[simulation]`` configures them); ``torque_rating``
+    (pu) is the shaft torque whose exceedance probability the summary gives.
+    """
+
+    draws: int = 1000
+    seed: int = 2001
+    build_draws: int = 0
+    variance: float = 0.01
+    torque_rating: float | None = None
+    scenario: str = "load_step"
+    quantities: tuple[SweepQuantity, ...] = ()

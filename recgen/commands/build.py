@@ -22,16 +22,17 @@ import hashlib
 import json
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 from recgen import swap
 from recgen.atomic import BUILD_MARKER, check_target
-from recgen.commands.common import add_config_argument, load_drive
+from recgen.commands.common import load_drive
 from recgen.commands.verify import add_core_argument, add_core_results, core_option
 from recgen.errors import EXIT_DESIGN, EXIT_OK, DesignError
 from recgen.progress import Progress, add_quiet_argument
 
-__all__ = ["register", "run", "Progress", "BUILD_MARKER"]
+__all__ = ["register", "run", "build_drive", "BuiltDrive", "Progress", "BUILD_MARKER"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,9 +44,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "compile and verify it, and write design.json, verify.json, coefficients.csv/.json, "
         "sheet.html and sheet.md. Without CONFIG the bundled lab drive is built.",
     )
-    add_config_argument(p)
     p.add_argument(
-        "-o", "--output", metavar="DIR", default=None, help="output folder (default: out/<drive>/)"
+        "config",
+        nargs="*",
+        metavar="CONFIG",
+        help="drive file (.toml); default: the bundled example examples/lab_15hp.toml. "
+        "Several files, or a folder of them, are a fleet: each drive is built into "
+        "-o DIR/<drive>/, in parallel, with one summary table (fleet.json, fleet.csv)",
+    )
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="DIR",
+        default=None,
+        help="output folder (default: out/<drive>/; a fleet: out/fleet/)",
+    )
+    p.add_argument(
+        "-j",
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="a fleet: drives built at once, each in its own process (default: the cores)",
     )
     p.add_argument(
         "--variant",
@@ -242,23 +262,69 @@ def _with_comparison(build):
     return dataclasses.replace(build, design=design)
 
 
+@dataclass(frozen=True)
+class BuiltDrive:
+    """What :func:`build_drive` wrote: build.json's record, the folder, its files, warnings."""
+
+    record: dict
+    path: Path
+    files: dict[str, str]
+    warnings: tuple[str, ...]
+
+
 def run(args: argparse.Namespace) -> int:
-    """Build everything, write the folder, print where; exit 0, 1 (a check failed) or 2."""
-    from recgen.pipeline import default_output_dir, make_build, parse_variants
+    """Build everything, write the folder, print where; exit 0, 1 (a check failed) or 2.
+
+    Several drive files (or a folder of them) are a fleet: :mod:`recgen.commands.fleet`.
+    """
+    configs = args.config if isinstance(args.config, list) else [args.config]
+    configs = [c for c in configs if c is not None]
+    if len(configs) > 1 or (configs and Path(configs[0]).is_dir()):
+        from recgen.commands.fleet import run_fleet
+
+        return run_fleet(args, configs)
+    from recgen.pipeline import parse_variants
     from recgen.verify.build import usable_compilers
 
     variants = parse_variants(args.variant or ["all"])
     usable_compilers(("gcc", "clang"))  # no compiler: exit 2 now, not a FAIL sheet later
     cores = core_option(args)
-    progress = Progress(total=8, quiet=getattr(args, "quiet", False))
     if args.output is not None:
         check_target(Path(args.output))  # a folder recgen did not write: refused before any work
+    built = build_drive(
+        configs[0] if configs else None,
+        args.output,
+        variants=variants,
+        cores=cores,
+        compare=getattr(args, "compare", False),
+        quiet=getattr(args, "quiet", False),
+    )
+    return _say_outcome(args, built.record, built.path, len(built.files), built.warnings)
+
+
+def build_drive(
+    config: str | None,
+    output: str | None,
+    *,
+    variants: tuple[str, ...],
+    cores: tuple[str, ...] = (),
+    compare: bool = False,
+    quiet: bool = False,
+) -> BuiltDrive:
+    """One drive's whole build into ``output`` (None: ``out/<drive>/``), written atomically.
+
+    ``config`` None builds the bundled lab drive. Bad input raises InputError
+    before anything is written; a failed check is in the record, not raised.
+    """
+    from recgen.pipeline import default_output_dir, make_build
+
+    progress = Progress(total=8, quiet=quiet)
     with progress.stage("load and validate the drive"):
-        drive = load_drive(args.config)
+        drive = load_drive(config)
         from recgen.stats import drive_statistics
 
         stats = drive_statistics(drive)
-    target = Path(args.output) if args.output is not None else default_output_dir(drive)
+    target = Path(output) if output is not None else default_output_dir(drive)
     check_target(target)  # a bad -o DIR fails now, not after the work
     with progress.stage("design and vet (REC, notch, loops)"):
         from recgen.design import design_drive
@@ -271,7 +337,7 @@ def run(args: argparse.Namespace) -> int:
             raise advise_error(drive, exc) from None
     with progress.stage("discretise, quantise and vet what runs"):
         build = make_build(drive, variants, design=design)  # the one record of this run
-        if getattr(args, "compare", False) or drive.rec.design == "discrete":
+        if compare or drive.rec.design == "discrete":
             build = _with_comparison(build)
     design = build.design
     if design.failures:
@@ -303,7 +369,7 @@ def run(args: argparse.Namespace) -> int:
         from recgen.sheet.assemble import SheetInputs, filter_builds, sheet_files
 
         summaries = {"rec": _summary_rec(design.rec), "notch": _summary_notch(design.notch)}
-        config_name, config_sha = _config_identity(drive, args.config is None)
+        config_name, config_sha = _config_identity(drive, config is None)
         inputs = SheetInputs.of(
             build,
             filters=filter_builds(build, tuple(variant_files), summaries, _measured(report)),
@@ -330,4 +396,4 @@ def run(args: argparse.Namespace) -> int:
         record = _build_record(build, variants, failures, files)
         files[BUILD_MARKER] = json.dumps(record, indent=2, sort_keys=True) + "\n"
         path = write_tree(target, files)
-    return _say_outcome(args, record, path, len(files), tuple(design.warnings) + build.warnings)
+    return BuiltDrive(record, path, files, tuple(design.warnings) + build.warnings)

@@ -25,6 +25,7 @@ from recgen.config.sections import (
     DriveSection,
 )
 from recgen.config.simulation import parse_simulation
+from recgen.config.sweep import parse_sweep
 from recgen.drive import Budget, Drive, MultiMass, TwoInertia
 from recgen.errors import InputError
 from recgen.limits import check_derived
@@ -103,6 +104,9 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
     simulation = None  # [simulation]: recgen simulate (recgen.config.simulation)
     if sections["simulation"] is not None and "simulation" in tables:
         simulation = parse_simulation(problems, sections["simulation"])
+    sweep = None  # [sweep]: recgen sweep (recgen.config.sweep)
+    if sections["sweep"] is not None and "sweep" in tables:
+        sweep = parse_sweep(problems, sections["sweep"])
     check_derived(problems.add, mechanics, rec, notch)  # ranges of several keys together
     problems.raise_if_any()
     assert drive_sec is not None and mechanics is not None and tr is not None
@@ -122,6 +126,7 @@ def parse_config(text: str, path_label: str = "<config>") -> Drive:
         config_path=path_label,
         source=_flatten(raw),
         simulation=simulation,
+        sweep=sweep,
     )
 
 

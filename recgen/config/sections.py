@@ -26,11 +26,13 @@ from recgen.config.fields import (
 )
 from recgen.config.precision import PrecisionSection
 from recgen.config.simulation import SimulationSection
+from recgen.config.sweep import SweepSection
 
 #: Sections of a drive file, in the order problems are reported.
 SECTIONS = ("drive", "mechanics", "torque_regulator", "speed_regulator", "rec", "notch")
 SECTIONS += ("simulation",)  # validated by recgen.config.simulation (recgen simulate)
 SECTIONS += ("precision",)  # the accuracy/cost dial (recgen.config.precision)
+SECTIONS += ("sweep",)  # the time-domain Monte Carlo (recgen.config.sweep, recgen sweep)
 #: Longest torque-path delay accepted (s): beyond it no resonance compensator helps.
 MAX_DELAY_S = 0.1
 #: Longest sample time accepted (s).
@@ -220,6 +222,7 @@ SECTION_MODELS: dict[str, type[_Section]] = {
     "notch": NotchSection,
     "simulation": SimulationSection,  # [simulation]: recgen simulate
     "precision": PrecisionSection,  # [precision]: recgen.fixedpoint.dial
+    "sweep": SweepSection,  # [sweep]: recgen sweep
 }
 _REQUIRED_SECTIONS = ("drive", "mechanics", "torque_regulator", "speed_regulator")
 #: What a missing required section needs (the bundled examples show every field).
