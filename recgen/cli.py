@@ -40,6 +40,7 @@ COMMANDS = (
     "verify",
     "build",
     "simulate",
+    "sweep",
     "check",
     "pdf",
     "cmake-dir",

@@ -181,8 +181,13 @@ def prepare(
     designed: DesignedFilters,
     variant: str = "f64",
     injection: np.ndarray | None = None,
+    regulator_drive: Drive | None = None,
 ):
-    """(LoopInputs, Implementation or None) of one run; InputError for bad combinations."""
+    """(LoopInputs, Implementation or None) of one run; InputError for bad combinations.
+
+    ``regulator_drive`` (default ``drive``) is the drive the speed gains are tuned
+    on: a Monte Carlo draw perturbs the plant, not the commissioned regulator.
+    """
     if compensation not in COMPENSATIONS:
         raise InputError(
             f"--compensation {compensation!r} is unknown: use one of {', '.join(COMPENSATIONS)}"
@@ -230,7 +235,7 @@ def prepare(
             derate = designed.rec_derate
             if impl.output_clamp is not None:
                 dac = float(impl.output_clamp)
-    speed = _speed_loop(drive, scenario, n_speed * h, derate)
+    speed = _speed_loop(regulator_drive or drive, scenario, n_speed * h, derate)
     t = np.arange(steps) * h
     w_ref, load = _profile(scenario, t)
     if injection is None and scenario.excitation == "prbs":
@@ -343,6 +348,7 @@ def run_scenario(
     injection: np.ndarray | None = None,
     engine: str = "c",
     designed: DesignedFilters | None = None,
+    regulator_drive: Drive | None = None,
 ) -> Traces:
     """Simulate one scenario in closed loop and return its per-plant-step traces.
 
@@ -377,6 +383,10 @@ def run_scenario(
         reference model (slow; the C must match it to 1e-12 pu for f64).
     designed
         Filters from :func:`design_filters` to reuse across runs (optional).
+    regulator_drive
+        The drive the speed regulator's gains are tuned on (default:
+        ``drive``); ``recgen sweep`` passes the nominal drive with a
+        perturbed ``drive``, as a commissioned regulator stays as tuned.
 
     Returns
     -------
@@ -405,7 +415,9 @@ def run_scenario(
     if designed is None and compensation != "off":
         check_filter_rates(drive, settings, (compensation,))
         designed = design_filters(drive, (compensation,))
-    inputs, impl = prepare(drive, settings, scenario, compensation, designed, variant, injection)
+    inputs, impl = prepare(
+        drive, settings, scenario, compensation, designed, variant, injection, regulator_drive
+    )
     if engine == "python":
         filt = None
         if impl is not None:

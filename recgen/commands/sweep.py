@@ -1,0 +1,368 @@
+"""``recgen sweep DRIVE --draws N --seed S``: time-domain Monte Carlo with the C in the loop.
+
+Per draw the uncertain quantities of ``[sweep]`` (default: the control
+chart's five, thesis ch. 17, plus backlash gap and sensor noise when
+configured; :mod:`recgen.sweep.draws`) perturb the plant, and the scenario
+runs with each compensation through the compiled-C loop of ``recgen
+simulate`` (:mod:`recgen.sweep.engine`), on dask.distributed or serially
+(:mod:`recgen.sweep.cluster`). The output folder (default
+``out/<drive>_sweep/``) holds ``draws.csv`` and ``draws.parquet`` (one row
+per draw and compensation), ``summary.json`` (quantiles, the exceedance
+probability of ``[sweep] torque_rating`` with its exact 95 % interval), the
+plots and ``manifest.json``; it is written atomically at the end. Finished
+draws are journalled beside it (``<DIR>.journal.jsonl``) as they come in:
+an interrupted sweep keeps them and ``--resume`` goes on from there; the
+journal is removed when the folder is written.
+
+Exit status: 0 the sweep ran (its numbers are the answer, a diverged draw is
+one of them); 2 bad input (nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from recgen.errors import EXIT_OK, InputError
+from recgen.progress import add_quiet_argument
+
+__all__ = ["register", "run", "run_sweep"]
+
+_COMPENSATIONS = ("off", "notch", "rec")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``sweep`` sub-parser."""
+    p = subparsers.add_parser(
+        "sweep",
+        help="time-domain Monte Carlo over the drive's uncertain parameters, C in the loop",
+        description="Draw the uncertain plant parameters of [sweep] (default: the control "
+        "chart's five, plus backlash and sensor noise when configured), simulate each draw "
+        "with every compensation through the compiled C, and write the per-draw table "
+        "(CSV, Parquet), the summary with quantiles and the torque rating's exceedance "
+        "probability, and plots.",
+    )
+    p.add_argument("drive", metavar="DRIVE", help="drive file (.toml)")
+    p.add_argument(
+        "--draws", type=int, default=None, metavar="N", help="draws (default: [sweep] draws, 1000)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=None, metavar="S", help="seed (default: [sweep] seed, 2001)"
+    )
+    p.add_argument(
+        "--scenario",
+        default=None,
+        metavar="NAME",
+        help="scenario to run per draw (default: [sweep] scenario, load_step)",
+    )
+    p.add_argument(
+        "--compensation",
+        action="append",
+        choices=_COMPENSATIONS,
+        help="off, notch or rec (repeatable; default: all three)",
+    )
+    p.add_argument(
+        "--variant",
+        default="f64",
+        metavar="V",
+        help="the filters' number format in the loop: f64, f32, q31 or q15 (default f64)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="dask worker processes of the local cluster (default: the cores; "
+        "0: serially in this process)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="an existing dask scheduler, e.g. tcp://host:8786 (default: "
+        "DASK_SCHEDULER_ADDRESS, else a local cluster)",
+    )
+    p.add_argument(
+        "-o", "--output", metavar="DIR", default=None, help="output folder (out/<drive>_sweep/)"
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on from the draws an interrupted sweep of the same settings journalled",
+    )
+    add_quiet_argument(p)
+    p.add_argument("--json", action="store_true", help="print the summary and paths as JSON")
+    p.set_defaults(func=run)
+
+
+def _journal_path(target: Path) -> Path:
+    return target.parent / f"{target.name}.journal.jsonl"
+
+
+def _read_journal(path: Path, identity: dict) -> dict[int, list[dict]]:
+    """Finished draws of an earlier run of the same sweep (a torn last line is dropped)."""
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        return {}
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(
+            f"--resume: cannot read {path} ({exc}): remove it to start afresh"
+        ) from None
+    try:
+        head = json.loads(lines[0]) if lines else None
+    except json.JSONDecodeError:
+        head = None
+    if not isinstance(head, dict) or head.get("sweep") != identity:
+        raise InputError(
+            f"--resume: {path} is the journal of a different sweep (drive, seed, scenario, "
+            "compensations, variant or quantities differ): run without --resume to start afresh"
+        )
+    done: dict[int, list[dict]] = {}
+    for line in lines[1:]:
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # the line a killed run was writing
+        done[int(entry["draw"])] = entry["rows"]
+    return done
+
+
+class _Counter:
+    """Draws finished / total on stderr: a redrawn bar on a terminal, else a line per 10 %."""
+
+    def __init__(self, total: int, done: int, quiet: bool) -> None:
+        self.total, self.done, self.quiet = total, done, quiet
+        self.start = time.monotonic()
+        self.started_at = done
+        self.tty = not quiet and sys.stderr.isatty()
+        self.next_line = done + max(total // 10, 1)
+
+    def step(self) -> None:
+        self.done += 1
+        if self.quiet:
+            return
+        rate = (self.done - self.started_at) / max(time.monotonic() - self.start, 1e-9)
+        if self.tty:
+            filled = int(30 * self.done / self.total)
+            sys.stderr.write(
+                f"\rrecgen sweep [{'#' * filled}{'-' * (30 - filled)}] "
+                f"{self.done}/{self.total} draws, {rate:.2f} draws/s"
+            )
+            if self.done == self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+        elif self.done >= self.next_line or self.done == self.total:
+            self.next_line = self.done + max(self.total // 10, 1)
+            print(
+                f"recgen sweep: {self.done}/{self.total} draws, {rate:.2f} draws/s", file=sys.stderr
+            )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the sweep, write the folder, print the summary; exit 0 or 2."""
+    result = run_sweep(
+        args.drive,
+        draws=args.draws,
+        seed=args.seed,
+        scenario=args.scenario,
+        compensations=tuple(args.compensation or _COMPENSATIONS),
+        variant=args.variant,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        output=args.output,
+        resume=args.resume,
+        quiet=args.quiet,
+    )
+    if args.json:
+        from recgen.jsonout import print_json
+
+        print_json(result)
+    else:
+        _print_summary(result)
+    return EXIT_OK
+
+
+def run_sweep(
+    config: str,
+    *,
+    draws: int | None = None,
+    seed: int | None = None,
+    scenario: str | None = None,
+    compensations: tuple[str, ...] = _COMPENSATIONS,
+    variant: str = "f64",
+    workers: int | None = 0,
+    scheduler: str | None = None,
+    output: str | None = None,
+    resume: bool = False,
+    quiet: bool = True,
+    drive=None,
+) -> dict:
+    """The whole sweep of ``config`` (or an already loaded ``drive``); the JSON record."""
+    from recgen.atomic import check_target, write_tree
+    from recgen.commands.common import load_drive
+    from recgen.drive import drive_sha256
+    from recgen.pipeline import parse_variants
+    from recgen.scenarios import SweepSettings, scenario_by_name
+    from recgen.simulate.config import settings_of
+    from recgen.simulate.runner import check_filter_rates
+    from recgen.sweep.cluster import run_draws, scheduler_address
+    from recgen.sweep.draws import make_draws, nominal_values, quantities_of
+    from recgen.sweep.summary import columns_of, plots, summarise, table_csv, table_parquet
+
+    drive = drive if drive is not None else load_drive(config)
+    spec = drive.sweep or SweepSettings()
+    n = spec.draws if draws is None else draws
+    s = spec.seed if seed is None else seed
+    if n < 1:
+        raise InputError(f"--draws {n}: give at least 1 draw")
+    if s < 0:
+        raise InputError(f"--seed {s}: give a seed >= 0 (numpy.random.SeedSequence)")
+    if workers is not None and workers < 0:
+        raise InputError(f"--workers {workers}: give 0 (serial) or more worker processes")
+    chosen = parse_variants([variant])
+    if len(chosen) != 1:
+        raise InputError(
+            f"--variant {variant}: a sweep runs one variant; give f64, f32, q31 or q15"
+        )
+    var = chosen[0]
+    address = scheduler_address(scheduler)
+    settings = settings_of(drive)
+    sc = scenario_by_name(settings, scenario or spec.scenario)
+    comps = tuple(c for c in _COMPENSATIONS if c in compensations)
+    check_filter_rates(drive, settings, comps)
+    quantities = quantities_of(spec, settings)
+    target = check_target(output if output is not None else Path("out") / f"{drive.name}_sweep")
+    journal = _journal_path(target)
+    identity = {
+        "drive_sha256": drive_sha256(drive),
+        "seed": s,
+        "scenario": sc.name,
+        "scenario_settings": repr(sc),
+        "simulation": repr(settings),
+        "compensations": list(comps),
+        "variant": var,
+        "quantities": [[q.name, q.distribution, q.spread] for q in quantities],
+    }
+    done = _read_journal(journal, identity) if resume else {}
+    done = {i: r for i, r in done.items() if i < n}
+    all_draws = make_draws(s, n, quantities)
+    todo = [d for d in all_draws if d.index not in done]
+    if workers is None:
+        workers = os.cpu_count() or 1
+    counter = _Counter(n, len(done), quiet)
+    ran = {"engine": "none", "workers": 0, "scheduler": address}
+    journal.parent.mkdir(parents=True, exist_ok=True)
+    with journal.open("a" if resume and done else "w", encoding="utf-8") as fh:
+        if not (resume and done):
+            fh.write(json.dumps({"sweep": identity}, sort_keys=True) + "\n")
+            fh.flush()
+
+        def keep(rows: list[dict]) -> None:
+            done[rows[0]["draw"]] = rows
+            fh.write(json.dumps({"draw": rows[0]["draw"], "rows": rows}, sort_keys=True) + "\n")
+            fh.flush()
+            counter.step()
+
+        if todo:
+            job = (drive, settings, sc, comps, var)
+            ran = run_draws(job, todo, keep, workers=workers, scheduler=address)
+    rating = spec.torque_rating
+    order = {c: k for k, c in enumerate(comps)}
+    rows = []
+    for i in sorted(done):
+        for r in sorted(done[i], key=lambda r: order[r["compensation"]]):
+            peak = r["peak_shaft_torque_pu"]
+            exceeds = None if rating is None else bool(r["diverged"] or peak > rating)
+            rows.append({**r, "exceeds_rating": exceeds})
+    columns = columns_of(quantities)
+    summary = summarise(rows, comps, rating)
+    record = {
+        "command": "recgen sweep",
+        "drive": drive.name,
+        "design_sha256": identity["drive_sha256"],
+        "draws": n,
+        "seed": s,
+        "scenario": sc.name,
+        "compensations": list(comps),
+        "variant": var,
+        "quantities": [
+            {"name": q.name, "distribution": q.distribution, "spread": q.spread} for q in quantities
+        ],
+        "nominal": {q.name: nominal_values(drive, settings)[q.name] for q in quantities},
+        "torque_rating_pu": rating,
+        "summary": summary,
+    }
+    if rating is None:
+        record["note"] = (
+            "no [sweep] torque_rating: no exceedance probability; add the shaft's rating (pu)"
+        )
+    files: dict[str, str | bytes] = {
+        "draws.csv": table_csv(rows, columns),
+        "draws.parquet": table_parquet(rows, columns),
+        "summary.json": json.dumps(record, indent=2, sort_keys=True) + "\n",
+        **plots(rows, quantities, comps, rating),
+    }
+    files["manifest.json"] = _manifest(files)
+    path = write_tree(target, files)
+    journal.unlink(missing_ok=True)
+    return {
+        **record,
+        "directory": str(path),
+        "draws_table": str(path / "draws.csv"),
+        "parquet": str(path / "draws.parquet"),
+        "ran": ran,
+    }
+
+
+def _manifest(files: dict[str, str | bytes]) -> str:
+    """manifest.json: what recgen wrote here (so a later sweep may replace the folder)."""
+    import hashlib
+
+    from recgen import __version__
+
+    digest = {
+        name: hashlib.sha256(data if isinstance(data, bytes) else data.encode("utf-8")).hexdigest()
+        for name, data in sorted(files.items())
+    }
+    record = {"recgen_version": __version__, "command": "recgen sweep", "files": digest}
+    return json.dumps(record, indent=2, sort_keys=True) + "\n"
+
+
+def _fmt(x, digits: int = 4) -> str:
+    return "-" if x is None else f"{x:.{digits}g}"
+
+
+def _print_summary(result: dict) -> None:
+    print(
+        f"recgen sweep: drive {result['drive']}, {result['draws']} draws (seed {result['seed']}), "
+        f"scenario {result['scenario']}, variant {result['variant']}"
+    )
+    head = (
+        f"  {'':7s} {'diverged':>8s} {'settled':>8s}  peak torque p50/p95/max (pu)   settle p50/p95"
+    )
+    print(head)
+    for comp, e in result["summary"].items():
+        pk = e["metrics"]["peak_shaft_torque_pu"]
+        st = e["metrics"]["settle_cycles"]
+        q, sq = pk["quantiles"] or {}, st["quantiles"] or {}
+        line = (
+            f"  {comp:7s} {e['diverged']:8d} {e['settled']:8d}  "
+            f"{_fmt(q.get('p50'))} / {_fmt(q.get('p95'))} / {_fmt(pk['max'])}"
+        )
+        line = f"{line:<62s} {_fmt(sq.get('p50'), 3)} / {_fmt(sq.get('p95'), 3)}"
+        print(line)
+        ex = e["exceedance"]
+        if ex is not None:
+            lo, hi = ex["ci95"]
+            print(
+                f"          P(peak > {e['torque_rating_pu']:g} pu) = {ex['probability']:.4g} "
+                f"({ex['exceeding']}/{ex['draws']}; 95 % CI {lo:.4g} .. {hi:.4g})"
+            )
+    if result.get("note"):
+        print(f"  note: {result['note']}")
+    print(f"  table: {result['draws_table']}")

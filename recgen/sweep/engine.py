@@ -1,0 +1,138 @@
+"""One draw of a sweep: the perturbed plant in closed loop with each compensation.
+
+The filters and the speed regulator stay as designed on the nominal drive
+(the firmware and the commissioned gains do not know the plant's spread);
+the plant gets the draw's factors: the torque path's bandwidth and delay,
+the mechanics (two-inertia: K, L, J1, J2; multi-mass: every shaft's K and L,
+inertia 0 by the motor factor, the others by the load factor), the backlash
+gap and the A/D noise, and its own sensor-noise sequence (``seed``).
+
+The nominal design (:func:`recgen.simulate.runner.design_filters`) is made
+once per process and drive (keyed by the drive's sha256), and the kernel
+with each filter compiled once per process
+(:mod:`recgen.simulate.kernel`'s cache, keyed the same way): a worker
+compiles the drive's C once, whatever the number of draws it runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from recgen.drive import drive_sha256
+from recgen.errors import DesignError
+from recgen.sweep.draws import Draw
+
+__all__ = ["METRICS", "designed_for", "perturbed", "simulate_draw", "draw_rows"]
+
+#: Per-draw metric columns (recgen.simulate.metrics.run_metrics' names, plus the verdicts).
+METRICS = (
+    "peak_shaft_torque_pu",
+    "taf",
+    "settle_cycles",
+    "settle_s",
+    "effective_damping",
+    "speed_droop_pu",
+    "recovery_s",
+    "rate_clamp_s",
+    "torque_limit_s",
+    "dac_clamp_s",
+    "backlash_s",
+)
+_DESIGNED: dict[tuple[str, tuple[str, ...]], object] = {}
+
+
+def designed_for(drive, roles: tuple[str, ...]):
+    """The nominal design's filters of ``drive`` (made once per process and drive)."""
+    from recgen.simulate.runner import design_filters
+
+    key = (drive_sha256(drive), tuple(sorted(roles)))
+    if key not in _DESIGNED:
+        _DESIGNED[key] = design_filters(drive, key[1])
+    return _DESIGNED[key]
+
+
+def perturbed(drive, settings, draw: Draw):
+    """(drive, settings) of the draw's plant (the regulator and filters are not touched)."""
+    f = draw.factor
+    tr = drive.torque_regulator
+    tr = dataclasses.replace(
+        tr, bandwidth=tr.bandwidth * f("torque_bandwidth"), delay=tr.delay * f("delay")
+    )
+    m = drive.mechanics
+    mech = dataclasses.replace(
+        m,
+        motor_inertia=m.motor_inertia * f("motor_inertia"),
+        load_inertia=m.load_inertia * f("load_inertia"),
+        stiffness=m.stiffness * f("stiffness"),
+        damping=m.damping * f("damping"),
+    )
+    mm = drive.multimass
+    if mm is not None:
+        springs = tuple(
+            dataclasses.replace(
+                s, stiffness=s.stiffness * f("stiffness"), damping=s.damping * f("damping")
+            )
+            for s in mm.springs
+        )
+        inertias = tuple(
+            j * (f("motor_inertia") if i == 0 else f("load_inertia"))
+            for i, j in enumerate(mm.inertias)
+        )
+        mm = dataclasses.replace(mm, springs=springs, inertias=inertias)
+    plant = dataclasses.replace(drive, torque_regulator=tr, mechanics=mech, multimass=mm)
+    sim = dataclasses.replace(
+        settings,
+        backlash=tuple(b * f("backlash") for b in settings.backlash),
+        adc_noise=settings.adc_noise * f("adc_noise"),
+        seed=draw.noise_seed,
+    )
+    return plant, sim
+
+
+def simulate_draw(drive, settings, scenario, compensation: str, variant: str, draw: Draw, designed):
+    """Metrics of one run (``diverged`` True and the metrics None when it ran away)."""
+    from recgen.simulate.metrics import run_metrics
+    from recgen.simulate.runner import run_scenario
+
+    plant, sim = perturbed(drive, settings, draw)
+    try:
+        traces = run_scenario(
+            plant,
+            scenario,
+            compensation=compensation,
+            variant=variant,
+            settings=sim,
+            designed=designed,
+            regulator_drive=drive,
+        )
+    except DesignError:  # the run diverged: a result of the draw, not an error
+        return {**dict.fromkeys(METRICS), "diverged": True}
+    m = run_metrics(traces, scenario, plant.mechanics.resonance)
+    return {**{k: m[k] for k in METRICS}, "diverged": False}
+
+
+def draw_rows(drive, settings, scenario, compensations, variant, draw: Draw) -> list[dict]:
+    """One row per compensation of ``draw``: its factors, metrics and verdicts."""
+    roles = tuple(c for c in compensations if c != "off")
+    designed = designed_for(drive, roles) if roles else None
+    rows = []
+    for comp in compensations:
+        m = simulate_draw(drive, settings, scenario, comp, variant, draw, designed)
+        zeta = m["effective_damping"]
+        settled = m["settle_cycles"] is not None
+        rows.append(
+            {
+                "draw": draw.index,
+                "compensation": comp,
+                **{f"{name}_factor": value for name, value in draw.factors},
+                **m,
+                "settled": settled,
+                "stable": not m["diverged"] and (settled or (zeta is not None and zeta > 0.0)),
+            }
+        )
+    return rows
+
+
+def finite(x) -> bool:
+    return x is not None and math.isfinite(x)
