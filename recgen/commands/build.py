@@ -282,7 +282,7 @@ def run(args: argparse.Namespace) -> int:
     if len(configs) > 1 or (configs and Path(configs[0]).is_dir()):
         from recgen.commands.fleet import run_fleet
 
-        return run_fleet(args, configs)
+        return run_fleet(args, configs, build_for_fleet)
     from recgen.pipeline import parse_variants
     from recgen.verify.build import usable_compilers
 
@@ -300,6 +300,20 @@ def run(args: argparse.Namespace) -> int:
         quiet=getattr(args, "quiet", False),
     )
     return _say_outcome(args, built.record, built.path, len(built.files), built.warnings)
+
+
+def build_for_fleet(config: str, output: str, variants, cores, compare: bool) -> dict:
+    """A fleet's worker: build one drive quietly; its summary row (an error is a row too)."""
+    from recgen.commands.fleet import fleet_row
+    from recgen.errors import RecgenError
+
+    try:
+        built = build_drive(
+            config, output, variants=variants, cores=cores, compare=compare, quiet=True
+        )
+    except RecgenError as exc:
+        return {"verdict": "ERROR", "failures": [f"{type(exc).__name__}: {exc}"]}
+    return fleet_row(built.record, built.files)
 
 
 def build_drive(

@@ -1,6 +1,6 @@
 """``recgen build A.toml B.toml ...`` (or a folder of drive files): a whole mill in one go.
 
-Every drive is built by :func:`recgen.commands.build.build_drive` into its own
+Every drive is built by ``recgen.commands.build.build_drive`` into its own
 folder ``-o DIR/<drive>/`` (default ``out/``, so each drive lands where its
 single build would), atomically as a single build is, by ``-j N`` worker
 processes (default: the cores). Before any work every file is loaded and
@@ -30,7 +30,7 @@ import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from recgen.errors import EXIT_DESIGN, EXIT_OK, InputError, RecgenError
+from recgen.errors import EXIT_DESIGN, EXIT_OK, InputError
 
 __all__ = ["run_fleet", "drive_files", "fleet_row", "FLEET_JSON", "FLEET_CSV", "COLUMNS"]
 
@@ -143,25 +143,18 @@ def fleet_row(record: dict, files: dict[str, str]) -> dict:
     }
 
 
-def _build_one(config: str, output: str, variants, cores, compare: bool) -> dict:
-    """Worker: build one drive quietly; its summary row (errors become a row too)."""
-    from recgen.commands.build import build_drive
-
-    try:
-        built = build_drive(
-            config, output, variants=variants, cores=cores, compare=compare, quiet=True
-        )
-    except RecgenError as exc:
-        return {"verdict": "ERROR", "failures": [f"{type(exc).__name__}: {exc}"]}
-    return fleet_row(built.record, built.files)
-
-
 def _error_row(name: str, message: str) -> dict:
     return {"drive": name, "verdict": "ERROR", "failures": [message]}
 
 
-def run_fleet(args: argparse.Namespace, configs: list[str]) -> int:
-    """Build every drive of ``configs``; print and write the summary; exit 0, 1 or 2."""
+def run_fleet(args: argparse.Namespace, configs: list[str], build_one) -> int:
+    """Build every drive of ``configs``; print and write the summary; exit 0, 1 or 2.
+
+    ``build_one(config, output, variants, cores, compare)`` builds one drive in a worker
+    process and returns its row (:func:`fleet_row`); it is
+    :func:`recgen.commands.build.build_for_fleet`, passed in so that this module needs
+    nothing of the command that calls it.
+    """
     from recgen.atomic import check_target, write_file
     from recgen.commands.verify import core_option
     from recgen.config import load_config
@@ -196,7 +189,7 @@ def run_fleet(args: argparse.Namespace, configs: list[str]) -> int:
                 )
     root.mkdir(parents=True, exist_ok=True)
     quiet = getattr(args, "quiet", False)
-    rows = _build_all(paths, drives, root, variants, cores, args, jobs, quiet)
+    rows = _build_all(build_one, paths, drives, root, variants, cores, args, jobs, quiet)
     summary = {
         "command": FLEET_COMMAND,
         "variants": list(variants),
@@ -221,7 +214,7 @@ def run_fleet(args: argparse.Namespace, configs: list[str]) -> int:
     return EXIT_OK if summary["passed"] else EXIT_DESIGN
 
 
-def _build_all(paths, drives, root, variants, cores, args, jobs, quiet) -> list[dict]:
+def _build_all(build_one, paths, drives, root, variants, cores, args, jobs, quiet) -> list[dict]:
     """Build the drives in worker processes; one row per drive in the order given."""
     import multiprocessing
 
@@ -232,7 +225,7 @@ def _build_all(paths, drives, root, variants, cores, args, jobs, quiet) -> list[
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
         futures = {
             pool.submit(
-                _build_one, str(p), str(root / d.name), tuple(variants), tuple(cores), compare
+                build_one, str(p), str(root / d.name), tuple(variants), tuple(cores), compare
             ): i
             for i, (p, d) in enumerate(zip(paths, drives, strict=True))
         }

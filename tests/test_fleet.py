@@ -1,0 +1,130 @@
+"""Fleet builds (issue 24): ``recgen build A.toml B.toml ...`` builds every drive into its own
+folder in worker processes, a failing drive never stops the others, and the summary's numbers
+are the ones each drive's own files hold (the C header's CRC define, design.json's sampled
+loops, simulation.json's load step)."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from recgen.cli import main
+from recgen.resources import example_config
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("gcc") is None and shutil.which("clang") is None, reason="needs gcc or clang"
+)
+
+
+def _run(argv: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(argv)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _failing_lab(folder: Path) -> Path:
+    """The lab drive renamed, its delay counted twice: the sampled REC loop misses the floor."""
+    text = example_config("lab_15hp").read_text()
+    text = text.replace('name = "lab_15hp"', 'name = "lab_twice"', 1)
+    text = text.replace('delay = "7.4 ms" ', 'delay = "8 ms" ')
+    text = text.replace('design_delay = "8 ms" ', "# design_delay removed ")
+    assert "lab_twice" in text and "# design_delay removed" in text
+    path = folder / "lab_twice.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory) -> dict:
+    """One fleet build of a folder: the lab drive (passes) and its failing twin, f64 only."""
+    folder = tmp_path_factory.mktemp("mill")
+    shutil.copy(example_config("lab_15hp"), folder / "lab_15hp.toml")
+    _failing_lab(folder)
+    out = tmp_path_factory.mktemp("fleet") / "out"
+    rc, stdout, stderr = _run(["build", str(folder), "-o", str(out), "--variant", "f64", "-j", "2"])
+    return {"rc": rc, "out": out, "stdout": stdout, "stderr": stderr}
+
+
+@pytest.mark.slow
+def test_a_failing_drive_is_named_and_never_stops_the_others(fleet):
+    assert fleet["rc"] == 1
+    assert "FAILED: drive lab_twice (FAIL)" in fleet["stderr"]
+    assert "lab_15hp" not in fleet["stderr"].split("FAILED")[1]
+    for name, passed in (("lab_15hp", True), ("lab_twice", False)):
+        record = json.loads((fleet["out"] / name / "build.json").read_text())
+        assert record["drive"] == name and record["passed"] is passed
+    summary = json.loads((fleet["out"] / "fleet.json").read_text())
+    assert [r["drive"] for r in summary["drives"]] == ["lab_15hp", "lab_twice"]  # file order
+    assert summary["failed"] == ["lab_twice"] and summary["passed"] is False
+
+
+@pytest.mark.slow
+def test_summary_numbers_are_those_of_each_drive_folder(fleet):
+    summary = {
+        r["drive"]: r for r in json.loads((fleet["out"] / "fleet.json").read_text())["drives"]
+    }
+    for name, row in summary.items():
+        folder = fleet["out"] / name
+        for role in ("rec", "notch"):
+            header = (folder / "f64" / f"{name}_{role}.h").read_text()
+            (crc,) = re.findall(
+                rf"#define {name.upper()}_{role.upper()}_COEFF_CRC32 (0x[0-9A-Fa-f]+)", header
+            )
+            assert int(row["crc32"][role]["f64"], 16) == int(crc, 16)
+        design = json.loads((folder / "design.json").read_text())
+        (rec_loop,) = [
+            lp for lp in design["loops"] if lp["compensation"] == "rec" and lp.get("sampled")
+        ]
+        least = min(v["min_resonant_damping"] for v in rec_loop["sampled"].values())
+        assert row["least_sampled_damping"]["rec"] == least  # every variant's stored words
+        sim = json.loads((folder / "simulation.json").read_text())
+        (rec_run,) = [
+            r for r in sim["runs"] if r["scenario"] == "load_step" and r["compensation"] == "rec"
+        ]
+        assert row["settle_cycles"]["rec"] == rec_run["settle_cycles"]
+    assert summary["lab_twice"]["least_sampled_damping"]["rec"] < 0.2  # the floor it misses
+    assert summary["lab_15hp"]["least_sampled_damping"]["rec"] > 0.2
+    rows = list(csv.DictReader((fleet["out"] / "fleet.csv").read_text().splitlines()))
+    assert [r["drive"] for r in rows] == ["lab_15hp", "lab_twice"]
+    assert [r["verdict"] for r in rows] == ["PASS", "FAIL"]
+    assert "lab_twice" in fleet["stdout"] and "CRC-32" in fleet["stdout"]
+
+
+def test_two_drives_of_one_name_are_refused_before_any_work(tmp_path):
+    a = tmp_path / "a.toml"
+    b = tmp_path / "b.toml"
+    shutil.copy(example_config("lab_15hp"), a)
+    shutil.copy(example_config("lab_15hp"), b)
+    out = tmp_path / "out"
+    rc, _, err = _run(["build", str(a), str(b), "-o", str(out)])
+    assert rc == 2 and "a.toml and" in err and "lab_15hp" in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_a_fleet_folder_that_is_one_drives_build_is_refused(tmp_path):
+    out = tmp_path / "one"
+    out.mkdir()
+    (out / "build.json").write_text("{}")
+    rc, _, err = _run(
+        [
+            "build",
+            str(example_config("lab_15hp")),
+            str(example_config("mill_stand")),
+            "-o",
+            str(out),
+        ]
+    )
+    assert rc == 2 and "one drive's output folder" in err
+
+
+def test_an_empty_folder_of_drive_files_is_bad_input(tmp_path):
+    rc, _, err = _run(["build", str(tmp_path), "-o", str(tmp_path / "out")])
+    assert rc == 2 and "no drive file" in err
