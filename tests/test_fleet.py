@@ -30,6 +30,20 @@ def _run(argv: list[str]) -> tuple[int, str, str]:
     return rc, out.getvalue(), err.getvalue()
 
 
+BUILD_SWEEP = """
+[sweep]
+build_draws = 2
+torque_rating = 0.75
+scenario = "short_step"
+
+[[simulation.scenario]]
+name = "short_step"
+duration = "0.3 s"
+load_step = 0.5
+load_step_time = "0.05 s"
+"""
+
+
 def _failing_lab(folder: Path) -> Path:
     """The lab drive renamed, its delay counted twice: the sampled REC loop misses the floor."""
     text = example_config("lab_15hp").read_text()
@@ -46,7 +60,8 @@ def _failing_lab(folder: Path) -> Path:
 def fleet(tmp_path_factory) -> dict:
     """One fleet build of a folder: the lab drive (passes) and its failing twin, f64 only."""
     folder = tmp_path_factory.mktemp("mill")
-    shutil.copy(example_config("lab_15hp"), folder / "lab_15hp.toml")
+    # the lab drive also runs a small Monte Carlo in its build ([sweep] build_draws)
+    (folder / "lab_15hp.toml").write_text(example_config("lab_15hp").read_text() + BUILD_SWEEP)
     _failing_lab(folder)
     out = tmp_path_factory.mktemp("fleet") / "out"
     rc, stdout, stderr = _run(["build", str(folder), "-o", str(out), "--variant", "f64", "-j", "2"])
@@ -128,3 +143,22 @@ def test_a_fleet_folder_that_is_one_drives_build_is_refused(tmp_path):
 def test_an_empty_folder_of_drive_files_is_bad_input(tmp_path):
     rc, _, err = _run(["build", str(tmp_path), "-o", str(tmp_path / "out")])
     assert rc == 2 and "no drive file" in err
+
+
+@pytest.mark.slow
+def test_build_draws_add_the_sweep_to_the_build_folder(fleet):
+    folder = fleet["out"] / "lab_15hp"
+    record = json.loads((folder / "build.json").read_text())
+    assert {"sweep.json", "sweep_draws.csv"} <= set(record["files"])
+    sweep = json.loads((folder / "sweep.json").read_text())
+    assert sweep["draws"] == 2 and sweep["scenario"] == "short_step"
+    rows = list(csv.DictReader((folder / "sweep_draws.csv").read_text().splitlines()))
+    assert [(r["draw"], r["compensation"]) for r in rows] == [
+        (str(i), c) for i in range(2) for c in ("off", "notch", "rec")
+    ]
+    for comp, entry in sweep["summary"].items():
+        k = sum(float(r["peak_shaft_torque_pu"]) > 0.75 for r in rows if r["compensation"] == comp)
+        assert entry["exceedance"]["exceeding"] == k
+        if k == 0:  # exact interval of 0 of 2: [0, 1 - 0.025^(1/2)]
+            assert entry["exceedance"]["ci95"][1] == pytest.approx(1 - 0.025**0.5, rel=1e-9)
+    assert not (fleet["out"] / "lab_twice" / "sweep.json").exists()  # no [sweep], no sweep

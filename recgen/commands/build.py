@@ -8,6 +8,11 @@ holds one sub-folder of C per variant, ``design.json``, ``verify.json``,
 ``build.json`` (what was built, with the sha256 of every file); it is written
 atomically, after everything has been computed.
 
+With ``[sweep] build_draws`` the build also runs that many Monte Carlo draws
+(:mod:`recgen.sweep.in_build`: ``sweep.json``, ``sweep_draws.csv``). Several
+drive files, or a folder of them, are a fleet (:mod:`recgen.commands.fleet`);
+:func:`build_drive` is one drive's whole build, the same for both.
+
 Exit status: 0 designed and verified; 1 a design or verification check
 failed (the folder and the sheet are still written and say what failed);
 2 bad input (nothing written). A line per stage with its time goes to
@@ -379,6 +384,14 @@ def build_drive(
 
         simulation = simulate_for_build(build)
         failures += simulation.failures
+    sweep_files: dict[str, str] = {}
+    sweep = drive.sweep
+    if sweep is not None and sweep.build_draws > 0:  # [sweep] build_draws
+        progress.total += 1
+        with progress.stage(f"Monte Carlo sweep ({sweep.build_draws} draws)"):
+            from recgen.sweep.in_build import build_sweep
+
+            sweep_files = build_sweep(build, sweep)
     with progress.stage("coefficient sheet and plots"):
         from recgen.sheet.assemble import SheetInputs, filter_builds, sheet_files
 
@@ -407,6 +420,7 @@ def build_drive(
         files["design.json"] = design.to_json()
         files["verify.json"] = to_json(report if report is not None else {"reason": reason})
         files["simulation.json"] = simulation_json(simulation)
+        files.update(sweep_files)
         record = _build_record(build, variants, failures, files)
         files[BUILD_MARKER] = json.dumps(record, indent=2, sort_keys=True) + "\n"
         path = write_tree(target, files)

@@ -212,7 +212,14 @@ def run_sweep(
     from recgen.simulate.runner import check_filter_rates
     from recgen.sweep.cluster import run_draws, scheduler_address
     from recgen.sweep.draws import make_draws, nominal_values, quantities_of
-    from recgen.sweep.summary import columns_of, plots, summarise, table_csv, table_parquet
+    from recgen.sweep.summary import (
+        columns_of,
+        plots,
+        summarise,
+        table_csv,
+        table_parquet,
+        table_rows,
+    )
 
     drive = drive if drive is not None else load_drive(config)
     spec = drive.sweep or SweepSettings()
@@ -272,13 +279,7 @@ def run_sweep(
             job = (drive, settings, sc, comps, var)
             ran = run_draws(job, todo, keep, workers=workers, scheduler=address)
     rating = spec.torque_rating
-    order = {c: k for k, c in enumerate(comps)}
-    rows = []
-    for i in sorted(done):
-        for r in sorted(done[i], key=lambda r: order[r["compensation"]]):
-            peak = r["peak_shaft_torque_pu"]
-            exceeds = None if rating is None else bool(r["diverged"] or peak > rating)
-            rows.append({**r, "exceeds_rating": exceeds})
+    rows = table_rows(done, comps, rating)
     columns = columns_of(quantities)
     summary = summarise(rows, comps, rating)
     record = {

@@ -23,7 +23,7 @@ from recgen.drive import drive_sha256
 from recgen.errors import DesignError
 from recgen.sweep.draws import Draw
 
-__all__ = ["METRICS", "designed_for", "perturbed", "simulate_draw", "draw_rows"]
+__all__ = ["METRICS", "designed_for", "remember_design", "perturbed", "simulate_draw", "draw_rows"]
 
 #: Per-draw metric columns (recgen.simulate.metrics.run_metrics' names, plus the verdicts).
 METRICS = (
@@ -50,6 +50,15 @@ def designed_for(drive, roles: tuple[str, ...]):
     if key not in _DESIGNED:
         _DESIGNED[key] = design_filters(drive, key[1])
     return _DESIGNED[key]
+
+
+def remember_design(drive, build) -> None:
+    """Use ``build``'s filters (a :class:`recgen.record.Build`) for the draws of ``drive``."""
+    from recgen.simulate.runner import DesignedFilters
+
+    designed = DesignedFilters.of(build)
+    for roles in (("notch", "rec"), ("notch",), ("rec",)):
+        _DESIGNED[(drive_sha256(drive), roles)] = designed
 
 
 def perturbed(drive, settings, draw: Draw):

@@ -22,6 +22,7 @@ from recgen.sweep.engine import METRICS
 
 __all__ = [
     "QUANTILES",
+    "table_rows",
     "columns_of",
     "table_csv",
     "table_parquet",
@@ -43,6 +44,18 @@ def columns_of(quantities) -> list[str]:
         *_FLAGS,
         "exceeds_rating",
     ]
+
+
+def table_rows(done: dict[int, list[dict]], compensations, rating: float | None) -> list[dict]:
+    """The rows in draw order, compensations in the order given, with ``exceeds_rating``."""
+    order = {c: k for k, c in enumerate(compensations)}
+    rows = []
+    for i in sorted(done):
+        for r in sorted(done[i], key=lambda r: order[r["compensation"]]):
+            peak = r["peak_shaft_torque_pu"]
+            exceeds = None if rating is None else bool(r["diverged"] or peak > rating)
+            rows.append({**r, "exceeds_rating": exceeds})
+    return rows
 
 
 def _cell(value) -> str:
