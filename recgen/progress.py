@@ -15,7 +15,7 @@ import threading
 import time
 from contextlib import contextmanager
 
-__all__ = ["Progress", "add_quiet_argument"]
+__all__ = ["Progress", "Counter", "add_quiet_argument"]
 
 
 def add_quiet_argument(parser: argparse.ArgumentParser) -> None:
@@ -92,3 +92,48 @@ class Progress:
                 state = "" if ok else "  (failed)"
                 self.stream.write(f"recgen {self.command} {tag} {name:<40s} {took:6.2f} s{state}\n")
                 self.stream.flush()
+
+
+class Counter:
+    """Items done of a total on ``stream`` (``recgen sweep``'s draws), with their rate.
+
+    On a terminal a bar redrawn per item; otherwise one line per tenth of the
+    total (a log stays short). ``done`` counts what an earlier run finished
+    (``--resume``); the rate counts only this run's items.
+    """
+
+    def __init__(
+        self,
+        total: int,
+        done: int = 0,
+        *,
+        command: str = "sweep",
+        unit: str = "items",
+        quiet: bool = False,
+        stream=None,
+    ) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.total, self.done, self.quiet = total, done, quiet
+        self.command, self.unit = command, unit
+        self.start = time.monotonic()
+        self.first = done
+        self.tty = not quiet and bool(getattr(self.stream, "isatty", lambda: False)())
+        self.step_lines = max(total // 10, 1)
+        self.next_line = done + self.step_lines
+
+    def step(self) -> None:
+        """One more item done: redraw the bar, or print a line at each tenth."""
+        self.done += 1
+        if self.quiet:
+            return
+        rate = (self.done - self.first) / max(time.monotonic() - self.start, 1e-9)
+        text = f"{self.done}/{self.total} {self.unit}, {rate:.2f} {self.unit}/s"
+        if self.tty:
+            filled = int(30 * self.done / max(self.total, 1))
+            bar = "#" * filled + "-" * (30 - filled)
+            end = "\n" if self.done >= self.total else ""
+            self.stream.write(f"\rrecgen {self.command} [{bar}] {text}{end}")
+        elif self.done >= self.next_line or self.done >= self.total:
+            self.next_line = self.done + self.step_lines
+            self.stream.write(f"recgen {self.command}: {text}\n")
+        self.stream.flush()

@@ -44,3 +44,21 @@ def test_design_reports_stages_unless_quiet(lab_design, capsys):
     assert re.search(r"recgen design \[2/2\] design and vet", err)
     assert main(["design", "--json", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_counter_prints_a_line_per_tenth_off_a_terminal():
+    import io
+
+    from recgen.progress import Counter
+
+    buf = io.StringIO()
+    c = Counter(20, 0, command="sweep", unit="draws", stream=buf)
+    for _ in range(20):
+        c.step()
+    lines = buf.getvalue().splitlines()
+    assert [ln.split(",")[0] for ln in lines] == [
+        f"recgen sweep: {k}/20 draws" for k in range(2, 21, 2)
+    ]
+    quiet = io.StringIO()
+    Counter(5, 3, quiet=True, stream=quiet).step()
+    assert quiet.getvalue() == ""

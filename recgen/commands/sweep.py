@@ -23,12 +23,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
-import time
 from pathlib import Path
 
 from recgen.errors import EXIT_OK, InputError
-from recgen.progress import add_quiet_argument
+from recgen.progress import Counter, add_quiet_argument
 
 __all__ = ["register", "run", "run_sweep"]
 
@@ -132,37 +130,6 @@ def _read_journal(path: Path, identity: dict) -> dict[int, list[dict]]:
     return done
 
 
-class _Counter:
-    """Draws finished / total on stderr: a redrawn bar on a terminal, else a line per 10 %."""
-
-    def __init__(self, total: int, done: int, quiet: bool) -> None:
-        self.total, self.done, self.quiet = total, done, quiet
-        self.start = time.monotonic()
-        self.started_at = done
-        self.tty = not quiet and sys.stderr.isatty()
-        self.next_line = done + max(total // 10, 1)
-
-    def step(self) -> None:
-        self.done += 1
-        if self.quiet:
-            return
-        rate = (self.done - self.started_at) / max(time.monotonic() - self.start, 1e-9)
-        if self.tty:
-            filled = int(30 * self.done / self.total)
-            sys.stderr.write(
-                f"\rrecgen sweep [{'#' * filled}{'-' * (30 - filled)}] "
-                f"{self.done}/{self.total} draws, {rate:.2f} draws/s"
-            )
-            if self.done == self.total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-        elif self.done >= self.next_line or self.done == self.total:
-            self.next_line = self.done + max(self.total // 10, 1)
-            print(
-                f"recgen sweep: {self.done}/{self.total} draws, {rate:.2f} draws/s", file=sys.stderr
-            )
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the sweep, write the folder, print the summary; exit 0 or 2."""
     result = run_sweep(
@@ -261,7 +228,7 @@ def run_sweep(
     todo = [d for d in all_draws if d.index not in done]
     if workers is None:
         workers = os.cpu_count() or 1
-    counter = _Counter(n, len(done), quiet)
+    counter = Counter(n, len(done), command="sweep", unit="draws", quiet=quiet)
     ran = {"engine": "none", "workers": 0, "scheduler": address}
     journal.parent.mkdir(parents=True, exist_ok=True)
     with journal.open("a" if resume and done else "w", encoding="utf-8") as fh:
