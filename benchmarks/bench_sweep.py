@@ -80,11 +80,14 @@ def rate(workers: int, n: int) -> dict:
         ]
         wait(warm)
         t_setup = time.perf_counter() - t1
+        cpu0 = client.run(lambda: sum(psutil.Process().cpu_times()[:2]))
         t2 = time.perf_counter()
         futs = [client.submit(_task, shared, d, pure=False) for d in draws[workers:]]
         wait(futs)
         t_draws = time.perf_counter() - t2
+        cpu1 = client.run(lambda: sum(psutil.Process().cpu_times()[:2]))
         rss = client.run(lambda: psutil.Process().memory_info().rss)
+        cpu = sum(cpu1[a] - cpu0[a] for a in cpu1)
     return {
         "workers": workers,
         "cluster_s": t_cluster,
@@ -92,6 +95,7 @@ def rate(workers: int, n: int) -> dict:
         "draws": n,
         "draws_s": t_draws,
         "rate": n / t_draws,
+        "cpu_per_draw": cpu / n,
         "rss_mb": sorted(v / 2**20 for v in rss.values()),
     }
 
@@ -138,24 +142,28 @@ def main() -> int:
         "parameters (variance 0.01).",
         "",
         "| workers | cluster start (s) | set-up per worker: design + compile (s) | draws | "
-        "time (s) | draws/s | RSS per worker (MB) |",
-        "|---|---|---|---|---|---|---|",
+        "time (s) | draws/s | worker CPU per draw (s) | RSS per worker (MB) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in (r1, r2):
         lines.append(
             f"| {r['workers']} | {r['cluster_s']:.2f} | {r['setup_s']:.2f} | {r['draws']} | "
-            f"{r['draws_s']:.2f} | {r['rate']:.3f} | "
+            f"{r['draws_s']:.2f} | {r['rate']:.3f} | {r['cpu_per_draw']:.4f} | "
             + ", ".join(f"{m:.0f}" for m in r["rss_mb"])
             + " |"
         )
     lines += [
         "",
         f"Ratio 2 workers / 1 worker: {r2['rate'] / r1['rate']:.2f} (parallel efficiency "
-        f"{eff:.2f}). Estimate for a cluster of N such workers: "
-        f"{r1['rate']:.3f} x N x {eff:.2f} draws/s, e.g. N = 16: "
-        f"{r1['rate'] * 16 * eff:.1f} draws/s, 10^4 draws in "
-        f"{1e4 / (r1['rate'] * 16 * eff) / 60:.1f} min (the scheduler's overhead per task, "
-        "a few ms, is small against a draw).",
+        f"{eff:.2f}) at this load. The wall rate here is set by the machine's other jobs (a "
+        "worker got about "
+        f"{r1['cpu_per_draw'] * r1['rate']:.0%} of a core with 1 worker, "
+        f"{r2['cpu_per_draw'] * r2['rate'] / 2:.0%} each with 2); "
+        "the worker CPU per draw is the figure that carries over. Estimate for a cluster of "
+        f"N dedicated single-threaded workers: N / {r2['cpu_per_draw']:.4f} s = "
+        f"{1 / r2['cpu_per_draw']:.1f} x N draws/s (the scheduler's overhead per task, a few "
+        f"ms, is small against a draw), e.g. N = 16: {16 / r2['cpu_per_draw']:.0f} draws/s, "
+        f"10^4 draws in {1e4 * r2['cpu_per_draw'] / 16:.0f} s after each worker's set-up.",
         "",
         f"## `recgen sweep` of {args.draws} draws x three compensations, 2 workers",
         "",
