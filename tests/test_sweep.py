@@ -205,3 +205,44 @@ def test_resume_refuses_the_journal_of_another_sweep(tmp_path):
         [str(cfg), "--draws", "2", "--workers", "0", "-o", str(tmp_path / "out"), "--resume"]
     )
     assert rc == 2 and "different sweep" in err
+
+
+@needs_cc
+@pytest.mark.slow  # a LocalCluster of two processes, one of them killed mid-sweep
+def test_a_killed_workers_draws_are_rerun_and_the_table_is_unchanged(tmp_path):
+    import os
+    import signal
+
+    from distributed import default_client
+
+    from recgen.config import load_config
+    from recgen.scenarios import scenario_by_name
+    from recgen.simulate.config import settings_of
+    from recgen.sweep.cluster import run_draws
+    from recgen.sweep.summary import columns_of, table_csv, table_rows
+
+    drive = load_config(_lab(tmp_path))
+    settings = settings_of(drive)
+    job = (drive, settings, scenario_by_name(settings, "short_step"), ("off",), "f64")
+    qs = quantities_of(drive.sweep, settings)
+    draws = make_draws(3, 12, qs)
+    serial: dict[int, list[dict]] = {}
+    run_draws(job, draws, lambda rows: serial.setdefault(rows[0]["draw"], rows), workers=0)
+    got: dict[int, list[dict]] = {}
+    killed: list[str] = []
+
+    def keep(rows):
+        got[rows[0]["draw"]] = rows
+        if not killed:  # the first result in: kill one worker process, draws still in flight
+            pids = default_client().run(os.getpid)  # worker address -> process id
+            victim = pids[sorted(pids)[0]]
+            os.kill(victim, signal.SIGKILL)
+            killed.append(victim)
+
+    ran = run_draws(job, draws, keep, workers=2)
+    assert killed and ran["engine"] == "dask"
+    assert sorted(got) == list(range(12))
+    cols = columns_of(qs)
+    assert table_csv(table_rows(got, ("off",), 0.75), cols) == table_csv(
+        table_rows(serial, ("off",), 0.75), cols
+    )
