@@ -269,6 +269,9 @@ class Drive:
     #: The ``[simulation]`` settings (recgen.scenarios.SimSettings) or None; not part
     #: of the design's identity (design_sha256), like the source text.
     simulation: object = field(default=None, compare=False, hash=False)
+    #: The ``[sweep]`` settings (recgen.scenarios.SweepSettings) or None; not part of the
+    #: design's identity either.
+    sweep: object = field(default=None, compare=False, hash=False)
     #: The ``[chart]`` settings; like ``--draws``, not part of the design's identity.
     chart: ChartSpec = field(default_factory=ChartSpec, compare=False, hash=False)
     #: Warnings about the file itself (a deprecated key), shown by every command.

@@ -27,6 +27,7 @@ from recgen.config.sections import (
     DriveSection,
 )
 from recgen.config.simulation import parse_simulation
+from recgen.config.sweep import parse_sweep
 from recgen.drive import Budget, Drive, MultiMass, TwoInertia
 from recgen.errors import InputError
 from recgen.limits import check_derived
@@ -136,6 +137,9 @@ def parse_sections(raw: Mapping[str, Any], path_label: str = "<dict>") -> Drive:
     if sections["simulation"] is not None and "simulation" in tables:
         simulation = parse_simulation(problems, sections["simulation"])
     chart = _chart(sections["chart"])  # [chart]: recgen.design.control_chart
+    sweep = None  # [sweep]: recgen sweep (recgen.config.sweep)
+    if sections["sweep"] is not None and "sweep" in tables:
+        sweep = parse_sweep(problems, sections["sweep"])
     check_derived(problems.add, mechanics, rec, notch)  # ranges of several keys together
     sr, simulation, config_warnings = _speed_period(problems, sr, simulation)
     problems.raise_if_any()
@@ -158,6 +162,7 @@ def parse_sections(raw: Mapping[str, Any], path_label: str = "<dict>") -> Drive:
         simulation=simulation,
         config_warnings=config_warnings,
         chart=chart,
+        sweep=sweep,
     )
 
 
