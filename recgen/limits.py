@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from decimal import Decimal
 from typing import Any
 
 from pydantic_core import PydanticCustomError
@@ -57,13 +58,20 @@ class Range:
         side = "at most" if value > self.high else "at least"
         bound = self.high if value > self.high else self.low
         return (
-            f"expected {side} {_fmt(bound, self.unit)} (range {zero}{self.low:g} to "
+            f"expected {side} {_fmt(bound, self.unit)} (range {zero}{_num(self.low)} to "
             f"{_fmt(self.high, self.unit)}, {self.why}), got {_fmt(value, self.unit)}"
         )
 
 
+def _num(value: float) -> str:
+    """6 significant digits; an integer (a seed) in full while it has at most 20 digits."""
+    if isinstance(value, int):
+        return str(value) if abs(value) < 10**20 else f"{Decimal(value):.6g}"
+    return f"{value:.6g}"
+
+
 def _fmt(value: float, unit: str) -> str:
-    return f"{value:.6g} {unit}".strip()
+    return f"{_num(value)} {unit}".strip()
 
 
 _TORQUE = Range(1e-3, 1e9, "N*m", "a small servo to the largest mill motor")
@@ -80,6 +88,9 @@ _GEAR = Range(1e-3, 1e3, "", "gear ratio")
 _LOOP_RATE = Range(1e-3, 1e4, "rad/s", "speed-loop rates")
 _SAMPLE = Range(1e-6, 0.1, "s", "1 us to 100 ms")
 _PU_SCALE = Range(1e-3, 1e3, "", "per-unit torque")
+_TWO_PI = 2.0 * math.pi
+_SIM_RATE = Range(0.1 * _TWO_PI, 1e6 * _TWO_PI, "rad/s", "0.1 Hz to 1 MHz, at most the plant rate")
+_EVENT_RATE = Range(0.0, 1e6, "1/s", "none to a million events per second")
 
 #: Model class name -> key -> range (keys without an entry keep their sign rules only).
 RANGES: dict[str, dict[str, Range]] = {
@@ -140,6 +151,29 @@ RANGES: dict[str, dict[str, Range]] = {
         "output_full_scale": _PU_SCALE,
         "output_clamp": _PU_SCALE,
     },
+    "SimulationSection": {
+        "plant_rate": Range(_TWO_PI, 1e6 * _TWO_PI, "rad/s", "1 Hz to 1 MHz"),
+        "speed_regulator_rate": _SIM_RATE,
+        "log_rate": _SIM_RATE,
+        "tach_rate": _SIM_RATE,
+        "tach_pulses_per_rev": Range(1.0, 1e7, "", "one pulse to a 10-million-line encoder"),
+        "torque_sensor_bandwidth": Range(1.0, 1e7, "rad/s", "torque-sensor bandwidths"),
+        "adc_full_scale": _PU_SCALE,
+        "adc_noise": Range(0.0, 10.0, "", "no noise to 10 pu rms"),
+        "spike_rate": _EVENT_RATE,
+        "spike_amplitude": Range(0.0, 100.0, "", "no spikes to 100 pu"),
+        "dropout_rate": _EVENT_RATE,
+        "seed": Range(0, 2**63 - 1, "", "a 63-bit seed"),
+        "torque_limit": Range(1e-3, 1e9, "", "per-unit torque limits (a large one: none)"),
+        "rate_limit": Range(1e-3, 1e9, "1/s", "torque rate-of-rise clamps in pu/s"),
+    },
+    "RippleEntry": {
+        "harmonic": Range(1e-3, 1e3, "", "multiples of the electrical frequency"),
+    },
+    "ScenarioEntry": {
+        "duration": Range(1e-3, 3600.0, "s", "1 ms to 1 hour of simulated time"),
+        "inner": _LOOP_RATE,
+    },
 }
 
 #: Model class name -> how docs/config.md names its table.
@@ -154,6 +188,9 @@ SECTION_LABELS = {
     "SpeedRegulatorSection": "[speed_regulator]",
     "RecSection": "[rec]",
     "NotchSection": "[notch]",
+    "SimulationSection": "[simulation]",
+    "RippleEntry": "[[simulation.ripple]]",
+    "ScenarioEntry": "[[simulation.scenario]]",
 }
 
 #: A clamp below this share of its output full scale makes the fixed-point output 0 or a
@@ -173,15 +210,16 @@ DERIVED: dict[str, Range] = {
 def check_range(model: str, key: str, value: Any) -> Any:
     """Return ``value`` when inside the range of ``model``'s ``key``; else a pydantic error.
 
-    ``value`` is a float (SI or per unit) or, for ``other_rates``, a list of
-    ``(inner, outer)`` pairs; other types and keys without a range pass.
+    ``value`` is a number (SI or per unit; ints such as the seed too) or, for
+    ``other_rates``, a list of ``(inner, outer)`` pairs; other types and keys
+    without a range pass.
     """
     bounds = RANGES.get(model, {}).get(key)
     if bounds is None:
         return value
     numbers = [x for pair in value for x in pair] if isinstance(value, list) else [value]
     for number in numbers:
-        if isinstance(number, float):
+        if isinstance(number, float) or (isinstance(number, int) and not isinstance(number, bool)):
             problem = bounds.problem(number)
             if problem is not None:
                 raise PydanticCustomError("recgen", "{message}", {"message": problem})
@@ -228,7 +266,7 @@ def check_derived(add: Callable[[str, str], None], mechanics: Any, rec: Any, not
 def range_text(bounds: Range) -> str:
     """A range as docs/config.md writes it: ``0.001 to 1e+09 N*m``."""
     zero = "0, or " if bounds.zero_ok else ""
-    return f"{zero}{bounds.low:g} to {bounds.high:g} {bounds.unit}".strip()
+    return f"{zero}{_num(bounds.low)} to {_num(bounds.high)} {bounds.unit}".strip()
 
 
 def doc_rows() -> list[tuple[str, str, str]]:

@@ -217,6 +217,10 @@ def _models() -> dict[str, type]:
 
     out = {m.__name__: m for m in (*SECTION_MODELS.values(), *config.MECHANICS_FORMS.values())}
     out["InertiaEntry"], out["SpringEntry"] = config.InertiaEntry, config.SpringEntry
+    from recgen.config.simulation import RippleEntry, ScenarioEntry, SimulationSection
+
+    out["RippleEntry"], out["ScenarioEntry"] = RippleEntry, ScenarioEntry
+    out["SimulationSection"] = SimulationSection
     return out
 
 

@@ -205,6 +205,17 @@ def parse_simulation(problems, sec: SimulationSection) -> SimSettings:
     """Settings from the validated ``[simulation]`` section; cross-field problems are recorded."""
     for i, entry in enumerate(sec.scenario or ()):
         _check_prbs(problems, i, entry)
+    for i, entry in enumerate(sec.ripple or ()):
+        for key in ("harmonic", "amplitude"):
+            if getattr(entry, key) is None:
+                problems.add(
+                    f"[simulation] ripple[{i + 1}].{key}",
+                    "is required: give each [[simulation.ripple]] its harmonic and amplitude "
+                    "(e.g. harmonic = 6, amplitude = 0.02)",
+                    None,
+                )
+    if any(r.harmonic is None or r.amplitude is None for r in sec.ripple or ()):
+        return SimSettings()
     names = [s.name for s in sec.scenario or ()]
     for i, name in enumerate(names):
         if name in names[:i]:
@@ -229,6 +240,14 @@ def parse_simulation(problems, sec: SimulationSection) -> SimSettings:
         ("tach_rate", settings.tach_rate_hz),
     ):
         if hz is None:
+            continue
+        if hz > rate * (1.0 + 1e-9):
+            problems.add(
+                f"[simulation] {key}",
+                f"is above the plant rate {rate:.9g} Hz: the plant integrates every other rate's "
+                "steps; lower it, or raise [simulation] plant_rate (at most 1 MHz)",
+                f"{hz:.9g} Hz",
+            )
             continue
         ratio = rate / hz
         if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:

@@ -38,7 +38,19 @@ __all__ = [
     "ticks",
     "log_step",
     "prbs_injection",
+    "MAX_SESSION_BYTES",
+    "session_bytes",
+    "check_budget",
 ]
+
+#: Most memory a simulate session may take for its traces and files (bytes); more is refused
+#: before the first step, with the figure (every run's traces are held until written).
+MAX_SESSION_BYTES = 2.0e9
+#: Bytes per plant step a run holds: its 17 float64 trace columns, their .npz (deflate does
+#: not shrink noise: counted whole) and the per-step inputs (references, load, injection, time).
+_STEP_BYTES = 8 * 17 * 2 + 8 * 5
+#: Bytes per CSV row held as text (8 columns of up to 16 characters, rendered then copied).
+_CSV_ROW_BYTES = 8 * 16 * 2
 
 
 def ticks(period: float, step: float, field: str) -> int:
@@ -72,6 +84,43 @@ def prbs_injection(scenario: Scenario, settings: SimSettings, steps: int) -> np.
     )
     per_log = np.repeat(prbs_sequence(spec), log_step(settings))
     return np.ascontiguousarray(np.resize(per_log, steps))
+
+
+def session_bytes(settings: SimSettings, scenarios, compensations) -> tuple[float, float]:
+    """(bytes, simulated seconds) the runs of ``scenarios`` x ``compensations`` hold at once."""
+    from recgen.simulate.outputs import CSV_RATE_HZ
+
+    total = seconds = 0.0
+    for sc in scenarios:
+        steps = sc.duration * settings.plant_rate_hz
+        rows = min(steps, sc.duration * CSV_RATE_HZ)
+        total += len(compensations) * (steps * _STEP_BYTES + rows * _CSV_ROW_BYTES)
+        seconds += len(compensations) * sc.duration
+    return total, seconds
+
+
+def check_budget(settings: SimSettings, scenarios, compensations) -> None:
+    """Refuse (InputError) a session whose traces would not fit :data:`MAX_SESSION_BYTES`,
+    or a scenario too short for one plant step, before any work."""
+    for sc in scenarios:
+        if sc.duration * settings.plant_rate_hz < 1.0:
+            raise InputError(
+                f"[[simulation.scenario]] {sc.name} duration: {sc.duration:g} s is shorter "
+                f"than one plant step ({settings.plant_step:.6g} s at [simulation] plant_rate "
+                f"{settings.plant_rate_hz:g} Hz); give a longer duration or a higher plant_rate"
+            )
+    need, seconds = session_bytes(settings, scenarios, compensations)
+    if need <= MAX_SESSION_BYTES:
+        return
+    runs = len(scenarios) * len(compensations)
+    biggest = max(scenarios, key=lambda s: s.duration)
+    raise InputError(
+        f"[simulation]: {runs} run(s) of {seconds:.6g} s of simulated time in all (the longest: "
+        f"{biggest.name}, {biggest.duration:.6g} s) at plant_rate {settings.plant_rate_hz:.6g} Hz "
+        f"need {need / 1e9:.3g} GB of traces, over the limit of {MAX_SESSION_BYTES / 1e9:g} GB "
+        f"(every plant step of every run is held until written); give shorter durations, a "
+        "lower plant_rate, or fewer runs (--scenario, --compensation)"
+    )
 
 
 def check_filter_rates(drive: Drive, settings: SimSettings, compensations) -> None:
@@ -192,6 +241,7 @@ def prepare(
             f"[[simulation.scenario]] {scenario.name} duration: {scenario.duration:g} s is "
             f"outside (0, {MAX_DURATION_S:g}] s; give at most 1 hour of simulated time"
         )
+    check_budget(settings, (scenario,), (compensation,))
     h = settings.plant_step
     steps = int(round(scenario.duration / h))
     backlash = settings.backlash

@@ -79,12 +79,13 @@ def simulate_runs(
 
     stage = stage or (lambda label: contextlib.nullcontext())
     from recgen.simulate.config import settings_of
-    from recgen.simulate.runner import check_filter_rates, design_filters
+    from recgen.simulate.runner import check_budget, check_filter_rates, design_filters
     from recgen.simulate.tracelog import log_csv
 
     settings = settings_of(drive)
     names = scenarios or default_scenarios(settings)
     check_filter_rates(drive, settings, compensations)  # bad rates fail before the design
+    check_budget(settings, [scenario_by_name(settings, n) for n in names], compensations)
     if designed is None and any(c != "off" for c in compensations):
         # only the filters asked for (compensation off needs no design)
         with stage("design and implement the filters"):
