@@ -3,10 +3,15 @@ documented ranges used to break a stage."""
 
 from __future__ import annotations
 
+import math
 import re
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from recgen import limits
 from recgen.cli import main
 from recgen.resources import example_config
 
@@ -80,3 +85,284 @@ def test_inspect_refuses_an_overdamped_shaft(tmp_path, capsys):
     j1, j2, k = 87.7, 36.9, 2215800.0  # lbf in s^2, lbf in/rad: the ratio has no unit
     zeta = 15 * 9**9 / (2 * math.sqrt(k * j1 * j2 / (j1 + j2)))
     assert "[mechanics] damping" in err and f"{zeta:.6g}" in err and "Traceback" not in err
+
+
+# --- [simulation] and simulate: bounded everything (issue 26, item 1) ---------------------
+
+_SIM_HOSTILE = (
+    # (key = value as TOML, the field the message names, a phrase of the sentence)
+    ('plant_rate = "36 MHz"', "[simulation] plant_rate", "at most 6.28319e+06 rad/s"),
+    ('speed_regulator_rate = "1e-300 Hz"', "[simulation] speed_regulator_rate", "at least"),
+    ('tach_rate = "1e-300 Hz"', "[simulation] tach_rate", "at least 0.628319 rad/s"),
+    ('tach_rate = "36 kHz"', "[simulation] tach_rate", "above the plant rate"),
+    ("adc_noise = 1e300", "[simulation] adc_noise", "at most 10"),
+    ("spike_rate = 1e300", "[simulation] spike_rate", "at most 1e+06 1/s"),
+    ("spike_amplitude = 1e300", "[simulation] spike_amplitude", "at most 100"),
+    ("tach_pulses_per_rev = 1e300", "[simulation] tach_pulses_per_rev", "at most 1e+07"),
+    ("seed = 18446744073709551616", "[simulation] seed", "at most 9223372036854775807"),
+    ("[[simulation.ripple]]\nharmonic = 6", "[simulation] ripple[1].amplitude", "is required"),
+    (
+        "[[simulation.ripple]]\nharmonic = 1e300\namplitude = 0.01",
+        "[simulation] ripple[1].harmonic",
+        "at most 1000",
+    ),
+    (
+        '[[simulation.scenario]]\nname = "x"\nduration = "1 us"',
+        "[simulation] scenario[1].duration",
+        "at least 0.001 s",
+    ),
+)
+
+
+def _lab_with(simulation: str) -> str:
+    return (
+        example_config("lab_15hp").read_text(encoding="utf-8") + f"\n[simulation]\n{simulation}\n"
+    )
+
+
+@pytest.mark.parametrize(("entry", "field", "phrase"), _SIM_HOSTILE)
+def test_hostile_simulation_values_are_refused_with_the_field(
+    tmp_path, capsys, entry, field, phrase
+):
+    """Each value the fuzz study found running away (or exit 0) is exit 2 naming the field."""
+    path = tmp_path / "sim.toml"
+    path.write_text(_lab_with(entry), encoding="utf-8")
+    out = tmp_path / "out"
+    args = ["simulate", str(path), "--compensation", "off", "-o", str(out), "-q"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert field in err and phrase in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_simulation_memory_is_estimated_and_refused_before_the_first_step(tmp_path, capsys):
+    """3600 s at 18 kHz: 64.8e6 plant steps x 272 bytes (17 trace columns and their .npz at
+    8 bytes, 5 input arrays) + 7.2e6 CSV rows x 256 bytes = 19.47 GB, over the 2 GB limit:
+    refused with the figure before any design or run (the measured RSS of a 120 s run is
+    0.92 GB against its estimate of 0.74 GB plus the interpreter)."""
+    from recgen.simulate import runner
+
+    path = tmp_path / "long.toml"
+    path.write_text(_lab_with('[[simulation.scenario]]\nname = "hour"\nduration = "3600 s"'))
+    calls = []
+    real = runner.design_filters
+    runner.design_filters = lambda *a, **k: calls.append(a) or real(*a, **k)
+    try:
+        rc = main(["simulate", str(path), "--scenario", "hour", "-o", str(tmp_path / "o"), "-q"])
+    finally:
+        runner.design_filters = real
+    err = capsys.readouterr().err
+    need = 3 * (3600 * 18000 * (8 * 17 * 2 + 8 * 5) + 3600 * 2000 * 256) / 1e9  # 3 compensations
+    assert rc == 2 and calls == []
+    assert f"need {need:.3g} GB" in err and "limit of 2 GB" in err and "shorter" in err
+    assert runner.session_bytes.__doc__  # the estimate is a public function
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(
+    key=st.sampled_from(sorted(limits.RANGES["SimulationSection"])),
+    value=st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.sampled_from([0.0, -1.0, 1e-300, 1e300, 2.0**64]),
+        st.integers(-(2**70), 2**70),
+    ),
+)
+def test_fuzzed_simulation_values_end_in_exit_0_or_2_naming_the_field(tmp_path_factory, key, value):
+    """Any number for any ranged [simulation] key: inspect exits 0 only inside the range
+    (``limits.RANGES``), else 2 with the key named; never a traceback."""
+    import io
+    from contextlib import redirect_stderr
+
+    bounds = limits.RANGES["SimulationSection"][key]
+    unit = {"rad/s": " rad/s"}.get(bounds.unit, "")
+    is_int = key == "seed"
+    if is_int and not isinstance(value, int):
+        value = int(value) if math.isfinite(value) else 0
+    text = (
+        str(value)
+        if is_int
+        else (f'"{float(value)!r}{unit}"' if unit else _toml_float(float(value)))
+    )
+    path = tmp_path_factory.mktemp("fz") / "f.toml"
+    path.write_text(_lab_with(f"{key} = {text}"), encoding="utf-8")
+    err = io.StringIO()
+    with redirect_stderr(err):
+        rc = main(["inspect", str(path)])
+    msg = err.getvalue()
+    assert "Traceback" not in msg
+    inside = bounds.problem(value if is_int else float(value)) is None
+    if rc == 0:
+        assert inside, (key, value)
+    else:
+        assert rc == 2 and f"[simulation] {key}" in msg, msg
+        if not inside and math.isfinite(float(value)) and (bounds.low > 0 or float(value) >= 0):
+            assert "expected at" in msg or "expected a" in msg or "expected" in msg
+
+
+def _toml_float(x: float) -> str:
+    if math.isnan(x):
+        return "nan"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return repr(x)
+
+
+# --- identify: every trace held like the drive file (issue 26, item 1) --------------------
+
+_N = 1200
+
+
+def _trace_columns() -> dict:
+    rng = np.random.default_rng(5)
+    return {
+        "time": np.arange(_N) * 1e-3,
+        "torque_reference": rng.normal(0.0, 0.05, _N),
+        "shaft_torque": rng.normal(0.2, 0.05, _N),
+        "motor_speed": 0.5 + rng.normal(0.0, 0.01, _N),
+    }
+
+
+def _write_trace(path, cols, header=None):
+    rows = np.column_stack(list(cols.values()))
+    body = "\n".join(",".join(repr(float(v)) for v in r) for r in rows)
+    path.write_text(",".join(header or list(cols)) + "\n" + body + "\n", encoding="utf-8")
+    return path
+
+
+_BASES = {"speed_base": 150.0 * 2.0 * math.pi / 60.0, "torque_base": 745.0}
+
+
+@pytest.mark.parametrize(
+    ("case", "needles"),
+    [
+        ("time_ms_on_seconds", ["column 'time'", "1e-06 s", "[ms] header on data in seconds"]),
+        ("step_1e-300", ["column 'time'", "1e-300 s", "1e-05 to 1 s"]),
+        ("zero_rpm", ["column 'motor_speed'", "[0*rpm]", "positive"]),
+        ("huge_rpm", ["column 'motor_speed'", "[1e300*rpm]", "6.66667e+297 pu"]),
+        ("negative_rpm", ["column 'motor_speed'", "[-rpm]", "-0.00666667 pu"]),
+        ("header_only", ["header line 1 but no data rows"]),
+        ("nan_cell", ["line 9", "column 'shaft_torque' is nan"]),
+        ("empty_speed_flag", ["--speed ''", "write a column name"]),
+    ],
+)
+def test_malformed_traces_are_refused_naming_the_column(tmp_path, case, needles):
+    """The fuzz study's traces: each an InputError naming the column, no numpy repr.
+
+    1 rpm over 150 rpm is 1/150 = 0.00666667 pu; 1e300 rpm: 6.67e297 pu (by hand)."""
+    from recgen.errors import InputError
+    from recgen.identify.traces import read_trace
+
+    cols, header, flags = _trace_columns(), None, {}
+    names = list(cols)
+    if case == "time_ms_on_seconds":
+        header = ["time [ms]", *names[1:]]
+    elif case == "step_1e-300":
+        cols["time"] = np.arange(_N) * 1e-300
+    elif case in ("zero_rpm", "huge_rpm", "negative_rpm"):
+        unit = {"zero_rpm": "0*rpm", "huge_rpm": "1e300*rpm", "negative_rpm": "-rpm"}[case]
+        header = [*names[:3], f"motor_speed [{unit}]"]
+    elif case == "nan_cell":
+        cols["shaft_torque"] = np.where(np.arange(_N) == 7, np.nan, cols["shaft_torque"])
+    elif case == "empty_speed_flag":
+        flags = {"speed": ""}
+    path = _write_trace(tmp_path / "t.csv", cols, header)
+    if case == "header_only":
+        path.write_text(",".join(names) + "\n", encoding="utf-8")
+    with pytest.raises(InputError) as exc:
+        read_trace(path, flags, _BASES)
+    text = str(exc.value)
+    assert all(n in text for n in needles), text
+    assert "np." not in text
+
+
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/urandom"])
+def test_a_device_is_refused_from_its_first_bytes(device, tmp_path, capsys):
+    """An endless binary stream is refused after its first 64 KiB (a NUL byte), exit 2."""
+    import os
+
+    if not os.path.exists(device):
+        pytest.skip(f"no {device}")
+    assert main(["identify", device, "-o", str(tmp_path / "id.toml")]) == 2
+    err = capsys.readouterr().err
+    assert "not a text file" in err and device in err and "Traceback" not in err
+
+
+def test_a_trace_over_the_size_limit_is_refused_before_it_is_read(tmp_path, monkeypatch):
+    """A file over MAX_TRACE_BYTES (the 10^7-row, 560 MB trace of the study) is refused by its
+    size with the figure; one under it is parsed in chunks of 65536 rows."""
+    from recgen.errors import InputError
+    from recgen.identify import traces
+
+    path = _write_trace(tmp_path / "t.csv", _trace_columns())
+    size = path.stat().st_size
+    monkeypatch.setattr(traces, "MAX_TRACE_BYTES", size - 1)
+    with pytest.raises(InputError, match=rf"{size / 1e6:.4g} MB, over the"):
+        traces.read_trace(path)
+    monkeypatch.setattr(traces, "MAX_TRACE_BYTES", size)
+    monkeypatch.setattr(traces, "_CHUNK_ROWS", 100)  # 12 chunks: same values as one
+    tr = traces.read_trace(path)
+    np.testing.assert_array_equal(tr.speed, _trace_columns()["motor_speed"])
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(
+    unit=st.one_of(
+        st.sampled_from(["s", "ms", "rpm", "0*rpm", "-rpm", "1e300*rpm", "", " ", "pu", "%"]),
+        st.text(max_size=12),
+    ),
+    column=st.sampled_from(["time", "torque_reference", "shaft_torque", "motor_speed"]),
+    cell=st.one_of(
+        st.none(),
+        st.sampled_from(["nan", "inf", "-inf", "", "1e400", "x", "1,2", "\x00"]),
+        st.floats(allow_nan=True).map(repr),
+    ),
+    row=st.integers(0, _N - 1),
+    cut=st.integers(0, _N + 5),
+)
+def test_fuzzed_traces_end_in_a_trace_or_an_input_error(
+    tmp_path_factory, unit, column, cell, row, cut
+):
+    """A mutated header unit, one mutated cell and a truncation: read_trace returns a Trace
+    or raises InputError (exit 2) with the file named and no numpy repr; nothing else."""
+    from recgen.errors import InputError
+    from recgen.identify.traces import read_trace
+
+    cols = _trace_columns()
+    names = list(cols)
+    header = [f"{n} [{unit}]" if n == column else n for n in names]
+    lines = [",".join(repr(float(v)) for v in r) for r in np.column_stack(list(cols.values()))]
+    if cell is not None:
+        cells = lines[row].split(",")
+        cells[names.index(column)] = cell
+        lines[row] = ",".join(cells)
+    path = tmp_path_factory.mktemp("tr") / "t.csv"
+    path.write_text(",".join(header) + "\n" + "\n".join(lines[:cut]) + "\n", encoding="utf-8")
+    try:
+        read_trace(path, {}, _BASES)
+    except InputError as exc:
+        assert str(path) in str(exc) and "np." not in str(exc)
+
+
+# --- design: a long delay in the sampled loops (issue 26, item 2) -------------------------
+
+
+def test_delay_line_response_is_a_triangular_solve_not_a_dense_one(monkeypatch):
+    """A 100-sample delay line (a nilpotent chain: its eigenvectors are degenerate) takes
+    the Schur path of sampled._response: no n^3 solve per frequency (a 100 ms delay took
+    59 s in batched dense solves), and the response equals the closed form
+    sum_k z^-(k+1) c N^k b of the shift chain to 1e-12."""
+    from recgen.design import sampled
+
+    n = 100
+    a = np.diag(np.ones(n - 1), -1)  # x[k+1] = x[k] shifted: the delay line
+    b = np.zeros(n)
+    b[0] = 1.0
+    c = np.zeros(n)
+    c[-1] = 1.0
+    z = np.exp(1j * np.linspace(0.01, 3.1, 400))
+    solves = []
+    real = np.linalg.solve
+    monkeypatch.setattr(np.linalg, "solve", lambda m, r: solves.append(np.shape(m)) or real(m, r))
+    h = sampled._response(a, b, c)(z)
+    assert all(len(s) < 3 for s in solves)  # no batch of n x n systems
+    np.testing.assert_allclose(h, z ** (-n), rtol=1e-12)  # the input leaves after n steps

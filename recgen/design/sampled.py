@@ -523,12 +523,20 @@ def _response(a: np.ndarray, b: np.ndarray, c: np.ndarray):
     if np.linalg.cond(v) < 1e8:
         res = (c @ v) * np.linalg.solve(v, b.astype(complex))
         return lambda z: (1.0 / (z[:, None] - lam[None, :])) @ res
+    # Defective (a delay line's repeated pole at 0): the complex Schur form a = U T U^H is
+    # unitary, so (zI - T) x = U^H b by back-substitution is as exact as a dense solve and
+    # costs n^2 per frequency instead of n^3 (a 100 ms delay at 1 ms: n > 100, 59 s -> s).
+    t, u = scipy.linalg.schur(a.astype(complex), output="complex")
+    rhs = u.conj().T @ b.astype(complex).reshape(-1)
+    diag = np.diag(t)
     n = a.shape[0]
-    eye = np.eye(n)
 
     def solve(z: np.ndarray) -> np.ndarray:
-        rhs = np.broadcast_to(b.astype(complex), (z.size, n))[..., None]
-        return np.linalg.solve(z[:, None, None] * eye[None] - a[None], rhs)[..., 0] @ c
+        x = np.empty((z.size, n), dtype=complex)
+        for k in range(n - 1, -1, -1):
+            acc = rhs[k] + x[:, k + 1 :] @ t[k, k + 1 :]
+            x[:, k] = acc / (z - diag[k])
+        return (x @ u.T) @ c
 
     return solve
 

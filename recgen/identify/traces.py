@@ -15,9 +15,12 @@ row: a clipped A/D or a torque limit, which no linear fit may see).
 
 from __future__ import annotations
 
+import math
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -66,6 +69,15 @@ SATURATION_RUN = 8
 _MIN_LEVELS = 32
 #: Fewer samples cannot hold a frequency response worth fitting.
 MIN_SAMPLES = 256
+#: Largest trace file read (bytes): 100 MB is about 1.8 million rows of 4 columns, far more
+#: than the few PRBS periods an identification needs (10^5 rows); the parse takes ~10 x this.
+MAX_TRACE_BYTES = 100_000_000
+#: Sample intervals a drive's trace recorder logs at: 10 us (100 kHz) to 1 s.
+SAMPLE_TIME_RANGE = (1e-5, 1.0)
+#: Per-unit factor of one unit of a physical column (1 rpm / speed_base): beyond, a typo.
+UNIT_FACTOR_RANGE = (1e-9, 1e9)
+_SNIFF_BYTES = 65536
+_CHUNK_ROWS = 65536
 
 _HEADER = re.compile(r"^\s*(?P<name>[^\[\]]*?)\s*(?:\[(?P<unit>[^\[\]]*)\])?\s*$")
 _TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6}
@@ -150,7 +162,15 @@ def _scale(role: str, unit: str | None, column: str, where: str, bases: dict) ->
             f"{where}: column {column!r} is in [{unit}], which needs the drive's {base_name}: "
             f"give --closed-loop DRIVE.toml with [drive] {base_name}, or log per unit"
         )
-    return si / base
+    factor = si / base
+    low, high = UNIT_FACTOR_RANGE
+    if not (math.isfinite(factor) and low <= factor <= high):
+        raise InputError(
+            f"{where}: column {column!r} unit [{unit}] is {factor:.6g} pu per logged unit "
+            f"(with [drive] {base_name}); a unit must be positive and within {low:g} to "
+            f"{high:g} pu: write the plain unit (e.g. [rpm], [N*m]), [pu] or [%]"
+        )
+    return factor
 
 
 def _first_bad(values: np.ndarray) -> int | None:
@@ -177,15 +197,58 @@ def _saturated_at(values: np.ndarray) -> int | None:
     return None
 
 
-def _read_table(path: Path) -> tuple[list[str], np.ndarray, int]:
-    """Header cells, the data as floats, and the file line of the first data row."""
+def _read_text(path: Path) -> str:
+    """The file's text, after its first bytes showed it is text and its size is bounded."""
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        with open(path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > MAX_TRACE_BYTES:
+                raise InputError(
+                    f"{path}: the trace holds {size / 1e6:.4g} MB, over the "
+                    f"{MAX_TRACE_BYTES / 1e6:g} MB a trace may hold (about 1.8 million rows of "
+                    "4 columns); cut the record to a few PRBS periods or log at a lower rate"
+                )
+            head = fh.read(_SNIFF_BYTES)
+            _check_text(path, head)
+            rest = fh.read(MAX_TRACE_BYTES + 1 - len(head))  # a device or pipe has no size
+            if len(head) + len(rest) > MAX_TRACE_BYTES:
+                raise InputError(
+                    f"{path}: more than {MAX_TRACE_BYTES / 1e6:g} MB of data, the most a trace "
+                    "may hold; give a regular CSV file of a few PRBS periods"
+                )
     except FileNotFoundError:
         raise InputError(f"{path}: no such trace file; give the path of a CSV file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a folder; give the path of a CSV file") from None
+    except OSError as exc:
         raise InputError(f"{path}: cannot read the trace ({exc}); give a UTF-8 CSV file") from None
-    lines = text.splitlines()
+    try:
+        return (head + rest).decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(
+            f"{path}: byte {exc.start} is not UTF-8 text ({exc.reason}); give a UTF-8 CSV file"
+        ) from None
+
+
+def _check_text(path: Path, head: bytes) -> None:
+    """Refuse a binary file (a NUL byte, or bytes that are not UTF-8) from its first bytes."""
+    nul = head.find(b"\0")
+    if nul >= 0:
+        raise InputError(
+            f"{path}: not a text file (a NUL byte at offset {nul}); give a UTF-8 CSV trace"
+        )
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 3:  # not merely a character cut at the end of the sniff
+            raise InputError(
+                f"{path}: not a text file (byte {exc.start} is not UTF-8); give a UTF-8 CSV trace"
+            ) from None
+
+
+def _read_table(path: Path) -> tuple[list[str], np.ndarray, int]:
+    """Header cells, the data as floats, and the file line of the first data row."""
+    lines = _read_text(path).splitlines()  # the text itself is not kept
     head = 0
     while head < len(lines) and (not lines[head].strip() or lines[head].lstrip().startswith("#")):
         head += 1
@@ -194,30 +257,46 @@ def _read_table(path: Path) -> tuple[list[str], np.ndarray, int]:
     header = [cell.strip() for cell in lines[head].split(",")]
     rows = [line for line in lines[head + 1 :] if line.strip()]
     first_line = head + 2
-    try:
-        data = np.array([row.split(",") for row in rows], dtype=float)
-    except ValueError:
-        for i, row in enumerate(lines[head + 1 :]):
-            if not row.strip():
-                continue
-            cells = row.split(",")
-            if len(cells) != len(header):
-                raise InputError(
-                    f"{path} line {head + 2 + i}: {len(cells)} values for {len(header)} "
-                    "columns; give one value per column"
-                ) from None
-            for name, cell in zip(header, cells, strict=True):
-                try:
-                    float(cell)
-                except ValueError:
-                    raise InputError(
-                        f"{path} line {head + 2 + i}: column {name!r} holds {cell.strip()!r}, "
-                        "not a number; fix or remove the row"
-                    ) from None
-        raise InputError(f"{path}: the data rows are not a table of numbers") from None
+    if not rows:
+        raise InputError(
+            f"{path}: the file holds the header line {head + 1} but no data rows; log at "
+            f"least {MIN_SAMPLES} samples under it"
+        )
+    chunks = []
+    for start in range(0, len(rows), _CHUNK_ROWS):  # in chunks: the split strings stay small
+        try:
+            chunk = np.array([row.split(",") for row in rows[start : start + _CHUNK_ROWS]], float)
+        except ValueError:
+            _explain_bad_row(path, header, lines, head)
+        if chunk.ndim != 2 or chunk.shape[1] != len(header):
+            _explain_bad_row(path, header, lines, head)
+        chunks.append(chunk)
+    data = np.concatenate(chunks) if len(chunks) > 1 else chunks[0]
     if data.ndim != 2 or data.shape[1] != len(header):
         raise InputError(f"{path}: every data row must hold {len(header)} values")
     return header, data, first_line
+
+
+def _explain_bad_row(path: Path, header: list[str], lines: list[str], head: int) -> NoReturn:
+    """Raise the InputError naming the first data row that is not a row of numbers."""
+    for i, row in enumerate(lines[head + 1 :]):
+        if not row.strip():
+            continue
+        cells = row.split(",")
+        if len(cells) != len(header):
+            raise InputError(
+                f"{path} line {head + 2 + i}: {len(cells)} values for {len(header)} "
+                "columns; give one value per column"
+            )
+        for name, cell in zip(header, cells, strict=True):
+            try:
+                float(cell)
+            except ValueError:
+                raise InputError(
+                    f"{path} line {head + 2 + i}: column {name!r} holds {cell.strip()!r}, "
+                    "not a number; fix or remove the row"
+                ) from None
+    raise InputError(f"{path}: the data rows are not a table of numbers")
 
 
 def read_trace(
@@ -257,7 +336,11 @@ def read_trace(
     for role in ROLES:
         given = columns.get(role)
         flag = _FLAG.get(role)
-        spec = parse_column(given, flag) if given else ColumnSpec(DEFAULT_COLUMNS[role], None)
+        spec = (
+            parse_column(given, flag)
+            if given is not None
+            else ColumnSpec(DEFAULT_COLUMNS[role], None)
+        )
         if spec.name not in found:
             if role not in _REQUIRED:
                 continue
@@ -272,7 +355,7 @@ def read_trace(
         bad = _first_bad(column)
         if bad is not None:
             raise InputError(
-                f"{path} line {first_line + bad}: column {spec.name!r} is {column[bad]!r}; "
+                f"{path} line {first_line + bad}: column {spec.name!r} is {float(column[bad])!r}; "
                 "remove the row or interpolate the sample"
             )
         values[role] = column * _scale(role, unit, spec.name, str(path), bases)
@@ -282,11 +365,20 @@ def read_trace(
     bad = np.flatnonzero(dt <= 0.0)
     if bad.size:
         k = int(bad[0]) + 1
+        stuck = float(data[k, found[names["time"]][0]])
         raise InputError(
-            f"{path} line {first_line + k}: time {data[k, found[names['time']][0]]!r} does not "
+            f"{path} line {first_line + k}: time {stuck!r} does not "
             "increase; sort the rows and drop repeated samples"
         )
     median = float(np.median(dt))
+    low, high = SAMPLE_TIME_RANGE
+    if not low <= median <= high:
+        raise InputError(
+            f"{path}: column {names['time']!r} gives a sample interval of {median:.6g} s; a "
+            f"drive's trace logs every {low:g} to {high:g} s: check the time column's unit "
+            "(a [ms] header on data in seconds reads 1000 times too fast), or give it as "
+            "--time 'name [s]'"
+        )
     deviation = np.abs(dt - median) / median
     worst = int(np.argmax(deviation))
     jitter = float(deviation[worst])
