@@ -22,9 +22,11 @@ import errno
 import os
 import re
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["exchange", "recover", "alive", "scratch_prefix", "sweep_scratch"]
+__all__ = ["exchange", "recover", "alive", "scratch_prefix", "sweep_scratch", "scratch_errors"]
 
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
@@ -121,3 +123,27 @@ def sweep_scratch(root: Path, kind: str) -> None:
     pattern = re.compile(rf"recgen-(?P<kind>{re.escape(kind)})-(?P<pid>\d+)-[a-z0-9_]+")
     for path, _ in _leftovers(root, pattern):
         shutil.rmtree(path, ignore_errors=True)
+
+
+#: The file-system errors a scratch folder can raise that the user fixes (space, rights).
+_SCRATCH_ERRNOS = {errno.ENOSPC, errno.EACCES, errno.EPERM, errno.EROFS, errno.EDQUOT}
+
+
+@contextmanager
+def scratch_errors(folder: Path | str, what: str) -> Iterator[None]:
+    """Turn a full, read-only or forbidden scratch ``folder`` into an InputError naming it.
+
+    ``what`` says what the folder holds (``"the verification build"``); other errors pass.
+    """
+    from recgen.errors import InputError
+
+    try:
+        yield
+    except OSError as exc:
+        if exc.errno not in _SCRATCH_ERRNOS:
+            raise
+        raise InputError(
+            f"the scratch folder {folder} (for {what}) failed: {os.strerror(exc.errno)}"
+            f"{f' ({exc.filename})' if exc.filename else ''}; free space there, or point "
+            "TMPDIR at a writable folder with room"
+        ) from None

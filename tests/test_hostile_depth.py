@@ -366,3 +366,78 @@ def test_delay_line_response_is_a_triangular_solve_not_a_dense_one(monkeypatch):
     h = sampled._response(a, b, c)(z)
     assert all(len(s) < 3 for s in solves)  # no batch of n x n systems
     np.testing.assert_allclose(h, z ** (-n), rtol=1e-12)  # the input leaves after n steps
+
+
+# --- faults in the scratch folder (issue 26, item 3) --------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("error", "sentence"), [(28, "No space left on device"), (13, "Permission denied")]
+)
+def test_a_full_or_forbidden_scratch_folder_is_exit_2_naming_it(
+    tmp_path, monkeypatch, error, sentence
+):
+    """ENOSPC (28) or EACCES (13) while build's verification writes its scratch files: an
+    InputError (exit 2) naming TMPDIR and the fix, the scratch folder removed."""
+    import os
+    import tempfile
+
+    from recgen.commands import build
+    from recgen.errors import InputError
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    real = type(tmp_path).write_text
+
+    def failing(self, *a, **k):
+        if str(self).startswith(str(tmp_path)):
+            raise OSError(error, os.strerror(error), str(self))
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(type(tmp_path), "write_text", failing)
+    with pytest.raises(InputError) as exc:
+        build._verify({"f64": {"x.c": "int x;\n"}})
+    text = str(exc.value)
+    assert f"the scratch folder {tmp_path}" in text and sentence in text and "TMPDIR" in text
+    assert list(tmp_path.iterdir()) == []  # the scratch folder went with the error
+
+
+def test_simulation_kernel_scratch_carries_the_pid_and_dead_runs_are_swept(tmp_path, monkeypatch):
+    """The simulate kernel compiles in recgen-sim-<pid>-*; a folder of a dead pid is removed
+    by the next run, one of a live pid (this process) is left alone; a full TMPDIR is an
+    InputError naming it."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    from recgen.errors import InputError
+    from recgen.simulate import kernel
+    from recgen.swap import scratch_prefix
+
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    stale = tmp_path / f"recgen-sim-{int(dead.stdout)}-abc123"
+    stale.mkdir()
+    live = tmp_path / f"{scratch_prefix('sim')}keep"
+    live.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setattr(kernel, "_CACHE", {})
+    monkeypatch.setattr(kernel, "_TMP", [])
+    kernel._compiled(None, None, "f64")  # the loop without a filter: compiles the kernel only
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert stale.name not in names and live.name in names
+    assert any(n.startswith(f"recgen-sim-{os.getpid()}-") and n != live.name for n in names)
+    monkeypatch.setattr(kernel, "_CACHE", {})
+    real = tempfile.TemporaryDirectory
+
+    def full(*a, **k):
+        raise OSError(28, os.strerror(28))
+
+    monkeypatch.setattr(tempfile, "TemporaryDirectory", full)
+    with pytest.raises(InputError, match=rf"scratch folder {tmp_path} .*No space left"):
+        kernel._compiled(None, None, "f64")
+    monkeypatch.setattr(tempfile, "TemporaryDirectory", real)

@@ -119,8 +119,12 @@ def _verify(variant_files: dict[str, dict[str, str]], cores: tuple[str, ...] = (
     """
     from recgen.verify.run import verify_directory
 
-    swap.sweep_scratch(Path(tempfile.gettempdir()), "build")  # what killed builds left
-    with tempfile.TemporaryDirectory(prefix=swap.scratch_prefix("build")) as tmp:
+    scratch = Path(tempfile.gettempdir())
+    swap.sweep_scratch(scratch, "build")  # what killed builds left
+    with (
+        swap.scratch_errors(scratch, "the verification build"),
+        tempfile.TemporaryDirectory(prefix=swap.scratch_prefix("build")) as tmp,
+    ):
         for v, files in variant_files.items():
             for name, text in files.items():
                 path = Path(tmp) / v / name

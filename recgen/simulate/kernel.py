@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from cffi import FFI
 
+from recgen import swap
 from recgen.errors import DesignError, InputError
 from recgen.simulate.loop import EXTRA_COLUMNS, RUNAWAY_PU, TRACE_COLUMNS, LoopInputs, Traces
 
@@ -75,19 +76,22 @@ def _compiled(designed, role: str | None, variant: str):
             "no C compiler found (gcc or clang on PATH): recgen simulate compiles the generated "
             "C into the loop; install one (Debian: apt-get install gcc)"
         )
-    tmp = tempfile.TemporaryDirectory(prefix="recgen_sim_")
-    _TMP.append(tmp)
-    src = Path(tmp.name) / "src"
-    src.mkdir()
-    apis = []
-    prefix = None
-    if role is not None:
-        files = emit_variant(designed.stages, variant)
-        for name, text in files.items():
-            (src / name).write_text(text, encoding="utf-8")
-        prefix = designed.filter_stage(role).prefix
-        apis = [FilterApi(prefix, variant, f"{prefix}.h", f"{prefix}.c")]
-    (src / _KERNEL_NAME).write_text(kernel_source(prefix, variant), encoding="utf-8")
+    scratch = Path(tempfile.gettempdir())
+    swap.sweep_scratch(scratch, "sim")  # the kernels of killed runs (recgen-sim-<pid>-*)
+    with swap.scratch_errors(scratch, "the simulation kernel"):
+        tmp = tempfile.TemporaryDirectory(prefix=swap.scratch_prefix("sim"))
+        _TMP.append(tmp)
+        src = Path(tmp.name) / "src"
+        src.mkdir()
+        apis = []
+        prefix = None
+        if role is not None:
+            files = emit_variant(designed.stages, variant)
+            for name, text in files.items():
+                (src / name).write_text(text, encoding="utf-8")
+            prefix = designed.filter_stage(role).prefix
+            apis = [FilterApi(prefix, variant, f"{prefix}.h", f"{prefix}.c")]
+        (src / _KERNEL_NAME).write_text(kernel_source(prefix, variant), encoding="utf-8")
     try:
         build = compile_filters(
             src, apis, Path(tmp.name) / "build", compiler=cc, extra_sources=(_KERNEL_NAME,)

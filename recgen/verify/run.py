@@ -227,8 +227,12 @@ def verify_variant(
     extra = tuple(m.runtime_sources)
     notes: list[dict] = []
     builds = []
-    swap.sweep_scratch(Path(work_dir or tempfile.gettempdir()), "verify")  # killed runs' scratch
-    with tempfile.TemporaryDirectory(prefix=swap.scratch_prefix("verify"), dir=work_dir) as tmp:
+    scratch = Path(work_dir or tempfile.gettempdir())
+    swap.sweep_scratch(scratch, "verify")  # killed runs' scratch
+    with (
+        swap.scratch_errors(scratch, "the compiled filters"),
+        tempfile.TemporaryDirectory(prefix=swap.scratch_prefix("verify"), dir=work_dir) as tmp,
+    ):
         for cc in compilers:
             if find_compiler(cc) is None:
                 notes.append({"compiler": cc, "status": "skipped", "reason": f"{cc} not found"})
