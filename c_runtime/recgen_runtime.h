@@ -183,9 +183,43 @@ RECGEN_INLINE int32_t recgen_round_sat_i32(int64_t v, unsigned q)
  * unsigned bias (no implementation-defined conversion). Outside the proved range the
  * result is that floor wrapped modulo 2^32, never undefined behaviour.
  */
+/*
+ * -DRECGEN_CHECK_BOUNDS: a check of the proof on the target. Every rounding the bound
+ * analysis proved inside int32 (recgen_round_i32 and recgen_round_res_i32: the _nosat
+ * section steps and the residue terms the coefficient sum rule bounds) tests the
+ * rounded accumulator against int32, with the test recgen_round_sat_i32 makes, and on
+ * a miss sets the flag recgen_bounds_error to 1 (recgen never clears it: the firmware
+ * reads and clears it) instead of trapping; the output word is the same wrapped word
+ * as without the check. A bench or HIL run on the real core so catches a wrong proof,
+ * which the default build, like the host harness without its bit-exact comparison,
+ * would pass silently. With gcc or clang the flag is a weak definition here (one for
+ * the whole program); other compilers: define `volatile uint32_t recgen_bounds_error;`
+ * once in the firmware. Without the macro nothing of this is compiled: the default
+ * build's code is the same, byte for byte.
+ */
+#ifdef RECGEN_CHECK_BOUNDS
+#if defined(__GNUC__)
+__attribute__((weak)) volatile uint32_t recgen_bounds_error = 0u;
+#else
+extern volatile uint32_t recgen_bounds_error;
+#endif
+RECGEN_INLINE void recgen_bounds_check(uint64_t u, unsigned q)
+{
+    uint64_t s = u ^ ((uint64_t)1 << 63);
+    uint64_t m = (s >> 63) != 0u ? ~(uint64_t)0 : (uint64_t)0;
+    if (((s ^ m) >> (31u + q)) != 0u) {
+        recgen_bounds_error = 1u;
+    }
+}
+#define RECGEN_BOUNDS_CHECK(u, q) recgen_bounds_check((u), (q))
+#else
+#define RECGEN_BOUNDS_CHECK(u, q) ((void)0)
+#endif
+
 RECGEN_INLINE int32_t recgen_round_i32(int64_t v, unsigned q)
 {
     uint64_t u = recgen_round_bias(v, q);
+    RECGEN_BOUNDS_CHECK(u, q);
     return recgen_low_i32(u >> q);
 }
 
@@ -197,6 +231,7 @@ RECGEN_INLINE int32_t recgen_round_i32(int64_t v, unsigned q)
 RECGEN_INLINE int32_t recgen_round_res_i32(int64_t v, unsigned q, int32_t *e)
 {
     uint64_t u = recgen_round_bias(v, q);
+    RECGEN_BOUNDS_CHECK(u, q);
     uint64_t low = u & (((uint64_t)1 << q) - 1u);
     *e = (int32_t)((int64_t)low - (int64_t)((uint64_t)1 << (q - 1u)));
     return recgen_low_i32(u >> q);

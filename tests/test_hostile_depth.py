@@ -441,3 +441,91 @@ def test_simulation_kernel_scratch_carries_the_pid_and_dead_runs_are_swept(tmp_p
     with pytest.raises(InputError, match=rf"scratch folder {tmp_path} .*No space left"):
         kernel._compiled(None, None, "f64")
     monkeypatch.setattr(tempfile, "TemporaryDirectory", real)
+
+
+# --- -DRECGEN_CHECK_BOUNDS: a proof the target can check (issue 26, item 4) ---------------
+
+_BOUNDS_MAIN = r"""
+#include <stdio.h>
+#include "lab_15hp_rec.h"
+int main(void)
+{
+    lab_15hp_rec_state_t s;
+    unsigned long long r = 88172645463325252ull; /* xorshift64: full-scale +/- words */
+    lab_15hp_rec_init(&s);
+    for (int i = 0; i < 8002; ++i) {
+        r ^= r << 13; r ^= r >> 7; r ^= r << 17;
+        printf("%ld\n", (long)lab_15hp_rec_step(&s, (r >> 63) ? INT32_MAX : -INT32_MAX));
+    }
+#ifdef RECGEN_CHECK_BOUNDS
+    printf("flag %u\n", (unsigned)recgen_bounds_error);
+#endif
+    return 0;
+}
+"""
+
+
+def test_check_bounds_flags_a_wrong_proof_that_the_default_build_passes_silently(tmp_path):
+    """The lab REC in q31 (both sections _nosat), its second section's numerator scaled by
+    1.05 with _nosat kept: the proof no longer holds. Under -DRECGEN_CHECK_BOUNDS the flag
+    recgen_bounds_error is raised and the words are those of the default build; the default
+    build has no flag and its words differ from the saturating steps' (the wrap the proof
+    ruled out); the true coefficients leave the flag at 0."""
+    import subprocess
+
+    from cinfra import require
+
+    from recgen.config import load_config
+    from recgen.pipeline import emit_variant, make_build
+
+    require("gcc")
+    build = make_build(load_config(example_config("lab_15hp")), ("q31",), vet=False, roles=("rec",))
+    files = emit_variant(build, "q31")
+    for name, text in files.items():
+        (tmp_path / name).write_text(text, encoding="utf-8")
+    source = files["lab_15hp_rec.c"]
+    assert source.count("_step_nosat(") == 2
+
+    def scaled(m):
+        return f"{round(int(m.group(1)) * 1.05)}, /* s1 {m.group(2)}"
+
+    wrong = re.sub(r"(-?\d+), /\* s1 (b[012])", scaled, source)
+    assert wrong.count("/* s1 b") == 3 and wrong != source
+    (tmp_path / "wrong.c").write_text(wrong, encoding="utf-8")
+    (tmp_path / "wrong_sat.c").write_text(wrong.replace("_step_nosat(", "_step("), "utf-8")
+    (tmp_path / "main.c").write_text(_BOUNDS_MAIN, encoding="utf-8")
+
+    def run(src: str, *flags: str) -> tuple[list[str], str | None]:
+        exe = tmp_path / f"{src}{''.join(flags)}".replace("-", "_").replace(".", "_")
+        cmd = ["gcc", "-O2", "-std=c99", *flags, "-I", str(tmp_path), str(tmp_path / "main.c")]
+        subprocess.run([*cmd, str(tmp_path / src), "-o", str(exe)], check=True)
+        lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+        words = lines.split()
+        flag = words[-1] if words[-2:-1] == ["flag"] else None
+        return (words[:-2] if flag is not None else words), flag
+
+    chk = "-DRECGEN_CHECK_BOUNDS"
+    right, right_flag = run("lab_15hp_rec.c", chk)
+    assert right_flag == "0" and right == run("lab_15hp_rec.c")[0]
+    caught, flag = run("wrong.c", chk)
+    silent, none = run("wrong.c")
+    saturated, _ = run("wrong_sat.c")
+    assert flag == "1" and none is None
+    assert caught == silent  # the check reads, never changes a word
+    differ = sum(a != b for a, b in zip(silent, saturated, strict=True))
+    assert len(silent) == 8002 and differ > 0  # wrapped words the default build passes
+
+
+def test_hostile_figures_table_holds_no_traceback():
+    """benchmarks/results_hostile.md (python benchmarks/bench_hostile.py): every surface's
+    row, its cases the sum of its outcomes, and no case in 'other' (a traceback)."""
+    from pathlib import Path
+
+    text = (
+        Path(__file__).resolve().parent.parent / "benchmarks" / "results_hostile.md"
+    ).read_text()
+    rows = [line.strip("|").split("|") for line in text.splitlines() if line.startswith("| `")]
+    rows += [line.strip("|").split("|") for line in text.splitlines() if line.startswith("| CSV")]
+    assert len(rows) == 3
+    for name, cases, ok, refused, other in ([c.strip() for c in r] for r in rows):
+        assert int(cases) == int(ok) + int(refused) + int(other) and int(other) == 0, name
