@@ -32,6 +32,7 @@ import fcntl
 import json
 import os
 import shutil
+import signal
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import ExitStack, contextmanager
@@ -334,6 +335,7 @@ def write_tree(
     old: Path | None = None
     swapped = False  # after the exchange, tmp holds the old tree
     stack = ExitStack()
+    hold = ExitStack()  # SIGINT/SIGTERM/SIGHUP deferred from the swap to the end
     try:
         for p in reversed(missing):
             p.mkdir()
@@ -351,6 +353,7 @@ def write_tree(
             path.write_bytes(data)
         if check is not None:
             check(tmp)
+        hold.enter_context(_signals_held())  # the swap and the old tree's removal run whole
         if not target.exists():
             os.rename(tmp, target)
             tmp = None
@@ -361,6 +364,10 @@ def write_tree(
             os.rename(target, old / "tree")
             os.rename(tmp, target)
             tmp = None
+        for leftover in (tmp if swapped else None, old):  # signals held: it runs to the end
+            if leftover is not None:
+                shutil.rmtree(leftover, ignore_errors=True)
+        tmp = old = None
     except PermissionError as exc:
         _rollback(target, tmp, old, created)
         raise InputError(
@@ -377,10 +384,28 @@ def write_tree(
         raise
     finally:
         stack.close()
-    for leftover in (tmp if swapped else None, old):
-        if leftover is not None:
-            shutil.rmtree(leftover, ignore_errors=True)
+        hold.close()  # a deferred signal ends the run here: the new tree whole, no scratch
     return target
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """Defer SIGINT, SIGTERM and SIGHUP (blocked, not lost) while the block runs.
+
+    Around the swap and the removal of the old tree: a signal there used to cut the
+    removal short and leave ``.<name>.tmp-<pid>-*`` behind; now it is delivered when the
+    block ends, and the run exits with the new tree whole and its scratch gone.
+    """
+    sigs = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+    try:
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    except (AttributeError, OSError, ValueError):  # no POSIX signal masks here
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 @contextmanager

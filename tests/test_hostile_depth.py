@@ -529,3 +529,46 @@ def test_hostile_figures_table_holds_no_traceback():
     assert len(rows) == 3
     for name, cases, ok, refused, other in ([c.strip() for c in r] for r in rows):
         assert int(cases) == int(ok) + int(refused) + int(other) and int(other) == 0, name
+
+
+def test_sigterm_while_the_old_tree_is_removed_waits_for_the_removal(tmp_path, monkeypatch):
+    """A SIGTERM that arrives after the swap, while the old tree (now in .out.tmp-<pid>-*) is
+    removed, is held until the removal ends: the run then stops (the handler's exception),
+    the new tree is whole and no scratch folder is left (2 of 18 kill trials left one)."""
+    import os
+    import shutil
+    import signal
+
+    from recgen import atomic
+
+    class Terminated(Exception):
+        pass
+
+    def handler(signum, frame):
+        raise Terminated(signum)
+
+    out = tmp_path / "out"
+    atomic.write_tree(
+        out, {"manifest.json": '{"recgen_version": "x", "files": {"a": ""}}', "a": "1"}
+    )
+    real = shutil.rmtree
+    sent = []
+
+    def rmtree_with_signal(path, *a, **k):
+        if not sent and ".out.tmp-" in str(path):
+            sent.append(path)
+            os.kill(os.getpid(), signal.SIGTERM)  # arrives in the middle of the removal
+        return real(path, *a, **k)
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    monkeypatch.setattr(atomic.shutil, "rmtree", rmtree_with_signal)
+    try:
+        with pytest.raises(Terminated):
+            atomic.write_tree(
+                out, {"manifest.json": '{"recgen_version": "x", "files": {}}\n', "b": "2"}
+            )
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert sent  # the signal came during the removal of the old tree
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert sorted(p.name for p in out.iterdir()) == ["b", "manifest.json"]
