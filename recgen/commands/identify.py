@@ -84,9 +84,15 @@ def _check_loads(text: str) -> None:
 
     Only a fit gone wrong (an anti-resonance above the resonance) can do that.
     """
+    from recgen import swap
     from recgen.config import load_config
 
-    with tempfile.TemporaryDirectory(prefix="recgen-identify-") as tmp:
+    scratch = Path(tempfile.gettempdir())
+    swap.sweep_scratch(scratch, "identify")  # what killed runs left
+    with (
+        swap.scratch_errors(scratch, "the identified drive file"),
+        tempfile.TemporaryDirectory(prefix=swap.scratch_prefix("identify")) as tmp,
+    ):
         path = Path(tmp) / "identified.toml"
         path.write_text(text, encoding="utf-8")
         try:

@@ -64,7 +64,14 @@ def print_pdf(html: Path, pdf: Path, paper: str = "A4", timeout: float = 120.0) 
     text = (
         text.replace("</head>", page_rule + "</head>", 1) if "</head>" in text else page_rule + text
     )
-    with tempfile.TemporaryDirectory(prefix="recgen-pdf-") as tmp:
+    from recgen import swap
+
+    scratch = Path(tempfile.gettempdir())
+    swap.sweep_scratch(scratch, "pdf")  # a killed print's copy and browser profile
+    with (
+        swap.scratch_errors(scratch, "the printed sheet"),
+        tempfile.TemporaryDirectory(prefix=swap.scratch_prefix("pdf")) as tmp,
+    ):
         src = Path(tmp) / "sheet.html"
         src.write_text(text, encoding="utf-8")
         out = Path(tmp) / "sheet.pdf"
