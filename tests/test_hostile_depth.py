@@ -158,45 +158,63 @@ def test_simulation_memory_is_estimated_and_refused_before_the_first_step(tmp_pa
     assert runner.session_bytes.__doc__  # the estimate is a public function
 
 
-@settings(max_examples=25, deadline=None, derandomize=True)
+_SIM_TABLES = {  # model -> (TOML before the key, how the message names the key)
+    "SimulationSection": ("", "[simulation] {key}"),
+    "ScenarioEntry": ('[[simulation.scenario]]\nname = "x"\n', "[simulation] scenario[1].{key}"),
+    "RippleEntry": ("[[simulation.ripple]]\n", "[simulation] ripple[1].{key}"),
+}
+_SIM_KEYS = [(m, k) for m in _SIM_TABLES for k in sorted(limits.RANGES[m])]
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(
-    key=st.sampled_from(sorted(limits.RANGES["SimulationSection"])),
+    where=st.sampled_from(_SIM_KEYS),
     value=st.one_of(
         st.floats(allow_nan=True, allow_infinity=True),
         st.sampled_from([0.0, -1.0, 1e-300, 1e300, 2.0**64]),
         st.integers(-(2**70), 2**70),
     ),
 )
-def test_fuzzed_simulation_values_end_in_exit_0_or_2_naming_the_field(tmp_path_factory, key, value):
-    """Any number for any ranged [simulation] key: inspect exits 0 only inside the range
-    (``limits.RANGES``), else 2 with the key named; never a traceback."""
+def test_fuzzed_simulation_values_end_in_exit_0_or_2_naming_the_field(
+    tmp_path_factory, where, value
+):
+    """Any number for any ranged key of [simulation], [[simulation.scenario]] or
+    [[simulation.ripple]]: inspect exits 0 only inside the range (``limits.RANGES``), else 2
+    with the key named and an "expected ..." sentence; never a traceback. (A plant rate the
+    regulator's rate does not divide names that rate instead.)"""
     import io
-    from contextlib import redirect_stderr
+    from contextlib import redirect_stderr, redirect_stdout
 
-    bounds = limits.RANGES["SimulationSection"][key]
-    unit = {"rad/s": " rad/s"}.get(bounds.unit, "")
+    model, key = where
+    head, label = _SIM_TABLES[model]
+    bounds = limits.RANGES[model][key]
+    unit = {"rad/s": " rad/s", "s": " s"}.get(bounds.unit, "")
     is_int = key == "seed"
     if is_int and not isinstance(value, int):
         value = int(value) if math.isfinite(value) else 0
-    text = (
-        str(value)
-        if is_int
-        else (f'"{float(value)!r}{unit}"' if unit else _toml_float(float(value)))
-    )
+    if is_int:
+        text = str(value)
+    elif unit:
+        text = f'"{float(value)!r}{unit}"'
+    else:
+        text = _toml_float(float(value))
+    extra = "amplitude = 0.01\n" if model == "RippleEntry" else ""
     path = tmp_path_factory.mktemp("fz") / "f.toml"
-    path.write_text(_lab_with(f"{key} = {text}"), encoding="utf-8")
+    path.write_text(_lab_with(f"{head}{extra}{key} = {text}"), encoding="utf-8")
     err = io.StringIO()
-    with redirect_stderr(err):
+    with redirect_stderr(err), redirect_stdout(io.StringIO()):
         rc = main(["inspect", str(path)])
     msg = err.getvalue()
     assert "Traceback" not in msg
     inside = bounds.problem(value if is_int else float(value)) is None
     if rc == 0:
         assert inside, (key, value)
+        return
+    assert rc == 2, msg
+    if key == "plant_rate" and inside:
+        assert "[simulation] " in msg and "whole multiple" in msg, msg
     else:
-        assert rc == 2 and f"[simulation] {key}" in msg, msg
-        if not inside and math.isfinite(float(value)) and (bounds.low > 0 or float(value) >= 0):
-            assert "expected at" in msg or "expected a" in msg or "expected" in msg
+        assert f"{label.format(key=key)} = " in msg and ": expected " in msg, msg
 
 
 def _toml_float(x: float) -> str:
