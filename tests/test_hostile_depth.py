@@ -590,3 +590,16 @@ def test_sigterm_while_the_old_tree_is_removed_waits_for_the_removal(tmp_path, m
     assert sent  # the signal came during the removal of the old tree
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
     assert sorted(p.name for p in out.iterdir()) == ["b", "manifest.json"]
+
+
+@pytest.mark.parametrize("rate", [0.0, math.nan, 1e12, -18000.0])
+def test_the_python_api_refuses_a_plant_rate_the_file_cannot_hold(rate):
+    """run_scenario's settings need not come from a file: check_budget refuses a plant rate of
+    0, NaN, 1e12 Hz or below 0 (InputError, no ZeroDivisionError or 10^12-step allocation)."""
+    from recgen.errors import InputError
+    from recgen.scenarios import Scenario, SimSettings
+    from recgen.simulate.runner import check_budget
+
+    with pytest.raises(InputError, match="plant_rate"):
+        check_budget(SimSettings(plant_rate_hz=rate), (Scenario("x"),), ("off",))
+    check_budget(SimSettings(), (Scenario("x"),), ("off", "rec"))  # the defaults pass

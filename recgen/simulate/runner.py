@@ -102,6 +102,12 @@ def session_bytes(settings: SimSettings, scenarios, compensations) -> tuple[floa
 def check_budget(settings: SimSettings, scenarios, compensations) -> None:
     """Refuse (InputError) a session whose traces would not fit :data:`MAX_SESSION_BYTES`,
     or a scenario too short for one plant step, before any work."""
+    rate = settings.plant_rate_hz
+    if not (math.isfinite(rate) and 0.0 < rate <= 1e6):
+        raise InputError(
+            f"[simulation] plant_rate: {rate!r} Hz; give a rate above 0 and at most 1 MHz, "
+            "e.g. 18 kHz"
+        )
     for sc in scenarios:
         if sc.duration * settings.plant_rate_hz < 1.0:
             raise InputError(
