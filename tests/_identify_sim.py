@@ -98,6 +98,8 @@ def periodic_trace(
     seeds: int | tuple[int, ...] = 1,
     adc_bits: int = 12,
     mechanics=None,
+    output_kind: str = "speed",
+    shaft_torque: bool = True,
 ) -> list[dict[str, np.ndarray]]:
     """Open-loop PRBS traces whose periodic steady state is exactly the fit's model.
 
@@ -107,6 +109,11 @@ def periodic_trace(
     ``adc_bits`` A/D over +/-2 pu. One trace per seed, the noise drawn in one call.
     ``mechanics``: a :func:`chain_mechanics` response in place of the two inertias (the
     hold, regulator and delay of ``truth`` still in front of it).
+    ``output_kind``: the motion column is the speed (``motor_speed``), its exact derivative
+    (``motor_acceleration``, ``jw`` per harmonic, pu/s) or its exact integral
+    (``motor_position``, ``1/jw`` per harmonic plus the mean speed's ramp, pu s), with
+    white noise of ``speed_noise`` times (acceleration) or over (position) the resonance
+    (the same noise as the speed's there). ``shaft_torque`` False: no torque column.
     """
     from recgen.identify.fit import model_response
 
@@ -126,23 +133,34 @@ def periodic_trace(
     shaft = np.tile(
         np.fft.irfft(np.concatenate([[0.2 * per], spectrum[1:] * gt]), per), spec.periods
     )
+    s_k = 1j * w
+    motion_gain = {"speed": 1.0, "acceleration": s_k, "position": 1.0 / s_k}[output_kind]
+    mean = 0.5 * per if output_kind == "speed" else 0.0
     speed = np.tile(
-        np.fft.irfft(np.concatenate([[0.5 * per], spectrum[1:] * gs]), per), spec.periods
+        np.fft.irfft(np.concatenate([[mean], spectrum[1:] * gs * motion_gain]), per),
+        spec.periods,
     )
+    if output_kind == "position":
+        speed = speed + 0.5 * np.arange(u.size) * sample_time  # the mean speed 0.5 pu
+    motion_noise = speed_noise * {"speed": 1.0, "acceleration": truth["resonance"],
+                                  "position": 1.0 / truth["resonance"]}[output_kind]  # fmt: skip
+    motion_name = {"speed": "motor_speed", "acceleration": "motor_acceleration",
+                   "position": "motor_position"}[output_kind]  # fmt: skip
     seed_list = tuple(range(seeds)) if isinstance(seeds, int) else tuple(seeds)
     out = []
     lsb = 4.0 / 2**adc_bits
     for seed in seed_list:
         rng = np.random.default_rng(seed)
         noise = rng.normal(size=(2, u.size))
-        out.append(
-            {
-                "time": np.arange(u.size) * sample_time,
-                "torque_reference": u,
-                "shaft_torque": np.round((shaft + torque_noise * noise[0]) / lsb) * lsb,
-                "motor_speed": speed + speed_noise * noise[1],
-            }
-        )
+        cols = {
+            "time": np.arange(u.size) * sample_time,
+            "torque_reference": u,
+            "shaft_torque": np.round((shaft + torque_noise * noise[0]) / lsb) * lsb,
+            motion_name: speed + motion_noise * noise[1],
+        }
+        if not shaft_torque:
+            del cols["shaft_torque"]
+        out.append(cols)
     return out
 
 

@@ -13,6 +13,13 @@ fitted or the data do not support the fit (:mod:`recgen.identify.adequacy`:
 then the report, plot and CSV are written, no drive file, and the message
 says what to measure again; ``--force`` writes the drive file with a header
 saying why it was refused).
+
+``--output-kind`` says what the motion column holds (speed, acceleration,
+position); ``--sample-time`` stands in for a missing time column. A trace
+with no shaft torque (``--torque`` not given, no ``shaft_torque`` column) is
+fitted from the speed response alone: when the modes are supported but the
+inertia, torque regulator or delay are not, the modes report is written
+with no drive file and a sentence why, exit 0.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ __all__ = ["register", "run"]
 
 _TOML_MARK = "# recgen drive file identified by recgen identify"
 _CSV_HEADER = "w_rad_s,torque_db,torque_deg,torque_coherence"
+_CSV_MARKS = (_CSV_HEADER, "w_rad_s,speed_db,speed_deg,speed_coherence")  # speed alone
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -45,7 +53,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--time", metavar="COL", help="time column, optionally 'name [unit]'")
     p.add_argument("--input", metavar="COL", help="torque reference column")
     p.add_argument("--torque", metavar="COL", help="shaft torque column")
-    p.add_argument("--speed", metavar="COL", help="motor speed column")
+    p.add_argument(
+        "--speed",
+        metavar="COL",
+        help="motor speed column (the acceleration or position column with --output-kind)",
+    )
+    p.add_argument(
+        "--output-kind",
+        dest="output_kind",
+        choices=("speed", "acceleration", "position"),
+        default="speed",
+        help="what the motor-side motion column holds (default speed; default column "
+        "motor_acceleration or motor_position for the others)",
+    )
+    p.add_argument(
+        "--sample-time",
+        dest="sample_time",
+        metavar="TIME",
+        help="seconds between samples ('1 ms', or a number in s) for a trace without a time "
+        "column; a time column present must agree",
+    )
     p.add_argument(
         "--closed-loop",
         metavar="CONFIG",
@@ -69,14 +96,35 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _owned(mark: str):
+def _owned(mark: str | tuple[str, ...]):
+    marks = (mark,) if isinstance(mark, str) else mark
+
     def owned(path: Path) -> bool:
         try:
-            return mark in path.read_text(encoding="utf-8", errors="replace")[:4000]
+            head = path.read_text(encoding="utf-8", errors="replace")[:4000]
         except OSError:
             return False
+        return any(m in head for m in marks)
 
     return owned
+
+
+def _sample_time(text: str | None) -> float | None:
+    """``--sample-time``: a time with its unit, or a plain number of seconds."""
+    if text is None:
+        return None
+    from recgen.units import QuantityError, convert
+
+    try:
+        value = float(text)
+    except ValueError:
+        try:
+            value = convert(text, "time")
+        except QuantityError as exc:
+            raise InputError(f"--sample-time {text!r}: {exc}") from None
+    if not (value > 0.0 and value < float("inf")):
+        raise InputError(f"--sample-time {text!r}: give a positive time such as '1 ms'")
+    return value
 
 
 def _check_loads(text: str) -> None:
@@ -127,11 +175,11 @@ def run(args: argparse.Namespace) -> int:
         (out, _TOML_MARK),
         (json_path, '"frf_method"'),
         (svg_path, 'aria-label="identify"'),
-        (csv_path, _CSV_HEADER),
+        (csv_path, _CSV_MARKS),
     )
     for path, mark in targets:
         check_file_target(path, _owned(mark))
-    trace = read_trace(trace_path, columns, bases)
+    trace = read_trace(trace_path, columns, bases, args.output_kind, _sample_time(args.sample_time))
     try:
         frf = estimate_frf(trace, closed)
     except InputError:
@@ -147,11 +195,16 @@ def run(args: argparse.Namespace) -> int:
     ident = identify(frf, trace)
     verdict = judge(ident, trace)
     write_drive = verdict.adequate or args.force
+    # no shaft torque: the modes may stand where the inertia or the regulator do not
+    modes_only = not trace.has_torque and not write_drive and verdict.modes_adequate
     name = closed.name if closed is not None else drive_name_for(trace_path.stem)
     toml_text = drive_toml(ident, trace, name, args.closed_loop, __version__, adequacy=verdict)
-    _check_loads(toml_text)
+    if not modes_only:
+        _check_loads(toml_text)
     report = report_dict(ident, trace, args.closed_loop, adequacy=verdict)
     report["drive_file"] = str(out) if write_drive else None
+    why_not = _no_drive_file(verdict) if modes_only else None
+    report["no_drive_file_reason"] = why_not
     report_text = json.dumps(report, sort_keys=True, indent=2, allow_nan=False) + "\n"
     svg = identification_svg(ident)
     if write_drive:
@@ -160,11 +213,14 @@ def run(args: argparse.Namespace) -> int:
         out.unlink()  # an earlier run's drive file must not pass for this run's
     write_file(json_path, report_text, _owned('"frf_method"'))
     write_file(svg_path, svg, _owned('aria-label="identify"'))
-    write_file(csv_path, frf_csv(ident), _owned(_CSV_HEADER))
+    write_file(csv_path, frf_csv(ident), _owned(_CSV_MARKS))
     if args.json:
         sys.stdout.write(report_text)
     else:
         sys.stdout.write(_summary(report, out if write_drive else None))
+    if modes_only:
+        sys.stderr.write(f"recgen identify: {trace_path}: {why_not}\n")
+        return EXIT_OK
     if not verdict.adequate:
         if not args.force:
             raise DesignError(f"{trace_path}: {verdict.sentence()}")
@@ -189,6 +245,18 @@ def run(args: argparse.Namespace) -> int:
             quiet=args.quiet,
         )
         return build.run(ns)
+
+
+def _no_drive_file(verdict) -> str:
+    """Why a speed-only trace gave the modes and no drive file."""
+    return (
+        "modes fitted, no drive file written: without a shaft torque the drive file's other "
+        "values rest on the motor speed response alone, and it does not support them: "
+        + "; ".join(verdict.drive_only)
+        + ". The modes in the report stand. "
+        + (verdict.advice + " " if verdict.advice else "")
+        + "Log the shaft torque, or give --force to write the drive file anyway."
+    )
 
 
 def _summary(r: dict, out: Path | None) -> str:
@@ -220,6 +288,10 @@ def _summary(r: dict, out: Path | None) -> str:
         f"{r['adequacy']['chi2_dof']:.3g}, whiteness p {r['adequacy']['whiteness_p_value']:.2g}, "
         f"max |correlation| {r['adequacy']['max_abs_correlation']:.3f})",
         *(f"  note            {note}" for note in r["adequacy"]["notes"]),
-        f"  drive file      {out if out is not None else 'none (refused)'}",
+        f"  drive file      {out if out is not None else _none(r)}",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _none(r: dict) -> str:
+    return "none (modes only, see below)" if r.get("no_drive_file_reason") else "none (refused)"

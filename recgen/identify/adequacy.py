@@ -23,6 +23,11 @@ PRBS periods or Welch segments, :mod:`recgen.identify.frf`):
   looks good (its images are left out of the fit, which a ``--force`` run
   keeps, and said so in the notes).
 
+Reasons that concern only the drive values (inertia, torque regulator,
+delay) and not the modes are also listed in ``drive_only``: a trace without
+a shaft torque whose modes are supported but whose inertia or regulator is
+not gives the modes report and no drive file (exit 0, ``recgen identify``).
+
 Every failed check adds a reason; the advice says what to change, counted
 in what the user gave (periods recorded, amplitude, log rate, the noisier
 signal).
@@ -86,6 +91,9 @@ _LABEL = {
     "speed_delay": "speed sensor delay",
 }
 _ABSOLUTE = ("delay", "speed_delay")
+#: The values of the drive file beyond the modes: a reason about these alone leaves the
+#: modes report standing.
+_DRIVE_VALUES = ("inertia", "bandwidth", "regulator_damping", "delay", "speed_delay")
 
 
 def _label(name: str) -> str:
@@ -109,6 +117,8 @@ class Adequacy:
     advice: str
     worst_rad_s: float
     notes: tuple[str, ...] = field(default=())
+    #: the reasons that concern only the drive values, not the modes (:data:`_DRIVE_VALUES`)
+    drive_only: tuple[str, ...] = field(default=())
 
     @property
     def verdict(self) -> str:
@@ -117,6 +127,11 @@ class Adequacy:
     @property
     def adequate(self) -> bool:
         return not self.reasons
+
+    @property
+    def modes_adequate(self) -> bool:
+        """The modes (resonance, anti-resonance, damping) are supported, whatever the rest."""
+        return len(self.reasons) == len(self.drive_only)
 
     def as_dict(self) -> dict:
         """The JSON ``adequacy`` object."""
@@ -132,6 +147,7 @@ class Adequacy:
             "correlation_limit": CORRELATION_LIMIT,
             "worst_residual_rad_s": self.worst_rad_s,
             "reasons": list(self.reasons),
+            "modes_verdict": "adequate" if self.modes_adequate else "inadequate",
             "advice": self.advice,
             "notes": list(self.notes),
         }
@@ -203,6 +219,8 @@ def _noisier(ident: Identification) -> str:
     total = int(excited.sum())
     kept = {name: int(b.sum()) for name, b in zip(("shaft torque", "motor speed"), ident.band,
                                                    strict=True)}  # fmt: skip
+    if not frf.has_torque:
+        kept.pop("shaft torque")
     name = min(kept, key=kept.get)
     return f"the {name} signal is the noisier ({kept[name]} of {total} excited bins coherent)"
 
@@ -273,6 +291,7 @@ def judge(ident: Identification, trace) -> Adequacy:
     if hold is not None:
         reasons.append(hold.sentence())
         kinds.add("log")
+    drive_only: list[str] = []
     notes = list(ident.notes)
     for name in fit.at_bound:
         if name.startswith("damping_ratio") and v[name] < 1e-4:
@@ -281,6 +300,8 @@ def judge(ident: Identification, trace) -> Adequacy:
             continue
         reasons.append(f"the {_label(name)} ran to its search bound ({_fmt(v[name])})")
         kinds.add("bound")
+        if name in _DRIVE_VALUES:
+            drive_only.append(reasons[-1])
     for name, limit in STDERR_LIMIT.items():
         if name in fit.at_bound:
             continue
@@ -299,6 +320,8 @@ def judge(ident: Identification, trace) -> Adequacy:
                 )
             kinds.add("noise")
             factor = max(factor, rel[name] / limit if math.isfinite(rel[name]) else 10.0)
+            if name in _DRIVE_VALUES:
+                drive_only.append(reasons[-1])
     frf = ident.frf
     spacing = float(frf.w[1] - frf.w[0]) if frf.w.size > 1 else float(frf.w[0])
     width = 2.0 * v["damping_ratio"] * v["resonance"]  # half-power bandwidth, rad/s
@@ -336,6 +359,8 @@ def judge(ident: Identification, trace) -> Adequacy:
             f"(correlation {max_corr:.4f})"
         )
         kinds.add("noise")
+        if pair[0] in _DRIVE_VALUES and pair[1] in _DRIVE_VALUES:
+            drive_only.append(reasons[-1])
     return Adequacy(
         chi2_dof=float(chi2),
         whiteness_p_value=float(white),
@@ -346,4 +371,5 @@ def judge(ident: Identification, trace) -> Adequacy:
         advice=_advice(ident, trace, factor, kinds),
         worst_rad_s=_worst(ident),
         notes=tuple(notes),
+        drive_only=tuple(drive_only),
     )

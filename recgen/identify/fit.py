@@ -36,6 +36,13 @@ magnitudes with no delay (a delay has none), then add linear phase until
 the phases match, channel by channel (both must give the same lag: the
 thesis' sanity check). **Joint**: every parameter at once from the
 sequential start. Both are reported; the joint one is the result.
+
+Without a shaft torque (``frf.has_torque`` False) the speed response alone is
+fitted: its resonance peak and anti-resonance dip give the mode, its
+rigid-body slope ``1/(JT s)`` (the excitation in per-unit torque) the
+inertia, its magnitude and phase roll-off the regulator and delay; the speed
+sensor's own lag cannot be told from the drive's delay, so it is fixed at 0
+and the delay holds both.
 """
 
 from __future__ import annotations
@@ -81,14 +88,14 @@ _BOUNDS = {
 _POSITIVE = ("resonance", "antiresonance", "inertia", "damping_ratio", "bandwidth")
 
 
-def _names(order: int, modes: int = 1) -> tuple[str, ...]:
+def _names(order: int, modes: int = 1, speed_delay: bool = True) -> tuple[str, ...]:
     extra = ("regulator_damping",) if order == 2 else ()
     more = tuple(
         f"{key}_{k}"
         for k in range(2, modes + 1)
         for key in ("resonance", "antiresonance", "damping_ratio")
     )
-    return (*_POSITIVE, *extra, *more, "delay", "speed_delay")
+    return (*_POSITIVE, *extra, *more, "delay", *(("speed_delay",) if speed_delay else ()))
 
 
 def _bounds(name: str) -> tuple[float, float]:
@@ -257,7 +264,9 @@ class _Problem:
         self.s_jw = 1j * self.w
         self.hold = (1.0 - np.exp(-self.s_jw * self.dt)) / (self.s_jw * self.dt)
         self.order = order
-        self.names = _names(order, modes)
+        #: no torque bin (no shaft torque sensor): the speed sensor lag is not separable
+        self.speed_only = not np.any(bt)
+        self.names = _names(order, modes, speed_delay=not self.speed_only)
 
     def reweight(self, p: dict | None) -> None:
         """Weights 1/sigma of the log error: the absolute noise over |G| of the model ``p``
@@ -295,8 +304,36 @@ class _Problem:
         return np.concatenate([et.real, et.imag, es.real, es.imag])
 
 
+def _start_from_speed(prob: _Problem) -> dict:
+    """Starting values from the speed response alone: ``w |G_w|`` peaks at the resonance
+    and dips at the anti-resonance below it; the peak's height gives the damping,
+    ``(w0^2 - wz^2) / (2 zeta wz^2 JT)``."""
+    ws = np.abs(prob.s) * prob.ws_w
+    k0 = int(np.argmax(ws))
+    w0 = float(prob.ws_w[k0])
+    below = prob.ws_w < w0
+    if not np.any(below):
+        raise DesignError(
+            "the motor speed response peaks at the lowest fitted frequency: no resonance in "
+            "the band; excite lower frequencies (longer PRBS period) or check the columns"
+        )
+    kz = int(np.argmin(np.where(below, ws, np.inf)))
+    wz = float(prob.ws_w[kz])
+    low = prob.ws_w < 0.7 * wz
+    if not np.any(low):
+        low = np.zeros_like(below)
+        low[: min(3, low.size)] = True
+    wl = prob.ws_w[low]
+    shape = np.abs((w0 / wz) ** 2 * (wz * wz - wl * wl) / (w0 * w0 - wl * wl))
+    jt = float(np.median(shape / (wl * np.abs(prob.s[low]))))
+    zeta = float(np.clip((w0 * w0 - wz * wz) / (2.0 * wz * wz * jt * ws[k0]), 1e-4, 0.3))
+    return dict(resonance=w0, antiresonance=wz, inertia=jt, damping_ratio=zeta)
+
+
 def _start(prob: _Problem) -> dict:
     """Starting values read off the measured FRFs (peak, dip, low-frequency slope)."""
+    if prob.speed_only:
+        return _start_from_speed(prob)
     mag_t = np.abs(prob.t)
     k0 = int(np.argmax(mag_t))
     w0 = float(prob.wt_w[k0])
@@ -323,6 +360,7 @@ def _start(prob: _Problem) -> dict:
 
 def _solve(prob: _Problem, p0: dict, free: tuple[str, ...], parts: str, ftol: float = 1e-8):
     fixed = {k: v for k, v in p0.items() if k not in free}
+    fixed.setdefault("speed_delay", 0.0)  # not fitted without the torque channel
 
     def fun(x):
         return prob.residual(prob.unpack(x, free, fixed), parts)
@@ -377,14 +415,17 @@ def _sequential(prob: _Problem, order: int, start: dict | None):
         if best is None or res.cost < best[1].cost:
             best = (p, res)
     p_mag = best[0]
-    td = _scan_delay(prob, p_mag, "torque")
     td_speed = _scan_delay(prob, p_mag, "speed")
+    td = td_speed if prob.speed_only else _scan_delay(prob, p_mag, "torque")
     p_seq = dict(p_mag, delay=td, speed_delay=td_speed - td)
     candidates = [p_seq]
     if start is not None:
         other = {k: v for k, v in start.items() if k in prob.names}
         other.setdefault("regulator_damping", 0.7)
         candidates.append({k: other[k] for k in prob.names})
+    if prob.speed_only:
+        for c in candidates:
+            c.pop("speed_delay", None)
     return candidates, td, td_speed
 
 
@@ -408,7 +449,7 @@ def fit_order(
         p0.setdefault("regulator_damping", 0.7)
         candidates = [{k: p0[k] for k in prob.names}]
         td = float(p0["delay"])
-        td_speed = td + float(p0["speed_delay"])
+        td_speed = td + float(p0.get("speed_delay", 0.0))
     else:
         candidates, td, td_speed = _sequential(prob, order, start)
     p = res = None
@@ -432,6 +473,9 @@ def fit_order(
     stderr = {}
     for name, sx in zip(prob.names, sig, strict=True):
         stderr[name] = float(sx * _MS if name in ("delay", "speed_delay") else p[name] * sx)
+    values = {k: float(p[k]) for k in prob.names}
+    if "speed_delay" not in values:  # fixed: not separable from the delay (speed alone)
+        values["speed_delay"], stderr["speed_delay"] = 0.0, 0.0
     x = prob.pack(p, prob.names)
     at_bound = tuple(
         n
@@ -446,7 +490,7 @@ def fit_order(
     gt, gs = gt[prob.kt], gs[prob.ks]
     return Fit(
         order=order,
-        values={k: float(p[k]) for k in prob.names},
+        values=values,
         stderr=stderr,
         chi2=chi2,
         dof=dof,
@@ -454,7 +498,7 @@ def fit_order(
         rms_deg=float(np.sqrt(np.sum(wgt * deg * deg) / np.sum(wgt))),
         sequential_delay=td,
         sequential_speed_delay=td_speed - td,
-        torque_fit_percent=_fit_percent(prob.t, gt, prob.wt),
+        torque_fit_percent=_fit_percent(prob.t, gt, prob.wt) if prob.t.size else float("nan"),
         speed_fit_percent=_fit_percent(prob.s, gs, prob.ws),
         names=prob.names,
         correlation=corr,
@@ -523,7 +567,22 @@ def identify(frf: Frf, trace=None) -> Identification:
             f"{hold.sentence()}; {int(images.sum())} bins about those images left out of the fit"
         )
     excited = int(np.count_nonzero(frf.band & (frf.w <= 0.5 * np.pi / frf.sample_time)))
-    for name, b in zip(("shaft torque", "motor speed"), band, strict=True):
+    kind = "speed" if trace is None else trace.output_kind
+    if not frf.has_torque:
+        notes.append(
+            "no shaft torque logged: the modes, inertia, torque regulator and delay are fitted "
+            "from the motor speed response alone; the delay includes the speed sensor's lag "
+            "(they cannot be told apart without the torque)"
+        )
+    if kind != "speed":
+        notes.append(
+            f"motor {kind} logged: its response "
+            + ("divided by jw" if kind == "acceleration" else "multiplied by jw")
+            + " into the speed's before the fit"
+        )
+    for name, b in zip(("shaft torque", f"motor {kind}"), band, strict=True):
+        if name == "shaft torque" and not frf.has_torque:
+            continue
         if np.count_nonzero(b) < 12:
             raise DesignError(
                 f"only {np.count_nonzero(b)} of {excited} excited frequency bins of the {name} "

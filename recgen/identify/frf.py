@@ -32,6 +32,16 @@ bin that happens to look quiet would take a weight it does not merit), so
 the absolute variance ``|G|^2 var(log G)`` (a noise spectrum over the
 excitation's, smooth in frequency) is pooled over :data:`NOISE_POOL` bins
 before it is divided by ``|G|^2`` again.
+
+A motion signal other than the speed (``trace.output_kind``) is turned into
+the speed's in each segment's spectrum, before anything else uses it:
+divided by ``jw`` (acceleration) or multiplied by it (position), which
+leaves coherence and the relative noise as they were. A position's mean
+speed (a ramp, which no period repeats) is taken out first: over one PRBS
+period exactly, ``(x[n+P] - x[n]) / P`` (the periodic part cancels); Welch
+records lose their least-squares line (the Hann window takes the rest). Without a shaft torque
+(``trace.torque`` None) the torque channel is NaN with zero coherence, and
+no bin of it is fitted.
 """
 
 from __future__ import annotations
@@ -96,6 +106,8 @@ class Frf:
     period_samples: int | None
     noise_torque: np.ndarray
     noise_speed: np.ndarray
+    #: False when the trace logged no shaft torque (the torque channel is NaN, unfitted)
+    has_torque: bool = True
 
     def confidence_db(self, channel: str) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper 95 % magnitude band (dB) of ``channel`` ('torque' or 'speed')."""
@@ -238,9 +250,12 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
         step, skip, window = nperseg // 2, 0, "hann"
     # scipy.signal.get_window's periodic Hann, without importing scipy.signal (slow to load)
     win = np.ones(nperseg) if window == "boxcar" else np.hanning(nperseg + 1)[:-1]
+    kind = getattr(trace, "output_kind", "speed")
+    motion = _without_ramp(trace.speed, period, dt) if kind == "position" else trace.speed
+    torque = trace.torque if trace.torque is not None else np.zeros_like(trace.input)
     spectra = {
         name: np.fft.rfft(_segments(x, nperseg, step, skip) * win, axis=1)
-        for name, x in (("u", trace.input), ("t", trace.torque), ("w", trace.speed))
+        for name, x in (("u", trace.input), ("t", torque), ("w", motion))
     }
     if method != "open-loop":
         spectra["r"] = np.fft.rfft(_segments(reference, nperseg, step, skip) * win, axis=1)
@@ -249,6 +264,10 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
     keep = slice(1, None)  # drop DC
     w = w[keep]
     spec = {k: v[:, keep] for k, v in spectra.items()}
+    if kind == "acceleration":
+        spec["w"] = spec["w"] / (1j * w)
+    elif kind == "position":
+        spec["w"] = spec["w"] * (1j * w)
     if method == "indirect":
         spec["r"] = spec["u"] + regulator_response(closed_loop, w) * spec["w"]
     r = spec.get("r", spec["u"])
@@ -272,8 +291,14 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
                 coh = coh * coh_u
         coh = np.clip(np.nan_to_num(coh), 0.0, 1.0)
         result[ch] = (g, coh, _rel_error(coh, averages))
+    if trace.torque is None:  # no shaft torque sensor: nothing of that channel to fit
+        nan = np.full(w.size, np.nan, dtype=complex)
+        result["torque"] = (nan, np.zeros(w.size), np.full(w.size, np.inf))
+        noise["torque"] = np.full(w.size, np.inf)
     band = s_rr > 1e-3 * np.median(s_rr[: max(8, s_rr.size // 4)])
-    band &= np.isfinite(result["torque"][0]) & np.isfinite(result["speed"][0])
+    band &= np.isfinite(result["speed"][0])
+    if trace.torque is not None:
+        band &= np.isfinite(result["torque"][0])
     return Frf(
         w=w,
         torque=result["torque"][0],
@@ -291,7 +316,20 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
         period_samples=period,
         noise_torque=noise["torque"],
         noise_speed=noise["speed"],
+        has_torque=trace.torque is not None,
     )
+
+
+def _without_ramp(x: np.ndarray, period: int | None, dt: float) -> np.ndarray:
+    """A position less its mean speed times time: over whole periods exactly (the periodic
+    part of ``x[n+P] - x[n]`` cancels), else the least-squares line."""
+    x = np.asarray(x, dtype=float)
+    n = np.arange(x.size)
+    if period is not None and x.size > period:
+        slope = float(np.mean(x[period:] - x[:-period])) / period
+    else:
+        slope = float(np.polyfit(n, x, 1)[0])
+    return x - slope * n
 
 
 def _log_noise(share: np.ndarray, g: np.ndarray) -> np.ndarray:

@@ -29,6 +29,8 @@ def identification_svg(ident: Identification) -> str:
             ("torque ref -> shaft torque", frf.torque, gt, "torque", ident.band[0]),
             ("torque ref -> motor speed", frf.speed, gs, "speed", ident.band[1]),
         ):
+            if ch == "torque" and not frf.has_torque:
+                continue  # no shaft torque logged
             w = frf.w[band]
             model = model[band]
             lo, hi = frf.confidence_db(ch)

@@ -75,6 +75,7 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None, adeq
     v, e = fit.values, fit.stderr
     frf = ident.frf
     first, second = ident.fits[1], ident.fits[2]
+    torque = frf.has_torque
     out = {
         "resonance_rad_s": v["resonance"],
         "resonance_rad_s_stderr": e["resonance"],
@@ -96,11 +97,14 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None, adeq
         "coherence_min": ident.coherence_min,
         # how
         "fit_rms_deg": fit.rms_deg,
-        "fit_percent_torque": fit.torque_fit_percent,
+        "fit_percent_torque": fit.torque_fit_percent if torque else None,
         "fit_percent_speed": fit.speed_fit_percent,
         "reduced_chi2": fit.reduced_chi2,
-        "speed_sensor_delay_s": v["speed_delay"],
-        "speed_sensor_delay_s_stderr": e["speed_delay"],
+        # without the shaft torque the speed sensor's lag is inside delay_s: not reported
+        "speed_sensor_delay_s": v["speed_delay"] if torque else None,
+        "speed_sensor_delay_s_stderr": e["speed_delay"] if torque else None,
+        "output_kind": getattr(trace, "output_kind", "speed"),
+        "shaft_torque_logged": torque,
         "delay_sequential_s": fit.sequential_delay,
         "delay_joint_s": v["delay"],
         "delay_agreement_s": abs(fit.sequential_delay - v["delay"]),
@@ -380,6 +384,8 @@ def frf_csv(ident: Identification) -> str:
     names = ["w_rad_s"]
     cols = [frf.w]
     for ch, model, band in zip(("torque", "speed"), models, ident.band, strict=True):
+        if ch == "torque" and not frf.has_torque:
+            continue  # no shaft torque logged: speed columns only
         g = getattr(frf, ch)
         lo, hi = frf.confidence_db(ch)
         names += [f"{ch}_{k}" for k in ("db", "deg", "coherence", "lo_db", "hi_db", "fitted",

@@ -11,10 +11,20 @@ line and says what to do: too short, NaN or infinity, time not increasing,
 sampling jitter over :data:`JITTER_LIMIT`, an empty or unknown unit, and
 samples stuck at a rail (:data:`SATURATION_RUN` equal extreme samples in a
 row: a clipped A/D or a torque limit, which no linear fit may see).
+
+The motor-side motion signal may be a speed (default), an acceleration
+(vibration data: ``motor_acceleration [rad/s^2]``, per unit ``[pu/s]``) or a
+position (an encoder: ``motor_position [rad]``, per unit ``[pu*s]``), each
+converted with the speed base (:data:`OUTPUT_KINDS`); the FRF turns it into
+the speed's (:mod:`recgen.identify.frf`). A trace without a time column
+takes ``sample_time`` (``--sample-time``); with both they must agree. The
+shaft torque is optional when its column is not named: a trace of the
+excitation and one motion signal fits the modes from the speed alone.
 """
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +36,8 @@ from recgen.errors import InputError
 __all__ = [
     "ROLES",
     "DEFAULT_COLUMNS",
+    "OUTPUT_KINDS",
+    "SAMPLE_TIME_AGREEMENT",
     "JITTER_LIMIT",
     "SATURATION_RUN",
     "MIN_SAMPLES",
@@ -49,6 +61,14 @@ DEFAULT_COLUMNS = {
     "excitation": "excitation",
     "load_speed": "load_speed",
 }
+#: The motion signal's kinds: its default column name and the per-unit unit it is read in.
+OUTPUT_KINDS = {
+    "speed": ("motor_speed", "pu"),
+    "acceleration": ("motor_acceleration", "pu/s"),
+    "position": ("motor_position", "pu*s"),
+}
+#: Largest relative difference between --sample-time and the time column's median step.
+SAMPLE_TIME_AGREEMENT = 0.01
 _REQUIRED = ("time", "input", "torque", "speed")
 _FLAG = {"time": "--time", "input": "--input", "torque": "--torque", "speed": "--speed"}
 _KIND = {
@@ -113,6 +133,14 @@ class Trace:
     load_speed: np.ndarray | None
     columns: dict[str, str]
     jitter: float
+    #: what the motion column held (:data:`OUTPUT_KINDS`; ``speed`` holds it as read, in
+    #: per unit, the FRF turns it into the speed's); ``torque`` is None without a shaft
+    #: torque sensor
+    output_kind: str = "speed"
+
+    @property
+    def has_torque(self) -> bool:
+        return self.torque is not None
 
     @property
     def duration(self) -> float:
@@ -120,10 +148,55 @@ class Trace:
         return self.time.size * self.sample_time
 
 
-def _scale(role: str, unit: str | None, column: str, where: str, bases: dict) -> float:
+_PER_UNIT = {
+    "acceleration": ("pu/s", "pu / s"),
+    "position": ("pu*s", "pu s", "pu * s"),
+}
+_MOTION_WORDS = {
+    "acceleration": ("an acceleration", "[pu/s] or a physical unit such as [rad/s^2]", "*s"),
+    "position": ("a position", "[pu*s] or a physical unit such as [rad] or [rev]", "/s"),
+}
+
+
+def _motion_scale(kind: str, unit: str | None, column: str, where: str, bases: dict) -> float:
+    """Factor from an acceleration or position column's unit to per unit (speed per
+    second, speed times second): the unit times or over a second must be a speed."""
+    from recgen.units import QuantityError, convert
+
+    noun, example, op = _MOTION_WORDS[kind]
+    if unit is None or unit in _PER_UNIT[kind]:
+        return 1.0
+    if unit.replace(" ", "") in ("%/s", "%*s"):
+        return 0.01
+    if unit in ("pu", "%"):
+        raise InputError(
+            f"{where}: column {column!r} is {noun} (--output-kind {kind}) in [{unit}], a unit "
+            f"of speed; write {example}"
+        )
+    try:
+        si = convert(f"1 ({unit}){op}", "speed")
+    except QuantityError:
+        raise InputError(
+            f"{where}: column {column!r} unit [{unit}] is not {noun} (--output-kind {kind}); "
+            f"write {example}"
+        ) from None
+    base = bases.get("speed_base")
+    if base is None:
+        raise InputError(
+            f"{where}: column {column!r} is in [{unit}], which needs the drive's speed_base: "
+            "give --closed-loop DRIVE.toml with [drive] speed_base, or log per unit"
+        )
+    return si / base
+
+
+def _scale(
+    role: str, unit: str | None, column: str, where: str, bases: dict, output_kind: str = "speed"
+) -> float:
     """Factor from the column's unit to per unit (seconds for time)."""
     from recgen.units import QuantityError, convert
 
+    if role == "speed" and output_kind != "speed":
+        return _motion_scale(output_kind, unit, column, where, bases)
     kind = _KIND[role]
     if kind == "time":
         if unit is None:
@@ -224,6 +297,8 @@ def read_trace(
     path: str | Path,
     columns: dict[str, str | None] | None = None,
     bases: dict[str, float | None] | None = None,
+    output_kind: str = "speed",
+    sample_time: float | None = None,
 ) -> Trace:
     """Read and check a trace; raise :class:`InputError` naming column and line.
 
@@ -236,7 +311,17 @@ def read_trace(
         missing or None roles take :data:`DEFAULT_COLUMNS`.
     bases
         ``torque_base`` (N m) and ``speed_base`` (rad/s) for physical units.
+    output_kind
+        What the motion column holds: ``speed``, ``acceleration`` or ``position``
+        (:data:`OUTPUT_KINDS`; its default column name follows).
+    sample_time
+        Seconds between samples (``--sample-time``): the time column is then optional,
+        and one that is there must agree (:data:`SAMPLE_TIME_AGREEMENT`).
     """
+    if output_kind not in OUTPUT_KINDS:
+        raise InputError(f"--output-kind {output_kind}: give one of {', '.join(OUTPUT_KINDS)}")
+    if sample_time is not None and not (math.isfinite(sample_time) and sample_time > 0.0):
+        raise InputError(f"--sample-time {sample_time!r}: give a positive time such as '1 ms'")
     path = Path(path)
     columns = columns or {}
     bases = {k: v for k, v in (bases or {}).items() if v is not None}
@@ -254,17 +339,24 @@ def read_trace(
         )
     values: dict[str, np.ndarray] = {}
     names: dict[str, str] = {}
+    defaults = dict(DEFAULT_COLUMNS, speed=OUTPUT_KINDS[output_kind][0])
+    signal = {"speed": f"motor {output_kind}"}
     for role in ROLES:
         given = columns.get(role)
         flag = _FLAG.get(role)
-        spec = parse_column(given, flag) if given else ColumnSpec(DEFAULT_COLUMNS[role], None)
+        spec = parse_column(given, flag) if given else ColumnSpec(defaults[role], None)
         if spec.name not in found:
-            if role not in _REQUIRED:
+            optional = role not in _REQUIRED or (
+                not given and (role == "torque" or (role == "time" and sample_time is not None))
+            )  # no shaft torque sensor; no time column with --sample-time
+            if optional:
                 continue
             hint = f"name it with {flag} COL" if flag else ""
+            if role == "time":
+                hint += " or give --sample-time (e.g. '1 ms') for a trace without one"
             raise InputError(
-                f"{path}: no column {spec.name!r} for the {role} signal (columns: "
-                f"{', '.join(repr(n) for n in found)}); {hint}"
+                f"{path}: no column {spec.name!r} for the {signal.get(role, role)} signal "
+                f"(columns: {', '.join(repr(n) for n in found)}); {hint}"
             )
         index, header_unit = found[spec.name]
         unit = spec.unit if spec.unit is not None else header_unit
@@ -275,8 +367,10 @@ def read_trace(
                 f"{path} line {first_line + bad}: column {spec.name!r} is {column[bad]!r}; "
                 "remove the row or interpolate the sample"
             )
-        values[role] = column * _scale(role, unit, spec.name, str(path), bases)
+        values[role] = column * _scale(role, unit, spec.name, str(path), bases, output_kind)
         names[role] = spec.name
+    if "time" not in values:  # --sample-time, no time column: the log's own clock
+        values["time"] = np.arange(data.shape[0]) * sample_time
     t = values["time"]
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0.0)
@@ -296,6 +390,12 @@ def read_trace(
             f"{dt[worst]:.6g} s against {median:.6g} s ({100 * jitter:.1f} % jitter, "
             f"limit {100 * JITTER_LIMIT:.0f} %); log at a fixed rate or resample first"
         )
+    if sample_time is not None and abs(median / sample_time - 1.0) > SAMPLE_TIME_AGREEMENT:
+        raise InputError(
+            f"--sample-time {sample_time * 1e3:.6g} ms disagrees with the time column "
+            f"{names['time']!r} of {path} ({median * 1e3:.6g} ms between samples); give the "
+            "one that is right: drop --sample-time, or name no time column"
+        )
     for role in ("torque", "speed", "load_speed"):
         if role not in values:
             continue
@@ -306,18 +406,20 @@ def read_trace(
                 f"for {SATURATION_RUN} or more samples (saturated sensor or A/D); lower the "
                 "PRBS amplitude or the gain, or cut the rows out"
             )
-    sample_time = float((t[-1] - t[0]) / (t.size - 1))
+    if "time" in names or sample_time is None:
+        sample_time = float((t[-1] - t[0]) / (t.size - 1))
     return Trace(
         source=str(path),
-        sample_time=sample_time,
+        sample_time=float(sample_time),
         time=t,
         input=values["input"],
-        torque=values["torque"],
+        torque=values.get("torque"),
         speed=values["speed"],
         excitation=values.get("excitation"),
         load_speed=values.get("load_speed"),
         columns=names,
         jitter=jitter,
+        output_kind=output_kind,
     )
 
 
