@@ -224,7 +224,33 @@ def test_speed_only_trace_without_support_for_the_regulator_gives_the_modes_alon
     (mode,) = r["modes"]
     for name in ("resonance", "antiresonance", "damping_ratio"):
         assert abs(mode[KEYS[name]] / truth[name] - 1.0) <= REL_TOL, name
+    # --force writes the drive file, its header saying why it was refused
+    r, out, _ = _run(tmp_path, capsys, cols, "fast", "--force")
+    assert r["drive_file"] == str(out) and "REFUSED by the adequacy check" in out.read_text()
     with_torque = periodic_trace(truth, SPEC)[0]
     r, out, err = _run(tmp_path, capsys, with_torque, "fast_torque", code=1)
     assert r["drive_file"] is None and not out.exists()
     assert "the data do not support the fit" in err
+
+
+def test_speed_only_acceleration_of_a_chain_finds_both_modes(tmp_path, capsys):
+    """A 3-mass chain (second mode at 448 rad/s in the band), an accelerometer and no shaft
+    torque: both modes come back from the one response, and the chain's total inertia."""
+    from _identify_sim import chain_mechanics
+
+    inertias, stiffness = [0.2, 0.065, 0.032], [6500.0, 2900.0]
+    k = np.array([[6500.0, -6500.0, 0.0], [-6500.0, 9400.0, -2900.0], [0.0, -2900.0, 2900.0]])
+    free = np.sort(np.linalg.eigvals(np.diag(1.0 / np.array(inertias)) @ k).real)
+    held = np.sort(np.linalg.eigvals(np.diag(1.0 / np.array(inertias[1:])) @ k[1:, 1:]).real)
+    resonances, antiresonances = np.sqrt(free[1:]), np.sqrt(held)
+    cols = periodic_trace(LAB_TRUTH, PrbsSpec(11, 1, 0.02, 6), seeds=(1,),
+                          mechanics=chain_mechanics(inertias, stiffness, [0.4, 0.3]),
+                          output_kind="acceleration", shaft_torque=False)[0]  # fmt: skip
+    r, out, _ = _run(tmp_path, capsys, cols, "chain", "--output-kind", "acceleration")
+    assert r["adequacy"]["verdict"] == "adequate", r["adequacy"]["reasons"]
+    assert len(r["modes"]) == 2
+    for mode, w0, wz in zip(r["modes"], resonances, antiresonances, strict=True):
+        assert abs(mode["resonance_rad_s"] / w0 - 1.0) <= REL_TOL
+        assert abs(mode["antiresonance_rad_s"] / wz - 1.0) <= REL_TOL
+    assert abs(r["inertia_pu_s"] / sum(inertias) - 1.0) <= REL_TOL
+    assert len(load_config(out).multimass.inertias) == 3

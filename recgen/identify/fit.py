@@ -655,7 +655,7 @@ def _further_modes(frf: Frf, band, fit: Fit) -> Fit | None:
 
 def _worst_frequency(frf: Frf, band, fit: Fit) -> float:
     """Where the normalised residuals are largest, 5 bins smoothed (rad/s)."""
-    best, at = -1.0, float(frf.w[band[0]][0])
+    best, at = -1.0, float(frf.w[band[0] | band[1]][0])
     for res, b in zip(fit.residuals, band, strict=True):
         if res.size < 5:
             continue

@@ -373,7 +373,8 @@ def frf_csv(ident: Identification) -> str:
 
     Columns per channel (``torque``, ``speed``): magnitude (dB), phase (deg),
     coherence, lower and upper 95 % magnitude (dB), whether the bin was
-    fitted (0/1), and the model's magnitude and phase.
+    fitted (0/1), and the model's magnitude and phase; the speed's alone when the
+    trace logged no shaft torque.
     """
     import numpy as np
 
