@@ -15,6 +15,7 @@ inertia and the drive file, else the modes alone with a sentence why.
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -221,6 +222,13 @@ def test_speed_only_trace_without_support_for_the_regulator_gives_the_modes_alon
     assert reason.startswith("modes fitted, no drive file written")
     assert "torque regulator bandwidth" in reason and "Log the shaft torque" in reason
     assert reason in err
+    assert "bandwidth" in r["adequacy"]["unsupported_values"]
+    assert "resonance" not in r["adequacy"]["unsupported_values"]
+    capsys.readouterr()
+    assert main(["identify", str(tmp_path / "fast.csv"), "-o", str(out)]) == 0
+    console = capsys.readouterr().out
+    assert re.search(r"torque lag .* rad/s  \(not supported by the data\)\n", console)
+    assert re.search(r"  resonance .* rad/s\n", console) and "none (modes only" in console
     (mode,) = r["modes"]
     for name in ("resonance", "antiresonance", "damping_ratio"):
         assert abs(mode[KEYS[name]] / truth[name] - 1.0) <= REL_TOL, name

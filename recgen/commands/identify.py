@@ -259,28 +259,46 @@ def _no_drive_file(verdict) -> str:
     )
 
 
+#: Fit parameter -> report key, to mark the values the adequacy check names.
+_VALUE_KEY = {
+    "resonance": "resonance_rad_s",
+    "antiresonance": "antiresonance_rad_s",
+    "inertia": "inertia_pu_s",
+    "damping_ratio": "damping_ratio",
+    "bandwidth": "torque_bandwidth_rad_s",
+    "regulator_damping": "torque_regulator_damping",
+    "delay": "delay_s",
+}
+
+
 def _summary(r: dict, out: Path | None) -> str:
     """A few readable lines: the identified values with their standard errors."""
+
+    unsupported = {_VALUE_KEY.get(n, n) for n in r["adequacy"].get("unsupported_values", ())}
 
     def pm(key: str, scale: float = 1.0, digits: int = 4) -> str:
         return f"{r[key] * scale:.{digits}g} +/- {r[key + '_stderr'] * scale:.2g}"
 
+    def mark(*keys: str) -> str:
+        return "  (not supported by the data)" if unsupported & set(keys) else ""
+
     lines = [
         f"recgen identify: {r['trace']} ({r['frf_method']}, {r['frf_averages']} averages, "
         f"{r['fitted_bins']} bins, coherence >= {r['coherence_min']:.2f})",
-        f"  resonance       {pm('resonance_rad_s')} rad/s",
-        f"  anti-resonance  {pm('antiresonance_rad_s')} rad/s",
-        f"  inertia         {pm('inertia_pu_s')} s (pu)",
-        f"  damping ratio   {pm('damping_ratio')}",
+        f"  resonance       {pm('resonance_rad_s')} rad/s{mark('resonance_rad_s')}",
+        f"  anti-resonance  {pm('antiresonance_rad_s')} rad/s{mark('antiresonance_rad_s')}",
+        f"  inertia         {pm('inertia_pu_s')} s (pu){mark('inertia_pu_s')}",
+        f"  damping ratio   {pm('damping_ratio')}{mark('damping_ratio')}",
         f"  torque lag      order {r['torque_regulator_order']}, "
         f"{pm('torque_bandwidth_rad_s')} rad/s"
         + (
             f", damping {pm('torque_regulator_damping')}"
             if r["torque_regulator_order"] == 2
             else ""
-        ),
+        )
+        + mark("torque_bandwidth_rad_s", "torque_regulator_damping"),
         f"  delay           {pm('delay_s', 1e3)} ms (sequential sec. 5.1.3: "
-        f"{1e3 * r['delay_sequential_s']:.4g} ms)",
+        f"{1e3 * r['delay_sequential_s']:.4g} ms){mark('delay_s')}",
         f"  fit             {r['fit_rms_db']:.3g} dB / {r['fit_rms_deg']:.3g} deg rms",
         f"  trade-off       order 1 needs "
         f"{1e3 * r['trade_off']['extra_delay_of_first_order_s']:.3g} ms more delay than order 2",

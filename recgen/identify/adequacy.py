@@ -119,6 +119,8 @@ class Adequacy:
     notes: tuple[str, ...] = field(default=())
     #: the reasons that concern only the drive values, not the modes (:data:`_DRIVE_VALUES`)
     drive_only: tuple[str, ...] = field(default=())
+    #: the values a reason names (error bar, bound, correlation): not to be shown as found
+    unsupported: tuple[str, ...] = field(default=())
 
     @property
     def verdict(self) -> str:
@@ -148,6 +150,7 @@ class Adequacy:
             "worst_residual_rad_s": self.worst_rad_s,
             "reasons": list(self.reasons),
             "modes_verdict": "adequate" if self.modes_adequate else "inadequate",
+            "unsupported_values": list(self.unsupported),
             "advice": self.advice,
             "notes": list(self.notes),
         }
@@ -292,6 +295,7 @@ def judge(ident: Identification, trace) -> Adequacy:
         reasons.append(hold.sentence())
         kinds.add("log")
     drive_only: list[str] = []
+    unsupported: list[str] = []
     notes = list(ident.notes)
     for name in fit.at_bound:
         if name.startswith("damping_ratio") and v[name] < 1e-4:
@@ -300,6 +304,7 @@ def judge(ident: Identification, trace) -> Adequacy:
             continue
         reasons.append(f"the {_label(name)} ran to its search bound ({_fmt(v[name])})")
         kinds.add("bound")
+        unsupported.append(name)
         if name in _DRIVE_VALUES:
             drive_only.append(reasons[-1])
     for name, limit in STDERR_LIMIT.items():
@@ -319,6 +324,7 @@ def judge(ident: Identification, trace) -> Adequacy:
                     f"(at most +/- {_fmt(100 * limit)} %)"
                 )
             kinds.add("noise")
+            unsupported.append(name)
             factor = max(factor, rel[name] / limit if math.isfinite(rel[name]) else 10.0)
             if name in _DRIVE_VALUES:
                 drive_only.append(reasons[-1])
@@ -359,6 +365,7 @@ def judge(ident: Identification, trace) -> Adequacy:
             f"(correlation {max_corr:.4f})"
         )
         kinds.add("noise")
+        unsupported.extend(pair)
         if pair[0] in _DRIVE_VALUES and pair[1] in _DRIVE_VALUES:
             drive_only.append(reasons[-1])
     return Adequacy(
@@ -372,4 +379,5 @@ def judge(ident: Identification, trace) -> Adequacy:
         worst_rad_s=_worst(ident),
         notes=tuple(notes),
         drive_only=tuple(drive_only),
+        unsupported=tuple(dict.fromkeys(unsupported)),
     )
