@@ -75,6 +75,7 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None, adeq
     v, e = fit.values, fit.stderr
     frf = ident.frf
     first, second = ident.fits[1], ident.fits[2]
+    torque = frf.has_torque
     out = {
         "resonance_rad_s": v["resonance"],
         "resonance_rad_s_stderr": e["resonance"],
@@ -96,11 +97,14 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None, adeq
         "coherence_min": ident.coherence_min,
         # how
         "fit_rms_deg": fit.rms_deg,
-        "fit_percent_torque": fit.torque_fit_percent,
+        "fit_percent_torque": fit.torque_fit_percent if torque else None,
         "fit_percent_speed": fit.speed_fit_percent,
         "reduced_chi2": fit.reduced_chi2,
-        "speed_sensor_delay_s": v["speed_delay"],
-        "speed_sensor_delay_s_stderr": e["speed_delay"],
+        # without the shaft torque the speed sensor's lag is inside delay_s: not reported
+        "speed_sensor_delay_s": v["speed_delay"] if torque else None,
+        "speed_sensor_delay_s_stderr": e["speed_delay"] if torque else None,
+        "output_kind": getattr(trace, "output_kind", "speed"),
+        "shaft_torque_logged": torque,
         "delay_sequential_s": fit.sequential_delay,
         "delay_joint_s": v["delay"],
         "delay_agreement_s": abs(fit.sequential_delay - v["delay"]),
@@ -400,7 +404,8 @@ def frf_csv(ident: Identification) -> str:
 
     Columns per channel (``torque``, ``speed``): magnitude (dB), phase (deg),
     coherence, lower and upper 95 % magnitude (dB), whether the bin was
-    fitted (0/1), and the model's magnitude and phase.
+    fitted (0/1), and the model's magnitude and phase; the speed's alone when the
+    trace logged no shaft torque.
     """
     import numpy as np
 
@@ -411,6 +416,8 @@ def frf_csv(ident: Identification) -> str:
     names = ["w_rad_s"]
     cols = [frf.w]
     for ch, model, band in zip(("torque", "speed"), models, ident.band, strict=True):
+        if ch == "torque" and not frf.has_torque:
+            continue  # no shaft torque logged: speed columns only
         g = getattr(frf, ch)
         lo, hi = frf.confidence_db(ch)
         names += [f"{ch}_{k}" for k in ("db", "deg", "coherence", "lo_db", "hi_db", "fitted",
