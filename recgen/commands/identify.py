@@ -92,7 +92,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     from recgen.progress import add_quiet_argument
 
-    add_quiet_argument(p)  # no progress lines of its own; passed on to --build
+    add_quiet_argument(p)  # its own progress line (the fit), and --build's
     p.set_defaults(func=run)
 
 
@@ -185,6 +185,11 @@ def run(args: argparse.Namespace) -> int:
     )
     for path, mark in targets:
         check_file_target(path, _owned(mark))
+    from recgen.progress import Progress
+
+    # one stage line, for the fit (the slow part); a trace the reader or the FRF refuses
+    # ends in its one error line, as every bad input does
+    progress = Progress(total=1, command="identify", quiet=getattr(args, "quiet", False))
     trace = read_trace(trace_path, columns, bases, args.output_kind, _sample_time(args.sample_time))
     try:
         frf = estimate_frf(trace, closed)
@@ -198,8 +203,9 @@ def run(args: argparse.Namespace) -> int:
             f"the torque reference (about {hold.rate_hz:.4g} Hz) and inject the PRBS in that "
             "task (docs/identify.md)"
         ) from None
-    ident = identify(frf, trace)
-    verdict = judge(ident, trace)
+    with progress.stage("fit the drive model and judge it"):
+        ident = identify(frf, trace)
+        verdict = judge(ident, trace)
     write_drive = verdict.adequate or args.force
     # no shaft torque: the modes may stand where the inertia or the regulator do not
     modes_only = not trace.has_torque and not write_drive and verdict.modes_adequate
@@ -248,6 +254,7 @@ def run(args: argparse.Namespace) -> int:
             core=None,
             json=False,
             compare=False,
+            jobs=None,
             quiet=args.quiet,
         )
         return build.run(ns)

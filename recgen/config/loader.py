@@ -109,7 +109,13 @@ def parse_sections(raw: Mapping[str, Any], path_label: str = "<dict>") -> Drive:
         raise InputError(
             f"{path_label}: a drive is {{section: {{key: value}}}}, not {type(raw).__name__}"
         )
-    raw = _plain(raw)
+    try:
+        raw = _plain(raw)
+    except RecursionError:  # tables nested thousands deep (a dotted key of 50000 parts)
+        raise InputError(
+            f"{path_label}: tables nested too deeply: a drive file is [section] key = value, "
+            "at most a few levels deep"
+        ) from None
     problems = _Problems(path_label)
     tables = _section_tables(problems, raw)
     sections: dict[str, Any] = {
@@ -220,12 +226,19 @@ def _speed_period(problems: _Problems, sr, simulation):
     return sr, simulation, tuple(warnings)
 
 
-def _plain(value: Any) -> Any:
-    """Mappings as dicts all the way down (a caller's dict is never changed)."""
+#: Levels of a caller's mapping copied into plain dicts: sections, keys, tables in arrays
+#: (``[[mechanics.spring]]``) and their values; deeper values are refused by the schema.
+_PLAIN_DEPTH = 6
+
+
+def _plain(value: Any, depth: int = 0) -> Any:
+    """Mappings as dicts down to :data:`_PLAIN_DEPTH` (a caller's dict is never changed)."""
+    if depth >= _PLAIN_DEPTH:
+        return value
     if isinstance(value, Mapping):
-        return {k: _plain(v) for k, v in value.items()}
+        return {k: _plain(v, depth + 1) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
+        return [_plain(v, depth + 1) for v in value]
     return value
 
 
