@@ -46,7 +46,11 @@ def test_readme_firmware_command_runs_every_golden_test(lab_folder, tmp_path):
     assert done.returncode == 0, done.stdout + done.stderr
     for v in VARIANTS:
         assert re.search(rf"golden_{v} \.+\s+Passed", done.stdout), v
-    assert f"100% tests passed, 0 tests failed out of {len(VARIANTS)}" in done.stdout
+    # CTest 3 says "100% tests passed, 0 tests failed out of 4", CTest 4 "100% tests passed
+    # out of 4" (the PyPI cmake that a test dependency brings into the venv is 4.x)
+    assert re.search(
+        rf"100% tests passed(, 0 tests failed)? out of {len(VARIANTS)}\b", done.stdout
+    ), done.stdout
 
 
 def _configure(tmp_path: Path, name: str, folder: Path, *args: str):
