@@ -265,6 +265,36 @@ def _figure_from_design(design, failure: Failure) -> float | None:
     return None
 
 
+def _on_multimass(failure: Failure) -> bool:
+    return failure.subject.get("plant") == "multi-mass"
+
+
+def _filters_and_loops(drive: Drive, *, multimass: bool):
+    """A trial :class:`~recgen.design.Design`: the filters and their loops, nothing else.
+
+    The same functions :func:`recgen.design.design_drive` calls, so a loop,
+    Nyquist or sampled figure is the one a full design (and build) reports;
+    a trial skips the robustness sweep, the chapter 7 margins, the curves and
+    the control chart, which no such figure reads (about four times faster
+    per candidate). Its ``failures`` are empty: only the figure is read.
+    """
+    from recgen.design import (
+        Design,
+        design_notch,
+        design_rec_as_configured,
+        vet_drive,
+        vet_multimass,
+    )
+
+    rec = design_rec_as_configured(drive)
+    notch = design_notch(drive)
+    loops = vet_drive(drive, rec.filter, rec.derate_inner, notch.filter)
+    vetting = (
+        vet_multimass(drive, rec.filter, rec.derate_inner, notch.filter) if multimass else ()
+    )
+    return Design(drive, rec, notch, loops, vetting, robustness=None, warnings=(), failures=())
+
+
 def figure_of(drive: Drive, failure: Failure) -> float | None:
     """Design and vet ``drive`` as the build does and read ``failure``'s figure (None: n/a)."""
     from recgen.design import design_drive
@@ -276,6 +306,8 @@ def figure_of(drive: Drive, failure: Failure) -> float | None:
         try:
             if failure.kind == "chart":  # the chart's own draws, sampled as the build does
                 design = design_drive(drive, robustness_points=3, chart_stability="sampled")
+            elif failure.kind in ("loop", "nyquist", "sampled"):  # the filters and loops only
+                design = _filters_and_loops(drive, multimass=_on_multimass(failure))
             else:
                 design = design_drive(drive, **_QUICK)
             if failure.kind in ("sampled", "chart"):

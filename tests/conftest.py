@@ -125,8 +125,22 @@ def lab_report(lab_build) -> dict:
 
 
 def pytest_collection_modifyitems(config, items):
-    """Tests that read the lab builds (``lab_build``, ``lab_report``) go to one worker."""
+    """Tests that share an artefact run on one worker, so it is made once, not per worker.
+
+    The lab builds (``lab_build``, ``lab_report``) form one group; a module's tests that
+    use one of its module-scoped fixtures (a fleet build, a sampled design) form the
+    module's group: xdist would otherwise split them and each worker make the fixture.
+    """
     lab = build_group("lab_15hp")
     for item in items:
         if {"lab_build", "lab_report"} & set(getattr(item, "fixturenames", ())):
             item.add_marker(lab)
+        elif item.get_closest_marker("xdist_group") is None and _uses_module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(f"module-{item.module.__name__}"))
+
+
+def _uses_module_fixture(item) -> bool:
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return False
+    return any(defs and defs[-1].scope == "module" for defs in info.name2fixturedefs.values())

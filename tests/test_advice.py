@@ -123,6 +123,7 @@ def test_unstable_loop_fix_moves_poles_left():
     doc = _design_json(_set_key(text, fix.field, fix.value), sampled=False)
     z1 = _least_damping(_configured(doc, "rec")["closed_loop_poles"])
     assert z1 > z0 + 1e-3
+    assert z1 == pytest.approx(fix.figure_after, abs=1e-9)  # the trial's figure is the build's
 
 
 def test_notch_loop_fix():
@@ -140,7 +141,9 @@ def test_notch_loop_fix():
     z0 = _least_damping(_configured(doc, "notch")["closed_loop_poles"])
     fix = failure.fixes[0]
     doc = _design_json(_set_key(text, fix.field, fix.value), sampled=False)
-    assert _least_damping(_configured(doc, "notch")["closed_loop_poles"]) > z0 + 1e-3
+    z1 = _least_damping(_configured(doc, "notch")["closed_loop_poles"])
+    assert z1 > z0 + 1e-3
+    assert z1 == pytest.approx(fix.figure_after, abs=1e-9)  # the trial's figure is the build's
 
 
 @pytest.mark.parametrize(
