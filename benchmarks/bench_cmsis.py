@@ -50,8 +50,8 @@ from cortexm_section import cortexm_lines, goal_lines, goal_table_lines, plan_co
 
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, find_sdist, sdist_dir
 from recgen.cortexm.table import lab_implementations, size_line
-from recgen.fixedpoint import VARIANTS
 from recgen.fixedpoint.plans import BENCH_HEADROOM, bench_input, rms_error
+from recgen.names import VARIANTS
 from recgen.verify.build import STRICT_FLAGS
 
 REPO = Path(__file__).resolve().parent.parent

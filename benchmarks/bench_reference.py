@@ -40,8 +40,10 @@ import numpy as np
 from recgen import __version__
 from recgen.commands.common import load_drive
 from recgen.fixedpoint import simulate
-from recgen.pipeline import VARIANTS, generate_files, make_build
-from recgen.verify.run import DEFAULT_SAMPLES, ROWS, verify_directory
+from recgen.names import VARIANTS
+from recgen.pipeline import generate_files, make_build
+from recgen.verify.run import DEFAULT_SAMPLES, verify_directory
+from recgen.verify.subject import ROWS
 
 
 def _throughput(

@@ -39,8 +39,7 @@ RATING = 1.0  # pu, the bench's shaft rating (the lab's 50 % load step peaks nea
 def _job():
     from recgen.config import load_config
     from recgen.resources import example_config
-    from recgen.scenarios import SweepSettings, scenario_by_name
-    from recgen.simulate.config import settings_of
+    from recgen.scenarios import SweepSettings, scenario_by_name, settings_of
     from recgen.sweep.draws import make_draws, quantities_of
 
     drive = load_config(example_config("lab_15hp"))

@@ -41,6 +41,7 @@ from pathlib import Path
 
 from recgen import swap
 from recgen.errors import InputError
+from recgen.names import MANIFEST
 
 __all__ = [
     "write_tree",
@@ -51,13 +52,10 @@ __all__ = [
     "is_recgen_output",
     "build_folder_problem",
     "generate_folder_problem",
-    "MARKER",
     "BUILD_MARKER",
     "FMU_MARKER",
 ]
 
-#: A directory holding this file (or whose sub-folders all do) is recgen output.
-MARKER = "manifest.json"
 #: A ``recgen build`` output folder's own record: lists (with sha256) every file it wrote.
 BUILD_MARKER = "build.json"
 #: A ``recgen fmu`` output folder's record: lists (with sha256) every FMU it wrote.
@@ -100,19 +98,19 @@ def generate_folder_problem(path: Path) -> str | None:
     merely holds some other program's ``manifest.json`` is the user's too.
     """
     try:
-        record = json.loads((path / MARKER).read_text(encoding="utf-8"))
+        record = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        return f"its {MARKER} is not readable JSON"
+        return f"its {MANIFEST} is not readable JSON"
     if not isinstance(record, dict) or "recgen_version" not in record:
-        return f"its {MARKER} is not a recgen manifest"
+        return f"its {MANIFEST} is not a recgen manifest"
     listed = record.get("files")
     if not isinstance(listed, dict):
-        return f"its {MARKER} lists no files"
+        return f"its {MANIFEST} lists no files"
     for p in sorted(path.rglob("*")):
         if p.is_dir() and not p.is_symlink():
             continue
         rel = p.relative_to(path).as_posix()
-        if rel != MARKER and rel not in listed:
+        if rel != MANIFEST and rel not in listed:
             return f"it holds {rel}, which recgen did not write"
     return None
 
@@ -126,14 +124,14 @@ def _output_problem(path: Path) -> str | None:
         return build_folder_problem(path)
     if (path / FMU_MARKER).is_file():
         return build_folder_problem(path, FMU_MARKER)
-    if (path / MARKER).is_file():
+    if (path / MANIFEST).is_file():
         return generate_folder_problem(path)
     subdirs = [e for e in entries if e.is_dir() and not e.is_symlink()]
     if not subdirs or len(subdirs) != len(entries):
-        return f"no {MARKER} or {BUILD_MARKER}"
+        return f"no {MANIFEST} or {BUILD_MARKER}"
     for d in subdirs:
-        if not (d / MARKER).is_file():
-            return f"{d.name}/ holds no {MARKER}"
+        if not (d / MANIFEST).is_file():
+            return f"{d.name}/ holds no {MANIFEST}"
         why = generate_folder_problem(d)
         if why is not None:
             return f"{d.name}/: {why}"

@@ -101,15 +101,15 @@ def _entry(drive, rec, fr, loops, sampled) -> dict:
 
 def _other(drive, kind: str, notch) -> dict:
     """Design, implement and sample the REC of ``drive`` with ``[rec] design = kind``."""
-    from recgen.design.loops import vet_drive
+    from recgen.design.loop_vetting import vet_drive
     from recgen.design.rec_discrete import design_rec_as_configured
-    from recgen.pipeline import _filter_record
+    from recgen.pipeline import filter_record
     from recgen.vetting import vet_sampled
 
     alt = dataclasses.replace(drive, rec=dataclasses.replace(drive.rec, design=kind))
     try:
         rec = design_rec_as_configured(alt)
-        fr = _filter_record(alt, "rec", rec.filter, VARIANTS)
+        fr = filter_record(alt, "rec", rec.filter, VARIANTS)
     except DesignError as exc:
         return {"error": str(exc)}
     loops = tuple(

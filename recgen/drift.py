@@ -23,6 +23,7 @@ from pathlib import Path
 from recgen.errors import InputError
 from recgen.fixedpoint.formats import OUTPUT_WORDS, SECTION_WORDS, table_crc32
 from recgen.manifest import manifest_problem
+from recgen.names import MANIFEST
 from recgen.names import VARIANTS as _VARIANTS
 
 __all__ = ["Drift", "check_folder", "committed_layout", "MAX_DIFF_LINES"]
@@ -88,23 +89,23 @@ def committed_layout(folder: Path) -> tuple[dict[str, dict], bool]:
     """
     if not folder.is_dir():
         raise InputError(f"{folder} is not a folder: pass the committed firmware folder")
-    flat = folder / "manifest.json"
+    flat = folder / MANIFEST
     if flat.is_file():
         return {"": _read_manifest(flat)}, True
     found = {}
     for v in _VARIANTS:
-        m = folder / v / "manifest.json"
+        m = folder / v / MANIFEST
         if m.is_file():
             found[f"{v}/"] = _read_manifest(m)
     if not found:
         raise InputError(
-            f"{folder} holds no manifest.json (nor do its f64/f32/q31/q15 sub-folders): "
+            f"{folder} holds no {MANIFEST} (nor do its f64/f32/q31/q15 sub-folders): "
             "pass a folder written by recgen generate"
         )
     for prefix, m in found.items():
         if m["variant"] != prefix[:-1]:
             raise InputError(
-                f"{folder / prefix / 'manifest.json'} says variant {m['variant']!r}: the "
+                f"{folder / prefix / MANIFEST} says variant {m['variant']!r}: the "
                 "sub-folder name and the manifest must agree; regenerate the folder with "
                 "'recgen generate'"
             )
@@ -272,7 +273,7 @@ def _compare_manifests(
                     {
                         "filter": name,
                         "variant": variant,
-                        "file": f"{prefix}manifest.json",
+                        "file": f"{prefix}{MANIFEST}",
                         "line": None,
                         "section": section,
                         "name": coeff,
@@ -316,7 +317,7 @@ def check_folder(drive, folder: str | Path) -> Drift:
     listed = {
         f"{prefix}{name}" for prefix, m in committed.items() for name in (m.get("files") or {})
     }
-    listed |= {f"{prefix}manifest.json" for prefix in committed}
+    listed |= {f"{prefix}{MANIFEST}" for prefix in committed}
     drift = Drift(drive.name, str(folder), variants)
     for name in sorted(set(fresh) | listed):
         path = folder / name
@@ -340,7 +341,7 @@ def check_folder(drive, folder: str | Path) -> Drift:
                 {"path": name, "status": "changed", "changed_lines": changed, "diff": lines}
             )
     for prefix, m in committed.items():
-        new = json.loads(fresh[f"{prefix}manifest.json"])
+        new = json.loads(fresh[f"{prefix}{MANIFEST}"])
         texts = {}
         for f in new.get("filters") or []:
             src = f.get("source") if isinstance(f, dict) else None

@@ -23,6 +23,8 @@ __all__ = [
     "SpeedRegulator",
     "RecSpec",
     "NotchSpec",
+    "NOTCH_PRESETS",
+    "PRESET_FREQUENCY_FACTOR",
     "ChartSpec",
     "Drive",
     "canonical_json",
@@ -205,6 +207,12 @@ class RecSpec:
     design_delay: float | None = None
 
 
+#: Notch presets (thesis 4.2): (numerator damping zn, denominator damping z0).
+NOTCH_PRESETS = {"hard": (0.0, 0.2), "soft": (0.15, 0.45)}
+#: A preset notch sits this far below the resonance (thesis: under-estimate w).
+PRESET_FREQUENCY_FACTOR = 0.975
+
+
 @dataclass(frozen=True)
 class NotchSpec:
     """The ``[notch]`` section: biquad notch (or first-order lag) filter."""
@@ -213,7 +221,7 @@ class NotchSpec:
     frequency: float = 0.0  # w, rad/s (notch)
     numerator_damping: float = 0.0  # zn
     denominator_damping: float = 0.2  # z0
-    preset: str | None = None  # "hard" | "soft" | None (explicit)
+    preset: str | None = None  # a key of NOTCH_PRESETS, or None (explicit dampings)
     lag_frequency: float | None = None  # wl, rad/s (lag)
     sample_time: float = 1e-3  # s
     prewarp: str = "notch"  # "notch" or "none"
@@ -276,6 +284,10 @@ class Drive:
     chart: ChartSpec = field(default_factory=ChartSpec, compare=False, hash=False)
     #: Warnings about the file itself (a deprecated key), shown by every command.
     config_warnings: tuple[str, ...] = field(default=(), compare=False, hash=False)
+
+    def precision_budget(self, role: str) -> Budget | None:
+        """The ``[precision]`` budget of filter ``role`` (None: the default plan)."""
+        return dict(self.precision).get(role)
 
     @property
     def speed_sample_time(self) -> float:

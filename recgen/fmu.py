@@ -346,7 +346,8 @@ def build_fmus(variant_files: Mapping[str, Mapping[str, str]]) -> dict[str, byte
     ``variant_files`` is ``{variant: {file name: text}}`` as the variant folders are
     written; each folder's ``manifest.json`` text is read back like a folder on disk.
     """
-    from recgen.manifest import MANIFEST, manifest_from_text
+    from recgen.manifest import manifest_from_text
+    from recgen.names import MANIFEST
 
     out = {}
     for variant in sorted(variant_files):

@@ -13,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from recgen.names import MANIFEST
+
 __all__ = ["print_json", "generate_record", "build_record"]
 
 
@@ -24,7 +26,7 @@ def print_json(record: dict) -> None:
 def generate_record(drive, variants, path: Path, files: dict[str, str]) -> dict:
     """What ``recgen generate`` wrote: folder, variants, CRC-32 per filter, sha256 per file."""
     filters = []
-    manifests = {n: t for n, t in files.items() if n.endswith("manifest.json")}
+    manifests = {n: t for n, t in files.items() if n.endswith(MANIFEST)}
     for _name, text in sorted(manifests.items()):
         m = json.loads(text)
         for f in m["filters"]:

@@ -32,10 +32,9 @@ import numpy as np
 
 from recgen import __version__
 from recgen.errors import InputError
-from recgen.names import VARIANTS, c_identifier_problem
+from recgen.names import MANIFEST, RUNTIME_ABI, VARIANTS, c_identifier_problem
 
 __all__ = [
-    "MANIFEST",
     "MANIFEST_SCHEMA_VERSION",
     "JSON_SCHEMA",
     "json_schema_text",
@@ -52,8 +51,6 @@ __all__ = [
     "zpk_from_json",
 ]
 
-#: The file that makes a folder a ``recgen generate`` variant folder.
-MANIFEST = "manifest.json"
 #: The manifest format this recgen writes and reads (``manifest_schema``); raise it
 #: whenever a key is added, removed or changes meaning, and regenerate the JSON Schema.
 MANIFEST_SCHEMA_VERSION = 1
@@ -409,8 +406,6 @@ def _schema_problem(manifest: dict) -> str | None:
 
 def _runtime_problem(folder: Path, manifest: dict) -> str | None:
     """A runtime header whose ABI is not this recgen's."""
-    from recgen.codegen.emit import RUNTIME_ABI
-
     for name in manifest.get("runtime", []) if isinstance(manifest.get("runtime"), list) else []:
         path = folder / name if _file_name(name) else None
         if path is None or not path.is_file() or not name.endswith(".h"):

@@ -16,9 +16,12 @@ __all__ = [
     "ROLES",
     "VARIANTS",
     "MAX_NAME_LENGTH",
+    "MAX_DRIVE_NAME_LENGTH",
     "RUNTIME_ABI",
+    "MANIFEST",
     "c_identifier_problem",
     "check_c_identifier",
+    "drive_name_problem",
 ]
 
 #: Filters emitted per drive, in file order: C prefix ``<drive>_<role>``.
@@ -28,8 +31,13 @@ VARIANTS = ("f64", "f32", "q31", "q15")
 #: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error);
 #: part of every coefficient table's CRC header word.
 RUNTIME_ABI = 5
+#: The file that marks a folder as recgen output: a variant folder's record
+#: (:mod:`recgen.manifest`), or the file list of a simulate, prbs or sweep folder.
+MANIFEST = "manifest.json"
 #: Longest drive name (it prefixes every generated symbol).
 MAX_NAME_LENGTH = 40
+#: Longest drive name: ``<drive>_<role>`` must fit in :data:`MAX_NAME_LENGTH`.
+MAX_DRIVE_NAME_LENGTH = MAX_NAME_LENGTH - 1 - max(len(role) for role in ROLES)
 
 _C_KEYWORDS = frozenset(
     """auto break case char const continue default do double else enum extern float for
@@ -68,6 +76,36 @@ def c_identifier_problem(
         return "must not contain '__' (reserved in C and C++); choose another name"
     if name.lower().startswith("recgen"):
         return "must not start with 'recgen' (the C runtime's own prefix)"
+    return None
+
+
+def drive_name_problem(name: object) -> str | None:
+    """Say why ``name`` cannot be a drive name, or None: it prefixes every generated symbol.
+
+    Beyond :func:`c_identifier_problem`, the names derived from it must be
+    valid too: ``<name>_<role>`` (``lab_15hp_notch``, at most
+    :data:`MAX_NAME_LENGTH` characters, no ``__``) and the upper-case
+    macros (``LAB_15HP_REC_H``, reserved when they start with ``_``).
+    """
+    problem = c_identifier_problem(name, letter_first=True)
+    if problem is not None:
+        return problem
+    assert isinstance(name, str)
+    if len(name) > MAX_DRIVE_NAME_LENGTH:
+        return (
+            f"expected at most {MAX_DRIVE_NAME_LENGTH} characters (the C prefix "
+            f"{name}_{max(ROLES, key=len)} must fit in {MAX_NAME_LENGTH}), got {len(name)}"
+        )
+    if name.startswith("_"):
+        return (
+            f"must start with a letter: the generated macros ({name.upper()}_REC_H ...) "
+            "would start with '_' and a capital, reserved in C"
+        )
+    if name.endswith("_"):
+        return f"must not end with '_': the C prefix {name}_rec would hold '__', reserved in C"
+    for role in ROLES:
+        if c_identifier_problem(f"{name}_{role}") is not None:
+            return f"makes the C prefix {name}_{role}, which is not a valid C identifier"
     return None
 
 

@@ -28,17 +28,14 @@ from recgen import __version__
 from recgen.drive import Drive, drive_sha256
 from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
-from recgen.names import ROLES, VARIANTS
+from recgen.names import MANIFEST, ROLES, VARIANTS
 from recgen.record import Build, FilterRecord
 
 __all__ = [
-    "VARIANTS",
-    "ROLES",
-    "Build",
-    "FilterRecord",
     "parse_variants",
     "design_sha256",
     "discretise",
+    "filter_record",
     "make_build",
     "emit_variant",
     "emit_files",
@@ -127,7 +124,7 @@ def discretise(cf: ContinuousFilter):
     return df, to_sos(df, NORM)
 
 
-def _filter_record(drive: Drive, role: str, cf: ContinuousFilter, implement_variants):
+def filter_record(drive: Drive, role: str, cf: ContinuousFilter, implement_variants):
     """Discretise, implement every variant and prove the fixed-point bounds of one filter."""
     from recgen.fixedpoint import analyse_bounds, implement
     from recgen.fixedpoint.dial import apply_budget
@@ -141,7 +138,7 @@ def _filter_record(drive: Drive, role: str, cf: ContinuousFilter, implement_vari
         except DesignError as exc:
             errors[v] = str(exc)
             continue
-        impl, choice = apply_budget(impl, drive, role)  # the drive's [precision] budget
+        impl, choice = apply_budget(impl, drive.precision_budget(role))  # [precision]
         if choice is not None and not choice.met:
             warnings.append(_unmet_budget(prefix, role, v, choice))
         impls[v] = impl
@@ -225,7 +222,7 @@ def make_build(
     designed = {"rec": rec, "notch": notch}
     implement_variants = VARIANTS if vet else variants
     filters = tuple(
-        _filter_record(drive, role, designed[role].filter, implement_variants)
+        filter_record(drive, role, designed[role].filter, implement_variants)
         for role in ROLES
         if role in roles and designed[role] is not None
     )
@@ -293,7 +290,7 @@ def emit_variant(build: Build, variant: str, *, test_vectors: bool = False) -> d
     files.update(runtime)
     if test_vectors:
         files.update(_test_vectors(build, variant, impls))
-    files["manifest.json"] = manifest_text(build, variant, files, runtime)
+    files[MANIFEST] = manifest_text(build, variant, files, runtime)
     return files
 
 

@@ -21,6 +21,7 @@ __all__ = [
     "BUILTIN_SCENARIOS",
     "COMPENSATIONS",
     "scenario_by_name",
+    "settings_of",
     "prbs_duration",
     "PRBS_MIN_BITS",
     "PRBS_MAX_BITS",
@@ -183,6 +184,12 @@ def prbs_duration(bits: int, divider: int, periods: int, log_rate_hz: float) -> 
 
 #: Ripple used by ``ramp`` when the drive file gives none: x6 and x24 at 2 % and 1 %.
 DEFAULT_RIPPLE = (Ripple(6.0, 0.02), Ripple(24.0, 0.01))
+
+
+def settings_of(drive) -> SimSettings:
+    """The drive's ``[simulation]`` settings, or the defaults when the file has none."""
+    sim = getattr(drive, "simulation", None)
+    return sim if sim is not None else SimSettings()
 
 
 def scenario_by_name(settings: SimSettings | None, name: str) -> Scenario:

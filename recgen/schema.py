@@ -147,7 +147,7 @@ def drive_schema() -> dict:
         "description": "One drive per TOML file (docs/config.md); quantities are text with units.",
         "type": "object",
         "additionalProperties": False,
-        "required": list(config._REQUIRED_SECTIONS),
+        "required": list(config.REQUIRED_SECTIONS),
         "properties": props,
         "$defs": dict(sorted(defs.items())),
     }

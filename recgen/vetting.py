@@ -44,7 +44,8 @@ from recgen.design.control_chart import (
     speed_loop_period,
 )
 from recgen.design.delay_budget import delay_budget, loop_regulator, plant_regulator
-from recgen.design.loops import LoopResult, _rates, plant_model
+from recgen.design.loop_plant import plant_model
+from recgen.design.loop_vetting import LoopResult, regulator_rates
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
 from recgen.drive import Drive
 from recgen.errors import DesignError
@@ -53,7 +54,6 @@ from recgen.models.speed_regulator import speed_gains
 from recgen.names import VARIANTS
 
 __all__ = [
-    "VARIANTS",
     "SampledSet",
     "vet_sampled",
     "sampled_failures",
@@ -131,7 +131,7 @@ def vet_sampled(
     t_speed = drive.speed_sample_time  # the one speed-loop rate simulate runs too
     t_notch = drive.notch.sample_time  # the notch's own, on the regulator's held output
     t_rec = drive.rec.sample_time
-    regs = {(r.inner, r.outer): r for r, _ in _rates(drive.speed_regulator)}
+    regs = {(r.inner, r.outer): r for r, _ in regulator_rates(drive.speed_regulator)}
     filters = {"rec": rec, "notch": notch}
     sos_cache: dict[tuple[str, str | None], np.ndarray | str] = {}
 

@@ -1,6 +1,6 @@
 """Closed speed loop of a two-inertia drive written out by hand (thesis 3.1, 4.2, 6.3).
 
-Independent of recgen.design.loops: the Pade delay comes from python-control
+Independent of recgen.design.loop_plant and loop_vetting: the Pade delay comes from python-control
 (``control.pade``), the compensator from scipy (``zpk2ss`` of its zeros,
 poles and gain), the regulator gains from the thesis formulas (K3 = J_pu wi,
 K1 = wo, K2 = 1/wi) and the state matrix is assembled here row by row.

@@ -107,7 +107,7 @@ def test_missing_pole_pairs_names_the_field():
 def test_mill_sheet_campbell_has_the_10_5_row():
     # the sheet's Campbell context for examples/mill_stand.toml (other_rates = 10/5) carries
     # the uncompensated 10/5 loop, its resonance equal to the independent pole computation
-    from recgen.design.loops import vet_drive
+    from recgen.design.loop_vetting import vet_drive
     from recgen.sheet.context import campbell_context
 
     drive = load_drive(example_config("mill_stand"))

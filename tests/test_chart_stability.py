@@ -421,7 +421,7 @@ def test_the_plot_marks_the_unstable_draws(mill):
 def test_batched_exact_delay_count_is_the_one_loop_count(mill):
     """The continuous check counts many loops at once; each verdict is rhp_roots_exact_delay's."""
     from recgen.design.delay_margins import rhp_roots_exact_delay
-    from recgen.design.loops import plant_model, stage_matrices
+    from recgen.design.loop_plant import plant_model, stage_matrices
     from recgen.drive import TorqueRegulator, TwoInertia
 
     drive, rec, notch, _ = mill
@@ -444,7 +444,7 @@ def test_the_drawn_plant_is_plant_model(mill):
     """The chart's own two-inertia plant (no python-control objects) is plant_model's."""
     import sys
 
-    from recgen.design.loops import plant_model
+    from recgen.design.loop_plant import plant_model
 
     chart_module = sys.modules["recgen.design.control_chart"]
     drive, *_ = mill

@@ -28,7 +28,8 @@ import pytest
 from cinfra import require
 
 from recgen.cli import main
-from recgen.pipeline import VARIANTS, parse_variants
+from recgen.names import VARIANTS
+from recgen.pipeline import parse_variants
 from recgen.resources import example_config
 
 LAB = example_config("lab_15hp").read_text(encoding="utf-8")

@@ -8,14 +8,10 @@ import pytest
 import scipy.linalg
 
 from recgen.commands.common import load_drive
-from recgen.config import (
-    NOTCH_PRESETS,
-    PRESET_FREQUENCY_FACTOR,
-    check_c_identifier,
-    load_config,
-    parse_config,
-)
+from recgen.config import load_config, parse_config
+from recgen.drive import NOTCH_PRESETS, PRESET_FREQUENCY_FACTOR
 from recgen.errors import InputError
+from recgen.names import check_c_identifier
 from recgen.resources import example_config
 
 DATA = Path(__file__).parent / "data"

@@ -31,7 +31,7 @@ from recgen.design.control_chart import (
     ellipse_of,
     read_measured,
 )
-from recgen.design.loops import plant_model
+from recgen.design.loop_plant import plant_model
 from recgen.design.margins_ch7 import chapter7_margins, rec_loop_verdict
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec

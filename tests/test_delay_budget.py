@@ -22,7 +22,8 @@ from recgen import pipeline
 from recgen.cli import main
 from recgen.commands.common import load_drive
 from recgen.design.delay_budget import delay_budget, design_regulator, plant_regulator
-from recgen.design.loops import plant_model, vet_drive
+from recgen.design.loop_plant import plant_model
+from recgen.design.loop_vetting import vet_drive
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
 from recgen.design.sampled import sampled_loop

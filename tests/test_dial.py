@@ -2,22 +2,15 @@
 
 from __future__ import annotations
 
-import types
-
 import pytest
 from _arith_cases import ALL, REAL
 
 from recgen.config import parse_config
 from recgen.discrete import discretize, to_sos
+from recgen.drive import Budget
 from recgen.errors import InputError
 from recgen.fixedpoint.bounds import analyse_bounds
-from recgen.fixedpoint.dial import (
-    Budget,
-    apply_budget,
-    budget_of,
-    choose_plan,
-    estimated_m4f_instructions,
-)
+from recgen.fixedpoint.dial import apply_budget, choose_plan, estimated_m4f_instructions
 from recgen.fixedpoint.plans import all_plans, default_plan, plan_of, predicted_rms_lsb
 from recgen.fixedpoint.realise import implement
 from recgen.resources import example_config
@@ -35,9 +28,9 @@ def _lab_text(extra: str) -> str:
 
 def test_budgets_are_read_from_the_drive_file():
     drive = parse_config(_lab_text("rec_error_lsb = 6.0\nnotch_cost = 60\n"), "lab.toml")
-    assert budget_of(drive, "rec") == Budget(error_lsb=6.0)
-    assert budget_of(drive, "notch") == Budget(cost=60.0)
-    assert budget_of(parse_config(_lab_text(""), "lab.toml"), "rec") is None
+    assert drive.precision_budget("rec") == Budget(error_lsb=6.0)
+    assert drive.precision_budget("notch") == Budget(cost=60.0)
+    assert parse_config(_lab_text(""), "lab.toml").precision_budget("rec") is None
 
 
 @pytest.mark.parametrize(
@@ -85,13 +78,13 @@ def test_cost_budget_takes_the_most_accurate_plan_within_it(rec_q31):
 
 def test_apply_budget_leaves_floats_and_unbudgeted_filters_alone():
     cascade = to_sos(discretize(ALL["lab_notch"]()))
-    drive = types.SimpleNamespace(precision=(("notch", Budget(error_lsb=100.0)),))
+    budget = Budget(error_lsb=100.0)
     q31 = implement(cascade, "q31")
-    chosen, choice = apply_budget(q31, drive, "notch")
+    chosen, choice = apply_budget(q31, budget)
     assert plan_of(chosen) == ("plain",) and choice.met
-    assert apply_budget(q31, drive, "rec") == (q31, None)
+    assert apply_budget(q31, None) == (q31, None)
     f32 = implement(cascade, "f32")
-    assert apply_budget(f32, drive, "notch") == (f32, None)
+    assert apply_budget(f32, budget) == (f32, None)
 
 
 def test_a_budget_no_plan_meets_is_a_warning_of_the_build_and_of_generate(capsys, tmp_path):

@@ -21,6 +21,7 @@ from pydantic import BaseModel
 from recgen import config
 from recgen.cli import COMMANDS
 from recgen.config.problems import _nested_model
+from recgen.drive import NOTCH_PRESETS, PRESET_FREQUENCY_FACTOR
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG_MD = ROOT / "docs" / "config.md"
@@ -219,8 +220,8 @@ def test_notch_presets_and_preset_frequency_match_the_code():
                         assert shown == "-inf"
                     else:
                         assert float(shown) == pytest.approx(depth, abs=0.05)
-    assert presets == config.NOTCH_PRESETS
-    assert f"{config.PRESET_FREQUENCY_FACTOR} x the resonance" in text
+    assert presets == NOTCH_PRESETS
+    assert f"{PRESET_FREQUENCY_FACTOR} x the resonance" in text
     assert f"{config.MAX_DELAY_S:g} s" in text
 
 

@@ -18,7 +18,8 @@ from cinfra import require, run_process
 from recgen.codegen import manifest, render_filter, runtime_files
 from recgen.discrete import discretize, to_sos
 from recgen.errors import InputError
-from recgen.fixedpoint import VARIANTS, analyse_bounds, implement, simulate
+from recgen.fixedpoint import analyse_bounds, implement, simulate
+from recgen.names import VARIANTS
 
 STRICT = "-std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promotion -Werror".split()
 SHA = "ab" * 32

@@ -28,7 +28,8 @@ import pytest
 
 from recgen import pipeline
 from recgen.commands.common import load_drive
-from recgen.design.loops import plant_model, vet_loop
+from recgen.design.loop_plant import plant_model
+from recgen.design.loop_vetting import vet_loop
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
 from recgen.design.sampled import (

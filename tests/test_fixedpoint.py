@@ -15,12 +15,12 @@ from scipy import signal
 from recgen.discrete import discretize, to_sos
 from recgen.errors import DesignError, InputError
 from recgen.fixedpoint import (
-    VARIANTS,
     Implementation,
     implement,
     quantisation_report,
     simulate,
 )
+from recgen.names import VARIANTS
 
 
 def _impl(name: str, variant: str) -> Implementation:

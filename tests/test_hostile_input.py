@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 from recgen import limits
 from recgen.cli import main
 from recgen.config import SECTION_MODELS, parse_config
-from recgen.design.loops import MAX_PHASE_POINTS, rhp_roots_exact_delay
+from recgen.design.delay_margins import MAX_PHASE_POINTS, rhp_roots_exact_delay
 from recgen.errors import DesignError, InputError
 from recgen.resources import example_config
 

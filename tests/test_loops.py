@@ -1,4 +1,4 @@
-"""Loop vetting (recgen.design.loops) against hand results, python-control and the thesis."""
+"""Loop vetting (recgen.design.loop_*) against hand results, python-control and the thesis."""
 
 from __future__ import annotations
 
@@ -18,15 +18,9 @@ from _closed_loop import (
 )
 
 from recgen.commands.common import load_drive
-from recgen.design.loops import (
-    loop_margins,
-    pade_closed,
-    plant_model,
-    rhp_roots_exact_delay,
-    stage_matrices,
-    vet_loop,
-    vet_multimass,
-)
+from recgen.design.delay_margins import loop_margins, rhp_roots_exact_delay
+from recgen.design.loop_plant import pade_closed, plant_model, stage_matrices
+from recgen.design.loop_vetting import vet_loop, vet_multimass
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
 from recgen.models.plant import drive_plant

@@ -20,7 +20,7 @@ import pytest
 
 from recgen.cli import main
 from recgen.config import parse_config
-from recgen.design.loops import DelayCut, pade_closed, plant_model, stage_matrices
+from recgen.design.loop_plant import DelayCut, pade_closed, plant_model, stage_matrices
 from recgen.drive import TorqueRegulator
 from recgen.errors import InputError
 from recgen.models.pade import pade_delay

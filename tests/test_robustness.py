@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from recgen.commands.common import load_drive
-from recgen.design.loops import plant_model
+from recgen.design.loop_plant import plant_model
 from recgen.design.rec import design_rec
 from recgen.design.robustness import sweep_robustness, with_sensor_lag
 from recgen.resources import example_config

@@ -29,7 +29,7 @@ import scipy.signal
 from recgen import pipeline
 from recgen.cli import main
 from recgen.commands.common import load_drive
-from recgen.design.loops import plant_model, stage_matrices, stage_poles
+from recgen.design.loop_plant import plant_model, stage_matrices, stage_poles
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
 from recgen.design.sampled import loop_matrices, monodromy, sampled_loop

@@ -26,12 +26,12 @@ from scipy import signal
 
 from recgen.commands.common import load_drive
 from recgen.design.curves import root_loci, torque_responses
-from recgen.design.loops import vet_drive
+from recgen.design.loop_vetting import vet_drive
 from recgen.discrete import discretize, to_sos
+from recgen.drive_form import drive_sections
 from recgen.filters import ContinuousFilter
 from recgen.fixedpoint import implement
 from recgen.sheet.assemble import FilterBuild, SheetInputs, sheet_files
-from recgen.sheet.coefficients import drive_sections
 from recgen.sheet.render import fmt, render_sheet
 from recgen.stats import drive_statistics
 

@@ -16,7 +16,7 @@ from cinfra import require
 from scipy import signal
 
 from recgen.config import load_config, parse_config
-from recgen.design.loops import DelayCut, pade_closed, plant_model, stage_matrices
+from recgen.design.loop_plant import DelayCut, pade_closed, plant_model, stage_matrices
 from recgen.errors import DesignError, InputError
 from recgen.models.speed_regulator import speed_gains
 from recgen.resources import example_config

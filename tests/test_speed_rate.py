@@ -23,8 +23,7 @@ from recgen.cli import main
 from recgen.config import parse_config
 from recgen.errors import InputError
 from recgen.resources import example_config
-from recgen.scenarios import Scenario, SimSettings
-from recgen.simulate.config import settings_of
+from recgen.scenarios import Scenario, SimSettings, settings_of
 from recgen.simulate.metrics import resonant_modes, run_metrics
 from recgen.simulate.runner import design_filters, run_scenario
 
@@ -231,7 +230,7 @@ def test_multi_rate_loops_match_the_simulation(speed, notch):
     At 180 Hz against the filters' 1 ms the frame is 50 ms (Nyquist 63 rad/s): the
     resonance (about 140 rad/s) is found on its own branch, not folded.
     """
-    from recgen.design.loops import vet_drive
+    from recgen.design.loop_vetting import vet_drive
     from recgen.pipeline import make_build
     from recgen.simulate.runner import DesignedFilters
     from recgen.vetting import vet_sampled

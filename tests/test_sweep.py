@@ -216,8 +216,7 @@ def test_a_killed_workers_draws_are_rerun_and_the_table_is_unchanged(tmp_path):
     from distributed import default_client
 
     from recgen.config import load_config
-    from recgen.scenarios import scenario_by_name
-    from recgen.simulate.config import settings_of
+    from recgen.scenarios import scenario_by_name, settings_of
     from recgen.sweep.cluster import run_draws
     from recgen.sweep.summary import columns_of, table_csv, table_rows
 

@@ -1,7 +1,6 @@
 """C generation: Jinja templates plus the hand-written runtime (see :mod:`recgen.codegen.emit`)."""
 
 from recgen.codegen.emit import (
-    RUNTIME_ABI,
     RUNTIME_FILES,
     c_literal,
     environment,
@@ -11,7 +10,6 @@ from recgen.codegen.emit import (
 )
 
 __all__ = [
-    "RUNTIME_ABI",
     "RUNTIME_FILES",
     "c_literal",
     "environment",

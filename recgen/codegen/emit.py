@@ -26,7 +26,6 @@ from recgen.names import RUNTIME_ABI, check_c_identifier
 from recgen.resources import c_runtime_dir, templates_dir
 
 __all__ = [
-    "RUNTIME_ABI",
     "RUNTIME_FILES",
     "environment",
     "manifest",

@@ -38,7 +38,7 @@ from recgen.commands.verify import add_core_argument, add_core_results, core_opt
 from recgen.errors import EXIT_DESIGN, EXIT_OK, DesignError
 from recgen.progress import Progress, add_quiet_argument
 
-__all__ = ["register", "run", "build_drive", "BuiltDrive", "Progress", "BUILD_MARKER"]
+__all__ = ["register", "run", "build_drive", "BuiltDrive"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -78,7 +78,8 @@ def drive_files(configs: list[str]) -> list[Path]:
 
 def _check_root(root: Path) -> Path:
     """The fleet folder: a folder (or none yet) that is not itself one drive's build folder."""
-    from recgen.atomic import BUILD_MARKER, MARKER, path_errors
+    from recgen.atomic import BUILD_MARKER, path_errors
+    from recgen.names import MANIFEST
 
     if not os.fspath(root):
         raise InputError("-o DIR is empty: give an output folder, e.g. -o out/mill")
@@ -86,7 +87,7 @@ def _check_root(root: Path) -> Path:
         root = Path(os.path.abspath(root))
         if root.exists() and not root.is_dir():
             raise InputError(f"-o {root}: exists and is a file; give a folder for the fleet")
-        for marker in (BUILD_MARKER, MARKER):
+        for marker in (BUILD_MARKER, MANIFEST):
             if (root / marker).is_file():
                 raise InputError(
                     f"-o {root}: is one drive's output folder ({marker}); a fleet writes one "

@@ -16,6 +16,7 @@ import json
 from pathlib import Path
 
 from recgen.errors import EXIT_OK, InputError
+from recgen.names import MANIFEST
 
 __all__ = ["register", "run"]
 
@@ -101,7 +102,7 @@ def _default_output(directory: str) -> Path:
     from recgen.atomic import is_recgen_output
 
     here = Path(directory).resolve()
-    if (here / "manifest.json").is_file() and is_recgen_output(here.parent):
+    if (here / MANIFEST).is_file() and is_recgen_output(here.parent):
         here = here.parent
     return here.parent / f"{here.name}_fmu"
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from recgen.commands.common import add_config_argument, load_drive
 from recgen.errors import EXIT_OK, InputError
+from recgen.names import MANIFEST
 
 __all__ = ["register", "run"]
 
@@ -83,7 +84,7 @@ def _choices(values: list[str] | None, allowed: tuple[str, ...], flag: str) -> t
 def run(args: argparse.Namespace) -> int:
     """Simulate, write the files atomically, print the metrics (progress on stderr)."""
     from recgen.atomic import check_target, write_tree
-    from recgen.pipeline import VARIANTS
+    from recgen.names import VARIANTS
     from recgen.progress import Progress
     from recgen.scenarios import COMPENSATIONS, scenario_by_name
     from recgen.simulate.session import simulate_runs
@@ -94,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(command="simulate", quiet=getattr(args, "quiet", False))
     with progress.stage("load and validate the drive"):
         drive = load_drive(args.config)
-    from recgen.simulate.config import settings_of
+    from recgen.scenarios import settings_of
 
     settings = settings_of(drive)
     scenarios = None
@@ -126,11 +127,9 @@ def run(args: argparse.Namespace) -> int:
 
         with progress.stage("plots"):
             files.update(scenario_plots(session))
-        from recgen.simulate.session import _manifest
+        from recgen.simulate.session import folder_manifest
 
-        files["manifest.json"] = _manifest(
-            drive, {k: v for k, v in files.items() if k != "manifest.json"}
-        )
+        files[MANIFEST] = folder_manifest(drive, {k: v for k, v in files.items() if k != MANIFEST})
     path = write_tree(target, files)
     if args.json:
         print(json.dumps({"runs": session.runs}, indent=2, sort_keys=True, allow_nan=False))

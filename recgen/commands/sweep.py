@@ -26,6 +26,7 @@ import os
 from pathlib import Path
 
 from recgen.errors import EXIT_OK, InputError
+from recgen.names import MANIFEST
 from recgen.progress import Counter, add_quiet_argument
 
 __all__ = ["register", "run", "run_sweep"]
@@ -174,8 +175,7 @@ def run_sweep(
     from recgen.commands.common import load_drive
     from recgen.drive import drive_sha256
     from recgen.pipeline import parse_variants
-    from recgen.scenarios import SweepSettings, scenario_by_name
-    from recgen.simulate.config import settings_of
+    from recgen.scenarios import SweepSettings, scenario_by_name, settings_of
     from recgen.simulate.runner import check_filter_rates
     from recgen.sweep.cluster import run_draws, scheduler_address
     from recgen.sweep.draws import make_draws, nominal_values, quantities_of
@@ -275,7 +275,7 @@ def run_sweep(
         "summary.json": json.dumps(record, indent=2, sort_keys=True) + "\n",
         **plots(rows, quantities, comps, rating),
     }
-    files["manifest.json"] = _manifest(files)
+    files[MANIFEST] = _manifest(files)
     path = write_tree(target, files)
     journal.unlink(missing_ok=True)
     return {

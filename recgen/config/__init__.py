@@ -49,15 +49,13 @@ Layout, in the order a file goes through it:
 
 from __future__ import annotations
 
-from recgen.config.convert import NOTCH_PRESETS, PRESET_FREQUENCY_FACTOR
-from recgen.config.fields import drive_name_problem
 from recgen.config.loader import MAX_CONFIG_BYTES, MAX_LINE_LENGTH, load_config, parse_config
 from recgen.config.mechanics import mechanics_form
 from recgen.config.sections import (
-    _REQUIRED_SECTIONS,
     MAX_DELAY_S,
     MAX_SAMPLE_TIME_S,
     MECHANICS_FORMS,
+    REQUIRED_SECTIONS,
     SECTION_MODELS,
     SECTIONS,
     DriveSection,
@@ -72,26 +70,19 @@ from recgen.config.sections import (
     StatisticsMechanics,
     TorqueRegulatorSection,
 )
-from recgen.names import MAX_NAME_LENGTH, c_identifier_problem, check_c_identifier
 
 __all__ = [
     "load_config",
     "parse_config",
-    "check_c_identifier",
-    "c_identifier_problem",
-    "drive_name_problem",
     "SECTIONS",
     "MAX_DELAY_S",
     "MAX_SAMPLE_TIME_S",
-    "PRESET_FREQUENCY_FACTOR",
-    "NOTCH_PRESETS",
-    "MAX_NAME_LENGTH",
     "MAX_CONFIG_BYTES",
     "MAX_LINE_LENGTH",
     "SECTION_MODELS",
     "MECHANICS_FORMS",
     "mechanics_form",
-    "_REQUIRED_SECTIONS",
+    "REQUIRED_SECTIONS",
     "DriveSection",
     "PhysicalMechanics",
     "PerUnitMechanics",

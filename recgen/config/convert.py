@@ -20,6 +20,8 @@ from recgen.config.sections import (
     TorqueRegulatorSection,
 )
 from recgen.drive import (
+    NOTCH_PRESETS,
+    PRESET_FREQUENCY_FACTOR,
     ChartSpec,
     NotchSpec,
     RecSpec,
@@ -28,10 +30,6 @@ from recgen.drive import (
     TwoInertia,
 )
 
-#: A preset notch sits this far below the resonance (thesis: under-estimate w).
-PRESET_FREQUENCY_FACTOR = 0.975
-#: Notch presets (thesis 4.2): (numerator damping zn, denominator damping z0).
-NOTCH_PRESETS = {"hard": (0.0, 0.2), "soft": (0.15, 0.45)}
 #: ``[torque_regulator] damping`` of an ``order = 2`` regulator when the file gives none.
 DEFAULT_REGULATOR_DAMPING = 0.7
 

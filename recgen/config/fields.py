@@ -25,7 +25,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from recgen.limits import check_range
-from recgen.names import MAX_NAME_LENGTH, ROLES, c_identifier_problem
+from recgen.names import c_identifier_problem, drive_name_problem
 from recgen.units import QuantityError, convert, parse_number
 
 
@@ -173,37 +173,6 @@ def _name(value: Any) -> str:
 
 
 _CName = Annotated[StrictStr, BeforeValidator(_name)]
-
-
-def drive_name_problem(name: object) -> str | None:
-    """Say why ``name`` cannot be a drive name, or None: it prefixes every generated symbol.
-
-    Beyond :func:`c_identifier_problem`, the names derived from it must be
-    valid too: ``<name>_<role>`` (``lab_15hp_notch``, at most
-    :data:`MAX_NAME_LENGTH` characters, no ``__``) and the upper-case
-    macros (``LAB_15HP_REC_H``, reserved when they start with ``_``).
-    """
-    problem = c_identifier_problem(name, letter_first=True)
-    if problem is not None:
-        return problem
-    assert isinstance(name, str)
-    longest = max(len(role) for role in ROLES) + 1
-    if len(name) + longest > MAX_NAME_LENGTH:
-        return (
-            f"expected at most {MAX_NAME_LENGTH - longest} characters (the C prefix "
-            f"{name}_{max(ROLES, key=len)} must fit in {MAX_NAME_LENGTH}), got {len(name)}"
-        )
-    if name.startswith("_"):
-        return (
-            f"must start with a letter: the generated macros ({name.upper()}_REC_H ...) "
-            "would start with '_' and a capital, reserved in C"
-        )
-    if name.endswith("_"):
-        return f"must not end with '_': the C prefix {name}_rec would hold '__', reserved in C"
-    for role in ROLES:
-        if c_identifier_problem(f"{name}_{role}") is not None:
-            return f"makes the C prefix {name}_{role}, which is not a valid C identifier"
-    return None
 
 
 def _drive_name(value: Any) -> str:

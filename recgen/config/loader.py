@@ -19,9 +19,9 @@ from recgen.config.convert import _chart, _notch, _rec, _speed_regulator, _torqu
 from recgen.config.mechanics import _foreign_keys, _multimass, _two_inertia, mechanics_form
 from recgen.config.problems import _Problems, _show, _validate
 from recgen.config.sections import (
-    _REQUIRED_SECTIONS,
     _SECTION_HINTS,
     MECHANICS_FORMS,
+    REQUIRED_SECTIONS,
     SECTION_MODELS,
     SECTIONS,
     DriveSection,
@@ -296,7 +296,7 @@ def _section_tables(problems: _Problems, raw: dict[str, Any]) -> dict[str, dict[
             problems.add(f"[{key}]", f"unknown section; {hint}")
         elif not isinstance(raw[key], dict):
             problems.add(f"[{key}]", "expected a table ([section] followed by key = value lines)")
-    for section in _REQUIRED_SECTIONS:
+    for section in REQUIRED_SECTIONS:
         if section not in raw:
             problems.add(f"[{section}]", f"missing section: add it, {_SECTION_HINTS[section]}")
     return {s: raw[s] for s in SECTIONS if isinstance(raw.get(s), dict)}

@@ -256,7 +256,8 @@ SECTION_MODELS: dict[str, type[_Section]] = {
     "chart": ChartSection,  # [chart]: recgen.design.control_chart
     "sweep": SweepSection,  # [sweep]: recgen sweep
 }
-_REQUIRED_SECTIONS = ("drive", "mechanics", "torque_regulator", "speed_regulator")
+#: The sections every drive file must have.
+REQUIRED_SECTIONS = ("drive", "mechanics", "torque_regulator", "speed_regulator")
 #: What a missing required section needs (the bundled examples show every field).
 _SECTION_HINTS = {
     "drive": 'e.g. name = "lab_15hp", torque_base = "6593 lbf*in", speed_base = "150 rpm"',

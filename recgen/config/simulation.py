@@ -3,7 +3,7 @@
 Validated like every other section (unknown keys refused with a "did you
 mean", units required where a quantity is meant); :func:`parse_simulation`
 is the hook :func:`recgen.config.parse_config` calls;
-:func:`recgen.simulate.config.settings_of` is what the simulator reads from a
+:func:`recgen.scenarios.settings_of` is what the simulator reads from a
 loaded drive.
 """
 

@@ -122,11 +122,11 @@ def run_on_cores(path: str | Path, cores: tuple[str, ...]) -> list[dict]:
         and per ``_step`` call, and ``code_bytes``; ``error`` when the C did not
         cross-compile or run; or ``skipped`` with the reason.
     """
-    from recgen.verify.build import _compiler_version
+    from recgen.verify.build import compiler_version
     from recgen.verify.run import find_variant_dirs
 
     dirs = find_variant_dirs(path)
-    compiler = _compiler_version("arm-none-eabi-gcc")
+    compiler = compiler_version("arm-none-eabi-gcc")
     return [
         _entry(CORES[c], vd, mf, compiler) for c in cores for vd in dirs for mf in vd.record.filters
     ]

@@ -2,7 +2,7 @@
 
 :func:`design_drive` runs the whole stage for one :class:`recgen.drive.Drive`:
 REC (:mod:`recgen.design.rec`), notch (:mod:`recgen.design.notch`), loop
-vetting by successive closure (:mod:`recgen.design.loops`) for "none", "rec"
+vetting by successive closure (:mod:`recgen.design.loop_vetting`) for "none", "rec"
 and "notch" at every configured speed-loop rate, vetting on fuller plants
 (the full multi-mass model, the load inertia /1.5 .. x1.5) and the
 robustness sweeps (:mod:`recgen.design.robustness`), and the root loci and
@@ -47,20 +47,16 @@ from recgen.design.control_chart import (
 from recgen.design.curves import RootLoci, TorqueResponses, design_curves
 from recgen.design.delay_budget import DelayBudget, DelayTerm
 from recgen.design.delay_budget import delay_budget as _delay_budget
-from recgen.design.loops import (
+from recgen.design.delay_margins import Margins, rhp_roots_exact_delay
+from recgen.design.loop_plant import (
     DelayCut,
-    LoopResult,
-    Margins,
     Plant,
     pade_closed,
     plant_model,
-    rhp_roots_exact_delay,
     stage_matrices,
     stage_poles,
-    vet_drive,
-    vet_loop,
-    vet_multimass,
 )
+from recgen.design.loop_vetting import LoopResult, vet_drive, vet_loop, vet_multimass
 from recgen.design.ltr import RecoveryIndices, recovery_indices, ss_response
 from recgen.design.margins_ch7 import Chapter7, chapter7_margins
 from recgen.design.notch import NotchDesign, departure_angle, design_notch

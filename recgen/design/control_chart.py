@@ -17,7 +17,7 @@ measured data are judged. Here, per draw:
   nominal inertia) stay as designed;
 * the peak gains (dB) of speed reference -> motor speed and torque
   reference -> shaft torque over the resonant band, for compensation off,
-  notch and REC (the closed-loop formulas of :func:`recgen.design.loops.vet_loop`,
+  notch and REC (the closed-loop formulas of :func:`recgen.design.loop_vetting.vet_loop`,
   exact delay), evaluated for all draws at once on one frequency grid (in
   blocks, to bound memory) with a parabolic refinement of each peak.
 
@@ -61,7 +61,7 @@ from recgen.chart_defaults import (
 )
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import MAX_PHASE_POINTS, rhp_roots_exact_delay
-from recgen.design.loops import Plant, stage_matrices
+from recgen.design.loop_plant import Plant, stage_matrices
 from recgen.design.sampled import loop_matrices, monodromy
 from recgen.drive import Drive, SpeedRegulator
 from recgen.errors import DesignError, InputError
@@ -69,10 +69,6 @@ from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import SpeedGains, speed_gains
 
 __all__ = [
-    "DEFAULT_DRAWS",
-    "DEFAULT_SEED",
-    "DEFAULT_VARIANCE",
-    "DEFAULT_MAX_UNSTABLE",
     "CHI2_95_2DOF",
     "COMPENSATIONS",
     "CONFIDENCE",
@@ -395,7 +391,7 @@ def peak_gains(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Speed and torque peaks (dB) and their frequencies, one per row of ``gt``/``gw``.
 
-    The closed loops of :func:`recgen.design.loops.vet_loop`: with
+    The closed loops of :func:`recgen.design.loop_vetting.vet_loop`: with
     ``D = 1 - R gt + K3 N (1 + C_o) gw``, torque reference -> shaft torque
     ``gt / D`` and speed reference -> speed ``gw (K3 N C_ref + FF) / D``.
     ``db_plant`` is ``(|gt|, |gw|)`` in dB when already known (shared by the
@@ -492,7 +488,7 @@ def _draw_plant(
 ) -> Plant:
     """The delay-free plant of one row of parameters (:data:`PARAMETERS`).
 
-    :func:`recgen.design.loops.plant_model`'s two-inertia plant written out
+    :func:`recgen.design.loop_plant.plant_model`'s two-inertia plant written out
     (states: regulator torque (and its rate for a second-order regulator
     ``wr^2 / (s^2 + 2 zr wr s + wr^2)``), twist, motor and load speed), without
     python-control's system objects, which would cost a third of the check.

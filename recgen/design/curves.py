@@ -2,7 +2,7 @@
 
 * successive root loci (REC loop gain, inner speed gain, outer speed gain),
   Pade model as the thesis' loci, from the same loop assembly the vetting
-  uses (:func:`recgen.design.loops.stage_matrices`), so the loci end exactly
+  uses (:func:`recgen.design.loop_plant.stage_matrices`), so the loci end exactly
   on the vetted closed-loop poles;
 * closed-loop torque reference -> shaft torque, every loop closed, exact
   delay (what a ripple torque sees), and the open plant beside it.
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from recgen.design.delay_budget import loop_regulator
-from recgen.design.loops import pade_closed, plant_model, stage_matrices
+from recgen.design.loop_plant import pade_closed, plant_model, stage_matrices
 from recgen.drive import Drive
 from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import speed_gains

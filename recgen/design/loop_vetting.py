@@ -54,6 +54,7 @@ __all__ = [
     "vet_loop",
     "vet_drive",
     "vet_multimass",
+    "regulator_rates",
 ]
 
 #: Exact-delay gain margin (dB) under which a stable loop is called marginal.
@@ -554,7 +555,7 @@ def _peak(w: np.ndarray, h: np.ndarray) -> Peak:
     return Peak(float(w[i]), float(20.0 * np.log10(mag[i])))
 
 
-def _rates(reg: SpeedRegulator) -> list[tuple[SpeedRegulator, bool]]:
+def regulator_rates(reg: SpeedRegulator) -> list[tuple[SpeedRegulator, bool]]:
     """The configured regulator, then one per ``other_rates`` entry (configured=False)."""
     out = [(reg, True)]
     for inner, outer in reg.other_rates:
@@ -577,7 +578,7 @@ def vet_drive(
     jt = drive.mechanics.total_inertia
     w0 = drive.mechanics.resonance
     out = []
-    for reg, configured in _rates(drive.speed_regulator):
+    for reg, configured in regulator_rates(drive.speed_regulator):
         out.append(vet_loop(plant, reg, jt, w0, "none", configured=configured))
         if rec is not None:
             out.append(vet_loop(plant, reg, jt, w0, "rec", rec, rec_derate, configured))

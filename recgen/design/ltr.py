@@ -77,7 +77,7 @@ def grid_margins(loop: np.ndarray, w: np.ndarray) -> LoopMargins:
     """Margins from a sampled frequency response, crossings interpolated in log w.
 
     For comparing two loops on one grid (LTR); the refined exact-delay margins
-    of the vetting are :func:`recgen.design.loops.loop_margins`.
+    of the vetting are :func:`recgen.design.delay_margins.loop_margins`.
     """
     loop = np.asarray(loop)
     w = np.asarray(w, dtype=float)

@@ -35,8 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from recgen.design.delay_budget import loop_regulator
-from recgen.design.loops import Plant, plant_model, rhp_roots_exact_delay, stage_matrices
-from recgen.design.loops import stage_poles as _stage_poles
+from recgen.design.delay_margins import rhp_roots_exact_delay
+from recgen.design.loop_plant import Plant, plant_model, stage_matrices
+from recgen.design.loop_plant import stage_poles as _stage_poles
 from recgen.design.robustness import bisect_edge, least_resonant_damping, with_sensor_lag
 from recgen.drive import Drive
 from recgen.errors import DesignError

@@ -1,8 +1,8 @@
 """Biquad notch and first-order lag filters at the inner speed regulator output (thesis 4.2-4.3).
 
 Notch: ``C(s) = (s^2 + 2 zn w s + w^2) / (s^2 + 2 z0 w s + w^2)`` (unit DC
-gain); lag: ``wl / (s + wl)``. Presets ("hard"/"soft") are resolved by the
-config into explicit numbers; ``drive.notch.preset`` only records which. The
+gain); lag: ``wl / (s + wl)``. Presets (:data:`recgen.drive.NOTCH_PRESETS`) are
+resolved by the config into explicit numbers; ``drive.notch.preset`` only records which. The
 filter runs at the speed regulator's own sample time, so its frequency must
 stay below that Nyquist frequency.
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from recgen.design.delay_budget import DelayBudget, delay_budget
-from recgen.design.loops import LoopResult
+from recgen.design.loop_vetting import LoopResult
 from recgen.whatruns_tables import format_what_runs
 
 __all__ = ["format_design", "format_delay_budget", "thesis_notes", "sensor_lines"]

@@ -28,14 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from recgen.design.delay_budget import loop_regulator
-from recgen.design.loops import (
-    Margins,
-    Plant,
-    plant_model,
-    stage_matrices,
-    stage_poles,
-    vet_loop,
-)
+from recgen.design.delay_margins import Margins
+from recgen.design.loop_plant import Plant, plant_model, stage_matrices, stage_poles
+from recgen.design.loop_vetting import vet_loop
 from recgen.drive import Drive
 from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import SpeedGains, speed_gains

@@ -1,6 +1,6 @@
 """Sampled-data loop analysis of what the firmware runs: the stored filter at its rate.
 
-The continuous vetting (:mod:`recgen.design.loops`) closes the speed loops
+The continuous vetting (:mod:`recgen.design.loop_vetting`) closes the speed loops
 around the designed REC and notch. The drive runs them as difference
 equations with quantised coefficients, sampling shaft torque and motor speed
 and holding the torque reference between samples. This module closes that
@@ -65,7 +65,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from recgen.design.loops import Plant
+from recgen.design.loop_plant import Plant
 from recgen.models.speed_regulator import SpeedGains
 
 __all__ = [

@@ -13,7 +13,6 @@ from recgen.fixedpoint.formats import (
     CTYPES,
     OUTPUT_WORDS,
     SECTION_WORDS,
-    VARIANTS,
     Implementation,
     SectionImpl,
 )
@@ -31,7 +30,6 @@ __all__ = [
     "zero_state",
     "CTYPES",
     "SECTION_WORDS",
-    "VARIANTS",
     "Implementation",
     "SectionImpl",
     "implement",

@@ -39,10 +39,8 @@ from recgen.fixedpoint.plans import all_plans, plan_of, predicted_rms_lsb
 __all__ = [
     "M4F_WEIGHTS",
     "WEIGHTS_FILE",
-    "Budget",
     "Choice",
     "apply_budget",
-    "budget_of",
     "choose_plan",
     "estimated_m4f_instructions",
     "fit_weights",
@@ -124,11 +122,6 @@ class Choice:
     met: bool  # False: no plan meets the budget; the nearest one is taken
 
 
-def budget_of(drive, role: str) -> Budget | None:
-    """The ``[precision]`` budget of filter ``role`` in ``drive`` (None: default plan)."""
-    return dict(getattr(drive, "precision", ()) or ()).get(role)
-
-
 def choose_plan(impl: Implementation, budget: Budget) -> Choice:
     """The plan of fixed-point ``impl`` for ``budget`` (see module); ties go to the default.
 
@@ -156,12 +149,13 @@ def choose_plan(impl: Implementation, budget: Budget) -> Choice:
     return Choice(plan, im, err, cost, budget, met=bool(ok))
 
 
-def apply_budget(impl: Implementation, drive, role: str) -> tuple[Implementation, Choice | None]:
-    """``impl`` with the plan ``drive``'s ``[precision]`` budget for ``role`` picks, and the choice.
+def apply_budget(
+    impl: Implementation, budget: Budget | None
+) -> tuple[Implementation, Choice | None]:
+    """``impl`` with the plan ``budget`` picks (:meth:`recgen.drive.Drive.precision_budget`).
 
-    Float variants and filters without a budget keep their default plan (choice None).
+    Float variants and filters without a budget (None) keep their default plan (choice None).
     """
-    budget = budget_of(drive, role)
     if budget is None or not impl.is_fixed:
         return impl, None
     choice = choose_plan(impl, budget)

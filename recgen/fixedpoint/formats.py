@@ -94,10 +94,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from recgen.errors import DesignError, InputError
-from recgen.names import RUNTIME_ABI, VARIANTS
+from recgen.names import RUNTIME_ABI
 
 __all__ = [
-    "VARIANTS",
     "CTYPES",
     "SECTION_WORDS",
     "OUTPUT_WORDS",

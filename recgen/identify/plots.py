@@ -16,9 +16,9 @@ __all__ = ["identification_svg"]
 
 def identification_svg(ident: Identification) -> str:
     """A standalone SVG document of the four panels."""
-    from recgen.sheet.plots import _pyplot, svg_from_figure
+    from recgen.sheet.plots import styled_pyplot, svg_from_figure
 
-    plt, style = _pyplot()  # the sheet's style: SVG text as text (svg.fonttype none)
+    plt, style = styled_pyplot()  # the sheet's style: SVG text as text (svg.fonttype none)
     frf, fit = ident.frf, ident.fit
     gt, gs = model_response(fit.values, frf.w, frf.sample_time, fit.order)
     with plt.rc_context(style):

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from recgen.errors import InputError
+from recgen.names import MANIFEST
 
 __all__ = ["TAPS", "MIN_BITS", "MAX_BITS", "PrbsSpec", "lfsr_bits", "prbs_sequence", "prbs_files"]
 
@@ -181,7 +182,7 @@ def prbs_files(spec: PrbsSpec, recgen_version: str) -> dict[str, str | bytes]:
         name: hashlib.sha256(data if isinstance(data, bytes) else data.encode()).hexdigest()
         for name, data in sorted(files.items())
     }
-    files["manifest.json"] = (
+    files[MANIFEST] = (
         json.dumps(
             {"recgen_version": recgen_version, "files": digests, "prbs": vars(spec)},
             sort_keys=True,

@@ -19,25 +19,23 @@ import re
 from pathlib import Path
 
 from recgen.identify.fit import Identification
+from recgen.names import MAX_DRIVE_NAME_LENGTH, drive_name_problem
 
 __all__ = ["report_dict", "drive_toml", "drive_name_for", "frf_csv"]
 
-_C_KEYWORDS = frozenset(
-    "auto break case char const continue default do double else enum extern float for goto "
-    "if inline int long register restrict return short signed sizeof static struct switch "
-    "typedef union unsigned void volatile while main".split()
-)
-
 
 def drive_name_for(stem: str) -> str:
-    """A valid drive name (C identifier rules of ``[drive] name``) from a trace's file stem."""
+    """A valid drive name (:func:`recgen.names.drive_name_problem`) from a trace's file stem.
+
+    A stem the rules refuse as it is (a C keyword, ``recgen...``) is prefixed ``drive_``.
+    """
     name = re.sub(r"[^A-Za-z0-9]+", "_", stem).strip("_")
     name = re.sub(r"_+", "_", name)
     if not name or not name[0].isalpha():
         name = f"drive_{name}".rstrip("_")
-    name = name[:34].rstrip("_")
-    if name.lower().startswith("recgen") or name in _C_KEYWORDS:
-        name = f"drive_{name}"[:34].rstrip("_")
+    name = name[:MAX_DRIVE_NAME_LENGTH].rstrip("_")
+    if drive_name_problem(name) is not None:
+        name = f"drive_{name}"[:MAX_DRIVE_NAME_LENGTH].rstrip("_")
     return name
 
 

@@ -9,10 +9,8 @@ from recgen.sheet.campbell import HARMONICS, CampbellLine, CampbellRow, campbell
 from recgen.sheet.coefficients import (
     CoefficientEntry,
     CoefficientTable,
-    DriveSection,
     coefficients_csv,
     coefficients_json,
-    drive_sections,
 )
 from recgen.sheet.render import render_sheet
 
@@ -23,9 +21,7 @@ __all__ = [
     "campbell_table",
     "CoefficientEntry",
     "CoefficientTable",
-    "DriveSection",
     "coefficients_csv",
     "coefficients_json",
-    "drive_sections",
     "render_sheet",
 ]

@@ -57,7 +57,7 @@ class SheetInputs:
     variants: tuple[str, ...]
     statistics: object  # recgen.stats.DriveStatistics
     filters: tuple[FilterBuild, ...]
-    loops: tuple = ()  # recgen.design.loops.LoopResult
+    loops: tuple = ()  # recgen.design.loop_vetting.LoopResult
     robustness: object | None = None  # recgen.design.robustness.Robustness
     verification: Mapping | None = None  # the recgen verify report
     verification_reason: str = ""

@@ -21,11 +21,7 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from recgen.drive_form import DriveSection, drive_sections
-
 __all__ = [
-    "DriveSection",
-    "drive_sections",
     "CoefficientEntry",
     "CoefficientTable",
     "coefficients_csv",

@@ -13,9 +13,10 @@ import math
 from collections.abc import Mapping, Sequence
 
 from recgen.drive import Drive
+from recgen.drive_form import drive_sections
 from recgen.filters import ContinuousFilter
 from recgen.sheet.campbell import HARMONICS, campbell_table
-from recgen.sheet.coefficients import CoefficientEntry, CoefficientTable, drive_sections
+from recgen.sheet.coefficients import CoefficientEntry, CoefficientTable
 from recgen.sheet.integer_algorithm import integer_algorithm
 from recgen.sheet.precision import precision_rows
 from recgen.sheet.render import fmt, fmt_complex, fmt_hex32

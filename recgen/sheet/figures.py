@@ -109,7 +109,7 @@ def measured_deviation(
 
 def _bode_with_points(name, w, curves, marks, nyquist_hz) -> str:
     """bode_svg for lines on ``w`` plus marker series on their own frequencies."""
-    plt, style = plots._pyplot()
+    plt, style = plots.styled_pyplot()
     f = w / (2.0 * math.pi)
     branch = None  # (f, phase) of the discrete (else continuous) curve as drawn
     with plt.rc_context(style):

@@ -25,6 +25,7 @@ __all__ = [
     "sweep_svg",
     "svg_from_figure",
     "fit_margins",
+    "styled_pyplot",
 ]
 
 #: Figure size (inches) that fits an A4 / Letter column at full width.
@@ -64,7 +65,7 @@ class Curve:
     extra: dict = field(default_factory=dict, compare=False)
 
 
-def _pyplot():
+def styled_pyplot():
     """Import matplotlib on the Agg backend (no display needed)."""
     import matplotlib
 
@@ -180,7 +181,7 @@ def bode_svg(
     ``responses`` holds ``(label, H(jw) complex array, style)``; ``w`` in rad/s.
     ``marks`` are vertical lines (label, rad/s), e.g. the resonance.
     """
-    plt, style = _pyplot()
+    plt, style = styled_pyplot()
     f = np.asarray(w, dtype=float) / (2.0 * np.pi)
     with plt.rc_context(style):
         fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=_TALL, sharex=True)
@@ -228,7 +229,7 @@ def zplane_svg(
     second panel around ``centre`` with half-width ``radius`` (poles near
     z = 1 are where quantisation bites).
     """
-    plt, style = _pyplot()
+    plt, style = styled_pyplot()
     with plt.rc_context(style):
         ncols = 2 if zoom else 1
         fig, axes = plt.subplots(1, ncols, figsize=(7.0, 3.4) if zoom else _SQUARE)
@@ -302,7 +303,7 @@ def time_svg(
     logx: bool = False,
 ) -> str:
     """Time responses (or any y-against-x lines) on one axis; ``logx`` for frequency axes."""
-    plt, style = _pyplot()
+    plt, style = styled_pyplot()
     with plt.rc_context(style):
         fig, ax = plt.subplots(figsize=_WIDE)
         for c in curves:
@@ -330,7 +331,7 @@ def locus_svg(
     poles at the chosen gain)``: the locus as thin lines, the operating point
     as squares, the open-loop poles as x. Lines of constant damping are drawn.
     """
-    plt, style = _pyplot()
+    plt, style = styled_pyplot()
     with plt.rc_context(style):
         n = len(branches)
         fig, axes = plt.subplots(1, n, figsize=(7.0, 3.0), squeeze=False)
@@ -375,7 +376,7 @@ def sweep_svg(
     ``panels`` holds ``(panel title, x label, curves)``; ``floor`` draws the
     acceptable-damping line.
     """
-    plt, style = _pyplot()
+    plt, style = styled_pyplot()
     with plt.rc_context(style):
         n = max(1, len(panels))
         cols = min(n, 2)

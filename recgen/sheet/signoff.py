@@ -11,16 +11,7 @@ design value as *as left*, and ends with date, name and signature lines.
 
 from __future__ import annotations
 
-__all__ = ["technician_context", "WHERE"]
-
-#: Where each family's values go in its commissioning tool (wording of the tool families).
-WHERE = {
-    "sinamics": "commissioning tool (Startdrive / STARTER): current setpoint filters "
-    "(p1656 enables, p1657 / p1662 select the type)",
-    "rockwell": "axis properties: torque notch filters (Frequency, Width, Depth, Gain)",
-    "beckhoff": "TCDriveManager: current command value filter, notch filter",
-    "abb": "drive parameters: speed control, resonance frequency eliminator",
-}
+__all__ = ["technician_context"]
 
 
 def _entries(s: dict) -> list[dict]:
@@ -63,7 +54,7 @@ def technician_context(context: dict) -> dict:
                 families.append(
                     {
                         "title": fam["title"],
-                        "where": WHERE.get(fam["name"], ""),
+                        "where": fam["where"],
                         "entries": entries,
                         "line": "; ".join(_entry_text(e) for e in entries),
                         "note": s["reason"],

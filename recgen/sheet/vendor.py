@@ -61,6 +61,7 @@ def vendor_context(filters) -> list[dict]:
             {
                 "name": fam.name,
                 "title": fam.title,
+                "where": fam.where,
                 "slots": ", ".join(fam.slots),
                 "ranges": ranges,
                 "sets": sets,

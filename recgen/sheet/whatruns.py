@@ -47,7 +47,7 @@ def control_chart_svg(name: str, chart) -> str:
     it only shows where the draw fell); the nominal plant is a star, left out
     and named in the legend when its loop is unstable.
     """
-    plt, style = plots._pyplot()
+    plt, style = plots.styled_pyplot()
     with plt.rc_context(style):
         fig, ax = plt.subplots(figsize=(7.0, 3.6))
         t = np.linspace(0.0, 2.0 * math.pi, 181)

@@ -4,7 +4,8 @@ Layout, in the order a run goes through it:
 
 * :mod:`recgen.scenarios` (on the ground floor, beside the drive that holds them):
   frozen settings and scenarios, the built-in scenarios;
-* :mod:`~recgen.simulate.config`: the ``[simulation]`` section of the drive file;
+* :mod:`recgen.config.simulation`: the ``[simulation]`` section of the drive file
+  (:func:`recgen.scenarios.settings_of` gives a run its settings);
 * :mod:`~recgen.simulate.plant`: exact ZOH matrices of the drivetrain per backlash regime;
 * :mod:`~recgen.simulate.runner`: one run's inputs (gains, profiles, noise) and
   :func:`run_scenario`, the Python API;

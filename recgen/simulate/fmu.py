@@ -41,8 +41,7 @@ def _hex(values) -> list[str]:
 
 def _load_step_inputs(build):
     """(LoopInputs, Implementation, Scenario) of the REC f64 run of the load_step scenario."""
-    from recgen.scenarios import scenario_by_name
-    from recgen.simulate.config import settings_of
+    from recgen.scenarios import scenario_by_name, settings_of
     from recgen.simulate.runner import DesignedFilters, prepare
 
     settings = settings_of(build.drive)

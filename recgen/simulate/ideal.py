@@ -5,7 +5,7 @@ drivetrain, no backlash, ideal sensors), the continuous REC / notch
 (:meth:`recgen.filters.ContinuousFilter.state_space`), the continuous speed
 regulator (thesis 3.1.4: outer PI or work-torque integrator, inner
 proportional, feedforward ``s J / (1 + s/Tm)``) and the *exact* delay. The
-topology is :func:`recgen.design.loops.stage_matrices`' (the REC adds its
+topology is :func:`recgen.design.loop_plant.stage_matrices`' (the REC adds its
 correction to the torque reference, the notch sits at the inner regulator
 output), with the speed reference and the load torque as inputs::
 

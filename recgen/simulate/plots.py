@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from recgen.sheet.plots import _pyplot, fit_margins, svg_from_figure
+from recgen.sheet.plots import fit_margins, styled_pyplot, svg_from_figure
 
 __all__ = ["scenario_plots"]
 
@@ -25,7 +25,7 @@ def _thin(x: np.ndarray) -> np.ndarray:
 
 
 def _scenario_svg(name: str, runs: list) -> str:
-    plt, style = _pyplot()
+    plt, style = styled_pyplot()
     with plt.rc_context(style):
         cols = len(runs)
         fig, axes = plt.subplots(4, cols, figsize=(3.2 * cols, 7.0), sharex=True, squeeze=False)
@@ -60,7 +60,7 @@ def _scenario_svg(name: str, runs: list) -> str:
 
 
 def _spectrogram_svg(name: str, runs: list) -> str:
-    plt, style = _pyplot()
+    plt, style = styled_pyplot()
     with plt.rc_context(style):
         fig, axes = plt.subplots(1, len(runs), figsize=(3.2 * len(runs), 3.0), squeeze=False)
         for j, (comp, tr) in enumerate(runs):
@@ -90,7 +90,7 @@ def _noise_svg(name: str, runs: list) -> str:
 
     from recgen.simulate.metrics import noise_window
 
-    plt, style = _pyplot()
+    plt, style = styled_pyplot()
     with plt.rc_context(style):
         fig, axes = plt.subplots(1, 2, figsize=(7.0, 3.0), squeeze=False)
         for comp, sc, tr in runs:

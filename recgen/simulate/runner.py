@@ -182,7 +182,8 @@ def design_filters(drive: Drive, roles: tuple[str, ...] = ("rec", "notch")) -> D
     design is kept for its inner-gain derate (the loops ``recgen design``
     vets use it too); a notch-only session skips the (slower) REC design.
     """
-    from recgen.pipeline import VARIANTS, make_build
+    from recgen.names import VARIANTS
+    from recgen.pipeline import make_build
 
     return DesignedFilters.of(make_build(drive, VARIANTS, vet=False, roles=tuple(roles)))
 
@@ -473,8 +474,7 @@ def run_scenario(
     DesignError
         The simulation diverged (exit 1): the message says when and which state.
     """
-    from recgen.scenarios import scenario_by_name
-    from recgen.simulate.config import settings_of
+    from recgen.scenarios import scenario_by_name, settings_of
 
     if settings is None:
         settings = settings_of(drive)

@@ -14,6 +14,7 @@ import json
 
 from recgen import __version__
 from recgen.errors import DesignError
+from recgen.names import MANIFEST
 from recgen.scenarios import (
     BUILTIN_SCENARIOS,
     COMPENSATIONS,
@@ -24,7 +25,14 @@ from recgen.scenarios import (
 from recgen.simulate.metrics import ripple_metrics, run_metrics
 from recgen.simulate.outputs import metrics_json, run_stem, trace_csv, trace_npz
 
-__all__ = ["ideal_settings", "default_scenarios", "simulate_runs", "sensor_clause", "Session"]
+__all__ = [
+    "ideal_settings",
+    "default_scenarios",
+    "simulate_runs",
+    "sensor_clause",
+    "folder_manifest",
+    "Session",
+]
 
 
 def ideal_settings(settings: SimSettings) -> SimSettings:
@@ -78,7 +86,7 @@ def simulate_runs(
     import contextlib
 
     stage = stage or (lambda label: contextlib.nullcontext())
-    from recgen.simulate.config import settings_of
+    from recgen.scenarios import settings_of
     from recgen.simulate.runner import check_budget, check_filter_rates, design_filters
     from recgen.simulate.tracelog import log_csv
 
@@ -122,7 +130,7 @@ def simulate_runs(
         extra = {"trace": f"{stem}.csv", "npz": f"{stem}.npz", **ripple_metrics(tr, sc, w0)}
         detail.append({**run, **extra})
     files["metrics.json"] = metrics_json(detail)
-    files["manifest.json"] = _manifest(drive, files)
+    files[MANIFEST] = folder_manifest(drive, files)
     return Session(runs, traces, files)
 
 
@@ -163,7 +171,7 @@ def _one_run(drive, sc: Scenario, comp: str, variant: str, ideal: bool, settings
         raise DesignError(f"{exc}{sensor_clause(drive, designed)}") from None
 
 
-def _manifest(drive, files: dict) -> str:
+def folder_manifest(drive, files: dict) -> str:
     """A recgen manifest (the folder can be replaced by the next run, like generate's)."""
 
     def digest(v):

@@ -52,8 +52,7 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     ``build`` is the run's :class:`recgen.record.Build`: the runs use its
     Implementations, so nothing is designed or quantised again.
     """
-    from recgen.scenarios import BUILTIN_SCENARIOS, COMPENSATIONS, scenario_by_name
-    from recgen.simulate.config import settings_of
+    from recgen.scenarios import BUILTIN_SCENARIOS, COMPENSATIONS, scenario_by_name, settings_of
     from recgen.simulate.metrics import run_metrics
     from recgen.simulate.runner import DesignedFilters, run_scenario, speed_period
     from recgen.simulate.session import default_scenarios, sensor_clause

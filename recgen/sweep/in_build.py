@@ -23,8 +23,7 @@ _COMPENSATIONS = ("off", "notch", "rec")
 
 def build_sweep(build, spec) -> dict[str, str]:
     """{file name: text} of the build's sweep of ``spec.build_draws`` draws."""
-    from recgen.scenarios import scenario_by_name
-    from recgen.simulate.config import settings_of
+    from recgen.scenarios import scenario_by_name, settings_of
 
     drive = build.drive
     settings = settings_of(drive)

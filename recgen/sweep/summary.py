@@ -146,9 +146,9 @@ def summarise(rows: list[dict], compensations, torque_rating: float | None) -> d
 
 def plots(rows: list[dict], quantities, compensations, torque_rating) -> dict[str, str]:
     """SVGs: the peak-torque and settle-cycle histograms, and peak torque against each factor."""
-    from recgen.sheet.plots import COLOURS, _pyplot, fit_margins, svg_from_figure
+    from recgen.sheet.plots import COLOURS, fit_margins, styled_pyplot, svg_from_figure
 
-    plt, style = _pyplot()
+    plt, style = styled_pyplot()
     out = {}
     for metric, label in (
         ("peak_shaft_torque_pu", "peak shaft torque (pu)"),

@@ -40,6 +40,7 @@ __all__ = [
     "find_compiler",
     "usable_compilers",
     "compile_filters",
+    "compiler_version",
 ]
 
 #: The warning set every generated file must pass, plus reproducible floating point.
@@ -248,7 +249,7 @@ class Build:
     log: str = ""
 
 
-def _compiler_version(cc: str) -> str:
+def compiler_version(cc: str) -> str:
     """First line of ``cc --version``."""
     out = subprocess.run([cc, "--version"], capture_output=True, text=True, check=False)
     return (out.stdout or out.stderr).splitlines()[0].strip() if (out.stdout or out.stderr) else cc
@@ -330,7 +331,7 @@ def compile_filters(
     lib = ffi.dlopen(str(lib_path))
     build = Build(
         compiler=compiler,
-        compiler_version=_compiler_version(cc),
+        compiler_version=compiler_version(cc),
         flags=flags,
         library=lib_path,
         log="\n".join(log_parts),

@@ -62,7 +62,8 @@ from pathlib import Path
 from recgen import swap
 from recgen.atomic import path_errors
 from recgen.errors import InputError
-from recgen.manifest import MANIFEST, Manifest, ManifestFilter, read_manifest
+from recgen.manifest import Manifest, ManifestFilter, read_manifest
+from recgen.names import MANIFEST
 from recgen.verify import filter_checks as fc
 from recgen.verify.build import (
     BuildError,
@@ -71,25 +72,12 @@ from recgen.verify.build import (
     find_compiler,
     usable_compilers,
 )
-from recgen.verify.filter_checks import (
-    FR_POINTS,
-    FR_TOLERANCE,
-    FR_TOLERANCE_Q15,
-    LIMIT_CYCLE_BOUND_LSB,
-    WORST_CASE_REACH,
-)
 from recgen.verify.reference import Reference
 from recgen.verify.results import Check
-from recgen.verify.subject import ROWS, Subject, run_stimuli
+from recgen.verify.subject import Subject, run_stimuli
 
 __all__ = [
-    "FR_POINTS",
-    "FR_TOLERANCE",
-    "FR_TOLERANCE_Q15",
-    "LIMIT_CYCLE_BOUND_LSB",
     "DEFAULT_SAMPLES",
-    "ROWS",
-    "WORST_CASE_REACH",
     "VariantDir",
     "find_variant_dirs",
     "verify_directory",
