@@ -8,7 +8,8 @@ its references from it without the drive file, so this one module owns
 
 - the schema: :data:`MANIFEST_SCHEMA_VERSION` (the ``manifest_schema`` key)
   and :data:`JSON_SCHEMA`, published as ``docs/manifest.schema.json``;
-- the writer: :func:`manifest_text` from a Build and the folder's files;
+- the writer: :func:`manifest_text` from what the pipeline computed
+  (:class:`FilterFacts` per filter) and the folder's files;
 - the reader: :func:`load_manifest` -> :class:`Manifest`, typed (the
   Implementation through :meth:`Implementation.from_dict`, the discrete zpk
   as complex arrays), refusing with exit 2 and the fix whatever it cannot
@@ -23,10 +24,10 @@ import dataclasses
 import hashlib
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,12 +35,18 @@ from recgen import __version__
 from recgen.errors import InputError
 from recgen.names import MANIFEST, RUNTIME_ABI, VARIANTS, c_identifier_problem
 
+if TYPE_CHECKING:
+    from recgen.discrete import DiscreteFilter, FrequencyDifference
+    from recgen.filters import ContinuousFilter
+    from recgen.fixedpoint import Implementation, QuantisationReport
+
 __all__ = [
     "MANIFEST_SCHEMA_VERSION",
     "JSON_SCHEMA",
     "json_schema_text",
     "Manifest",
     "ManifestFilter",
+    "FilterFacts",
     "manifest_dict",
     "manifest_text",
     "load_manifest",
@@ -174,11 +181,25 @@ def zpk_from_json(d: dict) -> tuple[np.ndarray, np.ndarray, float]:
     return z, p, float(d["gain"])
 
 
-def _discretisation_json(cf, df, w_max: float) -> dict:
-    """CT vs DT magnitude and phase gap up to ``w_max`` (twice the drive's resonance)."""
-    from recgen.discrete import ct_dt_difference
+@dataclass(frozen=True, eq=False)
+class FilterFacts:
+    """What the manifest records of one filter in one variant, computed before it is written.
 
-    d = ct_dt_difference(cf, df, w_max)
+    The pipeline makes these (:func:`recgen.pipeline.emit_variant`): the
+    writer only serialises what it is given, it designs and analyses nothing.
+    """
+
+    prefix: str  # C prefix <drive>_<role>
+    role: str
+    continuous: ContinuousFilter
+    discrete: DiscreteFilter
+    implementation: Implementation
+    discretisation: FrequencyDifference  # CT vs DT gap (recgen.discrete.ct_dt_difference)
+    quantisation: QuantisationReport  # designed vs quantised roots (quantisation_report)
+
+
+def _discretisation_json(d: FrequencyDifference) -> dict:
+    """CT vs DT magnitude and phase gap up to ``d.w_max`` (twice the drive's resonance)."""
     return {
         "w_max_rad_s": d.w_max,
         "max_db": d.max_db,
@@ -188,11 +209,8 @@ def _discretisation_json(cf, df, w_max: float) -> dict:
     }
 
 
-def _quantisation_json(impl, df) -> dict:
+def _quantisation_json(rep: QuantisationReport) -> dict:
     """Designed vs quantised poles and zeros (radius, damping, frequency) of one variant."""
-    from recgen.fixedpoint import quantisation_report
-
-    rep = quantisation_report(impl, df)
     rows = [
         {
             "section": r.section,
@@ -216,10 +234,9 @@ def _quantisation_json(impl, df) -> dict:
     }
 
 
-def _filter_entry(fr, variant: str, w_max: float) -> dict:
-    """The ``filters[]`` entry of one :class:`recgen.record.FilterRecord` in ``variant``."""
-    impl = fr.implementations[variant]
-    cf, df = fr.continuous, fr.discrete
+def _filter_entry(fr: FilterFacts) -> dict:
+    """The ``filters[]`` entry of one filter."""
+    impl, cf, df = fr.implementation, fr.continuous, fr.discrete
     return {
         "name": fr.prefix,
         "role": fr.role,
@@ -237,21 +254,28 @@ def _filter_entry(fr, variant: str, w_max: float) -> dict:
         "continuous": zpk_to_json(cf.zeros, cf.poles, cf.gain),
         "discrete": zpk_to_json(df.zeros, df.poles, df.gain),
         "implementation": impl.to_dict(),
-        "discretisation": _discretisation_json(cf, df, w_max),
-        "quantisation": _quantisation_json(impl, df),
+        "discretisation": _discretisation_json(fr.discretisation),
+        "quantisation": _quantisation_json(fr.quantisation),
     }
 
 
-def manifest_dict(build, variant: str, files: Mapping[str, str], runtime) -> dict:
-    """The manifest of ``variant``'s folder: ``files`` are the folder's other files."""
-    w_max = 2.0 * build.drive.mechanics.resonance
+def manifest_dict(
+    *,
+    drive: str,
+    design_sha256: str,
+    variant: str,
+    filters: Sequence[FilterFacts],
+    files: Mapping[str, str],
+    runtime: Iterable[str],
+) -> dict:
+    """The manifest of ``variant``'s folder of drive ``drive``: ``files`` are its other files."""
     return {
         "manifest_schema": MANIFEST_SCHEMA_VERSION,
         "recgen_version": __version__,
-        "design_sha256": build.drive_sha256,
-        "drive": build.drive.name,
+        "design_sha256": design_sha256,
+        "drive": drive,
         "variant": variant,
-        "filters": [_filter_entry(fr, variant, w_max) for fr in build.filters],
+        "filters": [_filter_entry(fr) for fr in filters],
         "runtime": sorted(runtime),
         "runtime_sources": [],
         "files": {
@@ -261,9 +285,9 @@ def manifest_dict(build, variant: str, files: Mapping[str, str], runtime) -> dic
     }
 
 
-def manifest_text(build, variant: str, files: Mapping[str, str], runtime) -> str:
-    """:func:`manifest_dict` as deterministic JSON text (sorted keys, newline-terminated)."""
-    d = manifest_dict(build, variant, files, runtime)
+def manifest_text(**given: Any) -> str:
+    """:func:`manifest_dict` (same keywords) as deterministic JSON text (sorted keys, newline)."""
+    d = manifest_dict(**given)
     return json.dumps(d, indent=2, sort_keys=True) + "\n"
 
 

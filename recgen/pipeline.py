@@ -290,8 +290,33 @@ def emit_variant(build: Build, variant: str, *, test_vectors: bool = False) -> d
     files.update(runtime)
     if test_vectors:
         files.update(_test_vectors(build, variant, impls))
-    files[MANIFEST] = manifest_text(build, variant, files, runtime)
+    w_max = 2.0 * build.drive.mechanics.resonance  # the CT-vs-DT gap, up to twice w0
+    files[MANIFEST] = manifest_text(
+        drive=build.drive.name,
+        design_sha256=build.drive_sha256,
+        variant=variant,
+        filters=[_manifest_facts(fr, impl, w_max) for fr, impl in impls],
+        files=files,
+        runtime=runtime,
+    )
     return files
+
+
+def _manifest_facts(fr: FilterRecord, impl, w_max: float):
+    """What the manifest records of ``fr`` in ``impl``'s variant: the two gaps, computed here."""
+    from recgen.discrete import ct_dt_difference
+    from recgen.fixedpoint import quantisation_report
+    from recgen.manifest import FilterFacts
+
+    return FilterFacts(
+        prefix=fr.prefix,
+        role=fr.role,
+        continuous=fr.continuous,
+        discrete=fr.discrete,
+        implementation=impl,
+        discretisation=ct_dt_difference(fr.continuous, fr.discrete, w_max),
+        quantisation=quantisation_report(impl, fr.discrete),
+    )
 
 
 def _test_vectors(build: Build, variant: str, impls) -> dict[str, str]:

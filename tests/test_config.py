@@ -1,6 +1,7 @@
 """Drive files: the bundled examples, unit systems, mechanics forms, sections, multi-mass."""
 
 import math
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 import scipy.linalg
 
 from recgen.commands.common import load_drive
-from recgen.config import load_config, parse_config
+from recgen.config import NotchSection, load_config, parse_config
 from recgen.drive import NOTCH_PRESETS, PRESET_FREQUENCY_FACTOR
 from recgen.errors import InputError
 from recgen.names import check_c_identifier
@@ -224,6 +225,9 @@ def test_notch_presets_and_default():
         100.0,
     )
     assert NOTCH_PRESETS["soft"] == (0.15, 0.45) and PRESET_FREQUENCY_FACTOR == 0.975
+    # the schema accepts exactly the presets recgen.drive defines (one list of names)
+    accepted = typing.get_args(NotchSection.model_fields["preset"].annotation)
+    assert set(typing.get_args(accepted[0])) == set(NOTCH_PRESETS) and accepted[1] is type(None)
     default = parse_config(base, "d").notch  # no [notch]: a hard preset
     assert default.preset == "hard" and default.frequency == hard.frequency
     lag = parse_config(base + '[notch]\nkind = "lag"\nlag_frequency = "10 Hz"\n', "l").notch

@@ -6,8 +6,10 @@ modules, commands on top, the shared names (roles, variants, C identifier
 rules) needing nothing but the errors, independence of the config reader
 from the drive's users, rendering that never designs, a sheet that never
 re-runs the loop models, verification that never re-designs, a ground
-floor without heavy libraries, and a command line that loads them only when
-a command runs. A broken contract prints the offending import chain.
+floor without heavy libraries, a command line that loads them only when
+a command runs, and one home per name (tests/import_contracts.py: no
+private name taken across packages, re-exports only in a package's own
+face, no shim modules). A broken contract prints the offending import chain.
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ import pkgutil
 import tomllib
 from pathlib import Path
 
+import grimp
+from import_contracts import OneHomePerNameContract
 from importlinter.cli import lint_imports
 
 import recgen
@@ -39,6 +43,7 @@ def test_every_contract_is_kept(tmp_path, capsys):
         "acyclic_siblings",
         "independence",
         "forbidden",
+        "one_home_per_name",
     }
     assert f"Contracts: {len(contracts)} kept, 0 broken." in out
 
@@ -52,3 +57,31 @@ def test_every_module_has_its_place_in_the_pipeline_order():
     (on_top,) = [c for c in _contracts() if c["name"].startswith("commands on top")]
     top = {"recgen.__main__", "recgen.cli", "recgen.commands"}
     assert set(on_top["source_modules"]) == present - top
+
+
+#: A package that breaks every rule of the one-home contract once, beside code that keeps them.
+_FAKE = {
+    "__init__.py": "",
+    "a/__init__.py": 'from fake.a.core import VALUE\n\n__all__ = ["VALUE"]\n',  # own face: kept
+    "a/core.py": "VALUE = 1\n\n\ndef _helper():\n    return 2\n",
+    "a/inner.py": "from fake.a.core import _helper\n\nX = _helper()\n",  # same package: kept
+    "b.py": "from fake.a.core import _helper\n\nY = _helper()\n",
+    "c.py": "from fake.a import core\n\n\ndef f():\n    return core._helper()\n",
+    "d.py": 'from fake.a.core import VALUE\n\n__all__ = ["VALUE", "g"]\n\n\ndef g():\n    pass\n',
+    "shim.py": '"""Re-exports."""\n\nfrom fake.a.core import VALUE  # noqa: F401\n',
+}
+
+
+def test_the_one_home_contract_refuses_private_names_reexports_and_shims(tmp_path, monkeypatch):
+    for rel, text in _FAKE.items():
+        (tmp_path / "fake" / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / "fake" / rel).write_text(text)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    graph = grimp.build_graph("fake", cache_dir=None)
+    contract = OneHomePerNameContract("one home", {}, {"root_package": "fake"})
+    check = contract.check(graph, verbose=False)
+    problems = check.metadata["problems"]
+    assert not check.kept
+    assert [p.split(" ")[0] for p in problems] == ["fake.b:1", "fake.c:5", "fake.d:1", "fake.shim"]
+    assert "uses _helper, private to fake.a" in problems[0]
+    assert "re-exports VALUE (from fake.a.core)" in problems[2]

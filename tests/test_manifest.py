@@ -108,3 +108,38 @@ def test_other_manifest_versions_refused_exit_2(lab_generate, tmp_path, capsys, 
     assert main(["verify", str(d)]) == 2
     err = capsys.readouterr().err
     assert says in err and "regenerate the folder with 'recgen generate'" in err
+
+
+def test_the_writer_writes_what_it_is_given():
+    """No drive, no analysis: the gaps in the entry are the given ones, whatever they are."""
+    from _arith_cases import REAL
+
+    from recgen.discrete import FrequencyDifference, discretize, to_sos
+    from recgen.fixedpoint import implement, quantisation_report
+    from recgen.manifest import FilterFacts, manifest_dict
+
+    cf = REAL["lab15_rec"]()
+    df = discretize(cf)
+    impl = implement(to_sos(df), "q31")
+    gap = FrequencyDifference(w_max=1.0, max_db=2.0, w_at_max_db=3.0, max_deg=4.0, w_at_max_deg=5.0)
+    quantised = quantisation_report(impl, df)
+    facts = FilterFacts("x_rec", "rec", cf, df, impl, gap, quantised)
+    d = manifest_dict(
+        drive="x", design_sha256="ab" * 32, variant="q31", filters=[facts], files={}, runtime=[]
+    )
+    (entry,) = d["filters"]
+    assert (d["drive"], entry["name"], entry["header"], entry["crc32"]) == (
+        "x",
+        "x_rec",
+        "x_rec.h",
+        impl.crc32,
+    )
+    assert entry["discretisation"] == {
+        "w_max_rad_s": 1.0,
+        "max_db": 2.0,
+        "w_at_max_db_rad_s": 3.0,
+        "max_deg": 4.0,
+        "w_at_max_deg_rad_s": 5.0,
+    }
+    assert entry["quantisation"]["max_pole_radius"] == quantised.max_pole_radius
+    assert len(entry["quantisation"]["rows"]) == len(quantised.rows)

@@ -20,8 +20,10 @@ from scipy import signal
 
 from recgen.filters import ContinuousFilter
 from recgen.sheet.assemble import FilterBuild
+from recgen.sheet.signoff import technician_context
 from recgen.sheet.vendor import vendor_context, vendor_files
 from recgen.vendor import FAMILIES, family_csv, family_set, roundtrip
+from recgen.vendor.families import Family
 
 T = 1e-3
 TWO_PI = 2.0 * math.pi
@@ -189,3 +191,25 @@ def test_sheet_context_and_csv_files():
     ctx = vendor_context(builds)
     assert [c["name"] for c in ctx] == ["sinamics", "rockwell", "beckhoff", "abb"]
     assert all(c["sets"][0]["expressible"] and "round trip" in c["sets"][0]["check"] for c in ctx)
+
+
+def test_every_family_says_where_its_values_go_on_the_technician_page():
+    """Each family states its own ``where``: one without fails loudly, never a blank line."""
+    for fam in FAMILIES:
+        assert "where" in type(fam).__dict__ and fam.where.strip(), fam.name
+
+    class Forgetful(Family):
+        name, title = "forgetful", "a family without a where"
+
+    with pytest.raises(AttributeError):
+        _ = Forgetful().where
+    builds = [FilterBuild("lab_notch", _notch(), ())]
+    drive = dict.fromkeys(
+        ("name", "status", "config_name", "config_sha256", "design_sha256", "recgen_version"), ""
+    )
+    context = {"drive": drive, "glance": [], "vendor": vendor_context(builds)}
+    context["filters"] = [{"prefix": "lab_notch"}]
+    (notch,) = technician_context(context)["filters"]
+    shown = {f["title"]: f["where"] for f in notch["families"]}
+    assert shown == {fam.title: fam.where for fam in FAMILIES}  # the lab notch fits all four
+    assert "p1656" in shown[FAMILIES[0].title]  # SINAMICS: the parameter that enables the filters
