@@ -10,7 +10,7 @@ Measures, on the bundled lab drive:
 - the integer/float reference model (:func:`recgen.fixedpoint.simulate`)
   in samples x sections ("stage-samples") per second, in three shapes: a
   wide batch (``--batch`` x ``--samples``), the shape ``recgen verify`` uses
-  (:data:`recgen.verify.run.ROWS` rows of ``DEFAULT_SAMPLES / ROWS``
+  (:data:`recgen.verify.subject.ROWS` rows of ``DEFAULT_SAMPLES / ROWS``
   samples, one stimulus kind per call) and a single ``--stream``-sample
   signal;
 - the first call of :func:`~recgen.fixedpoint.simulate` per variant in a
@@ -79,7 +79,8 @@ import json, time
 import numpy as np
 from recgen.commands.common import load_drive
 from recgen.fixedpoint import implement, simulate
-from recgen.pipeline import VARIANTS, run_stages
+from recgen.names import VARIANTS
+from recgen.pipeline import run_stages
 cascade = run_stages(load_drive(None)).filters[0].cascade
 out = {}
 for v in VARIANTS:
