@@ -34,7 +34,7 @@ RUNTIME_ABI = 5
 #: The file that marks a folder as recgen output: a variant folder's record
 #: (:mod:`recgen.manifest`), or the file list of a simulate, prbs or sweep folder.
 MANIFEST = "manifest.json"
-#: Longest drive name (it prefixes every generated symbol).
+#: Longest C prefix of generated symbols (``<drive>_<role>``; :func:`check_c_identifier`).
 MAX_NAME_LENGTH = 40
 #: Longest drive name: ``<drive>_<role>`` must fit in :data:`MAX_NAME_LENGTH`.
 MAX_DRIVE_NAME_LENGTH = MAX_NAME_LENGTH - 1 - max(len(role) for role in ROLES)
