@@ -2,15 +2,19 @@
 
 Model (per unit, s = jw, T the sample time)::
 
-    G_torque = H R e^{-s Td}       (J2/JT) (w0^2 + 2 z w0 s) / (s^2 + 2 z w0 s + w0^2)
-    G_speed  = H R e^{-s (Td+Ts)}  (w0/wz)^2 (s^2 + 2 z wz^2/w0 s + wz^2)
-                                   / (JT s (s^2 + 2 z w0 s + w0^2))
+    G_torque = R e^{-s Td}       (J2/JT) (w0^2 + 2 z w0 s) / (s^2 + 2 z w0 s + w0^2)
+    G_speed  = R e^{-s (Td+Ts)}  (w0/wz)^2 (s^2 + 2 z wz^2/w0 s + wz^2)
+                                 / (JT s (s^2 + 2 z w0 s + w0^2))
 
-with ``J2/JT = 1 - (wz/w0)^2``, ``H = (1 - e^{-sT}) / (sT)`` the hold of the
-sampled torque reference (so the delay Td is the drive's own, beyond the
-half-sample hold), R the torque regulator, ``Tr/(s+Tr)`` (order 1) or
-``wr^2/(s^2 + 2 zr wr s + wr^2)`` (order 2), and Ts the speed sensor's own
-lag (a pulse tach's count difference alone is half a sample).
+with ``J2/JT = 1 - (wz/w0)^2``, R the torque regulator, ``Tr/(s+Tr)`` (order
+1) or ``wr^2/(s^2 + 2 zr wr s + wr^2)`` (order 2), and Ts the speed sensor's
+own lag (a pulse tach's count difference alone is half a sample), evaluated
+as the log sees it (:mod:`recgen.identify.model`): the torque reference held
+over each sample, the outputs sampled, the delay Td the drive's own (whole
+samples and its fraction exact). The continuous ``H G(jw)`` with the hold
+``H = (1 - e^{-sT}) / (sT)`` leaves out the images of a sampled response:
+a few per cent of the motor speed near half Nyquist, a misfit of many
+times a PRBS record's noise.
 
 The residual of a bin is the complex log error ``log(G_model/G_meas)``
 (log magnitude and wrapped phase), weighted by the inverse of its standard
@@ -54,6 +58,7 @@ import scipy.optimize
 
 from recgen.errors import DesignError
 from recgen.identify.frf import Frf
+from recgen.identify.model import sampled_response
 
 __all__ = [
     "COHERENCE_FLOOR",
@@ -117,44 +122,10 @@ def modes_of(p: dict) -> list[tuple[float, float, float]]:
 
 
 def model_response(p: dict, w: np.ndarray, sample_time: float, order: int):
-    """(G_torque, G_speed) of the model with parameters ``p`` at ``w`` (rad/s)."""
-    s = 1j * np.asarray(w, dtype=float)
-    return _response(p, s, (1.0 - np.exp(-s * sample_time)) / (s * sample_time), order)
-
-
-def _response(p: dict, s: np.ndarray, hold: np.ndarray, order: int):
-    """:func:`model_response` with ``s = jw`` and the hold factor already computed."""
-    w0, wz, jt, z = p["resonance"], p["antiresonance"], p["inertia"], p["damping_ratio"]
-    if order == 1:
-        reg = p["bandwidth"] / (s + p["bandwidth"])
-    else:
-        wr, zr = p["bandwidth"], p["regulator_damping"]
-        reg = wr * wr / (s * s + 2.0 * zr * wr * s + wr * wr)
-    den = s * s + 2.0 * z * w0 * s + w0 * w0
-    path = hold * reg * np.exp(-s * p["delay"])
-    if "resonance_2" in p:
-        return _chain_response(p, s, path)
-    g_t = path * (1.0 - (wz / w0) ** 2) * (w0 * w0 + 2.0 * z * w0 * s) / den
-    num_w = (w0 / wz) ** 2 * (s * s + 2.0 * z * wz * wz / w0 * s + wz * wz)
-    g_w = path * np.exp(-s * p["speed_delay"]) * num_w / (jt * s * den)
-    return g_t, g_w
-
-
-def _chain_response(p: dict, s: np.ndarray, path: np.ndarray):
-    """Several modes: the motor's mobility is the product of one factor per mode (the
-    poles and zeros of a chain driven at one end interlace), each factor the two-inertia
-    one with its own w0, wz, zeta; the first shaft carries the motor torque less what
-    accelerates the motor, ``1 - J1 s G_w`` with ``J1 = JT prod (wz/w0)^2``."""
-    jt = p["inertia"]
-    mobility = 1.0 / (jt * s)
-    j1 = jt
-    for w0, wz, z in modes_of(p):
-        num = (w0 / wz) ** 2 * (s * s + 2.0 * z * wz * wz / w0 * s + wz * wz)
-        mobility = mobility * num / (s * s + 2.0 * z * w0 * s + w0 * w0)
-        j1 *= (wz / w0) ** 2
-    g_t = path * (1.0 - j1 * s * mobility)
-    g_w = path * np.exp(-s * p["speed_delay"]) * mobility
-    return g_t, g_w
+    """(G_torque, G_speed) of the model with parameters ``p`` at ``w`` (rad/s): the
+    continuous drive sampled every ``sample_time``, its torque reference held
+    (:mod:`recgen.identify.model`)."""
+    return sampled_response(p, w, sample_time, order, modes_of(p))
 
 
 def fit_band(frf: Frf) -> tuple[np.ndarray, np.ndarray]:
@@ -261,8 +232,6 @@ class _Problem:
         self.reweight(None)
         self.coh = np.concatenate([frf.coherence_torque[bt], frf.coherence_speed[bs]])
         self.dt = frf.sample_time
-        self.s_jw = 1j * self.w
-        self.hold = (1.0 - np.exp(-self.s_jw * self.dt)) / (self.s_jw * self.dt)
         self.order = order
         #: no torque bin (no shaft torque sensor): the speed sensor lag is not separable
         self.speed_only = not np.any(bt)
@@ -275,7 +244,7 @@ class _Problem:
         if p is None:
             gt, gs = np.abs(self.t), np.abs(self.s)
         else:
-            gt, gs = (np.abs(g) for g in _response(p, self.s_jw, self.hold, self.order))
+            gt, gs = (np.abs(g) for g in model_response(p, self.w, self.dt, self.order))
             gt, gs = gt[self.kt], gs[self.ks]
         self.wt = gt / np.maximum(self.abs_t, 1e-7 * gt)
         self.ws = gs / np.maximum(self.abs_s, 1e-7 * gs)
@@ -293,7 +262,7 @@ class _Problem:
         )
 
     def errors(self, p: dict) -> tuple[np.ndarray, np.ndarray]:
-        gt, gs = _response(p, self.s_jw, self.hold, self.order)
+        gt, gs = model_response(p, self.w, self.dt, self.order)
         return np.log(gt[self.kt] * self.inv_t), np.log(gs[self.ks] * self.inv_s)
 
     def residual(self, p: dict, parts: str = "both") -> np.ndarray:
