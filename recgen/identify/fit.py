@@ -431,14 +431,7 @@ def fit_order(
     dof = res.fun.size - len(prob.names)
     chi2 = float(2.0 * res.cost)
     scale = max(chi2 / max(dof, 1), 1.0)  # never claim less noise than the segments showed
-    try:
-        cov = np.linalg.inv(jac.T @ jac) * scale
-        sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            corr = np.nan_to_num(cov / np.outer(sig, sig))
-    except np.linalg.LinAlgError:
-        sig = np.full(len(prob.names), np.inf)
-        corr = np.ones((len(prob.names), len(prob.names)))
+    sig, corr = _covariance(jac, prob.names, scale)
     stderr = {}
     for name, sx in zip(prob.names, sig, strict=True):
         stderr[name] = float(sx * _MS if name in ("delay", "speed_delay") else p[name] * sx)
@@ -474,6 +467,47 @@ def fit_order(
         at_bound=at_bound,
         residuals=(et * prob.wt, es * prob.ws),
     )
+
+
+#: Relative error bar of the torque regulator's bandwidth above which the band does not
+#: see the regulator (see :func:`_covariance`).
+UNSEEN_REGULATOR = 1.0
+_REGULATOR = ("bandwidth", "regulator_damping")
+_DELAYS = ("delay", "speed_delay")
+
+
+def _covariance(jac: np.ndarray, names: tuple[str, ...], scale: float):
+    """(standard errors in the fitted coordinates, correlation) from the Jacobian.
+
+    A regulator far faster than the log (``1/Tr`` a small part of a sample) is only
+    ``Td + 1/Tr`` to the samples: the residual flattens as ``Tr`` grows, so its Jacobian
+    column vanishes and the inverse spreads an unbounded variance over every value
+    that column touches (the lab's anti-resonance +/- 1.2 % from the speed alone,
+    though refits with ``Tr`` held anywhere from 1e4 to 1e5 rad/s move it by 0.007 %).
+    When the bandwidth's error bar exceeds :data:`UNSEEN_REGULATOR` the modes' and the
+    inertia's are those with the regulator held; the regulator's and the delays' stay
+    unbounded, and the verdict refuses them as not supported.
+    """
+    n = len(names)
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * scale
+    except np.linalg.LinAlgError:
+        return np.full(n, np.inf), np.ones((n, n))
+    sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = np.nan_to_num(cov / np.outer(sig, sig))
+    if not sig[names.index("bandwidth")] > UNSEEN_REGULATOR:
+        return sig, corr
+    keep = [i for i, name in enumerate(names) if name not in _REGULATOR]
+    try:
+        held = np.linalg.inv(jac[:, keep].T @ jac[:, keep]) * scale
+    except np.linalg.LinAlgError:
+        return sig, corr
+    held_sig = np.sqrt(np.clip(np.diag(held), 0.0, None))
+    for j, i in enumerate(keep):
+        if names[i] not in _DELAYS:
+            sig[i] = held_sig[j]
+    return sig, corr
 
 
 def _fit_percent(meas: np.ndarray, model: np.ndarray, wgt: np.ndarray) -> float:
