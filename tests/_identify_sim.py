@@ -108,7 +108,8 @@ def periodic_trace(
     two-inertia), then white Gaussian sensor noise, the shaft torque through a
     ``adc_bits`` A/D over +/-2 pu. One trace per seed, the noise drawn in one call.
     ``mechanics``: a :func:`chain_mechanics` response in place of the two inertias (the
-    hold, regulator and delay of ``truth`` still in front of it).
+    first-order regulator and delay of ``truth`` still in front of it), sampled as a log
+    samples it, from the chain's own state space (:func:`_sampled_chain`).
     ``output_kind``: the motion column is the speed (``motor_speed``), its exact derivative
     (``motor_acceleration``, ``jw`` per harmonic, pu/s) or its exact integral
     (``motor_position``, ``1/jw`` per harmonic plus the mean speed's ramp, pu s), with
@@ -122,13 +123,7 @@ def periodic_trace(
     w = 2.0 * np.pi * np.fft.rfftfreq(per, sample_time)[1:]
     gt, gs = model_response(truth, w, sample_time, order)
     if mechanics is not None:
-        # in front of the mechanics: the hold, the first-order regulator, the delay
-        s = 1j * w
-        hold = (1.0 - np.exp(-s * sample_time)) / (s * sample_time)
-        tr = truth["bandwidth"]
-        path = hold * tr / (s + tr) * np.exp(-s * truth["delay"])
-        mt, ms = mechanics(w)
-        gt, gs = path * mt, path * ms
+        gt, gs = _sampled_chain(truth, mechanics, w, sample_time)
     spectrum = np.fft.rfft(u[:per])
     shaft = np.tile(
         np.fft.irfft(np.concatenate([[0.2 * per], spectrum[1:] * gt]), per), spec.periods
@@ -189,7 +184,32 @@ def chain_mechanics(inertias, stiffness, damping):
         shaft = stiffness[0] * (x[:, 0] - x[:, 1]) + damping[0] * (x[:, n] - x[:, n + 1])
         return shaft, x[:, n]
 
+    c_shaft = np.zeros(2 * n)
+    c_shaft[[0, 1, n, n + 1]] = stiffness[0], -stiffness[0], damping[0], -damping[0]
+    c_speed = np.zeros(2 * n)
+    c_speed[n] = 1.0
+    response.state_space = (a, b, c_shaft, c_speed)
     return response
+
+
+def _sampled_chain(truth: dict, mechanics, w: np.ndarray, sample_time: float):
+    """(shaft torque, motor speed) of the regulator ``Tr/(s+Tr)`` and the chain from the
+    held torque reference to the samples, the delay exact (design's zero-order hold)."""
+    from recgen.design.sampled import zoh_delay
+
+    am, bm, ct, cs = mechanics.state_space
+    tr, n = truth["bandwidth"], am.shape[0]
+    a = np.zeros((n + 1, n + 1))
+    a[0, 0] = -tr
+    a[1:, 0] = bm  # the regulator's output drives the chain
+    a[1:, 1:] = am
+    b = np.zeros(n + 1)
+    b[0] = tr
+    phi, g_new, g_old, k, _ = zoh_delay(a, b, sample_time, truth["delay"])
+    z = np.exp(1j * w * sample_time)
+    lhs = z[:, None, None] * np.eye(n + 1) - phi
+    x = np.linalg.solve(lhs, (g_new + g_old / z[:, None])[..., None])[..., 0] * z[:, None] ** -k
+    return x[:, 1:] @ ct, x[:, 1:] @ cs
 
 
 def held_trace(

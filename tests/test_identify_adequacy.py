@@ -4,8 +4,9 @@ The traces are open-loop PRBS records whose periodic steady state is exactly
 the fit's model (``tests/_identify_sim.py`` :func:`periodic_trace`: the lab
 drive of the issue's external simulator, 1.5 % shaft damping, 200 rad/s
 regulator, 5.5 ms delay), so that the truth is known to the last digit; a
-second mode comes from a three-inertia chain solved in state space
-(:func:`chain_mechanics`), independent of the fit's formulas. Coverage of the
+second mode comes from a three-inertia chain in state space
+(:func:`chain_mechanics`), sampled through its own zero-order hold with the
+delay exact, independent of the fit's formulas. Coverage of the
 95 % intervals over 100 seeds per case is ``benchmarks/bench_identify_coverage.py``
 (committed table checked here); 20 seeds rerun here.
 """
