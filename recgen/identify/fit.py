@@ -2,15 +2,19 @@
 
 Model (per unit, s = jw, T the sample time)::
 
-    G_torque = H R e^{-s Td}       (J2/JT) (w0^2 + 2 z w0 s) / (s^2 + 2 z w0 s + w0^2)
-    G_speed  = H R e^{-s (Td+Ts)}  (w0/wz)^2 (s^2 + 2 z wz^2/w0 s + wz^2)
-                                   / (JT s (s^2 + 2 z w0 s + w0^2))
+    G_torque = R e^{-s Td}       (J2/JT) (w0^2 + 2 z w0 s) / (s^2 + 2 z w0 s + w0^2)
+    G_speed  = R e^{-s (Td+Ts)}  (w0/wz)^2 (s^2 + 2 z wz^2/w0 s + wz^2)
+                                 / (JT s (s^2 + 2 z w0 s + w0^2))
 
-with ``J2/JT = 1 - (wz/w0)^2``, ``H = (1 - e^{-sT}) / (sT)`` the hold of the
-sampled torque reference (so the delay Td is the drive's own, beyond the
-half-sample hold), R the torque regulator, ``Tr/(s+Tr)`` (order 1) or
-``wr^2/(s^2 + 2 zr wr s + wr^2)`` (order 2), and Ts the speed sensor's own
-lag (a pulse tach's count difference alone is half a sample).
+with ``J2/JT = 1 - (wz/w0)^2``, R the torque regulator, ``Tr/(s+Tr)`` (order
+1) or ``wr^2/(s^2 + 2 zr wr s + wr^2)`` (order 2), and Ts the speed sensor's
+own lag (a pulse tach's count difference alone is half a sample), evaluated
+as the log sees it (:mod:`recgen.identify.model`): the torque reference held
+over each sample, the outputs sampled, the delay Td the drive's own (whole
+samples and its fraction exact). The continuous ``H G(jw)`` with the hold
+``H = (1 - e^{-sT}) / (sT)`` leaves out the images of a sampled response:
+a few per cent of the motor speed near half Nyquist, a misfit of many
+times a PRBS record's noise.
 
 The residual of a bin is the complex log error ``log(G_model/G_meas)``
 (log magnitude and wrapped phase), weighted by the inverse of its standard
@@ -54,6 +58,7 @@ import scipy.optimize
 
 from recgen.errors import DesignError
 from recgen.identify.frf import Frf
+from recgen.identify.model import sampled_response
 
 __all__ = [
     "COHERENCE_FLOOR",
@@ -117,44 +122,10 @@ def modes_of(p: dict) -> list[tuple[float, float, float]]:
 
 
 def model_response(p: dict, w: np.ndarray, sample_time: float, order: int):
-    """(G_torque, G_speed) of the model with parameters ``p`` at ``w`` (rad/s)."""
-    s = 1j * np.asarray(w, dtype=float)
-    return _response(p, s, (1.0 - np.exp(-s * sample_time)) / (s * sample_time), order)
-
-
-def _response(p: dict, s: np.ndarray, hold: np.ndarray, order: int):
-    """:func:`model_response` with ``s = jw`` and the hold factor already computed."""
-    w0, wz, jt, z = p["resonance"], p["antiresonance"], p["inertia"], p["damping_ratio"]
-    if order == 1:
-        reg = p["bandwidth"] / (s + p["bandwidth"])
-    else:
-        wr, zr = p["bandwidth"], p["regulator_damping"]
-        reg = wr * wr / (s * s + 2.0 * zr * wr * s + wr * wr)
-    den = s * s + 2.0 * z * w0 * s + w0 * w0
-    path = hold * reg * np.exp(-s * p["delay"])
-    if "resonance_2" in p:
-        return _chain_response(p, s, path)
-    g_t = path * (1.0 - (wz / w0) ** 2) * (w0 * w0 + 2.0 * z * w0 * s) / den
-    num_w = (w0 / wz) ** 2 * (s * s + 2.0 * z * wz * wz / w0 * s + wz * wz)
-    g_w = path * np.exp(-s * p["speed_delay"]) * num_w / (jt * s * den)
-    return g_t, g_w
-
-
-def _chain_response(p: dict, s: np.ndarray, path: np.ndarray):
-    """Several modes: the motor's mobility is the product of one factor per mode (the
-    poles and zeros of a chain driven at one end interlace), each factor the two-inertia
-    one with its own w0, wz, zeta; the first shaft carries the motor torque less what
-    accelerates the motor, ``1 - J1 s G_w`` with ``J1 = JT prod (wz/w0)^2``."""
-    jt = p["inertia"]
-    mobility = 1.0 / (jt * s)
-    j1 = jt
-    for w0, wz, z in modes_of(p):
-        num = (w0 / wz) ** 2 * (s * s + 2.0 * z * wz * wz / w0 * s + wz * wz)
-        mobility = mobility * num / (s * s + 2.0 * z * w0 * s + w0 * w0)
-        j1 *= (wz / w0) ** 2
-    g_t = path * (1.0 - j1 * s * mobility)
-    g_w = path * np.exp(-s * p["speed_delay"]) * mobility
-    return g_t, g_w
+    """(G_torque, G_speed) of the model with parameters ``p`` at ``w`` (rad/s): the
+    continuous drive sampled every ``sample_time``, its torque reference held
+    (:mod:`recgen.identify.model`)."""
+    return sampled_response(p, w, sample_time, order, modes_of(p))
 
 
 def fit_band(frf: Frf) -> tuple[np.ndarray, np.ndarray]:
@@ -261,8 +232,6 @@ class _Problem:
         self.reweight(None)
         self.coh = np.concatenate([frf.coherence_torque[bt], frf.coherence_speed[bs]])
         self.dt = frf.sample_time
-        self.s_jw = 1j * self.w
-        self.hold = (1.0 - np.exp(-self.s_jw * self.dt)) / (self.s_jw * self.dt)
         self.order = order
         #: no torque bin (no shaft torque sensor): the speed sensor lag is not separable
         self.speed_only = not np.any(bt)
@@ -275,7 +244,7 @@ class _Problem:
         if p is None:
             gt, gs = np.abs(self.t), np.abs(self.s)
         else:
-            gt, gs = (np.abs(g) for g in _response(p, self.s_jw, self.hold, self.order))
+            gt, gs = (np.abs(g) for g in model_response(p, self.w, self.dt, self.order))
             gt, gs = gt[self.kt], gs[self.ks]
         self.wt = gt / np.maximum(self.abs_t, 1e-7 * gt)
         self.ws = gs / np.maximum(self.abs_s, 1e-7 * gs)
@@ -293,7 +262,7 @@ class _Problem:
         )
 
     def errors(self, p: dict) -> tuple[np.ndarray, np.ndarray]:
-        gt, gs = _response(p, self.s_jw, self.hold, self.order)
+        gt, gs = model_response(p, self.w, self.dt, self.order)
         return np.log(gt[self.kt] * self.inv_t), np.log(gs[self.ks] * self.inv_s)
 
     def residual(self, p: dict, parts: str = "both") -> np.ndarray:
@@ -462,14 +431,7 @@ def fit_order(
     dof = res.fun.size - len(prob.names)
     chi2 = float(2.0 * res.cost)
     scale = max(chi2 / max(dof, 1), 1.0)  # never claim less noise than the segments showed
-    try:
-        cov = np.linalg.inv(jac.T @ jac) * scale
-        sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            corr = np.nan_to_num(cov / np.outer(sig, sig))
-    except np.linalg.LinAlgError:
-        sig = np.full(len(prob.names), np.inf)
-        corr = np.ones((len(prob.names), len(prob.names)))
+    sig, corr = _covariance(jac, prob.names, scale)
     stderr = {}
     for name, sx in zip(prob.names, sig, strict=True):
         stderr[name] = float(sx * _MS if name in ("delay", "speed_delay") else p[name] * sx)
@@ -505,6 +467,47 @@ def fit_order(
         at_bound=at_bound,
         residuals=(et * prob.wt, es * prob.ws),
     )
+
+
+#: Relative error bar of the torque regulator's bandwidth above which the band does not
+#: see the regulator (see :func:`_covariance`).
+UNSEEN_REGULATOR = 1.0
+_REGULATOR = ("bandwidth", "regulator_damping")
+_DELAYS = ("delay", "speed_delay")
+
+
+def _covariance(jac: np.ndarray, names: tuple[str, ...], scale: float):
+    """(standard errors in the fitted coordinates, correlation) from the Jacobian.
+
+    A regulator far faster than the log (``1/Tr`` a small part of a sample) is only
+    ``Td + 1/Tr`` to the samples: the residual flattens as ``Tr`` grows, so its Jacobian
+    column vanishes and the inverse spreads an unbounded variance over every value
+    that column touches (the lab's anti-resonance +/- 1.2 % from the speed alone,
+    though refits with ``Tr`` held anywhere from 1e4 to 1e5 rad/s move it by 0.007 %).
+    When the bandwidth's error bar exceeds :data:`UNSEEN_REGULATOR` the modes' and the
+    inertia's are those with the regulator held; the regulator's and the delays' stay
+    unbounded, and the verdict refuses them as not supported.
+    """
+    n = len(names)
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * scale
+    except np.linalg.LinAlgError:
+        return np.full(n, np.inf), np.ones((n, n))
+    sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = np.nan_to_num(cov / np.outer(sig, sig))
+    if not sig[names.index("bandwidth")] > UNSEEN_REGULATOR:
+        return sig, corr
+    keep = [i for i, name in enumerate(names) if name not in _REGULATOR]
+    try:
+        held = np.linalg.inv(jac[:, keep].T @ jac[:, keep]) * scale
+    except np.linalg.LinAlgError:
+        return sig, corr
+    held_sig = np.sqrt(np.clip(np.diag(held), 0.0, None))
+    for j, i in enumerate(keep):
+        if names[i] not in _DELAYS:
+            sig[i] = held_sig[j]
+    return sig, corr
 
 
 def _fit_percent(meas: np.ndarray, model: np.ndarray, wgt: np.ndarray) -> float:
