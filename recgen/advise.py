@@ -289,9 +289,7 @@ def _filters_and_loops(drive: Drive, *, multimass: bool):
     rec = design_rec_as_configured(drive)
     notch = design_notch(drive)
     loops = vet_drive(drive, rec.filter, rec.derate_inner, notch.filter)
-    vetting = (
-        vet_multimass(drive, rec.filter, rec.derate_inner, notch.filter) if multimass else ()
-    )
+    vetting = vet_multimass(drive, rec.filter, rec.derate_inner, notch.filter) if multimass else ()
     return Design(drive, rec, notch, loops, vetting, robustness=None, warnings=(), failures=())
 
 
