@@ -265,21 +265,20 @@ def _figure_from_design(design, failure: Failure) -> float | None:
     return None
 
 
-def _on_multimass(failure: Failure) -> bool:
-    return failure.subject.get("plant") == "multi-mass"
+def _trial_design(drive: Drive, failure: Failure):
+    """A trial :class:`~recgen.design.Design`: what ``failure``'s figure reads, nothing else.
 
-
-def _filters_and_loops(drive: Drive, *, multimass: bool):
-    """A trial :class:`~recgen.design.Design`: the filters and their loops, nothing else.
-
-    The same functions :func:`recgen.design.design_drive` calls, so a loop,
-    Nyquist or sampled figure is the one a full design (and build) reports;
-    a trial skips the robustness sweep, the chapter 7 margins, the curves and
-    the control chart, which no such figure reads (about four times faster
-    per candidate). Its ``failures`` are empty: only the figure is read.
+    The filters and their loops, the multi-mass vetting for a multi-mass
+    failure, the control chart (unchecked: the build's sampled check follows)
+    for a chart failure; the same functions :func:`recgen.design.design_drive`
+    calls, so the figure is the one a full design and build report. A trial
+    skips the robustness sweep, the chapter 7 margins and the curves, which no
+    figure reads (three to four times faster per candidate). Its ``failures``
+    are empty: only the figure is read.
     """
     from recgen.design import (
         Design,
+        control_chart,
         design_notch,
         design_rec_as_configured,
         vet_drive,
@@ -289,8 +288,15 @@ def _filters_and_loops(drive: Drive, *, multimass: bool):
     rec = design_rec_as_configured(drive)
     notch = design_notch(drive)
     loops = vet_drive(drive, rec.filter, rec.derate_inner, notch.filter)
+    multimass = failure.subject.get("plant") == "multi-mass"
     vetting = vet_multimass(drive, rec.filter, rec.derate_inner, notch.filter) if multimass else ()
-    return Design(drive, rec, notch, loops, vetting, robustness=None, warnings=(), failures=())
+    chart = None
+    if failure.kind == "chart":
+        chart = control_chart(drive, rec.filter, notch.filter, rec.derate_inner, check=False)
+    return Design(
+        drive, rec, notch, loops, vetting, robustness=None, warnings=(), failures=(),
+        control_chart=chart,
+    )  # fmt: skip
 
 
 def figure_of(drive: Drive, failure: Failure) -> float | None:
@@ -302,10 +308,8 @@ def figure_of(drive: Drive, failure: Failure) -> float | None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # an ill-conditioned trial design is no fix to advise
         try:
-            if failure.kind == "chart":  # the chart's own draws, sampled as the build does
-                design = design_drive(drive, robustness_points=3, chart_stability="sampled")
-            elif failure.kind in ("loop", "nyquist", "sampled"):  # the filters and loops only
-                design = _filters_and_loops(drive, multimass=_on_multimass(failure))
+            if failure.kind in ("loop", "nyquist", "sampled", "chart"):
+                design = _trial_design(drive, failure)
             else:
                 design = design_drive(drive, **_QUICK)
             if failure.kind in ("sampled", "chart"):
