@@ -34,6 +34,7 @@ import json
 import os
 import shutil
 import signal
+import sys
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import ExitStack, contextmanager
@@ -419,12 +420,25 @@ def _parent_locked(parent: Path) -> Iterator[None]:
     """Hold an exclusive ``flock`` on ``parent`` while a tree is swapped in beside it.
 
     Two runs writing the same ``-o`` folder at once then take turns (the later
-    one's tree wins, whole); the lock is on the directory itself, so no lock
-    file is left behind, and the kernel drops it when a killed run's fd closes.
+    one's tree wins, whole), the waiting one saying on stderr which pid holds
+    the folder (from the holder's scratch folder name); the lock is on the
+    directory itself, so no lock file is left behind, and the kernel drops it
+    when a killed run's fd closes.
     """
     fd = os.open(parent, os.O_RDONLY | os.O_DIRECTORY)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:  # another run holds it: say whom we wait for, then wait
+            held = swap.writers(parent)
+            who = ", ".join(f"pid {pid} (writing {parent / name})" for pid, name in held)
+            print(
+                f"recgen: waiting for {who or 'another run writing ' + str(parent)} "
+                "to finish: one writer per folder at a time",
+                file=sys.stderr,
+                flush=True,
+            )
+            fcntl.flock(fd, fcntl.LOCK_EX)
         yield
     finally:
         os.close(fd)

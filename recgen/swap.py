@@ -26,7 +26,15 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["exchange", "recover", "alive", "scratch_prefix", "sweep_scratch", "scratch_errors"]
+__all__ = [
+    "exchange",
+    "recover",
+    "alive",
+    "scratch_prefix",
+    "sweep_scratch",
+    "scratch_errors",
+    "writers",
+]
 
 _AT_FDCWD = -100
 _RENAME_EXCHANGE = 2
@@ -116,6 +124,25 @@ def recover(target: Path) -> None:
                 break
     for path, _ in found:
         shutil.rmtree(path, ignore_errors=True)
+
+
+def writers(parent: Path) -> list[tuple[int, str]]:
+    """(pid, tree name) of the live runs writing a tree into ``parent`` (not this one).
+
+    Read from their scratch folders' names (``.<name>.tmp-<pid>-*``), so a
+    run waiting for the folder's lock can say whom it waits for.
+    """
+    pattern = re.compile(r"\.(?P<name>.+)\.(?:tmp|old)-(?P<pid>\d+)-[a-z0-9_]+")
+    out = set()
+    try:
+        entries = list(parent.iterdir())
+    except OSError:
+        return []
+    for entry in entries:
+        match = pattern.fullmatch(entry.name)
+        if match and int(match["pid"]) != os.getpid() and alive(int(match["pid"])):
+            out.add((int(match["pid"]), match["name"]))
+    return sorted(out)
 
 
 def sweep_scratch(root: Path, kind: str) -> None:

@@ -101,3 +101,59 @@ def test_rejects_escaping_names(tmp_path):
     with pytest.raises(ValueError):
         write_tree(tmp_path / "lab", {"../x": "1"})
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_second_writer_waits_naming_the_holders_pid(tmp_path, capsys, monkeypatch):
+    """A run that finds the folder locked says which pid holds it, waits, then writes whole."""
+    import subprocess
+    import sys
+    import textwrap
+    import threading
+
+    from recgen import swap
+
+    target = tmp_path / "out" / "lab"
+    target.parent.mkdir()
+    # the holder: another process that locks the folder beside its scratch tree, as
+    # write_tree does, and lets go when told to (after the waiting run has asked who)
+    holder = textwrap.dedent(
+        f"""
+        import fcntl, os, sys
+        parent = {str(target.parent)!r}
+        os.mkdir(os.path.join(parent, f".lab.tmp-{{os.getpid()}}-abc123"))
+        fd = os.open(parent, os.O_RDONLY | os.O_DIRECTORY)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        print("locked", flush=True)
+        sys.stdin.readline()
+        """
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", holder], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    asked = threading.Event()
+    writers = swap.writers
+
+    def asking(parent):
+        found = writers(parent)
+        asked.set()
+        return found
+
+    monkeypatch.setattr(swap, "writers", asking)
+
+    def release():
+        asked.wait(timeout=60)
+        proc.stdin.write("\n")
+        proc.stdin.flush()
+
+    try:
+        assert proc.stdout.readline() == "locked\n"
+        threading.Thread(target=release, daemon=True).start()
+        write_tree(target, {"manifest.json": _manifest("new", ("a.txt",)), "a.txt": "x"})
+    finally:
+        proc.wait(timeout=60)
+    assert asked.is_set()
+    err = capsys.readouterr().err
+    assert f"recgen: waiting for pid {proc.pid} (writing {target.parent / 'lab'})" in err
+    assert (target / "a.txt").read_text() == "x"
+    write_tree(target, {"manifest.json": _manifest("again")})  # the holder is gone now:
+    assert sorted(p.name for p in target.parent.iterdir()) == ["lab"]  # its scratch swept
