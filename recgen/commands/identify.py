@@ -166,7 +166,12 @@ def run(args: argparse.Namespace) -> int:
     from recgen.identify.traces import read_trace, torque_hold
 
     trace_path = Path(args.trace)
-    closed = load_drive(args.closed_loop) if args.closed_loop else None
+    closed = None
+    if args.closed_loop:
+        try:
+            closed = load_drive(args.closed_loop)
+        except InputError as exc:  # say which of the two paths it is
+            raise InputError(f"--closed-loop {exc}") from None
     bases = {}
     if closed is not None:
         bases = {"torque_base": closed.torque_base, "speed_base": closed.speed_base}
