@@ -15,6 +15,7 @@ from recgen.errors import InputError
 __all__ = [
     "ROLES",
     "VARIANTS",
+    "CMSIS_VARIANTS",
     "MAX_NAME_LENGTH",
     "RUNTIME_ABI",
     "c_identifier_problem",
@@ -25,6 +26,8 @@ __all__ = [
 ROLES = ("rec", "notch")
 #: Number formats a filter is emitted in, in canonical order.
 VARIANTS = ("f64", "f32", "q31", "q15")
+#: Coefficients for CMSIS-DSP's own biquad kernels (recgen.cmsis): opt-in, not part of "all".
+CMSIS_VARIANTS = ("cmsis_q31", "cmsis_q15", "cmsis_f32")
 #: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error);
 #: part of every coefficient table's CRC header word.
 RUNTIME_ABI = 5

@@ -1,0 +1,30 @@
+"""CMSIS-DSP output: recgen's filters as coefficients for CMSIS-DSP's own biquad kernels.
+
+Variants ``cmsis_q31``, ``cmsis_q15``, ``cmsis_f32`` (opt-in: ``--variant``;
+``all`` stays recgen's four). The narrow interface a number-format registry
+(issue 22) would plug in:
+
+- :func:`realise` (cascade -> :class:`CmsisFilter`: words, postShift, scales, proof),
+- :func:`recgen.cmsis.arith.run` (the exact model of the kernel's words),
+- :func:`emit_cmsis_variant` (Build -> the folder's files),
+- :func:`error_figures` (the sheet's error beside recgen's own kernel).
+
+docs/cmsis.md is the user's page.
+"""
+
+from recgen.cmsis.accuracy import error_figures
+from recgen.cmsis.emit import cmsis_entry, cmsis_name, emit_cmsis_variant, render_cmsis
+from recgen.cmsis.realise import CMSIS_VARIANTS, KERNELS, CmsisFilter, CmsisKernel, realise
+
+__all__ = [
+    "CMSIS_VARIANTS",
+    "KERNELS",
+    "CmsisFilter",
+    "CmsisKernel",
+    "realise",
+    "cmsis_entry",
+    "cmsis_name",
+    "emit_cmsis_variant",
+    "render_cmsis",
+    "error_figures",
+]
