@@ -32,7 +32,7 @@ import numpy as np
 
 from recgen import __version__
 from recgen.errors import InputError
-from recgen.names import VARIANTS, c_identifier_problem
+from recgen.names import CMSIS_VARIANTS, VARIANTS, c_identifier_problem
 
 __all__ = [
     "MANIFEST",
@@ -117,6 +117,68 @@ _FILTER = {
         "quantisation": {"type": "object", "description": "designed vs quantised roots"},
     },
 }
+_WORDS = {"type": "array", "items": {"type": "number"}, "minItems": 5}
+_CMSIS = {
+    "type": "object",
+    "description": "the filter as CMSIS-DSP coefficients (recgen.cmsis, docs/cmsis.md)",
+    "required": [
+        "kernel", "num_stages", "post_shift", "coefficients", "input_scale", "output_scale",
+    ],
+    "additionalProperties": False,
+    "properties": {
+        "kernel": {
+            "enum": [
+                "arm_biquad_cascade_df1_q31", "arm_biquad_cascade_df1_q15",
+                "arm_biquad_cascade_df1_f32",
+            ],
+            "description": "the CMSIS-DSP function the words are for",
+        },
+        "instance": {"type": "string", "description": "its instance type"},
+        "num_stages": {"type": "integer", "minimum": 1},
+        "post_shift": {"type": "integer", "minimum": 0, "description": "0 for f32"},
+        "coefficients": {
+            **_WORDS,
+            "description": "pCoeffs in CMSIS's order and sign: b0 b1 b2 a1 a2 per stage "
+            "(a added in the recursion; q15: b0 0 b1 b2 a1 a2); integer words, or float32 "
+            "values",
+        },
+        "input_scale": {
+            "type": "number", "exclusiveMinimum": 0,
+            "description": "pu of an input sample value 1.0 (q31: word 2^31, q15: 2^15, f32: 1.0)",
+        },
+        "output_scale": {
+            "type": "number", "exclusiveMinimum": 0,
+            "description": "pu of an output sample value 1.0",
+        },
+        "output_shift": {
+            "type": "integer", "minimum": 0,
+            "description": "output_scale = output_full_scale_pu * 2^output_shift (fixed point)",
+        },
+        "proof": {
+            "type": "array",
+            "description": "per stage: bounds (words) of its output and its int64 accumulator",
+        },
+        "headroom_bits": {**_NUMBER_OR_NULL, "description": "smallest margin of the proof"},
+        "model": {"type": "string", "description": "the kernel paths the words are proved for"},
+    },
+}  # fmt: skip
+_CMSIS_FILTER = {
+    "type": "object",
+    "description": "one filter of a CMSIS-DSP folder (variant cmsis_*): its wrapper and words",
+    "required": [
+        "name", "role", "header", "source", "sample_time_s", "input_full_scale_pu",
+        "output_full_scale_pu", "discrete", "cmsis",
+    ],
+    "additionalProperties": False,
+    "properties": {
+        key: _FILTER["properties"][key]
+        for key in (
+            "name", "role", "header", "source", "sample_time_s", "input_full_scale_pu",
+            "output_full_scale_pu", "output_clamp_pu", "continuous", "discrete",
+        )
+    }
+    | {"cmsis": _CMSIS},
+}  # fmt: skip
 #: The JSON Schema of ``manifest.json`` (draft 2020-12), published as docs/manifest.schema.json.
 JSON_SCHEMA: dict = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -142,8 +204,8 @@ JSON_SCHEMA: dict = {
         "recgen_version": {"type": "string", "pattern": r"^\d+(\.\d+)*"},
         "design_sha256": {**_SHA256, "description": "the drive's identity (values, no path)"},
         "drive": {"type": "string"},
-        "variant": {"enum": list(VARIANTS)},
-        "filters": {"type": "array", "minItems": 1, "items": _FILTER},
+        "variant": {"enum": list(VARIANTS + CMSIS_VARIANTS)},
+        "filters": {"type": "array", "minItems": 1, "items": {"anyOf": [_FILTER, _CMSIS_FILTER]}},
         "runtime": {"type": "array", "items": _FILE},
         "runtime_sources": {"type": "array", "items": _FILE},
         "files": {
@@ -448,6 +510,12 @@ def _problem_and_record(
     if problem is not None:
         return problem, None
     variant = manifest.get("variant")
+    if variant in CMSIS_VARIANTS:
+        return (
+            f"variant = {variant!r} is a CMSIS-DSP coefficient folder: recgen verify compiles "
+            "recgen's own kernels; CMSIS-DSP's words are checked by recgen's tests against the "
+            "cmsisdsp wheel and on the emulated Cortex-M4F (docs/cmsis.md)"
+        ), None
     if variant not in VARIANTS:
         return f"variant = {variant!r} is unknown (expected one of {', '.join(VARIANTS)})", None
     filters = manifest["filters"]

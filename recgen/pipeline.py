@@ -28,7 +28,7 @@ from recgen import __version__
 from recgen.drive import Drive, drive_sha256
 from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
-from recgen.names import ROLES, VARIANTS
+from recgen.names import CMSIS_VARIANTS, ROLES, VARIANTS
 from recgen.record import Build, FilterRecord
 
 __all__ = [
@@ -50,13 +50,17 @@ __all__ = [
 NORM = "l1"
 
 
-def parse_variants(values: list[str] | None) -> tuple[str, ...]:
+def parse_variants(values: list[str] | None, *, cmsis: bool = False) -> tuple[str, ...]:
     """``--variant`` values (repeatable, ``all``, comma lists) -> variants in canonical order.
 
     Parameters
     ----------
     values : list of str or None
         The ``--variant`` arguments as given.
+    cmsis : bool, optional
+        Also accept the CMSIS-DSP variants (``cmsis_q31``, ``cmsis_q15``,
+        ``cmsis_f32``, or ``cmsis`` for the three; ``recgen generate`` and
+        ``recgen build``); ``all`` never includes them.
 
     Returns
     -------
@@ -70,19 +74,23 @@ def parse_variants(values: list[str] | None) -> tuple[str, ...]:
     """
     if not values:
         raise InputError("--variant is required: give f64, f32, q31, q15 or all (repeatable)")
+    known = VARIANTS + CMSIS_VARIANTS if cmsis else VARIANTS
     chosen: set[str] = set()
     for value in values:
         for v in value.split(","):
             v = v.strip().lower()
             if v == "all":
                 chosen.update(VARIANTS)
-            elif v in VARIANTS:
+            elif cmsis and v == "cmsis":
+                chosen.update(CMSIS_VARIANTS)
+            elif v in known:
                 chosen.add(v)
             else:
+                extra = ", cmsis_q31, cmsis_q15, cmsis_f32, cmsis" if cmsis else ""
                 raise InputError(
-                    f"--variant {v!r} is unknown: use one of {', '.join(VARIANTS)} or all"
+                    f"--variant {v!r} is unknown: use one of {', '.join(VARIANTS)}{extra} or all"
                 )
-    return tuple(v for v in VARIANTS if v in chosen)
+    return tuple(v for v in known if v in chosen)
 
 
 def design_sha256(drive: Drive) -> str:
@@ -223,7 +231,7 @@ def make_build(
         rec = design_rec_as_configured(drive) if "rec" in roles else None
         notch = design_notch(drive) if "notch" in roles else None
     designed = {"rec": rec, "notch": notch}
-    implement_variants = VARIANTS if vet else variants
+    implement_variants = VARIANTS if vet else tuple(v for v in variants if v in VARIANTS)
     filters = tuple(
         _filter_record(drive, role, designed[role].filter, implement_variants)
         for role in ROLES
@@ -346,11 +354,19 @@ def emit_files(build: Build, *, test_vectors: bool = False) -> dict[str, str]:
     DesignError
         A variant that cannot be emitted (see :func:`emit_variant`).
     """
+
+    def one(v: str) -> dict[str, str]:
+        if v in CMSIS_VARIANTS:  # CMSIS-DSP's kernels: no golden vectors (docs/cmsis.md)
+            from recgen.cmsis import emit_cmsis_variant
+
+            return emit_cmsis_variant(build, v, __version__)
+        return emit_variant(build, v, test_vectors=test_vectors)
+
     if len(build.variants) == 1:
-        return emit_variant(build, build.variants[0], test_vectors=test_vectors)
+        return one(build.variants[0])
     out = {}
     for v in build.variants:
-        for name, text in emit_variant(build, v, test_vectors=test_vectors).items():
+        for name, text in one(v).items():
             out[f"{v}/{name}"] = text
     return out
 

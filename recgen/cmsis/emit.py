@@ -39,7 +39,7 @@ def _word_literal(value, cf: CmsisFilter) -> str:
 
 
 def _pu_text(value: float) -> str:
-    return f"{value:.17g}"
+    return repr(float(value))
 
 
 def render_cmsis(cf: CmsisFilter, recgen_version: str, design_sha256: str) -> dict[str, str]:
@@ -52,7 +52,8 @@ def render_cmsis(cf: CmsisFilter, recgen_version: str, design_sha256: str) -> di
     fixed = k.bits > 0
     note = ""
     if fixed and cf.output_shift:
-        note = f" (recgen's output full scale {_pu_text(cf.output_full_scale)} pu times 2^{cf.output_shift})"
+        ofs = _pu_text(cf.output_full_scale)
+        note = f" (recgen's output full scale {ofs} pu times 2^{cf.output_shift})"
     ctx = dict(
         name=name,
         NAME=name.upper(),
@@ -71,7 +72,7 @@ def render_cmsis(cf: CmsisFilter, recgen_version: str, design_sha256: str) -> di
         input_scale_text=_pu_text(cf.input_scale),
         output_scale_text=_pu_text(cf.output_scale),
         output_note=note,
-        clamp_text=_pu_text(cf.output_clamp) if cf.output_clamp is not None else "",
+        clamp_text=repr(cf.output_clamp) if cf.output_clamp is not None else "",
         sample_time_literal=c_literal(cf.sample_time, "double"),
         num_stages=cf.num_stages,
         post_shift=cf.post_shift,

@@ -101,7 +101,7 @@ class CmsisFilter:
 
 
 def _rows(cascade, kernel: CmsisKernel) -> tuple[np.ndarray, float]:
-    """Sections ``[b0 b1 b2 1 a1 a2]`` from the CMSIS input to the last node, and the output gain."""
+    """Sections ``[b0 b1 b2 1 a1 a2]`` from the CMSIS input to the last node; the output gain."""
     rows = cascade.rows()
     g = cascade.output_gain()
     if kernel.bits == 0:  # float32: pu in, pu out, like recgen's f32

@@ -35,7 +35,7 @@ from recgen import swap
 from recgen.atomic import BUILD_MARKER, check_target
 from recgen.commands.common import load_drive
 from recgen.commands.verify import add_core_argument, add_core_results, core_option
-from recgen.errors import EXIT_DESIGN, EXIT_OK, DesignError
+from recgen.errors import EXIT_DESIGN, EXIT_OK, DesignError, InputError
 from recgen.progress import Progress, add_quiet_argument
 
 __all__ = ["register", "run", "build_drive", "BuiltDrive", "Progress", "BUILD_MARKER"]
@@ -77,7 +77,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--variant",
         action="append",
         metavar="V",
-        help="f64, f32, q31, q15 or all (repeatable; default: all four)",
+        help="f64, f32, q31, q15 or all (repeatable; default: all four); add cmsis_q31, "
+        "cmsis_q15, cmsis_f32 or cmsis for CMSIS-DSP coefficient folders (docs/cmsis.md)",
     )
     p.add_argument(
         "--compare",
@@ -297,7 +298,8 @@ def run(args: argparse.Namespace) -> int:
     from recgen.pipeline import parse_variants
     from recgen.verify.build import usable_compilers
 
-    variants = parse_variants(args.variant or ["all"])
+    variants = parse_variants(args.variant or ["all"], cmsis=True)
+    _check_own_variant(variants)
     usable_compilers(("gcc", "clang"))  # no compiler: exit 2 now, not a FAIL sheet later
     cores = core_option(args)
     if args.output is not None:
@@ -311,6 +313,43 @@ def run(args: argparse.Namespace) -> int:
         quiet=getattr(args, "quiet", False),
     )
     return _say_outcome(args, built.record, built.path, len(built.files), built.warnings)
+
+
+def _cmsis_rows(build, variants: tuple[str, ...]) -> tuple[dict[str, str], ...]:
+    """The sheet's CMSIS table: each CMSIS variant's error beside recgen's own kernel."""
+    if not variants:
+        return ()
+    from recgen.sheet.cmsis import cmsis_rows
+
+    return cmsis_rows(build, variants)
+
+
+def _check_own_variant(variants: tuple[str, ...]) -> None:
+    """CMSIS variants ride along recgen's own: build verifies and compares against them."""
+    from recgen.names import VARIANTS
+
+    if not any(v in VARIANTS for v in variants):
+        raise InputError(
+            f"--variant {','.join(variants)}: recgen build verifies recgen's own kernels and "
+            "shows the CMSIS-DSP variants beside them: add q31, q15, f32, f64 or all "
+            "(recgen generate --variant cmsis_q31 writes a CMSIS folder alone)"
+        )
+
+
+def _cmsis(build, variants, failures: list[str]) -> dict[str, dict[str, str]]:
+    """{variant: {file: text}} of the CMSIS-DSP variants asked for (recgen.cmsis)."""
+    from recgen import __version__
+    from recgen.cmsis import emit_cmsis_variant
+    from recgen.names import CMSIS_VARIANTS
+
+    out = {}
+    for v in variants:
+        if v in CMSIS_VARIANTS:
+            try:
+                out[v] = emit_cmsis_variant(build, v, __version__)
+            except DesignError as exc:
+                failures.append(f"generate {v}: {exc}")
+    return out
 
 
 def build_for_fleet(config: str, output: str, variants, cores, compare: bool) -> dict:
@@ -360,8 +399,11 @@ def build_drive(
             from recgen.advise import advise_error
 
             raise advise_error(drive, exc) from None
+    from recgen.names import VARIANTS
+
+    own_variants = tuple(v for v in variants if v in VARIANTS)  # the CMSIS ones ride along
     with progress.stage("discretise, quantise and vet what runs"):
-        build = make_build(drive, variants, design=design)  # the one record of this run
+        build = make_build(drive, own_variants, design=design)  # the one record of this run
         if compare or drive.rec.design == "discrete":
             build = _with_comparison(build)
     design = build.design
@@ -375,7 +417,8 @@ def build_drive(
             design = dataclasses.replace(design, failures=advise(drive, design.failures))
     failures = list(design.failures)
     with progress.stage(f"generate C ({', '.join(variants)})"):
-        variant_files = _generate(build, variants, failures)
+        variant_files = _generate(build, own_variants, failures)
+        cmsis_files = _cmsis(build, variants, failures)
     report = None
     reason = ""
     with progress.stage("compile and verify the C"):
@@ -413,6 +456,7 @@ def build_drive(
             failures=tuple(failures),
             warnings=tuple(design.warnings) + build.warnings + tuple(simulation.findings),
             simulation=simulation,
+            cmsis=_cmsis_rows(build, tuple(cmsis_files)),
         )
         files = sheet_files(inputs)
     with progress.stage("write the output folder"):
@@ -420,7 +464,7 @@ def build_drive(
         from recgen.simulate.outputs import simulation_json
         from recgen.verify.report import to_json
 
-        for v, vf in variant_files.items():
+        for v, vf in (variant_files | cmsis_files).items():
             for name, text in vf.items():
                 files[f"{v}/{name}"] = text
         from recgen.fmu import build_fmus  # fmu/fmi2/, fmu/fmi3/: source FMUs (docs/fmu.md)

@@ -28,7 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--variant",
         action="append",
         metavar="V",
-        help="f64, f32, q31, q15 or all (repeatable; required)",
+        help="f64, f32, q31, q15 or all; cmsis_q31, cmsis_q15, cmsis_f32 or cmsis for "
+        "CMSIS-DSP's kernels (docs/cmsis.md) (repeatable; required)",
     )
     p.add_argument(
         "-o",
@@ -52,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from recgen.atomic import check_target, write_tree
     from recgen.pipeline import default_output_dir, emit_files, make_build, parse_variants
 
-    variants = parse_variants(args.variant)
+    variants = parse_variants(args.variant, cmsis=True)
     progress = Progress(total=3, command="generate", quiet=getattr(args, "quiet", False))
     with progress.stage("load and validate the drive"):
         drive = load_drive(args.config)

@@ -75,6 +75,8 @@ class SheetInputs:
     design: object | None = None
     #: recgen.simulate.verdict.BuildSimulation: the "Time simulation" section (None: none)
     simulation: object | None = None
+    #: recgen.sheet.cmsis rows: the CMSIS-DSP variants' error beside recgen's (empty: none)
+    cmsis: tuple = ()
 
     @classmethod
     def of(cls, build, **fields) -> SheetInputs:
@@ -287,6 +289,7 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
         "verification": ctx.verification_context(inputs.verification, inputs.verification_reason),
         "simulation": simulation_context(inputs.simulation),
     }
+    context["cmsis"] = list(inputs.cmsis)  # CMSIS-DSP variants beside recgen's (sheet_cmsis.*)
     context["vendor"] = vendor_context(inputs.filters)  # drive parameter sets (recgen.vendor)
     context["technician"] = technician_context(context)  # summary page and sign-off block
     return context, tables
