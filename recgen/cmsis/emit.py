@@ -1,4 +1,4 @@
-"""A CMSIS-DSP variant folder: ``<prefix>_cmsis.{h,c}`` per filter and ``manifest.json``.
+"""A CMSIS-DSP variant folder: ``<prefix>_cmsis_<kind>.{h,c}`` per filter and ``manifest.json``.
 
 The C declares the kernel's instance, the coefficient array (CMSIS's order
 and sign, :mod:`recgen.cmsis.realise`) and the state, and wraps the init and
@@ -27,9 +27,12 @@ _ROLE_TEXT = {"rec": "Resonance compensator (REC)", "notch": "Notch filter"}
 _OWN = {"cmsis_q31": "q31", "cmsis_q15": "q15", "cmsis_f32": "f32"}
 
 
-def cmsis_name(prefix: str) -> str:
-    """C name (file stem and symbol prefix) of a filter's CMSIS wrapper: ``<prefix>_cmsis``."""
-    return f"{prefix}_cmsis"
+def cmsis_name(prefix: str, variant: str) -> str:
+    """C name (file stem, symbol prefix) of a filter's wrapper: ``<prefix>_cmsis_q31`` etc.
+
+    The variant is in the name, so one firmware can link two CMSIS variants.
+    """
+    return f"{prefix}_{variant}"
 
 
 def _word_literal(value, cf: CmsisFilter) -> str:
@@ -44,7 +47,7 @@ def _pu_text(value: float) -> str:
 
 def render_cmsis(cf: CmsisFilter, recgen_version: str, design_sha256: str) -> dict[str, str]:
     """``{<name>.h, <name>.c}`` of one realised filter."""
-    name = cmsis_name(cf.prefix)
+    name = cmsis_name(cf.prefix, cf.variant)
     k = cf.kernel
     per = k.stage_words
     words = np.asarray(cf.coefficients, dtype=object).reshape(cf.num_stages, per)
@@ -117,7 +120,7 @@ def realise_build(build, variant: str) -> list[tuple[object, CmsisFilter]]:
 
 
 def _filter_entry(fr, cf: CmsisFilter) -> dict:
-    name = cmsis_name(fr.prefix)
+    name = cmsis_name(fr.prefix, cf.variant)
     cfl, df = fr.continuous, fr.discrete
     return {
         "name": fr.prefix,

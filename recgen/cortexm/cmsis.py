@@ -145,12 +145,14 @@ def find_sdist() -> Path | None:
     return found[-1] if found else None
 
 
-def extract_sources(sdist: Path, dest: Path) -> Path:
+def extract_sources(sdist: Path, dest: Path, extra: tuple[str, ...] = ()) -> Path:
     """Unpack the headers and the biquad sources of ``sdist`` into ``dest``; returns the root.
 
+    ``extra``: further file names of ``Source/FilteringFunctions`` to unpack.
     The stand-in ``cmsis_compiler.h`` is written into ``Include/``.
     """
     wanted = {k.source for k in KERNELS.values()} | {k.init_source for k in KERNELS.values()}
+    wanted |= set(extra)
     with tarfile.open(sdist) as tar:
         members = []
         for m in tar.getmembers():
