@@ -23,7 +23,11 @@ from pathlib import Path
 from recgen.errors import InputError
 from recgen.fixedpoint.formats import OUTPUT_WORDS, SECTION_WORDS, table_crc32
 from recgen.manifest import manifest_problem
-from recgen.names import VARIANTS as _VARIANTS
+from recgen.names import CMSIS_VARIANTS
+from recgen.names import VARIANTS as _OWN_VARIANTS
+
+#: Every variant folder check compares: recgen's own, then the CMSIS-DSP ones (recgen.cmsis).
+_VARIANTS = _OWN_VARIANTS + CMSIS_VARIANTS
 
 __all__ = ["Drift", "check_folder", "committed_layout", "MAX_DIFF_LINES"]
 
@@ -70,9 +74,11 @@ def _read_manifest(path: Path) -> dict:
         ) from None
     if not isinstance(data, dict) or data.get("variant") not in _VARIANTS:
         raise InputError(
-            f"{path} names no variant (f64, f32, q31, q15): "
+            f"{path} names no variant (f64, f32, q31, q15, cmsis_*): "
             "pass a folder written by recgen generate"
         )
+    if data["variant"] in CMSIS_VARIANTS:  # no Implementation to read: files and words only
+        return data
     # the shape verify relies on too (an older recgen's folder is drift, not bad input)
     problem = manifest_problem(path.parent, data, versions=False)
     if problem is not None:
@@ -124,6 +130,22 @@ def _words(impl: dict) -> dict[str, object]:
     for key in ("output_gain", "output_shift", "clamp_word"):
         if impl.get(key) is not None:
             out[f"out.{key}"] = impl[key]
+    return out
+
+
+def _cmsis_words(entry: dict) -> dict[str, object]:
+    """A CMSIS folder's filter words by ``s<k>.<name>`` (q15: ``pad`` is the 0 after b0)."""
+    c = entry.get("cmsis")
+    if not isinstance(c, dict) or not isinstance(c.get("coefficients"), list):
+        return {}
+    words, stages = c["coefficients"], c.get("num_stages")
+    if not isinstance(stages, int) or stages < 1 or len(words) % stages:
+        return {"cmsis.coefficients": words}
+    per = len(words) // stages
+    names = ("b0", "pad", "b1", "b2", "a1", "a2") if per == 6 else ("b0", "b1", "b2", "a1", "a2")
+    out: dict[str, object] = {"cmsis.post_shift": c.get("post_shift")}
+    for i, w in enumerate(words):
+        out[f"s{i // per}.{names[i % per] if per in (5, 6) else i % per}"] = w
     return out
 
 
@@ -261,8 +283,8 @@ def _compare_manifests(
                     "manifest": _hex(o.get("crc32")),
                 }
             )
-        ow = _words(o.get("implementation") or {})
-        nw = _words(n.get("implementation") or {})
+        ow = _words(o.get("implementation") or {}) | _cmsis_words(o)
+        nw = _words(n.get("implementation") or {}) | _cmsis_words(n)
         for key in sorted(set(ow) | set(nw)):
             section, _, coeff = key.partition(".")
             if (section, coeff) in slots:  # the C-table comparison looked at it

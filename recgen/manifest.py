@@ -45,6 +45,8 @@ __all__ = [
     "manifest_text",
     "load_manifest",
     "read_manifest",
+    "is_cmsis_manifest",
+    "is_cmsis_folder",
     "manifest_from_text",
     "manifest_problem",
     "version_tuple",
@@ -512,9 +514,10 @@ def _problem_and_record(
     variant = manifest.get("variant")
     if variant in CMSIS_VARIANTS:
         return (
-            f"variant = {variant!r} is a CMSIS-DSP coefficient folder: recgen verify compiles "
-            "recgen's own kernels; CMSIS-DSP's words are checked by recgen's tests against the "
-            "cmsisdsp wheel and on the emulated Cortex-M4F (docs/cmsis.md)"
+            f"variant = {variant!r} is a CMSIS-DSP coefficient folder, which recgen verify "
+            "does not compile (it needs CMSIS-DSP): its words are checked by recgen's tests "
+            "against the cmsisdsp wheel and on the emulated Cortex-M4F (docs/cmsis.md); "
+            "verify recgen's own variant folders beside it"
         ), None
     if variant not in VARIANTS:
         return f"variant = {variant!r} is unknown (expected one of {', '.join(VARIANTS)})", None
@@ -587,8 +590,22 @@ def read_manifest(folder: Path) -> tuple[dict, Manifest]:
     raw = _parse(path)
     problem, record = _problem_and_record(Path(folder), raw)
     if problem is not None:
-        raise InputError(f"{path}: {problem}: {_FIX}")
+        fix = "" if is_cmsis_manifest(raw) else f": {_FIX}"  # a CMSIS folder is no mistake
+        raise InputError(f"{path}: {problem}{fix}")
     return raw, record
+
+
+def is_cmsis_manifest(manifest: Any) -> bool:
+    """Whether a parsed manifest is a CMSIS-DSP folder's (variant ``cmsis_*``, recgen.cmsis)."""
+    return isinstance(manifest, dict) and manifest.get("variant") in CMSIS_VARIANTS
+
+
+def is_cmsis_folder(folder: Path) -> bool:
+    """Whether ``folder/manifest.json`` is a CMSIS-DSP folder's (unreadable: False)."""
+    try:
+        return is_cmsis_manifest(json.loads((Path(folder) / MANIFEST).read_text("utf-8")))
+    except (OSError, ValueError):
+        return False
 
 
 def manifest_from_text(text: str, where: str = MANIFEST) -> Manifest:

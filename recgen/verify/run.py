@@ -62,7 +62,7 @@ from pathlib import Path
 from recgen import swap
 from recgen.atomic import path_errors
 from recgen.errors import InputError
-from recgen.manifest import MANIFEST, Manifest, ManifestFilter, read_manifest
+from recgen.manifest import MANIFEST, Manifest, ManifestFilter, is_cmsis_folder, read_manifest
 from recgen.verify import filter_checks as fc
 from recgen.verify.build import (
     BuildError,
@@ -132,7 +132,10 @@ def _find_variant_dirs(root: Path) -> list[VariantDir]:
         dirs = [root]
     else:
         try:
-            dirs = sorted(d for d in root.iterdir() if (d / MANIFEST).exists())
+            # a build's CMSIS-DSP folders (recgen.cmsis) need CMSIS-DSP: not compiled here
+            dirs = sorted(
+                d for d in root.iterdir() if (d / MANIFEST).exists() and not is_cmsis_folder(d)
+            )
         except OSError as exc:
             raise InputError(f"{root}: cannot list it ({exc.strerror})") from None
     if not dirs:
