@@ -285,3 +285,32 @@ def test_cmsis_sources_on_the_m4f_give_the_model_words(realised, sources, tmp_pa
         x = _inputs(cf, n=400)[0]
         model = arith.run(cf.kernel.function, np.asarray(cf.coefficients), cf.post_shift, x)
         assert np.array_equal(outputs[key].view(np.uint8), model.view(np.uint8)), key
+
+
+def test_variant_parsing_keeps_cmsis_opt_in():
+    from recgen.errors import InputError
+    from recgen.pipeline import parse_variants
+
+    assert parse_variants(["all"], cmsis=True) == ("f64", "f32", "q31", "q15")
+    assert parse_variants(["q31,cmsis"], cmsis=True) == ("q31", *CMSIS_VARIANTS)
+    with pytest.raises(InputError, match="cmsis_q31"):
+        parse_variants(["cmsis_q31"])  # commands that run recgen's kernels refuse it
+
+
+def test_build_needs_one_of_recgens_own_variants(tmp_path, capsys):
+    from recgen.cli import main
+
+    assert main(["build", "--variant", "cmsis", "-o", str(tmp_path / "out"), "-q"]) == 2
+    assert "add q31, q15, f32, f64 or all" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_generate_writes_a_cmsis_folder_verify_names_it(tmp_path, capsys):
+    from recgen.cli import main
+
+    out = tmp_path / "g"
+    assert main(["generate", "--variant", "cmsis_q31", "-o", str(out), "-q"]) == 0
+    assert (out / "lab_15hp_rec_cmsis_q31.c").is_file()
+    capsys.readouterr()
+    assert main(["verify", str(out)]) == 2
+    assert "CMSIS-DSP coefficient folder" in capsys.readouterr().err
