@@ -37,6 +37,7 @@ __all__ = [
     "Build",
     "FilterRecord",
     "parse_variants",
+    "require_own_variant",
     "design_sha256",
     "discretise",
     "make_build",
@@ -91,6 +92,36 @@ def parse_variants(values: list[str] | None, *, cmsis: bool = False) -> tuple[st
                     f"--variant {v!r} is unknown: use one of {', '.join(VARIANTS)}{extra} or all"
                 )
     return tuple(v for v in known if v in chosen)
+
+
+def require_own_variant(variants: tuple[str, ...]) -> tuple[str, ...]:
+    """``variants`` when one of recgen's own is among them (``recgen build``, a fleet).
+
+    The CMSIS-DSP variants ride along: a build verifies recgen's kernels and
+    shows the CMSIS errors beside them.
+
+    Parameters
+    ----------
+    variants : tuple of str
+        From :func:`parse_variants`.
+
+    Returns
+    -------
+    tuple of str
+        The same variants.
+
+    Raises
+    ------
+    InputError
+        Only CMSIS variants were given.
+    """
+    if not any(v in VARIANTS for v in variants):
+        raise InputError(
+            f"--variant {','.join(variants)}: recgen build verifies recgen's own kernels and "
+            "shows the CMSIS-DSP variants beside them: add q31, q15, f32, f64 or all "
+            "(recgen generate --variant cmsis_q31 writes a CMSIS folder alone)"
+        )
+    return variants
 
 
 def design_sha256(drive: Drive) -> str:

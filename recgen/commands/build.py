@@ -35,7 +35,7 @@ from recgen import swap
 from recgen.atomic import BUILD_MARKER, check_target
 from recgen.commands.common import load_drive
 from recgen.commands.verify import add_core_argument, add_core_results, core_option
-from recgen.errors import EXIT_DESIGN, EXIT_OK, DesignError, InputError
+from recgen.errors import EXIT_DESIGN, EXIT_OK, DesignError
 from recgen.progress import Progress, add_quiet_argument
 
 __all__ = ["register", "run", "build_drive", "BuiltDrive", "Progress", "BUILD_MARKER"]
@@ -295,11 +295,10 @@ def run(args: argparse.Namespace) -> int:
         from recgen.commands.fleet import run_fleet
 
         return run_fleet(args, configs, build_for_fleet)
-    from recgen.pipeline import parse_variants
+    from recgen.pipeline import parse_variants, require_own_variant
     from recgen.verify.build import usable_compilers
 
-    variants = parse_variants(args.variant or ["all"], cmsis=True)
-    _check_own_variant(variants)
+    variants = require_own_variant(parse_variants(args.variant or ["all"], cmsis=True))
     usable_compilers(("gcc", "clang"))  # no compiler: exit 2 now, not a FAIL sheet later
     cores = core_option(args)
     if args.output is not None:
@@ -322,18 +321,6 @@ def _cmsis_rows(build, variants: tuple[str, ...]) -> tuple[dict[str, str], ...]:
     from recgen.sheet.cmsis import cmsis_rows
 
     return cmsis_rows(build, variants)
-
-
-def _check_own_variant(variants: tuple[str, ...]) -> None:
-    """CMSIS variants ride along recgen's own: build verifies and compares against them."""
-    from recgen.names import VARIANTS
-
-    if not any(v in VARIANTS for v in variants):
-        raise InputError(
-            f"--variant {','.join(variants)}: recgen build verifies recgen's own kernels and "
-            "shows the CMSIS-DSP variants beside them: add q31, q15, f32, f64 or all "
-            "(recgen generate --variant cmsis_q31 writes a CMSIS folder alone)"
-        )
 
 
 def _cmsis(build, variants, failures: list[str]) -> dict[str, dict[str, str]]:

@@ -158,10 +158,10 @@ def run_fleet(args: argparse.Namespace, configs: list[str], build_one) -> int:
     from recgen.atomic import check_target, write_file
     from recgen.commands.verify import core_option
     from recgen.config import load_config
-    from recgen.pipeline import parse_variants
+    from recgen.pipeline import parse_variants, require_own_variant
     from recgen.verify.build import usable_compilers
 
-    variants = parse_variants(args.variant or ["all"])
+    variants = require_own_variant(parse_variants(args.variant or ["all"], cmsis=True))
     usable_compilers(("gcc", "clang"))
     cores = core_option(args)
     jobs = getattr(args, "jobs", None)
