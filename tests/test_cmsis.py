@@ -314,3 +314,48 @@ def test_generate_writes_a_cmsis_folder_verify_names_it(tmp_path, capsys):
     capsys.readouterr()
     assert main(["verify", str(out)]) == 2
     assert "CMSIS-DSP coefficient folder" in capsys.readouterr().err
+
+
+def _sections(*specs: tuple[float, float, float]):
+    """A cascade of (radius, angle, cumulative gain) sections, numerators (1 + z^-1)^2."""
+    from recgen.discrete.sos import Section, SosCascade
+
+    secs = tuple(
+        Section((1.0, 2.0, 1.0), (-2.0 * r * np.cos(t), r * r), zeros=(), poles=())
+        for r, t, _ in specs
+    )
+    cum = tuple(c for _, _, c in specs)
+    return SosCascade(
+        role="notch", sections=secs, cumulative=cum, gain=cum[-1],
+        sample_time=1e-3, input_full_scale=1.0, output_full_scale=1.0, output_clamp=None,
+        norm="l1", target=1.0,
+    )  # fmt: skip
+
+
+def _one_section(radius: float, theta: float, cumulative: float):
+    return _sections((radius, theta, cumulative))
+
+
+def test_q15_pole_rounded_onto_the_circle_is_refused():
+    """r = 0.99999: a2 = 0.99998 is 16383.7 steps of 2**-14 (postShift 1), so 1.0 in q15."""
+    from recgen.discrete.sos import norm_of
+    from recgen.errors import DesignError
+
+    l1 = norm_of(_one_section(0.99999, 0.05, 1.0).rows(), "l1")
+    casc = _one_section(0.99999, 0.05, 0.9 / l1)
+    cf = realise(casc, "cmsis_q31", "t")  # 2**-30 steps resolve it
+    assert cf.headroom_bits > 0
+    with pytest.raises(DesignError, match=r"t \[cmsis_q15\].*radius 1 \(on or outside"):
+        realise(casc, "cmsis_q15", "t")
+
+
+def test_overscaled_section_is_refused_with_its_bound():
+    """A stage whose L1 gain is 4 (numerator 4x the L1 scaling) cannot be proved."""
+    from recgen.discrete.sos import norm_of
+    from recgen.errors import DesignError
+
+    l1 = norm_of(_one_section(0.9, 0.5, 1.0).rows(), "l1")
+    casc = _sections((0.9, 0.5, 4.0 / l1), (0.5, 1.0, 4.0 / l1 * 1e-3))
+    # stage 0 is not the last, so no output shift can help: 4 x 2**31 words and its truncation
+    with pytest.raises(DesignError, match=r"stage 0's output can reach 8\.5899\d+e\+09 words"):
+        realise(casc, "cmsis_q31", "t")

@@ -132,6 +132,25 @@ def _impulse(sos: np.ndarray, n: int) -> np.ndarray:
     return signal.sosfilt(sos, x) if len(sos) else x
 
 
+class _TooLong(Exception):
+    """The impulse response did not decay within the longest sum (poles at the circle)."""
+
+
+def _l1(sos: np.ndarray, n: int, radius: float) -> float:
+    """L1 norm of ``sos``'s impulse response over ``n`` samples plus a bound of the rest.
+
+    The rest is bounded by the last 64 samples' peak decaying at ``radius``, with a
+    factor 64 for the polynomial growth of repeated poles; a rest above 1e-9 of
+    the sum (``n`` capped by :func:`impulse_length`) gives no proof.
+    """
+    h = np.abs(_impulse(sos, n))
+    total = float(np.sum(h))
+    rest = float(np.max(h[-64:])) * 64.0 / (1.0 - radius) if radius > 0 else 0.0
+    if rest > 1e-9 * total:
+        raise _TooLong
+    return total + rest
+
+
 def _proof(sos: np.ndarray, words: np.ndarray, kernel: CmsisKernel, post_shift: int) -> list[dict]:
     """Per stage: the bound of its output word and of its accumulator, against their limits.
 
@@ -148,11 +167,11 @@ def _proof(sos: np.ndarray, words: np.ndarray, kernel: CmsisKernel, post_shift: 
     ab = np.abs(np.delete(words, 1, axis=1) if kernel.stage_words == 6 else words).astype(float)
     out, prev = [], x_max
     for k in range(len(sos)):
-        signal_l1 = float(np.sum(np.abs(_impulse(sos[: k + 1], n))))
+        signal_l1 = _l1(sos[: k + 1], n, radius)
         noise = 0.0
         for j in range(k + 1):
             one_over_a = np.array([[1.0, 0.0, 0.0, *sos[j][3:]]])
-            noise += float(np.sum(np.abs(_impulse(np.vstack([one_over_a, sos[j + 1 : k + 1]]), n))))
+            noise += _l1(np.vstack([one_over_a, sos[j + 1 : k + 1]]), n, radius)
         bound = (signal_l1 * x_max + noise) * (1.0 + 1e-9)  # the float sum's own error
         acc = float(np.sum(ab[k, :3]) * prev + np.sum(ab[k, 3:]) * bound)
         out.append(
@@ -204,7 +223,14 @@ def realise(cascade, variant: str, prefix: str) -> CmsisFilter:
                 f"pole lands at radius {radius:.9g} (on or outside the unit circle): use "
                 "recgen's own variant of the same width, or a wider CMSIS variant"
             )
-        proof = _proof(sos, words, kernel, shift) if kernel.bits else []
+        try:
+            proof = _proof(sos, words, kernel, shift) if kernel.bits else []
+        except _TooLong:
+            raise DesignError(
+                f"{prefix} [{variant}]: no overflow proof for {kernel.function}: a stored pole "
+                f"at radius {radius:.9g} is too close to the unit circle for its impulse "
+                "response to be summed: use recgen's own variant of the same width"
+            ) from None
         failed = [p for p in proof if p["output_headroom_bits"] < 0 or p["acc_headroom_bits"] < 0]
         if not failed:
             break
