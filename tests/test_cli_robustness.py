@@ -319,7 +319,7 @@ CASES = [
         "variant-unknown",
         lambda r, g: ["generate", "--variant", "q7"],
         2,
-        ["--variant 'q7'", "f64, f32, q31, q15 or all"],
+        ["--variant 'q7'", "f64, f32, q31, q15, cmsis_q31, cmsis_q15, cmsis_f32, cmsis or all"],
     ),
     (
         "variant-empty-item",
