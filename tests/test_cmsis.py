@@ -3,7 +3,7 @@
 The model of CMSIS's arithmetic (recgen.cmsis.arith) is checked word for word
 against the PyPI ``cmsisdsp`` wheel's integer kernels on the host, and the
 generated wrapper C with CMSIS-DSP's own C sources (the cmsisdsp sdist) on
-the emulated Cortex-M4F for all three kernels. The wheel's float32 kernel is
+emulated Cortex-M4F, M7 and M0+ for all three kernels. The wheel's float32 kernel is
 built with ``-ffast-math`` (reassociated sums), so on the host float32 agrees
 to a tolerance only; on the core, built without contraction, word for word.
 """
@@ -274,13 +274,15 @@ def test_helium_is_refused_with_a_sentence(realised, sources, tmp_path):
 
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason="no arm-none-eabi-gcc")
 @pytest.mark.skipif(importlib.util.find_spec("unicorn") is None, reason="unicorn not installed")
-def test_cmsis_sources_on_the_m4f_give_the_model_words(realised, sources, tmp_path):
-    """CMSIS-DSP's C (DSP-extension paths) and the generated wrappers on the emulated M4F."""
+@pytest.mark.parametrize("core", ["cortex-m4f", "cortex-m7", "cortex-m0plus"])
+def test_cmsis_sources_on_a_core_give_the_model_words(realised, sources, tmp_path, core):
+    """CMSIS-DSP's C and the generated wrappers on emulated cores: the DSP-extension paths
+    (M4F, M7) and the plain C paths with software float (M0+) give the model's words."""
     from recgen.cortexm.cmsis_variants import run_on_core
 
     c_files = _write(realised, tmp_path / "gen")
     inputs = {k: _inputs(cf, n=400)[0] for k, cf in realised.items()}
-    outputs = run_on_core(sources, c_files, realised, inputs, tmp_path / "fw")
+    outputs = run_on_core(sources, c_files, realised, inputs, tmp_path / "fw", core=core)
     for key, cf in realised.items():
         x = _inputs(cf, n=400)[0]
         model = arith.run(cf.kernel.function, np.asarray(cf.coefficients), cf.post_shift, x)
