@@ -361,3 +361,31 @@ def test_overscaled_section_is_refused_with_its_bound():
     # stage 0 is not the last, so no output shift can help: 4 x 2**31 words and its truncation
     with pytest.raises(DesignError, match=r"stage 0's output can reach 8\.5899\d+e\+09 words"):
         realise(casc, "cmsis_q31", "t")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("cmsisdsp") is None, reason="cmsisdsp not installed")
+def test_sheet_rows_are_the_wheels_error(lab):
+    """The sheet's CMSIS error, recomputed from the wheel's own output words."""
+    import cmsisdsp as dsp
+
+    from recgen.fixedpoint.plans import bench_input, measured_rms_lsb
+    from recgen.sheet.cmsis import cmsis_rows
+
+    rows = {(r["filter"], r["variant"]): r for r in cmsis_rows(lab, ("cmsis_q31",))}
+    assert len(rows) == 2
+    for fr in lab.filters:
+        row = rows[(fr.prefix, "cmsis_q31")]
+        cf = realise(fr.cascade, "cmsis_q31", fr.prefix)
+        impl = fr.implementations["q31"]
+        x = bench_input(impl)
+        st = dsp.arm_biquad_casd_df1_inst_q31()
+        n = cf.num_stages
+        words = np.asarray(cf.coefficients, np.int32)
+        dsp.arm_biquad_cascade_df1_init_q31(st, n, words, np.zeros(4 * n, np.int32), cf.post_shift)
+        y = np.asarray(dsp.arm_biquad_cascade_df1_q31(st, x)).astype(float)
+        y_pu = y / 2.0**31 * cf.output_scale
+        ref = signal.sosfilt(impl.design_sos(), impl.input_from_word(x))
+        rms = np.sqrt(np.mean((y_pu - ref) ** 2)) / impl.lsb_pu
+        assert float(row["cmsis_rms"]) == pytest.approx(rms, rel=5e-3)
+        assert float(row["own_rms"]) == pytest.approx(measured_rms_lsb(impl), rel=5e-3)
+        assert row["post_shift"] == str(cf.post_shift)
