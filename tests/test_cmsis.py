@@ -389,3 +389,19 @@ def test_sheet_rows_are_the_wheels_error(lab):
         assert float(row["cmsis_rms"]) == pytest.approx(rms, rel=5e-3)
         assert float(row["own_rms"]) == pytest.approx(measured_rms_lsb(impl), rel=5e-3)
         assert row["post_shift"] == str(cf.post_shift)
+
+
+def test_sheet_section_renders_every_row(lab):
+    from recgen.sheet.cmsis import cmsis_rows
+    from recgen.sheet.render import environment
+
+    rows = list(cmsis_rows(lab, ("cmsis_f32",)))
+    rows.append({"filter": "x", "variant": "cmsis_q15", "own": "q15", "kernel": "",
+                 "problem": "x [cmsis_q15]: no overflow proof | stage 0"})  # fmt: skip
+    md = environment().get_template("sheet_cmsis.md.j2").render(cmsis=rows)
+    table = [line for line in md.splitlines() if line.startswith("| ")]
+    cells = {len(line.replace("\\|", "").split("|")) for line in table}
+    assert len(table) == 1 + len(rows) and len(cells) == 1  # header and rows, same width
+    html = environment().get_template("sheet_cmsis.html.j2").render(cmsis=rows)
+    assert html.count("<tr>") == 1 + len(rows) and "no overflow proof | stage 0" in html
+    assert environment().get_template("sheet_cmsis.md.j2").render(cmsis=[]) == ""
