@@ -286,5 +286,25 @@ def render_filter(
     else:
         ctx["output_helper"] = rt["output"]
         ctx["output_args"] = []
+    ctx["stage"] = _stage_loops(impl, prefix, ctx["sections"])
     env = environment()
     return {out: env.get_template(tpl).render(**ctx) for tpl, out in manifest(prefix)}
+
+
+#: Samples per chunk of a multi-section q15 stage loop (its int32 buffer on the stack).
+STAGE_CHUNK = 32
+
+
+def _stage_loops(impl: Implementation, prefix: str, sections: list[dict]) -> dict | None:
+    """The cost-first plan's assembly stage loops and their C (None for every other plan)."""
+    from recgen.codegen import fastasm
+    from recgen.fixedpoint.costfirst import is_folded
+
+    if not is_folded(impl):
+        return None
+    loops = fastasm.section_loops(impl, prefix, tuple(sec["proved"] for sec in sections))
+    return {
+        "decls": fastasm.declarations(loops),
+        "asm": fastasm.asm_source(loops),
+        "body": fastasm.process_body(loops, prefix, STAGE_CHUNK),
+    }
