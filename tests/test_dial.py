@@ -18,9 +18,12 @@ from recgen.fixedpoint.dial import (
     choose_plan,
     estimated_m4f_instructions,
 )
-from recgen.fixedpoint.plans import all_plans, default_plan, plan_of, predicted_rms_lsb
+from recgen.fixedpoint.plans import default_plan, dial_plans, plan_of, predicted_rms_lsb
 from recgen.fixedpoint.realise import implement
 from recgen.resources import example_config
+
+
+FOLD2 = ("fold", "fold")
 
 
 @pytest.fixture(scope="module")
@@ -54,33 +57,38 @@ def test_bad_budgets_name_the_key(extra, where):
 
 
 def test_error_budget_takes_the_cheapest_plan_within_it(rec_q31):
-    """Hand-checked against the plan table: within 6 LSB only the plans that carry s1's residue.
+    """Hand-checked against the plan table: within 6 LSB the plans that carry s1's residue
+    and the cost-first plan.
 
-    predicted RMS: plain+carry 5.67, feedback+carry 5.88, carry+carry 0.289 LSB (the others
-    >= 6.4); cheapest of the three: plain + carry (one feedback section fewer).
+    predicted RMS: plain+carry 5.67, feedback+carry 5.88, carry+carry 0.289, fold 5.69 LSB
+    (the others >= 6.4); cheapest of the four: fold (30 instructions, counted from its
+    stage loops); without it, plain + carry (one feedback section fewer).
     """
-    errs = {p: predicted_rms_lsb(im) for p, im in all_plans(rec_q31)}
+    errs = {p: predicted_rms_lsb(im) for p, im in dial_plans(rec_q31)}
     within = {p for p, e in errs.items() if e <= 6.0}
-    assert within == {("plain", "carry"), ("feedback", "carry"), ("carry", "carry")}
+    assert within == {("plain", "carry"), ("feedback", "carry"), ("carry", "carry"), FOLD2}
     c = choose_plan(rec_q31, Budget(error_lsb=6.0))
-    assert c.met and c.plan == ("plain", "carry")
+    assert c.met and c.plan == FOLD2
     assert c.predicted_rms_lsb == pytest.approx(errs[c.plan])
     assert analyse_bounds(c.implementation).overflow_free
+    costs = {p: estimated_m4f_instructions(im) for p, im in dial_plans(rec_q31)}
+    assert min((costs[p], p) for p in within - {FOLD2})[1] == ("plain", "carry")
     # tighter than every plan: the most accurate is taken, and the choice says so
     tight = choose_plan(rec_q31, Budget(error_lsb=0.1))
     assert not tight.met and tight.plan == default_plan(rec_q31) == ("carry", "carry")
 
 
 def test_cost_budget_takes_the_most_accurate_plan_within_it(rec_q31):
-    costs = {p: estimated_m4f_instructions(im) for p, im in all_plans(rec_q31)}
+    costs = {p: estimated_m4f_instructions(im) for p, im in dial_plans(rec_q31)}
     budget = costs[("plain", "feedback")] + 0.5  # dearer plans out
     c = choose_plan(rec_q31, Budget(cost=budget))
     assert c.met and c.estimated_instructions <= budget
-    cheaper = [im for p, im in all_plans(rec_q31) if costs[p] <= budget]
+    cheaper = [im for p, im in dial_plans(rec_q31) if costs[p] <= budget]
     assert c.predicted_rms_lsb == min(predicted_rms_lsb(im) for im in cheaper)
     assert plan_of(c.implementation) == c.plan
     low = choose_plan(rec_q31, Budget(cost=1.0))
-    assert not low.met and low.plan == ("plain", "plain")  # the cheapest, flagged
+    assert not low.met and low.plan == FOLD2  # the cheapest, flagged
+    assert min(costs, key=costs.get) == FOLD2
 
 
 def test_apply_budget_leaves_floats_and_unbudgeted_filters_alone():
@@ -88,7 +96,7 @@ def test_apply_budget_leaves_floats_and_unbudgeted_filters_alone():
     drive = types.SimpleNamespace(precision=(("notch", Budget(error_lsb=100.0)),))
     q31 = implement(cascade, "q31")
     chosen, choice = apply_budget(q31, drive, "notch")
-    assert plan_of(chosen) == ("plain",) and choice.met
+    assert plan_of(chosen) == ("fold",) and choice.met  # the cheapest: the cost-first plan
     assert apply_budget(q31, drive, "rec") == (q31, None)
     f32 = implement(cascade, "f32")
     assert apply_budget(f32, drive, "notch") == (f32, None)

@@ -267,3 +267,28 @@ def asm_source(loops: list[SectionLoop]) -> list[str]:
     out += ['    "' + line.replace('"', '\\"') + '\\n"' for line in text]
     out.append(");")
     return out
+
+
+#: The instructions inside an IT block, executed only when a sample saturates or is clamped.
+_CONDITIONAL = frozenset({"mvnne", "eorne", "movgt", "rsblt"})
+
+
+def loop_instructions(impl) -> float:
+    """Cortex-M4F instructions per sample of folded ``impl``'s stage loops, counted from them.
+
+    Every instruction of a pass (two samples) but those an IT block skips when
+    no sample saturates or is clamped (two per saturating section and
+    clamped sample when one does), the loop's ``subs``/``bne`` included.
+    What a call adds (register saves, loads of the coefficients and state;
+    in a q15 cascade the 32-sample chunks) is not counted: it is about one
+    instruction per sample at the lengths of benchmarks/results_costfirst.md.
+    """
+    from recgen.fixedpoint.inrange import saturation_proof
+
+    loops = section_loops(impl, "f", saturation_proof(impl).sections)
+    total = 0
+    for lp in loops:
+        xa, xb, ya, yb = "r9", "r10", "r11", "r12"
+        lines = _sample(lp, xa, xb, ya, yb) + _sample(lp, xb, xa, yb, ya)
+        total += sum(line.split()[0] not in _CONDITIONAL for line in lines) + 2
+    return total / 2.0

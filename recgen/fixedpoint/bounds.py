@@ -22,7 +22,9 @@ product term in C evaluation order (acc5 including the rounding constant),
 delayed copies of section inputs/outputs and share these bounds),
 ``out.prod`` the output-stage product and ``out`` the output word before
 saturation (allowed to exceed full scale: the D/A's saturation, reported as
-``output_saturation_possible``, not an overflow). Residue-feedback sections
+``output_saturation_possible``, not an overflow). In the cost-first plan
+(:mod:`recgen.fixedpoint.costfirst`) the last section's ``y`` is such an
+output node too: its gain is folded in, so it is the output word. Residue-feedback sections
 add ``s{i}.fb`` (``a1 e1 + a2 e2``, bounded by the residue range: kind
 "residue") and ``s{i}.acc6`` (after the feedback term); their output
 rounding reaches ``y`` directly, the rounding of the feedback term (1/2
@@ -40,6 +42,7 @@ import numpy as np
 from scipy import signal
 
 from recgen.discrete.sos import impulse_length
+from recgen.fixedpoint.costfirst import is_folded
 from recgen.fixedpoint.formats import Implementation
 
 __all__ = ["NodeBound", "BoundsReport", "analyse_bounds"]
@@ -136,6 +139,7 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
     """Prove the peak of every node for any input within full scale (see module doc)."""
     n = _length(impl)
     fixed = impl.is_fixed
+    folded = fixed and is_folded(impl)
     delta = np.zeros(n)
     delta[0] = 1.0
     x_peak: int | float = 2**31 if fixed else float(impl.input_full_scale)
@@ -215,7 +219,10 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
                 acc = {u: acc[u] - fbr[u] / scale for u in y}
                 acc[f"r{i}"] = acc[f"r{i}"] - delta
                 nodes[f"s{i}.acc6"] = (dict(acc), _I64_MAX, "acc", float(2 ** (sec.q - 1)))
-            nodes[f"s{i}.y"] = (dict(y), _I32_MAX, "section", 0.0)
+            # the cost-first plan's last section is the output (its gain folded in): it may
+            # saturate like the D/A, which is not an overflow (docs/arithmetic.md)
+            kind = "output" if folded and i == len(impl.sections) - 1 else "section"
+            nodes[f"s{i}.y"] = (dict(y), _I32_MAX, kind, 0.0)
         else:
             nodes[f"s{i}.y"] = (dict(y), float(np.finfo(np.float64).max), "section", 0.0)
         v = y
@@ -246,6 +253,8 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
     responses = {}
     for name, (resp, limit, kind, extra) in nodes.items():
         total = extra + sum(peak[u] * float(np.sum(np.abs(h))) for u, h in resp.items())
+        if folded and name.startswith("out"):  # the stage takes the saturated int32 word
+            total = min(total, extra + 2.0**31 * abs(g) / (2.0**impl.output_q if name == "out" else 1))
         bound: int | float = _ceil_bound(total) if fixed else total * (1.0 + _MARGIN)
         result.append(NodeBound(name, bound, limit, _headroom(bound, limit), kind))
         responses[name] = resp["x"]

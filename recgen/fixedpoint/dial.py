@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 from recgen.drive import Budget
 from recgen.fixedpoint.formats import Implementation
-from recgen.fixedpoint.plans import all_plans, plan_of, predicted_rms_lsb
+from recgen.fixedpoint.plans import dial_plans, plan_of, predicted_rms_lsb
 
 __all__ = [
     "M4F_WEIGHTS",
@@ -108,7 +108,18 @@ def operation_counts(impl: Implementation) -> dict[str, int]:
 
 
 def estimated_m4f_instructions(impl: Implementation) -> float:
-    """Estimated Cortex-M4F instructions per sample of ``impl``'s ``_process`` (see module)."""
+    """Estimated Cortex-M4F instructions per sample of ``impl``'s ``_process`` (see module).
+
+    The cost-first plan runs hand-written stage loops, not the compiled helpers the
+    weights are fitted to: its figure is counted from the loops themselves
+    (:func:`recgen.codegen.fastasm.loop_instructions`).
+    """
+    from recgen.fixedpoint.costfirst import is_folded
+
+    if is_folded(impl):
+        from recgen.codegen.fastasm import loop_instructions
+
+        return loop_instructions(impl)
     return sum(M4F_WEIGHTS[k] * n for k, n in operation_counts(impl).items())
 
 
@@ -137,7 +148,7 @@ def choose_plan(impl: Implementation, budget: Budget) -> Choice:
     """
     default = plan_of(impl)
     rows = []
-    for plan, im in all_plans(impl):
+    for plan, im in dial_plans(impl):
         rows.append((plan, im, predicted_rms_lsb(im), estimated_m4f_instructions(im)))
 
     def pick(candidates, key):
@@ -147,8 +158,12 @@ def choose_plan(impl: Implementation, budget: Budget) -> Choice:
         ok = [r for r in rows if r[2] <= budget.error_lsb]
         best = pick(ok, lambda r: (r[3], r[2])) if ok else pick(rows, lambda r: (r[2], r[3]))
     elif budget.cost is not None:
+        # errors equal to a thousandth of an LSB are a tie (q15: every plan is at the
+        # output rounding's floor), which the cheaper plan wins
         ok = [r for r in rows if r[3] <= budget.cost]
-        best = pick(ok, lambda r: (r[2], r[3])) if ok else pick(rows, lambda r: (r[3], r[2]))
+        best = (
+            pick(ok, lambda r: (round(r[2], 3), r[3])) if ok else pick(rows, lambda r: (r[3], r[2]))
+        )
     else:
         ok = rows
         best = next(r for r in rows if r[0] == default)

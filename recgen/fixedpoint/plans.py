@@ -41,6 +41,7 @@ __all__ = [
     "all_plans",
     "bench_input",
     "default_plan",
+    "dial_plans",
     "measured_rms_lsb",
     "plan_of",
     "predicted_rms_lsb",
@@ -55,7 +56,11 @@ BENCH_HEADROOM = 0.9
 
 
 def plan_of(impl: Implementation) -> tuple[str, ...]:
-    """The treatment of each section of ``impl``."""
+    """The treatment of each section of ``impl`` (``fold`` throughout: the cost-first plan)."""
+    from recgen.fixedpoint.costfirst import FOLD, is_folded
+
+    if is_folded(impl):
+        return (FOLD,) * len(impl.sections)
     out = []
     for i, sec in enumerate(impl.sections):
         carried = (
@@ -92,7 +97,7 @@ def predicted_rms_lsb(impl: Implementation, plan: tuple[str, ...] | None = None)
     plan = plan_of(impl) if plan is None else plan
     var = 1.0 / 12.0
     for t, (plain, wide, gone) in zip(plan, noise_plan(impl), strict=True):
-        var += {"plain": plain, "feedback": wide, "carry": gone}[t]
+        var += {"plain": plain, "fold": plain, "feedback": wide, "carry": gone}[t]
     return math.sqrt(var)
 
 
@@ -104,6 +109,26 @@ def all_plans(impl: Implementation) -> list[tuple[tuple[str, ...], Implementatio
             out.append((plan, with_plan(impl, plan)))
         except ValueError:
             continue
+    return out
+
+
+def dial_plans(impl: Implementation) -> list[tuple[tuple[str, ...], Implementation]]:
+    """What the dial chooses from: :func:`all_plans` and the cost-first plan.
+
+    The cost-first plan (:mod:`recgen.fixedpoint.costfirst`) has its own words
+    (the output gain folded into the last section), so it is not one of the
+    treatments of ``impl``'s words; it is left out where it cannot be made (a
+    quantised pole that fails the margin rule) and for a filter already folded.
+    """
+    from recgen.errors import DesignError
+    from recgen.fixedpoint.costfirst import FOLD, cost_first, is_folded
+
+    out = all_plans(impl)
+    if impl.is_fixed and not is_folded(impl):
+        try:
+            out.append(((FOLD,) * len(impl.sections), cost_first(impl)))
+        except DesignError:
+            pass
     return out
 
 

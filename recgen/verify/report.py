@@ -62,6 +62,14 @@ def to_text(report: dict) -> str:
                 f"({_g(f['max_error_lsb'])} LSB), RMS {_g(f['rms_error'])} pu "
                 f"({_g(f['rms_error_lsb'])} LSB; 1 LSB = {_g(f['lsb_pu'])} pu)"
             )
+            scaled = [r for r in f["stimuli"].values() if "linear_range_scale" in r]
+            if scaled:  # the cost-first plan: its last section saturates beyond full scale
+                worst = max(r["full_scale_max_abs_error"] for r in scaled)
+                lines.append(
+                    "    (cost-first plan: errors on the stimuli scaled so the design output "
+                    "peaks at 90 % of full scale; at full scale the last section saturates, "
+                    f"max error {_g(worst)} pu)"
+                )
         else:
             lines.append(
                 f"  error vs float64 design: max {_g(f['max_abs_error'])} pu, RMS "

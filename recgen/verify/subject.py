@@ -192,6 +192,20 @@ def run_stimuli(s: Subject) -> StimulusRun:
         rec = _error_record(s, x, y)
         if ref.implementation is not None and io.fixed:
             differ, peaks = _compare_fixed(ref, x, y, rec, bound_of)
+            scale = _linear_range_scale(s, xs)
+            if scale < 1.0:  # cost-first q31: errors and bounds on the stimulus in range
+                x_in = io.codes(xs * (scale * ref.input_full_scale))
+                y_in = np.stack([s.compiled[0].run(row) for row in x_in])
+                full = rec
+                rec = _error_record(s, x_in, y_in)
+                # the peaks (the worst-case reach) stay those of the full-scale stimulus:
+                # it still drives the earlier sections to their bounds, and the last
+                # section into its saturation
+                more, _ = _compare_fixed(ref, x_in, y_in, rec, bound_of)
+                differ += more
+                rec["bit_exact"] = rec["bit_exact"] and full["bit_exact"]
+                rec["linear_range_scale"] = scale
+                rec["full_scale_max_abs_error"] = full["max_abs_error"]
             mismatches += differ
             bounds_ok &= not rec["nodes_over_bound"]
             if kind == "worst_case":
@@ -210,6 +224,34 @@ def run_stimuli(s: Subject) -> StimulusRun:
         reach=reach,
         float_diff=float_diff,
     )
+
+
+#: Where a cost-first filter's last section may saturate, the float64 design output's peak
+#: on the scaled stimulus, as a fraction of the output full scale.
+LINEAR_RANGE = 0.9
+
+
+def _linear_range_scale(s: Subject, xs: np.ndarray) -> float:
+    """1, or the factor that keeps a cost-first filter's design output inside full scale.
+
+    The cost-first plan (:mod:`recgen.fixedpoint.costfirst`) folds the output gain into
+    its last section, so beyond full scale that section's recursion saturates and the
+    output is no longer the clamped design: its error and bound checks read the stimulus
+    scaled into the linear range (the full-scale one is still checked bit for bit).
+    """
+    from scipy import signal
+
+    from recgen.fixedpoint.bounds import analyse_bounds
+    from recgen.fixedpoint.costfirst import is_folded
+
+    impl = s.ref.implementation
+    if impl is None or not is_folded(impl):
+        return 1.0
+    if not analyse_bounds(impl).output_saturation_possible:
+        return 1.0
+    peak = float(np.max(np.abs(signal.sosfilt(s.ref.sos, xs * s.ref.input_full_scale))))
+    limit = LINEAR_RANGE * impl.output_full_scale
+    return 1.0 if peak <= limit else limit / peak
 
 
 def _error_record(s: Subject, x: np.ndarray, y: np.ndarray) -> dict:
