@@ -133,10 +133,11 @@ def _folded_words(rows: np.ndarray, shifts: list[int], headroom_bits: int) -> li
 def fold_output_gain(impl: Implementation, headroom_bits: int = 0) -> Implementation:
     """The cost-first plan of fixed-point ``impl``: same design, gain folded, every section plain.
 
-    The earlier sections keep their words; the last section's design numerator
-    is multiplied by the design output gain, its shift chosen again
-    (:func:`~recgen.fixedpoint.formats.choose_shift`) and the words of the
-    whole cascade chosen for the closest response with the gain held at 1.
+    The earlier sections keep their design and Q formats; the last section's
+    design numerator is multiplied by the design output gain over ``2**headroom_bits``,
+    its shift chosen again (:func:`~recgen.fixedpoint.formats.choose_shift`), and
+    the words of the whole cascade chosen jointly for the closest response with
+    the gain held at exactly ``2**headroom_bits``.
     """
     if not impl.is_fixed:
         raise ValueError(f"fold_output_gain: {impl.variant} is not a fixed-point variant")
