@@ -159,7 +159,7 @@ def test_the_dial_counts_the_stage_loops(lab):
 
 
 def test_a_cost_budget_builds_the_plan_and_verify_passes_it(tmp_path):
-    """[precision] rec_cost = 40: the dial picks the plan, the C has the stage loops, verify passes."""
+    """rec_cost = 40: the dial picks the plan, the C has the stage loops, verify passes it."""
     from recgen.cli import main
     from recgen.resources import example_config
 

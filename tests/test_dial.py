@@ -22,7 +22,6 @@ from recgen.fixedpoint.plans import default_plan, dial_plans, plan_of, predicted
 from recgen.fixedpoint.realise import implement
 from recgen.resources import example_config
 
-
 FOLD2 = ("fold", "fold")
 
 

@@ -232,6 +232,7 @@ def declarations(loops: list[SectionLoop]) -> list[str]:
 
 def process_body(loops: list[SectionLoop], prefix: str, chunk: int) -> list[str]:
     """C lines of ``_process``'s stage-loop path (pairs through the loops, the odd sample in C)."""
+
     def call(lp: SectionLoop, src: str, dst: str, pairs: str) -> str:
         return (
             f"{lp.name}(&s->s{lp.index}, &{prefix}_coeff[{6 * lp.index}u], {src}, {dst}, {pairs});"
@@ -242,7 +243,8 @@ def process_body(loops: list[SectionLoop], prefix: str, chunk: int) -> list[str]
         lines = ["if (n >= 2u) {", "    size_t pairs = n / 2u;"]
         for lp in loops:
             lines.append("    " + call(lp, "x" if lp.index == 0 else "y", "y", "pairs"))
-        lines += ["}", "if (n % 2u != 0u) {", f"    y[n - 1u] = {prefix}_sample(s, x[n - 1u]);", "}"]
+        lines += ["}", "if (n % 2u != 0u) {"]
+        lines += [f"    y[n - 1u] = {prefix}_sample(s, x[n - 1u]);", "}"]
         return lines
     lines = [
         f"int32_t buf[{chunk}];",

@@ -1,4 +1,4 @@
-"""The cost-first plan on the emulated Cortex-M4F beside CMSIS-DSP (benchmarks/results_costfirst.md).
+"""The cost-first plan on the emulated Cortex-M4F beside CMSIS-DSP (results_costfirst.md).
 
 Per lab filter and variant: the cost-first plan (:mod:`recgen.fixedpoint.costfirst`)
 built with recgen's strict flags at ``-O2``, its stage loops in assembly

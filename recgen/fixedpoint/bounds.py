@@ -254,7 +254,8 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
     for name, (resp, limit, kind, extra) in nodes.items():
         total = extra + sum(peak[u] * float(np.sum(np.abs(h))) for u, h in resp.items())
         if folded and name.startswith("out"):  # the stage takes the saturated int32 word
-            total = min(total, extra + 2.0**31 * abs(g) / (2.0**impl.output_q if name == "out" else 1))
+            top = 2.0**31 * abs(g) / (2.0**impl.output_q if name == "out" else 1.0)
+            total = min(total, extra + top)
         bound: int | float = _ceil_bound(total) if fixed else total * (1.0 + _MARGIN)
         result.append(NodeBound(name, bound, limit, _headroom(bound, limit), kind))
         responses[name] = resp["x"]
