@@ -1,6 +1,7 @@
 """The sheet's accuracy/cost dial: every precision plan of a fixed-point variant.
 
-Per plan (residue treatment per section, :mod:`recgen.fixedpoint.plans`): the
+Per plan (residue treatment per section, :mod:`recgen.fixedpoint.plans`, and the
+cost-first plan ``fold``, :mod:`recgen.fixedpoint.costfirst`): the
 predicted RMS rounding error in output LSB beside the estimated Cortex-M4F
 instructions per sample (:func:`recgen.fixedpoint.dial.estimated_m4f_instructions`,
 fitted to emulated counts; ``benchmarks/results_plans.md`` has the emulated
@@ -12,8 +13,9 @@ cost (emulated ``_process``, :mod:`recgen.cortexm.oncore`) beside the estimate.
 
 from __future__ import annotations
 
+from recgen.fixedpoint.costfirst import is_folded
 from recgen.fixedpoint.dial import estimated_m4f_instructions
-from recgen.fixedpoint.plans import all_plans, default_plan, plan_of, predicted_rms_lsb
+from recgen.fixedpoint.plans import all_plans, default_plan, dial_plans, plan_of, predicted_rms_lsb
 
 __all__ = ["precision_rows"]
 
@@ -27,7 +29,14 @@ def precision_rows(impl, measured: dict | None = None) -> list[dict[str, str]]:
     if not impl.is_fixed:
         return []
     used = plan_of(impl)
-    default = default_plan(impl)
+    if is_folded(impl):
+        # the cost-first plan's own words: its row, then the treatments of those words
+        # (recgen's default plan has other words, so no row is marked default)
+        plans = [(used, impl)] + [r for r in all_plans(impl) if set(r[0]) != {"plain"}]
+        default = None
+    else:
+        plans = dial_plans(impl)
+        default = default_plan(impl)
     return [
         {
             "plan": " + ".join(plan),
@@ -40,5 +49,5 @@ def precision_rows(impl, measured: dict | None = None) -> list[dict[str, str]]:
                 m for m, on in (("in the C", plan == used), ("default", plan == default)) if on
             ),
         }
-        for plan, im in all_plans(impl)
+        for plan, im in plans
     ]
