@@ -159,15 +159,21 @@ def test_the_dial_counts_the_stage_loops(lab):
 
 
 def test_a_cost_budget_builds_the_plan_and_verify_passes_it(tmp_path):
-    """rec_cost = 40: the dial picks the plan, the C has the stage loops, verify passes it."""
+    """Cost budgets: the dial picks the plan, the C has the stage loops, verify passes it.
+
+    verify checks the errors of a q31 cost-first filter on its stimuli scaled into the
+    linear range (its last section saturates beyond full scale), every word of the
+    full-scale ones against the reference.
+    """
     from recgen.cli import main
     from recgen.resources import example_config
 
     drive = tmp_path / "lab.toml"
-    drive.write_text(example_config("lab_15hp").read_text() + "\n[precision]\nrec_cost = 40\n")
+    budgets = "\n[precision]\nrec_cost = 40\nnotch_cost = 20\n"
+    drive.write_text(example_config("lab_15hp").read_text() + budgets)
     out = tmp_path / "g"
     assert main(["generate", str(drive), "--variant", "q31", "-o", str(out), "-q"]) == 0
     c = (out / "lab_15hp_rec.c").read_text()  # one variant: written into out itself
     assert "lab_15hp_rec_s1_block:" in c and "LAB_15HP_REC_STAGE_ASM 1" in c
-    assert "_block" not in (out / "lab_15hp_notch.c").read_text()
+    assert "lab_15hp_notch_s0_block:" in (out / "lab_15hp_notch.c").read_text()
     assert main(["verify", str(out), "--samples", "4000", "-q", "--cc", "gcc"]) == 0
