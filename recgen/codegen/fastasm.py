@@ -1,194 +1,35 @@
-"""Thumb-2 stage loops of the cost-first plan (:mod:`recgen.fixedpoint.costfirst`).
+"""Thumb-2 assembly of the cost-first plan's stage loops (:mod:`recgen.fixedpoint.costfirst`).
 
 On a core with the DSP extension (``__ARM_FEATURE_DSP``, Thumb-2: Cortex-M4,
 M7) a cost-first filter's ``_process`` runs the CMSIS-DSP stage loop: each
-section over the whole block in turn, in a function written here as
-assembly, its five coefficients and four state words in registers, two
-samples per pass with the delay-line registers renamed instead of moved.
-gcc -O2 compiles the same loop in C to about 1.6x the instructions (it
-spills the state and cannot keep the rounding in the accumulator pair).
-
-Each function computes exactly what ``recgen_df1_i32_step`` (or ``_nosat``)
-computes for its section, sample by sample, and the last section also the
-output stage of the folded plan (gain ``2**k``) and the clamp; the portable
-C (``<prefix>_sample``) is what every other core runs and what the host
-build checks bit for bit. Per sample and section::
-
-    smull/smlal      acc = b2 x2 + b0 x + b1 x1 + (-a1) y1 + (-a2) y2   (zero words skipped)
-    adds/adc         acc + 2**(q-1)
-    lsr/orr          y = low word of (acc + 2**(q-1)) >> q
-    ssat/cmp/mvn/eor sat32, where the overflow proof does not remove it:
-                     the value fits iff the high word fits in q bits
-    then (last section) the q15 word (sat16 of the 64-bit value shifted by
-    q + 16 - k) and the clamp (two compares).
-
-Registers: r0:r1 the accumulator (r0 also carries the state pointer on the
-stack), r2 the input pointer, r3 the output pointer (or the clamp word when
-the section runs in place), r4-r8 b0 b1 b2 -a1 -a2, r9-r12 x1 x2 y1 y2,
-lr the pass counter.
+section over the whole block in turn, in a function of file-scope assembly
+in the generated ``.c``, its five coefficients and four state words in
+registers. The instructions of a pass are decided in
+:mod:`recgen.fixedpoint.stageloop`; this module wraps them into functions
+(AAPCS: r0 the state, r1 the coefficients, r2 x, r3 y, the pass count on the
+stack) and writes the C that calls them. Each function computes exactly what
+``recgen_df1_i32_step`` (or ``_nosat``) computes for its section, sample by
+sample; the portable C (``<prefix>_sample``) is what every other core runs
+and what the host build checks bit for bit. On the Cortex-M4F the portable C
+costs about twice the instructions per sample (benchmarks/results_costfirst.md).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from recgen.fixedpoint.stageloop import (
+    CNT,
+    PY,
+    SectionLoop,
+    load_word,
+    pass_body,
+    section_loops,
+)
 
-__all__ = ["SectionLoop", "asm_source", "declarations", "process_body", "section_loops"]
-
-_ACC_LO, _ACC_HI = "r0", "r1"
-_PX, _PY = "r2", "r3"
-_COEF = ("r4", "r5", "r6", "r7", "r8")  # b0 b1 b2 -a1 -a2
-_CNT = "lr"
-
-
-@dataclass(frozen=True)
-class SectionLoop:
-    """One section's stage loop: what it reads, writes and decides."""
-
-    name: str  # the function's symbol
-    index: int  # section index (its state member s<index>, table offset 6 index)
-    words: tuple[int, ...]  # b0 b1 b2 a1 a2 (only which are zero matters here)
-    q: int  # fraction bits of the coefficients
-    in16: bool  # reads int16 A/D words (x32 = x16 * 65536)
-    out16: bool  # writes int16 output words (last section of a q15 filter)
-    in_place: bool  # reads and writes the same int32 buffer (the pointer in r2)
-    saturate: bool  # keeps the sat32 test (no overflow proof)
-    last: bool
-    out_shift: int  # k: the folded output stage multiplies by 2**k (q15 last section)
-    clamp: int | None  # clamp word of the last section's output, None: no clamp
-
-    @property
-    def c_in(self) -> str:
-        return "int16_t" if self.in16 else "int32_t"
-
-    @property
-    def c_out(self) -> str:
-        return "int16_t" if self.out16 else "int32_t"
-
-
-def section_loops(impl, prefix: str, proved: tuple[bool, ...]) -> list[SectionLoop]:
-    """The stage loop of each section of folded ``impl`` (``proved``: no sat32 test needed)."""
-    n = len(impl.sections)
-    q15 = impl.variant == "q15"
-    out = []
-    for i, sec in enumerate(impl.sections):
-        last = i == n - 1
-        out.append(
-            SectionLoop(
-                name=f"{prefix}_s{i}_block",
-                index=i,
-                words=tuple(int(v) for v in (*sec.b, *sec.a)),
-                q=sec.q,
-                in16=q15 and i == 0,
-                out16=q15 and last,
-                in_place=i > 0 and not (q15 and last),
-                saturate=not proved[i],
-                last=last,
-                out_shift=impl.output_shift - 1 if last else 0,
-                clamp=impl.clamp_word if last else None,
-            )
-        )
-    return out
-
-
-def _mac(loop: SectionLoop, xnew: str, x1: str, y1: str, y2: str) -> list[tuple[bool, str, str]]:
-    """(used, coefficient register, data register) of the products after x2's."""
-    pairs = ((0, xnew), (1, x1), (3, y1), (4, y2))
-    return [(loop.words[j] != 0, _COEF[j], r) for j, r in pairs]
-
-
-def _sample(loop: SectionLoop, xa: str, xb: str, ya: str, yb: str) -> list[str]:
-    """One sample: x1 in ``xa``, x2 in ``xb`` (the new x goes there), y1 ``ya``, y2 ``yb``."""
-    lo, hi, q = _ACC_LO, _ACC_HI, loop.q
-    terms = []
-    if loop.words[2]:
-        terms.append((_COEF[2], xb))
-    load = []
-    if loop.in16:
-        load += [f"ldrsh {xb}, [{_PX}], #2", f"lsl {xb}, {xb}, #16"]
-    elif loop.in_place:
-        load.append(f"ldr {xb}, [{_PX}]")
-    else:
-        load.append(f"ldr {xb}, [{_PX}], #4")
-    body = []
-    if terms:
-        body.append(f"smull {lo}, {hi}, {terms[0][0]}, {terms[0][1]}")
-        body += load
-        first = False
-    else:
-        body += load
-        first = True
-    for used, c, r in _mac(loop, xb, xa, ya, yb):
-        if not used:
-            continue
-        body.append(f"{'smull' if first else 'smlal'} {lo}, {hi}, {c}, {r}")
-        first = False
-    if first:  # every word zero: the accumulator is 0
-        body += [f"movs {lo}, #0", f"movs {hi}, #0"]
-    body += [
-        f"adds {lo}, {lo}, #{1 << (q - 1)}",
-        f"adc {hi}, {hi}, #0",
-        f"lsr {lo}, {lo}, #{q}",
-        f"orr {yb}, {lo}, {hi}, lsl #{32 - q}" if q < 32 else f"mov {yb}, {hi}",
-    ]
-    if loop.saturate:
-        body += [
-            f"ssat {lo}, #{q}, {hi}",
-            f"cmp {lo}, {hi}",
-            "itt ne",
-            f"mvnne {yb}, {hi}, asr #31",
-            f"eorne {yb}, {yb}, #0x80000000",
-        ]
-    body += _output(loop, yb)
-    return body
-
-
-def _output(loop: SectionLoop, y: str) -> list[str]:
-    """Store the section's output: y itself, or (last section) the q15 word and the clamp."""
-    lo, hi = _ACC_LO, _ACC_HI
-    if not loop.last:
-        return [f"str {y}, [{_PX}], #4" if loop.in_place else f"str {y}, [{_PY}], #4"]
-    body = []
-    if loop.out16:
-        k, q = loop.out_shift, loop.q
-        top = q + 15 - k  # the rounding bit of the 16-bit word in the accumulator
-        if not loop.saturate and top >= 32:  # |hi| < 2**(q-1): no overflow of the add
-            body += [f"add {lo}, {hi}, #{1 << (top - 32)}"]
-            sh = top + 1 - 32
-            body.append(f"ssat {lo}, #16, {lo}" + (f", asr #{sh}" if sh else ""))
-        else:  # sat16(floor((y + 2**(15-k)) / 2**(16-k))), halved first so the add cannot wrap
-            body += [f"asr {lo}, {y}, #1", f"add {lo}, {lo}, #{1 << (14 - k)}"]
-            body.append(f"ssat {lo}, #16, {lo}, asr #{15 - k}")
-        val = lo
-    elif loop.clamp is not None:
-        body.append(f"mov {lo}, {y}")
-        val = lo
-    else:
-        val = y
-    if loop.clamp is not None:
-        c = _PY if loop.in_place else hi
-        if not loop.in_place:
-            body += _load_word(hi, loop.clamp)
-        body += [
-            f"cmp {val}, {c}", "it gt", f"movgt {val}, {c}",
-            f"cmn {val}, {c}", "it lt", f"rsblt {val}, {c}, #0",
-        ]  # fmt: skip
-    if loop.out16:
-        body.append(f"strh {val}, [{_PY}], #2")
-    else:
-        body.append(f"str {val}, [{_PX}], #4" if loop.in_place else f"str {val}, [{_PY}], #4")
-    return body
-
-
-def _load_word(reg: str, value: int) -> list[str]:
-    """``reg = value`` (a non-negative word) in one or two instructions."""
-    if value < 0x10000:
-        return [f"movw {reg}, #{value}"]
-    return [f"movw {reg}, #{value & 0xFFFF}", f"movt {reg}, #{value >> 16}"]
+__all__ = ["asm_source", "declarations", "process_body", "section_loops"]
 
 
 def _function(loop: SectionLoop) -> list[str]:
     """Assembly lines of one stage loop (AAPCS: r0 state, r1 coefficients, r2 x, r3 y, pairs)."""
-    xa, xb, ya, yb = "r9", "r10", "r11", "r12"
     label = f".L{loop.name}_pass"
     lines = [
         f'.pushsection .text.{loop.name},"ax",%progbits',
@@ -198,19 +39,18 @@ def _function(loop: SectionLoop) -> list[str]:
         ".thumb_func",
         f"{loop.name}:",
         "push {r0, r4-r11, lr}",
-        f"ldr {_CNT}, [sp, #40]",
+        f"ldr {CNT}, [sp, #40]",
         "ldm r1, {r4-r8}",
         "rsb r7, r7, #0",
         "rsb r8, r8, #0",
         "ldm r0, {r9-r12}",
     ]
     if loop.in_place and loop.clamp is not None:
-        lines += _load_word(_PY, loop.clamp)
+        lines += load_word(PY, loop.clamp)
     lines.append(f"{label}:")
-    lines += _sample(loop, xa, xb, ya, yb)
-    lines += _sample(loop, xb, xa, yb, ya)  # the roles swap: no moves
+    lines += pass_body(loop)  # two samples, the second with the roles swapped: no moves
     lines += [
-        f"subs {_CNT}, {_CNT}, #1",
+        f"subs {CNT}, {CNT}, #1",
         f"bne {label}",
         "ldr r0, [sp]",
         "stm r0, {r9-r12}",
@@ -269,28 +109,3 @@ def asm_source(loops: list[SectionLoop]) -> list[str]:
     out += ['    "' + line.replace('"', '\\"') + '\\n"' for line in text]
     out.append(");")
     return out
-
-
-#: The instructions inside an IT block, executed only when a sample saturates or is clamped.
-_CONDITIONAL = frozenset({"mvnne", "eorne", "movgt", "rsblt"})
-
-
-def loop_instructions(impl) -> float:
-    """Cortex-M4F instructions per sample of folded ``impl``'s stage loops, counted from them.
-
-    Every instruction of a pass (two samples) but those an IT block skips when
-    no sample saturates or is clamped (two per saturating section and
-    clamped sample when one does), the loop's ``subs``/``bne`` included.
-    What a call adds (register saves, loads of the coefficients and state;
-    in a q15 cascade the 32-sample chunks) is not counted: it is about one
-    instruction per sample at the lengths of benchmarks/results_costfirst.md.
-    """
-    from recgen.fixedpoint.inrange import saturation_proof
-
-    loops = section_loops(impl, "f", saturation_proof(impl).sections)
-    total = 0
-    for lp in loops:
-        xa, xb, ya, yb = "r9", "r10", "r11", "r12"
-        lines = _sample(lp, xa, xb, ya, yb) + _sample(lp, xb, xa, yb, ya)
-        total += sum(line.split()[0] not in _CONDITIONAL for line in lines) + 2
-    return total / 2.0

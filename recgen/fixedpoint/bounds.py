@@ -42,8 +42,7 @@ import numpy as np
 from scipy import signal
 
 from recgen.discrete.sos import impulse_length
-from recgen.fixedpoint.costfirst import is_folded
-from recgen.fixedpoint.formats import Implementation
+from recgen.fixedpoint.formats import Implementation, is_folded
 
 __all__ = ["NodeBound", "BoundsReport", "analyse_bounds"]
 

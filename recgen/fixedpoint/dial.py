@@ -112,12 +112,12 @@ def estimated_m4f_instructions(impl: Implementation) -> float:
 
     The cost-first plan runs hand-written stage loops, not the compiled helpers the
     weights are fitted to: its figure is counted from the loops themselves
-    (:func:`recgen.codegen.fastasm.loop_instructions`).
+    (:func:`recgen.fixedpoint.stageloop.loop_instructions`).
     """
     from recgen.fixedpoint.costfirst import is_folded
 
     if is_folded(impl):
-        from recgen.codegen.fastasm import loop_instructions
+        from recgen.fixedpoint.stageloop import loop_instructions
 
         return loop_instructions(impl)
     return sum(M4F_WEIGHTS[k] * n for k, n in operation_counts(impl).items())

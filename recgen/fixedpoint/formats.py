@@ -111,6 +111,10 @@ __all__ = [
     "fit_numerator",
     "NUMERATOR_FLOOR",
     "FEEDBACK_PAYOFF",
+    "FOLD",
+    "MAX_HEADROOM",
+    "UNIT_GAIN",
+    "is_folded",
 ]
 
 #: C type of the API's samples per variant.
@@ -565,3 +569,30 @@ def fit_numerator(row: np.ndarray) -> tuple[float, int]:
             break
         k, s = kk, s - 1
     return k, s
+
+
+#: The treatment name of every section of the cost-first plan (:mod:`recgen.fixedpoint.costfirst`).
+FOLD = "fold"
+#: The output gain word and its shift of a folded filter: exactly 1 (Q1.30).
+UNIT_GAIN = (2**30, 1)
+#: Largest headroom k (output gain 2**k) a q15 cost-first filter may take.
+MAX_HEADROOM = 12
+
+
+def is_folded(impl: Implementation) -> bool:
+    """Whether ``impl`` has the cost-first shape the stage loops compute exactly.
+
+    Every section plain and the output gain a power of two ``2**k`` (``G = 2**30``
+    in Q(1+k).(30-k)): ``k = 0`` for q31 (the last section's word is the output
+    word), ``0 <= k <= MAX_HEADROOM`` for q15. Here, beside the formats, so that
+    the bound analysis can ask without importing what builds the plan.
+    """
+    if not impl.is_fixed or impl.output_residue:
+        return False
+    if any(s.feedback or s.input_residue for s in impl.sections):
+        return False
+    k = impl.output_shift - UNIT_GAIN[1]
+    top = 0 if impl.variant == "q31" else MAX_HEADROOM
+    # the design gain is exactly 2**k too: a default plan's gain word that happened to
+    # round to 2**30 is not taken for a folded one
+    return impl.output_gain == UNIT_GAIN[0] and 0 <= k <= top and impl.design_output_gain == 2.0**k
