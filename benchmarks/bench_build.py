@@ -245,7 +245,9 @@ def main() -> None:
 
     names = [n for n in args.examples.split(",") if n]
     rows = {}
-    load0 = os.getloadavg()[0]
+    from machine import load, machine_line
+
+    start = load()
     with tempfile.TemporaryDirectory(prefix="recgen-bench-build-") as tmp:
         for name in names:
             best = None
@@ -260,14 +262,14 @@ def main() -> None:
         first = _build(
             names[0], Path(tmp) / "first", env={**os.environ, "NUMBA_CACHE_DIR": str(cache)}
         )
+    end = load()
     lines = [
         "# recgen build benchmark",
         "",
-        f"recgen {__version__}, Python {platform.python_version()}, {platform.machine()}, "
-        f"{os.cpu_count()} cores, load average {load0:.1f} at the start and "
-        f"{os.getloadavg()[0]:.1f} at the end (a shared machine: wall times are "
-        f"indicative, CPU times steadier). Best of {args.repeats} process(es); generated "
-        "by `python benchmarks/bench_build.py`.",
+        f"recgen {__version__}, Python {platform.python_version()}. "
+        + machine_line(start, end)
+        + f" CPU times are steadier than wall. Best of {args.repeats} process(es); generated "
+        f"by `python benchmarks/bench_build.py --repeats {args.repeats}`.",
         "",
     ]
     lines += _table(names, rows, 0, "Cold: a fresh `recgen build` process")

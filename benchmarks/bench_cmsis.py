@@ -346,10 +346,13 @@ def _cross_sizes(work: Path) -> dict[str, list[str]]:
     return out
 
 
-def _end_to_end(work: Path) -> dict[str, float]:
-    """Wall seconds of ``recgen generate`` + ``recgen verify`` per variant directory."""
+def _end_to_end(work: Path) -> tuple[dict[str, tuple[float, float]], str]:
+    """(wall seconds of ``recgen generate`` and ``recgen verify`` per variant, machine line)."""
+    from machine import load, machine_line
+
     from recgen.resources import example_config
 
+    start = load()
     times = {}
     for v in VARIANTS:
         d = work / f"e2e-{v}"
@@ -360,7 +363,7 @@ def _end_to_end(work: Path) -> dict[str, float]:
         _run([sys.executable, "-m", "recgen", "verify", d])
         t2 = time.perf_counter()
         times[v] = (t1 - t0, t2 - t1)
-    return times
+    return times, machine_line(start, load())
 
 
 # ----------------------------------------------------------------------------- report
@@ -450,7 +453,7 @@ def main(argv: list[str] | None = None) -> int:
                     summary.append((prefix, v, name, ips, err, cips, cerr, lsb, coeff))
                 print(f"{prefix} {v}: {ips:.1f} instr/sample, rms {_fmt_err(err, lsb)}")
         sizes = _cross_sizes(work)
-        e2e = _end_to_end(work)
+        e2e, e2e_machine = _end_to_end(work)
     errors = {(p, v, n): (e, ce, lsb) for p, v, n, _, e, _, ce, lsb, _ in summary}
     cm_lines, cm_rows = cortexm_lines(
         {p: {v: i for v, i in iv.items() if v != "f64"} for p, iv in designs.items()}, sha, sdist
@@ -508,8 +511,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "Wall time of `recgen generate CONFIG --variant V -o DIR` and then `recgen verify DIR` "
         "(gcc and clang builds, bit-exact and error checks, frequency response, limit cycles) "
-        "for one variant directory holding both filters (REC and notch), on this 2-core "
-        "machine shared with other jobs.",
+        "for one variant directory holding both filters (REC and notch). " + e2e_machine,
         "",
         "| variant | generate (s) | verify (s) | total (s) |",
         "|---|---:|---:|---:|",

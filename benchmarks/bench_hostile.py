@@ -165,7 +165,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results_hostile.md"))
     args = parser.parse_args()
-    start = time.perf_counter()
+    from machine import load, machine_line
+
+    start, load0 = time.perf_counter(), load()
     with TemporaryDirectory() as tmp:
         surfaces = {
             "`[simulation]` values (inspect)": simulation_values(Path(tmp)),
@@ -177,7 +179,8 @@ def main() -> None:
         "# Hostile input: cases per surface and how they end",
         "",
         f"recgen {__version__}, Python {platform.python_version()}, numpy {np.__version__}, "
-        f"{platform.machine()}; {took:.0f} s. Regenerate: `python benchmarks/bench_hostile.py`.",
+        f"{took:.0f} s in all. Regenerate: `python benchmarks/bench_hostile.py`. "
+        + machine_line(load0, load()),
         "",
         "exit 2: refused with a sentence naming the field (or column); other: a traceback or a "
         "message without the field (must be 0).",

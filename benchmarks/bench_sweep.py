@@ -23,7 +23,6 @@ shared machine: indicative, not a contract; the load average is printed.
 from __future__ import annotations
 
 import argparse
-import os
 import platform
 import sys
 import tempfile
@@ -121,7 +120,9 @@ def main() -> int:
     ap.add_argument("--draws", type=int, default=1000)
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results_sweep.md"))
     args = ap.parse_args()
-    load = os.getloadavg()
+    from machine import load, machine_line
+
+    start = load()
     r1 = rate(1, args.rate_draws)
     print(f"1 worker: {r1}", file=sys.stderr)
     r2 = rate(2, args.rate_draws)
@@ -130,12 +131,11 @@ def main() -> int:
         wall, result = sweep(args.draws, Path(tmp) / "sweep")
     eff = r2["rate"] / (2.0 * r1["rate"])
     lines = [
-        "# recgen sweep: draws per second, memory per worker, a 1000-draw sweep",
+        f"# recgen sweep: draws per second, memory per worker, a {args.draws}-draw sweep",
         "",
         f"`PYTHONPATH=$PWD python benchmarks/bench_sweep.py --rate-draws {args.rate_draws} "
-        f"--draws {args.draws}` on {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}; load average at the start {load[0]:.2f} / {load[1]:.2f} / "
-        f"{load[2]:.2f} (a machine shared with other jobs: indicative only).",
+        f"--draws {args.draws}`, Python {platform.python_version()}. "
+        + machine_line(start, load()),
         "",
         "One draw = the lab drive's `load_step` (1.5 s at 18 kHz plant rate) with off, notch "
         "and REC (f64 C in the loop), the plant perturbed by the control chart's five "

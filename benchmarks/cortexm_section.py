@@ -15,11 +15,12 @@ import numpy as np
 from recgen.cortexm import CORES
 from recgen.cortexm.cmsis import BUILDS_DOC, wheel_output
 from recgen.cortexm.cycles import __doc__ as CYCLES_DOC
-from recgen.cortexm.measure import BLOCKS, stimulus
+from recgen.cortexm.measure import BLOCKS, INPUTS, stimulus
 from recgen.cortexm.table import (
     BUILDS,
     CMSIS_FOR,
     HEADER,
+    HEADER_BUILDS,
     cmsis_rows,
     format_row,
     recgen_rows,
@@ -34,18 +35,27 @@ def _cycle_table_text() -> list[str]:
 def cortexm_lines(impls: dict, sha: str, sdist: Path) -> tuple[list[str], dict]:
     """Markdown lines of the emulated table, and {(core, filter, impl, build): Row}."""
     host = {
-        (p, n): wheel_output(n, iv[v], stimulus(iv[v], BLOCKS[1]))
+        (p, n, kind): wheel_output(n, iv[v], stimulus(iv[v], BLOCKS[1], kind))
         for p, iv in impls.items()
         for v, names in CMSIS_FOR.items()
         for n in names
+        for kind in INPUTS
     }
     from recgen.fixedpoint.plans import bench_input
 
     error_inputs = {p: {v: bench_input(im) for v, im in iv.items()} for p, iv in impls.items()}
     rows = []
+    both = tuple(INPUTS)
     for core in CORES.values():
-        rows += recgen_rows(impls, sha, core)
-        rows += cmsis_rows(impls, sdist, core, host_outputs=host, error_inputs=error_inputs)
+        rows += recgen_rows(impls, sha, core, inputs=both)
+        rows += cmsis_rows(
+            impls, sdist, core, host_outputs=host, error_inputs=error_inputs, inputs=both
+        )
+        if core.name == "cortex-m4f":
+            rows += cmsis_rows(
+                impls, sdist, core, builds=tuple(HEADER_BUILDS), host_outputs=host,
+                error_inputs=error_inputs, inputs=both,
+            )  # fmt: skip
         print(f"cortex-m: {core.name} done")
     lines = [
         "## Cortex-M: instructions and estimated cycles per sample (emulated)",
@@ -59,12 +69,28 @@ def cortexm_lines(impls: dict, sha: str, sdist: Path) -> tuple[list[str], dict]:
         f"{BLOCKS[0]} samples, the difference per sample, so set-up cancels: the cost inside "
         f"a block. `step`: one whole call per sample (`_step`; CMSIS: `blockSize = 1`), "
         f"averaged over {BLOCKS[0]} samples: the cost per control interrupt.",
+        "Input: **`linear`** (the headline row) is the first samples of the error figures' "
+        "input (seed 20010615 white noise scaled so the float64 output peaks at 90 % of its "
+        "limit: no sample clamped, what a drive feeds the filter in its linear range); "
+        "`clamped` (the second row) is the same seed's white noise at 90 % of the input full "
+        "scale, which drives the REC into its output clamp on most samples and so skips the "
+        "output rounding and the clamp compares (the figures committed before issue 25). "
+        "Every other table of this file and of results_plans.md, and the dial's weights, "
+        "use `linear`.",
         "recgen: the generated filter with recgen's strict flags at `-O2` and `-O3`; code "
         "bytes = `text` of the filter's object (code and coefficient table; "
         "without the CRC self-test `<prefix>_coeff_crc32()`, `-DRECGEN_NO_COEFF_CRC`). CMSIS-DSP "
         "1.10.3 from the sources in the PyPI `cmsisdsp` sdist, " + BUILDS_DOC + "; code "
         "bytes = the kernel and its init function (shared by every filter; each filter adds "
-        "its coefficients, 5 words per section, and state).",
+        "its coefficients, 5 words per section, and state). "
+        "`cmsis_compiler.h`: CMSIS-Core is not in the sdist, so CMSIS-DSP's intrinsics come "
+        "from a header recgen writes (`recgen/cortexm/cmsis.py`). Every CMSIS row uses "
+        "recgen's **stand-in** (SSAT, SMLALD, SMUAD, SMUADX, QADD, QSUB as GCC's ACLE "
+        "built-ins, PKHBT as inline asm) unless its build names another: 'CMSIS-Core 5 "
+        "style' re-states CMSIS-Core 5's `cmsis_gcc.h` mechanism (SSAT and the DSP "
+        "instructions as volatile inline asm, SMLALD through a two-word union), 'CMSIS 6 "
+        "style' CMSIS 6's (`arm_acle.h` names such as `__ssat` and `__smlald` without "
+        "casts); those rows are on the Cortex-M4F only, where the DSP paths run.",
         "Matches host: recgen's `_process` over both blocks and `_step` sample by sample give "
         "exactly the words of the x86-64 host build (gcc, strict flags); CMSIS's kernels "
         "against the PyPI wheel's x86-64 kernels on the same input (float: the wheel is built "
@@ -77,7 +103,8 @@ def cortexm_lines(impls: dict, sha: str, sdist: Path) -> tuple[list[str], dict]:
         *HEADER,
     ]
     lines += [format_row(r) for r in rows]
-    return lines, {(r.core, r.filter, r.implementation, r.build): r for r in rows}
+    headline = [r for r in rows if r.input == "linear"]
+    return lines, {(r.core, r.filter, r.implementation, r.build): r for r in headline}
 
 
 def _unit(e: float, lsb: float | None) -> str:

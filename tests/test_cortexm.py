@@ -113,8 +113,8 @@ def test_cmsis_rows_on_m4f_match_the_wheel_and_are_committed(lab, committed):
     if sdist is None:
         pytest.skip("no cmsisdsp sdist: .ci/run fetches it with pip download (see there)")
     _, impls = lab
-    host = {
-        (p, n): wheel_output(n, iv[v], stimulus(iv[v], BLOCKS[1]))
+    host = {  # the headline input, as the table's first row of each kernel
+        (p, n, "linear"): wheel_output(n, iv[v], stimulus(iv[v], BLOCKS[1], "linear"))
         for p, iv in impls.items()
         for v, names in CMSIS_FOR.items()
         for n in names

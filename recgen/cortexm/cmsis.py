@@ -31,6 +31,7 @@ __all__ = [
     "KERNELS",
     "Kernel",
     "CMSIS_COMPILER_H",
+    "COMPILER_HEADERS",
     "SHIPPED_FLAGS",
     "cmsis_coefficients",
     "cmsis_sections",
@@ -130,6 +131,119 @@ __STATIC_FORCEINLINE uint32_t __USAT(int32_t v, uint32_t n)
 """
 
 
+_COMPILER_H_COMMON = r"""#include <stdint.h>
+#define __ASM __asm
+#define __INLINE inline
+#define __STATIC_INLINE static inline
+#define __STATIC_FORCEINLINE __attribute__((always_inline)) static inline
+#define __ALIGNED(x) __attribute__((aligned(x)))
+#define __WEAK __attribute__((weak))
+#define __PACKED __attribute__((packed, aligned(1)))
+__STATIC_FORCEINLINE uint8_t __CLZ(uint32_t v) { return v == 0u ? 32u : (uint8_t)__builtin_clz(v); }
+__STATIC_FORCEINLINE uint32_t __ROR(uint32_t v, uint32_t n)
+{
+    n %= 32u;
+    return n == 0u ? v : (v >> n) | (v << (32u - n));
+}
+__STATIC_FORCEINLINE int32_t recgen_ssat_c(int32_t v, uint32_t n)
+{
+    if (n >= 1u && n <= 32u) {
+        const int32_t max = (int32_t)((1u << (n - 1u)) - 1u);
+        const int32_t min = -1 - max;
+        if (v > max) { return max; }
+        if (v < min) { return min; }
+    }
+    return v;
+}
+"""
+
+#: CMSIS-Core 5's ``cmsis_gcc.h`` mechanism, written afresh for the intrinsics the biquad
+#: kernels use: SSAT as a volatile inline-asm statement, SMLALD / SMUAD / SMUADX / QADD /
+#: QSUB as volatile inline-asm functions (SMLALD through a two-word union), PKHBT inline asm.
+_CMSIS5_STYLE_H = (
+    "/* CMSIS-Core 5 style intrinsics (recgen's re-statement, not ARM's file). */\n"
+    "#ifndef RECGEN_CMSIS_COMPILER_H\n#define RECGEN_CMSIS_COMPILER_H\n"
+    + _COMPILER_H_COMMON
+    + r"""#if defined(__ARM_FEATURE_SAT) && __ARM_FEATURE_SAT
+#define __SSAT(v, n) __extension__({ int32_t r_, v_ = (v); \
+    __ASM volatile("ssat %0, %1, %2" : "=r"(r_) : "I"(n), "r"(v_) : "cc"); r_; })
+#else
+#define __SSAT(v, n) recgen_ssat_c((v), (n))
+#endif
+#if defined(__ARM_FEATURE_DSP) && __ARM_FEATURE_DSP
+__STATIC_FORCEINLINE uint64_t __SMLALD(uint32_t x, uint32_t y, uint64_t acc)
+{
+    union { uint32_t w32[2]; uint64_t w64; } r;
+    r.w64 = acc;
+    __ASM volatile("smlald %0, %1, %2, %3" : "=r"(r.w32[0]), "=r"(r.w32[1])
+                   : "r"(x), "r"(y), "0"(r.w32[0]), "1"(r.w32[1]));
+    return r.w64;
+}
+__STATIC_FORCEINLINE uint32_t __SMUAD(uint32_t x, uint32_t y)
+{
+    uint32_t r;
+    __ASM volatile("smuad %0, %1, %2" : "=r"(r) : "r"(x), "r"(y));
+    return r;
+}
+__STATIC_FORCEINLINE uint32_t __SMUADX(uint32_t x, uint32_t y)
+{
+    uint32_t r;
+    __ASM volatile("smuadx %0, %1, %2" : "=r"(r) : "r"(x), "r"(y));
+    return r;
+}
+__STATIC_FORCEINLINE int32_t __QADD(int32_t x, int32_t y)
+{
+    int32_t r;
+    __ASM volatile("qadd %0, %1, %2" : "=r"(r) : "r"(x), "r"(y));
+    return r;
+}
+__STATIC_FORCEINLINE int32_t __QSUB(int32_t x, int32_t y)
+{
+    int32_t r;
+    __ASM volatile("qsub %0, %1, %2" : "=r"(r) : "r"(x), "r"(y));
+    return r;
+}
+#define __PKHBT(a, b, sh) __extension__({ uint32_t r_, a_ = (uint32_t)(a), b_ = (uint32_t)(b); \
+    __ASM("pkhbt %0, %1, %2, lsl %3" : "=r"(r_) : "r"(a_), "r"(b_), "I"(sh)); r_; })
+#endif
+#endif
+"""
+)
+
+#: CMSIS 6's ``cmsis_gcc.h`` mechanism, re-stated: ``arm_acle.h`` names without casts
+#: (``__SSAT`` is ``__ssat``, ``__SMLALD`` is ``__smlald``...), PKHBT inline asm.
+_CMSIS6_STYLE_H = (
+    "/* CMSIS 6 style intrinsics (recgen's re-statement, not ARM's file). */\n"
+    "#ifndef RECGEN_CMSIS_COMPILER_H\n#define RECGEN_CMSIS_COMPILER_H\n"
+    + _COMPILER_H_COMMON
+    + r"""#include <arm_acle.h>
+#if defined(__ARM_FEATURE_SAT) && __ARM_FEATURE_SAT
+#define __SSAT(v, n) __ssat((v), (n))
+#else
+#define __SSAT(v, n) recgen_ssat_c((v), (n))
+#endif
+#if defined(__ARM_FEATURE_DSP) && __ARM_FEATURE_DSP
+#define __SMLALD __smlald
+#define __SMUAD __smuad
+#define __SMUADX __smuadx
+#define __QADD __qadd
+#define __QSUB __qsub
+#define __PKHBT(a, b, sh) __extension__({ uint32_t r_, a_ = (uint32_t)(a), b_ = (uint32_t)(b); \
+    __ASM("pkhbt %0, %1, %2, lsl %3" : "=r"(r_) : "r"(a_), "r"(b_), "I"(sh)); r_; })
+#endif
+#endif
+"""
+)
+
+#: Which ``cmsis_compiler.h`` a CMSIS build includes: name -> text. ``stand-in`` is the
+#: headline (every CMSIS row unless its build label names another).
+COMPILER_HEADERS = {
+    "stand-in": CMSIS_COMPILER_H,
+    "CMSIS-Core 5 style": _CMSIS5_STYLE_H,
+    "CMSIS 6 style": _CMSIS6_STYLE_H,
+}
+
+
 def sdist_dir() -> Path:
     """Default folder of the cmsisdsp sdist: ``$XDG_CACHE_HOME/recgen/cmsis`` (``~/.cache``)."""
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
@@ -145,10 +259,10 @@ def find_sdist() -> Path | None:
     return found[-1] if found else None
 
 
-def extract_sources(sdist: Path, dest: Path) -> Path:
+def extract_sources(sdist: Path, dest: Path, header: str = "stand-in") -> Path:
     """Unpack the headers and the biquad sources of ``sdist`` into ``dest``; returns the root.
 
-    The stand-in ``cmsis_compiler.h`` is written into ``Include/``.
+    ``cmsis_compiler.h`` (:data:`COMPILER_HEADERS` ``[header]``) is written into ``Include/``.
     """
     wanted = {k.source for k in KERNELS.values()} | {k.init_source for k in KERNELS.values()}
     with tarfile.open(sdist) as tar:
@@ -164,7 +278,7 @@ def extract_sources(sdist: Path, dest: Path) -> Path:
                 members.append(m)
         tar.extractall(dest, members=members, filter="data")
     root = dest / Path(members[0].name).parts[0]
-    (root / "Include" / "cmsis_compiler.h").write_text(CMSIS_COMPILER_H)
+    (root / "Include" / "cmsis_compiler.h").write_text(COMPILER_HEADERS[header])
     return root
 
 

@@ -11,6 +11,13 @@ with the host build (gcc, the strict flags, loaded through
   costs inside the block loop;
 * ``_step``: the whole call, prologue and epilogue included (what a control
   loop pays per interrupt), averaged over the samples of the shorter block.
+
+The headline input (``"linear"``) is the start of the error figures' input
+(:func:`recgen.fixedpoint.plans.bench_input`: the float64 output peaks at 90 %
+of its limit, no sample clamped), what a drive feeds the filter in its linear
+range. ``"clamped"``, white noise over 90 % of the input full scale, drives the
+REC into its output clamp on most samples, which skips the output rounding and
+the clamp compares: the second, labelled row of the tables.
 """
 
 from __future__ import annotations
@@ -26,7 +33,9 @@ from recgen.cortexm.emulator import Machine
 from recgen.cortexm.firmware import build_firmware, object_size
 from recgen.verify.build import STRICT_FLAGS
 
-__all__ = ["BLOCKS", "Cost", "measure_filter", "outputs_match", "stimulus", "write_filter"]
+__all__ = [
+    "BLOCKS", "INPUTS", "Cost", "measure_filter", "outputs_match", "stimulus", "write_filter",
+]  # fmt: skip
 
 #: Two block lengths; per-sample figures of ``_process`` are their difference over 128.
 BLOCKS = (32, 160)
@@ -56,8 +65,27 @@ class FilterCost:
     bit_exact: bool
 
 
-def stimulus(impl, n: int) -> np.ndarray:
-    """Fixed-seed white noise of ``n`` samples over 90 % of the input full scale, in the C type."""
+#: The measured inputs: name -> what the tables call it (the first is the headline).
+INPUTS = {
+    "linear": "linear (output peak 90 % of its limit)",
+    "clamped": "clamped (noise at 90 % of input full scale)",
+}
+
+
+def stimulus(impl, n: int, kind: str = "linear") -> np.ndarray:
+    """``n`` input words of the measured input ``kind`` (:data:`INPUTS`), in the C type.
+
+    ``"linear"``: the first ``n`` samples of the error figures' input
+    (:func:`~recgen.fixedpoint.plans.bench_input`, 12000 samples, its scale
+    set over all of them); ``"clamped"``: the same seed's white noise over
+    90 % of the input full scale.
+    """
+    from recgen.fixedpoint.plans import bench_input
+
+    if kind == "linear":
+        return bench_input(impl, max(n, 12000), SEED)[:n]
+    if kind != "clamped":
+        raise ValueError(f"input kind {kind!r}: one of {sorted(INPUTS)}")
     rng = np.random.default_rng(SEED)
     return impl.to_word(0.9 * impl.input_full_scale * rng.uniform(-1.0, 1.0, n))
 
@@ -182,15 +210,21 @@ def outputs_match(ys: dict[str, np.ndarray], ref: np.ndarray) -> bool:
 
 
 def measure_filter(
-    impl, prefix: str, design_sha256: str, core: Core, work: Path, opt: str = "-O2"
+    impl,
+    prefix: str,
+    design_sha256: str,
+    core: Core,
+    work: Path,
+    opt: str = "-O2",
+    kind: str = "linear",
 ) -> FilterCost:
-    """Emulated cost of one generated filter, checked bit for bit against the host build.
+    """Emulated cost of one generated filter on input ``kind``, checked against the host build.
 
     ``bit_exact`` is True when ``_process`` over both blocks and ``_step``
     sample by sample give exactly the host build's words.
     """
     src = write_filter(impl, prefix, design_sha256, work / "src")
-    x = stimulus(impl, BLOCKS[1])
+    x = stimulus(impl, BLOCKS[1], kind)
     cost, ys = run_recgen(src, prefix, x, core, work / f"{core.name}{opt}", opt)
     host = _host_outputs(src, prefix, impl.variant, x)
     return FilterCost(**{**cost.__dict__, "bit_exact": outputs_match(ys, host)})

@@ -18,13 +18,15 @@ from pathlib import Path
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, extract_sources
 from recgen.cortexm.cmsis_measure import build_kernels, kernel_output, measure_kernel
 from recgen.cortexm.cores import Core
-from recgen.cortexm.measure import Cost, measure_filter, stimulus
+from recgen.cortexm.measure import BLOCKS, INPUTS, Cost, measure_filter, stimulus
 from recgen.fixedpoint.plans import rms_error
 
 __all__ = [
     "BUILDS",
     "CMSIS_FOR",
     "HEADER",
+    "HEADER_BUILDS",
+    "INPUTS",
     "PLAN_HEADER",
     "Row",
     "cmsis_rows",
@@ -58,11 +60,21 @@ BUILDS = {
     "strict -O3": _strict("-O3"),
 }
 
+#: Builds with another ``cmsis_compiler.h`` (recgen.cortexm.cmsis.COMPILER_HEADERS):
+#: label -> (the BUILDS entry whose flags it uses, header name). CMSIS-Core is not in the
+#: sdist, so which header a firmware project has moves CMSIS's q15 counts; every other
+#: CMSIS row uses the stand-in.
+HEADER_BUILDS = {
+    f"{base}, {header} header": (base, header)
+    for base in ("strict -O2", "shipped -O3")
+    for header in ("CMSIS-Core 5 style", "CMSIS 6 style")
+}
+
 HEADER = (
-    "| core | filter | sections | implementation | build | process instr/sample "
+    "| core | filter | sections | implementation | build | input | process instr/sample "
     "| per section | process cycles/sample | step instr/call | step cycles/call "
     "| code bytes | matches host |",
-    "|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|---|",
+    "|---|---|---:|---|---|---|---:|---:|---:|---:|---:|---:|---|",
 )
 
 
@@ -79,6 +91,8 @@ class Row:
     step: Cost
     code_bytes: int
     matches_host: str
+    #: the measured input (recgen.cortexm.measure.INPUTS): "linear" (headline) or "clamped"
+    input: str = "linear"
     #: CMSIS rows with ``error_inputs``: RMS error (pu) of this build's own output on that
     #: input against the float64 design (recgen.fixedpoint.plans.rms_error)
     error_pu: float | None = None
@@ -87,7 +101,7 @@ class Row:
 def format_row(r: Row) -> str:
     """The Markdown line of row ``r``."""
     return (
-        f"| {r.core} | {r.filter} | {r.sections} | {r.implementation} | {r.build} "
+        f"| {r.core} | {r.filter} | {r.sections} | {r.implementation} | {r.build} | {r.input} "
         f"| {r.process.instructions:.1f} | {r.process.instructions / r.sections:.1f} "
         f"| {r.process.cycles:.1f} | {r.step.instructions:.1f} | {r.step.cycles:.1f} "
         f"| {r.code_bytes} | {r.matches_host} |"
@@ -95,21 +109,30 @@ def format_row(r: Row) -> str:
 
 
 def recgen_rows(
-    impls: dict[str, dict], sha: str, core: Core, opts=("-O2", "-O3"), variants=None
+    impls: dict[str, dict],
+    sha: str,
+    core: Core,
+    opts=("-O2", "-O3"),
+    variants=None,
+    inputs=("linear",),
 ) -> list[Row]:
-    """Rows of recgen's variants on ``core``; ``impls`` is {prefix: {variant: Implementation}}."""
+    """Rows of recgen's variants on ``core``; ``impls`` is {prefix: {variant: Implementation}}.
+
+    One row per input of ``inputs`` (:data:`~recgen.cortexm.measure.INPUTS`), in that order.
+    """
     rows = []
     for prefix, by_variant in impls.items():
         for v in variants or core.variants:
             impl = by_variant[v]
             for opt in opts:
-                with tempfile.TemporaryDirectory(prefix="recgen-cm-") as tmp:
-                    c = measure_filter(impl, prefix, sha, core, Path(tmp), opt)
-                rows.append(
-                    Row(core.name, prefix, len(impl.sections), f"recgen {v}", f"strict {opt}",
-                        c.process, c.step, c.text_bytes,
-                        "bit-exact" if c.bit_exact else "DIFFERS")
-                )  # fmt: skip
+                for kind in inputs:
+                    with tempfile.TemporaryDirectory(prefix="recgen-cm-") as tmp:
+                        c = measure_filter(impl, prefix, sha, core, Path(tmp), opt, kind)
+                    rows.append(
+                        Row(core.name, prefix, len(impl.sections), f"recgen {v}", f"strict {opt}",
+                            c.process, c.step, c.text_bytes,
+                            "bit-exact" if c.bit_exact else "DIFFERS", input=kind)
+                    )  # fmt: skip
     return rows
 
 
@@ -121,40 +144,60 @@ def cmsis_rows(
     host_outputs=None,
     variants=None,
     error_inputs=None,
+    inputs=("linear",),
 ) -> list[Row]:
-    """Rows of CMSIS-DSP's kernels on ``core`` for every build in ``builds`` (default all).
+    """Rows of CMSIS-DSP's kernels on ``core`` for every build in ``builds`` (default BUILDS).
 
-    ``host_outputs`` maps (prefix, kernel) to the PyPI wheel's output words for
-    the same stimulus; the row says whether the emulated kernel gives them.
-    ``error_inputs`` ({prefix: {variant: input words}}): each row also gives
-    the RMS error of this build's own output on that input (``error_pu``).
+    ``builds``: labels of :data:`BUILDS` or :data:`HEADER_BUILDS`. ``host_outputs`` maps
+    (prefix, kernel, input kind) to the PyPI wheel's output words for the same stimulus;
+    the row says whether the emulated kernel gives them. ``error_inputs`` ({prefix:
+    {variant: input words}}): each row also gives the RMS error of this build's own output
+    on that input (``error_pu``). One row per input of ``inputs``, in that order.
     """
     rows = []
     with tempfile.TemporaryDirectory(prefix="recgen-cmsis-") as tmp:
-        root = extract_sources(sdist, Path(tmp))
+        roots: dict[str, Path] = {}
         for label in builds or BUILDS:
-            fw = build_kernels(root, core, Path(tmp) / label.replace(" ", "_"), BUILDS[label])
+            flags, header = _build_spec(label)
+            if header not in roots:
+                roots[header] = extract_sources(sdist, Path(tmp) / f"src{len(roots)}", header)
+            work = Path(tmp) / label.replace(" ", "_").replace(",", "")
+            fw = build_kernels(roots[header], core, work, flags)
             for prefix, by_variant in impls.items():
                 for v in variants or core.variants:
-                    impl = by_variant[v]
                     for name in CMSIS_FOR[v]:
-                        x = stimulus(impl, 160)
-                        kc = measure_kernel(fw, name, impl, x)
-                        match = "-"
-                        if host_outputs is not None:
-                            ref = host_outputs[(prefix, name)]
-                            same = ref.tobytes() == kc.output.astype(ref.dtype).tobytes()
-                            match = "bit-exact" if same else "differs"
-                        if not kc.step_matches_block:
-                            match += "; blockSize 1 differs"
-                        err = None
-                        if error_inputs is not None:
-                            xe = error_inputs[prefix][v]
-                            err = rms_error(impl, xe, kernel_output(fw, name, impl, xe))
-                        rows.append(
-                            Row(core.name, prefix, len(impl.sections), f"`{name}`", label,
-                                kc.process, kc.step, kc.kernel_bytes, match, err)
+                        rows += _kernel_rows(
+                            fw, core, label, prefix, by_variant[v], name, inputs,
+                            host_outputs, error_inputs and error_inputs[prefix][v],
                         )  # fmt: skip
+    return rows
+
+
+def _build_spec(label: str) -> tuple[tuple[str, ...], str]:
+    """(compiler flags, cmsis_compiler.h name) of build ``label``."""
+    if label in BUILDS:
+        return BUILDS[label], "stand-in"
+    base, header = HEADER_BUILDS[label]
+    return BUILDS[base], header
+
+
+def _kernel_rows(fw, core, label, prefix, impl, name, inputs, host_outputs, xe) -> list[Row]:
+    """One kernel of one build on one filter: a row per input kind."""
+    err = None if xe is None else rms_error(impl, xe, kernel_output(fw, name, impl, xe))
+    rows = []
+    for kind in inputs:
+        kc = measure_kernel(fw, name, impl, stimulus(impl, BLOCKS[1], kind))
+        match = "-"
+        if host_outputs is not None:
+            ref = host_outputs[(prefix, name, kind)]
+            same = ref.tobytes() == kc.output.astype(ref.dtype).tobytes()
+            match = "bit-exact" if same else "differs"
+        if not kc.step_matches_block:
+            match += "; blockSize 1 differs"
+        rows.append(
+            Row(core.name, prefix, len(impl.sections), f"`{name}`", label,
+                kc.process, kc.step, kc.kernel_bytes, match, input=kind, error_pu=err)
+        )  # fmt: skip
     return rows
 
 
