@@ -97,8 +97,19 @@ def test_recgen_rows_on_m4f_are_bit_exact_and_committed(lab, committed):
 
     sha, impls = lab
     rows = recgen_rows(impls, sha, CORES["cortex-m4f"], opts=("-O2",))
-    assert len(rows) == 6
-    for r in rows:
+    assert len(rows) == 6 and {r.input for r in rows} == {"linear"}
+    # the second, labelled row: the clamped input (q31: the REC clamps most samples there)
+    clamped = recgen_rows(
+        impls, sha, CORES["cortex-m4f"], opts=("-O2",), variants=("q31",), inputs=("clamped",)
+    )
+    rec = {
+        r.input: r
+        for r in rows + clamped
+        if r.filter == "lab_15hp_rec" and "q31" in r.implementation
+    }
+    # skipping the output rounding and clamp compares on clamped samples makes it cheaper
+    assert rec["clamped"].step.instructions < rec["linear"].step.instructions
+    for r in rows + clamped:
         assert r.matches_host == "bit-exact", f"{r.filter} {r.implementation}: emulated != host"
         assert format_row(r) in committed, f"{STALE}; missing line:\n{format_row(r)}"
 
