@@ -61,19 +61,20 @@ def main() -> None:
     )
 
     def run():
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         peaks = control_chart(
             drive, rec.filter, notch.filter, rec.derate_inner, args.draws, args.seed, check=False
         )
         t1 = time.perf_counter()
         checked = check_stability(peaks, sampling)
-        return checked, t1 - t0, time.perf_counter() - t1
+        return checked, t1 - t0, time.perf_counter() - t1, time.process_time() - c0
 
     run()  # warm-up
-    times, peak_times, check_times, texts = [], [], [], []
+    times, peak_times, check_times, cpu_times, texts = [], [], [], [], []
     for _ in range(3):
-        cc, tp, tc = run()
+        cc, tp, tc, cpu = run()
         times.append(tp + tc)
+        cpu_times.append(cpu)
         peak_times.append(tp)
         check_times.append(tc)
         texts.append(json.dumps(cc.to_dict(), sort_keys=True))
@@ -94,6 +95,7 @@ def main() -> None:
         "|---|---|",
         f"| best of 3 wall time | {min(times):.2f} s |",
         f"| worst of 3 wall time | {max(times):.2f} s |",
+        f"| best of 3 CPU time (this process) | {min(cpu_times):.2f} s |",
         f"| of it: peaks (best of 3) | {min(peak_times):.2f} s |",
         f"| of it: sampled stability of every draw (best of 3) | {min(check_times):.2f} s |",
         "| issue budget | 5 s |",

@@ -43,12 +43,14 @@ from recgen.resources import example_config
 
 
 def _best(fn, repeats: int = 3):
-    best, out = float("inf"), None
+    """((best wall s, best CPU s), last result): CPU time moves less with the machine's load."""
+    wall = cpu = float("inf")
+    out = None
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
+        wall, cpu = min(wall, time.perf_counter() - t), min(cpu, time.process_time() - c)
+    return (wall, cpu), out
 
 
 def _trace(drive, spec: PrbsSpec, preroll: int) -> dict[str, np.ndarray]:
@@ -133,12 +135,13 @@ def main_(out: Path) -> None:
         f"{frf.averages} PRBS periods of {spec.period_samples} averaged), lab drive "
         "(best of 3)",
         "",
-        "| stage | time (s) |",
-        "|---|---:|",
-        f"| read and check the CSV | {t_read:.3f} |",
-        f"| FRF estimate ({frf.method}) | {t_frf:.3f} |",
-        f"| fit, both regulator orders | {t_fit:.3f} |",
-        f"| whole command in-process (+ TOML check, JSON, SVG plot) | {t_cmd:.3f} |",
+        "| stage | wall (s) | CPU (s) |",
+        "|---|---:|---:|",
+        f"| read and check the CSV | {t_read[0]:.3f} | {t_read[1]:.3f} |",
+        f"| FRF estimate ({frf.method}) | {t_frf[0]:.3f} | {t_frf[1]:.3f} |",
+        f"| fit, both regulator orders | {t_fit[0]:.3f} | {t_fit[1]:.3f} |",
+        "| whole command in-process (+ TOML check, JSON, SVG plot) "
+        f"| {t_cmd[0]:.3f} | {t_cmd[1]:.3f} |",
         "",
         "Target: 60 s of 1 kHz data identified in at most 5 s.",
         "",

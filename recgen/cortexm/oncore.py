@@ -3,8 +3,9 @@
 ``recgen verify DIR --core CORE`` and ``recgen build --core CORE``. Each
 filter's C *as written in the folder* is cross-compiled for the core (the
 strict flags at ``-O2``, as the Cortex-M tables of benchmarks/results.md),
-its ``_process`` runs over two block lengths of white noise and its ``_step``
-once per sample (:func:`recgen.cortexm.measure.run_recgen`, which counts the
+its ``_process`` runs over two block lengths of the measurement's headline
+input (white noise in the output's linear range, :data:`recgen.cortexm.measure.INPUTS`)
+and its ``_step`` once per sample (:func:`recgen.cortexm.measure.run_recgen`, which counts the
 instructions), then ``_process`` over the worst-case input of every node the
 bound analysis names (full-scale sign sequences that drive the section
 outputs and the output stage to their peaks, so saturation and clamp run too);
