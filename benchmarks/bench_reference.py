@@ -187,8 +187,9 @@ def main() -> None:
     if gv:
         lines += [
             "",
-            f"## generate and verify per variant (lab drive, gcc, {args.verify_samples} samples "
-            "per stimulus kind, 5 kinds, 60-point sine-fit response)",
+            f"## generate and verify per variant, in-process (lab drive, gcc only, "
+            f"{args.verify_samples} samples per stimulus kind, 5 kinds, 60-point sine-fit "
+            "response; results.md's end-to-end table times the two CLI processes, gcc and clang)",
             "",
             "| variant | generate (s) | verify (s) | verify passed |",
             "|---|---:|---:|---|",
