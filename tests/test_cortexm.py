@@ -224,6 +224,16 @@ def _table(lines: list[str], header: str) -> list[list[str]]:
     return rows
 
 
+def _headline_rows(lines: list[str], header: str) -> dict[tuple, list[str]]:
+    """The Cortex-M table's rows on the headline input, by (core, filter, implementation, build).
+
+    The goal tables compare the ``linear`` rows; the ``clamped`` ones are the second row.
+    """
+    rows = _table(lines, header)
+    assert {r[5] for r in rows} == {"linear", "clamped"}
+    return {(r[0], r[1], r[3], r[4]): r for r in rows if r[5] == "linear"}
+
+
 @pytest.mark.parametrize("per", ["process", "step"])
 def test_m4f_goal_lines_agree_with_the_measured_table(per):
     """The M4F goal tables (inside a block, per control interrupt) repeat the Cortex-M table.
@@ -235,12 +245,12 @@ def test_m4f_goal_lines_agree_with_the_measured_table(per):
 
     section = _bench("cortexm_section")
     lines = RESULTS.read_text().splitlines()
-    cm = {(r[0], r[1], r[3], r[4]): r for r in _table(lines, HEADER[0])}
+    cm = _headline_rows(lines, HEADER[0])
     title = section.GOAL_MEASURES[per][0]
     start = lines.index(title)
     goal = _table(lines[start:], section.GOAL_LINES_HEADER[0])
     assert len(goal) == 2 * 4  # two filters x (f32, two q31 kernels, q15)
-    instr, cycles = (5, 7) if per == "process" else (8, 9)
+    instr, cycles = (6, 8) if per == "process" else (9, 10)
     for g in goal:
         prefix, v, kernel = g[:3]
         r = cm[("cortex-m4f", prefix, f"recgen {v}", "strict -O2")]
@@ -251,7 +261,7 @@ def test_m4f_goal_lines_agree_with_the_measured_table(per):
         ratios = [float(r[instr]) / float(c[instr]) for c in cs]  # rounded cells, 2-digit ratio
         cells = [float(q) for q in g[5].split(" / ")]
         assert cells == pytest.approx(ratios, rel=0.01, abs=0.0051), g
-        assert g[10] == r[10], g
+        assert g[10] == r[11], g
         assert len(g[13].split(" / ")) == 2, g
 
 
@@ -264,7 +274,7 @@ def test_goal_table_agrees_with_the_measured_tables():
     from recgen.cortexm.table import HEADER, PLAN_HEADER
 
     lines = RESULTS.read_text().splitlines()
-    cm = {(r[0], r[1], r[3], r[4]): r for r in _table(lines, HEADER[0])}
+    cm = _headline_rows(lines, HEADER[0])
     goal = _table(lines, _bench("cortexm_section").GOAL_HEADER[0])
     plan_lines = (RESULTS.parent / "results_plans.md").read_text().splitlines()
     plans = {(r[0], r[1]): r for r in _table(plan_lines, PLAN_HEADER[0])}
@@ -274,8 +284,8 @@ def test_goal_table_agrees_with_the_measured_tables():
         core, prefix, v, kernel, build = g[:5]
         c = cm[(core, prefix, kernel, build)]
         r = cm[(core, prefix, f"recgen {v}", "strict -O2")]
-        assert g[5:7] == [c[5], c[7]] and g[8].split(" + ")[0] == c[10], g
-        assert g[9:11] == [r[5], r[7]] and g[12] == r[10], g
+        assert g[5:7] == [c[6], c[8]] and g[8].split(" + ")[0] == c[11], g
+        assert g[9:11] == [r[6], r[8]] and g[12] == r[11], g
         if core == "cortex-m4f" and v == "q31" and g[13] != "none":
             p = plans[(prefix, g[13].removesuffix(" (default)"))]
             assert g[14:16] == [p[5], p[6]] and g[17] == p[8], g
