@@ -47,10 +47,18 @@ def q15_on_m4f(lab_generate):
 
 
 def _committed_row(prefix: str, impl: str) -> list[str]:
-    """results.md's Cortex-M table line of ``impl`` on the M4F at strict -O2."""
+    """results.md's Cortex-M table line of ``impl`` on the M4F at strict -O2, headline input.
+
+    ``--core`` runs the measurement's headline input (``linear``), so its figures are
+    that row's, not the ``clamped`` one's.
+    """
     for line in RESULTS.read_text().splitlines():
         cells = [c.strip() for c in line.strip("|").split("|")]
-        if len(cells) == 12 and cells[:5] == ["cortex-m4f", prefix, cells[2], impl, "strict -O2"]:
+        if (
+            len(cells) == 13
+            and cells[:2] == ["cortex-m4f", prefix]
+            and cells[3:6] == [impl, "strict -O2", "linear"]
+        ):
             return cells
     raise AssertionError(f"no results.md row for {prefix} {impl}")
 
@@ -64,11 +72,11 @@ def test_verify_core_runs_every_filter_bit_exact_at_the_benchmarks_cost(q15_on_m
         assert e["core"] == "cortex-m4f" and e["variant"] == "q15" and e["bit_exact"] is True
         assert e["compiler"].startswith("arm-none-eabi-gcc") and e["worst_case_inputs"] >= 2
         row = _committed_row(prefix, "recgen q15")  # the benchmark's run of the same C
-        assert f"{e['process_instructions_per_sample']:.1f}" == row[5]
-        assert f"{e['process_cycles_per_sample']:.1f}" == row[7]
-        assert f"{e['step_instructions_per_call']:.1f}" == row[8]
-        assert f"{e['step_cycles_per_call']:.1f}" == row[9]
-        assert str(e["code_bytes"]) == row[10]
+        assert f"{e['process_instructions_per_sample']:.1f}" == row[6]
+        assert f"{e['process_cycles_per_sample']:.1f}" == row[8]
+        assert f"{e['step_instructions_per_call']:.1f}" == row[9]
+        assert f"{e['step_cycles_per_call']:.1f}" == row[10]
+        assert str(e["code_bytes"]) == row[11]
 
 
 def test_the_sheet_rows_of_a_core_run(q15_on_m4f):
