@@ -29,10 +29,24 @@ def _fmt(avg: tuple[float, float, float]) -> str:
     return " / ".join(f"{v:.2f}" for v in avg)
 
 
+def blas_threads() -> str:
+    """The BLAS thread setting of this process's environment, as a phrase.
+
+    OpenBLAS starts one thread per CPU unless told otherwise; on a loaded machine
+    those threads wait for each other on every small matrix product, which can
+    cost more than the product (the control chart's stability check), so a
+    timing table says which setting it ran with.
+    """
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        if os.environ.get(name):
+            return f"{name}={os.environ[name]}"
+    return "BLAS threads at their default (one per CPU)"
+
+
 def machine_line(start: tuple[float, float, float], end: tuple[float, float, float]) -> str:
     """``Machine: ... load average ... at the start, ... at the end`` for a table's header."""
     return (
-        f"Machine: {platform.machine()}, {cpus()} CPUs (nproc), load average (1 / 5 / 15 min) "
-        f"{_fmt(start)} at the start and {_fmt(end)} at the end of the measurement "
-        "(a shared machine: wall times move with its other jobs)."
+        f"Machine: {platform.machine()}, {cpus()} CPUs (nproc), {blas_threads()}, load average "
+        f"(1 / 5 / 15 min) {_fmt(start)} at the start and {_fmt(end)} at the end of the "
+        "measurement (a shared machine: wall times move with its other jobs)."
     )

@@ -89,7 +89,7 @@ def test_every_timing_table_records_the_machine_load():
     names = ("simulate", "identify", "control_chart", "build", "reference", "sweep", "hostile")
     for name in (*names, "identify_coverage"):
         text = (REPO / "benchmarks" / f"results_{name}.md").read_text(encoding="utf-8")
-        assert re.search(r"CPUs \(nproc\), load average \(1 / 5 / 15 min\) [\d.]+", text), name
+        assert re.search(r"CPUs \(nproc\), .*load average \(1 / 5 / 15 min\) [\d.]+", text), name
     results = (REPO / "benchmarks" / "results.md").read_text(encoding="utf-8")
     end_to_end = results.split("## End to end", 1)[1].split("\n## ", 1)[0]
     assert "load average (1 / 5 / 15 min)" in end_to_end
