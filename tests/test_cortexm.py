@@ -155,6 +155,36 @@ def test_cmsis_rows_on_m4f_match_the_wheel_and_are_committed(lab, committed):
         assert g[7] == err, f"{STALE}; {r.filter} {r.implementation}: {g[7]} != {err}"
 
 
+def test_cmsis_q15_rows_with_the_other_headers_are_committed(lab, committed):
+    """The CMSIS-Core 5 / CMSIS 6 style cmsis_compiler.h builds (q15, strict -O2) as committed.
+
+    The header moves the q15 kernel's count (docs/cortexm.md, "Which cmsis_compiler.h"); each
+    build still gives the PyPI wheel's words.
+    """
+    from recgen.cortexm.cmsis import find_sdist, wheel_output
+    from recgen.cortexm.measure import BLOCKS, stimulus
+    from recgen.cortexm.table import HEADER_BUILDS, cmsis_rows, format_row
+
+    pytest.importorskip("cmsisdsp")
+    sdist = find_sdist()
+    if sdist is None:
+        pytest.skip("no cmsisdsp sdist: .ci/run fetches it with pip download (see there)")
+    _, impls = lab
+    name = "arm_biquad_cascade_df1_q15"
+    host = {
+        (p, name, "linear"): wheel_output(name, iv["q15"], stimulus(iv["q15"], BLOCKS[1]))
+        for p, iv in impls.items()
+    }
+    builds = tuple(b for b in HEADER_BUILDS if b.startswith("strict -O2"))
+    rows = cmsis_rows(
+        impls, sdist, CORES["cortex-m4f"], builds=builds, host_outputs=host, variants=("q15",)
+    )
+    assert len(rows) == 2 * len(builds)
+    for r in rows:
+        assert r.matches_host == "bit-exact", f"{r.filter} {r.build} != wheel"
+        assert format_row(r) in committed, f"{STALE}; missing line:\n{format_row(r)}"
+
+
 def test_plan_rows_of_the_notch_are_committed(lab):
     """benchmarks/results_plans.md: the lab notch's three q31 plans recomputed."""
     from recgen.cortexm.table import plan_line, plan_rows

@@ -2,8 +2,10 @@
 
 :func:`recgen_rows` measures recgen's variants (strict flags at ``-O2`` and
 ``-O3``) and :func:`cmsis_rows` CMSIS-DSP's kernels (as the PyPI wheel builds them, and with
-recgen's strict flags at ``-O2`` and ``-O3``) on the same sections, one core
-at a time; :func:`format_row` turns a row into its Markdown line. The
+recgen's strict flags at ``-O2`` and ``-O3``; :data:`HEADER_BUILDS`: with another
+``cmsis_compiler.h``) on the same sections, one core at a time, each on the inputs
+asked for (:data:`~recgen.cortexm.measure.INPUTS`: ``linear``, the headline, and
+``clamped``); :func:`format_row` turns a row into its Markdown line. The
 benchmark writes every line; the test suite recomputes a subset and finds
 each of its lines in the committed file, so the table cannot go stale.
 """
