@@ -269,7 +269,8 @@ def main() -> None:
         f"recgen {__version__}, Python {platform.python_version()}. "
         + machine_line(start, end)
         + f" CPU times are steadier than wall. Best of {args.repeats} process(es); generated "
-        f"by `python benchmarks/bench_build.py --repeats {args.repeats}`.",
+        f"by `python benchmarks/bench_build.py --repeats {args.repeats} --examples "
+        f"{','.join(names)}`.",
         "",
     ]
     lines += _table(names, rows, 0, "Cold: a fresh `recgen build` process")

@@ -76,12 +76,12 @@ _FIRST_CALL = """
 import json, time
 import numpy as np
 from recgen.commands.common import load_drive
-from recgen.fixedpoint import implement, simulate
-from recgen.pipeline import VARIANTS, run_stages
-cascade = run_stages(load_drive(None)).filters[0].cascade
+from recgen.fixedpoint import simulate
+from recgen.pipeline import VARIANTS, make_build
+first = make_build(load_drive(None), vet=False).filters[0]
 out = {}
 for v in VARIANTS:
-    impl = implement(cascade, v)
+    impl = first.implementation(v)
     x = impl.to_word(np.zeros((2, 10)))
     t0, c0 = time.perf_counter(), time.process_time()
     simulate(impl, x, trace=impl.is_fixed)
