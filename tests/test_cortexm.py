@@ -97,8 +97,19 @@ def test_recgen_rows_on_m4f_are_bit_exact_and_committed(lab, committed):
 
     sha, impls = lab
     rows = recgen_rows(impls, sha, CORES["cortex-m4f"], opts=("-O2",))
-    assert len(rows) == 6
-    for r in rows:
+    assert len(rows) == 6 and {r.input for r in rows} == {"linear"}
+    # the second, labelled row: the clamped input (q31: the REC clamps most samples there)
+    clamped = recgen_rows(
+        impls, sha, CORES["cortex-m4f"], opts=("-O2",), variants=("q31",), inputs=("clamped",)
+    )
+    rec = {
+        r.input: r
+        for r in rows + clamped
+        if r.filter == "lab_15hp_rec" and "q31" in r.implementation
+    }
+    # skipping the output rounding and clamp compares on clamped samples makes it cheaper
+    assert rec["clamped"].step.instructions < rec["linear"].step.instructions
+    for r in rows + clamped:
         assert r.matches_host == "bit-exact", f"{r.filter} {r.implementation}: emulated != host"
         assert format_row(r) in committed, f"{STALE}; missing line:\n{format_row(r)}"
 
@@ -113,8 +124,8 @@ def test_cmsis_rows_on_m4f_match_the_wheel_and_are_committed(lab, committed):
     if sdist is None:
         pytest.skip("no cmsisdsp sdist: .ci/run fetches it with pip download (see there)")
     _, impls = lab
-    host = {
-        (p, n): wheel_output(n, iv[v], stimulus(iv[v], BLOCKS[1]))
+    host = {  # the headline input, as the table's first row of each kernel
+        (p, n, "linear"): wheel_output(n, iv[v], stimulus(iv[v], BLOCKS[1], "linear"))
         for p, iv in impls.items()
         for v, names in CMSIS_FOR.items()
         for n in names
@@ -142,6 +153,36 @@ def test_cmsis_rows_on_m4f_match_the_wheel_and_are_committed(lab, committed):
         err = section._unit(r.error_pu, impl.lsb_pu if impl.is_fixed else None)
         g = goal[("cortex-m4f", r.filter, v, r.implementation, "strict -O2")]
         assert g[7] == err, f"{STALE}; {r.filter} {r.implementation}: {g[7]} != {err}"
+
+
+def test_cmsis_q15_rows_with_the_other_headers_are_committed(lab, committed):
+    """The CMSIS-Core 5 / CMSIS 6 style cmsis_compiler.h builds (q15, strict -O2) as committed.
+
+    The header moves the q15 kernel's count (docs/cortexm.md, "Which cmsis_compiler.h"); each
+    build still gives the PyPI wheel's words.
+    """
+    from recgen.cortexm.cmsis import find_sdist, wheel_output
+    from recgen.cortexm.measure import BLOCKS, stimulus
+    from recgen.cortexm.table import HEADER_BUILDS, cmsis_rows, format_row
+
+    pytest.importorskip("cmsisdsp")
+    sdist = find_sdist()
+    if sdist is None:
+        pytest.skip("no cmsisdsp sdist: .ci/run fetches it with pip download (see there)")
+    _, impls = lab
+    name = "arm_biquad_cascade_df1_q15"
+    host = {
+        (p, name, "linear"): wheel_output(name, iv["q15"], stimulus(iv["q15"], BLOCKS[1]))
+        for p, iv in impls.items()
+    }
+    builds = tuple(b for b in HEADER_BUILDS if b.startswith("strict -O2"))
+    rows = cmsis_rows(
+        impls, sdist, CORES["cortex-m4f"], builds=builds, host_outputs=host, variants=("q15",)
+    )
+    assert len(rows) == 2 * len(builds)
+    for r in rows:
+        assert r.matches_host == "bit-exact", f"{r.filter} {r.build} != wheel"
+        assert format_row(r) in committed, f"{STALE}; missing line:\n{format_row(r)}"
 
 
 def test_plan_rows_of_the_notch_are_committed(lab):
@@ -213,6 +254,16 @@ def _table(lines: list[str], header: str) -> list[list[str]]:
     return rows
 
 
+def _headline_rows(lines: list[str], header: str) -> dict[tuple, list[str]]:
+    """The Cortex-M table's rows on the headline input, by (core, filter, implementation, build).
+
+    The goal tables compare the ``linear`` rows; the ``clamped`` ones are the second row.
+    """
+    rows = _table(lines, header)
+    assert {r[5] for r in rows} == {"linear", "clamped"}
+    return {(r[0], r[1], r[3], r[4]): r for r in rows if r[5] == "linear"}
+
+
 @pytest.mark.parametrize("per", ["process", "step"])
 def test_m4f_goal_lines_agree_with_the_measured_table(per):
     """The M4F goal tables (inside a block, per control interrupt) repeat the Cortex-M table.
@@ -224,12 +275,12 @@ def test_m4f_goal_lines_agree_with_the_measured_table(per):
 
     section = _bench("cortexm_section")
     lines = RESULTS.read_text().splitlines()
-    cm = {(r[0], r[1], r[3], r[4]): r for r in _table(lines, HEADER[0])}
+    cm = _headline_rows(lines, HEADER[0])
     title = section.GOAL_MEASURES[per][0]
     start = lines.index(title)
     goal = _table(lines[start:], section.GOAL_LINES_HEADER[0])
     assert len(goal) == 2 * 4  # two filters x (f32, two q31 kernels, q15)
-    instr, cycles = (5, 7) if per == "process" else (8, 9)
+    instr, cycles = (6, 8) if per == "process" else (9, 10)
     for g in goal:
         prefix, v, kernel = g[:3]
         r = cm[("cortex-m4f", prefix, f"recgen {v}", "strict -O2")]
@@ -240,7 +291,7 @@ def test_m4f_goal_lines_agree_with_the_measured_table(per):
         ratios = [float(r[instr]) / float(c[instr]) for c in cs]  # rounded cells, 2-digit ratio
         cells = [float(q) for q in g[5].split(" / ")]
         assert cells == pytest.approx(ratios, rel=0.01, abs=0.0051), g
-        assert g[10] == r[10], g
+        assert g[10] == r[11], g
         assert len(g[13].split(" / ")) == 2, g
 
 
@@ -253,7 +304,7 @@ def test_goal_table_agrees_with_the_measured_tables():
     from recgen.cortexm.table import HEADER, PLAN_HEADER
 
     lines = RESULTS.read_text().splitlines()
-    cm = {(r[0], r[1], r[3], r[4]): r for r in _table(lines, HEADER[0])}
+    cm = _headline_rows(lines, HEADER[0])
     goal = _table(lines, _bench("cortexm_section").GOAL_HEADER[0])
     plan_lines = (RESULTS.parent / "results_plans.md").read_text().splitlines()
     plans = {(r[0], r[1]): r for r in _table(plan_lines, PLAN_HEADER[0])}
@@ -263,8 +314,8 @@ def test_goal_table_agrees_with_the_measured_tables():
         core, prefix, v, kernel, build = g[:5]
         c = cm[(core, prefix, kernel, build)]
         r = cm[(core, prefix, f"recgen {v}", "strict -O2")]
-        assert g[5:7] == [c[5], c[7]] and g[8].split(" + ")[0] == c[10], g
-        assert g[9:11] == [r[5], r[7]] and g[12] == r[10], g
+        assert g[5:7] == [c[6], c[8]] and g[8].split(" + ")[0] == c[11], g
+        assert g[9:11] == [r[6], r[8]] and g[12] == r[11], g
         if core == "cortex-m4f" and v == "q31" and g[13] != "none":
             p = plans[(prefix, g[13].removesuffix(" (default)"))]
             assert g[14:16] == [p[5], p[6]] and g[17] == p[8], g
