@@ -44,7 +44,7 @@ from recgen.design.control_chart import (
     speed_loop_period,
 )
 from recgen.design.delay_budget import delay_budget, loop_regulator, plant_regulator
-from recgen.design.loops import LoopResult, _rates, plant_model
+from recgen.design.loops import LoopResult, _rates, plant_model, vet_loop
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
 from recgen.drive import Drive
 from recgen.errors import DesignError
@@ -75,10 +75,24 @@ class SampledSet:
     continuous_gain_margin_db: float | None
     continuous_phase_margin_deg: float | None
     errors: dict[str, str]  # variant -> why it could not be implemented
+    #: the plant the loop is sampled on: the design plant, or the full multi-mass chain
+    plant: str = "two-inertia"
+    #: the continuous loop on that same plant (None: ``loop`` of Design.loops itself)
+    continuous: LoopResult | None = None
+
+    def continuous_loop(self, loop: LoopResult) -> LoopResult:
+        """The continuous loop this sampled loop is compared with (the same plant)."""
+        return loop if self.continuous is None else self.continuous
 
     def reference_dict(self, loop: LoopResult) -> dict:
-        """``loops[].sampled_reference``: the continuous loop and the unquantised discrete."""
+        """``loops[].sampled_reference``: the continuous loop and the unquantised discrete.
+
+        Both on the plant the loop is sampled on (``plant``): for a multi-mass drive the
+        full chain, not ``loop``'s two-inertia equivalent.
+        """
+        loop = self.continuous_loop(loop)
         return {
+            "plant": self.plant,
             "continuous": {
                 "stable": bool(loop.stable and loop.stable_exact_delay),
                 "closed_loop_poles": [[p.real, p.imag] for p in loop.closed_loop_poles],
@@ -123,9 +137,12 @@ def vet_sampled(
     vetted is what is emitted, never a second implementation.
     """
     # the plant delay (torque path + computation), the hold exact in the sampled loop; the
-    # continuous reference at the same break point closes through the continuous loops' delay
-    plant = plant_model(drive.mechanics, plant_regulator(drive))
-    continuous_plant = plant_model(drive.mechanics, loop_regulator(drive))
+    # continuous reference at the same break point closes through the continuous loops' delay.
+    # A multi-mass drive is sampled on its full chain (what it has, and what simulate runs),
+    # not on the two-inertia equivalent the REC is designed on.
+    mechanics = drive.mechanics if drive.multimass is None else drive.multimass
+    plant = plant_model(mechanics, plant_regulator(drive))
+    continuous_plant = plant_model(mechanics, loop_regulator(drive))
     jt = drive.mechanics.total_inertia
     w0 = drive.mechanics.resonance
     t_speed = drive.speed_sample_time  # the one speed-loop rate simulate runs too
@@ -183,6 +200,19 @@ def vet_sampled(
                     seen[key] = run(v, stored)
                 per[v] = dataclasses.replace(seen[key], variant=v)
         filt = filters.get(comp)
+        continuous = None
+        if drive.multimass is not None:  # the continuous loop on the chain, for comparison
+            continuous = vet_loop(
+                continuous_plant,
+                reg,
+                jt,
+                w0,
+                comp,
+                filt,
+                loop.inner_derate,
+                configured=loop.configured,
+                responses=False,
+            )
         gm, pm = continuous_margins(
             continuous_plant,
             gains,
@@ -200,9 +230,16 @@ def vet_sampled(
                 continuous_gain_margin_db=gm,
                 continuous_phase_margin_deg=pm,
                 errors=errors,
+                plant=plant.label,
+                continuous=continuous,
             )
         )
     return tuple(out)
+
+
+def _on_plant(s: SampledSet) -> str:
+    """`` on the multi-mass plant`` when the loop is sampled on another plant than the design's."""
+    return "" if s.continuous is None else f" on the {s.plant} plant"
 
 
 def _passes(stable: bool, damping: float | None, floor: float) -> bool:
@@ -287,8 +324,9 @@ def _sampled_sentences(
     for loop, s in zip(loops, sampled, strict=True):
         if loop.compensation == "none" or not loop.configured:
             continue
-        z_c = loop.min_resonant_damping
-        stable_c = loop.stable and loop.stable_exact_delay
+        same = s.continuous_loop(loop)  # the continuous loop on the sampled plant
+        z_c = same.min_resonant_damping
+        stable_c = same.stable and same.stable_exact_delay
         if not stable_c:
             continue  # a failure of the continuous vetting already
         if _passes(stable_c, z_c, floor) != continuous_passes:
@@ -306,8 +344,9 @@ def _sampled_sentences(
                 else f"as the continuous loop does ({cont})"
             )
             text = (
-                f"{loop.compensation} loop at {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s "
-                f"sampled with the {which} coefficients as stored (frame {frame:g} s) "
+                f"{loop.compensation} loop at {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s"
+                f"{_on_plant(s)} sampled with the {which} coefficients as stored (frame "
+                f"{frame:g} s) "
                 f"{how}, {side}: shorten the sample time or lower the speed-loop "
                 f"rates{delay_fix}"
             )
@@ -331,13 +370,15 @@ def sampled_failures(
     for loop, s in zip(loops, sampled, strict=True):  # unstable as it runs: never a warning
         if loop.compensation == "none" or not loop.configured:
             continue
-        stable_c = loop.stable and loop.stable_exact_delay
-        if stable_c and not _passes(stable_c, loop.min_resonant_damping, floor):
+        same = s.continuous_loop(loop)
+        stable_c = same.stable and same.stable_exact_delay
+        if stable_c and not _passes(stable_c, same.min_resonant_damping, floor):
             for (how, frame, unstable), names in _sampled_misses(s, floor).items():
                 if unstable:
                     text = (
                         f"{loop.compensation} loop at {loop.inner_rad_s:g}/"
-                        f"{loop.outer_rad_s:g} rad/s sampled with the {', '.join(names)} "
+                        f"{loop.outer_rad_s:g} rad/s{_on_plant(s)} sampled with the "
+                        f"{', '.join(names)} "
                         f"coefficients as stored (frame {frame:g} s) {how}, although the "
                         "continuous loop is stable: shorten the sample time or lower the "
                         "speed-loop rates"
@@ -372,7 +413,8 @@ def _below_floor(
         if loop.compensation == "none" or not loop.configured:
             continue
         z = loop.min_resonant_damping
-        if (z is not None and z < floor) or _sampled_misses(s, floor):
+        z_same = s.continuous_loop(loop).min_resonant_damping
+        if any(x is not None and x < floor for x in (z, z_same)) or _sampled_misses(s, floor):
             out.add(loop.compensation)
     return frozenset(out)
 

@@ -12,6 +12,7 @@ import math
 
 __all__ = [
     "sampled_rows",
+    "sampled_plant_notes",
     "sensor_rows",
     "chapter7_rows",
     "safe_range_rows",
@@ -89,13 +90,14 @@ def sampled_rows(design) -> list[tuple[str, ...]]:
     rows = []
     for loop, s in zip(design.loops, design.sampled, strict=False):
         label = f"{loop.compensation} {loop.inner_rad_s:g}/{loop.outer_rad_s:g}"
-        ok = loop.stable and loop.stable_exact_delay
+        same = s.continuous_loop(loop)  # on the plant sampled (the chain of a multi-mass drive)
+        ok = same.stable and same.stable_exact_delay
         rows.append(
             (
                 label,
                 "continuous",
                 "yes" if ok else "NO",
-                _n(loop.min_resonant_damping, ".3f"),
+                _n(same.min_resonant_damping, ".3f"),
                 _n(s.continuous_gain_margin_db, ".1f"),
                 _n(s.continuous_phase_margin_deg, ".1f"),
                 "-",
@@ -122,6 +124,55 @@ def sampled_rows(design) -> list[tuple[str, ...]]:
         for v, why in s.errors.items():
             rows.append((label, v, "not implementable", why, *("-",) * (len(SAMPLED_HEAD) - 4)))
     return rows
+
+
+def sampled_plant_notes(design) -> list[str]:
+    """What plant the sampled loops close on, and why their figures differ from the design's.
+
+    A multi-mass drive's REC and notch are designed and vetted (the Loops table, the
+    chart, the robustness sweeps) on the two-inertia equivalent; the sampled loops run
+    on the full chain, the plant ``recgen simulate`` runs. Per configured loop, the
+    three figures side by side, so a reader sees where the equivalent's verdict and the
+    drive's part.
+    """
+    drive = design.drive
+    mm = drive.multimass
+    if mm is None or not design.sampled:
+        return []
+    from recgen.models.multimass import modal_analysis
+
+    modes = modal_analysis(mm)
+    others = [
+        f"{modes.frequencies_hz[i]:.1f}" for i in modes.visible_modes if i != 0
+    ][1:]  # the first visible mode is the one the equivalent matches (mode 1)
+    out = [
+        f"sampled on the full multi-mass chain ({len(mm.inertias)} inertias; "
+        f"motor-visible modes beyond the first: {', '.join(others) or 'none'} Hz), the plant "
+        "recgen simulate runs; the 'continuous' rows are the chain's continuous loop. The "
+        "Loops table, the control chart and the robustness sweeps use the two-inertia "
+        "equivalent; the REC is designed on it."
+    ]
+    for loop, s in zip(design.loops, design.sampled, strict=False):
+        if loop.compensation == "none" or not loop.configured or "f64" not in s.variants:
+            continue
+        chain = s.continuous_loop(loop).min_resonant_damping
+        run = s.variants["f64"].min_resonant_damping
+        out.append(
+            f"{loop.compensation} {loop.inner_rad_s:g}/{loop.outer_rad_s:g}: least resonant "
+            f"damping {_n(loop.min_resonant_damping, '.3f')} on the equivalent (continuous), "
+            f"{_n(chain, '.3f')} on the chain (continuous), {_n(run, '.3f')} on the chain "
+            "as sampled (f64)"
+        )
+    out.append(
+        "why they differ: the equivalent keeps one mode, so the chain's other modes and "
+        "its own first-mode shape change the phase the loops see around the resonance; "
+        "the sampled loop adds the filters' discrete sections, the speed regulator's "
+        "forward-rectangle integrator and the exact hold (the continuous loops carry the "
+        "hold as half a sample of delay). recgen simulate closes the sampled chain: in its "
+        "linear range (no clamp, ideal sensors) it rings as the sampled rows; clamps and "
+        "sensor counts are where it can differ"
+    )
+    return out
 
 
 def sensor_rows(design) -> list[tuple[str, ...]]:
@@ -398,6 +449,7 @@ def format_what_runs(design) -> list[str]:
             "over all gain crossovers, T the frame period):",
             f"  {rates_text(design.drive)}",
         ]
+        out += [f"  {line}" for line in sampled_plant_notes(design)]
         out += _table(SAMPLED_HEAD, sampled_rows(design))
     if getattr(design, "compare", None) is not None:
         out += ["", compare_title(design.compare) + ":"]

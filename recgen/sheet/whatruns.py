@@ -30,6 +30,7 @@ from recgen.whatruns_tables import (
     compare_title,
     rates_text,
     safe_range_rows,
+    sampled_plant_notes,
     sampled_rows,
     sensor_rows,
 )
@@ -113,6 +114,7 @@ def whatruns_context(design) -> dict:
         "sensors_head": list(SENSOR_HEAD),
         "sensors": [list(r) for r in sensor_rows(design)],
         "rates": rates_text(design.drive),
+        "sampled_notes": sampled_plant_notes(design),
         "chapter7": None,
         "chart": None,
         "compare": None,
