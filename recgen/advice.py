@@ -29,7 +29,7 @@ class Fix:
 
     field: str
     direction: str  # "raise" | "lower" | "set" (a choice, not a number)
-    value: float | str
+    value: float | str | bool
     reason: str = ""
     figure_after: float | None = None
     #: whether ``figure_after`` reaches the failing check's limit (the fix alone suffices)
@@ -48,7 +48,12 @@ class Fix:
 
     def sentence(self) -> str:
         """``set rec.output_gain = 0.44 (lower it: ...)``, the line a user types."""
-        value = f'"{self.value}"' if isinstance(self.value, str) else f"{self.value:.6g}"
+        if isinstance(self.value, bool):
+            value = "true" if self.value else "false"
+        elif isinstance(self.value, str):
+            value = f'"{self.value}"'
+        else:
+            value = f"{self.value:.6g}"
         why = f": {self.reason}" if self.reason else ""
         how = "" if self.direction == "set" else f"{self.direction} it"
         note = f" ({how}{why})" if how else (f" ({self.reason})" if self.reason else "")

@@ -96,6 +96,15 @@ def candidate_fixes(drive: Drive, failure: Failure) -> list[Fix]:
                 Fix("notch.sample_time", "lower", _ms(0.5 * notch.sample_time), "faster notch")
             )
         return out
+    if failure.kind == "simulation":
+        # the sensor fixes the failure carries (recgen.design.sensors), then the sentence's
+        # own: less REC authority, slower speed loops
+        out += list(failure.fixes)
+        if comp == "rec":
+            out.append(
+                Fix("rec.output_gain", "lower", _sig(0.8 * rec.output_gain), "less REC authority")
+            )
+        return out + _speed_rates_lower(drive, "slower speed loops")
     if failure.kind not in ("loop", "sampled", "chart"):
         return out
     if comp == "rec":
@@ -274,6 +283,12 @@ def figure_of(drive: Drive, failure: Failure) -> float | None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # an ill-conditioned trial design is no fix to advise
         try:
+            if failure.kind == "simulation":  # the failing run made again, as the build runs it
+                from recgen.simulate.verdict import rec_run_figure
+
+                quick = design_drive(drive, **_QUICK)  # the filters; no figure of the chart
+                build = make_build(drive, ("f64",), design=quick, vet=False)
+                return rec_run_figure(build, failure)
             if failure.kind == "chart":  # the chart's own draws, sampled as the build does
                 design = design_drive(drive, robustness_points=3, chart_stability="sampled")
             else:

@@ -142,9 +142,9 @@ def sampled_plant_notes(design) -> list[str]:
     from recgen.models.multimass import modal_analysis
 
     modes = modal_analysis(mm)
-    others = [
-        f"{modes.frequencies_hz[i]:.1f}" for i in modes.visible_modes if i != 0
-    ][1:]  # the first visible mode is the one the equivalent matches (mode 1)
+    others = [f"{modes.frequencies_hz[i]:.1f}" for i in modes.visible_modes if i != 0][
+        1:
+    ]  # the first visible mode is the one the equivalent matches (mode 1)
     out = [
         f"sampled on the full multi-mass chain ({len(mm.inertias)} inertias; "
         f"motor-visible modes beyond the first: {', '.join(others) or 'none'} Hz), the plant "

@@ -184,23 +184,51 @@ def test_a_diverging_simulation_names_the_coarse_tach(tmp_path):
 
 def test_build_failure_names_the_tach_and_its_fix_settles(tmp_path):
     """The issue's case on the lab: a 128-pulse tach at 180 Hz (about 5 pu torque per count)
-    keeps the REC from settling the load step; the failure names the tach, and the suggested
-    pulse count settles it. (A 1024-pulse tach, 0.63 pu per count, fails too with the 8 ms
-    delay but rings out just inside the run with 7.4 ms: the rule's settling test is coarse.)"""
+    keeps the REC from settling the load step; the failure names the tach and carries the
+    pulse count as data (a Fix recgen.advise tries); that fix, written into the drive file
+    by a plain text edit, settles it. (A 1024-pulse tach, 0.63 pu per count, fails too with
+    the 8 ms delay but rings out just inside the run with 7.4 ms: the rule's settling test
+    is coarse.)"""
+    from recgen.advice import Failure
+    from recgen.advise import candidate_fixes, figure_of
     from recgen.pipeline import make_build
-    from recgen.simulate.verdict import simulate_for_build
+    from recgen.scenarios import scenario_by_name
+    from recgen.simulate.verdict import SETTLE_FIGURE, simulate_for_build
 
-    drive = parse_config(LAB + TACH.replace("2048", "128"), "lab_tach.toml")
+    text = LAB + TACH.replace("2048", "128")
+    drive = parse_config(text, "lab_tach.toml")
     build = make_build(drive, ("f64",), vet=False)
     coarse = simulate_for_build(build)
     (failure,) = coarse.failures
     assert "does not settle" in failure
     assert "pulse tach (128 pulses/rev counted over 5.556 ms)" in failure
     ppr = int(failure.split("tach_pulses_per_rev at least ")[1].split(")")[0])
-    fixed_sim = dataclasses.replace(drive.simulation, tach_pulses_per_rev=float(ppr))
-    fixed = simulate_for_build(
-        dataclasses.replace(build, drive=dataclasses.replace(drive, simulation=fixed_sim))
+    # the sentence's fix as data: the same pulse count, and fractional counting
+    assert isinstance(failure, Failure) and failure.kind == "simulation"
+    pulses, fractional = failure.fixes
+    assert (pulses.field, pulses.direction, pulses.value) == (
+        "simulation.tach_pulses_per_rev",
+        "raise",
+        ppr,
     )
+    assert (fractional.field, fractional.value) == ("simulation.tach_fractional", True)
+    assert candidate_fixes(drive, failure)[:2] == [pulses, fractional]  # what advise tries
+    # the figure: never settled, so the cycles the run holds after the load step (by hand)
+    sc = scenario_by_name(drive.simulation, "load_step")
+    w0 = drive.mechanics.resonance
+    held = (sc.duration - sc.load_step_time) * w0 / (2.0 * math.pi)
+    by = {(r["scenario"], r["compensation"]): r for r in coarse.runs}
+    assert failure.figure.name == SETTLE_FIGURE and failure.figure.better == "lower"
+    assert failure.figure.value == pytest.approx(held, rel=1e-12)
+    assert failure.figure.limit == pytest.approx(by[("load_step", "off")]["settle_cycles"])
+    # the fix applied to the file's text (not recgen's writer): the build's rule holds
+    fixed_text = text.replace("tach_pulses_per_rev = 128", f"tach_pulses_per_rev = {ppr}")
+    fixed_drive = parse_config(fixed_text, "lab_tach.toml")
+    assert fixed_drive.simulation.tach_pulses_per_rev == ppr
+    fixed = simulate_for_build(make_build(fixed_drive, ("f64",), vet=False))
     assert fixed.failures == []
-    by = {(r["scenario"], r["compensation"]): r for r in fixed.runs}
-    assert by[("load_step", "rec")]["settle_cycles"] is not None
+    settled = {(r["scenario"], r["compensation"]): r for r in fixed.runs}
+    cycles = settled[("load_step", "rec")]["settle_cycles"]
+    assert cycles is not None and cycles < held
+    # advise's own trial of the fix reads the same run's figure
+    assert figure_of(fixed_drive, failure) == pytest.approx(cycles, rel=1e-9)

@@ -389,7 +389,13 @@ def build_drive(
         from recgen.simulate.verdict import simulate_for_build  # rule: recgen.simulate.verdict
 
         simulation = simulate_for_build(build)
-        failures += simulation.failures
+    if simulation.failures:  # each carries its fixes as data: try them on the drive file
+        from recgen.advise import advise
+
+        progress.total += 1
+        with progress.stage("try the fixes of each simulation failure on the drive file"):
+            simulation.failures = list(advise(drive, simulation.failures))
+    failures += simulation.failures
     sweep_files: dict[str, str] = {}
     sweep = drive.sweep
     if sweep is not None and sweep.build_draws > 0:  # [sweep] build_draws

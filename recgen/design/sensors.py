@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from recgen.advice import Fix
 from recgen.drive import Drive
 from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import speed_gains
@@ -62,6 +63,7 @@ __all__ = [
     "sensor_resolutions",
     "sensor_warnings",
     "sensor_hint",
+    "sensor_fixes",
 ]
 
 #: A count's torque step at or above this share of its clamp can sustain a limit cycle.
@@ -90,6 +92,8 @@ class SensorResolution:
     limit_cycle: bool = False
     fix: str = ""
     note: str = ""
+    #: ``fix`` as drive-file changes (``[simulation]`` keys) that recgen.advise can try
+    fixes: tuple[Fix, ...] = ()
 
     def to_dict(self) -> dict:
         """Plain numbers for design.json and ``inspect --json`` (pu; null when not quantised)."""
@@ -107,6 +111,7 @@ class SensorResolution:
             "allowed_pu": self.allowed_pu,
             "limit_cycle": self.limit_cycle,
             "fix": self.fix,
+            "fixes": [f.to_dict() for f in self.fixes],
             "note": self.note,
         }
 
@@ -172,17 +177,25 @@ def _tach(drive: Drive, settings: SimSettings) -> SensorResolution:
     allowed = _allowed(clamp, ripple)
     bad = step >= allowed
     fix = ""
+    fixes: list[Fix] = []
     if bad:
         factor = step / allowed
+        pulses = math.ceil(ppr * factor)
+        fixes.append(Fix("simulation.tach_pulses_per_rev", "raise", pulses, "a finer tach count"))
         longer = ""
         if factor <= MAX_WINDOW_FACTOR:  # a longer window only while its lag stays modest
+            rate = _floor_sig(1.0 / (window * factor))
             longer = (
                 f", a longer count window ([simulation] tach_rate at most "
-                f"{1.0 / (window * factor):.3g} Hz; adds about half the window of lag)"
+                f"{rate:g} Hz; adds about half the window of lag)"
             )
+            fixes.append(
+                Fix("simulation.tach_rate", "lower", f"{rate:g} Hz", "a longer count window")
+            )
+        fixes.append(Fix("simulation.tach_fractional", "set", True, "count fractional pulses"))
         fix = (
             f"give the tach more pulses ([simulation] tach_pulses_per_rev at least "
-            f"{math.ceil(ppr * factor):d}){longer}, or count fractional pulses "
+            f"{pulses:d}){longer}, or count fractional pulses "
             "(tach_fractional = true); a lower speed_regulator.inner lowers the gain"
         )
     return SensorResolution(
@@ -198,6 +211,7 @@ def _tach(drive: Drive, settings: SimSettings) -> SensorResolution:
         limit_cycle=bad,
         fix=fix,
         note=f"{per_count * drive.speed_base * 60.0 / (2.0 * math.pi):.3g} rpm per count",
+        fixes=tuple(fixes),
     )
 
 
@@ -227,12 +241,14 @@ def _adc(drive: Drive, settings: SimSettings, rec: ContinuousFilter | None) -> S
     allowed = _allowed(clamp, ripple)
     bad = step >= allowed
     fix = ""
+    fixes: tuple[Fix, ...] = ()
     if bad:
         more = math.ceil(math.log2(step / allowed) + 1e-12)
         fix = (
             f"give the A/D more bits ([simulation] adc_bits at least {bits + max(more, 1)}) or a "
             "smaller full scale (adc_full_scale, keeping the peak shaft torque inside it)"
         )
+        fixes = (Fix("simulation.adc_bits", "raise", bits + max(more, 1), "a finer A/D count"),)
     return SensorResolution(
         "torque_adc",
         desc,
@@ -247,7 +263,14 @@ def _adc(drive: Drive, settings: SimSettings, rec: ContinuousFilter | None) -> S
         allowed_pu=allowed,
         limit_cycle=bad,
         fix=fix,
+        fixes=fixes,
     )
+
+
+def _floor_sig(x: float, digits: int = 3) -> float:
+    """``x`` rounded down to ``digits`` significant figures (a rate "at most" ``x``)."""
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(x)))
+    return math.floor(x * scale * (1.0 + 1e-12)) / scale
 
 
 def sensor_resolutions(
@@ -278,3 +301,8 @@ def sensor_hint(sensors: tuple[SensorResolution, ...]) -> str:
         for s in bad
     ]
     return "; " + "; ".join(parts)
+
+
+def sensor_fixes(sensors: tuple[SensorResolution, ...]) -> tuple[Fix, ...]:
+    """The drive-file changes of every sensor that can sustain a limit cycle (data, untried)."""
+    return tuple(f for s in sensors if s.limit_cycle for f in s.fixes)

@@ -24,7 +24,14 @@ from recgen.scenarios import (
 from recgen.simulate.metrics import ripple_metrics, run_metrics
 from recgen.simulate.outputs import metrics_json, run_stem, trace_csv, trace_npz
 
-__all__ = ["ideal_settings", "default_scenarios", "simulate_runs", "sensor_clause", "Session"]
+__all__ = [
+    "ideal_settings",
+    "default_scenarios",
+    "simulate_runs",
+    "sensor_clause",
+    "sensors_of",
+    "Session",
+]
 
 
 def ideal_settings(settings: SimSettings) -> SimSettings:
@@ -126,13 +133,13 @@ def simulate_runs(
     return Session(runs, traces, files)
 
 
-def sensor_clause(drive, designed) -> str:
-    """The sensors' limit-cycle clause (recgen.design.sensors) for a failure's advice.
+def sensors_of(drive, designed) -> tuple:
+    """The sensors of a run in loop terms (:func:`recgen.design.sensors.sensor_resolutions`).
 
     From the drive's own ``[simulation]`` and the run's REC (``designed``, the
-    A/D's gain), so a run names the sensors it ran with; '' when none is coarse.
+    A/D's gain), so a run names the sensors it ran with.
     """
-    from recgen.design.sensors import sensor_hint, sensor_resolutions
+    from recgen.design.sensors import sensor_resolutions
 
     rec = None
     if designed is not None:
@@ -140,7 +147,17 @@ def sensor_clause(drive, designed) -> str:
             rec = designed.filter_stage("rec").continuous
         except (KeyError, AttributeError):
             rec = None
-    return sensor_hint(sensor_resolutions(drive, rec))
+    return sensor_resolutions(drive, rec)
+
+
+def sensor_clause(drive, designed) -> str:
+    """The sensors' limit-cycle clause (recgen.design.sensors) for a failure's advice.
+
+    '' when no sensor of the run is coarse.
+    """
+    from recgen.design.sensors import sensor_hint
+
+    return sensor_hint(sensors_of(drive, designed))
 
 
 def _one_run(drive, sc: Scenario, comp: str, variant: str, ideal: bool, settings, designed):

@@ -16,11 +16,27 @@ design``).
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass, field
 
+from recgen.advice import Failure, Figure
 from recgen.errors import DesignError, InputError
 
-__all__ = ["BuildSimulation", "RULE", "simulate_for_build"]
+__all__ = [
+    "BuildSimulation",
+    "RULE",
+    "SETTLE_FIGURE",
+    "BOUNDED_FIGURE",
+    "simulate_for_build",
+    "settle_figure",
+    "rec_run_figure",
+]
+
+#: The failing figure of the load-step rule: the REC's settle cycles (lower is better).
+SETTLE_FIGURE = "REC load-step settle cycles"
+#: The failing figure of a compensated run that diverges: seconds it stays bounded.
+BOUNDED_FIGURE = "seconds the run stays bounded"
 
 RULE = (
     "on the load step the REC must settle the shaft-torque oscillation (under 10 % of its "
@@ -52,17 +68,19 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     ``build`` is the run's :class:`recgen.record.Build`: the runs use its
     Implementations, so nothing is designed or quantised again.
     """
+    from recgen.design.sensors import sensor_fixes
     from recgen.scenarios import BUILTIN_SCENARIOS, COMPENSATIONS, scenario_by_name
     from recgen.simulate.config import settings_of
     from recgen.simulate.metrics import run_metrics
     from recgen.simulate.runner import DesignedFilters, run_scenario, speed_period
-    from recgen.simulate.session import default_scenarios, sensor_clause
+    from recgen.simulate.session import default_scenarios, sensor_clause, sensors_of
 
     drive = build.drive
     settings = settings_of(drive)
     designed = DesignedFilters.of(build)
     out = BuildSimulation(variant=variant)
     hint = sensor_clause(drive, designed)  # a coarse sensor: name it with its fix
+    fixes = sensor_fixes(sensors_of(drive, designed))  # the same fix as data
     out.speed_period_s, out.speed_period_source = speed_period(drive, settings)
     w0 = drive.mechanics.resonance
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
@@ -81,7 +99,10 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
                 )
             except DesignError as exc:
                 line = f"simulation {name} [{comp}]: {exc}{hint}"
-                (out.findings if comp == "off" else out.failures).append(line)
+                if comp == "off":
+                    out.findings.append(line)
+                else:
+                    out.failures.append(_diverged_failure(line, exc, sc, comp, fixes))
                 continue
             except InputError as exc:
                 if name not in builtin:
@@ -101,16 +122,83 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     by = {(r["scenario"], r["compensation"]): r for r in out.runs}
     off, rec = by.get(("load_step", "off")), by.get(("load_step", "rec"))
     if off is not None and rec is not None:
+        sc = scenario_by_name(settings, "load_step")
+        limit = settle_figure(off, sc, w0)
+        subject = {"compensation": "rec", "scenario": "load_step"}
         if rec["settle_cycles"] is None:
-            out.failures.append(
+            text = (
                 "simulation load_step: the REC does not settle the shaft-torque oscillation "
                 "within the run; lower rec.output_gain or the speed-loop rates, or check the "
                 f"clamps of [simulation]{hint}"
             )
         elif off["settle_cycles"] is not None and rec["settle_cycles"] >= off["settle_cycles"]:
-            out.failures.append(
+            text = (
                 f"simulation load_step: the REC settles in {rec['settle_cycles']:.1f} cycles, "
                 f"no faster than no compensation ({off['settle_cycles']:.1f}); raise "
                 f"rec.target_damping or rec.output_gain{hint}"
             )
+        else:
+            return out
+        figure = Figure(SETTLE_FIGURE, settle_figure(rec, sc, w0), limit, "lower")
+        out.failures.append(
+            Failure(text, kind="simulation", figure=figure, subject=subject, fixes=fixes)
+        )
     return out
+
+
+def settle_figure(run: dict, scenario, resonance: float) -> float:
+    """A run's settle cycles; when it does not settle, the cycles the run holds after the event.
+
+    The second is a lower bound of the first (it settles later, if at all), so a fix that
+    makes the oscillation settle within the run always scores better.
+    """
+    from recgen.simulate.metrics import event_time
+
+    if run.get("settle_cycles") is not None:
+        return float(run["settle_cycles"])
+    return (scenario.duration - event_time(scenario)) * resonance / (2.0 * math.pi)
+
+
+def _diverged_at(exc: Exception) -> float:
+    """The time a diverged run stopped (s), read from the simulator's sentence (0 if absent)."""
+    m = re.search(r"diverged at t = ([-+0-9.eE]+) s", str(exc))
+    return float(m.group(1)) if m else 0.0
+
+
+def _diverged_failure(text: str, exc: Exception, scenario, comp: str, fixes) -> Failure:
+    """A compensated run that diverged, its figure the time it stayed bounded."""
+    return Failure(
+        text,
+        kind="simulation",
+        figure=Figure(BOUNDED_FIGURE, _diverged_at(exc), scenario.duration, "higher"),
+        subject={"compensation": comp, "scenario": scenario.name},
+        fixes=fixes,
+    )
+
+
+def rec_run_figure(build, failure: Failure) -> float | None:
+    """``failure``'s figure (a simulation failure's) on ``build``: the run made again.
+
+    The scenario and compensation the failure names, with the build's drive file (its
+    ``[simulation]`` sensors and clamps) and filters, as :func:`simulate_for_build` runs it.
+    """
+    from recgen.scenarios import scenario_by_name
+    from recgen.simulate.config import settings_of
+    from recgen.simulate.metrics import run_metrics
+    from recgen.simulate.runner import DesignedFilters, run_scenario
+
+    drive = build.drive
+    settings = settings_of(drive)
+    sc = scenario_by_name(settings, failure.subject.get("scenario", "load_step"))
+    comp = failure.subject.get("compensation", "rec")
+    w0 = drive.mechanics.resonance
+    try:
+        tr = run_scenario(
+            drive, sc, compensation=comp, settings=settings, designed=DesignedFilters.of(build)
+        )
+    except DesignError as exc:
+        return _diverged_at(exc) if failure.figure.name == BOUNDED_FIGURE else None
+    if failure.figure.name == BOUNDED_FIGURE:
+        return sc.duration
+    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
+    return settle_figure(run_metrics(tr, sc, w0, band), sc, w0)
