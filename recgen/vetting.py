@@ -9,7 +9,11 @@ For each entry of ``Design.loops`` (compensation x speed-loop rates) this
 closes the sampled loop of :mod:`recgen.design.sampled` once per variant
 (``f64``, ``f32``, ``q31``, ``q15``), the filter's stored coefficients coming
 from the pipeline's own stages (:func:`recgen.pipeline.make_build` passes
-its Implementations in), so what is vetted is what is emitted.
+its Implementations in), so what is vetted is what is emitted. A multi-mass
+drive's loops are sampled on its full chain (the plant it has and ``recgen
+simulate`` runs), not on the two-inertia equivalent its REC is designed on;
+the continuous reference is then the chain's continuous loop
+(:attr:`SampledSet.continuous`).
 Beside them, two references at the same break point: the continuous loop
 (Pade poles of the continuous vetting, exact-delay margins) and the
 unquantised discrete design.
