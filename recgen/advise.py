@@ -291,9 +291,11 @@ def figure_of(drive: Drive, failure: Failure) -> float | None:
                 return rec_run_figure(build, failure)
             if failure.kind == "chart":  # the chart's own draws, sampled as the build does
                 design = design_drive(drive, robustness_points=3, chart_stability="sampled")
+                # the chart samples the f64 sections only: no other variant to make
+                design = make_build(drive, ("f64",), design=design).design
             else:
                 design = design_drive(drive, **_QUICK)
-            if failure.kind in ("sampled", "chart"):
+            if failure.kind == "sampled":
                 design = make_build(drive, design=design).design
         except (DesignError, ArithmeticError, ValueError, Warning):
             return None

@@ -20,6 +20,7 @@ import dataclasses
 import io
 import json
 import math
+import re
 
 import control
 import numpy as np
@@ -145,10 +146,14 @@ def _pade_stable(row, damping, gains, comp, rec, notch, order=6) -> tuple[bool, 
     return worst < 0.0, worst
 
 
-def _sampled_radius(row, damping, gains, period, notch_sos=None) -> float:
-    """numpy/scipy: the sampled loop at ``period`` (plant held, delay k T + tau), its radius."""
+def _sampled_radius(row, damping, gains, period, notch_sos=None, rec_sos=None, delay=None) -> float:
+    """numpy/scipy: the sampled loop at ``period`` (plant held, delay k T + tau), its radius.
+
+    ``rec_sos``: a REC at the same period, from the sampled shaft torque to a correction
+    added to the held torque reference; ``delay``: the plant delay (default the row's).
+    """
     a, b, c = _plant(row, damping)
-    td = row[1]
+    td = row[1] if delay is None else delay
     k = int(math.floor(td / period + 1e-9))
     tau = td - k * period
     d0 = np.zeros((2, 1))
@@ -159,24 +164,34 @@ def _sampled_radius(row, damping, gains, period, notch_sos=None) -> float:
         g_old = scipy.linalg.expm(a * (period - tau)) @ g_tau
     phi = scipy.linalg.expm(a * period)
     nb = k + 1  # held references u[n-1] .. u[n-k-1]
-    nf = 0
+    nf = nr = 0
     if notch_sos is not None:
         an, bn, cn, dn = scipy.signal.tf2ss(*scipy.signal.sos2tf(notch_sos))
         nf = an.shape[0]
-    n = 4 + nb + 1 + nf
-    i_o, i_f = 4 + nb, 4 + nb + 1
+    if rec_sos is not None:
+        ar, br, cr, dr = scipy.signal.tf2ss(*scipy.signal.sos2tf(rec_sos))
+        nr = ar.shape[0]
+    n = 4 + nb + 1 + nf + nr
+    i_o, i_f, i_r = 4 + nb, 4 + nb + 1, 4 + nb + 1 + nf
     w_m = np.zeros(n)
     w_m[:4] = c[1]
+    tau_s = np.zeros(n)
+    tau_s[:4] = c[0]
     d_w = -gains.k1 * gains.k2 if gains.kind == "conventional" else 0.0
     e_in = (d_w - 1.0) * gains.k3 * w_m  # K3 (k1 x_o + d_w w_m - w_m)
     e_in[i_o] += gains.k3 * gains.k1
     m = np.zeros((n, n))
     u_now = e_in
     if nf:
-        m[i_f:, :] = np.outer(bn[:, 0], e_in)
-        m[i_f:, i_f:] += an
+        m[i_f : i_f + nf, :] = np.outer(bn[:, 0], e_in)
+        m[i_f : i_f + nf, i_f : i_f + nf] += an
         u_now = dn[0, 0] * e_in
-        u_now[i_f:] += cn[0]
+        u_now[i_f : i_f + nf] += cn[0]
+    if nr:  # the REC reads this sample's shaft torque; its output joins the reference
+        m[i_r:, :] = np.outer(br[:, 0], tau_s)
+        m[i_r:, i_r:] += ar
+        u_now = u_now + dr[0, 0] * tau_s
+        u_now[i_r:] += cr[0]
     m[:4, :4] = phi
     if k == 0:
         m[:4, :] += np.outer(g_new, u_now)
@@ -355,6 +370,94 @@ def test_max_unstable_above_the_shares_passes_and_options_override(tmp_path, lab
     assert not any("max_unstable" in f for f in d["failures"])
     # the same draws: the options name the file's values again
     assert d["control_chart"]["notch"]["stable_fraction"] == shares["notch"]["stable_fraction"]
+
+
+#: The lab on wider plants: 2 of 60 REC draws unstable, over a 2 % limit; one of recgen's
+#: single-field fixes leaves 1 of 60.
+LAB_CHART_FIXABLE = """
+[chart]
+draws = 60
+seed = 11
+variance = 0.02
+max_unstable = 0.02
+"""
+
+
+def _set_rec_key(text: str, field: str, value) -> str:
+    """``text`` with ``section.key = value``: the key's line replaced, or added to the section."""
+    section, key = field.split(".", 1)
+    written = f'"{value}"' if isinstance(value, str) else repr(value)
+    head = text.index(f"[{section}]\n")
+    nxt = text.find("\n[", head + 1)
+    end = len(text) if nxt < 0 else nxt
+    body, n = re.subn(
+        rf"(?m)^{re.escape(key)}\s*=.*$", f"{key} = {written}", text[head:end], count=1
+    )
+    if not n:
+        body = body.rstrip("\n") + f"\n{key} = {written}\n"
+    return text[:head] + body + text[end:]
+
+
+def _rec_draws_unstable(drive, draws: int, seed: int, variance: float) -> int:
+    """How many of the chart's drawn plants the REC loop leaves unstable, counted without
+    recgen's loop assembly: numpy/scipy's sampled loop of each draw (the REC's f64 sections
+    as stored, speed regulator and REC every 1 ms), the drawn delay less the REC's hold."""
+    rec = design_rec(drive)
+    sos = implement(discretise(rec.filter)[1], "f64").quantised_sos()
+    t = drive.rec.sample_time
+    assert drive.speed_sample_time == t == 1e-3  # one rate: the assembly above
+    gains = speed_gains(drive.speed_regulator, drive.mechanics.total_inertia, rec.derate_inner)
+    rows = _draws(drive, draws, seed, variance)
+    radius = [
+        _sampled_radius(r, drive.mechanics.damping, gains, t, rec_sos=sos, delay=r[1] - t / 2)
+        for r in rows
+    ]
+    return int(np.sum(np.array(radius) >= 1.0))
+
+
+@pytest.fixture(scope="module")
+def lab_chart_advised():
+    """The lab failing its chart verdict, and that failure's fixes as recgen.advise keeps them."""
+    from recgen.advise import advise
+    from recgen.design import design_drive
+    from recgen.pipeline import make_build
+
+    text = example_config("lab_15hp").read_text() + LAB_CHART_FIXABLE
+    drive = parse_config(text, "lab_chart.toml")
+    quick = design_drive(drive, robustness_points=3, chart_stability="sampled")
+    design = make_build(drive, ("f64",), design=quick).design  # the chart samples f64
+    (failure,) = [f for f in design.failures if getattr(f, "kind", "") == "chart"]
+    (advised,) = advise(drive, [failure], text=text)
+    return text, drive, design, advised
+
+
+def test_the_chart_fix_advise_keeps_makes_the_rebuilt_chart_pass(lab_chart_advised):
+    """A chart-kind fix applied: the REC's unstable share, counted independently, drops
+    from over ``[chart] max_unstable`` to within it, and the rebuilt verdict passes."""
+    from recgen.design import design_drive
+    from recgen.pipeline import make_build
+
+    text, drive, design, advised = lab_chart_advised
+    spec = design.control_chart  # the file's [chart], defaults filled in
+    assert (spec.draws, spec.seed, spec.variance) == (60, 11, 0.02)
+    n = spec.draws
+    before = _rec_draws_unstable(drive, n, spec.seed, spec.variance)
+    assert before == design.control_chart.charts["rec"].unstable_draws
+    assert before / n > spec.max_unstable
+    assert advised.kind == "chart" and advised.figure.value == pytest.approx(before / n)
+    # the fix advise puts first is one it found to meet the limit on this drive file
+    fix = advised.fixes[0]
+    assert fix.meets_limit, advised.tried
+    fixed_text = _set_rec_key(text, fix.field, fix.value)  # a plain edit of the file
+    assert fixed_text != text
+    fixed = parse_config(fixed_text, "lab_chart.toml")
+    quick = design_drive(fixed, robustness_points=3, chart_stability="sampled")
+    rebuilt = make_build(fixed, ("f64",), design=quick).design
+    assert not [f for f in rebuilt.failures if getattr(f, "kind", "") == "chart"]
+    after = _rec_draws_unstable(fixed, n, spec.seed, spec.variance)
+    assert after == rebuilt.control_chart.charts["rec"].unstable_draws
+    assert after / n <= spec.max_unstable < before / n
+    assert fix.figure_after == pytest.approx(after / n, abs=1e-12)
 
 
 def test_chart_settings_option_over_file_over_default():

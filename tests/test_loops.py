@@ -272,8 +272,10 @@ def test_rec_stage_leaves_rigid_body_pole_out(mill):
 
 def test_multimass_plant_and_higher_modes():
     """Invisible modes are removed; the undamped 61 Hz mode needs damping under the REC."""
-    # its springs carry ~2 % damping; the thesis' REC, designed for the budget's 8 ms
+    # its springs carry ~2 % damping; the thesis' REC, designed for the budget's 8 ms with
+    # the LTR weight 30 (the example's own 13 ms / 15 design also drives 145 Hz to the edge)
     example = _thesis_design(load_drive(example_config("mill_multimass")))
+    example = dataclasses.replace(example, rec=dataclasses.replace(example.rec, ltr_q=30.0))
     springs = tuple(dataclasses.replace(s, damping=0.0) for s in example.multimass.springs)
     drive = dataclasses.replace(
         example, multimass=dataclasses.replace(example.multimass, springs=springs)

@@ -184,10 +184,11 @@ def _sampled_least(loop: dict) -> tuple[float, float]:
 def test_simulated_damping_matches_the_sampled_vetting(tmp_path_factory, name):
     """The load step's least damped mode in simulate = the sampled vetting's, per compensation.
 
-    The two-inertia examples simulate the design plant itself: the figures agree to 1e-4.
-    ``mill_multimass`` simulates the full eight-inertia drivetrain while the vetting samples
-    its equivalent two-inertia model: the comparable pole is the same first-mode pair (the
-    frequency within 3 %), its damping within 0.02.
+    Every example's vetting samples the plant the drive has, the one simulate runs: the
+    two-inertia examples their design plant, ``mill_multimass`` its full eight-inertia
+    chain (not the equivalent two-inertia model its REC is designed on). The figures agree
+    to 1e-4 (damping) and 1e-4 relative (frequency) for all of them; for the chain the
+    vetting says so (``sampled_reference.plant``).
     """
     rc, out = shared_example_build(tmp_path_factory, name)
     design = json.loads((out / "design.json").read_text())
@@ -197,11 +198,12 @@ def test_simulated_damping_matches_the_sampled_vetting(tmp_path_factory, name):
     designed = design_filters(drive)
     w0 = drive.mechanics.resonance
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
-    exact = drive.multimass is None
     for loop in design["loops"]:
         if not loop["configured"] or loop["plant"] != "two-inertia":
             continue
         comp = loop["compensation"]
+        plant = "two-inertia" if drive.multimass is None else "multi-mass"
+        assert loop["sampled_reference"]["plant"] == plant
         assert loop["sampled"]["f64"]["frame_period_s"] == pytest.approx(drive.speed_sample_time)
         zeta, wn = _sampled_least(loop)
         tr = run_scenario(
@@ -213,8 +215,19 @@ def test_simulated_damping_matches_the_sampled_vetting(tmp_path_factory, name):
         )
         m = run_metrics(tr, SMALL_STEP, w0, band)
         assert m["torque_limit_s"] == m["rate_clamp_s"] == m["dac_clamp_s"] == 0.0
-        assert m["resonant_damping"] == pytest.approx(zeta, abs=1e-4 if exact else 0.02), comp
-        assert m["resonant_frequency_rad_s"] == pytest.approx(wn, rel=1e-4 if exact else 0.03)
+        assert m["resonant_damping"] == pytest.approx(zeta, abs=1e-4), comp
+        assert m["resonant_frequency_rad_s"] == pytest.approx(wn, rel=1e-4), comp
+        if drive.multimass is not None and comp != "none":  # the sheet says where they part
+            chain = loop["sampled_reference"]["continuous"]["min_resonant_damping"]
+            run = loop["sampled"]["f64"]["min_resonant_damping"]
+            line = (
+                f"{comp} 20/10: least resonant damping {loop['min_resonant_damping']:.3f} on "
+                f"the equivalent (continuous), {chain:.3f} on the chain (continuous), "
+                f"{run:.3f} on the chain as sampled (f64)"
+            )
+            sheet = (out / "sheet.md").read_text()
+            assert "sampled on the full multi-mass chain (8 inertias" in sheet
+            assert line in sheet and "why they differ" in sheet
 
 
 @pytest.mark.parametrize(
