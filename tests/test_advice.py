@@ -181,3 +181,21 @@ def test_advice_in_design_json_and_console(tmp_path, capsys):
     first = advice[0]["fixes"][0]
     assert set(first) >= {"field", "direction", "value", "figure_after", "verified"}
     assert first["verified"] is True
+
+
+def test_a_diverged_compensated_run_fails_with_the_time_it_stayed_bounded():
+    """A compensated run that diverges is a simulation failure whose figure is the time it
+    stayed bounded (read from the simulator's sentence) against the scenario's length."""
+    from recgen.advice import Figure, Fix
+    from recgen.errors import DesignError
+    from recgen.scenarios import Scenario
+    from recgen.simulate.verdict import BOUNDED_FIGURE, _diverged_failure
+
+    sc = Scenario("wild", duration=1.5, speed=0.5, speed_step=0.01)
+    exc = DesignError("the simulation diverged at t = 0.4125 s: w1 = 1e+09 (non-finite)")
+    fix = Fix("simulation.tach_pulses_per_rev", "raise", 4096, "a finer tach count")
+    failure = _diverged_failure("simulation wild [rec]: diverged", exc, sc, "rec", (fix,))
+    assert failure.kind == "simulation" and failure.fixes == (fix,)
+    assert failure.figure == Figure(BOUNDED_FIGURE, 0.4125, 1.5, "higher")
+    assert failure.subject == {"compensation": "rec", "scenario": "wild"}
+    assert failure.figure.improved(1.5) and failure.figure.meets(1.5)

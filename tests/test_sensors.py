@@ -212,6 +212,8 @@ def test_build_failure_names_the_tach_and_its_fix_settles(tmp_path):
         ppr,
     )
     assert (fractional.field, fractional.value) == ("simulation.tach_fractional", True)
+    written = "set simulation.tach_fractional = true (count fractional pulses)"
+    assert fractional.sentence() == written
     assert candidate_fixes(drive, failure)[:2] == [pulses, fractional]  # what advise tries
     # the figure: never settled, so the cycles the run holds after the load step (by hand)
     sc = scenario_by_name(drive.simulation, "load_step")
