@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from recgen.advice import Failure, Fix
@@ -175,6 +175,9 @@ def candidate_fixes(drive: Drive, failure: Failure) -> list[Fix]:
     return out
 
 
+#: The failure kinds whose figure :func:`figure_of` reads from a design of its own.
+_OWN_FIGURES = frozenset({"nyquist", "loop", "chart", "sampled"})
+
 #: How many steps of one change are tried when the first helps but does not pass.
 LADDER_STEPS = 3
 
@@ -274,8 +277,20 @@ def _figure_from_design(design, failure: Failure) -> float | None:
     return None
 
 
-def figure_of(drive: Drive, failure: Failure) -> float | None:
-    """Design and vet ``drive`` as the build does and read ``failure``'s figure (None: n/a)."""
+#: A figure a later stage computes: ``(changed drive, failure) -> figure or None``.
+FigureOf = Callable[[Drive, Failure], "float | None"]
+
+
+def figure_of(
+    drive: Drive, failure: Failure, figures: Mapping[str, FigureOf] | None = None
+) -> float | None:
+    """Design and vet ``drive`` as the build does and read ``failure``'s figure (None: n/a).
+
+    ``figures``: by failure kind, how a stage above this one (the time simulation,
+    :func:`recgen.simulate.verdict.run_figure`) reads its own figure; the caller that
+    owns both passes it in (this module may not import that stage).
+    """
+    figures = figures or {}
     from recgen.design import design_drive
     from recgen.errors import DesignError
     from recgen.pipeline import make_build
@@ -283,12 +298,8 @@ def figure_of(drive: Drive, failure: Failure) -> float | None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # an ill-conditioned trial design is no fix to advise
         try:
-            if failure.kind == "simulation":  # the failing run made again, as the build runs it
-                from recgen.simulate.verdict import rec_run_figure
-
-                quick = design_drive(drive, **_QUICK)  # the filters; no figure of the chart
-                build = make_build(drive, ("f64",), design=quick, vet=False)
-                return rec_run_figure(build, failure)
+            if failure.kind in figures:  # a later stage's figure (the simulation's)
+                return figures[failure.kind](drive, failure)
             if failure.kind == "chart":  # the chart's own draws, sampled as the build does
                 design = design_drive(drive, robustness_points=3, chart_stability="sampled")
                 # the chart samples the f64 sections only: no other variant to make
@@ -320,7 +331,9 @@ def _better(figure, reference: float, after: float | None) -> bool:
     return Figure(figure.name, reference, figure.limit, figure.better).improved(after)
 
 
-def _try(fix: Fix, failure: Failure, drive: Drive, text: str, cache: dict, on_try) -> float | None:
+def _try(
+    fix: Fix, failure: Failure, drive: Drive, text: str, cache: dict, on_try, figures
+) -> float | None:
     """The failing figure with ``fix`` applied to the drive file (cached; None: not made)."""
     from recgen.config import parse_config
     from recgen.errors import InputError
@@ -334,7 +347,7 @@ def _try(fix: Fix, failure: Failure, drive: Drive, text: str, cache: dict, on_tr
         except (InputError, ValueError, KeyError, TypeError):
             cache[key] = None
         else:
-            cache[key] = figure_of(changed, failure)
+            cache[key] = figure_of(changed, failure, figures)
     return cache[key]
 
 
@@ -344,21 +357,27 @@ def advise(
     *,
     text: str | None = None,
     on_try: Callable[[Fix], None] | None = None,
+    figures: Mapping[str, FigureOf] | None = None,
 ) -> tuple[str, ...]:
     """``failures`` with every :class:`Failure`'s fixes tried on the drive file, kept if they help.
 
     ``text``: the drive file (default: read from ``drive.config_path``). A
     fix whose changed file does not load, or whose design cannot be made, is
     dropped like one that does not improve the figure. Same candidates,
-    same order: the result is deterministic.
+    same order: the result is deterministic. ``figures``: see :func:`figure_of`
+    (a failure of a kind with no figure here is tried through it, else left).
     """
     text = text if text is not None else drive_text(drive)
     if text is None:
         return tuple(failures)
     cache: dict[tuple[str, str, str], float | None] = {}
     out: list[str] = []
+    readable = _OWN_FIGURES | set(figures or {})
     for failure in failures:
         if not isinstance(failure, Failure) or failure.figure is None:
+            out.append(failure)
+            continue
+        if failure.kind not in readable:  # its figure is a later stage's, not given: untried
             out.append(failure)
             continue
         kept: list[Fix] = []
@@ -370,7 +389,7 @@ def advise(
                 if value is None:
                     break
                 fix = Fix(first.field, first.direction, value, first.reason)
-                after = _try(fix, failure, drive, text, cache, on_try)
+                after = _try(fix, failure, drive, text, cache, on_try, figures)
                 reference = failure.figure.value if best is None else best.figure_after
                 if not _better(failure.figure, reference, after):
                     break

@@ -83,6 +83,8 @@ class SampledSet:
     plant: str = "two-inertia"
     #: the continuous loop on that same plant (None: ``loop`` of Design.loops itself)
     continuous: LoopResult | None = None
+    #: what the sampled plant is, for the reader ("8 inertias; ..."; "" for the design plant)
+    plant_note: str = ""
 
     def continuous_loop(self, loop: LoopResult) -> LoopResult:
         """The continuous loop this sampled loop is compared with (the same plant)."""
@@ -145,6 +147,7 @@ def vet_sampled(
     # A multi-mass drive is sampled on its full chain (what it has, and what simulate runs),
     # not on the two-inertia equivalent the REC is designed on.
     mechanics = drive.mechanics if drive.multimass is None else drive.multimass
+    note = "" if drive.multimass is None else _chain_note(drive.multimass)
     plant = plant_model(mechanics, plant_regulator(drive))
     continuous_plant = plant_model(mechanics, loop_regulator(drive))
     jt = drive.mechanics.total_inertia
@@ -236,9 +239,23 @@ def vet_sampled(
                 errors=errors,
                 plant=plant.label,
                 continuous=continuous,
+                plant_note=note,
             )
         )
     return tuple(out)
+
+
+def _chain_note(mm) -> str:
+    """ "8 inertias; motor-visible modes beyond the first: 61.2, 145.0 Hz" of a chain."""
+    from recgen.models.multimass import modal_analysis
+
+    modes = modal_analysis(mm)
+    # the first visible mode is the one the equivalent two-inertia model matches
+    others = [f"{modes.frequencies_hz[i]:.1f}" for i in modes.visible_modes][1:]
+    return (
+        f"{len(mm.inertias)} inertias; motor-visible modes beyond the first: "
+        f"{', '.join(others) or 'none'} Hz"
+    )
 
 
 def _on_plant(s: SampledSet) -> str:

@@ -135,19 +135,11 @@ def sampled_plant_notes(design) -> list[str]:
     three figures side by side, so a reader sees where the equivalent's verdict and the
     drive's part.
     """
-    drive = design.drive
-    mm = drive.multimass
-    if mm is None or not design.sampled:
+    chain = next((s for s in design.sampled if s.continuous is not None), None)
+    if chain is None:
         return []
-    from recgen.models.multimass import modal_analysis
-
-    modes = modal_analysis(mm)
-    others = [f"{modes.frequencies_hz[i]:.1f}" for i in modes.visible_modes if i != 0][
-        1:
-    ]  # the first visible mode is the one the equivalent matches (mode 1)
     out = [
-        f"sampled on the full multi-mass chain ({len(mm.inertias)} inertias; "
-        f"motor-visible modes beyond the first: {', '.join(others) or 'none'} Hz), the plant "
+        f"sampled on the full multi-mass chain ({chain.plant_note}), the plant "
         "recgen simulate runs; the 'continuous' rows are the chain's continuous loop. The "
         "Loops table, the control chart and the robustness sweeps use the two-inertia "
         "equivalent; the REC is designed on it."

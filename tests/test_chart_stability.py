@@ -433,7 +433,10 @@ def lab_chart_advised():
 
 def test_the_chart_fix_advise_keeps_makes_the_rebuilt_chart_pass(lab_chart_advised):
     """A chart-kind fix applied: the REC's unstable share, counted independently, drops
-    from over ``[chart] max_unstable`` to within it, and the rebuilt verdict passes."""
+    from over ``[chart] max_unstable`` to within it, and the rebuilt verdict passes.
+
+    (advise judges the failing figure alone: the fix it puts first here, rec.output_gain
+    0.44, also takes the nominal REC loop under rec.damping_floor, a warning of its own.)"""
     from recgen.design import design_drive
     from recgen.pipeline import make_build
 

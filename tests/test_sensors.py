@@ -193,7 +193,7 @@ def test_build_failure_names_the_tach_and_its_fix_settles(tmp_path):
     from recgen.advise import candidate_fixes, figure_of
     from recgen.pipeline import make_build
     from recgen.scenarios import scenario_by_name
-    from recgen.simulate.verdict import SETTLE_FIGURE, simulate_for_build
+    from recgen.simulate.verdict import SETTLE_FIGURE, run_figure, simulate_for_build
 
     text = LAB + TACH.replace("2048", "128")
     drive = parse_config(text, "lab_tach.toml")
@@ -233,4 +233,5 @@ def test_build_failure_names_the_tach_and_its_fix_settles(tmp_path):
     cycles = settled[("load_step", "rec")]["settle_cycles"]
     assert cycles is not None and cycles < held
     # advise's own trial of the fix reads the same run's figure
-    assert figure_of(fixed_drive, failure) == pytest.approx(cycles, rel=1e-9)
+    after = figure_of(fixed_drive, failure, {"simulation": run_figure})
+    assert after == pytest.approx(cycles, rel=1e-9)

@@ -391,10 +391,12 @@ def build_drive(
         simulation = simulate_for_build(build)
     if simulation.failures:  # each carries its fixes as data: try them on the drive file
         from recgen.advise import advise
+        from recgen.simulate.verdict import run_figure
 
         progress.total += 1
         with progress.stage("try the fixes of each simulation failure on the drive file"):
-            simulation.failures = list(advise(drive, simulation.failures))
+            tried = advise(drive, simulation.failures, figures={"simulation": run_figure})
+            simulation.failures = list(tried)
     failures += simulation.failures
     sweep_files: dict[str, str] = {}
     sweep = drive.sweep

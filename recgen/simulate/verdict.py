@@ -31,6 +31,7 @@ __all__ = [
     "simulate_for_build",
     "settle_figure",
     "rec_run_figure",
+    "run_figure",
 ]
 
 #: The failing figure of the load-step rule: the REC's settle cycles (lower is better).
@@ -202,3 +203,17 @@ def rec_run_figure(build, failure: Failure) -> float | None:
         return sc.duration
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
     return settle_figure(run_metrics(tr, sc, w0, band), sc, w0)
+
+
+def run_figure(drive, failure: Failure) -> float | None:
+    """``failure``'s figure on ``drive`` (a changed drive file): designed, then the run made again.
+
+    What :func:`recgen.advise.advise` is given for ``kind="simulation"`` (``figures``):
+    the filters designed as the build designs them (no chart or robustness figure is
+    needed), the f64 variant, the failing scenario and compensation run again.
+    """
+    from recgen.design import design_drive
+    from recgen.pipeline import make_build
+
+    quick = design_drive(drive, robustness_points=3, draws=3)
+    return rec_run_figure(make_build(drive, ("f64",), design=quick, vet=False), failure)
