@@ -20,7 +20,7 @@ from pathlib import Path
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, extract_sources
 from recgen.cortexm.cmsis_measure import build_kernels, kernel_output, measure_kernel
 from recgen.cortexm.cores import Core
-from recgen.cortexm.measure import BLOCKS, INPUTS, Cost, measure_filter, stimulus
+from recgen.cortexm.measure import BLOCKS, Cost, measure_filter, stimulus
 from recgen.fixedpoint.plans import rms_error
 
 __all__ = [
