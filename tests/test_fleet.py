@@ -96,7 +96,7 @@ def test_summary_numbers_are_those_of_each_drive_folder(fleet):
             assert int(row["crc32"][role]["f64"], 16) == int(crc, 16)
         design = json.loads((folder / "design.json").read_text())
         (rec_loop,) = [
-            lp for lp in design["loops"] if lp["compensation"] == "rec" and lp.get("sampled")
+            lp for lp in design["loops"] if lp["compensation"] == "rec" and lp["configured"]
         ]
         least = min(v["min_resonant_damping"] for v in rec_loop["sampled"].values())
         assert row["least_sampled_damping"]["rec"] == least  # every variant's stored words
@@ -162,3 +162,17 @@ def test_build_draws_add_the_sweep_to_the_build_folder(fleet):
         if k == 0:  # exact interval of 0 of 2: [0, 1 - 0.025^(1/2)]
             assert entry["exceedance"]["ci95"][1] == pytest.approx(1 - 0.025**0.5, rel=1e-9)
     assert not (fleet["out"] / "lab_twice" / "sweep.json").exists()  # no [sweep], no sweep
+
+
+def test_the_summary_takes_the_configured_rates_the_verdict_is_made_at():
+    """Another speed-loop rate's weaker sampled loop (a warning there) is not the drive's figure."""
+    from recgen.commands.fleet import fleet_row
+
+    def loop(configured, zeta):
+        sampled = {"f64": {"min_resonant_damping": zeta}, "q31": {"min_resonant_damping": zeta}}
+        return {"compensation": "rec", "configured": configured, "sampled": sampled}
+
+    design = {"loops": [loop(True, 0.223), loop(False, 0.160)]}
+    record = {"drive": "d", "passed": True, "design_sha256": "0" * 64, "failures": []}
+    row = fleet_row(record, {"design.json": json.dumps(design)})
+    assert row["least_sampled_damping"]["rec"] == 0.223

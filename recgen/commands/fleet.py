@@ -119,7 +119,7 @@ def fleet_row(record: dict, files: dict[str, str]) -> dict:
         values = [
             s["min_resonant_damping"]
             for loop in design.get("loops", [])
-            if loop.get("compensation") == comp
+            if loop.get("compensation") == comp and loop.get("configured")  # the verdict's rates
             for s in (loop.get("sampled") or {}).values()
             if s.get("min_resonant_damping") is not None
         ]
