@@ -16,7 +16,10 @@ The corpus is deterministic (fixed lists and a seeded generator):
   estimate ``recgen simulate`` makes before the first step;
 * CSV traces: a valid 1200-row trace with a mutated header unit, one mutated
   cell and a truncation, drawn from a seeded generator, through
-  ``recgen.identify.traces.read_trace``.
+  ``recgen.identify.traces.read_trace``;
+* the command line: every command that reads a path, given a missing one, with
+  each of its options set to each of eighteen hostile values, in-process
+  (tests/test_cli_fuzz.py draws combinations of them with hypothesis).
 
 Counted per surface: exit 0 (accepted), exit 2 (refused with a sentence),
 and anything else (a traceback: the figure that must stay 0). Writes
@@ -159,6 +162,69 @@ def traces(tmp: Path, cases: int = 150) -> dict[str, int]:
     return counts
 
 
+#: Values a hurried or hostile user types for a command-line option.
+HOSTILE_OPTION_VALUES = (
+    "", "-1", "0", "nan", "inf", "1e400", "abc", "1 ms", "10 parsecs", "--", "\u00fc",
+    "\x00", "../../etc/passwd", "/dev/null", "tcp://", "q7", "all,q7", " ",
+)  # fmt: skip
+
+
+def command_line(tmp: Path) -> dict[str, int]:
+    """Every command that reads a path, given a missing one, with each of its options set
+    to each hostile value (one option at a time), in-process. A refusal counts as exit 2
+    only when its one-line message names the option or the missing path."""
+    import argparse
+    import os
+
+    from recgen.cli import _build_parser, main
+
+    parser = _build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    counts = {"cases": 0, "exit 0": 0, "exit 2": 0, "other": 0}
+    here = os.getcwd()
+    os.chdir(tmp)
+    try:
+        for command, sp in sorted(sub.choices.items()):
+            paths = ["missing/drive.toml" for a in sp._actions if not a.option_strings]
+            if not paths:
+                continue  # cmake-dir, prbs: nothing to read
+            options = [
+                a
+                for a in sp._actions
+                if a.option_strings
+                and not isinstance(a, (argparse._HelpAction, argparse._VersionAction))
+            ]
+            names = ["drive.toml", *(o for a in options for o in a.option_strings)]
+            for action in options:
+                values = [None] if action.nargs == 0 else HOSTILE_OPTION_VALUES
+                for value in values:
+                    argv = [command, *paths, action.option_strings[-1]]
+                    argv += [] if value is None else [value]
+                    err = io.StringIO()
+                    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+                        try:
+                            rc = main(argv)
+                        except SystemExit as exc:
+                            rc = exc.code if isinstance(exc.code, int) else 2
+                        except Exception:  # noqa: BLE001 - counted: the figure that must stay 0
+                            rc = -1
+                    last = (err.getvalue().strip().splitlines() or [""])[-1]
+                    counts["cases"] += 1
+                    if rc == 0:
+                        counts["exit 0"] += 1
+                    elif (
+                        rc == 2
+                        and "Traceback" not in err.getvalue()
+                        and any(n in last for n in names)
+                    ):
+                        counts["exit 2"] += 1
+                    else:
+                        counts["other"] += 1
+    finally:
+        os.chdir(here)
+    return counts
+
+
 def main() -> None:
     from recgen import __version__
 
@@ -173,6 +239,7 @@ def main() -> None:
             "`[simulation]` values (inspect)": simulation_values(Path(tmp)),
             "`[simulation]` memory (simulate's estimate)": simulation_memory(),
             "CSV traces (identify's reader)": traces(Path(tmp)),
+            "command-line options (every reading command)": command_line(Path(tmp)),
         }
     took = time.perf_counter() - start
     lines = [

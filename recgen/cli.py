@@ -102,6 +102,21 @@ def _termination_unwinds() -> Iterator[None]:
             signal.signal(sig, handler)
 
 
+def _nul_argument(argv: list[str]) -> str | None:
+    """The sentence for the first argument holding a NUL byte, naming its option (None: none)."""
+    for i, arg in enumerate(argv):
+        if "\x00" not in arg:
+            continue
+        option = None
+        if arg.startswith("--") and "=" in arg:  # --option=value
+            option, arg = arg.split("=", 1)
+        elif i > 0 and argv[i - 1].startswith("-"):
+            option = argv[i - 1]
+        what = f"{option} {arg!r}" if option else f"argument {arg!r}"
+        return f"{what} holds a NUL byte, which no path or value can: give it without"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; return the exit status (0 ok, 1 design failure, 2 bad input).
 
@@ -110,6 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     """
     parser = _build_parser()
     args = parser.parse_args(argv)
+    nul = _nul_argument(sys.argv[1:] if argv is None else argv)
+    if nul is not None:  # no file, folder or value holds one; the OS would refuse it mid-run
+        print(f"recgen {args.command}: error: {nul}", file=sys.stderr)
+        return EXIT_INPUT
     try:
         with _termination_unwinds():
             return int(args.func(args))

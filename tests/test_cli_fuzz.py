@@ -153,3 +153,19 @@ def test_each_command_with_a_missing_input_names_it(command, tmp_path, monkeypat
     assert rc == 2 and "Traceback" not in err
     assert _names_it(command, err.strip().splitlines()[-1]), err
     assert _listing(tmp_path) == []
+
+
+def test_a_nul_byte_in_a_path_or_value_is_exit_2_naming_it(tmp_path, monkeypatch):
+    """No OS path holds a NUL byte (Python raises ValueError): a sentence, not a traceback."""
+    monkeypatch.chdir(tmp_path)
+    rc, err = _run(["design", "lab\x00.toml"])
+    assert rc == 2 and "Traceback" not in err
+    assert "argument 'lab\\x00.toml' holds a NUL byte" in err
+    rc, err = _run(["identify", MISSING, "--closed-loop=\x00"])
+    assert rc == 2 and "--closed-loop '\\x00' holds a NUL byte" in err
+    from recgen import load
+    from recgen.errors import InputError
+
+    with pytest.raises(InputError, match="cannot hold a NUL byte"):
+        load("drive\x00.toml")
+    assert _listing(tmp_path) == []

@@ -543,8 +543,12 @@ def test_hostile_figures_table_holds_no_traceback():
         Path(__file__).resolve().parent.parent / "benchmarks" / "results_hostile.md"
     ).read_text()
     rows = [line.strip("|").split("|") for line in text.splitlines() if line.startswith("| `")]
-    rows += [line.strip("|").split("|") for line in text.splitlines() if line.startswith("| CSV")]
-    assert len(rows) == 3
+    rows += [
+        line.strip("|").split("|")
+        for line in text.splitlines()
+        if line.startswith(("| CSV", "| command-line"))
+    ]
+    assert len(rows) == 4
     for name, cases, ok, refused, other in ([c.strip() for c in r] for r in rows):
         assert int(cases) == int(ok) + int(refused) + int(other) and int(other) == 0, name
 

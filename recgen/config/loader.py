@@ -344,6 +344,10 @@ def load_config(path: str | Path) -> Drive:
     """
     label = str(path)
     file = Path(path)
+    if "\x00" in label:  # the OS refuses it (Python raises ValueError): a user's typo
+        raise InputError(
+            f"{label!r}: a path cannot hold a NUL byte; give the path of a drive .toml file"
+        )
     try:
         if file.exists() and not file.is_dir() and not file.is_file():
             raise InputError(
