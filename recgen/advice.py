@@ -34,6 +34,9 @@ class Fix:
     figure_after: float | None = None
     #: whether ``figure_after`` reaches the failing check's limit (the fix alone suffices)
     meets_limit: bool = False
+    #: what the change breaks elsewhere: the failures (and loops under the damping floor)
+    #: the changed drive's full design and build show that the original did not
+    side_effects: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -44,6 +47,7 @@ class Fix:
             "reason": self.reason,
             "figure_after": self.figure_after,
             "verified": self.figure_after is not None,
+            "side_effects": list(self.side_effects),
         }
 
     def sentence(self) -> str:

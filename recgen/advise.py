@@ -407,6 +407,7 @@ def advise(
     cache: dict[tuple[str, str, str], float | None] = {}
     out: list[str] = []
     readable = _OWN_FIGURES | set(figures or {})
+    baseline = _Baseline(drive)
     for failure in failures:
         if not isinstance(failure, Failure) or failure.figure is None:
             out.append(failure)
@@ -433,8 +434,15 @@ def advise(
                     break
             if best is not None:
                 kept.append(best)
+        kept = [_with_side_effects(f, drive, text, baseline) if f.meets_limit else f for f in kept]
         better = failure.figure.better == "higher"
-        kept.sort(key=lambda f: (not f.meets_limit, -f.figure_after if better else f.figure_after))
+        kept.sort(
+            key=lambda f: (
+                not f.meets_limit,
+                bool(f.side_effects),
+                -f.figure_after if better else f.figure_after,
+            )
+        )
         tried = (
             f"tried {len(candidates)} single-field changes; {len(kept)} improve "
             f"{failure.figure.name} ({failure.figure.value:.3g})"
@@ -445,6 +453,70 @@ def advise(
         )
         out.append(failure.with_fixes(tuple(kept), tried))
     return tuple(out)
+
+
+def _headline(finding) -> str:
+    """What a failure or warning is about, without its figures (to tell new ones from old)."""
+    if isinstance(finding, Failure):
+        return f"{finding.kind}: {sorted(finding.subject.items())}"
+    return str(finding).split(":", 1)[0]
+
+
+def _under_floor(warning: str) -> bool:
+    return "under rec.damping_floor" in warning and not warning.startswith(("notch", "none"))
+
+
+def _findings(drive: Drive):
+    """(failures, warnings) of ``drive``'s full design and build (None: cannot be made)."""
+    from recgen.design import design_drive
+    from recgen.errors import DesignError
+    from recgen.pipeline import make_build
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            design = design_drive(drive, robustness_points=3, chart_stability="sampled")
+            design = make_build(drive, design=design).design
+    except (DesignError, ArithmeticError, ValueError):
+        return None
+    return design.failures, design.warnings
+
+
+class _Baseline:
+    """The original drive's findings, made once and only when a fix needs them."""
+
+    def __init__(self, drive: Drive) -> None:
+        self.drive = drive
+        self._headlines: set[str] | None = None
+
+    def headlines(self) -> set[str]:
+        if self._headlines is None:
+            found = _findings(self.drive)
+            fails, warns = found if found is not None else ((), ())
+            self._headlines = {_headline(f) for f in (*fails, *warns)}
+        return self._headlines
+
+
+def _with_side_effects(fix: Fix, drive: Drive, text: str, baseline: _Baseline) -> Fix:
+    """``fix`` with what its full design and build show newly failing (or a REC loop newly
+    under the damping floor), so a fix that passes one check by breaking another says so."""
+    import dataclasses
+
+    from recgen.config import parse_config
+    from recgen.errors import InputError
+
+    try:
+        changed = parse_config(apply_fix(text, fix), drive.config_path or "<config>")
+    except (InputError, ValueError, KeyError, TypeError):
+        return fix
+    found = _findings(changed)
+    if found is None:
+        return fix
+    fails, warns = found
+    before = baseline.headlines()
+    new = [str(f) for f in fails if _headline(f) not in before]
+    new += [w for w in warns if _under_floor(w) and _headline(w) not in before]
+    return dataclasses.replace(fix, side_effects=tuple(new))
 
 
 def advise_error(drive: Drive, error, *, text: str | None = None):

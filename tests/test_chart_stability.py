@@ -435,8 +435,9 @@ def test_the_chart_fix_advise_keeps_makes_the_rebuilt_chart_pass(lab_chart_advis
     """A chart-kind fix applied: the REC's unstable share, counted independently, drops
     from over ``[chart] max_unstable`` to within it, and the rebuilt verdict passes.
 
-    (advise judges the failing figure alone: the fix it puts first here, rec.output_gain
-    0.44, also takes the nominal REC loop under rec.damping_floor, a warning of its own.)"""
+    A fix that meets the limit is built whole: one that breaks another check (here
+    rec.output_gain 0.44 takes the nominal REC loop under rec.damping_floor) says so in
+    its side effects and ranks after those that break nothing."""
     from recgen.design import design_drive
     from recgen.pipeline import make_build
 
@@ -451,6 +452,10 @@ def test_the_chart_fix_advise_keeps_makes_the_rebuilt_chart_pass(lab_chart_advis
     # the fix advise puts first is one it found to meet the limit on this drive file
     fix = advised.fixes[0]
     assert fix.meets_limit, advised.tried
+    assert not fix.side_effects
+    (gain,) = [f for f in advised.fixes if f.field == "rec.output_gain"]
+    assert gain.meets_limit and any("rec loop" in s and "rec.damping_floor" in s
+                                    for s in gain.side_effects)  # fmt: skip
     fixed_text = _set_rec_key(text, fix.field, fix.value)  # a plain edit of the file
     assert fixed_text != text
     fixed = parse_config(fixed_text, "lab_chart.toml")

@@ -252,7 +252,8 @@ def _say_outcome(args, record: dict, path: Path, n_files: int, warnings) -> int:
             print(
                 f"recgen build:   fix: set {fix['field']} = {json.dumps(fix['value'])}: "
                 f"{fig['name']} {fig['value']:.3g} -> {fix['figure_after']:.3g}"
-                + (" (passes)" if fix["meets_limit"] else ""),
+                + (" (passes)" if fix["meets_limit"] else "")
+                + (f"; but then {fix['side_effects'][0]}" if fix.get("side_effects") else ""),
                 file=sys.stderr,
             )
     for w in warnings:

@@ -187,6 +187,7 @@ def fix_lines(failure) -> list[str]:
     lines = [
         f"      fix: {fix.sentence()}: {figure.name} {figure.value:.3g} -> {fix.figure_after:.3g}"
         + (" (passes)" if fix.meets_limit else "")
+        + (f"; but then {fix.side_effects[0]}" if fix.side_effects else "")
         for fix in fixes
         if figure is not None and fix.figure_after is not None
     ]

@@ -112,6 +112,8 @@ def fix_texts(failure) -> list[str]:
         if figure is None or fix.figure_after is None:
             continue
         verdict = "passes" if fix.meets_limit else "improves, not yet enough"
+        if fix.side_effects:
+            verdict += f", but then {fix.side_effects[0]}"
         out.append(
             f"{fix.sentence()}: {figure.name} {figure.value:.3g} -> {fix.figure_after:.3g} "
             f"({verdict}; tried by recgen on this drive file)"
