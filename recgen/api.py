@@ -88,12 +88,17 @@ def build(
     DesignError
         A filter that cannot be designed.
     """
+    from threadpoolctl import threadpool_limits
+
     from recgen.pipeline import make_build, parse_variants
 
     if not isinstance(drive, Drive):
         drive = load(drive)
     chosen = parse_variants([variants] if isinstance(variants, str) else list(variants))
-    made = make_build(drive, chosen)
+    # One BLAS thread: on 5-40-state matrices OpenBLAS's pool costs more than it gives
+    # (recgen.cli sets it before numpy is imported; a notebook has imported numpy already)
+    with threadpool_limits(limits=1, user_api="blas"):
+        made = make_build(drive, chosen)
     return Result(**{f.name: getattr(made, f.name) for f in fields(made)})
 
 

@@ -186,3 +186,34 @@ def test_work_torque_loops_with_feedforward_follow_the_vetting(ns):
         _, speed = _Blocks.of(plant, filt, comp, gains, jt).closed_loop(w, exact=False)
         got = loop.frequency_response(w).complex[0, 0]
         np.testing.assert_allclose(got, speed, rtol=1e-9)
+
+
+def test_build_runs_with_one_blas_thread_whatever_numpy_was_started_with(monkeypatch):
+    """A notebook imported numpy (and OpenBLAS's pool of one thread per core) first: the
+    build limits the pool to one thread while it runs and gives it back afterwards."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    import recgen
+    from recgen import pipeline
+    from recgen.resources import example_config
+
+    seen = []
+    real = pipeline.make_build
+
+    def spy(*args, **kwargs):
+        seen.extend(p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "make_build", spy)
+
+    def pools():
+        return {
+            p["filepath"]: p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"
+        }
+
+    with threadpool_limits(limits=2, user_api="blas"):  # as a default pool on 2 cores
+        before = pools()
+        recgen.build(example_config("lab_15hp"), variants="f64")
+        after = pools()
+    assert seen and set(seen) == {1}
+    assert before and all(after[lib] == n for lib, n in before.items())  # given back
