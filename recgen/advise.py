@@ -467,7 +467,7 @@ def _under_floor(warning: str) -> bool:
 
 
 def _findings(drive: Drive):
-    """(failures, warnings) of ``drive``'s full design and build (None: cannot be made)."""
+    """(failures, warnings) of ``drive``'s full design and build, or why it cannot be made."""
     from recgen.design import design_drive
     from recgen.errors import DesignError
     from recgen.pipeline import make_build
@@ -477,8 +477,8 @@ def _findings(drive: Drive):
             warnings.simplefilter("ignore")
             design = design_drive(drive, robustness_points=3, chart_stability="sampled")
             design = make_build(drive, design=design).design
-    except (DesignError, ArithmeticError, ValueError):
-        return None
+    except (DesignError, ArithmeticError, ValueError) as exc:
+        return f"the full design and build of the changed drive cannot be made: {exc}"
     return design.failures, design.warnings
 
 
@@ -492,7 +492,7 @@ class _Baseline:
     def headlines(self) -> set[str]:
         if self._headlines is None:
             found = _findings(self.drive)
-            fails, warns = found if found is not None else ((), ())
+            fails, warns = ((), ()) if isinstance(found, str) else found
             self._headlines = {_headline(f) for f in (*fails, *warns)}
         return self._headlines
 
@@ -510,8 +510,8 @@ def _with_side_effects(fix: Fix, drive: Drive, text: str, baseline: _Baseline) -
     except (InputError, ValueError, KeyError, TypeError):
         return fix
     found = _findings(changed)
-    if found is None:
-        return fix
+    if isinstance(found, str):  # it fixes one check and cannot be built whole: say so
+        return dataclasses.replace(fix, side_effects=(found,))
     fails, warns = found
     before = baseline.headlines()
     new = [str(f) for f in fails if _headline(f) not in before]

@@ -102,7 +102,16 @@ def _termination_unwinds() -> Iterator[None]:
             signal.signal(sig, handler)
 
 
-def _nul_argument(argv: list[str]) -> str | None:
+def _value_options(parser: argparse.ArgumentParser, command: str) -> set[str]:
+    """The option strings of ``command`` that take a value (so a NUL in the next word is it)."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    sub = subs[0].choices.get(command) if subs else None
+    if sub is None:
+        return set()
+    return {o for a in sub._actions if a.option_strings and a.nargs != 0 for o in a.option_strings}
+
+
+def _nul_argument(argv: list[str], takes_value: set[str]) -> str | None:
     """The sentence for the first argument holding a NUL byte, naming its option (None: none)."""
     for i, arg in enumerate(argv):
         if "\x00" not in arg:
@@ -110,7 +119,7 @@ def _nul_argument(argv: list[str]) -> str | None:
         option = None
         if arg.startswith("--") and "=" in arg:  # --option=value
             option, arg = arg.split("=", 1)
-        elif i > 0 and argv[i - 1].startswith("-"):
+        elif i > 0 and argv[i - 1] in takes_value:
             option = argv[i - 1]
         what = f"{option} {arg!r}" if option else f"argument {arg!r}"
         return f"{what} holds a NUL byte, which no path or value can: give it without"
@@ -125,7 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     """
     parser = _build_parser()
     args = parser.parse_args(argv)
-    nul = _nul_argument(sys.argv[1:] if argv is None else argv)
+    nul = _nul_argument(
+        sys.argv[1:] if argv is None else argv, _value_options(parser, args.command)
+    )
     if nul is not None:  # no file, folder or value holds one; the OS would refuse it mid-run
         print(f"recgen {args.command}: error: {nul}", file=sys.stderr)
         return EXIT_INPUT

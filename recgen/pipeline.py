@@ -183,7 +183,27 @@ def filter_record(drive: Drive, role: str, cf: ContinuousFilter, implement_varia
         impls[v] = impl
         if impl.is_fixed:
             bounds[v] = analyse_bounds(impl)
+            if choice is not None and _overload_in_recursion(impl, bounds[v]):
+                warnings.append(_fold_overload(prefix, v))
     return FilterRecord(prefix, role, cf, df, cascade, impls, errors, bounds, tuple(warnings))
+
+
+def _overload_in_recursion(impl, bounds) -> bool:
+    """A budget chose the cost-first plan in q31, whose last section saturates in its state."""
+    from recgen.fixedpoint.formats import is_folded
+
+    return is_folded(impl) and impl.variant == "q31" and bounds.output_saturation_possible
+
+
+def _fold_overload(prefix: str, variant: str) -> str:
+    """The sentence for a budget that put the saturation inside the recursion."""
+    return (
+        f"{prefix} [{variant}]: the [precision] budget chose the cost-first plan fold: on an "
+        "input that overloads the output, its last section saturates inside its recursion, so "
+        "the output is not the clamped design's until it recovers (docs/arithmetic.md, 'The "
+        "cost-first plan'); a tighter error budget or a larger cost budget keeps a plan that "
+        "clamps outside the filter"
+    )
 
 
 def _unmet_budget(prefix: str, role: str, variant: str, choice) -> str:

@@ -163,6 +163,8 @@ def test_a_nul_byte_in_a_path_or_value_is_exit_2_naming_it(tmp_path, monkeypatch
     assert "argument 'lab\\x00.toml' holds a NUL byte" in err
     rc, err = _run(["identify", MISSING, "--closed-loop=\x00"])
     assert rc == 2 and "--closed-loop '\\x00' holds a NUL byte" in err
+    rc, err = _run(["verify", "--json", "out\x00"])  # a flag without a value is not named
+    assert rc == 2 and "argument 'out\\x00' holds a NUL byte" in err
     from recgen import load
     from recgen.errors import InputError
 

@@ -159,7 +159,7 @@ def test_the_dial_counts_the_stage_loops(lab):
         assert est <= emulated <= est + (1.5 if v == "q15" and "rec" in name else 0.0)
 
 
-def test_a_cost_budget_builds_the_plan_and_verify_passes_it(tmp_path):
+def test_a_cost_budget_builds_the_plan_and_verify_passes_it(tmp_path, capsys):
     """Cost budgets: the dial picks the plan, the C has the stage loops, verify passes it.
 
     verify checks the errors of a q31 cost-first filter on its stimuli scaled into the
@@ -174,7 +174,37 @@ def test_a_cost_budget_builds_the_plan_and_verify_passes_it(tmp_path):
     drive.write_text(example_config("lab_15hp").read_text() + budgets)
     out = tmp_path / "g"
     assert main(["generate", str(drive), "--variant", "q31", "-o", str(out), "-q"]) == 0
+    err = capsys.readouterr().err  # the overload price of the plan the budget chose, said
+    assert "lab_15hp_rec [q31]: the [precision] budget chose the cost-first plan fold" in err
+    assert "saturates inside its recursion" in err
     c = (out / "lab_15hp_rec.c").read_text()  # one variant: written into out itself
     assert "lab_15hp_rec_s1_block:" in c and "LAB_15HP_REC_STAGE_ASM 1" in c
     assert "lab_15hp_notch_s0_block:" in (out / "lab_15hp_notch.c").read_text()
     assert main(["verify", str(out), "--samples", "4000", "-q", "--cc", "gcc"]) == 0
+
+
+@pytest.mark.parametrize(
+    ("compiler", "flag"),
+    [("arm-none-eabi-gcc", "-DRECGEN_CHECK_BOUNDS"), ("clang", "-frwpi")],
+)
+def test_the_stage_loops_give_way_to_the_c_where_the_c_must_run(lab, tmp_path, compiler, flag):
+    """Under -DRECGEN_CHECK_BOUNDS (the check of every rounding is in the C) and under RWPI
+    (clang's -frwpi: r9 is the static base the loop keeps data in) the M4's _process
+    calls no stage loop."""
+    import shutil
+    import subprocess
+
+    from recgen.cortexm.measure import write_filter
+
+    if shutil.which(compiler) is None:
+        pytest.skip(f"{compiler} not installed")
+    sha, cases = lab
+    _, folded = cases[("lab_15hp_rec", "q31")]
+    write_filter(folded, "rec", sha, tmp_path)
+    target = ["--target=thumbv7em-none-eabi"] if compiler == "clang" else []
+    base = [compiler, *target, "-mcpu=cortex-m4", "-mthumb", "-O2", "-S", "-o", "-"]
+    base += [f"-I{tmp_path}", "-ffreestanding", str(tmp_path / "rec.c")]
+    plain = subprocess.run(base, capture_output=True, text=True, check=True).stdout
+    assert "rec_s0_block" in plain  # the stage loop, by default
+    flagged = subprocess.run([*base, flag], capture_output=True, text=True, check=True).stdout
+    assert "rec_s0_block" not in flagged

@@ -195,7 +195,10 @@ def run_stimuli(s: Subject) -> StimulusRun:
             scale = _linear_range_scale(s, xs)
             if scale < 1.0:  # cost-first q31: errors and bounds on the stimulus in range
                 x_in = io.codes(xs * (scale * ref.input_full_scale))
-                y_in = np.stack([s.compiled[0].run(row) for row in x_in])
+                outs_in = [np.stack([c.run(row) for row in x_in]) for c in s.compiled]
+                if not all(np.array_equal(o, outs_in[0]) for o in outs_in[1:]):
+                    disagree.append(f"{kind} (in range)")
+                y_in = outs_in[0]
                 full = rec
                 rec = _error_record(s, x_in, y_in)
                 # the peaks (the worst-case reach) stay those of the full-scale stimulus:
@@ -203,6 +206,12 @@ def run_stimuli(s: Subject) -> StimulusRun:
                 # section into its saturation
                 more, _ = _compare_fixed(ref, x_in, y_in, rec, bound_of)
                 differ += more
+                # at full scale every node but the saturating last section's keeps its proof
+                last = f"s{len(ref.implementation.sections) - 1}."
+                rec["nodes_over_bound"] = sorted(
+                    set(rec["nodes_over_bound"])
+                    | {k for k in full["nodes_over_bound"] if not k.startswith((last, "out"))}
+                )
                 rec["bit_exact"] = rec["bit_exact"] and full["bit_exact"]
                 rec["linear_range_scale"] = scale
                 rec["full_scale_max_abs_error"] = full["max_abs_error"]
