@@ -82,13 +82,8 @@ def _finite_positive(value: float, field: str) -> None:
         raise InputError(f"{field}: expected a positive finite number, got {value!r}")
 
 
-def validate(mm: MultiMass) -> None:
-    """Refuse a multi-mass description that cannot be a connected drivetrain."""
-    n = len(mm.inertias)
-    if n < 2:
-        raise InputError(f"multimass.inertias: need at least 2 inertias, got {n}")
-    for i, j in enumerate(mm.inertias):
-        _finite_positive(j, f"multimass.inertias[{i}]")
+def _validate_springs(mm: MultiMass, n: int) -> None:
+    """Refuse a spring that does not join two of the ``n`` inertias with a real K and L."""
     if not mm.springs:
         raise InputError("multimass.springs: need at least one spring")
     for k, spring in enumerate(mm.springs):
@@ -107,7 +102,10 @@ def validate(mm: MultiMass) -> None:
                 f"multimass.springs[{k}].damping: expected a finite number >= 0, "
                 f"got {spring.damping!r}"
             )
-    # connectivity: exactly one rigid-body mode
+
+
+def _check_connected(mm: MultiMass, n: int) -> None:
+    """Refuse inertias no shaft joins to the motor: exactly one rigid-body mode."""
     reached = {0}
     frontier = [0]
     while frontier:
@@ -123,6 +121,10 @@ def validate(mm: MultiMass) -> None:
             f"multimass.springs: inertias {loose} are not connected to the motor (inertia 0); "
             "add the shafts that join them"
         )
+
+
+def _validate_per_inertia(mm: MultiMass, n: int) -> None:
+    """Refuse gear ratios and load shares that are not one real value per inertia."""
     if len(mm.gear_ratios) != n:
         raise InputError(
             f"multimass.gear_ratios: expected one gear ratio per inertia ({n}), "
@@ -141,6 +143,18 @@ def validate(mm: MultiMass) -> None:
         raise InputError(
             f"multimass.load_split: the shares must sum to 1, they sum to {sum(mm.load_split)!r}"
         )
+
+
+def validate(mm: MultiMass) -> None:
+    """Refuse a multi-mass description that cannot be a connected drivetrain."""
+    n = len(mm.inertias)
+    if n < 2:
+        raise InputError(f"multimass.inertias: need at least 2 inertias, got {n}")
+    for i, j in enumerate(mm.inertias):
+        _finite_positive(j, f"multimass.inertias[{i}]")
+    _validate_springs(mm, n)
+    _check_connected(mm, n)
+    _validate_per_inertia(mm, n)
     if not (isinstance(mm.sensor_spring, int) and 0 <= mm.sensor_spring < len(mm.springs)):
         raise InputError(
             f"multimass.sensor_spring: expected a spring index 0..{len(mm.springs) - 1}, "

@@ -150,14 +150,30 @@ def _diverged(t: float, names, x) -> DesignError:
     )
 
 
-def run_python(inp: LoopInputs, filt=None) -> Traces:
-    """Run the loop in Python; ``filt`` steps the notch or REC (``step(x_pu) -> y_pu``).
+#: The columns recorded each step in this order before the plant step (``rate_clamp``
+#: is recorded after it: the in-loop rate clamp acts on the plant step).
+_STEP_COLUMNS = (
+    "time_s",
+    "speed_reference_pu",
+    "motor_speed_pu",
+    "load_speed_pu",
+    "shaft_torque_pu",
+    "torque_reference_pu",
+    "applied_torque_pu",
+    "load_torque_pu",
+    "measured_speed_pu",
+    "measured_torque_pu",
+    "rec_output_pu",
+    "torque_limit",
+    "dac_clamp",
+    "backlash_gap",
+    "sensed_torque_pu",
+    "injection_pu",
+)
 
-    Raises DesignError at the first non-finite or runaway state (exit 1).
-    """
-    p = inp.plant
-    h = p.step
-    n = p.n
+
+def _regime_tables(p):
+    """The plant's regimes as plain lists: the step loop indexes Python floats, not arrays."""
     regimes = {
         k: (
             r.phi.tolist(),
@@ -171,7 +187,131 @@ def run_python(inp: LoopInputs, filt=None) -> Traces:
         for k, r in p.regimes.items()
     }
     shafts = [p.i_twist + s for s in p.backlash_shafts]
-    gaps = list(p.half_gaps)
+    return regimes, shafts, list(p.half_gaps)
+
+
+def _tach_start(inp: LoopInputs, x, h: float) -> float:
+    """The tach's previous reading, as if the loop had run steadily one tach period before."""
+    if inp.tach == "simple":
+        return x[inp.plant.i_theta] - x[inp.plant.i_speed] * inp.n_tach * h
+    if inp.tach == "pulse":
+        theta, w = x[inp.plant.i_theta], x[inp.plant.i_speed]
+        return math.floor((theta - w * inp.n_tach * h) * inp.pulses_per_pu_s)
+    return 0.0
+
+
+def _filter_start(inp: LoopInputs, filt):
+    """Steady (inner_out, tau_sr, filt_out, rec_out): the held outputs before the first tick."""
+    if inp.compensation == "rec":
+        tau_sr = inp.v0 - (filt.steady_output if filt is not None else 0.0)
+        return 0.0, tau_sr, 0.0, filt.steady_output
+    filt_out = inp.v0 if inp.compensation == "notch" else 0.0
+    return inp.v0, inp.v0, filt_out, 0.0
+
+
+def _backlash_key(x, shafts, gaps) -> tuple[int, ...]:
+    """Each backlash shaft's regime: +1 / -1 in contact that way, 0 in the gap."""
+    return tuple(
+        (1 if x[j] > g else (-1 if x[j] < -g else 0)) for j, g in zip(shafts, gaps, strict=True)
+    )
+
+
+def _read_tach(inp: LoopInputs, w: float, theta: float, tach_prev: float, h: float):
+    """Step 2: the measured speed and the tach's new previous reading."""
+    if inp.tach == "ideal":
+        return w, tach_prev
+    if inp.tach == "simple":
+        return (theta - tach_prev) / (inp.n_tach * h), theta
+    cnt = math.floor(theta * inp.pulses_per_pu_s)
+    return (cnt - tach_prev) / (inp.pulses_per_pu_s * inp.n_tach * h), cnt
+
+
+def _speed_regulator(sp: SpeedLoop, w_ref, w_meas, integ, ff_out, ff_x, tlim, a_ff):
+    """Step 3: (tau_sr, clamped, integ, ff_out, ff_x) after one regulator update."""
+    e = w_ref - w_meas
+    if not sp.outer:
+        u_o = w_ref
+    elif sp.kind == "conventional":
+        u_o = sp.k1 * (integ + sp.k2 * e)
+    else:
+        u_o = sp.k1 * integ + sp.k2 * w_ref
+    raw = sp.k3 * (u_o - w_meas)
+    clamped = raw > tlim or raw < -tlim
+    tau_sr = tlim if raw > tlim else (-tlim if raw < -tlim else raw)
+    if sp.outer and not (clamped and (e > 0.0) == (raw > 0.0)):
+        integ += sp.period * e
+    if sp.ff_gain:
+        ff_out = sp.ff_gain * (w_ref - sp.ff_rate * ff_x)
+        ff_x = a_ff * ff_x + (1.0 - a_ff) / sp.ff_rate * w_ref
+    return tau_sr, clamped, integ, ff_out, ff_x
+
+
+def _clamp_reference(v, v_prev, reg_clamped, tlim, rate_lim, rate_in_loop):
+    """Step 5's clamps: (v, torque_limit flag, rate_clamp flag)."""
+    tl = 1.0 if reg_clamped else 0.0  # the regulator's own clamp counts too
+    if v > tlim:
+        v, tl = tlim, 1.0
+    elif v < -tlim:
+        v, tl = -tlim, 1.0
+    rc = 0.0
+    if not rate_in_loop and math.isfinite(rate_lim):
+        if v - v_prev > rate_lim:
+            v, rc = v_prev + rate_lim, 1.0
+        elif v - v_prev < -rate_lim:
+            v, rc = v_prev - rate_lim, 1.0
+    return v, tl, rc
+
+
+def _ripple(ripple, phases, h: float, w: float) -> float:
+    """The torque ripple at k h; advances each harmonic's phase by one step at speed ``w``."""
+    rip = 0.0
+    for i, (wh, amp) in enumerate(ripple):
+        rip += amp * math.sin(phases[i])
+        phases[i] += h * wh * w
+    return rip
+
+
+def _plant_step(n, phi, g_old, g_new, gam, offs, x, u_old, u_new, load, rip):
+    """Step 6: the exact ZOH step, summed term by term in the C kernel's order."""
+    xn = []
+    for i in range(n):
+        row = phi[i]
+        gr = gam[i]
+        acc = 0.0
+        for j in range(n):
+            acc += row[j] * x[j]
+        acc += g_old[i] * u_old + g_new[i] * u_new + gr[1] * load + gr[2] * rip
+        for j, o in enumerate(offs):
+            acc += gr[3 + j] * o
+        xn.append(acc)
+    return xn
+
+
+def _clamp_rate_in_loop(n, xn, x, ita, gam, rate_lim) -> bool:
+    """``in_loop`` rate limit: clamp the applied torque's increment in ``xn``; True if it acted."""
+    delta = xn[ita] - x[ita]
+    corr = 0.0
+    if delta > rate_lim:
+        corr = rate_lim - delta
+    elif delta < -rate_lim:
+        corr = -rate_lim - delta
+    if corr == 0.0:
+        return False
+    for i in range(n):
+        xn[i] += gam[i][2] * corr * 0.5
+    xn[ita] += corr
+    return True
+
+
+def run_python(inp: LoopInputs, filt=None) -> Traces:
+    """Run the loop in Python; ``filt`` steps the notch or REC (``step(x_pu) -> y_pu``).
+
+    Raises DesignError at the first non-finite or runaway state (exit 1).
+    """
+    p = inp.plant
+    h = p.step
+    n = p.n
+    regimes, shafts, gaps = _regime_tables(p)
     x = [float(v) for v in inp.x0]
     ita, iw, ith, ise = p.i_tau_a, p.i_speed, p.i_theta, p.i_sensor
     iload = iw + p.mech.load_inertia
@@ -181,70 +321,30 @@ def run_python(inp: LoopInputs, filt=None) -> Traces:
     buf = [inp.v0] * (n_del + 2)  # ring: buf[k % len] = v_k
     nb = len(buf)
     out = {c: np.zeros(inp.steps) for c in TRACE_COLUMNS + EXTRA_COLUMNS}
-    w_meas = x[iw]
-    integ = inp.integrator0
-    ff_x = inp.ff_state0
+    recorded = [out[c] for c in _STEP_COLUMNS]
+    w_meas, integ, ff_x = x[iw], inp.integrator0, inp.ff_state0
     a_ff = math.exp(-sp.ff_rate * sp.period) if sp.ff_gain else 0.0
-    tach_prev = 0.0
-    if inp.tach == "simple":
-        tach_prev = x[ith] - x[iw] * inp.n_tach * h
-    elif inp.tach == "pulse":
-        tach_prev = math.floor((x[ith] - x[iw] * inp.n_tach * h) * inp.pulses_per_pu_s)
-    inner_out = inp.v0 if inp.compensation != "rec" else 0.0
-    ff_out = 0.0
-    tau_sr = 0.0
-    filt_out = 0.0
-    rec_out = 0.0
-    if inp.compensation == "rec":
-        tau_sr = inp.v0 - (filt.steady_output if filt is not None else 0.0)
-        rec_out = filt.steady_output
-    else:
-        tau_sr = inp.v0
-        filt_out = inp.v0 if inp.compensation == "notch" else 0.0
-    measured_torque = 0.0
+    tach_prev = _tach_start(inp, x, h)
+    inner_out, tau_sr, filt_out, rec_out = _filter_start(inp, filt)
+    ff_out = measured_torque = 0.0
     v_prev = inp.v0
     phases = [0.0] * len(inp.ripple)
     rate_lim = inp.rate_limit * h
+    rate_after = inp.rate_in_loop and math.isfinite(rate_lim)
     tlim = inp.torque_limit
-    tick_f = 0
-    reg_clamped = False
+    tick_f, reg_clamped = 0, False  # the clamp flag is held with the regulator's output
     for k in range(inp.steps):
-        key = tuple(
-            (1 if x[j] > g else (-1 if x[j] < -g else 0)) for j, g in zip(shafts, gaps, strict=True)
-        )
+        key = _backlash_key(x, shafts, gaps)
         phi, g_old, g_new, gam, c_tau, t_off, offs = regimes[key]
         tau_s = sum(c * v for c, v in zip(c_tau, x, strict=True)) + t_off
         sensed = x[ise] if ise is not None else tau_s
         w_ref = float(inp.speed_ref[k])
-        # 2. tach
-        if k % inp.n_tach == 0:
-            if inp.tach == "ideal":
-                w_meas = x[iw]
-            elif inp.tach == "simple":
-                w_meas = (x[ith] - tach_prev) / (inp.n_tach * h)
-                tach_prev = x[ith]
-            else:
-                cnt = math.floor(x[ith] * inp.pulses_per_pu_s)
-                w_meas = (cnt - tach_prev) / (inp.pulses_per_pu_s * inp.n_tach * h)
-                tach_prev = cnt
-        # 3. speed regulator
-        if k % inp.n_speed == 0:
-            e = w_ref - w_meas
-            if not sp.outer:
-                u_o = w_ref
-            elif sp.kind == "conventional":
-                u_o = sp.k1 * (integ + sp.k2 * e)
-            else:
-                u_o = sp.k1 * integ + sp.k2 * w_ref
-            raw = sp.k3 * (u_o - w_meas)
-            clamped = raw > tlim or raw < -tlim
-            reg_clamped = clamped  # held with the output until the next update
-            tau_sr = tlim if raw > tlim else (-tlim if raw < -tlim else raw)
-            if sp.outer and not (clamped and (e > 0.0) == (raw > 0.0)):
-                integ += sp.period * e
-            if sp.ff_gain:
-                ff_out = sp.ff_gain * (w_ref - sp.ff_rate * ff_x)
-                ff_x = a_ff * ff_x + (1.0 - a_ff) / sp.ff_rate * w_ref
+        if k % inp.n_tach == 0:  # 2. tach
+            w_meas, tach_prev = _read_tach(inp, x[iw], x[ith], tach_prev, h)
+        if k % inp.n_speed == 0:  # 3. speed regulator
+            tau_sr, reg_clamped, integ, ff_out, ff_x = _speed_regulator(
+                sp, w_ref, w_meas, integ, ff_out, ff_x, tlim, a_ff
+            )
         # 4. filters
         dac = 0.0
         if inp.compensation == "notch":
@@ -263,68 +363,21 @@ def run_python(inp: LoopInputs, filt=None) -> Traces:
                 dac = 1.0 if abs(rec_out) >= inp.dac_clamp else 0.0
         # 5. torque reference
         v = inner_out + ff_out + rec_out + float(inp.injection[k])
-        tl = 1.0 if reg_clamped else 0.0  # the regulator's own clamp counts too
-        if v > tlim:
-            v, tl = tlim, 1.0
-        elif v < -tlim:
-            v, tl = -tlim, 1.0
-        rc = 0.0
-        if not inp.rate_in_loop and math.isfinite(rate_lim):
-            if v - v_prev > rate_lim:
-                v, rc = v_prev + rate_lim, 1.0
-            elif v - v_prev < -rate_lim:
-                v, rc = v_prev - rate_lim, 1.0
+        v, tl, rc = _clamp_reference(v, v_prev, reg_clamped, tlim, rate_lim, inp.rate_in_loop)
         v_prev = v
         buf[k % nb] = v
         u_new = buf[(k - n_del) % nb]
         u_old = buf[(k - n_del - 1) % nb] if frac else 0.0
-        # ripple and load at k h
-        rip = 0.0
-        for i, (wh, amp) in enumerate(inp.ripple):
-            rip += amp * math.sin(phases[i])
-            phases[i] += h * wh * x[iw]
+        rip = _ripple(inp.ripple, phases, h, x[iw])  # ripple and load at k h
         load = float(inp.load[k])
-        # record at k h
-        out["time_s"][k] = k * h
-        out["speed_reference_pu"][k] = w_ref
-        out["motor_speed_pu"][k] = x[iw]
-        out["load_speed_pu"][k] = x[iload]
-        out["shaft_torque_pu"][k] = tau_s
-        out["torque_reference_pu"][k] = v
-        out["applied_torque_pu"][k] = x[ita] + rip
-        out["load_torque_pu"][k] = load
-        out["measured_speed_pu"][k] = w_meas
-        out["measured_torque_pu"][k] = measured_torque
-        out["rec_output_pu"][k] = rec_out
-        out["torque_limit"][k] = tl
-        out["dac_clamp"][k] = dac
-        out["backlash_gap"][k] = 1.0 if any(c == 0 for c in key) else 0.0
-        out["sensed_torque_pu"][k] = sensed
-        out["injection_pu"][k] = inp.injection[k]
-        # 6. plant step
-        xn = []
-        for i in range(n):
-            row = phi[i]
-            gr = gam[i]
-            acc = 0.0
-            for j in range(n):
-                acc += row[j] * x[j]
-            acc += g_old[i] * u_old + g_new[i] * u_new + gr[1] * load + gr[2] * rip
-            for j, o in enumerate(offs):
-                acc += gr[3 + j] * o
-            xn.append(acc)
-        if inp.rate_in_loop and math.isfinite(rate_lim):
-            delta = xn[ita] - x[ita]
-            corr = 0.0
-            if delta > rate_lim:
-                corr = rate_lim - delta
-            elif delta < -rate_lim:
-                corr = -rate_lim - delta
-            if corr != 0.0:
-                rc = 1.0
-                for i in range(n):
-                    xn[i] += gam[i][2] * corr * 0.5
-                xn[ita] += corr
+        gap = 1.0 if any(c == 0 for c in key) else 0.0
+        row = (k * h, w_ref, x[iw], x[iload], tau_s, v, x[ita] + rip, load, w_meas)
+        row += (measured_torque, rec_out, tl, dac, gap, sensed, inp.injection[k])
+        for column, value in zip(recorded, row, strict=True):  # record at k h
+            column[k] = value
+        xn = _plant_step(n, phi, g_old, g_new, gam, offs, x, u_old, u_new, load, rip)  # 6.
+        if rate_after and _clamp_rate_in_loop(n, xn, x, ita, gam, rate_lim):
+            rc = 1.0
         out["rate_clamp"][k] = rc
         x = xn
         if not all(math.isfinite(v) and abs(v) <= RUNAWAY_PU for v in x):

@@ -26,7 +26,7 @@ from recgen.scenarios import (
     Scenario,
     SimSettings,
 )
-from recgen.simulate.loop import LoopInputs, SpeedLoop, Traces, run_python
+from recgen.simulate.loop import LoopInputs, SpeedLoop, Traces, adc, run_python
 from recgen.simulate.plant import build_plant, mechanics_of, steady_state
 
 __all__ = [
@@ -242,6 +242,121 @@ def _noise(settings: SimSettings, n: int, period: float, seed_offset: int):
     return noise, drop
 
 
+def _check_run(settings: SimSettings, scenario: Scenario, compensation: str) -> None:
+    """Refuse a run that cannot be prepared before any plant is built."""
+    if compensation not in COMPENSATIONS:
+        raise InputError(
+            f"--compensation {compensation!r} is unknown: use one of {', '.join(COMPENSATIONS)}"
+        )
+    if not (0.0 < scenario.duration <= MAX_DURATION_S):
+        raise InputError(
+            f"[[simulation.scenario]] {scenario.name} duration: {scenario.duration:g} s is "
+            f"outside (0, {MAX_DURATION_S:g}] s; give at most 1 hour of simulated time"
+        )
+    check_budget(settings, (scenario,), (compensation,))
+
+
+def _backlash_of(drive: Drive, settings: SimSettings, scenario: Scenario) -> tuple[float, ...]:
+    """Full gap width per shaft: a scenario's or a single setting's gap sits on the sensor shaft."""
+    backlash = settings.backlash
+    if scenario.backlash is not None:
+        mech = mechanics_of(drive)
+        backlash = tuple(
+            scenario.backlash if s == mech.sensor else 0.0 for s in range(len(mech.springs))
+        )
+    elif len(backlash) == 1:
+        mech = mechanics_of(drive)
+        backlash = tuple(backlash[0] if s == mech.sensor else 0.0 for s in range(len(mech.springs)))
+    return backlash
+
+
+def _filter_in_loop(designed: DesignedFilters, compensation: str, variant: str, h: float):
+    """(Implementation or None, plant steps per filter tick, speed-gain derate, DAC clamp)."""
+    if compensation == "off":
+        return None, 1, 1.0, math.inf
+    role = "rec" if compensation == "rec" else "notch"
+    impl = designed.implementation(role, variant)
+    n_filter = ticks(impl.sample_time, h, f"[{role}] sample_time")
+    derate = 1.0
+    dac = math.inf
+    if role == "rec":
+        derate = designed.rec_derate
+        if impl.output_clamp is not None:
+            dac = float(impl.output_clamp)
+    return impl, n_filter, derate, dac
+
+
+def _injection_of(injection, scenario: Scenario, settings: SimSettings, steps: int) -> np.ndarray:
+    """The per-step torque-reference injection: the caller's (checked), a PRBS, or zeros."""
+    if injection is None and scenario.excitation == "prbs":
+        return prbs_injection(scenario, settings, steps)
+    if injection is None:
+        return np.zeros(steps)
+    inj = np.asarray(injection, dtype=float).reshape(-1)
+    if inj.size < steps:
+        raise InputError(
+            f"injection: {inj.size} samples for {steps} plant steps; give one per plant step "
+            f"(plant rate {settings.plant_rate_hz:g} Hz x {scenario.duration:g} s)"
+        )
+    inj = np.ascontiguousarray(inj[:steps])
+    if not np.all(np.isfinite(inj)):
+        raise InputError("injection: holds non-finite samples; give finite per-unit values")
+    return inj
+
+
+def _ripple_of(drive: Drive, settings: SimSettings, scenario: Scenario):
+    """(electrical rad/s per pu speed x harmonic, amplitude) of each ripple harmonic, or ()."""
+    if not scenario.ripple:
+        return ()
+    if drive.pole_pairs is None or drive.speed_base is None:
+        raise InputError(
+            "[simulation] ripple: the ripple frequency follows the electrical frequency: "
+            "add [drive] pole_pairs and speed_base"
+        )
+    we = drive.pole_pairs * drive.speed_base
+    return tuple((r.harmonic * we, r.amplitude) for r in (settings.ripple or DEFAULT_RIPPLE))
+
+
+def _tach_of(drive: Drive, settings: SimSettings) -> tuple[str, float]:
+    """(tach model the loop runs, pulses per pu angle; 0 unless whole pulses are counted)."""
+    ppr = 0.0
+    if settings.tach == "pulse" and not settings.tach_fractional:
+        if drive.speed_base is None:
+            raise InputError(
+                '[simulation] tach = "pulse": pulses per revolution need the speed base: '
+                'add [drive] speed_base (e.g. "150 rpm")'
+            )
+        ppr = drive.speed_base / (2.0 * math.pi) * settings.tach_pulses_per_rev
+    tach = settings.tach
+    if tach == "pulse" and settings.tach_fractional:
+        tach = "simple"  # a fractional-pulse tach behaves like the simple one (domain brief)
+    return tach, ppr
+
+
+def _steady_start(plant, speed: SpeedLoop, settings, compensation, impl, w0: float, l0: float):
+    """(x0, v0, integrator0, ff_state0, filter_input0): the loop at rest at t = 0."""
+    v0 = l0
+    x0 = steady_state(plant, w0, l0)
+    tau_s0 = float(plant.regime_of(x0).c_tau @ x0 + plant.regime_of(x0).tau_offset)
+    filter_in0 = 0.0
+    rec0 = 0.0
+    if compensation == "rec":
+        filter_in0 = adc(tau_s0, settings.adc_bits, settings.adc_full_scale)
+        rec0 = _steady_out(impl, filter_in0)
+    elif compensation == "notch":
+        filter_in0 = v0
+    tau_sr0 = v0 - rec0
+    if speed.outer:
+        u_o = w0 + tau_sr0 / speed.k3
+        integ = u_o / speed.k1 if speed.kind == "conventional" else (u_o - speed.k2 * w0) / speed.k1
+    else:
+        integ = 0.0
+        w_start = w0 - tau_sr0 / speed.k3
+        x0 = steady_state(plant, w_start, l0)
+    ff0 = w0 / speed.ff_rate if speed.ff_gain else 0.0
+    return x0, v0, integ, ff0, filter_in0
+
+
 def prepare(
     drive: Drive,
     settings: SimSettings,
@@ -257,27 +372,10 @@ def prepare(
     ``regulator_drive`` (default ``drive``) is the drive the speed gains are tuned
     on: a Monte Carlo draw perturbs the plant, not the commissioned regulator.
     """
-    if compensation not in COMPENSATIONS:
-        raise InputError(
-            f"--compensation {compensation!r} is unknown: use one of {', '.join(COMPENSATIONS)}"
-        )
-    if not (0.0 < scenario.duration <= MAX_DURATION_S):
-        raise InputError(
-            f"[[simulation.scenario]] {scenario.name} duration: {scenario.duration:g} s is "
-            f"outside (0, {MAX_DURATION_S:g}] s; give at most 1 hour of simulated time"
-        )
-    check_budget(settings, (scenario,), (compensation,))
+    _check_run(settings, scenario, compensation)
     h = settings.plant_step
     steps = int(round(scenario.duration / h))
-    backlash = settings.backlash
-    if scenario.backlash is not None:
-        mech = mechanics_of(drive)
-        backlash = tuple(
-            scenario.backlash if s == mech.sensor else 0.0 for s in range(len(mech.springs))
-        )
-    elif len(backlash) == 1:
-        mech = mechanics_of(drive)
-        backlash = tuple(backlash[0] if s == mech.sensor else 0.0 for s in range(len(mech.springs)))
+    backlash = _backlash_of(drive, settings, scenario)
     mech = mechanics_of(drive)
     plant = build_plant(
         drive,
@@ -292,78 +390,16 @@ def prepare(
     n_tach = n_speed
     if settings.tach_rate_hz is not None:
         n_tach = ticks(1.0 / settings.tach_rate_hz, h, "[simulation] tach_rate")
-    impl = None
-    n_filter = 1
-    derate = 1.0
-    dac = math.inf
-    if compensation != "off":
-        role = "rec" if compensation == "rec" else "notch"
-        impl = designed.implementation(role, variant)
-        n_filter = ticks(impl.sample_time, h, f"[{role}] sample_time")
-        if role == "rec":
-            derate = designed.rec_derate
-            if impl.output_clamp is not None:
-                dac = float(impl.output_clamp)
+    impl, n_filter, derate, dac = _filter_in_loop(designed, compensation, variant, h)
     speed = _speed_loop(regulator_drive or drive, scenario, n_speed * h, derate)
     t = np.arange(steps) * h
     w_ref, load = _profile(scenario, t)
-    if injection is None and scenario.excitation == "prbs":
-        inj = prbs_injection(scenario, settings, steps)
-    elif injection is None:
-        inj = np.zeros(steps)
-    else:
-        inj = np.asarray(injection, dtype=float).reshape(-1)
-        if inj.size < steps:
-            raise InputError(
-                f"injection: {inj.size} samples for {steps} plant steps; give one per plant step "
-                f"(plant rate {settings.plant_rate_hz:g} Hz x {scenario.duration:g} s)"
-            )
-        inj = np.ascontiguousarray(inj[:steps])
-        if not np.all(np.isfinite(inj)):
-            raise InputError("injection: holds non-finite samples; give finite per-unit values")
-    ripple = ()
-    if scenario.ripple:
-        if drive.pole_pairs is None or drive.speed_base is None:
-            raise InputError(
-                "[simulation] ripple: the ripple frequency follows the electrical frequency: "
-                "add [drive] pole_pairs and speed_base"
-            )
-        we = drive.pole_pairs * drive.speed_base
-        ripple = tuple((r.harmonic * we, r.amplitude) for r in (settings.ripple or DEFAULT_RIPPLE))
-    ppr = 0.0
-    if settings.tach == "pulse" and not settings.tach_fractional:
-        if drive.speed_base is None:
-            raise InputError(
-                '[simulation] tach = "pulse": pulses per revolution need the speed base: '
-                'add [drive] speed_base (e.g. "150 rpm")'
-            )
-        ppr = drive.speed_base / (2.0 * math.pi) * settings.tach_pulses_per_rev
-    tach = settings.tach
-    if tach == "pulse" and settings.tach_fractional:
-        tach = "simple"  # a fractional-pulse tach behaves like the simple one (domain brief)
-    # steady state at t = 0
-    w0, l0 = float(w_ref[0]), float(load[0])
-    v0 = l0
-    x0 = steady_state(plant, w0, l0)
-    tau_s0 = float(plant.regime_of(x0).c_tau @ x0 + plant.regime_of(x0).tau_offset)
-    filter_in0 = 0.0
-    rec0 = 0.0
-    if compensation == "rec":
-        from recgen.simulate.loop import adc
-
-        filter_in0 = adc(tau_s0, settings.adc_bits, settings.adc_full_scale)
-        rec0 = _steady_out(impl, filter_in0)
-    elif compensation == "notch":
-        filter_in0 = v0
-    tau_sr0 = v0 - rec0
-    if speed.outer:
-        u_o = w0 + tau_sr0 / speed.k3
-        integ = u_o / speed.k1 if speed.kind == "conventional" else (u_o - speed.k2 * w0) / speed.k1
-    else:
-        integ = 0.0
-        w_start = w0 - tau_sr0 / speed.k3
-        x0 = steady_state(plant, w_start, l0)
-    ff0 = w0 / speed.ff_rate if speed.ff_gain else 0.0
+    inj = _injection_of(injection, scenario, settings, steps)
+    ripple = _ripple_of(drive, settings, scenario)
+    tach, ppr = _tach_of(drive, settings)
+    x0, v0, integ, ff0, filter_in0 = _steady_start(
+        plant, speed, settings, compensation, impl, float(w_ref[0]), float(load[0])
+    )
     n_ticks = steps // n_filter + 1
     noise, drop = _noise(settings, n_ticks, n_filter * h, 0)
     inputs = LoopInputs(
@@ -421,8 +457,8 @@ def run_scenario(
 ) -> Traces:
     """Simulate one scenario in closed loop and return its per-plant-step traces.
 
-    This is the stable Python API of ``recgen simulate`` (system identification
-    builds its test traces with it).
+    This is the stable Python API of ``recgen simulate`` (system identification builds its
+    test traces with it).
 
     Parameters
     ----------
@@ -436,16 +472,15 @@ def run_scenario(
     variant
         ``f64``, ``f32``, ``q31`` or ``q15``: the filter's number format.
     settings
-        The simulated hardware (pulse tach, A/D bits and noise, torque ripple,
-        backlash, clamps...); default: the drive file's ``[simulation]``
-        section, else :class:`~recgen.scenarios.SimSettings` defaults
-        (ideal sensors, no backlash, 2 pu torque limit). Use
-        ``dataclasses.replace`` to change single fields.
+        The simulated hardware (pulse tach, A/D bits and noise, torque ripple, backlash,
+        clamps...); default: the drive file's ``[simulation]`` section, else
+        :class:`~recgen.scenarios.SimSettings` defaults (ideal sensors, no backlash, 2 pu
+        torque limit). Use ``dataclasses.replace`` to change single fields.
     injection
-        Optional per-unit signal added to the torque reference (before the
-        torque limit and the delay), one sample per plant step
-        (``settings.plant_rate_hz`` x ``scenario.duration`` samples, longer
-        is cut), e.g. a PRBS for identification. The speed loop stays closed.
+        Optional per-unit signal added to the torque reference (before the torque limit and
+        the delay), one sample per plant step (``settings.plant_rate_hz`` x
+        ``scenario.duration`` samples, longer is cut), e.g. a PRBS for identification. The
+        speed loop stays closed.
     engine
         ``"c"``: the whole loop in C around the compiled generated filter;
         ``"python"``: the Python reference loop with the filter's Python
@@ -460,12 +495,10 @@ def run_scenario(
     Returns
     -------
     Traces
-        ``columns`` maps every name of
-        :data:`~recgen.simulate.loop.TRACE_COLUMNS` and
-        :data:`~recgen.simulate.loop.EXTRA_COLUMNS` to a float64 array with
-        one value per plant step (``time_s = k / plant_rate_hz``); the
-        shaft torque is the true torque of the sensor shaft, the measured
-        torque what the A/D delivered to the REC.
+        ``columns`` maps every name of :data:`~recgen.simulate.loop.TRACE_COLUMNS` and
+        :data:`~recgen.simulate.loop.EXTRA_COLUMNS` to a float64 array with one value per
+        plant step (``time_s = k / plant_rate_hz``); the shaft torque is the true torque of
+        the sensor shaft, the measured torque what the A/D delivered to the REC.
 
     Raises
     ------
@@ -486,21 +519,25 @@ def run_scenario(
     inputs, impl = prepare(
         drive, settings, scenario, compensation, designed, variant, injection, regulator_drive
     )
+    traces = _run_engine(engine, inputs, impl, designed, variant)
+    traces.frame_steps = frame_steps(inputs)
+    return traces
+
+
+def _run_engine(engine: str, inputs: LoopInputs, impl, designed, variant: str) -> Traces:
+    """One prepared run in C, or in the Python reference with the filter's reference model."""
     if engine == "python":
         filt = None
         if impl is not None:
             from recgen.simulate.filters import ReferenceFilter
 
             filt = ReferenceFilter(impl, inputs.filter_input0)
-        traces = run_python(inputs, filt)
-    elif engine == "c":
+        return run_python(inputs, filt)
+    if engine == "c":
         from recgen.simulate.kernel import run_c
 
-        traces = run_c(inputs, impl, designed, variant)
-    else:
-        raise InputError(f"engine {engine!r} is unknown: use 'c' or 'python'")
-    traces.frame_steps = frame_steps(inputs)
-    return traces
+        return run_c(inputs, impl, designed, variant)
+    raise InputError(f"engine {engine!r} is unknown: use 'c' or 'python'")
 
 
 def frame_steps(inputs: LoopInputs) -> int:
