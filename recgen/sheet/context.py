@@ -406,22 +406,11 @@ def _zpk_lists(filt: ContinuousFilter) -> dict:
     }
 
 
-def filter_context(
-    filt: ContinuousFilter,
-    impls: Sequence[object],
-    prefix: str,
-    title: str,
-    summary: Sequence[tuple[str, str]] = (),
-    plots: Sequence[Mapping[str, str]] = (),
-    m4f: Mapping[str, dict] | None = None,
-) -> tuple[dict, list[CoefficientTable]]:
-    """One filter's section of the sheet and its coefficient tables (for the CSV/JSON).
-
-    ``m4f``: variant -> this filter's ``--core cortex-m4f`` entry of the verify report.
-    """
-    sections, gain, notes = drive_sections(filt)
-    dc = filt.dc_gain
-    rows = [
+def _filter_summary_rows(
+    filt: ContinuousFilter, dc: float, summary: Sequence[tuple[str, str]]
+) -> list[tuple[str, str]]:
+    """The filter's headline facts, in the order the sheet lists them."""
+    return [
         ("Order", str(filt.order)),
         (
             "Sample time",
@@ -446,88 +435,129 @@ def filter_context(
         ),
         *summary,
     ]
-    tables = [coefficient_table(impl, prefix, dc) for impl in impls]
-    table_ctx = []
-    for impl, t in zip(impls, tables, strict=True):
-        structure = {"df1": "Direct form I, integer", "df2t": "Direct form II transposed, float"}
-        if impl.is_fixed:
-            stored = (
-                "b0 b1 b2 a1 a2 shift per section, then the output gain and its shift. "
-                "Enter the Integer column; Q<m>.<n> means value = integer / 2^n, and the "
-                "shift is m."
-            )
-            note = (
-                f"Interface: {_exact(impl.input_scale)} words per pu in "
-                f"(2^31 / input full scale {fmt(filt.input_full_scale, 6)} pu), "
-                f"{_exact(impl.output_scale)} words per pu out "
-                f"(2^31 / output full scale {fmt(filt.output_full_scale, 6)} pu)"
-                + (
-                    "; q15 samples are the top 16 bits of these words."
-                    if impl.variant == "q15"
-                    else "."
-                )
-            )
-        else:
-            stored = (
-                "b0 b1 b2 a1 a2 dc_gain per section, then the output gain. dc_gain is the "
-                "section's DC gain, used only to start the filter in steady state "
-                "(init_steady): it is not a coefficient to enter. Signals in pu."
-            )
-            note = ""
-        same_as = next(
-            (
-                u.variant
-                for u in tables[: len(table_ctx)]
-                if u.crc32 == t.crc32 and u.entries == t.entries
-            ),
-            "",
+
+
+def _storage_texts(filt: ContinuousFilter, impl: object) -> tuple[str, str]:
+    """How a table's words are stored, and (fixed point) how they scale pu at the interface."""
+    if impl.is_fixed:
+        stored = (
+            "b0 b1 b2 a1 a2 shift per section, then the output gain and its shift. "
+            "Enter the Integer column; Q<m>.<n> means value = integer / 2^n, and the "
+            "shift is m."
         )
-        table_ctx.append(
+        note = (
+            f"Interface: {_exact(impl.input_scale)} words per pu in "
+            f"(2^31 / input full scale {fmt(filt.input_full_scale, 6)} pu), "
+            f"{_exact(impl.output_scale)} words per pu out "
+            f"(2^31 / output full scale {fmt(filt.output_full_scale, 6)} pu)"
+            + (
+                "; q15 samples are the top 16 bits of these words."
+                if impl.variant == "q15"
+                else "."
+            )
+        )
+    else:
+        stored = (
+            "b0 b1 b2 a1 a2 dc_gain per section, then the output gain. dc_gain is the "
+            "section's DC gain, used only to start the filter in steady state "
+            "(init_steady): it is not a coefficient to enter. Signals in pu."
+        )
+        note = ""
+    return stored, note
+
+
+def _coefficient_rows(table: CoefficientTable) -> list[dict]:
+    """A coefficient table's entries as the sheet's text cells."""
+    return [
+        {
+            "section": e.section,
+            "name": e.name,
+            "value": repr(float(e.value)) if e.q_format != "int32" else "-",
+            "integer": "-" if e.integer is None else str(e.integer),
+            "q_format": e.q_format,
+            "shift": "-" if e.shift is None else str(e.shift),
+        }
+        for e in table.entries
+    ]
+
+
+def _table_context(
+    filt: ContinuousFilter,
+    impl: object,
+    table: CoefficientTable,
+    earlier: Sequence[CoefficientTable],
+    prefix: str,
+    m4f: Mapping[str, dict] | None,
+) -> dict:
+    """One variant's coefficient table; ``same_as`` names an earlier variant with the same words."""
+    structure = {"df1": "Direct form I, integer", "df2t": "Direct form II transposed, float"}
+    stored, note = _storage_texts(filt, impl)
+    same_as = next(
+        (u.variant for u in earlier if u.crc32 == table.crc32 and u.entries == table.entries),
+        "",
+    )
+    return {
+        "variant": table.variant,
+        "same_as": same_as,
+        "crc32": fmt_hex32(table.crc32),
+        "structure": f"{structure.get(impl.structure, impl.structure)}; "
+        f"{len(impl.sections)} section(s), stored as {stored}",
+        "note": note,
+        "algorithm": integer_algorithm(impl, prefix),
+        "precision": precision_rows(impl, (m4f or {}).get(impl.variant)),
+        "rows": _coefficient_rows(table),
+    }
+
+
+def _drive_form_context(sections: Sequence[object], gain: float, notes: list[str]) -> dict:
+    """The filter read as drive-parameter sections (Hz and damping per section)."""
+    return {
+        "sections": [
             {
-                "variant": t.variant,
-                "same_as": same_as,
-                "crc32": fmt_hex32(t.crc32),
-                "structure": f"{structure.get(impl.structure, impl.structure)}; "
-                f"{len(impl.sections)} section(s), stored as {stored}",
-                "note": note,
-                "algorithm": integer_algorithm(impl, prefix),
-                "precision": precision_rows(impl, (m4f or {}).get(impl.variant)),
-                "rows": [
-                    {
-                        "section": e.section,
-                        "name": e.name,
-                        "value": repr(float(e.value)) if e.q_format != "int32" else "-",
-                        "integer": "-" if e.integer is None else str(e.integer),
-                        "q_format": e.q_format,
-                        "shift": "-" if e.shift is None else str(e.shift),
-                    }
-                    for e in t.entries
-                ],
+                "index": s.index,
+                "kind": s.kind,
+                "fits": s.fits,
+                "numerator_hz": fmt(s.numerator_hz, 5),
+                "numerator_damping": fmt(s.numerator_damping, 4),
+                "denominator_hz": fmt(s.denominator_hz, 5),
+                "denominator_damping": fmt(s.denominator_damping, 4),
+                "note": s.note,
             }
-        )
+            for s in sections
+        ],
+        "gain": fmt(gain, 6),
+        "notes": notes,
+    }
+
+
+def filter_context(
+    filt: ContinuousFilter,
+    impls: Sequence[object],
+    prefix: str,
+    title: str,
+    summary: Sequence[tuple[str, str]] = (),
+    plots: Sequence[Mapping[str, str]] = (),
+    m4f: Mapping[str, dict] | None = None,
+) -> tuple[dict, list[CoefficientTable]]:
+    """One filter's section of the sheet and its coefficient tables (for the CSV/JSON).
+
+    ``m4f``: variant -> this filter's ``--core cortex-m4f`` entry of the verify report.
+    """
+    sections, gain, notes = drive_sections(filt)
+    dc = filt.dc_gain
+    rows = _filter_summary_rows(filt, dc, summary)
+    tables = [coefficient_table(impl, prefix, dc) for impl in impls]
+    table_ctx = [
+        _table_context(filt, impl, t, tables[:i], prefix, m4f)
+        for i, (impl, t) in enumerate(zip(impls, tables, strict=True))
+    ]
     ctx = {
         "title": title,
         "prefix": prefix,
         "role": filt.role,
         "summary": [{"name": n, "value": v} for n, v in rows],
         "zpk": _zpk_lists(filt),
-        "drive_form": {
-            "sections": [
-                {
-                    "index": s.index,
-                    "kind": s.kind,
-                    "fits": s.fits,
-                    "numerator_hz": fmt(s.numerator_hz, 5),
-                    "numerator_damping": fmt(s.numerator_damping, 4),
-                    "denominator_hz": fmt(s.denominator_hz, 5),
-                    "denominator_damping": fmt(s.denominator_damping, 4),
-                    "note": s.note,
-                }
-                for s in sections
-            ],
-            "gain": fmt(gain, 6),
-            "notes": notes,
-        },
+        "drive_form": _drive_form_context(sections, gain, notes),
         "difference_equation": difference_equation(impls),
         "tables": table_ctx,
         "plots": list(plots),
@@ -600,91 +630,83 @@ def loop_rows(loops: Sequence[object], failed: Sequence[object] = ()) -> list[di
     return rows
 
 
-def verification_context(report: Mapping | None, reason: str = "") -> dict:
-    """The verification summary from a ``recgen verify`` report (or why there is none)."""
-    if not report:
-        return {
-            "available": False,
-            "reason": reason or "verification did not run",
-            "rows": [],
-            "notes": [],
-        }
-    rows = []
-    for f in report.get("filters", []):
-        if "samples" not in f:
-            rows.append(
-                {
-                    "filter": f["name"],
-                    "variant": f["variant"],
-                    "bit_exact": "-",
-                    "samples": "-",
-                    "max_error": "-",
-                    "max_lsb": "-",
-                    "rms_error": "-",
-                    "rms_lsb": "-",
-                    "fr_db": "-",
-                    "fr_deg": "-",
-                    "overflow": "-",
-                    "overflow_note": "",
-                    "headroom": "-",
-                    "limit_cycle": "-",
-                    "limit_note": "; ".join(f.get("failures", [])),
-                    "ok": bool(f.get("passed")),
-                }
-            )
-            continue
-        be = f.get("bit_exact")
-        of = f.get("overflow_free")
-        lc = f.get("limit_cycle") or {}
-        fixed = f["variant"] in ("q31", "q15")
-        unit = "LSB"
-        overflow_note = ""
-        if not fixed:
-            overflow = "n/a (float)"
-        elif of:
-            overflow = "proved"
-            overflow_note = f"{fmt(f.get('headroom_bits'), 3)} bits headroom"
-        else:
-            overflow = "NOT PROVED"
-        limit = "none" if lc.get("passed") else "FOUND"
-        if fixed:
-            limit_note = (
-                f"{fmt(lc.get('max_lsb'), 2)} {unit}, bound {fmt(lc.get('bound_lsb'), 3)}"
-                if lc
-                else ""
-            )
-        else:  # floats have no LSB: the tail and its derived bound in pu
-            limit_note = (
-                f"{fmt(lc.get('max_pu'), 2)} pu, bound {fmt(lc.get('bound_pu'), 3)} pu"
-                if lc
-                else ""
-            )
-        rows.append(
-            {
-                "filter": f["name"],
-                "variant": f["variant"],
-                "bit_exact": "n/a (float)" if be is None else ("yes" if be else "NO"),
-                "samples": str(f["samples"]),
-                "max_error": f"{fmt(f.get('max_abs_error'), 3)} pu",
-                "max_lsb": f"{fmt(f.get('max_error_lsb'), 3)} {unit}"
-                if fixed
-                else f"u = {fmt(f.get('unit_roundoff'), 3)}",
-                "rms_error": fmt(f.get("rms_error"), 3),
-                "rms_lsb": fmt(f.get("rms_error_lsb"), 3) if fixed else "n/a (float)",
-                "fr_db": fmt(f.get("fr_max_db_error"), 2),
-                "fr_deg": fmt(f.get("fr_max_deg_error"), 2),
-                "overflow": overflow,
-                "overflow_note": overflow_note,
-                "headroom": "-"
-                if f.get("headroom_bits") is None
-                else f"{fmt(f['headroom_bits'], 3)} bits",
-                "limit_cycle": limit,
-                "limit_note": limit_note,
-                "ok": bool(f.get("passed")),
-            }
+_VARIANT_ORDER = {"f64": 0, "f32": 1, "q31": 2, "q15": 3}
+
+
+def _unchecked_row(f: Mapping) -> dict:
+    """A filter that produced no samples (it did not compile or run): dashes and its failures."""
+    return {
+        "filter": f["name"],
+        "variant": f["variant"],
+        "bit_exact": "-",
+        "samples": "-",
+        "max_error": "-",
+        "max_lsb": "-",
+        "rms_error": "-",
+        "rms_lsb": "-",
+        "fr_db": "-",
+        "fr_deg": "-",
+        "overflow": "-",
+        "overflow_note": "",
+        "headroom": "-",
+        "limit_cycle": "-",
+        "limit_note": "; ".join(f.get("failures", [])),
+        "ok": bool(f.get("passed")),
+    }
+
+
+def _overflow_texts(f: Mapping, fixed: bool) -> tuple[str, str]:
+    """The overflow verdict and its headroom note (floats cannot overflow a word)."""
+    if not fixed:
+        return "n/a (float)", ""
+    if f.get("overflow_free"):
+        return "proved", f"{fmt(f.get('headroom_bits'), 3)} bits headroom"
+    return "NOT PROVED", ""
+
+
+def _limit_cycle_note(lc: Mapping, fixed: bool, unit: str) -> str:
+    """The zero-input tail against its bound: in LSB for integers, in pu for floats."""
+    if fixed:
+        return (
+            f"{fmt(lc.get('max_lsb'), 2)} {unit}, bound {fmt(lc.get('bound_lsb'), 3)}" if lc else ""
         )
-    order = {"f64": 0, "f32": 1, "q31": 2, "q15": 3}
-    rows.sort(key=lambda r: (r["filter"], order.get(r["variant"], 9)))
+    # floats have no LSB: the tail and its derived bound in pu
+    return f"{fmt(lc.get('max_pu'), 2)} pu, bound {fmt(lc.get('bound_pu'), 3)} pu" if lc else ""
+
+
+def _verified_row(f: Mapping) -> dict:
+    """A filter that ran: its errors, overflow proof and limit-cycle test as text cells."""
+    be = f.get("bit_exact")
+    lc = f.get("limit_cycle") or {}
+    fixed = f["variant"] in ("q31", "q15")
+    unit = "LSB"
+    overflow, overflow_note = _overflow_texts(f, fixed)
+    limit = "none" if lc.get("passed") else "FOUND"
+    limit_note = _limit_cycle_note(lc, fixed, unit)
+    return {
+        "filter": f["name"],
+        "variant": f["variant"],
+        "bit_exact": "n/a (float)" if be is None else ("yes" if be else "NO"),
+        "samples": str(f["samples"]),
+        "max_error": f"{fmt(f.get('max_abs_error'), 3)} pu",
+        "max_lsb": f"{fmt(f.get('max_error_lsb'), 3)} {unit}"
+        if fixed
+        else f"u = {fmt(f.get('unit_roundoff'), 3)}",
+        "rms_error": fmt(f.get("rms_error"), 3),
+        "rms_lsb": fmt(f.get("rms_error_lsb"), 3) if fixed else "n/a (float)",
+        "fr_db": fmt(f.get("fr_max_db_error"), 2),
+        "fr_deg": fmt(f.get("fr_max_deg_error"), 2),
+        "overflow": overflow,
+        "overflow_note": overflow_note,
+        "headroom": "-" if f.get("headroom_bits") is None else f"{fmt(f['headroom_bits'], 3)} bits",
+        "limit_cycle": limit,
+        "limit_note": limit_note,
+        "ok": bool(f.get("passed")),
+    }
+
+
+def _compiler_notes(report: Mapping) -> list[str]:
+    """One note per compiler outcome, naming the variants it applies to."""
     by_compiler: dict[str, list[str]] = {}
     for c in report.get("compilers", []):
         status = c.get("status")
@@ -696,10 +718,26 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
             else f"{c.get('compiler')} FAILED to compile"
         )
         by_compiler.setdefault(key, []).append(str(c.get("variant")))
-    notes = [
-        f"{key} ({', '.join(sorted(set(vs), key=lambda v: order.get(v, 9)))})"
+    return [
+        f"{key} ({', '.join(sorted(set(vs), key=lambda v: _VARIANT_ORDER.get(v, 9)))})"
         for key, vs in sorted(by_compiler.items())
     ]
+
+
+def verification_context(report: Mapping | None, reason: str = "") -> dict:
+    """The verification summary from a ``recgen verify`` report (or why there is none)."""
+    if not report:
+        return {
+            "available": False,
+            "reason": reason or "verification did not run",
+            "rows": [],
+            "notes": [],
+        }
+    rows = [
+        _verified_row(f) if "samples" in f else _unchecked_row(f) for f in report.get("filters", [])
+    ]
+    rows.sort(key=lambda r: (r["filter"], _VARIANT_ORDER.get(r["variant"], 9)))
+    notes = _compiler_notes(report)
     for f in report.get("filters", []):
         notes.extend(f.get("failures", []))  # sentences that name filter and variant
     notes.extend(report.get("cortex_m_failures", []))
