@@ -217,15 +217,12 @@ def format_delay_budget(budget: DelayBudget) -> list[str]:
     return out
 
 
-def format_design(design) -> str:
-    """The summary printed by ``recgen design``."""
-    d = design.drive
+def _drive_lines(d) -> list[str]:
+    """The drive as the design saw it: mechanics, torque path and speed regulator."""
     m = d.mechanics
     tr = d.torque_regulator
     sr = d.speed_regulator
-    rec = design.rec
-    nd = design.notch
-    out = [
+    return [
         f"recgen design: {d.name}",
         f"  resonance w0 {m.resonance:.2f} rad/s ({m.resonance / (2 * math.pi):.2f} Hz), "
         f"anti-resonance {m.antiresonance:.2f} rad/s, J_pu {m.total_inertia:.4g} s, "
@@ -233,9 +230,12 @@ def format_design(design) -> str:
         f"  torque path: {tr.describe()}, delay {1e3 * tr.delay:g} ms outside the "
         f"compensator (Pade order {tr.pade_order}); speed regulator {sr.kind} "
         f"{sr.inner:g}/{sr.outer:g} rad/s",
-        "",
-        *format_delay_budget(delay_budget(d)),
-        "",
+    ]
+
+
+def _rec_lines(rec) -> list[str]:
+    """The REC's figures, how it was designed, and its pole and zero tables."""
+    out = [
         f"REC: {rec.dynamics} dynamics, order {rec.order} (full {rec.full_order}), "
         f"output gain {rec.output_gain:g}, DC block "
         f"{'none' if rec.dc_block is None else f'{rec.dc_block:g} rad/s'}",
@@ -264,20 +264,27 @@ def format_design(design) -> str:
     out += _pole_table("state-feedback poles (A - B Km)", rec.state_feedback_poles)
     out += _pole_table("estimator poles (A - Kf C)", rec.estimator_poles)
     out += _pole_table("compensator poles (A - B Km - Kf C)", rec.compensator_poles)
-    out.append("")
+    return out
+
+
+def _notch_line(nd) -> str:
+    """The notch (or the lag filter that replaces it) in one line."""
     if nd.kind == "notch":
-        out.append(
+        return (
             f"notch: w {nd.frequency_rad_s:g} rad/s, zn {nd.numerator_damping:g}, "
             f"z0 {nd.denominator_damping:g}, depth {_num(nd.depth_db, '.1f', '-inf')} dB; "
             f"departure angle {nd.departure_angle_deg:.1f} deg "
             f"(unfiltered {nd.departure_angle_unfiltered_deg:.1f})"
         )
-    else:
-        out.append(
-            f"lag filter: {nd.lag_frequency_rad_s:g} rad/s; departure angle "
-            f"{nd.departure_angle_deg:.1f} deg (unfiltered {nd.departure_angle_unfiltered_deg:.1f})"
-        )
-    out += [
+    return (
+        f"lag filter: {nd.lag_frequency_rad_s:g} rad/s; departure angle "
+        f"{nd.departure_angle_deg:.1f} deg (unfiltered {nd.departure_angle_unfiltered_deg:.1f})"
+    )
+
+
+def _loop_lines(design) -> list[str]:
+    """The vetted loops: table, then each loop's verdict, resonant pairs and margins."""
+    out = [
         "",
         "Loops (successive closure REC -> inner -> outer; poles from the Pade model, "
         "margins and 'exact' with the exact delay; peaks over the resonant band, exact delay):",
@@ -297,43 +304,40 @@ def format_design(design) -> str:
         out += _loop_rows(design.vetting)
         for r in design.vetting:
             out.append(f"  {r.verdict_line()}")
-    rob = design.robustness
-    out += [
-        "",
-        f"Robustness (REC fixed; damping floor {rob.damping_floor:g}; 'REC loop' = REC alone "
-        "closed, 'speed loops' = all closed):",
+    return out
+
+
+def _sweep_lines(sw) -> list[str]:
+    """One robustness sweep: where the damping stays above the floor, then its points."""
+
+    def rng(r, unit=sw.unit):
+        if r is None:
+            return "none (nominal is below the floor)"
+        lo, hi = r
+        return f"{_fmt(lo, unit)} .. {'no lag' if hi is None else _fmt(hi, unit)}"
+
+    out = [
+        f"  {sw.parameter}: REC loop >= floor over {rng(sw.rec_loop_range)}; "
+        f"speed loops over {rng(sw.speed_loops_range)}",
+        f"    {'value':>12s} {'ratio':>6s} {'REC zeta':>8s} {'exact':>5s} {'GM dB':>6s} "
+        f"{'PM deg':>6s} {'min|1+L|':>8s} {'speed zeta':>10s} {'exact':>5s}",
     ]
-    for sw in rob.sweeps:
-
-        def rng(r, unit=sw.unit):
-            if r is None:
-                return "none (nominal is below the floor)"
-            lo, hi = r
-            return f"{_fmt(lo, unit)} .. {'no lag' if hi is None else _fmt(hi, unit)}"
-
+    for p in sw.points:
+        mg = p.rec_loop_margins
         out.append(
-            f"  {sw.parameter}: REC loop >= floor over {rng(sw.rec_loop_range)}; "
-            f"speed loops over {rng(sw.speed_loops_range)}"
+            f"    {_fmt(p.value, sw.unit):>12s} {_num(p.ratio, '6.3f'):>6s} "
+            f"{_num(p.rec_loop_damping, '.3f'):>8s} "
+            f"{'yes' if p.rec_loop_stable_exact_delay else 'NO':>5s} "
+            f"{_num(mg.gain_margin_db, '.1f'):>6s} {_num(mg.phase_margin_deg, '.1f'):>6s} "
+            f"{mg.modulus_margin:8.3f} {_num(p.speed_loops_damping, '.3f'):>10s} "
+            f"{'yes' if p.speed_loops_stable_exact_delay else 'NO':>5s}"
         )
-        out.append(
-            f"    {'value':>12s} {'ratio':>6s} {'REC zeta':>8s} {'exact':>5s} {'GM dB':>6s} "
-            f"{'PM deg':>6s} {'min|1+L|':>8s} {'speed zeta':>10s} {'exact':>5s}"
-        )
-        for p in sw.points:
-            mg = p.rec_loop_margins
-            out.append(
-                f"    {_fmt(p.value, sw.unit):>12s} {_num(p.ratio, '6.3f'):>6s} "
-                f"{_num(p.rec_loop_damping, '.3f'):>8s} "
-                f"{'yes' if p.rec_loop_stable_exact_delay else 'NO':>5s} "
-                f"{_num(mg.gain_margin_db, '.1f'):>6s} {_num(mg.phase_margin_deg, '.1f'):>6s} "
-                f"{mg.modulus_margin:8.3f} {_num(p.speed_loops_damping, '.3f'):>10s} "
-                f"{'yes' if p.speed_loops_stable_exact_delay else 'NO':>5s}"
-            )
-    out += format_what_runs(design)
-    out += sensor_lines(design.sensors)
-    notes = thesis_notes(design)
-    if notes:
-        out += ["", "Beside the thesis:"] + [f"  {n}" for n in notes]
+    return out
+
+
+def _verdict_lines(design) -> list[str]:
+    """Warnings, then the failed checks with their fixes, or the all-clear."""
+    out = []
     if design.warnings:
         out += ["", "Warnings:"] + [f"  - {w}" for w in design.warnings]
     out += [""]
@@ -343,6 +347,36 @@ def format_design(design) -> str:
             out += [f"  - {f}", *fix_lines(f)]
     else:
         out.append("Design OK: every compensated loop at the configured rates is stable.")
+    return out
+
+
+def format_design(design) -> str:
+    """The summary printed by ``recgen design``."""
+    d = design.drive
+    out = [
+        *_drive_lines(d),
+        "",
+        *format_delay_budget(delay_budget(d)),
+        "",
+        *_rec_lines(design.rec),
+        "",
+        _notch_line(design.notch),
+    ]
+    out += _loop_lines(design)
+    rob = design.robustness
+    out += [
+        "",
+        f"Robustness (REC fixed; damping floor {rob.damping_floor:g}; 'REC loop' = REC alone "
+        "closed, 'speed loops' = all closed):",
+    ]
+    for sw in rob.sweeps:
+        out += _sweep_lines(sw)
+    out += format_what_runs(design)
+    out += sensor_lines(design.sensors)
+    notes = thesis_notes(design)
+    if notes:
+        out += ["", "Beside the thesis:"] + [f"  {n}" for n in notes]
+    out += _verdict_lines(design)
     return "\n".join(out) + "\n"
 
 
