@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,6 +127,126 @@ def _stored_sos(variant: str | None, impl) -> np.ndarray:
     return impl.design_sos() if variant is None else impl.quantised_sos()
 
 
+@dataclass(frozen=True)
+class _Sampling:
+    """What every loop of one drive is sampled with: the plants, the rates, the filters."""
+
+    drive: Drive
+    plant: object  # the sampled plant: torque path + computation delay, the hold exact
+    continuous_plant: object  # the continuous reference's plant, at the same break point
+    note: str
+    jt: float
+    w0: float
+    t_speed: float  # the one speed-loop rate simulate runs too
+    t_notch: float  # the notch's own, on the regulator's held output
+    t_rec: float
+    regs: dict
+    filters: dict[str, ContinuousFilter]
+    sos: Callable[[str, str | None], np.ndarray | str]
+
+
+def _stored_sections(implementations: Mapping) -> Callable[[str, str | None], np.ndarray | str]:
+    """(role, variant) -> stored sections, each realised once; a string is why there are none."""
+    sos_cache: dict[tuple[str, str | None], np.ndarray | str] = {}
+
+    def sos(role: str, variant: str | None):
+        key = (role, variant)
+        if key not in sos_cache:
+            try:
+                sos_cache[key] = _stored_sos(variant, implementations[(role, variant or "f64")])
+            except DesignError as exc:
+                sos_cache[key] = str(exc)
+        return sos_cache[key]
+
+    return sos
+
+
+def _variant_loops(
+    run: Callable[[str, object], SampledLoop],
+    sos: Callable[[str, str | None], np.ndarray | str],
+    comp: str,
+    variants: tuple[str, ...],
+) -> tuple[dict[str, SampledLoop], dict[str, str], SampledLoop]:
+    """Per variant its sampled loop, why a variant has none, and the unquantised design's.
+
+    Variants that store the same words share one sampled loop.
+    """
+    per: dict[str, SampledLoop] = {}
+    errors: dict[str, str] = {}
+    if comp == "none":
+        bare = run("none", None)
+        return {v: bare for v in variants}, errors, bare
+    design = run("design", sos(comp, None))
+    seen: dict[bytes, SampledLoop] = {}
+    for v in variants:
+        stored = sos(comp, v)
+        if isinstance(stored, str):
+            errors[v] = stored
+            continue
+        key = np.ascontiguousarray(stored).tobytes()
+        if key not in seen:  # e.g. q15 keeps q31's coefficient words
+            seen[key] = run(v, stored)
+        per[v] = dataclasses.replace(seen[key], variant=v)
+    return per, errors, design
+
+
+def _sampled_set(s: _Sampling, loop: LoopResult, variants: tuple[str, ...]) -> SampledSet:
+    """One entry of ``Design.loops`` sampled per variant, beside its continuous references."""
+    reg = s.regs[(loop.inner_rad_s, loop.outer_rad_s)]
+    gains = speed_gains(reg, s.jt, loop.inner_derate)
+    band = (2.0 * reg.outer, 3.0 * s.w0)
+    comp = loop.compensation
+
+    def run(variant: str, stored) -> SampledLoop:
+        return sampled_loop(
+            variant,
+            s.plant,
+            gains,
+            s.t_speed,
+            band,
+            rec_sos=stored if comp == "rec" else None,
+            rec_period=s.t_rec,
+            notch_sos=stored if comp == "notch" else None,
+            notch_period=s.t_notch,
+        )
+
+    per, errors, design = _variant_loops(run, s.sos, comp, variants)
+    filt = s.filters.get(comp)
+    continuous = None
+    if s.drive.multimass is not None:  # the continuous loop on the chain, for comparison
+        continuous = vet_loop(
+            s.continuous_plant,
+            reg,
+            s.jt,
+            s.w0,
+            comp,
+            filt,
+            loop.inner_derate,
+            configured=loop.configured,
+            responses=False,
+        )
+    gm, pm = continuous_margins(
+        s.continuous_plant,
+        gains,
+        rec=filt if comp == "rec" else None,
+        notch=filt if comp == "notch" else None,
+    )
+    return SampledSet(
+        compensation=comp,
+        inner_rad_s=loop.inner_rad_s,
+        outer_rad_s=loop.outer_rad_s,
+        configured=loop.configured,
+        variants=per,
+        discrete=design,
+        continuous_gain_margin_db=gm,
+        continuous_phase_margin_deg=pm,
+        errors=errors,
+        plant=s.plant.label,
+        continuous=continuous,
+        plant_note=s.note,
+    )
+
+
 def vet_sampled(
     drive: Drive,
     loops: tuple[LoopResult, ...],
@@ -148,101 +268,21 @@ def vet_sampled(
     # not on the two-inertia equivalent the REC is designed on.
     mechanics = drive.mechanics if drive.multimass is None else drive.multimass
     note = "" if drive.multimass is None else _chain_note(drive.multimass)
-    plant = plant_model(mechanics, plant_regulator(drive))
-    continuous_plant = plant_model(mechanics, loop_regulator(drive))
-    jt = drive.mechanics.total_inertia
-    w0 = drive.mechanics.resonance
-    t_speed = drive.speed_sample_time  # the one speed-loop rate simulate runs too
-    t_notch = drive.notch.sample_time  # the notch's own, on the regulator's held output
-    t_rec = drive.rec.sample_time
-    regs = {(r.inner, r.outer): r for r, _ in regulator_rates(drive.speed_regulator)}
-    filters = {"rec": rec, "notch": notch}
-    sos_cache: dict[tuple[str, str | None], np.ndarray | str] = {}
-
-    def sos(role: str, variant: str | None):
-        key = (role, variant)
-        if key not in sos_cache:
-            try:
-                sos_cache[key] = _stored_sos(variant, implementations[(role, variant or "f64")])
-            except DesignError as exc:
-                sos_cache[key] = str(exc)
-        return sos_cache[key]
-
-    out = []
-    for loop in loops:
-        reg = regs[(loop.inner_rad_s, loop.outer_rad_s)]
-        gains = speed_gains(reg, jt, loop.inner_derate)
-        band = (2.0 * reg.outer, 3.0 * w0)
-        comp = loop.compensation
-
-        def run(variant: str, stored, gains=gains, band=band, comp=comp) -> SampledLoop:
-            return sampled_loop(
-                variant,
-                plant,
-                gains,
-                t_speed,
-                band,
-                rec_sos=stored if comp == "rec" else None,
-                rec_period=t_rec,
-                notch_sos=stored if comp == "notch" else None,
-                notch_period=t_notch,
-            )
-
-        per: dict[str, SampledLoop] = {}
-        errors: dict[str, str] = {}
-        if comp == "none":
-            bare = run("none", None)
-            per = {v: bare for v in variants}
-            design = bare
-        else:
-            design = run("design", sos(comp, None))
-            seen: dict[bytes, SampledLoop] = {}
-            for v in variants:
-                stored = sos(comp, v)
-                if isinstance(stored, str):
-                    errors[v] = stored
-                    continue
-                key = np.ascontiguousarray(stored).tobytes()
-                if key not in seen:  # e.g. q15 keeps q31's coefficient words
-                    seen[key] = run(v, stored)
-                per[v] = dataclasses.replace(seen[key], variant=v)
-        filt = filters.get(comp)
-        continuous = None
-        if drive.multimass is not None:  # the continuous loop on the chain, for comparison
-            continuous = vet_loop(
-                continuous_plant,
-                reg,
-                jt,
-                w0,
-                comp,
-                filt,
-                loop.inner_derate,
-                configured=loop.configured,
-                responses=False,
-            )
-        gm, pm = continuous_margins(
-            continuous_plant,
-            gains,
-            rec=filt if comp == "rec" else None,
-            notch=filt if comp == "notch" else None,
-        )
-        out.append(
-            SampledSet(
-                compensation=comp,
-                inner_rad_s=loop.inner_rad_s,
-                outer_rad_s=loop.outer_rad_s,
-                configured=loop.configured,
-                variants=per,
-                discrete=design,
-                continuous_gain_margin_db=gm,
-                continuous_phase_margin_deg=pm,
-                errors=errors,
-                plant=plant.label,
-                continuous=continuous,
-                plant_note=note,
-            )
-        )
-    return tuple(out)
+    setup = _Sampling(
+        drive=drive,
+        plant=plant_model(mechanics, plant_regulator(drive)),
+        continuous_plant=plant_model(mechanics, loop_regulator(drive)),
+        note=note,
+        jt=drive.mechanics.total_inertia,
+        w0=drive.mechanics.resonance,
+        t_speed=drive.speed_sample_time,
+        t_notch=drive.notch.sample_time,
+        t_rec=drive.rec.sample_time,
+        regs={(r.inner, r.outer): r for r, _ in regulator_rates(drive.speed_regulator)},
+        filters={"rec": rec, "notch": notch},
+        sos=_stored_sections(implementations),
+    )
+    return tuple(_sampled_set(setup, loop, variants) for loop in loops)
 
 
 def _chain_note(mm) -> str:
