@@ -243,6 +243,131 @@ class LoopMatrices:
         return self.t0 * len(self.a)
 
 
+@dataclass(frozen=True)
+class _StateLayout:
+    """Where each block sits in the loop's state vector (sizes, then first indices)."""
+
+    n: int  # the whole state
+    n_p: int  # plant
+    n_buf: int  # delay line: v[n-1] .. v[n-n_buf]
+    n_n: int  # notch states
+    ip: int  # plant
+    ib: int  # delay line
+    ir: int  # REC states, then its held output
+    io: int  # outer integrator
+    inn: int  # notch states
+    ihs: int  # held speed-regulator output (the torque reference)
+    ireg: int  # the regulator's held output a notch at its own rate samples
+
+
+def _state_layout(n_p: int, k: int, tau: float, rec, notch, own_notch: bool) -> _StateLayout:
+    """Lay the blocks out: plant, delay line, REC, integrator, notch, held outputs."""
+    n_buf = k + (1 if tau > 0.0 else 0)  # v[n-1] .. v[n-n_buf]
+    n_r = 0 if rec is None else rec[0].shape[0] + 1  # states + held output
+    n_n = 0 if notch is None else notch[0].shape[0]
+    n_reg = 1 if own_notch else 0  # the regulator's held output the notch samples
+    n = n_p + n_buf + n_r + 1 + n_n + 1 + n_reg  # ... integrator, notch, held speed output
+    ip, ib, ir = 0, n_p, n_p + n_buf
+    io = ir + n_r
+    inn = io + 1
+    ihs = inn + n_n
+    ireg = ihs + 1
+    return _StateLayout(n, n_p, n_buf, n_n, ip, ib, ir, io, inn, ihs, ireg)
+
+
+def _rec_rows(a: np.ndarray, rec, ir: int, tau_s: np.ndarray, update: bool) -> int:
+    """The REC's rows of one tick (it updates or holds); returns its held output's row."""
+    ar, br, cr, dr = rec
+    nr = ar.shape[0]
+    xr = slice(ir, ir + nr)
+    held_r = ir + nr
+    if update:
+        a[xr, xr] = ar
+        a[xr, :] += np.outer(br, tau_s)
+        row = dr * tau_s
+        row[xr] += cr
+        a[held_r, :] = row
+    else:
+        a[xr, xr] = np.eye(nr)
+        a[held_r, held_r] = 1.0
+    return held_r
+
+
+def _regulator_rows(
+    a: np.ndarray,
+    lay: _StateLayout,
+    gains: SpeedGains,
+    t_speed: float,
+    w_m: np.ndarray,
+    d_w: float,
+    notch,
+) -> None:
+    """The speed regulator's rows on its update tick, the notch (if any) at its output."""
+    u_o = np.zeros(lay.n)
+    u_o[lay.io] = gains.k1
+    u_o += d_w * w_m
+    a[lay.io, :] = -t_speed * w_m
+    a[lay.io, lay.io] += 1.0
+    e_in = gains.k3 * (u_o - w_m)
+    if notch is not None:
+        an, bn, cn, dn = notch
+        xn = slice(lay.inn, lay.inn + lay.n_n)
+        a[xn, xn] = an
+        a[xn, :] += np.outer(bn, e_in)
+        row = dn * e_in
+        row[xn] += cn
+        a[lay.ihs, :] = row
+    else:
+        a[lay.ihs, :] = e_in
+
+
+def _regulator_hold_rows(a: np.ndarray, lay: _StateLayout) -> None:
+    """Between its updates the regulator, its notch and its output hold."""
+    a[lay.io, lay.io] = 1.0
+    if lay.n_n:
+        a[lay.inn : lay.inn + lay.n_n, lay.inn : lay.inn + lay.n_n] = np.eye(lay.n_n)
+    a[lay.ihs, lay.ihs] = 1.0
+
+
+def _plant_rows(
+    a: np.ndarray,
+    lay: _StateLayout,
+    phi: np.ndarray,
+    g_new: np.ndarray,
+    g_old: np.ndarray,
+    k: int,
+    tau: float,
+) -> np.ndarray:
+    """The plant and its delay line, driven by ``v_in``; returns the tick's ``b``."""
+    ip, ib, n_p, n_buf = lay.ip, lay.ib, lay.n_p, lay.n_buf
+    b = np.zeros(lay.n)
+    a[ip : ip + n_p, ip : ip + n_p] = phi
+    if k == 0:
+        b[ip : ip + n_p] += g_new
+    else:
+        a[ip : ip + n_p, ib + k - 1] += g_new
+    if tau > 0.0:
+        a[ip : ip + n_p, ib + k] += g_old
+    if n_buf:
+        b[ib] = 1.0
+        for i in range(1, n_buf):
+            a[ib + i, ib + i - 1] = 1.0
+    return b
+
+
+def _frame_notes(
+    note: str | None, own_notch: bool, frame: int, every_r: int, t0: float, t_speed: float
+) -> tuple[str, ...]:
+    """What the reader should know: a rounded rate ratio, a lifted multi-rate frame."""
+    notes = (note.replace("REC", "notch") if own_notch else note,) if note else ()
+    if frame > 1:
+        notes += (
+            f"multi-rate: {'notch' if own_notch else 'REC'} every {every_r * t0:g} s, "
+            f"speed regulator every {t_speed:g} s, lifted to a {frame * t0:g} s frame",
+        )
+    return notes
+
+
 def loop_matrices(
     plant: Plant,
     gains: SpeedGains,
@@ -274,90 +399,34 @@ def loop_matrices(
     t_speed = t0 * every_s
     frame = every_r * every_s // math.gcd(every_r, every_s)
     phi, g_new, g_old, k, tau = zoh_delay(plant.a, plant.b, t0, plant.delay)
-    n_p = plant.a.shape[0]
-    n_buf = k + (1 if tau > 0.0 else 0)  # v[n-1] .. v[n-n_buf]
     rec = None if rec_sos is None else sos_state_space(rec_sos)
     notch = None if notch_sos is None else sos_state_space(notch_sos)
-    n_r = 0 if rec is None else rec[0].shape[0] + 1  # states + held output
-    n_n = 0 if notch is None else notch[0].shape[0]
-    n_reg = 1 if own_notch else 0  # the regulator's held output the notch samples
-    n = n_p + n_buf + n_r + 1 + n_n + 1 + n_reg  # ... integrator, notch, held speed output
-    ip, ib, ir = 0, n_p, n_p + n_buf
-    io = ir + n_r
-    inn = io + 1
-    ihs = inn + n_n
-    ireg = ihs + 1
-    tau_s = np.zeros(n)
-    tau_s[ip : ip + n_p] = plant.c_tau
-    w_m = np.zeros(n)
-    w_m[ip : ip + n_p] = plant.c_w
+    lay = _state_layout(plant.a.shape[0], k, tau, rec, notch, own_notch)
+    tau_s = np.zeros(lay.n)
+    tau_s[lay.ip : lay.ip + lay.n_p] = plant.c_tau
+    w_m = np.zeros(lay.n)
+    w_m[lay.ip : lay.ip + lay.n_p] = plant.c_w
     d_w = -gains.k1 * gains.k2 if gains.kind == "conventional" else 0.0
     mats_a, mats_b, mats_c = [], [], []
     for j in range(frame):
-        a = np.zeros((n, n))
-        v = np.zeros(n)  # v_out over the state (the new held outputs)
+        a = np.zeros((lay.n, lay.n))
+        v = np.zeros(lay.n)  # v_out over the state (the new held outputs)
         if rec is not None:
-            ar, br, cr, dr = rec
-            nr = ar.shape[0]
-            xr = slice(ir, ir + nr)
-            held_r = ir + nr
-            if j % every_r == 0:
-                a[xr, xr] = ar
-                a[xr, :] += np.outer(br, tau_s)
-                row = dr * tau_s
-                row[xr] += cr
-                a[held_r, :] = row
-            else:
-                a[xr, xr] = np.eye(nr)
-                a[held_r, held_r] = 1.0
+            held_r = _rec_rows(a, rec, lay.ir, tau_s, j % every_r == 0)
             v += a[held_r, :]
         if own_notch:
-            _own_rate_notch(a, j, every_r, every_s, gains, t_speed, w_m, d_w, notch, io, inn, ireg)
+            _own_rate_notch(
+                a, j, every_r, every_s, gains, t_speed, w_m, d_w, notch, lay.io, lay.inn, lay.ireg
+            )
         elif j % every_s == 0:
-            u_o = np.zeros(n)
-            u_o[io] = gains.k1
-            u_o += d_w * w_m
-            a[io, :] = -t_speed * w_m
-            a[io, io] += 1.0
-            e_in = gains.k3 * (u_o - w_m)
-            if notch is not None:
-                an, bn, cn, dn = notch
-                xn = slice(inn, inn + n_n)
-                a[xn, xn] = an
-                a[xn, :] += np.outer(bn, e_in)
-                row = dn * e_in
-                row[xn] += cn
-                a[ihs, :] = row
-            else:
-                a[ihs, :] = e_in
+            _regulator_rows(a, lay, gains, t_speed, w_m, d_w, notch)
         else:
-            a[io, io] = 1.0
-            if n_n:
-                a[inn : inn + n_n, inn : inn + n_n] = np.eye(n_n)
-            a[ihs, ihs] = 1.0
-        v += a[ihs, :]
-        # plant and delay line, driven by v_in
-        b = np.zeros(n)
-        a[ip : ip + n_p, ip : ip + n_p] = phi
-        if k == 0:
-            b[ip : ip + n_p] += g_new
-        else:
-            a[ip : ip + n_p, ib + k - 1] += g_new
-        if tau > 0.0:
-            a[ip : ip + n_p, ib + k] += g_old
-        if n_buf:
-            b[ib] = 1.0
-            for i in range(1, n_buf):
-                a[ib + i, ib + i - 1] = 1.0
+            _regulator_hold_rows(a, lay)
+        v += a[lay.ihs, :]
+        mats_b.append(_plant_rows(a, lay, phi, g_new, g_old, k, tau))
         mats_a.append(a)
-        mats_b.append(b)
         mats_c.append(v)
-    notes = (note.replace("REC", "notch") if own_notch else note,) if note else ()
-    if frame > 1:
-        notes += (
-            f"multi-rate: {'notch' if own_notch else 'REC'} every {every_r * t0:g} s, "
-            f"speed regulator every {t_speed:g} s, lifted to a {frame * t0:g} s frame",
-        )
+    notes = _frame_notes(note, own_notch, frame, every_r, t0, t_speed)
     return LoopMatrices(tuple(mats_a), tuple(mats_b), tuple(mats_c), t0, notes)
 
 
