@@ -516,6 +516,41 @@ def _h2(zpk: DiscreteZpk) -> float:
     return float(math.sqrt(float((ss.d @ ss.d.T + ss.c @ p @ ss.c.T)[0, 0])))
 
 
+def _continuous_view(spec, zpk: DiscreteZpk, t: float) -> ContinuousFilter:
+    """The REC as a ContinuousFilter (inverse bilinear) that carries the discrete zpk it runs."""
+    zc, pc, gc = inverse_bilinear(zpk, t)
+    return ContinuousFilter(
+        role="rec",
+        zeros=zc,
+        poles=pc,
+        gain=gc,
+        sample_time=t,
+        prewarp=None,
+        input_full_scale=spec.input_full_scale,
+        output_full_scale=spec.output_full_scale,
+        output_clamp=spec.output_clamp,
+        designed_discrete=zpk,
+    )
+
+
+def _discrete_model(
+    drive: Drive, t: float, delay: float, delay_source: str, plant: DiscretePlant, zpk: DiscreteZpk
+) -> dict:
+    """``RecDesign.discrete_model``: the sample time, the delay split and the z-plane zpk."""
+    return {
+        "sample_time_s": t,
+        "delay_s": delay,
+        "delay_source": delay_source,
+        "plant_delay_s": _plant_delay(drive),
+        "whole_samples": plant.whole_samples,
+        "fraction_s": plant.fraction,
+        "poles_z": list(zpk.poles),
+        "zeros_z": list(zpk.zeros),
+        "gain_z": zpk.gain,
+        "continuous_view": CONTINUOUS_VIEW,
+    }
+
+
 def design_rec_discrete(drive: Drive) -> RecDesign:
     """Design the REC of ``drive`` in discrete time (see the module docstring).
 
@@ -538,19 +573,7 @@ def design_rec_discrete(drive: Drive) -> RecDesign:
     q, m, err, best, criterion, note = _ltr(plant, km, w, q_given, spec.dynamics)
     comp = _compensator(plant, km, m, spec.dynamics)
     zpk, red_err = _zpk(comp, spec.output_gain, spec.dc_block, t, w)
-    zc, pc, gc = inverse_bilinear(zpk, t)
-    filt = ContinuousFilter(
-        role="rec",
-        zeros=zc,
-        poles=pc,
-        gain=gc,
-        sample_time=t,
-        prewarp=None,
-        input_full_scale=spec.input_full_scale,
-        output_full_scale=spec.output_full_scale,
-        output_clamp=spec.output_clamp,
-        designed_discrete=zpk,
-    )
+    filt = _continuous_view(spec, zpk, t)
     n = plant.a.shape[0]
     imc = np.eye(n) - m @ plant.c
     a_est = plant.a @ imc
@@ -601,18 +624,7 @@ def design_rec_discrete(drive: Drive) -> RecDesign:
         recovery=indices,
         warnings=_warnings(spec, _Ltr(q, m, err, best, criterion, note), offset, indices, w0),
         design="discrete",
-        discrete_model={
-            "sample_time_s": t,
-            "delay_s": delay,
-            "delay_source": delay_source,
-            "plant_delay_s": _plant_delay(drive),
-            "whole_samples": plant.whole_samples,
-            "fraction_s": plant.fraction,
-            "poles_z": list(zpk.poles),
-            "zeros_z": list(zpk.zeros),
-            "gain_z": zpk.gain,
-            "continuous_view": CONTINUOUS_VIEW,
-        },
+        discrete_model=_discrete_model(drive, t, delay, delay_source, plant, zpk),
     )
 
 
