@@ -173,18 +173,8 @@ def _open_loop_resonant_pole(drive: Drive, a: np.ndarray) -> complex:
     return complex(ev[np.argmin(np.abs(ev - upper))])
 
 
-def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
-    """Find q_r so the tracked resonant pair has damping ``target`` (to 1e-3 or better).
-
-    The bracket comes from a geometric expansion of q_r from 1e-6 (ratio
-    10^0.2) while the pole is followed by continuation; brentq then solves
-    inside it. An unreachable target raises DesignError with the largest
-    damping seen along the locus.
-    """
-    plant = rec_design_plant(drive, reg=design_regulator(drive))
-    a, b = plant.system.A, plant.system.B
-    state = plant.velocity_state
-    pole0 = _open_loop_resonant_pole(drive, a)
+def _require_above_own_damping(target: float, pole0: complex) -> None:
+    """LQR only adds damping: a target at or below the plant's own cannot be searched for."""
     if _damping(pole0) >= target:
         raise DesignError(
             f"rec.target_damping {target} is not above the plant's own damping "
@@ -198,14 +188,14 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
                 ),
             ),
         )
-    own = _damping(pole0) if abs(_damping(pole0)) > 1e-12 else 0.0  # no "-0"
-    too_close = DesignError(
-        f"rec.target_damping {target} is too close to the plant's own damping "
-        f"{own:.4g} for the LQR weight search: raise rec.target_damping (e.g. 0.25)"
-    )
-    w_prev, p_prev = None, pole0
+
+
+def _start_weight(a, b, state: int, pole0: complex, target: float, too_close: DesignError) -> float:
+    """The first q_r of the search: one whose damping is still below the target.
+
+    A target barely above the plant's damping is met at a tiny weight: start lower.
+    """
     w = _LQR_START
-    # a target barely above the plant's damping is met at a tiny weight: start lower
     try:
         while _damping(_track(a, b, state, pole0, None, w)) >= target:
             w /= 100.0
@@ -213,6 +203,60 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
                 raise too_close
     except np.linalg.LinAlgError:
         raise too_close from None
+    return w
+
+
+def _out_of_reach(a, b, state: int, target: float, history: list[tuple[float, complex]]):
+    """The DesignError of an unreachable target, naming the best damping on the locus."""
+    # Unreachable: refine the best damping seen on the locus.
+    k = int(np.argmax([_damping(p) for _, p in history]))
+    best_w, best = history[k][0], _damping(history[k][1])
+    if 0 < k < len(history) - 1:
+        lo, plo = history[k - 1]
+        res = minimize_scalar(
+            lambda lx: -_damping(_track(a, b, state, plo, lo, math.exp(lx))),
+            bounds=(math.log(lo), math.log(history[k + 1][0])),
+            method="bounded",
+            options={"xatol": 1e-6},
+        )
+        if -res.fun > best:
+            best, best_w = float(-res.fun), float(math.exp(res.x))
+    return DesignError(
+        f"rec.target_damping {target} is out of reach: LQR on the velocity difference "
+        f"damps the resonant pair at most to {best:.4f} (q_r = {best_w:.4g}); "
+        f"set rec.target_damping below {math.floor(best * 100) / 100:.2f}, or reduce the "
+        "modelled delay / raise the torque regulator bandwidth",
+        fixes=(
+            Fix(
+                "rec.target_damping",
+                "lower",
+                round(math.floor(best * 100) / 100 - 0.01, 2),
+                "within the damping the LQR locus reaches",
+            ),
+        ),
+    )
+
+
+def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
+    """Find q_r so the tracked resonant pair has damping ``target`` (to 1e-3 or better).
+
+    The bracket comes from a geometric expansion of q_r from 1e-6 (ratio
+    10^0.2) while the pole is followed by continuation; brentq then solves
+    inside it. An unreachable target raises DesignError with the largest
+    damping seen along the locus.
+    """
+    plant = rec_design_plant(drive, reg=design_regulator(drive))
+    a, b = plant.system.A, plant.system.B
+    state = plant.velocity_state
+    pole0 = _open_loop_resonant_pole(drive, a)
+    _require_above_own_damping(target, pole0)
+    own = _damping(pole0) if abs(_damping(pole0)) > 1e-12 else 0.0  # no "-0"
+    too_close = DesignError(
+        f"rec.target_damping {target} is too close to the plant's own damping "
+        f"{own:.4g} for the LQR weight search: raise rec.target_damping (e.g. 0.25)"
+    )
+    w_prev, p_prev = None, pole0
+    w = _start_weight(a, b, state, pole0, target, too_close)
     history: list[tuple[float, complex]] = []
     w0 = abs(pole0)
     while w <= _LQR_STOP:
@@ -241,33 +285,7 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
             break  # the pair has split onto the real axis, or left for infinity
         w_prev, p_prev = w, p
         w *= _LQR_STEP
-    # Unreachable: refine the best damping seen on the locus.
-    k = int(np.argmax([_damping(p) for _, p in history]))
-    best_w, best = history[k][0], _damping(history[k][1])
-    if 0 < k < len(history) - 1:
-        lo, plo = history[k - 1]
-        res = minimize_scalar(
-            lambda lx: -_damping(_track(a, b, state, plo, lo, math.exp(lx))),
-            bounds=(math.log(lo), math.log(history[k + 1][0])),
-            method="bounded",
-            options={"xatol": 1e-6},
-        )
-        if -res.fun > best:
-            best, best_w = float(-res.fun), float(math.exp(res.x))
-    raise DesignError(
-        f"rec.target_damping {target} is out of reach: LQR on the velocity difference "
-        f"damps the resonant pair at most to {best:.4f} (q_r = {best_w:.4g}); "
-        f"set rec.target_damping below {math.floor(best * 100) / 100:.2f}, or reduce the "
-        "modelled delay / raise the torque regulator bandwidth",
-        fixes=(
-            Fix(
-                "rec.target_damping",
-                "lower",
-                round(math.floor(best * 100) / 100 - 0.01, 2),
-                "within the damping the LQR locus reaches",
-            ),
-        ),
-    )
+    raise _out_of_reach(a, b, state, target, history)
 
 
 def _grid(w0: float, sample_time: float) -> np.ndarray:
