@@ -45,6 +45,55 @@ class IdealLoop:
     delay: float
 
 
+def _signal(n: int, row=None, ref: float = 0.0) -> list:
+    """A signal of the loop: ``[row over x, coefficient on w_ref]``."""
+    r = np.zeros(n)
+    if row is not None:
+        r[: len(row)] = row
+    return [r, ref]
+
+
+def _outer_output(a: np.ndarray, b_ref: np.ndarray, sp, w_m: list, i_o: int, n: int) -> list:
+    """The outer regulator's output; its integrator's rows go into ``a`` and ``b_ref``.
+
+    Without an outer regulator the speed reference passes straight through.
+    """
+    if not sp.outer:
+        return _signal(n, ref=1.0)
+    a[i_o] -= w_m[0]
+    b_ref[i_o] = 1.0
+    u_o = _signal(n)
+    u_o[0][i_o] = sp.k1
+    if sp.kind == "conventional":
+        u_o[0] -= sp.k1 * sp.k2 * w_m[0]
+        u_o[1] = sp.k1 * sp.k2
+    else:
+        u_o[1] = sp.k2
+    return u_o
+
+
+def _filter_output(a, b_ref, filt_ss, role, tau_s: list, e_in: list, i_f: int, n_f: int, n: int):
+    """The torque reference ``v`` and the REC's correction, the filter's rows put in ``a``.
+
+    The REC filters shaft torque and adds to the inner regulator's output; the
+    notch filters that output.
+    """
+    rec_out = [np.zeros(n), 0.0]
+    if filt_ss is None:
+        return [e_in[0].copy(), e_in[1]], rec_out
+    af, bf, cf, df = (np.asarray(m, dtype=float) for m in filt_ss)
+    bf, cf, df = bf.reshape(-1), cf.reshape(-1), float(df.reshape(-1)[0])
+    src = tau_s if role == "rec" else e_in
+    a[i_f : i_f + n_f, i_f : i_f + n_f] = af
+    a[i_f : i_f + n_f] += np.outer(bf, src[0])
+    b_ref[i_f : i_f + n_f] += bf * src[1]
+    y = [df * src[0], df * src[1]]
+    y[0][i_f : i_f + n_f] += cf
+    if role == "rec":
+        return [y[0] + e_in[0], y[1] + e_in[1]], y
+    return y, rec_out
+
+
 def ideal_loop(inp, filt_ss=None, role: str | None = None) -> IdealLoop:
     """Assemble the loop of one run's :class:`~recgen.simulate.loop.LoopInputs` (linear plant).
 
@@ -74,48 +123,12 @@ def ideal_loop(inp, filt_ss=None, role: str | None = None) -> IdealLoop:
     b_load = np.zeros(n)
     b_load[:n_p] = b_p[:, 1]
     b_ref = np.zeros(n)
-
-    def sig(row=None, ref=0.0):
-        r = np.zeros(n)
-        if row is not None:
-            r[: len(row)] = row
-        return [r, ref]
-
-    tau_s = sig(c_tau)
-    w_m = sig()
+    tau_s = _signal(n, c_tau)
+    w_m = _signal(n)
     w_m[0][p.i_speed] = 1.0
-    # outer regulator
-    if sp.outer:
-        a[i_o] -= w_m[0]
-        b_ref[i_o] = 1.0
-        u_o = sig()
-        u_o[0][i_o] = sp.k1
-        if sp.kind == "conventional":
-            u_o[0] -= sp.k1 * sp.k2 * w_m[0]
-            u_o[1] = sp.k1 * sp.k2
-        else:
-            u_o[1] = sp.k2
-    else:
-        u_o = sig(ref=1.0)
+    u_o = _outer_output(a, b_ref, sp, w_m, i_o, n)
     e_in = [sp.k3 * (u_o[0] - w_m[0]), sp.k3 * u_o[1]]
-    v = [np.zeros(n), 0.0]
-    rec_out = [np.zeros(n), 0.0]
-    if filt_ss is not None:
-        af, bf, cf, df = (np.asarray(m, dtype=float) for m in filt_ss)
-        bf, cf, df = bf.reshape(-1), cf.reshape(-1), float(df.reshape(-1)[0])
-        src = tau_s if role == "rec" else e_in
-        a[i_f : i_f + n_f, i_f : i_f + n_f] = af
-        a[i_f : i_f + n_f] += np.outer(bf, src[0])
-        b_ref[i_f : i_f + n_f] += bf * src[1]
-        y = [df * src[0], df * src[1]]
-        y[0][i_f : i_f + n_f] += cf
-        if role == "rec":
-            rec_out = y
-            v = [y[0] + e_in[0], y[1] + e_in[1]]
-        else:
-            v = y
-    else:
-        v = [e_in[0].copy(), e_in[1]]
+    v, rec_out = _filter_output(a, b_ref, filt_ss, role, tau_s, e_in, i_f, n_f, n)
     if sp.ff_gain:
         a[i_ff, i_ff] = -sp.ff_rate
         b_ref[i_ff] = 1.0
