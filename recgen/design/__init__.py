@@ -308,19 +308,7 @@ def design_drive(
     robust = sweep_robustness(drive, rec.filter, rec.derate_inner, points=robustness_points)
     loci, torque = design_curves(drive, rec.filter, rec.derate_inner, notch.filter, loops)
     ch7 = chapter7_margins(drive, rec.filter)
-    if chart_stability not in ("continuous", "sampled"):
-        raise ValueError(f"chart_stability must be continuous or sampled, not {chart_stability!r}")
-    chart = control_chart(
-        drive,
-        rec.filter,
-        notch.filter,
-        rec.derate_inner,
-        draws,
-        seed,
-        variance,
-        measured=measured,
-        check=chart_stability == "continuous",
-    )
+    chart = _chart(drive, rec, notch, draws, seed, variance, measured, chart_stability)
     chart_failures, chart_warnings = chart_problems(chart)
     failures += tuple(chart_failures)
     warnings += tuple(chart_warnings)
@@ -339,6 +327,32 @@ def design_drive(
         control_chart=chart,
         sensors=sensors,
         delay_budget=_delay_budget(drive),
+    )
+
+
+def _chart(
+    drive: Drive,
+    rec: RecDesign,
+    notch: NotchDesign,
+    draws: int | None,
+    seed: int | None,
+    variance: float | None,
+    measured: tuple[tuple[str, float, float], ...],
+    chart_stability: str,
+) -> ControlChart:
+    """The control chart; its draws checked here only when ``chart_stability`` says so."""
+    if chart_stability not in ("continuous", "sampled"):
+        raise ValueError(f"chart_stability must be continuous or sampled, not {chart_stability!r}")
+    return control_chart(
+        drive,
+        rec.filter,
+        notch.filter,
+        rec.derate_inner,
+        draws,
+        seed,
+        variance,
+        measured=measured,
+        check=chart_stability == "continuous",
     )
 
 
