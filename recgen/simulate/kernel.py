@@ -126,11 +126,8 @@ def _matrices(plant) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([np.asarray(b, dtype=float) for b in blocks]))
 
 
-def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
-    """(dp, ip, mats, gaps, ripple): the kernel's constant arrays of one run, in its order.
-
-    The drive FMU (:mod:`recgen.simulate.fmu`) bakes the same arrays into its C.
-    """
+def _double_parameters(inp: LoopInputs, impl) -> np.ndarray:
+    """The kernel's float64 constants: step, limits, regulator gains, starting values, scales."""
     from recgen.simulate.filters import ReferenceFilter
 
     p = inp.plant
@@ -142,7 +139,7 @@ def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
     elif inp.compensation == "notch":
         filt0 = inp.v0
     a_ff = math.exp(-sp.ff_rate * sp.period) if sp.ff_gain else 0.0
-    dp = np.array(
+    return np.array(
         [
             p.step,
             inp.torque_limit,
@@ -171,8 +168,13 @@ def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
         ],
         dtype=float,
     )
-    shafts = list(p.backlash_shafts)
-    ip = np.array(
+
+
+def _integer_parameters(inp: LoopInputs, shafts: list) -> np.ndarray:
+    """The kernel's int64 constants: sizes, state indices, switches, the backlash shafts."""
+    p = inp.plant
+    sp = inp.speed
+    return np.array(
         [
             inp.steps,
             p.n,
@@ -199,6 +201,17 @@ def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
         ],
         dtype=np.int64,
     )
+
+
+def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
+    """(dp, ip, mats, gaps, ripple): the kernel's constant arrays of one run, in its order.
+
+    The drive FMU (:mod:`recgen.simulate.fmu`) bakes the same arrays into its C.
+    """
+    p = inp.plant
+    dp = _double_parameters(inp, impl)
+    shafts = list(p.backlash_shafts)
+    ip = _integer_parameters(inp, shafts)
     mats = _matrices(p)
     gaps = (
         np.ascontiguousarray(np.asarray(p.half_gaps, dtype=float).reshape(-1))
