@@ -217,6 +217,41 @@ def _zoh(a: np.ndarray, b: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray
     return e[:n, :n], e[:n, n:]
 
 
+def _check_backlash(drive: Drive, mech: Mechanics, backlash: tuple[float, ...], shafts) -> None:
+    """Refuse backlash the kernel cannot run: too many values or shafts, or no speed base."""
+    if len(backlash) > len(mech.springs):
+        raise InputError(
+            f"[simulation] backlash: {len(backlash)} values for {len(mech.springs)} shafts; "
+            "give one gap width per shaft (or one value for the sensor shaft)"
+        )
+    if len(shafts) > MAX_BACKLASH_SHAFTS:
+        raise InputError(
+            f"[simulation] backlash: at most {MAX_BACKLASH_SHAFTS} shafts may have backlash, "
+            f"got {len(shafts)}; set the others to 0"
+        )
+    if shafts and drive.speed_base is None:
+        raise InputError(
+            "[simulation] backlash: an angle needs the speed base to become per unit: "
+            'add [drive] speed_base (e.g. "150 rpm")'
+        )
+
+
+def _delayed_input(a, b, gam, step: float, frac: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(g_old, g_new)``: how the older and the newer held input enter one step.
+
+    A fractional delay splits the step: the older sample acts for ``frac`` of it.
+    """
+    if frac == 0.0:
+        g_old = np.zeros(a.shape[0])
+        g_new = gam[:, 0].copy()
+    else:
+        p_rest, _ = _zoh(a, b, step * (1.0 - frac))
+        _, g_tau = _zoh(a, b[:, :1], step * frac)
+        g_old = p_rest @ g_tau[:, 0]
+        g_new = _zoh(a, b[:, :1], step * (1.0 - frac))[1][:, 0]
+    return g_old, g_new
+
+
 def build_plant(
     drive: Drive,
     mech: Mechanics,
@@ -241,21 +276,7 @@ def build_plant(
         order, damping = 2, reg.damping
     lag_steady = (0.0, 1.0) if damping is not None else (1.0,) * order
     shafts = tuple(s for s, b in enumerate(backlash) if b > 0.0)
-    if len(backlash) > len(mech.springs):
-        raise InputError(
-            f"[simulation] backlash: {len(backlash)} values for {len(mech.springs)} shafts; "
-            "give one gap width per shaft (or one value for the sensor shaft)"
-        )
-    if len(shafts) > MAX_BACKLASH_SHAFTS:
-        raise InputError(
-            f"[simulation] backlash: at most {MAX_BACKLASH_SHAFTS} shafts may have backlash, "
-            f"got {len(shafts)}; set the others to 0"
-        )
-    if shafts and drive.speed_base is None:
-        raise InputError(
-            "[simulation] backlash: an angle needs the speed base to become per unit: "
-            'add [drive] speed_base (e.g. "150 rpm")'
-        )
+    _check_backlash(drive, mech, backlash, shafts)
     wb = drive.speed_base or 1.0
     half = {s: backlash[s] / 2.0 / wb for s in shafts}
     n_delay = int(math.floor(td / step + 1e-9))
@@ -271,14 +292,7 @@ def build_plant(
             mech, contact, half, order, tr, sensor_bandwidth, damping
         )
         phi, gam = _zoh(a, b, step)
-        if frac == 0.0:
-            g_old = np.zeros(a.shape[0])
-            g_new = gam[:, 0].copy()
-        else:
-            p_rest, _ = _zoh(a, b, step * (1.0 - frac))
-            _, g_tau = _zoh(a, b[:, :1], step * frac)
-            g_old = p_rest @ g_tau[:, 0]
-            g_new = _zoh(a, b[:, :1], step * (1.0 - frac))[1][:, 0]
+        g_old, g_new = _delayed_input(a, b, gam, step, frac)
         regimes[key] = Regime(key, phi, g_old, g_new, gam, c_tau, offs, t_off)
     i_ta, i_tw, i_w, i_th, i_se, n = layout
     return PlantModel(
