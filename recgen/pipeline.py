@@ -201,6 +201,37 @@ def _unmet_budget(prefix: str, role: str, variant: str, choice) -> str:
     )
 
 
+def _designed(drive: Drive, vet: bool, design, roles: tuple[str, ...]) -> tuple:
+    """``(design, rec, notch)``: the whole design stage, or (not vetting) the filters only."""
+    rec = notch = None
+    if vet or design is not None:
+        if design is None:
+            from recgen.design import design_drive
+
+            # the chart's draws are checked below, sampled with the stored sections
+            design = design_drive(drive, chart_stability="sampled" if vet else "continuous")
+        rec, notch = design.rec, design.notch
+    else:
+        from recgen.design.notch import design_notch
+        from recgen.design.rec_discrete import design_rec_as_configured
+
+        rec = design_rec_as_configured(drive) if "rec" in roles else None
+        notch = design_notch(drive) if "notch" in roles else None
+    return design, rec, notch
+
+
+def _vetted(design, filters: tuple[FilterRecord, ...], implement_variants: tuple[str, ...]):
+    """The design with what runs vetted: every loop sampled with each variant as stored."""
+    from recgen.vetting import vet_what_runs
+
+    implemented = {
+        (f.role, v): f.implementations.get(v, f.errors.get(v))
+        for f in filters
+        for v in implement_variants
+    }
+    return vet_what_runs(design, implemented)
+
+
 def make_build(
     drive: Drive,
     variants: tuple[str, ...] = VARIANTS,
@@ -244,20 +275,7 @@ def make_build(
         or proved free of overflow is not an error here: it is recorded
         (``FilterRecord.errors``, ``bounds``) and refused when emitted.
     """
-    rec = notch = None
-    if vet or design is not None:
-        if design is None:
-            from recgen.design import design_drive
-
-            # the chart's draws are checked below, sampled with the stored sections
-            design = design_drive(drive, chart_stability="sampled" if vet else "continuous")
-        rec, notch = design.rec, design.notch
-    else:
-        from recgen.design.notch import design_notch
-        from recgen.design.rec_discrete import design_rec_as_configured
-
-        rec = design_rec_as_configured(drive) if "rec" in roles else None
-        notch = design_notch(drive) if "notch" in roles else None
+    design, rec, notch = _designed(drive, vet, design, roles)
     designed = {"rec": rec, "notch": notch}
     implement_variants = VARIANTS if vet else tuple(v for v in variants if v in VARIANTS)
     filters = tuple(
@@ -266,14 +284,7 @@ def make_build(
         if role in roles and designed[role] is not None
     )
     if vet:
-        from recgen.vetting import vet_what_runs
-
-        implemented = {
-            (f.role, v): f.implementations.get(v, f.errors.get(v))
-            for f in filters
-            for v in implement_variants
-        }
-        design = vet_what_runs(design, implemented)
+        design = _vetted(design, filters, implement_variants)
     return Build(
         drive=drive,
         drive_sha256=drive_sha256(drive),
