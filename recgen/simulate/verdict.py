@@ -119,31 +119,39 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
                     **run_metrics(tr, sc, w0, band),
                 }
             )
-    by = {(r["scenario"], r["compensation"]): r for r in out.runs}
-    off, rec = by.get(("load_step", "off")), by.get(("load_step", "rec"))
-    if off is not None and rec is not None:
-        sc = scenario_by_name(settings, "load_step")
-        limit = settle_figure(off, sc, w0)
-        subject = {"compensation": "rec", "scenario": "load_step"}
-        if rec["settle_cycles"] is None:
-            text = (
-                "simulation load_step: the REC does not settle the shaft-torque oscillation "
-                "within the run; lower rec.output_gain or the speed-loop rates, or check the "
-                f"clamps of [simulation]{hint}"
-            )
-        elif off["settle_cycles"] is not None and rec["settle_cycles"] >= off["settle_cycles"]:
-            text = (
-                f"simulation load_step: the REC settles in {rec['settle_cycles']:.1f} cycles, "
-                f"no faster than no compensation ({off['settle_cycles']:.1f}); raise "
-                f"rec.target_damping or rec.output_gain{hint}"
-            )
-        else:
-            return out
-        figure = Figure(SETTLE_FIGURE, settle_figure(rec, sc, w0), limit, "lower")
-        out.failures.append(
-            Failure(text, kind="simulation", figure=figure, subject=subject, fixes=fixes)
-        )
+    failure = _settle_failure(out.runs, settings, w0, hint, fixes)
+    if failure is not None:
+        out.failures.append(failure)
     return out
+
+
+def _settle_failure(runs: list[dict], settings, w0: float, hint: str, fixes) -> Failure | None:
+    """The load step's REC run must settle, and faster than no compensation (None: it does)."""
+    from recgen.scenarios import scenario_by_name
+
+    by = {(r["scenario"], r["compensation"]): r for r in runs}
+    off, rec = by.get(("load_step", "off")), by.get(("load_step", "rec"))
+    if off is None or rec is None:
+        return None
+    sc = scenario_by_name(settings, "load_step")
+    limit = settle_figure(off, sc, w0)
+    subject = {"compensation": "rec", "scenario": "load_step"}
+    if rec["settle_cycles"] is None:
+        text = (
+            "simulation load_step: the REC does not settle the shaft-torque oscillation "
+            "within the run; lower rec.output_gain or the speed-loop rates, or check the "
+            f"clamps of [simulation]{hint}"
+        )
+    elif off["settle_cycles"] is not None and rec["settle_cycles"] >= off["settle_cycles"]:
+        text = (
+            f"simulation load_step: the REC settles in {rec['settle_cycles']:.1f} cycles, "
+            f"no faster than no compensation ({off['settle_cycles']:.1f}); raise "
+            f"rec.target_damping or rec.output_gain{hint}"
+        )
+    else:
+        return None
+    figure = Figure(SETTLE_FIGURE, settle_figure(rec, sc, w0), limit, "lower")
+    return Failure(text, kind="simulation", figure=figure, subject=subject, fixes=fixes)
 
 
 def settle_figure(run: dict, scenario, resonance: float) -> float:
