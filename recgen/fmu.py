@@ -159,6 +159,23 @@ def variable(
     }
 
 
+def _variables(ctx: dict) -> list:
+    """The FMU's five variables (time, u, enable, init_steady, y) in value-reference order."""
+    return [
+        variable("time", 0, "independent", "simulation time", unit="s"),
+        variable(
+            "u", 1, "input", ctx["u_description"], start="0", unit="pu", value_range=ctx["u_range"]
+        ),
+        variable("enable", 2, "input", ctx["enable_description"], kind="Boolean", start="true"),
+        variable(
+            "init_steady", 3, "input", ctx["init_steady_description"], kind="Boolean", start="false"
+        ),
+        variable(
+            "y", 4, "output", ctx["y_description"], start="0", unit="pu", value_range=ctx["y_range"]
+        ),
+    ]
+
+
 def _context(ifc: _Interface, fmi: str, wrapper: str, sources: list[str], guid: str) -> dict:
     """Every string the templates render (the templates hold no decisions)."""
     e = ifc.entry
@@ -219,19 +236,7 @@ def _context(ifc: _Interface, fmi: str, wrapper: str, sources: list[str], guid: 
         "u_range": _range(-float(ifs), float(ifs)),
         "y_range": "" if lim is None else _range(-lim, lim),
     }
-    ctx["variables"] = [
-        variable("time", 0, "independent", "simulation time", unit="s"),
-        variable(
-            "u", 1, "input", ctx["u_description"], start="0", unit="pu", value_range=ctx["u_range"]
-        ),
-        variable("enable", 2, "input", ctx["enable_description"], kind="Boolean", start="true"),
-        variable(
-            "init_steady", 3, "input", ctx["init_steady_description"], kind="Boolean", start="false"
-        ),
-        variable(
-            "y", 4, "output", ctx["y_description"], start="0", unit="pu", value_range=ctx["y_range"]
-        ),
-    ]
+    ctx["variables"] = _variables(ctx)
     if ifc.fixed:
         bits = _WORDS[ifc.variant][0]
         ctx.update(
