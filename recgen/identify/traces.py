@@ -404,17 +404,60 @@ def read_trace(
     columns = columns or {}
     bases = {k: v for k, v in (bases or {}).items() if v is not None}
     header, data, first_line = _read_table(path)
+    found = _header_columns(path, header)
+    if data.shape[0] < MIN_SAMPLES:
+        raise InputError(
+            f"{path}: {data.shape[0]} samples; an identification needs at least {MIN_SAMPLES} "
+            "(record several PRBS periods)"
+        )
+    values, names = _role_columns(
+        path, data, first_line, found, columns, bases, output_kind, sample_time
+    )
+    if "time" not in values:  # --sample-time, no time column: the log's own clock
+        values["time"] = np.arange(data.shape[0]) * sample_time
+    t = values["time"]
+    jitter = _check_clock(path, data, first_line, found, names, t, sample_time)
+    _check_saturation(path, first_line, values, names)
+    if "time" in names or sample_time is None:
+        sample_time = float((t[-1] - t[0]) / (t.size - 1))
+    return Trace(
+        source=str(path),
+        sample_time=float(sample_time),
+        time=t,
+        input=values["input"],
+        torque=values.get("torque"),
+        speed=values["speed"],
+        excitation=values.get("excitation"),
+        load_speed=values.get("load_speed"),
+        columns=names,
+        jitter=jitter,
+        output_kind=output_kind,
+    )
+
+
+def _header_columns(path: Path, header: list[str]) -> dict[str, tuple[int, str | None]]:
+    """Column name -> (index, header unit); a name given twice is ambiguous and refused."""
     found = {}
     for i, cell in enumerate(header):
         spec = parse_column(cell, f"{path} header column {i + 1}")
         if spec.name in found:
             raise InputError(f"{path}: the header names column {spec.name!r} twice; rename one")
         found[spec.name] = (i, spec.unit)
-    if data.shape[0] < MIN_SAMPLES:
-        raise InputError(
-            f"{path}: {data.shape[0]} samples; an identification needs at least {MIN_SAMPLES} "
-            "(record several PRBS periods)"
-        )
+    return found
+
+
+def _role_columns(
+    path: Path,
+    data: np.ndarray,
+    first_line: int,
+    found: dict[str, tuple[int, str | None]],
+    columns: dict[str, str | None],
+    bases: dict,
+    output_kind: str,
+    sample_time: float | None,
+) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """Each role's column in per unit and the header it came from: a required one missing,
+    or a non-finite sample, is refused with the column and line."""
     values: dict[str, np.ndarray] = {}
     names: dict[str, str] = {}
     defaults = dict(DEFAULT_COLUMNS, speed=OUTPUT_KINDS[output_kind][0])
@@ -447,9 +490,20 @@ def read_trace(
             )
         values[role] = column * _scale(role, unit, spec.name, str(path), bases, output_kind)
         names[role] = spec.name
-    if "time" not in values:  # --sample-time, no time column: the log's own clock
-        values["time"] = np.arange(data.shape[0]) * sample_time
-    t = values["time"]
+    return values, names
+
+
+def _check_clock(
+    path: Path,
+    data: np.ndarray,
+    first_line: int,
+    found: dict[str, tuple[int, str | None]],
+    names: dict[str, str],
+    t: np.ndarray,
+    sample_time: float | None,
+) -> float:
+    """The worst jitter, after refusing a time that does not increase, a sample interval
+    no drive logs at, jitter over the limit, or a --sample-time the column contradicts."""
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0.0)
     if bad.size:
@@ -483,6 +537,13 @@ def read_trace(
             f"{names['time']!r} of {path} ({median * 1e3:.6g} ms between samples); give the "
             "one that is right: drop --sample-time, or name no time column"
         )
+    return jitter
+
+
+def _check_saturation(
+    path: Path, first_line: int, values: dict[str, np.ndarray], names: dict[str, str]
+) -> None:
+    """Refuse a measured signal stuck at a rail: no linear fit may see a clipped sensor."""
     for role in ("torque", "speed", "load_speed"):
         if role not in values:
             continue
@@ -493,21 +554,6 @@ def read_trace(
                 f"for {SATURATION_RUN} or more samples (saturated sensor or A/D); lower the "
                 "PRBS amplitude or the gain, or cut the rows out"
             )
-    if "time" in names or sample_time is None:
-        sample_time = float((t[-1] - t[0]) / (t.size - 1))
-    return Trace(
-        source=str(path),
-        sample_time=float(sample_time),
-        time=t,
-        input=values["input"],
-        torque=values.get("torque"),
-        speed=values["speed"],
-        excitation=values.get("excitation"),
-        load_speed=values.get("load_speed"),
-        columns=names,
-        jitter=jitter,
-        output_kind=output_kind,
-    )
 
 
 def prbs_amplitude(x: np.ndarray) -> float:
