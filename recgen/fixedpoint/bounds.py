@@ -42,7 +42,7 @@ import numpy as np
 from scipy import signal
 
 from recgen.discrete.sos import impulse_length
-from recgen.fixedpoint.formats import Implementation, is_folded
+from recgen.fixedpoint.formats import Implementation, SectionImpl, is_folded
 
 __all__ = ["NodeBound", "BoundsReport", "analyse_bounds"]
 
@@ -147,86 +147,150 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
     res_of: dict[int, dict[str, np.ndarray]] = {}  # residue e (acc units) per source
     nodes: dict[str, tuple[dict[str, np.ndarray], float, str, float]] = {}
     for i, sec in enumerate(impl.sections):
-        if fixed:
-            scale = 2.0**sec.q
-            b = np.array(sec.b, float)
-            a = np.array(sec.a, float)
-            den = np.array([1.0, a[0] / scale, a[1] / scale])
-            num = b / scale
-        else:
-            b = np.array(sec.b, float)
-            a = np.array(sec.a, float)
-            den = np.array([1.0, a[0], a[1]])
-            num = b
-        v[f"e{i}"] = np.zeros(n)
-        if fixed and sec.feedback:
-            v[f"r{i}"] = np.zeros(n)
-        carried = {}
-        if fixed and sec.input_residue:
-            # the previous section's residue r (acc units of 2**-p): the section runs on its
-            # 63-bit value x + r / 2**p (the previous output rounding cancels), plus t, the
-            # rounding of b r / 2**p (<= 1/2 in this section's acc units)
-            p = impl.sections[i - 1].q
-            carried = {u: res_of[i - 1].get(u, np.zeros(n)) for u in v}
-            v[f"t{i}"] = np.zeros(n)
-            carried[f"t{i}"] = np.zeros(n)
-        vin_eff = {u: vin + carried[u] / 2.0**p if carried else vin for u, vin in v.items()}
-        y = {}
-        for u, vin in vin_eff.items():
-            y[u] = signal.lfilter(num, den, vin)
-        if carried:
-            y[f"t{i}"] = signal.lfilter([1.0 / scale], den, delta)
-        if fixed and sec.feedback:
-            # recursion on U = y + eta (exact but for the feedback rounding r, in acc LSB);
-            # the output word is y = U - eta, its rounding eta (<= 1/2) not recirculated
-            y[f"r{i}"] = signal.lfilter([-1.0 / scale], den, delta)
-            y[f"e{i}"] = -delta
-            res_of[i] = {u: np.zeros(n) for u in y}
-            res_of[i][f"e{i}"] = scale * delta  # residue e = eta 2**q (acc units)
-        elif fixed:
-            y[f"e{i}"] = signal.lfilter([1.0], den, delta)
-        if fixed:
-            acc = {u: b[0] * v[u] for u in v}
-            acc[f"e{i}"] = np.zeros(n)
-            terms = [
-                (f"s{i}.acc1", None),
-                (f"s{i}.acc2", (b[1], "x", 1)),
-                (f"s{i}.acc3", (b[2], "x", 2)),
-                (f"s{i}.acc4", (-a[0], "y", 1)),
-                (f"s{i}.acc5", (-a[1], "y", 2)),
-            ]
-            for name, term in terms:
-                if term is not None:
-                    c, which, k = term
-                    src = v if which == "x" else y
-                    acc = {u: acc[u] + c * _shift(src.get(u, np.zeros(n)), k) for u in y}
-                last = name.endswith("acc5") and not sec.feedback
-                extra = float(2 ** (sec.q - 1)) if last else 0.0
-                nodes[name] = (dict(acc), _I64_MAX, "acc", extra)
-                if carried and name.endswith("acc3"):
-                    # ffr = b0 r + b1 r1 + b2 r2; acc3r = acc3 + (ffr / 2**p + t)
-                    ffr = {u: sum(b[j] * _shift(carried[u], j) for j in range(3)) for u in y}
-                    nodes[f"s{i}.ffr"] = (ffr, _I64_MAX, "residue", float(2 ** (p - 1)))
-                    acc = {u: acc[u] + ffr[u] / 2.0**p for u in y}
-                    acc[f"t{i}"] = acc[f"t{i}"] + delta
-                    nodes[f"s{i}.acc3r"] = (dict(acc), _I64_MAX, "acc", 0.0)
-            if sec.feedback:
-                # fb = a1 e1 + a2 e2 with e = eta 2**q; acc6 = acc5 - (fb / 2**q + r)
-                fbr = {u: np.zeros(n) for u in y}
-                fbr[f"e{i}"] = scale * (a[0] * _shift(delta, 1) + a[1] * _shift(delta, 2))
-                nodes[f"s{i}.fb"] = (fbr, _I64_MAX, "residue", float(2 ** (sec.q - 1)))
-                acc = {u: acc[u] - fbr[u] / scale for u in y}
-                acc[f"r{i}"] = acc[f"r{i}"] - delta
-                nodes[f"s{i}.acc6"] = (dict(acc), _I64_MAX, "acc", float(2 ** (sec.q - 1)))
-            # the cost-first plan's last section is the output (its gain folded in): it may
-            # saturate like the D/A, which is not an overflow (docs/arithmetic.md)
-            kind = "output" if folded and i == len(impl.sections) - 1 else "section"
-            nodes[f"s{i}.y"] = (dict(y), _I32_MAX, kind, 0.0)
-        else:
-            nodes[f"s{i}.y"] = (dict(y), float(np.finfo(np.float64).max), "section", 0.0)
-        v = y
-    g = impl.output_gain
+        v = _section_nodes(impl, i, sec, v, res_of, nodes, delta, folded)
+    nodes = _output_nodes(impl, v, res_of, nodes, delta)
+    result, responses = _node_bounds(impl, nodes, x_peak, folded)
+    inner = [nb for nb in result if nb.kind not in ("output", "residue")]
+    crit = min(inner, key=lambda nb: nb.headroom_bits)
+    out = [nb for nb in result if nb.kind == "output"][0]
+    return BoundsReport(
+        variant=impl.variant,
+        nodes=tuple(result),
+        overflow_free=all(nb.bound <= nb.limit for nb in result if nb.kind != "output"),
+        output_saturation_possible=out.bound > out.limit,
+        min_headroom_bits=crit.headroom_bits,
+        critical_node=crit.name,
+        input_peak=x_peak,
+        _responses=responses,
+    )
+
+
+def _section_nodes(
+    impl: Implementation,
+    i: int,
+    sec: SectionImpl,
+    v: dict[str, np.ndarray],
+    res_of: dict[int, dict[str, np.ndarray]],
+    nodes: dict,
+    delta: np.ndarray,
+    folded: bool,
+) -> dict[str, np.ndarray]:
+    """Add section ``i``'s nodes; return its output response per source (the next input).
+
+    ``v`` (the section's input responses) gains this section's rounding sources, as the
+    C's rounding errors enter here; ``res_of`` gains its output residue.
+    """
+    n = delta.size
+    fixed = impl.is_fixed
+    b = np.array(sec.b, float)
+    a = np.array(sec.a, float)
+    scale = None
     if fixed:
+        scale = 2.0**sec.q
+        den = np.array([1.0, a[0] / scale, a[1] / scale])
+        num = b / scale
+    else:
+        den = np.array([1.0, a[0], a[1]])
+        num = b
+    v[f"e{i}"] = np.zeros(n)
+    if fixed and sec.feedback:
+        v[f"r{i}"] = np.zeros(n)
+    carried = {}
+    p = None
+    if fixed and sec.input_residue:
+        # the previous section's residue r (acc units of 2**-p): the section runs on its
+        # 63-bit value x + r / 2**p (the previous output rounding cancels), plus t, the
+        # rounding of b r / 2**p (<= 1/2 in this section's acc units)
+        p = impl.sections[i - 1].q
+        carried = {u: res_of[i - 1].get(u, np.zeros(n)) for u in v}
+        v[f"t{i}"] = np.zeros(n)
+        carried[f"t{i}"] = np.zeros(n)
+    vin_eff = {u: vin + carried[u] / 2.0**p if carried else vin for u, vin in v.items()}
+    y = {}
+    for u, vin in vin_eff.items():
+        y[u] = signal.lfilter(num, den, vin)
+    if carried:
+        y[f"t{i}"] = signal.lfilter([1.0 / scale], den, delta)
+    if fixed and sec.feedback:
+        # recursion on U = y + eta (exact but for the feedback rounding r, in acc LSB);
+        # the output word is y = U - eta, its rounding eta (<= 1/2) not recirculated
+        y[f"r{i}"] = signal.lfilter([-1.0 / scale], den, delta)
+        y[f"e{i}"] = -delta
+        res_of[i] = {u: np.zeros(n) for u in y}
+        res_of[i][f"e{i}"] = scale * delta  # residue e = eta 2**q (acc units)
+    elif fixed:
+        y[f"e{i}"] = signal.lfilter([1.0], den, delta)
+    if fixed:
+        _accumulator_nodes(i, sec, b, a, scale, v, y, carried, p, delta, nodes)
+        # the cost-first plan's last section is the output (its gain folded in): it may
+        # saturate like the D/A, which is not an overflow (docs/arithmetic.md)
+        kind = "output" if folded and i == len(impl.sections) - 1 else "section"
+        nodes[f"s{i}.y"] = (dict(y), _I32_MAX, kind, 0.0)
+    else:
+        nodes[f"s{i}.y"] = (dict(y), float(np.finfo(np.float64).max), "section", 0.0)
+    return y
+
+
+def _accumulator_nodes(
+    i: int,
+    sec: SectionImpl,
+    b: np.ndarray,
+    a: np.ndarray,
+    scale: float,
+    v: dict[str, np.ndarray],
+    y: dict[str, np.ndarray],
+    carried: dict[str, np.ndarray],
+    p: int | None,
+    delta: np.ndarray,
+    nodes: dict,
+) -> None:
+    """Add a fixed-point section's 64-bit accumulator after each product, in the C's order
+    (and its carried-residue and feedback-residue terms): each may wrap on its own."""
+    n = delta.size
+    acc = {u: b[0] * v[u] for u in v}
+    acc[f"e{i}"] = np.zeros(n)
+    terms = [
+        (f"s{i}.acc1", None),
+        (f"s{i}.acc2", (b[1], "x", 1)),
+        (f"s{i}.acc3", (b[2], "x", 2)),
+        (f"s{i}.acc4", (-a[0], "y", 1)),
+        (f"s{i}.acc5", (-a[1], "y", 2)),
+    ]
+    for name, term in terms:
+        if term is not None:
+            c, which, k = term
+            src = v if which == "x" else y
+            acc = {u: acc[u] + c * _shift(src.get(u, np.zeros(n)), k) for u in y}
+        last = name.endswith("acc5") and not sec.feedback
+        extra = float(2 ** (sec.q - 1)) if last else 0.0
+        nodes[name] = (dict(acc), _I64_MAX, "acc", extra)
+        if carried and name.endswith("acc3"):
+            # ffr = b0 r + b1 r1 + b2 r2; acc3r = acc3 + (ffr / 2**p + t)
+            ffr = {u: sum(b[j] * _shift(carried[u], j) for j in range(3)) for u in y}
+            nodes[f"s{i}.ffr"] = (ffr, _I64_MAX, "residue", float(2 ** (p - 1)))
+            acc = {u: acc[u] + ffr[u] / 2.0**p for u in y}
+            acc[f"t{i}"] = acc[f"t{i}"] + delta
+            nodes[f"s{i}.acc3r"] = (dict(acc), _I64_MAX, "acc", 0.0)
+    if sec.feedback:
+        # fb = a1 e1 + a2 e2 with e = eta 2**q; acc6 = acc5 - (fb / 2**q + r)
+        fbr = {u: np.zeros(n) for u in y}
+        fbr[f"e{i}"] = scale * (a[0] * _shift(delta, 1) + a[1] * _shift(delta, 2))
+        nodes[f"s{i}.fb"] = (fbr, _I64_MAX, "residue", float(2 ** (sec.q - 1)))
+        acc = {u: acc[u] - fbr[u] / scale for u in y}
+        acc[f"r{i}"] = acc[f"r{i}"] - delta
+        nodes[f"s{i}.acc6"] = (dict(acc), _I64_MAX, "acc", float(2 ** (sec.q - 1)))
+
+
+def _output_nodes(
+    impl: Implementation,
+    v: dict[str, np.ndarray],
+    res_of: dict[int, dict[str, np.ndarray]],
+    nodes: dict,
+    delta: np.ndarray,
+) -> dict:
+    """The nodes with the output stage's added; a float build's limits become its type's."""
+    g = impl.output_gain
+    if impl.is_fixed:
         qo = impl.output_q
         prod = {u: g * h for u, h in v.items()}
         if impl.output_residue:
@@ -246,6 +310,16 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
         fmax = float(np.finfo(np.float32 if impl.variant == "f32" else np.float64).max)
         nodes = {k: (r, fmax, kind, e) for k, (r, _, kind, e) in nodes.items()}
         nodes["out"] = ({u: g * h for u, h in v.items()}, fmax, "output", 0.0)
+    return nodes
+
+
+def _node_bounds(
+    impl: Implementation, nodes: dict, x_peak: int | float, folded: bool
+) -> tuple[list[NodeBound], dict[str, np.ndarray]]:
+    """Each node's bound (the l1 norm of its response per source times the source's peak)
+    and its response to the input, in node order."""
+    fixed = impl.is_fixed
+    g = impl.output_gain
     sources = {u for resp, *_ in nodes.values() for u in resp}
     peak = {u: (float(x_peak) if u == "x" else 0.5) for u in sources}
     result = []
@@ -258,16 +332,4 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
         bound: int | float = _ceil_bound(total) if fixed else total * (1.0 + _MARGIN)
         result.append(NodeBound(name, bound, limit, _headroom(bound, limit), kind))
         responses[name] = resp["x"]
-    inner = [nb for nb in result if nb.kind not in ("output", "residue")]
-    crit = min(inner, key=lambda nb: nb.headroom_bits)
-    out = [nb for nb in result if nb.kind == "output"][0]
-    return BoundsReport(
-        variant=impl.variant,
-        nodes=tuple(result),
-        overflow_free=all(nb.bound <= nb.limit for nb in result if nb.kind != "output"),
-        output_saturation_possible=out.bound > out.limit,
-        min_headroom_bits=crit.headroom_bits,
-        critical_node=crit.name,
-        input_peak=x_peak,
-        _responses=responses,
-    )
+    return result, responses
