@@ -173,12 +173,10 @@ def run_sweep(
     """The whole sweep of ``config`` (or an already loaded ``drive``); the JSON record."""
     from recgen.atomic import check_target, write_tree
     from recgen.commands.common import load_drive
-    from recgen.drive import drive_sha256
-    from recgen.pipeline import parse_variants
     from recgen.scenarios import SweepSettings, scenario_by_name, settings_of
     from recgen.simulate.runner import check_filter_rates
-    from recgen.sweep.cluster import run_draws, scheduler_address
-    from recgen.sweep.draws import make_draws, nominal_values, quantities_of
+    from recgen.sweep.cluster import scheduler_address
+    from recgen.sweep.draws import make_draws, quantities_of
     from recgen.sweep.summary import (
         columns_of,
         plots,
@@ -190,20 +188,7 @@ def run_sweep(
 
     drive = drive if drive is not None else load_drive(config)
     spec = drive.sweep or SweepSettings()
-    n = spec.draws if draws is None else draws
-    s = spec.seed if seed is None else seed
-    if n < 1:
-        raise InputError(f"--draws {n}: give at least 1 draw")
-    if s < 0:
-        raise InputError(f"--seed {s}: give a seed >= 0 (numpy.random.SeedSequence)")
-    if workers is not None and workers < 0:
-        raise InputError(f"--workers {workers}: give 0 (serial) or more worker processes")
-    chosen = parse_variants([variant])
-    if len(chosen) != 1:
-        raise InputError(
-            f"--variant {variant}: a sweep runs one variant; give f64, f32, q31 or q15"
-        )
-    var = chosen[0]
+    n, s, var = _checked_options(spec, draws, seed, workers, variant)
     address = scheduler_address(scheduler)
     settings = settings_of(drive)
     sc = scenario_by_name(settings, scenario or spec.scenario)
@@ -212,16 +197,7 @@ def run_sweep(
     quantities = quantities_of(spec, settings)
     target = check_target(output if output is not None else Path("out") / f"{drive.name}_sweep")
     journal = _journal_path(target)
-    identity = {
-        "drive_sha256": drive_sha256(drive),
-        "seed": s,
-        "scenario": sc.name,
-        "scenario_settings": repr(sc),
-        "simulation": repr(settings),
-        "compensations": list(comps),
-        "variant": var,
-        "quantities": [[q.name, q.distribution, q.spread] for q in quantities],
-    }
+    identity = _identity(drive, s, sc, settings, comps, var, quantities)
     done = _read_journal(journal, identity) if resume else {}
     done = {i: r for i, r in done.items() if i < n}
     all_draws = make_draws(s, n, quantities)
@@ -229,46 +205,13 @@ def run_sweep(
     if workers is None:
         workers = os.cpu_count() or 1
     counter = Counter(n, len(done), command="sweep", unit="draws", quiet=quiet)
-    ran = {"engine": "none", "workers": 0, "scheduler": address}
-    journal.parent.mkdir(parents=True, exist_ok=True)
-    with journal.open("a" if resume and done else "w", encoding="utf-8") as fh:
-        if not (resume and done):
-            fh.write(json.dumps({"sweep": identity}, sort_keys=True) + "\n")
-            fh.flush()
-
-        def keep(rows: list[dict]) -> None:
-            done[rows[0]["draw"]] = rows
-            fh.write(json.dumps({"draw": rows[0]["draw"], "rows": rows}, sort_keys=True) + "\n")
-            fh.flush()
-            counter.step()
-
-        if todo:
-            job = (drive, settings, sc, comps, var)
-            ran = run_draws(job, todo, keep, workers=workers, scheduler=address)
+    job = (drive, settings, sc, comps, var)
+    ran = _run_journalled(journal, identity, done, todo, resume, counter, job, workers, address)
     rating = spec.torque_rating
     rows = table_rows(done, comps, rating)
     columns = columns_of(quantities)
     summary = summarise(rows, comps, rating)
-    record = {
-        "command": "recgen sweep",
-        "drive": drive.name,
-        "design_sha256": identity["drive_sha256"],
-        "draws": n,
-        "seed": s,
-        "scenario": sc.name,
-        "compensations": list(comps),
-        "variant": var,
-        "quantities": [
-            {"name": q.name, "distribution": q.distribution, "spread": q.spread} for q in quantities
-        ],
-        "nominal": {q.name: nominal_values(drive, settings)[q.name] for q in quantities},
-        "torque_rating_pu": rating,
-        "summary": summary,
-    }
-    if rating is None:
-        record["note"] = (
-            "no [sweep] torque_rating: no exceedance probability; add the shaft's rating (pu)"
-        )
+    record = _sweep_record(drive, settings, identity, n, sc, comps, quantities, rating, summary)
     files: dict[str, str | bytes] = {
         "draws.csv": table_csv(rows, columns),
         "draws.parquet": table_parquet(rows, columns),
@@ -285,6 +228,114 @@ def run_sweep(
         "parquet": str(path / "draws.parquet"),
         "ran": ran,
     }
+
+
+def _checked_options(
+    spec, draws: int | None, seed: int | None, workers: int | None, variant: str
+) -> tuple[int, int, str]:
+    """(draws, seed, variant) after the flags override [sweep]; refused before any work."""
+    from recgen.pipeline import parse_variants
+
+    n = spec.draws if draws is None else draws
+    s = spec.seed if seed is None else seed
+    if n < 1:
+        raise InputError(f"--draws {n}: give at least 1 draw")
+    if s < 0:
+        raise InputError(f"--seed {s}: give a seed >= 0 (numpy.random.SeedSequence)")
+    if workers is not None and workers < 0:
+        raise InputError(f"--workers {workers}: give 0 (serial) or more worker processes")
+    chosen = parse_variants([variant])
+    if len(chosen) != 1:
+        raise InputError(
+            f"--variant {variant}: a sweep runs one variant; give f64, f32, q31 or q15"
+        )
+    return n, s, chosen[0]
+
+
+def _identity(drive, seed: int, sc, settings, comps: tuple[str, ...], var: str, quantities) -> dict:
+    """What makes two sweeps the same: a journal of another identity is not resumed."""
+    from recgen.drive import drive_sha256
+
+    return {
+        "drive_sha256": drive_sha256(drive),
+        "seed": seed,
+        "scenario": sc.name,
+        "scenario_settings": repr(sc),
+        "simulation": repr(settings),
+        "compensations": list(comps),
+        "variant": var,
+        "quantities": [[q.name, q.distribution, q.spread] for q in quantities],
+    }
+
+
+def _run_journalled(
+    journal: Path,
+    identity: dict,
+    done: dict[int, list[dict]],
+    todo: list,
+    resume: bool,
+    counter: Counter,
+    job: tuple,
+    workers: int,
+    address: str | None,
+) -> dict:
+    """Run the draws still to do, journalling each as it lands (so --resume can go on);
+    ``done`` gains their rows. Returns how they ran."""
+    from recgen.sweep.cluster import run_draws
+
+    ran = {"engine": "none", "workers": 0, "scheduler": address}
+    journal.parent.mkdir(parents=True, exist_ok=True)
+    with journal.open("a" if resume and done else "w", encoding="utf-8") as fh:
+        if not (resume and done):
+            fh.write(json.dumps({"sweep": identity}, sort_keys=True) + "\n")
+            fh.flush()
+
+        def keep(rows: list[dict]) -> None:
+            done[rows[0]["draw"]] = rows
+            fh.write(json.dumps({"draw": rows[0]["draw"], "rows": rows}, sort_keys=True) + "\n")
+            fh.flush()
+            counter.step()
+
+        if todo:
+            ran = run_draws(job, todo, keep, workers=workers, scheduler=address)
+    return ran
+
+
+def _sweep_record(
+    drive,
+    settings,
+    identity: dict,
+    n: int,
+    sc,
+    comps: tuple[str, ...],
+    quantities,
+    rating,
+    summary: dict,
+) -> dict:
+    """summary.json's record: what was drawn and run, and the summary."""
+    from recgen.sweep.draws import nominal_values
+
+    record = {
+        "command": "recgen sweep",
+        "drive": drive.name,
+        "design_sha256": identity["drive_sha256"],
+        "draws": n,
+        "seed": identity["seed"],
+        "scenario": sc.name,
+        "compensations": list(comps),
+        "variant": identity["variant"],
+        "quantities": [
+            {"name": q.name, "distribution": q.distribution, "spread": q.spread} for q in quantities
+        ],
+        "nominal": {q.name: nominal_values(drive, settings)[q.name] for q in quantities},
+        "torque_rating_pu": rating,
+        "summary": summary,
+    }
+    if rating is None:
+        record["note"] = (
+            "no [sweep] torque_rating: no exceedance probability; add the shaft's rating (pu)"
+        )
+    return record
 
 
 def _manifest(files: dict[str, str | bytes]) -> str:
