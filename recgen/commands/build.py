@@ -368,7 +368,7 @@ def build_drive(
     ``config`` None builds the bundled lab drive. Bad input raises InputError
     before anything is written; a failed check is in the record, not raised.
     """
-    from recgen.pipeline import default_output_dir, make_build
+    from recgen.pipeline import default_output_dir
 
     progress = Progress(total=8, quiet=quiet)
     with progress.stage("load and validate the drive"):
@@ -378,31 +378,10 @@ def build_drive(
         stats = drive_statistics(drive)
     target = Path(output) if output is not None else default_output_dir(drive)
     check_target(target)  # a bad -o DIR fails now, not after the work
-    with progress.stage("design and vet (REC, notch, loops)"):
-        from recgen.design import design_drive
-
-        try:
-            design = design_drive(drive, chart_stability="sampled")  # make_build samples it
-        except DesignError as exc:
-            from recgen.advise import advise_error
-
-            raise advise_error(drive, exc) from None
     from recgen.names import VARIANTS
 
     own_variants = tuple(v for v in variants if v in VARIANTS)  # the CMSIS ones ride along
-    with progress.stage("discretise, quantise and vet what runs"):
-        build = make_build(drive, own_variants, design=design)  # the one record of this run
-        if compare or drive.rec.design == "discrete":
-            build = _with_comparison(build)
-    design = build.design
-    if design.failures:
-        import dataclasses
-
-        from recgen.advise import advise
-
-        progress.total += 1  # a stage only a failing design has
-        with progress.stage("try the fixes of each failure on the drive file"):
-            design = dataclasses.replace(design, failures=advise(drive, design.failures))
+    build, design = _design_stages(drive, own_variants, compare, progress)
     failures = list(design.failures)
     with progress.stage(f"generate C ({', '.join(variants)})"):
         variant_files = _generate(build, own_variants, failures)
@@ -416,27 +395,9 @@ def build_drive(
             failures += _verification_failures(report) + report.get("cortex_m_failures", [])
         else:
             reason = "no variant could be generated"
-    with progress.stage("time simulation (default scenarios)"):
-        from recgen.simulate.verdict import simulate_for_build  # rule: recgen.simulate.verdict
-
-        simulation = simulate_for_build(build)
-    if simulation.failures:  # each carries its fixes as data: try them on the drive file
-        from recgen.advise import advise
-        from recgen.simulate.verdict import run_figure
-
-        progress.total += 1
-        with progress.stage("try the fixes of each simulation failure on the drive file"):
-            tried = advise(drive, simulation.failures, figures={"simulation": run_figure})
-            simulation.failures = list(tried)
+    simulation = _simulation_stage(build, drive, progress)
     failures += simulation.failures
-    sweep_files: dict[str, str] = {}
-    sweep = drive.sweep
-    if sweep is not None and sweep.build_draws > 0:  # [sweep] build_draws
-        progress.total += 1
-        with progress.stage(f"Monte Carlo sweep ({sweep.build_draws} draws)"):
-            from recgen.sweep.in_build import build_sweep
-
-            sweep_files = build_sweep(build, sweep)
+    sweep_files = _sweep_stage(build, drive, progress)
     with progress.stage("coefficient sheet and plots"):
         from recgen.sheet.assemble import SheetInputs, filter_builds, sheet_files
 
@@ -457,22 +418,100 @@ def build_drive(
         files = sheet_files(inputs)
     with progress.stage("write the output folder"):
         from recgen.atomic import write_tree
+
+        _add_outputs(files, build, design, variant_files, cmsis_files, report, reason)
         from recgen.simulate.outputs import simulation_json
-        from recgen.verify.report import to_json
 
-        for v, vf in (variant_files | cmsis_files).items():
-            for name, text in vf.items():
-                files[f"{v}/{name}"] = text
-        from recgen.fmu import build_fmus  # fmu/fmi2/, fmu/fmi3/: source FMUs (docs/fmu.md)
-        from recgen.simulate.fmu import DRIVE_VARIANT, drive_fmus
-
-        files.update(build_fmus(variant_files))
-        files.update(drive_fmus(build, variant_files.get(DRIVE_VARIANT, {})))
-        files["design.json"] = design.to_json()
-        files["verify.json"] = to_json(report if report is not None else {"reason": reason})
         files["simulation.json"] = simulation_json(simulation)
         files.update(sweep_files)
         record = _build_record(build, variants, failures, files)
         files[BUILD_MARKER] = json.dumps(record, indent=2, sort_keys=True) + "\n"
         path = write_tree(target, files)
     return BuiltDrive(record, path, files, tuple(design.warnings) + build.warnings)
+
+
+def _design_stages(drive, own_variants: tuple[str, ...], compare: bool, progress: Progress):
+    """(build, design): designed, discretised and vetted, a failing design's fixes tried.
+
+    A design that cannot be made at all raises with the advice of what to change.
+    """
+    from recgen.pipeline import make_build
+
+    with progress.stage("design and vet (REC, notch, loops)"):
+        from recgen.design import design_drive
+
+        try:
+            design = design_drive(drive, chart_stability="sampled")  # make_build samples it
+        except DesignError as exc:
+            from recgen.advise import advise_error
+
+            raise advise_error(drive, exc) from None
+    with progress.stage("discretise, quantise and vet what runs"):
+        build = make_build(drive, own_variants, design=design)  # the one record of this run
+        if compare or drive.rec.design == "discrete":
+            build = _with_comparison(build)
+    design = build.design
+    if design.failures:
+        import dataclasses
+
+        from recgen.advise import advise
+
+        progress.total += 1  # a stage only a failing design has
+        with progress.stage("try the fixes of each failure on the drive file"):
+            design = dataclasses.replace(design, failures=advise(drive, design.failures))
+    return build, design
+
+
+def _simulation_stage(build, drive, progress: Progress):
+    """The default scenarios' simulation; each failure carries its fixes as data, tried on
+    the drive file."""
+    with progress.stage("time simulation (default scenarios)"):
+        from recgen.simulate.verdict import simulate_for_build  # rule: recgen.simulate.verdict
+
+        simulation = simulate_for_build(build)
+    if simulation.failures:
+        from recgen.advise import advise
+        from recgen.simulate.verdict import run_figure
+
+        progress.total += 1
+        with progress.stage("try the fixes of each simulation failure on the drive file"):
+            tried = advise(drive, simulation.failures, figures={"simulation": run_figure})
+            simulation.failures = list(tried)
+    return simulation
+
+
+def _sweep_stage(build, drive, progress: Progress) -> dict[str, str]:
+    """The in-build Monte Carlo sweep's files ([sweep] build_draws; none without it)."""
+    sweep_files: dict[str, str] = {}
+    sweep = drive.sweep
+    if sweep is not None and sweep.build_draws > 0:  # [sweep] build_draws
+        progress.total += 1
+        with progress.stage(f"Monte Carlo sweep ({sweep.build_draws} draws)"):
+            from recgen.sweep.in_build import build_sweep
+
+            sweep_files = build_sweep(build, sweep)
+    return sweep_files
+
+
+def _add_outputs(
+    files: dict[str, str],
+    build,
+    design,
+    variant_files: dict[str, dict[str, str]],
+    cmsis_files: dict[str, dict[str, str]],
+    report: dict | None,
+    reason: str,
+) -> None:
+    """Add the generated C (per variant folder), the FMUs, design.json and verify.json."""
+    from recgen.verify.report import to_json
+
+    for v, vf in (variant_files | cmsis_files).items():
+        for name, text in vf.items():
+            files[f"{v}/{name}"] = text
+    from recgen.fmu import build_fmus  # fmu/fmi2/, fmu/fmi3/: source FMUs (docs/fmu.md)
+    from recgen.simulate.fmu import DRIVE_VARIANT, drive_fmus
+
+    files.update(build_fmus(variant_files))
+    files.update(drive_fmus(build, variant_files.get(DRIVE_VARIANT, {})))
+    files["design.json"] = design.to_json()
+    files["verify.json"] = to_json(report if report is not None else {"reason": reason})
