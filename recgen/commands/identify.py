@@ -156,14 +156,13 @@ def _check_loads(text: str) -> None:
 def run(args: argparse.Namespace) -> int:
     """Identify, write the three files, print the report, build on request."""
     from recgen import __version__
-    from recgen.atomic import check_file_target, write_file
+    from recgen.atomic import write_file
     from recgen.commands.common import load_drive
     from recgen.identify.adequacy import judge
     from recgen.identify.fit import identify
-    from recgen.identify.frf import estimate_frf
     from recgen.identify.plots import identification_svg
     from recgen.identify.report import drive_name_for, drive_toml, frf_csv, report_dict
-    from recgen.identify.traces import read_trace, torque_hold
+    from recgen.identify.traces import read_trace
 
     trace_path = Path(args.trace)
     closed = None
@@ -176,38 +175,14 @@ def run(args: argparse.Namespace) -> int:
     if closed is not None:
         bases = {"torque_base": closed.torque_base, "speed_base": closed.speed_base}
     columns = {"time": args.time, "input": args.input, "torque": args.torque, "speed": args.speed}
-    out = Path(args.output) if args.output else trace_path.with_suffix(".toml")
-    if out.suffix != ".toml":
-        raise InputError(f"-o {out}: give a drive file name ending in .toml")
-    json_path = out.with_name(out.stem + ".identify.json")
-    svg_path = out.with_name(out.stem + ".identify.svg")
-    csv_path = out.with_name(out.stem + ".identify.csv")
-    targets = (
-        (out, _TOML_MARK),
-        (json_path, '"frf_method"'),
-        (svg_path, 'aria-label="identify"'),
-        (csv_path, _CSV_MARKS),
-    )
-    for path, mark in targets:
-        check_file_target(path, _owned(mark))
+    out, json_path, svg_path, csv_path = _output_paths(args.output, trace_path)
     from recgen.progress import Progress
 
     # one stage line, for the fit (the slow part); a trace the reader or the FRF refuses
     # ends in its one error line, as every bad input does
     progress = Progress(total=1, command="identify", quiet=getattr(args, "quiet", False))
     trace = read_trace(trace_path, columns, bases, args.output_kind, _sample_time(args.sample_time))
-    try:
-        frf = estimate_frf(trace, closed)
-    except InputError:
-        hold = torque_hold(trace)
-        if hold is None:
-            raise
-        # the drive resampled the PRBS at its own rate: no period repeats in the log
-        raise DesignError(
-            f"{trace_path}: {hold.sentence()}; log in step with the drive's task that sets "
-            f"the torque reference (about {hold.rate_hz:.4g} Hz) and inject the PRBS in that "
-            "task (docs/identify.md)"
-        ) from None
+    frf = _estimate(trace, closed, trace_path)
     with progress.stage("fit the drive model and judge it"):
         ident = identify(frf, trace)
         verdict = judge(ident, trace)
@@ -247,6 +222,53 @@ def run(args: argparse.Namespace) -> int:
         )
     if not args.build:
         return EXIT_OK
+    return _build_identified(args, out)
+
+
+def _output_paths(output: str | None, trace_path: Path) -> tuple[Path, Path, Path, Path]:
+    """The drive file, JSON report, plot and FRF table, each checked to be ours to replace
+    before any work (a file recgen did not write is never overwritten)."""
+    from recgen.atomic import check_file_target
+
+    out = Path(output) if output else trace_path.with_suffix(".toml")
+    if out.suffix != ".toml":
+        raise InputError(f"-o {out}: give a drive file name ending in .toml")
+    json_path = out.with_name(out.stem + ".identify.json")
+    svg_path = out.with_name(out.stem + ".identify.svg")
+    csv_path = out.with_name(out.stem + ".identify.csv")
+    targets = (
+        (out, _TOML_MARK),
+        (json_path, '"frf_method"'),
+        (svg_path, 'aria-label="identify"'),
+        (csv_path, _CSV_MARKS),
+    )
+    for path, mark in targets:
+        check_file_target(path, _owned(mark))
+    return out, json_path, svg_path, csv_path
+
+
+def _estimate(trace, closed, trace_path: Path):
+    """The trace's FRF; a trace no period repeats in because the drive held the reference
+    out of step with the log is refused with what to change in the test."""
+    from recgen.identify.frf import estimate_frf
+    from recgen.identify.traces import torque_hold
+
+    try:
+        return estimate_frf(trace, closed)
+    except InputError:
+        hold = torque_hold(trace)
+        if hold is None:
+            raise
+        # the drive resampled the PRBS at its own rate: no period repeats in the log
+        raise DesignError(
+            f"{trace_path}: {hold.sentence()}; log in step with the drive's task that sets "
+            f"the torque reference (about {hold.rate_hz:.4g} Hz) and inject the PRBS in that "
+            "task (docs/identify.md)"
+        ) from None
+
+
+def _build_identified(args: argparse.Namespace, out: Path) -> int:
+    """``--build``: recgen build of the drive file just written (stdout kept for --json)."""
     from recgen.commands import build
 
     stream = sys.stderr if args.json else sys.stdout
