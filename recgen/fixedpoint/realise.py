@@ -109,43 +109,11 @@ def implement(
         # (one coefficient and one product rounding fewer; the output stage multiplies by 1)
         rows[-1, :3] *= g_out * ofs
         g_out = 1.0
-    sections = []
     if fixed:
-        shifts = []
-        for row in rows:
-            k, sh = fit_numerator(row)
-            row[:3] *= k  # the section's gain, moved into the output stage
-            g_out /= k
-            shifts.append(sh)
-        sg = choose_shift(np.array([g_out]))
-        words, gw = _fixed_words(rows, g_out, shifts, sg)
-        for row, w, s in zip(rows, words, shifts, strict=True):
-            b, a = row[:3], row[4:]
-            scale = 2.0 ** (31 - s)
-            bw = tuple(int(v) for v in w[:3])
-            aw = tuple(int(v) for v in w[3:])
-            if scale + sum(aw) == 0:
-                raise _pole_at_one(cascade, variant, len(sections))
-            dc = sum(bw) / (scale + sum(aw))  # DC gain of the stored section
-            sections.append(SectionImpl(bw, aw, s, dc, tuple(map(float, b)), tuple(map(float, a))))
+        sections, g_out, sg, gw = _fixed_sections(cascade, variant, rows, g_out)
     else:
-        t = np.float32 if variant == "f32" else np.float64
-        stored = _float32_words(rows) if variant == "f32" else [np.r_[r[:3], r[4:]] for r in rows]
-        for row, w in zip(rows, stored, strict=True):
-            b, a = row[:3], row[4:]
-            bw = tuple(float(v) for v in w[:3])
-            aw = tuple(float(v) for v in w[3:])
-            dc = float(t(_float_dc_gain(np.array(bw), np.array(aw))))  # of the stored words
-            sections.append(SectionImpl(bw, aw, 0, dc, tuple(map(float, b)), tuple(map(float, a))))
-        sg = 0
-        gw = float(np.float32(g_out)) if variant == "f32" else float(g_out)
-    if clamp is None:
-        clamp_word = None
-    elif fixed:
-        bits = _WORD_BITS[variant]
-        clamp_word = int(min(2 ** (bits - 1) - 1, math.floor(clamp / ofs * 2 ** (bits - 1))))
-    else:
-        clamp_word = float(np.float32(clamp)) if variant == "f32" else float(clamp)
+        sections, sg, gw = _float_sections(variant, rows, g_out)
+    clamp_word = _clamp_word(clamp, variant, ofs)
     impl = Implementation(
         role=cascade.role,
         variant=variant,
@@ -165,6 +133,60 @@ def implement(
         impl = _with_feedback(impl)
     check_quantised(impl)
     return impl
+
+
+def _fixed_sections(
+    cascade: SosCascade, variant: str, rows: np.ndarray, g_out: float
+) -> tuple[list[SectionImpl], float, int, int]:
+    """(sections, output gain, its shift, its word): each numerator fitted to its word, the
+    section's gain moved into the output stage; a pole stored at z = 1 is refused."""
+    sections = []
+    shifts = []
+    for row in rows:
+        k, sh = fit_numerator(row)
+        row[:3] *= k  # the section's gain, moved into the output stage
+        g_out /= k
+        shifts.append(sh)
+    sg = choose_shift(np.array([g_out]))
+    words, gw = _fixed_words(rows, g_out, shifts, sg)
+    for row, w, s in zip(rows, words, shifts, strict=True):
+        b, a = row[:3], row[4:]
+        scale = 2.0 ** (31 - s)
+        bw = tuple(int(v) for v in w[:3])
+        aw = tuple(int(v) for v in w[3:])
+        if scale + sum(aw) == 0:
+            raise _pole_at_one(cascade, variant, len(sections))
+        dc = sum(bw) / (scale + sum(aw))  # DC gain of the stored section
+        sections.append(SectionImpl(bw, aw, s, dc, tuple(map(float, b)), tuple(map(float, a))))
+    return sections, g_out, sg, gw
+
+
+def _float_sections(
+    variant: str, rows: np.ndarray, g_out: float
+) -> tuple[list[SectionImpl], int, float]:
+    """(sections, output shift 0, output gain word) of a float variant, in its own type."""
+    sections = []
+    t = np.float32 if variant == "f32" else np.float64
+    stored = _float32_words(rows) if variant == "f32" else [np.r_[r[:3], r[4:]] for r in rows]
+    for row, w in zip(rows, stored, strict=True):
+        b, a = row[:3], row[4:]
+        bw = tuple(float(v) for v in w[:3])
+        aw = tuple(float(v) for v in w[3:])
+        dc = float(t(_float_dc_gain(np.array(bw), np.array(aw))))  # of the stored words
+        sections.append(SectionImpl(bw, aw, 0, dc, tuple(map(float, b)), tuple(map(float, a))))
+    sg = 0
+    gw = float(np.float32(g_out)) if variant == "f32" else float(g_out)
+    return sections, sg, gw
+
+
+def _clamp_word(clamp: float | None, variant: str, ofs: float) -> int | float | None:
+    """The output limit as the variant stores it (a fixed word never beyond full scale)."""
+    if clamp is None:
+        return None
+    if variant in _WORD_BITS:
+        bits = _WORD_BITS[variant]
+        return int(min(2 ** (bits - 1) - 1, math.floor(clamp / ofs * 2 ** (bits - 1))))
+    return float(np.float32(clamp)) if variant == "f32" else float(clamp)
 
 
 def _pole_radius(a1: float, a2: float) -> float:
