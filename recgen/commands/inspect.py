@@ -135,10 +135,14 @@ def _written(drive: Drive, *keys: str) -> str:
 
 def _parameters(drive: Drive) -> list[str]:
     """Per-unit parameters beside the text they came from."""
-    m = drive.mechanics
-    tr = drive.torque_regulator
-    sr = drive.speed_regulator
     mech = "equivalent two-inertia" if drive.multimass is not None else "two-inertia"
+    rows = _base_rows(drive) + _mechanics_rows(drive) + _regulator_rows(drive)
+    out = [f"Per-unit parameters ({mech} mechanics, motor side)"]
+    return out + _table(("quantity", "per unit", "unit", "as written"), rows)
+
+
+def _base_rows(drive: Drive) -> list[tuple[str, ...]]:
+    """The bases and pole pairs, when the drive file gives them (physical units)."""
     rows: list[tuple[str, ...]] = []
     if drive.torque_base is not None:
         rows.append(
@@ -155,7 +159,13 @@ def _parameters(drive: Drive) -> list[str]:
         )
     if drive.pole_pairs is not None:
         rows.append(("pole pairs", str(drive.pole_pairs), "", _written(drive, "drive.pole_pairs")))
-    rows += [
+    return rows
+
+
+def _mechanics_rows(drive: Drive) -> list[tuple[str, ...]]:
+    """The two-inertia model's inertias, stiffness and damping."""
+    m = drive.mechanics
+    return [
         (
             "motor inertia J1",
             _num(m.motor_inertia),
@@ -181,6 +191,14 @@ def _parameters(drive: Drive) -> list[str]:
             "pu/(rad/s)",
             _written(drive, "mechanics.damping", "mechanics.damping_pu", "mechanics.damping_ratio"),
         ),
+    ]
+
+
+def _regulator_rows(drive: Drive) -> list[tuple[str, ...]]:
+    """The torque regulator and delay, then the speed regulator and its sample time."""
+    tr = drive.torque_regulator
+    sr = drive.speed_regulator
+    rows: list[tuple[str, ...]] = [
         (
             "torque lag Tr" if tr.order == 1 else "torque regulator wr (order 2)",
             _num(tr.bandwidth),
@@ -235,8 +253,7 @@ def _parameters(drive: Drive) -> list[str]:
             or drive.speed_sample_time_source,
         )
     )
-    out = [f"Per-unit parameters ({mech} mechanics, motor side)"]
-    return out + _table(("quantity", "per unit", "unit", "as written"), rows)
+    return rows
 
 
 def _statistics(drive: Drive, st: DriveStatistics) -> list[str]:
