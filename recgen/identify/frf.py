@@ -230,24 +230,7 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
         method, reference = "indirect", trace.input
     else:
         method, reference = "open-loop", trace.input
-    n = trace.time.size
-    period = find_period(reference)
-    if period is not None:
-        count = n // period
-        if count < MIN_AVERAGES + 1:
-            raise InputError(_too_few_periods(trace.source, n, period, dt, reference))
-        nperseg, step, skip, window = period, period, n - (count - 1) * period, "boxcar"
-    else:
-        nperseg = int(2 ** np.ceil(np.log2(1.0 / (LOWEST_FREQUENCY_HZ * dt))))
-        if n < 2.5 * nperseg and _two_level(reference):
-            raise InputError(_too_few_periods(trace.source, n, None, dt, reference))
-        if n < 2.5 * nperseg:
-            raise InputError(
-                f"{trace.source}: {n * dt:.4g} s of data is too short for "
-                f"{LOWEST_FREQUENCY_HZ} Hz resolution without a periodic excitation; record "
-                f"at least {2.5 * nperseg * dt:.4g} s or inject a periodic PRBS (recgen prbs)"
-            )
-        step, skip, window = nperseg // 2, 0, "hann"
+    period, nperseg, step, skip, window = _segmentation(trace, reference)
     # scipy.signal.get_window's periodic Hann, without importing scipy.signal (slow to load)
     win = np.ones(nperseg) if window == "boxcar" else np.hanning(nperseg + 1)[:-1]
     kind = getattr(trace, "output_kind", "speed")
@@ -272,25 +255,7 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
         spec["r"] = spec["u"] + regulator_response(closed_loop, w) * spec["w"]
     r = spec.get("r", spec["u"])
     s_rr = np.mean(np.abs(r) ** 2, axis=0)
-    s_ur = np.mean(spec["u"] * r.conj(), axis=0)
-    result = {}
-    noise = {}
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u_share = spec["u"] * r.conj() / s_ur
-    for ch, key in (("torque", "t"), ("speed", "w")):
-        y = spec[key]
-        s_yr = np.mean(y * r.conj(), axis=0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            noise[ch] = _log_noise(y * r.conj() / s_yr - u_share, s_yr / s_ur)
-        s_yy = np.mean(np.abs(y) ** 2, axis=0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            g = s_yr / s_ur
-            coh = np.abs(s_yr) ** 2 / (s_yy * s_rr)
-            if method != "open-loop":  # the ratio of two FRFs: both errors count
-                coh_u = np.abs(s_ur) ** 2 / (np.mean(np.abs(spec["u"]) ** 2, axis=0) * s_rr)
-                coh = coh * coh_u
-        coh = np.clip(np.nan_to_num(coh), 0.0, 1.0)
-        result[ch] = (g, coh, _rel_error(coh, averages))
+    result, noise = _channels(spec, r, s_rr, method, averages)
     if trace.torque is None:  # no shaft torque sensor: nothing of that channel to fit
         nan = np.full(w.size, np.nan, dtype=complex)
         result["torque"] = (nan, np.zeros(w.size), np.full(w.size, np.inf))
@@ -318,6 +283,56 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
         noise_speed=noise["speed"],
         has_torque=trace.torque is not None,
     )
+
+
+def _segmentation(trace: Trace, reference: np.ndarray) -> tuple[int | None, int, int, int, str]:
+    """(period, segment length, step, samples skipped, window): whole periods of a periodic
+    reference (boxcar, no leakage), else half-overlapping Hann segments; too short refused."""
+    dt = trace.sample_time
+    n = trace.time.size
+    period = find_period(reference)
+    if period is not None:
+        count = n // period
+        if count < MIN_AVERAGES + 1:
+            raise InputError(_too_few_periods(trace.source, n, period, dt, reference))
+        return period, period, period, n - (count - 1) * period, "boxcar"
+    nperseg = int(2 ** np.ceil(np.log2(1.0 / (LOWEST_FREQUENCY_HZ * dt))))
+    if n < 2.5 * nperseg and _two_level(reference):
+        raise InputError(_too_few_periods(trace.source, n, None, dt, reference))
+    if n < 2.5 * nperseg:
+        raise InputError(
+            f"{trace.source}: {n * dt:.4g} s of data is too short for "
+            f"{LOWEST_FREQUENCY_HZ} Hz resolution without a periodic excitation; record "
+            f"at least {2.5 * nperseg * dt:.4g} s or inject a periodic PRBS (recgen prbs)"
+        )
+    return period, nperseg, nperseg // 2, 0, "hann"
+
+
+def _channels(
+    spec: dict[str, np.ndarray], r: np.ndarray, s_rr: np.ndarray, method: str, averages: int
+) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], dict[str, np.ndarray]]:
+    """Per channel (torque, speed): (FRF, coherence, relative error) and the log noise,
+    each against the reference ``r``."""
+    s_ur = np.mean(spec["u"] * r.conj(), axis=0)
+    result = {}
+    noise = {}
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u_share = spec["u"] * r.conj() / s_ur
+    for ch, key in (("torque", "t"), ("speed", "w")):
+        y = spec[key]
+        s_yr = np.mean(y * r.conj(), axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            noise[ch] = _log_noise(y * r.conj() / s_yr - u_share, s_yr / s_ur)
+        s_yy = np.mean(np.abs(y) ** 2, axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g = s_yr / s_ur
+            coh = np.abs(s_yr) ** 2 / (s_yy * s_rr)
+            if method != "open-loop":  # the ratio of two FRFs: both errors count
+                coh_u = np.abs(s_ur) ** 2 / (np.mean(np.abs(spec["u"]) ** 2, axis=0) * s_rr)
+                coh = coh * coh_u
+        coh = np.clip(np.nan_to_num(coh), 0.0, 1.0)
+        result[ch] = (g, coh, _rel_error(coh, averages))
+    return result, noise
 
 
 def _without_ramp(x: np.ndarray, period: int | None, dt: float) -> np.ndarray:
