@@ -40,7 +40,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from recgen.identify.fit import Identification
+from recgen.identify.fit import Fit, Identification
+from recgen.identify.frf import Frf
 from recgen.identify.traces import prbs_amplitude, torque_hold
 
 __all__ = [
@@ -287,26 +288,77 @@ def judge(ident: Identification, trace) -> Adequacy:
     rel = {}
     for name in STDERR_LIMIT:
         rel[name] = float(e[name] if name in _ABSOLUTE else e[name] / abs(v[name]))
-    reasons: list[str] = []
-    kinds: set[str] = set()
-    factor = 1.0
+    found = _Findings()
     hold = torque_hold(trace)
     if hold is not None:
-        reasons.append(hold.sentence())
-        kinds.add("log")
-    drive_only: list[str] = []
-    unsupported: list[str] = []
+        found.reasons.append(hold.sentence())
+        found.kinds.add("log")
     notes = list(ident.notes)
+    _bound_reasons(fit, found, notes)
+    factor = _stderr_reasons(fit, rel, found)
+    _window_reason(ident.frf, v, found)
+    chi2 = fit.reduced_chi2
+    if chi2 > CHI2_DOF_LIMIT:
+        found.reasons.append(
+            f"the model misses the data by {_fmt(math.sqrt(chi2))} times their noise "
+            f"(chi-square per degree of freedom {_fmt(chi2)}, at most {_fmt(CHI2_DOF_LIMIT)})"
+        )
+        found.kinds.add("model")
+    white = _whiteness(ident)
+    if white < WHITENESS_P_LIMIT and chi2 > 1.0:
+        found.reasons.append(
+            f"the residuals follow a pattern across frequency (Ljung-Box p = {white:.2g}, "
+            f"at least {WHITENESS_P_LIMIT:g})"
+        )
+        found.kinds.add("model")
+    max_corr, pair = _correlation_reason(fit, found)
+    return Adequacy(
+        chi2_dof=float(chi2),
+        whiteness_p_value=float(white),
+        relative_stderr=rel,
+        max_abs_correlation=max_corr,
+        correlated=pair,
+        reasons=tuple(found.reasons),
+        advice=_advice(ident, trace, factor, found.kinds),
+        worst_rad_s=_worst(ident),
+        notes=tuple(notes),
+        drive_only=tuple(found.drive_only),
+        unsupported=tuple(dict.fromkeys(found.unsupported)),
+    )
+
+
+@dataclass
+class _Findings:
+    """What :func:`judge` found so far: the reasons, their kinds (for the advice), the
+    values they leave unsupported, and the reasons about the drive's own values."""
+
+    reasons: list[str] = field(default_factory=list)
+    kinds: set[str] = field(default_factory=set)
+    unsupported: list[str] = field(default_factory=list)
+    drive_only: list[str] = field(default_factory=list)
+
+
+def _bound_reasons(fit: Fit, found: _Findings, notes: list[str]) -> None:
+    """A value at its search bound is unsupported, but for an undamped shaft's damping:
+    there the floor is the answer, kept as a note."""
+    v = fit.values
     for name in fit.at_bound:
         if name.startswith("damping_ratio") and v[name] < 1e-4:
             # an undamped shaft: the floor is the answer ("below 1e-5"), not a failure
             notes.append(f"the {_label(name)} is below {_fmt(v[name])} (undamped, as measured)")
             continue
-        reasons.append(f"the {_label(name)} ran to its search bound ({_fmt(v[name])})")
-        kinds.add("bound")
-        unsupported.append(name)
+        found.reasons.append(f"the {_label(name)} ran to its search bound ({_fmt(v[name])})")
+        found.kinds.add("bound")
+        found.unsupported.append(name)
         if name in _DRIVE_VALUES:
-            drive_only.append(reasons[-1])
+            found.drive_only.append(found.reasons[-1])
+
+
+def _stderr_reasons(fit: Fit, rel: dict[str, float], found: _Findings) -> float:
+    """Each value whose standard error is over its limit; returns how much more data would
+    bring the worst within it (the advice's factor, 1 when none is over)."""
+    v, e = fit.values, fit.stderr
+    factor = 1.0
     for name, limit in STDERR_LIMIT.items():
         if name in fit.at_bound:
             continue
@@ -314,44 +366,39 @@ def judge(ident: Identification, trace) -> Adequacy:
             limit = max(limit, DAMPING_STDERR_FLOOR / max(abs(v[name]), 1e-12))
         if not math.isfinite(rel[name]) or rel[name] > limit:
             if name in _ABSOLUTE:
-                reasons.append(
+                found.reasons.append(
                     f"the {_LABEL[name]} is {_fmt(v[name] * 1e3)} +/- {_fmt(e[name] * 1e3)} ms "
                     f"(at most +/- {_fmt(limit * 1e3)} ms)"
                 )
             else:
-                reasons.append(
+                found.reasons.append(
                     f"the {_LABEL[name]} is {_fmt(v[name])} +/- {_fmt(100 * rel[name])} % "
                     f"(at most +/- {_fmt(100 * limit)} %)"
                 )
-            kinds.add("noise")
-            unsupported.append(name)
+            found.kinds.add("noise")
+            found.unsupported.append(name)
             factor = max(factor, rel[name] / limit if math.isfinite(rel[name]) else 10.0)
             if name in _DRIVE_VALUES:
-                drive_only.append(reasons[-1])
-    frf = ident.frf
+                found.drive_only.append(found.reasons[-1])
+    return factor
+
+
+def _window_reason(frf: Frf, v: dict[str, float], found: _Findings) -> None:
+    """A Hann-windowed estimate too coarse for the resonance's width biases its damping."""
     spacing = float(frf.w[1] - frf.w[0]) if frf.w.size > 1 else float(frf.w[0])
     width = 2.0 * v["damping_ratio"] * v["resonance"]  # half-power bandwidth, rad/s
     if frf.window == "hann" and width < WELCH_PEAK_BINS * spacing:
-        reasons.append(
+        found.reasons.append(
             f"the resonance is {width / spacing:.2g} bins of {_fmt(spacing / (2 * np.pi))} Hz "
             f"wide (at least {WELCH_PEAK_BINS} are needed): the Welch (Hann) estimate widens "
             "so sharp a peak and biases its damping beyond the error bars; inject a periodic "
             "PRBS (recgen prbs), whose periods need no window"
         )
-    chi2 = fit.reduced_chi2
-    if chi2 > CHI2_DOF_LIMIT:
-        reasons.append(
-            f"the model misses the data by {_fmt(math.sqrt(chi2))} times their noise "
-            f"(chi-square per degree of freedom {_fmt(chi2)}, at most {_fmt(CHI2_DOF_LIMIT)})"
-        )
-        kinds.add("model")
-    white = _whiteness(ident)
-    if white < WHITENESS_P_LIMIT and chi2 > 1.0:
-        reasons.append(
-            f"the residuals follow a pattern across frequency (Ljung-Box p = {white:.2g}, "
-            f"at least {WHITENESS_P_LIMIT:g})"
-        )
-        kinds.add("model")
+
+
+def _correlation_reason(fit: Fit, found: _Findings) -> tuple[float, tuple[str, str]]:
+    """The most correlated pair of values and its correlation; two main values that far
+    alike cannot be told apart."""
     corr = np.abs(fit.correlation - np.diag(np.diag(fit.correlation)))
     if corr.size:
         i, j = np.unravel_index(int(np.argmax(corr)), corr.shape)
@@ -360,24 +407,12 @@ def judge(ident: Identification, trace) -> Adequacy:
         max_corr, pair = 0.0, ("", "")
     main = set(STDERR_LIMIT)
     if max_corr > CORRELATION_LIMIT and (pair[0] in main and pair[1] in main):
-        reasons.append(
+        found.reasons.append(
             f"the {_LABEL[pair[0]]} and the {_LABEL[pair[1]]} cannot be told apart "
             f"(correlation {max_corr:.4f})"
         )
-        kinds.add("noise")
-        unsupported.extend(pair)
+        found.kinds.add("noise")
+        found.unsupported.extend(pair)
         if pair[0] in _DRIVE_VALUES and pair[1] in _DRIVE_VALUES:
-            drive_only.append(reasons[-1])
-    return Adequacy(
-        chi2_dof=float(chi2),
-        whiteness_p_value=float(white),
-        relative_stderr=rel,
-        max_abs_correlation=max_corr,
-        correlated=pair,
-        reasons=tuple(reasons),
-        advice=_advice(ident, trace, factor, kinds),
-        worst_rad_s=_worst(ident),
-        notes=tuple(notes),
-        drive_only=tuple(drive_only),
-        unsupported=tuple(dict.fromkeys(unsupported)),
-    )
+            found.drive_only.append(found.reasons[-1])
+    return max_corr, pair
