@@ -79,23 +79,7 @@ def candidate_fixes(drive: Drive, failure: Failure) -> list[Fix]:
     rec, notch = drive.rec, drive.notch
     out: list[Fix] = []
     if failure.kind == "nyquist":
-        if comp == "rec":
-            out.append(Fix("rec.sample_time", "lower", _ms(0.5 * rec.sample_time), "faster REC"))
-            if rec.ltr_q is not None:
-                out.append(Fix("rec.ltr_q", "lower", _sig(0.5 * rec.ltr_q), "slower estimator"))
-            out.append(
-                Fix(
-                    "rec.target_damping",
-                    "lower",
-                    _sig(max(0.05, rec.target_damping - 0.05)),
-                    "a slower REC",
-                )
-            )
-        else:
-            out.append(
-                Fix("notch.sample_time", "lower", _ms(0.5 * notch.sample_time), "faster notch")
-            )
-        return out
+        return _nyquist_fixes(drive, comp)
     if failure.kind == "simulation":
         # the sensor fixes the failure carries (recgen.design.sensors), then the sentence's
         # own: less REC authority, slower speed loops
@@ -108,70 +92,106 @@ def candidate_fixes(drive: Drive, failure: Failure) -> list[Fix]:
     if failure.kind not in ("loop", "sampled", "chart"):
         return out
     if comp == "rec":
-        out.append(
-            Fix("rec.output_gain", "lower", _sig(0.8 * rec.output_gain), "less REC authority")
-        )
-        if rec.target_damping <= 0.85:
-            out.append(
-                Fix(
-                    "rec.target_damping",
-                    "raise",
-                    _sig(rec.target_damping + 0.05),
-                    "more damping designed in",
-                )
-            )
-        if rec.ltr_q is not None:
-            out.append(Fix("rec.ltr_q", "lower", _sig(0.5 * rec.ltr_q), "another LTR weight"))
-            out.append(Fix("rec.ltr_q", "raise", _sig(2.0 * rec.ltr_q), "another LTR weight"))
-        out += _design_delay_raise(drive)
-        if failure.kind == "sampled" and getattr(rec, "design", "continuous") == "continuous":
-            out.append(
-                Fix(
-                    "rec.design",
-                    "set",
-                    "discrete",
-                    "design on the sampled plant the drive runs (exact hold and delay)",
-                )
-            )
-        if failure.kind == "sampled":
-            out.append(
-                Fix(
-                    "rec.sample_time",
-                    "lower",
-                    _ms(0.5 * rec.sample_time),
-                    "less hold latency in the REC",
-                )
-            )
+        out += _rec_loop_fixes(drive, failure)
     elif comp == "notch" and notch.kind == "notch":
-        w0 = drive.mechanics.resonance
-        if notch.frequency > 0.95 * w0:
-            out.append(
-                Fix(
-                    "notch.frequency",
-                    "lower",
-                    _rad_s(0.95 * notch.frequency),
-                    "under-estimate the resonance",
-                )
-            )
-        else:
-            out.append(
-                Fix(
-                    "notch.frequency",
-                    "raise",
-                    _rad_s(min(0.975 * w0, 1.1 * notch.frequency)),
-                    f"closer under the resonance ({w0:.4g} rad/s)",
-                )
-            )
-        if notch.denominator_damping <= 0.85:
-            out.append(
-                Fix(
-                    "notch.denominator_damping",
-                    "raise",
-                    _sig(notch.denominator_damping + 0.1),
-                    "a wider notch",
-                )
-            )
+        out += _notch_loop_fixes(drive)
     out += _speed_rates_lower(drive, "slower speed loops")
+    return out
+
+
+def _nyquist_fixes(drive: Drive, comp: str | None) -> list[Fix]:
+    """A filter too slow for its own resonance: sample faster (the REC: or slow it down)."""
+    rec, notch = drive.rec, drive.notch
+    out: list[Fix] = []
+    if comp == "rec":
+        out.append(Fix("rec.sample_time", "lower", _ms(0.5 * rec.sample_time), "faster REC"))
+        if rec.ltr_q is not None:
+            out.append(Fix("rec.ltr_q", "lower", _sig(0.5 * rec.ltr_q), "slower estimator"))
+        out.append(
+            Fix(
+                "rec.target_damping",
+                "lower",
+                _sig(max(0.05, rec.target_damping - 0.05)),
+                "a slower REC",
+            )
+        )
+    else:
+        out.append(Fix("notch.sample_time", "lower", _ms(0.5 * notch.sample_time), "faster notch"))
+    return out
+
+
+def _rec_loop_fixes(drive: Drive, failure: Failure) -> list[Fix]:
+    """The REC's loop fails: less authority, more damping, another LTR weight, less delay
+    designed for, and for the sampled loop the sampled design or a faster REC."""
+    rec = drive.rec
+    out: list[Fix] = []
+    out.append(Fix("rec.output_gain", "lower", _sig(0.8 * rec.output_gain), "less REC authority"))
+    if rec.target_damping <= 0.85:
+        out.append(
+            Fix(
+                "rec.target_damping",
+                "raise",
+                _sig(rec.target_damping + 0.05),
+                "more damping designed in",
+            )
+        )
+    if rec.ltr_q is not None:
+        out.append(Fix("rec.ltr_q", "lower", _sig(0.5 * rec.ltr_q), "another LTR weight"))
+        out.append(Fix("rec.ltr_q", "raise", _sig(2.0 * rec.ltr_q), "another LTR weight"))
+    out += _design_delay_raise(drive)
+    if failure.kind == "sampled" and getattr(rec, "design", "continuous") == "continuous":
+        out.append(
+            Fix(
+                "rec.design",
+                "set",
+                "discrete",
+                "design on the sampled plant the drive runs (exact hold and delay)",
+            )
+        )
+    if failure.kind == "sampled":
+        out.append(
+            Fix(
+                "rec.sample_time",
+                "lower",
+                _ms(0.5 * rec.sample_time),
+                "less hold latency in the REC",
+            )
+        )
+    return out
+
+
+def _notch_loop_fixes(drive: Drive) -> list[Fix]:
+    """The notch's loop fails: move it under the resonance, or widen it."""
+    notch = drive.notch
+    out: list[Fix] = []
+    w0 = drive.mechanics.resonance
+    if notch.frequency > 0.95 * w0:
+        out.append(
+            Fix(
+                "notch.frequency",
+                "lower",
+                _rad_s(0.95 * notch.frequency),
+                "under-estimate the resonance",
+            )
+        )
+    else:
+        out.append(
+            Fix(
+                "notch.frequency",
+                "raise",
+                _rad_s(min(0.975 * w0, 1.1 * notch.frequency)),
+                f"closer under the resonance ({w0:.4g} rad/s)",
+            )
+        )
+    if notch.denominator_damping <= 0.85:
+        out.append(
+            Fix(
+                "notch.denominator_damping",
+                "raise",
+                _sig(notch.denominator_damping + 0.1),
+                "a wider notch",
+            )
+        )
     return out
 
 
