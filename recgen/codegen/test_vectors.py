@@ -181,50 +181,17 @@ def render_test_program(
     _check_variant(variant)
     if not filters:
         raise InputError("golden vectors: no filters given; pass at least one GoldenFilter")
-    fixed = variant in _LIMITS
     seen: set[str] = set()
     rendered = []
     max_n = 1
     samples = []
     for f in filters:
-        if not _IDENT.match(f.prefix):
-            raise InputError(f"golden vectors: filter prefix {f.prefix!r} is not a C identifier")
-        if f.prefix in seen:
-            raise InputError(f"golden vectors: filter {f.prefix!r} given twice")
+        _check_filter(f, variant, seen)
         seen.add(f.prefix)
-        if not f.cases:
-            raise InputError(f"golden vectors for {f.prefix}: no stimulus cases")
-        if fixed and f.tolerance != 0.0:
-            raise InputError(
-                f"golden vectors for {f.prefix}: variant {variant} is fixed point and is "
-                f"compared bit for bit; tolerance must be 0, not {f.tolerance}"
-            )
-        if not (math.isfinite(f.tolerance) and f.tolerance >= 0.0):
-            raise InputError(f"golden vectors for {f.prefix}: tolerance must be finite and >= 0")
-        cases = []
-        for c in f.cases:
-            if not _IDENT.match(c.stimulus):
-                raise InputError(
-                    f"golden vectors for {f.prefix}: stimulus name {c.stimulus!r} "
-                    f"is not a C identifier"
-                )
-            x, y = np.ravel(c.x), np.ravel(c.y)
-            if x.size == 0 or x.size != y.size:
-                raise InputError(
-                    f"golden vectors for {f.prefix}/{c.stimulus}: need equal, non-empty x "
-                    f"and y (got {x.size} and {y.size} samples)"
-                )
-            max_n = max(max_n, x.size)
-            samples.append(x.size)
-            cases.append(
-                {
-                    "stimulus": c.stimulus,
-                    "symbol": f"{f.prefix}_{c.stimulus}",
-                    "n": x.size,
-                    "x_lines": _lines(x, variant, f"{f.prefix}/{c.stimulus} input"),
-                    "y_lines": _lines(y, variant, f"{f.prefix}/{c.stimulus} output"),
-                }
-            )
+        cases = [_case(f, c, variant) for c in f.cases]
+        for case in cases:
+            max_n = max(max_n, case["n"])
+            samples.append(case["n"])
         rendered.append(
             {
                 "prefix": f.prefix,
@@ -233,17 +200,7 @@ def render_test_program(
                 "tolerance": _hex(float(f.tolerance)),
             }
         )
-    if fixed:
-        pass_rule = "every sample bit for bit (tolerance 0 LSB)"
-        unit = "LSB"
-    else:
-        tols = ", ".join(f"{f.prefix} {f.tolerance:.3g}" for f in filters)
-        rel = _FLOAT_REL_TOL[variant]
-        pass_rule = (
-            f"|C - reference| <= tolerance on every sample ({tols}; default "
-            f"2^{int(math.log2(rel))} of the largest reference output)"
-        )
-        unit = ""
+    pass_rule, unit = _pass_rule(variant, filters)
     text = (
         environment()
         .get_template(_TEMPLATE)
@@ -261,6 +218,58 @@ def render_test_program(
         )
     )
     return text.replace(" \n", "\n")
+
+
+def _check_filter(f: GoldenFilter, variant: str, seen: set[str]) -> None:
+    """Refuse a filter the C program could not hold: a bad or repeated prefix, no cases, a
+    tolerance on a bit-exact variant or a tolerance that is not a finite size."""
+    if not _IDENT.match(f.prefix):
+        raise InputError(f"golden vectors: filter prefix {f.prefix!r} is not a C identifier")
+    if f.prefix in seen:
+        raise InputError(f"golden vectors: filter {f.prefix!r} given twice")
+    if not f.cases:
+        raise InputError(f"golden vectors for {f.prefix}: no stimulus cases")
+    if variant in _LIMITS and f.tolerance != 0.0:
+        raise InputError(
+            f"golden vectors for {f.prefix}: variant {variant} is fixed point and is "
+            f"compared bit for bit; tolerance must be 0, not {f.tolerance}"
+        )
+    if not (math.isfinite(f.tolerance) and f.tolerance >= 0.0):
+        raise InputError(f"golden vectors for {f.prefix}: tolerance must be finite and >= 0")
+
+
+def _case(f: GoldenFilter, c: GoldenCase, variant: str) -> dict:
+    """The template's view of one stimulus case, its vectors as exact C literals."""
+    if not _IDENT.match(c.stimulus):
+        raise InputError(
+            f"golden vectors for {f.prefix}: stimulus name {c.stimulus!r} is not a C identifier"
+        )
+    x, y = np.ravel(c.x), np.ravel(c.y)
+    if x.size == 0 or x.size != y.size:
+        raise InputError(
+            f"golden vectors for {f.prefix}/{c.stimulus}: need equal, non-empty x "
+            f"and y (got {x.size} and {y.size} samples)"
+        )
+    return {
+        "stimulus": c.stimulus,
+        "symbol": f"{f.prefix}_{c.stimulus}",
+        "n": x.size,
+        "x_lines": _lines(x, variant, f"{f.prefix}/{c.stimulus} input"),
+        "y_lines": _lines(y, variant, f"{f.prefix}/{c.stimulus} output"),
+    }
+
+
+def _pass_rule(variant: str, filters: Sequence[GoldenFilter]) -> tuple[str, str]:
+    """The program's pass rule in words, and the unit of its errors."""
+    if variant in _LIMITS:
+        return "every sample bit for bit (tolerance 0 LSB)", "LSB"
+    tols = ", ".join(f"{f.prefix} {f.tolerance:.3g}" for f in filters)
+    rel = _FLOAT_REL_TOL[variant]
+    pass_rule = (
+        f"|C - reference| <= tolerance on every sample ({tols}; default "
+        f"2^{int(math.log2(rel))} of the largest reference output)"
+    )
+    return pass_rule, ""
 
 
 def _samples_note(counts: list[int]) -> str:
