@@ -351,13 +351,7 @@ def write_tree(
         swap.recover(target)  # a killed run's old tree back in place, its scratch removed
         tmp = Path(tempfile.mkdtemp(prefix=swap.scratch_prefix("tmp", target.name), dir=parent))
         os.chmod(tmp, 0o777 & ~_umask())
-        for name in sorted(files):
-            path = tmp / rels[name]
-            path.parent.mkdir(parents=True, exist_ok=True)
-            data = files[name]
-            if isinstance(data, str):
-                data = data.encode("utf-8")
-            path.write_bytes(data)
+        _write_files(tmp, files, rels)
         if check is not None:
             check(tmp)
         hold.enter_context(_signals_held())  # the swap and the old tree's removal run whole
@@ -375,17 +369,9 @@ def write_tree(
             if leftover is not None:
                 shutil.rmtree(leftover, ignore_errors=True)
         tmp = old = None
-    except PermissionError as exc:
-        _rollback(target, tmp, old, created)
-        raise InputError(
-            f"output directory {target} is not writable ({exc.strerror}): choose a writable -o DIR"
-        ) from None
     except OSError as exc:
         _rollback(target, tmp, old, created)
-        raise InputError(
-            f"cannot write output directory {target} ({exc.strerror or exc}): "
-            "choose a writable -o DIR"
-        ) from None
+        raise _write_error(target, exc) from None
     except BaseException:
         _rollback(target, tmp, old, created)
         raise
@@ -393,6 +379,28 @@ def write_tree(
         stack.close()
         hold.close()  # a deferred signal ends the run here: the new tree whole, no scratch
     return target
+
+
+def _write_files(tmp: Path, files: Mapping[str, str | bytes], rels: Mapping[str, Path]) -> None:
+    """Write every file into the scratch tree (sorted: the same order on every run)."""
+    for name in sorted(files):
+        path = tmp / rels[name]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        data = files[name]
+        if isinstance(data, str):
+            data = data.encode("utf-8")
+        path.write_bytes(data)
+
+
+def _write_error(target: Path, exc: OSError) -> InputError:
+    """The user's error for a write the file system refused (permission, full disk...)."""
+    if isinstance(exc, PermissionError):
+        return InputError(
+            f"output directory {target} is not writable ({exc.strerror}): choose a writable -o DIR"
+        )
+    return InputError(
+        f"cannot write output directory {target} ({exc.strerror or exc}): choose a writable -o DIR"
+    )
 
 
 @contextmanager
