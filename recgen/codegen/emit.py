@@ -219,12 +219,7 @@ def render_filter(
         {"literal": c_literal(v, impl.coeff_ctype), "comment": _comment(text)}
         for v, text in impl.coefficient_table()
     ]
-    if impl.clamp_word is None:
-        clamp_literal = ""
-        clamp_comment = ""
-    else:
-        clamp_literal = c_literal(impl.clamp_word, ctype)
-        clamp_comment = f"+-{impl.output_clamp!r} pu"
+    clamp_literal, clamp_comment = _clamp(impl)
     if impl.is_fixed:
         io = f"{ctype} words, {impl.input_scale!r} per pu in, {impl.output_scale!r} per pu out"
         words = "b0 b1 b2 a1 a2 (Q(31-shift)) and shift"
@@ -232,20 +227,13 @@ def render_filter(
         io = "per-unit values in and out"
         words = "b0 b1 b2 a1 a2 and the DC gain used by init_steady"
     n = len(impl.sections)
-    nfb = sum(sec.feedback for sec in impl.sections)
-    ncarry = sum(sec.input_residue for sec in impl.sections) + int(impl.output_residue)
     ctx = {
         "prefix": prefix,
         "PREFIX": prefix.upper(),
         "guard": f"{prefix.upper()}_H",
         "recgen_version": recgen_version,
         "design_sha256": design_sha256,
-        "description": _comment(
-            f"Filter {impl.role}, variant {impl.variant}, {impl.structure.upper()}, "
-            f"{n} section{'s' if n != 1 else ''}, {impl.norm.upper()} scaling"
-            + (f", residue feedback in {nfb} of them" if nfb else "")
-            + (f", {ncarry} residue{'s' if ncarry != 1 else ''} carried on." if ncarry else ".")
-        ),
+        "description": _comment(_description(impl)),
         "runtime_abi": RUNTIME_ABI,
         "sample_time_literal": _decimal_literal(ts),
         "input_full_scale_literal": _decimal_literal(impl.input_full_scale),
@@ -278,13 +266,7 @@ def render_filter(
     assert len(coeffs) == SECTION_WORDS * n + (2 if impl.is_fixed else 1)
     ctx["sections"] = _section_calls(impl, rt)
     ctx["nosat_comment"] = _nosat_comment(ctx["sections"])
-    if impl.is_fixed and impl.output_residue:
-        last = ctx["sections"][-1]["member"]
-        ctx["output_helper"] = _OUTPUT_RESIDUE[impl.variant]
-        ctx["output_args"] = [f"s->{last}.e1", f"{impl.sections[-1].q}u"]
-    else:
-        ctx["output_helper"] = rt["output"]
-        ctx["output_args"] = []
+    ctx["output_helper"], ctx["output_args"] = _output_stage(impl, rt, ctx["sections"])
     ctx["stage"] = _stage_loops(impl, prefix, ctx["sections"])
     env = environment()
     return {out: env.get_template(tpl).render(**ctx) for tpl, out in manifest(prefix)}
@@ -292,6 +274,35 @@ def render_filter(
 
 #: Samples per chunk of a multi-section q15 stage loop (its int32 buffer on the stack).
 STAGE_CHUNK = 32
+
+
+def _clamp(impl: Implementation) -> tuple[str, str]:
+    """The output clamp's C literal and its comment (both empty without a clamp)."""
+    if impl.clamp_word is None:
+        return "", ""
+    return c_literal(impl.clamp_word, impl.ctype), f"+-{impl.output_clamp!r} pu"
+
+
+def _description(impl: Implementation) -> str:
+    """The file comment's one-line account of the filter's structure."""
+    n = len(impl.sections)
+    nfb = sum(sec.feedback for sec in impl.sections)
+    ncarry = sum(sec.input_residue for sec in impl.sections) + int(impl.output_residue)
+    return (
+        f"Filter {impl.role}, variant {impl.variant}, {impl.structure.upper()}, "
+        f"{n} section{'s' if n != 1 else ''}, {impl.norm.upper()} scaling"
+        + (f", residue feedback in {nfb} of them" if nfb else "")
+        + (f", {ncarry} residue{'s' if ncarry != 1 else ''} carried on." if ncarry else ".")
+    )
+
+
+def _output_stage(impl: Implementation, rt: dict, sections: list[dict]) -> tuple[str, list[str]]:
+    """The output stage's runtime helper and its extra arguments: with an output residue,
+    the last section's carried error and shift."""
+    if impl.is_fixed and impl.output_residue:
+        last = sections[-1]["member"]
+        return _OUTPUT_RESIDUE[impl.variant], [f"s->{last}.e1", f"{impl.sections[-1].q}u"]
+    return rt["output"], []
 
 
 def _stage_loops(impl: Implementation, prefix: str, sections: list[dict]) -> dict | None:
