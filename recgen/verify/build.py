@@ -308,19 +308,7 @@ def compile_filters(
     ]
     # the compiler's own temporary files go into build_dir, removed with it
     env = {**os.environ, "TMPDIR": str(build_dir)}
-
-    def compile_one(cmd: list[str]) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
-
-    # the translation units are independent: compile them side by side (the log keeps file order)
-    with ThreadPoolExecutor(max_workers=min(len(cmds), os.cpu_count() or 1)) as pool:
-        results = list(pool.map(compile_one, cmds))
-    log_parts = []
-    for src, cmd, res in zip(sources, cmds, results, strict=True):
-        if res.stdout or res.stderr:
-            log_parts.append(f"$ {' '.join(cmd)}\n{res.stdout}{res.stderr}")
-        if res.returncode != 0:
-            raise BuildError(f"{compiler} failed on {src.name}", "\n".join(log_parts))
+    log_parts = _compile_all(cmds, sources, compiler, env)
     lib_path = build_dir / f"librecgen_verify_{key}.so"
     cmd = [cc, *_SO_FLAGS, *objects, "-o", str(lib_path)]
     res = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
@@ -337,17 +325,43 @@ def compile_filters(
         log="\n".join(log_parts),
     )
     for f in filters:
-        p = f.prefix
-        build.filters[p] = CompiledFilter(
-            api=f,
-            ffi=ffi,
-            lib=lib,
-            state_size=int(getattr(lib, f"recgen_probe_size_{p}")()),
-            state_align=int(getattr(lib, f"recgen_probe_align_{p}")()),
-            sample_time_s=float(getattr(lib, f"recgen_probe_ts_{p}")()),
-            input_full_scale_pu=float(getattr(lib, f"recgen_probe_infs_{p}")()),
-            output_full_scale_pu=float(getattr(lib, f"recgen_probe_outfs_{p}")()),
-            coeff_crc32=int(getattr(lib, f"recgen_probe_crc_{p}")()),
-            table_crc32=_table_crc32(lib, p),
-        )
+        build.filters[f.prefix] = _compiled_filter(f, ffi, lib)
     return build
+
+
+def _compile_all(
+    cmds: list[list[str]], sources: list[Path], compiler: str, env: dict[str, str]
+) -> list[str]:
+    """Run the compile commands; the log of what they printed, in file order. The first
+    file that fails raises with the log so far."""
+
+    def compile_one(cmd: list[str]) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
+
+    # the translation units are independent: compile them side by side (the log keeps file order)
+    with ThreadPoolExecutor(max_workers=min(len(cmds), os.cpu_count() or 1)) as pool:
+        results = list(pool.map(compile_one, cmds))
+    log_parts = []
+    for src, cmd, res in zip(sources, cmds, results, strict=True):
+        if res.stdout or res.stderr:
+            log_parts.append(f"$ {' '.join(cmd)}\n{res.stdout}{res.stderr}")
+        if res.returncode != 0:
+            raise BuildError(f"{compiler} failed on {src.name}", "\n".join(log_parts))
+    return log_parts
+
+
+def _compiled_filter(f: FilterApi, ffi: FFI, lib: object) -> CompiledFilter:
+    """A loaded filter with what its probe functions report of the compiled C."""
+    p = f.prefix
+    return CompiledFilter(
+        api=f,
+        ffi=ffi,
+        lib=lib,
+        state_size=int(getattr(lib, f"recgen_probe_size_{p}")()),
+        state_align=int(getattr(lib, f"recgen_probe_align_{p}")()),
+        sample_time_s=float(getattr(lib, f"recgen_probe_ts_{p}")()),
+        input_full_scale_pu=float(getattr(lib, f"recgen_probe_infs_{p}")()),
+        output_full_scale_pu=float(getattr(lib, f"recgen_probe_outfs_{p}")()),
+        coeff_crc32=int(getattr(lib, f"recgen_probe_crc_{p}")()),
+        table_crc32=_table_crc32(lib, p),
+    )
