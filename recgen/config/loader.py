@@ -105,17 +105,7 @@ def parse_sections(raw: Mapping[str, Any], path_label: str = "<dict>") -> Drive:
     InputError
         Listing every problem found, one line each.
     """
-    if not isinstance(raw, Mapping):
-        raise InputError(
-            f"{path_label}: a drive is {{section: {{key: value}}}}, not {type(raw).__name__}"
-        )
-    try:
-        raw = _plain(raw)
-    except RecursionError:  # tables nested thousands deep (a dotted key of 50000 parts)
-        raise InputError(
-            f"{path_label}: tables nested too deeply: a drive file is [section] key = value, "
-            "at most a few levels deep"
-        ) from None
+    raw = _plain_sections(raw, path_label)
     problems = _Problems(path_label)
     tables = _section_tables(problems, raw)
     sections: dict[str, Any] = {
@@ -126,12 +116,7 @@ def parse_sections(raw: Mapping[str, Any], path_label: str = "<dict>") -> Drive:
     if drive_sec is not None and drive_sec.name is None and "drive" in tables:
         problems.add("[drive] name", 'missing: expected a C identifier, e.g. "lab_15hp"')
     mechanics, multimass = _mechanics(problems, tables, drive_sec)
-    tr = None
-    if sections["torque_regulator"] is not None and "torque_regulator" in tables:
-        tr = _torque_regulator(problems, sections["torque_regulator"])
-    sr = None
-    if sections["speed_regulator"] is not None and "speed_regulator" in tables:
-        sr = _speed_regulator(problems, sections["speed_regulator"], tr)
+    tr, sr = _regulators(problems, sections, tables)
     rec = None
     if sections["rec"] is not None:
         rec = _rec(problems, sections["rec"], mechanics, tr)
@@ -174,6 +159,34 @@ def parse_sections(raw: Mapping[str, Any], path_label: str = "<dict>") -> Drive:
 
 #: Plant rate of the simulation when ``[simulation] plant_rate`` is not given (Hz).
 _DEFAULT_PLANT_RATE_HZ = SimSettings.plant_rate_hz
+
+
+def _plain_sections(raw: Mapping[str, Any], path_label: str) -> dict[str, Any]:
+    """``raw`` as plain dicts and lists, refused when it is no mapping or nested so deep that
+    no drive file could mean it."""
+    if not isinstance(raw, Mapping):
+        raise InputError(
+            f"{path_label}: a drive is {{section: {{key: value}}}}, not {type(raw).__name__}"
+        )
+    try:
+        return _plain(raw)
+    except RecursionError:  # tables nested thousands deep (a dotted key of 50000 parts)
+        raise InputError(
+            f"{path_label}: tables nested too deeply: a drive file is [section] key = value, "
+            "at most a few levels deep"
+        ) from None
+
+
+def _regulators(problems: _Problems, sections: dict[str, Any], tables: dict[str, Any]):
+    """The torque and speed regulators (None where their table is missing or invalid);
+    the speed regulator's defaults follow the torque regulator's."""
+    tr = None
+    if sections["torque_regulator"] is not None and "torque_regulator" in tables:
+        tr = _torque_regulator(problems, sections["torque_regulator"])
+    sr = None
+    if sections["speed_regulator"] is not None and "speed_regulator" in tables:
+        sr = _speed_regulator(problems, sections["speed_regulator"], tr)
+    return tr, sr
 
 
 def _speed_period(problems: _Problems, sr, simulation):
