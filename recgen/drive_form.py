@@ -140,32 +140,7 @@ def drive_sections(filt: ContinuousFilter) -> tuple[tuple[DriveSection, ...], fl
         # normalise: drive sections have unity DC gain
         den_dc = float(np.prod([-p for p in poles]).real)
         num_dc = float(np.prod([-z for z in zeros]).real) if zeros else 1.0
-        wn = zn = None
-        if len(poles) == 2 and len(zeros) == 2 and not at_dc and not rhp:
-            wn, zn = _natural(zeros)
-            zn = zn + 0.0  # no "-0" on the sheet
-            if math.isfinite(zn):
-                kind, fits, note = "general", True, "enter as a general second-order filter"
-            else:
-                kind, fits, note = "other", False, "zeros of opposite sign: no drive form"
-        elif len(poles) == 2 and not zeros:
-            kind, fits = "lowpass2", True
-            note = "second-order low pass: enter as PT2 low pass (or numerator frequency >> fs/2)"
-        elif len(poles) == 1 and not zeros:
-            kind, fits = "lowpass1", False
-            note = (
-                f"first-order leftover {_hz(wd):.4g} Hz low pass: does not fit a second-order "
-                "entry; use the drive's PT1 low pass if it has one"
-            )
-        elif at_dc:
-            kind, fits = "highpass1" if len(poles) == 1 else "other", False
-            note = "zero at DC (DC block): does not fit the unity-DC-gain second-order form"
-        elif rhp:
-            kind, fits = "other", False
-            note = "right-half-plane zero (non-minimum phase): negative numerator damping, no fit"
-        else:
-            kind, fits = "other", False
-            note = f"{len(zeros)} zero(s) over {len(poles)} pole(s): no drive form"
+        kind, fits, note, wn, zn = _classify(zeros, poles, wd, bool(at_dc), bool(rhp))
         if not at_dc:  # unity DC gain; a DC-blocking section keeps unity HF gain
             gain *= num_dc / den_dc
         sections.append(
@@ -182,6 +157,45 @@ def drive_sections(filt: ContinuousFilter) -> tuple[tuple[DriveSection, ...], fl
                 poles=tuple(poles),
             )
         )
+    return tuple(sections), gain, _filter_notes(sections, gain)
+
+
+def _classify(
+    zeros: tuple[complex, ...], poles: tuple[complex, ...], wd: float, at_dc: bool, rhp: bool
+) -> tuple[str, bool, str, float | None, float | None]:
+    """(kind, fits a drive's second-order block, note, numerator w, numerator damping)."""
+    wn = zn = None
+    if len(poles) == 2 and len(zeros) == 2 and not at_dc and not rhp:
+        wn, zn = _natural(zeros)
+        zn = zn + 0.0  # no "-0" on the sheet
+        if math.isfinite(zn):
+            kind, fits, note = "general", True, "enter as a general second-order filter"
+        else:
+            kind, fits, note = "other", False, "zeros of opposite sign: no drive form"
+    elif len(poles) == 2 and not zeros:
+        kind, fits = "lowpass2", True
+        note = "second-order low pass: enter as PT2 low pass (or numerator frequency >> fs/2)"
+    elif len(poles) == 1 and not zeros:
+        kind, fits = "lowpass1", False
+        note = (
+            f"first-order leftover {_hz(wd):.4g} Hz low pass: does not fit a second-order "
+            "entry; use the drive's PT1 low pass if it has one"
+        )
+    elif at_dc:
+        kind, fits = "highpass1" if len(poles) == 1 else "other", False
+        note = "zero at DC (DC block): does not fit the unity-DC-gain second-order form"
+    elif rhp:
+        kind, fits = "other", False
+        note = "right-half-plane zero (non-minimum phase): negative numerator damping, no fit"
+    else:
+        kind, fits = "other", False
+        note = f"{len(zeros)} zero(s) over {len(poles)} pole(s): no drive form"
+    return kind, fits, note, wn, zn
+
+
+def _filter_notes(sections: list[DriveSection], gain: float) -> list[str]:
+    """What the engineer must know of the filter as a whole: sections the drive cannot
+    enter, and a gain outside every filter entry."""
     notes = []
     if sections and not any(s.fits for s in sections):
         notes.append(
@@ -205,4 +219,4 @@ def drive_sections(filt: ContinuousFilter) -> tuple[tuple[DriveSection, ...], fl
             f"the gain {gain:.6g} is not part of a filter entry: apply it as the drive's "
             "scaling of this signal"
         )
-    return tuple(sections), gain, notes
+    return notes
