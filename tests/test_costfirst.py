@@ -208,3 +208,37 @@ def test_the_stage_loops_give_way_to_the_c_where_the_c_must_run(lab, tmp_path, c
     assert "rec_s0_block" in plain  # the stage loop, by default
     flagged = subprocess.run([*base, flag], capture_output=True, text=True, check=True).stdout
     assert "rec_s0_block" not in flagged
+
+
+def test_the_saturating_last_sections_accumulators_keep_their_proof(lab, monkeypatch):
+    """Overloaded, the folded last section saturates and its state words sit at the int32
+    rails, which its linear response does not bound (the lab notch's s0.acc5 peaks at 1.27x
+    it): its accumulators are bounded term by term instead (sum of |word| x operand bound)
+    and the traced peaks stay within them."""
+    from recgen.cortexm.costfirst import full_scale_input
+    from recgen.fixedpoint import analyse_bounds, simulate
+    from recgen.fixedpoint import bounds as bounds_module
+
+    _, cases = lab
+    _, notch = cases[("lab_15hp_notch", "q31")]
+    x = full_scale_input(notch)
+    _, peaks = simulate(notch, np.stack([x, -x]), trace=True)
+    with monkeypatch.context() as m:  # the negative control: the linear bound alone
+        m.setattr(bounds_module, "_saturating_last_section", lambda impl, r, x_peak: r)
+        linear = {nb.name: nb.bound for nb in analyse_bounds(notch).nodes}
+    assert np.max(peaks["s0.acc5"]) > linear["s0.acc5"]
+    for (name, v), (_, folded) in cases.items():
+        if v != "q31":
+            continue
+        bounds = {nb.name: nb.bound for nb in analyse_bounds(folded).nodes}
+        last = len(folded.sections) - 1
+        sec = folded.sections[last]
+        x_in = 2.0**31 if last == 0 else float(bounds[f"s{last - 1}.y"])
+        b, a = np.abs(np.array(sec.b, float)), np.abs(np.array(sec.a, float))
+        by_hand = np.cumsum([b[0] * x_in, b[1] * x_in, b[2] * x_in, a[0] * 2**31, a[1] * 2**31])
+        x = full_scale_input(folded)
+        _, peaks = simulate(folded, np.stack([x, -x]), trace=True)
+        for k in range(1, 6):
+            node = f"s{last}.acc{k}"
+            assert bounds[node] >= by_hand[k - 1], (name, node)
+            assert np.max(peaks[node]) <= bounds[node], (name, node)

@@ -150,6 +150,8 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
         v = _section_nodes(impl, i, sec, v, res_of, nodes, delta, folded)
     nodes = _output_nodes(impl, v, res_of, nodes, delta)
     result, responses = _node_bounds(impl, nodes, x_peak, folded)
+    if folded:
+        result = _saturating_last_section(impl, result, x_peak)
     inner = [nb for nb in result if nb.kind not in ("output", "residue")]
     crit = min(inner, key=lambda nb: nb.headroom_bits)
     out = [nb for nb in result if nb.kind == "output"][0]
@@ -163,6 +165,34 @@ def analyse_bounds(impl: Implementation) -> BoundsReport:
         input_peak=x_peak,
         _responses=responses,
     )
+
+
+def _saturating_last_section(
+    impl: Implementation, result: list[NodeBound], x_peak: int | float
+) -> list[NodeBound]:
+    """The folded last section's accumulators bounded term by term, not by its response.
+
+    That section is the output and may saturate: its state words are then any int32
+    (2**31), which its linear response does not bound; its input words keep their proof
+    (the previous section's output, or the input). The cost-first plan's sections are
+    plain (no residues), so each accumulator is the sum of its five products so far.
+    """
+    i = len(impl.sections) - 1
+    sec = impl.sections[i]
+    bounds = {nb.name: nb.bound for nb in result}
+    x_in = float(x_peak) if i == 0 else float(bounds[f"s{i - 1}.y"])
+    b = np.abs(np.array(sec.b, float))
+    a = np.abs(np.array(sec.a, float))
+    products = [b[0] * x_in, b[1] * x_in, b[2] * x_in, a[0] * 2.0**31, a[1] * 2.0**31]
+    out = []
+    for nb in result:
+        k = nb.name.removeprefix(f"s{i}.acc")
+        if k != nb.name and k.isdigit() and 1 <= int(k) <= 5:
+            extra = float(2 ** (sec.q - 1)) if k == "5" else 0.0  # the rounding offset
+            bound = max(nb.bound, _ceil_bound(sum(products[: int(k)]) + extra))
+            nb = NodeBound(nb.name, bound, nb.limit, _headroom(bound, nb.limit), nb.kind)
+        out.append(nb)
+    return out
 
 
 def _section_nodes(
