@@ -21,7 +21,7 @@ import numpy as np
 
 from recgen.drive import Drive
 from recgen.errors import InputError
-from recgen.names import VARIANTS
+from recgen.names import CMSIS_VARIANTS, VARIANTS
 from recgen.record import Build
 
 __all__ = ["load", "build", "Result", "COMPENSATIONS"]
@@ -94,7 +94,15 @@ def build(
 
     if not isinstance(drive, Drive):
         drive = load(drive)
-    chosen = parse_variants([variants] if isinstance(variants, str) else list(variants))
+    asked = [variants] if isinstance(variants, str) else list(variants)
+    cmsis = [v for v in asked if v in CMSIS_VARIANTS or v == "cmsis"]
+    if cmsis:
+        raise InputError(
+            f"recgen.build variants {cmsis[0]!r}: the CMSIS-DSP variants are folders for "
+            "CMSIS's own kernels, not a build record; give f64, f32, q31, q15 or all here, and "
+            f"write them with `recgen generate CONFIG --variant {cmsis[0]}` (docs/cmsis.md)"
+        )
+    chosen = parse_variants(asked)
     # One BLAS thread: on 5-40-state matrices OpenBLAS's pool costs more than it gives
     # (recgen.cli sets it before numpy is imported; a notebook has imported numpy already)
     with threadpool_limits(limits=1, user_api="blas"):

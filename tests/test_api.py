@@ -217,3 +217,13 @@ def test_build_runs_with_one_blas_thread_whatever_numpy_was_started_with(monkeyp
         after = pools()
     assert seen and set(seen) == {1}
     assert before and all(after[lib] == n for lib, n in before.items())  # given back
+
+
+def test_a_cmsis_variant_is_refused_with_where_to_get_it():
+    """recgen.build makes recgen's own variants; a CMSIS-DSP one is named, with the command."""
+    import recgen
+    from recgen.errors import InputError
+    from recgen.resources import example_config
+
+    with pytest.raises(InputError, match=r"recgen generate CONFIG --variant cmsis_q31"):
+        recgen.build(example_config("lab_15hp"), variants=("f64", "cmsis_q31"))
