@@ -57,6 +57,8 @@ __all__ = [
     "lqr_gain",
     "lqe_gain",
     "lqr_weight_for_damping",
+    "weight_for_damping",
+    "track_pole",
     "resonant_locus",
     "auto_ltr_q",
     "noise_gain",
@@ -129,7 +131,7 @@ def resonant_locus(a, b, state: int, start_pole: complex, weights) -> list[compl
     cur = start_pole
     prev_w = None
     for w in weights:
-        cur = _track(a, b, state, cur, prev_w, w)
+        cur = track_pole(lambda q: _upper_eigs(a, b, state, q), cur, prev_w, w)
         out.append(cur)
         prev_w = w
     return out
@@ -140,9 +142,16 @@ def _upper_eigs(a, b, state, weight) -> np.ndarray:
     return ev[ev.imag >= 0.0]
 
 
-def _track(a, b, state, cur: complex, w_from: float | None, w_to: float, depth: int = 0) -> complex:
-    """Pole at ``w_to`` continuing ``cur`` (the pole at ``w_from``), refining if ambiguous."""
-    ev = _upper_eigs(a, b, state, w_to)
+def track_pole(
+    upper, cur: complex, w_from: float | None, w_to: float, locus: str = "LQR", depth: int = 0
+) -> complex:
+    """Pole at ``w_to`` continuing ``cur`` (the pole at ``w_from``), refining if ambiguous.
+
+    ``upper(w)``: the closed-loop poles in the upper half plane at LQR weight ``w`` (the
+    continuous design's, or the discrete design's as s-plane equivalents); ``locus`` names
+    it in the error.
+    """
+    ev = upper(w_to)
     dist = np.abs(ev - cur)
     order = np.argsort(dist)
     nearest = complex(ev[order[0]])
@@ -150,12 +159,12 @@ def _track(a, b, state, cur: complex, w_from: float | None, w_to: float, depth: 
         return nearest
     if w_from is None or depth > 12:
         raise DesignError(
-            "could not track the resonant pole along the LQR locus (two poles coincide); "
+            f"could not track the resonant pole along the {locus} locus (two poles coincide); "
             "check the mechanics and torque regulator data"
         )
     mid = math.sqrt(w_from * w_to)
-    half = _track(a, b, state, cur, w_from, mid, depth + 1)
-    return _track(a, b, state, half, mid, w_to, depth + 1)
+    half = track_pole(upper, cur, w_from, mid, locus, depth + 1)
+    return track_pole(upper, half, mid, w_to, locus, depth + 1)
 
 
 def _open_loop_resonant_pole(drive: Drive, a: np.ndarray) -> complex:
@@ -190,14 +199,14 @@ def _require_above_own_damping(target: float, pole0: complex) -> None:
         )
 
 
-def _start_weight(a, b, state: int, pole0: complex, target: float, too_close: DesignError) -> float:
+def _start_weight(track, pole0: complex, target: float, too_close: DesignError) -> float:
     """The first q_r of the search: one whose damping is still below the target.
 
     A target barely above the plant's damping is met at a tiny weight: start lower.
     """
     w = _LQR_START
     try:
-        while _damping(_track(a, b, state, pole0, None, w)) >= target:
+        while _damping(track(pole0, None, w)) >= target:
             w /= 100.0
             if w < _LQR_FLOOR:
                 raise too_close
@@ -206,7 +215,7 @@ def _start_weight(a, b, state: int, pole0: complex, target: float, too_close: De
     return w
 
 
-def _out_of_reach(a, b, state: int, target: float, history: list[tuple[float, complex]]):
+def _out_of_reach(track, target: float, history: list[tuple[float, complex]], locus: str):
     """The DesignError of an unreachable target, naming the best damping on the locus."""
     # Unreachable: refine the best damping seen on the locus.
     k = int(np.argmax([_damping(p) for _, p in history]))
@@ -214,7 +223,7 @@ def _out_of_reach(a, b, state: int, target: float, history: list[tuple[float, co
     if 0 < k < len(history) - 1:
         lo, plo = history[k - 1]
         res = minimize_scalar(
-            lambda lx: -_damping(_track(a, b, state, plo, lo, math.exp(lx))),
+            lambda lx: -_damping(track(plo, lo, math.exp(lx))),
             bounds=(math.log(lo), math.log(history[k + 1][0])),
             method="bounded",
             options={"xatol": 1e-6},
@@ -222,7 +231,7 @@ def _out_of_reach(a, b, state: int, target: float, history: list[tuple[float, co
         if -res.fun > best:
             best, best_w = float(-res.fun), float(math.exp(res.x))
     return DesignError(
-        f"rec.target_damping {target} is out of reach: LQR on the velocity difference "
+        f"rec.target_damping {target} is out of reach: {locus} on the velocity difference "
         f"damps the resonant pair at most to {best:.4f} (q_r = {best_w:.4g}); "
         f"set rec.target_damping below {math.floor(best * 100) / 100:.2f}, or reduce the "
         "modelled delay / raise the torque regulator bandwidth",
@@ -231,44 +240,47 @@ def _out_of_reach(a, b, state: int, target: float, history: list[tuple[float, co
                 "rec.target_damping",
                 "lower",
                 round(math.floor(best * 100) / 100 - 0.01, 2),
-                "within the damping the LQR locus reaches",
+                f"within the damping the {locus} locus reaches",
             ),
         ),
     )
 
 
-def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
-    """Find q_r so the tracked resonant pair has damping ``target`` (to 1e-3 or better).
+def weight_for_damping(
+    upper, pole0: complex, target: float, locus: str = "LQR"
+) -> tuple[float, complex]:
+    """q_r whose tracked resonant pair has damping ``target``, and that pole.
 
-    The bracket comes from a geometric expansion of q_r from 1e-6 (ratio
-    10^0.2) while the pole is followed by continuation; brentq then solves
-    inside it. An unreachable target raises DesignError with the largest
-    damping seen along the locus.
+    The one search of the continuous and the discrete design: ``upper(w)`` gives the
+    closed-loop poles in the upper half plane at weight ``w`` (see :func:`track_pole`).
+    The bracket comes from a geometric expansion of q_r from 1e-6 (ratio 10^0.2) while
+    the pole is followed by continuation; brentq then solves inside it. An unreachable
+    target raises DesignError with the largest damping seen along the locus.
     """
-    plant = rec_design_plant(drive, reg=design_regulator(drive))
-    a, b = plant.system.A, plant.system.B
-    state = plant.velocity_state
-    pole0 = _open_loop_resonant_pole(drive, a)
+
+    def track(cur: complex, w_from: float | None, w_to: float) -> complex:
+        return track_pole(upper, cur, w_from, w_to, locus)
+
     _require_above_own_damping(target, pole0)
     own = _damping(pole0) if abs(_damping(pole0)) > 1e-12 else 0.0  # no "-0"
     too_close = DesignError(
         f"rec.target_damping {target} is too close to the plant's own damping "
-        f"{own:.4g} for the LQR weight search: raise rec.target_damping (e.g. 0.25)"
+        f"{own:.4g} for the {locus} weight search: raise rec.target_damping (e.g. 0.25)"
     )
     w_prev, p_prev = None, pole0
-    w = _start_weight(a, b, state, pole0, target, too_close)
+    w = _start_weight(track, pole0, target, too_close)
     history: list[tuple[float, complex]] = []
     w0 = abs(pole0)
     while w <= _LQR_STOP:
         try:
-            p = _track(a, b, state, p_prev, w_prev, w)
-        except np.linalg.LinAlgError:
+            p = track(p_prev, w_prev, w)
+        except (np.linalg.LinAlgError, ValueError):
             if w < _LQR_START:
                 raise too_close from None  # the Riccati equation fails at such tiny weights
             if not history:
                 raise DesignError(
-                    f"the LQR Riccati equation has no solution at q_r = {w:.3g}: check the "
-                    "mechanics and torque regulator data"
+                    f"the {locus} Riccati equation has no solution at q_r = {w:.3g}: check "
+                    "the mechanics and torque regulator data"
                 ) from None
             break  # numerically out of reach from here on: report the best seen
         history.append((w, p))
@@ -276,16 +288,28 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
             lo, plo = w_prev, p_prev
 
             def f(x: float, lo=lo, plo=plo) -> float:
-                return _damping(_track(a, b, state, plo, lo, x)) - target
+                return _damping(track(plo, lo, x)) - target
 
             weight = brentq(f, lo, w, xtol=1e-12 * w, rtol=1e-12)
-            pole = _track(a, b, state, plo, lo, weight)
-            return LqrResult(weight, lqr_gain(a, b, weight, state), pole, _damping(pole))
+            return weight, track(plo, lo, weight)
         if abs(p.imag) < 1e-9 * w0 or abs(p) > 1e3 * w0:
             break  # the pair has split onto the real axis, or left for infinity
         w_prev, p_prev = w, p
         w *= _LQR_STEP
-    raise _out_of_reach(a, b, state, target, history)
+    raise _out_of_reach(track, target, history, locus)
+
+
+def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
+    """Find q_r so the tracked resonant pair has damping ``target`` (to 1e-3 or better).
+
+    :func:`weight_for_damping` on the continuous design plant's LQR locus.
+    """
+    plant = rec_design_plant(drive, reg=design_regulator(drive))
+    a, b = plant.system.A, plant.system.B
+    state = plant.velocity_state
+    pole0 = _open_loop_resonant_pole(drive, a)
+    weight, pole = weight_for_damping(lambda w: _upper_eigs(a, b, state, w), pole0, target)
+    return LqrResult(weight, lqr_gain(a, b, weight, state), pole, _damping(pole))
 
 
 def _grid(w0: float, sample_time: float) -> np.ndarray:

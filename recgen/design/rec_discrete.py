@@ -48,7 +48,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.optimize import brentq, minimize_scalar
 
 from recgen.design.delay_budget import delay_budget
 from recgen.design.ltr import recovery_error, recovery_indices
@@ -65,6 +64,7 @@ from recgen.design.rec import (
     _sym,
     _warnings,
     design_rec,
+    weight_for_damping,
 )
 from recgen.design.sampled import zoh_delay
 from recgen.drive import Drive
@@ -98,10 +98,6 @@ _NOISE_GAIN_DEFINITION = (
 REDUCTION_CHECK = 1e-6
 #: |z| under which a root is the origin (rounding of an exact delay term).
 ORIGIN_TOL = 1e-9
-_LQR_START = 1e-6
-_LQR_STOP = 1e12
-_LQR_FLOOR = 1e-16
-_LQR_STEP = 10.0**0.2
 
 
 def _plant_delay(drive: Drive) -> float:
@@ -224,81 +220,6 @@ def _upper(plant: DiscretePlant, weight: float) -> np.ndarray:
     km = dlqr_gain(plant.a, plant.b, weight, plant.velocity_state)
     s = _s_equiv(np.linalg.eigvals(plant.a - plant.b @ km), plant.t)
     return s[s.imag >= 0.0]
-
-
-def _track(plant, cur: complex, w_from: float | None, w_to: float, depth: int = 0) -> complex:
-    """Resonant closed-loop pole at weight ``w_to`` continuing ``cur`` (refined if ambiguous)."""
-    ev = _upper(plant, w_to)
-    dist = np.abs(ev - cur)
-    order = np.argsort(dist)
-    nearest = complex(ev[order[0]])
-    if len(ev) == 1 or dist[order[0]] < 0.5 * dist[order[1]]:
-        return nearest
-    if w_from is None or depth > 12:
-        raise DesignError(
-            "could not track the resonant pole along the discrete LQR locus (two poles "
-            "coincide); check the mechanics and torque regulator data"
-        )
-    mid = math.sqrt(w_from * w_to)
-    half = _track(plant, cur, w_from, mid, depth + 1)
-    return _track(plant, half, mid, w_to, depth + 1)
-
-
-def _lqr_weight(plant: DiscretePlant, pole0: complex, target: float) -> tuple[float, complex]:
-    """``q_r`` so the tracked resonant pair has damping ``target``, as in the continuous search."""
-    if _damping(pole0) >= target:
-        raise DesignError(
-            f"rec.target_damping {target} is not above the plant's own damping "
-            f"{_damping(pole0):.4f}: raise rec.target_damping"
-        )
-    w = _LQR_START
-    while _damping(_track(plant, pole0, None, w)) >= target:
-        w /= 100.0
-        if w < _LQR_FLOOR:
-            raise DesignError(
-                f"rec.target_damping {target} is too close to the plant's own damping for the "
-                "discrete LQR weight search: raise rec.target_damping (e.g. 0.25)"
-            )
-    w_prev, p_prev = None, pole0
-    history: list[tuple[float, complex]] = []
-    while w <= _LQR_STOP:
-        try:
-            p = _track(plant, p_prev, w_prev, w)
-        except (np.linalg.LinAlgError, ValueError):
-            break
-        history.append((w, p))
-        if _damping(p) >= target and w_prev is not None:
-            lo, plo = w_prev, p_prev
-
-            def f(x: float, lo=lo, plo=plo) -> float:
-                return _damping(_track(plant, plo, lo, x)) - target
-
-            weight = brentq(f, lo, w, xtol=1e-12 * w, rtol=1e-12)
-            return weight, _track(plant, plo, lo, weight)
-        if abs(p.imag) < 1e-9 * abs(pole0) or abs(p) > 1e3 * abs(pole0):
-            break
-        w_prev, p_prev = w, p
-        w *= _LQR_STEP
-    if not history:
-        raise DesignError("the discrete LQR Riccati equation has no solution: check the plant data")
-    k = int(np.argmax([_damping(p) for _, p in history]))
-    best_w, best = history[k][0], _damping(history[k][1])
-    if 0 < k < len(history) - 1:
-        lo, plo = history[k - 1]
-        res = minimize_scalar(
-            lambda lx: -_damping(_track(plant, plo, lo, math.exp(lx))),
-            bounds=(math.log(lo), math.log(history[k + 1][0])),
-            method="bounded",
-            options={"xatol": 1e-6},
-        )
-        if -res.fun > best:
-            best, best_w = float(-res.fun), float(math.exp(res.x))
-    raise DesignError(
-        f"rec.target_damping {target} is out of reach: discrete LQR on the velocity "
-        f"difference damps the resonant pair at most to {best:.4f} (q_r = {best_w:.4g}); "
-        f"set rec.target_damping below {math.floor(best * 100) / 100:.2f}, or reduce the "
-        "modelled delay / raise the torque regulator bandwidth"
-    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -567,7 +488,9 @@ def design_rec_discrete(drive: Drive) -> RecDesign:
     plant = discrete_plant(drive, delay)
     base = rec_design_plant(drive, delay="none")
     pole0 = _open_loop_resonant_pole(drive, np.asarray(base.system.A, dtype=float))
-    weight, res_pole = _lqr_weight(plant, pole0, spec.target_damping)
+    weight, res_pole = weight_for_damping(
+        lambda w: _upper(plant, w), pole0, spec.target_damping, "discrete LQR"
+    )
     km = dlqr_gain(plant.a, plant.b, weight, plant.velocity_state)
     w = _grid(w0, t)
     q, m, err, best, criterion, note = _ltr(plant, km, w, q_given, spec.dynamics)
