@@ -15,7 +15,6 @@ import dataclasses
 import io
 import json
 import math
-import re
 import shutil
 from pathlib import Path
 
@@ -296,4 +295,3 @@ def test_noise_gain_is_the_h2_norm_of_what_runs():
     rec = design_rec_discrete(_lab(design="discrete"))
     view = dataclasses.replace(rec.filter, designed_discrete=None)
     assert rec.noise_gain == pytest.approx(noise_gain(view), rel=1e-8)
-
