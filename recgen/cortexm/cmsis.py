@@ -76,10 +76,8 @@ KERNELS = {
     )
 }  # fmt: skip
 
-CMSIS_COMPILER_H = r"""/* Stand-in for CMSIS-Core's cmsis_compiler.h (not in the sdist). */
-#ifndef RECGEN_CMSIS_COMPILER_H
-#define RECGEN_CMSIS_COMPILER_H
-#include <stdint.h>
+#: What every cmsis_compiler.h here starts with: the attribute macros, CLZ and ROR.
+_COMPILER_H_HEAD = r"""#include <stdint.h>
 #define __ASM __asm
 #define __INLINE inline
 #define __STATIC_INLINE static inline
@@ -93,7 +91,13 @@ __STATIC_FORCEINLINE uint32_t __ROR(uint32_t v, uint32_t n)
     n %= 32u;
     return n == 0u ? v : (v >> n) | (v << (32u - n));
 }
-#if defined(__ARM_FEATURE_SAT) && __ARM_FEATURE_SAT
+"""
+
+CMSIS_COMPILER_H = (
+    "/* Stand-in for CMSIS-Core's cmsis_compiler.h (not in the sdist). */\n"
+    "#ifndef RECGEN_CMSIS_COMPILER_H\n#define RECGEN_CMSIS_COMPILER_H\n"
+    + _COMPILER_H_HEAD
+    + r"""#if defined(__ARM_FEATURE_SAT) && __ARM_FEATURE_SAT
 #define __SSAT(v, n) __builtin_arm_ssat((v), (n))
 #define __USAT(v, n) __builtin_arm_usat((v), (n))
 #else
@@ -129,23 +133,12 @@ __STATIC_FORCEINLINE uint32_t __USAT(int32_t v, uint32_t n)
 #endif
 #endif
 """
+)
 
 
-_COMPILER_H_COMMON = r"""#include <stdint.h>
-#define __ASM __asm
-#define __INLINE inline
-#define __STATIC_INLINE static inline
-#define __STATIC_FORCEINLINE __attribute__((always_inline)) static inline
-#define __ALIGNED(x) __attribute__((aligned(x)))
-#define __WEAK __attribute__((weak))
-#define __PACKED __attribute__((packed, aligned(1)))
-__STATIC_FORCEINLINE uint8_t __CLZ(uint32_t v) { return v == 0u ? 32u : (uint8_t)__builtin_clz(v); }
-__STATIC_FORCEINLINE uint32_t __ROR(uint32_t v, uint32_t n)
-{
-    n %= 32u;
-    return n == 0u ? v : (v >> n) | (v << (32u - n));
-}
-__STATIC_FORCEINLINE int32_t recgen_ssat_c(int32_t v, uint32_t n)
+_COMPILER_H_COMMON = (
+    _COMPILER_H_HEAD
+    + r"""__STATIC_FORCEINLINE int32_t recgen_ssat_c(int32_t v, uint32_t n)
 {
     if (n >= 1u && n <= 32u) {
         const int32_t max = (int32_t)((1u << (n - 1u)) - 1u);
@@ -156,6 +149,7 @@ __STATIC_FORCEINLINE int32_t recgen_ssat_c(int32_t v, uint32_t n)
     return v;
 }
 """
+)
 
 #: CMSIS-Core 5's ``cmsis_gcc.h`` mechanism, written afresh for the intrinsics the biquad
 #: kernels use: SSAT as a volatile inline-asm statement, SMLALD / SMUAD / SMUADX / QADD /
