@@ -12,7 +12,12 @@ from typing import Annotated, Literal
 from pydantic import Field, StrictInt, StrictStr
 
 from recgen.config.fields import N, _Section
-from recgen.scenarios import SweepQuantity, SweepSettings
+from recgen.scenarios import (
+    SWEEP_DISTRIBUTIONS,
+    SWEEP_QUANTITIES,
+    SweepQuantity,
+    SweepSettings,
+)
 
 __all__ = ["SweepSection", "SweepParameterEntry", "parse_sweep", "MAX_SWEEP_DRAWS"]
 
@@ -23,17 +28,8 @@ MAX_SWEEP_DRAWS = 1_000_000
 class SweepParameterEntry(_Section):
     """One ``[[sweep.parameter]]`` table: a quantity's distribution and relative spread."""
 
-    name: Literal[
-        "torque_bandwidth",
-        "delay",
-        "stiffness",
-        "motor_inertia",
-        "load_inertia",
-        "damping",
-        "backlash",
-        "adc_noise",
-    ]
-    distribution: Literal["normal", "uniform", "lognormal", "fixed"] | None = None
+    name: Literal[SWEEP_QUANTITIES]  # one list: recgen.scenarios
+    distribution: Literal[SWEEP_DISTRIBUTIONS] | None = None
     spread: N(
         "relative sigma (normal, lognormal) or half-width (uniform), e.g. 0.1", ge=0.0, le=1.0
     )
