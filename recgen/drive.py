@@ -14,6 +14,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from recgen.scenarios import SimSettings, SweepSettings
 
 __all__ = [
     "TwoInertia",
@@ -276,10 +280,10 @@ class Drive:
     source: dict[str, str] = field(default_factory=dict, compare=False, hash=False)
     #: The ``[simulation]`` settings (recgen.scenarios.SimSettings) or None; not part
     #: of the design's identity (design_sha256), like the source text.
-    simulation: object = field(default=None, compare=False, hash=False)
+    simulation: SimSettings | None = field(default=None, compare=False, hash=False)
     #: The ``[sweep]`` settings (recgen.scenarios.SweepSettings) or None; not part of the
     #: design's identity either.
-    sweep: object = field(default=None, compare=False, hash=False)
+    sweep: SweepSettings | None = field(default=None, compare=False, hash=False)
     #: The ``[chart]`` settings; like ``--draws``, not part of the design's identity.
     chart: ChartSpec = field(default_factory=ChartSpec, compare=False, hash=False)
     #: Warnings about the file itself (a deprecated key), shown by every command.

@@ -372,7 +372,7 @@ class ManifestFilter:
     zeros: np.ndarray  # discrete design (bilinear, unquantised)
     poles: np.ndarray
     gain: float
-    implementation: object | None  # recgen.fixedpoint.Implementation
+    implementation: Implementation | None
     discretisation: Mapping | None = None
     quantisation: Mapping | None = None
 

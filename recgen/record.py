@@ -17,10 +17,19 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from recgen.drive import Drive
 from recgen.errors import DesignError
 from recgen.filters import ContinuousFilter
+
+if TYPE_CHECKING:
+    from recgen.design import Design
+    from recgen.design.notch import NotchDesign
+    from recgen.design.rec import RecDesign
+    from recgen.discrete import DiscreteFilter, SosCascade
+    from recgen.fixedpoint.bounds import BoundsReport
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = ["FilterRecord", "Build"]
 
@@ -54,14 +63,14 @@ class FilterRecord:
     prefix: str
     role: str
     continuous: ContinuousFilter
-    discrete: object  # recgen.discrete.DiscreteFilter
-    cascade: object  # recgen.discrete.SosCascade
-    implementations: Mapping[str, object] = field(default_factory=dict)
+    discrete: DiscreteFilter
+    cascade: SosCascade
+    implementations: Mapping[str, Implementation] = field(default_factory=dict)
     errors: Mapping[str, str] = field(default_factory=dict)
-    bounds: Mapping[str, object] = field(default_factory=dict)
+    bounds: Mapping[str, BoundsReport] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
 
-    def implementation(self, variant: str):
+    def implementation(self, variant: str) -> Implementation:
         """The Implementation of ``variant``; DesignError with the stored reason if it failed."""
         if variant in self.implementations:
             return self.implementations[variant]
@@ -114,10 +123,10 @@ class Build:
     drive_sha256: str
     variants: tuple[str, ...]
     filters: tuple[FilterRecord, ...]
-    design: object | None = None
-    rec: object | None = None
-    notch: object | None = None
-    verification: Mapping | None = None
+    design: Design | None = None
+    rec: RecDesign | None = None
+    notch: NotchDesign | None = None
+    verification: Mapping[str, Any] | None = None
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -141,10 +150,10 @@ class Build:
                 return f
         raise KeyError(role)
 
-    def implementation(self, role: str, variant: str):
+    def implementation(self, role: str, variant: str) -> Implementation:
         """The Implementation of ``role`` in ``variant`` (:meth:`FilterRecord.implementation`)."""
         return self.filter(role).implementation(variant)
 
-    def with_verification(self, report: Mapping) -> Build:
+    def with_verification(self, report: Mapping[str, Any]) -> Build:
         """This record with the verification report added."""
         return dataclasses.replace(self, verification=report)

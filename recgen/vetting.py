@@ -48,7 +48,7 @@ from recgen.design.control_chart import (
     speed_loop_period,
 )
 from recgen.design.delay_budget import delay_budget, loop_regulator, plant_regulator
-from recgen.design.loop_plant import plant_model
+from recgen.design.loop_plant import Plant, plant_model
 from recgen.design.loop_vetting import LoopResult, regulator_rates, vet_loop
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
 from recgen.drive import Drive
@@ -132,8 +132,8 @@ class _Sampling:
     """What every loop of one drive is sampled with: the plants, the rates, the filters."""
 
     drive: Drive
-    plant: object  # the sampled plant: torque path + computation delay, the hold exact
-    continuous_plant: object  # the continuous reference's plant, at the same break point
+    plant: Plant  # the sampled plant: torque path + computation delay, the hold exact
+    continuous_plant: Plant  # the continuous reference's plant, at the same break point
     note: str
     jt: float
     w0: float

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import PurePath
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +26,16 @@ from recgen.sheet.simulation import simulation_context
 from recgen.sheet.vendor import vendor_context, vendor_files
 from recgen.sheet.whatruns import whatruns_context
 
+if TYPE_CHECKING:
+    from recgen.design import Design
+    from recgen.design.curves import RootLoci, TorqueResponses
+    from recgen.design.loop_vetting import LoopResult
+    from recgen.design.robustness import Robustness
+    from recgen.discrete import DiscreteFilter
+    from recgen.fixedpoint.formats import Implementation
+    from recgen.simulate.verdict import BuildSimulation
+    from recgen.stats import DriveStatistics
+
 __all__ = ["FilterBuild", "SheetInputs", "filter_builds", "sheet_files", "sheet_context"]
 
 _TITLES = {"rec": "Resonance compensator (REC)", "notch": "Notch filter"}
@@ -36,12 +47,12 @@ class FilterBuild:
 
     prefix: str  # C prefix, e.g. lab_15hp_rec
     continuous: ContinuousFilter
-    implementations: tuple  # Implementation per variant, in build order
+    implementations: tuple[Implementation, ...]  # per variant, in build order
     summary: tuple[tuple[str, str], ...] = ()
     #: variant -> (frequencies Hz, complex response) measured from the compiled C
     measured: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     #: the build's bilinear transform of ``continuous`` (recgen.discrete.DiscreteFilter)
-    discrete: object | None = None
+    discrete: DiscreteFilter | None = None
 
     @property
     def role(self) -> str:
@@ -55,11 +66,11 @@ class SheetInputs:
     drive: Drive
     design_sha256: str
     variants: tuple[str, ...]
-    statistics: object  # recgen.stats.DriveStatistics
+    statistics: DriveStatistics
     filters: tuple[FilterBuild, ...]
-    loops: tuple = ()  # recgen.design.loop_vetting.LoopResult
-    robustness: object | None = None  # recgen.design.robustness.Robustness
-    verification: Mapping | None = None  # the recgen verify report
+    loops: tuple[LoopResult, ...] = ()
+    robustness: Robustness | None = None
+    verification: Mapping[str, Any] | None = None  # the recgen verify report
     verification_reason: str = ""
     failures: tuple[str, ...] = ()
     #: findings that do not fail the build (design warnings), shown under the status
@@ -69,14 +80,14 @@ class SheetInputs:
     config_sha256: str = ""
     #: the design stage's curves (recgen.design.curves): root loci per compensation
     #: and the closed-loop torque responses; the sheet draws them, it computes none
-    loci: tuple = ()
-    torque: object | None = None
+    loci: tuple[RootLoci, ...] = ()
+    torque: TorqueResponses | None = None
     #: the recgen.design.Design, for the "what runs" sections (sheet_whatruns.*.j2)
-    design: object | None = None
+    design: Design | None = None
     #: recgen.simulate.verdict.BuildSimulation: the "Time simulation" section (None: none)
-    simulation: object | None = None
+    simulation: BuildSimulation | None = None
     #: recgen.sheet.cmsis rows: the CMSIS-DSP variants' error beside recgen's (empty: none)
-    cmsis: tuple = ()
+    cmsis: tuple[dict[str, str], ...] = ()
 
     @classmethod
     def of(cls, build, **fields) -> SheetInputs:

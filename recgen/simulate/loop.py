@@ -32,10 +32,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from recgen.errors import DesignError
+
+if TYPE_CHECKING:
+    from recgen.simulate.plant import PlantModel
 
 __all__ = ["LoopInputs", "SpeedLoop", "Traces", "RUNAWAY_PU", "run_python", "TRACE_COLUMNS"]
 
@@ -87,7 +91,7 @@ class SpeedLoop:
 class LoopInputs:
     """Everything one run needs, precomputed: plant, rates, references, noise."""
 
-    plant: object  # PlantModel
+    plant: PlantModel
     steps: int
     speed_ref: np.ndarray  # per step
     load: np.ndarray  # per step

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from recgen.scenarios import (
 )
 from recgen.simulate.loop import LoopInputs, SpeedLoop, Traces, adc, run_python
 from recgen.simulate.plant import build_plant, mechanics_of, steady_state
+
+if TYPE_CHECKING:
+    from recgen.record import Build
 
 __all__ = [
     "DesignedFilters",
@@ -159,11 +163,11 @@ class DesignedFilters:
     implements again.
     """
 
-    stages: object  # recgen.record.Build
+    stages: Build
     rec_derate: float
 
     @classmethod
-    def of(cls, build) -> DesignedFilters:
+    def of(cls, build: Build) -> DesignedFilters:
         """The filters of ``build``, with its REC's inner-gain derate."""
         return cls(build, build.rec_derate)
 

@@ -16,9 +16,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import signal
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = ["Reference"]
 
@@ -36,7 +40,7 @@ class Reference:
     zeros: np.ndarray
     poles: np.ndarray
     gain: float
-    implementation: object | None = None  # recgen.fixedpoint Implementation
+    implementation: Implementation | None = None
 
     @classmethod
     def from_manifest(cls, entry, variant: str) -> Reference:
