@@ -17,11 +17,11 @@ from pydantic import (
     BaseModel,
     BeforeValidator,
     ConfigDict,
-    Field,
     StrictStr,
     ValidationInfo,
     field_validator,
 )
+from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 
 from recgen.limits import check_range
@@ -73,7 +73,14 @@ _SI_UNIT = {
 }
 
 
-def _quantity(kind: str, *, gt=None, ge=None, lt=None, le=None) -> Callable[[Any], float]:
+def _quantity(
+    kind: str,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+) -> Callable[[Any], float]:
     """A before-validator: text with units -> SI float of ``kind``, range-checked."""
 
     def validate(value: Any) -> float:
@@ -87,7 +94,14 @@ def _quantity(kind: str, *, gt=None, ge=None, lt=None, le=None) -> Callable[[Any
     return validate
 
 
-def _number(*, gt=None, ge=None, lt=None, le=None, seconds=False) -> Callable[[Any], float]:
+def _number(
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    seconds: bool = False,
+) -> Callable[[Any], float]:
     """A before-validator: a plain (per-unit) number, or seconds, range-checked."""
 
     def validate(value: Any) -> float:
@@ -101,16 +115,18 @@ def _number(*, gt=None, ge=None, lt=None, le=None, seconds=False) -> Callable[[A
     return validate
 
 
-def Q(kind: str, description: str, **bounds: float) -> Any:
-    """An optional quantity field of ``kind`` (see :data:`recgen.units.KINDS`)."""
-    return Annotated[
-        float | None,
-        BeforeValidator(_quantity(kind, **bounds)),
-        Field(default=None, description=description),
-    ]
+def Q(kind: str, description: str, **bounds: float) -> tuple[BeforeValidator, FieldInfo]:
+    """An optional quantity field of ``kind`` (see :data:`recgen.units.KINDS`).
+
+    The metadata of ``Annotated[float | None, *Q(...)]``: a call is no type, so the
+    field's type stays in the annotation where a type checker reads it.
+    """
+    return BeforeValidator(_quantity(kind, **bounds)), FieldInfo.from_field(
+        None, description=description
+    )
 
 
-def _period(*, gt=None, le=None) -> Callable[[Any], float]:
+def _period(*, gt: float | None = None, le: float | None = None) -> Callable[[Any], float]:
     """A before-validator: a sample time (``"5.56 ms"``) or a sample rate (``"180 Hz"``) -> s.
 
     A rate is the number of samples per second: ``"180 Hz"`` is a period of 1/180 s
@@ -137,13 +153,9 @@ def _period(*, gt=None, le=None) -> Callable[[Any], float]:
     return validate
 
 
-def N(description: str, **bounds: Any) -> Any:
-    """An optional plain-number field."""
-    return Annotated[
-        float | None,
-        BeforeValidator(_number(**bounds)),
-        Field(default=None, description=description),
-    ]
+def N(description: str, **bounds: float) -> tuple[BeforeValidator, FieldInfo]:
+    """An optional plain-number field: the metadata of ``Annotated[float | None, *N(...)]``."""
+    return BeforeValidator(_number(**bounds)), FieldInfo.from_field(None, description=description)
 
 
 def _ltr_q(value: Any) -> float | None:
@@ -169,6 +181,7 @@ def _name(value: Any) -> str:
     problem = c_identifier_problem(value)
     if problem is not None:
         raise _fail(problem)
+    assert isinstance(value, str)  # c_identifier_problem refuses every non-string
     return value
 
 
@@ -180,6 +193,7 @@ def _drive_name(value: Any) -> str:
     problem = drive_name_problem(value)
     if problem is not None:
         raise _fail(problem)
+    assert isinstance(value, str)  # drive_name_problem refuses every non-string
     return value
 
 

@@ -12,6 +12,8 @@ validates the keys (registered in :mod:`recgen.config` like ``[simulation]``).
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from pydantic import ValidationInfo, field_validator
 from pydantic_core import PydanticCustomError
 
@@ -26,14 +28,16 @@ ROLES_WITH_DIAL = ("rec", "notch")
 class PrecisionSection(_Section):
     """The ``[precision]`` section: one budget per filter, error or cost."""
 
-    rec_error_lsb: N("RMS rounding error in output LSB, e.g. 1.0", gt=0.0)
-    rec_cost: N("Cortex-M4F instructions per sample, e.g. 120", gt=0.0)
-    notch_error_lsb: N("RMS rounding error in output LSB, e.g. 1.0", gt=0.0)
-    notch_cost: N("Cortex-M4F instructions per sample, e.g. 60", gt=0.0)
+    rec_error_lsb: Annotated[float | None, *N("RMS rounding error in output LSB, e.g. 1.0", gt=0.0)]
+    rec_cost: Annotated[float | None, *N("Cortex-M4F instructions per sample, e.g. 120", gt=0.0)]
+    notch_error_lsb: Annotated[
+        float | None, *N("RMS rounding error in output LSB, e.g. 1.0", gt=0.0)
+    ]
+    notch_cost: Annotated[float | None, *N("Cortex-M4F instructions per sample, e.g. 60", gt=0.0)]
 
     @field_validator("rec_cost", "notch_cost", mode="after")
     @classmethod
-    def _one_budget_per_filter(cls, value, info: ValidationInfo):
+    def _one_budget_per_filter(cls, value: float | None, info: ValidationInfo) -> float | None:
         role = (info.field_name or "").removesuffix("_cost")
         if value is not None and info.data.get(f"{role}_error_lsb") is not None:
             raise PydanticCustomError(

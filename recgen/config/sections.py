@@ -49,19 +49,25 @@ class DriveSection(_Section):
         _DriveName | None, Field(default=None, description='a C identifier, "lab_15hp"')
     ]
     description: StrictStr | None = None
-    torque_base: Q("torque", 'a torque, e.g. "6593 lbf*in"', gt=0.0)
-    speed_base: Q("speed", 'a speed, e.g. "150 rpm"', gt=0.0)
+    torque_base: Annotated[float | None, *Q("torque", 'a torque, e.g. "6593 lbf*in"', gt=0.0)]
+    speed_base: Annotated[float | None, *Q("speed", 'a speed, e.g. "150 rpm"', gt=0.0)]
     pole_pairs: Annotated[StrictInt | None, Field(default=None, ge=1, le=64)]
 
 
 class PhysicalMechanics(_Section):
     """``[mechanics]`` as physical two-inertia values."""
 
-    motor_inertia: Q("inertia", 'an inertia, e.g. "87.7 lbf*in*s^2"', gt=0.0)
-    load_inertia: Q("inertia", 'an inertia, e.g. "36.9 lbf*in*s^2"', gt=0.0)
-    stiffness: Q("stiffness", 'a stiffness, e.g. "2215800 lbf*in/rad"', gt=0.0)
-    damping: Q("damping", 'a damping, e.g. "15 lbf*in*s/rad"', ge=0.0)
-    damping_ratio: N("a damping ratio in [0, 1)", ge=0.0, lt=1.0)
+    motor_inertia: Annotated[
+        float | None, *Q("inertia", 'an inertia, e.g. "87.7 lbf*in*s^2"', gt=0.0)
+    ]
+    load_inertia: Annotated[
+        float | None, *Q("inertia", 'an inertia, e.g. "36.9 lbf*in*s^2"', gt=0.0)
+    ]
+    stiffness: Annotated[
+        float | None, *Q("stiffness", 'a stiffness, e.g. "2215800 lbf*in/rad"', gt=0.0)
+    ]
+    damping: Annotated[float | None, *Q("damping", 'a damping, e.g. "15 lbf*in*s/rad"', ge=0.0)]
+    damping_ratio: Annotated[float | None, *N("a damping ratio in [0, 1)", ge=0.0, lt=1.0)]
 
 
 class PerUnitMechanics(_Section):
@@ -77,36 +83,38 @@ class PerUnitMechanics(_Section):
         BeforeValidator(_number(gt=0.0, seconds=True)),
         Field(default=None, description="per-unit seconds, e.g. 0.088"),
     ]
-    stiffness_pu: N("per-unit stiffness (1/s), e.g. 5260", gt=0.0)
-    damping_pu: N("per-unit damping, e.g. 0.036", ge=0.0)
-    damping_ratio: N("a damping ratio in [0, 1)", ge=0.0, lt=1.0)
+    stiffness_pu: Annotated[float | None, *N("per-unit stiffness (1/s), e.g. 5260", gt=0.0)]
+    damping_pu: Annotated[float | None, *N("per-unit damping, e.g. 0.036", ge=0.0)]
+    damping_ratio: Annotated[float | None, *N("a damping ratio in [0, 1)", ge=0.0, lt=1.0)]
 
 
 class StatisticsMechanics(_Section):
     """``[mechanics]`` as measured statistics (thesis table 11-2)."""
 
-    resonance: Q("rate", 'a rate, e.g. "114 rad/s"', gt=0.0)
-    antiresonance: Q("rate", 'a rate, e.g. "69 rad/s"', gt=0.0)
+    resonance: Annotated[float | None, *Q("rate", 'a rate, e.g. "114 rad/s"', gt=0.0)]
+    antiresonance: Annotated[float | None, *Q("rate", 'a rate, e.g. "69 rad/s"', gt=0.0)]
     inertia: Annotated[
         float | None,
         BeforeValidator(_number(gt=0.0, seconds=True)),
         Field(default=None, description="total per-unit inertia in seconds, e.g. 0.71"),
     ]
-    damping_ratio: N("a damping ratio in [0, 1)", ge=0.0, lt=1.0)
+    damping_ratio: Annotated[float | None, *N("a damping ratio in [0, 1)", ge=0.0, lt=1.0)]
 
 
 class InertiaEntry(_Section):
     """One ``[[mechanics.inertia]]`` table."""
 
     name: Annotated[_CName | None, Field(default=None, description='a name, e.g. "motor"')]
-    inertia: Q("inertia", 'an inertia, e.g. "87.7 lbf*in*s^2"', gt=0.0)
+    inertia: Annotated[float | None, *Q("inertia", 'an inertia, e.g. "87.7 lbf*in*s^2"', gt=0.0)]
     inertia_pu: Annotated[
         float | None,
         BeforeValidator(_number(gt=0.0, seconds=True)),
         Field(default=None, description="per-unit seconds on this shaft's bases"),
     ]
-    gear_ratio: N("motor speed / this inertia's speed, e.g. 0.58", gt=0.0)
-    load_share: N("share of the load torque taken here, in [0, 1]", ge=0.0, le=1.0)
+    gear_ratio: Annotated[float | None, *N("motor speed / this inertia's speed, e.g. 0.58", gt=0.0)]
+    load_share: Annotated[
+        float | None, *N("share of the load torque taken here, in [0, 1]", ge=0.0, le=1.0)
+    ]
 
 
 class SpringEntry(_Section):
@@ -117,12 +125,16 @@ class SpringEntry(_Section):
         Field(default=None, min_length=2, max_length=2, description='two names, ["a", "b"]'),
     ]
     name: _CName | None = None
-    stiffness: Q("stiffness", 'a stiffness, e.g. "2215800 lbf*in/rad"', gt=0.0)
-    stiffness_pu: N("per-unit stiffness (1/s)", gt=0.0)
-    damping: Q("damping", 'a damping, e.g. "15 lbf*in*s/rad"', ge=0.0)
-    damping_pu: N("per-unit damping", ge=0.0)
+    stiffness: Annotated[
+        float | None, *Q("stiffness", 'a stiffness, e.g. "2215800 lbf*in/rad"', gt=0.0)
+    ]
+    stiffness_pu: Annotated[float | None, *N("per-unit stiffness (1/s)", gt=0.0)]
+    damping: Annotated[float | None, *Q("damping", 'a damping, e.g. "15 lbf*in*s/rad"', ge=0.0)]
+    damping_pu: Annotated[float | None, *N("per-unit damping", ge=0.0)]
     sensor: StrictBool = False
-    gear_ratio: N("motor speed / the speed of the shaft the stiffness refers to", gt=0.0)
+    gear_ratio: Annotated[
+        float | None, *N("motor speed / the speed of the shaft the stiffness refers to", gt=0.0)
+    ]
 
 
 class MultiMassMechanics(_Section):
@@ -136,11 +148,13 @@ class MultiMassMechanics(_Section):
 class TorqueRegulatorSection(_Section):
     """``[torque_regulator]``: lag bandwidth (order 1 or 2), delay and its Pade order."""
 
-    bandwidth: Q("rate", 'a rate, e.g. "200 rad/s"', gt=0.0)
-    delay: Q("time", 'a time, e.g. "8 ms"', ge=0.0, le=MAX_DELAY_S)
+    bandwidth: Annotated[float | None, *Q("rate", 'a rate, e.g. "200 rad/s"', gt=0.0)]
+    delay: Annotated[float | None, *Q("time", 'a time, e.g. "8 ms"', ge=0.0, le=MAX_DELAY_S)]
     pade_order: Annotated[StrictInt, Field(ge=1, le=3)] = 2
     order: Annotated[StrictInt, Field(ge=1, le=2)] = 1
-    damping: N("a damping ratio of the second-order regulator, e.g. 0.7", gt=0.0, le=2.0)
+    damping: Annotated[
+        float | None, *N("a damping ratio of the second-order regulator, e.g. 0.7", gt=0.0, le=2.0)
+    ]
 
 
 def _rate_pair(value: Any) -> tuple[float, float]:
@@ -161,10 +175,10 @@ class SpeedRegulatorSection(_Section):
         Literal["conventional", "work_torque"] | None,
         Field(default=None, description='"conventional" or "work_torque"'),
     ]
-    inner: Q("rate", 'a rate, e.g. "20 rad/s"', gt=0.0)
-    outer: Q("rate", 'a rate, e.g. "10 rad/s"', gt=0.0)
-    closed_loop: Q("rate", 'a rate, e.g. "10 rad/s"', gt=0.0)
-    feedforward: Q("rate", 'a rate, e.g. "40 rad/s"', gt=0.0)
+    inner: Annotated[float | None, *Q("rate", 'a rate, e.g. "20 rad/s"', gt=0.0)]
+    outer: Annotated[float | None, *Q("rate", 'a rate, e.g. "10 rad/s"', gt=0.0)]
+    closed_loop: Annotated[float | None, *Q("rate", 'a rate, e.g. "10 rad/s"', gt=0.0)]
+    feedforward: Annotated[float | None, *Q("rate", 'a rate, e.g. "40 rad/s"', gt=0.0)]
     other_rates: list[Annotated[tuple[float, float], BeforeValidator(_rate_pair)]] = Field(
         default_factory=list
     )
@@ -178,40 +192,55 @@ class SpeedRegulatorSection(_Section):
 class RecSection(_Section):
     """``[rec]``: resonance compensator design and implementation."""
 
-    sample_time: Q("time", 'a time, e.g. "1 ms"', gt=0.0, le=MAX_SAMPLE_TIME_S)
-    target_damping: N("a damping ratio in (0, 1), e.g. 0.25", gt=0.0, lt=1.0)
+    sample_time: Annotated[
+        float | None, *Q("time", 'a time, e.g. "1 ms"', gt=0.0, le=MAX_SAMPLE_TIME_S)
+    ]
+    target_damping: Annotated[
+        float | None, *N("a damping ratio in (0, 1), e.g. 0.25", gt=0.0, lt=1.0)
+    ]
     ltr_q: Annotated[Any, BeforeValidator(_ltr_q)] = None
     dynamics: Literal["estimator", "compensator"] | None = None
-    output_gain: N("a gain > 0, e.g. 0.55", gt=0.0)
-    dc_block: Q("rate", 'a rate, e.g. "100 rad/s"', gt=0.0)
-    output_clamp: N("per-unit torque > 0, e.g. 0.67", gt=0.0)
-    input_full_scale: N("per-unit torque > 0, e.g. 2.0", gt=0.0)
-    output_full_scale: N("per-unit torque > 0, e.g. 1.0", gt=0.0)
+    output_gain: Annotated[float | None, *N("a gain > 0, e.g. 0.55", gt=0.0)]
+    dc_block: Annotated[float | None, *Q("rate", 'a rate, e.g. "100 rad/s"', gt=0.0)]
+    output_clamp: Annotated[float | None, *N("per-unit torque > 0, e.g. 0.67", gt=0.0)]
+    input_full_scale: Annotated[float | None, *N("per-unit torque > 0, e.g. 2.0", gt=0.0)]
+    output_full_scale: Annotated[float | None, *N("per-unit torque > 0, e.g. 1.0", gt=0.0)]
     derate_inner: Annotated[Any, BeforeValidator(_derate)] = None
     prewarp: Literal["resonance", "none"] | None = None
-    sensor_bandwidth: Q("rate", 'a rate, e.g. "2000 rad/s"', gt=0.0)
-    damping_floor: N("a damping ratio in (0, 1), e.g. 0.2", gt=0.0, lt=1.0)
+    sensor_bandwidth: Annotated[float | None, *Q("rate", 'a rate, e.g. "2000 rad/s"', gt=0.0)]
+    damping_floor: Annotated[
+        float | None, *N("a damping ratio in (0, 1), e.g. 0.2", gt=0.0, lt=1.0)
+    ]
     design: Literal["continuous", "discrete"] | None = None
-    computation_delay: Q(
-        "time", 'a time of at most one sample_time, e.g. "0.2 ms"', ge=0.0, le=MAX_SAMPLE_TIME_S
-    )
-    design_delay: Q("time", 'a time, e.g. "8 ms"', gt=0.0, le=MAX_DELAY_S)
+    computation_delay: Annotated[
+        float | None,
+        *Q(
+            "time", 'a time of at most one sample_time, e.g. "0.2 ms"', ge=0.0, le=MAX_SAMPLE_TIME_S
+        ),
+    ]
+    design_delay: Annotated[float | None, *Q("time", 'a time, e.g. "8 ms"', gt=0.0, le=MAX_DELAY_S)]
 
 
 class NotchSection(_Section):
     """``[notch]``: biquad notch or first-order lag filter."""
 
     kind: Literal["notch", "lag"] = "notch"
-    frequency: Q("rate", 'a rate, e.g. "285 rad/s"', gt=0.0)
+    frequency: Annotated[float | None, *Q("rate", 'a rate, e.g. "285 rad/s"', gt=0.0)]
     preset: Literal["hard", "soft"] | None = None
-    numerator_damping: N("a damping ratio in [0, 1), e.g. 0.0", ge=0.0, lt=1.0)
-    denominator_damping: N("a damping ratio in (0, 1), e.g. 0.2", gt=0.0, lt=1.0)
-    lag_frequency: Q("rate", 'a rate, e.g. "60 rad/s"', gt=0.0)
-    sample_time: Q("time", 'a time, e.g. "1 ms"', gt=0.0, le=MAX_SAMPLE_TIME_S)
+    numerator_damping: Annotated[
+        float | None, *N("a damping ratio in [0, 1), e.g. 0.0", ge=0.0, lt=1.0)
+    ]
+    denominator_damping: Annotated[
+        float | None, *N("a damping ratio in (0, 1), e.g. 0.2", gt=0.0, lt=1.0)
+    ]
+    lag_frequency: Annotated[float | None, *Q("rate", 'a rate, e.g. "60 rad/s"', gt=0.0)]
+    sample_time: Annotated[
+        float | None, *Q("time", 'a time, e.g. "1 ms"', gt=0.0, le=MAX_SAMPLE_TIME_S)
+    ]
     prewarp: Literal["notch", "none"] | None = None
-    input_full_scale: N("per-unit > 0, e.g. 2.0", gt=0.0)
-    output_full_scale: N("per-unit > 0, e.g. 2.0", gt=0.0)
-    output_clamp: N("per-unit > 0, e.g. 1.0", gt=0.0)
+    input_full_scale: Annotated[float | None, *N("per-unit > 0, e.g. 2.0", gt=0.0)]
+    output_full_scale: Annotated[float | None, *N("per-unit > 0, e.g. 2.0", gt=0.0)]
+    output_clamp: Annotated[float | None, *N("per-unit > 0, e.g. 1.0", gt=0.0)]
 
 
 class ChartSection(_Section):
@@ -225,16 +254,22 @@ class ChartSection(_Section):
         StrictInt | None,
         Field(default=None, ge=0, le=2**63 - 1, description="seed of the draws, e.g. 2001"),
     ]
-    variance: N(
-        f"relative variance of each drawn parameter in (0, {MAX_VARIANCE:g}], e.g. 0.01",
-        gt=0.0,
-        le=MAX_VARIANCE,
-    )
-    max_unstable: N(
-        "largest unstable share of a compensated loop's draws in [0, 1), e.g. 0.01",
-        ge=0.0,
-        lt=1.0,
-    )
+    variance: Annotated[
+        float | None,
+        *N(
+            f"relative variance of each drawn parameter in (0, {MAX_VARIANCE:g}], e.g. 0.01",
+            gt=0.0,
+            le=MAX_VARIANCE,
+        ),
+    ]
+    max_unstable: Annotated[
+        float | None,
+        *N(
+            "largest unstable share of a compensated loop's draws in [0, 1), e.g. 0.01",
+            ge=0.0,
+            lt=1.0,
+        ),
+    ]
 
 
 #: The pydantic model of each [mechanics] form (docs and tests read the keys from here).

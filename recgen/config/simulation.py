@@ -68,8 +68,8 @@ Angle = Annotated[float | None, BeforeValidator(_angle), Field(default=None)]
 class RippleEntry(_Section):
     """One torque ripple harmonic: ``harmonic`` x electrical frequency, ``amplitude`` pu."""
 
-    harmonic: N("a multiple of the electrical frequency, e.g. 6", gt=0.0)
-    amplitude: N("per-unit torque amplitude, e.g. 0.02", ge=0.0, le=2.0)
+    harmonic: Annotated[float | None, *N("a multiple of the electrical frequency, e.g. 6", gt=0.0)]
+    amplitude: Annotated[float | None, *N("per-unit torque amplitude, e.g. 0.02", ge=0.0, le=2.0)]
 
 
 class ScenarioEntry(_Section):
@@ -77,50 +77,72 @@ class ScenarioEntry(_Section):
 
     name: Annotated[StrictStr, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,39}$")]
     description: StrictStr | None = None
-    duration: Q("time", 'a time, e.g. "2 s"', gt=0.0, le=MAX_DURATION_S)
-    speed: N("per-unit speed, e.g. 0.5", ge=-3.0, le=3.0)
-    speed_step: N("per-unit speed step, e.g. 0.025", ge=-3.0, le=3.0)
-    speed_step_time: Q("time", 'a time, e.g. "0.5 s"', ge=0.0, le=MAX_DURATION_S)
-    ramp_to: N("per-unit speed, e.g. 2.0", ge=-3.0, le=3.0)
-    ramp_start: Q("time", 'a time, e.g. "0.5 s"', ge=0.0, le=MAX_DURATION_S)
-    ramp_duration: Q("time", 'a time, e.g. "9 s"', gt=0.0, le=MAX_DURATION_S)
-    load: N("per-unit load torque, e.g. 0.02", ge=-3.0, le=3.0)
-    load_step: N("per-unit load step, e.g. 0.5", ge=-3.0, le=3.0)
-    load_step_time: Q("time", 'a time, e.g. "0.5 s"', ge=0.0, le=MAX_DURATION_S)
-    load_rise_time: Q("time", 'a time, e.g. "20 ms" (roll bite)', ge=0.0, le=MAX_DURATION_S)
-    load_drop_time: Q("time", 'a time, e.g. "1.2 s" (tail-out)', ge=0.0, le=MAX_DURATION_S)
+    duration: Annotated[float | None, *Q("time", 'a time, e.g. "2 s"', gt=0.0, le=MAX_DURATION_S)]
+    speed: Annotated[float | None, *N("per-unit speed, e.g. 0.5", ge=-3.0, le=3.0)]
+    speed_step: Annotated[float | None, *N("per-unit speed step, e.g. 0.025", ge=-3.0, le=3.0)]
+    speed_step_time: Annotated[
+        float | None, *Q("time", 'a time, e.g. "0.5 s"', ge=0.0, le=MAX_DURATION_S)
+    ]
+    ramp_to: Annotated[float | None, *N("per-unit speed, e.g. 2.0", ge=-3.0, le=3.0)]
+    ramp_start: Annotated[
+        float | None, *Q("time", 'a time, e.g. "0.5 s"', ge=0.0, le=MAX_DURATION_S)
+    ]
+    ramp_duration: Annotated[
+        float | None, *Q("time", 'a time, e.g. "9 s"', gt=0.0, le=MAX_DURATION_S)
+    ]
+    load: Annotated[float | None, *N("per-unit load torque, e.g. 0.02", ge=-3.0, le=3.0)]
+    load_step: Annotated[float | None, *N("per-unit load step, e.g. 0.5", ge=-3.0, le=3.0)]
+    load_step_time: Annotated[
+        float | None, *Q("time", 'a time, e.g. "0.5 s"', ge=0.0, le=MAX_DURATION_S)
+    ]
+    load_rise_time: Annotated[
+        float | None, *Q("time", 'a time, e.g. "20 ms" (roll bite)', ge=0.0, le=MAX_DURATION_S)
+    ]
+    load_drop_time: Annotated[
+        float | None, *Q("time", 'a time, e.g. "1.2 s" (tail-out)', ge=0.0, le=MAX_DURATION_S)
+    ]
     ripple: StrictBool | None = None
     outer_loop: StrictBool | None = None
     rate_limit: StrictBool | None = None
-    inner: Q("rate", 'a rate, e.g. "10 rad/s"', gt=0.0)
+    inner: Annotated[float | None, *Q("rate", 'a rate, e.g. "10 rad/s"', gt=0.0)]
     backlash: Angle
     excitation: Literal["prbs"] | None = None
     prbs_bits: Annotated[StrictInt | None, Field(default=None, ge=PRBS_MIN_BITS, le=PRBS_MAX_BITS)]
     prbs_divider: Annotated[StrictInt | None, Field(default=None, ge=1, le=65535)]
-    prbs_amplitude: N("per-unit torque amplitude, e.g. 0.04", gt=0.0, le=1.0)
+    prbs_amplitude: Annotated[
+        float | None, *N("per-unit torque amplitude, e.g. 0.04", gt=0.0, le=1.0)
+    ]
     prbs_periods: Annotated[StrictInt | None, Field(default=None, ge=1, le=100000)]
 
 
 class SimulationSection(_Section):
     """The ``[simulation]`` section."""
 
-    plant_rate: Q("rate", 'a rate, e.g. "18 kHz"', gt=0.0)
-    speed_regulator_rate: Q("rate", "deprecated: write [speed_regulator] sample_time", gt=0.0)
-    log_rate: Q("rate", 'a rate, e.g. "1 kHz"', gt=0.0)
+    plant_rate: Annotated[float | None, *Q("rate", 'a rate, e.g. "18 kHz"', gt=0.0)]
+    speed_regulator_rate: Annotated[
+        float | None, *Q("rate", "deprecated: write [speed_regulator] sample_time", gt=0.0)
+    ]
+    log_rate: Annotated[float | None, *Q("rate", 'a rate, e.g. "1 kHz"', gt=0.0)]
     tach: Literal["ideal", "simple", "pulse"] | None = None
-    tach_rate: Q("rate", 'a rate, e.g. "360 Hz"', gt=0.0)
-    tach_pulses_per_rev: N("pulses per revolution, e.g. 1024", gt=0.0)
+    tach_rate: Annotated[float | None, *Q("rate", 'a rate, e.g. "360 Hz"', gt=0.0)]
+    tach_pulses_per_rev: Annotated[float | None, *N("pulses per revolution, e.g. 1024", gt=0.0)]
     tach_fractional: StrictBool | None = None
-    torque_sensor_bandwidth: Q("rate", 'a rate, e.g. "2000 rad/s"', gt=0.0)
+    torque_sensor_bandwidth: Annotated[
+        float | None, *Q("rate", 'a rate, e.g. "2000 rad/s"', gt=0.0)
+    ]
     adc_bits: Annotated[StrictInt | None, Field(default=None, ge=2, le=32)]
-    adc_full_scale: N("per-unit torque at the A/D full scale, e.g. 2.0", gt=0.0)
-    adc_noise: N("per-unit rms noise, e.g. 0.001", ge=0.0)
-    spike_rate: N("noise spikes per second, e.g. 2", ge=0.0)
-    spike_amplitude: N("per-unit spike height, e.g. 0.5", ge=0.0)
-    dropout_rate: N("dropouts per second, e.g. 1", ge=0.0)
+    adc_full_scale: Annotated[
+        float | None, *N("per-unit torque at the A/D full scale, e.g. 2.0", gt=0.0)
+    ]
+    adc_noise: Annotated[float | None, *N("per-unit rms noise, e.g. 0.001", ge=0.0)]
+    spike_rate: Annotated[float | None, *N("noise spikes per second, e.g. 2", ge=0.0)]
+    spike_amplitude: Annotated[float | None, *N("per-unit spike height, e.g. 0.5", ge=0.0)]
+    dropout_rate: Annotated[float | None, *N("dropouts per second, e.g. 1", ge=0.0)]
     seed: Annotated[StrictInt | None, Field(default=None, ge=0)]
-    torque_limit: N("per-unit torque limit > 0, e.g. 2.0", gt=0.0)
-    rate_limit: N("torque rate-of-rise limit in pu/s > 0, e.g. 80", gt=0.0)
+    torque_limit: Annotated[float | None, *N("per-unit torque limit > 0, e.g. 2.0", gt=0.0)]
+    rate_limit: Annotated[
+        float | None, *N("torque rate-of-rise limit in pu/s > 0, e.g. 80", gt=0.0)
+    ]
     rate_limit_mode: Literal["in_loop", "reference"] | None = None
     torque_regulator_order: Annotated[StrictInt | None, Field(default=None, ge=1, le=2)]
     backlash: Annotated[tuple[float, ...] | None, BeforeValidator(_angles), Field(default=None)]

@@ -7,7 +7,7 @@ Validated like every other section; :func:`parse_sweep` is the hook
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 from pydantic import Field, StrictInt, StrictStr
 
@@ -24,15 +24,23 @@ __all__ = ["SweepSection", "SweepParameterEntry", "parse_sweep", "MAX_SWEEP_DRAW
 #: Most draws one sweep may ask for (10^6 draws of a 2 s run are days on one core).
 MAX_SWEEP_DRAWS = 1_000_000
 
+if TYPE_CHECKING:  # a Literal built from a tuple is no static type: the checker reads a name
+    _QuantityName = str
+    _DistributionName = str
+else:  # one list each: recgen.scenarios
+    _QuantityName = Literal[SWEEP_QUANTITIES]
+    _DistributionName = Literal[SWEEP_DISTRIBUTIONS]
+
 
 class SweepParameterEntry(_Section):
     """One ``[[sweep.parameter]]`` table: a quantity's distribution and relative spread."""
 
-    name: Literal[SWEEP_QUANTITIES]  # one list: recgen.scenarios
-    distribution: Literal[SWEEP_DISTRIBUTIONS] | None = None
-    spread: N(
-        "relative sigma (normal, lognormal) or half-width (uniform), e.g. 0.1", ge=0.0, le=1.0
-    )
+    name: _QuantityName
+    distribution: _DistributionName | None = None
+    spread: Annotated[
+        float | None,
+        *N("relative sigma (normal, lognormal) or half-width (uniform), e.g. 0.1", ge=0.0, le=1.0),
+    ]
 
 
 class SweepSection(_Section):
@@ -41,8 +49,13 @@ class SweepSection(_Section):
     draws: Annotated[StrictInt | None, Field(default=None, ge=1, le=MAX_SWEEP_DRAWS)]
     seed: Annotated[StrictInt | None, Field(default=None, ge=0)]
     build_draws: Annotated[StrictInt | None, Field(default=None, ge=0, le=10000)]
-    variance: N("relative variance of the chart's five parameters, e.g. 0.01", gt=0.0, le=0.25)
-    torque_rating: N("per-unit shaft torque rating, e.g. 1.5", gt=0.0, le=100.0)
+    variance: Annotated[
+        float | None,
+        *N("relative variance of the chart's five parameters, e.g. 0.01", gt=0.0, le=0.25),
+    ]
+    torque_rating: Annotated[
+        float | None, *N("per-unit shaft torque rating, e.g. 1.5", gt=0.0, le=100.0)
+    ]
     scenario: Annotated[
         StrictStr | None, Field(default=None, pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,39}$")
     ]
