@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from recgen.config.fields import _Section
+from recgen.config.fields import _present, _Section
 from recgen.config.problems import _Problems, _require
 from recgen.config.sections import (
     ChartSection,
@@ -47,9 +47,10 @@ def _torque_regulator(problems: _Problems, sec: TorqueRegulatorSection) -> Torqu
         )
         return None
     damping = sec.damping if sec.damping is not None else DEFAULT_REGULATOR_DAMPING
+    bandwidth, delay = _present(sec.bandwidth, sec.delay)
     return TorqueRegulator(
-        sec.bandwidth,  # type: ignore[arg-type]
-        sec.delay,  # type: ignore[arg-type]
+        bandwidth,
+        delay,
         sec.pade_order,
         order=sec.order,
         damping=damping,
@@ -108,13 +109,13 @@ def _conventional_rates(problems: _Problems, sec: SpeedRegulatorSection) -> _Rat
     """(inner, outer, None, None): both given, outer below inner."""
     if not _require(problems, "speed_regulator", sec, ("inner", "outer")):
         return None
-    inner, outer = sec.inner, sec.outer
-    if not outer < inner:  # type: ignore[operator]
+    inner, outer = _present(sec.inner, sec.outer)
+    if not outer < inner:
         problems.add(
             "[speed_regulator] outer",
             f"expected a rate below inner ({inner:.6g} rad/s), got {outer:.6g} rad/s",
         )
-    return inner, outer, None, None  # type: ignore[return-value]
+    return inner, outer, None, None
 
 
 def _work_torque_rates(
@@ -123,9 +124,9 @@ def _work_torque_rates(
     """(2 wc, wc / 2, wc, feedforward): a feedforward between wc and the torque bandwidth."""
     if not _require(problems, "speed_regulator", sec, ("closed_loop",)):
         return None
-    closed, feed = sec.closed_loop, sec.feedforward
-    inner, outer = 2.0 * closed, closed / 2.0  # type: ignore[operator]
-    if feed is not None and not feed > closed:  # type: ignore[operator]
+    (closed,), feed = _present(sec.closed_loop), sec.feedforward
+    inner, outer = 2.0 * closed, closed / 2.0
+    if feed is not None and not feed > closed:
         problems.add(
             "[speed_regulator] feedforward",
             f"expected a rate above closed_loop ({closed:.6g} rad/s), got {feed:.6g} rad/s",
@@ -288,11 +289,14 @@ def _check_own_dampings(
             problems.add(
                 f"[notch] {key}", f'missing: expected {desc} (or preset = "hard" | "soft")'
             )
-    if len(problems.lines) == start and not sec.numerator_damping < sec.denominator_damping:
+    if len(problems.lines) != start:
+        return
+    zn, z0 = _present(sec.numerator_damping, sec.denominator_damping)
+    if not zn < z0:
         problems.add(
             "[notch] numerator_damping",
-            f"expected a value below denominator_damping ({sec.denominator_damping:g}), "
-            f"got {sec.numerator_damping:g}: a notch needs zn < z0",
+            f"expected a value below denominator_damping ({z0:g}), "
+            f"got {zn:g}: a notch needs zn < z0",
         )
 
 

@@ -153,9 +153,17 @@ def _period(*, gt: float | None = None, le: float | None = None) -> Callable[[An
     return validate
 
 
-def N(description: str, **bounds: float) -> tuple[BeforeValidator, FieldInfo]:
+def N(
+    description: str,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+) -> tuple[BeforeValidator, FieldInfo]:
     """An optional plain-number field: the metadata of ``Annotated[float | None, *N(...)]``."""
-    return BeforeValidator(_number(**bounds)), FieldInfo.from_field(None, description=description)
+    validate = _number(gt=gt, ge=ge, lt=lt, le=le)
+    return BeforeValidator(validate), FieldInfo.from_field(None, description=description)
 
 
 def _ltr_q(value: Any) -> float | None:
@@ -210,3 +218,9 @@ class _Section(BaseModel):
     def _in_range(cls, value: Any, info: ValidationInfo) -> Any:
         """Every value inside its physical range (:mod:`recgen.limits`)."""
         return check_range(cls.__name__, info.field_name or "", value)
+
+
+def _present(*values: float | None) -> tuple[float, ...]:
+    """Values a ``_require`` found given, narrowed to floats for the type checker."""
+    assert all(value is not None for value in values), "_require let a missing value through"
+    return tuple(value for value in values if value is not None)

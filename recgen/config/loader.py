@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import os
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from recgen.config.convert import _chart, _notch, _rec, _speed_regulator, _torque_regulator
+from recgen.config.fields import _Section
 from recgen.config.mechanics import _foreign_keys, _multimass, _two_inertia, mechanics_form
+from recgen.config.precision import PrecisionSection
 from recgen.config.problems import _Problems, _show, _validate
 from recgen.config.sections import (
     _SECTION_HINTS,
@@ -24,14 +27,21 @@ from recgen.config.sections import (
     REQUIRED_SECTIONS,
     SECTION_MODELS,
     SECTIONS,
+    ChartSection,
     DriveSection,
+    NotchSection,
+    RecSection,
+    SpeedRegulatorSection,
+    TorqueRegulatorSection,
 )
-from recgen.config.simulation import parse_simulation
-from recgen.config.sweep import parse_sweep
-from recgen.drive import Budget, Drive, MultiMass, TwoInertia
+from recgen.config.simulation import SimulationSection, parse_simulation
+from recgen.config.sweep import SweepSection, parse_sweep
+from recgen.drive import Budget, Drive, MultiMass, SpeedRegulator, TorqueRegulator, TwoInertia
 from recgen.errors import InputError
 from recgen.limits import check_derived
 from recgen.scenarios import SimSettings
+
+_Model = TypeVar("_Model", bound=_Section)
 
 #: Largest drive file read (the bundled ones are a few kB).
 MAX_CONFIG_BYTES = 1_000_000
@@ -108,29 +118,35 @@ def parse_sections(raw: Mapping[str, Any], path_label: str = "<dict>") -> Drive:
     raw = _plain_sections(raw, path_label)
     problems = _Problems(path_label)
     tables = _section_tables(problems, raw)
-    sections: dict[str, Any] = {
+    sections = {
         name: _validate(problems, name, model, tables.get(name, {}))
         for name, model in SECTION_MODELS.items()
     }
-    drive_sec: DriveSection | None = sections["drive"]
+    drive_sec = _section(sections, "drive", DriveSection)
     if drive_sec is not None and drive_sec.name is None and "drive" in tables:
         problems.add("[drive] name", 'missing: expected a C identifier, e.g. "lab_15hp"')
     mechanics, multimass = _mechanics(problems, tables, drive_sec)
     tr, sr = _regulators(problems, sections, tables)
+    rec_sec = _section(sections, "rec", RecSection)
+    notch_sec = _section(sections, "notch", NotchSection)
     rec = None
-    if sections["rec"] is not None:
-        rec = _rec(problems, sections["rec"], mechanics, tr)
+    if rec_sec is not None:
+        rec = _rec(problems, rec_sec, mechanics, tr)
     notch = None
-    if sections["notch"] is not None:
-        notch = _notch(problems, sections["notch"], mechanics, "notch" in tables)
-    precision = _precision(sections["precision"])  # [precision]: recgen.fixedpoint.dial
+    if notch_sec is not None:
+        notch = _notch(problems, notch_sec, mechanics, "notch" in tables)
+    # [precision]: recgen.fixedpoint.dial
+    precision = _precision(_section(sections, "precision", PrecisionSection))
     simulation = None  # [simulation]: recgen simulate (recgen.config.simulation)
-    if sections["simulation"] is not None and "simulation" in tables:
-        simulation = parse_simulation(problems, sections["simulation"])
-    chart = _chart(sections["chart"])  # [chart]: recgen.design.control_chart
+    simulation_sec = _section(sections, "simulation", SimulationSection)
+    if simulation_sec is not None and "simulation" in tables:
+        simulation = parse_simulation(problems, simulation_sec)
+    # [chart]: recgen.design.control_chart
+    chart = _chart(_section(sections, "chart", ChartSection))
     sweep = None  # [sweep]: recgen sweep (recgen.config.sweep)
-    if sections["sweep"] is not None and "sweep" in tables:
-        sweep = parse_sweep(problems, sections["sweep"])
+    sweep_sec = _section(sections, "sweep", SweepSection)
+    if sweep_sec is not None and "sweep" in tables:
+        sweep = parse_sweep(problems, sweep_sec)
     check_derived(problems.add, mechanics, rec, notch)  # ranges of several keys together
     sr, simulation, config_warnings = _speed_period(problems, sr, simulation)
     problems.raise_if_any()
@@ -169,7 +185,7 @@ def _plain_sections(raw: Mapping[str, Any], path_label: str) -> dict[str, Any]:
             f"{path_label}: a drive is {{section: {{key: value}}}}, not {type(raw).__name__}"
         )
     try:
-        return _plain(raw)
+        return {key: _plain(value, 1) for key, value in raw.items()}
     except RecursionError:  # tables nested thousands deep (a dotted key of 50000 parts)
         raise InputError(
             f"{path_label}: tables nested too deeply: a drive file is [section] key = value, "
@@ -177,19 +193,34 @@ def _plain_sections(raw: Mapping[str, Any], path_label: str) -> dict[str, Any]:
         ) from None
 
 
-def _regulators(problems: _Problems, sections: dict[str, Any], tables: dict[str, Any]):
+def _section(
+    sections: Mapping[str, _Section | None], name: str, model: type[_Model]
+) -> _Model | None:
+    """Section ``name`` as its model (:data:`SECTION_MODELS`), None where missing or invalid."""
+    section = sections[name]
+    assert section is None or isinstance(section, model)
+    return section
+
+
+def _regulators(
+    problems: _Problems, sections: Mapping[str, _Section | None], tables: Mapping[str, Any]
+) -> tuple[TorqueRegulator | None, SpeedRegulator | None]:
     """The torque and speed regulators (None where their table is missing or invalid);
     the speed regulator's defaults follow the torque regulator's."""
     tr = None
-    if sections["torque_regulator"] is not None and "torque_regulator" in tables:
-        tr = _torque_regulator(problems, sections["torque_regulator"])
+    tr_sec = _section(sections, "torque_regulator", TorqueRegulatorSection)
+    if tr_sec is not None and "torque_regulator" in tables:
+        tr = _torque_regulator(problems, tr_sec)
     sr = None
-    if sections["speed_regulator"] is not None and "speed_regulator" in tables:
-        sr = _speed_regulator(problems, sections["speed_regulator"], tr)
+    sr_sec = _section(sections, "speed_regulator", SpeedRegulatorSection)
+    if sr_sec is not None and "speed_regulator" in tables:
+        sr = _speed_regulator(problems, sr_sec, tr)
     return tr, sr
 
 
-def _speed_period(problems: _Problems, sr, simulation):
+def _speed_period(
+    problems: _Problems, sr: SpeedRegulator | None, simulation: SimSettings | None
+) -> tuple[SpeedRegulator | None, SimSettings | None, tuple[str, ...]]:
     """One speed-loop rate: ``[speed_regulator] sample_time`` or the deprecated simulation key.
 
     ``[simulation] speed_regulator_rate`` alone still sets the regulator's period
@@ -202,7 +233,7 @@ def _speed_period(problems: _Problems, sr, simulation):
         return sr, simulation, ()
     given = sr.sample_time
     rate_hz = None if simulation is None else simulation.speed_regulator_rate_hz
-    if rate_hz is not None:
+    if simulation is not None and rate_hz is not None:
         simulation = dataclasses.replace(simulation, speed_regulator_rate_hz=None)
         old = 1.0 / rate_hz
         if sr.sample_time is None:
@@ -255,7 +286,7 @@ def _plain(value: Any, depth: int = 0) -> Any:
     return value
 
 
-def _precision(section) -> tuple[tuple[str, Budget], ...]:
+def _precision(section: PrecisionSection | None) -> tuple[tuple[str, Budget], ...]:
     """The validated ``[precision]`` budgets by role (those given only)."""
     if section is None:
         return ()
@@ -335,12 +366,12 @@ def _mechanics(
     return mechanics, multimass
 
 
-def load_config(path: str | Path) -> Drive:
+def load_config(path: str | os.PathLike[str]) -> Drive:
     """Read and validate the drive file at ``path`` (see :func:`parse_config`).
 
     Parameters
     ----------
-    path : str or Path
+    path : str or os.PathLike
         A drive ``.toml`` file: a regular, UTF-8 text file of at most
         :data:`MAX_CONFIG_BYTES` bytes (a leading byte-order mark is ignored).
 

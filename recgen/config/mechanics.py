@@ -13,7 +13,7 @@ import difflib
 import math
 from typing import Any
 
-from recgen.config.fields import _Section
+from recgen.config.fields import _present, _Section
 from recgen.config.problems import _Problems, _require
 from recgen.config.sections import (
     MECHANICS_FORMS,
@@ -73,7 +73,8 @@ def _bases(problems: _Problems, drive: DriveSection | None, why: str) -> tuple[f
             missing = True
     if missing:
         return None
-    return drive.torque_base, drive.speed_base  # type: ignore[return-value]
+    torque_base, speed_base = _present(drive.torque_base, drive.speed_base)
+    return torque_base, speed_base
 
 
 def _two_inertia(
@@ -92,7 +93,8 @@ def _two_inertia(
         if not present or bases is None or not _one_damping(problems, mech, "damping"):
             return None
         tb, wb = bases
-        j1, j2, k = (wb * v / tb for v in (mech.motor_inertia, mech.load_inertia, mech.stiffness))
+        given = _present(mech.motor_inertia, mech.load_inertia, mech.stiffness)
+        j1, j2, k = (wb * v / tb for v in given)
         lpu = wb * mech.damping / tb if mech.damping is not None else None
         return _resonant(problems, "damping", _with_damping(j1, j2, k, lpu, mech.damping_ratio))
     if form == "per-unit":
@@ -102,24 +104,23 @@ def _two_inertia(
             return None
         if not _one_damping(problems, mech, "damping_pu"):
             return None
-        return _resonant(problems, "damping_pu", _with_damping(
-            mech.motor_inertia_pu, mech.load_inertia_pu, mech.stiffness_pu,
-            mech.damping_pu, mech.damping_ratio,
-        ))  # fmt: skip
+        j1, j2, k = _present(mech.motor_inertia_pu, mech.load_inertia_pu, mech.stiffness_pu)
+        return _resonant(
+            problems, "damping_pu", _with_damping(j1, j2, k, mech.damping_pu, mech.damping_ratio)
+        )
     assert isinstance(mech, StatisticsMechanics)
     if not _require(problems, "mechanics", mech, ("resonance", "antiresonance", "inertia")):
         return None
-    if not mech.antiresonance < mech.resonance:
+    resonance, antiresonance, inertia = _present(mech.resonance, mech.antiresonance, mech.inertia)
+    if not antiresonance < resonance:
         problems.add(
             "[mechanics] antiresonance",
-            f"expected a value below the resonance ({mech.resonance:.6g} rad/s), got "
-            f"{mech.antiresonance:.6g} rad/s: a two-inertia anti-resonance sqrt(K/J2) is "
+            f"expected a value below the resonance ({resonance:.6g} rad/s), got "
+            f"{antiresonance:.6g} rad/s: a two-inertia anti-resonance sqrt(K/J2) is "
             f"always below its resonance",
         )
         return None
-    return TwoInertia.from_statistics(
-        mech.resonance, mech.antiresonance, mech.inertia, mech.damping_ratio or 0.0
-    )
+    return TwoInertia.from_statistics(resonance, antiresonance, inertia, mech.damping_ratio or 0.0)
 
 
 def _resonant(problems: _Problems, key: str, mech: TwoInertia) -> TwoInertia | None:
@@ -141,7 +142,7 @@ def _resonant(problems: _Problems, key: str, mech: TwoInertia) -> TwoInertia | N
     return mech
 
 
-def _one_damping(problems: _Problems, mech: _Section, key: str) -> bool:
+def _one_damping(problems: _Problems, mech: PhysicalMechanics | PerUnitMechanics, key: str) -> bool:
     """Refuse both a damping and a damping ratio."""
     if getattr(mech, key) is not None and mech.damping_ratio is not None:
         problems.add(f"[mechanics] {key}", "give either it or damping_ratio, not both")

@@ -31,7 +31,14 @@ from recgen.config.simulation import SimulationSection
 from recgen.config.sweep import SweepSection
 
 #: Sections of a drive file, in the order problems are reported.
-SECTIONS = ("drive", "mechanics", "torque_regulator", "speed_regulator", "rec", "notch")
+SECTIONS: tuple[str, ...] = (
+    "drive",
+    "mechanics",
+    "torque_regulator",
+    "speed_regulator",
+    "rec",
+    "notch",
+)
 SECTIONS += ("simulation",)  # validated by recgen.config.simulation (recgen simulate)
 SECTIONS += ("precision",)  # the accuracy/cost dial (recgen.config.precision)
 SECTIONS += ("chart",)  # the Monte Carlo control chart (recgen.design.control_chart)

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field, StrictBool, StrictInt, StrictStr
 
-from recgen.config.fields import N, Q, _fail, _Section
+from recgen.config.fields import N, Q, _fail, _present, _Section
 from recgen.scenarios import (
     MAX_DURATION_S,
     PRBS_MAX_BITS,
@@ -25,6 +25,9 @@ from recgen.scenarios import (
     SimSettings,
     prbs_duration,
 )
+
+if TYPE_CHECKING:
+    from recgen.config.problems import _Problems  # problems reads the sections, this among them
 
 __all__ = ["SimulationSection", "ScenarioEntry", "RippleEntry", "parse_simulation"]
 
@@ -180,7 +183,7 @@ def _settings(sec: SimulationSection) -> SimSettings:
         if key in given and getattr(sec, key) is not None:
             values[f"{key}_hz"] = getattr(sec, key) * _HZ
     if sec.ripple:
-        values["ripple"] = tuple(Ripple(r.harmonic, r.amplitude) for r in sec.ripple)
+        values["ripple"] = tuple(Ripple(*_present(r.harmonic, r.amplitude)) for r in sec.ripple)
     scenarios = []
     log_rate = values.get("log_rate_hz", SimSettings.log_rate_hz)
     for entry in sec.scenario or ():
@@ -202,7 +205,7 @@ def _settings(sec: SimulationSection) -> SimSettings:
 _PRBS_KEYS = ("prbs_bits", "prbs_divider", "prbs_amplitude", "prbs_periods")
 
 
-def _check_prbs(problems, i: int, entry: ScenarioEntry) -> None:
+def _check_prbs(problems: _Problems, i: int, entry: ScenarioEntry) -> None:
     """A PRBS scenario's duration follows from its PRBS; PRBS keys need the excitation."""
     where = f"[simulation] scenario[{i + 1}]"
     given = [k for k in _PRBS_KEYS if getattr(entry, k) is not None]
@@ -223,13 +226,13 @@ def _check_prbs(problems, i: int, entry: ScenarioEntry) -> None:
         )
 
 
-def parse_simulation(problems, sec: SimulationSection) -> SimSettings:
+def parse_simulation(problems: _Problems, sec: SimulationSection) -> SimSettings:
     """Settings from the validated ``[simulation]`` section; cross-field problems are recorded."""
     for i, entry in enumerate(sec.scenario or ()):
         _check_prbs(problems, i, entry)
-    for i, entry in enumerate(sec.ripple or ()):
+    for i, ripple in enumerate(sec.ripple or ()):
         for key in ("harmonic", "amplitude"):
-            if getattr(entry, key) is None:
+            if getattr(ripple, key) is None:
                 problems.add(
                     f"[simulation] ripple[{i + 1}].{key}",
                     "is required: give each [[simulation.ripple]] its harmonic and amplitude "

@@ -24,6 +24,9 @@ __all__ = ["SweepSection", "SweepParameterEntry", "parse_sweep", "MAX_SWEEP_DRAW
 #: Most draws one sweep may ask for (10^6 draws of a 2 s run are days on one core).
 MAX_SWEEP_DRAWS = 1_000_000
 
+if TYPE_CHECKING:
+    from recgen.config.problems import _Problems  # problems reads the sections, this among them
+
 if TYPE_CHECKING:  # a Literal built from a tuple is no static type: the checker reads a name
     _QuantityName = str
     _DistributionName = str
@@ -62,7 +65,7 @@ class SweepSection(_Section):
     parameter: list[SweepParameterEntry] | None = None
 
 
-def parse_sweep(problems, sec: SweepSection) -> SweepSettings:
+def parse_sweep(problems: _Problems, sec: SweepSection) -> SweepSettings:
     """Settings from the validated ``[sweep]`` section; a quantity named twice is a problem."""
     values = {
         k: getattr(sec, k)
@@ -79,14 +82,18 @@ def parse_sweep(problems, sec: SweepSection) -> SweepSettings:
                 entry.name,
             )
         seen.add(entry.name)
-        kw = {"name": entry.name}
-        if entry.distribution is not None:
-            kw["distribution"] = entry.distribution
+        distribution = entry.distribution
         # no spread given: the chart's sigma, sqrt(variance)
-        kw["spread"] = (
+        spread = (
             entry.spread
             if entry.spread is not None
             else values.get("variance", SweepSettings.variance) ** 0.5
         )
-        quantities.append(SweepQuantity(**kw))
+        quantities.append(
+            SweepQuantity(
+                entry.name,
+                distribution if distribution is not None else SweepQuantity.distribution,
+                spread,
+            )
+        )
     return SweepSettings(**values, quantities=tuple(quantities))
