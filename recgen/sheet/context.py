@@ -10,16 +10,24 @@ vetting, the verification report) and returns the part of the context that
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from recgen.drive import Drive
-from recgen.drive_form import drive_sections
+from recgen.drive_form import DriveSection, drive_sections
 from recgen.filters import ContinuousFilter
 from recgen.sheet.campbell import HARMONICS, campbell_table
 from recgen.sheet.coefficients import CoefficientEntry, CoefficientTable
 from recgen.sheet.integer_algorithm import integer_algorithm
 from recgen.sheet.precision import precision_rows
 from recgen.sheet.render import fmt, fmt_complex, fmt_hex32
+
+if TYPE_CHECKING:
+    from recgen.design.delay_budget import DelayBudget
+    from recgen.design.delay_margins import Margins
+    from recgen.design.loop_vetting import LoopResult
+    from recgen.fixedpoint.formats import Implementation
+    from recgen.stats import DriveStatistics
 
 __all__ = [
     "inputs_rows",
@@ -117,8 +125,8 @@ def inputs_rows(drive: Drive) -> list[dict[str, str]]:
     ]
 
 
-def statistics_rows(stats: object) -> list[dict[str, str]]:
-    """The statistics a drive engineer reads first (a DriveStatistics)."""
+def statistics_rows(stats: DriveStatistics) -> list[dict[str, str]]:
+    """The statistics a drive engineer reads first."""
     hz = 1.0 / _TWO_PI
     rg = stats.resonant_gain
     rows = [
@@ -181,8 +189,8 @@ def statistics_rows(stats: object) -> list[dict[str, str]]:
     return [{"name": n, "value": v, "note": note} for n, v, note in rows]
 
 
-def delay_budget_context(budget: object | None) -> dict:
-    """The delay budget table (a recgen.design.delay_budget.DelayBudget, or None: not shown).
+def delay_budget_context(budget: DelayBudget | None) -> dict[str, Any]:
+    """The delay budget table (None: not shown).
 
     Each term with the field it comes from, the total, and which delay the REC was
     designed for beside the ones the continuous vetting and the sampled check closed
@@ -224,15 +232,15 @@ def delay_budget_context(budget: object | None) -> dict:
     }
 
 
-def _loop_label(loop: object) -> str:
+def _loop_label(loop: LoopResult) -> str:
     comp = {"none": "no compensation", "rec": "REC", "notch": "notch"}.get(
         loop.compensation, loop.compensation
     )
-    plant = "" if getattr(loop, "plant", "two-inertia") == "two-inertia" else f", {loop.plant}"
+    plant = "" if loop.plant == "two-inertia" else f", {loop.plant}"
     return f"Closed loop, {comp}, {loop.inner_rad_s:g}/{loop.outer_rad_s:g} rad/s{plant}"
 
 
-def campbell_context(drive: Drive, loops: Sequence[object] = ()) -> dict:
+def campbell_context(drive: Drive, loops: Sequence[LoopResult] = ()) -> dict[str, Any]:
     """The Campbell table: open-loop resonance, then each vetted loop's least-damped pair."""
     if drive.pole_pairs is None or drive.speed_base is None:
         missing = [
@@ -253,13 +261,13 @@ def campbell_context(drive: Drive, loops: Sequence[object] = ()) -> dict:
         }
     entries = [("Open loop (plant)", drive.mechanics.resonance, drive.mechanics.damping_ratio, "")]
     for loop in loops:
-        pairs = list(getattr(loop, "resonant_pairs", ()))
+        pairs = list(loop.resonant_pairs)
         if not pairs:
             continue
         pair = min(pairs, key=lambda p: p.damping)
         if not loop.stable:
             note = "loop UNSTABLE"
-        elif not getattr(loop, "stable_exact_delay", True):
+        elif not loop.stable_exact_delay:
             note = "UNSTABLE with the exact delay"
         else:
             note = ""
@@ -301,7 +309,7 @@ def campbell_context(drive: Drive, loops: Sequence[object] = ()) -> dict:
     }
 
 
-def coefficient_table(impl: object, prefix: str, dc_gain: float) -> CoefficientTable:
+def coefficient_table(impl: Implementation, prefix: str, dc_gain: float) -> CoefficientTable:
     """The stored table of one Implementation, word for word in stored order.
 
     Rows come typed from ``impl.table_rows()`` (section, name, word, real and
@@ -333,7 +341,7 @@ def coefficient_table(impl: object, prefix: str, dc_gain: float) -> CoefficientT
     )
 
 
-def difference_equation(impls: Sequence[object]) -> list[str]:
+def difference_equation(impls: Sequence[Implementation]) -> list[str]:
     """The arithmetic of each structure present, with its sign convention written out."""
     lines = [
         "Per section: H(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2).",
@@ -387,8 +395,8 @@ def _exact(x: float | int) -> str:
     return fmt(float(x), 8)
 
 
-def _zpk_lists(filt: ContinuousFilter) -> dict:
-    def shown(roots):
+def _zpk_lists(filt: ContinuousFilter) -> dict[str, Any]:
+    def shown(roots: Iterable[complex]) -> list[str]:
         return [
             fmt_complex(r, 6)
             for r in sorted(
@@ -396,7 +404,7 @@ def _zpk_lists(filt: ContinuousFilter) -> dict:
             )
         ]
 
-    def with_conj(roots):
+    def with_conj(roots: Iterable[complex]) -> list[str]:
         return [t if "j" not in t else t.replace(" + ", " \u00b1 ") for t in shown(roots)]
 
     return {
@@ -419,7 +427,7 @@ def _filter_summary_rows(
         ("DC gain", fmt(dc, 6) + ("" if dc >= 0 else " (negative: output opposes the input)")),
         (
             ("Discretisation", "none: designed in discrete time, sections from its own zpk")
-            if getattr(filt, "designed_discrete", None) is not None
+            if filt.designed_discrete is not None
             else (
                 "Bilinear prewarp",
                 "none (plain transform)"
@@ -437,7 +445,7 @@ def _filter_summary_rows(
     ]
 
 
-def _storage_texts(filt: ContinuousFilter, impl: object) -> tuple[str, str]:
+def _storage_texts(filt: ContinuousFilter, impl: Implementation) -> tuple[str, str]:
     """How a table's words are stored, and (fixed point) how they scale pu at the interface."""
     if impl.is_fixed:
         stored = (
@@ -466,7 +474,7 @@ def _storage_texts(filt: ContinuousFilter, impl: object) -> tuple[str, str]:
     return stored, note
 
 
-def _coefficient_rows(table: CoefficientTable) -> list[dict]:
+def _coefficient_rows(table: CoefficientTable) -> list[dict[str, str]]:
     """A coefficient table's entries as the sheet's text cells."""
     return [
         {
@@ -483,12 +491,12 @@ def _coefficient_rows(table: CoefficientTable) -> list[dict]:
 
 def _table_context(
     filt: ContinuousFilter,
-    impl: object,
+    impl: Implementation,
     table: CoefficientTable,
     earlier: Sequence[CoefficientTable],
     prefix: str,
-    m4f: Mapping[str, dict] | None,
-) -> dict:
+    m4f: Mapping[str, Mapping[str, Any]] | None,
+) -> dict[str, Any]:
     """One variant's coefficient table; ``same_as`` names an earlier variant with the same words."""
     structure = {"df1": "Direct form I, integer", "df2t": "Direct form II transposed, float"}
     stored, note = _storage_texts(filt, impl)
@@ -509,7 +517,9 @@ def _table_context(
     }
 
 
-def _drive_form_context(sections: Sequence[object], gain: float, notes: list[str]) -> dict:
+def _drive_form_context(
+    sections: Sequence[DriveSection], gain: float, notes: list[str]
+) -> dict[str, Any]:
     """The filter read as drive-parameter sections (Hz and damping per section)."""
     return {
         "sections": [
@@ -532,13 +542,13 @@ def _drive_form_context(sections: Sequence[object], gain: float, notes: list[str
 
 def filter_context(
     filt: ContinuousFilter,
-    impls: Sequence[object],
+    impls: Sequence[Implementation],
     prefix: str,
     title: str,
     summary: Sequence[tuple[str, str]] = (),
     plots: Sequence[Mapping[str, str]] = (),
-    m4f: Mapping[str, dict] | None = None,
-) -> tuple[dict, list[CoefficientTable]]:
+    m4f: Mapping[str, Mapping[str, Any]] | None = None,
+) -> tuple[dict[str, Any], list[CoefficientTable]]:
     """One filter's section of the sheet and its coefficient tables (for the CSV/JSON).
 
     ``m4f``: variant -> this filter's ``--core cortex-m4f`` entry of the verify report.
@@ -565,7 +575,10 @@ def filter_context(
     return ctx, tables
 
 
-def _margin_text(m: object, which: str) -> str:
+def _margin_text(m: Margins | None, which: str) -> str:
+    """A stage's exact-delay margin; "-" where it was not computed (Stage.margins None)."""
+    if m is None:
+        return "-"
     if which == "gain":
         v = m.gain_margin_db
         return "inf" if v is None else f"{fmt(v, 3)} dB"
@@ -573,7 +586,7 @@ def _margin_text(m: object, which: str) -> str:
     return "inf" if v is None else f"{fmt(v, 3)} deg"
 
 
-def _bandwidth_text(loop: object) -> str:
+def _bandwidth_text(loop: LoopResult) -> str:
     """Speed-loop bandwidth (-3 dB, reference -> speed) and its ratio to the anti-resonance."""
     bw, ratio = loop.speed_bandwidth_rad_s, loop.bandwidth_over_antiresonance
     if bw is None:
@@ -582,7 +595,9 @@ def _bandwidth_text(loop: object) -> str:
     return text if ratio is None else f"{text} ({fmt(ratio, 2)} wz)"
 
 
-def loop_rows(loops: Sequence[object], failed: Sequence[object] = ()) -> list[dict]:
+def loop_rows(
+    loops: Sequence[LoopResult], failed: Sequence[LoopResult] = ()
+) -> list[dict[str, Any]]:
     """The closed-loop table: one row per vetted loop, with its one-line verdict."""
     rows = []
     failed_ids = {id(x) for x in failed}
@@ -633,7 +648,7 @@ def loop_rows(loops: Sequence[object], failed: Sequence[object] = ()) -> list[di
 _VARIANT_ORDER = {"f64": 0, "f32": 1, "q31": 2, "q15": 3}
 
 
-def _unchecked_row(f: Mapping) -> dict:
+def _unchecked_row(f: Mapping[str, Any]) -> dict[str, Any]:
     """A filter that produced no samples (it did not compile or run): dashes and its failures."""
     return {
         "filter": f["name"],
@@ -655,7 +670,7 @@ def _unchecked_row(f: Mapping) -> dict:
     }
 
 
-def _overflow_texts(f: Mapping, fixed: bool) -> tuple[str, str]:
+def _overflow_texts(f: Mapping[str, Any], fixed: bool) -> tuple[str, str]:
     """The overflow verdict and its headroom note (floats cannot overflow a word)."""
     if not fixed:
         return "n/a (float)", ""
@@ -664,7 +679,7 @@ def _overflow_texts(f: Mapping, fixed: bool) -> tuple[str, str]:
     return "NOT PROVED", ""
 
 
-def _limit_cycle_note(lc: Mapping, fixed: bool, unit: str) -> str:
+def _limit_cycle_note(lc: Mapping[str, Any], fixed: bool, unit: str) -> str:
     """The zero-input tail against its bound: in LSB for integers, in pu for floats."""
     if fixed:
         return (
@@ -674,7 +689,7 @@ def _limit_cycle_note(lc: Mapping, fixed: bool, unit: str) -> str:
     return f"{fmt(lc.get('max_pu'), 2)} pu, bound {fmt(lc.get('bound_pu'), 3)} pu" if lc else ""
 
 
-def _verified_row(f: Mapping) -> dict:
+def _verified_row(f: Mapping[str, Any]) -> dict[str, Any]:
     """A filter that ran: its errors, overflow proof and limit-cycle test as text cells."""
     be = f.get("bit_exact")
     lc = f.get("limit_cycle") or {}
@@ -705,7 +720,7 @@ def _verified_row(f: Mapping) -> dict:
     }
 
 
-def _compiler_notes(report: Mapping) -> list[str]:
+def _compiler_notes(report: Mapping[str, Any]) -> list[str]:
     """One note per compiler outcome, naming the variants it applies to."""
     by_compiler: dict[str, list[str]] = {}
     for c in report.get("compilers", []):
@@ -724,7 +739,7 @@ def _compiler_notes(report: Mapping) -> list[str]:
     ]
 
 
-def verification_context(report: Mapping | None, reason: str = "") -> dict:
+def verification_context(report: Mapping[str, Any] | None, reason: str = "") -> dict[str, Any]:
     """The verification summary from a ``recgen verify`` report (or why there is none)."""
     if not report:
         return {
@@ -753,7 +768,7 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
     }
 
 
-def core_rows(entries: list[Mapping]) -> list[dict]:
+def core_rows(entries: list[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """``recgen build --core``: each filter as it ran on an emulated Cortex-M core."""
     from recgen.names import VARIANTS
 
@@ -764,7 +779,7 @@ def core_rows(entries: list[Mapping]) -> list[dict]:
     ):
         ran = "skipped" not in e and "error" not in e
 
-        def cell(key: str, digits: str = ".1f", e=e, ran=ran) -> str:
+        def cell(key: str, digits: str = ".1f", e: Mapping[str, Any] = e, ran: bool = ran) -> str:
             return format(e[key], digits) if ran else "-"
 
         rows.append(

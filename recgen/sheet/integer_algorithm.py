@@ -17,6 +17,11 @@ implements the filter from these lines and the integer table alone.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
+
 __all__ = ["integer_algorithm"]
 
 
@@ -25,7 +30,7 @@ def _round_shift(v: str, k: int) -> str:
     return f"floor(({v} + 2^{k - 1}) / 2^{k})"
 
 
-def integer_algorithm(impl, prefix: str) -> list[str]:
+def integer_algorithm(impl: Implementation, prefix: str) -> list[str]:
     """Lines of the integer algorithm of one fixed-point Implementation (empty for floats)."""
     if not impl.is_fixed:
         return []
@@ -43,17 +48,16 @@ def integer_algorithm(impl, prefix: str) -> list[str]:
         lines.append("input: x = x16 * 65536 (the A/D word into the int32 input word)")
     else:
         lines.append("input: x = x32 (the A/D word)")
-    prev_q = None
     for i, sec in enumerate(impl.sections):
         q = sec.q
         kernel = "residue feedback" if sec.feedback else "plain"
         key = f"s{i}: q = {q}; kernel = {kernel}"
-        if sec.input_residue:
-            key += f"; carried residue from s{i - 1}, p = {prev_q}"
+        if sec.input_residue:  # never in s0: Implementation refuses it
+            key += f"; carried residue from s{i - 1}, p = {impl.sections[i - 1].q}"
         lines.append(key)
         ff = "b0 x + b1 x1 + b2 x2"
         if sec.input_residue:
-            ff += " + " + _round_shift("b0 r + b1 r1 + b2 r2", prev_q)
+            ff += " + " + _round_shift("b0 r + b1 r1 + b2 r2", impl.sections[i - 1].q)
             lines.append(f"  r = e of s{i - 1} this sample (r1, r2 its previous two)")
         acc = f"  acc = {ff} - a1 y1 - a2 y2"
         if sec.feedback:
@@ -64,7 +68,6 @@ def integer_algorithm(impl, prefix: str) -> list[str]:
         else:
             lines.append(f"  y = sat32({_round_shift('acc', q)})")
         lines.append(f"  x of s{i + 1} = y" if i + 1 < len(impl.sections) else "  last section")
-        prev_q = q
     qo = impl.output_q
     last = len(impl.sections) - 1
     key = f"out: qo = {qo}; W = {w}"

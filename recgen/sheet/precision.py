@@ -13,14 +13,22 @@ cost (emulated ``_process``, :mod:`recgen.cortexm.oncore`) beside the estimate.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
 from recgen.fixedpoint.dial import estimated_m4f_instructions
 from recgen.fixedpoint.formats import is_folded
 from recgen.fixedpoint.plans import all_plans, default_plan, dial_plans, plan_of, predicted_rms_lsb
 
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
+
 __all__ = ["precision_rows"]
 
 
-def precision_rows(impl, measured: dict | None = None) -> list[dict[str, str]]:
+def precision_rows(
+    impl: Implementation, measured: Mapping[str, Any] | None = None
+) -> list[dict[str, str]]:
     """Rows of the dial for ``impl`` (fixed point only; empty for float variants).
 
     ``measured``: this filter's ``--core cortex-m4f`` entry of the verify report, whose
