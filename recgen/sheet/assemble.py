@@ -15,12 +15,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from recgen import __version__
+from recgen.advice import Failure
 from recgen.drive import Drive
 from recgen.filters import ContinuousFilter
 from recgen.sheet import context as ctx
 from recgen.sheet import figures
 from recgen.sheet.coefficients import CoefficientTable, coefficients_csv, coefficients_json
-from recgen.sheet.render import render_sheet
+from recgen.sheet.render import fmt, render_sheet
 from recgen.sheet.signoff import technician_context
 from recgen.sheet.simulation import simulation_context
 from recgen.sheet.vendor import vendor_context, vendor_files
@@ -33,6 +34,7 @@ if TYPE_CHECKING:
     from recgen.design.robustness import Robustness
     from recgen.discrete import DiscreteFilter
     from recgen.fixedpoint.formats import Implementation
+    from recgen.record import Build
     from recgen.simulate.verdict import BuildSimulation
     from recgen.stats import DriveStatistics
 
@@ -90,7 +92,7 @@ class SheetInputs:
     cmsis: tuple[dict[str, str], ...] = ()
 
     @classmethod
-    def of(cls, build, **fields) -> SheetInputs:
+    def of(cls, build: Build, **fields: Any) -> SheetInputs:
         """The sheet of ``build`` (:class:`recgen.record.Build`, vetted and verified).
 
         What the record holds (drive, identity, variants, the design's loops,
@@ -98,7 +100,7 @@ class SheetInputs:
         taken from it; ``fields`` give the rest (statistics, filters, status).
         """
         design = build.design
-        taken = {
+        taken: dict[str, Any] = {
             "drive": build.drive,
             "design_sha256": build.drive_sha256,
             "variants": tuple(build.variants),
@@ -115,11 +117,13 @@ class SheetInputs:
         return cls(**{**taken, **fields})
 
 
-def fix_texts(failure) -> list[str]:
+def fix_texts(failure: str) -> list[str]:
     """A failure's tried fixes (recgen.advise) as sheet lines; [] for a plain sentence."""
-    figure = getattr(failure, "figure", None)
+    if not isinstance(failure, Failure):
+        return []
+    figure = failure.figure
     out = []
-    for fix in getattr(failure, "fixes", ()):
+    for fix in failure.fixes:
         if figure is None or fix.figure_after is None:
             continue
         verdict = "passes" if fix.meets_limit else "improves, not yet enough"
@@ -129,17 +133,17 @@ def fix_texts(failure) -> list[str]:
             f"{fix.sentence()}: {figure.name} {figure.value:.3g} -> {fix.figure_after:.3g} "
             f"({verdict}; tried by recgen on this drive file)"
         )
-    tried = getattr(failure, "tried", None)
+    tried = failure.tried
     if tried and not out:
         out.append(tried)
     return out
 
 
 def filter_builds(
-    build,
+    build: Build,
     variants: tuple[str, ...],
-    summaries: Mapping[str, tuple] | None = None,
-    measured: Mapping[str, Mapping] | None = None,
+    summaries: Mapping[str, tuple[tuple[str, str], ...]] | None = None,
+    measured: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]] | None = None,
 ) -> tuple[FilterBuild, ...]:
     """One :class:`FilterBuild` per filter of ``build`` (a :class:`recgen.record.Build`).
 
@@ -171,7 +175,7 @@ def _filter_plots(fb: FilterBuild, drive: Drive) -> list[dict[str, str]]:
         devs = []
         for v in [i.variant for i in impls if i.variant in fb.measured]:
             db, deg, n = figures.measured_deviation(impls[0], *fb.measured[v])
-            devs.append(f"{v} {ctx.fmt(db, 2)} dB / {ctx.fmt(deg, 2)} deg")
+            devs.append(f"{v} {fmt(db, 2)} dB / {fmt(deg, 2)} deg")
         n_pts = len(next(iter(fb.measured.values()))[0])
         measured = (
             f", and markers: the response measured from the compiled C ({n_pts} sine fits per "
@@ -186,7 +190,7 @@ def _filter_plots(fb: FilterBuild, drive: Drive) -> list[dict[str, str]]:
             "caption": (
                 "Lines: the continuous view (inverse bilinear) of the discrete design, the "
                 "discrete design"
-                if getattr(fb.continuous, "designed_discrete", None) is not None
+                if fb.continuous.designed_discrete is not None
                 else "Lines: continuous design, discrete design (bilinear)"
             )
             + f" and the stored fixed-point coefficients{measured}. Dotted line at "
@@ -242,12 +246,14 @@ def _system_plots(inputs: SheetInputs) -> list[dict[str, str]]:
     return out
 
 
-def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
+def sheet_context(inputs: SheetInputs) -> tuple[dict[str, Any], list[CoefficientTable]]:
     """The template context of :mod:`recgen.sheet.render` and the coefficient tables."""
     drive = inputs.drive
     filters_ctx = []
     tables: list[CoefficientTable] = []
-    m4f: dict[str, dict] = {}  # prefix -> variant -> its recgen build --core cortex-m4f run
+    m4f: dict[
+        str, dict[str, Mapping[str, Any]]
+    ] = {}  # prefix -> variant -> its recgen build --core cortex-m4f run
     for e in (inputs.verification or {}).get("cortex_m") or []:
         if e["core"] == "cortex-m4f":
             m4f.setdefault(e["filter"], {})[e["variant"]] = e
@@ -264,7 +270,7 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
         filters_ctx.append(c)
         tables.extend(t)
     status = "FAIL" if inputs.failures else "PASS"
-    context = {
+    context: dict[str, Any] = {
         "title": f"Coefficient sheet: {drive.name}",
         "drive": {
             "name": drive.name,
@@ -285,15 +291,17 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
                 "variant": t.variant,
                 "crc32": f"0x{t.crc32:08X}",
                 "sample_time": f"{t.sample_time * 1e3:g} ms",
-                "dc_gain": ctx.fmt(t.dc_gain, 6),
+                "dc_gain": fmt(t.dc_gain, 6),
             }
             for t in tables
         ],
         "inputs": ctx.inputs_rows(drive),
         "statistics": ctx.statistics_rows(inputs.statistics),
-        "delay_budget": ctx.delay_budget_context(getattr(inputs.design, "delay_budget", None)),
+        "delay_budget": ctx.delay_budget_context(
+            None if inputs.design is None else inputs.design.delay_budget
+        ),
         "campbell": ctx.campbell_context(
-            drive, [lp for lp in inputs.loops if getattr(lp, "plant", "") == "two-inertia"]
+            drive, [lp for lp in inputs.loops if lp.plant == "two-inertia"]
         ),
         "filters": filters_ctx,
         "loops": ctx.loop_rows(inputs.loops),

@@ -7,9 +7,14 @@ same output LSB, so the engineer sees what choosing CMSIS-DSP's kernel costs.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from recgen.cmsis import realise
 from recgen.cmsis.accuracy import error_figures
 from recgen.errors import DesignError
+
+if TYPE_CHECKING:
+    from recgen.record import Build
 
 __all__ = ["cmsis_rows", "OWN_VARIANT"]
 
@@ -21,7 +26,7 @@ def _g(x: float) -> str:
     return f"{x:.3g}"
 
 
-def cmsis_rows(build, variants: tuple[str, ...]) -> tuple[dict[str, str], ...]:
+def cmsis_rows(build: Build, variants: tuple[str, ...]) -> tuple[dict[str, str], ...]:
     """One row per filter and CMSIS variant (a variant without a proof says why)."""
     rows = []
     for fr in build.filters:

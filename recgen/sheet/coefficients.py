@@ -109,7 +109,7 @@ def coefficients_json(tables: Sequence[CoefficientTable], **header: object) -> s
     """``coefficients.json``: per filter and variant, the CRC and the sections."""
     out = []
     for t in tables:
-        sections: dict[str, list[dict]] = {}
+        sections: dict[str, list[dict[str, object]]] = {}
         for e in t.entries:
             sections.setdefault(e.section, []).append(
                 {

@@ -18,12 +18,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import signal
 
 from recgen.filters import ContinuousFilter
 from recgen.sheet import plots
+
+if TYPE_CHECKING:
+    from recgen.design.curves import RootLoci, TorqueResponses
+    from recgen.design.robustness import Robustness
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = [
     "filter_bode",
@@ -36,7 +43,11 @@ __all__ = [
 ]
 
 
-def _grid(sample_time: float, n: int = 400) -> np.ndarray:
+#: A Bode series: H(jw) on the plot's grid (a line), or (w rad/s, H) of its own (markers).
+_Series: TypeAlias = NDArray[np.complex128] | tuple[NDArray[np.float64], NDArray[np.complex128]]
+
+
+def _grid(sample_time: float, n: int = 400) -> NDArray[np.float64]:
     """0.5 Hz to 0.49 fs in rad/s (the discrete response is periodic beyond)."""
     return 2.0 * math.pi * np.geomspace(0.5, 0.49 / sample_time, n)
 
@@ -48,7 +59,7 @@ _MARKERS = {"f64": "o", "f32": "s", "q31": "^", "q15": "v"}
 def filter_bode(
     name: str,
     filt: ContinuousFilter,
-    impls: Sequence[object],
+    impls: Sequence[Implementation],
     measured: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
     marks: Sequence[tuple[str, float]] = (),
 ) -> str:
@@ -60,9 +71,9 @@ def filter_bode(
     """
     w = _grid(filt.sample_time)
     wt = w * filt.sample_time
-    in_z = getattr(filt, "designed_discrete", None) is not None
+    in_z = filt.designed_discrete is not None
     first = "continuous view (inverse bilinear)" if in_z else "continuous design"
-    curves = [(first, filt.frequency_response(w), "-")]
+    curves: list[tuple[str, _Series, str]] = [(first, filt.frequency_response(w), "-")]
     if impls:
         _, hd = signal.sosfreqz(impls[0].design_sos(), worN=wt)
         curves.append(("discrete design" if in_z else "discrete design (bilinear)", hd, "--"))
@@ -87,7 +98,7 @@ def filter_bode(
 
 
 def measured_deviation(
-    impl: object, f_hz: np.ndarray, h: np.ndarray, floor: float = 1e-3
+    impl: Implementation, f_hz: np.ndarray, h: np.ndarray, floor: float = 1e-3
 ) -> tuple[float, float, int]:
     """Max |dB| and |deg| of measured points off ``impl``'s discrete design curve.
 
@@ -107,7 +118,13 @@ def measured_deviation(
     return float(np.max(db)), float(np.max(deg)), int(np.count_nonzero(use))
 
 
-def _bode_with_points(name, w, curves, marks, nyquist_hz) -> str:
+def _bode_with_points(
+    name: str,
+    w: NDArray[np.float64],
+    curves: Sequence[tuple[str, _Series, str]],
+    marks: Sequence[tuple[str, float]],
+    nyquist_hz: float,
+) -> str:
     """bode_svg for lines on ``w`` plus marker series on their own frequencies."""
     plt, style = plots.styled_pyplot()
     f = w / (2.0 * math.pi)
@@ -179,7 +196,7 @@ def section_roots(sos: np.ndarray) -> tuple[list[complex], list[complex]]:
     return zeros, poles
 
 
-def filter_zplane(name: str, impls: Sequence[object]) -> str:
+def filter_zplane(name: str, impls: Sequence[Implementation]) -> str:
     """Designed vs quantised poles and zeros, with a zoom on the poles."""
     design = section_roots(impls[0].design_sos())
     fixed = [i for i in impls if i.is_fixed]
@@ -197,11 +214,8 @@ def filter_zplane(name: str, impls: Sequence[object]) -> str:
     )
 
 
-def torque_response_plot(name: str, resp: object) -> str:
-    """Magnitude of torque reference -> shaft torque, open plant and each compensation.
-
-    ``resp`` is the design stage's :class:`recgen.design.curves.TorqueResponses`.
-    """
+def torque_response_plot(name: str, resp: TorqueResponses) -> str:
+    """Magnitude of torque reference -> shaft torque, open plant and each compensation."""
     w = resp.w
     labels = {"none": "no compensation", "rec": "REC", "notch": "notch"}
     curves = [
@@ -232,7 +246,7 @@ def torque_response_plot(name: str, resp: object) -> str:
     )
 
 
-def root_loci_plot(name: str, loci: object, w0: float) -> str:
+def root_loci_plot(name: str, loci: RootLoci, w0: float) -> str:
     """Successive root loci (the design stage's :class:`recgen.design.curves.RootLoci`).
 
     ``w0`` (rad/s, the resonance) sets the panels' zoom.
@@ -255,7 +269,7 @@ def root_loci_plot(name: str, loci: object, w0: float) -> str:
     )
 
 
-def robustness_plot(name: str, robustness: object) -> str:
+def robustness_plot(name: str, robustness: Robustness) -> str:
     """One panel per sweep: least resonant damping, REC loop alone and all loops closed."""
     panels = []
     labels = {

@@ -13,8 +13,14 @@ import io
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = [
     "Curve",
@@ -62,11 +68,11 @@ class Curve:
     x: np.ndarray
     y: np.ndarray
     style: str = "-"
-    extra: dict = field(default_factory=dict, compare=False)
+    extra: dict[str, Any] = field(default_factory=dict, compare=False)  # matplotlib keywords
 
 
-def styled_pyplot():
-    """Import matplotlib on the Agg backend (no display needed)."""
+def styled_pyplot() -> tuple[ModuleType, dict[str, Any]]:
+    """Import matplotlib on the Agg backend (no display needed): pyplot and the sheet's rc."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -88,7 +94,7 @@ _SUPTITLE = 0.25
 _EDGE = 0.12
 
 
-def fit_margins(fig) -> None:
+def fit_margins(fig: Figure) -> None:
     """Place the axes with fixed margins (inches) sized for what they show.
 
     The cheap stand-in for ``fig.tight_layout()``: that one lays out every
@@ -97,21 +103,28 @@ def fit_margins(fig) -> None:
     element present (tick labels, axis labels, titles, a suptitle), which fits
     the sheet's figures: fonts and sizes are fixed in ``_STYLE``.
     """
-    axes = [ax for ax in fig.axes if ax.get_visible() and ax.get_subplotspec() is not None]
+    specs = {
+        ax: spec
+        for ax in fig.axes
+        if ax.get_visible() and (spec := ax.get_subplotspec()) is not None
+    }
+    axes = list(specs)
     if not axes:
         return
-    nrows, ncols = axes[0].get_subplotspec().get_gridspec().get_geometry()
+    nrows, ncols = specs[axes[0]].get_gridspec().get_geometry()
     w, h = fig.get_size_inches()
 
-    def spans(ax):
-        ss = ax.get_subplotspec()
+    def spans(ax: Axes) -> tuple[int, int, bool]:
+        ss = specs[ax]
         return ss.rowspan.start, ss.colspan.start, ss.rowspan.stop == nrows
 
     left = _EDGE + _TICKS_Y + _LABEL
     right = _EDGE + 0.02
     bottom = _EDGE + _TICKS_X + (_LABEL if any(ax.get_xlabel() for ax in axes) else 0.0)
     titled = any(ax.get_title() for ax in axes if spans(ax)[0] == 0)
-    top = _EDGE + (_TITLE if titled else 0.0) + (_SUPTITLE if fig._suptitle else 0.0)
+    # matplotlib 3.7 (the floor) has no get_suptitle; every version keeps it in _suptitle
+    suptitle = fig._suptitle  # type: ignore[attr-defined]
+    top = _EDGE + (_TITLE if titled else 0.0) + (_SUPTITLE if suptitle else 0.0)
     inner = [ax for ax in axes if spans(ax)[1] > 0]
     wgap = 0.15 + _TICKS_Y + (_LABEL if any(ax.get_ylabel() for ax in inner) else 0.0)
     upper = [ax for ax in axes if not spans(ax)[2]]
@@ -136,7 +149,7 @@ def fit_margins(fig) -> None:
 _ID = re.compile(r'id="([^"]+)"')
 
 
-def svg_from_figure(fig, name: str) -> str:
+def svg_from_figure(fig: Figure, name: str) -> str:
     """Serialise ``fig`` to an inline ``<svg>`` with ids prefixed by ``name``."""
     import matplotlib.pyplot as plt
 
@@ -159,7 +172,7 @@ def svg_from_figure(fig, name: str) -> str:
     return text.rstrip() + "\n"
 
 
-def _finish(ax, title: str | None) -> None:
+def _finish(ax: Axes, title: str | None) -> None:
     if title:
         ax.set_title(title, fontsize=9)
     handles, _labels = ax.get_legend_handles_labels()
@@ -283,7 +296,7 @@ def zplane_svg(
                 ax.set_xlim(-1.15, 1.15)
                 ax.set_ylim(-1.15, 1.15)
                 ax.set_title(title or "z-plane", fontsize=9)
-            else:
+            elif zoom is not None:  # the zoom panel
                 centre, radius = zoom
                 ax.set_xlim(centre.real - radius, centre.real + radius)
                 ax.set_ylim(centre.imag - radius, centre.imag + radius)

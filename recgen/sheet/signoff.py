@@ -11,23 +11,26 @@ design value as *as left*, and ends with date, name and signature lines.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 __all__ = ["technician_context"]
 
 
-def _entries(s: dict) -> list[dict]:
+def _entries(s: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Flat (block, parameter, value, unit) rows of one filter in one family."""
     rows = [{"block": r["slot"], **p} for r in s["rows"] if r["fits"] for p in r["params"]]
     rows += [{"block": "", **p} for p in s["extra"]]
     return rows
 
 
-def _entry_text(e: dict) -> str:
+def _entry_text(e: Mapping[str, Any]) -> str:
     """``p1658 = 45.35916 Hz``: the unit only where it is a physical one."""
     unit = f" {e['unit']}" if e["unit"] in ("Hz", "dB") else ""
     return f"{e['name']} = {e['value']}{unit}"
 
 
-def technician_context(context: dict) -> dict:
+def technician_context(context: Mapping[str, Any]) -> dict[str, Any]:
     """``technician`` and ``signoff`` template data from the sheet context."""
     drive = context["drive"]
     crcs = [

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
 from recgen.sheet.render import fmt
+
+if TYPE_CHECKING:
+    from recgen.simulate.verdict import BuildSimulation
 
 __all__ = ["simulation_context"]
 
@@ -15,7 +21,7 @@ def _pct(x: float | None) -> str:
     return "-" if x is None else f"{x:+.1f} %"
 
 
-def _taf_events(r: dict) -> str:
+def _taf_events(r: Mapping[str, Any]) -> str:
     """``+0.80 pu at 0.500 s: 1.34 (0.531 s)`` per load change of the run."""
     return "; ".join(
         f"{e['load_change_pu']:+.3g} pu at {e['time_s']:.3g} s: {e['taf']:.3g} "
@@ -24,7 +30,7 @@ def _taf_events(r: dict) -> str:
     )
 
 
-def noise_gain_sentence(runs: list[dict]) -> str:
+def noise_gain_sentence(runs: Sequence[Mapping[str, Any]]) -> str:
     """What the REC costs in noise: its torque-reference noise against off and notch.
 
     Taken on the first scenario whose runs carry the figure for every compensation;
@@ -64,7 +70,7 @@ def _mode(zeta: float | None, wn: float | None) -> str:
     return fmt(zeta, 3)
 
 
-def simulation_context(sim) -> dict:
+def simulation_context(sim: BuildSimulation | None) -> dict[str, Any]:
     """Rows per run, the rule and the verdict; ``available`` False without a simulation."""
     if sim is None:
         return {"available": False}

@@ -7,7 +7,13 @@ family, from the continuous filters of the build.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
 from recgen.vendor import DIGITS, FAMILIES, family_csv, family_set, roundtrip
+
+if TYPE_CHECKING:
+    from recgen.sheet.assemble import FilterBuild
 
 __all__ = ["vendor_context", "vendor_files"]
 
@@ -16,8 +22,8 @@ def _value(v: float) -> str:
     return f"{v:.{DIGITS}g}"
 
 
-def vendor_context(filters) -> list[dict]:
-    """Per family: title, ranges and per filter the rows to enter (FilterBuild list in)."""
+def vendor_context(filters: Sequence[FilterBuild]) -> list[dict[str, Any]]:
+    """Per family: title, ranges and per filter the rows to enter."""
     out = []
     for fam in FAMILIES:
         sets = []
@@ -25,7 +31,7 @@ def vendor_context(filters) -> list[dict]:
             fs = family_set(fb.continuous, fam, fb.prefix)
             check = ""
             if fs.expressible:
-                db, deg = roundtrip(fs, fb.continuous, discrete=getattr(fb, "discrete", None))
+                db, deg = roundtrip(fs, fb.continuous, discrete=fb.discrete)
                 check = f"round trip of the printed values: {db:.2g} dB / {deg:.2g} deg"
             rows = [
                 {
@@ -70,7 +76,7 @@ def vendor_context(filters) -> list[dict]:
     return out
 
 
-def vendor_files(filters) -> dict[str, str]:
+def vendor_files(filters: Sequence[FilterBuild]) -> dict[str, str]:
     """``vendor_<family>.csv`` for every family."""
     return {
         f"vendor_{fam.name}.csv": family_csv(

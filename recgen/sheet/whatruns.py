@@ -9,6 +9,7 @@ matplotlib setup, deterministic output).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,13 +36,17 @@ from recgen.whatruns_tables import (
     sensor_rows,
 )
 
+if TYPE_CHECKING:
+    from recgen.design import Design
+    from recgen.design.control_chart import ControlChart
+
 __all__ = ["whatruns_context", "control_chart_svg"]
 
 #: At most this many draws per compensation are drawn (all of them enter the ellipse).
 MAX_DRAWN = 400
 
 
-def control_chart_svg(name: str, chart) -> str:
+def control_chart_svg(name: str, chart: ControlChart) -> str:
     """Scatter (speed peak, torque peak) per compensation, its ellipse and measured points.
 
     Stable draws are dots; unstable ones are crosses (their "peak" is no gain,
@@ -58,7 +63,7 @@ def control_chart_svg(name: str, chart) -> str:
             ok = np.ones(n, dtype=bool) if ch.stable is None else ch.stable[:n]
             sx, sy = ch.speed_db[:n], ch.torque_db[:n]
             ax.plot(sx[ok], sy[ok], ".", color=colour, markersize=2, alpha=0.5)
-            if not np.all(ok):
+            if ch.stable is not None and not np.all(ok):
                 ax.plot(
                     sx[~ok],
                     sy[~ok],
@@ -89,9 +94,15 @@ def control_chart_svg(name: str, chart) -> str:
                     color=colour,
                     markersize=9,
                 )
-        for comp, x, y in chart.measured:
+        for comp, speed_db, torque_db in chart.measured:
             k = list(chart.charts).index(comp)
-            ax.plot([x], [y], "x", color=plots.COLOURS[k % len(plots.COLOURS)], markersize=7)
+            ax.plot(
+                [speed_db],
+                [torque_db],
+                "x",
+                color=plots.COLOURS[k % len(plots.COLOURS)],
+                markersize=7,
+            )
         unstable = [c for c, ch in chart.charts.items() if ch.nominal_stable is False]
         if unstable:
             ax.plot([], [], " ", label=f"nominal loop unstable: {', '.join(unstable)}")
@@ -103,11 +114,11 @@ def control_chart_svg(name: str, chart) -> str:
         return plots.svg_from_figure(fig, name)
 
 
-def whatruns_context(design) -> dict:
+def whatruns_context(design: Design | None) -> dict[str, Any]:
     """Template context of the included sections (``available`` False without a design)."""
     if design is None or not design.sampled:
         return {"available": False}
-    out = {
+    out: dict[str, Any] = {
         "available": True,
         "sampled_head": list(SAMPLED_HEAD),
         "sampled": [list(r) for r in sampled_rows(design)],
@@ -119,7 +130,7 @@ def whatruns_context(design) -> dict:
         "chart": None,
         "compare": None,
     }
-    if getattr(design, "compare", None) is not None:
+    if design.compare is not None:
         out["compare"] = {
             "title": compare_title(design.compare),
             "filter_head": list(COMPARE_FILTER_HEAD),
