@@ -29,6 +29,7 @@ from recgen.config.sections import (
     SECTIONS,
     ChartSection,
     DriveSection,
+    MultiMassMechanics,
     NotchSection,
     RecSection,
     SpeedRegulatorSection,
@@ -151,9 +152,10 @@ def parse_sections(raw: Mapping[str, Any], path_label: str = "<dict>") -> Drive:
     sr, simulation, config_warnings = _speed_period(problems, sr, simulation)
     problems.raise_if_any()
     assert drive_sec is not None and mechanics is not None and tr is not None
+    assert drive_sec.name is not None  # recorded as missing above otherwise
     assert sr is not None and rec is not None and notch is not None
     return Drive(
-        name=drive_sec.name,  # type: ignore[arg-type]
+        name=drive_sec.name,
         mechanics=mechanics,
         torque_regulator=tr,
         speed_regulator=sr,
@@ -359,7 +361,8 @@ def _mechanics(
         return None, None
     if form != "multi-mass":
         return _two_inertia(problems, form, mech_sec, drive_sec), None
-    result = _multimass(problems, mech_sec, drive_sec)  # type: ignore[arg-type]
+    assert isinstance(mech_sec, MultiMassMechanics)
+    result = _multimass(problems, mech_sec, drive_sec)
     if result is None:
         return None, None
     multimass, mechanics = result
