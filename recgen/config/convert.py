@@ -124,7 +124,8 @@ def _work_torque_rates(
     """(2 wc, wc / 2, wc, feedforward): a feedforward between wc and the torque bandwidth."""
     if not _require(problems, "speed_regulator", sec, ("closed_loop",)):
         return None
-    (closed,), feed = _present(sec.closed_loop), sec.feedforward
+    (closed,) = _present(sec.closed_loop)
+    feed = sec.feedforward
     inner, outer = 2.0 * closed, closed / 2.0
     if feed is not None and not feed > closed:
         problems.add(

@@ -27,7 +27,7 @@ MAX_SWEEP_DRAWS = 1_000_000
 if TYPE_CHECKING:
     from recgen.config.problems import _Problems  # problems reads the sections, this among them
 
-if TYPE_CHECKING:  # a Literal built from a tuple is no static type: the checker reads a name
+    # a Literal built from a tuple is no static type: the checker reads the names as str
     _QuantityName = str
     _DistributionName = str
 else:  # one list each: recgen.scenarios
