@@ -17,6 +17,11 @@ and ``recgen.export.matlab`` (:mod:`recgen.export`), imported on first use so th
 """
 
 import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # what the lazy names below resolve to, for the type checker
+    from recgen import export
+    from recgen.api import build, load
 
 __version__ = "0.1.0"
 
@@ -27,7 +32,7 @@ _LAZY = {"load": ("recgen.api", "load"), "build": ("recgen.api", "build"),
          "export": ("recgen.export", None)}  # fmt: skip
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     if name not in _LAZY:
         raise AttributeError(f"module 'recgen' has no attribute {name!r}")
     module, attr = _LAZY[name]

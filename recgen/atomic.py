@@ -233,7 +233,9 @@ def check_file_target(
         return _check_file_target(target, Path(os.path.abspath(target)), owned, flag)
 
 
-def _check_file_target(target, path: Path, owned: Callable[[Path], bool], flag: str) -> Path:
+def _check_file_target(
+    target: str | os.PathLike[str], path: Path, owned: Callable[[Path], bool], flag: str
+) -> Path:
     """:func:`check_file_target` on an absolute path (OSErrors left to the caller)."""
     if path.is_dir():
         raise InputError(f"{flag} {target}: is a directory; give a file name such as design.json")

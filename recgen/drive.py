@@ -14,9 +14,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, overload
 
 if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
     from recgen.scenarios import SimSettings, SweepSettings
 
 __all__ = [
@@ -141,13 +144,20 @@ class TorqueRegulator:
     order: int = 1
     damping: float = 0.7  # zr (order 2 only)
 
-    def response(self, w):
+    @overload
+    def response(self, w: float) -> complex: ...
+    @overload
+    def response(self, w: NDArray[np.float64]) -> NDArray[np.complex128]: ...
+    def response(self, w: float | NDArray[np.float64]) -> complex | NDArray[np.complex128]:
         """The lag's complex frequency response at ``w`` (rad/s; scalar or array), no delay."""
         s = 1j * w
+        den: complex | NDArray[np.complex128]  # numpy's stubs lose the dtype of s + float
         if self.order == 1:
-            return self.bandwidth / (s + self.bandwidth)
+            den = s + self.bandwidth
+            return self.bandwidth / den
         wr = self.bandwidth
-        return wr * wr / (s * s + 2.0 * self.damping * wr * s + wr * wr)
+        den = s * s + 2.0 * self.damping * wr * s + wr * wr
+        return wr * wr / den
 
     def lag_angle(self, w: float) -> float:
         """Phase lag (rad, >= 0) of the regulator at ``w``: atan(w/Tr), or the

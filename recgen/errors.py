@@ -4,6 +4,14 @@ Every command exits 0 when done, 1 when the design cannot be realised or fails
 its own checks (:class:`DesignError`), and 2 for bad input (:class:`InputError`).
 """
 
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from recgen.advice import Fix
+
 __all__ = ["RecgenError", "InputError", "DesignError", "EXIT_OK", "EXIT_DESIGN", "EXIT_INPUT"]
 
 EXIT_OK = 0
@@ -33,7 +41,7 @@ class DesignError(RecgenError):
 
     exit_code = EXIT_DESIGN
 
-    def __init__(self, message: str = "", *, fixes: tuple = ()) -> None:
+    def __init__(self, message: str = "", *, fixes: Iterable[Fix] = ()) -> None:
         super().__init__(message)
         self.fixes = tuple(fixes)
 

@@ -11,21 +11,28 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
+from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from recgen.names import MANIFEST
+
+if TYPE_CHECKING:
+    from recgen.drive import Drive
 
 __all__ = ["print_json", "generate_record", "build_record"]
 
 
-def print_json(record: dict) -> None:
+def print_json(record: Mapping[str, Any]) -> None:
     """One sorted, indented JSON object and a newline on stdout."""
     sys.stdout.write(json.dumps(record, indent=2, sort_keys=True) + "\n")
 
 
-def generate_record(drive, variants, path: Path, files: dict[str, str]) -> dict:
+def generate_record(
+    drive: Drive, variants: Iterable[str], path: Path, files: Mapping[str, str]
+) -> dict[str, Any]:
     """What ``recgen generate`` wrote: folder, variants, CRC-32 per filter, sha256 per file."""
-    filters = []
+    filters: list[dict[str, Any]] = []
     manifests = {n: t for n, t in files.items() if n.endswith(MANIFEST)}
     for _name, text in sorted(manifests.items()):
         m = json.loads(text)
@@ -51,6 +58,6 @@ def generate_record(drive, variants, path: Path, files: dict[str, str]) -> dict:
     }
 
 
-def build_record(record: dict, path: Path) -> dict:
+def build_record(record: Mapping[str, Any], path: Path) -> dict[str, Any]:
     """build.json's record plus where it went (``directory``, ``sheet``)."""
     return {**record, "directory": str(path), "sheet": str(path / "sheet.html")}

@@ -13,7 +13,9 @@ import argparse
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import TextIO
 
 __all__ = ["Progress", "Counter", "add_quiet_argument"]
 
@@ -44,7 +46,11 @@ class Progress:
     """
 
     def __init__(
-        self, stream=None, total: int = 0, command: str = "build", quiet: bool = False
+        self,
+        stream: TextIO | None = None,
+        total: int = 0,
+        command: str = "build",
+        quiet: bool = False,
     ) -> None:
         self.stream = stream if stream is not None else sys.stderr
         self.total = total
@@ -68,12 +74,12 @@ class Progress:
         self.stream.write("\r" + " " * (len(name) + 36) + "\r")
 
     @contextmanager
-    def stage(self, name: str):
+    def stage(self, name: str) -> Iterator[None]:
         """Time the ``with`` body as one stage; print its line when it ends."""
         self.count += 1
         start = time.monotonic()
         done = threading.Event()
-        ticker = None
+        ticker: threading.Thread | None = None
         if self.tty:
             ticker = threading.Thread(target=self._bar, args=(name, start, done), daemon=True)
             ticker.start()
@@ -110,7 +116,7 @@ class Counter:
         command: str = "sweep",
         unit: str = "items",
         quiet: bool = False,
-        stream=None,
+        stream: TextIO | None = None,
     ) -> None:
         self.stream = stream if stream is not None else sys.stderr
         self.total, self.done, self.quiet = total, done, quiet

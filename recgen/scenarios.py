@@ -12,6 +12,10 @@ drive-file reader and the simulator both build on them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from recgen.drive import Drive
 
 __all__ = [
     "MAX_DURATION_S",
@@ -186,9 +190,9 @@ def prbs_duration(bits: int, divider: int, periods: int, log_rate_hz: float) -> 
 DEFAULT_RIPPLE = (Ripple(6.0, 0.02), Ripple(24.0, 0.01))
 
 
-def settings_of(drive) -> SimSettings:
+def settings_of(drive: Drive) -> SimSettings:
     """The drive's ``[simulation]`` settings, or the defaults when the file has none."""
-    sim = getattr(drive, "simulation", None)
+    sim = drive.simulation
     return sim if sim is not None else SimSettings()
 
 

@@ -20,6 +20,8 @@ import copy
 import json
 import sys
 import typing
+from types import CellType
+from typing import Any
 
 from pydantic import BaseModel
 
@@ -31,11 +33,13 @@ SCHEMA_ID = "https://recgen.invalid/drive.schema.json"
 _TEXT_OR_NUMBER = [{"type": "string"}, {"type": "number"}]
 
 
-def _input_shape(model: type[BaseModel], name: str) -> dict | None:
+def _input_shape(model: type[BaseModel], name: str) -> dict[str, Any] | None:
     """What the file may hold for a field whose before-validator converts it, or None."""
     field = model.model_fields[name]
     for meta in field.metadata:
         func = getattr(meta, "func", None)
+        if func is None:  # not a validator
+            continue
         qual = getattr(func, "__qualname__", "")
         if qual.startswith("_quantity."):
             return {"anyOf": copy.deepcopy(_TEXT_OR_NUMBER)}
@@ -68,14 +72,14 @@ def _input_shape(model: type[BaseModel], name: str) -> dict | None:
     return None
 
 
-def _is_bool_cell(cell) -> bool:
+def _is_bool_cell(cell: CellType) -> bool:
     try:
         return isinstance(cell.cell_contents, bool)
     except ValueError:  # empty cell
         return False
 
 
-def _drop_null(prop: dict) -> dict:
+def _drop_null(prop: dict[str, Any]) -> dict[str, Any]:
     """TOML has no null: ``anyOf [X, null]`` -> X, and no ``default: null``."""
     options = prop.get("anyOf")
     if options is not None:
@@ -104,13 +108,13 @@ def _nested_models(model: type[BaseModel]) -> dict[str, type[BaseModel]]:
     return found
 
 
-def _section(model: type[BaseModel], defs: dict) -> dict:
+def _section(model: type[BaseModel], defs: dict[str, Any]) -> dict[str, Any]:
     """Schema of one table; nested models go to ``defs`` under their class name."""
     raw = model.model_json_schema(ref_template="#/$defs/{model}")
     nested = _nested_models(model)
     for name in raw.pop("$defs", {}):
         defs[name] = _section(nested[name], defs)
-    props = {}
+    props: dict[str, Any] = {}
     for name, prop in raw.get("properties", {}).items():
         prop = _drop_null(prop)
         shape = _input_shape(model, name)
@@ -127,10 +131,10 @@ def _section(model: type[BaseModel], defs: dict) -> dict:
     return out
 
 
-def drive_schema() -> dict:
+def drive_schema() -> dict[str, Any]:
     """The whole drive file: one property per section; [mechanics] is one of its forms."""
-    defs: dict = {}
-    props = {}
+    defs: dict[str, Any] = {}
+    props: dict[str, Any] = {}
     for name in config.SECTIONS:
         if name == "mechanics":
             forms = []

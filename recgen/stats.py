@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -51,7 +52,9 @@ def resonant_gain(mech: TwoInertia) -> float | None:
     return mech.ripple_gain * math.sqrt(1.0 + 4.0 * zeta * zeta) / (2.0 * zeta)
 
 
-def regulator_angle(resonance: float, bandwidth: float, order: int = 1, damping: float = 0.7):
+def regulator_angle(
+    resonance: float, bandwidth: float, order: int = 1, damping: float = 0.7
+) -> float:
     """Phase lag (rad) of the torque regulator at the resonance: ``atan(w0/Tr)`` (order 1),
     ``atan2(2 zr wr w0, wr^2 - w0^2)`` (order 2: the regulator's own phase, not eq. 4.12's)."""
     return TorqueRegulator(bandwidth, 0.0, order=order, damping=damping).lag_angle(resonance)
@@ -181,9 +184,9 @@ class DriveStatistics:
         )
         return any(abs(_wrap_deg(f - n)) > DEPARTURE_AGREEMENT_DEG for f, n in pairs)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """One JSON-ready mapping (infinite quantities as None), sorted-key friendly."""
-        out: dict = {
+        out: dict[str, Any] = {
             "resonance_rad_s": self.resonance_rad_s,
             "resonance_hz": self.resonance_hz,
             "antiresonance_rad_s": self.antiresonance_rad_s,
@@ -287,7 +290,6 @@ def drive_statistics(drive: Drive) -> DriveStatistics:
     reg = dataclasses.replace(reg, delay=reg.delay + drive.rec.computation_delay)
     w0 = mech.resonance
     no_delay = dataclasses.replace(reg, delay=0.0)
-    shape = dict(order=reg.order, damping=reg.damping)
     return DriveStatistics(
         resonance_rad_s=w0,
         antiresonance_rad_s=mech.antiresonance,
@@ -302,11 +304,17 @@ def drive_statistics(drive: Drive) -> DriveStatistics:
         torque_bandwidth_rad_s=reg.bandwidth,
         delay_s=reg.delay,
         pade_order=reg.pade_order,
-        departure_angle_deg=departure_angle_formula(w0, reg.bandwidth, reg.delay, **shape),
-        departure_angle_no_delay_deg=departure_angle_formula(w0, reg.bandwidth, 0.0, **shape),
+        departure_angle_deg=departure_angle_formula(
+            w0, reg.bandwidth, reg.delay, order=reg.order, damping=reg.damping
+        ),
+        departure_angle_no_delay_deg=departure_angle_formula(
+            w0, reg.bandwidth, 0.0, order=reg.order, damping=reg.damping
+        ),
         departure_angle_locus_deg=departure_angle_root_locus(mech, reg),
         departure_angle_locus_no_delay_deg=departure_angle_root_locus(mech, no_delay),
-        significant_time_lag_s=significant_time_lag(w0, reg.bandwidth, **shape),
+        significant_time_lag_s=significant_time_lag(
+            w0, reg.bandwidth, order=reg.order, damping=reg.damping
+        ),
         multimass=_multimass_statistics(drive),
         torque_regulator_order=reg.order,
         torque_regulator_damping=reg.damping if reg.order == 2 else None,

@@ -22,7 +22,7 @@ import errno
 import os
 import re
 import shutil
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -41,7 +41,11 @@ _RENAME_EXCHANGE = 2
 _UNSUPPORTED = {errno.EINVAL, errno.ENOSYS, getattr(errno, "ENOTSUP", errno.EOPNOTSUPP)}
 
 
-def _renameat2():
+#: renameat2(olddirfd, oldpath, newdirfd, newpath, flags) -> 0 or -1 (errno set)
+_Renameat2 = Callable[[int, bytes, int, bytes, int], int]
+
+
+def _renameat2() -> _Renameat2 | None:
     """libc's renameat2, or None where this libc has none."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
@@ -93,7 +97,7 @@ def alive(pid: int) -> bool:
 
 def _leftovers(parent: Path, pattern: re.Pattern[str]) -> list[tuple[Path, str]]:
     """(path, kind) of scratch folders in ``parent`` matching ``pattern`` whose writer is dead."""
-    out = []
+    out: list[tuple[Path, str]] = []
     try:
         entries = sorted(parent.iterdir())
     except OSError:

@@ -44,7 +44,7 @@ __all__ = [
 ]
 
 #: The one unit registry of recgen ("rev" added: field data writes rev/s).
-ureg = pint.UnitRegistry()
+ureg: pint.UnitRegistry[float] = pint.UnitRegistry()
 ureg.define("rev = turn")
 
 _TWO_PI = 2.0 * math.pi
@@ -62,10 +62,10 @@ class _Kind:
     si: str  # pint unit to convert to, without the angle
 
 
-_INERTIA_DIMS = {"[mass]": 1, "[length]": 2}
-_TORQUE_DIMS = {"[mass]": 1, "[length]": 2, "[time]": -2}
-_DAMPING_DIMS = {"[mass]": 1, "[length]": 2, "[time]": -1}
-_RATE_DIMS = {"[time]": -1}
+_INERTIA_DIMS: dict[str, float] = {"[mass]": 1, "[length]": 2}
+_TORQUE_DIMS: dict[str, float] = {"[mass]": 1, "[length]": 2, "[time]": -2}
+_DAMPING_DIMS: dict[str, float] = {"[mass]": 1, "[length]": 2, "[time]": -1}
+_RATE_DIMS: dict[str, float] = {"[time]": -1}
 
 #: The kinds ``expected`` may name, with what they accept.
 KINDS: dict[str, _Kind] = {
@@ -274,7 +274,7 @@ def _convert(kind: _Kind, expected: str, number: str, magnitude: float, unit_tex
     hertz = 0
     for name, exponent in unit.unit_items():
         if any(parsed[1] == "hertz" for parsed in ureg.parse_unit_name(name)):
-            hertz += int(exponent)
+            hertz += int(exponent.real)  # pint's type admits complex powers; units have real
     if hertz:
         unit = unit * ureg.turn**hertz
     root = (magnitude * unit).to_root_units()

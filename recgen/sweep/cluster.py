@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterable
+from typing import TypedDict
 
 from recgen.errors import InputError
 from recgen.sweep.draws import Draw
-from recgen.sweep.engine import draw_rows
+from recgen.sweep.engine import Row, SweepJob, draw_rows
 
-__all__ = ["run_draws", "scheduler_address", "RETRIES"]
+__all__ = ["run_draws", "scheduler_address", "RETRIES", "RunInfo"]
 
 #: Reruns of a draw whose task raised (a killed worker's draws are rerun by dask anyway).
 RETRIES = 2
@@ -41,20 +42,28 @@ def scheduler_address(option: str | None) -> str | None:
     return address
 
 
-def _task(job: tuple, draw: Draw) -> list[dict]:
+class RunInfo(TypedDict):
+    """How the draws ran (``ran`` in ``recgen sweep --json``)."""
+
+    engine: str  # "serial" or "dask" ("none": nothing left to run)
+    workers: int
+    scheduler: str | None
+
+
+def _task(job: SweepJob, draw: Draw) -> list[Row]:
     """A worker's draw (module level, so dask can import it by name)."""
     drive, settings, scenario, compensations, variant = job
     return draw_rows(drive, settings, scenario, compensations, variant, draw)
 
 
 def run_draws(
-    job: tuple,
+    job: SweepJob,
     draws: Iterable[Draw],
-    on_result: Callable[[list[dict]], None],
+    on_result: Callable[[list[Row]], None],
     *,
     workers: int = 0,
     scheduler: str | None = None,
-) -> dict:
+) -> RunInfo:
     """Run ``draws`` of ``job`` = (drive, settings, scenario, compensations, variant).
 
     Returns how they ran: ``{"engine": "serial" | "dask", "workers": n, "scheduler": ...}``.

@@ -22,10 +22,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from recgen.scenarios import SWEEP_QUANTITIES, SweepQuantity, SweepSettings
+from recgen.scenarios import SWEEP_QUANTITIES, SimSettings, SweepQuantity, SweepSettings
+
+if TYPE_CHECKING:
+    from recgen.drive import Drive
 
 __all__ = ["Draw", "quantities_of", "make_draws", "nominal_values", "FLOOR"]
 
@@ -45,13 +49,13 @@ class Draw:
         return dict(self.factors).get(name, 1.0)
 
 
-def _configured(settings) -> dict[str, bool]:
+def _configured(settings: SimSettings) -> dict[str, bool]:
     """Which optional quantities the drive's [simulation] has (backlash, sensor noise)."""
     has_backlash = bool(settings.backlash) and any(b > 0.0 for b in settings.backlash)
     return {"backlash": has_backlash, "adc_noise": settings.adc_noise > 0.0}
 
 
-def quantities_of(sweep: SweepSettings, settings) -> tuple[SweepQuantity, ...]:
+def quantities_of(sweep: SweepSettings, settings: SimSettings) -> tuple[SweepQuantity, ...]:
     """The swept quantities, in :data:`SWEEP_QUANTITIES` order (fixed ones left out)."""
     sigma = math.sqrt(sweep.variance)
     present = _configured(settings)
@@ -82,7 +86,7 @@ def _factor(q: SweepQuantity, z: float, u: float) -> float:
 def make_draws(seed: int, count: int, quantities: tuple[SweepQuantity, ...]) -> list[Draw]:
     """Draws 0 .. count-1 of ``seed`` (draw i the same for every ``count`` > i)."""
     by_name = {q.name: q for q in quantities}
-    out = []
+    out: list[Draw] = []
     for i, child in enumerate(np.random.SeedSequence(seed).spawn(count)):
         params, noise = child.spawn(2)
         rng = np.random.default_rng(params)
@@ -97,7 +101,7 @@ def make_draws(seed: int, count: int, quantities: tuple[SweepQuantity, ...]) -> 
     return out
 
 
-def nominal_values(drive, settings) -> dict[str, float]:
+def nominal_values(drive: Drive, settings: SimSettings) -> dict[str, float]:
     """Each quantity's nominal value (per unit; s for the delay, rad for the gap)."""
     from recgen.simulate.plant import mechanics_of
 

@@ -17,13 +17,38 @@ compiles the drive's C once, whatever the number of draws it runs.
 from __future__ import annotations
 
 import dataclasses
-import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from recgen.drive import drive_sha256
 from recgen.errors import DesignError
 from recgen.sweep.draws import Draw
 
-__all__ = ["METRICS", "designed_for", "remember_design", "perturbed", "simulate_draw", "draw_rows"]
+if TYPE_CHECKING:
+    from recgen.drive import Drive
+    from recgen.record import Build
+    from recgen.scenarios import Scenario, SimSettings
+    from recgen.simulate.runner import DesignedFilters
+
+__all__ = [
+    "METRICS",
+    "Row",
+    "RunMetrics",
+    "SweepJob",
+    "designed_for",
+    "remember_design",
+    "perturbed",
+    "simulate_draw",
+    "draw_rows",
+]
+
+#: One line of the per-draw table: draw, compensation, ``<quantity>_factor`` per swept
+#: quantity, the metrics and the verdicts. JSON-shaped: journalled as JSON and read back.
+Row = dict[str, Any]
+#: One run's :data:`METRICS` (None: the run has no such value) and ``diverged``.
+RunMetrics = dict[str, float | bool | None]
+#: What every draw of a sweep shares: (drive, settings, scenario, compensations, variant).
+SweepJob = tuple["Drive", "SimSettings", "Scenario", tuple[str, ...], str]
 
 #: Per-draw metric columns (recgen.simulate.metrics.run_metrics' names, plus the verdicts).
 METRICS = (
@@ -39,10 +64,10 @@ METRICS = (
     "dac_clamp_s",
     "backlash_s",
 )
-_DESIGNED: dict[tuple[str, tuple[str, ...]], object] = {}
+_DESIGNED: dict[tuple[str, tuple[str, ...]], DesignedFilters] = {}
 
 
-def designed_for(drive, roles: tuple[str, ...]):
+def designed_for(drive: Drive, roles: tuple[str, ...]) -> DesignedFilters:
     """The nominal design's filters of ``drive`` (made once per process and drive)."""
     from recgen.simulate.runner import design_filters
 
@@ -52,7 +77,7 @@ def designed_for(drive, roles: tuple[str, ...]):
     return _DESIGNED[key]
 
 
-def remember_design(drive, build) -> None:
+def remember_design(drive: Drive, build: Build) -> None:
     """Use ``build``'s filters (a :class:`recgen.record.Build`) for the draws of ``drive``."""
     from recgen.simulate.runner import DesignedFilters
 
@@ -61,7 +86,7 @@ def remember_design(drive, build) -> None:
         _DESIGNED[(drive_sha256(drive), roles)] = designed
 
 
-def perturbed(drive, settings, draw: Draw):
+def perturbed(drive: Drive, settings: SimSettings, draw: Draw) -> tuple[Drive, SimSettings]:
     """(drive, settings) of the draw's plant (the regulator and filters are not touched)."""
     f = draw.factor
     tr = drive.torque_regulator
@@ -99,7 +124,15 @@ def perturbed(drive, settings, draw: Draw):
     return plant, sim
 
 
-def simulate_draw(drive, settings, scenario, compensation: str, variant: str, draw: Draw, designed):
+def simulate_draw(
+    drive: Drive,
+    settings: SimSettings,
+    scenario: Scenario,
+    compensation: str,
+    variant: str,
+    draw: Draw,
+    designed: DesignedFilters | None,
+) -> RunMetrics:
     """Metrics of one run (``diverged`` True and the metrics None when it ran away)."""
     from recgen.simulate.metrics import run_metrics
     from recgen.simulate.runner import run_scenario
@@ -121,11 +154,18 @@ def simulate_draw(drive, settings, scenario, compensation: str, variant: str, dr
     return {**{k: m[k] for k in METRICS}, "diverged": False}
 
 
-def draw_rows(drive, settings, scenario, compensations, variant, draw: Draw) -> list[dict]:
+def draw_rows(
+    drive: Drive,
+    settings: SimSettings,
+    scenario: Scenario,
+    compensations: Sequence[str],
+    variant: str,
+    draw: Draw,
+) -> list[Row]:
     """One row per compensation of ``draw``: its factors, metrics and verdicts."""
     roles = tuple(c for c in compensations if c != "off")
     designed = designed_for(drive, roles) if roles else None
-    rows = []
+    rows: list[Row] = []
     for comp in compensations:
         m = simulate_draw(drive, settings, scenario, comp, variant, draw, designed)
         zeta = m["effective_damping"]
@@ -141,7 +181,3 @@ def draw_rows(drive, settings, scenario, compensations, variant, draw: Draw) -> 
             }
         )
     return rows
-
-
-def finite(x) -> bool:
-    return x is not None and math.isfinite(x)

@@ -11,17 +11,22 @@ nothing: the exceedance probability and its interval are the answer.
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING
 
 from recgen.sweep.draws import make_draws, quantities_of
 from recgen.sweep.engine import draw_rows, remember_design
 from recgen.sweep.summary import columns_of, summarise, table_csv, table_rows
+
+if TYPE_CHECKING:
+    from recgen.record import Build
+    from recgen.scenarios import SweepSettings
 
 __all__ = ["build_sweep"]
 
 _COMPENSATIONS = ("off", "notch", "rec")
 
 
-def build_sweep(build, spec) -> dict[str, str]:
+def build_sweep(build: Build, spec: SweepSettings) -> dict[str, str]:
     """{file name: text} of the build's sweep of ``spec.build_draws`` draws."""
     from recgen.scenarios import scenario_by_name, settings_of
 

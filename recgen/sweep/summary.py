@@ -15,13 +15,21 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 
-from recgen.sweep.engine import METRICS
+from recgen.sweep.engine import METRICS, Row
+
+if TYPE_CHECKING:
+    from recgen.scenarios import SweepQuantity
 
 __all__ = [
     "QUANTILES",
+    "MetricStats",
+    "Exceedance",
+    "CompensationSummary",
     "table_rows",
     "columns_of",
     "table_csv",
@@ -34,7 +42,38 @@ QUANTILES = (0.05, 0.5, 0.95)
 _FLAGS = ("diverged", "settled", "stable")
 
 
-def columns_of(quantities) -> list[str]:
+class MetricStats(TypedDict):
+    """One metric over the draws that have it (None throughout when none has)."""
+
+    count: int
+    quantiles: dict[str, float] | None  # "p05", "p50", "p95"
+    max: float | None
+    mean: float | None
+
+
+class Exceedance(TypedDict):
+    """P(peak shaft torque > rating) with its exact 95 % interval."""
+
+    exceeding: int
+    draws: int
+    probability: float
+    ci95: list[float]
+    method: str
+
+
+class CompensationSummary(TypedDict):
+    """One compensation's entry of the summary (summary.json, sweep.json)."""
+
+    draws: int
+    diverged: int
+    settled: int
+    stable: int
+    metrics: dict[str, MetricStats]
+    torque_rating_pu: float | None
+    exceedance: Exceedance | None
+
+
+def columns_of(quantities: Iterable[SweepQuantity]) -> list[str]:
     """The table's columns: draw, compensation, each factor, the metrics and verdicts."""
     return [
         "draw",
@@ -46,10 +85,12 @@ def columns_of(quantities) -> list[str]:
     ]
 
 
-def table_rows(done: dict[int, list[dict]], compensations, rating: float | None) -> list[dict]:
+def table_rows(
+    done: Mapping[int, list[Row]], compensations: Sequence[str], rating: float | None
+) -> list[Row]:
     """The rows in draw order, compensations in the order given, with ``exceeds_rating``."""
     order = {c: k for k, c in enumerate(compensations)}
-    rows = []
+    rows: list[Row] = []
     for i in sorted(done):
         for r in sorted(done[i], key=lambda r: order[r["compensation"]]):
             peak = r["peak_shaft_torque_pu"]
@@ -58,7 +99,7 @@ def table_rows(done: dict[int, list[dict]], compensations, rating: float | None)
     return rows
 
 
-def _cell(value) -> str:
+def _cell(value: object) -> str:
     if value is None:
         return ""
     if isinstance(value, bool):
@@ -68,7 +109,7 @@ def _cell(value) -> str:
     return str(value)
 
 
-def table_csv(rows: list[dict], columns: list[str]) -> str:
+def table_csv(rows: Sequence[Row], columns: Sequence[str]) -> str:
     """draws.csv: one line per draw and compensation; an empty cell is "no value"."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -78,7 +119,7 @@ def table_csv(rows: list[dict], columns: list[str]) -> str:
     return buf.getvalue()
 
 
-def table_parquet(rows: list[dict], columns: list[str]) -> bytes:
+def table_parquet(rows: Sequence[Row], columns: Sequence[str]) -> bytes:
     """draws.parquet: the same table with typed columns (nulls where the CSV is empty)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -88,10 +129,11 @@ def table_parquet(rows: list[dict], columns: list[str]) -> bytes:
     arrays = [pa.array([r.get(c) for r in rows], type=types.get(c, pa.float64())) for c in columns]
     buf = pa.BufferOutputStream()
     pq.write_table(pa.Table.from_arrays(arrays, names=columns), buf, compression="zstd")
-    return buf.getvalue().to_pybytes()
+    data: bytes = buf.getvalue().to_pybytes()  # pyarrow ships no types
+    return data
 
 
-def _stats(values: list[float]) -> dict:
+def _stats(values: Iterable[float | None]) -> MetricStats:
     x = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
     if not x.size:
         return {"count": 0, "quantiles": None, "max": None, "mean": None}
@@ -106,7 +148,7 @@ def _stats(values: list[float]) -> dict:
     }
 
 
-def exceedance(k: int, n: int) -> dict:
+def exceedance(k: int, n: int) -> Exceedance:
     """P(peak shaft torque > rating): k of n, with the exact 95 % interval."""
     from scipy.stats import binomtest
 
@@ -120,36 +162,39 @@ def exceedance(k: int, n: int) -> dict:
     }
 
 
-def summarise(rows: list[dict], compensations, torque_rating: float | None) -> dict:
+def summarise(
+    rows: Sequence[Row], compensations: Sequence[str], torque_rating: float | None
+) -> dict[str, CompensationSummary]:
     """Per compensation: counts, quantiles of every metric, and the exceedance probability."""
-    out = {}
+    out: dict[str, CompensationSummary] = {}
     for comp in compensations:
         mine = [r for r in rows if r["compensation"] == comp]
         n = len(mine)
-        entry = {
+        rated = torque_rating is not None and n > 0
+        k = sum(bool(r["exceeds_rating"]) for r in mine) if rated else 0
+        out[comp] = {
             "draws": n,
             "diverged": sum(r["diverged"] for r in mine),
             "settled": sum(r["settled"] for r in mine),
             "stable": sum(r["stable"] for r in mine),
             "metrics": {m: _stats([r[m] for r in mine]) for m in METRICS},
+            "torque_rating_pu": torque_rating if rated else None,
+            "exceedance": exceedance(k, n) if rated else None,
         }
-        if torque_rating is not None and n:
-            k = sum(bool(r["exceeds_rating"]) for r in mine)
-            entry["torque_rating_pu"] = torque_rating
-            entry["exceedance"] = exceedance(k, n)
-        else:
-            entry["torque_rating_pu"] = None
-            entry["exceedance"] = None
-        out[comp] = entry
     return out
 
 
-def plots(rows: list[dict], quantities, compensations, torque_rating) -> dict[str, str]:
+def plots(
+    rows: Sequence[Row],
+    quantities: Sequence[SweepQuantity],
+    compensations: Sequence[str],
+    torque_rating: float | None,
+) -> dict[str, str]:
     """SVGs: the peak-torque and settle-cycle histograms, and peak torque against each factor."""
     from recgen.sheet.plots import COLOURS, fit_margins, styled_pyplot, svg_from_figure
 
     plt, style = styled_pyplot()
-    out = {}
+    out: dict[str, str] = {}
     for metric, label in (
         ("peak_shaft_torque_pu", "peak shaft torque (pu)"),
         ("settle_cycles", "settle cycles"),
