@@ -24,10 +24,14 @@ import argparse
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from recgen.errors import EXIT_OK, InputError
 from recgen.names import MANIFEST
 from recgen.progress import Counter, add_quiet_argument
+
+if TYPE_CHECKING:
+    from recgen.sweep.cluster import RunInfo
 
 __all__ = ["register", "run", "run_sweep"]
 
@@ -278,12 +282,12 @@ def _run_journalled(
     job: tuple,
     workers: int,
     address: str | None,
-) -> dict:
+) -> RunInfo:
     """Run the draws still to do, journalling each as it lands (so --resume can go on);
     ``done`` gains their rows. Returns how they ran."""
     from recgen.sweep.cluster import run_draws
 
-    ran = {"engine": "none", "workers": 0, "scheduler": address}
+    ran: RunInfo = {"engine": "none", "workers": 0, "scheduler": address}
     journal.parent.mkdir(parents=True, exist_ok=True)
     with journal.open("a" if resume and done else "w", encoding="utf-8") as fh:
         if not (resume and done):

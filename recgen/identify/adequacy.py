@@ -36,13 +36,16 @@ signal).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.identify.fit import Fit, Identification
 from recgen.identify.frf import Frf
-from recgen.identify.traces import prbs_amplitude, torque_hold
+from recgen.identify.traces import Hold, Trace, prbs_amplitude, torque_hold
 
 __all__ = [
     "CHI2_DOF_LIMIT",
@@ -136,7 +139,7 @@ class Adequacy:
         """The modes (resonance, anti-resonance, damping) are supported, whatever the rest."""
         return len(self.reasons) == len(self.drive_only)
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """The JSON ``adequacy`` object."""
         return {
             "verdict": self.verdict,
@@ -168,7 +171,7 @@ class Adequacy:
         )
 
 
-def ljung_box(x: np.ndarray, lags: int) -> float:
+def ljung_box(x: NDArray[np.float64], lags: int) -> float:
     """Ljung-Box p-value that ``x`` (a sequence) is white, its first ``lags`` lags."""
     from scipy.special import gammaincc
 
@@ -189,7 +192,7 @@ def ljung_box(x: np.ndarray, lags: int) -> float:
 def _whiteness(ident: Identification) -> float:
     fit, frf = ident.fit, ident.frf
     step = 1 if frf.window == "boxcar" else 3  # Hann: neighbouring bins correlate (-2/3, 1/6)
-    ps = []
+    ps: list[float] = []
     for res in fit.residuals:
         seq = res[::step]
         if seq.size >= 12:
@@ -225,15 +228,18 @@ def _noisier(ident: Identification) -> str:
                                                    strict=True)}  # fmt: skip
     if not frf.has_torque:
         kept.pop("shaft torque")
-    name = min(kept, key=kept.get)
+    name = min(kept, key=lambda n: kept[n])
     return f"the {name} signal is the noisier ({kept[name]} of {total} excited bins coherent)"
 
 
-def _advice(ident: Identification, trace, factor: float, reasons_kind: set[str]) -> str:
-    """What to change, in what the user gave: periods, seconds, amplitude, log rate."""
+def _advice(
+    ident: Identification, trace: Trace, factor: float, reasons_kind: set[str], hold: Hold | None
+) -> str:
+    """What to change, in what the user gave: periods, seconds, amplitude, log rate
+    (``hold``: the torque reference's, :func:`~recgen.identify.traces.torque_hold`)."""
     frf = ident.frf
     dt = frf.sample_time
-    parts = []
+    parts: list[str] = []
     if "noise" in reasons_kind:
         gain = max(factor, 1.05)
         source = trace.excitation if trace.excitation is not None else trace.input
@@ -264,8 +270,7 @@ def _advice(ident: Identification, trace, factor: float, reasons_kind: set[str])
             "the plot, log in step with the drive's regulators "
             f"(now every {_fmt(dt * 1e3)} ms), and check the columns"
         )
-    if "log" in reasons_kind:
-        hold = torque_hold(trace)
+    if "log" in reasons_kind and hold is not None:  # "log" is found for a hold only
         parts.append(
             f"log in step with the drive's task that sets the torque reference: at its own rate "
             f"(about {_fmt(hold.rate_hz)} Hz, every {_fmt(1e3 / hold.rate_hz)} ms) or a whole "
@@ -281,11 +286,11 @@ def _advice(ident: Identification, trace, factor: float, reasons_kind: set[str])
     return text[:1].upper() + text[1:] + "." if text else ""
 
 
-def judge(ident: Identification, trace) -> Adequacy:
+def judge(ident: Identification, trace: Trace) -> Adequacy:
     """The verdict on ``ident``'s chosen fit (see the module text)."""
     fit = ident.fit
     v, e = fit.values, fit.stderr
-    rel = {}
+    rel: dict[str, float] = {}
     for name in STDERR_LIMIT:
         rel[name] = float(e[name] if name in _ABSOLUTE else e[name] / abs(v[name]))
     found = _Findings()
@@ -319,7 +324,7 @@ def judge(ident: Identification, trace) -> Adequacy:
         max_abs_correlation=max_corr,
         correlated=pair,
         reasons=tuple(found.reasons),
-        advice=_advice(ident, trace, factor, found.kinds),
+        advice=_advice(ident, trace, factor, found.kinds, hold),
         worst_rad_s=_worst(ident),
         notes=tuple(notes),
         drive_only=tuple(found.drive_only),
@@ -383,7 +388,7 @@ def _stderr_reasons(fit: Fit, rel: dict[str, float], found: _Findings) -> float:
     return factor
 
 
-def _window_reason(frf: Frf, v: dict[str, float], found: _Findings) -> None:
+def _window_reason(frf: Frf, v: Mapping[str, float], found: _Findings) -> None:
     """A Hann-windowed estimate too coarse for the resonance's width biases its damping."""
     spacing = float(frf.w[1] - frf.w[0]) if frf.w.size > 1 else float(frf.w[0])
     width = 2.0 * v["damping_ratio"] * v["resonance"]  # half-power bandwidth, rad/s

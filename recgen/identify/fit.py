@@ -51,14 +51,20 @@ and the delay holds both.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import scipy.optimize
+from numpy.typing import NDArray
 
 from recgen.errors import DesignError
 from recgen.identify.frf import Frf
-from recgen.identify.model import sampled_response
+from recgen.identify.model import Mode, Params, sampled_response
+
+if TYPE_CHECKING:
+    from recgen.identify.traces import Trace
 
 __all__ = [
     "COHERENCE_FLOOR",
@@ -92,6 +98,19 @@ _BOUNDS = {
 }
 _POSITIVE = ("resonance", "antiresonance", "inertia", "damping_ratio", "bandwidth")
 
+#: The bins fitted per channel: torque, speed.
+Band = tuple[NDArray[np.bool_], NDArray[np.bool_]]
+_Response = tuple[NDArray[np.complex128], NDArray[np.complex128]]
+
+
+class _LeastSquares(Protocol):
+    """What is read of ``scipy.optimize.least_squares``' result (scipy ships no types)."""
+
+    x: NDArray[np.float64]
+    cost: float
+    fun: NDArray[np.float64]
+    jac: NDArray[np.float64]
+
 
 def _names(order: int, modes: int = 1, speed_delay: bool = True) -> tuple[str, ...]:
     extra = ("regulator_damping",) if order == 2 else ()
@@ -108,12 +127,12 @@ def _bounds(name: str) -> tuple[float, float]:
     return _BOUNDS[name.rsplit("_", 1)[0] if name[-1].isdigit() else name]
 
 
-def mode_count(p: dict) -> int:
+def mode_count(p: Mapping[str, float]) -> int:
     """Modes in a parameter set: 1 plus each ``resonance_k``."""
     return 1 + sum(1 for k in p if k.startswith("resonance_"))
 
 
-def modes_of(p: dict) -> list[tuple[float, float, float]]:
+def modes_of(p: Mapping[str, float]) -> list[Mode]:
     """(resonance, anti-resonance, damping ratio) of every mode, lowest resonance first."""
     out = [(p["resonance"], p["antiresonance"], p["damping_ratio"])]
     for k in range(2, mode_count(p) + 1):
@@ -121,14 +140,16 @@ def modes_of(p: dict) -> list[tuple[float, float, float]]:
     return sorted(out)
 
 
-def model_response(p: dict, w: np.ndarray, sample_time: float, order: int):
+def model_response(
+    p: Mapping[str, float], w: NDArray[np.float64], sample_time: float, order: int
+) -> _Response:
     """(G_torque, G_speed) of the model with parameters ``p`` at ``w`` (rad/s): the
     continuous drive sampled every ``sample_time``, its torque reference held
     (:mod:`recgen.identify.model`)."""
     return sampled_response(p, w, sample_time, order, modes_of(p))
 
 
-def fit_band(frf: Frf) -> tuple[np.ndarray, np.ndarray]:
+def fit_band(frf: Frf) -> Band:
     """Bins fitted per channel (torque, speed): excited, below half Nyquist, coherence at
     least :data:`COHERENCE_FLOOR` in that channel (a speed dip at the anti-resonance loses
     the speed bins there, not the torque ones)."""
@@ -140,12 +161,13 @@ def fit_band(frf: Frf) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def _smooth(coherence: np.ndarray, bins: int = 7) -> np.ndarray:
+def _smooth(coherence: NDArray[np.float64], bins: int = 7) -> NDArray[np.float64]:
     """Running mean over ``bins`` bins: with few averages a noise-only bin often shows a
     high coherence by chance, a run of them rarely does."""
     kernel = np.ones(bins) / bins
     padded = np.pad(coherence, bins // 2, mode="edge")
-    return np.convolve(padded, kernel, mode="valid")
+    smoothed: NDArray[np.float64] = np.convolve(padded, kernel, mode="valid")
+    return smoothed
 
 
 @dataclass(frozen=True)
@@ -165,12 +187,12 @@ class Fit:
     speed_fit_percent: float
     #: the fitted parameters in the order of ``correlation``'s rows
     names: tuple[str, ...] = ()
-    correlation: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    correlation: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
     #: parameters that ran to a search bound (their standard error means nothing)
     at_bound: tuple[str, ...] = ()
     #: normalised complex log errors per channel (torque, speed) on the fitted bins:
     #: real and imaginary parts each unit variance where the model is right
-    residuals: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
+    residuals: _Response = (np.zeros(0, dtype=complex), np.zeros(0, dtype=complex))
 
     @property
     def reduced_chi2(self) -> float:
@@ -182,7 +204,7 @@ class Identification:
     """Both orders' fits, the chosen one, and the data they came from."""
 
     frf: Frf
-    band: tuple[np.ndarray, np.ndarray]  # fitted bins: torque channel, speed channel
+    band: Band  # fitted bins: torque channel, speed channel
     fits: dict[int, Fit]
     chosen: int
     coherence_min: float
@@ -199,7 +221,7 @@ class Identification:
         return mode_count(self.fit.values)
 
     @property
-    def fitted(self) -> np.ndarray:
+    def fitted(self) -> NDArray[np.bool_]:
         """Bins fitted in either channel."""
         return self.band[0] | self.band[1]
 
@@ -212,9 +234,7 @@ class Identification:
 class _Problem:
     """The data of one fit: measured FRFs and weights on the band."""
 
-    def __init__(
-        self, frf: Frf, band: tuple[np.ndarray, np.ndarray], order: int, modes: int = 1
-    ) -> None:
+    def __init__(self, frf: Frf, band: Band, order: int, modes: int = 1) -> None:
         bt, bs = band
         self.w = frf.w[bt | bs]  # the model is evaluated on the union, each channel on its bins
         self.kt = bt[bt | bs]
@@ -237,7 +257,7 @@ class _Problem:
         self.speed_only = not np.any(bt)
         self.names = _names(order, modes, speed_delay=not self.speed_only)
 
-    def reweight(self, p: dict | None) -> None:
+    def reweight(self, p: Mapping[str, float] | None) -> None:
         """Weights 1/sigma of the log error: the absolute noise over |G| of the model ``p``
         (None: of the measurement). Over the measured |G| a bin that came out high
         would weigh more and pull the fit up; over the model's it does not."""
@@ -249,23 +269,25 @@ class _Problem:
         self.wt = gt / np.maximum(self.abs_t, 1e-7 * gt)
         self.ws = gs / np.maximum(self.abs_s, 1e-7 * gs)
 
-    def unpack(self, x: np.ndarray, free: tuple[str, ...], fixed: dict) -> dict:
+    def unpack(
+        self, x: NDArray[np.float64], free: tuple[str, ...], fixed: Mapping[str, float]
+    ) -> Params:
         p = dict(fixed)
         for name, v in zip(free, x, strict=True):
             p[name] = v * _MS if name in ("delay", "speed_delay") else float(np.exp(v))
         return p
 
     @staticmethod
-    def pack(p: dict, free: tuple[str, ...]) -> np.ndarray:
+    def pack(p: Mapping[str, float], free: tuple[str, ...]) -> NDArray[np.float64]:
         return np.array(
             [p[n] / _MS if n in ("delay", "speed_delay") else np.log(p[n]) for n in free]
         )
 
-    def errors(self, p: dict) -> tuple[np.ndarray, np.ndarray]:
+    def errors(self, p: Mapping[str, float]) -> _Response:
         gt, gs = model_response(p, self.w, self.dt, self.order)
         return np.log(gt[self.kt] * self.inv_t), np.log(gs[self.ks] * self.inv_s)
 
-    def residual(self, p: dict, parts: str = "both") -> np.ndarray:
+    def residual(self, p: Mapping[str, float], parts: str = "both") -> NDArray[np.float64]:
         et, es = self.errors(p)
         et, es = et * self.wt, es * self.ws
         if parts == "magnitude":
@@ -273,7 +295,7 @@ class _Problem:
         return np.concatenate([et.real, et.imag, es.real, es.imag])
 
 
-def _start_from_speed(prob: _Problem) -> dict:
+def _start_from_speed(prob: _Problem) -> Params:
     """Starting values from the speed response alone: ``w |G_w|`` peaks at the resonance
     and dips at the anti-resonance below it; the peak's height gives the damping,
     ``(w0^2 - wz^2) / (2 zeta wz^2 JT)``."""
@@ -299,7 +321,7 @@ def _start_from_speed(prob: _Problem) -> dict:
     return dict(resonance=w0, antiresonance=wz, inertia=jt, damping_ratio=zeta)
 
 
-def _start(prob: _Problem) -> dict:
+def _start(prob: _Problem) -> Params:
     """Starting values read off the measured FRFs (peak, dip, low-frequency slope)."""
     if prob.speed_only:
         return _start_from_speed(prob)
@@ -327,31 +349,36 @@ def _start(prob: _Problem) -> dict:
     return dict(resonance=w0, antiresonance=wz, inertia=jt, damping_ratio=zeta)
 
 
-def _solve(prob: _Problem, p0: dict, free: tuple[str, ...], parts: str, ftol: float = 1e-8):
+def _solve(
+    prob: _Problem, p0: Mapping[str, float], free: tuple[str, ...], parts: str, ftol: float = 1e-8
+) -> tuple[Params, _LeastSquares]:
     fixed = {k: v for k, v in p0.items() if k not in free}
     fixed.setdefault("speed_delay", 0.0)  # not fitted without the torque channel
 
-    def fun(x):
+    def fun(x: NDArray[np.float64]) -> NDArray[np.float64]:
         return prob.residual(prob.unpack(x, free, fixed), parts)
 
     lo = np.array([_bounds(n)[0] for n in free])
     hi = np.array([_bounds(n)[1] for n in free])
     x0 = np.clip(prob.pack(p0, free), lo + 1e-9, hi - 1e-9)
-    res = scipy.optimize.least_squares(fun, x0, bounds=(lo, hi), x_scale="jac", ftol=ftol)
+    res: _LeastSquares = scipy.optimize.least_squares(
+        fun, x0, bounds=(lo, hi), x_scale="jac", ftol=ftol
+    )
     return prob.unpack(res.x, free, fixed), res
 
 
-def _scan_delay(prob: _Problem, p: dict, channel: str) -> float:
+def _scan_delay(prob: _Problem, p: Mapping[str, float], channel: str) -> float:
     """The linear phase (s) that best matches one channel's phase, other parameters fixed."""
     q = dict(p, delay=0.0, speed_delay=0.0)
     et, es = prob.errors(q)
     e, wgt = (et, prob.wt) if channel == "torque" else (es, prob.ws)
     grid = np.arange(0.0, _DELAY_MAX, 0.1 * _MS)
 
-    def cost(td):
+    def cost(td: float | NDArray[np.float64]) -> NDArray[np.float64]:
         w = prob.wt_w if channel == "torque" else prob.ws_w
         ph = np.angle(np.exp(1j * (e.imag[None, :] - np.outer(np.atleast_1d(td), w))))
-        return np.sum((ph * wgt) ** 2, axis=1)
+        per_delay: NDArray[np.float64] = np.sum((ph * wgt) ** 2, axis=1)
+        return per_delay
 
     k = int(np.argmin(cost(grid)))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
@@ -361,7 +388,7 @@ def _scan_delay(prob: _Problem, p: dict, channel: str) -> float:
     return float(best.x)
 
 
-def _joint(prob: _Problem, p0: dict):
+def _joint(prob: _Problem, p0: Mapping[str, float]) -> tuple[Params, _LeastSquares]:
     """Every parameter from ``p0``, then once more with the weights of that fit's model."""
     p, res = _solve(prob, p0, prob.names, "both")
     prob.reweight(p)
@@ -370,20 +397,20 @@ def _joint(prob: _Problem, p0: dict):
     return p, res
 
 
-def _sequential(prob: _Problem, order: int, start: dict | None):
+def _sequential(
+    prob: _Problem, order: int, start: Mapping[str, float] | None
+) -> tuple[list[Params], float, float]:
     """Start values of the joint fit: magnitudes, then linear phase (sec. 5.1.3), and
     ``start``; with the sequential delays of both channels."""
     base = _start(prob)
     shape_free = tuple(n for n in prob.names if n not in ("delay", "speed_delay"))
-    best = None
+    tries = []
     for factor in (0.7, 2.5):
         p0 = dict(base, bandwidth=factor * base["resonance"], delay=0.0, speed_delay=0.0)
         if order == 2:
             p0["regulator_damping"] = 0.7
-        p, res = _solve(prob, p0, shape_free, "magnitude", ftol=1e-6)
-        if best is None or res.cost < best[1].cost:
-            best = (p, res)
-    p_mag = best[0]
+        tries.append(_solve(prob, p0, shape_free, "magnitude", ftol=1e-6))
+    p_mag = min(tries, key=lambda tried: tried[1].cost)[0]  # the first on a tie
     td_speed = _scan_delay(prob, p_mag, "speed")
     td = td_speed if prob.speed_only else _scan_delay(prob, p_mag, "torque")
     p_seq = dict(p_mag, delay=td, speed_delay=td_speed - td)
@@ -400,9 +427,9 @@ def _sequential(prob: _Problem, order: int, start: dict | None):
 
 def fit_order(
     frf: Frf,
-    band: tuple[np.ndarray, np.ndarray],
+    band: Band,
     order: int,
-    start: dict | None = None,
+    start: Mapping[str, float] | None = None,
     modes: int = 1,
 ) -> Fit:
     """Sequential (sec. 5.1.3) then joint fit of one regulator order.
@@ -414,6 +441,8 @@ def fit_order(
     """
     prob = _Problem(frf, band, order, modes)
     if modes > 1:
+        if start is None:
+            raise ValueError("a chain of modes > 1 is fitted from start values (start=None)")
         p0 = dict(start)
         p0.setdefault("regulator_damping", 0.7)
         candidates = [{k: p0[k] for k in prob.names}]
@@ -421,18 +450,15 @@ def fit_order(
         td_speed = td + float(p0.get("speed_delay", 0.0))
     else:
         candidates, td, td_speed = _sequential(prob, order, start)
-    p = res = None
-    for p0 in candidates:
-        p1, res1 = _joint(prob, p0)
-        if res is None or res1.cost < res.cost:
-            p, res = p1, res1
+    # one joint fit per candidate, in order; the lowest cost wins (the first on a tie)
+    p, res = min((_joint(prob, p0) for p0 in candidates), key=lambda fitted: fitted[1].cost)
     prob.reweight(p)
     jac = res.jac
     dof = res.fun.size - len(prob.names)
     chi2 = float(2.0 * res.cost)
     scale = max(chi2 / max(dof, 1), 1.0)  # never claim less noise than the segments showed
     sig, corr = _covariance(jac, prob.names, scale)
-    stderr = {}
+    stderr: dict[str, float] = {}
     for name, sx in zip(prob.names, sig, strict=True):
         stderr[name] = float(sx * _MS if name in ("delay", "speed_delay") else p[name] * sx)
     values = {k: float(p[k]) for k in prob.names}
@@ -476,7 +502,9 @@ _REGULATOR = ("bandwidth", "regulator_damping")
 _DELAYS = ("delay", "speed_delay")
 
 
-def _covariance(jac: np.ndarray, names: tuple[str, ...], scale: float):
+def _covariance(
+    jac: NDArray[np.float64], names: tuple[str, ...], scale: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(standard errors in the fitted coordinates, correlation) from the Jacobian.
 
     A regulator far faster than the log (``1/Tr`` a small part of a sample) is only
@@ -510,13 +538,15 @@ def _covariance(jac: np.ndarray, names: tuple[str, ...], scale: float):
     return sig, corr
 
 
-def _fit_percent(meas: np.ndarray, model: np.ndarray, wgt: np.ndarray) -> float:
+def _fit_percent(
+    meas: NDArray[np.complex128], model: NDArray[np.complex128], wgt: NDArray[np.float64]
+) -> float:
     """MATLAB's compare-style fit on the relative error: 100 (1 - ||(G-M)/G|| / ||1||), weighted."""
     rel = np.abs((model - meas) / meas) * wgt
     return float(100.0 * (1.0 - np.linalg.norm(rel) / np.linalg.norm(wgt)))
 
 
-def _given(frf: Frf, trace) -> str:
+def _given(frf: Frf, trace: Trace | None) -> str:
     """What the user recorded, in words: periods or seconds, and the excitation's level."""
     dt = frf.sample_time
     if trace is None:
@@ -532,7 +562,7 @@ def _given(frf: Frf, trace) -> str:
     return f"{length} at {level:.3g} pu, logged every {dt * 1e3:.3g} ms"
 
 
-def identify(frf: Frf, trace=None) -> Identification:
+def identify(frf: Frf, trace: Trace | None = None) -> Identification:
     """Fit both regulator orders; choose the second only when it fits clearly better.
 
     Parameters
@@ -554,7 +584,7 @@ def identify(frf: Frf, trace=None) -> Identification:
         When too few points have enough coherence to fit.
     """
     band = fit_band(frf)
-    notes = []
+    notes: list[str] = []
     hold = None
     if trace is not None:
         from recgen.identify.traces import torque_hold
@@ -620,26 +650,25 @@ MODE_TRIAL_CHI2 = 1.5
 MODE_GAIN = 0.7
 
 
-def _further_modes(frf: Frf, band, fit: Fit) -> Fit | None:
+def _further_modes(frf: Frf, band: Band, fit: Fit) -> Fit | None:
     """The chain fit with every further mode the residuals show, or None when none helps.
 
     Each try starts a new pole/zero pair where the normalised residuals are largest
     (5 bins smoothed), the resonance there or just above; kept only when it lowers the
     chi-square clearly, no value of it is at a bound, and it is not the first mode again.
     """
-    best = None
+    best: Fit | None = None
     current = fit
     while mode_count(current.values) < MAX_MODES and current.reduced_chi2 > MODE_TRIAL_CHI2:
         k = mode_count(current.values) + 1
         w_star = _worst_frequency(frf, band, current)
-        trial = None
+        candidates = []
         for w0, wz in ((w_star, 0.92 * w_star), (1.08 * w_star, w_star)):
             start = dict(current.values)
             start.update({f"resonance_{k}": w0, f"antiresonance_{k}": wz,
                           f"damping_ratio_{k}": 0.02})  # fmt: skip
-            candidate = _relabel(fit_order(frf, band, current.order, start=start, modes=k))
-            if trial is None or candidate.chi2 < trial.chi2:
-                trial = candidate
+            candidates.append(_relabel(fit_order(frf, band, current.order, start=start, modes=k)))
+        trial = min(candidates, key=lambda candidate: candidate.chi2)  # the first on a tie
         pairs = modes_of(trial.values)
         distinct = all(b[0] > 1.05 * a[0] for a, b in zip(pairs, pairs[1:], strict=False))
         if trial.chi2 >= MODE_GAIN * current.chi2 or trial.at_bound or not distinct:
@@ -658,7 +687,7 @@ def _further_modes(frf: Frf, band, fit: Fit) -> Fit | None:
     )
 
 
-def _a_chain(inertia, pairs) -> bool:
+def _a_chain(inertia: float | None, pairs: Sequence[Mode]) -> bool:
     """Whether the modes ``(w0, wz, zeta)`` are those of a chain of positive inertias and
     springs: anti-resonance under resonance, each mode's under the next one's
     anti-resonance (they interlace), and :func:`chain_from_modes` all positive."""
@@ -672,7 +701,7 @@ def _a_chain(inertia, pairs) -> bool:
     return all(x > 0.0 and np.isfinite(x) for x in (*inertias, *springs))
 
 
-def _worst_frequency(frf: Frf, band, fit: Fit) -> float:
+def _worst_frequency(frf: Frf, band: Band, fit: Fit) -> float:
     """Where the normalised residuals are largest, 5 bins smoothed (rad/s)."""
     best, at = -1.0, float(frf.w[band[0] | band[1]][0])
     for res, b in zip(fit.residuals, band, strict=True):
@@ -695,7 +724,7 @@ def _relabel(fit: Fit) -> Fit:
     keys += [(f"resonance_{k}", f"antiresonance_{k}", f"damping_ratio_{k}")
              for k in range(2, count + 1)]  # fmt: skip
     order = sorted(range(count), key=lambda i: fit.values[keys[i][0]])
-    rename = {}
+    rename: dict[str, str] = {}
     for new, old in enumerate(order):
         for a, b in zip(keys[old], keys[new], strict=True):
             rename[a] = b
@@ -709,9 +738,7 @@ def _relabel(fit: Fit) -> Fit:
     )
 
 
-def chain_from_modes(
-    inertia: float, modes: list[tuple[float, float, float]]
-) -> tuple[list[float], list[float]]:
+def chain_from_modes(inertia: float, modes: Sequence[Mode]) -> tuple[list[float], list[float]]:
     """The chain of inertias and springs (per unit) whose motor sees these modes.
 
     Cauer's continued fraction of the motor's undamped impedance
@@ -728,7 +755,8 @@ def chain_from_modes(
     for w0, wz, _ in modes:
         num = P.polymul(num, [(w0 / w_ref) ** 2, 0.0, 1.0])
         den = P.polymul(den, np.array([(wz / w_ref) ** 2, 0.0, 1.0]) * (w0 / wz) ** 2)
-    inertias, springs = [], []
+    inertias: list[float] = []
+    springs: list[float] = []
     high, low = num, den  # Z = high / low; each step takes sigma * lead(high)/lead(low)
     for step in range(2 * len(modes) + 1):
         coef = high[-1] / low[-1]

@@ -47,11 +47,16 @@ no bin of it is fitted.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.errors import InputError
 from recgen.identify.traces import Trace
+
+if TYPE_CHECKING:
+    from recgen.drive import Drive
 
 __all__ = [
     "LOWEST_FREQUENCY_HZ",
@@ -76,6 +81,8 @@ _MIN_PERIOD = 64
 #: Bins pooled into one noise-variance estimate (odd: centred).
 NOISE_POOL = 5
 _Z95 = 1.959963984540054
+#: One channel's (FRF, coherence, relative error) per bin.
+_Channel = tuple[NDArray[np.complex128], NDArray[np.float64], NDArray[np.float64]]
 
 
 @dataclass(frozen=True)
@@ -90,26 +97,26 @@ class Frf:
     marks the bins the excitation covers.
     """
 
-    w: np.ndarray
-    torque: np.ndarray
-    speed: np.ndarray
-    coherence_torque: np.ndarray
-    coherence_speed: np.ndarray
-    rel_error_torque: np.ndarray
-    rel_error_speed: np.ndarray
-    band: np.ndarray
+    w: NDArray[np.float64]
+    torque: NDArray[np.complex128]
+    speed: NDArray[np.complex128]
+    coherence_torque: NDArray[np.float64]
+    coherence_speed: NDArray[np.float64]
+    rel_error_torque: NDArray[np.float64]
+    rel_error_speed: NDArray[np.float64]
+    band: NDArray[np.bool_]
     sample_time: float
     method: str
     window: str
     segment_samples: int
     averages: int
     period_samples: int | None
-    noise_torque: np.ndarray
-    noise_speed: np.ndarray
+    noise_torque: NDArray[np.float64]
+    noise_speed: NDArray[np.float64]
     #: False when the trace logged no shaft torque (the torque channel is NaN, unfitted)
     has_torque: bool = True
 
-    def confidence_db(self, channel: str) -> tuple[np.ndarray, np.ndarray]:
+    def confidence_db(self, channel: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Lower and upper 95 % magnitude band (dB) of ``channel`` ('torque' or 'speed')."""
         g = getattr(self, channel)
         e = np.minimum(_Z95 * getattr(self, f"rel_error_{channel}"), 0.99)
@@ -117,7 +124,7 @@ class Frf:
         return mag + 20.0 * np.log10(1.0 - e), mag + 20.0 * np.log10(1.0 + e)
 
 
-def find_period(x: np.ndarray) -> int | None:
+def find_period(x: NDArray[np.float64]) -> int | None:
     """The period (samples) of a periodic excitation, or None.
 
     The first lag, past the initial fall of the autocorrelation (a held PRBS
@@ -147,7 +154,7 @@ def find_period(x: np.ndarray) -> int | None:
     return lag
 
 
-def _two_level(x: np.ndarray) -> bool:
+def _two_level(x: NDArray[np.float64]) -> bool:
     """A PRBS (or any binary excitation): two values, each at least a quarter of the time."""
     values, counts = np.unique(np.asarray(x), return_counts=True)
     return values.size == 2 and counts.min() >= 0.25 * x.size
@@ -164,7 +171,9 @@ def _register(period: int) -> tuple[int, int] | None:
     return None
 
 
-def _too_few_periods(source: str, n: int, period: int | None, dt: float, x) -> str:
+def _too_few_periods(
+    source: str, n: int, period: int | None, dt: float, x: NDArray[np.float64]
+) -> str:
     """The message for a PRBS record too short to average: what was recorded, what to do."""
     import math
 
@@ -194,7 +203,7 @@ def _too_few_periods(source: str, n: int, period: int | None, dt: float, x) -> s
     return text
 
 
-def regulator_response(drive, w: np.ndarray) -> np.ndarray:
+def regulator_response(drive: Drive, w: NDArray[np.float64]) -> NDArray[np.complex128]:
     """C(jw): motor speed -> torque reference of the drive's speed regulator (sign: tau = -C w).
 
     Conventional: ``K3 (1 + K1 (K2 + 1/s))``; work-torque:
@@ -205,19 +214,20 @@ def regulator_response(drive, w: np.ndarray) -> np.ndarray:
     from recgen.models.speed_regulator import speed_gains
 
     gains = speed_gains(drive.speed_regulator, drive.mechanics.total_inertia)
-    s = 1j * np.asarray(w, dtype=float)
+    s = np.asarray(w, dtype=np.float64) * np.complex128(1j)  # 1j * w: numpy's stubs lose the dtype
     if gains.kind == "conventional":
         return gains.k3 * (1.0 + gains.k1 * (gains.k2 + 1.0 / s))
     return gains.k3 * (1.0 + gains.k1 / s)
 
 
-def _segments(x: np.ndarray, nperseg: int, step: int, skip: int) -> np.ndarray:
+def _segments(x: NDArray[np.float64], nperseg: int, step: int, skip: int) -> NDArray[np.float64]:
     """Detrended segments as rows (a view-based copy), the first ``skip`` samples left out."""
     seg = np.lib.stride_tricks.sliding_window_view(x[skip:], nperseg)[::step]
-    return seg - seg.mean(axis=1, keepdims=True)
+    detrended: NDArray[np.float64] = seg - seg.mean(axis=1, keepdims=True)
+    return detrended
 
 
-def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
+def estimate_frf(trace: Trace, closed_loop: Drive | None = None) -> Frf:
     """Both FRFs with coherence and error bands; see the module text for the method.
 
     ``closed_loop`` is the :class:`~recgen.drive.Drive` whose speed
@@ -251,7 +261,7 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
         spec["w"] = spec["w"] / (1j * w)
     elif kind == "position":
         spec["w"] = spec["w"] * (1j * w)
-    if method == "indirect":
+    if method == "indirect" and closed_loop is not None:  # indirect: closed_loop given
         spec["r"] = spec["u"] + regulator_response(closed_loop, w) * spec["w"]
     r = spec.get("r", spec["u"])
     s_rr = np.mean(np.abs(r) ** 2, axis=0)
@@ -285,7 +295,9 @@ def estimate_frf(trace: Trace, closed_loop=None) -> Frf:
     )
 
 
-def _segmentation(trace: Trace, reference: np.ndarray) -> tuple[int | None, int, int, int, str]:
+def _segmentation(
+    trace: Trace, reference: NDArray[np.float64]
+) -> tuple[int | None, int, int, int, str]:
     """(period, segment length, step, samples skipped, window): whole periods of a periodic
     reference (boxcar, no leakage), else half-overlapping Hann segments; too short refused."""
     dt = trace.sample_time
@@ -309,13 +321,17 @@ def _segmentation(trace: Trace, reference: np.ndarray) -> tuple[int | None, int,
 
 
 def _channels(
-    spec: dict[str, np.ndarray], r: np.ndarray, s_rr: np.ndarray, method: str, averages: int
-) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], dict[str, np.ndarray]]:
+    spec: dict[str, NDArray[np.complex128]],
+    r: NDArray[np.complex128],
+    s_rr: NDArray[np.float64],
+    method: str,
+    averages: int,
+) -> tuple[dict[str, _Channel], dict[str, NDArray[np.float64]]]:
     """Per channel (torque, speed): (FRF, coherence, relative error) and the log noise,
     each against the reference ``r``."""
     s_ur = np.mean(spec["u"] * r.conj(), axis=0)
-    result = {}
-    noise = {}
+    result: dict[str, _Channel] = {}
+    noise: dict[str, NDArray[np.float64]] = {}
     with np.errstate(divide="ignore", invalid="ignore"):
         u_share = spec["u"] * r.conj() / s_ur
     for ch, key in (("torque", "t"), ("speed", "w")):
@@ -335,7 +351,7 @@ def _channels(
     return result, noise
 
 
-def _without_ramp(x: np.ndarray, period: int | None, dt: float) -> np.ndarray:
+def _without_ramp(x: NDArray[np.float64], period: int | None, dt: float) -> NDArray[np.float64]:
     """A position less its mean speed times time: over whole periods exactly (the periodic
     part of ``x[n+P] - x[n]`` cancels), else the least-squares line."""
     x = np.asarray(x, dtype=float)
@@ -347,7 +363,7 @@ def _without_ramp(x: np.ndarray, period: int | None, dt: float) -> np.ndarray:
     return x - slope * n
 
 
-def _log_noise(share: np.ndarray, g: np.ndarray) -> np.ndarray:
+def _log_noise(share: NDArray[np.complex128], g: NDArray[np.complex128]) -> NDArray[np.float64]:
     """rms error of the averaged log G per bin from each segment's ``share`` (rows).
 
     The shares average to zero; their variance over the segments, over the number
@@ -371,7 +387,7 @@ def _log_noise(share: np.ndarray, g: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(out) & finite, out, np.inf)
 
 
-def _rel_error(coh: np.ndarray, averages: int) -> np.ndarray:
+def _rel_error(coh: NDArray[np.float64], averages: int) -> NDArray[np.float64]:
     """1-sigma relative error of |G| (and phase error, rad) from coherence and averages."""
     g2 = np.clip(coh, 1e-6, 1.0 - 1e-9)
     return np.sqrt((1.0 - g2) / (2.0 * averages * g2))

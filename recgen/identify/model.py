@@ -28,14 +28,25 @@ motor, ``tau_a - J1 dw/dt`` with ``J1 = JT prod (wz/w0)^2``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.design.sampled import zoh_delay
 
-__all__ = ["path_state_space", "sampled_response"]
+__all__ = ["Params", "Mode", "path_state_space", "sampled_response"]
+
+#: A parameter set of the fitted model: ``resonance``, ``antiresonance``, ``inertia``,
+#: ``damping_ratio``, ``bandwidth``, ``delay``, ``speed_delay``, ``regulator_damping``
+#: (order 2) and ``resonance_k``, ... of every further mode ``k`` (per unit, rad/s, s).
+Params = dict[str, float]
+#: One mode of the chain: (resonance, anti-resonance, damping ratio).
+Mode = tuple[float, float, float]
+_Matrices = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 
-def _regulator(p: dict, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _regulator(p: Mapping[str, float], order: int) -> _Matrices:
     """(a, b, c) of the torque regulator: ``Tr/(s+Tr)`` or ``wr^2/(s^2+2 zr wr s+wr^2)``."""
     wr = p["bandwidth"]
     if order == 1:
@@ -46,7 +57,9 @@ def _regulator(p: dict, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return a, np.array([0.0, wr]), np.array([1.0, 0.0])
 
 
-def _mechanics(p: dict, modes) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def _mechanics(
+    p: Mapping[str, float], modes: Sequence[Mode]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]:
     """(a, b, c, J1) of the motor mobility, applied torque -> motor speed.
 
     The rigid body ``1/(JT s)`` first, then each mode's biproper factor
@@ -75,7 +88,9 @@ def _mechanics(p: dict, modes) -> tuple[np.ndarray, np.ndarray, np.ndarray, floa
     return a, b, c, j1
 
 
-def path_state_space(p: dict, order: int, modes) -> tuple[np.ndarray, ...]:
+def path_state_space(
+    p: Mapping[str, float], order: int, modes: Sequence[Mode]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """(a, b, c_torque, c_speed) of the delay-free path: torque reference -> shaft torque
     of the first shaft and motor speed (``modes``: (w0, wz, zeta) of each mode)."""
     ar, br, cr = _regulator(p, order)
@@ -97,8 +112,12 @@ _MODAL_COND = 1e8
 
 
 def sampled_response(
-    p: dict, w: np.ndarray, sample_time: float, order: int, modes
-) -> tuple[np.ndarray, np.ndarray]:
+    p: Mapping[str, float],
+    w: NDArray[np.float64],
+    sample_time: float,
+    order: int,
+    modes: Sequence[Mode],
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
     """(G_torque, G_speed) at ``w`` (rad/s) from the held torque reference to the samples."""
     a, b, c_t, c_s = path_state_space(p, order, modes)
     z = np.exp(1j * np.asarray(w, dtype=float) * sample_time)
@@ -107,12 +126,13 @@ def sampled_response(
     if np.linalg.cond(v) < _MODAL_COND:
         inv_b = np.linalg.solve(v, b.astype(complex))
         resolvent = 1.0 / (z[:, None] - np.exp(lam * sample_time)[None, :])
-        return tuple(
+        g_t, g_s = (
             _modal(lam, (c @ v) * inv_b, resolvent, z, sample_time, delay)
             for c, delay in zip((c_t, c_s), delays, strict=True)
         )
+        return g_t, g_s
     # a repeated pole (a critically damped regulator): the exact matrices, solved per bin
-    out = []
+    out: list[NDArray[np.complex128]] = []
     for c, delay in zip((c_t, c_s), delays, strict=True):
         phi, g_new, g_old, k, _ = zoh_delay(a, b, sample_time, delay)
         lhs = z[:, None, None] * np.eye(a.shape[0])[None, :, :] - phi[None, :, :]
@@ -121,14 +141,21 @@ def sampled_response(
     return out[0], out[1]
 
 
-def _modal(lam, weight, resolvent, z, t: float, delay: float) -> np.ndarray:
+def _modal(
+    lam: NDArray[np.complex128],
+    weight: NDArray[np.complex128],
+    resolvent: NDArray[np.complex128],
+    z: NDArray[np.complex128],
+    t: float,
+    delay: float,
+) -> NDArray[np.complex128]:
     """:func:`sampled_response` of one channel as a sum over the poles ``lam`` of ``a``
     (``resolvent`` ``1 / (z - e^{lam t})``, ``weight`` the channel's residues):
     ``Gamma(h) = (e^{lam h} - 1) / lam``, ``h`` at the rigid body's pole at 0."""
     k = int(np.floor(delay / t + 1e-9))
     tau = max(delay - k * t, 0.0)
 
-    def gamma(h: float) -> np.ndarray:
+    def gamma(h: float) -> NDArray[np.complex128]:
         small = np.abs(lam) * h < 1e-12
         return np.where(small, h, np.expm1(lam * h) / np.where(small, 1.0, lam))
 

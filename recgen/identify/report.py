@@ -16,10 +16,20 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from recgen.identify.fit import Identification
+from recgen.identify.fit import Fit, Identification
 from recgen.names import MAX_DRIVE_NAME_LENGTH, drive_name_problem
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+    from tomlkit import TOMLDocument
+
+    from recgen.identify.adequacy import Adequacy
+    from recgen.identify.traces import Trace
 
 __all__ = ["report_dict", "drive_toml", "drive_name_for", "frf_csv"]
 
@@ -39,9 +49,9 @@ def drive_name_for(stem: str) -> str:
     return name
 
 
-def _fit_dict(fit) -> dict:
+def _fit_dict(fit: Fit) -> dict[str, float]:
     v, e = fit.values, fit.stderr
-    out = {
+    out: dict[str, float] = {
         "torque_regulator_order": fit.order,
         "torque_bandwidth_rad_s": v["bandwidth"],
         "torque_bandwidth_rad_s_stderr": e["bandwidth"],
@@ -59,7 +69,12 @@ def _fit_dict(fit) -> dict:
     return out
 
 
-def report_dict(ident: Identification, trace, closed_loop_path: str | None, adequacy=None) -> dict:
+def report_dict(
+    ident: Identification,
+    trace: Trace,
+    closed_loop_path: str | None,
+    adequacy: Adequacy | None = None,
+) -> dict[str, Any]:
     """The ``--json`` object: the contract's keys first, then how they were found.
 
     ``adequacy`` (:class:`~recgen.identify.adequacy.Adequacy`, judged here when None)
@@ -74,7 +89,7 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None, adeq
     frf = ident.frf
     first, second = ident.fits[1], ident.fits[2]
     torque = frf.has_torque
-    out = {
+    out: dict[str, Any] = {
         "resonance_rad_s": v["resonance"],
         "resonance_rad_s_stderr": e["resonance"],
         "antiresonance_rad_s": v["antiresonance"],
@@ -101,7 +116,7 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None, adeq
         # without the shaft torque the speed sensor's lag is inside delay_s: not reported
         "speed_sensor_delay_s": v["speed_delay"] if torque else None,
         "speed_sensor_delay_s_stderr": e["speed_delay"] if torque else None,
-        "output_kind": getattr(trace, "output_kind", "speed"),
+        "output_kind": trace.output_kind,
         "shaft_torque_logged": torque,
         "delay_sequential_s": fit.sequential_delay,
         "delay_joint_s": v["delay"],
@@ -137,14 +152,14 @@ def report_dict(ident: Identification, trace, closed_loop_path: str | None, adeq
     return out
 
 
-def _modes_list(fit) -> list[dict]:
+def _modes_list(fit: Fit) -> list[dict[str, float]]:
     """``modes[]``: every mode fitted, lowest first, each with its standard errors."""
     from recgen.identify.fit import mode_count
 
-    out = []
+    out: list[dict[str, float]] = []
     for k in range(1, mode_count(fit.values) + 1):
         suffix = "" if k == 1 else f"_{k}"
-        item = {}
+        item: dict[str, float] = {}
         for key, json_key in (("resonance", "resonance_rad_s"),
                               ("antiresonance", "antiresonance_rad_s"),
                               ("damping_ratio", "damping_ratio")):  # fmt: skip
@@ -163,7 +178,7 @@ def _num(x: float) -> str:
     return text
 
 
-def _toml_value(value) -> str:
+def _toml_value(value: object) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -177,33 +192,31 @@ def _toml_value(value) -> str:
     raise TypeError(f"cannot write {type(value).__name__} to TOML")
 
 
-def _toml_table(name: str, table: dict, header: str = "") -> list[str]:
+def _toml_table(name: str, table: Mapping[str, Any], header: str = "") -> list[str]:
     """``[name]`` with its plain keys, then its sub-tables and arrays of tables."""
     lines = [header or f"[{name}]"]
-    nested = []
+    nested: list[tuple[str, list[Mapping[str, Any]], bool]] = []  # (key, tables, an array)
     for key, value in table.items():
         if isinstance(value, dict):
-            nested.append((key, value, False))
+            nested.append((key, [value], False))
         elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
             nested.append((key, value, True))
         else:
             lines.append(f"{key} = {_toml_value(value)}")
-    for key, value, array in nested:
-        if array:
-            for item in value:
-                lines += ["", *_toml_table(f"{name}.{key}", item, f"[[{name}.{key}]]")]
-        else:
-            lines += ["", *_toml_table(f"{name}.{key}", value)]
+    for key, tables, array in nested:
+        for item in tables:
+            head = f"[[{name}.{key}]]" if array else ""
+            lines += ["", *_toml_table(f"{name}.{key}", item, head)]
     return lines
 
 
 def drive_toml(
     ident: Identification,
-    trace,
+    trace: Trace,
     name: str,
     closed_loop_path: str | None,
     version: str,
-    adequacy=None,
+    adequacy: Adequacy | None = None,
 ) -> str:
     """The identified drive file (see the module text).
 
@@ -217,7 +230,7 @@ def drive_toml(
         first = fit  # with every mode fitted, when there are several
     v, e = fit.values, fit.stderr
     frf = ident.frf
-    source = {}
+    source: dict[str, Any] = {}
     if closed_loop_path is not None:
         source = tomllib.loads(Path(closed_loop_path).read_text(encoding="utf-8"))
     drive = dict(source.get("drive", {}))
@@ -299,7 +312,7 @@ def _keep_comments(generated: str, source: str) -> str:
     return header + "\n\n" + tomlkit.dumps(doc).rstrip("\n") + "\n"
 
 
-def _drop_stale_design_delay(doc) -> None:
+def _drop_stale_design_delay(doc: TOMLDocument) -> None:
     """A kept ``[rec] design_delay`` under the identified torque path's delay budget: removed.
 
     It over-estimated the old file's budget; the identified delay may exceed it, and a
@@ -329,7 +342,7 @@ def _drop_stale_design_delay(doc) -> None:
         )
 
 
-def _mechanics_lines(fit) -> list[str]:
+def _mechanics_lines(fit: Fit) -> list[str]:
     """``[mechanics]``: the statistics form for one mode; for several, the chain of
     inertias whose motor sees them (:func:`recgen.identify.fit.chain_from_modes`)."""
     from recgen.identify.fit import chain_from_modes, mode_count, modes_of
@@ -382,13 +395,13 @@ def _mechanics_lines(fit) -> list[str]:
     return lines
 
 
-def _refusal_lines(adequacy) -> list[str]:
+def _refusal_lines(adequacy: Adequacy | None) -> list[str]:
     """Header lines: the verdict's notes, and why it was refused when written under --force."""
     import textwrap
 
     if adequacy is None:
         return []
-    lines = []
+    lines: list[str] = []
     for note in adequacy.notes:
         lines += ["# " + line for line in textwrap.wrap("Note: " + note, 94)]
     if adequacy.adequate:
@@ -412,7 +425,7 @@ def frf_csv(ident: Identification) -> str:
     frf, fit = ident.frf, ident.fit
     models = model_response(fit.values, frf.w, frf.sample_time, fit.order)
     names = ["w_rad_s"]
-    cols = [frf.w]
+    cols: list[NDArray[np.float64]] = [frf.w]
     for ch, model, band in zip(("torque", "speed"), models, ident.band, strict=True):
         if ch == "torque" and not frf.has_torque:
             continue  # no shaft torque logged: speed columns only

@@ -27,11 +27,13 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NoReturn
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.errors import InputError
 
@@ -136,12 +138,12 @@ class Trace:
 
     source: str
     sample_time: float
-    time: np.ndarray
-    input: np.ndarray
-    torque: np.ndarray
-    speed: np.ndarray
-    excitation: np.ndarray | None
-    load_speed: np.ndarray | None
+    time: NDArray[np.float64]
+    input: NDArray[np.float64]
+    torque: NDArray[np.float64] | None
+    speed: NDArray[np.float64]
+    excitation: NDArray[np.float64] | None
+    load_speed: NDArray[np.float64] | None
     columns: dict[str, str]
     jitter: float
     #: what the motion column held (:data:`OUTPUT_KINDS`; ``speed`` holds it as read, in
@@ -169,7 +171,9 @@ _MOTION_WORDS = {
 }
 
 
-def _motion_scale(kind: str, unit: str | None, column: str, where: str, bases: dict) -> float:
+def _motion_scale(
+    kind: str, unit: str | None, column: str, where: str, bases: Mapping[str, float]
+) -> float:
     """Factor from an acceleration or position column's unit to per unit (speed per
     second, speed times second): the unit times or over a second must be a speed."""
     from recgen.units import QuantityError, convert
@@ -201,7 +205,12 @@ def _motion_scale(kind: str, unit: str | None, column: str, where: str, bases: d
 
 
 def _scale(
-    role: str, unit: str | None, column: str, where: str, bases: dict, output_kind: str = "speed"
+    role: str,
+    unit: str | None,
+    column: str,
+    where: str,
+    bases: Mapping[str, float],
+    output_kind: str = "speed",
 ) -> float:
     """Factor from the column's unit to per unit (seconds for time)."""
     from recgen.units import QuantityError, convert
@@ -245,13 +254,13 @@ def _scale(
     return factor
 
 
-def _first_bad(values: np.ndarray) -> int | None:
+def _first_bad(values: NDArray[np.float64]) -> int | None:
     """Index of the first non-finite value, or None."""
     bad = np.flatnonzero(~np.isfinite(values))
     return int(bad[0]) if bad.size else None
 
 
-def _saturated_at(values: np.ndarray) -> int | None:
+def _saturated_at(values: NDArray[np.float64]) -> int | None:
     """Start index of the first run of :data:`SATURATION_RUN` samples at the max or min.
 
     A column of fewer than :data:`_MIN_LEVELS` distinct values is a coarse sensor (a pulse
@@ -318,7 +327,7 @@ def _check_text(path: Path, head: bytes) -> None:
             ) from None
 
 
-def _read_table(path: Path) -> tuple[list[str], np.ndarray, int]:
+def _read_table(path: Path) -> tuple[list[str], NDArray[np.float64], int]:
     """Header cells, the data as floats, and the file line of the first data row."""
     lines = _read_text(path).splitlines()  # the text itself is not kept
     head = 0
@@ -402,7 +411,7 @@ def read_trace(
         raise InputError(f"--sample-time {sample_time!r}: give a positive time such as '1 ms'")
     path = Path(path)
     columns = columns or {}
-    bases = {k: v for k, v in (bases or {}).items() if v is not None}
+    known = {k: v for k, v in (bases or {}).items() if v is not None}
     header, data, first_line = _read_table(path)
     found = _header_columns(path, header)
     if data.shape[0] < MIN_SAMPLES:
@@ -411,10 +420,11 @@ def read_trace(
             "(record several PRBS periods)"
         )
     values, names = _role_columns(
-        path, data, first_line, found, columns, bases, output_kind, sample_time
+        path, data, first_line, found, columns, known, output_kind, sample_time
     )
     if "time" not in values:  # --sample-time, no time column: the log's own clock
-        values["time"] = np.arange(data.shape[0]) * sample_time
+        assert sample_time is not None  # _role_columns refused a missing time column without
+        values["time"] = np.arange(data.shape[0], dtype=np.float64) * sample_time
     t = values["time"]
     jitter = _check_clock(path, data, first_line, found, names, t, sample_time)
     _check_saturation(path, first_line, values, names)
@@ -437,7 +447,7 @@ def read_trace(
 
 def _header_columns(path: Path, header: list[str]) -> dict[str, tuple[int, str | None]]:
     """Column name -> (index, header unit); a name given twice is ambiguous and refused."""
-    found = {}
+    found: dict[str, tuple[int, str | None]] = {}
     for i, cell in enumerate(header):
         spec = parse_column(cell, f"{path} header column {i + 1}")
         if spec.name in found:
@@ -448,24 +458,25 @@ def _header_columns(path: Path, header: list[str]) -> dict[str, tuple[int, str |
 
 def _role_columns(
     path: Path,
-    data: np.ndarray,
+    data: NDArray[np.float64],
     first_line: int,
     found: dict[str, tuple[int, str | None]],
     columns: dict[str, str | None],
-    bases: dict,
+    bases: Mapping[str, float],
     output_kind: str,
     sample_time: float | None,
-) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+) -> tuple[dict[str, NDArray[np.float64]], dict[str, str]]:
     """Each role's column in per unit and the header it came from: a required one missing,
     or a non-finite sample, is refused with the column and line."""
-    values: dict[str, np.ndarray] = {}
+    values: dict[str, NDArray[np.float64]] = {}
     names: dict[str, str] = {}
     defaults = dict(DEFAULT_COLUMNS, speed=OUTPUT_KINDS[output_kind][0])
     signal = {"speed": f"motor {output_kind}"}
     for role in ROLES:
         given = columns.get(role)
         flag = _FLAG.get(role)
-        spec = parse_column(given, flag) if given is not None else ColumnSpec(defaults[role], None)
+        where = flag if flag is not None else f"the {role} column"
+        spec = parse_column(given, where) if given is not None else ColumnSpec(defaults[role], None)
         if spec.name not in found:
             optional = role not in _REQUIRED or (
                 not given and (role == "torque" or (role == "time" and sample_time is not None))
@@ -495,11 +506,11 @@ def _role_columns(
 
 def _check_clock(
     path: Path,
-    data: np.ndarray,
+    data: NDArray[np.float64],
     first_line: int,
     found: dict[str, tuple[int, str | None]],
     names: dict[str, str],
-    t: np.ndarray,
+    t: NDArray[np.float64],
     sample_time: float | None,
 ) -> float:
     """The worst jitter, after refusing a time that does not increase, a sample interval
@@ -541,7 +552,7 @@ def _check_clock(
 
 
 def _check_saturation(
-    path: Path, first_line: int, values: dict[str, np.ndarray], names: dict[str, str]
+    path: Path, first_line: int, values: dict[str, NDArray[np.float64]], names: dict[str, str]
 ) -> None:
     """Refuse a measured signal stuck at a rail: no linear fit may see a clipped sensor."""
     for role in ("torque", "speed", "load_speed"):
@@ -556,7 +567,7 @@ def _check_saturation(
             )
 
 
-def prbs_amplitude(x: np.ndarray) -> float:
+def prbs_amplitude(x: NDArray[np.float64]) -> float:
     """The level of a two-level excitation: half the gap between the means above and below
     its mean (a PRBS +/-a gives a; a closed loop's regulator output adds little)."""
     x = np.asarray(x, dtype=float)
@@ -584,7 +595,7 @@ class Hold:
         """The update rate's first harmonics folded into 0..Nyquist of the log: where the
         hold's images land in the FRF."""
         fs = 1.0 / self.sample_time
-        out = []
+        out: list[float] = []
         for k in range(1, harmonics + 1):
             f = (k * self.rate_hz) % fs
             out.append(min(f, fs - f))
