@@ -12,9 +12,11 @@ down to the frequencies of the drivetrain.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.errors import InputError
 from recgen.names import MANIFEST
@@ -81,7 +83,7 @@ class PrbsSpec:
         return self.length * self.divider
 
 
-def lfsr_bits(bits: int) -> np.ndarray:
+def lfsr_bits(bits: int) -> NDArray[np.uint8]:
     """One period (``2**bits - 1`` values of 0/1) of the maximum-length register.
 
     State starts all ones; each step outputs the lowest bit, shifts right and
@@ -101,13 +103,13 @@ def lfsr_bits(bits: int) -> np.ndarray:
     return out
 
 
-def prbs_sequence(spec: PrbsSpec) -> np.ndarray:
+def prbs_sequence(spec: PrbsSpec) -> NDArray[np.float64]:
     """The excitation, sample by sample: ``+/-amplitude``, each bit held ``divider`` samples."""
     one = np.where(lfsr_bits(spec.bits) == 1, spec.amplitude, -spec.amplitude)
     return np.tile(np.repeat(one, spec.divider), spec.periods)
 
 
-def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+def _npz_bytes(arrays: Mapping[str, NDArray[np.generic]]) -> bytes:
     """An ``.npz`` archive with a fixed member date, so the same sequence gives the same bytes."""
     import io
     import zipfile
