@@ -87,7 +87,6 @@ def report_dict(
     fit = ident.fit
     v, e = fit.values, fit.stderr
     frf = ident.frf
-    first, second = ident.fits[1], ident.fits[2]
     torque = frf.has_torque
     out: dict[str, Any] = {
         "resonance_rad_s": v["resonance"],
@@ -134,15 +133,7 @@ def report_dict(
         "columns": dict(sorted(trace.columns.items())),
         "closed_loop": closed_loop_path,
         "orders": {str(k): _fit_dict(f) for k, f in sorted(ident.fits.items())},
-        "trade_off": {
-            "first_order_delay_s": first.values["delay"],
-            "second_order_delay_s": second.values["delay"],
-            "extra_delay_of_first_order_s": first.values["delay"] - second.values["delay"],
-            "chi2_ratio_second_to_first": second.chi2 / first.chi2,
-            "chosen_order": ident.chosen,
-            "rule": "second order only when its chi-square is below 0.8 of the first's "
-            "and none of its values is at a search bound",
-        },
+        "trade_off": _trade_off(ident),
         "adequacy": adequacy.as_dict(),
         "notes": list(ident.notes),
         "modes": _modes_list(fit),
@@ -150,6 +141,20 @@ def report_dict(
         "modes_above_band": "not observed",
     }
     return out
+
+
+def _trade_off(ident: Identification) -> dict[str, float | int | str]:
+    """``trade_off``: what the first-order regulator costs in delay against the second."""
+    first, second = ident.fits[1], ident.fits[2]
+    return {
+        "first_order_delay_s": first.values["delay"],
+        "second_order_delay_s": second.values["delay"],
+        "extra_delay_of_first_order_s": first.values["delay"] - second.values["delay"],
+        "chi2_ratio_second_to_first": second.chi2 / first.chi2,
+        "chosen_order": ident.chosen,
+        "rule": "second order only when its chi-square is below 0.8 of the first's "
+        "and none of its values is at a search bound",
+    }
 
 
 def _modes_list(fit: Fit) -> list[dict[str, float]]:
