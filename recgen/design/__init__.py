@@ -36,7 +36,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 from recgen.advice import Failure, Figure, advice_dicts
 from recgen.design.control_chart import (
@@ -67,6 +69,9 @@ from recgen.design.robustness import Robustness, Sweep, SweepPoint, sweep_robust
 from recgen.design.sensors import SensorResolution, sensor_resolutions, sensor_warnings
 from recgen.drive import Drive, drive_sha256
 from recgen.filters import ContinuousFilter
+
+if TYPE_CHECKING:
+    from recgen.vetting import SampledSet
 
 __all__ = [
     "Design",
@@ -137,11 +142,11 @@ class Design:
     loci: tuple[RootLoci, ...] = ()
     torque: TorqueResponses | None = None
     #: recgen.vetting.SampledSet per entry of ``loops``, added by recgen.vetting.vet_what_runs
-    sampled: tuple = ()
+    sampled: tuple[SampledSet, ...] = ()
     chapter7: Chapter7 | None = None
     control_chart: ControlChart | None = None
     #: continuous against discrete REC design (recgen.compare.compare_designs), when asked
-    compare: dict | None = None
+    compare: dict[str, Any] | None = None
     #: recgen.design.sensors: the tach and torque A/D counts at the regulator output
     sensors: tuple[SensorResolution, ...] = ()
     #: the delays the design, the continuous vetting and the sampled check used
@@ -161,9 +166,9 @@ class Design:
                 return r
         raise KeyError((compensation, inner))
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """design.json: sorted keys when dumped, complex as [re, im], rad/s."""
-        out = {
+        out: dict[str, Any] = {
             "drive": self.drive.name,
             "input_sha256": drive_sha256(self.drive),
             "ok": self.ok,
@@ -186,7 +191,7 @@ class Design:
             out["compare"] = self.compare
         return out
 
-    def _loop_dict(self, i: int) -> dict:
+    def _loop_dict(self, i: int) -> dict[str, Any]:
         """``loops[i]`` with its sampled analysis (``sampled``, ``sampled_reference``)."""
         out = self.loops[i].to_dict()
         if i < len(self.sampled):
@@ -199,7 +204,7 @@ class Design:
         return json.dumps(_clean(self.to_dict()), sort_keys=True, indent=2, allow_nan=False) + "\n"
 
 
-def _clean(value):
+def _clean(value: object) -> object:
     """Non-finite floats become None (JSON has no inf); tuples become lists."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
@@ -409,7 +414,8 @@ def _design_plant_problems(
     loops: tuple[LoopResult, ...], bare: set[_LoopKey]
 ) -> tuple[list[str], list[str]]:
     """Design plant: failures at the configured rates (with a hint), warnings at the others."""
-    failures, warnings = [], []
+    failures: list[str] = []
+    warnings: list[str] = []
     for r in loops:
         problem = _compensated_problem(r, bare)
         if problem is None:
@@ -425,7 +431,8 @@ def _fuller_plant_problems(
     vetting: tuple[LoopResult, ...], bare: set[_LoopKey]
 ) -> tuple[list[str], list[str]]:
     """Fuller plants: a higher mode made unstable fails; a load inertia off nominal warns."""
-    failures, warnings = [], []
+    failures: list[str] = []
+    warnings: list[str] = []
     for r in vetting:
         problem = _compensated_problem(r, bare)
         if problem is None:
@@ -437,7 +444,7 @@ def _fuller_plant_problems(
     return failures, warnings
 
 
-def least_damping(poles) -> float | None:
+def least_damping(poles: Iterable[complex]) -> float | None:
     """Smallest damping ratio ``-Re p / |p|`` over ``poles`` (negative: unstable), None if none."""
     z = [-p.real / abs(p) for p in poles if abs(p) > 0.0]
     return min(z) if z else None

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 from recgen.drive import Drive, TorqueRegulator
 
@@ -48,7 +49,7 @@ class DelayTerm:
     seconds: float
     source: str
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """One entry of design.json's ``delay_budget.terms``."""
         return {"name": self.name, "seconds": self.seconds, "source": self.source}
 
@@ -83,7 +84,7 @@ class DelayBudget:
         """Where the design delay comes from, as the sheet names it."""
         return "rec.design_delay" if self.design_delay_given else "the budget's total"
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """design.json's ``delay_budget``."""
         return {
             "terms": [t.to_dict() for t in self.terms],
@@ -130,7 +131,7 @@ def delay_budget(drive: Drive) -> DelayBudget:
     )
     plant = tr.delay + rec.computation_delay
     given = rec.design_delay is not None
-    design = float(rec.design_delay) if given else plant + hold
+    design = plant + hold if rec.design_delay is None else float(rec.design_delay)
     return DelayBudget(
         terms=terms,
         plant_delay_s=plant,

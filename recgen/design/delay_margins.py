@@ -15,14 +15,22 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.optimize
+from numpy.typing import NDArray
 
 from recgen.errors import DesignError
 
 __all__ = ["Margins", "loop_margins", "MAX_PHASE_POINTS", "rhp_roots_exact_delay"]
+
+#: a loop gain ``L(jw)`` evaluated on a grid of w (rad/s)
+LoopGain = Callable[[NDArray[np.float64]], NDArray[np.complex128]]
+#: a phase (rad) evaluated on a grid of w (rad/s)
+_Phase = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 
 @dataclass(frozen=True)
@@ -44,16 +52,16 @@ class Margins:
     modulus_margin: float
     modulus_frequency_rad_s: float
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain numbers for design.json."""
         return dataclasses.asdict(self)
 
 
-def _grid(lo: float, hi: float, n: int = 3000) -> np.ndarray:
+def _grid(lo: float, hi: float, n: int = 3000) -> NDArray[np.float64]:
     return np.geomspace(lo, hi, n)
 
 
-def loop_margins(loop, lo: float, hi: float, n: int = 3000) -> Margins:
+def loop_margins(loop: LoopGain, lo: float, hi: float, n: int = 3000) -> Margins:
     """Margins of a loop ``L(jw)`` (a vectorised callable of w) between lo and hi rad/s.
 
     Crossings found on a log grid are refined by Brent's method on the
@@ -63,17 +71,17 @@ def loop_margins(loop, lo: float, hi: float, n: int = 3000) -> Margins:
     h = loop(w)
     mag = np.log(np.abs(h))
 
-    def scalar(f):
+    def scalar(f: Callable[[np.complex128], float]) -> Callable[[float], float]:
         return lambda x: float(f(loop(np.array([x]))[0]))
 
     # gain crossovers
-    gain_x = []
+    gain_x: list[float] = []
     for i in np.nonzero(np.sign(mag[:-1]) != np.sign(mag[1:]))[0]:
         f = scalar(lambda v: np.log(abs(v)))
         gain_x.append(scipy.optimize.brentq(f, w[i], w[i + 1], rtol=1e-10))
     # phase crossovers: Im L changes sign with Re L < 0; only the few nearest 0 dB on
     # the grid are refined (the delay makes many far-off crossings at high frequency)
-    phase_x = []
+    phase_x: list[float] = []
     im = h.imag
     cand = [
         i
@@ -85,12 +93,15 @@ def loop_margins(loop, lo: float, hi: float, n: int = 3000) -> Margins:
         x = scipy.optimize.brentq(scalar(lambda v: v.imag), w[i], w[i + 1], rtol=1e-10)
         if loop(np.array([x]))[0].real < 0.0:
             phase_x.append(x)
-    gm = gm_w = None
+    gm: float | None = None
+    gm_w: float | None = None
     for x in phase_x:
         g = -20.0 * math.log10(abs(loop(np.array([x]))[0]))
         if gm is None or abs(g) < abs(gm):
             gm, gm_w = g, x
-    pm = pm_w = dm = None
+    pm: float | None = None
+    pm_w: float | None = None
+    dm: float | None = None
     for x in gain_x:
         ang = math.degrees(np.angle(loop(np.array([x]))[0]))  # (-180, 180]
         lag_to_minus_one = (ang + 180.0) % 360.0  # extra lag that reaches -1
@@ -101,12 +112,12 @@ def loop_margins(loop, lo: float, hi: float, n: int = 3000) -> Margins:
         if dm is None or d < dm:
             dm = d
     dist = np.abs(1.0 + h)
-    i = int(np.argmin(dist))
-    lo_i, hi_i = w[max(i - 1, 0)], w[min(i + 1, w.size - 1)]
+    k = int(np.argmin(dist))
+    lo_k, hi_k = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
     res = scipy.optimize.minimize_scalar(
-        lambda x: abs(1.0 + loop(np.array([x]))[0]), bounds=(lo_i, hi_i), method="bounded"
+        lambda x: abs(1.0 + loop(np.array([x]))[0]), bounds=(lo_k, hi_k), method="bounded"
     )
-    mm, mm_w = (float(res.fun), float(res.x)) if res.fun < dist[i] else (float(dist[i]), w[i])
+    mm, mm_w = (float(res.fun), float(res.x)) if res.fun < dist[k] else (float(dist[k]), w[k])
     return Margins(
         gain_margin_db=None if gm is None else float(gm),
         phase_crossover_rad_s=None if gm_w is None else float(gm_w),
@@ -123,11 +134,11 @@ MAX_PHASE_POINTS = 200_000
 _PHASE_CHUNK = 8192
 
 
-def _slogdet_phase(a: np.ndarray, bc: np.ndarray, delay: float):
+def _slogdet_phase(a: NDArray[np.float64], bc: NDArray[np.float64], delay: float) -> _Phase:
     """``w -> arg det(jw I - a - exp(-jw delay) bc)`` by batched LU (any ``a``)."""
     n = a.shape[0]
 
-    def phase(w: np.ndarray) -> np.ndarray:
+    def phase(w: NDArray[np.float64]) -> NDArray[np.float64]:
         out = np.empty(w.size)
         for i in range(0, w.size, _PHASE_CHUNK):  # bounded memory: n x n per point
             s = 1j * w[i : i + _PHASE_CHUNK]
@@ -143,7 +154,9 @@ def _slogdet_phase(a: np.ndarray, bc: np.ndarray, delay: float):
     return phase
 
 
-def _modal_phase(a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: float):
+def _modal_phase(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], delay: float
+) -> _Phase | None:
     """The same phase in O(n) per frequency from the modes of ``a``, or None.
 
     ``bc`` has rank one, so ``det(sI - a - e bc) = det(sI - a) (1 - e c (sI - a)^-1 b)``
@@ -162,7 +175,7 @@ def _modal_phase(a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: float):
     res = (c @ v) * np.linalg.solve(v, b.astype(complex))
     exact = _slogdet_phase(a, np.outer(b, c), delay)
 
-    def phase(w: np.ndarray) -> np.ndarray:
+    def phase(w: NDArray[np.float64]) -> NDArray[np.float64]:
         out = np.empty(w.size)
         for i in range(0, w.size, _PHASE_CHUNK):
             s = 1j * w[i : i + _PHASE_CHUNK]
@@ -180,14 +193,16 @@ def _modal_phase(a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: float):
     return phase
 
 
-def _finite_phase(phase, a: np.ndarray, bc: np.ndarray, delay: float):
+def _finite_phase(
+    phase: _Phase, a: NDArray[np.float64], bc: NDArray[np.float64], delay: float
+) -> _Phase:
     """``phase`` with its non-finite points redone: a mode of vanishing damping (a damping
     ratio of 1e-300 puts an eigenvalue within rounding of the axis) makes ``1 / (s - lam)``
     overflow there; the determinant's phase is taken instead, and at a frequency a hair
     off the grid point when even that is not finite (the phase is continuous there)."""
     exact = _slogdet_phase(a, bc, delay)
 
-    def out(w: np.ndarray) -> np.ndarray:
+    def out(w: NDArray[np.float64]) -> NDArray[np.float64]:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             ph = np.asarray(phase(w), dtype=float)
         bad = ~np.isfinite(ph)
@@ -213,7 +228,11 @@ def _finite_phase(phase, a: np.ndarray, bc: np.ndarray, delay: float):
 
 
 def rhp_roots_exact_delay(
-    a: np.ndarray, b: np.ndarray, c: np.ndarray, delay: float, origin_roots: int = 0
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    delay: float,
+    origin_roots: int = 0,
 ) -> int:
     """Right-half-plane roots of ``det(sI - a - exp(-s delay) b c)`` (argument principle).
 

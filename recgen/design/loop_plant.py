@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import Any
 
 import control
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from recgen.design.ltr import ss_response
 from recgen.drive import MultiMass, TorqueRegulator, TwoInertia
@@ -43,16 +45,18 @@ class Plant:
     and its Pade order come from the torque regulator.
     """
 
-    a: np.ndarray
-    b: np.ndarray
-    c_tau: np.ndarray
-    c_w: np.ndarray
+    a: NDArray[np.float64]
+    b: NDArray[np.float64]
+    c_tau: NDArray[np.float64]
+    c_w: NDArray[np.float64]
     delay: float
     pade_order: int
     label: str = "two-inertia"
 
     @functools.cached_property
-    def _modal(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    def _modal(
+        self,
+    ) -> tuple[NDArray[np.inexact[Any]], NDArray[np.complex128], NDArray[np.complex128]] | None:
         """Eigenvalues and residues of both outputs, or None if badly conditioned."""
         lam, v = np.linalg.eig(self.a)
         if np.linalg.cond(v) > 1e8:
@@ -60,17 +64,18 @@ class Plant:
         u_b = np.linalg.solve(v, self.b.astype(complex))
         return lam, (self.c_tau @ v) * u_b, (self.c_w @ v) * u_b
 
-    def response(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def response(self, w: ArrayLike) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
         """(tau_s, w_m) per unit delayed torque reference at jw (modal sums, else solves)."""
-        w = np.atleast_1d(np.asarray(w, dtype=float))
+        w_ = np.atleast_1d(np.asarray(w, dtype=float))
         modal = self._modal
         if modal is not None:
             lam, r_tau, r_w = modal
-            inv = 1.0 / (1j * w[:, None] - lam[None, :])
+            inv = 1.0 / (1j * w_[:, None] - lam[None, :])
             return inv @ r_tau, inv @ r_w
         n = self.a.shape[0]
-        mats = 1j * w[:, None, None] * np.eye(n)[None] - self.a[None]
-        x = np.linalg.solve(mats, np.broadcast_to(self.b, (w.size, n))[..., None])[..., 0]
+        mats = 1j * w_[:, None, None] * np.eye(n)[None] - self.a[None]
+        x = np.linalg.solve(mats, np.broadcast_to(self.b, (w_.size, n))[..., None])[..., 0]
+        x = np.asarray(x, dtype=complex)  # it is: (jw - a) is; the stubs say float
         return x @ self.c_tau, x @ self.c_w
 
 
@@ -124,15 +129,21 @@ class DelayCut:
     strictly proper). Closing ``u_d = delay(v)`` gives the stage's loop.
     """
 
-    a: np.ndarray
-    b_ud: np.ndarray  # delayed torque reference input
-    c_v: np.ndarray  # torque reference output
+    a: NDArray[np.float64]
+    b_ud: NDArray[np.float64]  # delayed torque reference input
+    c_v: NDArray[np.float64]  # torque reference output
 
 
-def _siso(ss) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+#: a SISO realisation ``(a, b, c, d)`` in any array shapes (e.g. :class:`recgen.filters.StateSpace`)
+Realisation = tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike]
+#: the same as (n, n), (n,), (n,) arrays and a float
+_Siso = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]
+
+
+def _siso(ss: Realisation) -> _Siso:
     """A SISO realisation ``(a, b, c, d)`` of any array shapes as (n, n), (n,), (n,), float."""
-    a, b, c, d = ss
-    a = np.asarray(a, dtype=float)
+    a_any, b, c, d = ss
+    a = np.asarray(a_any, dtype=float)
     n = a.shape[0] if a.size else 0
     return (
         a.reshape(n, n),
@@ -144,8 +155,8 @@ def _siso(ss) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
 
 def stage_matrices(
     plant: Plant,
-    rec,
-    notch,
+    rec_ss: Realisation | None,
+    notch_ss: Realisation | None,
     gains: SpeedGains,
     stage: str,
 ) -> DelayCut:
@@ -158,8 +169,8 @@ def stage_matrices(
     """
     if stage not in ("rec", "inner", "outer"):
         raise ValueError(f"stage must be rec, inner or outer, not {stage!r}")
-    rec = None if rec is None else _siso(rec)
-    notch = None if notch is None else _siso(notch)
+    rec = None if rec_ss is None else _siso(rec_ss)
+    notch = None if notch_ss is None else _siso(notch_ss)
     n_p = plant.a.shape[0]
     n_r = 0 if rec is None else rec[0].shape[0]
     speed = stage in ("inner", "outer")
@@ -192,7 +203,7 @@ def stage_matrices(
             d_w = -gains.k1 * gains.k2 if gains.kind == "conventional" else 0.0
             u_o += d_w * w_m
         e_in = gains.k3 * (u_o - w_m)
-        if n_n:
+        if notch is not None and n_n:
             an, bn, cn, dn = notch
             a[inn : inn + n_n, inn : inn + n_n] = an
             a[inn : inn + n_n, :] += np.outer(bn, e_in)
@@ -203,20 +214,21 @@ def stage_matrices(
     return DelayCut(a=a, b_ud=b_ud, c_v=v)
 
 
-def pade_closed(cut: DelayCut, delay: float, order: int) -> np.ndarray:
+def pade_closed(cut: DelayCut, delay: float, order: int) -> NDArray[np.float64]:
     """Closed-loop state matrix of a delay cut through the Pade delay (``u_d = Pade(v)``)."""
     if delay == 0.0:
         return cut.a + np.outer(cut.b_ud, cut.c_v)
     ad, bd, cd, dd = _siso(_pade(delay, order))
-    return np.block(
+    closed: NDArray[np.float64] = np.block(
         [
             [cut.a + dd * np.outer(cut.b_ud, cut.c_v), np.outer(cut.b_ud, cd)],
             [np.outer(bd, cut.c_v), ad],
         ]
     )
+    return closed
 
 
-def stage_poles(cut: DelayCut, plant: Plant, stage: str) -> tuple[np.ndarray, int]:
+def stage_poles(cut: DelayCut, plant: Plant, stage: str) -> tuple[NDArray[np.inexact[Any]], int]:
     """Pade-model closed-loop poles of a stage, and how many free poles at 0 were removed.
 
     The rigid-body mode is unobservable from shaft torque: with the speed
@@ -232,23 +244,25 @@ def stage_poles(cut: DelayCut, plant: Plant, stage: str) -> tuple[np.ndarray, in
 
 
 @functools.lru_cache(maxsize=64)
-def _pade(delay: float, order: int) -> tuple[np.ndarray, ...]:
+def _pade(
+    delay: float, order: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """The Pade delay's ``(A, B, C, D)`` (cached: sweeps ask for the same few many times)."""
     pd = pade_delay(delay, order)
-    out = tuple(np.array(m, dtype=float) for m in (pd.A, pd.B, pd.C, pd.D))
-    for m in out:
+    a, b, c, d = (np.array(m, dtype=float) for m in (pd.A, pd.B, pd.C, pd.D))
+    for m in (a, b, c, d):
         m.flags.writeable = False  # shared by every caller
-    return out
+    return a, b, c, d
 
 
-def _pade_response(w: np.ndarray, delay: float, order: int) -> np.ndarray:
+def _pade_response(w: NDArray[np.float64], delay: float, order: int) -> NDArray[np.complex128]:
     """Frequency response of the Pade delay (1 for no delay)."""
     if delay == 0.0:
         return np.ones_like(w, dtype=complex)
     return ss_response(*_pade(delay, order), w)
 
 
-def _sort_poles(p: np.ndarray) -> tuple[complex, ...]:
+def _sort_poles(p: NDArray[np.inexact[Any]]) -> tuple[complex, ...]:
     """Deterministic order: by magnitude, then imaginary part; tiny imaginary parts zeroed."""
     p = np.where(np.abs(p.imag) < 1e-9 * np.maximum(np.abs(p), 1.0), p.real + 0j, p)
     order = np.lexsort((p.imag, np.round(np.abs(p), 9)))

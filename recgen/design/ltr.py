@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "LoopMargins",
@@ -26,20 +28,23 @@ __all__ = [
 ]
 
 
-def ss_response(a, b, c, d, w: np.ndarray) -> np.ndarray:
+def ss_response(
+    a: ArrayLike, b: ArrayLike, c: ArrayLike, d: ArrayLike, w: ArrayLike
+) -> NDArray[np.complex128]:
     """SISO ``C (jwI - A)^-1 B + D`` on a frequency grid (rad/s), by linear solves."""
-    a = np.atleast_2d(np.asarray(a, dtype=float))
-    b = np.asarray(b, dtype=float).reshape(-1, 1)
-    c = np.asarray(c, dtype=float).reshape(1, -1)
-    d = float(np.asarray(d, dtype=float).reshape(-1)[0]) if np.size(d) else 0.0
-    n = a.shape[0]
-    w = np.asarray(w, dtype=float)
+    a_ = np.atleast_2d(np.asarray(a, dtype=float))
+    b_ = np.asarray(b, dtype=float).reshape(-1, 1)
+    c_ = np.asarray(c, dtype=float).reshape(1, -1)
+    d_ = float(np.asarray(d, dtype=float).reshape(-1)[0]) if np.size(d) else 0.0
+    n = a_.shape[0]
+    w_ = np.asarray(w, dtype=float)
     if n == 0:
-        return np.full(w.shape, d, dtype=complex)
+        return np.full(w_.shape, d_, dtype=complex)
     # One batched solve over the grid: (jw I - A) x = b for every w.
-    m = 1j * w[:, None, None] * np.eye(n)[None, :, :] - a[None, :, :]
-    x = np.linalg.solve(m, np.broadcast_to(b, (len(w), n, 1)))
-    return (c[None, :, :] @ x)[:, 0, 0] + d
+    m = 1j * w_[:, None, None] * np.eye(n)[None, :, :] - a_[None, :, :]
+    x = np.linalg.solve(m, np.broadcast_to(b_, (len(w_), n, 1)))
+    out: NDArray[np.complex128] = (c_[None, :, :] @ x)[:, 0, 0] + d_
+    return out
 
 
 @dataclass(frozen=True)
@@ -58,7 +63,7 @@ class LoopMargins:
     gain_crossovers_rad_s: tuple[float, ...]
     phase_crossovers_rad_s: tuple[float, ...]
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-able form (inf kept as None)."""
 
         def fin(x: float) -> float | None:
@@ -73,7 +78,7 @@ class LoopMargins:
         }
 
 
-def grid_margins(loop: np.ndarray, w: np.ndarray) -> LoopMargins:
+def grid_margins(loop: NDArray[np.complex128], w: NDArray[np.float64]) -> LoopMargins:
     """Margins from a sampled frequency response, crossings interpolated in log w.
 
     For comparing two loops on one grid (LTR); the refined exact-delay margins
@@ -83,7 +88,10 @@ def grid_margins(loop: np.ndarray, w: np.ndarray) -> LoopMargins:
     w = np.asarray(w, dtype=float)
     mag = np.abs(loop)
     lw = np.log(w)
-    up, down, pms, gcs, pcs = math.inf, 0.0, [], [], []
+    up, down = math.inf, 0.0
+    pms: list[float] = []
+    gcs: list[float] = []
+    pcs: list[float] = []
     for i in range(len(w) - 1):
         if abs(np.angle(loop[i + 1] / loop[i])) > math.pi / 2:
             continue  # the segment jumps across a pole on the jw axis: no crossing
@@ -113,13 +121,16 @@ def grid_margins(loop: np.ndarray, w: np.ndarray) -> LoopMargins:
     )
 
 
-def recovery_error(ideal: np.ndarray, recovered: np.ndarray) -> np.ndarray:
+def recovery_error(
+    ideal: NDArray[np.complex128], recovered: NDArray[np.complex128]
+) -> NDArray[np.float64]:
     """``|L_ideal - L_recovered| / |1 + L_ideal|``: relative error of the return difference.
 
     Below 1 at every frequency, the recovered loop encircles -1 as the ideal
     one does (so it is stable when both loops have the same unstable poles).
     """
-    return np.abs(ideal - recovered) / np.abs(1.0 + ideal)
+    err: NDArray[np.float64] = np.abs(ideal - recovered) / np.abs(1.0 + ideal)
+    return err
 
 
 @dataclass(frozen=True)
@@ -132,7 +143,7 @@ class RecoveryIndices:
     max_error_frequency_rad_s: float
     max_abs_difference: float  # max over w of |L_ideal - L_recovered|
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-able form."""
         return {
             "ideal": self.ideal.to_dict(),
@@ -143,7 +154,9 @@ class RecoveryIndices:
         }
 
 
-def recovery_indices(ideal: np.ndarray, recovered: np.ndarray, w: np.ndarray) -> RecoveryIndices:
+def recovery_indices(
+    ideal: NDArray[np.complex128], recovered: NDArray[np.complex128], w: NDArray[np.float64]
+) -> RecoveryIndices:
     """Compare two sampled loop gains on the same grid."""
     err = recovery_error(ideal, recovered)
     k = int(np.argmax(err))

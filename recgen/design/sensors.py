@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -95,7 +96,7 @@ class SensorResolution:
     #: ``fix`` as drive-file changes (``[simulation]`` keys) that recgen.advise can try
     fixes: tuple[Fix, ...] = ()
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain numbers for design.json and ``inspect --json`` (pu; null when not quantised)."""
         return {
             "sensor": self.sensor,
@@ -117,11 +118,14 @@ class SensorResolution:
 
     def sentence(self) -> str:
         """The warning: what one count does, against which limit, and the fix."""
-        share = self.torque_per_count_pu / self.clamp_pu if self.clamp_pu else math.inf
+        step, clamp = self.torque_per_count_pu, self.clamp_pu
+        if step is None or clamp is None:
+            raise ValueError(f"{self.sensor}: not quantised, so no count to warn of")
+        share = step / clamp if clamp else math.inf
         return (
             f"{self.description}: one count moves the torque reference by "
-            f"{self.torque_per_count_pu:.3g} pu ({100 * share:.0f} % of the "
-            f"{self.clamp_pu:g} pu clamp; shaft kick {self.shaft_kick_pu:.3g} pu), above the "
+            f"{step:.3g} pu ({100 * share:.0f} % of the "
+            f"{clamp:g} pu clamp; shaft kick {self.shaft_kick_pu:.3g} pu), above the "
             f"{self.allowed_pu:.3g} pu a count may move it: it can sustain a limit cycle; "
             f"{self.fix}"
         )

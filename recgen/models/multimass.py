@@ -34,6 +34,7 @@ import control
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from numpy.typing import ArrayLike, NDArray
 
 from recgen.drive import MultiMass, TwoInertia
 from recgen.errors import InputError
@@ -179,7 +180,7 @@ def spring_names(mm: MultiMass) -> tuple[str, ...]:
     return tuple(s.name if s.name else f"K{s.a + 1}{sep}{s.b + 1}" for s in mm.springs)
 
 
-def incidence_matrix(mm: MultiMass) -> np.ndarray:
+def incidence_matrix(mm: MultiMass) -> NDArray[np.float64]:
     """D (springs x inertias): shaft twist = D theta, from inertia a (+1) to b (-1)."""
     d = np.zeros((len(mm.springs), len(mm.inertias)))
     for k, s in enumerate(mm.springs):
@@ -188,24 +189,26 @@ def incidence_matrix(mm: MultiMass) -> np.ndarray:
     return d
 
 
-def inertia_matrix(mm: MultiMass) -> np.ndarray:
+def inertia_matrix(mm: MultiMass) -> NDArray[np.float64]:
     """J = diag(J_i) (s), per unit on the motor side."""
     validate(mm)
     return np.diag(np.asarray(mm.inertias, dtype=float))
 
 
-def stiffness_matrix(mm: MultiMass) -> np.ndarray:
+def stiffness_matrix(mm: MultiMass) -> NDArray[np.float64]:
     """K = D' diag(k) D: each diagonal entry is the sum of the springs at that inertia (1/s)."""
     validate(mm)
     d = incidence_matrix(mm)
-    return d.T @ np.diag([s.stiffness for s in mm.springs]) @ d
+    k: NDArray[np.float64] = d.T @ np.diag([s.stiffness for s in mm.springs]) @ d
+    return k
 
 
-def damping_matrix(mm: MultiMass) -> np.ndarray:
+def damping_matrix(mm: MultiMass) -> NDArray[np.float64]:
     """C = D' diag(L) D, assembled like the spring matrix (pu torque per rad/s)."""
     validate(mm)
     d = incidence_matrix(mm)
-    return d.T @ np.diag([s.damping for s in mm.springs]) @ d
+    c: NDArray[np.float64] = d.T @ np.diag([s.damping for s in mm.springs]) @ d
+    return c
 
 
 @dataclass(frozen=True)
@@ -240,7 +243,7 @@ class ModalAnalysis:
         return tuple(i for i in range(1, len(self.visible)) if self.visible[i])
 
 
-def _eigen(mm: MultiMass) -> tuple[np.ndarray, np.ndarray]:
+def _eigen(mm: MultiMass) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Generalised symmetric eigenproblem K v = w^2 J v: (w^2 ascending, J-normalised v)."""
     lam, vecs = scipy.linalg.eigh(stiffness_matrix(mm), inertia_matrix(mm))
     scale = max(abs(lam[-1]), 1.0)
@@ -251,10 +254,11 @@ def _eigen(mm: MultiMass) -> tuple[np.ndarray, np.ndarray]:
     return lam, vecs
 
 
-def natural_frequencies(mm: MultiMass) -> np.ndarray:
+def natural_frequencies(mm: MultiMass) -> NDArray[np.float64]:
     """Undamped natural frequencies (rad/s), ascending, rigid-body 0 first."""
     lam, _ = _eigen(mm)
-    return np.sqrt(lam)
+    w: NDArray[np.float64] = np.sqrt(lam)
+    return w
 
 
 def modal_analysis(mm: MultiMass) -> ModalAnalysis:
@@ -297,13 +301,13 @@ def modal_analysis(mm: MultiMass) -> ModalAnalysis:
     )
 
 
-def mode_shapes(mm: MultiMass) -> tuple[np.ndarray, np.ndarray]:
+def mode_shapes(mm: MultiMass) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Mode shapes (modes x inertias, max amplitude 1) and modal twists (modes x shafts)."""
     modes = modal_analysis(mm)
     return np.array(modes.shapes), np.array(modes.twists)
 
 
-def motor_speed_zeros(mm: MultiMass) -> np.ndarray:
+def motor_speed_zeros(mm: MultiMass) -> NDArray[np.float64]:
     """Anti-resonances (rad/s) of applied torque -> motor speed, ascending.
 
     They are the natural frequencies of the drivetrain with the motor locked;
@@ -316,7 +320,8 @@ def motor_speed_zeros(mm: MultiMass) -> np.ndarray:
     lam, vecs = scipy.linalg.eigh(kmat[1:, 1:], jmat[1:, 1:])
     coupling = (kmat[0, 1:] @ vecs) ** 2  # u' J u = 1
     keep = coupling >= _EXACT_CANCELLATION * kmat[0, 0] * lam
-    return np.sqrt(lam[keep])
+    zeros: NDArray[np.float64] = np.sqrt(lam[keep])
+    return zeros
 
 
 def state_space(mm: MultiMass) -> control.StateSpace:
@@ -359,7 +364,9 @@ def state_space(mm: MultiMass) -> control.StateSpace:
     )
 
 
-def frequency_responses(mm: MultiMass, w: np.ndarray, source: str = "applied_torque") -> dict:
+def frequency_responses(
+    mm: MultiMass, w: ArrayLike, source: str = "applied_torque"
+) -> dict[str, NDArray[np.complex128]]:
     """Complex responses from ``source`` to every output of :func:`state_space` at w (rad/s).
 
     Evaluated as ``C (jw I - A)^-1 B`` by a linear solve per frequency (no
@@ -371,9 +378,9 @@ def frequency_responses(mm: MultiMass, w: np.ndarray, source: str = "applied_tor
     col = sys.input_labels.index(source)
     a, b, c = np.asarray(sys.A), np.asarray(sys.B)[:, col], np.asarray(sys.C)
     eye = np.eye(a.shape[0])
-    w = np.atleast_1d(np.asarray(w, dtype=float))
-    h = np.empty((c.shape[0], w.size), dtype=complex)
-    for i, wi in enumerate(w):
+    grid = np.atleast_1d(np.asarray(w, dtype=float))
+    h = np.empty((c.shape[0], grid.size), dtype=complex)
+    for i, wi in enumerate(grid):
         h[:, i] = c @ np.linalg.solve(1j * wi * eye - a, b)
     return {name: h[k] for k, name in enumerate(sys.output_labels)}
 

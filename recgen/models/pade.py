@@ -6,11 +6,12 @@ import math
 
 import control
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["pade_delay", "pade_coefficients"]
 
 
-def pade_coefficients(delay: float, order: int) -> tuple[np.ndarray, np.ndarray]:
+def pade_coefficients(delay: float, order: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Numerator and denominator of the [n/n] Pade approximant of exp(-s delay).
 
     Coefficients in descending powers of s, denominator monic. Low order only
