@@ -20,17 +20,21 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from numpy.typing import NDArray
 
 from recgen.design.delay_budget import loop_regulator
-from recgen.design.delay_margins import Margins, loop_margins, rhp_roots_exact_delay
+from recgen.design.delay_margins import LoopGain, Margins, loop_margins, rhp_roots_exact_delay
 from recgen.design.loop_plant import (
     Plant,
+    Realisation,
     _pade_response,
     _sort_poles,
+    jw,
     plant_model,
     stage_matrices,
     stage_poles,
@@ -73,7 +77,7 @@ class ResonantPair:
     damping: float
     pole: complex
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """[re, im] for the pole."""
         return {
             "frequency_rad_s": self.frequency_rad_s,
@@ -89,7 +93,7 @@ class Peak:
     frequency_rad_s: float
     gain_db: float
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain numbers for design.json."""
         return dataclasses.asdict(self)
 
@@ -105,7 +109,7 @@ class Stage:
     unstable_roots_exact_delay: int
     margins: Margins | None  # None when not computed (robustness sweeps)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """[re, im] poles, margins as numbers."""
         return {
             "name": self.name,
@@ -215,7 +219,7 @@ class LoopResult:
             f"{text}; {damp}; rigid-body pole {rbs} (target {self.rigid_body_target_rad_s:g})"
         )
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The loop entry of design.json (complex as [re, im], rad/s)."""
         return {
             "compensation": self.compensation,
@@ -246,7 +250,7 @@ class LoopResult:
         }
 
 
-def _opt(value) -> dict | None:
+def _opt(value: Peak | None) -> dict[str, Any] | None:
     return None if value is None else value.to_dict()
 
 
@@ -346,7 +350,7 @@ def speed_bandwidth(blocks: _Blocks, outer: float, w_max: float) -> float | None
     """
     w = np.geomspace(1e-3 * outer, w_max, 4000)
 
-    def gain(ww: np.ndarray) -> np.ndarray:
+    def gain(ww: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.abs(blocks.closed_loop(ww, True)[1])
 
     below = np.nonzero(gain(w) < BANDWIDTH_GAIN)[0]
@@ -388,6 +392,21 @@ def _check_compensation(compensation: str, filt: ContinuousFilter | None) -> Non
         raise ValueError("a filter is needed for rec/notch and refused for none")
 
 
+#: block responses on a grid: plant torque and speed (delay included), REC, notch, outer
+#: regulator, its reference path and the feedforward (0.0 when there is none)
+_Responses = tuple[
+    NDArray[np.complex128],
+    NDArray[np.complex128],
+    NDArray[np.complex128],
+    NDArray[np.complex128],
+    NDArray[np.complex128],
+    NDArray[np.complex128],
+    NDArray[np.complex128] | float,
+]
+#: torque and speed response peaks, Pade model then exact delay (None: not computed)
+_Peaks = tuple[Peak | None, Peak | None, Peak | None, Peak | None]
+
+
 @dataclass(frozen=True, eq=False)
 class _Blocks:
     """The blocks of one loop (plant, delay, filter, speed regulator), for its responses."""
@@ -396,8 +415,8 @@ class _Blocks:
     gains: SpeedGains
     total_inertia: float
     filt: ContinuousFilter | None
-    rec: tuple | None  # the filter's realisation when it is the REC, else None
-    notch: tuple | None  # the filter's realisation when it is the notch, else None
+    rec: Realisation | None  # the filter's realisation when it is the REC, else None
+    notch: Realisation | None  # the filter's realisation when it is the notch, else None
 
     @classmethod
     def of(
@@ -419,7 +438,7 @@ class _Blocks:
         """The closure order: the REC loop first (when there is a REC), then inner, outer."""
         return (("rec",) if self.rec is not None else ()) + ("inner", "outer")
 
-    def responses(self, w: np.ndarray, exact: bool) -> tuple:
+    def responses(self, w: NDArray[np.float64], exact: bool) -> _Responses:
         """Block responses at ``w``: plant (delay included), REC, notch, regulator, feedforward.
 
         ``exact`` takes the delay as ``exp(-jw Td)``, else as its Pade model.
@@ -429,41 +448,46 @@ class _Blocks:
         g_tau, g_w = plant.response(w)
         dly = np.exp(-1j * w * td) if exact else _pade_response(w, td, order)
         h = None if self.filt is None else self.filt.frequency_response(w)
-        r = h if self.rec is not None else np.zeros_like(w, dtype=complex)
-        nn = h if self.notch is not None else np.ones_like(w, dtype=complex)
-        s = 1j * w
+        # rec or notch is set only with a filter: h is then a response
+        r = h if h is not None and self.rec is not None else np.zeros_like(w, dtype=complex)
+        nn = h if h is not None and self.notch is not None else np.ones_like(w, dtype=complex)
+        s = jw(w)
+        c_o: NDArray[np.complex128]
+        c_ref: NDArray[np.complex128]
         if gains.kind == "conventional":
             c_o = gains.k1 * (1.0 / s + gains.k2)
             c_ref = c_o
         else:
             c_o = gains.k1 / s
             c_ref = c_o + gains.k2
-        ff = 0.0
+        ff: NDArray[np.complex128] | float = 0.0
         if gains.feedforward is not None:
             ff = self.total_inertia * gains.feedforward * s / (s + gains.feedforward)
         return g_tau * dly, g_w * dly, r, nn, c_o, c_ref, ff
 
-    def loop_gain(self, stage: str):
+    def loop_gain(self, stage: str) -> LoopGain:
         """The exact-delay loop gain of ``stage`` as a function of w (for its margins)."""
         return {"rec": self._rec_loop, "inner": self._inner_loop, "outer": self._outer_loop}[stage]
 
-    def _rec_loop(self, w: np.ndarray) -> np.ndarray:
+    def _rec_loop(self, w: NDArray[np.float64]) -> NDArray[np.complex128]:
         """REC loop alone (speed loops open): -R G_tau."""
         gt, _, r, *_ = self.responses(w, True)
         return -r * gt
 
-    def _inner_loop(self, w: np.ndarray) -> np.ndarray:
+    def _inner_loop(self, w: NDArray[np.float64]) -> NDArray[np.complex128]:
         """Inner speed loop around the closed REC loop: K3 N G_w / (1 - R G_tau)."""
         gt, gw, r, nn, *_ = self.responses(w, True)
         return self.gains.k3 * nn * gw / (1.0 - r * gt)
 
-    def _outer_loop(self, w: np.ndarray) -> np.ndarray:
+    def _outer_loop(self, w: NDArray[np.float64]) -> NDArray[np.complex128]:
         """Outer speed loop around the closed inner loop: C_o L_i / (1 + L_i)."""
         li = self._inner_loop(w)
         c_o = self.responses(w, True)[4]
         return c_o * li / (1.0 + li)
 
-    def closed_loop(self, w: np.ndarray, exact: bool) -> tuple[np.ndarray, np.ndarray]:
+    def closed_loop(
+        self, w: NDArray[np.float64], exact: bool
+    ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
         """All loops closed: torque reference -> shaft torque, speed reference -> speed."""
         gt, gw, r, nn, c_o, c_ref, ff = self.responses(w, exact)
         k3 = self.gains.k3
@@ -490,8 +514,8 @@ def _close_successively(
     blocks: _Blocks, margin_stages: tuple[str, ...], margin_range: tuple[float, float]
 ) -> tuple[tuple[Stage, ...], list[str]]:
     """Close REC loop, inner, outer in turn (thesis 8.1): a loop unstable inside is unusable."""
-    stages = []
-    notes = []
+    stages: list[Stage] = []
+    notes: list[str] = []
     for name in blocks.stage_names:
         stage, free = _close_stage(blocks, name, name in margin_stages, margin_range)
         if free:
@@ -533,17 +557,15 @@ def _resonant_pairs(
     )
 
 
-def _response_peaks(blocks: _Blocks, band: tuple[float, float]) -> tuple[Peak, ...]:
+def _response_peaks(blocks: _Blocks, band: tuple[float, float]) -> _Peaks:
     """Torque and speed response peaks in the band: Pade model, then exact delay."""
     w = np.geomspace(band[0], band[1], 4000)
-    out = []
-    for exact in (False, True):
-        t_tau, t_w = blocks.closed_loop(w, exact)
-        out += [_peak(w, t_tau), _peak(w, t_w)]
-    return tuple(out)
+    pade_tau, pade_w = blocks.closed_loop(w, False)
+    exact_tau, exact_w = blocks.closed_loop(w, True)
+    return _peak(w, pade_tau), _peak(w, pade_w), _peak(w, exact_tau), _peak(w, exact_w)
 
 
-def _peak(w: np.ndarray, h: np.ndarray) -> Peak:
+def _peak(w: NDArray[np.float64], h: NDArray[np.complex128]) -> Peak:
     """The resonant peak of ``h``: its largest interior local maximum.
 
     The band's edges count only when the response has none (e.g. a monotonic
@@ -577,7 +599,7 @@ def vet_drive(
     plant = plant_model(drive.mechanics, loop_regulator(drive))
     jt = drive.mechanics.total_inertia
     w0 = drive.mechanics.resonance
-    out = []
+    out: list[LoopResult] = []
     for reg, configured in regulator_rates(drive.speed_regulator):
         out.append(vet_loop(plant, reg, jt, w0, "none", configured=configured))
         if rec is not None:
@@ -605,16 +627,16 @@ def vet_multimass(
     mech = drive.mechanics
     jt = mech.total_inertia
     w0 = mech.resonance
-    plants = []
+    plants: list[Plant] = []
     if drive.multimass is not None:
         plants.append(plant_model(drive.multimass, loop_regulator(drive)))
     for f in load_factors:
         scaled = dataclasses.replace(mech, load_inertia=mech.load_inertia * f)
         label = f"two-inertia J2 x{f:.4g} (w0 {scaled.resonance:.1f} rad/s)"
         plants.append(plant_model(scaled, loop_regulator(drive), label=label))
-    out = []
+    out: list[LoopResult] = []
     for plant in plants:
-        comps = [("none", None, 1.0)]
+        comps: list[tuple[str, ContinuousFilter | None, float]] = [("none", None, 1.0)]
         if rec is not None:
             comps.append(("rec", rec, rec_derate))
         if notch is not None:

@@ -30,9 +30,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, Literal, overload
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import rhp_roots_exact_delay
@@ -62,20 +65,25 @@ THESIS_LAG_RAD_S = 300.0
 _NO_SPEED = SpeedGains("conventional", 0.0, 0.0, 0.0)
 
 
-def _grid(w0: float, delay: float) -> np.ndarray:
+def _grid(w0: float, delay: float) -> NDArray[np.float64]:
     hi = max(300.0 * w0, 50.0 / delay if delay > 0 else 0.0)
     return np.geomspace(1e-2 * w0, hi, 6000)
 
 
-def _rec_loop(plant: Plant, rec: ContinuousFilter, w: np.ndarray) -> np.ndarray:
+def _rec_loop(
+    plant: Plant, rec: ContinuousFilter, w: NDArray[np.float64]
+) -> NDArray[np.complex128]:
     """``G(jw) = -R(jw) G_tau(jw) e^{-jw Td}``: the REC loop opened at the torque reference."""
     g_tau, _ = plant.response(w)
-    return -rec.frequency_response(w) * g_tau * np.exp(-1j * w * plant.delay)
+    loop: NDArray[np.complex128] = (
+        -rec.frequency_response(w) * g_tau * np.exp(-1j * w * plant.delay)
+    )
+    return loop
 
 
 def multiplicative_margin(
-    plant: Plant, rec: ContinuousFilter, w: np.ndarray
-) -> tuple[np.ndarray, float, float]:
+    plant: Plant, rec: ContinuousFilter, w: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], float, float]:
     """``|1 + 1/G(jw)|`` on ``w`` (eq. 7.17), its least value and where."""
     g = _rec_loop(plant, rec, w)
     m = np.abs(1.0 + 1.0 / g)
@@ -83,12 +91,26 @@ def multiplicative_margin(
     return m, float(m[i]), float(w[i])
 
 
-def lag_margin_db(margin: np.ndarray, w: np.ndarray, lag: float) -> tuple[float, float]:
+def lag_margin_db(
+    margin: NDArray[np.float64], w: NDArray[np.float64], lag: float
+) -> tuple[float, float]:
     """``min_w 20 log10(|1 + 1/G| / |E|)`` for ``E = -s/(s+lag)``, and where (eq. 7.17-7.19)."""
     e = np.abs(1j * w / (1j * w + lag))
     r = 20.0 * np.log10(margin / e)
     i = int(np.argmin(r))
     return float(r[i]), float(w[i])
+
+
+@overload
+def rec_loop_verdict(
+    plant: Plant, rec: ContinuousFilter, band: tuple[float, float], *, exact: Literal[True] = True
+) -> tuple[float | None, bool, bool]: ...
+
+
+@overload
+def rec_loop_verdict(
+    plant: Plant, rec: ContinuousFilter, band: tuple[float, float], *, exact: Literal[False]
+) -> tuple[float | None, bool, None]: ...
 
 
 def rec_loop_verdict(
@@ -147,7 +169,7 @@ class SafeRange:
     #: (3 x the design delay + 5 ms): max_delay_exact_s is then a lower bound
     max_delay_open_ended: bool = False
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
@@ -164,7 +186,7 @@ class Chapter7:
     gain_sweep: tuple[GainPoint, ...]
     safe_ranges: tuple[SafeRange, ...]
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The top-level ``chapter7`` object of design.json."""
         return {
             "damping_floor": self.damping_floor,
@@ -180,7 +202,9 @@ class Chapter7:
         }
 
 
-def _range(ok, nominal: float, lo: float, hi: float, log: bool = True):
+def _range(
+    ok: Callable[[float], bool], nominal: float, lo: float, hi: float, log: bool = True
+) -> tuple[float, float] | None:
     """Contiguous range around ``nominal`` inside [lo, hi] where ``ok`` holds, or None."""
     if not ok(nominal):
         return None
@@ -214,7 +238,8 @@ def safe_ranges(drive: Drive, rec: ContinuousFilter, dynamics: str, designed: bo
     def exact_ok(d: float) -> bool:
         return rec_loop_verdict(with_delay(d), rec, band)[2]
 
-    max_delay, open_ended = None, False
+    max_delay: float | None = None
+    open_ended = False
     if exact_ok(tr.delay):
         hi = 3.0 * tr.delay + 5e-3
         open_ended = exact_ok(hi)
@@ -234,10 +259,13 @@ def safe_ranges(drive: Drive, rec: ContinuousFilter, dynamics: str, designed: bo
         4.0,
     )
     nominal = plant_model(mech, tr)
-    lag = None
+    lag: float | None = None
     if ok_plant(nominal):
         top = 30.0 * w0
-        lag_ok = lambda a: ok_plant(with_sensor_lag(nominal, a))  # noqa: E731
+
+        def lag_ok(a: float) -> bool:
+            return ok_plant(with_sensor_lag(nominal, a))
+
         lag = None if not lag_ok(top) else (w0 if lag_ok(w0) else bisect_edge(lag_ok, top, w0))
     return SafeRange(
         dynamics=dynamics,
@@ -268,7 +296,7 @@ def chapter7_margins(drive: Drive, rec: ContinuousFilter, points: int = 7) -> Ch
         return LagPoint(float(a), float(a / w0), db, at, z, exact)
 
     lags = tuple(lag_point(float(a)) for a in w0 * np.geomspace(1.0, 30.0, points))
-    gains = []
+    gains: list[GainPoint] = []
     for f in np.geomspace(0.25, 2.0, points):
         scaled = dataclasses.replace(rec, gain=rec.gain * float(f))
         z, _, exact = rec_loop_verdict(plant, scaled, band)

@@ -22,11 +22,12 @@ from __future__ import annotations
 import cmath
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from recgen.design.delay_budget import plant_regulator
-from recgen.drive import Drive, TorqueRegulator
+from recgen.drive import Drive, NotchSpec, TorqueRegulator
 from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
 
@@ -77,7 +78,7 @@ class NotchDesign:
     phase_at_resonance_deg: float  # exact arg C(j w0)
     warnings: tuple[str, ...] = field(default_factory=tuple)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-able dict (complex -> [re, im]) with the issue's ``notch.*`` keys."""
         f = self.filter
         return {
@@ -105,7 +106,7 @@ class NotchDesign:
         }
 
 
-def _positive(name: str, value, hint: str) -> float:
+def _positive(name: str, value: object, hint: str) -> float:
     if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0.0:
         raise InputError(f"notch.{name} must be a positive number, got {value!r}: {hint}")
     return float(value)
@@ -128,7 +129,7 @@ class _Shape:
     warnings: tuple[str, ...] = ()
 
 
-def _notch_numbers(spec, t: float, nyquist: float) -> tuple[float, float, float]:
+def _notch_numbers(spec: NotchSpec, t: float, nyquist: float) -> tuple[float, float, float]:
     """``w, zn, z0`` of the notch, refused if the biquad would be a peak or beyond Nyquist."""
     w = _positive("frequency", spec.frequency, "the (under-estimated) resonance in rad/s")
     zn, z0 = spec.numerator_damping, spec.denominator_damping
@@ -150,12 +151,12 @@ def _notch_numbers(spec, t: float, nyquist: float) -> tuple[float, float, float]
     return w, zn, z0
 
 
-def _notch(spec, w0: float, phi0: float, t: float, nyquist: float) -> _Shape:
+def _notch(spec: NotchSpec, w0: float, phi0: float, t: float, nyquist: float) -> _Shape:
     """The biquad notch (thesis 4.3, "the phase game"): its phase at w0 moves phi_d (eq. 4.21)."""
     w, zn, z0 = _notch_numbers(spec, t, nyquist)
     beta = math.degrees(math.atan2(w0 - w * math.sqrt(1.0 - zn * zn), zn * w))
     alpha = math.degrees(math.atan2(w0 - w * math.sqrt(1.0 - z0 * z0), z0 * w))
-    warnings = ()
+    warnings: tuple[str, ...] = ()
     if w > w0:
         warnings = (
             f"notch frequency {w:.0f} rad/s is above the resonance {w0:.0f} rad/s: "
@@ -175,7 +176,7 @@ def _notch(spec, w0: float, phi0: float, t: float, nyquist: float) -> _Shape:
     )
 
 
-def _lag(spec, w0: float, phi0: float, t: float, nyquist: float) -> _Shape:
+def _lag(spec: NotchSpec, w0: float, phi0: float, t: float, nyquist: float) -> _Shape:
     """The first-order lag (thesis 4.2, "the gain game"): attenuation at w0, paid in phi_d."""
     wl = _positive("lag_frequency", spec.lag_frequency, "the lag corner in rad/s")
     if wl >= nyquist:

@@ -24,12 +24,14 @@ import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import Margins
-from recgen.design.loop_plant import Plant, plant_model, stage_matrices, stage_poles
+from recgen.design.loop_plant import Plant, Realisation, plant_model, stage_matrices, stage_poles
 from recgen.design.loop_vetting import vet_loop
 from recgen.drive import Drive
 from recgen.filters import ContinuousFilter
@@ -56,7 +58,7 @@ class SweepPoint:
     speed_loops_stable: bool
     speed_loops_stable_exact_delay: bool
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain numbers for design.json."""
         out = dataclasses.asdict(self)
         out["rec_loop_margins"] = self.rec_loop_margins.to_dict()
@@ -77,7 +79,7 @@ class Sweep:
     rec_loop_range: tuple[float, float | None] | None
     speed_loops_range: tuple[float, float | None] | None
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain numbers for design.json."""
         return {
             "parameter": self.parameter,
@@ -106,7 +108,7 @@ class Robustness:
                 return s
         raise KeyError(parameter)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain numbers for design.json."""
         return {"damping_floor": self.damping_floor, "sweeps": [s.to_dict() for s in self.sweeps]}
 
@@ -130,7 +132,9 @@ def with_sensor_lag(plant: Plant, bandwidth: float) -> Plant:
     )
 
 
-def least_resonant_damping(poles: np.ndarray, band: tuple[float, float]) -> float | None:
+def least_resonant_damping(
+    poles: NDArray[np.inexact[Any]], band: tuple[float, float]
+) -> float | None:
     """Least damping of the complex poles (upper half) whose |p| lies in ``band``."""
     mags = np.abs(poles)
     sel = (poles.imag > 1e-9 * np.maximum(mags, 1.0)) & (mags >= band[0]) & (mags <= band[1])
@@ -225,7 +229,7 @@ class _FixedRec:
     drive: Drive
     rec: ContinuousFilter
     derate: float
-    rec_ss: tuple  # the REC's realisation, made once for every bisection step
+    rec_ss: Realisation  # the REC's realisation, made once for every bisection step
     gains: SpeedGains
     band: tuple[float, float]
 
@@ -258,6 +262,8 @@ class _FixedRec:
             responses=False,
         )
         rec_stage = res.stages[0]
+        # margin_stages=("rec",): the REC stage has them
+        assert rec_stage.margins is not None
         return SweepPoint(
             value=value,
             ratio=_ratio(value, nominal),
@@ -290,7 +296,9 @@ class _FixedRec:
         return bisect_edge(ok, inside, outside, log=log, steps=12)
 
 
-def bisect_edge(ok, inside: float, outside: float, log: bool = True, steps: int = 14) -> float:
+def bisect_edge(
+    ok: Callable[[float], bool], inside: float, outside: float, log: bool = True, steps: int = 14
+) -> float:
     """The last point found with ``ok`` between ``inside`` (ok) and ``outside`` (not ok).
 
     ``steps`` halvings of the bracket, on a log scale unless ``log`` is False; the
@@ -311,7 +319,7 @@ def _sweep(
     parameter: str,
     unit: str,
     nominal: float | None,
-    values: np.ndarray,
+    values: NDArray[np.float64],
     make: _Make,
     log: bool,
 ) -> Sweep:
@@ -321,7 +329,7 @@ def _sweep(
     floor = fixed.floor
     ok_rec = [p.rec_loop_stable and _above(p.rec_loop_damping, floor) for p in pts]
     ok_out = [p.speed_loops_stable and _above(p.speed_loops_damping, floor) for p in pts]
-    ranges = []
+    ranges: list[tuple[float, float | None] | None] = []
     for stage, ok in (("rec", ok_rec), ("outer", ok_out)):
         edge = functools.partial(fixed.edge, make, log, stage)
         if nominal is None:
@@ -340,7 +348,10 @@ def _sweep(
 
 
 def _range_around(
-    ok: list[bool], values: np.ndarray, nominal: float, edge: Callable[[float, float], float]
+    ok: list[bool],
+    values: NDArray[np.float64],
+    nominal: float,
+    edge: Callable[[float, float], float],
 ) -> tuple[float, float] | None:
     """The acceptable run of grid points around nominal, its inner ends refined by ``edge``."""
     i0 = int(np.argmin(np.abs(values - nominal)))
@@ -358,7 +369,7 @@ def _range_around(
 
 
 def _range_from_first(
-    ok: list[bool], values: np.ndarray, edge: Callable[[float, float], float]
+    ok: list[bool], values: NDArray[np.float64], edge: Callable[[float, float], float]
 ) -> tuple[float, None] | None:
     """No nominal inside the grid (the sensor lag): [lowest acceptable bandwidth, no lag)."""
     if not ok[0]:
