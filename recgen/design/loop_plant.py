@@ -34,7 +34,6 @@ __all__ = [
     "stage_matrices",
     "pade_closed",
     "stage_poles",
-    "jw",
 ]
 
 
@@ -242,11 +241,6 @@ def stage_poles(cut: DelayCut, plant: Plant, stage: str) -> tuple[NDArray[np.ine
     if abs(ev[i]) < 1e-6 * max(float(np.max(np.abs(ev))), 1.0):
         return np.delete(ev, i), 1
     return ev, 0
-
-
-def jw(w: NDArray[np.float64]) -> NDArray[np.complex128]:
-    """``s = jw`` on a grid of w (rad/s) as complex128 (numpy's stubs lose it in ``1j * w``)."""
-    return w * np.complex128(1j)
 
 
 @functools.lru_cache(maxsize=64)

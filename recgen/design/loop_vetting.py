@@ -34,11 +34,11 @@ from recgen.design.loop_plant import (
     Realisation,
     _pade_response,
     _sort_poles,
-    jw,
     plant_model,
     stage_matrices,
     stage_poles,
 )
+from recgen.design.ltr import jw
 from recgen.drive import Drive, SpeedRegulator
 from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import SpeedGains, speed_gains

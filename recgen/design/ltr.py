@@ -22,6 +22,7 @@ __all__ = [
     "LoopMargins",
     "RecoveryIndices",
     "ss_response",
+    "jw",
     "grid_margins",
     "recovery_error",
     "recovery_indices",
@@ -45,6 +46,11 @@ def ss_response(
     x = np.linalg.solve(m, np.broadcast_to(b_, (len(w_), n, 1)))
     out: NDArray[np.complex128] = (c_[None, :, :] @ x)[:, 0, 0] + d_
     return out
+
+
+def jw(w: NDArray[np.float64]) -> NDArray[np.complex128]:
+    """``s = jw`` on a grid of w (rad/s) as complex128 (numpy's stubs lose it in ``1j * w``)."""
+    return w * np.complex128(1j)
 
 
 @dataclass(frozen=True)

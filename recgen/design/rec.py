@@ -30,25 +30,29 @@ negative feedback through ``-H``, which is what the LQG loop is). The lab's
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
+from typing import Any, TypedDict
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.signal as sig
+from numpy.typing import NDArray
 from scipy.optimize import brentq, minimize_scalar
 
 from recgen.advice import Fix
 from recgen.design.delay_budget import delay_budget, design_regulator
 from recgen.design.ltr import (
     RecoveryIndices,
+    jw,
     recovery_error,
     recovery_indices,
     ss_response,
 )
-from recgen.drive import Drive
+from recgen.drive import Drive, RecSpec
 from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
-from recgen.models import rec_design_plant
+from recgen.models import RecDesignPlant, rec_design_plant
 
 __all__ = [
     "RecDesign",
@@ -82,32 +86,41 @@ _LQR_STOP = 1e12  # q_r beyond which the search gives up
 _LQR_FLOOR = 1e-16  # smallest q_r tried for a target just above the plant's damping
 _LQR_STEP = 10.0**0.2  # continuation ratio (refined when pole matching is ambiguous)
 
+#: the closed-loop poles in the upper half plane at an LQR weight (a locus to track)
+UpperPoles = Callable[[float], NDArray[np.inexact[Any]]]
+#: continues a tracked pole: (pole at w_from, w_from or None, w_to) -> pole at w_to
+_Track = Callable[[complex, float | None, float], complex]
+
 
 def _damping(p: complex) -> float:
     return float(-p.real / abs(p)) if abs(p) > 0 else 1.0
 
 
-def _sym(m: np.ndarray) -> np.ndarray:
+def _sym(m: NDArray[np.float64]) -> NDArray[np.float64]:
     return 0.5 * (m + m.T)
 
 
-def lqr_gain(a: np.ndarray, b: np.ndarray, weight: float, state: int) -> np.ndarray:
+def lqr_gain(
+    a: NDArray[np.float64], b: NDArray[np.float64], weight: float, state: int
+) -> NDArray[np.float64]:
     """LQR gain Km (1 x n) for ``Q = weight e_state e_state'``, ``R = 1``."""
     n = a.shape[0]
     q = np.zeros((n, n))
     q[state, state] = weight
-    p = sla.solve_continuous_are(a, b, q, np.eye(1))
+    p: NDArray[np.float64] = sla.solve_continuous_are(a, b, q, np.eye(1))
     return b.T @ _sym(p)
 
 
-def lqe_gain(a: np.ndarray, b: np.ndarray, c: np.ndarray, q: float) -> np.ndarray:
+def lqe_gain(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], q: float
+) -> NDArray[np.float64]:
     """Kalman gain Kf (n x 1) for process noise through B (``Qn = q^2``), ``Rn = 1``.
 
     Solves the filter Riccati equation directly (python-control's ``lqe`` can
     falsely reject ``q^2 B B'`` as asymmetric for large q).
     """
     qn = _sym(q * q * (b @ b.T))
-    p = sla.solve_continuous_are(a.T, c.T, qn, np.eye(1))
+    p: NDArray[np.float64] = sla.solve_continuous_are(a.T, c.T, qn, np.eye(1))
     return _sym(p) @ c.T
 
 
@@ -116,20 +129,26 @@ class LqrResult:
     """Outcome of the LQR weight search."""
 
     weight: float
-    gain: np.ndarray
+    gain: NDArray[np.float64]
     resonant_pole: complex
     damping: float
 
 
-def resonant_locus(a, b, state: int, start_pole: complex, weights) -> list[complex]:
+def resonant_locus(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    state: int,
+    start_pole: complex,
+    weights: Iterable[float],
+) -> list[complex]:
     """Follow the resonant closed-loop pole along increasing LQR weights by nearest match.
 
     Raises DesignError when two candidate poles are too close to tell apart
     even after refining the step.
     """
-    out = []
+    out: list[complex] = []
     cur = start_pole
-    prev_w = None
+    prev_w: float | None = None
     for w in weights:
         cur = track_pole(lambda q: _upper_eigs(a, b, state, q), cur, prev_w, w)
         out.append(cur)
@@ -137,13 +156,21 @@ def resonant_locus(a, b, state: int, start_pole: complex, weights) -> list[compl
     return out
 
 
-def _upper_eigs(a, b, state, weight) -> np.ndarray:
+def _upper_eigs(
+    a: NDArray[np.float64], b: NDArray[np.float64], state: int, weight: float
+) -> NDArray[np.inexact[Any]]:
     ev = np.linalg.eigvals(a - b @ lqr_gain(a, b, weight, state))
-    return ev[ev.imag >= 0.0]
+    upper: NDArray[np.inexact[Any]] = ev[ev.imag >= 0.0]
+    return upper
 
 
 def track_pole(
-    upper, cur: complex, w_from: float | None, w_to: float, locus: str = "LQR", depth: int = 0
+    upper: UpperPoles,
+    cur: complex,
+    w_from: float | None,
+    w_to: float,
+    locus: str = "LQR",
+    depth: int = 0,
 ) -> complex:
     """Pole at ``w_to`` continuing ``cur`` (the pole at ``w_from``), refining if ambiguous.
 
@@ -167,7 +194,7 @@ def track_pole(
     return track_pole(upper, half, mid, w_to, locus, depth + 1)
 
 
-def _open_loop_resonant_pole(drive: Drive, a: np.ndarray) -> complex:
+def _open_loop_resonant_pole(drive: Drive, a: NDArray[np.float64]) -> complex:
     """The plant eigenvalue of the two-inertia mode (not the Pade pair)."""
     m = drive.mechanics
     inv = 1.0 / m.motor_inertia + 1.0 / m.load_inertia
@@ -199,7 +226,7 @@ def _require_above_own_damping(target: float, pole0: complex) -> None:
         )
 
 
-def _start_weight(track, pole0: complex, target: float, too_close: DesignError) -> float:
+def _start_weight(track: _Track, pole0: complex, target: float, too_close: DesignError) -> float:
     """The first q_r of the search: one whose damping is still below the target.
 
     A target barely above the plant's damping is met at a tiny weight: start lower.
@@ -215,7 +242,9 @@ def _start_weight(track, pole0: complex, target: float, too_close: DesignError) 
     return w
 
 
-def _out_of_reach(track, target: float, history: list[tuple[float, complex]], locus: str):
+def _out_of_reach(
+    track: _Track, target: float, history: list[tuple[float, complex]], locus: str
+) -> DesignError:
     """The DesignError of an unreachable target, naming the best damping on the locus."""
     # Unreachable: refine the best damping seen on the locus.
     k = int(np.argmax([_damping(p) for _, p in history]))
@@ -247,7 +276,7 @@ def _out_of_reach(track, target: float, history: list[tuple[float, complex]], lo
 
 
 def weight_for_damping(
-    upper, pole0: complex, target: float, locus: str = "LQR"
+    upper: UpperPoles, pole0: complex, target: float, locus: str = "LQR"
 ) -> tuple[float, complex]:
     """q_r whose tracked resonant pair has damping ``target``, and that pole.
 
@@ -267,7 +296,8 @@ def weight_for_damping(
         f"rec.target_damping {target} is too close to the plant's own damping "
         f"{own:.4g} for the {locus} weight search: raise rec.target_damping (e.g. 0.25)"
     )
-    w_prev, p_prev = None, pole0
+    w_prev: float | None = None
+    p_prev = pole0
     w = _start_weight(track, pole0, target, too_close)
     history: list[tuple[float, complex]] = []
     w0 = abs(pole0)
@@ -287,10 +317,10 @@ def weight_for_damping(
         if _damping(p) >= target and w_prev is not None:
             lo, plo = w_prev, p_prev
 
-            def f(x: float, lo=lo, plo=plo) -> float:
+            def f(x: float, lo: float = lo, plo: complex = plo) -> float:
                 return _damping(track(plo, lo, x)) - target
 
-            weight = brentq(f, lo, w, xtol=1e-12 * w, rtol=1e-12)
+            weight = float(brentq(f, lo, w, xtol=1e-12 * w, rtol=1e-12))
             return weight, track(plo, lo, weight)
         if abs(p.imag) < 1e-9 * w0 or abs(p) > 1e3 * w0:
             break  # the pair has split onto the real axis, or left for infinity
@@ -305,27 +335,45 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
     :func:`weight_for_damping` on the continuous design plant's LQR locus.
     """
     plant = rec_design_plant(drive, reg=design_regulator(drive))
-    a, b = plant.system.A, plant.system.B
+    a: NDArray[np.float64] = plant.system.A
+    b: NDArray[np.float64] = plant.system.B
     state = plant.velocity_state
     pole0 = _open_loop_resonant_pole(drive, a)
     weight, pole = weight_for_damping(lambda w: _upper_eigs(a, b, state, w), pole0, target)
     return LqrResult(weight, lqr_gain(a, b, weight, state), pole, _damping(pole))
 
 
-def _grid(w0: float, sample_time: float) -> np.ndarray:
+def _grid(w0: float, sample_time: float) -> NDArray[np.float64]:
     """Frequency grid for loop comparisons: w0/100 .. max(100 w0, Nyquist), log spaced."""
     hi = max(100.0 * w0, math.pi / sample_time)
     return np.logspace(math.log10(w0 / 100.0), math.log10(hi), 1500)
 
 
-def _design_error(a, b, c, km, kf, g, ideal, w) -> float:
+def _design_error(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    km: NDArray[np.float64],
+    kf: NDArray[np.float64],
+    g: NDArray[np.complex128],
+    ideal: NDArray[np.complex128],
+    w: NDArray[np.float64],
+) -> float:
     """Recovery error of the LTR design itself: compensator dynamics, k = 1, no DC block."""
     ao = a - kf @ c - b @ km
     rec = ss_response(ao, kf, km, 0.0, w) * g
     return float(np.max(recovery_error(ideal, rec)))
 
 
-def auto_ltr_q(a, b, c, km, w: np.ndarray, nyquist: float, dynamics: str):
+def auto_ltr_q(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    km: NDArray[np.float64],
+    w: NDArray[np.float64],
+    nyquist: float,
+    dynamics: str,
+) -> tuple[float, float, float, str]:
     """LTR gain chosen by the recovery criterion; returns ``(q, error, best, note)``.
 
     Criterion: with the recovery error ``e(q) = max_w |L_ideal - L_rec| /
@@ -338,7 +386,7 @@ def auto_ltr_q(a, b, c, km, w: np.ndarray, nyquist: float, dynamics: str):
     """
     g = ss_response(a, b, c, 0.0, w)
     ideal = ss_response(a, b, km, 0.0, w)
-    rows = []  # (q, error, fastest filter pole)
+    rows: list[tuple[float, float, float]] = []  # (q, error, fastest filter pole)
     for q in LTR_LADDER:
         try:
             kf = lqe_gain(a, b, c, q)
@@ -388,7 +436,9 @@ def noise_gain(f: ContinuousFilter) -> float:
     return float(math.sqrt(float((dd @ dd.T + cd @ p @ cd.T)[0, 0])))
 
 
-def _zpk_from_ss(a, b, c):
+def _zpk_from_ss(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]
+) -> tuple[NDArray[np.inexact[Any]], NDArray[np.inexact[Any]], float]:
     """Poles, zeros and zpk gain of a strictly proper SISO ``(A, B, C, 0)``.
 
     Zeros by Slycot's AB08ND (via python-control), the gain from the first
@@ -406,14 +456,14 @@ def _zpk_from_ss(a, b, c):
     a, b, c = m[:n, :n], m[:n, n:], m[n:, :n]
     sys = control.ss(a, b, c, [[0.0]])
     poles = np.linalg.eigvals(a)
-    zeros = sys.zeros()
-    zeros = zeros[np.isfinite(zeros)]
+    all_zeros: NDArray[np.inexact[Any]] = sys.zeros()
+    zeros = all_zeros[np.isfinite(all_zeros)]
     r = len(poles) - len(zeros)
     markov = c @ np.linalg.matrix_power(a, r - 1) @ b
     return poles, zeros, float(markov[0, 0])
 
 
-def _cplx(values) -> tuple[complex, ...]:
+def _cplx(values: Iterable[complex]) -> tuple[complex, ...]:
     """Sorted, conjugate-clean tuple of roots (real part, then imaginary part)."""
     out = []
     for v in values:
@@ -422,6 +472,21 @@ def _cplx(values) -> tuple[complex, ...]:
             v = complex(v.real, 0.0)
         out.append(v)
     return tuple(sorted(out, key=lambda z: (round(z.real, 9), z.imag)))
+
+
+class DiscreteModel(TypedDict):
+    """``RecDesign.discrete_model``: a discrete design's sample time, delay split and z zpk."""
+
+    sample_time_s: float
+    delay_s: float
+    delay_source: str
+    plant_delay_s: float
+    whole_samples: int
+    fraction_s: float
+    poles_z: list[complex]
+    zeros_z: list[complex]
+    gain_z: float
+    continuous_view: str
 
 
 @dataclass(frozen=True)
@@ -468,7 +533,7 @@ class RecDesign:
     warnings: tuple[str, ...] = field(default_factory=tuple)
     design: str = "continuous"  # [rec] design: "continuous" or "discrete" (rec_discrete.py)
     #: the discrete design's model and z-plane roots (None for a continuous design)
-    discrete_model: dict | None = None
+    discrete_model: DiscreteModel | None = None
 
     @property
     def poles(self) -> tuple[complex, ...]:
@@ -485,10 +550,10 @@ class RecDesign:
         """Filter zpk gain."""
         return self.filter.gain
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-able dict (complex -> [re, im]), with the issue's ``rec.*`` keys."""
 
-        def conv(v):
+        def conv(v: object) -> object:
             if isinstance(v, complex):
                 return [v.real, v.imag]
             if isinstance(v, (list, tuple)):
@@ -509,10 +574,10 @@ class RecDesign:
         d["input_full_scale"] = self.filter.input_full_scale
         d["output_full_scale"] = self.filter.output_full_scale
         d["output_clamp"] = self.filter.output_clamp
-        return conv(d)
+        return {k: conv(v) for k, v in d.items()}
 
 
-def _check_spec(drive: Drive):
+def _check_spec(drive: Drive) -> float | None:
     """Validate the [rec] section; returns ``(ltr_q or None, derate factor or 'auto')``."""
     r = drive.rec
     if not (isinstance(r.target_damping, (int, float)) and 0.0 < r.target_damping < 1.0):
@@ -561,7 +626,7 @@ class _Ltr:
     """The LQE / LTR outcome: the estimator gain and how its q was chosen."""
 
     q: float
-    gain: np.ndarray  # Kf (n x 1)
+    gain: NDArray[np.float64]  # Kf (n x 1)
     error: float  # recovery error of the design (compensator dynamics, k = 1)
     best: float | None  # best error on the auto ladder (None if q given)
     criterion: str
@@ -579,7 +644,17 @@ _NOISE_GAIN_DEFINITION = (
 )
 
 
-def _ltr(a, b, c, km, w, g, ideal, spec, q_given: float | None) -> _Ltr:
+def _ltr(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    km: NDArray[np.float64],
+    w: NDArray[np.float64],
+    g: NDArray[np.complex128],
+    ideal: NDArray[np.complex128],
+    spec: RecSpec,
+    q_given: float | None,
+) -> _Ltr:
     """Estimator gain Kf by LQE with LTR (thesis 6.3-6.4), so the REC loop recovers the LQR one."""
     if q_given is None:
         nyquist = math.pi / spec.sample_time
@@ -597,12 +672,22 @@ def _ltr(a, b, c, km, w, g, ideal, spec, q_given: float | None) -> _Ltr:
     return _Ltr(q, kf, err, None, "given (rec.ltr_q)", "")
 
 
-def _filter_dynamics(a, b, c, km, kf, dynamics: str) -> np.ndarray:
+def _filter_dynamics(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    km: NDArray[np.float64],
+    kf: NDArray[np.float64],
+    dynamics: str,
+) -> NDArray[np.float64]:
     """Filter matrix Ao: ``A - Kf C - B Km`` (compensator) or ``A - Kf C`` (estimator, 6.5)."""
-    return a - kf @ c - (b @ km if dynamics == "compensator" else 0.0)
+    ao: NDArray[np.float64] = a - kf @ c - (b @ km if dynamics == "compensator" else 0.0)
+    return ao
 
 
-def _kept_states(plant, ao: np.ndarray, kf: np.ndarray, dynamics: str) -> list[int]:
+def _kept_states(
+    plant: RecDesignPlant, ao: NDArray[np.float64], kf: NDArray[np.float64], dynamics: str
+) -> list[int]:
     """States of the delivered filter: Pade states tau_s cannot drive drop out exactly.
 
     With estimator dynamics and high LTR gain the Pade states get no
@@ -623,7 +708,9 @@ def _kept_states(plant, ao: np.ndarray, kf: np.ndarray, dynamics: str) -> list[i
     return keep
 
 
-def _reduction_error(filt: ContinuousFilter, full_resp: np.ndarray, w: np.ndarray) -> float:
+def _reduction_error(
+    filt: ContinuousFilter, full_resp: NDArray[np.complex128], w: NDArray[np.float64]
+) -> float:
     """Relative error of the reduced filter against the full one; a large one means a bug."""
     floor = 1e-12 * float(np.max(np.abs(full_resp)))
     diff = np.abs(filt.frequency_response(w) - full_resp)
@@ -643,7 +730,7 @@ def _faster_sampling(fastest: float) -> Fix:
     return Fix("rec.sample_time", "lower", f"{ms:g} ms", "the REC's fastest pole under Nyquist")
 
 
-def _check_below_nyquist(poles: np.ndarray, nyquist: float) -> None:
+def _check_below_nyquist(poles: NDArray[np.inexact[Any]], nyquist: float) -> None:
     """Refuse a filter pole the sampled implementation at rec.sample_time cannot represent."""
     fastest = float(np.max(np.abs(poles)))
     if fastest >= nyquist:
@@ -655,7 +742,15 @@ def _check_below_nyquist(poles: np.ndarray, nyquist: float) -> None:
         )
 
 
-def _assemble_filter(plant, ao, kf, km, w, spec, w0: float) -> tuple[ContinuousFilter, float]:
+def _assemble_filter(
+    plant: RecDesignPlant,
+    ao: NDArray[np.float64],
+    kf: NDArray[np.float64],
+    km: NDArray[np.float64],
+    w: NDArray[np.float64],
+    spec: RecSpec,
+    w0: float,
+) -> tuple[ContinuousFilter, float]:
     """The delivered ``H = -k Km (sI - Ao)^-1 Kf [s/(s + w_hp)]`` as zpk, reduced and checked.
 
     Returns the filter and its reduction error against the full-order one.
@@ -669,7 +764,7 @@ def _assemble_filter(plant, ao, kf, km, w, spec, w0: float) -> tuple[ContinuousF
     if spec.dc_block is not None:
         zeros = np.append(zeros, 0.0)
         poles = np.append(poles, -spec.dc_block)
-        full_resp = full_resp * (1j * w) / (1j * w + spec.dc_block)
+        full_resp = full_resp * jw(w) / (jw(w) + spec.dc_block)
     filt = ContinuousFilter(
         role="rec",
         zeros=_cplx(zeros),
@@ -686,14 +781,26 @@ def _assemble_filter(plant, ao, kf, km, w, spec, w0: float) -> tuple[ContinuousF
     return filt, red_err
 
 
-def _dc_gains(filt: ContinuousFilter, ao, km, kf) -> tuple[float, float, float]:
+def _dc_gains(
+    filt: ContinuousFilter,
+    ao: NDArray[np.float64],
+    km: NDArray[np.float64],
+    kf: NDArray[np.float64],
+) -> tuple[float, float, float]:
     """DC gains of H and of the thesis' ``y = Km x_hat``, and the offset a 1 pu load causes."""
     dc = filt.dc_gain
     feedback_dc = float((km @ np.linalg.solve(-ao, kf))[0, 0])
     return dc, feedback_dc, abs(dc) * 1.0
 
 
-def _derating(a, b, c, km, kf, setting) -> tuple[float, float, float]:
+def _derating(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    km: NDArray[np.float64],
+    kf: NDArray[np.float64],
+    setting: str | float | None,
+) -> tuple[float, float, float]:
     """``1 - R2(0)`` (thesis 6.19), in dB, and the inner speed gain derating it implies.
 
     ``R2(s) = Km (sI - A + Kf C + B Km)^-1 B``. The SISO filter has no
@@ -709,17 +816,23 @@ def _derating(a, b, c, km, kf, setting) -> tuple[float, float, float]:
     return one_minus_r2, derating_db, derate
 
 
-def _rec_loop(a, b, c, filt: ContinuousFilter, resonant_pole: complex) -> tuple[np.ndarray, float]:
+def _rec_loop(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    c: NDArray[np.float64],
+    filt: ContinuousFilter,
+    resonant_pole: complex,
+) -> tuple[NDArray[np.inexact[Any]], float]:
     """Poles of the REC loop closed on the Pade plant, and the damping the resonance gets."""
     af, bf, cf, df = filt.state_space()
-    df = float(df[0, 0])
-    a_cl = np.block([[a + df * (b @ c), b @ cf], [bf @ c, af]])
+    d = float(df[0, 0])
+    a_cl = np.block([[a + d * (b @ c), b @ cf], [bf @ c, af]])
     cl = np.linalg.eigvals(a_cl)
     return cl, _damping(complex(cl[np.argmin(np.abs(cl - resonant_pole))]))
 
 
 def _warnings(
-    spec, ltr: _Ltr, offset: float, indices: RecoveryIndices, w0: float
+    spec: RecSpec, ltr: _Ltr, offset: float, indices: RecoveryIndices, w0: float
 ) -> tuple[str, ...]:
     """What the user should know about a design that is nonetheless delivered."""
     out = [ltr.note] if ltr.note else []
@@ -769,7 +882,9 @@ def design_rec(drive: Drive) -> RecDesign:
     q_given = _check_spec(drive)
     # 6.1 the two-inertia REC model; 6.2 the LQR weight by root finding
     plant = rec_design_plant(drive, reg=design_regulator(drive))
-    a, b, c = plant.system.A, plant.system.B, plant.system.C
+    a: NDArray[np.float64] = plant.system.A
+    b: NDArray[np.float64] = plant.system.B
+    c: NDArray[np.float64] = plant.system.C
     lqr = lqr_weight_for_damping(drive, spec.target_damping)
     km = lqr.gain
     w = _grid(w0, spec.sample_time)

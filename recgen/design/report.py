@@ -8,10 +8,20 @@ are printed beside ours, with where they come from.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from recgen.design.delay_budget import DelayBudget, delay_budget
 from recgen.design.loop_vetting import LoopResult
 from recgen.whatruns_tables import format_what_runs
+
+if TYPE_CHECKING:
+    from recgen.design import Design
+    from recgen.design.notch import NotchDesign
+    from recgen.design.rec import RecDesign
+    from recgen.design.robustness import Sweep
+    from recgen.design.sensors import SensorResolution
+    from recgen.drive import Drive
 
 __all__ = ["format_design", "format_delay_budget", "thesis_notes", "sensor_lines"]
 
@@ -22,7 +32,7 @@ def _c(z: complex) -> str:
     return f"{z.real:.2f} {'+' if z.imag >= 0 else '-'} {abs(z.imag):.2f}j"
 
 
-def _pole_table(title: str, poles) -> list[str]:
+def _pole_table(title: str, poles: Sequence[complex]) -> list[str]:
     lines = [f"  {title}:"]
     for p in poles:
         mag = abs(p)
@@ -33,7 +43,7 @@ def _pole_table(title: str, poles) -> list[str]:
     return lines
 
 
-def _num(x, fmt: str = ".2f", none: str = "-") -> str:
+def _num(x: float | None, fmt: str = ".2f", none: str = "-") -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return none
     return format(x, fmt)
@@ -47,6 +57,7 @@ def _loop_rows(loops: tuple[LoopResult, ...]) -> list[str]:
     rows = [head, "  " + "-" * (len(head) - 2)]
     for r in loops:
         tp, sp = r.torque_response_peak_exact_delay, r.speed_response_peak_exact_delay
+        assert tp is not None and sp is not None  # the design's loops are vetted with responses
         rates = f"{r.inner_rad_s:g}/{r.outer_rad_s:g}"
         pade = "yes" if r.stable else "NO"
         exact = "yes" if r.stable_exact_delay else "NO"
@@ -60,7 +71,7 @@ def _loop_rows(loops: tuple[LoopResult, ...]) -> list[str]:
 
 
 def _margin_rows(r: LoopResult) -> list[str]:
-    rows = []
+    rows: list[str] = []
     for s in r.stages:
         m = s.margins
         if m is None:
@@ -89,7 +100,7 @@ def _bandwidth_line(r: LoopResult) -> str:
     )
 
 
-def sensor_lines(sensors) -> list[str]:
+def sensor_lines(sensors: Sequence[SensorResolution]) -> list[str]:
     """Each sensor's count at the regulator output (recgen.design.sensors), and its verdict."""
     if not sensors:
         return []
@@ -121,7 +132,7 @@ def _close(a: float, b: float, rel: float = 0.03) -> bool:
     return abs(a - b) <= rel * abs(b)
 
 
-def thesis_notes(design) -> list[str]:
+def thesis_notes(design: Design) -> list[str]:
     """The thesis' numbers for the same case, beside ours (lab and mill stand only)."""
     d = design.drive
     w0 = d.mechanics.resonance
@@ -141,6 +152,7 @@ def thesis_notes(design) -> list[str]:
                 0.2,
             ):
                 tp = r.torque_response_peak_exact_delay
+                assert tp is not None  # the design's loops are vetted with responses
                 notes.append(
                     f"mill notch 110/0.1/0.2 on 20/10: resonant pairs {pairs} here; thesis 16.1: "
                     "'about 10 % and 15 %' (its model was fuller); shaft-torque gain "
@@ -158,6 +170,7 @@ def thesis_notes(design) -> list[str]:
                 )
         if _close(w0, 114.0) and r.compensation == "none" and rates == (20.0, 10.0):
             m = r.stages[0].margins
+            assert m is not None  # the design's loops have every stage's margins
             notes.append(
                 f"mill uncompensated 20/10: {r.verdict}; inner-loop phase crossover "
                 f"{_num(m.phase_crossover_rad_s, '.0f')} rad/s here, thesis 11.3: the locus "
@@ -180,7 +193,7 @@ def thesis_notes(design) -> list[str]:
     return notes
 
 
-def fix_lines(failure) -> list[str]:
+def fix_lines(failure: str) -> list[str]:
     """The tried fixes of a failure (recgen.advise), one line each, for a console summary."""
     fixes = getattr(failure, "fixes", ())
     figure = getattr(failure, "figure", None)
@@ -217,7 +230,7 @@ def format_delay_budget(budget: DelayBudget) -> list[str]:
     return out
 
 
-def _drive_lines(d) -> list[str]:
+def _drive_lines(d: Drive) -> list[str]:
     """The drive as the design saw it: mechanics, torque path and speed regulator."""
     m = d.mechanics
     tr = d.torque_regulator
@@ -233,7 +246,7 @@ def _drive_lines(d) -> list[str]:
     ]
 
 
-def _rec_lines(rec) -> list[str]:
+def _rec_lines(rec: RecDesign) -> list[str]:
     """The REC's figures, how it was designed, and its pole and zero tables."""
     out = [
         f"REC: {rec.dynamics} dynamics, order {rec.order} (full {rec.full_order}), "
@@ -249,8 +262,8 @@ def _rec_lines(rec) -> list[str]:
         f"  recovery: max error {rec.recovery.max_error:.3g} at "
         f"{rec.recovery.max_error_frequency_rad_s:.1f} rad/s",
     ]
-    if rec.design == "discrete":
-        dm = rec.discrete_model
+    dm = rec.discrete_model
+    if rec.design == "discrete" and dm is not None:
         out += [
             f"  designed in discrete time at {1e3 * dm['sample_time_s']:g} ms on the exact ZOH "
             f"plant, delay {1e3 * dm['delay_s']:g} ms ({dm['delay_source']}) = "
@@ -267,7 +280,7 @@ def _rec_lines(rec) -> list[str]:
     return out
 
 
-def _notch_line(nd) -> str:
+def _notch_line(nd: NotchDesign) -> str:
     """The notch (or the lag filter that replaces it) in one line."""
     if nd.kind == "notch":
         return (
@@ -282,7 +295,7 @@ def _notch_line(nd) -> str:
     )
 
 
-def _loop_lines(design) -> list[str]:
+def _loop_lines(design: Design) -> list[str]:
     """The vetted loops: table, then each loop's verdict, resonant pairs and margins."""
     out = [
         "",
@@ -307,10 +320,10 @@ def _loop_lines(design) -> list[str]:
     return out
 
 
-def _sweep_lines(sw) -> list[str]:
+def _sweep_lines(sw: Sweep) -> list[str]:
     """One robustness sweep: where the damping stays above the floor, then its points."""
 
-    def rng(r, unit=sw.unit):
+    def rng(r: tuple[float, float | None] | None, unit: str = sw.unit) -> str:
         if r is None:
             return "none (nominal is below the floor)"
         lo, hi = r
@@ -335,9 +348,9 @@ def _sweep_lines(sw) -> list[str]:
     return out
 
 
-def _verdict_lines(design) -> list[str]:
+def _verdict_lines(design: Design) -> list[str]:
     """Warnings, then the failed checks with their fixes, or the all-clear."""
-    out = []
+    out: list[str] = []
     if design.warnings:
         out += ["", "Warnings:"] + [f"  - {w}" for w in design.warnings]
     out += [""]
@@ -350,7 +363,7 @@ def _verdict_lines(design) -> list[str]:
     return out
 
 
-def format_design(design) -> str:
+def format_design(design: Design) -> str:
     """The summary printed by ``recgen design``."""
     d = design.drive
     out = [
