@@ -45,9 +45,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
 
 from recgen.design.delay_budget import delay_budget
 from recgen.design.ltr import recovery_error, recovery_indices
@@ -55,6 +57,7 @@ from recgen.design.rec import (
     _AUTO_CRITERION,
     LTR_FLOOR_FACTOR,
     LTR_LADDER,
+    DiscreteModel,
     RecDesign,
     _check_spec,
     _cplx,
@@ -67,7 +70,7 @@ from recgen.design.rec import (
     weight_for_damping,
 )
 from recgen.design.sampled import zoh_delay
-from recgen.drive import Drive
+from recgen.drive import Drive, RecSpec
 from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter, DiscreteZpk
 from recgen.models import rec_design_plant
@@ -128,9 +131,9 @@ def _design_delay(drive: Drive) -> tuple[float, str]:
 class DiscretePlant:
     """``x+ = a x + b u``, ``tau_s = c x``: the ZOH plant with its delay line, at ``t``."""
 
-    a: np.ndarray
-    b: np.ndarray  # (n, 1)
-    c: np.ndarray  # (1, n)
+    a: NDArray[np.float64]
+    b: NDArray[np.float64]  # (n, 1)
+    c: NDArray[np.float64]  # (1, n)
     t: float
     delay: float
     whole_samples: int
@@ -138,7 +141,9 @@ class DiscretePlant:
     velocity_state: int
     labels: tuple[str, ...]
 
-    def response(self, w: np.ndarray, row: np.ndarray | None = None) -> np.ndarray:
+    def response(
+        self, w: NDArray[np.float64], row: NDArray[np.float64] | None = None
+    ) -> NDArray[np.complex128]:
         """``row (zI - a)^-1 b`` at ``z = e^{jwT}`` (``row`` defaults to ``c``)."""
         return _dresponse(self.a, self.b, self.c if row is None else row, 0.0, w, self.t)
 
@@ -179,27 +184,35 @@ def discrete_plant(drive: Drive, delay: float | None = None) -> DiscretePlant:
     )
 
 
-def _dresponse(a, b, c, d, w, t) -> np.ndarray:
+def _dresponse(
+    a: NDArray[np.float64], b: ArrayLike, c: ArrayLike, d: float, w: ArrayLike, t: float
+) -> NDArray[np.complex128]:
     """SISO ``c (zI - a)^-1 b + d`` at ``z = e^{jwT}``, by batched linear solves."""
     z = np.exp(1j * np.asarray(w, dtype=float) * t)
     n = a.shape[0]
-    b = np.asarray(b, dtype=float).reshape(n, 1)
-    c = np.asarray(c, dtype=float).reshape(1, n)
+    b_col = np.asarray(b, dtype=float).reshape(n, 1)
+    c_row = np.asarray(c, dtype=float).reshape(1, n)
     m = z[:, None, None] * np.eye(n)[None] - a[None]
-    x = np.linalg.solve(m, np.broadcast_to(b, (z.size, n, 1)))
-    return (c[None] @ x)[:, 0, 0] + float(d)
+    x = np.linalg.solve(m, np.broadcast_to(b_col, (z.size, n, 1)))
+    h: NDArray[np.complex128] = (c_row[None] @ x)[:, 0, 0] + float(d)
+    return h
 
 
-def dlqr_gain(a: np.ndarray, b: np.ndarray, weight: float, state: int) -> np.ndarray:
+def dlqr_gain(
+    a: NDArray[np.float64], b: NDArray[np.float64], weight: float, state: int
+) -> NDArray[np.float64]:
     """Discrete LQR gain (1 x n) for ``Q = weight e_state e_state'``, ``R = 1``."""
     n = a.shape[0]
     q = np.zeros((n, n))
     q[state, state] = weight
     p = _sym(sla.solve_discrete_are(a, b, q, np.eye(1)))
-    return np.linalg.solve(np.eye(1) + b.T @ p @ b, b.T @ p @ a)
+    # float64 in, float64 out (the stubs say floating)
+    return np.asarray(np.linalg.solve(np.eye(1) + b.T @ p @ b, b.T @ p @ a), dtype=np.float64)
 
 
-def dlqe_gain(a: np.ndarray, b: np.ndarray, c: np.ndarray, q: float) -> np.ndarray:
+def dlqe_gain(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64], q: float
+) -> NDArray[np.float64]:
     """Kalman filter gain M (n x 1), measurement update ``x_hat = x_bar + M (y - C x_bar)``.
 
     Process noise through the input (``Qn = q^2 B B'``), ``Rn = 1``; the
@@ -207,16 +220,18 @@ def dlqe_gain(a: np.ndarray, b: np.ndarray, c: np.ndarray, q: float) -> np.ndarr
     """
     qn = _sym(q * q * (b @ b.T))
     p = _sym(sla.solve_discrete_are(a.T, c.T, qn, np.eye(1)))
-    return p @ c.T / float((1.0 + c @ p @ c.T)[0, 0])
+    m: NDArray[np.float64] = p @ c.T / float((1.0 + c @ p @ c.T)[0, 0])
+    return m
 
 
-def _s_equiv(z: np.ndarray, t: float) -> np.ndarray:
-    z = np.asarray(z, dtype=complex)
-    z = z[np.abs(z) > 1e-12]
-    return np.log(z) / t
+def _s_equiv(z: ArrayLike, t: float) -> NDArray[np.complex128]:
+    zc = np.asarray(z, dtype=complex)
+    zc = zc[np.abs(zc) > 1e-12]
+    s: NDArray[np.complex128] = np.log(zc) / t
+    return s
 
 
-def _upper(plant: DiscretePlant, weight: float) -> np.ndarray:
+def _upper(plant: DiscretePlant, weight: float) -> NDArray[np.complex128]:
     km = dlqr_gain(plant.a, plant.b, weight, plant.velocity_state)
     s = _s_equiv(np.linalg.eigvals(plant.a - plant.b @ km), plant.t)
     return s[s.imag >= 0.0]
@@ -226,13 +241,15 @@ def _upper(plant: DiscretePlant, weight: float) -> np.ndarray:
 class _Compensator:
     """``x+ = a x + b tau_s``, ``u = c x + d tau_s`` (u added to the torque reference), k = 1."""
 
-    a: np.ndarray
-    b: np.ndarray
-    c: np.ndarray
+    a: NDArray[np.float64]
+    b: NDArray[np.float64]
+    c: NDArray[np.float64]
     d: float
 
 
-def _compensator(plant: DiscretePlant, km, m, dynamics: str) -> _Compensator:
+def _compensator(
+    plant: DiscretePlant, km: NDArray[np.float64], m: NDArray[np.float64], dynamics: str
+) -> _Compensator:
     """The current-estimator compensator of the module docstring, output gain 1, no DC block."""
     n = plant.a.shape[0]
     f = plant.a - (plant.b @ km if dynamics == "compensator" else 0.0)
@@ -240,20 +257,33 @@ def _compensator(plant: DiscretePlant, km, m, dynamics: str) -> _Compensator:
     return _Compensator(f @ imc, f @ m, -km @ imc, float(-(km @ m)[0, 0]))
 
 
-def _grid(w0: float, t: float) -> np.ndarray:
+def _grid(w0: float, t: float) -> NDArray[np.float64]:
     """w0/100 .. just below Nyquist, log spaced (the discrete responses are periodic)."""
     return np.geomspace(w0 / 100.0, 0.999 * math.pi / t, 1500)
 
 
-def _error(plant, km, m, ideal, g, w) -> float:
+def _error(
+    plant: DiscretePlant,
+    km: NDArray[np.float64],
+    m: NDArray[np.float64],
+    ideal: NDArray[np.complex128],
+    g: NDArray[np.complex128],
+    w: NDArray[np.float64],
+) -> float:
     """Recovery error with compensator dynamics, k = 1, no DC block (the continuous criterion)."""
     comp = _compensator(plant, km, m, "compensator")
     rec = -_dresponse(comp.a, comp.b, comp.c, comp.d, w, plant.t) * g
     return float(np.max(recovery_error(ideal, rec)))
 
 
-def _ltr(plant, km, w, q_given, dynamics: str):
-    """``(q, M, error, best, criterion, note)``: the continuous rule, in discrete time."""
+def _ltr(
+    plant: DiscretePlant,
+    km: NDArray[np.float64],
+    w: NDArray[np.float64],
+    q_given: float | None,
+    dynamics: str,
+) -> _Ltr:
+    """The Kalman gain M and how its q was chosen: the continuous rule, in discrete time."""
     g = plant.response(w)
     ideal = plant.response(w, km)
     if q_given is not None:
@@ -265,8 +295,8 @@ def _ltr(plant, km, w, q_given, dynamics: str):
                 f"rec.ltr_q = {q:g}: the discrete LTR Riccati equation has no solution; "
                 "try another value or 'auto'"
             ) from None
-        return q, m, _error(plant, km, m, ideal, g, w), None, "given (rec.ltr_q)", ""
-    rows = []
+        return _Ltr(q, m, _error(plant, km, m, ideal, g, w), None, "given (rec.ltr_q)", "")
+    rows: list[tuple[float, NDArray[np.float64], float, float]] = []
     for q in LTR_LADDER:
         try:
             m = dlqe_gain(plant.a, plant.b, plant.c, q)
@@ -286,22 +316,25 @@ def _ltr(plant, km, w, q_given, dynamics: str):
     criterion = _AUTO_CRITERION.replace("filter poles below Nyquist", "filter stable")
     for q, m, e, _ in feasible:
         if e <= LTR_FLOOR_FACTOR * best:
-            return q, m, e, best, criterion, ""
+            return _Ltr(q, m, e, best, criterion, "")
     q, m, e, _ = min(feasible, key=lambda r: r[2])
     note = (
         f"auto ltr_q: recovery criterion not met by a stable discrete REC; took q = {q:g} "
         f"(error {e:.3f}, best {best:.3f})"
     )
-    return q, m, e, best, criterion, note
+    return _Ltr(q, m, e, best, criterion, note)
 
 
-def _psd_factor(w: np.ndarray) -> np.ndarray:
+def _psd_factor(w: NDArray[np.float64]) -> NDArray[np.float64]:
     """``L`` with ``L L' = w`` for a symmetric positive semi-definite Gramian (eigenvalues >= 0)."""
     lam, q = np.linalg.eigh(_sym(w))
-    return q * np.sqrt(np.maximum(lam, 0.0))[None, :]
+    factor: NDArray[np.float64] = q * np.sqrt(np.maximum(lam, 0.0))[None, :]
+    return factor
 
 
-def _balanced(comp: _Compensator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _balanced(
+    comp: _Compensator,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Square-root balanced realisation ``(a, b, c, hankel)`` of a stable discrete compensator.
 
     Gramians by discrete Lyapunov equations; states ordered by Hankel singular
@@ -318,12 +351,15 @@ def _balanced(comp: _Compensator) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     return ti @ comp.a @ t, ti @ comp.b, comp.c @ t, sv
 
 
-def _snap(roots: np.ndarray) -> np.ndarray:
+def _snap(roots: NDArray[np.inexact[Any]]) -> NDArray[np.inexact[Any]]:
     """Roots within rounding of the origin put on it (a pure delay term, exactly 0 in the C)."""
-    return np.where(np.abs(roots) < ORIGIN_TOL, 0.0, roots)
+    snapped: NDArray[np.inexact[Any]] = np.where(np.abs(roots) < ORIGIN_TOL, 0.0, roots)
+    return snapped
 
 
-def _zpk(comp: _Compensator, k: float, dc_block: float | None, t: float, w: np.ndarray):
+def _zpk(
+    comp: _Compensator, k: float, dc_block: float | None, t: float, w: NDArray[np.float64]
+) -> tuple[DiscreteZpk, float]:
     """Delivered ``H(z)`` as (zeros, poles, gain) in the z^-1 form, and its reduction error.
 
     The full compensator carries the delay line (one state per sample of
@@ -381,7 +417,7 @@ def _zpk(comp: _Compensator, k: float, dc_block: float | None, t: float, w: np.n
     return zpk, err
 
 
-def _zpk_response(zpk: DiscreteZpk, w: np.ndarray, t: float) -> np.ndarray:
+def _zpk_response(zpk: DiscreteZpk, w: NDArray[np.float64], t: float) -> NDArray[np.complex128]:
     zinv = np.exp(-1j * np.asarray(w, dtype=float) * t)
     h = np.full(zinv.shape, zpk.gain, dtype=complex)
     for z in zpk.zeros:
@@ -391,7 +427,9 @@ def _zpk_response(zpk: DiscreteZpk, w: np.ndarray, t: float) -> np.ndarray:
     return h
 
 
-def inverse_bilinear(zpk: DiscreteZpk, t: float) -> tuple[tuple, tuple, float]:
+def inverse_bilinear(
+    zpk: DiscreteZpk, t: float
+) -> tuple[tuple[complex, ...], tuple[complex, ...], float]:
     """Continuous (zeros, poles, gain) whose plain bilinear transform at ``t`` is ``zpk``.
 
     ``s = K (z - 1)/(z + 1)``, ``K = 2/T``; a zero at ``z = -1`` is a zero at
@@ -411,7 +449,9 @@ def inverse_bilinear(zpk: DiscreteZpk, t: float) -> tuple[tuple, tuple, float]:
     return _cplx(zc), _cplx(pc), float(gain.real)
 
 
-def _closed_rec_loop(plant: DiscretePlant, comp: _Compensator, k: float, dc_block, t):
+def _closed_rec_loop(
+    plant: DiscretePlant, comp: _Compensator, k: float, dc_block: float | None, t: float
+) -> NDArray[np.inexact[Any]]:
     """Poles (z) of the REC loop on the design plant: ``u = H tau_s`` with the delivered ``H``."""
     ac, bc, cc, dc = comp.a, comp.b, k * comp.c, k * comp.d
     if dc_block is not None:  # cascade the matched DC block after the compensator
@@ -424,7 +464,8 @@ def _closed_rec_loop(plant: DiscretePlant, comp: _Compensator, k: float, dc_bloc
         cc = np.hstack([g * cc, np.array([[1.0]])])
         dc = g * dc
     a_cl = np.block([[plant.a + dc * (plant.b @ plant.c), plant.b @ cc], [bc @ plant.c, ac]])
-    return np.linalg.eigvals(a_cl)
+    poles: NDArray[np.inexact[Any]] = np.linalg.eigvals(a_cl)
+    return poles
 
 
 def _h2(zpk: DiscreteZpk) -> float:
@@ -437,7 +478,7 @@ def _h2(zpk: DiscreteZpk) -> float:
     return float(math.sqrt(float((ss.d @ ss.d.T + ss.c @ p @ ss.c.T)[0, 0])))
 
 
-def _continuous_view(spec, zpk: DiscreteZpk, t: float) -> ContinuousFilter:
+def _continuous_view(spec: RecSpec, zpk: DiscreteZpk, t: float) -> ContinuousFilter:
     """The REC as a ContinuousFilter (inverse bilinear) that carries the discrete zpk it runs."""
     zc, pc, gc = inverse_bilinear(zpk, t)
     return ContinuousFilter(
@@ -456,7 +497,7 @@ def _continuous_view(spec, zpk: DiscreteZpk, t: float) -> ContinuousFilter:
 
 def _discrete_model(
     drive: Drive, t: float, delay: float, delay_source: str, plant: DiscretePlant, zpk: DiscreteZpk
-) -> dict:
+) -> DiscreteModel:
     """``RecDesign.discrete_model``: the sample time, the delay split and the z-plane zpk."""
     return {
         "sample_time_s": t,
@@ -493,7 +534,8 @@ def design_rec_discrete(drive: Drive) -> RecDesign:
     )
     km = dlqr_gain(plant.a, plant.b, weight, plant.velocity_state)
     w = _grid(w0, t)
-    q, m, err, best, criterion, note = _ltr(plant, km, w, q_given, spec.dynamics)
+    ltr = _ltr(plant, km, w, q_given, spec.dynamics)
+    m = ltr.gain
     comp = _compensator(plant, km, m, spec.dynamics)
     zpk, red_err = _zpk(comp, spec.output_gain, spec.dc_block, t, w)
     filt = _continuous_view(spec, zpk, t)
@@ -519,11 +561,11 @@ def design_rec_discrete(drive: Drive) -> RecDesign:
         target_damping=spec.target_damping,
         lqr_weight=weight,
         achieved_damping=_damping(res_pole),
-        ltr_q=q,
+        ltr_q=ltr.q,
         ltr_q_auto=q_given is None,
-        ltr_criterion=criterion,
-        ltr_error=err,
-        ltr_error_best=best,
+        ltr_criterion=ltr.criterion,
+        ltr_error=ltr.error,
+        ltr_error_best=ltr.best,
         state_feedback_gain=tuple(float(x) for x in km.ravel()),
         estimator_gain=tuple(float(x) for x in m.ravel()),
         state_labels=plant.labels,
@@ -545,7 +587,7 @@ def design_rec_discrete(drive: Drive) -> RecDesign:
         rec_loop_poles=_cplx(loop),
         rec_loop_damping=loop_damp,
         recovery=indices,
-        warnings=_warnings(spec, _Ltr(q, m, err, best, criterion, note), offset, indices, w0),
+        warnings=_warnings(spec, ltr, offset, indices, w0),
         design="discrete",
         discrete_model=_discrete_model(drive, t, delay, delay_source, plant, zpk),
     )
