@@ -58,15 +58,22 @@ speak of) and for a multi-rate loop (no frequency response).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from numpy.typing import NDArray
 
+from recgen.design.delay_margins import LoopGain
 from recgen.design.loop_plant import Plant
 from recgen.models.speed_regulator import SpeedGains
+
+if TYPE_CHECKING:
+    from recgen.filters import ContinuousFilter
 
 __all__ = [
     "SampledLoop",
@@ -89,6 +96,9 @@ __all__ = [
 MAX_RATIO_DENOMINATOR = 16
 #: Eigenvalues of the frame map under this modulus are structural zeros (not reported).
 ZERO_POLE = 1e-12
+
+#: a cascade of sections as one discrete realisation ``(a, b, c, d)`` (:func:`sos_state_space`)
+_Sections = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]
 
 
 @dataclass(frozen=True)
@@ -119,7 +129,7 @@ class SampledLoop:
             return None
         return self.delay_margin_s / self.frame_period_s
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The ``loops[].sampled.<variant>`` entry of design.json."""
         return {
             "stable": self.stable,
@@ -139,7 +149,9 @@ class SampledLoop:
         }
 
 
-def zoh_delay(a: np.ndarray, b: np.ndarray, t: float, delay: float):
+def zoh_delay(
+    a: NDArray[np.float64], b: NDArray[np.float64], t: float, delay: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int, float]:
     """Exact ZOH discretisation with a delay: ``x+ = phi x + g_new u[n-k] + g_old u[n-k-1]``.
 
     ``delay = k t + tau`` with ``0 <= tau < t``. Over one period the input is
@@ -154,7 +166,7 @@ def zoh_delay(a: np.ndarray, b: np.ndarray, t: float, delay: float):
     if tau < 1e-12 * t:
         tau = 0.0
 
-    def expm_pair(h: float) -> tuple[np.ndarray, np.ndarray]:
+    def expm_pair(h: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         m = np.zeros((n + 1, n + 1))
         m[:n, :n] = a * h
         m[:n, n] = b * h
@@ -171,20 +183,20 @@ def zoh_delay(a: np.ndarray, b: np.ndarray, t: float, delay: float):
     return phi, g_new, g_old, k, tau
 
 
-def sos_state_space(sos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def sos_state_space(sos: NDArray[np.float64]) -> _Sections:
     """Discrete ``(a, b, c, d)`` of a cascade of sections ``[b0 b1 b2 1 a1 a2]``.
 
     Each section in transposed direct form (``y = b0 u + s1``,
     ``s1+ = b1 u - a1 y + s2``, ``s2+ = b2 u - a2 y``); the transfer function
     is that of the rows, whatever structure the C uses.
     """
-    sos = np.atleast_2d(np.asarray(sos, dtype=float))
-    n = 2 * sos.shape[0]
+    rows = np.atleast_2d(np.asarray(sos, dtype=float))
+    n = 2 * rows.shape[0]
     a = np.zeros((n, n))
     b = np.zeros(n)
     c_out = np.zeros(n)  # the chain's output so far: c_out x + d_out u
     d_out = 1.0
-    for i, (b0, b1, b2, a0, a1, a2) in enumerate(sos):
+    for i, (b0, b1, b2, a0, a1, a2) in enumerate(rows):
         b0, b1, b2, a1, a2 = b0 / a0, b1 / a0, b2 / a0, a1 / a0, a2 / a0
         sl = slice(2 * i, 2 * i + 2)
         ak = np.array([[-a1, 1.0], [-a2, 0.0]])
@@ -232,9 +244,9 @@ class LoopMatrices:
     the loop closes with ``v_in = kappa v_out`` (``kappa = 1`` nominal).
     """
 
-    a: tuple[np.ndarray, ...]
-    b: tuple[np.ndarray, ...]
-    c: tuple[np.ndarray, ...]
+    a: tuple[NDArray[np.float64], ...]
+    b: tuple[NDArray[np.float64], ...]
+    c: tuple[NDArray[np.float64], ...]
     t0: float
     notes: tuple[str, ...]
 
@@ -260,7 +272,9 @@ class _StateLayout:
     ireg: int  # the regulator's held output a notch at its own rate samples
 
 
-def _state_layout(n_p: int, k: int, tau: float, rec, notch, own_notch: bool) -> _StateLayout:
+def _state_layout(
+    n_p: int, k: int, tau: float, rec: _Sections | None, notch: _Sections | None, own_notch: bool
+) -> _StateLayout:
     """Lay the blocks out: plant, delay line, REC, integrator, notch, held outputs."""
     n_buf = k + (1 if tau > 0.0 else 0)  # v[n-1] .. v[n-n_buf]
     n_r = 0 if rec is None else rec[0].shape[0] + 1  # states + held output
@@ -275,12 +289,14 @@ def _state_layout(n_p: int, k: int, tau: float, rec, notch, own_notch: bool) -> 
     return _StateLayout(n, n_p, n_buf, n_n, ip, ib, ir, io, inn, ihs, ireg)
 
 
-def _rec_rows(a: np.ndarray, rec, ir: int, tau_s: np.ndarray, update: bool) -> int:
+def _rec_rows(
+    a: NDArray[np.float64], rec: _Sections, ir: int, tau_s: NDArray[np.float64], update: bool
+) -> int:
     """The REC's rows of one tick (it updates or holds); returns its held output's row."""
     ar, br, cr, dr = rec
     nr = ar.shape[0]
     xr = slice(ir, ir + nr)
-    held_r = ir + nr
+    held_r: int = ir + nr
     if update:
         a[xr, xr] = ar
         a[xr, :] += np.outer(br, tau_s)
@@ -294,13 +310,13 @@ def _rec_rows(a: np.ndarray, rec, ir: int, tau_s: np.ndarray, update: bool) -> i
 
 
 def _regulator_rows(
-    a: np.ndarray,
+    a: NDArray[np.float64],
     lay: _StateLayout,
     gains: SpeedGains,
     t_speed: float,
-    w_m: np.ndarray,
+    w_m: NDArray[np.float64],
     d_w: float,
-    notch,
+    notch: _Sections | None,
 ) -> None:
     """The speed regulator's rows on its update tick, the notch (if any) at its output."""
     u_o = np.zeros(lay.n)
@@ -321,7 +337,7 @@ def _regulator_rows(
         a[lay.ihs, :] = e_in
 
 
-def _regulator_hold_rows(a: np.ndarray, lay: _StateLayout) -> None:
+def _regulator_hold_rows(a: NDArray[np.float64], lay: _StateLayout) -> None:
     """Between its updates the regulator, its notch and its output hold."""
     a[lay.io, lay.io] = 1.0
     if lay.n_n:
@@ -330,14 +346,14 @@ def _regulator_hold_rows(a: np.ndarray, lay: _StateLayout) -> None:
 
 
 def _plant_rows(
-    a: np.ndarray,
+    a: NDArray[np.float64],
     lay: _StateLayout,
-    phi: np.ndarray,
-    g_new: np.ndarray,
-    g_old: np.ndarray,
+    phi: NDArray[np.float64],
+    g_new: NDArray[np.float64],
+    g_old: NDArray[np.float64],
     k: int,
     tau: float,
-) -> np.ndarray:
+) -> NDArray[np.float64]:
     """The plant and its delay line, driven by ``v_in``; returns the tick's ``b``."""
     ip, ib, n_p, n_buf = lay.ip, lay.ib, lay.n_p, lay.n_buf
     b = np.zeros(lay.n)
@@ -359,7 +375,7 @@ def _frame_notes(
     note: str | None, own_notch: bool, frame: int, every_r: int, t0: float, t_speed: float
 ) -> tuple[str, ...]:
     """What the reader should know: a rounded rate ratio, a lifted multi-rate frame."""
-    notes = (note.replace("REC", "notch") if own_notch else note,) if note else ()
+    notes: tuple[str, ...] = (note.replace("REC", "notch") if own_notch else note,) if note else ()
     if frame > 1:
         notes += (
             f"multi-rate: {'notch' if own_notch else 'REC'} every {every_r * t0:g} s, "
@@ -372,9 +388,9 @@ def loop_matrices(
     plant: Plant,
     gains: SpeedGains,
     speed_period: float,
-    rec_sos: np.ndarray | None = None,
+    rec_sos: NDArray[np.float64] | None = None,
     rec_period: float | None = None,
-    notch_sos: np.ndarray | None = None,
+    notch_sos: NDArray[np.float64] | None = None,
     notch_period: float | None = None,
 ) -> LoopMatrices:
     """Assemble the sampled loop (speed loops closed) on its base period.
@@ -407,14 +423,16 @@ def loop_matrices(
     w_m = np.zeros(lay.n)
     w_m[lay.ip : lay.ip + lay.n_p] = plant.c_w
     d_w = -gains.k1 * gains.k2 if gains.kind == "conventional" else 0.0
-    mats_a, mats_b, mats_c = [], [], []
+    mats_a: list[NDArray[np.float64]] = []
+    mats_b: list[NDArray[np.float64]] = []
+    mats_c: list[NDArray[np.float64]] = []
     for j in range(frame):
         a = np.zeros((lay.n, lay.n))
         v = np.zeros(lay.n)  # v_out over the state (the new held outputs)
         if rec is not None:
             held_r = _rec_rows(a, rec, lay.ir, tau_s, j % every_r == 0)
             v += a[held_r, :]
-        if own_notch:
+        if own_notch and notch is not None:
             _own_rate_notch(
                 a, j, every_r, every_s, gains, t_speed, w_m, d_w, notch, lay.io, lay.inn, lay.ireg
             )
@@ -430,7 +448,20 @@ def loop_matrices(
     return LoopMatrices(tuple(mats_a), tuple(mats_b), tuple(mats_c), t0, notes)
 
 
-def _own_rate_notch(a, j, every_n, every_s, gains, t_speed, w_m, d_w, notch, io, inn, ireg):
+def _own_rate_notch(
+    a: NDArray[np.float64],
+    j: int,
+    every_n: int,
+    every_s: int,
+    gains: SpeedGains,
+    t_speed: float,
+    w_m: NDArray[np.float64],
+    d_w: float,
+    notch: _Sections,
+    io: int,
+    inn: int,
+    ireg: int,
+) -> None:
     """Rows of tick ``j`` for a notch at its own rate on the regulator's held output.
 
     As ``recgen simulate`` runs it: the regulator updates every ``every_s``
@@ -466,7 +497,7 @@ def _own_rate_notch(a, j, every_n, every_s, gains, t_speed, w_m, d_w, notch, io,
         a[ihs, ihs] = 1.0
 
 
-def monodromy(m: LoopMatrices, kappa: float = 1.0) -> np.ndarray:
+def monodromy(m: LoopMatrices, kappa: float = 1.0) -> NDArray[np.float64]:
     """The closed loop's map over one frame, with ``kappa`` in the loop."""
     out = np.eye(m.a[0].shape[0])
     for a, b, c in zip(m.a, m.b, m.c, strict=True):
@@ -474,7 +505,7 @@ def monodromy(m: LoopMatrices, kappa: float = 1.0) -> np.ndarray:
     return out
 
 
-def lifted_poles(m: LoopMatrices) -> tuple[np.ndarray, np.ndarray]:
+def lifted_poles(m: LoopMatrices) -> tuple[NDArray[np.inexact[Any]], NDArray[np.complex128]]:
     """(frame eigenvalues z, s-plane poles) of the closed loop, each pole on its own branch.
 
     ``log(z) / T`` is defined only modulo ``2 pi j / T``: a multi-rate loop's
@@ -492,7 +523,7 @@ def lifted_poles(m: LoopMatrices) -> tuple[np.ndarray, np.ndarray]:
     keep = np.abs(z) > ZERO_POLE
     z, x = z[keep], x[:, keep].astype(complex)
     period = m.frame_period
-    poles = np.log(z.astype(complex)) / period
+    poles: NDArray[np.complex128] = np.log(z.astype(complex)) / period
     if len(maps) > 1 and z.size:
         turn = np.zeros(z.size)
         for a in maps:
@@ -504,20 +535,23 @@ def lifted_poles(m: LoopMatrices) -> tuple[np.ndarray, np.ndarray]:
     return z, poles
 
 
-def _s_plane(z: np.ndarray, period: float) -> np.ndarray:
+def _s_plane(z: NDArray[np.inexact[Any]], period: float) -> NDArray[np.complex128]:
     z = z[np.abs(z) > ZERO_POLE]
-    return np.log(z.astype(complex)) / period
+    s: NDArray[np.complex128] = np.log(z.astype(complex)) / period
+    return s
 
 
-def _sort(p: np.ndarray) -> tuple[complex, ...]:
+def _sort(p: NDArray[np.complex128]) -> tuple[complex, ...]:
     p = np.where(np.abs(p.imag) < 1e-9 * np.maximum(np.abs(p), 1.0), p.real + 0j, p)
     order = np.lexsort((p.imag, np.round(np.abs(p), 9)))
     return tuple(complex(x) for x in p[order])
 
 
-def resonance_grid(w: np.ndarray, poles_s: np.ndarray, w_max: float) -> np.ndarray:
+def resonance_grid(
+    w: NDArray[np.float64], poles_s: NDArray[np.inexact[Any]], w_max: float
+) -> NDArray[np.float64]:
     """``w`` plus dense points around each lightly damped pole (sharp crossings are not missed)."""
-    extra = []
+    extra: list[NDArray[np.float64]] = []
     for p in poles_s:
         wn = abs(p)
         if p.imag <= 0.0 or wn <= 0.0 or wn >= w_max:
@@ -525,10 +559,13 @@ def resonance_grid(w: np.ndarray, poles_s: np.ndarray, w_max: float) -> np.ndarr
         zeta = max(-p.real / wn, 1e-6)
         extra.append(p.imag * (1.0 + np.linspace(-6.0, 6.0, 60) * min(zeta, 0.1)))
     out = np.concatenate([w, *extra]) if extra else w
-    return np.unique(out[(out > 0.0) & (out < w_max)])
+    grid: NDArray[np.float64] = np.unique(out[(out > 0.0) & (out < w_max)])
+    return grid
 
 
-def margins_from_response(w: np.ndarray, loop) -> tuple[float | None, float | None]:
+def margins_from_response(
+    w: NDArray[np.float64], loop: LoopGain
+) -> tuple[float | None, float | None]:
     """(gain margin dB closest to 0 dB, smallest phase margin deg) of a loop ``L(jw)``.
 
     ``loop`` maps frequencies to ``L``. Phase crossovers (``L`` crossing the
@@ -537,26 +574,27 @@ def margins_from_response(w: np.ndarray, loop) -> tuple[float | None, float | No
     ``-20 log10 |L|`` at the phase crossover nearest 0 dB, the phase margin
     ``180 - |arg L|`` at the worst gain crossover.
     """
-    raw = loop
 
-    def loop(ww: np.ndarray) -> np.ndarray:
+    def quiet(ww: NDArray[np.float64]) -> NDArray[np.complex128]:
         with np.errstate(divide="ignore", invalid="ignore"):
-            return raw(ww)  # a bisection may land on an undamped pole exactly
+            return loop(ww)  # a bisection may land on an undamped pole exactly
 
-    h = loop(w)
+    h = quiet(w)
 
-    def refine(f, idx: np.ndarray) -> np.ndarray:
+    def refine(
+        f: Callable[[NDArray[np.complex128]], NDArray[np.float64]], idx: NDArray[np.intp]
+    ) -> NDArray[np.complex128]:
         """L at the crossings of ``f(L) = 0`` bracketed by w[idx], w[idx+1] (all at once)."""
         lo, hi = w[idx].copy(), w[idx + 1].copy()
         flo = f(h[idx])
         for _ in range(30):
             mid = 0.5 * (lo + hi)
-            fm = f(loop(mid))
+            fm = f(quiet(mid))
             same = (fm < 0.0) == (flo < 0.0)
             lo, flo, hi = np.where(same, mid, lo), np.where(same, fm, flo), np.where(same, hi, mid)
-        return loop(0.5 * (lo + hi))
+        return quiet(0.5 * (lo + hi))
 
-    gm = None
+    gm: float | None = None
     im = h.imag
     idx = np.nonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0)[0]
     if idx.size:
@@ -566,7 +604,7 @@ def margins_from_response(w: np.ndarray, loop) -> tuple[float | None, float | No
         if x.size:
             g = -20.0 * np.log10(np.abs(x))
             gm = float(g[np.argmin(np.abs(g))])
-    pm = None
+    pm: float | None = None
     mag = np.abs(h)
     idx = np.nonzero((mag[:-1] - 1.0) * (mag[1:] - 1.0) < 0)[0]
     if idx.size:
@@ -577,10 +615,14 @@ def margins_from_response(w: np.ndarray, loop) -> tuple[float | None, float | No
     return gm, pm
 
 
-def _bisect_crossings(w: np.ndarray, loop, f, h: np.ndarray | None = None) -> np.ndarray:
+def _bisect_crossings(
+    w: NDArray[np.float64],
+    loop: LoopGain,
+    f: Callable[[NDArray[np.complex128]], NDArray[np.float64]],
+    h: NDArray[np.complex128] | None = None,
+) -> NDArray[np.float64]:
     """Frequencies where ``f(L(w))`` changes sign on the grid, refined by bisection."""
-    h = loop(w) if h is None else h
-    v = f(h)
+    v = f(loop(w) if h is None else h)
     idx = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
     lo, hi = w[idx].copy(), w[idx + 1].copy()
     flo = v[idx]
@@ -589,11 +631,12 @@ def _bisect_crossings(w: np.ndarray, loop, f, h: np.ndarray | None = None) -> np
         fm = f(loop(mid))
         same = (fm < 0.0) == (flo < 0.0)
         lo, flo, hi = np.where(same, mid, lo), np.where(same, fm, flo), np.where(same, hi, mid)
-    return 0.5 * (lo + hi)
+    mid_points: NDArray[np.float64] = 0.5 * (lo + hi)
+    return mid_points
 
 
 def delay_margin_from_response(
-    w: np.ndarray, loop, h: np.ndarray | None = None
+    w: NDArray[np.float64], loop: LoopGain, h: NDArray[np.complex128] | None = None
 ) -> tuple[float | None, float | None]:
     """(least destabilising extra delay s, the gain crossover it acts at rad/s) of ``L(jw)``.
 
@@ -604,19 +647,18 @@ def delay_margin_from_response(
     no delay destabilises the loop through the gain crossover test. ``h``:
     ``L`` on ``w`` if already evaluated.
     """
-    raw = loop
 
-    def loop(ww: np.ndarray) -> np.ndarray:
+    def quiet(ww: NDArray[np.float64]) -> NDArray[np.complex128]:
         with np.errstate(divide="ignore", invalid="ignore"):
-            return raw(ww)
+            return loop(ww)
 
-    wc = _bisect_crossings(w, loop, lambda v: np.abs(v) - 1.0, h)
-    h = loop(wc)
-    keep = np.isfinite(h) & (np.abs(np.abs(h) - 1.0) < 1e-3)  # not a pole passed through
-    wc, h = wc[keep], h[keep]
+    wc = _bisect_crossings(w, quiet, lambda v: np.abs(v) - 1.0, h)
+    hc = quiet(wc)
+    keep = np.isfinite(hc) & (np.abs(np.abs(hc) - 1.0) < 1e-3)  # not a pole passed through
+    wc, hc = wc[keep], hc[keep]
     if wc.size == 0:
         return None, None
-    lag = np.mod(np.angle(h) + np.pi, 2.0 * np.pi)
+    lag = np.mod(np.angle(hc) + np.pi, 2.0 * np.pi)
     d = lag / wc
     i = int(np.argmin(d))
     return float(d[i]), float(wc[i])
@@ -632,7 +674,9 @@ class DiskMargins:
     phase_margin_deg: float
 
 
-def disk_margins_from_response(w: np.ndarray, loop, h: np.ndarray | None = None) -> DiskMargins:
+def disk_margins_from_response(
+    w: NDArray[np.float64], loop: LoopGain, h: NDArray[np.complex128] | None = None
+) -> DiskMargins:
     """The skew-0 disk margin of a loop ``L(jw)`` (python-control's definition), refined.
 
     ``alpha = 1 / max_w |S - 1/2|``, ``S = 1 / (1 + L)``; the grid maximum is
@@ -643,12 +687,14 @@ def disk_margins_from_response(w: np.ndarray, loop, h: np.ndarray | None = None)
     Meaningful only for a stable closed loop. ``h``: ``L`` on ``w`` if
     already evaluated.
     """
-    raw = loop
 
-    def dist(ww: np.ndarray, hh: np.ndarray | None = None) -> np.ndarray:
+    def dist(
+        ww: NDArray[np.float64], hh: NDArray[np.complex128] | None = None
+    ) -> NDArray[np.float64]:
         with np.errstate(divide="ignore", invalid="ignore"):
-            v = np.abs(1.0 / (1.0 + (raw(ww) if hh is None else hh)) - 0.5)
-        return np.where(np.isfinite(v), v, np.inf)
+            v = np.abs(1.0 / (1.0 + (loop(ww) if hh is None else hh)) - 0.5)
+        d: NDArray[np.float64] = np.where(np.isfinite(v), v, np.inf)
+        return d
 
     v = dist(w, h)
     i = int(np.argmax(v))
@@ -669,12 +715,19 @@ def disk_margins_from_response(w: np.ndarray, loop, h: np.ndarray | None = None)
     return DiskMargins(alpha, at, gm, pm)
 
 
-def _response(a: np.ndarray, b: np.ndarray, c: np.ndarray):
+def _response(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]
+) -> Callable[[NDArray[np.complex128]], NDArray[np.complex128]]:
     """A function ``z -> c (zI - a)^-1 b`` (modal sums when well conditioned, else solves)."""
     lam, v = np.linalg.eig(a)
     if np.linalg.cond(v) < 1e8:
         res = (c @ v) * np.linalg.solve(v, b.astype(complex))
-        return lambda z: (1.0 / (z[:, None] - lam[None, :])) @ res
+
+        def modal(z: NDArray[np.complex128]) -> NDArray[np.complex128]:
+            h: NDArray[np.complex128] = (1.0 / (z[:, None] - lam[None, :])) @ res
+            return h
+
+        return modal
     # Defective (a delay line's repeated pole at 0): the complex Schur form a = U T U^H is
     # unitary, so (zI - T) x = U^H b by back-substitution is as exact as a dense solve and
     # costs n^2 per frequency instead of n^3 (a 100 ms delay at 1 ms: n > 100, 59 s -> s).
@@ -683,12 +736,13 @@ def _response(a: np.ndarray, b: np.ndarray, c: np.ndarray):
     diag = np.diag(t)
     n = a.shape[0]
 
-    def solve(z: np.ndarray) -> np.ndarray:
+    def solve(z: NDArray[np.complex128]) -> NDArray[np.complex128]:
         x = np.empty((z.size, n), dtype=complex)
         for k in range(n - 1, -1, -1):
             acc = rhs[k] + x[:, k + 1 :] @ t[k, k + 1 :]
             x[:, k] = acc / (z - diag[k])
-        return (x @ u.T) @ c
+        h: NDArray[np.complex128] = (x @ u.T) @ c
+        return h
 
     return solve
 
@@ -700,7 +754,7 @@ def _scan_gain_margin(m: LoopMatrices) -> float | None:
         ev = np.linalg.eigvals(monodromy(m, 10.0 ** (db / 20.0)))
         return bool(np.max(np.abs(ev)) >= 1.0)
 
-    best = None
+    best: float | None = None
     for sign in (1.0, -1.0):
         grid = sign * np.linspace(0.0, 40.0, 81)
         for lo, hi in zip(grid[:-1], grid[1:], strict=True):
@@ -721,9 +775,9 @@ def sampled_loop(
     gains: SpeedGains,
     speed_period: float,
     band: tuple[float, float],
-    rec_sos: np.ndarray | None = None,
+    rec_sos: NDArray[np.float64] | None = None,
     rec_period: float | None = None,
-    notch_sos: np.ndarray | None = None,
+    notch_sos: NDArray[np.float64] | None = None,
     margins: bool = True,
     notch_period: float | None = None,
 ) -> SampledLoop:
@@ -735,8 +789,9 @@ def sampled_loop(
     poles = _sort(s_poles)
     pairs = [-p.real / abs(p) for p in poles if p.imag > 0.0 and band[0] <= abs(p) <= band[1]]
     notes = list(m.notes)
-    gm = pm = None
-    field = {}
+    gm: float | None = None
+    pm: float | None = None
+    field: _FieldMargins = {}
     if not margins:
         pass
     elif len(m.a) == 1:
@@ -749,13 +804,13 @@ def sampled_loop(
         )
         resp = _response(a, b, c)
 
-        def loop(ww: np.ndarray) -> np.ndarray:
+        def loop(ww: NDArray[np.float64]) -> NDArray[np.complex128]:
             return -resp(np.exp(1j * ww * period))
 
         gm, pm = margins_from_response(w, loop)
         if radius < 1.0:
             field = _field_margins(resonance_grid(w, np.array(poles), nyq), loop)
-            if field["delay_margin_s"] is None:
+            if field.get("delay_margin_s") is None:
                 notes.append("no gain crossover below Nyquist: no finite delay margin")
         else:
             notes.append("closed loop unstable: no disk or delay margin")
@@ -777,7 +832,17 @@ def sampled_loop(
     )
 
 
-def _field_margins(w: np.ndarray, loop) -> dict:
+class _FieldMargins(TypedDict, total=False):
+    """The disk and delay margin fields of :class:`SampledLoop` (none for a multi-rate loop)."""
+
+    disk_margin: float
+    disk_gain_margin_db: float
+    disk_phase_margin_deg: float
+    delay_margin_s: float | None
+    delay_margin_crossover_rad_s: float | None
+
+
+def _field_margins(w: NDArray[np.float64], loop: LoopGain) -> _FieldMargins:
     """Disk and delay margins of a stable single-rate loop, as SampledLoop fields."""
     with np.errstate(divide="ignore", invalid="ignore"):
         h = loop(w)  # once for both
@@ -793,7 +858,11 @@ def _field_margins(w: np.ndarray, loop) -> dict:
 
 
 def continuous_margins(
-    plant: Plant, gains: SpeedGains, rec=None, notch=None, w_max: float = 1e4
+    plant: Plant,
+    gains: SpeedGains,
+    rec: ContinuousFilter | None = None,
+    notch: ContinuousFilter | None = None,
+    w_max: float = 1e4,
 ) -> tuple[float | None, float | None]:
     """Margins of the continuous loop at the same break point (torque reference), exact delay.
 
@@ -807,7 +876,7 @@ def continuous_margins(
             poles += list(f.poles)
     w = resonance_grid(np.geomspace(1e-2, w_max, 6000), np.array(poles, dtype=complex), w_max)
 
-    def loop(ww: np.ndarray) -> np.ndarray:
+    def loop(ww: NDArray[np.float64]) -> NDArray[np.complex128]:
         g_tau, g_w = plant.response(ww)
         dly = np.exp(-1j * ww * plant.delay)
         r = rec.frequency_response(ww) if rec is not None else 0.0
