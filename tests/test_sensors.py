@@ -235,3 +235,16 @@ def test_build_failure_names_the_tach_and_its_fix_settles(tmp_path):
     # advise's own trial of the fix reads the same run's figure
     after = figure_of(fixed_drive, failure, {"simulation": run_figure})
     assert after == pytest.approx(cycles, rel=1e-9)
+
+
+def test_tach_window_without_a_regulator_period_is_the_drive_speed_period(lab):
+    # no [speed_regulator] sample_time, no tach_rate: the count window is the period the
+    # speed loop runs at (the drive's speed_sample_time), not 1 / None
+    drive = dataclasses.replace(
+        _with(lab, tach="pulse", tach_pulses_per_rev=2048.0),
+        speed_regulator=dataclasses.replace(lab.speed_regulator, sample_time=None),
+    )
+    t = _tach(drive)
+    window = drive.speed_sample_time
+    assert f"counted over {1e3 * window:.4g} ms" in t.description
+    assert t.per_count == pytest.approx(2 * math.pi / (2048 * window) / drive.speed_base)

@@ -46,11 +46,14 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.stats
+from numpy.typing import NDArray
 
 from recgen.chart_defaults import (
     DEFAULT_DRAWS,
@@ -62,6 +65,7 @@ from recgen.chart_defaults import (
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import MAX_PHASE_POINTS, rhp_roots_exact_delay
 from recgen.design.loop_plant import Plant, stage_matrices
+from recgen.design.ltr import jw
 from recgen.design.sampled import loop_matrices, monodromy
 from recgen.drive import Drive, SpeedRegulator
 from recgen.errors import DesignError, InputError
@@ -125,7 +129,7 @@ def chart_settings(
     """Resolve each setting: the argument (a command-line option) over ``[chart]`` over default."""
     spec = drive.chart
 
-    def pick(given, written, default):
+    def pick(given: float | None, written: float | None, default: float) -> float:
         return given if given is not None else written if written is not None else default
 
     return ChartSettings(
@@ -147,8 +151,8 @@ def speed_loop_period(drive: Drive) -> float:
 class ChartSampling:
     """What the sampled stability check runs: each filter's sections as stored, at its period."""
 
-    rec_sos: np.ndarray
-    notch_sos: np.ndarray
+    rec_sos: NDArray[np.float64]
+    notch_sos: NDArray[np.float64]
     rec_period: float
     speed_period: float
     source: str = "f64 sections as stored"
@@ -166,7 +170,9 @@ class ChartSampling:
         )
 
 
-def wilson_interval(successes: int, trials: int, confidence: float = CONFIDENCE):
+def wilson_interval(
+    successes: int, trials: int, confidence: float = CONFIDENCE
+) -> tuple[float, float]:
     """Wilson score interval ``(low, high)`` of a binomial proportion.
 
     ``(p + z^2/2n -+ z sqrt(p (1 - p)/n + z^2/4n^2)) / (1 + z^2/n)`` with
@@ -191,12 +197,12 @@ class Ellipse:
     axes: tuple[float, float]
     angle_deg: float
 
-    def contains(self, x: float, y: float, cov: np.ndarray) -> bool:
+    def contains(self, x: float, y: float, cov: NDArray[np.float64]) -> bool:
         """Whether ``(x, y)`` is inside (Mahalanobis distance squared <= c2)."""
         d = np.array([x - self.center[0], y - self.center[1]])
         return bool(d @ np.linalg.solve(cov, d) <= CHI2_95_2DOF)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"center": list(self.center), "axes": list(self.axes), "angle_deg": self.angle_deg}
 
 
@@ -212,7 +218,7 @@ class Triple:
     nominal: float | None
     high: float | None
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"low": self.low, "nominal": self.nominal, "high": self.high}
 
 
@@ -228,13 +234,13 @@ class CompensationChart:
     speed_peak_db: Triple
     torque_peak_db: Triple
     ellipse: Ellipse | None
-    covariance: np.ndarray | None
-    speed_db: np.ndarray  # per draw
-    torque_db: np.ndarray
+    covariance: NDArray[np.float64] | None
+    speed_db: NDArray[np.float64]  # per draw
+    torque_db: NDArray[np.float64]
     speed_peak_rad_s: float | None  # nominal plant's peak frequencies (None: unstable)
     torque_peak_rad_s: float | None
     measured_inside: tuple[bool | None, ...] = ()
-    stable: np.ndarray | None = None  # per draw
+    stable: NDArray[np.bool_] | None = None  # per draw
     nominal_stable: bool | None = None
     stable_fraction: float | None = None
     stable_fraction_ci: tuple[float, float] | None = None
@@ -245,9 +251,11 @@ class CompensationChart:
 
     @property
     def unstable_draws(self) -> int | None:
-        return None if self.stable is None else int(self.stable.size - self.stable_draws)
+        return (
+            None if self.stable is None else int(self.stable.size - np.count_nonzero(self.stable))
+        )
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "speed_peak_db": self.speed_peak_db.to_dict(),
             "torque_peak_db": self.torque_peak_db.to_dict(),
@@ -273,8 +281,10 @@ class _Inputs:
     rec: ContinuousFilter
     notch: ContinuousFilter
     gains: dict[str, SpeedGains]
-    params: np.ndarray  # row 0 the nominal plant, then one row per draw
-    peaks: dict[str, tuple[np.ndarray, ...]]  # speed dB, torque dB, speed w, torque w per row
+    params: NDArray[np.float64]  # row 0 the nominal plant, then one row per draw
+    peaks: dict[
+        str, tuple[NDArray[np.float64], ...]
+    ]  # speed dB, torque dB, speed w, torque w per row
 
 
 @dataclass(frozen=True, eq=False)
@@ -311,9 +321,9 @@ class ControlChart:
             if c != "none"
         }
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The top-level ``control_chart`` object of design.json."""
-        out = {
+        out: dict[str, Any] = {
             "draws": self.draws,
             "seed": self.seed,
             "variance": self.variance,
@@ -333,7 +343,9 @@ class ControlChart:
         return out
 
 
-def _refined_peak(w: np.ndarray, db: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _refined_peak(
+    w: NDArray[np.float64], db: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Per row: the largest interior local maximum (else the maximum), parabola-refined in log w."""
     interior = (db[:, 1:-1] > db[:, :-2]) & (db[:, 1:-1] >= db[:, 2:])
     masked = np.where(interior, db[:, 1:-1], -np.inf)
@@ -352,12 +364,12 @@ def _refined_peak(w: np.ndarray, db: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def plant_responses(
-    params: np.ndarray,
+    params: NDArray[np.float64],
     damping: float,
-    w: np.ndarray,
+    w: NDArray[np.float64],
     order: int = 1,
     regulator_damping: float = 0.7,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
     """Delayed torque reference -> (shaft torque, motor speed) of plants ``params`` (rows).
 
     Two-inertia mechanics behind the lag ``Tr/(s+Tr)`` (``order=2``: the
@@ -379,16 +391,16 @@ def plant_responses(
 
 
 def peak_gains(
-    gt: np.ndarray,
-    gw: np.ndarray,
+    gt: NDArray[np.complex128],
+    gw: NDArray[np.complex128],
     reg: SpeedRegulator,
     total_inertia: float,
     compensation: str,
     filt: ContinuousFilter | None,
     derate: float,
-    w: np.ndarray,
-    db_plant: tuple[np.ndarray, np.ndarray] | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    w: NDArray[np.float64],
+    db_plant: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Speed and torque peaks (dB) and their frequencies, one per row of ``gt``/``gw``.
 
     The closed loops of :func:`recgen.design.loop_vetting.vet_loop`: with
@@ -398,20 +410,23 @@ def peak_gains(
     compensations). Returns ``(speed_db, torque_db, speed_w, torque_w)``.
     """
     gains = speed_gains(reg, total_inertia, derate)
-    s = 1j * w[None, :]
+    s = jw(w)[None, :]
     r = np.zeros_like(w, dtype=complex)
     nn = np.ones_like(w, dtype=complex)
-    if compensation == "rec":
-        r = filt.frequency_response(w)
-    elif compensation == "notch":
-        nn = filt.frequency_response(w)
+    if compensation in ("rec", "notch"):
+        if filt is None:
+            raise ValueError(f"the {compensation} peaks need its filter")
+        if compensation == "rec":
+            r = filt.frequency_response(w)
+        else:
+            nn = filt.frequency_response(w)
     if gains.kind == "conventional":
         c_o = gains.k1 * (1.0 / s + gains.k2)
         c_ref = c_o
     else:
         c_o = gains.k1 / s
         c_ref = c_o + gains.k2
-    ff = 0.0
+    ff: NDArray[np.complex128] | float = 0.0
     if gains.feedforward is not None:
         ff = total_inertia * gains.feedforward * s / (s + gains.feedforward)
     a_r = r[None, :] if np.ndim(r) else r
@@ -426,12 +441,15 @@ def peak_gains(
     return sdb, tdb, sw, tw
 
 
-def _db(h: np.ndarray) -> np.ndarray:
+def _db(h: NDArray[np.complex128]) -> NDArray[np.float64]:
     """20 log10 |h| without the square root."""
-    return 10.0 * np.log10(h.real**2 + h.imag**2)
+    db: NDArray[np.float64] = 10.0 * np.log10(h.real**2 + h.imag**2)
+    return db
 
 
-def ellipse_of(x: np.ndarray, y: np.ndarray) -> tuple[Ellipse, np.ndarray]:
+def ellipse_of(
+    x: NDArray[np.float64], y: NDArray[np.float64]
+) -> tuple[Ellipse, NDArray[np.float64]]:
     """95 % ellipse of the points (sample covariance, chi-square 2 dof) and the covariance."""
     cov = np.cov(np.vstack([x, y]), ddof=1)
     lam, vec = np.linalg.eigh(cov)
@@ -441,7 +459,8 @@ def ellipse_of(x: np.ndarray, y: np.ndarray) -> tuple[Ellipse, np.ndarray]:
         angle -= 180.0
     elif angle <= -90.0:
         angle += 180.0
-    axes = tuple(float(math.sqrt(CHI2_95_2DOF * max(v, 0.0))) for v in lam[::-1])
+    major_axis, minor_axis = (float(math.sqrt(CHI2_95_2DOF * max(v, 0.0))) for v in lam[::-1])
+    axes = (major_axis, minor_axis)
     return Ellipse((float(np.mean(x)), float(np.mean(y))), axes, angle), cov
 
 
@@ -459,7 +478,7 @@ def read_measured(path: str | Path) -> tuple[tuple[str, float, float], ...]:
             f"--measured {path}: needs a header line with columns "
             "compensation,speed_peak_db,torque_peak_db and at least one row"
         )
-    out = []
+    out: list[tuple[str, float, float]] = []
     for n, row in enumerate(rows, start=2):
         comp = (row["compensation"] or "").strip()
         if comp not in COMPENSATIONS:
@@ -480,7 +499,7 @@ def read_measured(path: str | Path) -> tuple[tuple[str, float, float], ...]:
 
 
 def _draw_plant(
-    row: np.ndarray,
+    row: NDArray[np.float64],
     damping: float,
     pade_order: int,
     order: int = 1,
@@ -529,7 +548,11 @@ _PHASE_JUMP = 0.3
 _PHASE_BLOCK = 64
 
 
-def _exact_delay_stable_many(cuts: list) -> np.ndarray:
+#: a delay cut ``(a, b, c, delay)`` as the batched exact-delay count takes it
+_Cut = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]
+
+
+def _exact_delay_stable_many(cuts: list[_Cut]) -> NDArray[np.bool_]:
     """Whether each delay cut ``(a, b, c, delay)`` (one size) has no root with Re s >= 0.
 
     The count of :func:`recgen.design.delay_margins.rhp_roots_exact_delay`
@@ -577,13 +600,14 @@ def _exact_delay_stable_many(cuts: list) -> np.ndarray:
         gain[i] = g0 * np.prod(s0 - poles[i]) / np.prod(s0 - z)
     base = np.concatenate([[0.0], np.geomspace(1e-6, 2e3 * max(n, 1), _PHASE_GRID)])
 
-    def phase(rows: np.ndarray, w: np.ndarray) -> np.ndarray:
+    def phase(rows: NDArray[np.intp], w: NDArray[np.float64]) -> NDArray[np.float64]:
         """arg f(jw) for pairs (row, w)."""
         s = 1j * w
         p = np.prod(s[:, None] - poles[rows], axis=1)
         zr = zeros[rows]
         num = np.prod(np.where(np.isnan(zr), 1.0, s[:, None] - zr), axis=1)
-        return np.angle(p - np.exp(-s * td[rows]) * gain[rows] * num)
+        angle: NDArray[np.float64] = np.angle(p - np.exp(-s * td[rows]) * gain[rows] * num)
+        return angle
 
     todo = np.nonzero(~single)[0]
     for lo in range(0, todo.size, _PHASE_BLOCK):
@@ -591,23 +615,30 @@ def _exact_delay_stable_many(cuts: list) -> np.ndarray:
         grids = [rho[i] * base for i in rows]
         flat = phase(np.repeat(rows, base.size), np.concatenate(grids))
         phases = list(flat.reshape(rows.size, base.size))
-        for k, i in enumerate(rows):
-            roots = _refined_count(
-                grids[k], phases[k], lambda w, i=i: phase(np.full(w.size, i), w), n
-            )
+        for k, row in enumerate(rows):
+
+            def one_row(w: NDArray[np.float64], row: np.intp = row) -> NDArray[np.float64]:
+                return phase(np.full(w.size, row), w)
+
+            roots = _refined_count(grids[k], phases[k], one_row, n)
             if roots is None:
-                single[i] = True
+                single[row] = True
             else:
-                out[i] = roots == 0
-    for i in np.nonzero(single)[0]:
+                out[row] = roots == 0
+    for left in np.nonzero(single)[0]:
         try:
-            out[i] = rhp_roots_exact_delay(a[i], b[i], cc[i], td[i]) == 0
+            out[left] = rhp_roots_exact_delay(a[left], b[left], cc[left], td[left]) == 0
         except DesignError:
-            out[i] = False  # cannot be shown stable
+            out[left] = False  # cannot be shown stable
     return out
 
 
-def _refined_count(w: np.ndarray, ph: np.ndarray, phase, order: int) -> int | None:
+def _refined_count(
+    w: NDArray[np.float64],
+    ph: NDArray[np.float64],
+    phase: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    order: int,
+) -> int | None:
     """Right-half-plane roots from the phase along the axis (None: the grid cannot follow it).
 
     As :func:`recgen.design.delay_margins.rhp_roots_exact_delay`: midpoints
@@ -633,7 +664,7 @@ def _refined_count(w: np.ndarray, ph: np.ndarray, phase, order: int) -> int | No
 
 
 def loops_stable(
-    params: np.ndarray,
+    params: NDArray[np.float64],
     damping: float,
     pade_order: int,
     gains: dict[str, SpeedGains],
@@ -641,7 +672,7 @@ def loops_stable(
     notch: ContinuousFilter,
     sampling: ChartSampling | None = None,
     regulator: tuple[int, float | None] = (1, None),
-) -> dict[str, np.ndarray]:
+) -> dict[str, NDArray[np.bool_]]:
     """Per compensation of ``gains``: whether each row's closed loop (all loops closed) is stable.
 
     ``regulator``: the torque regulator's ``(order, damping)`` (second order:
@@ -657,8 +688,8 @@ def loops_stable(
     out = {c: np.zeros(rows.shape[0], dtype=bool) for c in gains}
     if sampling is None:
         realised = {"rec": rec.state_space(), "notch": notch.state_space()}
-        cuts: dict[str, list] = {c: [] for c in gains}
-    groups: dict[tuple[int, ...], list[tuple[str, int, np.ndarray]]] = {}
+        cuts: dict[str, list[_Cut]] = {c: [] for c in gains}
+    groups: dict[tuple[int, ...], list[tuple[str, int, NDArray[np.float64]]]] = {}
     for i, row in enumerate(rows):
         plant = _draw_plant(row, damping, pade_order, *regulator)
         if sampling is not None and sampling.hold_s:
@@ -741,11 +772,19 @@ def control_chart(
     setup = {
         c: (regs[c], jt, c, {"rec": rec, "notch": notch}.get(c), derates[c]) for c in COMPENSATIONS
     }
-    shape = dict(order=tr.order, regulator_damping=tr.damping)
     rows = np.vstack([nominal[None, :], params])
-    parts: dict[str, list] = {c: [] for c in COMPENSATIONS}
+    parts: dict[
+        str,
+        list[
+            tuple[
+                NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
+            ]
+        ],
+    ] = {c: [] for c in COMPENSATIONS}
     for lo in range(0, rows.shape[0], BLOCK):
-        gt, gw = plant_responses(rows[lo : lo + BLOCK], mech.damping, w, **shape)
+        gt, gw = plant_responses(
+            rows[lo : lo + BLOCK], mech.damping, w, order=tr.order, regulator_damping=tr.damping
+        )
         db_plant = _db(gt), _db(gw)
         for c in COMPENSATIONS:
             parts[c].append(peak_gains(gt, gw, *setup[c], w, db_plant))
@@ -787,10 +826,12 @@ def check_stability(chart: ControlChart, sampling: ChartSampling | None = None) 
     return _assemble(dataclasses.replace(chart, stability=method), stable)
 
 
-def _assemble(chart: ControlChart, stable: dict[str, np.ndarray] | None) -> ControlChart:
+def _assemble(chart: ControlChart, stable: dict[str, NDArray[np.bool_]] | None) -> ControlChart:
     """Statistics per compensation over the stable draws (all draws when not checked)."""
     inp = chart.inputs
-    charts = {}
+    if inp is None:
+        raise ValueError("this chart keeps no inputs to assemble")
+    charts: dict[str, CompensationChart] = {}
     for comp in COMPENSATIONS:
         sdb_all, tdb_all, sw_all, tw_all = inp.peaks[comp]
         sdb, tdb = sdb_all[1:], tdb_all[1:]
@@ -800,7 +841,8 @@ def _assemble(chart: ControlChart, stable: dict[str, np.ndarray] | None) -> Cont
         shown = nominal_ok is not False
         ns = float(sdb_all[0]) if shown else None
         nt = float(tdb_all[0]) if shown else None
-        ell = cov = None
+        ell: Ellipse | None = None
+        cov: NDArray[np.float64] | None = None
         sp = Triple(None, ns, None)
         tp = Triple(None, nt, None)
         if np.count_nonzero(use) >= MIN_DRAWS:
@@ -810,11 +852,12 @@ def _assemble(chart: ControlChart, stable: dict[str, np.ndarray] | None) -> Cont
             sp = Triple(ell.center[0] - hs, ns, ell.center[0] + hs)
             tp = Triple(ell.center[1] - ht, nt, ell.center[1] + ht)
         inside = tuple(
-            None if ell is None else ell.contains(x, y, cov)
+            None if ell is None or cov is None else ell.contains(x, y, cov)
             for c, x, y in chart.measured
             if c == comp
         )
-        fraction = ci = None
+        fraction: float | None = None
+        ci: tuple[float, float] | None = None
         if ok is not None:
             k = int(np.count_nonzero(ok))
             fraction = k / ok.size
@@ -848,7 +891,7 @@ _FIX = {
 
 def chart_problems(
     chart: ControlChart | None, below_floor: frozenset[str] = frozenset()
-) -> tuple[list, list[str]]:
+) -> tuple[list[str], list[str]]:
     """(failures, warnings) of a checked chart.
 
     A compensated loop whose unstable share of the draws exceeds
@@ -868,9 +911,11 @@ def chart_problems(
         return failures, warnings
     limit = chart.max_unstable
     for comp, ch in chart.charts.items():
-        n_bad = ch.unstable_draws
+        n_bad, ci = ch.unstable_draws, ch.stable_fraction_ci
+        if n_bad is None or ci is None:  # not checked: check_stability sets both
+            continue
         share = n_bad / chart.draws
-        lo, hi = 1.0 - ch.stable_fraction_ci[1], 1.0 - ch.stable_fraction_ci[0]
+        lo, hi = 1.0 - ci[1], 1.0 - ci[0]
         what = (
             f"control chart: {n_bad} of {chart.draws} {_LABEL[comp]} draws are unstable "
             f"({100.0 * share:.1f} %, {100 * CONFIDENCE:g} % interval {100.0 * lo:.1f} to "

@@ -14,16 +14,22 @@ assemble loop models itself.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.loop_plant import pade_closed, plant_model, stage_matrices
+from recgen.design.ltr import jw
 from recgen.drive import Drive
 from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import speed_gains
+
+if TYPE_CHECKING:
+    from recgen.design.loop_vetting import LoopResult
 
 __all__ = [
     "LocusBranch",
@@ -40,8 +46,8 @@ class LocusBranch:
     """One gain raised from 0 to its design value: the closed-loop poles along the way."""
 
     label: str
-    track: np.ndarray  # (gains, poles) complex, each column one continuous branch
-    end: np.ndarray  # closed-loop poles at the design gain
+    track: NDArray[np.complex128]  # (gains, poles), each column one continuous branch
+    end: NDArray[np.complex128]  # closed-loop poles at the design gain
 
 
 @dataclass(frozen=True)
@@ -59,19 +65,21 @@ class RootLoci:
 class TorqueResponses:
     """Torque reference -> shaft torque on a frequency grid, per compensation."""
 
-    w: np.ndarray  # rad/s
-    plant_open: np.ndarray  # the plant alone, loops open
-    closed: Mapping[str, np.ndarray] = field(default_factory=dict)  # compensation -> response
+    w: NDArray[np.float64]  # rad/s
+    plant_open: NDArray[np.complex128]  # the plant alone, loops open
+    closed: Mapping[str, NDArray[np.complex128]] = field(
+        default_factory=dict
+    )  # compensation -> response
     inner_rad_s: float = 0.0
     outer_rad_s: float = 0.0
 
 
 def torque_response(
     drive: Drive,
-    loops: Sequence[object],
+    loops: Sequence[LoopResult],
     filters: Mapping[str, ContinuousFilter],
-    w: np.ndarray,
-) -> dict[str, np.ndarray]:
+    w: NDArray[np.float64],
+) -> dict[str, NDArray[np.complex128]]:
     """Torque reference -> shaft torque of each loop, all loops closed, exact delay.
 
     ``T = G_tau D / (1 - R G_tau D + N K3 (1 + C_o) G_w D)`` with D = exp(-jwTd),
@@ -81,8 +89,8 @@ def torque_response(
     plant = plant_model(drive.mechanics, loop_regulator(drive))
     g_tau, g_w = plant.response(w)
     dly = np.exp(-1j * w * plant.delay)
-    s = 1j * w
-    out = {}
+    s = jw(w)
+    out: dict[str, NDArray[np.complex128]] = {}
     for loop in loops:
         reg = dataclasses.replace(
             drive.speed_regulator, inner=loop.inner_rad_s, outer=loop.outer_rad_s
@@ -97,7 +105,7 @@ def torque_response(
 
 
 def torque_responses(
-    drive: Drive, loops: Sequence[object], filters: Mapping[str, ContinuousFilter]
+    drive: Drive, loops: Sequence[LoopResult], filters: Mapping[str, ContinuousFilter]
 ) -> TorqueResponses:
     """:func:`torque_response` of ``loops`` from 0.05 to 4 times the resonance, and the plant."""
     w0 = drive.mechanics.resonance
@@ -123,16 +131,22 @@ def root_loci(
     notch = ss if compensation == "notch" else None
     ks = np.concatenate([[0.0], np.geomspace(1e-3, 1.0, n - 1)])
 
-    def poles(stage, g_rec=1.0, g3=1.0, g1=1.0):
+    def poles(
+        stage: str, g_rec: float = 1.0, g3: float = 1.0, g1: float = 1.0
+    ) -> NDArray[np.complex128]:
         r = None if rec is None else (rec[0], rec[1], rec[2] * g_rec, rec[3] * g_rec)
         gg = dataclasses.replace(gains, k3=gains.k3 * g3, k1=gains.k1 * g1)
         m = stage_matrices(plant, r, notch, gg, stage)
-        return np.sort_complex(np.linalg.eigvals(pade_closed(m, plant.delay, plant.pade_order)))
+        ev = np.linalg.eigvals(pade_closed(m, plant.delay, plant.pade_order))
+        ordered: NDArray[np.complex128] = np.sort_complex(ev.astype(complex))  # it returns complex
+        return ordered
 
-    def branch(label, fn, stage):
+    def branch(
+        label: str, fn: Callable[[float], NDArray[np.complex128]], stage: str
+    ) -> LocusBranch:
         return LocusBranch(label, _tracked([fn(k) for k in ks]), poles(stage))
 
-    branches = []
+    branches: list[LocusBranch] = []
     if rec is not None:
         branches.append(branch("1: REC loop gain 0 -> 1", lambda k: poles("rec", g_rec=k), "rec"))
     branches.append(branch("2: inner speed gain 0 -> K3", lambda k: poles("inner", g3=k), "inner"))
@@ -141,18 +155,19 @@ def root_loci(
     return RootLoci(compensation, reg.inner, reg.outer, plant.pade_order, tuple(branches))
 
 
-def _tracked(rows: Sequence[np.ndarray]) -> np.ndarray:
+def _tracked(rows: Sequence[NDArray[np.complex128]]) -> NDArray[np.complex128]:
     """Order each row's roots to continue the previous row's (nearest neighbour)."""
     out = [np.asarray(rows[0], dtype=complex)]
-    for r in rows[1:]:
+    for row in rows[1:]:
         prev = out[-1]
-        r = list(np.asarray(r, dtype=complex))
+        left = list(np.asarray(row, dtype=complex))
         cur = np.empty_like(prev)
         for j, p in enumerate(prev):
-            k = int(np.argmin([abs(x - p) for x in r]))
-            cur[j] = r.pop(k)
+            k = int(np.argmin([abs(x - p) for x in left]))
+            cur[j] = left.pop(k)
         out.append(cur)
-    return np.array(out)
+    track: NDArray[np.complex128] = np.array(out)
+    return track
 
 
 def design_curves(
@@ -160,7 +175,7 @@ def design_curves(
     rec: ContinuousFilter,
     rec_derate: float,
     notch: ContinuousFilter,
-    loops: Sequence[object],
+    loops: Sequence[LoopResult],
 ) -> tuple[tuple[RootLoci, ...], TorqueResponses | None]:
     """Root loci (none, REC, notch) and the torque responses of the configured loops."""
     configured = [r for r in loops if r.configured and r.plant == "two-inertia"]

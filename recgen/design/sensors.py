@@ -142,9 +142,17 @@ def _allowed(clamp: float, ripple_gain: float) -> float:
 
 
 def speed_regulator_period(drive: Drive, settings: SimSettings) -> float:
-    """The speed regulator's period as it runs (s): its own sample time if the drive has one."""
-    own = getattr(drive.speed_regulator, "sample_time", None)
-    return float(own) if own else 1.0 / settings.speed_regulator_rate_hz
+    """The speed regulator's period as it runs (s): its own sample time if the drive has one.
+
+    Else a Python caller's ``speed_regulator_rate_hz``, else the drive's one speed-loop
+    period (:attr:`recgen.drive.Drive.speed_sample_time`), as the simulation runs it.
+    """
+    own = drive.speed_regulator.sample_time
+    if own:
+        return float(own)
+    if settings.speed_regulator_rate_hz:
+        return 1.0 / settings.speed_regulator_rate_hz
+    return drive.speed_sample_time
 
 
 def proportional_gain(drive: Drive) -> float:
