@@ -335,8 +335,7 @@ def lqr_weight_for_damping(drive: Drive, target: float) -> LqrResult:
     :func:`weight_for_damping` on the continuous design plant's LQR locus.
     """
     plant = rec_design_plant(drive, reg=design_regulator(drive))
-    a: NDArray[np.float64] = plant.system.A
-    b: NDArray[np.float64] = plant.system.B
+    a, b, _ = plant.matrices
     state = plant.velocity_state
     pole0 = _open_loop_resonant_pole(drive, a)
     weight, pole = weight_for_damping(lambda w: _upper_eigs(a, b, state, w), pole0, target)
@@ -882,9 +881,7 @@ def design_rec(drive: Drive) -> RecDesign:
     q_given = _check_spec(drive)
     # 6.1 the two-inertia REC model; 6.2 the LQR weight by root finding
     plant = rec_design_plant(drive, reg=design_regulator(drive))
-    a: NDArray[np.float64] = plant.system.A
-    b: NDArray[np.float64] = plant.system.B
-    c: NDArray[np.float64] = plant.system.C
+    a, b, c = plant.matrices
     lqr = lqr_weight_for_damping(drive, spec.target_damping)
     km = lqr.gain
     w = _grid(w0, spec.sample_time)

@@ -157,9 +157,8 @@ def discrete_plant(drive: Drive, delay: float | None = None) -> DiscretePlant:
     t = float(drive.rec.sample_time)
     dly = _design_delay(drive)[0] if delay is None else float(delay)
     base = rec_design_plant(drive, delay="none")
-    a = np.asarray(base.system.A, dtype=float)
-    b = np.asarray(base.system.B, dtype=float)[:, 0]
-    c = np.asarray(base.system.C, dtype=float)[0]
+    a, b_col, c_row = base.matrices
+    b, c = b_col[:, 0], c_row[0]
     phi, g_new, g_old, k, tau = zoh_delay(a, b, t, dly)
     n_p = a.shape[0]
     n_buf = k + (1 if tau > 0.0 else 0)
@@ -528,7 +527,7 @@ def design_rec_discrete(drive: Drive) -> RecDesign:
     delay, delay_source = _design_delay(drive)
     plant = discrete_plant(drive, delay)
     base = rec_design_plant(drive, delay="none")
-    pole0 = _open_loop_resonant_pole(drive, np.asarray(base.system.A, dtype=float))
+    pole0 = _open_loop_resonant_pole(drive, base.matrices[0])
     weight, res_pole = weight_for_damping(
         lambda w: _upper(plant, w), pole0, spec.target_damping, "discrete LQR"
     )

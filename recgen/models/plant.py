@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.drive import Drive, TorqueRegulator, TwoInertia
 from recgen.models.torque_regulator import torque_path
@@ -65,6 +66,16 @@ class RecDesignPlant:
     system: control.StateSpace
     velocity_state: int
     pade_states: tuple[int, ...]
+
+    @property
+    def matrices(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``(A, B, C)`` of :attr:`system` as float arrays (python-control's are untyped)."""
+        s = self.system
+        return (
+            np.asarray(s.A, dtype=float),
+            np.asarray(s.B, dtype=float),
+            np.asarray(s.C, dtype=float),
+        )
 
 
 def rec_design_plant(
