@@ -403,8 +403,8 @@ _Responses = tuple[
     NDArray[np.complex128],
     NDArray[np.complex128] | float,
 ]
-#: torque and speed response peaks, Pade model then exact delay (None: not computed)
-_Peaks = tuple[Peak | None, Peak | None, Peak | None, Peak | None]
+#: torque and speed response peaks, Pade model then exact delay
+_Peaks = tuple[Peak, Peak, Peak, Peak]
 
 
 @dataclass(frozen=True, eq=False)
@@ -452,8 +452,6 @@ class _Blocks:
         r = h if h is not None and self.rec is not None else np.zeros_like(w, dtype=complex)
         nn = h if h is not None and self.notch is not None else np.ones_like(w, dtype=complex)
         s = jw(w)
-        c_o: NDArray[np.complex128]
-        c_ref: NDArray[np.complex128]
         if gains.kind == "conventional":
             c_o = gains.k1 * (1.0 / s + gains.k2)
             c_ref = c_o
