@@ -11,6 +11,7 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+from recgen.advice import Failure
 from recgen.design.delay_budget import DelayBudget, delay_budget
 from recgen.design.loop_vetting import LoopResult
 from recgen.whatruns_tables import format_what_runs
@@ -195,18 +196,18 @@ def thesis_notes(design: Design) -> list[str]:
 
 def fix_lines(failure: str) -> list[str]:
     """The tried fixes of a failure (recgen.advise), one line each, for a console summary."""
-    fixes = getattr(failure, "fixes", ())
-    figure = getattr(failure, "figure", None)
+    if not isinstance(failure, Failure):
+        return []  # a plain sentence: nothing was tried
+    figure = failure.figure
     lines = [
         f"      fix: {fix.sentence()}: {figure.name} {figure.value:.3g} -> {fix.figure_after:.3g}"
         + (" (passes)" if fix.meets_limit else "")
         + (f"; but then {fix.side_effects[0]}" if fix.side_effects else "")
-        for fix in fixes
+        for fix in failure.fixes
         if figure is not None and fix.figure_after is not None
     ]
-    tried = getattr(failure, "tried", None)
-    if tried and not lines:
-        lines.append(f"      ({tried})")
+    if failure.tried and not lines:
+        lines.append(f"      ({failure.tried})")
     return lines
 
 
