@@ -138,8 +138,8 @@ def root_loci(
         gg = dataclasses.replace(gains, k3=gains.k3 * g3, k1=gains.k1 * g1)
         m = stage_matrices(plant, r, notch, gg, stage)
         ev = np.linalg.eigvals(pade_closed(m, plant.delay, plant.pade_order))
-        ordered: NDArray[np.complex128] = np.sort_complex(ev.astype(complex))  # it returns complex
-        return ordered
+        # sort_complex returns complex128 (real input too); the stubs say it may not
+        return np.asarray(np.sort_complex(ev), dtype=np.complex128)
 
     def branch(
         label: str, fn: Callable[[float], NDArray[np.complex128]], stage: str

@@ -75,7 +75,7 @@ class Plant:
         n = self.a.shape[0]
         mats = 1j * w_[:, None, None] * np.eye(n)[None] - self.a[None]
         x = np.linalg.solve(mats, np.broadcast_to(self.b, (w_.size, n))[..., None])[..., 0]
-        x = np.asarray(x, dtype=complex)  # it is: (jw - a) is; the stubs say float
+        x = np.asarray(x, dtype=complex)  # complex already (jw I - a is); numpy's stubs say float
         return x @ self.c_tau, x @ self.c_w
 
 
