@@ -14,13 +14,12 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Any
 
 import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from recgen.design.ltr import ss_response
+from recgen.design.ltr import Roots, ss_response
 from recgen.drive import MultiMass, TorqueRegulator, TwoInertia
 from recgen.models.pade import pade_delay
 from recgen.models.plant import cascade, drive_plant
@@ -56,7 +55,7 @@ class Plant:
     @functools.cached_property
     def _modal(
         self,
-    ) -> tuple[NDArray[np.inexact[Any]], NDArray[np.complex128], NDArray[np.complex128]] | None:
+    ) -> tuple[Roots, NDArray[np.complex128], NDArray[np.complex128]] | None:
         """Eigenvalues and residues of both outputs, or None if badly conditioned."""
         lam, v = np.linalg.eig(self.a)
         if np.linalg.cond(v) > 1e8:
@@ -228,7 +227,7 @@ def pade_closed(cut: DelayCut, delay: float, order: int) -> NDArray[np.float64]:
     return closed
 
 
-def stage_poles(cut: DelayCut, plant: Plant, stage: str) -> tuple[NDArray[np.inexact[Any]], int]:
+def stage_poles(cut: DelayCut, plant: Plant, stage: str) -> tuple[Roots, int]:
     """Pade-model closed-loop poles of a stage, and how many free poles at 0 were removed.
 
     The rigid-body mode is unobservable from shaft torque: with the speed
@@ -262,7 +261,7 @@ def _pade_response(w: NDArray[np.float64], delay: float, order: int) -> NDArray[
     return ss_response(*_pade(delay, order), w)
 
 
-def _sort_poles(p: NDArray[np.inexact[Any]]) -> tuple[complex, ...]:
+def _sort_poles(p: Roots) -> tuple[complex, ...]:
     """Deterministic order: by magnitude, then imaginary part; tiny imaginary parts zeroed."""
     p = np.where(np.abs(p.imag) < 1e-9 * np.maximum(np.abs(p), 1.0), p.real + 0j, p)
     order = np.lexsort((p.imag, np.round(np.abs(p), 9)))

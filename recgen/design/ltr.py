@@ -23,10 +23,15 @@ __all__ = [
     "RecoveryIndices",
     "ss_response",
     "jw",
+    "Roots",
     "grid_margins",
     "recovery_error",
     "recovery_indices",
 ]
+
+
+#: eigenvalues or roots: numpy gives a real array when every one is real, else complex
+Roots = NDArray[np.inexact[Any]]
 
 
 def ss_response(

@@ -44,6 +44,7 @@ from recgen.advice import Fix
 from recgen.design.delay_budget import delay_budget, design_regulator
 from recgen.design.ltr import (
     RecoveryIndices,
+    Roots,
     jw,
     recovery_error,
     recovery_indices,
@@ -87,7 +88,7 @@ _LQR_FLOOR = 1e-16  # smallest q_r tried for a target just above the plant's dam
 _LQR_STEP = 10.0**0.2  # continuation ratio (refined when pole matching is ambiguous)
 
 #: the closed-loop poles in the upper half plane at an LQR weight (a locus to track)
-UpperPoles = Callable[[float], NDArray[np.inexact[Any]]]
+UpperPoles = Callable[[float], Roots]
 #: continues a tracked pole: (pole at w_from, w_from or None, w_to) -> pole at w_to
 _Track = Callable[[complex, float | None, float], complex]
 
@@ -156,11 +157,9 @@ def resonant_locus(
     return out
 
 
-def _upper_eigs(
-    a: NDArray[np.float64], b: NDArray[np.float64], state: int, weight: float
-) -> NDArray[np.inexact[Any]]:
+def _upper_eigs(a: NDArray[np.float64], b: NDArray[np.float64], state: int, weight: float) -> Roots:
     ev = np.linalg.eigvals(a - b @ lqr_gain(a, b, weight, state))
-    upper: NDArray[np.inexact[Any]] = ev[ev.imag >= 0.0]
+    upper: Roots = ev[ev.imag >= 0.0]
     return upper
 
 
@@ -437,7 +436,7 @@ def noise_gain(f: ContinuousFilter) -> float:
 
 def _zpk_from_ss(
     a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]
-) -> tuple[NDArray[np.inexact[Any]], NDArray[np.inexact[Any]], float]:
+) -> tuple[Roots, Roots, float]:
     """Poles, zeros and zpk gain of a strictly proper SISO ``(A, B, C, 0)``.
 
     Zeros by Slycot's AB08ND (via python-control), the gain from the first
@@ -455,7 +454,7 @@ def _zpk_from_ss(
     a, b, c = m[:n, :n], m[:n, n:], m[n:, :n]
     sys = control.ss(a, b, c, [[0.0]])
     poles = np.linalg.eigvals(a)
-    all_zeros: NDArray[np.inexact[Any]] = sys.zeros()
+    all_zeros: Roots = sys.zeros()
     zeros = all_zeros[np.isfinite(all_zeros)]
     r = len(poles) - len(zeros)
     markov = c @ np.linalg.matrix_power(a, r - 1) @ b
@@ -729,7 +728,7 @@ def _faster_sampling(fastest: float) -> Fix:
     return Fix("rec.sample_time", "lower", f"{ms:g} ms", "the REC's fastest pole under Nyquist")
 
 
-def _check_below_nyquist(poles: NDArray[np.inexact[Any]], nyquist: float) -> None:
+def _check_below_nyquist(poles: Roots, nyquist: float) -> None:
     """Refuse a filter pole the sampled implementation at rec.sample_time cannot represent."""
     fastest = float(np.max(np.abs(poles)))
     if fastest >= nyquist:
@@ -821,7 +820,7 @@ def _rec_loop(
     c: NDArray[np.float64],
     filt: ContinuousFilter,
     resonant_pole: complex,
-) -> tuple[NDArray[np.inexact[Any]], float]:
+) -> tuple[Roots, float]:
     """Poles of the REC loop closed on the Pade plant, and the damping the resonance gets."""
     af, bf, cf, df = filt.state_space()
     d = float(df[0, 0])

@@ -45,14 +45,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from recgen.design.delay_budget import delay_budget
-from recgen.design.ltr import recovery_error, recovery_indices
+from recgen.design.ltr import Roots, recovery_error, recovery_indices
 from recgen.design.rec import (
     _AUTO_CRITERION,
     LTR_FLOOR_FACTOR,
@@ -350,9 +349,9 @@ def _balanced(
     return ti @ comp.a @ t, ti @ comp.b, comp.c @ t, sv
 
 
-def _snap(roots: NDArray[np.inexact[Any]]) -> NDArray[np.inexact[Any]]:
+def _snap(roots: Roots) -> Roots:
     """Roots within rounding of the origin put on it (a pure delay term, exactly 0 in the C)."""
-    snapped: NDArray[np.inexact[Any]] = np.where(np.abs(roots) < ORIGIN_TOL, 0.0, roots)
+    snapped: Roots = np.where(np.abs(roots) < ORIGIN_TOL, 0.0, roots)
     return snapped
 
 
@@ -450,7 +449,7 @@ def inverse_bilinear(
 
 def _closed_rec_loop(
     plant: DiscretePlant, comp: _Compensator, k: float, dc_block: float | None, t: float
-) -> NDArray[np.inexact[Any]]:
+) -> Roots:
     """Poles (z) of the REC loop on the design plant: ``u = H tau_s`` with the delivered ``H``."""
     ac, bc, cc, dc = comp.a, comp.b, k * comp.c, k * comp.d
     if dc_block is not None:  # cascade the matched DC block after the compensator
@@ -463,7 +462,7 @@ def _closed_rec_loop(
         cc = np.hstack([g * cc, np.array([[1.0]])])
         dc = g * dc
     a_cl = np.block([[plant.a + dc * (plant.b @ plant.c), plant.b @ cc], [bc @ plant.c, ac]])
-    poles: NDArray[np.inexact[Any]] = np.linalg.eigvals(a_cl)
+    poles: Roots = np.linalg.eigvals(a_cl)
     return poles
 
 

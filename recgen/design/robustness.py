@@ -33,6 +33,7 @@ from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import Margins
 from recgen.design.loop_plant import Plant, Realisation, plant_model, stage_matrices, stage_poles
 from recgen.design.loop_vetting import vet_loop
+from recgen.design.ltr import Roots
 from recgen.drive import Drive
 from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import SpeedGains, speed_gains
@@ -132,9 +133,7 @@ def with_sensor_lag(plant: Plant, bandwidth: float) -> Plant:
     )
 
 
-def least_resonant_damping(
-    poles: NDArray[np.inexact[Any]], band: tuple[float, float]
-) -> float | None:
+def least_resonant_damping(poles: Roots, band: tuple[float, float]) -> float | None:
     """Least damping of the complex poles (upper half) whose |p| lies in ``band``."""
     mags = np.abs(poles)
     sel = (poles.imag > 1e-9 * np.maximum(mags, 1.0)) & (mags >= band[0]) & (mags <= band[1])

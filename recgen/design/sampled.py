@@ -70,6 +70,7 @@ from numpy.typing import NDArray
 
 from recgen.design.delay_margins import LoopGain
 from recgen.design.loop_plant import Plant
+from recgen.design.ltr import Roots
 from recgen.models.speed_regulator import SpeedGains
 
 if TYPE_CHECKING:
@@ -505,7 +506,7 @@ def monodromy(m: LoopMatrices, kappa: float = 1.0) -> NDArray[np.float64]:
     return out
 
 
-def lifted_poles(m: LoopMatrices) -> tuple[NDArray[np.inexact[Any]], NDArray[np.complex128]]:
+def lifted_poles(m: LoopMatrices) -> tuple[Roots, NDArray[np.complex128]]:
     """(frame eigenvalues z, s-plane poles) of the closed loop, each pole on its own branch.
 
     ``log(z) / T`` is defined only modulo ``2 pi j / T``: a multi-rate loop's
@@ -535,7 +536,7 @@ def lifted_poles(m: LoopMatrices) -> tuple[NDArray[np.inexact[Any]], NDArray[np.
     return z, poles
 
 
-def _s_plane(z: NDArray[np.inexact[Any]], period: float) -> NDArray[np.complex128]:
+def _s_plane(z: Roots, period: float) -> NDArray[np.complex128]:
     z = z[np.abs(z) > ZERO_POLE]
     s: NDArray[np.complex128] = np.log(z.astype(complex)) / period
     return s
@@ -547,9 +548,7 @@ def _sort(p: NDArray[np.complex128]) -> tuple[complex, ...]:
     return tuple(complex(x) for x in p[order])
 
 
-def resonance_grid(
-    w: NDArray[np.float64], poles_s: NDArray[np.inexact[Any]], w_max: float
-) -> NDArray[np.float64]:
+def resonance_grid(w: NDArray[np.float64], poles_s: Roots, w_max: float) -> NDArray[np.float64]:
     """``w`` plus dense points around each lightly damped pole (sharp crossings are not missed)."""
     extra: list[NDArray[np.float64]] = []
     for p in poles_s:
