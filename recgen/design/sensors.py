@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -95,7 +96,7 @@ class SensorResolution:
     #: ``fix`` as drive-file changes (``[simulation]`` keys) that recgen.advise can try
     fixes: tuple[Fix, ...] = ()
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain numbers for design.json and ``inspect --json`` (pu; null when not quantised)."""
         return {
             "sensor": self.sensor,
@@ -117,11 +118,14 @@ class SensorResolution:
 
     def sentence(self) -> str:
         """The warning: what one count does, against which limit, and the fix."""
-        share = self.torque_per_count_pu / self.clamp_pu if self.clamp_pu else math.inf
+        step, clamp = self.torque_per_count_pu, self.clamp_pu
+        if step is None or clamp is None:
+            raise ValueError(f"{self.sensor}: not quantised, so no count to warn of")
+        share = step / clamp if clamp else math.inf
         return (
             f"{self.description}: one count moves the torque reference by "
-            f"{self.torque_per_count_pu:.3g} pu ({100 * share:.0f} % of the "
-            f"{self.clamp_pu:g} pu clamp; shaft kick {self.shaft_kick_pu:.3g} pu), above the "
+            f"{step:.3g} pu ({100 * share:.0f} % of the "
+            f"{clamp:g} pu clamp; shaft kick {self.shaft_kick_pu:.3g} pu), above the "
             f"{self.allowed_pu:.3g} pu a count may move it: it can sustain a limit cycle; "
             f"{self.fix}"
         )
@@ -138,9 +142,17 @@ def _allowed(clamp: float, ripple_gain: float) -> float:
 
 
 def speed_regulator_period(drive: Drive, settings: SimSettings) -> float:
-    """The speed regulator's period as it runs (s): its own sample time if the drive has one."""
-    own = getattr(drive.speed_regulator, "sample_time", None)
-    return float(own) if own else 1.0 / settings.speed_regulator_rate_hz
+    """The speed regulator's period as it runs (s): its own sample time if the drive has one.
+
+    Else a Python caller's ``speed_regulator_rate_hz``, else the drive's one speed-loop
+    period (:attr:`recgen.drive.Drive.speed_sample_time`), as the simulation runs it.
+    """
+    own = drive.speed_regulator.sample_time
+    if own:
+        return float(own)
+    if settings.speed_regulator_rate_hz:
+        return 1.0 / settings.speed_regulator_rate_hz
+    return drive.speed_sample_time
 
 
 def proportional_gain(drive: Drive) -> float:
