@@ -228,6 +228,40 @@ def bode_svg(
         return svg_from_figure(fig, name)
 
 
+def _plot_roots(
+    ax: Axes,
+    roots: tuple[Sequence[complex], Sequence[complex]],
+    colour: str,
+    sizes: tuple[float, float, float],
+    which: str,
+    pole_marker: str,
+) -> None:
+    """Zeros as open circles and poles as ``pole_marker`` of one pole-zero set.
+
+    ``sizes`` are the zeros' marker size, the poles' size and their line width.
+    """
+    zeros, poles = roots
+    zero_size, pole_size, pole_width = sizes
+    ax.plot(
+        np.real(zeros),
+        np.imag(zeros),
+        "o",
+        mfc="none",
+        mec=colour,
+        ms=zero_size,
+        label=f"zeros, {which}",
+    )
+    ax.plot(
+        np.real(poles),
+        np.imag(poles),
+        pole_marker,
+        color=colour,
+        ms=pole_size,
+        mew=pole_width,
+        label=f"poles, {which}",
+    )
+
+
 def zplane_svg(
     name: str,
     designed: tuple[Sequence[complex], Sequence[complex]],
@@ -250,45 +284,9 @@ def zplane_svg(
         t = np.linspace(0.0, 2.0 * np.pi, 721)
         for k, ax in enumerate(axes):
             ax.plot(np.cos(t), np.sin(t), color="0.5", linewidth=0.7)
-            dz, dp = designed
-            ax.plot(
-                np.real(dz),
-                np.imag(dz),
-                "o",
-                mfc="none",
-                mec=COLOURS[0],
-                ms=7,
-                label="zeros, designed",
-            )
-            ax.plot(
-                np.real(dp),
-                np.imag(dp),
-                "x",
-                color=COLOURS[0],
-                ms=7,
-                mew=1.5,
-                label="poles, designed",
-            )
+            _plot_roots(ax, designed, COLOURS[0], (7, 7, 1.5), "designed", "x")
             if quantised is not None:
-                qz, qp = quantised
-                ax.plot(
-                    np.real(qz),
-                    np.imag(qz),
-                    "o",
-                    mfc="none",
-                    mec=COLOURS[1],
-                    ms=4,
-                    label="zeros, quantised",
-                )
-                ax.plot(
-                    np.real(qp),
-                    np.imag(qp),
-                    "+",
-                    color=COLOURS[1],
-                    ms=6,
-                    mew=1.2,
-                    label="poles, quantised",
-                )
+                _plot_roots(ax, quantised, COLOURS[1], (4, 6, 1.2), "quantised", "+")
             ax.set_aspect("equal", adjustable="box")
             ax.set_xlabel("Re z")
             ax.set_ylabel("Im z")
