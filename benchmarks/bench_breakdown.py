@@ -19,7 +19,7 @@ then classed twice:
 
 Run: ``python benchmarks/bench_breakdown.py [--doc docs/cortexm.md]``: the
 tables between the ``breakdown`` markers of the doc are replaced.
-tests/test_docs_figures.py checks the totals against results.md and
+tests/docs/test_docs_figures.py checks the totals against results.md and
 results_plans.md.
 """
 

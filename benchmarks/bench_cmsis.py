@@ -29,7 +29,7 @@ For the lab REC and notch, per variant:
 Run: ``python benchmarks/bench_cmsis.py [-o benchmarks/results.md]``. Needs
 gcc, valgrind, cmake, arm-none-eabi-gcc, the ``cmsisdsp`` and ``unicorn``
 packages and the cmsisdsp sdist (``.ci/run`` shows the ``pip download``).
-tests/test_cortexm.py recomputes a subset of the Cortex-M table and fails
+tests/cortexm/test_cortexm.py recomputes a subset of the Cortex-M table and fails
 when a committed line differs.
 """
 

@@ -10,7 +10,7 @@ overload does to the plan's saturating last section; and the merged
 third-order REC section (benchmarks/merged3.py), measured and reported.
 
 Run: ``python benchmarks/bench_costfirst.py [-o benchmarks/results_costfirst.md]``.
-tests/test_costfirst.py recomputes the notch rows and checks the targets on the table.
+tests/fixedpoint/test_costfirst.py recomputes the notch rows and checks the targets on the table.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ The corpus is deterministic (fixed lists and a seeded generator):
   ``recgen.identify.traces.read_trace``;
 * the command line: every command that reads a path, given a missing one, with
   each of its options set to each of eighteen hostile values, in-process
-  (tests/test_cli_fuzz.py draws combinations of them with hypothesis).
+  (tests/commands/test_cli_fuzz.py draws combinations of them with hypothesis).
 
 Counted per surface: exit 0 (accepted), exit 2 (refused with a sentence),
 and anything else (a traceback: the figure that must stay 0). Writes

@@ -7,7 +7,7 @@ Run from anywhere::
 Issue 21: standard errors must be honest. The lab drive of the issue's
 external simulator (two inertias, 1.5 % shaft damping, 200 rad/s torque
 regulator, 5.5 ms delay) is made into open-loop PRBS traces whose periodic
-steady state is exactly the fit's model (``tests/_identify_sim.py``,
+steady state is exactly the fit's model (``tests/support/_identify_sim.py``,
 :func:`periodic_trace`: an 11-bit PRBS of 0.02 pu, 6 periods at 1 kHz, white
 sensor noise, the shaft torque through a 12-bit A/D), once with the clean
 sensor noise (0.002 pu torque, 2e-5 pu speed) and once with 10x it. Each
@@ -19,7 +19,7 @@ value +/- 1.96 stderr of the first-order fit (the truth's order) holds the
 true w0, wz, zeta, JT, Tr and Td, over every seed that gave a fit (refused
 or not: an honest error bar is owed either way), and the verdicts.
 Writes Markdown to ``benchmarks/results_identify_coverage.md`` (or ``--out``);
-``tests/test_identify_adequacy.py`` checks its format and that every
+``tests/identify/test_adequacy.py`` checks its format and that every
 coverage lies in 90-99 %, and reruns 20 seeds.
 """
 
@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "tests" / "support"))
 
 #: The parameters whose intervals are counted, with the table's column names.
 PARAMETERS = {

@@ -20,8 +20,8 @@ squares to every measured plan, q31 and q15, and written to
 ``recgen/fixedpoint/m4f_weights.json`` beside the table.
 
 Run: ``python benchmarks/bench_plans.py [-o benchmarks/results_plans.md]``.
-tests/test_cortexm.py recomputes the notch rows and fails when they differ;
-tests/test_dial.py refits the weights from the committed table.
+tests/cortexm/test_cortexm.py recomputes the notch rows and fails when they differ;
+tests/fixedpoint/test_dial.py refits the weights from the committed table.
 """
 
 from __future__ import annotations

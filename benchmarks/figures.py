@@ -11,7 +11,7 @@ Title ``fig: ROW | COLUMN``: ROW the text of the row's cells that pick it,
 ``;``-separated (each must be one of the row's cells); COLUMN a header cell;
 ``#N`` after COLUMN takes the N-th number of the cell (``9.18 / 10.65``).
 The quote is the first number of the link text, compared as written (the
-table's rounding). tests/test_docs_figures.py checks every quote;
+table's rounding). tests/docs/test_docs_figures.py checks every quote;
 ``python benchmarks/figures.py`` rewrites the quotes of README.md, docs/ and
 benchmarks/ from the current tables after a benchmark ran.
 """

@@ -1,18 +1,19 @@
 """Session-wide builds of the bundled lab drive: each made once per test run.
 
-* ``lab_generate``: ``recgen generate --variant all`` (test_generate, test_verify_lab);
-* ``lab_generate_vectors``: the same with ``--test-vectors`` (test_cmake, test_cross,
-  through :func:`cinfra.shared_filter_dirs`, which shares the same artefact);
+* ``lab_generate``: ``recgen generate --variant all`` (commands/test_generate,
+  verify/test_verify_lab);
+* ``lab_generate_vectors``: the same with ``--test-vectors`` (firmware/test_cmake,
+  firmware/test_cross, through :func:`cinfra.shared_filter_dirs`, which shares the same artefact);
 * ``lab_f32``: ``recgen generate --variant f32`` of the lab drive, no test vectors
-  (test_check, test_cmake_package);
+  (commands/test_check, firmware/test_cmake_package);
 * ``lab_design``: ``recgen design`` of the bundled lab drive, its summary on stdout and
-  its progress lines on stderr (test_design_cli, test_progress);
-* ``lab_build``: two ``recgen build`` runs (test_build, test_browser): the
+  its progress lines on stderr (commands/test_design, core/test_progress);
+* ``lab_build``: two ``recgen build`` runs (commands/test_build, sheet/test_render_browser): the
   first into ``first/lab``, the second into a folder that already holds a
   copy of the first with a hand-edited ``sheet.md`` (a build folder is
   replaced whole); their verify.json is ``lab_report``, the one full
   verification of the lab drive (gcc and clang, 1e5 samples per kind) that
-  test_verify_lab reads.
+  verify/test_verify_lab reads.
 
 :func:`_shared.once` makes each once per run across pytest-xdist workers; the tests
 that read the lab builds share one xdist group (:func:`_shared.build_group`), so they
@@ -61,7 +62,8 @@ def lab_generate_vectors(tmp_path_factory) -> Path:
 
 def _f32(root: Path) -> dict:
     out = root / "fw"
-    lab = Path(__file__).resolve().parent.parent / "examples" / "lab_15hp.toml"  # test_check's
+    # commands/test_check's drive file
+    lab = Path(__file__).resolve().parent.parent / "examples" / "lab_15hp.toml"
     status = main(["generate", str(lab), "--variant", "f32", "-o", str(out)])
     assert status == 0, f"recgen generate exited {status}"
     return {"path": str(out)}
@@ -87,7 +89,7 @@ def lab_design(tmp_path_factory) -> dict:
 
 
 def _two_builds(root: Path) -> dict:
-    from _callcount import counting  # what the first build designs and quantises (test_record)
+    from _callcount import counting  # what the first build designs and quantises (core/test_record)
 
     first = root / "first" / "lab"
     with counting() as calls:

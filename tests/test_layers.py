@@ -19,10 +19,10 @@ import tomllib
 from pathlib import Path
 
 import grimp
-from import_contracts import OneHomePerNameContract
 from importlinter.cli import lint_imports
 
 import recgen
+from tests.import_contracts import OneHomePerNameContract
 
 PYPROJECT = Path(__file__).resolve().parent.parent / "pyproject.toml"
 
