@@ -1,7 +1,7 @@
 """Defaults of the Monte Carlo control chart, in a module light enough for the CLI parser.
 
 ``recgen design --help`` shows them without importing numpy or the design
-package (tests/test_cli.py keeps the parser free of heavy imports);
+package (tests/commands/test_cli.py keeps the parser free of heavy imports);
 :mod:`recgen.design.control_chart` uses the same values.
 """
 

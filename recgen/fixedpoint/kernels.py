@@ -23,7 +23,7 @@ below ``2**63``), and ``>>`` on int64 is the arithmetic shift, i.e. the
 floor that the C computes through an unsigned bias. Floats are float32 or
 float64 as the variant's type, every product and sum rounded on its own:
 numba is used without ``fastmath``, so LLVM does not contract ``a*b + c``
-into a fused multiply-add (``tests/test_reference_fast.py`` checks the
+into a fused multiply-add (``tests/fixedpoint/test_kernels.py`` checks the
 machine code and the bits).
 
 ``NUMBA_DISABLE_JIT=1`` runs the same functions as plain Python (slowly),

@@ -18,7 +18,7 @@ A periodic excitation is found by the autocorrelation of r; then each
 segment is one period with a rectangular window (no leakage: the ETFE of
 thesis 5.1.1, averaged over periods, the first period dropped as the
 transient). Otherwise Welch: Hann segments, 50 % overlap, resolution
-:data:`LOWEST_FREQUENCY_HZ` (``tests/test_identify.py`` checks the open-loop
+:data:`LOWEST_FREQUENCY_HZ` (``tests/identify/test_identify.py`` checks the open-loop
 estimate against scipy.signal.csd and coherence). Coherence
 ``|S_yr|^2 / (S_yy S_rr)`` and the 95 % confidence band follow from the
 averages (Bendat and Piersol: the relative random error of |G| is ``sqrt((1 - g2) / (2 n g2))``).

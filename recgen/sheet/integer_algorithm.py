@@ -11,7 +11,7 @@ round half up), the saturation, the output stage with ``qo`` and the clamp.
 
 Each section starts with a key line (``s1: q = 30; kernel = residue
 feedback; carried residue from s0, p = 31``) followed by its formulas; the
-output stage with ``out: qo = 58; W = 32; ...``. tests/test_sheet_algorithm.py
+output stage with ``out: qo = 58; W = 32; ...``. tests/sheet/test_integer_algorithm.py
 implements the filter from these lines and the integer table alone.
 """
 
