@@ -1,7 +1,7 @@
 """The names every stage shares: filter roles, number-format variants, C identifier rules.
 
-This is the ground floor of the package (it imports only
-:mod:`recgen.errors`): the config checks a drive name against the same rules
+This is the ground floor of the package (it imports only :mod:`recgen.errors`
+and the number-format registry, :mod:`recgen.formats`): the config checks a drive name against the same rules
 the code generator applies to a C prefix, and every stage iterates the same
 roles and variants, so each is defined once, here.
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 
 from recgen.errors import InputError
+from recgen.formats import CMSIS_FORMATS, OWN_FORMATS
 
 __all__ = [
     "ROLES",
@@ -27,10 +28,10 @@ __all__ = [
 
 #: Filters emitted per drive, in file order: C prefix ``<drive>_<role>``.
 ROLES = ("rec", "notch")
-#: Number formats a filter is emitted in, in canonical order.
-VARIANTS = ("f64", "f32", "q31", "q15")
+#: Number formats a filter is emitted in, in canonical order (the registry's own formats).
+VARIANTS = tuple(f.name for f in OWN_FORMATS)
 #: Coefficients for CMSIS-DSP's own biquad kernels (recgen.cmsis): opt-in, not part of "all".
-CMSIS_VARIANTS = ("cmsis_q31", "cmsis_q15", "cmsis_f32")
+CMSIS_VARIANTS = tuple(f.name for f in CMSIS_FORMATS)
 #: Must equal RECGEN_RUNTIME_ABI in c_runtime/recgen_runtime.h (checked by the C with #error);
 #: part of every coefficient table's CRC header word.
 RUNTIME_ABI = 5
