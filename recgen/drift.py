@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from recgen.errors import InputError
-from recgen.fixedpoint.formats import OUTPUT_WORDS, SECTION_WORDS, table_crc32
+from recgen.fixedpoint.formats import SECTION_WORDS, table_crc32
+from recgen.formats import format_of
 from recgen.manifest import manifest_problem
 from recgen.names import CMSIS_VARIANTS, MANIFEST
 from recgen.names import VARIANTS as _OWN_VARIANTS
@@ -184,7 +185,7 @@ def _table(text: str | None) -> list[tuple[int, str]] | None:
 def _word(literal: str, variant: str) -> int | float | str:
     """The number a table literal holds (the text itself when it is not one recgen writes)."""
     try:
-        if variant in ("q31", "q15"):
+        if format_of(variant).arithmetic == "df1":  # recgen's integer table
             return -(2**31) if literal == "(-2147483647 - 1)" else int(literal)
         return float.fromhex(literal.removesuffix("f"))
     except ValueError:
@@ -193,8 +194,8 @@ def _word(literal: str, variant: str) -> int | float | str:
 
 def _slot(index: int, count: int, variant: str) -> tuple[str, str]:
     """(section, name) of table word ``index`` in a table of ``count`` words."""
-    fixed = variant in ("q31", "q15")
-    n_sections = (count - OUTPUT_WORDS[variant]) // SECTION_WORDS
+    fixed = format_of(variant).arithmetic == "df1"
+    n_sections = (count - format_of(variant).output_words) // SECTION_WORDS
     if index < SECTION_WORDS * n_sections:
         k, j = divmod(index, SECTION_WORDS)
         return f"s{k}", ("b0", "b1", "b2", "a1", "a2", "shift" if fixed else "dc_gain")[j]
@@ -205,8 +206,9 @@ def _table_crc(words: list, variant: str) -> int | None:
     """CRC-32 the C's ``<prefix>_coeff_crc32()`` computes over these words (None: unreadable)."""
     if any(isinstance(w, str) for w in words):
         return None
-    n_sections = (len(words) - OUTPUT_WORDS[variant]) // SECTION_WORDS
-    if n_sections * SECTION_WORDS + OUTPUT_WORDS[variant] != len(words) or not n_sections:
+    out_words = format_of(variant).output_words
+    n_sections = (len(words) - out_words) // SECTION_WORDS
+    if n_sections * SECTION_WORDS + out_words != len(words) or not n_sections:
         return None
     try:
         return table_crc32(variant, n_sections, words)

@@ -1,9 +1,9 @@
 """The names every stage shares: filter roles, number-format variants, C identifier rules.
 
 This is the ground floor of the package (it imports only :mod:`recgen.errors`
-and the number-format registry, :mod:`recgen.formats`): the config checks a drive name against the same rules
-the code generator applies to a C prefix, and every stage iterates the same
-roles and variants, so each is defined once, here.
+and the number-format registry, :mod:`recgen.formats`): the config checks a
+drive name against the same rules the code generator applies to a C prefix,
+and every stage iterates the same roles and variants, so each is defined once, here.
 """
 
 from __future__ import annotations

@@ -25,12 +25,12 @@ from scipy import signal
 
 from recgen import stimuli
 from recgen.codegen.test_vectors import (
-    CTYPES,
     DEFAULT_SAMPLES,
     PROGRAM_NAME,
     golden_filter,
     render_test_program,
 )
+from recgen.formats import format_of
 from recgen.resources import example_config
 
 __all__ = [
@@ -159,7 +159,7 @@ def _coefficients(sos: np.ndarray, variant: str) -> list:
 
 
 def _sources(prefix: str, variant: str, k: list) -> tuple[str, str]:
-    t = CTYPES[variant]
+    t = format_of(variant).c_type
     up = prefix.upper()
     state = "int32_t" if variant in _FRAC else t
     header = f"""#ifndef {up}_H

@@ -20,8 +20,9 @@ import jinja2
 import numpy as np
 
 from recgen.errors import InputError
-from recgen.fixedpoint.formats import SECTION_WORDS, TABLE_FORMAT_CODES, Implementation
+from recgen.fixedpoint.formats import SECTION_WORDS, Implementation
 from recgen.fixedpoint.inrange import saturation_proof
+from recgen.formats import RuntimeHelpers
 from recgen.names import RUNTIME_ABI, check_c_identifier
 from recgen.resources import c_runtime_dir, templates_dir
 
@@ -46,40 +47,25 @@ PROCESS_UNROLL = 4
 #: behind the runtime's RECGEN_PROCESS_PAIRS (0 by default on ARMv6-M, where it does not pay).
 PROCESS_UNROLL_FIXED = 2
 
-#: Runtime helpers of a residue-feedback section and of the output stage that takes its residue.
-_WIDE = dict(
-    state="recgen_df1w_i32_t", section="recgen_df1w_i32_step", steady="recgen_df1w_i32_steady",
-    reset="recgen_df1w_i32_reset",
+#: Runtime helpers of a residue-feedback section (every fixed-point format's: one int32 kernel).
+_WIDE = RuntimeHelpers(
+    state="recgen_df1w_i32_t", work="int32_t", section="recgen_df1w_i32_step",
+    steady="recgen_df1w_i32_steady", reset="recgen_df1w_i32_reset", input="", output="", clamp="",
 )  # fmt: skip
 #: A residue-feedback section that also takes the previous section's residue (input_residue).
-_WIDE_CARRY = dict(
-    state="recgen_df1wr_i32_t", section="recgen_df1wr_i32_step",
-    steady="recgen_df1wr_i32_steady", reset="recgen_df1wr_i32_reset",
+_WIDE_CARRY = RuntimeHelpers(
+    state="recgen_df1wr_i32_t", work="int32_t", section="recgen_df1wr_i32_step",
+    steady="recgen_df1wr_i32_steady", reset="recgen_df1wr_i32_reset", input="", output="",
+    clamp="",
 )  # fmt: skip
-_OUTPUT_RESIDUE = {"q31": "recgen_out_res_q31", "q15": "recgen_out_res_q15"}
 
-_RUNTIME = {
-    "q31": dict(
-        state="recgen_df1_i32_t", work="int32_t", section="recgen_df1_i32_step",
-        steady="recgen_df1_i32_steady", reset="recgen_df1_i32_reset", input="recgen_in_q31",
-        output="recgen_out_q31", clamp="recgen_clamp_q31",
-    ),
-    "q15": dict(
-        state="recgen_df1_i32_t", work="int32_t", section="recgen_df1_i32_step",
-        steady="recgen_df1_i32_steady", reset="recgen_df1_i32_reset", input="recgen_in_q15",
-        output="recgen_out_q15", clamp="recgen_clamp_q15",
-    ),
-    "f64": dict(
-        state="recgen_df2t_f64_t", work="double", section="recgen_df2t_f64_step",
-        steady="recgen_df2t_f64_steady", reset="recgen_df2t_f64_reset", input="recgen_in_f64",
-        output="recgen_out_f64", clamp="recgen_clamp_f64",
-    ),
-    "f32": dict(
-        state="recgen_df2t_f32_t", work="float", section="recgen_df2t_f32_step",
-        steady="recgen_df2t_f32_steady", reset="recgen_df2t_f32_reset", input="recgen_in_f32",
-        output="recgen_out_f32", clamp="recgen_clamp_f32",
-    ),
-}  # fmt: skip
+
+def _runtime(impl: Implementation) -> RuntimeHelpers:
+    """The variant's runtime helpers, from its registry entry (:mod:`recgen.formats`)."""
+    helpers = impl.number_format.runtime
+    if helpers is None:
+        raise InputError(f"variant {impl.variant!r} has no recgen runtime helpers to render")
+    return helpers
 
 
 @lru_cache(maxsize=1)
@@ -152,7 +138,7 @@ def _comment(text: str) -> str:
     return text.replace("*/", "* /")
 
 
-def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
+def _section_calls(impl: Implementation, rt: RuntimeHelpers) -> list[dict[str, object]]:
     """Per section: state member and type, runtime helpers, table offset and extra arguments.
 
     An input-residue section's step and steady helpers also take the previous
@@ -170,11 +156,11 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
         out.append(
             {
                 "member": f"s{i}",
-                "state_t": h["state"],
-                "step": h["section"] + one + ("_nosat" if nosat[i] else ""),
+                "state_t": h.state,
+                "step": h.section + one + ("_nosat" if nosat[i] else ""),
                 "proved": nosat[i],
-                "steady": h["steady"] + one,
-                "reset": h["reset"],
+                "steady": h.steady + one,
+                "reset": h.reset,
                 "offset": SECTION_WORDS * i,
                 "layout": " ".join(impl.section_state_layout(i)),
                 "args": args,
@@ -212,7 +198,7 @@ def render_filter(
     check_c_identifier(prefix, "prefix")
     if not re.fullmatch(r"[0-9a-f]{64}", design_sha256):
         raise InputError(f"design_sha256 = {design_sha256!r}: expected 64 lowercase hex digits")
-    rt = _RUNTIME[impl.variant]
+    rt = _runtime(impl)
     ts = impl.sample_time if sample_time_s is None else float(sample_time_s)
     ctype = impl.ctype
     coeffs = [
@@ -227,6 +213,7 @@ def render_filter(
         io = "per-unit values in and out"
         words = "b0 b1 b2 a1 a2 and the DC gain used by init_steady"
     n = len(impl.sections)
+    coeff_bytes = np.dtype(impl.number_format.table_dtype).itemsize
     ctx = {
         "prefix": prefix,
         "PREFIX": prefix.upper(),
@@ -240,11 +227,11 @@ def render_filter(
         "output_full_scale_literal": _decimal_literal(impl.output_full_scale),
         "crc32_literal": f"0x{impl.crc32:08X}UL",
         "header_literal": f"0x{impl.table_header:08X}UL",
-        "format_code": TABLE_FORMAT_CODES[impl.variant],
+        "format_code": impl.number_format.format_code,
         "variant": impl.variant,
         "coeff_is_float": not impl.is_fixed,
-        "crc_bits_ctype": "uint64_t" if impl.variant == "f64" else "uint32_t",
-        "coeff_bytes": 8 if impl.variant == "f64" else 4,
+        "crc_bits_ctype": f"uint{8 * coeff_bytes}_t",
+        "coeff_bytes": coeff_bytes,
         "num_sections": n,
         "clamp_literal": clamp_literal,
         # _process unrolled (Cortex-M4F: floats, the loop overhead is a tenth of a
@@ -255,7 +242,7 @@ def render_filter(
         "clamp_comment": clamp_comment,
         "ctype": ctype,
         "coeff_ctype": impl.coeff_ctype,
-        "work_ctype": rt["work"],
+        "work_ctype": rt.work,
         "io_comment": io,
         "section_words_comment": words,
         "coeffs": coeffs,
@@ -263,7 +250,7 @@ def render_filter(
         "output_word_index": impl.output_word_index,
         "rt": rt,
     }
-    assert len(coeffs) == SECTION_WORDS * n + (2 if impl.is_fixed else 1)
+    assert len(coeffs) == SECTION_WORDS * n + impl.number_format.output_words
     ctx["sections"] = _section_calls(impl, rt)
     ctx["nosat_comment"] = _nosat_comment(ctx["sections"])
     ctx["output_helper"], ctx["output_args"] = _output_stage(impl, rt, ctx["sections"])
@@ -296,13 +283,15 @@ def _description(impl: Implementation) -> str:
     )
 
 
-def _output_stage(impl: Implementation, rt: dict, sections: list[dict]) -> tuple[str, list[str]]:
+def _output_stage(
+    impl: Implementation, rt: RuntimeHelpers, sections: list[dict[str, object]]
+) -> tuple[str, list[str]]:
     """The output stage's runtime helper and its extra arguments: with an output residue,
     the last section's carried error and shift."""
     if impl.is_fixed and impl.output_residue:
         last = sections[-1]["member"]
-        return _OUTPUT_RESIDUE[impl.variant], [f"s->{last}.e1", f"{impl.sections[-1].q}u"]
-    return rt["output"], []
+        return rt.output_residue, [f"s->{last}.e1", f"{impl.sections[-1].q}u"]
+    return rt.output, []
 
 
 def _stage_loops(impl: Implementation, prefix: str, sections: list[dict]) -> dict | None:

@@ -30,9 +30,10 @@ from recgen import __version__
 from recgen.codegen.emit import environment
 from recgen.errors import InputError
 from recgen.fixedpoint.formats import Implementation
+from recgen.formats import format_of
+from recgen.names import VARIANTS
 
 __all__ = [
-    "CTYPES",
     "DEFAULT_SAMPLES",
     "PROGRAM_NAME",
     "GoldenCase",
@@ -43,9 +44,6 @@ __all__ = [
     "render_test_program",
 ]
 
-#: C sample type of each variant (the generated API's T).
-CTYPES = {"f64": "double", "f32": "float", "q31": "int32_t", "q15": "int16_t"}
-
 #: Samples per stimulus kind: a few thousand keeps the tables small enough for
 #: a Cortex-M's flash and a qemu run of a second or two.
 DEFAULT_SAMPLES = 4096
@@ -55,10 +53,7 @@ PROGRAM_NAME = "test_vectors.c"
 
 _TEMPLATE = "test_vectors.c.j2"
 _BLOCK = 97  # process() block length: prime, so blocks straddle every period in the stimuli
-_PER_LINE = {"f64": 4, "f32": 6, "q31": 8, "q15": 12}
-_LIMITS = {"q31": (-(2**31), 2**31 - 1), "q15": (-(2**15), 2**15 - 1)}
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-_FLOAT_REL_TOL = {"f64": 2.0**-40, "f32": 2.0**-16}
 
 
 @dataclass(frozen=True)
@@ -82,9 +77,10 @@ class GoldenFilter:
 
 def float_tolerance(variant: str, y_peak: float) -> float:
     """Default absolute tolerance of a float variant, scaled to its largest output."""
-    if variant not in _FLOAT_REL_TOL:
+    rel = format_of(variant).vector_tolerance
+    if not rel:
         raise InputError(f"variant {variant!r} is fixed point: it is compared bit for bit")
-    return _FLOAT_REL_TOL[variant] * max(float(y_peak), 1e-300)
+    return rel * max(float(y_peak), 1e-300)
 
 
 def golden_filter(
@@ -114,7 +110,7 @@ def golden_filter(
             )
         cases.append(GoldenCase(kind, x, y))
     if tolerance is None:
-        if variant in _LIMITS:
+        if format_of(variant).is_fixed:
             tolerance = 0.0
         else:
             peak = max((float(np.max(np.abs(c.y))) for c in cases if c.y.size), default=0.0)
@@ -206,7 +202,7 @@ def render_test_program(
         .get_template(_TEMPLATE)
         .render(
             variant=variant,
-            ctype=CTYPES[variant],
+            ctype=format_of(variant).c_type,
             filters=rendered,
             max_n=max_n,
             block=_BLOCK,
@@ -229,7 +225,7 @@ def _check_filter(f: GoldenFilter, variant: str, seen: set[str]) -> None:
         raise InputError(f"golden vectors: filter {f.prefix!r} given twice")
     if not f.cases:
         raise InputError(f"golden vectors for {f.prefix}: no stimulus cases")
-    if variant in _LIMITS and f.tolerance != 0.0:
+    if format_of(variant).is_fixed and f.tolerance != 0.0:
         raise InputError(
             f"golden vectors for {f.prefix}: variant {variant} is fixed point and is "
             f"compared bit for bit; tolerance must be 0, not {f.tolerance}"
@@ -261,10 +257,10 @@ def _case(f: GoldenFilter, c: GoldenCase, variant: str) -> dict:
 
 def _pass_rule(variant: str, filters: Sequence[GoldenFilter]) -> tuple[str, str]:
     """The program's pass rule in words, and the unit of its errors."""
-    if variant in _LIMITS:
+    if format_of(variant).is_fixed:
         return "every sample bit for bit (tolerance 0 LSB)", "LSB"
     tols = ", ".join(f"{f.prefix} {f.tolerance:.3g}" for f in filters)
-    rel = _FLOAT_REL_TOL[variant]
+    rel = format_of(variant).vector_tolerance
     pass_rule = (
         f"|C - reference| <= tolerance on every sample ({tols}; default "
         f"2^{int(math.log2(rel))} of the largest reference output)"
@@ -279,8 +275,8 @@ def _samples_note(counts: list[int]) -> str:
 
 
 def _check_variant(variant: str) -> None:
-    if variant not in CTYPES:
-        raise InputError(f"variant {variant!r} is unknown; use one of {', '.join(CTYPES)}")
+    if variant not in VARIANTS:
+        raise InputError(f"variant {variant!r} is unknown; use one of {', '.join(VARIANTS)}")
 
 
 def _hex(value: float) -> str:
@@ -292,8 +288,9 @@ def _hex(value: float) -> str:
 
 def _lines(values: np.ndarray, variant: str, what: str) -> list[str]:
     """C initialiser lines for ``values`` of ``variant``'s type, exact."""
-    if variant in _LIMITS:
-        lo, hi = _LIMITS[variant]
+    fmt = format_of(variant)
+    if fmt.is_fixed:
+        lo, hi = fmt.word_range
         ints = np.asarray(values)
         if not np.issubdtype(ints.dtype, np.integer):
             rounded = np.rint(ints)
@@ -308,14 +305,14 @@ def _lines(values: np.ndarray, variant: str, what: str) -> list[str]:
             # The most negative value is not a C literal: write it as an expression.
             items.append(f"({lo + 1} - 1)" if v == lo else str(v))
     else:
-        dtype = np.float64 if variant == "f64" else np.float32
+        dtype = np.dtype(fmt.dtype)
         floats = np.asarray(values, dtype=np.float64)
         if not np.all(np.isfinite(floats)):
             raise InputError(f"golden vectors {what}: samples must be finite")
         cast = floats.astype(dtype).astype(np.float64)
         if not np.array_equal(cast, floats):
-            raise InputError(f"golden vectors {what}: samples are not exact {CTYPES[variant]}s")
-        suffix = "f" if variant == "f32" else ""
+            raise InputError(f"golden vectors {what}: samples are not exact {fmt.c_type}s")
+        suffix = fmt.literal_suffix
         items = [_hex(v) + suffix for v in floats.tolist()]
-    per = _PER_LINE[variant]
+    per = fmt.vectors_per_line
     return [", ".join(items[i : i + per]) + "," for i in range(0, len(items), per)]

@@ -9,13 +9,7 @@ Public API::
 """
 
 from recgen.fixedpoint.bounds import BoundsReport, NodeBound, analyse_bounds
-from recgen.fixedpoint.formats import (
-    CTYPES,
-    OUTPUT_WORDS,
-    SECTION_WORDS,
-    Implementation,
-    SectionImpl,
-)
+from recgen.fixedpoint.formats import SECTION_WORDS, Implementation, SectionImpl
 from recgen.fixedpoint.quantize import QuantisationReport, check_quantised, quantisation_report
 from recgen.fixedpoint.realise import implement
 from recgen.fixedpoint.reference import simulate, steady_state, zero_state
@@ -24,11 +18,9 @@ __all__ = [
     "BoundsReport",
     "NodeBound",
     "analyse_bounds",
-    "OUTPUT_WORDS",
     "simulate",
     "steady_state",
     "zero_state",
-    "CTYPES",
     "SECTION_WORDS",
     "Implementation",
     "SectionImpl",

@@ -43,6 +43,7 @@ from scipy import signal
 
 from recgen.discrete.sos import impulse_length
 from recgen.fixedpoint.formats import Implementation, SectionImpl, is_folded
+from recgen.formats import format_of
 
 __all__ = ["NodeBound", "BoundsReport", "analyse_bounds"]
 
@@ -101,11 +102,11 @@ class BoundsReport:
     def worst_case_words(self, node: str, n: int) -> np.ndarray:
         """:meth:`worst_case_input` already in the C input type's full-scale words."""
         s = self.worst_case_input(node, n)
-        if self.variant == "q31":
-            return np.where(s > 0, 2**31 - 1, -(2**31)).astype(np.int32)
-        if self.variant == "q15":
-            return np.where(s > 0, 32767, -32768).astype(np.int16)
-        return (s * self.input_peak).astype(np.float32 if self.variant == "f32" else np.float64)
+        fmt = format_of(self.variant)
+        if fmt.is_fixed:
+            lo, hi = fmt.word_range
+            return np.where(s > 0, hi, lo).astype(fmt.dtype)
+        return (s * self.input_peak).astype(fmt.dtype)
 
 
 def _headroom(bound: float, limit: float) -> float:
@@ -337,7 +338,7 @@ def _output_nodes(
         out_limit = 2 ** (impl.word_bits - 1) - 1
         nodes["out"] = ({u: h / 2.0**qo for u, h in prod.items()}, out_limit, "output", 0.5)
     else:
-        fmax = float(np.finfo(np.float32 if impl.variant == "f32" else np.float64).max)
+        fmax = float(np.finfo(impl.number_format.dtype).max)
         nodes = {k: (r, fmax, kind, e) for k, (r, _, kind, e) in nodes.items()}
         nodes["out"] = ({u: g * h for u, h in v.items()}, fmax, "output", 0.0)
     return nodes

@@ -94,16 +94,14 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from recgen.errors import DesignError, InputError
+from recgen.formats import NumberFormat, format_of, is_fixed
 from recgen.names import RUNTIME_ABI
 
 __all__ = [
-    "CTYPES",
     "SECTION_WORDS",
-    "OUTPUT_WORDS",
     "SectionImpl",
     "TableRow",
     "Implementation",
-    "TABLE_FORMAT_CODES",
     "table_header_word",
     "table_crc32",
     "choose_shift",
@@ -116,27 +114,11 @@ __all__ = [
     "is_folded",
 ]
 
-#: C type of the API's samples per variant.
-CTYPES = {"f64": "double", "f32": "float", "q31": "int32_t", "q15": "int16_t"}
 #: Words per section in the coefficient table: b0 b1 b2 a1 a2 and shift (fixed) or DC gain (float).
 SECTION_WORDS = 6
-#: Words of the output stage after the sections: gain and shift (fixed) or gain (float).
-OUTPUT_WORDS = {"f64": 1, "f32": 1, "q31": 2, "q15": 2}
-_WORD_BITS = {"q31": 32, "q15": 16}
 _INT32_MAX = 2**31 - 1
 # sum |c| limit: keeps |acc| + |feedback term| (<= 2**31 + 1) + 2**(q-1) below 2**63
 _SUM_LIMIT = 2**32 - 2
-#: Format code of each variant in the low byte of the CRC's header word (never reused;
-#: the CMSIS-DSP variants of issue 23 have theirs reserved).
-TABLE_FORMAT_CODES = {
-    "f64": 1,
-    "f32": 2,
-    "q31": 3,
-    "q15": 4,
-    "cmsis_q31": 5,
-    "cmsis_q15": 6,
-    "cmsis_f32": 7,
-}
 #: Output noise variance (output LSB^2) a feedback must save to be used (~12 % of 1/12).
 FEEDBACK_PAYOFF = 0.01
 #: Smallest numerator factor :func:`fit_numerator` accepts to free one coefficient bit.
@@ -146,24 +128,26 @@ NUMERATOR_FLOOR = 0.7
 def table_header_word(variant: str, num_sections: int) -> int:
     """The 32-bit word the CRC covers before the table: format, section count, runtime ABI.
 
-    Bits 0-7 the variant's :data:`TABLE_FORMAT_CODES`, 8-15 the section count,
-    16-31 :data:`~recgen.names.RUNTIME_ABI`: q31 and q15 store the same int32 words
-    for one design, and the header keeps their CRCs apart.
+    Bits 0-7 the variant's registered ``format_code`` (:mod:`recgen.formats`),
+    8-15 the section count, 16-31 :data:`~recgen.names.RUNTIME_ABI`: q31 and q15
+    store the same int32 words for one design, and the header keeps their CRCs apart.
     """
-    if variant not in TABLE_FORMAT_CODES:
-        raise DesignError(f"variant {variant!r} has no format code in TABLE_FORMAT_CODES: add one")
+    try:
+        code = format_of(variant).format_code
+    except InputError as exc:
+        raise DesignError(f"variant {variant!r} has no format code: register it") from exc
     if not 0 < num_sections <= 0xFF:
         raise DesignError(f"{num_sections} sections do not fit the CRC header's section byte")
-    return TABLE_FORMAT_CODES[variant] | (num_sections << 8) | (RUNTIME_ABI << 16)
+    return code | (num_sections << 8) | (RUNTIME_ABI << 16)
 
 
-def table_crc32(variant: str, num_sections: int, words: list) -> int:
+def table_crc32(variant: str, num_sections: int, words: list[int] | list[float]) -> int:
     """CRC-32 (zlib's) of the header word and the table words, both little-endian.
 
     What ``<prefix>_coeff_crc32()`` computes from the table in memory and what
     ``<PREFIX>_COEFF_CRC32`` states.
     """
-    dtype = {"f64": "<f8", "f32": "<f4", "cmsis_f32": "<f4"}.get(variant, "<i4")
+    dtype = format_of(variant).table_dtype
     head = table_header_word(variant, num_sections).to_bytes(4, "little")
     body = np.asarray(words, dtype=dtype).tobytes()
     return zlib.crc32(head + body) & 0xFFFFFFFF
@@ -257,7 +241,7 @@ class Implementation:
 
     def __post_init__(self) -> None:
         """Refuse residue flags the kernels cannot run (e.g. from a hand-edited manifest)."""
-        fixed = self.variant in _WORD_BITS
+        fixed = is_fixed(self.variant)
         for i, sec in enumerate(self.sections):
             if (sec.feedback or sec.input_residue) and not fixed:
                 raise InputError(
@@ -277,12 +261,17 @@ class Implementation:
     @property
     def output_q(self) -> int:
         """Right shift of the fixed-point output stage (31 - sg + 32 - W)."""
-        return 31 - self.output_shift + 32 - self.word_bits
+        return 31 - self.output_shift + 32 - self.fixed_word_bits
 
     # ----------------------------------------------------------------- properties
     @property
+    def number_format(self) -> NumberFormat:
+        """The variant's registry entry (:mod:`recgen.formats`)."""
+        return format_of(self.variant)
+
+    @property
     def is_fixed(self) -> bool:
-        return self.variant in _WORD_BITS
+        return self.number_format.is_fixed
 
     def first_order(self, i: int) -> bool:
         """Whether float section ``i`` runs the first-order DF2T form (b2 = a2 = 0 exactly).
@@ -295,44 +284,52 @@ class Implementation:
         """
         if self.is_fixed:
             return False
-        t = np.float32 if self.variant == "f32" else np.float64
+        t = np.dtype(self.number_format.dtype).type
         sec = self.sections[i]
         return bool(t(sec.b[2]) == 0 and t(sec.a[1]) == 0)
 
     @property
     def ctype(self) -> str:
-        return CTYPES[self.variant]
+        return self.number_format.c_type
 
     @property
     def coeff_ctype(self) -> str:
         """C type of the coefficient table (int32_t for both fixed variants)."""
-        return "int32_t" if self.is_fixed else self.ctype
+        return self.number_format.coeff_c_type
 
     @property
     def word_bits(self) -> int | None:
         """Bits of the interface word (32, 16) or None for floats."""
-        return _WORD_BITS.get(self.variant)
+        return self.number_format.word_bits
+
+    @property
+    def fixed_word_bits(self) -> int:
+        """:attr:`word_bits` of a fixed-point variant (asked only where one is)."""
+        bits = self.word_bits
+        if bits is None:
+            raise DesignError(f"{self.variant} is floating point: it has no interface word")
+        return bits
 
     @property
     def input_scale(self) -> float:
         """Interface words per pu at the input (1 for floats)."""
         if not self.is_fixed:
             return 1.0
-        return 2.0 ** (self.word_bits - 1) / self.input_full_scale
+        return 2.0 ** (self.fixed_word_bits - 1) / self.input_full_scale
 
     @property
     def output_scale(self) -> float:
         """Interface words per pu at the output (1 for floats)."""
         if not self.is_fixed:
             return 1.0
-        return 2.0 ** (self.word_bits - 1) / self.output_full_scale
+        return 2.0 ** (self.fixed_word_bits - 1) / self.output_full_scale
 
     @property
     def lsb_pu(self) -> float:
         """One output LSB in pu (float variants: the spacing of the type at 1 pu)."""
         if self.is_fixed:
             return 1.0 / self.output_scale
-        return float(np.spacing(np.float32(1.0) if self.variant == "f32" else 1.0))
+        return 2.0**-self.number_format.lsb_bits
 
     @property
     def state_layout(self) -> tuple[str, ...]:
@@ -443,7 +440,7 @@ class Implementation:
 
     def table_bytes(self) -> bytes:
         """Little-endian bytes of the coefficient table (IEEE-754 for floats)."""
-        dtype = {"f64": "<f8", "f32": "<f4"}.get(self.variant, "<i4")
+        dtype = self.number_format.table_dtype
         return np.asarray(self.coefficient_words(), dtype=dtype).tobytes()
 
     @property
@@ -460,11 +457,11 @@ class Implementation:
     def to_word(self, x_pu: np.ndarray) -> np.ndarray:
         """Per-unit input samples -> the C input type (rounded and saturated for fixed)."""
         x = np.asarray(x_pu, dtype=float)
+        fmt = self.number_format
         if not self.is_fixed:
-            return x.astype(np.float32 if self.variant == "f32" else np.float64)
-        bits = self.word_bits
-        w = np.clip(np.round(x * self.input_scale), -(2 ** (bits - 1)), 2 ** (bits - 1) - 1)
-        return w.astype(np.int16 if bits == 16 else np.int32)
+            return x.astype(fmt.dtype)
+        lo, hi = fmt.word_range
+        return np.clip(np.round(x * self.input_scale), lo, hi).astype(fmt.dtype)
 
     def from_word(self, y: np.ndarray) -> np.ndarray:
         """Output words of the C type -> per unit (float64)."""
@@ -509,7 +506,7 @@ class Implementation:
     def from_dict(cls, d: dict) -> Implementation:
         """Inverse of :meth:`to_dict` (e.g. reloaded from manifest.json)."""
         d = dict(d)
-        fixed = d["variant"] in _WORD_BITS
+        fixed = is_fixed(d["variant"])
         conv = int if fixed else float
         secs = tuple(
             SectionImpl(

@@ -22,7 +22,6 @@ from recgen.errors import DesignError, InputError
 from recgen.fixedpoint.formats import (
     _INT32_MAX,
     _SUM_LIMIT,
-    _WORD_BITS,
     FEEDBACK_PAYOFF,
     Implementation,
     SectionImpl,
@@ -31,6 +30,7 @@ from recgen.fixedpoint.formats import (
 )
 from recgen.fixedpoint.quantize import check_quantised, pole_margins_ok
 from recgen.fixedpoint.wordopt import optimise_float32_words, optimise_words
+from recgen.formats import format_of
 from recgen.names import VARIANTS
 
 __all__ = ["implement", "noise_plan"]
@@ -100,7 +100,7 @@ def implement(
             raise InputError(f"{name} = {v!r}: expected a positive number of pu")
     if clamp is not None and not (math.isfinite(clamp) and clamp > 0.0):
         raise InputError(f"output_clamp = {clamp!r}: expected a positive number of pu or none")
-    fixed = variant in _WORD_BITS
+    fixed = format_of(variant).is_fixed
     rows = cascade.rows()
     g_out = cascade.output_gain(ifs, ofs)
     if not fixed:
@@ -166,8 +166,9 @@ def _float_sections(
 ) -> tuple[list[SectionImpl], int, float]:
     """(sections, output shift 0, output gain word) of a float variant, in its own type."""
     sections = []
-    t = np.float32 if variant == "f32" else np.float64
-    stored = _float32_words(rows) if variant == "f32" else [np.r_[r[:3], r[4:]] for r in rows]
+    t = np.dtype(format_of(variant).dtype).type
+    single = t is np.float32
+    stored = _float32_words(rows) if single else [np.r_[r[:3], r[4:]] for r in rows]
     for row, w in zip(rows, stored, strict=True):
         b, a = row[:3], row[4:]
         bw = tuple(float(v) for v in w[:3])
@@ -175,7 +176,7 @@ def _float_sections(
         dc = float(t(_float_dc_gain(np.array(bw), np.array(aw))))  # of the stored words
         sections.append(SectionImpl(bw, aw, 0, dc, tuple(map(float, b)), tuple(map(float, a))))
     sg = 0
-    gw = float(np.float32(g_out)) if variant == "f32" else float(g_out)
+    gw = float(t(g_out))
     return sections, sg, gw
 
 
@@ -183,10 +184,10 @@ def _clamp_word(clamp: float | None, variant: str, ofs: float) -> int | float | 
     """The output limit as the variant stores it (a fixed word never beyond full scale)."""
     if clamp is None:
         return None
-    if variant in _WORD_BITS:
-        bits = _WORD_BITS[variant]
-        return int(min(2 ** (bits - 1) - 1, math.floor(clamp / ofs * 2 ** (bits - 1))))
-    return float(np.float32(clamp)) if variant == "f32" else float(clamp)
+    fmt = format_of(variant)
+    if fmt.word_bits is not None:
+        return int(min(fmt.word_range[1], math.floor(clamp / ofs * fmt.code_scale)))
+    return float(np.dtype(fmt.dtype).type(clamp))
 
 
 def _pole_radius(a1: float, a2: float) -> float:

@@ -34,11 +34,11 @@ def state_dtype(impl: Implementation) -> type:
     """numpy dtype of the state words (int64 holding int32 values for fixed point)."""
     if impl.is_fixed:
         return np.int64
-    return np.float32 if impl.variant == "f32" else np.float64
+    return _io_dtype(impl)
 
 
 def _io_dtype(impl: Implementation) -> type:
-    return {"q15": np.int16, "q31": np.int32, "f32": np.float32, "f64": np.float64}[impl.variant]
+    return np.dtype(impl.number_format.dtype).type
 
 
 def zero_state(impl: Implementation, batch: int) -> np.ndarray:
@@ -68,10 +68,8 @@ def _as_batch(impl: Implementation, x: np.ndarray) -> tuple[np.ndarray, bool]:
 
 def _input_word(impl: Implementation, x: np.ndarray) -> np.ndarray:
     """Interface input -> internal word (int64 holding int32, or the float type)."""
-    if impl.variant == "q15":
-        return x.astype(np.int64) * 65536
-    if impl.variant == "q31":
-        return x.astype(np.int64)
+    if impl.word_bits is not None:  # recgen_in_q15: x16 * 65536
+        return x.astype(np.int64) * 2 ** (32 - impl.word_bits)
     return x
 
 
@@ -255,7 +253,7 @@ def _run_fixed(impl: Implementation, x: np.ndarray, state: np.ndarray, y: np.nda
     secs = impl.sections
     coef, shape, out_stage = _kernel_words(impl)
     rows = x.shape[0]
-    scale = 65536 if impl.variant == "q15" else 1  # recgen_in_q15: x16 * 65536
+    scale = 2 ** (32 - impl.fixed_word_bits)  # recgen_in_q15: x16 * 65536
     pk = np.zeros((rows, len(secs), len(kernels.SECTION_NODES)), np.int64)
     opk = np.zeros((rows, 1, len(kernels.OUTPUT_NODES)), np.int64)
     kernels.fixed_cascade(x, scale, coef, shape, state, out_stage, y, pk, opk, bool(trace))

@@ -21,7 +21,12 @@ CMSIS_F32 = NumberFormat(
     float_hardware="single",
     counterpart="f32",
     cmsis=CmsisKernel(
-        "cmsis_f32", "arm_biquad_cascade_df1_f32", "arm_biquad_cascade_df1_init_f32",
-        "arm_biquad_casd_df1_inst_f32", "float32_t", 0, 5,
+        "cmsis_f32",
+        "arm_biquad_cascade_df1_f32",
+        "arm_biquad_cascade_df1_init_f32",
+        "arm_biquad_casd_df1_inst_f32",
+        "float32_t",
+        0,
+        5,
     ),  # fmt: skip
 )

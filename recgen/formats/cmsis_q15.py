@@ -22,7 +22,12 @@ CMSIS_Q15 = NumberFormat(
     format_code=6,
     counterpart="q15",
     cmsis=CmsisKernel(
-        "cmsis_q15", "arm_biquad_cascade_df1_q15", "arm_biquad_cascade_df1_init_q15",
-        "arm_biquad_casd_df1_inst_q15", "q15_t", 16, 6,
+        "cmsis_q15",
+        "arm_biquad_cascade_df1_q15",
+        "arm_biquad_cascade_df1_init_q15",
+        "arm_biquad_casd_df1_inst_q15",
+        "q15_t",
+        16,
+        6,
     ),  # fmt: skip
 )

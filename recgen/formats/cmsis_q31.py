@@ -19,7 +19,12 @@ CMSIS_Q31 = NumberFormat(
     format_code=5,
     counterpart="q31",
     cmsis=CmsisKernel(
-        "cmsis_q31", "arm_biquad_cascade_df1_q31", "arm_biquad_cascade_df1_init_q31",
-        "arm_biquad_casd_df1_inst_q31", "q31_t", 32, 5,
+        "cmsis_q31",
+        "arm_biquad_cascade_df1_q31",
+        "arm_biquad_cascade_df1_init_q31",
+        "arm_biquad_casd_df1_inst_q31",
+        "q31_t",
+        32,
+        5,
     ),  # fmt: skip
 )

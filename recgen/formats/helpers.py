@@ -1,4 +1,4 @@
-"""The runtime helpers recgen's formats name by one pattern (``recgen_df2t_<f>``, ``recgen_in_<q>``)."""
+"""The runtime helpers recgen's formats name by one pattern (``recgen_df2t_f32_step``...)."""
 
 from __future__ import annotations
 
