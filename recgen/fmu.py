@@ -22,6 +22,7 @@ from xml.sax.saxutils import escape
 
 from recgen import __version__
 from recgen.errors import InputError
+from recgen.formats import format_of
 from recgen.manifest import Manifest, ManifestFilter
 
 __all__ = [
@@ -43,8 +44,6 @@ FMI_VERSIONS = ("2", "3")
 FMU_FOLDER = "fmu"
 #: Every entry's timestamp (the zip format's earliest), so a rebuild is byte-identical.
 _EPOCH = (1980, 1, 1, 0, 0, 0)
-_WORDS = {"q31": (32, "int32_t"), "q15": (16, "int16_t")}
-_FLOATS = {"f64": "double", "f32": "float"}
 #: Seconds of the default experiment (DefaultExperiment stopTime).
 _STOP_TIME = 1.0
 
@@ -78,11 +77,11 @@ class _Interface:
 
     @property
     def fixed(self) -> bool:
-        return self.variant in _WORDS
+        return format_of(self.variant).is_fixed
 
     @property
     def ctype(self) -> str:
-        return _WORDS[self.variant][1] if self.fixed else _FLOATS[self.variant]
+        return format_of(self.variant).c_type
 
     @property
     def model_identifier(self) -> str:
@@ -94,7 +93,7 @@ class _Interface:
         return "zero" if self.entry.role == "rec" else "input"
 
     def word_scale(self) -> float:
-        return float(2 ** (_WORDS[self.variant][0] - 1))
+        return format_of(self.variant).code_scale
 
     def words_text(self, full_scale: float) -> str:
         if not self.fixed:
@@ -238,11 +237,11 @@ def _context(ifc: _Interface, fmi: str, wrapper: str, sources: list[str], guid: 
     }
     ctx["variables"] = _variables(ctx)
     if ifc.fixed:
-        bits = _WORDS[ifc.variant][0]
+        word_min, word_max = format_of(ifc.variant).word_range
         ctx.update(
             word_scale=repr(ifc.word_scale()),
-            word_min=str(-(2 ** (bits - 1))),
-            word_max=str(2 ** (bits - 1) - 1),
+            word_min=str(word_min),
+            word_max=str(word_max),
         )
     return ctx
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from recgen.formats import format_of
+
 __all__ = [
     "SEED",
     "KINDS",
@@ -85,20 +87,18 @@ def repeat_to(seq: np.ndarray, n: int) -> np.ndarray:
 
 def code_scale(variant: str) -> float:
     """Codes per unit of full scale: 2**31 for q31, 2**15 for q15, 1 for floats."""
-    return {"q31": 2.0**31, "q15": 2.0**15}.get(variant, 1.0)
+    return format_of(variant).code_scale
 
 
 def to_codes(x: np.ndarray, variant: str) -> np.ndarray:
     """Full-scale units -> the variant's sample type (round to nearest, saturate)."""
     x = np.asarray(x, dtype=float)
-    if variant == "f64":
-        return x.astype(np.float64)
-    if variant == "f32":
-        return x.astype(np.float32)
-    bits = {"q31": 32, "q15": 16}[variant]
-    lo, hi = -(2 ** (bits - 1)), 2 ** (bits - 1) - 1
-    codes = np.clip(np.rint(x * code_scale(variant)), lo, hi)
-    return codes.astype(np.int32 if bits == 32 else np.int16)
+    fmt = format_of(variant)
+    if not fmt.is_fixed:
+        return x.astype(fmt.dtype)
+    lo, hi = fmt.word_range
+    codes = np.clip(np.rint(x * fmt.code_scale), lo, hi)
+    return codes.astype(fmt.dtype)
 
 
 def from_codes(y: np.ndarray, variant: str) -> np.ndarray:

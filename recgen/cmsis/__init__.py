@@ -14,12 +14,11 @@ docs/cmsis.md is the user's page.
 
 from recgen.cmsis.accuracy import error_figures
 from recgen.cmsis.emit import cmsis_entry, cmsis_name, emit_cmsis_variant, render_cmsis
-from recgen.cmsis.realise import KERNELS, CmsisFilter, CmsisKernel, realise
+from recgen.cmsis.realise import KERNELS, CmsisFilter, realise
 
 __all__ = [
     "KERNELS",
     "CmsisFilter",
-    "CmsisKernel",
     "realise",
     "cmsis_entry",
     "cmsis_name",

@@ -19,13 +19,13 @@ import numpy as np
 from recgen.cmsis.realise import CmsisFilter, realise
 from recgen.codegen.emit import c_literal, environment
 from recgen.errors import DesignError
+from recgen.formats import format_of
 from recgen.manifest import MANIFEST_SCHEMA_VERSION, zpk_to_json
 from recgen.names import MANIFEST
 
 __all__ = ["cmsis_name", "render_cmsis", "cmsis_entry", "emit_cmsis_variant", "realise_build"]
 
 _ROLE_TEXT = {"rec": "Resonance compensator (REC)", "notch": "Notch filter"}
-_OWN = {"cmsis_q31": "q31", "cmsis_q15": "q15", "cmsis_f32": "f32"}
 
 
 def cmsis_name(prefix: str, variant: str) -> str:
@@ -70,7 +70,7 @@ def render_cmsis(cf: CmsisFilter, recgen_version: str, design_sha256: str) -> di
         instance=k.instance,
         ctype=k.ctype,
         variant=cf.variant,
-        own_variant=_OWN[cf.variant],
+        own_variant=format_of(cf.variant).counterpart,
         fixed=fixed,
         input_word={32: "word 2^31", 16: "word 2^15", 0: "1.0f"}[k.bits],
         input_scale_text=_pu_text(cf.input_scale),

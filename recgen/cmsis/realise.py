@@ -27,36 +27,12 @@ from scipy import signal
 
 from recgen.discrete.sos import impulse_length
 from recgen.errors import DesignError
-from recgen.names import CMSIS_VARIANTS
+from recgen.formats import CMSIS_FORMATS, CmsisKernel
 
-__all__ = ["KERNELS", "CmsisKernel", "CmsisFilter", "realise"]
+__all__ = ["KERNELS", "CmsisFilter", "realise"]
 
-
-@dataclass(frozen=True)
-class CmsisKernel:
-    """One CMSIS-DSP df1 biquad kernel: its C names, word type and bits (0: float)."""
-
-    variant: str
-    function: str
-    init: str
-    instance: str
-    ctype: str
-    bits: int  # interface word bits; 0 for float32
-    stage_words: int  # coefficients per stage in CMSIS's layout
-
-
-KERNELS = {
-    k.variant: k
-    for k in (
-        CmsisKernel("cmsis_q31", "arm_biquad_cascade_df1_q31", "arm_biquad_cascade_df1_init_q31",
-                    "arm_biquad_casd_df1_inst_q31", "q31_t", 32, 5),
-        CmsisKernel("cmsis_q15", "arm_biquad_cascade_df1_q15", "arm_biquad_cascade_df1_init_q15",
-                    "arm_biquad_casd_df1_inst_q15", "q15_t", 16, 6),
-        CmsisKernel("cmsis_f32", "arm_biquad_cascade_df1_f32", "arm_biquad_cascade_df1_init_f32",
-                    "arm_biquad_casd_df1_inst_f32", "float32_t", 0, 5),
-    )
-}  # fmt: skip
-assert tuple(KERNELS) == CMSIS_VARIANTS  # the canonical order of recgen.names
+#: variant -> its CMSIS-DSP kernel, in the registry's order (:mod:`recgen.formats`).
+KERNELS: dict[str, CmsisKernel] = {f.name: f.cmsis for f in CMSIS_FORMATS if f.cmsis is not None}
 #: Largest factor the output gain is divided by before the proof is given up.
 _MAX_OUTPUT_SHIFT = 16
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from recgen.formats import OWN_FORMATS
+
 __all__ = ["Core", "CORES"]
 
 
@@ -30,8 +32,6 @@ class Core:
         dual 16-bit MACs, SSAT, PKHBT); CMSIS-DSP then takes its DSP paths.
     hard_float : bool
         Single-precision FPU with the hard-float ABI (``float`` in ``s0``).
-    variants : tuple of str
-        recgen variants measured on this core (f32 only where there is an FPU).
     """
 
     name: str
@@ -39,7 +39,19 @@ class Core:
     unicorn_cpu: str
     dsp: bool
     hard_float: bool
-    variants: tuple[str, ...]
+
+    @property
+    def fpu(self) -> frozenset[str]:
+        """The float precisions the core computes in hardware (none here has a double FPU)."""
+        return frozenset({"single"}) if self.hard_float else frozenset()
+
+    @property
+    def variants(self) -> tuple[str, ...]:
+        """recgen variants measured on this core: the integer ones, and a float one where
+        the core has its FPU (the format's ``float_hardware``, :mod:`recgen.formats`)."""
+        return tuple(
+            f.name for f in OWN_FORMATS if f.float_hardware is None or f.float_hardware in self.fpu
+        )
 
 
 CORES = {
@@ -51,7 +63,6 @@ CORES = {
             "UC_CPU_ARM_CORTEX_M4",
             dsp=True,
             hard_float=True,
-            variants=("f32", "q31", "q15"),
         ),
         Core(
             "cortex-m7",
@@ -59,7 +70,6 @@ CORES = {
             "UC_CPU_ARM_CORTEX_M7",
             dsp=True,
             hard_float=True,
-            variants=("f32", "q31", "q15"),
         ),
         Core(
             "cortex-m0plus",
@@ -67,7 +77,6 @@ CORES = {
             "UC_CPU_ARM_CORTEX_M0",
             dsp=False,
             hard_float=False,
-            variants=("q31", "q15"),
         ),
     )
 }

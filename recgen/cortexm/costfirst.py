@@ -22,6 +22,7 @@ import numpy as np
 
 from recgen.cortexm.cores import CORES
 from recgen.cortexm.measure import BLOCKS, Cost, run_recgen, write_filter
+from recgen.formats import OWN_FORMATS
 
 __all__ = [
     "ACCURACY_KERNEL",
@@ -33,8 +34,8 @@ __all__ = [
     "measure_cost_first",
 ]
 
-#: The CMSIS-DSP kernel each variant is compared with.
-CMSIS_KERNEL = {"q31": "arm_biquad_cascade_df1_q31", "q15": "arm_biquad_cascade_df1_q15"}
+#: The CMSIS-DSP kernel each fixed-point variant is compared with (its first cmsis_baselines).
+CMSIS_KERNEL = {f.name: f.cmsis_baselines[0] for f in OWN_FORMATS if f.is_fixed}
 #: Samples of the full-scale input that exercises saturation and clamp on the core.
 OVERLOAD_SAMPLES = 401
 
@@ -128,7 +129,8 @@ def measure_cmsis(items: list[tuple[object, str]], sdist: Path) -> dict[tuple[st
             def err(kernel: str, impl=impl, x=x) -> float:
                 return rms_error(impl, x, kernel_output(fw, kernel, impl, x)) / impl.lsb_pu
 
-            acc = err(ACCURACY_KERNEL) if impl.variant == "q31" else None
+            baselines = impl.number_format.cmsis_baselines
+            acc = err(ACCURACY_KERNEL) if ACCURACY_KERNEL in baselines else None
             out[(prefix, impl.variant)] = KernelRow(
                 prefix, name, kc.process, kc.step, err(name), acc
             )

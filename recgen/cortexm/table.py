@@ -22,6 +22,7 @@ from recgen.cortexm.cmsis_measure import build_kernels, kernel_output, measure_k
 from recgen.cortexm.cores import Core
 from recgen.cortexm.measure import BLOCKS, Cost, measure_filter, stimulus
 from recgen.fixedpoint.plans import rms_error
+from recgen.formats import OWN_FORMATS
 
 __all__ = [
     "BUILDS",
@@ -39,12 +40,8 @@ __all__ = [
     "size_line",
 ]
 
-#: recgen variant -> the CMSIS-DSP kernels that do the same job
-CMSIS_FOR = {
-    "f32": ("arm_biquad_cascade_df2T_f32",),
-    "q31": ("arm_biquad_cascade_df1_q31", "arm_biquad_cas_df1_32x64_q31"),
-    "q15": ("arm_biquad_cascade_df1_q15",),
-}
+#: recgen variant -> the CMSIS-DSP kernels that do the same job (each format's cmsis_baselines)
+CMSIS_FOR = {f.name: f.cmsis_baselines for f in OWN_FORMATS if f.cmsis_baselines}
 
 
 def _strict(opt: str) -> tuple[str, ...]:

@@ -53,7 +53,7 @@ def cost_first(impl: Implementation) -> Implementation:
     """
     from recgen.fixedpoint.inrange import saturation_proof
 
-    if impl.variant == "q31":
+    if impl.word_bits == 32:  # the output word is the int32 word: no headroom to take
         return fold_output_gain(impl, 0)
     for k in range(MAX_HEADROOM + 1):
         try:

@@ -101,7 +101,7 @@ def operation_counts(impl: Implementation) -> dict[str, int]:
         "round": rounds,
         "feedback": wide,
         "clamp": int(impl.clamp_word is not None),
-        "q15": int(impl.variant == "q15"),
+        "q15": int(impl.word_bits == 16),
     }
 
 

@@ -588,7 +588,7 @@ def is_folded(impl: Implementation) -> bool:
     if any(s.feedback or s.input_residue for s in impl.sections):
         return False
     k = impl.output_shift - UNIT_GAIN[1]
-    top = 0 if impl.variant == "q31" else MAX_HEADROOM
+    top = 0 if impl.word_bits == 32 else MAX_HEADROOM
     # the design gain is exactly 2**k too: a default plan's gain word that happened to
     # round to 2**30 is not taken for a folded one
     return impl.output_gain == UNIT_GAIN[0] and 0 <= k <= top and impl.design_output_gain == 2.0**k

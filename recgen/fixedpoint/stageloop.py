@@ -61,7 +61,7 @@ class SectionLoop:
 def section_loops(impl, prefix: str, proved: tuple[bool, ...]) -> list[SectionLoop]:
     """The stage loop of each section of folded ``impl`` (``proved``: no sat32 test needed)."""
     n = len(impl.sections)
-    q15 = impl.variant == "q15"
+    q15 = impl.word_bits == 16
     out = []
     for i, sec in enumerate(impl.sections):
         last = i == n - 1

@@ -10,11 +10,9 @@ from __future__ import annotations
 from recgen.cmsis import realise
 from recgen.cmsis.accuracy import error_figures
 from recgen.errors import DesignError
+from recgen.formats import format_of
 
-__all__ = ["cmsis_rows", "OWN_VARIANT"]
-
-#: recgen's own variant of the same word width, the comparison of each CMSIS variant.
-OWN_VARIANT = {"cmsis_q31": "q31", "cmsis_q15": "q15", "cmsis_f32": "f32"}
+__all__ = ["cmsis_rows"]
 
 
 def _g(x: float) -> str:
@@ -26,7 +24,7 @@ def cmsis_rows(build, variants: tuple[str, ...]) -> tuple[dict[str, str], ...]:
     rows = []
     for fr in build.filters:
         for v in variants:
-            own = OWN_VARIANT[v]
+            own = format_of(v).counterpart  # recgen's own variant of the same word width
             base = {"filter": fr.prefix, "variant": v, "own": own}
             try:
                 cf = realise(fr.cascade, v, fr.prefix)

@@ -15,6 +15,8 @@ from collections.abc import Mapping, Sequence
 from recgen.drive import Drive
 from recgen.drive_form import drive_sections
 from recgen.filters import ContinuousFilter
+from recgen.formats import is_fixed
+from recgen.names import VARIANTS
 from recgen.sheet.campbell import HARMONICS, campbell_table
 from recgen.sheet.coefficients import CoefficientEntry, CoefficientTable
 from recgen.sheet.integer_algorithm import integer_algorithm
@@ -451,8 +453,8 @@ def _storage_texts(filt: ContinuousFilter, impl: object) -> tuple[str, str]:
             f"{_exact(impl.output_scale)} words per pu out "
             f"(2^31 / output full scale {fmt(filt.output_full_scale, 6)} pu)"
             + (
-                "; q15 samples are the top 16 bits of these words."
-                if impl.variant == "q15"
+                f"; {impl.variant} samples are the top {impl.word_bits} bits of these words."
+                if impl.word_bits != 32
                 else "."
             )
         )
@@ -630,7 +632,7 @@ def loop_rows(loops: Sequence[object], failed: Sequence[object] = ()) -> list[di
     return rows
 
 
-_VARIANT_ORDER = {"f64": 0, "f32": 1, "q31": 2, "q15": 3}
+_VARIANT_ORDER = {v: i for i, v in enumerate(VARIANTS)}
 
 
 def _unchecked_row(f: Mapping) -> dict:
@@ -678,7 +680,7 @@ def _verified_row(f: Mapping) -> dict:
     """A filter that ran: its errors, overflow proof and limit-cycle test as text cells."""
     be = f.get("bit_exact")
     lc = f.get("limit_cycle") or {}
-    fixed = f["variant"] in ("q31", "q15")
+    fixed = is_fixed(f["variant"])
     unit = "LSB"
     overflow, overflow_note = _overflow_texts(f, fixed)
     limit = "none" if lc.get("passed") else "FOUND"
@@ -755,10 +757,8 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
 
 def core_rows(entries: list[Mapping]) -> list[dict]:
     """``recgen build --core``: each filter as it ran on an emulated Cortex-M core."""
-    from recgen.names import VARIANTS
-
     rows = []
-    order = {v: i for i, v in enumerate(VARIANTS)}
+    order = _VARIANT_ORDER
     for e in sorted(
         entries, key=lambda e: ("skipped" in e, e["core"], e["filter"], order.get(e["variant"], 9))
     ):

@@ -23,6 +23,8 @@ import numpy as np
 from scipy import signal
 
 from recgen.filters import ContinuousFilter
+from recgen.formats import format_of
+from recgen.names import VARIANTS
 from recgen.sheet import plots
 
 __all__ = [
@@ -41,8 +43,9 @@ def _grid(sample_time: float, n: int = 400) -> np.ndarray:
     return 2.0 * math.pi * np.geomspace(0.5, 0.49 / sample_time, n)
 
 
-#: Marker per measured variant, in build order (open markers, one shape each).
-_MARKERS = {"f64": "o", "f32": "s", "q31": "^", "q15": "v"}
+def _marker(variant: str) -> str:
+    """The variant's open marker (its registry entry's; one shape each), "o" if unknown."""
+    return format_of(variant).marker if variant in VARIANTS else "o"
 
 
 def filter_bode(
@@ -67,11 +70,11 @@ def filter_bode(
         _, hd = signal.sosfreqz(impls[0].design_sos(), worN=wt)
         curves.append(("discrete design" if in_z else "discrete design (bilinear)", hd, "--"))
     for impl in impls:
-        if impl.variant in ("q15", "q31"):
+        if impl.is_fixed:
             _, hq = signal.sosfreqz(impl.quantised_sos(), worN=wt)
             curves.append((f"{impl.variant} stored coefficients", hq, ":"))
             break
-    order = list(_MARKERS)
+    order = list(VARIANTS)
     for variant in sorted(measured or {}, key=lambda v: (order.index(v) if v in order else 9, v)):
         f_hz, h = (measured or {})[variant]
         wm = 2.0 * math.pi * np.asarray(f_hz, dtype=float)
@@ -80,7 +83,7 @@ def filter_bode(
             (
                 f"measured from the C ({variant})",
                 (wm[idx], np.asarray(h, dtype=complex)[idx]),
-                _MARKERS.get(variant, "o"),
+                _marker(variant),
             )
         )
     return _bode_with_points(name, w, curves, marks, 0.5 / filt.sample_time)

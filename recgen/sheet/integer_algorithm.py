@@ -39,7 +39,7 @@ def integer_algorithm(impl, prefix: str) -> list[str]:
         "(_init; _init_steady sets the constant-input steady state) and shift after the",
         "section's sample (x2 = x1, x1 = x; y2 = y1, y1 = y; e2 = e1, e1 = e; r2 = r1, r1 = r).",
     ]
-    if impl.variant == "q15":
+    if impl.word_bits == 16:
         lines.append("input: x = x16 * 65536 (the A/D word into the int32 input word)")
     else:
         lines.append("input: x = x32 (the A/D word)")

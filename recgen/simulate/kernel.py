@@ -23,6 +23,7 @@ from cffi import FFI
 
 from recgen import swap
 from recgen.errors import DesignError, InputError
+from recgen.formats import format_of
 from recgen.simulate.loop import EXTRA_COLUMNS, RUNAWAY_PU, TRACE_COLUMNS, LoopInputs, Traces
 
 __all__ = ["run_c", "kernel_source", "kernel_parameters"]
@@ -38,8 +39,6 @@ _CACHE: dict[tuple, tuple] = {}
 _TMP: list[tempfile.TemporaryDirectory] = []
 _TACH = {"ideal": 0, "simple": 1, "pulse": 2}
 _COMP = {"off": 0, "notch": 1, "rec": 2}
-_WORD = {"q31": (-(2.0**31), 2.0**31 - 1.0), "q15": (-32768.0, 32767.0)}
-_CT = {"f64": "double", "f32": "float", "q31": "int32_t", "q15": "int16_t"}
 
 
 def kernel_source(prefix: str | None, variant: str) -> str:
@@ -49,15 +48,16 @@ def kernel_source(prefix: str | None, variant: str) -> str:
     if prefix is None:
         head += ["#define SIM_HAS_FILTER 0", "#define SIM_FIXED 0"]
     else:
-        lo, hi = _WORD.get(variant, (0.0, 0.0))
+        fmt = format_of(variant)
+        lo, hi = (float(w) for w in fmt.word_range) if fmt.is_fixed else (0.0, 0.0)
         head += [
             "#define SIM_HAS_FILTER 1",
             f'#define SIM_FILTER_HEADER "{prefix}.h"',
-            f"#define SIM_FILTER_T {_CT[variant]}",
+            f"#define SIM_FILTER_T {fmt.c_type}",
             f"#define SIM_FILTER_STATE {prefix}_state_t",
             f"#define SIM_FILTER_STEP {prefix}_step",
             f"#define SIM_FILTER_INIT_STEADY {prefix}_init_steady",
-            f"#define SIM_FIXED {1 if variant in _WORD else 0}",
+            f"#define SIM_FIXED {1 if fmt.is_fixed else 0}",
             f"#define SIM_WORD_MIN ({lo!r})",
             f"#define SIM_WORD_MAX ({hi!r})",
         ]

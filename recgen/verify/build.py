@@ -29,10 +29,10 @@ import numpy as np
 from cffi import FFI
 
 from recgen.errors import InputError
+from recgen.formats import format_of
 
 __all__ = [
     "STRICT_FLAGS",
-    "CTYPES",
     "FilterApi",
     "CompiledFilter",
     "Build",
@@ -58,14 +58,6 @@ STRICT_FLAGS = (
 #: Optimisation and linking flags for the shared object loaded in-process.
 _SO_FLAGS = ("-O2", "-fPIC", "-shared")
 
-#: variant -> (C type, numpy dtype)
-CTYPES = {
-    "f64": ("double", np.float64),
-    "f32": ("float", np.float32),
-    "q31": ("int32_t", np.int32),
-    "q15": ("int16_t", np.int16),
-}
-
 _counter = itertools.count()
 
 
@@ -89,12 +81,12 @@ class FilterApi:
     @property
     def ctype(self) -> str:
         """The concrete sample type T of the API."""
-        return CTYPES[self.variant][0]
+        return format_of(self.variant).c_type
 
     @property
     def dtype(self) -> type[np.generic]:
         """numpy dtype matching T."""
-        return CTYPES[self.variant][1]
+        return np.dtype(format_of(self.variant).dtype).type
 
 
 def find_compiler(name: str) -> str | None:

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from recgen.formats import format_of
 from recgen.verify import checks, float_bounds
 from recgen.verify.reference import Reference
 from recgen.verify.results import Check, make_check, pu_text
@@ -30,7 +31,6 @@ from recgen.verify.subject import StimulusRun, Subject
 __all__ = [
     "FR_POINTS",
     "FR_TOLERANCE",
-    "FR_TOLERANCE_Q15",
     "LIMIT_CYCLE_BOUND_LSB",
     "WORST_CASE_REACH",
     "files",
@@ -52,10 +52,9 @@ __all__ = [
 
 #: Log-spaced frequency-response points from 0.5 Hz to 0.45 fs.
 FR_POINTS = 60
-#: (dB, deg) for f64, f32 and q31.
+#: (dB, deg) for f64, f32 and q31 (a format's own ``response_tolerance`` replaces it:
+#: q15's 16-bit data puts the noise floor near -90 dB of full scale).
 FR_TOLERANCE = (0.01, 0.1)
-#: (dB, deg) for q15: 16-bit data puts the noise floor near -90 dB of full scale.
-FR_TOLERANCE_Q15 = (0.5, 3.0)
 #: Zero-input residual allowed after a full-scale impulse, in output LSB.
 LIMIT_CYCLE_BOUND_LSB = 1.0
 #: The worst-case input must drive some node to at least this share of its proved bound.
@@ -238,7 +237,7 @@ def frequency_response(s: Subject) -> Check:
     amps = np.minimum(
         0.9 * ref.input_full_scale, 0.5 * ref.output_limit / np.maximum(np.abs(href), 1e-12)
     )
-    settle = checks.settle_samples(ref.max_pole_radius, 1e-13 if s.variant == "f64" else 1e-9)
+    settle = checks.settle_samples(ref.max_pole_radius, format_of(s.variant).settle_tolerance)
 
     def design_pu(x_pu):
         return ref.design_output(io.input_pu(io.codes(x_pu)), io.fixed)
@@ -254,7 +253,7 @@ def frequency_response(s: Subject) -> Check:
         e = checks.fr_errors(meas, h_seen, freqs)
         if fr is None or (e.max_db, e.max_deg) > (fr.max_db, fr.max_deg):
             fr, fr_meas = e, meas
-    tol_db, tol_deg = FR_TOLERANCE_Q15 if s.variant == "q15" else FR_TOLERANCE
+    tol_db, tol_deg = format_of(s.variant).response_tolerance or FR_TOLERANCE
     details = {
         "fr_max_db_error": fr.max_db,
         "fr_max_deg_error": fr.max_deg,

@@ -53,10 +53,12 @@ from fractions import Fraction
 import numpy as np
 from scipy import signal
 
+from recgen.formats import OWN_FORMATS
+
 __all__ = ["UNIT_ROUNDOFF", "FloatErrorModel", "DC_FORMULA", "TAIL_FORMULA"]
 
-#: Unit roundoff of each float variant (round to nearest).
-UNIT_ROUNDOFF = {"f64": 2.0**-53, "f32": 2.0**-24}
+#: Unit roundoff of each float variant (round to nearest), from the format registry.
+UNIT_ROUNDOFF = {f.name: f.unit_roundoff for f in OWN_FORMATS if f.arithmetic == "df2t"}
 
 DC_FORMULA = "B_dc = R + sum_i (sigma1_i + sigma2_i) ||G_i||_1 (about x D_1..D_n g, exact)"
 TAIL_FORMULA = "bound = max|h_tail| + R(u) + R(2^-53), X_i, Y_i = max|h| x0 (impulse x0)"

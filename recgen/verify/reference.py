@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import signal
 
+from recgen.formats import is_fixed
+
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
 
@@ -74,7 +76,7 @@ class Reference:
     @property
     def output_limit(self) -> float:
         """Largest output magnitude the variant can deliver (clamp and/or full scale)."""
-        lim = self.output_full_scale if self.variant in ("q31", "q15") else math.inf
+        lim = self.output_full_scale if is_fixed(self.variant) else math.inf
         if self.output_clamp is not None:
             lim = min(lim, self.output_clamp)
         return lim if math.isfinite(lim) else self.output_full_scale
@@ -91,7 +93,7 @@ class Reference:
         word = getattr(impl, "clamp_word", None) if impl is not None else None
         if word is None:
             return float(self.output_clamp)
-        if self.variant in ("q31", "q15"):
+        if is_fixed(self.variant):
             return float(word) / float(impl.output_scale)
         return float(word)
 

@@ -19,8 +19,8 @@ fr                     sine-fit response vs the discrete design's response
                        to the very input codes the C saw (so a tone's own
                        quantisation is no error), :data:`FR_POINTS`
                        log-spaced points from 0.5 Hz to 0.45 fs: f64/f32/q31
-                       within :data:`FR_TOLERANCE`; q15 within
-                       :data:`FR_TOLERANCE_Q15` (acceptance tolerances)
+                       within :data:`FR_TOLERANCE`; q15 within its
+                       format's ``response_tolerance`` (acceptance tolerances)
 error_bound            fixed point: max |C - float64 design| <=
                        ||h_design - h_stored||_1 x input full scale + B + 1 LSB
 overflow_free          the static bound analysis proves no node overflows

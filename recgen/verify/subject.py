@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from recgen import stimuli
+from recgen.formats import format_of
 from recgen.manifest import ManifestFilter
 from recgen.verify import checks
 from recgen.verify.float_bounds import FloatErrorModel
@@ -28,14 +29,10 @@ __all__ = ["ROWS", "Io", "Subject", "StimulusRun", "run_stimuli"]
 #: Rows (independent runs from a fresh state) each stimulus kind is split into.
 ROWS = 20
 
-_FLOAT_BITS = {"f64": 52, "f32": 23}
-_WORD_BITS = {"q31": 31, "q15": 15}
-
 
 def _lsb(variant: str, out_fs: float) -> float:
     """One output LSB in pu (floats: one ulp of the output full scale)."""
-    bits = _WORD_BITS.get(variant, _FLOAT_BITS.get(variant))
-    return out_fs * 2.0**-bits
+    return out_fs * 2.0 ** -format_of(variant).lsb_bits
 
 
 @dataclass(frozen=True)
@@ -48,7 +45,7 @@ class Io:
 
     @property
     def fixed(self) -> bool:
-        return self.variant in _WORD_BITS
+        return format_of(self.variant).is_fixed
 
     def codes(self, x_pu: np.ndarray) -> np.ndarray:
         """pu -> C samples (fixed point: scaled by the input full scale, rounded, saturated)."""
