@@ -22,7 +22,7 @@ import numpy as np
 from recgen.errors import InputError
 from recgen.fixedpoint.formats import SECTION_WORDS, Implementation
 from recgen.fixedpoint.inrange import saturation_proof
-from recgen.formats import RuntimeHelpers
+from recgen.formats import OWN_FORMATS, NumberFormat, RuntimeHelpers
 from recgen.names import RUNTIME_ABI, check_c_identifier
 from recgen.resources import c_runtime_dir, templates_dir
 
@@ -68,6 +68,10 @@ def _runtime(impl: Implementation) -> RuntimeHelpers:
     return helpers
 
 
+#: C type -> the first recgen format whose samples have it (how its literals are written).
+_C_TYPES: dict[str, NumberFormat] = {f.c_type: f for f in reversed(OWN_FORMATS)}
+
+
 @lru_cache(maxsize=1)
 def environment() -> jinja2.Environment:
     """The one Jinja environment for every emitted file."""
@@ -105,17 +109,15 @@ def c_literal(value: int | float, ctype: str) -> str:
     either neighbour of the nearest value (implementation-defined), while a
     hexadecimal one is exact whenever the value is representable.
     """
-    if ctype in ("int32_t", "int16_t"):
+    fmt = _C_TYPES.get(ctype)
+    if fmt is None:
+        raise ValueError(ctype)
+    if fmt.is_fixed:
         v = int(value)
         if v == -(2**31):
             return "(-2147483647 - 1)"
         return str(v)
-    if ctype == "double":
-        x, suffix = float(value), ""
-    elif ctype == "float":
-        x, suffix = float(np.float32(value)), "f"
-    else:
-        raise ValueError(ctype)
+    x, suffix = float(np.dtype(fmt.dtype).type(value)), fmt.literal_suffix
     if not np.isfinite(float(value)):
         raise InputError(f"cannot emit the non-finite coefficient {value!r}")
     mantissa, exponent = x.hex().split("p")
