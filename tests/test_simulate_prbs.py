@@ -127,12 +127,6 @@ def _check(true, report: dict, identified) -> None:
 @pytest.mark.parametrize("name", ["lab_15hp", "mill_stand"])
 def test_simulate_then_identify_recovers_the_drive(tmp_path, capsys, name):
     text = _text(name)
-    if name == "mill_stand":
-        # the thesis' lumped 8 ms (the example states 7.5 ms outside the REC): at 7.5 ms
-        # the mill's notch-loop trace misfits (chi-square per dof about 80, refused),
-        # a limit of the fit recorded in the closing note, not hidden by a tolerance
-        text = text.replace('delay = "7.5 ms"', 'delay = "8 ms"')
-        text = re.sub(r"^design_delay = .*$", "", text, count=1, flags=re.M)
     true, results = _round_trip(tmp_path, capsys, text, "notch,rec")
     assert [r[0]["compensation"] for r in results] == ["notch", "rec"]
     for run, report, identified in results:

@@ -1,8 +1,9 @@
 """CMSIS-DSP output: recgen's filters as coefficients for CMSIS-DSP's own biquad kernels.
 
 Variants ``cmsis_q31``, ``cmsis_q15``, ``cmsis_f32`` (opt-in: ``--variant``;
-``all`` stays recgen's four). The narrow interface a number-format registry
-(issue 22) would plug in:
+``all`` stays recgen's four), each an entry of :mod:`recgen.formats` that
+names its kernel (:data:`KERNELS` is read from there). The narrow interface
+the registry's ``cmsis`` family is served by:
 
 - :func:`realise` (cascade -> :class:`CmsisFilter`: words, postShift, scales, proof),
 - :func:`recgen.cmsis.arith.run` (the exact model of the kernel's words),
