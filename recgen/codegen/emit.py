@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import re
 from functools import lru_cache
+from typing import TypedDict
 
 import jinja2
 import numpy as np
@@ -140,7 +141,21 @@ def _comment(text: str) -> str:
     return text.replace("*/", "* /")
 
 
-def _section_calls(impl: Implementation, rt: RuntimeHelpers) -> list[dict[str, object]]:
+class SectionCall(TypedDict):
+    """What the templates render for one section: its state member and runtime calls."""
+
+    member: str
+    state_t: str
+    step: str
+    proved: bool
+    steady: str
+    reset: str
+    offset: int
+    layout: str
+    args: list[str]
+
+
+def _section_calls(impl: Implementation, rt: RuntimeHelpers) -> list[SectionCall]:
     """Per section: state member and type, runtime helpers, table offset and extra arguments.
 
     An input-residue section's step and steady helpers also take the previous
@@ -149,7 +164,7 @@ def _section_calls(impl: Implementation, rt: RuntimeHelpers) -> list[dict[str, o
     int32 (:func:`~recgen.fixedpoint.inrange.saturation_proof`) steps with the
     helper without the saturation test (``_nosat``), same words for every input.
     """
-    out = []
+    out: list[SectionCall] = []
     nosat = saturation_proof(impl).sections if impl.is_fixed else (False,) * len(impl.sections)
     for i, sec in enumerate(impl.sections):
         h = _WIDE_CARRY if sec.input_residue else _WIDE if sec.feedback else rt
@@ -171,7 +186,7 @@ def _section_calls(impl: Implementation, rt: RuntimeHelpers) -> list[dict[str, o
     return out
 
 
-def _nosat_comment(sections: list[dict]) -> list[str]:
+def _nosat_comment(sections: list[SectionCall]) -> list[str]:
     """Comment lines naming the sections stepped without a saturation test, and why."""
     names = [sec["member"] for sec in sections if sec["proved"]]
     if not names:
@@ -216,7 +231,7 @@ def render_filter(
         words = "b0 b1 b2 a1 a2 and the DC gain used by init_steady"
     n = len(impl.sections)
     coeff_bytes = np.dtype(impl.number_format.table_dtype).itemsize
-    ctx = {
+    ctx: dict[str, object] = {
         "prefix": prefix,
         "PREFIX": prefix.upper(),
         "guard": f"{prefix.upper()}_H",
@@ -253,10 +268,11 @@ def render_filter(
         "rt": rt,
     }
     assert len(coeffs) == SECTION_WORDS * n + impl.number_format.output_words
-    ctx["sections"] = _section_calls(impl, rt)
-    ctx["nosat_comment"] = _nosat_comment(ctx["sections"])
-    ctx["output_helper"], ctx["output_args"] = _output_stage(impl, rt, ctx["sections"])
-    ctx["stage"] = _stage_loops(impl, prefix, ctx["sections"])
+    sections = _section_calls(impl, rt)
+    ctx["sections"] = sections
+    ctx["nosat_comment"] = _nosat_comment(sections)
+    ctx["output_helper"], ctx["output_args"] = _output_stage(impl, rt, sections)
+    ctx["stage"] = _stage_loops(impl, prefix, sections)
     env = environment()
     return {out: env.get_template(tpl).render(**ctx) for tpl, out in manifest(prefix)}
 
@@ -286,7 +302,7 @@ def _description(impl: Implementation) -> str:
 
 
 def _output_stage(
-    impl: Implementation, rt: RuntimeHelpers, sections: list[dict[str, object]]
+    impl: Implementation, rt: RuntimeHelpers, sections: list[SectionCall]
 ) -> tuple[str, list[str]]:
     """The output stage's runtime helper and its extra arguments: with an output residue,
     the last section's carried error and shift."""
@@ -296,7 +312,9 @@ def _output_stage(
     return rt.output, []
 
 
-def _stage_loops(impl: Implementation, prefix: str, sections: list[dict]) -> dict | None:
+def _stage_loops(
+    impl: Implementation, prefix: str, sections: list[SectionCall]
+) -> dict[str, list[str]] | None:
     """The cost-first plan's assembly stage loops and their C (None for every other plan)."""
     from recgen.codegen import fastasm
     from recgen.fixedpoint.formats import is_folded

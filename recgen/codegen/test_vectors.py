@@ -234,7 +234,7 @@ def _check_filter(f: GoldenFilter, variant: str, seen: set[str]) -> None:
         raise InputError(f"golden vectors for {f.prefix}: tolerance must be finite and >= 0")
 
 
-def _case(f: GoldenFilter, c: GoldenCase, variant: str) -> dict:
+def _case(f: GoldenFilter, c: GoldenCase, variant: str) -> dict[str, object]:
     """The template's view of one stimulus case, its vectors as exact C literals."""
     if not _IDENT.match(c.stimulus):
         raise InputError(

@@ -37,6 +37,7 @@ from recgen.fixedpoint.formats import (
     Implementation,
     SectionImpl,
     choose_shift,
+    design_parts,
 )
 
 __all__ = ["cost_first", "fold_output_gain"]
@@ -130,9 +131,7 @@ def fold_output_gain(impl: Implementation, headroom_bits: int = 0) -> Implementa
         bw = tuple(int(v) for v in w[:3])
         aw = tuple(int(v) for v in w[3:])
         dc = sum(bw) / (2.0 ** (31 - s) + sum(aw))
-        secs.append(
-            SectionImpl(bw, aw, s, dc, tuple(map(float, row[:3])), tuple(map(float, row[4:])))
-        )
+        secs.append(SectionImpl(bw, aw, s, dc, *design_parts(row)))
     gw, sg = UNIT_GAIN[0], UNIT_GAIN[1] + headroom_bits
     out = replace(
         impl,

@@ -90,8 +90,10 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.errors import DesignError, InputError
 from recgen.formats import NumberFormat, format_of, is_fixed
@@ -105,6 +107,7 @@ __all__ = [
     "table_header_word",
     "table_crc32",
     "choose_shift",
+    "design_parts",
     "fit_numerator",
     "NUMERATOR_FLOOR",
     "FEEDBACK_PAYOFF",
@@ -161,8 +164,8 @@ class SectionImpl:
     (normalised for fixed point, per-unit for float) units.
     """
 
-    b: tuple
-    a: tuple
+    b: tuple[int | float, ...]  # b0 b1 b2: int words (fixed point) or float values
+    a: tuple[int | float, ...]  # a1 a2
     shift: int
     dc_gain: float
     design_b: tuple[float, float, float]
@@ -351,7 +354,7 @@ class Implementation:
         if self.structure != "df1":
             return ("s1", "s2")
         sec = self.sections[i]
-        words = ("x1", "x2", "y1", "y2")
+        words: tuple[str, ...] = ("x1", "x2", "y1", "y2")
         if sec.feedback:
             words += ("e1", "e2")
         if sec.input_residue:
@@ -359,9 +362,9 @@ class Implementation:
         return words
 
     # ----------------------------------------------------------------- tables
-    def coefficient_words(self) -> list:
+    def coefficient_words(self) -> list[int | float]:
         """Flat coefficient table in stored order (ints for fixed, floats for float)."""
-        out: list = []
+        out: list[int | float] = []
         for sec in self.sections:
             out.extend(sec.b)
             out.extend(sec.a)
@@ -454,25 +457,26 @@ class Implementation:
         return table_crc32(self.variant, len(self.sections), self.coefficient_words())
 
     # ----------------------------------------------------------------- conversions
-    def to_word(self, x_pu: np.ndarray) -> np.ndarray:
+    def to_word(self, x_pu: NDArray[Any]) -> NDArray[Any]:
         """Per-unit input samples -> the C input type (rounded and saturated for fixed)."""
-        x = np.asarray(x_pu, dtype=float)
+        x = np.asarray(x_pu, dtype=np.float64)
         fmt = self.number_format
+        dtype = np.dtype(fmt.dtype)
         if not self.is_fixed:
-            return x.astype(fmt.dtype)
+            return x.astype(dtype)
         lo, hi = fmt.word_range
-        return np.clip(np.round(x * self.input_scale), lo, hi).astype(fmt.dtype)
+        return np.clip(np.round(x * self.input_scale), lo, hi).astype(dtype)
 
-    def from_word(self, y: np.ndarray) -> np.ndarray:
+    def from_word(self, y: NDArray[Any]) -> NDArray[np.float64]:
         """Output words of the C type -> per unit (float64)."""
-        return np.asarray(y, dtype=float) / self.output_scale
+        return np.asarray(y, dtype=np.float64) / self.output_scale
 
-    def input_from_word(self, x: np.ndarray) -> np.ndarray:
+    def input_from_word(self, x: NDArray[Any]) -> NDArray[np.float64]:
         """Input words of the C type -> per unit (float64)."""
-        return np.asarray(x, dtype=float) / self.input_scale
+        return np.asarray(x, dtype=np.float64) / self.input_scale
 
     # ----------------------------------------------------------------- designs
-    def _compose(self, rows: list, out_gain: float) -> np.ndarray:
+    def _compose(self, rows: list[list[float]], out_gain: float) -> NDArray[np.float64]:
         sos = np.array(rows, dtype=float)
         if self.is_fixed:  # words -> pu on both sides
             sos[0, :3] /= self.input_full_scale
@@ -494,7 +498,7 @@ class Implementation:
         return self._compose(rows, float(g))
 
     # ----------------------------------------------------------------- JSON
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (ints stay ints, floats round-trip by repr)."""
         d = asdict(self)
         d["sections"] = [
@@ -503,7 +507,7 @@ class Implementation:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> Implementation:
+    def from_dict(cls, d: dict[str, Any]) -> Implementation:
         """Inverse of :meth:`to_dict` (e.g. reloaded from manifest.json)."""
         d = dict(d)
         fixed = is_fixed(d["variant"])
@@ -514,8 +518,8 @@ class Implementation:
                 a=tuple(conv(v) for v in s["a"]),
                 shift=int(s["shift"]),
                 dc_gain=float(s["dc_gain"]),
-                design_b=tuple(float(v) for v in s["design_b"]),
-                design_a=tuple(float(v) for v in s["design_a"]),
+                design_b=_floats3(s["design_b"]),
+                design_a=_floats2(s["design_a"]),
                 feedback=bool(s.get("feedback", False)),
                 input_residue=bool(s.get("input_residue", False)),
             )
@@ -526,6 +530,27 @@ class Implementation:
         if cw is not None:
             d["clamp_word"] = int(cw) if fixed else float(cw)
         return cls(sections=secs, **d)
+
+
+def design_parts(
+    row: NDArray[np.float64],
+) -> tuple[tuple[float, float, float], tuple[float, float]]:
+    """``(b0, b1, b2), (a1, a2)`` of an sos row ``[b0 b1 b2 1 a1 a2]``: a section's design."""
+    return (float(row[0]), float(row[1]), float(row[2])), (float(row[4]), float(row[5]))
+
+
+def _floats3(values: list[float]) -> tuple[float, float, float]:
+    """A section's three design numerator values (a manifest's list) as floats."""
+    if len(values) != 3:
+        raise InputError(f"implementation design_b has {len(values)} values, expected 3")
+    return float(values[0]), float(values[1]), float(values[2])
+
+
+def _floats2(values: list[float]) -> tuple[float, float]:
+    """A section's two design denominator values (a1, a2) as floats."""
+    if len(values) != 2:
+        raise InputError(f"implementation design_a has {len(values)} values, expected 2")
+    return float(values[0]), float(values[1])
 
 
 def choose_shift(coeffs: np.ndarray) -> int:

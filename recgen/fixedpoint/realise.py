@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from types import EllipsisType
 
 import numpy as np
 from scipy import signal
@@ -26,6 +27,7 @@ from recgen.fixedpoint.formats import (
     Implementation,
     SectionImpl,
     choose_shift,
+    design_parts,
     fit_numerator,
 )
 from recgen.fixedpoint.quantize import check_quantised, pole_margins_ok
@@ -64,7 +66,7 @@ def implement(
     variant: str,
     input_full_scale: float | None = None,
     output_full_scale: float | None = None,
-    output_clamp: float | None = ...,  # type: ignore[assignment]
+    output_clamp: float | None | EllipsisType = ...,
 ) -> Implementation:
     """Quantise ``cascade`` for ``variant`` (f64, f32, q31, q15) and check the poles.
 
@@ -109,6 +111,7 @@ def implement(
         # (one coefficient and one product rounding fewer; the output stage multiplies by 1)
         rows[-1, :3] *= g_out * ofs
         g_out = 1.0
+    gw: int | float
     if fixed:
         sections, g_out, sg, gw = _fixed_sections(cascade, variant, rows, g_out)
     else:
@@ -140,7 +143,7 @@ def _fixed_sections(
 ) -> tuple[list[SectionImpl], float, int, int]:
     """(sections, output gain, its shift, its word): each numerator fitted to its word, the
     section's gain moved into the output stage; a pole stored at z = 1 is refused."""
-    sections = []
+    sections: list[SectionImpl] = []
     shifts = []
     for row in rows:
         k, sh = fit_numerator(row)
@@ -150,14 +153,13 @@ def _fixed_sections(
     sg = choose_shift(np.array([g_out]))
     words, gw = _fixed_words(rows, g_out, shifts, sg)
     for row, w, s in zip(rows, words, shifts, strict=True):
-        b, a = row[:3], row[4:]
         scale = 2.0 ** (31 - s)
         bw = tuple(int(v) for v in w[:3])
         aw = tuple(int(v) for v in w[3:])
         if scale + sum(aw) == 0:
             raise _pole_at_one(cascade, variant, len(sections))
         dc = sum(bw) / (scale + sum(aw))  # DC gain of the stored section
-        sections.append(SectionImpl(bw, aw, s, dc, tuple(map(float, b)), tuple(map(float, a))))
+        sections.append(SectionImpl(bw, aw, s, dc, *design_parts(row)))
     return sections, g_out, sg, gw
 
 
@@ -165,16 +167,15 @@ def _float_sections(
     variant: str, rows: np.ndarray, g_out: float
 ) -> tuple[list[SectionImpl], int, float]:
     """(sections, output shift 0, output gain word) of a float variant, in its own type."""
-    sections = []
+    sections: list[SectionImpl] = []
     t = np.dtype(format_of(variant).dtype).type
     single = t is np.float32
     stored = _float32_words(rows) if single else [np.r_[r[:3], r[4:]] for r in rows]
     for row, w in zip(rows, stored, strict=True):
-        b, a = row[:3], row[4:]
         bw = tuple(float(v) for v in w[:3])
         aw = tuple(float(v) for v in w[3:])
         dc = float(t(_float_dc_gain(np.array(bw), np.array(aw))))  # of the stored words
-        sections.append(SectionImpl(bw, aw, 0, dc, tuple(map(float, b)), tuple(map(float, a))))
+        sections.append(SectionImpl(bw, aw, 0, dc, *design_parts(row)))
     sg = 0
     gw = float(t(g_out))
     return sections, sg, gw
@@ -247,7 +248,7 @@ def noise_plan(impl: Implementation) -> list[tuple[float, float, float]]:
     only the carrier's own rounding of ``b r / 2**p`` (2**-q of an LSB)
     is left, counted here as zero.
     """
-    g = impl.output_gain / 2.0 ** (31 - impl.output_shift) * 2.0 ** (impl.word_bits - 32)
+    g = impl.output_gain / 2.0 ** (31 - impl.output_shift) * 2.0 ** (impl.fixed_word_bits - 32)
     rows = [[*s.real_b(), 1.0, *s.real_a()] for s in impl.sections]
     radius = max(_pole_radius(*s.real_a()) for s in impl.sections)
     n = min(impulse_length(radius, 1e-12) * (len(rows) + 1), 2**18)

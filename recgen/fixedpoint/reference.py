@@ -20,10 +20,13 @@ its own loop over time, with all sections per sample as the C does.
 
 from __future__ import annotations
 
+from typing import Any, Literal, overload
+
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.errors import InputError
-from recgen.fixedpoint.formats import Implementation
+from recgen.fixedpoint.formats import Implementation, SectionImpl
 
 __all__ = ["simulate", "steady_state", "zero_state", "state_dtype"]
 
@@ -69,7 +72,7 @@ def _as_batch(impl: Implementation, x: np.ndarray) -> tuple[np.ndarray, bool]:
 def _input_word(impl: Implementation, x: np.ndarray) -> np.ndarray:
     """Interface input -> internal word (int64 holding int32, or the float type)."""
     if impl.word_bits is not None:  # recgen_in_q15: x16 * 65536
-        return x.astype(np.int64) * 2 ** (32 - impl.word_bits)
+        return x.astype(np.int64) * (1 << (32 - impl.word_bits))
     return x
 
 
@@ -120,7 +123,9 @@ def steady_state(impl: Implementation, x0: np.ndarray) -> np.ndarray:
     return st
 
 
-def _steady_wide(sec, bx: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _steady_wide(
+    sec: SectionImpl, bx: NDArray[np.int64], y: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """(y*, e*) of a feedback section for the constant input, ``bx = B x``; ``y`` = round(Bx/D).
 
     With an input residue ``r`` carried in, ``bx`` is ``B x + floor((B r + 2**(p-1)) / 2**p)``
@@ -149,14 +154,36 @@ def _steady_wide(sec, bx: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.nda
     return np.clip(y, _I32_MIN, _I32_MAX), np.where(sat, 0, e)
 
 
+@overload
 def simulate(
     impl: Implementation,
-    x: np.ndarray,
+    x: NDArray[Any],
     *,
-    state: np.ndarray | None = None,
-    steady: np.ndarray | float | int | None = None,
+    state: NDArray[Any] | None = None,
+    steady: NDArray[Any] | float | int | None = None,
+    trace: Literal[False] = False,
+) -> NDArray[Any]: ...
+
+
+@overload
+def simulate(
+    impl: Implementation,
+    x: NDArray[Any],
+    *,
+    state: NDArray[Any] | None = None,
+    steady: NDArray[Any] | float | int | None = None,
+    trace: Literal[True],
+) -> tuple[NDArray[Any], dict[str, NDArray[np.int64]]]: ...
+
+
+def simulate(
+    impl: Implementation,
+    x: NDArray[Any],
+    *,
+    state: NDArray[Any] | None = None,
+    steady: NDArray[Any] | float | int | None = None,
     trace: bool = False,
-):
+) -> NDArray[Any] | tuple[NDArray[Any], dict[str, NDArray[np.int64]]]:
     """Output of the emitted C for input words ``x`` (shape (n,) or (batch, n)).
 
     ``x`` is in the C type's units: int16 / int32 words for q15 / q31,
@@ -191,7 +218,7 @@ def simulate(
     work = np.ascontiguousarray(state)  # the kernels take C order; written back below
     xb = np.ascontiguousarray(xb)
     y = np.empty_like(xb)
-    peaks: dict[str, np.ndarray] = {}
+    peaks: dict[str, NDArray[np.int64]] = {}
     if impl.is_fixed:
         peaks = _run_fixed(impl, xb, work, y, trace)
     else:
@@ -206,15 +233,17 @@ def simulate(
 #: id(impl) -> (impl, kernel arguments): the words laid out once per Implementation (a
 #: loop that steps the model one sample per call pays this Python work only once). The
 #: entry holds the impl, so its id cannot be reused while the entry exists.
-_WORDS: dict[int, tuple[Implementation, tuple]] = {}
+_WORDS: dict[int, tuple[Implementation, tuple[NDArray[Any], ...]]] = {}
 
 
-def _kernel_words(impl: Implementation) -> tuple:
+def _kernel_words(impl: Implementation) -> tuple[NDArray[Any], ...]:
     """(coef, shape, out_stage) for :func:`kernels.fixed_cascade`, or (coef, first) for floats."""
     hit = _WORDS.get(id(impl))
     if hit is not None and hit[0] is impl:
         return hit[1]
     secs = impl.sections
+    words: tuple[NDArray[Any], ...]
+    coef: NDArray[Any]
     if not impl.is_fixed:
         coef = np.array([tuple(s.b) + tuple(s.a) for s in secs], _io_dtype(impl)).reshape(-1, 5)
         words = (coef, np.array([impl.first_order(i) for i in range(len(secs))], np.bool_))
@@ -227,7 +256,7 @@ def _kernel_words(impl: Implementation) -> tuple:
             ],
             dtype=np.int64,
         ).reshape(-1, 3)
-        top = 2 ** (impl.word_bits - 1)
+        top = 1 << (impl.fixed_word_bits - 1)
         out_stage = np.array(
             [
                 impl.output_gain,
@@ -246,7 +275,13 @@ def _kernel_words(impl: Implementation) -> tuple:
     return words
 
 
-def _run_fixed(impl: Implementation, x: np.ndarray, state: np.ndarray, y: np.ndarray, trace):
+def _run_fixed(
+    impl: Implementation,
+    x: NDArray[Any],
+    state: NDArray[np.int64],
+    y: NDArray[Any],
+    trace: bool,
+) -> dict[str, NDArray[np.int64]]:
     """:func:`kernels.fixed_cascade` on rows ``x`` into ``y``; the node peaks (with ``trace``)."""
     from recgen.fixedpoint import kernels  # imports numba (0.7 s): only when a model runs
 
@@ -259,7 +294,7 @@ def _run_fixed(impl: Implementation, x: np.ndarray, state: np.ndarray, y: np.nda
     kernels.fixed_cascade(x, scale, coef, shape, state, out_stage, y, pk, opk, bool(trace))
     if not trace:
         return {}
-    peaks = {}
+    peaks: dict[str, NDArray[np.int64]] = {}
     for i, sec in enumerate(secs):
         for k, node in enumerate(kernels.SECTION_NODES):
             if node in ("ffr", "acc3r") and not sec.input_residue:
