@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import signal
 
 from recgen.discrete.sos import impulse_length
@@ -50,6 +51,9 @@ __all__ = ["NodeBound", "BoundsReport", "analyse_bounds"]
 _MARGIN = 1e-9
 _I64_MAX = 2**63 - 1
 _I32_MAX = 2**31 - 1
+#: One node of the analysis: its response per rounding source, its limit, its kind
+#: ("acc", "section", "residue", "output") and the extra magnitude its rounding adds.
+_Node = tuple[dict[str, NDArray[np.float64]], int | float, str, float]
 
 
 @dataclass(frozen=True)
@@ -74,7 +78,9 @@ class BoundsReport:
     min_headroom_bits: float
     critical_node: str  # the node (accumulator or section) with the least headroom
     input_peak: int | float  # max |x| assumed at the internal input word
-    _responses: dict = field(default_factory=dict, repr=False, compare=False)
+    _responses: dict[str, NDArray[np.float64]] = field(
+        default_factory=dict, repr=False, compare=False
+    )
 
     def node(self, name: str) -> NodeBound:
         """The bound of one node by name."""
@@ -105,8 +111,8 @@ class BoundsReport:
         fmt = format_of(self.variant)
         if fmt.is_fixed:
             lo, hi = fmt.word_range
-            return np.where(s > 0, hi, lo).astype(fmt.dtype)
-        return (s * self.input_peak).astype(fmt.dtype)
+            return np.where(s > 0, hi, lo).astype(np.dtype(fmt.dtype))
+        return (s * self.input_peak).astype(np.dtype(fmt.dtype))
 
 
 def _headroom(bound: float, limit: float) -> float:
@@ -202,7 +208,7 @@ def _section_nodes(
     sec: SectionImpl,
     v: dict[str, np.ndarray],
     res_of: dict[int, dict[str, np.ndarray]],
-    nodes: dict,
+    nodes: dict[str, _Node],
     delta: np.ndarray,
     folded: bool,
 ) -> dict[str, np.ndarray]:
@@ -215,7 +221,7 @@ def _section_nodes(
     fixed = impl.is_fixed
     b = np.array(sec.b, float)
     a = np.array(sec.a, float)
-    scale = None
+    scale = 1.0
     if fixed:
         scale = 2.0**sec.q
         den = np.array([1.0, a[0] / scale, a[1] / scale])
@@ -226,8 +232,8 @@ def _section_nodes(
     v[f"e{i}"] = np.zeros(n)
     if fixed and sec.feedback:
         v[f"r{i}"] = np.zeros(n)
-    carried = {}
-    p = None
+    carried: dict[str, NDArray[np.float64]] = {}
+    p = 0  # the carried residue's fraction bits (with an input residue only)
     if fixed and sec.input_residue:
         # the previous section's residue r (acc units of 2**-p): the section runs on its
         # 63-bit value x + r / 2**p (the previous output rounding cancels), plus t, the
@@ -271,9 +277,9 @@ def _accumulator_nodes(
     v: dict[str, np.ndarray],
     y: dict[str, np.ndarray],
     carried: dict[str, np.ndarray],
-    p: int | None,
+    p: int,
     delta: np.ndarray,
-    nodes: dict,
+    nodes: dict[str, _Node],
 ) -> None:
     """Add a fixed-point section's 64-bit accumulator after each product, in the C's order
     (and its carried-residue and feedback-residue terms): each may wrap on its own."""
@@ -297,7 +303,12 @@ def _accumulator_nodes(
         nodes[name] = (dict(acc), _I64_MAX, "acc", extra)
         if carried and name.endswith("acc3"):
             # ffr = b0 r + b1 r1 + b2 r2; acc3r = acc3 + (ffr / 2**p + t)
-            ffr = {u: sum(b[j] * _shift(carried[u], j) for j in range(3)) for u in y}
+            ffr = {
+                u: b[0] * _shift(carried[u], 0)
+                + b[1] * _shift(carried[u], 1)
+                + b[2] * _shift(carried[u], 2)
+                for u in y
+            }
             nodes[f"s{i}.ffr"] = (ffr, _I64_MAX, "residue", float(2 ** (p - 1)))
             acc = {u: acc[u] + ffr[u] / 2.0**p for u in y}
             acc[f"t{i}"] = acc[f"t{i}"] + delta
@@ -316,9 +327,9 @@ def _output_nodes(
     impl: Implementation,
     v: dict[str, np.ndarray],
     res_of: dict[int, dict[str, np.ndarray]],
-    nodes: dict,
+    nodes: dict[str, _Node],
     delta: np.ndarray,
-) -> dict:
+) -> dict[str, _Node]:
     """The nodes with the output stage's added; a float build's limits become its type's."""
     g = impl.output_gain
     if impl.is_fixed:
@@ -335,7 +346,7 @@ def _output_nodes(
             nodes["out.prod2"] = (prod, _I64_MAX, "acc", 2.0 ** (qo - 1))
         else:
             nodes["out.prod"] = (prod, _I64_MAX, "acc", 2.0 ** (qo - 1))
-        out_limit = 2 ** (impl.word_bits - 1) - 1
+        out_limit = 2 ** (impl.fixed_word_bits - 1) - 1
         nodes["out"] = ({u: h / 2.0**qo for u, h in prod.items()}, out_limit, "output", 0.5)
     else:
         fmax = float(np.finfo(impl.number_format.dtype).max)
@@ -345,7 +356,7 @@ def _output_nodes(
 
 
 def _node_bounds(
-    impl: Implementation, nodes: dict, x_peak: int | float, folded: bool
+    impl: Implementation, nodes: dict[str, _Node], x_peak: int | float, folded: bool
 ) -> tuple[list[NodeBound], dict[str, np.ndarray]]:
     """Each node's bound (the l1 norm of its response per source times the source's peak)
     and its response to the input, in node order."""

@@ -30,6 +30,7 @@ sections to fit its weight, which the benchmark does not have.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from recgen.drive import Budget
@@ -133,6 +134,10 @@ class Choice:
     met: bool  # False: no plan meets the budget; the nearest one is taken
 
 
+#: (plan, implementation, predicted RMS error in LSB, estimated instructions) of one candidate.
+_Row = tuple[tuple[str, ...], Implementation, float, float]
+
+
 def choose_plan(impl: Implementation, budget: Budget) -> Choice:
     """The plan of fixed-point ``impl`` for ``budget`` (see module); ties go to the default.
 
@@ -140,11 +145,11 @@ def choose_plan(impl: Implementation, budget: Budget) -> Choice:
     for an error budget, the cheapest for a cost budget) and ``met`` is False.
     """
     default = plan_of(impl)
-    rows = []
+    rows: list[_Row] = []
     for plan, im in dial_plans(impl):
         rows.append((plan, im, predicted_rms_lsb(im), estimated_m4f_instructions(im)))
 
-    def pick(candidates, key):
+    def pick(candidates: list[_Row], key: Callable[[_Row], tuple[float, float]]) -> _Row:
         return min(candidates, key=lambda r: (key(r), r[0] != default))
 
     if budget.error_lsb is not None:
@@ -177,7 +182,7 @@ def apply_budget(
     return choice.implementation, choice
 
 
-def fit_weights(points) -> dict[str, float]:
+def fit_weights(points: Sequence[tuple[Implementation, float]]) -> dict[str, float]:
     """Least-squares weights (0.1 instruction steps) from ``[(Implementation, instructions), ...]``.
 
     ``benchmarks/bench_plans.py`` fits them to its emulated counts and writes

@@ -32,6 +32,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.fixedpoint.formats import Implementation
 from recgen.fixedpoint.realise import noise_plan
@@ -158,7 +159,12 @@ def bench_input(impl: Implementation, n: int = 12000, seed: int = 20010615) -> n
     return impl.to_word(u * min(1.0, BENCH_HEADROOM * limit / peak))
 
 
-def rms_error(impl: Implementation, x_words: np.ndarray, y_words: np.ndarray, sos=None) -> float:
+def rms_error(
+    impl: Implementation,
+    x_words: np.ndarray,
+    y_words: np.ndarray,
+    sos: NDArray[np.float64] | None = None,
+) -> float:
     """RMS (pu) of output words ``y_words`` against float64 sosfilt of the design on ``x_words``.
 
     ``sos``: sections to evaluate in float64 instead of taking ``y_words`` (e.g. the

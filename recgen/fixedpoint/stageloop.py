@@ -24,6 +24,10 @@ swaps the roles of the delay-line registers, so nothing is moved.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = ["SectionLoop", "load_word", "loop_instructions", "pass_body", "section_loops"]
 
@@ -58,7 +62,7 @@ class SectionLoop:
         return "int16_t" if self.out16 else "int32_t"
 
 
-def section_loops(impl, prefix: str, proved: tuple[bool, ...]) -> list[SectionLoop]:
+def section_loops(impl: Implementation, prefix: str, proved: tuple[bool, ...]) -> list[SectionLoop]:
     """The stage loop of each section of folded ``impl`` (``proved``: no sat32 test needed)."""
     n = len(impl.sections)
     q15 = impl.word_bits == 16
@@ -77,7 +81,7 @@ def section_loops(impl, prefix: str, proved: tuple[bool, ...]) -> list[SectionLo
                 saturate=not proved[i],
                 last=last,
                 out_shift=impl.output_shift - 1 if last else 0,
-                clamp=impl.clamp_word if last else None,
+                clamp=int(impl.clamp_word) if last and impl.clamp_word is not None else None,
             )
         )
     return out
@@ -189,7 +193,7 @@ def pass_body(loop: SectionLoop) -> list[str]:
 _CONDITIONAL = frozenset({"mvnne", "eorne", "movgt", "rsblt"})
 
 
-def loop_instructions(impl) -> float:
+def loop_instructions(impl: Implementation) -> float:
     """Cortex-M4F instructions per sample of folded ``impl``'s stage loops, counted from them.
 
     Every instruction of a pass (two samples) but those an IT block skips when
