@@ -32,8 +32,22 @@ e.g. to step through them in a debugger.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
+
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from numba.core.dispatcher import Dispatcher
+
+# numba compiles from the values it is called with; the annotations are for the reader
+# and the type checker (int64 words, the variant's float type for the DF2T loops)
+_F = TypeVar("_F", bound=Callable[..., Any])
+_I64 = NDArray[np.int64]
+_Word = np.int64 | int
+_Floats = NDArray[np.floating[Any]]
 
 __all__ = ["fixed_cascade", "float_cascade", "SECTION_NODES", "OUTPUT_NODES"]
 
@@ -49,7 +63,7 @@ _X1, _X2, _Y1, _Y2, _E1, _E2, _R1, _R2 = range(8)
 _I32_MIN, _I32_MAX = -(2**31), 2**31 - 1
 
 
-def _compiled(**options):
+def _compiled(inline: Literal["never", "always"] = "never") -> Callable[[_F], Dispatcher[_F]]:
     """numba's ``njit`` with the machine code cached on disk where numba finds a place.
 
     numba writes the cache beside this file, or in the user's cache
@@ -59,11 +73,11 @@ def _compiled(**options):
     No ``fastmath``: IEEE rounding of every operation, no contraction into FMAs.
     """
 
-    def decorate(func):
+    def decorate(func: _F) -> Dispatcher[_F]:
         try:
-            return njit(cache=True, nogil=True, **options)(func)
+            return njit(cache=True, nogil=True, inline=inline)(func)
         except RuntimeError:  # "cannot cache function ...: no locator available"
-            return njit(cache=False, nogil=True, **options)(func)
+            return njit(cache=False, nogil=True, inline=inline)(func)
 
     return decorate
 
@@ -75,13 +89,13 @@ _helper = _compiled(inline="always")
 
 
 @_helper
-def _round_shift(v, q):
+def _round_shift(v: _Word, q: _Word) -> _Word:
     """``recgen_round_shift``: floor((v + 2**(q-1)) / 2**q), round half up."""
     return (v + (np.int64(1) << (q - 1))) >> q
 
 
 @_helper
-def _sat(v, lo, hi):
+def _sat(v: _Word, lo: _Word, hi: _Word) -> _Word:
     """Saturation to the type's ``lo``, ``hi`` (the range test of ``recgen_round_sat_*``)."""
     if v > hi:
         return hi
@@ -91,16 +105,26 @@ def _sat(v, lo, hi):
 
 
 @_helper
-def _peak(m, k, v, trace):
+def _peak(m: _I64, k: int, v: _Word, trace: bool) -> None:
     """Keeps ``max |v|`` of node ``k`` in ``m[k]`` (nothing without ``trace``)."""
     if trace:
-        a = abs(v)
+        a = v if v >= 0 else -v  # abs(v), the same int64 arithmetic
         if a > m[k]:
             m[k] = a
 
 
 @_helper
-def _df1_row(coef, shape, i, state, j, v, res, pk, trace):
+def _df1_row(
+    coef: _I64,
+    shape: _I64,
+    i: int,
+    state: _I64,
+    j: int,
+    v: _I64,
+    res: _I64,
+    pk: _I64,
+    trace: bool,
+) -> None:
     """``recgen_df1{,w,wr}_i32_step`` of section ``i`` over row ``j``, in place.
 
     ``coef[i]`` = (b0, b1, b2, a1, a2) int64 words, ``shape[i]`` = (q,
@@ -162,7 +186,17 @@ def _df1_row(coef, shape, i, state, j, v, res, pk, trace):
 
 
 @_helper
-def _out_fixed(y, e, gain, qo, res_q, lo, hi, opk, trace):
+def _out_fixed(
+    y: _Word,
+    e: _Word,
+    gain: _Word,
+    qo: _Word,
+    res_q: _Word,
+    lo: _Word,
+    hi: _Word,
+    opk: _I64,
+    trace: bool,
+) -> _Word:
     """``recgen_out_q31`` / ``recgen_out_q15`` (``res_q`` = 0) or ``recgen_out_res_*``.
 
     ``res_q`` > 0: the last section's residue ``e`` (``res_q`` its fraction
@@ -181,7 +215,18 @@ def _out_fixed(y, e, gain, qo, res_q, lo, hi, opk, trace):
 
 
 @_jit
-def fixed_cascade(x, scale, coef, shape, state, out_stage, out, peaks, out_peaks, trace):
+def fixed_cascade(
+    x: NDArray[np.signedinteger[Any]],
+    scale: int,
+    coef: _I64,
+    shape: _I64,
+    state: _I64,
+    out_stage: _I64,
+    out: NDArray[np.signedinteger[Any]],
+    peaks: _I64,
+    out_peaks: _I64,
+    trace: bool,
+) -> None:
     """``<prefix>_sample`` of a q31/q15 filter over every sample of every row.
 
     Parameters
@@ -223,24 +268,32 @@ def fixed_cascade(x, scale, coef, shape, state, out_stage, out, peaks, out_peaks
 
 
 @_helper
-def _df2t_step(coef, i, s, x):
+def _df2t_step(coef: _Floats, i: int, s: _Floats, x: np.floating[Any]) -> np.floating[Any]:
     """``recgen_df2t_f{32,64}_step`` of section ``i``: each product and sum rounded alone."""
-    y = coef[i, 0] * x + s[i, 0]  # y = c[0] * x + s->s1;
+    y: np.floating[Any] = coef[i, 0] * x + s[i, 0]  # y = c[0] * x + s->s1;
     s[i, 0] = coef[i, 1] * x - coef[i, 3] * y + s[i, 1]  # s->s1 = c[1] x - c[3] y + s->s2;
     s[i, 1] = coef[i, 2] * x - coef[i, 4] * y  # s->s2 = c[2] * x - c[4] * y;
     return y
 
 
 @_helper
-def _df2t_step1(coef, i, s, x):
+def _df2t_step1(coef: _Floats, i: int, s: _Floats, x: np.floating[Any]) -> np.floating[Any]:
     """``recgen_df2t_f{32,64}_step1``, a first-order section: no b2/a2 terms, s2 untouched."""
-    y = coef[i, 0] * x + s[i, 0]  # y = c[0] * x + s->s1;
+    y: np.floating[Any] = coef[i, 0] * x + s[i, 0]  # y = c[0] * x + s->s1;
     s[i, 0] = coef[i, 1] * x - coef[i, 3] * y  # s->s1 = c[1] * x - c[3] * y;
     return y
 
 
 @_jit
-def float_cascade(x, coef, first, state, gain, clamp, out):
+def float_cascade(
+    x: _Floats,
+    coef: _Floats,
+    first: NDArray[np.bool_],
+    state: _Floats,
+    gain: np.floating[Any],
+    clamp: np.floating[Any],
+    out: _Floats,
+) -> None:
     """``<prefix>_sample`` of an f32/f64 filter over every sample of every row.
 
     ``x``, ``out``: (rows, n) of the variant's type; ``coef``: (sections, 5)
