@@ -93,7 +93,7 @@ class BoundsReport:
         """{node: headroom bits} for the JSON report."""
         return {nb.name: nb.headroom_bits for nb in self.nodes}
 
-    def worst_case_input(self, node: str, n: int) -> np.ndarray:
+    def worst_case_input(self, node: str, n: int) -> NDArray[np.int8]:
         """Signs (int8, +-1) of length n that drive ``node`` to its peak at the last sample.
 
         Scale them to full scale in the input word (e.g. +1 -> 2**31-1,

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import signal
 
 __all__ = ["optimise_words", "optimise_float32_words", "closest_vector", "response_error"]
@@ -41,7 +42,9 @@ MAX_SAMPLES = 65536
 _MAX_NODES = 200_000
 
 
-def _lll(basis: np.ndarray, delta: float = 0.75) -> tuple[np.ndarray, np.ndarray]:
+def _lll(
+    basis: NDArray[np.float64], delta: float = 0.75
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """LLL-reduce the columns of ``basis``: (reduced, U) with reduced = basis @ U, U unimodular."""
     b = basis.copy()
     p = b.shape[1]
@@ -76,7 +79,9 @@ def closest_vector(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
     red, u = _lll(r0)
     q, rr = np.linalg.qr(red)
     y = q.T @ y0
-    best = [float(y @ y), np.zeros(p)]  # d = 0 is the starting radius
+    # the best squared distance so far and its d (d = 0 is the starting radius)
+    best_v: list[float] = [float(y @ y)]
+    best_d: list[NDArray[np.float64]] = [np.zeros(p)]
     d = np.zeros(p)
     nodes = [0]
 
@@ -90,17 +95,17 @@ def closest_vector(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
             # zigzag m, m+s, m-s, m+2s, ...: |cand - c| never decreases, so stop at the radius
             cand = m if n == 0 else (m + s * ((n + 1) // 2) if n % 2 else m - s * (n // 2))
             v = partial + (rr[k, k] * (cand - c)) ** 2
-            if v >= best[0]:
+            if v >= best_v[0]:
                 return
             d[k] = cand
             if k == 0:
-                best[0], best[1] = v, d.copy()
+                best_v[0], best_d[0] = v, d.copy()
             else:
                 search(k - 1, v)
             n += 1
 
     search(p - 1, 0.0)
-    return u @ np.round(best[1]).astype(np.int64)
+    return u @ np.round(best_d[0]).astype(np.int64)
 
 
 def _rows(words: list[np.ndarray], shifts: list[int]) -> np.ndarray:
@@ -145,7 +150,8 @@ def _design_response(rows: np.ndarray, gain: float, radius: float) -> np.ndarray
     n = min(impulse_length(radius, 1e-12) * (len(rows) + 1), MAX_SAMPLES)
     delta = np.zeros(n)
     delta[0] = 1.0
-    return signal.sosfilt(rows, delta) * gain
+    response: NDArray[np.float64] = signal.sosfilt(rows, delta) * gain  # scipy is untyped
+    return response
 
 
 def _closest_steps(
