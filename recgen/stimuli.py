@@ -11,6 +11,7 @@ drive the filters with them, so they sit below both.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.formats import format_of
 
@@ -92,13 +93,13 @@ def code_scale(variant: str) -> float:
 
 def to_codes(x: np.ndarray, variant: str) -> np.ndarray:
     """Full-scale units -> the variant's sample type (round to nearest, saturate)."""
-    x = np.asarray(x, dtype=float)
+    x = np.asarray(x, dtype=np.float64)
     fmt = format_of(variant)
     if not fmt.is_fixed:
-        return x.astype(fmt.dtype)
+        return x.astype(np.dtype(fmt.dtype))
     lo, hi = fmt.word_range
-    codes = np.clip(np.rint(x * fmt.code_scale), lo, hi)
-    return codes.astype(fmt.dtype)
+    codes: NDArray[np.float64] = np.clip(np.rint(x * fmt.code_scale), lo, hi)
+    return codes.astype(np.dtype(fmt.dtype))
 
 
 def from_codes(y: np.ndarray, variant: str) -> np.ndarray:
@@ -114,7 +115,8 @@ def stimulus(
     ``worst_case`` is the sign sequence (or full-scale sequence) from the
     bound analysis, tiled to ``n``; without it that kind is not available.
     """
-    return stimulus_batch(kind, 1, n, sample_time, worst_case)[0]
+    first: NDArray[np.float64] = stimulus_batch(kind, 1, n, sample_time, worst_case)[0]
+    return first
 
 
 def stimulus_batch(
@@ -167,5 +169,5 @@ def _sweep(n: int, sample_time: float, fa: float, fb: float) -> np.ndarray:
     """One full-scale log sweep from ``fa`` to ``fb`` Hz over ``n`` samples."""
     t = np.arange(n) * sample_time
     dur = max(n * sample_time, sample_time)
-    k = np.log(fb / fa) / dur
+    k = float(np.log(fb / fa) / dur)
     return np.sin(2.0 * np.pi * fa * np.expm1(k * t) / k)

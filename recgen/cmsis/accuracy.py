@@ -11,14 +11,19 @@ variant's ``output_scale``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import signal
 
 from recgen.cmsis import arith
 from recgen.cmsis.realise import CmsisFilter
 from recgen.fixedpoint.plans import bench_input
 from recgen.fixedpoint.reference import simulate
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = ["ErrorFigures", "error_figures", "cmsis_output_pu"]
 
@@ -36,15 +41,15 @@ class ErrorFigures:
     recgen_max_lsb: float
 
 
-def cmsis_output_pu(cf: CmsisFilter, x_words: np.ndarray) -> np.ndarray:
+def cmsis_output_pu(cf: CmsisFilter, x_words: np.ndarray) -> NDArray[np.float64]:
     """The CMSIS kernel's output on input words ``x_words`` (recgen's input format), in pu."""
     y = arith.run(cf.kernel.function, np.asarray(cf.coefficients), cf.post_shift, x_words)
     if cf.kernel.bits == 0:
-        return y.astype(float) * cf.output_scale
-    return y.astype(float) / 2.0 ** (cf.kernel.bits - 1) * cf.output_scale
+        return y.astype(np.float64) * cf.output_scale
+    return y.astype(np.float64) / 2.0 ** (cf.kernel.bits - 1) * cf.output_scale
 
 
-def error_figures(cf: CmsisFilter, impl, n: int = SAMPLES) -> ErrorFigures:
+def error_figures(cf: CmsisFilter, impl: Implementation, n: int = SAMPLES) -> ErrorFigures:
     """Errors of ``cf`` and of recgen's ``impl`` (the variant of the same width) on one input.
 
     The CMSIS kernel takes recgen's input words unchanged: its ``input_scale``

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from recgen.errors import DesignError
 from recgen.formats import format_of
 from recgen.manifest import MANIFEST_SCHEMA_VERSION, zpk_to_json
 from recgen.names import MANIFEST
+
+if TYPE_CHECKING:
+    from recgen.record import Build, FilterRecord
 
 __all__ = ["cmsis_name", "render_cmsis", "cmsis_entry", "emit_cmsis_variant", "realise_build"]
 
@@ -36,7 +40,7 @@ def cmsis_name(prefix: str, variant: str) -> str:
     return f"{prefix}_{variant}"
 
 
-def _word_literal(value, cf: CmsisFilter) -> str:
+def _word_literal(value: int | float, cf: CmsisFilter) -> str:
     if cf.kernel.bits == 0:
         return c_literal(value, "float")
     return c_literal(value, "int32_t")
@@ -95,7 +99,7 @@ def render_cmsis(cf: CmsisFilter, recgen_version: str, design_sha256: str) -> di
     }
 
 
-def cmsis_entry(cf: CmsisFilter) -> dict:
+def cmsis_entry(cf: CmsisFilter) -> dict[str, Any]:
     """The manifest's ``cmsis`` object of one filter (docs/manifest.schema.json)."""
     return {
         "kernel": cf.kernel.function,
@@ -115,12 +119,12 @@ def cmsis_entry(cf: CmsisFilter) -> dict:
     }
 
 
-def realise_build(build, variant: str) -> list[tuple[object, CmsisFilter]]:
+def realise_build(build: Build, variant: str) -> list[tuple[FilterRecord, CmsisFilter]]:
     """``(FilterRecord, CmsisFilter)`` of every filter of ``build`` in ``variant``."""
     return [(fr, realise(fr.cascade, variant, fr.prefix)) for fr in build.filters]
 
 
-def _filter_entry(fr, cf: CmsisFilter) -> dict:
+def _filter_entry(fr: FilterRecord, cf: CmsisFilter) -> dict[str, Any]:
     name = cmsis_name(fr.prefix, cf.variant)
     cfl, df = fr.continuous, fr.discrete
     return {
@@ -138,7 +142,7 @@ def _filter_entry(fr, cf: CmsisFilter) -> dict:
     }
 
 
-def emit_cmsis_variant(build, variant: str, recgen_version: str) -> dict[str, str]:
+def emit_cmsis_variant(build: Build, variant: str, recgen_version: str) -> dict[str, str]:
     """{file name: text} of one CMSIS variant folder (raises DesignError when unprovable)."""
     files: dict[str, str] = {}
     entries = []

@@ -21,20 +21,32 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TypedDict
 
 import numpy as np
 from scipy import signal
 
-from recgen.discrete.sos import impulse_length
+from recgen.discrete.sos import SosCascade, impulse_length
 from recgen.errors import DesignError
 from recgen.formats import CMSIS_FORMATS, CmsisKernel
 
-__all__ = ["KERNELS", "CmsisFilter", "realise"]
+__all__ = ["KERNELS", "CmsisFilter", "StageProof", "realise"]
 
 #: variant -> its CMSIS-DSP kernel, in the registry's order (:mod:`recgen.formats`).
 KERNELS: dict[str, CmsisKernel] = {f.name: f.cmsis for f in CMSIS_FORMATS if f.cmsis is not None}
 #: Largest factor the output gain is divided by before the proof is given up.
 _MAX_OUTPUT_SHIFT = 16
+
+
+class StageProof(TypedDict):
+    """One stage's overflow proof: its output and accumulator bounds against their limits."""
+
+    stage: int
+    output_bound: float
+    output_limit: float
+    output_headroom_bits: float
+    acc_bound: float
+    acc_headroom_bits: float
 
 
 @dataclass(frozen=True)
@@ -54,21 +66,23 @@ class CmsisFilter:
     kernel: CmsisKernel
     num_stages: int
     post_shift: int
-    coefficients: tuple
+    coefficients: tuple[int | float, ...]
     input_scale: float
     output_scale: float
     output_full_scale: float  # recgen's own OFS, for comparison
     output_clamp: float | None
     output_shift: int
     sample_time: float
-    proof: tuple[dict, ...]
+    proof: tuple[StageProof, ...]
 
     @property
     def headroom_bits(self) -> float | None:
         """Smallest headroom (bits) of any stage output or accumulator; None for float32."""
         if not self.proof:
             return None
-        return min(min(p["output_headroom_bits"], p["acc_headroom_bits"]) for p in self.proof)
+        return float(
+            min(min(p["output_headroom_bits"], p["acc_headroom_bits"]) for p in self.proof)
+        )
 
     def real_sos(self) -> np.ndarray:
         """(N, 6) scipy sos of the stored words as values, CMSIS input to CMSIS output."""
@@ -76,7 +90,7 @@ class CmsisFilter:
         return _real_sos(words, self.kernel, self.post_shift)
 
 
-def _rows(cascade, kernel: CmsisKernel) -> tuple[np.ndarray, float]:
+def _rows(cascade: SosCascade, kernel: CmsisKernel) -> tuple[np.ndarray, float]:
     """Sections ``[b0 b1 b2 1 a1 a2]`` from the CMSIS input to the last node; the output gain."""
     rows = cascade.rows()
     g = cascade.output_gain()
@@ -127,7 +141,9 @@ def _l1(sos: np.ndarray, n: int, radius: float) -> float:
     return total + rest
 
 
-def _proof(sos: np.ndarray, words: np.ndarray, kernel: CmsisKernel, post_shift: int) -> list[dict]:
+def _proof(
+    sos: np.ndarray, words: np.ndarray, kernel: CmsisKernel, post_shift: int
+) -> list[StageProof]:
     """Per stage: the bound of its output word and of its accumulator, against their limits.
 
     A stage's output is ``v - e`` with ``v`` the exact sum and ``0 <= e < 1`` the
@@ -141,7 +157,8 @@ def _proof(sos: np.ndarray, words: np.ndarray, kernel: CmsisKernel, post_shift: 
     x_max = 2.0 ** (kernel.bits - 1)
     limit = 2.0 ** (kernel.bits - 1) - 1.0
     ab = np.abs(np.delete(words, 1, axis=1) if kernel.stage_words == 6 else words).astype(float)
-    out, prev = [], x_max
+    out: list[StageProof] = []
+    prev = x_max
     for k in range(len(sos)):
         signal_l1 = _l1(sos[: k + 1], n, radius)
         noise = 0.0
@@ -179,7 +196,7 @@ def _real_sos(words: np.ndarray, kernel: CmsisKernel, post_shift: int) -> np.nda
     return np.column_stack([c[:, :3], np.ones(len(c)), -c[:, 3:]])
 
 
-def realise(cascade, variant: str, prefix: str) -> CmsisFilter:
+def realise(cascade: SosCascade, variant: str, prefix: str) -> CmsisFilter:
     """``cascade`` as CMSIS kernel ``variant`` (cmsis_q31, cmsis_q15, cmsis_f32), proved.
 
     Raises DesignError when a stored pole leaves the unit circle or no folded
@@ -233,7 +250,7 @@ def realise(cascade, variant: str, prefix: str) -> CmsisFilter:
     )
 
 
-def _unproved(prefix: str, variant: str, kernel: CmsisKernel, p: dict) -> DesignError:
+def _unproved(prefix: str, variant: str, kernel: CmsisKernel, p: StageProof) -> DesignError:
     return DesignError(
         f"{prefix} [{variant}]: no overflow proof for {kernel.function}: stage {p['stage']}'s "
         f"output can reach {p['output_bound']:.6g} words against {p['output_limit']:.0f} (the "

@@ -23,6 +23,7 @@ import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TypedDict
 
 import numpy as np
 
@@ -234,7 +235,17 @@ def _check_filter(f: GoldenFilter, variant: str, seen: set[str]) -> None:
         raise InputError(f"golden vectors for {f.prefix}: tolerance must be finite and >= 0")
 
 
-def _case(f: GoldenFilter, c: GoldenCase, variant: str) -> dict[str, object]:
+class _Case(TypedDict):
+    """The template's view of one stimulus case."""
+
+    stimulus: str
+    symbol: str
+    n: int
+    x_lines: list[str]
+    y_lines: list[str]
+
+
+def _case(f: GoldenFilter, c: GoldenCase, variant: str) -> _Case:
     """The template's view of one stimulus case, its vectors as exact C literals."""
     if not _IDENT.match(c.stimulus):
         raise InputError(
