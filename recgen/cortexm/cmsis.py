@@ -24,8 +24,13 @@ import os
 import tarfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = [
     "KERNELS",
@@ -280,16 +285,17 @@ def extract_sources(
     return root
 
 
-def cmsis_sections(impl) -> np.ndarray:
+def cmsis_sections(impl: Implementation) -> np.ndarray:
     """recgen's sections as CMSIS sees them: rows b0 b1 b2 1 a1 a2, output gain in the last."""
     rows = np.array([[*s.design_b, 1.0, *s.design_a] for s in impl.sections], dtype=float)
     rows[-1, :3] *= impl.design_output_gain
     return rows
 
 
-def _q(values: np.ndarray, bits: int) -> np.ndarray:
-    top = 2 ** (bits - 1)
-    return np.clip(np.round(values * top), -top, top - 1).astype(np.int64)
+def _q(values: NDArray[np.float64], bits: int) -> NDArray[np.int64]:
+    top = 1 << (bits - 1)
+    words: NDArray[np.float64] = np.clip(np.round(values * top), -top, top - 1)
+    return words.astype(np.int64)
 
 
 def cmsis_coefficients(kernel: Kernel, sos: np.ndarray) -> tuple[np.ndarray, int]:
@@ -307,7 +313,7 @@ def cmsis_coefficients(kernel: Kernel, sos: np.ndarray) -> tuple[np.ndarray, int
     return _q(scaled, 32).astype(np.int32).ravel(), shift
 
 
-def wheel_output(name: str, impl, x: np.ndarray) -> np.ndarray:
+def wheel_output(name: str, impl: Implementation, x: np.ndarray) -> np.ndarray:
     """Output of the PyPI ``cmsisdsp`` wheel's kernel ``name`` (x86-64 build) for ``impl`` on ``x``.
 
     The independent reference for the emulated kernels: integer kernels must

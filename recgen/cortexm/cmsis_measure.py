@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from recgen.cortexm.cycles import estimate_cycles
 from recgen.cortexm.emulator import Machine
 from recgen.cortexm.firmware import Firmware, build_firmware
 from recgen.cortexm.measure import BLOCKS, Cost
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = ["KernelCost", "build_kernels", "kernel_output", "measure_kernel"]
 
@@ -61,14 +65,16 @@ def _setup(m: Machine, k: Kernel, coeffs: np.ndarray, shift: int, stages: int) -
     return inst
 
 
-def _block(m: Machine, k: Kernel, setup: tuple, x: np.ndarray) -> tuple[np.ndarray, int, int]:
+def _block(
+    m: Machine, k: Kernel, setup: tuple[np.ndarray, int, int], x: np.ndarray
+) -> tuple[np.ndarray, int, int]:
     inst = _setup(m, k, *setup)
     px, py = m.put(x), m.alloc(x.nbytes)
     _, trace = m.counted(k.name, inst, px, py, len(x))
     return m.get(py, x.dtype, len(x)), len(trace), estimate_cycles(m.firmware, trace)
 
 
-def measure_kernel(fw: Firmware, name: str, impl, x: np.ndarray) -> KernelCost:
+def measure_kernel(fw: Firmware, name: str, impl: Implementation, x: np.ndarray) -> KernelCost:
     """Cost of kernel ``name`` of image ``fw`` running ``impl``'s sections on input ``x``.
 
     ``x`` holds at least ``BLOCKS[1]`` samples in the kernel's word type.
@@ -103,7 +109,7 @@ def measure_kernel(fw: Firmware, name: str, impl, x: np.ndarray) -> KernelCost:
     )
 
 
-def kernel_output(fw: Firmware, name: str, impl, x: np.ndarray) -> np.ndarray:
+def kernel_output(fw: Firmware, name: str, impl: Implementation, x: np.ndarray) -> np.ndarray:
     """Output words of kernel ``name`` of image ``fw`` on ``impl``'s sections over all of ``x``.
 
     One block, not counted: what this build of the kernel computes on the

@@ -12,11 +12,13 @@ called on the core.
 
 from __future__ import annotations
 
+from collections.abc import Hashable, Mapping
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
-from recgen.cmsis import KERNELS, cmsis_name
+from recgen.cmsis import KERNELS, CmsisFilter, cmsis_name
 from recgen.cortexm.cmsis import extract_sources
 from recgen.cortexm.cores import CORES
 from recgen.cortexm.emulator import Machine
@@ -35,14 +37,17 @@ def extract_kernels(sdist: Path, dest: Path) -> Path:
     return extract_sources(sdist, dest, extra=KERNEL_SOURCES)
 
 
+_Key = TypeVar("_Key", bound=Hashable)
+
+
 def run_on_core(
     root: Path,
     wrappers: list[Path],
-    filters: dict,
-    inputs: dict,
+    filters: Mapping[_Key, CmsisFilter],
+    inputs: Mapping[_Key, np.ndarray],
     work: Path,
     core: str = "cortex-m4f",
-) -> dict:
+) -> dict[_Key, np.ndarray]:
     """{key: output words} of each CmsisFilter in ``filters`` on its input in ``inputs``.
 
     ``wrappers``: the generated ``.c`` files of every filter (one image holds all).

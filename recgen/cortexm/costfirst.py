@@ -17,12 +17,16 @@ from __future__ import annotations
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from recgen.cortexm.cores import CORES
 from recgen.cortexm.measure import BLOCKS, Cost, run_recgen, write_filter
 from recgen.formats import OWN_FORMATS
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = [
     "ACCURACY_KERNEL",
@@ -66,13 +70,13 @@ class KernelRow:
     accuracy_rms_lsb: float | None  # q31: arm_biquad_cas_df1_32x64_q31's error
 
 
-def full_scale_input(impl, n: int = OVERLOAD_SAMPLES) -> np.ndarray:
+def full_scale_input(impl: Implementation, n: int = OVERLOAD_SAMPLES) -> np.ndarray:
     """Fixed-seed white noise over the whole input range: the REC clamps most samples."""
     rng = np.random.default_rng(20011)
     return impl.to_word(impl.input_full_scale * rng.uniform(-1.0, 1.0, n))
 
 
-def measure_cost_first(impl, prefix: str, sha: str, asm: bool = True) -> FilterRow:
+def measure_cost_first(impl: Implementation, prefix: str, sha: str, asm: bool = True) -> FilterRow:
     """Emulated cost of cost-first ``impl`` and its agreement with the reference model."""
     from recgen.fixedpoint.plans import bench_input, measured_rms_lsb
     from recgen.fixedpoint.reference import simulate
@@ -106,7 +110,9 @@ def measure_cost_first(impl, prefix: str, sha: str, asm: bool = True) -> FilterR
 ACCURACY_KERNEL = "arm_biquad_cas_df1_32x64_q31"
 
 
-def measure_cmsis(items: list[tuple[object, str]], sdist: Path) -> dict[tuple[str, str], KernelRow]:
+def measure_cmsis(
+    items: list[tuple[Implementation, str]], sdist: Path
+) -> dict[tuple[str, str], KernelRow]:
     """CMSIS-DSP's kernels on each ``(impl, prefix)``'s sections: emulated cost and error.
 
     {(prefix, variant): row of the variant's :data:`CMSIS_KERNEL`}; q31 rows also
@@ -126,7 +132,7 @@ def measure_cmsis(items: list[tuple[object, str]], sdist: Path) -> dict[tuple[st
             x = bench_input(impl)
             kc = measure_kernel(fw, name, impl, x[: BLOCKS[1]])
 
-            def err(kernel: str, impl=impl, x=x) -> float:
+            def err(kernel: str, impl: Implementation = impl, x: np.ndarray = x) -> float:
                 return rms_error(impl, x, kernel_output(fw, kernel, impl, x)) / impl.lsb_pu
 
             baselines = impl.number_format.cmsis_baselines

@@ -60,7 +60,7 @@ class Firmware:
         return self.symbols[name][0] & ~1
 
 
-def _run(cmd: list) -> str:
+def _run(cmd: list[str | Path]) -> str:
     done = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(map(str, cmd))} failed:\n{done.stdout}{done.stderr}")
@@ -119,7 +119,7 @@ def build_firmware(
     script = workdir / "image.ld"
     script.write_text(_LINKER_SCRIPT)
     elf = workdir / "image.elf"
-    cmd = ["arm-none-eabi-gcc", *core.gcc_flags, *flags, "-ffunction-sections"]
+    cmd: list[str | Path] = ["arm-none-eabi-gcc", *core.gcc_flags, *flags, "-ffunction-sections"]
     cmd += [f"-I{d}" for d in include_dirs]
     cmd += [*sources, "-nostartfiles", "--specs=nano.specs", f"-Wl,-T,{script}"]
     cmd += ["-Wl,--gc-sections", f"-Wl,-e,{entry[0]}"]
@@ -138,6 +138,6 @@ def object_size(source: Path, core: Core, workdir: Path, *, flags: tuple[str, ..
     """Code plus constant bytes (``text`` of ``arm-none-eabi-size``) of one source's object."""
     workdir.mkdir(parents=True, exist_ok=True)
     obj = workdir / (source.stem + ".o")
-    cmd = ["arm-none-eabi-gcc", *core.gcc_flags, *flags, "-c", source, "-o", obj]
+    cmd: list[str | Path] = ["arm-none-eabi-gcc", *core.gcc_flags, *flags, "-c", source, "-o", obj]
     _run(cmd + [f"-I{d}" for d in include_dirs])
     return int(_run(["arm-none-eabi-size", obj]).splitlines()[1].split()[0])

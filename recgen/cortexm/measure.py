@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from recgen.cortexm.cycles import estimate_cycles
 from recgen.cortexm.emulator import Machine
 from recgen.cortexm.firmware import build_firmware, object_size
 from recgen.verify.build import STRICT_FLAGS
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = [
     "BLOCKS", "INPUTS", "Cost", "measure_filter", "outputs_match", "stimulus", "write_filter",
@@ -72,7 +76,7 @@ INPUTS = {
 }
 
 
-def stimulus(impl, n: int, kind: str = "linear") -> np.ndarray:
+def stimulus(impl: Implementation, n: int, kind: str = "linear") -> np.ndarray:
     """``n`` input words of the measured input ``kind`` (:data:`INPUTS`), in the C type.
 
     ``"linear"``: the first ``n`` samples of the error figures' input
@@ -90,7 +94,7 @@ def stimulus(impl, n: int, kind: str = "linear") -> np.ndarray:
     return impl.to_word(0.9 * impl.input_full_scale * rng.uniform(-1.0, 1.0, n))
 
 
-def write_filter(impl, prefix: str, design_sha256: str, directory: Path) -> Path:
+def write_filter(impl: Implementation, prefix: str, design_sha256: str, directory: Path) -> Path:
     """Render ``impl`` and the runtime into ``directory``; returns the ``.c`` path."""
     from recgen import __version__
     from recgen.codegen.emit import render_filter, runtime_files
@@ -210,7 +214,7 @@ def outputs_match(ys: dict[str, np.ndarray], ref: np.ndarray) -> bool:
 
 
 def measure_filter(
-    impl,
+    impl: Implementation,
     prefix: str,
     design_sha256: str,
     core: Core,

@@ -21,12 +21,18 @@ import importlib.util
 import shutil
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from recgen.cortexm.cores import CORES, Core
 from recgen.cortexm.measure import BLOCKS, outputs_match, run_recgen, stimulus
 from recgen.errors import InputError
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
+    from recgen.manifest import ManifestFilter
+    from recgen.verify.run import VariantDir
 
 __all__ = ["OPT", "failures", "require_tools", "run_on_cores"]
 
@@ -50,7 +56,7 @@ def require_tools(cores: tuple[str, ...]) -> None:
         )
 
 
-def _worst_cases(impl) -> dict[str, np.ndarray]:
+def _worst_cases(impl: Implementation) -> dict[str, np.ndarray]:
     """{node: full-scale input words that drive it to its peak}, one block each."""
     from recgen.fixedpoint.bounds import analyse_bounds
 
@@ -66,7 +72,7 @@ def _first_error(exc: Exception) -> str:
     return (line or (lines[0] if lines else type(exc).__name__))[:300]
 
 
-def _entry(core: Core, vd, mf, compiler: str) -> dict:
+def _entry(core: Core, vd: VariantDir, mf: ManifestFilter, compiler: str) -> dict[str, Any]:
     """One filter of one variant folder on one core."""
     from recgen.fixedpoint.reference import simulate
 
@@ -76,6 +82,8 @@ def _entry(core: Core, vd, mf, compiler: str) -> dict:
         why = "has no FPU" if not core.hard_float else "has a single-precision FPU only"
         return {**base, "skipped": f"not run: the {core.name} {why}"}
     impl = mf.implementation
+    if impl is None:  # a CMSIS-DSP folder's filter: its kernel is CMSIS's, not recgen's C
+        return {**base, "skipped": "not run: the manifest holds no recgen implementation"}
     x = stimulus(impl, BLOCKS[1])
     extra = _worst_cases(impl)
     from unicorn import UcError
@@ -103,7 +111,7 @@ def _entry(core: Core, vd, mf, compiler: str) -> dict:
     }
 
 
-def run_on_cores(path: str | Path, cores: tuple[str, ...]) -> list[dict]:
+def run_on_cores(path: str | Path, cores: tuple[str, ...]) -> list[dict[str, Any]]:
     """Every filter under ``path`` (a variant folder or its parent) on every core in ``cores``.
 
     Parameters
@@ -133,7 +141,7 @@ def run_on_cores(path: str | Path, cores: tuple[str, ...]) -> list[dict]:
     ]
 
 
-def failures(entries: list[dict]) -> list[str]:
+def failures(entries: list[dict[str, Any]]) -> list[str]:
     """One sentence per filter that is not bit-exact on its core (or did not build there)."""
     out = []
     for e in entries:

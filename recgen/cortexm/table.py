@@ -16,13 +16,20 @@ import functools
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, extract_sources
 from recgen.cortexm.cmsis_measure import build_kernels, kernel_output, measure_kernel
 from recgen.cortexm.cores import Core
+from recgen.cortexm.firmware import Firmware
 from recgen.cortexm.measure import BLOCKS, Cost, measure_filter, stimulus
 from recgen.fixedpoint.plans import rms_error
 from recgen.formats import OWN_FORMATS
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = [
     "BUILDS",
@@ -107,12 +114,12 @@ def format_row(r: Row) -> str:
 
 
 def recgen_rows(
-    impls: dict[str, dict],
+    impls: dict[str, dict[str, Implementation]],
     sha: str,
     core: Core,
-    opts=("-O2", "-O3"),
-    variants=None,
-    inputs=("linear",),
+    opts: tuple[str, ...] = ("-O2", "-O3"),
+    variants: tuple[str, ...] | None = None,
+    inputs: tuple[str, ...] = ("linear",),
 ) -> list[Row]:
     """Rows of recgen's variants on ``core``; ``impls`` is {prefix: {variant: Implementation}}.
 
@@ -135,14 +142,14 @@ def recgen_rows(
 
 
 def cmsis_rows(
-    impls: dict[str, dict],
+    impls: dict[str, dict[str, Implementation]],
     sdist: Path,
     core: Core,
-    builds=None,
-    host_outputs=None,
-    variants=None,
-    error_inputs=None,
-    inputs=("linear",),
+    builds: tuple[str, ...] | list[str] | None = None,
+    host_outputs: dict[tuple[str, str, str], np.ndarray] | None = None,
+    variants: tuple[str, ...] | None = None,
+    error_inputs: dict[str, dict[str, np.ndarray]] | None = None,
+    inputs: tuple[str, ...] = ("linear",),
 ) -> list[Row]:
     """Rows of CMSIS-DSP's kernels on ``core`` for every build in ``builds`` (default BUILDS).
 
@@ -166,7 +173,7 @@ def cmsis_rows(
                     for name in CMSIS_FOR[v]:
                         rows += _kernel_rows(
                             fw, core, label, prefix, by_variant[v], name, inputs,
-                            host_outputs, error_inputs and error_inputs[prefix][v],
+                            host_outputs, error_inputs[prefix][v] if error_inputs else None,
                         )  # fmt: skip
     return rows
 
@@ -179,7 +186,17 @@ def _build_spec(label: str) -> tuple[tuple[str, ...], str]:
     return BUILDS[base], header
 
 
-def _kernel_rows(fw, core, label, prefix, impl, name, inputs, host_outputs, xe) -> list[Row]:
+def _kernel_rows(
+    fw: Firmware,
+    core: Core,
+    label: str,
+    prefix: str,
+    impl: Implementation,
+    name: str,
+    inputs: tuple[str, ...],
+    host_outputs: dict[tuple[str, str, str], np.ndarray] | None,
+    xe: np.ndarray | None,
+) -> list[Row]:
     """One kernel of one build on one filter: a row per input kind."""
     err = None if xe is None else rms_error(impl, xe, kernel_output(fw, name, impl, xe))
     rows = []
@@ -200,7 +217,9 @@ def _kernel_rows(fw, core, label, prefix, impl, name, inputs, host_outputs, xe) 
 
 
 @functools.lru_cache(maxsize=4)
-def lab_implementations(variants=("f32", "q31", "q15")) -> tuple[str, dict[str, dict]]:
+def lab_implementations(
+    variants: tuple[str, ...] = ("f32", "q31", "q15"),
+) -> tuple[str, dict[str, dict[str, Implementation]]]:
     """(design sha256, {prefix: {variant: Implementation}}) of the bundled lab drive's filters.
 
     Cached: the lab design takes seconds and every caller only reads it.
@@ -222,7 +241,7 @@ PLAN_HEADER = (
 )
 
 
-def plan_rows(prefix: str, impl, sha: str) -> list[dict]:
+def plan_rows(prefix: str, impl: Implementation, sha: str) -> list[dict[str, Any]]:
     """Per realisable precision plan of fixed-point ``impl``: errors beside the M4F cost."""
     from recgen.cortexm.cores import CORES
     from recgen.fixedpoint.plans import all_plans, measured_rms_lsb, plan_of, predicted_rms_lsb
@@ -245,7 +264,7 @@ def plan_rows(prefix: str, impl, sha: str) -> list[dict]:
     return rows
 
 
-def plan_line(r: dict) -> str:
+def plan_line(r: dict[str, Any]) -> str:
     """The Markdown line of one :func:`plan_rows` row."""
     c = r["cost"]
     return (
@@ -257,7 +276,7 @@ def plan_line(r: dict) -> str:
     )
 
 
-def size_line(core: str, variant: str, obj: dict) -> str:
+def size_line(core: str, variant: str, obj: dict[str, Any]) -> str:
     """results.md's size-and-stack line of one object of a CMake ``recgen_sizes_<v>.json``."""
     stack = obj["stack"]
     step = stack.get(f"{obj['filter']}_step", {}).get("bytes")
