@@ -6,14 +6,16 @@ mantissa bits, CRC code, runtime helpers, tolerances, how the sheet marks it);
 docs/extending.md says what a new format touches.
 """
 
-from recgen.formats.model import CmsisKernel, NumberFormat, RuntimeHelpers
+from recgen.formats.model import Arithmetic, CmsisKernel, Family, NumberFormat, RuntimeHelpers
 from recgen.formats.registry import CMSIS_FORMATS, FORMATS, OWN_FORMATS, format_of, is_fixed
 
 __all__ = [
+    "Arithmetic",
     "CMSIS_FORMATS",
     "FORMATS",
     "OWN_FORMATS",
     "CmsisKernel",
+    "Family",
     "NumberFormat",
     "RuntimeHelpers",
     "format_of",

@@ -8,13 +8,16 @@ contract keeps it free of libraries): dtypes are numpy's dtype strings
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
-__all__ = ["Arithmetic", "CmsisKernel", "NumberFormat", "RuntimeHelpers"]
+__all__ = ["Arithmetic", "Family", "CmsisKernel", "NumberFormat", "RuntimeHelpers"]
 
 #: How a format computes, which decides how it is realised, referenced and bounded:
 #: ``"df2t"`` recgen's floating-point DF2T, ``"df1"`` recgen's integer DF1 kernel,
 #: ``"cmsis"`` CMSIS-DSP's own df1 biquad (recgen.cmsis).
-Arithmetic = str
+Arithmetic = Literal["df2t", "df1", "cmsis"]
+#: ``"recgen"``: recgen's own kernels (``--variant all``); ``"cmsis"``: CMSIS-DSP's (opt-in).
+Family = Literal["recgen", "cmsis"]
 
 
 @dataclass(frozen=True)
@@ -101,7 +104,7 @@ class NumberFormat:
     """
 
     name: str
-    family: str
+    family: Family
     arithmetic: Arithmetic
     c_type: str
     dtype: str
