@@ -11,6 +11,9 @@ drive the filters with them, so they sit below both.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
+
+from recgen.formats import format_of
 
 __all__ = [
     "SEED",
@@ -85,20 +88,18 @@ def repeat_to(seq: np.ndarray, n: int) -> np.ndarray:
 
 def code_scale(variant: str) -> float:
     """Codes per unit of full scale: 2**31 for q31, 2**15 for q15, 1 for floats."""
-    return {"q31": 2.0**31, "q15": 2.0**15}.get(variant, 1.0)
+    return format_of(variant).code_scale
 
 
 def to_codes(x: np.ndarray, variant: str) -> np.ndarray:
     """Full-scale units -> the variant's sample type (round to nearest, saturate)."""
-    x = np.asarray(x, dtype=float)
-    if variant == "f64":
-        return x.astype(np.float64)
-    if variant == "f32":
-        return x.astype(np.float32)
-    bits = {"q31": 32, "q15": 16}[variant]
-    lo, hi = -(2 ** (bits - 1)), 2 ** (bits - 1) - 1
-    codes = np.clip(np.rint(x * code_scale(variant)), lo, hi)
-    return codes.astype(np.int32 if bits == 32 else np.int16)
+    x = np.asarray(x, dtype=np.float64)
+    fmt = format_of(variant)
+    if not fmt.is_fixed:
+        return x.astype(np.dtype(fmt.dtype))
+    lo, hi = fmt.word_range
+    codes: NDArray[np.float64] = np.clip(np.rint(x * fmt.code_scale), lo, hi)
+    return codes.astype(np.dtype(fmt.dtype))
 
 
 def from_codes(y: np.ndarray, variant: str) -> np.ndarray:
@@ -114,7 +115,8 @@ def stimulus(
     ``worst_case`` is the sign sequence (or full-scale sequence) from the
     bound analysis, tiled to ``n``; without it that kind is not available.
     """
-    return stimulus_batch(kind, 1, n, sample_time, worst_case)[0]
+    first: NDArray[np.float64] = stimulus_batch(kind, 1, n, sample_time, worst_case)[0]
+    return first
 
 
 def stimulus_batch(
@@ -167,5 +169,5 @@ def _sweep(n: int, sample_time: float, fa: float, fb: float) -> np.ndarray:
     """One full-scale log sweep from ``fa`` to ``fb`` Hz over ``n`` samples."""
     t = np.arange(n) * sample_time
     dur = max(n * sample_time, sample_time)
-    k = np.log(fb / fa) / dur
+    k = float(np.log(fb / fa) / dur)
     return np.sin(2.0 * np.pi * fa * np.expm1(k * t) / k)

@@ -15,13 +15,15 @@ from __future__ import annotations
 
 import re
 from functools import lru_cache
+from typing import TypedDict
 
 import jinja2
 import numpy as np
 
 from recgen.errors import InputError
-from recgen.fixedpoint.formats import SECTION_WORDS, TABLE_FORMAT_CODES, Implementation
+from recgen.fixedpoint.formats import SECTION_WORDS, Implementation
 from recgen.fixedpoint.inrange import saturation_proof
+from recgen.formats import OWN_FORMATS, NumberFormat, RuntimeHelpers
 from recgen.names import RUNTIME_ABI, check_c_identifier
 from recgen.resources import c_runtime_dir, templates_dir
 
@@ -46,40 +48,29 @@ PROCESS_UNROLL = 4
 #: behind the runtime's RECGEN_PROCESS_PAIRS (0 by default on ARMv6-M, where it does not pay).
 PROCESS_UNROLL_FIXED = 2
 
-#: Runtime helpers of a residue-feedback section and of the output stage that takes its residue.
-_WIDE = dict(
-    state="recgen_df1w_i32_t", section="recgen_df1w_i32_step", steady="recgen_df1w_i32_steady",
-    reset="recgen_df1w_i32_reset",
+#: Runtime helpers of a residue-feedback section (every fixed-point format's: one int32 kernel).
+_WIDE = RuntimeHelpers(
+    state="recgen_df1w_i32_t", work="int32_t", section="recgen_df1w_i32_step",
+    steady="recgen_df1w_i32_steady", reset="recgen_df1w_i32_reset", input="", output="", clamp="",
 )  # fmt: skip
 #: A residue-feedback section that also takes the previous section's residue (input_residue).
-_WIDE_CARRY = dict(
-    state="recgen_df1wr_i32_t", section="recgen_df1wr_i32_step",
-    steady="recgen_df1wr_i32_steady", reset="recgen_df1wr_i32_reset",
+_WIDE_CARRY = RuntimeHelpers(
+    state="recgen_df1wr_i32_t", work="int32_t", section="recgen_df1wr_i32_step",
+    steady="recgen_df1wr_i32_steady", reset="recgen_df1wr_i32_reset", input="", output="",
+    clamp="",
 )  # fmt: skip
-_OUTPUT_RESIDUE = {"q31": "recgen_out_res_q31", "q15": "recgen_out_res_q15"}
 
-_RUNTIME = {
-    "q31": dict(
-        state="recgen_df1_i32_t", work="int32_t", section="recgen_df1_i32_step",
-        steady="recgen_df1_i32_steady", reset="recgen_df1_i32_reset", input="recgen_in_q31",
-        output="recgen_out_q31", clamp="recgen_clamp_q31",
-    ),
-    "q15": dict(
-        state="recgen_df1_i32_t", work="int32_t", section="recgen_df1_i32_step",
-        steady="recgen_df1_i32_steady", reset="recgen_df1_i32_reset", input="recgen_in_q15",
-        output="recgen_out_q15", clamp="recgen_clamp_q15",
-    ),
-    "f64": dict(
-        state="recgen_df2t_f64_t", work="double", section="recgen_df2t_f64_step",
-        steady="recgen_df2t_f64_steady", reset="recgen_df2t_f64_reset", input="recgen_in_f64",
-        output="recgen_out_f64", clamp="recgen_clamp_f64",
-    ),
-    "f32": dict(
-        state="recgen_df2t_f32_t", work="float", section="recgen_df2t_f32_step",
-        steady="recgen_df2t_f32_steady", reset="recgen_df2t_f32_reset", input="recgen_in_f32",
-        output="recgen_out_f32", clamp="recgen_clamp_f32",
-    ),
-}  # fmt: skip
+
+def _runtime(impl: Implementation) -> RuntimeHelpers:
+    """The variant's runtime helpers, from its registry entry (:mod:`recgen.formats`)."""
+    helpers = impl.number_format.runtime
+    if helpers is None:
+        raise InputError(f"variant {impl.variant!r} has no recgen runtime helpers to render")
+    return helpers
+
+
+#: C type -> the first recgen format whose samples have it (how its literals are written).
+_C_TYPES: dict[str, NumberFormat] = {f.c_type: f for f in reversed(OWN_FORMATS)}
 
 
 @lru_cache(maxsize=1)
@@ -119,17 +110,15 @@ def c_literal(value: int | float, ctype: str) -> str:
     either neighbour of the nearest value (implementation-defined), while a
     hexadecimal one is exact whenever the value is representable.
     """
-    if ctype in ("int32_t", "int16_t"):
+    fmt = _C_TYPES.get(ctype)
+    if fmt is None:
+        raise ValueError(ctype)
+    if fmt.is_fixed:
         v = int(value)
         if v == -(2**31):
             return "(-2147483647 - 1)"
         return str(v)
-    if ctype == "double":
-        x, suffix = float(value), ""
-    elif ctype == "float":
-        x, suffix = float(np.float32(value)), "f"
-    else:
-        raise ValueError(ctype)
+    x, suffix = float(np.dtype(fmt.dtype).type(value)), fmt.literal_suffix
     if not np.isfinite(float(value)):
         raise InputError(f"cannot emit the non-finite coefficient {value!r}")
     mantissa, exponent = x.hex().split("p")
@@ -152,7 +141,21 @@ def _comment(text: str) -> str:
     return text.replace("*/", "* /")
 
 
-def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
+class SectionCall(TypedDict):
+    """What the templates render for one section: its state member and runtime calls."""
+
+    member: str
+    state_t: str
+    step: str
+    proved: bool
+    steady: str
+    reset: str
+    offset: int
+    layout: str
+    args: list[str]
+
+
+def _section_calls(impl: Implementation, rt: RuntimeHelpers) -> list[SectionCall]:
     """Per section: state member and type, runtime helpers, table offset and extra arguments.
 
     An input-residue section's step and steady helpers also take the previous
@@ -161,7 +164,7 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
     int32 (:func:`~recgen.fixedpoint.inrange.saturation_proof`) steps with the
     helper without the saturation test (``_nosat``), same words for every input.
     """
-    out = []
+    out: list[SectionCall] = []
     nosat = saturation_proof(impl).sections if impl.is_fixed else (False,) * len(impl.sections)
     for i, sec in enumerate(impl.sections):
         h = _WIDE_CARRY if sec.input_residue else _WIDE if sec.feedback else rt
@@ -170,11 +173,11 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
         out.append(
             {
                 "member": f"s{i}",
-                "state_t": h["state"],
-                "step": h["section"] + one + ("_nosat" if nosat[i] else ""),
+                "state_t": h.state,
+                "step": h.section + one + ("_nosat" if nosat[i] else ""),
                 "proved": nosat[i],
-                "steady": h["steady"] + one,
-                "reset": h["reset"],
+                "steady": h.steady + one,
+                "reset": h.reset,
                 "offset": SECTION_WORDS * i,
                 "layout": " ".join(impl.section_state_layout(i)),
                 "args": args,
@@ -183,7 +186,7 @@ def _section_calls(impl: Implementation, rt: dict) -> list[dict]:
     return out
 
 
-def _nosat_comment(sections: list[dict]) -> list[str]:
+def _nosat_comment(sections: list[SectionCall]) -> list[str]:
     """Comment lines naming the sections stepped without a saturation test, and why."""
     names = [sec["member"] for sec in sections if sec["proved"]]
     if not names:
@@ -212,7 +215,7 @@ def render_filter(
     check_c_identifier(prefix, "prefix")
     if not re.fullmatch(r"[0-9a-f]{64}", design_sha256):
         raise InputError(f"design_sha256 = {design_sha256!r}: expected 64 lowercase hex digits")
-    rt = _RUNTIME[impl.variant]
+    rt = _runtime(impl)
     ts = impl.sample_time if sample_time_s is None else float(sample_time_s)
     ctype = impl.ctype
     coeffs = [
@@ -227,7 +230,8 @@ def render_filter(
         io = "per-unit values in and out"
         words = "b0 b1 b2 a1 a2 and the DC gain used by init_steady"
     n = len(impl.sections)
-    ctx = {
+    coeff_bytes = np.dtype(impl.number_format.table_dtype).itemsize
+    ctx: dict[str, object] = {
         "prefix": prefix,
         "PREFIX": prefix.upper(),
         "guard": f"{prefix.upper()}_H",
@@ -240,11 +244,11 @@ def render_filter(
         "output_full_scale_literal": _decimal_literal(impl.output_full_scale),
         "crc32_literal": f"0x{impl.crc32:08X}UL",
         "header_literal": f"0x{impl.table_header:08X}UL",
-        "format_code": TABLE_FORMAT_CODES[impl.variant],
+        "format_code": impl.number_format.format_code,
         "variant": impl.variant,
         "coeff_is_float": not impl.is_fixed,
-        "crc_bits_ctype": "uint64_t" if impl.variant == "f64" else "uint32_t",
-        "coeff_bytes": 8 if impl.variant == "f64" else 4,
+        "crc_bits_ctype": f"uint{8 * coeff_bytes}_t",
+        "coeff_bytes": coeff_bytes,
         "num_sections": n,
         "clamp_literal": clamp_literal,
         # _process unrolled (Cortex-M4F: floats, the loop overhead is a tenth of a
@@ -255,7 +259,7 @@ def render_filter(
         "clamp_comment": clamp_comment,
         "ctype": ctype,
         "coeff_ctype": impl.coeff_ctype,
-        "work_ctype": rt["work"],
+        "work_ctype": rt.work,
         "io_comment": io,
         "section_words_comment": words,
         "coeffs": coeffs,
@@ -263,11 +267,12 @@ def render_filter(
         "output_word_index": impl.output_word_index,
         "rt": rt,
     }
-    assert len(coeffs) == SECTION_WORDS * n + (2 if impl.is_fixed else 1)
-    ctx["sections"] = _section_calls(impl, rt)
-    ctx["nosat_comment"] = _nosat_comment(ctx["sections"])
-    ctx["output_helper"], ctx["output_args"] = _output_stage(impl, rt, ctx["sections"])
-    ctx["stage"] = _stage_loops(impl, prefix, ctx["sections"])
+    assert len(coeffs) == SECTION_WORDS * n + impl.number_format.output_words
+    sections = _section_calls(impl, rt)
+    ctx["sections"] = sections
+    ctx["nosat_comment"] = _nosat_comment(sections)
+    ctx["output_helper"], ctx["output_args"] = _output_stage(impl, rt, sections)
+    ctx["stage"] = _stage_loops(impl, prefix, sections)
     env = environment()
     return {out: env.get_template(tpl).render(**ctx) for tpl, out in manifest(prefix)}
 
@@ -296,16 +301,20 @@ def _description(impl: Implementation) -> str:
     )
 
 
-def _output_stage(impl: Implementation, rt: dict, sections: list[dict]) -> tuple[str, list[str]]:
+def _output_stage(
+    impl: Implementation, rt: RuntimeHelpers, sections: list[SectionCall]
+) -> tuple[str, list[str]]:
     """The output stage's runtime helper and its extra arguments: with an output residue,
     the last section's carried error and shift."""
     if impl.is_fixed and impl.output_residue:
         last = sections[-1]["member"]
-        return _OUTPUT_RESIDUE[impl.variant], [f"s->{last}.e1", f"{impl.sections[-1].q}u"]
-    return rt["output"], []
+        return rt.output_residue, [f"s->{last}.e1", f"{impl.sections[-1].q}u"]
+    return rt.output, []
 
 
-def _stage_loops(impl: Implementation, prefix: str, sections: list[dict]) -> dict | None:
+def _stage_loops(
+    impl: Implementation, prefix: str, sections: list[SectionCall]
+) -> dict[str, list[str]] | None:
     """The cost-first plan's assembly stage loops and their C (None for every other plan)."""
     from recgen.codegen import fastasm
     from recgen.fixedpoint.formats import is_folded

@@ -90,23 +90,24 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.errors import DesignError, InputError
+from recgen.formats import NumberFormat, format_of, is_fixed
 from recgen.names import RUNTIME_ABI
 
 __all__ = [
-    "CTYPES",
     "SECTION_WORDS",
-    "OUTPUT_WORDS",
     "SectionImpl",
     "TableRow",
     "Implementation",
-    "TABLE_FORMAT_CODES",
     "table_header_word",
     "table_crc32",
     "choose_shift",
+    "design_parts",
     "fit_numerator",
     "NUMERATOR_FLOOR",
     "FEEDBACK_PAYOFF",
@@ -116,27 +117,11 @@ __all__ = [
     "is_folded",
 ]
 
-#: C type of the API's samples per variant.
-CTYPES = {"f64": "double", "f32": "float", "q31": "int32_t", "q15": "int16_t"}
 #: Words per section in the coefficient table: b0 b1 b2 a1 a2 and shift (fixed) or DC gain (float).
 SECTION_WORDS = 6
-#: Words of the output stage after the sections: gain and shift (fixed) or gain (float).
-OUTPUT_WORDS = {"f64": 1, "f32": 1, "q31": 2, "q15": 2}
-_WORD_BITS = {"q31": 32, "q15": 16}
 _INT32_MAX = 2**31 - 1
 # sum |c| limit: keeps |acc| + |feedback term| (<= 2**31 + 1) + 2**(q-1) below 2**63
 _SUM_LIMIT = 2**32 - 2
-#: Format code of each variant in the low byte of the CRC's header word (never reused;
-#: the CMSIS-DSP variants of issue 23 have theirs reserved).
-TABLE_FORMAT_CODES = {
-    "f64": 1,
-    "f32": 2,
-    "q31": 3,
-    "q15": 4,
-    "cmsis_q31": 5,
-    "cmsis_q15": 6,
-    "cmsis_f32": 7,
-}
 #: Output noise variance (output LSB^2) a feedback must save to be used (~12 % of 1/12).
 FEEDBACK_PAYOFF = 0.01
 #: Smallest numerator factor :func:`fit_numerator` accepts to free one coefficient bit.
@@ -146,24 +131,26 @@ NUMERATOR_FLOOR = 0.7
 def table_header_word(variant: str, num_sections: int) -> int:
     """The 32-bit word the CRC covers before the table: format, section count, runtime ABI.
 
-    Bits 0-7 the variant's :data:`TABLE_FORMAT_CODES`, 8-15 the section count,
-    16-31 :data:`~recgen.names.RUNTIME_ABI`: q31 and q15 store the same int32 words
-    for one design, and the header keeps their CRCs apart.
+    Bits 0-7 the variant's registered ``format_code`` (:mod:`recgen.formats`),
+    8-15 the section count, 16-31 :data:`~recgen.names.RUNTIME_ABI`: q31 and q15
+    store the same int32 words for one design, and the header keeps their CRCs apart.
     """
-    if variant not in TABLE_FORMAT_CODES:
-        raise DesignError(f"variant {variant!r} has no format code in TABLE_FORMAT_CODES: add one")
+    try:
+        code = format_of(variant).format_code
+    except InputError as exc:
+        raise DesignError(f"variant {variant!r} has no format code: register it") from exc
     if not 0 < num_sections <= 0xFF:
         raise DesignError(f"{num_sections} sections do not fit the CRC header's section byte")
-    return TABLE_FORMAT_CODES[variant] | (num_sections << 8) | (RUNTIME_ABI << 16)
+    return code | (num_sections << 8) | (RUNTIME_ABI << 16)
 
 
-def table_crc32(variant: str, num_sections: int, words: list) -> int:
+def table_crc32(variant: str, num_sections: int, words: list[int] | list[float]) -> int:
     """CRC-32 (zlib's) of the header word and the table words, both little-endian.
 
     What ``<prefix>_coeff_crc32()`` computes from the table in memory and what
     ``<PREFIX>_COEFF_CRC32`` states.
     """
-    dtype = {"f64": "<f8", "f32": "<f4", "cmsis_f32": "<f4"}.get(variant, "<i4")
+    dtype = format_of(variant).table_dtype
     head = table_header_word(variant, num_sections).to_bytes(4, "little")
     body = np.asarray(words, dtype=dtype).tobytes()
     return zlib.crc32(head + body) & 0xFFFFFFFF
@@ -177,8 +164,8 @@ class SectionImpl:
     (normalised for fixed point, per-unit for float) units.
     """
 
-    b: tuple
-    a: tuple
+    b: tuple[int | float, ...]  # b0 b1 b2: int words (fixed point) or float values
+    a: tuple[int | float, ...]  # a1 a2
     shift: int
     dc_gain: float
     design_b: tuple[float, float, float]
@@ -257,7 +244,7 @@ class Implementation:
 
     def __post_init__(self) -> None:
         """Refuse residue flags the kernels cannot run (e.g. from a hand-edited manifest)."""
-        fixed = self.variant in _WORD_BITS
+        fixed = is_fixed(self.variant)
         for i, sec in enumerate(self.sections):
             if (sec.feedback or sec.input_residue) and not fixed:
                 raise InputError(
@@ -277,12 +264,17 @@ class Implementation:
     @property
     def output_q(self) -> int:
         """Right shift of the fixed-point output stage (31 - sg + 32 - W)."""
-        return 31 - self.output_shift + 32 - self.word_bits
+        return 31 - self.output_shift + 32 - self.fixed_word_bits
 
     # ----------------------------------------------------------------- properties
     @property
+    def number_format(self) -> NumberFormat:
+        """The variant's registry entry (:mod:`recgen.formats`)."""
+        return format_of(self.variant)
+
+    @property
     def is_fixed(self) -> bool:
-        return self.variant in _WORD_BITS
+        return self.number_format.is_fixed
 
     def first_order(self, i: int) -> bool:
         """Whether float section ``i`` runs the first-order DF2T form (b2 = a2 = 0 exactly).
@@ -295,44 +287,52 @@ class Implementation:
         """
         if self.is_fixed:
             return False
-        t = np.float32 if self.variant == "f32" else np.float64
+        t = np.dtype(self.number_format.dtype).type
         sec = self.sections[i]
         return bool(t(sec.b[2]) == 0 and t(sec.a[1]) == 0)
 
     @property
     def ctype(self) -> str:
-        return CTYPES[self.variant]
+        return self.number_format.c_type
 
     @property
     def coeff_ctype(self) -> str:
         """C type of the coefficient table (int32_t for both fixed variants)."""
-        return "int32_t" if self.is_fixed else self.ctype
+        return self.number_format.coeff_c_type
 
     @property
     def word_bits(self) -> int | None:
         """Bits of the interface word (32, 16) or None for floats."""
-        return _WORD_BITS.get(self.variant)
+        return self.number_format.word_bits
+
+    @property
+    def fixed_word_bits(self) -> int:
+        """:attr:`word_bits` of a fixed-point variant (asked only where one is)."""
+        bits = self.word_bits
+        if bits is None:
+            raise DesignError(f"{self.variant} is floating point: it has no interface word")
+        return bits
 
     @property
     def input_scale(self) -> float:
         """Interface words per pu at the input (1 for floats)."""
         if not self.is_fixed:
             return 1.0
-        return 2.0 ** (self.word_bits - 1) / self.input_full_scale
+        return 2.0 ** (self.fixed_word_bits - 1) / self.input_full_scale
 
     @property
     def output_scale(self) -> float:
         """Interface words per pu at the output (1 for floats)."""
         if not self.is_fixed:
             return 1.0
-        return 2.0 ** (self.word_bits - 1) / self.output_full_scale
+        return 2.0 ** (self.fixed_word_bits - 1) / self.output_full_scale
 
     @property
     def lsb_pu(self) -> float:
         """One output LSB in pu (float variants: the spacing of the type at 1 pu)."""
         if self.is_fixed:
             return 1.0 / self.output_scale
-        return float(np.spacing(np.float32(1.0) if self.variant == "f32" else 1.0))
+        return 2.0**-self.number_format.lsb_bits
 
     @property
     def state_layout(self) -> tuple[str, ...]:
@@ -354,7 +354,7 @@ class Implementation:
         if self.structure != "df1":
             return ("s1", "s2")
         sec = self.sections[i]
-        words = ("x1", "x2", "y1", "y2")
+        words: tuple[str, ...] = ("x1", "x2", "y1", "y2")
         if sec.feedback:
             words += ("e1", "e2")
         if sec.input_residue:
@@ -362,9 +362,9 @@ class Implementation:
         return words
 
     # ----------------------------------------------------------------- tables
-    def coefficient_words(self) -> list:
+    def coefficient_words(self) -> list[int | float]:
         """Flat coefficient table in stored order (ints for fixed, floats for float)."""
-        out: list = []
+        out: list[int | float] = []
         for sec in self.sections:
             out.extend(sec.b)
             out.extend(sec.a)
@@ -443,7 +443,7 @@ class Implementation:
 
     def table_bytes(self) -> bytes:
         """Little-endian bytes of the coefficient table (IEEE-754 for floats)."""
-        dtype = {"f64": "<f8", "f32": "<f4"}.get(self.variant, "<i4")
+        dtype = self.number_format.table_dtype
         return np.asarray(self.coefficient_words(), dtype=dtype).tobytes()
 
     @property
@@ -457,25 +457,26 @@ class Implementation:
         return table_crc32(self.variant, len(self.sections), self.coefficient_words())
 
     # ----------------------------------------------------------------- conversions
-    def to_word(self, x_pu: np.ndarray) -> np.ndarray:
+    def to_word(self, x_pu: NDArray[Any]) -> NDArray[Any]:
         """Per-unit input samples -> the C input type (rounded and saturated for fixed)."""
-        x = np.asarray(x_pu, dtype=float)
+        x = np.asarray(x_pu, dtype=np.float64)
+        fmt = self.number_format
+        dtype = np.dtype(fmt.dtype)
         if not self.is_fixed:
-            return x.astype(np.float32 if self.variant == "f32" else np.float64)
-        bits = self.word_bits
-        w = np.clip(np.round(x * self.input_scale), -(2 ** (bits - 1)), 2 ** (bits - 1) - 1)
-        return w.astype(np.int16 if bits == 16 else np.int32)
+            return x.astype(dtype)
+        lo, hi = fmt.word_range
+        return np.clip(np.round(x * self.input_scale), lo, hi).astype(dtype)
 
-    def from_word(self, y: np.ndarray) -> np.ndarray:
+    def from_word(self, y: NDArray[Any]) -> NDArray[np.float64]:
         """Output words of the C type -> per unit (float64)."""
-        return np.asarray(y, dtype=float) / self.output_scale
+        return np.asarray(y, dtype=np.float64) / self.output_scale
 
-    def input_from_word(self, x: np.ndarray) -> np.ndarray:
+    def input_from_word(self, x: NDArray[Any]) -> NDArray[np.float64]:
         """Input words of the C type -> per unit (float64)."""
-        return np.asarray(x, dtype=float) / self.input_scale
+        return np.asarray(x, dtype=np.float64) / self.input_scale
 
     # ----------------------------------------------------------------- designs
-    def _compose(self, rows: list, out_gain: float) -> np.ndarray:
+    def _compose(self, rows: list[list[float]], out_gain: float) -> NDArray[np.float64]:
         sos = np.array(rows, dtype=float)
         if self.is_fixed:  # words -> pu on both sides
             sos[0, :3] /= self.input_full_scale
@@ -497,7 +498,7 @@ class Implementation:
         return self._compose(rows, float(g))
 
     # ----------------------------------------------------------------- JSON
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (ints stay ints, floats round-trip by repr)."""
         d = asdict(self)
         d["sections"] = [
@@ -506,10 +507,10 @@ class Implementation:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> Implementation:
+    def from_dict(cls, d: dict[str, Any]) -> Implementation:
         """Inverse of :meth:`to_dict` (e.g. reloaded from manifest.json)."""
         d = dict(d)
-        fixed = d["variant"] in _WORD_BITS
+        fixed = is_fixed(d["variant"])
         conv = int if fixed else float
         secs = tuple(
             SectionImpl(
@@ -517,8 +518,8 @@ class Implementation:
                 a=tuple(conv(v) for v in s["a"]),
                 shift=int(s["shift"]),
                 dc_gain=float(s["dc_gain"]),
-                design_b=tuple(float(v) for v in s["design_b"]),
-                design_a=tuple(float(v) for v in s["design_a"]),
+                design_b=_floats3(s["design_b"]),
+                design_a=_floats2(s["design_a"]),
                 feedback=bool(s.get("feedback", False)),
                 input_residue=bool(s.get("input_residue", False)),
             )
@@ -529,6 +530,27 @@ class Implementation:
         if cw is not None:
             d["clamp_word"] = int(cw) if fixed else float(cw)
         return cls(sections=secs, **d)
+
+
+def design_parts(
+    row: NDArray[np.float64],
+) -> tuple[tuple[float, float, float], tuple[float, float]]:
+    """``(b0, b1, b2), (a1, a2)`` of an sos row ``[b0 b1 b2 1 a1 a2]``: a section's design."""
+    return (float(row[0]), float(row[1]), float(row[2])), (float(row[4]), float(row[5]))
+
+
+def _floats3(values: list[float]) -> tuple[float, float, float]:
+    """A section's three design numerator values (a manifest's list) as floats."""
+    if len(values) != 3:
+        raise InputError(f"implementation design_b has {len(values)} values, expected 3")
+    return float(values[0]), float(values[1]), float(values[2])
+
+
+def _floats2(values: list[float]) -> tuple[float, float]:
+    """A section's two design denominator values (a1, a2) as floats."""
+    if len(values) != 2:
+        raise InputError(f"implementation design_a has {len(values)} values, expected 2")
+    return float(values[0]), float(values[1])
 
 
 def choose_shift(coeffs: np.ndarray) -> int:
@@ -591,7 +613,7 @@ def is_folded(impl: Implementation) -> bool:
     if any(s.feedback or s.input_residue for s in impl.sections):
         return False
     k = impl.output_shift - UNIT_GAIN[1]
-    top = 0 if impl.variant == "q31" else MAX_HEADROOM
+    top = 0 if impl.word_bits == 32 else MAX_HEADROOM
     # the design gain is exactly 2**k too: a default plan's gain word that happened to
     # round to 2**30 is not taken for a folded one
     return impl.output_gain == UNIT_GAIN[0] and 0 <= k <= top and impl.design_output_gain == 2.0**k

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from types import EllipsisType
 
 import numpy as np
 from scipy import signal
@@ -22,15 +23,16 @@ from recgen.errors import DesignError, InputError
 from recgen.fixedpoint.formats import (
     _INT32_MAX,
     _SUM_LIMIT,
-    _WORD_BITS,
     FEEDBACK_PAYOFF,
     Implementation,
     SectionImpl,
     choose_shift,
+    design_parts,
     fit_numerator,
 )
 from recgen.fixedpoint.quantize import check_quantised, pole_margins_ok
 from recgen.fixedpoint.wordopt import optimise_float32_words, optimise_words
+from recgen.formats import format_of
 from recgen.names import VARIANTS
 
 __all__ = ["implement", "noise_plan"]
@@ -64,7 +66,7 @@ def implement(
     variant: str,
     input_full_scale: float | None = None,
     output_full_scale: float | None = None,
-    output_clamp: float | None = ...,  # type: ignore[assignment]
+    output_clamp: float | None | EllipsisType = ...,
 ) -> Implementation:
     """Quantise ``cascade`` for ``variant`` (f64, f32, q31, q15) and check the poles.
 
@@ -100,7 +102,7 @@ def implement(
             raise InputError(f"{name} = {v!r}: expected a positive number of pu")
     if clamp is not None and not (math.isfinite(clamp) and clamp > 0.0):
         raise InputError(f"output_clamp = {clamp!r}: expected a positive number of pu or none")
-    fixed = variant in _WORD_BITS
+    fixed = format_of(variant).is_fixed
     rows = cascade.rows()
     g_out = cascade.output_gain(ifs, ofs)
     if not fixed:
@@ -109,6 +111,7 @@ def implement(
         # (one coefficient and one product rounding fewer; the output stage multiplies by 1)
         rows[-1, :3] *= g_out * ofs
         g_out = 1.0
+    gw: int | float
     if fixed:
         sections, g_out, sg, gw = _fixed_sections(cascade, variant, rows, g_out)
     else:
@@ -140,7 +143,7 @@ def _fixed_sections(
 ) -> tuple[list[SectionImpl], float, int, int]:
     """(sections, output gain, its shift, its word): each numerator fitted to its word, the
     section's gain moved into the output stage; a pole stored at z = 1 is refused."""
-    sections = []
+    sections: list[SectionImpl] = []
     shifts = []
     for row in rows:
         k, sh = fit_numerator(row)
@@ -150,14 +153,13 @@ def _fixed_sections(
     sg = choose_shift(np.array([g_out]))
     words, gw = _fixed_words(rows, g_out, shifts, sg)
     for row, w, s in zip(rows, words, shifts, strict=True):
-        b, a = row[:3], row[4:]
         scale = 2.0 ** (31 - s)
         bw = tuple(int(v) for v in w[:3])
         aw = tuple(int(v) for v in w[3:])
         if scale + sum(aw) == 0:
             raise _pole_at_one(cascade, variant, len(sections))
         dc = sum(bw) / (scale + sum(aw))  # DC gain of the stored section
-        sections.append(SectionImpl(bw, aw, s, dc, tuple(map(float, b)), tuple(map(float, a))))
+        sections.append(SectionImpl(bw, aw, s, dc, *design_parts(row)))
     return sections, g_out, sg, gw
 
 
@@ -165,17 +167,17 @@ def _float_sections(
     variant: str, rows: np.ndarray, g_out: float
 ) -> tuple[list[SectionImpl], int, float]:
     """(sections, output shift 0, output gain word) of a float variant, in its own type."""
-    sections = []
-    t = np.float32 if variant == "f32" else np.float64
-    stored = _float32_words(rows) if variant == "f32" else [np.r_[r[:3], r[4:]] for r in rows]
+    sections: list[SectionImpl] = []
+    t = np.dtype(format_of(variant).dtype).type
+    single = t is np.float32
+    stored = _float32_words(rows) if single else [np.r_[r[:3], r[4:]] for r in rows]
     for row, w in zip(rows, stored, strict=True):
-        b, a = row[:3], row[4:]
         bw = tuple(float(v) for v in w[:3])
         aw = tuple(float(v) for v in w[3:])
         dc = float(t(_float_dc_gain(np.array(bw), np.array(aw))))  # of the stored words
-        sections.append(SectionImpl(bw, aw, 0, dc, tuple(map(float, b)), tuple(map(float, a))))
+        sections.append(SectionImpl(bw, aw, 0, dc, *design_parts(row)))
     sg = 0
-    gw = float(np.float32(g_out)) if variant == "f32" else float(g_out)
+    gw = float(t(g_out))
     return sections, sg, gw
 
 
@@ -183,10 +185,10 @@ def _clamp_word(clamp: float | None, variant: str, ofs: float) -> int | float | 
     """The output limit as the variant stores it (a fixed word never beyond full scale)."""
     if clamp is None:
         return None
-    if variant in _WORD_BITS:
-        bits = _WORD_BITS[variant]
-        return int(min(2 ** (bits - 1) - 1, math.floor(clamp / ofs * 2 ** (bits - 1))))
-    return float(np.float32(clamp)) if variant == "f32" else float(clamp)
+    fmt = format_of(variant)
+    if fmt.word_bits is not None:
+        return int(min(fmt.word_range[1], math.floor(clamp / ofs * fmt.code_scale)))
+    return float(np.dtype(fmt.dtype).type(clamp))
 
 
 def _pole_radius(a1: float, a2: float) -> float:
@@ -246,7 +248,7 @@ def noise_plan(impl: Implementation) -> list[tuple[float, float, float]]:
     only the carrier's own rounding of ``b r / 2**p`` (2**-q of an LSB)
     is left, counted here as zero.
     """
-    g = impl.output_gain / 2.0 ** (31 - impl.output_shift) * 2.0 ** (impl.word_bits - 32)
+    g = impl.output_gain / 2.0 ** (31 - impl.output_shift) * 2.0 ** (impl.fixed_word_bits - 32)
     rows = [[*s.real_b(), 1.0, *s.real_a()] for s in impl.sections]
     radius = max(_pole_radius(*s.real_a()) for s in impl.sections)
     n = min(impulse_length(radius, 1e-12) * (len(rows) + 1), 2**18)

@@ -20,10 +20,13 @@ its own loop over time, with all sections per sample as the C does.
 
 from __future__ import annotations
 
+from typing import Any, Literal, overload
+
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.errors import InputError
-from recgen.fixedpoint.formats import Implementation
+from recgen.fixedpoint.formats import Implementation, SectionImpl
 
 __all__ = ["simulate", "steady_state", "zero_state", "state_dtype"]
 
@@ -34,11 +37,11 @@ def state_dtype(impl: Implementation) -> type:
     """numpy dtype of the state words (int64 holding int32 values for fixed point)."""
     if impl.is_fixed:
         return np.int64
-    return np.float32 if impl.variant == "f32" else np.float64
+    return _io_dtype(impl)
 
 
 def _io_dtype(impl: Implementation) -> type:
-    return {"q15": np.int16, "q31": np.int32, "f32": np.float32, "f64": np.float64}[impl.variant]
+    return np.dtype(impl.number_format.dtype).type
 
 
 def zero_state(impl: Implementation, batch: int) -> np.ndarray:
@@ -68,10 +71,8 @@ def _as_batch(impl: Implementation, x: np.ndarray) -> tuple[np.ndarray, bool]:
 
 def _input_word(impl: Implementation, x: np.ndarray) -> np.ndarray:
     """Interface input -> internal word (int64 holding int32, or the float type)."""
-    if impl.variant == "q15":
-        return x.astype(np.int64) * 65536
-    if impl.variant == "q31":
-        return x.astype(np.int64)
+    if impl.word_bits is not None:  # recgen_in_q15: x16 * 65536
+        return x.astype(np.int64) * (1 << (32 - impl.word_bits))
     return x
 
 
@@ -122,7 +123,9 @@ def steady_state(impl: Implementation, x0: np.ndarray) -> np.ndarray:
     return st
 
 
-def _steady_wide(sec, bx: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _steady_wide(
+    sec: SectionImpl, bx: NDArray[np.int64], y: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """(y*, e*) of a feedback section for the constant input, ``bx = B x``; ``y`` = round(Bx/D).
 
     With an input residue ``r`` carried in, ``bx`` is ``B x + floor((B r + 2**(p-1)) / 2**p)``
@@ -151,14 +154,36 @@ def _steady_wide(sec, bx: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.nda
     return np.clip(y, _I32_MIN, _I32_MAX), np.where(sat, 0, e)
 
 
+@overload
 def simulate(
     impl: Implementation,
-    x: np.ndarray,
+    x: NDArray[Any],
     *,
-    state: np.ndarray | None = None,
-    steady: np.ndarray | float | int | None = None,
+    state: NDArray[Any] | None = None,
+    steady: NDArray[Any] | float | int | None = None,
+    trace: Literal[False] = False,
+) -> NDArray[Any]: ...
+
+
+@overload
+def simulate(
+    impl: Implementation,
+    x: NDArray[Any],
+    *,
+    state: NDArray[Any] | None = None,
+    steady: NDArray[Any] | float | int | None = None,
+    trace: Literal[True],
+) -> tuple[NDArray[Any], dict[str, NDArray[np.int64]]]: ...
+
+
+def simulate(
+    impl: Implementation,
+    x: NDArray[Any],
+    *,
+    state: NDArray[Any] | None = None,
+    steady: NDArray[Any] | float | int | None = None,
     trace: bool = False,
-):
+) -> NDArray[Any] | tuple[NDArray[Any], dict[str, NDArray[np.int64]]]:
     """Output of the emitted C for input words ``x`` (shape (n,) or (batch, n)).
 
     ``x`` is in the C type's units: int16 / int32 words for q15 / q31,
@@ -193,7 +218,7 @@ def simulate(
     work = np.ascontiguousarray(state)  # the kernels take C order; written back below
     xb = np.ascontiguousarray(xb)
     y = np.empty_like(xb)
-    peaks: dict[str, np.ndarray] = {}
+    peaks: dict[str, NDArray[np.int64]] = {}
     if impl.is_fixed:
         peaks = _run_fixed(impl, xb, work, y, trace)
     else:
@@ -208,15 +233,17 @@ def simulate(
 #: id(impl) -> (impl, kernel arguments): the words laid out once per Implementation (a
 #: loop that steps the model one sample per call pays this Python work only once). The
 #: entry holds the impl, so its id cannot be reused while the entry exists.
-_WORDS: dict[int, tuple[Implementation, tuple]] = {}
+_WORDS: dict[int, tuple[Implementation, tuple[NDArray[Any], ...]]] = {}
 
 
-def _kernel_words(impl: Implementation) -> tuple:
+def _kernel_words(impl: Implementation) -> tuple[NDArray[Any], ...]:
     """(coef, shape, out_stage) for :func:`kernels.fixed_cascade`, or (coef, first) for floats."""
     hit = _WORDS.get(id(impl))
     if hit is not None and hit[0] is impl:
         return hit[1]
     secs = impl.sections
+    words: tuple[NDArray[Any], ...]
+    coef: NDArray[Any]
     if not impl.is_fixed:
         coef = np.array([tuple(s.b) + tuple(s.a) for s in secs], _io_dtype(impl)).reshape(-1, 5)
         words = (coef, np.array([impl.first_order(i) for i in range(len(secs))], np.bool_))
@@ -229,7 +256,7 @@ def _kernel_words(impl: Implementation) -> tuple:
             ],
             dtype=np.int64,
         ).reshape(-1, 3)
-        top = 2 ** (impl.word_bits - 1)
+        top = 1 << (impl.fixed_word_bits - 1)
         out_stage = np.array(
             [
                 impl.output_gain,
@@ -248,20 +275,26 @@ def _kernel_words(impl: Implementation) -> tuple:
     return words
 
 
-def _run_fixed(impl: Implementation, x: np.ndarray, state: np.ndarray, y: np.ndarray, trace):
+def _run_fixed(
+    impl: Implementation,
+    x: NDArray[Any],
+    state: NDArray[np.int64],
+    y: NDArray[Any],
+    trace: bool,
+) -> dict[str, NDArray[np.int64]]:
     """:func:`kernels.fixed_cascade` on rows ``x`` into ``y``; the node peaks (with ``trace``)."""
     from recgen.fixedpoint import kernels  # imports numba (0.7 s): only when a model runs
 
     secs = impl.sections
     coef, shape, out_stage = _kernel_words(impl)
     rows = x.shape[0]
-    scale = 65536 if impl.variant == "q15" else 1  # recgen_in_q15: x16 * 65536
+    scale = 2 ** (32 - impl.fixed_word_bits)  # recgen_in_q15: x16 * 65536
     pk = np.zeros((rows, len(secs), len(kernels.SECTION_NODES)), np.int64)
     opk = np.zeros((rows, 1, len(kernels.OUTPUT_NODES)), np.int64)
     kernels.fixed_cascade(x, scale, coef, shape, state, out_stage, y, pk, opk, bool(trace))
     if not trace:
         return {}
-    peaks = {}
+    peaks: dict[str, NDArray[np.int64]] = {}
     for i, sec in enumerate(secs):
         for k, node in enumerate(kernels.SECTION_NODES):
             if node in ("ffr", "acc3r") and not sec.input_residue:
