@@ -9,7 +9,8 @@ agree. The manifest (:mod:`recgen.manifest`) is this record's serialisation
 per variant folder.
 
 Frozen on purpose: a stage that wants to add something (verify its results)
-makes a new record with :meth:`Build.with_verification`.
+makes a new record with :meth:`Build.with_verification` (``with_simulation``,
+``with_sheet``).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from recgen.drive import Drive
 from recgen.errors import DesignError
@@ -30,6 +31,7 @@ if TYPE_CHECKING:
     from recgen.discrete import DiscreteFilter, SosCascade
     from recgen.fixedpoint.bounds import BoundsReport
     from recgen.fixedpoint.formats import Implementation
+    from recgen.stages.reports import SheetReport, SimulationReport, VerifyReport
 
 __all__ = ["FilterRecord", "Build"]
 
@@ -115,8 +117,9 @@ class Build:
     rec, notch
         The filter designs (:class:`recgen.design.RecDesign`,
         :class:`recgen.design.NotchDesign`); None for a role not designed.
-    verification
-        The ``recgen verify`` report of the emitted C, once verified.
+    verification, simulation, sheet
+        The reports the stages after emit add (:mod:`recgen.stages`): the
+        verification of the emitted C, the time simulation, the sheet's files.
     """
 
     drive: Drive
@@ -126,7 +129,9 @@ class Build:
     design: Design | None = None
     rec: RecDesign | None = None
     notch: NotchDesign | None = None
-    verification: Mapping[str, Any] | None = None
+    verification: VerifyReport | None = None
+    simulation: SimulationReport | None = None
+    sheet: SheetReport | None = None
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -154,6 +159,14 @@ class Build:
         """The Implementation of ``role`` in ``variant`` (:meth:`FilterRecord.implementation`)."""
         return self.filter(role).implementation(variant)
 
-    def with_verification(self, report: Mapping[str, Any]) -> Build:
+    def with_verification(self, report: VerifyReport) -> Build:
         """This record with the verification report added."""
         return dataclasses.replace(self, verification=report)
+
+    def with_simulation(self, report: SimulationReport) -> Build:
+        """This record with the time simulation's report added."""
+        return dataclasses.replace(self, simulation=report)
+
+    def with_sheet(self, report: SheetReport) -> Build:
+        """This record with the coefficient sheet's files added."""
+        return dataclasses.replace(self, sheet=report)

@@ -400,8 +400,8 @@ def test_a_full_or_forbidden_scratch_folder_is_exit_2_naming_it(
     import os
     import tempfile
 
-    from recgen.commands import build
     from recgen.errors import InputError
+    from recgen.stages import verify_emitted
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     real = type(tmp_path).write_text
@@ -413,7 +413,7 @@ def test_a_full_or_forbidden_scratch_folder_is_exit_2_naming_it(
 
     monkeypatch.setattr(type(tmp_path), "write_text", failing)
     with pytest.raises(InputError) as exc:
-        build._verify({"f64": {"x.c": "int x;\n"}})
+        verify_emitted({"f64": {"x.c": "int x;\n"}})
     text = str(exc.value)
     assert f"the scratch folder {tmp_path}" in text and sentence in text and "TMPDIR" in text
     assert list(tmp_path.iterdir()) == []  # the scratch folder went with the error

@@ -13,13 +13,13 @@ import sys
 from recgen.errors import EXIT_DESIGN, EXIT_OK, InputError
 from recgen.progress import Progress, add_quiet_argument
 
-__all__ = ["register", "run", "MAX_SAMPLES", "add_core_argument", "add_core_results", "core_option"]
+__all__ = ["register", "run", "MAX_SAMPLES", "add_core_argument", "core_option"]
 
 #: Most samples per stimulus kind (10x the default; more would take minutes and GBs).
 MAX_SAMPLES = 1_000_000
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``verify`` sub-parser."""
     p = subparsers.add_parser(
         "verify",
@@ -73,48 +73,28 @@ def core_option(args: argparse.Namespace) -> tuple[str, ...]:
     return cores
 
 
-def add_core_results(report: dict, cores: tuple[str, ...], path) -> None:
-    """Run the filters under ``path`` on ``cores``; the results go into ``report["cortex_m"]``.
-
-    A filter that is not bit-exact on a core fails the report (``passed``) with a sentence
-    in ``cortex_m_failures``.
-    """
-    from recgen.cortexm.oncore import failures, run_on_cores
-
-    entries = run_on_cores(path, cores)
-    report["cortex_m"] = entries
-    report["cortex_m_failures"] = failures(entries)
-    report["passed"] = bool(report["passed"]) and not report["cortex_m_failures"]
-
-
 def run(args: argparse.Namespace) -> int:
     """Verify ``args.directory``; print the text or JSON report."""
-    from recgen.verify import report as rep
-    from recgen.verify.run import DEFAULT_SAMPLES, verify_directory
+    from recgen.stages import verify_folder
 
-    samples = DEFAULT_SAMPLES if args.samples is None else args.samples
-    if samples < 1000:
+    samples = args.samples
+    if samples is not None and samples < 1000:
         raise InputError(f"--samples {samples} is too few: give at least 1000")
-    if samples > MAX_SAMPLES:
+    if samples is not None and samples > MAX_SAMPLES:
         raise InputError(f"--samples {samples} is too many: give at most {MAX_SAMPLES}")
-    compilers = tuple(dict.fromkeys(args.cc)) if args.cc else ("gcc", "clang")
     cores = core_option(args)
     quiet = getattr(args, "quiet", False)
-    progress = Progress(total=1 + bool(cores), command="verify", quiet=quiet)
-    result = verify_directory(
+    report = verify_folder(
         args.directory,
-        compilers=compilers,
+        compilers=tuple(dict.fromkeys(args.cc)) if args.cc else ("gcc", "clang"),
         samples=samples,
         every_compiler=bool(args.cc),
-        progress=progress,
+        cores=cores,
+        progress=Progress(total=1 + bool(cores), command="verify", quiet=quiet),
     )
-    if cores:
-        with progress.stage(f"run on the emulated {', '.join(cores)}"):
-            add_core_results(result, cores, args.directory)
-    sys.stdout.write(rep.to_json(result) if args.json else rep.to_text(result))
-    for f in result["filters"]:
-        for msg in f.get("failures", []):
-            print(f"recgen verify: FAILED: {msg}", file=sys.stderr)
-    for msg in result.get("cortex_m_failures", []):
+    sys.stdout.write(report.to_json() if args.json else report.to_text())
+    for msg in [m for f in report.filters for m in f.failures] + list(
+        report.cortex_m_failures or ()
+    ):
         print(f"recgen verify: FAILED: {msg}", file=sys.stderr)
-    return EXIT_OK if result["passed"] else EXIT_DESIGN
+    return EXIT_OK if report.passed else EXIT_DESIGN

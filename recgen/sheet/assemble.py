@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import PurePath
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from recgen.discrete import DiscreteFilter
     from recgen.fixedpoint.formats import Implementation
     from recgen.simulate.verdict import BuildSimulation
+    from recgen.stages.reports import VerifyReport
     from recgen.stats import DriveStatistics
 
 __all__ = ["FilterBuild", "SheetInputs", "filter_builds", "sheet_files", "sheet_context"]
@@ -70,7 +71,7 @@ class SheetInputs:
     filters: tuple[FilterBuild, ...]
     loops: tuple[LoopResult, ...] = ()
     robustness: Robustness | None = None
-    verification: Mapping[str, Any] | None = None  # the recgen verify report
+    verification: VerifyReport | None = None  # the recgen verify report
     verification_reason: str = ""
     failures: tuple[str, ...] = ()
     #: findings that do not fail the build (design warnings), shown under the status
@@ -248,7 +249,7 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict, list[CoefficientTable]]:
     filters_ctx = []
     tables: list[CoefficientTable] = []
     m4f: dict[str, dict] = {}  # prefix -> variant -> its recgen build --core cortex-m4f run
-    for e in (inputs.verification or {}).get("cortex_m") or []:
+    for e in (inputs.verification.cortex_m if inputs.verification else None) or ():
         if e["core"] == "cortex-m4f":
             m4f.setdefault(e["filter"], {})[e["variant"]] = e
     for fb in inputs.filters:

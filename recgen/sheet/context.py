@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 from recgen.drive import Drive
 from recgen.drive_form import drive_sections
@@ -20,6 +21,9 @@ from recgen.sheet.coefficients import CoefficientEntry, CoefficientTable
 from recgen.sheet.integer_algorithm import integer_algorithm
 from recgen.sheet.precision import precision_rows
 from recgen.sheet.render import fmt, fmt_complex, fmt_hex32
+
+if TYPE_CHECKING:
+    from recgen.stages.reports import FilterVerification, LimitCycleResult, VerifyReport
 
 __all__ = [
     "inputs_rows",
@@ -633,11 +637,11 @@ def loop_rows(loops: Sequence[object], failed: Sequence[object] = ()) -> list[di
 _VARIANT_ORDER = {"f64": 0, "f32": 1, "q31": 2, "q15": 3}
 
 
-def _unchecked_row(f: Mapping) -> dict:
+def _unchecked_row(f: FilterVerification) -> dict:
     """A filter that produced no samples (it did not compile or run): dashes and its failures."""
     return {
-        "filter": f["name"],
-        "variant": f["variant"],
+        "filter": f.name,
+        "variant": f.variant,
         "bit_exact": "-",
         "samples": "-",
         "max_error": "-",
@@ -650,65 +654,65 @@ def _unchecked_row(f: Mapping) -> dict:
         "overflow_note": "",
         "headroom": "-",
         "limit_cycle": "-",
-        "limit_note": "; ".join(f.get("failures", [])),
-        "ok": bool(f.get("passed")),
+        "limit_note": "; ".join(f.failures),
+        "ok": f.passed,
     }
 
 
-def _overflow_texts(f: Mapping, fixed: bool) -> tuple[str, str]:
+def _overflow_texts(f: FilterVerification, fixed: bool) -> tuple[str, str]:
     """The overflow verdict and its headroom note (floats cannot overflow a word)."""
     if not fixed:
         return "n/a (float)", ""
-    if f.get("overflow_free"):
-        return "proved", f"{fmt(f.get('headroom_bits'), 3)} bits headroom"
+    if f.overflow_free:
+        return "proved", f"{fmt(f.headroom_bits, 3)} bits headroom"
     return "NOT PROVED", ""
 
 
-def _limit_cycle_note(lc: Mapping, fixed: bool, unit: str) -> str:
+def _limit_cycle_note(lc: LimitCycleResult | None, fixed: bool, unit: str) -> str:
     """The zero-input tail against its bound: in LSB for integers, in pu for floats."""
+    if lc is None:
+        return ""
     if fixed:
-        return (
-            f"{fmt(lc.get('max_lsb'), 2)} {unit}, bound {fmt(lc.get('bound_lsb'), 3)}" if lc else ""
-        )
+        return f"{fmt(lc.max_lsb, 2)} {unit}, bound {fmt(lc.bound_lsb, 3)}"
     # floats have no LSB: the tail and its derived bound in pu
-    return f"{fmt(lc.get('max_pu'), 2)} pu, bound {fmt(lc.get('bound_pu'), 3)} pu" if lc else ""
+    return f"{fmt(lc.max_pu, 2)} pu, bound {fmt(lc.bound_pu, 3)} pu"
 
 
-def _verified_row(f: Mapping) -> dict:
+def _verified_row(f: FilterVerification) -> dict:
     """A filter that ran: its errors, overflow proof and limit-cycle test as text cells."""
-    be = f.get("bit_exact")
-    lc = f.get("limit_cycle") or {}
-    fixed = f["variant"] in ("q31", "q15")
+    be = f.bit_exact
+    lc = f.limit_cycle
+    fixed = f.variant in ("q31", "q15")
     unit = "LSB"
     overflow, overflow_note = _overflow_texts(f, fixed)
-    limit = "none" if lc.get("passed") else "FOUND"
+    limit = "none" if lc is not None and lc.passed else "FOUND"
     limit_note = _limit_cycle_note(lc, fixed, unit)
     return {
-        "filter": f["name"],
-        "variant": f["variant"],
+        "filter": f.name,
+        "variant": f.variant,
         "bit_exact": "n/a (float)" if be is None else ("yes" if be else "NO"),
-        "samples": str(f["samples"]),
-        "max_error": f"{fmt(f.get('max_abs_error'), 3)} pu",
-        "max_lsb": f"{fmt(f.get('max_error_lsb'), 3)} {unit}"
+        "samples": str(f.samples),
+        "max_error": f"{fmt(f.max_abs_error, 3)} pu",
+        "max_lsb": f"{fmt(f.max_error_lsb, 3)} {unit}"
         if fixed
-        else f"u = {fmt(f.get('unit_roundoff'), 3)}",
-        "rms_error": fmt(f.get("rms_error"), 3),
-        "rms_lsb": fmt(f.get("rms_error_lsb"), 3) if fixed else "n/a (float)",
-        "fr_db": fmt(f.get("fr_max_db_error"), 2),
-        "fr_deg": fmt(f.get("fr_max_deg_error"), 2),
+        else f"u = {fmt(f.unit_roundoff, 3)}",
+        "rms_error": fmt(f.rms_error, 3),
+        "rms_lsb": fmt(f.rms_error_lsb, 3) if fixed else "n/a (float)",
+        "fr_db": fmt(f.fr_max_db_error, 2),
+        "fr_deg": fmt(f.fr_max_deg_error, 2),
         "overflow": overflow,
         "overflow_note": overflow_note,
-        "headroom": "-" if f.get("headroom_bits") is None else f"{fmt(f['headroom_bits'], 3)} bits",
+        "headroom": "-" if f.headroom_bits is None else f"{fmt(f.headroom_bits, 3)} bits",
         "limit_cycle": limit,
         "limit_note": limit_note,
-        "ok": bool(f.get("passed")),
+        "ok": f.passed,
     }
 
 
-def _compiler_notes(report: Mapping) -> list[str]:
+def _compiler_notes(report: VerifyReport) -> list[str]:
     """One note per compiler outcome, naming the variants it applies to."""
     by_compiler: dict[str, list[str]] = {}
-    for c in report.get("compilers", []):
+    for c in report.compilers:
         status = c.get("status")
         key = (
             f"compiled with {c.get('version')}"
@@ -724,9 +728,9 @@ def _compiler_notes(report: Mapping) -> list[str]:
     ]
 
 
-def verification_context(report: Mapping | None, reason: str = "") -> dict:
+def verification_context(report: VerifyReport | None, reason: str = "") -> dict:
     """The verification summary from a ``recgen verify`` report (or why there is none)."""
-    if not report:
+    if report is None or not report.ran:
         return {
             "available": False,
             "reason": reason or "verification did not run",
@@ -734,22 +738,21 @@ def verification_context(report: Mapping | None, reason: str = "") -> dict:
             "notes": [],
         }
     rows = [
-        _verified_row(f) if "samples" in f else _unchecked_row(f) for f in report.get("filters", [])
+        _verified_row(f) if f.samples is not None else _unchecked_row(f) for f in report.filters
     ]
     rows.sort(key=lambda r: (r["filter"], _VARIANT_ORDER.get(r["variant"], 9)))
     notes = _compiler_notes(report)
-    for f in report.get("filters", []):
-        notes.extend(f.get("failures", []))  # sentences that name filter and variant
-    notes.extend(report.get("cortex_m_failures", []))
+    for f in report.filters:
+        notes.extend(f.failures)  # sentences that name filter and variant
+    notes.extend(report.cortex_m_failures or ())
+    cores = list(report.cortex_m or ())
     return {
         "available": True,
         "reason": "",
         "rows": rows,
         "notes": notes,
-        "cores": core_rows(report.get("cortex_m") or []),
-        "core_compiler": next(
-            (e["compiler"] for e in report.get("cortex_m") or [] if "compiler" in e), ""
-        ),
+        "cores": core_rows(cores),
+        "core_compiler": next((e["compiler"] for e in cores if "compiler" in e), ""),
     }
 
 

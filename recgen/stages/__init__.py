@@ -1,0 +1,43 @@
+"""The stages after emit, each taking the :class:`~recgen.record.Build` and adding its report.
+
+::
+
+    make_build(drive) -> Build                      (recgen.pipeline)
+      -> verify_stage(build, emitted C)   -> Build + VerifyReport
+      -> simulate_stage(build)            -> Build + SimulationReport
+      -> sheet_stage(build, ...)          -> Build + SheetReport
+
+:func:`run_build` runs them all for ``recgen build`` and a fleet's workers;
+:func:`verify_folder` is ``recgen verify DIR``'s stage. The reports are
+frozen dataclasses (:mod:`recgen.stages.reports`); each writes its JSON file.
+"""
+
+from recgen.stages.build import BuiltDrive, run_build
+from recgen.stages.reports import (
+    FilterVerification,
+    LimitCycleResult,
+    SheetReport,
+    SimulationReport,
+    VariantVerified,
+    VerifyReport,
+)
+from recgen.stages.sheet import config_identity, sheet_stage
+from recgen.stages.simulate import simulate_stage
+from recgen.stages.verify import verify_emitted, verify_folder, verify_stage
+
+__all__ = [
+    "BuiltDrive",
+    "run_build",
+    "verify_stage",
+    "verify_folder",
+    "verify_emitted",
+    "simulate_stage",
+    "sheet_stage",
+    "config_identity",
+    "VerifyReport",
+    "FilterVerification",
+    "LimitCycleResult",
+    "VariantVerified",
+    "SimulationReport",
+    "SheetReport",
+]
