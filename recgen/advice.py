@@ -12,6 +12,7 @@ fix on the sheet is one that was shown to work, not a rule of thumb.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -141,14 +142,21 @@ class Failure(str):
             "tried": self.tried,
         }
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Callable[..., Failure], tuple[object, ...]]:
         return (_rebuild, (str(self), self.kind, self.figure, self.subject, self.fixes, self.tried))
 
 
-def _rebuild(text, kind, figure, subject, fixes, tried) -> Failure:
+def _rebuild(
+    text: str,
+    kind: str,
+    figure: Figure | None,
+    subject: dict[str, Any],
+    fixes: tuple[Fix, ...],
+    tried: str | None,
+) -> Failure:
     return Failure(text, kind=kind, figure=figure, subject=subject, fixes=fixes, tried=tried)
 
 
-def advice_dicts(failures) -> list[dict[str, Any]]:
+def advice_dicts(failures: Iterable[str]) -> list[dict[str, Any]]:
     """The ``advice`` list of design.json / build.json: every failure that carries data."""
     return [f.to_dict() for f in failures if isinstance(f, Failure) and f.kind]

@@ -15,6 +15,7 @@ import html
 import os
 from collections.abc import Mapping
 from dataclasses import fields
+from typing import TYPE_CHECKING, Any
 
 import control
 import numpy as np
@@ -24,13 +25,18 @@ from recgen.errors import InputError
 from recgen.names import CMSIS_VARIANTS, VARIANTS
 from recgen.record import Build
 
+if TYPE_CHECKING:
+    from recgen.design.notch import NotchDesign
+    from recgen.design.rec import RecDesign
+    from recgen.filters import ContinuousFilter
+
 __all__ = ["load", "build", "Result", "COMPENSATIONS"]
 
 #: The closed speed loops :attr:`Result.loops` assembles: without a filter, with each.
 COMPENSATIONS = ("none", "rec", "notch")
 
 
-def load(source: str | os.PathLike[str] | Mapping) -> Drive:
+def load(source: str | os.PathLike[str] | Mapping[str, Any]) -> Drive:
     """Read and validate a drive: a drive file's path, or a dict of its TOML sections.
 
     Parameters
@@ -55,7 +61,7 @@ def load(source: str | os.PathLike[str] | Mapping) -> Drive:
     if isinstance(source, Mapping):
         return parse_sections(source, "<dict>")
     if isinstance(source, (str, os.PathLike)):
-        return load_config(source)
+        return load_config(os.fspath(source))
     raise InputError(
         f"recgen.load takes a drive file's path or a dict of its sections, not "
         f"{type(source).__name__}"
@@ -63,7 +69,7 @@ def load(source: str | os.PathLike[str] | Mapping) -> Drive:
 
 
 def build(
-    drive: Drive | str | os.PathLike[str] | Mapping,
+    drive: Drive | str | os.PathLike[str] | Mapping[str, Any],
     variants: tuple[str, ...] | list[str] | str = VARIANTS,
 ) -> Result:
     """Design, vet and quantise a drive once, as ``recgen build`` does (without writing files).
@@ -159,14 +165,15 @@ class Result(Build):
         dict of str to control.StateSpace
             Continuous, inputs ``w_ref``, outputs ``w_motor``, ``tau_s``.
         """
-        filters = {"rec": self.rec, "notch": self.notch}
+        filters: dict[str, RecDesign | NotchDesign | None] = {"rec": self.rec, "notch": self.notch}
         out = {"none": self._loop("none", None)}
         for comp in ("rec", "notch"):
-            if filters[comp] is not None:
-                out[comp] = self._loop(comp, filters[comp].filter)
+            made = filters[comp]
+            if made is not None:
+                out[comp] = self._loop(comp, made.filter)
         return out
 
-    def _loop(self, compensation: str, filt) -> control.StateSpace:
+    def _loop(self, compensation: str, filt: ContinuousFilter | None) -> control.StateSpace:
         from recgen.design.delay_budget import loop_regulator
         from recgen.design.loop_plant import plant_model
         from recgen.models.pade import pade_delay
@@ -208,11 +215,13 @@ class Result(Build):
         ]
         terms = ["n_out"]
         if compensation == "notch":
+            assert filt is not None  # loops() passes the notch's filter
             blocks.append(_filter_ss(filt, ["e_in"], ["n_out"], "notch"))
         else:
             blocks.append(control.ss([], [], [], [[1.0]], inputs=["e_in"], outputs=["n_out"],
                                      name="no_notch"))  # fmt: skip
         if compensation == "rec":
+            assert filt is not None  # loops() passes the REC's filter
             blocks.append(_filter_ss(filt, ["tau_s"], ["r_out"], "rec"))
             terms.append("r_out")
         if g.feedforward is not None:
@@ -282,7 +291,7 @@ class Result(Build):
             raise InputError(f"variant {variant!r}: expected discrete, {', '.join(VARIANTS)}")
         return rec.implementation(variant).quantised_sos()
 
-    def systems(self) -> dict:
+    def systems(self) -> dict[str, Any]:
         """Every python-control object of the build in one dict (for export and scripts).
 
         Returns
@@ -291,7 +300,7 @@ class Result(Build):
             ``plant``, ``loops`` (by compensation) and per role
             ``{"continuous", "discrete", <variant>...}``.
         """
-        out: dict = {"plant": self.plant, "loops": self.loops}
+        out: dict[str, Any] = {"plant": self.plant, "loops": self.loops}
         for f in self.filters:
             per = {
                 "continuous": self.filter_ss(f.role),
@@ -357,7 +366,8 @@ class Result(Build):
 
         w0 = float(self.drive.mechanics.resonance)
         return [
-            root_loci_plot(f"loci-{lo.compensation}", lo, w0) for lo in (self.design.loci or ())
+            root_loci_plot(f"loci-{lo.compensation}", lo, w0)
+            for lo in (self.design.loci if self.design is not None else ())
         ]
 
 
@@ -365,7 +375,9 @@ def _fmt(x: float | None) -> str:
     return "-" if x is None else f"{x:.3f}"
 
 
-def _filter_ss(filt, inputs: list[str], outputs: list[str], name: str) -> control.StateSpace:
+def _filter_ss(
+    filt: ContinuousFilter, inputs: list[str], outputs: list[str], name: str
+) -> control.StateSpace:
     """A ContinuousFilter's real section-cascade realisation as a named python-control ss."""
     r = filt.state_space()
     return control.ss(r.a, r.b, r.c, r.d, inputs=inputs, outputs=outputs, name=name)

@@ -17,6 +17,7 @@ import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import NoReturn
 
 from recgen import __version__
 from recgen.errors import EXIT_INPUT, RecgenError, Terminated
@@ -53,7 +54,7 @@ COMMANDS = (
 class _Parser(argparse.ArgumentParser):
     """argparse that exits 2 with a one-line message (its default, kept explicit)."""
 
-    def error(self, message: str) -> None:  # pragma: no cover - argparse path
+    def error(self, message: str) -> NoReturn:  # pragma: no cover - argparse path
         self.print_usage(sys.stderr)
         self.exit(EXIT_INPUT, f"recgen: error: {message}\n")
 

@@ -18,6 +18,7 @@ import io
 import zipfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 from xml.sax.saxutils import escape
 
 from recgen import __version__
@@ -108,7 +109,7 @@ class _Interface:
         word = getattr(impl, "clamp_word", None) if impl is not None else None
         lim = None
         if self.entry.output_clamp is not None:
-            if word is not None and self.fixed:
+            if word is not None and impl is not None and self.fixed:
                 lim = float(word) / float(impl.output_scale)
             elif word is not None:
                 lim = float(word)
@@ -139,7 +140,7 @@ def variable(
     start: str | None = None,
     unit: str | None = None,
     value_range: str = "",
-) -> dict:
+) -> dict[str, Any]:
     """One model variable as the modelDescription templates render it (FMI 2 and 3)."""
     fmi3 = {"Real": "Float64", "Boolean": "Boolean"}[kind]
     independent = causality == "independent"
@@ -159,7 +160,7 @@ def variable(
     }
 
 
-def _variables(ctx: dict) -> list:
+def _variables(ctx: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The FMU's five variables (time, u, enable, init_steady, y) in value-reference order."""
     return [
         variable("time", 0, "independent", "simulation time", unit="s"),
@@ -176,7 +177,9 @@ def _variables(ctx: dict) -> list:
     ]
 
 
-def _context(ifc: _Interface, fmi: str, wrapper: str, sources: list[str], guid: str) -> dict:
+def _context(
+    ifc: _Interface, fmi: str, wrapper: str, sources: list[str], guid: str
+) -> dict[str, Any]:
     """Every string the templates render (the templates hold no decisions)."""
     e = ifc.entry
     ifs, ofs = e.input_full_scale, e.output_full_scale
@@ -294,7 +297,7 @@ def filter_fmu(
     return source_fmu(fmi, ctx, {n: files[n] for n in copied})
 
 
-def source_fmu(fmi: str, ctx: Mapping, copied: Mapping[str, str]) -> bytes:
+def source_fmu(fmi: str, ctx: Mapping[str, Any], copied: Mapping[str, str]) -> bytes:
     """A source FMU (zip bytes): ``copied`` into ``sources/``, the wrapper and the XML.
 
     ``ctx`` is the templates' context: ``wrapper`` (its file name), ``sources``

@@ -22,7 +22,9 @@ the discrete zpk (float64 design).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from recgen import __version__
 from recgen.drive import Drive, drive_sha256
@@ -30,6 +32,16 @@ from recgen.errors import DesignError, InputError
 from recgen.filters import ContinuousFilter
 from recgen.names import CMSIS_VARIANTS, MANIFEST, ROLES, VARIANTS
 from recgen.record import Build, FilterRecord
+
+if TYPE_CHECKING:
+    from recgen.design import Design
+    from recgen.design.notch import NotchDesign
+    from recgen.design.rec import RecDesign
+    from recgen.discrete import DiscreteFilter, SosCascade
+    from recgen.fixedpoint.bounds import BoundsReport
+    from recgen.fixedpoint.dial import Choice
+    from recgen.fixedpoint.formats import Implementation
+    from recgen.manifest import FilterFacts
 
 __all__ = [
     "parse_variants",
@@ -137,7 +149,7 @@ def design_sha256(drive: Drive) -> str:
     return drive_sha256(drive)
 
 
-def discretise(cf: ContinuousFilter):
+def discretise(cf: ContinuousFilter) -> tuple[DiscreteFilter, SosCascade]:
     """Bilinear transform (or a discrete design's own roots) and L1-scaled sections of one filter.
 
     A filter designed in discrete time (``[rec] design = "discrete"``,
@@ -163,14 +175,19 @@ def discretise(cf: ContinuousFilter):
     return df, to_sos(df, NORM)
 
 
-def filter_record(drive: Drive, role: str, cf: ContinuousFilter, implement_variants):
+def filter_record(
+    drive: Drive, role: str, cf: ContinuousFilter, implement_variants: Iterable[str]
+) -> FilterRecord:
     """Discretise, implement every variant and prove the fixed-point bounds of one filter."""
     from recgen.fixedpoint import analyse_bounds, implement
     from recgen.fixedpoint.dial import apply_budget
 
     prefix = f"{drive.name}_{role}"
     df, cascade = discretise(cf)
-    impls, errors, bounds, warnings = {}, {}, {}, []
+    impls: dict[str, Implementation] = {}
+    errors: dict[str, str] = {}
+    bounds: dict[str, BoundsReport] = {}
+    warnings: list[str] = []
     for v in implement_variants:
         try:
             impl = implement(cascade, v)
@@ -188,7 +205,7 @@ def filter_record(drive: Drive, role: str, cf: ContinuousFilter, implement_varia
     return FilterRecord(prefix, role, cf, df, cascade, impls, errors, bounds, tuple(warnings))
 
 
-def _overload_in_recursion(impl, bounds) -> bool:
+def _overload_in_recursion(impl: Implementation, bounds: BoundsReport) -> bool:
     """A budget chose the cost-first plan in q31, whose last section saturates in its state."""
     from recgen.fixedpoint.formats import is_folded
 
@@ -206,7 +223,7 @@ def _fold_overload(prefix: str, variant: str) -> str:
     )
 
 
-def _unmet_budget(prefix: str, role: str, variant: str, choice) -> str:
+def _unmet_budget(prefix: str, role: str, variant: str, choice: Choice) -> str:
     """The sentence for a ``[precision]`` budget no plan of ``variant`` meets."""
     b = choice.budget
     if b.error_lsb is not None:
@@ -221,9 +238,12 @@ def _unmet_budget(prefix: str, role: str, variant: str, choice) -> str:
     )
 
 
-def _designed(drive: Drive, vet: bool, design, roles: tuple[str, ...]) -> tuple:
+def _designed(
+    drive: Drive, vet: bool, design: Design | None, roles: tuple[str, ...]
+) -> tuple[Design | None, RecDesign | None, NotchDesign | None]:
     """``(design, rec, notch)``: the whole design stage, or (not vetting) the filters only."""
-    rec = notch = None
+    rec: RecDesign | None = None
+    notch: NotchDesign | None = None
     if vet or design is not None:
         if design is None:
             from recgen.design import design_drive
@@ -240,7 +260,9 @@ def _designed(drive: Drive, vet: bool, design, roles: tuple[str, ...]) -> tuple:
     return design, rec, notch
 
 
-def _vetted(design, filters: tuple[FilterRecord, ...], implement_variants: tuple[str, ...]):
+def _vetted(
+    design: Design, filters: tuple[FilterRecord, ...], implement_variants: tuple[str, ...]
+) -> Design:
     """The design with what runs vetted: every loop sampled with each variant as stored."""
     from recgen.vetting import vet_what_runs
 
@@ -257,7 +279,7 @@ def make_build(
     variants: tuple[str, ...] = VARIANTS,
     *,
     vet: bool = True,
-    design=None,
+    design: Design | None = None,
     roles: tuple[str, ...] = ROLES,
 ) -> Build:
     """The drive through every stage, once: the :class:`recgen.record.Build` of this run.
@@ -296,14 +318,14 @@ def make_build(
         (``FilterRecord.errors``, ``bounds``) and refused when emitted.
     """
     design, rec, notch = _designed(drive, vet, design, roles)
-    designed = {"rec": rec, "notch": notch}
+    designed: dict[str, RecDesign | NotchDesign | None] = {"rec": rec, "notch": notch}
     implement_variants = VARIANTS if vet else tuple(v for v in variants if v in VARIANTS)
     filters = tuple(
-        filter_record(drive, role, designed[role].filter, implement_variants)
+        filter_record(drive, role, made.filter, implement_variants)
         for role in ROLES
-        if role in roles and designed[role] is not None
+        if role in roles and (made := designed[role]) is not None
     )
-    if vet:
+    if vet and design is not None:  # vetting always has a design (_designed makes one)
         design = _vetted(design, filters, implement_variants)
     return Build(
         drive=drive,
@@ -372,7 +394,7 @@ def emit_variant(build: Build, variant: str, *, test_vectors: bool = False) -> d
     return files
 
 
-def _manifest_facts(fr: FilterRecord, impl, w_max: float):
+def _manifest_facts(fr: FilterRecord, impl: Implementation, w_max: float) -> FilterFacts:
     """What the manifest records of ``fr`` in ``impl``'s variant: the two gaps, computed here."""
     from recgen.discrete import ct_dt_difference
     from recgen.fixedpoint import quantisation_report
@@ -389,7 +411,9 @@ def _manifest_facts(fr: FilterRecord, impl, w_max: float):
     )
 
 
-def _test_vectors(build: Build, variant: str, impls) -> dict[str, str]:
+def _test_vectors(
+    build: Build, variant: str, impls: Iterable[tuple[FilterRecord, Implementation]]
+) -> dict[str, str]:
     """``test_vectors.c``: golden vectors of every filter (recgen.codegen.test_vectors)."""
     from recgen.codegen.test_vectors import (
         PROGRAM_NAME,

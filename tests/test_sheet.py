@@ -283,11 +283,12 @@ def _core_entries() -> list[dict]:
 def test_sheet_shows_the_core_run_and_the_measured_dial_cost(build):
     """--core on the sheet: the table, the failed and skipped rows, the dial's measured cell."""
     from recgen.cortexm.oncore import failures
+    from recgen.stages import VerifyReport
 
     inputs, _ = build
     entries = _core_entries()
-    report = {"filters": [], "compilers": [], "cortex_m": entries,
-              "cortex_m_failures": failures(entries)}  # fmt: skip
+    report = VerifyReport(passed=False, cortex_m=tuple(entries),
+                          cortex_m_failures=tuple(failures(entries)))  # fmt: skip
     files = sheet_files(dataclasses.replace(inputs, verification=report))
     md, html = files["sheet.md"], files["sheet.html"]
     assert gfm_problems(md) == []

@@ -17,7 +17,7 @@ from recgen.errors import EXIT_DESIGN, EXIT_OK
 __all__ = ["register", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``check`` sub-parser."""
     p = subparsers.add_parser(
         "check",

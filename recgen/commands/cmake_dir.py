@@ -16,7 +16,7 @@ from recgen.errors import EXIT_OK, InputError
 __all__ = ["register", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``cmake-dir`` sub-parser."""
     p = subparsers.add_parser(
         "cmake-dir",

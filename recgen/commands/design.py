@@ -16,16 +16,20 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from recgen.atomic import check_file_target, write_file
 from recgen.commands.common import add_config_argument, load_drive
 from recgen.errors import DesignError, InputError
 from recgen.progress import Progress, add_quiet_argument
 
+if TYPE_CHECKING:
+    from recgen.design import Design
+
 __all__ = ["register", "run", "check_output", "write_atomically", "chart_options"]
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``design`` sub-command."""
     parser = subparsers.add_parser(
         "design",
@@ -55,7 +59,7 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def _add_chart_arguments(parser) -> None:
+def _add_chart_arguments(parser: argparse.ArgumentParser) -> None:
     """The control chart's Monte Carlo options (recgen.design.control_chart).
 
     Each overrides the drive file's ``[chart]`` key of the same name; not
@@ -96,7 +100,7 @@ def _add_chart_arguments(parser) -> None:
     )
 
 
-def chart_options(args: argparse.Namespace) -> dict:
+def chart_options(args: argparse.Namespace) -> dict[str, Any]:
     """``design_drive`` keyword arguments from the chart options (InputError when out of range)."""
     import math
 
@@ -104,7 +108,7 @@ def chart_options(args: argparse.Namespace) -> dict:
     from recgen.design.control_chart import read_measured
 
     draws = getattr(args, "draws", None)
-    out: dict = {}
+    out: dict[str, Any] = {}
     if draws is not None:
         if draws < MIN_DRAWS or draws > MAX_DRAWS:
             raise InputError(
@@ -153,7 +157,7 @@ def write_atomically(path: str | os.PathLike[str], text: str) -> Path:
     return write_file(path, text, _is_design_json)
 
 
-def _advised(design, progress: Progress):
+def _advised(design: Design, progress: Progress) -> Design:
     """``design`` with each failure's candidate fixes tried on the drive file (recgen.advise)."""
     import dataclasses
 
@@ -188,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
 
             raise advise_error(drive, exc) from None
         design = build.design
+    assert design is not None  # make_build vets (the default): the design is there
     if getattr(args, "compare", False):
         import dataclasses
 

@@ -27,10 +27,15 @@ import io
 import json
 import os
 import sys
+from collections.abc import Callable, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from recgen.errors import EXIT_DESIGN, EXIT_OK, InputError
+
+if TYPE_CHECKING:
+    from recgen.drive import Drive
 
 __all__ = ["run_fleet", "drive_files", "fleet_row", "FLEET_JSON", "FLEET_CSV", "COLUMNS"]
 
@@ -50,6 +55,10 @@ COLUMNS = (
     "crc32",
     "failures",
 )
+#: One drive's summary row (fleet.json's ``drives`` entries; JSON-shaped).
+Row = dict[str, Any]
+#: A worker that builds one drive: (config, output, variants, cores, compare) -> its row.
+BuildOne = Callable[[str, str, tuple[str, ...], tuple[str, ...], bool], Row]
 
 
 def drive_files(configs: list[str]) -> list[Path]:
@@ -98,7 +107,7 @@ def _check_root(root: Path) -> Path:
 
 def _owned_json(path: Path) -> bool:
     try:
-        return json.loads(path.read_text(encoding="utf-8")).get("command") == FLEET_COMMAND
+        return bool(json.loads(path.read_text(encoding="utf-8")).get("command") == FLEET_COMMAND)
     except (OSError, UnicodeDecodeError, ValueError, AttributeError):
         return False
 
@@ -111,7 +120,7 @@ def _owned_csv(path: Path) -> bool:
         return False
 
 
-def fleet_row(record: dict, files: dict[str, str]) -> dict:
+def fleet_row(record: Row, files: Mapping[str, str | bytes]) -> Row:
     """One drive's summary from its build's files (design.json, simulation.json, coefficients)."""
     design = json.loads(files["design.json"])
     least: dict[str, float | None] = {}
@@ -144,11 +153,11 @@ def fleet_row(record: dict, files: dict[str, str]) -> dict:
     }
 
 
-def _error_row(name: str, message: str) -> dict:
+def _error_row(name: str, message: str) -> Row:
     return {"drive": name, "verdict": "ERROR", "failures": [message]}
 
 
-def run_fleet(args: argparse.Namespace, configs: list[str], build_one) -> int:
+def run_fleet(args: argparse.Namespace, configs: list[str], build_one: BuildOne) -> int:
     """Build every drive of ``configs``; print and write the summary; exit 0, 1 or 2.
 
     ``build_one(config, output, variants, cores, compare)`` builds one drive in a worker
@@ -215,12 +224,22 @@ def run_fleet(args: argparse.Namespace, configs: list[str], build_one) -> int:
     return EXIT_OK if summary["passed"] else EXIT_DESIGN
 
 
-def _build_all(build_one, paths, drives, root, variants, cores, args, jobs, quiet) -> list[dict]:
+def _build_all(
+    build_one: BuildOne,
+    paths: list[Path],
+    drives: list[Drive],
+    root: Path,
+    variants: tuple[str, ...],
+    cores: tuple[str, ...],
+    args: argparse.Namespace,
+    jobs: int | None,
+    quiet: bool,
+) -> list[Row]:
     """Build the drives in worker processes; one row per drive in the order given."""
     import multiprocessing
 
     workers = min(jobs or os.cpu_count() or 1, len(paths))
-    rows: dict[int, dict] = {}
+    rows: dict[int, Row] = {}
     ctx = multiprocessing.get_context("spawn")  # a clean interpreter per worker
     compare = getattr(args, "compare", False)
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
@@ -253,15 +272,15 @@ def _build_all(build_one, paths, drives, root, variants, cores, args, jobs, quie
     return [rows[i] for i in range(len(paths))]
 
 
-def _num(x, digits: int = 4) -> str:
+def _num(x: float | None, digits: int = 4) -> str:
     return "-" if x is None else f"{x:.{digits}g}"
 
 
-def _crc_text(crc: dict) -> str:
+def _crc_text(crc: Mapping[str, Mapping[str, str]]) -> str:
     return " ".join(f"{role}/{v}={c}" for role in sorted(crc) for v, c in sorted(crc[role].items()))
 
 
-def _flat(row: dict) -> list[str]:
+def _flat(row: Row) -> list[str]:
     least = row.get("least_sampled_damping") or {}
     settle = row.get("settle_cycles") or {}
     return [
@@ -275,7 +294,7 @@ def _flat(row: dict) -> list[str]:
     ]
 
 
-def fleet_csv(rows: list[dict]) -> str:
+def fleet_csv(rows: list[Row]) -> str:
     """fleet.csv: one line per drive, the columns of :data:`COLUMNS` ("-": no value)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -285,7 +304,7 @@ def fleet_csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def fleet_table(rows: list[dict]) -> str:
+def fleet_table(rows: list[Row]) -> str:
     """The printed summary: drive, verdict, least sampled damping, settle cycles, CRCs."""
     head = [
         "drive",

@@ -14,14 +14,18 @@ import argparse
 import hashlib
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from recgen.errors import EXIT_OK, InputError
 from recgen.names import MANIFEST
 
+if TYPE_CHECKING:
+    from recgen.verify.run import VariantDir
+
 __all__ = ["register", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``fmu`` sub-parser."""
     p = subparsers.add_parser(
         "fmu",
@@ -54,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _chosen(dirs, wanted: list[str] | None, root: str):
+def _chosen(dirs: list[VariantDir], wanted: list[str] | None, root: str) -> list[VariantDir]:
     """The variant folders ``--variant`` names (each once), or all; exit 2 for one not there."""
     have = {vd.record.variant: vd for vd in dirs}
     if not wanted:
@@ -70,7 +74,7 @@ def _chosen(dirs, wanted: list[str] | None, root: str):
     return out
 
 
-def _verified_files(vd) -> dict[str, str]:
+def _verified_files(vd: VariantDir) -> dict[str, str]:
     """The texts the FMUs copy, each checked against the sha256 its manifest recorded."""
     names = [n for f in vd.record.filters for n in (f.header, f.source)] + list(vd.record.runtime)
     files = {}
@@ -118,16 +122,17 @@ def run(args: argparse.Namespace) -> int:
     chosen = _chosen(dirs, args.variant, args.directory)
     target = check_target(args.output or _default_output(args.directory))
     versions = tuple(v for v in FMI_VERSIONS if v in (args.fmi or FMI_VERSIONS))
-    files: dict[str, str | bytes] = {}
+    fmus: dict[str, bytes] = {}
     for vd in chosen:
-        files.update(folder_fmus(vd.record, _verified_files(vd), versions))
+        fmus.update(folder_fmus(vd.record, _verified_files(vd), versions))
     record = {
         "recgen_version": __version__,
         "command": "recgen fmu",
         "fmi": list(versions),
         "variants": [vd.record.variant for vd in chosen],
-        "files": {n: hashlib.sha256(d).hexdigest() for n, d in sorted(files.items())},
+        "files": {n: hashlib.sha256(d).hexdigest() for n, d in sorted(fmus.items())},
     }
+    files: dict[str, str | bytes] = dict(fmus)
     files[FMU_MARKER] = json.dumps(record, indent=2, sort_keys=True) + "\n"
     path = write_tree(target, files)
     if args.json:

@@ -13,7 +13,7 @@ from recgen.progress import Progress, add_quiet_argument
 __all__ = ["register", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``generate`` sub-parser."""
     p = subparsers.add_parser(
         "generate",

@@ -40,7 +40,7 @@ _CSV_HEADER = "w_rad_s,torque_db,torque_deg,torque_coherence"
 _CSV_MARKS = (_CSV_HEADER, "w_rad_s,speed_db,speed_deg,speed_coherence")  # speed alone
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``identify`` sub-parser."""
     p = subparsers.add_parser(
         "identify",

@@ -24,7 +24,7 @@ if TYPE_CHECKING:  # recgen.stats pulls in python-control: imported by run() onl
 __all__ = ["register", "run", "render_text", "render_json"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``inspect`` sub-parser."""
     p = subparsers.add_parser(
         "inspect",

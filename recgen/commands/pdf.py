@@ -10,7 +10,7 @@ from recgen.errors import EXIT_OK, InputError
 __all__ = ["register", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``pdf`` sub-parser."""
     p = subparsers.add_parser(
         "pdf",

@@ -18,7 +18,7 @@ from recgen.errors import EXIT_OK, InputError
 __all__ = ["register", "run", "parse_amplitude"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``prbs`` sub-parser."""
     p = subparsers.add_parser(
         "prbs",

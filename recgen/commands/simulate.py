@@ -14,7 +14,7 @@ from recgen.names import MANIFEST
 __all__ = ["register", "run"]
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``simulate`` sub-parser."""
     p = subparsers.add_parser(
         "simulate",
@@ -98,16 +98,16 @@ def run(args: argparse.Namespace) -> int:
     from recgen.scenarios import settings_of
 
     settings = settings_of(drive)
-    scenarios = None
+    scenarios: tuple[str, ...] | None = None
     if args.scenario:
-        scenarios = []
+        names: list[str] = []
         for value in args.scenario:
             for name in value.split(","):
                 name = name.strip()
                 scenario_by_name(settings, name)  # unknown names fail before any work
-                if name not in scenarios:
-                    scenarios.append(name)
-        scenarios = tuple(scenarios)
+                if name not in names:
+                    names.append(name)
+        scenarios = tuple(names)
     target = (
         Path(args.output) if args.output is not None else Path("out") / f"{drive.name}_simulation"
     )

@@ -34,7 +34,7 @@ __all__ = ["register", "run", "run_sweep"]
 _COMPENSATIONS = ("off", "notch", "rec")
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``sweep`` sub-parser."""
     p = subparsers.add_parser(
         "sweep",

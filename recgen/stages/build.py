@@ -45,7 +45,7 @@ class BuiltDrive:
 
     record: dict[str, Any]
     path: Path
-    files: dict[str, str]
+    files: dict[str, str | bytes]
     warnings: tuple[str, ...]
 
 
@@ -97,12 +97,10 @@ def run_build(
     stats = drive_statistics(drive)
     target = Path(output) if output is not None else default_output_dir(drive)
     check_target(target)  # a bad -o DIR fails now, not after the work
-    own_variants = tuple(v for v in variants if v in VARIANTS)  # the CMSIS ones ride along
-    build, design = _design_stages(drive, own_variants, compare, progress)
+    own = tuple(v for v in variants if v in VARIANTS)  # the CMSIS ones ride along
+    build, design = _design_stages(drive, own, compare, progress)
     failures = list(design.failures)
-    with progress.stage(f"generate C ({', '.join(variants)})"):
-        variant_files = _generate(build, own_variants, failures)
-        cmsis_files = _cmsis(build, variants, failures)
+    variant_files, cmsis_files = _emit_stage(build, variants, failures, progress)
     with progress.stage("compile and verify the C"):
         build = verify_stage(build, variant_files, cores=cores)
     assert build.verification is not None  # verify_stage adds it
@@ -173,8 +171,20 @@ def _with_comparison(build: Build) -> Build:
     """
     from recgen.compare import compare_designs
 
+    assert build.design is not None  # a vetted build has its design
     design = dataclasses.replace(build.design, compare=compare_designs(build))
     return dataclasses.replace(build, design=design)
+
+
+def _emit_stage(
+    build: Build, variants: tuple[str, ...], failures: list[str], progress: Progress
+) -> tuple[VariantFiles, VariantFiles]:
+    """The emitted folders of recgen's own variants and of the CMSIS-DSP ones asked for."""
+    from recgen.names import VARIANTS
+
+    own = tuple(v for v in variants if v in VARIANTS)
+    with progress.stage(f"generate C ({', '.join(variants)})"):
+        return _generate(build, own, failures), _cmsis(build, variants, failures)
 
 
 def _generate(build: Build, variants: tuple[str, ...], failures: list[str]) -> VariantFiles:
@@ -230,14 +240,14 @@ def _sweep_stage(build: Build, drive: Drive, progress: Progress) -> dict[str, st
 
 def _output_files(
     build: Build, design: Design, variant_files: VariantFiles, cmsis_files: VariantFiles
-) -> dict[str, str]:
+) -> dict[str, str | bytes]:
     """The folder's files: the sheet's, the C per variant, the FMUs and the JSON reports."""
     from recgen.fmu import build_fmus  # fmu/fmi2/, fmu/fmi3/: source FMUs (docs/fmu.md)
     from recgen.simulate.fmu import DRIVE_VARIANT, drive_fmus
 
     assert build.sheet is not None and build.verification is not None
     assert build.simulation is not None
-    files = dict(build.sheet.files)
+    files: dict[str, str | bytes] = dict(build.sheet.files)
     for v, vf in (variant_files | cmsis_files).items():
         for name, text in vf.items():
             files[f"{v}/{name}"] = text

@@ -10,7 +10,7 @@ each filter's JSON record whole, so ``verify.json`` is byte for byte what
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -184,7 +184,7 @@ class VerifyReport:
             cortex_m_failures=None if core_failures is None else tuple(core_failures),
         )
 
-    def with_cores(self, entries: list[JsonRecord], failures: list[str]) -> VerifyReport:
+    def with_cores(self, entries: Sequence[JsonRecord], failures: Sequence[str]) -> VerifyReport:
         """This report with the Cortex-M runs added; a core that is not bit-exact fails it."""
         return dataclasses.replace(
             self,

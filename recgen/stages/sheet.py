@@ -36,8 +36,8 @@ Measured = dict[str, dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.com
 def _summary_rec(rec: RecDesign) -> SummaryRows:
     from recgen.sheet.render import fmt
 
-    if getattr(rec, "design", "continuous") == "discrete":
-        m = rec.discrete_model
+    m = rec.discrete_model
+    if rec.design == "discrete" and m is not None:
         how = (
             f"discrete: LQR/LQE on the exact ZOH plant at {fmt(m['sample_time_s'] * 1e3, 4)} ms, "
             f"delay {fmt(m['delay_s'] * 1e3, 4)} ms ({m['delay_source']}) = "
