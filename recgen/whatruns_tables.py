@@ -9,6 +9,15 @@ already formatted strings.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from recgen.design import Design
+    from recgen.design.control_chart import ControlChart
+    from recgen.design.margins_ch7 import Chapter7
+    from recgen.design.sampled import SampledLoop
+    from recgen.drive import Drive
 
 __all__ = [
     "sampled_rows",
@@ -70,14 +79,19 @@ CHART_HEAD = (
 )
 CHART_STABILITY_HEAD = ("compensation", "nominal loop", "stable draws", "share", "95 % interval")
 
+#: One table row: already formatted cells.
+Row = tuple[str, ...]
+#: design.json's ``compare`` object (:func:`recgen.compare.compare_designs`), JSON-shaped.
+Comparison = dict[str, Any]
 
-def _n(x, fmt: str = ".2f", none: str = "-") -> str:
+
+def _n(x: float | None, fmt: str = ".2f", none: str = "-") -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return none
     return format(x, fmt)
 
 
-def _delay_cell(r) -> str:
+def _delay_cell(r: SampledLoop) -> str:
     """Delay margin as "2.43 ms (2.4 T)": seconds and samples of the loop's period."""
     d = r.delay_margin_s
     if d is None or not math.isfinite(d):
@@ -85,9 +99,9 @@ def _delay_cell(r) -> str:
     return f"{1e3 * d:.2f} ms ({d / r.frame_period_s:.1f} T)"
 
 
-def sampled_rows(design) -> list[tuple[str, ...]]:
+def sampled_rows(design: Design) -> list[Row]:
     """Continuous vs discrete vs each variant, per configured-rate design-plant loop."""
-    rows = []
+    rows: list[Row] = []
     for loop, s in zip(design.loops, design.sampled, strict=False):
         label = f"{loop.compensation} {loop.inner_rad_s:g}/{loop.outer_rad_s:g}"
         same = s.continuous_loop(loop)  # on the plant sampled (the chain of a multi-mass drive)
@@ -126,7 +140,7 @@ def sampled_rows(design) -> list[tuple[str, ...]]:
     return rows
 
 
-def sampled_plant_notes(design) -> list[str]:
+def sampled_plant_notes(design: Design) -> list[str]:
     """What plant the sampled loops close on, and why their figures differ from the design's.
 
     A multi-mass drive's REC and notch are designed and vetted (the Loops table, the
@@ -167,9 +181,9 @@ def sampled_plant_notes(design) -> list[str]:
     return out
 
 
-def sensor_rows(design) -> list[tuple[str, ...]]:
+def sensor_rows(design: Design) -> list[Row]:
     """Each sensor of ``[simulation]`` as a torque step at the regulator output (design.sensors)."""
-    rows = []
+    rows: list[Row] = []
     for s in design.sensors:
         if not s.quantised or s.torque_per_count_pu is None:
             per = "-" if s.per_count is None else f"{s.per_count:.4g}"
@@ -191,9 +205,9 @@ def sensor_rows(design) -> list[tuple[str, ...]]:
     return rows
 
 
-def chapter7_rows(design) -> dict:
+def chapter7_rows(design: Design) -> dict[str, Any]:
     """Multiplicative margin, the 300 rad/s lag, lag and output-gain sweeps as cells."""
-    c = design.chapter7
+    c = _chapter7(design)
     return {
         "margin": (
             f"min |1 + 1/G| = {c.multiplicative_margin_min:.3f} "
@@ -229,16 +243,32 @@ def chapter7_rows(design) -> dict:
     }
 
 
-def safe_range_rows(design) -> list[tuple[str, ...]]:
+def _chapter7(design: Design) -> Chapter7:
+    """The design's chapter 7 margins (asked for only of a design that has them)."""
+    if design.chapter7 is None:
+        raise ValueError("the design has no chapter 7 margins")
+    return design.chapter7
+
+
+def _control_chart(design: Design) -> ControlChart:
+    """The design's control chart (asked for only of a design that has one)."""
+    if design.control_chart is None:
+        raise ValueError("the design has no control chart")
+    return design.control_chart
+
+
+def _range_text(r: tuple[float, float] | None, fmt: str, scale: float = 1.0, unit: str = "") -> str:
+    """``"lo .. hi unit"`` of a safe range, scaled for display; ``"none"`` without one."""
+    if r is None:
+        return "none"
+    return f"{format(r[0] * scale, fmt)} .. {format(r[1] * scale, fmt)}{unit}"
+
+
+def safe_range_rows(design: Design) -> list[Row]:
     """The safe-range table, one row per dynamics choice."""
-
-    def rng(r, fmt, scale=1.0, unit=""):
-        if r is None:
-            return "none"
-        return f"{format(r[0] * scale, fmt)} .. {format(r[1] * scale, fmt)}{unit}"
-
-    rows = []
-    for s in design.chapter7.safe_ranges:
+    rng = _range_text
+    rows: list[Row] = []
+    for s in _chapter7(design).safe_ranges:
         name = s.dynamics + (" (configured)" if s.designed else "")
         if s.error:
             rows.append((name, f"not designable: {s.error}", "", "", "", "", ""))
@@ -259,16 +289,16 @@ def safe_range_rows(design) -> list[tuple[str, ...]]:
     return rows
 
 
-def chart_rows(design) -> list[tuple[str, ...]]:
+def chart_rows(design: Design) -> list[Row]:
     """Low/Nominal/High of both peaks per compensation (tables 17-1/17-2), 17-3's difference,
     and the stable share of the draws with its interval.
 
     An unstable nominal loop has no peak: its cells say "unstable"; low/high and
     the ellipse are those of the stable draws ("-" with fewer than three).
     """
-    cc = design.control_chart
+    cc = _control_chart(design)
     diff = cc.differences_db()
-    rows = []
+    rows: list[Row] = []
     for comp, ch in cc.charts.items():
         sp, tp, e = ch.speed_peak_db, ch.torque_peak_db, ch.ellipse
         nominal = "unstable" if ch.nominal_stable is False else None
@@ -300,11 +330,11 @@ COMPARE_FILTER_HEAD = (
     "least sampled zeta",
     "meets floor",
 )
-COMPARE_LOOP_HEAD = ("design", "loop", "continuous zeta", "variant", "stable", "min zeta")
+COMPARE_LOOP_HEAD: Row = ("design", "loop", "continuous zeta", "variant", "stable", "min zeta")
 COMPARE_LOOP_HEAD += ("GM dB", "PM deg")
 
 
-def _roots(values) -> str:
+def _roots(values: Iterable[tuple[float, float]]) -> str:
     """``a``, ``a +- bj`` for the upper half plane and real roots, as the sheet prints them."""
     out = []
     for re, im in values:
@@ -314,7 +344,7 @@ def _roots(values) -> str:
     return ", ".join(out) if out else "none"
 
 
-def compare_title(compare: dict) -> str:
+def compare_title(compare: Comparison) -> str:
     """The sentence above the comparison tables."""
     return (
         f"Continuous against discrete REC design (configured: {compare['configured']}; "
@@ -324,9 +354,9 @@ def compare_title(compare: dict) -> str:
     )
 
 
-def compare_filter_rows(compare: dict) -> list[tuple[str, ...]]:
+def compare_filter_rows(compare: Comparison) -> list[Row]:
     """One row per design: the filter and its verdict (an undesignable one says why)."""
-    rows = []
+    rows: list[Row] = []
     for kind, e in compare["designs"].items():
         name = kind + (" (configured)" if kind == compare["configured"] else "")
         if e.get("error"):
@@ -348,12 +378,12 @@ def compare_filter_rows(compare: dict) -> list[tuple[str, ...]]:
     return rows
 
 
-def chart_stability_rows(design) -> list[tuple[str, ...]]:
+def chart_stability_rows(design: Design) -> list[Row]:
     """Per compensation: the nominal loop's verdict, the stable draws, their share and interval."""
-    cc = design.control_chart
-    rows = []
+    cc = _control_chart(design)
+    rows: list[Row] = []
     for comp, ch in cc.charts.items():
-        if ch.stable_fraction is None:
+        if ch.stable_fraction is None or ch.stable_fraction_ci is None:
             rows.append((comp, "not checked", "-", "-", "-"))
             continue
         lo, hi = ch.stable_fraction_ci
@@ -369,9 +399,9 @@ def chart_stability_rows(design) -> list[tuple[str, ...]]:
     return rows
 
 
-def compare_loop_rows(compare: dict) -> list[tuple[str, ...]]:
+def compare_loop_rows(compare: Comparison) -> list[Row]:
     """Per design, REC loop and variant: the sampled loop's damping and margins."""
-    rows = []
+    rows: list[Row] = []
     for kind, e in compare["designs"].items():
         for loop in e.get("loops", ()):
             label = f"rec {loop['inner_rad_s']:g}/{loop['outer_rad_s']:g}"
@@ -397,7 +427,7 @@ def compare_loop_rows(compare: dict) -> list[tuple[str, ...]]:
     return rows
 
 
-def chart_caption(cc) -> str:
+def chart_caption(cc: ControlChart) -> str:
     """How the draws were checked for stability, for the text summary and the sheet."""
     if cc.stability is None:
         return "stability of the draws not checked"
@@ -408,7 +438,7 @@ def chart_caption(cc) -> str:
     )
 
 
-def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
+def _table(head: Row, rows: list[Row]) -> list[str]:
     widths = [
         max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)
     ]
@@ -418,7 +448,7 @@ def _table(head: tuple[str, ...], rows: list[tuple[str, ...]]) -> list[str]:
     return out
 
 
-def rates_text(drive) -> str:
+def rates_text(drive: Drive) -> str:
     """The sampled loops' rates in words: the speed regulator's (with its source), notch, REC."""
     t = drive.speed_sample_time
     return (
@@ -429,7 +459,7 @@ def rates_text(drive) -> str:
     )
 
 
-def format_what_runs(design) -> list[str]:
+def format_what_runs(design: Design) -> list[str]:
     """The three sections of the text summary (empty when the design has none of them)."""
     out: list[str] = []
     if design.sampled:
@@ -443,10 +473,11 @@ def format_what_runs(design) -> list[str]:
         ]
         out += [f"  {line}" for line in sampled_plant_notes(design)]
         out += _table(SAMPLED_HEAD, sampled_rows(design))
-    if getattr(design, "compare", None) is not None:
-        out += ["", compare_title(design.compare) + ":"]
-        out += _table(COMPARE_FILTER_HEAD, compare_filter_rows(design.compare))
-        out += _table(COMPARE_LOOP_HEAD, compare_loop_rows(design.compare))
+    compare = design.compare
+    if compare is not None:
+        out += ["", compare_title(compare) + ":"]
+        out += _table(COMPARE_FILTER_HEAD, compare_filter_rows(compare))
+        out += _table(COMPARE_LOOP_HEAD, compare_loop_rows(compare))
     if design.chapter7 is not None:
         c = chapter7_rows(design)
         out += [
@@ -475,7 +506,7 @@ def format_what_runs(design) -> list[str]:
         out += _table(CHART_STABILITY_HEAD, chart_stability_rows(design))
         for comp, x, y in cc.measured:
             ch = cc.charts[comp]
-            if ch.ellipse is None:
+            if ch.ellipse is None or ch.covariance is None:  # the ellipse comes with its cov
                 verdict = "no ellipse to judge it by (fewer than 3 stable draws)"
             elif ch.ellipse.contains(x, y, ch.covariance):
                 verdict = "inside the 95 % ellipse"
