@@ -24,22 +24,33 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from recgen.errors import DesignError
 from recgen.names import VARIANTS
 
+if TYPE_CHECKING:
+    from recgen.design.loop_vetting import LoopResult
+    from recgen.design.rec import RecDesign
+    from recgen.design.sampled import SampledLoop
+    from recgen.drive import Drive
+    from recgen.filters import ContinuousFilter
+    from recgen.record import Build, FilterRecord
+    from recgen.vetting import SampledSet
+
 __all__ = ["compare_designs", "DESIGN_KINDS"]
 
 DESIGN_KINDS = ("continuous", "discrete")
 
 
-def _c(values) -> list:
+def _c(values: Iterable[complex]) -> list[list[float]]:
     return [[float(complex(v).real), float(complex(v).imag)] for v in values]
 
 
-def _sampled_dict(r) -> dict:
+def _sampled_dict(r: SampledLoop) -> dict[str, Any]:
     return {
         "stable": bool(r.stable),
         "min_resonant_damping": r.min_resonant_damping,
@@ -48,13 +59,19 @@ def _sampled_dict(r) -> dict:
     }
 
 
-def _entry(drive, rec, fr, loops, sampled) -> dict:
+def _entry(
+    drive: Drive,
+    rec: RecDesign,
+    fr: FilterRecord,
+    loops: Sequence[LoopResult],
+    sampled: Sequence[SampledSet],
+) -> dict[str, Any]:
     """One design's column: the filter, its gain at the resonance, its sampled REC loops."""
     w0 = drive.mechanics.resonance
     df = fr.discrete
     h = complex(df.frequency_response(np.array([w0]))[0])
-    rows = []
-    least = None
+    rows: list[dict[str, Any]] = []
+    least: float | None = None
     for loop, s in zip(loops, sampled, strict=True):
         if loop.compensation != "rec":
             continue
@@ -99,7 +116,7 @@ def _entry(drive, rec, fr, loops, sampled) -> dict:
     }
 
 
-def _other(drive, kind: str, notch) -> dict:
+def _other(drive: Drive, kind: str, notch: ContinuousFilter) -> dict[str, Any]:
     """Design, implement and sample the REC of ``drive`` with ``[rec] design = kind``."""
     from recgen.design.loop_vetting import vet_drive
     from recgen.design.rec_discrete import design_rec_as_configured
@@ -120,13 +137,15 @@ def _other(drive, kind: str, notch) -> dict:
     return _entry(alt, rec, fr, loops, sampled)
 
 
-def compare_designs(build) -> dict:
+def compare_designs(build: Build) -> dict[str, Any]:
     """design.json's ``compare``: both REC designs of ``build``'s drive, vetted the same way."""
     design = build.design
+    if design is None:
+        raise ValueError("compare_designs takes a vetted build (make_build with vet=True)")
     drive = build.drive
     configured = getattr(drive.rec, "design", "continuous")
     (fr,) = [f for f in build.filters if f.role == "rec"]
-    designs = {}
+    designs: dict[str, dict[str, Any]] = {}
     for kind in DESIGN_KINDS:
         if kind == configured:
             designs[kind] = _entry(drive, design.rec, fr, design.loops, design.sampled)

@@ -35,8 +35,10 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
 from recgen.advice import Failure, Figure
 from recgen.design import Design
@@ -56,6 +58,17 @@ from recgen.errors import DesignError
 from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import speed_gains
 from recgen.names import VARIANTS
+
+if TYPE_CHECKING:
+    from recgen.drive import MultiMass, SpeedRegulator
+    from recgen.fixedpoint.formats import Implementation
+
+#: Sections in pu -> pu (one row per section), as a variant stores them.
+Sections = npt.NDArray[np.float64]
+#: {(role, variant): the pipeline's Implementation, or why it could not realise it}.
+Implementations = Mapping[tuple[str, str], "Implementation | str | None"]
+#: (role, variant or None for the unquantised design) -> stored sections, or why none.
+StoredSections = Callable[[str, str | None], "Sections | str"]
 
 __all__ = [
     "SampledSet",
@@ -90,7 +103,7 @@ class SampledSet:
         """The continuous loop this sampled loop is compared with (the same plant)."""
         return loop if self.continuous is None else self.continuous
 
-    def reference_dict(self, loop: LoopResult) -> dict:
+    def reference_dict(self, loop: LoopResult) -> dict[str, Any]:
         """``loops[].sampled_reference``: the continuous loop and the unquantised discrete.
 
         Both on the plant the loop is sampled on (``plant``): for a multi-mass drive the
@@ -110,12 +123,12 @@ class SampledSet:
             "errors": dict(self.errors),
         }
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """``loops[].sampled``: keyed by variant."""
         return {v: s.to_dict() for v, s in self.variants.items()}
 
 
-def _stored_sos(variant: str | None, impl) -> np.ndarray:
+def _stored_sos(variant: str | None, impl: Implementation | str | None) -> Sections:
     """pu -> pu sections as stored by ``variant`` (None: the unquantised design).
 
     ``impl``: the pipeline's own Implementation of ``variant`` (f64 for None),
@@ -124,6 +137,8 @@ def _stored_sos(variant: str | None, impl) -> np.ndarray:
     """
     if isinstance(impl, str):
         raise DesignError(impl)
+    if impl is None:
+        raise DesignError(f"variant {variant or 'f64'} was not implemented in this build")
     return impl.design_sos() if variant is None else impl.quantised_sos()
 
 
@@ -140,16 +155,16 @@ class _Sampling:
     t_speed: float  # the one speed-loop rate simulate runs too
     t_notch: float  # the notch's own, on the regulator's held output
     t_rec: float
-    regs: dict
+    regs: dict[tuple[float, float], SpeedRegulator]
     filters: dict[str, ContinuousFilter]
-    sos: Callable[[str, str | None], np.ndarray | str]
+    sos: StoredSections
 
 
-def _stored_sections(implementations: Mapping) -> Callable[[str, str | None], np.ndarray | str]:
+def _stored_sections(implementations: Implementations) -> StoredSections:
     """(role, variant) -> stored sections, each realised once; a string is why there are none."""
-    sos_cache: dict[tuple[str, str | None], np.ndarray | str] = {}
+    sos_cache: dict[tuple[str, str | None], Sections | str] = {}
 
-    def sos(role: str, variant: str | None):
+    def sos(role: str, variant: str | None) -> Sections | str:
         key = (role, variant)
         if key not in sos_cache:
             try:
@@ -162,8 +177,8 @@ def _stored_sections(implementations: Mapping) -> Callable[[str, str | None], np
 
 
 def _variant_loops(
-    run: Callable[[str, object], SampledLoop],
-    sos: Callable[[str, str | None], np.ndarray | str],
+    run: Callable[[str, Sections | None], SampledLoop],
+    sos: StoredSections,
     comp: str,
     variants: tuple[str, ...],
 ) -> tuple[dict[str, SampledLoop], dict[str, str], SampledLoop]:
@@ -176,7 +191,10 @@ def _variant_loops(
     if comp == "none":
         bare = run("none", None)
         return {v: bare for v in variants}, errors, bare
-    design = run("design", sos(comp, None))
+    design_sos = sos(comp, None)
+    if isinstance(design_sos, str):  # the unquantised design's sections could not be made
+        raise DesignError(design_sos)
+    design = run("design", design_sos)
     seen: dict[bytes, SampledLoop] = {}
     for v in variants:
         stored = sos(comp, v)
@@ -197,7 +215,7 @@ def _sampled_set(s: _Sampling, loop: LoopResult, variants: tuple[str, ...]) -> S
     band = (2.0 * reg.outer, 3.0 * s.w0)
     comp = loop.compensation
 
-    def run(variant: str, stored) -> SampledLoop:
+    def run(variant: str, stored: Sections | None) -> SampledLoop:
         return sampled_loop(
             variant,
             s.plant,
@@ -254,7 +272,7 @@ def vet_sampled(
     notch: ContinuousFilter,
     variants: tuple[str, ...] = VARIANTS,
     *,
-    implementations: Mapping,
+    implementations: Implementations,
 ) -> tuple[SampledSet, ...]:
     """The sampled loops of every entry of ``loops`` (the design plant, vet_drive's order).
 
@@ -285,7 +303,7 @@ def vet_sampled(
     return tuple(_sampled_set(setup, loop, variants) for loop in loops)
 
 
-def _chain_note(mm) -> str:
+def _chain_note(mm: MultiMass) -> str:
     """ "8 inertias; motor-visible modes beyond the first: 61.2, 145.0 Hz" of a chain."""
     from recgen.models.multimass import modal_analysis
 
@@ -338,7 +356,7 @@ def sampled_figure(r: SampledLoop) -> float:
     return min(z) if z else -math.log(max(r.spectral_radius, 1.0 + 1e-12))
 
 
-def _failure(text: str, loop: LoopResult, s: SampledSet, names: list[str], floor: float):
+def _failure(text: str, loop: LoopResult, s: SampledSet, names: list[str], floor: float) -> Failure:
     """A sampled miss as a :class:`Failure`: its figure the worst of the variants named."""
     worst = min(sampled_figure(s.variants[v]) for v in names)
     return Failure(
@@ -480,7 +498,7 @@ def _below_floor(
     return frozenset(out)
 
 
-def vet_what_runs(design: Design, implementations: Mapping) -> Design:
+def vet_what_runs(design: Design, implementations: Implementations) -> Design:
     """``design`` with its loops sampled per variant and any sampled failure added.
 
     A configured loop that passes in continuous time but whose sampled,
@@ -515,20 +533,20 @@ def vet_what_runs(design: Design, implementations: Mapping) -> Design:
 
 
 def _checked_chart(
-    drive: Drive, chart: ControlChart, implementations: Mapping
+    drive: Drive, chart: ControlChart, implementations: Implementations
 ) -> tuple[ControlChart, str | None]:
     """The chart with each draw sampled with the f64 sections as stored (and a note if not)."""
-    stored = {role: implementations.get((role, "f64")) for role in ("rec", "notch")}
-    if any(impl is None or isinstance(impl, str) for impl in stored.values()):
-        why = "; ".join(str(v) for v in stored.values() if v is None or isinstance(v, str))
+    rec, notch = (implementations.get((role, "f64")) for role in ("rec", "notch"))
+    if isinstance(rec, str) or rec is None or isinstance(notch, str) or notch is None:
+        why = "; ".join(str(v) for v in (rec, notch) if v is None or isinstance(v, str))
         note = (
             "control chart: checked on the continuous loops with the exact delay, not sampled "
             f"(the f64 sections could not be realised: {why})"
         )
         return check_stability(chart), note
     sampling = ChartSampling(
-        rec_sos=stored["rec"].quantised_sos(),
-        notch_sos=stored["notch"].quantised_sos(),
+        rec_sos=rec.quantised_sos(),
+        notch_sos=notch.quantised_sos(),
         rec_period=drive.rec.sample_time,
         speed_period=speed_loop_period(drive),
         notch_period=drive.notch.sample_time,
