@@ -19,14 +19,29 @@ import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, TypedDict
 
 from recgen.advice import Failure, Fix
 from recgen.drive import Drive
 
+if TYPE_CHECKING:
+    from recgen.advice import Figure
+    from recgen.design import Design
+    from recgen.errors import DesignError
+
 __all__ = ["candidate_fixes", "apply_fix", "figure_of", "advise", "drive_text"]
 
+
 #: The design a candidate is judged by skips what no failure figure reads.
-_QUICK = {"robustness_points": 3, "draws": 3}
+class _QuickDesign(TypedDict):
+    """The keyword arguments of a trial :func:`recgen.design.design_drive`."""
+
+    robustness_points: int
+    draws: int
+
+
+#: A trial design: the fewest robustness points and chart draws a figure needs.
+_QUICK: _QuickDesign = {"robustness_points": 3, "draws": 3}
 
 
 def _sig(x: float, digits: int = 3) -> float:
@@ -268,7 +283,7 @@ def apply_fix(text: str, fix: Fix) -> str:
     return tomlkit.dumps(doc)
 
 
-def _figure_from_design(design, failure: Failure) -> float | None:
+def _figure_from_design(design: Design, failure: Failure) -> float | None:
     """The failing figure of ``failure`` on another design of the same drive file."""
     from recgen.design import least_damping
     from recgen.vetting import sampled_figure
@@ -276,7 +291,7 @@ def _figure_from_design(design, failure: Failure) -> float | None:
     comp = failure.subject.get("compensation") or failure.subject.get("role")
     if failure.kind == "nyquist":
         filt = design.rec.filter if comp == "rec" else design.notch.filter
-        return max(abs(p) for p in filt.poles) / (math.pi / filt.sample_time)
+        return float(max(abs(p) for p in filt.poles) / (math.pi / filt.sample_time))
     if failure.kind == "loop":
         plant = failure.subject.get("plant")
         pool = design.vetting if plant == "multi-mass" else design.loops
@@ -286,8 +301,10 @@ def _figure_from_design(design, failure: Failure) -> float | None:
         return None
     if failure.kind == "chart":
         chart = design.control_chart
-        ch = None if chart is None or chart.stability is None else chart.charts.get(comp)
-        return None if ch is None else ch.unstable_draws / chart.draws
+        if chart is None or chart.stability is None or comp is None:
+            return None
+        ch = chart.charts.get(comp)
+        return None if ch is None or ch.unstable_draws is None else ch.unstable_draws / chart.draws
     if failure.kind == "sampled":
         names = failure.subject.get("variants") or []
         for loop, s in zip(design.loops, design.sampled, strict=True):
@@ -297,7 +314,7 @@ def _figure_from_design(design, failure: Failure) -> float | None:
     return None
 
 
-def _trial_design(drive: Drive, failure: Failure):
+def _trial_design(drive: Drive, failure: Failure) -> Design:
     """A trial :class:`~recgen.design.Design`: what ``failure``'s figure reads, nothing else.
 
     The filters and their loops, the multi-mass vetting for a multi-mass
@@ -354,6 +371,7 @@ def figure_of(
         try:
             if failure.kind in figures:  # a later stage's figure (the simulation's)
                 return figures[failure.kind](drive, failure)
+            design: Design | None
             if failure.kind in ("loop", "nyquist", "sampled", "chart"):
                 design = _trial_design(drive, failure)
             else:
@@ -364,7 +382,7 @@ def figure_of(
                 design = make_build(drive, ("f64",), design=design).design
         except (DesignError, ArithmeticError, ValueError, Warning):
             return None
-        return _figure_from_design(design, failure)
+        return None if design is None else _figure_from_design(design, failure)
 
 
 def drive_text(drive: Drive) -> str | None:
@@ -378,7 +396,7 @@ def drive_text(drive: Drive) -> str | None:
         return None
 
 
-def _better(figure, reference: float, after: float | None) -> bool:
+def _better(figure: Figure, reference: float, after: float | None) -> bool:
     """Whether ``after`` beats ``reference`` the way ``figure`` counts better."""
     from recgen.advice import Figure
 
@@ -386,7 +404,13 @@ def _better(figure, reference: float, after: float | None) -> bool:
 
 
 def _try(
-    fix: Fix, failure: Failure, drive: Drive, text: str, cache: dict, on_try, figures
+    fix: Fix,
+    failure: Failure,
+    drive: Drive,
+    text: str,
+    cache: dict[tuple[str, str, str], float | None],
+    on_try: Callable[[Fix], None] | None,
+    figures: Mapping[str, FigureOf] | None,
 ) -> float | None:
     """The failing figure with ``fix`` applied to the drive file (cached; None: not made)."""
     from recgen.config import parse_config
@@ -445,7 +469,7 @@ def advise(
                     break
                 fix = Fix(first.field, first.direction, value, first.reason)
                 after = _try(fix, failure, drive, text, cache, on_try, figures)
-                reference = failure.figure.value if best is None else best.figure_after
+                reference = failure.figure.value if best is None else _after(best)
                 if not _better(failure.figure, reference, after):
                     break
                 meets = failure.figure.meets(after)
@@ -456,13 +480,7 @@ def advise(
                 kept.append(best)
         kept = [_with_side_effects(f, drive, text, baseline) if f.meets_limit else f for f in kept]
         better = failure.figure.better == "higher"
-        kept.sort(
-            key=lambda f: (
-                not f.meets_limit,
-                bool(f.side_effects),
-                -f.figure_after if better else f.figure_after,
-            )
-        )
+        kept.sort(key=lambda f: (not f.meets_limit, bool(f.side_effects), _after(f, better)))
         tried = (
             f"tried {len(candidates)} single-field changes; {len(kept)} improve "
             f"{failure.figure.name} ({failure.figure.value:.3g})"
@@ -475,7 +493,14 @@ def advise(
     return tuple(out)
 
 
-def _headline(finding) -> str:
+def _after(fix: Fix, higher_is_better: bool = False) -> float:
+    """A kept fix's figure after it (one that improves always has one), as a sort key."""
+    if fix.figure_after is None:
+        raise ValueError(f"the fix of {fix.field} was kept without its figure")
+    return -fix.figure_after if higher_is_better else fix.figure_after
+
+
+def _headline(finding: str) -> str:
     """What a failure or warning is about, without its figures (to tell new ones from old)."""
     if isinstance(finding, Failure):
         return f"{finding.kind}: {sorted(finding.subject.items())}"
@@ -486,7 +511,7 @@ def _under_floor(warning: str) -> bool:
     return "under rec.damping_floor" in warning and not warning.startswith(("notch", "none"))
 
 
-def _findings(drive: Drive):
+def _findings(drive: Drive) -> str | tuple[tuple[str, ...], tuple[str, ...]]:
     """(failures, warnings) of ``drive``'s full design and build, or why it cannot be made."""
     from recgen.design import design_drive
     from recgen.errors import DesignError
@@ -496,10 +521,11 @@ def _findings(drive: Drive):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             design = design_drive(drive, robustness_points=3, chart_stability="sampled")
-            design = make_build(drive, design=design).design
+            vetted = make_build(drive, design=design).design
     except (DesignError, ArithmeticError, ValueError) as exc:
         return f"the full design and build of the changed drive cannot be made: {exc}"
-    return design.failures, design.warnings
+    vetted = vetted if vetted is not None else design  # make_build vets: it has its design
+    return vetted.failures, vetted.warnings
 
 
 class _Baseline:
@@ -539,7 +565,7 @@ def _with_side_effects(fix: Fix, drive: Drive, text: str, baseline: _Baseline) -
     return dataclasses.replace(fix, side_effects=tuple(new))
 
 
-def advise_error(drive: Drive, error, *, text: str | None = None):
+def advise_error(drive: Drive, error: DesignError, *, text: str | None = None) -> DesignError:
     """``error`` (a DesignError) with its fixes tried: kept when the design can then be made.
 
     Returns a DesignError whose message ends with the fixes that work (or says

@@ -19,12 +19,19 @@ import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from recgen.errors import InputError
+
+if TYPE_CHECKING:
+    from recgen.drive import Drive
 from recgen.fixedpoint.formats import OUTPUT_WORDS, SECTION_WORDS, table_crc32
 from recgen.manifest import manifest_problem
 from recgen.names import CMSIS_VARIANTS, MANIFEST
 from recgen.names import VARIANTS as _OWN_VARIANTS
+
+#: A manifest, a filter entry or a report item, as JSON reads it.
+JsonObject = dict[str, Any]
 
 #: Every variant folder check compares: recgen's own, then the CMSIS-DSP ones (recgen.cmsis).
 _VARIANTS = _OWN_VARIANTS + CMSIS_VARIANTS
@@ -42,16 +49,16 @@ class Drift:
     drive: str
     directory: str
     variants: tuple[str, ...]
-    files: list[dict] = field(default_factory=list)
-    coefficients: list[dict] = field(default_factory=list)
-    crc: list[dict] = field(default_factory=list)
+    files: list[JsonObject] = field(default_factory=list)
+    coefficients: list[JsonObject] = field(default_factory=list)
+    crc: list[JsonObject] = field(default_factory=list)
     ignored: list[str] = field(default_factory=list)
 
     @property
     def identical(self) -> bool:
         return not self.files
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> JsonObject:
         return {
             "command": "check",
             "identical": self.identical,
@@ -65,7 +72,7 @@ class Drift:
         }
 
 
-def _read_manifest(path: Path) -> dict:
+def _read_manifest(path: Path) -> JsonObject:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -86,7 +93,7 @@ def _read_manifest(path: Path) -> dict:
     return data
 
 
-def committed_layout(folder: Path) -> tuple[dict[str, dict], bool]:
+def committed_layout(folder: Path) -> tuple[dict[str, JsonObject], bool]:
     """{prefix ("" or "<variant>/"): manifest} of the committed folder, and the layout.
 
     The second value is True for the one-variant (flat) layout. Raises
@@ -97,7 +104,7 @@ def committed_layout(folder: Path) -> tuple[dict[str, dict], bool]:
     flat = folder / MANIFEST
     if flat.is_file():
         return {"": _read_manifest(flat)}, True
-    found = {}
+    found: dict[str, JsonObject] = {}
     for v in _VARIANTS:
         m = folder / v / MANIFEST
         if m.is_file():
@@ -107,17 +114,17 @@ def committed_layout(folder: Path) -> tuple[dict[str, dict], bool]:
             f"{folder} holds no {MANIFEST} (nor do its f64/f32/q31/q15 sub-folders): "
             "pass a folder written by recgen generate"
         )
-    for prefix, m in found.items():
-        if m["variant"] != prefix[:-1]:
+    for prefix, manifest in found.items():
+        if manifest["variant"] != prefix[:-1]:
             raise InputError(
-                f"{folder / prefix / MANIFEST} says variant {m['variant']!r}: the "
+                f"{folder / prefix / MANIFEST} says variant {manifest['variant']!r}: the "
                 "sub-folder name and the manifest must agree; regenerate the folder with "
                 "'recgen generate'"
             )
     return found, False
 
 
-def _words(impl: dict) -> dict[str, object]:
+def _words(impl: JsonObject) -> dict[str, object]:
     """Stored coefficient words of one Implementation dict, by ``section.name``."""
     out: dict[str, object] = {}
     for k, sec in enumerate(impl.get("sections") or []):
@@ -133,7 +140,7 @@ def _words(impl: dict) -> dict[str, object]:
     return out
 
 
-def _cmsis_words(entry: dict) -> dict[str, object]:
+def _cmsis_words(entry: JsonObject) -> dict[str, object]:
     """A CMSIS folder's filter words by ``s<k>.<name>`` (q15: ``pad`` is the 0 after b0)."""
     c = entry.get("cmsis")
     if not isinstance(c, dict) or not isinstance(c.get("coefficients"), list):
@@ -149,9 +156,9 @@ def _cmsis_words(entry: dict) -> dict[str, object]:
     return out
 
 
-def _filters(manifest: dict) -> dict[str, dict]:
+def _filters(manifest: JsonObject) -> dict[str, JsonObject]:
     return {
-        f.get("name"): f
+        f["name"]: f
         for f in manifest.get("filters") or []
         if isinstance(f, dict) and isinstance(f.get("name"), str)
     }
@@ -170,7 +177,7 @@ def _table(text: str | None) -> list[tuple[int, str]] | None:
     start = next((i for i, line in enumerate(lines) if _TABLE_START.match(line)), None)
     if start is None:
         return None
-    rows = []
+    rows: list[tuple[int, str]] = []
     for i in range(start + 1, len(lines)):
         if lines[i].startswith("};"):
             return rows
@@ -201,7 +208,7 @@ def _slot(index: int, count: int, variant: str) -> tuple[str, str]:
     return "out", ("output_gain", "output_shift")[index - SECTION_WORDS * n_sections]
 
 
-def _table_crc(words: list, variant: str) -> int | None:
+def _table_crc(words: list[int | float | str], variant: str) -> int | None:
     """CRC-32 the C's ``<prefix>_coeff_crc32()`` computes over these words (None: unreadable)."""
     if any(isinstance(w, str) for w in words):
         return None
@@ -252,8 +259,8 @@ def _compare_tables(
 
 def _compare_manifests(
     variant: str,
-    old: dict,
-    new: dict,
+    old: JsonObject,
+    new: JsonObject,
     drift: Drift,
     texts: dict[str, tuple[str | None, str]] | None = None,
     prefix: str = "",
@@ -323,14 +330,15 @@ def _diff(path: str, old: str, new: str) -> tuple[list[str], int]:
     return lines[:MAX_DIFF_LINES], changed
 
 
-def check_folder(drive, folder: str | Path) -> Drift:
+def check_folder(drive: Drive, folder: str | Path) -> Drift:
     """Regenerate ``drive`` as the committed ``folder`` was generated and compare."""
     from recgen.pipeline import generate_files
 
     folder = Path(folder)
     committed, flat = committed_layout(folder)
+    variants: tuple[str, ...]
     if flat:
-        variants = (committed[""]["variant"],)
+        variants = (str(committed[""]["variant"]),)
     else:
         variants = tuple(v for v in _VARIANTS if f"{v}/" in committed)
     test_vectors = any("test_vectors.c" in (m.get("files") or {}) for m in committed.values())
