@@ -29,9 +29,17 @@ import contextlib
 import json
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from recgen.errors import EXIT_OK, DesignError, InputError
+
+if TYPE_CHECKING:
+    from recgen.drive import Drive
+    from recgen.identify.adequacy import Adequacy
+    from recgen.identify.frf import Frf
+    from recgen.identify.traces import Trace
 
 __all__ = ["register", "run"]
 
@@ -96,7 +104,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.set_defaults(func=run)
 
 
-def _owned(mark: str | tuple[str, ...]):
+def _owned(mark: str | tuple[str, ...]) -> Callable[[Path], bool]:
     marks = (mark,) if isinstance(mark, str) else mark
 
     def owned(path: Path) -> bool:
@@ -247,7 +255,7 @@ def _output_paths(output: str | None, trace_path: Path) -> tuple[Path, Path, Pat
     return out, json_path, svg_path, csv_path
 
 
-def _estimate(trace, closed, trace_path: Path):
+def _estimate(trace: Trace, closed: Drive | None, trace_path: Path) -> Frf:
     """The trace's FRF; a trace no period repeats in because the drive held the reference
     out of step with the log is refused with what to change in the test."""
     from recgen.identify.frf import estimate_frf
@@ -287,7 +295,7 @@ def _build_identified(args: argparse.Namespace, out: Path) -> int:
         return build.run(ns)
 
 
-def _no_drive_file(verdict) -> str:
+def _no_drive_file(verdict: Adequacy) -> str:
     """Why a speed-only trace gave the modes and no drive file."""
     return (
         "modes fitted, no drive file written: without a shaft torque the drive file's other "
@@ -311,7 +319,7 @@ _VALUE_KEY = {
 }
 
 
-def _summary(r: dict, out: Path | None) -> str:
+def _summary(r: dict[str, Any], out: Path | None) -> str:
     """A few readable lines: the identified values with their standard errors."""
 
     unsupported = {_VALUE_KEY.get(n, n) for n in r["adequacy"].get("unsupported_values", ())}
@@ -351,5 +359,5 @@ def _summary(r: dict, out: Path | None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _none(r: dict) -> str:
+def _none(r: dict[str, Any]) -> str:
     return "none (modes only, see below)" if r.get("no_drive_file_reason") else "none (refused)"

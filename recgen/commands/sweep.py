@@ -24,14 +24,24 @@ import argparse
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from recgen.errors import EXIT_OK, InputError
 from recgen.names import MANIFEST
 from recgen.progress import Counter, add_quiet_argument
 
+if TYPE_CHECKING:
+    from recgen.drive import Drive
+    from recgen.scenarios import Scenario, SimSettings, SweepQuantity, SweepSettings
+    from recgen.sweep.draws import Draw
+
 __all__ = ["register", "run", "run_sweep"]
 
 _COMPENSATIONS = ("off", "notch", "rec")
+#: A journal line, a table row or a summary, as JSON holds it.
+JsonObject = dict[str, Any]
+#: What every draw runs: (drive, settings, scenario, compensations, variant).
+SweepJob = tuple["Drive", "SimSettings", "Scenario", tuple[str, ...], str]
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -102,7 +112,7 @@ def _journal_path(target: Path) -> Path:
     return target.parent / f"{target.name}.journal.jsonl"
 
 
-def _read_journal(path: Path, identity: dict) -> dict[int, list[dict]]:
+def _read_journal(path: Path, identity: JsonObject) -> dict[int, list[JsonObject]]:
     """Finished draws of an earlier run of the same sweep (a torn last line is dropped)."""
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
@@ -121,7 +131,7 @@ def _read_journal(path: Path, identity: dict) -> dict[int, list[dict]]:
             f"--resume: {path} is the journal of a different sweep (drive, seed, scenario, "
             "compensations, variant or quantities differ): run without --resume to start afresh"
         )
-    done: dict[int, list[dict]] = {}
+    done: dict[int, list[JsonObject]] = {}
     for line in lines[1:]:
         try:
             entry = json.loads(line)
@@ -168,8 +178,8 @@ def run_sweep(
     output: str | None = None,
     resume: bool = False,
     quiet: bool = True,
-    drive=None,
-) -> dict:
+    drive: Drive | None = None,
+) -> JsonObject:
     """The whole sweep of ``config`` (or an already loaded ``drive``); the JSON record."""
     from recgen.atomic import check_target, write_tree
     from recgen.commands.common import load_drive
@@ -231,7 +241,7 @@ def run_sweep(
 
 
 def _checked_options(
-    spec, draws: int | None, seed: int | None, workers: int | None, variant: str
+    spec: SweepSettings, draws: int | None, seed: int | None, workers: int | None, variant: str
 ) -> tuple[int, int, str]:
     """(draws, seed, variant) after the flags override [sweep]; refused before any work."""
     from recgen.pipeline import parse_variants
@@ -252,7 +262,15 @@ def _checked_options(
     return n, s, chosen[0]
 
 
-def _identity(drive, seed: int, sc, settings, comps: tuple[str, ...], var: str, quantities) -> dict:
+def _identity(
+    drive: Drive,
+    seed: int,
+    sc: Scenario,
+    settings: SimSettings,
+    comps: tuple[str, ...],
+    var: str,
+    quantities: tuple[SweepQuantity, ...],
+) -> JsonObject:
     """What makes two sweeps the same: a journal of another identity is not resumed."""
     from recgen.drive import drive_sha256
 
@@ -270,27 +288,27 @@ def _identity(drive, seed: int, sc, settings, comps: tuple[str, ...], var: str, 
 
 def _run_journalled(
     journal: Path,
-    identity: dict,
-    done: dict[int, list[dict]],
-    todo: list,
+    identity: JsonObject,
+    done: dict[int, list[JsonObject]],
+    todo: list[Draw],
     resume: bool,
     counter: Counter,
-    job: tuple,
+    job: SweepJob,
     workers: int,
     address: str | None,
-) -> dict:
+) -> JsonObject:
     """Run the draws still to do, journalling each as it lands (so --resume can go on);
     ``done`` gains their rows. Returns how they ran."""
     from recgen.sweep.cluster import run_draws
 
-    ran = {"engine": "none", "workers": 0, "scheduler": address}
+    ran: JsonObject = {"engine": "none", "workers": 0, "scheduler": address}
     journal.parent.mkdir(parents=True, exist_ok=True)
     with journal.open("a" if resume and done else "w", encoding="utf-8") as fh:
         if not (resume and done):
             fh.write(json.dumps({"sweep": identity}, sort_keys=True) + "\n")
             fh.flush()
 
-        def keep(rows: list[dict]) -> None:
+        def keep(rows: list[JsonObject]) -> None:
             done[rows[0]["draw"]] = rows
             fh.write(json.dumps({"draw": rows[0]["draw"], "rows": rows}, sort_keys=True) + "\n")
             fh.flush()
@@ -302,20 +320,20 @@ def _run_journalled(
 
 
 def _sweep_record(
-    drive,
-    settings,
-    identity: dict,
+    drive: Drive,
+    settings: SimSettings,
+    identity: JsonObject,
     n: int,
-    sc,
+    sc: Scenario,
     comps: tuple[str, ...],
-    quantities,
-    rating,
-    summary: dict,
-) -> dict:
+    quantities: tuple[SweepQuantity, ...],
+    rating: float | None,
+    summary: JsonObject,
+) -> JsonObject:
     """summary.json's record: what was drawn and run, and the summary."""
     from recgen.sweep.draws import nominal_values
 
-    record = {
+    record: JsonObject = {
         "command": "recgen sweep",
         "drive": drive.name,
         "design_sha256": identity["drive_sha256"],
@@ -352,11 +370,11 @@ def _manifest(files: dict[str, str | bytes]) -> str:
     return json.dumps(record, indent=2, sort_keys=True) + "\n"
 
 
-def _fmt(x, digits: int = 4) -> str:
+def _fmt(x: float | None, digits: int = 4) -> str:
     return "-" if x is None else f"{x:.{digits}g}"
 
 
-def _print_summary(result: dict) -> None:
+def _print_summary(result: JsonObject) -> None:
     print(
         f"recgen sweep: drive {result['drive']}, {result['draws']} draws (seed {result['seed']}), "
         f"scenario {result['scenario']}, variant {result['variant']}"
