@@ -12,16 +12,21 @@ import argparse
 import json
 import math
 import sys
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from recgen.commands.common import add_config_argument, load_drive
 from recgen.errors import EXIT_OK
 
 if TYPE_CHECKING:  # recgen.stats pulls in python-control: imported by run() only
+    from recgen.design.sensors import SensorResolution
     from recgen.drive import Drive
     from recgen.stats import DriveStatistics
 
 __all__ = ["register", "run", "render_text", "render_json"]
+
+#: One table row: already formatted cells.
+Row = tuple[str, ...]
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -55,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def drive_sensors(drive: Drive) -> tuple:
+def drive_sensors(drive: Drive) -> tuple[SensorResolution, ...]:
     """The sensors of ``[simulation]`` in loop terms (recgen.design.sensors).
 
     The A/D's count reaches the torque reference through the REC: the REC is
@@ -72,7 +77,9 @@ def drive_sensors(drive: Drive) -> tuple:
     return sensor_resolutions(drive, rec)
 
 
-def render_json(drive: Drive, stats: DriveStatistics, sensors: tuple = ()) -> str:
+def render_json(
+    drive: Drive, stats: DriveStatistics, sensors: tuple[SensorResolution, ...] = ()
+) -> str:
     """One JSON object: the statistics (rad/s, s, deg; infinite values null) and the name."""
     from recgen.design.delay_budget import delay_budget
 
@@ -84,7 +91,7 @@ def render_json(drive: Drive, stats: DriveStatistics, sensors: tuple = ()) -> st
     return json.dumps(data, sort_keys=True, indent=2, allow_nan=False) + "\n"
 
 
-def _finite(d: dict) -> dict:
+def _finite(d: dict[str, Any]) -> dict[str, Any]:
     """Infinite values (no clamp) as null: JSON has no inf."""
     return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in d.items()}
 
@@ -102,7 +109,7 @@ def _fixed(value: float, places: int = 3) -> str:
     return text[1:] if text.startswith("-") and float(text) == 0.0 else text
 
 
-def _table(headers: tuple[str, ...], rows: list[tuple[str, ...]], indent: str = "  ") -> list[str]:
+def _table(headers: Row, rows: Sequence[Row], indent: str = "  ") -> list[str]:
     """Left-aligned text columns (first column) and right-aligned numbers (the rest)."""
     widths = [max(len(str(r[i])) for r in [headers, *rows]) for i in range(len(headers))]
     lines = []
@@ -136,7 +143,7 @@ def _written(drive: Drive, *keys: str) -> str:
 def _parameters(drive: Drive) -> list[str]:
     """Per-unit parameters beside the text they came from."""
     mech = "equivalent two-inertia" if drive.multimass is not None else "two-inertia"
-    rows = _base_rows(drive) + _mechanics_rows(drive) + _regulator_rows(drive)
+    rows: list[Row] = _base_rows(drive) + _mechanics_rows(drive) + _regulator_rows(drive)
     out = [f"Per-unit parameters ({mech} mechanics, motor side)"]
     return out + _table(("quantity", "per unit", "unit", "as written"), rows)
 
@@ -260,7 +267,7 @@ def _statistics(drive: Drive, st: DriveStatistics) -> list[str]:
     """The statistics table."""
     from recgen.stats import DEPARTURE_AGREEMENT_DEG
 
-    rows = [
+    rows: list[Row] = [
         (
             "resonance w0",
             _num(st.resonance_rad_s),
@@ -324,7 +331,7 @@ def _delay_budget(drive: Drive) -> list[str]:
     from recgen.design.delay_budget import delay_budget
 
     b = delay_budget(drive)
-    rows = [(t.name, _num(t.seconds * 1e3, 4), "ms", t.source) for t in b.terms]
+    rows: list[Row] = [(t.name, _num(t.seconds * 1e3, 4), "ms", t.source) for t in b.terms]
     rows.append(("total", _num(b.total_s * 1e3, 4), "ms", ""))
     rows.append(("REC designed for", _num(b.design_delay_s * 1e3, 4), "ms", b.design_delay_source))
     rows.append(
@@ -341,7 +348,7 @@ def _multimass(drive: Drive, st: DriveStatistics) -> list[str]:
     assert mm is not None and drive.multimass is not None
     src = drive.multimass
     out = ["Inertias (per unit, reflected to the motor)"]
-    rows = []
+    rows: list[Row] = []
     for i, name in enumerate(mm.inertia_names):
         rows.append(
             (
@@ -415,7 +422,7 @@ def _multimass(drive: Drive, st: DriveStatistics) -> list[str]:
     return out
 
 
-def _sensors(sensors: tuple) -> list[str]:
+def _sensors(sensors: tuple[SensorResolution, ...]) -> list[str]:
     """Each sensor's count at the regulator output, and a warning naming the fix."""
     from recgen.design.report import sensor_lines
 
@@ -428,7 +435,9 @@ def _sensors(sensors: tuple) -> list[str]:
     return out
 
 
-def render_text(drive: Drive, stats: DriveStatistics, sensors: tuple = ()) -> str:
+def render_text(
+    drive: Drive, stats: DriveStatistics, sensors: tuple[SensorResolution, ...] = ()
+) -> str:
     """The readable report."""
     where = f" ({drive.config_path})" if drive.config_path else ""
     lines = [f"recgen inspect: drive {drive.name}{where}", ""]
