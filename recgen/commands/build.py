@@ -1,6 +1,6 @@
 """``recgen build [CONFIG] [-o DIR] [--variant V ...] [--compare]``: drive file to C and sheet.
 
-One command for the whole pipeline (recgen.pipeline's stages): load, design
+One command for the whole pipeline (:func:`recgen.stages.run_build`): load, design
 and vet, discretise and quantise, emit every variant, compile and verify it,
 write the coefficient sheet. The output folder (default ``out/<drive>/``)
 holds one sub-folder of C per variant, ``design.json``, ``verify.json``,
@@ -12,7 +12,8 @@ drive; it is written atomically, after everything has been computed.
 With ``[sweep] build_draws`` the build also runs that many Monte Carlo draws
 (:mod:`recgen.sweep.in_build`: ``sweep.json``, ``sweep_draws.csv``). Several
 drive files, or a folder of them, are a fleet (:mod:`recgen.commands.fleet`);
-:func:`build_drive` is one drive's whole build, the same for both.
+:func:`build_drive` loads the drive and runs every stage, the same for both;
+this module parses the arguments and prints.
 
 Exit status: 0 designed and verified; 1 a design or verification check
 failed (the folder and the sheet are still written and say what failed);
