@@ -35,7 +35,11 @@ JsonRecord = Mapping[str, Any]
 
 def _number(value: object) -> float | None:
     """A JSON number as a float; None for a missing one (null, absent)."""
-    return None if value is None else float(value)  # type: ignore[arg-type]  # JSON: a number
+    if value is None:
+        return None
+    if isinstance(value, (int, float)):
+        return float(value)
+    raise TypeError(f"a verify report holds {value!r} where a number belongs")
 
 
 @dataclass(frozen=True)
