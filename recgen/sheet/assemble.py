@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
     from recgen.record import Build
     from recgen.simulate.verdict import BuildSimulation
+    from recgen.stages.reports import VerifyReport
     from recgen.stats import DriveStatistics
 
 __all__ = ["FilterBuild", "SheetInputs", "filter_builds", "sheet_files", "sheet_context"]
@@ -72,7 +73,7 @@ class SheetInputs:
     filters: tuple[FilterBuild, ...]
     loops: tuple[LoopResult, ...] = ()
     robustness: Robustness | None = None
-    verification: Mapping[str, Any] | None = None  # the recgen verify report
+    verification: VerifyReport | None = None  # the recgen verify report
     verification_reason: str = ""
     failures: tuple[str, ...] = ()
     #: findings that do not fail the build (design warnings), shown under the status
@@ -251,10 +252,8 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict[str, Any], list[Coefficient
     drive = inputs.drive
     filters_ctx = []
     tables: list[CoefficientTable] = []
-    m4f: dict[
-        str, dict[str, Mapping[str, Any]]
-    ] = {}  # prefix -> variant -> its recgen build --core cortex-m4f run
-    for e in (inputs.verification or {}).get("cortex_m") or []:
+    m4f: dict[str, dict[str, Mapping[str, Any]]] = {}  # prefix -> variant -> its --core run
+    for e in (inputs.verification.cortex_m if inputs.verification else None) or ():
         if e["core"] == "cortex-m4f":
             m4f.setdefault(e["filter"], {})[e["variant"]] = e
     for fb in inputs.filters:

@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from recgen.design.delay_margins import Margins
     from recgen.design.loop_vetting import LoopResult
     from recgen.fixedpoint.formats import Implementation
+    from recgen.stages.reports import FilterVerification, LimitCycleResult, VerifyReport
     from recgen.stats import DriveStatistics
 
 __all__ = [
@@ -650,11 +651,11 @@ def loop_rows(
 _VARIANT_ORDER = {v: i for i, v in enumerate(VARIANTS)}
 
 
-def _unchecked_row(f: Mapping[str, Any]) -> dict[str, Any]:
+def _unchecked_row(f: FilterVerification) -> dict[str, Any]:
     """A filter that produced no samples (it did not compile or run): dashes and its failures."""
     return {
-        "filter": f["name"],
-        "variant": f["variant"],
+        "filter": f.name,
+        "variant": f.variant,
         "bit_exact": "-",
         "samples": "-",
         "max_error": "-",
@@ -667,65 +668,65 @@ def _unchecked_row(f: Mapping[str, Any]) -> dict[str, Any]:
         "overflow_note": "",
         "headroom": "-",
         "limit_cycle": "-",
-        "limit_note": "; ".join(f.get("failures", [])),
-        "ok": bool(f.get("passed")),
+        "limit_note": "; ".join(f.failures),
+        "ok": f.passed,
     }
 
 
-def _overflow_texts(f: Mapping[str, Any], fixed: bool) -> tuple[str, str]:
+def _overflow_texts(f: FilterVerification, fixed: bool) -> tuple[str, str]:
     """The overflow verdict and its headroom note (floats cannot overflow a word)."""
     if not fixed:
         return "n/a (float)", ""
-    if f.get("overflow_free"):
-        return "proved", f"{fmt(f.get('headroom_bits'), 3)} bits headroom"
+    if f.overflow_free:
+        return "proved", f"{fmt(f.headroom_bits, 3)} bits headroom"
     return "NOT PROVED", ""
 
 
-def _limit_cycle_note(lc: Mapping[str, Any], fixed: bool, unit: str) -> str:
+def _limit_cycle_note(lc: LimitCycleResult | None, fixed: bool, unit: str) -> str:
     """The zero-input tail against its bound: in LSB for integers, in pu for floats."""
+    if lc is None:
+        return ""
     if fixed:
-        return (
-            f"{fmt(lc.get('max_lsb'), 2)} {unit}, bound {fmt(lc.get('bound_lsb'), 3)}" if lc else ""
-        )
+        return f"{fmt(lc.max_lsb, 2)} {unit}, bound {fmt(lc.bound_lsb, 3)}"
     # floats have no LSB: the tail and its derived bound in pu
-    return f"{fmt(lc.get('max_pu'), 2)} pu, bound {fmt(lc.get('bound_pu'), 3)} pu" if lc else ""
+    return f"{fmt(lc.max_pu, 2)} pu, bound {fmt(lc.bound_pu, 3)} pu"
 
 
-def _verified_row(f: Mapping[str, Any]) -> dict[str, Any]:
+def _verified_row(f: FilterVerification) -> dict[str, Any]:
     """A filter that ran: its errors, overflow proof and limit-cycle test as text cells."""
-    be = f.get("bit_exact")
-    lc = f.get("limit_cycle") or {}
-    fixed = is_fixed(f["variant"])
+    be = f.bit_exact
+    lc = f.limit_cycle
+    fixed = is_fixed(f.variant)
     unit = "LSB"
     overflow, overflow_note = _overflow_texts(f, fixed)
-    limit = "none" if lc.get("passed") else "FOUND"
+    limit = "none" if lc is not None and lc.passed else "FOUND"
     limit_note = _limit_cycle_note(lc, fixed, unit)
     return {
-        "filter": f["name"],
-        "variant": f["variant"],
+        "filter": f.name,
+        "variant": f.variant,
         "bit_exact": "n/a (float)" if be is None else ("yes" if be else "NO"),
-        "samples": str(f["samples"]),
-        "max_error": f"{fmt(f.get('max_abs_error'), 3)} pu",
-        "max_lsb": f"{fmt(f.get('max_error_lsb'), 3)} {unit}"
+        "samples": str(f.samples),
+        "max_error": f"{fmt(f.max_abs_error, 3)} pu",
+        "max_lsb": f"{fmt(f.max_error_lsb, 3)} {unit}"
         if fixed
-        else f"u = {fmt(f.get('unit_roundoff'), 3)}",
-        "rms_error": fmt(f.get("rms_error"), 3),
-        "rms_lsb": fmt(f.get("rms_error_lsb"), 3) if fixed else "n/a (float)",
-        "fr_db": fmt(f.get("fr_max_db_error"), 2),
-        "fr_deg": fmt(f.get("fr_max_deg_error"), 2),
+        else f"u = {fmt(f.unit_roundoff, 3)}",
+        "rms_error": fmt(f.rms_error, 3),
+        "rms_lsb": fmt(f.rms_error_lsb, 3) if fixed else "n/a (float)",
+        "fr_db": fmt(f.fr_max_db_error, 2),
+        "fr_deg": fmt(f.fr_max_deg_error, 2),
         "overflow": overflow,
         "overflow_note": overflow_note,
-        "headroom": "-" if f.get("headroom_bits") is None else f"{fmt(f['headroom_bits'], 3)} bits",
+        "headroom": "-" if f.headroom_bits is None else f"{fmt(f.headroom_bits, 3)} bits",
         "limit_cycle": limit,
         "limit_note": limit_note,
-        "ok": bool(f.get("passed")),
+        "ok": f.passed,
     }
 
 
-def _compiler_notes(report: Mapping[str, Any]) -> list[str]:
+def _compiler_notes(report: VerifyReport) -> list[str]:
     """One note per compiler outcome, naming the variants it applies to."""
     by_compiler: dict[str, list[str]] = {}
-    for c in report.get("compilers", []):
+    for c in report.compilers:
         status = c.get("status")
         key = (
             f"compiled with {c.get('version')}"
@@ -741,9 +742,9 @@ def _compiler_notes(report: Mapping[str, Any]) -> list[str]:
     ]
 
 
-def verification_context(report: Mapping[str, Any] | None, reason: str = "") -> dict[str, Any]:
+def verification_context(report: VerifyReport | None, reason: str = "") -> dict[str, Any]:
     """The verification summary from a ``recgen verify`` report (or why there is none)."""
-    if not report:
+    if report is None or not report.ran:
         return {
             "available": False,
             "reason": reason or "verification did not run",
@@ -751,22 +752,21 @@ def verification_context(report: Mapping[str, Any] | None, reason: str = "") -> 
             "notes": [],
         }
     rows = [
-        _verified_row(f) if "samples" in f else _unchecked_row(f) for f in report.get("filters", [])
+        _verified_row(f) if f.samples is not None else _unchecked_row(f) for f in report.filters
     ]
     rows.sort(key=lambda r: (r["filter"], _VARIANT_ORDER.get(r["variant"], 9)))
     notes = _compiler_notes(report)
-    for f in report.get("filters", []):
-        notes.extend(f.get("failures", []))  # sentences that name filter and variant
-    notes.extend(report.get("cortex_m_failures", []))
+    for f in report.filters:
+        notes.extend(f.failures)  # sentences that name filter and variant
+    notes.extend(report.cortex_m_failures or ())
+    cores = list(report.cortex_m or ())
     return {
         "available": True,
         "reason": "",
         "rows": rows,
         "notes": notes,
-        "cores": core_rows(report.get("cortex_m") or []),
-        "core_compiler": next(
-            (e["compiler"] for e in report.get("cortex_m") or [] if "compiler" in e), ""
-        ),
+        "cores": core_rows(cores),
+        "core_compiler": next((e["compiler"] for e in cores if "compiler" in e), ""),
     }
 
 
