@@ -10,12 +10,25 @@ a cascade of real sections of at most second order.
 
 from __future__ import annotations
 
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
-__all__ = ["ContinuousFilter", "DiscreteZpk", "StateSpace", "real_groups"]
+__all__ = [
+    "CarriesIO",
+    "ContinuousFilter",
+    "DiscreteZpk",
+    "FilterIO",
+    "StateSpace",
+    "ZpkFilter",
+    "real_groups",
+    "zpk_product",
+]
 
 #: Relative size of an imaginary part under which a root counts as real.
 REAL_TOL = 1e-9
@@ -23,22 +36,86 @@ REAL_TOL = 1e-9
 CONJUGATE_TOL = 1e-6
 
 
+@dataclass(frozen=True)
+class FilterIO:
+    """One filter's contract with the drive, made once with the design, shared by every stage.
+
+    ``role`` is "rec" or "notch" (it names the C prefix ``<drive>_<role>``);
+    ``sample_time`` in s; full scales and the output clamp (None: none) per
+    unit; ``prewarp`` the bilinear prewarp frequency in rad/s (None: the plain
+    transform). The discrete filter, the sections, every Implementation, the
+    manifest entry and verify's reference carry this value, not copies of it.
+    """
+
+    role: str
+    sample_time: float
+    input_full_scale: float
+    output_full_scale: float
+    output_clamp: float | None = None
+    prewarp: float | None = None
+
+    def __post_init__(self) -> None:
+        """Numbers as floats, so every stage (and the manifest) sees the same values."""
+        for name in ("sample_time", "input_full_scale", "output_full_scale"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+        for name in ("output_clamp", "prewarp"):
+            value = getattr(self, name)
+            object.__setattr__(self, name, None if value is None else float(value))
+
+    @property
+    def nyquist(self) -> float:
+        """pi / T in rad/s."""
+        return math.pi / self.sample_time
+
+
+class CarriesIO:
+    """Read-only views of the :class:`FilterIO` ``io`` of a record that carries one."""
+
+    io: FilterIO
+
+    @property
+    def role(self) -> str:
+        return self.io.role
+
+    @property
+    def sample_time(self) -> float:
+        return self.io.sample_time
+
+    @property
+    def input_full_scale(self) -> float:
+        return self.io.input_full_scale
+
+    @property
+    def output_full_scale(self) -> float:
+        return self.io.output_full_scale
+
+    @property
+    def output_clamp(self) -> float | None:
+        return self.io.output_clamp
+
+    @property
+    def prewarp(self) -> float | None:
+        return self.io.prewarp
+
+
 class StateSpace(NamedTuple):
     """``x' = a x + b u``, ``y = c x + d u`` of a SISO system: (n, n), (n, 1), (1, n), (1, 1)."""
 
-    a: np.ndarray
-    b: np.ndarray
-    c: np.ndarray
-    d: np.ndarray
+    a: NDArray[np.float64]
+    b: NDArray[np.float64]
+    c: NDArray[np.float64]
+    d: NDArray[np.float64]
 
 
-def real_groups(roots) -> list[list[complex]]:
+def real_groups(roots: Iterable[complex]) -> list[list[complex]]:
     """Roots of a real polynomial as conjugate pairs, then real ones two by two (ascending).
 
     Raises ValueError when a complex root has no conjugate partner (the
     polynomial would not be real).
     """
-    upper, lower, reals = [], [], []
+    upper: list[complex] = []
+    lower: list[complex] = []
+    reals: list[float] = []
     for r in (complex(x) for x in roots):
         tol = REAL_TOL * max(1.0, abs(r))
         if abs(r.imag) <= tol:
@@ -61,7 +138,9 @@ def real_groups(roots) -> list[list[complex]]:
     return groups
 
 
-def _section(zeros: list[complex], poles: list[complex]) -> tuple[np.ndarray, ...]:
+def _section(
+    zeros: list[complex], poles: list[complex]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]:
     """Controllable form ``(a, b, c, d)`` of one monic real section of order one or two."""
     den = np.real(np.poly(poles))  # degree <= 2: harmless
     num = np.real(np.poly(zeros)) if zeros else np.array([1.0])
@@ -88,13 +167,49 @@ class DiscreteZpk:
     gain: float
 
 
-@dataclass(frozen=True)
-class ContinuousFilter:
-    """A designed SISO filter ``H(s) = gain * prod(s - z) / prod(s - p)``.
+def zpk_product(
+    gain: float,
+    zeros: Iterable[complex],
+    poles: Iterable[complex],
+    shape: tuple[int, ...],
+    factor: Callable[[complex], NDArray[np.complex128]],
+) -> NDArray[np.complex128]:
+    """``gain * prod factor(z) / prod factor(p)``, one root at a time: no polynomial is formed."""
+    h = np.full(shape, gain, dtype=complex)
+    for z in zeros:
+        h *= factor(z)
+    for p in poles:
+        h /= factor(p)
+    return h
 
-    ``role`` is "rec" or "notch" (it names the C prefix ``<drive>_<role>``).
-    ``prewarp`` is the bilinear prewarp frequency in rad/s, or None for the
-    plain transform. Full scales and the clamp are per unit.
+
+@dataclass(frozen=True)
+class ZpkFilter(CarriesIO, ABC):
+    """A filter in zpk form with its :class:`FilterIO`: what the continuous and discrete share."""
+
+    zeros: tuple[complex, ...]
+    poles: tuple[complex, ...]
+    gain: float
+    io: FilterIO
+
+    @property
+    def order(self) -> int:
+        """Number of poles (states of any realisation)."""
+        return len(self.poles)
+
+    @abstractmethod
+    def frequency_response(self, w: NDArray[np.float64]) -> NDArray[np.complex128]:
+        """The response at ``w`` rad/s (the subclass says in which plane)."""
+
+    @property
+    def dc_gain(self) -> float:
+        """The static gain (real) the drive sees."""
+        return float(self.frequency_response(np.array([0.0]))[0].real)
+
+
+@dataclass(frozen=True)
+class ContinuousFilter(ZpkFilter):
+    """A designed SISO filter ``H(s) = gain * prod(s - z) / prod(s - p)``, at ``io``.
 
     ``designed_discrete``: set when the filter was designed in discrete time
     (``[rec] design = "discrete"``). The implementation then takes these
@@ -103,36 +218,12 @@ class ContinuousFilter:
     so that the bilinear transform of the view is the discrete design again.
     """
 
-    role: str
-    zeros: tuple[complex, ...]
-    poles: tuple[complex, ...]
-    gain: float
-    sample_time: float
-    prewarp: float | None
-    input_full_scale: float
-    output_full_scale: float
-    output_clamp: float | None = None
     designed_discrete: DiscreteZpk | None = None
 
-    @property
-    def order(self) -> int:
-        """Number of poles (states of any realisation)."""
-        return len(self.poles)
-
-    def frequency_response(self, w: np.ndarray) -> np.ndarray:
+    def frequency_response(self, w: NDArray[np.float64]) -> NDArray[np.complex128]:
         """H(jw) evaluated in zpk form (no polynomial expansion)."""
         s = 1j * np.asarray(w, dtype=float)
-        h = np.full(s.shape, self.gain, dtype=complex)
-        for z in self.zeros:
-            h *= s - z
-        for p in self.poles:
-            h /= s - p
-        return h
-
-    @property
-    def dc_gain(self) -> float:
-        """H(0), real: the static gain the drive sees."""
-        return float(self.frequency_response(np.array([0.0]))[0].real)
+        return zpk_product(self.gain, self.zeros, self.poles, s.shape, lambda r: s - r)
 
     def state_space(self) -> StateSpace:
         """Real realisation as a cascade of sections of at most second order.

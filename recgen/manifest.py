@@ -33,6 +33,7 @@ import numpy as np
 
 from recgen import __version__
 from recgen.errors import InputError
+from recgen.filters import CarriesIO, FilterIO
 from recgen.names import CMSIS_VARIANTS, MANIFEST, RUNTIME_ABI, VARIANTS, c_identifier_problem
 
 if TYPE_CHECKING:
@@ -298,23 +299,42 @@ def _quantisation_json(rep: QuantisationReport) -> dict:
     }
 
 
+def _io_json(io: FilterIO) -> dict[str, Any]:
+    """A filter's :class:`~recgen.filters.FilterIO` under the entry's keys (with units)."""
+    return {
+        "role": io.role,
+        "sample_time_s": io.sample_time,
+        "input_full_scale_pu": io.input_full_scale,
+        "output_full_scale_pu": io.output_full_scale,
+        "output_clamp_pu": io.output_clamp,
+        "prewarp_rad_s": io.prewarp,
+    }
+
+
+def _io_from_json(entry: Mapping[str, Any]) -> FilterIO:
+    """Inverse of :func:`_io_json` (no role in an entry: ``""``, the name tells it)."""
+    return FilterIO(
+        role=entry.get("role") or "",
+        sample_time=entry["sample_time_s"],
+        input_full_scale=entry["input_full_scale_pu"],
+        output_full_scale=entry["output_full_scale_pu"],
+        output_clamp=entry.get("output_clamp_pu"),
+        prewarp=entry.get("prewarp_rad_s"),
+    )
+
+
 def _filter_entry(fr: FilterFacts) -> dict:
     """The ``filters[]`` entry of one filter."""
     impl, cf, df = fr.implementation, fr.continuous, fr.discrete
     return {
         "name": fr.prefix,
-        "role": fr.role,
         "header": f"{fr.prefix}.h",
         "source": f"{fr.prefix}.c",
         "crc32": impl.crc32,
-        "sample_time_s": impl.sample_time,
-        "input_full_scale_pu": impl.input_full_scale,
-        "output_full_scale_pu": impl.output_full_scale,
-        "output_clamp_pu": impl.output_clamp,
+        **_io_json(impl.io),
         "structure": impl.structure,
         "sections": len(impl.sections),
         "norm": impl.norm,
-        "prewarp_rad_s": df.prewarp,
         "continuous": zpk_to_json(cf.zeros, cf.poles, cf.gain),
         "discrete": zpk_to_json(df.zeros, df.poles, df.gain),
         "implementation": impl.to_dict(),
@@ -357,18 +377,17 @@ def manifest_text(**given: Any) -> str:
 
 # --------------------------------------------------------------------------- reader
 @dataclass(frozen=True, eq=False)
-class ManifestFilter:
-    """One ``filters[]`` entry, typed: what verify needs of a filter."""
+class ManifestFilter(CarriesIO):
+    """One ``filters[]`` entry, typed: what verify needs of a filter.
+
+    ``io.role`` is ``""`` for an entry without a role (the name then tells it).
+    """
 
     name: str
-    role: str | None
+    io: FilterIO
     header: str
     source: str
     crc32: int
-    sample_time: float
-    input_full_scale: float
-    output_full_scale: float
-    output_clamp: float | None
     zeros: np.ndarray  # discrete design (bilinear, unquantised)
     poles: np.ndarray
     gain: float
@@ -398,21 +417,17 @@ def read_filter(entry: Mapping) -> ManifestFilter:
 
     z, p, k = zpk_from_json(entry["discrete"])
     impl = entry.get("implementation")
-    clamp = entry.get("output_clamp_pu")
+    io = _io_from_json(entry)
     return ManifestFilter(
         name=entry["name"],
-        role=entry.get("role"),
+        io=io,
         header=entry["header"],
         source=entry["source"],
         crc32=int(entry["crc32"]),
-        sample_time=float(entry["sample_time_s"]),
-        input_full_scale=float(entry["input_full_scale_pu"]),
-        output_full_scale=float(entry["output_full_scale_pu"]),
-        output_clamp=None if clamp is None else float(clamp),
         zeros=z,
         poles=p,
         gain=k,
-        implementation=None if impl is None else Implementation.from_dict(impl),
+        implementation=None if impl is None else Implementation.from_dict(impl, io.prewarp),
         discretisation=entry.get("discretisation"),
         quantisation=entry.get("quantisation"),
     )

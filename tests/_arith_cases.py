@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from recgen.filters import ContinuousFilter
+from recgen.filters import ContinuousFilter, FilterIO
 
 REC_POLES = (-383.37 + 713.50j, -383.37 - 713.50j, -770.51 + 0j)
 REC_ZEROS = (-150.0 + 600.0j, -150.0 - 600.0j)
@@ -23,7 +23,7 @@ def notch(w: float, zn: float, z0: float, t: float = 1e-3, prewarp: bool = True)
     """Biquad notch (s^2 + 2 zn w s + w^2) / (s^2 + 2 z0 w s + w^2), unit gain."""
     z = tuple(complex(r) for r in np.roots([1.0, 2 * zn * w, w * w]))
     p = tuple(complex(r) for r in np.roots([1.0, 2 * z0 * w, w * w]))
-    return ContinuousFilter("notch", z, p, 1.0, t, w if prewarp else None, 2.0, 2.0)
+    return ContinuousFilter(z, p, 1.0, FilterIO("notch", t, 2.0, 2.0, None, w if prewarp else None))
 
 
 def lab_notch(t: float = 1e-3, prewarp: bool = True):
@@ -41,14 +41,14 @@ def _gain_for_dc(zeros, poles, dc):
 def lab_rec(t: float = 1e-3, prewarp: float | None = 292.0):
     """3rd-order REC-like filter, DC gain -0.51, clamp 0.67 pu, IFS 2 pu, OFS 1 pu."""
     k = _gain_for_dc(REC_ZEROS, REC_POLES, REC_DC)
-    return ContinuousFilter("rec", REC_ZEROS, REC_POLES, k, t, prewarp, 2.0, 1.0, 0.67)
+    return ContinuousFilter(REC_ZEROS, REC_POLES, k, FilterIO("rec", t, 2.0, 1.0, 0.67, prewarp))
 
 
 def mill_rec(t: float = 1e-3):
     """4th order: the REC times the DC block s / (s + 100)."""
     k = _gain_for_dc(REC_ZEROS, REC_POLES, REC_DC)
     return ContinuousFilter(
-        "rec", REC_ZEROS + (0j,), REC_POLES + (-100.0 + 0j,), k, t, 114.0, 2.0, 1.0, 0.67
+        REC_ZEROS + (0j,), REC_POLES + (-100.0 + 0j,), k, FilterIO("rec", t, 2.0, 1.0, 0.67, 114.0)
     )
 
 
@@ -64,7 +64,7 @@ def lab15_rec(t: float = 1e-3):
         -383.3920508014604 + 713.5633045447116j,
     )
     return ContinuousFilter(
-        "rec", zeros, poles, 8048.971838214213, t, 292.0863895101305, 2.0, 1.0, 0.67
+        zeros, poles, 8048.971838214213, FilterIO("rec", t, 2.0, 1.0, 0.67, 292.0863895101305)
     )
 
 

@@ -322,6 +322,7 @@ def test_generate_writes_a_cmsis_folder_verify_names_it(tmp_path, capsys):
 def _sections(*specs: tuple[float, float, float]):
     """A cascade of (radius, angle, cumulative gain) sections, numerators (1 + z^-1)^2."""
     from recgen.discrete.sos import Section, SosCascade
+    from recgen.filters import FilterIO
 
     secs = tuple(
         Section((1.0, 2.0, 1.0), (-2.0 * r * np.cos(t), r * r), zeros=(), poles=())
@@ -329,8 +330,7 @@ def _sections(*specs: tuple[float, float, float]):
     )
     cum = tuple(c for _, _, c in specs)
     return SosCascade(
-        role="notch", sections=secs, cumulative=cum, gain=cum[-1],
-        sample_time=1e-3, input_full_scale=1.0, output_full_scale=1.0, output_clamp=None,
+        sections=secs, cumulative=cum, gain=cum[-1], io=FilterIO("notch", 1e-3, 1.0, 1.0),
         norm="l1", target=1.0,
     )  # fmt: skip
 

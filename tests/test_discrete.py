@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -21,7 +22,7 @@ def _sorted(v):
 def test_plain_bilinear_matches_scipy(make):
     """Plain transform: poles, zeros and gain equal scipy.signal.bilinear_zpk at fs = 1/T."""
     cf = make()
-    cf = type(cf)(**{**cf.__dict__, "prewarp": None})
+    cf = dataclasses.replace(cf, io=dataclasses.replace(cf.io, prewarp=None))
     df = discretize(cf)
     z, p, k = signal.bilinear_zpk(cf.zeros, cf.poles, cf.gain, 1.0 / cf.sample_time)
     np.testing.assert_allclose(_sorted(df.zeros), _sorted(z), atol=1e-12)
@@ -74,6 +75,6 @@ def test_pole_beyond_nyquist_is_a_design_error():
 def test_unstable_and_bad_prewarp_rejected():
     cf = lab_notch()
     with pytest.raises(DesignError, match="left half plane"):
-        discretize(type(cf)(**{**cf.__dict__, "poles": (1.0 + 0j, -2.0 + 0j)}))
+        discretize(dataclasses.replace(cf, poles=(1.0 + 0j, -2.0 + 0j)))
     with pytest.raises(DesignError, match="prewarp"):
-        discretize(type(cf)(**{**cf.__dict__, "prewarp": 4000.0}))
+        discretize(dataclasses.replace(cf, io=dataclasses.replace(cf.io, prewarp=4000.0)))

@@ -56,7 +56,9 @@ def lab():
     gains = speed_gains(drive.speed_regulator, jt)
 
     def stored(filt):
-        _, cascade = pipeline.discretise(dataclasses.replace(filt, sample_time=T))
+        _, cascade = pipeline.discretise(
+            dataclasses.replace(filt, io=dataclasses.replace(filt.io, sample_time=T))
+        )
         return implement(cascade, "f64").quantised_sos()
 
     loops = {

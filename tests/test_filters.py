@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
-from recgen.filters import ContinuousFilter, real_groups
+from recgen.filters import ContinuousFilter, FilterIO, real_groups
 
 
 def _filt(zeros, poles, gain) -> ContinuousFilter:
-    return ContinuousFilter("rec", tuple(zeros), tuple(poles), gain, 1e-3, None, 2.0, 1.0)
+    return ContinuousFilter(tuple(zeros), tuple(poles), gain, FilterIO("rec", 1e-3, 2.0, 1.0))
 
 
 def _response(ss, w: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ import pytest
 from scipy import signal
 
 from recgen.discrete import discretize, to_sos
-from recgen.filters import ContinuousFilter
+from recgen.filters import ContinuousFilter, FilterIO
 from recgen.fixedpoint import implement
 from recgen.fixedpoint.reference import simulate
 from recgen.verify.float_bounds import UNIT_ROUNDOFF, FloatErrorModel
@@ -33,10 +33,15 @@ def _pair(w: float, zeta: float) -> tuple[complex, complex]:
 
 
 def _filters() -> dict[str, ContinuousFilter]:
-    notch = ContinuousFilter("notch", _pair(285.0, 0.0), _pair(285.0, 0.2), 1.0, T, 285.0, 2.0, 2.0)
+    notch = ContinuousFilter(
+        _pair(285.0, 0.0), _pair(285.0, 0.2), 1.0, FilterIO("notch", T, 2.0, 2.0, prewarp=285.0)
+    )
     # s / (s + 100) times a resonant pair: a zero at DC, like a REC with rec.dc_block
     block = ContinuousFilter(
-        "rec", (0j, *_pair(240.0, 0.05)), (-100 + 0j, *_pair(300.0, 0.3)), 1.0, T, None, 2.0, 1.0
+        (0j, *_pair(240.0, 0.05)),
+        (-100 + 0j, *_pair(300.0, 0.3)),
+        1.0,
+        FilterIO("rec", T, 2.0, 1.0),
     )
     return {"notch": notch, "dc_block": block}
 

@@ -34,7 +34,7 @@ from recgen.design.rec_discrete import (
     inverse_bilinear,
 )
 from recgen.discrete import discretize
-from recgen.filters import ContinuousFilter, DiscreteZpk
+from recgen.filters import ContinuousFilter, DiscreteZpk, FilterIO
 from recgen.models import rec_design_plant
 from recgen.resources import example_config
 
@@ -109,7 +109,7 @@ def test_continuous_view_is_the_inverse_of_the_pipelines_bilinear_transform():
         zeros=(0.0, 0.8, 0.95), poles=(0.45, 0.5 + 0.4j, 0.5 - 0.4j), gain=2.5
     )  # as the discrete REC comes out: a zero at the origin
     zc, pc, gc = inverse_bilinear(dz, 1e-3)
-    view = ContinuousFilter("rec", zc, pc, gc, 1e-3, None, 2.0, 1.0, 0.67)
+    view = ContinuousFilter(zc, pc, gc, FilterIO("rec", 1e-3, 2.0, 1.0, 0.67))
     df = discretize(view)  # the plain bilinear transform of the view ...
     assert sorted(df.poles, key=lambda z: (z.real, z.imag)) == pytest.approx(
         sorted(dz.poles, key=lambda z: (z.real, z.imag)), abs=1e-12

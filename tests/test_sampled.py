@@ -49,7 +49,7 @@ def lab():
 
 def _stored(filt, variant="f64", t=None):
     if t is not None:
-        filt = dataclasses.replace(filt, sample_time=t)
+        filt = dataclasses.replace(filt, io=dataclasses.replace(filt.io, sample_time=t))
     _, cascade = pipeline.discretise(filt)
     return implement(cascade, variant).quantised_sos()
 

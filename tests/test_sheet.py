@@ -29,7 +29,7 @@ from recgen.design.curves import root_loci, torque_responses
 from recgen.design.loop_vetting import vet_drive
 from recgen.discrete import discretize, to_sos
 from recgen.drive_form import drive_sections
-from recgen.filters import ContinuousFilter
+from recgen.filters import ContinuousFilter, FilterIO
 from recgen.fixedpoint import implement
 from recgen.sheet.assemble import FilterBuild, SheetInputs, sheet_files
 from recgen.sheet.render import fmt, render_sheet
@@ -44,7 +44,8 @@ def _pair(w: float, zeta: float) -> tuple[complex, complex]:
 
 
 def _notch() -> ContinuousFilter:
-    return ContinuousFilter("notch", _pair(W_N, Z_N), _pair(W_N, Z_D), 1.0, T, W_N, 2.0, 2.0)
+    io = FilterIO("notch", T, 2.0, 2.0, prewarp=W_N)
+    return ContinuousFilter(_pair(W_N, Z_N), _pair(W_N, Z_D), 1.0, io)
 
 
 @pytest.fixture(scope="module")
@@ -205,7 +206,7 @@ def test_drive_form_says_what_does_not_fit():
     # -5 s (s + 80) / ((s + 300)(s^2 + 2 0.3 600 s + 600^2)(s + 100)): zero at DC,
     # negative gain, a real pair of poles with one zero
     f = ContinuousFilter(
-        "rec", (0j, -80 + 0j), (-300 + 0j, *_pair(600.0, 0.3), -100 + 0j), -5.0e5, T, None, 2, 1
+        (0j, -80 + 0j), (-300 + 0j, *_pair(600.0, 0.3), -100 + 0j), -5.0e5, FilterIO("rec", T, 2, 1)
     )
     sections, gain, notes = drive_sections(f)
     assert len(sections) == 2
@@ -221,7 +222,7 @@ def test_drive_form_says_what_does_not_fit():
     assert s.numerator_damping == pytest.approx(0.0, abs=1e-12)
     assert s.denominator_damping == pytest.approx(Z_D, rel=1e-12)
     # first-order leftover
-    lp = ContinuousFilter("rec", (), (-50 + 0j,), 50.0, T, None, 1, 1)
+    lp = ContinuousFilter((), (-50 + 0j,), 50.0, FilterIO("rec", T, 1, 1))
     (s1,) = drive_sections(lp)[0]
     assert not s1.fits and "first-order leftover" in s1.note
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from recgen.filters import ContinuousFilter
+from recgen.filters import ContinuousFilter, FilterIO
 from recgen.sheet.assemble import FilterBuild
 from recgen.sheet.signoff import technician_context
 from recgen.sheet.vendor import vendor_context, vendor_files
@@ -35,7 +35,8 @@ def _pair(w: float, zeta: float) -> list[complex]:
 
 
 def _notch(w=285.0, zn=0.0, zd=0.2, t=T) -> ContinuousFilter:
-    return ContinuousFilter("notch", tuple(_pair(w, zn)), tuple(_pair(w, zd)), 1.0, t, w, 2.0, 2.0)
+    io = FilterIO("notch", t, 2.0, 2.0, prewarp=w)
+    return ContinuousFilter(tuple(_pair(w, zn)), tuple(_pair(w, zd)), 1.0, io)
 
 
 def _general(sections, gain_extra=1.0, t=T) -> ContinuousFilter:
@@ -47,7 +48,7 @@ def _general(sections, gain_extra=1.0, t=T) -> ContinuousFilter:
         if wn is not None:
             zeros += _pair(wn, zn)
             gain /= wn * wn
-    return ContinuousFilter("rec", tuple(zeros), tuple(poles), gain, t, None, 2.0, 2.0)
+    return ContinuousFilter(tuple(zeros), tuple(poles), gain, FilterIO("rec", t, 2.0, 2.0))
 
 
 def _rows(fs) -> list[dict]:

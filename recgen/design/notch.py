@@ -28,7 +28,7 @@ import numpy as np
 from recgen.design.delay_budget import plant_regulator
 from recgen.drive import Drive, TorqueRegulator
 from recgen.errors import DesignError, InputError
-from recgen.filters import ContinuousFilter
+from recgen.filters import ContinuousFilter, FilterIO
 
 __all__ = ["NotchDesign", "design_notch", "departure_angle"]
 
@@ -236,17 +236,15 @@ def design_notch(drive: Drive) -> NotchDesign:
         shape = _lag(spec, w0, phi0, t, nyquist)
     else:
         raise InputError(f"notch.kind must be 'notch' or 'lag', got {spec.kind!r}")
-    filt = ContinuousFilter(
+    io = FilterIO(
         role="notch",
-        zeros=shape.zeros,
-        poles=shape.poles,
-        gain=shape.gain,
         sample_time=t,
-        prewarp=shape.prewarp,
         input_full_scale=spec.input_full_scale,
         output_full_scale=spec.output_full_scale,
         output_clamp=spec.output_clamp,
+        prewarp=shape.prewarp,
     )
+    filt = ContinuousFilter(zeros=shape.zeros, poles=shape.poles, gain=shape.gain, io=io)
     phase = math.degrees(cmath.phase(complex(filt.frequency_response(np.array([w0]))[0])))
     return NotchDesign(
         filter=filt,

@@ -47,7 +47,7 @@ from recgen.design.ltr import (
 )
 from recgen.drive import Drive
 from recgen.errors import DesignError, InputError
-from recgen.filters import ContinuousFilter
+from recgen.filters import ContinuousFilter, FilterIO
 from recgen.models import rec_design_plant
 
 __all__ = [
@@ -670,17 +670,15 @@ def _assemble_filter(plant, ao, kf, km, w, spec, w0: float) -> tuple[ContinuousF
         zeros = np.append(zeros, 0.0)
         poles = np.append(poles, -spec.dc_block)
         full_resp = full_resp * (1j * w) / (1j * w + spec.dc_block)
-    filt = ContinuousFilter(
+    io = FilterIO(
         role="rec",
-        zeros=_cplx(zeros),
-        poles=_cplx(poles),
-        gain=gain,
         sample_time=spec.sample_time,
-        prewarp=w0 if spec.prewarp == "resonance" else None,
         input_full_scale=spec.input_full_scale,
         output_full_scale=spec.output_full_scale,
         output_clamp=spec.output_clamp,
+        prewarp=w0 if spec.prewarp == "resonance" else None,
     )
+    filt = ContinuousFilter(zeros=_cplx(zeros), poles=_cplx(poles), gain=gain, io=io)
     red_err = _reduction_error(filt, full_resp, w)
     _check_below_nyquist(poles, math.pi / spec.sample_time)
     return filt, red_err

@@ -69,7 +69,7 @@ from recgen.design.rec import (
 from recgen.design.sampled import zoh_delay
 from recgen.drive import Drive
 from recgen.errors import DesignError, InputError
-from recgen.filters import ContinuousFilter, DiscreteZpk
+from recgen.filters import ContinuousFilter, DiscreteZpk, FilterIO
 from recgen.models import rec_design_plant
 
 __all__ = [
@@ -430,7 +430,8 @@ def _closed_rec_loop(plant: DiscretePlant, comp: _Compensator, k: float, dc_bloc
 def _h2(zpk: DiscreteZpk) -> float:
     """``sqrt(sum h[k]^2)`` of the delivered filter (its zpk through sections of order <= 2)."""
     # a state space of the zpk: the cascade realisation of ContinuousFilter works on any roots
-    ss = ContinuousFilter("rec", zpk.zeros, zpk.poles, zpk.gain, 1.0, None, 1.0, 1.0).state_space()
+    unit = FilterIO("rec", 1.0, 1.0, 1.0)
+    ss = ContinuousFilter(zpk.zeros, zpk.poles, zpk.gain, unit).state_space()
     # the realisation is of gain prod(s - z)/prod(s - p); in z the same matrices are a
     # difference equation of gain prod(z - z_i)/prod(z - p_i) = H(z) (as many zeros as poles)
     p = sla.solve_discrete_lyapunov(ss.a, ss.b @ ss.b.T)
@@ -440,18 +441,14 @@ def _h2(zpk: DiscreteZpk) -> float:
 def _continuous_view(spec, zpk: DiscreteZpk, t: float) -> ContinuousFilter:
     """The REC as a ContinuousFilter (inverse bilinear) that carries the discrete zpk it runs."""
     zc, pc, gc = inverse_bilinear(zpk, t)
-    return ContinuousFilter(
+    io = FilterIO(
         role="rec",
-        zeros=zc,
-        poles=pc,
-        gain=gc,
         sample_time=t,
-        prewarp=None,
         input_full_scale=spec.input_full_scale,
         output_full_scale=spec.output_full_scale,
         output_clamp=spec.output_clamp,
-        designed_discrete=zpk,
     )
+    return ContinuousFilter(zeros=zc, poles=pc, gain=gc, io=io, designed_discrete=zpk)
 
 
 def _discrete_model(

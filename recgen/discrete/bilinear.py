@@ -24,57 +24,37 @@ refuses a pole on or outside the unit circle.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.errors import DesignError
-from recgen.filters import ContinuousFilter
+from recgen.filters import ContinuousFilter, DiscreteZpk, ZpkFilter, zpk_product
 
 __all__ = ["DiscreteFilter", "FrequencyDifference", "discretize", "ct_dt_difference"]
 
 
 @dataclass(frozen=True)
-class DiscreteFilter:
+class DiscreteFilter(ZpkFilter):
     """``H(z) = gain * prod(1 - z_i z^-1) / prod(1 - p_i z^-1)`` (as many zeros as poles).
 
-    Carries the continuous filter's role, I/O full scales and clamp (per unit)
-    so the rest of the pipeline needs nothing else. ``prewarp`` is the
-    frequency (rad/s) that was matched exactly, or None for the plain transform.
+    Carries the continuous filter's :class:`~recgen.filters.FilterIO` (role,
+    sample time, full scales, clamp), so the rest of the pipeline needs
+    nothing else; its ``prewarp`` is the frequency (rad/s) that was matched
+    exactly, or None for the plain transform (and for a discrete design).
     """
-
-    role: str
-    zeros: tuple[complex, ...]
-    poles: tuple[complex, ...]
-    gain: float
-    sample_time: float
-    prewarp: float | None
-    input_full_scale: float
-    output_full_scale: float
-    output_clamp: float | None = None
-
-    @property
-    def order(self) -> int:
-        return len(self.poles)
 
     @property
     def nyquist(self) -> float:
         """pi / T in rad/s."""
-        return math.pi / self.sample_time
+        return self.io.nyquist
 
-    def frequency_response(self, w: np.ndarray) -> np.ndarray:
+    def frequency_response(self, w: NDArray[np.float64]) -> NDArray[np.complex128]:
         """H(e^{jwT}) for w in rad/s, evaluated in zpk form."""
         zinv = np.exp(-1j * np.asarray(w, dtype=float) * self.sample_time)
-        h = np.full(zinv.shape, self.gain, dtype=complex)
-        for z in self.zeros:
-            h *= 1.0 - z * zinv
-        for p in self.poles:
-            h /= 1.0 - p * zinv
-        return h
-
-    @property
-    def dc_gain(self) -> float:
-        return float(self.frequency_response(np.array([0.0]))[0].real)
+        return zpk_product(self.gain, self.zeros, self.poles, zinv.shape, lambda r: 1.0 - r * zinv)
 
 
 @dataclass(frozen=True)
@@ -88,11 +68,11 @@ class FrequencyDifference:
     w_at_max_deg: float
 
 
-def _real_if_close(values: np.ndarray) -> tuple[complex, ...]:
+def _real_if_close(values: Iterable[complex]) -> tuple[complex, ...]:
     """Tuple of complex values with conjugate pairs made exact and tiny imaginary parts dropped."""
     out = []
-    for v in values:
-        v = complex(v)
+    for value in values:
+        v = complex(value)
         if abs(v.imag) <= 1e-12 * max(1.0, abs(v)):
             v = complex(v.real, 0.0)
         out.append(v)
@@ -113,11 +93,11 @@ def discretize(cf: ContinuousFilter) -> DiscreteFilter:
         Zeros, poles and gain in z (the same DC gain or, prewarped, the same
         response at the prewarp frequency).
     """
-    t = float(cf.sample_time)
+    t = cf.sample_time
     if not t > 0.0:
         raise DesignError(f"{cf.role}: sample time must be positive, got {t!r} s")
     if cf.designed_discrete is not None:
-        return _as_designed(cf, t)
+        return _as_designed(cf, cf.designed_discrete)
     nyquist = math.pi / t
     poles = np.asarray(cf.poles, dtype=complex)
     zeros = np.asarray(cf.zeros, dtype=complex)
@@ -137,7 +117,7 @@ def discretize(cf: ContinuousFilter) -> DiscreteFilter:
     if cf.prewarp is None:
         k = 2.0 / t
     else:
-        wp = float(cf.prewarp)
+        wp = cf.prewarp
         if not 0.0 < wp < nyquist:
             raise DesignError(
                 f"{cf.role}: prewarp frequency {wp:.6g} rad/s must lie in (0, pi/T = "
@@ -148,22 +128,11 @@ def discretize(cf: ContinuousFilter) -> DiscreteFilter:
     pd = (k + poles) / (k - poles)
     zd = np.concatenate([zd, -np.ones(len(poles) - len(zeros))])
     gain = complex(cf.gain) * np.prod(k - zeros) / np.prod(k - poles)
-    return DiscreteFilter(
-        role=cf.role,
-        zeros=_real_if_close(zd),
-        poles=_real_if_close(pd),
-        gain=float(gain.real),
-        sample_time=t,
-        prewarp=None if cf.prewarp is None else float(cf.prewarp),
-        input_full_scale=float(cf.input_full_scale),
-        output_full_scale=float(cf.output_full_scale),
-        output_clamp=None if cf.output_clamp is None else float(cf.output_clamp),
-    )
+    return DiscreteFilter(_real_if_close(zd), _real_if_close(pd), float(gain.real), cf.io)
 
 
-def _as_designed(cf: ContinuousFilter, t: float) -> DiscreteFilter:
-    """The discrete design's own z-plane roots (no transform), refused when not stable."""
-    dz = cf.designed_discrete
+def _as_designed(cf: ContinuousFilter, dz: DiscreteZpk) -> DiscreteFilter:
+    """The discrete design ``dz``'s own z-plane roots (no transform), refused when not stable."""
     if len(dz.zeros) != len(dz.poles):
         raise DesignError(
             f"{cf.role}: the discrete design has {len(dz.zeros)} zeros for {len(dz.poles)} poles "
@@ -175,16 +144,13 @@ def _as_designed(cf: ContinuousFilter, t: float) -> DiscreteFilter:
                 f"{cf.role}: discrete pole {complex(p):.6g} (|z| = {abs(p):.6g}) is not inside "
                 "the unit circle: the filter must be stable to be implemented"
             )
+    # nothing was prewarped: a view that says otherwise keeps its own io, the discrete says None
+    io = cf.io if cf.io.prewarp is None else replace(cf.io, prewarp=None)
     return DiscreteFilter(
-        role=cf.role,
         zeros=_real_if_close(np.asarray(dz.zeros, dtype=complex)),
         poles=_real_if_close(np.asarray(dz.poles, dtype=complex)),
         gain=float(dz.gain),
-        sample_time=t,
-        prewarp=None,
-        input_full_scale=float(cf.input_full_scale),
-        output_full_scale=float(cf.output_full_scale),
-        output_clamp=None if cf.output_clamp is None else float(cf.output_clamp),
+        io=io,
     )
 
 

@@ -28,13 +28,16 @@ Rules (see docs/arithmetic.md):
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import signal
 
 from recgen.discrete.bilinear import DiscreteFilter
 from recgen.errors import DesignError, InputError
+from recgen.filters import CarriesIO, FilterIO
 
 __all__ = [
     "NORMS",
@@ -69,13 +72,13 @@ class Section:
     def pole_radius(self) -> float:
         return max(abs(p) for p in self.poles)
 
-    def row(self, gain: float = 1.0) -> np.ndarray:
+    def row(self, gain: float = 1.0) -> NDArray[np.float64]:
         """scipy sos row ``[b0 b1 b2 1 a1 a2]`` with the numerator times ``gain``."""
         return np.array([gain * self.b[0], gain * self.b[1], gain * self.b[2], 1.0, *self.a])
 
 
 @dataclass(frozen=True)
-class SosCascade:
+class SosCascade(CarriesIO):
     """Sections in execution order, each scaled, plus the output gain.
 
     ``cumulative[i]`` is the product of the numerator gains of sections
@@ -83,21 +86,18 @@ class SosCascade:
     equals ``target``. The remaining gain ``k IFS / OFS / cumulative[-1]`` is
     a separate memoryless output stage (:meth:`output_gain`), so saturation at
     the output never feeds back into a recursion. Full scales only change
-    that output gain, never the internal scaling.
+    that output gain, never the internal scaling. ``io`` is the discrete
+    filter's own :class:`~recgen.filters.FilterIO`.
     """
 
-    role: str
     sections: tuple[Section, ...]
     cumulative: tuple[float, ...]  # len N
     gain: float  # overall pu gain k of H(z)
-    sample_time: float
-    input_full_scale: float
-    output_full_scale: float
-    output_clamp: float | None
+    io: FilterIO
     norm: str
     target: float
 
-    def rows(self) -> np.ndarray:
+    def rows(self) -> NDArray[np.float64]:
         """(N, 6) scaled sections: normalised input (x / IFS) to last section's output."""
         prev = 1.0
         out = []
@@ -114,22 +114,22 @@ class SosCascade:
         ofs = self.output_full_scale if output_full_scale is None else output_full_scale
         return self.gain * ifs / ofs / self.cumulative[-1]
 
-    def sos(self) -> np.ndarray:
+    def sos(self) -> NDArray[np.float64]:
         """(N, 6) scipy sos of the whole filter in normalised units (x/IFS -> y/OFS)."""
         r = self.rows()
         r[-1, :3] *= self.output_gain()
         return r
 
-    def pu_sos(self) -> np.ndarray:
+    def pu_sos(self) -> NDArray[np.float64]:
         """(N, 6) scipy sos of the whole filter, pu in -> pu out."""
         r = self.rows()
         r[-1, :3] *= self.output_gain(1.0, 1.0)
         return r
 
-    def frequency_response(self, w: np.ndarray) -> np.ndarray:
+    def frequency_response(self, w: NDArray[np.float64]) -> NDArray[np.complex128]:
         """Per-unit H(e^{jwT}) of the cascade (w in rad/s)."""
         _, h = signal.sosfreqz(self.pu_sos(), worN=np.asarray(w, float) * self.sample_time)
-        return h
+        return np.asarray(h, dtype=complex)
 
 
 def impulse_length(radius: float, floor: float = 1e-18) -> int:
@@ -142,14 +142,14 @@ def impulse_length(radius: float, floor: float = 1e-18) -> int:
     return int(min(max(n, 64), 2**22))
 
 
-def impulse_response(sos: np.ndarray, n: int) -> np.ndarray:
+def impulse_response(sos: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     """First ``n`` samples of the impulse response of ``sos`` (float64)."""
     x = np.zeros(n)
     x[0] = 1.0
-    return signal.sosfilt(sos, x)
+    return np.asarray(signal.sosfilt(sos, x), dtype=float)
 
 
-def norm_of(sos: np.ndarray, norm: str) -> float:
+def norm_of(sos: NDArray[np.float64], norm: str) -> float:
     """L1 (sum of |h|), L2 (sqrt of sum h^2) or L-inf (peak |H|) of ``sos``.
 
     Parameters
@@ -176,17 +176,24 @@ def norm_of(sos: np.ndarray, norm: str) -> float:
     raise InputError(f"norm = {norm!r}: expected one of {', '.join(NORMS)}")
 
 
-def _section_from_row(row: np.ndarray) -> Section:
+def _section_from_row(row: NDArray[np.float64]) -> Section:
     """Unit section (b0 = 1) and its roots from a scipy sos row."""
     b = row[:3] / row[0]
     a = row[4:] / row[3]
     first = b[2] == 0.0 and a[1] == 0.0
     zb = np.roots(b[:2]) if first else np.roots(b)
     pa = np.roots([1.0, a[0]]) if first else np.roots([1.0, *a])
-    fix = lambda v: tuple(  # noqa: E731
-        complex(x.real, 0.0) if abs(x.imag) < 1e-14 else complex(x) for x in v
+    return Section(
+        (1.0, float(b[1]), float(b[2])),
+        (float(a[0]), float(a[1])),
+        _exact_real(zb),
+        _exact_real(pa),
     )
-    return Section((1.0, float(b[1]), float(b[2])), (float(a[0]), float(a[1])), fix(zb), fix(pa))
+
+
+def _exact_real(roots: Iterable[complex]) -> tuple[complex, ...]:
+    """Roots as complex numbers, an imaginary part below 1e-14 made exactly zero."""
+    return tuple(complex(x.real, 0.0) if abs(x.imag) < 1e-14 else complex(x) for x in roots)
 
 
 def to_sos(df: DiscreteFilter, norm: str = "l1", target: float = DEFAULT_TARGET) -> SosCascade:
@@ -223,14 +230,10 @@ def to_sos(df: DiscreteFilter, norm: str = "l1", target: float = DEFAULT_TARGET)
         unit = np.vstack([unit, sec.row()])
         cumulative.append(target / norm_of(unit, norm))
     return SosCascade(
-        role=df.role,
         sections=tuple(sections),
         cumulative=tuple(cumulative),
         gain=float(df.gain),
-        sample_time=df.sample_time,
-        input_full_scale=df.input_full_scale,
-        output_full_scale=df.output_full_scale,
-        output_clamp=df.output_clamp,
+        io=df.io,
         norm=norm,
         target=float(target),
     )

@@ -94,6 +94,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from recgen.errors import DesignError, InputError
+from recgen.filters import CarriesIO, FilterIO
 from recgen.names import RUNTIME_ABI
 
 __all__ = [
@@ -123,6 +124,8 @@ SECTION_WORDS = 6
 #: Words of the output stage after the sections: gain and shift (fixed) or gain (float).
 OUTPUT_WORDS = {"f64": 1, "f32": 1, "q31": 2, "q15": 2}
 _WORD_BITS = {"q31": 32, "q15": 16}
+#: The FilterIO fields an Implementation dict holds at its top level (all but the prewarp).
+_IO_KEYS = ("role", "sample_time", "input_full_scale", "output_full_scale", "output_clamp")
 _INT32_MAX = 2**31 - 1
 # sum |c| limit: keeps |acc| + |feedback term| (<= 2**31 + 1) + 2**(q-1) below 2**63
 _SUM_LIMIT = 2**32 - 2
@@ -230,22 +233,21 @@ class TableRow:
 
 
 @dataclass(frozen=True)
-class Implementation:
+class Implementation(CarriesIO):
     """Everything the emitted C computes, frozen and JSON-serialisable.
 
     Units at the C interface: float variants take and return per unit;
     ``q31``/``q15`` take words with ``input_scale`` words per pu and return
     words with ``output_scale`` words per pu. ``clamp_word`` is the output
     clamp in output words (pu for floats), None when there is no clamp.
+    ``io`` is the cascade's :class:`~recgen.filters.FilterIO` (or one with
+    other full scales or clamp, when :func:`~recgen.fixedpoint.implement`
+    was given them).
     """
 
-    role: str
+    io: FilterIO
     variant: str
     structure: str  # "df1" or "df2t"
-    sample_time: float
-    input_full_scale: float
-    output_full_scale: float
-    output_clamp: float | None
     clamp_word: int | float | None
     norm: str
     sections: tuple[SectionImpl, ...]
@@ -498,17 +500,24 @@ class Implementation:
 
     # ----------------------------------------------------------------- JSON
     def to_dict(self) -> dict:
-        """Plain JSON-ready dict (ints stay ints, floats round-trip by repr)."""
+        """Plain JSON-ready dict (ints stay ints, floats round-trip by repr).
+
+        The io's fields stand at the top level, as they always have; its
+        prewarp is the manifest entry's (``prewarp_rad_s``), not repeated here.
+        """
         d = asdict(self)
+        io = d.pop("io")
+        d.update({k: io[k] for k in _IO_KEYS})
         d["sections"] = [
             {k: list(v) if isinstance(v, tuple) else v for k, v in s.items()} for s in d["sections"]
         ]
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> Implementation:
-        """Inverse of :meth:`to_dict` (e.g. reloaded from manifest.json)."""
+    def from_dict(cls, d: dict, prewarp: float | None = None) -> Implementation:
+        """Inverse of :meth:`to_dict` (e.g. reloaded from manifest.json, with its prewarp)."""
         d = dict(d)
+        d["io"] = FilterIO(**{k: d.pop(k) for k in _IO_KEYS}, prewarp=prewarp)
         fixed = d["variant"] in _WORD_BITS
         conv = int if fixed else float
         secs = tuple(

@@ -114,14 +114,13 @@ def implement(
     else:
         sections, sg, gw = _float_sections(variant, rows, g_out)
     clamp_word = _clamp_word(clamp, variant, ofs)
+    io = cascade.io
+    if (ifs, ofs, clamp) != (io.input_full_scale, io.output_full_scale, io.output_clamp):
+        io = replace(io, input_full_scale=ifs, output_full_scale=ofs, output_clamp=clamp)
     impl = Implementation(
-        role=cascade.role,
+        io=io,
         variant=variant,
         structure="df1" if fixed else "df2t",
-        sample_time=cascade.sample_time,
-        input_full_scale=ifs,
-        output_full_scale=ofs,
-        output_clamp=None if clamp is None else float(clamp),
         clamp_word=clamp_word,
         norm=cascade.norm,
         sections=tuple(sections),

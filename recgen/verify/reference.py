@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import signal
 
+from recgen.filters import CarriesIO, FilterIO
+
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
 
@@ -28,15 +30,12 @@ __all__ = ["Reference"]
 
 
 @dataclass
-class Reference:
-    """One filter's references, per unit in and out."""
+class Reference(CarriesIO):
+    """One filter's references, per unit in and out, at the manifest entry's ``io``."""
 
     name: str
     variant: str
-    sample_time: float
-    input_full_scale: float
-    output_full_scale: float
-    output_clamp: float | None
+    io: FilterIO
     zeros: np.ndarray
     poles: np.ndarray
     gain: float
@@ -55,10 +54,7 @@ class Reference:
         return cls(
             name=mf.name,
             variant=variant,
-            sample_time=mf.sample_time,
-            input_full_scale=mf.input_full_scale,
-            output_full_scale=mf.output_full_scale,
-            output_clamp=mf.output_clamp,
+            io=mf.io,
             zeros=mf.zeros,
             poles=mf.poles,
             gain=mf.gain,
