@@ -30,6 +30,7 @@ from pathlib import Path, PurePosixPath
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen import __version__
 from recgen.errors import InputError
@@ -94,35 +95,36 @@ _ZPK = {
 }
 _SHA256 = {"type": "string", "pattern": "^[0-9a-f]{64}$"}
 _FILE = {"type": "string", "minLength": 1, "pattern": r"^[^/\\][^\\]*$"}
+_FILTER_PROPERTIES: dict[str, Any] = {
+    "name": {"type": "string", "description": "C prefix <drive>_<role>"},
+    "role": {"enum": ["rec", "notch"]},
+    "header": _FILE,
+    "source": _FILE,
+    "crc32": {"type": "integer", "minimum": 0, "maximum": 4294967295},
+    "sample_time_s": {"type": "number", "exclusiveMinimum": 0},
+    "input_full_scale_pu": {"type": "number", "exclusiveMinimum": 0},
+    "output_full_scale_pu": {"type": "number", "exclusiveMinimum": 0},
+    "output_clamp_pu": _NUMBER_OR_NULL,
+    "structure": {"enum": ["df1", "df2t"]},
+    "sections": {"type": "integer", "minimum": 0},
+    "norm": {"type": "string"},
+    "prewarp_rad_s": _NUMBER_OR_NULL,
+    "continuous": _ZPK,
+    "discrete": _ZPK,
+    "implementation": {
+        "type": "object",
+        "description": "recgen.fixedpoint.Implementation.to_dict(): the integer model",
+        "required": ["schema", "variant", "sections"],
+    },
+    "discretisation": {"type": "object", "description": "CT vs DT gap up to 2 w0"},
+    "quantisation": {"type": "object", "description": "designed vs quantised roots"},
+}
 _FILTER = {
     "type": "object",
     "description": "one filter of the folder: its files, CRC, designs and Implementation",
     "required": [*_ENTRY_KEYS, "role", "implementation"],
     "additionalProperties": False,
-    "properties": {
-        "name": {"type": "string", "description": "C prefix <drive>_<role>"},
-        "role": {"enum": ["rec", "notch"]},
-        "header": _FILE,
-        "source": _FILE,
-        "crc32": {"type": "integer", "minimum": 0, "maximum": 4294967295},
-        "sample_time_s": {"type": "number", "exclusiveMinimum": 0},
-        "input_full_scale_pu": {"type": "number", "exclusiveMinimum": 0},
-        "output_full_scale_pu": {"type": "number", "exclusiveMinimum": 0},
-        "output_clamp_pu": _NUMBER_OR_NULL,
-        "structure": {"enum": ["df1", "df2t"]},
-        "sections": {"type": "integer", "minimum": 0},
-        "norm": {"type": "string"},
-        "prewarp_rad_s": _NUMBER_OR_NULL,
-        "continuous": _ZPK,
-        "discrete": _ZPK,
-        "implementation": {
-            "type": "object",
-            "description": "recgen.fixedpoint.Implementation.to_dict(): the integer model",
-            "required": ["schema", "variant", "sections"],
-        },
-        "discretisation": {"type": "object", "description": "CT vs DT gap up to 2 w0"},
-        "quantisation": {"type": "object", "description": "designed vs quantised roots"},
-    },
+    "properties": _FILTER_PROPERTIES,
 }
 _WORDS = {"type": "array", "items": {"type": "number"}, "minItems": 5}
 _CMSIS = {
@@ -178,7 +180,7 @@ _CMSIS_FILTER = {
     ],
     "additionalProperties": False,
     "properties": {
-        key: _FILTER["properties"][key]
+        key: _FILTER_PROPERTIES[key]
         for key in (
             "name", "role", "header", "source", "sample_time_s", "input_full_scale_pu",
             "output_full_scale_pu", "output_clamp_pu", "continuous", "discrete",
@@ -187,7 +189,7 @@ _CMSIS_FILTER = {
     | {"cmsis": _CMSIS},
 }  # fmt: skip
 #: The JSON Schema of ``manifest.json`` (draft 2020-12), published as docs/manifest.schema.json.
-JSON_SCHEMA: dict = {
+JSON_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "$id": "https://recgen.invalid/manifest.schema.json",
     "title": "recgen variant folder manifest",
@@ -230,16 +232,18 @@ def json_schema_text() -> str:
 
 
 # --------------------------------------------------------------------------- writer
-def zpk_to_json(zeros, poles, gain: float) -> dict:
+def zpk_to_json(zeros: Iterable[complex], poles: Iterable[complex], gain: float) -> dict[str, Any]:
     """zpk as JSON lists (``[re, im]`` pairs), exactly round-tripping."""
 
-    def pairs(values) -> list[list[float]]:
+    def pairs(values: Iterable[complex]) -> list[list[float]]:
         return [[float(complex(v).real), float(complex(v).imag)] for v in values]
 
     return {"zeros": pairs(zeros), "poles": pairs(poles), "gain": float(gain)}
 
 
-def zpk_from_json(d: dict) -> tuple[np.ndarray, np.ndarray, float]:
+def zpk_from_json(
+    d: Mapping[str, Any],
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128], float]:
     """Inverse of :func:`zpk_to_json`."""
     z = np.array([complex(a, b) for a, b in d["zeros"]], dtype=complex)
     p = np.array([complex(a, b) for a, b in d["poles"]], dtype=complex)
@@ -263,7 +267,7 @@ class FilterFacts:
     quantisation: QuantisationReport  # designed vs quantised roots (quantisation_report)
 
 
-def _discretisation_json(d: FrequencyDifference) -> dict:
+def _discretisation_json(d: FrequencyDifference) -> dict[str, float]:
     """CT vs DT magnitude and phase gap up to ``d.w_max`` (twice the drive's resonance)."""
     return {
         "w_max_rad_s": d.w_max,
@@ -274,7 +278,7 @@ def _discretisation_json(d: FrequencyDifference) -> dict:
     }
 
 
-def _quantisation_json(rep: QuantisationReport) -> dict:
+def _quantisation_json(rep: QuantisationReport) -> dict[str, Any]:
     """Designed vs quantised poles and zeros (radius, damping, frequency) of one variant."""
     rows = [
         {
@@ -323,7 +327,7 @@ def _io_from_json(entry: Mapping[str, Any]) -> FilterIO:
     )
 
 
-def _filter_entry(fr: FilterFacts) -> dict:
+def _filter_entry(fr: FilterFacts) -> dict[str, Any]:
     """The ``filters[]`` entry of one filter."""
     impl, cf, df = fr.implementation, fr.continuous, fr.discrete
     return {
@@ -351,7 +355,7 @@ def manifest_dict(
     filters: Sequence[FilterFacts],
     files: Mapping[str, str],
     runtime: Iterable[str],
-) -> dict:
+) -> dict[str, Any]:
     """The manifest of ``variant``'s folder of drive ``drive``: ``files`` are its other files."""
     return {
         "manifest_schema": MANIFEST_SCHEMA_VERSION,
@@ -388,12 +392,12 @@ class ManifestFilter(CarriesIO):
     header: str
     source: str
     crc32: int
-    zeros: np.ndarray  # discrete design (bilinear, unquantised)
-    poles: np.ndarray
+    zeros: NDArray[np.complex128]  # discrete design (bilinear, unquantised)
+    poles: NDArray[np.complex128]
     gain: float
     implementation: Implementation | None
-    discretisation: Mapping | None = None
-    quantisation: Mapping | None = None
+    discretisation: Mapping[str, Any] | None = None
+    quantisation: Mapping[str, Any] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -411,7 +415,7 @@ class Manifest:
     files: Mapping[str, str]
 
 
-def read_filter(entry: Mapping) -> ManifestFilter:
+def read_filter(entry: Mapping[str, Any]) -> ManifestFilter:
     """One ``filters[]`` entry -> :class:`ManifestFilter` (raises on a malformed field)."""
     from recgen.fixedpoint import Implementation
 
@@ -443,6 +447,10 @@ def version_tuple(text: object) -> tuple[int, ...] | None:
     return tuple(int(g) for g in m.groups() if g is not None)
 
 
+#: This recgen's own version as numbers (what a manifest's recgen_version is compared with).
+_OWN_VERSION = version_tuple(__version__) or (0,)
+
+
 def _file_name(value: object) -> bool:
     """A relative file name inside the folder (no absolute path, no '..')."""
     if not isinstance(value, str) or not value:
@@ -455,7 +463,9 @@ def _implementation_schema() -> int:
     """The newest Implementation dict schema this recgen reads (the dataclass default)."""
     from recgen.fixedpoint import Implementation
 
-    return next(f.default for f in dataclasses.fields(Implementation) if f.name == "schema")
+    schema = next(f.default for f in dataclasses.fields(Implementation) if f.name == "schema")
+    assert isinstance(schema, int)  # the field's default: a whole number, always
+    return schema
 
 
 def _entry_problem(i: int, entry: Any) -> str | None:
@@ -484,7 +494,7 @@ def _entry_problem(i: int, entry: Any) -> str | None:
     return None
 
 
-def _schema_problem(manifest: dict) -> str | None:
+def _schema_problem(manifest: Mapping[str, Any]) -> str | None:
     """Why the manifest's ``manifest_schema`` is not the one this recgen reads."""
     theirs = manifest.get("manifest_schema")
     if theirs is None:
@@ -507,7 +517,7 @@ def _schema_problem(manifest: dict) -> str | None:
     return None
 
 
-def _runtime_problem(folder: Path, manifest: dict) -> str | None:
+def _runtime_problem(folder: Path, manifest: Mapping[str, Any]) -> str | None:
     """A runtime header whose ABI is not this recgen's."""
     for name in manifest.get("runtime", []) if isinstance(manifest.get("runtime"), list) else []:
         path = folder / name if _file_name(name) else None
@@ -522,29 +532,28 @@ def _runtime_problem(folder: Path, manifest: dict) -> str | None:
     return None
 
 
-def _problem_and_record(
-    folder: Path, manifest: Any, *, versions: bool = True
-) -> tuple[str | None, Manifest | None]:
-    """(why ``manifest`` cannot be verified by this recgen, None) or (None, the typed record).
+def _problem_or_record(folder: Path, manifest: Any, *, versions: bool = True) -> str | Manifest:
+    """Why ``manifest`` cannot be verified by this recgen, or else its typed record.
 
     ``versions=False`` checks the shape only, not which recgen, schema or runtime
     ABI wrote it (``recgen check`` compares a folder an older recgen wrote).
     """
     if not isinstance(manifest, dict):
-        return "not a JSON object", None
+        return "not a JSON object"
     if "filters" not in manifest:
-        return "not a recgen manifest (no 'filters')", None
+        return "not a recgen manifest (no 'filters')"
     theirs = manifest.get("recgen_version")
-    if version_tuple(theirs) is None:
-        return f"recgen_version = {theirs!r} is not a version", None
-    if versions and version_tuple(theirs) > version_tuple(__version__):
+    their_version = version_tuple(theirs)
+    if their_version is None:
+        return f"recgen_version = {theirs!r} is not a version"
+    if versions and their_version > _OWN_VERSION:
         return (
             f"written by recgen {theirs}, newer than this recgen {__version__} "
             "(verify it with that recgen)"
-        ), None
+        )
     problem = _schema_problem(manifest) if versions else None
     if problem is not None:
-        return problem, None
+        return problem
     variant = manifest.get("variant")
     if variant in CMSIS_VARIANTS:
         return (
@@ -552,38 +561,38 @@ def _problem_and_record(
             "does not compile (it needs CMSIS-DSP): its words are checked by recgen's tests "
             "against the cmsisdsp wheel and on the emulated Cortex-M4F (docs/cmsis.md); "
             "verify recgen's own variant folders beside it"
-        ), None
+        )
     if variant not in VARIANTS:
-        return f"variant = {variant!r} is unknown (expected one of {', '.join(VARIANTS)})", None
+        return f"variant = {variant!r} is unknown (expected one of {', '.join(VARIANTS)})"
     filters = manifest["filters"]
     if not isinstance(filters, list) or not filters:
-        return "filters is empty or not a list: there is nothing to verify", None
+        return "filters is empty or not a list: there is nothing to verify"
     typed = []
     for i, entry in enumerate(filters):
         problem = _entry_problem(i, entry)
         if problem is not None:
-            return problem, None
+            return problem
         try:
             typed.append(read_filter(entry))
         except Exception as exc:  # any malformed field: a message, not a traceback
             what = f"{type(exc).__name__}: {exc}"
-            return f"filters[{i}] ({entry['name']}) cannot be read by this recgen ({what})", None
+            return f"filters[{i}] ({entry['name']}) cannot be read by this recgen ({what})"
     files = manifest.get("files", {})
     if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
-        return "files is not an object of {file name: sha256}", None
+        return "files is not an object of {file name: sha256}"
     for name in files:
         if not _file_name(name):
-            return f"files lists {name!r}, which is not a file name inside the folder", None
+            return f"files lists {name!r}, which is not a file name inside the folder"
     sources = manifest.get("runtime_sources", [])
     if not isinstance(sources, list) or not all(_file_name(s) for s in sources):
-        return "runtime_sources is not a list of file names inside the folder", None
+        return "runtime_sources is not a list of file names inside the folder"
     problem = _runtime_problem(folder, manifest) if versions else None
     if problem is not None:
-        return problem, None
+        return problem
     runtime = manifest.get("runtime", [])
-    return None, Manifest(
+    return Manifest(
         manifest_schema=manifest.get("manifest_schema", 0),
-        recgen_version=theirs,
+        recgen_version=str(theirs),
         design_sha256=manifest.get("design_sha256"),
         drive=manifest.get("drive"),
         variant=variant,
@@ -599,9 +608,10 @@ def _problem_and_record(
 def manifest_problem(folder: Path, manifest: Any, *, versions: bool = True) -> str | None:
     """Why ``manifest`` (read from ``folder``) cannot be verified by this recgen, or None.
 
-    ``versions=False``: its shape only (see :func:`_problem_and_record`).
+    ``versions=False``: its shape only (see :func:`_problem_or_record`).
     """
-    return _problem_and_record(folder, manifest, versions=versions)[0]
+    found = _problem_or_record(folder, manifest, versions=versions)
+    return found if isinstance(found, str) else None
 
 
 def _parse(path: Path) -> Any:
@@ -615,18 +625,18 @@ def _parse(path: Path) -> Any:
         raise InputError(f"{path}: not valid JSON ({exc}): {_FIX}") from None
 
 
-def read_manifest(folder: Path) -> tuple[dict, Manifest]:
+def read_manifest(folder: Path) -> tuple[dict[str, Any], Manifest]:
     """(the parsed JSON, the typed :class:`Manifest`) of ``folder/manifest.json``.
 
     Raises InputError (exit 2) naming the file, what is wrong and the fix.
     """
     path = Path(folder) / MANIFEST
     raw = _parse(path)
-    problem, record = _problem_and_record(Path(folder), raw)
-    if problem is not None:
+    found = _problem_or_record(Path(folder), raw)
+    if isinstance(found, str):
         fix = "" if is_cmsis_manifest(raw) else f": {_FIX}"  # a CMSIS folder is no mistake
-        raise InputError(f"{path}: {problem}{fix}")
-    return raw, record
+        raise InputError(f"{path}: {found}{fix}")
+    return raw, found
 
 
 def is_cmsis_manifest(manifest: Any) -> bool:
@@ -651,10 +661,10 @@ def manifest_from_text(text: str, where: str = MANIFEST) -> Manifest:
         raw = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(f"{where}: not valid JSON ({exc}): {_FIX}") from None
-    problem, record = _problem_and_record(Path(where).parent, raw)
-    if problem is not None:
-        raise InputError(f"{where}: {problem}: {_FIX}")
-    return record
+    found = _problem_or_record(Path(where).parent, raw)
+    if isinstance(found, str):
+        raise InputError(f"{where}: {found}: {_FIX}")
+    return found
 
 
 def load_manifest(folder: Path) -> Manifest:
