@@ -21,9 +21,11 @@ import itertools
 import os
 import shutil
 import subprocess
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from cffi import FFI
@@ -59,7 +61,7 @@ STRICT_FLAGS = (
 _SO_FLAGS = ("-O2", "-fPIC", "-shared")
 
 #: variant -> (C type, numpy dtype)
-CTYPES = {
+CTYPES: dict[str, tuple[str, type[np.generic]]] = {
     "f64": ("double", np.float64),
     "f32": ("float", np.float32),
     "q31": ("int32_t", np.int32),
@@ -192,10 +194,12 @@ class CompiledFilter:
     #: What ``<prefix>_coeff_crc32()`` computes from the compiled table (None: no such function).
     table_crc32: int | None = None
 
-    def _fn(self, name: str):
-        return getattr(self.lib, f"{self.api.prefix}_{name}")
+    def _fn(self, name: str) -> Callable[..., Any]:
+        """The compiled ``<prefix>_<name>`` (a cffi function)."""
+        fn: Callable[..., Any] = getattr(self.lib, f"{self.api.prefix}_{name}")
+        return fn
 
-    def new_state(self, steady: float | int | None = None):
+    def new_state(self, steady: float | int | None = None) -> _State:
         """A state initialised by ``_init`` (or ``_init_steady(steady)``), suitably aligned."""
         raw = self.ffi.new("char[]", self.state_size + self.state_align)
         addr = int(self.ffi.cast("uintptr_t", raw))
@@ -210,7 +214,8 @@ class CompiledFilter:
 
     def step(self, state: _State, x: float | int) -> float | int:
         """One sample through ``<prefix>_step``."""
-        return self._fn("step")(state.ptr, x)
+        y: float | int = self._fn("step")(state.ptr, x)
+        return y
 
     def process(self, state: _State, x: np.ndarray) -> np.ndarray:
         """``<prefix>_process`` over a buffer (copied to the C type)."""

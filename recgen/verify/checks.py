@@ -19,10 +19,14 @@ code checks the generated C, a hand-written test filter, or a Python model.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = [
     "fr_frequencies",
@@ -162,7 +166,7 @@ def measured_points(measured: np.ndarray, freqs_hz: np.ndarray) -> dict[str, lis
     }
 
 
-def measured_response(points: dict) -> tuple[np.ndarray, np.ndarray]:
+def measured_response(points: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     """``(f_hz, complex H)`` back from a :func:`measured_points` record."""
     f = np.asarray(points["f_hz"], dtype=float)
     mag = 10.0 ** (np.asarray(points["mag_db"], dtype=float) / 20.0)
@@ -236,14 +240,14 @@ def steady_output(y: np.ndarray) -> tuple[float, float]:
     return float(y[0]), float(np.max(np.abs(y - y[0])))
 
 
-def _pole_radius(a) -> float:
+def _pole_radius(denominator: Sequence[float]) -> float:
     """Largest pole radius of one section's denominator ``[1, a1, a2]`` (0 without poles)."""
-    a = [float(c) for c in a]
+    a = [float(c) for c in denominator]
     roots = np.roots(a if a[2] != 0.0 else a[:2]) if (a[1] or a[2]) else np.zeros(1)
     return float(np.max(np.abs(roots))) if roots.size else 0.0
 
 
-def _stored_rows_and_impulse(impl) -> tuple[list[list[float]], np.ndarray, float]:
+def _stored_rows_and_impulse(impl: Implementation) -> tuple[list[list[float]], np.ndarray, float]:
     """The stored sections as sos rows, an impulse long enough for them to decay to
     1e-16, and the output gain in output LSB per section LSB (``|G| / 2**qo``)."""
     rows = [[*s.real_b(), 1.0, *s.real_a()] for s in impl.sections]
@@ -253,7 +257,7 @@ def _stored_rows_and_impulse(impl) -> tuple[list[list[float]], np.ndarray, float
     return rows, delta, abs(float(impl.output_gain)) / 2.0**impl.output_q
 
 
-def rounding_bound_lsb(impl) -> float:
+def rounding_bound_lsb(impl: Implementation) -> float:
     """Bound on |fixed-point output - exact linear output| in output LSB, from every rounding.
 
     ``impl`` is a fixed-point :class:`~recgen.fixedpoint.Implementation`; the
@@ -302,7 +306,7 @@ def rounding_bound_lsb(impl) -> float:
     return total
 
 
-def steady_bound_lsb(impl) -> tuple[float, float]:
+def steady_bound_lsb(impl: Implementation) -> tuple[float, float]:
     """(exact stored DC gain in pu/pu, bound in output LSB) for fixed-point ``init_steady``.
 
     ``init_steady`` puts every section at the integer steady state of its

@@ -19,13 +19,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.verify import checks, float_bounds
 from recgen.verify.reference import Reference
 from recgen.verify.results import Check, make_check, pu_text
 from recgen.verify.subject import StimulusRun, Subject
+
+if TYPE_CHECKING:
+    from recgen.verify.build import CompiledFilter
 
 __all__ = [
     "FR_POINTS",
@@ -204,10 +209,10 @@ def error_bound(s: Subject, run: StimulusRun) -> Check:
     reference clips at full scale); the clamp is a contraction.
     """
     ref, lsb = s.ref, s.lsb
+    rounding = checks.rounding_bound_lsb(s.model)
     bound = (
-        checks.coefficient_error_l1(ref.sos, ref.implementation.quantised_sos())
-        * ref.input_full_scale
-        + (ref.rounding_bound_lsb() + 1.0) * lsb
+        checks.coefficient_error_l1(ref.sos, s.model.quantised_sos()) * ref.input_full_scale
+        + (rounding + 1.0) * lsb
     )
     return s.check(
         "error_bound",
@@ -240,20 +245,20 @@ def frequency_response(s: Subject) -> Check:
     )
     settle = checks.settle_samples(ref.max_pole_radius, 1e-13 if s.variant == "f64" else 1e-9)
 
-    def design_pu(x_pu):
+    def design_pu(x_pu: NDArray[np.float64]) -> NDArray[np.float64]:
         return ref.design_output(io.input_pu(io.codes(x_pu)), io.fixed)
 
     h_seen = checks.sine_fit_response(design_pu, freqs, ref.sample_time, amps, settle)
-    fr = fr_meas = None
+    measured = []
     for c in s.compiled:
 
-        def run_pu(x_pu, c=c):
+        def run_pu(x_pu: NDArray[np.float64], c: CompiledFilter = c) -> NDArray[np.float64]:
             return io.output_pu(c.run(io.codes(x_pu)))
 
         meas = checks.sine_fit_response(run_pu, freqs, ref.sample_time, amps, settle)
-        e = checks.fr_errors(meas, h_seen, freqs)
-        if fr is None or (e.max_db, e.max_deg) > (fr.max_db, fr.max_deg):
-            fr, fr_meas = e, meas
+        measured.append((checks.fr_errors(meas, h_seen, freqs), meas))
+    # the worst copy; of equally bad ones the first
+    fr, fr_meas = max(measured, key=lambda m: (m[0].max_db, m[0].max_deg))
     tol_db, tol_deg = FR_TOLERANCE_Q15 if s.variant == "q15" else FR_TOLERANCE
     details = {
         "fr_max_db_error": fr.max_db,
@@ -400,7 +405,7 @@ STEADY_FORMULA_FIXED = (
 )
 
 
-def _steady_cases(s: Subject) -> list[dict]:
+def _steady_cases(s: Subject) -> list[dict[str, Any]]:
     """Constant inputs (0.5, -0.3, 0.05 of the usable range) after ``init_steady``, per copy."""
     ref, io, lsb = s.ref, s.io, s.lsb
     dc = ref.dc_gain
@@ -411,7 +416,7 @@ def _steady_cases(s: Subject) -> list[dict]:
         xin = xs[0].item()
         x_seen = float(io.input_pu(xs[:1])[0])
         if s.fixed:
-            dc_stored, bound_lsb = checks.steady_bound_lsb(ref.implementation)
+            dc_stored, bound_lsb = checks.steady_bound_lsb(s.model)
             expect, dc_bound_pu = dc_stored * x_seen, bound_lsb * lsb
         else:
             expect, dc_bound_pu = s.float_errors.steady(x_seen)
@@ -491,7 +496,7 @@ def init_steady(s: Subject) -> Check:
 # --------------------------------------------------------------------------- the record
 
 
-def filter_data(s: Subject, run: StimulusRun, found: dict[str, Check]) -> dict:
+def filter_data(s: Subject, run: StimulusRun, found: dict[str, Check]) -> dict[str, Any]:
     """The numbers of one filter's ``verify.json`` record beyond its checks and failures."""
     fixed, lsb = s.fixed, s.lsb
     proved = s.proved

@@ -49,9 +49,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import signal
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = ["UNIT_ROUNDOFF", "FloatErrorModel", "DC_FORMULA", "TAIL_FORMULA"]
 
@@ -78,12 +82,16 @@ class FloatErrorModel:
         A float :class:`~recgen.fixedpoint.Implementation` (``f64`` or ``f32``).
     """
 
-    def __init__(self, impl) -> None:
+    def __init__(self, impl: Implementation) -> None:
         self.variant = impl.variant
         self.u = UNIT_ROUNDOFF[impl.variant]
         self.g = float(impl.output_gain)
         self.sections = [
-            _Section(tuple(map(float, s.b)), tuple(map(float, s.a)), float(s.dc_gain))
+            _Section(
+                (float(s.b[0]), float(s.b[1]), float(s.b[2])),
+                (float(s.a[0]), float(s.a[1])),
+                float(s.dc_gain),
+            )
             for s in impl.sections
         ]
         radius = max((_radius(s.a) for s in self.sections), default=0.0)

@@ -7,6 +7,7 @@ the Implementation), so a change in the fixed-point API changes few files.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.fixedpoint import Implementation, analyse_bounds
 from recgen.fixedpoint import simulate as _simulate
@@ -21,16 +22,16 @@ __all__ = [
 
 def simulate(impl: Implementation, codes: np.ndarray) -> np.ndarray:
     """Model output for input ``codes`` ((n,) or (batch, n)) from the zero state."""
-    return _simulate(impl, codes)
+    return np.asarray(_simulate(impl, codes))
 
 
-def simulate_traced(impl: Implementation, codes: np.ndarray) -> tuple[np.ndarray, dict]:
+def simulate_traced(impl: Implementation, codes: np.ndarray) -> tuple[np.ndarray, dict[str, int]]:
     """Model output and the peak |value| of every node over all rows (fixed point)."""
     y, peaks = _simulate(impl, codes, trace=True)
     return y, {k: int(np.max(v)) if np.size(v) else 0 for k, v in peaks.items()}
 
 
-def worst_case(impl: Implementation) -> np.ndarray:
+def worst_case(impl: Implementation) -> NDArray[np.float64]:
     """Concatenated worst-case sign sequences (+-1 = full scale) of every section and the output.
 
     The critical node (least headroom) comes first; each sequence drives its

@@ -16,15 +16,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy import signal
 
 from recgen.filters import CarriesIO, FilterIO
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
     from recgen.fixedpoint.formats import Implementation
+    from recgen.manifest import ManifestFilter
 
 __all__ = ["Reference"]
 
@@ -36,13 +40,13 @@ class Reference(CarriesIO):
     name: str
     variant: str
     io: FilterIO
-    zeros: np.ndarray
-    poles: np.ndarray
+    zeros: NDArray[np.complex128]
+    poles: NDArray[np.complex128]
     gain: float
     implementation: Implementation | None = None
 
     @classmethod
-    def from_manifest(cls, entry, variant: str) -> Reference:
+    def from_manifest(cls, entry: ManifestFilter | Mapping[str, Any], variant: str) -> Reference:
         """Rebuild from a manifest filter: a :class:`recgen.manifest.ManifestFilter`.
 
         A raw ``filters[]`` dict is read through :func:`recgen.manifest.read_filter`
@@ -63,9 +67,9 @@ class Reference(CarriesIO):
 
     # -- float64 design -------------------------------------------------------
     @cached_property
-    def sos(self) -> np.ndarray:
+    def sos(self) -> NDArray[np.float64]:
         """Second-order sections of the discrete design (scipy's own pairing)."""
-        return signal.zpk2sos(self.zeros, self.poles, self.gain)
+        return np.asarray(signal.zpk2sos(self.zeros, self.poles, self.gain), dtype=float)
 
     @property
     def output_limit(self) -> float:
@@ -82,11 +86,12 @@ class Reference(CarriesIO):
         Fixed point clamps at ``floor(clamp / OFS * 2^(W-1))`` words, just inside
         the configured clamp, f32 at the nearest float; comparing against the
         exact configured value would count every clamped sample as an error.
+        Without a clamp: infinity.
         """
         impl = self.implementation
-        word = getattr(impl, "clamp_word", None) if impl is not None else None
-        if word is None:
-            return float(self.output_clamp)
+        word = None if impl is None else impl.clamp_word
+        if impl is None or word is None:
+            return math.inf if self.output_clamp is None else float(self.output_clamp)
         if self.variant in ("q31", "q15"):
             return float(word) / float(impl.output_scale)
         return float(word)
@@ -100,7 +105,7 @@ class Reference(CarriesIO):
         """H(z = 1) of the discrete design."""
         return float(self.discrete_response(np.array([0.0]))[0].real)
 
-    def discrete_response(self, freqs_hz: np.ndarray) -> np.ndarray:
+    def discrete_response(self, freqs_hz: NDArray[np.float64]) -> NDArray[np.complex128]:
         """``H(e^{jwT})`` in zpk form (no polynomial expansion)."""
         z = np.exp(2j * math.pi * np.asarray(freqs_hz, dtype=float) * self.sample_time)
         h = np.full(z.shape, self.gain, dtype=complex)
@@ -110,9 +115,9 @@ class Reference(CarriesIO):
             h /= z - q
         return h
 
-    def design_output(self, x_pu: np.ndarray, fixed: bool) -> np.ndarray:
+    def design_output(self, x_pu: NDArray[np.float64], fixed: bool) -> NDArray[np.float64]:
         """float64 design response to ``x_pu``, with the output clamp (and saturation if fixed)."""
-        y = signal.sosfilt(self.sos, np.asarray(x_pu, dtype=float))
+        y = np.asarray(signal.sosfilt(self.sos, np.asarray(x_pu, dtype=float)), dtype=float)
         lim = math.inf
         if self.output_clamp is not None:
             lim = self.implemented_clamp
@@ -139,7 +144,7 @@ class Reference(CarriesIO):
             raise ValueError(f"{self.name}: the manifest carries no implementation to simulate")
         return model.simulate(self.implementation, codes)
 
-    def simulate_traced(self, codes: np.ndarray) -> tuple[np.ndarray, dict]:
+    def simulate_traced(self, codes: np.ndarray) -> tuple[np.ndarray, dict[str, int]]:
         """Model output and per-node peak |value| (fixed point)."""
         from recgen.verify import model
 
@@ -154,13 +159,13 @@ class Reference(CarriesIO):
         through its own path, exact for residue-feedback sections.
         """
         impl = self.implementation
-        if impl is None or not getattr(impl, "is_fixed", False):
+        if impl is None or not impl.is_fixed:
             return None
         from recgen.verify.checks import rounding_bound_lsb
 
         return rounding_bound_lsb(impl)
 
-    def worst_case(self) -> np.ndarray | None:
+    def worst_case(self) -> NDArray[np.float64] | None:
         """Worst-case input sequence from the bound analysis, in full-scale units."""
         from recgen.verify import model
 
@@ -168,7 +173,7 @@ class Reference(CarriesIO):
             return None
         return model.worst_case(self.implementation)
 
-    def bounds(self) -> tuple[bool, dict[str, float], dict, float] | None:
+    def bounds(self) -> tuple[bool, dict[str, float], dict[str, int | float], float] | None:
         """(overflow proved, headroom per node, bound per node, min headroom); None w/o model."""
         from recgen.verify import model
 

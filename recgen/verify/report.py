@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import json
 import math
+from typing import Any
 
 __all__ = ["to_json", "to_text"]
 
 
-def to_json(report: dict) -> str:
+def to_json(report: dict[str, Any]) -> str:
     """Sorted-key, indented JSON (NaN/inf become null so any JSON reader takes it)."""
 
-    def clean(v):
+    def clean(v: object) -> object:
         if isinstance(v, float) and not math.isfinite(v):
             return None
         if isinstance(v, dict):
@@ -23,7 +24,7 @@ def to_json(report: dict) -> str:
     return json.dumps(clean(report), indent=2, sort_keys=True) + "\n"
 
 
-def _g(v, fmt: str = ".3g") -> str:
+def _g(v: object, fmt: str = ".3g") -> str:
     if v is None:
         return "n/a"
     if isinstance(v, bool):
@@ -31,7 +32,7 @@ def _g(v, fmt: str = ".3g") -> str:
     return format(v, fmt)
 
 
-def _compiler_lines(compilers: list[dict]) -> list[str]:
+def _compiler_lines(compilers: list[dict[str, Any]]) -> list[str]:
     """One line per compiler run; a failed compile shows the tail of its log."""
     lines = []
     for c in compilers:
@@ -46,7 +47,7 @@ def _compiler_lines(compilers: list[dict]) -> list[str]:
     return lines
 
 
-def _error_lines(f: dict, fixed: bool) -> list[str]:
+def _error_lines(f: dict[str, Any], fixed: bool) -> list[str]:
     """Error against the float64 design: in pu and LSB for integers, against u for floats."""
     if not fixed:
         return [
@@ -69,7 +70,7 @@ def _error_lines(f: dict, fixed: bool) -> list[str]:
     return lines
 
 
-def _response_lines(f: dict) -> list[str]:
+def _response_lines(f: dict[str, Any]) -> list[str]:
     """Frequency response of the C, the bilinear transform's own error, the stored poles."""
     fr = f["fr"]
     lines = [
@@ -100,7 +101,7 @@ def _response_lines(f: dict) -> list[str]:
     return lines
 
 
-def _overflow_lines(f: dict, fixed: bool) -> list[str]:
+def _overflow_lines(f: dict[str, Any], fixed: bool) -> list[str]:
     """The overflow proof, its tightest nodes, and how near the worst-case input came."""
     if not fixed:
         return ["  overflow: n/a (float)"]
@@ -122,7 +123,7 @@ def _overflow_lines(f: dict, fixed: bool) -> list[str]:
     return lines
 
 
-def _limit_cycle_line(f: dict, fixed: bool) -> str:
+def _limit_cycle_line(f: dict[str, Any], fixed: bool) -> str:
     """The zero-input tail after an impulse, against its bound."""
     lc = f["limit_cycle"]
     if fixed:
@@ -137,7 +138,7 @@ def _limit_cycle_line(f: dict, fixed: bool) -> str:
     )
 
 
-def _init_steady_line(f: dict, fixed: bool) -> str:
+def _init_steady_line(f: dict[str, Any], fixed: bool) -> str:
     """The steady-state start: the worst case in LSB (integers) or against its bound (floats)."""
     st = f["init_steady"]
     if fixed:
@@ -157,7 +158,7 @@ def _init_steady_line(f: dict, fixed: bool) -> str:
     )
 
 
-def _filter_lines(f: dict) -> list[str]:
+def _filter_lines(f: dict[str, Any]) -> list[str]:
     """One filter's block: its verdict, then one line per check, then its failures."""
     lines = ["", f"{f['name']} [{f['variant']}]: {'PASS' if f['passed'] else 'FAIL'}"]
     if "samples" not in f:
@@ -177,7 +178,7 @@ def _filter_lines(f: dict) -> list[str]:
     return lines
 
 
-def to_text(report: dict) -> str:
+def to_text(report: dict[str, Any]) -> str:
     """A readable report: one block per filter, one line per check, verdict last."""
     lines = [f"recgen verify {report['directory']}"]
     lines += _compiler_lines(report["compilers"])
@@ -193,7 +194,7 @@ def to_text(report: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _core_lines(entries: list[dict] | None) -> list[str]:
+def _core_lines(entries: list[dict[str, Any]] | None) -> list[str]:
     """The ``--core`` runs: per core and filter, bit-exactness and the cost per sample."""
     if not entries:
         return []

@@ -66,7 +66,7 @@ class Check:
     sentence: str = ""
     details: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """JSON-ready record (``details`` left out: the report keeps them under their keys)."""
         return {
             "name": self.name,

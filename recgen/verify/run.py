@@ -54,10 +54,12 @@ from __future__ import annotations
 
 import hashlib
 import tempfile
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from recgen import swap
 from recgen.atomic import path_errors
@@ -67,6 +69,7 @@ from recgen.names import MANIFEST
 from recgen.verify import filter_checks as fc
 from recgen.verify.build import (
     BuildError,
+    CompiledFilter,
     FilterApi,
     compile_filters,
     find_compiler,
@@ -75,6 +78,9 @@ from recgen.verify.build import (
 from recgen.verify.reference import Reference
 from recgen.verify.results import Check
 from recgen.verify.subject import Subject, run_stimuli
+
+if TYPE_CHECKING:
+    from recgen.progress import Progress
 
 __all__ = [
     "DEFAULT_SAMPLES",
@@ -93,7 +99,7 @@ class VariantDir:
     """A variant folder and its manifest: the parsed JSON and the typed record."""
 
     path: Path
-    manifest: dict
+    manifest: dict[str, Any]
     record: Manifest
 
 
@@ -143,7 +149,7 @@ class FilterResult:
     header: str
     compilers: list[str]
     checks: dict[str, bool] = field(default_factory=dict)
-    data: dict = field(default_factory=dict)
+    data: dict[str, Any] = field(default_factory=dict)
     failures: list[str] = field(default_factory=list)
     records: list[Check] = field(default_factory=list)
 
@@ -151,7 +157,7 @@ class FilterResult:
     def passed(self) -> bool:
         return all(self.checks.values()) and not self.failures
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """The JSON record: the contract's fields first, then details."""
         return {
             "name": self.name,
@@ -185,7 +191,9 @@ def _file_checks(vd: VariantDir) -> dict[str, str]:
     return problems
 
 
-def _own_problems(entry: ManifestFilter, entries: list, problems: dict[str, str]) -> list[str]:
+def _own_problems(
+    entry: ManifestFilter, entries: Sequence[ManifestFilter], problems: dict[str, str]
+) -> list[str]:
     """The file problems that concern ``entry``: its own header and source, and shared files.
 
     Another filter's edited C is that filter's failure, not this one's.
@@ -200,7 +208,7 @@ def verify_variant(
     compilers: tuple[str, ...] = ("gcc", "clang"),
     samples: int = DEFAULT_SAMPLES,
     work_dir: Path | None = None,
-) -> tuple[list[FilterResult], list[dict]]:
+) -> tuple[list[FilterResult], list[dict[str, Any]]]:
     """Compile and check one variant folder; returns per-filter results and compiler notes.
 
     Parameters
@@ -227,7 +235,7 @@ def verify_variant(
     entries = m.filters
     apis = [FilterApi(e.name, variant, e.header, e.source) for e in entries]
     extra = tuple(m.runtime_sources)
-    notes: list[dict] = []
+    notes: list[dict[str, Any]] = []
     builds = []
     scratch = Path(work_dir or tempfile.gettempdir())
     swap.sweep_scratch(scratch, "verify")  # killed runs' scratch
@@ -272,7 +280,7 @@ def _check_filter(
     res: FilterResult,
     entry: ManifestFilter,
     variant: str,
-    compiled: list,
+    compiled: list[CompiledFilter],
     n: int,
     edited: list[str] | None = None,
 ) -> None:
@@ -308,8 +316,8 @@ def verify_directory(
     samples: int = DEFAULT_SAMPLES,
     *,
     every_compiler: bool = False,
-    progress=None,
-) -> dict:
+    progress: Progress | None = None,
+) -> dict[str, Any]:
     """Verify every variant under ``path``; returns the JSON-ready report.
 
     Parameters
@@ -339,7 +347,12 @@ def verify_directory(
         Before any compile, for a folder or manifest that cannot be verified,
         and when no compiler (with ``every_compiler``: not every one) is installed.
     """
-    report: dict = {"directory": str(Path(path)), "filters": [], "compilers": [], "variants": []}
+    report: dict[str, Any] = {
+        "directory": str(Path(path)),
+        "filters": [],
+        "compilers": [],
+        "variants": [],
+    }
     dirs = find_variant_dirs(path)
     usable_compilers(tuple(compilers), every=every_compiler)
     # two variants at a time: one compiles (gcc, clang: no GIL) while the other is checked

@@ -10,11 +10,13 @@ reference; the checks of :mod:`recgen.verify.filter_checks` read the
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen import stimuli
 from recgen.manifest import ManifestFilter
@@ -22,6 +24,10 @@ from recgen.verify import checks
 from recgen.verify.float_bounds import FloatErrorModel
 from recgen.verify.reference import Reference
 from recgen.verify.results import Check, make_check
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
+    from recgen.verify.build import CompiledFilter
 
 __all__ = ["ROWS", "Io", "Subject", "StimulusRun", "run_stimuli"]
 
@@ -34,7 +40,7 @@ _WORD_BITS = {"q31": 31, "q15": 15}
 
 def _lsb(variant: str, out_fs: float) -> float:
     """One output LSB in pu (floats: one ulp of the output full scale)."""
-    bits = _WORD_BITS.get(variant, _FLOAT_BITS.get(variant))
+    bits = _WORD_BITS[variant] if variant in _WORD_BITS else _FLOAT_BITS[variant]
     return out_fs * 2.0**-bits
 
 
@@ -56,16 +62,16 @@ class Io:
             return stimuli.to_codes(np.asarray(x_pu) / self.in_fs, self.variant)
         return stimuli.to_codes(x_pu, self.variant)
 
-    def input_pu(self, codes: np.ndarray) -> np.ndarray:
+    def input_pu(self, codes: np.ndarray) -> NDArray[np.float64]:
         """C input samples -> pu (what the filter actually saw)."""
         if self.fixed:
-            return stimuli.from_codes(codes, self.variant) * self.in_fs
+            return np.asarray(stimuli.from_codes(codes, self.variant) * self.in_fs, dtype=float)
         return np.asarray(codes, dtype=float)
 
-    def output_pu(self, codes: np.ndarray) -> np.ndarray:
+    def output_pu(self, codes: np.ndarray) -> NDArray[np.float64]:
         """C output samples -> pu."""
         if self.fixed:
-            return stimuli.from_codes(codes, self.variant) * self.out_fs
+            return np.asarray(stimuli.from_codes(codes, self.variant) * self.out_fs, dtype=float)
         return np.asarray(codes, dtype=float)
 
 
@@ -81,7 +87,7 @@ class Subject:
         ``"f64"``, ``"f32"``, ``"q31"`` or ``"q15"``.
     ref : Reference
         The bit-exact model and the float64 design of the filter.
-    compiled : tuple
+    compiled : tuple of CompiledFilter
         One :class:`~recgen.verify.build.CompiledFilter` per compiler.
     samples : int
         Samples per stimulus kind.
@@ -90,7 +96,7 @@ class Subject:
     entry: ManifestFilter
     variant: str
     ref: Reference
-    compiled: tuple
+    compiled: tuple[CompiledFilter, ...]
     samples: int
 
     @property
@@ -111,14 +117,24 @@ class Subject:
         return _lsb(self.variant, self.ref.output_full_scale)
 
     @cached_property
-    def proved(self) -> tuple[bool, dict[str, float], dict, float] | None:
+    def proved(self) -> tuple[bool, dict[str, float], dict[str, int | float], float] | None:
         """The static overflow proof (fixed point): verdict, headroom per node, bounds, headroom."""
         return self.ref.bounds()
 
+    @property
+    def model(self) -> Implementation:
+        """The manifest's Implementation, which every numeric check judges the C by."""
+        impl = self.ref.implementation
+        if impl is None:
+            raise ValueError(f"{self.name}: the manifest carries no implementation to check")
+        return impl
+
     @cached_property
-    def float_errors(self) -> FloatErrorModel | None:
-        """The derived rounding model of a float variant (None for fixed point)."""
-        return None if self.fixed else FloatErrorModel(self.ref.implementation)
+    def float_errors(self) -> FloatErrorModel:
+        """The derived rounding model of a float variant (a fixed-point one has none)."""
+        if self.fixed:
+            raise ValueError(f"{self.name}: {self.variant} is fixed point, no float error model")
+        return FloatErrorModel(self.model)
 
     @property
     def unit(self) -> float | None:
@@ -134,7 +150,7 @@ class Subject:
 class StimulusRun:
     """What the time-domain stimuli measured (one record per kind, as in ``verify.json``)."""
 
-    per_kind: dict[str, dict]
+    per_kind: dict[str, dict[str, Any]]
     #: Stimulus kinds on which the compilers' output bits differ.
     disagree: tuple[str, ...]
     #: Fixed point: C == integer model on every sample (None for floats).
@@ -155,11 +171,11 @@ class StimulusRun:
 
     @property
     def max_abs(self) -> float:
-        return self.per_kind[self.worst_kind]["max_abs_error"]
+        return float(self.per_kind[self.worst_kind]["max_abs_error"])
 
     @property
     def rms(self) -> float:
-        return max(r["rms_error"] for r in self.per_kind.values())
+        return float(max(r["rms_error"] for r in self.per_kind.values()))
 
     @property
     def worst_reach(self) -> float | None:
@@ -177,9 +193,10 @@ def run_stimuli(s: Subject) -> StimulusRun:
     worst = ref.worst_case()
     length = -(-s.samples // ROWS)
     bound_of = s.proved[2] if s.proved is not None else {}
-    per_kind: dict[str, dict] = {}
+    per_kind: dict[str, dict[str, Any]] = {}
     disagree: list[str] = []
-    mismatches, bounds_ok, reach, float_diff = 0, True, {}, 0.0
+    reach: dict[str, float] = {}
+    mismatches, bounds_ok, float_diff = 0, True, 0.0
     for kind in stimuli.KINDS:
         if kind == "worst_case" and worst is None:
             continue
@@ -263,7 +280,7 @@ def _linear_range_scale(s: Subject, xs: np.ndarray) -> float:
     return 1.0 if peak <= limit else limit / peak
 
 
-def _error_record(s: Subject, x: np.ndarray, y: np.ndarray) -> dict:
+def _error_record(s: Subject, x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
     """One stimulus kind's errors against the float64 design (pu, and LSB for fixed point)."""
     io, fixed = s.io, s.fixed
     stats = checks.error_stats(
@@ -281,8 +298,12 @@ def _error_record(s: Subject, x: np.ndarray, y: np.ndarray) -> dict:
 
 
 def _compare_fixed(
-    ref: Reference, x: np.ndarray, y: np.ndarray, rec: dict, bound_of: dict
-) -> tuple[int, dict[str, float]]:
+    ref: Reference,
+    x: np.ndarray,
+    y: np.ndarray,
+    rec: dict[str, Any],
+    bound_of: Mapping[str, int | float],
+) -> tuple[int, dict[str, int]]:
     """C against the traced integer model: bit-exactness and nodes over bound into ``rec``.
 
     Returns the number of mismatching samples and each node's peak.
