@@ -258,8 +258,7 @@ class FilterFacts:
     writer only serialises what it is given, it designs and analyses nothing.
     """
 
-    prefix: str  # C prefix <drive>_<role>
-    role: str
+    prefix: str  # C prefix <drive>_<role> (the role is the implementation's io.role)
     continuous: ContinuousFilter
     discrete: DiscreteFilter
     implementation: Implementation

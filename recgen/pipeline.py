@@ -380,7 +380,6 @@ def _manifest_facts(fr: FilterRecord, impl, w_max: float):
 
     return FilterFacts(
         prefix=fr.prefix,
-        role=fr.role,
         continuous=fr.continuous,
         discrete=fr.discrete,
         implementation=impl,

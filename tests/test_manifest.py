@@ -123,7 +123,7 @@ def test_the_writer_writes_what_it_is_given():
     impl = implement(to_sos(df), "q31")
     gap = FrequencyDifference(w_max=1.0, max_db=2.0, w_at_max_db=3.0, max_deg=4.0, w_at_max_deg=5.0)
     quantised = quantisation_report(impl, df)
-    facts = FilterFacts("x_rec", "rec", cf, df, impl, gap, quantised)
+    facts = FilterFacts("x_rec", cf, df, impl, gap, quantised)
     d = manifest_dict(
         drive="x", design_sha256="ab" * 32, variant="q31", filters=[facts], files={}, runtime=[]
     )
