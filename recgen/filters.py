@@ -6,6 +6,11 @@ second-order sections and number formats. Kept in zpk form (rad/s) on
 purpose: never through high-order polynomials. Where a state space is needed
 (loop closure, H2 norms), :meth:`ContinuousFilter.state_space` realises it as
 a cascade of real sections of at most second order.
+
+The filter's contract with the drive (role, sample time, full scales, clamp,
+prewarp) is one :class:`FilterIO`, made with the design and carried by
+reference through every later form; :class:`CarriesIO` gives each of them
+the read-only ``x.sample_time`` etc. of it.
 """
 
 from __future__ import annotations

@@ -148,8 +148,10 @@ def test_init_steady_float_constant_to_rounding():
 def test_json_round_trip_and_crc(variant):
     """to_dict/from_dict through JSON text is lossless; crc32 is zlib over the packed table."""
     impl = _impl("mill_rec", variant)
-    back = Implementation.from_dict(json.loads(json.dumps(impl.to_dict(), sort_keys=True)))
-    assert back == impl
+    text = json.dumps(impl.to_dict(), sort_keys=True)
+    # the prewarp is the manifest entry's (prewarp_rad_s), not the dict's
+    back = Implementation.from_dict(json.loads(text), impl.prewarp)
+    assert back == impl and back.io == impl.io
     fmt = {"f64": "d", "f32": "f"}.get(variant, "i")
     words = impl.coefficient_words()
     assert impl.crc32 == table_crc(variant, words)
