@@ -76,3 +76,32 @@ def test_refuses_improper_or_non_real():
         _filt((), (-1.0 + 2.0j, -3.0), 1.0).state_space()
     with pytest.raises(ValueError, match="conjugate"):
         real_groups([-1.0 + 2.0j, -1.0 - 2.5j])
+
+
+def test_one_filter_io_through_every_stage():
+    """The FilterIO made with the design is the very object each later form carries."""
+    from _arith_cases import lab_rec
+
+    from recgen.discrete import discretize, to_sos
+    from recgen.fixedpoint import implement
+
+    cf = lab_rec()
+    df = discretize(cf)
+    cascade = to_sos(df)
+    impl = implement(cascade, "q31")
+    assert df.io is cf.io and cascade.io is cf.io and impl.io is cf.io
+    assert (impl.role, impl.sample_time, impl.prewarp) == ("rec", 1e-3, cf.io.prewarp)
+    other = implement(cascade, "q31", output_full_scale=2.0)  # a derived io, the rest kept
+    assert other.io == FilterIO("rec", 1e-3, 2.0, 2.0, cf.output_clamp, cf.prewarp)
+    assert set(impl.to_dict()) >= {"role", "sample_time", "input_full_scale", "output_clamp"}
+    assert "prewarp" not in impl.to_dict() and "io" not in impl.to_dict()
+
+
+def test_filter_io_numbers_are_floats():
+    """Whole numbers given to FilterIO come out as floats (the manifest writes 2.0, not 2)."""
+    io = FilterIO("notch", 1, 2, 1, 1, 300)
+    assert all(
+        type(v) is float
+        for v in (io.sample_time, io.input_full_scale, io.output_full_scale, io.output_clamp)
+    )
+    assert type(io.prewarp) is float and FilterIO("rec", 1e-3, 2.0, 1.0).output_clamp is None
