@@ -402,7 +402,6 @@ def _manifest_facts(fr: FilterRecord, impl: Implementation, w_max: float) -> Fil
 
     return FilterFacts(
         prefix=fr.prefix,
-        role=fr.role,
         continuous=fr.continuous,
         discrete=fr.discrete,
         implementation=impl,
