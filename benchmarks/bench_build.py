@@ -13,7 +13,7 @@ that runs ``recgen build`` twice through ``recgen.cli.main``:
 * **warm**: the second build in the same process (libraries imported, caches
   filled): what a long-lived caller (the test suite, a notebook) pays.
 
-The stages are recgen's own (:class:`recgen.progress.Progress`, the lines
+The stages are recgen's own (:class:`recgen.io.progress.Progress`, the lines
 ``recgen build`` prints on stderr); the child only wraps ``Progress.stage``
 to read the clocks around each one: wall (``time.perf_counter``) and CPU =
 this process's user+sys plus that of its finished children (the compilers
@@ -80,7 +80,7 @@ def _children_cpu() -> float:
 
 def _child(config: str, outs: list[str]) -> None:
     """In a fresh interpreter: build ``config`` once per folder in ``outs``; JSON on stdout."""
-    from recgen import progress
+    from recgen.io import progress
 
     clock: list[dict[str, tuple[float, float, float]]] = []
     original = progress.Progress.stage
@@ -122,7 +122,7 @@ def _process_age() -> float:
 
 
 def _example(name: str) -> Path:
-    from recgen.resources import example_config
+    from recgen.io.resources import example_config
 
     return Path(example_config(name))
 

@@ -48,10 +48,10 @@ from pathlib import Path
 import numpy as np
 from cortexm_section import cortexm_lines, goal_lines, goal_table_lines, plan_costs
 
+from recgen.core.names import VARIANTS
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, find_sdist, sdist_dir
 from recgen.cortexm.table import lab_implementations, size_line
 from recgen.fixedpoint.plans import BENCH_HEADROOM, bench_input, rms_error
-from recgen.names import VARIANTS
 from recgen.verify.build import STRICT_FLAGS
 
 REPO = Path(__file__).resolve().parent.parent
@@ -318,7 +318,7 @@ def _nearest_coefficient_error(impl, x_words: np.ndarray) -> float:
 
 def _cross_sizes(work: Path) -> dict[str, list[str]]:
     """{core: size-table lines} from CMake cross builds of the generated lab drive."""
-    from recgen.resources import example_config
+    from recgen.io.resources import example_config
 
     gen = work / "generated"
     _run(
@@ -350,7 +350,7 @@ def _end_to_end(work: Path) -> tuple[dict[str, tuple[float, float]], str]:
     """(wall seconds of ``recgen generate`` and ``recgen verify`` per variant, machine line)."""
     from machine import load, machine_line
 
-    from recgen.resources import example_config
+    from recgen.io.resources import example_config
 
     start = load()
     times = {}

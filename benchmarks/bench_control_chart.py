@@ -38,8 +38,8 @@ from recgen.design.control_chart import (
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
 from recgen.fixedpoint import implement
+from recgen.io.resources import example_config
 from recgen.pipeline import discretise
-from recgen.resources import example_config
 
 
 def main() -> None:

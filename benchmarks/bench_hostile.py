@@ -9,7 +9,7 @@ its physical range ends in exit 2 with a sentence naming the field, never in
 a traceback, a runaway allocation or exit 0 with a figure that looks fine.
 The corpus is deterministic (fixed lists and a seeded generator):
 
-* ``[simulation]``: every ranged key (``recgen.limits.RANGES``) with twelve
+* ``[simulation]``: every ranged key (``recgen.core.limits.RANGES``) with twelve
   hostile numbers (nan, +-inf, -1, 0, 1e-300, 1e-6, 1, 1e3, 1e6, 1e300,
   2^64), each through ``recgen inspect`` in-process;
 * ``[simulation]`` memory: scenario durations x plant rates through the
@@ -72,9 +72,9 @@ def _toml_number(key: str, x: float, unit: str) -> str:
 
 def simulation_values(tmp: Path) -> dict[str, int]:
     """Every ranged [simulation] key x HOSTILE_NUMBERS through ``recgen inspect``."""
-    from recgen import limits
     from recgen.cli import main
-    from recgen.resources import example_config
+    from recgen.core import limits
+    from recgen.io.resources import example_config
 
     base = example_config("lab_15hp").read_text(encoding="utf-8")
     counts = {"cases": 0, "exit 0": 0, "exit 2": 0, "other": 0}
@@ -99,8 +99,8 @@ def simulation_values(tmp: Path) -> dict[str, int]:
 
 def simulation_memory() -> dict[str, int]:
     """Scenario durations x plant rates through the estimate before the first step."""
-    from recgen.errors import InputError
-    from recgen.scenarios import Scenario, SimSettings
+    from recgen.core.errors import InputError
+    from recgen.core.scenarios import Scenario, SimSettings
     from recgen.simulate.runner import check_budget
 
     counts = {"cases": 0, "exit 0": 0, "exit 2": 0, "other": 0}
@@ -120,7 +120,7 @@ def simulation_memory() -> dict[str, int]:
 
 def traces(tmp: Path, cases: int = 150) -> dict[str, int]:
     """Mutated CSV traces through ``read_trace``: a Trace, an InputError, or other."""
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
     from recgen.identify.traces import read_trace
 
     rng = np.random.default_rng(26)

@@ -39,7 +39,7 @@ from recgen.identify.fit import identify
 from recgen.identify.frf import estimate_frf
 from recgen.identify.prbs import PrbsSpec, prbs_sequence
 from recgen.identify.traces import read_trace
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 
 def _best(fn, repeats: int = 3):

@@ -58,7 +58,7 @@ def coverage(noise: float, seeds: int, first_seed: int = 0, full: bool = True) -
     """
     from _identify_sim import LAB_TRUTH, periodic_trace
 
-    from recgen.errors import DesignError
+    from recgen.core.errors import DesignError
     from recgen.identify.adequacy import judge
     from recgen.identify.fit import fit_band, fit_order, identify
     from recgen.identify.frf import estimate_frf

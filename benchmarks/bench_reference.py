@@ -39,8 +39,8 @@ import numpy as np
 
 from recgen import __version__
 from recgen.commands.common import load_drive
+from recgen.core.names import VARIANTS
 from recgen.fixedpoint import simulate
-from recgen.names import VARIANTS
 from recgen.pipeline import generate_files, make_build
 from recgen.verify.run import DEFAULT_SAMPLES, verify_directory
 from recgen.verify.subject import ROWS
@@ -79,7 +79,7 @@ import json, time
 import numpy as np
 from recgen.commands.common import load_drive
 from recgen.fixedpoint import simulate
-from recgen.names import VARIANTS
+from recgen.core.names import VARIANTS
 from recgen.pipeline import make_build
 first = make_build(load_drive(None), vet=False).filters[0]
 out = {}
@@ -117,7 +117,7 @@ def _first_calls() -> tuple[dict, dict]:
 
 def _generate_verify(samples: int) -> list[tuple[str, float, float, bool]]:
     """(variant, generate s, verify s, passed) with gcc."""
-    from recgen.atomic import write_tree
+    from recgen.io.atomic import write_tree
 
     drive = load_drive(None)
     out = []

@@ -37,8 +37,8 @@ RATING = 1.0  # pu, the bench's shaft rating (the lab's 50 % load step peaks nea
 
 def _job():
     from recgen.config import load_config
-    from recgen.resources import example_config
-    from recgen.scenarios import SweepSettings, scenario_by_name, settings_of
+    from recgen.core.scenarios import SweepSettings, scenario_by_name, settings_of
+    from recgen.io.resources import example_config
     from recgen.sweep.draws import make_draws, quantities_of
 
     drive = load_config(example_config("lab_15hp"))
@@ -102,7 +102,7 @@ def sweep(draws: int, out: Path) -> tuple[float, dict]:
     """``recgen sweep`` as a user runs it (2 workers), with a rating; wall and JSON."""
     from recgen.commands.sweep import run_sweep
     from recgen.config import parse_config
-    from recgen.resources import example_config
+    from recgen.io.resources import example_config
 
     text = example_config("lab_15hp").read_text() + f"\n[sweep]\ntorque_rating = {RATING}\n"
     drive = parse_config(text, "lab_15hp.toml + [sweep]")

@@ -1,7 +1,7 @@
 """Advice that works: try each candidate fix on the drive file, keep those that help.
 
 A failing design's sentence says what to try; this stage makes that a
-promise. For every :class:`recgen.advice.Failure` it proposes single-field
+promise. For every :class:`recgen.core.advice.Failure` it proposes single-field
 changes of the drive file (by the kind of check that failed and the drive's
 own values), applies each to the drive file's text (tomlkit, so the file a
 user would edit), designs and vets the changed drive the way the build does,
@@ -21,13 +21,13 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, TypedDict
 
-from recgen.advice import Failure, Fix
-from recgen.drive import Drive
+from recgen.core.advice import Failure, Fix
+from recgen.core.drive import Drive
 
 if TYPE_CHECKING:
-    from recgen.advice import Figure
+    from recgen.core.advice import Figure
+    from recgen.core.errors import DesignError
     from recgen.design import Design
-    from recgen.errors import DesignError
 
 __all__ = ["candidate_fixes", "apply_fix", "figure_of", "advise", "drive_text"]
 
@@ -362,8 +362,8 @@ def figure_of(
     owns both passes it in (this module may not import that stage).
     """
     figures = figures or {}
+    from recgen.core.errors import DesignError
     from recgen.design import design_drive
-    from recgen.errors import DesignError
     from recgen.pipeline import make_build
 
     with warnings.catch_warnings():
@@ -398,7 +398,7 @@ def drive_text(drive: Drive) -> str | None:
 
 def _better(figure: Figure, reference: float, after: float | None) -> bool:
     """Whether ``after`` beats ``reference`` the way ``figure`` counts better."""
-    from recgen.advice import Figure
+    from recgen.core.advice import Figure
 
     return Figure(figure.name, reference, figure.limit, figure.better).improved(after)
 
@@ -414,7 +414,7 @@ def _try(
 ) -> float | None:
     """The failing figure with ``fix`` applied to the drive file (cached; None: not made)."""
     from recgen.config import parse_config
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
 
     key = (fix.field, repr(fix.value), str(failure))
     if key not in cache:
@@ -513,8 +513,8 @@ def _under_floor(warning: str) -> bool:
 
 def _findings(drive: Drive) -> str | tuple[tuple[str, ...], tuple[str, ...]]:
     """(failures, warnings) of ``drive``'s full design and build, or why it cannot be made."""
+    from recgen.core.errors import DesignError
     from recgen.design import design_drive
-    from recgen.errors import DesignError
     from recgen.pipeline import make_build
 
     try:
@@ -549,7 +549,7 @@ def _with_side_effects(fix: Fix, drive: Drive, text: str, baseline: _Baseline) -
     import dataclasses
 
     from recgen.config import parse_config
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
 
     try:
         changed = parse_config(apply_fix(text, fix), drive.config_path or "<config>")
@@ -574,8 +574,8 @@ def advise_error(drive: Drive, error: DesignError, *, text: str | None = None) -
     or the drive file cannot be read.
     """
     from recgen.config import parse_config
+    from recgen.core.errors import DesignError, InputError
     from recgen.design import design_drive
-    from recgen.errors import DesignError, InputError
 
     fixes = tuple(getattr(error, "fixes", ()))
     text = text if text is not None else drive_text(drive)

@@ -20,15 +20,15 @@ from typing import TYPE_CHECKING, Any
 import control
 import numpy as np
 
-from recgen.drive import Drive
-from recgen.errors import InputError
-from recgen.names import CMSIS_VARIANTS, VARIANTS
+from recgen.core.drive import Drive
+from recgen.core.errors import InputError
+from recgen.core.names import CMSIS_VARIANTS, VARIANTS
 from recgen.record import Build
 
 if TYPE_CHECKING:
+    from recgen.core.filters import ContinuousFilter
     from recgen.design.notch import NotchDesign
     from recgen.design.rec import RecDesign
-    from recgen.filters import ContinuousFilter
 
 __all__ = ["load", "build", "Result", "COMPENSATIONS"]
 
@@ -77,7 +77,7 @@ def build(
     Parameters
     ----------
     drive : Drive, str, os.PathLike or Mapping
-        A :class:`~recgen.drive.Drive` from :func:`load`, or what :func:`load` takes.
+        A :class:`~recgen.core.drive.Drive` from :func:`load`, or what :func:`load` takes.
     variants : sequence of str or str, optional
         The number formats to emit (``"f64"``, ``"f32"``, ``"q31"``, ``"q15"``
         or ``"all"``); the vetting samples every loop with all four anyway.

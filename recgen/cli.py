@@ -2,8 +2,8 @@
 
 Each command lives in :mod:`recgen.commands` as a module with ``register``
 (adds its sub-parser) and ``run`` (does the work, returns an exit status).
-User mistakes raise :class:`recgen.errors.InputError` (exit 2) and design
-failures :class:`recgen.errors.DesignError` (exit 1); both print one clear
+User mistakes raise :class:`recgen.core.errors.InputError` (exit 2) and design
+failures :class:`recgen.core.errors.DesignError` (exit 1); both print one clear
 message and never a traceback.
 """
 
@@ -20,7 +20,7 @@ from contextlib import contextmanager
 from typing import NoReturn
 
 from recgen import __version__
-from recgen.errors import EXIT_INPUT, RecgenError, Terminated
+from recgen.core.errors import EXIT_INPUT, RecgenError, Terminated
 
 # The design works on small dense matrices (5 to 40 states), where OpenBLAS's
 # worker threads cost more in wake-ups than they save: one Riccati solve of the

@@ -29,15 +29,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from recgen.errors import DesignError
-from recgen.names import VARIANTS
+from recgen.core.errors import DesignError
+from recgen.core.names import VARIANTS
 
 if TYPE_CHECKING:
+    from recgen.core.drive import Drive
+    from recgen.core.filters import ContinuousFilter
     from recgen.design.loop_vetting import LoopResult
     from recgen.design.rec import RecDesign
     from recgen.design.sampled import SampledLoop
-    from recgen.drive import Drive
-    from recgen.filters import ContinuousFilter
     from recgen.record import Build, FilterRecord
     from recgen.vetting import SampledSet
 

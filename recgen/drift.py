@@ -21,15 +21,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from recgen.errors import InputError
+from recgen.core.errors import InputError
+from recgen.core.formats import format_of
 from recgen.fixedpoint.formats import SECTION_WORDS, table_crc32
-from recgen.formats import format_of
 
 if TYPE_CHECKING:
-    from recgen.drive import Drive
+    from recgen.core.drive import Drive
+from recgen.core.names import CMSIS_VARIANTS, MANIFEST
+from recgen.core.names import VARIANTS as _OWN_VARIANTS
 from recgen.manifest import manifest_problem
-from recgen.names import CMSIS_VARIANTS, MANIFEST
-from recgen.names import VARIANTS as _OWN_VARIANTS
 
 #: A manifest, a filter entry or a report item, as JSON reads it.
 JsonObject = dict[str, Any]

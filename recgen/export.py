@@ -22,11 +22,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from recgen import __version__
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 
 if TYPE_CHECKING:
     from recgen.api import Result
-from recgen.names import VARIANTS
+from recgen.core.names import VARIANTS
 
 __all__ = ["matlab"]
 

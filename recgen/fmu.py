@@ -22,8 +22,8 @@ from typing import Any
 from xml.sax.saxutils import escape
 
 from recgen import __version__
-from recgen.errors import InputError
-from recgen.formats import format_of
+from recgen.core.errors import InputError
+from recgen.core.formats import format_of
 from recgen.manifest import Manifest, ManifestFilter
 
 __all__ = [
@@ -353,8 +353,8 @@ def build_fmus(variant_files: Mapping[str, Mapping[str, str]]) -> dict[str, byte
     ``variant_files`` is ``{variant: {file name: text}}`` as the variant folders are
     written; each folder's ``manifest.json`` text is read back like a folder on disk.
     """
+    from recgen.core.names import MANIFEST
     from recgen.manifest import manifest_from_text
-    from recgen.names import MANIFEST
 
     out = {}
     for variant in sorted(variant_files):

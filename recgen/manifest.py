@@ -33,13 +33,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from recgen import __version__
-from recgen.errors import InputError
-from recgen.filters import CarriesIO, FilterIO
-from recgen.names import CMSIS_VARIANTS, MANIFEST, RUNTIME_ABI, VARIANTS, c_identifier_problem
+from recgen.core.errors import InputError
+from recgen.core.filters import CarriesIO, FilterIO
+from recgen.core.names import CMSIS_VARIANTS, MANIFEST, RUNTIME_ABI, VARIANTS, c_identifier_problem
 
 if TYPE_CHECKING:
+    from recgen.core.filters import ContinuousFilter
     from recgen.discrete import DiscreteFilter, FrequencyDifference
-    from recgen.filters import ContinuousFilter
     from recgen.fixedpoint import Implementation, QuantisationReport
 
 __all__ = [
@@ -303,7 +303,7 @@ def _quantisation_json(rep: QuantisationReport) -> dict[str, Any]:
 
 
 def _io_json(io: FilterIO) -> dict[str, Any]:
-    """A filter's :class:`~recgen.filters.FilterIO` under the entry's keys (with units)."""
+    """A filter's :class:`~recgen.core.filters.FilterIO` under the entry's keys (with units)."""
     return {
         "role": io.role,
         "sample_time_s": io.sample_time,

@@ -10,11 +10,11 @@
       -> emit_variant(build, v)       -> {file name: text}           (C, runtime, manifest.json)
 
 ``recgen generate`` writes :func:`emit_files` through
-:func:`recgen.atomic.write_tree`; ``recgen build``, the time simulation, the
+:func:`recgen.io.atomic.write_tree`; ``recgen build``, the time simulation, the
 sheet and the Cortex-M tables read the same Build, so nothing is designed,
 quantised or word-optimised twice in one run. Everything is computed before
 anything is written, so a design or quantisation failure
-(:class:`~recgen.errors.DesignError`, exit 1) leaves no output. The manifest
+(:class:`~recgen.core.errors.DesignError`, exit 1) leaves no output. The manifest
 (:mod:`recgen.manifest`) carries what ``recgen verify`` needs to rebuild both
 references without the config: the Implementation dict (integer model) and
 the discrete zpk (float64 design).
@@ -27,10 +27,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from recgen import __version__
-from recgen.drive import Drive, drive_sha256
-from recgen.errors import DesignError, InputError
-from recgen.filters import ContinuousFilter
-from recgen.names import CMSIS_VARIANTS, MANIFEST, ROLES, VARIANTS
+from recgen.core.drive import Drive, drive_sha256
+from recgen.core.errors import DesignError, InputError
+from recgen.core.filters import ContinuousFilter
+from recgen.core.names import CMSIS_VARIANTS, MANIFEST, ROLES, VARIANTS
 from recgen.record import Build, FilterRecord
 
 if TYPE_CHECKING:
@@ -75,7 +75,7 @@ def parse_variants(values: list[str] | None, *, cmsis: bool = False) -> tuple[st
     Returns
     -------
     tuple of str
-        The chosen variants in the order of :data:`recgen.names.VARIANTS`.
+        The chosen variants in the order of :data:`recgen.core.names.VARIANTS`.
 
     Raises
     ------
@@ -134,7 +134,7 @@ def require_own_variant(variants: tuple[str, ...]) -> tuple[str, ...]:
 
 
 def design_sha256(drive: Drive) -> str:
-    """The drive's identity, :func:`recgen.drive.drive_sha256` (values only, never a path).
+    """The drive's identity, :func:`recgen.core.drive.drive_sha256` (values only, never a path).
 
     Parameters
     ----------

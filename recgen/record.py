@@ -20,9 +20,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from recgen.drive import Drive
-from recgen.errors import DesignError
-from recgen.filters import ContinuousFilter
+from recgen.core.drive import Drive
+from recgen.core.errors import DesignError
+from recgen.core.filters import ContinuousFilter
 
 if TYPE_CHECKING:
     from recgen.design import Design
@@ -101,9 +101,9 @@ class Build:
     Attributes
     ----------
     drive
-        The validated drive (:class:`recgen.drive.Drive`).
+        The validated drive (:class:`recgen.core.drive.Drive`).
     drive_sha256
-        The drive's one identity, :func:`recgen.drive.drive_sha256` (its
+        The drive's one identity, :func:`recgen.core.drive.drive_sha256` (its
         per-unit values, never a path): design.json's ``input_sha256``, the
         manifests' and build.json's ``design_sha256`` and the C banner.
     variants

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from recgen.formats import format_of
+from recgen.core.formats import format_of
 
 __all__ = [
     "SEED",

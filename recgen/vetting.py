@@ -40,7 +40,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from recgen.advice import Failure, Figure
+from recgen.core.advice import Failure, Figure
+from recgen.core.drive import Drive
+from recgen.core.errors import DesignError
+from recgen.core.filters import ContinuousFilter
+from recgen.core.names import VARIANTS
 from recgen.design import Design
 from recgen.design.control_chart import (
     ChartSampling,
@@ -53,14 +57,10 @@ from recgen.design.delay_budget import delay_budget, loop_regulator, plant_regul
 from recgen.design.loop_plant import Plant, plant_model
 from recgen.design.loop_vetting import LoopResult, regulator_rates, vet_loop
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
-from recgen.drive import Drive
-from recgen.errors import DesignError
-from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import speed_gains
-from recgen.names import VARIANTS
 
 if TYPE_CHECKING:
-    from recgen.drive import MultiMass, SpeedRegulator
+    from recgen.core.drive import MultiMass, SpeedRegulator
     from recgen.fixedpoint.formats import Implementation
 
 #: Sections in pu -> pu (one row per section), as a variant stores them.
@@ -442,7 +442,7 @@ def sampled_failures(
     """Sentences for configured REC/notch loops that pass continuous but not as sampled.
 
     Also a sampled loop that is unstable where the continuous one is stable but under
-    the floor. Each is a :class:`recgen.advice.Failure` (its figure the worst variant's
+    the floor. Each is a :class:`recgen.core.advice.Failure` (its figure the worst variant's
     sampled damping) whose fixes :mod:`recgen.advise` tries on the drive file.
     """
     out = _sampled_sentences(loops, sampled, floor, drive, continuous_passes=True)

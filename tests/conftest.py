@@ -32,7 +32,7 @@ import pytest
 from _shared import build_group, once
 
 from recgen.cli import main
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 
 def _generate(root: Path, *extra: str) -> dict:

@@ -48,10 +48,27 @@ def test_every_contract_is_kept(tmp_path, capsys):
     assert f"Contracts: {len(contracts)} kept, 0 broken." in out
 
 
+#: Packages that group modules of different floors (shared values, files): their modules
+#: are placed one by one, not the package as a whole.
+GROUPS = ("core", "io")
+
+
+def _floor_modules() -> set[str]:
+    """The top-level modules and packages, with each group's modules in place of the group."""
+    present = set()
+    for m in pkgutil.iter_modules(recgen.__path__):
+        if m.name in GROUPS:
+            group = Path(recgen.__path__[0]) / m.name
+            present |= {f"recgen.{m.name}.{s.name}" for s in pkgutil.iter_modules([str(group)])}
+        else:
+            present.add(f"recgen.{m.name}")
+    return present
+
+
 def test_every_module_has_its_place_in_the_pipeline_order():
     (order,) = [c for c in _contracts() if c["name"].startswith("pipeline order")]
     placed = {name.strip() for layer in order["layers"] for name in layer.split("|")}
-    present = {f"recgen.{m.name}" for m in pkgutil.iter_modules(recgen.__path__)}
+    present = _floor_modules()
     assert present - placed == set(), "place these in the pipeline-order layers"
     assert placed - present == set(), "these layers name modules that do not exist"
     (on_top,) = [c for c in _contracts() if c["name"].startswith("commands on top")]

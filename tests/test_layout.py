@@ -2,7 +2,7 @@
 
 A test file's name starts with what it tests: ``test_<m>.py`` or ``test_<m>_<aspect>.py``
 for a module ``m`` of the mirrored package (or ``<pkg>`` itself, for a test of the package
-as a whole), so a renamed or moved module fails here until its tests follow. tests/core/
+as a whole), so a renamed or moved module fails here until its tests follow. tests/toplevel/
 mirrors the loose modules at the top of recgen/, tests/commands/ the command line
 (recgen.commands and recgen.cli). Two feature folders test what is not a module:
 tests/docs/ (README.md and the pages in docs/) and tests/firmware/ (the C outside Python:
@@ -52,7 +52,7 @@ def _subjects(package: Path, repo: Path) -> dict[str, set[str]]:
     packages = {m.name for m in pkgutil.iter_modules([str(package)]) if m.ispkg}
     subjects = {name: _modules(package / name) | {name} for name in packages}
     loose = {m.name for m in pkgutil.iter_modules([str(package)]) if not m.ispkg}
-    subjects["core"] = loose - {"cli", "__main__"}
+    subjects["toplevel"] = loose - {"cli", "__main__"}
     subjects.setdefault("commands", {"commands"}).update({"cli", "__main__"})
     pages = {p.stem for p in (repo / "docs").glob("*.md")}
     subjects["docs"] = pages | {"docs", "readme"}
@@ -110,22 +110,27 @@ def test_the_mirror_check_finds_each_kind_of_stray(tmp_path):
     _touch(repo, "pkg/__init__.py", "pkg/top.py", "pkg/cli.py", "pkg/design/__init__.py")
     _touch(repo, "pkg/design/rec.py", "pkg/design/notch.py", "docs/api.md", "cmake/x.cmake")
     kept = ["design/test_rec.py", "design/test_rec_edge.py", "design/test_design.py"]
-    kept += ["core/test_top.py", "commands/test_cli.py", "docs/test_api.py", "docs/test_readme.py"]
+    kept += [
+        "toplevel/test_top.py",
+        "commands/test_cli.py",
+        "docs/test_api.py",
+        "docs/test_readme.py",
+    ]
     kept += ["firmware/test_cmake.py", "support/_helper.py", "conftest.py", "test_layers.py"]
     broken = ["test_flat.py", "_helper.py", "design/test_lqr.py", "design/deep/test_rec.py"]
-    broken += ["core/test_gone.py", "firmware/test_cross.py", "stray/test_x.py"]
-    inits = [f"{d}/__init__.py" for d in ("design", "core", "commands", "docs", "firmware")]
+    broken += ["toplevel/test_gone.py", "firmware/test_cross.py", "stray/test_x.py"]
+    inits = [f"{d}/__init__.py" for d in ("design", "toplevel", "commands", "docs", "firmware")]
     _touch(repo / "tests", *kept, *broken, *inits[:-1])
     problems = layout_problems(repo / "tests", repo / "pkg", repo)
     assert [p.split(":")[0].split(" ")[0] for p in problems] == [
         "tests/_helper.py",
         "tests/stray/",
         "tests/test_flat.py",
-        "tests/core/test_gone.py",
         "tests/design/deep/test_rec.py",
         "tests/design/test_lqr.py",
         "tests/firmware/__init__.py",
         "tests/firmware/test_cross.py",
+        "tests/toplevel/test_gone.py",
     ]
     assert "move it to tests/support/" in problems[0]
     assert "move it to a test folder" in problems[2]

@@ -1,7 +1,7 @@
 """CMSIS-DSP output: recgen's filters as coefficients for CMSIS-DSP's own biquad kernels.
 
 Variants ``cmsis_q31``, ``cmsis_q15``, ``cmsis_f32`` (opt-in: ``--variant``;
-``all`` stays recgen's four), each an entry of :mod:`recgen.formats` that
+``all`` stays recgen's four), each an entry of :mod:`recgen.core.formats` that
 names its kernel (:data:`KERNELS` is read from there). The narrow interface
 the registry's ``cmsis`` family is served by:
 

@@ -19,10 +19,10 @@ import numpy as np
 
 from recgen.cmsis.realise import CmsisFilter, realise
 from recgen.codegen.emit import c_literal, environment
-from recgen.errors import DesignError
-from recgen.formats import format_of
+from recgen.core.errors import DesignError
+from recgen.core.formats import format_of
+from recgen.core.names import MANIFEST
 from recgen.manifest import MANIFEST_SCHEMA_VERSION, zpk_to_json
-from recgen.names import MANIFEST
 
 if TYPE_CHECKING:
     from recgen.record import Build, FilterRecord

@@ -26,13 +26,13 @@ from typing import TypedDict
 import numpy as np
 from scipy import signal
 
+from recgen.core.errors import DesignError
+from recgen.core.formats import CMSIS_FORMATS, CmsisKernel
 from recgen.discrete.sos import SosCascade, impulse_length
-from recgen.errors import DesignError
-from recgen.formats import CMSIS_FORMATS, CmsisKernel
 
 __all__ = ["KERNELS", "CmsisFilter", "StageProof", "realise"]
 
-#: variant -> its CMSIS-DSP kernel, in the registry's order (:mod:`recgen.formats`).
+#: variant -> its CMSIS-DSP kernel, in the registry's order (:mod:`recgen.core.formats`).
 KERNELS: dict[str, CmsisKernel] = {f.name: f.cmsis for f in CMSIS_FORMATS if f.cmsis is not None}
 #: Largest factor the output gain is divided by before the proof is given up.
 _MAX_OUTPUT_SHIFT = 16

@@ -20,12 +20,12 @@ from typing import TypedDict
 import jinja2
 import numpy as np
 
-from recgen.errors import InputError
+from recgen.core.errors import InputError
+from recgen.core.formats import OWN_FORMATS, NumberFormat, RuntimeHelpers
+from recgen.core.names import RUNTIME_ABI, check_c_identifier
 from recgen.fixedpoint.formats import SECTION_WORDS, Implementation
 from recgen.fixedpoint.inrange import saturation_proof
-from recgen.formats import OWN_FORMATS, NumberFormat, RuntimeHelpers
-from recgen.names import RUNTIME_ABI, check_c_identifier
-from recgen.resources import c_runtime_dir, templates_dir
+from recgen.io.resources import c_runtime_dir, templates_dir
 
 __all__ = [
     "RUNTIME_FILES",
@@ -62,7 +62,7 @@ _WIDE_CARRY = RuntimeHelpers(
 
 
 def _runtime(impl: Implementation) -> RuntimeHelpers:
-    """The variant's runtime helpers, from its registry entry (:mod:`recgen.formats`)."""
+    """The variant's runtime helpers, from its registry entry (:mod:`recgen.core.formats`)."""
     helpers = impl.number_format.runtime
     if helpers is None:
         raise InputError(f"variant {impl.variant!r} has no recgen runtime helpers to render")

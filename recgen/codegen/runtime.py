@@ -1,7 +1,7 @@
 """``recgen_runtime.h`` from its template: the per-type float blocks written once.
 
 The header's DF2T helpers are one Jinja macro (``templates/recgen_runtime.h.j2``)
-instantiated for every float format of :mod:`recgen.formats`, so a new float
+instantiated for every float format of :mod:`recgen.core.formats`, so a new float
 format gets its runtime block from its registry entry. ``c_runtime/`` keeps
 the rendered header (CMake installs it, :func:`~recgen.codegen.runtime_files`
 copies it); tests/codegen/test_runtime.py checks that it equals the rendering.
@@ -13,8 +13,8 @@ Regenerate after editing the template::
 from __future__ import annotations
 
 from recgen.codegen.emit import RUNTIME_FILES, environment
-from recgen.formats import OWN_FORMATS
-from recgen.resources import c_runtime_dir
+from recgen.core.formats import OWN_FORMATS
+from recgen.io.resources import c_runtime_dir
 
 __all__ = ["RUNTIME_TEMPLATE", "render_runtime", "write_runtime"]
 

@@ -29,10 +29,10 @@ import numpy as np
 
 from recgen import __version__
 from recgen.codegen.emit import environment
-from recgen.errors import InputError
+from recgen.core.errors import InputError
+from recgen.core.formats import format_of
+from recgen.core.names import VARIANTS
 from recgen.fixedpoint.formats import Implementation
-from recgen.formats import format_of
-from recgen.names import VARIANTS
 
 __all__ = [
     "DEFAULT_SAMPLES",

@@ -30,11 +30,11 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from recgen.atomic import check_target
 from recgen.commands.common import load_drive
 from recgen.commands.verify import add_core_argument, core_option
-from recgen.errors import EXIT_DESIGN, EXIT_OK
-from recgen.progress import Progress, add_quiet_argument
+from recgen.core.errors import EXIT_DESIGN, EXIT_OK
+from recgen.io.atomic import check_target
+from recgen.io.progress import Progress, add_quiet_argument
 
 if TYPE_CHECKING:
     from recgen.stages import BuiltDrive
@@ -104,7 +104,7 @@ def _say_outcome(
     failures = record["failures"]
     status = EXIT_OK if not failures else EXIT_DESIGN
     if args.json:
-        from recgen.jsonout import build_record, print_json
+        from recgen.io.jsonout import build_record, print_json
 
         print_json(build_record(record, path))
         return status
@@ -163,7 +163,7 @@ def build_for_fleet(
 ) -> dict[str, Any]:
     """A fleet's worker: build one drive quietly; its summary row (an error is a row too)."""
     from recgen.commands.fleet import fleet_row
-    from recgen.errors import RecgenError
+    from recgen.core.errors import RecgenError
 
     try:
         built = build_drive(

@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from recgen.errors import EXIT_DESIGN, EXIT_OK
+from recgen.core.errors import EXIT_DESIGN, EXIT_OK
 
 __all__ = ["register", "run"]
 
@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("config", metavar="CONFIG", help="drive file (.toml)")
     p.add_argument("directory", metavar="DIR", help="committed folder written by recgen generate")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    from recgen.progress import add_quiet_argument
+    from recgen.io.progress import add_quiet_argument
 
     add_quiet_argument(p)
     p.set_defaults(func=run)
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     """Compare; print the text or JSON report; 0 identical, 1 drift."""
     from recgen.commands.common import load_drive
     from recgen.drift import check_folder, committed_layout, to_text
-    from recgen.progress import Progress
+    from recgen.io.progress import Progress
 
     committed_layout(Path(args.directory))  # a bad DIR: exit 2 before any work
     progress = Progress(total=2, command="check", quiet=getattr(args, "quiet", False))
@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     with progress.stage("regenerate the C and compare it with the folder"):
         drift = check_folder(drive, args.directory)
     if args.json:
-        from recgen.jsonout import print_json
+        from recgen.io.jsonout import print_json
 
         print_json(drift.to_dict())
     else:

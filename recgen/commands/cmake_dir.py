@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from recgen.errors import EXIT_OK, InputError
+from recgen.core.errors import EXIT_OK, InputError
 
 __all__ = ["register", "run"]
 
@@ -28,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--json", action="store_true", help="print cmake_dir, project_dir and targets_dir as JSON"
     )
-    from recgen.progress import add_quiet_argument
+    from recgen.io.progress import add_quiet_argument
 
     add_quiet_argument(p)  # accepted on every command; this one prints no progress lines
     p.set_defaults(func=run)
@@ -36,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run(args: argparse.Namespace) -> int:
     """Print the folder (or the three folders as JSON)."""
-    from recgen.resources import cmake_dir, data_dir
+    from recgen.io.resources import cmake_dir, data_dir
 
     try:
         cmake, targets = cmake_dir(), data_dir("targets")
@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
             "project_dir": str(cmake.parent),
             "targets_dir": str(targets),
         }
-        from recgen.jsonout import print_json
+        from recgen.io.jsonout import print_json
 
         print_json(record)
     else:

@@ -11,10 +11,10 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 
 if TYPE_CHECKING:
-    from recgen.drive import Drive
+    from recgen.core.drive import Drive
 
 __all__ = ["add_config_argument", "load_drive"]
 
@@ -33,7 +33,7 @@ def add_config_argument(parser: argparse.ArgumentParser) -> None:
 def load_drive(path: str | Path | None) -> Drive:
     """Load and validate the drive at ``path``; None means the bundled lab example."""
     from recgen.config import load_config
-    from recgen.resources import example_config
+    from recgen.io.resources import example_config
 
     if path is None:
         try:

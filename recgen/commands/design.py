@@ -18,10 +18,10 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from recgen.atomic import check_file_target, write_file
 from recgen.commands.common import add_config_argument, load_drive
-from recgen.errors import DesignError, InputError
-from recgen.progress import Progress, add_quiet_argument
+from recgen.core.errors import DesignError, InputError
+from recgen.io.atomic import check_file_target, write_file
+from recgen.io.progress import Progress, add_quiet_argument
 
 if TYPE_CHECKING:
     from recgen.design import Design
@@ -65,7 +65,7 @@ def _add_chart_arguments(parser: argparse.ArgumentParser) -> None:
     Each overrides the drive file's ``[chart]`` key of the same name; not
     given (None), the file's value or the default applies.
     """
-    from recgen.chart_defaults import DEFAULT_DRAWS, DEFAULT_SEED, DEFAULT_VARIANCE
+    from recgen.core.chart_defaults import DEFAULT_DRAWS, DEFAULT_SEED, DEFAULT_VARIANCE
 
     parser.add_argument(
         "--draws",
@@ -104,7 +104,7 @@ def chart_options(args: argparse.Namespace) -> dict[str, Any]:
     """``design_drive`` keyword arguments from the chart options (InputError when out of range)."""
     import math
 
-    from recgen.chart_defaults import MAX_DRAWS, MAX_VARIANCE, MIN_DRAWS
+    from recgen.core.chart_defaults import MAX_DRAWS, MAX_VARIANCE, MIN_DRAWS
     from recgen.design.control_chart import read_measured
 
     draws = getattr(args, "draws", None)

@@ -32,10 +32,10 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from recgen.errors import EXIT_DESIGN, EXIT_OK, InputError
+from recgen.core.errors import EXIT_DESIGN, EXIT_OK, InputError
 
 if TYPE_CHECKING:
-    from recgen.drive import Drive
+    from recgen.core.drive import Drive
 
 __all__ = ["run_fleet", "drive_files", "fleet_row", "FLEET_JSON", "FLEET_CSV", "COLUMNS"]
 
@@ -87,8 +87,8 @@ def drive_files(configs: list[str]) -> list[Path]:
 
 def _check_root(root: Path) -> Path:
     """The fleet folder: a folder (or none yet) that is not itself one drive's build folder."""
-    from recgen.atomic import BUILD_MARKER, path_errors
-    from recgen.names import MANIFEST
+    from recgen.core.names import MANIFEST
+    from recgen.io.atomic import BUILD_MARKER, path_errors
 
     if not os.fspath(root):
         raise InputError("-o DIR is empty: give an output folder, e.g. -o out/mill")
@@ -165,9 +165,9 @@ def run_fleet(args: argparse.Namespace, configs: list[str], build_one: BuildOne)
     :func:`recgen.commands.build.build_for_fleet`, passed in so that this module needs
     nothing of the command that calls it.
     """
-    from recgen.atomic import check_target, write_file
     from recgen.commands.verify import core_option
     from recgen.config import load_config
+    from recgen.io.atomic import check_target, write_file
     from recgen.pipeline import parse_variants, require_own_variant
     from recgen.verify.build import usable_compilers
 
@@ -210,7 +210,7 @@ def run_fleet(args: argparse.Namespace, configs: list[str], build_one: BuildOne)
     write_file(root / FLEET_JSON, json.dumps(summary, indent=2, sort_keys=True) + "\n", _owned_json)
     write_file(root / FLEET_CSV, fleet_csv(rows), _owned_csv)
     if getattr(args, "json", False):
-        from recgen.jsonout import print_json
+        from recgen.io.jsonout import print_json
 
         print_json({**summary, "directory": str(root), "table": str(root / FLEET_CSV)})
     else:

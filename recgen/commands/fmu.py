@@ -16,8 +16,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from recgen.errors import EXIT_OK, InputError
-from recgen.names import MANIFEST
+from recgen.core.errors import EXIT_OK, InputError
+from recgen.core.names import MANIFEST
 
 if TYPE_CHECKING:
     from recgen.verify.run import VariantDir
@@ -52,7 +52,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "-o", "--output", metavar="OUT", default=None, help="output folder (default: <DIR>_fmu)"
     )
     p.add_argument("--json", action="store_true", help="print fmu.json (and where) as JSON")
-    from recgen.progress import add_quiet_argument
+    from recgen.io.progress import add_quiet_argument
 
     add_quiet_argument(p)  # accepted on every command; this one prints no progress lines
     p.set_defaults(func=run)
@@ -103,7 +103,7 @@ def _default_output(directory: str) -> Path:
     Never inside a recgen folder: a file recgen did not list there would make the
     next ``recgen build`` or ``generate`` refuse to replace it.
     """
-    from recgen.atomic import is_recgen_output
+    from recgen.io.atomic import is_recgen_output
 
     here = Path(directory).resolve()
     if (here / MANIFEST).is_file() and is_recgen_output(here.parent):
@@ -114,8 +114,8 @@ def _default_output(directory: str) -> Path:
 def run(args: argparse.Namespace) -> int:
     """Write the FMUs; print where; exit 0 (2 for bad input, nothing written)."""
     from recgen import __version__
-    from recgen.atomic import FMU_MARKER, check_target, write_tree
     from recgen.fmu import FMI_VERSIONS, folder_fmus
+    from recgen.io.atomic import FMU_MARKER, check_target, write_tree
     from recgen.verify.run import find_variant_dirs
 
     dirs = find_variant_dirs(args.directory)
@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     files[FMU_MARKER] = json.dumps(record, indent=2, sort_keys=True) + "\n"
     path = write_tree(target, files)
     if args.json:
-        from recgen.jsonout import print_json
+        from recgen.io.jsonout import print_json
 
         print_json({**record, "directory": str(path)})
         return EXIT_OK

@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 from recgen.commands.common import add_config_argument, load_drive
-from recgen.errors import EXIT_OK
-from recgen.progress import Progress, add_quiet_argument
+from recgen.core.errors import EXIT_OK
+from recgen.io.progress import Progress, add_quiet_argument
 
 __all__ = ["register", "run"]
 
@@ -50,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run(args: argparse.Namespace) -> int:
     """Generate and write the files; print what was written."""
-    from recgen.atomic import check_target, write_tree
+    from recgen.io.atomic import check_target, write_tree
     from recgen.pipeline import default_output_dir, emit_files, make_build, parse_variants
 
     variants = parse_variants(args.variant, cmsis=True)
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     for w in build.warnings:  # e.g. a [precision] budget no plan meets
         print(f"recgen generate: warning: {w}", file=sys.stderr)
     if args.json:
-        from recgen.jsonout import generate_record, print_json
+        from recgen.io.jsonout import generate_record, print_json
 
         print_json(generate_record(drive, variants, path, files))
         return EXIT_OK

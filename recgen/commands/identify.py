@@ -33,10 +33,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from recgen.errors import EXIT_OK, DesignError, InputError
+from recgen.core.errors import EXIT_OK, DesignError, InputError
 
 if TYPE_CHECKING:
-    from recgen.drive import Drive
+    from recgen.core.drive import Drive
     from recgen.identify.adequacy import Adequacy
     from recgen.identify.frf import Frf
     from recgen.identify.traces import Trace
@@ -98,7 +98,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="write the drive file even when the data do not support the fit (its header "
         "says why it was refused)",
     )
-    from recgen.progress import add_quiet_argument
+    from recgen.io.progress import add_quiet_argument
 
     add_quiet_argument(p)  # its own progress line (the fit), and --build's
     p.set_defaults(func=run)
@@ -121,7 +121,7 @@ def _sample_time(text: str | None) -> float | None:
     """``--sample-time``: a time with its unit, or a plain number of seconds."""
     if text is None:
         return None
-    from recgen.units import QuantityError, convert
+    from recgen.core.units import QuantityError, convert
 
     try:
         value = float(text)
@@ -140,8 +140,8 @@ def _check_loads(text: str) -> None:
 
     Only a fit gone wrong (an anti-resonance above the resonance) can do that.
     """
-    from recgen import swap
     from recgen.config import load_config
+    from recgen.io import swap
 
     scratch = Path(tempfile.gettempdir())
     swap.sweep_scratch(scratch, "identify")  # what killed runs left
@@ -164,13 +164,13 @@ def _check_loads(text: str) -> None:
 def run(args: argparse.Namespace) -> int:
     """Identify, write the three files, print the report, build on request."""
     from recgen import __version__
-    from recgen.atomic import write_file
     from recgen.commands.common import load_drive
     from recgen.identify.adequacy import judge
     from recgen.identify.fit import identify
     from recgen.identify.plots import identification_svg
     from recgen.identify.report import drive_name_for, drive_toml, frf_csv, report_dict
     from recgen.identify.traces import read_trace
+    from recgen.io.atomic import write_file
 
     trace_path = Path(args.trace)
     closed = None
@@ -184,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
         bases = {"torque_base": closed.torque_base, "speed_base": closed.speed_base}
     columns = {"time": args.time, "input": args.input, "torque": args.torque, "speed": args.speed}
     out, json_path, svg_path, csv_path = _output_paths(args.output, trace_path)
-    from recgen.progress import Progress
+    from recgen.io.progress import Progress
 
     # one stage line, for the fit (the slow part); a trace the reader or the FRF refuses
     # ends in its one error line, as every bad input does
@@ -236,7 +236,7 @@ def run(args: argparse.Namespace) -> int:
 def _output_paths(output: str | None, trace_path: Path) -> tuple[Path, Path, Path, Path]:
     """The drive file, JSON report, plot and FRF table, each checked to be ours to replace
     before any work (a file recgen did not write is never overwritten)."""
-    from recgen.atomic import check_file_target
+    from recgen.io.atomic import check_file_target
 
     out = Path(output) if output else trace_path.with_suffix(".toml")
     if out.suffix != ".toml":

@@ -16,12 +16,12 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from recgen.commands.common import add_config_argument, load_drive
-from recgen.errors import EXIT_OK
+from recgen.core.errors import EXIT_OK
 
-if TYPE_CHECKING:  # recgen.stats pulls in python-control: imported by run() only
+if TYPE_CHECKING:  # recgen.models.stats pulls in python-control: imported by run() only
+    from recgen.core.drive import Drive
     from recgen.design.sensors import SensorResolution
-    from recgen.drive import Drive
-    from recgen.stats import DriveStatistics
+    from recgen.models.stats import DriveStatistics
 
 __all__ = ["register", "run", "render_text", "render_json"]
 
@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     add_config_argument(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
-    from recgen.progress import add_quiet_argument
+    from recgen.io.progress import add_quiet_argument
 
     add_quiet_argument(p)  # inspect is quick and prints no progress; accepted on every command
     p.set_defaults(func=run)
@@ -49,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run(args: argparse.Namespace) -> int:
     """Load the drive, compute its statistics, print them."""
-    from recgen.stats import drive_statistics
+    from recgen.models.stats import drive_statistics
 
     drive = load_drive(args.config)
     stats = drive_statistics(drive)
@@ -265,7 +265,7 @@ def _regulator_rows(drive: Drive) -> list[tuple[str, ...]]:
 
 def _statistics(drive: Drive, st: DriveStatistics) -> list[str]:
     """The statistics table."""
-    from recgen.stats import DEPARTURE_AGREEMENT_DEG
+    from recgen.models.stats import DEPARTURE_AGREEMENT_DEG
 
     rows: list[Row] = [
         (

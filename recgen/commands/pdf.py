@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from recgen.errors import EXIT_OK, InputError
+from recgen.core.errors import EXIT_OK, InputError
 
 __all__ = ["register", "run"]
 
@@ -29,7 +29,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--paper", choices=("A4", "Letter"), default="A4", help="paper size (default A4)"
     )
-    from recgen.progress import add_quiet_argument
+    from recgen.io.progress import add_quiet_argument
 
     add_quiet_argument(p)
     p.set_defaults(func=run)
@@ -37,8 +37,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run(args: argparse.Namespace) -> int:
     """Check DIR and FILE, print, say where."""
-    from recgen.atomic import check_file_target, path_errors
-    from recgen.progress import Progress
+    from recgen.io.atomic import check_file_target, path_errors
+    from recgen.io.progress import Progress
     from recgen.sheet.pdf import find_chromium, is_recgen_pdf, print_pdf
 
     folder = Path(args.directory)

@@ -13,7 +13,7 @@ import argparse
 import re
 import sys
 
-from recgen.errors import EXIT_OK, InputError
+from recgen.core.errors import EXIT_OK, InputError
 
 __all__ = ["register", "run", "parse_amplitude"]
 
@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--periods", type=int, default=8, metavar="P", help="periods to write and play (default 8)"
     )
     p.add_argument("-o", "--output", metavar="DIR", default="prbs", help="output folder")
-    from recgen.progress import add_quiet_argument
+    from recgen.io.progress import add_quiet_argument
 
     add_quiet_argument(p)  # accepted on every command; this one prints no progress lines
     p.set_defaults(func=run)
@@ -64,8 +64,8 @@ def parse_amplitude(text: str) -> tuple[float, bool]:
 def run(args: argparse.Namespace) -> int:
     """Compute the sequence and its files, write them in one go."""
     from recgen import __version__
-    from recgen.atomic import write_tree
     from recgen.identify.prbs import PrbsSpec, prbs_files
+    from recgen.io.atomic import write_tree
 
     amplitude, counts = parse_amplitude(args.amplitude)
     spec = PrbsSpec(args.bits, args.divider, amplitude, args.periods, counts)

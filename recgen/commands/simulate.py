@@ -8,8 +8,8 @@ import json
 from pathlib import Path
 
 from recgen.commands.common import add_config_argument, load_drive
-from recgen.errors import EXIT_OK, InputError
-from recgen.names import MANIFEST
+from recgen.core.errors import EXIT_OK, InputError
+from recgen.core.names import MANIFEST
 
 __all__ = ["register", "run"]
 
@@ -61,7 +61,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument(
         "--no-plots", action="store_true", help="skip the SVG plots (faster; traces still written)"
     )
-    from recgen.progress import add_quiet_argument
+    from recgen.io.progress import add_quiet_argument
 
     add_quiet_argument(p)
     p.set_defaults(func=run)
@@ -83,10 +83,10 @@ def _choices(values: list[str] | None, allowed: tuple[str, ...], flag: str) -> t
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, write the files atomically, print the metrics (progress on stderr)."""
-    from recgen.atomic import check_target, write_tree
-    from recgen.names import VARIANTS
-    from recgen.progress import Progress
-    from recgen.scenarios import COMPENSATIONS, scenario_by_name
+    from recgen.core.names import VARIANTS
+    from recgen.core.scenarios import COMPENSATIONS, scenario_by_name
+    from recgen.io.atomic import check_target, write_tree
+    from recgen.io.progress import Progress
     from recgen.simulate.session import simulate_runs
 
     if args.variant not in VARIANTS:
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(command="simulate", quiet=getattr(args, "quiet", False))
     with progress.stage("load and validate the drive"):
         drive = load_drive(args.config)
-    from recgen.scenarios import settings_of
+    from recgen.core.scenarios import settings_of
 
     settings = settings_of(drive)
     scenarios: tuple[str, ...] | None = None

@@ -26,13 +26,13 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from recgen.errors import EXIT_OK, InputError
-from recgen.names import MANIFEST
-from recgen.progress import Counter, add_quiet_argument
+from recgen.core.errors import EXIT_OK, InputError
+from recgen.core.names import MANIFEST
+from recgen.io.progress import Counter, add_quiet_argument
 
 if TYPE_CHECKING:
-    from recgen.drive import Drive
-    from recgen.scenarios import Scenario, SimSettings, SweepQuantity, SweepSettings
+    from recgen.core.drive import Drive
+    from recgen.core.scenarios import Scenario, SimSettings, SweepQuantity, SweepSettings
     from recgen.sweep.cluster import RunInfo
     from recgen.sweep.draws import Draw
     from recgen.sweep.engine import SweepJob
@@ -157,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
         quiet=args.quiet,
     )
     if args.json:
-        from recgen.jsonout import print_json
+        from recgen.io.jsonout import print_json
 
         print_json(result)
     else:
@@ -181,9 +181,9 @@ def run_sweep(
     drive: Drive | None = None,
 ) -> JsonObject:
     """The whole sweep of ``config`` (or an already loaded ``drive``); the JSON record."""
-    from recgen.atomic import check_target, write_tree
     from recgen.commands.common import load_drive
-    from recgen.scenarios import SweepSettings, scenario_by_name, settings_of
+    from recgen.core.scenarios import SweepSettings, scenario_by_name, settings_of
+    from recgen.io.atomic import check_target, write_tree
     from recgen.simulate.runner import check_filter_rates
     from recgen.sweep.cluster import scheduler_address
     from recgen.sweep.draws import make_draws, quantities_of
@@ -272,7 +272,7 @@ def _identity(
     quantities: tuple[SweepQuantity, ...],
 ) -> JsonObject:
     """What makes two sweeps the same: a journal of another identity is not resumed."""
-    from recgen.drive import drive_sha256
+    from recgen.core.drive import drive_sha256
 
     return {
         "drive_sha256": drive_sha256(drive),

@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from recgen.errors import EXIT_DESIGN, EXIT_OK, InputError
-from recgen.progress import Progress, add_quiet_argument
+from recgen.core.errors import EXIT_DESIGN, EXIT_OK, InputError
+from recgen.io.progress import Progress, add_quiet_argument
 
 __all__ = ["register", "run", "MAX_SAMPLES", "add_core_argument", "core_option"]
 

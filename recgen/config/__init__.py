@@ -2,10 +2,10 @@
 
 A drive file has the sections ``[drive]``, ``[mechanics]``,
 ``[torque_regulator]``, ``[speed_regulator]`` and, optionally, ``[rec]`` and
-``[notch]``. Quantities are strings with units (see :mod:`recgen.units`);
+``[notch]``. Quantities are strings with units (see :mod:`recgen.core.units`);
 per-unit and dimensionless values are plain numbers. Every problem found is
 reported at once, one line each, as ``<file>: [section] key: what was
-expected``, in one :class:`recgen.errors.InputError` (exit status 2).
+expected``, in one :class:`recgen.core.errors.InputError` (exit status 2).
 
 ``[mechanics]`` takes one of four forms, told apart by its keys:
 
@@ -31,14 +31,14 @@ expected``, in one :class:`recgen.errors.InputError` (exit status 2).
   i.e. reflected to the motor by ``1/GR^2``; ``Drive.mechanics`` is then the
   equivalent two-inertia model of :func:`recgen.models.multimass.equivalent_two_inertia`.
 
-Assumed when absent: ``[rec]`` takes the :class:`recgen.drive.RecSpec`
+Assumed when absent: ``[rec]`` takes the :class:`recgen.core.drive.RecSpec`
 defaults; a missing ``[notch]`` is ``preset = "hard"``; a preset notch sits at
 0.975 x the resonance (under-estimate, as the thesis advises: 285 rad/s
 against the lab's 292) unless ``frequency`` is given.
 
 Layout, in the order a file goes through it:
 
-* :mod:`~recgen.config.loader`: bytes -> TOML -> sections -> :class:`~recgen.drive.Drive`
+* :mod:`~recgen.config.loader`: bytes -> TOML -> sections -> :class:`~recgen.core.drive.Drive`
   (:func:`load_config`, :func:`parse_config`);
 * :mod:`~recgen.config.fields`: field types (quantities with units, numbers, C names);
 * :mod:`~recgen.config.sections`: the schema, one pydantic model per section and form;

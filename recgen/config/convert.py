@@ -19,7 +19,7 @@ from recgen.config.sections import (
     SpeedRegulatorSection,
     TorqueRegulatorSection,
 )
-from recgen.drive import (
+from recgen.core.drive import (
     NOTCH_PRESETS,
     PRESET_FREQUENCY_FACTOR,
     ChartSpec,

@@ -4,7 +4,7 @@ Each field is a pydantic before-validator that turns what the user wrote
 into an SI (or per-unit) float and checks its range, failing with a message
 that is exactly the sentence the user reads (:func:`_fail`). :class:`_Section`
 is the base of every section model: unknown keys are errors, values frozen,
-every value inside its physical range (:mod:`recgen.limits`).
+every value inside its physical range (:mod:`recgen.core.limits`).
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ from pydantic import (
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 
-from recgen.limits import check_range
-from recgen.names import c_identifier_problem, drive_name_problem
-from recgen.units import QuantityError, convert, parse_number
+from recgen.core.limits import check_range
+from recgen.core.names import c_identifier_problem, drive_name_problem
+from recgen.core.units import QuantityError, convert, parse_number
 
 
 def _fail(message: str) -> PydanticCustomError:
@@ -116,7 +116,7 @@ def _number(
 
 
 def Q(kind: str, description: str, **bounds: float) -> tuple[BeforeValidator, FieldInfo]:
-    """An optional quantity field of ``kind`` (see :data:`recgen.units.KINDS`).
+    """An optional quantity field of ``kind`` (see :data:`recgen.core.units.KINDS`).
 
     The metadata of ``Annotated[float | None, *Q(...)]``: a call is no type, so the
     field's type stays in the annotation where a type checker reads it.
@@ -216,7 +216,7 @@ class _Section(BaseModel):
     @field_validator("*", mode="after")
     @classmethod
     def _in_range(cls, value: Any, info: ValidationInfo) -> Any:
-        """Every value inside its physical range (:mod:`recgen.limits`)."""
+        """Every value inside its physical range (:mod:`recgen.core.limits`)."""
         return check_range(cls.__name__, info.field_name or "", value)
 
 

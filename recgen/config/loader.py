@@ -37,10 +37,10 @@ from recgen.config.sections import (
 )
 from recgen.config.simulation import SimulationSection, parse_simulation
 from recgen.config.sweep import SweepSection, parse_sweep
-from recgen.drive import Budget, Drive, MultiMass, SpeedRegulator, TorqueRegulator, TwoInertia
-from recgen.errors import InputError
-from recgen.limits import check_derived
-from recgen.scenarios import SimSettings
+from recgen.core.drive import Budget, Drive, MultiMass, SpeedRegulator, TorqueRegulator, TwoInertia
+from recgen.core.errors import InputError
+from recgen.core.limits import check_derived
+from recgen.core.scenarios import SimSettings
 
 _Model = TypeVar("_Model", bound=_Section)
 

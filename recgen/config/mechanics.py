@@ -2,7 +2,7 @@
 
 The form is told from the keys (:func:`mechanics_form`); physical values are
 put in per unit on the drive's bases, statistics through
-:meth:`recgen.drive.TwoInertia.from_statistics`, and a multi-mass tree is
+:meth:`recgen.core.drive.TwoInertia.from_statistics`, and a multi-mass tree is
 checked (one sensor, no loops, every inertia joined to the motor), reflected
 to the motor and reduced to its equivalent two-inertia model.
 """
@@ -25,8 +25,8 @@ from recgen.config.sections import (
     SpringEntry,
     StatisticsMechanics,
 )
-from recgen.drive import MultiMass, Spring, TwoInertia
-from recgen.errors import InputError
+from recgen.core.drive import MultiMass, Spring, TwoInertia
+from recgen.core.errors import InputError
 
 #: Load shares must add up to one within this.
 _SHARE_TOLERANCE = 1e-6

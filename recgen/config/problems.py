@@ -2,7 +2,7 @@
 
 :class:`_Problems` records ``<file>: [section] key = value: message`` lines
 and raises them together, in section order, as one
-:class:`recgen.errors.InputError`; :func:`_validate` turns pydantic's
+:class:`recgen.core.errors.InputError`; :func:`_validate` turns pydantic's
 errors into those lines (a "did you mean" for a misspelt key, the field's
 example for a missing one).
 """
@@ -17,7 +17,7 @@ from pydantic import BaseModel, ValidationError
 
 from recgen.config.fields import _Section
 from recgen.config.sections import SECTIONS
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 
 
 class _Problems:

@@ -12,7 +12,6 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BeforeValidator, Field, StrictBool, StrictInt, StrictStr
 
-from recgen.chart_defaults import MAX_DRAWS, MAX_VARIANCE, MIN_DRAWS
 from recgen.config.fields import (
     N,
     Q,
@@ -29,6 +28,7 @@ from recgen.config.fields import (
 from recgen.config.precision import PrecisionSection
 from recgen.config.simulation import SimulationSection
 from recgen.config.sweep import SweepSection
+from recgen.core.chart_defaults import MAX_DRAWS, MAX_VARIANCE, MIN_DRAWS
 
 #: Sections of a drive file, in the order problems are reported.
 SECTIONS: tuple[str, ...] = (

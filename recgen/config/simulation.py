@@ -3,7 +3,7 @@
 Validated like every other section (unknown keys refused with a "did you
 mean", units required where a quantity is meant); :func:`parse_simulation`
 is the hook :func:`recgen.config.parse_config` calls;
-:func:`recgen.scenarios.settings_of` is what the simulator reads from a
+:func:`recgen.core.scenarios.settings_of` is what the simulator reads from a
 loaded drive.
 """
 
@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 from pydantic import BeforeValidator, Field, StrictBool, StrictInt, StrictStr
 
 from recgen.config.fields import N, Q, _fail, _present, _Section
-from recgen.scenarios import (
+from recgen.core.scenarios import (
     MAX_DURATION_S,
     PRBS_MAX_BITS,
     PRBS_MIN_BITS,
@@ -76,7 +76,7 @@ class RippleEntry(_Section):
 
 
 class ScenarioEntry(_Section):
-    """One ``[[simulation.scenario]]`` table (see :class:`recgen.scenarios.Scenario`)."""
+    """One ``[[simulation.scenario]]`` table (see :class:`recgen.core.scenarios.Scenario`)."""
 
     name: Annotated[StrictStr, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,39}$")]
     description: StrictStr | None = None

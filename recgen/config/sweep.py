@@ -2,7 +2,7 @@
 
 Validated like every other section; :func:`parse_sweep` is the hook
 :func:`recgen.config.parse_config` calls and gives the frozen
-:class:`recgen.scenarios.SweepSettings` the sweep reads.
+:class:`recgen.core.scenarios.SweepSettings` the sweep reads.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Annotated, Literal
 from pydantic import Field, StrictInt, StrictStr
 
 from recgen.config.fields import N, _Section
-from recgen.scenarios import (
+from recgen.core.scenarios import (
     SWEEP_DISTRIBUTIONS,
     SWEEP_QUANTITIES,
     SweepQuantity,
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     # a Literal built from a tuple is no static type: the checker reads the names as str
     _QuantityName = str
     _DistributionName = str
-else:  # one list each: recgen.scenarios
+else:  # one list each: recgen.core.scenarios
     _QuantityName = Literal[SWEEP_QUANTITIES]
     _DistributionName = Literal[SWEEP_DISTRIBUTIONS]
 

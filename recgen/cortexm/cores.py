@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from recgen.formats import OWN_FORMATS
+from recgen.core.formats import OWN_FORMATS
 
 __all__ = ["Core", "CORES"]
 
@@ -48,7 +48,7 @@ class Core:
     @property
     def variants(self) -> tuple[str, ...]:
         """recgen variants measured on this core: the integer ones, and a float one where
-        the core has its FPU (the format's ``float_hardware``, :mod:`recgen.formats`)."""
+        the core has its FPU (the format's ``float_hardware``, :mod:`recgen.core.formats`)."""
         return tuple(
             f.name for f in OWN_FORMATS if f.float_hardware is None or f.float_hardware in self.fpu
         )

@@ -21,9 +21,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from recgen.core.formats import OWN_FORMATS
 from recgen.cortexm.cores import CORES
 from recgen.cortexm.measure import BLOCKS, Cost, run_recgen, write_filter
-from recgen.formats import OWN_FORMATS
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation

@@ -25,9 +25,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from recgen.core.errors import InputError
 from recgen.cortexm.cores import CORES, Core
 from recgen.cortexm.measure import BLOCKS, outputs_match, run_recgen, stimulus
-from recgen.errors import InputError
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation

@@ -20,13 +20,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from recgen.core.formats import OWN_FORMATS
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, extract_sources
 from recgen.cortexm.cmsis_measure import build_kernels, kernel_output, measure_kernel
 from recgen.cortexm.cores import Core
 from recgen.cortexm.firmware import Firmware
 from recgen.cortexm.measure import BLOCKS, Cost, measure_filter, stimulus
 from recgen.fixedpoint.plans import rms_error
-from recgen.formats import OWN_FORMATS
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
@@ -225,8 +225,8 @@ def lab_implementations(
     Cached: the lab design takes seconds and every caller only reads it.
     """
     from recgen.config import load_config
+    from recgen.io.resources import example_config
     from recgen.pipeline import make_build
-    from recgen.resources import example_config
 
     build = make_build(load_config(example_config("lab_15hp")), tuple(variants), vet=False)
     out = {fr.prefix: {v: fr.implementation(v) for v in variants} for fr in build.filters}

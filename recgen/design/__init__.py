@@ -1,6 +1,6 @@
 """Continuous-time design: the REC, the notch, and their vetting on the closed loops.
 
-:func:`design_drive` runs the whole stage for one :class:`recgen.drive.Drive`:
+:func:`design_drive` runs the whole stage for one :class:`recgen.core.drive.Drive`:
 REC (:mod:`recgen.design.rec`), notch (:mod:`recgen.design.notch`), loop
 vetting by successive closure (:mod:`recgen.design.loop_vetting`) for "none", "rec"
 and "notch" at every configured speed-loop rate, vetting on fuller plants
@@ -40,7 +40,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from recgen.advice import Failure, Figure, advice_dicts
+from recgen.core.advice import Failure, Figure, advice_dicts
+from recgen.core.drive import Drive, drive_sha256
+from recgen.core.filters import ContinuousFilter
 from recgen.design.control_chart import (
     ControlChart,
     chart_problems,
@@ -67,8 +69,6 @@ from recgen.design.rec_discrete import design_rec_as_configured, design_rec_disc
 from recgen.design.report import format_design
 from recgen.design.robustness import Robustness, Sweep, SweepPoint, sweep_robustness
 from recgen.design.sensors import SensorResolution, sensor_resolutions, sensor_warnings
-from recgen.drive import Drive, drive_sha256
-from recgen.filters import ContinuousFilter
 
 if TYPE_CHECKING:
     from recgen.vetting import SampledSet

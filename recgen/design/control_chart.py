@@ -55,21 +55,21 @@ import numpy as np
 import scipy.stats
 from numpy.typing import NDArray
 
-from recgen.chart_defaults import (
+from recgen.core.chart_defaults import (
     DEFAULT_DRAWS,
     DEFAULT_MAX_UNSTABLE,
     DEFAULT_SEED,
     DEFAULT_VARIANCE,
     MIN_DRAWS,
 )
+from recgen.core.drive import Drive, SpeedRegulator
+from recgen.core.errors import DesignError, InputError
+from recgen.core.filters import ContinuousFilter
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import MAX_PHASE_POINTS, rhp_roots_exact_delay
 from recgen.design.loop_plant import Plant, stage_matrices
 from recgen.design.ltr import jw
 from recgen.design.sampled import loop_matrices, monodromy
-from recgen.drive import Drive, SpeedRegulator
-from recgen.errors import DesignError, InputError
-from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import SpeedGains, speed_gains
 
 __all__ = [
@@ -901,9 +901,9 @@ def chart_problems(
     its own), so it makes no robustness claim the chart could break; the
     sentence says it is not robust. A compensated loop within the limit whose
     interval still reaches over it is a warning: too few draws to show it.
-    Failures are :class:`recgen.advice.Failure` (figure: the unstable share).
+    Failures are :class:`recgen.core.advice.Failure` (figure: the unstable share).
     """
-    from recgen.advice import Failure, Figure
+    from recgen.core.advice import Failure, Figure
 
     failures: list[str] = []
     warnings: list[str] = []

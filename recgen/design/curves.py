@@ -21,11 +21,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from recgen.core.drive import Drive
+from recgen.core.filters import ContinuousFilter
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.loop_plant import pade_closed, plant_model, stage_matrices
 from recgen.design.ltr import jw
-from recgen.drive import Drive
-from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import speed_gains
 
 if TYPE_CHECKING:

@@ -29,7 +29,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from recgen.drive import Drive, TorqueRegulator
+from recgen.core.drive import Drive, TorqueRegulator
 
 __all__ = [
     "DelayTerm",

@@ -23,7 +23,7 @@ import numpy as np
 import scipy.optimize
 from numpy.typing import NDArray
 
-from recgen.errors import DesignError
+from recgen.core.errors import DesignError
 
 __all__ = ["Margins", "loop_margins", "MAX_PHASE_POINTS", "rhp_roots_exact_delay"]
 

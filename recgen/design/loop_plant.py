@@ -19,8 +19,8 @@ import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from recgen.core.drive import MultiMass, TorqueRegulator, TwoInertia
 from recgen.design.ltr import Roots, ss_response
-from recgen.drive import MultiMass, TorqueRegulator, TwoInertia
 from recgen.models.pade import pade_delay
 from recgen.models.plant import cascade, drive_plant
 from recgen.models.speed_regulator import SpeedGains
@@ -133,7 +133,8 @@ class DelayCut:
     c_v: NDArray[np.float64]  # torque reference output
 
 
-#: a SISO realisation ``(a, b, c, d)`` in any array shapes (e.g. :class:`recgen.filters.StateSpace`)
+#: a SISO realisation ``(a, b, c, d)`` in any array shapes
+#: (e.g. :class:`recgen.core.filters.StateSpace`)
 Realisation = tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike]
 #: the same as (n, n), (n,), (n,) arrays and a float
 _Siso = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]

@@ -27,6 +27,8 @@ import scipy.linalg
 import scipy.optimize
 from numpy.typing import NDArray
 
+from recgen.core.drive import Drive, SpeedRegulator
+from recgen.core.filters import ContinuousFilter
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import LoopGain, Margins, loop_margins, rhp_roots_exact_delay
 from recgen.design.loop_plant import (
@@ -39,8 +41,6 @@ from recgen.design.loop_plant import (
     stage_poles,
 )
 from recgen.design.ltr import jw
-from recgen.drive import Drive, SpeedRegulator
-from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import SpeedGains, speed_gains
 
 __all__ = [

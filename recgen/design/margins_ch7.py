@@ -37,14 +37,14 @@ from typing import Any, Literal, overload
 import numpy as np
 from numpy.typing import NDArray
 
+from recgen.core.drive import Drive
+from recgen.core.errors import DesignError
+from recgen.core.filters import ContinuousFilter
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import rhp_roots_exact_delay
 from recgen.design.loop_plant import Plant, plant_model, stage_matrices
 from recgen.design.loop_plant import stage_poles as _stage_poles
 from recgen.design.robustness import bisect_edge, least_resonant_damping, with_sensor_lag
-from recgen.drive import Drive
-from recgen.errors import DesignError
-from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import SpeedGains
 
 __all__ = [

@@ -1,7 +1,7 @@
 """Biquad notch and first-order lag filters at the inner speed regulator output (thesis 4.2-4.3).
 
 Notch: ``C(s) = (s^2 + 2 zn w s + w^2) / (s^2 + 2 z0 w s + w^2)`` (unit DC
-gain); lag: ``wl / (s + wl)``. Presets (:data:`recgen.drive.NOTCH_PRESETS`) are
+gain); lag: ``wl / (s + wl)``. Presets (:data:`recgen.core.drive.NOTCH_PRESETS`) are
 resolved by the config into explicit numbers; ``drive.notch.preset`` only records which. The
 filter runs at the speed regulator's own sample time, so its frequency must
 stay below that Nyquist frequency.
@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
+from recgen.core.drive import Drive, NotchSpec, TorqueRegulator
+from recgen.core.errors import DesignError, InputError
+from recgen.core.filters import ContinuousFilter, FilterIO
 from recgen.design.delay_budget import plant_regulator
-from recgen.drive import Drive, NotchSpec, TorqueRegulator
-from recgen.errors import DesignError, InputError
-from recgen.filters import ContinuousFilter, FilterIO
 
 __all__ = ["NotchDesign", "design_notch", "departure_angle"]
 

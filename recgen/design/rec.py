@@ -17,7 +17,7 @@ total, or ``rec.design_delay``):
    (estimator dynamics).
 
 Sign convention: the thesis subtracts ``y`` from the torque reference. The
-delivered :class:`~recgen.filters.ContinuousFilter` is the transfer from the
+delivered :class:`~recgen.core.filters.ContinuousFilter` is the transfer from the
 measured shaft torque (pu) to the correction **added** to the torque
 reference, ``H(s) = -k Km (sI - Ao)^-1 Kf [s / (s + w_hp)]``, so the REC loop
 is ``tau_ref_total = tau_ref + H tau_s`` (positive feedback through ``H``;
@@ -40,7 +40,10 @@ import scipy.signal as sig
 from numpy.typing import NDArray
 from scipy.optimize import brentq, minimize_scalar
 
-from recgen.advice import Fix
+from recgen.core.advice import Fix
+from recgen.core.drive import Drive, RecSpec
+from recgen.core.errors import DesignError, InputError
+from recgen.core.filters import ContinuousFilter, FilterIO
 from recgen.design.delay_budget import delay_budget, design_regulator
 from recgen.design.ltr import (
     RecoveryIndices,
@@ -50,9 +53,6 @@ from recgen.design.ltr import (
     recovery_indices,
     ss_response,
 )
-from recgen.drive import Drive, RecSpec
-from recgen.errors import DesignError, InputError
-from recgen.filters import ContinuousFilter, FilterIO
 from recgen.models import RecDesignPlant, rec_design_plant
 
 __all__ = [

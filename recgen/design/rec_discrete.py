@@ -27,9 +27,9 @@ runs (domain brief "Delay budget and designing for what runs"):
    Nyquist as ``s/(s + w_hp)`` at infinity).
 
 The sections come from this zpk directly
-(:attr:`recgen.filters.ContinuousFilter.designed_discrete`). For the
+(:attr:`recgen.core.filters.ContinuousFilter.designed_discrete`). For the
 continuous vetting (loops, root loci, robustness, chapter 7, control chart)
-the delivered :class:`~recgen.filters.ContinuousFilter` is the *continuous
+the delivered :class:`~recgen.core.filters.ContinuousFilter` is the *continuous
 view* of the discrete filter, its inverse plain bilinear transform: the same
 kind of view the continuous design's figures take (a continuous filter whose
 bilinear transform is what runs, the hold not modelled). Only the sampled
@@ -50,6 +50,9 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
+from recgen.core.drive import Drive, RecSpec
+from recgen.core.errors import DesignError, InputError
+from recgen.core.filters import ContinuousFilter, DiscreteZpk, FilterIO
 from recgen.design.delay_budget import delay_budget
 from recgen.design.ltr import Roots, recovery_error, recovery_indices
 from recgen.design.rec import (
@@ -69,9 +72,6 @@ from recgen.design.rec import (
     weight_for_damping,
 )
 from recgen.design.sampled import zoh_delay
-from recgen.drive import Drive, RecSpec
-from recgen.errors import DesignError, InputError
-from recgen.filters import ContinuousFilter, DiscreteZpk, FilterIO
 from recgen.models import rec_design_plant
 
 __all__ = [

@@ -11,18 +11,18 @@ import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from recgen.advice import Failure
+from recgen.core.advice import Failure
+from recgen.core.whatruns_tables import format_what_runs
 from recgen.design.delay_budget import DelayBudget, delay_budget
 from recgen.design.loop_vetting import LoopResult
-from recgen.whatruns_tables import format_what_runs
 
 if TYPE_CHECKING:
+    from recgen.core.drive import Drive
     from recgen.design import Design
     from recgen.design.notch import NotchDesign
     from recgen.design.rec import RecDesign
     from recgen.design.robustness import Sweep
     from recgen.design.sensors import SensorResolution
-    from recgen.drive import Drive
 
 __all__ = ["format_design", "format_delay_budget", "thesis_notes", "sensor_lines"]
 

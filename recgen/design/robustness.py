@@ -29,13 +29,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from recgen.core.drive import Drive
+from recgen.core.filters import ContinuousFilter
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import Margins
 from recgen.design.loop_plant import Plant, Realisation, plant_model, stage_matrices, stage_poles
 from recgen.design.loop_vetting import vet_loop
 from recgen.design.ltr import Roots
-from recgen.drive import Drive
-from recgen.filters import ContinuousFilter
 from recgen.models.speed_regulator import SpeedGains, speed_gains
 
 __all__ = [

@@ -15,7 +15,7 @@ loop exactly, per variant:
 * the REC at ``rec.sample_time`` and the speed regulator (its proportional
   inner loop and the outer integrator by forward rectangle
   ``T z^-1 / (1 - z^-1)`` as in the thesis' simulations) at the drive's one
-  speed-loop period (:attr:`recgen.drive.Drive.speed_sample_time`); the
+  speed-loop period (:attr:`recgen.core.drive.Drive.speed_sample_time`); the
   notch filters the regulator's held output at ``notch.sample_time``, as
   ``recgen simulate`` runs it (within the regulator's own update when the
   two periods are equal). When the periods differ the loop is periodic:
@@ -74,7 +74,7 @@ from recgen.design.ltr import Roots
 from recgen.models.speed_regulator import SpeedGains
 
 if TYPE_CHECKING:
-    from recgen.filters import ContinuousFilter
+    from recgen.core.filters import ContinuousFilter
 
 __all__ = [
     "SampledLoop",
@@ -866,7 +866,7 @@ def continuous_margins(
     """Margins of the continuous loop at the same break point (torque reference), exact delay.
 
     ``L = -e^{-jw Td} [R G_tau - K3 N (1 + C_o) G_w]`` with every speed loop
-    closed; ``rec`` and ``notch`` are :class:`~recgen.filters.ContinuousFilter`
+    closed; ``rec`` and ``notch`` are :class:`~recgen.core.filters.ContinuousFilter`
     or None. The counterpart of :func:`sampled_loop`'s margins.
     """
     poles = [*np.linalg.eigvals(plant.a)]

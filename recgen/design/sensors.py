@@ -1,7 +1,7 @@
 """Sensors in loop terms: each sensor's count at the regulator output, and when it limit-cycles.
 
 The drive file's ``[simulation]`` section describes the sensors the drive
-runs with (:class:`recgen.scenarios.SimSettings`). A quantised sensor puts
+runs with (:class:`recgen.core.scenarios.SimSettings`). A quantised sensor puts
 its count into the loop as a torque step at the regulator output:
 
 * **pulse tach** (``tach = "pulse"``, pulse count floored, not
@@ -51,11 +51,11 @@ from typing import Any
 
 import numpy as np
 
-from recgen.advice import Fix
-from recgen.drive import Drive
-from recgen.filters import ContinuousFilter
+from recgen.core.advice import Fix
+from recgen.core.drive import Drive
+from recgen.core.filters import ContinuousFilter
+from recgen.core.scenarios import SimSettings
 from recgen.models.speed_regulator import speed_gains
-from recgen.scenarios import SimSettings
 
 __all__ = [
     "CLAMP_SHARE",
@@ -145,7 +145,7 @@ def speed_regulator_period(drive: Drive, settings: SimSettings) -> float:
     """The speed regulator's period as it runs (s): its own sample time if the drive has one.
 
     Else a Python caller's ``speed_regulator_rate_hz``, else the drive's one speed-loop
-    period (:attr:`recgen.drive.Drive.speed_sample_time`), as the simulation runs it.
+    period (:attr:`recgen.core.drive.Drive.speed_sample_time`), as the simulation runs it.
     """
     own = drive.speed_regulator.sample_time
     if own:

@@ -1,4 +1,4 @@
-"""Bilinear (Tustin) transform of a :class:`~recgen.filters.ContinuousFilter`, in zpk.
+"""Bilinear (Tustin) transform of a :class:`~recgen.core.filters.ContinuousFilter`, in zpk.
 
 The transform maps ``s -> K (z - 1) / (z + 1)`` with ``K = 2/T`` (plain, as
 the thesis' MATLAB ``c2dm``) or ``K = wp / tan(wp T / 2)`` when prewarped at
@@ -8,7 +8,7 @@ on poles and zeros directly: a pole ``p`` goes to ``(K + p)/(K - p)``, every
 zero at infinity to ``z = -1``, and the gain picks up
 ``prod(K - z_i) / prod(K - p_i)``. No polynomial is ever formed.
 
-Rules that raise :class:`~recgen.errors.DesignError`:
+Rules that raise :class:`~recgen.core.errors.DesignError`:
 
 * a pole with ``Re p >= 0`` (the filter must be stable to be scaled and bounded);
 * a pole whose natural frequency ``|p|`` is at or beyond Nyquist ``pi / T``
@@ -30,8 +30,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from recgen.errors import DesignError
-from recgen.filters import ContinuousFilter, DiscreteZpk, ZpkFilter, zpk_product
+from recgen.core.errors import DesignError
+from recgen.core.filters import ContinuousFilter, DiscreteZpk, ZpkFilter, zpk_product
 
 __all__ = ["DiscreteFilter", "FrequencyDifference", "discretize", "ct_dt_difference"]
 
@@ -40,7 +40,7 @@ __all__ = ["DiscreteFilter", "FrequencyDifference", "discretize", "ct_dt_differe
 class DiscreteFilter(ZpkFilter):
     """``H(z) = gain * prod(1 - z_i z^-1) / prod(1 - p_i z^-1)`` (as many zeros as poles).
 
-    Carries the continuous filter's :class:`~recgen.filters.FilterIO` (role,
+    Carries the continuous filter's :class:`~recgen.core.filters.FilterIO` (role,
     sample time, full scales, clamp), so the rest of the pipeline needs
     nothing else; its ``prewarp`` is the frequency (rad/s) that was matched
     exactly, or None for the plain transform (and for a discrete design).

@@ -35,9 +35,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 
+from recgen.core.errors import DesignError, InputError
+from recgen.core.filters import CarriesIO, FilterIO
 from recgen.discrete.bilinear import DiscreteFilter
-from recgen.errors import DesignError, InputError
-from recgen.filters import CarriesIO, FilterIO
 
 __all__ = [
     "NORMS",
@@ -87,7 +87,7 @@ class SosCascade(CarriesIO):
     a separate memoryless output stage (:meth:`output_gain`), so saturation at
     the output never feeds back into a recursion. Full scales only change
     that output gain, never the internal scaling. ``io`` is the discrete
-    filter's own :class:`~recgen.filters.FilterIO`.
+    filter's own :class:`~recgen.core.filters.FilterIO`.
     """
 
     sections: tuple[Section, ...]

@@ -42,9 +42,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 
+from recgen.core.formats import format_of
 from recgen.discrete.sos import impulse_length
 from recgen.fixedpoint.formats import Implementation, SectionImpl, is_folded
-from recgen.formats import format_of
 
 __all__ = ["NodeBound", "BoundsReport", "analyse_bounds"]
 

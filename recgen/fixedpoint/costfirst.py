@@ -28,7 +28,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from recgen.errors import DesignError
+from recgen.core.errors import DesignError
 from recgen.fixedpoint.formats import (
     _INT32_MAX,
     _SUM_LIMIT,

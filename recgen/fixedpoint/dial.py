@@ -33,7 +33,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from recgen.drive import Budget
+from recgen.core.drive import Budget
 from recgen.fixedpoint.formats import Implementation
 from recgen.fixedpoint.plans import dial_plans, plan_of, predicted_rms_lsb
 
@@ -172,7 +172,7 @@ def choose_plan(impl: Implementation, budget: Budget) -> Choice:
 def apply_budget(
     impl: Implementation, budget: Budget | None
 ) -> tuple[Implementation, Choice | None]:
-    """``impl`` with the plan ``budget`` picks (:meth:`recgen.drive.Drive.precision_budget`).
+    """``impl`` with the plan ``budget`` picks (:meth:`recgen.core.drive.Drive.precision_budget`).
 
     Float variants and filters without a budget (None) keep their default plan (choice None).
     """

@@ -95,10 +95,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from recgen.errors import DesignError, InputError
-from recgen.filters import CarriesIO, FilterIO
-from recgen.formats import NumberFormat, format_of, is_fixed
-from recgen.names import RUNTIME_ABI
+from recgen.core.errors import DesignError, InputError
+from recgen.core.filters import CarriesIO, FilterIO
+from recgen.core.formats import NumberFormat, format_of, is_fixed
+from recgen.core.names import RUNTIME_ABI
 
 __all__ = [
     "SECTION_WORDS",
@@ -134,8 +134,8 @@ NUMERATOR_FLOOR = 0.7
 def table_header_word(variant: str, num_sections: int) -> int:
     """The 32-bit word the CRC covers before the table: format, section count, runtime ABI.
 
-    Bits 0-7 the variant's registered ``format_code`` (:mod:`recgen.formats`),
-    8-15 the section count, 16-31 :data:`~recgen.names.RUNTIME_ABI`: q31 and q15
+    Bits 0-7 the variant's registered ``format_code`` (:mod:`recgen.core.formats`),
+    8-15 the section count, 16-31 :data:`~recgen.core.names.RUNTIME_ABI`: q31 and q15
     store the same int32 words for one design, and the header keeps their CRCs apart.
     """
     try:
@@ -227,7 +227,7 @@ class Implementation(CarriesIO):
     ``q31``/``q15`` take words with ``input_scale`` words per pu and return
     words with ``output_scale`` words per pu. ``clamp_word`` is the output
     clamp in output words (pu for floats), None when there is no clamp.
-    ``io`` is the cascade's :class:`~recgen.filters.FilterIO` (or one with
+    ``io`` is the cascade's :class:`~recgen.core.filters.FilterIO` (or one with
     other full scales or clamp, when :func:`~recgen.fixedpoint.implement`
     was given them).
     """
@@ -271,7 +271,7 @@ class Implementation(CarriesIO):
     # ----------------------------------------------------------------- properties
     @property
     def number_format(self) -> NumberFormat:
-        """The variant's registry entry (:mod:`recgen.formats`)."""
+        """The variant's registry entry (:mod:`recgen.core.formats`)."""
         return format_of(self.variant)
 
     @property

@@ -121,7 +121,7 @@ def dial_plans(impl: Implementation) -> list[tuple[tuple[str, ...], Implementati
     treatments of ``impl``'s words; it is left out where it cannot be made (a
     quantised pole that fails the margin rule) and for a filter already folded.
     """
-    from recgen.errors import DesignError
+    from recgen.core.errors import DesignError
     from recgen.fixedpoint.costfirst import cost_first
     from recgen.fixedpoint.formats import FOLD, is_folded
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from recgen.errors import DesignError
+from recgen.core.errors import DesignError
 from recgen.fixedpoint.formats import Implementation
 
 __all__ = [

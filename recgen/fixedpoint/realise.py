@@ -18,8 +18,10 @@ from types import EllipsisType
 import numpy as np
 from scipy import signal
 
+from recgen.core.errors import DesignError, InputError
+from recgen.core.formats import format_of
+from recgen.core.names import VARIANTS
 from recgen.discrete.sos import SosCascade, impulse_length
-from recgen.errors import DesignError, InputError
 from recgen.fixedpoint.formats import (
     _INT32_MAX,
     _SUM_LIMIT,
@@ -32,8 +34,6 @@ from recgen.fixedpoint.formats import (
 )
 from recgen.fixedpoint.quantize import check_quantised, pole_margins_ok
 from recgen.fixedpoint.wordopt import optimise_float32_words, optimise_words
-from recgen.formats import format_of
-from recgen.names import VARIANTS
 
 __all__ = ["implement", "noise_plan"]
 

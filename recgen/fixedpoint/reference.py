@@ -25,7 +25,7 @@ from typing import Any, Literal, overload
 import numpy as np
 from numpy.typing import NDArray
 
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 from recgen.fixedpoint.formats import Implementation, SectionImpl
 
 __all__ = ["simulate", "steady_state", "zero_state", "state_dtype"]

@@ -59,7 +59,7 @@ import numpy as np
 import scipy.optimize
 from numpy.typing import NDArray
 
-from recgen.errors import DesignError
+from recgen.core.errors import DesignError
 from recgen.identify.frf import Frf
 from recgen.identify.model import Mode, Params, sampled_response
 

@@ -52,11 +52,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 from recgen.identify.traces import Trace
 
 if TYPE_CHECKING:
-    from recgen.drive import Drive
+    from recgen.core.drive import Drive
 
 __all__ = [
     "LOWEST_FREQUENCY_HZ",
@@ -230,7 +230,7 @@ def _segments(x: NDArray[np.float64], nperseg: int, step: int, skip: int) -> NDA
 def estimate_frf(trace: Trace, closed_loop: Drive | None = None) -> Frf:
     """Both FRFs with coherence and error bands; see the module text for the method.
 
-    ``closed_loop`` is the :class:`~recgen.drive.Drive` whose speed
+    ``closed_loop`` is the :class:`~recgen.core.drive.Drive` whose speed
     regulator ran during the test, or None.
     """
     dt = trace.sample_time

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from recgen.errors import InputError
-from recgen.names import MANIFEST
+from recgen.core.errors import InputError
+from recgen.core.names import MANIFEST
 
 __all__ = ["TAPS", "MIN_BITS", "MAX_BITS", "PrbsSpec", "lfsr_bits", "prbs_sequence", "prbs_files"]
 

@@ -20,8 +20,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from recgen.core.names import MAX_DRIVE_NAME_LENGTH, drive_name_problem
 from recgen.identify.fit import Fit, Identification
-from recgen.names import MAX_DRIVE_NAME_LENGTH, drive_name_problem
 
 if TYPE_CHECKING:
     import numpy as np
@@ -35,7 +35,7 @@ __all__ = ["report_dict", "drive_toml", "drive_name_for", "frf_csv"]
 
 
 def drive_name_for(stem: str) -> str:
-    """A valid drive name (:func:`recgen.names.drive_name_problem`) from a trace's file stem.
+    """A valid drive name (:func:`recgen.core.names.drive_name_problem`) from a trace's file stem.
 
     A stem the rules refuse as it is (a C keyword, ``recgen...``) is prefixed ``drive_``.
     """
@@ -326,7 +326,7 @@ def _drop_stale_design_delay(doc: TOMLDocument) -> None:
     import tomlkit
 
     from recgen.config import parse_config
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
 
     rec = doc.get("rec")
     if rec is None or "design_delay" not in rec:

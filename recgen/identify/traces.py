@@ -35,7 +35,7 @@ from typing import NoReturn
 import numpy as np
 from numpy.typing import NDArray
 
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 
 __all__ = [
     "ROLES",
@@ -176,7 +176,7 @@ def _motion_scale(
 ) -> float:
     """Factor from an acceleration or position column's unit to per unit (speed per
     second, speed times second): the unit times or over a second must be a speed."""
-    from recgen.units import QuantityError, convert
+    from recgen.core.units import QuantityError, convert
 
     noun, example, op = _MOTION_WORDS[kind]
     if unit is None or unit in _PER_UNIT[kind]:
@@ -213,7 +213,7 @@ def _scale(
     output_kind: str = "speed",
 ) -> float:
     """Factor from the column's unit to per unit (seconds for time)."""
-    from recgen.units import QuantityError, convert
+    from recgen.core.units import QuantityError, convert
 
     if role == "speed" and output_kind != "speed":
         return _motion_scale(output_kind, unit, column, where, bases)

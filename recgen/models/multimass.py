@@ -1,6 +1,6 @@
 """Multiple spring-mass drivetrains (thesis ch. 10, 11): modes, responses, reduction.
 
-A :class:`recgen.drive.MultiMass` holds per-unit inertias and springs already
+A :class:`recgen.core.drive.MultiMass` holds per-unit inertias and springs already
 reflected to the motor side (inertia 0 is the motor), joined as a chain or a
 tree. This module builds the inertia, spring and damping matrices, the natural
 frequencies ``det(K - w^2 J) = 0`` and mode shapes, a named state-space model
@@ -36,8 +36,8 @@ import scipy.linalg
 import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
-from recgen.drive import MultiMass, TwoInertia
-from recgen.errors import InputError
+from recgen.core.drive import MultiMass, TwoInertia
+from recgen.core.errors import InputError
 
 __all__ = [
     "MOTOR_VISIBILITY",

@@ -13,7 +13,7 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from recgen.drive import Drive, TorqueRegulator, TwoInertia
+from recgen.core.drive import Drive, TorqueRegulator, TwoInertia
 from recgen.models.torque_regulator import torque_path
 from recgen.models.twoinertia import two_inertia_full, two_inertia_rec_form
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from recgen.drive import SpeedRegulator
+from recgen.core.drive import SpeedRegulator
 
 __all__ = ["SpeedGains", "speed_gains", "outer_regulator", "feedforward"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from recgen.drive import TorqueRegulator
+from recgen.core.drive import TorqueRegulator
 from recgen.models.pade import pade_delay
 
 __all__ = ["torque_lag", "regulator_lag", "torque_path"]

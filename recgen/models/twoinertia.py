@@ -5,7 +5,7 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from recgen.drive import TwoInertia
+from recgen.core.drive import TwoInertia
 
 __all__ = ["two_inertia_full", "two_inertia_rec_form"]
 

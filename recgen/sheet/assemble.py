@@ -1,7 +1,7 @@
 """Assemble the sheet's files from one build: sheet.html, sheet.md, coefficients.csv/.json.
 
 :class:`SheetInputs` gathers what the stages produced; :func:`sheet_files`
-turns it into ``{file name: text}`` for :func:`recgen.atomic.write_tree`.
+turns it into ``{file name: text}`` for :func:`recgen.io.atomic.write_tree`.
 Nothing here decides a design question: pass/fail comes in as ``failures``.
 """
 
@@ -15,9 +15,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from recgen import __version__
-from recgen.advice import Failure
-from recgen.drive import Drive
-from recgen.filters import ContinuousFilter
+from recgen.core.advice import Failure
+from recgen.core.drive import Drive
+from recgen.core.filters import ContinuousFilter
 from recgen.sheet import context as ctx
 from recgen.sheet import figures
 from recgen.sheet.coefficients import CoefficientTable, coefficients_csv, coefficients_json
@@ -34,10 +34,10 @@ if TYPE_CHECKING:
     from recgen.design.robustness import Robustness
     from recgen.discrete import DiscreteFilter
     from recgen.fixedpoint.formats import Implementation
+    from recgen.models.stats import DriveStatistics
     from recgen.record import Build
     from recgen.simulate.verdict import BuildSimulation
     from recgen.stages.reports import VerifyReport
-    from recgen.stats import DriveStatistics
 
 __all__ = ["FilterBuild", "SheetInputs", "filter_builds", "sheet_files", "sheet_context"]
 

@@ -14,7 +14,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 
 __all__ = [
     "HARMONICS",

@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING
 
 from recgen.cmsis import realise
 from recgen.cmsis.accuracy import error_figures
-from recgen.errors import DesignError
-from recgen.formats import format_of
+from recgen.core.errors import DesignError
+from recgen.core.formats import format_of
 
 if TYPE_CHECKING:
     from recgen.record import Build

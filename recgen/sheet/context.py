@@ -1,6 +1,6 @@
 """Turn the pipeline's objects into the sheet's template context (text, decided here).
 
-Each function takes one stage's result (the :class:`~recgen.drive.Drive`,
+Each function takes one stage's result (the :class:`~recgen.core.drive.Drive`,
 its statistics, the continuous filters and their implementations, the loop
 vetting, the verification report) and returns the part of the context that
 :mod:`recgen.sheet.render` documents. Numbers are formatted here, once, so
@@ -13,11 +13,11 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
-from recgen.drive import Drive
-from recgen.drive_form import DriveSection, drive_sections
-from recgen.filters import ContinuousFilter
-from recgen.formats import is_fixed
-from recgen.names import VARIANTS
+from recgen.core.drive import Drive
+from recgen.core.drive_form import DriveSection, drive_sections
+from recgen.core.filters import ContinuousFilter
+from recgen.core.formats import is_fixed
+from recgen.core.names import VARIANTS
 from recgen.sheet.campbell import HARMONICS, campbell_table
 from recgen.sheet.coefficients import CoefficientEntry, CoefficientTable
 from recgen.sheet.integer_algorithm import integer_algorithm
@@ -29,8 +29,8 @@ if TYPE_CHECKING:
     from recgen.design.delay_margins import Margins
     from recgen.design.loop_vetting import LoopResult
     from recgen.fixedpoint.formats import Implementation
+    from recgen.models.stats import DriveStatistics
     from recgen.stages.reports import FilterVerification, LimitCycleResult, VerifyReport
-    from recgen.stats import DriveStatistics
 
 __all__ = [
     "inputs_rows",

@@ -24,9 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 
-from recgen.filters import ContinuousFilter
-from recgen.formats import format_of
-from recgen.names import VARIANTS
+from recgen.core.filters import ContinuousFilter
+from recgen.core.formats import format_of
+from recgen.core.names import VARIANTS
 from recgen.sheet import plots
 
 if TYPE_CHECKING:

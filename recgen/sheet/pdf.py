@@ -18,7 +18,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from recgen.errors import DesignError, InputError
+from recgen.core.errors import DesignError, InputError
 
 __all__ = ["PAPERS", "print_pdf", "find_chromium", "normalise_dates", "is_recgen_pdf"]
 
@@ -64,7 +64,7 @@ def print_pdf(html: Path, pdf: Path, paper: str = "A4", timeout: float = 120.0) 
     text = (
         text.replace("</head>", page_rule + "</head>", 1) if "</head>" in text else page_rule + text
     )
-    from recgen import swap
+    from recgen.io import swap
 
     scratch = Path(tempfile.gettempdir())
     swap.sweep_scratch(scratch, "pdf")  # a killed print's copy and browser profile

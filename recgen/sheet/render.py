@@ -42,7 +42,7 @@ from collections.abc import Mapping
 
 import jinja2
 
-from recgen.resources import templates_dir
+from recgen.io.resources import templates_dir
 
 __all__ = [
     "environment",

@@ -1,6 +1,6 @@
 """Sheet sections of what runs: sampled loops per variant, chapter 7 margins, control chart.
 
-The rows come from :mod:`recgen.whatruns_tables` (the same ones the text
+The rows come from :mod:`recgen.core.whatruns_tables` (the same ones the text
 summary of ``recgen design`` prints); this module adds the control chart's
 scatter with its 95 % ellipses as an inline SVG (:mod:`recgen.sheet.plots`'s
 matplotlib setup, deterministic output).
@@ -13,8 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from recgen.sheet import plots
-from recgen.whatruns_tables import (
+from recgen.core.whatruns_tables import (
     CHART_HEAD,
     CHART_STABILITY_HEAD,
     COMPARE_FILTER_HEAD,
@@ -35,6 +34,7 @@ from recgen.whatruns_tables import (
     sampled_rows,
     sensor_rows,
 )
+from recgen.sheet import plots
 
 if TYPE_CHECKING:
     from recgen.design import Design

@@ -2,10 +2,10 @@
 
 Layout, in the order a run goes through it:
 
-* :mod:`recgen.scenarios` (on the ground floor, beside the drive that holds them):
+* :mod:`recgen.core.scenarios` (on the ground floor, beside the drive that holds them):
   frozen settings and scenarios, the built-in scenarios;
 * :mod:`recgen.config.simulation`: the ``[simulation]`` section of the drive file
-  (:func:`recgen.scenarios.settings_of` gives a run its settings);
+  (:func:`recgen.core.scenarios.settings_of` gives a run its settings);
 * :mod:`~recgen.simulate.plant`: exact ZOH matrices of the drivetrain per backlash regime;
 * :mod:`~recgen.simulate.runner`: one run's inputs (gains, profiles, noise) and
   :func:`run_scenario`, the Python API;
@@ -47,10 +47,10 @@ _WHERE = {
     "Traces": "loop",
     "TRACE_COLUMNS": "loop",
     "EXTRA_COLUMNS": "loop",
-    "SimSettings": "recgen.scenarios",
-    "Scenario": "recgen.scenarios",
-    "Ripple": "recgen.scenarios",
-    "BUILTIN_SCENARIOS": "recgen.scenarios",
+    "SimSettings": "recgen.core.scenarios",
+    "Scenario": "recgen.core.scenarios",
+    "Ripple": "recgen.core.scenarios",
+    "BUILTIN_SCENARIOS": "recgen.core.scenarios",
 }
 
 

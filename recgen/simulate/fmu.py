@@ -16,7 +16,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from recgen import __version__
-from recgen.errors import DesignError, InputError
+from recgen.core.errors import DesignError, InputError
 from recgen.fmu import FMI_VERSIONS, FMU_FOLDER, guid_of, source_fmu, variable
 
 __all__ = ["DRIVE_VARIANT", "drive_fmu", "drive_fmus"]
@@ -41,7 +41,7 @@ def _hex(values) -> list[str]:
 
 def _load_step_inputs(build):
     """(LoopInputs, Implementation, Scenario) of the REC f64 run of the load_step scenario."""
-    from recgen.scenarios import scenario_by_name, settings_of
+    from recgen.core.scenarios import scenario_by_name, settings_of
     from recgen.simulate.runner import DesignedFilters, prepare
 
     settings = settings_of(build.drive)

@@ -2,7 +2,7 @@
 
 Every nonlinearity and sensor effect off: the design plant (torque lag, the
 drivetrain, no backlash, ideal sensors), the continuous REC / notch
-(:meth:`recgen.filters.ContinuousFilter.state_space`), the continuous speed
+(:meth:`recgen.core.filters.ContinuousFilter.state_space`), the continuous speed
 regulator (thesis 3.1.4: outer PI or work-torque integrator, inner
 proportional, feedforward ``s J / (1 + s/Tm)``) and the *exact* delay. The
 topology is :func:`recgen.design.loop_plant.stage_matrices`' (the REC adds its

@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 from cffi import FFI
 
-from recgen import swap
-from recgen.errors import DesignError, InputError
-from recgen.formats import format_of
+from recgen.core.errors import DesignError, InputError
+from recgen.core.formats import format_of
+from recgen.io import swap
 from recgen.simulate.loop import EXTRA_COLUMNS, RUNAWAY_PU, TRACE_COLUMNS, LoopInputs, Traces
 
 __all__ = ["run_c", "kernel_source", "kernel_parameters"]

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from recgen.errors import DesignError
+from recgen.core.errors import DesignError
 
 if TYPE_CHECKING:
     from recgen.simulate.plant import PlantModel

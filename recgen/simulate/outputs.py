@@ -4,7 +4,7 @@ Everything is deterministic: fixed float formatting in the CSV (``%.9g``),
 ``.npz`` written through :mod:`zipfile` with a fixed timestamp (numpy's own
 writer stamps the current time), SVG plots with a fixed hash salt and no
 date. Files are rendered to ``{name: bytes}`` first and written by
-:func:`recgen.atomic.write_tree` by the caller, so a failed run leaves
+:func:`recgen.io.atomic.write_tree` by the caller, so a failed run leaves
 nothing half-written.
 """
 

@@ -33,9 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from recgen.core.drive import Drive
+from recgen.core.errors import InputError
 from recgen.design.delay_budget import delay_budget
-from recgen.drive import Drive
-from recgen.errors import InputError
 
 __all__ = ["Mechanics", "mechanics_of", "Regime", "PlantModel", "build_plant", "steady_state"]
 

@@ -17,16 +17,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from recgen.drive import Drive
-from recgen.errors import InputError
-from recgen.models.speed_regulator import speed_gains
-from recgen.scenarios import (
+from recgen.core.drive import Drive
+from recgen.core.errors import InputError
+from recgen.core.scenarios import (
     COMPENSATIONS,
     DEFAULT_RIPPLE,
     MAX_DURATION_S,
     Scenario,
     SimSettings,
 )
+from recgen.models.speed_regulator import speed_gains
 from recgen.simulate.loop import LoopInputs, SpeedLoop, Traces, adc, run_python
 from recgen.simulate.plant import build_plant, mechanics_of, steady_state
 
@@ -186,7 +186,7 @@ def design_filters(drive: Drive, roles: tuple[str, ...] = ("rec", "notch")) -> D
     design is kept for its inner-gain derate (the loops ``recgen design``
     vets use it too); a notch-only session skips the (slower) REC design.
     """
-    from recgen.names import VARIANTS
+    from recgen.core.names import VARIANTS
     from recgen.pipeline import make_build
 
     return DesignedFilters.of(make_build(drive, VARIANTS, vet=False, roles=tuple(roles)))
@@ -469,7 +469,7 @@ def run_scenario(
     drive
         The validated drive (:func:`recgen.config.load_config`).
     scenario
-        A :class:`~recgen.scenarios.Scenario` or the name of a built-in or
+        A :class:`~recgen.core.scenarios.Scenario` or the name of a built-in or
         configured one (``load_step``, ``speed_step``, ``ramp``, ``backlash_step``).
     compensation
         ``"off"``, ``"notch"`` or ``"rec"``: which generated filter runs in the loop.
@@ -478,7 +478,7 @@ def run_scenario(
     settings
         The simulated hardware (pulse tach, A/D bits and noise, torque ripple, backlash,
         clamps...); default: the drive file's ``[simulation]`` section, else
-        :class:`~recgen.scenarios.SimSettings` defaults (ideal sensors, no backlash, 2 pu
+        :class:`~recgen.core.scenarios.SimSettings` defaults (ideal sensors, no backlash, 2 pu
         torque limit). Use ``dataclasses.replace`` to change single fields.
     injection
         Optional per-unit signal added to the torque reference (before the torque limit and
@@ -511,7 +511,7 @@ def run_scenario(
     DesignError
         The simulation diverged (exit 1): the message says when and which state.
     """
-    from recgen.scenarios import scenario_by_name, settings_of
+    from recgen.core.scenarios import scenario_by_name, settings_of
 
     if settings is None:
         settings = settings_of(drive)

@@ -13,9 +13,9 @@ import hashlib
 import json
 
 from recgen import __version__
-from recgen.errors import DesignError
-from recgen.names import MANIFEST
-from recgen.scenarios import (
+from recgen.core.errors import DesignError
+from recgen.core.names import MANIFEST
+from recgen.core.scenarios import (
     BUILTIN_SCENARIOS,
     COMPENSATIONS,
     Scenario,
@@ -82,12 +82,12 @@ def simulate_runs(
     """Run and measure every scenario x compensation; render the files (not written).
 
     ``stage``: a context-manager factory ``stage(label)`` timing each step for the
-    command's progress lines (:class:`recgen.progress.Progress`'s ``stage``); None: silent.
+    command's progress lines (:class:`recgen.io.progress.Progress`'s ``stage``); None: silent.
     """
     import contextlib
 
     stage = stage or (lambda label: contextlib.nullcontext())
-    from recgen.scenarios import settings_of
+    from recgen.core.scenarios import settings_of
     from recgen.simulate.runner import check_budget, check_filter_rates, design_filters
     from recgen.simulate.tracelog import log_csv
 

@@ -18,7 +18,7 @@ import io
 
 import numpy as np
 
-from recgen.scenarios import SimSettings
+from recgen.core.scenarios import SimSettings
 from recgen.simulate.runner import _noise, log_step
 
 __all__ = ["LOG_COLUMNS", "log_columns", "log_csv"]

@@ -20,8 +20,8 @@ import math
 import re
 from dataclasses import dataclass, field
 
-from recgen.advice import Failure, Figure
-from recgen.errors import DesignError, InputError
+from recgen.core.advice import Failure, Figure
+from recgen.core.errors import DesignError, InputError
 
 __all__ = [
     "BuildSimulation",
@@ -69,8 +69,13 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     ``build`` is the run's :class:`recgen.record.Build`: the runs use its
     Implementations, so nothing is designed or quantised again.
     """
+    from recgen.core.scenarios import (
+        BUILTIN_SCENARIOS,
+        COMPENSATIONS,
+        scenario_by_name,
+        settings_of,
+    )
     from recgen.design.sensors import sensor_fixes
-    from recgen.scenarios import BUILTIN_SCENARIOS, COMPENSATIONS, scenario_by_name, settings_of
     from recgen.simulate.metrics import run_metrics
     from recgen.simulate.runner import DesignedFilters, run_scenario, speed_period
     from recgen.simulate.session import default_scenarios, sensor_clause, sensors_of
@@ -127,7 +132,7 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
 
 def _settle_failure(runs: list[dict], settings, w0: float, hint: str, fixes) -> Failure | None:
     """The load step's REC run must settle, and faster than no compensation (None: it does)."""
-    from recgen.scenarios import scenario_by_name
+    from recgen.core.scenarios import scenario_by_name
 
     by = {(r["scenario"], r["compensation"]): r for r in runs}
     off, rec = by.get(("load_step", "off")), by.get(("load_step", "rec"))
@@ -190,7 +195,7 @@ def rec_run_figure(build, failure: Failure) -> float | None:
     The scenario and compensation the failure names, with the build's drive file (its
     ``[simulation]`` sensors and clamps) and filters, as :func:`simulate_for_build` runs it.
     """
-    from recgen.scenarios import scenario_by_name, settings_of
+    from recgen.core.scenarios import scenario_by_name, settings_of
     from recgen.simulate.metrics import run_metrics
     from recgen.simulate.runner import DesignedFilters, run_scenario
 

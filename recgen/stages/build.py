@@ -21,16 +21,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from recgen.atomic import BUILD_MARKER, check_target
-from recgen.errors import DesignError
-from recgen.progress import Progress
+from recgen.core.errors import DesignError
+from recgen.io.atomic import BUILD_MARKER, check_target
+from recgen.io.progress import Progress
 from recgen.stages.sheet import config_identity, sheet_stage
 from recgen.stages.simulate import simulate_stage
 from recgen.stages.verify import verify_stage
 
 if TYPE_CHECKING:
+    from recgen.core.drive import Drive
     from recgen.design import Design
-    from recgen.drive import Drive
     from recgen.record import Build
 
 __all__ = ["BuiltDrive", "run_build"]
@@ -89,9 +89,9 @@ def run_build(
         A bad output folder, before any work. A failed check is in the
         record, not raised.
     """
-    from recgen.names import VARIANTS
+    from recgen.core.names import VARIANTS
+    from recgen.models.stats import drive_statistics
     from recgen.pipeline import default_output_dir
-    from recgen.stats import drive_statistics
 
     progress = progress if progress is not None else Progress(total=7, quiet=True)
     stats = drive_statistics(drive)
@@ -121,7 +121,7 @@ def run_build(
             cmsis=_cmsis_rows(build, tuple(cmsis_files)),
         )
     with progress.stage("write the output folder"):
-        from recgen.atomic import write_tree
+        from recgen.io.atomic import write_tree
 
         files = _output_files(build, design, variant_files, cmsis_files)
         files.update(sweep_files)
@@ -180,7 +180,7 @@ def _emit_stage(
     build: Build, variants: tuple[str, ...], failures: list[str], progress: Progress
 ) -> tuple[VariantFiles, VariantFiles]:
     """The emitted folders of recgen's own variants and of the CMSIS-DSP ones asked for."""
-    from recgen.names import VARIANTS
+    from recgen.core.names import VARIANTS
 
     own = tuple(v for v in variants if v in VARIANTS)
     with progress.stage(f"generate C ({', '.join(variants)})"):
@@ -204,7 +204,7 @@ def _cmsis(build: Build, variants: tuple[str, ...], failures: list[str]) -> Vari
     """The files of the CMSIS-DSP variants asked for (recgen.cmsis)."""
     from recgen import __version__
     from recgen.cmsis import emit_cmsis_variant
-    from recgen.names import CMSIS_VARIANTS
+    from recgen.core.names import CMSIS_VARIANTS
 
     out: VariantFiles = {}
     for v in variants:
@@ -264,7 +264,7 @@ def _build_record(
 ) -> dict[str, Any]:
     """build.json: what was built, whether it passed, and the sha256 of every file."""
     from recgen import __version__
-    from recgen.advice import advice_dicts
+    from recgen.core.advice import advice_dicts
 
     return {
         "recgen_version": __version__,

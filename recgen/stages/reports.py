@@ -253,7 +253,7 @@ class SimulationReport:
 
     @property
     def failures(self) -> tuple[str, ...]:
-        """The failures, each a :class:`recgen.advice.Failure` with its fixes tried."""
+        """The failures, each a :class:`recgen.core.advice.Failure` with its fixes tried."""
         return tuple(self.simulation.failures)
 
     @property

@@ -18,12 +18,12 @@ import numpy.typing as npt
 from recgen.stages.reports import SheetReport
 
 if TYPE_CHECKING:
+    from recgen.core.drive import Drive
     from recgen.design.notch import NotchDesign
     from recgen.design.rec import RecDesign
-    from recgen.drive import Drive
+    from recgen.models.stats import DriveStatistics
     from recgen.record import Build
     from recgen.stages.reports import VerifyReport
-    from recgen.stats import DriveStatistics
 
 __all__ = ["sheet_stage", "config_identity"]
 
@@ -133,7 +133,7 @@ def sheet_stage(
     emitted : tuple of str
         The variants whose C was emitted (their coefficient tables).
     statistics : DriveStatistics
-        The drive's statistics (:func:`recgen.stats.drive_statistics`).
+        The drive's statistics (:func:`recgen.models.stats.drive_statistics`).
     config : tuple of str
         The config's name and sha256 (:func:`config_identity`).
     failures : tuple of str

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 from recgen.stages.reports import SimulationReport
 
 if TYPE_CHECKING:
-    from recgen.progress import Progress
+    from recgen.io.progress import Progress
     from recgen.record import Build
 
 __all__ = ["simulate_stage"]

@@ -12,11 +12,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from recgen import swap
+from recgen.io import swap
 from recgen.stages.reports import VerifyReport
 
 if TYPE_CHECKING:
-    from recgen.progress import Progress
+    from recgen.io.progress import Progress
     from recgen.record import Build
 
 __all__ = ["verify_folder", "verify_emitted", "verify_stage"]

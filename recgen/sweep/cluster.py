@@ -21,7 +21,7 @@ import os
 from collections.abc import Callable, Iterable
 from typing import TypedDict
 
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 from recgen.sweep.draws import Draw
 from recgen.sweep.engine import Row, SweepJob, draw_rows
 

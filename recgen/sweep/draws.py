@@ -14,7 +14,7 @@ Draw ``i`` takes its numbers from child ``i`` of
 ``numpy.random.SeedSequence(seed).spawn``: its parameter generator, and the
 seed of its sensor-noise sequence, from two grandchildren. Every quantity
 takes one normal and one uniform number per draw, in the fixed order of
-:data:`recgen.scenarios.SWEEP_QUANTITIES`, whether swept or not, so adding a
+:data:`recgen.core.scenarios.SWEEP_QUANTITIES`, whether swept or not, so adding a
 quantity never changes another's values.
 """
 
@@ -26,10 +26,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from recgen.scenarios import SWEEP_QUANTITIES, SimSettings, SweepQuantity, SweepSettings
+from recgen.core.scenarios import SWEEP_QUANTITIES, SimSettings, SweepQuantity, SweepSettings
 
 if TYPE_CHECKING:
-    from recgen.drive import Drive
+    from recgen.core.drive import Drive
 
 __all__ = ["Draw", "quantities_of", "make_draws", "nominal_values", "FLOOR"]
 

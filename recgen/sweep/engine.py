@@ -20,14 +20,14 @@ import dataclasses
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from recgen.drive import drive_sha256
-from recgen.errors import DesignError
+from recgen.core.drive import drive_sha256
+from recgen.core.errors import DesignError
 from recgen.sweep.draws import Draw
 
 if TYPE_CHECKING:
-    from recgen.drive import Drive
+    from recgen.core.drive import Drive
+    from recgen.core.scenarios import Scenario, SimSettings
     from recgen.record import Build
-    from recgen.scenarios import Scenario, SimSettings
     from recgen.simulate.runner import DesignedFilters
 
 __all__ = [

@@ -18,8 +18,8 @@ from recgen.sweep.engine import draw_rows, remember_design
 from recgen.sweep.summary import columns_of, summarise, table_csv, table_rows
 
 if TYPE_CHECKING:
+    from recgen.core.scenarios import SweepSettings
     from recgen.record import Build
-    from recgen.scenarios import SweepSettings
 
 __all__ = ["build_sweep"]
 
@@ -28,7 +28,7 @@ _COMPENSATIONS = ("off", "notch", "rec")
 
 def build_sweep(build: Build, spec: SweepSettings) -> dict[str, str]:
     """{file name: text} of the build's sweep of ``spec.build_draws`` draws."""
-    from recgen.scenarios import scenario_by_name, settings_of
+    from recgen.core.scenarios import scenario_by_name, settings_of
 
     drive = build.drive
     settings = settings_of(drive)

@@ -23,7 +23,7 @@ import numpy as np
 from recgen.sweep.engine import METRICS, Row
 
 if TYPE_CHECKING:
-    from recgen.scenarios import SweepQuantity
+    from recgen.core.scenarios import SweepQuantity
 
 __all__ = [
     "QUANTILES",

@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 from cffi import FFI
 
-from recgen.errors import InputError
-from recgen.formats import format_of
+from recgen.core.errors import InputError
+from recgen.core.formats import format_of
 
 __all__ = [
     "STRICT_FLAGS",

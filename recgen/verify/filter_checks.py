@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from recgen.formats import format_of
+from recgen.core.formats import format_of
 from recgen.verify import checks, float_bounds
 from recgen.verify.reference import Reference
 from recgen.verify.results import Check, make_check, pu_text

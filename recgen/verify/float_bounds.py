@@ -54,7 +54,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import signal
 
-from recgen.formats import OWN_FORMATS
+from recgen.core.formats import OWN_FORMATS
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation

@@ -22,8 +22,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 
-from recgen.filters import CarriesIO, FilterIO
-from recgen.formats import is_fixed
+from recgen.core.filters import CarriesIO, FilterIO
+from recgen.core.formats import is_fixed
 
 if TYPE_CHECKING:
     from collections.abc import Mapping

@@ -61,11 +61,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from recgen import swap
-from recgen.atomic import path_errors
-from recgen.errors import InputError
+from recgen.core.errors import InputError
+from recgen.core.names import MANIFEST
+from recgen.io import swap
+from recgen.io.atomic import path_errors
 from recgen.manifest import Manifest, ManifestFilter, is_cmsis_folder, read_manifest
-from recgen.names import MANIFEST
 from recgen.verify import filter_checks as fc
 from recgen.verify.build import (
     BuildError,
@@ -80,7 +80,7 @@ from recgen.verify.results import Check
 from recgen.verify.subject import Subject, run_stimuli
 
 if TYPE_CHECKING:
-    from recgen.progress import Progress
+    from recgen.io.progress import Progress
 
 __all__ = [
     "DEFAULT_SAMPLES",
@@ -331,7 +331,7 @@ def verify_directory(
         Samples per stimulus kind.
     every_compiler : bool, optional
         Require every one of ``compilers`` to be installed.
-    progress : recgen.progress.Progress, optional
+    progress : recgen.io.progress.Progress, optional
         Times the compile-and-check stage.
 
     Returns

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from recgen import stimuli
-from recgen.formats import format_of
+from recgen.core.formats import format_of
 from recgen.manifest import ManifestFilter
 from recgen.verify import checks
 from recgen.verify.float_bounds import FloatErrorModel

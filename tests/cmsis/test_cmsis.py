@@ -22,7 +22,7 @@ from scipy import signal
 from recgen.cmsis import arith, emit_cmsis_variant, realise
 from recgen.cmsis.accuracy import error_figures
 from recgen.cmsis.emit import render_cmsis
-from recgen.names import CMSIS_VARIANTS
+from recgen.core.names import CMSIS_VARIANTS
 
 pytestmark = pytest.mark.xdist_group("cmsis")
 
@@ -31,8 +31,8 @@ pytestmark = pytest.mark.xdist_group("cmsis")
 def lab():
     """The lab drive's filters, unvetted (the cascades every CMSIS variant starts from)."""
     from recgen.config import load_config
+    from recgen.io.resources import example_config
     from recgen.pipeline import make_build
-    from recgen.resources import example_config
 
     return make_build(load_config(example_config("lab_15hp")), ("f32", "q31", "q15"), vet=False)
 
@@ -291,7 +291,7 @@ def test_cmsis_sources_on_a_core_give_the_model_words(realised, sources, tmp_pat
 
 
 def test_variant_parsing_keeps_cmsis_opt_in():
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
     from recgen.pipeline import parse_variants
 
     assert parse_variants(["all"], cmsis=True) == ("f64", "f32", "q31", "q15")
@@ -321,8 +321,8 @@ def test_generate_writes_a_cmsis_folder_verify_names_it(tmp_path, capsys):
 
 def _sections(*specs: tuple[float, float, float]):
     """A cascade of (radius, angle, cumulative gain) sections, numerators (1 + z^-1)^2."""
+    from recgen.core.filters import FilterIO
     from recgen.discrete.sos import Section, SosCascade
-    from recgen.filters import FilterIO
 
     secs = tuple(
         Section((1.0, 2.0, 1.0), (-2.0 * r * np.cos(t), r * r), zeros=(), poles=())
@@ -341,8 +341,8 @@ def _one_section(radius: float, theta: float, cumulative: float):
 
 def test_q15_pole_rounded_onto_the_circle_is_refused():
     """r = 0.99999: a2 = 0.99998 is 16383.7 steps of 2**-14 (postShift 1), so 1.0 in q15."""
+    from recgen.core.errors import DesignError
     from recgen.discrete.sos import norm_of
-    from recgen.errors import DesignError
 
     l1 = norm_of(_one_section(0.99999, 0.05, 1.0).rows(), "l1")
     casc = _one_section(0.99999, 0.05, 0.9 / l1)
@@ -354,8 +354,8 @@ def test_q15_pole_rounded_onto_the_circle_is_refused():
 
 def test_overscaled_section_is_refused_with_its_bound():
     """A stage whose L1 gain is 4 (numerator 4x the L1 scaling) cannot be proved."""
+    from recgen.core.errors import DesignError
     from recgen.discrete.sos import norm_of
-    from recgen.errors import DesignError
 
     l1 = norm_of(_one_section(0.9, 0.5, 1.0).rows(), "l1")
     casc = _sections((0.9, 0.5, 4.0 / l1), (0.5, 1.0, 4.0 / l1 * 1e-3))

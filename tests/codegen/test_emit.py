@@ -16,10 +16,10 @@ from _arith_cases import ALL
 from cinfra import require, run_process
 
 from recgen.codegen import manifest, render_filter, runtime_files
+from recgen.core.errors import InputError
+from recgen.core.names import VARIANTS
 from recgen.discrete import discretize, to_sos
-from recgen.errors import InputError
 from recgen.fixedpoint import analyse_bounds, implement, simulate
-from recgen.names import VARIANTS
 
 STRICT = "-std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promotion -Werror".split()
 SHA = "ab" * 32

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from recgen.codegen import runtime_files
 from recgen.codegen.runtime import render_runtime
-from recgen.formats import OWN_FORMATS
+from recgen.core.formats import OWN_FORMATS
 
 
 def test_committed_runtime_equals_rendered() -> None:

@@ -30,10 +30,10 @@ import pytest
 from _crc import table_crc
 from _markdown import gfm_problems
 
-from recgen.atomic import write_tree
 from recgen.cli import main
-from recgen.errors import InputError
-from recgen.resources import example_config
+from recgen.core.errors import InputError
+from recgen.io.atomic import write_tree
+from recgen.io.resources import example_config
 
 VARIANTS = ("f64", "f32", "q31", "q15")
 ARTEFACTS = (

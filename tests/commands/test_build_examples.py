@@ -16,8 +16,8 @@ import pytest
 from _shared import build_group
 from _shared_builds import shared_example_build
 
-from recgen.names import VARIANTS
-from recgen.resources import examples_dir
+from recgen.core.names import VARIANTS
+from recgen.io.resources import examples_dir
 
 
 def _examples() -> list[str]:

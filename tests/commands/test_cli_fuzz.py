@@ -166,7 +166,7 @@ def test_a_nul_byte_in_a_path_or_value_is_exit_2_naming_it(tmp_path, monkeypatch
     rc, err = _run(["verify", "--json", "out\x00"])  # a flag without a value is not named
     assert rc == 2 and "argument 'out\\x00' holds a NUL byte" in err
     from recgen import load
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
 
     with pytest.raises(InputError, match="cannot hold a NUL byte"):
         load("drive\x00.toml")

@@ -11,9 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from recgen import limits
 from recgen.cli import main
-from recgen.resources import example_config
+from recgen.core import limits
+from recgen.io.resources import example_config
 
 
 def _mill(ratio: str) -> str:
@@ -267,7 +267,7 @@ def test_malformed_traces_are_refused_naming_the_column(tmp_path, case, needles)
     """The fuzz study's traces: each an InputError naming the column, no numpy repr.
 
     1 rpm over 150 rpm is 1/150 = 0.00666667 pu; 1e300 rpm: 6.67e297 pu (by hand)."""
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
     from recgen.identify.traces import read_trace
 
     cols, header, flags = _trace_columns(), None, {}
@@ -308,7 +308,7 @@ def test_a_device_is_refused_from_its_first_bytes(device, tmp_path, capsys):
 def test_a_trace_over_the_size_limit_is_refused_before_it_is_read(tmp_path, monkeypatch):
     """A file over MAX_TRACE_BYTES (the 10^7-row, 560 MB trace of the study) is refused by its
     size with the figure; one under it is parsed in chunks of 65536 rows."""
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
     from recgen.identify import traces
 
     path = _write_trace(tmp_path / "t.csv", _trace_columns())
@@ -342,7 +342,7 @@ def test_fuzzed_traces_end_in_a_trace_or_an_input_error(
 ):
     """A mutated header unit, one mutated cell and a truncation: read_trace returns a Trace
     or raises InputError (exit 2) with the file named and no numpy repr; nothing else."""
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
     from recgen.identify.traces import read_trace
 
     cols = _trace_columns()
@@ -400,7 +400,7 @@ def test_a_full_or_forbidden_scratch_folder_is_exit_2_naming_it(
     import os
     import tempfile
 
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
     from recgen.stages import verify_emitted
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
@@ -428,9 +428,9 @@ def test_simulation_kernel_scratch_carries_the_pid_and_dead_runs_are_swept(tmp_p
     import sys
     import tempfile
 
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
+    from recgen.io.swap import scratch_prefix
     from recgen.simulate import kernel
-    from recgen.swap import scratch_prefix
 
     dead = subprocess.run(
         [sys.executable, "-c", "import os; print(os.getpid())"],
@@ -559,7 +559,7 @@ def test_sigterm_while_the_old_tree_is_removed_waits_for_the_removal(tmp_path, m
     import shutil
     import signal
 
-    from recgen import atomic
+    from recgen.io import atomic
 
     class Terminated(Exception):
         pass
@@ -598,8 +598,8 @@ def test_sigterm_while_the_old_tree_is_removed_waits_for_the_removal(tmp_path, m
 def test_the_python_api_refuses_a_plant_rate_the_file_cannot_hold(rate):
     """run_scenario's settings need not come from a file: check_budget refuses a plant rate of
     0, NaN, 1e12 Hz or below 0 (InputError, no ZeroDivisionError or 10^12-step allocation)."""
-    from recgen.errors import InputError
-    from recgen.scenarios import Scenario, SimSettings
+    from recgen.core.errors import InputError
+    from recgen.core.scenarios import Scenario, SimSettings
     from recgen.simulate.runner import check_budget
 
     with pytest.raises(InputError, match="plant_rate"):

@@ -28,9 +28,9 @@ import pytest
 from cinfra import require
 
 from recgen.cli import main
-from recgen.names import VARIANTS
+from recgen.core.names import VARIANTS
+from recgen.io.resources import example_config
 from recgen.pipeline import parse_variants
-from recgen.resources import example_config
 
 LAB = example_config("lab_15hp").read_text(encoding="utf-8")
 LAB_NAME = 'name = "lab_15hp"'

@@ -16,7 +16,7 @@ from recgen.cli import main
 from recgen.commands.common import load_drive
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from recgen.cli import main
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 pytestmark = pytest.mark.skipif(
     shutil.which("gcc") is None and shutil.which("clang") is None, reason="needs gcc or clang"

@@ -13,7 +13,7 @@ import pytest
 from _crc import table_crc
 
 from recgen.cli import main
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 from recgen.verify.build import STRICT_FLAGS, find_compiler
 
 LAB = example_config("lab_15hp").read_text()

@@ -18,7 +18,7 @@ import pytest
 import scipy.linalg
 
 from recgen.cli import main
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -260,7 +260,7 @@ def test_non_editable_install_runs_inspect_from_another_directory(tmp_path):
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     where = subprocess.run(
-        [str(py), "-c", "import recgen, recgen.resources as r; print(recgen.__file__);"
+        [str(py), "-c", "import recgen, recgen.io.resources as r; print(recgen.__file__);"
          "print(r.example_config('mill_stand'))"],
         capture_output=True, text=True, cwd=elsewhere, env=env, timeout=60, check=True,
     ).stdout.split()  # fmt: skip

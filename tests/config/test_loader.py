@@ -10,10 +10,10 @@ import scipy.linalg
 
 from recgen.commands.common import load_drive
 from recgen.config import NotchSection, load_config, parse_config
-from recgen.drive import NOTCH_PRESETS, PRESET_FREQUENCY_FACTOR
-from recgen.errors import InputError
-from recgen.names import check_c_identifier
-from recgen.resources import example_config
+from recgen.core.drive import NOTCH_PRESETS, PRESET_FREQUENCY_FACTOR
+from recgen.core.errors import InputError
+from recgen.core.names import check_c_identifier
+from recgen.io.resources import example_config
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 LB_KG, G, IN_M, FT_M = 0.45359237, 9.80665, 0.0254, 0.3048
@@ -225,7 +225,7 @@ def test_notch_presets_and_default():
         100.0,
     )
     assert NOTCH_PRESETS["soft"] == (0.15, 0.45) and PRESET_FREQUENCY_FACTOR == 0.975
-    # the schema accepts exactly the presets recgen.drive defines (one list of names)
+    # the schema accepts exactly the presets recgen.core.drive defines (one list of names)
     accepted = typing.get_args(NotchSection.model_fields["preset"].annotation)
     assert set(typing.get_args(accepted[0])) == set(NOTCH_PRESETS) and accepted[1] is type(None)
     default = parse_config(base, "d").notch  # no [notch]: a hard preset

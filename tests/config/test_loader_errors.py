@@ -14,8 +14,8 @@ import pytest
 
 from recgen.cli import main
 from recgen.config import load_config, parse_config
-from recgen.errors import InputError
-from recgen.resources import example_config
+from recgen.core.errors import InputError
+from recgen.io.resources import example_config
 
 LAB = example_config("lab_15hp").read_text(encoding="utf-8")
 DATA = Path(__file__).resolve().parents[1] / "data"

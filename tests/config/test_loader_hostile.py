@@ -26,12 +26,12 @@ import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from recgen import limits
 from recgen.cli import main
 from recgen.config import SECTION_MODELS, parse_config
+from recgen.core import limits
+from recgen.core.errors import DesignError, InputError
 from recgen.design.delay_margins import MAX_PHASE_POINTS, rhp_roots_exact_delay
-from recgen.errors import DesignError, InputError
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 LAB = example_config("lab_15hp").read_text(encoding="utf-8")
 ROOT = Path(__file__).resolve().parents[2]
@@ -198,7 +198,7 @@ def test_exact_delay_root_count_is_bounded():
 
 
 def test_docs_list_every_range():
-    """docs/config.md, "Physical ranges", holds exactly the rows of recgen.limits."""
+    """docs/config.md, "Physical ranges", holds exactly the rows of recgen.core.limits."""
     text = CONFIG_MD.read_text(encoding="utf-8")
     section = text.split("\n## Physical ranges\n", 1)[1].split("\n## ", 1)[0]
     rows = [

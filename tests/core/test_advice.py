@@ -13,13 +13,13 @@ import re
 
 import pytest
 
-from recgen.advice import Failure
 from recgen.advise import advise, advise_error
 from recgen.config import parse_config
+from recgen.core.advice import Failure
+from recgen.core.errors import DesignError
 from recgen.design import design_drive
-from recgen.errors import DesignError
+from recgen.io.resources import example_config
 from recgen.pipeline import make_build
-from recgen.resources import example_config
 
 LAB = example_config("lab_15hp").read_text(encoding="utf-8")
 
@@ -189,9 +189,9 @@ def test_advice_in_design_json_and_console(tmp_path, capsys):
 def test_a_diverged_compensated_run_fails_with_the_time_it_stayed_bounded():
     """A compensated run that diverges is a simulation failure whose figure is the time it
     stayed bounded (read from the simulator's sentence) against the scenario's length."""
-    from recgen.advice import Figure, Fix
-    from recgen.errors import DesignError
-    from recgen.scenarios import Scenario
+    from recgen.core.advice import Figure, Fix
+    from recgen.core.errors import DesignError
+    from recgen.core.scenarios import Scenario
     from recgen.simulate.verdict import BOUNDED_FIGURE, _diverged_failure
 
     sc = Scenario("wild", duration=1.5, speed=0.5, speed_step=0.01)

@@ -14,10 +14,10 @@ import json
 import pytest
 
 from recgen.config import load_config
+from recgen.core.drive import drive_sha256
 from recgen.design import Design, Robustness, design_notch, design_rec
-from recgen.drive import drive_sha256
+from recgen.io.resources import example_config
 from recgen.pipeline import design_sha256, generate_files
-from recgen.resources import example_config
 
 
 @pytest.fixture(scope="module")

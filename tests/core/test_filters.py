@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
-from recgen.filters import ContinuousFilter, FilterIO, real_groups
+from recgen.core.filters import ContinuousFilter, FilterIO, real_groups
 
 
 def _filt(zeros, poles, gain) -> ContinuousFilter:

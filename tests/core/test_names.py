@@ -1,8 +1,8 @@
-"""recgen.names' drive-name rule, and the drive names identify makes from trace file names.
+"""recgen.core.names' drive-name rule, and the drive names identify makes from trace file names.
 
 identify names a drive after its trace (``true.csv`` -> ``drive_true``); the
 name must pass the very rule ``[drive] name`` is checked by
-(:func:`recgen.names.drive_name_problem`), so the keywords of C23 are spelled
+(:func:`recgen.core.names.drive_name_problem`), so the keywords of C23 are spelled
 out here, from the standard (ISO/IEC 9899:2024, 6.4.1), not from recgen.
 """
 
@@ -11,9 +11,9 @@ from __future__ import annotations
 import pytest
 
 from recgen.config import parse_config
+from recgen.core.names import MAX_DRIVE_NAME_LENGTH, drive_name_problem
 from recgen.identify.report import drive_name_for
-from recgen.names import MAX_DRIVE_NAME_LENGTH, drive_name_problem
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 #: C23's keywords in lower case (6.4.1), and main: none may name a drive as it is.
 C23_KEYWORDS = """alignas alignof auto bool break case char const constexpr continue default do

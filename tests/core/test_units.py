@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from recgen.errors import InputError
-from recgen.units import QuantityError, convert, parse_number, parse_quantity
+from recgen.core.errors import InputError
+from recgen.core.units import QuantityError, convert, parse_number, parse_quantity
 
 # Exact definitions (NIST SP 811): pound, standard gravity, inch, foot.
 LB_KG = 0.45359237

@@ -21,8 +21,8 @@ RESULTS = Path(__file__).resolve().parents[2] / "benchmarks" / "results.md"
 
 def _needs_emulator() -> None:
     """Skip (with what to install) unless the --core tools are there."""
+    from recgen.core.errors import InputError
     from recgen.cortexm.oncore import require_tools
-    from recgen.errors import InputError
 
     try:
         require_tools(("cortex-m4f",))

@@ -24,6 +24,8 @@ import pytest
 import scipy.stats
 
 from recgen.commands.common import load_drive
+from recgen.core.drive import SpeedRegulator
+from recgen.core.errors import InputError
 from recgen.design.control_chart import (
     CHI2_95_2DOF,
     ChartSampling,
@@ -35,11 +37,9 @@ from recgen.design.loop_plant import plant_model
 from recgen.design.margins_ch7 import chapter7_margins, rec_loop_verdict
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
-from recgen.drive import SpeedRegulator
-from recgen.errors import InputError
 from recgen.fixedpoint import implement
+from recgen.io.resources import example_config
 from recgen.pipeline import discretise
-from recgen.resources import example_config
 
 
 def _wt(wc: float, tm: float) -> SpeedRegulator:

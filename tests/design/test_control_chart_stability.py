@@ -32,6 +32,7 @@ import scipy.stats
 from recgen.cli import main
 from recgen.commands.common import load_drive
 from recgen.config import parse_config
+from recgen.core.drive import SpeedRegulator
 from recgen.design.control_chart import (
     ChartSampling,
     chart_settings,
@@ -40,11 +41,10 @@ from recgen.design.control_chart import (
 )
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
-from recgen.drive import SpeedRegulator
 from recgen.fixedpoint import implement
+from recgen.io.resources import example_config
 from recgen.models.speed_regulator import speed_gains
 from recgen.pipeline import discretise
-from recgen.resources import example_config
 
 #: Work-torque regulator, wc 10 rad/s with a 20 rad/s feedforward, for all three loops.
 WT_10_20 = SpeedRegulator("work_torque", 20.0, 5.0, closed_loop=10.0, feedforward=20.0)
@@ -531,9 +531,9 @@ def test_the_plot_marks_the_unstable_draws(mill):
 
 def test_batched_exact_delay_count_is_the_one_loop_count(mill):
     """The continuous check counts many loops at once; each verdict is rhp_roots_exact_delay's."""
+    from recgen.core.drive import TorqueRegulator, TwoInertia
     from recgen.design.delay_margins import rhp_roots_exact_delay
     from recgen.design.loop_plant import plant_model, stage_matrices
-    from recgen.drive import TorqueRegulator, TwoInertia
 
     drive, rec, notch, _ = mill
     cc = control_chart(drive, rec.filter, notch.filter, rec.derate_inner, 30, 4)

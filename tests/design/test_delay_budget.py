@@ -21,16 +21,16 @@ import pytest
 from recgen import pipeline
 from recgen.cli import main
 from recgen.commands.common import load_drive
+from recgen.core.errors import InputError
 from recgen.design.delay_budget import delay_budget, design_regulator, plant_regulator
 from recgen.design.loop_plant import plant_model
 from recgen.design.loop_vetting import vet_drive
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
 from recgen.design.sampled import sampled_loop
-from recgen.errors import InputError
 from recgen.fixedpoint import implement
+from recgen.io.resources import example_config
 from recgen.models.speed_regulator import speed_gains
-from recgen.resources import example_config
 from recgen.vetting import sampled_failures, vet_sampled
 
 LAB_TEXT = Path(example_config("lab_15hp")).read_text()

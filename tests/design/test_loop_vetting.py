@@ -23,9 +23,9 @@ from recgen.design.loop_plant import pade_closed, plant_model, stage_matrices
 from recgen.design.loop_vetting import vet_loop, vet_multimass
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
+from recgen.io.resources import example_config
 from recgen.models.plant import drive_plant
 from recgen.models.speed_regulator import speed_gains
-from recgen.resources import example_config
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
+from recgen.core.drive import Drive, NotchSpec, RecSpec, SpeedRegulator, TorqueRegulator, TwoInertia
+from recgen.core.errors import DesignError, InputError
 from recgen.design.notch import departure_angle, design_notch
-from recgen.drive import Drive, NotchSpec, RecSpec, SpeedRegulator, TorqueRegulator, TwoInertia
-from recgen.errors import DesignError, InputError
 
 LBF_IN = 0.1129848290276167
 T_B = 6593 * LBF_IN

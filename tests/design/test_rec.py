@@ -10,11 +10,11 @@ import pytest
 import scipy.signal as sig
 from _design_keys import REC_KEYS
 
+from recgen.core.drive import Drive, NotchSpec, RecSpec, SpeedRegulator, TorqueRegulator, TwoInertia
+from recgen.core.errors import DesignError, InputError
 from recgen.design.delay_budget import design_regulator
 from recgen.design.ltr import grid_margins
 from recgen.design.rec import LTR_FLOOR_FACTOR, LTR_LADDER, design_rec, lqe_gain
-from recgen.drive import Drive, NotchSpec, RecSpec, SpeedRegulator, TorqueRegulator, TwoInertia
-from recgen.errors import DesignError, InputError
 from recgen.models import rec_design_plant
 
 LBF_IN = 0.1129848290276167  # N m, exact

@@ -26,6 +26,7 @@ from _shared import once
 
 from recgen.cli import main
 from recgen.commands.common import load_drive
+from recgen.core.filters import ContinuousFilter, DiscreteZpk, FilterIO
 from recgen.design.rec_discrete import (
     design_rec_discrete,
     discrete_plant,
@@ -34,9 +35,8 @@ from recgen.design.rec_discrete import (
     inverse_bilinear,
 )
 from recgen.discrete import discretize
-from recgen.filters import ContinuousFilter, DiscreteZpk, FilterIO
+from recgen.io.resources import example_config
 from recgen.models import rec_design_plant
-from recgen.resources import example_config
 
 # a lightly damped mode behind a lag, sampled at 1 ms (numbers of the lab's size)
 A2 = np.array([[0.95, 0.08, 0.0], [-0.4, 0.9, 0.05], [0.0, 0.0, 0.6]])
@@ -270,7 +270,7 @@ def test_design_compare_on_the_continuous_lab_puts_both_in_design_json(tmp_path)
 
 
 def test_mill_discrete_rec_with_dc_block_implements_in_every_variant():
-    from recgen.names import VARIANTS
+    from recgen.core.names import VARIANTS
     from recgen.pipeline import make_build
 
     d = load_drive(str(example_config("mill_stand")))

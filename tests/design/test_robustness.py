@@ -16,7 +16,7 @@ from recgen.commands.common import load_drive
 from recgen.design.loop_plant import plant_model
 from recgen.design.rec import design_rec
 from recgen.design.robustness import sweep_robustness, with_sensor_lag
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 
 def _lab(dynamics: str):

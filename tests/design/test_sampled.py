@@ -34,8 +34,8 @@ from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
 from recgen.design.sampled import loop_matrices, monodromy, sampled_loop
 from recgen.fixedpoint import implement
+from recgen.io.resources import example_config
 from recgen.models.speed_regulator import speed_gains
-from recgen.resources import example_config
 
 
 @pytest.fixture(scope="module")

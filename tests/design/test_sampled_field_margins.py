@@ -28,6 +28,7 @@ import pytest
 
 from recgen import pipeline
 from recgen.commands.common import load_drive
+from recgen.core.drive import SpeedRegulator, TorqueRegulator, TwoInertia
 from recgen.design.loop_plant import plant_model
 from recgen.design.loop_vetting import vet_loop
 from recgen.design.notch import design_notch
@@ -39,7 +40,6 @@ from recgen.design.sampled import (
     monodromy,
     sampled_loop,
 )
-from recgen.drive import SpeedRegulator, TorqueRegulator, TwoInertia
 from recgen.fixedpoint import implement
 from recgen.models.speed_regulator import speed_gains
 

@@ -20,6 +20,7 @@ import pytest
 
 from recgen.cli import main
 from recgen.config import parse_config
+from recgen.core.scenarios import Scenario, SimSettings
 from recgen.design.rec import design_rec
 from recgen.design.sensors import (
     CLAMP_SHARE,
@@ -27,8 +28,7 @@ from recgen.design.sensors import (
     sensor_hint,
     sensor_resolutions,
 )
-from recgen.resources import example_config
-from recgen.scenarios import Scenario, SimSettings
+from recgen.io.resources import example_config
 
 LAB = example_config("lab_15hp").read_text(encoding="utf-8")
 TACH = '\n[simulation]\ntach = "pulse"\ntach_pulses_per_rev = 2048\ntach_rate = "180 Hz"\n'
@@ -189,10 +189,10 @@ def test_build_failure_names_the_tach_and_its_fix_settles(tmp_path):
     by a plain text edit, settles it. (A 1024-pulse tach, 0.63 pu per count, fails too with
     the 8 ms delay but rings out just inside the run with 7.4 ms: the rule's settling test
     is coarse.)"""
-    from recgen.advice import Failure
     from recgen.advise import candidate_fixes, figure_of
+    from recgen.core.advice import Failure
+    from recgen.core.scenarios import scenario_by_name
     from recgen.pipeline import make_build
-    from recgen.scenarios import scenario_by_name
     from recgen.simulate.verdict import SETTLE_FIGURE, run_figure, simulate_for_build
 
     text = LAB + TACH.replace("2048", "128")

@@ -10,8 +10,8 @@ import pytest
 from _arith_cases import lab_notch, lab_rec, mill_rec
 from scipy import signal
 
+from recgen.core.errors import DesignError
 from recgen.discrete import ct_dt_difference, discretize
-from recgen.errors import DesignError
 
 
 def _sorted(v):

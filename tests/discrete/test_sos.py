@@ -9,9 +9,9 @@ import pytest
 from _arith_cases import lab_notch, lab_rec, mill_notch, mill_rec
 from scipy import signal
 
+from recgen.core.errors import InputError
 from recgen.discrete import discretize, to_sos
 from recgen.discrete.sos import DEFAULT_TARGET
-from recgen.errors import InputError
 
 
 @pytest.mark.parametrize("make", [lab_notch, mill_notch, lab_rec, mill_rec])

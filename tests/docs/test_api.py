@@ -23,7 +23,7 @@ from scipy import io as sio
 from scipy import signal
 
 import recgen
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 from recgen.record import Build
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -195,7 +195,7 @@ def test_build_runs_with_one_blas_thread_whatever_numpy_was_started_with(monkeyp
 
     import recgen
     from recgen import pipeline
-    from recgen.resources import example_config
+    from recgen.io.resources import example_config
 
     seen = []
     real = pipeline.make_build
@@ -222,8 +222,8 @@ def test_build_runs_with_one_blas_thread_whatever_numpy_was_started_with(monkeyp
 def test_a_cmsis_variant_is_refused_with_where_to_get_it():
     """recgen.build makes recgen's own variants; a CMSIS-DSP one is named, with the command."""
     import recgen
-    from recgen.errors import InputError
-    from recgen.resources import example_config
+    from recgen.core.errors import InputError
+    from recgen.io.resources import example_config
 
     with pytest.raises(InputError, match=r"recgen generate CONFIG --variant cmsis_q31"):
         recgen.build(example_config("lab_15hp"), variants=("f64", "cmsis_q31"))

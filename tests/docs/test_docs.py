@@ -21,7 +21,7 @@ from pydantic import BaseModel
 from recgen import config
 from recgen.cli import COMMANDS
 from recgen.config.problems import _nested_model
-from recgen.drive import NOTCH_PRESETS, PRESET_FREQUENCY_FACTOR
+from recgen.core.drive import NOTCH_PRESETS, PRESET_FREQUENCY_FACTOR
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG_MD = ROOT / "docs" / "config.md"
@@ -393,7 +393,7 @@ def test_every_documented_option_exists(command):
 
 
 def test_exit_statuses_are_the_cli_ones():
-    from recgen.errors import EXIT_DESIGN, EXIT_INPUT, EXIT_OK
+    from recgen.core.errors import EXIT_DESIGN, EXIT_INPUT, EXIT_OK
 
     text = COMMANDS_MD.read_text(encoding="utf-8")
     rows = {

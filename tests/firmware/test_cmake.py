@@ -34,7 +34,7 @@ from recgen.codegen.test_vectors import (
     golden_filter,
     render_test_program,
 )
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 
 
 @pytest.fixture(scope="session")

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from cinfra import require
 
-from recgen.names import VARIANTS
+from recgen.core.names import VARIANTS
 
 ROOT = Path(__file__).resolve().parents[2]
 

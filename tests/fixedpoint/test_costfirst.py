@@ -98,8 +98,8 @@ def test_host_build_gives_the_reference_words(lab, tmp_path, cc):
 
 
 def _needs_emulator() -> None:
+    from recgen.core.errors import InputError
     from recgen.cortexm.oncore import require_tools
-    from recgen.errors import InputError
 
     try:
         require_tools(("cortex-m4f",))
@@ -167,7 +167,7 @@ def test_a_cost_budget_builds_the_plan_and_verify_passes_it(tmp_path, capsys):
     full-scale ones against the reference.
     """
     from recgen.cli import main
-    from recgen.resources import example_config
+    from recgen.io.resources import example_config
 
     drive = tmp_path / "lab.toml"
     budgets = "\n[precision]\nrec_cost = 40\nnotch_cost = 20\n"

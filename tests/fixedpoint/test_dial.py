@@ -6,14 +6,14 @@ import pytest
 from _arith_cases import ALL, REAL
 
 from recgen.config import parse_config
+from recgen.core.drive import Budget
+from recgen.core.errors import InputError
 from recgen.discrete import discretize, to_sos
-from recgen.drive import Budget
-from recgen.errors import InputError
 from recgen.fixedpoint.bounds import analyse_bounds
 from recgen.fixedpoint.dial import apply_budget, choose_plan, estimated_m4f_instructions
 from recgen.fixedpoint.plans import default_plan, dial_plans, plan_of, predicted_rms_lsb
 from recgen.fixedpoint.realise import implement
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 FOLD2 = ("fold", "fold")
 
@@ -111,7 +111,7 @@ def test_a_budget_no_plan_meets_is_a_warning_of_the_build_and_of_generate(capsys
 
 def test_a_budget_is_part_of_the_drive_identity():
     """A budget changes the generated C, so it changes the drive's one identity too."""
-    from recgen.drive import drive_sha256
+    from recgen.core.drive import drive_sha256
 
     plain = parse_config(_lab_text(""), "lab.toml")
     budget = parse_config(_lab_text("rec_error_lsb = 6.0\n"), "elsewhere/lab.toml")

@@ -194,7 +194,7 @@ def test_old_dict_without_feedback_fields_loads():
 
 def test_input_residue_without_feedback_is_refused():
     """A manifest with input_residue but no feedback upstream: InputError naming the field."""
-    from recgen.errors import InputError
+    from recgen.core.errors import InputError
 
     d = _impl("mill_rec", "q31").to_dict()
     assert d["sections"][1]["input_residue"] is True

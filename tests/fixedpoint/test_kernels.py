@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from recgen.commands.common import load_drive
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 from recgen.fixedpoint import SectionImpl, implement, simulate, steady_state, zero_state
 from recgen.pipeline import make_build
 

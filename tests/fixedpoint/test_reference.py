@@ -12,15 +12,15 @@ from _arith_cases import ALL, lab_notch, lab_rec, notch
 from _crc import table_crc
 from scipy import signal
 
+from recgen.core.errors import DesignError, InputError
+from recgen.core.names import VARIANTS
 from recgen.discrete import discretize, to_sos
-from recgen.errors import DesignError, InputError
 from recgen.fixedpoint import (
     Implementation,
     implement,
     quantisation_report,
     simulate,
 )
-from recgen.names import VARIANTS
 
 
 def _impl(name: str, variant: str) -> Implementation:

@@ -23,7 +23,7 @@ from _identify_sim import LAB_TRUTH, chain_mechanics, periodic_trace, trace_csv
 
 from recgen.cli import main
 from recgen.config import load_config
-from recgen.errors import DesignError
+from recgen.core.errors import DesignError
 from recgen.identify.adequacy import CHI2_DOF_LIMIT, judge, ljung_box
 from recgen.identify.fit import identify
 from recgen.identify.frf import estimate_frf

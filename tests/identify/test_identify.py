@@ -26,7 +26,7 @@ from recgen.identify.frf import estimate_frf
 from recgen.identify.prbs import PrbsSpec
 from recgen.identify.report import drive_toml, report_dict
 from recgen.identify.traces import read_trace
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 #: The issue's accuracy: relative for frequencies and inertia, absolute (s) for the delay.
 TOL = {"resonance": 0.01, "antiresonance": 0.02, "inertia": 0.05, "bandwidth": 0.10}

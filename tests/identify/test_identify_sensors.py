@@ -23,7 +23,7 @@ from _identify_sim import LAB_TRUTH, periodic_trace, trace_csv
 
 from recgen.cli import main
 from recgen.config import load_config
-from recgen.errors import InputError
+from recgen.core.errors import InputError
 from recgen.identify.prbs import PrbsSpec
 from recgen.identify.traces import read_trace
 

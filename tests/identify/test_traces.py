@@ -184,7 +184,7 @@ def test_identify_build_continues_into_recgen_build(tmp_path, capsys, monkeypatc
     spec = PrbsSpec(9, 1, 0.02, 6)
     u = prbs_sequence(spec)
     # open loop: applied torque -> two-inertia statistics of the mill, exactly
-    from recgen.drive import TwoInertia
+    from recgen.core.drive import TwoInertia
     from recgen.identify.fit import model_response
 
     mech = TwoInertia.from_statistics(114.0, 69.0, 0.71, 0.01)

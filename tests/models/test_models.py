@@ -6,7 +6,7 @@ import control
 import numpy as np
 import pytest
 
-from recgen.drive import (
+from recgen.core.drive import (
     Drive,
     NotchSpec,
     RecSpec,

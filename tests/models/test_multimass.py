@@ -9,8 +9,8 @@ import pytest
 import scipy.linalg
 import scipy.optimize
 
-from recgen.drive import MultiMass, Spring, TwoInertia
-from recgen.errors import InputError
+from recgen.core.drive import MultiMass, Spring, TwoInertia
+from recgen.core.errors import InputError
 from recgen.models import multimass as mmod
 
 # --- a 4-inertia chain with a gearbox (thesis fig. 10-1), physical units ----------------------

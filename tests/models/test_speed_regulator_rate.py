@@ -21,9 +21,9 @@ from _shared_builds import shared_example_build
 
 from recgen.cli import main
 from recgen.config import parse_config
-from recgen.errors import InputError
-from recgen.resources import example_config
-from recgen.scenarios import Scenario, SimSettings, settings_of
+from recgen.core.errors import InputError
+from recgen.core.scenarios import Scenario, SimSettings, settings_of
+from recgen.io.resources import example_config
 from recgen.simulate.metrics import resonant_modes, run_metrics
 from recgen.simulate.runner import design_filters, run_scenario
 

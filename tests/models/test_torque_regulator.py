@@ -20,15 +20,15 @@ import pytest
 
 from recgen.cli import main
 from recgen.config import parse_config
+from recgen.core.drive import TorqueRegulator
+from recgen.core.errors import InputError
+from recgen.core.scenarios import Scenario, SimSettings
 from recgen.design.loop_plant import DelayCut, pade_closed, plant_model, stage_matrices
-from recgen.drive import TorqueRegulator
-from recgen.errors import InputError
+from recgen.io.resources import example_config
 from recgen.models.pade import pade_delay
 from recgen.models.speed_regulator import speed_gains
+from recgen.models.stats import departure_angle_formula, drive_statistics, significant_time_lag
 from recgen.models.torque_regulator import torque_lag, torque_path
-from recgen.resources import example_config
-from recgen.scenarios import Scenario, SimSettings
-from recgen.stats import departure_angle_formula, drive_statistics, significant_time_lag
 
 WR, ZR = 500.0, 0.6
 W = np.array([10.0, 150.0, 292.0, 500.0, 1200.0, 5000.0])

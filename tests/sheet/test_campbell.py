@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from recgen.commands.common import load_drive
-from recgen.errors import InputError
-from recgen.resources import example_config
+from recgen.core.errors import InputError
+from recgen.io.resources import example_config
 from recgen.sheet.campbell import HARMONICS, campbell_line, campbell_table, electrical_base_hz
 
 MILL_BASE_RAD_S = 250.0 * 2.0 * math.pi / 60.0  # 250 rpm

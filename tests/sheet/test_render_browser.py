@@ -22,7 +22,7 @@ import pytest
 from _chromium import ARGS
 from cinfra import require
 
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 
 @pytest.fixture(scope="module")

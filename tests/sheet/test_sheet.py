@@ -25,15 +25,15 @@ from _markdown import gfm_problems
 from scipy import signal
 
 from recgen.commands.common import load_drive
+from recgen.core.drive_form import drive_sections
+from recgen.core.filters import ContinuousFilter, FilterIO
 from recgen.design.curves import root_loci, torque_responses
 from recgen.design.loop_vetting import vet_drive
 from recgen.discrete import discretize, to_sos
-from recgen.drive_form import drive_sections
-from recgen.filters import ContinuousFilter, FilterIO
 from recgen.fixedpoint import implement
+from recgen.models.stats import drive_statistics
 from recgen.sheet.assemble import FilterBuild, SheetInputs, sheet_files
 from recgen.sheet.render import fmt, render_sheet
-from recgen.stats import drive_statistics
 
 W_N, Z_N, Z_D, T = 285.0, 0.0, 0.2, 1e-3
 

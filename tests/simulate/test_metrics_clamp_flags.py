@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from recgen.config import parse_config
-from recgen.resources import example_config
-from recgen.scenarios import Scenario, SimSettings
+from recgen.core.scenarios import Scenario, SimSettings
+from recgen.io.resources import example_config
 from recgen.simulate import run_scenario
 from recgen.simulate.metrics import run_metrics
 from recgen.simulate.runner import design_filters

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from recgen.config import parse_config
-from recgen.resources import example_config
-from recgen.scenarios import Scenario, SimSettings
+from recgen.core.scenarios import Scenario, SimSettings
+from recgen.io.resources import example_config
 from recgen.sheet.simulation import noise_gain_sentence
 from recgen.simulate import run_scenario
 from recgen.simulate.metrics import run_metrics

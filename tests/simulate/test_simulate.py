@@ -16,11 +16,11 @@ from cinfra import require
 from scipy import signal
 
 from recgen.config import load_config, parse_config
+from recgen.core.errors import DesignError, InputError
+from recgen.core.scenarios import Scenario
 from recgen.design.loop_plant import DelayCut, pade_closed, plant_model, stage_matrices
-from recgen.errors import DesignError, InputError
+from recgen.io.resources import example_config
 from recgen.models.speed_regulator import speed_gains
-from recgen.resources import example_config
-from recgen.scenarios import Scenario
 from recgen.simulate import SimSettings, run_scenario
 from recgen.simulate.ideal import ideal_loop, run_ideal
 from recgen.simulate.metrics import run_metrics

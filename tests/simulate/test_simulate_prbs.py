@@ -34,11 +34,11 @@ import pytest
 
 from recgen.cli import main
 from recgen.config import load_config, parse_config
-from recgen.errors import InputError
+from recgen.core.errors import InputError
+from recgen.core.scenarios import PRBS_MAX_BITS, PRBS_MIN_BITS
 from recgen.identify.prbs import MAX_BITS, MIN_BITS, PrbsSpec, prbs_sequence
 from recgen.identify.traces import DEFAULT_COLUMNS, read_trace
-from recgen.resources import example_config
-from recgen.scenarios import PRBS_MAX_BITS, PRBS_MIN_BITS
+from recgen.io.resources import example_config
 from recgen.simulate import run_scenario
 from recgen.simulate.tracelog import LOG_COLUMNS, log_csv
 

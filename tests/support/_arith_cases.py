@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from recgen.filters import ContinuousFilter, FilterIO
+from recgen.core.filters import ContinuousFilter, FilterIO
 
 REC_POLES = (-383.37 + 713.50j, -383.37 - 713.50j, -770.51 + 0j)
 REC_ZEROS = (-150.0 + 600.0j, -150.0 - 600.0j)

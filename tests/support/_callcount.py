@@ -32,7 +32,7 @@ _TARGETS = {
 
 def _key(label: str, args: tuple, kwargs: dict, active: list[str]) -> str:
     if label in ("design_drive", "design_rec", "design_notch"):
-        from recgen.drive import drive_sha256
+        from recgen.core.drive import drive_sha256
 
         return drive_sha256(args[0] if args else kwargs["drive"])
     if label == "discretize":  # the filter's zpk as the manifest writes it ("continuous")

@@ -147,8 +147,8 @@ def outcome(path: Path, samples: int = 2000) -> str:
     raises AssertionError with its sentences.
     """
     from recgen.config import load_config
+    from recgen.core.errors import DesignError
     from recgen.design import design_drive
-    from recgen.errors import DesignError
     from recgen.pipeline import emit_variant, make_build
     from recgen.verify.run import verify_directory
 

@@ -16,7 +16,7 @@ import pytest
 from _shared import once
 
 from recgen.cli import main
-from recgen.resources import example_config
+from recgen.io.resources import example_config
 
 
 def shared_example_build(tmp_path_factory, name: str) -> tuple[int, Path]:

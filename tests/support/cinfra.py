@@ -30,8 +30,8 @@ from recgen.codegen.test_vectors import (
     golden_filter,
     render_test_program,
 )
-from recgen.formats import format_of
-from recgen.resources import example_config
+from recgen.core.formats import format_of
+from recgen.io.resources import example_config
 
 __all__ = [
     "REPO",

@@ -16,9 +16,9 @@ import pytest
 
 from recgen.cli import main
 from recgen.config import load_config, parse_config
-from recgen.errors import DesignError
-from recgen.resources import example_config
-from recgen.scenarios import SimSettings, SweepQuantity, SweepSettings
+from recgen.core.errors import DesignError
+from recgen.core.scenarios import SimSettings, SweepQuantity, SweepSettings
+from recgen.io.resources import example_config
 from recgen.sweep.draws import Draw, make_draws, quantities_of
 from recgen.sweep.engine import perturbed
 from recgen.sweep.summary import exceedance
@@ -216,7 +216,7 @@ def test_a_killed_workers_draws_are_rerun_and_the_table_is_unchanged(tmp_path):
     from distributed import default_client
 
     from recgen.config import load_config
-    from recgen.scenarios import scenario_by_name, settings_of
+    from recgen.core.scenarios import scenario_by_name, settings_of
     from recgen.sweep.cluster import run_draws
     from recgen.sweep.summary import columns_of, table_csv, table_rows
 

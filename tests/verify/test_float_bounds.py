@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from recgen.core.filters import ContinuousFilter, FilterIO
 from recgen.discrete import discretize, to_sos
-from recgen.filters import ContinuousFilter, FilterIO
 from recgen.fixedpoint import implement
 from recgen.fixedpoint.reference import simulate
 from recgen.verify.float_bounds import UNIT_ROUNDOFF, FloatErrorModel
