@@ -211,14 +211,15 @@ def _slot(index: int, count: int, variant: str) -> tuple[str, str]:
 
 def _table_crc(words: list[int | float | str], variant: str) -> int | None:
     """CRC-32 the C's ``<prefix>_coeff_crc32()`` computes over these words (None: unreadable)."""
-    if any(isinstance(w, str) for w in words):
+    numbers = [w for w in words if not isinstance(w, str)]
+    if len(numbers) != len(words):
         return None
     out_words = format_of(variant).output_words
     n_sections = (len(words) - out_words) // SECTION_WORDS
     if n_sections * SECTION_WORDS + out_words != len(words) or not n_sections:
         return None
     try:
-        return table_crc32(variant, n_sections, words)
+        return table_crc32(variant, n_sections, numbers)
     except (ValueError, OverflowError, ArithmeticError):
         return None
 

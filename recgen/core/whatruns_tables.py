@@ -161,12 +161,12 @@ def sampled_plant_notes(design: Design) -> list[str]:
     for loop, s in zip(design.loops, design.sampled, strict=False):
         if loop.compensation == "none" or not loop.configured or "f64" not in s.variants:
             continue
-        chain = s.continuous_loop(loop).min_resonant_damping
+        chain_damping = s.continuous_loop(loop).min_resonant_damping
         run = s.variants["f64"].min_resonant_damping
         out.append(
             f"{loop.compensation} {loop.inner_rad_s:g}/{loop.outer_rad_s:g}: least resonant "
             f"damping {_n(loop.min_resonant_damping, '.3f')} on the equivalent (continuous), "
-            f"{_n(chain, '.3f')} on the chain (continuous), {_n(run, '.3f')} on the chain "
+            f"{_n(chain_damping, '.3f')} on the chain (continuous), {_n(run, '.3f')} on the chain "
             "as sampled (f64)"
         )
     out.append(

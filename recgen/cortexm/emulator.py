@@ -16,8 +16,10 @@ estimates are made afterwards from the whole trace, vectorised.
 from __future__ import annotations
 
 import struct
+from typing import Any
 
 import numpy as np
+from numpy.typing import DTypeLike, NDArray
 
 from recgen.cortexm.firmware import IMAGE_BASE, IMAGE_SIZE, Firmware
 
@@ -35,10 +37,11 @@ class Machine:
     def __init__(self, firmware: Firmware) -> None:
         import unicorn
         from unicorn import arm_const
+        from unicorn.unicorn import Uc
 
         self.firmware = firmware
         self._arm = arm_const
-        self.uc = unicorn.Uc(unicorn.UC_ARCH_ARM, unicorn.UC_MODE_THUMB | unicorn.UC_MODE_MCLASS)
+        self.uc = Uc(unicorn.UC_ARCH_ARM, unicorn.UC_MODE_THUMB | unicorn.UC_MODE_MCLASS)
         self.uc.ctl_set_cpu_model(getattr(arm_const, firmware.core.unicorn_cpu))
         self.uc.mem_map(IMAGE_BASE, IMAGE_SIZE)
         self.uc.mem_map(RAM_BASE, RAM_SIZE)
@@ -48,7 +51,7 @@ class Machine:
         self.counting = False
         self.uc.hook_add(unicorn.UC_HOOK_CODE, self._hook, begin=IMAGE_BASE, end=_RETURN - 1)
 
-    def _hook(self, uc, address, size, user_data) -> None:
+    def _hook(self, uc: object, address: int, size: int, user_data: object) -> None:
         if self.counting:
             self.trace.append(address)
 
@@ -63,21 +66,23 @@ class Machine:
         self.uc.mem_write(addr, bytes(nbytes))
         return addr
 
-    def put(self, array: np.ndarray) -> int:
+    def put(self, array: NDArray[Any]) -> int:
         """Copy ``array`` (little-endian, C order) into fresh RAM; returns its address."""
         data = np.ascontiguousarray(array).tobytes()
         addr = self.alloc(max(len(data), 4))
         self.uc.mem_write(addr, data)
         return addr
 
-    def get(self, addr: int, dtype, count: int) -> np.ndarray:
+    def get(self, addr: int, dtype: DTypeLike, count: int) -> NDArray[Any]:
         """``count`` values of ``dtype`` read from ``addr``."""
         dt = np.dtype(dtype)
         return np.frombuffer(bytes(self.uc.mem_read(addr, dt.itemsize * count)), dtype=dt).copy()
 
     # ------------------------------------------------------------------ calls
 
-    def call(self, name: str, *args, float_arg: float | None = None, float_result: bool = False):
+    def call(
+        self, name: str, *args: int, float_arg: float | None = None, float_result: bool = False
+    ) -> int | float:
         """Call function ``name`` with integer/pointer ``args``; returns r0 (or s0) as an int/float.
 
         ``float_arg`` is the one ``float`` argument of a hard-float function
@@ -101,15 +106,17 @@ class Machine:
         self.uc.emu_start(self.firmware.address(name) | 1, _RETURN)
         if float_result:
             bits = self.uc.reg_read(a.UC_ARM_REG_S0)
-            return struct.unpack("<f", struct.pack("<I", bits))[0]
-        return self.uc.reg_read(a.UC_ARM_REG_R0)
+            return float(struct.unpack("<f", struct.pack("<I", bits))[0])
+        return int(self.uc.reg_read(a.UC_ARM_REG_R0))
 
-    def counted(self, name: str, *args, **kw) -> tuple[object, np.ndarray]:
+    def counted(
+        self, name: str, *args: int, float_arg: float | None = None, float_result: bool = False
+    ) -> tuple[int | float, NDArray[np.int64]]:
         """As :meth:`call`, returning also the trace of this call alone."""
         self.trace = []
         self.counting = True
         try:
-            result = self.call(name, *args, **kw)
+            result = self.call(name, *args, float_arg=float_arg, float_result=float_result)
         finally:
             self.counting = False
         return result, np.asarray(self.trace, dtype=np.int64)

@@ -86,7 +86,7 @@ def _entry(core: Core, vd: VariantDir, mf: ManifestFilter, compiler: str) -> dic
         return {**base, "skipped": "not run: the manifest holds no recgen implementation"}
     x = stimulus(impl, BLOCKS[1])
     extra = _worst_cases(impl)
-    from unicorn import UcError
+    from unicorn.unicorn import UcError
 
     with tempfile.TemporaryDirectory(prefix="recgen-core-") as tmp:
         try:

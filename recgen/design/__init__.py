@@ -135,7 +135,8 @@ class Design:
     notch: NotchDesign
     loops: tuple[LoopResult, ...]  # design plant: configured rates first, then other_rates
     vetting: tuple[LoopResult, ...]  # full multi-mass model, load inertia range
-    robustness: Robustness
+    #: None only in recgen.advise's trial designs, which skip the sweeps and print nothing
+    robustness: Robustness | None
     warnings: tuple[str, ...]
     failures: tuple[str, ...]
     #: what the sheet draws (recgen.design.curves): root loci none/rec/notch, torque responses
@@ -179,7 +180,7 @@ class Design:
             "notch": self.notch.to_dict(),
             "loops": [self._loop_dict(i) for i in range(len(self.loops))],
             "vetting": [r.to_dict() for r in self.vetting],
-            "robustness": self.robustness.to_dict(),
+            "robustness": None if self.robustness is None else self.robustness.to_dict(),
             "chapter7": None if self.chapter7 is None else self.chapter7.to_dict(),
             "control_chart": None if self.control_chart is None else self.control_chart.to_dict(),
             "sensors": [s.to_dict() for s in self.sensors],

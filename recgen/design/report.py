@@ -378,13 +378,14 @@ def format_design(design: Design) -> str:
     ]
     out += _loop_lines(design)
     rob = design.robustness
-    out += [
-        "",
-        f"Robustness (REC fixed; damping floor {rob.damping_floor:g}; 'REC loop' = REC alone "
-        "closed, 'speed loops' = all closed):",
-    ]
-    for sw in rob.sweeps:
-        out += _sweep_lines(sw)
+    if rob is not None:
+        out += [
+            "",
+            f"Robustness (REC fixed; damping floor {rob.damping_floor:g}; 'REC loop' = REC "
+            "alone closed, 'speed loops' = all closed):",
+        ]
+        for sw in rob.sweeps:
+            out += _sweep_lines(sw)
     out += format_what_runs(design)
     out += sensor_lines(design.sensors)
     notes = thesis_notes(design)

@@ -89,6 +89,7 @@ their output is constant to within rounding.
 from __future__ import annotations
 
 import zlib
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -147,7 +148,7 @@ def table_header_word(variant: str, num_sections: int) -> int:
     return code | (num_sections << 8) | (RUNTIME_ABI << 16)
 
 
-def table_crc32(variant: str, num_sections: int, words: list[int] | list[float]) -> int:
+def table_crc32(variant: str, num_sections: int, words: Sequence[float]) -> int:
     """CRC-32 (zlib's) of the header word and the table words, both little-endian.
 
     What ``<prefix>_coeff_crc32()`` computes from the table in memory and what

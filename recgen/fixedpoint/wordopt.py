@@ -27,6 +27,7 @@ numerator). f64 keeps nearest rounding (its coefficient error is ~1e-16).
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,6 +43,11 @@ MAX_SAMPLES = 65536
 _MAX_NODES = 200_000
 
 
+def _r_factor(b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The R of ``b``'s QR decomposition (numpy's stubs type ``mode="r"`` as the full result)."""
+    return cast("NDArray[np.float64]", np.linalg.qr(b, mode="r"))
+
+
 def _lll(
     basis: NDArray[np.float64], delta: float = 0.75
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
@@ -54,12 +60,12 @@ def _lll(
         if k >= p:
             break
         for j in range(k - 1, -1, -1):
-            r = np.linalg.qr(b, mode="r")
+            r = _r_factor(b)
             m = round(r[j, k] / r[j, j]) if r[j, j] != 0.0 else 0
             if m:
                 b[:, k] -= m * b[:, j]
                 u[:, k] -= m * u[:, j]
-        r = np.linalg.qr(b, mode="r")
+        r = _r_factor(b)
         if r[k, k] ** 2 + r[k - 1, k] ** 2 >= delta * r[k - 1, k - 1] ** 2:
             k += 1
         else:
