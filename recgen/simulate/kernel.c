@@ -8,6 +8,7 @@
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #if SIM_HAS_FILTER
 #include SIM_FILTER_HEADER
@@ -35,6 +36,14 @@ static double sim_null_step(sim_null_state_t *s, double x)
 #define SIM_MAXN 64
 #define SIM_MAXB 3
 #define SIM_MAXRIP 16
+/* the carried state of a run between chunks (kept in step with kernel.py): the plant
+ * state, the ripple phases, then the scalars below; the integers; the filter's state */
+#define SIM_DSTATE (SIM_MAXN + SIM_MAXRIP + 16)
+enum {
+    S_WMEAS = SIM_MAXN + SIM_MAXRIP, S_INTEG, S_FFX, S_TACH, S_TAUSR, S_FILT, S_REC, S_FF,
+    S_MEAS, S_VPREV
+};
+enum { Q_STARTED, Q_TICK, Q_CLAMPED, Q_FIRST_TICK, Q_K0, Q_ISTATE };
 
 /* double parameters, by index (kept in step with kernel.py) */
 enum {
@@ -86,18 +95,82 @@ static double from_word(SIM_FILTER_T y, double scale)
 #endif
 }
 
-int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, const double *gaps,
-                       const double *ripple, const double *x0, const double *speed_ref,
-                       const double *load_in, const double *inj, const double *noise,
-                       const uint8_t *drop, double *vbuf, double *out, double *fail);
+/* the loop at rest at t = 0: the first chunk's starting state */
+static void start_state(const double *dp, const int64_t *ip, const double *x0, double *vbuf,
+                        double *ds, int64_t *is, unsigned char *fs)
+{
+    const double h = dp[P_H];
+    const int64_t n = ip[I_N], iw = ip[I_IW], ith = ip[I_ITH];
+    const int64_t nbuf = ip[I_NDEL] + 2;
+    int64_t i;
+    SIM_FILTER_STATE st;
+    for (i = 0; i < n; ++i) {
+        ds[i] = x0[i];
+    }
+    for (i = 0; i < nbuf; ++i) {
+        vbuf[i] = dp[P_V0];
+    }
+    for (i = 0; i < ip[I_NRIP]; ++i) {
+        ds[SIM_MAXN + i] = 0.0;
+    }
+    ds[S_WMEAS] = x0[iw];
+    ds[S_INTEG] = dp[P_INTEG0];
+    ds[S_FFX] = dp[P_FF0];
+    ds[S_TACH] = 0.0;
+    if (ip[I_TACH] == 1) {
+        ds[S_TACH] = x0[ith] - x0[iw] * (double)ip[I_NTACH] * h;
+    } else if (ip[I_TACH] == 2) {
+        ds[S_TACH] = floor((x0[ith] - x0[iw] * (double)ip[I_NTACH] * h) * dp[P_PPS]);
+    }
+    ds[S_TAUSR] = dp[P_TAUSR0];
+    ds[S_REC] = dp[P_REC0];
+    ds[S_FILT] = dp[P_FILT0];
+    ds[S_FF] = 0.0;
+    ds[S_MEAS] = 0.0;
+    ds[S_VPREV] = dp[P_V0];
+    is[Q_TICK] = 0;
+    is[Q_CLAMPED] = 0;
+    SIM_FILTER_INIT_STEADY(&st, to_word(dp[P_FIN0], dp[P_INSCALE]));
+    memcpy(fs, &st, sizeof st);
+    is[Q_STARTED] = 1;
+}
+
+static void load_state(const double *ds, const int64_t *is, const unsigned char *fs, int64_t n,
+                       int64_t nrip, double *x, double *phases, SIM_FILTER_STATE *st)
+{
+    int64_t i;
+    (void)is;
+    for (i = 0; i < n; ++i) {
+        x[i] = ds[i];
+    }
+    for (i = 0; i < nrip; ++i) {
+        phases[i] = ds[SIM_MAXN + i];
+    }
+    memcpy(st, fs, sizeof *st);
+}
+
+size_t recgen_sim_filter_bytes(void);
+
+size_t recgen_sim_filter_bytes(void)
+{
+    return sizeof(SIM_FILTER_STATE);
+}
 
 int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, const double *gaps,
                        const double *ripple, const double *x0, const double *speed_ref,
                        const double *load_in, const double *inj, const double *noise,
-                       const uint8_t *drop, double *vbuf, double *out, double *fail)
+                       const uint8_t *drop, double *vbuf, double *out, double *fail,
+                       double *ds, int64_t *is, unsigned char *fs);
+
+int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, const double *gaps,
+                       const double *ripple, const double *x0, const double *speed_ref,
+                       const double *load_in, const double *inj, const double *noise,
+                       const uint8_t *drop, double *vbuf, double *out, double *fail,
+                       double *ds, int64_t *is, unsigned char *fs)
 {
     const double h = dp[P_H];
     const int64_t steps = ip[I_STEPS], n = ip[I_N], nb = ip[I_NB];
+    const int64_t k0 = is[Q_K0], first_tick = is[Q_FIRST_TICK];
     const int64_t ita = ip[I_ITA], itw = ip[I_ITW], iw = ip[I_IW], ith = ip[I_ITH];
     const int64_t ise = ip[I_ISE], iload = ip[I_ILOAD], ndel = ip[I_NDEL];
     const int frac = ip[I_FRAC] != 0;
@@ -116,32 +189,24 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
     if (n > SIM_MAXN || nb > SIM_MAXB || ip[I_NRIP] > SIM_MAXRIP) {
         return -2;
     }
-    for (i = 0; i < n; ++i) {
-        x[i] = x0[i];
+    if (!is[Q_STARTED]) {
+        start_state(dp, ip, x0, vbuf, ds, is, fs);
     }
-    for (i = 0; i < nbuf; ++i) {
-        vbuf[i] = dp[P_V0];
-    }
-    for (i = 0; i < ip[I_NRIP]; ++i) {
-        phases[i] = 0.0;
-    }
-    w_meas = x[iw];
-    integ = dp[P_INTEG0];
-    ff_x = dp[P_FF0];
-    tach_prev = 0.0;
-    if (ip[I_TACH] == 1) {
-        tach_prev = x[ith] - x[iw] * (double)ip[I_NTACH] * h;
-    } else if (ip[I_TACH] == 2) {
-        tach_prev = floor((x[ith] - x[iw] * (double)ip[I_NTACH] * h) * dp[P_PPS]);
-    }
-    tau_sr = dp[P_TAUSR0];
-    rec_out = dp[P_REC0];
-    filt_out = dp[P_FILT0];
+    load_state(ds, is, fs, n, ip[I_NRIP], x, phases, &st);
+    w_meas = ds[S_WMEAS];
+    integ = ds[S_INTEG];
+    ff_x = ds[S_FFX];
+    tach_prev = ds[S_TACH];
+    tau_sr = ds[S_TAUSR];
+    filt_out = ds[S_FILT];
+    rec_out = ds[S_REC];
+    ff_out = ds[S_FF];
+    measured_torque = ds[S_MEAS];
+    v_prev = ds[S_VPREV];
+    tick_f = is[Q_TICK];
+    reg_clamped = (int)is[Q_CLAMPED];
     inner_out = 0.0;
-    ff_out = 0.0;
-    v_prev = dp[P_V0];
-    SIM_FILTER_INIT_STEADY(&st, to_word(dp[P_FIN0], dp[P_INSCALE]));
-    for (k = 0; k < steps; ++k) {
+    for (k = k0; k < k0 + steps; ++k) {
         int64_t key = 0, p3 = 1;
         const double *r, *phi, *g_old, *g_new, *gam, *c_tau, *offs;
         double t_off, tau_s = 0.0, sensed, w_ref, v, tl = 0.0, rc = 0.0, dac = 0.0, rip = 0.0;
@@ -168,7 +233,7 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
         }
         tau_s += t_off;
         sensed = ise >= 0 ? x[ise] : tau_s;
-        w_ref = speed_ref[k];
+        w_ref = speed_ref[k - k0];
         if (k % ip[I_NTACH] == 0) {
             if (ip[I_TACH] == 0) {
                 w_meas = x[iw];
@@ -214,7 +279,7 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
             inner_out = tau_sr;
             if (ip[I_COMP] == 2) {
                 if (k % ip[I_NFILT] == 0) {
-                    double reading = drop[tick_f] ? 0.0 : sensed + noise[tick_f];
+                    double reading = drop[tick_f - first_tick] ? 0.0 : sensed + noise[tick_f - first_tick];
                     measured_torque = adc(reading, ip[I_ADCBITS], dp[P_ADCFS]);
                     rec_out = from_word(
                         SIM_FILTER_STEP(&st, to_word(measured_torque, dp[P_INSCALE])),
@@ -224,7 +289,7 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
                 dac = fabs(rec_out) >= dp[P_DACCLAMP] ? 1.0 : 0.0;
             }
         }
-        v = inner_out + ff_out + rec_out + inj[k];
+        v = inner_out + ff_out + rec_out + inj[k - k0];
         tl = reg_clamped ? 1.0 : 0.0; /* the regulator's own clamp counts too */
         if (v > tlim) {
             v = tlim;
@@ -250,23 +315,23 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
             rip += ripple[2 * i + 1] * sin(phases[i]);
             phases[i] += h * ripple[2 * i] * x[iw];
         }
-        load = load_in[k];
-        out[0 * steps + k] = (double)k * h;
-        out[1 * steps + k] = w_ref;
-        out[2 * steps + k] = x[iw];
-        out[3 * steps + k] = x[iload];
-        out[4 * steps + k] = tau_s;
-        out[5 * steps + k] = v;
-        out[6 * steps + k] = x[ita] + rip;
-        out[7 * steps + k] = load;
-        out[8 * steps + k] = w_meas;
-        out[9 * steps + k] = measured_torque;
-        out[10 * steps + k] = rec_out;
-        out[12 * steps + k] = tl;
-        out[13 * steps + k] = dac;
-        out[14 * steps + k] = gapflag;
-        out[15 * steps + k] = sensed;
-        out[16 * steps + k] = inj[k];
+        load = load_in[k - k0];
+        out[0 * steps + (k - k0)] = (double)k * h;
+        out[1 * steps + (k - k0)] = w_ref;
+        out[2 * steps + (k - k0)] = x[iw];
+        out[3 * steps + (k - k0)] = x[iload];
+        out[4 * steps + (k - k0)] = tau_s;
+        out[5 * steps + (k - k0)] = v;
+        out[6 * steps + (k - k0)] = x[ita] + rip;
+        out[7 * steps + (k - k0)] = load;
+        out[8 * steps + (k - k0)] = w_meas;
+        out[9 * steps + (k - k0)] = measured_torque;
+        out[10 * steps + (k - k0)] = rec_out;
+        out[12 * steps + (k - k0)] = tl;
+        out[13 * steps + (k - k0)] = dac;
+        out[14 * steps + (k - k0)] = gapflag;
+        out[15 * steps + (k - k0)] = sensed;
+        out[16 * steps + (k - k0)] = inj[k - k0];
         for (i = 0; i < n; ++i) {
             const double *row = phi + i * n;
             const double *gr = gam + i * nin;
@@ -295,7 +360,7 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
                 xn[ita] += corr;
             }
         }
-        out[11 * steps + k] = rc;
+        out[11 * steps + (k - k0)] = rc;
         for (i = 0; i < n; ++i) {
             x[i] = xn[i];
             if (!isfinite(x[i]) || fabs(x[i]) > dp[P_RUNAWAY]) {
@@ -306,5 +371,24 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
             }
         }
     }
+    ds[S_WMEAS] = w_meas;
+    ds[S_INTEG] = integ;
+    ds[S_FFX] = ff_x;
+    ds[S_TACH] = tach_prev;
+    ds[S_TAUSR] = tau_sr;
+    ds[S_FILT] = filt_out;
+    ds[S_REC] = rec_out;
+    ds[S_FF] = ff_out;
+    ds[S_MEAS] = measured_torque;
+    ds[S_VPREV] = v_prev;
+    is[Q_TICK] = tick_f;
+    is[Q_CLAMPED] = reg_clamped;
+    for (i = 0; i < n; ++i) {
+        ds[i] = x[i];
+    }
+    for (i = 0; i < ip[I_NRIP]; ++i) {
+        ds[SIM_MAXN + i] = phases[i];
+    }
+    memcpy(fs, &st, sizeof st);
     return -1;
 }

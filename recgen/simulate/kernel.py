@@ -25,13 +25,15 @@ from recgen import swap
 from recgen.errors import DesignError, InputError
 from recgen.simulate.loop import EXTRA_COLUMNS, RUNAWAY_PU, TRACE_COLUMNS, LoopInputs, Traces
 
-__all__ = ["run_c", "kernel_source", "kernel_parameters"]
+__all__ = ["run_c", "KernelRun", "kernel_source", "kernel_parameters"]
 
 _CDEF = """
 int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, const double *gaps,
                        const double *ripple, const double *x0, const double *speed_ref,
                        const double *load_in, const double *inj, const double *noise,
-                       const uint8_t *drop, double *vbuf, double *out, double *fail);
+                       const uint8_t *drop, double *vbuf, double *out, double *fail,
+                       double *ds, int64_t *is, unsigned char *fs);
+size_t recgen_sim_filter_bytes(void);
 """
 _KERNEL_NAME = "recgen_sim_kernel.c"
 _CACHE: dict[tuple, tuple] = {}
@@ -40,6 +42,10 @@ _TACH = {"ideal": 0, "simple": 1, "pulse": 2}
 _COMP = {"off": 0, "notch": 1, "rec": 2}
 _WORD = {"q31": (-(2.0**31), 2.0**31 - 1.0), "q15": (-32768.0, 32767.0)}
 _CT = {"f64": "double", "f32": "float", "q31": "int32_t", "q15": "int16_t"}
+#: Doubles and integers of the state a run carries between chunks (kernel.c's SIM_DSTATE, Q_*).
+_DSTATE = 64 + 16 + 16
+_ISTATE = 5
+_Q_K0, _Q_FIRST_TICK = 4, 3
 
 
 def kernel_source(prefix: str | None, variant: str) -> str:
@@ -224,43 +230,72 @@ def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
     return dp, ip, mats, gaps, ripple
 
 
+def _role_of(inp: LoopInputs) -> str | None:
+    if inp.compensation == "off":
+        return None
+    return "rec" if inp.compensation == "rec" else "notch"
+
+
+class KernelRun:
+    """One run in C, chunk after chunk: the loop's state is carried between the calls.
+
+    :meth:`run` takes a :class:`LoopInputs` whose per-step arrays start at its
+    ``first_step`` (and the noise at ``first_tick``); successive calls must cover
+    consecutive steps from 0, and then give the same traces as one call over the whole run.
+    """
+
+    def __init__(self, inp: LoopInputs, impl, designed, variant: str) -> None:
+        self._ffi, self._lib = _compiled(designed, _role_of(inp), variant)
+        self._plant = inp.plant
+        dp, ip, mats, gaps, ripple = kernel_parameters(inp, impl)
+        self._constants = [dp, ip, mats, gaps, ripple, np.ascontiguousarray(inp.x0, dtype=float)]
+        self._vbuf = np.zeros(inp.plant.delay_steps + 2)
+        self._ds = np.zeros(_DSTATE)
+        self._is = np.zeros(_ISTATE, dtype=np.int64)
+        self._fs = np.zeros(max(int(self._lib.recgen_sim_filter_bytes()), 1), dtype=np.uint8)
+
+    def run(self, inp: LoopInputs) -> dict[str, np.ndarray]:
+        """The columns of steps ``first_step .. first_step + steps`` (DesignError if diverged)."""
+        ffi = self._ffi
+        cols = TRACE_COLUMNS + EXTRA_COLUMNS
+        out = np.zeros(len(cols) * inp.steps)
+        fail = np.zeros(3)
+        ip = self._constants[1]
+        ip[0] = inp.steps
+        self._is[_Q_K0] = inp.first_step
+        self._is[_Q_FIRST_TICK] = inp.first_tick
+        arrays = [
+            *self._constants,
+            np.ascontiguousarray(inp.speed_ref, dtype=float),
+            np.ascontiguousarray(inp.load, dtype=float),
+            np.ascontiguousarray(inp.injection, dtype=float),
+            np.ascontiguousarray(inp.adc_noise, dtype=float),
+            np.ascontiguousarray(inp.adc_dropout, dtype=np.uint8),
+            self._vbuf,
+            out,
+            fail,
+            self._ds,
+            self._is,
+            self._fs,
+        ]
+        kinds = ["double *", "int64_t *"] + ["double *"] * 8 + ["uint8_t *"] + ["double *"] * 4
+        kinds += ["int64_t *", "unsigned char *"]
+        ptrs = [ffi.cast(t, ffi.from_buffer(a)) for t, a in zip(kinds, arrays, strict=True)]
+        k = int(self._lib.recgen_sim_run(*ptrs))
+        if k == -2:  # pragma: no cover - sizes are checked when the plant is built
+            raise DesignError("the simulation kernel refused the model size (too many states)")
+        if k >= 0:
+            name = self._plant.state_names[int(fail[1])]
+            raise DesignError(
+                f"the simulation diverged at t = {fail[0]:.6g} s: {name} = {fail[2]:.6g} "
+                f"(non-finite or beyond {RUNAWAY_PU:g} pu); the loop is unstable with these "
+                "settings: lower the speed-loop rates or check the filter and the clamps"
+            )
+        data = out.reshape(len(cols), inp.steps)
+        return {c: data[i] for i, c in enumerate(cols)}
+
+
 def run_c(inp: LoopInputs, impl, designed, variant: str) -> Traces:
     """Run the loop in C; same result as :func:`~recgen.simulate.loop.run_python`."""
-    role = None if inp.compensation == "off" else ("rec" if inp.compensation == "rec" else "notch")
-    ffi, lib = _compiled(designed, role, variant)
-    p = inp.plant
-    dp, ip, mats, gaps, ripple = kernel_parameters(inp, impl)
-    cols = TRACE_COLUMNS + EXTRA_COLUMNS
-    out = np.zeros(len(cols) * inp.steps)
-    vbuf = np.zeros(p.delay_steps + 2)
-    fail = np.zeros(3)
-    arrays = [
-        dp,
-        ip,
-        mats,
-        gaps,
-        ripple,
-        np.ascontiguousarray(inp.x0, dtype=float),
-        inp.speed_ref,
-        inp.load,
-        inp.injection,
-        np.ascontiguousarray(inp.adc_noise, dtype=float),
-        np.ascontiguousarray(inp.adc_dropout, dtype=np.uint8),
-        vbuf,
-        out,
-        fail,
-    ]
-    ctypes = ["double *", "int64_t *"] + ["double *"] * 8 + ["uint8_t *"] + ["double *"] * 3
-    ptrs = [ffi.cast(t, ffi.from_buffer(a)) for t, a in zip(ctypes, arrays, strict=True)]
-    k = int(lib.recgen_sim_run(*ptrs))
-    if k == -2:  # pragma: no cover - sizes are checked when the plant is built
-        raise DesignError("the simulation kernel refused the model size (too many states)")
-    if k >= 0:
-        name = p.state_names[int(fail[1])]
-        raise DesignError(
-            f"the simulation diverged at t = {fail[0]:.6g} s: {name} = {fail[2]:.6g} "
-            f"(non-finite or beyond {RUNAWAY_PU:g} pu); the loop is unstable with these "
-            "settings: lower the speed-loop rates or check the filter and the clamps"
-        )
-    data = out.reshape(len(cols), inp.steps)
-    return Traces({c: data[i].copy() for i, c in enumerate(cols)}, p.step)
+    columns = KernelRun(inp, impl, designed, variant).run(inp)
+    return Traces({c: v.copy() for c, v in columns.items()}, inp.plant.step)

@@ -41,7 +41,15 @@ from recgen.errors import DesignError
 if TYPE_CHECKING:
     from recgen.simulate.plant import PlantModel
 
-__all__ = ["LoopInputs", "SpeedLoop", "Traces", "RUNAWAY_PU", "run_python", "TRACE_COLUMNS"]
+__all__ = [
+    "LoopInputs",
+    "SpeedLoop",
+    "Traces",
+    "RUNAWAY_PU",
+    "run_python",
+    "PythonRun",
+    "TRACE_COLUMNS",
+]
 
 #: A state beyond this (pu) counts as a runaway: the simulation stops and says where.
 RUNAWAY_PU = 1e3
@@ -117,6 +125,10 @@ class LoopInputs:
     integrator0: float
     ff_state0: float
     filter_input0: float  # steady filter input (pu)
+    #: Global index of the first step the per-step arrays hold (a chunk of a long run), and
+    #: of the first filter tick ``adc_noise`` / ``adc_dropout`` hold.
+    first_step: int = 0
+    first_tick: int = 0
 
 
 @dataclass
@@ -307,42 +319,109 @@ def _clamp_rate_in_loop(n, xn, x, ita, gam, rate_lim) -> bool:
     return True
 
 
+@dataclass
+class _Carried:
+    """What the Python loop carries from one chunk to the next (the C kernel's ``ds``/``is``)."""
+
+    x: list[float]
+    buf: list[float]
+    w_meas: float
+    integ: float
+    ff_x: float
+    tach_prev: float
+    tau_sr: float
+    filt_out: float
+    rec_out: float
+    ff_out: float
+    measured_torque: float
+    v_prev: float
+    phases: list[float]
+    tick_f: int
+    reg_clamped: bool
+
+
+def _start(inp: LoopInputs, filt) -> _Carried:
+    """The loop at rest at t = 0."""
+    x = [float(v) for v in inp.x0]
+    _inner, tau_sr, filt_out, rec_out = _filter_start(inp, filt)
+    return _Carried(
+        x=x,
+        buf=[inp.v0] * (inp.plant.delay_steps + 2),  # ring: buf[k % len] = v_k
+        w_meas=x[inp.plant.i_speed],
+        integ=inp.integrator0,
+        ff_x=inp.ff_state0,
+        tach_prev=_tach_start(inp, x, inp.plant.step),
+        tau_sr=tau_sr,
+        filt_out=filt_out,
+        rec_out=rec_out,
+        ff_out=0.0,
+        measured_torque=0.0,
+        v_prev=inp.v0,
+        phases=[0.0] * len(inp.ripple),
+        tick_f=0,
+        reg_clamped=False,  # the clamp flag is held with the regulator's output
+    )
+
+
+class PythonRun:
+    """One run in Python, chunk after chunk (the reference of :class:`~recgen.simulate.kernel.KernelRun`).
+
+    ``filt`` steps the notch or REC (``step(x_pu) -> y_pu``) and keeps its own state.
+    """
+
+    def __init__(self, inp: LoopInputs, filt=None) -> None:
+        self._filt = filt
+        self._state = _start(inp, filt)
+
+    def run(self, inp: LoopInputs) -> dict[str, np.ndarray]:
+        """The columns of steps ``first_step .. first_step + steps`` (DesignError if diverged)."""
+        out = {c: np.zeros(inp.steps) for c in TRACE_COLUMNS + EXTRA_COLUMNS}
+        _run_steps(inp, self._filt, self._state, out)
+        return out
+
+
 def run_python(inp: LoopInputs, filt=None) -> Traces:
     """Run the loop in Python; ``filt`` steps the notch or REC (``step(x_pu) -> y_pu``).
 
     Raises DesignError at the first non-finite or runaway state (exit 1).
     """
+    return Traces(PythonRun(inp, filt).run(inp), inp.plant.step)
+
+
+def _run_steps(inp: LoopInputs, filt, cs: _Carried, out: dict[str, np.ndarray]) -> None:
+    """Steps ``first_step ..`` of the loop into ``out`` (indexed from 0), carrying ``cs``."""
     p = inp.plant
     h = p.step
     n = p.n
     regimes, shafts, gaps = _regime_tables(p)
-    x = [float(v) for v in inp.x0]
+    x = cs.x
     ita, iw, ith, ise = p.i_tau_a, p.i_speed, p.i_theta, p.i_sensor
     iload = iw + p.mech.load_inertia
     sp = inp.speed
     n_del = p.delay_steps
     frac = p.delay_fraction > 0.0
-    buf = [inp.v0] * (n_del + 2)  # ring: buf[k % len] = v_k
+    buf = cs.buf
     nb = len(buf)
-    out = {c: np.zeros(inp.steps) for c in TRACE_COLUMNS + EXTRA_COLUMNS}
     recorded = [out[c] for c in _STEP_COLUMNS]
-    w_meas, integ, ff_x = x[iw], inp.integrator0, inp.ff_state0
+    w_meas, integ, ff_x = cs.w_meas, cs.integ, cs.ff_x
     a_ff = math.exp(-sp.ff_rate * sp.period) if sp.ff_gain else 0.0
-    tach_prev = _tach_start(inp, x, h)
-    inner_out, tau_sr, filt_out, rec_out = _filter_start(inp, filt)
-    ff_out = measured_torque = 0.0
-    v_prev = inp.v0
-    phases = [0.0] * len(inp.ripple)
+    tach_prev = cs.tach_prev
+    tau_sr, filt_out, rec_out = cs.tau_sr, cs.filt_out, cs.rec_out
+    ff_out, measured_torque = cs.ff_out, cs.measured_torque
+    v_prev = cs.v_prev
+    phases = cs.phases
     rate_lim = inp.rate_limit * h
     rate_after = inp.rate_in_loop and math.isfinite(rate_lim)
     tlim = inp.torque_limit
-    tick_f, reg_clamped = 0, False  # the clamp flag is held with the regulator's output
-    for k in range(inp.steps):
+    tick_f, reg_clamped = cs.tick_f, cs.reg_clamped
+    k0, t0 = inp.first_step, inp.first_tick
+    for k in range(k0, k0 + inp.steps):
+        i = k - k0
         key = _backlash_key(x, shafts, gaps)
         phi, g_old, g_new, gam, c_tau, t_off, offs = regimes[key]
         tau_s = sum(c * v for c, v in zip(c_tau, x, strict=True)) + t_off
         sensed = x[ise] if ise is not None else tau_s
-        w_ref = float(inp.speed_ref[k])
+        w_ref = float(inp.speed_ref[i])
         if k % inp.n_tach == 0:  # 2. tach
             w_meas, tach_prev = _read_tach(inp, x[iw], x[ith], tach_prev, h)
         if k % inp.n_speed == 0:  # 3. speed regulator
@@ -360,30 +439,38 @@ def run_python(inp: LoopInputs, filt=None) -> Traces:
             inner_out = tau_sr
             if inp.compensation == "rec":
                 if k % inp.n_filter == 0:
-                    reading = 0.0 if inp.adc_dropout[tick_f] else sensed + inp.adc_noise[tick_f]
+                    j = tick_f - t0
+                    reading = 0.0 if inp.adc_dropout[j] else sensed + inp.adc_noise[j]
                     measured_torque = adc(reading, inp.adc_bits, inp.adc_full_scale)
                     rec_out = filt.step(measured_torque)
                     tick_f += 1
                 dac = 1.0 if abs(rec_out) >= inp.dac_clamp else 0.0
         # 5. torque reference
-        v = inner_out + ff_out + rec_out + float(inp.injection[k])
+        v = inner_out + ff_out + rec_out + float(inp.injection[i])
         v, tl, rc = _clamp_reference(v, v_prev, reg_clamped, tlim, rate_lim, inp.rate_in_loop)
         v_prev = v
         buf[k % nb] = v
         u_new = buf[(k - n_del) % nb]
         u_old = buf[(k - n_del - 1) % nb] if frac else 0.0
         rip = _ripple(inp.ripple, phases, h, x[iw])  # ripple and load at k h
-        load = float(inp.load[k])
+        load = float(inp.load[i])
         gap = 1.0 if any(c == 0 for c in key) else 0.0
         row = (k * h, w_ref, x[iw], x[iload], tau_s, v, x[ita] + rip, load, w_meas)
-        row += (measured_torque, rec_out, tl, dac, gap, sensed, inp.injection[k])
+        row += (measured_torque, rec_out, tl, dac, gap, sensed, inp.injection[i])
         for column, value in zip(recorded, row, strict=True):  # record at k h
-            column[k] = value
+            column[i] = value
         xn = _plant_step(n, phi, g_old, g_new, gam, offs, x, u_old, u_new, load, rip)  # 6.
         if rate_after and _clamp_rate_in_loop(n, xn, x, ita, gam, rate_lim):
             rc = 1.0
-        out["rate_clamp"][k] = rc
+        out["rate_clamp"][i] = rc
         x = xn
         if not all(math.isfinite(v) and abs(v) <= RUNAWAY_PU for v in x):
             raise _diverged((k + 1) * h, p.state_names, x)
-    return Traces(out, h)
+    cs.x, cs.w_meas, cs.integ, cs.ff_x, cs.tach_prev = x, w_meas, integ, ff_x, tach_prev
+    cs.tau_sr, cs.filt_out, cs.rec_out, cs.ff_out = tau_sr, filt_out, rec_out, ff_out
+    cs.measured_torque, cs.v_prev, cs.tick_f, cs.reg_clamped = (
+        measured_torque,
+        v_prev,
+        tick_f,
+        reg_clamped,
+    )
