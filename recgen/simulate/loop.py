@@ -364,7 +364,7 @@ def _start(inp: LoopInputs, filt) -> _Carried:
 
 
 class PythonRun:
-    """One run in Python, chunk after chunk (the reference of :class:`~recgen.simulate.kernel.KernelRun`).
+    """One run in Python, chunk after chunk: the reference the C ``KernelRun`` is held to.
 
     ``filt`` steps the notch or REC (``step(x_pu) -> y_pu``) and keeps its own state.
     """

@@ -10,8 +10,10 @@ regulator gains, reference and load profiles, drawn sensor noise);
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -32,6 +34,7 @@ from recgen.simulate.plant import build_plant, mechanics_of, steady_state
 
 if TYPE_CHECKING:
     from recgen.record import Build
+    from recgen.simulate.kernel import KernelRun
 
 __all__ = [
     "DesignedFilters",
@@ -47,6 +50,12 @@ __all__ = [
     "MAX_SESSION_BYTES",
     "session_bytes",
     "check_budget",
+    "prepare_plan",
+    "run_chunks",
+    "chunk_length",
+    "StepSource",
+    "NoiseStream",
+    "CHUNK_STEPS",
 ]
 
 #: Most memory a simulate session may take for its traces and files (bytes); more is refused
@@ -89,6 +98,8 @@ def prbs_injection(scenario: Scenario, settings: SimSettings, steps: int) -> np.
         periods=scenario.prbs_periods,
     )
     per_log = np.repeat(prbs_sequence(spec), log_step(settings))
+    if steps <= 0:  # one period, for a StepSource to index
+        return np.ascontiguousarray(per_log)
     return np.ascontiguousarray(np.resize(per_log, steps))
 
 
@@ -361,6 +372,103 @@ def _steady_start(plant, speed: SpeedLoop, settings, compensation, impl, w0: flo
     return x0, v0, integ, ff0, filter_in0
 
 
+@dataclass
+class NoiseStream:
+    """:func:`_noise`'s draws, taken tick range after tick range: the same values in pieces.
+
+    The normals come first from the seeded generator, then (each a fixed count of
+    uniforms) the spikes, their signs and the dropouts: each stream gets its own copy of
+    the generator advanced to where its draws start, so a chunk draws only its own ticks.
+    """
+
+    settings: SimSettings
+    period: float
+    normal: np.random.Generator
+    spikes: np.random.Generator
+    signs: np.random.Generator
+    drops: np.random.Generator
+
+    @classmethod
+    def of(cls, settings: SimSettings, n: int, period: float, seed_offset: int) -> NoiseStream:
+        normal = np.random.default_rng([settings.seed, seed_offset])
+        after = copy.deepcopy(normal)
+        for done in range(0, n, _DRAW_BLOCK):  # where the uniforms start (normals vary in cost)
+            after.standard_normal(min(_DRAW_BLOCK, n - done))
+
+        def at(offset: int) -> np.random.Generator:
+            g = copy.deepcopy(after)
+            g.bit_generator.advance(offset)  # one 64-bit draw per uniform double
+            return g
+
+        spiky = settings.spike_rate > 0.0
+        return cls(settings, period, normal, at(0), at(n), at(2 * n if spiky else 0))
+
+    def take(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``count`` ticks' (noise, dropout flags)."""
+        st = self.settings
+        noise = self.normal.standard_normal(count) * st.adc_noise
+        if st.spike_rate > 0.0:
+            spikes = self.spikes.random(count) < st.spike_rate * self.period
+            signs = np.where(self.signs.random(count) < 0.5, -1.0, 1.0)
+            noise = noise + spikes * signs * st.spike_amplitude
+        drop = np.zeros(count, dtype=np.uint8)
+        if st.dropout_rate > 0.0:
+            drop = (self.drops.random(count) < st.dropout_rate * self.period).astype(np.uint8)
+        return noise, drop
+
+
+#: Normals drawn per call while a NoiseStream finds where its uniforms start.
+_DRAW_BLOCK = 1 << 20
+
+
+@dataclass
+class StepSource:
+    """The per-step inputs of one run (references, load, injection, A/D noise) chunk by chunk.
+
+    :meth:`chunk` gives the :class:`LoopInputs` of steps ``k0 .. k1`` from the run's
+    plan (its per-step arrays empty); chunks must come in order from step 0 (the
+    noise is drawn as it goes). Every value is the one the whole-run arrays of
+    :func:`prepare` hold at that step.
+    """
+
+    scenario: Scenario
+    step: float
+    steps: int
+    injection: np.ndarray | None  # the caller's, checked; None: a PRBS or zeros
+    prbs: np.ndarray | None  # one PRBS period per plant step
+    noise: NoiseStream
+    n_filter: int
+
+    def profile(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(speed reference, load, injection) at steps ``k0 .. k1``."""
+        k = np.arange(k0, k1)
+        w_ref, load = _profile(self.scenario, k * self.step)
+        if self.injection is not None:
+            inj = self.injection[k0:k1]
+        elif self.prbs is not None:
+            inj = self.prbs[k % self.prbs.size]
+        else:
+            inj = np.zeros(k1 - k0)
+        return np.ascontiguousarray(w_ref), np.ascontiguousarray(load), inj
+
+    def chunk(self, plan: LoopInputs, k0: int, k1: int) -> LoopInputs:
+        """The inputs of steps ``k0 .. k1`` (``k0`` a whole number of filter ticks)."""
+        w_ref, load, inj = self.profile(k0, k1)
+        t0, t1 = -(-k0 // self.n_filter), -(-k1 // self.n_filter)
+        noise, drop = self.noise.take(t1 - t0)
+        return dataclasses.replace(
+            plan,
+            steps=k1 - k0,
+            speed_ref=w_ref,
+            load=load,
+            injection=inj,
+            adc_noise=noise,
+            adc_dropout=drop,
+            first_step=k0,
+            first_tick=t0,
+        )
+
+
 def prepare(
     drive: Drive,
     settings: SimSettings,
@@ -375,6 +483,39 @@ def prepare(
 
     ``regulator_drive`` (default ``drive``) is the drive the speed gains are tuned
     on: a Monte Carlo draw perturbs the plant, not the commissioned regulator.
+    """
+    plan, impl, source = prepare_plan(
+        drive, settings, scenario, compensation, designed, variant, injection, regulator_drive
+    )
+    steps = plan.steps
+    w_ref, load, _ = source.profile(0, steps)
+    n_ticks = steps // plan.n_filter + 1
+    noise, drop = _noise(settings, n_ticks, plan.n_filter * settings.plant_step, 0)
+    inputs = dataclasses.replace(
+        plan,
+        speed_ref=w_ref,
+        load=load,
+        injection=_injection_of(injection, scenario, settings, steps),
+        adc_noise=noise,
+        adc_dropout=drop,
+    )
+    return inputs, impl
+
+
+def prepare_plan(
+    drive: Drive,
+    settings: SimSettings,
+    scenario: Scenario,
+    compensation: str,
+    designed: DesignedFilters,
+    variant: str = "f64",
+    injection: np.ndarray | None = None,
+    regulator_drive: Drive | None = None,
+) -> tuple[LoopInputs, object, StepSource]:
+    """(plan, Implementation or None, StepSource): a run without its per-step arrays.
+
+    The plan is :func:`prepare`'s LoopInputs with ``steps`` the run's length and
+    empty per-step arrays; :meth:`StepSource.chunk` fills them a chunk at a time.
     """
     _check_run(settings, scenario, compensation)
     h = settings.plant_step
@@ -396,22 +537,20 @@ def prepare(
         n_tach = ticks(1.0 / settings.tach_rate_hz, h, "[simulation] tach_rate")
     impl, n_filter, derate, dac = _filter_in_loop(designed, compensation, variant, h)
     speed = _speed_loop(regulator_drive or drive, scenario, n_speed * h, derate)
-    t = np.arange(steps) * h
-    w_ref, load = _profile(scenario, t)
-    inj = _injection_of(injection, scenario, settings, steps)
+    source = _source_of(injection, scenario, settings, steps, n_filter)
+    w_ref, load, _ = source.profile(0, 1)
     ripple = _ripple_of(drive, settings, scenario)
     tach, ppr = _tach_of(drive, settings)
     x0, v0, integ, ff0, filter_in0 = _steady_start(
         plant, speed, settings, compensation, impl, float(w_ref[0]), float(load[0])
     )
-    n_ticks = steps // n_filter + 1
-    noise, drop = _noise(settings, n_ticks, n_filter * h, 0)
-    inputs = LoopInputs(
+    empty = np.zeros(0)
+    plan = LoopInputs(
         plant=plant,
         steps=steps,
-        speed_ref=np.ascontiguousarray(w_ref),
-        load=np.ascontiguousarray(load),
-        injection=inj,
+        speed_ref=empty,
+        load=empty,
+        injection=empty,
         speed=speed,
         n_speed=n_speed,
         n_tach=n_tach,
@@ -421,8 +560,8 @@ def prepare(
         n_filter=n_filter,
         adc_bits=settings.adc_bits,
         adc_full_scale=settings.adc_full_scale,
-        adc_noise=noise,
-        adc_dropout=drop,
+        adc_noise=empty,
+        adc_dropout=np.zeros(0, dtype=np.uint8),
         torque_limit=settings.torque_limit if settings.torque_limit is not None else math.inf,
         rate_limit=(
             settings.rate_limit
@@ -438,7 +577,21 @@ def prepare(
         ff_state0=ff0,
         filter_input0=filter_in0,
     )
-    return inputs, impl
+    return plan, impl, source
+
+
+def _source_of(
+    injection, scenario: Scenario, settings: SimSettings, steps: int, n_filter: int
+) -> StepSource:
+    """The run's StepSource: the caller's injection checked whole, the noise stream seeded."""
+    inj = prbs = None
+    if injection is not None:
+        inj = _injection_of(injection, scenario, settings, steps)
+    elif scenario.excitation == "prbs":
+        prbs = prbs_injection(scenario, settings, 0)
+    n_ticks = steps // n_filter + 1
+    noise = NoiseStream.of(settings, n_ticks, n_filter * settings.plant_step, 0)
+    return StepSource(scenario, settings.plant_step, steps, inj, prbs, noise, n_filter)
 
 
 def _steady_out(impl, x_pu: float) -> float:
@@ -547,3 +700,47 @@ def _run_engine(engine: str, inputs: LoopInputs, impl, designed, variant: str) -
 def frame_steps(inputs: LoopInputs) -> int:
     """Plant steps after which every sampled block of the run updates together again."""
     return math.lcm(inputs.n_speed, inputs.n_tach, inputs.n_filter)
+
+
+#: Plant steps a streamed run simulates at a time (rounded down to whole frames): about
+#: 37 MB of trace columns per chunk.
+CHUNK_STEPS = 1 << 18
+
+
+def chunk_length(inputs: LoopInputs, chunk_steps: int | None = None) -> int:
+    """Steps per chunk: whole frames (every sampled block aligned), at least one frame."""
+    frame = frame_steps(inputs)
+    target = CHUNK_STEPS if chunk_steps is None else chunk_steps
+    return max(target // frame, 1) * frame
+
+
+def run_chunks(
+    plan: LoopInputs,
+    impl,
+    source: StepSource,
+    designed: DesignedFilters | None,
+    variant: str,
+    engine: str = "c",
+    chunk_steps: int | None = None,
+) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+    """(first step, columns) of each chunk of a planned run, in order.
+
+    The engine carries the loop's state from chunk to chunk, so the columns
+    joined are exactly those of one whole run (:func:`run_scenario`).
+    """
+    if engine == "python":
+        from recgen.simulate.filters import ReferenceFilter
+        from recgen.simulate.loop import PythonRun
+
+        filt = None if impl is None else ReferenceFilter(impl, plan.filter_input0)
+        runner: PythonRun | KernelRun = PythonRun(plan, filt)
+    elif engine == "c":
+        from recgen.simulate.kernel import KernelRun
+
+        runner = KernelRun(plan, impl, designed, variant)
+    else:
+        raise InputError(f"engine {engine!r} is unknown: use 'c' or 'python'")
+    size = chunk_length(plan, chunk_steps)
+    for k0 in range(0, plan.steps, size):
+        k1 = min(k0 + size, plan.steps)
+        yield k0, runner.run(source.chunk(plan, k0, k1))
