@@ -357,23 +357,36 @@ def resonant_modes(
 
 def _resonant_keys(traces, scenario, resonance: float, band: tuple[float, float]) -> dict:
     """``resonant_damping`` and ``resonant_frequency_rad_s`` of the run (None: not measurable)."""
-    none = {"resonant_damping": None, "resonant_frequency_rad_s": None}
     window = _free_window(traces, scenario)
     if window is None:
-        return none
+        return {"resonant_damping": None, "resonant_frequency_rad_s": None}
     i0, i1 = window
-    frame = max(int(traces.frame_steps), 1)
+    tau = traces.columns["shaft_torque_pu"][i0:i1]
+    return modal_keys(tau, traces.frame_steps, traces.step, resonance, band)
+
+
+def modal_stride(frame_steps: int, step: float, resonance: float) -> int:
+    """Plant steps between the samples a modal fit reads: whole frames, a few per resonance."""
+    frame = max(int(frame_steps), 1)
     # a frame much shorter than the resonance needs: read every few frames
-    stride = frame * max(1, int(0.5 / (resonance * traces.step * frame)))
-    tau = traces.columns["shaft_torque_pu"]
-    y = tau[i0:i1:stride][:PENCIL_SAMPLES]
+    return frame * max(1, int(0.5 / (resonance * step * frame)))
+
+
+def modal_keys(
+    tau: np.ndarray, frame_steps: int, step: float, resonance: float, band: tuple[float, float]
+) -> dict:
+    """The least damped in-band mode of the free response ``tau`` (from the free window's
+    start; only its first ``(PENCIL_SAMPLES + 1)`` strides are read)."""
+    none = {"resonant_damping": None, "resonant_frequency_rad_s": None}
+    stride = modal_stride(frame_steps, step, resonance)
+    y = tau[::stride][:PENCIL_SAMPLES]
     # the same response at instants spread over a frame, a few per band-top period
-    sub = max(1, min(stride, int(0.25 / (band[1] * traces.step))))
+    sub = max(1, min(stride, int(0.25 / (band[1] * step))))
     offsets = [*range(sub, stride, sub), stride]
-    shifted = tuple(tau[i0 + o : i1 : stride][: y.size] for o in offsets)
+    shifted = tuple(tau[o::stride][: y.size] for o in offsets)
     modes = [
         (p, amp)
-        for p, amp in resonant_modes(y, stride * traces.step, shifted)
+        for p, amp in resonant_modes(y, stride * step, shifted)
         if p.imag > 0.0 and band[0] <= abs(p) <= band[1]
     ]
     if not modes:
