@@ -306,7 +306,7 @@ def _check_relative(name: str) -> Path:
 
 def write_tree(
     target: str | os.PathLike[str],
-    files: Mapping[str, str | bytes],
+    files: Mapping[str, str | bytes | os.PathLike[str]],
     *,
     check: Callable[[Path], None] | None = None,
 ) -> Path:
@@ -317,7 +317,8 @@ def write_tree(
     target
         The output directory; parents are created (and removed again on failure).
     files
-        ``{relative path: text or bytes}``; text is written as UTF-8 with ``\\n``.
+        ``{relative path: text or bytes}``; text is written as UTF-8 with ``\\n``; a path
+        is a finished file (e.g. a streamed trace) moved into the tree.
     check
         Optional callback run on the complete temporary directory before the
         swap; an exception from it aborts the write and leaves no output.
@@ -381,12 +382,18 @@ def write_tree(
     return target
 
 
-def _write_files(tmp: Path, files: Mapping[str, str | bytes], rels: Mapping[str, Path]) -> None:
+def _write_files(
+    tmp: Path, files: Mapping[str, str | bytes | os.PathLike[str]], rels: Mapping[str, Path]
+) -> None:
     """Write every file into the scratch tree (sorted: the same order on every run)."""
     for name in sorted(files):
         path = tmp / rels[name]
         path.parent.mkdir(parents=True, exist_ok=True)
         data = files[name]
+        if isinstance(data, os.PathLike):  # a finished file: moved (copied across devices)
+            shutil.move(os.fspath(data), path)
+            os.chmod(path, 0o666 & ~_umask())
+            continue
         if isinstance(data, str):
             data = data.encode("utf-8")
         path.write_bytes(data)

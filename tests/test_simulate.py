@@ -522,7 +522,7 @@ def test_kernel_is_clean_under_clang_strict_flags(lab, tmp_path, variant):
 
 def test_plots_are_svg_and_deterministic(lab):
     """One SVG per scenario (compensations side by side) and a spectrogram for a ramp."""
-    from recgen.simulate.plots import scenario_plots
+    from recgen.simulate.plots import PlotRun, scenario_plots
     from recgen.simulate.session import Session
 
     drive, des = lab
@@ -530,7 +530,7 @@ def test_plots_are_svg_and_deterministic(lab):
         "r", duration=0.3, speed=0.1, ramp_to=0.3, ramp_start=0.05, ramp_duration=0.2, ripple=True
     )
     tr = run_scenario(drive, sc, designed=des)
-    session = Session(runs=[], traces={"r_off_f64": (sc, "off", tr)}, files={})
+    session = Session(runs=[], plots=[PlotRun.of(sc, "off", tr)], files={})
     first, second = scenario_plots(session), scenario_plots(session)
     assert sorted(first) == ["r.svg", "r_spectrogram.svg"]
     assert first == second

@@ -121,16 +121,20 @@ def run(args: argparse.Namespace) -> int:
         trace_dir=str(target),
         stage=progress.stage,
     )
-    files = dict(session.files)
-    if not args.no_plots:
-        from recgen.simulate.plots import scenario_plots
+    try:  # the runs' streamed files are moved from the session's scratch folder
+        files = dict(session.files)
+        if not args.no_plots:
+            from recgen.simulate.plots import scenario_plots
 
-        with progress.stage("plots"):
-            files.update(scenario_plots(session))
-        from recgen.simulate.session import folder_manifest
+            with progress.stage("plots"):
+                files.update(scenario_plots(session))
+            from recgen.simulate.session import folder_manifest
 
-        files[MANIFEST] = folder_manifest(drive, {k: v for k, v in files.items() if k != MANIFEST})
-    path = write_tree(target, files)
+            others = {k: v for k, v in files.items() if k != MANIFEST}
+            files[MANIFEST] = folder_manifest(drive, others)
+        path = write_tree(target, files)
+    finally:
+        session.close()
     if args.json:
         print(json.dumps({"runs": session.runs}, indent=2, sort_keys=True, allow_nan=False))
         return EXIT_OK

@@ -50,6 +50,8 @@ __all__ = [
     "MAX_SESSION_BYTES",
     "session_bytes",
     "check_budget",
+    "check_session_memory",
+    "streamed_bytes",
     "prepare_plan",
     "run_chunks",
     "chunk_length",
@@ -58,8 +60,9 @@ __all__ = [
     "CHUNK_STEPS",
 ]
 
-#: Most memory a simulate session may take for its traces and files (bytes); more is refused
-#: before the first step, with the figure (every run's traces are held until written).
+#: Most memory a simulate session may take (bytes); more is refused before the first step,
+#: with the figure: the estimate of a streamed session (:func:`streamed_bytes`), or of the
+#: whole traces a Python-API run or ``--ideal`` holds (:func:`session_bytes`).
 MAX_SESSION_BYTES = 2.0e9
 #: Bytes per plant step a run holds: its 17 float64 trace columns, their .npz (deflate does
 #: not shrink noise: counted whole) and the per-step inputs (references, load, injection, time).
@@ -127,9 +130,8 @@ def session_bytes(settings: SimSettings, scenarios, compensations) -> tuple[floa
     return total, seconds
 
 
-def check_budget(settings: SimSettings, scenarios, compensations) -> None:
-    """Refuse (InputError) a session whose traces would not fit :data:`MAX_SESSION_BYTES`,
-    or a scenario too short for one plant step, before any work."""
+def _check_steps(settings: SimSettings, scenarios) -> None:
+    """A plant rate in range and every scenario at least one plant step long (InputError)."""
     rate = settings.plant_rate_hz
     if not (math.isfinite(rate) and 0.0 < rate <= 1e6):
         raise InputError(
@@ -143,6 +145,13 @@ def check_budget(settings: SimSettings, scenarios, compensations) -> None:
                 f"than one plant step ({settings.plant_step:.6g} s at [simulation] plant_rate "
                 f"{settings.plant_rate_hz:g} Hz); give a longer duration or a higher plant_rate"
             )
+
+
+def check_budget(settings: SimSettings, scenarios, compensations) -> None:
+    """Refuse (InputError) runs whose whole traces would not fit :data:`MAX_SESSION_BYTES`
+    (the Python API's :func:`run_scenario` and ``--ideal`` hold every step), or a scenario
+    too short for one plant step, before any work."""
+    _check_steps(settings, scenarios)
     need, seconds = session_bytes(settings, scenarios, compensations)
     if need <= MAX_SESSION_BYTES:
         return
@@ -151,10 +160,75 @@ def check_budget(settings: SimSettings, scenarios, compensations) -> None:
     raise InputError(
         f"[simulation]: {runs} run(s) of {seconds:.6g} s of simulated time in all (the longest: "
         f"{biggest.name}, {biggest.duration:.6g} s) at plant_rate {settings.plant_rate_hz:.6g} Hz "
-        f"need {need / 1e9:.3g} GB of traces, over the limit of {MAX_SESSION_BYTES / 1e9:g} GB "
-        f"(every plant step of every run is held until written); give shorter durations, a "
-        "lower plant_rate, or fewer runs (--scenario, --compensation)"
+        f"need {need / 1e9:.3g} GB of traces held whole, over the limit of "
+        f"{MAX_SESSION_BYTES / 1e9:g} GB; give shorter durations, a lower plant_rate, or fewer "
+        "runs (--scenario, --compensation); recgen simulate without --ideal streams its runs"
     )
+
+
+#: Memory of the process before any run (Python, numpy, scipy, matplotlib, the kernel);
+#: measured: benchmarks/bench_simulate.py.
+BASE_BYTES = 2.5e8
+#: Bytes per plant step of a chunk in flight: its 17 columns, its inputs, the copies the
+#: sinks and the metrics make of it.
+_CHUNK_STEP_BYTES = 8 * 50
+#: Bytes per plant step of a window the metrics keep (values and their fit's copies).
+_WINDOW_STEP_BYTES = 8 * 3 * 6
+
+
+def streamed_bytes(
+    settings: SimSettings, scenarios, compensations, ideal: bool = False, chunk_steps=None
+) -> tuple[float, str]:
+    """(peak bytes, what dominates) of a streamed session: the process, one chunk in flight,
+    the largest run's windows, and the plot data every run keeps until the plots are drawn."""
+    from recgen.simulate.meter import NOISE_WINDOW_STEPS
+    from recgen.simulate.plots import SPECTRUM_STEPS
+
+    rate = settings.plant_rate_hz
+    chunk = min(CHUNK_STEPS if chunk_steps is None else chunk_steps, CHUNK_STEPS)
+    worst, kept, why = 0.0, 0.0, "one chunk in flight"
+    for sc in scenarios:
+        steps = sc.duration * rate
+        window = min(steps, NOISE_WINDOW_STEPS)
+        spectrum = min(steps, SPECTRUM_STEPS) if sc.ramp_to is not None else 0.0
+        run = min(steps, chunk) * _CHUNK_STEP_BYTES + window * _WINDOW_STEP_BYTES
+        run += spectrum * 8 * 5
+        if ideal:  # the continuous model runs whole
+            run += steps * _STEP_BYTES * 2
+        if run > worst:
+            worst = run
+            why = f"{sc.name}'s {'whole trace (--ideal)' if ideal else 'chunk and windows'}"
+        kept += len(compensations) * (window * 8 * 3 + spectrum * 8)
+    return BASE_BYTES + worst + kept, why
+
+
+def check_session_memory(
+    settings: SimSettings, scenarios, compensations, ideal: bool = False, chunk_steps=None
+) -> None:
+    """Refuse (InputError) a session whose estimated peak memory exceeds
+    :data:`MAX_SESSION_BYTES`, with the figure and the fix, before any work."""
+    _check_steps(settings, scenarios)
+    for sc in scenarios:  # a long run's .npz keeps the log rate: it must divide the plant rate
+        if sc.duration * settings.plant_rate_hz > _npz_full_steps():
+            log_step(settings)
+    need, why = streamed_bytes(settings, scenarios, compensations, ideal, chunk_steps)
+    if need <= MAX_SESSION_BYTES:
+        return
+    runs = len(scenarios) * len(compensations)
+    fix = "run without --ideal (the full loop streams), or give shorter durations"
+    if not ideal:
+        fix = "give fewer runs (--scenario, --compensation) or a lower plant_rate"
+    raise InputError(
+        f"[simulation]: {runs} run(s) at plant_rate {settings.plant_rate_hz:.6g} Hz need an "
+        f"estimated {need / 1e9:.3g} GB at peak (most of it {why}), over the limit of "
+        f"{MAX_SESSION_BYTES / 1e9:g} GB; {fix}"
+    )
+
+
+def _npz_full_steps() -> int:
+    from recgen.simulate.sinks import NPZ_FULL_STEPS
+
+    return NPZ_FULL_STEPS
 
 
 def check_filter_rates(drive: Drive, settings: SimSettings, compensations) -> None:
@@ -257,7 +331,9 @@ def _noise(settings: SimSettings, n: int, period: float, seed_offset: int):
     return noise, drop
 
 
-def _check_run(settings: SimSettings, scenario: Scenario, compensation: str) -> None:
+def _check_run(
+    settings: SimSettings, scenario: Scenario, compensation: str, held: bool = True
+) -> None:
     """Refuse a run that cannot be prepared before any plant is built."""
     if compensation not in COMPENSATIONS:
         raise InputError(
@@ -268,7 +344,10 @@ def _check_run(settings: SimSettings, scenario: Scenario, compensation: str) -> 
             f"[[simulation.scenario]] {scenario.name} duration: {scenario.duration:g} s is "
             f"outside (0, {MAX_DURATION_S:g}] s; give at most 1 hour of simulated time"
         )
-    check_budget(settings, (scenario,), (compensation,))
+    if held:
+        check_budget(settings, (scenario,), (compensation,))
+    else:
+        check_session_memory(settings, (scenario,), (compensation,))
 
 
 def _backlash_of(drive: Drive, settings: SimSettings, scenario: Scenario) -> tuple[float, ...]:
@@ -484,6 +563,7 @@ def prepare(
     ``regulator_drive`` (default ``drive``) is the drive the speed gains are tuned
     on: a Monte Carlo draw perturbs the plant, not the commissioned regulator.
     """
+    _check_run(settings, scenario, compensation)  # every step is held: the traces' budget
     plan, impl, source = prepare_plan(
         drive, settings, scenario, compensation, designed, variant, injection, regulator_drive
     )
@@ -517,7 +597,7 @@ def prepare_plan(
     The plan is :func:`prepare`'s LoopInputs with ``steps`` the run's length and
     empty per-step arrays; :meth:`StepSource.chunk` fills them a chunk at a time.
     """
-    _check_run(settings, scenario, compensation)
+    _check_run(settings, scenario, compensation, held=False)
     h = settings.plant_step
     steps = int(round(scenario.duration / h))
     backlash = _backlash_of(drive, settings, scenario)

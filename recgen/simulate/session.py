@@ -2,8 +2,13 @@
 
 :func:`simulate_runs` runs every requested scenario with every requested
 compensation (the compiled C of one variant in the loop, or ``ideal``: the
-continuous linear model), computes the metrics and renders every output
-file in memory; the command writes them in one atomic step.
+continuous linear model). A run streams: it is simulated in chunks of whole
+frames (:func:`recgen.simulate.runner.run_chunks`), and each chunk goes to
+the metrics (:class:`recgen.simulate.meter.RunMeter`), the plots' thinned
+points and the run's files, written to a scratch folder as the chunks
+finish (:mod:`recgen.simulate.sinks`); no run's trace is held whole, so a
+session's memory does not grow with its durations. The command moves the
+files into its output folder in one atomic step.
 """
 
 from __future__ import annotations
@@ -11,8 +16,11 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
+import tempfile
+from pathlib import Path
 
-from recgen import __version__
+from recgen import __version__, swap
 from recgen.errors import DesignError
 from recgen.names import MANIFEST
 from recgen.scenarios import (
@@ -22,8 +30,7 @@ from recgen.scenarios import (
     SimSettings,
     scenario_by_name,
 )
-from recgen.simulate.metrics import ripple_metrics, run_metrics
-from recgen.simulate.outputs import metrics_json, run_stem, trace_csv, trace_npz
+from recgen.simulate.outputs import metrics_json, run_stem
 
 __all__ = [
     "ideal_settings",
@@ -62,11 +69,29 @@ def default_scenarios(settings: SimSettings) -> tuple[str, ...]:
 
 @dataclasses.dataclass
 class Session:
-    """What a session produced: JSON run objects, traces per run and files to write."""
+    """What a session produced: JSON run objects, each run's plot data, the files to write.
+
+    ``files`` maps names to text, or to the path of a file the run streamed into
+    the session's scratch folder (``scratch``); :meth:`close` removes the folder.
+    """
 
     runs: list[dict]
-    traces: dict[str, object]
-    files: dict[str, str | bytes]
+    plots: list
+    files: dict[str, str | bytes | Path]
+    scratch: tempfile.TemporaryDirectory | None = None
+
+    def close(self) -> None:
+        if self.scratch is not None:
+            self.scratch.cleanup()
+            self.scratch = None
+
+
+def _scratch() -> tempfile.TemporaryDirectory:
+    """The session's scratch folder in TMPDIR (``recgen-sim-<pid>-*``: swept once dead)."""
+    root = Path(tempfile.gettempdir())
+    swap.sweep_scratch(root, "sim")
+    with swap.scratch_errors(root, "the simulation's streamed traces"):
+        return tempfile.TemporaryDirectory(prefix=swap.scratch_prefix("sim"))
 
 
 def simulate_runs(
@@ -78,61 +103,136 @@ def simulate_runs(
     trace_dir: str = ".",
     designed=None,
     stage=None,
+    chunk_steps: int | None = None,
 ) -> Session:
-    """Run and measure every scenario x compensation; render the files (not written).
+    """Run and measure every scenario x compensation; stream the files (not yet in place).
 
     ``stage``: a context-manager factory ``stage(label)`` timing each step for the
     command's progress lines (:class:`recgen.progress.Progress`'s ``stage``); None: silent.
+    ``chunk_steps``: plant steps per chunk (default :data:`recgen.simulate.runner.CHUNK_STEPS`).
     """
     import contextlib
 
     stage = stage or (lambda label: contextlib.nullcontext())
     from recgen.scenarios import settings_of
-    from recgen.simulate.runner import check_budget, check_filter_rates, design_filters
-    from recgen.simulate.tracelog import log_csv
+    from recgen.simulate.runner import check_filter_rates, check_session_memory, design_filters
 
     settings = settings_of(drive)
     names = scenarios or default_scenarios(settings)
     check_filter_rates(drive, settings, compensations)  # bad rates fail before the design
-    check_budget(settings, [scenario_by_name(settings, n) for n in names], compensations)
+    scs = [scenario_by_name(settings, n) for n in names]
+    check_session_memory(settings, scs, compensations, ideal, chunk_steps)
     if designed is None and any(c != "off" for c in compensations):
         # only the filters asked for (compensation off needs no design)
         with stage("design and implement the filters"):
             designed = design_filters(drive, tuple(c for c in compensations if c != "off"))
-    w0 = drive.mechanics.resonance
-    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
-    runs, traces, files = [], {}, {}
+    session = Session([], [], {}, _scratch())
+    try:
+        _run_all(
+            session,
+            drive,
+            names,
+            compensations,
+            variant,
+            ideal,
+            trace_dir,
+            designed,
+            stage,
+            chunk_steps,
+        )
+    except BaseException:
+        session.close()
+        raise
+    return session
+
+
+def _run_all(
+    session, drive, names, compensations, variant, ideal, trace_dir, designed, stage, chunk_steps
+) -> None:
+    """Every run of the session in turn, its files streamed, its figures into ``session``."""
+    from recgen.scenarios import settings_of
+
+    settings = settings_of(drive)
+    assert session.scratch is not None
+    folder = Path(session.scratch.name)
+    details = []
+    total = len(names) * len(compensations)
     for name in names:
         sc: Scenario = scenario_by_name(settings, name)
         for comp in compensations:
-            st = ideal_settings(settings) if ideal else settings
-            with stage(f"run {len(runs) + 1}/{len(names) * len(compensations)}: {name}, {comp}"):
-                tr = _one_run(drive, sc, comp, variant, ideal, settings, designed)
             stem = run_stem(name, comp, variant, ideal)
-            csv_name = f"{stem}.csv"
-            if sc.excitation == "prbs":
-                # what the drive's trace recorder logs, in identify's columns
-                files[csv_name] = log_csv(tr, st)
-            else:
-                files[csv_name] = trace_csv(tr)
-            files[f"{stem}.npz"] = trace_npz(tr)
+            with stage(f"run {len(session.runs) + 1}/{total}: {name}, {comp}"):
+                out = _stream_run(
+                    drive, sc, comp, variant, ideal, settings, designed, folder / stem, chunk_steps
+                )
+            metrics, ripple, plot, csv_path, npz_path = out
+            csv_name, npz_name = f"{stem}.csv", f"{stem}.npz"
+            session.files[csv_name] = csv_path
+            session.files[npz_name] = npz_path
             run = {
                 "scenario": name,
                 "compensation": comp,
                 "variant": "continuous" if ideal else variant,
-                **run_metrics(tr, sc, w0, band),
+                **metrics,
                 "trace": f"{trace_dir.rstrip('/')}/{csv_name}",
             }
-            runs.append(run)
-            traces[stem] = (sc, comp, tr)
-    detail = []
-    for run, (stem, (sc, _comp, tr)) in zip(runs, traces.items(), strict=True):
-        # file names relative to the folder: the folder can move (stdout has the paths)
-        extra = {"trace": f"{stem}.csv", "npz": f"{stem}.npz", **ripple_metrics(tr, sc, w0)}
-        detail.append({**run, **extra})
-    files["metrics.json"] = metrics_json(detail)
-    files[MANIFEST] = folder_manifest(drive, files)
-    return Session(runs, traces, files)
+            session.runs.append(run)
+            session.plots.append(plot)
+            # file names relative to the folder: the folder can move (stdout has the paths)
+            details.append({**run, "trace": csv_name, "npz": npz_name, **ripple})
+    session.files["metrics.json"] = metrics_json(details)
+    session.files[MANIFEST] = folder_manifest(drive, session.files)
+
+
+def _stream_run(
+    drive,
+    sc: Scenario,
+    comp: str,
+    variant: str,
+    ideal: bool,
+    settings,
+    designed,
+    base: Path,
+    chunk_steps,
+):
+    """(metrics, ripple figures, PlotRun, CSV path, .npz path) of one run, streamed."""
+    from recgen.simulate.meter import RunMeter
+    from recgen.simulate.plots import PlotCollector
+    from recgen.simulate.sinks import LogCsvSink, NpzSink, TraceCsvSink, npz_every
+
+    st = ideal_settings(settings) if ideal else settings
+    steps, step, frame, chunks = _chunks_of(
+        drive, sc, comp, variant, ideal, settings, designed, chunk_steps
+    )
+    w0 = drive.mechanics.resonance
+    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
+    csv_path = base.with_name(f"{base.name}.csv")
+    if sc.excitation == "prbs":
+        # what the drive's trace recorder logs, in identify's columns
+        csv = LogCsvSink(csv_path, st, steps)
+    else:
+        csv = TraceCsvSink(csv_path, step)
+    npz = NpzSink(base.with_name(f"{base.name}.npz"), npz_every(st, steps))
+    meter = RunMeter(sc, steps, step, frame, w0, band, str(base.parent))
+    plot = PlotCollector(sc, comp, steps, step)
+    try:
+        try:
+            for k0, cols in chunks:
+                for sink in (csv, npz, meter, plot):
+                    sink.feed(k0, cols)
+        except DesignError as exc:  # diverged: a coarse sensor is named with its fix
+            raise DesignError(f"{exc}{sensor_clause(drive, designed)}") from None
+        metrics = meter.metrics()
+        noise_rms = metrics.get("torque_reference_noise_rms_pu") or 0.0
+        return (
+            metrics,
+            meter.ripple(),
+            plot.result(meter.noise_columns(), noise_rms),
+            csv.close(),
+            npz.close(),
+        )
+    finally:
+        meter.close()
 
 
 def sensors_of(drive, designed) -> tuple:
@@ -162,10 +262,13 @@ def sensor_clause(drive, designed) -> str:
     return sensor_hint(sensors_of(drive, designed))
 
 
-def _one_run(drive, sc: Scenario, comp: str, variant: str, ideal: bool, settings, designed):
-    """The traces of one scenario and compensation: the full loop, or the ideal one."""
+def _chunks_of(
+    drive, sc: Scenario, comp: str, variant: str, ideal: bool, settings, designed, chunk_steps
+):
+    """(steps, plant step, frame steps, chunks) of one run: the full loop in chunks, or the
+    ideal one (the continuous model runs whole: one chunk)."""
     from recgen.simulate.ideal import run_ideal
-    from recgen.simulate.runner import prepare, run_scenario
+    from recgen.simulate.runner import frame_steps, prepare, prepare_plan, run_chunks
 
     if ideal:
         st = ideal_settings(settings)
@@ -173,19 +276,23 @@ def _one_run(drive, sc: Scenario, comp: str, variant: str, ideal: bool, settings
         inp, _ = prepare(drive, st, sci, comp, designed, "f64")
         role = None if comp == "off" else comp
         ss = None if role is None else designed.filter_stage(role).continuous.state_space()
-        return run_ideal(inp, ss, role)
-    try:
-        return run_scenario(
-            drive, sc, compensation=comp, variant=variant, settings=settings, designed=designed
-        )
-    except DesignError as exc:  # diverged: a coarse sensor is named with its fix
-        raise DesignError(f"{exc}{sensor_clause(drive, designed)}") from None
+        tr = run_ideal(inp, ss, role)
+        return tr.time.size, tr.step, tr.frame_steps, iter([(0, tr.columns)])
+    plan, impl, source = prepare_plan(drive, settings, sc, comp, designed, variant)
+    chunks = run_chunks(plan, impl, source, designed, variant, "c", chunk_steps)
+    return plan.steps, plan.plant.step, frame_steps(plan), chunks
 
 
 def folder_manifest(drive, files: dict) -> str:
     """A recgen manifest (the folder can be replaced by the next run, like generate's)."""
 
     def digest(v):
+        if isinstance(v, os.PathLike):  # a streamed file: hashed in blocks
+            h = hashlib.sha256()
+            with open(v, "rb") as fh:
+                while block := fh.read(1 << 23):
+                    h.update(block)
+            return h.hexdigest()
         return hashlib.sha256(v if isinstance(v, bytes) else v.encode("utf-8")).hexdigest()
 
     return (
