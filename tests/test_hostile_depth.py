@@ -136,26 +136,32 @@ def test_hostile_simulation_values_are_refused_with_the_field(
 
 
 def test_simulation_memory_is_estimated_and_refused_before_the_first_step(tmp_path, capsys):
-    """3600 s at 18 kHz: 64.8e6 plant steps x 272 bytes (17 trace columns and their .npz at
-    8 bytes, 5 input arrays) + 7.2e6 CSV rows x 256 bytes = 19.47 GB, over the 2 GB limit:
-    refused with the figure before any design or run (the measured RSS of a 120 s run is
-    0.92 GB against its estimate of 0.74 GB plus the interpreter)."""
+    """3600 s at 18 kHz streams (recgen.simulate.session): the estimate of the session's peak
+    is under 1 GB (benchmarks/bench_simulate.py measures the run). ``--ideal`` runs the
+    continuous model whole: 64.8e6 plant steps x 2 x 312 bytes per compensation, over the
+    2 GB limit: refused with the figure and the fix before any design or run."""
+    from recgen.scenarios import Scenario, SimSettings
     from recgen.simulate import runner
 
+    hour = Scenario("hour", duration=3600.0)
+    need, _ = runner.streamed_bytes(SimSettings(), (hour,), ("off", "notch", "rec"))
+    assert need < 1e9
     path = tmp_path / "long.toml"
     path.write_text(_lab_with('[[simulation.scenario]]\nname = "hour"\nduration = "3600 s"'))
     calls = []
     real = runner.design_filters
     runner.design_filters = lambda *a, **k: calls.append(a) or real(*a, **k)
     try:
-        rc = main(["simulate", str(path), "--scenario", "hour", "-o", str(tmp_path / "o"), "-q"])
+        args = ["simulate", str(path), "--scenario", "hour", "--ideal", "-o", str(tmp_path / "o")]
+        rc = main([*args, "-q"])
     finally:
         runner.design_filters = real
     err = capsys.readouterr().err
-    need = 3 * (3600 * 18000 * (8 * 17 * 2 + 8 * 5) + 3600 * 2000 * 256) / 1e9  # 3 compensations
+    need, _ = runner.streamed_bytes(SimSettings(), (hour,), ("off", "notch", "rec"), ideal=True)
     assert rc == 2 and calls == []
-    assert f"need {need:.3g} GB" in err and "limit of 2 GB" in err and "shorter" in err
-    assert runner.session_bytes.__doc__  # the estimate is a public function
+    assert f"estimated {need / 1e9:.3g} GB at peak" in err and "limit of 2 GB" in err
+    assert "without --ideal" in err
+    assert runner.session_bytes.__doc__  # the held-trace estimate stays public (run_scenario)
 
 
 _SIM_TABLES = {  # model -> (TOML before the key, how the message names the key)

@@ -83,3 +83,83 @@ def test_first_at_is_searchsorted():
     for x in (-1.0, 0.0, 1e-12, h, 0.05 - 1e-12, 0.05, 0.1, 0.277777, 1.0, math.nan):
         assert first_at(x, h, t.size) == np.searchsorted(t, x), x
         assert first_at(x, h, t.size, after=True) == np.searchsorted(t, x, side="right"), x
+
+
+#: A drive with noisy hardware and a PRBS scenario (its CSV is the logged trace).
+_SIMULATION = """
+[simulation]
+plant_rate = "9 kHz"
+speed_regulator_rate = "1 kHz"
+log_rate = "1 kHz"
+adc_bits = 12
+adc_noise = 0.002
+spike_rate = 30
+spike_amplitude = 0.05
+seed = 3
+
+[[simulation.scenario]]
+name = "prbs"
+excitation = "prbs"
+prbs_bits = 8
+prbs_divider = 1
+prbs_amplitude = 0.04
+prbs_periods = 2
+speed = 0.5
+load = 0.2
+"""
+
+
+def _bytes(value):
+    from pathlib import Path
+
+    return Path(value).read_bytes() if isinstance(value, Path) else value
+
+
+def test_streamed_session_files_do_not_depend_on_the_chunk(tmp_path):
+    """Every file (CSV, logged CSV, .npz, metrics.json, manifest) byte-identical with chunks of
+    a few frames and with the default chunk (one chunk for these runs)."""
+    from recgen.config import parse_config
+    from recgen.simulate.session import simulate_runs
+
+    text = example_config("lab_15hp").read_text(encoding="utf-8") + _SIMULATION
+    drive = parse_config(text, "noisy.toml")
+    names, comps = ("load_step", "prbs"), ("off", "rec")
+    whole = simulate_runs(drive, names, comps)
+    small = simulate_runs(drive, names, comps, chunk_steps=9 * 37)
+    try:
+        assert whole.runs == small.runs
+        assert sorted(whole.files) == sorted(small.files)
+        for name, value in whole.files.items():
+            assert _bytes(value) == _bytes(small.files[name]), name
+    finally:
+        whole.close()
+        small.close()
+
+
+def test_sinks_write_the_whole_trace_writers_bytes(lab, tmp_path):
+    """The streamed CSV, logged CSV and .npz equal outputs.trace_csv, tracelog.log_csv and
+    outputs.trace_npz of the whole trace; a run past NPZ_FULL_STEPS keeps the log rate."""
+    from recgen.simulate import sinks
+    from recgen.simulate.outputs import trace_csv, trace_npz
+    from recgen.simulate.tracelog import log_csv
+
+    drive, designed = lab
+    settings = dataclasses.replace(HARDWARE, log_rate_hz=1000.0)
+    sc = dataclasses.replace(scenario_by_name(settings, "load_step"), duration=0.3)
+    tr = run_scenario(drive, sc, compensation="rec", settings=settings, designed=designed)
+    n = tr.time.size
+    made = [
+        (sinks.TraceCsvSink(tmp_path / "a.csv", tr.step), trace_csv(tr).encode()),
+        (sinks.LogCsvSink(tmp_path / "b.csv", settings, n), log_csv(tr, settings).encode()),
+        (sinks.NpzSink(tmp_path / "c.npz"), trace_npz(tr)),
+    ]
+    thin = sinks.NpzSink(tmp_path / "d.npz", 18)
+    for k0 in range(0, n, 1000):
+        for sink, _ in [*made, (thin, None)]:
+            sink.feed(k0, {c: v[k0 : k0 + 1000] for c, v in tr.columns.items()})
+    for sink, expected in made:
+        assert sink.close().read_bytes() == expected
+    with np.load(thin.close()) as z:
+        assert z["time_s"].tobytes() == tr.time[::18].tobytes()
+        assert z["shaft_torque_pu"].tobytes() == tr.columns["shaft_torque_pu"][::18].tobytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.csv", "c.npz", "d.npz"]
