@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from recgen.config import load_config
+from recgen.resources import example_config
 from recgen.scenarios import SimSettings, scenario_by_name
 from recgen.simulate.loop import EXTRA_COLUMNS, TRACE_COLUMNS
 from recgen.simulate.runner import (
@@ -24,7 +25,6 @@ from recgen.simulate.runner import (
     prepare_plan,
     run_chunks,
 )
-from recgen.resources import example_config
 
 #: Hardware effects on, so every carried state matters (tach counts, A/D, noise, spikes,
 #: dropouts, backlash regimes, the rate clamp).
@@ -90,3 +90,17 @@ def test_noise_stream_draws_the_whole_runs_values():
     parts = [stream.take(n) for n in (1, 999, 4000, 5001)]
     assert np.concatenate([p[0] for p in parts]).tobytes() == noise.tobytes()
     assert np.concatenate([p[1] for p in parts]).tobytes() == drop.tobytes()
+
+
+def test_the_motor_angle_may_grow_past_the_runaway_bound(lab):
+    """An hour at 1 pu turns the motor through 3600 pu of angle: not a runaway (it used to stop
+    every run past 1000 s at full speed as 'diverged'); the speed still is bounded."""
+    from recgen.scenarios import Scenario
+    from recgen.simulate.runner import run_scenario
+
+    drive, _ = lab
+    sc = Scenario("long", duration=1100.0, speed=1.0)
+    tr = run_scenario(drive, sc, settings=SimSettings(plant_rate_hz=1000.0))
+    assert tr.columns["motor_speed_pu"][-1] == pytest.approx(1.0)
+    plan, _impl, _ = prepare_plan(drive, SimSettings(plant_rate_hz=1000.0), sc, "off", None)
+    assert plan.plant.state_names[plan.plant.i_theta] == "motor_angle"

@@ -363,7 +363,9 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
         out[11 * steps + (k - k0)] = rc;
         for (i = 0; i < n; ++i) {
             x[i] = xn[i];
-            if (!isfinite(x[i]) || fabs(x[i]) > dp[P_RUNAWAY]) {
+            /* the motor angle grows with the run (a speed of 1 pu for an hour is 3600 pu):
+             * only a non-finite one is a runaway */
+            if (!isfinite(x[i]) || (i != ith && fabs(x[i]) > dp[P_RUNAWAY])) {
                 fail[0] = (double)(k + 1) * h;
                 fail[1] = (double)i;
                 fail[2] = x[i];

@@ -157,8 +157,17 @@ def adc(value: float, bits: int | None, full_scale: float) -> float:
     return float(np.rint(c)) * lsb
 
 
-def _diverged(t: float, names, x) -> DesignError:
-    bad = next((i for i, v in enumerate(x) if not math.isfinite(v) or abs(v) > RUNAWAY_PU), 0)
+def _bounds(p: PlantModel) -> list[float]:
+    """Each state's runaway bound: :data:`RUNAWAY_PU`, none for the motor angle (it grows with
+    the run: a speed of 1 pu for an hour is 3600 pu), which only must stay finite."""
+    return [math.inf if i == p.i_theta else RUNAWAY_PU for i in range(p.n)]
+
+
+def _diverged(t: float, names, x, bounds) -> DesignError:
+    bad = next(
+        (i for i, v in enumerate(x) if not math.isfinite(v) or abs(v) > bounds[i]),
+        0,
+    )
     return DesignError(
         f"the simulation diverged at t = {t:.6g} s: {names[bad]} = {x[bad]:.6g} "
         f"(non-finite or beyond {RUNAWAY_PU:g} pu); the loop is unstable with these "
@@ -394,6 +403,7 @@ def _run_steps(inp: LoopInputs, filt, cs: _Carried, out: dict[str, np.ndarray]) 
     h = p.step
     n = p.n
     regimes, shafts, gaps = _regime_tables(p)
+    bounds = _bounds(p)
     x = cs.x
     ita, iw, ith, ise = p.i_tau_a, p.i_speed, p.i_theta, p.i_sensor
     iload = iw + p.mech.load_inertia
@@ -464,8 +474,8 @@ def _run_steps(inp: LoopInputs, filt, cs: _Carried, out: dict[str, np.ndarray]) 
             rc = 1.0
         out["rate_clamp"][i] = rc
         x = xn
-        if not all(math.isfinite(v) and abs(v) <= RUNAWAY_PU for v in x):
-            raise _diverged((k + 1) * h, p.state_names, x)
+        if not all(math.isfinite(v) and abs(v) <= b for v, b in zip(x, bounds, strict=True)):
+            raise _diverged((k + 1) * h, p.state_names, x, bounds)
     cs.x, cs.w_meas, cs.integ, cs.ff_x, cs.tach_prev = x, w_meas, integ, ff_x, tach_prev
     cs.tau_sr, cs.filt_out, cs.rec_out, cs.ff_out = tau_sr, filt_out, rec_out, ff_out
     cs.measured_torque, cs.v_prev, cs.tick_f, cs.reg_clamped = (
