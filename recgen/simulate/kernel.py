@@ -17,13 +17,23 @@ from __future__ import annotations
 import math
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cffi import FFI
+from numpy.typing import NDArray
 
 from recgen import swap
 from recgen.errors import DesignError, InputError
 from recgen.simulate.loop import EXTRA_COLUMNS, RUNAWAY_PU, TRACE_COLUMNS, LoopInputs, Traces
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
+    from recgen.simulate.plant import PlantModel
+    from recgen.simulate.runner import DesignedFilters
+
+#: cffi ships no types: its FFI and the library it opens are dynamic objects.
+_Kernel = tuple[Any, Any]
 
 __all__ = ["run_c", "KernelRun", "kernel_source", "kernel_parameters"]
 
@@ -36,8 +46,8 @@ int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, 
 size_t recgen_sim_filter_bytes(void);
 """
 _KERNEL_NAME = "recgen_sim_kernel.c"
-_CACHE: dict[tuple, tuple] = {}
-_TMP: list[tempfile.TemporaryDirectory] = []
+_CACHE: dict[tuple[str | None, str | None, str | None], _Kernel] = {}
+_TMP: list[tempfile.TemporaryDirectory[str]] = []
 _TACH = {"ideal": 0, "simple": 1, "pulse": 2}
 _COMP = {"off": 0, "notch": 1, "rec": 2}
 _WORD = {"q31": (-(2.0**31), 2.0**31 - 1.0), "q15": (-32768.0, 32767.0)}
@@ -70,12 +80,15 @@ def kernel_source(prefix: str | None, variant: str) -> str:
     return "\n".join(head) + "\n" + body
 
 
-def _compiled(designed, role: str | None, variant: str):
+def _compiled(designed: DesignedFilters | None, role: str | None, variant: str) -> _Kernel:
     """(ffi, lib) of the kernel with ``role``'s filter in ``variant`` (cached per process)."""
     from recgen.pipeline import emit_variant
     from recgen.verify.build import BuildError, FilterApi, compile_filters, find_compiler
 
-    key = (None if role is None else designed.stages.design_sha256, role, variant if role else None)
+    if role is not None and designed is None:
+        raise ValueError(f"a run with the {role} in the loop needs its designed filters")
+    sha = None if designed is None or role is None else designed.stages.design_sha256
+    key = (sha, role, variant if role else None)
     if key in _CACHE:
         return _CACHE[key]
     cc = "gcc" if find_compiler("gcc") else ("clang" if find_compiler("clang") else None)
@@ -93,7 +106,7 @@ def _compiled(designed, role: str | None, variant: str):
         src.mkdir()
         apis = []
         prefix = None
-        if role is not None:
+        if role is not None and designed is not None:
             files = emit_variant(designed.stages, variant)
             for name, text in files.items():
                 (src / name).write_text(text, encoding="utf-8")
@@ -113,7 +126,7 @@ def _compiled(designed, role: str | None, variant: str):
     return ffi, lib
 
 
-def _matrices(plant) -> np.ndarray:
+def _matrices(plant: PlantModel) -> NDArray[np.float64]:
     """Every regime's matrices, flat, in the kernel's order (regime key base 3, shaft 0 first)."""
     nb = len(plant.backlash_shafts)
     blocks = []
@@ -132,7 +145,7 @@ def _matrices(plant) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([np.asarray(b, dtype=float) for b in blocks]))
 
 
-def _double_parameters(inp: LoopInputs, impl) -> np.ndarray:
+def _double_parameters(inp: LoopInputs, impl: Implementation | None) -> NDArray[np.float64]:
     """The kernel's float64 constants: step, limits, regulator gains, starting values, scales."""
     from recgen.simulate.filters import ReferenceFilter
 
@@ -176,7 +189,7 @@ def _double_parameters(inp: LoopInputs, impl) -> np.ndarray:
     )
 
 
-def _integer_parameters(inp: LoopInputs, shafts: list) -> np.ndarray:
+def _integer_parameters(inp: LoopInputs, shafts: list[int]) -> NDArray[np.int64]:
     """The kernel's int64 constants: sizes, state indices, switches, the backlash shafts."""
     p = inp.plant
     sp = inp.speed
@@ -209,7 +222,15 @@ def _integer_parameters(inp: LoopInputs, shafts: list) -> np.ndarray:
     )
 
 
-def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
+def kernel_parameters(
+    inp: LoopInputs, impl: Implementation | None
+) -> tuple[
+    NDArray[np.float64],
+    NDArray[np.int64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+]:
     """(dp, ip, mats, gaps, ripple): the kernel's constant arrays of one run, in its order.
 
     The drive FMU (:mod:`recgen.simulate.fmu`) bakes the same arrays into its C.
@@ -244,7 +265,13 @@ class KernelRun:
     consecutive steps from 0, and then give the same traces as one call over the whole run.
     """
 
-    def __init__(self, inp: LoopInputs, impl, designed, variant: str) -> None:
+    def __init__(
+        self,
+        inp: LoopInputs,
+        impl: Implementation | None,
+        designed: DesignedFilters | None,
+        variant: str,
+    ) -> None:
         self._ffi, self._lib = _compiled(designed, _role_of(inp), variant)
         self._plant = inp.plant
         dp, ip, mats, gaps, ripple = kernel_parameters(inp, impl)
@@ -254,7 +281,7 @@ class KernelRun:
         self._is = np.zeros(_ISTATE, dtype=np.int64)
         self._fs = np.zeros(max(int(self._lib.recgen_sim_filter_bytes()), 1), dtype=np.uint8)
 
-    def run(self, inp: LoopInputs) -> dict[str, np.ndarray]:
+    def run(self, inp: LoopInputs) -> dict[str, NDArray[np.float64]]:
         """The columns of steps ``first_step .. first_step + steps`` (DesignError if diverged)."""
         ffi = self._ffi
         cols = TRACE_COLUMNS + EXTRA_COLUMNS
@@ -295,7 +322,9 @@ class KernelRun:
         return {c: data[i] for i, c in enumerate(cols)}
 
 
-def run_c(inp: LoopInputs, impl, designed, variant: str) -> Traces:
+def run_c(
+    inp: LoopInputs, impl: Implementation | None, designed: DesignedFilters | None, variant: str
+) -> Traces:
     """Run the loop in C; same result as :func:`~recgen.simulate.loop.run_python`."""
     columns = KernelRun(inp, impl, designed, variant).run(inp)
     return Traces({c: v.copy() for c, v in columns.items()}, inp.plant.step)

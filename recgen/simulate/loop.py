@@ -31,10 +31,12 @@ checked against (1e-12 pu with the f64 filter).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.errors import DesignError
 
@@ -53,6 +55,25 @@ __all__ = [
 
 #: A state beyond this (pu) counts as a runaway: the simulation stops and says where.
 RUNAWAY_PU = 1e3
+
+FloatArray = NDArray[np.float64]
+#: One backlash regime as plain lists: phi, g_old, g_new, gam, c_tau, tau_offset, offsets.
+_RegimeTable = tuple[
+    list[list[float]], list[float], list[float], list[list[float]], list[float], float, list[float]
+]
+
+
+class StepFilter(Protocol):
+    """A filter in the loop: one sample in, one out, its state kept (the notch or the REC)."""
+
+    steady_output: float  # the output at rest with the steady input it was started with
+
+    def step(self, x_pu: float) -> float: ...
+
+
+def _unfiltered(x_pu: float) -> float:
+    raise ValueError("a run with compensation needs its filter (filt)")
+
 
 #: CSV columns of a trace, in order (the issue's contract).
 TRACE_COLUMNS = (
@@ -163,7 +184,9 @@ def _bounds(p: PlantModel) -> list[float]:
     return [math.inf if i == p.i_theta else RUNAWAY_PU for i in range(p.n)]
 
 
-def _diverged(t: float, names, x, bounds) -> DesignError:
+def _diverged(
+    t: float, names: Sequence[str], x: Sequence[float], bounds: Sequence[float]
+) -> DesignError:
     bad = next(
         (i for i, v in enumerate(x) if not math.isfinite(v) or abs(v) > bounds[i]),
         0,
@@ -197,7 +220,9 @@ _STEP_COLUMNS = (
 )
 
 
-def _regime_tables(p):
+def _regime_tables(
+    p: PlantModel,
+) -> tuple[dict[tuple[int, ...], _RegimeTable], list[int], list[float]]:
     """The plant's regimes as plain lists: the step loop indexes Python floats, not arrays."""
     regimes = {
         k: (
@@ -215,7 +240,7 @@ def _regime_tables(p):
     return regimes, shafts, list(p.half_gaps)
 
 
-def _tach_start(inp: LoopInputs, x, h: float) -> float:
+def _tach_start(inp: LoopInputs, x: Sequence[float], h: float) -> float:
     """The tach's previous reading, as if the loop had run steadily one tach period before."""
     if inp.tach == "simple":
         return x[inp.plant.i_theta] - x[inp.plant.i_speed] * inp.n_tach * h
@@ -225,23 +250,27 @@ def _tach_start(inp: LoopInputs, x, h: float) -> float:
     return 0.0
 
 
-def _filter_start(inp: LoopInputs, filt):
+def _filter_start(inp: LoopInputs, filt: StepFilter | None) -> tuple[float, float, float, float]:
     """Steady (inner_out, tau_sr, filt_out, rec_out): the held outputs before the first tick."""
     if inp.compensation == "rec":
-        tau_sr = inp.v0 - (filt.steady_output if filt is not None else 0.0)
-        return 0.0, tau_sr, 0.0, filt.steady_output
+        rec0 = filt.steady_output if filt is not None else 0.0
+        return 0.0, inp.v0 - rec0, 0.0, rec0
     filt_out = inp.v0 if inp.compensation == "notch" else 0.0
     return inp.v0, inp.v0, filt_out, 0.0
 
 
-def _backlash_key(x, shafts, gaps) -> tuple[int, ...]:
+def _backlash_key(
+    x: Sequence[float], shafts: Sequence[int], gaps: Sequence[float]
+) -> tuple[int, ...]:
     """Each backlash shaft's regime: +1 / -1 in contact that way, 0 in the gap."""
     return tuple(
         (1 if x[j] > g else (-1 if x[j] < -g else 0)) for j, g in zip(shafts, gaps, strict=True)
     )
 
 
-def _read_tach(inp: LoopInputs, w: float, theta: float, tach_prev: float, h: float):
+def _read_tach(
+    inp: LoopInputs, w: float, theta: float, tach_prev: float, h: float
+) -> tuple[float, float]:
     """Step 2: the measured speed and the tach's new previous reading."""
     if inp.tach == "ideal":
         return w, tach_prev
@@ -251,7 +280,16 @@ def _read_tach(inp: LoopInputs, w: float, theta: float, tach_prev: float, h: flo
     return (cnt - tach_prev) / (inp.pulses_per_pu_s * inp.n_tach * h), cnt
 
 
-def _speed_regulator(sp: SpeedLoop, w_ref, w_meas, integ, ff_out, ff_x, tlim, a_ff):
+def _speed_regulator(
+    sp: SpeedLoop,
+    w_ref: float,
+    w_meas: float,
+    integ: float,
+    ff_out: float,
+    ff_x: float,
+    tlim: float,
+    a_ff: float,
+) -> tuple[float, bool, float, float, float]:
     """Step 3: (tau_sr, clamped, integ, ff_out, ff_x) after one regulator update."""
     e = w_ref - w_meas
     if not sp.outer:
@@ -271,7 +309,9 @@ def _speed_regulator(sp: SpeedLoop, w_ref, w_meas, integ, ff_out, ff_x, tlim, a_
     return tau_sr, clamped, integ, ff_out, ff_x
 
 
-def _clamp_reference(v, v_prev, reg_clamped, tlim, rate_lim, rate_in_loop):
+def _clamp_reference(
+    v: float, v_prev: float, reg_clamped: bool, tlim: float, rate_lim: float, rate_in_loop: bool
+) -> tuple[float, float, float]:
     """Step 5's clamps: (v, torque_limit flag, rate_clamp flag)."""
     tl = 1.0 if reg_clamped else 0.0  # the regulator's own clamp counts too
     if v > tlim:
@@ -287,7 +327,9 @@ def _clamp_reference(v, v_prev, reg_clamped, tlim, rate_lim, rate_in_loop):
     return v, tl, rc
 
 
-def _ripple(ripple, phases, h: float, w: float) -> float:
+def _ripple(
+    ripple: Sequence[tuple[float, float]], phases: list[float], h: float, w: float
+) -> float:
     """The torque ripple at k h; advances each harmonic's phase by one step at speed ``w``."""
     rip = 0.0
     for i, (wh, amp) in enumerate(ripple):
@@ -296,7 +338,19 @@ def _ripple(ripple, phases, h: float, w: float) -> float:
     return rip
 
 
-def _plant_step(n, phi, g_old, g_new, gam, offs, x, u_old, u_new, load, rip):
+def _plant_step(
+    n: int,
+    phi: list[list[float]],
+    g_old: list[float],
+    g_new: list[float],
+    gam: list[list[float]],
+    offs: list[float],
+    x: Sequence[float],
+    u_old: float,
+    u_new: float,
+    load: float,
+    rip: float,
+) -> list[float]:
     """Step 6: the exact ZOH step, summed term by term in the C kernel's order."""
     xn = []
     for i in range(n):
@@ -312,7 +366,14 @@ def _plant_step(n, phi, g_old, g_new, gam, offs, x, u_old, u_new, load, rip):
     return xn
 
 
-def _clamp_rate_in_loop(n, xn, x, ita, gam, rate_lim) -> bool:
+def _clamp_rate_in_loop(
+    n: int,
+    xn: list[float],
+    x: Sequence[float],
+    ita: int,
+    gam: list[list[float]],
+    rate_lim: float,
+) -> bool:
     """``in_loop`` rate limit: clamp the applied torque's increment in ``xn``; True if it acted."""
     delta = xn[ita] - x[ita]
     corr = 0.0
@@ -349,7 +410,7 @@ class _Carried:
     reg_clamped: bool
 
 
-def _start(inp: LoopInputs, filt) -> _Carried:
+def _start(inp: LoopInputs, filt: StepFilter | None) -> _Carried:
     """The loop at rest at t = 0."""
     x = [float(v) for v in inp.x0]
     _inner, tau_sr, filt_out, rec_out = _filter_start(inp, filt)
@@ -378,18 +439,18 @@ class PythonRun:
     ``filt`` steps the notch or REC (``step(x_pu) -> y_pu``) and keeps its own state.
     """
 
-    def __init__(self, inp: LoopInputs, filt=None) -> None:
+    def __init__(self, inp: LoopInputs, filt: StepFilter | None = None) -> None:
         self._filt = filt
         self._state = _start(inp, filt)
 
-    def run(self, inp: LoopInputs) -> dict[str, np.ndarray]:
+    def run(self, inp: LoopInputs) -> dict[str, FloatArray]:
         """The columns of steps ``first_step .. first_step + steps`` (DesignError if diverged)."""
-        out = {c: np.zeros(inp.steps) for c in TRACE_COLUMNS + EXTRA_COLUMNS}
+        out: dict[str, FloatArray] = {c: np.zeros(inp.steps) for c in TRACE_COLUMNS + EXTRA_COLUMNS}
         _run_steps(inp, self._filt, self._state, out)
         return out
 
 
-def run_python(inp: LoopInputs, filt=None) -> Traces:
+def run_python(inp: LoopInputs, filt: StepFilter | None = None) -> Traces:
     """Run the loop in Python; ``filt`` steps the notch or REC (``step(x_pu) -> y_pu``).
 
     Raises DesignError at the first non-finite or runaway state (exit 1).
@@ -397,7 +458,9 @@ def run_python(inp: LoopInputs, filt=None) -> Traces:
     return Traces(PythonRun(inp, filt).run(inp), inp.plant.step)
 
 
-def _run_steps(inp: LoopInputs, filt, cs: _Carried, out: dict[str, np.ndarray]) -> None:
+def _run_steps(
+    inp: LoopInputs, filt: StepFilter | None, cs: _Carried, out: dict[str, FloatArray]
+) -> None:
     """Steps ``first_step ..`` of the loop into ``out`` (indexed from 0), carrying ``cs``."""
     p = inp.plant
     h = p.step
@@ -425,6 +488,7 @@ def _run_steps(inp: LoopInputs, filt, cs: _Carried, out: dict[str, np.ndarray]) 
     tlim = inp.torque_limit
     tick_f, reg_clamped = cs.tick_f, cs.reg_clamped
     k0, t0 = inp.first_step, inp.first_tick
+    step_filter = filt.step if filt is not None else _unfiltered
     for k in range(k0, k0 + inp.steps):
         i = k - k0
         key = _backlash_key(x, shafts, gaps)
@@ -442,7 +506,7 @@ def _run_steps(inp: LoopInputs, filt, cs: _Carried, out: dict[str, np.ndarray]) 
         dac = 0.0
         if inp.compensation == "notch":
             if k % inp.n_filter == 0:
-                filt_out = filt.step(tau_sr)
+                filt_out = step_filter(tau_sr)
                 tick_f += 1
             inner_out = filt_out
         else:
@@ -452,7 +516,7 @@ def _run_steps(inp: LoopInputs, filt, cs: _Carried, out: dict[str, np.ndarray]) 
                     j = tick_f - t0
                     reading = 0.0 if inp.adc_dropout[j] else sensed + inp.adc_noise[j]
                     measured_torque = adc(reading, inp.adc_bits, inp.adc_full_scale)
-                    rec_out = filt.step(measured_torque)
+                    rec_out = step_filter(measured_torque)
                     tick_f += 1
                 dac = 1.0 if abs(rec_out) >= inp.dac_clamp else 0.0
         # 5. torque reference
@@ -465,7 +529,8 @@ def _run_steps(inp: LoopInputs, filt, cs: _Carried, out: dict[str, np.ndarray]) 
         rip = _ripple(inp.ripple, phases, h, x[iw])  # ripple and load at k h
         load = float(inp.load[i])
         gap = 1.0 if any(c == 0 for c in key) else 0.0
-        row = (k * h, w_ref, x[iw], x[iload], tau_s, v, x[ita] + rip, load, w_meas)
+        row: tuple[float, ...] = (k * h, w_ref, x[iw], x[iload], tau_s, v, x[ita] + rip, load)
+        row += (w_meas,)
         row += (measured_torque, rec_out, tl, dac, gap, sensed, inp.injection[i])
         for column, value in zip(recorded, row, strict=True):  # record at k h
             column[i] = value

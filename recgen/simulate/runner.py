@@ -13,11 +13,12 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.drive import Drive
 from recgen.errors import InputError
@@ -33,8 +34,10 @@ from recgen.simulate.loop import LoopInputs, SpeedLoop, Traces, adc, run_python
 from recgen.simulate.plant import build_plant, mechanics_of, steady_state
 
 if TYPE_CHECKING:
-    from recgen.record import Build
+    from recgen.fixedpoint.formats import Implementation
+    from recgen.record import Build, FilterRecord
     from recgen.simulate.kernel import KernelRun
+    from recgen.simulate.plant import PlantModel
 
 __all__ = [
     "DesignedFilters",
@@ -89,7 +92,7 @@ def log_step(settings: SimSettings) -> int:
     return ticks(1.0 / settings.log_rate_hz, settings.plant_step, "[simulation] log_rate")
 
 
-def prbs_injection(scenario: Scenario, settings: SimSettings, steps: int) -> np.ndarray:
+def prbs_injection(scenario: Scenario, settings: SimSettings, steps: int) -> NDArray[np.float64]:
     """A PRBS scenario's injection per plant step: identify's generator (``recgen prbs``),
     one value per log sample held ``log_step`` plant steps, repeated if the run is longer."""
     from recgen.identify.prbs import PrbsSpec, prbs_sequence
@@ -117,7 +120,9 @@ def speed_period(drive: Drive, settings: SimSettings) -> tuple[float, str]:
     return drive.speed_sample_time, drive.speed_sample_time_source.replace("default: ", "")
 
 
-def session_bytes(settings: SimSettings, scenarios, compensations) -> tuple[float, float]:
+def session_bytes(
+    settings: SimSettings, scenarios: Sequence[Scenario], compensations: Sequence[str]
+) -> tuple[float, float]:
     """(bytes, simulated seconds) the runs of ``scenarios`` x ``compensations`` hold at once."""
     from recgen.simulate.outputs import CSV_RATE_HZ
 
@@ -130,7 +135,7 @@ def session_bytes(settings: SimSettings, scenarios, compensations) -> tuple[floa
     return total, seconds
 
 
-def _check_steps(settings: SimSettings, scenarios) -> None:
+def _check_steps(settings: SimSettings, scenarios: Sequence[Scenario]) -> None:
     """A plant rate in range and every scenario at least one plant step long (InputError)."""
     rate = settings.plant_rate_hz
     if not (math.isfinite(rate) and 0.0 < rate <= 1e6):
@@ -147,7 +152,9 @@ def _check_steps(settings: SimSettings, scenarios) -> None:
             )
 
 
-def check_budget(settings: SimSettings, scenarios, compensations) -> None:
+def check_budget(
+    settings: SimSettings, scenarios: Sequence[Scenario], compensations: Sequence[str]
+) -> None:
     """Refuse (InputError) runs whose whole traces would not fit :data:`MAX_SESSION_BYTES`
     (the Python API's :func:`run_scenario` and ``--ideal`` hold every step), or a scenario
     too short for one plant step, before any work."""
@@ -177,7 +184,11 @@ _WINDOW_STEP_BYTES = 8 * 3 * 6
 
 
 def streamed_bytes(
-    settings: SimSettings, scenarios, compensations, ideal: bool = False, chunk_steps=None
+    settings: SimSettings,
+    scenarios: Sequence[Scenario],
+    compensations: Sequence[str],
+    ideal: bool = False,
+    chunk_steps: int | None = None,
 ) -> tuple[float, str]:
     """(peak bytes, what dominates) of a streamed session: the process, one chunk in flight,
     the largest run's windows, and the plot data every run keeps until the plots are drawn."""
@@ -203,7 +214,11 @@ def streamed_bytes(
 
 
 def check_session_memory(
-    settings: SimSettings, scenarios, compensations, ideal: bool = False, chunk_steps=None
+    settings: SimSettings,
+    scenarios: Sequence[Scenario],
+    compensations: Sequence[str],
+    ideal: bool = False,
+    chunk_steps: int | None = None,
 ) -> None:
     """Refuse (InputError) a session whose estimated peak memory exceeds
     :data:`MAX_SESSION_BYTES`, with the figure and the fix, before any work."""
@@ -231,7 +246,7 @@ def _npz_full_steps() -> int:
     return NPZ_FULL_STEPS
 
 
-def check_filter_rates(drive: Drive, settings: SimSettings, compensations) -> None:
+def check_filter_rates(drive: Drive, settings: SimSettings, compensations: Sequence[str]) -> None:
     """The filters' configured sample times must be whole numbers of plant steps (InputError)."""
     for comp in compensations:
         if comp in ("rec", "notch"):
@@ -256,10 +271,10 @@ class DesignedFilters:
         """The filters of ``build``, with its REC's inner-gain derate."""
         return cls(build, build.rec_derate)
 
-    def filter_stage(self, role: str):
+    def filter_stage(self, role: str) -> FilterRecord:
         return self.stages.filter(role)
 
-    def implementation(self, role: str, variant: str):
+    def implementation(self, role: str, variant: str) -> Implementation:
         return self.stages.implementation(role, variant)
 
 
@@ -277,7 +292,9 @@ def design_filters(drive: Drive, roles: tuple[str, ...] = ("rec", "notch")) -> D
     return DesignedFilters.of(make_build(drive, VARIANTS, vet=False, roles=tuple(roles)))
 
 
-def _profile(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _profile(
+    sc: Scenario, t: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Speed reference and load torque at the times ``t``."""
     w = np.full(t.shape, sc.speed, dtype=float)
     w = w + sc.speed_step * (t >= sc.speed_step_time)
@@ -317,7 +334,9 @@ def _speed_loop(drive: Drive, sc: Scenario, period: float, derate: float) -> Spe
     )
 
 
-def _noise(settings: SimSettings, n: int, period: float, seed_offset: int):
+def _noise(
+    settings: SimSettings, n: int, period: float, seed_offset: int
+) -> tuple[NDArray[np.float64], NDArray[np.uint8]]:
     """Torque A/D noise (pu) and dropouts per filter tick, from a seeded generator."""
     rng = np.random.default_rng([settings.seed, seed_offset])
     noise = rng.standard_normal(n) * settings.adc_noise
@@ -364,11 +383,15 @@ def _backlash_of(drive: Drive, settings: SimSettings, scenario: Scenario) -> tup
     return backlash
 
 
-def _filter_in_loop(designed: DesignedFilters, compensation: str, variant: str, h: float):
+def _filter_in_loop(
+    designed: DesignedFilters | None, compensation: str, variant: str, h: float
+) -> tuple[Implementation | None, int, float, float]:
     """(Implementation or None, plant steps per filter tick, speed-gain derate, DAC clamp)."""
     if compensation == "off":
         return None, 1, 1.0, math.inf
     role = "rec" if compensation == "rec" else "notch"
+    if designed is None:
+        raise ValueError(f"a run with the {role} in the loop needs its designed filters")
     impl = designed.implementation(role, variant)
     n_filter = ticks(impl.sample_time, h, f"[{role}] sample_time")
     derate = 1.0
@@ -380,7 +403,9 @@ def _filter_in_loop(designed: DesignedFilters, compensation: str, variant: str, 
     return impl, n_filter, derate, dac
 
 
-def _injection_of(injection, scenario: Scenario, settings: SimSettings, steps: int) -> np.ndarray:
+def _injection_of(
+    injection: NDArray[np.float64] | None, scenario: Scenario, settings: SimSettings, steps: int
+) -> NDArray[np.float64]:
     """The per-step torque-reference injection: the caller's (checked), a PRBS, or zeros."""
     if injection is None and scenario.excitation == "prbs":
         return prbs_injection(scenario, settings, steps)
@@ -398,7 +423,9 @@ def _injection_of(injection, scenario: Scenario, settings: SimSettings, steps: i
     return inj
 
 
-def _ripple_of(drive: Drive, settings: SimSettings, scenario: Scenario):
+def _ripple_of(
+    drive: Drive, settings: SimSettings, scenario: Scenario
+) -> tuple[tuple[float, float], ...]:
     """(electrical rad/s per pu speed x harmonic, amplitude) of each ripple harmonic, or ()."""
     if not scenario.ripple:
         return ()
@@ -427,7 +454,15 @@ def _tach_of(drive: Drive, settings: SimSettings) -> tuple[str, float]:
     return tach, ppr
 
 
-def _steady_start(plant, speed: SpeedLoop, settings, compensation, impl, w0: float, l0: float):
+def _steady_start(
+    plant: PlantModel,
+    speed: SpeedLoop,
+    settings: SimSettings,
+    compensation: str,
+    impl: Implementation | None,
+    w0: float,
+    l0: float,
+) -> tuple[NDArray[np.float64], float, float, float, float]:
     """(x0, v0, integrator0, ff_state0, filter_input0): the loop at rest at t = 0."""
     v0 = l0
     x0 = steady_state(plant, w0, l0)
@@ -476,13 +511,16 @@ class NoiseStream:
 
         def at(offset: int) -> np.random.Generator:
             g = copy.deepcopy(after)
-            g.bit_generator.advance(offset)  # one 64-bit draw per uniform double
+            bits = g.bit_generator
+            if not isinstance(bits, np.random.PCG64):  # pragma: no cover - default_rng's
+                raise TypeError(f"the noise generator is {type(bits).__name__}, not PCG64")
+            bits.advance(offset)  # one 64-bit draw per uniform double
             return g
 
         spiky = settings.spike_rate > 0.0
         return cls(settings, period, normal, at(0), at(n), at(2 * n if spiky else 0))
 
-    def take(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+    def take(self, count: int) -> tuple[NDArray[np.float64], NDArray[np.uint8]]:
         """The next ``count`` ticks' (noise, dropout flags)."""
         st = self.settings
         noise = self.normal.standard_normal(count) * st.adc_noise
@@ -513,15 +551,17 @@ class StepSource:
     scenario: Scenario
     step: float
     steps: int
-    injection: np.ndarray | None  # the caller's, checked; None: a PRBS or zeros
-    prbs: np.ndarray | None  # one PRBS period per plant step
+    injection: NDArray[np.float64] | None  # the caller's, checked; None: a PRBS or zeros
+    prbs: NDArray[np.float64] | None  # one PRBS period per plant step
     noise: NoiseStream
     n_filter: int
 
-    def profile(self, k0: int, k1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def profile(
+        self, k0: int, k1: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """(speed reference, load, injection) at steps ``k0 .. k1``."""
         k = np.arange(k0, k1)
-        w_ref, load = _profile(self.scenario, k * self.step)
+        w_ref, load = _profile(self.scenario, np.asarray(k * self.step, dtype=np.float64))
         if self.injection is not None:
             inj = self.injection[k0:k1]
         elif self.prbs is not None:
@@ -553,11 +593,11 @@ def prepare(
     settings: SimSettings,
     scenario: Scenario,
     compensation: str,
-    designed: DesignedFilters,
+    designed: DesignedFilters | None,
     variant: str = "f64",
-    injection: np.ndarray | None = None,
+    injection: NDArray[np.float64] | None = None,
     regulator_drive: Drive | None = None,
-):
+) -> tuple[LoopInputs, Implementation | None]:
     """(LoopInputs, Implementation or None) of one run; InputError for bad combinations.
 
     ``regulator_drive`` (default ``drive``) is the drive the speed gains are tuned
@@ -587,11 +627,11 @@ def prepare_plan(
     settings: SimSettings,
     scenario: Scenario,
     compensation: str,
-    designed: DesignedFilters,
+    designed: DesignedFilters | None,
     variant: str = "f64",
-    injection: np.ndarray | None = None,
+    injection: NDArray[np.float64] | None = None,
     regulator_drive: Drive | None = None,
-) -> tuple[LoopInputs, object, StepSource]:
+) -> tuple[LoopInputs, Implementation | None, StepSource]:
     """(plan, Implementation or None, StepSource): a run without its per-step arrays.
 
     The plan is :func:`prepare`'s LoopInputs with ``steps`` the run's length and
@@ -661,7 +701,11 @@ def prepare_plan(
 
 
 def _source_of(
-    injection, scenario: Scenario, settings: SimSettings, steps: int, n_filter: int
+    injection: NDArray[np.float64] | None,
+    scenario: Scenario,
+    settings: SimSettings,
+    steps: int,
+    n_filter: int,
 ) -> StepSource:
     """The run's StepSource: the caller's injection checked whole, the noise stream seeded."""
     inj = prbs = None
@@ -674,7 +718,7 @@ def _source_of(
     return StepSource(scenario, settings.plant_step, steps, inj, prbs, noise, n_filter)
 
 
-def _steady_out(impl, x_pu: float) -> float:
+def _steady_out(impl: Implementation | None, x_pu: float) -> float:
     from recgen.simulate.filters import ReferenceFilter
 
     return ReferenceFilter(impl, x_pu).steady_output
@@ -687,7 +731,7 @@ def run_scenario(
     compensation: str = "off",
     variant: str = "f64",
     settings: SimSettings | None = None,
-    injection: np.ndarray | None = None,
+    injection: NDArray[np.float64] | None = None,
     engine: str = "c",
     designed: DesignedFilters | None = None,
     regulator_drive: Drive | None = None,
@@ -761,7 +805,13 @@ def run_scenario(
     return traces
 
 
-def _run_engine(engine: str, inputs: LoopInputs, impl, designed, variant: str) -> Traces:
+def _run_engine(
+    engine: str,
+    inputs: LoopInputs,
+    impl: Implementation | None,
+    designed: DesignedFilters | None,
+    variant: str,
+) -> Traces:
     """One prepared run in C, or in the Python reference with the filter's reference model."""
     if engine == "python":
         filt = None
@@ -796,13 +846,13 @@ def chunk_length(inputs: LoopInputs, chunk_steps: int | None = None) -> int:
 
 def run_chunks(
     plan: LoopInputs,
-    impl,
+    impl: Implementation | None,
     source: StepSource,
     designed: DesignedFilters | None,
     variant: str,
     engine: str = "c",
     chunk_steps: int | None = None,
-) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+) -> Iterator[tuple[int, dict[str, NDArray[np.float64]]]]:
     """(first step, columns) of each chunk of a planned run, in order.
 
     The engine carries the loop's state from chunk to chunk, so the columns

@@ -18,7 +18,10 @@ import hashlib
 import json
 import os
 import tempfile
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import AbstractContextManager
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from recgen import __version__, swap
 from recgen.errors import DesignError
@@ -31,6 +34,18 @@ from recgen.scenarios import (
     scenario_by_name,
 )
 from recgen.simulate.outputs import metrics_json, run_stem
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from recgen.design.sensors import SensorResolution
+    from recgen.drive import Drive
+    from recgen.simulate.plots import PlotRun
+    from recgen.simulate.runner import DesignedFilters
+
+#: The command's progress: ``stage(label)`` times the step in its block.
+Stage = Callable[[str], AbstractContextManager[object]]
 
 __all__ = [
     "ideal_settings",
@@ -75,10 +90,10 @@ class Session:
     the session's scratch folder (``scratch``); :meth:`close` removes the folder.
     """
 
-    runs: list[dict]
-    plots: list
+    runs: list[dict[str, Any]]
+    plots: list[PlotRun]
     files: dict[str, str | bytes | Path]
-    scratch: tempfile.TemporaryDirectory | None = None
+    scratch: tempfile.TemporaryDirectory[str] | None = None
 
     def close(self) -> None:
         if self.scratch is not None:
@@ -86,7 +101,7 @@ class Session:
             self.scratch = None
 
 
-def _scratch() -> tempfile.TemporaryDirectory:
+def _scratch() -> tempfile.TemporaryDirectory[str]:
     """The session's scratch folder in TMPDIR (``recgen-sim-<pid>-*``: swept once dead)."""
     root = Path(tempfile.gettempdir())
     swap.sweep_scratch(root, "sim")
@@ -95,14 +110,14 @@ def _scratch() -> tempfile.TemporaryDirectory:
 
 
 def simulate_runs(
-    drive,
+    drive: Drive,
     scenarios: tuple[str, ...] | None = None,
     compensations: tuple[str, ...] = COMPENSATIONS,
     variant: str = "f64",
     ideal: bool = False,
     trace_dir: str = ".",
-    designed=None,
-    stage=None,
+    designed: DesignedFilters | None = None,
+    stage: Stage | None = None,
     chunk_steps: int | None = None,
 ) -> Session:
     """Run and measure every scenario x compensation; stream the files (not yet in place).
@@ -147,7 +162,16 @@ def simulate_runs(
 
 
 def _run_all(
-    session, drive, names, compensations, variant, ideal, trace_dir, designed, stage, chunk_steps
+    session: Session,
+    drive: Drive,
+    names: tuple[str, ...],
+    compensations: tuple[str, ...],
+    variant: str,
+    ideal: bool,
+    trace_dir: str,
+    designed: DesignedFilters | None,
+    stage: Stage,
+    chunk_steps: int | None,
 ) -> None:
     """Every run of the session in turn, its files streamed, its figures into ``session``."""
     from recgen.scenarios import settings_of
@@ -155,7 +179,7 @@ def _run_all(
     settings = settings_of(drive)
     assert session.scratch is not None
     folder = Path(session.scratch.name)
-    details = []
+    details: list[dict[str, Any]] = []
     total = len(names) * len(compensations)
     for name in names:
         sc: Scenario = scenario_by_name(settings, name)
@@ -185,16 +209,16 @@ def _run_all(
 
 
 def _stream_run(
-    drive,
+    drive: Drive,
     sc: Scenario,
     comp: str,
     variant: str,
     ideal: bool,
-    settings,
-    designed,
+    settings: SimSettings,
+    designed: DesignedFilters | None,
     base: Path,
-    chunk_steps,
-):
+    chunk_steps: int | None,
+) -> tuple[dict[str, Any], dict[str, Any], PlotRun, Path, Path]:
     """(metrics, ripple figures, PlotRun, CSV path, .npz path) of one run, streamed."""
     from recgen.simulate.meter import RunMeter
     from recgen.simulate.plots import PlotCollector
@@ -207,6 +231,7 @@ def _stream_run(
     w0 = drive.mechanics.resonance
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
     csv_path = base.with_name(f"{base.name}.csv")
+    csv: LogCsvSink | TraceCsvSink
     if sc.excitation == "prbs":
         # what the drive's trace recorder logs, in identify's columns
         csv = LogCsvSink(csv_path, st, steps)
@@ -235,7 +260,7 @@ def _stream_run(
         meter.close()
 
 
-def sensors_of(drive, designed) -> tuple:
+def sensors_of(drive: Drive, designed: DesignedFilters | None) -> tuple[SensorResolution, ...]:
     """The sensors of a run in loop terms (:func:`recgen.design.sensors.sensor_resolutions`).
 
     From the drive's own ``[simulation]`` and the run's REC (``designed``, the
@@ -252,7 +277,7 @@ def sensors_of(drive, designed) -> tuple:
     return sensor_resolutions(drive, rec)
 
 
-def sensor_clause(drive, designed) -> str:
+def sensor_clause(drive: Drive, designed: DesignedFilters | None) -> str:
     """The sensors' limit-cycle clause (recgen.design.sensors) for a failure's advice.
 
     '' when no sensor of the run is coarse.
@@ -263,8 +288,15 @@ def sensor_clause(drive, designed) -> str:
 
 
 def _chunks_of(
-    drive, sc: Scenario, comp: str, variant: str, ideal: bool, settings, designed, chunk_steps
-):
+    drive: Drive,
+    sc: Scenario,
+    comp: str,
+    variant: str,
+    ideal: bool,
+    settings: SimSettings,
+    designed: DesignedFilters | None,
+    chunk_steps: int | None,
+) -> tuple[int, float, int, Iterator[tuple[int, dict[str, NDArray[np.float64]]]]]:
     """(steps, plant step, frame steps, chunks) of one run: the full loop in chunks, or the
     ideal one (the continuous model runs whole: one chunk)."""
     from recgen.simulate.ideal import run_ideal
@@ -275,7 +307,9 @@ def _chunks_of(
         sci = dataclasses.replace(sc, backlash=None, ripple=False)
         inp, _ = prepare(drive, st, sci, comp, designed, "f64")
         role = None if comp == "off" else comp
-        ss = None if role is None else designed.filter_stage(role).continuous.state_space()
+        ss = None
+        if role is not None and designed is not None:
+            ss = designed.filter_stage(role).continuous.state_space()
         tr = run_ideal(inp, ss, role)
         return tr.time.size, tr.step, tr.frame_steps, iter([(0, tr.columns)])
     plan, impl, source = prepare_plan(drive, settings, sc, comp, designed, variant)
@@ -283,10 +317,10 @@ def _chunks_of(
     return plan.steps, plan.plant.step, frame_steps(plan), chunks
 
 
-def folder_manifest(drive, files: dict) -> str:
+def folder_manifest(drive: Drive, files: Mapping[str, str | bytes | os.PathLike[str]]) -> str:
     """A recgen manifest (the folder can be replaced by the next run, like generate's)."""
 
-    def digest(v):
+    def digest(v: str | bytes | os.PathLike[str]) -> str:
         if isinstance(v, os.PathLike):  # a streamed file: hashed in blocks
             h = hashlib.sha256()
             with open(v, "rb") as fh:
