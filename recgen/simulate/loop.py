@@ -31,7 +31,7 @@ checked against (1e-12 pu with the f64 filter).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
@@ -458,31 +458,34 @@ def run_python(inp: LoopInputs, filt: StepFilter | None = None) -> Traces:
     return Traces(PythonRun(inp, filt).run(inp), inp.plant.step)
 
 
+def _rec_tick(
+    inp: LoopInputs, step_filter: Callable[[float], float], sensed: float, tick: int
+) -> tuple[float, float]:
+    """Step 4's REC tick: (the A/D's reading of the sensed torque, the REC's output)."""
+    reading = 0.0 if inp.adc_dropout[tick] else sensed + inp.adc_noise[tick]
+    measured = adc(reading, inp.adc_bits, inp.adc_full_scale)
+    return measured, step_filter(measured)
+
+
 def _run_steps(
     inp: LoopInputs, filt: StepFilter | None, cs: _Carried, out: dict[str, FloatArray]
 ) -> None:
     """Steps ``first_step ..`` of the loop into ``out`` (indexed from 0), carrying ``cs``."""
-    p = inp.plant
-    h = p.step
-    n = p.n
+    p, sp = inp.plant, inp.speed
+    h, n = p.step, p.n
     regimes, shafts, gaps = _regime_tables(p)
     bounds = _bounds(p)
     x = cs.x
     ita, iw, ith, ise = p.i_tau_a, p.i_speed, p.i_theta, p.i_sensor
     iload = iw + p.mech.load_inertia
-    sp = inp.speed
-    n_del = p.delay_steps
-    frac = p.delay_fraction > 0.0
-    buf = cs.buf
-    nb = len(buf)
+    n_del, frac = p.delay_steps, p.delay_fraction > 0.0
+    buf, nb = cs.buf, len(cs.buf)
     recorded = [out[c] for c in _STEP_COLUMNS]
-    w_meas, integ, ff_x = cs.w_meas, cs.integ, cs.ff_x
+    w_meas, integ, ff_x, tach_prev = cs.w_meas, cs.integ, cs.ff_x, cs.tach_prev
     a_ff = math.exp(-sp.ff_rate * sp.period) if sp.ff_gain else 0.0
-    tach_prev = cs.tach_prev
     tau_sr, filt_out, rec_out = cs.tau_sr, cs.filt_out, cs.rec_out
     ff_out, measured_torque = cs.ff_out, cs.measured_torque
-    v_prev = cs.v_prev
-    phases = cs.phases
+    v_prev, phases = cs.v_prev, cs.phases
     rate_lim = inp.rate_limit * h
     rate_after = inp.rate_in_loop and math.isfinite(rate_lim)
     tlim = inp.torque_limit
@@ -513,10 +516,7 @@ def _run_steps(
             inner_out = tau_sr
             if inp.compensation == "rec":
                 if k % inp.n_filter == 0:
-                    j = tick_f - t0
-                    reading = 0.0 if inp.adc_dropout[j] else sensed + inp.adc_noise[j]
-                    measured_torque = adc(reading, inp.adc_bits, inp.adc_full_scale)
-                    rec_out = step_filter(measured_torque)
+                    measured_torque, rec_out = _rec_tick(inp, step_filter, sensed, tick_f - t0)
                     tick_f += 1
                 dac = 1.0 if abs(rec_out) >= inp.dac_clamp else 0.0
         # 5. torque reference
@@ -543,9 +543,5 @@ def _run_steps(
             raise _diverged((k + 1) * h, p.state_names, x, bounds)
     cs.x, cs.w_meas, cs.integ, cs.ff_x, cs.tach_prev = x, w_meas, integ, ff_x, tach_prev
     cs.tau_sr, cs.filt_out, cs.rec_out, cs.ff_out = tau_sr, filt_out, rec_out, ff_out
-    cs.measured_torque, cs.v_prev, cs.tick_f, cs.reg_clamped = (
-        measured_torque,
-        v_prev,
-        tick_f,
-        reg_clamped,
-    )
+    cs.measured_torque, cs.v_prev, cs.tick_f = measured_torque, v_prev, tick_f
+    cs.reg_clamped = reg_clamped

@@ -54,6 +54,7 @@ __all__ = [
     "session_bytes",
     "check_budget",
     "check_session_memory",
+    "NPZ_FULL_STEPS",
     "streamed_bytes",
     "prepare_plan",
     "run_chunks",
@@ -173,6 +174,9 @@ def check_budget(
     )
 
 
+#: Longest run (plant steps) whose .npz keeps every plant step (2^22: 233 s at 18 kHz);
+#: a longer one keeps every log sample (``[simulation] log_rate``): :mod:`recgen.simulate.sinks`.
+NPZ_FULL_STEPS = 1 << 22
 #: Memory of the process before any run (Python, numpy, scipy, matplotlib, the kernel);
 #: measured: benchmarks/bench_simulate.py.
 BASE_BYTES = 2.5e8
@@ -224,7 +228,7 @@ def check_session_memory(
     :data:`MAX_SESSION_BYTES`, with the figure and the fix, before any work."""
     _check_steps(settings, scenarios)
     for sc in scenarios:  # a long run's .npz keeps the log rate: it must divide the plant rate
-        if sc.duration * settings.plant_rate_hz > _npz_full_steps():
+        if sc.duration * settings.plant_rate_hz > NPZ_FULL_STEPS:
             log_step(settings)
     need, why = streamed_bytes(settings, scenarios, compensations, ideal, chunk_steps)
     if need <= MAX_SESSION_BYTES:
@@ -238,12 +242,6 @@ def check_session_memory(
         f"estimated {need / 1e9:.3g} GB at peak (most of it {why}), over the limit of "
         f"{MAX_SESSION_BYTES / 1e9:g} GB; {fix}"
     )
-
-
-def _npz_full_steps() -> int:
-    from recgen.simulate.sinks import NPZ_FULL_STEPS
-
-    return NPZ_FULL_STEPS
 
 
 def check_filter_rates(drive: Drive, settings: SimSettings, compensations: Sequence[str]) -> None:

@@ -8,7 +8,7 @@ half-written. The bytes are those of :func:`recgen.simulate.outputs.trace_csv`,
 :func:`recgen.simulate.tracelog.log_csv` and
 :func:`recgen.simulate.outputs.trace_npz` on the whole trace (the same rows,
 the same deflate stream), except that a run longer than
-:data:`NPZ_FULL_STEPS` plant steps keeps every log sample in its .npz
+:data:`~recgen.simulate.runner.NPZ_FULL_STEPS` plant steps keeps every log sample in its .npz
 instead of every plant step (``time_s`` holds the times).
 """
 
@@ -24,14 +24,11 @@ import numpy as np
 from recgen.scenarios import SimSettings
 from recgen.simulate.loop import EXTRA_COLUMNS, TRACE_COLUMNS, adc
 from recgen.simulate.outputs import _decimation
-from recgen.simulate.runner import NoiseStream, log_step
+from recgen.simulate.runner import NPZ_FULL_STEPS, NoiseStream, log_step
 from recgen.simulate.tracelog import _LOG_NOISE_STREAM, _UNITS, LOG_COLUMNS
 
-__all__ = ["TraceCsvSink", "LogCsvSink", "NpzSink", "NPZ_FULL_STEPS", "npz_every"]
+__all__ = ["TraceCsvSink", "LogCsvSink", "NpzSink", "npz_every"]
 
-#: Longest run (plant steps) whose .npz keeps every plant step (2^22: 233 s at 18 kHz);
-#: a longer one keeps every log sample (``[simulation] log_rate``).
-NPZ_FULL_STEPS = 1 << 22
 #: Bytes copied from a column's spill into the zip at a time.
 _COPY_BLOCK = 1 << 23
 
