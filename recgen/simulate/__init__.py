@@ -28,6 +28,12 @@ names below are imported on first use, so that loading the drive-file schema
 """
 
 import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the lazy names below, for the type checker
+    from recgen.scenarios import BUILTIN_SCENARIOS, Ripple, Scenario, SimSettings
+    from recgen.simulate.loop import EXTRA_COLUMNS, TRACE_COLUMNS, Traces
+    from recgen.simulate.runner import design_filters, run_scenario
 
 __all__ = [
     "run_scenario",
@@ -54,7 +60,7 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     if name in _WHERE:
         where = _WHERE[name]
         module = where if where.startswith("recgen.") else f"recgen.simulate.{where}"

@@ -8,9 +8,14 @@ saturate).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from recgen.fixedpoint import simulate, steady_state
+
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
 
 __all__ = ["ReferenceFilter"]
 
@@ -18,7 +23,7 @@ __all__ = ["ReferenceFilter"]
 class ReferenceFilter:
     """``step(x_pu) -> y_pu`` of one Implementation, state kept between calls."""
 
-    def __init__(self, impl, steady_input: float = 0.0) -> None:
+    def __init__(self, impl: Implementation, steady_input: float = 0.0) -> None:
         self.impl = impl
         word = impl.to_word(np.array([steady_input]))
         self.state = steady_state(impl, word)

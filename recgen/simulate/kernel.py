@@ -152,7 +152,7 @@ def _double_parameters(inp: LoopInputs, impl: Implementation | None) -> NDArray[
     p = inp.plant
     sp = inp.speed
     rec0, filt0, tau_sr0 = 0.0, 0.0, inp.v0
-    if inp.compensation == "rec":
+    if inp.compensation == "rec" and impl is not None:
         rec0 = ReferenceFilter(impl, inp.filter_input0).steady_output
         tau_sr0 = inp.v0 - rec0
     elif inp.compensation == "notch":

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import tempfile
 from dataclasses import dataclass, field
-from typing import IO, TYPE_CHECKING
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -256,7 +256,7 @@ class _Taf:
         rel = (cols["shaft_torque_pu"][a - k0 : b - k0] - self.base) / self.change
         self.best.feed(a, rel, cols["time_s"][a - k0 : b - k0])
 
-    def result(self) -> dict | None:
+    def result(self) -> dict[str, Any] | None:
         if self.i1 <= self.i0 or self.best.index < 0:
             return None
         return {
@@ -298,7 +298,7 @@ class _StepResponse:
                 idx = np.nonzero(y >= level)[0]
                 self.crossed[j] = float(tt[idx[0]]) if idx.size else None
 
-    def result(self) -> dict:
+    def result(self) -> dict[str, Any]:
         if not self.active:
             return {"speed_overshoot_pct": None, "rise_time_s": None, "t63_s": None}
         t10, t90, t63 = self.crossed
@@ -450,7 +450,7 @@ class RunMeter:
             osc = oscillation(tau, self.h, self.resonance)
             self._oscillation(0, osc, {"motor_speed_pu": self.whole.get("motor_speed_pu")})
 
-    def _settling(self) -> dict:
+    def _settling(self) -> dict[str, Any]:
         settle_s = settle_cycles = zeta = None
         if self.first > 1e-6:
             last = self.body.last_above(SETTLE_FRACTION * self.first, absolute=True)
@@ -468,7 +468,7 @@ class RunMeter:
             return 0.0
         return (last + 1) * self.h if last < self.err.size - 1 else None
 
-    def _resonant(self) -> dict:
+    def _resonant(self) -> dict[str, Any]:
         if self.free is None or self.free_flagged:
             return {"resonant_damping": None, "resonant_frequency_rad_s": None}
         tau = self.free.get("shaft_torque_pu")
@@ -484,7 +484,7 @@ class RunMeter:
             return [float(self.noise.start * self.h), hi]
         return [lo, hi]
 
-    def metrics(self) -> dict:
+    def metrics(self) -> dict[str, Any]:
         """:func:`~recgen.simulate.metrics.run_metrics` of the whole run."""
         self._finish()
         events = [r for r in (t.result() for t in self.tafs) if r is not None]
@@ -508,7 +508,7 @@ class RunMeter:
             "noise_window_s": self.noise_window_s(),
         }
 
-    def ripple(self) -> dict:
+    def ripple(self) -> dict[str, Any]:
         """:func:`~recgen.simulate.metrics.ripple_metrics` of the whole run."""
         self._finish()
         if self.ramp is None or self.ripple_best.index < 0:

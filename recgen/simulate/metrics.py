@@ -48,8 +48,14 @@ else the start of its ramp; everything is measured after it):
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from recgen.scenarios import Scenario
+    from recgen.simulate.loop import Traces
 
 __all__ = [
     "event_time",
@@ -63,6 +69,8 @@ __all__ = [
     "SETTLE_FRACTION",
 ]
 
+FloatArray = NDArray[np.float64]
+
 #: Oscillation under this fraction of its first peak counts as settled.
 SETTLE_FRACTION = 0.1
 #: A mode smaller than this share of the largest in-band mode is not reported as resonant.
@@ -73,7 +81,7 @@ PENCIL_RANK = 1e-7
 PENCIL_SAMPLES = 400
 
 
-def event_time(sc) -> float:
+def event_time(sc: Scenario) -> float:
     """When the scenario's disturbance starts (s)."""
     if sc.load_step != 0.0:
         return sc.load_step_time
@@ -84,7 +92,7 @@ def event_time(sc) -> float:
     return 0.0
 
 
-def load_events(sc) -> list[tuple[float, float, float]]:
+def load_events(sc: Scenario) -> list[tuple[float, float, float]]:
     """``(start, load change, end of the plateau)`` of each load change of the scenario."""
     if sc.load_step == 0.0 or sc.load_step_time >= sc.duration:
         return []
@@ -97,7 +105,7 @@ def load_events(sc) -> list[tuple[float, float, float]]:
     return events
 
 
-def taf_events(traces, scenario, resonance: float) -> list[dict]:
+def taf_events(traces: Traces, scenario: Scenario, resonance: float) -> list[dict[str, Any]]:
     """Per load change: the shaft torque's peak change over its plateau over the change."""
     c = traces.columns
     t, tau = c["time_s"], c["shaft_torque_pu"]
@@ -124,7 +132,7 @@ def taf_events(traces, scenario, resonance: float) -> list[dict]:
     return out
 
 
-def step_response(traces, scenario) -> dict:
+def step_response(traces: Traces, scenario: Scenario) -> dict[str, Any]:
     """Overshoot, 10-90 % rise time and t63 of the motor speed over a speed step (else None)."""
     none = {"speed_overshoot_pct": None, "rise_time_s": None, "t63_s": None}
     if scenario.speed_step == 0.0:
@@ -150,7 +158,7 @@ def step_response(traces, scenario) -> dict:
     }
 
 
-def noise_window(scenario) -> tuple[float, float]:
+def noise_window(scenario: Scenario) -> tuple[float, float]:
     """The steady-state stretch (s) noise is measured over: before the event, else the end."""
     te = event_time(scenario)
     if te >= 0.1:
@@ -158,7 +166,7 @@ def noise_window(scenario) -> tuple[float, float]:
     return 0.8 * scenario.duration, scenario.duration
 
 
-def noise_rms(traces, scenario, column: str) -> float | None:
+def noise_rms(traces: Traces, scenario: Scenario, column: str) -> float | None:
     """rms of ``column`` about its straight-line trend over :func:`noise_window`."""
     lo, hi = noise_window(scenario)
     t = traces.columns["time_s"]
@@ -170,11 +178,12 @@ def noise_rms(traces, scenario, column: str) -> float | None:
     return float(np.sqrt(np.mean((y - offset - slope * (x - x[0])) ** 2)))
 
 
-def oscillation(torque: np.ndarray, step: float, resonance: float) -> np.ndarray:
+def oscillation(torque: FloatArray, step: float, resonance: float) -> FloatArray:
     """Shaft torque minus its centred running mean over one resonance period."""
     n = max(int(round(2.0 * math.pi / resonance / step)), 1)
     if n >= torque.size:
-        return torque - torque.mean()
+        whole: FloatArray = torque - torque.mean()
+        return whole
     c = np.concatenate([[0.0], np.cumsum(torque)])
     half = n // 2
     lo = np.clip(np.arange(torque.size) - half, 0, torque.size)
@@ -182,17 +191,18 @@ def oscillation(torque: np.ndarray, step: float, resonance: float) -> np.ndarray
     lo = hi - n
     lo = np.clip(lo, 0, torque.size)
     mean = (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
-    return torque - mean
+    osc: FloatArray = torque - mean
+    return osc
 
 
-def _last_above(x: np.ndarray, level: float) -> int | None:
+def _last_above(x: FloatArray, level: float) -> int | None:
     idx = np.nonzero(x > level)[0]
     return int(idx[-1]) if idx.size else None
 
 
 def run_metrics(
-    traces, scenario, resonance: float, band: tuple[float, float] | None = None
-) -> dict:
+    traces: Traces, scenario: Scenario, resonance: float, band: tuple[float, float] | None = None
+) -> dict[str, Any]:
     """The metric keys of ``recgen simulate --json`` (plus ripple numbers for ramps).
 
     ``band`` (rad/s): where a mode counts as resonant; default ``w0/3 .. 3 w0``
@@ -251,7 +261,7 @@ def run_metrics(
     return out
 
 
-def ripple_metrics(traces, scenario, resonance: float) -> dict:
+def ripple_metrics(traces: Traces, scenario: Scenario, resonance: float) -> dict[str, Any]:
     """Largest torsional ripple during a ramp and the motor speed where it occurs."""
     c = traces.columns
     osc = np.abs(oscillation(c["shaft_torque_pu"], traces.step, resonance))
@@ -265,7 +275,7 @@ def ripple_metrics(traces, scenario, resonance: float) -> dict:
     return {"ripple_peak_pu": float(osc[i]), "ripple_peak_speed_pu": float(c["motor_speed_pu"][i])}
 
 
-def _log_decrement(osc: np.ndarray, first: float, period: int) -> float | None:
+def _log_decrement(osc: FloatArray, first: float, period: int) -> float | None:
     """zeta from the per-period peaks (one maximum per resonance period from the first
     large one) while they stay above SETTLE_FRACTION of the first peak."""
     big = np.nonzero(osc >= 0.5 * first)[0]
@@ -284,7 +294,7 @@ def _log_decrement(osc: np.ndarray, first: float, period: int) -> float | None:
     return float(math.log(peaks[0] / peaks[-1]) / (2.0 * math.pi * (peaks.size - 1)))
 
 
-def _free_window(traces, scenario) -> tuple[int, int] | None:
+def _free_window(traces: Traces, scenario: Scenario) -> tuple[int, int] | None:
     """Plant-step range after the event where the loop runs free and linear (None: none)."""
     c = traces.columns
     t = c["time_s"]
@@ -308,16 +318,17 @@ def _free_window(traces, scenario) -> tuple[int, int] | None:
     return i0, i1
 
 
-def _amplitudes(z: np.ndarray, y: np.ndarray) -> np.ndarray:
+def _amplitudes(z: NDArray[np.complex128], y: FloatArray) -> NDArray[np.complex128]:
     """Least-squares ``c`` of ``y_k = c_0 + sum_i c_i z_i^k`` (``c_0`` first)."""
     k = np.arange(y.size)
     basis = np.column_stack([np.ones(y.size), *(zi**k for zi in z)])
-    coef, *_ = np.linalg.lstsq(basis, np.asarray(y, dtype=complex), rcond=None)
+    fit = np.linalg.lstsq(basis, np.asarray(y, dtype=complex), rcond=None)
+    coef: NDArray[np.complex128] = fit[0]
     return coef
 
 
 def resonant_modes(
-    y: np.ndarray, period: float, shifted: tuple[np.ndarray, ...] = ()
+    y: FloatArray, period: float, shifted: tuple[FloatArray, ...] = ()
 ) -> list[tuple[complex, float]]:
     """(s-plane pole, amplitude) of each mode of the free response ``y`` read every ``period``.
 
@@ -355,7 +366,9 @@ def resonant_modes(
     return [(complex(p), float(2.0 * abs(c))) for p, c in zip(poles, coef[1:], strict=True)]
 
 
-def _resonant_keys(traces, scenario, resonance: float, band: tuple[float, float]) -> dict:
+def _resonant_keys(
+    traces: Traces, scenario: Scenario, resonance: float, band: tuple[float, float]
+) -> dict[str, Any]:
     """``resonant_damping`` and ``resonant_frequency_rad_s`` of the run (None: not measurable)."""
     window = _free_window(traces, scenario)
     if window is None:
@@ -373,8 +386,8 @@ def modal_stride(frame_steps: int, step: float, resonance: float) -> int:
 
 
 def modal_keys(
-    tau: np.ndarray, frame_steps: int, step: float, resonance: float, band: tuple[float, float]
-) -> dict:
+    tau: FloatArray, frame_steps: int, step: float, resonance: float, band: tuple[float, float]
+) -> dict[str, Any]:
     """The least damped in-band mode of the free response ``tau`` (from the free window's
     start; only its first ``(PENCIL_SAMPLES + 1)`` strides are read)."""
     none = {"resonant_damping": None, "resonant_frequency_rad_s": None}

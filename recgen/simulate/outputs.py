@@ -13,10 +13,15 @@ from __future__ import annotations
 import io
 import json
 import zipfile
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from recgen.simulate.loop import EXTRA_COLUMNS, TRACE_COLUMNS
+
+if TYPE_CHECKING:
+    from recgen.simulate.loop import Traces
+    from recgen.simulate.verdict import BuildSimulation
 
 __all__ = ["trace_csv", "trace_npz", "run_stem", "metrics_json", "CSV_RATE_HZ"]
 
@@ -33,7 +38,7 @@ def _decimation(step: float) -> int:
     return max(int(round(1.0 / (CSV_RATE_HZ * step))), 1)
 
 
-def trace_csv(traces) -> str:
+def trace_csv(traces: Traces) -> str:
     """Header row and the contract's columns, every ``1 / CSV_RATE_HZ`` s (at most)."""
     d = _decimation(traces.step)
     cols = [traces.columns[c][::d] for c in TRACE_COLUMNS]
@@ -44,7 +49,7 @@ def trace_csv(traces) -> str:
     return buf.getvalue()
 
 
-def trace_npz(traces) -> bytes:
+def trace_npz(traces: Traces) -> bytes:
     """Every column at every plant step, as an uncompressed-per-array .npz (deflated zip)."""
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
@@ -58,7 +63,7 @@ def trace_npz(traces) -> bytes:
     return buf.getvalue()
 
 
-def _clean(value):
+def _clean(value: Any) -> Any:
     if isinstance(value, float):
         return value if np.isfinite(value) else None
     if isinstance(value, dict):
@@ -68,12 +73,12 @@ def _clean(value):
     return value
 
 
-def metrics_json(runs: list[dict]) -> str:
+def metrics_json(runs: list[dict[str, Any]]) -> str:
     """``{"runs": [...]}`` as deterministic JSON text."""
     return json.dumps(_clean({"runs": runs}), indent=2, sort_keys=True, allow_nan=False) + "\n"
 
 
-def simulation_json(sim) -> str:
+def simulation_json(sim: BuildSimulation) -> str:
     """``simulation.json`` of a build: the rule, the verdict and every default run's metrics."""
     body = {
         "rule": sim.rule,

@@ -18,6 +18,8 @@ from recgen.sheet.plots import fit_margins, styled_pyplot, svg_from_figure
 
 if TYPE_CHECKING:
     from recgen.scenarios import Scenario
+    from recgen.simulate.loop import Traces
+    from recgen.simulate.session import Session
 
 __all__ = ["scenario_plots", "PlotRun", "PLOTTED", "SPECTRUM_STEPS"]
 
@@ -69,7 +71,9 @@ class PlotRun:
     noise_rms: float = field(default=0.0)
 
     @classmethod
-    def of(cls, scenario: Scenario, compensation: str, traces, noise_rms: float = 0.0) -> PlotRun:
+    def of(
+        cls, scenario: Scenario, compensation: str, traces: Traces, noise_rms: float = 0.0
+    ) -> PlotRun:
         """A whole trace's plot data (:class:`~recgen.simulate.loop.Traces`)."""
         from recgen.simulate.metrics import noise_window
 
@@ -90,7 +94,7 @@ class PlotRun:
         )
 
 
-def _scenario_svg(name: str, runs: list) -> str:
+def _scenario_svg(name: str, runs: list[PlotRun]) -> str:
     plt, style = styled_pyplot()
     with plt.rc_context(style):
         cols = len(runs)
@@ -125,11 +129,13 @@ def _scenario_svg(name: str, runs: list) -> str:
         return svg_from_figure(fig, f"sim-{name}")
 
 
-def _spectrogram_svg(name: str, runs: list) -> str:
+def _spectrogram_svg(name: str, runs: list[PlotRun]) -> str:
     plt, style = styled_pyplot()
     with plt.rc_context(style):
         fig, axes = plt.subplots(1, len(runs), figsize=(3.2 * len(runs), 3.0), squeeze=False)
         for j, run in enumerate(runs):
+            if run.spectrum is None:  # only a ramp's run keeps its shaft torque
+                continue
             comp, fs = run.compensation, run.spectrum_rate
             x = run.spectrum - np.mean(run.spectrum)
             # about 0.25 s windows, at least 8 of them on a short run
@@ -145,7 +151,7 @@ def _spectrogram_svg(name: str, runs: list) -> str:
         return svg_from_figure(fig, f"sim-{name}-spectrogram")
 
 
-def _noise_svg(name: str, runs: list) -> str:
+def _noise_svg(name: str, runs: list[PlotRun]) -> str:
     """Welch spectra of the torque reference and shaft torque in steady state, per compensation.
 
     The same stretch as the noise figures (:func:`recgen.simulate.metrics.noise_window`),
@@ -173,7 +179,7 @@ def _noise_svg(name: str, runs: list) -> str:
         return svg_from_figure(fig, f"sim-{name}-noise")
 
 
-def scenario_plots(session) -> dict[str, str]:
+def scenario_plots(session: Session) -> dict[str, str]:
     """``{<scenario>.svg: text}`` (``<scenario>_spectrogram.svg`` for ramps,
     ``<scenario>_noise.svg`` when a run carries sensor noise)."""
     by_scenario: dict[str, list[PlotRun]] = {}

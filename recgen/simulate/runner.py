@@ -467,7 +467,7 @@ def _steady_start(
     tau_s0 = float(plant.regime_of(x0).c_tau @ x0 + plant.regime_of(x0).tau_offset)
     filter_in0 = 0.0
     rec0 = 0.0
-    if compensation == "rec":
+    if compensation == "rec" and impl is not None:
         filter_in0 = adc(tau_s0, settings.adc_bits, settings.adc_full_scale)
         rec0 = _steady_out(impl, filter_in0)
     elif compensation == "notch":
@@ -716,7 +716,7 @@ def _source_of(
     return StepSource(scenario, settings.plant_step, steps, inj, prbs, noise, n_filter)
 
 
-def _steady_out(impl: Implementation | None, x_pu: float) -> float:
+def _steady_out(impl: Implementation, x_pu: float) -> float:
     from recgen.simulate.filters import ReferenceFilter
 
     return ReferenceFilter(impl, x_pu).steady_output

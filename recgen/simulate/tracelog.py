@@ -15,11 +15,16 @@ by default (:data:`recgen.identify.traces.DEFAULT_COLUMNS`).
 from __future__ import annotations
 
 import io
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.scenarios import SimSettings
 from recgen.simulate.runner import _noise, log_step
+
+if TYPE_CHECKING:
+    from recgen.simulate.loop import Traces
 
 __all__ = ["LOG_COLUMNS", "log_columns", "log_csv"]
 
@@ -30,7 +35,7 @@ _UNITS = {"time": "s"}
 _LOG_NOISE_STREAM = 1
 
 
-def log_columns(traces, settings: SimSettings) -> dict[str, np.ndarray]:
+def log_columns(traces: Traces, settings: SimSettings) -> dict[str, NDArray[np.float64]]:
     """:data:`LOG_COLUMNS` of a run, every log sample from t = 0."""
     from recgen.simulate.loop import adc
 
@@ -50,7 +55,7 @@ def log_columns(traces, settings: SimSettings) -> dict[str, np.ndarray]:
     }
 
 
-def log_csv(traces, settings: SimSettings) -> str:
+def log_csv(traces: Traces, settings: SimSettings) -> str:
     """The logged trace as CSV text: a ``name [unit]`` header, ``%.9g`` values."""
     cols = log_columns(traces, settings)
     buf = io.StringIO()
