@@ -12,20 +12,31 @@ so the FMU driven with that scenario's profiles gives its trace.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from recgen import __version__
 from recgen.errors import DesignError, InputError
 from recgen.fmu import FMI_VERSIONS, FMU_FOLDER, guid_of, source_fmu, variable
 
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
+    from recgen.record import Build
+    from recgen.scenarios import Scenario
+    from recgen.simulate.loop import LoopInputs
+
 __all__ = ["DRIVE_VARIANT", "drive_fmu", "drive_fmus"]
+
+#: (LoopInputs, Implementation, Scenario) of the REC f64 run of the load step.
+_LoadStep = tuple["LoopInputs", "Implementation", "Scenario"]  # noqa: UP037 - runtime alias
 
 #: The REC variant in the drive FMU: the one the build's time simulation runs.
 DRIVE_VARIANT = "f64"
 
 
-def _hex(values) -> list[str]:
+def _hex(values: ArrayLike) -> list[str]:
     """C literals that read back as exactly these doubles (hexadecimal floats)."""
     out = []
     for v in np.asarray(values, dtype=float).reshape(-1):
@@ -39,7 +50,7 @@ def _hex(values) -> list[str]:
     return out
 
 
-def _load_step_inputs(build):
+def _load_step_inputs(build: Build) -> _LoadStep:
     """(LoopInputs, Implementation, Scenario) of the REC f64 run of the load_step scenario."""
     from recgen.scenarios import scenario_by_name, settings_of
     from recgen.simulate.runner import DesignedFilters, prepare
@@ -48,10 +59,14 @@ def _load_step_inputs(build):
     scenario = scenario_by_name(settings, "load_step")
     designed = DesignedFilters.of(build)
     inputs, impl = prepare(build.drive, settings, scenario, "rec", designed, DRIVE_VARIANT)
+    if impl is None:  # pragma: no cover - a rec run always has its implementation
+        raise DesignError("the drive FMU's REC has no implementation")
     return inputs, impl, scenario
 
 
-def drive_fmu(build, files: Mapping[str, str], fmi: str, run=None) -> bytes:
+def drive_fmu(
+    build: Build, files: Mapping[str, str], fmi: str, run: _LoadStep | None = None
+) -> bytes:
     """The drive FMU (zip bytes) for FMI ``fmi``; ``files``: the f64 variant folder's texts.
 
     ``run``: the (LoopInputs, Implementation, Scenario) of the load step, if already made.
@@ -79,7 +94,7 @@ def drive_fmu(build, files: Mapping[str, str], fmi: str, run=None) -> bytes:
     w0, l0 = float(inputs.speed_ref[0]), float(inputs.load[0])
     wm0, wl0 = float(inputs.x0[int(ip[5])]), float(inputs.x0[int(ip[8])])  # I_IW, I_ILOAD
     T = impl.sample_time
-    ctx = {
+    ctx: dict[str, Any] = {
         "core_template": "fmu_drive_core.c.j2",
         "version": __version__,
         "wrapper": wrapper,
@@ -132,7 +147,7 @@ def drive_fmu(build, files: Mapping[str, str], fmi: str, run=None) -> bytes:
     return source_fmu(fmi, ctx, copied)
 
 
-def _shaft_torque0(inputs) -> float:
+def _shaft_torque0(inputs: LoopInputs) -> float:
     """The shaft torque at t_0, summed in the C's order (so the start value is its value)."""
     r = inputs.plant.regime_of(inputs.x0)
     total = 0.0
@@ -142,7 +157,7 @@ def _shaft_torque0(inputs) -> float:
 
 
 def drive_fmus(
-    build, files: Mapping[str, str], fmi_versions: Iterable[str] = FMI_VERSIONS
+    build: Build, files: Mapping[str, str], fmi_versions: Iterable[str] = FMI_VERSIONS
 ) -> dict[str, bytes]:
     """The closed-loop drive FMUs of a build (its REC in f64 in ``recgen simulate``'s loop).
 

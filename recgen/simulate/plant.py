@@ -39,6 +39,11 @@ from recgen.errors import InputError
 
 __all__ = ["Mechanics", "mechanics_of", "Regime", "PlantModel", "build_plant", "steady_state"]
 
+#: State indices of a plant: applied torque, first twist, first speed, motor angle, the
+#: sensor lag (None without one), and the state count.
+_Layout = tuple[int, int, int, int, int | None, int]
+
+
 #: Most shafts with backlash (each adds a factor of 3 regimes).
 MAX_BACKLASH_SHAFTS = 3
 
@@ -135,7 +140,7 @@ def _continuous(
     tr: float,
     sensor_bw: float | None,
     damping: float | None = None,
-):
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, _Layout, tuple[str, ...]]:
     """(A, B, c_tau, offsets, tau_offset, names) of one regime.
 
     ``order=2`` with ``damping`` None is the lag squared; with a damping zr it is
@@ -217,7 +222,9 @@ def _zoh(a: np.ndarray, b: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray
     return e[:n, :n], e[:n, n:]
 
 
-def _check_backlash(drive: Drive, mech: Mechanics, backlash: tuple[float, ...], shafts) -> None:
+def _check_backlash(
+    drive: Drive, mech: Mechanics, backlash: tuple[float, ...], shafts: tuple[int, ...]
+) -> None:
     """Refuse backlash the kernel cannot run: too many values or shafts, or no speed base."""
     if len(backlash) > len(mech.springs):
         raise InputError(
@@ -236,7 +243,9 @@ def _check_backlash(drive: Drive, mech: Mechanics, backlash: tuple[float, ...], 
         )
 
 
-def _delayed_input(a, b, gam, step: float, frac: float) -> tuple[np.ndarray, np.ndarray]:
+def _delayed_input(
+    a: np.ndarray, b: np.ndarray, gam: np.ndarray, step: float, frac: float
+) -> tuple[np.ndarray, np.ndarray]:
     """``(g_old, g_new)``: how the older and the newer held input enter one step.
 
     A fractional delay splits the step: the older sample acts for ``frac`` of it.
@@ -283,9 +292,9 @@ def build_plant(
     frac = td / step - n_delay
     if frac < 1e-9:
         frac = 0.0
-    regimes = {}
-    layout = None
-    names = ()
+    regimes: dict[tuple[int, ...], Regime] = {}
+    layout: _Layout | None = None
+    names: tuple[str, ...] = ()
     for key in itertools.product((-1, 0, 1), repeat=len(shafts)):
         contact = dict(zip(shafts, key, strict=True))
         a, b, c_tau, offs, t_off, layout, names = _continuous(
@@ -294,6 +303,8 @@ def build_plant(
         phi, gam = _zoh(a, b, step)
         g_old, g_new = _delayed_input(a, b, gam, step, frac)
         regimes[key] = Regime(key, phi, g_old, g_new, gam, c_tau, offs, t_off)
+    if layout is None:  # pragma: no cover - product() yields at least the empty key
+        raise ValueError("the plant has no regime")
     i_ta, i_tw, i_w, i_th, i_se, n = layout
     return PlantModel(
         mech=mech,

@@ -19,9 +19,16 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from recgen.advice import Failure, Figure
 from recgen.errors import DesignError, InputError
+
+if TYPE_CHECKING:
+    from recgen.advice import Fix
+    from recgen.drive import Drive
+    from recgen.record import Build
+    from recgen.scenarios import Scenario, SimSettings
 
 __all__ = [
     "BuildSimulation",
@@ -49,7 +56,7 @@ RULE = (
 class BuildSimulation:
     """Metrics of every default run (the JSON run objects without trace paths) and verdict."""
 
-    runs: list[dict] = field(default_factory=list)
+    runs: list[dict[str, Any]] = field(default_factory=list)
     findings: list[str] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)
     rule: str = RULE
@@ -63,7 +70,7 @@ class BuildSimulation:
         return not self.failures
 
 
-def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
+def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
     """Run the default scenarios with off, notch and REC (``variant`` in the loop) and judge.
 
     ``build`` is the run's :class:`recgen.record.Build`: the runs use its
@@ -125,7 +132,13 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     return out
 
 
-def _settle_failure(runs: list[dict], settings, w0: float, hint: str, fixes) -> Failure | None:
+def _settle_failure(
+    runs: list[dict[str, Any]],
+    settings: SimSettings,
+    w0: float,
+    hint: str,
+    fixes: tuple[Fix, ...],
+) -> Failure | None:
     """The load step's REC run must settle, and faster than no compensation (None: it does)."""
     from recgen.scenarios import scenario_by_name
 
@@ -154,7 +167,7 @@ def _settle_failure(runs: list[dict], settings, w0: float, hint: str, fixes) -> 
     return Failure(text, kind="simulation", figure=figure, subject=subject, fixes=fixes)
 
 
-def settle_figure(run: dict, scenario, resonance: float) -> float:
+def settle_figure(run: dict[str, Any], scenario: Scenario, resonance: float) -> float:
     """A run's settle cycles; when it does not settle, the cycles the run holds after the event.
 
     The second is a lower bound of the first (it settles later, if at all), so a fix that
@@ -164,7 +177,8 @@ def settle_figure(run: dict, scenario, resonance: float) -> float:
 
     if run.get("settle_cycles") is not None:
         return float(run["settle_cycles"])
-    return (scenario.duration - event_time(scenario)) * resonance / (2.0 * math.pi)
+    cycles: float = (scenario.duration - event_time(scenario)) * resonance / (2.0 * math.pi)
+    return cycles
 
 
 def _diverged_at(exc: Exception) -> float:
@@ -173,7 +187,9 @@ def _diverged_at(exc: Exception) -> float:
     return float(m.group(1)) if m else 0.0
 
 
-def _diverged_failure(text: str, exc: Exception, scenario, comp: str, fixes) -> Failure:
+def _diverged_failure(
+    text: str, exc: Exception, scenario: Scenario, comp: str, fixes: tuple[Fix, ...]
+) -> Failure:
     """A compensated run that diverged, its figure the time it stayed bounded."""
     return Failure(
         text,
@@ -184,7 +200,7 @@ def _diverged_failure(text: str, exc: Exception, scenario, comp: str, fixes) -> 
     )
 
 
-def rec_run_figure(build, failure: Failure) -> float | None:
+def rec_run_figure(build: Build, failure: Failure) -> float | None:
     """``failure``'s figure (a simulation failure's) on ``build``: the run made again.
 
     The scenario and compensation the failure names, with the build's drive file (its
@@ -199,19 +215,20 @@ def rec_run_figure(build, failure: Failure) -> float | None:
     sc = scenario_by_name(settings, failure.subject.get("scenario", "load_step"))
     comp = failure.subject.get("compensation", "rec")
     w0 = drive.mechanics.resonance
+    bounded = failure.figure is not None and failure.figure.name == BOUNDED_FIGURE
     try:
         tr = run_scenario(
             drive, sc, compensation=comp, settings=settings, designed=DesignedFilters.of(build)
         )
     except DesignError as exc:
-        return _diverged_at(exc) if failure.figure.name == BOUNDED_FIGURE else None
-    if failure.figure.name == BOUNDED_FIGURE:
+        return _diverged_at(exc) if bounded else None
+    if bounded:
         return sc.duration
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
     return settle_figure(run_metrics(tr, sc, w0, band), sc, w0)
 
 
-def run_figure(drive, failure: Failure) -> float | None:
+def run_figure(drive: Drive, failure: Failure) -> float | None:
     """``failure``'s figure on ``drive`` (a changed drive file): designed, then the run made again.
 
     What :func:`recgen.advise.advise` is given for ``kind="simulation"`` (``figures``):
