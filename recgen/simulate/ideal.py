@@ -21,13 +21,22 @@ grid).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
 
 from recgen.simulate.loop import EXTRA_COLUMNS, TRACE_COLUMNS, Traces
 
-__all__ = ["IdealLoop", "ideal_loop", "run_ideal"]
+if TYPE_CHECKING:
+    from recgen.simulate.loop import LoopInputs, SpeedLoop
+
+FloatArray = NDArray[np.float64]
+#: A continuous filter's state space ``(a, b, c, d)``.
+StateSpace = tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike]
+
+__all__ = ["IdealLoop", "Signal", "ideal_loop", "run_ideal"]
 
 
 @dataclass(frozen=True)
@@ -40,61 +49,83 @@ class IdealLoop:
     b_load: np.ndarray
     c_v: np.ndarray
     d_ref: float
-    rows: dict  # signal name -> (row over x, coefficient on w_ref)
+    rows: dict[str, Signal]  # signal name -> its row over x and coefficient on w_ref
     x0: np.ndarray
     delay: float
 
 
-def _signal(n: int, row=None, ref: float = 0.0) -> list:
-    """A signal of the loop: ``[row over x, coefficient on w_ref]``."""
+@dataclass
+class Signal:
+    """A signal of the loop: ``row @ x + ref * w_ref``."""
+
+    row: FloatArray
+    ref: float
+
+
+def _signal(n: int, row: FloatArray | None = None, ref: float = 0.0) -> Signal:
+    """A signal of the loop over ``n`` states (``row`` the first states' coefficients)."""
     r = np.zeros(n)
     if row is not None:
         r[: len(row)] = row
-    return [r, ref]
+    return Signal(r, ref)
 
 
-def _outer_output(a: np.ndarray, b_ref: np.ndarray, sp, w_m: list, i_o: int, n: int) -> list:
+def _outer_output(
+    a: FloatArray, b_ref: FloatArray, sp: SpeedLoop, w_m: Signal, i_o: int, n: int
+) -> Signal:
     """The outer regulator's output; its integrator's rows go into ``a`` and ``b_ref``.
 
     Without an outer regulator the speed reference passes straight through.
     """
     if not sp.outer:
         return _signal(n, ref=1.0)
-    a[i_o] -= w_m[0]
+    a[i_o] -= w_m.row
     b_ref[i_o] = 1.0
     u_o = _signal(n)
-    u_o[0][i_o] = sp.k1
+    u_o.row[i_o] = sp.k1
     if sp.kind == "conventional":
-        u_o[0] -= sp.k1 * sp.k2 * w_m[0]
-        u_o[1] = sp.k1 * sp.k2
+        u_o.row -= sp.k1 * sp.k2 * w_m.row
+        u_o.ref = sp.k1 * sp.k2
     else:
-        u_o[1] = sp.k2
+        u_o.ref = sp.k2
     return u_o
 
 
-def _filter_output(a, b_ref, filt_ss, role, tau_s: list, e_in: list, i_f: int, n_f: int, n: int):
+def _filter_output(
+    a: FloatArray,
+    b_ref: FloatArray,
+    filt_ss: StateSpace | None,
+    role: str | None,
+    tau_s: Signal,
+    e_in: Signal,
+    i_f: int,
+    n_f: int,
+    n: int,
+) -> tuple[Signal, Signal]:
     """The torque reference ``v`` and the REC's correction, the filter's rows put in ``a``.
 
     The REC filters shaft torque and adds to the inner regulator's output; the
     notch filters that output.
     """
-    rec_out = [np.zeros(n), 0.0]
+    rec_out = Signal(np.zeros(n), 0.0)
     if filt_ss is None:
-        return [e_in[0].copy(), e_in[1]], rec_out
-    af, bf, cf, df = (np.asarray(m, dtype=float) for m in filt_ss)
-    bf, cf, df = bf.reshape(-1), cf.reshape(-1), float(df.reshape(-1)[0])
+        return Signal(e_in.row.copy(), e_in.ref), rec_out
+    af, bf, cf, d = (np.asarray(m, dtype=float) for m in filt_ss)
+    bf, cf, df = bf.reshape(-1), cf.reshape(-1), float(d.reshape(-1)[0])
     src = tau_s if role == "rec" else e_in
     a[i_f : i_f + n_f, i_f : i_f + n_f] = af
-    a[i_f : i_f + n_f] += np.outer(bf, src[0])
-    b_ref[i_f : i_f + n_f] += bf * src[1]
-    y = [df * src[0], df * src[1]]
-    y[0][i_f : i_f + n_f] += cf
+    a[i_f : i_f + n_f] += np.outer(bf, src.row)
+    b_ref[i_f : i_f + n_f] += bf * src.ref
+    y = Signal(df * src.row, df * src.ref)
+    y.row[i_f : i_f + n_f] += cf
     if role == "rec":
-        return [y[0] + e_in[0], y[1] + e_in[1]], y
+        return Signal(y.row + e_in.row, y.ref + e_in.ref), y
     return y, rec_out
 
 
-def ideal_loop(inp, filt_ss=None, role: str | None = None) -> IdealLoop:
+def ideal_loop(
+    inp: LoopInputs, filt_ss: StateSpace | None = None, role: str | None = None
+) -> IdealLoop:
     """Assemble the loop of one run's :class:`~recgen.simulate.loop.LoopInputs` (linear plant).
 
     ``filt_ss`` is the continuous filter's ``(a, b, c, d)`` for ``role``
@@ -125,27 +156,38 @@ def ideal_loop(inp, filt_ss=None, role: str | None = None) -> IdealLoop:
     b_ref = np.zeros(n)
     tau_s = _signal(n, c_tau)
     w_m = _signal(n)
-    w_m[0][p.i_speed] = 1.0
+    w_m.row[p.i_speed] = 1.0
     u_o = _outer_output(a, b_ref, sp, w_m, i_o, n)
-    e_in = [sp.k3 * (u_o[0] - w_m[0]), sp.k3 * u_o[1]]
+    e_in = Signal(sp.k3 * (u_o.row - w_m.row), sp.k3 * u_o.ref)
     v, rec_out = _filter_output(a, b_ref, filt_ss, role, tau_s, e_in, i_f, n_f, n)
     if sp.ff_gain:
         a[i_ff, i_ff] = -sp.ff_rate
         b_ref[i_ff] = 1.0
-        v[0][i_ff] += -sp.ff_gain * sp.ff_rate
-        v[1] += sp.ff_gain
+        v.row[i_ff] += -sp.ff_gain * sp.ff_rate
+        v.ref += sp.ff_gain
     # steady start: plant as the discrete run, filter and regulator states solved
     x0 = np.zeros(n)
     xp = np.asarray(inp.x0, dtype=float)
     x0[:n_p] = xp[:n_p]
     w0 = float(inp.speed_ref[0])
-    x0 = _joint_steady(a, b_ref, b_load, b_ud, v[0], v[1], x0, n_p, w0, float(inp.load[0]))
+    x0 = _joint_steady(a, b_ref, b_load, b_ud, v.row, v.ref, x0, n_p, w0, float(inp.load[0]))
     rows = {"tau_s": tau_s, "w_m": w_m, "rec_out": rec_out}
     delay = (p.delay_steps + p.delay_fraction) * p.step
-    return IdealLoop(a, b_ud, b_ref, b_load, v[0], float(v[1]), rows, x0, delay)
+    return IdealLoop(a, b_ud, b_ref, b_load, v.row, float(v.ref), rows, x0, delay)
 
 
-def _joint_steady(a, b_ref, b_load, b_ud, c_v, d_ref, x0, n_p, w0, load):
+def _joint_steady(
+    a: FloatArray,
+    b_ref: FloatArray,
+    b_load: FloatArray,
+    b_ud: FloatArray,
+    c_v: FloatArray,
+    d_ref: float,
+    x0: FloatArray,
+    n_p: int,
+    w0: float,
+    load: float,
+) -> FloatArray:
     """Controller states in equilibrium with the given plant states (least squares)."""
     n = a.shape[0]
     free = np.arange(n_p, n)
@@ -158,7 +200,7 @@ def _joint_steady(a, b_ref, b_load, b_ud, c_v, d_ref, x0, n_p, w0, load):
     return out
 
 
-def _foh(a: np.ndarray, b: np.ndarray, t: float):
+def _foh(a: FloatArray, b: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(Phi, G0, G1): x(t) = Phi x0 + G0 u0 + G1 u1 for u linear from u0 to u1 over t."""
     n, m = a.shape[0], b.shape[1]
     big = np.zeros((n + 2 * m, n + 2 * m))
@@ -170,7 +212,9 @@ def _foh(a: np.ndarray, b: np.ndarray, t: float):
     return phi, g1 - g2, g2
 
 
-def run_ideal(inp, filt_ss=None, role: str | None = None) -> Traces:
+def run_ideal(
+    inp: LoopInputs, filt_ss: StateSpace | None = None, role: str | None = None
+) -> Traces:
     """Integrate the ideal loop over the run's grid; traces like the discrete run's."""
     loop = ideal_loop(inp, filt_ss, role)
     p = inp.plant
@@ -207,11 +251,11 @@ def run_ideal(inp, filt_ss=None, role: str | None = None) -> Traces:
         out["motor_speed_pu"][k] = x[p.i_speed]
         out["measured_speed_pu"][k] = x[p.i_speed]
         out["load_speed_pu"][k] = x[il]
-        out["shaft_torque_pu"][k] = float(r_tau[0] @ x)
+        out["shaft_torque_pu"][k] = float(r_tau.row @ x)
         out["measured_torque_pu"][k] = out["shaft_torque_pu"][k]
         out["sensed_torque_pu"][k] = out["shaft_torque_pu"][k]
         out["injection_pu"][k] = inp.injection[k]
-        out["rec_output_pu"][k] = float(r_rec[0] @ x + r_rec[1] * w_ref[k])
+        out["rec_output_pu"][k] = float(r_rec.row @ x + r_rec.ref * w_ref[k])
         out["torque_reference_pu"][k] = v
         out["applied_torque_pu"][k] = x[p.i_tau_a]
         out["load_torque_pu"][k] = load[k]
