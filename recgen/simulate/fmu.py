@@ -75,8 +75,7 @@ def drive_fmu(
 
     inputs, impl, scenario = run if run is not None else _load_step_inputs(build)
     dp, ip, mats, gaps, ripple = kernel_parameters(inputs, impl)
-    fr = build.filter("rec")
-    prefix = fr.prefix
+    prefix = build.filter("rec").prefix
     ident = f"{build.drive.name}_drive"
     wrapper = f"{ident}_fmi{fmi}.c"
     header, source = f"{prefix}.h", f"{prefix}.c"
