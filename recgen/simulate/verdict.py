@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from recgen.drive import Drive
     from recgen.record import Build
     from recgen.scenarios import Scenario, SimSettings
+    from recgen.simulate.runner import DesignedFilters
 
 __all__ = [
     "BuildSimulation",
@@ -36,6 +37,7 @@ __all__ = [
     "SETTLE_FIGURE",
     "BOUNDED_FIGURE",
     "simulate_for_build",
+    "streamed_metrics",
     "settle_figure",
     "rec_run_figure",
     "run_figure",
@@ -78,8 +80,7 @@ def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
     """
     from recgen.design.sensors import sensor_fixes
     from recgen.scenarios import BUILTIN_SCENARIOS, COMPENSATIONS, scenario_by_name, settings_of
-    from recgen.simulate.metrics import run_metrics
-    from recgen.simulate.runner import DesignedFilters, run_scenario, speed_period
+    from recgen.simulate.runner import DesignedFilters, speed_period
     from recgen.simulate.session import default_scenarios, sensor_clause, sensors_of
 
     drive = build.drive
@@ -96,14 +97,7 @@ def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
         sc = scenario_by_name(settings, name)
         for comp in COMPENSATIONS:
             try:
-                tr = run_scenario(
-                    drive,
-                    sc,
-                    compensation=comp,
-                    variant=variant,
-                    settings=settings,
-                    designed=designed,
-                )
+                metrics = streamed_metrics(drive, sc, comp, variant, settings, designed, band)
             except DesignError as exc:
                 line = f"simulation {name} [{comp}]: {exc}{hint}"
                 if comp == "off":
@@ -123,13 +117,38 @@ def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
                     "scenario": name,
                     "compensation": comp,
                     "variant": variant,
-                    **run_metrics(tr, sc, w0, band),
+                    **metrics,
                 }
             )
     failure = _settle_failure(out.runs, settings, w0, hint, fixes)
     if failure is not None:
         out.failures.append(failure)
     return out
+
+
+def streamed_metrics(
+    drive: Drive,
+    sc: Scenario,
+    comp: str,
+    variant: str,
+    settings: SimSettings,
+    designed: DesignedFilters,
+    band: tuple[float, float],
+) -> dict[str, Any]:
+    """:func:`~recgen.simulate.metrics.run_metrics` of one run simulated in chunks, so a long
+    configured scenario never holds its trace (the figures are the whole trace's)."""
+    from recgen.simulate.meter import RunMeter
+    from recgen.simulate.runner import frame_steps, prepare_plan, run_chunks
+
+    plan, impl, source = prepare_plan(drive, settings, sc, comp, designed, variant)
+    w0 = drive.mechanics.resonance
+    meter = RunMeter(sc, plan.steps, plan.plant.step, frame_steps(plan), w0, band)
+    try:
+        for k0, cols in run_chunks(plan, impl, source, designed, variant):
+            meter.feed(k0, cols)
+        return meter.metrics()
+    finally:
+        meter.close()
 
 
 def _settle_failure(
@@ -207,8 +226,7 @@ def rec_run_figure(build: Build, failure: Failure) -> float | None:
     ``[simulation]`` sensors and clamps) and filters, as :func:`simulate_for_build` runs it.
     """
     from recgen.scenarios import scenario_by_name, settings_of
-    from recgen.simulate.metrics import run_metrics
-    from recgen.simulate.runner import DesignedFilters, run_scenario
+    from recgen.simulate.runner import DesignedFilters
 
     drive = build.drive
     settings = settings_of(drive)
@@ -216,16 +234,16 @@ def rec_run_figure(build: Build, failure: Failure) -> float | None:
     comp = failure.subject.get("compensation", "rec")
     w0 = drive.mechanics.resonance
     bounded = failure.figure is not None and failure.figure.name == BOUNDED_FIGURE
+    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
     try:
-        tr = run_scenario(
-            drive, sc, compensation=comp, settings=settings, designed=DesignedFilters.of(build)
+        metrics = streamed_metrics(
+            drive, sc, comp, "f64", settings, DesignedFilters.of(build), band
         )
     except DesignError as exc:
         return _diverged_at(exc) if bounded else None
     if bounded:
         return sc.duration
-    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
-    return settle_figure(run_metrics(tr, sc, w0, band), sc, w0)
+    return settle_figure(metrics, sc, w0)
 
 
 def run_figure(drive: Drive, failure: Failure) -> float | None:
