@@ -245,8 +245,12 @@ def _stream_run(
             for k0, cols in chunks:
                 for sink in (csv, npz, meter, plot):
                     sink.feed(k0, cols)
-        except DesignError as exc:  # diverged: a coarse sensor is named with its fix
-            raise DesignError(f"{exc}{sensor_clause(drive, designed)}") from None
+        except BaseException as exc:
+            csv.discard()
+            npz.discard()
+            if isinstance(exc, DesignError):  # diverged: a coarse sensor is named with its fix
+                raise DesignError(f"{exc}{sensor_clause(drive, designed)}") from None
+            raise
         metrics = meter.metrics()
         noise_rms = metrics.get("torque_reference_noise_rms_pu") or 0.0
         return (

@@ -60,6 +60,10 @@ class TraceCsvSink:
         self._fh.close()
         return self.path
 
+    def discard(self) -> None:
+        """Close the file of a run that failed (the session's scratch folder goes with it)."""
+        self._fh.close()
+
 
 class LogCsvSink:
     """:func:`~recgen.simulate.tracelog.log_csv` (what the drive's recorder logs), streamed."""
@@ -97,6 +101,10 @@ class LogCsvSink:
         self._fh.close()
         return self.path
 
+    def discard(self) -> None:
+        """Close the file of a run that failed (the session's scratch folder goes with it)."""
+        self._fh.close()
+
 
 def npz_every(settings: SimSettings, steps: int) -> int:
     """Plant steps between the .npz's samples: 1, or the log step for a long run."""
@@ -120,6 +128,11 @@ class NpzSink:
             values = np.ascontiguousarray(cols[name][pick], dtype=np.float64)
             self._files[name].write(values.tobytes())
         self._size += len(range(cols["time_s"].size)[pick])
+
+    def discard(self) -> None:
+        """Close the spills of a run that failed (the session's scratch folder goes with it)."""
+        for fh in self._files.values():
+            fh.close()
 
     def close(self) -> Path:
         """Zip the columns (fixed timestamps, deflated: the whole-trace writer's bytes)."""
