@@ -163,3 +163,41 @@ def test_sinks_write_the_whole_trace_writers_bytes(lab, tmp_path):
         assert z["time_s"].tobytes() == tr.time[::18].tobytes()
         assert z["shaft_torque_pu"].tobytes() == tr.columns["shaft_torque_pu"][::18].tobytes()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.csv", "c.npz", "d.npz"]
+
+
+def test_a_long_run_keeps_the_log_rate_in_its_npz(monkeypatch):
+    """Past NPZ_FULL_STEPS (forced down to 1000 steps here) the session's .npz holds every log
+    sample (1 kHz: every 18th plant step) and the CSV its 2 kHz rows as before."""
+    from recgen.simulate import runner, sinks
+    from recgen.simulate.session import simulate_runs
+
+    monkeypatch.setattr(runner, "NPZ_FULL_STEPS", 1000)
+    monkeypatch.setattr(sinks, "NPZ_FULL_STEPS", 1000)
+    drive = load_config(example_config("lab_15hp"))
+    session = simulate_runs(drive, ("load_step",), ("off",), chunk_steps=18 * 100)
+    try:
+        with np.load(session.files["load_step_off_f64.npz"]) as z:
+            t = z["time_s"]
+        steps = int(round(1.5 * 18000))
+        assert t.tobytes() == (np.arange(0, steps, 18) * (1.0 / 18000.0)).tobytes()
+        rows = session.files["load_step_off_f64.csv"].read_text().splitlines()
+        assert len(rows) == 1 + 1.5 * 2000
+    finally:
+        session.close()
+
+
+def test_a_noise_window_past_its_cap_keeps_its_last_steps(lab, monkeypatch):
+    """The one departure from the whole trace's figures: a noise window over
+    NOISE_WINDOW_STEPS keeps its last steps, and noise_window_s says where it starts."""
+    drive, designed = lab
+    sc = scenario_by_name(HARDWARE, "load_step")
+    tr = run_scenario(drive, sc, compensation="rec", settings=HARDWARE, designed=designed)
+    w0 = drive.mechanics.resonance
+    monkeypatch.setattr(meter, "NOISE_WINDOW_STEPS", 900)
+    got, _ = _streamed(tr, sc, w0, None, 1800)
+    lo, hi = got["noise_window_s"]
+    assert hi == 0.5 and lo == pytest.approx(0.5 - 900 / 18000.0)
+    window = (tr.time >= lo - 1e-12) & (tr.time < hi)
+    assert np.count_nonzero(window) == 900
+    expected = meter.rms_about_trend(tr.time[window], tr.columns["shaft_torque_pu"][window])
+    assert got["shaft_torque_noise_rms_pu"] == expected
