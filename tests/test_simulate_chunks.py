@@ -104,3 +104,18 @@ def test_the_motor_angle_may_grow_past_the_runaway_bound(lab):
     assert tr.columns["motor_speed_pu"][-1] == pytest.approx(1.0)
     plan, _impl, _ = prepare_plan(drive, SimSettings(plant_rate_hz=1000.0), sc, "off", None)
     assert plan.plant.state_names[plan.plant.i_theta] == "motor_angle"
+
+
+def test_a_frame_too_long_for_one_chunk_is_refused(lab, monkeypatch):
+    """Chunks are whole frames: rates whose frame would not fit the memory limit are refused
+    with the figure before any step (forced here by a tiny limit)."""
+    from recgen.errors import InputError
+    from recgen.scenarios import scenario_by_name
+    from recgen.simulate import runner
+
+    drive, designed = lab
+    sc = scenario_by_name(HARDWARE, "load_step")
+    monkeypatch.setattr(runner, "MAX_SESSION_BYTES", runner.BASE_BYTES + 1.0)
+    monkeypatch.setattr(runner, "check_session_memory", lambda *a, **k: None)
+    with pytest.raises(InputError, match=r"every 18, 18 and 18 steps.*GB, over the limit"):
+        prepare_plan(drive, HARDWARE, sc, "rec", designed, "f64")

@@ -695,7 +695,24 @@ def prepare_plan(
         ff_state0=ff0,
         filter_input0=filter_in0,
     )
+    _check_frame(plan)
     return plan, impl, source
+
+
+def _check_frame(plan: LoopInputs) -> None:
+    """Refuse (InputError) rates whose common frame is so long that one chunk of whole frames
+    would not fit :data:`MAX_SESSION_BYTES` (coprime tick counts at a high plant rate)."""
+    chunk = chunk_length(plan)
+    need = BASE_BYTES + chunk * _CHUNK_STEP_BYTES
+    if need <= MAX_SESSION_BYTES:
+        return
+    raise InputError(
+        f"[simulation]: the speed regulator, tach and filter come round together only every "
+        f"{frame_steps(plan)} plant steps (every {plan.n_speed}, {plan.n_tach} and "
+        f"{plan.n_filter} steps), and one chunk of whole frames needs an estimated "
+        f"{need / 1e9:.3g} GB, over the limit of {MAX_SESSION_BYTES / 1e9:g} GB; give rates "
+        "whose tick counts share factors (e.g. all dividing 1 ms), or a lower plant_rate"
+    )
 
 
 def _source_of(
