@@ -17,28 +17,44 @@ from __future__ import annotations
 import math
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from cffi import FFI
+from numpy.typing import NDArray
 
 from recgen.core.errors import DesignError, InputError
 from recgen.core.formats import format_of
 from recgen.io import swap
 from recgen.simulate.loop import EXTRA_COLUMNS, RUNAWAY_PU, TRACE_COLUMNS, LoopInputs, Traces
 
-__all__ = ["run_c", "kernel_source", "kernel_parameters"]
+if TYPE_CHECKING:
+    from recgen.fixedpoint.formats import Implementation
+    from recgen.simulate.plant import PlantModel
+    from recgen.simulate.runner import DesignedFilters
+
+#: cffi ships no types: its FFI and the library it opens are dynamic objects.
+_Kernel = tuple[Any, Any]
+
+__all__ = ["run_c", "KernelRun", "kernel_source", "kernel_parameters"]
 
 _CDEF = """
 int64_t recgen_sim_run(const double *dp, const int64_t *ip, const double *mats, const double *gaps,
                        const double *ripple, const double *x0, const double *speed_ref,
                        const double *load_in, const double *inj, const double *noise,
-                       const uint8_t *drop, double *vbuf, double *out, double *fail);
+                       const uint8_t *drop, double *vbuf, double *out, double *fail,
+                       double *ds, int64_t *is, unsigned char *fs);
+size_t recgen_sim_filter_bytes(void);
 """
 _KERNEL_NAME = "recgen_sim_kernel.c"
-_CACHE: dict[tuple, tuple] = {}
-_TMP: list[tempfile.TemporaryDirectory] = []
+_CACHE: dict[tuple[str | None, str | None, str | None], _Kernel] = {}
+_TMP: list[tempfile.TemporaryDirectory[str]] = []
 _TACH = {"ideal": 0, "simple": 1, "pulse": 2}
 _COMP = {"off": 0, "notch": 1, "rec": 2}
+#: Doubles and integers of the state a run carries between chunks (kernel.c's SIM_DSTATE, Q_*).
+_DSTATE = 64 + 16 + 16
+_ISTATE = 5
+_Q_K0, _Q_FIRST_TICK = 4, 3
 
 
 def kernel_source(prefix: str | None, variant: str) -> str:
@@ -64,12 +80,15 @@ def kernel_source(prefix: str | None, variant: str) -> str:
     return "\n".join(head) + "\n" + body
 
 
-def _compiled(designed, role: str | None, variant: str):
+def _compiled(designed: DesignedFilters | None, role: str | None, variant: str) -> _Kernel:
     """(ffi, lib) of the kernel with ``role``'s filter in ``variant`` (cached per process)."""
     from recgen.pipeline import emit_variant
     from recgen.verify.build import BuildError, FilterApi, compile_filters, find_compiler
 
-    key = (None if role is None else designed.stages.design_sha256, role, variant if role else None)
+    if role is not None and designed is None:
+        raise ValueError(f"a run with the {role} in the loop needs its designed filters")
+    sha = None if designed is None or role is None else designed.stages.design_sha256
+    key = (sha, role, variant if role else None)
     if key in _CACHE:
         return _CACHE[key]
     cc = "gcc" if find_compiler("gcc") else ("clang" if find_compiler("clang") else None)
@@ -87,7 +106,7 @@ def _compiled(designed, role: str | None, variant: str):
         src.mkdir()
         apis = []
         prefix = None
-        if role is not None:
+        if role is not None and designed is not None:
             files = emit_variant(designed.stages, variant)
             for name, text in files.items():
                 (src / name).write_text(text, encoding="utf-8")
@@ -107,7 +126,7 @@ def _compiled(designed, role: str | None, variant: str):
     return ffi, lib
 
 
-def _matrices(plant) -> np.ndarray:
+def _matrices(plant: PlantModel) -> NDArray[np.float64]:
     """Every regime's matrices, flat, in the kernel's order (regime key base 3, shaft 0 first)."""
     nb = len(plant.backlash_shafts)
     blocks = []
@@ -126,14 +145,14 @@ def _matrices(plant) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([np.asarray(b, dtype=float) for b in blocks]))
 
 
-def _double_parameters(inp: LoopInputs, impl) -> np.ndarray:
+def _double_parameters(inp: LoopInputs, impl: Implementation | None) -> NDArray[np.float64]:
     """The kernel's float64 constants: step, limits, regulator gains, starting values, scales."""
     from recgen.simulate.filters import ReferenceFilter
 
     p = inp.plant
     sp = inp.speed
     rec0, filt0, tau_sr0 = 0.0, 0.0, inp.v0
-    if inp.compensation == "rec":
+    if inp.compensation == "rec" and impl is not None:
         rec0 = ReferenceFilter(impl, inp.filter_input0).steady_output
         tau_sr0 = inp.v0 - rec0
     elif inp.compensation == "notch":
@@ -170,7 +189,7 @@ def _double_parameters(inp: LoopInputs, impl) -> np.ndarray:
     )
 
 
-def _integer_parameters(inp: LoopInputs, shafts: list) -> np.ndarray:
+def _integer_parameters(inp: LoopInputs, shafts: list[int]) -> NDArray[np.int64]:
     """The kernel's int64 constants: sizes, state indices, switches, the backlash shafts."""
     p = inp.plant
     sp = inp.speed
@@ -203,7 +222,15 @@ def _integer_parameters(inp: LoopInputs, shafts: list) -> np.ndarray:
     )
 
 
-def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
+def kernel_parameters(
+    inp: LoopInputs, impl: Implementation | None
+) -> tuple[
+    NDArray[np.float64],
+    NDArray[np.int64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+]:
     """(dp, ip, mats, gaps, ripple): the kernel's constant arrays of one run, in its order.
 
     The drive FMU (:mod:`recgen.simulate.fmu`) bakes the same arrays into its C.
@@ -224,43 +251,80 @@ def kernel_parameters(inp: LoopInputs, impl) -> tuple[np.ndarray, ...]:
     return dp, ip, mats, gaps, ripple
 
 
-def run_c(inp: LoopInputs, impl, designed, variant: str) -> Traces:
+def _role_of(inp: LoopInputs) -> str | None:
+    if inp.compensation == "off":
+        return None
+    return "rec" if inp.compensation == "rec" else "notch"
+
+
+class KernelRun:
+    """One run in C, chunk after chunk: the loop's state is carried between the calls.
+
+    :meth:`run` takes a :class:`LoopInputs` whose per-step arrays start at its
+    ``first_step`` (and the noise at ``first_tick``); successive calls must cover
+    consecutive steps from 0, and then give the same traces as one call over the whole run.
+    """
+
+    def __init__(
+        self,
+        inp: LoopInputs,
+        impl: Implementation | None,
+        designed: DesignedFilters | None,
+        variant: str,
+    ) -> None:
+        self._ffi, self._lib = _compiled(designed, _role_of(inp), variant)
+        self._plant = inp.plant
+        dp, ip, mats, gaps, ripple = kernel_parameters(inp, impl)
+        self._constants = [dp, ip, mats, gaps, ripple, np.ascontiguousarray(inp.x0, dtype=float)]
+        self._vbuf = np.zeros(inp.plant.delay_steps + 2)
+        self._ds = np.zeros(_DSTATE)
+        self._is = np.zeros(_ISTATE, dtype=np.int64)
+        self._fs = np.zeros(max(int(self._lib.recgen_sim_filter_bytes()), 1), dtype=np.uint8)
+
+    def run(self, inp: LoopInputs) -> dict[str, NDArray[np.float64]]:
+        """The columns of steps ``first_step .. first_step + steps`` (DesignError if diverged)."""
+        ffi = self._ffi
+        cols = TRACE_COLUMNS + EXTRA_COLUMNS
+        out = np.zeros(len(cols) * inp.steps)
+        fail = np.zeros(3)
+        ip = self._constants[1]
+        ip[0] = inp.steps
+        self._is[_Q_K0] = inp.first_step
+        self._is[_Q_FIRST_TICK] = inp.first_tick
+        arrays = [
+            *self._constants,
+            np.ascontiguousarray(inp.speed_ref, dtype=float),
+            np.ascontiguousarray(inp.load, dtype=float),
+            np.ascontiguousarray(inp.injection, dtype=float),
+            np.ascontiguousarray(inp.adc_noise, dtype=float),
+            np.ascontiguousarray(inp.adc_dropout, dtype=np.uint8),
+            self._vbuf,
+            out,
+            fail,
+            self._ds,
+            self._is,
+            self._fs,
+        ]
+        kinds = ["double *", "int64_t *"] + ["double *"] * 8 + ["uint8_t *"] + ["double *"] * 4
+        kinds += ["int64_t *", "unsigned char *"]
+        ptrs = [ffi.cast(t, ffi.from_buffer(a)) for t, a in zip(kinds, arrays, strict=True)]
+        k = int(self._lib.recgen_sim_run(*ptrs))
+        if k == -2:  # pragma: no cover - sizes are checked when the plant is built
+            raise DesignError("the simulation kernel refused the model size (too many states)")
+        if k >= 0:
+            name = self._plant.state_names[int(fail[1])]
+            raise DesignError(
+                f"the simulation diverged at t = {fail[0]:.6g} s: {name} = {fail[2]:.6g} "
+                f"(non-finite or beyond {RUNAWAY_PU:g} pu); the loop is unstable with these "
+                "settings: lower the speed-loop rates or check the filter and the clamps"
+            )
+        data = out.reshape(len(cols), inp.steps)
+        return {c: data[i] for i, c in enumerate(cols)}
+
+
+def run_c(
+    inp: LoopInputs, impl: Implementation | None, designed: DesignedFilters | None, variant: str
+) -> Traces:
     """Run the loop in C; same result as :func:`~recgen.simulate.loop.run_python`."""
-    role = None if inp.compensation == "off" else ("rec" if inp.compensation == "rec" else "notch")
-    ffi, lib = _compiled(designed, role, variant)
-    p = inp.plant
-    dp, ip, mats, gaps, ripple = kernel_parameters(inp, impl)
-    cols = TRACE_COLUMNS + EXTRA_COLUMNS
-    out = np.zeros(len(cols) * inp.steps)
-    vbuf = np.zeros(p.delay_steps + 2)
-    fail = np.zeros(3)
-    arrays = [
-        dp,
-        ip,
-        mats,
-        gaps,
-        ripple,
-        np.ascontiguousarray(inp.x0, dtype=float),
-        inp.speed_ref,
-        inp.load,
-        inp.injection,
-        np.ascontiguousarray(inp.adc_noise, dtype=float),
-        np.ascontiguousarray(inp.adc_dropout, dtype=np.uint8),
-        vbuf,
-        out,
-        fail,
-    ]
-    ctypes = ["double *", "int64_t *"] + ["double *"] * 8 + ["uint8_t *"] + ["double *"] * 3
-    ptrs = [ffi.cast(t, ffi.from_buffer(a)) for t, a in zip(ctypes, arrays, strict=True)]
-    k = int(lib.recgen_sim_run(*ptrs))
-    if k == -2:  # pragma: no cover - sizes are checked when the plant is built
-        raise DesignError("the simulation kernel refused the model size (too many states)")
-    if k >= 0:
-        name = p.state_names[int(fail[1])]
-        raise DesignError(
-            f"the simulation diverged at t = {fail[0]:.6g} s: {name} = {fail[2]:.6g} "
-            f"(non-finite or beyond {RUNAWAY_PU:g} pu); the loop is unstable with these "
-            "settings: lower the speed-loop rates or check the filter and the clamps"
-        )
-    data = out.reshape(len(cols), inp.steps)
-    return Traces({c: data[i].copy() for i, c in enumerate(cols)}, p.step)
+    columns = KernelRun(inp, impl, designed, variant).run(inp)
+    return Traces({c: v.copy() for c, v in columns.items()}, inp.plant.step)

@@ -10,12 +10,15 @@ regulator gains, reference and load profiles, drawn sensor noise);
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recgen.core.drive import Drive
 from recgen.core.errors import InputError
@@ -31,7 +34,10 @@ from recgen.simulate.loop import LoopInputs, SpeedLoop, Traces, adc, run_python
 from recgen.simulate.plant import build_plant, mechanics_of, steady_state
 
 if TYPE_CHECKING:
-    from recgen.record import Build
+    from recgen.fixedpoint.formats import Implementation
+    from recgen.record import Build, FilterRecord
+    from recgen.simulate.kernel import KernelRun
+    from recgen.simulate.plant import PlantModel
 
 __all__ = [
     "DesignedFilters",
@@ -47,10 +53,20 @@ __all__ = [
     "MAX_SESSION_BYTES",
     "session_bytes",
     "check_budget",
+    "check_session_memory",
+    "NPZ_FULL_STEPS",
+    "streamed_bytes",
+    "prepare_plan",
+    "run_chunks",
+    "chunk_length",
+    "StepSource",
+    "NoiseStream",
+    "CHUNK_STEPS",
 ]
 
-#: Most memory a simulate session may take for its traces and files (bytes); more is refused
-#: before the first step, with the figure (every run's traces are held until written).
+#: Most memory a simulate session may take (bytes); more is refused before the first step,
+#: with the figure: the estimate of a streamed session (:func:`streamed_bytes`), or of the
+#: whole traces a Python-API run or ``--ideal`` holds (:func:`session_bytes`).
 MAX_SESSION_BYTES = 2.0e9
 #: Bytes per plant step a run holds: its 17 float64 trace columns, their .npz (deflate does
 #: not shrink noise: counted whole) and the per-step inputs (references, load, injection, time).
@@ -77,7 +93,7 @@ def log_step(settings: SimSettings) -> int:
     return ticks(1.0 / settings.log_rate_hz, settings.plant_step, "[simulation] log_rate")
 
 
-def prbs_injection(scenario: Scenario, settings: SimSettings, steps: int) -> np.ndarray:
+def prbs_injection(scenario: Scenario, settings: SimSettings, steps: int) -> NDArray[np.float64]:
     """A PRBS scenario's injection per plant step: identify's generator (``recgen prbs``),
     one value per log sample held ``log_step`` plant steps, repeated if the run is longer."""
     from recgen.identify.prbs import PrbsSpec, prbs_sequence
@@ -89,6 +105,8 @@ def prbs_injection(scenario: Scenario, settings: SimSettings, steps: int) -> np.
         periods=scenario.prbs_periods,
     )
     per_log = np.repeat(prbs_sequence(spec), log_step(settings))
+    if steps <= 0:  # one period, for a StepSource to index
+        return np.ascontiguousarray(per_log)
     return np.ascontiguousarray(np.resize(per_log, steps))
 
 
@@ -103,7 +121,9 @@ def speed_period(drive: Drive, settings: SimSettings) -> tuple[float, str]:
     return drive.speed_sample_time, drive.speed_sample_time_source.replace("default: ", "")
 
 
-def session_bytes(settings: SimSettings, scenarios, compensations) -> tuple[float, float]:
+def session_bytes(
+    settings: SimSettings, scenarios: Sequence[Scenario], compensations: Sequence[str]
+) -> tuple[float, float]:
     """(bytes, simulated seconds) the runs of ``scenarios`` x ``compensations`` hold at once."""
     from recgen.simulate.outputs import CSV_RATE_HZ
 
@@ -116,9 +136,8 @@ def session_bytes(settings: SimSettings, scenarios, compensations) -> tuple[floa
     return total, seconds
 
 
-def check_budget(settings: SimSettings, scenarios, compensations) -> None:
-    """Refuse (InputError) a session whose traces would not fit :data:`MAX_SESSION_BYTES`,
-    or a scenario too short for one plant step, before any work."""
+def _check_steps(settings: SimSettings, scenarios: Sequence[Scenario]) -> None:
+    """A plant rate in range and every scenario at least one plant step long (InputError)."""
     rate = settings.plant_rate_hz
     if not (math.isfinite(rate) and 0.0 < rate <= 1e6):
         raise InputError(
@@ -132,6 +151,15 @@ def check_budget(settings: SimSettings, scenarios, compensations) -> None:
                 f"than one plant step ({settings.plant_step:.6g} s at [simulation] plant_rate "
                 f"{settings.plant_rate_hz:g} Hz); give a longer duration or a higher plant_rate"
             )
+
+
+def check_budget(
+    settings: SimSettings, scenarios: Sequence[Scenario], compensations: Sequence[str]
+) -> None:
+    """Refuse (InputError) runs whose whole traces would not fit :data:`MAX_SESSION_BYTES`
+    (the Python API's :func:`run_scenario` and ``--ideal`` hold every step), or a scenario
+    too short for one plant step, before any work."""
+    _check_steps(settings, scenarios)
     need, seconds = session_bytes(settings, scenarios, compensations)
     if need <= MAX_SESSION_BYTES:
         return
@@ -140,13 +168,83 @@ def check_budget(settings: SimSettings, scenarios, compensations) -> None:
     raise InputError(
         f"[simulation]: {runs} run(s) of {seconds:.6g} s of simulated time in all (the longest: "
         f"{biggest.name}, {biggest.duration:.6g} s) at plant_rate {settings.plant_rate_hz:.6g} Hz "
-        f"need {need / 1e9:.3g} GB of traces, over the limit of {MAX_SESSION_BYTES / 1e9:g} GB "
-        f"(every plant step of every run is held until written); give shorter durations, a "
-        "lower plant_rate, or fewer runs (--scenario, --compensation)"
+        f"need {need / 1e9:.3g} GB of traces held whole, over the limit of "
+        f"{MAX_SESSION_BYTES / 1e9:g} GB; give shorter durations, a lower plant_rate, or fewer "
+        "runs (--scenario, --compensation); recgen simulate without --ideal streams its runs"
     )
 
 
-def check_filter_rates(drive: Drive, settings: SimSettings, compensations) -> None:
+#: Longest run (plant steps) whose .npz keeps every plant step (2^22: 233 s at 18 kHz);
+#: a longer one keeps every log sample (``[simulation] log_rate``): :mod:`recgen.simulate.sinks`.
+NPZ_FULL_STEPS = 1 << 22
+#: Memory of the process before any run (Python, numpy, scipy, matplotlib, the kernel);
+#: measured: benchmarks/bench_simulate.py.
+BASE_BYTES = 2.5e8
+#: Bytes per plant step of a chunk in flight: its 17 columns, its inputs, the copies the
+#: sinks and the metrics make of it.
+_CHUNK_STEP_BYTES = 8 * 50
+#: Bytes per plant step of a window the metrics keep (values and their fit's copies).
+_WINDOW_STEP_BYTES = 8 * 3 * 6
+
+
+def streamed_bytes(
+    settings: SimSettings,
+    scenarios: Sequence[Scenario],
+    compensations: Sequence[str],
+    ideal: bool = False,
+    chunk_steps: int | None = None,
+) -> tuple[float, str]:
+    """(peak bytes, what dominates) of a streamed session: the process, one chunk in flight,
+    the largest run's windows, and the plot data every run keeps until the plots are drawn."""
+    from recgen.simulate.meter import NOISE_WINDOW_STEPS
+    from recgen.simulate.plots import SPECTRUM_STEPS
+
+    rate = settings.plant_rate_hz
+    chunk = min(CHUNK_STEPS if chunk_steps is None else chunk_steps, CHUNK_STEPS)
+    worst, kept, why = 0.0, 0.0, "one chunk in flight"
+    for sc in scenarios:
+        steps = sc.duration * rate
+        window = min(steps, NOISE_WINDOW_STEPS)
+        spectrum = min(steps, SPECTRUM_STEPS) if sc.ramp_to is not None else 0.0
+        run = min(steps, chunk) * _CHUNK_STEP_BYTES + window * _WINDOW_STEP_BYTES
+        run += spectrum * 8 * 5
+        if ideal:  # the continuous model runs whole
+            run += steps * _STEP_BYTES * 2
+        if run > worst:
+            worst = run
+            why = f"{sc.name}'s {'whole trace (--ideal)' if ideal else 'chunk and windows'}"
+        kept += len(compensations) * (window * 8 * 3 + spectrum * 8)
+    return BASE_BYTES + worst + kept, why
+
+
+def check_session_memory(
+    settings: SimSettings,
+    scenarios: Sequence[Scenario],
+    compensations: Sequence[str],
+    ideal: bool = False,
+    chunk_steps: int | None = None,
+) -> None:
+    """Refuse (InputError) a session whose estimated peak memory exceeds
+    :data:`MAX_SESSION_BYTES`, with the figure and the fix, before any work."""
+    _check_steps(settings, scenarios)
+    for sc in scenarios:  # a long run's .npz keeps the log rate: it must divide the plant rate
+        if sc.duration * settings.plant_rate_hz > NPZ_FULL_STEPS:
+            log_step(settings)
+    need, why = streamed_bytes(settings, scenarios, compensations, ideal, chunk_steps)
+    if need <= MAX_SESSION_BYTES:
+        return
+    runs = len(scenarios) * len(compensations)
+    fix = "run without --ideal (the full loop streams), or give shorter durations"
+    if not ideal:
+        fix = "give fewer runs (--scenario, --compensation) or a lower plant_rate"
+    raise InputError(
+        f"[simulation]: {runs} run(s) at plant_rate {settings.plant_rate_hz:.6g} Hz need an "
+        f"estimated {need / 1e9:.3g} GB at peak (most of it {why}), over the limit of "
+        f"{MAX_SESSION_BYTES / 1e9:g} GB; {fix}"
+    )
+
+
+def check_filter_rates(drive: Drive, settings: SimSettings, compensations: Sequence[str]) -> None:
     """The filters' configured sample times must be whole numbers of plant steps (InputError)."""
     for comp in compensations:
         if comp in ("rec", "notch"):
@@ -171,10 +269,10 @@ class DesignedFilters:
         """The filters of ``build``, with its REC's inner-gain derate."""
         return cls(build, build.rec_derate)
 
-    def filter_stage(self, role: str):
+    def filter_stage(self, role: str) -> FilterRecord:
         return self.stages.filter(role)
 
-    def implementation(self, role: str, variant: str):
+    def implementation(self, role: str, variant: str) -> Implementation:
         return self.stages.implementation(role, variant)
 
 
@@ -192,7 +290,9 @@ def design_filters(drive: Drive, roles: tuple[str, ...] = ("rec", "notch")) -> D
     return DesignedFilters.of(make_build(drive, VARIANTS, vet=False, roles=tuple(roles)))
 
 
-def _profile(sc: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _profile(
+    sc: Scenario, t: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Speed reference and load torque at the times ``t``."""
     w = np.full(t.shape, sc.speed, dtype=float)
     w = w + sc.speed_step * (t >= sc.speed_step_time)
@@ -232,7 +332,9 @@ def _speed_loop(drive: Drive, sc: Scenario, period: float, derate: float) -> Spe
     )
 
 
-def _noise(settings: SimSettings, n: int, period: float, seed_offset: int):
+def _noise(
+    settings: SimSettings, n: int, period: float, seed_offset: int
+) -> tuple[NDArray[np.float64], NDArray[np.uint8]]:
     """Torque A/D noise (pu) and dropouts per filter tick, from a seeded generator."""
     rng = np.random.default_rng([settings.seed, seed_offset])
     noise = rng.standard_normal(n) * settings.adc_noise
@@ -246,7 +348,9 @@ def _noise(settings: SimSettings, n: int, period: float, seed_offset: int):
     return noise, drop
 
 
-def _check_run(settings: SimSettings, scenario: Scenario, compensation: str) -> None:
+def _check_run(
+    settings: SimSettings, scenario: Scenario, compensation: str, held: bool = True
+) -> None:
     """Refuse a run that cannot be prepared before any plant is built."""
     if compensation not in COMPENSATIONS:
         raise InputError(
@@ -257,7 +361,10 @@ def _check_run(settings: SimSettings, scenario: Scenario, compensation: str) -> 
             f"[[simulation.scenario]] {scenario.name} duration: {scenario.duration:g} s is "
             f"outside (0, {MAX_DURATION_S:g}] s; give at most 1 hour of simulated time"
         )
-    check_budget(settings, (scenario,), (compensation,))
+    if held:
+        check_budget(settings, (scenario,), (compensation,))
+    else:
+        check_session_memory(settings, (scenario,), (compensation,))
 
 
 def _backlash_of(drive: Drive, settings: SimSettings, scenario: Scenario) -> tuple[float, ...]:
@@ -274,11 +381,15 @@ def _backlash_of(drive: Drive, settings: SimSettings, scenario: Scenario) -> tup
     return backlash
 
 
-def _filter_in_loop(designed: DesignedFilters, compensation: str, variant: str, h: float):
+def _filter_in_loop(
+    designed: DesignedFilters | None, compensation: str, variant: str, h: float
+) -> tuple[Implementation | None, int, float, float]:
     """(Implementation or None, plant steps per filter tick, speed-gain derate, DAC clamp)."""
     if compensation == "off":
         return None, 1, 1.0, math.inf
     role = "rec" if compensation == "rec" else "notch"
+    if designed is None:
+        raise ValueError(f"a run with the {role} in the loop needs its designed filters")
     impl = designed.implementation(role, variant)
     n_filter = ticks(impl.sample_time, h, f"[{role}] sample_time")
     derate = 1.0
@@ -290,7 +401,9 @@ def _filter_in_loop(designed: DesignedFilters, compensation: str, variant: str, 
     return impl, n_filter, derate, dac
 
 
-def _injection_of(injection, scenario: Scenario, settings: SimSettings, steps: int) -> np.ndarray:
+def _injection_of(
+    injection: NDArray[np.float64] | None, scenario: Scenario, settings: SimSettings, steps: int
+) -> NDArray[np.float64]:
     """The per-step torque-reference injection: the caller's (checked), a PRBS, or zeros."""
     if injection is None and scenario.excitation == "prbs":
         return prbs_injection(scenario, settings, steps)
@@ -308,7 +421,9 @@ def _injection_of(injection, scenario: Scenario, settings: SimSettings, steps: i
     return inj
 
 
-def _ripple_of(drive: Drive, settings: SimSettings, scenario: Scenario):
+def _ripple_of(
+    drive: Drive, settings: SimSettings, scenario: Scenario
+) -> tuple[tuple[float, float], ...]:
     """(electrical rad/s per pu speed x harmonic, amplitude) of each ripple harmonic, or ()."""
     if not scenario.ripple:
         return ()
@@ -337,14 +452,22 @@ def _tach_of(drive: Drive, settings: SimSettings) -> tuple[str, float]:
     return tach, ppr
 
 
-def _steady_start(plant, speed: SpeedLoop, settings, compensation, impl, w0: float, l0: float):
+def _steady_start(
+    plant: PlantModel,
+    speed: SpeedLoop,
+    settings: SimSettings,
+    compensation: str,
+    impl: Implementation | None,
+    w0: float,
+    l0: float,
+) -> tuple[NDArray[np.float64], float, float, float, float]:
     """(x0, v0, integrator0, ff_state0, filter_input0): the loop at rest at t = 0."""
     v0 = l0
     x0 = steady_state(plant, w0, l0)
     tau_s0 = float(plant.regime_of(x0).c_tau @ x0 + plant.regime_of(x0).tau_offset)
     filter_in0 = 0.0
     rec0 = 0.0
-    if compensation == "rec":
+    if compensation == "rec" and impl is not None:
         filter_in0 = adc(tau_s0, settings.adc_bits, settings.adc_full_scale)
         rec0 = _steady_out(impl, filter_in0)
     elif compensation == "notch":
@@ -361,22 +484,158 @@ def _steady_start(plant, speed: SpeedLoop, settings, compensation, impl, w0: flo
     return x0, v0, integ, ff0, filter_in0
 
 
+@dataclass
+class NoiseStream:
+    """:func:`_noise`'s draws, taken tick range after tick range: the same values in pieces.
+
+    The normals come first from the seeded generator, then (each a fixed count of
+    uniforms) the spikes, their signs and the dropouts: each stream gets its own copy of
+    the generator advanced to where its draws start, so a chunk draws only its own ticks.
+    """
+
+    settings: SimSettings
+    period: float
+    normal: np.random.Generator
+    spikes: np.random.Generator
+    signs: np.random.Generator
+    drops: np.random.Generator
+
+    @classmethod
+    def of(cls, settings: SimSettings, n: int, period: float, seed_offset: int) -> NoiseStream:
+        normal = np.random.default_rng([settings.seed, seed_offset])
+        after = copy.deepcopy(normal)
+        for done in range(0, n, _DRAW_BLOCK):  # where the uniforms start (normals vary in cost)
+            after.standard_normal(min(_DRAW_BLOCK, n - done))
+
+        def at(offset: int) -> np.random.Generator:
+            g = copy.deepcopy(after)
+            bits = g.bit_generator
+            if not isinstance(bits, np.random.PCG64):  # pragma: no cover - default_rng's
+                raise TypeError(f"the noise generator is {type(bits).__name__}, not PCG64")
+            bits.advance(offset)  # one 64-bit draw per uniform double
+            return g
+
+        spiky = settings.spike_rate > 0.0
+        return cls(settings, period, normal, at(0), at(n), at(2 * n if spiky else 0))
+
+    def take(self, count: int) -> tuple[NDArray[np.float64], NDArray[np.uint8]]:
+        """The next ``count`` ticks' (noise, dropout flags)."""
+        st = self.settings
+        noise = self.normal.standard_normal(count) * st.adc_noise
+        if st.spike_rate > 0.0:
+            spikes = self.spikes.random(count) < st.spike_rate * self.period
+            signs = np.where(self.signs.random(count) < 0.5, -1.0, 1.0)
+            noise = noise + spikes * signs * st.spike_amplitude
+        drop = np.zeros(count, dtype=np.uint8)
+        if st.dropout_rate > 0.0:
+            drop = (self.drops.random(count) < st.dropout_rate * self.period).astype(np.uint8)
+        return noise, drop
+
+
+#: Normals drawn per call while a NoiseStream finds where its uniforms start.
+_DRAW_BLOCK = 1 << 20
+
+
+@dataclass
+class StepSource:
+    """The per-step inputs of one run (references, load, injection, A/D noise) chunk by chunk.
+
+    :meth:`chunk` gives the :class:`LoopInputs` of steps ``k0 .. k1`` from the run's
+    plan (its per-step arrays empty); chunks must come in order from step 0 (the
+    noise is drawn as it goes). Every value is the one the whole-run arrays of
+    :func:`prepare` hold at that step.
+    """
+
+    scenario: Scenario
+    step: float
+    steps: int
+    injection: NDArray[np.float64] | None  # the caller's, checked; None: a PRBS or zeros
+    prbs: NDArray[np.float64] | None  # one PRBS period per plant step
+    noise: NoiseStream
+    n_filter: int
+
+    def profile(
+        self, k0: int, k1: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(speed reference, load, injection) at steps ``k0 .. k1``."""
+        k = np.arange(k0, k1)
+        w_ref, load = _profile(self.scenario, np.asarray(k * self.step, dtype=np.float64))
+        if self.injection is not None:
+            inj = self.injection[k0:k1]
+        elif self.prbs is not None:
+            inj = self.prbs[k % self.prbs.size]
+        else:
+            inj = np.zeros(k1 - k0)
+        return np.ascontiguousarray(w_ref), np.ascontiguousarray(load), inj
+
+    def chunk(self, plan: LoopInputs, k0: int, k1: int) -> LoopInputs:
+        """The inputs of steps ``k0 .. k1`` (``k0`` a whole number of filter ticks)."""
+        w_ref, load, inj = self.profile(k0, k1)
+        t0, t1 = -(-k0 // self.n_filter), -(-k1 // self.n_filter)
+        noise, drop = self.noise.take(t1 - t0)
+        return dataclasses.replace(
+            plan,
+            steps=k1 - k0,
+            speed_ref=w_ref,
+            load=load,
+            injection=inj,
+            adc_noise=noise,
+            adc_dropout=drop,
+            first_step=k0,
+            first_tick=t0,
+        )
+
+
 def prepare(
     drive: Drive,
     settings: SimSettings,
     scenario: Scenario,
     compensation: str,
-    designed: DesignedFilters,
+    designed: DesignedFilters | None,
     variant: str = "f64",
-    injection: np.ndarray | None = None,
+    injection: NDArray[np.float64] | None = None,
     regulator_drive: Drive | None = None,
-):
+) -> tuple[LoopInputs, Implementation | None]:
     """(LoopInputs, Implementation or None) of one run; InputError for bad combinations.
 
     ``regulator_drive`` (default ``drive``) is the drive the speed gains are tuned
     on: a Monte Carlo draw perturbs the plant, not the commissioned regulator.
     """
-    _check_run(settings, scenario, compensation)
+    _check_run(settings, scenario, compensation)  # every step is held: the traces' budget
+    plan, impl, source = prepare_plan(
+        drive, settings, scenario, compensation, designed, variant, injection, regulator_drive
+    )
+    steps = plan.steps
+    w_ref, load, _ = source.profile(0, steps)
+    n_ticks = steps // plan.n_filter + 1
+    noise, drop = _noise(settings, n_ticks, plan.n_filter * settings.plant_step, 0)
+    inputs = dataclasses.replace(
+        plan,
+        speed_ref=w_ref,
+        load=load,
+        injection=_injection_of(injection, scenario, settings, steps),
+        adc_noise=noise,
+        adc_dropout=drop,
+    )
+    return inputs, impl
+
+
+def prepare_plan(
+    drive: Drive,
+    settings: SimSettings,
+    scenario: Scenario,
+    compensation: str,
+    designed: DesignedFilters | None,
+    variant: str = "f64",
+    injection: NDArray[np.float64] | None = None,
+    regulator_drive: Drive | None = None,
+) -> tuple[LoopInputs, Implementation | None, StepSource]:
+    """(plan, Implementation or None, StepSource): a run without its per-step arrays.
+
+    The plan is :func:`prepare`'s LoopInputs with ``steps`` the run's length and
+    empty per-step arrays; :meth:`StepSource.chunk` fills them a chunk at a time.
+    """
+    _check_run(settings, scenario, compensation, held=False)
     h = settings.plant_step
     steps = int(round(scenario.duration / h))
     backlash = _backlash_of(drive, settings, scenario)
@@ -396,22 +655,20 @@ def prepare(
         n_tach = ticks(1.0 / settings.tach_rate_hz, h, "[simulation] tach_rate")
     impl, n_filter, derate, dac = _filter_in_loop(designed, compensation, variant, h)
     speed = _speed_loop(regulator_drive or drive, scenario, n_speed * h, derate)
-    t = np.arange(steps) * h
-    w_ref, load = _profile(scenario, t)
-    inj = _injection_of(injection, scenario, settings, steps)
+    source = _source_of(injection, scenario, settings, steps, n_filter)
+    w_ref, load, _ = source.profile(0, 1)
     ripple = _ripple_of(drive, settings, scenario)
     tach, ppr = _tach_of(drive, settings)
     x0, v0, integ, ff0, filter_in0 = _steady_start(
         plant, speed, settings, compensation, impl, float(w_ref[0]), float(load[0])
     )
-    n_ticks = steps // n_filter + 1
-    noise, drop = _noise(settings, n_ticks, n_filter * h, 0)
-    inputs = LoopInputs(
+    empty = np.zeros(0)
+    plan = LoopInputs(
         plant=plant,
         steps=steps,
-        speed_ref=np.ascontiguousarray(w_ref),
-        load=np.ascontiguousarray(load),
-        injection=inj,
+        speed_ref=empty,
+        load=empty,
+        injection=empty,
         speed=speed,
         n_speed=n_speed,
         n_tach=n_tach,
@@ -421,8 +678,8 @@ def prepare(
         n_filter=n_filter,
         adc_bits=settings.adc_bits,
         adc_full_scale=settings.adc_full_scale,
-        adc_noise=noise,
-        adc_dropout=drop,
+        adc_noise=empty,
+        adc_dropout=np.zeros(0, dtype=np.uint8),
         torque_limit=settings.torque_limit if settings.torque_limit is not None else math.inf,
         rate_limit=(
             settings.rate_limit
@@ -438,10 +695,45 @@ def prepare(
         ff_state0=ff0,
         filter_input0=filter_in0,
     )
-    return inputs, impl
+    _check_frame(plan)
+    return plan, impl, source
 
 
-def _steady_out(impl, x_pu: float) -> float:
+def _check_frame(plan: LoopInputs) -> None:
+    """Refuse (InputError) rates whose common frame is so long that one chunk of whole frames
+    would not fit :data:`MAX_SESSION_BYTES` (coprime tick counts at a high plant rate)."""
+    chunk = chunk_length(plan)
+    need = BASE_BYTES + chunk * _CHUNK_STEP_BYTES
+    if need <= MAX_SESSION_BYTES:
+        return
+    raise InputError(
+        f"[simulation]: the speed regulator, tach and filter come round together only every "
+        f"{frame_steps(plan)} plant steps (every {plan.n_speed}, {plan.n_tach} and "
+        f"{plan.n_filter} steps), and one chunk of whole frames needs an estimated "
+        f"{need / 1e9:.3g} GB, over the limit of {MAX_SESSION_BYTES / 1e9:g} GB; give rates "
+        "whose tick counts share factors (e.g. all dividing 1 ms), or a lower plant_rate"
+    )
+
+
+def _source_of(
+    injection: NDArray[np.float64] | None,
+    scenario: Scenario,
+    settings: SimSettings,
+    steps: int,
+    n_filter: int,
+) -> StepSource:
+    """The run's StepSource: the caller's injection checked whole, the noise stream seeded."""
+    inj = prbs = None
+    if injection is not None:
+        inj = _injection_of(injection, scenario, settings, steps)
+    elif scenario.excitation == "prbs":
+        prbs = prbs_injection(scenario, settings, 0)
+    n_ticks = steps // n_filter + 1
+    noise = NoiseStream.of(settings, n_ticks, n_filter * settings.plant_step, 0)
+    return StepSource(scenario, settings.plant_step, steps, inj, prbs, noise, n_filter)
+
+
+def _steady_out(impl: Implementation, x_pu: float) -> float:
     from recgen.simulate.filters import ReferenceFilter
 
     return ReferenceFilter(impl, x_pu).steady_output
@@ -454,7 +746,7 @@ def run_scenario(
     compensation: str = "off",
     variant: str = "f64",
     settings: SimSettings | None = None,
-    injection: np.ndarray | None = None,
+    injection: NDArray[np.float64] | None = None,
     engine: str = "c",
     designed: DesignedFilters | None = None,
     regulator_drive: Drive | None = None,
@@ -528,7 +820,13 @@ def run_scenario(
     return traces
 
 
-def _run_engine(engine: str, inputs: LoopInputs, impl, designed, variant: str) -> Traces:
+def _run_engine(
+    engine: str,
+    inputs: LoopInputs,
+    impl: Implementation | None,
+    designed: DesignedFilters | None,
+    variant: str,
+) -> Traces:
     """One prepared run in C, or in the Python reference with the filter's reference model."""
     if engine == "python":
         filt = None
@@ -547,3 +845,47 @@ def _run_engine(engine: str, inputs: LoopInputs, impl, designed, variant: str) -
 def frame_steps(inputs: LoopInputs) -> int:
     """Plant steps after which every sampled block of the run updates together again."""
     return math.lcm(inputs.n_speed, inputs.n_tach, inputs.n_filter)
+
+
+#: Plant steps a streamed run simulates at a time (rounded down to whole frames): about
+#: 37 MB of trace columns per chunk.
+CHUNK_STEPS = 1 << 18
+
+
+def chunk_length(inputs: LoopInputs, chunk_steps: int | None = None) -> int:
+    """Steps per chunk: whole frames (every sampled block aligned), at least one frame."""
+    frame = frame_steps(inputs)
+    target = CHUNK_STEPS if chunk_steps is None else chunk_steps
+    return max(target // frame, 1) * frame
+
+
+def run_chunks(
+    plan: LoopInputs,
+    impl: Implementation | None,
+    source: StepSource,
+    designed: DesignedFilters | None,
+    variant: str,
+    engine: str = "c",
+    chunk_steps: int | None = None,
+) -> Iterator[tuple[int, dict[str, NDArray[np.float64]]]]:
+    """(first step, columns) of each chunk of a planned run, in order.
+
+    The engine carries the loop's state from chunk to chunk, so the columns
+    joined are exactly those of one whole run (:func:`run_scenario`).
+    """
+    if engine == "python":
+        from recgen.simulate.filters import ReferenceFilter
+        from recgen.simulate.loop import PythonRun
+
+        filt = None if impl is None else ReferenceFilter(impl, plan.filter_input0)
+        runner: PythonRun | KernelRun = PythonRun(plan, filt)
+    elif engine == "c":
+        from recgen.simulate.kernel import KernelRun
+
+        runner = KernelRun(plan, impl, designed, variant)
+    else:
+        raise InputError(f"engine {engine!r} is unknown: use 'c' or 'python'")
+    size = chunk_length(plan, chunk_steps)
+    for k0 in range(0, plan.steps, size):
+        k1 = min(k0 + size, plan.steps)
+        yield k0, runner.run(source.chunk(plan, k0, k1))

@@ -19,9 +19,17 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from recgen.core.advice import Failure, Figure
 from recgen.core.errors import DesignError, InputError
+
+if TYPE_CHECKING:
+    from recgen.core.advice import Fix
+    from recgen.core.drive import Drive
+    from recgen.core.scenarios import Scenario, SimSettings
+    from recgen.record import Build
+    from recgen.simulate.runner import DesignedFilters
 
 __all__ = [
     "BuildSimulation",
@@ -29,6 +37,7 @@ __all__ = [
     "SETTLE_FIGURE",
     "BOUNDED_FIGURE",
     "simulate_for_build",
+    "streamed_metrics",
     "settle_figure",
     "rec_run_figure",
     "run_figure",
@@ -49,7 +58,7 @@ RULE = (
 class BuildSimulation:
     """Metrics of every default run (the JSON run objects without trace paths) and verdict."""
 
-    runs: list[dict] = field(default_factory=list)
+    runs: list[dict[str, Any]] = field(default_factory=list)
     findings: list[str] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)
     rule: str = RULE
@@ -63,7 +72,7 @@ class BuildSimulation:
         return not self.failures
 
 
-def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
+def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
     """Run the default scenarios with off, notch and REC (``variant`` in the loop) and judge.
 
     ``build`` is the run's :class:`recgen.record.Build`: the runs use its
@@ -76,8 +85,7 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
         settings_of,
     )
     from recgen.design.sensors import sensor_fixes
-    from recgen.simulate.metrics import run_metrics
-    from recgen.simulate.runner import DesignedFilters, run_scenario, speed_period
+    from recgen.simulate.runner import DesignedFilters, speed_period
     from recgen.simulate.session import default_scenarios, sensor_clause, sensors_of
 
     drive = build.drive
@@ -94,14 +102,7 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
         sc = scenario_by_name(settings, name)
         for comp in COMPENSATIONS:
             try:
-                tr = run_scenario(
-                    drive,
-                    sc,
-                    compensation=comp,
-                    variant=variant,
-                    settings=settings,
-                    designed=designed,
-                )
+                metrics = streamed_metrics(drive, sc, comp, variant, settings, designed, band)
             except DesignError as exc:
                 line = f"simulation {name} [{comp}]: {exc}{hint}"
                 if comp == "off":
@@ -121,7 +122,7 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
                     "scenario": name,
                     "compensation": comp,
                     "variant": variant,
-                    **run_metrics(tr, sc, w0, band),
+                    **metrics,
                 }
             )
     failure = _settle_failure(out.runs, settings, w0, hint, fixes)
@@ -130,7 +131,38 @@ def simulate_for_build(build, variant: str = "f64") -> BuildSimulation:
     return out
 
 
-def _settle_failure(runs: list[dict], settings, w0: float, hint: str, fixes) -> Failure | None:
+def streamed_metrics(
+    drive: Drive,
+    sc: Scenario,
+    comp: str,
+    variant: str,
+    settings: SimSettings,
+    designed: DesignedFilters,
+    band: tuple[float, float],
+) -> dict[str, Any]:
+    """:func:`~recgen.simulate.metrics.run_metrics` of one run simulated in chunks, so a long
+    configured scenario never holds its trace (the figures are the whole trace's)."""
+    from recgen.simulate.meter import RunMeter
+    from recgen.simulate.runner import frame_steps, prepare_plan, run_chunks
+
+    plan, impl, source = prepare_plan(drive, settings, sc, comp, designed, variant)
+    w0 = drive.mechanics.resonance
+    meter = RunMeter(sc, plan.steps, plan.plant.step, frame_steps(plan), w0, band)
+    try:
+        for k0, cols in run_chunks(plan, impl, source, designed, variant):
+            meter.feed(k0, cols)
+        return meter.metrics()
+    finally:
+        meter.close()
+
+
+def _settle_failure(
+    runs: list[dict[str, Any]],
+    settings: SimSettings,
+    w0: float,
+    hint: str,
+    fixes: tuple[Fix, ...],
+) -> Failure | None:
     """The load step's REC run must settle, and faster than no compensation (None: it does)."""
     from recgen.core.scenarios import scenario_by_name
 
@@ -159,7 +191,7 @@ def _settle_failure(runs: list[dict], settings, w0: float, hint: str, fixes) -> 
     return Failure(text, kind="simulation", figure=figure, subject=subject, fixes=fixes)
 
 
-def settle_figure(run: dict, scenario, resonance: float) -> float:
+def settle_figure(run: dict[str, Any], scenario: Scenario, resonance: float) -> float:
     """A run's settle cycles; when it does not settle, the cycles the run holds after the event.
 
     The second is a lower bound of the first (it settles later, if at all), so a fix that
@@ -169,7 +201,8 @@ def settle_figure(run: dict, scenario, resonance: float) -> float:
 
     if run.get("settle_cycles") is not None:
         return float(run["settle_cycles"])
-    return (scenario.duration - event_time(scenario)) * resonance / (2.0 * math.pi)
+    cycles: float = (scenario.duration - event_time(scenario)) * resonance / (2.0 * math.pi)
+    return cycles
 
 
 def _diverged_at(exc: Exception) -> float:
@@ -178,7 +211,9 @@ def _diverged_at(exc: Exception) -> float:
     return float(m.group(1)) if m else 0.0
 
 
-def _diverged_failure(text: str, exc: Exception, scenario, comp: str, fixes) -> Failure:
+def _diverged_failure(
+    text: str, exc: Exception, scenario: Scenario, comp: str, fixes: tuple[Fix, ...]
+) -> Failure:
     """A compensated run that diverged, its figure the time it stayed bounded."""
     return Failure(
         text,
@@ -189,34 +224,34 @@ def _diverged_failure(text: str, exc: Exception, scenario, comp: str, fixes) -> 
     )
 
 
-def rec_run_figure(build, failure: Failure) -> float | None:
+def rec_run_figure(build: Build, failure: Failure) -> float | None:
     """``failure``'s figure (a simulation failure's) on ``build``: the run made again.
 
     The scenario and compensation the failure names, with the build's drive file (its
     ``[simulation]`` sensors and clamps) and filters, as :func:`simulate_for_build` runs it.
     """
     from recgen.core.scenarios import scenario_by_name, settings_of
-    from recgen.simulate.metrics import run_metrics
-    from recgen.simulate.runner import DesignedFilters, run_scenario
+    from recgen.simulate.runner import DesignedFilters
 
     drive = build.drive
     settings = settings_of(drive)
     sc = scenario_by_name(settings, failure.subject.get("scenario", "load_step"))
     comp = failure.subject.get("compensation", "rec")
     w0 = drive.mechanics.resonance
+    bounded = failure.figure is not None and failure.figure.name == BOUNDED_FIGURE
+    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
     try:
-        tr = run_scenario(
-            drive, sc, compensation=comp, settings=settings, designed=DesignedFilters.of(build)
+        metrics = streamed_metrics(
+            drive, sc, comp, "f64", settings, DesignedFilters.of(build), band
         )
     except DesignError as exc:
-        return _diverged_at(exc) if failure.figure.name == BOUNDED_FIGURE else None
-    if failure.figure.name == BOUNDED_FIGURE:
+        return _diverged_at(exc) if bounded else None
+    if bounded:
         return sc.duration
-    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
-    return settle_figure(run_metrics(tr, sc, w0, band), sc, w0)
+    return settle_figure(metrics, sc, w0)
 
 
-def run_figure(drive, failure: Failure) -> float | None:
+def run_figure(drive: Drive, failure: Failure) -> float | None:
     """``failure``'s figure on ``drive`` (a changed drive file): designed, then the run made again.
 
     What :func:`recgen.advise.advise` is given for ``kind="simulation"`` (``figures``):
