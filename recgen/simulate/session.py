@@ -35,6 +35,7 @@ from recgen.core.scenarios import (
 )
 from recgen.io import swap
 from recgen.simulate.outputs import metrics_json, run_stem
+from recgen.simulate.scenario_loop import RunError, scenario_runs
 
 if TYPE_CHECKING:
     import numpy as np
@@ -47,6 +48,8 @@ if TYPE_CHECKING:
 
 #: The command's progress: ``stage(label)`` times the step in its block.
 Stage = Callable[[str], AbstractContextManager[object]]
+#: One streamed run: (metrics, ripple figures, PlotRun, CSV path, .npz path).
+StreamedRun = tuple[dict[str, Any], dict[str, Any], "PlotRun", Path, Path]
 
 __all__ = [
     "ideal_settings",
@@ -182,29 +185,32 @@ def _run_all(
     folder = Path(session.scratch.name)
     details: list[dict[str, Any]] = []
     total = len(names) * len(compensations)
-    for name in names:
-        sc: Scenario = scenario_by_name(settings, name)
-        for comp in compensations:
-            stem = run_stem(name, comp, variant, ideal)
-            with stage(f"run {len(session.runs) + 1}/{total}: {name}, {comp}"):
-                out = _stream_run(
-                    drive, sc, comp, variant, ideal, settings, designed, folder / stem, chunk_steps
-                )
-            metrics, ripple, plot, csv_path, npz_path = out
-            csv_name, npz_name = f"{stem}.csv", f"{stem}.npz"
-            session.files[csv_name] = csv_path
-            session.files[npz_name] = npz_path
-            run = {
-                "scenario": name,
-                "compensation": comp,
-                "variant": "continuous" if ideal else variant,
-                **metrics,
-                "trace": f"{trace_dir.rstrip('/')}/{csv_name}",
-            }
-            session.runs.append(run)
-            session.plots.append(plot)
-            # file names relative to the folder: the folder can move (stdout has the paths)
-            details.append({**run, "trace": csv_name, "npz": npz_name, **ripple})
+
+    def one(sc: Scenario, comp: str) -> StreamedRun:
+        stem = run_stem(sc.name, comp, variant, ideal)
+        with stage(f"run {len(session.runs) + 1}/{total}: {sc.name}, {comp}"):
+            return _stream_run(
+                drive, sc, comp, variant, ideal, settings, designed, folder / stem, chunk_steps
+            )
+
+    for cell in scenario_runs(settings, names, compensations, one, policy="raise"):
+        assert not isinstance(cell.result, RunError)  # the "raise" policy hands none back
+        metrics, ripple, plot, csv_path, npz_path = cell.result
+        stem = run_stem(cell.scenario.name, cell.compensation, variant, ideal)
+        csv_name, npz_name = f"{stem}.csv", f"{stem}.npz"
+        session.files[csv_name] = csv_path
+        session.files[npz_name] = npz_path
+        run = {
+            "scenario": cell.scenario.name,
+            "compensation": cell.compensation,
+            "variant": "continuous" if ideal else variant,
+            **metrics,
+            "trace": f"{trace_dir.rstrip('/')}/{csv_name}",
+        }
+        session.runs.append(run)
+        session.plots.append(plot)
+        # file names relative to the folder: the folder can move (stdout has the paths)
+        details.append({**run, "trace": csv_name, "npz": npz_name, **ripple})
     session.files["metrics.json"] = metrics_json(details)
     session.files[MANIFEST] = folder_manifest(drive, session.files)
 
@@ -219,7 +225,7 @@ def _stream_run(
     designed: DesignedFilters | None,
     base: Path,
     chunk_steps: int | None,
-) -> tuple[dict[str, Any], dict[str, Any], PlotRun, Path, Path]:
+) -> StreamedRun:
     """(metrics, ripple figures, PlotRun, CSV path, .npz path) of one run, streamed."""
     from recgen.simulate.meter import RunMeter
     from recgen.simulate.plots import PlotCollector

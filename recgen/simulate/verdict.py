@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from recgen.core.advice import Failure, Figure
-from recgen.core.errors import DesignError, InputError
+from recgen.core.errors import DesignError
+from recgen.simulate.scenario_loop import RunError, scenario_runs
 
 if TYPE_CHECKING:
     from recgen.core.advice import Fix
@@ -78,12 +79,7 @@ def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
     ``build`` is the run's :class:`recgen.record.Build`: the runs use its
     Implementations, so nothing is designed or quantised again.
     """
-    from recgen.core.scenarios import (
-        BUILTIN_SCENARIOS,
-        COMPENSATIONS,
-        scenario_by_name,
-        settings_of,
-    )
+    from recgen.core.scenarios import COMPENSATIONS, settings_of
     from recgen.design.sensors import sensor_fixes
     from recgen.simulate.runner import DesignedFilters, speed_period
     from recgen.simulate.session import default_scenarios, sensor_clause, sensors_of
@@ -97,34 +93,27 @@ def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
     out.speed_period_s, out.speed_period_source = speed_period(drive, settings)
     w0 = drive.mechanics.resonance
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
-    builtin = {s.name for s in BUILTIN_SCENARIOS}
-    for name in default_scenarios(settings):
-        sc = scenario_by_name(settings, name)
-        for comp in COMPENSATIONS:
-            try:
-                metrics = streamed_metrics(drive, sc, comp, variant, settings, designed, band)
-            except DesignError as exc:
-                line = f"simulation {name} [{comp}]: {exc}{hint}"
-                if comp == "off":
-                    out.findings.append(line)
-                else:
-                    out.failures.append(_diverged_failure(line, exc, sc, comp, fixes))
-                continue
-            except InputError as exc:
-                if name not in builtin:
-                    raise  # the file's own scenario asks for what the drive lacks: its mistake
-                # a built-in scenario needs data this drive file need not give (the ramp's
-                # ripple follows [drive] pole_pairs): the build goes on without that scenario
-                out.findings.append(f"simulation {name}: not run ({exc})")
-                break
-            out.runs.append(
-                {
-                    "scenario": name,
-                    "compensation": comp,
-                    "variant": variant,
-                    **metrics,
-                }
-            )
+
+    def one(sc: Scenario, comp: str) -> dict[str, Any]:
+        return streamed_metrics(drive, sc, comp, variant, settings, designed, band)
+
+    names = default_scenarios(settings)
+    for cell in scenario_runs(settings, names, COMPENSATIONS, one, policy="collect"):
+        name, comp, result = cell.scenario.name, cell.compensation, cell.result
+        if isinstance(result, RunError) and result.skipped_scenario:
+            # a built-in scenario needs data this drive file need not give (the ramp's
+            # ripple follows [drive] pole_pairs): the build goes on without that scenario
+            out.findings.append(f"simulation {name}: not run ({result.error})")
+        elif isinstance(result, RunError):
+            line = f"simulation {name} [{comp}]: {result.error}{hint}"
+            if comp == "off":
+                out.findings.append(line)
+            else:
+                out.failures.append(
+                    _diverged_failure(line, result.error, cell.scenario, comp, fixes)
+                )
+        else:
+            out.runs.append({"scenario": name, "compensation": comp, "variant": variant, **result})
     failure = _settle_failure(out.runs, settings, w0, hint, fixes)
     if failure is not None:
         out.failures.append(failure)
