@@ -19,7 +19,10 @@ from numpy.typing import ArrayLike
 
 from recgen import __version__
 from recgen.core.errors import DesignError, InputError
+from recgen.core.scenarios import scenario_by_name, settings_of
 from recgen.fmu import FMI_VERSIONS, FMU_FOLDER, guid_of, source_fmu, variable
+from recgen.simulate.kernel import kernel_parameters
+from recgen.simulate.runner import DesignedFilters, prepare
 
 if TYPE_CHECKING:
     from recgen.core.scenarios import Scenario
@@ -52,8 +55,6 @@ def _hex(values: ArrayLike) -> list[str]:
 
 def _load_step_inputs(build: Build) -> _LoadStep:
     """(LoopInputs, Implementation, Scenario) of the REC f64 run of the load_step scenario."""
-    from recgen.core.scenarios import scenario_by_name, settings_of
-    from recgen.simulate.runner import DesignedFilters, prepare
 
     settings = settings_of(build.drive)
     scenario = scenario_by_name(settings, "load_step")
@@ -71,7 +72,6 @@ def drive_fmu(
 
     ``run``: the (LoopInputs, Implementation, Scenario) of the load step, if already made.
     """
-    from recgen.simulate.kernel import kernel_parameters
 
     inputs, impl, scenario = run if run is not None else _load_step_inputs(build)
     dp, ip, mats, gaps, ripple = kernel_parameters(inputs, impl)

@@ -28,6 +28,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from recgen.simulate.loop import EXTRA_COLUMNS, TRACE_COLUMNS, Traces
+from recgen.simulate.plant import _continuous
 
 if TYPE_CHECKING:
     from recgen.simulate.loop import LoopInputs, SpeedLoop
@@ -132,7 +133,6 @@ def ideal_loop(
     ("rec" or "notch"); the steady state starts from ``inp`` (same start as
     the discrete run).
     """
-    from recgen.simulate.plant import _continuous
 
     p = inp.plant
     order, rate, damping = p.torque_path

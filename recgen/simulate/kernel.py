@@ -26,7 +26,10 @@ from numpy.typing import NDArray
 from recgen.core.errors import DesignError, InputError
 from recgen.core.formats import format_of
 from recgen.io import swap
+from recgen.pipeline import emit_variant
+from recgen.simulate.filters import ReferenceFilter
 from recgen.simulate.loop import EXTRA_COLUMNS, RUNAWAY_PU, TRACE_COLUMNS, LoopInputs, Traces
+from recgen.verify.build import BuildError, FilterApi, compile_filters, find_compiler
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
@@ -82,8 +85,6 @@ def kernel_source(prefix: str | None, variant: str) -> str:
 
 def _compiled(designed: DesignedFilters | None, role: str | None, variant: str) -> _Kernel:
     """(ffi, lib) of the kernel with ``role``'s filter in ``variant`` (cached per process)."""
-    from recgen.pipeline import emit_variant
-    from recgen.verify.build import BuildError, FilterApi, compile_filters, find_compiler
 
     if role is not None and designed is None:
         raise ValueError(f"a run with the {role} in the loop needs its designed filters")
@@ -147,7 +148,6 @@ def _matrices(plant: PlantModel) -> NDArray[np.float64]:
 
 def _double_parameters(inp: LoopInputs, impl: Implementation | None) -> NDArray[np.float64]:
     """The kernel's float64 constants: step, limits, regulator gains, starting values, scales."""
-    from recgen.simulate.filters import ReferenceFilter
 
     p = inp.plant
     sp = inp.speed

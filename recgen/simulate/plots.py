@@ -13,8 +13,10 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy import signal
 
 from recgen.sheet.plots import fit_margins, styled_pyplot, svg_from_figure
+from recgen.simulate.metrics import noise_window
 
 if TYPE_CHECKING:
     from recgen.core.scenarios import Scenario
@@ -75,7 +77,6 @@ class PlotRun:
         cls, scenario: Scenario, compensation: str, traces: Traces, noise_rms: float = 0.0
     ) -> PlotRun:
         """A whole trace's plot data (:class:`~recgen.simulate.loop.Traces`)."""
-        from recgen.simulate.metrics import noise_window
 
         c = traces.columns
         lo, hi = noise_window(scenario)
@@ -157,7 +158,6 @@ def _noise_svg(name: str, runs: list[PlotRun]) -> str:
     The same stretch as the noise figures (:func:`recgen.simulate.metrics.noise_window`),
     detrended: the sensor noise as the loop and the compensator shape it.
     """
-    from scipy import signal
 
     plt, style = styled_pyplot()
     with plt.rc_context(style):

@@ -22,16 +22,26 @@ from numpy.typing import NDArray
 
 from recgen.core.drive import Drive
 from recgen.core.errors import InputError
+from recgen.core.names import VARIANTS
 from recgen.core.scenarios import (
     COMPENSATIONS,
     DEFAULT_RIPPLE,
     MAX_DURATION_S,
     Scenario,
     SimSettings,
+    scenario_by_name,
+    settings_of,
 )
+from recgen.identify.prbs import PrbsSpec, prbs_sequence
 from recgen.models.speed_regulator import speed_gains
-from recgen.simulate.loop import LoopInputs, SpeedLoop, Traces, adc, run_python
+from recgen.pipeline import make_build
+from recgen.simulate.filters import ReferenceFilter
+from recgen.simulate.kernel import KernelRun, run_c
+from recgen.simulate.loop import LoopInputs, PythonRun, SpeedLoop, Traces, adc, run_python
+from recgen.simulate.meter import NOISE_WINDOW_STEPS
+from recgen.simulate.outputs import CSV_RATE_HZ
 from recgen.simulate.plant import build_plant, mechanics_of, steady_state
+from recgen.simulate.plots import SPECTRUM_STEPS
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
@@ -96,7 +106,6 @@ def log_step(settings: SimSettings) -> int:
 def prbs_injection(scenario: Scenario, settings: SimSettings, steps: int) -> NDArray[np.float64]:
     """A PRBS scenario's injection per plant step: identify's generator (``recgen prbs``),
     one value per log sample held ``log_step`` plant steps, repeated if the run is longer."""
-    from recgen.identify.prbs import PrbsSpec, prbs_sequence
 
     spec = PrbsSpec(
         bits=scenario.prbs_bits,
@@ -125,7 +134,6 @@ def session_bytes(
     settings: SimSettings, scenarios: Sequence[Scenario], compensations: Sequence[str]
 ) -> tuple[float, float]:
     """(bytes, simulated seconds) the runs of ``scenarios`` x ``compensations`` hold at once."""
-    from recgen.simulate.outputs import CSV_RATE_HZ
 
     total = seconds = 0.0
     for sc in scenarios:
@@ -196,8 +204,6 @@ def streamed_bytes(
 ) -> tuple[float, str]:
     """(peak bytes, what dominates) of a streamed session: the process, one chunk in flight,
     the largest run's windows, and the plot data every run keeps until the plots are drawn."""
-    from recgen.simulate.meter import NOISE_WINDOW_STEPS
-    from recgen.simulate.plots import SPECTRUM_STEPS
 
     rate = settings.plant_rate_hz
     chunk = min(CHUNK_STEPS if chunk_steps is None else chunk_steps, CHUNK_STEPS)
@@ -284,8 +290,6 @@ def design_filters(drive: Drive, roles: tuple[str, ...] = ("rec", "notch")) -> D
     design is kept for its inner-gain derate (the loops ``recgen design``
     vets use it too); a notch-only session skips the (slower) REC design.
     """
-    from recgen.core.names import VARIANTS
-    from recgen.pipeline import make_build
 
     return DesignedFilters.of(make_build(drive, VARIANTS, vet=False, roles=tuple(roles)))
 
@@ -734,7 +738,6 @@ def _source_of(
 
 
 def _steady_out(impl: Implementation, x_pu: float) -> float:
-    from recgen.simulate.filters import ReferenceFilter
 
     return ReferenceFilter(impl, x_pu).steady_output
 
@@ -803,7 +806,6 @@ def run_scenario(
     DesignError
         The simulation diverged (exit 1): the message says when and which state.
     """
-    from recgen.core.scenarios import scenario_by_name, settings_of
 
     if settings is None:
         settings = settings_of(drive)
@@ -831,13 +833,9 @@ def _run_engine(
     if engine == "python":
         filt = None
         if impl is not None:
-            from recgen.simulate.filters import ReferenceFilter
-
             filt = ReferenceFilter(impl, inputs.filter_input0)
         return run_python(inputs, filt)
     if engine == "c":
-        from recgen.simulate.kernel import run_c
-
         return run_c(inputs, impl, designed, variant)
     raise InputError(f"engine {engine!r} is unknown: use 'c' or 'python'")
 
@@ -874,14 +872,9 @@ def run_chunks(
     joined are exactly those of one whole run (:func:`run_scenario`).
     """
     if engine == "python":
-        from recgen.simulate.filters import ReferenceFilter
-        from recgen.simulate.loop import PythonRun
-
         filt = None if impl is None else ReferenceFilter(impl, plan.filter_input0)
         runner: PythonRun | KernelRun = PythonRun(plan, filt)
     elif engine == "c":
-        from recgen.simulate.kernel import KernelRun
-
         runner = KernelRun(plan, impl, designed, variant)
     else:
         raise InputError(f"engine {engine!r} is unknown: use 'c' or 'python'")

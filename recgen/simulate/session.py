@@ -13,6 +13,7 @@ files into its output folder in one atomic step.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -32,10 +33,25 @@ from recgen.core.scenarios import (
     Scenario,
     SimSettings,
     scenario_by_name,
+    settings_of,
 )
+from recgen.design.sensors import sensor_hint, sensor_resolutions
 from recgen.io import swap
+from recgen.simulate.ideal import run_ideal
+from recgen.simulate.meter import RunMeter
 from recgen.simulate.outputs import metrics_json, run_stem
+from recgen.simulate.plots import PlotCollector
+from recgen.simulate.runner import (
+    check_filter_rates,
+    check_session_memory,
+    design_filters,
+    frame_steps,
+    prepare,
+    prepare_plan,
+    run_chunks,
+)
 from recgen.simulate.scenario_loop import RunError, scenario_runs
+from recgen.simulate.sinks import LogCsvSink, NpzSink, TraceCsvSink, npz_every
 
 if TYPE_CHECKING:
     import numpy as np
@@ -130,11 +146,8 @@ def simulate_runs(
     command's progress lines (:class:`recgen.io.progress.Progress`'s ``stage``); None: silent.
     ``chunk_steps``: plant steps per chunk (default :data:`recgen.simulate.runner.CHUNK_STEPS`).
     """
-    import contextlib
 
     stage = stage or (lambda label: contextlib.nullcontext())
-    from recgen.core.scenarios import settings_of
-    from recgen.simulate.runner import check_filter_rates, check_session_memory, design_filters
 
     settings = settings_of(drive)
     names = scenarios or default_scenarios(settings)
@@ -178,7 +191,6 @@ def _run_all(
     chunk_steps: int | None,
 ) -> None:
     """Every run of the session in turn, its files streamed, its figures into ``session``."""
-    from recgen.core.scenarios import settings_of
 
     settings = settings_of(drive)
     assert session.scratch is not None
@@ -227,9 +239,6 @@ def _stream_run(
     chunk_steps: int | None,
 ) -> StreamedRun:
     """(metrics, ripple figures, PlotRun, CSV path, .npz path) of one run, streamed."""
-    from recgen.simulate.meter import RunMeter
-    from recgen.simulate.plots import PlotCollector
-    from recgen.simulate.sinks import LogCsvSink, NpzSink, TraceCsvSink, npz_every
 
     st = ideal_settings(settings) if ideal else settings
     steps, step, frame, chunks = _chunks_of(
@@ -277,7 +286,6 @@ def sensors_of(drive: Drive, designed: DesignedFilters | None) -> tuple[SensorRe
     From the drive's own ``[simulation]`` and the run's REC (``designed``, the
     A/D's gain), so a run names the sensors it ran with.
     """
-    from recgen.design.sensors import sensor_resolutions
 
     rec = None
     if designed is not None:
@@ -293,7 +301,6 @@ def sensor_clause(drive: Drive, designed: DesignedFilters | None) -> str:
 
     '' when no sensor of the run is coarse.
     """
-    from recgen.design.sensors import sensor_hint
 
     return sensor_hint(sensors_of(drive, designed))
 
@@ -310,8 +317,6 @@ def _chunks_of(
 ) -> tuple[int, float, int, Iterator[tuple[int, dict[str, NDArray[np.float64]]]]]:
     """(steps, plant step, frame steps, chunks) of one run: the full loop in chunks, or the
     ideal one (the continuous model runs whole: one chunk)."""
-    from recgen.simulate.ideal import run_ideal
-    from recgen.simulate.runner import frame_steps, prepare, prepare_plan, run_chunks
 
     if ideal:
         st = ideal_settings(settings)

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from recgen.core.scenarios import SimSettings
+from recgen.simulate.loop import adc
 from recgen.simulate.runner import _noise, log_step
 
 if TYPE_CHECKING:
@@ -37,7 +38,6 @@ _LOG_NOISE_STREAM = 1
 
 def log_columns(traces: Traces, settings: SimSettings) -> dict[str, NDArray[np.float64]]:
     """:data:`LOG_COLUMNS` of a run, every log sample from t = 0."""
-    from recgen.simulate.loop import adc
 
     n_log = log_step(settings)
     cols = traces.columns

@@ -23,7 +23,21 @@ from typing import TYPE_CHECKING, Any
 
 from recgen.core.advice import Failure, Figure
 from recgen.core.errors import DesignError
+from recgen.core.scenarios import COMPENSATIONS, scenario_by_name, settings_of
+from recgen.design import design_drive
+from recgen.design.sensors import sensor_fixes
+from recgen.pipeline import make_build
+from recgen.simulate.meter import RunMeter
+from recgen.simulate.metrics import event_time
+from recgen.simulate.runner import (
+    DesignedFilters,
+    frame_steps,
+    prepare_plan,
+    run_chunks,
+    speed_period,
+)
 from recgen.simulate.scenario_loop import RunError, scenario_runs
+from recgen.simulate.session import default_scenarios, sensor_clause, sensors_of
 
 if TYPE_CHECKING:
     from recgen.core.advice import Fix
@@ -79,10 +93,6 @@ def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
     ``build`` is the run's :class:`recgen.record.Build`: the runs use its
     Implementations, so nothing is designed or quantised again.
     """
-    from recgen.core.scenarios import COMPENSATIONS, settings_of
-    from recgen.design.sensors import sensor_fixes
-    from recgen.simulate.runner import DesignedFilters, speed_period
-    from recgen.simulate.session import default_scenarios, sensor_clause, sensors_of
 
     drive = build.drive
     settings = settings_of(drive)
@@ -131,8 +141,6 @@ def streamed_metrics(
 ) -> dict[str, Any]:
     """:func:`~recgen.simulate.metrics.run_metrics` of one run simulated in chunks, so a long
     configured scenario never holds its trace (the figures are the whole trace's)."""
-    from recgen.simulate.meter import RunMeter
-    from recgen.simulate.runner import frame_steps, prepare_plan, run_chunks
 
     plan, impl, source = prepare_plan(drive, settings, sc, comp, designed, variant)
     w0 = drive.mechanics.resonance
@@ -153,7 +161,6 @@ def _settle_failure(
     fixes: tuple[Fix, ...],
 ) -> Failure | None:
     """The load step's REC run must settle, and faster than no compensation (None: it does)."""
-    from recgen.core.scenarios import scenario_by_name
 
     by = {(r["scenario"], r["compensation"]): r for r in runs}
     off, rec = by.get(("load_step", "off")), by.get(("load_step", "rec"))
@@ -186,7 +193,6 @@ def settle_figure(run: dict[str, Any], scenario: Scenario, resonance: float) -> 
     The second is a lower bound of the first (it settles later, if at all), so a fix that
     makes the oscillation settle within the run always scores better.
     """
-    from recgen.simulate.metrics import event_time
 
     if run.get("settle_cycles") is not None:
         return float(run["settle_cycles"])
@@ -219,8 +225,6 @@ def rec_run_figure(build: Build, failure: Failure) -> float | None:
     The scenario and compensation the failure names, with the build's drive file (its
     ``[simulation]`` sensors and clamps) and filters, as :func:`simulate_for_build` runs it.
     """
-    from recgen.core.scenarios import scenario_by_name, settings_of
-    from recgen.simulate.runner import DesignedFilters
 
     drive = build.drive
     settings = settings_of(drive)
@@ -247,8 +251,6 @@ def run_figure(drive: Drive, failure: Failure) -> float | None:
     the filters designed as the build designs them (no chart or robustness figure is
     needed), the f64 variant, the failing scenario and compensation run again.
     """
-    from recgen.design import design_drive
-    from recgen.pipeline import make_build
 
     quick = design_drive(drive, robustness_points=3, draws=3)
     return rec_run_figure(make_build(drive, ("f64",), design=quick, vet=False), failure)
