@@ -64,6 +64,7 @@ __all__ = [
     "session_bytes",
     "check_budget",
     "check_session_memory",
+    "check_session_time",
     "NPZ_FULL_STEPS",
     "streamed_bytes",
     "prepare_plan",
@@ -78,6 +79,12 @@ __all__ = [
 #: with the figure: the estimate of a streamed session (:func:`streamed_bytes`), or of the
 #: whole traces a Python-API run or ``--ideal`` holds (:func:`session_bytes`).
 MAX_SESSION_BYTES = 2.0e9
+#: Plant steps per second the C kernel runs, measured (benchmarks/bench_simulate_memory.py:
+#: 64.8e6 steps of the lab drive in 21 s on a 2-core x86-64); the time estimate's rate.
+KERNEL_STEPS_PER_S = 3.0e6
+#: A session estimated to run longer than this (at :data:`KERNEL_STEPS_PER_S`) is refused
+#: before any work: one hour of wall time.
+MAX_SESSION_WALL_S = 3600.0
 #: Bytes per plant step a run holds: its 17 float64 trace columns, their .npz (deflate does
 #: not shrink noise: counted whole) and the per-step inputs (references, load, injection, time).
 _STEP_BYTES = 8 * 17 * 2 + 8 * 5
@@ -161,6 +168,24 @@ def _check_steps(settings: SimSettings, scenarios: Sequence[Scenario]) -> None:
             )
 
 
+def check_session_time(
+    settings: SimSettings, scenarios: Sequence[Scenario], compensations: Sequence[str]
+) -> None:
+    """Refuse (InputError) a session whose plant steps would take the C kernel longer than
+    :data:`MAX_SESSION_WALL_S`, with the estimate and the fix, before any work."""
+    steps = len(compensations) * sum(sc.duration * settings.plant_rate_hz for sc in scenarios)
+    wall = steps / KERNEL_STEPS_PER_S
+    if wall <= MAX_SESSION_WALL_S:
+        return
+    runs = len(scenarios) * len(compensations)
+    raise InputError(
+        f"[simulation]: {runs} run(s) at plant_rate {settings.plant_rate_hz:.6g} Hz are "
+        f"{steps:.3g} plant steps, an estimated {wall / 60:.3g} min at about "
+        f"{KERNEL_STEPS_PER_S:.2g} steps/s, over the limit of {MAX_SESSION_WALL_S / 60:g} min; "
+        "give shorter durations, a lower plant_rate, or fewer runs (--scenario, --compensation)"
+    )
+
+
 def check_budget(
     settings: SimSettings, scenarios: Sequence[Scenario], compensations: Sequence[str]
 ) -> None:
@@ -168,6 +193,7 @@ def check_budget(
     (the Python API's :func:`run_scenario` and ``--ideal`` hold every step), or a scenario
     too short for one plant step, before any work."""
     _check_steps(settings, scenarios)
+    check_session_time(settings, scenarios, compensations)
     need, seconds = session_bytes(settings, scenarios, compensations)
     if need <= MAX_SESSION_BYTES:
         return
@@ -233,6 +259,7 @@ def check_session_memory(
     """Refuse (InputError) a session whose estimated peak memory exceeds
     :data:`MAX_SESSION_BYTES`, with the figure and the fix, before any work."""
     _check_steps(settings, scenarios)
+    check_session_time(settings, scenarios, compensations)
     for sc in scenarios:  # a long run's .npz keeps the log rate: it must divide the plant rate
         if sc.duration * settings.plant_rate_hz > NPZ_FULL_STEPS:
             log_step(settings)

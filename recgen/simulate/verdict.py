@@ -31,6 +31,7 @@ from recgen.simulate.meter import RunMeter
 from recgen.simulate.metrics import event_time
 from recgen.simulate.runner import (
     DesignedFilters,
+    check_session_time,
     frame_steps,
     prepare_plan,
     run_chunks,
@@ -96,6 +97,8 @@ def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
 
     drive = build.drive
     settings = settings_of(drive)
+    names = default_scenarios(settings)
+    check_session_time(settings, [scenario_by_name(settings, n) for n in names], COMPENSATIONS)
     designed = DesignedFilters.of(build)
     out = BuildSimulation(variant=variant)
     hint = sensor_clause(drive, designed)  # a coarse sensor: name it with its fix
@@ -107,7 +110,6 @@ def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
     def one(sc: Scenario, comp: str) -> dict[str, Any]:
         return streamed_metrics(drive, sc, comp, variant, settings, designed, band)
 
-    names = default_scenarios(settings)
     for cell in scenario_runs(settings, names, COMPENSATIONS, one, policy="collect"):
         name, comp, result = cell.scenario.name, cell.compensation, cell.result
         if isinstance(result, RunError) and result.skipped_scenario:

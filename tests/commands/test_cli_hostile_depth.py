@@ -611,3 +611,33 @@ def test_the_python_api_refuses_a_plant_rate_the_file_cannot_hold(rate):
     with pytest.raises(InputError, match="plant_rate"):
         check_budget(SimSettings(plant_rate_hz=rate), (Scenario("x"),), ("off",))
     check_budget(SimSettings(), (Scenario("x"),), ("off", "rec"))  # the defaults pass
+
+
+def test_simulation_time_is_estimated_and_refused_before_the_first_step(tmp_path, capsys):
+    """Two hours at 1 MHz (duration and plant rate at their documented maxima) for off,
+    notch and REC are 2.16e10 plant steps: at the C kernel's measured 3e6 steps/s, 120 min
+    of wall time, over the 60 min limit: refused with the estimate and the fix before any
+    design or run. An hour at the default 18 kHz is 1.94e8 steps, about 1.1 min: it runs."""
+    from recgen.core.scenarios import Scenario, SimSettings
+    from recgen.simulate import runner
+
+    hour = Scenario("hour", duration=3600.0)
+    runner.check_session_time(SimSettings(), (hour,), ("off", "notch", "rec"))  # passes
+    path = tmp_path / "fast.toml"
+    hours = "".join(f'[[simulation.scenario]]\nname = "{n}"\nduration = "1 h"\n' for n in "ab")
+    path.write_text(_lab_with(f'plant_rate = "1 MHz"\n{hours}'))
+    calls = []
+    real = runner.design_filters
+    runner.design_filters = lambda *a, **k: calls.append(a) or real(*a, **k)
+    try:
+        args = ["simulate", str(path), "--scenario", "a", "--scenario", "b"]
+        rc = main([*args, "-o", str(tmp_path / "o"), "-q"])
+    finally:
+        runner.design_filters = real
+    err = capsys.readouterr().err
+    assert rc == 2 and calls == [], err
+    steps = 2 * 3 * 3600.0 * 1e6
+    assert f"6 run(s) at plant_rate 1e+06 Hz are {steps:.3g} plant steps" in err, err
+    assert f"an estimated {steps / 3e6 / 60:.3g} min" in err and "limit of 60 min" in err
+    assert "lower plant_rate" in err
+    assert not (tmp_path / "o").exists()
