@@ -15,14 +15,32 @@ It sits above the pipeline (it re-runs design and vetting) and is called by
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, TypedDict
 
-from recgen.core.advice import Failure, Fix
+import tomlkit
+
+from recgen.config import parse_config
+from recgen.core.advice import Failure, Figure, Fix
 from recgen.core.drive import Drive
+from recgen.core.errors import DesignError, InputError
+from recgen.design import (
+    Design,
+    control_chart,
+    design_drive,
+    design_notch,
+    design_rec_as_configured,
+    least_damping,
+    vet_drive,
+    vet_multimass,
+)
+from recgen.design.delay_budget import delay_budget
+from recgen.pipeline import make_build
+from recgen.vetting import sampled_figure
 
 if TYPE_CHECKING:
     from recgen.core.advice import Figure
@@ -74,7 +92,6 @@ def _design_delay_raise(drive: Drive) -> list[Fix]:
     """Design the REC for half a sample more delay, without changing the vetted plant."""
     if not hasattr(drive.rec, "design_delay"):
         return []
-    from recgen.design.delay_budget import delay_budget
 
     now = delay_budget(drive).design_delay_s
     return [
@@ -253,8 +270,6 @@ def _current(drive: Drive, field: str) -> float | None:
     )
     value = getattr(obj, key, None) if obj is not None else None
     if key == "design_delay" and value is None:
-        from recgen.design.delay_budget import delay_budget
-
         value = delay_budget(drive).design_delay_s
     if not isinstance(value, (int, float)):
         return None
@@ -273,8 +288,6 @@ def _number_and_unit(value: float | str) -> tuple[float | None, str]:
 
 def apply_fix(text: str, fix: Fix) -> str:
     """The drive file ``text`` with ``fix`` applied (comments and layout kept: tomlkit)."""
-    import tomlkit
-
     doc = tomlkit.parse(text)
     section, key = fix.field.split(".", 1)
     if section not in doc:
@@ -285,9 +298,6 @@ def apply_fix(text: str, fix: Fix) -> str:
 
 def _figure_from_design(design: Design, failure: Failure) -> float | None:
     """The failing figure of ``failure`` on another design of the same drive file."""
-    from recgen.design import least_damping
-    from recgen.vetting import sampled_figure
-
     comp = failure.subject.get("compensation") or failure.subject.get("role")
     if failure.kind == "nyquist":
         filt = design.rec.filter if comp == "rec" else design.notch.filter
@@ -325,15 +335,6 @@ def _trial_design(drive: Drive, failure: Failure) -> Design:
     figure reads (three to four times faster per candidate). Its ``failures``
     are empty: only the figure is read.
     """
-    from recgen.design import (
-        Design,
-        control_chart,
-        design_notch,
-        design_rec_as_configured,
-        vet_drive,
-        vet_multimass,
-    )
-
     rec = design_rec_as_configured(drive)
     notch = design_notch(drive)
     loops = vet_drive(drive, rec.filter, rec.derate_inner, notch.filter)
@@ -362,9 +363,6 @@ def figure_of(
     owns both passes it in (this module may not import that stage).
     """
     figures = figures or {}
-    from recgen.core.errors import DesignError
-    from recgen.design import design_drive
-    from recgen.pipeline import make_build
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # an ill-conditioned trial design is no fix to advise
@@ -398,8 +396,6 @@ def drive_text(drive: Drive) -> str | None:
 
 def _better(figure: Figure, reference: float, after: float | None) -> bool:
     """Whether ``after`` beats ``reference`` the way ``figure`` counts better."""
-    from recgen.core.advice import Figure
-
     return Figure(figure.name, reference, figure.limit, figure.better).improved(after)
 
 
@@ -413,9 +409,6 @@ def _try(
     figures: Mapping[str, FigureOf] | None,
 ) -> float | None:
     """The failing figure with ``fix`` applied to the drive file (cached; None: not made)."""
-    from recgen.config import parse_config
-    from recgen.core.errors import InputError
-
     key = (fix.field, repr(fix.value), str(failure))
     if key not in cache:
         if on_try is not None:
@@ -513,10 +506,6 @@ def _under_floor(warning: str) -> bool:
 
 def _findings(drive: Drive) -> str | tuple[tuple[str, ...], tuple[str, ...]]:
     """(failures, warnings) of ``drive``'s full design and build, or why it cannot be made."""
-    from recgen.core.errors import DesignError
-    from recgen.design import design_drive
-    from recgen.pipeline import make_build
-
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -546,11 +535,6 @@ class _Baseline:
 def _with_side_effects(fix: Fix, drive: Drive, text: str, baseline: _Baseline) -> Fix:
     """``fix`` with what its full design and build show newly failing (or a REC loop newly
     under the damping floor), so a fix that passes one check by breaking another says so."""
-    import dataclasses
-
-    from recgen.config import parse_config
-    from recgen.core.errors import InputError
-
     try:
         changed = parse_config(apply_fix(text, fix), drive.config_path or "<config>")
     except (InputError, ValueError, KeyError, TypeError):
@@ -573,10 +557,6 @@ def advise_error(drive: Drive, error: DesignError, *, text: str | None = None) -
     meaning "the design can be made"; the error as it was when it has no fixes
     or the drive file cannot be read.
     """
-    from recgen.config import parse_config
-    from recgen.core.errors import DesignError, InputError
-    from recgen.design import design_drive
-
     fixes = tuple(getattr(error, "fixes", ()))
     text = text if text is not None else drive_text(drive)
     if not fixes or text is None:

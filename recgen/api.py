@@ -19,11 +19,20 @@ from typing import TYPE_CHECKING, Any
 
 import control
 import numpy as np
+from threadpoolctl import threadpool_limits
 
+from recgen.config.loader import load_config, parse_sections
 from recgen.core.drive import Drive
 from recgen.core.errors import InputError
 from recgen.core.names import CMSIS_VARIANTS, VARIANTS
+from recgen.design.delay_budget import loop_regulator
+from recgen.design.loop_plant import plant_model
+from recgen.models.pade import pade_delay
+from recgen.models.plant import drive_plant
+from recgen.models.speed_regulator import speed_gains
+from recgen.pipeline import make_build, parse_variants
 from recgen.record import Build
+from recgen.sheet.figures import root_loci_plot
 
 if TYPE_CHECKING:
     from recgen.core.filters import ContinuousFilter
@@ -56,8 +65,6 @@ def load(source: str | os.PathLike[str] | Mapping[str, Any]) -> Drive:
         Every problem of the drive at once, naming the section, key and fix,
         as the command line reports them.
     """
-    from recgen.config.loader import load_config, parse_sections
-
     if isinstance(source, Mapping):
         return parse_sections(source, "<dict>")
     if isinstance(source, (str, os.PathLike)):
@@ -94,10 +101,6 @@ def build(
     DesignError
         A filter that cannot be designed.
     """
-    from threadpoolctl import threadpool_limits
-
-    from recgen.pipeline import make_build, parse_variants
-
     if not isinstance(drive, Drive):
         drive = load(drive)
     asked = [variants] if isinstance(variants, str) else list(variants)
@@ -146,9 +149,6 @@ class Result(Build):
         control.StateSpace
             Continuous (``dt = 0``), per unit.
         """
-        from recgen.design.delay_budget import loop_regulator
-        from recgen.models.plant import drive_plant
-
         return drive_plant(self.drive.mechanics, loop_regulator(self.drive), delay="pade")
 
     @property
@@ -174,11 +174,6 @@ class Result(Build):
         return out
 
     def _loop(self, compensation: str, filt: ContinuousFilter | None) -> control.StateSpace:
-        from recgen.design.delay_budget import loop_regulator
-        from recgen.design.loop_plant import plant_model
-        from recgen.models.pade import pade_delay
-        from recgen.models.speed_regulator import speed_gains
-
         drive = self.drive
         plant = plant_model(drive.mechanics, loop_regulator(drive))
         jt = drive.mechanics.total_inertia
@@ -362,8 +357,6 @@ class Result(Build):
         return "\n".join(parts)
 
     def _loci_svgs(self) -> list[str]:
-        from recgen.sheet.figures import root_loci_plot
-
         w0 = float(self.drive.mechanics.resonance)
         return [
             root_loci_plot(f"loci-{lo.compensation}", lo, w0)

@@ -31,6 +31,10 @@ import numpy as np
 
 from recgen.core.errors import DesignError
 from recgen.core.names import VARIANTS
+from recgen.design.loop_vetting import vet_drive
+from recgen.design.rec_discrete import design_rec_as_configured
+from recgen.pipeline import filter_record
+from recgen.vetting import vet_sampled
 
 if TYPE_CHECKING:
     from recgen.core.drive import Drive
@@ -118,11 +122,6 @@ def _entry(
 
 def _other(drive: Drive, kind: str, notch: ContinuousFilter) -> dict[str, Any]:
     """Design, implement and sample the REC of ``drive`` with ``[rec] design = kind``."""
-    from recgen.design.loop_vetting import vet_drive
-    from recgen.design.rec_discrete import design_rec_as_configured
-    from recgen.pipeline import filter_record
-    from recgen.vetting import vet_sampled
-
     alt = dataclasses.replace(drive, rec=dataclasses.replace(drive.rec, design=kind))
     try:
         rec = design_rec_as_configured(alt)

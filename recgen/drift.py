@@ -30,6 +30,7 @@ if TYPE_CHECKING:
 from recgen.core.names import CMSIS_VARIANTS, MANIFEST
 from recgen.core.names import VARIANTS as _OWN_VARIANTS
 from recgen.manifest import manifest_problem
+from recgen.pipeline import generate_files
 
 #: A manifest, a filter entry or a report item, as JSON reads it.
 JsonObject = dict[str, Any]
@@ -334,8 +335,6 @@ def _diff(path: str, old: str, new: str) -> tuple[list[str], int]:
 
 def check_folder(drive: Drive, folder: str | Path) -> Drift:
     """Regenerate ``drive`` as the committed ``folder`` was generated and compare."""
-    from recgen.pipeline import generate_files
-
     folder = Path(folder)
     committed, flat = committed_layout(folder)
     variants: tuple[str, ...]

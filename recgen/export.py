@@ -26,6 +26,8 @@ from recgen.core.errors import InputError
 
 if TYPE_CHECKING:
     from recgen.api import Result
+from scipy.io import savemat
+
 from recgen.core.names import VARIANTS
 
 __all__ = ["matlab"]
@@ -57,8 +59,6 @@ def matlab(build: Result, path: str | os.PathLike[str]) -> tuple[Path, Path]:
     InputError
         A name MATLAB cannot run as a script, or a folder that cannot be written.
     """
-    from scipy.io import savemat
-
     mat = Path(path)
     if mat.suffix != ".mat":
         mat = mat.with_name(mat.name + ".mat")

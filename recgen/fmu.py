@@ -22,9 +22,11 @@ from typing import Any
 from xml.sax.saxutils import escape
 
 from recgen import __version__
+from recgen.codegen.emit import environment
 from recgen.core.errors import InputError
 from recgen.core.formats import format_of
-from recgen.manifest import Manifest, ManifestFilter
+from recgen.core.names import MANIFEST
+from recgen.manifest import Manifest, ManifestFilter, manifest_from_text
 
 __all__ = [
     "FMI_VERSIONS",
@@ -303,8 +305,6 @@ def source_fmu(fmi: str, ctx: Mapping[str, Any], copied: Mapping[str, str]) -> b
     (the files to compile), ``core_template`` (the core the wrapper includes),
     ``variables`` (:func:`variable`) and the model's names and step.
     """
-    from recgen.codegen.emit import environment
-
     env = environment()
     entries = {f"sources/{n}": text.encode("utf-8") for n, text in copied.items()}
     entries[f"sources/{ctx['wrapper']}"] = (
@@ -353,9 +353,6 @@ def build_fmus(variant_files: Mapping[str, Mapping[str, str]]) -> dict[str, byte
     ``variant_files`` is ``{variant: {file name: text}}`` as the variant folders are
     written; each folder's ``manifest.json`` text is read back like a folder on disk.
     """
-    from recgen.core.names import MANIFEST
-    from recgen.manifest import manifest_from_text
-
     out = {}
     for variant in sorted(variant_files):
         files = variant_files[variant]

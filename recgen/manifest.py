@@ -36,6 +36,7 @@ from recgen import __version__
 from recgen.core.errors import InputError
 from recgen.core.filters import CarriesIO, FilterIO
 from recgen.core.names import CMSIS_VARIANTS, MANIFEST, RUNTIME_ABI, VARIANTS, c_identifier_problem
+from recgen.fixedpoint import Implementation
 
 if TYPE_CHECKING:
     from recgen.core.filters import ContinuousFilter
@@ -416,8 +417,6 @@ class Manifest:
 
 def read_filter(entry: Mapping[str, Any]) -> ManifestFilter:
     """One ``filters[]`` entry -> :class:`ManifestFilter` (raises on a malformed field)."""
-    from recgen.fixedpoint import Implementation
-
     z, p, k = zpk_from_json(entry["discrete"])
     impl = entry.get("implementation")
     io = _io_from_json(entry)
@@ -460,8 +459,6 @@ def _file_name(value: object) -> bool:
 
 def _implementation_schema() -> int:
     """The newest Implementation dict schema this recgen reads (the dataclass default)."""
-    from recgen.fixedpoint import Implementation
-
     schema = next(f.default for f in dataclasses.fields(Implementation) if f.name == "schema")
     assert isinstance(schema, int)  # the field's default: a whole number, always
     return schema

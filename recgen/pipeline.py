@@ -27,11 +27,23 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from recgen import __version__
+from recgen.cmsis import emit_cmsis_variant
+from recgen.codegen import render_filter, runtime_files
+from recgen.codegen.test_vectors import PROGRAM_NAME, golden_for_implementation, render_test_program
 from recgen.core.drive import Drive, drive_sha256
 from recgen.core.errors import DesignError, InputError
 from recgen.core.filters import ContinuousFilter
 from recgen.core.names import CMSIS_VARIANTS, MANIFEST, ROLES, VARIANTS
+from recgen.design import design_drive
+from recgen.design.notch import design_notch
+from recgen.design.rec_discrete import design_rec_as_configured
+from recgen.discrete import ct_dt_difference, discretize, to_sos
+from recgen.fixedpoint import analyse_bounds, implement, quantisation_report
+from recgen.fixedpoint.dial import apply_budget
+from recgen.fixedpoint.formats import is_folded
+from recgen.manifest import FilterFacts, manifest_text
 from recgen.record import Build, FilterRecord
+from recgen.vetting import vet_what_runs
 
 if TYPE_CHECKING:
     from recgen.design import Design
@@ -169,8 +181,6 @@ def discretise(cf: ContinuousFilter) -> tuple[DiscreteFilter, SosCascade]:
     SosCascade
         Its sections, scaled in the L1 norm (:func:`recgen.discrete.to_sos`).
     """
-    from recgen.discrete import discretize, to_sos
-
     df = discretize(cf)
     return df, to_sos(df, NORM)
 
@@ -179,9 +189,6 @@ def filter_record(
     drive: Drive, role: str, cf: ContinuousFilter, implement_variants: Iterable[str]
 ) -> FilterRecord:
     """Discretise, implement every variant and prove the fixed-point bounds of one filter."""
-    from recgen.fixedpoint import analyse_bounds, implement
-    from recgen.fixedpoint.dial import apply_budget
-
     prefix = f"{drive.name}_{role}"
     df, cascade = discretise(cf)
     impls: dict[str, Implementation] = {}
@@ -207,8 +214,6 @@ def filter_record(
 
 def _overload_in_recursion(impl: Implementation, bounds: BoundsReport) -> bool:
     """A budget chose the cost-first plan in q31, whose last section saturates in its state."""
-    from recgen.fixedpoint.formats import is_folded
-
     return is_folded(impl) and impl.variant == "q31" and bounds.output_saturation_possible
 
 
@@ -246,15 +251,10 @@ def _designed(
     notch: NotchDesign | None = None
     if vet or design is not None:
         if design is None:
-            from recgen.design import design_drive
-
             # the chart's draws are checked below, sampled with the stored sections
             design = design_drive(drive, chart_stability="sampled" if vet else "continuous")
         rec, notch = design.rec, design.notch
     else:
-        from recgen.design.notch import design_notch
-        from recgen.design.rec_discrete import design_rec_as_configured
-
         rec = design_rec_as_configured(drive) if "rec" in roles else None
         notch = design_notch(drive) if "notch" in roles else None
     return design, rec, notch
@@ -264,8 +264,6 @@ def _vetted(
     design: Design, filters: tuple[FilterRecord, ...], implement_variants: tuple[str, ...]
 ) -> Design:
     """The design with what runs vetted: every loop sampled with each variant as stored."""
-    from recgen.vetting import vet_what_runs
-
     implemented = {
         (f.role, v): f.implementations.get(v, f.errors.get(v))
         for f in filters
@@ -362,9 +360,6 @@ def emit_variant(build: Build, variant: str, *, test_vectors: bool = False) -> d
         the unit circle with margin) or a fixed-point one has no overflow proof
         (:meth:`recgen.record.FilterRecord.emission_problem`).
     """
-    from recgen.codegen import render_filter, runtime_files
-    from recgen.manifest import manifest_text
-
     files: dict[str, str] = {}
     impls = []
     for fr in build.filters:
@@ -396,10 +391,6 @@ def emit_variant(build: Build, variant: str, *, test_vectors: bool = False) -> d
 
 def _manifest_facts(fr: FilterRecord, impl: Implementation, w_max: float) -> FilterFacts:
     """What the manifest records of ``fr`` in ``impl``'s variant: the two gaps, computed here."""
-    from recgen.discrete import ct_dt_difference
-    from recgen.fixedpoint import quantisation_report
-    from recgen.manifest import FilterFacts
-
     return FilterFacts(
         prefix=fr.prefix,
         continuous=fr.continuous,
@@ -414,12 +405,6 @@ def _test_vectors(
     build: Build, variant: str, impls: Iterable[tuple[FilterRecord, Implementation]]
 ) -> dict[str, str]:
     """``test_vectors.c``: golden vectors of every filter (recgen.codegen.test_vectors)."""
-    from recgen.codegen.test_vectors import (
-        PROGRAM_NAME,
-        golden_for_implementation,
-        render_test_program,
-    )
-
     goldens = [golden_for_implementation(impl, fs.prefix) for fs, impl in impls]
     text = render_test_program(variant, goldens, design_sha256=build.drive_sha256)
     return {PROGRAM_NAME: text}
@@ -464,8 +449,6 @@ def emit_files(build: Build, *, test_vectors: bool = False) -> dict[str, str]:
 
     def one(v: str) -> dict[str, str]:
         if v in CMSIS_VARIANTS:  # CMSIS-DSP's kernels: no golden vectors (docs/cmsis.md)
-            from recgen.cmsis import emit_cmsis_variant
-
             return emit_cmsis_variant(build, v, __version__)
         return emit_variant(build, v, test_vectors=test_vectors)
 

@@ -57,6 +57,7 @@ from recgen.design.delay_budget import delay_budget, loop_regulator, plant_regul
 from recgen.design.loop_plant import Plant, plant_model
 from recgen.design.loop_vetting import LoopResult, regulator_rates, vet_loop
 from recgen.design.sampled import SampledLoop, continuous_margins, sampled_loop
+from recgen.models.multimass import modal_analysis
 from recgen.models.speed_regulator import speed_gains
 
 if TYPE_CHECKING:
@@ -305,8 +306,6 @@ def vet_sampled(
 
 def _chain_note(mm: MultiMass) -> str:
     """ "8 inertias; motor-visible modes beyond the first: 61.2, 145.0 Hz" of a chain."""
-    from recgen.models.multimass import modal_analysis
-
     modes = modal_analysis(mm)
     # the first visible mode is the one the equivalent two-inertia model matches
     others = [f"{modes.frequencies_hz[i]:.1f}" for i in modes.visible_modes][1:]

@@ -20,11 +20,13 @@ from typing import TypedDict
 import jinja2
 import numpy as np
 
+from recgen.codegen import fastasm
 from recgen.core.errors import InputError
 from recgen.core.formats import OWN_FORMATS, NumberFormat, RuntimeHelpers
 from recgen.core.names import RUNTIME_ABI, check_c_identifier
-from recgen.fixedpoint.formats import SECTION_WORDS, Implementation
+from recgen.fixedpoint.formats import SECTION_WORDS, Implementation, is_folded
 from recgen.fixedpoint.inrange import saturation_proof
+from recgen.fixedpoint.stageloop import section_loops
 from recgen.io.resources import c_runtime_dir, templates_dir
 
 __all__ = [
@@ -316,10 +318,6 @@ def _stage_loops(
     impl: Implementation, prefix: str, sections: list[SectionCall]
 ) -> dict[str, list[str]] | None:
     """The cost-first plan's assembly stage loops and their C (None for every other plan)."""
-    from recgen.codegen import fastasm
-    from recgen.fixedpoint.formats import is_folded
-    from recgen.fixedpoint.stageloop import section_loops
-
     if not is_folded(impl):
         return None
     loops = section_loops(impl, prefix, tuple(sec["proved"] for sec in sections))

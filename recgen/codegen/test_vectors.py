@@ -27,12 +27,14 @@ from typing import TypedDict
 
 import numpy as np
 
-from recgen import __version__
+from recgen import __version__, stimuli
 from recgen.codegen.emit import environment
 from recgen.core.errors import InputError
 from recgen.core.formats import format_of
 from recgen.core.names import VARIANTS
+from recgen.fixedpoint.bounds import analyse_bounds
 from recgen.fixedpoint.formats import Implementation
+from recgen.fixedpoint.reference import simulate
 
 __all__ = [
     "DEFAULT_SAMPLES",
@@ -135,10 +137,6 @@ def golden_for_implementation(
     the output into saturation (``saturation``). Expected outputs come from
     :func:`recgen.fixedpoint.reference.simulate`, the model of the emitted C.
     """
-    from recgen import stimuli
-    from recgen.fixedpoint.bounds import analyse_bounds
-    from recgen.fixedpoint.reference import simulate
-
     if n < 1:
         raise InputError(f"golden vectors: n = {n}: need at least one sample per stimulus")
     ts = impl.sample_time

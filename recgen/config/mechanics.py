@@ -27,6 +27,7 @@ from recgen.config.sections import (
 )
 from recgen.core.drive import MultiMass, Spring, TwoInertia
 from recgen.core.errors import InputError
+from recgen.models.multimass import equivalent_two_inertia
 
 #: Load shares must add up to one within this.
 _SHARE_TOLERANCE = 1e-6
@@ -393,8 +394,6 @@ def _reflect(
 
 def _with_equivalent(problems: _Problems, mm: MultiMass) -> tuple[MultiMass, TwoInertia] | None:
     """The multi-mass model with its equivalent two-inertia model, or None with a problem."""
-    from recgen.models.multimass import equivalent_two_inertia
-
     try:
         return mm, equivalent_two_inertia(mm)
     except InputError as exc:

@@ -12,6 +12,9 @@ disappears from the per-unit model and is kept only to report roll speeds.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, overload
@@ -332,8 +335,6 @@ def canonical_json(obj: object) -> str:
     Complex numbers become ``[re, im]``; floats use Python's shortest
     round-trip repr, so the text is stable across runs.
     """
-    import dataclasses
-    import json
 
     def convert(value: object) -> object:
         if dataclasses.is_dataclass(value) and not isinstance(value, type):
@@ -357,8 +358,6 @@ def canonical_json(obj: object) -> str:
 
 def sha256_of(obj: object) -> str:
     """sha256 hex digest of :func:`canonical_json`."""
-    import hashlib
-
     return hashlib.sha256(canonical_json(obj).encode()).hexdigest()
 
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from recgen.core.errors import InputError
+
 if TYPE_CHECKING:
     from recgen.core.drive import Drive
 
@@ -198,8 +200,6 @@ def settings_of(drive: Drive) -> SimSettings:
 
 def scenario_by_name(settings: SimSettings | None, name: str) -> Scenario:
     """The configured scenario ``name`` (it overrides a built-in one), else the built-in one."""
-    from recgen.core.errors import InputError
-
     pool = {s.name: s for s in BUILTIN_SCENARIOS}
     if settings is not None:
         pool.update({s.name: s for s in settings.scenarios})

@@ -22,8 +22,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from recgen.core.formats import OWN_FORMATS
+from recgen.cortexm.cmsis import extract_sources
+from recgen.cortexm.cmsis_measure import build_kernels, kernel_output, measure_kernel
 from recgen.cortexm.cores import CORES
 from recgen.cortexm.measure import BLOCKS, Cost, run_recgen, write_filter
+from recgen.cortexm.table import BUILDS
+from recgen.fixedpoint.plans import bench_input, measured_rms_lsb, rms_error
+from recgen.fixedpoint.reference import simulate
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
@@ -78,9 +83,6 @@ def full_scale_input(impl: Implementation, n: int = OVERLOAD_SAMPLES) -> np.ndar
 
 def measure_cost_first(impl: Implementation, prefix: str, sha: str, asm: bool = True) -> FilterRow:
     """Emulated cost of cost-first ``impl`` and its agreement with the reference model."""
-    from recgen.fixedpoint.plans import bench_input, measured_rms_lsb
-    from recgen.fixedpoint.reference import simulate
-
     x = bench_input(impl)
     big = full_scale_input(impl)
     with tempfile.TemporaryDirectory(prefix="recgen-costfirst-") as tmp:
@@ -118,11 +120,6 @@ def measure_cmsis(
     {(prefix, variant): row of the variant's :data:`CMSIS_KERNEL`}; q31 rows also
     carry the error of :data:`ACCURACY_KERNEL` (``accuracy_rms_lsb``).
     """
-    from recgen.cortexm.cmsis import extract_sources
-    from recgen.cortexm.cmsis_measure import build_kernels, kernel_output, measure_kernel
-    from recgen.cortexm.table import BUILDS
-    from recgen.fixedpoint.plans import bench_input, rms_error
-
     out = {}
     with tempfile.TemporaryDirectory(prefix="recgen-cmsis-") as tmp:
         root = extract_sources(sdist, Path(tmp))

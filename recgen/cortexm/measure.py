@@ -28,11 +28,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from recgen import __version__
+from recgen.codegen.emit import render_filter, runtime_files
 from recgen.cortexm.cores import Core
 from recgen.cortexm.cycles import estimate_cycles
 from recgen.cortexm.emulator import Machine
 from recgen.cortexm.firmware import build_firmware, object_size
-from recgen.verify.build import STRICT_FLAGS
+from recgen.fixedpoint.plans import bench_input
+from recgen.verify.build import STRICT_FLAGS, FilterApi, compile_filters
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
@@ -84,8 +87,6 @@ def stimulus(impl: Implementation, n: int, kind: str = "linear") -> np.ndarray:
     set over all of them); ``"clamped"``: the same seed's white noise over
     90 % of the input full scale.
     """
-    from recgen.fixedpoint.plans import bench_input
-
     if kind == "linear":
         return bench_input(impl, max(n, 12000), SEED)[:n]
     if kind != "clamped":
@@ -96,9 +97,6 @@ def stimulus(impl: Implementation, n: int, kind: str = "linear") -> np.ndarray:
 
 def write_filter(impl: Implementation, prefix: str, design_sha256: str, directory: Path) -> Path:
     """Render ``impl`` and the runtime into ``directory``; returns the ``.c`` path."""
-    from recgen import __version__
-    from recgen.codegen.emit import render_filter, runtime_files
-
     directory.mkdir(parents=True, exist_ok=True)
     files = {
         **runtime_files(),
@@ -110,8 +108,6 @@ def write_filter(impl: Implementation, prefix: str, design_sha256: str, director
 
 
 def _host_outputs(src: Path, prefix: str, variant: str, x: np.ndarray) -> np.ndarray:
-    from recgen.verify.build import FilterApi, compile_filters
-
     api = FilterApi(prefix, variant, f"{prefix}.h", f"{prefix}.c")
     built = compile_filters(src.parent, [api], src.parent / "host")
     f = built.filters[prefix]

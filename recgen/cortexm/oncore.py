@@ -28,6 +28,10 @@ import numpy as np
 from recgen.core.errors import InputError
 from recgen.cortexm.cores import CORES, Core
 from recgen.cortexm.measure import BLOCKS, outputs_match, run_recgen, stimulus
+from recgen.fixedpoint.bounds import analyse_bounds
+from recgen.fixedpoint.reference import simulate
+from recgen.verify.build import compiler_version
+from recgen.verify.run import find_variant_dirs
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
@@ -58,8 +62,6 @@ def require_tools(cores: tuple[str, ...]) -> None:
 
 def _worst_cases(impl: Implementation) -> dict[str, np.ndarray]:
     """{node: full-scale input words that drive it to its peak}, one block each."""
-    from recgen.fixedpoint.bounds import analyse_bounds
-
     rep = analyse_bounds(impl)
     nodes = [n.name for n in rep.nodes if n.name == "out" or n.name.endswith(".y")]
     return {f"worst:{n}": rep.worst_case_words(n, BLOCKS[1]) for n in nodes}
@@ -74,8 +76,6 @@ def _first_error(exc: Exception) -> str:
 
 def _entry(core: Core, vd: VariantDir, mf: ManifestFilter, compiler: str) -> dict[str, Any]:
     """One filter of one variant folder on one core."""
-    from recgen.fixedpoint.reference import simulate
-
     variant = vd.record.variant
     base = {"core": core.name, "filter": mf.name, "variant": variant, "opt": OPT}
     if variant not in core.variants:
@@ -131,9 +131,6 @@ def run_on_cores(path: str | Path, cores: tuple[str, ...]) -> list[dict[str, Any
         and per ``_step`` call, and ``code_bytes``; ``error`` when the C did not
         cross-compile or run; or ``skipped`` with the reason.
     """
-    from recgen.verify.build import compiler_version
-    from recgen.verify.run import find_variant_dirs
-
     dirs = find_variant_dirs(path)
     compiler = compiler_version("arm-none-eabi-gcc")
     return [

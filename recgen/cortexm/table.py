@@ -20,13 +20,23 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from recgen.config import load_config
 from recgen.core.formats import OWN_FORMATS
 from recgen.cortexm.cmsis import SHIPPED_FLAGS, extract_sources
 from recgen.cortexm.cmsis_measure import build_kernels, kernel_output, measure_kernel
-from recgen.cortexm.cores import Core
+from recgen.cortexm.cores import CORES, Core
 from recgen.cortexm.firmware import Firmware
 from recgen.cortexm.measure import BLOCKS, Cost, measure_filter, stimulus
-from recgen.fixedpoint.plans import rms_error
+from recgen.fixedpoint.plans import (
+    all_plans,
+    measured_rms_lsb,
+    plan_of,
+    predicted_rms_lsb,
+    rms_error,
+)
+from recgen.io.resources import example_config
+from recgen.pipeline import make_build
+from recgen.verify.build import STRICT_FLAGS
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
@@ -53,8 +63,6 @@ CMSIS_FOR = {f.name: f.cmsis_baselines for f in OWN_FORMATS if f.cmsis_baselines
 
 def _strict(opt: str) -> tuple[str, ...]:
     """recgen's strict flags at ``opt`` (without -Werror for CMSIS: its warnings are its own)."""
-    from recgen.verify.build import STRICT_FLAGS
-
     return (opt, *(f for f in STRICT_FLAGS if f != "-Werror"), "-DARM_MATH_LOOPUNROLL")
 
 
@@ -224,10 +232,6 @@ def lab_implementations(
 
     Cached: the lab design takes seconds and every caller only reads it.
     """
-    from recgen.config import load_config
-    from recgen.io.resources import example_config
-    from recgen.pipeline import make_build
-
     build = make_build(load_config(example_config("lab_15hp")), tuple(variants), vet=False)
     out = {fr.prefix: {v: fr.implementation(v) for v in variants} for fr in build.filters}
     return build.drive_sha256, out
@@ -243,9 +247,6 @@ PLAN_HEADER = (
 
 def plan_rows(prefix: str, impl: Implementation, sha: str) -> list[dict[str, Any]]:
     """Per realisable precision plan of fixed-point ``impl``: errors beside the M4F cost."""
-    from recgen.cortexm.cores import CORES
-    from recgen.fixedpoint.plans import all_plans, measured_rms_lsb, plan_of, predicted_rms_lsb
-
     default = plan_of(impl)
     rows = []
     for plan, im in all_plans(impl):

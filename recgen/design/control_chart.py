@@ -55,6 +55,7 @@ import numpy as np
 import scipy.stats
 from numpy.typing import NDArray
 
+from recgen.core.advice import Failure, Figure
 from recgen.core.chart_defaults import (
     DEFAULT_DRAWS,
     DEFAULT_MAX_UNSTABLE,
@@ -903,8 +904,6 @@ def chart_problems(
     interval still reaches over it is a warning: too few draws to show it.
     Failures are :class:`recgen.core.advice.Failure` (figure: the unstable share).
     """
-    from recgen.core.advice import Failure, Figure
-
     failures: list[str] = []
     warnings: list[str] = []
     if chart is None or chart.stability is None:

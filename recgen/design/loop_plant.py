@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from recgen.core.drive import MultiMass, TorqueRegulator, TwoInertia
 from recgen.design.ltr import Roots, ss_response
+from recgen.models import multimass
 from recgen.models.pade import pade_delay
 from recgen.models.plant import cascade, drive_plant
 from recgen.models.speed_regulator import SpeedGains
@@ -83,8 +84,6 @@ def plant_model(
 ) -> Plant:
     """The delay-free plant of a two-inertia or multi-mass drivetrain."""
     if isinstance(mechanics, MultiMass):
-        from recgen.models import multimass
-
         mm = multimass.state_space(mechanics)
         sys = cascade(regulator_lag(reg), mm)
         rows = [mechanics.sensor_spring, list(sys.output_labels).index("motor_speed")]

@@ -44,6 +44,7 @@ from recgen.design.delay_budget import loop_regulator
 from recgen.design.delay_margins import rhp_roots_exact_delay
 from recgen.design.loop_plant import Plant, plant_model, stage_matrices
 from recgen.design.loop_plant import stage_poles as _stage_poles
+from recgen.design.rec_discrete import design_rec_as_configured
 from recgen.design.robustness import bisect_edge, least_resonant_damping, with_sensor_lag
 from recgen.models.speed_regulator import SpeedGains
 
@@ -282,8 +283,6 @@ def safe_ranges(drive: Drive, rec: ContinuousFilter, dynamics: str, designed: bo
 
 def chapter7_margins(drive: Drive, rec: ContinuousFilter, points: int = 7) -> Chapter7:
     """Every chapter 7 margin of ``rec`` on ``drive``'s design plant, both dynamics' ranges."""
-    from recgen.design.rec_discrete import design_rec_as_configured
-
     plant = plant_model(drive.mechanics, loop_regulator(drive))
     w0 = drive.mechanics.resonance
     band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)

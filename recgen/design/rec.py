@@ -34,6 +34,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any, TypedDict
 
+import control
 import numpy as np
 import scipy.linalg as sla
 import scipy.signal as sig
@@ -445,8 +446,6 @@ def _zpk_from_ss(
     ``[[A, B], [C, 0]]`` (the transfer function is kept exactly): with Pade
     states the raw one spans 1e-20 .. 1e8 and AB08ND then loses zeros.
     """
-    import control
-
     n = a.shape[0]
     m = np.block([[a, b], [c, np.zeros((1, 1))]])
     _, (scale, _) = sla.matrix_balance(m, permute=False, separate=True)

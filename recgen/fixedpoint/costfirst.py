@@ -39,6 +39,17 @@ from recgen.fixedpoint.formats import (
     choose_shift,
     design_parts,
 )
+from recgen.fixedpoint.inrange import saturation_proof
+from recgen.fixedpoint.quantize import check_quantised, pole_margins_ok
+from recgen.fixedpoint.realise import _pole_radius
+from recgen.fixedpoint.wordopt import (
+    RIDGE_STEPS,
+    _closest_steps,
+    _design_response,
+    _rows,
+    _ties,
+    response_error,
+)
 
 __all__ = ["cost_first", "fold_output_gain"]
 
@@ -52,8 +63,6 @@ def cost_first(impl: Implementation) -> Implementation:
     section keeps a saturation test (16 guard bits make the ``2**k`` coarser
     last section cost nothing measurable); without such a ``k``, ``k = 0``.
     """
-    from recgen.fixedpoint.inrange import saturation_proof
-
     if impl.word_bits == 32:  # the output word is the int32 word: no headroom to take
         return fold_output_gain(impl, 0)
     for k in range(MAX_HEADROOM + 1):
@@ -72,17 +81,6 @@ def _words_ok(w: np.ndarray) -> bool:
 
 def _folded_words(rows: np.ndarray, shifts: list[int], headroom_bits: int) -> list[np.ndarray]:
     """Words of ``rows`` (gain folded in): response-optimised with the gain fixed, else rounded."""
-    from recgen.fixedpoint.quantize import pole_margins_ok
-    from recgen.fixedpoint.realise import _pole_radius
-    from recgen.fixedpoint.wordopt import (
-        RIDGE_STEPS,
-        _closest_steps,
-        _design_response,
-        _rows,
-        _ties,
-        response_error,
-    )
-
     rounded = [
         np.round(np.r_[r[:3], r[4:]] * 2.0 ** (31 - s)) for r, s in zip(rows, shifts, strict=True)
     ]
@@ -141,7 +139,6 @@ def fold_output_gain(impl: Implementation, headroom_bits: int = 0) -> Implementa
         design_output_gain=2.0**headroom_bits,
         output_residue=False,
     )
-    from recgen.fixedpoint.quantize import check_quantised
 
     check_quantised(out)
     return out

@@ -30,12 +30,17 @@ sections to fit its weight, which the benchmark does not have.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
 
 from recgen.core.drive import Budget
-from recgen.fixedpoint.formats import Implementation
+from recgen.fixedpoint.formats import Implementation, is_folded
 from recgen.fixedpoint.plans import dial_plans, plan_of, predicted_rms_lsb
+from recgen.fixedpoint.stageloop import loop_instructions
 
 __all__ = [
     "M4F_WEIGHTS",
@@ -55,9 +60,6 @@ WEIGHTS_FILE = "m4f_weights.json"
 
 def _load_weights() -> dict[str, float]:
     """The committed per-operation weights (see :data:`WEIGHTS_FILE`)."""
-    import json
-    from importlib import resources
-
     data = json.loads((resources.files("recgen.fixedpoint") / WEIGHTS_FILE).read_text())
     return {k: float(v) for k, v in data["weights"].items()}
 
@@ -113,11 +115,7 @@ def estimated_m4f_instructions(impl: Implementation) -> float:
     weights are fitted to: its figure is counted from the loops themselves
     (:func:`recgen.fixedpoint.stageloop.loop_instructions`).
     """
-    from recgen.fixedpoint.formats import is_folded
-
     if is_folded(impl):
-        from recgen.fixedpoint.stageloop import loop_instructions
-
         return loop_instructions(impl)
     return sum(M4F_WEIGHTS[k] * n for k, n in operation_counts(impl).items())
 
@@ -188,8 +186,6 @@ def fit_weights(points: Sequence[tuple[Implementation, float]]) -> dict[str, flo
     ``benchmarks/bench_plans.py`` fits them to its emulated counts and writes
     :data:`WEIGHTS_FILE`; a test refits the committed table.
     """
-    import numpy as np
-
     keys = list(operation_counts(points[0][0]))  # every kind counted, not only the fitted ones
     a = np.array([[operation_counts(im)[k] for k in keys] for im, _ in points], dtype=float)
     b = np.array([c for _, c in points], dtype=float)

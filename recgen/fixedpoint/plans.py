@@ -33,9 +33,13 @@ from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import signal
 
-from recgen.fixedpoint.formats import Implementation
-from recgen.fixedpoint.realise import noise_plan
+from recgen.core.errors import DesignError
+from recgen.fixedpoint.costfirst import cost_first
+from recgen.fixedpoint.formats import FOLD, Implementation, is_folded
+from recgen.fixedpoint.realise import _with_feedback, noise_plan
+from recgen.fixedpoint.reference import simulate
 
 __all__ = [
     "TREATMENTS",
@@ -58,8 +62,6 @@ BENCH_HEADROOM = 0.9
 
 def plan_of(impl: Implementation) -> tuple[str, ...]:
     """The treatment of each section of ``impl`` (``fold`` throughout: the cost-first plan)."""
-    from recgen.fixedpoint.formats import FOLD, is_folded
-
     if is_folded(impl):
         return (FOLD,) * len(impl.sections)
     out = []
@@ -75,8 +77,6 @@ def plan_of(impl: Implementation) -> tuple[str, ...]:
 
 def default_plan(impl: Implementation) -> tuple[str, ...]:
     """recgen's default plan for ``impl``'s words, whatever plan ``impl`` itself has."""
-    from recgen.fixedpoint.realise import _with_feedback  # the rule implement() applies
-
     return plan_of(_with_feedback(impl))
 
 
@@ -121,10 +121,6 @@ def dial_plans(impl: Implementation) -> list[tuple[tuple[str, ...], Implementati
     treatments of ``impl``'s words; it is left out where it cannot be made (a
     quantised pole that fails the margin rule) and for a filter already folded.
     """
-    from recgen.core.errors import DesignError
-    from recgen.fixedpoint.costfirst import cost_first
-    from recgen.fixedpoint.formats import FOLD, is_folded
-
     out = all_plans(impl)
     if impl.is_fixed and not is_folded(impl):
         try:
@@ -141,16 +137,12 @@ def measured_rms_lsb(impl: Implementation, n: int = 12000, seed: int = 20010615)
     of the output limit (full scale, or the clamp where lower), the input of
     benchmarks/bench_cmsis.py, so the figures compare with CMSIS-DSP's there.
     """
-    from recgen.fixedpoint.reference import simulate
-
     x = bench_input(impl, n, seed)
     return rms_error(impl, x, simulate(impl, x)) / impl.lsb_pu
 
 
 def bench_input(impl: Implementation, n: int = 12000, seed: int = 20010615) -> np.ndarray:
     """Fixed-seed white noise in input words; the float64 output peaks at 90 % of its limit."""
-    from scipy import signal
-
     rng = np.random.default_rng(seed)
     u = rng.uniform(-1.0, 1.0, n) * impl.input_full_scale
     peak = np.max(np.abs(signal.sosfilt(impl.design_sos(), u)))
@@ -170,8 +162,6 @@ def rms_error(
     ``sos``: sections to evaluate in float64 instead of taking ``y_words`` (e.g. the
     stored coefficients, for the coefficient-quantisation part alone).
     """
-    from scipy import signal
-
     x_pu = impl.input_from_word(x_words)
     ref = signal.sosfilt(impl.design_sos(), x_pu)
     y = signal.sosfilt(sos, x_pu) if sos is not None else impl.from_word(np.asarray(y_words))

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from recgen.core.errors import InputError
+from recgen.fixedpoint import kernels
 from recgen.fixedpoint.formats import Implementation, SectionImpl
 
 __all__ = ["simulate", "steady_state", "zero_state", "state_dtype"]
@@ -283,8 +284,6 @@ def _run_fixed(
     trace: bool,
 ) -> dict[str, NDArray[np.int64]]:
     """:func:`kernels.fixed_cascade` on rows ``x`` into ``y``; the node peaks (with ``trace``)."""
-    from recgen.fixedpoint import kernels  # imports numba (0.7 s): only when a model runs
-
     secs = impl.sections
     coef, shape, out_stage = _kernel_words(impl)
     rows = x.shape[0]
@@ -311,8 +310,6 @@ def _run_fixed(
 
 def _run_float(impl: Implementation, x: np.ndarray, state: np.ndarray, y: np.ndarray) -> None:
     """:func:`kernels.float_cascade` on rows ``x`` into ``y``, in the variant's float type."""
-    from recgen.fixedpoint import kernels
-
     t = x.dtype.type
     coef, first = _kernel_words(impl)
     clamp = t(-1.0 if impl.clamp_word is None else impl.clamp_word)

@@ -26,6 +26,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from recgen.fixedpoint.inrange import saturation_proof
+
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
 
@@ -203,8 +205,6 @@ def loop_instructions(impl: Implementation) -> float:
     in a q15 cascade the 32-sample chunks) is not counted: it is about one
     instruction per sample at the lengths of benchmarks/results_costfirst.md.
     """
-    from recgen.fixedpoint.inrange import saturation_proof
-
     loops = section_loops(impl, "f", saturation_proof(impl).sections)
     total = 0
     for lp in loops:

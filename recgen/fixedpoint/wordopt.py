@@ -32,6 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import signal
 
+from recgen.discrete.sos import impulse_length
+
 __all__ = ["optimise_words", "optimise_float32_words", "closest_vector", "response_error"]
 
 #: Ridge: a step of RIDGE_STEPS words (integer words or float32 ulps) costs as much as the
@@ -145,8 +147,6 @@ def _ties(w: np.ndarray) -> tuple[list[int], dict[int, tuple[int, int]]]:
 
 def _design_response(rows: np.ndarray, gain: float, radius: float) -> np.ndarray:
     """Impulse response of the unquantised cascade, long enough to decay (at most MAX_SAMPLES)."""
-    from recgen.discrete.sos import impulse_length
-
     n = min(impulse_length(radius, 1e-12) * (len(rows) + 1), MAX_SAMPLES)
     delta = np.zeros(n)
     delta[0] = 1.0

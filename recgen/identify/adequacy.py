@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.special import gammaincc
 
 from recgen.identify.fit import Fit, Identification
 from recgen.identify.frf import Frf
@@ -173,8 +174,6 @@ class Adequacy:
 
 def ljung_box(x: NDArray[np.float64], lags: int) -> float:
     """Ljung-Box p-value that ``x`` (a sequence) is white, its first ``lags`` lags."""
-    from scipy.special import gammaincc
-
     x = np.asarray(x, dtype=float)
     n = x.size
     lags = min(lags, n // 4)

@@ -52,16 +52,18 @@ and the delay holds both.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import scipy.optimize
+from numpy.polynomial import polynomial as P
 from numpy.typing import NDArray
 
 from recgen.core.errors import DesignError
 from recgen.identify.frf import Frf
 from recgen.identify.model import Mode, Params, sampled_response
+from recgen.identify.traces import prbs_amplitude, torque_hold
 
 if TYPE_CHECKING:
     from recgen.identify.traces import Trace
@@ -551,7 +553,6 @@ def _given(frf: Frf, trace: Trace | None) -> str:
     dt = frf.sample_time
     if trace is None:
         return f"{frf.averages} averages"
-    from recgen.identify.traces import prbs_amplitude
 
     level = prbs_amplitude(trace.excitation if trace.excitation is not None else trace.input)
     if frf.period_samples:
@@ -587,8 +588,6 @@ def identify(frf: Frf, trace: Trace | None = None) -> Identification:
     notes: list[str] = []
     hold = None
     if trace is not None:
-        from recgen.identify.traces import torque_hold
-
         hold = torque_hold(trace)
     if hold is not None:
         images = np.zeros(frf.w.size, dtype=bool)
@@ -678,7 +677,6 @@ def _further_modes(frf: Frf, band: Band, fit: Fit) -> Fit | None:
         best = current = trial
     if best is None:
         return None
-    from dataclasses import replace
 
     return replace(  # the delay of sec. 5.1.3 is the single mode's (magnitudes first)
         best,
@@ -717,8 +715,6 @@ def _worst_frequency(frf: Frf, band: Band, fit: Fit) -> float:
 def _relabel(fit: Fit) -> Fit:
     """The same fit with its modes renamed lowest resonance first (``resonance`` the
     first mode, the one the two-inertia drive file holds)."""
-    from dataclasses import replace
-
     count = mode_count(fit.values)
     keys = [("resonance", "antiresonance", "damping_ratio")]
     keys += [(f"resonance_{k}", f"antiresonance_{k}", f"damping_ratio_{k}")
@@ -747,8 +743,6 @@ def chain_from_modes(inertia: float, modes: Sequence[Mode]) -> tuple[list[float]
     (the poles and zeros interlace for a chain, so every element comes out positive).
     Worked in ``s / w_ref`` (``w_ref`` the first resonance) to keep the coefficients in range.
     """
-    from numpy.polynomial import polynomial as P
-
     w_ref = modes[0][0]
     num = np.array([0.0, inertia * w_ref])  # JT w_ref sigma
     den = np.array([1.0])

@@ -46,6 +46,7 @@ no bin of it is fitted.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -53,7 +54,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from recgen.core.errors import InputError
+from recgen.identify.prbs import TAPS
 from recgen.identify.traces import Trace
+from recgen.models.speed_regulator import speed_gains
 
 if TYPE_CHECKING:
     from recgen.core.drive import Drive
@@ -162,8 +165,6 @@ def _two_level(x: NDArray[np.float64]) -> bool:
 
 def _register(period: int) -> tuple[int, int] | None:
     """(bits, divider) of a maximum-length PRBS with this period in samples, if any."""
-    from recgen.identify.prbs import TAPS
-
     for bits in sorted(TAPS, reverse=True):  # the longest register: 511 is also 7 x 73
         length = (1 << bits) - 1
         if period % length == 0:
@@ -175,8 +176,6 @@ def _too_few_periods(
     source: str, n: int, period: int | None, dt: float, x: NDArray[np.float64]
 ) -> str:
     """The message for a PRBS record too short to average: what was recorded, what to do."""
-    import math
-
     need = MIN_AVERAGES + 1
     if period is None:
         # no repeat inside the record: under two periods; the bit clock gives the divider
@@ -211,8 +210,6 @@ def regulator_response(drive: Drive, w: NDArray[np.float64]) -> NDArray[np.compl
     constant speed reference only). Gains from the drive file's inertia: the
     rates the drive was commissioned with.
     """
-    from recgen.models.speed_regulator import speed_gains
-
     gains = speed_gains(drive.speed_regulator, drive.mechanics.total_inertia)
     s = np.asarray(w, dtype=np.float64) * np.complex128(1j)  # 1j * w: numpy's stubs lose the dtype
     if gains.kind == "conventional":

@@ -10,14 +10,13 @@ from __future__ import annotations
 import numpy as np
 
 from recgen.identify.fit import Identification, model_response
+from recgen.sheet.plots import styled_pyplot, svg_from_figure
 
 __all__ = ["identification_svg"]
 
 
 def identification_svg(ident: Identification) -> str:
     """A standalone SVG document of the four panels."""
-    from recgen.sheet.plots import styled_pyplot, svg_from_figure
-
     plt, style = styled_pyplot()  # the sheet's style: SVG text as text (svg.fonttype none)
     frf, fit = ident.frf, ident.fit
     gt, gs = model_response(fit.values, frf.w, frf.sample_time, fit.order)

@@ -12,12 +12,17 @@ down to the frequencies of the drivetrain.
 
 from __future__ import annotations
 
+import hashlib
+import io
+import json
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from recgen.codegen.emit import c_literal, environment
 from recgen.core.errors import InputError
 from recgen.core.names import MANIFEST
 
@@ -111,9 +116,6 @@ def prbs_sequence(spec: PrbsSpec) -> NDArray[np.float64]:
 
 def _npz_bytes(arrays: Mapping[str, NDArray[np.generic]]) -> bytes:
     """An ``.npz`` archive with a fixed member date, so the same sequence gives the same bytes."""
-    import io
-    import zipfile
-
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
         for name in sorted(arrays):
@@ -135,11 +137,6 @@ def prbs_files(spec: PrbsSpec, recgen_version: str) -> dict[str, str | bytes]:
     Plus ``manifest.json`` (recgen version and each file's sha256), which marks the
     folder as recgen output so a later run may replace it.
     """
-    import hashlib
-    import json
-
-    from recgen.codegen.emit import c_literal, environment
-
     seq = prbs_sequence(spec)
     lines = ["sample,value"]
     lines += [f"{i},{_value_text(v, spec.counts)}" for i, v in enumerate(seq.tolist())]

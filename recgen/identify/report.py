@@ -16,12 +16,27 @@ from __future__ import annotations
 import json
 import math
 import re
+import textwrap
+import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+import tomlkit
+
+from recgen.config import parse_config
+from recgen.core.errors import InputError
 from recgen.core.names import MAX_DRIVE_NAME_LENGTH, drive_name_problem
-from recgen.identify.fit import Fit, Identification
+from recgen.identify.adequacy import judge
+from recgen.identify.fit import (
+    Fit,
+    Identification,
+    chain_from_modes,
+    mode_count,
+    model_response,
+    modes_of,
+)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -80,8 +95,6 @@ def report_dict(
     ``adequacy`` (:class:`~recgen.identify.adequacy.Adequacy`, judged here when None)
     becomes the ``adequacy`` object.
     """
-    from recgen.identify.adequacy import judge
-
     if adequacy is None:
         adequacy = judge(ident, trace)
     fit = ident.fit
@@ -159,8 +172,6 @@ def _trade_off(ident: Identification) -> dict[str, float | int | str]:
 
 def _modes_list(fit: Fit) -> list[dict[str, float]]:
     """``modes[]``: every mode fitted, lowest first, each with its standard errors."""
-    from recgen.identify.fit import mode_count
-
     out: list[dict[str, float]] = []
     for k in range(1, mode_count(fit.values) + 1):
         suffix = "" if k == 1 else f"_{k}"
@@ -228,8 +239,6 @@ def drive_toml(
     A fit the data do not support (``adequacy`` inadequate: written under --force only)
     gets a header that says so and why.
     """
-    import tomllib
-
     fit, first = ident.fit, ident.fits[1]
     if fit.order == 1:
         first = fit  # with every mode fitted, when there are several
@@ -301,8 +310,6 @@ _IDENTIFIED = ("mechanics", "torque_regulator")
 def _keep_comments(generated: str, source: str) -> str:
     """The ``--closed-loop`` file with its comments and layout (tomlkit), its identified
     sections replaced by those of ``generated``, under ``generated``'s header comment."""
-    import tomlkit
-
     header, _, body = generated.partition("\n\n")
     new = tomlkit.parse(body)
     doc = tomlkit.parse(source)
@@ -323,11 +330,6 @@ def _drop_stale_design_delay(doc: TOMLDocument) -> None:
     It over-estimated the old file's budget; the identified delay may exceed it, and a
     design delay under the budget is refused. It is left as a comment saying why.
     """
-    import tomlkit
-
-    from recgen.config import parse_config
-    from recgen.core.errors import InputError
-
     rec = doc.get("rec")
     if rec is None or "design_delay" not in rec:
         return
@@ -350,8 +352,6 @@ def _drop_stale_design_delay(doc: TOMLDocument) -> None:
 def _mechanics_lines(fit: Fit) -> list[str]:
     """``[mechanics]``: the statistics form for one mode; for several, the chain of
     inertias whose motor sees them (:func:`recgen.identify.fit.chain_from_modes`)."""
-    from recgen.identify.fit import chain_from_modes, mode_count, modes_of
-
     v, e = fit.values, fit.stderr
     if mode_count(v) == 1:
         return [
@@ -402,8 +402,6 @@ def _mechanics_lines(fit: Fit) -> list[str]:
 
 def _refusal_lines(adequacy: Adequacy | None) -> list[str]:
     """Header lines: the verdict's notes, and why it was refused when written under --force."""
-    import textwrap
-
     if adequacy is None:
         return []
     lines: list[str] = []
@@ -423,10 +421,6 @@ def frf_csv(ident: Identification) -> str:
     fitted (0/1), and the model's magnitude and phase; the speed's alone when the
     trace logged no shaft torque.
     """
-    import numpy as np
-
-    from recgen.identify.fit import model_response
-
     frf, fit = ident.frf, ident.fit
     models = model_response(fit.values, frf.w, frf.sample_time, fit.order)
     names = ["w_rad_s"]

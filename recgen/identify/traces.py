@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from recgen.core.errors import InputError
+from recgen.core.units import QuantityError, convert
 
 __all__ = [
     "ROLES",
@@ -176,8 +177,6 @@ def _motion_scale(
 ) -> float:
     """Factor from an acceleration or position column's unit to per unit (speed per
     second, speed times second): the unit times or over a second must be a speed."""
-    from recgen.core.units import QuantityError, convert
-
     noun, example, op = _MOTION_WORDS[kind]
     if unit is None or unit in _PER_UNIT[kind]:
         return 1.0
@@ -213,8 +212,6 @@ def _scale(
     output_kind: str = "speed",
 ) -> float:
     """Factor from the column's unit to per unit (seconds for time)."""
-    from recgen.core.units import QuantityError, convert
-
     if role == "speed" and output_kind != "speed":
         return _motion_scale(output_kind, unit, column, where, bases)
     kind = _KIND[role]

@@ -26,6 +26,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from recgen.core.errors import InputError
+
 __all__ = [
     "exchange",
     "recover",
@@ -166,8 +168,6 @@ def scratch_errors(folder: Path | str, what: str) -> Iterator[None]:
 
     ``what`` says what the folder holds (``"the verification build"``); other errors pass.
     """
-    from recgen.core.errors import InputError
-
     try:
         yield
     except OSError as exc:

@@ -19,6 +19,7 @@ import tempfile
 from pathlib import Path
 
 from recgen.core.errors import DesignError, InputError
+from recgen.io import swap
 
 __all__ = ["PAPERS", "print_pdf", "find_chromium", "normalise_dates", "is_recgen_pdf"]
 
@@ -64,7 +65,6 @@ def print_pdf(html: Path, pdf: Path, paper: str = "A4", timeout: float = 120.0) 
     text = (
         text.replace("</head>", page_rule + "</head>", 1) if "</head>" in text else page_rule + text
     )
-    from recgen.io import swap
 
     scratch = Path(tempfile.gettempdir())
     swap.sweep_scratch(scratch, "pdf")  # a killed print's copy and browser profile

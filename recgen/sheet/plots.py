@@ -16,7 +16,10 @@ from dataclasses import dataclass, field
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+from cycler import cycler
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -72,12 +75,8 @@ class Curve:
 
 
 def styled_pyplot() -> tuple[ModuleType, dict[str, Any]]:
-    """Import matplotlib on the Agg backend (no display needed): pyplot and the sheet's rc."""
-    import matplotlib
-
+    """pyplot on the Agg backend (no display needed), and the sheet's rc."""
     matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-    from cycler import cycler
 
     style = dict(_STYLE)
     style["axes.prop_cycle"] = cycler(color=list(COLOURS))
@@ -151,8 +150,6 @@ _ID = re.compile(r'id="([^"]+)"')
 
 def svg_from_figure(fig: Figure, name: str) -> str:
     """Serialise ``fig`` to an inline ``<svg>`` with ids prefixed by ``name``."""
-    import matplotlib.pyplot as plt
-
     buf = io.StringIO()
     fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
     plt.close(fig)

@@ -21,12 +21,25 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from recgen import __version__
+from recgen.advise import advise, advise_error
+from recgen.cmsis import emit_cmsis_variant
+from recgen.compare import compare_designs
+from recgen.core.advice import advice_dicts
 from recgen.core.errors import DesignError
-from recgen.io.atomic import BUILD_MARKER, check_target
+from recgen.core.names import CMSIS_VARIANTS, VARIANTS
+from recgen.design import design_drive
+from recgen.fmu import build_fmus
+from recgen.io.atomic import BUILD_MARKER, check_target, write_tree
 from recgen.io.progress import Progress
+from recgen.models.stats import drive_statistics
+from recgen.pipeline import default_output_dir, emit_variant, make_build
+from recgen.sheet.cmsis import cmsis_rows
+from recgen.simulate.fmu import DRIVE_VARIANT, drive_fmus
 from recgen.stages.sheet import config_identity, sheet_stage
 from recgen.stages.simulate import simulate_stage
 from recgen.stages.verify import verify_stage
+from recgen.sweep.in_build import build_sweep
 
 if TYPE_CHECKING:
     from recgen.core.drive import Drive
@@ -89,10 +102,6 @@ def run_build(
         A bad output folder, before any work. A failed check is in the
         record, not raised.
     """
-    from recgen.core.names import VARIANTS
-    from recgen.models.stats import drive_statistics
-    from recgen.pipeline import default_output_dir
-
     progress = progress if progress is not None else Progress(total=7, quiet=True)
     stats = drive_statistics(drive)
     target = Path(output) if output is not None else default_output_dir(drive)
@@ -121,8 +130,6 @@ def run_build(
             cmsis=_cmsis_rows(build, tuple(cmsis_files)),
         )
     with progress.stage("write the output folder"):
-        from recgen.io.atomic import write_tree
-
         files = _output_files(build, design, variant_files, cmsis_files)
         files.update(sweep_files)
         record = _build_record(build, variants, failures, files)
@@ -138,15 +145,10 @@ def _design_stages(
 
     A design that cannot be made at all raises with the advice of what to change.
     """
-    from recgen.design import design_drive
-    from recgen.pipeline import make_build
-
     with progress.stage("design and vet (REC, notch, loops)"):
         try:
             design = design_drive(drive, chart_stability="sampled")  # make_build samples it
         except DesignError as exc:
-            from recgen.advise import advise_error
-
             raise advise_error(drive, exc) from None
     with progress.stage("discretise, quantise and vet what runs"):
         build = make_build(drive, own_variants, design=design)  # the one record of this run
@@ -155,8 +157,6 @@ def _design_stages(
     assert build.design is not None  # make_build vets: the design is there
     design = build.design
     if design.failures:
-        from recgen.advise import advise
-
         progress.total += 1  # a stage only a failing design has
         with progress.stage("try the fixes of each failure on the drive file"):
             design = dataclasses.replace(design, failures=advise(drive, design.failures))
@@ -169,8 +169,6 @@ def _with_comparison(build: Build) -> Build:
     Asked with ``--compare``, and always for a discrete design: the engineer who
     signs a discrete REC sees it beside the thesis' continuous one.
     """
-    from recgen.compare import compare_designs
-
     assert build.design is not None  # a vetted build has its design
     design = dataclasses.replace(build.design, compare=compare_designs(build))
     return dataclasses.replace(build, design=design)
@@ -180,8 +178,6 @@ def _emit_stage(
     build: Build, variants: tuple[str, ...], failures: list[str], progress: Progress
 ) -> tuple[VariantFiles, VariantFiles]:
     """The emitted folders of recgen's own variants and of the CMSIS-DSP ones asked for."""
-    from recgen.core.names import VARIANTS
-
     own = tuple(v for v in variants if v in VARIANTS)
     with progress.stage(f"generate C ({', '.join(variants)})"):
         return _generate(build, own, failures), _cmsis(build, variants, failures)
@@ -189,8 +185,6 @@ def _emit_stage(
 
 def _generate(build: Build, variants: tuple[str, ...], failures: list[str]) -> VariantFiles:
     """The files of every variant that can be emitted; the others are failures."""
-    from recgen.pipeline import emit_variant
-
     variant_files: VariantFiles = {}
     for v in variants:
         try:
@@ -202,10 +196,6 @@ def _generate(build: Build, variants: tuple[str, ...], failures: list[str]) -> V
 
 def _cmsis(build: Build, variants: tuple[str, ...], failures: list[str]) -> VariantFiles:
     """The files of the CMSIS-DSP variants asked for (recgen.cmsis)."""
-    from recgen import __version__
-    from recgen.cmsis import emit_cmsis_variant
-    from recgen.core.names import CMSIS_VARIANTS
-
     out: VariantFiles = {}
     for v in variants:
         if v in CMSIS_VARIANTS:
@@ -220,7 +210,6 @@ def _cmsis_rows(build: Build, variants: tuple[str, ...]) -> tuple[dict[str, str]
     """The sheet's CMSIS table: each CMSIS variant's error beside recgen's own kernel."""
     if not variants:
         return ()
-    from recgen.sheet.cmsis import cmsis_rows
 
     return cmsis_rows(build, variants)
 
@@ -232,8 +221,6 @@ def _sweep_stage(build: Build, drive: Drive, progress: Progress) -> dict[str, st
     if sweep is not None and sweep.build_draws > 0:  # [sweep] build_draws
         progress.total += 1
         with progress.stage(f"Monte Carlo sweep ({sweep.build_draws} draws)"):
-            from recgen.sweep.in_build import build_sweep
-
             sweep_files = build_sweep(build, sweep)
     return sweep_files
 
@@ -242,9 +229,6 @@ def _output_files(
     build: Build, design: Design, variant_files: VariantFiles, cmsis_files: VariantFiles
 ) -> dict[str, str | bytes]:
     """The folder's files: the sheet's, the C per variant, the FMUs and the JSON reports."""
-    from recgen.fmu import build_fmus  # fmu/fmi2/, fmu/fmi3/: source FMUs (docs/fmu.md)
-    from recgen.simulate.fmu import DRIVE_VARIANT, drive_fmus
-
     assert build.sheet is not None and build.verification is not None
     assert build.simulation is not None
     files: dict[str, str | bytes] = dict(build.sheet.files)
@@ -263,9 +247,6 @@ def _build_record(
     build: Build, variants: tuple[str, ...], failures: list[str], files: Mapping[str, str | bytes]
 ) -> dict[str, Any]:
     """build.json: what was built, whether it passed, and the sha256 of every file."""
-    from recgen import __version__
-    from recgen.core.advice import advice_dicts
-
     return {
         "recgen_version": __version__,
         "command": "recgen build",

@@ -14,6 +14,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from recgen.simulate.outputs import simulation_json
+from recgen.verify.checks import measured_response
+from recgen.verify.report import to_json, to_text
+
 if TYPE_CHECKING:
     import numpy as np
     import numpy.typing as npt
@@ -128,8 +132,6 @@ class FilterVerification:
 
     def measured_response(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.complex128]]:
         """``(f_hz, complex H)`` measured from the compiled C (:attr:`fr_measured`)."""
-        from recgen.verify.checks import measured_response
-
         return measured_response(dict(self.fr_measured or {}))
 
 
@@ -234,14 +236,10 @@ class VerifyReport:
 
     def to_json(self) -> str:
         """``verify.json``: sorted keys, indented, NaN and inf as null."""
-        from recgen.verify.report import to_json
-
         return to_json(self.as_dict())
 
     def to_text(self) -> str:
         """The report ``recgen verify`` prints without ``--json``."""
-        from recgen.verify.report import to_text
-
         return to_text(self.as_dict())
 
 
@@ -263,8 +261,6 @@ class SimulationReport:
 
     def to_json(self) -> str:
         """``simulation.json``: the rule, the verdict and every default run's metrics."""
-        from recgen.simulate.outputs import simulation_json
-
         return simulation_json(self.simulation)
 
 

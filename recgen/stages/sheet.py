@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
+from recgen.sheet.assemble import SheetInputs, filter_builds, sheet_files
+from recgen.sheet.render import fmt
 from recgen.stages.reports import SheetReport
 
 if TYPE_CHECKING:
@@ -34,8 +36,6 @@ Measured = dict[str, dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.com
 
 
 def _summary_rec(rec: RecDesign) -> SummaryRows:
-    from recgen.sheet.render import fmt
-
     m = rec.discrete_model
     if rec.design == "discrete" and m is not None:
         how = (
@@ -65,8 +65,6 @@ def _summary_rec(rec: RecDesign) -> SummaryRows:
 
 
 def _summary_notch(notch: NotchDesign) -> SummaryRows:
-    from recgen.sheet.render import fmt
-
     rows = [("Kind", notch.kind + (f" (preset {notch.preset})" if notch.preset else ""))]
     if notch.depth_db is not None:
         rows.append(("Depth |C(jw)|", f"{fmt(notch.depth_db, 4)} dB"))
@@ -148,8 +146,6 @@ def sheet_stage(
     Build
         ``build`` with :attr:`~recgen.record.Build.sheet` set.
     """
-    from recgen.sheet.assemble import SheetInputs, filter_builds, sheet_files
-
     design = build.design
     summaries: dict[str, SummaryRows] = {}
     if design is not None:

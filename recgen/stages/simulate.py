@@ -6,6 +6,8 @@ import dataclasses
 from contextlib import AbstractContextManager, nullcontext
 from typing import TYPE_CHECKING
 
+from recgen.advise import advise
+from recgen.simulate.verdict import run_figure, simulate_for_build
 from recgen.stages.reports import SimulationReport
 
 if TYPE_CHECKING:
@@ -34,14 +36,9 @@ def simulate_stage(build: Build, *, progress: Progress | None = None) -> Build:
     Build
         ``build`` with :attr:`~recgen.record.Build.simulation` set.
     """
-    from recgen.simulate.verdict import simulate_for_build  # rule: recgen.simulate.verdict
-
     with _stage(progress, "time simulation (default scenarios)"):
         simulation = simulate_for_build(build)
     if simulation.failures:
-        from recgen.advise import advise
-        from recgen.simulate.verdict import run_figure
-
         if progress is not None:
             progress.total += 1
         with _stage(progress, "try the fixes of each simulation failure on the drive file"):

@@ -12,8 +12,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from recgen.cortexm.oncore import failures, run_on_cores
 from recgen.io import swap
 from recgen.stages.reports import VerifyReport
+from recgen.verify.run import DEFAULT_SAMPLES, verify_directory
 
 if TYPE_CHECKING:
     from recgen.io.progress import Progress
@@ -54,8 +56,6 @@ def verify_folder(
     VerifyReport
         Per filter and variant, per compiler and per core.
     """
-    from recgen.verify.run import DEFAULT_SAMPLES, verify_directory
-
     report = VerifyReport.from_dict(
         verify_directory(
             path,
@@ -67,7 +67,6 @@ def verify_folder(
     )
     if not cores:
         return report
-    from recgen.cortexm.oncore import failures, run_on_cores
 
     if progress is None:
         entries = run_on_cores(path, cores)

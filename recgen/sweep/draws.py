@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from recgen.core.scenarios import SWEEP_QUANTITIES, SimSettings, SweepQuantity, SweepSettings
+from recgen.simulate.plant import mechanics_of
 
 if TYPE_CHECKING:
     from recgen.core.drive import Drive
@@ -103,8 +104,6 @@ def make_draws(seed: int, count: int, quantities: tuple[SweepQuantity, ...]) -> 
 
 def nominal_values(drive: Drive, settings: SimSettings) -> dict[str, float]:
     """Each quantity's nominal value (per unit; s for the delay, rad for the gap)."""
-    from recgen.simulate.plant import mechanics_of
-
     mech = drive.mechanics
     sensor = mechanics_of(drive).sensor
     gaps = settings.backlash

@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING, Any
 
 from recgen.core.drive import drive_sha256
 from recgen.core.errors import DesignError
+from recgen.simulate.metrics import run_metrics
+from recgen.simulate.runner import DesignedFilters, design_filters, run_scenario
 from recgen.sweep.draws import Draw
 
 if TYPE_CHECKING:
@@ -69,8 +71,6 @@ _DESIGNED: dict[tuple[str, tuple[str, ...]], DesignedFilters] = {}
 
 def designed_for(drive: Drive, roles: tuple[str, ...]) -> DesignedFilters:
     """The nominal design's filters of ``drive`` (made once per process and drive)."""
-    from recgen.simulate.runner import design_filters
-
     key = (drive_sha256(drive), tuple(sorted(roles)))
     if key not in _DESIGNED:
         _DESIGNED[key] = design_filters(drive, key[1])
@@ -79,8 +79,6 @@ def designed_for(drive: Drive, roles: tuple[str, ...]) -> DesignedFilters:
 
 def remember_design(drive: Drive, build: Build) -> None:
     """Use ``build``'s filters (a :class:`recgen.record.Build`) for the draws of ``drive``."""
-    from recgen.simulate.runner import DesignedFilters
-
     designed = DesignedFilters.of(build)
     for roles in (("notch", "rec"), ("notch",), ("rec",)):
         _DESIGNED[(drive_sha256(drive), roles)] = designed
@@ -134,9 +132,6 @@ def simulate_draw(
     designed: DesignedFilters | None,
 ) -> RunMetrics:
     """Metrics of one run (``diverged`` True and the metrics None when it ran away)."""
-    from recgen.simulate.metrics import run_metrics
-    from recgen.simulate.runner import run_scenario
-
     plant, sim = perturbed(drive, settings, draw)
     try:
         traces = run_scenario(

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from typing import TYPE_CHECKING
 
+from recgen.core.scenarios import scenario_by_name, settings_of
 from recgen.sweep.draws import make_draws, quantities_of
 from recgen.sweep.engine import draw_rows, remember_design
 from recgen.sweep.summary import columns_of, summarise, table_csv, table_rows
@@ -28,8 +29,6 @@ _COMPENSATIONS = ("off", "notch", "rec")
 
 def build_sweep(build: Build, spec: SweepSettings) -> dict[str, str]:
     """{file name: text} of the build's sweep of ``spec.build_draws`` draws."""
-    from recgen.core.scenarios import scenario_by_name, settings_of
-
     drive = build.drive
     settings = settings_of(drive)
     scenario = scenario_by_name(settings, spec.scenario)

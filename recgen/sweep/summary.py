@@ -19,7 +19,11 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from scipy.stats import binomtest
 
+from recgen.sheet.plots import COLOURS, fit_margins, styled_pyplot, svg_from_figure
 from recgen.sweep.engine import METRICS, Row
 
 if TYPE_CHECKING:
@@ -121,9 +125,6 @@ def table_csv(rows: Sequence[Row], columns: Sequence[str]) -> str:
 
 def table_parquet(rows: Sequence[Row], columns: Sequence[str]) -> bytes:
     """draws.parquet: the same table with typed columns (nulls where the CSV is empty)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
     types = {"draw": pa.int64(), "compensation": pa.string()}
     types.update({c: pa.bool_() for c in (*_FLAGS, "exceeds_rating")})
     arrays = [pa.array([r.get(c) for r in rows], type=types.get(c, pa.float64())) for c in columns]
@@ -150,8 +151,6 @@ def _stats(values: Iterable[float | None]) -> MetricStats:
 
 def exceedance(k: int, n: int) -> Exceedance:
     """P(peak shaft torque > rating): k of n, with the exact 95 % interval."""
-    from scipy.stats import binomtest
-
     ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
     return {
         "exceeding": k,
@@ -191,8 +190,6 @@ def plots(
     torque_rating: float | None,
 ) -> dict[str, str]:
     """SVGs: the peak-torque and settle-cycle histograms, and peak torque against each factor."""
-    from recgen.sheet.plots import COLOURS, fit_margins, styled_pyplot, svg_from_figure
-
     plt, style = styled_pyplot()
     out: dict[str, str] = {}
     for metric, label in (

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy import signal
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
@@ -285,8 +286,6 @@ def rounding_bound_lsb(impl: Implementation) -> float:
     exceed it. Computed with scipy from the stored words, independently of
     the generator's bound analysis.
     """
-    from scipy import signal
-
     secs = impl.sections
     rows, delta, gain = _stored_rows_and_impulse(impl)
     total = 0.5  # the output rounding
@@ -327,8 +326,6 @@ def steady_bound_lsb(impl: Implementation) -> tuple[float, float]:
     residue-feedback kernel with ``a1 + a2 <= 0``) the output does not move
     at all; the bound does not need that.
     """
-    from scipy import signal
-
     rows, delta, gain = _stored_rows_and_impulse(impl)
     total = 0.0
     sos = impl.quantised_sos()  # pu in -> pu out, the stored words' exact values
@@ -348,8 +345,6 @@ def coefficient_error_l1(design_sos: np.ndarray, stored_sos: np.ndarray) -> floa
     until the slower one has decayed to 1e-16. For any input bounded by ``X``
     the two outputs differ by at most this times ``X`` (exact, linear).
     """
-    from scipy import signal
-
     rows = [row for sos in (design_sos, stored_sos) for row in np.atleast_2d(sos)]
     radius = max((_pole_radius(row[3:]) for row in rows), default=0.0)
     n = settle_samples(radius, 1e-16) * (len(np.atleast_2d(design_sos)) + 1)

@@ -55,6 +55,7 @@ import numpy as np
 from scipy import signal
 
 from recgen.core.formats import OWN_FORMATS
+from recgen.verify.checks import settle_samples
 
 if TYPE_CHECKING:
     from recgen.fixedpoint.formats import Implementation
@@ -97,7 +98,6 @@ class FloatErrorModel:
             for s in impl.sections
         ]
         radius = max((_radius(s.a) for s in self.sections), default=0.0)
-        from recgen.verify.checks import settle_samples
 
         n = settle_samples(radius, 1e-17) * (len(self.sections) + 1)
         delta = np.zeros(max(n, 8))

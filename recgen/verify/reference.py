@@ -24,6 +24,9 @@ from scipy import signal
 
 from recgen.core.filters import CarriesIO, FilterIO
 from recgen.core.formats import is_fixed
+from recgen.manifest import ManifestFilter, read_filter
+from recgen.verify import model
+from recgen.verify.checks import rounding_bound_lsb, settle_samples
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -53,8 +56,6 @@ class Reference(CarriesIO):
         A raw ``filters[]`` dict is read through :func:`recgen.manifest.read_filter`
         first, so the manifest's keys are known to one module only.
         """
-        from recgen.manifest import ManifestFilter, read_filter
-
         mf = entry if isinstance(entry, ManifestFilter) else read_filter(entry)
         return cls(
             name=mf.name,
@@ -129,8 +130,6 @@ class Reference(CarriesIO):
     @cached_property
     def impulse_peak(self) -> float:
         """Peak |output| (pu) for a full-scale input impulse, before clamping."""
-        from recgen.verify.checks import settle_samples
-
         n = min(settle_samples(self.max_pole_radius, 1e-6), 200_000)
         x = np.zeros(max(n, 16))
         x[0] = self.input_full_scale
@@ -139,16 +138,12 @@ class Reference(CarriesIO):
     # -- integer / float model of the emitted C ------------------------------
     def simulate(self, codes: np.ndarray) -> np.ndarray:
         """The model's output (C type units) for input ``codes`` from a zero state."""
-        from recgen.verify import model
-
         if self.implementation is None:
             raise ValueError(f"{self.name}: the manifest carries no implementation to simulate")
         return model.simulate(self.implementation, codes)
 
     def simulate_traced(self, codes: np.ndarray) -> tuple[np.ndarray, dict[str, int]]:
         """Model output and per-node peak |value| (fixed point)."""
-        from recgen.verify import model
-
         if self.implementation is None:
             raise ValueError(f"{self.name}: the manifest carries no implementation to simulate")
         return model.simulate_traced(self.implementation, codes)
@@ -162,22 +157,17 @@ class Reference(CarriesIO):
         impl = self.implementation
         if impl is None or not impl.is_fixed:
             return None
-        from recgen.verify.checks import rounding_bound_lsb
 
         return rounding_bound_lsb(impl)
 
     def worst_case(self) -> NDArray[np.float64] | None:
         """Worst-case input sequence from the bound analysis, in full-scale units."""
-        from recgen.verify import model
-
         if self.implementation is None:
             return None
         return model.worst_case(self.implementation)
 
     def bounds(self) -> tuple[bool, dict[str, float], dict[str, int | float], float] | None:
         """(overflow proved, headroom per node, bound per node, min headroom); None w/o model."""
-        from recgen.verify import model
-
         if self.implementation is None:
             return None
         return model.bounds(self.implementation)

@@ -17,9 +17,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import signal
 
 from recgen import stimuli
 from recgen.core.formats import format_of
+from recgen.fixedpoint.bounds import analyse_bounds
+from recgen.fixedpoint.formats import is_folded
 from recgen.manifest import ManifestFilter
 from recgen.verify import checks
 from recgen.verify.float_bounds import FloatErrorModel
@@ -262,11 +265,6 @@ def _linear_range_scale(s: Subject, xs: np.ndarray) -> float:
     output is no longer the clamped design: its error and bound checks read the stimulus
     scaled into the linear range (the full-scale one is still checked bit for bit).
     """
-    from scipy import signal
-
-    from recgen.fixedpoint.bounds import analyse_bounds
-    from recgen.fixedpoint.formats import is_folded
-
     impl = s.ref.implementation
     if impl is None or not is_folded(impl):
         return 1.0
