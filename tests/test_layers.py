@@ -10,10 +10,15 @@ floor without heavy libraries, a command line that loads them only when
 a command runs, and one home per name (tests/import_contracts.py: no
 private name taken across packages, re-exports only in a package's own
 face, no shim modules). A broken contract prints the offending import chain.
+
+Beside the contracts: imports sit at the top of a module, where a reader sees what it
+needs; only the command line imports inside functions (a command loads its libraries
+when it runs), and an optional dependency is imported where it is used.
 """
 
 from __future__ import annotations
 
+import ast
 import pkgutil
 import tomllib
 from pathlib import Path
@@ -102,3 +107,97 @@ def test_the_one_home_contract_refuses_private_names_reexports_and_shims(tmp_pat
     assert [p.split(" ")[0] for p in problems] == ["fake.b:1", "fake.c:5", "fake.d:1", "fake.shim"]
     assert "uses _helper, private to fake.a" in problems[0]
     assert "re-exports VALUE (from fake.a.core)" in problems[2]
+
+
+PACKAGE = PYPROJECT.parent / "recgen"
+
+#: Where imports may sit inside functions: the command line, which imports a command's
+#: modules (and so their libraries) only when that command runs (tests/commands/test_cli.py).
+LAZY_HOMES = ("recgen/cli.py", "recgen/commands/")
+
+#: recgen/simulate/ is being rewritten; its in-function imports move to the top then, and
+#: this set goes with them.
+SIMULATE_PENDING = frozenset({"recgen/simulate/"})
+
+#: The optional dependencies (pyproject's test extra, not the package's dependencies),
+#: imported where they are used so that recgen runs without them:
+#: (module, imported name) -> why it may be absent and who handles its absence.
+OPTIONAL_IMPORTS = {
+    # the Cortex-M emulator: `recgen verify --core` asks find_spec("unicorn") first and
+    # refuses with an InputError (recgen.cortexm.oncore.run_on_cores); benchmarks and tests
+    # that emulate skip without it
+    ("recgen/cortexm/emulator.py", "unicorn"): "emulated Cortex-M cores",
+    ("recgen/cortexm/emulator.py", "unicorn.arm_const"): "emulated Cortex-M cores",
+    ("recgen/cortexm/oncore.py", "unicorn.UcError"): "emulated Cortex-M cores",
+    # the PyPI CMSIS-DSP wheel, the host reference of the emulated CMSIS kernels: only the
+    # CMSIS tests call it, and they skip without the wheel
+    ("recgen/cortexm/cmsis.py", "cmsisdsp"): "the CMSIS-DSP wheel's kernels",
+}
+
+
+def _imports_in_functions(source: str) -> list[tuple[int, str]]:
+    """(line, module.name) of every import statement inside a function body."""
+    found = []
+    for func in ast.walk(ast.parse(source)):
+        if not isinstance(func, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        for stmt in func.body:  # nested defs are walked on their own
+            for node in _walk_outside_defs(stmt):
+                if isinstance(node, ast.Import):
+                    found += [(node.lineno, a.name) for a in node.names]
+                elif isinstance(node, ast.ImportFrom):
+                    module = "." * node.level + (node.module or "")
+                    found += [(node.lineno, f"{module}.{a.name}") for a in node.names]
+    return found
+
+
+def _walk_outside_defs(node: ast.AST) -> list[ast.AST]:
+    """``node`` and what it contains, without descending into nested functions."""
+    if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+        return []
+    return [node, *(n for child in ast.iter_child_nodes(node) for n in _walk_outside_defs(child))]
+
+
+def _in_function_imports() -> dict[tuple[str, str], int]:
+    """(path, imported name) -> line, over the package outside the CLI and simulate."""
+    skip = LAZY_HOMES + tuple(SIMULATE_PENDING)
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(PACKAGE.parent).as_posix()
+        if not rel.startswith(skip):
+            for line, name in _imports_in_functions(path.read_text(encoding="utf-8")):
+                out[(rel, name)] = line
+    return out
+
+
+def test_the_walker_finds_imports_in_functions_only():
+    source = (
+        "import os\n\n\ndef f():\n    import json\n\n    def g():\n"
+        "        from .a import b\n\n    if os:\n        from x.y import z\n"
+    )
+    assert sorted(_imports_in_functions(source)) == [(5, "json"), (8, ".a.b"), (11, "x.y.z")]
+
+
+def test_imports_sit_at_the_top_outside_the_command_line():
+    """An import inside a function hides a dependency; outside the CLI only optional ones may."""
+    found = _in_function_imports()
+    hidden = [
+        f"{path}:{line} {name}"
+        for (path, name), line in found.items()
+        if (path, name) not in OPTIONAL_IMPORTS
+    ]
+    assert not hidden, "move to the module's top: " + "; ".join(hidden)
+    assert set(OPTIONAL_IMPORTS) <= set(found), "allowed imports no longer inside a function"
+
+
+def test_the_allowed_in_function_imports_are_optional_dependencies():
+    project = tomllib.loads(PYPROJECT.read_text())["project"]
+    required = {dep.split(">")[0].split("[")[0].split("=")[0] for dep in project["dependencies"]}
+    optional = {
+        dep.split(">")[0].split("[")[0].split("=")[0]
+        for deps in project["optional-dependencies"].values()
+        for dep in deps
+    }
+    for _, name in OPTIONAL_IMPORTS:
+        distribution = name.split(".")[0]
+        assert distribution in optional and distribution not in required, name

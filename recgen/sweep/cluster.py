@@ -21,6 +21,8 @@ import os
 from collections.abc import Callable, Iterable
 from typing import TypedDict
 
+from distributed import Client, LocalCluster, as_completed
+
 from recgen.core.errors import InputError
 from recgen.sweep.draws import Draw
 from recgen.sweep.engine import Row, SweepJob, draw_rows
@@ -73,13 +75,6 @@ def run_draws(
         for d in draws:
             on_result(_task(job, d))
         return {"engine": "serial", "workers": 1, "scheduler": None}
-    try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError:  # pragma: no cover - a dependency of recgen
-        raise InputError(
-            "dask.distributed is not installed: pip install 'dask[distributed]', "
-            "or run serially with --workers 0"
-        ) from None
     cluster = None
     if scheduler is None:
         cluster = LocalCluster(
