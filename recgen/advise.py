@@ -20,7 +20,7 @@ import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, TypedDict
+from typing import TypedDict
 
 import tomlkit
 
@@ -41,11 +41,6 @@ from recgen.design import (
 from recgen.design.delay_budget import delay_budget
 from recgen.pipeline import make_build
 from recgen.vetting import sampled_figure
-
-if TYPE_CHECKING:
-    from recgen.core.advice import Figure
-    from recgen.core.errors import DesignError
-    from recgen.design import Design
 
 __all__ = ["candidate_fixes", "apply_fix", "figure_of", "advise", "drive_text"]
 

@@ -41,7 +41,7 @@ from recgen.fixedpoint import Implementation
 if TYPE_CHECKING:
     from recgen.core.filters import ContinuousFilter
     from recgen.discrete import DiscreteFilter, FrequencyDifference
-    from recgen.fixedpoint import Implementation, QuantisationReport
+    from recgen.fixedpoint import QuantisationReport
 
 __all__ = [
     "MANIFEST_SCHEMA_VERSION",

@@ -53,7 +53,6 @@ if TYPE_CHECKING:
     from recgen.fixedpoint.bounds import BoundsReport
     from recgen.fixedpoint.dial import Choice
     from recgen.fixedpoint.formats import Implementation
-    from recgen.manifest import FilterFacts
 
 __all__ = [
     "parse_variants",

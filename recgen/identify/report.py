@@ -39,7 +39,6 @@ from recgen.identify.fit import (
 )
 
 if TYPE_CHECKING:
-    import numpy as np
     from numpy.typing import NDArray
     from tomlkit import TOMLDocument
 

@@ -30,7 +30,6 @@ if TYPE_CHECKING:
     from recgen.core.drive import Drive
     from recgen.core.scenarios import Scenario, SimSettings
     from recgen.record import Build
-    from recgen.simulate.runner import DesignedFilters
 
 __all__ = [
     "METRICS",

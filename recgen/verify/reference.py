@@ -32,7 +32,6 @@ if TYPE_CHECKING:
     from collections.abc import Mapping
 
     from recgen.fixedpoint.formats import Implementation
-    from recgen.manifest import ManifestFilter
 
 __all__ = ["Reference"]
 
