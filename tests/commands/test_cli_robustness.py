@@ -590,12 +590,12 @@ def test_interrupt_while_writing_keeps_the_old_output(tmp_path, monkeypatch, cap
 
 def test_interrupted_build_leaves_no_output(tmp_path, monkeypatch, capsys):
     """KeyboardInterrupt during the design stage of a build: exit 130, no output folder."""
-    import recgen.design
+    from recgen.stages import build
 
     def interrupted(drive, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(recgen.design, "design_drive", interrupted)
+    monkeypatch.setattr(build, "design_drive", interrupted)
     out = tmp_path / "deep" / "lab"
     assert main([*BUILD, "-o", str(out)]) == 130
     err = capsys.readouterr().err

@@ -194,17 +194,17 @@ def test_build_runs_with_one_blas_thread_whatever_numpy_was_started_with(monkeyp
     from threadpoolctl import threadpool_info, threadpool_limits
 
     import recgen
-    from recgen import pipeline
+    from recgen import api
     from recgen.io.resources import example_config
 
     seen = []
-    real = pipeline.make_build
+    real = api.make_build
 
     def spy(*args, **kwargs):
         seen.extend(p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(pipeline, "make_build", spy)
+    monkeypatch.setattr(api, "make_build", spy)
 
     def pools():
         return {

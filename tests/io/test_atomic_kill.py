@@ -157,7 +157,7 @@ def test_killed_scratch_folder_is_swept_by_the_next_run(tmp_path):
     """A real SIGKILL inside a verify scratch folder; the next run removes what it left."""
     code = (
         "import os, signal, tempfile\n"
-        "from recgen import swap\n"
+        "from recgen.io import swap\n"
         "d = tempfile.mkdtemp(prefix=swap.scratch_prefix('verify'))\n"
         "open(os.path.join(d, 'lib.so'), 'w').write('x')\n"
         "os.kill(os.getpid(), signal.SIGKILL)\n"

@@ -104,13 +104,13 @@ def test_perturbed_plant_scales_the_plant_and_keeps_the_regulator(tmp_path):
 
 
 def test_a_diverged_run_is_unstable_not_an_error(monkeypatch):
-    import recgen.simulate.runner as runner
+    from recgen.sweep import engine
     from recgen.sweep.engine import draw_rows
 
     def diverge(*args, **kwargs):
         raise DesignError("the simulation diverged at t = 0.1 s")
 
-    monkeypatch.setattr(runner, "run_scenario", diverge)
+    monkeypatch.setattr(engine, "run_scenario", diverge)
     drive = load_config(example_config("lab_15hp"))
     rows = draw_rows(drive, SimSettings(), None, ("off",), "f64", Draw(0, (), 1))
     assert rows[0]["diverged"] is True and rows[0]["stable"] is False
