@@ -38,7 +38,7 @@ from scipy import signal
 from recgen.core.errors import DesignError
 from recgen.fixedpoint.costfirst import cost_first
 from recgen.fixedpoint.formats import FOLD, Implementation, is_folded
-from recgen.fixedpoint.realise import _with_feedback, noise_plan
+from recgen.fixedpoint.realise import _with_feedback, noise_plan  # the rule implement() applies
 from recgen.fixedpoint.reference import simulate
 
 __all__ = [

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from recgen.core.errors import InputError
-from recgen.fixedpoint import kernels
+from recgen.fixedpoint import kernels  # numba: compiled on first call, not at import
 from recgen.fixedpoint.formats import Implementation, SectionImpl
 
 __all__ = ["simulate", "steady_state", "zero_state", "state_dtype"]

@@ -29,7 +29,7 @@ from recgen.core.advice import advice_dicts
 from recgen.core.errors import DesignError
 from recgen.core.names import CMSIS_VARIANTS, VARIANTS
 from recgen.design import design_drive
-from recgen.fmu import build_fmus
+from recgen.fmu import build_fmus  # fmu/fmi2/, fmu/fmi3/: source FMUs (docs/fmu.md)
 from recgen.io.atomic import BUILD_MARKER, check_target, write_tree
 from recgen.io.progress import Progress
 from recgen.models.stats import drive_statistics
