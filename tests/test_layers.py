@@ -115,10 +115,6 @@ PACKAGE = PYPROJECT.parent / "recgen"
 #: modules (and so their libraries) only when that command runs (tests/commands/test_cli.py).
 LAZY_HOMES = ("recgen/cli.py", "recgen/commands/")
 
-#: recgen/simulate/ is being rewritten; its in-function imports move to the top then, and
-#: this set goes with them.
-SIMULATE_PENDING = frozenset({"recgen/simulate/"})
-
 #: The optional dependencies (pyproject's test extra, not the package's dependencies),
 #: imported where they are used so that recgen runs without them:
 #: (module, imported name) -> why it may be absent and who handles its absence.
@@ -128,7 +124,10 @@ OPTIONAL_IMPORTS = {
     # that emulate skip without it
     ("recgen/cortexm/emulator.py", "unicorn"): "emulated Cortex-M cores",
     ("recgen/cortexm/emulator.py", "unicorn.arm_const"): "emulated Cortex-M cores",
-    ("recgen/cortexm/oncore.py", "unicorn.UcError"): "emulated Cortex-M cores",
+    # unicorn.unicorn is where Uc and UcError are defined (the package face re-exports them
+    # without __all__, so a strict type checker does not see them there)
+    ("recgen/cortexm/emulator.py", "unicorn.unicorn.Uc"): "emulated Cortex-M cores",
+    ("recgen/cortexm/oncore.py", "unicorn.unicorn.UcError"): "emulated Cortex-M cores",
     # the PyPI CMSIS-DSP wheel, the host reference of the emulated CMSIS kernels: only the
     # CMSIS tests call it, and they skip without the wheel
     ("recgen/cortexm/cmsis.py", "cmsisdsp"): "the CMSIS-DSP wheel's kernels",
@@ -160,7 +159,7 @@ def _walk_outside_defs(node: ast.AST) -> list[ast.AST]:
 
 def _in_function_imports() -> dict[tuple[str, str], int]:
     """(path, imported name) -> line, over the package outside the CLI and simulate."""
-    skip = LAZY_HOMES + tuple(SIMULATE_PENDING)
+    skip = LAZY_HOMES
     out = {}
     for path in sorted(PACKAGE.rglob("*.py")):
         rel = path.relative_to(PACKAGE.parent).as_posix()

@@ -1,4 +1,4 @@
-"""The one scenario x compensation loop and its two error policies (recgen.simulate.scenario_loop)."""
+"""The one scenario x compensation loop and its two error policies (simulate.scenario_loop)."""
 
 from __future__ import annotations
 
