@@ -56,6 +56,21 @@ def test_result_is_the_frozen_build_record(ns):
     assert "lab_15hp ('f32', 'q31')" in ns["__stdout__"]
 
 
+def test_a_stage_adds_its_typed_report_and_leaves_the_record_as_it_was(ns):
+    """verify_stage on the api's result: both q31 filters bit-exact against the reference
+    model (the C compiled through cffi), the report on a new record, the old one untouched."""
+    from recgen.stages import VerifyReport
+
+    report, verified = ns["report"], ns["verified"]
+    assert isinstance(report, VerifyReport) and report.ran and report.passed
+    assert [(f.name, f.variant, f.bit_exact) for f in report.filters] == [
+        ("lab_15hp_rec", "q31", True),
+        ("lab_15hp_notch", "q31", True),
+    ]
+    assert verified.verification is report and ns["result"].verification is None
+    assert "True [('lab_15hp_rec', True), ('lab_15hp_notch', True)]" in ns["__stdout__"]
+
+
 def test_dict_is_validated_as_the_file(ns):
     drive = ns["drive"]
     sections = dict(ns["sections"])
