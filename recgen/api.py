@@ -25,13 +25,13 @@ from recgen.config.loader import load_config, parse_sections
 from recgen.core.drive import Drive
 from recgen.core.errors import InputError
 from recgen.core.names import CMSIS_VARIANTS, VARIANTS
+from recgen.core.record import Build
 from recgen.design.delay_budget import loop_regulator
 from recgen.design.loop_plant import plant_model
 from recgen.models.pade import pade_delay
 from recgen.models.plant import drive_plant
 from recgen.models.speed_regulator import speed_gains
 from recgen.pipeline import make_build, parse_variants
-from recgen.record import Build
 from recgen.sheet.figures import root_loci_plot
 
 if TYPE_CHECKING:
@@ -92,7 +92,7 @@ def build(
     Returns
     -------
     Result
-        The frozen build record (:class:`recgen.record.Build`) with its accessors.
+        The frozen build record (:class:`recgen.core.record.Build`) with its accessors.
 
     Raises
     ------
@@ -129,7 +129,7 @@ def _sos_ss(sos: np.ndarray, dt: float) -> control.StateSpace:
 
 
 class Result(Build):
-    """A :class:`recgen.record.Build` with python-control objects, SOS arrays and a display.
+    """A :class:`recgen.core.record.Build` with python-control objects, SOS arrays and a display.
 
     Every field of the build record is there (``drive``, ``filters``, ``design``,
     ``rec``, ``notch`` ...); the methods below only read them. Signals are per

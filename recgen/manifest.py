@@ -1,6 +1,6 @@
 """``manifest.json``: a variant folder's record, its schema, its writer and its reader.
 
-The manifest is the :class:`recgen.record.Build` of one variant folder,
+The manifest is the :class:`recgen.core.record.Build` of one variant folder,
 serialised: per filter the names of its files, the coefficient CRC, the
 continuous and discrete zpk, the Implementation dict (the integer model) and
 the discretisation and quantisation gaps. ``recgen verify`` rebuilds both of

@@ -3,7 +3,7 @@
 ::
 
     load_drive(config) -> Drive
-      -> make_build(drive, variants)  -> recgen.record.Build, made once per run:
+      -> make_build(drive, variants)  -> recgen.core.record.Build, made once per run:
            design (vetted with recgen.design + recgen.vetting, or the filters only)
            -> discretise(cf)          -> DiscreteFilter, SosCascade  (bilinear, L1 sections)
            -> implement(cascade, v)   -> Implementation + overflow proof (number format v)
@@ -34,6 +34,7 @@ from recgen.core.drive import Drive, drive_sha256
 from recgen.core.errors import DesignError, InputError
 from recgen.core.filters import ContinuousFilter
 from recgen.core.names import CMSIS_VARIANTS, MANIFEST, ROLES, VARIANTS
+from recgen.core.record import Build, FilterRecord
 from recgen.design import design_drive
 from recgen.design.notch import design_notch
 from recgen.design.rec_discrete import design_rec_as_configured
@@ -42,7 +43,6 @@ from recgen.fixedpoint import analyse_bounds, implement, quantisation_report
 from recgen.fixedpoint.dial import apply_budget
 from recgen.fixedpoint.formats import is_folded
 from recgen.manifest import FilterFacts, manifest_text
-from recgen.record import Build, FilterRecord
 from recgen.vetting import vet_what_runs
 
 if TYPE_CHECKING:
@@ -279,7 +279,7 @@ def make_build(
     design: Design | None = None,
     roles: tuple[str, ...] = ROLES,
 ) -> Build:
-    """The drive through every stage, once: the :class:`recgen.record.Build` of this run.
+    """The drive through every stage, once: the :class:`recgen.core.record.Build` of this run.
 
     Parameters
     ----------
@@ -357,7 +357,7 @@ def emit_variant(build: Build, variant: str, *, test_vectors: bool = False) -> d
     DesignError
         A filter's ``variant`` could not be realised (a quantised pole outside
         the unit circle with margin) or a fixed-point one has no overflow proof
-        (:meth:`recgen.record.FilterRecord.emission_problem`).
+        (:meth:`recgen.core.record.FilterRecord.emission_problem`).
     """
     files: dict[str, str] = {}
     impls = []

@@ -327,7 +327,7 @@ def _passes(stable: bool, damping: float | None, floor: float) -> bool:
 def _delay_advice_text(loop: LoopResult) -> str:
     """The delay part of a sampled REC failure's fix: over-estimate the design delay.
 
-    Which value helps is tried on the drive file by :mod:`recgen.advise` (its
+    Which value helps is tried on the drive file by :mod:`recgen.stages.advise` (its
     ``rec.design_delay`` candidate), not guessed here; raising ``torque_regulator.delay``
     instead would raise the vetted plant's delay too.
     """
@@ -442,7 +442,7 @@ def sampled_failures(
 
     Also a sampled loop that is unstable where the continuous one is stable but under
     the floor. Each is a :class:`recgen.core.advice.Failure` (its figure the worst variant's
-    sampled damping) whose fixes :mod:`recgen.advise` tries on the drive file.
+    sampled damping) whose fixes :mod:`recgen.stages.advise` tries on the drive file.
     """
     out = _sampled_sentences(loops, sampled, floor, drive, continuous_passes=True)
     for loop, s in zip(loops, sampled, strict=True):  # unstable as it runs: never a warning

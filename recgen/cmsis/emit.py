@@ -25,7 +25,7 @@ from recgen.core.names import MANIFEST
 from recgen.manifest import MANIFEST_SCHEMA_VERSION, zpk_to_json
 
 if TYPE_CHECKING:
-    from recgen.record import Build, FilterRecord
+    from recgen.core.record import Build, FilterRecord
 
 __all__ = ["cmsis_name", "render_cmsis", "cmsis_entry", "emit_cmsis_variant", "realise_build"]
 

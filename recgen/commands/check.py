@@ -38,8 +38,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 def run(args: argparse.Namespace) -> int:
     """Compare; print the text or JSON report; 0 identical, 1 drift."""
     from recgen.commands.common import load_drive
-    from recgen.drift import check_folder, committed_layout, to_text
     from recgen.io.progress import Progress
+    from recgen.stages.drift import check_folder, committed_layout, to_text
 
     committed_layout(Path(args.directory))  # a bad DIR: exit 2 before any work
     progress = Progress(total=2, command="check", quiet=getattr(args, "quiet", False))

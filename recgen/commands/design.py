@@ -1,7 +1,7 @@
 """``recgen design [CONFIG] [--json] [-o design.json] [--compare] [--draws N] [--seed S]``.
 
 Design and vet; ``--compare`` also designs the REC the other way
-(``[rec] design`` continuous <-> discrete, :mod:`recgen.compare`).
+(``[rec] design`` continuous <-> discrete, :mod:`recgen.stages.compare`).
 
 Prints the readable summary (or, with ``--json``, design.json on stdout);
 ``-o`` writes design.json atomically (temporary file beside it, then rename)
@@ -158,10 +158,10 @@ def write_atomically(path: str | os.PathLike[str], text: str) -> Path:
 
 
 def _advised(design: Design, progress: Progress) -> Design:
-    """``design`` with each failure's candidate fixes tried on the drive file (recgen.advise)."""
+    """``design`` with each failure's candidate fixes tried on the drive file (stages.advise)."""
     import dataclasses
 
-    from recgen.advise import advise
+    from recgen.stages.advise import advise
 
     progress.total += 1  # a stage only a failing design has
     with progress.stage("try the fixes of each failure on the drive file"):
@@ -188,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
             designed = design_drive(drive, chart_stability="sampled", **chart_options(args))
             build = make_build(drive, design=designed)
         except DesignError as exc:
-            from recgen.advise import advise_error
+            from recgen.stages.advise import advise_error
 
             raise advise_error(drive, exc) from None
         design = build.design
@@ -196,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "compare", False):
         import dataclasses
 
-        from recgen.compare import compare_designs
+        from recgen.stages.compare import compare_designs
 
         with progress.stage("compare: the REC designed the other way, sampled"):
             design = dataclasses.replace(design, compare=compare_designs(build))

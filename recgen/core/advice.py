@@ -5,7 +5,7 @@ failures): people read it, JSON and the sheet list it. :class:`Failure` is
 still that sentence (a ``str``, so every consumer keeps working) and carries
 beside it what a tool needs to act on it: the kind of check that failed, the
 figure that failed (name, value, which way is better), the loop it belongs
-to, and candidate :class:`Fix` es. :mod:`recgen.advise` tries each candidate
+to, and candidate :class:`Fix` es. :mod:`recgen.stages.advise` tries each candidate
 on the drive file and keeps only those that improve the failing figure, so a
 fix on the sheet is one that was shown to work, not a rule of thumb.
 """
@@ -25,7 +25,7 @@ class Fix:
 
     ``value`` is written as the drive file takes it (a number, or a string
     with its unit such as ``"8.4 ms"``). ``figure_after`` is the failing
-    figure with the change applied, once :mod:`recgen.advise` has tried it.
+    figure with the change applied, once :mod:`recgen.stages.advise` has tried it.
     """
 
     field: str
@@ -100,7 +100,7 @@ class Failure(str):
     figure: Figure | None
     subject: dict[str, Any]
     fixes: tuple[Fix, ...]
-    #: what recgen.advise did: None (not tried), else a sentence ("tried 4 changes ...")
+    #: what recgen.stages.advise did: None (not tried), else a sentence ("tried 4 changes ...")
     tried: str | None
 
     def __new__(
@@ -122,7 +122,7 @@ class Failure(str):
         return self
 
     def with_fixes(self, fixes: tuple[Fix, ...], tried: str | None) -> Failure:
-        """The same failure with the fixes :mod:`recgen.advise` kept (best first)."""
+        """The same failure with the fixes :mod:`recgen.stages.advise` kept (best first)."""
         return Failure(
             str(self),
             kind=self.kind,

@@ -35,7 +35,7 @@ class DesignError(RecgenError):
     """The design cannot be realised or fails its own checks. Exit status 1.
 
     ``fixes``: drive-file changes that may cure it (:class:`recgen.core.advice.Fix`),
-    as data beside the sentence; :func:`recgen.advise.advise_error` keeps the
+    as data beside the sentence; :func:`recgen.stages.advise.advise_error` keeps the
     ones with which the design can be made.
     """
 

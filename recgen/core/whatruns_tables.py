@@ -81,7 +81,7 @@ CHART_STABILITY_HEAD = ("compensation", "nominal loop", "stable draws", "share",
 
 #: One table row: already formatted cells.
 Row = tuple[str, ...]
-#: design.json's ``compare`` object (:func:`recgen.compare.compare_designs`), JSON-shaped.
+#: design.json's ``compare`` object (:func:`recgen.stages.compare.compare_designs`), JSON-shaped.
 Comparison = dict[str, Any]
 
 

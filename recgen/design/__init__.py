@@ -135,7 +135,7 @@ class Design:
     notch: NotchDesign
     loops: tuple[LoopResult, ...]  # design plant: configured rates first, then other_rates
     vetting: tuple[LoopResult, ...]  # full multi-mass model, load inertia range
-    #: None only in recgen.advise's trial designs, which skip the sweeps and print nothing
+    #: None only in recgen.stages.advise's trial designs, which skip the sweeps and print nothing
     robustness: Robustness | None
     warnings: tuple[str, ...]
     failures: tuple[str, ...]
@@ -146,7 +146,7 @@ class Design:
     sampled: tuple[SampledSet, ...] = ()
     chapter7: Chapter7 | None = None
     control_chart: ControlChart | None = None
-    #: continuous against discrete REC design (recgen.compare.compare_designs), when asked
+    #: continuous against discrete REC design (recgen.stages.compare.compare_designs), when asked
     compare: dict[str, Any] | None = None
     #: recgen.design.sensors: the tach and torque A/D counts at the regulator output
     sensors: tuple[SensorResolution, ...] = ()

@@ -195,7 +195,7 @@ def thesis_notes(design: Design) -> list[str]:
 
 
 def fix_lines(failure: str) -> list[str]:
-    """The tried fixes of a failure (recgen.advise), one line each, for a console summary."""
+    """The tried fixes of a failure (recgen.stages.advise), one line each, for a console summary."""
     if not isinstance(failure, Failure):
         return []  # a plain sentence: nothing was tried
     figure = failure.figure

@@ -93,7 +93,7 @@ class SensorResolution:
     limit_cycle: bool = False
     fix: str = ""
     note: str = ""
-    #: ``fix`` as drive-file changes (``[simulation]`` keys) that recgen.advise can try
+    #: ``fix`` as drive-file changes (``[simulation]`` keys) that recgen.stages.advise can try
     fixes: tuple[Fix, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:

@@ -1,7 +1,7 @@
 """The ``--json`` records of ``recgen generate`` and ``recgen build`` (schemas in docs/commands.md).
 
 ``recgen verify --json`` prints the verify report and ``recgen check
---json`` the drift report (:mod:`recgen.drift`); these two complete the
+--json`` the drift report (:mod:`recgen.stages.drift`); these two complete the
 set. Every record is one JSON object with sorted keys on stdout, and
 ``command`` names the command that wrote it.
 """

@@ -28,6 +28,7 @@ from recgen.sheet.vendor import vendor_context, vendor_files
 from recgen.sheet.whatruns import whatruns_context
 
 if TYPE_CHECKING:
+    from recgen.core.record import Build
     from recgen.design import Design
     from recgen.design.curves import RootLoci, TorqueResponses
     from recgen.design.loop_vetting import LoopResult
@@ -35,7 +36,6 @@ if TYPE_CHECKING:
     from recgen.discrete import DiscreteFilter
     from recgen.fixedpoint.formats import Implementation
     from recgen.models.stats import DriveStatistics
-    from recgen.record import Build
     from recgen.simulate.verdict import BuildSimulation
     from recgen.stages.reports import VerifyReport
 
@@ -94,7 +94,7 @@ class SheetInputs:
 
     @classmethod
     def of(cls, build: Build, **fields: Any) -> SheetInputs:
-        """The sheet of ``build`` (:class:`recgen.record.Build`, vetted and verified).
+        """The sheet of ``build`` (:class:`recgen.core.record.Build`, vetted and verified).
 
         What the record holds (drive, identity, variants, the design's loops,
         robustness, loci and torque responses, the verification report) is
@@ -119,7 +119,7 @@ class SheetInputs:
 
 
 def fix_texts(failure: str) -> list[str]:
-    """A failure's tried fixes (recgen.advise) as sheet lines; [] for a plain sentence."""
+    """A failure's tried fixes (recgen.stages.advise) as sheet lines; [] for a plain sentence."""
     if not isinstance(failure, Failure):
         return []
     figure = failure.figure
@@ -146,7 +146,7 @@ def filter_builds(
     summaries: Mapping[str, tuple[tuple[str, str], ...]] | None = None,
     measured: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]] | None = None,
 ) -> tuple[FilterBuild, ...]:
-    """One :class:`FilterBuild` per filter of ``build`` (a :class:`recgen.record.Build`).
+    """One :class:`FilterBuild` per filter of ``build`` (a :class:`recgen.core.record.Build`).
 
     ``variants``: those emitted (their Implementations are the build's own);
     ``summaries``: role -> design summary rows; ``measured``: prefix ->

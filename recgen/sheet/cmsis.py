@@ -15,7 +15,7 @@ from recgen.core.errors import DesignError
 from recgen.core.formats import format_of
 
 if TYPE_CHECKING:
-    from recgen.record import Build
+    from recgen.core.record import Build
 
 __all__ = ["cmsis_rows"]
 

@@ -25,9 +25,9 @@ from recgen.simulate.kernel import kernel_parameters
 from recgen.simulate.runner import DesignedFilters, prepare
 
 if TYPE_CHECKING:
+    from recgen.core.record import Build
     from recgen.core.scenarios import Scenario
     from recgen.fixedpoint.formats import Implementation
-    from recgen.record import Build
     from recgen.simulate.loop import LoopInputs
 
 __all__ = ["DRIVE_VARIANT", "drive_fmu", "drive_fmus"]
@@ -162,7 +162,7 @@ def drive_fmus(
 
     Parameters
     ----------
-    build : recgen.record.Build
+    build : recgen.core.record.Build
         The build record (:func:`recgen.pipeline.make_build`) with the f64 variant.
     files : Mapping of str to str
         The f64 variant folder's texts by file name (:func:`recgen.pipeline.emit_variant`).

@@ -44,8 +44,8 @@ from recgen.simulate.plant import build_plant, mechanics_of, steady_state
 from recgen.simulate.plots import SPECTRUM_STEPS
 
 if TYPE_CHECKING:
+    from recgen.core.record import Build, FilterRecord
     from recgen.fixedpoint.formats import Implementation
-    from recgen.record import Build, FilterRecord
     from recgen.simulate.kernel import KernelRun
     from recgen.simulate.plant import PlantModel
 
@@ -287,7 +287,7 @@ def check_filter_rates(drive: Drive, settings: SimSettings, compensations: Seque
 
 @dataclass(frozen=True)
 class DesignedFilters:
-    """The drive's filters through the pipeline: the run's :class:`recgen.record.Build`.
+    """The drive's filters through the pipeline: the run's :class:`recgen.core.record.Build`.
 
     ``stages`` is the Build (the name :mod:`recgen.simulate.kernel` reads);
     every run of a session or a build reads its Implementations, none

@@ -43,8 +43,8 @@ from recgen.simulate.session import default_scenarios, sensor_clause, sensors_of
 if TYPE_CHECKING:
     from recgen.core.advice import Fix
     from recgen.core.drive import Drive
+    from recgen.core.record import Build
     from recgen.core.scenarios import Scenario, SimSettings
-    from recgen.record import Build
     from recgen.simulate.runner import DesignedFilters
 
 __all__ = [
@@ -91,7 +91,7 @@ class BuildSimulation:
 def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
     """Run the default scenarios with off, notch and REC (``variant`` in the loop) and judge.
 
-    ``build`` is the run's :class:`recgen.record.Build`: the runs use its
+    ``build`` is the run's :class:`recgen.core.record.Build`: the runs use its
     Implementations, so nothing is designed or quantised again.
     """
 
@@ -249,7 +249,7 @@ def rec_run_figure(build: Build, failure: Failure) -> float | None:
 def run_figure(drive: Drive, failure: Failure) -> float | None:
     """``failure``'s figure on ``drive`` (a changed drive file): designed, then the run made again.
 
-    What :func:`recgen.advise.advise` is given for ``kind="simulation"`` (``figures``):
+    What :func:`recgen.stages.advise.advise` is given for ``kind="simulation"`` (``figures``):
     the filters designed as the build designs them (no chart or robustness figure is
     needed), the f64 variant, the failing scenario and compensation run again.
     """

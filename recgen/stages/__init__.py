@@ -1,4 +1,4 @@
-"""The stages after emit, each taking the :class:`~recgen.record.Build` and adding its report.
+"""The stages after emit, each taking the :class:`~recgen.core.record.Build` and adding its report.
 
 ::
 
@@ -10,6 +10,12 @@
 :func:`run_build` runs them all for ``recgen build`` and a fleet's workers;
 :func:`verify_folder` is ``recgen verify DIR``'s stage. The reports are
 frozen dataclasses (:mod:`recgen.stages.reports`); each writes its JSON file.
+
+Beside them, what reads a whole build to judge or repeat it:
+:mod:`~recgen.stages.advise` (each failure's fixes tried on the drive file),
+:mod:`~recgen.stages.compare` (the REC designed the other way, continuous
+against discrete) and :mod:`~recgen.stages.drift` (``recgen check``: a
+committed firmware folder against what the drive file generates now).
 """
 
 from recgen.stages.build import BuiltDrive, run_build

@@ -5,7 +5,7 @@
     load_drive -> design and vet -> make_build -> emit (C, CMSIS-DSP)
       -> verify_stage -> simulate_stage -> (Monte Carlo sweep) -> sheet_stage -> write_tree
 
-Each stage takes the :class:`~recgen.record.Build` and returns it with its
+Each stage takes the :class:`~recgen.core.record.Build` and returns it with its
 typed report (:mod:`recgen.stages.reports`); :func:`run_build` collects
 their failures into ``build.json`` and writes the folder atomically, after
 everything has been computed. ``recgen build`` and a fleet's workers call it.
@@ -22,9 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from recgen import __version__
-from recgen.advise import advise, advise_error
 from recgen.cmsis import emit_cmsis_variant
-from recgen.compare import compare_designs
 from recgen.core.advice import advice_dicts
 from recgen.core.errors import DesignError
 from recgen.core.names import CMSIS_VARIANTS, VARIANTS
@@ -36,6 +34,8 @@ from recgen.models.stats import drive_statistics
 from recgen.pipeline import default_output_dir, emit_variant, make_build
 from recgen.sheet.cmsis import cmsis_rows
 from recgen.simulate.fmu import DRIVE_VARIANT, drive_fmus
+from recgen.stages.advise import advise, advise_error
+from recgen.stages.compare import compare_designs
 from recgen.stages.sheet import config_identity, sheet_stage
 from recgen.stages.simulate import simulate_stage
 from recgen.stages.verify import verify_stage
@@ -43,8 +43,8 @@ from recgen.sweep.in_build import build_sweep
 
 if TYPE_CHECKING:
     from recgen.core.drive import Drive
+    from recgen.core.record import Build
     from recgen.design import Design
-    from recgen.record import Build
 
 __all__ = ["BuiltDrive", "run_build"]
 
@@ -164,7 +164,7 @@ def _design_stages(
 
 
 def _with_comparison(build: Build) -> Build:
-    """The build with its design's ``compare`` (:func:`recgen.compare.compare_designs`).
+    """The build with its design's ``compare`` (:func:`recgen.stages.compare.compare_designs`).
 
     Asked with ``--compare``, and always for a discrete design: the engineer who
     signs a discrete REC sees it beside the thesis' continuous one.

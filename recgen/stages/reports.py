@@ -1,4 +1,4 @@
-"""The typed reports the verify, simulate and sheet stages add to a :class:`~recgen.record.Build`.
+"""The typed reports the verify, simulate and sheet stages add to a Build (recgen.core.record).
 
 Each stage returns the build with one report (:meth:`Build.with_verification`,
 :meth:`Build.with_simulation`, :meth:`Build.with_sheet`); later stages and

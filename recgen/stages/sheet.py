@@ -21,10 +21,10 @@ from recgen.stages.reports import SheetReport
 
 if TYPE_CHECKING:
     from recgen.core.drive import Drive
+    from recgen.core.record import Build
     from recgen.design.notch import NotchDesign
     from recgen.design.rec import RecDesign
     from recgen.models.stats import DriveStatistics
-    from recgen.record import Build
     from recgen.stages.reports import VerifyReport
 
 __all__ = ["sheet_stage", "config_identity"]
@@ -144,7 +144,7 @@ def sheet_stage(
     Returns
     -------
     Build
-        ``build`` with :attr:`~recgen.record.Build.sheet` set.
+        ``build`` with :attr:`~recgen.core.record.Build.sheet` set.
     """
     design = build.design
     summaries: dict[str, SummaryRows] = {}

@@ -6,13 +6,13 @@ import dataclasses
 from contextlib import AbstractContextManager, nullcontext
 from typing import TYPE_CHECKING
 
-from recgen.advise import advise
 from recgen.simulate.verdict import run_figure, simulate_for_build
+from recgen.stages.advise import advise
 from recgen.stages.reports import SimulationReport
 
 if TYPE_CHECKING:
+    from recgen.core.record import Build
     from recgen.io.progress import Progress
-    from recgen.record import Build
 
 __all__ = ["simulate_stage"]
 
@@ -21,7 +21,7 @@ def simulate_stage(build: Build, *, progress: Progress | None = None) -> Build:
     """The build with the time simulation of its default scenarios added.
 
     Each failure carries its fixes as data, tried on the drive file
-    (:func:`recgen.advise.advise`).
+    (:func:`recgen.stages.advise.advise`).
 
     Parameters
     ----------
@@ -34,7 +34,7 @@ def simulate_stage(build: Build, *, progress: Progress | None = None) -> Build:
     Returns
     -------
     Build
-        ``build`` with :attr:`~recgen.record.Build.simulation` set.
+        ``build`` with :attr:`~recgen.core.record.Build.simulation` set.
     """
     with _stage(progress, "time simulation (default scenarios)"):
         simulation = simulate_for_build(build)

@@ -18,8 +18,8 @@ from recgen.stages.reports import VerifyReport
 from recgen.verify.run import DEFAULT_SAMPLES, verify_directory
 
 if TYPE_CHECKING:
+    from recgen.core.record import Build
     from recgen.io.progress import Progress
-    from recgen.record import Build
 
 __all__ = ["verify_folder", "verify_emitted", "verify_stage"]
 
@@ -135,7 +135,7 @@ def verify_stage(
     Returns
     -------
     Build
-        ``build`` with :attr:`~recgen.record.Build.verification` set.
+        ``build`` with :attr:`~recgen.core.record.Build.verification` set.
     """
     if not variant_files:
         return build.with_verification(VerifyReport.not_run("no variant could be generated"))

@@ -28,8 +28,8 @@ from recgen.sweep.draws import Draw
 
 if TYPE_CHECKING:
     from recgen.core.drive import Drive
+    from recgen.core.record import Build
     from recgen.core.scenarios import Scenario, SimSettings
-    from recgen.record import Build
 
 __all__ = [
     "METRICS",
@@ -77,7 +77,7 @@ def designed_for(drive: Drive, roles: tuple[str, ...]) -> DesignedFilters:
 
 
 def remember_design(drive: Drive, build: Build) -> None:
-    """Use ``build``'s filters (a :class:`recgen.record.Build`) for the draws of ``drive``."""
+    """Use ``build``'s filters (a :class:`recgen.core.record.Build`) for the draws of ``drive``."""
     designed = DesignedFilters.of(build)
     for roles in (("notch", "rec"), ("notch",), ("rec",)):
         _DESIGNED[(drive_sha256(drive), roles)] = designed

@@ -19,8 +19,8 @@ from recgen.sweep.engine import draw_rows, remember_design
 from recgen.sweep.summary import columns_of, summarise, table_csv, table_rows
 
 if TYPE_CHECKING:
+    from recgen.core.record import Build
     from recgen.core.scenarios import SweepSettings
-    from recgen.record import Build
 
 __all__ = ["build_sweep"]
 

@@ -13,13 +13,13 @@ import re
 
 import pytest
 
-from recgen.advise import advise, advise_error
 from recgen.config import parse_config
 from recgen.core.advice import Failure
 from recgen.core.errors import DesignError
 from recgen.design import design_drive
 from recgen.io.resources import example_config
 from recgen.pipeline import make_build
+from recgen.stages.advise import advise, advise_error
 
 LAB = example_config("lab_15hp").read_text(encoding="utf-8")
 

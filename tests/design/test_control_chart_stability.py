@@ -417,10 +417,10 @@ def _rec_draws_unstable(drive, draws: int, seed: int, variance: float) -> int:
 
 @pytest.fixture(scope="module")
 def lab_chart_advised():
-    """The lab failing its chart verdict, and that failure's fixes as recgen.advise keeps them."""
-    from recgen.advise import advise
+    """The lab failing its chart verdict, and that failure's fixes as stages.advise keeps them."""
     from recgen.design import design_drive
     from recgen.pipeline import make_build
+    from recgen.stages.advise import advise
 
     text = example_config("lab_15hp").read_text() + LAB_CHART_FIXABLE
     drive = parse_config(text, "lab_chart.toml")

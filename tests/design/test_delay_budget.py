@@ -203,10 +203,10 @@ def test_delay_advice_names_a_design_delay_that_lifts_the_failing_loop(tmp_path)
     """Counted twice (8 ms as the plant, the REC for 8.5): fails; the advice lifts it.
 
     The failure names ``rec.design_delay`` (never ``torque_regulator.delay``, which would
-    raise the vetted plant too); :mod:`recgen.advise` tries values on the file and keeps
+    raise the vetted plant too); :mod:`recgen.stages.advise` tries values on the file and keeps
     one that lifts the loop, and applying it here leaves the plant delay as it was.
     """
-    from recgen.advise import advise
+    from recgen.stages.advise import advise
 
     text = _rec_key(LAB_TEXT, "design_delay", None).replace('delay = "7.4 ms"', 'delay = "8 ms"')
     path = tmp_path / "lab_8ms.toml"

@@ -215,7 +215,7 @@ def test_quantised_loop_under_the_floor_fails_with_a_sentence(floor_run):
     assert "continuous loop passes" in err and "rec.damping_floor 0.2" in err
     assert "rec.design_delay" in err  # the delay fix, not torque_regulator.delay
     assert "torque_regulator.delay" not in err
-    # the advice tried on the file names the value (recgen.advise)
+    # the advice tried on the file names the value (recgen.stages.advise)
     fixes = [f for a in d["advice"] if a["kind"] == "sampled" for f in a["fixes"]]
     assert any(f["field"] == "rec.design_delay" for f in fixes), d["advice"]
 

@@ -185,15 +185,15 @@ def test_a_diverging_simulation_names_the_coarse_tach(tmp_path):
 def test_build_failure_names_the_tach_and_its_fix_settles(tmp_path):
     """The issue's case on the lab: a 128-pulse tach at 180 Hz (about 5 pu torque per count)
     keeps the REC from settling the load step; the failure names the tach and carries the
-    pulse count as data (a Fix recgen.advise tries); that fix, written into the drive file
+    pulse count as data (a Fix recgen.stages.advise tries); that fix, written into the drive file
     by a plain text edit, settles it. (A 1024-pulse tach, 0.63 pu per count, fails too with
     the 8 ms delay but rings out just inside the run with 7.4 ms: the rule's settling test
     is coarse.)"""
-    from recgen.advise import candidate_fixes, figure_of
     from recgen.core.advice import Failure
     from recgen.core.scenarios import scenario_by_name
     from recgen.pipeline import make_build
     from recgen.simulate.verdict import SETTLE_FIGURE, run_figure, simulate_for_build
+    from recgen.stages.advise import candidate_fixes, figure_of
 
     text = LAB + TACH.replace("2048", "128")
     drive = parse_config(text, "lab_tach.toml")

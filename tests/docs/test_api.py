@@ -24,7 +24,7 @@ from scipy import signal
 
 import recgen
 from recgen.core.errors import InputError
-from recgen.record import Build
+from recgen.core.record import Build
 
 ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "api.md"

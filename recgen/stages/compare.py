@@ -1,6 +1,6 @@
 """Continuous against discrete REC design, side by side (``recgen design --compare``).
 
-:func:`compare_designs` takes a vetted :class:`recgen.record.Build` and
+:func:`compare_designs` takes a vetted :class:`recgen.core.record.Build` and
 designs the REC the other way too (``[rec] design`` flipped), implements it
 in every variant and samples its REC loops exactly as
 :mod:`recgen.vetting` samples the build's own; the configured design's
@@ -39,10 +39,10 @@ from recgen.vetting import vet_sampled
 if TYPE_CHECKING:
     from recgen.core.drive import Drive
     from recgen.core.filters import ContinuousFilter
+    from recgen.core.record import Build, FilterRecord
     from recgen.design.loop_vetting import LoopResult
     from recgen.design.rec import RecDesign
     from recgen.design.sampled import SampledLoop
-    from recgen.record import Build, FilterRecord
     from recgen.vetting import SampledSet
 
 __all__ = ["compare_designs", "DESIGN_KINDS"]
