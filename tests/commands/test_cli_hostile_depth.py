@@ -135,13 +135,15 @@ def test_hostile_simulation_values_are_refused_with_the_field(
     assert not out.exists()
 
 
-def test_simulation_memory_is_estimated_and_refused_before_the_first_step(tmp_path, capsys):
+def test_simulation_memory_is_estimated_and_refused_before_the_first_step(
+    tmp_path, capsys, monkeypatch
+):
     """3600 s at 18 kHz streams (recgen.simulate.session): the estimate of the session's peak
     is under 1 GB (benchmarks/bench_simulate.py measures the run). ``--ideal`` runs the
     continuous model whole: 64.8e6 plant steps x 2 x 312 bytes per compensation, over the
     2 GB limit: refused with the figure and the fix before any design or run."""
     from recgen.core.scenarios import Scenario, SimSettings
-    from recgen.simulate import runner
+    from recgen.simulate import runner, session
 
     hour = Scenario("hour", duration=3600.0)
     need, _ = runner.streamed_bytes(SimSettings(), (hour,), ("off", "notch", "rec"))
@@ -149,13 +151,10 @@ def test_simulation_memory_is_estimated_and_refused_before_the_first_step(tmp_pa
     path = tmp_path / "long.toml"
     path.write_text(_lab_with('[[simulation.scenario]]\nname = "hour"\nduration = "3600 s"'))
     calls = []
-    real = runner.design_filters
-    runner.design_filters = lambda *a, **k: calls.append(a) or real(*a, **k)
-    try:
-        args = ["simulate", str(path), "--scenario", "hour", "--ideal", "-o", str(tmp_path / "o")]
-        rc = main([*args, "-q"])
-    finally:
-        runner.design_filters = real
+    real = session.design_filters  # where simulate_runs looks it up
+    monkeypatch.setattr(session, "design_filters", lambda *a, **k: calls.append(a) or real(*a, **k))
+    args = ["simulate", str(path), "--scenario", "hour", "--ideal", "-o", str(tmp_path / "o")]
+    rc = main([*args, "-q"])
     err = capsys.readouterr().err
     need, _ = runner.streamed_bytes(SimSettings(), (hour,), ("off", "notch", "rec"), ideal=True)
     assert rc == 2 and calls == []
@@ -613,13 +612,15 @@ def test_the_python_api_refuses_a_plant_rate_the_file_cannot_hold(rate):
     check_budget(SimSettings(), (Scenario("x"),), ("off", "rec"))  # the defaults pass
 
 
-def test_simulation_time_is_estimated_and_refused_before_the_first_step(tmp_path, capsys):
+def test_simulation_time_is_estimated_and_refused_before_the_first_step(
+    tmp_path, capsys, monkeypatch
+):
     """Two hours at 1 MHz (duration and plant rate at their documented maxima) for off,
     notch and REC are 2.16e10 plant steps: at the C kernel's measured 3e6 steps/s, 120 min
     of wall time, over the 60 min limit: refused with the estimate and the fix before any
     design or run. An hour at the default 18 kHz is 1.94e8 steps, about 1.1 min: it runs."""
     from recgen.core.scenarios import Scenario, SimSettings
-    from recgen.simulate import runner
+    from recgen.simulate import runner, session
 
     hour = Scenario("hour", duration=3600.0)
     runner.check_session_time(SimSettings(), (hour,), ("off", "notch", "rec"))  # passes
@@ -627,13 +628,10 @@ def test_simulation_time_is_estimated_and_refused_before_the_first_step(tmp_path
     hours = "".join(f'[[simulation.scenario]]\nname = "{n}"\nduration = "1 h"\n' for n in "ab")
     path.write_text(_lab_with(f'plant_rate = "1 MHz"\n{hours}'))
     calls = []
-    real = runner.design_filters
-    runner.design_filters = lambda *a, **k: calls.append(a) or real(*a, **k)
-    try:
-        args = ["simulate", str(path), "--scenario", "a", "--scenario", "b"]
-        rc = main([*args, "-o", str(tmp_path / "o"), "-q"])
-    finally:
-        runner.design_filters = real
+    real = session.design_filters  # where simulate_runs looks it up
+    monkeypatch.setattr(session, "design_filters", lambda *a, **k: calls.append(a) or real(*a, **k))
+    args = ["simulate", str(path), "--scenario", "a", "--scenario", "b"]
+    rc = main([*args, "-o", str(tmp_path / "o"), "-q"])
     err = capsys.readouterr().err
     assert rc == 2 and calls == [], err
     steps = 2 * 3 * 3600.0 * 1e6
@@ -641,3 +639,7 @@ def test_simulation_time_is_estimated_and_refused_before_the_first_step(tmp_path
     assert f"an estimated {steps / 3e6 / 60:.3g} min" in err and "limit of 60 min" in err
     assert "lower plant_rate" in err
     assert not (tmp_path / "o").exists()
+    # the spy sees the design of a session that runs (so calls == [] above can fail)
+    short = ["simulate", "--scenario", "load_step", "--compensation", "rec", "--no-plots"]
+    assert main([*short, "-o", str(tmp_path / "ok"), "-q"]) == 0
+    assert len(calls) == 1
