@@ -12,7 +12,8 @@ drive; it is written atomically, after everything has been computed.
 With ``[sweep] build_draws`` the build also runs that many Monte Carlo draws
 (:mod:`recgen.sweep.in_build`: ``sweep.json``, ``sweep_draws.csv``). Several
 drive files, or a folder of them, are a fleet (:mod:`recgen.commands.fleet`);
-:func:`build_drive` loads the drive and runs every stage, the same for both;
+:func:`build_drive` loads the drive and hands it to :func:`recgen.stages.run_build`,
+which runs every stage, the same for both;
 this module parses the arguments and prints.
 
 Exit status: 0 designed and verified; 1 a design or verification check

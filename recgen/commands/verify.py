@@ -93,8 +93,6 @@ def run(args: argparse.Namespace) -> int:
         progress=Progress(total=1 + bool(cores), command="verify", quiet=quiet),
     )
     sys.stdout.write(report.to_json() if args.json else report.to_text())
-    for msg in [m for f in report.filters for m in f.failures] + list(
-        report.cortex_m_failures or ()
-    ):
+    for msg in report.failures:
         print(f"recgen verify: FAILED: {msg}", file=sys.stderr)
     return EXIT_OK if report.passed else EXIT_DESIGN

@@ -73,8 +73,7 @@ class SheetInputs:
     filters: tuple[FilterBuild, ...]
     loops: tuple[LoopResult, ...] = ()
     robustness: Robustness | None = None
-    verification: VerifyReport | None = None  # the recgen verify report
-    verification_reason: str = ""
+    verification: VerifyReport | None = None  # the recgen verify report (why not, if not run)
     failures: tuple[str, ...] = ()
     #: findings that do not fail the build (design warnings), shown under the status
     warnings: tuple[str, ...] = ()
@@ -306,7 +305,7 @@ def sheet_context(inputs: SheetInputs) -> tuple[dict[str, Any], list[Coefficient
         "loops": ctx.loop_rows(inputs.loops),
         "plots": _system_plots(inputs),
         "what_runs": whatruns_context(inputs.design),
-        "verification": ctx.verification_context(inputs.verification, inputs.verification_reason),
+        "verification": ctx.verification_context(inputs.verification),
         "simulation": simulation_context(inputs.simulation),
     }
     context["cmsis"] = list(inputs.cmsis)  # CMSIS-DSP variants beside recgen's (sheet_cmsis.*)

@@ -742,12 +742,12 @@ def _compiler_notes(report: VerifyReport) -> list[str]:
     ]
 
 
-def verification_context(report: VerifyReport | None, reason: str = "") -> dict[str, Any]:
+def verification_context(report: VerifyReport | None) -> dict[str, Any]:
     """The verification summary from a ``recgen verify`` report (or why there is none)."""
     if report is None or not report.ran:
         return {
             "available": False,
-            "reason": reason or "verification did not run",
+            "reason": (report.reason if report is not None else "") or "verification did not run",
             "rows": [],
             "notes": [],
         }
@@ -756,9 +756,7 @@ def verification_context(report: VerifyReport | None, reason: str = "") -> dict[
     ]
     rows.sort(key=lambda r: (r["filter"], _VARIANT_ORDER.get(r["variant"], 9)))
     notes = _compiler_notes(report)
-    for f in report.filters:
-        notes.extend(f.failures)  # sentences that name filter and variant
-    notes.extend(report.cortex_m_failures or ())
+    notes.extend(report.failures)  # sentences that name filter and variant, then the cores'
     cores = list(report.cortex_m or ())
     return {
         "available": True,

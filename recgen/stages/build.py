@@ -127,7 +127,7 @@ def run_build(
             config=config_identity(drive, bundled),
             failures=tuple(failures),
             warnings=warnings + build.simulation.findings,
-            cmsis=_cmsis_rows(build, tuple(cmsis_files)),
+            cmsis=cmsis_rows(build, tuple(cmsis_files)),
         )
     with progress.stage("write the output folder"):
         files = _output_files(build, design, variant_files, cmsis_files)
@@ -204,14 +204,6 @@ def _cmsis(build: Build, variants: tuple[str, ...], failures: list[str]) -> Vari
             except DesignError as exc:
                 failures.append(f"generate {v}: {exc}")
     return out
-
-
-def _cmsis_rows(build: Build, variants: tuple[str, ...]) -> tuple[dict[str, str], ...]:
-    """The sheet's CMSIS table: each CMSIS variant's error beside recgen's own kernel."""
-    if not variants:
-        return ()
-
-    return cmsis_rows(build, variants)
 
 
 def _sweep_stage(build: Build, drive: Drive, progress: Progress) -> dict[str, str]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from recgen.simulate.outputs import simulation_json
@@ -35,6 +35,11 @@ __all__ = [
 
 #: A JSON object as verify writes it (compiler notes, Cortex-M runs, a filter's record).
 JsonRecord = Mapping[str, Any]
+
+
+def _flag(value: object) -> bool | None:
+    """A JSON true/false as a bool; absent or null as None."""
+    return None if value is None else bool(value)
 
 
 def _number(value: object) -> float | None:
@@ -70,58 +75,89 @@ class LimitCycleResult:
 
 @dataclass(frozen=True)
 class FilterVerification:
-    """One filter of one variant as verification measured it.
+    """One filter of one variant as verification measured it: its ``verify.json`` object.
 
-    ``samples`` is None for a filter that did not compile or run (no numbers,
-    only its failures). ``record`` is the filter's whole ``verify.json``
-    object (checks, check records, per-node reach, stimuli ...).
+    ``record`` is the one copy (checks, check records, per-node reach, stimuli
+    ...); the attributes read it, so what the sheet shows and what verify.json
+    holds cannot part. ``samples`` is None for a filter that did not compile or
+    run (no numbers, only its failures).
     """
 
-    name: str
-    variant: str
-    passed: bool
-    failures: tuple[str, ...] = ()
-    samples: int | None = None
-    bit_exact: bool | None = None
-    max_abs_error: float | None = None
-    max_error_lsb: float | None = None
-    unit_roundoff: float | None = None
-    rms_error: float | None = None
-    rms_error_lsb: float | None = None
-    fr_max_db_error: float | None = None
-    fr_max_deg_error: float | None = None
-    overflow_free: bool | None = None
-    headroom_bits: float | None = None
-    limit_cycle: LimitCycleResult | None = None
-    fr_measured: JsonRecord | None = None
-    record: JsonRecord = field(default_factory=dict, compare=False, repr=False)
+    record: JsonRecord
 
     @classmethod
     def from_record(cls, f: JsonRecord) -> FilterVerification:
         """From one entry of a verify report's ``filters`` list."""
-        lc = f.get("limit_cycle")
-        be = f.get("bit_exact")
-        overflow = f.get("overflow_free")
-        return cls(
-            name=str(f["name"]),
-            variant=str(f["variant"]),
-            passed=bool(f.get("passed")),
-            failures=tuple(f.get("failures", ())),
-            samples=int(f["samples"]) if "samples" in f else None,
-            bit_exact=None if be is None else bool(be),
-            max_abs_error=_number(f.get("max_abs_error")),
-            max_error_lsb=_number(f.get("max_error_lsb")),
-            unit_roundoff=_number(f.get("unit_roundoff")),
-            rms_error=_number(f.get("rms_error")),
-            rms_error_lsb=_number(f.get("rms_error_lsb")),
-            fr_max_db_error=_number(f.get("fr_max_db_error")),
-            fr_max_deg_error=_number(f.get("fr_max_deg_error")),
-            overflow_free=None if overflow is None else bool(overflow),
-            headroom_bits=_number(f.get("headroom_bits")),
-            limit_cycle=LimitCycleResult.from_record(lc) if lc else None,
-            fr_measured=f.get("fr_measured") or None,
-            record=f,
-        )
+        return cls(f)
+
+    @property
+    def name(self) -> str:
+        return str(self.record["name"])
+
+    @property
+    def variant(self) -> str:
+        return str(self.record["variant"])
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.record.get("passed"))
+
+    @property
+    def failures(self) -> tuple[str, ...]:
+        return tuple(self.record.get("failures", ()))
+
+    @property
+    def samples(self) -> int | None:
+        return int(self.record["samples"]) if "samples" in self.record else None
+
+    @property
+    def bit_exact(self) -> bool | None:
+        return _flag(self.record.get("bit_exact"))
+
+    @property
+    def overflow_free(self) -> bool | None:
+        return _flag(self.record.get("overflow_free"))
+
+    @property
+    def max_abs_error(self) -> float | None:
+        return _number(self.record.get("max_abs_error"))
+
+    @property
+    def max_error_lsb(self) -> float | None:
+        return _number(self.record.get("max_error_lsb"))
+
+    @property
+    def unit_roundoff(self) -> float | None:
+        return _number(self.record.get("unit_roundoff"))
+
+    @property
+    def rms_error(self) -> float | None:
+        return _number(self.record.get("rms_error"))
+
+    @property
+    def rms_error_lsb(self) -> float | None:
+        return _number(self.record.get("rms_error_lsb"))
+
+    @property
+    def fr_max_db_error(self) -> float | None:
+        return _number(self.record.get("fr_max_db_error"))
+
+    @property
+    def fr_max_deg_error(self) -> float | None:
+        return _number(self.record.get("fr_max_deg_error"))
+
+    @property
+    def headroom_bits(self) -> float | None:
+        return _number(self.record.get("headroom_bits"))
+
+    @property
+    def limit_cycle(self) -> LimitCycleResult | None:
+        lc = self.record.get("limit_cycle")
+        return LimitCycleResult.from_record(lc) if lc else None
+
+    @property
+    def fr_measured(self) -> JsonRecord | None:
+        return self.record.get("fr_measured") or None
 
     @property
     def failure_sentences(self) -> tuple[str, ...]:

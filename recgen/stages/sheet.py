@@ -157,7 +157,6 @@ def sheet_stage(
         statistics=statistics,
         config_name=config[0],
         config_sha256=config[1],
-        verification_reason=report.reason if report is not None else "",
         failures=failures,
         warnings=warnings,
         simulation=build.simulation.simulation if build.simulation is not None else None,

@@ -34,6 +34,7 @@ from recgen.fixedpoint import implement
 from recgen.models.stats import drive_statistics
 from recgen.sheet.assemble import FilterBuild, SheetInputs, sheet_files
 from recgen.sheet.render import fmt, render_sheet
+from recgen.stages import VerifyReport
 
 W_N, Z_N, Z_D, T = 285.0, 0.0, 0.2, 1e-3
 
@@ -63,8 +64,7 @@ def build():
         loops=loops,
         loci=(root_loci(drive, None, 1.0, "none"), root_loci(drive, notch, 1.0, "notch")),
         torque=torque_responses(drive, [lp for lp in loops if lp.configured], {"notch": notch}),
-        verification=None,
-        verification_reason="not run in this test",
+        verification=VerifyReport.not_run("not run in this test"),
     )
     return inputs, sheet_files(inputs)
 

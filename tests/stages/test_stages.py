@@ -66,5 +66,5 @@ def test_a_verification_that_did_not_run_says_why():
 
 
 def test_a_passing_filter_has_no_failure_sentence():
-    f = FilterVerification(name="x", variant="f64", passed=True)
+    f = FilterVerification({"name": "x", "variant": "f64", "passed": True})
     assert f.failure_sentences == ()
