@@ -158,12 +158,11 @@ def _walk_outside_defs(node: ast.AST) -> list[ast.AST]:
 
 
 def _in_function_imports() -> dict[tuple[str, str], int]:
-    """(path, imported name) -> line, over the package outside the CLI and simulate."""
-    skip = LAZY_HOMES
+    """(path, imported name) -> line, over the package outside the CLI."""
     out = {}
     for path in sorted(PACKAGE.rglob("*.py")):
         rel = path.relative_to(PACKAGE.parent).as_posix()
-        if not rel.startswith(skip):
+        if not rel.startswith(LAZY_HOMES):
             for line, name in _imports_in_functions(path.read_text(encoding="utf-8")):
                 out[(rel, name)] = line
     return out

@@ -93,7 +93,7 @@ __all__ = [
     "NotchDesign",
     "design_notch",
     "departure_angle",
-    # loop vetting by successive closure (loops.py)
+    # loop vetting by successive closure (loop_plant.py, loop_vetting.py)
     "Plant",
     "plant_model",
     "DelayCut",

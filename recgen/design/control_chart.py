@@ -252,9 +252,8 @@ class CompensationChart:
 
     @property
     def unstable_draws(self) -> int | None:
-        return (
-            None if self.stable is None else int(self.stable.size - np.count_nonzero(self.stable))
-        )
+        stable = self.stable_draws
+        return None if self.stable is None or stable is None else self.stable.size - stable
 
     def to_dict(self) -> dict[str, Any]:
         return {

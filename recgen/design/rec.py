@@ -575,7 +575,7 @@ class RecDesign:
 
 
 def _check_spec(drive: Drive) -> float | None:
-    """Validate the [rec] section; returns ``(ltr_q or None, derate factor or 'auto')``."""
+    """Validate the [rec] section; returns its ``ltr_q`` (None: ``"auto"``)."""
     r = drive.rec
     if not (isinstance(r.target_damping, (int, float)) and 0.0 < r.target_damping < 1.0):
         raise InputError(

@@ -9,7 +9,7 @@ linear parts come in as the exact ZOH matrices of :mod:`recgen.simulate.plant`;
 nonlinearities (clamps, rate limit, backlash regime, tach floor, A/D) are
 applied per step in C. ``templates/fmu_drive_core.c.j2`` is the same loop in
 step form (the drive FMU, :mod:`recgen.simulate.fmu`): change both together;
-tests/core/test_fmu.py holds the FMU's load step equal to this kernel's trace.
+tests/toplevel/test_fmu.py holds the FMU's load step equal to this kernel's trace.
 """
 
 from __future__ import annotations

@@ -43,9 +43,10 @@ from recgen.simulate.metrics import (
 )
 
 if TYPE_CHECKING:
+    from recgen.core.drive import Drive
     from recgen.core.scenarios import Scenario
 
-__all__ = ["RunMeter", "NOISE_WINDOW_STEPS", "SPILL_BLOCK", "first_at"]
+__all__ = ["RunMeter", "NOISE_WINDOW_STEPS", "SPILL_BLOCK", "first_at", "noise_band"]
 
 #: Most plant steps the noise figures' window keeps (its last ones); 2^21 = 116 s at 18 kHz.
 NOISE_WINDOW_STEPS = 1 << 21
@@ -307,6 +308,12 @@ class _StepResponse:
             "rise_time_s": None if t10 is None or t90 is None else t90 - t10,
             "t63_s": t63,
         }
+
+
+def noise_band(drive: Drive) -> tuple[float, float]:
+    """The band (rad/s) a run's noise figures read: the sampled vetting's, from twice the
+    outer speed-loop bandwidth to three times the resonance."""
+    return (2.0 * drive.speed_regulator.outer, 3.0 * drive.mechanics.resonance)
 
 
 def rms_about_trend(x: np.ndarray, y: np.ndarray) -> float | None:

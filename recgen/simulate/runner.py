@@ -82,7 +82,11 @@ MAX_SESSION_BYTES = 2.0e9
 #: Plant steps per second the C kernel runs, measured (benchmarks/bench_simulate_memory.py:
 #: 64.8e6 steps of the lab drive in 21 s on a 2-core x86-64); the time estimate's rate.
 KERNEL_STEPS_PER_S = 3.0e6
-#: A session estimated to run longer than this (at :data:`KERNEL_STEPS_PER_S`) is refused
+#: The same for ``--ideal``'s continuous model, which steps in Python (measured: 10 s of the
+#: lab at 18 kHz, 1.8e5 steps, about 2 s past start-up).
+IDEAL_STEPS_PER_S = 8.0e4
+#: A session estimated to run longer than this (at :data:`KERNEL_STEPS_PER_S`, or
+#: :data:`IDEAL_STEPS_PER_S` for ``--ideal``) is refused
 #: before any work: one hour of wall time.
 MAX_SESSION_WALL_S = 3600.0
 #: Bytes per plant step a run holds: its 17 float64 trace columns, their .npz (deflate does
@@ -169,19 +173,24 @@ def _check_steps(settings: SimSettings, scenarios: Sequence[Scenario]) -> None:
 
 
 def check_session_time(
-    settings: SimSettings, scenarios: Sequence[Scenario], compensations: Sequence[str]
+    settings: SimSettings,
+    scenarios: Sequence[Scenario],
+    compensations: Sequence[str],
+    ideal: bool = False,
 ) -> None:
-    """Refuse (InputError) a session whose plant steps would take the C kernel longer than
-    :data:`MAX_SESSION_WALL_S`, with the estimate and the fix, before any work."""
+    """Refuse (InputError) a session whose plant steps would take the C kernel (the Python
+    continuous model for ``ideal``) longer than :data:`MAX_SESSION_WALL_S`, with the
+    estimate and the fix, before any work."""
     steps = len(compensations) * sum(sc.duration * settings.plant_rate_hz for sc in scenarios)
-    wall = steps / KERNEL_STEPS_PER_S
+    rate = IDEAL_STEPS_PER_S if ideal else KERNEL_STEPS_PER_S
+    wall = steps / rate
     if wall <= MAX_SESSION_WALL_S:
         return
     runs = len(scenarios) * len(compensations)
     raise InputError(
         f"[simulation]: {runs} run(s) at plant_rate {settings.plant_rate_hz:.6g} Hz are "
         f"{steps:.3g} plant steps, an estimated {wall / 60:.3g} min at about "
-        f"{KERNEL_STEPS_PER_S:.2g} steps/s, over the limit of {MAX_SESSION_WALL_S / 60:g} min; "
+        f"{rate:.2g} steps/s, over the limit of {MAX_SESSION_WALL_S / 60:g} min; "
         "give shorter durations, a lower plant_rate, or fewer runs (--scenario, --compensation)"
     )
 
@@ -259,7 +268,7 @@ def check_session_memory(
     """Refuse (InputError) a session whose estimated peak memory exceeds
     :data:`MAX_SESSION_BYTES`, with the figure and the fix, before any work."""
     _check_steps(settings, scenarios)
-    check_session_time(settings, scenarios, compensations)
+    check_session_time(settings, scenarios, compensations, ideal)
     for sc in scenarios:  # a long run's .npz keeps the log rate: it must divide the plant rate
         if sc.duration * settings.plant_rate_hz > NPZ_FULL_STEPS:
             log_step(settings)

@@ -36,14 +36,14 @@ T = TypeVar("T")
 
 @dataclass(frozen=True)
 class RunError:
-    """Why one run has no result under the ``"collect"`` policy.
-
-    ``skipped_scenario``: the error was an InputError of a built-in scenario,
-    whose remaining compensations were not run.
-    """
+    """Why one run has no result under the ``"collect"`` policy."""
 
     error: DesignError | InputError
-    skipped_scenario: bool = False
+
+    @property
+    def skipped_scenario(self) -> bool:
+        """An InputError of a built-in scenario: its remaining compensations were not run."""
+        return isinstance(self.error, InputError)
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,6 @@ def scenario_runs(
             except InputError as exc:
                 if name not in builtin:
                     raise  # the file's own scenario asks for what the drive lacks
-                yield Run(sc, comp, RunError(exc, skipped_scenario=True))
+                yield Run(sc, comp, RunError(exc))
                 break
             yield Run(sc, comp, result)

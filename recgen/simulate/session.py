@@ -38,7 +38,7 @@ from recgen.core.scenarios import (
 from recgen.design.sensors import sensor_hint, sensor_resolutions
 from recgen.io import swap
 from recgen.simulate.ideal import run_ideal
-from recgen.simulate.meter import RunMeter
+from recgen.simulate.meter import RunMeter, noise_band
 from recgen.simulate.outputs import metrics_json, run_stem
 from recgen.simulate.plots import PlotCollector
 from recgen.simulate.runner import (
@@ -245,7 +245,7 @@ def _stream_run(
         drive, sc, comp, variant, ideal, settings, designed, chunk_steps
     )
     w0 = drive.mechanics.resonance
-    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
+    band = noise_band(drive)
     csv_path = base.with_name(f"{base.name}.csv")
     csv: LogCsvSink | TraceCsvSink
     if sc.excitation == "prbs":

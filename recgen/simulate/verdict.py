@@ -27,7 +27,7 @@ from recgen.core.scenarios import COMPENSATIONS, scenario_by_name, settings_of
 from recgen.design import design_drive
 from recgen.design.sensors import sensor_fixes
 from recgen.pipeline import make_build
-from recgen.simulate.meter import RunMeter
+from recgen.simulate.meter import RunMeter, noise_band
 from recgen.simulate.metrics import event_time
 from recgen.simulate.runner import (
     DesignedFilters,
@@ -105,10 +105,9 @@ def simulate_for_build(build: Build, variant: str = "f64") -> BuildSimulation:
     fixes = sensor_fixes(sensors_of(drive, designed))  # the same fix as data
     out.speed_period_s, out.speed_period_source = speed_period(drive, settings)
     w0 = drive.mechanics.resonance
-    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)  # the sampled vetting's
 
     def one(sc: Scenario, comp: str) -> dict[str, Any]:
-        return streamed_metrics(drive, sc, comp, variant, settings, designed, band)
+        return streamed_metrics(drive, sc, comp, variant, settings, designed)
 
     for cell in scenario_runs(settings, names, COMPENSATIONS, one, policy="collect"):
         name, comp, result = cell.scenario.name, cell.compensation, cell.result
@@ -139,14 +138,13 @@ def streamed_metrics(
     variant: str,
     settings: SimSettings,
     designed: DesignedFilters,
-    band: tuple[float, float],
 ) -> dict[str, Any]:
     """:func:`~recgen.simulate.metrics.run_metrics` of one run simulated in chunks, so a long
     configured scenario never holds its trace (the figures are the whole trace's)."""
 
     plan, impl, source = prepare_plan(drive, settings, sc, comp, designed, variant)
     w0 = drive.mechanics.resonance
-    meter = RunMeter(sc, plan.steps, plan.plant.step, frame_steps(plan), w0, band)
+    meter = RunMeter(sc, plan.steps, plan.plant.step, frame_steps(plan), w0, noise_band(drive))
     try:
         for k0, cols in run_chunks(plan, impl, source, designed, variant):
             meter.feed(k0, cols)
@@ -234,11 +232,8 @@ def rec_run_figure(build: Build, failure: Failure) -> float | None:
     comp = failure.subject.get("compensation", "rec")
     w0 = drive.mechanics.resonance
     bounded = failure.figure is not None and failure.figure.name == BOUNDED_FIGURE
-    band = (2.0 * drive.speed_regulator.outer, 3.0 * w0)
     try:
-        metrics = streamed_metrics(
-            drive, sc, comp, "f64", settings, DesignedFilters.of(build), band
-        )
+        metrics = streamed_metrics(drive, sc, comp, "f64", settings, DesignedFilters.of(build))
     except DesignError as exc:
         return _diverged_at(exc) if bounded else None
     if bounded:

@@ -139,9 +139,10 @@ def test_simulation_memory_is_estimated_and_refused_before_the_first_step(
     tmp_path, capsys, monkeypatch
 ):
     """3600 s at 18 kHz streams (recgen.simulate.session): the estimate of the session's peak
-    is under 1 GB (benchmarks/bench_simulate.py measures the run). ``--ideal`` runs the
-    continuous model whole: 64.8e6 plant steps x 2 x 312 bytes per compensation, over the
-    2 GB limit: refused with the figure and the fix before any design or run."""
+    is under 1 GB (benchmarks/bench_simulate_memory.py measures the run: 0.42 GB).
+    ``--ideal`` runs the continuous model whole, one run at a time: its largest run holds
+    64.8e6 plant steps x 2 x 312 bytes = 40.4 GB, over the 2 GB limit: refused with the
+    figure and the fix before any design or run."""
     from recgen.core.scenarios import Scenario, SimSettings
     from recgen.simulate import runner, session
 
@@ -156,11 +157,11 @@ def test_simulation_memory_is_estimated_and_refused_before_the_first_step(
     args = ["simulate", str(path), "--scenario", "hour", "--ideal", "-o", str(tmp_path / "o")]
     rc = main([*args, "-q"])
     err = capsys.readouterr().err
-    need, _ = runner.streamed_bytes(SimSettings(), (hour,), ("off", "notch", "rec"), ideal=True)
-    assert rc == 2 and calls == []
-    assert f"estimated {need / 1e9:.3g} GB at peak" in err and "limit of 2 GB" in err
-    assert "without --ideal" in err
-    assert runner.session_bytes.__doc__  # the held-trace estimate stays public (run_scenario)
+    assert rc == 2 and calls == [], err
+    (quoted,) = re.findall(r"estimated ([0-9.]+) GB at peak", err)
+    held = 3600.0 * 18000.0 * 2 * 312  # the hand figure; the process and windows come on top
+    assert held / 1e9 <= float(quoted) <= held / 1e9 + 1.5, err
+    assert "limit of 2 GB" in err and "without --ideal" in err
 
 
 _SIM_TABLES = {  # model -> (TOML before the key, how the message names the key)
@@ -619,6 +620,7 @@ def test_simulation_time_is_estimated_and_refused_before_the_first_step(
     notch and REC are 2.16e10 plant steps: at the C kernel's measured 3e6 steps/s, 120 min
     of wall time, over the 60 min limit: refused with the estimate and the fix before any
     design or run. An hour at the default 18 kHz is 1.94e8 steps, about 1.1 min: it runs."""
+    from recgen.core.errors import InputError
     from recgen.core.scenarios import Scenario, SimSettings
     from recgen.simulate import runner, session
 
@@ -639,6 +641,12 @@ def test_simulation_time_is_estimated_and_refused_before_the_first_step(
     assert f"an estimated {steps / 3e6 / 60:.3g} min" in err and "limit of 60 min" in err
     assert "lower plant_rate" in err
     assert not (tmp_path / "o").exists()
+    # --ideal steps in Python, 8e4 steps/s: two hours at 18 kHz for three compensations are
+    # 3.89e8 steps, 81 min: refused, where the C kernel would take 2.2 min
+    two = (hour, Scenario("again", duration=3600.0))
+    runner.check_session_time(SimSettings(), two, ("off", "notch", "rec"))
+    with pytest.raises(InputError, match=r"an estimated 81 min at about 8e\+04 steps/s"):
+        runner.check_session_time(SimSettings(), two, ("off", "notch", "rec"), ideal=True)
     # the spy sees the design of a session that runs (so calls == [] above can fail)
     short = ["simulate", "--scenario", "load_step", "--compensation", "rec", "--no-plots"]
     assert main([*short, "-o", str(tmp_path / "ok"), "-q"]) == 0

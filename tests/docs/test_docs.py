@@ -406,3 +406,38 @@ def test_exit_statuses_are_the_cli_ones():
     assert rows[str(EXIT_OK)].startswith("done")
     assert rows[str(EXIT_DESIGN)].startswith("the design")
     assert rows[str(EXIT_INPUT)].startswith("bad input")
+
+
+#: Where a path cited in prose must exist: the pages, the package's and the tests'
+#: docstrings and comments, the benchmarks, the templates, the CI script.
+_CITING = (
+    "README.md",
+    "pyproject.toml",
+    ".ci/run",
+    "docs/*.md",
+    "recgen/**/*.py",
+    "templates/*",
+    "benchmarks/*",
+    "tests/**/*.py",
+)
+_CITED = re.compile(
+    r"(?<![\w/.])((?:tests|recgen|benchmarks|templates|c_runtime|docs)/[\w/.-]+"
+    r"\.(?:py|md|j2|h|c|toml))\b"
+)
+#: Cited on purpose though absent: the layout test's fake strays, the installed data folder.
+_NOT_IN_THE_TREE = {"tests/test_layout.py", "tests/commands/test_inspect.py"}
+
+
+def test_every_path_cited_in_prose_exists():
+    """A moved module or test leaves no stale path to it behind in the docs, docstrings or
+    comments (the mirrored tests/ layout moved 101 files)."""
+    missing = []
+    for pattern in _CITING:
+        for path in sorted(ROOT.glob(pattern)):
+            rel = path.relative_to(ROOT).as_posix()
+            if not path.is_file() or rel in _NOT_IN_THE_TREE:
+                continue
+            for m in _CITED.finditer(path.read_text(encoding="utf-8", errors="replace")):
+                if not (ROOT / m.group(1)).exists():
+                    missing.append(f"{rel}: {m.group(1)}")
+    assert missing == [], "\n".join(missing)

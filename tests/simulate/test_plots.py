@@ -2,7 +2,7 @@
 step's overshoot, rise time and t63, and the sensor noise the loop passes on.
 
 Every expected number is computed here from the run's own trace with plain numpy, by the
-definitions in docs/simulate.md, not by recgen.simulate.metrics.
+definitions in docs/commands.md (`recgen simulate`), not by recgen.simulate.metrics.
 """
 
 from __future__ import annotations

@@ -54,7 +54,8 @@ def test_collect_policy_skips_a_builtin_scenario_the_drive_cannot_run():
     cells = list(scenario_runs(SETTINGS, (FIRST, SECOND), ("off", "rec"), run, "collect"))
     # the scenario's other compensations are not tried; the next scenario runs
     assert calls == [(FIRST, "off"), (SECOND, "off"), (SECOND, "rec")]
-    assert cells[0].result == RunError(missing, skipped_scenario=True)
+    assert cells[0].result == RunError(missing) and cells[0].result.skipped_scenario
+    assert not RunError(DesignError("diverged")).skipped_scenario
 
 
 def test_collect_policy_raises_for_the_files_own_scenario():

@@ -54,7 +54,7 @@ def _joined(plan, impl, source, designed, variant, engine, chunk):
     return {c: np.concatenate([cols[c] for _, cols in parts]) for c in parts[0][1]}
 
 
-def _whole(plan, impl, inputs, designed, variant, engine):
+def _whole(impl, inputs, designed, variant, engine):
     from recgen.simulate.runner import _run_engine
 
     return _run_engine(engine, inputs, impl, designed, variant).columns
@@ -76,7 +76,7 @@ def test_chunked_run_equals_the_whole_run_exactly(lab, engine, comp, variant, du
         scenario_by_name(HARDWARE, "load_step"), duration=duration, load_step_time=duration / 3
     )
     whole_inputs, impl = prepare(drive, HARDWARE, sc, comp, designed, variant)
-    whole = _whole(None, impl, whole_inputs, designed, variant, engine)
+    whole = _whole(impl, whole_inputs, designed, variant, engine)
     plan, impl, source = prepare_plan(drive, HARDWARE, sc, comp, designed, variant)
     joined = _joined(plan, impl, source, designed, variant, engine, chunk)
     for c in TRACE_COLUMNS + EXTRA_COLUMNS:

@@ -115,7 +115,7 @@ def _bytes(value):
     return Path(value).read_bytes() if isinstance(value, Path) else value
 
 
-def test_streamed_session_files_do_not_depend_on_the_chunk(tmp_path):
+def test_streamed_session_files_do_not_depend_on_the_chunk():
     """Every file (CSV, logged CSV, .npz, metrics.json, manifest) byte-identical with chunks of
     a few frames and with the default chunk (one chunk for these runs)."""
     from recgen.config import parse_config
