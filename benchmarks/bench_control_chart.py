@@ -29,17 +29,13 @@ from machine import load, machine_line
 
 from recgen import __version__
 from recgen.commands.common import load_drive
-from recgen.design.control_chart import (
-    ChartSampling,
-    check_stability,
-    control_chart,
-    speed_loop_period,
-)
+from recgen.design.control_chart import check_stability, control_chart, speed_loop_period
 from recgen.design.notch import design_notch
 from recgen.design.rec import design_rec
 from recgen.fixedpoint import implement
 from recgen.io.resources import example_config
 from recgen.pipeline import discretise
+from recgen.vetting import chart_sampling
 
 
 def main() -> None:
@@ -52,13 +48,9 @@ def main() -> None:
     drive = load_drive(example_config("mill_stand"))
     rec, notch = design_rec(drive), design_notch(drive)
 
-    sos = {
-        role: implement(discretise(f.filter)[1], "f64").quantised_sos()
-        for role, f in (("rec", rec), ("notch", notch))
-    }
-    sampling = ChartSampling(
-        sos["rec"], sos["notch"], drive.rec.sample_time, speed_loop_period(drive)
-    )
+    # sampled exactly as the build samples the chart (recgen.vetting.chart_sampling)
+    impls = [implement(discretise(f.filter)[1], "f64") for f in (rec, notch)]
+    sampling = chart_sampling(drive, *impls)
 
     def run():
         t0, c0 = time.perf_counter(), time.process_time()
@@ -89,7 +81,10 @@ def main() -> None:
         "",
         f"Mill stand (`examples/mill_stand.toml`), {args.draws} draws, seed {args.seed}, "
         "relative variance 0.01, three compensations, 400-point frequency grid; stability "
-        "sampled with the f64 sections as stored (REC and speed regulator at 1 ms).",
+        "sampled as the build samples it (`recgen.vetting.chart_sampling`: the f64 sections "
+        f"as stored, REC at {drive.rec.sample_time * 1e3:g} ms, notch at "
+        f"{drive.notch.sample_time * 1e3:g} ms, speed loop at "
+        f"{speed_loop_period(drive) * 1e3:g} ms, the REC's hold out of the loops' delay).",
         "",
         "| measure | value |",
         "|---|---|",

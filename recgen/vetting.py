@@ -77,6 +77,7 @@ __all__ = [
     "sampled_failures",
     "sampled_warnings",
     "sampled_figure",
+    "chart_sampling",
 ]
 
 
@@ -543,12 +544,18 @@ def _checked_chart(
             f"(the f64 sections could not be realised: {why})"
         )
         return check_stability(chart), note
-    sampling = ChartSampling(
+    return check_stability(chart, chart_sampling(drive, rec, notch)), None
+
+
+def chart_sampling(drive: Drive, rec: Implementation, notch: Implementation) -> ChartSampling:
+    """How the build samples each control-chart draw: the REC's and the notch's f64 sections
+    as stored, each at its own rate, the speed loop at its rate, the REC's hold taken out of
+    the continuous loops' delay (the draws carry it)."""
+    return ChartSampling(
         rec_sos=rec.quantised_sos(),
         notch_sos=notch.quantised_sos(),
         rec_period=drive.rec.sample_time,
         speed_period=speed_loop_period(drive),
         notch_period=drive.notch.sample_time,
-        hold_s=delay_budget(drive).hold_s,  # the draws carry the continuous loops' delay
+        hold_s=delay_budget(drive).hold_s,
     )
-    return check_stability(chart, sampling), None

@@ -66,7 +66,8 @@ def _with_damping(drive, zeta):
 
 
 def stored_sampling(drive, rec, notch) -> ChartSampling:
-    """The chart's sampled check as the build runs it: the f64 sections as stored, 1 ms."""
+    """The chart's sampled check on the f64 sections as stored, every loop at 1 ms and no
+    hold taken out (the build's, recgen.vetting.chart_sampling, adds both)."""
     sos = {
         role: implement(discretise(f.filter)[1], "f64").quantised_sos()
         for role, f in (("rec", rec), ("notch", notch))
