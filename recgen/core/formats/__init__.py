@@ -6,7 +6,7 @@ mantissa bits, CRC code, runtime helpers, tolerances, how the sheet marks it);
 docs/extending.md says what a new format touches.
 """
 
-from recgen.core.formats.model import Arithmetic, CmsisKernel, Family, NumberFormat, RuntimeHelpers
+from recgen.core.formats.model import Arithmetic, CmsisKernel, NumberFormat, RuntimeHelpers
 from recgen.core.formats.registry import CMSIS_FORMATS, FORMATS, OWN_FORMATS, format_of, is_fixed
 
 __all__ = [
@@ -15,7 +15,6 @@ __all__ = [
     "FORMATS",
     "OWN_FORMATS",
     "CmsisKernel",
-    "Family",
     "NumberFormat",
     "RuntimeHelpers",
     "format_of",

@@ -8,7 +8,6 @@ __all__ = ["CMSIS_F32"]
 
 CMSIS_F32 = NumberFormat(
     name="cmsis_f32",
-    family="cmsis",
     arithmetic="cmsis",
     c_type="float32_t",
     dtype="float32",
@@ -21,7 +20,6 @@ CMSIS_F32 = NumberFormat(
     float_hardware="single",
     counterpart="f32",
     cmsis=CmsisKernel(
-        "cmsis_f32",
         "arm_biquad_cascade_df1_f32",
         "arm_biquad_cascade_df1_init_f32",
         "arm_biquad_casd_df1_inst_f32",

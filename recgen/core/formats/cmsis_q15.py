@@ -11,7 +11,6 @@ __all__ = ["CMSIS_Q15"]
 
 CMSIS_Q15 = NumberFormat(
     name="cmsis_q15",
-    family="cmsis",
     arithmetic="cmsis",
     c_type="q15_t",
     dtype="int16",
@@ -22,7 +21,6 @@ CMSIS_Q15 = NumberFormat(
     format_code=6,
     counterpart="q15",
     cmsis=CmsisKernel(
-        "cmsis_q15",
         "arm_biquad_cascade_df1_q15",
         "arm_biquad_cascade_df1_init_q15",
         "arm_biquad_casd_df1_inst_q15",

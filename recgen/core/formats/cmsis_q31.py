@@ -8,7 +8,6 @@ __all__ = ["CMSIS_Q31"]
 
 CMSIS_Q31 = NumberFormat(
     name="cmsis_q31",
-    family="cmsis",
     arithmetic="cmsis",
     c_type="q31_t",
     dtype="int32",
@@ -19,7 +18,6 @@ CMSIS_Q31 = NumberFormat(
     format_code=5,
     counterpart="q31",
     cmsis=CmsisKernel(
-        "cmsis_q31",
         "arm_biquad_cascade_df1_q31",
         "arm_biquad_cascade_df1_init_q31",
         "arm_biquad_casd_df1_inst_q31",

@@ -9,7 +9,6 @@ __all__ = ["F32"]
 
 F32 = NumberFormat(
     name="f32",
-    family="recgen",
     arithmetic="df2t",
     c_type="float",
     dtype="float32",

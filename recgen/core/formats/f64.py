@@ -9,7 +9,6 @@ __all__ = ["F64"]
 
 F64 = NumberFormat(
     name="f64",
-    family="recgen",
     arithmetic="df2t",
     c_type="double",
     dtype="float64",

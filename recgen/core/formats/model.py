@@ -10,14 +10,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-__all__ = ["Arithmetic", "Family", "CmsisKernel", "NumberFormat", "RuntimeHelpers"]
+__all__ = ["Arithmetic", "CmsisKernel", "NumberFormat", "RuntimeHelpers"]
 
 #: How a format computes, which decides how it is realised, referenced and bounded:
 #: ``"df2t"`` recgen's floating-point DF2T, ``"df1"`` recgen's integer DF1 kernel,
 #: ``"cmsis"`` CMSIS-DSP's own df1 biquad (recgen.cmsis).
 Arithmetic = Literal["df2t", "df1", "cmsis"]
 #: ``"recgen"``: recgen's own kernels (``--variant all``); ``"cmsis"``: CMSIS-DSP's (opt-in).
-Family = Literal["recgen", "cmsis"]
 
 
 @dataclass(frozen=True)
@@ -45,7 +44,6 @@ class RuntimeHelpers:
 class CmsisKernel:
     """One CMSIS-DSP df1 biquad kernel: its C names, word type and bits (0: float)."""
 
-    variant: str
     function: str
     init: str
     instance: str
@@ -62,11 +60,9 @@ class NumberFormat:
     ----------
     name : str
         The variant's name (``q15``): folder, ``--variant`` and manifest key.
-    family : str
-        ``"recgen"`` (recgen's own kernels, part of ``all``) or ``"cmsis"``
-        (coefficients for CMSIS-DSP's kernels, opt-in).
     arithmetic : str
-        ``"df2t"``, ``"df1"`` or ``"cmsis"`` (:data:`Arithmetic`).
+        ``"df2t"``, ``"df1"`` (recgen's own kernels, part of ``all``) or ``"cmsis"``
+        (coefficients for CMSIS-DSP's kernels, opt-in) (:data:`Arithmetic`).
     c_type, dtype : str
         C type and numpy dtype of the API's samples.
     coeff_c_type, table_dtype : str
@@ -104,7 +100,6 @@ class NumberFormat:
     """
 
     name: str
-    family: Family
     arithmetic: Arithmetic
     c_type: str
     dtype: str
@@ -134,7 +129,7 @@ class NumberFormat:
     @property
     def is_cmsis(self) -> bool:
         """Coefficients for CMSIS-DSP's kernels: a folder without recgen's Implementation."""
-        return self.family == "cmsis"
+        return self.arithmetic == "cmsis"
 
     @property
     def output_words(self) -> int:

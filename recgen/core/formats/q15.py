@@ -13,7 +13,6 @@ __all__ = ["Q15"]
 
 Q15 = NumberFormat(
     name="q15",
-    family="recgen",
     arithmetic="df1",
     c_type="int16_t",
     dtype="int16",

@@ -9,7 +9,6 @@ __all__ = ["Q31"]
 
 Q31 = NumberFormat(
     name="q31",
-    family="recgen",
     arithmetic="df1",
     c_type="int32_t",
     dtype="int32",
