@@ -418,8 +418,16 @@ class Manifest:
 def read_filter(entry: Mapping[str, Any]) -> ManifestFilter:
     """One ``filters[]`` entry -> :class:`ManifestFilter` (raises on a malformed field)."""
     z, p, k = zpk_from_json(entry["discrete"])
-    impl = entry.get("implementation")
     io = _io_from_json(entry)
+    impl = None
+    if entry.get("implementation") is not None:
+        impl = Implementation.from_dict(entry["implementation"], io.prewarp)
+        if impl.io != io:
+            raise ValueError(
+                "its implementation's role, sample time, full scales or clamp differ from the "
+                "entry's: regenerate the folder (recgen generate)"
+            )
+        impl = dataclasses.replace(impl, io=io)  # one FilterIO per filter, as generated
     return ManifestFilter(
         name=entry["name"],
         io=io,
@@ -429,7 +437,7 @@ def read_filter(entry: Mapping[str, Any]) -> ManifestFilter:
         zeros=z,
         poles=p,
         gain=k,
-        implementation=None if impl is None else Implementation.from_dict(impl, io.prewarp),
+        implementation=impl,
         discretisation=entry.get("discretisation"),
         quantisation=entry.get("quantisation"),
     )

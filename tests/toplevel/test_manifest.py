@@ -110,6 +110,21 @@ def test_other_manifest_versions_refused_exit_2(lab_generate, tmp_path, capsys, 
     assert says in err and "regenerate the folder with 'recgen generate'" in err
 
 
+def test_one_filter_io_per_filter_and_a_disagreeing_copy_refused(lab_generate, tmp_path, capsys):
+    """The entry and its implementation share one FilterIO when read back; a hand edit that
+    makes the implementation's sample time differ from the entry's is refused, exit 2."""
+    m = load_manifest(lab_generate / "q31")
+    assert all(f.implementation.io is f.io for f in m.filters)
+
+    def edit(man):
+        man["filters"][0]["implementation"]["sample_time"] *= 2.0
+
+    d = _edited(lab_generate, tmp_path, edit)
+    assert main(["verify", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert "filters[0]" in err and "differ from the entry's" in err, err
+
+
 def test_the_writer_writes_what_it_is_given():
     """No drive, no analysis: the gaps in the entry are the given ones, whatever they are."""
     from _arith_cases import REAL
