@@ -22,10 +22,10 @@ from typing import IO
 import numpy as np
 
 from recgen.core.scenarios import SimSettings
-from recgen.simulate.loop import EXTRA_COLUMNS, TRACE_COLUMNS, adc
+from recgen.simulate.loop import EXTRA_COLUMNS, TRACE_COLUMNS
 from recgen.simulate.outputs import _decimation
 from recgen.simulate.runner import NPZ_FULL_STEPS, NoiseStream, log_step
-from recgen.simulate.tracelog import _LOG_NOISE_STREAM, _UNITS, LOG_COLUMNS
+from recgen.simulate.tracelog import _LOG_NOISE_STREAM, _UNITS, LOG_COLUMNS, logged_columns
 
 __all__ = ["TraceCsvSink", "LogCsvSink", "NpzSink", "npz_every"]
 
@@ -80,21 +80,11 @@ class LogCsvSink:
         self._fh.write(",".join(f"{c} [{_UNITS.get(c, 'pu')}]" for c in LOG_COLUMNS) + "\n")
 
     def feed(self, k0: int, cols: dict[str, np.ndarray]) -> None:
-        st = self._settings
         pick = _every(k0, cols["time_s"].size, self._every)
-        sensed = cols["sensed_torque_pu"][pick]
-        noise, drop = self._noise.take(sensed.size)
-        reading = np.where(drop.astype(bool), 0.0, sensed + noise)
-        shaft = np.array([adc(float(v), st.adc_bits, st.adc_full_scale) for v in reading])
-        first = self._done
-        self._done += sensed.size
-        logged = {
-            "time": np.arange(first, self._done) * self._period,
-            "torque_reference": cols["torque_reference_pu"][pick],
-            "shaft_torque": shaft,
-            "motor_speed": cols["measured_speed_pu"][pick],
-            "excitation": cols["injection_pu"][pick],
-        }
+        size = cols["sensed_torque_pu"][pick].size
+        noise, drop = self._noise.take(size)
+        logged = logged_columns(cols, pick, noise, drop, self._done, self._period, self._settings)
+        self._done += size
         _savetxt(self._fh, [logged[c] for c in LOG_COLUMNS])
 
     def close(self) -> Path:

@@ -15,6 +15,7 @@ by default (:data:`recgen.identify.traces.DEFAULT_COLUMNS`).
 from __future__ import annotations
 
 import io
+from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -27,7 +28,7 @@ from recgen.simulate.runner import _noise, log_step
 if TYPE_CHECKING:
     from recgen.simulate.loop import Traces
 
-__all__ = ["LOG_COLUMNS", "log_columns", "log_csv"]
+__all__ = ["LOG_COLUMNS", "log_columns", "log_csv", "logged_columns"]
 
 #: The logged signals, in order, each per unit (time in s).
 LOG_COLUMNS = ("time", "torque_reference", "shaft_torque", "motor_speed", "excitation")
@@ -42,12 +43,28 @@ def log_columns(traces: Traces, settings: SimSettings) -> dict[str, NDArray[np.f
     n_log = log_step(settings)
     cols = traces.columns
     pick = slice(0, None, n_log)
+    size = cols["sensed_torque_pu"][pick].size
+    noise, drop = _noise(settings, size, n_log * traces.step, _LOG_NOISE_STREAM)
+    return logged_columns(cols, pick, noise, drop, 0, n_log * traces.step, settings)
+
+
+def logged_columns(
+    cols: Mapping[str, NDArray[np.float64]],
+    pick: slice,
+    noise: NDArray[np.float64],
+    drop: NDArray[np.uint8],
+    first: int,
+    period: float,
+    settings: SimSettings,
+) -> dict[str, NDArray[np.float64]]:
+    """:data:`LOG_COLUMNS` at the plant steps ``pick`` of ``cols``, log samples ``first`` on:
+    the logger's A/D reading of the sensed torque (its noise and dropouts given), the rest
+    as the loop had them. The whole-trace log and the streamed one both read it."""
     sensed = cols["sensed_torque_pu"][pick]
-    noise, drop = _noise(settings, sensed.size, n_log * traces.step, _LOG_NOISE_STREAM)
     reading = np.where(drop.astype(bool), 0.0, sensed + noise)
     shaft = np.array([adc(float(v), settings.adc_bits, settings.adc_full_scale) for v in reading])
     return {
-        "time": np.arange(sensed.size) * (n_log * traces.step),
+        "time": np.arange(first, first + sensed.size) * period,
         "torque_reference": cols["torque_reference_pu"][pick],
         "shaft_torque": shaft,
         "motor_speed": cols["measured_speed_pu"][pick],
